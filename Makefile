@@ -1,0 +1,41 @@
+# Quick start: `make run` (the main job on defaults) and `make test`.
+# Both create (or reuse) the virtual environment .venv and install what they need; both are safe to rerun.
+
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-stamp
+OUT    ?= out
+
+.PHONY: run test test-slow bench venv clean
+
+venv: $(STAMP)
+
+# torch==2.13.0 first: on these machines it is a local CPU build; any other torch request pulls a CUDA build.
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet "torch==2.13.0"
+	$(PY) -m pip install --quiet -e ".[test,render,bench]"
+	@touch $(STAMP)
+
+## The main job on defaults: demo episodes of both environments and the paper's four problems solved by the expert.
+run: $(STAMP)
+	$(PY) -m rr_env demo --out $(OUT)/demo
+	$(PY) -m expert paper --out $(OUT)/paper
+
+## The default test suite (slow tests deselected; see test-slow).
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+## The slow tests only (long solver suites, convergence studies).
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow
+
+## Benchmarks (environment speed, integrator accuracy, expert vs CasADi+IPOPT, convergence order).
+bench: $(STAMP)
+	$(PY) benchmarks/bench_env.py
+	$(PY) benchmarks/convergence_order.py
+	$(PY) benchmarks/bench_expert.py
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache
