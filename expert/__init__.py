@@ -1,1 +1,17 @@
-"""expert: energy-optimal trajectories of the underactuated RR arm by the paper's variational method."""
+"""expert: energy-optimal trajectories of the underactuated RR arm by the paper's variational method.
+
+    from expert import Problem, paper_problem, solve
+    sol = solve(paper_problem(1))          # N = 64; sol.cost ~ 34528.7, sol.success, sol.how
+    sol.x, sol.u, sol.multipliers          # states (N+1, 4), torques (N,), X6..X9 at the nodes
+
+Modules: :mod:`expert.problem` (Problem, paper_problem), :mod:`expert.formulation` (G of eq. 50 / 75 and
+its derivatives), :mod:`expert.discretization` (eq. 38-39 and the banded Jacobian), :mod:`expert.newton`
+(damped Newton), :mod:`expert.globalization` (Newton for far-away starts), :mod:`expert.initial` (starts),
+:mod:`expert.solver` (solve, Solution, SolverOptions), :mod:`expert.plotting` (figures), CLI in
+``python -m expert``.
+"""
+
+from expert.problem import Problem, paper_problem
+from expert.solver import STATUS_MEANING, Solution, SolverOptions, StartReport, solve
+
+__all__ = ["Problem", "paper_problem", "solve", "Solution", "SolverOptions", "StartReport", "STATUS_MEANING"]

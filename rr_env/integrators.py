@@ -66,7 +66,10 @@ def _midpoint_c(p: ArmParams, passive: str, th1, th2, w1, w2, u, dt: float):
     h = 0.5 * dt
     t1, t2 = torques_c(passive, u)
     al, be, de = p.alpha, p.beta, p.delta
-    a, b = w1, w2
+    # Predictor: explicit half step for the midpoint velocities (close to the physical root of the
+    # implicit equations, which have spurious roots far away when dt * speed is large).
+    acc1, acc2 = accelerations_c(p, passive, th2 + h * w2, w1, w2, u)
+    a, b = w1 + h * acc1, w2 + h * acc2
     scale = 1.0 + max(_absmax(w1), _absmax(w2))
     last = math.inf
     for _ in range(MIDPOINT_MAX_ITER):

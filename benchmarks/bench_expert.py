@@ -1,0 +1,257 @@
+"""Speed and optimality of the expert beside CasADi + IPOPT on the same discrete problem (issue 3, acceptance 6).
+
+Both solve the implicit-midpoint transcription at the same N (IPOPT: exact Hessian, SX expressions, tol 1e-10;
+see ``benchmarks/casadi_midpoint.py``; its NLP is built once per (passive, N) before any timing).  Every
+solution of either solver is checked independently (replay with rr_env's midpoint rollout reaches the target
+to 1e-6 and the recomputed cost matches, ``expert.suite.verify_solution``); a solve counts as solved only then.
+
+What is measured (wall time around the solve call; single-threaded Python on the same machine, one run):
+
+1. **Cold**: the paper's four problems and a suite sample (``TaskSampler(passive).sample_many(n, seed)``),
+   the expert from its default initialiser, IPOPT from the straight-line initial guess (states interpolated
+   from x0 to the target, zero torque).  Also IPOPT's best J over a few extra starts (theta2 bumps +-pi, +-2pi)
+   as a reference for the expert's J.
+2. **Warm, perturbed neighbour**: for every task, the *neighbour* is the same task with the target moved by
+   ``--delta`` rad (theta1(T) and theta2(T) for the passive elbow, theta2(T) for the passive shoulder).  Both
+   solvers start the neighbour from the same guess, the expert's cold solution of the task (the expert gets
+   ``guess=solution``, IPOPT gets its x and u).  This is what dataset generation along a continuation does.
+3. **Warm, sorted chain**: the suite tasks ordered by a greedy nearest-neighbour walk in task space
+   (x0, target and T, T scaled by 1 rad/s); each task is warm-started from the previous task's solution of the
+   same solver.  Neighbours in a random 200-task suite are far apart, so this is the harder warm start.
+
+J comparison: a task is flagged when both solve it and J_expert > J_ipopt (1 + 1e-6) + 1e-9.
+
+    python benchmarks/bench_expert.py [--quick] [--n 200] [--seed 0] [--delta 0.02]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from tqdm.auto import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import casadi_midpoint as cm  # noqa: E402
+
+from expert import paper_problem, solve  # noqa: E402
+from expert.problem import Problem  # noqa: E402
+from expert.suite import verify_solution  # noqa: E402
+from rr_env.tasks import TaskSampler  # noqa: E402
+
+REL_FLAG = 1e-6
+
+
+@dataclass
+class Run:
+    solved: bool
+    cost: float
+    seconds: float
+    iterations: int | None
+    status: str
+    x: np.ndarray | None
+    u: np.ndarray | None
+    sol: Any = None
+
+
+def _expert(problem: Problem, guess: Any = None) -> Run:
+    t0 = time.perf_counter()
+    try:
+        sol = solve(problem) if guess is None else solve(problem, guess=guess)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as exc:  # noqa: BLE001
+        return Run(False, math.nan, time.perf_counter() - t0, None, f"exception {type(exc).__name__}: {exc}", None, None)
+    dt = time.perf_counter() - t0
+    ok = bool(sol.success) and verify_solution(problem, sol.u, sol.cost).ok
+    status = f"{getattr(sol, 'status', '')}: {str(getattr(sol, 'message', ''))[:100]}"
+    return Run(ok, float(sol.cost), dt, getattr(sol, "iterations", None), status,
+               np.asarray(sol.x), np.asarray(sol.u), sol)
+
+
+def _ipopt(problem: Problem, x_guess: np.ndarray | None = None, u_guess: np.ndarray | None = None) -> Run:
+    t0 = time.perf_counter()
+    r = cm.solve_problem(problem, x_guess=x_guess, u_guess=u_guess)
+    dt = time.perf_counter() - t0
+    ok = r.success and verify_solution(problem, r.u, r.cost).ok
+    return Run(ok, r.cost, dt, r.iterations, r.status, r.x, r.u)
+
+
+def _ipopt_best(problem: Problem) -> float:
+    best = math.inf
+    fixed = problem.solver_fixed
+    xf = [v if f else None for v, f in zip(problem.xf, fixed)]
+    for a2 in (math.pi, -math.pi, 2 * math.pi, -2 * math.pi):
+        xg = cm.guess_bump(problem.x0, xf, problem.N, problem.T, 0.0, a2)
+        r = _ipopt(problem, xg)
+        if r.solved:
+            best = min(best, r.cost)
+    return best
+
+
+def _perturbed(problem: Problem, delta: float) -> Problem:
+    xf = list(problem.xf)
+    idx = (0, 1) if problem.passive == "elbow" else (1,)
+    for i in idx:
+        if xf[i] is not None:
+            xf[i] = xf[i] + delta
+    return Problem(problem.passive, problem.x0, tuple(xf), problem.T, problem.N, problem.params)
+
+
+def _flag(e: Run, i: Run) -> bool:
+    return e.solved and i.solved and e.cost > i.cost * (1 + REL_FLAG) + 1e-9
+
+
+def _greedy_order(problems: list[Problem]) -> list[int]:
+    def vec(p: Problem) -> np.ndarray:
+        return np.array(list(p.x0) + [0.0 if v is None else v for v in p.xf] + [p.T])
+
+    V = np.stack([vec(p) for p in problems])
+    left = set(range(1, len(problems)))
+    order = [0]
+    while left:
+        last = V[order[-1]]
+        j = min(left, key=lambda k: float(np.sum((V[k] - last) ** 2)))
+        order.append(j)
+        left.remove(j)
+    return order
+
+
+def _stats(runs: list[Run]) -> str:
+    t = np.array([r.seconds for r in runs])
+    n_ok = sum(r.solved for r in runs)
+    return f"{n_ok}/{len(runs)} | {1e3 * np.median(t):.2f} | {1e3 * np.mean(t):.2f} | {1e3 * np.max(t):.2f} | {len(t) / np.sum(t):.1f}"
+
+
+def _ratio(a: list[Run], b: list[Run]) -> str:
+    ta, tb = np.median([r.seconds for r in a]), np.median([r.seconds for r in b])
+    return f"{tb / ta:.1f}x"
+
+
+def bench_paper(delta: float, repeats: int) -> str:
+    lines = ["## Paper problems (N = 64)", "",
+             "| problem | expert J | expert cold ms | IPOPT(line) J | IPOPT cold ms | IPOPT best-of-starts J | flag | "
+             "expert warm ms | IPOPT warm ms | warm speed-up | expert warm J | IPOPT warm J |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for k in (1, 2, 3, 4):
+        pb = paper_problem(k)
+        e = min((_expert(pb) for _ in range(repeats)), key=lambda r: r.seconds)
+        i = min((_ipopt(pb) for _ in range(repeats)), key=lambda r: r.seconds)
+        best = _ipopt_best(pb)
+        nb = _perturbed(pb, delta)
+        if e.solved:
+            ew = min((_expert(nb, e.sol) for _ in range(repeats)), key=lambda r: r.seconds)
+            iw = min((_ipopt(nb, e.x, e.u) for _ in range(repeats)), key=lambda r: r.seconds)
+            warm = f"{1e3 * ew.seconds:.2f} | {1e3 * iw.seconds:.2f} | {iw.seconds / ew.seconds:.1f}x | {ew.cost:.6f} | {iw.cost:.6f}"
+        else:
+            warm = "- | - | - | - | -"
+        lines.append(
+            f"| {k} | {e.cost:.6f}{'' if e.solved else ' (FAILED: ' + e.status + ')'} | {1e3 * e.seconds:.2f} | "
+            f"{i.cost:.6f}{'' if i.solved else ' (failed)'} | {1e3 * i.seconds:.2f} | {best:.6f} | "
+            f"{'**J higher**' if e.solved and e.cost > best * (1 + REL_FLAG) + 1e-9 else ''} | {warm} |"
+        )
+    lines += ["", f"Cold: best of {repeats}. Warm: neighbour = target moved by {delta} rad, both from the expert's "
+              "cold solution; best of the same repeats. Best-of-starts: IPOPT from theta2 bumps +-pi, +-2pi."]
+    return "\n".join(lines)
+
+
+def bench_suite(passive: str, n: int, seed: int, delta: float, chain: bool, multistart: bool) -> str:
+    tasks = TaskSampler(passive).sample_many(n, seed)
+    problems = [Problem.from_task(t, passive) for t in tasks]
+    ec, ic, ew, iw, flags, flags_w, best = [], [], [], [], [], [], []
+    for j, pb in enumerate(tqdm(problems, desc=f"bench {passive}")):
+        e, i = _expert(pb), _ipopt(pb)
+        ec.append(e)
+        ic.append(i)
+        if multistart:
+            best.append(min(i.cost if i.solved else math.inf, _ipopt_best(pb)))
+        if _flag(e, i):
+            flags.append((j, e.cost, i.cost))
+        if e.solved:
+            nb = _perturbed(pb, delta)
+            a, b = _expert(nb, e.sol), _ipopt(nb, e.x, e.u)
+            ew.append(a)
+            iw.append(b)
+            if _flag(a, b):
+                flags_w.append((j, a.cost, b.cost))
+    both = sum(a.solved and b.solved for a, b in zip(ec, ic))
+    lines = [f"## Suite sample: passive {passive}, {n} tasks, seed {seed}, N = {problems[0].N if problems else '-'}", "",
+             "| run | solver | solved | median ms | mean ms | max ms | tasks/s | median speed-up vs IPOPT |",
+             "|---|---|---|---|---|---|---|---|",
+             f"| cold (default init / straight line) | expert | {_stats(ec)} | {_ratio(ec, ic)} |",
+             f"| cold (default init / straight line) | IPOPT | {_stats(ic)} | |"]
+    if ew:
+        lines += [f"| warm, target moved {delta} rad | expert | {_stats(ew)} | {_ratio(ew, iw)} |",
+                  f"| warm, target moved {delta} rad | IPOPT | {_stats(iw)} | |"]
+    fc = flags_w[:]
+    if chain and problems:
+        order = _greedy_order(problems)
+        ech, ich = [], []
+        prev_e: Run | None = None
+        prev_i: Run | None = None
+        for j in tqdm(order, desc=f"chain {passive}"):
+            pb = problems[j]
+            a = _expert(pb, prev_e.sol if prev_e is not None and prev_e.solved else None)
+            b = _ipopt(pb, *((prev_i.x, prev_i.u) if prev_i is not None and prev_i.solved else (None, None)))
+            ech.append(a)
+            ich.append(b)
+            prev_e, prev_i = a, b
+            if _flag(a, b):
+                fc.append((j, a.cost, b.cost))
+        lines += [f"| warm, sorted chain (previous task's own solution) | expert | {_stats(ech)} | {_ratio(ech, ich)} |",
+                  f"| warm, sorted chain | IPOPT | {_stats(ich)} | |"]
+    lines += ["", f"Tasks solved by both (cold): {both}. Expert failures (cold): "
+              + (", ".join(f"#{j} {r.status}" for j, r in enumerate(ec) if not r.solved) or "none")
+              + ". IPOPT failures (cold): " + (", ".join(f"#{j} {r.status}" for j, r in enumerate(ic) if not r.solved) or "none") + "."]
+    cmp_ = [(a.cost, b.cost) for a, b in zip(ec, ic) if a.solved and b.solved]
+    if cmp_:
+        d = np.array([(a - b) / max(1.0, abs(b)) for a, b in cmp_])
+        lines.append(f"Cold J, (J_expert - J_ipopt) / J_ipopt over both-solved tasks: min {d.min():.3g}, median {np.median(d):.3g}, "
+                     f"max {d.max():.3g}; expert lower by > 1e-6 on {int(np.sum(d < -REL_FLAG))}, equal within 1e-6 on "
+                     f"{int(np.sum(np.abs(d) <= REL_FLAG))}, higher on {int(np.sum(d > REL_FLAG))}.")
+    if best:
+        hi = [(j, a.cost, b) for j, (a, b) in enumerate(zip(ec, best)) if a.solved and math.isfinite(b) and a.cost > b * (1 + REL_FLAG) + 1e-9]
+        lo = sum(a.solved and math.isfinite(b) and a.cost < b * (1 - REL_FLAG) for a, b in zip(ec, best))
+        lines.append(f"Against IPOPT's best of 5 starts (line, theta2 bumps +-pi, +-2pi): expert J higher on {len(hi)} tasks "
+                     f"({', '.join(f'#{j}: {a:.4f} vs {b:.4f}' for j, a, b in hi[:10])}{' ...' if len(hi) > 10 else ''}), lower on {lo}.")
+    if flags or fc:
+        lines += ["", "| flagged task (expert J higher) | run | J expert | J IPOPT |", "|---|---|---|---|"]
+        lines += [f"| {j} | cold | {a:.6f} | {b:.6f} |" for j, a, b in flags]
+        lines += [f"| {j} | warm | {a:.6f} | {b:.6f} |" for j, a, b in fc]
+    else:
+        lines.append("No task where the expert's J is higher than IPOPT's by more than 1e-6 relative.")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description="Expert vs CasADi + IPOPT on the same discrete problem.")
+    ap.add_argument("--quick", action="store_true", help="10 tasks per variant, 1 repeat, no chain")
+    ap.add_argument("--n", type=int, default=200, help="suite tasks per variant")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--delta", type=float, default=0.02, help="target perturbation of the warm-start neighbour [rad]")
+    ap.add_argument("--repeats", type=int, default=3, help="repeats of the paper-problem timings (best is shown)")
+    ap.add_argument("--passive", choices=("elbow", "shoulder", "both"), default="both")
+    ap.add_argument("--no-chain", action="store_true")
+    ap.add_argument("--no-multistart", action="store_true", help="skip IPOPT's extra starts on the suite (reference J)")
+    a = ap.parse_args(argv)
+    n, repeats, chain = (10, 1, False) if a.quick else (a.n, a.repeats, not a.no_chain)
+    t0 = time.perf_counter()
+    for passive in ("elbow", "shoulder"):  # build the IPOPT NLPs before timing anything
+        cm.solve_casadi(passive, (0, 0, 0, 0), (0.1, 0.1, 0, 0) if passive == "elbow" else (None, 0.1, None, 0), 1.0, 64)
+    print(f"Command: `python benchmarks/bench_expert.py {' '.join(argv if argv is not None else sys.argv[1:])}`  "
+          f"(IPOPT NLP construction for N=64, both variants: {time.perf_counter() - t0:.2f} s, excluded)\n")
+    print(bench_paper(a.delta, repeats))
+    print()
+    for passive in (("elbow", "shoulder") if a.passive == "both" else (a.passive,)):
+        print(bench_suite(passive, n, a.seed, a.delta, chain, not (a.quick or a.no_multistart)))
+        print()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,131 @@
+"""Damped Newton's method with a backtracking line search (a pure function with a named result).
+
+The paper solved its difference equations "using a damped Newton algorithm within a line search
+methodology" (Section 7.3).  This one minimises the merit ``phi(z) = 1/2 ||R(z)||^2`` along the Newton
+direction: full steps when they decrease ``phi`` enough (Armijo), otherwise backtracking with safeguarded
+quadratic interpolation.  It never prints; the outcome is a :class:`NewtonResult`.
+
+| status | name | meaning |
+|--------|------|---------|
+| 0 | ``CONVERGED`` | ``||R||_inf <= tol * scale(z)`` |
+| 1 | ``MAX_ITER`` | the iteration limit was reached first |
+| 2 | ``STALLED`` | the line search found no step >= ``min_step`` that decreases the merit |
+| 3 | ``SINGULAR`` | the Newton system could not be solved (singular Jacobian) or produced non-finite values |
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+__all__ = ["NewtonResult", "damped_newton", "CONVERGED", "MAX_ITER", "STALLED", "SINGULAR", "STATUS_NAMES"]
+
+CONVERGED, MAX_ITER, STALLED, SINGULAR = 0, 1, 2, 3
+STATUS_NAMES = {CONVERGED: "converged", MAX_ITER: "maximum number of iterations reached",
+                STALLED: "line search stalled", SINGULAR: "singular or non-finite Newton system"}
+
+
+class NewtonResult(NamedTuple):
+    """Outcome of :func:`damped_newton`."""
+
+    z: np.ndarray
+    """Last iterate."""
+    converged: bool
+    status: int
+    """One of the codes in the module docstring."""
+    message: str
+    iterations: int
+    """Number of Newton directions computed (Jacobian factorisations)."""
+    residual_norm: float
+    """``||R(z)||_inf`` at the last iterate."""
+    residual_history: tuple[float, ...]
+    """``||R||_inf`` at the start and after every iteration."""
+    steps: tuple[float, ...]
+    """Accepted step lengths (1.0 = full Newton step)."""
+    rate: float
+    """Observed order of convergence from the last three residuals (about 2 for quadratic; NaN if unknown)."""
+
+
+def _order(hist: list[float]) -> float:
+    h = [r for r in hist if r > 0.0]
+    if len(h) < 3:
+        return math.nan
+    a, b, c = h[-3], h[-2], h[-1]
+    if not (a > b > c) or b >= 1.0 * a:
+        return math.nan
+    den = math.log(b / a)
+    return math.log(c / b) / den if den != 0.0 else math.nan
+
+
+def damped_newton(
+    residual: Callable[[np.ndarray], np.ndarray],
+    direction: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    z0: np.ndarray,
+    *,
+    tol: float = 1e-9,
+    scale: Callable[[np.ndarray], float] | None = None,
+    max_iter: int = 100,
+    min_step: float = 1e-8,
+    armijo: float = 1e-4,
+) -> NewtonResult:
+    """Solve ``R(z) = 0`` from ``z0``.
+
+    Parameters
+    ----------
+    residual : ``z -> R(z)`` (any shape; compared by its max norm).
+    direction : ``(z, R(z)) -> dz`` solving ``J(z) dz = -R(z)``; may raise ``numpy.linalg.LinAlgError``.
+    z0 : starting point (not modified).
+    tol : convergence when ``||R||_inf <= tol * scale(z)``.
+    scale : residual scale (default 1).
+    max_iter : maximum number of Newton directions.
+    min_step : smallest step length the line search tries before declaring a stall.
+    armijo : sufficient-decrease constant ``c`` in ``phi(z + t dz) <= (1 - 2 c t) phi(z)``.
+    """
+    z = np.array(z0, dtype=np.float64, copy=True)
+    R = residual(z)
+    rn = float(np.max(np.abs(R))) if R.size else 0.0
+    hist = [rn]
+    steps: list[float] = []
+    sc = (lambda _z: 1.0) if scale is None else scale
+
+    def done(status: int, it: int, extra: str = "") -> NewtonResult:
+        msg = STATUS_NAMES[status] + f" after {it} iterations, ||R||_inf = {rn:.3e}" + extra
+        return NewtonResult(z, status == CONVERGED, status, msg, it, rn, tuple(hist), tuple(steps), _order(hist))
+
+    if not math.isfinite(rn):
+        return done(SINGULAR, 0, " (non-finite residual at the start)")
+    for it in range(max_iter + 1):
+        if rn <= tol * sc(z):
+            return done(CONVERGED, it)
+        if it == max_iter:
+            return done(MAX_ITER, it)
+        try:
+            dz = direction(z, R)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            return done(SINGULAR, it, f" ({exc})")
+        if not np.all(np.isfinite(dz)):
+            return done(SINGULAR, it, " (non-finite Newton direction)")
+        phi = 0.5 * float(np.vdot(R, R))
+        t = 1.0
+        while True:
+            zt = z + t * dz
+            Rt = residual(zt)
+            phit = 0.5 * float(np.vdot(Rt, Rt))
+            if math.isfinite(phit) and phit <= (1.0 - 2.0 * armijo * t) * phi:
+                break
+            if t <= min_step:
+                return done(STALLED, it + 1, f" (no decrease along the Newton direction down to step {t:.1e})")
+            # quadratic model phi(t) ~ phi (1 - 2 t) + (phit - phi (1 - 2t)) t^2 / t^2 -> minimiser, safeguarded
+            if math.isfinite(phit):
+                denom = 2.0 * (phit - phi * (1.0 - 2.0 * t))
+                tq = 2.0 * phi * t * t / denom if denom > 0.0 else 0.5 * t
+                t = min(0.5 * t, max(0.1 * t, tq))
+            else:
+                t = 0.1 * t
+        z, R = zt, Rt
+        rn = float(np.max(np.abs(R)))
+        hist.append(rn)
+        steps.append(t)
+    raise AssertionError("unreachable")  # pragma: no cover

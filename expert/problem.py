@@ -1,0 +1,156 @@
+"""The optimal-control problem solved by the expert (Section 4 of the paper).
+
+    minimise  J = int_0^T u^2 dt   subject to  B(theta2) ddtheta + n(theta2, dtheta) = tau(u),
+              x(0) = x0,  x_i(T) = xf_i  for every fixed component i
+
+``tau = (u, 0)`` for the passive elbow, ``(0, u)`` for the passive shoulder.  :func:`paper_problem` gives the
+paper's four problems (Section 7).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rr_env.dynamics import check_passive
+from rr_env.params import ArmParams
+from rr_env.tasks import PAPER_TASK_PASSIVE, Task, implied_components, paper_task
+
+__all__ = ["Problem", "paper_problem"]
+
+
+def _task_error(exc: ValueError) -> ValueError:
+    return ValueError(str(exc).replace("Task.", "Problem."))
+
+
+@dataclass(frozen=True)
+class Problem:
+    """An energy-optimal trajectory-planning problem for the underactuated RR arm.
+
+    | field | meaning | unit |
+    |-------|---------|------|
+    | ``passive`` | ``"elbow"`` (shoulder actuated, eq. 40) or ``"shoulder"`` (elbow actuated, eq. 56-57) | - |
+    | ``x0`` | initial state (theta1, theta2, dtheta1, dtheta2) | rad, rad, rad/s, rad/s |
+    | ``xf`` | target state; ``None`` marks a free final component (initial-value problem) | same |
+    | ``T`` | horizon t_F - t_I (> 0) | s |
+    | ``N`` | number of subintervals of the hat-function discretisation (>= 2); ``h = T / N`` | - |
+    | ``params`` | arm parameters | - |
+
+    Construction validates everything and raises ``ValueError`` with a precise message: wrong lengths,
+    NaN/inf, ``T <= 0``, ``N`` not an integer >= 2, no fixed target component, an unknown passive joint, and
+    a target that the passive shoulder's conservation laws make unreachable
+    (:func:`rr_env.tasks.implied_components`).
+    """
+
+    passive: str
+    x0: tuple[float, float, float, float]
+    xf: tuple[float | None, float | None, float | None, float | None]
+    T: float = 1.0
+    N: int = 64
+    params: ArmParams = field(default_factory=ArmParams)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.passive, str):
+            raise ValueError(f"Problem.passive must be 'elbow' or 'shoulder', got {self.passive!r}")
+        check_passive(self.passive)
+        if not isinstance(self.params, ArmParams):
+            raise ValueError(f"Problem.params must be an rr_env.ArmParams, got {type(self.params).__name__}")
+        try:
+            task = Task(x0=self.x0, xf=self.xf, T=self.T, N=self.N)
+        except ValueError as exc:
+            raise _task_error(exc) from None
+        if task.N < 2:
+            raise ValueError(f"Problem.N must be an integer >= 2, got {self.N!r}")
+        object.__setattr__(self, "x0", task.x0)
+        object.__setattr__(self, "xf", task.xf)
+        object.__setattr__(self, "T", task.T)
+        object.__setattr__(self, "N", task.N)
+        # raises ValueError when unreachable; cached (the dataclass is frozen)
+        object.__setattr__(self, "_implied", implied_components(task, self.passive, self.params))
+
+    # ------------------------------------------------------------------------------------------------
+    @property
+    def h(self) -> float:
+        """Step of the time grid T / N [s]."""
+        return self.T / self.N
+
+    @property
+    def t(self) -> np.ndarray:
+        """Node times ``(N + 1,)`` [s]."""
+        return np.linspace(0.0, self.T, self.N + 1)
+
+    @property
+    def fixed(self) -> tuple[bool, bool, bool, bool]:
+        """Which target components are fixed in ``xf``."""
+        return tuple(v is not None for v in self.xf)  # type: ignore[return-value]
+
+    @property
+    def implied(self) -> tuple[int, ...]:
+        """Fixed target components implied by the conservation laws (passive shoulder); the solver frees them."""
+        return self._implied  # type: ignore[attr-defined]
+
+    @property
+    def solver_fixed(self) -> tuple[bool, bool, bool, bool]:
+        """Components the solver imposes at t = T: fixed and not implied (the others get transversality)."""
+        imp = self.implied
+        return tuple(f and i not in imp for i, f in enumerate(self.fixed))  # type: ignore[return-value]
+
+    def task(self) -> Task:
+        """The same problem as an :class:`rr_env.tasks.Task` (without the passive joint and the arm)."""
+        return Task(x0=self.x0, xf=self.xf, T=self.T, N=self.N)
+
+    @classmethod
+    def from_task(cls, task: Task, passive: str, params: ArmParams | None = None) -> "Problem":
+        """The problem of reaching ``task``'s target with the named ``passive`` joint."""
+        if not isinstance(task, Task):
+            raise ValueError(f"task must be an rr_env.tasks.Task, got {type(task).__name__}")
+        return cls(passive=passive, x0=task.x0, xf=task.xf, T=task.T, N=task.N,
+                   params=ArmParams() if params is None else params)
+
+    def with_N(self, N: int) -> "Problem":
+        """The same problem on another grid."""
+        return Problem(self.passive, self.x0, self.xf, self.T, N, self.params)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly dict (free target components as ``None``)."""
+        return {"passive": self.passive, "x0": list(self.x0), "xf": list(self.xf), "T": self.T, "N": self.N,
+                "params": self.params.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Problem":
+        """Inverse of :meth:`to_dict`."""
+        if not isinstance(d, dict):
+            raise ValueError(f"a problem dict must be a dict, got {type(d).__name__}")
+        keys = {"passive", "x0", "xf", "T", "N", "params"}
+        unknown = sorted(set(d) - keys)
+        if unknown:
+            raise ValueError(f"unknown problem keys {unknown}; a problem dict has the keys {sorted(keys)}")
+        missing = sorted({"passive", "x0", "xf"} - set(d))
+        if missing:
+            raise ValueError(f"problem dict is missing the keys {missing}")
+        params = d.get("params")
+        return cls(passive=d["passive"], x0=tuple(d["x0"]), xf=tuple(d["xf"]), T=d.get("T", 1.0),
+                   N=d.get("N", 64), params=ArmParams(**params) if isinstance(params, dict) else ArmParams())
+
+    def describe(self) -> str:
+        """One line: passive joint, x0 -> xf (free as 'free'), T, N."""
+        f = lambda v: "free" if v is None else f"{v:.6g}"  # noqa: E731
+        return (f"passive {self.passive}, x0 = ({', '.join(f(v) for v in self.x0)}) -> "
+                f"xf = ({', '.join(f(v) for v in self.xf)}), T = {self.T:g} s, N = {self.N}")
+
+
+def paper_problem(k: int, N: int = 64, params: ArmParams | None = None) -> Problem:
+    """The paper's problem ``k`` = 1..4 (eq. 54, 55, 59, 77; T = 1 s) on ``N`` subintervals.
+
+    | k | passive | x0 | xf | paper's result (N = 64) |
+    |---|---------|----|----|-------------------------|
+    | 1 | elbow    | (0, -pi/2, 0, 0) | (pi/2, -pi/2, 0, 0)     | J = 34518.5 |
+    | 2 | elbow    | (0, -pi/2, 0, 0) | (pi/2, -pi/2, free, 0)  | J = 5647.2 |
+    | 3 | shoulder | (0, 0, 0, 0)     | (free, pi, 0, 0)        | theta1(T) = -1.10248 |
+    | 4 | shoulder | (0, 0, 5, 0)     | (free, pi, free, 0)     | theta1(T) = 6.17172, dtheta1(T) = 9.00163 |
+    """
+    task = paper_task(k, N=N)
+    return Problem.from_task(task, PAPER_TASK_PASSIVE[int(k)], params)
+

@@ -1,0 +1,276 @@
+"""The expert's driver: :func:`solve` a :class:`~expert.problem.Problem` and get a :class:`Solution`.
+
+## Algorithm
+
+1. The discrete system (38)-(39) of :mod:`expert.discretization` (paper's hat-function scheme; components
+   implied by the passive shoulder's conservation laws are freed and get transversality conditions).
+2. With ``guess`` (a previous Solution, e.g. of a neighbouring task or another N): a warm start
+   (:func:`expert.initial.warm_start`) and damped Newton (:func:`expert.newton.damped_newton`); if that
+   fails, the globalised Newton from the same start, and if that fails too, the default starts.
+3. Without a guess: ``n_starts`` default starts (:func:`expert.initial.default_starts`; more, up to
+   ``max_starts``, while none has converged), each solved by the globalised Newton (:func:`expert.globalization.regularized_newton`); the converged solution of lowest
+   energy is returned, and ``how`` / ``starts`` say which start gave it and what every start did.
+
+## Status codes (``Solution.status``)
+
+| code | meaning |
+|------|---------|
+| 0 | converged: ``||R||_inf <= tol (1 + max |u|)`` |
+| 1 | no start converged; best attempt stopped at the iteration limit |
+| 2 | no start converged; best attempt's line search stalled |
+| 3 | no start converged; best attempt hit a singular or non-finite Newton system |
+
+``success`` is ``status == 0``.  A non-converged Solution still carries the last iterate of the attempt
+with the smallest residual, clearly flagged; it is never returned as a success.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from expert import discretization as dz
+from expert.globalization import regularized_newton
+from expert.initial import Start, default_starts, warm_start
+from expert.newton import NewtonResult, damped_newton
+from expert.problem import Problem
+
+__all__ = ["SolverOptions", "Solution", "StartReport", "solve", "STATUS_MEANING"]
+
+STATUS_MEANING = {
+    0: "converged",
+    1: "no start converged (iteration limit)",
+    2: "no start converged (line search stalled)",
+    3: "no start converged (singular Newton system)",
+}
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Options of :func:`solve` (defaults in brackets).
+
+    | field | meaning |
+    |-------|---------|
+    | ``tol`` [1e-10] | convergence: ``||R||_inf <= tol * (1 + max_k |u_k|)`` (R of eq. 38-39) |
+    | ``max_iter`` [200] | Newton iterations per start |
+    | ``n_starts`` [5] | default starts always tried when there is no guess (:data:`expert.initial.LADDER` first) |
+    | ``max_starts`` [15] | if none of them converges, further (random) starts up to this total |
+    | ``seed`` [0] | seed of the random starts beyond the ladder |
+    | ``fallback`` [True] | after a failed warm start, try the default starts |
+    """
+
+    tol: float = 1e-10
+    max_iter: int = 200
+    n_starts: int = 5
+    max_starts: int = 15
+    seed: int = 0
+    fallback: bool = True
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol) and self.tol > 0):
+            raise ValueError(f"SolverOptions.tol must be a positive number, got {self.tol!r}")
+        for name in ("max_iter", "n_starts", "max_starts"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"SolverOptions.{name} must be a positive integer, got {v!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ValueError(f"SolverOptions.seed must be an integer, got {self.seed!r}")
+
+
+class StartReport(NamedTuple):
+    """What one start did."""
+
+    label: str
+    method: str
+    """``"newton"`` (damped Newton, warm starts) or ``"regularized"`` (globalised Newton)."""
+    converged: bool
+    status: int
+    iterations: int
+    cost: float
+    """J of the last iterate (meaningful when converged)."""
+    residual_norm: float
+    seconds: float
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """Result of :func:`solve`.
+
+    | field | meaning | unit |
+    |-------|---------|------|
+    | ``problem`` | the Problem solved | - |
+    | ``t`` | node times ``(N+1,)`` | s |
+    | ``x`` | states ``(N+1, 4)`` at the nodes | rad, rad/s |
+    | ``u`` | torque ``(N,)``, constant on each interval (``X5'``) | N m |
+    | ``cost`` | ``J = sum_k h u_k^2`` (eq. 7 by the midpoint rule) | J (N^2 m^2 s) |
+    | ``success``, ``status``, ``message`` | outcome (status codes in the module docstring) | - |
+    | ``iterations`` | Newton iterations of the returned attempt | - |
+    | ``residual_norm``, ``residual_history`` | ``||R||_inf`` at the end / per iteration | - |
+    | ``multipliers`` | ``X6..X9`` at the nodes ``(N+1, 4)`` | - |
+    | ``lam`` | ``X6'..X9'`` per interval ``(N, 4)``; ``lam`` of the actuated row is ``2 u`` | - |
+    | ``implied`` | target components freed because the conservation laws imply them | - |
+    | ``implied_error`` | reached minus target value for each of them (discrete O(h^2) drift) | - |
+    | ``how`` | how the solution was found | - |
+    | ``starts`` | one :class:`StartReport` per attempt | - |
+    | ``seconds`` | wall time of the solve | s |
+    """
+
+    problem: Problem
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    cost: float
+    success: bool
+    status: int
+    message: str
+    iterations: int
+    residual_norm: float
+    residual_history: tuple[float, ...]
+    multipliers: np.ndarray
+    lam: np.ndarray
+    implied: tuple[int, ...]
+    implied_error: tuple[float, ...]
+    how: str
+    starts: tuple[StartReport, ...] = field(default_factory=tuple)
+    seconds: float = 0.0
+
+    @property
+    def x_final(self) -> np.ndarray:
+        """State at t = T."""
+        return self.x[-1]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict (arrays as nested lists)."""
+        return {
+            "problem": self.problem.to_dict(),
+            "t": self.t.tolist(), "x": self.x.tolist(), "u": self.u.tolist(),
+            "cost": _finite(self.cost), "success": self.success, "status": self.status, "message": self.message,
+            "iterations": self.iterations, "residual_norm": _finite(self.residual_norm),
+            "residual_history": [_finite(v) for v in self.residual_history],
+            "multipliers": self.multipliers.tolist(), "lam": self.lam.tolist(),
+            "implied": list(self.implied), "implied_error": list(self.implied_error),
+            "how": self.how, "starts": [{k: _finite(v) for k, v in r._asdict().items()} for r in self.starts],
+            "seconds": self.seconds,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Solution":
+        """Inverse of :meth:`to_dict`."""
+        arr = lambda k: np.asarray(d[k], dtype=np.float64)  # noqa: E731
+        return cls(
+            problem=Problem.from_dict(d["problem"]), t=arr("t"), x=arr("x"), u=arr("u"), cost=_nan(d["cost"]),
+            success=bool(d["success"]), status=int(d["status"]), message=str(d["message"]),
+            iterations=int(d["iterations"]), residual_norm=_nan(d["residual_norm"]),
+            residual_history=tuple(_nan(v) for v in d["residual_history"]), multipliers=arr("multipliers"),
+            lam=arr("lam"), implied=tuple(int(i) for i in d["implied"]),
+            implied_error=tuple(float(v) for v in d["implied_error"]), how=str(d["how"]),
+            starts=tuple(StartReport(**{k: (_nan(v) if k in ("cost", "residual_norm") else v) for k, v in r.items()})
+                         for r in d.get("starts", [])), seconds=float(d.get("seconds", 0.0)),
+        )
+
+
+def _finite(v: Any) -> Any:
+    """Non-finite floats as None (strict JSON)."""
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
+def _nan(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _run(disc: dz.Discretization, start: Start, method: str, opts: SolverOptions) -> tuple[NewtonResult, StartReport]:
+    def scale(U: np.ndarray) -> float:
+        X5 = np.concatenate([[0.0], np.asarray(U).reshape(disc.N, dz.NX)[:, 4]])
+        return 1.0 + float(np.max(np.abs(np.diff(X5)))) / disc.h
+
+    U0 = start.X[1:].copy()
+    U0[-1, disc.fixed] = disc.target[disc.fixed]
+    t0 = time.perf_counter()
+    with np.errstate(all="ignore"):
+        res = _newton(disc, U0, method, opts, scale)
+    cost = dz.objective(disc, res.z) if np.all(np.isfinite(res.z)) else math.inf
+    rep = StartReport(start.label, method, res.converged, res.status, res.iterations, cost, res.residual_norm,
+                      time.perf_counter() - t0)
+    return res, rep
+
+
+def _newton(disc: dz.Discretization, U0: np.ndarray, method: str, opts: SolverOptions, scale) -> NewtonResult:
+    if method == "newton":
+        return damped_newton(lambda U: dz.residual(disc, U).ravel(), lambda U, R: dz.newton_direction(disc, U, R),
+                             U0.ravel(), tol=opts.tol, scale=scale, max_iter=opts.max_iter)
+    return regularized_newton(disc, U0, tol=opts.tol, scale=scale, max_iter=opts.max_iter)
+
+
+def _solution(problem: Problem, disc: dz.Discretization, res: NewtonResult, how: str,
+              reports: list[StartReport], t0: float, status: int, message: str) -> Solution:
+    X = disc.full(res.z)
+    x, u, lam = dz.trajectory_from_nodes(X, problem.h)
+    implied = problem.implied
+    err = tuple(float(x[-1, i] - problem.xf[i]) for i in implied)
+    return Solution(problem=problem, t=problem.t, x=x, u=u, cost=float(problem.h * np.sum(u * u)),
+                    success=status == 0, status=status, message=message, iterations=res.iterations,
+                    residual_norm=res.residual_norm, residual_history=res.residual_history,
+                    multipliers=X[:, 5:].copy(), lam=lam, implied=implied, implied_error=err, how=how,
+                    starts=tuple(reports), seconds=time.perf_counter() - t0)
+
+
+def solve(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None) -> Solution:
+    """Energy-optimal trajectory of ``problem`` by the paper's variational method (module docstring).
+
+    ``guess``: a previous :class:`Solution` to warm-start from (any task, horizon or N; it is interpolated).
+    ``options``: :class:`SolverOptions` (defaults documented there).  Never raises for a failed solve:
+    check ``success`` / ``status`` / ``message``.  Invalid arguments raise ``ValueError``.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(problem, Problem):
+        raise ValueError(f"problem must be an expert.Problem, got {type(problem).__name__}")
+    if guess is not None and not isinstance(guess, Solution):
+        raise ValueError(f"guess must be an expert.Solution or None, got {type(guess).__name__}")
+    opts = SolverOptions() if options is None else options
+    if not isinstance(opts, SolverOptions):
+        raise ValueError(f"options must be an expert.SolverOptions or None, got {type(opts).__name__}")
+    disc = dz.Discretization.from_problem(problem)
+    reports: list[StartReport] = []
+    attempts: list[tuple[NewtonResult, StartReport]] = []
+    imp = problem.implied
+    imp_note = f"; freed implied components {list(imp)}" if imp else ""
+
+    if guess is not None:
+        start = warm_start(problem, guess.problem, guess.x, guess.u, guess.lam,
+                           label=f"warm start from a solution with N = {guess.problem.N}")
+        for method in ("newton", "regularized"):
+            res, rep = _run(disc, start, method, opts)
+            reports.append(rep)
+            attempts.append((res, rep))
+            if res.converged:
+                how = f"{start.label} ({'damped Newton' if method == 'newton' else 'globalised Newton'}){imp_note}"
+                return _solution(problem, disc, res, how, reports, t0, 0, res.message)
+        if not opts.fallback:
+            best = min(attempts, key=lambda a: a[0].residual_norm)
+            return _solution(problem, disc, best[0], "warm start failed; no fallback", reports, t0,
+                             best[0].status, "warm start did not converge: " + best[0].message)
+
+    starts = default_starts(problem, max(opts.n_starts, opts.max_starts), opts.seed)
+    for i, start in enumerate(starts):
+        if i >= opts.n_starts and any(a[0].converged for a in attempts):
+            break
+        res, rep = _run(disc, start, "regularized", opts)
+        reports.append(rep)
+        attempts.append((res, rep))
+    conv = [(i, a) for i, a in enumerate(attempts) if a[0].converged]
+    n_default = opts.n_starts
+    prefix = "warm start failed; " if guess is not None else ""
+    if conv:
+        i, (res, rep) = min(conv, key=lambda ia: ia[1][1].cost)
+        costs = sorted({round(a[1].cost, 6) for _, a in conv})
+        how = (f"{prefix}multistart: {len(conv)}/{len(attempts)} starts converged, lowest J = {rep.cost:.6g} from "
+               f"start {i} ({rep.label}); distinct J: {', '.join(f'{c:.6g}' for c in costs)}{imp_note}")
+        return _solution(problem, disc, res, how, reports, t0, 0, res.message)
+    best_res, best_rep = min(attempts, key=lambda a: a[0].residual_norm)
+    msg = (f"no start converged ({len(attempts)} tried, {n_default} default); the smallest residual "
+           f"{best_res.residual_norm:.3e} came from '{best_rep.label}': {best_res.message}")
+    return _solution(problem, disc, best_res, prefix + "multistart failed", reports, t0, best_res.status, msg)

@@ -1,0 +1,333 @@
+"""Seeded random robustness suite of the expert (issue 3, acceptance 5).
+
+The tasks come from :class:`rr_env.tasks.TaskSampler` (its class docstring documents the distribution):
+
+| passive    | tasks |
+|------------|-------|
+| ``elbow``    | rest-to-rest moves: theta(0) ~ U[-pi, pi]^2, theta(T) = theta(0) + U[-pi/2, pi/2]^2, T ~ U[1, 3] s, N = 64 |
+| ``shoulder`` | theta2 targets at rest, theta1 and dtheta1 free: theta(0) ~ U[-pi, pi]^2, dtheta(0) ~ U[-2, 2]^2 rad/s, theta2(T) = theta2(0) + U[-pi, pi], dtheta2(T) = 0, T ~ U[1, 3] s, N = 64 |
+
+Each task is solved with :func:`expert.solve` from its default initialiser, and every returned solution is
+checked independently of the solver:
+
+* **replay**: its ``u`` is replayed with :func:`rr_env.integrators.rollout` (implicit midpoint, the same N);
+  ``replay_error`` is the largest deviation of the replayed final state from the target over the components
+  the solver imposes (``Problem.solver_fixed``: fixed and not implied by the conservation laws);
+* **cost**: ``cost_error = |T/N sum u_k^2 - cost| / max(1, |cost|)``.
+
+A task counts as solved when the solver reports success *and* both checks pass (``tol`` = 1e-6).
+Results are appended to a JSON-lines file as they come (one object per task), so an interrupted run resumes
+where it stopped: tasks already in the file (same passive joint, seed, index and task) are not solved again.
+
+CLI::
+
+    python -m expert.suite --passive elbow --n 200 --seed 0 --out out/suite_elbow.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from rr_env.integrators import rollout
+from rr_env.params import ArmParams
+from rr_env.tasks import Task, TaskSampler
+
+__all__ = ["TaskResult", "SuiteReport", "Verification", "verify_solution", "run_suite", "main"]
+
+DEFAULT_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Independent check of one solution (see the module docstring)."""
+
+    replay_error: float
+    """Max |x_replayed(T)[i] - xf[i]| over the imposed target components (inf if the replay failed)."""
+    cost_error: float
+    """|T/N sum u^2 - cost| / max(1, |cost|)."""
+    ok: bool
+    """Both errors <= tol."""
+    message: str
+    """Empty when ok, else what failed."""
+
+
+def verify_solution(problem: Any, u: np.ndarray, cost: float, tol: float = DEFAULT_TOL) -> Verification:
+    """Replay ``u`` for ``problem`` (an :class:`expert.Problem`) and recompute the cost."""
+    u = np.asarray(u, dtype=np.float64)
+    if u.shape != (problem.N,):
+        return Verification(math.inf, math.inf, False, f"u has shape {u.shape}, expected ({problem.N},)")
+    dt = problem.T / problem.N
+    cost_error = abs(dt * float(np.sum(u * u)) - float(cost)) / max(1.0, abs(float(cost)))
+    if not np.all(np.isfinite(u)):
+        return Verification(math.inf, cost_error, False, "u is not finite")
+    try:
+        xs = rollout(problem.params, problem.passive, np.asarray(problem.x0, dtype=np.float64), u, dt, method="midpoint")
+    except Exception as exc:  # noqa: BLE001 - the midpoint iteration may fail on a wild u; that is a finding
+        return Verification(math.inf, cost_error, False, f"replay failed: {exc}")
+    fixed = getattr(problem, "solver_fixed", problem.fixed)
+    errs = [abs(float(xs[-1, i]) - float(problem.xf[i])) for i in range(4) if fixed[i]]
+    replay_error = max(errs) if errs else 0.0
+    if not math.isfinite(replay_error):
+        replay_error = math.inf
+    msgs = []
+    if not replay_error <= tol:
+        msgs.append(f"replay misses the target by {replay_error:.3g} > {tol:g}")
+    if not cost_error <= tol:
+        msgs.append(f"recomputed cost differs by {cost_error:.3g} (relative) > {tol:g}")
+    return Verification(replay_error, cost_error, not msgs, "; ".join(msgs))
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """One line of the suite's JSON-lines file."""
+
+    passive: str
+    seed: int
+    index: int
+    task: dict
+    """``rr_env.tasks.Task.to_dict()``."""
+    solved: bool
+    """Solver success and independent verification passed."""
+    success: bool
+    """What the solver reported."""
+    status: str
+    message: str
+    cost: float | None
+    iterations: int | None
+    wall_time: float
+    """Seconds spent in ``solve`` (the checks excluded)."""
+    replay_error: float | None
+    cost_error: float | None
+    how: str
+    """The solver's account of how the solution was found (``Solution.how``), if any."""
+
+    def to_json(self) -> str:
+        d = asdict(self)
+        for k in ("cost", "replay_error", "cost_error"):
+            v = d[k]
+            if v is not None and not math.isfinite(v):
+                d[k] = None if math.isnan(v) else ("inf" if v > 0 else "-inf")
+        return json.dumps(d)
+
+    @classmethod
+    def from_json(cls, line: str) -> "TaskResult":
+        d = json.loads(line)
+        for k in ("cost", "replay_error", "cost_error"):
+            if isinstance(d.get(k), str):
+                d[k] = float(d[k])
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class SuiteReport:
+    """All task results of one suite run (including those resumed from the output file)."""
+
+    passive: str
+    seed: int
+    results: tuple[TaskResult, ...]
+
+    @property
+    def n_tasks(self) -> int:
+        return len(self.results)
+
+    @property
+    def n_solved(self) -> int:
+        return sum(r.solved for r in self.results)
+
+    @property
+    def success_rate(self) -> float:
+        return self.n_solved / self.n_tasks if self.results else math.nan
+
+    @property
+    def failures(self) -> tuple[TaskResult, ...]:
+        return tuple(r for r in self.results if not r.solved)
+
+    @property
+    def false_successes(self) -> tuple[TaskResult, ...]:
+        """Solutions the solver called successful but which failed the independent check (should be none)."""
+        return tuple(r for r in self.results if r.success and not r.solved)
+
+    def to_markdown(self) -> str:
+        """Summary table, wall-time statistics and one line per failure."""
+        ok = [r for r in self.results if r.solved]
+        wt = np.array([r.wall_time for r in self.results]) if self.results else np.array([math.nan])
+        its = np.array([r.iterations for r in ok if r.iterations is not None] or [math.nan], dtype=float)
+        rep = np.array([r.replay_error for r in ok if r.replay_error is not None] or [math.nan])
+        lines = [
+            f"| passive | seed | tasks | solved | success rate | solver-reported success but failed check | "
+            f"median / max solve s | tasks/s | median iterations | max replay error (solved) |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+            f"| {self.passive} | {self.seed} | {self.n_tasks} | {self.n_solved} | {100 * self.success_rate:.1f}% | "
+            f"{len(self.false_successes)} | {np.median(wt):.4f} / {np.max(wt):.4f} | {len(wt) / np.sum(wt):.2f} | "
+            f"{np.median(its):.0f} | {np.max(rep):.2e} |",
+        ]
+        hows: dict[str, int] = {}
+        for r in ok:
+            hows[_how_key(r.how)] = hows.get(_how_key(r.how), 0) + 1
+        if hows:
+            lines += ["", "How the solved tasks were found (from `Solution.how`: the start that gave the returned optimum):", ""]
+            lines += [f"- {k}: {v}" for k, v in sorted(hows.items(), key=lambda kv: -kv[1])]
+        if self.failures:
+            lines += ["", "| index | task | status | message | replay error | cost error |", "|---|---|---|---|---|---|"]
+            for r in self.failures:
+                t = r.task
+                lines.append(
+                    f"| {r.index} | x0={_fmt(t['x0'])} xf={_fmt(t['xf'])} T={t['T']:.3f} | {r.status} | "
+                    f"{r.message.replace('|', '/')} | {_g(r.replay_error)} | {_g(r.cost_error)} |"
+                )
+        return "\n".join(lines)
+
+
+def _how_key(how: str) -> str:
+    m = re.search(r"from start \d+ \(([^)]*)\)", how or "")
+    if m:
+        return f"start '{m.group(1)}'"
+    return (how or "(no how)").split(";")[0].split(":")[0].strip()
+
+
+def _fmt(v: Iterable) -> str:
+    return "(" + ", ".join("free" if c is None else f"{c:.3f}" for c in v) + ")"
+
+
+def _g(v: float | None) -> str:
+    return "-" if v is None else f"{v:.2e}"
+
+
+def _load_done(path: Path, passive: str, seed: int, tasks: list[Task]) -> dict[int, TaskResult]:
+    done: dict[int, TaskResult] = {}
+    if not path.exists():
+        return done
+    with path.open() as f:
+        for line in f:
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                r = TaskResult.from_json(line)
+            except (ValueError, TypeError, KeyError):
+                continue  # a line cut short by an interruption
+            if r.passive == passive and r.seed == seed and 0 <= r.index < len(tasks) and r.task == tasks[r.index].to_dict():
+                done[r.index] = r
+    return done
+
+
+def _solve_one(solve: Callable, problem: Any, passive: str, seed: int, index: int, task: Task, tol: float) -> TaskResult:
+    t0 = time.perf_counter()
+    try:
+        sol = solve(problem)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as exc:  # noqa: BLE001 - a crash on one task is a reported failure, not a crashed suite
+        return TaskResult(passive, seed, index, task.to_dict(), False, False, "exception",
+                          f"{type(exc).__name__}: {exc}", None, None, time.perf_counter() - t0, None, None, "")
+    wall = time.perf_counter() - t0
+    success = bool(getattr(sol, "success", False))
+    status = str(getattr(sol, "status", ""))
+    message = str(getattr(sol, "message", ""))
+    cost = float(getattr(sol, "cost", math.nan))
+    iters = getattr(sol, "iterations", None)
+    how = str(getattr(sol, "how", "") or "")
+    v = verify_solution(problem, getattr(sol, "u"), cost, tol)
+    solved = success and v.ok
+    if success and not v.ok:
+        status, message = "verification_failed", f"solver reported success but {v.message}"
+    return TaskResult(passive, seed, index, task.to_dict(), solved, success, status, message, cost,
+                      None if iters is None else int(iters), wall, v.replay_error, v.cost_error, how)
+
+
+def run_suite(
+    passive: str,
+    n_tasks: int = 200,
+    seed: int = 0,
+    *,
+    out: str | os.PathLike | None = None,
+    params: ArmParams = ArmParams(),
+    sampler: TaskSampler | None = None,
+    solve: Callable[[Any], Any] | None = None,
+    tol: float = DEFAULT_TOL,
+    progress: bool = True,
+) -> SuiteReport:
+    """Solve ``n_tasks`` tasks of ``TaskSampler(passive).sample_many(n_tasks, seed)`` and check every solution.
+
+    | argument | meaning |
+    |----------|---------|
+    | ``out`` | JSON-lines file; results are appended as they come, tasks already in it are skipped (resume) |
+    | ``sampler`` | the task distribution (default ``TaskSampler(passive)``; its ``passive`` must match) |
+    | ``solve`` | ``problem -> solution`` (default :func:`expert.solve` from its default initialiser) |
+    | ``tol`` | tolerance of the replay and cost checks |
+    | ``progress`` | show a tqdm bar |
+    """
+    from expert.problem import Problem  # noqa: PLC0415 - keep the import light for the CLI's --help
+
+    sampler = TaskSampler(passive) if sampler is None else sampler
+    if sampler.passive != passive:
+        raise ValueError(f"sampler.passive = {sampler.passive!r} differs from passive = {passive!r}")
+    if isinstance(n_tasks, bool) or not isinstance(n_tasks, int) or n_tasks < 0:
+        raise ValueError(f"n_tasks must be a non-negative integer, got {n_tasks!r}")
+    if not (tol > 0):
+        raise ValueError(f"tol must be positive, got {tol!r}")
+    if solve is None:
+        from expert import solve as expert_solve  # noqa: PLC0415
+
+        solve = expert_solve
+    tasks = sampler.sample_many(n_tasks, seed)
+    path = None if out is None else Path(out)
+    done = {} if path is None else _load_done(path, passive, seed, tasks)
+    results: dict[int, TaskResult] = dict(done)
+    fh = None
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fh = path.open("a+")
+        fh.seek(0, os.SEEK_END)
+        if fh.tell() > 0:
+            fh.seek(fh.tell() - 1)
+            if fh.read(1) != "\n":
+                fh.write("\n")  # end a line cut short by an interruption
+    try:
+        todo = [i for i in range(n_tasks) if i not in done]
+        bar = tqdm(todo, desc=f"suite {passive}", disable=not progress, initial=len(done), total=n_tasks)
+        n_bad = sum(not r.solved for r in done.values())
+        for i in bar:
+            problem = Problem.from_task(tasks[i], passive, params)
+            r = _solve_one(solve, problem, passive, seed, i, tasks[i], tol)
+            results[i] = r
+            n_bad += not r.solved
+            if fh is not None:
+                fh.write(r.to_json() + "\n")
+                fh.flush()
+            bar.set_postfix(failed=n_bad)
+    finally:
+        if fh is not None:
+            fh.close()
+    return SuiteReport(passive, seed, tuple(results[i] for i in sorted(results)))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m expert.suite``: run the suite, print the Markdown report; exit status 1 below ``--min-rate``."""
+    ap = argparse.ArgumentParser(prog="python -m expert.suite", description="Seeded random robustness suite of the expert.")
+    ap.add_argument("--passive", choices=("elbow", "shoulder"), required=True)
+    ap.add_argument("--n", type=int, default=200, help="number of tasks (default 200)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=None, help="JSON-lines results file (appended; resumes)")
+    ap.add_argument("--tol", type=float, default=DEFAULT_TOL)
+    ap.add_argument("--min-rate", type=float, default=0.99, help="exit status 1 when the success rate is lower")
+    ap.add_argument("--no-progress", action="store_true")
+    a = ap.parse_args(argv)
+    report = run_suite(a.passive, a.n, a.seed, out=a.out, tol=a.tol, progress=not a.no_progress)
+    print(report.to_markdown())
+    return 0 if report.success_rate >= a.min_rate else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,89 @@
+"""A demo for ``make run``: one episode of each environment, drawn as a frame strip and a stroboscope.
+
+Each environment runs a paper problem (problem 1 for ``RRPassiveElbow-v0``, problem 4 for
+``RRPassiveShoulder-v0``) under a saturated PD law on the actuated joint, ``u = kp * (target - angle) - kd *
+velocity``, plus a small torque noise drawn from ``seed`` (a naive controller, not the energy-optimal expert:
+it shows the passive joint swinging along).  For each environment two PNGs are written: a strip of
+``rgb_array`` frames at six equally spaced times and the paper-style stroboscope (:func:`plot_stroboscope`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from rr_env import ENV_IDS
+from rr_env.rendering import plot_stroboscope
+from rr_env.tasks import paper_task
+
+__all__ = ["DemoEpisode", "run_episode", "run_demo"]
+
+_DEMO_TASK = {"elbow": 1, "shoulder": 4}
+_GAINS = {"elbow": (300.0, 60.0), "shoulder": (150.0, 25.0)}
+
+
+class DemoEpisode:
+    """States ``(N + 1, 4)``, torques ``(N,)`` [N m], frames, and the final info of one demo episode."""
+
+    def __init__(self, passive: str, states: np.ndarray, torques: np.ndarray, frames: list[np.ndarray], info: dict) -> None:
+        self.passive, self.states, self.torques, self.frames, self.info = passive, states, torques, frames, info
+
+
+def run_episode(passive: str, seed: int = 0, frame_every: int = 1) -> DemoEpisode:
+    """Roll out the demo controller on the paper problem of ``passive`` and record states and frames."""
+    env = gym.make(ENV_IDS[passive], task=_DEMO_TASK[passive], render_mode="rgb_array")
+    rng = np.random.default_rng(seed)
+    kp, kd = _GAINS[passive]
+    j = 0 if passive == "elbow" else 1
+    target = paper_task(_DEMO_TASK[passive]).xf[j]
+    env.reset(seed=seed)
+    base = env.unwrapped
+    states, torques, frames = [base.state], [], [env.render()]
+    done, k, info = False, 0, {}
+    while not done:
+        x = base.state
+        u = kp * (target - x[j]) - kd * x[2 + j] + 5.0 * rng.standard_normal()
+        a = np.array([np.clip(u / base.max_torque, -1.0, 1.0)], dtype=np.float32)
+        _, _, done, _, info = env.step(a)
+        k += 1
+        states.append(base.state)
+        torques.append(float(a[0]) * base.max_torque)
+        if k % frame_every == 0 or done:
+            frames.append(env.render())
+    env.close()
+    return DemoEpisode(passive, np.array(states), np.array(torques), frames, info)
+
+
+def _strip(frames: list[np.ndarray], count: int = 6) -> np.ndarray:
+    idx = np.linspace(0, len(frames) - 1, count).round().astype(int)
+    sep = np.full((frames[0].shape[0], 4, 3), 255, dtype=np.uint8)
+    parts: list[np.ndarray] = []
+    for i in idx:
+        parts += [frames[i], sep]
+    return np.concatenate(parts[:-1], axis=1)
+
+
+def run_demo(out_dir: Path, seed: int = 0) -> list[Path]:
+    """Write ``<id>_frames.png`` and ``<id>_stroboscope.png`` for both environments into ``out_dir``; return the paths."""
+    import matplotlib.image
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+    for passive, env_id in ENV_IDS.items():
+        ep = run_episode(passive, seed=seed)
+        strip_path = out_dir / f"{env_id}_frames.png"
+        matplotlib.image.imsave(strip_path, _strip(ep.frames))
+        paths.append(strip_path)
+        k = _DEMO_TASK[passive]
+        title = (
+            f"{env_id}, paper problem {k}, PD demo controller: energy {ep.info['energy']:.0f} J, "
+            f"success {ep.info['success']}"
+        )
+        paths.append(
+            plot_stroboscope(ep.states, path=out_dir / f"{env_id}_stroboscope.png", every=2, title=title,
+                             target=paper_task(k).xf)
+        )
+    return paths

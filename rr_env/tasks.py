@@ -1,0 +1,369 @@
+"""Trajectory-planning tasks: an initial state, a (partly free) target state, a horizon and a number of steps.
+
+A :class:`Task` is one episode of the environments and one problem of the expert::
+
+    Task(x0=(theta1, theta2, dtheta1, dtheta2), xf=(theta1, theta2, dtheta1, dtheta2 or None), T=1.0, N=64)
+
+``None`` in ``xf`` marks a free component (initial-value problems of the paper); ``dt = T / N`` is the
+control step.  :func:`paper_task` gives the paper's four problems, :class:`TaskSampler` a documented,
+seedable distribution of tasks, and :func:`implied_components` checks a task against the conservation laws
+of the passive shoulder (eq. 58 and 62) and tells which fixed target components are implied by them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from numbers import Integral, Real
+from typing import Any
+
+import numpy as np
+
+from rr_env import dynamics
+from rr_env.params import ArmParams
+
+__all__ = [
+    "Task",
+    "PAPER_TASK_PASSIVE",
+    "paper_task",
+    "implied_components",
+    "TaskSampler",
+    "wrap_angle",
+    "STATE_NAMES",
+]
+
+STATE_NAMES: tuple[str, str, str, str] = ("theta1", "theta2", "dtheta1", "dtheta2")
+_TASK_KEYS = ("x0", "xf", "T", "N")
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle [rad] to (-pi, pi]."""
+    w = math.remainder(a, 2.0 * math.pi)
+    return math.pi if w == -math.pi else w
+
+
+def _real(value: Any, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
+        raise ValueError(f"{what} must be a real number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{what} must be finite, got {value!r}")
+    return v
+
+
+def _four(value: Any, name: str) -> tuple:
+    if isinstance(value, (str, bytes)):
+        raise ValueError(f"Task.{name} must be a sequence of 4 numbers, got {value!r}")
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise ValueError(f"Task.{name} must be a sequence of 4 numbers, got {value!r}") from None
+    if len(items) != 4:
+        raise ValueError(
+            f"Task.{name} must have 4 components {STATE_NAMES}, got {len(items)}: {value!r}"
+        )
+    return items
+
+
+@dataclass(frozen=True)
+class Task:
+    """One trajectory-planning problem: reach (the fixed components of) ``xf`` from ``x0`` in ``T`` seconds.
+
+    | field | meaning | unit |
+    |-------|---------|------|
+    | ``x0`` | initial state (theta1, theta2, dtheta1, dtheta2) | rad, rad, rad/s, rad/s |
+    | ``xf`` | target state, ``None`` for a free component | same |
+    | ``T``  | horizon (> 0) | s |
+    | ``N``  | number of control steps (positive int); the control step is ``dt = T / N`` | - |
+
+    Invalid values raise ``ValueError`` naming the field: wrong length, NaN/inf, ``T <= 0``, ``N`` not a
+    positive integer, or a target without any fixed component.
+    """
+
+    x0: tuple[float, float, float, float]
+    xf: tuple[float | None, float | None, float | None, float | None]
+    T: float = 1.0
+    N: int = 64
+
+    def __post_init__(self) -> None:
+        x0 = tuple(_real(v, f"Task.x0[{i}] ({STATE_NAMES[i]})") for i, v in enumerate(_four(self.x0, "x0")))
+        xf = tuple(
+            None if v is None else _real(v, f"Task.xf[{i}] ({STATE_NAMES[i]})")
+            for i, v in enumerate(_four(self.xf, "xf"))
+        )
+        if all(v is None for v in xf):
+            raise ValueError("Task.xf must fix at least one component (all four are None)")
+        T = _real(self.T, "Task.T")
+        if T <= 0.0:
+            raise ValueError(f"Task.T must be positive, got {self.T!r}")
+        if isinstance(self.N, bool) or not isinstance(self.N, Integral) or int(self.N) < 1:
+            raise ValueError(f"Task.N must be a positive integer, got {self.N!r}")
+        object.__setattr__(self, "x0", x0)
+        object.__setattr__(self, "xf", xf)
+        object.__setattr__(self, "T", T)
+        object.__setattr__(self, "N", int(self.N))
+
+    @property
+    def dt(self) -> float:
+        """Control step T / N [s]."""
+        return self.T / self.N
+
+    @property
+    def fixed(self) -> tuple[bool, bool, bool, bool]:
+        """Which target components are fixed (not ``None``)."""
+        return tuple(v is not None for v in self.xf)  # type: ignore[return-value]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly dict with the keys ``x0, xf, T, N`` (free components as ``None``)."""
+        return {"x0": list(self.x0), "xf": list(self.xf), "T": self.T, "N": self.N}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Task":
+        """Inverse of :meth:`to_dict`; ``x0`` and ``xf`` are required, ``T`` and ``N`` default to 1.0 and 64."""
+        if not isinstance(d, dict):
+            raise ValueError(f"a task dict must be a dict, got {type(d).__name__}")
+        unknown = sorted(set(d) - set(_TASK_KEYS))
+        if unknown:
+            raise ValueError(f"unknown task keys {unknown}; a task dict has the keys {list(_TASK_KEYS)}")
+        missing = [k for k in ("x0", "xf") if k not in d]
+        if missing:
+            raise ValueError(f"task dict is missing the keys {missing}")
+        return cls(**d)
+
+
+PAPER_TASK_PASSIVE: dict[int, str] = {1: "elbow", 2: "elbow", 3: "shoulder", 4: "shoulder"}
+"""Which joint is passive in each of the paper's problems."""
+
+_HALF_PI = 0.5 * math.pi
+_PAPER_TASKS: dict[int, tuple[tuple, tuple]] = {
+    # Problem 1, eq. (54): boundary-value rest-to-rest problem, passive elbow.
+    1: ((0.0, -_HALF_PI, 0.0, 0.0), (_HALF_PI, -_HALF_PI, 0.0, 0.0)),
+    # Problem 2, eq. (55): as problem 1 with dtheta1(T) free.
+    2: ((0.0, -_HALF_PI, 0.0, 0.0), (_HALF_PI, -_HALF_PI, None, 0.0)),
+    # Problem 3, eq. (59): passive shoulder, zero initial velocities, theta1(T) free.
+    3: ((0.0, 0.0, 0.0, 0.0), (None, math.pi, 0.0, 0.0)),
+    # Problem 4, eq. (77): passive shoulder, dtheta1(0) = 5 rad/s, theta1(T) and dtheta1(T) free.
+    4: ((0.0, 0.0, 5.0, 0.0), (None, math.pi, None, 0.0)),
+}
+
+
+def paper_task(k: int, N: int = 64) -> Task:
+    """The paper's problem ``k`` (1-4; eq. 54, 55, 59, 77) with T = 1 s and ``N`` control steps.
+
+    Problems 1 and 2 are for the passive elbow, 3 and 4 for the passive shoulder (:data:`PAPER_TASK_PASSIVE`).
+    """
+    if isinstance(k, bool) or not isinstance(k, Integral) or int(k) not in _PAPER_TASKS:
+        raise ValueError(f"paper task k must be one of {sorted(_PAPER_TASKS)}, got {k!r}")
+    x0, xf = _PAPER_TASKS[int(k)]
+    return Task(x0=x0, xf=xf, T=1.0, N=N)
+
+
+def _close(a: float, b: float, rtol: float, scale: float) -> bool:
+    return abs(a - b) <= rtol * (1.0 + abs(scale))
+
+
+def implied_components(
+    task: Task, passive: str, params: ArmParams = ArmParams(), rtol: float = 1e-6
+) -> tuple[int, ...]:
+    """Indices of the target components that are fixed in ``task`` but implied by the conservation laws.
+
+    With a passive elbow the arm is controllable: always ``()``.  With a passive shoulder the momentum
+    ``p = (alpha + 2 beta cos th2) dth1 + (delta + beta cos th2) dth2`` is conserved (eq. 58, ``p = -c1``), and
+    ``th1(T) = th1(0) + Phi(th2(T)) - Phi(th2(0)) + int_0^T p / (alpha + 2 beta cos th2) dt`` with
+    ``Phi = rr_env.dynamics.holonomic_offset`` (eq. 62 for ``p = 0``).  Hence:
+
+    * ``xf`` fixes th2, dth1 and dth2: dth1(T) is implied by ``p(x0) = p(xf)`` -> index 2 is returned; a fixed
+      dth1 that disagrees (beyond ``rtol * (1 + |p|)``) raises ``ValueError``.
+    * ``xf`` fixes th2 and dth1 but not dth2: dth2(T) follows from the momentum; if ``delta + beta cos th2f = 0``
+      the fixed dth1 must match the momentum, else ``ValueError``.
+    * ``xf`` fixes dth1 and dth2 but not th2: some ``cos th2 in [-1, 1]`` must satisfy ``p(x0) = p(xf)``, else
+      ``ValueError``.
+    * ``p(x0) = 0`` and ``xf`` fixes th1 and th2: th1(T) is implied by the holonomic constraint (eq. 62) ->
+      index 0 is returned; a different th1 (compared modulo 2 pi, like the environments' angle errors) raises
+      ``ValueError``.  theta2 is taken to travel to the target value as written (not to another winding).
+    * ``p(x0) != 0`` and ``xf`` fixes th1 and th2: th1(T) lies within ``T p / (alpha + 2 beta)`` and
+      ``T p / (alpha - 2 beta)`` of the holonomic part; a target outside (modulo 2 pi) raises ``ValueError``,
+      one inside is a genuine constraint and is not returned.
+    """
+    check = dynamics.check_passive(passive)
+    if check == "elbow":
+        return ()
+    x0 = task.x0
+    th1f, th2f, w1f, w2f = task.xf
+    al, be, de = params.alpha, params.beta, params.delta
+    p0 = float(dynamics.momentum_c(params, x0[1], x0[2], x0[3]))
+    implied: list[int] = []
+    prefix = "task unreachable with a passive shoulder: "
+
+    if th2f is not None and w1f is not None:
+        b11, b12, _ = dynamics.mass_matrix_c(params, th2f)
+        if w2f is not None:
+            required = (p0 - b12 * w2f) / b11
+            if not _close(b11 * w1f + b12 * w2f, p0, rtol, p0):
+                raise ValueError(
+                    prefix + f"the target's dtheta1 = {w1f!r} contradicts the conserved momentum (eq. 58) "
+                    f"p(x0) = {p0!r}, which requires dtheta1(T) = {required!r} "
+                    f"(given theta2(T) = {th2f!r}, dtheta2(T) = {w2f!r})"
+                )
+            implied.append(2)
+        elif abs(b12) <= rtol and not _close(b11 * w1f, p0, rtol, p0):
+            raise ValueError(
+                prefix + f"the target's dtheta1 = {w1f!r} contradicts the conserved momentum (eq. 58) "
+                f"p(x0) = {p0!r}, which requires dtheta1(T) = {p0 / b11!r} at theta2(T) = {th2f!r}"
+            )
+    elif th2f is None and w1f is not None and w2f is not None:
+        # p0 = alpha w1 + delta w2 + beta cos(th2) (2 w1 + w2): solve for cos(th2).
+        coeff = be * (2.0 * w1f + w2f)
+        rest = p0 - al * w1f - de * w2f
+        if abs(coeff) <= rtol * (1.0 + abs(p0)):
+            ok = _close(rest, 0.0, rtol, p0)
+        else:
+            ok = abs(rest / coeff) <= 1.0 + rtol
+        if not ok:
+            raise ValueError(
+                prefix + f"no theta2 gives the target's dtheta1 = {w1f!r}, dtheta2 = {w2f!r} the conserved "
+                f"momentum (eq. 58) p(x0) = {p0!r}"
+            )
+
+    if th1f is not None and th2f is not None:
+        holo = float(dynamics.holonomic_theta1(params, np.asarray(x0), th2f))
+        if _close(p0, 0.0, rtol, 0.0):
+            if abs(wrap_angle(th1f - holo)) > rtol * (1.0 + abs(holo)):
+                raise ValueError(
+                    prefix + f"the target's theta1 = {th1f!r} contradicts the holonomic constraint (eq. 62) "
+                    f"of the zero-momentum motion from x0, which requires theta1(T) = {holo!r} (mod 2 pi) "
+                    f"at theta2(T) = {th2f!r}"
+                )
+            implied.append(0)
+        else:
+            a, b = task.T * p0 / (al + 2.0 * be), task.T * p0 / (al - 2.0 * be)
+            lo, hi = holo + min(a, b), holo + max(a, b)
+            if hi - lo < 2.0 * math.pi:
+                mid = 0.5 * (lo + hi)
+                dist = abs(wrap_angle(th1f - mid))
+                if dist > 0.5 * (hi - lo) + rtol * (1.0 + abs(mid)):
+                    raise ValueError(
+                        prefix + f"the target's theta1 = {th1f!r} is outside the range [{lo!r}, {hi!r}] (mod 2 pi) "
+                        f"that the conserved momentum (eq. 58) p(x0) = {p0!r} allows in T = {task.T!r} s: "
+                        f"theta1(T) = theta1(0) + Phi(theta2(T)) - Phi(theta2(0)) + int p / (alpha + 2 beta cos theta2) dt"
+                    )
+    return tuple(sorted(implied))
+
+
+def _pair(value: Any, name: str, positive: bool = False) -> tuple[float, float]:
+    items = tuple(value) if not isinstance(value, (str, bytes)) else ()
+    if len(items) != 2:
+        raise ValueError(f"TaskSampler.{name} must be a pair (low, high), got {value!r}")
+    lo, hi = (_real(v, f"TaskSampler.{name}") for v in items)
+    if lo > hi:
+        raise ValueError(f"TaskSampler.{name} must have low <= high, got {value!r}")
+    if positive and lo <= 0.0:
+        raise ValueError(f"TaskSampler.{name} must be positive, got {value!r}")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class TaskSampler:
+    """A seedable distribution of tasks for one passive joint.
+
+    All draws are uniform and independent, in the order of the table (so a seed fixes the sequence):
+
+    | passive    | component    | distribution                                   | unit  |
+    |------------|--------------|------------------------------------------------|-------|
+    | both       | theta1(0), theta2(0) | U[``angle_range``] = U[-pi, pi]        | rad   |
+    | elbow      | dtheta1(0), dtheta2(0) | 0 (rest to rest)                     | rad/s |
+    | elbow      | theta1(T)    | theta1(0) + d1, d1 ~ U[-``elbow_delta``, ``elbow_delta``] = U[-pi/2, pi/2] | rad |
+    | elbow      | theta2(T)    | theta2(0) + d2, d2 ~ U[-``elbow_delta``, ``elbow_delta``] | rad   |
+    | elbow      | dtheta1(T), dtheta2(T) | 0                                    | rad/s |
+    | shoulder   | dtheta1(0), dtheta2(0) | U[``velocity_range``] = U[-2, 2]     | rad/s |
+    | shoulder   | theta1(T), dtheta1(T) | free (``None``): fixed by the conservation laws | - |
+    | shoulder   | theta2(T)    | theta2(0) + d2, d2 ~ U[-``shoulder_delta``, ``shoulder_delta``] = U[-pi, pi] | rad |
+    | shoulder   | dtheta2(T)   | 0                                              | rad/s |
+    | both       | T            | U[``T_range``] = U[1, 3]                       | s     |
+    | both       | N            | ``N`` = 64 (fixed)                             | -     |
+
+    The shoulder tasks are always reachable (they fix no component the conservation laws determine).
+    """
+
+    passive: str
+    T_range: tuple[float, float] = (1.0, 3.0)
+    N: int = 64
+    angle_range: tuple[float, float] = (-math.pi, math.pi)
+    elbow_delta: float = 0.5 * math.pi
+    shoulder_delta: float = math.pi
+    velocity_range: tuple[float, float] = (-2.0, 2.0)
+
+    def __post_init__(self) -> None:
+        dynamics.check_passive(self.passive)
+        object.__setattr__(self, "T_range", _pair(self.T_range, "T_range", positive=True))
+        object.__setattr__(self, "angle_range", _pair(self.angle_range, "angle_range"))
+        object.__setattr__(self, "velocity_range", _pair(self.velocity_range, "velocity_range"))
+        for name in ("elbow_delta", "shoulder_delta"):
+            v = _real(getattr(self, name), f"TaskSampler.{name}")
+            if v < 0.0:
+                raise ValueError(f"TaskSampler.{name} must be non-negative, got {v!r}")
+            object.__setattr__(self, name, v)
+        if isinstance(self.N, bool) or not isinstance(self.N, Integral) or int(self.N) < 1:
+            raise ValueError(f"TaskSampler.N must be a positive integer, got {self.N!r}")
+        object.__setattr__(self, "N", int(self.N))
+
+    @cached_property
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower bounds and widths of the one uniform draw per task (in the order of the class table)."""
+        a_lo, a_hi = self.angle_range
+        t_lo, t_hi = self.T_range
+        if self.passive == "elbow":
+            d = self.elbow_delta
+            lo, hi = (a_lo, a_lo, -d, -d, t_lo), (a_hi, a_hi, d, d, t_hi)
+        else:
+            v_lo, v_hi = self.velocity_range
+            d = self.shoulder_delta
+            lo, hi = (a_lo, a_lo, v_lo, v_lo, -d, t_lo), (a_hi, a_hi, v_hi, v_hi, d, t_hi)
+        return np.array(lo), np.array(hi) - np.array(lo)
+
+    def draw(self, rng: np.random.Generator) -> np.ndarray:
+        """The raw uniform numbers of one task (elbow: th1, th2, d1, d2, T; shoulder: th1, th2, w1, w2, d2, T)."""
+        lo, width = self._bounds
+        return lo + width * rng.random(lo.shape[0])
+
+    def task_arrays(self, draws: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Batched tasks from stacked :meth:`draw` results ``(n, k)``: ``x0 (n, 4)``, ``xf (n, 4)`` (NaN = free), ``T (n,)``.
+
+        Used by the vector environment to reset many sub-environments without building :class:`Task` objects;
+        row ``i`` equals ``sample`` with the generator that produced ``draws[i]``.
+        """
+        d = np.asarray(draws, dtype=np.float64)
+        n = d.shape[0]
+        x0 = np.zeros((n, 4))
+        xf = np.zeros((n, 4))
+        x0[:, 0], x0[:, 1] = d[:, 0], d[:, 1]
+        if self.passive == "elbow":
+            xf[:, 0] = d[:, 0] + d[:, 2]
+            xf[:, 1] = d[:, 1] + d[:, 3]
+        else:
+            x0[:, 2], x0[:, 3] = d[:, 2], d[:, 3]
+            xf[:, 0] = np.nan
+            xf[:, 1] = d[:, 1] + d[:, 4]
+            xf[:, 2] = np.nan
+        return x0, xf, d[:, -1].copy()
+
+    def sample(self, rng: np.random.Generator) -> Task:
+        """Draw one task with ``rng`` (see the class docstring for the distribution)."""
+        d = [float(v) for v in self.draw(rng)]
+        if self.passive == "elbow":
+            th1, th2, d1, d2, T = d
+            x0 = (th1, th2, 0.0, 0.0)
+            xf = (th1 + d1, th2 + d2, 0.0, 0.0)
+        else:
+            th1, th2, w1, w2, d2, T = d
+            x0 = (th1, th2, w1, w2)
+            xf = (None, th2 + d2, None, 0.0)
+        return Task(x0=x0, xf=xf, T=T, N=self.N)
+
+    def sample_many(self, n: int, seed: int) -> list[Task]:
+        """A reproducible suite of ``n`` tasks drawn with ``np.random.default_rng(seed)``."""
+        if isinstance(n, bool) or not isinstance(n, Integral) or n < 0:
+            raise ValueError(f"n must be a non-negative integer, got {n!r}")
+        rng = np.random.default_rng(seed)
+        return [self.sample(rng) for _ in range(int(n))]

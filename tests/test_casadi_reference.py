@@ -1,0 +1,101 @@
+"""The CasADi + IPOPT reference (benchmarks/casadi_midpoint.py) solves the same discrete problem that rr_env replays.
+
+Skipped when casadi (a benchmark extra) is not installed.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+from rr_env import ArmParams  # noqa: E402
+from rr_env.dynamics import holonomic_theta1  # noqa: E402
+from rr_env.integrators import rollout  # noqa: E402
+
+_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "casadi_midpoint.py"
+
+
+@pytest.fixture(scope="module")
+def cm():
+    spec = importlib.util.spec_from_file_location("casadi_midpoint", _PATH)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("casadi_midpoint", mod)  # dataclasses look their module up there
+    spec.loader.exec_module(mod)
+    return sys.modules["casadi_midpoint"]
+
+
+def _replay(passive, x0, u, T):
+    return rollout(ArmParams(), passive, np.asarray(x0, float), u, T / len(u), method="midpoint")
+
+
+def test_problem1_replays_onto_target_and_cost_recomputes(cm):
+    passive, x0, xf = cm.paper_problems()[1]
+    N, T = 32, 1.0
+    r = cm.solve_casadi(passive, x0, xf, T, N, x_guess=cm.guess_bump(x0, xf, N, T, 0.0, math.pi))
+    assert r.success, r.status
+    xs = _replay(passive, x0, r.u, T)
+    np.testing.assert_allclose(xs[-1], xf, atol=1e-6)
+    np.testing.assert_allclose(xs, r.x, atol=1e-6)
+    assert r.cost == pytest.approx(T / N * float(np.sum(r.u**2)), rel=1e-12)
+    # the low-energy optimum (the straight-line start lands on a local optimum with J about 2x higher)
+    assert r.cost < 40000.0
+
+
+def test_problem3_free_components_and_holonomic_constraint(cm):
+    passive, x0, xf = cm.paper_problems()[3]
+    N, T = 64, 1.0
+    r = cm.solve_casadi(passive, x0, xf, T, N)
+    assert r.success, r.status
+    xs = _replay(passive, x0, r.u, T)
+    np.testing.assert_allclose(xs[-1, [1, 3]], [math.pi, 0.0], atol=1e-6)
+    # theta1 free: it lands on the holonomic constraint (eq. 62) up to the O(h^2) discretisation error
+    assert xs[-1, 0] == pytest.approx(float(holonomic_theta1(ArmParams(), np.zeros(4), math.pi)), abs=1e-4)
+    assert r.cost == pytest.approx(T / N * float(np.sum(r.u**2)), rel=1e-12)
+
+
+def test_bad_input_raises(cm):
+    with pytest.raises(ValueError, match="xf must have 4"):
+        cm.solve_casadi("elbow", (0, 0, 0, 0), (1, 0, 0), 1.0, 16)
+    with pytest.raises(ValueError, match="x0 may not contain None"):
+        cm.solve_casadi("elbow", (None, 0, 0, 0), (1, 0, 0, 0), 1.0, 16)
+    with pytest.raises(ValueError, match="passive"):
+        cm.solve_casadi("wrist", (0, 0, 0, 0), (1, 0, 0, 0), 1.0, 16)
+
+
+def test_suite_with_casadi_solver_verifies_and_resumes(cm, tmp_path):
+    """expert.suite's independent checks accept IPOPT's solutions, reject a tampered one, and a rerun resumes."""
+    from types import SimpleNamespace
+
+    from expert.suite import run_suite, verify_solution
+
+    calls = []
+
+    def ipopt(problem):
+        calls.append(problem)
+        r = cm.solve_problem(problem)
+        return SimpleNamespace(success=r.success, status=r.status, message=r.status, cost=r.cost, x=r.x, u=r.u,
+                               iterations=r.iterations, how="ipopt from the straight line")
+
+    out = tmp_path / "suite.jsonl"
+    first = run_suite("shoulder", 3, seed=1, out=out, solve=ipopt, progress=False)
+    assert first.n_solved == 3 and len(calls) == 3
+    again = run_suite("shoulder", 5, seed=1, out=out, solve=ipopt, progress=False)
+    assert len(calls) == 5 and again.n_tasks == 5  # the first three came from the file
+    assert [r.index for r in again.results] == list(range(5))
+    assert max(r.replay_error for r in again.results) <= 1e-6
+
+    pb = calls[0]
+    r = cm.solve_problem(pb)
+    assert verify_solution(pb, r.u, r.cost).ok
+    bad = r.u.copy()
+    bad[3] += 1e-3
+    v = verify_solution(pb, bad, r.cost)
+    assert not v.ok and "replay misses the target" in v.message
+    assert not verify_solution(pb, r.u, 1.01 * r.cost).ok

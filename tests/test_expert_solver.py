@@ -1,0 +1,189 @@
+"""The expert's solver: the paper's problems, independent replay, warm starts, honest failure reporting."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rr_env import ArmParams
+from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c, shoulder_momentum
+from rr_env.integrators import rollout
+from rr_env.tasks import TaskSampler
+from expert import Problem, Solution, SolverOptions, paper_problem, solve
+
+# Lowest J of the same discrete problem found by CasADi + IPOPT from 93 starts (independent check,
+# /work/notes/casadi_paper.md, benchmarks/casadi_midpoint.py); the paper's numbers are 34518.5 and 5647.2.
+IPOPT_J = {1: 34528.676438, 2: 5713.391667, 3: 73.415403, 4: 173.007036}
+
+
+@pytest.fixture(scope="module")
+def paper_solutions():
+    return {k: solve(paper_problem(k)) for k in (1, 2, 3, 4)}
+
+
+def assert_replays(sol: Solution, atol: float = 1e-6) -> None:
+    """Independent verification: rr_env's midpoint integrator driven by sol.u reaches the fixed target."""
+    p = sol.problem
+    x = rollout(p.params, p.passive, np.array(p.x0), sol.u, p.h, method="midpoint")
+    for i, target in enumerate(p.xf):
+        if target is not None and i not in sol.implied:
+            assert abs(x[-1, i] - target) < atol, (i, x[-1, i], target)
+    np.testing.assert_allclose(x, sol.x, atol=1e-6)
+    assert sol.cost == pytest.approx(p.h * float(np.sum(sol.u**2)), rel=1e-12)
+    assert sol.cost == pytest.approx(float(np.sum(np.diff(p.t) * sol.u**2)), rel=1e-12)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_paper_problems_from_the_default_initialiser(paper_solutions, k):
+    sol = paper_solutions[k]
+    assert sol.success and sol.status == 0, sol.message
+    assert sol.cost == pytest.approx(IPOPT_J[k], rel=1e-7)
+    assert "multistart" in sol.how and sol.starts
+    assert_replays(sol)
+
+
+def test_problem_1_low_energy_optimum_and_paper_value(paper_solutions):
+    sol = paper_solutions[1]
+    assert abs(sol.cost - 34518.5) / 34518.5 < 1e-3  # within 0.1 % of the paper
+    # the multistart really saw worse local optima and kept the lowest
+    costs = [r.cost for r in sol.starts if r.converged]
+    assert min(costs) == pytest.approx(sol.cost) and max(costs) > 1.5 * sol.cost
+
+
+def test_problem_3_holonomic_constraint_eq62(paper_solutions):
+    sol = paper_solutions[3]
+    p = sol.problem
+    theta1_eq62 = float(holonomic_theta1(p.params, np.array(p.x0), math.pi))
+    assert theta1_eq62 == pytest.approx(-1.10248, abs=1e-5)
+    # discretisation error of the midpoint rule, O(h^2): 5.3e-6 at N = 64
+    assert abs(sol.x[-1, 0] - theta1_eq62) < 2e-5
+    assert sol.implied == (2,) and abs(sol.implied_error[0]) < 1e-5  # dtheta1(T) = 0 is implied and freed
+    assert np.ptp(shoulder_momentum(p.params, sol.x)) < 5e-4  # midpoint conserves p to O(h^2)
+
+
+def test_problem_3_error_is_second_order():
+    e = {}
+    for N in (32, 64):
+        sol = solve(paper_problem(3, N=N))
+        e[N] = sol.x[-1, 0] - float(holonomic_theta1(sol.problem.params, np.array(sol.problem.x0), math.pi))
+    assert 3.0 < e[32] / e[64] < 5.0
+
+
+def test_problem_4_momentum_checks_eq78_eq81(paper_solutions):
+    sol = paper_solutions[4]
+    p = sol.problem
+    c1 = -float(momentum_c(p.params, p.x0[1], p.x0[2], p.x0[3]))
+    assert c1 == pytest.approx(-22.5)
+    b11, b12, _ = mass_matrix_c(p.params, float(sol.x[-1, 1]))
+    w1_eq81 = (-c1 - b12 * sol.x[-1, 3]) / b11
+    assert w1_eq81 == pytest.approx(9.0, abs=1e-9)
+    assert abs(sol.x[-1, 2] - w1_eq81) < 3e-3  # O(h^2) momentum drift of the midpoint rule (1.6e-3)
+    assert sol.x[-1, 2] == pytest.approx(9.00163, abs=1e-4)  # the paper's value
+    # theta1(T) by quadrature of eq. (80) along the computed theta2(t) (the paper's check gives 6.18705)
+    th2, w2 = sol.x[:, 1], sol.x[:, 3]
+    b11, b12, _ = mass_matrix_c(p.params, th2)
+    rate = -(b12 * w2 + c1) / b11
+    theta1 = float(np.sum(0.5 * (rate[1:] + rate[:-1]) * p.h))
+    assert abs(sol.x[-1, 0] - theta1) < 5e-3
+    assert sol.x[-1, 0] == pytest.approx(6.17, abs=0.02)
+
+
+def test_multipliers_obey_the_control_row(paper_solutions):
+    """Row X5 of (38)-(39): 2 u - lam . S = 0, i.e. the actuated row's multiplier is 2 u."""
+    for k, sol in paper_solutions.items():
+        j = 0 if sol.problem.passive == "elbow" else 1
+        np.testing.assert_allclose(sol.lam[:, j], 2.0 * sol.u, atol=1e-6 * (1 + np.max(np.abs(sol.u))))
+        np.testing.assert_allclose(np.diff(sol.multipliers, axis=0) / sol.problem.h, sol.lam, atol=1e-8)
+
+
+def test_warm_start_from_a_neighbouring_task_and_another_N(paper_solutions):
+    base = paper_solutions[1]
+    p = base.problem
+    q = Problem(p.passive, p.x0, (p.xf[0], p.xf[1] + 0.05, 0.0, 0.0), p.T, p.N)
+    warm = solve(q, guess=base)
+    assert warm.success and warm.how.startswith("warm start")
+    assert warm.iterations <= 8
+    cold = solve(q)
+    assert warm.cost == pytest.approx(cold.cost, rel=1e-8)
+    assert_replays(warm)
+    fine = solve(p.with_N(128), guess=base)
+    assert fine.success and fine.iterations <= 8
+    assert fine.cost == pytest.approx(34694.258977, rel=1e-7)  # IPOPT at N = 128
+
+
+@pytest.mark.parametrize("passive", ["elbow", "shoulder"])
+def test_random_tasks_replay(passive):
+    for task in TaskSampler(passive).sample_many(6, seed=11):
+        sol = solve(Problem.from_task(task, passive))
+        assert sol.success, (task, sol.message)
+        assert_replays(sol)
+
+
+def test_non_convergence_is_reported_not_hidden():
+    sol = solve(paper_problem(1), options=SolverOptions(max_iter=2, n_starts=1, max_starts=1))
+    assert not sol.success and sol.status in (1, 2, 3)
+    assert "no start converged" in sol.message and sol.residual_norm > 0
+    assert len(sol.starts) == 1 and not sol.starts[0].converged
+
+
+def test_solution_dict_round_trip(paper_solutions):
+    sol = paper_solutions[4]
+    d = json.loads(json.dumps(sol.to_dict()))
+    back = Solution.from_dict(d)
+    np.testing.assert_array_equal(back.x, sol.x)
+    np.testing.assert_array_equal(back.u, sol.u)
+    assert back.cost == sol.cost and back.problem == sol.problem and back.starts == sol.starts
+
+
+def test_paper_problem_definitions():
+    p = paper_problem(2, N=32)
+    assert (p.passive, p.N, p.T) == ("elbow", 32, 1.0)
+    assert p.xf == (math.pi / 2, -math.pi / 2, None, 0.0)
+    assert paper_problem(3).implied == (2,) and paper_problem(4).implied == ()
+    assert Problem.from_task(p.task(), "elbow") == p
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(passive="knee"), "passive"),
+        (dict(x0=(0, 0, 0)), "x0"),
+        (dict(x0=(0, float("nan"), 0, 0)), "finite"),
+        (dict(xf=(None, None, None, None)), "at least one"),
+        (dict(T=0.0), "T must be positive"),
+        (dict(N=1), "N must be an integer >= 2"),
+        (dict(N=2.5), "N"),
+        (dict(params="default"), "params"),
+    ],
+)
+def test_bad_problems_raise(kwargs, match):
+    args = dict(passive="elbow", x0=(0, 0, 0, 0), xf=(1, 0, 0, 0), T=1.0, N=16)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        Problem(**args)
+
+
+def test_unreachable_shoulder_task_raises():
+    with pytest.raises(ValueError, match="unreachable"):
+        Problem("shoulder", (0, 0, 0, 0), (0.5, math.pi, None, 0.0), 1.0, 64)  # eq. 62 forces theta1 = -1.1025
+    with pytest.raises(ValueError, match="unreachable"):
+        Problem("shoulder", (0, 0, 1.0, 0), (None, 1.0, 0.0, 0.0), 1.0, 64)  # momentum cannot vanish
+
+
+def test_bad_solver_arguments_raise():
+    with pytest.raises(ValueError, match="tol"):
+        SolverOptions(tol=-1.0)
+    with pytest.raises(ValueError, match="n_starts"):
+        SolverOptions(n_starts=0)
+    with pytest.raises(ValueError, match="problem"):
+        solve("problem 1")
+    with pytest.raises(ValueError, match="guess"):
+        solve(paper_problem(3), guess=np.zeros(3))
+
+
+def test_other_arm_parameters():
+    params = ArmParams(m1=2.0, l1=0.7, r1=0.3, m2=0.8, r2=0.6, Iz1=0.5, Iz2=0.3)
+    sol = solve(Problem("shoulder", (0.1, 0.2, 0.5, -0.3), (None, 1.5, None, 0.0), 1.5, 64, params))
+    assert sol.success
+    assert_replays(sol)

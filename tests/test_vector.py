@@ -1,0 +1,171 @@
+"""The batched vector env and the SB3 adapter agree with single environments."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import rr_env
+from rr_env import Task, TaskSampler, paper_task
+from rr_env.integrators import MidpointDidNotConverge
+from rr_env.vector import RRArmVectorEnv
+
+IDS = list(rr_env.ENV_IDS.items())
+
+
+def test_make_vec_returns_the_native_vector_env():
+    v = gym.make_vec("rr_env:RRPassiveElbow-v0", num_envs=64, vectorization_mode="vector_entry_point")
+    assert isinstance(v, RRArmVectorEnv) and v.num_envs == 64
+    assert v.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    obs, info = v.reset(seed=0)
+    assert obs.shape == (64, 18) and v.observation_space.contains(obs)
+    assert v.action_space.shape == (64, 1)
+    v.close()
+
+
+def _single_episodes(env_id, n, seed, actions, max_torque=60.0):
+    """What n single envs seeded seed + i produce under the actions, resetting after termination (NEXT_STEP)."""
+    envs = [gym.make(env_id, max_torque=max_torque) for _ in range(n)]
+    obs = [np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(envs)])]
+    rews, terms = [], []
+    done = [False] * n
+    for a in actions:
+        o, r, t = [], [], []
+        for i, e in enumerate(envs):
+            if done[i]:
+                oi, _ = e.reset()
+                ri, ti = 0.0, False
+            else:
+                oi, ri, ti, _, _ = e.step(a[i])
+            o.append(oi), r.append(ri), t.append(ti)
+        done = t
+        obs.append(np.stack(o)), rews.append(r), terms.append(t)
+    return np.array(obs), np.array(rews), np.array(terms)
+
+
+@pytest.mark.parametrize("passive, env_id", IDS)
+def test_vector_env_matches_single_envs_across_autoresets(passive, env_id):
+    n, steps = 5, 150  # > 2 episodes of 64 steps, so two autoresets per sub-env
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 1, (steps, n, 1)).astype(np.float32)
+    o_s, r_s, t_s = _single_episodes(env_id, n, 10, actions)
+    v = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", max_torque=60.0)
+    obs, _ = v.reset(seed=10)
+    o_v, r_v, t_v = [obs], [], []
+    for a in actions:
+        obs, r, t, tr, info = v.step(a)
+        assert not tr.any() and info["_energy"].all()
+        o_v.append(obs), r_v.append(r), t_v.append(t)
+    assert np.array_equal(np.array(t_v), t_s) and t_s[63].all() and t_s[128].all()
+    assert np.allclose(np.array(o_v), o_s, rtol=0, atol=1e-5)
+    assert np.allclose(np.array(r_v), r_s, rtol=1e-9, atol=1e-9)
+
+
+def test_same_step_mode_final_obs_and_info():
+    task = Task((0.0, 0.0, 0.0, 0.0), (0.5, None, None, None), T=0.1, N=4)
+    v = RRArmVectorEnv(3, "elbow", task=task, autoreset_mode=AutoresetMode.SAME_STEP)
+    assert v.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    obs0, _ = v.reset(seed=0)
+    for k in range(4):
+        obs, r, term, trunc, info = v.step(np.full((3, 1), 0.1, np.float32))
+    assert term.all() and info["_final_obs"].all()
+    assert np.array_equal(obs, obs0)  # already reset to the task's start
+    fin = info["final_info"]
+    assert fin["_success"].all() and not fin["success"].any() and fin["final_error"].shape == (3, 4)
+    assert np.isnan(fin["final_error"][:, 1:]).all() and fin["energy"][0] == pytest.approx(40.0**2 * 0.1)
+    assert info["final_obs"][0][16] == 0.0 and v.task(1) == task
+
+
+def test_reset_options_and_seeding():
+    tasks = [paper_task(3), paper_task(4)]
+    v = RRArmVectorEnv(2, "shoulder")
+    v.reset(options={"tasks": [t.to_dict() for t in tasks]})
+    assert [v.task(i) for i in range(2)] == tasks
+    v.reset(options={"task": 4})
+    assert v.task(0) == v.task(1) == paper_task(4)
+    v.reset(seed=[7, 8])
+    a = [v.task(i) for i in range(2)]
+    v.reset(seed=7)
+    assert [v.task(i) for i in range(2)] == a == [TaskSampler("shoulder").sample(gym.utils.seeding.np_random(s)[0]) for s in (7, 8)]
+    with pytest.raises(ValueError, match="num_envs=2 tasks"):
+        v.reset(options={"tasks": tasks[:1]})
+    with pytest.raises(ValueError, match="holonomic constraint"):
+        v.reset(options={"task": Task((0, 0, 0, 0), (0.0, math.pi, None, None))})
+    with pytest.raises(ValueError, match="either 'task' or 'tasks'"):
+        v.reset(options={"bogus": 1})
+
+
+def test_bad_actions_raise_and_change_nothing():
+    v = RRArmVectorEnv(4, "elbow")
+    v.reset(seed=0)
+    v.step(np.full((4, 1), 0.2))
+    before = v.states
+    bad = np.zeros((4, 1))
+    bad[2, 0] = np.nan
+    with pytest.raises(ValueError, match="sub-env 2"):
+        v.step(bad)
+    with pytest.raises(ValueError, match=r"shape \(4, 1\)"):
+        v.step(np.zeros((3, 1)))
+    assert np.array_equal(v.states, before)
+    with pytest.raises(ValueError, match="num_envs must be a positive integer"):
+        RRArmVectorEnv(0)
+    with pytest.raises(ValueError, match="autoreset_mode must be NEXT_STEP or SAME_STEP"):
+        RRArmVectorEnv(2, autoreset_mode=AutoresetMode.DISABLED)
+
+
+def test_integration_failure_is_isolated(monkeypatch):
+    """If the batched midpoint iteration fails, only the offending sub-env ends (flagged); the others advance."""
+    from rr_env import envs
+
+    real = envs.advance
+
+    def flaky(params, passive, x, u, dt, *args):
+        if np.any(np.asarray(x)[..., 2] > 50.0):
+            raise MidpointDidNotConverge("test")
+        return real(params, passive, x, u, dt, *args)
+
+    monkeypatch.setattr("rr_env.vector.advance", flaky)
+    v = RRArmVectorEnv(3, "elbow")
+    v.reset(options={"tasks": [Task((0, 0, w, 0), (1.0, None, None, None)) for w in (1.0, 100.0, 1.0)]})
+    before = v.states
+    obs, r, term, trunc, info = v.step(np.zeros((3, 1)))
+    assert term.tolist() == [False, True, False] and info["integration_failed"][1] and info["_integration_failed"][1]
+    assert np.array_equal(v.states[1], before[1]) and not np.array_equal(v.states[0], before[0])
+
+
+def test_sb3_adapter_matches_single_envs_and_trains():
+    from stable_baselines3 import PPO
+
+    from rr_env.sb3 import SB3VecEnvAdapter, make_sb3_vec_env
+
+    n = 3
+    tasks = [paper_task(1), Task((0.1, 0.2, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), T=0.5, N=8), paper_task(2)]
+    adapter = make_sb3_vec_env("RRPassiveElbow-v0", num_envs=n, seed=0)
+    adapter.set_options([{"task": t} for t in tasks])
+    obs = adapter.reset()
+    singles = [gym.make("RRPassiveElbow-v0") for t in tasks]
+    # sub-env i is seeded 0 + i; its later (auto)resets draw from the sampler like a single env's reset()
+    assert np.array_equal(obs, np.stack([e.reset(seed=i, options={"task": t})[0] for i, (e, t) in enumerate(zip(singles, tasks))]))
+    rng = np.random.default_rng(0)
+    seen_terminal = 0
+    for k in range(20):
+        a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        obs, rew, dones, infos = adapter.step(a)
+        for i, e in enumerate(singles):
+            o, r, term, _, info = e.step(a[i])
+            assert dones[i] == term and rew[i] == pytest.approx(r, rel=1e-6)
+            if term:
+                seen_terminal += 1
+                assert np.allclose(infos[i]["terminal_observation"], o, atol=1e-5)
+                assert infos[i]["success"] == info["success"] and not infos[i]["TimeLimit.truncated"]
+                assert infos[i]["energy"] == pytest.approx(info["energy"])
+                o, _ = e.reset()  # SB3 semantics: the returned observation is the reset one
+            assert np.allclose(obs[i], o, atol=1e-5)
+    assert seen_terminal == 1  # sub-env 1 (N = 8) ended at step 8, then drew a 64-step task
+    with pytest.raises(ValueError, match="SAME_STEP"):
+        SB3VecEnvAdapter(RRArmVectorEnv(2))
+    model = PPO("MlpPolicy", make_sb3_vec_env("RRPassiveShoulder-v0", num_envs=4, seed=0), n_steps=64, seed=0, device="cpu")
+    model.learn(256)
+    assert model.num_timesteps >= 256
