@@ -189,10 +189,11 @@ def bench_suite(passive: str, n: int, seed: int, delta: float, chain: bool, mult
     if ew:
         lines += [f"| warm, target moved {delta} rad | expert | {_stats(ew)} | {_ratio(ew, iw)} |",
                   f"| warm, target moved {delta} rad | IPOPT | {_stats(iw)} | |"]
-    fc = flags_w[:]
+    fc: list = []
+    ech: list = []
+    ich: list = []
     if chain and problems:
         order = _greedy_order(problems)
-        ech, ich = [], []
         prev_e: Run | None = None
         prev_i: Run | None = None
         for j in tqdm(order, desc=f"chain {passive}"):
@@ -209,23 +210,32 @@ def bench_suite(passive: str, n: int, seed: int, delta: float, chain: bool, mult
     lines += ["", f"Tasks solved by both (cold): {both}. Expert failures (cold): "
               + (", ".join(f"#{j} {r.status}" for j, r in enumerate(ec) if not r.solved) or "none")
               + ". IPOPT failures (cold): " + (", ".join(f"#{j} {r.status}" for j, r in enumerate(ic) if not r.solved) or "none") + "."]
-    cmp_ = [(a.cost, b.cost) for a, b in zip(ec, ic) if a.solved and b.solved]
-    if cmp_:
+    lines += ["", "| J comparison (both solved) | tasks | expert lower by > 1e-6 rel | equal within 1e-6 | expert higher | "
+              "min / median / max (J_e - J_i) / J_i |", "|---|---|---|---|---|---|"]
+    for name, A, B in (("cold", ec, ic), (f"warm, target moved {delta} rad (same guess)", ew, iw),
+                       ("sorted chain (each solver follows its own path)", ech, ich)):
+        cmp_ = [(a.cost, b.cost) for a, b in zip(A, B) if a.solved and b.solved]
+        if not cmp_:
+            continue
         d = np.array([(a - b) / max(1.0, abs(b)) for a, b in cmp_])
-        lines.append(f"Cold J, (J_expert - J_ipopt) / J_ipopt over both-solved tasks: min {d.min():.3g}, median {np.median(d):.3g}, "
-                     f"max {d.max():.3g}; expert lower by > 1e-6 on {int(np.sum(d < -REL_FLAG))}, equal within 1e-6 on "
-                     f"{int(np.sum(np.abs(d) <= REL_FLAG))}, higher on {int(np.sum(d > REL_FLAG))}.")
+        lines.append(f"| {name} | {len(d)} | {int(np.sum(d < -REL_FLAG))} | {int(np.sum(np.abs(d) <= REL_FLAG))} | "
+                     f"{int(np.sum(d > REL_FLAG))} | {d.min():.3g} / {np.median(d):.3g} / {d.max():.3g} |")
+    lines.append("")
     if best:
         hi = [(j, a.cost, b) for j, (a, b) in enumerate(zip(ec, best)) if a.solved and math.isfinite(b) and a.cost > b * (1 + REL_FLAG) + 1e-9]
         lo = sum(a.solved and math.isfinite(b) and a.cost < b * (1 - REL_FLAG) for a, b in zip(ec, best))
         lines.append(f"Against IPOPT's best of 5 starts (line, theta2 bumps +-pi, +-2pi): expert J higher on {len(hi)} tasks "
                      f"({', '.join(f'#{j}: {a:.4f} vs {b:.4f}' for j, a, b in hi[:10])}{' ...' if len(hi) > 10 else ''}), lower on {lo}.")
-    if flags or fc:
-        lines += ["", "| flagged task (expert J higher) | run | J expert | J IPOPT |", "|---|---|---|---|"]
+    if flags or flags_w:
+        lines += ["", "| flagged task (expert J higher than IPOPT's from the same kind of start) | run | J expert | J IPOPT |",
+                  "|---|---|---|---|"]
         lines += [f"| {j} | cold | {a:.6f} | {b:.6f} |" for j, a, b in flags]
-        lines += [f"| {j} | warm | {a:.6f} | {b:.6f} |" for j, a, b in fc]
+        lines += [f"| {j} | warm (same guess) | {a:.6f} | {b:.6f} |" for j, a, b in flags_w]
     else:
-        lines.append("No task where the expert's J is higher than IPOPT's by more than 1e-6 relative.")
+        lines.append("No cold or same-guess warm task where the expert's J is higher than IPOPT's by more than 1e-6 relative.")
+    if fc:
+        lines.append(f"Sorted chain: the expert's J is higher on {len(fc)} tasks (path dependence: each solver walks its own "
+                     "sequence of local optima; not a like-for-like comparison).")
     return "\n".join(lines)
 
 

@@ -3,11 +3,13 @@
     python -m expert solve --paper-problem 1 [--N 64] [--json] [--plot out.png]
     python -m expert solve --passive shoulder --x0 0 0 5 0 --xf free 3.14159 free 0 --T 1 --N 64 [--json]
     python -m expert table [--N 64] [--out table.md]
+    python -m expert paper [--N 64] [--out out/paper]
 
 ``solve --json`` prints the Solution as one JSON object (:meth:`expert.Solution.to_dict`); without it a
 short summary.  ``--plot out.png`` writes ``out.png`` (control and states) and ``out_stroboscope.png``.
 ``table`` solves the paper's four problems from the default initialiser and prints a Markdown table
-beside the paper's numbers.  Exit status 0 when every solve converged, 1 otherwise, 2 for bad arguments.
+beside the paper's numbers; ``paper`` does the same and writes the table, each Solution as JSON and its
+figures into a folder (what ``make run`` calls).  Exit status 0 when every solve converged, 1 otherwise, 2 for bad arguments.
 """
 
 from __future__ import annotations
@@ -74,6 +76,9 @@ def _parser() -> argparse.ArgumentParser:
     t = sub.add_parser("table", help="the paper's four problems beside the paper's numbers (Markdown)")
     _add_solver_args(t)
     t.add_argument("--out", metavar="FILE.md", help="also write the table to this file")
+    q = sub.add_parser("paper", help="solve the paper's four problems; write table, JSON results and figures")
+    _add_solver_args(q)
+    q.add_argument("--out", metavar="DIR", default="out/paper", help="output folder (default out/paper)")
     return ap
 
 
@@ -96,15 +101,21 @@ def _rel(a: float, b: float) -> str:
     return f"{100.0 * (a - b) / abs(b):+.3f} %"
 
 
-def table(N: int, options: SolverOptions) -> tuple[str, bool]:
+def solve_paper(N: int, options: SolverOptions) -> dict[int, Solution]:
+    """The paper's four problems solved from the default initialiser, by problem number."""
+    return {k: solve(paper_problem(k, N=N), options=options) for k in (1, 2, 3, 4)}
+
+
+def table(N: int, options: SolverOptions, solutions: dict[int, Solution] | None = None) -> tuple[str, bool]:
     """Markdown table of the paper's problems solved from the default initialiser; (text, all converged)."""
+    if solutions is None:
+        solutions = solve_paper(N, options)
     rows = ["| problem | passive | J | theta1(T) | dtheta1(T) | paper | deviation from paper | check | iterations | "
             "starts converged | time [s] |",
             "|---|---|---|---|---|---|---|---|---|---|---|"]
     ok = True
-    for k in (1, 2, 3, 4):
-        p = paper_problem(k, N=N)
-        sol = solve(p, options=options)
+    for k, sol in solutions.items():
+        p = sol.problem
         ok &= sol.success
         x = sol.x[-1]
         ref = PAPER[k]
@@ -126,11 +137,31 @@ def table(N: int, options: SolverOptions) -> tuple[str, bool]:
     return "\n".join(rows), ok
 
 
+def _paper(N: int, opts: SolverOptions, out: str) -> int:
+    from pathlib import Path
+
+    from expert.plotting import plot_solution
+
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    solutions = solve_paper(N, opts)
+    text, ok = table(N, opts, solutions)
+    (folder / "table.md").write_text(text + "\n")
+    for k, sol in solutions.items():
+        (folder / f"problem_{k}.json").write_text(json.dumps(sol.to_dict()) + "\n")
+        plot_solution(sol, folder / f"problem_{k}.png")
+    print(text)
+    print(f"wrote {folder}/table.md, problem_k.json, problem_k.png and problem_k_stroboscope.png for k = 1..4")
+    return 0 if ok else 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = _parser()
     a = ap.parse_args(argv)
     try:
         opts = _options(a)
+        if a.cmd == "paper":
+            return _paper(a.N, opts, a.out)
         if a.cmd == "table":
             text, ok = table(a.N, opts)
             print(text)

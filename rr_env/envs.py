@@ -249,7 +249,7 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     `-terminal_penalty * sum_i (e_i / tol_i)^2` over the fixed target components, with the errors
     `e_i = x_i(T) - xf_i` (angle errors wrapped to (-pi, pi], since the observation only sees cos/sin) and
     `tol_i = angle_tol` or `velocity_tol`: an error of one tolerance in one component costs `terminal_penalty` J.
-    Rewards are in joules, like the paper's cost (problem 1's optimum spends 34518.5 J).
+    Rewards are in joules, like the paper's cost (problem 1's optimum at N = 64 spends 34528.7 J; the paper reports 34518.5 J).
 
     ## Info
 
@@ -261,6 +261,7 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     | `final_error` | final step | `(4,)` float64 errors e_i (wrapped for angles); NaN for free components |
     | `success` | final step | every fixed component within its tolerance |
     | `integration_failed` | final step | the implicit midpoint iteration failed (see Episode End) |
+    | `overspeed` | final step | a joint exceeded `max_speed` (see Episode End) |
 
     ## Starting State
 

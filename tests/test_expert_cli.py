@@ -73,3 +73,15 @@ def test_module_entry_point():
     assert proc.returncode == 0, proc.stderr
     d = json.loads(proc.stdout)
     assert np.isfinite(d["cost"]) and d["status"] == 0
+
+
+def test_paper_command_writes_table_results_and_figures(tmp_path, capsys):
+    """``python -m expert paper`` (what ``make run`` calls): every problem solved, written and re-loadable."""
+    assert main(["paper", "--N", "32", "--out", str(tmp_path)]) == 0
+    table = (tmp_path / "table.md").read_text()
+    assert table.count("\n") == 6 and "| 4 | shoulder |" in table
+    for k in (1, 2, 3, 4):
+        sol = Solution.from_dict(json.loads((tmp_path / f"problem_{k}.json").read_text()))
+        assert sol.success and sol.problem.N == 32
+        assert (tmp_path / f"problem_{k}.png").stat().st_size > 10_000
+        assert (tmp_path / f"problem_{k}_stroboscope.png").stat().st_size > 10_000
