@@ -28,6 +28,19 @@ rows).  Each interval contributes ``h P^T (d^2 G) P`` with ``P = [[I/2, I/2], [-
 vectorised over the intervals into LAPACK band storage and solved by banded LU (``gbsv``) in O(N) work.
 Inside each node the 9 components are reordered so that the band has 12 sub- and super-diagonals
 (instead of the 17 of a generic block-tridiagonal matrix with 9x9 blocks).
+
+## Fast kernels
+
+:class:`Workspace` evaluates R and dR/dU with few numpy calls (this is what the Newton loop uses):
+the terms of G_X, G_X' and the z-dependent Hessian entries are linear maps of one feature matrix
+(products of ``beta sin x2``, ``beta cos x2``, the multipliers and low-order monomials; :func:`_feature_maps`),
+the 14 varying Hessian values per interval go into the band storage through a two-interval stencil
+extracted once per (N, variant, fixed components) from the generic sparse map :func:`_assembly` and checked
+against it at every node (:func:`_stencil`, about 20 ms, cached), and the LU is LAPACK ``dgbtrf`` in a
+preallocated buffer with ``dgbtrs`` for the solves (reused by chord steps, :func:`expert.newton.damped_newton`).
+:func:`residual_reference` and :func:`jacobian_banded_reference` are the direct (slower) versions; the
+globalised Newton of :mod:`expert.globalization` keeps using them, because its path from far-away starts is
+sensitive to rounding (a different rounding of R changed the local optimum found for 2 of 50 suite tasks).
 """
 
 from __future__ import annotations
@@ -38,6 +51,8 @@ from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg.lapack import dgbsv as _gbsv
+from scipy.linalg.lapack import dgbtrf as _gbtrf
+from scipy.linalg.lapack import dgbtrs as _gbtrs
 
 from expert import formulation as fm
 from expert.problem import Problem
@@ -50,12 +65,15 @@ __all__ = [
     "nodes_from_trajectory",
     "trajectory_from_nodes",
     "residual",
+    "residual_reference",
     "objective",
     "objective_gradient",
     "constraint_values",
     "Blocks",
     "blocks",
     "jacobian_banded",
+    "jacobian_banded_reference",
+    "Workspace",
     "jacobian_dense",
     "newton_direction",
 ]
@@ -116,6 +134,11 @@ def trajectory_from_nodes(X: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarr
 
 def residual(disc: Discretization, U: np.ndarray) -> np.ndarray:
     """Residual ``(N, 9)`` of the system (38)-(39) at the unknowns ``U`` (rows: nodes 1..N)."""
+    return Workspace(disc).residual(np.asarray(U, dtype=np.float64).reshape(disc.N, NX))
+
+
+def residual_reference(disc: Discretization, U: np.ndarray) -> np.ndarray:
+    """:func:`residual` written directly from :func:`expert.formulation.gradient` (slow; for checks)."""
     U = np.asarray(U, dtype=np.float64).reshape(disc.N, NX)
     g = fm.gradient(disc.cf, disc.points(U))
     half = 0.5 * disc.h * g[:, :NX]
@@ -323,7 +346,14 @@ def _assembly(N: int, variant: str, fixed: tuple[bool, ...]):
 
 
 def jacobian_banded(disc: Discretization, U: np.ndarray) -> Banded:
-    """dR/dU in LAPACK band storage (:class:`Banded`), assembled by one sparse product (:func:`_assembly`)."""
+    """dR/dU in LAPACK band storage (:class:`Banded`), assembled by :class:`Workspace`."""
+    ws = Workspace(disc)
+    return Banded(ws.jacobian(np.asarray(U, dtype=np.float64).reshape(disc.N, NX)), ws.st.perm)
+
+
+def jacobian_banded_reference(disc: Discretization, U: np.ndarray) -> Banded:
+    """dR/dU in band storage by one sparse product (:func:`_assembly`) of :func:`expert.formulation.hessian_entries`
+    (slower; for checks)."""
     variant = _variant(disc.cf)
     S, const, cls = _assembly(disc.N, variant, tuple(bool(f) for f in disc.fixed))
     E = fm.hessian_entries(disc.cf, disc.points(U))
@@ -349,4 +379,383 @@ def jacobian_dense(disc: Discretization, U: np.ndarray) -> np.ndarray:
 
 def newton_direction(disc: Discretization, U: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Solve ``J(U) dU = -R`` in O(N) (banded LU); raises ``numpy.linalg.LinAlgError`` when J is singular."""
-    return jacobian_banded(disc, U).solve(-np.asarray(R).ravel(), overwrite=True)
+    ws = Workspace(disc)
+    return ws.direction(np.asarray(U, dtype=np.float64).reshape(disc.N, NX), np.asarray(R)).ravel()
+
+
+# ------------------------------------------------------------------------------------------------------
+# Fused kernels for the Newton loop (same math as residual / jacobian_banded above, fewer numpy calls)
+# ------------------------------------------------------------------------------------------------------
+
+_P = {pair: e for e, pair in enumerate(fm.HESSIAN_PATTERN)}
+_X2, _X3, _X4 = 1, 2, 3
+_V3, _V4 = NX + 2, NX + 3
+_L1, _L2 = fm.IX_LAM, fm.IX_LAM + 1
+_KERNEL_ROWS: tuple[tuple[int, ...], ...] = (
+    (_P[(_X2, _X2)],),
+    (_P[(_X2, _X3)],),
+    (_P[(_X2, _X4)],),
+    (_P[(_X2, _V3)],),
+    (_P[(_X2, _V4)],),
+    (_P[(_X3, _X3)],),
+    (_P[(_X3, _X4)], _P[(_X4, _X4)]),  # both -2 beta sin(x2) lam1
+    (_P[(_L1, _X2)],),
+    (_P[(_L1, _X3)],),
+    (_P[(_L1, _X4)],),
+    (_P[(_L1, _V3)],),  # B11
+    (_P[(_L1, _V4)], _P[(_L2, _V3)]),  # both B12
+    (_P[(_L2, _X2)],),
+    (_P[(_L2, _X3)],),
+)
+"""Entries of :data:`expert.formulation.HESSIAN_PATTERN` that depend on z, grouped by equal value; the row
+order is the one :meth:`Workspace.jacobian` computes them in.  All other entries are constants."""
+
+
+class _Stencil(NamedTuple):
+    """Structure of dR/dU in band storage as a two-interval stencil (depends on N, variant, fixed only)."""
+
+    Mv: np.ndarray
+    """``(n_cells, 2 K)``: band cell ``c`` of column node ``j`` gets ``Mv[c] @ [E(j); E(j + 1)]`` from the
+    ``K = len(_KERNEL_ROWS)`` varying Hessian values ``E`` of an interval (unscaled; ``E(N) = 0``)."""
+    Mc: np.ndarray
+    """``(n_cells, 2 C)``: the same for the ``C`` constant Hessian entries :data:`_CONST_ENTRIES` (value 1)."""
+    idx: np.ndarray
+    """``(n_cells, N)``: flat (column-major) band-storage position of every cell of every column node."""
+    fix_idx: np.ndarray
+    """Positions where the stencil does not apply (rows of fixed components, cells outside the matrix)."""
+    fix_val: np.ndarray
+    """Their values (0, or 1 on the diagonal of a fixed row)."""
+    perm: np.ndarray
+    """Band position of each natural unknown index."""
+    iperm: np.ndarray
+    """Natural index at each band position (``rhs[iperm]`` is the right-hand side in band order)."""
+
+
+_CONST_ENTRIES: tuple[int, ...] = tuple(e for e in range(len(fm.HESSIAN_PATTERN))
+                                        if e not in {e for row in _KERNEL_ROWS for e in row})
+"""Entries of :data:`expert.formulation.HESSIAN_PATTERN` that do not depend on z."""
+
+
+@lru_cache(maxsize=64)
+def _stencil(N: int, variant: str, fixed: tuple[bool, ...]) -> _Stencil:
+    """Extract the stencil from the generic sparse map :func:`_assembly` and check it against that map at
+    every column node (cells where it does not apply are listed in ``fix_idx``)."""
+    from scipy.sparse import coo_matrix, csc_matrix, hstack as sp_hstack
+
+    S, const, _ = _assembly(N, variant, fixed)
+    Sc = csc_matrix(S)
+    ne = len(fm.HESSIAN_PATTERN)
+    nrow = 2 * KL + KU + 1
+    K, C = len(_KERNEL_ROWS), len(_CONST_ENTRIES)
+    groups = list(_KERNEL_ROWS) + [(e,) for e in _CONST_ENTRIES]
+    G = len(groups)
+    k = np.arange(N)
+    cols = []
+    for row in groups:
+        col = Sc[:, k * ne + row[0]]
+        for e in row[1:]:
+            col = col + Sc[:, k * ne + e]
+        cols.append(col)
+    Sa = sp_hstack(cols).tocsr()  # (band flat, G N), column g N + k
+    Sa.sum_duplicates()
+    Sa.eliminate_zeros()
+    j0 = N // 2
+    cells, stencil = [], []
+    for pcol in range(NX):
+        for br in range(nrow):
+            f = (NX * j0 + pcol) * nrow + br
+            a, b = Sa.indptr[f], Sa.indptr[f + 1]
+            if a == b:
+                continue
+            g, kk = np.divmod(Sa.indices[a:b], N)
+            if np.any((kk != j0) & (kk != j0 + 1)):
+                raise AssertionError("band cell outside the two-interval stencil")  # pragma: no cover
+            coef = np.zeros(2 * G)
+            coef[g + G * (kk - j0)] = Sa.data[a:b]
+            cells.append((pcol, br))
+            stencil.append(coef)
+    M = np.array(stencil)
+    nc = len(cells)
+    pc = np.array([c[0] for c in cells])
+    br = np.array([c[1] for c in cells])
+    idx = (NX * k[None, :] + pc[:, None]) * nrow + br[:, None]
+    # the matrix the stencil implies, compared with the generic map
+    ci, gg, off, jj = np.meshgrid(np.arange(nc), np.arange(G), (0, 1), k, indexing="ij")
+    val = M[ci, gg + G * off]
+    ok = (val != 0.0) & (jj + off < N)
+    St = coo_matrix((val[ok], (idx[ci[ok], jj[ok]], gg[ok] * N + jj[ok] + off[ok])), shape=Sa.shape).tocsr()
+    diff = (St - Sa).tocsr()
+    diff.eliminate_zeros()
+    bad = np.flatnonzero(np.diff(diff.indptr) > 0)
+    if np.any(np.diff(Sa.indptr)[bad] > 0):
+        raise AssertionError("band cell neither stencil nor constant")  # pragma: no cover
+    covered = np.zeros(Sa.shape[0], dtype=bool)
+    covered[idx.ravel()] = True
+    if np.any(~covered[np.diff(Sa.indptr) > 0]):
+        raise AssertionError("varying band entry not covered by the stencil")  # pragma: no cover
+    fix_idx = np.union1d(bad, np.flatnonzero(const))
+    perm = _band_index(N, variant)[2]
+    iperm = np.empty_like(perm)
+    iperm[perm] = np.arange(perm.size)
+    Mv = np.hstack([M[:, :K], M[:, G:G + K]])
+    Mc = np.hstack([M[:, K:G], M[:, G + K:]])
+    out = _Stencil(Mv, Mc, idx, fix_idx, const[fix_idx].copy(), perm, iperm)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+@lru_cache(maxsize=32)
+def _const_values(cf: fm.Coefficients) -> np.ndarray:
+    """Values of the constant Hessian entries :data:`_CONST_ENTRIES` (from :func:`expert.formulation.hessian_entries`)."""
+    E0 = fm.hessian_entries(cf, np.zeros((1, 2 * NX)))[0]
+    return np.array([E0[e] for e in _CONST_ENTRIES])
+
+
+@lru_cache(maxsize=256)
+def _scaled_stencil(N: int, variant: str, fixed: tuple[bool, ...], h: float, cf: fm.Coefficients):
+    """``(stencil, M)``: ``M`` ``(n_cells, 2 K + 2)`` acts on ``[E(j); 1; E(j + 1); 1 (0 for j = N - 1)]`` with the
+    scaling h/4, 1/2, 1/h of each entry and the values of the constant entries folded in."""
+    st = _stencil(N, variant, fixed)
+    _, _, cls = _assembly(N, variant, fixed)
+    sc = np.array([0.25 * h, 0.5, 1.0 / h])
+    rs = sc[[cls[row[0]] for row in _KERNEL_ROWS]]
+    cv = _const_values(cf) * sc[[cls[e] for e in _CONST_ENTRIES]]
+    K, C = len(_KERNEL_ROWS), len(_CONST_ENTRIES)
+    M = np.empty((st.Mv.shape[0], 2 * K + 2))
+    M[:, :K] = st.Mv[:, :K] * rs
+    M[:, K] = st.Mc[:, :C] @ cv
+    M[:, K + 1:2 * K + 1] = st.Mv[:, K:] * rs
+    M[:, 2 * K + 1] = st.Mc[:, C:] @ cv
+    M.setflags(write=False)
+    return st, M
+
+
+_T = {name: i for i, name in enumerate(("1", "bs", "bc", "bs l1", "bs l2", "bc l1", "bc l2"))}
+_PL = {name: i for i, name in enumerate(("1", "x3", "x4", "x3^2", "q", "v3", "v4", "l1", "l2"))}
+_D = {name: i for i, name in enumerate(("v1", "v2", "v3", "v4", "u", "l1", "l2", "l3", "l4"))}
+
+
+def _f(t: str, p: str) -> int:
+    """Column of the product feature ``t * p`` in :meth:`Workspace._features`."""
+    return 12 + 9 * _T[t] + _PL[p]
+
+
+@lru_cache(maxsize=256)
+def _feature_maps(h: float, cf: fm.Coefficients) -> tuple[np.ndarray, np.ndarray]:
+    """``(W, WE)`` of :func:`_feature_maps_unscaled` with the G_x columns of ``W`` scaled by h/2."""
+    W0, WE = _feature_maps_unscaled(cf)
+    W = W0.copy()
+    W[:, 9:] *= 0.5 * h
+    W.setflags(write=False)
+    return W, WE
+
+
+@lru_cache(maxsize=32)
+def _feature_maps_unscaled(cf: fm.Coefficients) -> tuple[np.ndarray, np.ndarray]:
+    """``(W, WE)``: ``F @ W`` = (G_X' (9), G_x2, G_x3, G_x4) and ``F @ WE`` = the varying Hessian
+    entries in the order of :data:`_KERNEL_ROWS`, for the features ``F`` of :meth:`Workspace._features`.
+
+    Written from :func:`expert.formulation.gradient` / :func:`~expert.formulation.hessian_entries` with
+    ``B11 = alpha + 2 bc``, ``B12 = delta + bc``; the tests check R against finite differences of the block
+    Jacobian and the band storage against :func:`blocks`."""
+    a, d, S1, S2 = cf.alpha, cf.delta, cf.S1, cf.S2
+    W = np.zeros((75, 12))
+    D = _D
+    # G_X' = (l3, l4, B11 l1 + B12 l2, B12 l1 + d l2, 2u - S.l, c1, c2, c3, c4)
+    W[D["l3"], 0] = 1.0
+    W[D["l4"], 1] = 1.0
+    W[D["l1"], 2], W[D["l2"], 2], W[_f("bc", "l1"), 2], W[_f("bc", "l2"), 2] = a, d, 2.0, 1.0
+    W[D["l1"], 3], W[D["l2"], 3], W[_f("bc", "l1"), 3] = d, d, 1.0
+    W[D["u"], 4], W[D["l1"], 4], W[D["l2"], 4] = 2.0, -S1, -S2
+    # c1 = B11 v3 + B12 v4 - bs q - S1 u ;  c2 = B12 v3 + d v4 + bs x3^2 - S2 u
+    W[D["v3"], 5], W[D["v4"], 5], W[D["u"], 5] = a, d, -S1
+    W[_f("bc", "v3"), 5], W[_f("bc", "v4"), 5], W[_f("bs", "q"), 5] = 2.0, 1.0, -1.0
+    W[D["v3"], 6], W[D["v4"], 6], W[D["u"], 6] = d, d, -S2
+    W[_f("bc", "v3"), 6], W[_f("bs", "x3^2"), 6] = 1.0, 1.0
+    # c3 = v1 - x3, c4 = v2 - x4  (the midpoints x2, x3, x4 are columns 9, 10, 11)
+    W[D["v1"], 7], W[10, 7] = 1.0, -1.0
+    W[D["v2"], 8], W[11, 8] = 1.0, -1.0
+    # G_x2 = bc l2 x3^2 - bc l1 q - bs l1 (2 v3 + v4) - bs l2 v3
+    W[_f("bc l2", "x3^2"), 9], W[_f("bc l1", "q"), 9] = 1.0, -1.0
+    W[_f("bs l1", "v3"), 9], W[_f("bs l1", "v4"), 9], W[_f("bs l2", "v3"), 9] = -2.0, -1.0, -1.0
+    # G_x3 = 2 bs l2 x3 - 2 bs l1 x4 - l3 ;  G_x4 = -2 bs l1 (x3 + x4) - l4
+    W[_f("bs l2", "x3"), 10], W[_f("bs l1", "x4"), 10], W[D["l3"], 10] = 2.0, -2.0, -1.0
+    W[_f("bs l1", "x3"), 11], W[_f("bs l1", "x4"), 11], W[D["l4"], 11] = -2.0, -2.0, -1.0
+    WE = np.zeros((75, len(_KERNEL_ROWS)))
+    # (x2, x2) = -bc (l1 (2 v3 + v4) + l2 v3) - bs (l2 x3^2 - l1 q)
+    WE[_f("bc l1", "v3"), 0], WE[_f("bc l1", "v4"), 0], WE[_f("bc l2", "v3"), 0] = -2.0, -1.0, -1.0
+    WE[_f("bs l2", "x3^2"), 0], WE[_f("bs l1", "q"), 0] = -1.0, 1.0
+    # (x2, x3) = 2 bc (l2 x3 - l1 x4) ;  (x2, x4) = -2 bc l1 (x3 + x4)
+    WE[_f("bc l2", "x3"), 1], WE[_f("bc l1", "x4"), 1] = 2.0, -2.0
+    WE[_f("bc l1", "x3"), 2], WE[_f("bc l1", "x4"), 2] = -2.0, -2.0
+    # (x2, v3) = -bs (2 l1 + l2) ; (x2, v4) = -bs l1 ; (x3, x3) = 2 bs l2 ; (x3, x4) = (x4, x4) = -2 bs l1
+    WE[_f("bs l1", "1"), 3], WE[_f("bs l2", "1"), 3] = -2.0, -1.0
+    WE[_f("bs l1", "1"), 4] = -1.0
+    WE[_f("bs l2", "1"), 5] = 2.0
+    WE[_f("bs l1", "1"), 6] = -2.0
+    # (lam1, x2) = -bs (2 v3 + v4) - bc q ; (lam1, x3) = -2 bs x4 ; (lam1, x4) = -2 bs (x3 + x4)
+    WE[_f("bs", "v3"), 7], WE[_f("bs", "v4"), 7], WE[_f("bc", "q"), 7] = -2.0, -1.0, -1.0
+    WE[_f("bs", "x4"), 8] = -2.0
+    WE[_f("bs", "x3"), 9], WE[_f("bs", "x4"), 9] = -2.0, -2.0
+    # (lam1, v3) = B11 ; (lam1, v4) = (lam2, v3) = B12
+    WE[_f("1", "1"), 10], WE[_f("bc", "1"), 10] = a, 2.0
+    WE[_f("1", "1"), 11], WE[_f("bc", "1"), 11] = d, 1.0
+    # (lam2, x2) = -bs v3 + bc x3^2 ; (lam2, x3) = 2 bs x3
+    WE[_f("bs", "v3"), 12], WE[_f("bc", "x3^2"), 12] = -1.0, 1.0
+    WE[_f("bs", "x3"), 13] = 2.0
+    W.setflags(write=False)
+    WE.setflags(write=False)
+    return W, WE
+
+
+class Workspace:
+
+    """Buffers and cached index maps for fast repeated evaluation of R, dR/dU and the banded LU.
+
+    Same math as :func:`residual` and :func:`jacobian_banded` (which use it), with fewer numpy calls: only
+    the z-dependent entries of the Hessian (:data:`_KERNEL_ROWS`) are computed, and they are placed in the
+    band storage by a precomputed two-interval stencil.  One workspace per solve; it owns scratch buffers
+    (not thread-safe).  ``U`` is always ``(N, 9)`` float64.
+    """
+
+    def __init__(self, disc: Discretization):
+        self.disc = disc
+        self.N = N = disc.N
+        cf = disc.cf
+        self.h = disc.h
+        self.invh = 1.0 / disc.h
+        self.a, self.b, self.d, self.S1, self.S2 = cf.alpha, cf.beta, cf.delta, cf.S1, cf.S2
+        self.st, self.M = _scaled_stencil(N, _variant(cf), tuple(bool(f) for f in disc.fixed), float(disc.h), cf)
+        self._X = np.zeros((N + 1, NX))
+        self._X[0] = disc.X0
+        self._u0 = float(disc.X0[4])
+        K = len(_KERNEL_ROWS)
+        self.K = K
+        self.W, self.WE = _feature_maps(float(disc.h), cf)
+        self._F = np.zeros((N, 75))
+        self._F3 = self._F[:, 12:].reshape(N, 7, 9)
+        if not np.shares_memory(self._F3, self._F):  # pragma: no cover
+            raise AssertionError("feature view is a copy")
+        self._TL = np.ones((N, 7))
+        self._Pl = np.ones((N, 9))
+        self._G = np.zeros((N + 1, 12))
+        self._Ec = np.zeros((2 * K + 2, N))  # [E(j); 1; E(j + 1); 1], E(N) = 0
+        self._Ec[K] = 1.0
+        self._Ec[2 * K + 1, :-1] = 1.0
+        self._ab = np.zeros((2 * KL + KU + 1, NX * N), order="F")  # band storage, overwritten by the LU
+        self._abflat = self._ab.ravel(order="F")  # a view (Fortran order)
+        self.fixed_idx = np.flatnonzero(disc.fixed)
+        self.target_fixed = disc.target[disc.fixed]
+        self.lu = None
+        self.piv = None
+
+    def scale(self, U: np.ndarray) -> float:
+        """``1 + max_k |u_k|`` (the residual scale of the convergence test)."""
+        c = U[:, 4]
+        m = float(np.max(np.abs(c[1:] - c[:-1]))) if self.N > 1 else 0.0
+        return 1.0 + max(m, abs(float(c[0]) - self._u0)) * self.invh
+
+    # -- features ------------------------------------------------------------------------------------
+    def _features(self, U: np.ndarray) -> np.ndarray:
+        """The feature matrix ``F`` ``(N, 75)`` of ``U``: R's G-terms and the varying Hessian entries are
+        ``F @ W`` for constant ``W`` (:func:`_feature_maps`).  Columns: ``X'`` (9), the midpoints of x2..x4 (3),
+        then all products ``t * p`` with ``t`` in (1, bs, bc, bs l1, bs l2, bc l1, bc l2) and ``p`` in
+        (1, x3, x4, x3^2, q, v3, v4, l1, l2), where ``bs = beta sin x2``, ``bc = beta cos x2``,
+        ``q = 2 x3 x4 + x4^2``."""
+        X, F, TL, Pl = self._X, self._F, self._TL, self._Pl
+        X[1:] = U
+        D = F[:, 0:9]
+        np.subtract(X[1:], X[:-1], out=D)
+        D *= self.invh
+        m = F[:, 9:12]
+        np.add(X[:-1, 1:4], X[1:, 1:4], out=m)
+        m *= 0.5
+        x3, x4 = m[:, 1], m[:, 2]
+        Pl[:, 1:3] = m[:, 1:3]
+        np.multiply(x3, x3, out=Pl[:, 3])
+        q = Pl[:, 4]
+        np.add(x3, x3, out=q)
+        q += x4
+        q *= x4
+        Pl[:, 5:7] = D[:, 2:4]
+        Pl[:, 7:9] = D[:, 5:7]
+        bs, bc = TL[:, 1], TL[:, 2]
+        np.sin(m[:, 0], out=bs)
+        bs *= self.b
+        np.cos(m[:, 0], out=bc)
+        bc *= self.b
+        np.multiply(TL[:, 1:2], D[:, 5:7], out=TL[:, 3:5])
+        np.multiply(TL[:, 2:3], D[:, 5:7], out=TL[:, 5:7])
+        np.multiply(TL[:, :, None], Pl[:, None, :], out=self._F3)
+        return F
+
+    # -- residual ------------------------------------------------------------------------------------
+    def residual(self, U: np.ndarray) -> np.ndarray:
+        """R ``(N, 9)`` at ``U`` ``(N, 9)`` (eq. 38-39; fixed rows ``U_N,i - xf_i``)."""
+        F = self._features(U)
+        G = self._G
+        np.matmul(F, self.W, out=G[:-1])  # (G_X', h/2 (G_x2, G_x3, G_x4)) per interval; row N is 0
+        R = G[:-1, :9] - G[1:, :9]
+        R[:, 1:4] += G[:-1, 9:]
+        R[:, 1:4] += G[1:, 9:]
+        fi = self.fixed_idx
+        if fi.size:
+            R[-1, fi] = U[-1, fi] - self.target_fixed
+        return R
+
+    def constraints(self, U: np.ndarray) -> np.ndarray:
+        """c1..c4 at the interval midpoints ``(N, 4)`` (reuses the last residual evaluation when at ``U``)."""
+        if not np.array_equal(self._X[1:], U):
+            np.matmul(self._features(U), self.W, out=self._G[:-1])
+        return self._G[:-1, 5:9].copy()
+
+    # -- Jacobian ------------------------------------------------------------------------------------
+    def jacobian(self, U: np.ndarray) -> np.ndarray:
+        """dR/dU at ``U`` in LAPACK band storage ``(2 KL + KU + 1, 9 N)``, Fortran-ordered, band ordering
+        (a new array)."""
+        ab = np.empty((2 * KL + KU + 1, NX * self.N), order="F")
+        self._features(U)
+        self._assemble(ab.ravel(order="F"))
+        return ab
+
+    def _assemble(self, out: np.ndarray | None = None) -> None:
+        """dR/dU at the point of the last :meth:`_features` call into ``out`` (flat column-major band storage;
+        default: the workspace's LU buffer)."""
+        K = self.K
+        Ec = self._Ec
+        np.matmul(self.WE.T, self._F.T, out=Ec[:K])  # the varying Hessian entries, (K, N)
+        Ec[K + 1:2 * K + 1, :-1] = Ec[:K, 1:]
+        V = self.M @ Ec
+        st = self.st
+        ab = self._abflat if out is None else out
+        ab.fill(0.0)
+        ab[st.idx] = V
+        ab[st.fix_idx] = st.fix_val
+
+    # -- linear algebra ------------------------------------------------------------------------------
+    def factorise(self, U: np.ndarray) -> None:
+        """LU-factorise dR/dU at ``U`` in place (kept for :meth:`solve_factored`); raises LinAlgError if singular."""
+        self.lu = None
+        if not np.array_equal(self._X[1:], U):  # features of the last residual call are reused otherwise
+            self._features(U)
+        self._assemble()
+        lu, piv, info = _gbtrf(self._ab, KL, KU, overwrite_ab=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"banded LU: singular Jacobian (gbtrf info = {info})")
+        self.lu, self.piv = lu, piv
+
+    def solve_factored(self, rhs: np.ndarray) -> np.ndarray:
+        """``x`` with ``J x = rhs`` (flat, natural ordering) for the last factorised J."""
+        if self.lu is None:
+            raise np.linalg.LinAlgError("no factorisation available")
+        b = rhs[self.st.iperm]
+        x, info = _gbtrs(self.lu, KL, KU, b, self.piv, overwrite_b=1)
+        if info != 0:  # pragma: no cover - gbtrs only fails on bad arguments
+            raise np.linalg.LinAlgError(f"banded solve failed (gbtrs info = {info})")
+        return x[self.st.perm]
+
+    def direction(self, U: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """The Newton direction ``-J(U)^{-1} R`` ``(N, 9)``; keeps the factorisation for chord steps."""
+        self.factorise(U)
+        return self.solve_factored(-R.ravel()).reshape(self.N, NX)

@@ -66,7 +66,7 @@ def regularized_newton(
     sc = (lambda _U: 1.0) if scale is None else scale
     variant = dz._variant(disc.cf)
 
-    R = dz.residual(disc, U)
+    R = dz.residual_reference(disc, U)
     rn = float(np.max(np.abs(R)))
     hist, steps = [rn], []
     filt: list[tuple[float, float]] = []
@@ -118,7 +118,7 @@ def regularized_newton(
         accepted = False
         while t >= min_step:
             Ut = U + t * d
-            Rt = dz.residual(disc, Ut)
+            Rt = dz.residual_reference(disc, Ut)
             rt = float(np.max(np.abs(Rt)))
             if math.isfinite(rt):
                 if t == 1.0 and delta == 0.0 and rt <= 0.9 * rn:
@@ -152,7 +152,7 @@ def regularized_newton(
                 Ut = U + t * d
                 thetat = float(np.sum(np.abs(dz.constraint_values(disc, Ut))))
                 if math.isfinite(thetat) and thetat <= (1.0 - G_THETA) * theta:
-                    Rt = dz.residual(disc, Ut)
+                    Rt = dz.residual_reference(disc, Ut)
                     rt = float(np.max(np.abs(Rt)))
                     accepted = math.isfinite(rt)
                     break

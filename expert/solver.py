@@ -5,7 +5,9 @@
 1. The discrete system (38)-(39) of :mod:`expert.discretization` (paper's hat-function scheme; components
    implied by the passive shoulder's conservation laws are freed and get transversality conditions).
 2. With ``guess`` (a previous Solution, e.g. of a neighbouring task or another N): a warm start
-   (:func:`expert.initial.warm_start`) and damped Newton (:func:`expert.newton.damped_newton`); if that
+   (:func:`expert.initial.warm_start`) and damped Newton (:func:`expert.newton.damped_newton`, with the fused
+   kernels of :class:`expert.discretization.Workspace` and chord steps that reuse the LU factorisation
+   once the residual falls fast; ``iterations`` counts factorisations, the message the chord steps); if that
    fails, the globalised Newton from the same start, and if that fails too, the default starts.
 3. Without a guess: ``n_starts`` default starts (:func:`expert.initial.default_starts`; more, up to
    ``max_starts``, while none has converged), each solved by the globalised Newton (:func:`expert.globalization.regularized_newton`); the converged solution of lowest
@@ -183,25 +185,30 @@ def _nan(v: Any) -> float:
 
 
 def _run(disc: dz.Discretization, start: Start, method: str, opts: SolverOptions) -> tuple[NewtonResult, StartReport]:
-    def scale(U: np.ndarray) -> float:
-        X5 = np.concatenate([[0.0], np.asarray(U).reshape(disc.N, dz.NX)[:, 4]])
-        return 1.0 + float(np.max(np.abs(np.diff(X5)))) / disc.h
+    ws = dz.Workspace(disc)
+
+    def scale(U: np.ndarray) -> float:  # 1 + max_k |u_k|
+        return ws.scale(np.asarray(U).reshape(disc.N, dz.NX))
 
     U0 = start.X[1:].copy()
     U0[-1, disc.fixed] = disc.target[disc.fixed]
     t0 = time.perf_counter()
     with np.errstate(all="ignore"):
-        res = _newton(disc, U0, method, opts, scale)
+        res = _newton(disc, ws, U0, method, opts, scale)
     cost = dz.objective(disc, res.z) if np.all(np.isfinite(res.z)) else math.inf
     rep = StartReport(start.label, method, res.converged, res.status, res.iterations, cost, res.residual_norm,
                       time.perf_counter() - t0)
     return res, rep
 
 
-def _newton(disc: dz.Discretization, U0: np.ndarray, method: str, opts: SolverOptions, scale) -> NewtonResult:
+def _newton(disc: dz.Discretization, ws: dz.Workspace, U0: np.ndarray, method: str, opts: SolverOptions,
+            scale) -> NewtonResult:
     if method == "newton":
-        return damped_newton(lambda U: dz.residual(disc, U).ravel(), lambda U, R: dz.newton_direction(disc, U, R),
-                             U0.ravel(), tol=opts.tol, scale=scale, max_iter=opts.max_iter)
+        shape = (disc.N, dz.NX)
+        return damped_newton(lambda z: ws.residual(z.reshape(shape)),
+                             lambda z, R: ws.direction(z.reshape(shape), R).ravel(),
+                             U0.ravel(), tol=opts.tol, scale=scale, max_iter=opts.max_iter,
+                             chord=lambda z, R: ws.solve_factored(-R.ravel()))
     return regularized_newton(disc, U0, tol=opts.tol, scale=scale, max_iter=opts.max_iter)
 
 

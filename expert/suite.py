@@ -18,6 +18,7 @@ checked independently of the solver:
 A task counts as solved when the solver reports success *and* both checks pass (``tol`` = 1e-6).
 Results are appended to a JSON-lines file as they come (one object per task), so an interrupted run resumes
 where it stopped: tasks already in the file (same passive joint, seed, index and task) are not solved again.
+The file does not record the solver's version: start a new file after changing the solver.
 
 CLI::
 
@@ -169,7 +170,7 @@ class SuiteReport:
             f"median / max solve s | tasks/s | median iterations | max replay error (solved) |",
             "|---|---|---|---|---|---|---|---|---|---|",
             f"| {self.passive} | {self.seed} | {self.n_tasks} | {self.n_solved} | {100 * self.success_rate:.1f}% | "
-            f"{len(self.false_successes)} | {np.median(wt):.4f} / {np.max(wt):.4f} | {len(wt) / np.sum(wt):.2f} | "
+            f"{len(self.false_successes)} | {np.median(wt):.4f} / {np.max(wt):.4f} | {(len(wt) / np.sum(wt) if np.sum(wt) > 0 else math.nan):.2f} | "
             f"{np.median(its):.0f} | {np.max(rep):.2e} |",
         ]
         hows: dict[str, int] = {}
@@ -299,8 +300,13 @@ def run_suite(
         bar = tqdm(todo, desc=f"suite {passive}", disable=not progress, initial=len(done), total=n_tasks)
         n_bad = sum(not r.solved for r in done.values())
         for i in bar:
-            problem = Problem.from_task(tasks[i], passive, params)
-            r = _solve_one(solve, problem, passive, seed, i, tasks[i], tol)
+            try:
+                problem = Problem.from_task(tasks[i], passive, params)
+            except ValueError as exc:  # e.g. unreachable with a passive shoulder: a reported failure
+                r = TaskResult(passive, seed, i, tasks[i].to_dict(), False, False, "invalid_problem", str(exc),
+                               None, None, 0.0, None, None, "")
+            else:
+                r = _solve_one(solve, problem, passive, seed, i, tasks[i], tol)
             results[i] = r
             n_bad += not r.solved
             if fh is not None:

@@ -99,3 +99,16 @@ def test_suite_with_casadi_solver_verifies_and_resumes(cm, tmp_path):
     v = verify_solution(pb, bad, r.cost)
     assert not v.ok and "replay misses the target" in v.message
     assert not verify_solution(pb, r.u, 1.01 * r.cost).ok
+
+
+def test_suite_reports_an_unreachable_task_as_a_failure_with_its_reason():
+    from expert.suite import run_suite
+    from rr_env.tasks import Task, TaskSampler
+
+    class Unreachable(TaskSampler):
+        def sample_many(self, n, seed):  # theta1(T) contradicts the holonomic constraint (eq. 62)
+            return [Task(x0=(0.0, 0.0, 0.0, 0.0), xf=(1.0, math.pi, None, 0.0), T=1.0)] * n
+
+    rep = run_suite("shoulder", 1, sampler=Unreachable("shoulder"), solve=lambda p: None, progress=False)
+    (r,) = rep.failures
+    assert r.status == "invalid_problem" and "holonomic" in r.message

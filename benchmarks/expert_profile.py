@@ -1,0 +1,182 @@
+"""Where the expert's time goes: warm-started and cold solves, and the cost of one Newton iteration.
+
+    python benchmarks/expert_profile.py [--n 25] [--seed 0] [--delta 0.05] [--repeats 5]
+                                        [--save FILE.npz] [--compare FILE.npz]
+
+Pairs: the paper's four problems (N = 64) and ``--n`` tasks per passive joint from
+``rr_env.tasks.TaskSampler(passive).sample_many(n, seed)``.  For each pair the base problem is solved cold
+(default initialiser, timed once), then its *neighbour* (the same task with the theta2(T) target moved by
+``--delta`` rad) is solved with ``guess=`` the base solution, ``--repeats`` times; the best time counts.
+Times are wall time around ``expert.solve`` (single-threaded Python).
+
+The per-iteration breakdown times the kernels of one damped-Newton iteration at the warm start point of
+every neighbour (median of 50 calls each): residual R(U), Jacobian assembly into band storage, banded LU
+factorisation and the triangular solves.
+
+``--save`` stores J, x, u of every warm and cold solve; ``--compare`` checks a later run against such a file
+(max |dJ| / J, max |dx|, max |du| / (1 + max |u|)), to show that a speed-up did not change the results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+from scipy.linalg import lapack
+
+from expert import paper_problem, solve
+from expert import discretization as dz
+from expert.initial import warm_start
+from expert.problem import Problem
+from rr_env.tasks import TaskSampler
+
+
+def neighbour(p: Problem, delta: float) -> Problem:
+    """The same task with the theta2(T) target moved by ``delta`` rad."""
+    xf = list(p.xf)
+    xf[1] = xf[1] + delta
+    return Problem(p.passive, p.x0, tuple(xf), p.T, p.N, p.params)
+
+
+def _median_us(f, n: int = 50) -> float:
+    f()
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t0)
+    return 1e6 * float(np.median(ts))
+
+
+def kernel_times(disc: dz.Discretization, U: np.ndarray) -> dict[str, float]:
+    """Median microseconds of the kernels of one Newton iteration at ``U`` ``(N, 9)``."""
+    if hasattr(dz, "Workspace"):  # the fused kernels the solver uses
+        ws = dz.Workspace(disc)
+        Uf = np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, dz.NX)
+        ab = ws.jacobian(Uf)
+        out = {"residual": _median_us(lambda: ws.residual(Uf)),
+               "jacobian": _median_us(lambda: ws._assemble()),
+               "jacobian, with its own feature evaluation": _median_us(lambda: ws.jacobian(Uf))}
+        out["factorise"] = (_median_us(lambda: lapack.dgbtrf(ab.copy(order="F"), dz.KL, dz.KU, overwrite_ab=1))
+                            - _median_us(lambda: ab.copy(order="F")))
+        ws.factorise(Uf)
+        r = ws.residual(Uf).ravel().copy()
+        out["solve"] = _median_us(lambda: ws.solve_factored(r))
+        return out
+    R = dz.residual(disc, U)
+    B = dz.jacobian_banded(disc, U)
+    ab = B.ab
+    lu, piv, _ = lapack.dgbtrf(ab.copy(order="F"), dz.KL, dz.KU)
+    b = R.ravel()[B.perm]
+    return {"residual": _median_us(lambda: dz.residual(disc, U)),
+            "jacobian": _median_us(lambda: dz.jacobian_banded(disc, U)),
+            "factorise": _median_us(lambda: lapack.dgbtrf(ab.copy(order="F"), dz.KL, dz.KU)),
+            "solve": _median_us(lambda: lapack.dgbtrs(lu, dz.KL, dz.KU, b, piv))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=25, help="suite tasks per passive joint")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--delta", type=float, default=0.05, help="theta2(T) shift of the neighbour [rad]")
+    ap.add_argument("--repeats", type=int, default=5, help="warm solves per pair (best counts)")
+    ap.add_argument("--save", help="store J, x, u of every solve in this .npz")
+    ap.add_argument("--compare", help="compare J, x, u with a file written by --save")
+    a = ap.parse_args(argv)
+
+    names, bases = [], []
+    for k in (1, 2, 3, 4):
+        names.append(f"paper {k}")
+        bases.append(paper_problem(k))
+    for passive in ("elbow", "shoulder"):
+        for i, task in enumerate(TaskSampler(passive).sample_many(a.n, a.seed)):
+            names.append(f"{passive} {i}")
+            bases.append(Problem.from_task(task, passive))
+
+    cold_t, warm_t, warm_it, kern, store = [], [], [], [], {}
+    fails = []
+    for name, p in zip(names, bases):
+        t0 = time.perf_counter()
+        base = solve(p)
+        cold_t.append(time.perf_counter() - t0)
+        store[f"{name}/cold/J"] = base.cost
+        store[f"{name}/cold/x"] = base.x
+        store[f"{name}/cold/u"] = base.u
+        if not base.success:
+            fails.append(f"{name} cold")
+            continue
+        q = neighbour(p, a.delta)
+        best, sol = np.inf, None
+        for _ in range(a.repeats):
+            t0 = time.perf_counter()
+            sol = solve(q, guess=base)
+            best = min(best, time.perf_counter() - t0)
+        if not (sol.success and sol.how.startswith("warm start") and "failed" not in sol.how):
+            fails.append(f"{name} warm ({sol.how[:40]})")
+        warm_t.append(best)
+        warm_it.append(sol.iterations)
+        store[f"{name}/warm/J"] = sol.cost
+        store[f"{name}/warm/x"] = sol.x
+        store[f"{name}/warm/u"] = sol.u
+        disc = dz.Discretization.from_problem(q)
+        st = warm_start(q, p, base.x, base.u, base.lam)
+        U0 = st.X[1:].copy()
+        U0[-1, disc.fixed] = disc.target[disc.fixed]
+        kern.append(kernel_times(disc, U0))
+
+    wt, ct = 1e3 * np.array(warm_t), 1e3 * np.array(cold_t)
+    paper_w = wt[:4]
+    print(f"Command: `python benchmarks/expert_profile.py {' '.join(sys.argv[1:] if argv is None else argv)}`\n")
+    print(f"{len(bases)} pairs (paper problems 1-4, {a.n} elbow + {a.n} shoulder TaskSampler tasks, seed {a.seed}); "
+          f"neighbour: theta2(T) + {a.delta} rad; N = 64\n")
+    print("| solve | median ms | mean ms | min ms | max ms | median iterations |")
+    print("|---|---|---|---|---|---|")
+    print(f"| warm (best of {a.repeats}) | {np.median(wt):.3f} | {np.mean(wt):.3f} | {np.min(wt):.3f} | "
+          f"{np.max(wt):.3f} | {np.median(warm_it):.0f} |")
+    print(f"| warm, paper problems 1-4 | {np.median(paper_w):.3f} | {np.mean(paper_w):.3f} | {np.min(paper_w):.3f} | "
+          f"{np.max(paper_w):.3f} | {np.median(warm_it[:4]):.0f} |")
+    print(f"| cold (default initialiser, once) | {np.median(ct):.2f} | {np.mean(ct):.2f} | {np.min(ct):.2f} | "
+          f"{np.max(ct):.2f} | - |")
+    print()
+    keys = ("residual", "jacobian", "factorise", "solve")
+    med = {k: float(np.median([d[k] for d in kern])) for k in kern[0]}
+    print("| kernel of one Newton iteration (median over pairs) | us |")
+    print("|---|---|")
+    for k in med:
+        print(f"| {k} | {med[k]:.1f} |")
+    print(f"| sum (residual + jacobian + factorise + solve) | {sum(med[k] for k in keys):.1f} |")
+    print("\n(jacobian: band assembly from the features of the residual evaluation at the same point, which is "
+          "how the solver calls it; factorise: LAPACK dgbtrf alone; solve: dgbtrs with the permutations.)")
+    print()
+    print("Warm solve ms per paper problem: " + ", ".join(f"{n}: {t:.3f} ({i} it)" for n, t, i in
+                                                        zip(names[:4], paper_w, warm_it[:4])))
+    if fails:
+        print("Not a converged warm solve / failed cold solve: " + ", ".join(fails))
+    if a.save:
+        np.savez(a.save, **store)
+    if a.compare:
+        ref = np.load(a.compare)
+        dJ = dx = du = 0.0
+        changed = []
+        for key in ref.files:
+            if key not in store:
+                continue
+            if key.endswith("/J"):
+                e = abs(float(store[key]) - float(ref[key])) / max(1.0, abs(float(ref[key])))
+                dJ = max(dJ, e)
+                if e > 1e-6:
+                    changed.append(f"{key[:-2]}: J {float(ref[key]):.6f} -> {float(store[key]):.6f}")
+            elif key.endswith("/x"):
+                dx = max(dx, float(np.max(np.abs(store[key] - ref[key]))))
+            else:
+                du = max(du, float(np.max(np.abs(store[key] - ref[key])) / (1.0 + np.max(np.abs(ref[key])))))
+        print(f"\nAgainst {a.compare}: max rel dJ = {dJ:.2e}, max |dx| = {dx:.2e}, max |du| / (1 + max|u|) = {du:.2e}")
+        if changed:
+            print("Solves whose J changed by more than 1e-6 (relative): " + "; ".join(changed))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
