@@ -254,8 +254,10 @@ def main(argv: list[str] | None = None) -> None:
     t0 = time.perf_counter()
     for passive in ("elbow", "shoulder"):  # build the IPOPT NLPs before timing anything
         cm.solve_casadi(passive, (0, 0, 0, 0), (0.1, 0.1, 0, 0) if passive == "elbow" else (None, 0.1, None, 0), 1.0, 64)
+    for k in (1, 2, 3, 4):  # and the expert's cached band stencils (one per N, variant and fixed mask)
+        solve(paper_problem(k))
     print(f"Command: `python benchmarks/bench_expert.py {' '.join(argv if argv is not None else sys.argv[1:])}`  "
-          f"(IPOPT NLP construction for N=64, both variants: {time.perf_counter() - t0:.2f} s, excluded)\n")
+          f"(IPOPT NLP construction and expert stencil caches for N=64: {time.perf_counter() - t0:.2f} s, excluded)\n")
     print(bench_paper(a.delta, repeats))
     print()
     for passive in (("elbow", "shoulder") if a.passive == "both" else (a.passive,)):

@@ -20,7 +20,10 @@ matrix (the Jacobian of R) but
   ``||R||_inf`` by 10 % (no Maratos effect close to the solution);
 * when no step length is acceptable, takes a restoration step: the Newton system with a very large primal
   regularisation, which is the minimum-norm step onto the linearised constraints, accepted when it reduces
-  ``theta``.
+  ``theta``;
+* when the residual runs away (the multipliers blow up while the filter keeps the states in check), resets
+  the multipliers to their least-squares values (:func:`least_squares_multipliers`, at most 3 times), and
+  ends the start as diverged (``STALLED``) if the residual still grows past ``1e14`` times its start.
 
 Near a non-degenerate local minimum it takes full unregularised steps, i.e. it is Newton's method of the
 paper with quadratic convergence.  Result: :class:`expert.newton.NewtonResult`.
@@ -35,11 +38,35 @@ import numpy as np
 from expert import discretization as dz
 from expert.newton import CONVERGED, MAX_ITER, SINGULAR, STALLED, STATUS_NAMES, NewtonResult, _order
 
-__all__ = ["regularized_newton"]
+__all__ = ["regularized_newton", "least_squares_multipliers"]
 
 NX = dz.NX
 G_THETA, G_PHI, F_DELTA, S_THETA, S_PHI = 1e-5, 1e-5, 1.0, 1.1, 2.3
 RESTORE_DELTA = 1e6
+DUAL_RESET = 1e8
+"""A residual this many times the starting one (plus 1) means the multipliers ran away: reset them."""
+DIVERGED = 1e14
+"""A residual this many times the starting one (plus 1), after the resets, ends the start as diverged."""
+MAX_DUAL_RESETS = 3
+
+
+def least_squares_multipliers(disc: dz.Discretization, U: np.ndarray) -> np.ndarray:
+    """``U`` with the multiplier components X6..X9 replaced by their least-squares values.
+
+    The residual (38)-(39) is linear in the multiplier nodes, so for fixed states and torques one linear
+    least-squares solve gives the multipliers that best satisfy the stationarity rows (as interior-point codes
+    initialise their multipliers).
+    """
+    U = np.array(U, dtype=np.float64).reshape(disc.N, NX)
+    dual = np.zeros((disc.N, NX), dtype=bool)
+    dual[:, 5:] = True
+    cols = np.flatnonzero(dual.ravel())
+    J = dz.jacobian_dense(disc, U)
+    R = dz.residual_reference(disc, U).ravel()
+    step, *_ = np.linalg.lstsq(J[:, cols], -R, rcond=None)
+    flat = U.ravel()
+    flat[cols] += step
+    return flat.reshape(disc.N, NX)
 
 
 def regularized_newton(
@@ -73,6 +100,7 @@ def regularized_newton(
     theta_max = None
     n_restore = 0
     max_restore = 50
+    n_resets = 0
     delta_last = 0.0
 
     def done(status: int, it: int, extra: str = "") -> NewtonResult:
@@ -162,6 +190,13 @@ def regularized_newton(
         if not accepted:
             return done(STALLED, it + 1, f" (no step accepted by the filter down to {min_step:.1e})")
         U, R, rn = Ut, Rt, rt
+        if rn > DUAL_RESET * (1.0 + hist[0]) and n_resets < MAX_DUAL_RESETS:
+            n_resets += 1
+            U = least_squares_multipliers(disc, U)
+            R = dz.residual_reference(disc, U)
+            rn = float(np.max(np.abs(R)))
         hist.append(rn)
         steps.append(t)
+        if not rn <= DIVERGED * (1.0 + hist[0]):
+            return done(STALLED, it + 1, f" (diverged: the residual grew to {rn:.1e} after {n_resets} multiplier resets)")
     raise AssertionError("unreachable")  # pragma: no cover

@@ -59,16 +59,16 @@ class SolverOptions:
     |-------|---------|
     | ``tol`` [1e-10] | convergence: ``||R||_inf <= tol * (1 + max_k |u_k|)`` (R of eq. 38-39) |
     | ``max_iter`` [200] | Newton iterations per start |
-    | ``n_starts`` [5] | default starts always tried when there is no guess (:data:`expert.initial.LADDER` first) |
-    | ``max_starts`` [15] | if none of them converges, further (random) starts up to this total |
+    | ``n_starts`` [16] | default starts always tried when there is no guess (the 7 of :data:`expert.initial.LADDER`, then random bumps) |
+    | ``max_starts`` [24] | if none of them converges, further (random) starts up to this total |
     | ``seed`` [0] | seed of the random starts beyond the ladder |
     | ``fallback`` [True] | after a failed warm start, try the default starts |
     """
 
     tol: float = 1e-10
     max_iter: int = 200
-    n_starts: int = 5
-    max_starts: int = 15
+    n_starts: int = 16
+    max_starts: int = 24
     seed: int = 0
     fallback: bool = True
 

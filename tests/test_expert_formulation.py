@@ -104,3 +104,20 @@ def test_objective_gradient_matches_finite_differences():
         e[j, 4] = eps
         fd = (dz.objective(disc, U + e) - dz.objective(disc, U - e)) / (2 * eps)
         assert abs(fd - g[j, 4]) < 1e-5 * (1 + abs(fd))
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_fast_kernels_match_the_reference_assembly(k):
+    """The Workspace kernels (features x constant maps, band stencil) equal the direct formulas at a generic point."""
+    p = paper_problem(k, N=16)
+    disc = dz.Discretization.from_problem(p)
+    rng = np.random.default_rng(k)
+    U = rng.normal(size=(p.N, dz.NX)) * np.array([1, 1, 3, 3, 10, 30, 30, 30, 30])
+    U[-1, disc.fixed] = disc.target[disc.fixed]
+    R, R_ref = dz.residual(disc, U), dz.residual_reference(disc, U)
+    assert np.max(np.abs(R - R_ref)) <= 1e-12 * (1.0 + np.max(np.abs(R_ref)))
+    # Both band assemblies solve the dense Jacobian's system.
+    dense = dz.jacobian_dense(disc, U)
+    rhs = rng.normal(size=dz.NX * p.N)
+    for band in (dz.jacobian_banded(disc, U), dz.jacobian_banded_reference(disc, U)):
+        assert np.allclose(dense @ band.solve(rhs), rhs, rtol=1e-8, atol=1e-8)
