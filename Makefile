@@ -33,9 +33,11 @@ test-slow: $(STAMP)
 
 ## Benchmarks (environment speed, integrator accuracy, expert vs CasADi+IPOPT, convergence order).
 bench: $(STAMP)
-	$(PY) benchmarks/bench_env.py
-	$(PY) benchmarks/convergence_order.py
-	$(PY) benchmarks/bench_expert.py
+	$(PY) benchmarks/bench_env.py --markdown
+	$(PY) benchmarks/integrator_accuracy.py
+	$(PY) benchmarks/convergence_order.py --casadi
+	$(PY) benchmarks/expert_profile.py
+	$(PY) benchmarks/bench_expert.py --n 200
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache
