@@ -90,8 +90,12 @@ def _midpoint_c(p: ArmParams, passive: str, th1, th2, w1, w2, u, dt: float):
         a = a - sa
         b = b - sb
         size = max(_absmax(sa), _absmax(sb))
-        # Converged, or stalled at the round-off floor (the steps stopped shrinking near tolerance).
-        if size <= MIDPOINT_TOL * scale or (size >= last and size <= 1e3 * MIDPOINT_TOL * scale):
+        # Converged: the step, or the error left after it as the contraction rate theta = size / last
+        # predicts it (theta / (1 - theta) * size, the stopping rule of Hairer & Wanner's implicit
+        # Runge-Kutta codes), is below tolerance; or stalled at the round-off floor.
+        theta = size / last
+        if (size <= MIDPOINT_TOL * scale or (theta < 0.5 and last < math.inf and theta / (1.0 - theta) * size <= MIDPOINT_TOL * scale)
+                or (size >= last and size <= 1e3 * MIDPOINT_TOL * scale)):
             break
         last = size
     else:
