@@ -40,6 +40,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 from tqdm.auto import tqdm
 
+from rr_env.envs import DEFAULT_MAX_TORQUE
 from rr_env.integrators import rollout
 from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler
@@ -112,6 +113,8 @@ class TaskResult:
     cost_error: float | None
     how: str
     """The solver's account of how the solution was found (``Solution.how``), if any."""
+    max_abs_u: float | None = None
+    """Peak torque ``max_k |u_k|`` of the returned solution [N m] (compare with the env's ``max_torque``)."""
 
     def to_json(self) -> str:
         d = asdict(self)
@@ -173,6 +176,11 @@ class SuiteReport:
             f"{len(self.false_successes)} | {np.median(wt):.4f} / {np.max(wt):.4f} | {(len(wt) / np.sum(wt) if np.sum(wt) > 0 else math.nan):.2f} | "
             f"{np.median(its):.0f} | {np.max(rep):.2e} |",
         ]
+        um = np.array([r.max_abs_u for r in ok if r.max_abs_u is not None])
+        if um.size:
+            lines += ["", f"Peak optimal torque max_k |u_k| over the solved tasks: median {np.median(um):.1f} N m, "
+                          f"max {np.max(um):.1f} N m; {int(np.sum(um > DEFAULT_MAX_TORQUE))} tasks above the environments' "
+                          f"default max_torque of {DEFAULT_MAX_TORQUE:g} N m."]
         hows: dict[str, int] = {}
         for r in ok:
             hows[_how_key(r.how)] = hows.get(_how_key(r.how), 0) + 1
@@ -243,8 +251,10 @@ def _solve_one(solve: Callable, problem: Any, passive: str, seed: int, index: in
     solved = success and v.ok
     if success and not v.ok:
         status, message = "verification_failed", f"solver reported success but {v.message}"
+    u = np.asarray(getattr(sol, "u"), dtype=np.float64)
+    umax = float(np.max(np.abs(u))) if u.size and np.all(np.isfinite(u)) else None
     return TaskResult(passive, seed, index, task.to_dict(), solved, success, status, message, cost,
-                      None if iters is None else int(iters), wall, v.replay_error, v.cost_error, how)
+                      None if iters is None else int(iters), wall, v.replay_error, v.cost_error, how, umax)
 
 
 def run_suite(
