@@ -112,20 +112,13 @@ def refinement(params: ArmParams, passive: str, x: np.ndarray, u, dt, max_step_a
     return np.minimum(MAX_REFINE, np.ceil(np.minimum(est / max_step_angle, MAX_REFINE))).astype(np.int64).clip(1)
 
 
-def _midpoint_substeps(params: ArmParams, passive: str, x, u, dt, m: int):
-    h = dt / m
-    for _ in range(m):
-        x = integrators.step(params, passive, x, u, h, "midpoint")
-    return x
-
-
 def advance(
     params: ArmParams, passive: str, x: np.ndarray, u, dt, method: str, substeps: int,
     max_step_angle: float | None = None,
 ) -> np.ndarray:
     """One control step of the env(s): :func:`rr_env.integrators.step` with constant torque ``u``.
 
-    ``substeps`` applies to ``"midpoint"`` as well as ``"rk4"`` (``integrators.step`` uses it for RK4 only).  For
+    ``substeps`` applies to ``"midpoint"`` and ``"rk4"`` alike.  For
     ``"midpoint"`` with ``max_step_angle`` set, states whose step is predicted to turn a joint by more than
     ``max_step_angle`` [rad] (see :func:`refinement`) are advanced with that many more midpoint substeps; states
     that stay within it (every step of the paper's problems at N = 64) get exactly one midpoint step, the
@@ -134,7 +127,7 @@ def advance(
     if method == "midpoint":
         m = refinement(params, passive, x, u, dt, max_step_angle)
         if np.ndim(x) == 1:
-            return _midpoint_substeps(params, passive, x, u, dt, int(m) * substeps)
+            return integrators.step(params, passive, x, u, dt, "midpoint", int(m) * substeps)
         m = m * substeps
         if np.all(m == 1):
             return integrators.step(params, passive, x, u, dt, "midpoint")

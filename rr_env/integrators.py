@@ -1,7 +1,8 @@
 """Time stepping of the arm with the torque held constant over each control step.
 
 ``midpoint`` (default)
-    The implicit midpoint rule ``x+ = x + dt f((x + x+)/2, u)``.  It is exactly the discretisation of the
+    The implicit midpoint rule ``x+ = x + dt f((x + x+)/2, u)`` (``substeps`` equal steps per control step;
+    1, the default, is the expert's discretisation).  It is exactly the discretisation of the
     dynamics constraints that the paper's hat-function scheme (eq. 36-38) produces: piecewise-linear states,
     derivatives as difference quotients, everything else evaluated at the interval midpoint.  An optimal
     control sequence computed by :mod:`expert` at the same N therefore replays onto its target to solver
@@ -107,11 +108,25 @@ def _midpoint_c(p: ArmParams, passive: str, th1, th2, w1, w2, u, dt: float):
     return th1 + dt * a, th2 + dt * b, 2.0 * a - w1, 2.0 * b - w2
 
 
-def midpoint_step(params: ArmParams, passive: str, x: np.ndarray, u, dt: float) -> np.ndarray:
-    """One implicit-midpoint step of length ``dt`` [s] with constant actuated torque ``u`` [N m]."""
+def _check_substeps(substeps: int) -> int:
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+    return int(substeps)
+
+
+def midpoint_step(params: ArmParams, passive: str, x: np.ndarray, u, dt, substeps: int = 1) -> np.ndarray:
+    """``substeps`` implicit-midpoint steps covering ``dt`` [s] with constant actuated torque ``u`` [N m].
+
+    ``dt`` may be an array over the batch (per-state step lengths).
+    """
+    n = _check_substeps(substeps)
     x = np.asarray(x, dtype=np.float64)
     uu = float(u) if x.ndim == 1 else np.broadcast_to(np.asarray(u, dtype=np.float64), x.shape[:-1])
-    return _join(_midpoint_c(params, passive, *_split(x), uu, dt), x)
+    h = dt / n
+    y = _split(x)
+    for _ in range(n):
+        y = _midpoint_c(params, passive, *y, uu, h)
+    return _join(y, x)
 
 
 def _deriv_c(p: ArmParams, passive: str, th1, th2, w1, w2, u):
@@ -121,8 +136,7 @@ def _deriv_c(p: ArmParams, passive: str, th1, th2, w1, w2, u):
 
 def rk4_step(params: ArmParams, passive: str, x: np.ndarray, u, dt: float, substeps: int = 1) -> np.ndarray:
     """``substeps`` classical RK4 steps covering ``dt`` [s] with constant torque ``u``."""
-    if int(substeps) != substeps or substeps < 1:
-        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+    _check_substeps(substeps)
     x = np.asarray(x, dtype=np.float64)
     uu = float(u) if x.ndim == 1 else np.broadcast_to(np.asarray(u, dtype=np.float64), x.shape[:-1])
     y = _split(x)
@@ -159,7 +173,7 @@ def step(params: ArmParams, passive: str, x: np.ndarray, u, dt: float, method: s
     """Advance the state(s) ``x`` by one control step ``dt`` with the named method."""
     actuated_index(passive)  # validates
     if method == "midpoint":
-        return midpoint_step(params, passive, x, u, dt)
+        return midpoint_step(params, passive, x, u, dt, substeps)
     if method == "rk4":
         return rk4_step(params, passive, x, u, dt, substeps)
     if method == "reference":

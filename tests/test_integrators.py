@@ -98,3 +98,16 @@ def test_integrator_errors():
         I.step(P, "elbow", X0, 0.0, 0.1, method="rk4", substeps=0)
     with pytest.raises(ValueError, match="passive must be"):
         I.step(P, "knee", X0, 0.0, 0.1)
+
+
+def test_midpoint_substeps_equal_smaller_steps():
+    """``substeps`` is honoured by the midpoint rule too (single state and batch alike)."""
+    a = I.step(P, "elbow", X0, 7.0, 0.1, "midpoint", substeps=4)
+    b = X0
+    for _ in range(4):
+        b = I.step(P, "elbow", b, 7.0, 0.025, "midpoint")
+    assert np.allclose(a, b, rtol=0, atol=1e-13)
+    batch = I.step(P, "elbow", np.stack([X0, X0]), np.array([7.0, 7.0]), 0.1, "midpoint", substeps=4)
+    assert np.allclose(batch, a[None], rtol=0, atol=1e-13)
+    with pytest.raises(ValueError, match="substeps must be a positive integer"):
+        I.step(P, "elbow", X0, 0.0, 0.1, method="midpoint", substeps=0)
