@@ -37,8 +37,11 @@ STATE_NAMES: tuple[str, str, str, str] = ("theta1", "theta2", "dtheta1", "dtheta
 _TASK_KEYS = ("x0", "xf", "T", "N")
 
 
-def wrap_angle(a: float) -> float:
-    """Wrap an angle [rad] to (-pi, pi]."""
+def wrap_angle(a):
+    """Wrap an angle [rad] to (-pi, pi]: a float for a float, an array (elementwise) for an array."""
+    if isinstance(a, np.ndarray):
+        w = np.remainder(a + math.pi, 2.0 * math.pi) - math.pi
+        return np.where(w == -math.pi, math.pi, w)
     w = math.remainder(a, 2.0 * math.pi)
     return math.pi if w == -math.pi else w
 

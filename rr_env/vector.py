@@ -35,17 +35,9 @@ from rr_env.envs import (
 )
 from rr_env.integrators import MidpointDidNotConverge
 from rr_env.params import ArmParams
-from rr_env.tasks import Task, TaskSampler
+from rr_env.tasks import Task, TaskSampler, wrap_angle
 
 __all__ = ["RRArmVectorEnv"]
-
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Wrap angles to (-pi, pi] (as rr_env.tasks.wrap_angle)."""
-    w = np.remainder(a + math.pi, _TWO_PI) - math.pi
-    return np.where(w == -math.pi, math.pi, w)
 
 
 class RRArmVectorEnv(gym.vector.VectorEnv):
@@ -333,7 +325,7 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         final_obs = None
         if terminated.any():
             err = self._x - self._xf
-            err[:, :2] = _wrap(err[:, :2])
+            err[:, :2] = wrap_angle(err[:, :2])
             err[~self._fixed] = np.nan
             scaled = np.where(self._fixed, err / self._tol, 0.0)
             penalty = self.terminal_penalty * np.sum(scaled * scaled, axis=1)

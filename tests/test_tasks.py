@@ -140,3 +140,11 @@ def test_sampler_validation():
 
 def test_wrap_angle():
     assert wrap_angle(PI) == PI and wrap_angle(-PI) == PI and wrap_angle(3 * PI / 2) == pytest.approx(-PI / 2)
+
+
+def test_wrap_angle_float_and_array_agree():
+    a = np.array([-3 * math.pi, -math.pi, -1.0, 0.0, math.pi, 3 * math.pi, 7.5, -7.5])
+    w = wrap_angle(a)
+    assert np.all(w > -math.pi) and np.all(w <= math.pi)
+    assert np.allclose(w, [wrap_angle(float(v)) for v in a], rtol=0, atol=1e-12)
+    assert np.allclose(np.cos(w), np.cos(a)) and np.allclose(np.sin(w), np.sin(a))
