@@ -15,7 +15,7 @@ venv: $(STAMP)
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	@$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet "torch==2.13.0"
-	$(PY) -m pip install --quiet -e ".[test,render,bench]"
+	$(PY) -m pip install --quiet -e ".[train,datasets,ray,render,test,bench]"
 	@touch $(STAMP)
 
 ## The main job on defaults: demo episodes of both environments and the paper's four problems solved by the expert.
