@@ -1,45 +1,28 @@
 """The Gymnasium environments ``RRPassiveElbow-v0`` and ``RRPassiveShoulder-v0`` (one class, :class:`RRArmEnv`).
 
-Shared pieces (action parsing, task coercion, the observation layout, the terminal error) live here as
-functions so that the natively batched :mod:`rr_env.vector` computes exactly the same quantities.
+The env is a thin stateful shell over :mod:`rr_env.core` (the config, the action parsing, the observation, the
+reward, the episode end and the final error, written once for this env and the natively batched
+:mod:`rr_env.vector`), run with one row.
 """
 
 from __future__ import annotations
 
-import math
-from numbers import Integral, Real
+import dataclasses
+from numbers import Integral
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rr_env import dynamics, integrators
-from rr_env.integrators import MidpointDidNotConverge
+from rr_env import core, integrators
+from rr_env.core import DEFAULT_MAX_SPEED, DEFAULT_MAX_STEP_ANGLE, DEFAULT_MAX_TORQUE, OBS_NAMES, OBS_SIZE, EnvConfig
+from rr_env.integrators import MAX_REFINE, refinement
 from rr_env.params import ArmParams
-from rr_env.tasks import PAPER_TASK_PASSIVE, Task, TaskSampler, implied_components, paper_task, wrap_angle
+from rr_env.tasks import PAPER_TASK_PASSIVE, Task, TaskSampler, implied_components, paper_task
 
 __all__ = ["RRArmEnv", "OBS_SIZE", "OBS_NAMES", "observation_space", "coerce_task", "advance", "refinement",
-           "DEFAULT_MAX_TORQUE", "DEFAULT_MAX_STEP_ANGLE"]
-
-DEFAULT_MAX_TORQUE = 400.0
-"""Default torque limit [N m]: covers the paper's optima (about 330 N m peak in problem 1)."""
-
-DEFAULT_MAX_SPEED = 50.0
-"""Default joint-speed limit [rad/s]: about 3x the peak joint speed of the paper's optimal motions (16.5 rad/s)."""
-
-DEFAULT_MAX_STEP_ANGLE = 1.0
-"""Default step-refinement threshold [rad] of the midpoint integrator in the envs (see :func:`advance`)."""
-
-OBS_NAMES: tuple[str, ...] = (
-    "cos_theta1", "sin_theta1", "cos_theta2", "sin_theta2", "dtheta1", "dtheta2",
-    "target_cos_theta1", "target_sin_theta1", "target_cos_theta2", "target_sin_theta2",
-    "target_dtheta1", "target_dtheta2",
-    "fixed_theta1", "fixed_theta2", "fixed_dtheta1", "fixed_dtheta2",
-    "time_left_fraction", "time_left",
-)
-OBS_SIZE = len(OBS_NAMES)
-_ANGLE = (True, True, False, False)
+           "MAX_REFINE", "DEFAULT_MAX_TORQUE", "DEFAULT_MAX_STEP_ANGLE", "DEFAULT_MAX_SPEED"]
 
 
 def observation_space() -> spaces.Box:
@@ -75,117 +58,38 @@ def coerce_task(task: Task | dict | int, passive: str, params: ArmParams) -> Tas
     return out
 
 
-def target_observation(task: Task) -> list[float]:
-    """Observation entries 6-15 (target and mask) of a task; free components are 0."""
-    th1f, th2f, w1f, w2f = task.xf
-    out = []
-    for a in (th1f, th2f):
-        out += [0.0, 0.0] if a is None else [math.cos(a), math.sin(a)]
-    out += [0.0 if w1f is None else w1f, 0.0 if w2f is None else w2f]
-    out += [1.0 if v is not None else 0.0 for v in task.xf]
-    return out
+def advance(params: ArmParams, passive: str, x, u, dt, method: str, substeps: int,
+            max_step_angle: float | None = None) -> np.ndarray:
+    """Compatibility alias of ``rr_env.integrators.step(..., max_step_angle=...)`` (the refinement applies to the
+    midpoint rule only); raises :class:`rr_env.integrators.IntegrationFailed` on failure."""
+    return integrators.step(params, passive, x, u, dt, method, substeps,
+                            max_step_angle if method == "midpoint" else None)
 
 
-MAX_REFINE = 256
-"""Largest number of midpoint substeps the step refinement uses for one control step."""
+class ConfigField:
+    """An env attribute stored in the env's frozen :class:`rr_env.core.EnvConfig`; assigning it replaces the
+    config (validated)."""
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj, objtype=None):
+        return self if obj is None else getattr(obj.config, self.name)
+
+    def __set__(self, obj, value) -> None:
+        obj.config = dataclasses.replace(obj.config, **{self.name: value})
 
 
-def refinement(params: ArmParams, passive: str, x: np.ndarray, u, dt, max_step_angle: float | None):
-    """Midpoint substeps needed so that no joint is predicted to turn more than ``max_step_angle`` per substep.
-
-    The prediction is ``|dtheta| dt + |ddtheta| dt^2 / 2`` from the state at the start of the step (capped at
-    :data:`MAX_REFINE`); 1 where the plain step is resolved, and always 1 when ``max_step_angle`` is None.
-    Returns an int for a single state, an int array for a batch.
-    """
-    if max_step_angle is None:
-        return 1 if np.ndim(x) == 1 else np.ones(np.shape(x)[:-1], dtype=np.int64)
-    if np.ndim(x) == 1:
-        th2, w1, w2 = float(x[1]), float(x[2]), float(x[3])
-        a1, a2 = dynamics.accelerations_c(params, passive, th2, w1, w2, float(u))
-        est = max(abs(w1) * dt + 0.5 * abs(a1) * dt * dt, abs(w2) * dt + 0.5 * abs(a2) * dt * dt)
-        if not est <= max_step_angle:  # also NaN
-            return MAX_REFINE if not math.isfinite(est) else min(MAX_REFINE, math.ceil(est / max_step_angle))
-        return 1
-    a1, a2 = dynamics.accelerations_c(params, passive, x[..., 1], x[..., 2], x[..., 3], np.asarray(u, dtype=np.float64))
-    est = np.maximum(np.abs(x[..., 2]) * dt + 0.5 * np.abs(a1) * dt * dt, np.abs(x[..., 3]) * dt + 0.5 * np.abs(a2) * dt * dt)
-    est = np.where(np.isfinite(est), est, np.inf)
-    return np.minimum(MAX_REFINE, np.ceil(np.minimum(est / max_step_angle, MAX_REFINE))).astype(np.int64).clip(1)
+def config_fields(cls):
+    """Class decorator: one :class:`ConfigField` per field of :class:`rr_env.core.EnvConfig`."""
+    for f in dataclasses.fields(EnvConfig):
+        descriptor = ConfigField()
+        descriptor.__set_name__(cls, f.name)
+        setattr(cls, f.name, descriptor)
+    return cls
 
 
-def advance(
-    params: ArmParams, passive: str, x: np.ndarray, u, dt, method: str, substeps: int,
-    max_step_angle: float | None = None,
-) -> np.ndarray:
-    """One control step of the env(s): :func:`rr_env.integrators.step` with constant torque ``u``.
-
-    ``substeps`` applies to ``"midpoint"`` and ``"rk4"`` alike.  For
-    ``"midpoint"`` with ``max_step_angle`` set, states whose step is predicted to turn a joint by more than
-    ``max_step_angle`` [rad] (see :func:`refinement`) are advanced with that many more midpoint substeps; states
-    that stay within it (every step of the paper's problems at N = 64) get exactly one midpoint step, the
-    expert's discretisation.  ``dt`` may be an array over the batch.
-    """
-    if method == "midpoint":
-        m = refinement(params, passive, x, u, dt, max_step_angle)
-        if np.ndim(x) == 1:
-            return integrators.step(params, passive, x, u, dt, "midpoint", int(m) * substeps)
-        m = m * substeps
-        if np.all(m == 1):
-            return integrators.step(params, passive, x, u, dt, "midpoint")
-        # Substep j advances every state that needs more than j substeps, each with its own dt/m: as many
-        # batched calls as the largest refinement, on shrinking subsets.
-        x = np.array(x, dtype=np.float64)
-        uu = np.broadcast_to(np.asarray(u, dtype=np.float64), x.shape[:-1])
-        h = np.broadcast_to(np.asarray(dt, dtype=np.float64), x.shape[:-1]) / m
-        for j in range(int(m.max())):
-            sel = m > j
-            x[sel] = integrators.step(params, passive, x[sel], uu[sel], h[sel], "midpoint")
-        return x
-    if method == "reference" and np.ndim(dt) > 0:  # per-state step lengths (vector env): one solve each
-        x = np.asarray(x, dtype=np.float64)
-        uu = np.broadcast_to(np.asarray(u, dtype=np.float64), x.shape[:-1])
-        return np.stack([integrators.reference_step(params, passive, x[i], uu[i], float(dt[i])) for i in range(len(x))])
-    return integrators.step(params, passive, x, u, dt, method, substeps)
-
-
-def _check_positive(name: str, value: Any, allow_zero: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(float(value)):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}")
-    if float(value) < 0.0 or (float(value) == 0.0 and not allow_zero):
-        raise ValueError(f"{name} must be {'non-negative' if allow_zero else 'positive'}, got {value!r}")
-    return float(value)
-
-
-def check_max_speed(value: float | None) -> float | None:
-    """Validate ``max_speed``: None (no limit) or a positive number [rad/s]."""
-    return None if value is None else _check_positive("max_speed", value)
-
-
-def check_max_step_angle(value: float | None) -> float | None:
-    """Validate ``max_step_angle``: None (no refinement) or a positive number [rad]."""
-    return None if value is None else _check_positive("max_step_angle", value)
-
-
-def check_common_args(
-    passive: str, params: ArmParams, max_torque: float, integrator: str, substeps: int,
-    angle_tol: float, velocity_tol: float, terminal_penalty: float,
-) -> tuple[float, float, float, float, int]:
-    """Validate the constructor arguments shared by the single and the vector env."""
-    dynamics.check_passive(passive)
-    if not isinstance(params, ArmParams):
-        raise ValueError(f"params must be an rr_env.ArmParams, got {type(params).__name__}")
-    if integrator not in integrators.METHODS:
-        raise ValueError(f"integrator must be one of {integrators.METHODS}, got {integrator!r}")
-    if isinstance(substeps, bool) or not isinstance(substeps, Integral) or substeps < 1:
-        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
-    return (
-        _check_positive("max_torque", max_torque),
-        _check_positive("angle_tol", angle_tol),
-        _check_positive("velocity_tol", velocity_tol),
-        _check_positive("terminal_penalty", terminal_penalty, allow_zero=True),
-        int(substeps),
-    )
-
-
+@config_fields
 class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     """
     ## Description
@@ -208,8 +112,9 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     | 0 | torque of the actuated joint / `max_torque` | -1 | 1 | - |
 
     `Box(-1, 1, (1,), float32)`; the torque is `u = action * max_torque` [N m] (shoulder for the passive elbow,
-    elbow for the passive shoulder).  Finite actions outside [-1, 1] are clipped (actuator saturation); NaN/inf
-    or a shape other than `(1,)` raise `ValueError` and leave the state unchanged.
+    elbow for the passive shoulder).  Finite actions outside [-1, 1] are clipped (actuator saturation); NaN/inf,
+    a shape other than `(1,)` or a non-real dtype (bool, complex, str, object, dict) raise `ValueError` naming
+    `action` and leave the state unchanged.
 
     ## Observation Space
 
@@ -251,10 +156,14 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     | `energy` | always | energy so far, `sum u^2 dt` [J] |
     | `time` | always | time t [s] |
     | `task` | always | the episode's `Task` |
-    | `final_error` | final step | `(4,)` float64 errors e_i (wrapped for angles); NaN for free components |
-    | `success` | final step | every fixed component within its tolerance |
-    | `integration_failed` | final step | the implicit midpoint iteration failed (see Episode End) |
-    | `overspeed` | final step | a joint exceeded `max_speed` (see Episode End) |
+    | `final_error` | final step | `(4,)` float64 errors e_i (wrapped for angles); 0.0 for free components |
+    | `fixed` | final step | `(4,)` bool mask of the fixed target components (where `final_error` is meaningful) |
+    | `success` | final step | bool: every fixed component within its tolerance |
+    | `integration_failed` | final step | bool: the integration failed (see Episode End) |
+    | `overspeed` | final step | bool: a joint exceeded `max_speed` (see Episode End) |
+
+    Flags are Python bools, `energy` and `time` Python floats, so identical runs give infos equal under
+    `gymnasium.utils.env_checker.data_equivalence` and `SyncVectorEnv` batches them as bool/float arrays.
 
     ## Starting State
 
@@ -268,8 +177,8 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     The episode terminates (`terminated=True`) after exactly N steps, at t = T: the horizon is part of the task,
     so it is not a truncation, and no `TimeLimit` wrapper is registered.  `truncated` is always False.  If the
-    implicit midpoint iteration fails (absurd velocities for the step size, `MidpointDidNotConverge`) or the
-    state becomes non-finite, the episode also terminates at once with `info["integration_failed"] = True`,
+    integration fails (no convergence of the midpoint Newton iteration for absurd velocities or parameters,
+    a non-finite state, or a failed scipy solve: `rr_env.integrators.IntegrationFailed`), the episode also terminates at once with `info["integration_failed"] = True`,
     the state left at its last valid value and the terminal penalty computed there.  Stepping after the end
     raises `RuntimeError` (call `reset()`).  A step that leaves a joint faster than `max_speed` (default
     50 rad/s) terminates the episode too, as a failure (`info["overspeed"] = True`, terminal penalty applied).
@@ -280,7 +189,8 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     step; beyond that (e.g. random full-torque actions at dt = 3/64 s) its Newton iteration can land on a
     spurious root and the arm gains absurd speeds (10^5 rad/s).  So a step whose predicted rotation
     `|dtheta| dt + |ddtheta| dt^2 / 2` of some joint exceeds `max_step_angle` (default 1 rad) is taken as
-    `ceil(prediction / max_step_angle)` midpoint substeps (at most 256) with the same torque.  Every step of
+    `ceil(prediction / max_step_angle)` midpoint substeps (at most 256) with the same torque
+    (`rr_env.integrators.refinement`).  Every step of
     the paper's problems at N = 64 stays below the threshold, so there the env is exactly the midpoint rule,
     i.e. the expert's discretisation; `max_step_angle=None` disables the refinement everywhere.
 
@@ -303,13 +213,16 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     * `max_step_angle` [rad] or None: the step-refinement threshold (see Step refinement).
     * `max_speed` [rad/s] or None: joint-speed limit; a step that ends faster terminates the episode as a
       failure with `info["overspeed"] = True` (default 50, about 3x the peak speed of the paper's optima).
+    * The settings other than `task`, `sampler` and `render_mode` are held in `env.unwrapped.config`, a frozen
+      `rr_env.core.EnvConfig`; `env.unwrapped.max_torque` etc. read it, and assigning one replaces it (validated).
     * `render_mode`: None, `"rgb_array"` (numpy drawing, no pygame needed) or `"human"` (pygame window).
     * `angle_tol` [rad], `velocity_tol` [rad/s]: success tolerances and penalty scales.
     * `terminal_penalty` [J]: weight of the terminal penalty.
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version.  Later in v0: `info["final_error"]` holds 0.0 instead of NaN for free components (NaN
+      made identical runs compare unequal), with the mask in `info["fixed"]`; the flags are Python bools.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
@@ -330,14 +243,8 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
         max_step_angle: float | None = DEFAULT_MAX_STEP_ANGLE,
         max_speed: float | None = DEFAULT_MAX_SPEED,
     ) -> None:
-        self.max_torque, self.angle_tol, self.velocity_tol, self.terminal_penalty, self.substeps = check_common_args(
-            passive, params, max_torque, integrator, substeps, angle_tol, velocity_tol, terminal_penalty
-        )
-        self.max_step_angle = check_max_step_angle(max_step_angle)
-        self.max_speed = check_max_speed(max_speed)
-        self.passive = passive
-        self.params = params
-        self.integrator = integrator
+        self.config = EnvConfig(passive, params, max_torque, integrator, substeps, angle_tol, velocity_tol,
+                                terminal_penalty, max_step_angle, max_speed)
         if sampler is None:
             sampler = TaskSampler(passive)
         elif not isinstance(sampler, TaskSampler) or sampler.passive != passive:
@@ -349,22 +256,18 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.observation_space = observation_space()
-        self._tolerances = (self.angle_tol, self.angle_tol, self.velocity_tol, self.velocity_tol)
         self._renderer = None
         self.task: Task | None = None
-        self._x = np.zeros(4)
-        self._T, self._N, self._dt = 1.0, 1, 1.0
-        self._target_obs: list[float] = [0.0] * 10
-        self._fixed_idx: list[int] = []
-        self._k = 0
-        self._energy = 0.0
+        self._ep = core.Episodes(1)
+        self._action = np.zeros(1)
+        self._dt = 1.0
         self._done = True
 
     # ----------------------------------------------------------------------------------------------------
     @property
     def state(self) -> np.ndarray:
         """The state (theta1, theta2, dtheta1, dtheta2) [rad, rad, rad/s, rad/s] (a copy)."""
-        return self._x.copy()
+        return self._ep.x[0].copy()
 
     @property
     def dt(self) -> float:
@@ -374,20 +277,12 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     @property
     def time(self) -> float:
         """Time since the start of the episode [s]."""
-        return self._k * self._dt
+        return int(self._ep.k[0]) * self._dt
 
     @property
     def energy(self) -> float:
         """Energy spent so far, sum u^2 dt [J]."""
-        return self._energy
-
-    def _obs(self) -> np.ndarray:
-        th1, th2, w1, w2 = self._x.tolist()
-        left = (self._N - self._k) / self._N
-        return np.array(
-            [math.cos(th1), math.sin(th1), math.cos(th2), math.sin(th2), w1, w2, *self._target_obs, left, left * self._T],
-            dtype=np.float32,
-        )
+        return float(self._ep.energy[0])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -400,74 +295,36 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
         if task is None:
             task = self.default_task if self.default_task is not None else self.sampler.sample(self.np_random)
         self.task = task
-        self._x = np.array(task.x0, dtype=np.float64)
-        self._T, self._N, self._dt = task.T, task.N, task.dt
-        self._target_obs = target_observation(task)
-        self._fixed_idx = [i for i, v in enumerate(task.xf) if v is not None]
-        self._k = 0
-        self._energy = 0.0
+        self._ep.set_tasks([0], [task])
+        self._dt = float(self._ep.dt[0])
         self._done = False
         if self.render_mode == "human":
             self.render()
-        return self._obs(), {"energy": 0.0, "time": 0.0, "task": task}
-
-    def _parse_action(self, action) -> float:
-        if type(action) is np.ndarray and action.shape == (1,):
-            a = float(action[0])
-        else:
-            arr = np.asarray(action, dtype=np.float64) if not isinstance(action, str) else None
-            if arr is None or arr.shape != (1,):
-                shape = None if arr is None else arr.shape
-                raise ValueError(f"action must have shape (1,) (the normalised torque), got {action!r} of shape {shape}")
-            a = float(arr[0])
-        if not math.isfinite(a):
-            raise ValueError(f"action must be finite, got {a!r}; the state is unchanged")
-        return -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+        return core.observation(self._ep)[0], {"energy": 0.0, "time": 0.0, "task": task}
 
     def final_error(self) -> np.ndarray:
-        """Errors x_i - xf_i of the current state (angles wrapped to (-pi, pi]); NaN for free components."""
-        err = np.full(4, np.nan)
-        x = self._x.tolist()
-        for i in self._fixed_idx:
-            e = x[i] - self.task.xf[i]
-            err[i] = wrap_angle(e) if _ANGLE[i] else e
-        return err
+        """Errors x_i - xf_i of the current state (angles wrapped to (-pi, pi]); 0 for free components."""
+        ep = self._ep
+        return core.final_error(self.config, ep.x, ep.xf, ep.fixed)[0][0]
 
     def step(self, action):
         if self._done:
             raise RuntimeError("the episode has ended; call reset() before step()")
-        a = self._parse_action(action)
-        u = a * self.max_torque
-        dt = self._dt
-        failed = False
-        try:
-            x = advance(self.params, self.passive, self._x, u, dt, self.integrator, self.substeps, self.max_step_angle)
-            if not math.isfinite(x[0] + x[1] + x[2] + x[3]):
-                failed = True
-        except MidpointDidNotConverge:
-            failed = True
-        if not failed:
-            self._x = x
-        overspeed = (not failed) and self.max_speed is not None and max(abs(x[2]), abs(x[3])) > self.max_speed
-        self._k += 1
-        cost = u * u * dt
-        self._energy += cost
-        reward = -cost
-        info = {"energy": self._energy, "time": self._k * dt, "task": self.task}
-        terminated = failed or overspeed or self._k >= self._N
+        self._action[0] = core.parse_action(action)
+        ep = self._ep
+        obs = core.step(self.config, ep, self._action)[0]
+        info = {"energy": float(ep.energy[0]), "time": int(ep.k[0]) * self._dt, "task": self.task}
+        terminated = bool(ep.terminated[0])
         if terminated:
             self._done = True
-            err = self.final_error()
-            fixed = self._fixed_idx
-            scaled = [err[i] / self._tolerances[i] for i in fixed]
-            reward -= self.terminal_penalty * sum(s * s for s in scaled)
-            info["final_error"] = err
-            info["success"] = (not failed) and (not overspeed) and all(abs(s) <= 1.0 for s in scaled)
-            info["integration_failed"] = failed
-            info["overspeed"] = overspeed
+            info["final_error"] = ep.error[0].copy()
+            info["fixed"] = ep.fixed[0].copy()
+            info["success"] = bool(ep.success[0])
+            info["integration_failed"] = bool(ep.status[0])
+            info["overspeed"] = bool(ep.overspeed[0])
         if self.render_mode == "human":
             self.render()
-        return self._obs(), reward, terminated, False, info
+        return obs, float(ep.reward[0]), terminated, False, info
 
     # ----------------------------------------------------------------------------------------------------
     def render(self):
@@ -479,7 +336,7 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
 
             self._renderer = ArmRenderer(self.params, mode=self.render_mode, fps=self.metadata["render_fps"])
         target = None if self.task is None else self.task.xf
-        return self._renderer.render(self._x, target, self.time)
+        return self._renderer.render(self._ep.x[0], target, self.time)
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -13,33 +13,286 @@
 ``reference``
     :func:`scipy.integrate.solve_ivp` (DOP853, rtol = atol = 1e-12) over each control step; for tests.
 
-All steppers are vectorised: states of shape ``(..., 4)``, torques of shape ``(...)``.
+**Step refinement** (``max_step_angle``, midpoint only; the environments use 1 rad): a step whose predicted
+rotation ``|dtheta| dt + |ddtheta| dt^2 / 2`` of some joint exceeds ``max_step_angle`` is taken as
+``ceil(prediction / max_step_angle)`` (at most :data:`MAX_REFINE`) times as many midpoint substeps, each state of
+a batch with its own count (:func:`refinement`).  One midpoint step resolves the motion only while the joints
+turn by a fraction of a radian per step; beyond that its Newton iteration can land on a spurious root.
+
+Midpoint and RK4 run in the compiled kernels of :mod:`rr_env._kernels`, the same ones the environments use
+(one implementation).  All steppers are vectorised: states of shape ``(..., 4)``, torques and step lengths
+broadcastable to ``(...)``.  :func:`advance` reports failures per state (:class:`StepResult`, statuses in
+:data:`STATUS_MESSAGES`) and never raises for them; :func:`step`, :func:`rollout` and the ``*_step`` functions
+raise :class:`IntegrationFailed` (:class:`MidpointDidNotConverge` for the midpoint rule).  Invalid input (NaN/inf
+states, torques or steps, wrong shapes, non-real dtypes, unknown methods) raises ``ValueError`` before anything
+is computed.
+
+The NumPy functions at the end (``midpoint_reference``, ``rk4_reference``, ``refinement_reference``) are the
+readable formulas the kernels were written from; they serve only as the tests' reference.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Literal
+from numbers import Integral, Real
+from typing import Literal, NamedTuple
 
 import numpy as np
 
+from rr_env import _kernels as K
 from rr_env.dynamics import Scalar, _cos_sin, accelerations_c, actuated_index, state_derivative, torques_c
 from rr_env.params import ArmParams
 
-__all__ = ["Method", "METHODS", "MidpointDidNotConverge", "step", "rollout", "midpoint_step", "rk4_step", "reference_step"]
+__all__ = [
+    "Method", "METHODS", "MAX_REFINE", "MAX_SUBSTEPS", "STATUS_MESSAGES", "OK", "NOT_CONVERGED", "NON_FINITE",
+    "REFERENCE_FAILED", "IntegrationFailed", "MidpointDidNotConverge", "StepResult",
+    "advance", "step", "rollout", "refinement", "midpoint_step", "rk4_step", "reference_step",
+    "check_max_step_angle", "midpoint_reference", "rk4_reference", "refinement_reference",
+]
 
 Method = Literal["midpoint", "rk4", "reference"]
 METHODS: tuple[str, ...] = ("midpoint", "rk4", "reference")
 
-MIDPOINT_TOL = 1e-13
+MIDPOINT_TOL = K.MIDPOINT_TOL
 """Relative tolerance of the midpoint Newton iteration (on the midpoint velocities)."""
-MIDPOINT_MAX_ITER = 50
+MIDPOINT_MAX_ITER = K.MIDPOINT_MAX_ITER
+MAX_REFINE = K.MAX_REFINE
+"""Largest number of midpoint substeps the step refinement uses for one control step."""
+MAX_SUBSTEPS = 10_000
+"""Largest accepted ``substeps``."""
+
+OK, NOT_CONVERGED, NON_FINITE = K.OK, K.NOT_CONVERGED, K.NON_FINITE
+REFERENCE_FAILED = 3
+"""Status: scipy's ``solve_ivp`` reported failure (``"reference"`` method)."""
+STATUS_MESSAGES: dict[int, str] = {
+    OK: "the step succeeded",
+    NOT_CONVERGED: f"the implicit midpoint Newton iteration did not converge in {K.MIDPOINT_MAX_ITER} iterations",
+    NON_FINITE: "the integration diverged (non-finite state)",
+    REFERENCE_FAILED: "scipy's solve_ivp (DOP853) failed",
+}
+"""Meaning of the per-state statuses of :class:`StepResult`."""
+
+_METHOD_CODES = {"midpoint": K.MIDPOINT, "rk4": K.RK4}
 
 
-class MidpointDidNotConverge(RuntimeError):
+class IntegrationFailed(RuntimeError):
+    """A control step could not be integrated (no nearby root of the implicit equations, divergence, or a failed
+    reference solve).  ``status`` holds the per-state statuses (see :data:`STATUS_MESSAGES`) when known."""
+
+    def __init__(self, message: str, status: np.ndarray | None = None) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+class MidpointDidNotConverge(IntegrationFailed):
     """The implicit midpoint equations had no nearby solution (the step is far too large for the motion)."""
 
 
+class StepResult(NamedTuple):
+    """Result of :func:`advance`: the new states (the input state where a step failed) and the int8 statuses,
+    shape ``x.shape[:-1]`` (0 = success, see :data:`STATUS_MESSAGES`)."""
+
+    x: np.ndarray
+    status: np.ndarray
+
+    @property
+    def success(self) -> bool:
+        """Every state was advanced."""
+        return not bool(np.any(self.status))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Validation
+# ---------------------------------------------------------------------------------------------------------
+def _check_method(method: str) -> str:
+    if not isinstance(method, str) or method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    return method
+
+
+def _check_substeps(substeps: int) -> int:
+    if isinstance(substeps, bool) or not isinstance(substeps, Integral) or not 1 <= substeps <= MAX_SUBSTEPS:
+        raise ValueError(f"substeps must be a positive integer <= {MAX_SUBSTEPS}, got {substeps!r}")
+    return int(substeps)
+
+
+def check_max_step_angle(value: float | None) -> float | None:
+    """Validate ``max_step_angle``: None (no refinement) or a positive finite number [rad]."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)) or not math.isfinite(value):
+        raise ValueError(f"max_step_angle must be None or a finite real number, got {value!r}")
+    if value <= 0.0:
+        raise ValueError(f"max_step_angle must be positive, got {value!r}")
+    return float(value)
+
+
+def _real_array(value, name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # noqa: BLE001  (ragged lists and the like)
+        raise ValueError(f"{name} must be an array of real numbers, got {value!r} ({exc})") from None
+    if arr.dtype.kind not in "fiu":
+        raise ValueError(f"{name} must hold real numbers (float or int dtype), got dtype {arr.dtype}: {value!r}")
+    arr = arr.astype(np.float64, copy=False)
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return arr
+
+
+def _prepare(params: ArmParams, passive: str, x, u, dt):
+    """Validated C-contiguous float64 ``x (n, 4)``, ``u (n,)``, ``dt (n,)`` and the batch shape."""
+    if not isinstance(params, ArmParams):
+        raise ValueError(f"params must be an rr_env.ArmParams, got {type(params).__name__}")
+    actuated_index(passive)  # validates
+    x = _real_array(x, "x")
+    if x.shape[-1:] != (4,):
+        raise ValueError(f"a state has 4 components (theta1, theta2, dtheta1, dtheta2); got shape {x.shape}")
+    shape = x.shape[:-1]
+    try:
+        u = np.broadcast_to(_real_array(u, "u"), shape)
+        dt = np.broadcast_to(_real_array(dt, "dt"), shape)
+    except ValueError as exc:
+        if "broadcast" not in str(exc):
+            raise
+        raise ValueError(f"u and dt must broadcast to the batch shape {shape}: {exc}") from None
+    if np.any(dt <= 0.0):
+        raise ValueError(f"dt must be positive, got {dt!r}")
+    n = int(np.prod(shape, dtype=np.int64))
+    return (np.ascontiguousarray(x.reshape(n, 4)), np.ascontiguousarray(u.reshape(n)),
+            np.ascontiguousarray(dt.reshape(n)), shape)
+
+
+def _constants(params: ArmParams, passive: str) -> tuple[float, float, float, int]:
+    return params.alpha, params.beta, params.delta, actuated_index(passive)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Public steppers
+# ---------------------------------------------------------------------------------------------------------
+def advance(params: ArmParams, passive: str, x, u, dt, method: str = "midpoint", substeps: int = 1,
+            max_step_angle: float | None = None) -> StepResult:
+    """One control step ``dt`` [s] of the state(s) ``x`` with constant actuated torque ``u`` [N m]; never raises for
+    an integration failure (the failed states are returned unchanged, with their status).
+
+    ``substeps`` applies to midpoint and RK4; ``max_step_angle`` [rad] (midpoint only) enables the step refinement
+    (module docstring).  ``dt`` may vary over the batch.
+    """
+    _check_method(method)
+    m = _check_substeps(substeps)
+    msa = check_max_step_angle(max_step_angle)
+    xs, us, dts, shape = _prepare(params, passive, x, u, dt)
+    out = np.empty_like(xs)
+    status = np.zeros(len(xs), dtype=np.int8)
+    if method == "reference":
+        for i in range(len(xs)):
+            try:
+                out[i] = reference_step(params, passive, xs[i], float(us[i]), float(dts[i]))
+            except IntegrationFailed as exc:
+                out[i], status[i] = xs[i], int(exc.status)
+    else:
+        kernel = K.advance_parallel if K.use_parallel(len(xs)) else K.advance_serial
+        kernel(*_constants(params, passive), _METHOD_CODES[method], m, msa or 0.0, xs, us, dts, out, status)
+    return StepResult(out.reshape(*shape, 4), status.reshape(shape))
+
+
+def _raise_for(status: np.ndarray, method: str, what: str = "step") -> None:
+    bad = np.flatnonzero(status)
+    if len(bad):
+        code = int(status.flat[bad[0]])
+        cls = MidpointDidNotConverge if method == "midpoint" else IntegrationFailed
+        raise cls(f"{method} {what} failed for {len(bad)} of {status.size} states: {STATUS_MESSAGES[code]}",
+                  status=status)
+
+
+def step(params: ArmParams, passive: str, x, u, dt, method: str = "midpoint", substeps: int = 1,
+         max_step_angle: float | None = None) -> np.ndarray:
+    """Advance the state(s) ``x`` by one control step ``dt`` with the named method (see :func:`advance`).
+
+    Raises :class:`IntegrationFailed` (:class:`MidpointDidNotConverge` for ``"midpoint"``) if any state fails.
+    """
+    res = advance(params, passive, x, u, dt, method, substeps, max_step_angle)
+    _raise_for(res.status, method)
+    return res.x
+
+
+def midpoint_step(params: ArmParams, passive: str, x, u, dt, substeps: int = 1) -> np.ndarray:
+    """``substeps`` implicit-midpoint steps covering ``dt`` [s] with constant actuated torque ``u`` [N m]."""
+    return step(params, passive, x, u, dt, "midpoint", substeps)
+
+
+def rk4_step(params: ArmParams, passive: str, x, u, dt, substeps: int = 1) -> np.ndarray:
+    """``substeps`` classical RK4 steps covering ``dt`` [s] with constant torque ``u``."""
+    return step(params, passive, x, u, dt, "rk4", substeps)
+
+
+def reference_step(params: ArmParams, passive: str, x, u, dt: float, rtol: float = 1e-12) -> np.ndarray:
+    """Adaptive reference (scipy DOP853) over one step; loops over a batch.  For tests, not speed.
+
+    Raises :class:`IntegrationFailed` (status :data:`REFERENCE_FAILED` or :data:`NON_FINITE`) on failure.
+    """
+    from scipy.integrate import solve_ivp
+
+    xs, us, dts, shape = _prepare(params, passive, x, u, dt)
+    out = np.empty_like(xs)
+    for i in range(xs.shape[0]):
+        with np.errstate(all="ignore"):
+            sol = solve_ivp(
+                lambda _t, y, ui=us[i]: state_derivative(params, passive, y, ui),
+                (0.0, float(dts[i])), xs[i], method="DOP853", rtol=rtol, atol=rtol,
+            )
+        if not sol.success:
+            raise IntegrationFailed(f"reference integration failed: {sol.message}", status=np.int8(REFERENCE_FAILED))
+        out[i] = sol.y[:, -1]
+        if not np.isfinite(out[i]).all():
+            raise IntegrationFailed("reference integration diverged (non-finite state)", status=np.int8(NON_FINITE))
+    return out.reshape(*shape, 4)
+
+
+def rollout(params: ArmParams, passive: str, x0, u_seq, dt, method: str = "midpoint", substeps: int = 1,
+            max_step_angle: float | None = None) -> np.ndarray:
+    """States ``(N + 1, ..., 4)`` from ``x0`` under the piecewise-constant torques ``u_seq`` of shape ``(N, ...)``.
+
+    Midpoint and RK4 run the whole sequence in one compiled call.  Raises :class:`IntegrationFailed` if a step fails.
+    """
+    _check_method(method)
+    m = _check_substeps(substeps)
+    msa = check_max_step_angle(max_step_angle)
+    u_seq = _real_array(u_seq, "u_seq")
+    if u_seq.ndim == 0:
+        raise ValueError(f"u_seq must have a leading time axis (shape (N, ...)), got a scalar {u_seq!r}")
+    xs, _, dts, shape = _prepare(params, passive, x0, 0.0, dt)
+    N = u_seq.shape[0]
+    try:
+        us = np.ascontiguousarray(np.broadcast_to(u_seq, (N, *shape)).reshape(N, len(xs)))
+    except ValueError:
+        raise ValueError(f"u_seq must have shape (N, ...) broadcastable to (N, {shape}), got {u_seq.shape}") from None
+    if method == "reference":
+        out = [xs]
+        for k in range(N):
+            out.append(step(params, passive, out[-1], us[k], dts, "reference"))
+        return np.stack(out).reshape(N + 1, *shape, 4)
+    out = np.empty((N + 1, len(xs), 4))
+    status = np.zeros(len(xs), dtype=np.int8)
+    K.rollout_serial(*_constants(params, passive), _METHOD_CODES[method], m, msa or 0.0, xs, us, dts, out, status)
+    _raise_for(status, method, "rollout")
+    return out.reshape(N + 1, *shape, 4)
+
+
+def refinement(params: ArmParams, passive: str, x, u, dt, max_step_angle: float | None):
+    """Midpoint substeps the step refinement uses for the state(s) ``x`` (1 where the plain step is resolved, and
+    always 1 when ``max_step_angle`` is None): an int for a single state, an int64 array for a batch."""
+    msa = check_max_step_angle(max_step_angle)
+    xs, us, dts, shape = _prepare(params, passive, x, u, dt)
+    out = np.ones(len(xs), dtype=np.int64)
+    if msa is not None:
+        K.refinement_batch(*_constants(params, passive), xs, us, dts, msa, out)
+    return int(out[0]) if shape == () else out.reshape(shape)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Reference formulas (NumPy; for the tests only: the kernels above are checked against them)
+# ---------------------------------------------------------------------------------------------------------
 def _split(x: np.ndarray):
     if x.ndim == 1:
         return tuple(float(v) for v in x)
@@ -57,18 +310,19 @@ def _absmax(v: Scalar) -> float:
 
 
 def _midpoint_c(p: ArmParams, passive: str, th1, th2, w1, w2, u, dt: float):
-    """Componentwise implicit midpoint step.
+    """Componentwise implicit midpoint step (reference formula for the tests; see :func:`rr_env._kernels.midpoint_step`).
 
     Unknowns: midpoint velocities ``(a, b)``; ``th2m = th2 + dt/2 b``.  Equations (the dynamics multiplied
     by B, as in the constraints of eq. 43-44)::
 
         R = B(th2m) (w_new - w) / dt + n(th2m, (a, b)) - tau = 0,   w_new = 2 (a, b) - w
+
+    On a batch the stopping rule acts on the largest step over the batch (the kernel stops each state on its own,
+    which changes results only at round-off level).
     """
     h = 0.5 * dt
     t1, t2 = torques_c(passive, u)
     al, be, de = p.alpha, p.beta, p.delta
-    # Predictor: explicit half step for the midpoint velocities (close to the physical root of the
-    # implicit equations, which have spurious roots far away when dt * speed is large).
     acc1, acc2 = accelerations_c(p, passive, th2 + h * w2, w1, w2, u)
     a, b = w1 + h * acc1, w2 + h * acc2
     scale = 1.0 + max(_absmax(w1), _absmax(w2))
@@ -91,9 +345,6 @@ def _midpoint_c(p: ArmParams, passive: str, th1, th2, w1, w2, u, dt: float):
         a = a - sa
         b = b - sb
         size = max(_absmax(sa), _absmax(sb))
-        # Converged: the step, or the error left after it as the contraction rate theta = size / last
-        # predicts it (theta / (1 - theta) * size, the stopping rule of Hairer & Wanner's implicit
-        # Runge-Kutta codes), is below tolerance; or stalled at the round-off floor.
         theta = size / last
         if (size <= MIDPOINT_TOL * scale or (theta < 0.5 and last < math.inf and theta / (1.0 - theta) * size <= MIDPOINT_TOL * scale)
                 or (size >= last and size <= 1e3 * MIDPOINT_TOL * scale)):
@@ -108,17 +359,8 @@ def _midpoint_c(p: ArmParams, passive: str, th1, th2, w1, w2, u, dt: float):
     return th1 + dt * a, th2 + dt * b, 2.0 * a - w1, 2.0 * b - w2
 
 
-def _check_substeps(substeps: int) -> int:
-    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
-        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
-    return int(substeps)
-
-
-def midpoint_step(params: ArmParams, passive: str, x: np.ndarray, u, dt, substeps: int = 1) -> np.ndarray:
-    """``substeps`` implicit-midpoint steps covering ``dt`` [s] with constant actuated torque ``u`` [N m].
-
-    ``dt`` may be an array over the batch (per-state step lengths).
-    """
+def midpoint_reference(params: ArmParams, passive: str, x, u, dt, substeps: int = 1) -> np.ndarray:
+    """NumPy implicit midpoint rule (reference formula for the tests; :func:`midpoint_step` runs the kernel)."""
     n = _check_substeps(substeps)
     x = np.asarray(x, dtype=np.float64)
     uu = float(u) if x.ndim == 1 else np.broadcast_to(np.asarray(u, dtype=np.float64), x.shape[:-1])
@@ -134,8 +376,8 @@ def _deriv_c(p: ArmParams, passive: str, th1, th2, w1, w2, u):
     return w1, w2, a1, a2
 
 
-def rk4_step(params: ArmParams, passive: str, x: np.ndarray, u, dt: float, substeps: int = 1) -> np.ndarray:
-    """``substeps`` classical RK4 steps covering ``dt`` [s] with constant torque ``u``."""
+def rk4_reference(params: ArmParams, passive: str, x, u, dt: float, substeps: int = 1) -> np.ndarray:
+    """NumPy classical RK4 (reference formula for the tests; :func:`rk4_step` runs the kernel)."""
     _check_substeps(substeps)
     x = np.asarray(x, dtype=np.float64)
     uu = float(u) if x.ndim == 1 else np.broadcast_to(np.asarray(u, dtype=np.float64), x.shape[:-1])
@@ -150,43 +392,13 @@ def rk4_step(params: ArmParams, passive: str, x: np.ndarray, u, dt: float, subst
     return _join(y, x)
 
 
-def reference_step(params: ArmParams, passive: str, x: np.ndarray, u, dt: float, rtol: float = 1e-12) -> np.ndarray:
-    """Adaptive reference (scipy DOP853) over one step; loops over a batch.  For tests, not speed."""
-    from scipy.integrate import solve_ivp
-
+def refinement_reference(params: ArmParams, passive: str, x, u, dt, max_step_angle: float | None):
+    """NumPy step-refinement count (reference formula for the tests; :func:`refinement` runs the kernel)."""
+    if max_step_angle is None:
+        return 1 if np.ndim(x) == 1 else np.ones(np.shape(x)[:-1], dtype=np.int64)
     x = np.asarray(x, dtype=np.float64)
-    flat = x.reshape(-1, 4)
-    uf = np.broadcast_to(np.asarray(u, dtype=np.float64), x.shape[:-1]).reshape(-1)
-    out = np.empty_like(flat)
-    for i in range(flat.shape[0]):
-        sol = solve_ivp(
-            lambda _t, y, ui=uf[i]: state_derivative(params, passive, y, ui),
-            (0.0, dt), flat[i], method="DOP853", rtol=rtol, atol=rtol,
-        )
-        if not sol.success:
-            raise RuntimeError(f"reference integration failed: {sol.message}")
-        out[i] = sol.y[:, -1]
-    return out.reshape(x.shape)
-
-
-def step(params: ArmParams, passive: str, x: np.ndarray, u, dt: float, method: str = "midpoint", substeps: int = 1) -> np.ndarray:
-    """Advance the state(s) ``x`` by one control step ``dt`` with the named method."""
-    actuated_index(passive)  # validates
-    if method == "midpoint":
-        return midpoint_step(params, passive, x, u, dt, substeps)
-    if method == "rk4":
-        return rk4_step(params, passive, x, u, dt, substeps)
-    if method == "reference":
-        return reference_step(params, passive, x, u, dt)
-    raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-
-
-def rollout(params: ArmParams, passive: str, x0, u_seq, dt: float, method: str = "midpoint", substeps: int = 1) -> np.ndarray:
-    """States ``(N + 1, ..., 4)`` from ``x0`` under the piecewise-constant torques ``u_seq`` of shape ``(N, ...)``."""
-    x = np.asarray(x0, dtype=np.float64)
-    u_seq = np.asarray(u_seq, dtype=np.float64)
-    out = [x]
-    for u in u_seq:
-        x = step(params, passive, x, u, dt, method, substeps)
-        out.append(x)
-    return np.stack(out)
+    a1, a2 = accelerations_c(params, passive, x[..., 1], x[..., 2], x[..., 3], np.asarray(u, dtype=np.float64))
+    est = np.maximum(np.abs(x[..., 2]) * dt + 0.5 * np.abs(a1) * dt * dt, np.abs(x[..., 3]) * dt + 0.5 * np.abs(a2) * dt * dt)
+    est = np.where(np.isfinite(est), est, np.inf)
+    m = np.minimum(MAX_REFINE, np.ceil(np.minimum(est / max_step_angle, MAX_REFINE))).astype(np.int64).clip(1)
+    return int(m) if m.ndim == 0 else m

@@ -1,15 +1,14 @@
-"""A natively batched vector environment: ``num_envs`` arms advanced by one call of :func:`rr_env.integrators.step`.
+"""A natively batched vector environment: ``num_envs`` arms advanced by one compiled call of :func:`rr_env.core.step`.
 
 ``gym.make_vec("RRPassiveElbow-v0", num_envs=64, vectorization_mode="vector_entry_point")`` returns a
-:class:`RRArmVectorEnv`.  It computes exactly what ``num_envs`` copies of :class:`rr_env.envs.RRArmEnv` compute
-(same observations, rewards, infos, tasks and seeding as ``SyncVectorEnv``: sub-env ``i`` reset with seed
-``seed + i`` draws the same tasks as a single env reset with that seed), up to the round-off of the batched
-Newton iteration, without a Python loop over the environments in ``step``.
+:class:`RRArmVectorEnv`.  It runs the same core as :class:`rr_env.envs.RRArmEnv`, so it returns exactly (bit for
+bit) what ``SyncVectorEnv`` over ``num_envs`` single envs returns: observations, rewards, flags, infos, tasks
+and seeding (sub-env ``i`` reset with seed ``seed + i`` draws the same tasks as a single env reset with that
+seed), without a Python loop over the environments in ``step``.
 """
 
 from __future__ import annotations
 
-import math
 from numbers import Integral
 from typing import Any, Sequence
 
@@ -20,33 +19,23 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from rr_env import integrators
-from rr_env.envs import (
-    DEFAULT_MAX_SPEED,
-    DEFAULT_MAX_STEP_ANGLE,
-    DEFAULT_MAX_TORQUE,
-    OBS_SIZE,
-    advance,
-    check_common_args,
-    check_max_speed,
-    check_max_step_angle,
-    coerce_task,
-    observation_space,
-)
-from rr_env.integrators import MidpointDidNotConverge
+from rr_env import core
+from rr_env.core import DEFAULT_MAX_SPEED, DEFAULT_MAX_STEP_ANGLE, DEFAULT_MAX_TORQUE, EnvConfig
+from rr_env.envs import coerce_task, config_fields, observation_space
 from rr_env.params import ArmParams
-from rr_env.tasks import Task, TaskSampler, wrap_angle
+from rr_env.tasks import Task, TaskSampler
 
 __all__ = ["RRArmVectorEnv"]
 
 
+@config_fields
 class RRArmVectorEnv(gym.vector.VectorEnv):
     """
     ## Description
 
     `num_envs` independent copies of `RRArmEnv` (see its docstring for the task, action, observation, reward and
-    episode-end conventions) held as `(num_envs, 4)` state arrays and advanced together by one call of
-    `rr_env.integrators.step`.  Each sub-environment has its own task (drawn from the `TaskSampler` with its
+    episode-end conventions) held as `(num_envs, 4)` state arrays and advanced together by one compiled call
+    (`rr_env.core.step`, the same core as `RRArmEnv`'s).  Each sub-environment has its own task (drawn from the `TaskSampler` with its
     own generator, or given) and its own step counter; tasks may have different T and N.
 
     ## Spaces
@@ -67,10 +56,13 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
 
     ## Info
 
-    Gymnasium's batched form: every key has a boolean mask `"_key"`.  `energy` [J] and `time` [s] are
-    `(num_envs,)` arrays every step; `final_error` `(num_envs, 4)` (NaN for free components), `success` and
-    `integration_failed` are set (mask True) for the sub-envs that terminate in this step.  The tasks are not
-    put into the infos (building Task objects would cost a loop); `task(i)` returns sub-env `i`'s task.
+    Exactly what `gymnasium.vector.SyncVectorEnv` over `RRArmEnv` returns (same keys, dtypes, masks and values;
+    tested bit for bit): every key has a boolean mask `"_key"`.  Every step: `energy` [J] and `time` [s]
+    (`(num_envs,)` float64) and `task` (object array of `Task`).  For the sub-envs that terminate in this step
+    (mask = `terminated`; zeros elsewhere): `final_error` `(num_envs, 4)` float64 (0.0 for free components),
+    `fixed` `(num_envs, 4)` bool (the fixed target components), and the bool arrays `success`,
+    `integration_failed` and `overspeed` (a joint exceeded `max_speed`, default 50 rad/s; see `RRArmEnv`).
+    A sub-env that is being reset (NEXT_STEP) reports its reset info: `energy` 0, `time` 0, its new `task`.
 
     ## Seeding and tasks
 
@@ -81,8 +73,15 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
     ## Arguments
 
     `num_envs` and the keyword arguments of `RRArmEnv` (`passive, task, sampler, params, max_torque,
-    integrator, substeps, angle_tol, velocity_tol, terminal_penalty, max_step_angle`), `render_mode` None or `"rgb_array"`
-    (`render()` returns one frame per sub-env), and `autoreset_mode`.
+    integrator, substeps, angle_tol, velocity_tol, terminal_penalty, max_step_angle, max_speed`; the shared ones
+    are held in `config`, a frozen `rr_env.core.EnvConfig`), `render_mode` None or `"rgb_array"`
+    (`render()` returns one frame per sub-env), and `autoreset_mode`.  `max_speed` [rad/s] or None: a sub-env
+    whose joint ends a step faster terminates as a failure with `overspeed` True (default 50 rad/s).
+
+    ## Threads
+
+    Batches of at least `rr_env._kernels.PARALLEL_MIN_STATES` (256) sub-envs are stepped on numba's thread
+    pool (`prange`); `numba.set_num_threads(1)` keeps them on one core.  The results do not depend on it.
     """
 
     def __init__(
@@ -103,13 +102,10 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         max_speed: float | None = DEFAULT_MAX_SPEED,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, Integral) or num_envs < 1:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (Integral, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        self.max_torque, self.angle_tol, self.velocity_tol, self.terminal_penalty, self.substeps = check_common_args(
-            passive, params, max_torque, integrator, substeps, angle_tol, velocity_tol, terminal_penalty
-        )
-        self.max_step_angle = check_max_step_angle(max_step_angle)
-        self.max_speed = check_max_speed(max_speed)
+        self.config = EnvConfig(passive, params, max_torque, integrator, substeps, angle_tol, velocity_tol,
+                                terminal_penalty, max_step_angle, max_speed)
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
@@ -123,7 +119,7 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         elif not isinstance(sampler, TaskSampler) or sampler.passive != passive:
             raise ValueError(f"sampler must be a TaskSampler with passive={passive!r}, got {sampler!r}")
         self.num_envs = n = int(num_envs)
-        self.passive, self.params, self.integrator, self.sampler = passive, params, integrator, sampler
+        self.sampler = sampler
         self.default_task = None if task is None else coerce_task(task, passive, params)
         self.autoreset_mode = mode
         self.render_mode = render_mode
@@ -132,19 +128,8 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         self.action_space = batch_space(self.single_action_space, n)
         self.single_observation_space = observation_space()
         self.observation_space = batch_space(self.single_observation_space, n)
-        self._tol = np.array([self.angle_tol, self.angle_tol, self.velocity_tol, self.velocity_tol])
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._x = np.zeros((n, 4))
-        self._x0 = np.zeros((n, 4))
-        self._xf = np.full((n, 4), np.nan)
-        self._fixed = np.zeros((n, 4), dtype=bool)
-        self._T = np.ones(n)
-        self._N = np.ones(n, dtype=np.int64)
-        self._dt = np.ones(n)
-        self._inv_N = np.ones(n)
-        self._k = np.zeros(n, dtype=np.int64)
-        self._energy = np.zeros(n)
-        self._target_obs = np.zeros((n, 10))
+        self._ep = core.Episodes(n)
         self._needs_reset = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)
         self._is_reset = False
@@ -154,39 +139,18 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
     @property
     def states(self) -> np.ndarray:
         """States ``(num_envs, 4)`` (theta1, theta2, dtheta1, dtheta2) (a copy)."""
-        return self._x.copy()
+        return self._ep.x.copy()
 
     @property
     def dt(self) -> np.ndarray:
         """Control steps ``(num_envs,)`` [s] of the current tasks."""
-        return self._dt.copy()
+        return self._ep.dt.copy()
 
     def task(self, i: int) -> Task:
         """The current task of sub-env ``i``."""
-        xf = [None if math.isnan(v) else float(v) for v in self._xf[i]]
-        return Task(tuple(float(v) for v in self._x0[i]), tuple(xf), float(self._T[i]), int(self._N[i]))
+        return self._ep.task[i]
 
     # ----------------------------------------------------------------------------------------------------
-    def _set_tasks(self, idx: np.ndarray, x0: np.ndarray, xf: np.ndarray, T: np.ndarray, N: np.ndarray) -> None:
-        self._x[idx] = x0
-        self._x0[idx] = x0
-        self._xf[idx] = xf
-        fixed = ~np.isnan(xf)
-        self._fixed[idx] = fixed
-        self._T[idx] = T
-        self._N[idx] = N
-        self._dt[idx] = T / N
-        self._inv_N[idx] = 1.0 / N
-        self._k[idx] = 0
-        self._energy[idx] = 0.0
-        ang = np.where(fixed[:, :2], xf[:, :2], 0.0)
-        tgt = np.zeros((len(T), 10))
-        tgt[:, 0:4:2] = np.where(fixed[:, :2], np.cos(ang), 0.0)
-        tgt[:, 1:4:2] = np.where(fixed[:, :2], np.sin(ang), 0.0)
-        tgt[:, 4:6] = np.where(fixed[:, 2:], xf[:, 2:], 0.0)
-        tgt[:, 6:10] = fixed
-        self._target_obs[idx] = tgt
-
     def _rng(self, i: int) -> np.random.Generator:
         if self._rngs[i] is None:
             self._rngs[i], _ = seeding.np_random(None)
@@ -197,20 +161,20 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         if tasks is None and self.default_task is not None:
             tasks = [self.default_task] * len(idx)
         if tasks is not None:
-            x0 = np.array([t.x0 for t in tasks], dtype=np.float64).reshape(-1, 4)
-            xf = np.array([[np.nan if v is None else v for v in t.xf] for t in tasks], dtype=np.float64).reshape(-1, 4)
-            T = np.array([t.T for t in tasks], dtype=np.float64)
-            N = np.array([t.N for t in tasks], dtype=np.int64)
+            self._ep.set_tasks(idx, tasks)
         else:
             draws = np.stack([self.sampler.draw(self._rng(i)) for i in idx.tolist()])
-            x0, xf, T = self.sampler.task_arrays(draws)
-            N = np.full(len(idx), self.sampler.N, dtype=np.int64)
-        self._set_tasks(idx, x0, xf, T, N)
+            self._ep.set_sampled(idx, self.sampler, draws)
+
+    def _every_step_info(self) -> dict[str, Any]:
+        ep = self._ep
+        return {"energy": ep.energy.copy(), "_energy": self._all.copy(), "time": ep.k * ep.dt,
+                "_time": self._all.copy(), "task": ep.task.copy(), "_task": self._all.copy()}
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
         n = self.num_envs
         if seed is not None:
-            seeds = [seed + i for i in range(n)] if isinstance(seed, Integral) else list(seed)
+            seeds = [seed + i for i in range(n)] if isinstance(seed, (Integral, np.integer)) else list(seed)
             if len(seeds) != n:
                 raise ValueError(f"seed must be an int or a list of num_envs={n} seeds, got {len(seeds)}")
             for i, s in enumerate(seeds):
@@ -231,130 +195,53 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         self._reset_idx(np.arange(n), tasks)
         self._needs_reset[:] = False
         self._is_reset = True
-        return self._observations(), {"energy": self._energy.copy(), "_energy": self._all.copy(),
-                                      "time": np.zeros(n), "_time": self._all.copy()}
+        return core.observation(self._ep), self._every_step_info()
 
-    def _observations(self) -> np.ndarray:
-        x = self._x
-        obs = np.empty((self.num_envs, OBS_SIZE), dtype=np.float32)
-        ang = x[:, :2]
-        obs[:, 0:4:2] = np.cos(ang)
-        obs[:, 1:4:2] = np.sin(ang)
-        obs[:, 4:6] = x[:, 2:4]
-        obs[:, 6:16] = self._target_obs
-        left = 1.0 - self._k * self._inv_N
-        obs[:, 16] = left
-        obs[:, 17] = left * self._T
-        return obs
-
-    def _parse_actions(self, actions) -> np.ndarray:
-        a = np.asarray(actions, dtype=np.float64) if not isinstance(actions, str) else np.zeros(0)
-        n = self.num_envs
-        if a.shape == (n, 1):
-            a = a[:, 0]
-        elif a.shape != (n,):
-            raise ValueError(f"actions must have shape ({n}, 1) (or ({n},)), got {a.shape}")
-        bad = ~np.isfinite(a)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"actions must be finite: sub-env {i} got {a[i]!r} ({int(bad.sum())} bad); nothing was stepped")
-        return np.clip(a, -1.0, 1.0)
-
-    def _advance(self, x: np.ndarray, u: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """New states and a mask of sub-envs whose integration failed (those keep their state)."""
-        if len(x) == 1:  # the float fast path of a single state
-            try:
-                new = advance(self.params, self.passive, x[0], float(u[0]), float(dt[0]), self.integrator,
-                              self.substeps, self.max_step_angle)[None]
-                failed = ~np.isfinite(new).all(axis=1)
-            except MidpointDidNotConverge:
-                new, failed = x.copy(), np.ones(1, dtype=bool)
-            if failed[0]:
-                new = x.copy()
-            return new, failed
-        try:
-            new = advance(self.params, self.passive, x, u, dt, self.integrator, self.substeps, self.max_step_angle)
-        except MidpointDidNotConverge:
-            # Rare: find the culprits one by one so the others still advance.
-            new = x.copy()
-            failed = np.zeros(len(x), dtype=bool)
-            for i in range(len(x)):
-                try:
-                    new[i] = advance(self.params, self.passive, x[i], float(u[i]), float(dt[i]), self.integrator,
-                                     self.substeps, self.max_step_angle)
-                except MidpointDidNotConverge:
-                    failed[i] = True
-        else:
-            failed = np.zeros(len(x), dtype=bool)
-        bad = ~np.isfinite(new).all(axis=1)
-        failed |= bad
-        if failed.any():
-            new[failed] = x[failed]
-        return new, failed
+    def _final_info(self, terminated: np.ndarray) -> dict[str, Any]:
+        """The batched final-step infos of the terminating sub-envs (zeros elsewhere, as SyncVectorEnv)."""
+        ep = self._ep
+        mask = terminated.copy
+        return {
+            "final_error": ep.error.copy(), "_final_error": mask(),
+            "fixed": ep.fixed & terminated[:, None], "_fixed": mask(),
+            "success": ep.success.copy(), "_success": mask(),
+            "integration_failed": ep.status != 0, "_integration_failed": mask(),
+            "overspeed": ep.overspeed.copy(), "_overspeed": mask(),
+        }
 
     def step(self, actions):
         if not self._is_reset:
             raise RuntimeError("call reset() before step()")
-        a = self._parse_actions(actions)
-        n = self.num_envs
-        u = a * self.max_torque
+        a = core.parse_actions(actions, self.num_envs)
+        ep = self._ep
         resetting = self._needs_reset
-        any_reset = bool(resetting.any())
-        active = ~resetting if any_reset else self._all
-        rewards = np.zeros(n)
-        failed = np.zeros(n, dtype=bool)
-        if not any_reset:
-            self._x, failed = self._advance(self._x, u, self._dt)
-            self._k += 1
-            cost = u * u * self._dt
-        else:
-            act = np.flatnonzero(active)
-            if len(act):
-                self._x[act], failed[act] = self._advance(self._x[act], u[act], self._dt[act])
-            self._k[act] += 1
-            cost = np.where(active, u * u * self._dt, 0.0)
-            self._reset_idx(np.flatnonzero(resetting))
-        self._energy += cost
-        rewards -= cost
-        if self.max_speed is not None:
-            overspeed = active & ~failed & (np.max(np.abs(self._x[:, 2:]), axis=1) > self.max_speed)
-        else:
-            overspeed = np.zeros(n, dtype=bool)
-        terminated = active & (failed | overspeed | (self._k >= self._N))
+        np.logical_not(resetting, out=ep.active)
+        obs = core.step(self.config, ep, a)
+        rewards, terminated = ep.reward.copy(), ep.terminated.copy()
         info: dict[str, Any] = {}
-        final_obs = None
+        if resetting.any():  # NEXT_STEP: these sub-envs ignored their action and start a new episode now
+            idx = np.flatnonzero(resetting)
+            self._reset_idx(idx)
+            core.observation(ep, idx, out=obs)
         if terminated.any():
-            err = self._x - self._xf
-            err[:, :2] = wrap_angle(err[:, :2])
-            err[~self._fixed] = np.nan
-            scaled = np.where(self._fixed, err / self._tol, 0.0)
-            penalty = self.terminal_penalty * np.sum(scaled * scaled, axis=1)
-            rewards -= np.where(terminated, penalty, 0.0)
-            success = terminated & ~failed & ~overspeed & np.all(np.abs(scaled) <= 1.0, axis=1)
-            fin = {
-                "final_error": np.where(terminated[:, None], err, np.nan), "_final_error": terminated.copy(),
-                "success": success, "_success": terminated.copy(),
-                "integration_failed": failed & terminated, "_integration_failed": terminated.copy(),
-                "overspeed": overspeed, "_overspeed": terminated.copy(),
-            }
+            fin = self._final_info(terminated)
             if self.autoreset_mode == AutoresetMode.SAME_STEP:
-                obs_final = self._observations()
-                fin.update({"energy": self._energy.copy(), "_energy": terminated.copy(),
-                            "time": self._k * self._dt, "_time": terminated.copy()})
-                final_obs = np.full(n, None, dtype=object)
-                for i in np.flatnonzero(terminated).tolist():
-                    final_obs[i] = obs_final[i]
-                info["final_obs"], info["_final_obs"] = final_obs, terminated.copy()
-                info["final_info"], info["_final_info"] = fin, terminated.copy()
-                self._reset_idx(np.flatnonzero(terminated))
+                idx = np.flatnonzero(terminated)
+                fin.update({"energy": np.where(terminated, ep.energy, 0.0), "_energy": terminated.copy(),
+                            "time": np.where(terminated, ep.k * ep.dt, 0.0), "_time": terminated.copy(),
+                            "task": np.where(terminated, ep.task, None), "_task": terminated.copy()})
+                final_obs = np.full(self.num_envs, None, dtype=object)
+                for i in idx.tolist():
+                    final_obs[i] = obs[i].copy()
+                info.update({"final_obs": final_obs, "_final_obs": terminated.copy(),
+                             "final_info": fin, "_final_info": terminated.copy()})
+                self._reset_idx(idx)
+                core.observation(ep, idx, out=obs)
             else:
                 info.update(fin)
-                self._needs_reset = terminated
-        elif self.autoreset_mode == AutoresetMode.NEXT_STEP and any_reset:
-            self._needs_reset = np.zeros(n, dtype=bool)
-        info["energy"], info["_energy"] = self._energy.copy(), self._all.copy()
-        info["time"], info["_time"] = self._k * self._dt, self._all.copy()
-        return self._observations(), rewards, terminated, np.zeros(n, dtype=bool), info
+        self._needs_reset = terminated if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros_like(terminated)
+        info.update(self._every_step_info())
+        return obs, rewards, terminated, np.zeros(self.num_envs, dtype=bool), info
 
     # ----------------------------------------------------------------------------------------------------
     def render(self) -> tuple[np.ndarray, ...] | None:
@@ -367,8 +254,8 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
             self._renderer = ArmRenderer(self.params, mode="rgb_array")
         frames = []
         for i in range(self.num_envs):
-            xf = [None if math.isnan(v) else float(v) for v in self._xf[i]]
-            frames.append(self._renderer.frame(self._x[i], xf))
+            task = self._ep.task[i]
+            frames.append(self._renderer.frame(self._ep.x[i], None if task is None else task.xf))
         return tuple(frames)
 
     def close_extras(self, **kwargs: Any) -> None:

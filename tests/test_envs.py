@@ -67,7 +67,9 @@ def test_paper_task_replays_the_integrator_exactly():
         obs, r, term, trunc, info = env.step(np.zeros(1, dtype=np.float32))
         assert np.array_equal(base.state, X[k + 1]) and not trunc
         assert term == (k == 63)
-    assert info["energy"] == 0.0 and math.isnan(info["final_error"][0]) and math.isnan(info["final_error"][2])
+    # free components (theta1, dtheta1 of problem 4) report 0.0, with the mask in info["fixed"]
+    assert info["energy"] == 0.0 and info["final_error"][0] == 0.0 and info["final_error"][2] == 0.0
+    assert info["fixed"].tolist() == [False, True, False, True] and info["fixed"].dtype == bool
     with pytest.raises(RuntimeError, match="call reset"):
         env.step(np.zeros(1, dtype=np.float32))
 
@@ -89,7 +91,8 @@ def test_rewards_energy_success_and_wrapping():
         total += r
     energy = float(np.sum(u**2) * 0.5 / 32)
     assert info["energy"] == pytest.approx(energy) and total == pytest.approx(-energy, rel=1e-9)
-    assert info["success"] and np.nanmax(np.abs(info["final_error"])) < 1e-9 and math.isnan(info["final_error"][3])
+    assert info["success"] and np.abs(info["final_error"]).max() < 1e-9 and info["final_error"][3] == 0.0
+    assert not info["fixed"][3]
     assert obs[16] == 0.0 and obs[17] == 0.0
     # now miss theta2 by 0.1 rad: penalty terminal_penalty * (0.1 / angle_tol)^2 = 10 * 100
     env.reset(options={"task": Task(x0, (None, xT[1] + 0.1, None, None), T=0.5, N=32)})
@@ -132,7 +135,13 @@ def test_bad_actions_raise_and_change_nothing():
         (np.array([np.inf]), "finite"),
         (np.zeros(2, np.float32), r"shape \(1,\)"),
         (np.zeros((1, 1), np.float32), r"shape \(1,\)"),
-        ("a", r"shape \(1,\)"),
+        ("a", "array of real numbers"),
+        ({"a": 1}, "array of real numbers"),
+        (object(), "real numbers"),
+        (np.array(["0.5"]), "real numbers"),
+        (np.array([0.5 + 0j]), "real numbers"),
+        (np.array([True]), "real numbers"),
+        ([[0.1], [0.2, 0.3]], "array of real numbers"),
     ]:
         with pytest.raises(ValueError, match=match):
             base.step(bad)
@@ -175,19 +184,42 @@ def test_task_errors_at_reset_and_construction():
         RRArmEnv("wrist")
 
 
-def test_integration_failure_ends_the_episode(monkeypatch):
+def test_integration_failure_ends_the_episode():
+    """A step the integrator cannot take (here: a state of absurd speed, put in by hand) ends the episode as an
+    integration failure; the state keeps its last valid value and the reward stays finite."""
     env = gym.make("RRPassiveElbow-v0", task=1)
     env.reset()
     env.step(np.array([0.3], np.float32))
-    before = env.unwrapped.state
-
-    def broken(*args, **kwargs):
-        raise MidpointDidNotConverge("test")
-
-    monkeypatch.setattr("rr_env.envs.advance", broken)
+    base = env.unwrapped
+    base._ep.x[0, 2] = 1e100
+    before = base.state
     obs, r, term, trunc, info = env.step(np.array([0.3], np.float32))
-    assert term and not trunc and info["integration_failed"] and not info["success"]
-    assert np.array_equal(env.unwrapped.state, before) and np.isfinite(r)
+    assert term and not trunc and info["integration_failed"] is True and info["success"] is False
+    assert info["overspeed"] is False and np.array_equal(base.state, before) and np.isfinite(r)
+
+
+def test_infos_are_plain_python_and_equal_across_identical_runs():
+    from gymnasium.utils.env_checker import data_equivalence
+
+    def run():
+        env = gym.make("RRPassiveShoulder-v0", max_speed=3.0)
+        env.reset(seed=3)
+        env.action_space.seed(3)
+        infos = []
+        for _ in range(200):
+            obs, r, term, trunc, info = env.step(env.action_space.sample())
+            infos.append(info)
+            if term:
+                infos.append(env.reset()[1])
+        return infos
+
+    a, b = run(), run()
+    finals = [i for i in a if "final_error" in i]
+    assert finals and data_equivalence(a, b, exact=True)
+    assert any(i["overspeed"] for i in finals)
+    for i in finals:
+        assert all(type(i[key]) is bool for key in ("success", "integration_failed", "overspeed"))
+        assert type(i["energy"]) is float and type(i["time"]) is float
 
 
 def test_midpoint_substeps_refine_the_motion():
@@ -223,7 +255,7 @@ def test_step_refinement_prevents_spurious_midpoint_roots():
     assert np.abs(refined - ref).max() < 0.02 * (1 + np.abs(ref).max())
     assert np.abs(plain - ref).max() > 20 * np.abs(refined - ref).max()
     # at N = 64 on the paper's problem 1 with a bang-bang sequence no step is refined
-    from rr_env.envs import refinement
+    from rr_env.integrators import refinement
 
     x = np.array(paper_task(1).x0)
     for a in actions:

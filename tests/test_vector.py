@@ -9,7 +9,6 @@ from gymnasium.vector import AutoresetMode
 
 import rr_env
 from rr_env import Task, TaskSampler, paper_task
-from rr_env.integrators import MidpointDidNotConverge
 from rr_env.vector import RRArmVectorEnv
 
 IDS = list(rr_env.ENV_IDS.items())
@@ -74,7 +73,8 @@ def test_same_step_mode_final_obs_and_info():
     assert np.array_equal(obs, obs0)  # already reset to the task's start
     fin = info["final_info"]
     assert fin["_success"].all() and not fin["success"].any() and fin["final_error"].shape == (3, 4)
-    assert np.isnan(fin["final_error"][:, 1:]).all() and fin["energy"][0] == pytest.approx(40.0**2 * 0.1)
+    assert (fin["final_error"][:, 1:] == 0.0).all() and not fin["fixed"][:, 1:].any() and fin["fixed"][:, 0].all()
+    assert fin["energy"][0] == pytest.approx(40.0**2 * 0.1)
     assert info["final_obs"][0][16] == 0.0 and v.task(1) == task
 
 
@@ -115,24 +115,48 @@ def test_bad_actions_raise_and_change_nothing():
         RRArmVectorEnv(2, autoreset_mode=AutoresetMode.DISABLED)
 
 
-def test_integration_failure_is_isolated(monkeypatch):
-    """If the batched midpoint iteration fails, only the offending sub-env ends (flagged); the others advance."""
-    from rr_env import envs
-
-    real = envs.advance
-
-    def flaky(params, passive, x, u, dt, *args):
-        if np.any(np.asarray(x)[..., 2] > 50.0):
-            raise MidpointDidNotConverge("test")
-        return real(params, passive, x, u, dt, *args)
-
-    monkeypatch.setattr("rr_env.vector.advance", flaky)
+def test_integration_failure_is_isolated():
+    """A sub-env whose step cannot be integrated (absurd speed, put in by hand) ends alone, flagged, keeping its
+    state; the others advance."""
     v = RRArmVectorEnv(3, "elbow")
-    v.reset(options={"tasks": [Task((0, 0, w, 0), (1.0, None, None, None)) for w in (1.0, 100.0, 1.0)]})
+    v.reset(options={"tasks": [Task((0, 0, w, 0), (1.0, None, None, None)) for w in (1.0, 1.0, 1.0)]})
+    v._ep.x[1, 2] = 1e200
     before = v.states
     obs, r, term, trunc, info = v.step(np.zeros((3, 1)))
-    assert term.tolist() == [False, True, False] and info["integration_failed"][1] and info["_integration_failed"][1]
+    assert term.tolist() == [False, True, False] and info["integration_failed"].tolist() == [False, True, False]
+    assert info["_integration_failed"].tolist() == [False, True, False] and np.isfinite(r).all()
     assert np.array_equal(v.states[1], before[1]) and not np.array_equal(v.states[0], before[0])
+
+
+def _sync_and_native(env_id, n, mode, **kwargs):
+    sync = gym.vector.SyncVectorEnv([lambda: gym.make(env_id, **kwargs) for _ in range(n)], autoreset_mode=mode)
+    native = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode=mode, **kwargs)
+    return sync, native
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+@pytest.mark.parametrize("passive, env_id", IDS)
+def test_native_vector_env_equals_sync_vector_env_bit_for_bit(passive, env_id, mode):
+    """Same core => the native vector env returns exactly SyncVectorEnv's observations, rewards, flags and infos
+    (keys, masks, dtypes, values, tasks), across autoresets, overspeed failures and episodes of different N."""
+    from gymnasium.utils.env_checker import data_equivalence
+
+    n = 4
+    sampler = TaskSampler(passive, N=20)
+    sync, native = _sync_and_native(env_id, n, mode, sampler=sampler, max_speed=8.0)
+    rng = np.random.default_rng(0)
+    a, b = sync.reset(seed=3), native.reset(seed=3)
+    assert data_equivalence(a, b, exact=True)
+    ends = overspeed = 0
+    for _ in range(70):
+        act = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        a, b = sync.step(act), native.step(act)
+        assert data_equivalence(a, b, exact=True), (a, b)
+        ends += int(a[2].sum())
+        fin = a[4].get("final_info", a[4])
+        overspeed += int(np.sum(fin.get("overspeed", 0)))
+    assert ends > 4 and overspeed > 0
+    sync.close(), native.close()
 
 
 def test_sb3_adapter_matches_single_envs_and_trains():

@@ -1,0 +1,507 @@
+"""Compiled kernels (numba ``@njit(cache=True)``) of the arm's time stepping: the one implementation that the
+single env, the vector env and :mod:`rr_env.integrators` (hence the expert's replay checks) run.
+
+Everything here works on plain floats and C-contiguous float64 arrays; the arm enters as its inertia constants
+``(al, be, de) = (alpha, beta, delta)`` of eq. (4) and the index ``act`` of the actuated joint (0 = shoulder,
+i.e. passive elbow; 1 = elbow, i.e. passive shoulder).  The formulas are those of :mod:`rr_env.dynamics` and of
+the NumPy reference implementations in :mod:`rr_env.integrators` (kept for the tests, which check that these
+kernels agree with them to 1e-12 per step).
+
+Kernels never raise on bad numbers: a step that does not converge or leaves the finite range reports it through
+an integer status (:data:`OK`, :data:`NOT_CONVERGED`, :data:`NON_FINITE`) and returns its input state.  Division
+follows IEEE (``error_model="numpy"``: 1/0 is inf, not ``ZeroDivisionError``), and ``cos(inf)`` is NaN, not
+``math domain error``.  Callers validate their inputs (finite, right shapes and dtypes) before calling.
+
+Batched kernels come in two flavours with the same arithmetic: ``*_serial`` (a plain loop) and ``*_parallel``
+(``prange`` over the states, run on numba's thread pool, see :func:`use_parallel`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+__all__ = [
+    "OK", "NOT_CONVERGED", "NON_FINITE", "MIDPOINT", "RK4",
+    "MIDPOINT_TOL", "MIDPOINT_MAX_ITER", "MAX_REFINE", "PARALLEL_MIN_STATES",
+    "accelerations", "refinement", "midpoint_step", "rk4_step", "advance_state",
+    "advance_serial", "advance_parallel", "rollout_serial", "refinement_batch", "use_parallel",
+    "wrap_angle", "error_row", "observation_row", "terminal_row", "reward_value", "finish_row", "env_row",
+    "observations", "final_errors", "terminals", "rewards", "env_step_serial", "env_step_parallel", "env_finish",
+    "warm_up",
+]
+
+OK = 0
+"""Status: the step succeeded."""
+NOT_CONVERGED = 1
+"""Status: the implicit-midpoint Newton iteration did not converge in :data:`MIDPOINT_MAX_ITER` iterations."""
+NON_FINITE = 2
+"""Status: the iteration diverged or the new state is not finite (inf/NaN)."""
+
+MIDPOINT = 0
+"""Method code of the implicit midpoint rule."""
+RK4 = 1
+"""Method code of classical RK4."""
+
+MIDPOINT_TOL = 1e-13
+"""Relative tolerance of the midpoint Newton iteration (on the midpoint velocities, scaled by 1 + max |dtheta|)."""
+MIDPOINT_MAX_ITER = 50
+"""Iteration limit of the midpoint Newton iteration (3-5 iterations are typical)."""
+MAX_REFINE = 256
+"""Largest number of midpoint substeps the step refinement uses for one control step."""
+PARALLEL_MIN_STATES = 256
+"""Batches of at least this many states run on numba's thread pool (``prange``) when it has more than one thread;
+below it the serial kernel is faster (measured by ``benchmarks/bench_env.py``)."""
+
+_FORKED = False
+
+# GNU OpenMP (numba's default threading layer here) spins its idle threads; when the cores are shared with other
+# processes, a 2-thread step then waits for a descheduled spinner and runs 5-10x slower than on one thread
+# (measured with benchmarks/bench_env.py on a loaded 2-core machine).  The workqueue layer does not spin.  Only
+# applied when the user has not chosen a threading layer (NUMBA_THREADING_LAYER or numba.config).
+if "NUMBA_THREADING_LAYER" not in os.environ and numba.config.THREADING_LAYER == "default":
+    numba.config.THREADING_LAYER = "workqueue"
+
+
+def _after_fork_in_child() -> None:  # a forked child must not reuse the parent's (GNU OpenMP) thread pool
+    global _FORKED
+    _FORKED = True
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+def use_parallel(n: int) -> bool:
+    """Whether a batch of ``n`` states should use the ``*_parallel`` kernels: ``n >= PARALLEL_MIN_STATES``, more
+    than one numba thread (``numba.set_num_threads``), and not in a forked child process."""
+    return n >= PARALLEL_MIN_STATES and not _FORKED and numba.get_num_threads() > 1
+
+
+_JIT = dict(cache=True, error_model="numpy", nogil=True)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# One state
+# ---------------------------------------------------------------------------------------------------------
+@njit(**_JIT)
+def accelerations(al: float, be: float, de: float, act: int, th2: float, w1: float, w2: float, u: float):
+    """Forward dynamics B^-1 (tau - n) of eq. (2)-(3): ``(ddtheta1, ddtheta2)`` [rad/s^2]."""
+    c = math.cos(th2)
+    s = math.sin(th2)
+    b11 = al + 2.0 * be * c
+    b12 = de + be * c
+    b22 = de + 0.0 * c
+    bs = be * s
+    n1 = -bs * (2.0 * w1 * w2 + w2 * w2)
+    n2 = bs * w1 * w1
+    zero = 0.0 * u
+    t1 = u if act == 0 else zero
+    t2 = zero if act == 0 else u
+    r1 = t1 - n1
+    r2 = t2 - n2
+    det = b11 * b22 - b12 * b12
+    return (b22 * r1 - b12 * r2) / det, (b11 * r2 - b12 * r1) / det
+
+
+@njit(**_JIT)
+def refinement(al: float, be: float, de: float, act: int, th2: float, w1: float, w2: float, u: float,
+               dt: float, max_step_angle: float) -> int:
+    """Midpoint substeps so that no joint is predicted to turn more than ``max_step_angle`` [rad] per substep.
+
+    The prediction is ``|dtheta| dt + |ddtheta| dt^2 / 2`` from the state at the start of the step; the result is
+    ``ceil(prediction / max_step_angle)`` capped at :data:`MAX_REFINE` (also for a non-finite prediction), and 1
+    where the plain step is resolved.  ``max_step_angle <= 0`` means no refinement (always 1).
+    """
+    if not max_step_angle > 0.0:
+        return 1
+    a1, a2 = accelerations(al, be, de, act, th2, w1, w2, u)
+    e1 = abs(w1) * dt + 0.5 * abs(a1) * dt * dt
+    e2 = abs(w2) * dt + 0.5 * abs(a2) * dt * dt
+    est = e1 if e1 > e2 else e2
+    if est <= max_step_angle:
+        return 1
+    if not (math.isfinite(e1) and math.isfinite(e2)):
+        return MAX_REFINE
+    r = est / max_step_angle
+    if r >= MAX_REFINE:
+        return MAX_REFINE
+    return int(math.ceil(r))
+
+
+@njit(**_JIT)
+def midpoint_step(al: float, be: float, de: float, act: int, th1: float, th2: float, w1: float, w2: float,
+                  u: float, dt: float):
+    """One implicit-midpoint step ``x+ = x + dt f((x + x+)/2, u)``: ``(th1, th2, w1, w2, status)``.
+
+    Unknowns: the midpoint velocities ``(a, b)``, with ``th2m = th2 + dt/2 b``; equations (the dynamics
+    multiplied by B, as in the constraints of eq. 43-44)::
+
+        R = B(th2m) (w_new - w) / dt + n(th2m, (a, b)) - tau = 0,   w_new = 2 (a, b) - w
+
+    solved by Newton's method from an explicit half-step predictor (close to the physical root; the implicit
+    equations have spurious roots far away when dt * speed is large).  Stopping rule: the step, or the error left
+    after it as the contraction rate theta = size / last predicts it (theta / (1 - theta) * size, the rule of
+    Hairer & Wanner's implicit Runge-Kutta codes), is below ``MIDPOINT_TOL * (1 + max |w|)``; or the iteration
+    stalled at the round-off floor.  On failure the input state is returned with the status.
+    """
+    h = 0.5 * dt
+    zero = 0.0 * u
+    t1 = u if act == 0 else zero
+    t2 = zero if act == 0 else u
+    acc1, acc2 = accelerations(al, be, de, act, th2 + h * w2, w1, w2, u)
+    a = w1 + h * acc1
+    b = w2 + h * acc2
+    scale = 1.0 + max(abs(w1), abs(w2))
+    tol = MIDPOINT_TOL * scale
+    last = math.inf
+    status = NOT_CONVERGED
+    for _ in range(MIDPOINT_MAX_ITER):
+        th2m = th2 + h * b
+        c = math.cos(th2m)
+        s = math.sin(th2m)
+        b11 = al + 2.0 * be * c
+        b12 = de + be * c
+        da = a - w1  # = dt/2 * accelerations
+        db = b - w2
+        bs = be * s
+        bc = be * c
+        r1 = b11 * da + b12 * db - h * (t1 + bs * (2.0 * a * b + b * b))
+        r2 = b12 * da + de * db - h * (t2 - bs * a * a)
+        j11 = b11 - 2.0 * h * bs * b
+        j12 = b12 - h * bs * (2.0 * da + db) - h * (h * bc * (2.0 * a * b + b * b) + 2.0 * bs * (a + b))
+        j21 = b12 + 2.0 * h * bs * a
+        j22 = de - h * bs * da + h * h * bc * a * a
+        det = j11 * j22 - j12 * j21
+        sa = (j22 * r1 - j12 * r2) / det
+        sb = (j11 * r2 - j21 * r1) / det
+        a = a - sa
+        b = b - sb
+        if not (math.isfinite(sa) and math.isfinite(sb)):
+            status = NON_FINITE
+            break
+        size = max(abs(sa), abs(sb))
+        theta = size / last
+        if (size <= tol or (theta < 0.5 and last < math.inf and theta / (1.0 - theta) * size <= tol)
+                or (size >= last and size <= 1e3 * tol)):
+            status = OK
+            break
+        last = size
+    if status == OK and not (math.isfinite(a) and math.isfinite(b)):
+        status = NON_FINITE
+    if status != OK:
+        return th1, th2, w1, w2, status
+    return th1 + dt * a, th2 + dt * b, 2.0 * a - w1, 2.0 * b - w2, OK
+
+
+@njit(**_JIT)
+def rk4_step(al: float, be: float, de: float, act: int, th1: float, th2: float, w1: float, w2: float,
+             u: float, h: float):
+    """One classical RK4 step of length ``h``: ``(th1, th2, w1, w2)`` (the caller checks finiteness)."""
+    k1a, k1b = accelerations(al, be, de, act, th2, w1, w2, u)
+    k1 = (w1, w2, k1a, k1b)
+    y2 = (th1 + 0.5 * h * k1[0], th2 + 0.5 * h * k1[1], w1 + 0.5 * h * k1[2], w2 + 0.5 * h * k1[3])
+    k2a, k2b = accelerations(al, be, de, act, y2[1], y2[2], y2[3], u)
+    k2 = (y2[2], y2[3], k2a, k2b)
+    y3 = (th1 + 0.5 * h * k2[0], th2 + 0.5 * h * k2[1], w1 + 0.5 * h * k2[2], w2 + 0.5 * h * k2[3])
+    k3a, k3b = accelerations(al, be, de, act, y3[1], y3[2], y3[3], u)
+    k3 = (y3[2], y3[3], k3a, k3b)
+    y4 = (th1 + h * k3[0], th2 + h * k3[1], w1 + h * k3[2], w2 + h * k3[3])
+    k4a, k4b = accelerations(al, be, de, act, y4[1], y4[2], y4[3], u)
+    k4 = (y4[2], y4[3], k4a, k4b)
+    g = h / 6.0
+    return (th1 + g * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            th2 + g * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            w1 + g * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            w2 + g * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]))
+
+
+@njit(**_JIT)
+def advance_state(al: float, be: float, de: float, act: int, method: int, substeps: int, max_step_angle: float,
+                  th1: float, th2: float, w1: float, w2: float, u: float, dt: float):
+    """One control step ``dt`` with constant torque ``u``: ``(th1, th2, w1, w2, status)``.
+
+    ``method`` :data:`MIDPOINT`: ``refinement(...) * substeps`` equal midpoint substeps (``max_step_angle <= 0``:
+    no refinement); :data:`RK4`: ``substeps`` RK4 steps.  On failure the input state is returned.
+    """
+    m = substeps
+    if method == MIDPOINT:
+        m = refinement(al, be, de, act, th2, w1, w2, u, dt, max_step_angle) * substeps
+    h = dt / m
+    y1, y2, y3, y4 = th1, th2, w1, w2
+    for _ in range(m):
+        if method == MIDPOINT:
+            y1, y2, y3, y4, status = midpoint_step(al, be, de, act, y1, y2, y3, y4, u, h)
+            if status != OK:
+                return th1, th2, w1, w2, status
+        else:
+            y1, y2, y3, y4 = rk4_step(al, be, de, act, y1, y2, y3, y4, u, h)
+    if not (math.isfinite(y1) and math.isfinite(y2) and math.isfinite(y3) and math.isfinite(y4)):
+        return th1, th2, w1, w2, NON_FINITE
+    return y1, y2, y3, y4, OK
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Batches: x (n, 4), u (n,), dt (n,) -> out (n, 4), status (n,)   (out may be x itself)
+# ---------------------------------------------------------------------------------------------------------
+@njit(**_JIT)
+def advance_serial(al, be, de, act, method, substeps, max_step_angle, x, u, dt, out, status):
+    """:func:`advance_state` for every row of ``x``; writes ``out`` and ``status`` (int8)."""
+    for i in range(x.shape[0]):
+        y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle,
+                                           x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], dt[i])
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = y1, y2, y3, y4
+        status[i] = st
+
+
+@njit(parallel=True, **_JIT)
+def advance_parallel(al, be, de, act, method, substeps, max_step_angle, x, u, dt, out, status):
+    """:func:`advance_serial` with ``prange`` over the rows (same arithmetic, same results)."""
+    for i in prange(x.shape[0]):
+        y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle,
+                                           x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], dt[i])
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = y1, y2, y3, y4
+        status[i] = st
+
+
+@njit(**_JIT)
+def refinement_batch(al, be, de, act, x, u, dt, max_step_angle, out):
+    """:func:`refinement` for every row of ``x``; writes the int64 array ``out``."""
+    for i in range(x.shape[0]):
+        out[i] = refinement(al, be, de, act, x[i, 1], x[i, 2], x[i, 3], u[i], dt[i], max_step_angle)
+
+
+@njit(**_JIT)
+def rollout_serial(al, be, de, act, method, substeps, max_step_angle, x0, u, dt, out, status):
+    """States ``out (N + 1, n, 4)`` from ``x0 (n, 4)`` under the torques ``u (N, n)``; a state whose step ``k``
+    fails keeps its last state from then on and gets the status of that step."""
+    n = x0.shape[0]
+    for i in range(n):
+        for j in range(4):
+            out[0, i, j] = x0[i, j]
+        status[i] = OK
+    for k in range(u.shape[0]):
+        for i in range(n):
+            y1, y2, y3, y4 = out[k, i, 0], out[k, i, 1], out[k, i, 2], out[k, i, 3]
+            if status[i] == OK:
+                y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle,
+                                                   y1, y2, y3, y4, u[k, i], dt[i])
+                status[i] = st
+            out[k + 1, i, 0], out[k + 1, i, 1], out[k + 1, i, 2], out[k + 1, i, 3] = y1, y2, y3, y4
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The environments' core (see rr_env.core for the conventions; one row = one sub-environment)
+# ---------------------------------------------------------------------------------------------------------
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+
+@njit(**_JIT)
+def wrap_angle(a: float) -> float:
+    """``a`` wrapped to (-pi, pi] [rad]; equal to :func:`rr_env.tasks.wrap_angle` (``math.remainder``, exact)."""
+    w = np.fmod(a, _TWO_PI)  # exact (C fmod)
+    if w > _PI:
+        w -= _TWO_PI  # exact: the result is the IEEE remainder, which is representable
+    elif w <= -_PI:
+        w += _TWO_PI
+    return w
+
+
+@njit(**_JIT)
+def error_row(i, x, xf, fixed, tol, err):
+    """Writes ``err[i]``, the errors ``x_j - xf_j`` of the fixed components (angles wrapped, 0 for free ones).
+
+    Returns ``(sum_j (e_j / tol_j)^2, every |e_j| <= tol_j)`` over the fixed components.
+    """
+    penalty = 0.0
+    within = True
+    for j in range(4):
+        if fixed[i, j]:
+            e = x[i, j] - xf[i, j]
+            if j < 2:
+                e = wrap_angle(e)
+            err[i, j] = e
+            s = e / tol[j]
+            penalty += s * s
+            if not abs(s) <= 1.0:
+                within = False
+        else:
+            err[i, j] = 0.0
+    return penalty, within
+
+
+@njit(**_JIT)
+def observation_row(i, x, target, k, N, T, obs):
+    """Writes the 18 observation entries of row ``i`` into ``obs[i]`` (float32; layout in rr_env.envs)."""
+    obs[i, 0] = math.cos(x[i, 0])
+    obs[i, 1] = math.sin(x[i, 0])
+    obs[i, 2] = math.cos(x[i, 1])
+    obs[i, 3] = math.sin(x[i, 1])
+    obs[i, 4] = x[i, 2]
+    obs[i, 5] = x[i, 3]
+    for j in range(10):
+        obs[i, 6 + j] = target[i, j]
+    left = (N[i] - k[i]) / N[i]
+    obs[i, 16] = left
+    obs[i, 17] = left * T[i]
+
+
+@njit(**_JIT)
+def observations(rows, x, target, k, N, T, obs):
+    """:func:`observation_row` for the given rows (int64 indices)."""
+    for i in rows:
+        observation_row(i, x, target, k, N, T, obs)
+
+
+@njit(**_JIT)
+def final_errors(x, xf, fixed, tol, err, penalty, within):
+    """:func:`error_row` for every row: ``err (n, 4)``, ``penalty (n,)`` and ``within (n,)`` are written."""
+    for i in range(x.shape[0]):
+        penalty[i], within[i] = error_row(i, x, xf, fixed, tol, err)
+
+
+@njit(**_JIT)
+def terminal_row(i, failed, x, k, N, max_speed):
+    """``(terminated, overspeed)`` of row ``i`` after its step: failed, faster than ``max_speed``, or at t = T."""
+    fast = (not failed) and max(abs(x[i, 2]), abs(x[i, 3])) > max_speed
+    return failed or fast or k[i] >= N[i], fast
+
+
+@njit(**_JIT)
+def reward_value(u, dt, terminated, penalty, terminal_penalty):
+    """``-u^2 dt``, minus ``terminal_penalty * penalty`` at the final step."""
+    r = -(u * u * dt)
+    if terminated:
+        r -= terminal_penalty * penalty
+    return r
+
+
+@njit(**_JIT)
+def finish_row(i, y1, y2, y3, y4, st, u, max_speed, terminal_penalty, tol,
+               x, k, energy, xf, fixed, target, T, N, dt, active,
+               reward, terminated, status, overspeed, success, err, obs):
+    """The env step of row ``i`` (in place) once its new state ``y`` and status ``st`` are known: keep the state on
+    failure, count the step and the energy ``u^2 dt``, decide the episode end (:func:`terminal_row`), the reward
+    (:func:`reward_value`) and success, write the observation.  Inactive rows (autoreset pending) only get zero
+    outputs and their observation."""
+    err[i, 0] = err[i, 1] = err[i, 2] = err[i, 3] = 0.0
+    reward[i] = 0.0
+    terminated[i] = overspeed[i] = success[i] = False
+    status[i] = OK
+    if active[i]:
+        status[i] = st
+        failed = st != OK
+        if not failed:
+            x[i, 0], x[i, 1], x[i, 2], x[i, 3] = y1, y2, y3, y4
+        k[i] += 1
+        energy[i] += u * u * dt[i]
+        done, fast = terminal_row(i, failed, x, k, N, max_speed)
+        penalty = 0.0
+        if done:
+            penalty, within = error_row(i, x, xf, fixed, tol, err)
+            success[i] = (not failed) and (not fast) and within
+        reward[i] = reward_value(u, dt[i], done, penalty, terminal_penalty)
+        terminated[i] = done
+        overspeed[i] = fast
+    observation_row(i, x, target, k, N, T, obs)
+
+
+@njit(**_JIT)
+def terminals(failed, x, k, N, max_speed, terminated, overspeed):
+    """:func:`terminal_row` for every row."""
+    for i in range(x.shape[0]):
+        terminated[i], overspeed[i] = terminal_row(i, failed[i], x, k, N, max_speed)
+
+
+@njit(**_JIT)
+def rewards(u, dt, terminated, penalty, terminal_penalty, out):
+    """:func:`reward_value` for every row."""
+    for i in range(u.shape[0]):
+        out[i] = reward_value(u[i], dt[i], terminated[i], penalty[i], terminal_penalty)
+
+
+@njit(**_JIT)
+def env_row(i, al, be, de, act, method, substeps, max_step_angle, max_torque, max_speed, terminal_penalty, tol,
+            x, k, energy, xf, fixed, target, T, N, dt, active, action,
+            reward, terminated, status, overspeed, success, err, obs):
+    """One env step of row ``i``: torque ``action[i] * max_torque``, :func:`advance_state`, :func:`finish_row`."""
+    u = action[i] * max_torque
+    y1, y2, y3, y4, st = x[i, 0], x[i, 1], x[i, 2], x[i, 3], OK
+    if active[i]:
+        y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4, u, dt[i])
+    finish_row(i, y1, y2, y3, y4, st, u, max_speed, terminal_penalty, tol, x, k, energy, xf, fixed, target, T, N, dt,
+               active, reward, terminated, status, overspeed, success, err, obs)
+
+
+@njit(**_JIT)
+def env_step_serial(al, be, de, act, method, substeps, max_step_angle, max_torque, max_speed, terminal_penalty, tol,
+                    x, k, energy, xf, fixed, target, T, N, dt, active, action,
+                    reward, terminated, status, overspeed, success, err, obs):
+    """:func:`env_row` for every row."""
+    for i in range(x.shape[0]):
+        env_row(i, al, be, de, act, method, substeps, max_step_angle, max_torque, max_speed, terminal_penalty, tol,
+                x, k, energy, xf, fixed, target, T, N, dt, active, action,
+                reward, terminated, status, overspeed, success, err, obs)
+
+
+@njit(parallel=True, **_JIT)
+def env_step_parallel(al, be, de, act, method, substeps, max_step_angle, max_torque, max_speed, terminal_penalty,
+                      tol, x, k, energy, xf, fixed, target, T, N, dt, active, action,
+                      reward, terminated, status, overspeed, success, err, obs):
+    """:func:`env_step_serial` with ``prange`` over the rows (rows are independent: same results)."""
+    for i in prange(x.shape[0]):
+        env_row(i, al, be, de, act, method, substeps, max_step_angle, max_torque, max_speed, terminal_penalty, tol,
+                x, k, energy, xf, fixed, target, T, N, dt, active, action,
+                reward, terminated, status, overspeed, success, err, obs)
+
+
+@njit(**_JIT)
+def env_finish(x_new, status_new, max_torque, max_speed, terminal_penalty, tol,
+               x, k, energy, xf, fixed, target, T, N, dt, active, action,
+               reward, terminated, status, overspeed, success, err, obs):
+    """The env step for states advanced outside the kernels (the scipy ``"reference"`` integrator):
+    :func:`finish_row` for every row with the given new states and statuses."""
+    for i in range(x.shape[0]):
+        finish_row(i, x_new[i, 0], x_new[i, 1], x_new[i, 2], x_new[i, 3], status_new[i], action[i] * max_torque,
+                   max_speed, terminal_penalty, tol, x, k, energy, xf, fixed, target, T, N, dt, active,
+                   reward, terminated, status, overspeed, success, err, obs)
+
+
+def warm_up(parallel: bool = True) -> None:
+    """Compile (or load from numba's cache) every kernel with the argument types the package uses.
+
+    Called once per test session (tests/conftest.py) and by ``benchmarks/bench_env.py --compile-time``; otherwise
+    each kernel compiles on its first call.
+    """
+    x = np.zeros((1, 4))
+    x[0, 2] = 1.0
+    u, dt = np.zeros(1), np.full(1, 0.01)
+    out, status = np.empty((1, 4)), np.zeros(1, dtype=np.int8)
+    args = (3.5, 0.5, 1.25, 0, MIDPOINT, 1, 1.0)
+    advance_serial(*args, x, u, dt, out, status)
+    rollout_serial(*args, x, np.zeros((2, 1)), dt, np.empty((3, 1, 4)), status)
+    refinement_batch(3.5, 0.5, 1.25, 0, x, u, dt, 1.0, np.ones(1, dtype=np.int64))
+    tol = np.full(4, 0.01)
+    fixed = np.ones((1, 4), dtype=bool)
+    k, N = np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64)
+    err, pen, within = np.zeros((1, 4)), np.zeros(1), np.zeros(1, dtype=bool)
+    final_errors(x, x, fixed, tol, err, pen, within)
+    terminals(within, x, k, N, 50.0, within.copy(), within.copy())
+    rewards(u, dt, within, pen, 10.0, np.zeros(1))
+    obs = np.zeros((1, 18), dtype=np.float32)
+    observations(np.zeros(1, dtype=np.int64), x, np.zeros((1, 10)), k, N, dt, obs)
+    state = (x.copy(), k.copy(), np.zeros(1), x.copy(), fixed, np.zeros((1, 10)), np.ones(1), N, dt,
+             np.ones(1, dtype=bool), u)
+    outputs = (np.zeros(1), np.zeros(1, dtype=bool), status, np.zeros(1, dtype=bool), np.zeros(1, dtype=bool),
+               np.zeros((1, 4)), obs)
+    env_args = (*args, 400.0, 50.0, 10.0, tol)
+    env_step_serial(*env_args, *state, *outputs)
+    env_finish(x, status, 400.0, 50.0, 10.0, tol, *state, *outputs)
+    if parallel:
+        advance_parallel(*args, x, u, dt, out, status)
+        env_step_parallel(*env_args, *state, *outputs)

@@ -1,0 +1,363 @@
+"""The environments' core, written once: one frozen config and pure batched functions over ``(n, 4)`` states.
+
+In the style of Gymnasium's functional envs (``phys2d``): :class:`EnvConfig` holds the settings both
+environments share, and the functions below map arrays of ``n`` sub-environments (rows) to arrays.
+:class:`rr_env.envs.RRArmEnv` calls them with ``n = 1``, :class:`rr_env.vector.RRArmVectorEnv` with ``n =
+num_envs``, so both compute the same numbers (bit for bit).
+
+| function | maps | to |
+|----------|------|----|
+| :func:`parse_actions` | user actions | ``(n,)`` float64 in [-1, 1] (or ``ValueError``) |
+| :func:`target_observation` | targets ``xf``, mask ``fixed`` | ``(n, 10)`` observation entries 6-15 |
+| :func:`initial` | tasks | :class:`Episodes` at t = 0 |
+| :func:`transition` | states, actions, dt | new states and per-state statuses (the integrator) |
+| :func:`terminal` | new states, statuses, step counts | ``terminated``, ``overspeed`` |
+| :func:`final_error` | states, targets | ``(n, 4)`` errors (0 for free components), penalty sums, within tolerance |
+| :func:`reward` | actions, dt, terminated, penalty sums | ``-u^2 dt`` minus the terminal penalty |
+| :func:`observation` | :class:`Episodes` | ``(n, 18)`` float32 observations |
+| :func:`step` | :class:`Episodes`, actions | all of the above, fused in one compiled call (in place) |
+
+The compiled row functions of :mod:`rr_env._kernels` implement each of them once; :func:`step` runs the same row
+functions in one loop (``prange`` over large batches).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from numbers import Integral, Real
+from typing import Any, Sequence
+
+import numpy as np
+
+from rr_env import _kernels as K
+from rr_env import dynamics, integrators
+from rr_env.params import ArmParams
+from rr_env.tasks import Task
+
+__all__ = [
+    "DEFAULT_MAX_TORQUE", "DEFAULT_MAX_SPEED", "DEFAULT_MAX_STEP_ANGLE", "OBS_NAMES", "OBS_SIZE",
+    "EnvConfig", "Episodes", "parse_action", "parse_actions", "target_observation", "initial", "transition",
+    "terminal", "final_error", "reward", "observation", "step",
+]
+
+DEFAULT_MAX_TORQUE = 400.0
+"""Default torque limit [N m]: covers the paper's optima (about 330 N m peak in problem 1)."""
+
+DEFAULT_MAX_SPEED = 50.0
+"""Default joint-speed limit [rad/s]: about 3x the peak joint speed of the paper's optimal motions (16.5 rad/s)."""
+
+DEFAULT_MAX_STEP_ANGLE = 1.0
+"""Default step-refinement threshold [rad] of the midpoint integrator in the envs (see rr_env.integrators)."""
+
+OBS_NAMES: tuple[str, ...] = (
+    "cos_theta1", "sin_theta1", "cos_theta2", "sin_theta2", "dtheta1", "dtheta2",
+    "target_cos_theta1", "target_sin_theta1", "target_cos_theta2", "target_sin_theta2",
+    "target_dtheta1", "target_dtheta2",
+    "fixed_theta1", "fixed_theta2", "fixed_dtheta1", "fixed_dtheta2",
+    "time_left_fraction", "time_left",
+)
+OBS_SIZE = len(OBS_NAMES)
+
+
+def _check_positive(name: str, value: Any, allow_zero: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite real number, got {value!r}")
+    if float(value) < 0.0 or (float(value) == 0.0 and not allow_zero):
+        raise ValueError(f"{name} must be {'non-negative' if allow_zero else 'positive'}, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The settings shared by :class:`rr_env.envs.RRArmEnv` and :class:`rr_env.vector.RRArmVectorEnv` (the
+    keyword arguments of ``gym.make`` other than ``task``, ``sampler`` and ``render_mode``).  Invalid values raise
+    ``ValueError`` naming the argument."""
+
+    passive: str = "elbow"
+    """The passive joint: ``"elbow"`` (shoulder actuated) or ``"shoulder"`` (elbow actuated)."""
+    params: ArmParams = field(default_factory=ArmParams)
+    """The arm (``ArmParams``; defaults are the paper's: alpha = 3.5, beta = 0.5, delta = 1.25)."""
+    max_torque: float = DEFAULT_MAX_TORQUE
+    """Torque at action 1 [N m]."""
+    integrator: str = "midpoint"
+    """``"midpoint"`` (the expert's discretisation), ``"rk4"`` or ``"reference"`` (scipy, slow)."""
+    substeps: int = 1
+    """Integrator substeps per control step (midpoint and rk4)."""
+    angle_tol: float = 1e-2
+    """Success tolerance and penalty scale of the angle errors [rad]."""
+    velocity_tol: float = 1e-2
+    """Success tolerance and penalty scale of the velocity errors [rad/s]."""
+    terminal_penalty: float = 10.0
+    """Terminal penalty [J] per squared tolerance of error."""
+    max_step_angle: float | None = DEFAULT_MAX_STEP_ANGLE
+    """Step-refinement threshold [rad] of the midpoint rule, or None (no refinement)."""
+    max_speed: float | None = DEFAULT_MAX_SPEED
+    """Joint-speed limit [rad/s] whose excess ends the episode as a failure, or None (no limit)."""
+
+    def __post_init__(self) -> None:
+        dynamics.check_passive(self.passive)
+        if not isinstance(self.params, ArmParams):
+            raise ValueError(f"params must be an rr_env.ArmParams, got {type(self.params).__name__}")
+        if not isinstance(self.integrator, str) or self.integrator not in integrators.METHODS:
+            raise ValueError(f"integrator must be one of {integrators.METHODS}, got {self.integrator!r}")
+        s = self.substeps
+        if isinstance(s, bool) or not isinstance(s, (Integral, np.integer)) or not 1 <= s <= integrators.MAX_SUBSTEPS:
+            raise ValueError(f"substeps must be a positive integer <= {integrators.MAX_SUBSTEPS}, got {s!r}")
+        set_ = lambda name, v: object.__setattr__(self, name, v)  # noqa: E731  (frozen dataclass)
+        set_("substeps", int(s))
+        set_("max_torque", _check_positive("max_torque", self.max_torque))
+        set_("angle_tol", _check_positive("angle_tol", self.angle_tol))
+        set_("velocity_tol", _check_positive("velocity_tol", self.velocity_tol))
+        set_("terminal_penalty", _check_positive("terminal_penalty", self.terminal_penalty, allow_zero=True))
+        if self.max_step_angle is not None:
+            set_("max_step_angle", _check_positive("max_step_angle", self.max_step_angle))
+        if self.max_speed is not None:
+            set_("max_speed", _check_positive("max_speed", self.max_speed))
+
+    @property
+    def tolerances(self) -> tuple[float, float, float, float]:
+        """Per-component tolerances (angle, angle, velocity, velocity)."""
+        return (self.angle_tol, self.angle_tol, self.velocity_tol, self.velocity_tol)
+
+    @cached_property
+    def arm(self) -> tuple[float, float, float, int]:
+        """The kernels' arm arguments ``(alpha, beta, delta, actuated joint index)``."""
+        p = self.params
+        return (p.alpha, p.beta, p.delta, dynamics.actuated_index(self.passive))
+
+    @cached_property
+    def stepping(self) -> tuple:
+        """The kernels' integrator and episode arguments (see :func:`rr_env._kernels.env_row`)."""
+        method = K.MIDPOINT if self.integrator == "midpoint" else K.RK4
+        return (*self.arm, method, self.substeps, self.max_step_angle or 0.0, self.max_torque,
+                math.inf if self.max_speed is None else self.max_speed, self.terminal_penalty,
+                np.array(self.tolerances))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Actions and targets
+# ---------------------------------------------------------------------------------------------------------
+def _real_actions(actions: Any, name: str) -> np.ndarray:
+    if isinstance(actions, np.ndarray):
+        arr = actions
+    elif isinstance(actions, (str, bytes, dict)) or actions is None:
+        raise ValueError(f"{name} must be an array of real numbers, got {type(actions).__name__} {actions!r}; "
+                         "nothing was stepped")
+    else:
+        try:
+            arr = np.asarray(actions)
+        except Exception:  # noqa: BLE001  (ragged sequences and the like)
+            raise ValueError(f"{name} must be an array of real numbers, got {actions!r}; nothing was stepped") from None
+    if arr.dtype.kind not in "fiu":
+        raise ValueError(f"{name} must hold real numbers (a float or int array), got dtype {arr.dtype} "
+                         f"({actions!r}); nothing was stepped")
+    return arr
+
+
+def parse_action(action: Any) -> float:
+    """The single env's action: a real array of shape ``(1,)`` -> a float clipped to [-1, 1].
+
+    ``ValueError`` for another shape, a non-real dtype (bool, complex, str, object), NaN or inf.
+    """
+    if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":  # the hot path
+        a = float(action[0])
+    else:
+        arr = _real_actions(action, "action")
+        if arr.shape != (1,):
+            raise ValueError(f"action must have shape (1,) (the normalised torque), got {action!r} of shape "
+                             f"{arr.shape}; nothing was stepped")
+        a = float(arr[0])
+    if not math.isfinite(a):
+        raise ValueError(f"action must be finite, got {a!r}; the state is unchanged")
+    return -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+
+
+def parse_actions(actions: Any, n: int) -> np.ndarray:
+    """The vector env's actions: a real array of shape ``(n, 1)`` or ``(n,)`` -> ``(n,)`` float64 in [-1, 1].
+
+    ``ValueError`` (naming the first bad sub-env) for another shape, a non-real dtype, NaN or inf.
+    """
+    arr = _real_actions(actions, "actions")
+    if arr.shape == (n, 1):
+        arr = arr[:, 0]
+    elif arr.shape != (n,):
+        raise ValueError(f"actions must have shape ({n}, 1) (or ({n},)), got {arr.shape}; nothing was stepped")
+    a = arr.astype(np.float64)
+    bad = ~np.isfinite(a)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"actions must be finite: sub-env {i} got {a[i]!r} ({int(bad.sum())} bad); nothing was stepped")
+    return np.clip(a, -1.0, 1.0, out=a)
+
+
+def target_observation(xf: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+    """Observation entries 6-15 ``(n, 10)``: cos/sin of the target angles, the target velocities (0 where free),
+    and the mask of fixed components.  ``xf`` may hold anything (e.g. NaN) where ``fixed`` is False."""
+    xf = np.where(fixed, xf, 0.0)
+    out = np.zeros((len(xf), 10))
+    out[:, 0:4:2] = np.where(fixed[:, :2], np.cos(xf[:, :2]), 0.0)
+    out[:, 1:4:2] = np.where(fixed[:, :2], np.sin(xf[:, :2]), 0.0)
+    out[:, 4:6] = xf[:, 2:]
+    out[:, 6:10] = fixed
+    return out
+
+
+def _task_unchecked(x0: tuple, xf: tuple, T: float, N: int) -> Task:
+    """A :class:`Task` from values already known valid (drawn by a ``TaskSampler``), skipping the validation
+    (which costs ~20 us, too much for thousands of autoresets per second); equal to ``Task(x0, xf, T, N)``."""
+    task = object.__new__(Task)
+    for name, value in (("x0", x0), ("xf", xf), ("T", T), ("N", N)):
+        object.__setattr__(task, name, value)
+    return task
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Episode state
+# ---------------------------------------------------------------------------------------------------------
+class Episodes:
+    """The batched state of ``n`` episodes (rows): arm states, clocks, energies and tasks as arrays, plus the
+    outputs of the last :func:`step`.  The arrays are the core's inputs; the environments own one each."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.x = np.zeros((n, 4))
+        """Arm states (theta1, theta2, dtheta1, dtheta2)."""
+        self.k = np.zeros(n, dtype=np.int64)
+        """Steps taken in the episode."""
+        self.energy = np.zeros(n)
+        """Energy spent so far [J]."""
+        self.xf = np.zeros((n, 4))
+        """Targets (0 for free components)."""
+        self.fixed = np.zeros((n, 4), dtype=bool)
+        """Mask of the fixed target components."""
+        self.T = np.ones(n)
+        self.N = np.ones(n, dtype=np.int64)
+        self.dt = np.ones(n)
+        self.target = np.zeros((n, 10))
+        """Observation entries 6-15 (:func:`target_observation`)."""
+        self.task = np.full(n, None, dtype=object)
+        """The :class:`Task` of each row."""
+        self.active = np.ones(n, dtype=bool)
+        """Rows that the next :func:`step` advances (the others wait for an autoreset)."""
+        # Outputs of the last step.
+        self.reward = np.zeros(n)
+        self.terminated = np.zeros(n, dtype=bool)
+        self.status = np.zeros(n, dtype=np.int8)
+        self.overspeed = np.zeros(n, dtype=bool)
+        self.success = np.zeros(n, dtype=bool)
+        self.error = np.zeros((n, 4))
+
+    def set_tasks(self, idx: np.ndarray | Sequence[int], tasks: Sequence[Task]) -> None:
+        """Start the episodes ``idx`` on ``tasks`` (t = 0, zero energy)."""
+        x0 = np.array([t.x0 for t in tasks], dtype=np.float64).reshape(-1, 4)
+        fixed = np.array([[v is not None for v in t.xf] for t in tasks], dtype=bool).reshape(-1, 4)
+        xf = np.array([[0.0 if v is None else v for v in t.xf] for t in tasks], dtype=np.float64).reshape(-1, 4)
+        T = np.array([t.T for t in tasks], dtype=np.float64)
+        N = np.array([t.N for t in tasks], dtype=np.int64)
+        self._set(idx, x0, xf, fixed, T, N, tasks)
+
+    def set_sampled(self, idx: np.ndarray, sampler, draws: np.ndarray) -> None:
+        """Start the episodes ``idx`` on the tasks of stacked ``TaskSampler.draw`` results (no Task validation)."""
+        x0, xf, T = sampler.task_arrays(draws)
+        fixed = ~np.isnan(xf)
+        xf = np.where(fixed, xf, 0.0)
+        N = np.full(len(T), sampler.N, dtype=np.int64)
+        tasks = [
+            _task_unchecked(tuple(a), tuple(b if f else None for b, f in zip(c, m)), t, sampler.N)
+            for a, c, m, t in zip(x0.tolist(), xf.tolist(), fixed.tolist(), T.tolist())
+        ]
+        self._set(idx, x0, xf, fixed, T, N, tasks)
+
+    def _set(self, idx, x0, xf, fixed, T, N, tasks) -> None:
+        self.x[idx] = x0
+        self.xf[idx] = xf
+        self.fixed[idx] = fixed
+        self.T[idx] = T
+        self.N[idx] = N
+        self.dt[idx] = T / N
+        self.k[idx] = 0
+        self.energy[idx] = 0.0
+        self.target[idx] = target_observation(xf, fixed)
+        task_col = np.empty(len(tasks), dtype=object)
+        task_col[:] = list(tasks)
+        self.task[idx] = task_col
+        self.active[idx] = True
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Pure batched functions
+# ---------------------------------------------------------------------------------------------------------
+def initial(tasks: Sequence[Task]) -> Episodes:
+    """Episodes at t = 0 on the given tasks (state ``x0``, zero energy)."""
+    ep = Episodes(len(tasks))
+    ep.set_tasks(np.arange(len(tasks)), tasks)
+    return ep
+
+
+def transition(cfg: EnvConfig, x: np.ndarray, actions: np.ndarray, dt: np.ndarray) -> integrators.StepResult:
+    """New states and statuses after one control step with torques ``actions * max_torque`` (the integrator
+    ``cfg.integrator`` with ``cfg.substeps`` and the step refinement ``cfg.max_step_angle``)."""
+    return integrators.advance(cfg.params, cfg.passive, x, actions * cfg.max_torque, dt, cfg.integrator,
+                               cfg.substeps, cfg.max_step_angle if cfg.integrator == "midpoint" else None)
+
+
+def terminal(cfg: EnvConfig, x: np.ndarray, status: np.ndarray, k: np.ndarray, N: np.ndarray):
+    """``(terminated, overspeed)`` after a step to ``x`` with statuses ``status`` and step counts ``k``: the
+    integration failed, a joint is faster than ``cfg.max_speed``, or the N-th step was taken."""
+    n = len(x)
+    terminated, overspeed = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    K.terminals(np.asarray(status) != 0, np.ascontiguousarray(x, dtype=np.float64), np.asarray(k, dtype=np.int64),
+                np.asarray(N, dtype=np.int64), cfg.stepping[8], terminated, overspeed)
+    return terminated, overspeed
+
+
+def final_error(cfg: EnvConfig, x: np.ndarray, xf: np.ndarray, fixed: np.ndarray):
+    """``(error (n, 4), penalty (n,), within (n,))``: the errors ``x_i - xf_i`` (angles wrapped to (-pi, pi],
+    0 for free components), ``sum_i (e_i / tol_i)^2`` over the fixed components, and all of them within tolerance."""
+    n = len(x)
+    err, penalty, within = np.zeros((n, 4)), np.zeros(n), np.zeros(n, dtype=bool)
+    K.final_errors(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(xf, dtype=np.float64),
+                   np.ascontiguousarray(fixed, dtype=bool), cfg.stepping[-1], err, penalty, within)
+    return err, penalty, within
+
+
+def reward(cfg: EnvConfig, actions: np.ndarray, dt: np.ndarray, terminated: np.ndarray, penalty: np.ndarray) -> np.ndarray:
+    """Rewards ``-u^2 dt`` [J], minus ``terminal_penalty * penalty`` where the episode ends."""
+    out = np.zeros(len(actions))
+    K.rewards(np.asarray(actions, dtype=np.float64) * cfg.max_torque, np.asarray(dt, dtype=np.float64),
+              np.asarray(terminated, dtype=bool), np.asarray(penalty, dtype=np.float64), cfg.terminal_penalty, out)
+    return out
+
+
+def observation(ep: Episodes, rows: np.ndarray | None = None, out: np.ndarray | None = None) -> np.ndarray:
+    """Observations ``(n, 18)`` float32 of the episodes; with ``rows`` (int indices) only those rows of ``out``
+    (a new array if None) are written."""
+    if out is None:
+        out = np.zeros((ep.n, OBS_SIZE), dtype=np.float32)
+    rows = np.arange(ep.n) if rows is None else np.asarray(rows, dtype=np.int64)
+    K.observations(rows, ep.x, ep.target, ep.k, ep.N, ep.T, out)
+    return out
+
+
+def step(cfg: EnvConfig, ep: Episodes, actions: np.ndarray) -> np.ndarray:
+    """One step of every active episode, in place, fused in one compiled call; returns the observations.
+
+    ``actions``: ``(n,)`` float64 from :func:`parse_action(s)`.  Equals, row by row, :func:`transition` (a failed
+    step keeps the state), then :func:`terminal`, :func:`final_error` where terminated, :func:`reward`, and
+    :func:`observation`; the outputs land in ``ep.reward``, ``ep.terminated``, ``ep.status``, ``ep.overspeed``,
+    ``ep.success`` and ``ep.error`` (zeros for rows that did not terminate).  Inactive rows are not advanced.
+    """
+    obs = np.empty((ep.n, OBS_SIZE), dtype=np.float32)
+    outputs = (ep.reward, ep.terminated, ep.status, ep.overspeed, ep.success, ep.error, obs)
+    state = (ep.x, ep.k, ep.energy, ep.xf, ep.fixed, ep.target, ep.T, ep.N, ep.dt, ep.active, actions)
+    if cfg.integrator == "reference":
+        res = transition(cfg, ep.x, actions, ep.dt)
+        _, _, _, _, _, _, _, max_torque, max_speed, terminal_penalty, tol = cfg.stepping
+        K.env_finish(res.x, res.status, max_torque, max_speed, terminal_penalty, tol, *state, *outputs)
+    elif ep.n >= K.PARALLEL_MIN_STATES and K.use_parallel(ep.n):
+        K.env_step_parallel(*cfg.stepping, *state, *outputs)
+    else:
+        K.env_step_serial(*cfg.stepping, *state, *outputs)
+    return obs

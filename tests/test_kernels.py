@@ -1,0 +1,196 @@
+"""The compiled kernels (rr_env._kernels) against the NumPy reference formulas, their failure statuses, and the env
+core (rr_env.core) they implement."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rr_env import ArmParams, Task, _kernels as K, core, integrators as I
+from rr_env.tasks import TaskSampler, wrap_angle
+
+P = ArmParams()
+ODD = ArmParams(m1=2.0, m2=0.7, l1=1.3, l2=0.8, r1=0.4, r2=0.3, Iz1=0.5, Iz2=0.2)
+
+
+def _states(n, seed, speed=8.0):
+    rng = np.random.default_rng(seed)
+    return np.column_stack([rng.uniform(-4, 4, (n, 2)), rng.uniform(-speed, speed, (n, 2))]), rng.uniform(-300, 300, n)
+
+
+def _close(a, b, tol=1e-12):
+    return np.all(np.abs(a - b) <= tol * (1.0 + np.abs(b)))
+
+
+@pytest.mark.parametrize("params", [P, ODD])
+@pytest.mark.parametrize("passive", ["elbow", "shoulder"])
+def test_midpoint_kernel_agrees_with_the_reference_to_1e12_per_step(params, passive):
+    """One state at a time the kernel runs the reference's exact iteration (bit for bit here); on a batch the
+    reference stops on the batch's largest Newton step, the kernel per state: still within 1e-12."""
+    x, u = _states(300, 0, speed=20.0)
+    for dt, substeps in [(1 / 64, 1), (3 / 64, 1), (0.1, 3)]:
+        res = I.advance(params, passive, x, u, dt, substeps=substeps)
+        ok = res.status == 0
+        assert ok.mean() > 0.98
+        assert _close(res.x[ok], I.midpoint_reference(params, passive, x[ok], u[ok], dt, substeps))
+        for i in list(range(0, 300, 37)) + np.flatnonzero(~ok).tolist():
+            if not ok[i]:  # the reference fails on the same states
+                with pytest.raises(I.MidpointDidNotConverge):
+                    I.midpoint_reference(params, passive, x[i], float(u[i]), dt, substeps)
+                continue
+            single = I.midpoint_reference(params, passive, x[i], float(u[i]), dt, substeps)
+            assert np.array_equal(I.midpoint_step(params, passive, x[i], u[i], dt, substeps), single)
+
+
+@pytest.mark.parametrize("passive", ["elbow", "shoulder"])
+def test_rk4_kernel_and_refinement_agree_with_the_reference(passive):
+    x, u = _states(200, 1, speed=30.0)
+    assert _close(I.rk4_step(ODD, passive, x, u, 0.02, 4), I.rk4_reference(ODD, passive, x, u, 0.02, 4))
+    for dt in (1 / 64, 3 / 64, 0.3):
+        m = I.refinement(P, passive, x, u, dt, 1.0)
+        assert np.array_equal(m, I.refinement_reference(P, passive, x, u, dt, 1.0))
+    assert m.max() > 10
+    assert I.refinement(P, passive, x[0], u[0], 0.3, None) == 1
+
+
+def test_refined_step_equals_explicit_substeps():
+    """``max_step_angle`` splits a step into refinement(...) equal midpoint substeps, per state."""
+    x, u = _states(50, 2, speed=40.0)
+    dt = np.linspace(0.01, 0.1, 50)
+    m = I.refinement(P, "elbow", x, u, dt, 1.0)
+    refined = I.step(P, "elbow", x, u, dt, max_step_angle=1.0)
+    for i in range(50):
+        assert np.array_equal(refined[i], I.midpoint_step(P, "elbow", x[i], u[i], dt[i], int(m[i])))
+
+
+def test_parallel_and_serial_kernels_give_identical_results():
+    x, u = _states(K.PARALLEL_MIN_STATES + 77, 3, speed=40.0)
+    dt = np.full(len(x), 3 / 64)
+    outs = []
+    for kernel in (K.advance_serial, K.advance_parallel):
+        out, status = np.empty_like(x), np.zeros(len(x), dtype=np.int8)
+        kernel(P.alpha, P.beta, P.delta, 0, K.MIDPOINT, 1, 1.0, x, u, dt, out, status)
+        outs.append((out, status))
+    assert np.array_equal(outs[0][0], outs[1][0]) and np.array_equal(outs[0][1], outs[1][1])
+
+
+def test_rollout_kernel_equals_repeated_steps():
+    x, _ = _states(3, 4)
+    u = np.random.default_rng(5).uniform(-50, 50, (20, 3))
+    X = I.rollout(P, "shoulder", x, u, 0.05, max_step_angle=1.0)
+    y = x
+    for k in range(20):
+        y = I.step(P, "shoulder", y, u[k], 0.05, max_step_angle=1.0)
+        assert np.array_equal(X[k + 1], y)
+    assert I.rollout(P, "elbow", x[0], u[:, 0], 0.05, "rk4", 2).shape == (21, 4)
+
+
+def test_failures_are_statuses_and_one_exception_class():
+    """Absurd speeds: the kernel reports a status and returns the state unchanged; step/rollout raise
+    IntegrationFailed (MidpointDidNotConverge for the midpoint rule), and so does the scipy reference."""
+    x = np.array([[0.0, 0.5, 1.0, 0.0], [0.0, 0.5, 1e200, 0.0], [0.0, 0.5, 1e20, 0.0]])
+    res = I.advance(P, "elbow", x, 100.0, 1 / 64, max_step_angle=1.0)
+    assert res.status.tolist() == [I.OK, I.NON_FINITE, I.NOT_CONVERGED] and not res.success
+    assert np.array_equal(res.x[1:], x[1:]) and not np.array_equal(res.x[0], x[0])
+    with pytest.raises(I.MidpointDidNotConverge, match="1 of 1 states"):
+        I.step(P, "elbow", x[1], 100.0, 1 / 64)
+    assert issubclass(I.MidpointDidNotConverge, I.IntegrationFailed) and issubclass(I.IntegrationFailed, RuntimeError)
+    with pytest.raises(I.IntegrationFailed):
+        I.rollout(P, "elbow", x[1], np.zeros(3), 1 / 64, "rk4")
+    with pytest.raises(I.IntegrationFailed):
+        I.reference_step(P, "elbow", x[1], 100.0, 1 / 64)
+    assert I.advance(P, "elbow", x[1:2], 1.0, 0.1, "reference").status.tolist() != [I.OK]
+
+
+@pytest.mark.parametrize("bad, name", [
+    ((np.array([0.0, np.nan, 0.0, 0.0]), 1.0, 0.1), "x must be finite"),
+    ((np.zeros(4), np.inf, 0.1), "u must be finite"),
+    ((np.zeros(4), 1.0, -0.1), "dt must be positive"),
+    ((np.zeros(4), 1.0, np.nan), "dt must be finite"),
+    ((np.zeros(3), 1.0, 0.1), "4 components"),
+    ((np.zeros((2, 4)), np.zeros(3), 0.1), "broadcast"),
+    ((np.array(["a"] * 4), 1.0, 0.1), "real numbers"),
+    ((np.zeros(4, dtype=complex), 1.0, 0.1), "real numbers"),
+])
+def test_bad_input_raises_value_error_before_the_kernel(bad, name):
+    for method in ("midpoint", "rk4", "reference"):
+        with pytest.raises(ValueError, match=name):
+            I.step(P, "elbow", *bad, method=method)
+    with pytest.raises(ValueError, match="max_step_angle"):
+        I.step(P, "elbow", np.zeros(4), 0.0, 0.1, max_step_angle=0.0)
+
+
+def test_absurd_scales_end_as_integration_failure_not_a_crash():
+    """Huge horizons or parameters never raise 'math domain error' inside a step: the env ends the episode with
+    integration_failed (or, if the input layer rejects them, ValueError before any work)."""
+    from rr_env.envs import RRArmEnv
+
+    cases = [({}, dict(x0=(0, 0, 0, 0), xf=(1.0, 0, 0, 0), T=1e300, N=64)),
+             ({"params": "absurd"}, dict(x0=(0, 0, 0, 0), xf=(1.0, 0, 0, 0), T=1.0, N=64))]
+    for kwargs, task in cases:
+        try:
+            if kwargs:
+                kwargs = {"params": ArmParams(m1=1e300, m2=1e300)}
+            env = RRArmEnv("elbow", task=Task(**task), **kwargs)
+        except ValueError:
+            continue  # rejected up front: also fine
+        env.reset()
+        for _ in range(64):
+            obs, r, term, trunc, info = env.step(np.array([1.0], np.float32))
+            if term:
+                break
+        assert term and (info["integration_failed"] or info["overspeed"] or not info["success"])
+
+
+def test_wrap_angle_kernel_equals_tasks_wrap_angle():
+    rng = np.random.default_rng(0)
+    values = np.concatenate([rng.uniform(-100, 100, 2000), [math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 0.0, -0.0,
+                                                            2 * math.pi, 1e6, -1e6, math.nextafter(math.pi, 4)]])
+    for v in values:
+        assert K.wrap_angle(float(v)) == wrap_angle(float(v)), v
+
+
+def test_unchecked_sampler_tasks_equal_validated_ones():
+    sampler = TaskSampler("shoulder")
+    rng = np.random.default_rng(1)
+    draws = np.stack([sampler.draw(rng) for _ in range(5)])
+    ep = core.Episodes(5)
+    ep.set_sampled(np.arange(5), sampler, draws)
+    rng = np.random.default_rng(1)
+    for i in range(5):
+        ref = sampler.sample(rng)
+        assert ep.task[i] == ref and vars(ep.task[i]) == vars(ref) and hash(ep.task[i]) == hash(ref)
+
+
+@pytest.mark.parametrize("passive", ["elbow", "shoulder"])
+def test_fused_step_is_the_composition_of_the_pure_functions(passive):
+    """core.step = transition, terminal, final_error, reward, observation, row by row (bit for bit)."""
+    cfg = core.EnvConfig(passive, max_speed=6.0)
+    tasks = TaskSampler(passive, N=5).sample_many(64, seed=0)
+    ep = core.initial(tasks)
+    rng = np.random.default_rng(0)
+    partial = False
+    for _ in range(5):
+        a = rng.uniform(-1, 1, 64)
+        act = ep.active.copy()
+        x, k, energy = ep.x.copy(), ep.k.copy(), ep.energy.copy()
+        obs = core.step(cfg, ep, a)
+        res = core.transition(cfg, x, a, ep.dt)
+        status = np.where(act, res.status, 0)
+        x_new = np.where((act & (status == 0))[:, None], res.x, x)
+        k_new = k + act
+        term, over = core.terminal(cfg, x_new, status, k_new, ep.N)
+        term, over = term & act, over & act
+        err, pen, within = core.final_error(cfg, x_new, ep.xf, ep.fixed)
+        assert np.array_equal(ep.x, x_new) and np.array_equal(ep.k, k_new) and np.array_equal(ep.status, status)
+        assert np.array_equal(ep.terminated, term) and np.array_equal(ep.overspeed, over)
+        assert np.array_equal(ep.error, np.where(term[:, None], err, 0.0))
+        assert np.array_equal(ep.success, term & within & ~over & (status == 0))
+        assert np.array_equal(ep.reward, np.where(act, core.reward(cfg, a, ep.dt, term, pen), 0.0))
+        assert np.array_equal(ep.energy, energy + np.where(act, (a * cfg.max_torque) ** 2 * ep.dt, 0.0))
+        assert np.array_equal(obs, core.observation(ep))
+        partial = partial or (0 < ep.terminated.sum() < ep.active.sum())
+        ep.active &= ~ep.terminated
+    assert partial and not ep.active.any()
+    with pytest.raises(ValueError, match="max_torque must be positive"):
+        core.EnvConfig(passive, max_torque=-1.0)
