@@ -32,41 +32,204 @@ paper with quadratic convergence.  Result: :class:`expert.newton.NewtonResult`.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
 from expert import discretization as dz
-from expert.newton import CONVERGED, MAX_ITER, SINGULAR, STALLED, STATUS_NAMES, NewtonResult, _order
+from expert.newton import CONVERGED, MAX_ITER, PRUNED, SINGULAR, STALLED, STATUS_NAMES, NewtonResult, _order
 
 __all__ = ["regularized_newton", "least_squares_multipliers"]
 
 NX = dz.NX
-G_THETA, G_PHI, F_DELTA, S_THETA, S_PHI = 1e-5, 1e-5, 1.0, 1.1, 2.3
+
+# -- filter line search (Waechter & Biegler 2006, section 2.3; IPOPT option names and defaults in brackets) --
+GAMMA_THETA = 1e-5
+"""[gamma_theta, 1e-5] a trial point must reduce the violation theta to (1 - GAMMA_THETA) theta, ..."""
+GAMMA_PHI = 1e-5
+"""[gamma_phi, 1e-8] ... or the energy J below J - GAMMA_PHI theta; also the margins of a new filter entry."""
+DELTA_SWITCH = 1.0
+"""[delta, 1] switching condition: a step is 'f-type' (judged by Armijo on J alone) when
+``t (-gd)^S_PHI > DELTA_SWITCH theta^S_THETA`` (gd = dJ . d < 0)."""
+S_THETA = 1.1
+"""[s_theta, 1.1] exponent of theta in the switching condition."""
+S_PHI = 2.3
+"""[s_phi, 2.3] exponent of the directional derivative in the switching condition."""
+ETA_PHI = 1e-4
+"""[eta_phi, 1e-8] Armijo constant of f-type steps (the ``armijo`` argument)."""
+THETA_MAX_FACT = 1e4
+"""[theta_max_fact, 1e4] trial points with theta > THETA_MAX_FACT max(1, theta_0) are rejected."""
+FULL_STEP_DECREASE = 0.9
+"""A full, unregularised Newton step is accepted outright when it reduces ||R||_inf to this fraction: near a
+solution this is Newton's method of the paper (and avoids the Maratos effect that IPOPT handles with
+second-order corrections)."""
+MIN_STEP = 1e-10
+"""[alpha_min, computed by IPOPT] the smallest step length of the backtracking (halving) line search."""
+
+# -- regularisation of the primal block (IPOPT's inertia correction delta_w, here driven by a curvature test) --
+KAPPA = 1e-8
+"""Curvature test ``dp^T W dp >= KAPPA |dp|^2`` on the primal part dp of the step (Chiang & Zavala 2016)."""
+DELTA_FIRST = 1e-3
+"""[first_hessian_perturbation, 1e-4] first regularisation tried."""
+DELTA_INC = 8.0
+"""[perturb_inc_fact, 8] growth of the regularisation while the curvature test fails."""
+DELTA_DEC = 0.25
+"""[perturb_dec_fact, 1/3] the next iteration starts from DELTA_DEC times the last regularisation used."""
+DELTA_MAX = 1e12
+"""[max_hessian_perturbation, 1e20] beyond this the start ends as SINGULAR."""
+
+# -- restoration and runaway multipliers --
 RESTORE_DELTA = 1e6
+"""Restoration step: the Newton system with RESTORE_DELTA (1 + max |diag|) on the primal diagonal, which is
+nearly the minimum-norm step onto the linearised constraints (IPOPT instead solves a restoration NLP)."""
+MAX_RESTORE = 50
+"""Restoration steps per start."""
 DUAL_RESET = 1e8
-"""A residual this many times the starting one (plus 1) means the multipliers ran away: reset them."""
+"""A residual this many times the starting one (plus 1) means the multipliers ran away: reset them
+(IPOPT's least-squares multiplier estimate, ``bound_mult_reset_threshold`` in spirit)."""
 DIVERGED = 1e14
 """A residual this many times the starting one (plus 1), after the resets, ends the start as diverged."""
 MAX_DUAL_RESETS = 3
 
 
-def least_squares_multipliers(disc: dz.Discretization, U: np.ndarray) -> np.ndarray:
+def least_squares_multipliers(disc: dz.Discretization, U: np.ndarray, ws: dz.Workspace | None = None) -> np.ndarray:
     """``U`` with the multiplier components X6..X9 replaced by their least-squares values.
 
     The residual (38)-(39) is linear in the multiplier nodes, so for fixed states and torques one linear
     least-squares solve gives the multipliers that best satisfy the stationarity rows (as interior-point codes
-    initialise their multipliers).
+    initialise their multipliers).  The normal equations of that problem are banded (the multipliers of
+    nodes more than two apart share no row; 11 off-diagonals) and are solved by banded Cholesky; a
+    rank-deficient case falls back to a dense minimum-norm least-squares solve.
     """
+    from scipy.linalg import LinAlgError, solveh_banded
+    from scipy.sparse import csc_matrix
+
+    ws = dz.Workspace(disc) if ws is None else ws
     U = np.array(U, dtype=np.float64).reshape(disc.N, NX)
     dual = np.zeros((disc.N, NX), dtype=bool)
     dual[:, 5:] = True
     cols = np.flatnonzero(dual.ravel())
-    J = dz.jacobian_dense(disc, U)
-    R = dz.residual_reference(disc, U).ravel()
-    step, *_ = np.linalg.lstsq(J[:, cols], -R, rcond=None)
+    R = ws.residual(U).ravel()
+    i, j, v = ws.jacobian_entries(U)
+    Jc = csc_matrix((v, (i, j)), shape=(ws.n, ws.n))[:, cols]
+    A = (Jc.T @ Jc).toarray()
+    g = Jc.T @ (-R)
+    bw = 11
+    m = A.shape[0]
+    ab = np.zeros((bw + 1, m))
+    for k in range(bw + 1):
+        ab[bw - k, k:] = np.diagonal(A, k)
+    try:
+        step = solveh_banded(ab, g)
+        ok = bool(np.all(np.isfinite(step)))
+    except (LinAlgError, ValueError):
+        ok = False
+    if not ok:
+        step, *_ = np.linalg.lstsq(Jc.toarray(), -R, rcond=None)
     flat = U.ravel()
     flat[cols] += step
     return flat.reshape(disc.N, NX)
+
+
+@dataclass
+class _Filter:
+    """The filter of (theta, J) pairs and the per-start counters of :func:`regularized_newton`."""
+
+    entries: list[tuple[float, float]] = field(default_factory=list)
+    theta_max: float = math.inf
+    n_restore: int = 0
+    n_resets: int = 0
+    delta_last: float = 0.0
+
+    def acceptable(self, theta: float, J: float) -> bool:
+        """Not dominated by any filter entry and within theta_max."""
+        return theta <= self.theta_max and not any(theta >= a and J >= b for a, b in self.entries)
+
+    def add(self, theta: float, J: float) -> None:
+        self.entries.append(((1.0 - GAMMA_THETA) * theta, J - GAMMA_PHI * theta))
+
+
+def _regularized_direction(ws: dz.Workspace, U: np.ndarray, R: np.ndarray, pidx: np.ndarray, pmask: np.ndarray,
+                           state: _Filter, kappa: float, delta0: float, delta_max: float):
+    """The Newton direction with the smallest primal regularisation delta (0, then delta0 or DELTA_DEC times the
+    last one, growing by DELTA_INC) whose primal part passes the curvature test; ``None`` if none up to
+    ``delta_max``.  Returns ``(d, delta)``; the workspace keeps the unregularised Jacobian assembled."""
+    ws.assemble(U)
+    rhs = -R.ravel()
+    delta = 0.0
+    while True:
+        try:
+            ws.factorise(None, delta, pidx)
+            d = ws.solve_factored(rhs)
+            ok = bool(np.all(np.isfinite(d)))
+        except (np.linalg.LinAlgError, ValueError):
+            ok = False
+        if ok:
+            dp = d * pmask
+            dd = float(dp @ dp)
+            curv = float(dp @ ws.matvec(dp)) + delta * dd
+            if curv >= kappa * dd:
+                if delta > 0.0:
+                    state.delta_last = delta
+                return d.reshape(U.shape), delta
+        delta = max(delta0, DELTA_DEC * state.delta_last) if delta == 0.0 else DELTA_INC * delta
+        if delta > delta_max:
+            return None
+
+
+def _filter_line_search(ws: dz.Workspace, disc: dz.Discretization, U: np.ndarray, d: np.ndarray, rn: float,
+                        theta: float, phi: float, delta: float, state: _Filter, min_step: float, armijo: float):
+    """Backtracking (halving) line search with the filter acceptance test; ``(Ut, Rt, rt, t)`` or ``None``."""
+    gd = float(dz.objective_gradient_dot(disc, U, d))
+    t = 1.0
+    while t >= min_step:
+        Ut = U + t * d
+        Rt = ws.residual(Ut)
+        rt = float(np.max(np.abs(Rt)))
+        if math.isfinite(rt):
+            if t == 1.0 and delta == 0.0 and rt <= FULL_STEP_DECREASE * rn:
+                return Ut, Rt, rt, t
+            thetat = ws.theta
+            phit = dz.objective(disc, Ut)
+            if state.acceptable(thetat, phit):
+                ftype = gd < 0.0 and t * (-gd) ** S_PHI > DELTA_SWITCH * theta ** S_THETA
+                if ftype:
+                    ok = phit <= phi + armijo * t * gd
+                else:
+                    ok = thetat <= (1.0 - GAMMA_THETA) * theta or phit <= phi - GAMMA_PHI * theta
+                if ok:
+                    if not ftype:
+                        state.add(theta, phi)
+                    return Ut, Rt, rt, t
+        t *= 0.5
+    return None
+
+
+def _restoration_step(ws: dz.Workspace, U: np.ndarray, R: np.ndarray, theta: float, pidx: np.ndarray,
+                      state: _Filter, min_step: float):
+    """A (nearly) minimum-norm step towards the linearised constraints (the Newton system with a very large
+    primal regularisation), accepted when it reduces the violation; ``(Ut, Rt, rt, t)`` or ``None``."""
+    state.n_restore += 1
+    big = RESTORE_DELTA * (1.0 + float(np.max(np.abs(ws.diagonal(pidx)))))
+    try:
+        ws.factorise(None, big, pidx)
+        d = ws.solve_factored(-R.ravel()).reshape(U.shape)
+    except (np.linalg.LinAlgError, ValueError):
+        d = np.zeros_like(U)
+    t = 1.0
+    while t >= min_step:
+        Ut = U + t * d
+        Rt = ws.residual(Ut)
+        thetat = ws.theta
+        if math.isfinite(thetat) and thetat <= (1.0 - GAMMA_THETA) * theta:
+            rt = float(np.max(np.abs(Rt)))
+            if not math.isfinite(rt):
+                return None
+            state.entries = [f for f in state.entries if f[0] < thetat]
+            return Ut, Rt, rt, t
+        t *= 0.5
+    return None
 
 
 def regularized_newton(
@@ -76,32 +239,36 @@ def regularized_newton(
     tol: float = 1e-9,
     scale=None,
     max_iter: int = 200,
-    min_step: float = 1e-10,
-    kappa: float = 1e-8,
-    delta0: float = 1e-3,
-    delta_max: float = 1e12,
-    armijo: float = 1e-4,
+    min_step: float = MIN_STEP,
+    kappa: float = KAPPA,
+    delta0: float = DELTA_FIRST,
+    delta_max: float = DELTA_MAX,
+    armijo: float = ETA_PHI,
+    workspace: dz.Workspace | None = None,
+    prune: Callable[[float, float], bool] | None = None,
 ) -> NewtonResult:
-    """Solve the discrete system from ``U0`` ``(N, 9)`` (see the module docstring)."""
+    """Solve the discrete system from ``U0`` ``(N, 9)`` (see the module docstring).
+
+    ``workspace``: a :class:`expert.discretization.Workspace` of ``disc`` to reuse (one is made otherwise).
+    ``prune``: optional ``(theta, J) -> bool`` evaluated at every iterate; when it returns True the start
+    ends with status ``PRUNED`` (used by the multistart to stop starts that are heading for a worse optimum).
+    """
     N = disc.N
+    ws = dz.Workspace(disc) if workspace is None else workspace
     U = np.array(U0, dtype=np.float64).reshape(N, NX)
     U[-1, disc.fixed] = disc.target[disc.fixed]
     primal = np.zeros((N, NX), dtype=bool)
     primal[:, :5] = True
     primal[-1, disc.fixed] = False
     pidx = np.flatnonzero(primal.ravel())
+    pmask = primal.ravel().astype(np.float64)
     sc = (lambda _U: 1.0) if scale is None else scale
-    variant = dz._variant(disc.cf)
 
-    R = dz.residual_reference(disc, U)
+    R = ws.residual(U)
+    theta = ws.theta
     rn = float(np.max(np.abs(R)))
     hist, steps = [rn], []
-    filt: list[tuple[float, float]] = []
-    theta_max = None
-    n_restore = 0
-    max_restore = 50
-    n_resets = 0
-    delta_last = 0.0
+    state = _Filter()
 
     def done(status: int, it: int, extra: str = "") -> NewtonResult:
         msg = STATUS_NAMES[status] + f" after {it} iterations, ||R||_inf = {rn:.3e}" + extra
@@ -110,93 +277,35 @@ def regularized_newton(
 
     if not math.isfinite(rn):
         return done(SINGULAR, 0, " (non-finite residual at the start)")
+    state.theta_max = THETA_MAX_FACT * max(1.0, theta)
     for it in range(max_iter + 1):
         if rn <= tol * sc(U):
             return done(CONVERGED, it)
         if it == max_iter:
             return done(MAX_ITER, it)
-        blk = dz.blocks(disc, U)
-        ab0 = blk.banded(variant)
-        delta = 0.0
-        while True:
-            ab = ab0.add_diagonal(pidx, delta) if delta > 0.0 else ab0
-            try:
-                d = ab.solve(-R.ravel(), overwrite=delta > 0.0).reshape(N, NX)
-                ok = bool(np.all(np.isfinite(d)))
-            except (np.linalg.LinAlgError, ValueError):
-                ok = False
-            if ok:
-                dp = np.where(primal, d, 0.0)
-                dd = float(np.sum(dp * dp))
-                curv = float(np.sum(dp * blk.matvec(dp))) + delta * dd
-                if curv >= kappa * dd:
-                    break
-            delta = max(delta0, delta_last / 4.0) if delta == 0.0 else 8.0 * delta
-            if delta > delta_max:
-                return done(SINGULAR, it, " (no regularisation gave a step with positive curvature)")
-        if delta > 0.0:
-            delta_last = delta
-        c = dz.constraint_values(disc, U)
-        theta = float(np.sum(np.abs(c)))
         phi = dz.objective(disc, U)
-        gd = float(np.sum(dz.objective_gradient(disc, U) * d))
-        if theta_max is None:
-            theta_max = 1e4 * max(1.0, theta)
-        t = 1.0
-        accepted = False
-        while t >= min_step:
-            Ut = U + t * d
-            Rt = dz.residual_reference(disc, Ut)
-            rt = float(np.max(np.abs(Rt)))
-            if math.isfinite(rt):
-                if t == 1.0 and delta == 0.0 and rt <= 0.9 * rn:
-                    accepted = True
-                    break
-                thetat = float(np.sum(np.abs(dz.constraint_values(disc, Ut))))
-                phit = dz.objective(disc, Ut)
-                if thetat <= theta_max and not any(thetat >= a and phit >= b for a, b in filt):
-                    ftype = gd < 0.0 and t * (-gd) ** S_PHI > F_DELTA * theta ** S_THETA
-                    if ftype:
-                        ok = phit <= phi + armijo * t * gd
-                    else:
-                        ok = thetat <= (1.0 - G_THETA) * theta or phit <= phi - G_PHI * theta
-                    if ok:
-                        if not ftype:
-                            filt.append(((1.0 - G_THETA) * theta, phi - G_PHI * theta))
-                        accepted = True
-                        break
-            t *= 0.5
-        if not accepted and n_restore < max_restore and theta > 0.0:
-            # restoration: a (nearly) minimum-norm step towards the linearised constraints (the Newton
-            # system with a very large primal regularisation), accepted when it reduces the violation
-            n_restore += 1
-            ab = ab0.add_diagonal(pidx, RESTORE_DELTA * (1.0 + float(np.max(np.abs(ab0.diagonal(pidx))))))
-            try:
-                d = ab.solve(-R.ravel(), overwrite=True).reshape(N, NX)
-            except (np.linalg.LinAlgError, ValueError):
-                d = np.zeros_like(U)
-            t = 1.0
-            while t >= min_step:
-                Ut = U + t * d
-                thetat = float(np.sum(np.abs(dz.constraint_values(disc, Ut))))
-                if math.isfinite(thetat) and thetat <= (1.0 - G_THETA) * theta:
-                    Rt = dz.residual_reference(disc, Ut)
-                    rt = float(np.max(np.abs(Rt)))
-                    accepted = math.isfinite(rt)
-                    break
-                t *= 0.5
-            if accepted:
-                filt = [f for f in filt if f[0] < thetat]
-        if not accepted:
+        if prune is not None and prune(theta, phi):
+            return done(PRUNED, it, f" (J = {phi:.6g} at violation {theta:.1e})")
+        step = _regularized_direction(ws, U, R, pidx, pmask, state, kappa, delta0, delta_max)
+        if step is None:
+            return done(SINGULAR, it, " (no regularisation gave a step with positive curvature)")
+        d, delta = step
+        trial = _filter_line_search(ws, disc, U, d, rn, theta, phi, delta, state, min_step, armijo)
+        if trial is None and state.n_restore < MAX_RESTORE and theta > 0.0:
+            trial = _restoration_step(ws, U, R, theta, pidx, state, min_step)
+        if trial is None:
             return done(STALLED, it + 1, f" (no step accepted by the filter down to {min_step:.1e})")
-        U, R, rn = Ut, Rt, rt
-        if rn > DUAL_RESET * (1.0 + hist[0]) and n_resets < MAX_DUAL_RESETS:
-            n_resets += 1
-            U = least_squares_multipliers(disc, U)
-            R = dz.residual_reference(disc, U)
+        U, R, rn, t = trial
+        theta = ws.theta
+        if rn > DUAL_RESET * (1.0 + hist[0]) and state.n_resets < MAX_DUAL_RESETS:
+            state.n_resets += 1
+            U = least_squares_multipliers(disc, U, ws)
+            R = ws.residual(U)
+            theta = ws.theta
             rn = float(np.max(np.abs(R)))
         hist.append(rn)
         steps.append(t)
         if not rn <= DIVERGED * (1.0 + hist[0]):
-            return done(STALLED, it + 1, f" (diverged: the residual grew to {rn:.1e} after {n_resets} multiplier resets)")
+            return done(STALLED, it + 1,
+                        f" (diverged: the residual grew to {rn:.1e} after {state.n_resets} multiplier resets)")
     raise AssertionError("unreachable")  # pragma: no cover

@@ -8,6 +8,7 @@ from rr_env.integrators import rollout
 from expert import Problem, paper_problem
 from expert import discretization as dz
 from expert import formulation as fm
+from expert import reference as ref
 
 PASSIVE = ("elbow", "shoulder")
 
@@ -52,7 +53,7 @@ def test_discrete_jacobian_matches_finite_differences(k):
     p = paper_problem(k, N=5)
     disc = dz.Discretization.from_problem(p)
     U = np.random.default_rng(k).normal(size=(5, 9))
-    J = dz.jacobian_dense(disc, U)
+    J = ref.jacobian_dense(disc, U)
     eps = 1e-6
     J_fd = np.empty_like(J)
     for i in range(J.shape[1]):
@@ -64,7 +65,7 @@ def test_discrete_jacobian_matches_finite_differences(k):
     mask = np.abs(np.subtract.outer(np.arange(45) // 9, np.arange(45) // 9)) > 1
     assert np.all(J[mask] == 0.0)
     variant = p.passive
-    np.testing.assert_allclose(dz.jacobian_banded(disc, U).ab, dz.blocks(disc, U).banded(variant).ab, atol=1e-12)
+    np.testing.assert_allclose(dz.jacobian_banded(disc, U).ab, ref.blocks(disc, U).banded(variant).ab, atol=1e-12)
     R = dz.residual(disc, U).ravel()
     np.testing.assert_allclose(dz.newton_direction(disc, U, R), np.linalg.solve(J, -R), rtol=1e-8, atol=1e-10)
 
@@ -114,10 +115,10 @@ def test_fast_kernels_match_the_reference_assembly(k):
     rng = np.random.default_rng(k)
     U = rng.normal(size=(p.N, dz.NX)) * np.array([1, 1, 3, 3, 10, 30, 30, 30, 30])
     U[-1, disc.fixed] = disc.target[disc.fixed]
-    R, R_ref = dz.residual(disc, U), dz.residual_reference(disc, U)
+    R, R_ref = dz.residual(disc, U), ref.residual_reference(disc, U)
     assert np.max(np.abs(R - R_ref)) <= 1e-12 * (1.0 + np.max(np.abs(R_ref)))
     # Both band assemblies solve the dense Jacobian's system.
-    dense = dz.jacobian_dense(disc, U)
+    dense = ref.jacobian_dense(disc, U)
     rhs = rng.normal(size=dz.NX * p.N)
-    for band in (dz.jacobian_banded(disc, U), dz.jacobian_banded_reference(disc, U)):
+    for band in (dz.jacobian_banded(disc, U), ref.jacobian_banded_reference(disc, U)):
         assert np.allclose(dense @ band.solve(rhs), rhs, rtol=1e-8, atol=1e-8)

@@ -1,0 +1,322 @@
+"""Compiled kernels of the discrete system (38)-(39): residual, Jacobian assembly, banded LU and solves.
+
+These are the expert's hot loops, compiled with numba (``@njit(cache=True)``: the first process compiles
+them, about 10 s, and stores the machine code in ``__pycache__``; later processes load it).  Every kernel
+is a plain function of float64 arrays and scalars; the shapes are checked by the callers
+(:class:`expert.discretization.Workspace`), never here, so no kernel is reachable with a wrong shape.
+Non-finite inputs propagate to non-finite outputs (they never crash a kernel); the callers turn them into
+the solver's ``SINGULAR`` status.
+
+The formulas are those of :mod:`expert.formulation` (integrand G, its gradient and Hessian) and of
+:mod:`expert.reference` (the direct NumPy assembly), written out per interval.  ``tests/test_expert_kernels.py``
+checks every kernel against those references.
+
+## Conventions
+
+| name | meaning |
+|------|---------|
+| ``U`` | ``(N, 9)`` unknown node values ``X_1 .. X_N`` |
+| ``X0`` | ``(9,)`` node 0 |
+| ``cf`` | ``(6,)`` float64: ``alpha, beta, delta, S1, S2, h`` (:func:`pack`) |
+| ``fixed`` | ``(9,)`` int64 0/1: components imposed at node N (their rows are ``U_N,i - target_i``) |
+| ``pos`` | ``(9,)`` int64: position of each component inside a node's block in the band ordering |
+| ``abT`` | ``(9 N, 2 KL + KU + 1)`` C-contiguous: the transpose of LAPACK's ``gbtrf`` band storage, i.e. ``abT[j, KL + KU + i - j] = A[i, j]`` (band ordering); the first ``KL`` columns hold the LU's fill-in |
+
+The band LU is LAPACK's unblocked ``dgbtf2`` (partial pivoting by rows inside the band), and the solve is
+``dgbtrs`` without transposition; both are written for this storage.  Partial pivoting is needed: the
+Jacobian is the Hessian of a Lagrangian (a saddle-point matrix), whose 9x9 diagonal blocks may be singular,
+so a block-tridiagonal LU without pivoting across blocks is not safe.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["pack", "residual", "assemble", "band_lu", "band_solve", "band_matvec", "add_diagonal", "KL", "KU", "LDAB"]
+
+NX = 9
+KL = KU = 12
+"""Sub- and super-diagonals of the Jacobian in the band ordering."""
+KV = KL + KU
+"""Column of ``abT`` that holds the main diagonal."""
+LDAB = 2 * KL + KU + 1
+"""Columns of ``abT``."""
+
+
+def pack(alpha: float, beta: float, delta: float, S1: float, S2: float, h: float) -> np.ndarray:
+    """The constants of the kernels as one ``(6,)`` float64 array."""
+    return np.array([alpha, beta, delta, S1, S2, h], dtype=np.float64)
+
+
+@njit(cache=True)
+def residual(U, X0, cf, fixed, target, R):
+    """R ``(N, 9)`` of eq. (38)-(39) at ``U`` into ``R``; returns ``theta = sum_k |c_k|_1`` (constraint violation).
+
+    Interval ``k`` (nodes ``k, k+1``) contributes ``dL/da = h/2 G_X - G_X'`` to the row of node ``k`` and
+    ``dL/db = h/2 G_X + G_X'`` to the row of node ``k + 1``; rows of fixed components are ``U_N,i - target_i``.
+    """
+    a, b, d, S1, S2, h = cf[0], cf[1], cf[2], cf[3], cf[4], cf[5]
+    N = U.shape[0]
+    invh = 1.0 / h
+    hh = 0.5 * h
+    theta = 0.0
+    for j in range(N):
+        for c in range(NX):
+            R[j, c] = 0.0
+    gx = np.empty(NX)
+    gv = np.empty(NX)
+    for k in range(N):
+        P = X0 if k == 0 else U[k - 1]  # node k (node 0 is known)
+        x2 = 0.5 * (P[1] + U[k, 1])
+        x3 = 0.5 * (P[2] + U[k, 2])
+        x4 = 0.5 * (P[3] + U[k, 3])
+        v1 = (U[k, 0] - P[0]) * invh
+        v2 = (U[k, 1] - P[1]) * invh
+        v3 = (U[k, 2] - P[2]) * invh
+        v4 = (U[k, 3] - P[3]) * invh
+        u = (U[k, 4] - P[4]) * invh
+        l1 = (U[k, 5] - P[5]) * invh
+        l2 = (U[k, 6] - P[6]) * invh
+        l3 = (U[k, 7] - P[7]) * invh
+        l4 = (U[k, 8] - P[8]) * invh
+        co = math.cos(x2)
+        s = math.sin(x2)
+        bs = b * s
+        bc = b * co
+        q = 2.0 * x3 * x4 + x4 * x4
+        b11 = a + 2.0 * bc
+        b12 = d + bc
+        c1 = b11 * v3 + b12 * v4 - bs * q - S1 * u
+        c2 = b12 * v3 + d * v4 + bs * x3 * x3 - S2 * u
+        c3 = v1 - x3
+        c4 = v2 - x4
+        theta += abs(c1) + abs(c2) + abs(c3) + abs(c4)
+        # G_X (only x2, x3, x4) and G_X' (expert.formulation.gradient)
+        gx[0] = 0.0
+        gx[1] = l1 * (-2.0 * bs * v3 - bs * v4 - bc * q) + l2 * (-bs * v3 + bc * x3 * x3)
+        gx[2] = l1 * (-2.0 * bs * x4) + l2 * (2.0 * bs * x3) - l3
+        gx[3] = l1 * (-2.0 * bs * (x3 + x4)) - l4
+        for c in range(4, NX):
+            gx[c] = 0.0
+        gv[0] = l3
+        gv[1] = l4
+        gv[2] = l1 * b11 + l2 * b12
+        gv[3] = l1 * b12 + l2 * d
+        gv[4] = 2.0 * u - S1 * l1 - S2 * l2
+        gv[5] = c1
+        gv[6] = c2
+        gv[7] = c3
+        gv[8] = c4
+        for c in range(NX):
+            half = hh * gx[c]
+            R[k, c] += half + gv[c]
+            if k > 0:
+                R[k - 1, c] += half - gv[c]
+    for c in range(NX):
+        if fixed[c]:
+            R[N - 1, c] = U[N - 1, c] - target[c]
+    return theta
+
+
+@njit(cache=True)
+def assemble(U, X0, cf, fixed, pos, abT):
+    """dR/dU at ``U`` into the band storage ``abT`` (band ordering ``pos``; see the module docstring).
+
+    Interval ``k`` contributes ``h P^T H_k P`` (``P = [[I/2, I/2], [-I/h, I/h]]``) to the blocks of nodes
+    ``k, k+1``: with ``A = h/4 H_xx``, ``B = 1/2 H_xX'``, ``C = 1/h H_X'X'`` these are ``Laa = A - B - B^T + C``,
+    ``Lab = A + B - B^T - C`` and ``Lbb = A + B + B^T + C``.  Rows of fixed components become unit rows.
+    """
+    a, b, d, S1, S2, h = cf[0], cf[1], cf[2], cf[3], cf[4], cf[5]
+    N = U.shape[0]
+    n = NX * N
+    invh = 1.0 / h
+    for j in range(n):
+        for r in range(LDAB):
+            abT[j, r] = 0.0
+    H = np.zeros((2 * NX, 2 * NX))
+    A = np.empty((NX, NX))
+    B = np.empty((NX, NX))
+    C = np.empty((NX, NX))
+    for k in range(N):
+        P = X0 if k == 0 else U[k - 1]  # node k (node 0 is known)
+        x2 = 0.5 * (P[1] + U[k, 1])
+        x3 = 0.5 * (P[2] + U[k, 2])
+        x4 = 0.5 * (P[3] + U[k, 3])
+        v3 = (U[k, 2] - P[2]) * invh
+        v4 = (U[k, 3] - P[3]) * invh
+        l1 = (U[k, 5] - P[5]) * invh
+        l2 = (U[k, 6] - P[6]) * invh
+        co = math.cos(x2)
+        s = math.sin(x2)
+        bs = b * s
+        bc = b * co
+        q = 2.0 * x3 * x4 + x4 * x4
+        # the entries of expert.formulation.HESSIAN_PATTERN (z = (X, X'): x2..x4 = 1..3, v1..v4 = 9..12,
+        # u = 13, lam1..lam4 = 14..17)
+        e_x2x2 = l1 * (-2.0 * bc * v3 - bc * v4 + bs * q) + l2 * (-bc * v3 - bs * x3 * x3)
+        e_x2x3 = l1 * (-2.0 * bc * x4) + l2 * (2.0 * bc * x3)
+        e_x2x4 = l1 * (-2.0 * bc * (x3 + x4))
+        e_x2v3 = l1 * (-2.0 * bs) + l2 * (-bs)
+        e_x2v4 = l1 * (-bs)
+        e_x3x3 = l2 * (2.0 * bs)
+        e_x3x4 = l1 * (-2.0 * bs)
+        e_x4x4 = l1 * (-2.0 * bs)
+        entries = (
+            (1, 1, e_x2x2), (1, 2, e_x2x3), (1, 3, e_x2x4), (1, 11, e_x2v3), (1, 12, e_x2v4),
+            (2, 2, e_x3x3), (2, 3, e_x3x4), (3, 3, e_x4x4), (13, 13, 2.0),
+            (14, 1, -2.0 * bs * v3 - bs * v4 - bc * q), (14, 2, -2.0 * bs * x4), (14, 3, -2.0 * bs * (x3 + x4)),
+            (14, 11, a + 2.0 * bc), (14, 12, d + bc), (14, 13, -S1),
+            (15, 1, -bs * v3 + bc * x3 * x3), (15, 2, 2.0 * bs * x3), (15, 11, d + bc), (15, 12, d), (15, 13, -S2),
+            (16, 9, 1.0), (16, 2, -1.0), (17, 10, 1.0), (17, 3, -1.0),
+        )
+        for i0, j0, val in entries:
+            H[i0, j0] = val
+            H[j0, i0] = val
+        for r in range(NX):
+            for c in range(NX):
+                A[r, c] = 0.25 * h * H[r, c]
+                B[r, c] = 0.5 * H[r, NX + c]
+                C[r, c] = invh * H[NX + r, NX + c]
+        # scatter: rows/columns of node k are unknown block k - 1 (node 0 is known), of node k + 1 block k
+        ra = NX * (k - 1)
+        rb = NX * k
+        for r in range(NX):
+            pr = pos[r]
+            for c in range(NX):
+                pc = pos[c]
+                Ac = A[r, c]
+                Brc = B[r, c]
+                Bcr = B[c, r]
+                Cc = C[r, c]
+                # Lbb -> (block k, block k)
+                abT[rb + pc, KV + pr - pc] += Ac + Brc + Bcr + Cc
+                if k > 0:
+                    # Laa -> (block k-1, block k-1); Lab -> (row block k-1, col block k); Lab^T -> (k, k-1)
+                    abT[ra + pc, KV + pr - pc] += Ac - Brc - Bcr + Cc
+                    lab = Ac + Brc - Bcr - Cc  # Lab[r, c]: row in node k, column in node k+1
+                    dlt = (ra + pr) - (rb + pc)
+                    if -KU <= dlt:
+                        abT[rb + pc, KV + dlt] += lab
+                    dlt = (rb + pc) - (ra + pr)  # Lab^T: row (block k, c), column (block k-1, r)
+                    if dlt <= KL:
+                        abT[ra + pr, KV + dlt] += lab
+        for i0, j0, val in entries:
+            H[i0, j0] = 0.0
+            H[j0, i0] = 0.0
+    # unit rows for the fixed components of node N
+    last = NX * (N - 1)
+    for c in range(NX):
+        if fixed[c]:
+            row = last + pos[c]
+            lo = max(0, row - KU)
+            hi = min(n - 1, row + KL)
+            for col in range(lo, hi + 1):
+                abT[col, KV + row - col] = 0.0
+            abT[row, KV] = 1.0
+
+
+@njit(cache=True)
+def add_diagonal(abT, src, idx, value):
+    """``abT = src`` with ``value`` added to the diagonal entries ``idx`` (band positions)."""
+    n = src.shape[0]
+    for j in range(n):
+        for r in range(LDAB):
+            abT[j, r] = src[j, r]
+    for i in idx:
+        abT[i, KV] += value
+
+
+@njit(cache=True)
+def band_lu(abT, piv):
+    """LU factorisation with partial pivoting of the band matrix in ``abT``, in place (LAPACK ``dgbtf2``).
+
+    Returns 0, or ``j + 1`` when ``U[j, j]`` is exactly zero (the matrix is singular; as LAPACK's ``info``),
+    or ``-1`` when a non-finite pivot appeared.
+    """
+    n = abT.shape[0]
+    ju = 0
+    info = 0
+    li = np.empty(KL, dtype=np.int64)
+    lv = np.empty(KL)
+    for j in range(n):
+        if j + KV < n:
+            for i in range(KL):
+                abT[j + KV, i] = 0.0
+        km = min(KL, n - 1 - j)
+        p = 0
+        amax = abs(abT[j, KV])
+        for i in range(1, km + 1):
+            v = abs(abT[j, KV + i])
+            if v > amax:
+                amax = v
+                p = i
+        piv[j] = j + p
+        if not math.isfinite(amax):
+            return -1
+        if abT[j, KV + p] != 0.0:
+            ju = max(ju, min(j + KU + p, n - 1))
+            if p != 0:
+                for c in range(j, ju + 1):
+                    t = abT[c, KV + j + p - c]
+                    abT[c, KV + j + p - c] = abT[c, KV + j - c]
+                    abT[c, KV + j - c] = t
+            if km > 0:
+                # scale the column of L and note its non-zeros (about 8 of 12): the rank-1 update skips the rest
+                r = 1.0 / abT[j, KV]
+                nl = 0
+                for i in range(1, km + 1):
+                    v = abT[j, KV + i] * r
+                    abT[j, KV + i] = v
+                    if v != 0.0:
+                        li[nl] = i
+                        lv[nl] = v
+                        nl += 1
+                if nl > 0:
+                    for c in range(j + 1, ju + 1):
+                        o = KV + j - c
+                        f = abT[c, o]
+                        if f != 0.0:
+                            for t in range(nl):
+                                abT[c, o + li[t]] -= lv[t] * f
+        elif info == 0:
+            info = j + 1
+    return info
+
+
+@njit(cache=True)
+def band_solve(lu, piv, b):
+    """Solve ``A x = b`` in place with the factorisation of :func:`band_lu` (LAPACK ``dgbtrs``, no transpose)."""
+    n = lu.shape[0]
+    for j in range(n - 1):
+        lm = min(KL, n - 1 - j)
+        l = piv[j]
+        if l != j:
+            t = b[l]
+            b[l] = b[j]
+            b[j] = t
+        bj = b[j]
+        if bj != 0.0:
+            for i in range(1, lm + 1):
+                b[j + i] -= lu[j, KV + i] * bj
+    for j in range(n - 1, -1, -1):
+        if b[j] != 0.0:
+            b[j] /= lu[j, KV]
+            t = b[j]
+            for i in range(max(0, j - KV), j):
+                b[i] -= t * lu[j, KV + i - j]
+
+
+@njit(cache=True)
+def band_matvec(abT, x, y):
+    """``y = A x`` for the (unfactorised) band matrix ``abT`` (band ordering)."""
+    n = abT.shape[0]
+    for i in range(n):
+        y[i] = 0.0
+    for j in range(n):
+        xj = x[j]
+        if xj != 0.0:
+            for i in range(max(0, j - KU), min(n, j + KL + 1)):
+                y[i] += abT[j, KV + i - j] * xj

@@ -1,0 +1,184 @@
+"""Readable NumPy reference formulas of the discrete system (38)-(39) and its Jacobian: **test references only**.
+
+The solver never calls these; it uses the compiled kernels of :mod:`expert._kernels` through
+:class:`expert.discretization.Workspace`.  They are kept because they are written directly from
+:mod:`expert.formulation` (vectorised over the intervals, no hand-fused arithmetic) and therefore serve as
+the independent reference that ``tests/test_expert_kernels.py`` and ``tests/test_expert_formulation.py``
+check the kernels against (and as a baseline in ``benchmarks/expert_profile.py``).
+
+| function | what |
+|----------|------|
+| :func:`residual_reference` | R of eq. (38)-(39) from :func:`expert.formulation.gradient` |
+| :func:`blocks` | the block-tridiagonal Jacobian (9x9 blocks) from :func:`expert.formulation.hessian` |
+| :func:`jacobian_banded_reference` | the same in LAPACK band storage by one sparse product (:func:`_assembly`) |
+| :func:`jacobian_dense` | dense ``(9N, 9N)`` Jacobian (tests and small diagnostics) |
+
+The band solves here go through SciPy's LAPACK ``gbsv`` (:meth:`expert.discretization.Banded.solve`).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import NamedTuple
+
+import numpy as np
+
+from expert import formulation as fm
+from expert.discretization import KL, KU, NX, Banded, Discretization, _band_index, _variant
+
+__all__ = ["residual_reference", "Blocks", "blocks", "jacobian_banded_reference", "jacobian_dense"]
+
+_DIAG_ROW = KL + KU
+
+
+def residual_reference(disc: Discretization, U: np.ndarray) -> np.ndarray:
+    """R ``(N, 9)`` of eq. (38)-(39), written directly from :func:`expert.formulation.gradient` (reference)."""
+    U = np.asarray(U, dtype=np.float64).reshape(disc.N, NX)
+    g = fm.gradient(disc.cf, disc.points(U))
+    half = 0.5 * disc.h * g[:, :NX]
+    dLa = half - g[:, NX:]
+    dLb = half + g[:, NX:]
+    R = dLb.copy()
+    R[:-1] += dLa[1:]
+    R[-1, disc.fixed] = U[-1, disc.fixed] - disc.target[disc.fixed]
+    return R
+
+
+class Blocks(NamedTuple):
+    """The block-tridiagonal Jacobian dR/dU (reference)."""
+
+    diag: np.ndarray
+    """``(N, 9, 9)``: dR_j / dU_j."""
+    lower: np.ndarray
+    """``(N-1, 9, 9)``: dR_j / dU_{j-1} (``lower[i]`` is row block ``i + 1``)."""
+    upper: np.ndarray
+    """``(N-1, 9, 9)``: dR_j / dU_{j+1} (``upper[i]`` is row block ``i``)."""
+
+    def matvec(self, v: np.ndarray) -> np.ndarray:
+        """``J v`` for ``v`` of shape ``(N, 9)`` (or flat) -> ``(N, 9)``."""
+        v = np.asarray(v).reshape(self.diag.shape[0], NX)
+        out = np.einsum("nij,nj->ni", self.diag, v)
+        out[1:] += np.einsum("nij,nj->ni", self.lower, v[:-1])
+        out[:-1] += np.einsum("nij,nj->ni", self.upper, v[1:])
+        return out
+
+    def banded(self, variant: str) -> Banded:
+        """The matrix in LAPACK ``gbsv`` band storage, unknowns in the band ordering of ``variant``."""
+        N = self.diag.shape[0]
+        rows, cols, perm = _band_index(N, variant)
+        vals = np.concatenate([self.diag.ravel(), self.lower.ravel(), self.upper.ravel()])
+        keep = rows >= 0
+        ab = np.zeros((2 * KL + KU + 1, NX * N), order="F")
+        ab[rows[keep], cols[keep]] = vals[keep]
+        return Banded(ab, perm)
+
+
+def blocks(disc: Discretization, U: np.ndarray) -> Blocks:
+    """The blocks of dR/dU at ``U`` from :func:`expert.formulation.hessian` (reference).
+
+    Interval k contributes ``h P^T H_k P`` with ``P = [[I/2, I/2], [-I/h, I/h]]``."""
+    H = fm.hessian(disc.cf, disc.points(U))
+    h = disc.h
+    A = 0.25 * h * H[:, :NX, :NX]
+    B = 0.5 * H[:, :NX, NX:]
+    Bt = np.swapaxes(B, 1, 2)
+    C = H[:, NX:, NX:] / h
+    Laa = A - B - Bt + C
+    Lab = A + B - Bt - C
+    Lbb = A + B + Bt + C
+    diag = Lbb.copy()
+    diag[:-1] += Laa[1:]
+    lower = np.swapaxes(Lab, 1, 2)[1:].copy()  # row node j, column node j-1:  d^2 L_{j-1} / db da
+    upper = Lab[1:]  # row node j, column node j+1: d^2 L_j / da db
+    fixed = disc.fixed
+    if fixed.any():
+        diag[-1, fixed, :] = 0.0
+        diag[-1, fixed, fixed] = 1.0
+        lower[-1, fixed, :] = 0.0
+    return Blocks(diag, lower, upper)
+
+
+@lru_cache(maxsize=256)
+def _assembly(N: int, variant: str, fixed: tuple[bool, ...]):
+    """Sparse map from the scaled Hessian entries of all intervals to the band storage of dR/dU.
+
+    Interval k contributes ``h P^T H_k P``; with ``A = h/4 H_xx``, ``B = 1/2 H_xX'``, ``C = 1/h H_X'X'``
+    its blocks are ``Laa = A - B - B^T + C``, ``Lab = A + B - B^T - C``, ``Lbb = A + B + B^T + C``, so every
+    entry of :data:`expert.formulation.HESSIAN_PATTERN`, scaled by h/4, 1/2 or 1/h, adds with coefficients
+    +-1 to fixed band positions.  Returns ``(S, const, scale_class)``: ``ab.ravel() = S @ w + const``.
+    """
+    from scipy.sparse import coo_matrix
+
+    _, _, perm = _band_index(N, variant)
+    nrow = 2 * KL + KU + 1
+    n = NX * N
+    fixed_rows = {NX * (N - 1) + c for c in range(NX) if fixed[c]}
+    ne = len(fm.HESSIAN_PATTERN)
+    k = np.arange(N)
+    rows_out, cols_out, vals = [], [], []
+    scale_class = np.zeros(ne, dtype=np.int64)  # 0: h/4 (xx), 1: 1/2 (xX'), 2: 1/h (X'X')
+    # d^2 G / d lam du = -S: the entry of the unactuated row is identically zero (and outside the band)
+    zero = (fm.IX_LAM + 1, fm.IX_U) if variant == "elbow" else (fm.IX_LAM, fm.IX_U)
+    for e, (i, j) in enumerate(fm.HESSIAN_PATTERN):
+        if (i, j) == zero:
+            continue
+        if i < NX and j < NX:
+            cls, terms = 0, [((i, j), (1, 1, 1)), ((j, i), (1, 1, 1))]
+        elif i >= NX and j >= NX:
+            cls, terms = 2, [((i - NX, j - NX), (1, -1, 1)), ((j - NX, i - NX), (1, -1, 1))]
+        else:
+            a, b = (i, j - NX) if i < NX else (j, i - NX)
+            cls, terms = 1, [((a, b), (-1, 1, 1)), ((b, a), (-1, -1, 1))]
+        if i == j:
+            terms = terms[:1]
+        scale_class[e] = cls
+        for (r, c), (saa, sab, sbb) in terms:
+            # (row block, column block, sign, valid intervals) for Laa, Lbb, Lab and Lba = Lab^T
+            for rb, cb, sign, rr, cc, valid in (
+                (k - 1, k - 1, saa, r, c, k >= 1),
+                (k, k, sbb, r, c, np.ones(N, dtype=bool)),
+                (k - 1, k, sab, r, c, k >= 1),
+                (k, k - 1, sab, c, r, k >= 1),
+            ):
+                row = NX * rb + rr
+                col = NX * cb + cc
+                ok = valid & ~np.isin(row, list(fixed_rows))
+                pr, pc = perm[row[ok]], perm[col[ok]]
+                if np.any(np.abs(pr - pc) > KL):
+                    raise AssertionError("Jacobian entry outside the band")  # pragma: no cover
+                rows_out.append(pc * nrow + (_DIAG_ROW + pr - pc))  # column-major (Fortran) band storage
+                cols_out.append(k[ok] * ne + e)
+                vals.append(np.full(pr.size, float(sign)))
+    S = coo_matrix((np.concatenate(vals), (np.concatenate(rows_out), np.concatenate(cols_out))),
+                   shape=(nrow * n, N * ne)).tocsr()
+    const = np.zeros(nrow * n)
+    for r in fixed_rows:
+        const[perm[r] * nrow + _DIAG_ROW] = 1.0
+    return S, const, scale_class
+
+
+def jacobian_banded_reference(disc: Discretization, U: np.ndarray) -> Banded:
+    """dR/dU in band storage by one sparse product (:func:`_assembly`) of
+    :func:`expert.formulation.hessian_entries` (reference)."""
+    variant = _variant(disc.cf)
+    S, const, cls = _assembly(disc.N, variant, tuple(bool(f) for f in disc.fixed))
+    U = np.asarray(U, dtype=np.float64).reshape(disc.N, NX)
+    E = fm.hessian_entries(disc.cf, disc.points(U))
+    E *= np.array([0.25 * disc.h, 0.5, 1.0 / disc.h])[cls]
+    ab = (S @ E.ravel() + const).reshape(NX * disc.N, 2 * KL + KU + 1).T  # Fortran-ordered for LAPACK
+    return Banded(ab, _band_index(disc.N, variant)[2])
+
+
+def jacobian_dense(disc: Discretization, U: np.ndarray) -> np.ndarray:
+    """dR/dU as a dense ``(9N, 9N)`` matrix from :func:`blocks` (reference; tests and small diagnostics)."""
+    diag, lower, upper = blocks(disc, np.asarray(U, dtype=np.float64).reshape(disc.N, NX))
+    n = NX * disc.N
+    J = np.zeros((n, n))
+    for j in range(disc.N):
+        s = slice(NX * j, NX * (j + 1))
+        J[s, s] = diag[j]
+        if j > 0:
+            J[s, NX * (j - 1):NX * j] = lower[j - 1]
+        if j < disc.N - 1:
+            J[s, NX * (j + 1):NX * (j + 2)] = upper[j]
+    return J
