@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["pack", "residual", "assemble", "band_lu", "band_solve", "band_matvec", "add_diagonal", "KL", "KU", "LDAB"]
+__all__ = ["pack", "residual", "assemble", "band_lu", "band_solve", "band_matvec", "add_diagonal", "warm_up", "KL", "KU", "LDAB"]
 
 NX = 9
 KL = KU = 12
@@ -53,7 +53,8 @@ def pack(alpha: float, beta: float, delta: float, S1: float, S2: float, h: float
 
 @njit(cache=True)
 def residual(U, X0, cf, fixed, target, R):
-    """R ``(N, 9)`` of eq. (38)-(39) at ``U`` into ``R``; returns ``theta = sum_k |c_k|_1`` (constraint violation).
+    """R ``(N, 9)`` of eq. (38)-(39) at ``U`` into ``R``; returns ``(max |R|, theta, J)``: the residual's max
+    norm, the constraint violation ``theta = sum_k |c_k|_1`` and the energy ``J = sum_k h u_k^2``.
 
     Interval ``k`` (nodes ``k, k+1``) contributes ``dL/da = h/2 G_X - G_X'`` to the row of node ``k`` and
     ``dL/db = h/2 G_X + G_X'`` to the row of node ``k + 1``; rows of fixed components are ``U_N,i - target_i``.
@@ -63,6 +64,7 @@ def residual(U, X0, cf, fixed, target, R):
     invh = 1.0 / h
     hh = 0.5 * h
     theta = 0.0
+    du2 = 0.0
     for j in range(N):
         for c in range(NX):
             R[j, c] = 0.0
@@ -77,7 +79,9 @@ def residual(U, X0, cf, fixed, target, R):
         v2 = (U[k, 1] - P[1]) * invh
         v3 = (U[k, 2] - P[2]) * invh
         v4 = (U[k, 3] - P[3]) * invh
-        u = (U[k, 4] - P[4]) * invh
+        du = U[k, 4] - P[4]
+        du2 += du * du
+        u = du * invh
         l1 = (U[k, 5] - P[5]) * invh
         l2 = (U[k, 6] - P[6]) * invh
         l3 = (U[k, 7] - P[7]) * invh
@@ -118,7 +122,13 @@ def residual(U, X0, cf, fixed, target, R):
     for c in range(NX):
         if fixed[c]:
             R[N - 1, c] = U[N - 1, c] - target[c]
-    return theta
+    rmax = 0.0
+    for j in range(N):
+        for c in range(NX):
+            v = abs(R[j, c])
+            if not v <= rmax:  # also propagates NaN
+                rmax = v
+    return rmax, theta, du2 * invh
 
 
 @njit(cache=True)
@@ -320,3 +330,25 @@ def band_matvec(abT, x, y):
         if xj != 0.0:
             for i in range(max(0, j - KU), min(n, j + KL + 1)):
                 y[i] += abT[j, KV + i - j] * xj
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel by calling it once on a tiny system."""
+    N = 2
+    U = np.zeros((N, NX))
+    X0 = np.zeros(NX)
+    cf = pack(3.5, 0.5, 1.25, 1.0, 0.0, 0.5)
+    fixed = np.zeros(NX, dtype=np.int64)
+    fixed[:4] = 1
+    pos = np.arange(NX, dtype=np.int64)
+    R = np.empty((N, NX))
+    residual(U, X0, cf, fixed, np.zeros(NX), R)
+    abT = np.zeros((NX * N, LDAB))
+    assemble(U, X0, cf, fixed, pos, abT)
+    lu = np.zeros_like(abT)
+    add_diagonal(lu, abT, np.arange(NX * N, dtype=np.int64), 1.0)
+    piv = np.zeros(NX * N, dtype=np.int64)
+    band_lu(lu, piv)
+    b = np.ones(NX * N)
+    band_solve(lu, piv, b)
+    band_matvec(abT, b, np.empty(NX * N))

@@ -260,7 +260,11 @@ class Workspace:
         self._assembled_at: np.ndarray | None = None
         self.factorised = False
         self.theta = float("nan")
-        """Constraint violation ``sum_k |c_k|_1`` of the last :meth:`residual` call."""
+        """Constraint violation ``sum_k |c_k|_1`` at the point of the last :meth:`residual` call."""
+        self.rmax = float("nan")
+        """``max |R|`` of the last :meth:`residual` call."""
+        self.cost = float("nan")
+        """Energy ``J = sum_k h u_k^2`` at the point of the last :meth:`residual` call."""
 
     # -- input checks ------------------------------------------------------------------------------
     def _U(self, U: np.ndarray) -> np.ndarray:
@@ -283,9 +287,10 @@ class Workspace:
         return 1.0 + max(m, abs(float(c[0]) - float(self.X0[4]))) * self.invh
 
     def residual(self, U: np.ndarray) -> np.ndarray:
-        """R ``(N, 9)`` at ``U`` (eq. 38-39; fixed rows ``U_N,i - xf_i``), a new array."""
+        """R ``(N, 9)`` at ``U`` (eq. 38-39; fixed rows ``U_N,i - xf_i``), a new array; also sets :attr:`rmax`,
+        :attr:`theta` and :attr:`cost`."""
         R = np.empty((self.N, NX))
-        self.theta = _k.residual(self._U(U), self.X0, self.cf, self.fixed, self.target, R)
+        self.rmax, self.theta, self.cost = _k.residual(self._U(U), self.X0, self.cf, self.fixed, self.target, R)
         return R
 
     def objective(self, U: np.ndarray) -> float:

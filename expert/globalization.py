@@ -33,12 +33,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
 from expert import discretization as dz
-from expert.newton import CONVERGED, MAX_ITER, PRUNED, SINGULAR, STALLED, STATUS_NAMES, NewtonResult, _order
+from expert.newton import CONVERGED, MAX_ITER, SINGULAR, STALLED, STATUS_NAMES, NewtonResult, _order
 
 __all__ = ["regularized_newton", "least_squares_multipliers"]
 
@@ -186,12 +185,12 @@ def _filter_line_search(ws: dz.Workspace, disc: dz.Discretization, U: np.ndarray
     while t >= min_step:
         Ut = U + t * d
         Rt = ws.residual(Ut)
-        rt = float(np.max(np.abs(Rt)))
+        rt = ws.rmax
         if math.isfinite(rt):
             if t == 1.0 and delta == 0.0 and rt <= FULL_STEP_DECREASE * rn:
                 return Ut, Rt, rt, t
             thetat = ws.theta
-            phit = dz.objective(disc, Ut)
+            phit = ws.cost
             if state.acceptable(thetat, phit):
                 ftype = gd < 0.0 and t * (-gd) ** S_PHI > DELTA_SWITCH * theta ** S_THETA
                 if ftype:
@@ -223,7 +222,7 @@ def _restoration_step(ws: dz.Workspace, U: np.ndarray, R: np.ndarray, theta: flo
         Rt = ws.residual(Ut)
         thetat = ws.theta
         if math.isfinite(thetat) and thetat <= (1.0 - GAMMA_THETA) * theta:
-            rt = float(np.max(np.abs(Rt)))
+            rt = ws.rmax
             if not math.isfinite(rt):
                 return None
             state.entries = [f for f in state.entries if f[0] < thetat]
@@ -245,13 +244,10 @@ def regularized_newton(
     delta_max: float = DELTA_MAX,
     armijo: float = ETA_PHI,
     workspace: dz.Workspace | None = None,
-    prune: Callable[[float, float], bool] | None = None,
 ) -> NewtonResult:
     """Solve the discrete system from ``U0`` ``(N, 9)`` (see the module docstring).
 
     ``workspace``: a :class:`expert.discretization.Workspace` of ``disc`` to reuse (one is made otherwise).
-    ``prune``: optional ``(theta, J) -> bool`` evaluated at every iterate; when it returns True the start
-    ends with status ``PRUNED`` (used by the multistart to stop starts that are heading for a worse optimum).
     """
     N = disc.N
     ws = dz.Workspace(disc) if workspace is None else workspace
@@ -265,8 +261,7 @@ def regularized_newton(
     sc = (lambda _U: 1.0) if scale is None else scale
 
     R = ws.residual(U)
-    theta = ws.theta
-    rn = float(np.max(np.abs(R)))
+    theta, rn = ws.theta, ws.rmax
     hist, steps = [rn], []
     state = _Filter()
 
@@ -283,9 +278,7 @@ def regularized_newton(
             return done(CONVERGED, it)
         if it == max_iter:
             return done(MAX_ITER, it)
-        phi = dz.objective(disc, U)
-        if prune is not None and prune(theta, phi):
-            return done(PRUNED, it, f" (J = {phi:.6g} at violation {theta:.1e})")
+        phi = ws.cost
         step = _regularized_direction(ws, U, R, pidx, pmask, state, kappa, delta0, delta_max)
         if step is None:
             return done(SINGULAR, it, " (no regularisation gave a step with positive curvature)")
@@ -295,14 +288,13 @@ def regularized_newton(
             trial = _restoration_step(ws, U, R, theta, pidx, state, min_step)
         if trial is None:
             return done(STALLED, it + 1, f" (no step accepted by the filter down to {min_step:.1e})")
-        U, R, rn, t = trial
+        U, R, rn, t = trial  # ws.theta and ws.cost are those of U (its residual was the last evaluated)
         theta = ws.theta
         if rn > DUAL_RESET * (1.0 + hist[0]) and state.n_resets < MAX_DUAL_RESETS:
             state.n_resets += 1
             U = least_squares_multipliers(disc, U, ws)
             R = ws.residual(U)
-            theta = ws.theta
-            rn = float(np.max(np.abs(R)))
+            theta, rn = ws.theta, ws.rmax
         hist.append(rn)
         steps.append(t)
         if not rn <= DIVERGED * (1.0 + hist[0]):

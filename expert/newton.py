@@ -14,7 +14,6 @@ outcome is a :class:`NewtonResult`.
 | 1 | ``MAX_ITER`` | the iteration limit was reached first |
 | 2 | ``STALLED`` | the line search found no step >= ``min_step`` that decreases the merit |
 | 3 | ``SINGULAR`` | the Newton system could not be solved (singular Jacobian) or produced non-finite values |
-| 4 | ``PRUNED`` | stopped by the caller's ``prune`` test (:func:`expert.globalization.regularized_newton` only: the multistart ends starts heading for a worse optimum) |
 """
 
 from __future__ import annotations
@@ -24,12 +23,11 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-__all__ = ["NewtonResult", "damped_newton", "CONVERGED", "MAX_ITER", "STALLED", "SINGULAR", "PRUNED", "STATUS_NAMES"]
+__all__ = ["NewtonResult", "damped_newton", "CONVERGED", "MAX_ITER", "STALLED", "SINGULAR", "STATUS_NAMES"]
 
-CONVERGED, MAX_ITER, STALLED, SINGULAR, PRUNED = 0, 1, 2, 3, 4
+CONVERGED, MAX_ITER, STALLED, SINGULAR = 0, 1, 2, 3
 STATUS_NAMES = {CONVERGED: "converged", MAX_ITER: "maximum number of iterations reached",
-                STALLED: "line search stalled", SINGULAR: "singular or non-finite Newton system",
-                PRUNED: "stopped early (pruned)"}
+                STALLED: "line search stalled", SINGULAR: "singular or non-finite Newton system"}
 
 
 class NewtonResult(NamedTuple):

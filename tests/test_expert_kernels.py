@@ -1,0 +1,146 @@
+"""The expert's compiled kernels (expert._kernels via Workspace) against the NumPy reference formulas,
+and their behaviour on bad input (non-finite values, singular matrices, small N)."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg.lapack import dgbsv
+
+from expert import Problem, SolverOptions, paper_problem, solve
+from expert import _kernels as K
+from expert import discretization as dz
+from expert import reference as ref
+from expert.newton import SINGULAR
+
+pytestmark = pytest.mark.usefixtures("expert_jit_warm")
+
+SCALE = np.array([1, 1, 3, 3, 10, 30, 30, 30, 30])
+
+
+def _point(disc, seed):
+    U = np.random.default_rng(seed).normal(size=(disc.N, dz.NX)) * SCALE
+    U[-1, disc.fixed] = disc.target[disc.fixed]
+    return U
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+@pytest.mark.parametrize("N", [2, 3, 4, 7, 64])
+def test_residual_and_assembly_match_the_reference(k, N):
+    disc = dz.Discretization.from_problem(paper_problem(k, N=N))
+    U = _point(disc, 10 * k + N)
+    ws = dz.Workspace(disc)
+    R, R_ref = ws.residual(U), ref.residual_reference(disc, U)
+    assert np.max(np.abs(R - R_ref)) <= 1e-13 * (1.0 + np.max(np.abs(R_ref)))
+    theta_ref = float(np.sum(np.abs(dz.constraint_values(disc, U))))
+    assert ws.theta == pytest.approx(theta_ref, rel=1e-13)
+    assert ws.cost == pytest.approx(dz.objective(disc, U), rel=1e-13)
+    assert ws.rmax == np.max(np.abs(R))
+    ab, ab_ref = ws.jacobian(U), ref.jacobian_banded_reference(disc, U).ab
+    assert np.max(np.abs(ab - ab_ref)) <= 1e-13 * np.max(np.abs(ab_ref))
+    np.testing.assert_allclose(ab, ref.blocks(disc, U).banded(disc_variant(disc)).ab, rtol=0, atol=1e-12 * np.max(np.abs(ab)))
+    J = ref.jacobian_dense(disc, U)
+    np.testing.assert_array_equal(ws.dense_jacobian(U) != 0, np.abs(J) > 0)
+    v = np.random.default_rng(N).normal(size=dz.NX * N)
+    ws.assemble(U)
+    np.testing.assert_allclose(ws.matvec(v), J @ v, rtol=1e-12, atol=1e-10 * np.max(np.abs(J)))
+
+
+def disc_variant(disc):
+    return "elbow" if disc.cf.S1 == 1.0 else "shoulder"
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_band_lu_matches_lapack_and_dense_solve(k):
+    """At points where the Jacobian is well conditioned, the compiled LU + solve give LAPACK's gbsv answer
+    (same pivoting rule) and solve the dense system."""
+    disc = dz.Discretization.from_problem(paper_problem(k, N=32))
+    U = _point(disc, k)
+    ws = dz.Workspace(disc)
+    J = ref.jacobian_dense(disc, U)
+    rhs = np.random.default_rng(0).normal(size=J.shape[0])
+    ws.factorise(U)
+    x = ws.solve_factored(rhs)
+    assert np.max(np.abs(J @ x - rhs)) < 1e-9 * np.linalg.norm(J, np.inf) * np.max(np.abs(x))
+    x_lapack = ref.jacobian_banded_reference(disc, U).solve(rhs)
+    np.testing.assert_allclose(x, x_lapack, rtol=1e-8, atol=1e-10 * np.max(np.abs(x)))
+    # regularised factorisation: shift on chosen diagonal entries
+    idx = np.arange(0, J.shape[0], 3)
+    ws.factorise(None, 5.0, idx)
+    Js = J.copy()
+    Js[idx, idx] += 5.0
+    np.testing.assert_allclose(Js @ ws.solve_factored(rhs), rhs, atol=1e-8 * np.max(np.abs(rhs)) * np.linalg.cond(Js))
+
+
+def test_band_lu_on_random_band_matrices_equals_lapack():
+    rng = np.random.default_rng(3)
+    n = 60
+    for trial in range(5):
+        A = np.zeros((n, n))
+        for i in range(n):
+            for j in range(max(0, i - K.KL), min(n, i + K.KU + 1)):
+                A[i, j] = rng.normal() if rng.random() < 0.6 else 0.0
+        abT = np.zeros((n, K.LDAB))
+        for j in range(n):
+            for i in range(max(0, j - K.KU), min(n, j + K.KL + 1)):
+                abT[j, K.KV + i - j] = A[i, j]
+        b = rng.normal(size=n)
+        lu, piv = abT.copy(), np.zeros(n, dtype=np.int64)
+        assert K.band_lu(lu, piv) == 0
+        x = b.copy()
+        K.band_solve(lu, piv, x)
+        _, _, x_lapack, info = dgbsv(K.KL, K.KU, abT.T.copy(order="F"), b.copy())
+        assert info == 0
+        np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(x, x_lapack, rtol=1e-12, atol=1e-12)
+
+
+def test_singular_and_non_finite_matrices_raise_linalg_error():
+    disc = dz.Discretization.from_problem(paper_problem(1, N=8))
+    ws = dz.Workspace(disc)
+    U = _point(disc, 1)
+    ws.assemble(U)
+    col = ws.perm[20]
+    ws._ab[col, :] = 0.0  # a zero column: exactly singular
+    with pytest.raises(np.linalg.LinAlgError, match="zero pivot"):
+        ws.factorise()
+    lu, piv = np.zeros((18, K.LDAB)), np.zeros(18, dtype=np.int64)
+    assert K.band_lu(lu, piv) == 1
+    U[3, 2] = np.nan
+    with pytest.raises(np.linalg.LinAlgError, match="non-finite"):
+        ws.factorise(U)
+    assert np.any(np.isnan(ws.residual(U)[2:4])) and not math.isfinite(ws.theta)  # NaN propagates, no crash
+    with pytest.raises(np.linalg.LinAlgError, match="no factorisation"):
+        ws.solve_factored(np.zeros(ws.n))
+
+
+def test_workspace_checks_shapes_before_the_kernels():
+    ws = dz.Workspace(dz.Discretization.from_problem(paper_problem(2, N=8)))
+    with pytest.raises(ValueError, match="N x 9"):
+        ws.residual(np.zeros((7, 9)))
+    with pytest.raises(ValueError, match="N x 9"):
+        ws.assemble(np.zeros(10))
+    ws.factorise(_point(ws.disc, 0))
+    with pytest.raises(ValueError, match="9 N"):
+        ws.solve_factored(np.zeros(5))
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+@pytest.mark.parametrize("N", [2, 3, 4])
+def test_small_N_solves_or_fails_through_the_status(k, N):
+    """Issue 10: N = 2..4 used to raise an AssertionError in the band stencil."""
+    sol = solve(paper_problem(k, N=N), options=SolverOptions(n_starts=2, max_starts=2, max_iter=50))
+    assert sol.status in (0, 1, 2, 3)
+    assert sol.success == (sol.status == 0)
+    if sol.success:
+        assert np.all(np.isfinite(sol.u)) and math.isfinite(sol.cost)
+
+
+def test_absurd_velocities_and_non_finite_guesses_end_in_a_status():
+    p = Problem("elbow", (0.0, 0.0, 1e6, -1e6), (1.0, 0.0, 0.0, 0.0), 1.0, 16)
+    sol = solve(p, options=SolverOptions(n_starts=1, max_starts=1, max_iter=30))
+    assert sol.status in (0, 1, 2, 3) and sol.success == (sol.status == 0)
+    base = solve(paper_problem(3, N=16))
+    bad = type(base)(**{**base.__dict__, "x": np.full_like(base.x, np.nan)})
+    sol = solve(paper_problem(3, N=16), guess=bad, options=SolverOptions(fallback=False))
+    assert not sol.success and sol.status == SINGULAR and "non-finite" in sol.message
