@@ -5,7 +5,9 @@ see ``benchmarks/casadi_midpoint.py``; its NLP is built once per (passive, N) be
 solution of either solver is checked independently (replay with rr_env's midpoint rollout reaches the target
 to 1e-6 and the recomputed cost matches, ``expert.suite.verify_solution``); a solve counts as solved only then.
 
-What is measured (wall time around the solve call; single-threaded Python on the same machine, one run):
+What is measured (wall time around the solve call; single-threaded Python on the same machine, one run; set
+``OMP_NUM_THREADS=1`` on a shared machine, as ``make bench`` does, so that neither solver's BLAS oversubscribes
+the cores; the speed-up columns are ratios of medians measured in the same run):
 
 1. **Cold**: the paper's four problems and a suite sample (``TaskSampler(passive).sample_many(n, seed)``),
    the expert from its default initialiser, IPOPT from the straight-line initial guess (states interpolated
@@ -254,10 +256,10 @@ def main(argv: list[str] | None = None) -> None:
     t0 = time.perf_counter()
     for passive in ("elbow", "shoulder"):  # build the IPOPT NLPs before timing anything
         cm.solve_casadi(passive, (0, 0, 0, 0), (0.1, 0.1, 0, 0) if passive == "elbow" else (None, 0.1, None, 0), 1.0, 64)
-    for k in (1, 2, 3, 4):  # and the expert's cached band stencils (one per N, variant and fixed mask)
+    for k in (1, 2, 3, 4):  # and the expert's compiled kernels (numba; loaded from the on-disk cache after the first run)
         solve(paper_problem(k))
     print(f"Command: `python benchmarks/bench_expert.py {' '.join(argv if argv is not None else sys.argv[1:])}`  "
-          f"(IPOPT NLP construction and expert stencil caches for N=64: {time.perf_counter() - t0:.2f} s, excluded)\n")
+          f"(IPOPT NLP construction and expert JIT warm-up: {time.perf_counter() - t0:.2f} s, excluded)\n")
     print(bench_paper(a.delta, repeats))
     print()
     for passive in (("elbow", "shoulder") if a.passive == "both" else (a.passive,)):

@@ -9,9 +9,10 @@ Pairs: the paper's four problems (N = 64) and ``--n`` tasks per passive joint fr
 ``--delta`` rad) is solved with ``guess=`` the base solution, ``--repeats`` times; the best time counts.
 Times are wall time around ``expert.solve`` (single-threaded Python).
 
-The per-iteration breakdown times the kernels of one damped-Newton iteration at the warm start point of
-every neighbour (median of 50 calls each): residual R(U), Jacobian assembly into band storage, banded LU
-factorisation and the triangular solves.
+The per-iteration breakdown times the kernels of one Newton iteration at the warm start point of every
+neighbour (median of 50 calls each): residual R(U), Jacobian assembly into band storage, banded LU
+factorisation and the triangular solves, compiled (what the solver uses) beside the NumPy reference formulas
+and LAPACK's banded LU on the same matrix.
 
 ``--save`` stores J, x, u of every warm and cold solve; ``--compare`` checks a later run against such a file
 (max |dJ| / J, max |dx|, max |du| / (1 + max |u|)), to show that a speed-up did not change the results.
@@ -28,6 +29,7 @@ from scipy.linalg import lapack
 
 from expert import paper_problem, solve
 from expert import discretization as dz
+from expert import reference as ref
 from expert.initial import warm_start
 from expert.problem import Problem
 from rr_env.tasks import TaskSampler
@@ -51,29 +53,30 @@ def _median_us(f, n: int = 50) -> float:
 
 
 def kernel_times(disc: dz.Discretization, U: np.ndarray) -> dict[str, float]:
-    """Median microseconds of the kernels of one Newton iteration at ``U`` ``(N, 9)``."""
-    if hasattr(dz, "Workspace"):  # the fused kernels the solver uses
-        ws = dz.Workspace(disc)
-        Uf = np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, dz.NX)
-        ab = ws.jacobian(Uf)
-        out = {"residual": _median_us(lambda: ws.residual(Uf)),
-               "jacobian": _median_us(lambda: ws._assemble()),
-               "jacobian, with its own feature evaluation": _median_us(lambda: ws.jacobian(Uf))}
-        out["factorise"] = (_median_us(lambda: lapack.dgbtrf(ab.copy(order="F"), dz.KL, dz.KU, overwrite_ab=1))
-                            - _median_us(lambda: ab.copy(order="F")))
-        ws.factorise(Uf)
-        r = ws.residual(Uf).ravel().copy()
-        out["solve"] = _median_us(lambda: ws.solve_factored(r))
-        return out
-    R = dz.residual(disc, U)
-    B = dz.jacobian_banded(disc, U)
-    ab = B.ab
+    """Median microseconds of the kernels of one Newton iteration at ``U`` ``(N, 9)``: the compiled kernels the
+    solver uses (through :class:`expert.discretization.Workspace`) and, for comparison, the NumPy reference
+    formulas (:mod:`expert.reference`) and SciPy's LAPACK ``dgbtrf`` / ``dgbtrs`` on the same band matrix."""
+    ws = dz.Workspace(disc)
+    Uf = np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, dz.NX)
+    R = ws.residual(Uf)
+    r = R.ravel().copy()
+    ws.assemble(Uf)
+    ab = ws._ab.T.copy(order="F")
     lu, piv, _ = lapack.dgbtrf(ab.copy(order="F"), dz.KL, dz.KU)
-    b = R.ravel()[B.perm]
-    return {"residual": _median_us(lambda: dz.residual(disc, U)),
-            "jacobian": _median_us(lambda: dz.jacobian_banded(disc, U)),
-            "factorise": _median_us(lambda: lapack.dgbtrf(ab.copy(order="F"), dz.KL, dz.KU)),
-            "solve": _median_us(lambda: lapack.dgbtrs(lu, dz.KL, dz.KU, b, piv))}
+    b = r[ws.iperm]
+    ws.factorise(Uf)
+    copy_us = _median_us(lambda: ab.copy(order="F"))
+    return {
+        "residual (compiled)": _median_us(lambda: ws.residual(Uf)),
+        "residual (NumPy reference)": _median_us(lambda: ref.residual_reference(disc, Uf)),
+        "Jacobian assembly (compiled)": _median_us(lambda: ws.assemble(Uf)),
+        "Jacobian assembly (NumPy reference, sparse map)": _median_us(lambda: ref.jacobian_banded_reference(disc, Uf)),
+        "banded LU (compiled, dgbtf2 with sparse rank-1 updates)": _median_us(lambda: ws.factorise()),
+        "banded LU (LAPACK dgbtrf via SciPy, copy excluded)": _median_us(
+            lambda: lapack.dgbtrf(ab.copy(order="F"), dz.KL, dz.KU, overwrite_ab=1)) - copy_us,
+        "triangular solves (compiled)": _median_us(lambda: ws.solve_factored(r)),
+        "triangular solves (LAPACK dgbtrs)": _median_us(lambda: lapack.dgbtrs(lu, dz.KL, dz.KU, b, piv)),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -140,15 +143,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| cold (default initialiser, once) | {np.median(ct):.2f} | {np.mean(ct):.2f} | {np.min(ct):.2f} | "
           f"{np.max(ct):.2f} | - |")
     print()
-    keys = ("residual", "jacobian", "factorise", "solve")
     med = {k: float(np.median([d[k] for d in kern])) for k in kern[0]}
     print("| kernel of one Newton iteration (median over pairs) | us |")
     print("|---|---|")
     for k in med:
         print(f"| {k} | {med[k]:.1f} |")
-    print(f"| sum (residual + jacobian + factorise + solve) | {sum(med[k] for k in keys):.1f} |")
-    print("\n(jacobian: band assembly from the features of the residual evaluation at the same point, which is "
-          "how the solver calls it; factorise: LAPACK dgbtrf alone; solve: dgbtrs with the permutations.)")
+    comp = [k for k in med if "(compiled" in k]
+    print(f"| sum of the compiled kernels | {sum(med[k] for k in comp):.1f} |")
+    print("\n(compiled: expert._kernels through expert.discretization.Workspace, as the solver calls them; LU = "
+          "assembled matrix copied and factorised in place.)")
     print()
     print("Warm solve ms per paper problem: " + ", ".join(f"{n}: {t:.3f} ({i} it)" for n, t, i in
                                                         zip(names[:4], paper_w, warm_it[:4])))

@@ -45,7 +45,8 @@ from rr_env.integrators import rollout
 from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler
 
-__all__ = ["TaskResult", "SuiteReport", "Verification", "verify_solution", "run_suite", "main"]
+__all__ = ["TaskResult", "SuiteReport", "Verification", "verify_solution", "run_suite", "load_results",
+           "compare_costs", "main"]
 
 DEFAULT_TOL = 1e-6
 
@@ -329,6 +330,48 @@ def run_suite(
     return SuiteReport(passive, seed, tuple(results[i] for i in sorted(results)))
 
 
+def load_results(path: str | os.PathLike) -> list[TaskResult]:
+    """All task results of a JSON-lines file written by :func:`run_suite` (last entry per index wins)."""
+    out: dict[int, TaskResult] = {}
+    for line in Path(path).read_text().splitlines():
+        if line.strip():
+            try:
+                r = TaskResult.from_json(line)
+            except (ValueError, TypeError):
+                continue  # a line cut short by an interruption
+            out[r.index] = r
+    return [out[i] for i in sorted(out)]
+
+
+def compare_costs(base: Iterable[TaskResult], new: Iterable[TaskResult], rel: float = 1e-6) -> str:
+    """Markdown comparison of the optima of two runs of the same suite (e.g. before and after a solver change).
+
+    Per task solved by both: J lower / equal (within ``rel``) / higher in ``new``; and the share of tasks at
+    which each run found the lowest J that either run found (it must not fall when the solver changes)."""
+    b = {r.index: r for r in base}
+    n = {r.index: r for r in new}
+    both = [i for i in sorted(set(b) & set(n)) if b[i].solved and n[i].solved]
+    lower, equal, higher = [], [], []
+    at_min_b = at_min_n = 0
+    for i in both:
+        jb, jn = float(b[i].cost), float(n[i].cost)
+        d = (jn - jb) / max(1.0, abs(jb))
+        (lower if d < -rel else higher if d > rel else equal).append((i, jb, jn))
+        jmin = min(jb, jn)
+        at_min_b += jb <= jmin + rel * max(1.0, abs(jmin))
+        at_min_n += jn <= jmin + rel * max(1.0, abs(jmin))
+    lines = ["| tasks solved by both | new J lower | equal (rel 1e-6) | new J higher | at the lowest J found: base | new |",
+             "|---|---|---|---|---|---|",
+             f"| {len(both)} | {len(lower)} | {len(equal)} | {len(higher)} | {at_min_b} | {at_min_n} |"]
+    for name, rows in (("lower", lower), ("higher", higher)):
+        if rows:
+            lines.append(f"\nNew J {name}: " + ", ".join(f"#{i}: {jb:.6g} -> {jn:.6g}" for i, jb, jn in rows))
+    only_b = sum(1 for i in set(b) & set(n) if b[i].solved and not n[i].solved)
+    only_n = sum(1 for i in set(b) & set(n) if n[i].solved and not b[i].solved)
+    lines.append(f"\nSolved only by the base run: {only_b}; only by the new run: {only_n}.")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m expert.suite``: run the suite, print the Markdown report; exit status 1 below ``--min-rate``."""
     ap = argparse.ArgumentParser(prog="python -m expert.suite", description="Seeded random robustness suite of the expert.")
@@ -339,9 +382,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tol", type=float, default=DEFAULT_TOL)
     ap.add_argument("--min-rate", type=float, default=0.99, help="exit status 1 when the success rate is lower")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--compare", default=None, metavar="BASE.jsonl",
+                    help="after the run, compare its optima with an earlier run's results file (e.g. of another solver version)")
     a = ap.parse_args(argv)
     report = run_suite(a.passive, a.n, a.seed, out=a.out, tol=a.tol, progress=not a.no_progress)
     print(report.to_markdown())
+    if a.compare:
+        base = [r for r in load_results(a.compare) if r.passive == a.passive and r.seed == a.seed and r.index < a.n]
+        print(f"\n### Optima against {a.compare}\n")
+        print(compare_costs(base, report.results))
     return 0 if report.success_rate >= a.min_rate else 1
 
 
