@@ -1,10 +1,19 @@
-"""Test-session setup: compile (or load from numba's cache) the env kernels once, before the first test."""
+"""Test-session setup: compile (or load from numba's on-disk cache) the compiled kernels once per test run."""
 
 import pytest
 
 
 @pytest.fixture(scope="session", autouse=True)
 def _warm_env_kernels():
+    """The env's kernels (every env test uses them)."""
     from rr_env import _kernels
+
+    _kernels.warm_up()
+
+
+@pytest.fixture(scope="session")
+def expert_jit_warm():
+    """The expert's kernels, once per test run."""
+    from expert import _kernels
 
     _kernels.warm_up()
