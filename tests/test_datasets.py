@@ -1,0 +1,226 @@
+"""training.datasets: generation, Minari round trip, replay, optimality, resume after SIGKILL, determinism,
+error paths, left-out accounting, and the process-pool / Ray runner.
+
+Kept small: passive-shoulder tasks (about 0.1 s per cold solve) on N = 16 steps.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rr_env  # noqa: F401
+from expert import Problem, solve
+from rr_env.tasks import Task
+from training._parallel import run_tasks
+from training.datasets import GenerateConfig, episode_metadata, generate, load_npz, npz_path
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = "RRPassiveShoulder-v0"
+DID = "rr/passive-shoulder/expert-v0"
+CFG = GenerateConfig(env_id=ENV, episodes=4, seed=3, N=16)
+ARRAY_KEYS = ("observations", "actions", "rewards", "terminations", "truncations", "obs_offsets", "step_offsets",
+              "info_energy", "info_final_error", "info_success", "J_star", "task_index", "x0", "xf", "T", "N")
+
+
+def _cli(*args: str, env: dict | None = None, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "training.datasets", *args], capture_output=True, text=True,
+                          cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1", **(env or {})}, timeout=300, **kw)
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ds")
+    summary = generate(CFG, out, workers=2)
+    return out, summary
+
+
+def _load(out: Path):
+    import minari
+
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(out)
+    try:
+        return minari.load_dataset(DID)
+    finally:
+        if old is None:
+            os.environ.pop("MINARI_DATASETS_PATH")
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = old
+
+
+def _same_arrays(a: Path, b: Path) -> None:
+    za, zb = load_npz(a), load_npz(b)
+    for k in ARRAY_KEYS:
+        assert za[k].dtype == zb[k].dtype and za[k].tobytes() == zb[k].tobytes(), k
+
+
+def test_summary_and_minari_round_trip_in_a_fresh_process(made):
+    out, s = made
+    assert s.kept == 4 and s.complete and s.tasks_drawn == 4 + sum(s.left_out.values())
+    assert "cold" in s.optimality
+    code = (
+        "import json, minari\n"
+        f"ds = minari.load_dataset({DID!r})\n"
+        "env = ds.recover_environment()\n"
+        "from training.datasets import episode_metadata\n"
+        "m = episode_metadata(ds)\n"
+        "ep = ds[0]\n"
+        "print(json.dumps({'n': ds.total_episodes, 'env': env.spec.id, 'mt': env.unwrapped.max_torque,"
+        " 'J': [x['J_star'] for x in m], 'obs': list(ep.observations.shape), 'act': list(ep.actions.shape),"
+        " 'meta': sorted(ds.storage.metadata)}))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd="/",
+                       env={**os.environ, "MINARI_DATASETS_PATH": str(out)}, timeout=120)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout.strip().splitlines()[-1])
+    assert d["n"] == 4 and d["env"] == ENV and d["mt"] == 400.0
+    assert d["obs"] == [17, 18] and d["act"] == [16, 1]
+    for key in ("ref_max_score", "ref_min_score", "algorithm_name", "code_permalink", "requirements"):
+        assert key in d["meta"]
+    assert all(j > 0 for j in d["J"])
+
+
+def test_every_stored_episode_replays_through_the_env(made):
+    out, _ = made
+    ds = _load(out)
+    metas = episode_metadata(ds)
+    env = gym.make(ENV, max_torque=400.0)
+    for ep, meta in zip(ds.iterate_episodes(), metas):
+        obs, _ = env.reset(options={"task": meta["task"]})
+        assert np.array_equal(obs, ep.observations[0])
+        for k, a in enumerate(ep.actions):
+            obs, r, term, trunc, info = env.step(a)
+            assert np.array_equal(obs, ep.observations[k + 1]) and r == ep.rewards[k]
+        assert term and info["success"] and ep.terminations[-1]
+        assert info["energy"] == pytest.approx(meta["J_star"], rel=1e-6)
+        assert meta["success"] and meta["replay_max_error"] < 1e-5
+
+
+def test_stored_J_star_equals_a_cold_default_solve(made):
+    out, _ = made
+    for meta in episode_metadata(_load(out))[:2]:
+        sol = solve(Problem.from_task(Task.from_dict(meta["task"]), "shoulder"))
+        assert sol.success and sol.cost == pytest.approx(meta["J_star"], rel=1e-6)
+
+
+def test_npz_export_matches_minari(made):
+    out, _ = made
+    z = load_npz(npz_path(out, DID))
+    ds = _load(out)
+    for e, ep in enumerate(ds.iterate_episodes()):
+        o0, o1 = z["obs_offsets"][e], z["obs_offsets"][e + 1]
+        s0, s1 = z["step_offsets"][e], z["step_offsets"][e + 1]
+        assert np.array_equal(z["observations"][o0:o1], ep.observations)
+        assert np.array_equal(z["actions"][s0:s1], ep.actions)
+        assert np.array_equal(z["rewards"][s0:s1], ep.rewards)
+    assert z["metadata"]["dataset_id"] == DID and len(z["J_star"]) == 4
+
+
+def test_rerun_of_a_finished_dataset_reports_it_and_other_settings_are_refused(made, tmp_path):
+    out, s = made
+    again = generate(CFG, out, workers=1)
+    assert again.kept == s.kept and again.new_in_this_run == 0 and again.J_star == s.J_star
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    r = _cli("generate", "--env", ENV, "--episodes", "5", "--seed", "3", "--N", "16", "--out", str(out))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "other settings" in r.stderr
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--env", "CartPole-v1"], "not an rr_env"),
+    (["--env", "NoSuchEnv-v9"], "unknown env id"),
+    (["--episodes", "0"], "episodes must be a positive"),
+    (["--episodes", "x"], "must be an integer"),
+    (["--max-torque", "-1"], "max_torque"),
+])
+def test_bad_arguments_exit_2_with_one_line_and_touch_nothing(tmp_path, args, text):
+    out = tmp_path / "out"
+    r = _cli("generate", "--out", str(out), *args)
+    assert r.returncode == 2 and text in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not out.exists()
+
+
+def test_sigkill_mid_run_then_same_command_finishes_without_duplicates(made, tmp_path):
+    out = tmp_path / "killed"
+    cmd = ["generate", "--env", ENV, "--episodes", "4", "--seed", "3", "--N", "16", "--out", str(out),
+           "--workers", "1", "--no-progress"]
+    proc = subprocess.Popen([sys.executable, "-m", "training.datasets", *cmd], cwd=ROOT, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    records = out / ".work" / DID.replace("/", "-") / "records"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list(records.glob("ep_*"))) < 2 and proc.poll() is None:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / DID).exists(), "the run was not interrupted before finishing (too fast?)"
+    n_before = len(list(records.glob("ep_*")))
+    assert n_before >= 2
+    r = _cli(*cmd)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["kept"] == 4 and s["reused_records"] >= n_before - 1 and s["new_in_this_run"] == 4 - s["reused_records"]
+    assert not (out / ".work").exists()
+    metas = episode_metadata(_load(out))
+    assert [m["task_index"] for m in metas] == [0, 1, 2, 3]
+    _same_arrays(npz_path(out, DID), npz_path(made[0], DID))
+
+
+def test_same_arrays_inline_as_with_a_pool_and_left_out_counted(made, tmp_path):
+    s = generate(CFG, tmp_path / "inline", workers=0)
+    _same_arrays(Path(s.npz), npz_path(made[0], DID))
+    # A torque limit below some optima: those tasks are left out, counted, and replaced by later tasks.
+    low = GenerateConfig(env_id=ENV, episodes=3, seed=3, N=16, max_torque=3.0)
+    s = generate(low, tmp_path / "low", workers=0)
+    assert s.kept == 3 and s.left_out.get("torque_above_max", 0) >= 1
+    assert s.tasks_drawn == 3 + sum(s.left_out.values())
+    metas = episode_metadata(_load(tmp_path / "low"))
+    assert all(m["max_abs_u"] <= 3.0 for m in metas)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The runner
+# ---------------------------------------------------------------------------------------------------------
+def _job(x):
+    if x == "hang":
+        time.sleep(60)
+    if x == "crash":
+        os._exit(3)
+    if x == "raise":
+        raise ValueError("bad item")
+    return x * 2
+
+
+def test_pool_survives_a_hanging_a_crashing_and_a_raising_item():
+    items = [1, "hang", 2, "crash", 3, "raise", 4]
+    t0 = time.monotonic()
+    got = dict(run_tasks(_job, items, workers=2, timeout=1.5))
+    assert time.monotonic() - t0 < 30
+    assert [got[i].value for i in (0, 2, 4, 6)] == [2, 4, 6, 8]
+    assert got[1].kind == "timeout" and got[3].kind == "crash" and "exit code 3" in got[3].error
+    assert got[5].kind == "exception" and "bad item" in got[5].error
+
+
+def test_ray_backend_gives_the_same_dataset(made, tmp_path):
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        s = generate(CFG, tmp_path / "ray", workers=2, ray_address="auto")
+        assert s.backend == "ray" and s.kept == 4
+        _same_arrays(Path(s.npz), npz_path(made[0], DID))
+        # (functions of an importable module: Ray workers cannot import this test file)
+        got = dict(run_tasks(int, ["2", "x"], workers=2, ray_address="auto"))
+        assert got[0].value == 2 and got[1].kind == "exception" and "ValueError" in got[1].error
+        got = dict(run_tasks(time.sleep, [60], ray_address="auto", timeout=2.0))
+        assert got[0].kind == "timeout"
+    finally:
+        ray.shutdown()

@@ -1,0 +1,143 @@
+"""training.experts: exact linearisation of the midpoint step, angle unwrapping, open-loop replay, and the
+closed-loop expert recovering from perturbations where the open-loop replay fails."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rr_env  # noqa: F401
+from expert import Problem, solve
+from rr_env import integrators
+from rr_env.params import ArmParams
+from rr_env.tasks import Task, TaskSampler, paper_task
+from training.experts import ClosedLoopExpert, OpenLoopExpert, linearize_midpoint, state_from_obs
+
+P = ArmParams()
+
+
+@pytest.fixture(scope="module")
+def shoulder():
+    task = TaskSampler("shoulder", N=32).sample_many(1, 5)[0]
+    return task, solve(Problem.from_task(task, "shoulder"))
+
+
+@pytest.fixture(scope="module")
+def elbow():
+    task = paper_task(1, N=32)
+    return task, solve(Problem.from_task(task, "elbow"))
+
+
+def _fd(passive, x, u, dt, eps=1e-6):
+    A = np.zeros((4, 4))
+    for j in range(4):
+        e = np.zeros(4)
+        e[j] = eps
+        A[:, j] = (integrators.step(P, passive, x + e, u, dt) - integrators.step(P, passive, x - e, u, dt)) / (2 * eps)
+    du = eps * max(1.0, abs(u))
+    B = (integrators.step(P, passive, x, u + du, dt) - integrators.step(P, passive, x, u - du, dt)) / (2 * du)
+    return A, B
+
+
+@pytest.mark.parametrize("which", ["shoulder", "elbow"])
+def test_midpoint_linearisation_matches_finite_differences(which, request):
+    task, sol = request.getfixturevalue(which)
+    A, B = linearize_midpoint(P, which, sol.x, sol.u, task.dt)
+    for k in (0, task.N // 2, task.N - 1):
+        Af, Bf = _fd(which, sol.x[k], sol.u[k], task.dt)
+        assert np.abs(A[k] - Af).max() <= 1e-7 * (1 + np.abs(Af).max())
+        assert np.abs(B[k] - Bf).max() <= 1e-7 * (1 + np.abs(Bf).max())
+    # and it is the derivative: a small perturbation propagates linearly to second order
+    dx = 1e-4 * np.array([1.0, -0.5, 2.0, 1.0])
+    k = 3
+    nxt = integrators.step(P, which, sol.x[k] + dx, sol.u[k], task.dt)
+    assert np.abs(nxt - sol.x[k + 1] - A[k] @ dx).max() < 1e-6
+
+
+def test_state_from_obs_unwraps_angles_to_the_nominal():
+    x_true = np.array([7.1, -4.0, 0.3, -2.0])  # beyond (-pi, pi]
+    obs = np.zeros((1, 18), dtype=np.float32)
+    obs[0, :6] = [np.cos(x_true[0]), np.sin(x_true[0]), np.cos(x_true[1]), np.sin(x_true[1]), 0.3, -2.0]
+    obs[0, 16] = 0.75
+    nom = np.tile([7.0, -3.8, 0.0, 0.0], (17, 1))
+    x, k = state_from_obs(obs, 16, nom)
+    assert k[0] == 4 and np.allclose(x[0], x_true, atol=1e-6)
+
+
+def _episode(agent, env_id, task, x0_offset=None, action_noise=0.0, seed=0):
+    rng = np.random.default_rng(seed)
+    env = gym.make(env_id)
+    obs, info = env.reset(options={"task": task})
+    if x0_offset is not None:  # perturbed start: the env's own state, then the matching observation
+        env.unwrapped._x = np.array(task.x0) + x0_offset
+        obs = env.unwrapped._obs()
+    while True:
+        a, _ = agent.predict(obs)
+        if action_noise:
+            a = (a + action_noise * rng.standard_normal(1)).astype(np.float32)
+        obs, _, term, trunc, info = env.step(a)
+        if term or trunc:
+            return info
+
+
+def test_open_loop_expert_replays_the_optimum(shoulder):
+    task, sol = shoulder
+    agent = OpenLoopExpert("RRPassiveShoulder-v0")
+    agent.reset(task, solution=sol)
+    info = _episode(agent, "RRPassiveShoulder-v0", task)
+    assert info["success"] and info["energy"] == pytest.approx(sol.cost, rel=1e-6)
+    with pytest.raises(ValueError, match="not a solution of this task"):
+        agent.reset(Task(x0=(0, 0, 0, 0), xf=task.xf, T=task.T, N=task.N), solution=sol)
+
+
+@pytest.mark.parametrize("which, env_id, offset", [
+    ("shoulder", "RRPassiveShoulder-v0", [0.02, -0.02, 0.05, 0.0]),
+    ("elbow", "RRPassiveElbow-v0", [0.02, -0.02, 0.0, 0.05]),
+])
+def test_closed_loop_recovers_from_a_perturbed_start_where_open_loop_fails(which, env_id, offset, request):
+    task, sol = request.getfixturevalue(which)
+    off = np.array(offset)
+    ol = OpenLoopExpert(env_id)
+    ol.reset(task, solution=sol)
+    assert not _episode(ol, env_id, task, off)["success"]
+    cl = ClosedLoopExpert(env_id)
+    cl.reset(task, solution=sol)
+    info = _episode(cl, env_id, task, off)
+    assert info["success"] and info["energy"] < 1.5 * sol.cost
+
+
+def test_closed_loop_re_solves_outside_the_trusted_region(shoulder):
+    task, sol = shoulder
+    off = np.array([0.3, -0.3, 0.5, 0.5])
+    cl = ClosedLoopExpert("RRPassiveShoulder-v0")
+    cl.reset(task, solution=sol)
+    info = _episode(cl, "RRPassiveShoulder-v0", task, off)
+    assert cl.resolves >= 1 and info["success"]
+    no = ClosedLoopExpert("RRPassiveShoulder-v0", resolve=False)
+    no.reset(task, solution=sol)
+    _episode(no, "RRPassiveShoulder-v0", task, off)
+    assert no.resolves == 0
+
+
+def test_batched_predict_equals_rowwise_and_errors(shoulder):
+    task, sol = shoulder
+    cl = ClosedLoopExpert("RRPassiveShoulder-v0")
+    with pytest.raises(RuntimeError, match="reset"):
+        cl.predict(np.zeros(18, dtype=np.float32))
+    cl.reset(task, solution=sol)
+    env = gym.make("RRPassiveShoulder-v0")
+    obs, _ = env.reset(options={"task": task})
+    rows = [obs]
+    for k in range(5):
+        obs, *_ = env.step(np.array([sol.u[k] / 400.0 + 1e-4], dtype=np.float32))
+        rows.append(obs)
+    batch, state = cl.predict(np.stack(rows))
+    assert state is None and batch.shape == (6, 1) and batch.dtype == np.float32
+    for r, a in zip(rows, batch):
+        single, _ = cl.predict(r)
+        assert single.shape == (1,) and single[0] == a[0]
+    with pytest.raises(ValueError, match="shape"):
+        cl.predict(np.zeros((2, 17)))
+    with pytest.raises(ValueError, match="unknown env id"):
+        ClosedLoopExpert("NoSuch-v0")

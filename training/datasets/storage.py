@@ -1,0 +1,305 @@
+"""Files of a dataset: atomic writes, per-task record files, the Minari dataset and the ``.npz`` export.
+
+## Per-episode metadata (Minari episode attributes, ``MinariDataset.storage.get_episode_metadata``)
+
+| key | meaning |
+|-----|---------|
+| ``task_index`` | position of the task in the seeded stream |
+| ``task`` | ``Task.to_dict()`` as JSON (free components ``null``) |
+| ``J_star`` | the expert's optimal energy J* [J] (cold default solve) |
+| ``solver_status``, ``solver_success``, ``how``, ``iterations``, ``solve_seconds`` | the expert's report |
+| ``max_abs_u`` | peak optimal torque [N m] |
+| ``final_error`` | ``(4,)`` replay's final errors (NaN for free components) |
+| ``replay_max_error``, ``success`` | largest fixed-component error; env's success flag |
+| ``replay_energy``, ``return`` | env's energy and undiscounted return of the stored episode |
+| ``random_return`` | return of uniform random actions on the same task (``ref_min_score`` is their mean) |
+
+The same metadata, and every episode array, is in the ``.npz`` export (:func:`write_npz`, :func:`load_npz`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from training.datasets.episodes import INFO_KEYS, meta_json
+
+__all__ = ["atomic_write_text", "atomic_write_bytes", "write_record", "read_record", "build_outputs", "write_npz",
+           "load_npz", "episode_metadata", "npz_path", "EPISODE_META_KEYS"]
+
+EPISODE_META_KEYS = ("task_index", "task", "J_star", "solver_status", "solver_success", "how", "iterations",
+                     "solve_seconds", "max_abs_u", "final_error", "replay_max_error", "success", "replay_energy",
+                     "return", "random_return")
+_ARRAY_KEYS = ("observations", "actions", "rewards", "terminations", "truncations")
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temp file in the same directory, fsync and ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with_suppress_unlink(tmp)
+        raise
+    _fsync_dir(path.parent)
+
+
+def with_suppress_unlink(path: str | Path) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """:func:`atomic_write_bytes` of UTF-8 text."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def write_record(records: Path, rec: dict[str, Any]) -> Path:
+    """Save one task's outcome: ``ep_<index>.npz`` (kept: arrays + metadata) or ``ep_<index>.json`` (left out)."""
+    i = int(rec["index"])
+    head = {"index": i, "kept": bool(rec["kept"]), "reason": rec["reason"], "meta": rec["meta"]}
+    if not rec["kept"]:
+        path = records / f"ep_{i:08d}.json"
+        atomic_write_text(path, meta_json(head))
+        return path
+    a = rec["arrays"]
+    arrays = {k: a[k] for k in _ARRAY_KEYS}
+    arrays.update({f"info_{k}": a["infos"][k] for k in INFO_KEYS})
+    arrays["head"] = np.array(meta_json(head))
+    path = records / f"ep_{i:08d}.npz"
+    atomic_write_bytes(path, _npz_bytes(arrays))
+    return path
+
+
+def read_record(path: Path, arrays: bool = False) -> dict[str, Any] | None:
+    """A record saved by :func:`write_record`, or None if it is unreadable or inconsistent (then it is redone)."""
+    try:
+        if path.suffix == ".json":
+            head = json.loads(path.read_text())
+            return head | {"arrays": None, "path": path}
+        if path.suffix != ".npz":
+            return None
+        with np.load(path, allow_pickle=False) as z:
+            head = json.loads(str(z["head"]))
+            if not arrays:
+                n = z["actions"].shape[0]
+                ok = z["observations"].shape[0] == n + 1 and all(z[f"info_{k}"].shape[0] == n + 1 for k in INFO_KEYS)
+                return (head | {"arrays": None, "path": path}) if ok else None
+            a = {k: z[k] for k in _ARRAY_KEYS}
+            a["infos"] = {k: z[f"info_{k}"] for k in INFO_KEYS}
+        return head | {"arrays": a, "path": path}
+    except Exception:  # noqa: BLE001 - any damage (truncated zip, bad JSON, missing key) means: redo this task
+        return None
+
+
+def npz_path(out: Path, dataset_id: str) -> Path:
+    """``out/<dataset id with / -> ->.npz``."""
+    return Path(out) / (dataset_id.replace("/", "-") + ".npz")
+
+
+def _episode_attrs(meta: dict) -> dict[str, Any]:
+    fe = [math.nan if v is None else float(v) for v in meta["final_error"]]
+    return {
+        "task_index": int(meta["index"]), "task": json.dumps(meta["task"]), "J_star": float(meta["J_star"]),
+        "solver_status": int(meta["solver_status"]), "solver_success": bool(meta["solver_success"]),
+        "how": str(meta["how"]), "iterations": int(meta["iterations"]), "solve_seconds": float(meta["solve_seconds"]),
+        "max_abs_u": float(meta["max_abs_u"]), "final_error": np.array(fe), "replay_max_error": float(meta["replay_max_error"]),
+        "success": bool(meta["success"]), "replay_energy": float(meta["replay_energy"]), "return": float(meta["return"]),
+        "random_return": float(meta["random_return"]),
+    }
+
+
+def write_npz(path: Path, episodes: list[dict], attrs: list[dict], dataset_meta: dict) -> None:
+    """Flat export: concatenated arrays with offsets, plus the per-episode metadata as arrays.
+
+    | key | shape | meaning |
+    |-----|-------|---------|
+    | ``observations`` | ``(sum (N_e + 1), 18)`` float32 | episode e is ``obs_offsets[e]:obs_offsets[e+1]`` |
+    | ``actions`` | ``(sum N_e, 1)`` float32 | episode e is ``step_offsets[e]:step_offsets[e+1]``, as are the next three |
+    | ``rewards``, ``terminations``, ``truncations`` | ``(sum N_e,)`` | |
+    | ``info_<key>`` | ``(sum (N_e + 1), ...)`` | per-step infos (:data:`training.datasets.episodes.INFO_KEYS`), indexed like observations |
+    | ``obs_offsets``, ``step_offsets`` | ``(E + 1,)`` int64 | |
+    | ``x0``, ``xf`` (NaN = free), ``T``, ``N`` | ``(E, 4)``, ``(E, 4)``, ``(E,)``, ``(E,)`` | the tasks |
+    | ``J_star``, ``task_index``, ``success``, ``final_error``, ... | ``(E, ...)`` | the episode metadata (:data:`EPISODE_META_KEYS`) |
+    | ``metadata`` | ``()`` str | JSON of the dataset's metadata |
+    """
+    n_obs = np.cumsum([0] + [e["observations"].shape[0] for e in episodes])
+    n_act = np.cumsum([0] + [e["actions"].shape[0] for e in episodes])
+    arrays: dict[str, np.ndarray] = {
+        "observations": np.concatenate([e["observations"] for e in episodes]),
+        "actions": np.concatenate([e["actions"] for e in episodes]),
+        "rewards": np.concatenate([e["rewards"] for e in episodes]),
+        "terminations": np.concatenate([e["terminations"] for e in episodes]),
+        "truncations": np.concatenate([e["truncations"] for e in episodes]),
+        "obs_offsets": n_obs.astype(np.int64), "step_offsets": n_act.astype(np.int64),
+    }
+    for k in INFO_KEYS:
+        arrays[f"info_{k}"] = np.concatenate([e["infos"][k] for e in episodes])
+    tasks = [json.loads(a["task"]) for a in attrs]
+    arrays["x0"] = np.array([t["x0"] for t in tasks], dtype=np.float64)
+    arrays["xf"] = np.array([[math.nan if v is None else v for v in t["xf"]] for t in tasks], dtype=np.float64)
+    arrays["T"] = np.array([t["T"] for t in tasks], dtype=np.float64)
+    arrays["N"] = np.array([t["N"] for t in tasks], dtype=np.int64)
+    for k in EPISODE_META_KEYS:
+        if k == "task":
+            continue
+        vals = [a[k] for a in attrs]
+        arrays[k] = np.array(vals) if k != "how" else np.array(vals, dtype=str)
+    arrays["metadata"] = np.array(json.dumps(dataset_meta, sort_keys=True))
+    atomic_write_bytes(path, _npz_bytes(arrays))
+
+
+def load_npz(path: str | os.PathLike) -> dict[str, Any]:
+    """The ``.npz`` export as a dict of arrays (``metadata`` decoded from JSON)."""
+    with np.load(path, allow_pickle=False) as z:
+        out = {k: z[k] for k in z.files}
+    out["metadata"] = json.loads(str(out["metadata"]))
+    return out
+
+
+def episode_metadata(dataset: Any) -> list[dict[str, Any]]:
+    """Per-episode metadata of a Minari dataset without loading the episodes (``task`` decoded to a dict)."""
+    metas = list(dataset.storage.get_episode_metadata(range(dataset.storage.total_episodes)))
+    for m in metas:
+        if isinstance(m.get("task"), (str, bytes)):
+            m["task"] = json.loads(m["task"])
+    return metas
+
+
+def _requirements() -> list[str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    reqs = []
+    for name in ("rr-underactuated", "gymnasium", "numpy"):
+        try:
+            reqs.append(f"{name}>={version(name)}" if name != "rr-underactuated" else f"{name}=={version(name)}")
+        except PackageNotFoundError:
+            pass
+    return reqs
+
+
+def _git_commit() -> str | None:
+    import subprocess
+
+    try:
+        root = Path(__file__).resolve().parents[2]
+        return subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip() or None
+    except Exception:  # noqa: BLE001 - not a git checkout
+        return None
+
+
+def _create(minari, cfg, buffers, spec, commit, returns, randoms, description):
+    return minari.create_dataset_from_buffers(
+        dataset_id=cfg.dataset_id, buffer=buffers, env=spec, eval_env=spec,
+        algorithm_name="expert.solve (cold default multistart, paper's variational method) + open-loop replay",
+        author="rr-underactuated", code_permalink=f"rr-underactuated training/datasets (git {commit or 'unknown'})",
+        ref_max_score=float(returns.mean()), ref_min_score=float(randoms.mean()), description=description,
+        requirements=_requirements(),
+    )
+
+
+def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out: dict[str, int], tasks_drawn: int,
+                  complete: bool) -> dict[str, Any]:
+    """Build the Minari dataset and the ``.npz`` in ``work/staging`` and rename them into ``out``.
+
+    Returns ``{"npz": path, "J_star": {"mean", "min", "max"}}``.
+    """
+    import gymnasium as gym
+    import minari
+    from minari.data_collector import EpisodeBuffer
+
+    import rr_env  # noqa: F401
+
+    records = work / "records"
+    staging = work / "staging"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    episodes, attrs, buffers = [], [], []
+    for j, i in enumerate(kept_idx):
+        rec = read_record(records / f"ep_{i:08d}.npz", arrays=True)
+        if rec is None:
+            raise RuntimeError(f"record of task {i} vanished or is corrupt while building the dataset; rerun")
+        a = rec["arrays"]
+        episodes.append(a)
+        attrs.append(_episode_attrs(rec["meta"]))
+        buffers.append(EpisodeBuffer(id=j, observations=a["observations"], actions=a["actions"],
+                                     rewards=a["rewards"], terminations=a["terminations"],
+                                     truncations=a["truncations"], infos=dict(a["infos"])))
+    spec = gym.make(cfg.env_id, max_torque=cfg.max_torque).spec
+    J = np.array([a["J_star"] for a in attrs])
+    returns = np.array([a["return"] for a in attrs])
+    randoms = np.array([a["random_return"] for a in attrs])
+    commit = _git_commit()
+    description = (
+        f"Energy-optimal demonstrations for {cfg.env_id} (max_torque {cfg.max_torque:g} N m): tasks {cfg.seed=} of "
+        f"rr_env.TaskSampler, each solved by a cold default expert.solve and replayed through gym.make "
+        f"({len(kept_idx)} kept of {tasks_drawn} tasks; left out: {json.dumps(left_out)}). Per-episode metadata "
+        f"(J_star, task, solver report, replay error) is in the episode attributes.")
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(staging)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*author_email.*")
+            ds = _create(minari, cfg, buffers, spec, commit, returns, randoms, description)
+        ds.storage.update_episode_metadata(attrs)
+    finally:
+        if old is None:
+            os.environ.pop("MINARI_DATASETS_PATH", None)
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = old
+    dataset_meta = {"dataset_id": cfg.dataset_id, "env_id": cfg.env_id, "max_torque": cfg.max_torque,
+                    "seed": cfg.seed, "episodes": len(kept_idx), "tasks_drawn": tasks_drawn, "left_out": left_out,
+                    "complete": complete, "git_commit": commit, "ref_max_score": float(returns.mean()),
+                    "ref_min_score": float(randoms.mean())}
+    staged_npz = staging / npz_path(Path("."), cfg.dataset_id).name
+    write_npz(staged_npz, episodes, attrs, dataset_meta)
+    # Move into place: the .npz first, then the dataset directory (a kill in between leaves the records, and a
+    # rerun rebuilds both).
+    final_npz = npz_path(out, cfg.dataset_id)
+    os.replace(staged_npz, final_npz)
+    final = out / cfg.dataset_id
+    final.parent.mkdir(parents=True, exist_ok=True)
+    ns = cfg.dataset_id.split("/")[0]
+    ns_meta = staging / ns / "namespace_metadata.json"
+    if "/" in cfg.dataset_id and ns_meta.exists() and not (out / ns / "namespace_metadata.json").exists():
+        atomic_write_bytes(out / ns / "namespace_metadata.json", ns_meta.read_bytes())
+    return {"npz": str(final_npz), "J_star": {"mean": float(J.mean()), "min": float(J.min()), "max": float(J.max())},
+            "staged": staging / cfg.dataset_id, "final": final}
