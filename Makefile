@@ -38,6 +38,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/convergence_order.py --casadi
 	$(PY) benchmarks/expert_profile.py
 	$(PY) benchmarks/bench_expert.py --n 200
+	$(PY) benchmarks/bench_datasets.py --all
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

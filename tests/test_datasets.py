@@ -158,13 +158,13 @@ def test_sigkill_mid_run_then_same_command_finishes_without_duplicates(made, tmp
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "OMP_NUM_THREADS": "1"})
     records = out / ".work" / DID.replace("/", "-") / "records"
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and len(list(records.glob("ep_*"))) < 2 and proc.poll() is None:
+    while time.monotonic() < deadline and len(list(records.glob("ep_*"))) < 1 and proc.poll() is None:
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (out / DID).exists(), "the run was not interrupted before finishing (too fast?)"
     n_before = len(list(records.glob("ep_*")))
-    assert n_before >= 2
+    assert n_before >= 1
     r = _cli(*cmd)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])

@@ -49,6 +49,13 @@ class EpisodeJob:
     """``expert.SolverOptions`` fields."""
 
 
+_ENVS: dict = {}
+
+RANDOM_REFERENCE_TASKS = 100
+"""Tasks ``index < 100`` also get the return of uniform random actions (``random_return``); Minari's
+``ref_min_score`` is its mean over the kept ones among them (Minari's default also averages 100 episodes)."""
+
+
 def replay_actions(env_id: str, task: dict, actions: np.ndarray, max_torque: float) -> dict[str, Any]:
     """Step ``gym.make(env_id, max_torque=...)`` reset to ``task`` with ``actions`` ``(N, 1)``; the episode's arrays.
 
@@ -59,33 +66,33 @@ def replay_actions(env_id: str, task: dict, actions: np.ndarray, max_torque: flo
 
     import rr_env  # noqa: F401 - registers the environments
 
-    env = gym.make(env_id, max_torque=max_torque)
-    try:
-        obs, info = env.reset(options={"task": task})
-        n = actions.shape[0]
-        observations = np.empty((n + 1, obs.shape[0]), dtype=np.float32)
-        observations[0] = obs
-        rewards = np.zeros(n)
-        term = np.zeros(n, dtype=bool)
-        trunc = np.zeros(n, dtype=bool)
-        infos = {"energy": np.zeros(n + 1), "time": np.zeros(n + 1), "final_error": np.full((n + 1, 4), np.nan),
-                 "success": np.zeros(n + 1, dtype=bool), "integration_failed": np.zeros(n + 1, dtype=bool),
-                 "overspeed": np.zeros(n + 1, dtype=bool)}
-        steps = 0
-        for k in range(n):
-            obs, r, te, tr, info = env.step(actions[k])
-            observations[k + 1] = obs
-            rewards[k], term[k], trunc[k] = r, te, tr
-            infos["energy"][k + 1] = info["energy"]
-            infos["time"][k + 1] = info["time"]
-            steps = k + 1
-            if te or tr:
-                infos["final_error"][k + 1] = info["final_error"]
-                for key in ("success", "integration_failed", "overspeed"):
-                    infos[key][k + 1] = bool(info[key])
-                break
-    finally:
-        env.close()
+    key = (env_id, float(max_torque))
+    env = _ENVS.get(key)
+    if env is None:  # one env per worker process and setting (gym.make costs about a millisecond)
+        env = _ENVS[key] = gym.make(env_id, max_torque=max_torque)
+    obs, info = env.reset(options={"task": task})
+    n = actions.shape[0]
+    observations = np.empty((n + 1, obs.shape[0]), dtype=np.float32)
+    observations[0] = obs
+    rewards = np.zeros(n)
+    term = np.zeros(n, dtype=bool)
+    trunc = np.zeros(n, dtype=bool)
+    infos = {"energy": np.zeros(n + 1), "time": np.zeros(n + 1), "final_error": np.full((n + 1, 4), np.nan),
+             "success": np.zeros(n + 1, dtype=bool), "integration_failed": np.zeros(n + 1, dtype=bool),
+             "overspeed": np.zeros(n + 1, dtype=bool)}
+    steps = 0
+    for k in range(n):
+        obs, r, te, tr, info = env.step(actions[k])
+        observations[k + 1] = obs
+        rewards[k], term[k], trunc[k] = r, te, tr
+        infos["energy"][k + 1] = info["energy"]
+        infos["time"][k + 1] = info["time"]
+        steps = k + 1
+        if te or tr:
+            infos["final_error"][k + 1] = info["final_error"]
+            for name in ("success", "integration_failed", "overspeed"):
+                infos[name][k + 1] = bool(info[name])
+            break
     return {"observations": observations[: steps + 1], "actions": actions[:steps], "rewards": rewards[:steps],
             "terminations": term[:steps], "truncations": trunc[:steps],
             "infos": {k: v[: steps + 1] for k, v in infos.items()}}
@@ -134,7 +141,8 @@ def make_episode(job: EpisodeJob) -> dict[str, Any]:
                  "replay_max_error": float(np.nanmax(np.abs(err))) if np.any(np.isfinite(err)) else math.nan,
                  "success": success, "replay_energy": float(infos["energy"][-1]),
                  "return": float(np.sum(arrays["rewards"])),
-                 "random_return": _random_return(job.env_id, job.task, max_torque, job.seed, job.index)})
+                 "random_return": (_random_return(job.env_id, job.task, max_torque, job.seed, job.index)
+                                   if job.index < RANDOM_REFERENCE_TASKS else math.nan)})
     if not success:
         return {"index": job.index, "kept": False, "reason": "replay_failed", "meta": meta, "arrays": None}
     return {"index": job.index, "kept": True, "reason": "", "meta": meta, "arrays": arrays}

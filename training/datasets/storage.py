@@ -12,7 +12,7 @@
 | ``final_error`` | ``(4,)`` replay's final errors (NaN for free components) |
 | ``replay_max_error``, ``success`` | largest fixed-component error; env's success flag |
 | ``replay_energy``, ``return`` | env's energy and undiscounted return of the stored episode |
-| ``random_return`` | return of uniform random actions on the same task (``ref_min_score`` is their mean) |
+| ``random_return`` | return of uniform random actions on the same task, for tasks ``index < 100`` (NaN after); ``ref_min_score`` is their mean |
 
 The same metadata, and every episode array, is in the ``.npz`` export (:func:`write_npz`, :func:`load_npz`).
 """
@@ -142,7 +142,7 @@ def _episode_attrs(meta: dict) -> dict[str, Any]:
         "how": str(meta["how"]), "iterations": int(meta["iterations"]), "solve_seconds": float(meta["solve_seconds"]),
         "max_abs_u": float(meta["max_abs_u"]), "final_error": np.array(fe), "replay_max_error": float(meta["replay_max_error"]),
         "success": bool(meta["success"]), "replay_energy": float(meta["replay_energy"]), "return": float(meta["return"]),
-        "random_return": float(meta["random_return"]),
+        "random_return": math.nan if meta["random_return"] is None else float(meta["random_return"]),
     }
 
 
@@ -231,7 +231,7 @@ def _create(minari, cfg, buffers, spec, commit, returns, randoms, description):
         dataset_id=cfg.dataset_id, buffer=buffers, env=spec, eval_env=spec,
         algorithm_name="expert.solve (cold default multistart, paper's variational method) + open-loop replay",
         author="rr-underactuated", code_permalink=f"rr-underactuated training/datasets (git {commit or 'unknown'})",
-        ref_max_score=float(returns.mean()), ref_min_score=float(randoms.mean()), description=description,
+        ref_max_score=float(returns.mean()), ref_min_score=float(np.nanmean(randoms)), description=description,
         requirements=_requirements(),
     )
 
@@ -288,7 +288,7 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
     dataset_meta = {"dataset_id": cfg.dataset_id, "env_id": cfg.env_id, "max_torque": cfg.max_torque,
                     "seed": cfg.seed, "episodes": len(kept_idx), "tasks_drawn": tasks_drawn, "left_out": left_out,
                     "complete": complete, "git_commit": commit, "ref_max_score": float(returns.mean()),
-                    "ref_min_score": float(randoms.mean())}
+                    "ref_min_score": float(np.nanmean(randoms))}
     staged_npz = staging / npz_path(Path("."), cfg.dataset_id).name
     write_npz(staged_npz, episodes, attrs, dataset_meta)
     # Move into place: the .npz first, then the dataset directory (a kill in between leaves the records, and a

@@ -1,0 +1,174 @@
+"""Dataset generation speed and the closed-loop expert's robustness.
+
+    python benchmarks/bench_datasets.py                 # optimal episodes/s at N = 64, 1 and 2 workers, both envs
+    python benchmarks/bench_datasets.py --closed-loop   # success and J/J* under noise: open-loop vs closed-loop
+    python benchmarks/bench_datasets.py --all           # both (make bench)
+
+**Speed.**  ``training.datasets.generate`` end to end (cold default solves, replay through ``gym.make``, the
+random-policy reference return, Minari and ``.npz`` assembly) into a temporary directory, for each env and
+worker count; episodes per second and per core (= per worker), with the mean cold-solve time per task.
+Targets of the datasets issue: >= 20 optimal episodes/s per core (passive elbow), >= 200 (passive shoulder).
+
+**Robustness.**  Held-out tasks (sampler seed 1000, N = 64) are solved once; each episode then starts from
+``x0 + N(0, sigma^2)`` on all four state components (rad, rad/s) and/or adds ``N(0, sigma^2)`` to every
+normalised action (so ``sigma * max_torque`` N m of torque noise), for each sigma of the table; the open-loop
+replay and the closed-loop expert see the same noise.  Reported: success at the env's tolerances (1e-2) and at
+10x them, median J/J* (J* = the unperturbed task's optimum), re-solves per episode.  ``floor`` is the final
+velocity error that the noise of the *last* action alone causes, ``sigma * max_torque * |B_N-1|`` (velocity
+rows, median over tasks), in units of the tolerance: above 1, no feedback can reach the tolerance.  A second
+table varies the trusted-region size (the re-solve criterion) at one noise level (x0 noise 0.1, action noise 1e-4).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import gymnasium as gym  # noqa: E402
+
+import rr_env  # noqa: E402,F401
+from expert import Problem, solve  # noqa: E402
+from rr_env.tasks import TaskSampler  # noqa: E402
+from training.datasets import GenerateConfig, generate  # noqa: E402
+from training.experts import ClosedLoopExpert, OpenLoopExpert, TVLQRWeights, linearize_midpoint  # noqa: E402
+
+ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
+
+
+def bench_speed(args) -> None:
+    print(f"## Generation speed (N = {args.N}; {os.cpu_count()} cores on this machine, shared)\n")
+    print("| env | workers | episodes | kept | wall s | episodes/s | per core | mean cold solve s | target per core |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for passive in args.envs:
+        n = args.episodes_elbow if passive == "elbow" else args.episodes_shoulder
+        target = 20 if passive == "elbow" else 200
+        for w in args.workers:
+            with tempfile.TemporaryDirectory() as d:
+                solve_s: list[float] = []
+                cfg = GenerateConfig(env_id=ENVS[passive], episodes=n, seed=args.seed, N=args.N)
+                t0 = time.perf_counter()
+                s = generate(cfg, d, workers=w, on_record=lambda r: solve_s.append(r["meta"].get("solve_seconds", np.nan)))
+                wall = time.perf_counter() - t0
+            eps = s.kept / wall
+            print(f"| {ENVS[passive]} | {w} | {n} | {s.kept} | {wall:.2f} | {eps:.2f} | {eps / w:.2f} | "
+                  f"{np.nanmean(solve_s):.3f} | {target} |", flush=True)
+
+
+def _episode(agent, env_id, task, sig_x, sig_a, rng):
+    env = gym.make(env_id)
+    obs, _ = env.reset(options={"task": task})
+    if sig_x:
+        env.unwrapped._x = np.array(task.x0) + sig_x * rng.standard_normal(4)
+        obs = env.unwrapped._obs()
+    while True:
+        a, _ = agent.predict(obs)
+        if sig_a:
+            a = (a + sig_a * rng.standard_normal(1)).astype(np.float32)
+        obs, _, term, trunc, info = env.step(a)
+        if term or trunc:
+            err = info["final_error"]
+            tol = np.array([1e-2] * 4)
+            scaled = np.nanmax(np.abs(err) / tol) if not (info["overspeed"] or info["integration_failed"]) else np.inf
+            return info["success"], scaled <= 10.0, info["energy"]
+
+
+def bench_closed_loop(args) -> None:
+    sigmas = [float(s) for s in args.sigmas.split(",")]
+    print(f"## Closed-loop vs open-loop expert under noise ({args.tasks} tasks x {args.reps} draws per cell, N = {args.N})\n")
+    for passive in args.envs:
+        env_id = ENVS[passive]
+        tasks = TaskSampler(passive, N=args.N).sample_many(args.tasks, 1000)
+        sols = [solve(Problem.from_task(t, passive)) for t in tasks]
+        keep = [(t, s) for t, s in zip(tasks, sols) if s.success and np.max(np.abs(s.u)) <= 400.0]
+        floors = []
+        for t, s in keep:
+            _, B = linearize_midpoint(rr_env.ArmParams(), passive, s.x, s.u, t.dt)
+            floors.append(np.max(np.abs(B[-1][2:])) * 400.0 / 1e-2)
+        floor = float(np.median(floors))
+        print(f"### {env_id} ({len(keep)} tasks)\n")
+        print("| noise on | sigma | floor | open-loop success | closed-loop success | open 10x tol | closed 10x tol "
+              "| open median J/J* | closed median J/J* | re-solves / episode |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
+        ol = OpenLoopExpert(env_id)
+        cl = ClosedLoopExpert(env_id)
+        for mode in ("x0", "actions", "both"):
+            for sig in sigmas:
+                sx = sig if mode in ("x0", "both") else 0.0
+                sa = sig if mode in ("actions", "both") else 0.0
+                res = {"open": [], "closed": []}
+                resolves = 0
+                for ti, (t, s) in enumerate(keep):
+                    for name, agent in (("open", ol), ("closed", cl)):
+                        agent.reset(t, solution=s)
+                        rng = np.random.default_rng([ti, int(sig * 1e6), ("x0", "actions", "both").index(mode)])
+                        for _ in range(args.reps):
+                            ok, ok10, J = _episode(agent, env_id, t, sx, sa, rng)
+                            res[name].append((ok, ok10, J / s.cost))
+                            if name == "closed":
+                                resolves += cl.resolves
+                                agent.reset(t, solution=s)
+                o, c = np.array(res["open"]), np.array(res["closed"])
+                fl = f"{floor * sa:.2g}" if sa else "-"
+                print(f"| {mode} | {sig:g} | {fl} | {o[:, 0].mean():.0%} | {c[:, 0].mean():.0%} | {o[:, 1].mean():.0%} | "
+                      f"{c[:, 1].mean():.0%} | {np.median(o[:, 2]):.4f} | {np.median(c[:, 2]):.4f} | "
+                      f"{resolves / len(c):.1f} |", flush=True)
+        # Trusted-region size at one noise level
+        sx, sa = args.region_sigma_x, args.region_sigma_a
+        print(f"\nTrusted region (re-solve when an angle leaves the plan by > angle_scale or a velocity by > "
+              f"velocity_scale); x0 noise sigma = {sx:g}, action noise sigma = {sa:g}:\n")
+        print("| angle_scale, velocity_scale | success | 10x tol | median J/J* | re-solves / episode | s / episode |")
+        print("|---|---|---|---|---|---|")
+        for scale in (0.25, 1.0, 4.0, None):
+            w = TVLQRWeights() if scale is None else dataclasses.replace(TVLQRWeights(), angle_scale=0.05 * scale,
+                                                                         velocity_scale=0.5 * scale)
+            agent = ClosedLoopExpert(env_id, weights=w, resolve=scale is not None)
+            out, resolves, t0 = [], 0, time.perf_counter()
+            for ti, (t, s) in enumerate(keep):
+                agent.reset(t, solution=s)
+                rng = np.random.default_rng([ti, 7])
+                for _ in range(args.reps):
+                    out.append(_episode(agent, env_id, t, sx, sa, rng))
+                    resolves += agent.resolves
+                    agent.reset(t, solution=s)
+            out = np.array([(a, b, J) for a, b, J in out], dtype=float)
+            Js = out[:, 2] / np.repeat([s.cost for _, s in keep], args.reps)
+            label = "no re-solve (TVLQR only)" if scale is None else f"{0.05 * scale:g} rad, {0.5 * scale:g} rad/s"
+            print(f"| {label} | {out[:, 0].mean():.0%} | {out[:, 1].mean():.0%} | {np.median(Js):.4f} | "
+                  f"{resolves / len(out):.1f} | {(time.perf_counter() - t0) / len(out):.3f} |", flush=True)
+        print()
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--closed-loop", action="store_true", help="the robustness tables instead of the speed table")
+    p.add_argument("--all", action="store_true", help="the speed table and the robustness tables (make bench)")
+    p.add_argument("--envs", nargs="+", default=["elbow", "shoulder"], choices=list(ENVS))
+    p.add_argument("--N", type=int, default=64)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    p.add_argument("--episodes-elbow", type=int, default=16)
+    p.add_argument("--episodes-shoulder", type=int, default=64)
+    p.add_argument("--tasks", type=int, default=8, help="robustness: tasks per env")
+    p.add_argument("--reps", type=int, default=3, help="robustness: noise draws per task and cell")
+    p.add_argument("--sigmas", default="1e-4,1e-3,1e-2,1e-1")
+    p.add_argument("--region-sigma-x", type=float, default=0.1, help="trusted-region table: x0 noise")
+    p.add_argument("--region-sigma-a", type=float, default=1e-4, help="trusted-region table: action noise")
+    args = p.parse_args(argv)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if args.closed_loop or args.all:
+        bench_closed_loop(args)
+    if not args.closed_loop or args.all:
+        bench_speed(args)
+
+
+if __name__ == "__main__":
+    main()
