@@ -19,7 +19,7 @@ caller sorts by index when order matters), so a consumer can save each result as
   ``timeout`` is cancelled (``ray.cancel(force=True)``) and reported as a timeout.
 
 Workers are started with the ``fork`` start method where available (the parent's imports are inherited, so a
-worker starts in milliseconds), else ``spawn``.
+worker starts in milliseconds), else ``spawn``; ``start_method=`` chooses.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ import traceback
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
-__all__ = ["Outcome", "run_tasks", "default_workers"]
+__all__ = ["Outcome", "run_tasks", "default_workers", "connect_ray"]
 
 
 @dataclass(frozen=True)
@@ -112,15 +112,20 @@ class _Worker:
             self.conn.close()
 
 
-def _context():
+def _context(start_method: str | None):
     methods = mp.get_all_start_methods()
-    return mp.get_context("fork" if "fork" in methods else "spawn")
+    if start_method is None:
+        start_method = "fork" if "fork" in methods else "spawn"
+    if start_method not in methods:
+        raise ValueError(f"start_method must be one of {methods}, got {start_method!r}")
+    return mp.get_context(start_method)
 
 
-def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None) -> Iterator[tuple[int, Outcome]]:
+def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None,
+          start_method: str | None) -> Iterator[tuple[int, Outcome]]:
     from multiprocessing.connection import wait
 
-    ctx = _context()
+    ctx = _context(start_method)
     pending = list(range(len(items)))[::-1]  # pop() from the end = in order
     pool: list[_Worker] = []
     try:
@@ -179,14 +184,27 @@ def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None) -> Iter
                 w.kill()
 
 
-def _ray(fn, items: Sequence[Any], workers: int | None, timeout: float | None,
-         ray_address: str) -> Iterator[tuple[int, Outcome]]:
+def connect_ray(ray_address: str):
+    """The ``ray`` module, connected to ``ray_address`` (or to the session already initialised in this process).
+
+    ``ValueError`` (one line) when Ray is not installed or the cluster cannot be reached.
+    """
     try:
         import ray
-    except ImportError as exc:  # pragma: no cover - depends on the install
-        raise ValueError("--ray-address needs the 'ray' extra: pip install -e '.[ray]'") from exc
+    except ImportError:  # pragma: no cover - depends on the install
+        raise ValueError("--ray-address needs the 'ray' extra: pip install -e '.[ray]'") from None
     if not ray.is_initialized():
-        ray.init(address=ray_address, ignore_reinit_error=True, log_to_driver=False)
+        try:
+            ray.init(address=ray_address, ignore_reinit_error=True, log_to_driver=False)
+        except Exception as exc:  # noqa: BLE001 - ConnectionError, RuntimeError, ... depending on the address
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ValueError(f"cannot connect to the Ray cluster at {ray_address!r}: {msg}") from None
+    return ray
+
+
+def _ray(fn, items: Sequence[Any], workers: int | None, timeout: float | None,
+         ray_address: str) -> Iterator[tuple[int, Outcome]]:
+    ray = connect_ray(ray_address)
     remote = ray.remote(num_cpus=1, max_retries=0)(_call)
     fn_ref = ray.put(fn)
     limit = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -235,12 +253,15 @@ def run_tasks(
     ray_address: str | None = None,
     timeout: float | None = None,
     progress: Callable[[int, Outcome], None] | None = None,
+    start_method: str | None = None,
 ) -> Iterator[tuple[int, Outcome]]:
     """Yield ``(index, Outcome)`` for every item, in completion order (module docstring).
 
     ``workers``: processes of the local pool (default: all cores; 0 = inline), or the most Ray tasks in flight.
     ``ray_address``: run on that Ray cluster instead of the local pool.  ``timeout``: seconds per item (None:
-    no limit).  ``progress``: called with each ``(index, outcome)`` before it is yielded.
+    no limit).  ``progress``: called with each ``(index, outcome)`` before it is yielded.  ``start_method``:
+    ``"fork"`` (default where available), ``"forkserver"`` or ``"spawn"`` (use one of the latter two when the
+    parent holds threads, e.g. after torch ran a parallel op; ``fn`` must then be importable by module name).
     """
     items = list(items)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
@@ -252,7 +273,7 @@ def run_tasks(
     elif workers == 0:
         gen = ((i, _call(fn, it)) for i, it in enumerate(items))
     else:
-        gen = _pool(fn, items, default_workers() if workers is None else workers, timeout)
+        gen = _pool(fn, items, default_workers() if workers is None else workers, timeout, start_method)
     for index, out in gen:
         if progress is not None:
             progress(index, out)

@@ -17,7 +17,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {message.splitlines()[0]}\n")
 
 
-def _positive_int(text: str) -> int:
+def _int(text: str) -> int:
     try:
         v = int(text)
     except ValueError:
@@ -30,15 +30,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     g = sub.add_parser("generate", help="generate (or resume) a dataset of expert demonstrations")
     g.add_argument("--env", default="RRPassiveElbow-v0", help="rr_env id (default %(default)s)")
-    g.add_argument("--episodes", type=_positive_int, default=1000, help="episodes to keep (default %(default)s)")
-    g.add_argument("--seed", type=_positive_int, default=0, help="seed of the task stream (default %(default)s)")
+    g.add_argument("--episodes", type=_int, default=1000, help="episodes to keep (default %(default)s)")
+    g.add_argument("--seed", type=_int, default=0, help="seed of the task stream (default %(default)s)")
     g.add_argument("--out", required=True, help="directory of the dataset (MINARI_DATASETS_PATH to load it)")
-    g.add_argument("--workers", type=_positive_int, default=None,
+    g.add_argument("--workers", type=_int, default=None,
                    help="local worker processes, or Ray tasks in flight (default: all cores; 0 = inline)")
     g.add_argument("--ray-address", default=None, help="run on this existing Ray cluster (e.g. auto)")
     g.add_argument("--max-torque", type=float, default=None, help="env max_torque [N m] (default: the env's, 400)")
     g.add_argument("--dataset-id", default=None, help="Minari id (default rr/passive-<joint>/expert-v0)")
-    g.add_argument("--N", type=_positive_int, default=64, help="control steps per task (default %(default)s)")
+    g.add_argument("--N", type=_int, default=64, help="control steps per task (default %(default)s)")
     g.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per task (default %(default)s)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p

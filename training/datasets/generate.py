@@ -217,6 +217,12 @@ def generate(
         s.update(wall_s=time.perf_counter() - t0, episodes_per_s=0.0, new_in_this_run=0,
                  reused_records=s["kept"], workers=n_workers, backend=backend)
         return GenerateSummary(**s)
+    if ray_address is not None:
+        from training._parallel import connect_ray
+
+        ray = connect_ray(ray_address)  # a bad address fails here, before anything is written
+        if workers is None:  # Ray tasks in flight: the cluster's CPUs
+            n_workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
 
     work = out / ".work" / _name(cfg.dataset_id)
     records = work / "records"
