@@ -37,7 +37,7 @@ import gymnasium as gym  # noqa: E402
 
 import rr_env  # noqa: E402,F401
 from expert import Problem, solve  # noqa: E402
-from rr_env.tasks import TaskSampler  # noqa: E402
+from rr_env.tasks import Task, TaskSampler  # noqa: E402
 from training.datasets import GenerateConfig, generate  # noqa: E402
 from training.experts import ClosedLoopExpert, OpenLoopExpert, TVLQRWeights, linearize_midpoint  # noqa: E402
 
@@ -65,10 +65,10 @@ def bench_speed(args) -> None:
 
 def _episode(agent, env_id, task, sig_x, sig_a, rng):
     env = gym.make(env_id)
-    obs, _ = env.reset(options={"task": task})
-    if sig_x:
-        env.unwrapped._x = np.array(task.x0) + sig_x * rng.standard_normal(4)
-        obs = env.unwrapped._obs()
+    start = task
+    if sig_x:  # the env runs the task from a perturbed x0; the agent was reset with the task itself
+        start = Task(x0=tuple(np.array(task.x0) + sig_x * rng.standard_normal(4)), xf=task.xf, T=task.T, N=task.N)
+    obs, _ = env.reset(options={"task": start})
     while True:
         a, _ = agent.predict(obs)
         if sig_a:

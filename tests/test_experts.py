@@ -68,10 +68,10 @@ def test_state_from_obs_unwraps_angles_to_the_nominal():
 def _episode(agent, env_id, task, x0_offset=None, action_noise=0.0, seed=0):
     rng = np.random.default_rng(seed)
     env = gym.make(env_id)
-    obs, info = env.reset(options={"task": task})
-    if x0_offset is not None:  # perturbed start: the env's own state, then the matching observation
-        env.unwrapped._x = np.array(task.x0) + x0_offset
-        obs = env.unwrapped._obs()
+    start = task
+    if x0_offset is not None:  # perturbed start: the env runs the task from x0 + offset; the agent knows the task
+        start = Task(x0=tuple(np.array(task.x0) + x0_offset), xf=task.xf, T=task.T, N=task.N)
+    obs, info = env.reset(options={"task": start})
     while True:
         a, _ = agent.predict(obs)
         if action_noise:
