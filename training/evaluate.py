@@ -1,0 +1,305 @@
+"""The one evaluator: an agent on a task list, task by task against the optimal energy J*.
+
+```bash
+python -m training.evaluate --agent closed-loop-expert --env RRPassiveElbow-v0 --suite elbow-heldout --out r.json
+python -m training.evaluate --agent out/benchmark/agents/RRPassiveShoulder-v0/dagger --env RRPassiveShoulder-v0 \
+    --tasks my_tasks.json --out r.json     # a JSON list of {"x0", "xf", "T", "N"} (optionally "J_star")
+```
+
+Each task is one episode of the plain env (``gym.make_vec(env_id, vectorization_mode="vector_entry_point")``,
+default settings, batched over tasks); the agent is reset with the tasks and acts on the raw observations.
+
+## Per task (``tasks[i]``)
+
+| key | meaning |
+|-----|---------|
+| ``task`` | the task dict |
+| ``J`` | the energy the agent spent, the env's ``info["energy"]`` at the end of the episode [J] |
+| ``J_star`` | the optimum of a cold expert solve on the env's discretisation [J] |
+| ``J_ratio``, ``J_regret`` | J / J*, J - J* (reported for every task, aggregated over successful ones only) |
+| ``success`` | the env's ``info["success"]`` (every fixed component within its tolerance, no overspeed or failure) |
+| ``success_3x``, ``success_10x`` | the same test at 3 and 10 times the tolerances |
+| ``final_error`` | x(T) - xf per component (angles wrapped), None for free components |
+| ``scaled_error`` | max_i abs(e_i) / tol_i: the tolerance multiple the task would need (inf after overspeed/failure) |
+| ``overspeed``, ``integration_failed``, ``steps`` | how the episode ended |
+
+## Aggregate
+
+``n_tasks``; ``success_rate`` and ``success_rate_3x`` / ``_10x``; over the tasks that succeed at the env's
+tolerances: ``J_ratio`` and ``J_regret`` as ``{median, q25, q75, mean, iqm, max}`` (None when nothing succeeds);
+``J_ratio_10x`` the same over the tasks that succeed at 10x; ``scaled_error`` ``{median, q25, q75}`` over all
+tasks; ``success_vs_tolerance`` (success rate at tolerance multiples 0.1 ... 1000).  A failed task is a failure,
+never a low energy: it does not enter the J/J* statistics, and the success rate stands beside them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from rr_env import Task
+
+__all__ = ["EvalResult", "evaluate", "evaluate_suite", "aggregate", "TOLERANCE_MULTIPLES", "summary_stats", "iqm"]
+
+TOLERANCE_MULTIPLES = tuple(float(v) for v in np.round(np.logspace(-1, 3, 25), 6))
+
+
+def iqm(x: np.ndarray) -> float:
+    """Interquartile mean (mean of the middle 50 %, as rliable)."""
+    x = np.sort(np.asarray(x, dtype=np.float64))
+    n = len(x)
+    if n == 0:
+        return math.nan
+    lo, hi = int(math.floor(0.25 * n)), int(math.ceil(0.75 * n))
+    return float(np.mean(x[lo:hi])) if hi > lo else float(np.mean(x))
+
+
+def summary_stats(x: Sequence[float]) -> dict | None:
+    """``{median, q25, q75, mean, iqm, max, n}`` of finite values, or None if there are none."""
+    a = np.asarray([v for v in x if v is not None and math.isfinite(v)], dtype=np.float64)
+    if a.size == 0:
+        return None
+    q25, med, q75 = np.percentile(a, [25, 50, 75])
+    return {"median": float(med), "q25": float(q25), "q75": float(q75), "mean": float(a.mean()), "iqm": iqm(a),
+            "max": float(a.max()), "n": int(a.size)}
+
+
+@dataclass
+class EvalResult:
+    """What :func:`evaluate` returns; :meth:`to_dict` is the JSON of ``python -m training.evaluate``."""
+
+    agent: dict
+    env: str
+    tasks: list[dict]
+    aggregate: dict
+    trajectories: list[dict] | None = None
+    """With ``record=True``: per task ``{"x": (N+1, 4), "u": (N,)}`` (states and torques [N m])."""
+    seconds: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"agent": self.agent, "env": self.env, "tasks": self.tasks, "aggregate": self.aggregate,
+                "seconds": self.seconds, **self.extra}
+
+
+def _none_if_nan(v: float) -> float | None:
+    return None if not math.isfinite(v) else float(v)
+
+
+def aggregate(rows: Sequence[dict]) -> dict:
+    """The aggregate block of a result from its per-task rows (module docstring)."""
+    n = len(rows)
+    succ = [r for r in rows if r["success"]]
+    succ10 = [r for r in rows if r["success_10x"]]
+    scaled = np.array([r["scaled_error"] if r["scaled_error"] is not None else math.inf for r in rows])
+    curve = [float(np.mean(scaled <= m)) if n else 0.0 for m in TOLERANCE_MULTIPLES]
+    fin_scaled = scaled[np.isfinite(scaled)]
+    return {
+        "n_tasks": n,
+        "success_rate": len(succ) / n if n else 0.0,
+        "success_rate_3x": sum(r["success_3x"] for r in rows) / n if n else 0.0,
+        "success_rate_10x": len(succ10) / n if n else 0.0,
+        "J_ratio": summary_stats([r["J_ratio"] for r in succ]),
+        "J_regret": summary_stats([r["J_regret"] for r in succ]),
+        "J_ratio_10x": summary_stats([r["J_ratio"] for r in succ10]),
+        "scaled_error": summary_stats(list(scaled)) if np.all(np.isfinite(scaled)) else (
+            {**(summary_stats(list(fin_scaled)) or {}), "n_nonfinite": int(np.sum(~np.isfinite(scaled)))}),
+        "overspeed_rate": sum(r["overspeed"] for r in rows) / n if n else 0.0,
+        "J_median_all": summary_stats([r["J"] for r in rows])["median"] if n else None,
+        "success_vs_tolerance": {"multiples": list(TOLERANCE_MULTIPLES), "success": curve},
+    }
+
+
+def _run_batch(agent, env_id: str, tasks: list[Task], refs: list, env_kwargs: dict, record: bool):
+    import gymnasium as gym
+
+    import rr_env  # noqa: F401
+
+    n = len(tasks)
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs)
+    base = venv.unwrapped if hasattr(venv, "unwrapped") else venv
+    tol = np.array([base.angle_tol, base.angle_tol, base.velocity_tol, base.velocity_tol])
+    max_torque = float(base.max_torque)
+    obs, _ = venv.reset(options={"tasks": tasks})
+    agent.provide_references(refs)
+    agent.reset(tasks)
+    N = max(t.N for t in tasks)
+    done = np.zeros(n, dtype=bool)
+    out: list[dict | None] = [None] * n
+    xs = [[base.states[i].copy()] for i in range(n)] if record else None
+    us: list[list[float]] | None = [[] for _ in range(n)] if record else None
+    frozen = obs.copy()
+    steps = np.zeros(n, dtype=np.int64)
+    for _ in range(N + 1):
+        if done.all():
+            break
+        act, _ = agent.predict(np.where(done[:, None], frozen, obs), deterministic=True)
+        act = np.where(done[:, None], 0.0, np.asarray(act, dtype=np.float64).reshape(n, 1))
+        obs, _, term, trunc, info = venv.step(act)
+        states = base.states
+        steps[~done] += 1
+        for i in np.flatnonzero(~done).tolist():
+            if record:
+                xs[i].append(states[i].copy())
+                us[i].append(float(np.clip(act[i, 0], -1, 1) * max_torque))
+            if term[i] or trunc[i]:
+                done[i] = True
+                frozen[i] = obs[i]
+                err = np.asarray(info["final_error"][i], dtype=np.float64)
+                bad = bool(info["overspeed"][i]) or bool(info["integration_failed"][i])
+                s = np.where(np.isnan(err), 0.0, np.abs(err) / tol)
+                scaled = math.inf if bad else float(np.max(s))
+                out[i] = {"J": float(info["energy"][i]), "success": bool(info["success"][i]),
+                          "success_3x": (not bad) and scaled <= 3.0, "success_10x": (not bad) and scaled <= 10.0,
+                          "final_error": [None if math.isnan(v) else float(v) for v in err],
+                          "scaled_error": None if bad else scaled, "overspeed": bool(info["overspeed"][i]),
+                          "integration_failed": bool(info["integration_failed"][i]),
+                          "steps": int(steps[i])}
+    venv.close()
+    traj = None
+    if record:
+        traj = [{"x": np.array(xs[i]), "u": np.array(us[i])} for i in range(n)]
+    return out, traj
+
+
+def evaluate(
+    agent,
+    env_id: str,
+    tasks: Sequence[Task | dict],
+    references: Sequence[Any] | None = None,
+    *,
+    J_star: Sequence[float | None] | None = None,
+    cache_dir: Path | str | None = None,
+    env_kwargs: dict | None = None,
+    batch_size: int = 256,
+    record: bool = False,
+    progress: bool = False,
+) -> EvalResult:
+    """Run ``agent`` on every task (one episode each) and compare with J* (module docstring).
+
+    ``references`` (:class:`training.suites.OptimalReference`, e.g. a suite's) give J* and u*; otherwise J* is
+    taken from ``J_star`` where given and else from :func:`training.suites.optimal_references` (cold solves,
+    cached in ``cache_dir``, default :data:`training.suites.DEFAULT_CACHE`).
+    """
+    from tqdm import tqdm
+
+    from training.agents import as_task_list
+    from training.suites import DEFAULT_CACHE, OptimalReference, optimal_references
+
+    t0 = time.perf_counter()
+    env_id = env_id.split(":", 1)[-1]
+    tl = as_task_list(list(tasks))
+    if references is None:
+        given = list(J_star) if J_star is not None else [None] * len(tl)
+        if len(given) != len(tl):
+            raise ValueError(f"J_star has {len(given)} entries for {len(tl)} tasks")
+        need = [t for t, j in zip(tl, given) if j is None]
+        solved = iter(optimal_references(need, env_id, DEFAULT_CACHE if cache_dir is None else cache_dir,
+                                         progress=progress))
+        refs = []
+        for t, j in zip(tl, given):
+            refs.append(next(solved) if j is None else OptimalReference(t, float(j), np.zeros(0), True, math.nan))
+    else:
+        refs = list(references)
+        if len(refs) != len(tl):
+            raise ValueError(f"{len(refs)} references for {len(tl)} tasks")
+    rows: list[dict] = []
+    trajs: list[dict] = []
+    order = sorted(range(len(tl)), key=lambda i: tl[i].N)
+    results: dict[int, tuple[dict, dict | None]] = {}
+    groups: list[list[int]] = []
+    for i in order:
+        if groups and tl[groups[-1][0]].N == tl[i].N and len(groups[-1]) < batch_size:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    for g in tqdm(groups, desc=f"evaluate {getattr(agent, 'name', 'agent')}", disable=not progress):
+        out, traj = _run_batch(agent, env_id, [tl[i] for i in g], [refs[i] for i in g], dict(env_kwargs or {}), record)
+        for j, i in enumerate(g):
+            results[i] = (out[j], None if traj is None else traj[j])
+    for i, t in enumerate(tl):
+        row, traj = results[i]
+        js = refs[i].J_star
+        ok_ref = bool(refs[i].success) and math.isfinite(js) and js > 0
+        row = {"task": t.to_dict(), "J": row["J"], "J_star": _none_if_nan(js) if ok_ref else None,
+               "J_ratio": row["J"] / js if ok_ref else None, "J_regret": row["J"] - js if ok_ref else None,
+               **{k: v for k, v in row.items() if k != "J"}}
+        if not ok_ref:
+            row["note"] = "no optimal reference (the cold expert solve failed)"
+        rows.append(row)
+        if traj is not None:
+            trajs.append(traj)
+    return EvalResult(agent=agent.describe(), env=env_id, tasks=rows, aggregate=aggregate(rows),
+                      trajectories=trajs if record else None, seconds=time.perf_counter() - t0)
+
+
+def evaluate_suite(agent, suite: str, n: int | None = None, **kwargs) -> EvalResult:
+    """:func:`evaluate` on the stored held-out suite ``suite`` (its first ``n`` tasks if given)."""
+    from training.suites import load_suite
+
+    s = load_suite(suite, n)
+    res = evaluate(agent, s.env_id, list(s.tasks), list(s.references), **kwargs)
+    res.extra["suite"] = {"name": s.name, "seed": s.seed, "n": len(s)}
+    return res
+
+
+def _load_tasks_file(path: str) -> tuple[list[Task], list[float | None]]:
+    doc = json.loads(Path(path).read_text())
+    if not isinstance(doc, list):
+        raise ValueError(f"{path}: a task file holds a JSON list of {{'x0', 'xf', 'T', 'N'}} dicts")
+    tasks, js = [], []
+    for k, d in enumerate(doc):
+        if not isinstance(d, dict):
+            raise ValueError(f"{path}: entry {k} is not a task dict: {d!r}")
+        d = dict(d)
+        j = d.pop("J_star", None)
+        tasks.append(Task.from_dict(d))
+        js.append(None if j is None else float(j))
+    return tasks, js
+
+
+def _main(argv: Iterable[str] | None = None) -> int:
+    import argparse
+
+    from training.agents import load_agent
+
+    p = argparse.ArgumentParser(prog="python -m training.evaluate", description=__doc__.split("\n\n")[0])
+    p.add_argument("--agent", required=True, help="a saved agent's directory or a built-in: zero, random, "
+                   "open-loop-expert, closed-loop-expert")
+    p.add_argument("--env", required=True, help="RRPassiveElbow-v0 or RRPassiveShoulder-v0")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--tasks", help="JSON list of task dicts {x0, xf, T, N} (optionally J_star)")
+    g.add_argument("--suite", help="a held-out suite: elbow-heldout, shoulder-heldout")
+    p.add_argument("--n", type=int, default=None, help="only the first n tasks of the suite / file")
+    p.add_argument("--out", required=True, help="result JSON")
+    p.add_argument("--cache-dir", default=None, help="J* cache (default ~/.cache/rr-underactuated/jstar)")
+    a = p.parse_args(None if argv is None else list(argv))
+    agent = load_agent(a.agent, env_id=a.env)
+    if a.suite:
+        res = evaluate_suite(agent, a.suite, a.n, cache_dir=a.cache_dir, progress=True)
+        if res.env != a.env.split(":", 1)[-1]:
+            raise SystemExit(f"suite {a.suite} is for {res.env}, not {a.env}")
+    else:
+        tasks, js = _load_tasks_file(a.tasks)
+        if a.n is not None:
+            tasks, js = tasks[: a.n], js[: a.n]
+        res = evaluate(agent, a.env, tasks, J_star=js, cache_dir=a.cache_dir, progress=True)
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res.to_dict(), indent=1) + "\n")
+    ag = res.aggregate
+    jr = ag["J_ratio"]
+    print(json.dumps({"agent": a.agent, "env": res.env, "n_tasks": ag["n_tasks"], "success_rate": ag["success_rate"],
+                      "success_rate_10x": ag["success_rate_10x"],
+                      "J_ratio_median": None if jr is None else jr["median"], "out": str(out)}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())

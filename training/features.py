@@ -1,0 +1,59 @@
+"""Observation features for learned agents: pure functions of the env's 18-float observation.
+
+The env's observation (see :class:`rr_env.envs.RRArmEnv`) gives the state as cos/sin and velocities and the
+target as cos/sin, velocities and a mask.  A network must learn the angle *errors* from products of those;
+the ``"errors"`` feature set adds them explicitly:
+
+| index | feature | unit |
+|-------|---------|------|
+| 0-17 | the env's observation | - |
+| 18, 19 | mask_i * sin(theta_i - target theta_i), i = 1, 2 | - |
+| 20, 21 | mask_i * (1 - cos(theta_i - target theta_i)) | - |
+| 22, 23 | mask_i * (dtheta_i - target dtheta_i) | rad/s |
+| 24, 25 | the two angle errors wrapped to (-pi, pi] (mask * atan2 of 18/19 over 1 - 20/21) | rad |
+
+Every learned agent stores the name of its feature set; the same function runs in training (a VecEnv or
+Gymnasium wrapper, :mod:`training.wrappers`) and in ``predict``, so there is nothing to keep in sync.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["FEATURE_SETS", "features", "feature_size", "angle_errors"]
+
+FEATURE_SETS = ("raw", "errors")
+
+
+def angle_errors(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(sin e, cos e, e)`` of the two angle errors ``e_i = theta_i - target theta_i`` (masked: 0 if free), each ``(n, 2)``."""
+    o = np.asarray(obs, dtype=np.float64)
+    c, s = o[:, 0:4:2], o[:, 1:4:2]
+    ct, st = o[:, 6:10:2], o[:, 7:10:2]
+    m = o[:, 12:14]
+    sin_e = (s * ct - c * st) * m
+    cos_e = np.where(m > 0, c * ct + s * st, 1.0)
+    return sin_e, cos_e, np.arctan2(sin_e, cos_e) * m
+
+
+def features(obs: np.ndarray, kind: str = "errors") -> np.ndarray:
+    """Features ``(n, F)`` float32 of observations ``(n, 18)`` (or ``(18,)`` -> ``(F,)``), feature set ``kind``."""
+    if kind not in FEATURE_SETS:
+        raise ValueError(f"feature set must be one of {FEATURE_SETS}, got {kind!r}")
+    o = np.asarray(obs, dtype=np.float32)
+    single = o.ndim == 1
+    o2 = o[None] if single else o
+    if o2.ndim != 2 or o2.shape[1] != 18:
+        raise ValueError(f"observations must have shape (n, 18) or (18,), got {o.shape}")
+    if kind == "raw":
+        out = o2
+    else:
+        sin_e, cos_e, e = angle_errors(o2)
+        dv = (o2[:, 4:6] - o2[:, 10:12]) * o2[:, 14:16]
+        out = np.concatenate([o2, sin_e, 1.0 - cos_e, dv, e], axis=1).astype(np.float32)
+    return out[0] if single else out
+
+
+def feature_size(kind: str) -> int:
+    """Number of features of the set ``kind``."""
+    return int(features(np.zeros((1, 18), dtype=np.float32), kind).shape[1])

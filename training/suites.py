@@ -1,0 +1,301 @@
+"""Fixed, seeded held-out task suites with their optimal energies J*, and the J* cache for other task lists.
+
+Every benchmark number is measured on a *suite*: a list of tasks drawn from the env's default
+:class:`rr_env.TaskSampler` with a seed reserved for evaluation, each with the optimal energy J* and the optimal
+controls u* of a cold default :func:`expert.solve` on exactly the env's discretisation.
+
+| suite | env | seed | tasks |
+|-------|-----|------|-------|
+| ``elbow-heldout`` | ``RRPassiveElbow-v0`` | 7_000_001 | 200 |
+| ``shoulder-heldout`` | ``RRPassiveShoulder-v0`` | 7_000_002 | 200 |
+
+Seeds in ``[7_000_000, 8_000_000)`` are reserved for evaluation: :func:`check_training_seed` rejects them, and
+every trainer in :mod:`training` calls it, so no training task stream can be a suite's stream.  A suite keeps
+the first ``n`` draws whose cold solve succeeds with a peak torque within the env's ``max_torque`` and whose
+replay through ``gym.make(env_id)`` succeeds (the task is then solvable inside the env); the draws left out are
+counted by reason in the suite file.  The suites are stored in ``training/suite_data/<name>.json`` (tasks, J*,
+peak torques, provenance) and ``<name>.npz`` (u*), and rebuilt by::
+
+    python -m training.suites build --suite elbow-heldout          # about 1 s per elbow task (cold multistart)
+
+Task lists that are not suites get J* from :func:`optimal_references`, which solves each task cold once and
+caches the result (J*, u*) by a hash of the task in a cache directory.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from rr_env import ENV_IDS, Task, TaskSampler
+
+__all__ = [
+    "SuiteSpec", "Suite", "SUITES", "RESERVED_SEEDS", "check_training_seed", "passive_of", "load_suite",
+    "default_suite", "build_suite", "optimal_references", "OptimalReference", "task_key", "DEFAULT_CACHE",
+]
+
+RESERVED_SEEDS = range(7_000_000, 8_000_000)
+"""Seeds reserved for held-out evaluation suites; training code rejects them (:func:`check_training_seed`)."""
+
+SUITE_DIR = Path(__file__).resolve().parent / "suite_data"
+DEFAULT_CACHE = Path(os.environ.get("RR_JSTAR_CACHE", Path.home() / ".cache" / "rr-underactuated" / "jstar"))
+"""Where :func:`optimal_references` caches cold solves (override with ``RR_JSTAR_CACHE``)."""
+
+
+@dataclass(frozen=True)
+class SuiteSpec:
+    """A held-out suite: ``n`` tasks of ``env_id``'s default sampler drawn with ``np.random.default_rng(seed)``."""
+
+    name: str
+    env_id: str
+    seed: int
+    n: int = 200
+
+
+SUITES: dict[str, SuiteSpec] = {
+    "elbow-heldout": SuiteSpec("elbow-heldout", ENV_IDS["elbow"], 7_000_001),
+    "shoulder-heldout": SuiteSpec("shoulder-heldout", ENV_IDS["shoulder"], 7_000_002),
+}
+
+
+def passive_of(env_id: str) -> str:
+    """``"elbow"`` or ``"shoulder"`` for a registered env id (with or without the ``rr_env:`` prefix)."""
+    bare = env_id.split(":", 1)[-1]
+    for passive, eid in ENV_IDS.items():
+        if eid == bare:
+            return passive
+    raise ValueError(f"unknown env id {env_id!r}; expected one of {sorted(ENV_IDS.values())}")
+
+
+def default_suite(env_id: str) -> str:
+    """The name of the held-out suite of ``env_id``."""
+    return f"{passive_of(env_id)}-heldout"
+
+
+def check_training_seed(seed: int) -> int:
+    """``seed`` as an int, or ``ValueError`` if it is not an integer or lies in :data:`RESERVED_SEEDS`."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed must be an integer, got {seed!r}")
+    if int(seed) in RESERVED_SEEDS:
+        raise ValueError(
+            f"seed {seed} is reserved for the held-out evaluation suites ({RESERVED_SEEDS.start}..{RESERVED_SEEDS.stop - 1}); "
+            "train with another seed"
+        )
+    return int(seed)
+
+
+def task_key(task: Task, passive: str) -> str:
+    """A stable hash of (passive, task) used as cache key."""
+    blob = json.dumps({"passive": passive, **task.to_dict()}, sort_keys=True)
+    return hashlib.sha1(blob.encode()).hexdigest()[:20]
+
+
+@dataclass(frozen=True, eq=False)
+class OptimalReference:
+    """The cold expert solve of one task: ``J_star`` [J], controls ``u_star`` ``(N,)`` [N m], and its outcome."""
+
+    task: Task
+    J_star: float
+    u_star: np.ndarray
+    success: bool
+    peak_torque: float
+    message: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class Suite:
+    """A loaded suite: tasks with their optimal references, and the provenance of the file."""
+
+    name: str
+    env_id: str
+    seed: int
+    tasks: tuple[Task, ...]
+    references: tuple[OptimalReference, ...]
+    meta: dict
+
+    def __len__(self) -> int:
+        return len(self.tasks)
+
+    def subset(self, n: int | None) -> "Suite":
+        """The first ``n`` tasks (all for None)."""
+        if n is None or n >= len(self.tasks):
+            return self
+        return Suite(self.name, self.env_id, self.seed, self.tasks[:n], self.references[:n], self.meta)
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _solve_cold(task: Task, passive: str) -> OptimalReference:
+    from expert import Problem, solve
+
+    sol = solve(Problem.from_task(task, passive))
+    u = np.asarray(sol.u, dtype=np.float64)
+    peak = float(np.max(np.abs(u))) if u.size else 0.0
+    return OptimalReference(task, float(sol.cost), u, bool(sol.success), peak, sol.message)
+
+
+def _replay_success(env_id: str, task: Task, u: np.ndarray) -> bool:
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    env.reset(options={"task": task})
+    mt = env.unwrapped.max_torque
+    info = {}
+    for uk in u:
+        _, _, term, _, info = env.step(np.array([uk / mt]))
+        if term:
+            break
+    return bool(info.get("success", False))
+
+
+def build_suite(spec: SuiteSpec | str, out_dir: Path | str | None = None, progress: bool = True) -> Path:
+    """Draw, solve and store the suite ``spec`` (a :class:`SuiteSpec` or the name of one of :data:`SUITES`).
+
+    Writes ``<out_dir>/<name>.json`` and ``<name>.npz`` atomically (default ``training/suite_data/``); returns the JSON path.
+    """
+    import gymnasium as gym
+    from tqdm import tqdm
+
+    import rr_env  # noqa: F401
+
+    if isinstance(spec, str):
+        if spec not in SUITES:
+            raise ValueError(f"unknown suite {spec!r}; known suites: {sorted(SUITES)}")
+        spec = SUITES[spec]
+    passive = passive_of(spec.env_id)
+    max_torque = gym.make(spec.env_id).unwrapped.max_torque
+    sampler = TaskSampler(passive)
+    rng = np.random.default_rng(spec.seed)
+    kept: list[tuple[int, OptimalReference]] = []
+    left_out: dict[str, list[int]] = {"solve_failed": [], "peak_torque_above_max_torque": [], "replay_missed": []}
+    t0 = time.perf_counter()
+    draw = 0
+    bar = tqdm(total=spec.n, desc=f"suite {spec.name}", disable=not progress)
+    while len(kept) < spec.n:
+        task = sampler.sample(rng)
+        ref = _solve_cold(task, passive)
+        if not ref.success:
+            left_out["solve_failed"].append(draw)
+        elif ref.peak_torque > max_torque:
+            left_out["peak_torque_above_max_torque"].append(draw)
+        elif not _replay_success(spec.env_id, task, ref.u_star):
+            left_out["replay_missed"].append(draw)
+        else:
+            kept.append((draw, ref))
+            bar.update(1)
+        draw += 1
+    bar.close()
+    out = Path(out_dir) if out_dir is not None else SUITE_DIR
+    meta = {
+        "name": spec.name, "env_id": spec.env_id, "seed": spec.seed, "n": spec.n, "draws": draw,
+        "sampler": f"TaskSampler({passive!r}) defaults, np.random.default_rng({spec.seed}), tasks in draw order",
+        "max_torque": max_torque, "left_out": left_out, "solver": "expert.solve(Problem.from_task(task, passive)) cold defaults",
+        "build_seconds": round(time.perf_counter() - t0, 1),
+    }
+    doc = {**meta, "tasks": [{"draw": i, "task": r.task.to_dict(), "J_star": r.J_star, "peak_torque": r.peak_torque}
+                             for i, r in kept]}
+    import io
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, u_star=np.stack([r.u_star for _, r in kept]))
+    _atomic_write(out / f"{spec.name}.npz", buf.getvalue())
+    path = out / f"{spec.name}.json"
+    _atomic_write(path, (json.dumps(doc, indent=1) + "\n").encode())
+    return path
+
+
+def load_suite(name: str, n: int | None = None, suite_dir: Path | str | None = None) -> Suite:
+    """Load the stored suite ``name`` (its first ``n`` tasks if given)."""
+    if name not in SUITES and suite_dir is None:
+        raise ValueError(f"unknown suite {name!r}; known suites: {sorted(SUITES)}")
+    d = Path(suite_dir) if suite_dir is not None else SUITE_DIR
+    path = d / f"{name}.json"
+    if not path.exists():
+        raise ValueError(f"suite file {path} is missing; build it with `python -m training.suites build --suite {name}`")
+    doc = json.loads(path.read_text())
+    u = np.load(d / f"{name}.npz")["u_star"]
+    tasks, refs = [], []
+    for k, row in enumerate(doc["tasks"]):
+        t = Task.from_dict(row["task"])
+        tasks.append(t)
+        refs.append(OptimalReference(t, float(row["J_star"]), u[k], True, float(row["peak_torque"])))
+    meta = {k: v for k, v in doc.items() if k != "tasks"}
+    return Suite(name, doc["env_id"], int(doc["seed"]), tuple(tasks), tuple(refs), meta).subset(n)
+
+
+def optimal_references(
+    tasks: Sequence[Task], env_id: str, cache_dir: Path | str | None = DEFAULT_CACHE, progress: bool = False,
+) -> list[OptimalReference]:
+    """Cold expert solves of ``tasks`` for ``env_id``, cached as ``<cache_dir>/<task_key>.npz`` (None: no cache)."""
+    from tqdm import tqdm
+
+    passive = passive_of(env_id)
+    cache = None if cache_dir is None else Path(cache_dir)
+    out = []
+    for task in tqdm(tasks, desc="J* (cold solves)", disable=not progress):
+        path = None if cache is None else cache / f"{task_key(task, passive)}.npz"
+        if path is not None and path.exists():
+            z = np.load(path)
+            out.append(OptimalReference(task, float(z["J_star"]), z["u_star"], bool(z["success"]), float(z["peak"])))
+            continue
+        ref = _solve_cold(task, passive)
+        if path is not None:
+            import io
+
+            buf = io.BytesIO()
+            np.savez(buf, J_star=ref.J_star, u_star=ref.u_star, success=ref.success, peak=ref.peak_torque)
+            _atomic_write(path, buf.getvalue())
+        out.append(ref)
+    return out
+
+
+def tasks_from_json(path: Path | str) -> list[Task]:
+    """A task list from a JSON file holding a list of ``{"x0", "xf", "T", "N"}`` dicts."""
+    doc = json.loads(Path(path).read_text())
+    if not isinstance(doc, list):
+        raise ValueError(f"{path}: a task file holds a JSON list of task dicts, got {type(doc).__name__}")
+    return [Task.from_dict(d) for d in doc]
+
+
+def _main(argv: Iterable[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m training.suites", description="Held-out evaluation suites.")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    b = sub.add_parser("build", help="draw, solve and store a suite")
+    b.add_argument("--suite", required=True, choices=sorted(SUITES))
+    b.add_argument("--out", default=None, help="directory (default: training/suite_data/)")
+    s = sub.add_parser("show", help="print a suite's provenance")
+    s.add_argument("--suite", required=True, choices=sorted(SUITES))
+    a = p.parse_args(None if argv is None else list(argv))
+    if a.cmd == "build":
+        print(build_suite(a.suite, a.out))
+    else:
+        su = load_suite(a.suite)
+        J = np.array([r.J_star for r in su.references])
+        print(json.dumps({**su.meta, "J_star_median": float(np.median(J)), "J_star_max": float(J.max())}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())
