@@ -179,41 +179,61 @@ class OpenLoopExpertAgent(Agent):
 
 
 class ClosedLoopExpertAgent(Agent):
-    """``training.experts.ClosedLoopExpert`` (issue 7) behind the agent interface, one expert per task.
+    """``training.experts.ClosedLoopExpert`` (the datasets issue) behind the agent interface, one expert per task.
 
     From any state it acts by TVLQR around the optimal trajectory and re-solves the rest of the task when the
-    state leaves the region where TVLQR is reliable (see :mod:`training.experts`).
+    state leaves the region where TVLQR is reliable (see :mod:`training.experts`).  Each expert is reset with
+    the task's full optimal :class:`expert.Solution`: from the provided reference's u* through
+    :func:`training.suites.solution_from_reference` (a warm solve, checked against J*), else a cold solve.
+    ``kwargs`` go to ``ClosedLoopExpert`` (e.g. ``weights``, ``resolve``).
     """
 
     name = "closed-loop-expert"
 
     def __init__(self, env_id: str, **expert_kwargs: Any) -> None:
         super().__init__(env_id)
-        try:
-            from training.experts import ClosedLoopExpert
-        except ImportError as exc:  # pragma: no cover - before the datasets issue is merged
-            raise ValueError(f"the closed-loop expert needs training.experts (the datasets issue): {exc}") from None
+        from training.experts import ClosedLoopExpert
+
         self._cls = ClosedLoopExpert
         self._kwargs = expert_kwargs
         self._given: dict[Task, Any] = {}
+        self._solutions: dict[Task, Any] = {}
         self._experts: list[Any] = []
 
     def provide_references(self, references):
         self._given = {r.task: r for r in references}
+
+    def solution(self, task: Task):
+        """The optimal Solution used for ``task`` (cached per agent)."""
+        from training.suites import solution_from_reference
+
+        if task not in self._solutions:
+            ref = self._given.get(task)
+            if ref is not None and np.size(ref.u_star) == task.N:
+                self._solutions[task] = solution_from_reference(ref, self.passive)
+            else:
+                from expert import Problem, solve
+
+                self._solutions[task] = solve(Problem.from_task(task, self.passive))
+        return self._solutions[task]
 
     def reset(self, task):
         super().reset(task)
         self._experts = []
         for t in self.tasks:
             e = self._cls(self.env_id, **self._kwargs)
-            ref = self._given.get(t)
-            e.reset(t, **({"u_star": ref.u_star} if ref is not None and _accepts(e.reset, "u_star") else {}))
+            e.reset(t, solution=self.solution(t))
             self._experts.append(e)
+
+    @property
+    def resolves(self) -> int:
+        """Re-solves of the current batch's experts since the last reset."""
+        return int(sum(e.resolves for e in self._experts))
 
     def _act(self, obs, deterministic):
         if len(obs) != len(self._experts):
             raise ValueError(f"reset with {len(self._experts)} tasks but predict got {len(obs)} observations")
-        return np.concatenate([np.asarray(e.predict(o[None], deterministic=True)[0]).reshape(1, 1)
+        return np.concatenate([np.asarray(e.predict(o, deterministic=True)[0], dtype=np.float64).reshape(1, 1)
                                for e, o in zip(self._experts, obs)])
 
 

@@ -41,6 +41,7 @@ from rr_env import ENV_IDS, Task, TaskSampler
 __all__ = [
     "SuiteSpec", "Suite", "SUITES", "RESERVED_SEEDS", "check_training_seed", "passive_of", "load_suite",
     "default_suite", "build_suite", "optimal_references", "OptimalReference", "task_key", "DEFAULT_CACHE",
+    "solution_from_reference", "tasks_from_json",
 ]
 
 RESERVED_SEEDS = range(7_000_000, 8_000_000)
@@ -267,6 +268,35 @@ def optimal_references(
             _atomic_write(path, buf.getvalue())
         out.append(ref)
     return out
+
+
+def solution_from_reference(ref: OptimalReference, passive: str):
+    """The full :class:`expert.Solution` (states, multipliers) of a reference known only by its controls u*.
+
+    The states are the env's rollout of u*; the multipliers are found by a warm solve started there (the
+    primal is already optimal, so Newton only fills in the multipliers: about 10 ms for a shoulder task).  The
+    result is accepted only if it reproduces J* to 1e-6 relative; otherwise the task is solved cold.  This is
+    how the closed-loop expert gets the suites' and datasets' optima without a second multistart.
+    """
+    from expert import Problem, Solution, SolverOptions, solve
+
+    from rr_env import ArmParams, integrators
+
+    task = ref.task
+    p = Problem.from_task(task, passive)
+    u = np.asarray(ref.u_star, dtype=np.float64)
+    if u.shape == (task.N,) and np.all(np.isfinite(u)):
+        x = integrators.rollout(ArmParams(), passive, np.array(task.x0), u, task.dt)
+        lam = np.zeros((task.N, 4))
+        lam[:, 0 if passive == "elbow" else 1] = 2.0 * u  # the actuated row's multiplier is 2 u
+        guess = Solution(problem=p, t=p.t, x=x, u=u, cost=float(p.h * np.sum(u * u)), success=True, status=0,
+                         message="", iterations=0, residual_norm=0.0, residual_history=(),
+                         multipliers=np.zeros((task.N + 1, 4)), lam=lam, implied=p.implied, implied_error=(),
+                         how="from stored controls")
+        sol = solve(p, guess=guess, options=SolverOptions(fallback=False))
+        if sol.success and abs(sol.cost - ref.J_star) <= 1e-6 * max(1.0, abs(ref.J_star)):
+            return sol
+    return solve(p)
 
 
 def tasks_from_json(path: Path | str) -> list[Task]:

@@ -1,0 +1,24 @@
+# Quick benchmark (make run): one seed, small datasets and budgets; the held-out suites in full (200 tasks each).
+# python -m training.benchmark --config quick --out out/benchmark
+name: quick
+envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
+seeds: [0]
+agents: [bc, dagger, ppo]
+baselines: [zero, random, open-loop-expert, closed-loop-expert]
+suite_tasks: null            # all 200 tasks of each held-out suite
+workers: 2
+dataset_seed: 0
+dataset_episodes: {RRPassiveShoulder-v0: 300, RRPassiveElbow-v0: 120}
+bc: {hidden: [256, 256, 256], epochs: 150, patience: 20, batch_size: 512, lr: 0.001, feature_kind: errors}
+dagger: {rounds: 3, episodes_per_round: 150, beta0: 0.5, beta_decay: 0.5, finetune_epochs: 50,
+         oracle: closed-loop-expert, task_source: dataset}
+per_env:
+  RRPassiveElbow-v0:
+    dagger: {rounds: 2, episodes_per_round: 100}
+ppo:
+  hyperparams: training/configs/ppo.yml
+  timesteps: {RRPassiveShoulder-v0: 300000, RRPassiveElbow-v0: 300000}
+  eval_freq: 50000
+  eval_tasks: 64
+  checkpoint_freq: 100000
+example_tasks: 1

@@ -1,0 +1,230 @@
+"""DAgger on top of behaviour cloning, with the closed-loop expert as the oracle.
+
+```bash
+python -m training.dagger --env RRPassiveShoulder-v0 --dataset rr/shoulder-expert-v0 --datasets-path out/datasets \
+    --out out/dagger/shoulder --rounds 4 --episodes-per-round 200 --seed 0
+```
+
+Round 0 is behaviour cloning on the expert demonstrations (:func:`training.bc.fit_bc`).  Round ``r >= 1``
+rolls out the mixture policy ``beta_r * expert + (1 - beta_r) * learner`` (per step: the expert's action with
+probability ``beta_r``) on ``episodes_per_round`` training tasks, labels *every visited state* with the
+oracle's action there, aggregates the labelled states with all earlier data, and refits (fine-tuning the
+previous network by default).  ``beta_r = beta0 * beta_decay^(r - 1)``.
+
+The oracle is :class:`training.agents.ClosedLoopExpertAgent` (``training.experts.ClosedLoopExpert``): it
+follows the rolled-out trajectory and acts from whatever state the mixture reaches (TVLQR around the optimal
+trajectory, re-solving the rest of the task when the state leaves the region where TVLQR holds), which is
+what makes its labels right off the optimal trajectory.  Training tasks come from the demonstrations
+(``task_source="dataset"``, their optimal solutions known) or fresh draws of the env's sampler.
+
+Saved like BC (``agent.json`` with kind ``"dagger"``, ``model.pt``, ``config.json``, ``history.json`` with one
+entry per round: beta, aggregated samples, validation loss, the rollouts' success rate).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from rr_env import Task
+from training.bc import BCConfig, Demonstrations, MLPAgent, fit_bc
+
+__all__ = ["DAggerConfig", "collect", "train_dagger", "beta_schedule"]
+
+
+@dataclass
+class DAggerConfig:
+    """DAgger settings (the per-round fit uses ``bc``; ``finetune_epochs`` replaces its epochs after round 0)."""
+
+    bc: BCConfig = field(default_factory=BCConfig)
+    """Behaviour-cloning settings of every fit (env id and seed included)."""
+    rounds: int = 4
+    """DAgger rounds after the initial behaviour cloning."""
+    episodes_per_round: int = 200
+    """Episodes rolled out (and labelled) per round."""
+    beta0: float = 0.5
+    """Expert probability of round 1."""
+    beta_decay: float = 0.5
+    """beta_r = beta0 * beta_decay^(r - 1)."""
+    oracle: str = "closed-loop-expert"
+    """``"closed-loop-expert"`` (default) or ``"open-loop-expert"`` (time-indexed u*, for ablations)."""
+    task_source: str = "dataset"
+    """``"dataset"``: the demonstrations' tasks (their references known); ``"sampler"``: fresh tasks (cold solves)."""
+    finetune: bool = True
+    """Refit from the previous round's weights (else from scratch)."""
+    finetune_epochs: int = 100
+    """Epochs of each refit after round 0."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.bc, dict):
+            self.bc = BCConfig(**self.bc)
+        if self.oracle not in ("closed-loop-expert", "open-loop-expert"):
+            raise ValueError(f"DAggerConfig.oracle must be closed-loop-expert or open-loop-expert, got {self.oracle!r}")
+        if self.task_source not in ("dataset", "sampler"):
+            raise ValueError(f"DAggerConfig.task_source must be dataset or sampler, got {self.task_source!r}")
+        if not (0.0 <= self.beta0 <= 1.0 and 0.0 <= self.beta_decay <= 1.0):
+            raise ValueError(f"beta0 and beta_decay must be in [0, 1], got {self.beta0!r}, {self.beta_decay!r}")
+        if int(self.rounds) < 0 or int(self.episodes_per_round) < 1:
+            raise ValueError("rounds must be >= 0 and episodes_per_round >= 1")
+
+
+def beta_schedule(cfg: DAggerConfig) -> list[float]:
+    """The expert probability of rounds 1..rounds."""
+    return [cfg.beta0 * cfg.beta_decay ** (r - 1) for r in range(1, cfg.rounds + 1)]
+
+
+def collect(env_id: str, tasks: Sequence[Task], actor, oracle, beta: float, references: Sequence[Any] | None = None,
+            rng: np.random.Generator | None = None) -> Demonstrations:
+    """Roll out ``beta * oracle + (1 - beta) * actor`` on ``tasks`` (batched) and label every state with the oracle.
+
+    Returns the visited observations with the oracle's actions; ``source`` holds the rollouts' success rate
+    and the fraction of steps the oracle acted.
+    """
+    import gymnasium as gym
+
+    import rr_env  # noqa: F401
+
+    rng = np.random.default_rng(0) if rng is None else rng
+    tasks = list(tasks)
+    n = len(tasks)
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+    obs, _ = venv.reset(options={"tasks": tasks})
+    for ag in {id(actor): actor, id(oracle): oracle}.values():
+        if references is not None:
+            ag.provide_references(list(references))
+        ag.reset(tasks)
+    done = np.zeros(n, dtype=bool)
+    success = np.zeros(n, dtype=bool)
+    O, A, E = [], [], []
+    frozen = obs.copy()
+    expert_steps = total_steps = 0
+    for _ in range(max(t.N for t in tasks) + 1):
+        if done.all():
+            break
+        o_in = np.where(done[:, None], frozen, obs)
+        a_o, _ = oracle.predict(o_in)
+        use = rng.random(n) < beta
+        if actor is oracle or use.all():
+            a = a_o
+        else:
+            a_l, _ = actor.predict(o_in)
+            a = np.where(use[:, None], a_o, a_l)
+        act = np.flatnonzero(~done)
+        O.append(obs[act])
+        A.append(a_o[act])
+        E.append(act)
+        expert_steps += int(use[act].sum())
+        total_steps += len(act)
+        a = np.where(done[:, None], 0.0, a)
+        obs, _, term, trunc, info = venv.step(a)
+        ended = (term | trunc) & ~done
+        for i in np.flatnonzero(ended).tolist():
+            success[i] = bool(info["success"][i])
+            frozen[i] = obs[i]
+        done |= ended
+    venv.close()
+    return Demonstrations(np.concatenate(O), np.concatenate(A), np.concatenate(E),
+                          {"rollout_success": float(success.mean()), "beta": beta,
+                           "expert_step_fraction": expert_steps / max(1, total_steps), "episodes": n})
+
+
+def _oracle(cfg: DAggerConfig, env_id: str):
+    from training.agents import ClosedLoopExpertAgent, OpenLoopExpertAgent
+
+    return ClosedLoopExpertAgent(env_id) if cfg.oracle == "closed-loop-expert" else OpenLoopExpertAgent(env_id)
+
+
+def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[Any] | None = None,
+                 out: str | Path | None = None, progress: bool = False) -> tuple[MLPAgent, dict]:
+    """DAgger from the demonstrations (module docstring); ``references`` are the training tasks' optimal solves.
+
+    With ``task_source="dataset"`` the round tasks are drawn (without replacement within a round) from
+    ``references``; with ``"sampler"`` fresh tasks are drawn with ``np.random.default_rng([seed, round])`` and solved cold.
+    """
+    from tqdm import tqdm
+
+    from training.suites import check_training_seed, optimal_references, passive_of
+
+    bc = cfg.bc
+    env_id = bc.env_id.split(":", 1)[-1]
+    check_training_seed(bc.seed)
+    t0 = time.perf_counter()
+    if cfg.task_source == "dataset" and not references:
+        raise ValueError("task_source='dataset' needs the references (tasks and optimal solves) of the demonstrations")
+    agent, h0 = fit_bc(demos, bc, kind="dagger", progress=progress)
+    history = [{"round": 0, "beta": None, "samples": len(demos), "best_val_loss": h0["best_val_loss"],
+                "epochs_run": h0["epochs_run"], "wall_s": round(time.perf_counter() - t0, 2)}]
+    oracle = _oracle(cfg, env_id)
+    rng = np.random.default_rng([bc.seed, 1])
+    data = demos
+    refit = BCConfig(**{**asdict(bc), "epochs": cfg.finetune_epochs}) if cfg.finetune else bc
+    for r, beta in enumerate(tqdm(beta_schedule(cfg), desc="DAgger rounds", disable=not progress), start=1):
+        if cfg.task_source == "dataset":
+            k = min(cfg.episodes_per_round, len(references))
+            idx = rng.choice(len(references), k, replace=False)
+            refs = [references[i] for i in idx]
+            if k < cfg.episodes_per_round:
+                refs += [references[i] for i in rng.choice(len(references), cfg.episodes_per_round - k)]
+        else:
+            from rr_env import TaskSampler
+
+            tasks = TaskSampler(passive_of(env_id)).sample_many(cfg.episodes_per_round, seed=bc.seed * 1000 + r)
+            refs = optimal_references(tasks, env_id)
+        new = collect(env_id, [x.task for x in refs], agent, oracle, beta, refs, rng)
+        data = data.concat(new)
+        rcfg = BCConfig(**{**asdict(refit), "seed": bc.seed + r})
+        agent, h = fit_bc(data, rcfg, init=agent if cfg.finetune else None, kind="dagger")
+        history.append({"round": r, "beta": beta, "samples": len(data), "new_samples": len(new),
+                        "rollout_success": new.source["rollout_success"],
+                        "expert_step_fraction": new.source["expert_step_fraction"],
+                        "best_val_loss": h["best_val_loss"], "epochs_run": h["epochs_run"],
+                        "wall_s": round(time.perf_counter() - t0, 2)})
+    wall = time.perf_counter() - t0
+    agent.meta.update({"seed": bc.seed, "samples": int(len(data)), "wall_s": round(wall, 2), "rounds": cfg.rounds,
+                       "oracle": cfg.oracle})
+    if out is not None:
+        agent.save(out)
+        Path(out, "config.json").write_text(json.dumps({"dagger": asdict(cfg), "data": demos.source}, indent=1) + "\n")
+        Path(out, "history.json").write_text(json.dumps({"rounds": history}, indent=1) + "\n")
+    return agent, {"rounds": history, "wall_s": wall, "samples": len(data)}
+
+
+def _main(argv: Iterable[str] | None = None) -> int:
+    import argparse
+
+    import torch
+
+    from training.bc import load_minari
+
+    p = argparse.ArgumentParser(prog="python -m training.dagger", description="DAgger with the closed-loop expert.")
+    p.add_argument("--env", default="RRPassiveShoulder-v0")
+    p.add_argument("--dataset", required=True, help="Minari dataset id (the initial demonstrations)")
+    p.add_argument("--datasets-path", default=None)
+    p.add_argument("--out", required=True)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rounds", type=int, default=DAggerConfig.rounds)
+    p.add_argument("--episodes-per-round", type=int, default=DAggerConfig.episodes_per_round)
+    p.add_argument("--beta0", type=float, default=DAggerConfig.beta0)
+    p.add_argument("--beta-decay", type=float, default=DAggerConfig.beta_decay)
+    p.add_argument("--oracle", default="closed-loop-expert", choices=("closed-loop-expert", "open-loop-expert"))
+    a = p.parse_args(None if argv is None else list(argv))
+    torch.set_num_threads(1)
+    from training.bc import references_from_minari
+
+    demos = load_minari(a.dataset, a.datasets_path)
+    refs = references_from_minari(a.dataset, a.env, a.datasets_path)
+    cfg = DAggerConfig(bc=BCConfig(env_id=a.env, seed=a.seed), rounds=a.rounds, episodes_per_round=a.episodes_per_round,
+                       beta0=a.beta0, beta_decay=a.beta_decay, oracle=a.oracle)
+    agent, hist = train_dagger(demos, cfg, refs, a.out, progress=True)
+    print(json.dumps({"out": a.out, "samples": hist["samples"], "rounds": hist["rounds"][-1]}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())

@@ -1,0 +1,148 @@
+"""Figures of the benchmark (matplotlib, Agg; a bare ``Figure`` so pyplot's backend is left alone)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+__all__ = ["plot_ratio_distributions", "plot_success_vs_tolerance", "plot_learning_curves", "plot_example"]
+
+_COLORS = {"zero": "0.6", "random": "0.4", "open-loop-expert": "k", "closed-loop-expert": "tab:green",
+           "bc": "tab:blue", "dagger": "tab:purple", "ppo": "tab:orange"}
+
+
+def _fig(n: int, w: float = 5.0, h: float = 3.6):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(w * n, h), dpi=110)
+    return fig, fig.subplots(1, n, squeeze=False)[0]
+
+
+def _save(fig, path: Path | str) -> Path:
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(p)
+    return p
+
+
+def plot_ratio_distributions(ratios: dict[str, dict[str, list[float]]], success: dict[str, dict[str, float]],
+                             path: Path | str) -> Path:
+    """Box plots of J/J* over the successful tasks, per env (panel) and agent; the success rate under each box."""
+    envs = list(ratios)
+    fig, axes = _fig(len(envs))
+    for ax, env in zip(axes, envs):
+        names = list(ratios[env])
+        data = [np.asarray(ratios[env][a], dtype=float) for a in names]
+        pos = [i for i, d in enumerate(data) if d.size]
+        if pos:
+            bp = ax.boxplot([data[i] for i in pos], positions=pos, widths=0.6, showfliers=True, whis=(5, 95))
+            for el in bp["medians"]:
+                el.set_color("k")
+        ax.set_xticks(range(len(names)))
+        ax.set_xticklabels([f"{a}\n{100 * success[env][a]:.0f} %" for a in names], fontsize=7)
+        ax.set_yscale("log")
+        ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
+        ax.set_ylabel("J / J* (successful tasks)")
+        ax.set_title(env, fontsize=9)
+        ax.grid(True, axis="y", lw=0.3)
+    return _save(fig, path)
+
+
+def plot_success_vs_tolerance(curves: dict[str, dict[str, tuple[Sequence[float], Sequence[float]]]],
+                              path: Path | str) -> Path:
+    """Success rate against the tolerance multiple (1 = the env's tolerances), per env and agent."""
+    envs = list(curves)
+    fig, axes = _fig(len(envs))
+    for ax, env in zip(axes, envs):
+        for a, (m, s) in curves[env].items():
+            ax.plot(m, s, label=a, color=_COLORS.get(a.split("-seed")[0]), lw=1.4)
+        ax.axvline(1.0, color="0.5", lw=0.8, ls="--")
+        ax.set_xscale("log")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel("tolerance / env tolerance")
+        ax.set_ylabel("success rate")
+        ax.set_title(env, fontsize=9)
+        ax.grid(True, lw=0.3)
+        ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def plot_learning_curves(curves: dict[str, dict[int, list[dict]]], path: Path | str) -> Path:
+    """PPO: success (at 1x and 10x tolerance) and median J/J* (10x successes) against env steps, per env and seed."""
+    envs = list(curves)
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5.0 * max(1, len(envs)), 6.0), dpi=110)
+    axes = fig.subplots(2, max(1, len(envs)), squeeze=False)
+    for j, env in enumerate(envs):
+        for seed, rows in curves[env].items():
+            t = [r["timesteps"] for r in rows]
+            axes[0, j].plot(t, [r["success_rate"] for r in rows], color="tab:orange", lw=1.4,
+                            label=f"seed {seed}, env tol")
+            axes[0, j].plot(t, [r["success_rate_10x"] for r in rows], color="tab:orange", lw=1.0, ls="--",
+                            label=f"seed {seed}, 10x tol")
+            jr = [r["J_ratio_10x_median"] if r["J_ratio_10x_median"] is not None else math.nan for r in rows]
+            axes[1, j].plot(t, jr, color="tab:orange", lw=1.4, label=f"seed {seed}")
+        axes[0, j].set_title(env, fontsize=9)
+        axes[0, j].set_ylabel("success rate (held-out)")
+        axes[0, j].set_ylim(-0.02, 1.02)
+        axes[1, j].set_ylabel("median J/J* (10x-tolerance successes)")
+        axes[1, j].set_xlabel("env steps")
+        for ax in axes[:, j]:
+            ax.grid(True, lw=0.3)
+            ax.legend(fontsize=6)
+    return _save(fig, path)
+
+
+def plot_example(params, task, x_opt: np.ndarray, u_opt: np.ndarray, runs: dict[str, tuple[np.ndarray, np.ndarray]],
+                 path: Path | str, title: str = "") -> Path:
+    """One task: the arm at 9 instants (optimal dashed grey, each agent in colour) and the torques over time."""
+    from rr_env.rendering import forward_kinematics
+
+    from matplotlib.figure import Figure
+
+    names = list(runs)
+    fig = Figure(figsize=(3.0 * (len(names) + 1), 6.2), dpi=110)
+    gs = fig.add_gridspec(2, len(names) + 1, height_ratios=(1.0, 0.8))
+    reach = 1.08 * (params.l1 + params.l2)
+    N = len(u_opt)
+    idx = np.linspace(0, N, 9).round().astype(int)
+
+    def draw(ax, x, color, ls, lw):
+        e, tip = forward_kinematics(params, x)
+        for j, i in enumerate(idx):
+            if i >= len(x):
+                break
+            f = 0.3 + 0.7 * j / (len(idx) - 1)
+            ax.plot([0, e[i, 0], tip[i, 0]], [0, e[i, 1], tip[i, 1]], ls, color=color, lw=lw, alpha=f)
+
+    for k, name in enumerate(["optimal"] + names):
+        ax = fig.add_subplot(gs[0, k])
+        draw(ax, x_opt, "0.55", "--", 1.0)
+        if name != "optimal":
+            draw(ax, runs[name][0], _COLORS.get(name, "tab:red"), "-", 1.6)
+        ax.plot([0], [0], "s", color="k", ms=4)
+        ax.set_xlim(-reach, reach)
+        ax.set_ylim(-reach, reach)
+        ax.set_aspect("equal")
+        ax.set_title(name if name == "optimal" else f"{name} (solid) vs optimal", fontsize=8)
+        ax.tick_params(labelsize=6)
+    ax = fig.add_subplot(gs[1, :])
+    t = np.arange(N) * task.dt
+    ax.step(t, u_opt, where="post", color="k", lw=2.0, label="optimal u*")
+    for name in names:
+        u = runs[name][1]
+        ax.step(np.arange(len(u)) * task.dt, u, where="post", color=_COLORS.get(name, "tab:red"), lw=1.2, label=name)
+    span = float(np.max(np.abs(u_opt))) if len(u_opt) else 1.0
+    ax.set_ylim(-2.0 * span, 2.0 * span)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("torque u [N m]")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=7, ncol=4)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    return _save(fig, path)
