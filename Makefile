@@ -18,10 +18,12 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[train,datasets,ray,render,test,bench]"
 	@touch $(STAMP)
 
-## The main job on defaults: demo episodes of both environments and the paper's four problems solved by the expert.
+## The main job on defaults: demo episodes of both environments, the paper's four problems solved by the expert,
+## and the quick benchmark (datasets, BC, DAgger, PPO and baselines on the held-out suites; prints the table).
 run: $(STAMP)
 	$(PY) -m rr_env demo --out $(OUT)/demo
 	$(PY) -m expert paper --out $(OUT)/paper
+	$(PY) -m training.benchmark --config quick --out $(OUT)/benchmark --no-progress
 
 ## The default test suite (slow tests deselected; see test-slow).
 test: $(STAMP)

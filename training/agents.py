@@ -155,7 +155,8 @@ class OpenLoopExpertAgent(Agent):
         self._N = np.zeros(0, dtype=np.int64)
 
     def provide_references(self, references):
-        self._given = {r.task: np.asarray(r.u_star, dtype=np.float64) for r in references}
+        self._given = {r.task: np.asarray(r.u_star, dtype=np.float64) for r in references
+                       if np.size(r.u_star) == r.task.N}
 
     def reset(self, task):
         super().reset(task)

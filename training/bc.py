@@ -42,7 +42,7 @@ class BCConfig:
     """Hidden layer widths of the MLP."""
     activation: str = "silu"
     """``"silu"``, ``"tanh"`` or ``"relu"``."""
-    feature_kind: str = "errors"
+    feature_kind: str = "invariant"
     """Feature set of :mod:`training.features`."""
     epochs: int = 300
     """Maximum number of epochs."""
@@ -324,7 +324,7 @@ def _main(argv: Iterable[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--epochs", type=int, default=BCConfig.epochs)
     p.add_argument("--hidden", type=int, nargs="+", default=list(BCConfig.hidden))
-    p.add_argument("--features", default="errors", choices=("raw", "errors"))
+    p.add_argument("--features", default="invariant", choices=("raw", "errors", "invariant"))
     a = p.parse_args(None if argv is None else list(argv))
     torch.set_num_threads(1)
     demos = load_minari(a.dataset, a.datasets_path)

@@ -74,6 +74,8 @@ class BenchmarkConfig:
     """Per env id: overrides of ``bc`` / ``dagger`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
     example_tasks: int = 1
     """Suite tasks drawn as example trajectories per env."""
+    stroboscopes: bool = True
+    """Also draw each agent's example in the paper's stroboscope style (one PNG per agent and task)."""
 
 
 def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> BenchmarkConfig:
@@ -385,9 +387,11 @@ def _examples(cfg: BenchmarkConfig, out: Path, kinds: list[str]) -> list[str]:
                 tr = r.trajectories[0]
                 runs[kind] = (tr["x"], tr["u"])
                 ok = r.tasks[0]["success"]
+                if not cfg.stroboscopes:
+                    continue
                 p = plot_stroboscope(tr["x"], ArmParams(), out / "plots" / f"example_{env}_{j}_{kind}_stroboscope.png",
                                      every=4, panels=2, title=f"{kind} on {env} task {j}: success {ok}, "
-                                     f"J/J* {r.tasks[0]['J_ratio']:.3f}", target=task.xf)
+                                     f"J/J* {r.tasks[0]['J_ratio']:.3f}", target=list(task.xf))
                 written.append(str(p))
             x_opt = integ.rollout(ArmParams(), passive, np.array(task.x0), ref.u_star, task.dt)
             p = plot_example(ArmParams(), task, x_opt, ref.u_star, runs, out / "plots" / f"example_{env}_{j}.png",

@@ -129,7 +129,9 @@ def collect(env_id: str, tasks: Sequence[Task], actor, oracle, beta: float, refe
             frozen[i] = obs[i]
         done |= ended
     venv.close()
-    return Demonstrations(np.concatenate(O), np.concatenate(A), np.concatenate(E),
+    E = np.concatenate(E)
+    order = np.argsort(E, kind="stable")  # episode by episode, in time order
+    return Demonstrations(np.concatenate(O)[order], np.concatenate(A)[order], E[order],
                           {"rollout_success": float(success.mean()), "beta": beta,
                            "expert_step_fraction": expert_steps / max(1, total_steps), "episodes": n})
 

@@ -280,7 +280,8 @@ def _main(argv: Iterable[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="result JSON")
     p.add_argument("--cache-dir", default=None, help="J* cache (default ~/.cache/rr-underactuated/jstar)")
     a = p.parse_args(None if argv is None else list(argv))
-    agent = load_agent(a.agent, env_id=a.env)
+    extra = {"cache_dir": a.cache_dir} if a.agent == "open-loop-expert" and a.cache_dir else {}
+    agent = load_agent(a.agent, env_id=a.env, **extra)
     if a.suite:
         res = evaluate_suite(agent, a.suite, a.n, cache_dir=a.cache_dir, progress=True)
         if res.env != a.env.split(":", 1)[-1]:

@@ -12,6 +12,21 @@ the ``"errors"`` feature set adds them explicitly:
 | 22, 23 | mask_i * (dtheta_i - target dtheta_i) | rad/s |
 | 24, 25 | the two angle errors wrapped to (-pi, pi] (mask * atan2 of 18/19 over 1 - 20/21) | rad |
 
+The ``"invariant"`` set keeps only what the optimal action can depend on.  Neither env's dynamics depends on
+theta1 (only theta2 enters B, C and n), and the targets fix theta1, if at all, through the error
+theta1 - target theta1; so the absolute theta1 and target theta1 are dropped, and the errors are also given
+per second of time left (the average rate the rest of the task needs):
+
+| index | feature | unit |
+|-------|---------|------|
+| 0, 1 | cos theta2, sin theta2 | - |
+| 2, 3 | dtheta1, dtheta2 | rad/s |
+| 4, 5 | target dtheta1, dtheta2 (0 if free) | rad/s |
+| 6-9 | the mask of fixed target components | - |
+| 10, 11 | time left / T, time left | -, s |
+| 12-19 | features 18-25 of ``"errors"`` | |
+| 20-23 | the two angle errors and two velocity errors divided by (time left + 0.05 s) | 1/s, rad/s^2 |
+
 Every learned agent stores the name of its feature set; the same function runs in training (a VecEnv or
 Gymnasium wrapper, :mod:`training.wrappers`) and in ``predict``, so there is nothing to keep in sync.
 """
@@ -22,7 +37,7 @@ import numpy as np
 
 __all__ = ["FEATURE_SETS", "features", "feature_size", "angle_errors"]
 
-FEATURE_SETS = ("raw", "errors")
+FEATURE_SETS = ("raw", "errors", "invariant")
 
 
 def angle_errors(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -50,7 +65,12 @@ def features(obs: np.ndarray, kind: str = "errors") -> np.ndarray:
     else:
         sin_e, cos_e, e = angle_errors(o2)
         dv = (o2[:, 4:6] - o2[:, 10:12]) * o2[:, 14:16]
-        out = np.concatenate([o2, sin_e, 1.0 - cos_e, dv, e], axis=1).astype(np.float32)
+        err = np.concatenate([sin_e, 1.0 - cos_e, dv, e], axis=1)
+        if kind == "errors":
+            out = np.concatenate([o2, err], axis=1).astype(np.float32)
+        else:
+            rate = np.concatenate([e, dv], axis=1) / (o2[:, 17:18] + 0.05)
+            out = np.concatenate([o2[:, 2:6], o2[:, 10:18], err, rate], axis=1).astype(np.float32)
     return out[0] if single else out
 
 

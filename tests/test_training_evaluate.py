@@ -1,0 +1,121 @@
+"""The evaluator, the held-out suites and the built-in agents (passive shoulder: fast solves)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rr_env import Task, TaskSampler
+from training.agents import Agent, ClosedLoopExpertAgent, load_agent
+from training.evaluate import _main as evaluate_main
+from training.evaluate import aggregate, evaluate, evaluate_suite
+from training.suites import (RESERVED_SEEDS, SUITES, check_training_seed, load_suite, optimal_references,
+                             solution_from_reference)
+
+ENV = "RRPassiveShoulder-v0"
+
+
+def test_open_loop_expert_is_optimal_and_zero_torque_fails():
+    res = evaluate_suite(load_agent("open-loop-expert", env_id=ENV), "shoulder-heldout", 20)
+    ag = res.aggregate
+    assert ag["n_tasks"] == 20 and ag["success_rate"] == 1.0
+    assert all(abs(t["J_ratio"] - 1.0) <= 1e-6 for t in res.tasks)
+    assert abs(ag["J_ratio"]["median"] - 1.0) <= 1e-6 and ag["J_ratio"]["n"] == 20
+    zero = evaluate_suite(load_agent("zero", env_id=ENV), "shoulder-heldout", 20).aggregate
+    assert zero["success_rate"] == 0.0 and zero["J_ratio"] is None  # failures never count as low energy
+    assert zero["J_median_all"] == 0.0
+
+
+class _Wasteful(Agent):
+    """The closed-loop expert with a torque kick in the first steps: it recovers, spending extra energy."""
+
+    name = "wasteful"
+
+    def __init__(self, env_id):
+        super().__init__(env_id)
+        self.inner = ClosedLoopExpertAgent(env_id)
+
+    def provide_references(self, refs):
+        self.inner.provide_references(refs)
+
+    def reset(self, task):
+        super().reset(task)
+        self.inner.reset(task)
+
+    def _act(self, obs, deterministic):
+        a, _ = self.inner.predict(obs)
+        k = np.rint((1 - obs[:, 16]) * 64)
+        return a + np.where(k < 4, 0.004, 0.0)[:, None]
+
+
+def test_extra_energy_gives_ratio_above_one():
+    res = evaluate_suite(_Wasteful(ENV), "shoulder-heldout", 8)
+    ok = [t for t in res.tasks if t["success"]]
+    assert len(ok) >= 6
+    assert all(t["J_ratio"] > 1.0 and t["J_regret"] > 0 for t in ok)
+
+
+def test_aggregate_counts_failures_as_failures():
+    rows = [{"success": True, "success_3x": True, "success_10x": True, "J": 2.0, "J_ratio": 1.0, "J_regret": 0.0,
+             "scaled_error": 0.5, "overspeed": False},
+            {"success": False, "success_3x": False, "success_10x": True, "J": 0.1, "J_ratio": 0.05, "J_regret": -1.9,
+             "scaled_error": 5.0, "overspeed": False},
+            {"success": False, "success_3x": False, "success_10x": False, "J": 9.0, "J_ratio": 4.5, "J_regret": 7.0,
+             "scaled_error": None, "overspeed": True}]
+    ag = aggregate(rows)
+    assert ag["success_rate"] == pytest.approx(1 / 3) and ag["success_rate_10x"] == pytest.approx(2 / 3)
+    assert ag["J_ratio"]["median"] == 1.0 and ag["J_ratio"]["n"] == 1  # the cheap failure is not in it
+    assert ag["J_ratio_10x"]["n"] == 2
+    m, s = ag["success_vs_tolerance"]["multiples"], ag["success_vs_tolerance"]["success"]
+    assert s == sorted(s) and s[-1] == pytest.approx(2 / 3) and len(m) == len(s)
+
+
+def test_cli_on_a_task_file_solves_and_caches_j_star(tmp_path):
+    tasks = TaskSampler("shoulder").sample_many(3, seed=123)
+    f = tmp_path / "tasks.json"
+    f.write_text(json.dumps([t.to_dict() for t in tasks[:2]] + [{**tasks[2].to_dict(), "J_star": 1e9}]))
+    out = tmp_path / "r.json"
+    cache = tmp_path / "cache"
+    assert evaluate_main(["--agent", "open-loop-expert", "--env", ENV, "--tasks", str(f), "--out", str(out),
+                          "--cache-dir", str(cache)]) == 0
+    doc = json.loads(out.read_text())
+    assert set(doc) >= {"agent", "env", "tasks", "aggregate"} and doc["env"] == ENV
+    row = doc["tasks"][0]
+    assert set(row) >= {"task", "J", "J_star", "J_ratio", "J_regret", "success", "success_3x", "success_10x",
+                        "final_error", "scaled_error", "overspeed", "integration_failed", "steps"}
+    assert row["success"] and abs(row["J_ratio"] - 1) < 1e-6 and row["steps"] == 64
+    assert row["final_error"][0] is None and row["final_error"][2] is None  # free components
+    assert doc["tasks"][2]["J_star"] == 1e9  # given J* is used as is
+    assert len(list(cache.glob("*.npz"))) == 3  # the open-loop agent's u* of the third task is cached too
+    assert set(doc["aggregate"]) >= {"n_tasks", "success_rate", "success_rate_3x", "success_rate_10x", "J_ratio",
+                                     "J_regret", "scaled_error", "success_vs_tolerance"}
+
+
+def test_suites_are_seeded_held_out_and_optimal():
+    for name, spec in SUITES.items():
+        s = load_suite(name)
+        assert len(s) >= 200 and s.seed in RESERVED_SEEDS and s.env_id == spec.env_id
+        assert len({t.x0 for t in s.tasks}) == len(s)
+    with pytest.raises(ValueError, match="reserved"):
+        check_training_seed(7_000_001)
+    s = load_suite("shoulder-heldout", 3)
+    fresh = optimal_references(list(s.tasks), ENV, cache_dir=None)
+    for a, b in zip(s.references, fresh):
+        assert abs(a.J_star - b.J_star) <= 1e-6 * b.J_star
+        sol = solution_from_reference(a, "shoulder")
+        assert sol.success and abs(sol.cost - a.J_star) <= 1e-6 * a.J_star
+    train = TaskSampler("shoulder").sample_many(200, seed=0)
+    assert not {t.x0 for t in train} & {t.x0 for t in load_suite("shoulder-heldout").tasks}
+
+
+def test_load_agent_errors():
+    with pytest.raises(ValueError, match="needs env_id"):
+        load_agent("zero")
+    with pytest.raises(ValueError, match="neither a built-in"):
+        load_agent("no-such-agent", env_id=ENV)
+    with pytest.raises(ValueError, match="unknown env id"):
+        load_agent("zero", env_id="CartPole-v1")
+    a = load_agent("random", env_id=ENV)
+    act, state = a.predict(np.zeros(18, dtype=np.float32))
+    assert act.shape == (1,) and state is None and -1 <= act[0] <= 1
