@@ -38,7 +38,7 @@ def test_bc_train_save_load_evaluate(tmp_path, refs):
     obs = demos.obs[:50]
     assert np.array_equal(agent.predict(obs)[0], loaded.predict(obs)[0])
     meta = json.loads((tmp_path / "bc" / "agent.json").read_text())
-    assert meta["kind"] == "bc" and meta["feature_kind"] == "errors"
+    assert meta["kind"] == "bc" and meta["feature_kind"] == "invariant"
     assert json.loads((tmp_path / "bc" / "config.json").read_text())["bc"]["hidden"] == [32, 32]
     res = evaluate_suite(loaded, "shoulder-heldout", 4)
     assert res.aggregate["n_tasks"] == 4 and res.agent["kind"] == "bc"
