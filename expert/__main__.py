@@ -1,6 +1,6 @@
 """Command line of the expert (a thin layer over :func:`expert.solve`).
 
-    python -m expert solve --paper-problem 1 [--N 64] [--json] [--plot out.png]
+    python -m expert solve --paper-problem 1 [--N 64] [--T 1] [--json] [--plot out.png]
     python -m expert solve --passive shoulder --x0 0 0 5 0 --xf free 3.14159 free 0 --T 1 --N 64 [--json]
     python -m expert table [--N 64] [--out table.md]
     python -m expert paper [--N 64] [--out out/paper]
@@ -10,6 +10,14 @@ short summary.  ``--plot out.png`` writes ``out.png`` (control and states) and `
 ``table`` solves the paper's four problems from the default initialiser and prints a Markdown table
 beside the paper's numbers; ``paper`` does the same and writes the table, each Solution as JSON and its
 figures into a folder (what ``make run`` calls).  Exit status 0 when every solve converged, 1 otherwise, 2 for bad arguments.
+
+Every argument is checked before any solve starts; a bad one ends the program with exit status 2 and one
+line on stderr naming the argument and what it allows (no traceback): ``--N`` an integer in [2, 100000],
+``--T`` a number in [1e-3, 1e3] s (with ``--paper-problem``: the paper's boundary conditions with this
+horizon instead of T = 1 s), ``--x0`` four finite numbers, ``--xf`` four finite numbers or the word
+``free``, ``--tol`` in [1e-15, 1e-2], ``--max-iter`` in [1, 10000], ``--n-starts`` in [1, 1000], ``--seed``
+an integer >= 0, ``--plot``/``--out`` paths that can be written, with an image suffix Matplotlib knows for
+``--plot``.  A task the passive shoulder cannot reach is reported the same way.
 """
 
 from __future__ import annotations
@@ -19,7 +27,9 @@ import json
 import sys
 from typing import Sequence
 
+from rr_env._cli import Parser, finite_float, float_in, image_suffixes, int_in, output_dir, output_file
 from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c
+from rr_env.tasks import N_MAX, T_RANGE
 from expert.problem import Problem, paper_problem
 from expert.solver import Solution, SolverOptions, solve
 
@@ -33,19 +43,12 @@ PAPER = {
 
 
 def _value(s: str) -> float | None:
-    if s.lower() in ("free", "none", "nan"):
+    if s == "free":
         return None
     try:
-        return float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number or 'free', got {s!r}") from None
-
-
-def _number(s: str) -> float:
-    v = _value(s)
-    if v is None:
-        raise argparse.ArgumentTypeError("x0 components cannot be free")
-    return v
+        return finite_float(s)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected a finite number or 'free', got {s!r}") from None
 
 
 def _options(a: argparse.Namespace) -> SolverOptions:
@@ -54,22 +57,25 @@ def _options(a: argparse.Namespace) -> SolverOptions:
 
 def _add_solver_args(p: argparse.ArgumentParser) -> None:
     d = SolverOptions()
-    p.add_argument("--N", type=int, default=64, help="number of subintervals (default 64)")
-    p.add_argument("--tol", type=float, default=d.tol, help=f"relative residual tolerance (default {d.tol:g})")
-    p.add_argument("--max-iter", type=int, default=d.max_iter, help=f"Newton iterations per start ({d.max_iter})")
-    p.add_argument("--n-starts", type=int, default=d.n_starts, help=f"default starts ({d.n_starts})")
-    p.add_argument("--seed", type=int, default=d.seed, help="seed of the random starts (0)")
+    p.add_argument("--N", type=int_in(2, N_MAX), default=64, help=f"number of subintervals, 2..{N_MAX} (default 64)")
+    p.add_argument("--tol", type=float_in(1e-15, 1e-2), default=d.tol,
+                   help=f"relative residual tolerance in [1e-15, 1e-2] (default {d.tol:g})")
+    p.add_argument("--max-iter", type=int_in(1, 10_000), default=d.max_iter,
+                   help=f"Newton iterations per start, 1..10000 ({d.max_iter})")
+    p.add_argument("--n-starts", type=int_in(1, 1000), default=d.n_starts, help=f"default starts, 1..1000 ({d.n_starts})")
+    p.add_argument("--seed", type=int_in(0), default=d.seed, help="seed of the random starts, an integer >= 0 (0)")
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m expert", description=__doc__.split("\n")[0])
+    ap = Parser(prog="python -m expert", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("solve", help="solve one problem")
     s.add_argument("--paper-problem", type=int, choices=(1, 2, 3, 4), help="the paper's problem k")
     s.add_argument("--passive", choices=("elbow", "shoulder"), help="passive joint of a custom task")
-    s.add_argument("--x0", type=_number, nargs=4, metavar="V", help="initial state th1 th2 dth1 dth2")
+    s.add_argument("--x0", type=finite_float, nargs=4, metavar="V", help="initial state th1 th2 dth1 dth2")
     s.add_argument("--xf", type=_value, nargs=4, metavar="V", help="target state, 'free' for a free component")
-    s.add_argument("--T", type=float, default=1.0, help="horizon [s] (default 1)")
+    s.add_argument("--T", type=float_in(*T_RANGE, unit=" s"), default=None,
+                   help="horizon [s] in [1e-3, 1e3] (default 1; with --paper-problem it replaces the paper's T = 1)")
     _add_solver_args(s)
     s.add_argument("--json", action="store_true", help="print the Solution as one JSON object")
     s.add_argument("--plot", metavar="OUT.png", help="write the figures (controls/states and stroboscope)")
@@ -137,15 +143,12 @@ def table(N: int, options: SolverOptions, solutions: dict[int, Solution] | None 
     return "\n".join(rows), ok
 
 
-def _paper(N: int, opts: SolverOptions, out: str) -> int:
-    from pathlib import Path
-
+def _paper(N: int, opts: SolverOptions, folder) -> int:
     from expert.plotting import plot_solution
 
-    folder = Path(out)
-    folder.mkdir(parents=True, exist_ok=True)
     solutions = solve_paper(N, opts)
     text, ok = table(N, opts, solutions)
+    folder.mkdir(parents=True, exist_ok=True)
     (folder / "table.md").write_text(text + "\n")
     for k, sol in solutions.items():
         (folder / f"problem_{k}.json").write_text(json.dumps(sol.to_dict()) + "\n")
@@ -155,40 +158,53 @@ def _paper(N: int, opts: SolverOptions, out: str) -> int:
     return 0 if ok else 1
 
 
+def _problem(a: argparse.Namespace, ap: argparse.ArgumentParser) -> Problem:
+    if a.paper_problem is not None:
+        if a.passive or a.x0 or a.xf:
+            ap.error("--paper-problem cannot be combined with --passive/--x0/--xf")
+        problem = paper_problem(a.paper_problem, N=a.N)
+        if a.T is not None:
+            problem = Problem(problem.passive, problem.x0, problem.xf, a.T, a.N, problem.params)
+        return problem
+    if not (a.passive and a.x0 and a.xf):
+        ap.error("give --paper-problem K, or all of --passive, --x0 and --xf")
+    return Problem(passive=a.passive, x0=tuple(a.x0), xf=tuple(a.xf), T=1.0 if a.T is None else a.T, N=a.N)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = _parser()
     a = ap.parse_args(argv)
-    try:
+    try:  # everything is checked before the first solve
         opts = _options(a)
         if a.cmd == "paper":
-            return _paper(a.N, opts, a.out)
-        if a.cmd == "table":
-            text, ok = table(a.N, opts)
-            print(text)
-            if a.out:
-                with open(a.out, "w") as fh:
-                    fh.write(text + "\n")
-            return 0 if ok else 1
-        if a.paper_problem is not None:
-            if a.passive or a.x0 or a.xf:
-                ap.error("--paper-problem cannot be combined with --passive/--x0/--xf")
-            problem = paper_problem(a.paper_problem, N=a.N)
+            out = output_dir(a.out, "--out")
+        elif a.cmd == "table":
+            out = None if a.out is None else output_file(a.out, "--out")
         else:
-            if not (a.passive and a.x0 and a.xf):
-                ap.error("give --paper-problem K, or all of --passive, --x0 and --xf")
-            problem = Problem(passive=a.passive, x0=tuple(a.x0), xf=tuple(a.xf), T=a.T, N=a.N)
+            problem = _problem(a, ap)
+            plot = None if a.plot is None else output_file(a.plot, "--plot", image_suffixes())
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"{ap.prog} {a.cmd}: error: {exc}", file=sys.stderr)
         return 2
+    if a.cmd == "paper":
+        return _paper(a.N, opts, out)
+    if a.cmd == "table":
+        text, ok = table(a.N, opts)
+        print(text)
+        if out is not None:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(text + "\n")
+        return 0 if ok else 1
     sol = solve(problem, options=opts)
     if a.json:
         print(json.dumps(sol.to_dict()))
     else:
         print(_summary(sol))
-    if a.plot:
+    if plot is not None:
         from expert.plotting import plot_solution
 
-        paths = plot_solution(sol, a.plot)
+        plot.parent.mkdir(parents=True, exist_ok=True)
+        paths = plot_solution(sol, plot)
         if not a.json:
             print("figures: " + ", ".join(str(p) for p in paths))
     return 0 if sol.success else 1

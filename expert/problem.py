@@ -16,7 +16,7 @@ import numpy as np
 
 from rr_env.dynamics import check_passive
 from rr_env.params import ArmParams
-from rr_env.tasks import PAPER_TASK_PASSIVE, Task, implied_components, paper_task
+from rr_env.tasks import PAPER_TASK_PASSIVE, Task, check_N, check_T, implied_components, paper_task
 
 __all__ = ["Problem", "paper_problem"]
 
@@ -34,14 +34,16 @@ class Problem:
     | ``passive`` | ``"elbow"`` (shoulder actuated, eq. 40) or ``"shoulder"`` (elbow actuated, eq. 56-57) | - |
     | ``x0`` | initial state (theta1, theta2, dtheta1, dtheta2) | rad, rad, rad/s, rad/s |
     | ``xf`` | target state; ``None`` marks a free final component (initial-value problem) | same |
-    | ``T`` | horizon t_F - t_I (> 0) | s |
-    | ``N`` | number of subintervals of the hat-function discretisation (>= 2); ``h = T / N`` | - |
-    | ``params`` | arm parameters | - |
+    | ``T`` | horizon t_F - t_I, in ``[1e-3, 1e3]`` | s |
+    | ``N`` | number of subintervals of the hat-function discretisation, an integer in ``[2, 100_000]``; ``h = T / N`` | - |
+    | ``params`` | arm parameters (any :class:`rr_env.ArmParams`: the solver works in units where alpha = 3.5, :mod:`expert.scaling`) | - |
 
-    Construction validates everything and raises ``ValueError`` with a precise message: wrong lengths,
-    NaN/inf, ``T <= 0``, ``N`` not an integer >= 2, no fixed target component, an unknown passive joint, and
-    a target that the passive shoulder's conservation laws make unreachable
-    (:func:`rr_env.tasks.implied_components`).
+    Numbers may be Python or numpy scalars; state components must be finite with ``|v| <= 1e6`` (the limits
+    of :mod:`rr_env.tasks`).  Construction validates everything and raises ``ValueError`` with a precise
+    message: wrong lengths, NaN/inf, values out of range, ``N`` not an integer, no fixed target component, an
+    unknown passive joint, and a target that the passive shoulder's conservation laws make unreachable
+    (:func:`rr_env.tasks.implied_components`).  The memory of a solve grows as ``N`` (about 10 kB per
+    subinterval), its time about linearly.
     """
 
     passive: str
@@ -52,17 +54,17 @@ class Problem:
     params: ArmParams = field(default_factory=ArmParams)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.passive, str):
+        if not isinstance(self.passive, str) or self.passive not in ("elbow", "shoulder"):
             raise ValueError(f"Problem.passive must be 'elbow' or 'shoulder', got {self.passive!r}")
         check_passive(self.passive)
         if not isinstance(self.params, ArmParams):
             raise ValueError(f"Problem.params must be an rr_env.ArmParams, got {type(self.params).__name__}")
+        check_N(self.N, "Problem.N", minimum=2)
+        check_T(self.T, "Problem.T")
         try:
             task = Task(x0=self.x0, xf=self.xf, T=self.T, N=self.N)
         except ValueError as exc:
             raise _task_error(exc) from None
-        if task.N < 2:
-            raise ValueError(f"Problem.N must be an integer >= 2, got {self.N!r}")
         object.__setattr__(self, "x0", task.x0)
         object.__setattr__(self, "xf", task.xf)
         object.__setattr__(self, "T", task.T)
@@ -131,8 +133,14 @@ class Problem:
         if missing:
             raise ValueError(f"problem dict is missing the keys {missing}")
         params = d.get("params")
-        return cls(passive=d["passive"], x0=tuple(d["x0"]), xf=tuple(d["xf"]), T=d.get("T", 1.0),
-                   N=d.get("N", 64), params=ArmParams(**params) if isinstance(params, dict) else ArmParams())
+        if params is None:
+            params = ArmParams()
+        elif isinstance(params, dict):
+            names = set(ArmParams().to_dict())
+            if set(params) - names:
+                raise ValueError(f"unknown params keys {sorted(set(params) - names)}; ArmParams has {sorted(names)}")
+            params = ArmParams(**params)
+        return cls(passive=d["passive"], x0=d["x0"], xf=d["xf"], T=d.get("T", 1.0), N=d.get("N", 64), params=params)
 
     def describe(self) -> str:
         """One line: passive joint, x0 -> xf (free as 'free'), T, N."""
@@ -151,6 +159,7 @@ def paper_problem(k: int, N: int = 64, params: ArmParams | None = None) -> Probl
     | 3 | shoulder | (0, 0, 0, 0)     | (free, pi, 0, 0)        | theta1(T) = -1.10248 |
     | 4 | shoulder | (0, 0, 5, 0)     | (free, pi, free, 0)     | theta1(T) = 6.17172, dtheta1(T) = 9.00163 |
     """
+    check_N(N, "Problem.N", minimum=2)
     task = paper_task(k, N=N)
     return Problem.from_task(task, PAPER_TASK_PASSIVE[int(k)], params)
 

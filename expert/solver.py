@@ -36,6 +36,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from expert import discretization as dz
+from expert import scaling as _scaling
 from expert.globalization import regularized_newton
 from expert.initial import Start, default_starts, warm_start
 from expert.newton import NewtonResult, damped_newton
@@ -73,14 +74,25 @@ class SolverOptions:
     fallback: bool = True
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol) and self.tol > 0):
-            raise ValueError(f"SolverOptions.tol must be a positive number, got {self.tol!r}")
-        for name in ("max_iter", "n_starts", "max_starts"):
+        # Limits: tol in [1e-15, 1e-2]; max_iter in [1, 10_000]; n_starts, max_starts in [1, 1000]; seed an
+        # integer >= 0 (numpy's generators take no negative seeds); fallback a bool.  numpy scalars are accepted.
+        from numbers import Integral, Real
+
+        tol = self.tol
+        if isinstance(tol, (bool, np.bool_)) or not isinstance(tol, Real) or not 1e-15 <= float(tol) <= 1e-2:
+            raise ValueError(f"SolverOptions.tol must be a number in [1e-15, 1e-2], got {tol!r}")
+        object.__setattr__(self, "tol", float(tol))
+        for name, hi in (("max_iter", 10_000), ("n_starts", 1000), ("max_starts", 1000), ("seed", None)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"SolverOptions.{name} must be a positive integer, got {v!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ValueError(f"SolverOptions.seed must be an integer, got {self.seed!r}")
+            lo = 0 if name == "seed" else 1
+            if (isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral) or int(v) < lo
+                    or (hi is not None and int(v) > hi)):
+                allowed = "an integer >= 0" if hi is None else f"an integer in [{lo}, {hi}]"
+                raise ValueError(f"SolverOptions.{name} must be {allowed}, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        if not isinstance(self.fallback, (bool, np.bool_)):
+            raise ValueError(f"SolverOptions.fallback must be True or False, got {self.fallback!r}")
+        object.__setattr__(self, "fallback", bool(self.fallback))
 
 
 class StartReport(NamedTuple):
@@ -232,6 +244,9 @@ def solve(problem: Problem, *, guess: Solution | None = None, options: SolverOpt
     ``options``: :class:`SolverOptions` (defaults documented there).  Never raises for a failed solve:
     check ``success`` / ``status`` / ``message``.  Invalid arguments raise ``ValueError``.
     """
+    scaled = _scaling.canonical(problem, guess)  # solve in canonical units (expert.scaling), map back
+    if scaled is not None:
+        return scaled.restore(solve(scaled.problem, guess=scaled.guess, options=options))
     t0 = time.perf_counter()
     if not isinstance(problem, Problem):
         raise ValueError(f"problem must be an expert.Problem, got {type(problem).__name__}")

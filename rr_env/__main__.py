@@ -1,23 +1,34 @@
-"""Command line: ``python -m rr_env demo --out out/demo [--seed 0]`` (a thin layer over :func:`rr_env.demo.run_demo`)."""
+"""Command line: ``python -m rr_env demo --out out/demo [--seed 0]`` (a thin layer over :func:`rr_env.demo.run_demo`).
+
+``--seed`` is an integer >= 0, ``--out`` a folder that exists or can be created and written.  Both are
+checked before any episode runs; a bad value ends the program with exit status 2 and one line on stderr.
+"""
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
+from rr_env._cli import Parser, int_in, output_dir
+
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m rr_env", description="rr_env command line")
+    parser = Parser(prog="python -m rr_env", description="rr_env command line")
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="roll out one episode of each environment and write pictures")
-    demo.add_argument("--out", type=Path, default=Path("out/demo"), help="output directory (default: out/demo)")
-    demo.add_argument("--seed", type=int, default=0, help="seed of the demo controller's noise (default: 0)")
+    demo.add_argument("--out", default="out/demo", help="output directory (default: out/demo)")
+    demo.add_argument("--seed", type=int_in(0), default=0,
+                      help="seed of the demo controller's noise, an integer >= 0 (default: 0)")
     args = parser.parse_args(argv)
     if args.command == "demo":
+        try:
+            out = output_dir(args.out, "--out")
+        except ValueError as exc:
+            print(f"{parser.prog} demo: error: {exc}", file=sys.stderr)
+            return 2
         from rr_env.demo import run_demo
 
-        for path in run_demo(args.out, seed=args.seed):
+        for path in run_demo(Path(out), seed=args.seed):
             print(path)
     return 0
 

@@ -31,8 +31,22 @@ class DemoEpisode:
         self.passive, self.states, self.torques, self.frames, self.info = passive, states, torques, frames, info
 
 
+def _check(passive: str, seed: int, frame_every: int = 1) -> None:
+    from numbers import Integral
+
+    if passive not in _DEMO_TASK:
+        raise ValueError(f"passive must be 'elbow' or 'shoulder', got {passive!r}")
+    for name, v, lo in (("seed", seed, 0), ("frame_every", frame_every, 1)):
+        if isinstance(v, bool) or not isinstance(v, Integral) or v < lo:
+            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+
+
 def run_episode(passive: str, seed: int = 0, frame_every: int = 1) -> DemoEpisode:
-    """Roll out the demo controller on the paper problem of ``passive`` and record states and frames."""
+    """Roll out the demo controller on the paper problem of ``passive`` and record states and frames.
+
+    ``seed`` (an integer >= 0) seeds the controller's noise; ``ValueError`` for bad arguments.
+    """
+    _check(passive, seed, frame_every)
     env = gym.make(ENV_IDS[passive], task=_DEMO_TASK[passive], render_mode="rgb_array")
     rng = np.random.default_rng(seed)
     kp, kd = _GAINS[passive]
@@ -69,6 +83,7 @@ def run_demo(out_dir: Path, seed: int = 0) -> list[Path]:
     """Write ``<id>_frames.png`` and ``<id>_stroboscope.png`` for both environments into ``out_dir``; return the paths."""
     import matplotlib.image
 
+    _check("elbow", seed)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []

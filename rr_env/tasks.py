@@ -8,6 +8,18 @@ A :class:`Task` is one episode of the environments and one problem of the expert
 control step.  :func:`paper_task` gives the paper's four problems, :class:`TaskSampler` a documented,
 seedable distribution of tasks, and :func:`implied_components` checks a task against the conservation laws
 of the passive shoulder (eq. 58 and 62) and tells which fixed target components are implied by them.
+
+## Limits
+
+| quantity | allowed | constant |
+|----------|---------|----------|
+| ``T`` | ``[1e-3, 1e3]`` s | :data:`T_RANGE` |
+| ``N`` | integers ``1 .. 100_000`` (the env; the expert needs ``N >= 2``) | :data:`N_MAX` |
+| each component of ``x0`` and ``xf`` | finite, ``|v| <= 1e6`` (rad or rad/s) | :data:`STATE_MAX` |
+
+Beyond these the numbers stop meaning anything physical (a step of ``1e-8`` s or a horizon of hours for an
+arm whose natural time scale is a second; angles whose float64 spacing exceeds 1e-10 rad), and a task is
+rejected at construction instead of failing inside a step.
 """
 
 from __future__ import annotations
@@ -31,10 +43,20 @@ __all__ = [
     "TaskSampler",
     "wrap_angle",
     "STATE_NAMES",
+    "T_RANGE",
+    "N_MAX",
+    "STATE_MAX",
 ]
 
 STATE_NAMES: tuple[str, str, str, str] = ("theta1", "theta2", "dtheta1", "dtheta2")
 _TASK_KEYS = ("x0", "xf", "T", "N")
+
+T_RANGE: tuple[float, float] = (1e-3, 1e3)
+"""Allowed horizons T [s]."""
+N_MAX = 100_000
+"""Largest number of control steps N."""
+STATE_MAX = 1e6
+"""Largest magnitude of a state component (rad or rad/s) in x0 and xf."""
 
 
 def wrap_angle(a):
@@ -47,12 +69,35 @@ def wrap_angle(a):
 
 
 def _real(value: Any, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (Real, np.floating, np.integer)):
         raise ValueError(f"{what} must be a real number, got {value!r}")
     v = float(value)
     if not math.isfinite(v):
         raise ValueError(f"{what} must be finite, got {value!r}")
     return v
+
+
+def _state(value: Any, what: str) -> float:
+    v = _real(value, what)
+    if abs(v) > STATE_MAX:
+        raise ValueError(f"{what} must lie in [-{STATE_MAX:g}, {STATE_MAX:g}], got {value!r}")
+    return v
+
+
+def check_T(value: Any, what: str = "Task.T") -> float:
+    """``value`` as a float horizon [s] in :data:`T_RANGE`, else ``ValueError`` naming ``what``."""
+    T = _real(value, what)
+    lo, hi = T_RANGE
+    if not lo <= T <= hi:
+        raise ValueError(f"{what} must lie in [{lo:g}, {hi:g}] s, got {value!r}")
+    return T
+
+
+def check_N(value: Any, what: str = "Task.N", minimum: int = 1) -> int:
+    """``value`` as an int number of steps in ``[minimum, N_MAX]``, else ``ValueError`` naming ``what``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, Integral) or not minimum <= int(value) <= N_MAX:
+        raise ValueError(f"{what} must be an integer in [{minimum}, {N_MAX}], got {value!r}")
+    return int(value)
 
 
 def _four(value: Any, name: str) -> tuple:
@@ -77,11 +122,12 @@ class Task:
     |-------|---------|------|
     | ``x0`` | initial state (theta1, theta2, dtheta1, dtheta2) | rad, rad, rad/s, rad/s |
     | ``xf`` | target state, ``None`` for a free component | same |
-    | ``T``  | horizon (> 0) | s |
-    | ``N``  | number of control steps (positive int); the control step is ``dt = T / N`` | - |
+    | ``T``  | horizon, in ``[1e-3, 1e3]`` | s |
+    | ``N``  | number of control steps, an integer in ``[1, 100_000]``; the control step is ``dt = T / N`` | - |
 
-    Invalid values raise ``ValueError`` naming the field: wrong length, NaN/inf, ``T <= 0``, ``N`` not a
-    positive integer, or a target without any fixed component.
+    Numbers may be Python or numpy scalars; state components must be finite with ``|v| <= 1e6``.  Invalid
+    values raise ``ValueError`` naming the field and the allowed range: wrong length, NaN/inf, out of range,
+    ``N`` not an integer, or a target without any fixed component (limits in the module docstring).
     """
 
     x0: tuple[float, float, float, float]
@@ -90,22 +136,19 @@ class Task:
     N: int = 64
 
     def __post_init__(self) -> None:
-        x0 = tuple(_real(v, f"Task.x0[{i}] ({STATE_NAMES[i]})") for i, v in enumerate(_four(self.x0, "x0")))
+        x0 = tuple(_state(v, f"Task.x0[{i}] ({STATE_NAMES[i]})") for i, v in enumerate(_four(self.x0, "x0")))
         xf = tuple(
-            None if v is None else _real(v, f"Task.xf[{i}] ({STATE_NAMES[i]})")
+            None if v is None else _state(v, f"Task.xf[{i}] ({STATE_NAMES[i]})")
             for i, v in enumerate(_four(self.xf, "xf"))
         )
         if all(v is None for v in xf):
             raise ValueError("Task.xf must fix at least one component (all four are None)")
-        T = _real(self.T, "Task.T")
-        if T <= 0.0:
-            raise ValueError(f"Task.T must be positive, got {self.T!r}")
-        if isinstance(self.N, bool) or not isinstance(self.N, Integral) or int(self.N) < 1:
-            raise ValueError(f"Task.N must be a positive integer, got {self.N!r}")
+        T = check_T(self.T, "Task.T")
+        N = check_N(self.N, "Task.N")
         object.__setattr__(self, "x0", x0)
         object.__setattr__(self, "xf", xf)
         object.__setattr__(self, "T", T)
-        object.__setattr__(self, "N", int(self.N))
+        object.__setattr__(self, "N", N)
 
     @property
     def dt(self) -> float:
@@ -162,8 +205,8 @@ def paper_task(k: int, N: int = 64) -> Task:
     return Task(x0=x0, xf=xf, T=1.0, N=N)
 
 
-def _close(a: float, b: float, rtol: float, scale: float) -> bool:
-    return abs(a - b) <= rtol * (1.0 + abs(scale))
+def _close(a: float, b: float, rtol: float, scale: float, floor: float = 1.0) -> bool:
+    return abs(a - b) <= rtol * (floor + abs(scale))
 
 
 def implied_components(
@@ -177,7 +220,7 @@ def implied_components(
     ``Phi = rr_env.dynamics.holonomic_offset`` (eq. 62 for ``p = 0``).  Hence:
 
     * ``xf`` fixes th2, dth1 and dth2: dth1(T) is implied by ``p(x0) = p(xf)`` -> index 2 is returned; a fixed
-      dth1 that disagrees (beyond ``rtol * (1 + |p|)``) raises ``ValueError``.
+      dth1 that disagrees (beyond ``rtol * (p_ref + |p|)``, ``p_ref = alpha / T``) raises ``ValueError``.
     * ``xf`` fixes th2 and dth1 but not dth2: dth2(T) follows from the momentum; if ``delta + beta cos th2f = 0``
       the fixed dth1 must match the momentum, else ``ValueError``.
     * ``xf`` fixes dth1 and dth2 but not th2: some ``cos th2 in [-1, 1]`` must satisfy ``p(x0) = p(xf)``, else
@@ -198,19 +241,22 @@ def implied_components(
     p0 = float(dynamics.momentum_c(params, x0[1], x0[2], x0[3]))
     implied: list[int] = []
     prefix = "task unreachable with a passive shoulder: "
+    # Momentum comparisons are relative to p_ref = alpha / T (and angles are dimensionless), so the verdict does
+    # not change when the arm's masses and inertias, or the task's time scale, are rescaled.
+    p_ref = al / task.T
 
     if th2f is not None and w1f is not None:
         b11, b12, _ = dynamics.mass_matrix_c(params, th2f)
         if w2f is not None:
             required = (p0 - b12 * w2f) / b11
-            if not _close(b11 * w1f + b12 * w2f, p0, rtol, p0):
+            if not _close(b11 * w1f + b12 * w2f, p0, rtol, p0, p_ref):
                 raise ValueError(
                     prefix + f"the target's dtheta1 = {w1f!r} contradicts the conserved momentum (eq. 58) "
                     f"p(x0) = {p0!r}, which requires dtheta1(T) = {required!r} "
                     f"(given theta2(T) = {th2f!r}, dtheta2(T) = {w2f!r})"
                 )
             implied.append(2)
-        elif abs(b12) <= rtol and not _close(b11 * w1f, p0, rtol, p0):
+        elif abs(b12) <= rtol * al and not _close(b11 * w1f, p0, rtol, p0, p_ref):
             raise ValueError(
                 prefix + f"the target's dtheta1 = {w1f!r} contradicts the conserved momentum (eq. 58) "
                 f"p(x0) = {p0!r}, which requires dtheta1(T) = {p0 / b11!r} at theta2(T) = {th2f!r}"
@@ -219,8 +265,8 @@ def implied_components(
         # p0 = alpha w1 + delta w2 + beta cos(th2) (2 w1 + w2): solve for cos(th2).
         coeff = be * (2.0 * w1f + w2f)
         rest = p0 - al * w1f - de * w2f
-        if abs(coeff) <= rtol * (1.0 + abs(p0)):
-            ok = _close(rest, 0.0, rtol, p0)
+        if abs(coeff) <= rtol * (p_ref + abs(p0)):
+            ok = _close(rest, 0.0, rtol, p0, p_ref)
         else:
             ok = abs(rest / coeff) <= 1.0 + rtol
         if not ok:
@@ -231,7 +277,7 @@ def implied_components(
 
     if th1f is not None and th2f is not None:
         holo = float(dynamics.holonomic_theta1(params, np.asarray(x0), th2f))
-        if _close(p0, 0.0, rtol, 0.0):
+        if _close(p0, 0.0, rtol, 0.0, p_ref):
             if abs(wrap_angle(th1f - holo)) > rtol * (1.0 + abs(holo)):
                 raise ValueError(
                     prefix + f"the target's theta1 = {th1f!r} contradicts the holonomic constraint (eq. 62) "
@@ -255,7 +301,10 @@ def implied_components(
 
 
 def _pair(value: Any, name: str, positive: bool = False) -> tuple[float, float]:
-    items = tuple(value) if not isinstance(value, (str, bytes)) else ()
+    try:
+        items = tuple(value) if not isinstance(value, (str, bytes)) else ()
+    except TypeError:
+        items = ()
     if len(items) != 2:
         raise ValueError(f"TaskSampler.{name} must be a pair (low, high), got {value!r}")
     lo, hi = (_real(v, f"TaskSampler.{name}") for v in items)
@@ -263,6 +312,10 @@ def _pair(value: Any, name: str, positive: bool = False) -> tuple[float, float]:
         raise ValueError(f"TaskSampler.{name} must have low <= high, got {value!r}")
     if positive and lo <= 0.0:
         raise ValueError(f"TaskSampler.{name} must be positive, got {value!r}")
+    if name == "T_range" and not (T_RANGE[0] <= lo and hi <= T_RANGE[1]):
+        raise ValueError(f"TaskSampler.T_range must lie within [{T_RANGE[0]:g}, {T_RANGE[1]:g}] s, got {value!r}")
+    if name != "T_range" and max(abs(lo), abs(hi)) > STATE_MAX / 4:
+        raise ValueError(f"TaskSampler.{name} must lie within [-{STATE_MAX / 4:g}, {STATE_MAX / 4:g}], got {value!r}")
     return lo, hi
 
 
@@ -304,12 +357,10 @@ class TaskSampler:
         object.__setattr__(self, "velocity_range", _pair(self.velocity_range, "velocity_range"))
         for name in ("elbow_delta", "shoulder_delta"):
             v = _real(getattr(self, name), f"TaskSampler.{name}")
-            if v < 0.0:
-                raise ValueError(f"TaskSampler.{name} must be non-negative, got {v!r}")
+            if not 0.0 <= v <= STATE_MAX / 4:
+                raise ValueError(f"TaskSampler.{name} must lie in [0, {STATE_MAX / 4:g}], got {v!r}")
             object.__setattr__(self, name, v)
-        if isinstance(self.N, bool) or not isinstance(self.N, Integral) or int(self.N) < 1:
-            raise ValueError(f"TaskSampler.N must be a positive integer, got {self.N!r}")
-        object.__setattr__(self, "N", int(self.N))
+        object.__setattr__(self, "N", check_N(self.N, "TaskSampler.N"))
 
     @cached_property
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -365,8 +416,10 @@ class TaskSampler:
         return Task(x0=x0, xf=xf, T=T, N=self.N)
 
     def sample_many(self, n: int, seed: int) -> list[Task]:
-        """A reproducible suite of ``n`` tasks drawn with ``np.random.default_rng(seed)``."""
+        """A reproducible suite of ``n`` tasks drawn with ``np.random.default_rng(seed)`` (``seed`` an int >= 0)."""
         if isinstance(n, bool) or not isinstance(n, Integral) or n < 0:
             raise ValueError(f"n must be a non-negative integer, got {n!r}")
-        rng = np.random.default_rng(seed)
+        if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, Integral) or int(seed) < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        rng = np.random.default_rng(int(seed))
         return [self.sample(rng) for _ in range(int(n))]
