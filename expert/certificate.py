@@ -1,0 +1,336 @@
+"""Second-order certificate: is a stationary point of the discrete system (38)-(39) a strict local minimum?
+
+## The discrete problem as a constrained minimisation
+
+The residual R of :mod:`expert.discretization` is the gradient of the discrete functional
+``I_h = sum_k h G(z_k)``.  ``G = u^2 + lam . c`` is linear in the multipliers, so with the primal unknowns
+``p`` (x1..x4 and X5 at the nodes 1..N, minus the fixed final components) and the interval multipliers
+``mu_k = X^d_{k+1} - X^d_k = h lam_k`` (``X^d`` = X6..X9, ``X^d_0 = 0``)
+
+    I_h(p, X^d) = L(p, mu) = J(p) + sum_{k=0}^{N-1} mu_k . c_k(p),     J = sum_k h u_k^2,
+
+the Lagrangian of  ``min_p J(p)  s.t.  c_k(p) = 0`` (``4 N`` constraints: the implicit-midpoint dynamics of
+every interval).  A stationary point of (38)-(39) is a KKT point of that problem.
+
+## The test
+
+The second-order sufficient condition (a strict local minimum when ``A = dc/dp`` has full row rank and the
+Hessian of L is positive definite on ``ker A``) is an inertia test on the KKT matrix
+``K = [[W, A^T], [A, 0]]``, ``W = d^2 L / dp^2``: it holds iff
+
+    inertia(K) = (n_p, 4 N, 0)          (positive, negative, zero eigenvalues)
+
+(Gould 1985; Nocedal & Wright, Thm 16.3).  More negative eigenvalues than constraints (and none zero) means a
+direction of negative curvature on the constraint set: the point is a saddle or a maximum, **not** a local
+minimum (the second-order necessary condition fails; ``K`` nonsingular implies full-rank ``A``).  A zero
+eigenvalue leaves the question open (``local_minimum = None``).
+
+The matrix used is the Hessian of ``I_h`` in the solver's own unknowns ``(p, X^d)``: the Jacobian dR/dU of
+:func:`expert.discretization.blocks` with the rows **and** columns of the fixed final components deleted
+(their rows in dR/dU are unit rows; eliminating them is the same as treating those values as constants).
+It is ``T^T K T`` with ``T = diag(I, D)`` and ``mu = D X^d`` (``D`` unit lower bidiagonal per component, so
+invertible), a congruence: by Sylvester's law of inertia it has the inertia of ``K``.  The tests check this
+against a KKT matrix built from scratch in the ``(p, mu)`` form.
+
+## O(N) computation
+
+The matrix is symmetric block tridiagonal with 9x9 blocks.  The block
+LDL^T recursion ``S_1 = D_1``, ``S_{k+1} = D_{k+1} - L_k S_k^{-1} L_k^T`` gives, by Haynsworth's inertia
+additivity, ``inertia = sum_k inertia(S_k)`` whenever every ``S_k`` is nonsingular.  Each ``S_k`` is
+diagonalised (``eigh``), which gives its inertia and its inverse; a pivot block with an eigenvalue below
+``pivot_rtol`` times its largest sends the computation to the dense fallback (``scipy.linalg.eigh`` of the
+whole matrix, O(N^3); also used for ``N <= dense_below``).  ``Certificate.method`` says which one ran.  The
+matrix is first equilibrated by a symmetric Ruiz scaling (a diagonal congruence, inertia unchanged): its
+entries range from ``h/4`` to ``1/h`` times the problem's scales, and unscaled pivot blocks reach eigenvalue
+ratios of 1e-11 already at N = 16 (1e-5 after scaling).  The recursion and the scaling are compiled
+(numba); at N = 64 a certificate takes about 1 ms (``benchmarks/certificate_cost.py``).
+
+To keep all blocks 9x9 the fixed final components are not deleted but replaced by unit rows and columns,
+which adds exactly ``n_fixed`` positive eigenvalues (a direct sum with an identity); they are subtracted.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, NamedTuple
+
+import numpy as np
+import scipy.linalg
+from numba import njit
+
+from expert import discretization as dz
+from expert.problem import Problem
+
+__all__ = ["Certificate", "certify", "kkt_blocks", "equilibrate", "kkt_dense", "inertia_block_ldl", "inertia_dense"]
+
+NX = dz.NX
+NC = 4
+"""Constraints per interval (c1..c4)."""
+
+
+class Certificate(NamedTuple):
+    """Outcome of :func:`certify`.
+
+    | field | meaning |
+    |-------|---------|
+    | ``local_minimum`` | ``True``: second-order sufficient condition holds (strict local minimum of the discrete problem); ``False``: more negative eigenvalues than constraints and none zero (a saddle or maximum); ``None``: undecided (a zero eigenvalue, or the point is not stationary) |
+    | ``inertia`` | ``(n_pos, n_neg, n_zero)`` of the KKT matrix |
+    | ``n_constraints`` | ``4 N`` (the dynamics c1..c4 on every interval) |
+    | ``n_primal`` | primal unknowns ``5 N - n_fixed`` |
+    | ``expected_neg`` | negative eigenvalues of a strict local minimum (= ``n_constraints``) |
+    | ``method`` | ``"block-ldl"`` (O(N)) or ``"dense-eigh"`` (fallback / small N) |
+    | ``seconds`` | wall time of the certificate |
+    | ``message`` | one line: the verdict and why |
+    | ``residual_norm`` | ``||R||_inf`` at the point (stationarity) |
+    | ``min_pivot`` | smallest ``|eigenvalue| / largest`` over the pivot blocks (block-ldl) or of the matrix (dense) |
+    """
+
+    local_minimum: bool | None
+    inertia: tuple[int, int, int]
+    n_constraints: int
+    n_primal: int
+    expected_neg: int
+    method: str
+    seconds: float
+    message: str
+    residual_norm: float
+    min_pivot: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict (for ``Solution.info``)."""
+        d = self._asdict()
+        d["inertia"] = list(self.inertia)
+        return d
+
+
+# ----------------------------------------------------------------------------------------------------
+def _unknowns(disc: dz.Discretization, point) -> tuple[np.ndarray, bool | None]:
+    """``(U (N, 9), converged flag or None)`` from a Solution, node values ``(N + 1, 9)`` or unknowns."""
+    from expert.solver import Solution  # local: the solver imports this module at merge time
+
+    if isinstance(point, Solution):
+        if point.problem.N != disc.N:
+            raise ValueError(f"the solution has N = {point.problem.N}, the discretisation N = {disc.N}")
+        X = np.zeros((disc.N + 1, NX))
+        X[:, :4] = point.x
+        X[1:, 4] = np.cumsum(disc.h * np.asarray(point.u, dtype=np.float64))
+        X[:, 5:] = point.multipliers
+        return X[1:], bool(point.success)
+    U = np.asarray(point, dtype=np.float64)
+    if U.shape == (disc.N + 1, NX):
+        U = U[1:]
+    elif U.size == disc.N * NX:
+        U = U.reshape(disc.N, NX)
+    else:
+        raise ValueError(f"U must have shape ({disc.N}, 9), ({disc.N + 1}, 9) or ({disc.N * NX},), got {U.shape}")
+    if not np.all(np.isfinite(U)):
+        raise ValueError("U contains NaN or inf")
+    return U, None
+
+
+def kkt_blocks(disc: dz.Discretization, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The KKT matrix at ``U`` as symmetric block-tridiagonal blocks ``(diag (N, 9, 9), lower (N-1, 9, 9))``
+    (``lower[k]``: row node k + 2, column node k + 1).
+
+    The rows and columns of the fixed final components are eliminated; to keep every block 9x9 they are
+    replaced by unit rows and columns (``diag[-1]`` gets a 1 on their diagonal, nothing else), which adds
+    exactly ``n_fixed`` positive eigenvalues (the matrix is the direct sum of the reduced one and an
+    identity).  Unscaled; :func:`equilibrate` scales it."""
+    diag, lower, _ = dz.blocks(disc, np.asarray(U, dtype=np.float64).reshape(disc.N, NX))
+    fixed = disc.fixed
+    if fixed.any():
+        diag[-1][fixed, :] = 0.0
+        diag[-1][:, fixed] = 0.0
+        diag[-1][fixed, fixed] = 1.0
+        if disc.N > 1:
+            lower[-1][fixed, :] = 0.0
+    return diag, lower
+
+
+def equilibrate(diag: np.ndarray, lower: np.ndarray, sweeps: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Symmetric Ruiz equilibration ``S M S`` (S positive diagonal: a congruence, inertia unchanged), which
+    brings the largest entry of every row near 1.  Unscaled the matrix mixes entries of size h/4 and 1/h and
+    the multiplier rows (the pivot blocks' eigenvalue ratios reach 1e-11 at N = 16; 1e-5 after scaling)."""
+    D = np.ascontiguousarray(diag, dtype=np.float64).copy()
+    L = np.ascontiguousarray(lower, dtype=np.float64).copy()
+    _equilibrate(D, L, sweeps)
+    return D, L
+
+
+@njit(cache=True)
+def _equilibrate(D, L, sweeps):  # pragma: no cover - compiled
+    N, n = D.shape[0], D.shape[1]
+    r = np.empty((N, n))
+    for _ in range(sweeps):
+        r[:] = 0.0
+        for k in range(N):
+            for i in range(n):
+                for j in range(n):
+                    a = abs(D[k, i, j])
+                    if a > r[k, i]:
+                        r[k, i] = a
+        for k in range(N - 1):
+            for i in range(n):
+                for j in range(n):
+                    a = abs(L[k, i, j])  # row of node k + 1, column of node k
+                    if a > r[k + 1, i]:
+                        r[k + 1, i] = a
+                    if a > r[k, j]:
+                        r[k, j] = a
+        for k in range(N):
+            for i in range(n):
+                r[k, i] = 1.0 / np.sqrt(r[k, i]) if r[k, i] > 0.0 else 1.0
+        for k in range(N):
+            for i in range(n):
+                for j in range(n):
+                    D[k, i, j] *= r[k, i] * r[k, j]
+        for k in range(N - 1):
+            for i in range(n):
+                for j in range(n):
+                    L[k, i, j] *= r[k + 1, i] * r[k, j]
+
+
+def kkt_dense(diag: np.ndarray, lower: np.ndarray) -> np.ndarray:
+    """The dense symmetric matrix ``(9 N, 9 N)`` of the blocks ``(diag, lower)``."""
+    N = diag.shape[0]
+    M = np.zeros((NX * N, NX * N))
+    for k in range(N):
+        M[NX * k:NX * (k + 1), NX * k:NX * (k + 1)] = diag[k]
+    for k in range(N - 1):
+        M[NX * (k + 1):NX * (k + 2), NX * k:NX * (k + 1)] = lower[k]
+        M[NX * k:NX * (k + 1), NX * (k + 1):NX * (k + 2)] = lower[k].T
+    return M
+
+
+def _count(ev: np.ndarray, zero: float) -> tuple[int, int, int]:
+    return int(np.sum(ev > zero)), int(np.sum(ev < -zero)), int(np.sum(np.abs(ev) <= zero))
+
+
+def inertia_dense(M: np.ndarray, zero_rtol: float = 1e-11) -> tuple[tuple[int, int, int], float]:
+    """``(inertia, min |eig| / max |eig|)`` of a dense symmetric matrix by ``scipy.linalg.eigh``; eigenvalues
+    with ``|lambda| <= zero_rtol * max |lambda|`` count as zero."""
+    ev = scipy.linalg.eigh(M, eigvals_only=True, check_finite=False)
+    big = float(np.max(np.abs(ev))) if ev.size else 0.0
+    return _count(ev, zero_rtol * big), (float(np.min(np.abs(ev))) / big if big > 0 else 0.0)
+
+
+def inertia_block_ldl(diag: np.ndarray, lower: np.ndarray,
+                      pivot_rtol: float = 1e-8) -> tuple[tuple[int, int, int] | None, float]:
+    """Inertia of the symmetric block-tridiagonal matrix ``(diag, lower)`` by the block LDL^T recursion and
+    Haynsworth additivity (module docstring), O(N) (compiled).  Returns ``(None, ratio)`` as soon as a pivot
+    block is nearly singular (``|lambda|_min < pivot_rtol * |lambda|_max``), else ``(inertia, smallest ratio)``."""
+    D = np.ascontiguousarray(diag, dtype=np.float64)
+    L = np.ascontiguousarray(lower, dtype=np.float64)
+    pos, neg, worst = _block_ldl(D, L, float(pivot_rtol))
+    if pos < 0:
+        return None, worst
+    return (int(pos), int(neg), 0), worst
+
+
+@njit(cache=True)
+def _block_ldl(D, L, pivot_rtol):  # pragma: no cover - compiled
+    N, n = D.shape[0], D.shape[1]
+    pos = 0
+    neg = 0
+    worst = np.inf
+    Sinv = np.zeros((n, n))
+    for k in range(N):
+        if k == 0:
+            S = D[0].copy()
+        else:
+            Lk = np.ascontiguousarray(L[k - 1])
+            S = D[k] - (Lk @ Sinv) @ np.ascontiguousarray(Lk.T)
+            S = 0.5 * (S + S.T)
+        w, Q = np.linalg.eigh(S)
+        big = 0.0
+        small = np.inf
+        for i in range(n):
+            a = abs(w[i])
+            big = max(big, a)
+            small = min(small, a)
+        ratio = small / big if big > 0.0 else 0.0
+        worst = min(worst, ratio)
+        if not ratio >= pivot_rtol:
+            return -1, -1, worst
+        for i in range(n):
+            if w[i] > 0.0:
+                pos += 1
+            else:
+                neg += 1
+        Qw = Q / w.reshape(1, n)
+        Sinv = Qw @ np.ascontiguousarray(Q.T)
+    return pos, neg, worst
+
+
+def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str = "auto",
+            dense_below: int = 0, pivot_rtol: float = 1e-8, zero_rtol: float = 1e-11,
+            stationary_tol: float = 1e-6) -> Certificate:
+    """Second-order certificate of the point ``point`` of the discrete problem (module docstring).
+
+    ``point``: an :class:`expert.Solution` of this problem, node values ``(N + 1, 9)`` or the unknowns
+    ``U`` ``(N, 9)``.  ``method``: ``"auto"`` (block LDL^T, dense fallback), ``"block"`` (no fallback: an
+    undecided pivot gives ``local_minimum = None``) or ``"dense"``.  A point whose residual exceeds
+    ``stationary_tol * (1 + max |u|)`` (or a Solution with ``success = False``) gets ``local_minimum = None``
+    with its inertia still reported.  The fixed final components of ``U`` are taken from the problem's target
+    for the matrix (the residual, hence the stationarity test, uses them as given).
+    """
+    t0 = time.perf_counter()
+    if isinstance(problem_or_disc, Problem):
+        disc = dz.Discretization.from_problem(problem_or_disc)
+    elif isinstance(problem_or_disc, dz.Discretization):
+        disc = problem_or_disc
+    else:
+        raise ValueError(f"certify needs an expert.Problem or a Discretization, got {type(problem_or_disc).__name__}")
+    if method not in ("auto", "block", "dense"):
+        raise ValueError(f"method must be 'auto', 'block' or 'dense', got {method!r}")
+    U, converged = _unknowns(disc, point)
+    N = disc.N
+    nf = int(np.sum(disc.fixed))
+    m = NC * N
+    n_p = 5 * N - nf
+    X5 = np.concatenate([[disc.X0[4]], U[:, 4]])
+    scale = 1.0 + float(np.max(np.abs(np.diff(X5)))) / disc.h
+    if converged is None:
+        with np.errstate(all="ignore"):
+            rn = float(np.max(np.abs(dz.residual_reference(disc, U))))
+        stationary = rn <= stationary_tol * scale
+    else:  # a Solution: its own convergence test (||R||_inf <= tol (1 + max |u|))
+        rn = float(point.residual_norm)
+        stationary = converged
+
+    Uk = U.copy()
+    Uk[-1, disc.fixed] = disc.target[disc.fixed]  # the matrix of the problem, where those are constants
+    D, L = equilibrate(*kkt_blocks(disc, Uk))
+    inertia = None
+    used = "block-ldl"
+    ratio = math.nan
+    if method != "dense" and N > dense_below:
+        inertia, ratio = inertia_block_ldl(D, L, pivot_rtol)
+    if inertia is None and method != "block":
+        used = "dense-eigh"
+        inertia, ratio = inertia_dense(kkt_dense(D, L), zero_rtol)
+    if inertia is None:
+        return Certificate(None, (0, 0, 0), m, n_p, m, used, time.perf_counter() - t0,
+                           f"undecided: a pivot block of the block LDL^T is nearly singular (ratio {ratio:.1e})",
+                           rn, ratio)
+    if nf and inertia[0] < nf:  # pragma: no cover - the unit rows always contribute nf positive eigenvalues
+        raise AssertionError("inertia lost the unit rows of the fixed components")
+    inertia = (inertia[0] - nf, inertia[1], inertia[2])
+    pos, neg, zero = inertia
+    if not stationary:
+        why = ("the solve did not converge" if converged is False
+               else f"not a stationary point (||R||_inf = {rn:.2e})")
+        verdict, msg = None, f"undecided: {why}; inertia {inertia}"
+    elif zero > 0:
+        verdict, msg = None, (f"undecided: {zero} zero eigenvalue(s) of the KKT matrix (degenerate: "
+                              f"rank-deficient constraints or a singular reduced Hessian)")
+    elif neg == m and pos == n_p:
+        verdict, msg = True, (f"strict local minimum: inertia {inertia}, exactly {m} negative eigenvalues "
+                              f"(one per constraint), none zero")
+    elif neg > m:
+        verdict, msg = False, (f"not a local minimum: {neg - m} direction(s) of negative curvature on the "
+                               f"constraint set (inertia {inertia}, {m} constraints)")
+    else:  # neg < m with no zero eigenvalue cannot happen for a KKT matrix; report it
+        verdict, msg = None, f"undecided: inertia {inertia} is not that of a KKT matrix with {m} constraints"
+    return Certificate(verdict, inertia, m, n_p, m, used, time.perf_counter() - t0, msg, rn, ratio)
