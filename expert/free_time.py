@@ -1,0 +1,308 @@
+"""Free final time: minimise ``J(T) + w T`` over ``T`` in ``[T_min, T_max]`` by a 1-D search over inner solves.
+
+    from expert import paper_problem
+    from expert.free_time import solve_free_time
+    r = solve_free_time(paper_problem(1), T_bounds=(0.5, 5.0), time_weight=1e4)
+    r.T, r.cost, r.objective, r.solution       # T* ~ 1.79 s, J(T*), J + w T*, the Solution at T*
+
+## Method
+
+``J(T)`` is the optimal energy of the fixed-``T`` problem (the paper's method, :func:`expert.solve`, on the
+same N subintervals, ``h = T / N``).  The search:
+
+1. **Scan**: ``n_scan`` horizons geometrically spaced over ``[T_min, T_max]`` (both ends included).  A cold
+   solve (the default multistart) at the scan point nearest to ``problem.T``, then warm solves
+   (``solve(..., guess=)``, which rescales the neighbour's solution in normalised time) outward along the
+   grid.
+2. **Brent**: bounded Brent (``scipy.optimize.minimize_scalar(method="bounded")``) on ``F = J + w T`` in the
+   bracket of the scan's minimiser, every evaluation warm-started from the nearest horizon already solved.
+3. **Cold check**: a cold solve at ``T*``.  Warm chains can drift onto a worse local optimum (for the paper's
+   problem 4 a chain from T = 1 reaches J = 85.6 at T = 3 where a cold solve finds 48.3); if the cold solve
+   is lower, the search restarts from it (a new round: scan and Brent warm-started from the cold solution,
+   at most ``max_rounds``).  The returned local-optimum choice is therefore never worse than a cold solve at
+   ``T*``.
+4. **Stationarity**: ``dJ/dT`` at ``T*`` by central differences of two warm solves (one-sided at a bound);
+   at an interior optimum ``dJ/dT = -w``.
+
+A bound is **active** when the minimum of ``F`` over the evaluated horizons is at ``T_min`` or ``T_max`` and
+``F`` decreases towards it; the result says so (``bound_active``, ``message``).  With ``w = 0`` this is always
+the upper bound for rest-to-rest tasks: retiming a discrete trajectory from ``T`` to ``T / s`` (angles
+kept, velocities times ``s``, torques times ``s^2``) satisfies the midpoint dynamics exactly, so
+``J(T) = J(T0) (T0 / T)^3`` for tasks with zero initial and final fixed velocities (the paper's problems
+1-3), and ``T* = (3 J(T0) T0^3 / w)^(1/4)`` (clipped to the bounds).  The tests use this as an exact oracle.
+
+Why not the paper's method with ``T`` as an unknown (time scaled to [0, 1], ``T`` appended to the Newton
+system with the transversality condition ``dI_h/dT + w = 0``)?  It would add a dense row and column to the
+block-tridiagonal Jacobian of :mod:`expert.discretization` (a bordered banded solve in every Newton step and
+in the globalised Newton's curvature test, filter and restoration), in modules being rewritten; and it
+inherits the inner solver's choice of local optimum at whatever ``T`` Newton walks through.  The outer
+search costs about 20-30 warm inner solves (about 1 ms each at N = 64) plus two cold solves, so the cold
+solves dominate either way (``benchmarks/free_time_curve.py`` measures it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from expert.problem import Problem
+from expert.solver import Solution, SolverOptions, solve
+
+__all__ = ["FreeTimeOptions", "FreeTimeSolution", "solve_free_time", "rest_to_rest"]
+
+
+@dataclass(frozen=True)
+class FreeTimeOptions:
+    """Options of :func:`solve_free_time` (defaults in brackets).
+
+    | field | meaning |
+    |-------|---------|
+    | ``n_scan`` [9] | horizons of the initial scan (geometric over the bounds, ends included; >= 3) |
+    | ``xtol`` [1e-6] | absolute tolerance on T of the bounded Brent search [s] |
+    | ``max_evals`` [60] | evaluations of the Brent search per round |
+    | ``max_rounds`` [3] | restarts after a cold check that found a lower J |
+    | ``cold_check`` [True] | cold solve at the optimum (step 3 of the module docstring) |
+    | ``fd_step`` [1e-4] | relative step of the central difference for dJ/dT |
+    | ``inner`` [SolverOptions()] | options of the inner :func:`expert.solve` calls |
+    """
+
+    n_scan: int = 9
+    xtol: float = 1e-6
+    max_evals: int = 60
+    max_rounds: int = 3
+    cold_check: bool = True
+    fd_step: float = 1e-4
+    inner: SolverOptions = dataclasses.field(default_factory=SolverOptions)
+
+    def __post_init__(self) -> None:
+        for name, lo in (("n_scan", 3), ("max_evals", 1), ("max_rounds", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise ValueError(f"FreeTimeOptions.{name} must be an integer >= {lo}, got {v!r}")
+        for name in ("xtol", "fd_step"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
+                raise ValueError(f"FreeTimeOptions.{name} must be a positive number, got {v!r}")
+        if not isinstance(self.cold_check, bool):
+            raise ValueError(f"FreeTimeOptions.cold_check must be a bool, got {self.cold_check!r}")
+        if not isinstance(self.inner, SolverOptions):
+            raise ValueError(f"FreeTimeOptions.inner must be an expert.SolverOptions, got {type(self.inner).__name__}")
+
+
+@dataclass(frozen=True, eq=False)
+class FreeTimeSolution:
+    """Result of :func:`solve_free_time`.
+
+    | field | meaning | unit |
+    |-------|---------|------|
+    | ``T`` | optimal horizon | s |
+    | ``solution`` | the :class:`~expert.Solution` of the fixed-T problem at ``T`` | - |
+    | ``cost`` | ``J(T*)`` | J |
+    | ``objective`` | ``J(T*) + w T*`` | J |
+    | ``time_weight``, ``T_bounds`` | ``w`` and ``(T_min, T_max)`` as given | J/s, s |
+    | ``success``, ``status``, ``message`` | outcome: status 0 = solved (interior or at a bound), 1 = the inner solve at the best horizon failed | - |
+    | ``bound_active`` | ``"lower"``, ``"upper"`` or ``None`` (interior optimum) | - |
+    | ``dJdT`` | ``dJ/dT`` at ``T*`` (central difference; one-sided at a bound); ``-w`` at an interior optimum | J/s |
+    | ``curve`` | every evaluated ``(T, J)``, sorted by T (the lowest J found at each T) | s, J |
+    | ``n_solves``, ``n_cold`` | inner solves in all, and how many of them were cold (multistart) | - |
+    | ``rounds`` | search rounds (> 1 when a cold check found a lower branch) | - |
+    | ``seconds`` | wall time | s |
+    """
+
+    T: float
+    solution: Solution
+    cost: float
+    objective: float
+    time_weight: float
+    T_bounds: tuple[float, float]
+    success: bool
+    status: int
+    message: str
+    bound_active: str | None
+    dJdT: float
+    curve: tuple[tuple[float, float], ...]
+    n_solves: int
+    n_cold: int
+    rounds: int
+    seconds: float
+
+    def summary(self) -> dict:
+        """JSON-able dict without the Solution (for ``Solution.info``)."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "solution"}
+        d["T_bounds"] = list(self.T_bounds)
+        d["curve"] = [list(c) for c in self.curve]
+        return d
+
+
+def rest_to_rest(problem: Problem) -> bool:
+    """True when every fixed velocity (initial, and final where fixed) is zero: then ``J(T) T^3`` is constant
+    on the discrete problem (module docstring)."""
+    return problem.x0[2] == 0.0 and problem.x0[3] == 0.0 and all(v in (None, 0.0) for v in problem.xf[2:])
+
+
+def _check(problem, T_bounds, time_weight, options) -> tuple[float, float, float, FreeTimeOptions]:
+    if not isinstance(problem, Problem):
+        raise ValueError(f"problem must be an expert.Problem, got {type(problem).__name__}")
+    try:
+        lo, hi = (float(v) for v in T_bounds)
+    except (TypeError, ValueError):
+        raise ValueError(f"T_bounds must be a pair (T_min, T_max) of numbers, got {T_bounds!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
+        raise ValueError(f"T_bounds must satisfy 0 < T_min < T_max (finite), got {T_bounds!r}")
+    if isinstance(time_weight, bool) or not isinstance(time_weight, (int, float)):
+        raise ValueError(f"time_weight must be a number >= 0, got {time_weight!r}")
+    w = float(time_weight)
+    if not (math.isfinite(w) and w >= 0.0):
+        raise ValueError(f"time_weight must be a finite number >= 0, got {time_weight!r}")
+    opts = FreeTimeOptions() if options is None else options
+    if not isinstance(opts, FreeTimeOptions):
+        raise ValueError(f"options must be an expert.free_time.FreeTimeOptions or None, got {type(opts).__name__}")
+    return lo, hi, w, opts
+
+
+class _Search:
+    """Evaluations of J(T) with a cache of the best solution per horizon (warm starts from the nearest)."""
+
+    def __init__(self, problem: Problem, w: float, opts: FreeTimeOptions):
+        self.problem, self.w, self.opts = problem, w, opts
+        self.best: dict[float, Solution] = {}
+        self.n_solves = 0
+        self.n_cold = 0
+
+    def _record(self, T: float, sol: Solution, cold: bool) -> Solution:
+        """Count the solve, keep the lowest converged J per horizon, return ``sol`` itself."""
+        self.n_solves += 1
+        if cold or "warm start failed" in sol.how:
+            self.n_cold += 1
+        old = self.best.get(T)
+        if old is None or (sol.success and (not old.success or sol.cost < old.cost)):
+            self.best[T] = sol
+        return sol
+
+    def cold(self, T: float) -> Solution:
+        return self._record(T, solve(dataclasses.replace(self.problem, T=T), options=self.opts.inner), True)
+
+    def warm(self, T: float, guess: Solution | None = None) -> Solution:
+        if guess is None:
+            solved = [t for t, s in self.best.items() if s.success] or list(self.best)
+            guess = self.best[min(solved, key=lambda t: abs(math.log(t / T)))]
+        sol = solve(dataclasses.replace(self.problem, T=T), guess=guess, options=self.opts.inner)
+        return self._record(T, sol, False)
+
+    def F(self, T: float) -> float:
+        s = self.best.get(T)
+        return s.cost + self.w * T if s is not None and s.success else math.inf
+
+    def evaluate(self, T: float) -> float:
+        if T not in self.best:
+            self.warm(T)
+        return self.F(T)
+
+
+def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight: float = 0.0,
+                    options: FreeTimeOptions | None = None) -> FreeTimeSolution:
+    """Minimise ``J(T) + time_weight * T`` over ``T`` in ``T_bounds`` (module docstring).
+
+    ``problem.T`` is only the horizon of the first (cold) solve, clipped to the bounds; everything else
+    (task, N, arm) is kept.  Never raises for a failed inner solve (see ``success``); invalid arguments raise
+    ``ValueError``.
+    """
+    t0 = time.perf_counter()
+    lo, hi, w, opts = _check(problem, T_bounds, time_weight, options)
+    S = _Search(problem, w, opts)
+    grid = [float(v) for v in np.geomspace(lo, hi, opts.n_scan)]
+    grid[0], grid[-1] = lo, hi
+    i0 = int(np.argmin([abs(math.log(g / problem.T)) for g in grid]))
+
+    seed = S.cold(grid[i0])
+    rounds = 0
+    note = ""
+    while True:
+        rounds += 1
+        # 1. scan, warm chains outward from the seed (they follow the seed's branch)
+        start = seed if seed.problem.T == grid[i0] else S.warm(grid[i0], seed)
+        for rng in (range(i0 + 1, len(grid)), range(i0 - 1, -1, -1)):
+            prev = start
+            for i in rng:
+                prev = S.warm(grid[i], prev if prev.success else None)
+        Fs = [S.F(g) for g in grid]
+        if not any(math.isfinite(f) for f in Fs):
+            break
+        j = int(np.argmin(Fs))
+        a, b = grid[max(j - 1, 0)], grid[min(j + 1, len(grid) - 1)]
+        # 2. bounded Brent in the bracket
+        res = minimize_scalar(S.evaluate, bounds=(a, b), method="bounded",
+                              options={"xatol": opts.xtol, "maxiter": opts.max_evals})
+        cands = [t for t in S.best if math.isfinite(S.F(t))]
+        Tstar = min(cands, key=S.F)
+        # 3. cold check at T*
+        if not opts.cold_check:
+            break
+        warm_sol = S.best[Tstar]
+        cold = S.cold(Tstar)
+        if cold.success and cold.cost < warm_sol.cost * (1.0 - 1e-9) and rounds < opts.max_rounds:
+            note += (f"; round {rounds}: the cold solve at T = {Tstar:.6g} found J = {cold.cost:.6g} below the warm "
+                     f"chain's {warm_sol.cost:.6g}, search restarted from it")
+            seed = cold
+            i0 = int(np.argmin([abs(math.log(g / Tstar)) for g in grid]))
+            continue
+        if cold.success and cold.cost < warm_sol.cost * (1.0 - 1e-9):
+            note += f"; the last cold check was still lower (J = {cold.cost:.6g}); rounds exhausted"
+        elif cold.success and cold.cost > warm_sol.cost * (1.0 + 1e-9):
+            note += (f"; cold check at T*: the multistart found J = {cold.cost:.6g}, above the kept "
+                     f"{warm_sol.cost:.6g}")
+        else:
+            note += "; cold check at T* agrees"
+        break
+
+    cands = [t for t in S.best if math.isfinite(S.F(t))]
+    if not cands:
+        sol = S.best[grid[i0]]
+        return FreeTimeSolution(grid[i0], sol, sol.cost, math.inf, w, (lo, hi), False, 1,
+                                "no inner solve converged: " + sol.message, None, math.nan, _curve(S), S.n_solves,
+                                S.n_cold, rounds, time.perf_counter() - t0)
+    Tstar = min(cands, key=S.F)
+    sol = S.best[Tstar]
+    # 4. dJ/dT by finite differences (warm solves from T*), one-sided at a bound
+    d = opts.fd_step * Tstar
+    up = S.warm(min(Tstar + d, hi), sol) if Tstar + d <= hi else None
+    dn = S.warm(max(Tstar - d, lo), sol) if Tstar - d >= lo else None
+    ok = lambda s: s is not None and s.success  # noqa: E731
+    if ok(up) and ok(dn):
+        dJdT = (up.cost - dn.cost) / (up.problem.T - dn.problem.T)
+    elif ok(up):
+        dJdT = (up.cost - sol.cost) / (up.problem.T - Tstar)
+    elif ok(dn):
+        dJdT = (sol.cost - dn.cost) / (Tstar - dn.problem.T)
+    else:
+        dJdT = math.nan
+    dF = dJdT + w
+    bound = None
+    tol_T = 2.0 * opts.xtol
+    if Tstar >= hi - tol_T and not dF > 0.0:
+        bound = "upper"
+    elif Tstar <= lo + tol_T and not dF < 0.0:
+        bound = "lower"
+    if bound == "upper":
+        why = (" (with w = 0 the energy alone decreases with T" +
+               (": J T^3 is constant for this rest-to-rest task)" if rest_to_rest(problem) else ")")) if w == 0.0 else ""
+        head = (f"upper bound active: T* = T_max = {hi:g} s, J + w T still decreases there "
+                f"(dJ/dT + w = {dF:.3g}){why}")
+    elif bound == "lower":
+        head = f"lower bound active: T* = T_min = {lo:g} s, J + w T still increases there (dJ/dT + w = {dF:.3g})"
+    else:
+        head = f"interior optimum T* = {Tstar:.6g} s (dJ/dT + w = {dF:.3g} by central differences)"
+    msg = (f"{head}; J = {sol.cost:.6g}, J + w T = {S.F(Tstar):.6g}; {S.n_solves} inner solves "
+           f"({S.n_cold} cold){note}")
+    return FreeTimeSolution(Tstar, sol, sol.cost, S.F(Tstar), w, (lo, hi), bool(sol.success),
+                            0 if sol.success else 1, msg, bound, dJdT, _curve(S), S.n_solves, S.n_cold, rounds,
+                            time.perf_counter() - t0)
+
+
+def _curve(S: _Search) -> tuple[tuple[float, float], ...]:
+    return tuple((t, S.best[t].cost) for t in sorted(S.best) if S.best[t].success)

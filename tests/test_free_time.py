@@ -1,0 +1,116 @@
+"""Free final time (expert.free_time): min J(T) + w T over an interval of horizons.
+
+Oracle for the rest-to-rest problem 1: retiming is exact on the discrete problem, so J(T) = J(1) / T^3 and
+T* = (3 J(1) / w)^(1/4).  Problem 4 (initial velocity 5 rad/s) has no such law and several branches.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from expert import paper_problem, solve
+from expert.free_time import FreeTimeOptions, FreeTimeSolution, rest_to_rest, solve_free_time
+
+N = 16
+
+
+@pytest.fixture(scope="module")
+def p1():
+    p = paper_problem(1, N=N)
+    return p, solve(p)
+
+
+def test_problem1_optimal_time_matches_the_scaling_law_and_a_fine_scan(p1):
+    p, sol1 = p1
+    w = 1e4
+    r = solve_free_time(p, T_bounds=(0.5, 5.0), time_weight=w)
+    assert isinstance(r, FreeTimeSolution) and r.success and r.status == 0
+    assert r.bound_active is None and "interior optimum" in r.message
+    T_law = (3.0 * sol1.cost / w) ** 0.25
+    assert r.T == pytest.approx(T_law, rel=1e-5)
+    assert r.cost == pytest.approx(sol1.cost / r.T**3, rel=1e-8)
+    assert r.objective == pytest.approx(r.cost + w * r.T, rel=1e-12)
+    # every evaluated horizon obeys J T^3 = J(1) (warm solves at the inner tolerance)
+    JT3 = np.array([J * T**3 for T, J in r.curve])
+    np.testing.assert_allclose(JT3, sol1.cost, rtol=1e-8)
+    # an independent fine scan of J + w T with warm solves around the optimum
+    Ts = np.linspace(0.9 * T_law, 1.1 * T_law, 41)
+    F = np.array([solve(dataclasses.replace(p, T=float(T)), guess=sol1).cost + w * T for T in Ts])
+    i = int(np.argmin(F))
+    assert 0 < i < len(Ts) - 1
+    c2, c1, _ = np.polyfit(Ts[i - 1:i + 2], F[i - 1:i + 2], 2)
+    assert r.T == pytest.approx(-c1 / (2.0 * c2), abs=2e-4)
+    assert r.objective <= F.min() + 1e-6 * abs(F.min())
+    # the returned solution is the fixed-T solution at T*
+    assert r.solution.problem.T == r.T and r.solution.success
+
+
+def test_stationarity_at_the_interior_optimum(p1):
+    p, _ = p1
+    w = 1e3
+    r = solve_free_time(p, T_bounds=(0.5, 5.0), time_weight=w)
+    assert r.bound_active is None
+    assert r.dJdT == pytest.approx(-w, rel=1e-4)
+    # independent central difference from the returned solution
+    d = 1e-3 * r.T
+    Jp = solve(dataclasses.replace(p, T=r.T + d), guess=r.solution).cost
+    Jm = solve(dataclasses.replace(p, T=r.T - d), guess=r.solution).cost
+    assert (Jp - Jm) / (2 * d) == pytest.approx(-w, rel=1e-4)
+    assert Jp + w * (r.T + d) > r.objective and Jm + w * (r.T - d) > r.objective
+    assert r.n_cold == 2 and r.n_solves < 40
+
+
+def test_zero_weight_makes_the_upper_bound_active(p1):
+    p, sol1 = p1
+    r = solve_free_time(p, T_bounds=(0.5, 3.0), time_weight=0.0)
+    assert r.success and r.T == 3.0 and r.bound_active == "upper"
+    assert "upper bound active" in r.message and "energy alone decreases with T" in r.message
+    assert r.cost == pytest.approx(sol1.cost / 27.0, rel=1e-8)
+    assert r.dJdT == pytest.approx(-3.0 * sol1.cost / 3.0**4, rel=1e-3)
+    assert rest_to_rest(p) and not rest_to_rest(paper_problem(4, N=N))
+
+
+def test_a_heavy_weight_makes_the_lower_bound_active(p1):
+    p, sol1 = p1
+    r = solve_free_time(p, T_bounds=(1.2, 3.0), time_weight=1e5)  # T_law = 0.80 < T_min
+    assert r.T == 1.2 and r.bound_active == "lower" and "lower bound active" in r.message
+    assert r.cost == pytest.approx(sol1.cost / 1.2**3, rel=1e-8)
+
+
+def test_problem4_interior_optimum_without_a_scaling_law():
+    """Initial velocity 5 rad/s: J(T) is not a power law; the search lands on a local minimiser of J + w T
+    that a cold solve at T* does not beat."""
+    p = paper_problem(4, N=N)
+    w = 10.0
+    r = solve_free_time(p, T_bounds=(0.5, 5.0), time_weight=w)
+    assert r.success and r.bound_active is None
+    assert r.dJdT == pytest.approx(-w, rel=1e-3)
+    cold = solve(dataclasses.replace(p, T=r.T))
+    assert r.cost <= cold.cost * (1 + 1e-9)
+    for s in (-1, 1):
+        T = r.T * (1 + s * 0.02)
+        assert solve(dataclasses.replace(p, T=T), guess=r.solution).cost + w * T > r.objective
+    JT3 = [J * T**3 for T, J in r.curve]
+    assert max(JT3) > 2 * min(JT3)  # no T^-3 law here
+
+
+def test_bad_arguments_raise():
+    p = paper_problem(1, N=4)
+    for bounds in [(0.0, 1.0), (2.0, 1.0), (1.0, math.inf), (1.0,), "ab"]:
+        with pytest.raises(ValueError, match="T_bounds"):
+            solve_free_time(p, T_bounds=bounds, time_weight=1.0)
+    for w in (-1.0, math.nan, "1", True):
+        with pytest.raises(ValueError, match="time_weight"):
+            solve_free_time(p, T_bounds=(0.5, 2.0), time_weight=w)
+    with pytest.raises(ValueError, match="problem"):
+        solve_free_time("p1", T_bounds=(0.5, 2.0), time_weight=1.0)
+    with pytest.raises(ValueError, match="options"):
+        solve_free_time(p, T_bounds=(0.5, 2.0), time_weight=1.0, options={"n_scan": 3})
+    with pytest.raises(ValueError, match="n_scan"):
+        FreeTimeOptions(n_scan=2)
+    with pytest.raises(ValueError, match="xtol"):
+        FreeTimeOptions(xtol=0.0)
