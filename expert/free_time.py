@@ -53,7 +53,7 @@ from scipy.optimize import minimize_scalar
 from expert.problem import Problem
 from expert.solver import Solution, SolverOptions, solve
 
-__all__ = ["FreeTimeOptions", "FreeTimeSolution", "solve_free_time", "rest_to_rest"]
+__all__ = ["FreeTimeOptions", "FreeTimeSolution", "solve_free_time", "rest_to_rest", "fixed_horizon"]
 
 
 @dataclass(frozen=True)
@@ -165,6 +165,13 @@ def _check(problem, T_bounds, time_weight, options) -> tuple[float, float, float
     return lo, hi, w, opts
 
 
+def fixed_horizon(problem: Problem, T: float) -> Problem:
+    """``problem`` with the fixed horizon ``T`` (and, once ``Problem`` has them, no free-time fields)."""
+    names = {f.name for f in dataclasses.fields(problem)}
+    extra = {"T_bounds": None} if "T_bounds" in names else {}
+    return dataclasses.replace(problem, T=float(T), **extra)
+
+
 class _Search:
     """Evaluations of J(T) with a cache of the best solution per horizon (warm starts from the nearest)."""
 
@@ -185,13 +192,13 @@ class _Search:
         return sol
 
     def cold(self, T: float) -> Solution:
-        return self._record(T, solve(dataclasses.replace(self.problem, T=T), options=self.opts.inner), True)
+        return self._record(T, solve(fixed_horizon(self.problem, T), options=self.opts.inner), True)
 
     def warm(self, T: float, guess: Solution | None = None) -> Solution:
         if guess is None:
             solved = [t for t, s in self.best.items() if s.success] or list(self.best)
             guess = self.best[min(solved, key=lambda t: abs(math.log(t / T)))]
-        sol = solve(dataclasses.replace(self.problem, T=T), guess=guess, options=self.opts.inner)
+        sol = solve(fixed_horizon(self.problem, T), guess=guess, options=self.opts.inner)
         return self._record(T, sol, False)
 
     def F(self, T: float) -> float:
@@ -208,8 +215,8 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
                     options: FreeTimeOptions | None = None) -> FreeTimeSolution:
     """Minimise ``J(T) + time_weight * T`` over ``T`` in ``T_bounds`` (module docstring).
 
-    ``problem.T`` is only the horizon of the first (cold) solve, clipped to the bounds; everything else
-    (task, N, arm) is kept.  Never raises for a failed inner solve (see ``success``); invalid arguments raise
+    ``problem.T`` only picks the horizon of the first (cold) solve: the scan point nearest to it (the geometric
+    mean of the bounds when ``problem.T`` is None); everything else (task, N, arm) is kept.  Never raises for a failed inner solve (see ``success``); invalid arguments raise
     ``ValueError``.
     """
     t0 = time.perf_counter()
@@ -217,7 +224,8 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
     S = _Search(problem, w, opts)
     grid = [float(v) for v in np.geomspace(lo, hi, opts.n_scan)]
     grid[0], grid[-1] = lo, hi
-    i0 = int(np.argmin([abs(math.log(g / problem.T)) for g in grid]))
+    T_start = math.sqrt(lo * hi) if getattr(problem, "T", None) is None else float(problem.T)
+    i0 = int(np.argmin([abs(math.log(g / T_start)) for g in grid]))
 
     seed = S.cold(grid[i0])
     rounds = 0
@@ -236,8 +244,8 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
         j = int(np.argmin(Fs))
         a, b = grid[max(j - 1, 0)], grid[min(j + 1, len(grid) - 1)]
         # 2. bounded Brent in the bracket
-        res = minimize_scalar(S.evaluate, bounds=(a, b), method="bounded",
-                              options={"xatol": opts.xtol, "maxiter": opts.max_evals})
+        minimize_scalar(S.evaluate, bounds=(a, b), method="bounded",
+                        options={"xatol": opts.xtol, "maxiter": opts.max_evals})
         cands = [t for t in S.best if math.isfinite(S.F(t))]
         Tstar = min(cands, key=S.F)
         # 3. cold check at T*
@@ -251,9 +259,11 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
             seed = cold
             i0 = int(np.argmin([abs(math.log(g / Tstar)) for g in grid]))
             continue
-        if cold.success and cold.cost < warm_sol.cost * (1.0 - 1e-9):
+        if not cold.success:
+            note += "; the cold solve at T* did not converge (no check)"
+        elif cold.cost < warm_sol.cost * (1.0 - 1e-9):
             note += f"; the last cold check was still lower (J = {cold.cost:.6g}); rounds exhausted"
-        elif cold.success and cold.cost > warm_sol.cost * (1.0 + 1e-9):
+        elif cold.cost > warm_sol.cost * (1.0 + 1e-9):
             note += (f"; cold check at T*: the multistart found J = {cold.cost:.6g}, above the kept "
                      f"{warm_sol.cost:.6g}")
         else:
