@@ -36,14 +36,17 @@ against a KKT matrix built from scratch in the ``(p, mu)`` form.
 
 The matrix is symmetric block tridiagonal with 9x9 blocks.  The block
 LDL^T recursion ``S_1 = D_1``, ``S_{k+1} = D_{k+1} - L_k S_k^{-1} L_k^T`` gives, by Haynsworth's inertia
-additivity, ``inertia = sum_k inertia(S_k)`` whenever every ``S_k`` is nonsingular.  Each ``S_k`` is
-diagonalised (``eigh``), which gives its inertia and its inverse; a pivot block with an eigenvalue below
-``pivot_rtol`` times its largest sends the computation to the dense fallback (``scipy.linalg.eigh`` of the
-whole matrix, O(N^3); also used for ``N <= dense_below``).  ``Certificate.method`` says which one ran.  The
-matrix is first equilibrated by a symmetric Ruiz scaling (a diagonal congruence, inertia unchanged): its
-entries range from ``h/4`` to ``1/h`` times the problem's scales, and unscaled pivot blocks reach eigenvalue
-ratios of 1e-11 already at N = 16 (1e-5 after scaling).  The recursion and the scaling are compiled
-(numba); at N = 64 a certificate takes about 1 ms (``benchmarks/certificate_cost.py``).
+additivity, ``inertia = sum_k inertia(S_k)`` whenever every ``S_k`` is nonsingular.  For every node the
+18x18 matrix ``[[S_k, L_k^T], [L_k, D_{k+1}]]`` is eliminated in its leading block by an LDL^T with
+Bunch-Kaufman pivoting (1x1 and 2x2 pivots, interchanges inside the block), which gives the inertia of
+``S_k`` (Sylvester) and leaves ``S_{k+1}`` in the trailing block.  A pivot whose eigenvalue is below
+``pivot_rtol`` times the largest entry of ``S_k`` sends the computation to the dense fallback
+(``scipy.linalg.eigh`` of the whole matrix, O(N^3); also used for ``N <= dense_below``).
+``Certificate.method`` says which one ran.  The matrix is first equilibrated by a symmetric Ruiz scaling (a
+diagonal congruence, inertia unchanged): its entries range from ``h/4`` to ``1/h`` times the problem's
+scales, and unscaled pivot blocks reach eigenvalue ratios of 1e-11 already at N = 16 (1e-5 after scaling).
+The elimination and the scaling are compiled (numba); at N = 64 a certificate takes about 0.35 ms, most of
+it in :func:`expert.discretization.blocks` (``benchmarks/certificate_cost.py``).
 
 To keep all blocks 9x9 the fixed final components are not deleted but replaced by unit rows and columns,
 which adds exactly ``n_fixed`` positive eigenvalues (a direct sum with an identity); they are subtracted.
@@ -83,7 +86,7 @@ class Certificate(NamedTuple):
     | ``seconds`` | wall time of the certificate |
     | ``message`` | one line: the verdict and why |
     | ``residual_norm`` | ``||R||_inf`` at the point (stationarity) |
-    | ``min_pivot`` | smallest ``|eigenvalue| / largest`` over the pivot blocks (block-ldl) or of the matrix (dense) |
+    | ``min_pivot`` | smallest pivot eigenvalue over the largest entry of its block (block-ldl), or ``min |eig| / max |eig|`` (dense) |
     """
 
     local_minimum: bool | None
@@ -219,7 +222,8 @@ def inertia_block_ldl(diag: np.ndarray, lower: np.ndarray,
                       pivot_rtol: float = 1e-8) -> tuple[tuple[int, int, int] | None, float]:
     """Inertia of the symmetric block-tridiagonal matrix ``(diag, lower)`` by the block LDL^T recursion and
     Haynsworth additivity (module docstring), O(N) (compiled).  Returns ``(None, ratio)`` as soon as a pivot
-    block is nearly singular (``|lambda|_min < pivot_rtol * |lambda|_max``), else ``(inertia, smallest ratio)``."""
+    is nearly singular (its eigenvalue below ``pivot_rtol`` times the largest entry of its ``S_k``), else
+    ``(inertia, smallest such ratio)``."""
     D = np.ascontiguousarray(diag, dtype=np.float64)
     L = np.ascontiguousarray(lower, dtype=np.float64)
     pos, neg, worst = _block_ldl(D, L, float(pivot_rtol))
@@ -229,37 +233,126 @@ def inertia_block_ldl(diag: np.ndarray, lower: np.ndarray,
 
 
 @njit(cache=True)
+def _bunch_kaufman(M, m, rtol):  # pragma: no cover - compiled
+    """Eliminate the leading ``m`` rows and columns of the symmetric ``M`` in place by LDL^T with
+    Bunch-Kaufman pivoting (1x1 and 2x2 pivots, interchanges restricted to the leading ``m`` indices), so
+    that ``M[m:, m:]`` becomes the Schur complement.  Returns ``(pos, neg, ratio)``: the signs of the pivots'
+    eigenvalues (Sylvester: the inertia of ``M[:m, :m]``) and the smallest pivot eigenvalue over the largest
+    entry of ``M[:m, :m]``; ``pos = -1`` when that ratio falls below ``rtol`` (nearly singular)."""
+    n = M.shape[0]
+    alpha = (1.0 + np.sqrt(17.0)) / 8.0
+    scale = 0.0
+    for i in range(m):
+        for j in range(m):
+            scale = max(scale, abs(M[i, j]))
+    if scale == 0.0:
+        return -1, -1, 0.0
+    pos = 0
+    neg = 0
+    worst = np.inf
+    k = 0
+    while k < m:
+        absakk = abs(M[k, k])
+        r = k
+        colmax = 0.0
+        for i in range(k + 1, m):
+            a = abs(M[i, k])
+            if a > colmax:
+                colmax = a
+                r = i
+        size = 1
+        swap = k
+        if absakk < alpha * colmax:
+            rowmax = 0.0
+            for j in range(k, m):
+                if j != r:
+                    rowmax = max(rowmax, abs(M[r, j]))
+            if absakk * rowmax >= alpha * colmax * colmax:
+                pass
+            elif abs(M[r, r]) >= alpha * rowmax:
+                swap = r
+            else:
+                size = 2
+                swap = r
+        t = k if size == 1 else k + 1
+        if swap != t:
+            for j in range(n):
+                tmp = M[t, j]
+                M[t, j] = M[swap, j]
+                M[swap, j] = tmp
+            for i in range(n):
+                tmp = M[i, t]
+                M[i, t] = M[i, swap]
+                M[i, swap] = tmp
+        if size == 1:
+            d = M[k, k]
+            ratio = abs(d) / scale
+            worst = min(worst, ratio)
+            if not ratio >= rtol:
+                return -1, -1, worst
+            if d > 0.0:
+                pos += 1
+            else:
+                neg += 1
+            for i in range(k + 1, n):
+                f = M[i, k] / d
+                if f != 0.0:
+                    for j in range(k + 1, n):
+                        M[i, j] -= f * M[k, j]
+            k += 1
+        else:
+            a = M[k, k]
+            b = M[k + 1, k]
+            c = M[k + 1, k + 1]
+            half = 0.5 * (a + c)
+            rad = np.sqrt(0.25 * (a - c) ** 2 + b * b)
+            e1 = half + rad
+            e2 = half - rad
+            ratio = min(abs(e1), abs(e2)) / scale
+            worst = min(worst, ratio)
+            if not ratio >= rtol:
+                return -1, -1, worst
+            for e in (e1, e2):
+                if e > 0.0:
+                    pos += 1
+                else:
+                    neg += 1
+            det = a * c - b * b
+            for i in range(k + 2, n):
+                w1 = (c * M[i, k] - b * M[i, k + 1]) / det
+                w2 = (a * M[i, k + 1] - b * M[i, k]) / det
+                if w1 != 0.0 or w2 != 0.0:
+                    for j in range(k + 2, n):
+                        M[i, j] -= w1 * M[k, j] + w2 * M[k + 1, j]
+            k += 2
+    return pos, neg, worst
+
+
+@njit(cache=True)
 def _block_ldl(D, L, pivot_rtol):  # pragma: no cover - compiled
+    """Block LDL^T: for every node the 2x2-block matrix [[S_k, L_k^T], [L_k, D_{k+1}]] is eliminated by
+    :func:`_bunch_kaufman` in its leading block, which leaves S_{k+1} in the trailing one."""
     N, n = D.shape[0], D.shape[1]
     pos = 0
     neg = 0
     worst = np.inf
-    Sinv = np.zeros((n, n))
+    M = np.empty((2 * n, 2 * n))
+    S = D[0].copy()
     for k in range(N):
-        if k == 0:
-            S = D[0].copy()
+        if k < N - 1:
+            M[:n, :n] = S
+            M[n:, :n] = L[k]
+            M[:n, n:] = L[k].T
+            M[n:, n:] = D[k + 1]
+            p, q, ratio = _bunch_kaufman(M, n, pivot_rtol)
+            S = 0.5 * (M[n:, n:] + M[n:, n:].T)
         else:
-            Lk = np.ascontiguousarray(L[k - 1])
-            S = D[k] - (Lk @ Sinv) @ np.ascontiguousarray(Lk.T)
-            S = 0.5 * (S + S.T)
-        w, Q = np.linalg.eigh(S)
-        big = 0.0
-        small = np.inf
-        for i in range(n):
-            a = abs(w[i])
-            big = max(big, a)
-            small = min(small, a)
-        ratio = small / big if big > 0.0 else 0.0
+            p, q, ratio = _bunch_kaufman(S.copy(), n, pivot_rtol)
         worst = min(worst, ratio)
-        if not ratio >= pivot_rtol:
+        if p < 0:
             return -1, -1, worst
-        for i in range(n):
-            if w[i] > 0.0:
-                pos += 1
-            else:
-                neg += 1
-        Qw = Q / w.reshape(1, n)
-        Sinv = Qw @ np.ascontiguousarray(Q.T)
+        pos += p
+        neg += q
     return pos, neg, worst
 
 

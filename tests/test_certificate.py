@@ -158,8 +158,8 @@ def test_not_stationary_or_not_converged_is_undecided(solutions32):
 
 
 def test_zero_eigenvalue_is_undecided_and_the_block_method_falls_back():
-    """Problem 1 at N = 3: the dynamics' constraint Jacobian is rank deficient at every point (a zero
-    eigenvalue in both the solver's matrix and the from-scratch one): never certified."""
+    """Problem 1 at N = 3 has 12 constraints and only 11 primal unknowns (8 interior states, 3 torques): the
+    constraint Jacobian is rank deficient at every point, so the KKT matrix has a zero eigenvalue."""
     disc = dz.Discretization.from_problem(paper_problem(1, N=3))
     U = np.random.default_rng(1).normal(size=(3, 9))
     c = certify(disc, U)
