@@ -312,11 +312,8 @@ def _bunch_kaufman(M, m, rtol):  # pragma: no cover - compiled
             worst = min(worst, ratio)
             if not ratio >= rtol:
                 return -1, -1, worst
-            for e in (e1, e2):
-                if e > 0.0:
-                    pos += 1
-                else:
-                    neg += 1
+            pos += (e1 > 0.0) + (e2 > 0.0)
+            neg += (e1 <= 0.0) + (e2 <= 0.0)
             det = a * c - b * b
             for i in range(k + 2, n):
                 w1 = (c * M[i, k] - b * M[i, k + 1]) / det
@@ -337,17 +334,24 @@ def _block_ldl(D, L, pivot_rtol):  # pragma: no cover - compiled
     neg = 0
     worst = np.inf
     M = np.empty((2 * n, 2 * n))
-    S = D[0].copy()
+    S = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            S[i, j] = D[0, i, j]
     for k in range(N):
         if k < N - 1:
-            M[:n, :n] = S
-            M[n:, :n] = L[k]
-            M[:n, n:] = L[k].T
-            M[n:, n:] = D[k + 1]
+            for i in range(n):
+                for j in range(n):
+                    M[i, j] = S[i, j]
+                    M[n + i, j] = L[k, i, j]
+                    M[j, n + i] = L[k, i, j]
+                    M[n + i, n + j] = D[k + 1, i, j]
             p, q, ratio = _bunch_kaufman(M, n, pivot_rtol)
-            S = 0.5 * (M[n:, n:] + M[n:, n:].T)
+            for i in range(n):
+                for j in range(n):
+                    S[i, j] = 0.5 * (M[n + i, n + j] + M[n + j, n + i])
         else:
-            p, q, ratio = _bunch_kaufman(S.copy(), n, pivot_rtol)
+            p, q, ratio = _bunch_kaufman(S, n, pivot_rtol)
         worst = min(worst, ratio)
         if p < 0:
             return -1, -1, worst
