@@ -69,8 +69,17 @@ def plot_stroboscope(sol: Solution, path: str | Path, frames: int = 32, panels: 
 
 
 def plot_solution(sol: Solution, path: str | Path) -> list[Path]:
-    """Both figures: controls/states to ``path``, the stroboscope to ``<stem>_stroboscope<suffix>``."""
-    path = Path(path)
+    """Both figures: controls/states to ``path``, the stroboscope to ``<stem>_stroboscope<suffix>``.
+
+    ``ValueError`` before anything is drawn if ``path`` has a suffix Matplotlib cannot write or its folder
+    cannot be written (the folder is created if missing).
+    """
+    from rr_env._cli import image_suffixes, output_file
+
+    if not isinstance(sol, Solution):
+        raise ValueError(f"sol must be an expert.Solution, got {type(sol).__name__}")
+    path = output_file(path, "path", image_suffixes())
+    path.parent.mkdir(parents=True, exist_ok=True)
     strobe = path.with_name(path.stem + "_stroboscope" + (path.suffix or ".png"))
     return [plot_controls_states(sol, path), plot_stroboscope(sol, strobe)]
 

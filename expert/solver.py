@@ -64,6 +64,9 @@ class SolverOptions:
     | ``max_starts`` [24] | if none of them converges, further (random) starts up to this total |
     | ``seed`` [0] | seed of the random starts beyond the ladder |
     | ``fallback`` [True] | after a failed warm start, try the default starts |
+
+    Limits (``ValueError`` naming the field otherwise; numpy scalars accepted): ``tol`` in [1e-15, 1e-2],
+    ``max_iter`` in [1, 10000], ``n_starts`` and ``max_starts`` in [1, 1000], ``seed`` an integer >= 0.
     """
 
     tol: float = 1e-10

@@ -18,7 +18,7 @@ homogeneous links (r = l/2), which give alpha = 3.5, beta = 0.5, delta = 1.25.
 | ``Iz1, Iz2`` [kg m^2] | finite, in ``[0, 1e9]`` | 0 is a point mass (or a rod about its axis) |
 | ``r1, r2`` [m] | in ``[0, l_i]`` | the centre of mass lies on the link |
 | ``alpha`` [kg m^2] | in ``[1e-12, 1e18]`` (:data:`ALPHA_RANGE`) | no underflow of the inertia constants or of the torques they scale |
-| condition number of ``B(theta2)`` over all ``theta2`` | at most ``1e6`` (:data:`MAX_CONDITION`) | the mass matrix stays invertible to many digits; a point mass at the shoulder with ``Iz1 = 0`` (``B`` singular at ``theta2 = 0``) is rejected |
+| condition number of ``B(theta2)`` over all ``theta2`` | at most ``1e6`` (:data:`MAX_CONDITION`) | the mass matrix stays invertible to many digits.  ``det B >= Iz2 (Iz1 + m1 r1^2 + m2 l1^2) + m2 r2^2 (Iz1 + m1 r1^2)``, so ``B`` is singular (rejected) only when ``Iz2 = 0`` and either ``r2 = 0`` or link 1 has no inertia about the shoulder (``Iz1 = r1 = 0``); mass or inertia ratios beyond about 1e6 are rejected too |
 
 Scaling every mass and inertia by a common factor (or all lengths, with the inertias as length squared) keeps
 the condition number, so any arm inside these limits can be rescaled over many orders of magnitude; the
@@ -100,8 +100,8 @@ class ArmParams:
         if not cond <= MAX_CONDITION:
             raise ValueError(
                 f"ArmParams: the mass matrix B(theta2) is (nearly) singular, condition number {cond:.3g} > "
-                f"{MAX_CONDITION:g} at theta2 = 0; give link 1 or link 2 inertia about its joint "
-                f"(Iz1 + m1 r1^2 > 0 or Iz2 > 0) and avoid mass or inertia ratios beyond about 1e6")
+                f"{MAX_CONDITION:g} at theta2 = 0; B is singular when Iz2 = 0 and r2 = 0, or Iz2 = 0 and "
+                f"Iz1 = r1 = 0, and ill-conditioned for mass or inertia ratios beyond about 1e6")
 
     @property
     def alpha(self) -> float:

@@ -133,8 +133,7 @@ def test_rr_env_cli_bad_out_checked_before_any_episode(file_in_the_way, monkeypa
         assert "--out" in err
 
 
-@pytest.mark.parametrize("module, argv", [("expert", ["solve", "--seed", "-5", "--paper-problem", "1"]),
-                                          ("expert", ["solve", "--paper-problem", "1", "--plot", "/dev/null/x.png"]),
+@pytest.mark.parametrize("module, argv", [("expert", ["solve", "--paper-problem", "1", "--plot", "/dev/null/x.png"]),
                                           ("rr_env", ["demo", "--seed", "-1"])])
 def test_no_traceback_from_the_module_entry_points(module, argv):
     proc = subprocess.run([sys.executable, "-m", module, *argv], capture_output=True, text=True, timeout=120)

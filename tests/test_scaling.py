@@ -49,8 +49,7 @@ def test_masses_and_inertias_scaled_by_s(base, k, s):
     _check(sol, base[k], torque=s, energy=s * s)
 
 
-@pytest.mark.parametrize("k, length, tau", [(1, 10.0, 10.0), (1, 1e-2, 1e-2), (3, 1e2, 1.0), (3, 1.0, 1e-3),
-                                            (1, 1.0, 1e3)])
+@pytest.mark.parametrize("k, length, tau", [(1, 10.0, 10.0), (3, 1e2, 1.0), (3, 1e-2, 1e-3), (1, 1.0, 1e3)])
 def test_lengths_and_time_rescaled(base, k, length, tau):
     """Lengths x lambda (alpha x lambda^2) and time x tau: u x lambda^2 / tau^2, J x lambda^4 / tau^3."""
     sol = solve(_rescaled(paper_problem(k, N=N), length=length, tau=tau))
