@@ -128,11 +128,13 @@ class SB3VecEnvAdapter(VecEnv):
                 d = infos[i]
                 d["terminal_observation"] = info["final_obs"][i]
                 d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                for key, values in fin.items():  # every final info of the env, as plain Python values
+                    if not key.startswith("_"):
+                        d[key] = _plain(values[i])
                 d["energy"] = float(fin["energy"][i])
                 d["final_error"] = np.array(fin["final_error"][i], dtype=np.float64)
-                d["success"] = bool(fin["success"][i])
-                d["integration_failed"] = bool(fin["integration_failed"][i])
-                d["overspeed"] = bool(fin["overspeed"][i]) if "overspeed" in fin else False
+                for key in ("success", "integration_failed", "overspeed"):
+                    d[key] = bool(fin[key][i]) if key in fin else False
                 self.reset_infos[i] = {"energy": 0.0}
         return obs, rewards.astype(np.float32), dones, infos
 
@@ -201,6 +203,15 @@ class SB3VecEnvAdapter(VecEnv):
     def get_images(self) -> Sequence[np.ndarray | None]:
         frames = self.venv.render()
         return [None] * self.num_envs if frames is None else list(frames)
+
+
+def _plain(v: Any) -> Any:
+    """A numpy scalar as the Python scalar, an array as a copy, anything else as it is."""
+    if isinstance(v, np.ndarray):
+        return v.copy()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
 
 
 def make_sb3_vec_env(
