@@ -13,12 +13,15 @@ same N subintervals, ``h = T / N``).  The search:
 1. **Scan**: ``n_scan`` horizons geometrically spaced over ``[T_min, T_max]`` (both ends included).  A cold
    solve (the default multistart) at the scan point nearest to ``problem.T``, then warm solves
    (``solve(..., guess=)``, which rescales the neighbour's solution in normalised time) outward along the
-   grid.
+   grid.  Unless the task is rest to rest (below), a cold solve at every other scan point too
+   (``FreeTimeOptions.cold_scan``): warm chains follow one branch of local optima, and for the paper's
+   problem 4 at N = 16 the chain from T = 1 ends at J + 10 T = 88.47 where the cold scan leads to 77.24.
+   Then one warm sweep each way along the grid, every point warm-started from its neighbour's best.
 2. **Brent**: bounded Brent (``scipy.optimize.minimize_scalar(method="bounded")``) on ``F = J + w T`` in the
    bracket of the scan's minimiser, every evaluation warm-started from the nearest horizon already solved.
 3. **Cold check**: a cold solve at ``T*``.  Warm chains can drift onto a worse local optimum (for the paper's
-   problem 4 a chain from T = 1 reaches J = 85.6 at T = 3 where a cold solve finds 48.3); if the cold solve
-   is lower, the search restarts from it (a new round: scan and Brent warm-started from the cold solution,
+   problem 4 at N = 32 a chain from T = 1 reaches J = 85.6 at T = 3 where a cold solve finds 48.3); if the
+   cold solve is lower, the search restarts from it (a new round: scan and Brent warm-started from the cold solution,
    at most ``max_rounds``).  The returned local-optimum choice is therefore never worse than a cold solve at
    ``T*``.
 4. **Stationarity**: ``dJ/dT`` at ``T*`` by central differences of two warm solves (one-sided at a bound);
@@ -36,8 +39,8 @@ system with the transversality condition ``dI_h/dT + w = 0``)?  It would add a d
 block-tridiagonal Jacobian of :mod:`expert.discretization` (a bordered banded solve in every Newton step and
 in the globalised Newton's curvature test, filter and restoration), in modules being rewritten; and it
 inherits the inner solver's choice of local optimum at whatever ``T`` Newton walks through.  The outer
-search costs about 20-30 warm inner solves (about 1 ms each at N = 64) plus two cold solves, so the cold
-solves dominate either way (``benchmarks/free_time_curve.py`` measures it).
+search costs about 20-40 warm inner solves (about 1 ms each at N = 64) plus two cold solves (``n_scan + 1``
+with the cold scan), so the cold solves dominate either way (``benchmarks/free_time_curve.py`` measures it).
 """
 
 from __future__ import annotations
@@ -67,6 +70,10 @@ class FreeTimeOptions:
     | ``max_evals`` [60] | evaluations of the Brent search per round |
     | ``max_rounds`` [3] | restarts after a cold check that found a lower J |
     | ``cold_check`` [True] | cold solve at the optimum (step 3 of the module docstring) |
+    | ``cold_scan`` [None] | also a cold solve at every scan point (``n_scan - 1`` more cold solves), so that the search
+    starts from the lowest branch the multistart finds anywhere on the scan, not only near ``problem.T``.  ``None``:
+    yes unless the task is rest to rest (:func:`rest_to_rest`; there retiming maps every branch onto itself, so
+    the cold solves add nothing) |
     | ``fd_step`` [1e-4] | relative step of the central difference for dJ/dT |
     | ``inner`` [SolverOptions()] | options of the inner :func:`expert.solve` calls |
     """
@@ -76,6 +83,7 @@ class FreeTimeOptions:
     max_evals: int = 60
     max_rounds: int = 3
     cold_check: bool = True
+    cold_scan: bool | None = None
     fd_step: float = 1e-4
     inner: SolverOptions = dataclasses.field(default_factory=SolverOptions)
 
@@ -90,6 +98,8 @@ class FreeTimeOptions:
                 raise ValueError(f"FreeTimeOptions.{name} must be a positive number, got {v!r}")
         if not isinstance(self.cold_check, bool):
             raise ValueError(f"FreeTimeOptions.cold_check must be a bool, got {self.cold_check!r}")
+        if self.cold_scan is not None and not isinstance(self.cold_scan, bool):
+            raise ValueError(f"FreeTimeOptions.cold_scan must be a bool or None, got {self.cold_scan!r}")
         if not isinstance(self.inner, SolverOptions):
             raise ValueError(f"FreeTimeOptions.inner must be an expert.SolverOptions, got {type(self.inner).__name__}")
 
@@ -177,6 +187,7 @@ class _Search:
 
     def __init__(self, problem: Problem, w: float, opts: FreeTimeOptions):
         self.problem, self.w, self.opts = problem, w, opts
+        self.warm_options = dataclasses.replace(opts.inner, fallback=False)  # a failed warm start stays failed
         self.best: dict[float, Solution] = {}
         self.n_solves = 0
         self.n_cold = 0
@@ -184,7 +195,7 @@ class _Search:
     def _record(self, T: float, sol: Solution, cold: bool) -> Solution:
         """Count the solve, keep the lowest converged J per horizon, return ``sol`` itself."""
         self.n_solves += 1
-        if cold or "warm start failed" in sol.how:
+        if cold:
             self.n_cold += 1
         old = self.best.get(T)
         if old is None or (sol.success and (not old.success or sol.cost < old.cost)):
@@ -198,7 +209,7 @@ class _Search:
         if guess is None:
             solved = [t for t, s in self.best.items() if s.success] or list(self.best)
             guess = self.best[min(solved, key=lambda t: abs(math.log(t / T)))]
-        sol = solve(fixed_horizon(self.problem, T), guess=guess, options=self.opts.inner)
+        sol = solve(fixed_horizon(self.problem, T), guess=guess, options=self.warm_options)
         return self._record(T, sol, False)
 
     def F(self, T: float) -> float:
@@ -227,17 +238,29 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
     T_start = math.sqrt(lo * hi) if getattr(problem, "T", None) is None else float(problem.T)
     i0 = int(np.argmin([abs(math.log(g / T_start)) for g in grid]))
 
+    cold_scan = (not rest_to_rest(problem)) if opts.cold_scan is None else opts.cold_scan
     seed = S.cold(grid[i0])
     rounds = 0
     note = ""
     while True:
         rounds += 1
-        # 1. scan, warm chains outward from the seed (they follow the seed's branch)
+        # 1. scan: warm chains outward from the seed (they follow the seed's branch); with cold_scan, a cold
+        # solve at every scan point first; then one sweep each way that warm-starts every scan point from
+        # its neighbour's best solution (a lower branch found anywhere spreads to the horizons next to it)
         start = seed if seed.problem.T == grid[i0] else S.warm(grid[i0], seed)
         for rng in (range(i0 + 1, len(grid)), range(i0 - 1, -1, -1)):
             prev = start
             for i in rng:
                 prev = S.warm(grid[i], prev if prev.success else None)
+        if cold_scan and rounds == 1:
+            for i, g in enumerate(grid):
+                if i != i0:
+                    S.cold(g)
+        for order in (range(1, len(grid)), range(len(grid) - 2, -1, -1)):
+            for i in order:
+                nb = S.best[grid[i - 1] if order.step == 1 else grid[i + 1]]
+                if nb.success:
+                    S.warm(grid[i], nb)
         Fs = [S.F(g) for g in grid]
         if not any(math.isfinite(f) for f in Fs):
             break

@@ -61,7 +61,7 @@ def test_stationarity_at_the_interior_optimum(p1):
     Jm = solve(dataclasses.replace(p, T=r.T - d), guess=r.solution).cost
     assert (Jp - Jm) / (2 * d) == pytest.approx(-w, rel=1e-4)
     assert Jp + w * (r.T + d) > r.objective and Jm + w * (r.T - d) > r.objective
-    assert r.n_cold == 2 and r.n_solves < 40
+    assert r.n_cold == 2 and r.n_solves < 60  # rest to rest: no cold scan
 
 
 def test_zero_weight_makes_the_upper_bound_active(p1):
@@ -88,6 +88,11 @@ def test_problem4_interior_optimum_without_a_scaling_law():
     w = 10.0
     r = solve_free_time(p, T_bounds=(0.5, 5.0), time_weight=w)
     assert r.success and r.bound_active is None
+    assert r.n_cold == 9 + 1  # not rest to rest: a cold scan (9) and the cold check
+    # better than cold solves at horizons of its own choosing (a warm chain from T = 1 alone ends at 88.47)
+    for T in (2.5, 3.5, 3.9, 4.5):
+        assert r.objective < solve(dataclasses.replace(p, T=T)).cost + w * T
+    assert r.objective < 77.25
     assert r.dJdT == pytest.approx(-w, rel=1e-3)
     cold = solve(dataclasses.replace(p, T=r.T))
     assert r.cost <= cold.cost * (1 + 1e-9)
@@ -114,3 +119,14 @@ def test_bad_arguments_raise():
         FreeTimeOptions(n_scan=2)
     with pytest.raises(ValueError, match="xtol"):
         FreeTimeOptions(xtol=0.0)
+    with pytest.raises(ValueError, match="cold_scan"):
+        FreeTimeOptions(cold_scan=1)
+
+
+def test_failed_inner_solves_are_reported_not_hidden():
+    from expert import SolverOptions
+
+    opts = FreeTimeOptions(n_scan=3, inner=SolverOptions(max_iter=1, n_starts=1, max_starts=1))
+    r = solve_free_time(paper_problem(1, N=8), T_bounds=(0.5, 2.0), time_weight=1.0, options=opts)
+    assert not r.success and r.status == 1 and "no inner solve converged" in r.message
+    assert not r.solution.success and r.curve == () and math.isinf(r.objective)
