@@ -99,11 +99,13 @@ def main(argv=None) -> None:
     ax2.legend(fontsize=8)
     T4, J4 = np.array(r4.curve).T
     ax3.semilogy(Tc, cold4, "o", mfc="none", label="cold solves")
-    ax3.semilogy(T4, J4, ".", ms=3, label="search evaluations (warm)")
-    ax3.plot([r4.T], [r4.cost], "r*", ms=10, label=f"T* = {r4.T:.4f} s (w = {a.w4:g})")
+    ax3.semilogy(T4, J4, ".", ms=3, label="search evaluations")
+    ax3.semilogy(T4, J4 + a.w4 * T4, "-", lw=1, color="0.4", label=f"J + {a.w4:g} T (search)")
+    ax3.plot([r4.T], [r4.cost], "r*", ms=10, label=f"T* = {r4.T:.4f} s")
+    ax3.plot([r4.T], [r4.objective], "r*", ms=10)
     ax3.set_xlabel("T [s]")
-    ax3.set_ylabel("J [J]")
-    ax3.set_title(f"problem 4 (dtheta1(0) = 5 rad/s), N = {a.N}: J(T)")
+    ax3.set_ylabel("J, J + w T [J]")
+    ax3.set_title(f"problem 4, N = {a.N}: J(T) and J + w T")
     ax3.legend(fontsize=8)
     png = out / "free_time_curve.png"
     fig.savefig(png, dpi=120)

@@ -227,8 +227,8 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
     """Minimise ``J(T) + time_weight * T`` over ``T`` in ``T_bounds`` (module docstring).
 
     ``problem.T`` only picks the horizon of the first (cold) solve: the scan point nearest to it (the geometric
-    mean of the bounds when ``problem.T`` is None); everything else (task, N, arm) is kept.  Never raises for a failed inner solve (see ``success``); invalid arguments raise
-    ``ValueError``.
+    mean of the bounds when ``problem.T`` is None); everything else (task, N, arm) is kept.  Never raises for a
+    failed inner solve (see ``success``); invalid arguments raise ``ValueError``.
     """
     t0 = time.perf_counter()
     lo, hi, w, opts = _check(problem, T_bounds, time_weight, options)
@@ -245,7 +245,7 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
     while True:
         rounds += 1
         # 1. scan: warm chains outward from the seed (they follow the seed's branch); with cold_scan, a cold
-        # solve at every scan point first; then one sweep each way that warm-starts every scan point from
+        # solve at every other scan point; then one sweep each way that warm-starts every scan point from
         # its neighbour's best solution (a lower branch found anywhere spreads to the horizons next to it)
         start = seed if seed.problem.T == grid[i0] else S.warm(grid[i0], seed)
         for rng in (range(i0 + 1, len(grid)), range(i0 - 1, -1, -1)):
@@ -322,8 +322,10 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
     elif Tstar <= lo + tol_T and not dF < 0.0:
         bound = "lower"
     if bound == "upper":
-        why = (" (with w = 0 the energy alone decreases with T" +
-               (": J T^3 is constant for this rest-to-rest task)" if rest_to_rest(problem) else ")")) if w == 0.0 else ""
+        why = ""
+        if w == 0.0:
+            law = ": J T^3 is constant for this rest-to-rest task" if rest_to_rest(problem) else ""
+            why = f" (with w = 0 the energy alone decreases with T{law})"
         head = (f"upper bound active: T* = T_max = {hi:g} s, J + w T still decreases there "
                 f"(dJ/dT + w = {dF:.3g}){why}")
     elif bound == "lower":

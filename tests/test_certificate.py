@@ -15,7 +15,8 @@ import pytest
 
 from expert import SolverOptions, paper_problem, solve
 from expert import discretization as dz
-from expert.certificate import Certificate, certify, equilibrate, inertia_block_ldl, inertia_dense, kkt_blocks, kkt_dense
+from expert.certificate import (Certificate, certify, equilibrate, inertia_block_ldl, inertia_dense, kkt_blocks,
+                                kkt_dense)
 from expert.globalization import regularized_newton
 from expert.initial import default_starts
 
