@@ -82,7 +82,7 @@ class Certificate(NamedTuple):
     | ``n_constraints`` | ``4 N`` (the dynamics c1..c4 on every interval) |
     | ``n_primal`` | primal unknowns ``5 N - n_fixed`` |
     | ``expected_neg`` | negative eigenvalues of a strict local minimum (= ``n_constraints``) |
-    | ``method`` | ``"block-ldl"`` (O(N)) or ``"dense-eigh"`` (fallback / small N) |
+    | ``method`` | ``"block-ldl"`` (O(N)), ``"dense-eigh"`` (fallback / small N), ``"none"`` (a failed Solution with a non-finite iterate) |
     | ``seconds`` | wall time of the certificate |
     | ``message`` | one line: the verdict and why |
     | ``residual_norm`` | ``||R||_inf`` at the point (stationarity) |
@@ -101,8 +101,8 @@ class Certificate(NamedTuple):
     min_pivot: float
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-able dict (for ``Solution.info``)."""
-        d = self._asdict()
+        """JSON-able dict (for ``Solution.info``; non-finite numbers as None)."""
+        d = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in self._asdict().items()}
         d["inertia"] = list(self.inertia)
         return d
 
@@ -119,7 +119,7 @@ def _unknowns(disc: dz.Discretization, point) -> tuple[np.ndarray, bool | None]:
         X[:, :4] = point.x
         X[1:, 4] = np.cumsum(disc.h * np.asarray(point.u, dtype=np.float64))
         X[:, 5:] = point.multipliers
-        return X[1:], bool(point.success)
+        return X[1:], bool(point.success) and bool(np.all(np.isfinite(X)))
     U = np.asarray(point, dtype=np.float64)
     if U.shape == (disc.N + 1, NX):
         U = U[1:]
@@ -386,6 +386,10 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
     nf = int(np.sum(disc.fixed))
     m = NC * N
     n_p = 5 * N - nf
+    if not np.all(np.isfinite(U)):  # only a failed Solution gets here (arrays with NaN raise above)
+        return Certificate(None, (0, 0, 0), m, n_p, m, "none", time.perf_counter() - t0,
+                           "undecided: the solve did not converge and its last iterate is not finite",
+                           float(point.residual_norm), math.nan)
     X5 = np.concatenate([[disc.X0[4]], U[:, 4]])
     scale = 1.0 + float(np.max(np.abs(np.diff(X5)))) / disc.h
     if converged is None:

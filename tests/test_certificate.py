@@ -153,6 +153,10 @@ def test_not_stationary_or_not_converged_is_undecided(solutions32):
     failed = dataclasses.replace(sol, success=False, status=1)
     c = certify(sol.problem, failed)
     assert c.local_minimum is None and "did not converge" in c.message and c.inertia == (5 * 32 - 4, 128, 0)
+    broken = dataclasses.replace(sol, success=False, status=3, x=np.full_like(sol.x, np.nan), residual_norm=np.inf)
+    c = certify(sol.problem, broken)
+    assert c.local_minimum is None and c.method == "none" and "not finite" in c.message
+    assert c.to_dict()["residual_norm"] is None
     # node values (N + 1, 9) and flat unknowns are accepted too
     X = disc.full(np.zeros((disc.N, 9)))
     assert certify(disc, X).inertia == certify(disc, np.zeros(9 * disc.N)).inertia
