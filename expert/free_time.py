@@ -143,7 +143,8 @@ class FreeTimeSolution:
 
     def summary(self) -> dict:
         """JSON-able dict without the Solution (for ``Solution.info``)."""
-        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "solution"}
+        fin = lambda v: None if isinstance(v, float) and not math.isfinite(v) else v  # noqa: E731
+        d = {f.name: fin(getattr(self, f.name)) for f in dataclasses.fields(self) if f.name != "solution"}
         d["T_bounds"] = list(self.T_bounds)
         d["curve"] = [list(c) for c in self.curve]
         return d

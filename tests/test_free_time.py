@@ -47,6 +47,7 @@ def test_problem1_optimal_time_matches_the_scaling_law_and_a_fine_scan(p1):
     assert r.objective <= F.min() + 1e-6 * abs(F.min())
     # the returned solution is the fixed-T solution at T*
     assert r.solution.problem.T == r.T and r.solution.success
+    assert r.summary()["T"] == r.T and "solution" not in r.summary()
 
 
 def test_stationarity_at_the_interior_optimum(p1):
@@ -130,3 +131,7 @@ def test_failed_inner_solves_are_reported_not_hidden():
     r = solve_free_time(paper_problem(1, N=8), T_bounds=(0.5, 2.0), time_weight=1.0, options=opts)
     assert not r.success and r.status == 1 and "no inner solve converged" in r.message
     assert not r.solution.success and r.curve == () and math.isinf(r.objective)
+    import json
+
+    d = json.loads(json.dumps(r.summary(), allow_nan=False))
+    assert d["objective"] is None and d["success"] is False
