@@ -374,6 +374,11 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
     """
     t0 = time.perf_counter()
     if isinstance(problem_or_disc, Problem):
+        from expert.solver import Solution
+
+        if isinstance(point, Solution) and point.problem != problem_or_disc:
+            raise ValueError("the solution belongs to another problem: "
+                             f"{point.problem.describe()} vs {problem_or_disc.describe()}")
         disc = dz.Discretization.from_problem(problem_or_disc)
     elif isinstance(problem_or_disc, dz.Discretization):
         disc = problem_or_disc

@@ -184,5 +184,8 @@ def test_bad_input_raises():
         certify(disc, np.zeros((4, 9)), method="lu")
     with pytest.raises(ValueError, match="Problem or a Discretization"):
         certify("problem 1", np.zeros((4, 9)))
+    other = solve(paper_problem(3, N=8), options=SolverOptions(n_starts=1, max_starts=1))
+    with pytest.raises(ValueError, match="another problem"):
+        certify(paper_problem(4, N=8), other)
     with pytest.raises(ValueError, match="N = 8"):
         certify(disc, solve(paper_problem(3, N=8), options=SolverOptions(n_starts=1, max_starts=1)))
