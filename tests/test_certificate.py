@@ -15,7 +15,8 @@ import pytest
 
 from expert import SolverOptions, paper_problem, solve
 from expert import discretization as dz
-from expert.certificate import Certificate, certify, equilibrate, inertia_block_ldl, inertia_dense, kkt_blocks, kkt_dense
+from expert.certificate import (Certificate, certify, equilibrate, inertia_block_ldl, inertia_dense, kkt_blocks,
+                                kkt_dense)
 from expert.globalization import regularized_newton
 from expert.initial import default_starts
 
@@ -152,6 +153,10 @@ def test_not_stationary_or_not_converged_is_undecided(solutions32):
     failed = dataclasses.replace(sol, success=False, status=1)
     c = certify(sol.problem, failed)
     assert c.local_minimum is None and "did not converge" in c.message and c.inertia == (5 * 32 - 4, 128, 0)
+    broken = dataclasses.replace(sol, success=False, status=3, x=np.full_like(sol.x, np.nan), residual_norm=np.inf)
+    c = certify(sol.problem, broken)
+    assert c.local_minimum is None and c.method == "none" and "not finite" in c.message
+    assert c.to_dict()["residual_norm"] is None
     # node values (N + 1, 9) and flat unknowns are accepted too
     X = disc.full(np.zeros((disc.N, 9)))
     assert certify(disc, X).inertia == certify(disc, np.zeros(9 * disc.N)).inertia
@@ -179,5 +184,8 @@ def test_bad_input_raises():
         certify(disc, np.zeros((4, 9)), method="lu")
     with pytest.raises(ValueError, match="Problem or a Discretization"):
         certify("problem 1", np.zeros((4, 9)))
+    other = solve(paper_problem(3, N=8), options=SolverOptions(n_starts=1, max_starts=1))
+    with pytest.raises(ValueError, match="another problem"):
+        certify(paper_problem(4, N=8), other)
     with pytest.raises(ValueError, match="N = 8"):
         certify(disc, solve(paper_problem(3, N=8), options=SolverOptions(n_starts=1, max_starts=1)))
