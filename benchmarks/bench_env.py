@@ -3,23 +3,37 @@
     python benchmarks/bench_env.py                 # table on stdout
     python benchmarks/bench_env.py --markdown      # the same as a Markdown section (for the README)
     python benchmarks/bench_env.py --seconds 0.5   # quicker, noisier
+    python benchmarks/bench_env.py --threads 1 2   # the vector env on 1 and on 2 numba threads (default)
+    python benchmarks/bench_env.py --compile-time  # JIT start-up: empty numba cache, then a cache hit
 
 Single envs are created with ``gym.make`` (default wrappers: OrderEnforcing, PassiveEnvChecker, and for
 Acrobot-v1 TimeLimit) and stepped with pre-drawn random actions, resetting at episode end; the vector env is
 ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` (RRArmVectorEnv, autoreset inside) and counts
-``num_envs`` env-steps per call.  Each figure is the best of ``--repeats`` timed runs of about ``--seconds``.
-Targets (issue 2): one env at least as fast as Acrobot-v1; the vector env at 1024 envs at least 50x Acrobot-v1.
+``num_envs`` env-steps per call, once per ``--threads`` setting (``numba.set_num_threads``).  Each figure is the
+best of ``--repeats`` timed runs of about ``--seconds``; Acrobot-v1 is measured first and last and the better of
+the two is the baseline (so a load change during the run cannot inflate the ratios).
+Targets (issue 6): one env at least 2x Acrobot-v1; the vector env at 1024 envs at least 100x Acrobot-v1.
+
+``--compile-time`` runs two fresh interpreters with ``NUMBA_CACHE_DIR`` set to a new temporary directory: the
+first pays the JIT compilation (a fresh checkout), the second loads the kernels from the cache.  Each reports the
+time of ``import rr_env`` and of the first env step (``gym.make`` + ``reset`` + ``step``, then a 1024-env vector
+env's first ``step``).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import platform
+import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 
 import gymnasium as gym
+import numba
 import numpy as np
 
 import rr_env  # noqa: F401  (registers the ids)
@@ -30,6 +44,7 @@ class Measurement:
     name: str
     num_envs: int
     env_steps_per_s: float
+    threads: int = 1
 
 
 def _time_loop(run, steps_per_call: int, seconds: float, repeats: int) -> float:
@@ -86,34 +101,77 @@ def bench_vector(
 
 
 def run_benchmark(
-    seconds: float = 2.0, repeats: int = 3, sizes: tuple[int, ...] = (1, 64, 1024), max_torque: float | None = None
+    seconds: float = 2.0, repeats: int = 3, sizes: tuple[int, ...] = (1, 64, 1024), max_torque: float | None = None,
+    threads: tuple[int, ...] = (1, 2),
 ) -> list[Measurement]:
-    out = [Measurement("Acrobot-v1", 1, bench_single("Acrobot-v1", seconds, repeats))]
+    """Acrobot-v1 first (as results[0], the better of a first and a last measurement), then the rr_env envs."""
+    first = bench_single("Acrobot-v1", seconds, repeats)
+    out = []
     for env_id in rr_env.ENV_IDS.values():
         out.append(Measurement(env_id, 1, bench_single(env_id, seconds, repeats, max_torque=max_torque)))
         for n in sizes:
-            out.append(Measurement(f"{env_id} (vector)", n, bench_vector(env_id, n, seconds, repeats, max_torque=max_torque)))
-    return out
+            for t in threads:
+                numba.set_num_threads(t)
+                out.append(Measurement(f"{env_id} (vector)", n, bench_vector(env_id, n, seconds, repeats, max_torque=max_torque), t))
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    last = bench_single("Acrobot-v1", seconds, repeats)
+    return [Measurement("Acrobot-v1", 1, max(first, last))] + out
 
 
 def format_table(results: list[Measurement], markdown: bool) -> str:
     base = results[0].env_steps_per_s
-    rows = [(m.name, m.num_envs, m.env_steps_per_s, 1e6 / m.env_steps_per_s, m.env_steps_per_s / base) for m in results]
+    rows = [(m.name, m.num_envs, "-" if "vector" not in m.name else m.threads, m.env_steps_per_s,
+             1e6 / m.env_steps_per_s, m.env_steps_per_s / base) for m in results]
     lines = []
     if markdown:
-        lines.append("| environment | num_envs | env-steps/s | us per env-step | x Acrobot-v1 |")
-        lines.append("|---|---:|---:|---:|---:|")
-        lines += [f"| {n} | {k} | {s:,.0f} | {us:.2f} | {r:.2f} |" for n, k, s, us, r in rows]
+        lines.append("| environment | num_envs | threads | env-steps/s | us per env-step | x Acrobot-v1 |")
+        lines.append("|---|---:|---:|---:|---:|---:|")
+        lines += [f"| {n} | {k} | {t} | {s:,.0f} | {us:.2f} | {r:.2f} |" for n, k, t, s, us, r in rows]
     else:
-        lines.append(f"{'environment':34s} {'num_envs':>8s} {'env-steps/s':>13s} {'us/env-step':>12s} {'x Acrobot':>10s}")
-        lines += [f"{n:34s} {k:8d} {s:13,.0f} {us:12.2f} {r:10.2f}" for n, k, s, us, r in rows]
-    single = min(r[4] for r in rows[1:] if r[1] == 1 and "vector" not in r[0])
-    big = [r for r in rows if "vector" in r[0] and r[1] == max(x[1] for x in rows)]
-    verdict = (
-        f"single env vs Acrobot-v1: {single:.2f}x (target >= 1); "
-        f"vector env at {big[0][1]} envs vs Acrobot-v1: {min(r[4] for r in big):.1f}x (target >= 50)"
-    )
-    lines += ["", verdict]
+        lines.append(f"{'environment':34s} {'num_envs':>8s} {'threads':>7s} {'env-steps/s':>13s} {'us/env-step':>12s} {'x Acrobot':>10s}")
+        lines += [f"{n:34s} {k:8d} {t!s:>7s} {s:13,.0f} {us:12.2f} {r:10.2f}" for n, k, t, s, us, r in rows]
+    single = min(r[5] for r in rows[1:] if r[1] == 1 and "vector" not in r[0])
+    big = max(r[1] for r in rows)
+    per_thread = {}
+    for r in rows:
+        if "vector" in r[0] and r[1] == big:
+            per_thread[r[2]] = min(per_thread.get(r[2], np.inf), r[5])
+    vec = ", ".join(f"{v:.1f}x on {t} thread{'s' if t != 1 else ''}" for t, v in sorted(per_thread.items()))
+    lines += ["", f"single env vs Acrobot-v1: {single:.2f}x (target >= 2); "
+                  f"vector env at {big} envs vs Acrobot-v1 (slower variant): {vec} (target >= 100)"]
+    return "\n".join(lines)
+
+
+_STARTUP = """
+import json, time
+t0 = time.perf_counter()
+import numpy as np, gymnasium as gym, rr_env
+t1 = time.perf_counter()
+env = gym.make("RRPassiveElbow-v0"); env.reset(seed=0); env.step(np.zeros(1, np.float32))
+t2 = time.perf_counter()
+venv = gym.make_vec("RRPassiveElbow-v0", num_envs=1024, vectorization_mode="vector_entry_point")
+venv.reset(seed=0); venv.step(np.zeros((1024, 1), np.float32))
+t3 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "first_step": t2 - t1, "first_vector_step": t3 - t2}))
+"""
+
+
+def compile_times() -> list[dict[str, float]]:
+    """Start-up times of two fresh interpreters sharing a new, empty numba cache directory."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        runs = []
+        for _ in range(2):
+            res = subprocess.run([sys.executable, "-c", _STARTUP], env=env, capture_output=True, text=True, check=True)
+            runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
+    return runs
+
+
+def format_compile_times(runs: list[dict[str, float]]) -> str:
+    lines = ["| process | import rr_env [s] | first single-env step [s] | first 1024-env vector step [s] |",
+             "|---|---:|---:|---:|"]
+    for name, r in zip(("fresh checkout (empty numba cache)", "second process (cache hit)"), runs):
+        lines.append(f"| {name} | {r['import']:.2f} | {r['first_step']:.2f} | {r['first_vector_step']:.2f} |")
     return "\n".join(lines)
 
 
@@ -123,8 +181,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3, help="timed runs per figure (best is kept)")
     p.add_argument("--markdown", action="store_true", help="print a Markdown section instead of a plain table")
     p.add_argument("--max-torque", type=float, default=None, help="max_torque of the rr_env envs (default: theirs, 400 N m)")
+    p.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="numba thread counts for the vector env")
+    p.add_argument("--compile-time", action="store_true", help="also measure the JIT start-up (two fresh processes)")
     args = p.parse_args(argv)
-    results = run_benchmark(args.seconds, args.repeats, max_torque=args.max_torque)
+    if args.compile_time:
+        runs = compile_times()
+        if args.markdown:
+            print("#### JIT start-up\n")
+            print("Measured by `python benchmarks/bench_env.py --compile-time --markdown` (two fresh interpreters with "
+                  "`NUMBA_CACHE_DIR` set to a new empty directory).\n")
+        print(format_compile_times(runs) + "\n")
+    results = run_benchmark(args.seconds, args.repeats, max_torque=args.max_torque, threads=tuple(args.threads))
     table = format_table(results, args.markdown)
     if args.markdown:
         torque = "default max_torque = 400 N m" if args.max_torque is None else f"max_torque = {args.max_torque:g} N m"
@@ -132,9 +199,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"#### Speed, random actions, {torque}\n")
         print(
             f"Measured by `python benchmarks/bench_env.py --markdown{flag}` (Python {platform.python_version()}, "
-            f"gymnasium {gym.__version__}, numpy {np.__version__}, {platform.processor() or platform.machine()}; "
-            "best of 3 runs of ~2 s). Single envs via `gym.make` with default wrappers and random actions, "
-            "resetting at episode end; the vector env via `gym.make_vec(..., vectorization_mode=\"vector_entry_point\")`.\n"
+            f"gymnasium {gym.__version__}, numpy {np.__version__}, numba {numba.__version__} "
+            f"(threading layer {numba.config.THREADING_LAYER}), {platform.processor() or platform.machine()}, "
+            f"{os.cpu_count()} cores; best of {args.repeats} runs of ~{args.seconds:g} s). Single envs via `gym.make` "
+            "with default wrappers and random actions, resetting at episode end; the vector env via "
+            "`gym.make_vec(..., vectorization_mode=\"vector_entry_point\")`.\n"
         )
     print(table)
     return 0

@@ -30,9 +30,8 @@ __all__ = [
     "MIDPOINT_TOL", "MIDPOINT_MAX_ITER", "MAX_REFINE", "PARALLEL_MIN_STATES",
     "accelerations", "refinement", "midpoint_step", "rk4_step", "advance_state",
     "advance_serial", "advance_parallel", "rollout_serial", "refinement_batch", "use_parallel",
-    "wrap_angle", "error_row", "observation_row", "terminal_row", "reward_value", "finish_row", "env_row",
-    "observations", "final_errors", "terminals", "rewards", "env_step_serial", "env_step_parallel", "env_finish",
-    "warm_up",
+    "wrap_angle",
+    "apply_steps", "observations", "final_errors", "terminals", "rewards", "env_step", "GIVEN", "warm_up",
 ]
 
 OK = 0
@@ -246,24 +245,30 @@ def advance_state(al: float, be: float, de: float, act: int, method: int, subste
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Batches: x (n, 4), u (n,), dt (n,) -> out (n, 4), status (n,)   (out may be x itself)
+# Batches: x (n, 4), u (n,), dt (n,), active (n,) -> out (n, 4), status (n,)
+# (Array-taking helpers are avoided inside the row loops: numba reference-counts every array argument of every
+# call, which would cost more than the step itself; each kernel below is one loop over the rows.)
 # ---------------------------------------------------------------------------------------------------------
 @njit(**_JIT)
-def advance_serial(al, be, de, act, method, substeps, max_step_angle, x, u, dt, out, status):
-    """:func:`advance_state` for every row of ``x``; writes ``out`` and ``status`` (int8)."""
+def advance_serial(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status):
+    """:func:`advance_state` for the active rows of ``x`` (the others are copied with status OK)."""
     for i in range(x.shape[0]):
-        y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle,
-                                           x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], dt[i])
+        y1, y2, y3, y4, st = x[i, 0], x[i, 1], x[i, 2], x[i, 3], OK
+        if active[i]:
+            y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4,
+                                               u[i], dt[i])
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = y1, y2, y3, y4
         status[i] = st
 
 
 @njit(parallel=True, **_JIT)
-def advance_parallel(al, be, de, act, method, substeps, max_step_angle, x, u, dt, out, status):
+def advance_parallel(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status):
     """:func:`advance_serial` with ``prange`` over the rows (same arithmetic, same results)."""
     for i in prange(x.shape[0]):
-        y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle,
-                                           x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], dt[i])
+        y1, y2, y3, y4, st = x[i, 0], x[i, 1], x[i, 2], x[i, 3], OK
+        if active[i]:
+            y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4,
+                                               u[i], dt[i])
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = y1, y2, y3, y4
         status[i] = st
 
@@ -295,10 +300,13 @@ def rollout_serial(al, be, de, act, method, substeps, max_step_angle, x0, u, dt,
 
 
 # ---------------------------------------------------------------------------------------------------------
-# The environments' core (see rr_env.core for the conventions; one row = one sub-environment)
+# The environments' core (see rr_env.core for the conventions; one row = one sub-environment).  Each function is
+# one pass over the rows; env_step runs them in sequence, so the fused step is their composition.
 # ---------------------------------------------------------------------------------------------------------
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
+GIVEN = -1
+"""Method code of :func:`env_step` for states advanced outside the kernels (the scipy reference integrator)."""
 
 
 @njit(**_JIT)
@@ -313,163 +321,108 @@ def wrap_angle(a: float) -> float:
 
 
 @njit(**_JIT)
-def error_row(i, x, xf, fixed, tol, err):
-    """Writes ``err[i]``, the errors ``x_j - xf_j`` of the fixed components (angles wrapped, 0 for free ones).
-
-    Returns ``(sum_j (e_j / tol_j)^2, every |e_j| <= tol_j)`` over the fixed components.
-    """
-    penalty = 0.0
-    within = True
-    for j in range(4):
-        if fixed[i, j]:
-            e = x[i, j] - xf[i, j]
-            if j < 2:
-                e = wrap_angle(e)
-            err[i, j] = e
-            s = e / tol[j]
-            penalty += s * s
-            if not abs(s) <= 1.0:
-                within = False
-        else:
-            err[i, j] = 0.0
-    return penalty, within
+def apply_steps(active, y, status, u, x, k, energy, dt):
+    """Active rows: take the new state ``y`` unless the step failed (status != 0), count the step, add ``u^2 dt``."""
+    for i in range(x.shape[0]):
+        if active[i]:
+            if status[i] == OK:
+                x[i, 0], x[i, 1], x[i, 2], x[i, 3] = y[i, 0], y[i, 1], y[i, 2], y[i, 3]
+            k[i] += 1
+            energy[i] += u[i] * u[i] * dt[i]
 
 
 @njit(**_JIT)
-def observation_row(i, x, target, k, N, T, obs):
-    """Writes the 18 observation entries of row ``i`` into ``obs[i]`` (float32; layout in rr_env.envs)."""
-    obs[i, 0] = math.cos(x[i, 0])
-    obs[i, 1] = math.sin(x[i, 0])
-    obs[i, 2] = math.cos(x[i, 1])
-    obs[i, 3] = math.sin(x[i, 1])
-    obs[i, 4] = x[i, 2]
-    obs[i, 5] = x[i, 3]
-    for j in range(10):
-        obs[i, 6 + j] = target[i, j]
-    left = (N[i] - k[i]) / N[i]
-    obs[i, 16] = left
-    obs[i, 17] = left * T[i]
+def terminals(active, status, x, k, N, max_speed, terminated, overspeed):
+    """Active rows: ``overspeed`` = a joint faster than ``max_speed`` after a successful step; ``terminated`` =
+    the step failed, overspeed, or the N-th step was taken.  Inactive rows: both False."""
+    for i in range(x.shape[0]):
+        failed = status[i] != OK
+        fast = active[i] and (not failed) and max(abs(x[i, 2]), abs(x[i, 3])) > max_speed
+        overspeed[i] = fast
+        terminated[i] = active[i] and (failed or fast or k[i] >= N[i])
+
+
+@njit(**_JIT)
+def final_errors(rows, x, xf, fixed, tol, err, penalty, within):
+    """Rows where ``rows`` is True: ``err`` = ``x - xf`` on the fixed components (angles wrapped, 0 elsewhere),
+    ``penalty`` = ``sum (err / tol)^2``, ``within`` = every fixed ``|err| <= tol``.  Other rows: 0, 0, False."""
+    for i in range(x.shape[0]):
+        p = 0.0
+        ok = True
+        for j in range(4):
+            e = 0.0
+            if rows[i] and fixed[i, j]:
+                e = x[i, j] - xf[i, j]
+                if j < 2:
+                    e = wrap_angle(e)
+                s = e / tol[j]
+                p += s * s
+                if not abs(s) <= 1.0:
+                    ok = False
+            err[i, j] = e
+        penalty[i] = p
+        within[i] = rows[i] and ok
+
+
+@njit(**_JIT)
+def rewards(active, u, dt, terminated, penalty, terminal_penalty, out):
+    """Active rows: ``-u^2 dt``, minus ``terminal_penalty * penalty`` where terminated.  Inactive rows: 0."""
+    for i in range(u.shape[0]):
+        r = 0.0
+        if active[i]:
+            r = -(u[i] * u[i] * dt[i])
+            if terminated[i]:
+                r -= terminal_penalty * penalty[i]
+        out[i] = r
 
 
 @njit(**_JIT)
 def observations(rows, x, target, k, N, T, obs):
-    """:func:`observation_row` for the given rows (int64 indices)."""
+    """Writes ``obs[i]`` (18 float32 entries, layout in rr_env.envs) for the row indices ``rows``."""
     for i in rows:
-        observation_row(i, x, target, k, N, T, obs)
+        obs[i, 0] = math.cos(x[i, 0])
+        obs[i, 1] = math.sin(x[i, 0])
+        obs[i, 2] = math.cos(x[i, 1])
+        obs[i, 3] = math.sin(x[i, 1])
+        obs[i, 4] = x[i, 2]
+        obs[i, 5] = x[i, 3]
+        for j in range(10):
+            obs[i, 6 + j] = target[i, j]
+        left = (N[i] - k[i]) / N[i]
+        obs[i, 16] = left
+        obs[i, 17] = left * T[i]
 
 
 @njit(**_JIT)
-def final_errors(x, xf, fixed, tol, err, penalty, within):
-    """:func:`error_row` for every row: ``err (n, 4)``, ``penalty (n,)`` and ``within (n,)`` are written."""
-    for i in range(x.shape[0]):
-        penalty[i], within[i] = error_row(i, x, xf, fixed, tol, err)
-
-
-@njit(**_JIT)
-def terminal_row(i, failed, x, k, N, max_speed):
-    """``(terminated, overspeed)`` of row ``i`` after its step: failed, faster than ``max_speed``, or at t = T."""
-    fast = (not failed) and max(abs(x[i, 2]), abs(x[i, 3])) > max_speed
-    return failed or fast or k[i] >= N[i], fast
-
-
-@njit(**_JIT)
-def reward_value(u, dt, terminated, penalty, terminal_penalty):
-    """``-u^2 dt``, minus ``terminal_penalty * penalty`` at the final step."""
-    r = -(u * u * dt)
-    if terminated:
-        r -= terminal_penalty * penalty
-    return r
-
-
-@njit(**_JIT)
-def finish_row(i, y1, y2, y3, y4, st, u, max_speed, terminal_penalty, tol,
-               x, k, energy, xf, fixed, target, T, N, dt, active,
-               reward, terminated, status, overspeed, success, err, obs):
-    """The env step of row ``i`` (in place) once its new state ``y`` and status ``st`` are known: keep the state on
-    failure, count the step and the energy ``u^2 dt``, decide the episode end (:func:`terminal_row`), the reward
-    (:func:`reward_value`) and success, write the observation.  Inactive rows (autoreset pending) only get zero
-    outputs and their observation."""
-    err[i, 0] = err[i, 1] = err[i, 2] = err[i, 3] = 0.0
-    reward[i] = 0.0
-    terminated[i] = overspeed[i] = success[i] = False
-    status[i] = OK
-    if active[i]:
-        status[i] = st
-        failed = st != OK
-        if not failed:
-            x[i, 0], x[i, 1], x[i, 2], x[i, 3] = y1, y2, y3, y4
-        k[i] += 1
-        energy[i] += u * u * dt[i]
-        done, fast = terminal_row(i, failed, x, k, N, max_speed)
-        penalty = 0.0
-        if done:
-            penalty, within = error_row(i, x, xf, fixed, tol, err)
-            success[i] = (not failed) and (not fast) and within
-        reward[i] = reward_value(u, dt[i], done, penalty, terminal_penalty)
-        terminated[i] = done
-        overspeed[i] = fast
-    observation_row(i, x, target, k, N, T, obs)
-
-
-@njit(**_JIT)
-def terminals(failed, x, k, N, max_speed, terminated, overspeed):
-    """:func:`terminal_row` for every row."""
-    for i in range(x.shape[0]):
-        terminated[i], overspeed[i] = terminal_row(i, failed[i], x, k, N, max_speed)
-
-
-@njit(**_JIT)
-def rewards(u, dt, terminated, penalty, terminal_penalty, out):
-    """:func:`reward_value` for every row."""
-    for i in range(u.shape[0]):
-        out[i] = reward_value(u[i], dt[i], terminated[i], penalty[i], terminal_penalty)
-
-
-@njit(**_JIT)
-def env_row(i, al, be, de, act, method, substeps, max_step_angle, max_torque, max_speed, terminal_penalty, tol,
-            x, k, energy, xf, fixed, target, T, N, dt, active, action,
-            reward, terminated, status, overspeed, success, err, obs):
-    """One env step of row ``i``: torque ``action[i] * max_torque``, :func:`advance_state`, :func:`finish_row`."""
-    u = action[i] * max_torque
-    y1, y2, y3, y4, st = x[i, 0], x[i, 1], x[i, 2], x[i, 3], OK
-    if active[i]:
-        y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4, u, dt[i])
-    finish_row(i, y1, y2, y3, y4, st, u, max_speed, terminal_penalty, tol, x, k, energy, xf, fixed, target, T, N, dt,
-               active, reward, terminated, status, overspeed, success, err, obs)
-
-
-@njit(**_JIT)
-def env_step_serial(al, be, de, act, method, substeps, max_step_angle, max_torque, max_speed, terminal_penalty, tol,
-                    x, k, energy, xf, fixed, target, T, N, dt, active, action,
-                    reward, terminated, status, overspeed, success, err, obs):
-    """:func:`env_row` for every row."""
-    for i in range(x.shape[0]):
-        env_row(i, al, be, de, act, method, substeps, max_step_angle, max_torque, max_speed, terminal_penalty, tol,
-                x, k, energy, xf, fixed, target, T, N, dt, active, action,
-                reward, terminated, status, overspeed, success, err, obs)
-
-
-@njit(parallel=True, **_JIT)
-def env_step_parallel(al, be, de, act, method, substeps, max_step_angle, max_torque, max_speed, terminal_penalty,
-                      tol, x, k, energy, xf, fixed, target, T, N, dt, active, action,
-                      reward, terminated, status, overspeed, success, err, obs):
-    """:func:`env_step_serial` with ``prange`` over the rows (rows are independent: same results)."""
-    for i in prange(x.shape[0]):
-        env_row(i, al, be, de, act, method, substeps, max_step_angle, max_torque, max_speed, terminal_penalty, tol,
-                x, k, energy, xf, fixed, target, T, N, dt, active, action,
-                reward, terminated, status, overspeed, success, err, obs)
-
-
-@njit(**_JIT)
-def env_finish(x_new, status_new, max_torque, max_speed, terminal_penalty, tol,
-               x, k, energy, xf, fixed, target, T, N, dt, active, action,
-               reward, terminated, status, overspeed, success, err, obs):
-    """The env step for states advanced outside the kernels (the scipy ``"reference"`` integrator):
-    :func:`finish_row` for every row with the given new states and statuses."""
-    for i in range(x.shape[0]):
-        finish_row(i, x_new[i, 0], x_new[i, 1], x_new[i, 2], x_new[i, 3], status_new[i], action[i] * max_torque,
-                   max_speed, terminal_penalty, tol, x, k, energy, xf, fixed, target, T, N, dt, active,
-                   reward, terminated, status, overspeed, success, err, obs)
+def env_step(parallel, al, be, de, act, method, substeps, max_step_angle, max_torque, max_speed, terminal_penalty,
+             tol, x, k, energy, xf, fixed, target, T, N, dt, active, action,
+             reward, terminated, status, overspeed, success, err, obs, x_given, status_given):
+    """One env step of every active row, in place: torque ``action * max_torque``; new states by
+    :func:`advance_serial` / :func:`advance_parallel` (``method`` :data:`GIVEN`: ``x_given`` and
+    ``status_given``); then :func:`apply_steps`, :func:`terminals`, :func:`final_errors` (terminated rows),
+    :func:`rewards`, success, :func:`observations` (all rows)."""
+    n = x.shape[0]
+    u = np.empty(n)
+    for i in range(n):
+        u[i] = action[i] * max_torque
+    y = np.empty((n, 4))
+    if method == GIVEN:
+        for i in range(n):
+            status[i] = status_given[i] if active[i] else OK
+            for j in range(4):
+                y[i, j] = x_given[i, j]
+    elif parallel:
+        advance_parallel(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, y, status)
+    else:
+        advance_serial(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, y, status)
+    apply_steps(active, y, status, u, x, k, energy, dt)
+    terminals(active, status, x, k, N, max_speed, terminated, overspeed)
+    penalty = np.empty(n)
+    final_errors(terminated, x, xf, fixed, tol, err, penalty, success)
+    rewards(active, u, dt, terminated, penalty, terminal_penalty, reward)
+    for i in range(n):
+        success[i] = success[i] and status[i] == OK and not overspeed[i]
+    observations(np.arange(n), x, target, k, N, T, obs)
 
 
 def warm_up(parallel: bool = True) -> None:
@@ -481,27 +434,24 @@ def warm_up(parallel: bool = True) -> None:
     x = np.zeros((1, 4))
     x[0, 2] = 1.0
     u, dt = np.zeros(1), np.full(1, 0.01)
+    yes = np.ones(1, dtype=bool)
     out, status = np.empty((1, 4)), np.zeros(1, dtype=np.int8)
     args = (3.5, 0.5, 1.25, 0, MIDPOINT, 1, 1.0)
-    advance_serial(*args, x, u, dt, out, status)
+    advance_serial(*args, x, u, dt, yes, out, status)
     rollout_serial(*args, x, np.zeros((2, 1)), dt, np.empty((3, 1, 4)), status)
     refinement_batch(3.5, 0.5, 1.25, 0, x, u, dt, 1.0, np.ones(1, dtype=np.int64))
     tol = np.full(4, 0.01)
-    fixed = np.ones((1, 4), dtype=bool)
     k, N = np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64)
     err, pen, within = np.zeros((1, 4)), np.zeros(1), np.zeros(1, dtype=bool)
-    final_errors(x, x, fixed, tol, err, pen, within)
-    terminals(within, x, k, N, 50.0, within.copy(), within.copy())
-    rewards(u, dt, within, pen, 10.0, np.zeros(1))
+    final_errors(yes, x, x, yes.reshape(1, 1).repeat(4, 1), tol, err, pen, within)
+    terminals(yes, status, x, k, N, 50.0, within.copy(), within.copy())
+    rewards(yes, u, dt, within, pen, 10.0, np.zeros(1))
     obs = np.zeros((1, 18), dtype=np.float32)
     observations(np.zeros(1, dtype=np.int64), x, np.zeros((1, 10)), k, N, dt, obs)
-    state = (x.copy(), k.copy(), np.zeros(1), x.copy(), fixed, np.zeros((1, 10)), np.ones(1), N, dt,
-             np.ones(1, dtype=bool), u)
+    state = (x.copy(), k.copy(), np.zeros(1), x.copy(), yes.reshape(1, 1).repeat(4, 1), np.zeros((1, 10)),
+             np.ones(1), N, dt, yes, u)
     outputs = (np.zeros(1), np.zeros(1, dtype=bool), status, np.zeros(1, dtype=bool), np.zeros(1, dtype=bool),
-               np.zeros((1, 4)), obs)
-    env_args = (*args, 400.0, 50.0, 10.0, tol)
-    env_step_serial(*env_args, *state, *outputs)
-    env_finish(x, status, 400.0, 50.0, 10.0, tol, *state, *outputs)
+               np.zeros((1, 4)), obs, x.copy(), status.copy())
+    env_step(False, *args, 400.0, 50.0, 10.0, tol, *state, *outputs)
     if parallel:
-        advance_parallel(*args, x, u, dt, out, status)
-        env_step_parallel(*env_args, *state, *outputs)
+        advance_parallel(*args, x, u, dt, yes, out, status)

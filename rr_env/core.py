@@ -208,8 +208,7 @@ def _task_unchecked(x0: tuple, xf: tuple, T: float, N: int) -> Task:
     """A :class:`Task` from values already known valid (drawn by a ``TaskSampler``), skipping the validation
     (which costs ~20 us, too much for thousands of autoresets per second); equal to ``Task(x0, xf, T, N)``."""
     task = object.__new__(Task)
-    for name, value in (("x0", x0), ("xf", xf), ("T", T), ("N", N)):
-        object.__setattr__(task, name, value)
+    task.__dict__.update(x0=x0, xf=xf, T=T, N=N)  # what the frozen dataclass's __init__ stores
     return task
 
 
@@ -261,13 +260,17 @@ class Episodes:
     def set_sampled(self, idx: np.ndarray, sampler, draws: np.ndarray) -> None:
         """Start the episodes ``idx`` on the tasks of stacked ``TaskSampler.draw`` results (no Task validation)."""
         x0, xf, T = sampler.task_arrays(draws)
+        if len(T) == 0:
+            return
         fixed = ~np.isnan(xf)
         xf = np.where(fixed, xf, 0.0)
         N = np.full(len(T), sampler.N, dtype=np.int64)
-        tasks = [
-            _task_unchecked(tuple(a), tuple(b if f else None for b, f in zip(c, m)), t, sampler.N)
-            for a, c, m, t in zip(x0.tolist(), xf.tolist(), fixed.tolist(), T.tolist())
-        ]
+        free = [j for j in range(4) if not fixed[0, j]]  # the same components for every draw of a sampler
+        targets = xf.tolist()
+        for row in targets:
+            for j in free:
+                row[j] = None
+        tasks = [_task_unchecked(tuple(a), tuple(b), t, sampler.N) for a, b, t in zip(x0.tolist(), targets, T.tolist())]
         self._set(idx, x0, xf, fixed, T, N, tasks)
 
     def _set(self, idx, x0, xf, fixed, T, N, tasks) -> None:
@@ -308,8 +311,8 @@ def terminal(cfg: EnvConfig, x: np.ndarray, status: np.ndarray, k: np.ndarray, N
     integration failed, a joint is faster than ``cfg.max_speed``, or the N-th step was taken."""
     n = len(x)
     terminated, overspeed = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-    K.terminals(np.asarray(status) != 0, np.ascontiguousarray(x, dtype=np.float64), np.asarray(k, dtype=np.int64),
-                np.asarray(N, dtype=np.int64), cfg.stepping[8], terminated, overspeed)
+    K.terminals(np.ones(n, dtype=bool), np.asarray(status, dtype=np.int8), np.ascontiguousarray(x, dtype=np.float64),
+                np.asarray(k, dtype=np.int64), np.asarray(N, dtype=np.int64), cfg.stepping[8], terminated, overspeed)
     return terminated, overspeed
 
 
@@ -318,16 +321,19 @@ def final_error(cfg: EnvConfig, x: np.ndarray, xf: np.ndarray, fixed: np.ndarray
     0 for free components), ``sum_i (e_i / tol_i)^2`` over the fixed components, and all of them within tolerance."""
     n = len(x)
     err, penalty, within = np.zeros((n, 4)), np.zeros(n), np.zeros(n, dtype=bool)
-    K.final_errors(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(xf, dtype=np.float64),
-                   np.ascontiguousarray(fixed, dtype=bool), cfg.stepping[-1], err, penalty, within)
+    K.final_errors(np.ones(n, dtype=bool), np.ascontiguousarray(x, dtype=np.float64),
+                   np.ascontiguousarray(xf, dtype=np.float64), np.ascontiguousarray(fixed, dtype=bool),
+                   cfg.stepping[-1], err, penalty, within)
     return err, penalty, within
 
 
 def reward(cfg: EnvConfig, actions: np.ndarray, dt: np.ndarray, terminated: np.ndarray, penalty: np.ndarray) -> np.ndarray:
     """Rewards ``-u^2 dt`` [J], minus ``terminal_penalty * penalty`` where the episode ends."""
-    out = np.zeros(len(actions))
-    K.rewards(np.asarray(actions, dtype=np.float64) * cfg.max_torque, np.asarray(dt, dtype=np.float64),
-              np.asarray(terminated, dtype=bool), np.asarray(penalty, dtype=np.float64), cfg.terminal_penalty, out)
+    n = len(actions)
+    out = np.zeros(n)
+    K.rewards(np.ones(n, dtype=bool), np.asarray(actions, dtype=np.float64) * cfg.max_torque,
+              np.asarray(dt, dtype=np.float64), np.asarray(terminated, dtype=bool),
+              np.asarray(penalty, dtype=np.float64), cfg.terminal_penalty, out)
     return out
 
 
@@ -341,23 +347,25 @@ def observation(ep: Episodes, rows: np.ndarray | None = None, out: np.ndarray | 
     return out
 
 
-def step(cfg: EnvConfig, ep: Episodes, actions: np.ndarray) -> np.ndarray:
-    """One step of every active episode, in place, fused in one compiled call; returns the observations.
+_NO_X, _NO_STATUS = np.zeros((0, 4)), np.zeros(0, dtype=np.int8)
 
-    ``actions``: ``(n,)`` float64 from :func:`parse_action(s)`.  Equals, row by row, :func:`transition` (a failed
-    step keeps the state), then :func:`terminal`, :func:`final_error` where terminated, :func:`reward`, and
-    :func:`observation`; the outputs land in ``ep.reward``, ``ep.terminated``, ``ep.status``, ``ep.overspeed``,
-    ``ep.success`` and ``ep.error`` (zeros for rows that did not terminate).  Inactive rows are not advanced.
+
+def step(cfg: EnvConfig, ep: Episodes, actions: np.ndarray) -> np.ndarray:
+    """One step of every active episode, in place, in one compiled call; returns the observations.
+
+    ``actions``: ``(n,)`` float64 from :func:`parse_action(s)`.  The compiled step runs the kernels behind
+    :func:`transition` (a failed step keeps the state), :func:`terminal`, :func:`final_error` (terminated rows),
+    :func:`reward` and :func:`observation` in sequence; the outputs land in ``ep.reward``, ``ep.terminated``,
+    ``ep.status``, ``ep.overspeed``, ``ep.success`` and ``ep.error`` (zeros for rows that did not terminate).
+    Inactive rows (``ep.active`` False) are not advanced and get zero outputs.
     """
     obs = np.empty((ep.n, OBS_SIZE), dtype=np.float32)
     outputs = (ep.reward, ep.terminated, ep.status, ep.overspeed, ep.success, ep.error, obs)
     state = (ep.x, ep.k, ep.energy, ep.xf, ep.fixed, ep.target, ep.T, ep.N, ep.dt, ep.active, actions)
+    stepping = cfg.stepping
+    x_given, status_given = _NO_X, _NO_STATUS
     if cfg.integrator == "reference":
-        res = transition(cfg, ep.x, actions, ep.dt)
-        _, _, _, _, _, _, _, max_torque, max_speed, terminal_penalty, tol = cfg.stepping
-        K.env_finish(res.x, res.status, max_torque, max_speed, terminal_penalty, tol, *state, *outputs)
-    elif ep.n >= K.PARALLEL_MIN_STATES and K.use_parallel(ep.n):
-        K.env_step_parallel(*cfg.stepping, *state, *outputs)
-    else:
-        K.env_step_serial(*cfg.stepping, *state, *outputs)
+        x_given, status_given = transition(cfg, ep.x, actions, ep.dt)
+        stepping = (*stepping[:4], K.GIVEN, *stepping[5:])
+    K.env_step(K.use_parallel(ep.n), *stepping, *state, *outputs, x_given, status_given)
     return obs

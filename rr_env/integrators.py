@@ -192,7 +192,8 @@ def advance(params: ArmParams, passive: str, x, u, dt, method: str = "midpoint",
                 out[i], status[i] = xs[i], int(exc.status)
     else:
         kernel = K.advance_parallel if K.use_parallel(len(xs)) else K.advance_serial
-        kernel(*_constants(params, passive), _METHOD_CODES[method], m, msa or 0.0, xs, us, dts, out, status)
+        kernel(*_constants(params, passive), _METHOD_CODES[method], m, msa or 0.0, xs, us, dts,
+               np.ones(len(xs), dtype=bool), out, status)
     return StepResult(out.reshape(*shape, 4), status.reshape(shape))
 
 

@@ -69,7 +69,7 @@ def test_parallel_and_serial_kernels_give_identical_results():
     outs = []
     for kernel in (K.advance_serial, K.advance_parallel):
         out, status = np.empty_like(x), np.zeros(len(x), dtype=np.int8)
-        kernel(P.alpha, P.beta, P.delta, 0, K.MIDPOINT, 1, 1.0, x, u, dt, out, status)
+        kernel(P.alpha, P.beta, P.delta, 0, K.MIDPOINT, 1, 1.0, x, u, dt, np.ones(len(x), dtype=bool), out, status)
         outs.append((out, status))
     assert np.array_equal(outs[0][0], outs[1][0]) and np.array_equal(outs[0][1], outs[1][1])
 
