@@ -10,8 +10,9 @@ Single envs are created with ``gym.make`` (default wrappers: OrderEnforcing, Pas
 Acrobot-v1 TimeLimit) and stepped with pre-drawn random actions, resetting at episode end; the vector env is
 ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` (RRArmVectorEnv, autoreset inside) and counts
 ``num_envs`` env-steps per call, once per ``--threads`` setting (``numba.set_num_threads``).  Each figure is the
-best of ``--repeats`` timed runs of about ``--seconds``; Acrobot-v1 is measured first and last and the better of
-the two is the baseline (so a load change during the run cannot inflate the ratios).
+best of ``--repeats`` timed runs of about ``--seconds``, alternating with as many Acrobot-v1 runs; each ratio
+divides by the best of those adjacent Acrobot-v1 runs, so a load change during the benchmark (the machine may be
+shared) affects both sides alike.  The Acrobot-v1 row shows its best rate over the whole benchmark.
 Targets (issue 6): one env at least 2x Acrobot-v1; the vector env at 1024 envs at least 100x Acrobot-v1.
 
 ``--compile-time`` runs two fresh interpreters with ``NUMBA_CACHE_DIR`` set to a new temporary directory: the
@@ -45,29 +46,33 @@ class Measurement:
     num_envs: int
     env_steps_per_s: float
     threads: int = 1
+    baseline: float = float("nan")
+    """Acrobot-v1's steps/s measured interleaved with this figure (the ratio's denominator)."""
 
 
-def _time_loop(run, steps_per_call: int, seconds: float, repeats: int) -> float:
-    """Best env-steps/s over ``repeats`` runs; ``run(k)`` performs k calls."""
-    run(50)  # warm-up
-    k = 100
-    while True:  # calibrate calls per run
+class Runner:
+    """A benchmark loop calibrated to take about ``seconds`` per timed run; ``rate()`` times one run."""
+
+    def __init__(self, run, steps_per_call: int, seconds: float) -> None:
+        self.run, self.steps_per_call = run, steps_per_call
+        run(50)  # warm-up
+        k = 100
+        while True:  # calibrate calls per run
+            t = time.perf_counter()
+            run(k)
+            dt = time.perf_counter() - t
+            if dt > 0.1:
+                break
+            k *= 4
+        self.calls = max(1, int(k * seconds / dt))
+
+    def rate(self) -> float:
         t = time.perf_counter()
-        run(k)
-        dt = time.perf_counter() - t
-        if dt > 0.1:
-            break
-        k *= 4
-    calls = max(1, int(k * seconds / dt))
-    best = 0.0
-    for _ in range(repeats):
-        t = time.perf_counter()
-        run(calls)
-        best = max(best, calls * steps_per_call / (time.perf_counter() - t))
-    return best
+        self.run(self.calls)
+        return self.calls * self.steps_per_call / (time.perf_counter() - t)
 
 
-def bench_single(env_id: str, seconds: float, repeats: int, seed: int = 0, max_torque: float | None = None) -> float:
+def single_runner(env_id: str, seconds: float, seed: int = 0, max_torque: float | None = None) -> Runner:
     env = gym.make(env_id) if max_torque is None else gym.make(env_id, max_torque=max_torque)
     env.reset(seed=seed)
     env.action_space.seed(seed)
@@ -80,12 +85,10 @@ def bench_single(env_id: str, seconds: float, repeats: int, seed: int = 0, max_t
             if term or trunc:
                 reset()
 
-    return _time_loop(run, 1, seconds, repeats)
+    return Runner(run, 1, seconds)
 
 
-def bench_vector(
-    env_id: str, num_envs: int, seconds: float, repeats: int, seed: int = 0, max_torque: float | None = None
-) -> float:
+def vector_runner(env_id: str, num_envs: int, seconds: float, seed: int = 0, max_torque: float | None = None) -> Runner:
     kwargs = {} if max_torque is None else {"max_torque": max_torque}
     venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
     venv.reset(seed=seed)
@@ -97,34 +100,44 @@ def bench_vector(
         for i in range(calls):
             step(actions[i & 63])
 
-    return _time_loop(run, num_envs, seconds, repeats)
+    return Runner(run, num_envs, seconds)
+
+
+def paired(target: Runner, baseline: Runner, repeats: int) -> tuple[float, float]:
+    """Best rates of ``target`` and ``baseline`` over ``repeats`` alternating runs (so both see the same load)."""
+    best_t = best_b = 0.0
+    for _ in range(repeats):
+        best_b = max(best_b, baseline.rate())
+        best_t = max(best_t, target.rate())
+    return best_t, best_b
 
 
 def run_benchmark(
     seconds: float = 2.0, repeats: int = 3, sizes: tuple[int, ...] = (1, 64, 1024), max_torque: float | None = None,
     threads: tuple[int, ...] = (1, 2),
 ) -> list[Measurement]:
-    """Acrobot-v1 first (as results[0], the better of a first and a last measurement), then the rr_env envs."""
-    first = bench_single("Acrobot-v1", seconds, repeats)
+    """Every rr_env figure interleaved with Acrobot-v1 runs; results[0] is Acrobot-v1's best rate overall."""
+    acrobot = single_runner("Acrobot-v1", seconds)
     out = []
     for env_id in rr_env.ENV_IDS.values():
-        out.append(Measurement(env_id, 1, bench_single(env_id, seconds, repeats, max_torque=max_torque)))
+        rate, base = paired(single_runner(env_id, seconds, max_torque=max_torque), acrobot, repeats)
+        out.append(Measurement(env_id, 1, rate, baseline=base))
         for n in sizes:
             for t in threads:
                 numba.set_num_threads(t)
-                out.append(Measurement(f"{env_id} (vector)", n, bench_vector(env_id, n, seconds, repeats, max_torque=max_torque), t))
+                rate, base = paired(vector_runner(env_id, n, seconds, max_torque=max_torque), acrobot, repeats)
+                out.append(Measurement(f"{env_id} (vector)", n, rate, t, base))
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    last = bench_single("Acrobot-v1", seconds, repeats)
-    return [Measurement("Acrobot-v1", 1, max(first, last))] + out
+    best = max(m.baseline for m in out)
+    return [Measurement("Acrobot-v1", 1, best, baseline=best)] + out
 
 
 def format_table(results: list[Measurement], markdown: bool) -> str:
-    base = results[0].env_steps_per_s
     rows = [(m.name, m.num_envs, "-" if "vector" not in m.name else m.threads, m.env_steps_per_s,
-             1e6 / m.env_steps_per_s, m.env_steps_per_s / base) for m in results]
+             1e6 / m.env_steps_per_s, m.env_steps_per_s / m.baseline) for m in results]
     lines = []
     if markdown:
-        lines.append("| environment | num_envs | threads | env-steps/s | us per env-step | x Acrobot-v1 |")
+        lines.append("| environment | num_envs | threads | env-steps/s | us per env-step | x Acrobot-v1 (interleaved) |")
         lines.append("|---|---:|---:|---:|---:|---:|")
         lines += [f"| {n} | {k} | {t} | {s:,.0f} | {us:.2f} | {r:.2f} |" for n, k, t, s, us, r in rows]
     else:
@@ -201,8 +214,8 @@ def main(argv: list[str] | None = None) -> int:
             f"Measured by `python benchmarks/bench_env.py --markdown{flag}` (Python {platform.python_version()}, "
             f"gymnasium {gym.__version__}, numpy {np.__version__}, numba {numba.__version__} "
             f"(threading layer {numba.config.THREADING_LAYER}), {platform.processor() or platform.machine()}, "
-            f"{os.cpu_count()} cores; best of {args.repeats} runs of ~{args.seconds:g} s). Single envs via `gym.make` "
-            "with default wrappers and random actions, resetting at episode end; the vector env via "
+            f"{os.cpu_count()} cores; best of {args.repeats} runs of ~{args.seconds:g} s, each alternating with an "
+            "Acrobot-v1 run, the ratio taken against those). Single envs via `gym.make` with default wrappers and random actions, resetting at episode end; the vector env via "
             "`gym.make_vec(..., vectorization_mode=\"vector_entry_point\")`.\n"
         )
     print(table)

@@ -31,7 +31,7 @@ __all__ = [
     "accelerations", "refinement", "midpoint_step", "rk4_step", "advance_state",
     "advance_serial", "advance_parallel", "rollout_serial", "refinement_batch", "use_parallel",
     "wrap_angle",
-    "apply_steps", "observations", "final_errors", "terminals", "rewards", "env_step", "GIVEN", "warm_up",
+    "apply_steps", "observations", "final_errors", "terminals", "rewards", "env_update", "warm_up",
 ]
 
 OK = 0
@@ -301,12 +301,10 @@ def rollout_serial(al, be, de, act, method, substeps, max_step_angle, x0, u, dt,
 
 # ---------------------------------------------------------------------------------------------------------
 # The environments' core (see rr_env.core for the conventions; one row = one sub-environment).  Each function is
-# one pass over the rows; env_step runs them in sequence, so the fused step is their composition.
+# one pass over the rows; env_update runs them in sequence, so the fused step is their composition.
 # ---------------------------------------------------------------------------------------------------------
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
-GIVEN = -1
-"""Method code of :func:`env_step` for states advanced outside the kernels (the scipy reference integrator)."""
 
 
 @njit(**_JIT)
@@ -394,27 +392,13 @@ def observations(rows, x, target, k, N, T, obs):
 
 
 @njit(**_JIT)
-def env_step(parallel, al, be, de, act, method, substeps, max_step_angle, max_torque, max_speed, terminal_penalty,
-             tol, x, k, energy, xf, fixed, target, T, N, dt, active, action,
-             reward, terminated, status, overspeed, success, err, obs, x_given, status_given):
-    """One env step of every active row, in place: torque ``action * max_torque``; new states by
-    :func:`advance_serial` / :func:`advance_parallel` (``method`` :data:`GIVEN`: ``x_given`` and
-    ``status_given``); then :func:`apply_steps`, :func:`terminals`, :func:`final_errors` (terminated rows),
-    :func:`rewards`, success, :func:`observations` (all rows)."""
+def env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, target, T, N, dt, active,
+               reward, terminated, status, overspeed, success, err, obs):
+    """The env step of every active row once the new states ``y`` and their statuses (in ``status``, from
+    :func:`advance_serial` / :func:`advance_parallel` or the scipy reference) are known, in place:
+    :func:`apply_steps`, :func:`terminals`, :func:`final_errors` (terminated rows), :func:`rewards` for the torques
+    ``u``, success, and :func:`observations` of all rows."""
     n = x.shape[0]
-    u = np.empty(n)
-    for i in range(n):
-        u[i] = action[i] * max_torque
-    y = np.empty((n, 4))
-    if method == GIVEN:
-        for i in range(n):
-            status[i] = status_given[i] if active[i] else OK
-            for j in range(4):
-                y[i, j] = x_given[i, j]
-    elif parallel:
-        advance_parallel(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, y, status)
-    else:
-        advance_serial(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, y, status)
     apply_steps(active, y, status, u, x, k, energy, dt)
     terminals(active, status, x, k, N, max_speed, terminated, overspeed)
     penalty = np.empty(n)
@@ -449,9 +433,9 @@ def warm_up(parallel: bool = True) -> None:
     obs = np.zeros((1, 18), dtype=np.float32)
     observations(np.zeros(1, dtype=np.int64), x, np.zeros((1, 10)), k, N, dt, obs)
     state = (x.copy(), k.copy(), np.zeros(1), x.copy(), yes.reshape(1, 1).repeat(4, 1), np.zeros((1, 10)),
-             np.ones(1), N, dt, yes, u)
+             np.ones(1), N, dt, yes)
     outputs = (np.zeros(1), np.zeros(1, dtype=bool), status, np.zeros(1, dtype=bool), np.zeros(1, dtype=bool),
-               np.zeros((1, 4)), obs, x.copy(), status.copy())
-    env_step(False, *args, 400.0, 50.0, 10.0, tol, *state, *outputs)
+               np.zeros((1, 4)), obs)
+    env_update(50.0, 10.0, tol, out, u, *state, *outputs)
     if parallel:
         advance_parallel(*args, x, u, dt, yes, out, status)

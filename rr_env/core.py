@@ -15,10 +15,10 @@ num_envs``, so both compute the same numbers (bit for bit).
 | :func:`final_error` | states, targets | ``(n, 4)`` errors (0 for free components), penalty sums, within tolerance |
 | :func:`reward` | actions, dt, terminated, penalty sums | ``-u^2 dt`` minus the terminal penalty |
 | :func:`observation` | :class:`Episodes` | ``(n, 18)`` float32 observations |
-| :func:`step` | :class:`Episodes`, actions | all of the above, fused in one compiled call (in place) |
+| :func:`step` | :class:`Episodes`, actions | all of the above, fused in two compiled calls (in place) |
 
-The compiled row functions of :mod:`rr_env._kernels` implement each of them once; :func:`step` runs the same row
-functions in one loop (``prange`` over large batches).
+The compiled kernels of :mod:`rr_env._kernels` implement each of them once (one pass over the rows each);
+:func:`step` runs the same kernels in sequence, without Python in between.
 """
 
 from __future__ import annotations
@@ -128,12 +128,17 @@ class EnvConfig:
         return (p.alpha, p.beta, p.delta, dynamics.actuated_index(self.passive))
 
     @cached_property
-    def stepping(self) -> tuple:
-        """The kernels' integrator and episode arguments (see :func:`rr_env._kernels.env_row`)."""
+    def integrator_args(self) -> tuple:
+        """The integrator kernels' leading arguments (alpha, beta, delta, actuated joint, method code, substeps,
+        max_step_angle or 0), see :func:`rr_env._kernels.advance_serial`."""
         method = K.MIDPOINT if self.integrator == "midpoint" else K.RK4
-        return (*self.arm, method, self.substeps, self.max_step_angle or 0.0, self.max_torque,
-                math.inf if self.max_speed is None else self.max_speed, self.terminal_penalty,
-                np.array(self.tolerances))
+        return (*self.arm, method, self.substeps, self.max_step_angle or 0.0)
+
+    @cached_property
+    def episode_args(self) -> tuple:
+        """The episode kernels' leading arguments (max_speed or inf, terminal_penalty, tolerances (4,)), see
+        :func:`rr_env._kernels.env_update`."""
+        return (math.inf if self.max_speed is None else self.max_speed, self.terminal_penalty, np.array(self.tolerances))
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -312,7 +317,7 @@ def terminal(cfg: EnvConfig, x: np.ndarray, status: np.ndarray, k: np.ndarray, N
     n = len(x)
     terminated, overspeed = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     K.terminals(np.ones(n, dtype=bool), np.asarray(status, dtype=np.int8), np.ascontiguousarray(x, dtype=np.float64),
-                np.asarray(k, dtype=np.int64), np.asarray(N, dtype=np.int64), cfg.stepping[8], terminated, overspeed)
+                np.asarray(k, dtype=np.int64), np.asarray(N, dtype=np.int64), cfg.episode_args[0], terminated, overspeed)
     return terminated, overspeed
 
 
@@ -323,7 +328,7 @@ def final_error(cfg: EnvConfig, x: np.ndarray, xf: np.ndarray, fixed: np.ndarray
     err, penalty, within = np.zeros((n, 4)), np.zeros(n), np.zeros(n, dtype=bool)
     K.final_errors(np.ones(n, dtype=bool), np.ascontiguousarray(x, dtype=np.float64),
                    np.ascontiguousarray(xf, dtype=np.float64), np.ascontiguousarray(fixed, dtype=bool),
-                   cfg.stepping[-1], err, penalty, within)
+                   cfg.episode_args[2], err, penalty, within)
     return err, penalty, within
 
 
@@ -347,25 +352,25 @@ def observation(ep: Episodes, rows: np.ndarray | None = None, out: np.ndarray | 
     return out
 
 
-_NO_X, _NO_STATUS = np.zeros((0, 4)), np.zeros(0, dtype=np.int8)
-
-
 def step(cfg: EnvConfig, ep: Episodes, actions: np.ndarray) -> np.ndarray:
-    """One step of every active episode, in place, in one compiled call; returns the observations.
+    """One step of every active episode, in place, in two compiled calls; returns the observations.
 
-    ``actions``: ``(n,)`` float64 from :func:`parse_action(s)`.  The compiled step runs the kernels behind
-    :func:`transition` (a failed step keeps the state), :func:`terminal`, :func:`final_error` (terminated rows),
-    :func:`reward` and :func:`observation` in sequence; the outputs land in ``ep.reward``, ``ep.terminated``,
-    ``ep.status``, ``ep.overspeed``, ``ep.success`` and ``ep.error`` (zeros for rows that did not terminate).
-    Inactive rows (``ep.active`` False) are not advanced and get zero outputs.
+    ``actions``: ``(n,)`` float64 from :func:`parse_action(s)`.  The integrator kernel behind :func:`transition`
+    (``prange`` over large batches), then one kernel running those behind :func:`terminal`, :func:`final_error`
+    (terminated rows), :func:`reward` and :func:`observation` in sequence.  A failed step keeps the state.  The
+    outputs land in ``ep.reward``, ``ep.terminated``, ``ep.status``, ``ep.overspeed``, ``ep.success`` and
+    ``ep.error`` (zeros for rows that did not terminate).  Inactive rows (``ep.active`` False) are not advanced
+    and get zero outputs.
     """
-    obs = np.empty((ep.n, OBS_SIZE), dtype=np.float32)
-    outputs = (ep.reward, ep.terminated, ep.status, ep.overspeed, ep.success, ep.error, obs)
-    state = (ep.x, ep.k, ep.energy, ep.xf, ep.fixed, ep.target, ep.T, ep.N, ep.dt, ep.active, actions)
-    stepping = cfg.stepping
-    x_given, status_given = _NO_X, _NO_STATUS
+    u = actions * cfg.max_torque
     if cfg.integrator == "reference":
-        x_given, status_given = transition(cfg, ep.x, actions, ep.dt)
-        stepping = (*stepping[:4], K.GIVEN, *stepping[5:])
-    K.env_step(K.use_parallel(ep.n), *stepping, *state, *outputs, x_given, status_given)
+        y, status = transition(cfg, ep.x, actions, ep.dt)
+        np.copyto(ep.status, np.where(ep.active, status, 0))
+    else:
+        y = np.empty_like(ep.x)
+        kernel = K.advance_parallel if K.use_parallel(ep.n) else K.advance_serial
+        kernel(*cfg.integrator_args, ep.x, u, ep.dt, ep.active, y, ep.status)
+    obs = np.empty((ep.n, OBS_SIZE), dtype=np.float32)
+    K.env_update(*cfg.episode_args, y, u, ep.x, ep.k, ep.energy, ep.xf, ep.fixed, ep.target, ep.T,
+                 ep.N, ep.dt, ep.active, ep.reward, ep.terminated, ep.status, ep.overspeed, ep.success, ep.error, obs)
     return obs

@@ -13,9 +13,9 @@ and ``tau = (u, 0)`` for the passive elbow (shoulder actuated, Section 7.1), ``t
 passive shoulder (elbow actuated, Section 7.2).
 
 Every function is vectorised: array arguments broadcast over any leading batch shape, the state's last
-axis has length 4.  The ``*_c`` functions are the componentwise kernels that everything else (the envs,
-the vector envs, the integrators and the expert's checks) is built on; they accept Python floats (and then
-use :mod:`math`, which keeps a single environment fast) or NumPy arrays.
+axis has length 4.  The ``*_c`` functions are the componentwise formulas; they accept Python floats (and then
+use :mod:`math`) or NumPy arrays.  The time stepping of the envs, the vector env and
+:mod:`rr_env.integrators` runs the same formulas compiled, in :mod:`rr_env._kernels` (tested against these).
 """
 
 from __future__ import annotations
