@@ -33,7 +33,7 @@ test-slow: $(STAMP)
 
 ## Benchmarks (environment speed, integrator accuracy, expert vs CasADi+IPOPT, convergence order).
 bench: $(STAMP)
-	$(PY) benchmarks/bench_env.py --markdown
+	$(PY) benchmarks/bench_env.py --markdown --compile-time
 	$(PY) benchmarks/integrator_accuracy.py
 	$(PY) benchmarks/convergence_order.py --casadi
 	$(PY) benchmarks/expert_profile.py

@@ -181,7 +181,17 @@ def advance(params: ArmParams, passive: str, x, u, dt, method: str = "midpoint",
     _check_method(method)
     m = _check_substeps(substeps)
     msa = check_max_step_angle(max_step_angle)
-    xs, us, dts, shape = _prepare(params, passive, x, u, dt)
+    if (method != "reference" and type(x) is np.ndarray and x.shape == (4,) and x.dtype == np.float64
+            and isinstance(params, ArmParams) and isinstance(u, (float, int, np.floating, np.integer))
+            and isinstance(dt, (float, int, np.floating, np.integer)) and not isinstance(u, bool)
+            and not isinstance(dt, bool)):  # one state: the scalar kernel, without array set-up
+        th1, th2, w1, w2 = x.tolist()
+        uf, dtf = float(u), float(dt)
+        if all(map(math.isfinite, (th1, th2, w1, w2, uf, dtf))) and dtf > 0.0:
+            *y, st = K.advance_state(*_constants(params, passive), _METHOD_CODES[method], m, msa or 0.0,
+                                     th1, th2, w1, w2, uf, dtf)
+            return StepResult(np.array(y), np.array(st, dtype=np.int8))
+    xs, us, dts, shape = _prepare(params, passive, x, u, dt)  # validates (raises ValueError)
     out = np.empty_like(xs)
     status = np.zeros(len(xs), dtype=np.int8)
     if method == "reference":

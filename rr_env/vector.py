@@ -82,6 +82,10 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
 
     Batches of at least `rr_env._kernels.PARALLEL_MIN_STATES` (256) sub-envs are stepped on numba's thread
     pool (`prange`); `numba.set_num_threads(1)` keeps them on one core.  The results do not depend on it.
+    Unless you choose one (`NUMBA_THREADING_LAYER`), importing rr_env selects numba's `workqueue` layer, whose
+    idle threads do not spin (GNU OpenMP's spin and made 2-thread steps several times slower than 1 thread on a
+    shared machine); it does not support parallel kernels launched from several Python threads at once, so give
+    each thread its own process, or call `numba.set_num_threads(1)` there.
     """
 
     def __init__(
