@@ -193,3 +193,25 @@ def test_sb3_adapter_matches_single_envs_and_trains():
     model = PPO("MlpPolicy", make_sb3_vec_env("RRPassiveShoulder-v0", num_envs=4, seed=0), n_steps=64, seed=0, device="cpu")
     model.learn(256)
     assert model.num_timesteps >= 256
+
+
+def _step_big_vector_env(queue):
+    v = RRArmVectorEnv(300, "elbow")
+    v.reset(seed=0)
+    obs, *_ = v.step(np.full((300, 1), 0.5, np.float32))
+    queue.put(float(obs.sum()))
+
+
+def test_forked_child_steps_a_big_vector_env_after_the_parent_used_the_thread_pool():
+    """After fork the child runs the serial kernels (numba's thread pools are not fork-safe); same numbers."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    v = RRArmVectorEnv(300, "elbow")  # >= PARALLEL_MIN_STATES: the parent uses the parallel kernel (2 threads)
+    v.reset(seed=0)
+    expected = float(v.step(np.full((300, 1), 0.5, np.float32))[0].sum())
+    queue = ctx.Queue()
+    p = ctx.Process(target=_step_big_vector_env, args=(queue,))
+    p.start()
+    p.join(timeout=120)
+    assert p.exitcode == 0 and queue.get(timeout=5) == expected
