@@ -53,15 +53,16 @@ MIDPOINT_MAX_ITER = 50
 MAX_REFINE = 256
 """Largest number of midpoint substeps the step refinement uses for one control step."""
 PARALLEL_MIN_STATES = 256
-"""Batches of at least this many states run on numba's thread pool (``prange``) when it has more than one thread;
-below it the serial kernel is faster (measured by ``benchmarks/bench_env.py``)."""
+"""Batches of at least this many states run on numba's thread pool (``prange``) when it has more than one thread.
+A parallel launch cost about 0.1 ms on the loaded 2-core test machine, about the serial cost of 500 states."""
 
 _FORKED = False
 
 # GNU OpenMP (numba's default threading layer here) spins its idle threads; when the cores are shared with other
-# processes, a 2-thread step then waits for a descheduled spinner and runs 5-10x slower than on one thread
-# (measured with benchmarks/bench_env.py on a loaded 2-core machine).  The workqueue layer does not spin.  Only
-# applied when the user has not chosen a threading layer (NUMBA_THREADING_LAYER or numba.config).
+# processes, a 2-thread step then waits for a descheduled spinner: a 1024-env vector step took 13-20 ms on 2 threads
+# against 1.5-2.7 ms on 1 thread (loaded 2-core machine), and 1.9 ms on 2 threads with the workqueue layer (or with
+# OMP_WAIT_POLICY=PASSIVE).  So workqueue is selected, unless the user has chosen a threading layer
+# (NUMBA_THREADING_LAYER or numba.config.THREADING_LAYER).
 if "NUMBA_THREADING_LAYER" not in os.environ and numba.config.THREADING_LAYER == "default":
     numba.config.THREADING_LAYER = "workqueue"
 
