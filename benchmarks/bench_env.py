@@ -3,23 +3,38 @@
     python benchmarks/bench_env.py                 # table on stdout
     python benchmarks/bench_env.py --markdown      # the same as a Markdown section (for the README)
     python benchmarks/bench_env.py --seconds 0.5   # quicker, noisier
+    python benchmarks/bench_env.py --threads 1 2   # the vector env on 1 and on 2 numba threads (default)
+    python benchmarks/bench_env.py --compile-time  # JIT start-up: empty numba cache, then a cache hit
 
 Single envs are created with ``gym.make`` (default wrappers: OrderEnforcing, PassiveEnvChecker, and for
 Acrobot-v1 TimeLimit) and stepped with pre-drawn random actions, resetting at episode end; the vector env is
 ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` (RRArmVectorEnv, autoreset inside) and counts
-``num_envs`` env-steps per call.  Each figure is the best of ``--repeats`` timed runs of about ``--seconds``.
-Targets (issue 2): one env at least as fast as Acrobot-v1; the vector env at 1024 envs at least 50x Acrobot-v1.
+``num_envs`` env-steps per call, once per ``--threads`` setting (``numba.set_num_threads``).  Each figure is the
+best of ``--repeats`` timed runs of about ``--seconds``, alternating with as many Acrobot-v1 runs; each ratio
+divides by the best of those adjacent Acrobot-v1 runs, so a load change during the benchmark (the machine may be
+shared) affects both sides alike.  The Acrobot-v1 row shows its best rate over the whole benchmark.
+Targets (issue 6): one env at least 2x Acrobot-v1; the vector env at 1024 envs at least 100x Acrobot-v1.
+
+``--compile-time`` runs two fresh interpreters with ``NUMBA_CACHE_DIR`` set to a new temporary directory: the
+first pays the JIT compilation (a fresh checkout), the second loads the kernels from the cache.  Each reports the
+time of ``import rr_env`` and of the first env step (``gym.make`` + ``reset`` + ``step``, then a 1024-env vector
+env's first ``step``).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import platform
+import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 
 import gymnasium as gym
+import numba
 import numpy as np
 
 import rr_env  # noqa: F401  (registers the ids)
@@ -30,29 +45,34 @@ class Measurement:
     name: str
     num_envs: int
     env_steps_per_s: float
+    threads: int = 1
+    baseline: float = float("nan")
+    """Acrobot-v1's steps/s measured interleaved with this figure (the ratio's denominator)."""
 
 
-def _time_loop(run, steps_per_call: int, seconds: float, repeats: int) -> float:
-    """Best env-steps/s over ``repeats`` runs; ``run(k)`` performs k calls."""
-    run(50)  # warm-up
-    k = 100
-    while True:  # calibrate calls per run
+class Runner:
+    """A benchmark loop calibrated to take about ``seconds`` per timed run; ``rate()`` times one run."""
+
+    def __init__(self, run, steps_per_call: int, seconds: float) -> None:
+        self.run, self.steps_per_call = run, steps_per_call
+        run(50)  # warm-up
+        k = 100
+        while True:  # calibrate calls per run
+            t = time.perf_counter()
+            run(k)
+            dt = time.perf_counter() - t
+            if dt > 0.1:
+                break
+            k *= 4
+        self.calls = max(1, int(k * seconds / dt))
+
+    def rate(self) -> float:
         t = time.perf_counter()
-        run(k)
-        dt = time.perf_counter() - t
-        if dt > 0.1:
-            break
-        k *= 4
-    calls = max(1, int(k * seconds / dt))
-    best = 0.0
-    for _ in range(repeats):
-        t = time.perf_counter()
-        run(calls)
-        best = max(best, calls * steps_per_call / (time.perf_counter() - t))
-    return best
+        self.run(self.calls)
+        return self.calls * self.steps_per_call / (time.perf_counter() - t)
 
 
-def bench_single(env_id: str, seconds: float, repeats: int, seed: int = 0, max_torque: float | None = None) -> float:
+def single_runner(env_id: str, seconds: float, seed: int = 0, max_torque: float | None = None) -> Runner:
     env = gym.make(env_id) if max_torque is None else gym.make(env_id, max_torque=max_torque)
     env.reset(seed=seed)
     env.action_space.seed(seed)
@@ -65,12 +85,10 @@ def bench_single(env_id: str, seconds: float, repeats: int, seed: int = 0, max_t
             if term or trunc:
                 reset()
 
-    return _time_loop(run, 1, seconds, repeats)
+    return Runner(run, 1, seconds)
 
 
-def bench_vector(
-    env_id: str, num_envs: int, seconds: float, repeats: int, seed: int = 0, max_torque: float | None = None
-) -> float:
+def vector_runner(env_id: str, num_envs: int, seconds: float, seed: int = 0, max_torque: float | None = None) -> Runner:
     kwargs = {} if max_torque is None else {"max_torque": max_torque}
     venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
     venv.reset(seed=seed)
@@ -82,38 +100,91 @@ def bench_vector(
         for i in range(calls):
             step(actions[i & 63])
 
-    return _time_loop(run, num_envs, seconds, repeats)
+    return Runner(run, num_envs, seconds)
+
+
+def paired(target: Runner, baseline: Runner, repeats: int) -> tuple[float, float]:
+    """Best rates of ``target`` and ``baseline`` over ``repeats`` alternating runs (so both see the same load)."""
+    best_t = best_b = 0.0
+    for _ in range(repeats):
+        best_b = max(best_b, baseline.rate())
+        best_t = max(best_t, target.rate())
+    return best_t, best_b
 
 
 def run_benchmark(
-    seconds: float = 2.0, repeats: int = 3, sizes: tuple[int, ...] = (1, 64, 1024), max_torque: float | None = None
+    seconds: float = 2.0, repeats: int = 3, sizes: tuple[int, ...] = (1, 64, 1024), max_torque: float | None = None,
+    threads: tuple[int, ...] = (1, 2),
 ) -> list[Measurement]:
-    out = [Measurement("Acrobot-v1", 1, bench_single("Acrobot-v1", seconds, repeats))]
+    """Every rr_env figure interleaved with Acrobot-v1 runs; results[0] is Acrobot-v1's best rate overall."""
+    acrobot = single_runner("Acrobot-v1", seconds)
+    out = []
     for env_id in rr_env.ENV_IDS.values():
-        out.append(Measurement(env_id, 1, bench_single(env_id, seconds, repeats, max_torque=max_torque)))
+        rate, base = paired(single_runner(env_id, seconds, max_torque=max_torque), acrobot, repeats)
+        out.append(Measurement(env_id, 1, rate, baseline=base))
         for n in sizes:
-            out.append(Measurement(f"{env_id} (vector)", n, bench_vector(env_id, n, seconds, repeats, max_torque=max_torque)))
-    return out
+            for t in threads:
+                numba.set_num_threads(t)
+                rate, base = paired(vector_runner(env_id, n, seconds, max_torque=max_torque), acrobot, repeats)
+                out.append(Measurement(f"{env_id} (vector)", n, rate, t, base))
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    best = max(m.baseline for m in out)
+    return [Measurement("Acrobot-v1", 1, best, baseline=best)] + out
 
 
 def format_table(results: list[Measurement], markdown: bool) -> str:
-    base = results[0].env_steps_per_s
-    rows = [(m.name, m.num_envs, m.env_steps_per_s, 1e6 / m.env_steps_per_s, m.env_steps_per_s / base) for m in results]
+    rows = [(m.name, m.num_envs, "-" if "vector" not in m.name else m.threads, m.env_steps_per_s,
+             1e6 / m.env_steps_per_s, m.env_steps_per_s / m.baseline) for m in results]
     lines = []
     if markdown:
-        lines.append("| environment | num_envs | env-steps/s | us per env-step | x Acrobot-v1 |")
-        lines.append("|---|---:|---:|---:|---:|")
-        lines += [f"| {n} | {k} | {s:,.0f} | {us:.2f} | {r:.2f} |" for n, k, s, us, r in rows]
+        lines.append("| environment | num_envs | threads | env-steps/s | us per env-step | x Acrobot-v1 (interleaved) |")
+        lines.append("|---|---:|---:|---:|---:|---:|")
+        lines += [f"| {n} | {k} | {t} | {s:,.0f} | {us:.2f} | {r:.2f} |" for n, k, t, s, us, r in rows]
     else:
-        lines.append(f"{'environment':34s} {'num_envs':>8s} {'env-steps/s':>13s} {'us/env-step':>12s} {'x Acrobot':>10s}")
-        lines += [f"{n:34s} {k:8d} {s:13,.0f} {us:12.2f} {r:10.2f}" for n, k, s, us, r in rows]
-    single = min(r[4] for r in rows[1:] if r[1] == 1 and "vector" not in r[0])
-    big = [r for r in rows if "vector" in r[0] and r[1] == max(x[1] for x in rows)]
-    verdict = (
-        f"single env vs Acrobot-v1: {single:.2f}x (target >= 1); "
-        f"vector env at {big[0][1]} envs vs Acrobot-v1: {min(r[4] for r in big):.1f}x (target >= 50)"
-    )
-    lines += ["", verdict]
+        lines.append(f"{'environment':34s} {'num_envs':>8s} {'threads':>7s} {'env-steps/s':>13s} {'us/env-step':>12s} {'x Acrobot':>10s}")
+        lines += [f"{n:34s} {k:8d} {t!s:>7s} {s:13,.0f} {us:12.2f} {r:10.2f}" for n, k, t, s, us, r in rows]
+    single = min(r[5] for r in rows[1:] if r[1] == 1 and "vector" not in r[0])
+    big = max(r[1] for r in rows)
+    per_thread = {}
+    for r in rows:
+        if "vector" in r[0] and r[1] == big:
+            per_thread[r[2]] = min(per_thread.get(r[2], np.inf), r[5])
+    vec = ", ".join(f"{v:.1f}x on {t} thread{'s' if t != 1 else ''}" for t, v in sorted(per_thread.items()))
+    lines += ["", f"single env vs Acrobot-v1: {single:.2f}x (target >= 2); "
+                  f"vector env at {big} envs vs Acrobot-v1 (slower variant): {vec} (target >= 100)"]
+    return "\n".join(lines)
+
+
+_STARTUP = """
+import json, time
+t0 = time.perf_counter()
+import numpy as np, gymnasium as gym, rr_env
+t1 = time.perf_counter()
+env = gym.make("RRPassiveElbow-v0"); env.reset(seed=0); env.step(np.zeros(1, np.float32))
+t2 = time.perf_counter()
+venv = gym.make_vec("RRPassiveElbow-v0", num_envs=1024, vectorization_mode="vector_entry_point")
+venv.reset(seed=0); venv.step(np.zeros((1024, 1), np.float32))
+t3 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "first_step": t2 - t1, "first_vector_step": t3 - t2}))
+"""
+
+
+def compile_times() -> list[dict[str, float]]:
+    """Start-up times of two fresh interpreters sharing a new, empty numba cache directory."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        runs = []
+        for _ in range(2):
+            res = subprocess.run([sys.executable, "-c", _STARTUP], env=env, capture_output=True, text=True, check=True)
+            runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
+    return runs
+
+
+def format_compile_times(runs: list[dict[str, float]]) -> str:
+    lines = ["| process | import rr_env [s] | first single-env step [s] | first 1024-env vector step [s] |",
+             "|---|---:|---:|---:|"]
+    for name, r in zip(("fresh checkout (empty numba cache)", "second process (cache hit)"), runs):
+        lines.append(f"| {name} | {r['import']:.2f} | {r['first_step']:.2f} | {r['first_vector_step']:.2f} |")
     return "\n".join(lines)
 
 
@@ -123,8 +194,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3, help="timed runs per figure (best is kept)")
     p.add_argument("--markdown", action="store_true", help="print a Markdown section instead of a plain table")
     p.add_argument("--max-torque", type=float, default=None, help="max_torque of the rr_env envs (default: theirs, 400 N m)")
+    p.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="numba thread counts for the vector env")
+    p.add_argument("--compile-time", action="store_true", help="also measure the JIT start-up (two fresh processes)")
     args = p.parse_args(argv)
-    results = run_benchmark(args.seconds, args.repeats, max_torque=args.max_torque)
+    if args.compile_time:
+        runs = compile_times()
+        if args.markdown:
+            print("#### JIT start-up\n")
+            print("Measured by `python benchmarks/bench_env.py --compile-time --markdown` (two fresh interpreters with "
+                  "`NUMBA_CACHE_DIR` set to a new empty directory).\n")
+        print(format_compile_times(runs) + "\n")
+    results = run_benchmark(args.seconds, args.repeats, max_torque=args.max_torque, threads=tuple(args.threads))
     table = format_table(results, args.markdown)
     if args.markdown:
         torque = "default max_torque = 400 N m" if args.max_torque is None else f"max_torque = {args.max_torque:g} N m"
@@ -132,9 +212,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"#### Speed, random actions, {torque}\n")
         print(
             f"Measured by `python benchmarks/bench_env.py --markdown{flag}` (Python {platform.python_version()}, "
-            f"gymnasium {gym.__version__}, numpy {np.__version__}, {platform.processor() or platform.machine()}; "
-            "best of 3 runs of ~2 s). Single envs via `gym.make` with default wrappers and random actions, "
-            "resetting at episode end; the vector env via `gym.make_vec(..., vectorization_mode=\"vector_entry_point\")`.\n"
+            f"gymnasium {gym.__version__}, numpy {np.__version__}, numba {numba.__version__} "
+            f"(threading layer {numba.config.THREADING_LAYER}), {platform.processor() or platform.machine()}, "
+            f"{os.cpu_count()} cores; best of {args.repeats} runs of ~{args.seconds:g} s, each alternating with an "
+            "Acrobot-v1 run, the ratio taken against those). Single envs via `gym.make` with default wrappers and random actions, resetting at episode end; the vector env via "
+            "`gym.make_vec(..., vectorization_mode=\"vector_entry_point\")`.\n"
         )
     print(table)
     return 0

@@ -15,10 +15,10 @@ num_envs``, so both compute the same numbers (bit for bit).
 | :func:`final_error` | states, targets | ``(n, 4)`` errors (0 for free components), penalty sums, within tolerance |
 | :func:`reward` | actions, dt, terminated, penalty sums | ``-u^2 dt`` minus the terminal penalty |
 | :func:`observation` | :class:`Episodes` | ``(n, 18)`` float32 observations |
-| :func:`step` | :class:`Episodes`, actions | all of the above, fused in one compiled call (in place) |
+| :func:`step` | :class:`Episodes`, actions | all of the above, fused in two compiled calls (in place) |
 
-The compiled row functions of :mod:`rr_env._kernels` implement each of them once; :func:`step` runs the same row
-functions in one loop (``prange`` over large batches).
+The compiled kernels of :mod:`rr_env._kernels` implement each of them once (one pass over the rows each);
+:func:`step` runs the same kernels in sequence, without Python in between.
 """
 
 from __future__ import annotations
@@ -128,12 +128,17 @@ class EnvConfig:
         return (p.alpha, p.beta, p.delta, dynamics.actuated_index(self.passive))
 
     @cached_property
-    def stepping(self) -> tuple:
-        """The kernels' integrator and episode arguments (see :func:`rr_env._kernels.env_row`)."""
+    def integrator_args(self) -> tuple:
+        """The integrator kernels' leading arguments (alpha, beta, delta, actuated joint, method code, substeps,
+        max_step_angle or 0), see :func:`rr_env._kernels.advance_serial`."""
         method = K.MIDPOINT if self.integrator == "midpoint" else K.RK4
-        return (*self.arm, method, self.substeps, self.max_step_angle or 0.0, self.max_torque,
-                math.inf if self.max_speed is None else self.max_speed, self.terminal_penalty,
-                np.array(self.tolerances))
+        return (*self.arm, method, self.substeps, self.max_step_angle or 0.0)
+
+    @cached_property
+    def episode_args(self) -> tuple:
+        """The episode kernels' leading arguments (max_speed or inf, terminal_penalty, tolerances (4,)), see
+        :func:`rr_env._kernels.env_update`."""
+        return (math.inf if self.max_speed is None else self.max_speed, self.terminal_penalty, np.array(self.tolerances))
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -208,8 +213,7 @@ def _task_unchecked(x0: tuple, xf: tuple, T: float, N: int) -> Task:
     """A :class:`Task` from values already known valid (drawn by a ``TaskSampler``), skipping the validation
     (which costs ~20 us, too much for thousands of autoresets per second); equal to ``Task(x0, xf, T, N)``."""
     task = object.__new__(Task)
-    for name, value in (("x0", x0), ("xf", xf), ("T", T), ("N", N)):
-        object.__setattr__(task, name, value)
+    task.__dict__.update(x0=x0, xf=xf, T=T, N=N)  # what the frozen dataclass's __init__ stores
     return task
 
 
@@ -261,13 +265,17 @@ class Episodes:
     def set_sampled(self, idx: np.ndarray, sampler, draws: np.ndarray) -> None:
         """Start the episodes ``idx`` on the tasks of stacked ``TaskSampler.draw`` results (no Task validation)."""
         x0, xf, T = sampler.task_arrays(draws)
+        if len(T) == 0:
+            return
         fixed = ~np.isnan(xf)
         xf = np.where(fixed, xf, 0.0)
         N = np.full(len(T), sampler.N, dtype=np.int64)
-        tasks = [
-            _task_unchecked(tuple(a), tuple(b if f else None for b, f in zip(c, m)), t, sampler.N)
-            for a, c, m, t in zip(x0.tolist(), xf.tolist(), fixed.tolist(), T.tolist())
-        ]
+        free = [j for j in range(4) if not fixed[0, j]]  # the same components for every draw of a sampler
+        targets = xf.tolist()
+        for row in targets:
+            for j in free:
+                row[j] = None
+        tasks = [_task_unchecked(tuple(a), tuple(b), t, sampler.N) for a, b, t in zip(x0.tolist(), targets, T.tolist())]
         self._set(idx, x0, xf, fixed, T, N, tasks)
 
     def _set(self, idx, x0, xf, fixed, T, N, tasks) -> None:
@@ -308,8 +316,8 @@ def terminal(cfg: EnvConfig, x: np.ndarray, status: np.ndarray, k: np.ndarray, N
     integration failed, a joint is faster than ``cfg.max_speed``, or the N-th step was taken."""
     n = len(x)
     terminated, overspeed = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-    K.terminals(np.asarray(status) != 0, np.ascontiguousarray(x, dtype=np.float64), np.asarray(k, dtype=np.int64),
-                np.asarray(N, dtype=np.int64), cfg.stepping[8], terminated, overspeed)
+    K.terminals(np.ones(n, dtype=bool), np.asarray(status, dtype=np.int8), np.ascontiguousarray(x, dtype=np.float64),
+                np.asarray(k, dtype=np.int64), np.asarray(N, dtype=np.int64), cfg.episode_args[0], terminated, overspeed)
     return terminated, overspeed
 
 
@@ -318,16 +326,19 @@ def final_error(cfg: EnvConfig, x: np.ndarray, xf: np.ndarray, fixed: np.ndarray
     0 for free components), ``sum_i (e_i / tol_i)^2`` over the fixed components, and all of them within tolerance."""
     n = len(x)
     err, penalty, within = np.zeros((n, 4)), np.zeros(n), np.zeros(n, dtype=bool)
-    K.final_errors(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(xf, dtype=np.float64),
-                   np.ascontiguousarray(fixed, dtype=bool), cfg.stepping[-1], err, penalty, within)
+    K.final_errors(np.ones(n, dtype=bool), np.ascontiguousarray(x, dtype=np.float64),
+                   np.ascontiguousarray(xf, dtype=np.float64), np.ascontiguousarray(fixed, dtype=bool),
+                   cfg.episode_args[2], err, penalty, within)
     return err, penalty, within
 
 
 def reward(cfg: EnvConfig, actions: np.ndarray, dt: np.ndarray, terminated: np.ndarray, penalty: np.ndarray) -> np.ndarray:
     """Rewards ``-u^2 dt`` [J], minus ``terminal_penalty * penalty`` where the episode ends."""
-    out = np.zeros(len(actions))
-    K.rewards(np.asarray(actions, dtype=np.float64) * cfg.max_torque, np.asarray(dt, dtype=np.float64),
-              np.asarray(terminated, dtype=bool), np.asarray(penalty, dtype=np.float64), cfg.terminal_penalty, out)
+    n = len(actions)
+    out = np.zeros(n)
+    K.rewards(np.ones(n, dtype=bool), np.asarray(actions, dtype=np.float64) * cfg.max_torque,
+              np.asarray(dt, dtype=np.float64), np.asarray(terminated, dtype=bool),
+              np.asarray(penalty, dtype=np.float64), cfg.terminal_penalty, out)
     return out
 
 
@@ -342,22 +353,24 @@ def observation(ep: Episodes, rows: np.ndarray | None = None, out: np.ndarray | 
 
 
 def step(cfg: EnvConfig, ep: Episodes, actions: np.ndarray) -> np.ndarray:
-    """One step of every active episode, in place, fused in one compiled call; returns the observations.
+    """One step of every active episode, in place, in two compiled calls; returns the observations.
 
-    ``actions``: ``(n,)`` float64 from :func:`parse_action(s)`.  Equals, row by row, :func:`transition` (a failed
-    step keeps the state), then :func:`terminal`, :func:`final_error` where terminated, :func:`reward`, and
-    :func:`observation`; the outputs land in ``ep.reward``, ``ep.terminated``, ``ep.status``, ``ep.overspeed``,
-    ``ep.success`` and ``ep.error`` (zeros for rows that did not terminate).  Inactive rows are not advanced.
+    ``actions``: ``(n,)`` float64 from :func:`parse_action(s)`.  The integrator kernel behind :func:`transition`
+    (``prange`` over large batches), then one kernel running those behind :func:`terminal`, :func:`final_error`
+    (terminated rows), :func:`reward` and :func:`observation` in sequence.  A failed step keeps the state.  The
+    outputs land in ``ep.reward``, ``ep.terminated``, ``ep.status``, ``ep.overspeed``, ``ep.success`` and
+    ``ep.error`` (zeros for rows that did not terminate).  Inactive rows (``ep.active`` False) are not advanced
+    and get zero outputs.
     """
-    obs = np.empty((ep.n, OBS_SIZE), dtype=np.float32)
-    outputs = (ep.reward, ep.terminated, ep.status, ep.overspeed, ep.success, ep.error, obs)
-    state = (ep.x, ep.k, ep.energy, ep.xf, ep.fixed, ep.target, ep.T, ep.N, ep.dt, ep.active, actions)
+    u = actions * cfg.max_torque
     if cfg.integrator == "reference":
-        res = transition(cfg, ep.x, actions, ep.dt)
-        _, _, _, _, _, _, _, max_torque, max_speed, terminal_penalty, tol = cfg.stepping
-        K.env_finish(res.x, res.status, max_torque, max_speed, terminal_penalty, tol, *state, *outputs)
-    elif ep.n >= K.PARALLEL_MIN_STATES and K.use_parallel(ep.n):
-        K.env_step_parallel(*cfg.stepping, *state, *outputs)
+        y, status = transition(cfg, ep.x, actions, ep.dt)
+        np.copyto(ep.status, np.where(ep.active, status, 0))
     else:
-        K.env_step_serial(*cfg.stepping, *state, *outputs)
+        y = np.empty_like(ep.x)
+        kernel = K.advance_parallel if K.use_parallel(ep.n) else K.advance_serial
+        kernel(*cfg.integrator_args, ep.x, u, ep.dt, ep.active, y, ep.status)
+    obs = np.empty((ep.n, OBS_SIZE), dtype=np.float32)
+    K.env_update(*cfg.episode_args, y, u, ep.x, ep.k, ep.energy, ep.xf, ep.fixed, ep.target, ep.T,
+                 ep.N, ep.dt, ep.active, ep.reward, ep.terminated, ep.status, ep.overspeed, ep.success, ep.error, obs)
     return obs
