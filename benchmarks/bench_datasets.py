@@ -6,7 +6,9 @@
 
 **Speed.**  ``training.datasets.generate`` end to end (cold default solves, replay through ``gym.make``, the
 random-policy reference return, Minari and ``.npz`` assembly) into a temporary directory, for each env and
-worker count; episodes per second and per core (= per worker), with the mean cold-solve time per task.
+worker count: episodes per second end to end (start-up, kernel loading and the Minari / ``.npz`` assembly
+included) and in steady state (between the first and the last finished task of the workers), per core
+(= per worker), with the mean cold-solve time per task.
 Targets of the datasets issue: >= 20 optimal episodes/s per core (passive elbow), >= 200 (passive shoulder).
 
 **Robustness.**  Held-out tasks (sampler seed 1000, N = 64) are solved once; each episode then starts from
@@ -46,20 +48,28 @@ ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
 
 def bench_speed(args) -> None:
     print(f"## Generation speed (N = {args.N}; {os.cpu_count()} cores on this machine, shared)\n")
-    print("| env | workers | episodes | kept | wall s | episodes/s | per core | mean cold solve s | target per core |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| env | workers | episodes | kept | wall s | episodes/s end to end | episodes/s steady | per core (steady) "
+          "| mean cold solve s | target per core |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for passive in args.envs:
         n = args.episodes_elbow if passive == "elbow" else args.episodes_shoulder
         target = 20 if passive == "elbow" else 200
         for w in args.workers:
             with tempfile.TemporaryDirectory() as d:
                 solve_s: list[float] = []
+                stamps: list[float] = []
+
+                def record(r):
+                    solve_s.append(r["meta"].get("solve_seconds", np.nan))
+                    stamps.append(time.perf_counter())
+
                 cfg = GenerateConfig(env_id=ENVS[passive], episodes=n, seed=args.seed, N=args.N)
                 t0 = time.perf_counter()
-                s = generate(cfg, d, workers=w, on_record=lambda r: solve_s.append(r["meta"].get("solve_seconds", np.nan)))
+                s = generate(cfg, d, workers=w, on_record=record)
                 wall = time.perf_counter() - t0
             eps = s.kept / wall
-            print(f"| {ENVS[passive]} | {w} | {n} | {s.kept} | {wall:.2f} | {eps:.2f} | {eps / w:.2f} | "
+            steady = (len(stamps) - w) / (stamps[-1] - stamps[w - 1]) if len(stamps) > w else float("nan")
+            print(f"| {ENVS[passive]} | {w} | {n} | {s.kept} | {wall:.2f} | {eps:.2f} | {steady:.2f} | {steady / w:.2f} | "
                   f"{np.nanmean(solve_s):.3f} | {target} |", flush=True)
 
 

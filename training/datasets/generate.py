@@ -236,6 +236,24 @@ def generate(
         return _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_record, t0)
 
 
+def warm_kernels() -> None:
+    """Compile (or load from numba's cache) the env's and the expert's compiled kernels, where they exist.
+
+    Called in the parent before the pool forks, so that every worker inherits them instead of paying the
+    seconds of loading each.
+    """
+    import importlib
+
+    for name in ("rr_env._kernels", "expert._kernels"):
+        try:
+            mod = importlib.import_module(name)
+        except ImportError:
+            continue
+        warm = getattr(mod, "warm_up", None)
+        if callable(warm):
+            warm()
+
+
 def _load_records(records: Path) -> dict[int, dict]:
     done: dict[int, dict] = {}
     for path in sorted(records.iterdir()):
@@ -288,10 +306,14 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
     refresh()
     new = 0
     drawn = cfg.episodes
+    warmed = False
     try:
         while True:
             todo = [i for i in range(drawn) if i not in done]
             if todo:
+                if ray_address is None and not warmed:
+                    warm_kernels()  # before the fork: workers inherit the compiled kernels
+                    warmed = True
                 tasks = sampler.sample_many(drawn, cfg.seed)
                 jobs = [EpisodeJob(i, tasks[i].to_dict(), cfg.env_id, cfg.max_torque, cfg.seed, solver) for i in todo]
                 for pos, outcome in run_tasks(make_episode, jobs, workers=n_workers, ray_address=ray_address,
