@@ -154,10 +154,10 @@ def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None,
                     if out is not None:
                         index = w.index
                         w.index = None
-                        yield index, out
-                        if pending:
+                        if pending:  # keep the worker busy while the caller handles this result
                             j = pending.pop()
                             w.submit(j, items[j])
+                        yield index, out
                         continue
                 dead = not w.proc.is_alive() or w.conn in ready
                 late = timeout is not None and time.monotonic() - w.started >= timeout
@@ -172,10 +172,10 @@ def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None,
                         out = Outcome(False, error=f"timeout after {timeout:g} s", kind="timeout", seconds=elapsed)
                     nw = _Worker(ctx, fn)
                     pool[slot] = nw
-                    yield index, out
                     if pending:
                         j = pending.pop()
                         nw.submit(j, items[j])
+                    yield index, out
     finally:
         for w in pool:
             if w.index is None:

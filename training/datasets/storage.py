@@ -54,21 +54,26 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temp file in the same directory, fsync and ``os.replace``."""
+def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
+    """Write ``data`` to ``path`` via a temp file in the same directory and ``os.replace``.
+
+    ``durable``: fsync the file and the directory too (survives an OS crash, not only a killed process).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         with_suppress_unlink(tmp)
         raise
-    _fsync_dir(path.parent)
+    if durable:
+        _fsync_dir(path.parent)
 
 
 def with_suppress_unlink(path: str | Path) -> None:
@@ -92,19 +97,24 @@ def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 
 
 def write_record(records: Path, rec: dict[str, Any]) -> Path:
-    """Save one task's outcome: ``ep_<index>.npz`` (kept: arrays + metadata) or ``ep_<index>.json`` (left out)."""
+    """Save one task's outcome: ``ep_<index>.npz`` (kept: arrays + metadata) or ``ep_<index>.json`` (left out).
+
+    Atomic (temp file + rename) but not fsynced: a killed process never leaves a partial record, and one
+    damaged by an OS crash fails :func:`read_record`'s checks and is redone (an fsync per record would cost
+    about 20 ms here, more than a passive-shoulder solve).
+    """
     i = int(rec["index"])
     head = {"index": i, "kept": bool(rec["kept"]), "reason": rec["reason"], "meta": rec["meta"]}
     if not rec["kept"]:
         path = records / f"ep_{i:08d}.json"
-        atomic_write_text(path, meta_json(head))
+        atomic_write_bytes(path, meta_json(head).encode("utf-8"), durable=False)
         return path
     a = rec["arrays"]
     arrays = {k: a[k] for k in _ARRAY_KEYS}
     arrays.update({f"info_{k}": a["infos"][k] for k in INFO_KEYS})
     arrays["head"] = np.array(meta_json(head))
     path = records / f"ep_{i:08d}.npz"
-    atomic_write_bytes(path, _npz_bytes(arrays))
+    atomic_write_bytes(path, _npz_bytes(arrays), durable=False)
     return path
 
 
