@@ -187,6 +187,17 @@ def test_same_arrays_inline_as_with_a_pool_and_left_out_counted(made, tmp_path):
     assert all(m["max_abs_u"] <= 3.0 for m in metas)
 
 
+def test_tasks_that_time_out_cost_themselves_and_are_retried_by_the_same_command(made, tmp_path):
+    cfg = GenerateConfig(env_id=ENV, episodes=1, seed=3, N=16)
+    s = generate(cfg, tmp_path, workers=2, timeout=0.005)  # no cold solve finishes in 5 ms
+    assert s.kept == 0 and not s.complete and s.path == "" and s.left_out == {"timeout": s.tasks_drawn}
+    assert not (tmp_path / DID).exists()
+    s = generate(cfg, tmp_path, workers=1)
+    assert s.kept == 1 and s.complete and s.left_out == {}
+    z = load_npz(s.npz)
+    assert z["J_star"][0] == load_npz(npz_path(made[0], DID))["J_star"][0]
+
+
 # ---------------------------------------------------------------------------------------------------------
 # The runner
 # ---------------------------------------------------------------------------------------------------------

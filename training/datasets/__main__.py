@@ -1,6 +1,7 @@
 """CLI of :mod:`training.datasets`: ``python -m training.datasets generate ...`` (the last line printed is JSON).
 
-Bad arguments print one line ``error: ...`` to stderr and exit with status 2, touching nothing.
+Bad arguments print one line ``error: ...`` to stderr and exit with status 2, touching nothing.  Exit status 1:
+fewer episodes than asked were kept (``"complete": false`` in the summary).
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
     print(summary.to_json(), flush=True)
-    return 0
+    return 0 if summary.complete else 1
 
 
 if __name__ == "__main__":

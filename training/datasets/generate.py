@@ -16,7 +16,9 @@ Dataset ids: ``rr/passive-elbow/expert-v0`` and ``rr/passive-shoulder/expert-v0`
 
 1. Tasks are the seeded stream ``TaskSampler(passive).sample_many(n, seed)`` (task ``i`` does not depend on
    ``n``).  Tasks ``0 .. episodes - 1`` are processed first; while fewer than ``episodes`` are kept, further
-   tasks of the stream are drawn (at most ``2 episodes + 100`` in all).  The dataset holds the first
+   tasks of the stream are drawn (at most ``2 episodes + 100`` in all) to replace the tasks left out for a
+   reason of the task itself (solver failure, torque, replay); a task that timed out, crashed or raised is not
+   replaced: the run ends short (no dataset, ``complete: false``) and the same command retries it.  The dataset holds the first
    ``episodes`` kept tasks in stream order, and ``left_out`` counts the tasks before the last of them that were
    left out, by reason (:mod:`training.datasets.episodes`).
 2. Each task is solved by a **cold default** ``expert.solve`` (16 starts, no warm start), so every stored J*
@@ -136,7 +138,9 @@ class GenerateSummary:
     optimality: str
     J_star: dict[str, float] = field(default_factory=dict)
     complete: bool = True
-    """False when the task stream's cap was reached before ``episodes`` were kept."""
+    """False when fewer than ``episodes`` were kept: the task stream's cap (``2 episodes + 100`` tasks) was
+    reached (the dataset is written with what was kept), or tasks timed out / crashed / raised (then no dataset
+    is written yet, ``path`` is empty, and the same command retries those tasks)."""
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=False)
@@ -332,9 +336,13 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
                         on_record(rec)
                     refresh()
             kept = kept_before(drawn)
-            if kept >= cfg.episodes or drawn >= cap:
+            # Tasks that timed out, crashed or raised are not replaced by later ones (that would change which
+            # tasks the dataset holds): the run ends short, and the same command retries them.
+            transient = sum(1 for i, r in done.items()
+                            if i < drawn and not r["kept"] and r["reason"] in ("timeout", "crash", "error"))
+            missing = cfg.episodes - kept - transient
+            if kept >= cfg.episodes or drawn >= cap or missing <= 0:
                 break
-            missing = cfg.episodes - kept
             rate = kept / drawn if kept else 0.5
             drawn = min(cap, drawn + int(math.ceil(missing / max(rate, 0.1) * 1.1)) + 1)
     finally:
@@ -349,14 +357,24 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
         if i < limit and not r["kept"]:
             left_out[r["reason"]] += 1
     left_out = {k: v for k, v in left_out.items() if v}
+    optimality = ("every task cold-solved by expert.solve with default options (no warm starts), so each J* "
+                  "is the cold default solve's")
+    transient = sum(left_out.get(k, 0) for k in ("timeout", "crash", "error"))
+    if not kept_idx or (not complete and transient):
+        # Short of episodes because tasks timed out, crashed or raised: no dataset yet; the records stay, and
+        # the same command retries those tasks.
+        wall = time.perf_counter() - t0
+        return GenerateSummary(
+            dataset_id=cfg.dataset_id, path="", npz="", kept=len(kept_idx), left_out=left_out, tasks_drawn=limit,
+            wall_s=wall, episodes_per_s=new / wall if wall > 0 else 0.0, new_in_this_run=new, reused_records=reused,
+            workers=n_workers, backend=backend, optimality=optimality, J_star={}, complete=False)
     summary = build_outputs(cfg, out, work, kept_idx, left_out, limit, complete)
     wall = time.perf_counter() - t0
     result = GenerateSummary(
         dataset_id=cfg.dataset_id, path=str(out / cfg.dataset_id), npz=summary["npz"], kept=len(kept_idx),
         left_out=left_out, tasks_drawn=limit, wall_s=wall, episodes_per_s=new / wall if wall > 0 else 0.0,
         new_in_this_run=new, reused_records=reused, workers=n_workers, backend=backend,
-        optimality="every task cold-solved by expert.solve with default options (no warm starts), so each J* "
-                   "is the cold default solve's", J_star=summary["J_star"], complete=complete)
+        optimality=optimality, J_star=summary["J_star"], complete=complete)
     gen = {"settings": cfg.settings(), "summary": asdict(result)}
     atomic_write_text(summary["staged"] / "generation.json", json.dumps(gen, indent=1))
     os.replace(summary["staged"], summary["final"])  # the dataset appears complete or not at all
