@@ -148,7 +148,8 @@ def linearize_midpoint(params: ArmParams, passive: str, x: np.ndarray, u: np.nda
 
 MIN_RESOLVE_STEPS = 5
 """Fewest remaining steps for which the rest of the task is re-solved.  A ``Problem`` needs N >= 2, and the
-expert's banded workspace currently fails (AssertionError) for N <= 4, so the last 4 steps use TVLQR only."""
+NumPy expert's banded workspace fails (AssertionError) for N <= 4 (the compiled-kernel expert does not), so
+the last 4 steps use TVLQR only; any exception from a re-solve is caught and counted in ``resolve_failures``."""
 
 
 @dataclass(frozen=True)

@@ -304,11 +304,11 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
         for r in done.values():
             if not r["kept"]:
                 left[r["reason"]] = left.get(r["reason"], 0) + 1
-        bar.set_postfix(kept=kept, left_out=sum(left.values()), refresh=False)
+        bar.set_postfix(kept=min(kept, cfg.episodes), left_out=sum(left.values()), refresh=False)
         bar.refresh()
 
     refresh()
-    new = 0
+    new_kept: set[int] = set()
     drawn = cfg.episodes
     warmed = False
     try:
@@ -331,7 +331,8 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
                                "meta": {"index": i, "task": jobs[pos].task, "message": outcome.error}}
                     write_record(records, rec)
                     done[i] = {k: v for k, v in rec.items() if k != "arrays"} | {"path": None}
-                    new += rec["kept"]
+                    if rec["kept"]:
+                        new_kept.add(i)
                     if on_record is not None:
                         on_record(rec)
                     refresh()
@@ -350,6 +351,7 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
             bar.close()
 
     kept_idx = sorted(i for i, r in done.items() if r["kept"] and i < drawn)[: cfg.episodes]
+    new = len(new_kept.intersection(kept_idx))
     complete = len(kept_idx) == cfg.episodes
     limit = kept_idx[-1] + 1 if complete else drawn
     left_out = {reason: 0 for reason in LEFT_OUT_REASONS}
