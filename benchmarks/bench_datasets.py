@@ -105,13 +105,14 @@ def bench_closed_loop(args) -> None:
             floors.append(np.max(np.abs(B[-1][2:])) * 400.0 / 1e-2)
         floor = float(np.median(floors))
         print(f"### {env_id} ({len(keep)} tasks)\n")
-        print("| noise on | sigma | floor | open-loop success | closed-loop success | open 10x tol | closed 10x tol "
+        if not args.region_only:
+            print("| noise on | sigma | floor | open-loop success | closed-loop success | open 10x tol | closed 10x tol "
               "| open median J/J* | closed median J/J* | re-solves / episode |")
-        print("|---|---|---|---|---|---|---|---|---|---|")
+            print("|---|---|---|---|---|---|---|---|---|---|")
         ol = OpenLoopExpert(env_id)
         cl = ClosedLoopExpert(env_id)
         for mode in ("x0", "actions", "both"):
-            for sig in sigmas:
+            for sig in (sigmas if not args.region_only else []):
                 sx = sig if mode in ("x0", "both") else 0.0
                 sa = sig if mode in ("actions", "both") else 0.0
                 res = {"open": [], "closed": []}
@@ -172,6 +173,7 @@ def main(argv=None) -> None:
     p.add_argument("--sigmas", default="1e-4,1e-3,1e-2,1e-1")
     p.add_argument("--region-sigma-x", type=float, default=0.1, help="trusted-region table: x0 noise")
     p.add_argument("--region-sigma-a", type=float, default=1e-4, help="trusted-region table: action noise")
+    p.add_argument("--region-only", action="store_true", help="only the trusted-region table")
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     if args.closed_loop or args.all:
