@@ -27,7 +27,6 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import time
-import traceback
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Iterator, Sequence
 

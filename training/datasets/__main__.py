@@ -7,7 +7,6 @@ fewer episodes than asked were kept (``"complete": false`` in the summary).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 from training.datasets.generate import DEFAULT_TIMEOUT

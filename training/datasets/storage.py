@@ -70,13 +70,13 @@ def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
                 os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
-        with_suppress_unlink(tmp)
+        _unlink_quietly(tmp)
         raise
     if durable:
         _fsync_dir(path.parent)
 
 
-def with_suppress_unlink(path: str | Path) -> None:
+def _unlink_quietly(path: str | Path) -> None:
     try:
         os.unlink(path)
     except OSError:
