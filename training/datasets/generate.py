@@ -46,7 +46,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
 
 from training._parallel import default_workers, run_tasks
 from training.datasets.episodes import LEFT_OUT_REASONS, EpisodeJob, job_solver_dict, make_episode
