@@ -198,6 +198,16 @@ def test_tasks_that_time_out_cost_themselves_and_are_retried_by_the_same_command
     assert z["J_star"][0] == load_npz(npz_path(made[0], DID))["J_star"][0]
 
 
+def test_a_failed_solve_is_left_out_with_its_reason():
+    from training.datasets.episodes import EpisodeJob, make_episode
+
+    task = Task(x0=(0.0, 0.0, 0.0, 0.0), xf=(None, 3.0, None, 0.0), T=1.0, N=16).to_dict()
+    solver = {"tol": 1e-10, "max_iter": 1, "n_starts": 1, "max_starts": 1, "seed": 0, "fallback": True}
+    rec = make_episode(EpisodeJob(0, task, ENV, 400.0, 0, solver))
+    assert not rec["kept"] and rec["reason"] == "solver_failed" and rec["arrays"] is None
+    assert rec["meta"]["solver_status"] != 0 and rec["meta"]["task"] == task
+
+
 # ---------------------------------------------------------------------------------------------------------
 # The runner
 # ---------------------------------------------------------------------------------------------------------
