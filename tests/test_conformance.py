@@ -4,11 +4,10 @@ Gymnasium 1.4 and stable-baselines3 2.9 do not ship their test suites in their w
 reimplemented here as faithfully as possible, with the env ids changed (upstream names in each docstring); the
 comparisons use Gymnasium's own ``gymnasium.utils.env_checker.data_equivalence`` and ``check_env``.
 
-The tests marked ``xfail(strict=False, reason="fixed on branch env")`` depend on the env core (the env
-helper's branch): NaN in ``info["final_error"]`` for free components (``data_equivalence`` treats NaN != NaN),
-``info["overspeed"]`` as a numpy bool (batched by ``SyncVectorEnv`` as an object array), the missing ``task``
-key in the native vector env's infos, and bit-identical native vs ``SyncVectorEnv`` trajectories.  Remove the
-marks once that branch is merged.
+Among them, the checks that the one batched env core made pass: infos of identical runs equal under
+``data_equivalence`` (``info["final_error"]`` holds 0.0, not NaN, for free components, with the mask in
+``info["fixed"]``), Python-bool flags, the ``task`` key in the native vector env's infos, and bit-identical
+native vs ``SyncVectorEnv`` trajectories.
 """
 
 import pickle
@@ -35,11 +34,6 @@ SEED = 0
 NUM_STEPS = 150  # upstream uses 50 with short CartPole-like episodes; 150 covers two of our 64-step episodes
 ENV_IDS = sorted(rr_env.ENV_IDS.values())
 ELBOW, SHOULDER = rr_env.ENV_IDS["elbow"], rr_env.ENV_IDS["shoulder"]
-ENV_CORE = "fixed on branch env"
-
-
-def _xfail_shoulder(reason: str):
-    return [pytest.param(ELBOW), pytest.param(SHOULDER, marks=pytest.mark.xfail(strict=False, reason=reason))]
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -55,8 +49,7 @@ def test_env_checker(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("env_id", _xfail_shoulder(
-    ENV_CORE + ": info['final_error'] holds NaN for free components and data_equivalence treats NaN != NaN"))
+@pytest.mark.parametrize("env_id", ENV_IDS)
 def test_env_determinism_rollout(env_id):
     """tests/envs/test_envs.py::test_env_determinism_rollout: two envs from the same spec and seed, the same
     actions -> equal observations, rewards, flags and infos (``data_equivalence``), across episode ends."""
@@ -154,7 +147,6 @@ def test_native_vector_env_matches_sync_vector_env_to_round_off(env_id):
     assert ends > 0
 
 
-@pytest.mark.xfail(strict=False, reason=ENV_CORE + ": one core for both envs (bit-identical trajectories)")
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_native_vector_env_bit_identical_to_sync_vector_env(env_id):
     """Issue 10: after the compiled kernel, both run the same core: observations, rewards and flags bit-identical."""
@@ -165,8 +157,6 @@ def test_native_vector_env_bit_identical_to_sync_vector_env(env_id):
             assert np.array_equal(ra[0], rb[0]) and np.array_equal(ra[1], rb[1]) and np.array_equal(ra[2], rb[2])
 
 
-@pytest.mark.xfail(strict=False, reason=ENV_CORE + ": the native infos lack 'task'; 'overspeed' is a numpy bool "
-                                                   "and 'final_error' holds NaN")
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_native_vector_env_infos_equal_sync_vector_env(env_id):
     """tests/vector/test_vector_env.py::test_vector_env_equal's info check (``data_equivalence``), native vs sync."""
@@ -175,7 +165,7 @@ def test_native_vector_env_infos_equal_sync_vector_env(env_id):
         assert data_equivalence(ra[-1], rb[-1]), (ra[-1], rb[-1])
 
 
-@pytest.mark.parametrize("env_id", _xfail_shoulder(ENV_CORE + ": NaN in final_error; overspeed as numpy bool"))
+@pytest.mark.parametrize("env_id", ENV_IDS)
 def test_vector_env_equal_sync_async(env_id):
     """tests/vector/test_vector_env.py::test_vector_env_equal: ``AsyncVectorEnv`` and ``SyncVectorEnv`` over the
     single env give equal observations, rewards, flags and infos (``data_equivalence``)."""

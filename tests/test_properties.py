@@ -291,19 +291,14 @@ def test_invalid_actions_raise_and_change_nothing(env_id, seed, prefix, bad):
     _check_step_contract(env_id, seed, prefix, bad)
 
 
-_ENV_XFAIL = pytest.mark.xfail(strict=False, reason="fixed on branch env (action parsing of the env core: "
-                                                    "dict/object actions raise TypeError, strings and complex "
-                                                    "numbers are accepted)")
-
-
 @pytest.mark.parametrize("bad", [
     "0.5", None,
-    pytest.param({"a": 0.5}, marks=_ENV_XFAIL, id="dict"),
-    pytest.param(object(), marks=_ENV_XFAIL, id="object"),
-    pytest.param(np.array(["0.5"]), marks=_ENV_XFAIL, id="str-array"),
-    pytest.param(np.array([0.5 + 1j]), marks=_ENV_XFAIL, id="complex-array"),
-    pytest.param([0.5j], marks=_ENV_XFAIL, id="complex-list"),
-    pytest.param(np.array([object()]), marks=_ENV_XFAIL, id="object-array"),
+    pytest.param({"a": 0.5}, id="dict"),
+    pytest.param(object(), id="object"),
+    pytest.param(np.array(["0.5"]), id="str-array"),
+    pytest.param(np.array([0.5 + 1j]), id="complex-array"),
+    pytest.param([0.5j], id="complex-list"),
+    pytest.param(np.array([object()]), id="object-array"),
 ])
 @pytest.mark.parametrize("env_id", sorted(rr_env.ENV_IDS.values()))
 def test_invalid_action_types_raise_value_error_and_change_nothing(env_id, bad):
