@@ -2,6 +2,8 @@
 
     python -m expert solve --paper-problem 1 [--N 64] [--T 1] [--json] [--plot out.png]
     python -m expert solve --passive shoulder --x0 0 0 5 0 --xf free 3.14159 free 0 --T 1 --N 64 [--json]
+    python -m expert solve --paper-problem 1 --free-T 0.5 5 --time-weight 1e4     (free final time)
+    python -m expert solve --paper-problem 1 --max-torque 250 [--plot out.png]       (torque limit)
     python -m expert table [--N 64] [--out table.md]
     python -m expert paper [--N 64] [--out out/paper]
 
@@ -15,7 +17,8 @@ Every argument is checked before any solve starts; a bad one ends the program wi
 line on stderr naming the argument and what it allows (no traceback): ``--N`` an integer in [2, 100000],
 ``--T`` a number in [1e-3, 1e3] s (with ``--paper-problem``: the paper's boundary conditions with this
 horizon instead of T = 1 s), ``--x0`` four finite numbers, ``--xf`` four finite numbers or the word
-``free``, ``--tol`` in [1e-15, 1e-2], ``--max-iter`` in [1, 10000], ``--n-starts`` in [1, 1000], ``--seed``
+``free``, ``--free-T TMIN TMAX`` two horizons in [1e-3, 1e3] s with TMIN < TMAX (not with ``--T``),
+``--time-weight`` a number >= 0 (only with ``--free-T``), ``--max-torque`` a number in (0, 1e9] N m, ``--tol`` in [1e-15, 1e-2], ``--max-iter`` in [1, 10000], ``--n-starts`` in [1, 1000], ``--seed``
 an integer >= 0, ``--plot``/``--out`` paths that can be written, with an image suffix Matplotlib knows for
 ``--plot``.  A task the passive shoulder cannot reach is reported the same way.
 """
@@ -77,6 +80,13 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--T", type=float_in(*T_RANGE, unit=" s"), default=None,
                    help="horizon [s] in [1e-3, 1e3] (default 1; with --paper-problem it replaces the paper's T = 1)")
     _add_solver_args(s)
+    # --- issue 9: free final time and torque limits
+    s.add_argument("--free-T", type=float_in(*T_RANGE, unit=" s"), nargs=2, metavar=("TMIN", "TMAX"), default=None,
+                   help="free final time in [TMIN, TMAX] s (each in [1e-3, 1e3], TMIN < TMAX): minimise J + W T")
+    s.add_argument("--time-weight", type=float_in(0.0, 1e12, unit=" J/s"), default=None, metavar="W",
+                   help="weight W >= 0 of T in the free-time objective J + W T (only with --free-T; default 0)")
+    s.add_argument("--max-torque", type=float_in(1e-9, 1e9, unit=" N m"), default=None, metavar="UMAX",
+                   help="torque limit |u| <= UMAX N m, UMAX in (0, 1e9] (paper eq. 25, expert.limits)")
     s.add_argument("--json", action="store_true", help="print the Solution as one JSON object")
     s.add_argument("--plot", metavar="OUT.png", help="write the figures (controls/states and stroboscope)")
     t = sub.add_parser("table", help="the paper's four problems beside the paper's numbers (Markdown)")
@@ -96,7 +106,12 @@ def _summary(sol: Solution) -> str:
         f"J = {sol.cost:.6f}   x(T) = ({x[0]:.6f}, {x[1]:.6f}, {x[2]:.6f}, {x[3]:.6f})",
         f"iterations: {sol.iterations}, ||R||_inf = {sol.residual_norm:.3e}, time {sol.seconds:.3f} s",
         f"how: {sol.how}",
+        f"local minimum: {sol.local_minimum} - {sol.info.get('certificate', {}).get('message', 'no certificate')}",
     ]
+    if "free_time" in sol.info:
+        lines.append(f"free final time: {sol.info['free_time']['message']}")
+    if "on_limit" in sol.info:
+        lines.append(f"torque limit: {sol.info.get('limits', {}).get('message', '')}")
     if sol.implied:
         lines.append("implied components freed: " + ", ".join(
             f"{i} (reached - target = {e:.3e})" for i, e in zip(sol.implied, sol.implied_error)))
@@ -159,6 +174,25 @@ def _paper(N: int, opts: SolverOptions, folder) -> int:
 
 
 def _problem(a: argparse.Namespace, ap: argparse.ArgumentParser) -> Problem:
+    import dataclasses
+
+    base = _problem_fixed(a, ap)
+    if a.free_T is None and a.time_weight is not None:
+        raise ValueError("--time-weight needs --free-T TMIN TMAX")
+    if a.free_T is not None and a.T is not None:
+        raise ValueError("--T and --free-T exclude each other (a fixed or a free final time)")
+    extra = {}
+    if a.free_T is not None:
+        lo, hi = a.free_T
+        if not lo < hi:
+            raise ValueError(f"--free-T needs TMIN < TMAX, got {lo:g} {hi:g}")
+        extra.update(T=None, T_bounds=(lo, hi), time_weight=0.0 if a.time_weight is None else a.time_weight)
+    if a.max_torque is not None:
+        extra["max_torque"] = a.max_torque
+    return dataclasses.replace(base, **extra) if extra else base
+
+
+def _problem_fixed(a: argparse.Namespace, ap: argparse.ArgumentParser) -> Problem:
     if a.paper_problem is not None:
         if a.passive or a.x0 or a.xf:
             ap.error("--paper-problem cannot be combined with --passive/--x0/--xf")

@@ -179,7 +179,7 @@ def _check(problem, T_bounds, time_weight, options) -> tuple[float, float, float
 def fixed_horizon(problem: Problem, T: float) -> Problem:
     """``problem`` with the fixed horizon ``T`` (and, once ``Problem`` has them, no free-time fields)."""
     names = {f.name for f in dataclasses.fields(problem)}
-    extra = {"T_bounds": None} if "T_bounds" in names else {}
+    extra = {"T_bounds": None, "time_weight": 0.0} if "T_bounds" in names else {}
     return dataclasses.replace(problem, T=float(T), **extra)
 
 

@@ -9,6 +9,8 @@ paper's four problems (Section 7).
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,6 +39,9 @@ class Problem:
     | ``T`` | horizon t_F - t_I, in ``[1e-3, 1e3]`` | s |
     | ``N`` | number of subintervals of the hat-function discretisation, an integer in ``[2, 100_000]``; ``h = T / N`` | - |
     | ``params`` | arm parameters (any :class:`rr_env.ArmParams`: the solver works in units where alpha = 3.5, :mod:`expert.scaling`) | - |
+    | ``T_bounds`` | ``(T_min, T_max)`` for a free final time (then ``T`` must be None): :func:`expert.solve` minimises ``J + time_weight T`` over it (:mod:`expert.free_time`) | s |
+    | ``time_weight`` | ``w >= 0`` of the free-time objective (only with ``T_bounds``) | J/s |
+    | ``max_torque`` | ``None`` or a torque limit ``u_max > 0``: ``|u| <= u_max`` by the paper's excess variables (:mod:`expert.limits`) | N m |
 
     Numbers may be Python or numpy scalars; state components must be finite with ``|v| <= 1e6`` (the limits
     of :mod:`rr_env.tasks`).  Construction validates everything and raises ``ValueError`` with a precise
@@ -49,9 +54,12 @@ class Problem:
     passive: str
     x0: tuple[float, float, float, float]
     xf: tuple[float | None, float | None, float | None, float | None]
-    T: float = 1.0
+    T: float | None = 1.0
     N: int = 64
     params: ArmParams = field(default_factory=ArmParams)
+    T_bounds: tuple[float, float] | None = None
+    time_weight: float = 0.0
+    max_torque: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.passive, str) or self.passive not in ("elbow", "shoulder"):
@@ -60,28 +68,40 @@ class Problem:
         if not isinstance(self.params, ArmParams):
             raise ValueError(f"Problem.params must be an rr_env.ArmParams, got {type(self.params).__name__}")
         check_N(self.N, "Problem.N", minimum=2)
-        check_T(self.T, "Problem.T")
+        T_check = _check_issue9_fields(self)  # --- issue 9 hook: free final time, torque limit
         try:
-            task = Task(x0=self.x0, xf=self.xf, T=self.T, N=self.N)
+            task = Task(x0=self.x0, xf=self.xf, T=T_check, N=self.N)
         except ValueError as exc:
             raise _task_error(exc) from None
         object.__setattr__(self, "x0", task.x0)
         object.__setattr__(self, "xf", task.xf)
-        object.__setattr__(self, "T", task.T)
+        if self.T is not None:
+            object.__setattr__(self, "T", task.T)
         object.__setattr__(self, "N", task.N)
         # raises ValueError when unreachable; cached (the dataclass is frozen)
         object.__setattr__(self, "_implied", implied_components(task, self.passive, self.params))
 
     # ------------------------------------------------------------------------------------------------
     @property
+    def free_time(self) -> bool:
+        """True when the final time is free (``T`` is None, ``T_bounds`` given)."""
+        return self.T is None
+
+    def _fixed_T(self) -> float:
+        if self.T is None:
+            raise ValueError("this Problem has a free final time (T = None, T_bounds given): it has no fixed grid "
+                             "until solved; use solve(problem).problem")
+        return self.T
+
+    @property
     def h(self) -> float:
         """Step of the time grid T / N [s]."""
-        return self.T / self.N
+        return self._fixed_T() / self.N
 
     @property
     def t(self) -> np.ndarray:
         """Node times ``(N + 1,)`` [s]."""
-        return np.linspace(0.0, self.T, self.N + 1)
+        return np.linspace(0.0, self._fixed_T(), self.N + 1)
 
     @property
     def fixed(self) -> tuple[bool, bool, bool, bool]:
@@ -101,7 +121,7 @@ class Problem:
 
     def task(self) -> Task:
         """The same problem as an :class:`rr_env.tasks.Task` (without the passive joint and the arm)."""
-        return Task(x0=self.x0, xf=self.xf, T=self.T, N=self.N)
+        return Task(x0=self.x0, xf=self.xf, T=self._fixed_T(), N=self.N)
 
     @classmethod
     def from_task(cls, task: Task, passive: str, params: ArmParams | None = None) -> "Problem":
@@ -113,19 +133,25 @@ class Problem:
 
     def with_N(self, N: int) -> "Problem":
         """The same problem on another grid."""
-        return Problem(self.passive, self.x0, self.xf, self.T, N, self.params)
+        return dataclasses.replace(self, N=N)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly dict (free target components as ``None``)."""
-        return {"passive": self.passive, "x0": list(self.x0), "xf": list(self.xf), "T": self.T, "N": self.N,
-                "params": self.params.to_dict()}
+        d = {"passive": self.passive, "x0": list(self.x0), "xf": list(self.xf), "T": self.T, "N": self.N,
+             "params": self.params.to_dict()}
+        # issue 9 fields only when set (dicts of plain problems are unchanged)
+        if self.T_bounds is not None:
+            d["T_bounds"], d["time_weight"] = list(self.T_bounds), self.time_weight
+        if self.max_torque is not None:
+            d["max_torque"] = self.max_torque
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Problem":
         """Inverse of :meth:`to_dict`."""
         if not isinstance(d, dict):
             raise ValueError(f"a problem dict must be a dict, got {type(d).__name__}")
-        keys = {"passive", "x0", "xf", "T", "N", "params"}
+        keys = {"passive", "x0", "xf", "T", "N", "params", "T_bounds", "time_weight", "max_torque"}
         unknown = sorted(set(d) - keys)
         if unknown:
             raise ValueError(f"unknown problem keys {unknown}; a problem dict has the keys {sorted(keys)}")
@@ -140,13 +166,71 @@ class Problem:
             if set(params) - names:
                 raise ValueError(f"unknown params keys {sorted(set(params) - names)}; ArmParams has {sorted(names)}")
             params = ArmParams(**params)
-        return cls(passive=d["passive"], x0=d["x0"], xf=d["xf"], T=d.get("T", 1.0), N=d.get("N", 64), params=params)
+        tb = d.get("T_bounds")
+        return cls(passive=d["passive"], x0=d["x0"], xf=d["xf"], T=d.get("T", None if tb is not None else 1.0),
+                   N=d.get("N", 64), params=params, T_bounds=None if tb is None else tuple(tb),
+                   time_weight=d.get("time_weight", 0.0), max_torque=d.get("max_torque"))
 
     def describe(self) -> str:
         """One line: passive joint, x0 -> xf (free as 'free'), T, N."""
         f = lambda v: "free" if v is None else f"{v:.6g}"  # noqa: E731
+        if self.T is None:
+            horizon = f"T free in [{self.T_bounds[0]:g}, {self.T_bounds[1]:g}] s (w = {self.time_weight:g} J/s)"
+        else:
+            horizon = f"T = {self.T:g} s"
+        lim = "" if self.max_torque is None else f", |u| <= {self.max_torque:g} N m"
         return (f"passive {self.passive}, x0 = ({', '.join(f(v) for v in self.x0)}) -> "
-                f"xf = ({', '.join(f(v) for v in self.xf)}), T = {self.T:g} s, N = {self.N}")
+                f"xf = ({', '.join(f(v) for v in self.xf)}), {horizon}, N = {self.N}{lim}")
+
+
+def _check_issue9_fields(p: Problem) -> float:
+    """Validate ``T`` / ``T_bounds`` / ``time_weight`` / ``max_torque`` (normalising them in place); returns the
+    horizon used to validate the task (``T``, or the geometric mean of ``T_bounds`` for a free final time)."""
+    from numbers import Real
+
+    def number(v) -> bool:
+        return isinstance(v, Real) and not isinstance(v, (bool, np.bool_))
+
+    tb = p.T_bounds
+    if tb is None:
+        if p.T is None:
+            raise ValueError("Problem.T is None (free final time) but Problem.T_bounds is not given: pass "
+                             "T_bounds=(T_min, T_max), or a fixed T")
+        if not (number(p.time_weight) and float(p.time_weight) == 0.0):
+            raise ValueError(f"Problem.time_weight = {p.time_weight!r} needs a free final time: pass T=None and "
+                             "T_bounds=(T_min, T_max)")
+        check_T(p.T, "Problem.T")
+        T_check = p.T
+    else:
+        if p.T is not None:
+            raise ValueError(f"Problem.T must be None when Problem.T_bounds is given (free final time), got "
+                             f"T = {p.T!r}")
+        try:
+            lo, hi = tb
+        except (TypeError, ValueError):
+            raise ValueError(f"Problem.T_bounds must be a pair (T_min, T_max), got {tb!r}") from None
+        if not (number(lo) and number(hi)):
+            raise ValueError(f"Problem.T_bounds must be two numbers, got {tb!r}")
+        lo, hi = float(lo), float(hi)
+        check_T(lo, "Problem.T_bounds[0]")
+        check_T(hi, "Problem.T_bounds[1]")
+        if not lo < hi:
+            raise ValueError(f"Problem.T_bounds must satisfy T_min < T_max, got {tb!r}")
+        w = p.time_weight
+        if not number(w) or not math.isfinite(float(w)) or float(w) < 0.0:
+            raise ValueError(f"Problem.time_weight must be a finite number >= 0, got {w!r}")
+        object.__setattr__(p, "T_bounds", (lo, hi))
+        object.__setattr__(p, "time_weight", float(w))
+        T_check = math.sqrt(lo * hi)
+    if not number(p.time_weight):
+        raise ValueError(f"Problem.time_weight must be a number, got {p.time_weight!r}")
+    object.__setattr__(p, "time_weight", float(p.time_weight))
+    m = p.max_torque
+    if m is not None:
+        if not number(m) or not math.isfinite(float(m)) or not 0.0 < float(m) <= 1e9:
+            raise ValueError(f"Problem.max_torque must be None or a number in (0, 1e9] N m, got {m!r}")
+        object.__setattr__(p, "max_torque", float(m))
+    return T_check
 
 
 def paper_problem(k: int, N: int = 64, params: ArmParams | None = None) -> Problem:

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -134,6 +134,8 @@ class Solution:
     | ``how`` | how the solution was found | - |
     | ``starts`` | one :class:`StartReport` per attempt | - |
     | ``seconds`` | wall time of the solve | s |
+    | ``local_minimum`` | second-order certificate (:mod:`expert.certificate`): ``True`` strict local minimum of the discrete problem, ``False`` saddle/maximum, ``None`` undecided | - |
+    | ``info`` | extra results (JSON-able): ``"certificate"`` (verdict, inertia, method, ...), ``"free_time"`` (free-T summary), ``"on_limit"`` / ``"limits"`` (torque limits) | - |
     """
 
     problem: Problem
@@ -154,6 +156,8 @@ class Solution:
     how: str
     starts: tuple[StartReport, ...] = field(default_factory=tuple)
     seconds: float = 0.0
+    local_minimum: bool | None = None
+    info: dict = field(default_factory=dict)
 
     @property
     def x_final(self) -> np.ndarray:
@@ -171,7 +175,7 @@ class Solution:
             "multipliers": self.multipliers.tolist(), "lam": self.lam.tolist(),
             "implied": list(self.implied), "implied_error": list(self.implied_error),
             "how": self.how, "starts": [{k: _finite(v) for k, v in r._asdict().items()} for r in self.starts],
-            "seconds": self.seconds,
+            "seconds": self.seconds, "local_minimum": self.local_minimum, "info": self.info,
         }
 
     @classmethod
@@ -187,6 +191,7 @@ class Solution:
             implied_error=tuple(float(v) for v in d["implied_error"]), how=str(d["how"]),
             starts=tuple(StartReport(**{k: (_nan(v) if k in ("cost", "residual_norm") else v) for k, v in r.items()})
                          for r in d.get("starts", [])), seconds=float(d.get("seconds", 0.0)),
+            local_minimum=d.get("local_minimum"), info=dict(d.get("info") or {}),
         )
 
 
@@ -233,11 +238,25 @@ def _solution(problem: Problem, disc: dz.Discretization, res: NewtonResult, how:
     x, u, lam = dz.trajectory_from_nodes(X, problem.h)
     implied = problem.implied
     err = tuple(float(x[-1, i] - problem.xf[i]) for i in implied)
-    return Solution(problem=problem, t=problem.t, x=x, u=u, cost=float(problem.h * np.sum(u * u)),
-                    success=status == 0, status=status, message=message, iterations=res.iterations,
-                    residual_norm=res.residual_norm, residual_history=res.residual_history,
-                    multipliers=X[:, 5:].copy(), lam=lam, implied=implied, implied_error=err, how=how,
-                    starts=tuple(reports), seconds=time.perf_counter() - t0)
+    sol = Solution(problem=problem, t=problem.t, x=x, u=u, cost=float(problem.h * np.sum(u * u)),
+                   success=status == 0, status=status, message=message, iterations=res.iterations,
+                   residual_norm=res.residual_norm, residual_history=res.residual_history,
+                   multipliers=X[:, 5:].copy(), lam=lam, implied=implied, implied_error=err, how=how,
+                   starts=tuple(reports), seconds=time.perf_counter() - t0)
+    return with_certificate(sol)  # --- issue 9 hook: second-order certificate on every solve
+
+
+def with_certificate(sol: Solution) -> Solution:
+    """``sol`` with ``local_minimum`` and ``info["certificate"]`` from :func:`expert.certificate.certify`
+    (about 0.4 ms at N = 64); a certificate that cannot be computed leaves ``local_minimum = None``."""
+    from expert.certificate import certify
+
+    try:
+        c = certify(sol.problem, sol)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:  # pragma: no cover - defensive
+        return replace(sol, local_minimum=None, info={**sol.info, "certificate": {"local_minimum": None,
+                                                                                  "message": f"not computed: {exc}"}})
+    return replace(sol, local_minimum=c.local_minimum, info={**sol.info, "certificate": c.to_dict()})
 
 
 def solve(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None) -> Solution:
@@ -247,6 +266,9 @@ def solve(problem: Problem, *, guess: Solution | None = None, options: SolverOpt
     ``options``: :class:`SolverOptions` (defaults documented there).  Never raises for a failed solve:
     check ``success`` / ``status`` / ``message``.  Invalid arguments raise ``ValueError``.
     """
+    hooked = _issue9_dispatch(problem, guess, options)  # --- issue 9 hook: free final time, torque limits
+    if hooked is not None:
+        return hooked
     scaled = _scaling.canonical(problem, guess)  # solve in canonical units (expert.scaling), map back
     if scaled is not None:
         return scaled.restore(solve(scaled.problem, guess=scaled.guess, options=options))
@@ -299,3 +321,21 @@ def solve(problem: Problem, *, guess: Solution | None = None, options: SolverOpt
     msg = (f"no start converged ({len(attempts)} tried, {n_default} default); the smallest residual "
            f"{best_res.residual_norm:.3e} came from '{best_rep.label}': {best_res.message}")
     return _solution(problem, disc, best_res, prefix + "multistart failed", reports, t0, best_res.status, msg)
+
+
+def _issue9_dispatch(problem, guess, options) -> Solution | None:
+    """Route the problem classes of issue 9: a free final time to :func:`expert.free_time.solve_free_time`,
+    a torque limit to :func:`expert.limits.solve_limited`; None for the plain problem."""
+    if not isinstance(problem, Problem):
+        return None
+    if problem.T is None:
+        from expert.free_time import FreeTimeOptions, solve_free_time
+
+        fo = FreeTimeOptions() if options is None else FreeTimeOptions(inner=options)
+        r = solve_free_time(problem, problem.T_bounds, problem.time_weight, fo)
+        return replace(r.solution, info={**r.solution.info, "free_time": r.summary()})
+    if problem.max_torque is not None:
+        from expert.limits import solve_limited
+
+        return solve_limited(problem, guess=guess, options=options)
+    return None
