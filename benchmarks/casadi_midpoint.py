@@ -136,8 +136,10 @@ class CasadiSolver:
         params: ArmParams = ArmParams(),
         x_guess: np.ndarray | None = None,
         u_guess: np.ndarray | None = None,
+        max_torque: float | None = None,
     ) -> CasadiResult:
-        """Solve from the guess (default: straight-line states, zero torque)."""
+        """Solve from the guess (default: straight-line states, zero torque); ``max_torque``: the box
+        ``|u_k| <= max_torque`` on every step (issue 9's torque limit as IPOPT bounds)."""
         N = int(self.N)
         x0 = _check_state("x0", x0, allow_none=False)
         xf = _check_state("xf", xf, allow_none=True)
@@ -154,6 +156,10 @@ class CasadiSolver:
         lbx = np.full(5 * N + 4, -np.inf)
         ubx = np.full(5 * N + 4, np.inf)
         lbx[0:4] = ubx[0:4] = x0
+        if max_torque is not None:
+            if not (max_torque > 0 and math.isfinite(max_torque)):
+                raise ValueError(f"max_torque must be positive and finite, got {max_torque!r}")
+            lbx[4 * (N + 1):], ubx[4 * (N + 1):] = -float(max_torque), float(max_torque)
         for i, v in enumerate(xf):
             if v is not None:
                 lbx[4 * N + i] = ubx[4 * N + i] = v
@@ -162,6 +168,8 @@ class CasadiSolver:
         for i, v in enumerate(xf):
             if v is not None:
                 xg[N, i] = v
+        if max_torque is not None:
+            u_guess = np.clip(u_guess, -max_torque, max_torque)
         w0 = np.concatenate([xg.reshape(-1), u_guess])
         p = [params.alpha, params.beta, params.delta, float(T)]
         t0 = time.perf_counter()
@@ -190,12 +198,13 @@ def solve_casadi(
     params: ArmParams = ArmParams(),
     x_guess: np.ndarray | None = None,
     u_guess: np.ndarray | None = None,
+    max_torque: float | None = None,
 ) -> CasadiResult:
     """Solve the discrete problem with IPOPT; the NLP for ``(passive, N)`` is built on first use and cached."""
     key = (check_passive(passive), int(N))
     if key not in _CACHE:
         _CACHE[key] = CasadiSolver(passive, int(N))
-    return _CACHE[key].solve(x0, xf, T, params, x_guess, u_guess)
+    return _CACHE[key].solve(x0, xf, T, params, x_guess, u_guess, max_torque)
 
 
 def solve_problem(problem, x_guess: np.ndarray | None = None, u_guess: np.ndarray | None = None) -> CasadiResult:
@@ -206,7 +215,8 @@ def solve_problem(problem, x_guess: np.ndarray | None = None, u_guess: np.ndarra
     """
     fixed = getattr(problem, "solver_fixed", tuple(v is not None for v in problem.xf))
     xf = [v if f else None for v, f in zip(problem.xf, fixed)]
-    return solve_casadi(problem.passive, problem.x0, xf, problem.T, problem.N, problem.params, x_guess, u_guess)
+    return solve_casadi(problem.passive, problem.x0, xf, problem.T, problem.N, problem.params, x_guess, u_guess,
+                        getattr(problem, "max_torque", None))
 
 
 # -------------------------------------------------------------------------------------------------------------

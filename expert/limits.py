@@ -1,0 +1,429 @@
+"""Torque limits ``|u| <= u_max`` by the paper's derivative multiplier and derivative excess variable (eq. 11, 25-26).
+
+## Formulation
+
+The inequality ``l(x, u) = u^2 - u_max^2 <= 0`` (eq. 11) enters the integrand as in eq. (25): two more
+components of the extended vector, ``X10`` with ``X10' = nu`` (the derivative multiplier y5') and ``X11`` with
+``X11' = s`` (the derivative excess variable y6'), both with ``X(t_I) = 0``::
+
+    G_lim = G + nu (u^2 - u_max^2 + s^2)  [ - mu log(s^2) ]
+
+``G`` is eq. (50) / (75) (:mod:`expert.formulation`).  ``z = (X, X')`` has 22 entries here:
+
+| index | symbol | meaning |
+|-------|--------|---------|
+| 0-8 | X1..X9 | as in :mod:`expert.formulation` |
+| 9, 10 | X10, X11 | integrals of nu and s (G_lim does not depend on them) |
+| 11-19 | X1'..X9' | as in :mod:`expert.formulation` (u = z[15], lam1..lam4 = z[16..19]) |
+| 20 | X10' = nu | multiplier of the limit |
+| 21 | X11' = s | excess variable: ``u^2 + s^2 = u_max^2`` |
+
+The hat-function discretisation and the residual are those of eq. (38)-(39), now with **11 components per
+node**; X10 and X11 are free at ``t_F``, so their transversality conditions (eq. 26 / 39) hold at node N.
+Since ``G_lim`` does not depend on X10 and X11, their rows telescope: on every interval
+``u_k^2 - u_max^2 + s_k^2 = 0`` and ``nu_k s_k = 0``; the X5 row gives ``(2 + 2 nu_k) u_k = lam_act,k``.
+So an interval is either free (``nu = 0``, ``s^2 = u_max^2 - u^2 > 0``) or on the limit (``s = 0``,
+``|u| = u_max``, ``nu >= 0`` at a minimum).
+
+## The complementarity degeneracy and what is done about it
+
+Where an interval changes from free to saturated both ``nu`` and ``s`` pass through 0 and the Jacobian of
+``(u^2 + s^2 - u_max^2, 2 nu s)`` in ``(nu, s)``, ``[[0, 2 s], [2 s, 2 nu]]``, is singular; Newton started from
+the unconstrained optimum (which violates the limit) has no real root of ``s^2 = u_max^2 - u^2`` there.
+:func:`solve_limited` therefore
+
+1. solves the unconstrained problem (:func:`expert.solve`); if its peak torque is within the limit, that is
+   the answer (no interval on the limit);
+2. **continuation in u_max** from just above the unconstrained peak down to ``max_torque``, geometric steps
+   (halved on failure), each a damped Newton solve warm-started from the previous level, with the
+   **regularisation** ``- mu log(s^2)`` in the integrand (an interior-point barrier on the slack ``s^2``):
+   the X11 rows become ``nu s^2 = mu``, which keeps ``nu > 0`` and ``s != 0`` (a fraction-to-boundary rule
+   keeps ``s > 0``), so the Jacobian stays regular through the transitions;
+3. **continuation in mu** at ``max_torque``: ``mu`` divided by 10 per step down to ``1e-12 u_max^2``;
+4. **polish**: Newton on the paper's exact system (``mu = 0``) from there.  On saturated intervals it drives
+   ``s`` to 0 (``nu > 0``: regular), on free ones ``nu`` to 0.  If the polish fails (a weakly active interval,
+   ``nu`` and ``s`` both near 0), the ``mu = 1e-12 u_max^2`` solution is returned, which satisfies the
+   dynamics to solver tolerance and ``|u| < u_max`` strictly (``info["limits"]["polished"]`` says which).
+
+A stationary point is accepted only with ``nu_k >= -1e-9 (1 + max nu)`` on every interval (a negative
+multiplier is a stationary point that the limit pushes the wrong way) and ``|u_k| <= u_max (1 + 1e-9)``.
+If the continuation stalls above ``max_torque`` (the limit too small to reach the target in T, or the
+continuation lost), the result is a failure whose message names the smallest limit reached.
+
+## Linear algebra
+
+The compiled kernels of :mod:`expert._kernels` serve the unconstrained problem only.  Here the Jacobian is
+assembled generically from the Hessian of ``G_lim`` (block tridiagonal with 11x11 blocks, 21 sub- and
+super-diagonals in the natural ordering) and solved by SciPy's LAPACK ``dgbsv``: O(N), about 1 ms per Newton
+step at N = 64 (speed is secondary here).  ``tests/test_limits.py`` checks the gradient and Hessian against
+finite differences and the residual's Jacobian against finite differences of the residual.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import NamedTuple
+
+import numpy as np
+from scipy.linalg.lapack import dgbsv
+
+from expert import formulation as fm
+from expert.discretization import Discretization, nodes_from_trajectory
+from expert.problem import Problem
+
+__all__ = ["NL", "integrand", "gradient", "hessian", "LimitedDiscretization", "residual", "jacobian_blocks",
+           "newton", "solve_limited"]
+
+NL = 11
+"""Components of the extended vector with the limit (X1..X11)."""
+IU, INU, IS = 4 + NL, 9 + NL, 10 + NL
+"""Indices of u, nu and s in z = (X, X') (15, 20, 21)."""
+_OLD = np.array(list(range(9)) + [NL + j for j in range(9)])
+"""Position in the 22-vector of each entry of the 18-vector of :mod:`expert.formulation`."""
+
+
+def _old(z: np.ndarray) -> np.ndarray:
+    return z[..., _OLD]
+
+
+def integrand(cf: fm.Coefficients, umax: float, mu: float, z: np.ndarray) -> np.ndarray:
+    """``G_lim`` at the points ``z`` ``(M, 22)`` -> ``(M,)``."""
+    z = np.asarray(z, dtype=np.float64)
+    u, nu, s = z[..., IU], z[..., INU], z[..., IS]
+    out = fm.integrand(cf, _old(z)) + nu * (u * u - umax * umax + s * s)
+    return out - mu * np.log(s * s) if mu else out
+
+
+def gradient(cf: fm.Coefficients, umax: float, mu: float, z: np.ndarray) -> np.ndarray:
+    """``dG_lim/dz`` ``(M, 22)``."""
+    z = np.asarray(z, dtype=np.float64)
+    u, nu, s = z[..., IU], z[..., INU], z[..., IS]
+    g = np.zeros(z.shape)
+    g[..., _OLD] = fm.gradient(cf, _old(z))
+    g[..., IU] += 2.0 * nu * u
+    g[..., INU] = u * u - umax * umax + s * s
+    g[..., IS] = 2.0 * nu * s - (2.0 * mu / s if mu else 0.0)
+    return g
+
+
+def hessian(cf: fm.Coefficients, umax: float, mu: float, z: np.ndarray) -> np.ndarray:
+    """``d^2 G_lim/dz^2`` ``(M, 22, 22)``, symmetric."""
+    z = np.asarray(z, dtype=np.float64)
+    u, nu, s = z[..., IU], z[..., INU], z[..., IS]
+    H = np.zeros(z.shape + (2 * NL,))
+    H[..., _OLD[:, None], _OLD[None, :]] = fm.hessian(cf, _old(z))
+    H[..., IU, IU] += 2.0 * nu
+    H[..., IU, INU] = H[..., INU, IU] = 2.0 * u
+    H[..., INU, IS] = H[..., IS, INU] = 2.0 * s
+    H[..., IS, IS] = 2.0 * nu + (2.0 * mu / (s * s) if mu else 0.0)
+    return H
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LimitedDiscretization:
+    """The discrete system (38)-(39) of ``G_lim`` for one problem, limit ``umax`` and regularisation ``mu``."""
+
+    base: Discretization
+    umax: float
+    mu: float
+
+    @property
+    def N(self) -> int:
+        return self.base.N
+
+    @property
+    def h(self) -> float:
+        return self.base.h
+
+    @property
+    def X0(self) -> np.ndarray:
+        return np.concatenate([self.base.X0, [0.0, 0.0]])
+
+    @property
+    def fixed(self) -> np.ndarray:
+        return np.concatenate([self.base.fixed, [False, False]])
+
+    @property
+    def target(self) -> np.ndarray:
+        return np.concatenate([self.base.target, [0.0, 0.0]])
+
+    def with_(self, umax: float | None = None, mu: float | None = None) -> "LimitedDiscretization":
+        return LimitedDiscretization(self.base, self.umax if umax is None else umax, self.mu if mu is None else mu)
+
+    def full(self, U: np.ndarray) -> np.ndarray:
+        return np.vstack([self.X0[None, :], np.asarray(U, dtype=np.float64).reshape(self.N, NL)])
+
+    def points(self, U: np.ndarray) -> np.ndarray:
+        X = self.full(U)
+        return np.hstack([0.5 * (X[:-1] + X[1:]), (X[1:] - X[:-1]) / self.h])
+
+
+def residual(d: LimitedDiscretization, U: np.ndarray) -> np.ndarray:
+    """R ``(N, 11)``: eq. (38) at nodes 1..N-1, transversality (39) at node N for the free components
+    (X5..X11 and free states), ``X_N,i - xf_i`` for the fixed states."""
+    U = np.asarray(U, dtype=np.float64).reshape(d.N, NL)
+    g = gradient(d.base.cf, d.umax, d.mu, d.points(U))
+    half = 0.5 * d.h * g[:, :NL]
+    dLa = half - g[:, NL:]
+    dLb = half + g[:, NL:]
+    R = dLb.copy()
+    R[:-1] += dLa[1:]
+    fx = d.fixed
+    R[-1, fx] = U[-1, fx] - d.target[fx]
+    return R
+
+
+def jacobian_blocks(d: LimitedDiscretization, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """dR/dU as blocks ``(diag (N, 11, 11), lower (N-1, 11, 11), upper (N-1, 11, 11))``: interval k contributes
+    ``h P^T H_k P`` with ``P = [[I/2, I/2], [-I/h, I/h]]`` (as :func:`expert.reference.blocks`)."""
+    U = np.asarray(U, dtype=np.float64).reshape(d.N, NL)
+    H = hessian(d.base.cf, d.umax, d.mu, d.points(U))
+    h = d.h
+    A = 0.25 * h * H[:, :NL, :NL]
+    B = 0.5 * H[:, :NL, NL:]
+    Bt = np.swapaxes(B, 1, 2)
+    C = H[:, NL:, NL:] / h
+    Laa, Lab, Lbb = A - B - Bt + C, A + B - Bt - C, A + B + Bt + C
+    diag = Lbb.copy()
+    diag[:-1] += Laa[1:]
+    lower = np.swapaxes(Lab, 1, 2)[1:].copy()
+    upper = Lab[1:].copy()
+    fx = d.fixed
+    if fx.any():
+        diag[-1, fx, :] = 0.0
+        diag[-1, fx, fx] = 1.0
+        lower[-1, fx, :] = 0.0
+    return diag, lower, upper
+
+
+_K = 2 * NL - 1  # sub- and super-diagonals of a block tridiagonal matrix with 11x11 blocks
+
+
+def _band(diag, lower, upper) -> np.ndarray:
+    """Generic LAPACK ``gbsv`` band storage ``(2K + K + 1, 11 N)`` of the block tridiagonal matrix."""
+    N = diag.shape[0]
+    n = NL * N
+    ab = np.zeros((3 * _K + 1, n), order="F")
+    i, j = np.meshgrid(np.arange(NL), np.arange(NL), indexing="ij")
+    b = np.arange(N)[:, None, None] * NL
+    rows, cols = b + i, b + j
+    ab[2 * _K + rows - cols, cols] = diag
+    if N > 1:
+        r, c = b[1:] + i, b[:-1] + j  # lower: row block k+1, column block k
+        ab[2 * _K + r - c, c] = lower
+        r, c = b[:-1] + i, b[1:] + j  # upper: row block k, column block k+1
+        ab[2 * _K + r - c, c] = upper
+    return ab
+
+
+def _direction(d: LimitedDiscretization, U: np.ndarray, R: np.ndarray) -> np.ndarray | None:
+    ab = _band(*jacobian_blocks(d, U))
+    if not np.all(np.isfinite(ab)):
+        return None
+    _, _, x, info = dgbsv(_K, _K, ab, -R.ravel(), overwrite_ab=1)
+    return x.reshape(d.N, NL) if info == 0 and np.all(np.isfinite(x)) else None
+
+
+class NewtonOutcome(NamedTuple):
+    U: np.ndarray
+    converged: bool
+    iterations: int
+    residual_norm: float
+    message: str
+
+
+def _scale(d: LimitedDiscretization, U: np.ndarray) -> float:
+    X5 = np.concatenate([[0.0], U[:, 4]])
+    return 1.0 + float(np.max(np.abs(np.diff(X5)))) / d.h
+
+
+def newton(d: LimitedDiscretization, U0: np.ndarray, *, tol: float = 1e-10, max_iter: int = 60) -> NewtonOutcome:
+    """Damped Newton with a backtracking line search on ``||R||^2`` and, when ``mu > 0``, a fraction-to-boundary
+    rule that keeps every ``s_k > 0``.  Converged when ``||R||_inf <= tol (1 + max |u|) (1 + u_max)`` (the
+    limit rows ``u^2 + s^2 - u_max^2`` are in torque squared)."""
+    U = np.array(U0, dtype=np.float64).reshape(d.N, NL)
+    U[-1, d.fixed] = d.target[d.fixed]
+    with np.errstate(all="ignore"):
+        R = residual(d, U)
+        rn = float(np.max(np.abs(R)))
+        for it in range(max_iter + 1):
+            if not math.isfinite(rn):
+                return NewtonOutcome(U, False, it, rn, "non-finite residual")
+            if rn <= tol * _scale(d, U) * (1.0 + d.umax):
+                return NewtonOutcome(U, True, it, rn, f"converged in {it} iterations")
+            if it == max_iter:
+                break
+            D = _direction(d, U, R)
+            if D is None:
+                return NewtonOutcome(U, False, it, rn, "singular Newton system")
+            a = 1.0
+            if d.mu:
+                s = np.diff(np.concatenate([[0.0], U[:, NL - 1]])) / d.h
+                ds = np.diff(np.concatenate([[0.0], D[:, NL - 1]])) / d.h
+                neg = ds < 0
+                if neg.any():
+                    a = min(1.0, 0.99 * float(np.min(-s[neg] / ds[neg])))
+            f0 = float(np.sum(R * R))
+            while a > 1e-10:
+                Un = U + a * D
+                Rn = residual(d, Un)
+                fn = float(np.sum(Rn * Rn))
+                if math.isfinite(fn) and fn <= (1.0 - 1e-4 * a) * f0:
+                    break
+                a *= 0.5
+            else:
+                return NewtonOutcome(U, False, it, rn, "line search stalled")
+            U, R = Un, Rn
+            rn = float(np.max(np.abs(R)))
+    return NewtonOutcome(U, False, max_iter, rn, f"no convergence in {max_iter} iterations")
+
+
+def _rates(d: LimitedDiscretization, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(u, nu, s)`` per interval."""
+    dX = np.diff(d.full(U), axis=0) / d.h
+    return dX[:, 4], dX[:, 9], dX[:, 10]
+
+
+def _start(d: LimitedDiscretization, base_U: np.ndarray) -> np.ndarray:
+    """Unknowns ``(N, 11)`` from the unconstrained unknowns ``(N, 9)``: ``s = sqrt(max(u_max^2 - u^2, eps))`` and
+    ``nu = mu / s^2`` (the barrier's centre)."""
+    X = np.vstack([d.base.X0[None, :], base_U])
+    u = np.diff(X[:, 4]) / d.h
+    s = np.sqrt(np.maximum(d.umax ** 2 - u * u, 1e-2 * d.umax ** 2))
+    nu = d.mu / (s * s)
+    U = np.zeros((d.N, NL))
+    U[:, :9] = base_U
+    U[:, 9] = np.cumsum(d.h * nu)
+    U[:, 10] = np.cumsum(d.h * s)
+    return U
+
+
+def solve_limited(problem: Problem, *, guess=None, options=None):
+    """Solve ``problem`` (with ``max_torque`` set) with ``|u| <= max_torque`` (module docstring); returns an
+    :class:`expert.Solution` whose ``info["on_limit"]`` marks the steps on the limit and ``info["limits"]``
+    reports the continuation.  Never raises for a failed solve."""
+    from expert import scaling as _scaling
+    from expert.solver import Solution, SolverOptions, solve
+
+    if not isinstance(problem, Problem) or problem.max_torque is None:
+        raise ValueError("solve_limited needs an expert.Problem with max_torque set")
+    scaled = _scaling.canonical(problem, guess)
+    if scaled is not None:
+        sol = solve_limited(scaled.problem, guess=scaled.guess, options=options)
+        back = scaled.restore(sol)
+        return dataclasses.replace(back, info=sol.info)
+    t0 = time.perf_counter()
+    opts = SolverOptions() if options is None else options
+    umax = float(problem.max_torque)
+    free = solve(dataclasses.replace(problem, max_torque=None), guess=guess, options=options)
+    peak = float(np.max(np.abs(free.u))) if np.all(np.isfinite(free.u)) else math.inf
+    N = problem.N
+
+    def done(sol: Solution, on, extra: dict, *, success=None, message=None) -> Solution:
+        info = {**sol.info, "on_limit": [bool(v) for v in on],
+                "limits": {"max_torque": umax, "unconstrained_peak": peak, "unconstrained_cost": free.cost,
+                           "n_on_limit": int(np.sum(on)), **extra}}
+        kw = {} if success is None else {"success": success, "status": 0 if success else 1}
+        if message is not None:
+            kw["message"] = message
+        return dataclasses.replace(sol, info=info, seconds=time.perf_counter() - t0, **kw)
+
+    if not free.success:
+        return done(free, np.zeros(N, bool), {"message": "the unconstrained solve failed: " + free.message},
+                    success=False, message="torque limit: the unconstrained solve (the continuation's start) failed: "
+                                           + free.message)
+    if peak <= umax:
+        msg = f"limit inactive: the unconstrained optimum's peak |u| = {peak:.6g} N m is within {umax:g} N m"
+        return done(free, np.zeros(N, bool), {"message": msg, "polished": True, "steps": 0})
+
+    disc = Discretization.from_problem(dataclasses.replace(problem, max_torque=None))
+    X = nodes_from_trajectory(free.x, free.u, free.lam, problem.h)
+    # --- 2. continuation in u_max with the barrier mu = MU_REL u_max^2
+    MU_REL = 1e-3
+    level = 1.02 * peak
+    d = LimitedDiscretization(disc, level, MU_REL * level ** 2)
+    out = newton(d, _start(d, X[1:]), tol=opts.tol)
+    steps, log = 1, []
+    if not out.converged:
+        return done(free, np.zeros(N, bool), {"message": "continuation could not start: " + out.message},
+                    success=False, message="torque limit: the continuation could not start: " + out.message)
+    ratio = (umax / level) ** (1.0 / 8.0)
+    cur, U = level, out.U
+    while cur > umax:
+        nxt = max(cur * ratio, umax)
+        dn = d.with_(umax=nxt, mu=MU_REL * nxt ** 2)
+        Ui = U.copy()  # keep s: shrink it with the limit where the interval is free
+        res = newton(dn, Ui, tol=opts.tol)
+        steps += 1
+        if res.converged:
+            cur, U, d = nxt, res.U, dn
+            continue
+        ratio = math.sqrt(ratio)  # halve the step in log(u_max)
+        if ratio > 1.0 - 1e-4 or steps > 200:
+            msg = (f"torque limit {umax:g} N m: no trajectory found that reaches the target in T = {problem.T:g} s "
+                   f"with |u| <= u_max below u_max = {cur:.6g} N m (the continuation from the unconstrained peak "
+                   f"{peak:.6g} N m stalled: {res.message}); the limit is probably too small for this task and "
+                   f"horizon")
+            return _failure(problem, d, U, free, done, msg, steps)
+    # --- 3. continuation in mu
+    mu = d.mu
+    while mu > 1e-12 * umax ** 2:
+        mu = max(mu / 10.0, 1e-12 * umax ** 2)
+        res = newton(d.with_(mu=mu), U, tol=opts.tol)
+        steps += 1
+        if not res.converged:
+            break
+        U, d = res.U, d.with_(mu=mu)
+    # --- 4. polish on the exact system (mu = 0)
+    pol = newton(d.with_(mu=0.0), U, tol=opts.tol)
+    polished = False
+    if pol.converged:
+        u, nu, s = _rates(d, pol.U)
+        if np.all(nu >= -1e-9 * (1.0 + np.max(np.abs(nu)))) and np.all(np.abs(u) <= umax * (1.0 + 1e-9)):
+            U, d, polished = pol.U, d.with_(mu=0.0), True
+    return _result(problem, d, U, free, done, steps, polished)
+
+
+def _as_solution(problem: Problem, d: LimitedDiscretization, U: np.ndarray, free, *, success: bool, message: str,
+                 how: str, rn: float):
+    from expert.discretization import trajectory_from_nodes
+
+    X = d.full(U)
+    x, u, lam = trajectory_from_nodes(X[:, :9], problem.h)
+    if success:  # |u| = u_max to rounding on the limit (u^2 + s^2 = u_max^2 with s -> 0): clip the last ulps
+        u = np.clip(u, -d.umax, d.umax)
+    return dataclasses.replace(
+        free, problem=problem, t=problem.t, x=x, u=u, cost=float(problem.h * np.sum(u * u)), success=success,
+        status=0 if success else 1, message=message, iterations=0, residual_norm=rn, residual_history=(rn,),
+        multipliers=X[:, 5:9].copy(), lam=lam, how=how, local_minimum=None,
+        info={"certificate": {"local_minimum": None, "message": "not available with a torque limit: the "
+                              "certificate (expert.certificate) covers the unconstrained system (38)-(39)"}},
+    )
+
+
+def _result(problem, d, U, free, done, steps, polished):
+    u, nu, s = _rates(d, U)
+    rn = float(np.max(np.abs(residual(d, U))))
+    umax = d.umax
+    on = np.abs(u) >= umax * (1.0 - 1e-6)
+    ok = bool(np.all(np.abs(u) <= umax * (1.0 + 1e-9)) and np.all(nu >= -1e-9 * (1.0 + np.max(np.abs(nu)))))
+    what = "exact system (mu = 0)" if polished else f"barrier mu = {d.mu:.3g} (polish on mu = 0 failed)"
+    msg = (f"torque limit {umax:g} N m: {int(on.sum())}/{problem.N} steps on the limit, J = "
+           f"{problem.h * float(np.sum(u * u)):.8g} (unconstrained {free.cost:.8g}); converged on the {what} "
+           f"after {steps} continuation solves")
+    if not ok:
+        msg = "torque limit: the stationary point violates |u| <= u_max or has a negative multiplier; " + msg
+    sol = _as_solution(problem, d, U, free, success=ok, message=msg,
+                       how=f"continuation in u_max and mu from the unconstrained optimum ({free.how})", rn=rn)
+    return done(sol, on, {"message": msg, "polished": polished, "mu": d.mu, "steps": steps,
+                          "nu": nu.tolist(), "max_nu": float(np.max(nu))})
+
+
+def _failure(problem, d, U, free, done, msg, steps):
+    u, nu, s = _rates(d, U)
+    rn = float(np.max(np.abs(residual(d, U))))
+    sol = _as_solution(problem, d, U, free, success=False, message=msg, how="torque-limit continuation failed", rn=rn)
+    return done(sol, np.abs(u) >= d.umax * (1.0 - 1e-6), {"message": msg, "polished": False, "steps": steps,
+                                                          "stalled_at": d.umax})

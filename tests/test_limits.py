@@ -1,0 +1,148 @@
+"""Torque limits |u| <= u_max by the paper's derivative multiplier and excess variable (issue 9, item 1).
+
+The formulas of :mod:`expert.limits` against finite differences; problem 1 at 250 N m and a passive-elbow
+sampler task at 400 N m (unconstrained peaks 329 and 689 N m) against CasADi + IPOPT with the bound as a box
+on the same transcription, replayed through ``gym.make``; an infeasible limit; the CLI.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import expert.__main__ as expert_cli
+from expert import Problem, Solution, paper_problem, solve
+from expert import formulation as fm
+from expert import limits as L
+from expert.discretization import Discretization
+from expert.limits_check import replay_in_env
+from rr_env.integrators import rollout
+from rr_env.tasks import TaskSampler
+
+ELBOW_TASK = 53
+"""Index in ``TaskSampler("elbow").sample_many(200, 0)``: unconstrained peak 688.6 N m (the suite's largest)."""
+
+
+@pytest.fixture(scope="module")
+def cm():
+    pytest.importorskip("casadi")
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "casadi_midpoint.py"
+    spec = importlib.util.spec_from_file_location("casadi_midpoint", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("casadi_midpoint", mod)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.3])
+def test_gradient_and_hessian_match_finite_differences(mu):
+    rng = np.random.default_rng(1)
+    cf = fm.coefficients(paper_problem(1).params, "elbow")
+    z = rng.normal(size=(6, 2 * L.NL))
+    z[:, L.IS] = np.abs(z[:, L.IS]) + 0.5
+    g, H = L.gradient(cf, 2.0, mu, z), L.hessian(cf, 2.0, mu, z)
+    e = 1e-6
+    for i in range(2 * L.NL):
+        zp, zm = z.copy(), z.copy()
+        zp[:, i] += e
+        zm[:, i] -= e
+        np.testing.assert_allclose(g[:, i], (L.integrand(cf, 2.0, mu, zp) - L.integrand(cf, 2.0, mu, zm)) / (2 * e),
+                                   atol=1e-7)
+        np.testing.assert_allclose(H[:, :, i], (L.gradient(cf, 2.0, mu, zp) - L.gradient(cf, 2.0, mu, zm)) / (2 * e),
+                                   atol=1e-7)
+    np.testing.assert_array_equal(H, np.swapaxes(H, 1, 2))
+
+
+@pytest.mark.parametrize("k", [2, 3])
+def test_banded_jacobian_is_the_derivative_of_the_residual(k):
+    p = paper_problem(k, N=6)
+    d = L.LimitedDiscretization(Discretization.from_problem(p), 2.0, 0.3)
+    rng = np.random.default_rng(k)
+    U = rng.normal(size=(p.N, L.NL))
+    U[:, -1] = np.cumsum(np.full(p.N, 0.7)) * p.h  # s > 0 for the barrier
+    ab = L._band(*L.jacobian_blocks(d, U))
+    n, K = p.N * L.NL, L._K
+    J = np.zeros((n, n))
+    for j in range(n):
+        for i in range(max(0, j - K), min(n, j + K + 1)):
+            J[i, j] = ab[2 * K + i - j, j]
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = 1e-6
+        fd = (L.residual(d, U.ravel() + e) - L.residual(d, U.ravel() - e)).ravel() / 2e-6
+        np.testing.assert_allclose(J[:, j], fd, atol=1e-6 * (1 + np.abs(fd).max()))
+
+
+def _check_kkt(sol, umax):
+    nu = np.asarray(sol.info["limits"]["nu"])
+    on = np.asarray(sol.info["on_limit"])
+    assert np.all(np.abs(sol.u) <= umax)
+    np.testing.assert_allclose(np.abs(sol.u[on]), umax, rtol=1e-9)  # saturated arcs
+    assert np.all(nu[on] > 0) and np.all(np.abs(nu[~on]) < 1e-8)  # multiplier positive exactly on the limit
+    assert sol.info["limits"]["polished"]  # the paper's exact system (mu = 0)
+
+
+def test_problem_1_at_250_Nm_saturates_and_ipopt_agrees(cm):
+    p = dataclasses.replace(paper_problem(1, N=64), max_torque=250.0)
+    sol = solve(p)
+    assert sol.success, sol.message
+    free = sol.info["limits"]
+    assert free["unconstrained_peak"] == pytest.approx(329.4, abs=0.1)
+    assert sol.cost == pytest.approx(38846.6739, rel=1e-8) and sol.cost > free["unconstrained_cost"]
+    _check_kkt(sol, 250.0)
+    on = np.asarray(sol.info["on_limit"])
+    assert on.sum() == 28 and np.sum(np.diff(on.astype(int)) != 0) >= 2  # saturated arcs, not isolated steps
+    X = rollout(p.params, p.passive, np.array(p.x0), sol.u, p.h)
+    assert np.max(np.abs(X[-1] - np.array(p.xf))) < 1e-8
+    base = solve(paper_problem(1, N=64))
+    r = cm.solve_problem(p, x_guess=base.x, u_guess=base.u)
+    assert r.success and abs(r.cost - sol.cost) <= 1e-6 * sol.cost
+    assert np.max(np.abs(r.u)) <= 250.0 * (1 + 1e-7)
+    d = json.loads(json.dumps(sol.to_dict()))
+    back = Solution.from_dict(d)
+    assert back.problem.max_torque == 250.0 and back.info["on_limit"] == sol.info["on_limit"]
+
+
+def test_sampler_task_above_400_Nm_replays_in_the_env_within_the_limit(cm):
+    task = TaskSampler("elbow").sample_many(ELBOW_TASK + 1, 0)[ELBOW_TASK]
+    p = dataclasses.replace(Problem.from_task(task, "elbow"), max_torque=400.0)
+    sol = solve(p)
+    assert sol.success, sol.message
+    lim = sol.info["limits"]
+    assert lim["unconstrained_peak"] > 600.0 and sol.cost >= lim["unconstrained_cost"]
+    assert sol.cost == pytest.approx(58815.5605, rel=1e-8)
+    _check_kkt(sol, 400.0)
+    r = replay_in_env(sol)
+    assert r.ok and r.final_error < 1e-6 and r.max_action <= 1.0
+    assert r.energy == pytest.approx(sol.cost, rel=1e-9)
+    base = solve(Problem.from_task(task, "elbow"))
+    ip = cm.solve_problem(p, x_guess=base.x, u_guess=base.u)
+    assert ip.success and abs(ip.cost - sol.cost) <= 1e-6 * sol.cost
+
+
+def test_an_inactive_limit_returns_the_unconstrained_optimum():
+    p = paper_problem(1, N=16)
+    free = solve(p)
+    sol = solve(dataclasses.replace(p, max_torque=1000.0))
+    assert sol.success and sol.cost == free.cost and not any(sol.info["on_limit"])
+    assert "limit inactive" in sol.info["limits"]["message"]
+
+
+def test_an_infeasible_limit_is_a_failure_with_a_clear_message():
+    # problem 1 in T = 1 s needs about 237 N m at N = 32 (IPOPT reports Infeasible_Problem_Detected below)
+    sol = solve(dataclasses.replace(paper_problem(1, N=32), max_torque=100.0))
+    assert not sol.success and sol.status != 0
+    assert "too small" in sol.message and "100 N m" in sol.message
+    assert sol.info["limits"]["stalled_at"] > 200.0
+
+
+def test_cli_max_torque(capsys):
+    code = expert_cli.main(["solve", "--paper-problem", "1", "--N", "32", "--max-torque", "280"])
+    out = capsys.readouterr().out
+    assert code == 0 and "steps on the limit" in out and "|u| <= 280 N m" in out
