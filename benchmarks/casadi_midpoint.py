@@ -141,12 +141,13 @@ class CasadiSolver:
         """Solve from the guess (default: straight-line states, zero torque); ``max_torque``: the box
         ``|u_k| <= max_torque`` on every step (issue 9's torque limit as IPOPT bounds)."""
         N = int(self.N)
-        x0 = _check_state("x0", x0, allow_none=False)
+        x0 = _check_state("x0", x0, allow_none=True)  # None: a free initial component (final-value problem)
         xf = _check_state("xf", xf, allow_none=True)
         if not (T > 0 and math.isfinite(T)):
             raise ValueError(f"T must be positive and finite, got {T!r}")
         if x_guess is None:
-            x_guess = guess_line(x0, xf, N, T)
+            x_guess = guess_line([v if v is not None else (w if w is not None else 0.0) for v, w in zip(x0, xf)],
+                                 xf, N, T)
         x_guess = np.asarray(x_guess, dtype=float)
         if x_guess.shape != (N + 1, 4):
             raise ValueError(f"x_guess must have shape ({N + 1}, 4), got {x_guess.shape}")
@@ -155,7 +156,9 @@ class CasadiSolver:
             raise ValueError(f"u_guess must have shape ({N},), got {u_guess.shape}")
         lbx = np.full(5 * N + 4, -np.inf)
         ubx = np.full(5 * N + 4, np.inf)
-        lbx[0:4] = ubx[0:4] = x0
+        for i, v in enumerate(x0):
+            if v is not None:
+                lbx[i] = ubx[i] = v
         if max_torque is not None:
             if not (max_torque > 0 and math.isfinite(max_torque)):
                 raise ValueError(f"max_torque must be positive and finite, got {max_torque!r}")
@@ -164,7 +167,9 @@ class CasadiSolver:
             if v is not None:
                 lbx[4 * N + i] = ubx[4 * N + i] = v
         xg = x_guess.copy()
-        xg[0] = x0
+        for i, v in enumerate(x0):
+            if v is not None:
+                xg[0, i] = v
         for i, v in enumerate(xf):
             if v is not None:
                 xg[N, i] = v

@@ -16,7 +16,7 @@ figures into a folder (what ``make run`` calls).  Exit status 0 when every solve
 Every argument is checked before any solve starts; a bad one ends the program with exit status 2 and one
 line on stderr naming the argument and what it allows (no traceback): ``--N`` an integer in [2, 100000],
 ``--T`` a number in [1e-3, 1e3] s (with ``--paper-problem``: the paper's boundary conditions with this
-horizon instead of T = 1 s), ``--x0`` four finite numbers, ``--xf`` four finite numbers or the word
+horizon instead of T = 1 s), ``--x0`` four finite numbers or the word ``free`` (a final-value problem: then ``--xf`` fixes all four), ``--xf`` four finite numbers or the word
 ``free``, ``--free-T TMIN TMAX`` two horizons in [1e-3, 1e3] s with TMIN < TMAX (not with ``--T``),
 ``--time-weight`` a number >= 0 (only with ``--free-T``), ``--max-torque`` a number in (0, 1e9] N m, ``--tol`` in [1e-15, 1e-2], ``--max-iter`` in [1, 10000], ``--n-starts`` in [1, 1000], ``--seed``
 an integer >= 0, ``--plot``/``--out`` paths that can be written, with an image suffix Matplotlib knows for
@@ -75,7 +75,8 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser("solve", help="solve one problem")
     s.add_argument("--paper-problem", type=int, choices=(1, 2, 3, 4), help="the paper's problem k")
     s.add_argument("--passive", choices=("elbow", "shoulder"), help="passive joint of a custom task")
-    s.add_argument("--x0", type=finite_float, nargs=4, metavar="V", help="initial state th1 th2 dth1 dth2")
+    s.add_argument("--x0", type=_value, nargs=4, metavar="V",
+                   help="initial state th1 th2 dth1 dth2, 'free' for a free initial component (final-value problem)")
     s.add_argument("--xf", type=_value, nargs=4, metavar="V", help="target state, 'free' for a free component")
     s.add_argument("--T", type=float_in(*T_RANGE, unit=" s"), default=None,
                    help="horizon [s] in [1e-3, 1e3] (default 1; with --paper-problem it replaces the paper's T = 1)")
@@ -108,6 +109,10 @@ def _summary(sol: Solution) -> str:
         f"how: {sol.how}",
         f"local minimum: {sol.local_minimum} - {sol.info.get('certificate', {}).get('message', 'no certificate')}",
     ]
+    if "final_value" in sol.info:
+        x0 = sol.x[0]
+        lines.append(f"x(0) = ({x0[0]:.6f}, {x0[1]:.6f}, {x0[2]:.6f}, {x0[3]:.6f}) (solved initial state of the "
+                     "final-value problem; expert.final_value.env_task gives the env Task)")
     if "free_time" in sol.info:
         lines.append(f"free final time: {sol.info['free_time']['message']}")
     if "on_limit" in sol.info:

@@ -39,11 +39,13 @@ the unconstrained optimum (which violates the limit) has no real root of ``s^2 =
    **regularisation** ``- mu log(s^2)`` in the integrand (an interior-point barrier on the slack ``s^2``):
    the X11 rows become ``nu s^2 = mu``, which keeps ``nu > 0`` and ``s != 0`` (a fraction-to-boundary rule
    keeps ``s > 0``), so the Jacobian stays regular through the transitions;
-3. **continuation in mu** at ``max_torque``: ``mu`` divided by 10 per step down to ``1e-12 u_max^2``;
+3. **continuation in mu** at ``max_torque``: ``mu`` divided by 10 per step (by less after a failed step,
+   by up to 100 after successes) down to ``1e-12 u_max^2``;
 4. **polish**: Newton on the paper's exact system (``mu = 0``) from there.  On saturated intervals it drives
    ``s`` to 0 (``nu > 0``: regular), on free ones ``nu`` to 0.  If the polish fails (a weakly active interval,
-   ``nu`` and ``s`` both near 0), the ``mu = 1e-12 u_max^2`` solution is returned, which satisfies the
-   dynamics to solver tolerance and ``|u| < u_max`` strictly (``info["limits"]["polished"]`` says which).
+   ``nu`` and ``s`` both near 0), the barrier solution is returned, which satisfies the dynamics to solver
+   tolerance and ``|u| < u_max`` strictly (``info["limits"]["polished"]`` and ``["mu"]`` say which); it
+   counts as a success only with ``mu <= 1e-9 u_max^2`` (its J is then within about ``T mu`` of the optimum).
 
 A stationary point is accepted only with ``nu_k >= -1e-9 (1 + max nu)`` on every interval (a negative
 multiplier is a stationary point that the limit pushes the wrong way) and ``|u_k| <= u_max (1 + 1e-9)``.
@@ -241,8 +243,8 @@ def _scale(d: LimitedDiscretization, U: np.ndarray) -> float:
 
 def newton(d: LimitedDiscretization, U0: np.ndarray, *, tol: float = 1e-10, max_iter: int = 60) -> NewtonOutcome:
     """Damped Newton with a backtracking line search on ``||R||^2`` and, when ``mu > 0``, a fraction-to-boundary
-    rule that keeps every ``s_k > 0``.  Converged when ``||R||_inf <= tol (1 + max |u|) (1 + u_max)`` (the
-    limit rows ``u^2 + s^2 - u_max^2`` are in torque squared)."""
+    rule that keeps every ``s_k > 0``.  Converged when ``|R| <= tol (1 + max |u|)`` on the rows of X1..X9 and
+    ``<= tol (1 + max |u|) (1 + u_max)`` on the rows of X10, X11 (``u^2 + s^2 - u_max^2`` is a torque squared)."""
     U = np.array(U0, dtype=np.float64).reshape(d.N, NL)
     U[-1, d.fixed] = d.target[d.fixed]
     with np.errstate(all="ignore"):
@@ -251,7 +253,8 @@ def newton(d: LimitedDiscretization, U0: np.ndarray, *, tol: float = 1e-10, max_
         for it in range(max_iter + 1):
             if not math.isfinite(rn):
                 return NewtonOutcome(U, False, it, rn, "non-finite residual")
-            if rn <= tol * _scale(d, U) * (1.0 + d.umax):
+            sc = tol * _scale(d, U)
+            if np.max(np.abs(R[:, :9])) <= sc and np.max(np.abs(R[:, 9:])) <= sc * (1.0 + d.umax):
                 return NewtonOutcome(U, True, it, rn, f"converged in {it} iterations")
             if it == max_iter:
                 break
@@ -328,7 +331,7 @@ def solve_limited(problem: Problem, *, guess=None, options=None):
         kw = {} if success is None else {"success": success, "status": 0 if success else 1}
         if message is not None:
             kw["message"] = message
-        return dataclasses.replace(sol, info=info, seconds=time.perf_counter() - t0, **kw)
+        return dataclasses.replace(sol, problem=problem, info=info, seconds=time.perf_counter() - t0, **kw)
 
     if not free.success:
         return done(free, np.zeros(N, bool), {"message": "the unconstrained solve failed: " + free.message},
@@ -341,7 +344,7 @@ def solve_limited(problem: Problem, *, guess=None, options=None):
     disc = Discretization.from_problem(dataclasses.replace(problem, max_torque=None))
     X = nodes_from_trajectory(free.x, free.u, free.lam, problem.h)
     # --- 2. continuation in u_max with the barrier mu = MU_REL u_max^2
-    MU_REL = 1e-3
+    MU_REL = 1e-4  # barrier weight mu = MU_REL u_max^2 during the u_max continuation
     level = 1.02 * peak
     d = LimitedDiscretization(disc, level, MU_REL * level ** 2)
     out = newton(d, _start(d, X[1:]), tol=opts.tol)
@@ -368,14 +371,18 @@ def solve_limited(problem: Problem, *, guess=None, options=None):
                    f"horizon")
             return _failure(problem, d, U, free, done, msg, steps)
     # --- 3. continuation in mu
-    mu = d.mu
-    while mu > 1e-12 * umax ** 2:
-        mu = max(mu / 10.0, 1e-12 * umax ** 2)
+    factor = 0.1
+    while d.mu > MU_MIN * umax ** 2 and steps <= 400:
+        mu = max(d.mu * factor, MU_MIN * umax ** 2)
         res = newton(d.with_(mu=mu), U, tol=opts.tol)
         steps += 1
-        if not res.converged:
-            break
-        U, d = res.U, d.with_(mu=mu)
+        if res.converged:
+            U, d = res.U, d.with_(mu=mu)
+            factor = max(factor * factor, 0.01)  # speed up again after a success
+        else:
+            factor = math.sqrt(factor)  # a smaller reduction of mu
+            if factor > 0.95:
+                break
     # --- 4. polish on the exact system (mu = 0)
     pol = newton(d.with_(mu=0.0), U, tol=opts.tol)
     polished = False
@@ -384,6 +391,12 @@ def solve_limited(problem: Problem, *, guess=None, options=None):
         if np.all(nu >= -1e-9 * (1.0 + np.max(np.abs(nu)))) and np.all(np.abs(u) <= umax * (1.0 + 1e-9)):
             U, d, polished = pol.U, d.with_(mu=0.0), True
     return _result(problem, d, U, free, done, steps, polished)
+
+
+MU_MIN = 1e-12
+"""Smallest barrier weight (relative to u_max^2) of the mu continuation; its J error is about T mu."""
+MU_OK = 1e-9
+"""A result on the barrier (the exact polish failed) counts as solved only with mu <= MU_OK u_max^2."""
 
 
 def _as_solution(problem: Problem, d: LimitedDiscretization, U: np.ndarray, free, *, success: bool, message: str,
@@ -409,12 +422,18 @@ def _result(problem, d, U, free, done, steps, polished):
     umax = d.umax
     on = np.abs(u) >= umax * (1.0 - 1e-6)
     ok = bool(np.all(np.abs(u) <= umax * (1.0 + 1e-9)) and np.all(nu >= -1e-9 * (1.0 + np.max(np.abs(nu)))))
+    if not polished and d.mu > MU_OK * umax ** 2:
+        ok = False
+        why = f"the barrier weight could not be reduced below mu = {d.mu:.3g} (> {MU_OK:g} u_max^2): not the optimum; "
+    else:
+        why = ""
     what = "exact system (mu = 0)" if polished else f"barrier mu = {d.mu:.3g} (polish on mu = 0 failed)"
     msg = (f"torque limit {umax:g} N m: {int(on.sum())}/{problem.N} steps on the limit, J = "
            f"{problem.h * float(np.sum(u * u)):.8g} (unconstrained {free.cost:.8g}); converged on the {what} "
            f"after {steps} continuation solves")
     if not ok:
-        msg = "torque limit: the stationary point violates |u| <= u_max or has a negative multiplier; " + msg
+        msg = ("torque limit: " + (why or "the stationary point violates |u| <= u_max or has a negative multiplier; ")
+               + msg)
     sol = _as_solution(problem, d, U, free, success=ok, message=msg,
                        how=f"continuation in u_max and mu from the unconstrained optimum ({free.how})", rn=rn)
     return done(sol, on, {"message": msg, "polished": polished, "mu": d.mu, "steps": steps,

@@ -9,6 +9,10 @@ torque at ~6e-8 relative), so ``|action| <= 1`` is exactly the torque limit, and
 implicit midpoint rule the expert's dynamics rows are.  :func:`limited_solver` is the ``solve`` callable of
 ``python -m expert.suite --max-torque U``: a solve with the limit whose success additionally requires this
 replay (to 1e-6 on the imposed target components, ``|action| <= 1 + 1e-9``).
+
+The env refines a step whose angle change exceeds ``max_step_angle`` (1 rad by default), which departs from the
+expert's grid; at the sampler's N = 64 that never happens, but coarse grids (N = 16 for problem 1) do trigger it
+and then the replay misses the target.
 """
 
 from __future__ import annotations

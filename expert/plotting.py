@@ -38,6 +38,8 @@ def plot_controls_states(sol: Solution, path: str | Path) -> Path:
     ax.stairs(sol.u, sol.t, color="k", lw=1.5, baseline=None)
     ax.set_ylabel(("$u_1$" if p.passive == "elbow" else "$u_2$") + " [N m]")
     ax.set_title("control")
+    if p.max_torque is not None:  # issue 9: the torque limit and the steps on it
+        _limit_marks(ax, sol)
     ax = axes[0, 1]
     ax.plot(sol.t[:-1] + 0.5 * p.h, sol.lam, lw=1)
     ax.set_title(r"multipliers $X_6' .. X_9'$")
@@ -56,6 +58,16 @@ def plot_controls_states(sol: Solution, path: str | Path) -> Path:
     path = Path(path)
     fig.savefig(path, dpi=110)
     return path
+
+
+def _limit_marks(ax, sol: Solution) -> None:
+    """Dashed lines at +-max_torque and shading over the steps on the limit (``info["on_limit"]``)."""
+    p = sol.problem
+    for sgn in (1, -1):
+        ax.axhline(sgn * p.max_torque, color="r", ls="--", lw=0.8)
+    for k, on in enumerate(sol.info.get("on_limit", ())):
+        if on:
+            ax.axvspan(sol.t[k], sol.t[k + 1], color="r", alpha=0.15, lw=0)
 
 
 def plot_stroboscope(sol: Solution, path: str | Path, frames: int = 32, panels: int = 4) -> Path:

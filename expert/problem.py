@@ -34,7 +34,7 @@ class Problem:
     | field | meaning | unit |
     |-------|---------|------|
     | ``passive`` | ``"elbow"`` (shoulder actuated, eq. 40) or ``"shoulder"`` (elbow actuated, eq. 56-57) | - |
-    | ``x0`` | initial state (theta1, theta2, dtheta1, dtheta2) | rad, rad, rad/s, rad/s |
+    | ``x0`` | initial state (theta1, theta2, dtheta1, dtheta2); ``None`` marks a free initial component (final-value problem, :mod:`expert.final_value`; then every ``xf`` component must be fixed) | rad, rad, rad/s, rad/s |
     | ``xf`` | target state; ``None`` marks a free final component (initial-value problem) | same |
     | ``T`` | horizon t_F - t_I, in ``[1e-3, 1e3]`` | s |
     | ``N`` | number of subintervals of the hat-function discretisation, an integer in ``[2, 100_000]``; ``h = T / N`` | - |
@@ -69,6 +69,8 @@ class Problem:
             raise ValueError(f"Problem.params must be an rr_env.ArmParams, got {type(self.params).__name__}")
         check_N(self.N, "Problem.N", minimum=2)
         T_check = _check_issue9_fields(self)  # --- issue 9 hook: free final time, torque limit
+        if _final_value_hook(self):  # --- issue 9 hook: free initial components (expert.final_value)
+            return
         try:
             task = Task(x0=self.x0, xf=self.xf, T=T_check, N=self.N)
         except ValueError as exc:
@@ -119,8 +121,18 @@ class Problem:
         imp = self.implied
         return tuple(f and i not in imp for i, f in enumerate(self.fixed))  # type: ignore[return-value]
 
+    @property
+    def final_value(self) -> bool:
+        """True for a final-value problem: some initial component is None (free), solved by time reversal
+        (:mod:`expert.final_value`)."""
+        return any(v is None for v in self.x0)
+
     def task(self) -> Task:
-        """The same problem as an :class:`rr_env.tasks.Task` (without the passive joint and the arm)."""
+        """The same problem as an :class:`rr_env.tasks.Task` (without the passive joint and the arm); a
+        final-value problem has no full initial state: use :func:`expert.final_value.env_task` on its Solution."""
+        if self.final_value:
+            raise ValueError("a final-value problem (free initial components) is no env Task: solve it and use "
+                             "expert.final_value.env_task(solution), whose x0 is the solved initial state")
         return Task(x0=self.x0, xf=self.xf, T=self._fixed_T(), N=self.N)
 
     @classmethod
@@ -181,6 +193,28 @@ class Problem:
         lim = "" if self.max_torque is None else f", |u| <= {self.max_torque:g} N m"
         return (f"passive {self.passive}, x0 = ({', '.join(f(v) for v in self.x0)}) -> "
                 f"xf = ({', '.join(f(v) for v in self.xf)}), {horizon}, N = {self.N}{lim}")
+
+
+def _final_value_hook(p: Problem) -> bool:
+    """A final-value problem (some ``x0`` component None): validate it through its time reversal
+    (:func:`expert.final_value.reverse`, which raises the precise ``ValueError``) and return True."""
+    try:
+        x0 = tuple(p.x0)
+    except TypeError:
+        return False
+    if len(x0) != 4 or not any(v is None for v in x0):
+        return False
+    from expert.final_value import reverse
+
+    rev = reverse(p)  # validates everything (including the passive shoulder's reachability)
+    f0 = rev.xf
+    object.__setattr__(p, "x0", tuple(None if v is None else (f0[i] if i < 2 else -f0[i]) for i, v in enumerate(x0)))
+    object.__setattr__(p, "xf", tuple(rev.x0[i] if i < 2 else -rev.x0[i] for i in range(4)))
+    object.__setattr__(p, "N", rev.N)
+    if p.T is not None:
+        object.__setattr__(p, "T", rev.T)
+    object.__setattr__(p, "_implied", ())
+    return True
 
 
 def _check_issue9_fields(p: Problem) -> float:

@@ -325,7 +325,8 @@ def solve(problem: Problem, *, guess: Solution | None = None, options: SolverOpt
 
 def _issue9_dispatch(problem, guess, options) -> Solution | None:
     """Route the problem classes of issue 9: a free final time to :func:`expert.free_time.solve_free_time`,
-    a torque limit to :func:`expert.limits.solve_limited`; None for the plain problem."""
+    free initial components to :func:`expert.final_value.solve_final_value` (time reversal), a torque limit to
+    :func:`expert.limits.solve_limited`; None for the plain problem."""
     if not isinstance(problem, Problem):
         return None
     if problem.T is None:
@@ -334,6 +335,10 @@ def _issue9_dispatch(problem, guess, options) -> Solution | None:
         fo = FreeTimeOptions() if options is None else FreeTimeOptions(inner=options)
         r = solve_free_time(problem, problem.T_bounds, problem.time_weight, fo)
         return replace(r.solution, info={**r.solution.info, "free_time": r.summary()})
+    if problem.final_value:
+        from expert.final_value import solve_final_value
+
+        return solve_final_value(problem, guess=guess, options=options)
     if problem.max_torque is not None:
         from expert.limits import solve_limited
 

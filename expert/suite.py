@@ -23,6 +23,11 @@ The file does not record the solver's version: start a new file after changing t
 CLI::
 
     python -m expert.suite --passive elbow --n 200 --seed 0 --out out/suite_elbow.jsonl
+    python -m expert.suite --passive elbow --n 50 --seed 0 --max-torque 400 --out out/suite_elbow_400.jsonl
+
+With ``--max-torque U`` every task is solved with ``|u| <= U`` (:mod:`expert.limits`) and a task counts as solved
+only when the torques also replay through ``gym.make(..., max_torque=U)`` onto the target (1e-6) with
+``|action| <= 1`` (:func:`expert.limits_check.limited_solver`).
 """
 
 from __future__ import annotations
@@ -384,8 +389,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--compare", default=None, metavar="BASE.jsonl",
                     help="after the run, compare its optima with an earlier run's results file (e.g. of another solver version)")
+    ap.add_argument("--max-torque", type=float, default=None, metavar="U",  # --- issue 9 hook
+                    help="solve every task with |u| <= U N m (expert.limits); a task then counts as solved only if "
+                         "its torques also replay through gym.make(..., max_torque=U) onto the target with |action| <= 1")
     a = ap.parse_args(argv)
-    report = run_suite(a.passive, a.n, a.seed, out=a.out, tol=a.tol, progress=not a.no_progress)
+    solver = None
+    if a.max_torque is not None:
+        if not (math.isfinite(a.max_torque) and a.max_torque > 0):
+            ap.error(f"--max-torque must be a positive number, got {a.max_torque!r}")
+        from expert.limits_check import limited_solver  # noqa: PLC0415
+
+        solver = limited_solver(a.max_torque, tol=a.tol)
+    report = run_suite(a.passive, a.n, a.seed, out=a.out, tol=a.tol, progress=not a.no_progress, solve=solver)
     print(report.to_markdown())
     if a.compare:
         base = [r for r in load_results(a.compare) if r.passive == a.passive and r.seed == a.seed and r.index < a.n]

@@ -109,14 +109,16 @@ def test_problem_1_at_250_Nm_saturates_and_ipopt_agrees(cm):
     assert back.problem.max_torque == 250.0 and back.info["on_limit"] == sol.info["on_limit"]
 
 
-def test_sampler_task_above_400_Nm_replays_in_the_env_within_the_limit(cm):
-    task = TaskSampler("elbow").sample_many(ELBOW_TASK + 1, 0)[ELBOW_TASK]
+@pytest.mark.parametrize("index, J", [(ELBOW_TASK, 58815.5605), (112, 51510.9144)])
+def test_sampler_task_above_400_Nm_replays_in_the_env_within_the_limit(cm, index, J):
+    # task 112 (peak 432 N m) needs the adaptive mu continuation: a fixed mu / 10 schedule stopped at mu = 160
+    task = TaskSampler("elbow").sample_many(index + 1, 0)[index]
     p = dataclasses.replace(Problem.from_task(task, "elbow"), max_torque=400.0)
     sol = solve(p)
     assert sol.success, sol.message
     lim = sol.info["limits"]
-    assert lim["unconstrained_peak"] > 600.0 and sol.cost >= lim["unconstrained_cost"]
-    assert sol.cost == pytest.approx(58815.5605, rel=1e-8)
+    assert lim["unconstrained_peak"] > 430.0 and sol.cost >= lim["unconstrained_cost"]
+    assert sol.cost == pytest.approx(J, rel=1e-8)
     _check_kkt(sol, 400.0)
     r = replay_in_env(sol)
     assert r.ok and r.final_error < 1e-6 and r.max_action <= 1.0
@@ -146,3 +148,10 @@ def test_cli_max_torque(capsys):
     code = expert_cli.main(["solve", "--paper-problem", "1", "--N", "32", "--max-torque", "280"])
     out = capsys.readouterr().out
     assert code == 0 and "steps on the limit" in out and "|u| <= 280 N m" in out
+
+
+def test_an_inactive_limit_replays_in_the_env_with_the_limit():
+    from expert.limits_check import limited_solver
+
+    sol = limited_solver(400.0)(paper_problem(1, N=64))  # N = 64: the env refines no step
+    assert sol.success and sol.problem.max_torque == 400.0 and sol.info["env_replay"]["ok"]
