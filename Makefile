@@ -31,13 +31,15 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
 
-## Benchmarks (environment speed, integrator accuracy, expert vs CasADi+IPOPT, convergence order).
+## Benchmarks (environment speed, integrator accuracy, expert vs CasADi+IPOPT, convergence order, expert JIT start-up).
+## The expert's run single-threaded BLAS (OMP_NUM_THREADS=1): on a shared machine threaded BLAS oversubscribes the cores.
 bench: $(STAMP)
 	$(PY) benchmarks/bench_env.py --markdown
 	$(PY) benchmarks/integrator_accuracy.py
-	$(PY) benchmarks/convergence_order.py --casadi
-	$(PY) benchmarks/expert_profile.py
-	$(PY) benchmarks/bench_expert.py --n 200
+	OMP_NUM_THREADS=1 $(PY) benchmarks/convergence_order.py --casadi
+	OMP_NUM_THREADS=1 $(PY) benchmarks/expert_startup.py
+	OMP_NUM_THREADS=1 $(PY) benchmarks/expert_profile.py
+	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_expert.py --n 200
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

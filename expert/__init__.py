@@ -5,7 +5,9 @@
     sol.x, sol.u, sol.multipliers          # states (N+1, 4), torques (N,), X6..X9 at the nodes
 
 Modules: :mod:`expert.problem` (Problem, paper_problem), :mod:`expert.formulation` (G of eq. 50 / 75 and
-its derivatives), :mod:`expert.discretization` (eq. 38-39 and the banded Jacobian), :mod:`expert.newton`
+its derivatives), :mod:`expert.discretization` (eq. 38-39, the banded Jacobian and the solver's
+``Workspace``), :mod:`expert._kernels` (their compiled numba kernels), :mod:`expert.reference` (the NumPy
+reference formulas the kernels are tested against), :mod:`expert.newton`
 (damped Newton), :mod:`expert.globalization` (Newton for far-away starts), :mod:`expert.initial` (starts),
 :mod:`expert.solver` (solve, Solution, SolverOptions), :mod:`expert.plotting` (figures), CLI in
 ``python -m expert``.

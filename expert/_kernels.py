@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["pack", "residual", "assemble", "band_lu", "band_solve", "band_matvec", "add_diagonal", "warm_up", "KL", "KU", "LDAB"]
+__all__ = ["pack", "residual", "assemble", "band_lu", "band_solve", "band_matvec", "add_diagonal", "damped_newton", "warm_up", "KL", "KU", "LDAB"]
 
 NX = 9
 KL = KU = 12
@@ -332,6 +332,131 @@ def band_matvec(abT, x, y):
                 y[i] += abT[j, KV + i - j] * xj
 
 
+
+@njit(cache=True)
+def _scale(U, X0, invh):
+    """``1 + max_k |u_k|`` (the residual scale of the convergence test)."""
+    N = U.shape[0]
+    m = abs(U[0, 4] - X0[4])
+    for k in range(1, N):
+        v = abs(U[k, 4] - U[k - 1, 4])
+        if v > m:
+            m = v
+    return 1.0 + m * invh
+
+
+@njit(cache=True)
+def _solve_natural(lu, piv, perm, R, d):
+    """``d = -J^{-1} R`` in natural ordering with the band LU (band position of unknown i is ``perm[i]``)."""
+    n = lu.shape[0]
+    b = np.empty(n)
+    Rf = R.ravel()
+    for i in range(n):
+        b[perm[i]] = -Rf[i]
+    band_solve(lu, piv, b)
+    df = d.ravel()
+    for i in range(n):
+        df[i] = b[perm[i]]
+
+
+@njit(cache=True)
+def damped_newton(U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, armijo, chord_trigger, chord_ratio,
+                  hist, steps):
+    """:func:`expert.newton.damped_newton` on the system (38)-(39), entirely compiled (the warm-start path).
+
+    ``U`` ``(N, 9)`` is the start and is overwritten by the last iterate.  ``hist`` / ``steps`` receive the
+    residual history and the accepted step lengths.  Returns ``(status, iterations, chord_steps, n_hist,
+    residual_norm, why)``: status as in :mod:`expert.newton`; ``why`` explains a SINGULAR status (0: non-finite
+    residual at the start, 1: zero pivot, 2: non-finite Jacobian, 3: non-finite direction).
+    """
+    N = U.shape[0]
+    n = NX * N
+    invh = 1.0 / cf[5]
+    R = np.empty((N, NX))
+    Rt = np.empty((N, NX))
+    Ut = np.empty((N, NX))
+    d = np.empty((N, NX))
+    lu = np.empty((n, LDAB))
+    piv = np.empty(n, dtype=np.int64)
+    cap = hist.shape[0]
+    rn, _, _ = residual(U, X0, cf, fixed, target, R)
+    hist[0] = rn
+    nh = 1
+    ns = 0
+    n_chord = 0
+    it = 0
+    factorised = False
+    try_chord = False
+    if not math.isfinite(rn):
+        return 3, 0, 0, nh, rn, 0
+    while True:
+        if rn <= tol * _scale(U, X0, invh):
+            return 0, it, n_chord, nh, rn, -1
+        if try_chord and factorised and nh < cap:
+            _solve_natural(lu, piv, perm, R, d)
+            for k in range(N):
+                for c in range(NX):
+                    Ut[k, c] = U[k, c] + d[k, c]
+            rt, _, _ = residual(Ut, X0, cf, fixed, target, Rt)
+            if rt <= chord_ratio * rn:  # False for NaN
+                U[:, :] = Ut
+                R[:, :] = Rt
+                rn = rt
+                hist[nh] = rn
+                nh += 1
+                steps[ns] = 1.0
+                ns += 1
+                n_chord += 1
+                continue
+        try_chord = False
+        if it == max_iter or nh >= cap:
+            return 1, it, n_chord, nh, rn, -1
+        it += 1
+        assemble(U, X0, cf, fixed, pos, lu)
+        info = band_lu(lu, piv)
+        factorised = info == 0
+        if info != 0:
+            return 3, it - 1, n_chord, nh, rn, 1 if info > 0 else 2
+        _solve_natural(lu, piv, perm, R, d)
+        phi = 0.0
+        for k in range(N):
+            for c in range(NX):
+                if not math.isfinite(d[k, c]):
+                    return 3, it - 1, n_chord, nh, rn, 3
+                phi += R[k, c] * R[k, c]
+        phi *= 0.5
+        t = 1.0
+        while True:
+            for k in range(N):
+                for c in range(NX):
+                    Ut[k, c] = U[k, c] + t * d[k, c]
+            rt, _, _ = residual(Ut, X0, cf, fixed, target, Rt)
+            phit = 0.0
+            for k in range(N):
+                for c in range(NX):
+                    phit += Rt[k, c] * Rt[k, c]
+            phit *= 0.5
+            if math.isfinite(phit) and phit <= (1.0 - 2.0 * armijo * t) * phi:
+                break
+            if t <= min_step:
+                return 2, it, n_chord, nh, rn, -1
+            if math.isfinite(phit):
+                denom = 2.0 * (phit - phi * (1.0 - 2.0 * t))
+                tq = 2.0 * phi * t * t / denom if denom > 0.0 else 0.5 * t
+                t = min(0.5 * t, max(0.1 * t, tq))
+            else:
+                t = 0.1 * t
+        rn_old = rn
+        U[:, :] = Ut
+        R[:, :] = Rt
+        rn = rt
+        hist[nh] = rn
+        nh += 1
+        steps[ns] = t
+        ns += 1
+        try_chord = t == 1.0 and rn <= chord_trigger * rn_old
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel by calling it once on a tiny system."""
     N = 2
@@ -352,3 +477,5 @@ def warm_up() -> None:
     b = np.ones(NX * N)
     band_solve(lu, piv, b)
     band_matvec(abT, b, np.empty(NX * N))
+    damped_newton(U, X0, cf, fixed, np.zeros(NX), pos, np.arange(NX * N, dtype=np.int64), 1e-9, 2, 1e-8, 1e-4,
+                  0.05, 0.1, np.zeros(8), np.zeros(8))

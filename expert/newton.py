@@ -1,5 +1,9 @@
 """Damped Newton's method with a backtracking line search (a pure function with a named result).
 
+:func:`damped_newton_compiled` is the same algorithm on the discrete system (38)-(39), run entirely in compiled
+code (:func:`expert._kernels.damped_newton`); the solver's warm path uses it, and the tests check it against
+:func:`damped_newton` (the readable reference, which takes any residual and direction callables).
+
 The paper solved its difference equations "using a damped Newton algorithm within a line search
 methodology" (Section 7.3).  This one minimises the merit ``phi(z) = 1/2 ||R(z)||^2`` along the Newton
 direction: full steps when they decrease ``phi`` enough (Armijo), otherwise backtracking with safeguarded
@@ -23,7 +27,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-__all__ = ["NewtonResult", "damped_newton", "CONVERGED", "MAX_ITER", "STALLED", "SINGULAR", "STATUS_NAMES"]
+__all__ = ["NewtonResult", "damped_newton", "damped_newton_compiled", "CONVERGED", "MAX_ITER", "STALLED", "SINGULAR", "STATUS_NAMES"]
 
 CONVERGED, MAX_ITER, STALLED, SINGULAR = 0, 1, 2, 3
 STATUS_NAMES = {CONVERGED: "converged", MAX_ITER: "maximum number of iterations reached",
@@ -166,3 +170,39 @@ def damped_newton(
         hist.append(rn)
         steps.append(t)
         try_chord = chord is not None and t == 1.0 and rn <= chord_trigger * rn_old
+
+
+_WHY = {0: " (non-finite residual at the start)", 1: " (banded LU: singular Jacobian (zero pivot))",
+        2: " (banded LU: singular Jacobian (non-finite entries))", 3: " (non-finite Newton direction)"}
+
+
+def damped_newton_compiled(
+    ws,
+    U0: np.ndarray,
+    *,
+    tol: float = 1e-9,
+    max_iter: int = 100,
+    min_step: float = 1e-8,
+    armijo: float = 1e-4,
+    chord_trigger: float = 0.05,
+    chord_ratio: float = 0.1,
+) -> NewtonResult:
+    """:func:`damped_newton` with chord steps on the system of an :class:`expert.discretization.Workspace` ``ws``,
+    in one compiled call; the convergence test is ``||R||_inf <= tol (1 + max_k |u_k|)``.  Same arguments and
+    result as :func:`damped_newton` (``U0``: ``(N, 9)`` or flat, not modified)."""
+    from expert import _kernels  # noqa: PLC0415 - numba import only where the kernels are used
+
+    U = ws._U(U0).copy()
+    cap = max_iter + 64
+    hist = np.empty(cap)
+    steps = np.empty(cap)
+    status, it, n_chord, nh, rn, why = _kernels.damped_newton(
+        U, ws.X0, ws.cf, ws.fixed, ws.target, ws.pos, ws.perm, float(tol), int(max_iter), float(min_step),
+        float(armijo), float(chord_trigger), float(chord_ratio), hist, steps)
+    h = [float(v) for v in hist[:nh]]
+    ch = f" (+ {n_chord} chord steps)" if n_chord else ""
+    extra = _WHY.get(why, "") if status == SINGULAR else (
+        f" (no decrease along the Newton direction down to step {min_step:.1e})" if status == STALLED else "")
+    msg = STATUS_NAMES[status] + f" after {it} iterations{ch}, ||R||_inf = {rn:.3e}" + extra
+    return NewtonResult(U.ravel(), status == CONVERGED, int(status), msg, int(it), float(rn), tuple(h),
+                        tuple(float(v) for v in steps[:nh - 1]), _order(h), int(n_chord))

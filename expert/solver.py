@@ -5,8 +5,8 @@
 1. The discrete system (38)-(39) of :mod:`expert.discretization` (paper's hat-function scheme; components
    implied by the passive shoulder's conservation laws are freed and get transversality conditions).
 2. With ``guess`` (a previous Solution, e.g. of a neighbouring task or another N): a warm start
-   (:func:`expert.initial.warm_start`) and damped Newton (:func:`expert.newton.damped_newton`, with the compiled
-   kernels behind :class:`expert.discretization.Workspace` and chord steps that reuse the LU factorisation
+   (:func:`expert.initial.warm_start`) and damped Newton (:func:`expert.newton.damped_newton_compiled`: the
+   loop of :func:`expert.newton.damped_newton` in one compiled call, with chord steps that reuse the LU factorisation
    once the residual falls fast; ``iterations`` counts factorisations, the message the chord steps); if that
    fails, the globalised Newton from the same start, and if that fails too, the default starts.
 3. Without a guess: ``n_starts`` default starts (:func:`expert.initial.default_starts`; more, up to
@@ -38,7 +38,7 @@ import numpy as np
 from expert import discretization as dz
 from expert.globalization import regularized_newton
 from expert.initial import Start, default_starts, warm_start
-from expert.newton import NewtonResult, damped_newton
+from expert.newton import NewtonResult, damped_newton_compiled
 from expert.problem import Problem
 
 __all__ = ["SolverOptions", "Solution", "StartReport", "solve", "STATUS_MEANING"]
@@ -204,11 +204,7 @@ def _run(disc: dz.Discretization, start: Start, method: str, opts: SolverOptions
 def _newton(disc: dz.Discretization, ws: dz.Workspace, U0: np.ndarray, method: str, opts: SolverOptions,
             scale) -> NewtonResult:
     if method == "newton":
-        shape = (disc.N, dz.NX)
-        return damped_newton(lambda z: ws.residual(z.reshape(shape)),
-                             lambda z, R: ws.direction(z.reshape(shape), R).ravel(),
-                             U0.ravel(), tol=opts.tol, scale=scale, max_iter=opts.max_iter,
-                             chord=lambda z, R: ws.solve_factored(-R.ravel()))
+        return damped_newton_compiled(ws, U0, tol=opts.tol, max_iter=opts.max_iter)
     return regularized_newton(disc, U0, tol=opts.tol, scale=scale, max_iter=opts.max_iter, workspace=ws)
 
 

@@ -109,7 +109,7 @@ def test_objective_gradient_matches_finite_differences():
 
 @pytest.mark.parametrize("k", [1, 2, 3, 4])
 def test_fast_kernels_match_the_reference_assembly(k):
-    """The Workspace kernels (features x constant maps, band stencil) equal the direct formulas at a generic point."""
+    """The compiled kernels behind Workspace equal the NumPy reference formulas at a generic point."""
     p = paper_problem(k, N=16)
     disc = dz.Discretization.from_problem(p)
     rng = np.random.default_rng(k)

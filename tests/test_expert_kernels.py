@@ -144,3 +144,35 @@ def test_absurd_velocities_and_non_finite_guesses_end_in_a_status():
     bad = type(base)(**{**base.__dict__, "x": np.full_like(base.x, np.nan)})
     sol = solve(paper_problem(3, N=16), guess=bad, options=SolverOptions(fallback=False))
     assert not sol.success and sol.status == SINGULAR and "non-finite" in sol.message
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_compiled_damped_newton_equals_the_python_reference(k):
+    """The warm path's compiled damped Newton (chord steps included) takes the same steps as
+    expert.newton.damped_newton driven by the Workspace kernels."""
+    from expert.initial import warm_start
+    from expert.newton import damped_newton, damped_newton_compiled
+
+    p = paper_problem(k, N=32)
+    base = solve(p)
+    xf = list(p.xf)
+    xf[1] += 0.05
+    q = Problem(p.passive, p.x0, tuple(xf), p.T, p.N)
+    disc = dz.Discretization.from_problem(q)
+    U0 = warm_start(q, p, base.x, base.u, base.lam).X[1:].copy()
+    U0[-1, disc.fixed] = disc.target[disc.fixed]
+    ws = dz.Workspace(disc)
+    shape = (disc.N, dz.NX)
+    ref_res = damped_newton(lambda z: ws.residual(z.reshape(shape)), lambda z, R: ws.direction(z.reshape(shape), R).ravel(),
+                            U0.ravel(), tol=1e-10, scale=ws.scale, max_iter=200,
+                            chord=lambda z, R: ws.solve_factored(-R.ravel()))
+    res = damped_newton_compiled(dz.Workspace(disc), U0, tol=1e-10, max_iter=200)
+    assert res.converged and ref_res.converged
+    assert (res.iterations, res.chord_steps, len(res.residual_history)) == (
+        ref_res.iterations, ref_res.chord_steps, len(ref_res.residual_history))
+    np.testing.assert_allclose(res.steps, ref_res.steps, rtol=1e-6)
+    np.testing.assert_allclose(res.z, ref_res.z, rtol=1e-8, atol=1e-8)
+    bad = U0.copy()
+    bad[2, 3] = np.inf
+    out = damped_newton_compiled(dz.Workspace(disc), bad)
+    assert out.status == SINGULAR and "non-finite" in out.message

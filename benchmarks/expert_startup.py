@@ -1,0 +1,51 @@
+"""Start-up cost of the expert's compiled kernels: a fresh checkout (empty numba cache) and a cache hit.
+
+Runs two child processes with ``NUMBA_CACHE_DIR`` set to a new temporary directory: the first compiles every
+kernel of :mod:`expert._kernels` (numba ``@njit(cache=True)``) and writes the cache, the second loads it.
+Each reports the wall time of ``import expert``, of the first ``solve(paper_problem(3))`` (which compiles or
+loads the kernels) and of a second identical solve (the steady state).
+
+    python benchmarks/expert_startup.py
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+CHILD = r"""
+import json, time
+t0 = time.perf_counter()
+import expert
+from expert import paper_problem, solve
+t1 = time.perf_counter()
+p = paper_problem(3)
+t2 = time.perf_counter()
+solve(p)
+t3 = time.perf_counter()
+solve(p)
+t4 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "first solve": t3 - t2, "second solve": t4 - t3}))
+"""
+
+
+def main() -> int:
+    with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        rows = []
+        for name in ("fresh checkout (empty cache: compile)", "second process (cache hit)"):
+            out = subprocess.run([sys.executable, "-c", CHILD], env=env, check=True, capture_output=True, text=True)
+            rows.append((name, json.loads(out.stdout.strip().splitlines()[-1])))
+    print("Command: `python benchmarks/expert_startup.py`\n")
+    print("| process | import expert [s] | first solve, paper problem 3 [s] | second solve [s] |")
+    print("|---|---|---|---|")
+    for name, r in rows:
+        print(f"| {name} | {r['import']:.2f} | {r['first solve']:.2f} | {r['second solve']:.3f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
