@@ -170,24 +170,6 @@ def _variant(cf: fm.Coefficients) -> str:
     return "elbow" if cf.S1 == 1.0 else "shoulder"
 
 
-@lru_cache(maxsize=64)
-def _band_index(N: int, variant: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Band-storage (row, column) indices for the blocks [diag (N), lower (N-1), upper (N-1)] (each 9x9
-    row-major) and the permuted position of every natural unknown index ``9 j + c``."""
-    pos = np.empty(NX, dtype=np.int64)
-    pos[list(_ORDER[variant])] = np.arange(NX)
-    r, c = np.meshgrid(pos, pos, indexing="ij")
-    r, c = r.ravel(), c.ravel()
-    j = np.arange(N)[:, None] * NX
-    rows = [j + r, j[1:] + r, j[:-1] + r]
-    cols = [j + c, j[:-1] + c, j[1:] + c]
-    R = np.concatenate([a.ravel() for a in rows])
-    C = np.concatenate([a.ravel() for a in cols])
-    keep = np.abs(R - C) <= KL  # structurally zero outside (checked by the tests)
-    perm = (j + pos[None, :]).ravel()
-    return np.where(keep, _DIAG_ROW + R - C, -1), np.where(keep, C, -1), perm
-
-
 class Banded(NamedTuple):
     """dR/dU in LAPACK band storage (``KL`` = ``KU`` = 12 after reordering the components of each node).
 
@@ -199,16 +181,6 @@ class Banded(NamedTuple):
     perm: np.ndarray
     """Band position of each natural unknown index ``9 j + c``."""
 
-    def add_diagonal(self, natural_index: np.ndarray, value: float) -> "Banded":
-        """A copy with ``value`` added to the diagonal entries of the given natural unknowns."""
-        ab = self.ab.copy(order="F")
-        ab[_DIAG_ROW, self.perm[natural_index]] += value
-        return Banded(ab, self.perm)
-
-    def diagonal(self, natural_index: np.ndarray) -> np.ndarray:
-        """Diagonal entries of the given natural unknowns."""
-        return self.ab[_DIAG_ROW, self.perm[natural_index]]
-
     def solve(self, rhs: np.ndarray, overwrite: bool = False) -> np.ndarray:
         """``x`` with ``A x = rhs`` (natural ordering, flat); raises ``numpy.linalg.LinAlgError`` if singular."""
         b = np.empty(rhs.size)
@@ -217,7 +189,6 @@ class Banded(NamedTuple):
         if info != 0:
             raise np.linalg.LinAlgError(f"banded LU: singular Jacobian (gbsv info = {info})")
         return x[self.perm]
-
 
 
 class Workspace:

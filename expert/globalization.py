@@ -27,6 +27,12 @@ matrix (the Jacobian of R) but
 
 Near a non-degenerate local minimum it takes full unregularised steps, i.e. it is Newton's method of the
 paper with quadratic convergence.  Result: :class:`expert.newton.NewtonResult`.
+
+One iteration of :func:`regularized_newton` is the sequence of named steps :func:`_regularized_direction`,
+:func:`_filter_line_search`, :func:`_restoration_step` (if no step length is acceptable) and the multiplier
+reset; the constants below carry the names and defaults of their IPOPT counterparts.  Residuals, Jacobian
+assembly, LU factorisations and solves run in the compiled kernels behind
+:class:`expert.discretization.Workspace`.
 """
 
 from __future__ import annotations

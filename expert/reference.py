@@ -24,11 +24,29 @@ from typing import NamedTuple
 import numpy as np
 
 from expert import formulation as fm
-from expert.discretization import KL, KU, NX, Banded, Discretization, _band_index, _variant
+from expert.discretization import _ORDER, KL, KU, NX, Banded, Discretization, _variant
 
 __all__ = ["residual_reference", "Blocks", "blocks", "jacobian_banded_reference", "jacobian_dense"]
 
 _DIAG_ROW = KL + KU
+
+
+@lru_cache(maxsize=64)
+def _band_index(N: int, variant: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Band-storage (row, column) indices for the blocks [diag (N), lower (N-1), upper (N-1)] (each 9x9
+    row-major) and the permuted position of every natural unknown index ``9 j + c``."""
+    pos = np.empty(NX, dtype=np.int64)
+    pos[list(_ORDER[variant])] = np.arange(NX)
+    r, c = np.meshgrid(pos, pos, indexing="ij")
+    r, c = r.ravel(), c.ravel()
+    j = np.arange(N)[:, None] * NX
+    rows = [j + r, j[1:] + r, j[:-1] + r]
+    cols = [j + c, j[:-1] + c, j[1:] + c]
+    R = np.concatenate([a.ravel() for a in rows])
+    C = np.concatenate([a.ravel() for a in cols])
+    keep = np.abs(R - C) <= KL  # structurally zero outside (checked by the tests)
+    perm = (j + pos[None, :]).ravel()
+    return np.where(keep, _DIAG_ROW + R - C, -1), np.where(keep, C, -1), perm
 
 
 def residual_reference(disc: Discretization, U: np.ndarray) -> np.ndarray:
