@@ -3,7 +3,8 @@
 Runs two child processes with ``NUMBA_CACHE_DIR`` set to a new temporary directory: the first compiles every
 kernel of :mod:`expert._kernels` (numba ``@njit(cache=True)``) and writes the cache, the second loads it.
 Each reports the wall time of ``import expert``, of the first ``solve(paper_problem(3))`` (which compiles or
-loads the kernels) and of a second identical solve (the steady state).
+loads the cold path's kernels), of a second identical solve (the steady state), and of a first and second warm
+solve of a neighbour (which compile or load the compiled damped Newton of the warm path).
 
     python benchmarks/expert_startup.py
 """
@@ -24,11 +25,19 @@ from expert import paper_problem, solve
 t1 = time.perf_counter()
 p = paper_problem(3)
 t2 = time.perf_counter()
-solve(p)
+sol = solve(p)
 t3 = time.perf_counter()
 solve(p)
 t4 = time.perf_counter()
-print(json.dumps({"import": t1 - t0, "first solve": t3 - t2, "second solve": t4 - t3}))
+xf = list(p.xf)
+xf[1] += 0.02
+q = expert.Problem(p.passive, p.x0, tuple(xf), p.T, p.N)
+solve(q, guess=sol)
+t5 = time.perf_counter()
+solve(q, guess=sol)
+t6 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "first solve": t3 - t2, "second solve": t4 - t3,
+                  "first warm": t5 - t4, "second warm": t6 - t5}))
 """
 
 
@@ -40,10 +49,12 @@ def main() -> int:
             out = subprocess.run([sys.executable, "-c", CHILD], env=env, check=True, capture_output=True, text=True)
             rows.append((name, json.loads(out.stdout.strip().splitlines()[-1])))
     print("Command: `python benchmarks/expert_startup.py`\n")
-    print("| process | import expert [s] | first solve, paper problem 3 [s] | second solve [s] |")
-    print("|---|---|---|---|")
+    print("| process | import expert [s] | first cold solve, paper problem 3 [s] | second cold solve [s] | "
+          "first warm solve (target moved 0.02 rad) [s] | second warm solve [s] |")
+    print("|---|---|---|---|---|---|")
     for name, r in rows:
-        print(f"| {name} | {r['import']:.2f} | {r['first solve']:.2f} | {r['second solve']:.3f} |")
+        print(f"| {name} | {r['import']:.2f} | {r['first solve']:.2f} | {r['second solve']:.3f} | "
+              f"{r['first warm']:.2f} | {r['second warm']:.4f} |")
     return 0
 
 
