@@ -1,7 +1,9 @@
-"""Compiled kernels of the discrete system (38)-(39): residual, Jacobian assembly, banded LU and solves.
+"""Compiled kernels of the discrete system (38)-(39): residual, Jacobian assembly, banded LU and solves, and
+the warm path's whole damped Newton loop.
 
 These are the expert's hot loops, compiled with numba (``@njit(cache=True)``: the first process compiles
-them, about 10 s, and stores the machine code in ``__pycache__``; later processes load it).  Every kernel
+them, about 5 s for the cold path's kernels and 11 s for :func:`damped_newton`, and stores the machine code
+in ``__pycache__``; later processes load it in well under a second, ``benchmarks/expert_startup.py``).  Every kernel
 is a plain function of float64 arrays and scalars; the shapes are checked by the callers
 (:class:`expert.discretization.Workspace`), never here, so no kernel is reachable with a wrong shape.
 Non-finite inputs propagate to non-finite outputs (they never crash a kernel); the callers turn them into
@@ -35,7 +37,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["pack", "residual", "assemble", "band_lu", "band_solve", "band_matvec", "add_diagonal", "damped_newton", "warm_up", "KL", "KU", "LDAB"]
+__all__ = ["pack", "residual", "assemble", "band_lu", "band_solve", "band_matvec", "add_diagonal", "damped_newton",
+           "warm_up", "KL", "KU", "LDAB"]
 
 NX = 9
 KL = KU = 12
