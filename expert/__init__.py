@@ -10,7 +10,9 @@ its derivatives), :mod:`expert.discretization` (eq. 38-39, the banded Jacobian a
 reference formulas the kernels are tested against), :mod:`expert.newton`
 (damped Newton), :mod:`expert.globalization` (Newton for far-away starts), :mod:`expert.initial` (starts),
 :mod:`expert.solver` (solve, Solution, SolverOptions), :mod:`expert.plotting` (figures), CLI in
-``python -m expert``.
+``python -m expert``.  Issue 9: :mod:`expert.certificate` (second-order certificate, run on every solve),
+:mod:`expert.free_time` (``Problem(T=None, T_bounds=...)``), :mod:`expert.limits` (``Problem(max_torque=...)``),
+:mod:`expert.final_value` (``Problem(x0=(None, ...))``), :mod:`expert.limits_check` (env replay).
 """
 
 from expert.problem import Problem, paper_problem

@@ -63,8 +63,10 @@ def test_problem3_free_components_and_holonomic_constraint(cm):
 def test_bad_input_raises(cm):
     with pytest.raises(ValueError, match="xf must have 4"):
         cm.solve_casadi("elbow", (0, 0, 0, 0), (1, 0, 0), 1.0, 16)
-    with pytest.raises(ValueError, match="x0 may not contain None"):
-        cm.solve_casadi("elbow", (None, 0, 0, 0), (1, 0, 0, 0), 1.0, 16)
+    with pytest.raises(ValueError, match="x0 components must be finite"):  # None is a free component (issue 9)
+        cm.solve_casadi("elbow", (float("nan"), 0, 0, 0), (1, 0, 0, 0), 1.0, 16)
+    with pytest.raises(ValueError, match="max_torque"):
+        cm.solve_casadi("elbow", (0, 0, 0, 0), (1, 0, 0, 0), 1.0, 16, max_torque=-1.0)
     with pytest.raises(ValueError, match="passive"):
         cm.solve_casadi("wrist", (0, 0, 0, 0), (1, 0, 0, 0), 1.0, 16)
 

@@ -53,7 +53,9 @@ def file_in_the_way(tmp_path):
         (CUSTOM + ["--xf", "none", "0", "0", "0"], ["--xf", "'free'"]),
         (CUSTOM + ["--xf", "FREE", "0", "0", "0"], ["--xf", "'free'"]),
         (CUSTOM + ["--xf", "inf", "0", "0", "0"], ["--xf"]),
-        (["solve", "--passive", "elbow", "--x0", "free", "0", "0", "0", "--xf", "1", "0", "0", "0"], ["--x0"]),
+        # a free initial component is a final-value problem (issue 9); free at both ends is not supported
+        (["solve", "--passive", "elbow", "--x0", "free", "0", "0", "0", "--xf", "1", "0", "free", "0"], ["free components at both ends"]),
+        (["solve", "--passive", "elbow", "--x0", "nan", "0", "0", "0", "--xf", "1", "0", "0", "0"], ["--x0"]),
         (P1 + ["--seed", "-5"], ["--seed", ">= 0"]),
         (P1 + ["--seed", "1.5"], ["--seed", "integer"]),
         (P1 + ["--N", "1"], ["--N", "[2, 100000]"]),
