@@ -27,22 +27,25 @@ from expert.limits_check import replay_in_env  # noqa: E402
 from rr_env.tasks import TaskSampler  # noqa: E402
 
 
-def cases():
-    task = TaskSampler("elbow").sample_many(200, 0)[53]
-    return [("problem 1", paper_problem(1, N=64), 250.0),
-            ("elbow task 53 (seed 0)", Problem.from_task(task, "elbow"), 400.0)]
+def cases(elbow_tasks=(53,)):
+    tasks = TaskSampler("elbow").sample_many(200, 0)
+    return [("problem 1", paper_problem(1, N=64), 250.0)] + [
+        (f"elbow task {i} (seed 0)", Problem.from_task(tasks[i], "elbow"), 400.0) for i in elbow_tasks]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="out/limits")
+    ap.add_argument("--elbow-tasks", type=int, nargs="+", default=[53],
+                    help="indices of TaskSampler('elbow').sample_many(200, 0) solved at 400 N m (the figure shows the "
+                         "first); 53 112 152 155 166 are the five whose unconstrained peak exceeds 400 N m")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = ["| case | u_max [N m] | unconstrained J / peak | J with the limit | IPOPT J (box) | relative difference | "
             "steps on the limit | env replay error / max abs(action) | expert s / IPOPT s |", "|---|---|---|---|---|---|---|---|---|"]
     sols = []
-    for name, p, umax in cases():
+    for name, p, umax in cases(a.elbow_tasks):
         free = solve(p)
         t0 = time.perf_counter()
         sol = solve(dataclasses.replace(p, max_torque=umax))
@@ -61,7 +64,7 @@ def main(argv=None) -> int:
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(11, 4), constrained_layout=True)
-    for ax, (name, free, sol) in zip(fig.subplots(1, 2), sols):
+    for ax, (name, free, sol) in zip(fig.subplots(1, 2), sols[:2]):
         umax = sol.problem.max_torque
         ax.stairs(free.u, free.t, color="0.5", lw=1, baseline=None, label=f"unconstrained, J = {free.cost:.1f}")
         ax.stairs(sol.u, sol.t, color="k", lw=1.5, baseline=None, label=f"|u| <= {umax:g}, J = {sol.cost:.1f}")
