@@ -37,7 +37,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["pack", "residual", "assemble", "band_lu", "band_solve", "band_matvec", "add_diagonal", "damped_newton",
+__all__ = ["pack", "residual", "assemble", "band_lu", "band_solve", "band_matvec", "add_diagonal", "damped_newton", "regularized_newton",
            "warm_up", "KL", "KU", "LDAB"]
 
 NX = 9
@@ -460,6 +460,215 @@ def damped_newton(U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, 
         try_chord = t == 1.0 and rn <= chord_trigger * rn_old
 
 
+# -- globalised Newton (expert.globalization.regularized_newton, compiled) ------------------------------------
+
+@njit(cache=True)
+def _gd(U, X0, d, invh):
+    """``dJ/dU . d`` (only the X5 column of the gradient is non-zero: ``2 u_k - 2 u_(k+1)``)."""
+    N = U.shape[0]
+    s = 0.0
+    prev = X0[4]
+    for k in range(N):
+        u = (U[k, 4] - prev) * invh
+        g = 2.0 * u
+        if k + 1 < N:
+            g -= 2.0 * (U[k + 1, 4] - U[k, 4]) * invh
+        s += g * d[k, 4]
+        prev = U[k, 4]
+    return s
+
+
+@njit(cache=True)
+def regularized_newton(U, X0, cf, fixed, target, pos, perm, pidx, pmask, tol, max_iter, min_step, kappa, delta0,
+                       delta_max, armijo, consts, hist, steps, fa, fb, state, resume):
+    """:func:`expert.globalization.regularized_newton_reference` entirely compiled: the same iteration (regularised
+    direction, filter line search, restoration, least-squares multiplier resets) with the same constants
+    (``consts``: GAMMA_THETA, GAMMA_PHI, DELTA_SWITCH, S_THETA, S_PHI, THETA_MAX_FACT, FULL_STEP_DECREASE,
+    DELTA_INC, DELTA_DEC, RESTORE_DELTA, MAX_RESTORE, DUAL_RESET, DIVERGED, MAX_DUAL_RESETS).
+
+    ``U`` ``(N, 9)`` (fixed components of node N already imposed) is overwritten by the last iterate; ``pidx``
+    are the primal unknowns (natural indices), ``pmask`` their 0/1 mask; ``hist`` / ``steps`` (length
+    ``max_iter + 1``) receive the residual history and step lengths; ``fa`` / ``fb`` (length ``max_iter + 2``)
+    hold the filter and ``state`` (8) the loop's counters between calls.  Returns ``(status, iterations,
+    n_hist, residual_norm, why, n_resets)``: status as in :mod:`expert.newton`, or 4 (reset the multipliers)
+    when the multipliers ran away: the caller then replaces the multipliers of ``U`` by their least-squares
+    values (:func:`expert.globalization.least_squares_multipliers`, a rare step left in Python so that the
+    iterates equal the reference's) and calls again with ``resume=1`` and the same buffers, which finishes
+    that iteration and continues.  ``why`` = 0 non-finite start, 1 no regularisation passed the curvature
+    test, 2 no step accepted, 3 diverged, -1 otherwise.
+    """
+    g_theta, g_phi, d_switch, s_theta, s_phi, theta_max_fact, full_dec = (
+        consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6])
+    d_inc, d_dec, restore_delta = consts[7], consts[8], consts[9]
+    max_restore, dual_reset, diverged, max_resets = int(consts[10]), consts[11], consts[12], int(consts[13])
+    N = U.shape[0]
+    n = NX * N
+    invh = 1.0 / cf[5]
+    R = np.empty((N, NX))
+    Rt = np.empty((N, NX))
+    Ut = np.empty((N, NX))
+    d = np.empty((N, NX))
+    ab = np.empty((n, LDAB))
+    lu = np.empty((n, LDAB))
+    piv = np.empty(n, dtype=np.int64)
+    b = np.empty(n)
+    y = np.empty(n)
+    bidx = np.empty(pidx.shape[0], dtype=np.int64)
+    for i in range(pidx.shape[0]):
+        bidx[i] = perm[pidx[i]]
+    if resume == 0:
+        nf = 0  # filter entries (fa, fb) = (theta, J); at most one new entry per iteration
+        n_restore = 0
+        n_resets = 0
+        delta_last = 0.0
+        rn, theta, phi = residual(U, X0, cf, fixed, target, R)
+        hist[0] = rn
+        nh = 1
+        if not math.isfinite(rn):
+            return 3, 0, nh, rn, 0, n_resets
+        theta_max = theta_max_fact * max(1.0, theta)
+        it = 0
+        t = 1.0
+        pending = False
+    else:  # after a multiplier reset: finish the iteration that triggered it
+        it, nh, nf, n_restore, n_resets = int(state[0]), int(state[1]), int(state[2]), int(state[3]), int(state[4])
+        delta_last, theta_max, t = state[5], state[6], state[7]
+        rn, theta, phi = residual(U, X0, cf, fixed, target, R)
+        pending = True
+    while True:
+        if pending:
+            hist[nh] = rn
+            steps[nh - 1] = t
+            nh += 1
+            it += 1
+            pending = False
+            if not rn <= diverged * (1.0 + hist[0]):
+                return 2, it, nh, rn, 3, n_resets
+        if rn <= tol * _scale(U, X0, invh):
+            return 0, it, nh, rn, -1, n_resets
+        if it == max_iter:
+            return 1, it, nh, rn, -1, n_resets
+        # -- regularised direction: the smallest delta whose step passes the curvature test --
+        assemble(U, X0, cf, fixed, pos, ab)
+        delta = 0.0
+        found = False
+        while True:
+            if delta != 0.0:
+                add_diagonal(lu, ab, bidx, delta)
+            else:
+                lu[:, :] = ab
+            ok = band_lu(lu, piv) == 0
+            if ok:
+                _solve_natural(lu, piv, perm, R, d)
+                df = d.ravel()
+                for i in range(n):
+                    if not math.isfinite(df[i]):
+                        ok = False
+                        break
+            if ok:
+                df = d.ravel()
+                dd = 0.0
+                for i in range(n):
+                    v = df[i] * pmask[i]
+                    b[perm[i]] = v
+                    dd += v * v
+                band_matvec(ab, b, y)
+                curv = 0.0
+                for i in range(n):
+                    curv += df[i] * pmask[i] * y[perm[i]]
+                curv += delta * dd
+                if curv >= kappa * dd:
+                    if delta > 0.0:
+                        delta_last = delta
+                    found = True
+                    break
+            delta = max(delta0, d_dec * delta_last) if delta == 0.0 else d_inc * delta
+            if delta > delta_max:
+                break
+        if not found:
+            return 3, it, nh, rn, 1, n_resets
+        # -- filter line search --
+        gd = _gd(U, X0, d, invh)
+        t = 1.0
+        accepted = False
+        rt = math.nan
+        thetat = math.nan
+        phit = math.nan
+        while t >= min_step:
+            for k in range(N):
+                for c in range(NX):
+                    Ut[k, c] = U[k, c] + t * d[k, c]
+            rt, thetat, phit = residual(Ut, X0, cf, fixed, target, Rt)
+            if math.isfinite(rt):
+                if t == 1.0 and delta == 0.0 and rt <= full_dec * rn:
+                    accepted = True
+                    break
+                acc = thetat <= theta_max
+                if acc:
+                    for q in range(nf):
+                        if thetat >= fa[q] and phit >= fb[q]:
+                            acc = False
+                            break
+                if acc:
+                    ftype = gd < 0.0 and t * (-gd) ** s_phi > d_switch * theta ** s_theta
+                    if ftype:
+                        ok = phit <= phi + armijo * t * gd
+                    else:
+                        ok = thetat <= (1.0 - g_theta) * theta or phit <= phi - g_phi * theta
+                    if ok:
+                        if not ftype:
+                            fa[nf] = (1.0 - g_theta) * theta
+                            fb[nf] = phi - g_phi * theta
+                            nf += 1
+                        accepted = True
+                        break
+            t *= 0.5
+        # -- restoration: (nearly) minimum-norm step onto the linearised constraints --
+        if not accepted and n_restore < max_restore and theta > 0.0:
+            n_restore += 1
+            dmax = 0.0
+            for i in range(bidx.shape[0]):
+                v = abs(ab[bidx[i], KV])
+                if not v <= dmax:
+                    dmax = v
+            add_diagonal(lu, ab, bidx, restore_delta * (1.0 + dmax))
+            if band_lu(lu, piv) == 0:
+                _solve_natural(lu, piv, perm, R, d)
+            else:
+                d[:, :] = 0.0
+            t = 1.0
+            while t >= min_step:
+                for k in range(N):
+                    for c in range(NX):
+                        Ut[k, c] = U[k, c] + t * d[k, c]
+                rt, thetat, phit = residual(Ut, X0, cf, fixed, target, Rt)
+                if math.isfinite(thetat) and thetat <= (1.0 - g_theta) * theta:
+                    if math.isfinite(rt):
+                        keep = 0
+                        for q in range(nf):
+                            if fa[q] < thetat:
+                                fa[keep] = fa[q]
+                                fb[keep] = fb[q]
+                                keep += 1
+                        nf = keep
+                        accepted = True
+                    break
+                t *= 0.5
+        if not accepted:
+            return 2, it + 1, nh, rn, 2, n_resets
+        U[:, :] = Ut
+        R[:, :] = Rt
+        rn = rt
+        theta = thetat
+        phi = phit
+        pending = True
+        if rn > dual_reset * (1.0 + hist[0]) and n_resets < max_resets:
+            n_resets += 1
+            state[0], state[1], state[2], state[3], state[4] = it, nh, nf, n_restore, n_resets
+            state[5], state[6], state[7] = delta_last, theta_max, t
+            return 4, it, nh, rn, -1, n_resets
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel by calling it once on a tiny system."""
     N = 2
@@ -469,6 +678,7 @@ def warm_up() -> None:
     fixed = np.zeros(NX, dtype=np.int64)
     fixed[:4] = 1
     pos = np.arange(NX, dtype=np.int64)
+    pos.setflags(write=False)  # as Workspace passes it (read-only arrays are a distinct numba type)
     R = np.empty((N, NX))
     residual(U, X0, cf, fixed, np.zeros(NX), R)
     abT = np.zeros((NX * N, LDAB))
@@ -480,5 +690,12 @@ def warm_up() -> None:
     b = np.ones(NX * N)
     band_solve(lu, piv, b)
     band_matvec(abT, b, np.empty(NX * N))
-    damped_newton(U, X0, cf, fixed, np.zeros(NX), pos, np.arange(NX * N, dtype=np.int64), 1e-9, 2, 1e-8, 1e-4,
-                  0.05, 0.1, np.zeros(8), np.zeros(8))
+    perm = np.arange(NX * N, dtype=np.int64)
+    perm.setflags(write=False)
+    damped_newton(U, X0, cf, fixed, np.zeros(NX), pos, perm, 1e-9, 2, 1e-8, 1e-4, 0.05, 0.1, np.zeros(8), np.zeros(8))
+    pidx = np.arange(5, dtype=np.int64)
+    consts = np.array([1e-5, 1e-5, 1.0, 1.1, 2.3, 1e4, 0.9, 8.0, 0.25, 1e6, 50.0, 1e8, 1e14, 3.0])
+    for resume in (0, 1):
+        regularized_newton(U, X0, cf, fixed, np.zeros(NX), pos, perm, pidx, np.ones(NX * N), 1e-9, 2, 1e-10, 1e-8,
+                           1e-3, 1e12, 1e-4, consts, np.zeros(3), np.zeros(3), np.zeros(4), np.zeros(4), np.zeros(8),
+                           resume)

@@ -28,7 +28,10 @@ matrix (the Jacobian of R) but
 Near a non-degenerate local minimum it takes full unregularised steps, i.e. it is Newton's method of the
 paper with quadratic convergence.  Result: :class:`expert.newton.NewtonResult`.
 
-One iteration of :func:`regularized_newton` is the sequence of named steps :func:`_regularized_direction`,
+:func:`regularized_newton` runs the whole iteration in one compiled call
+(:func:`expert._kernels.regularized_newton`); :func:`regularized_newton_reference` is the same algorithm with its
+loop in Python, kept as the documented reference that ``tests/test_expert_kernels.py`` checks it against.  One
+iteration of :func:`regularized_newton_reference` is the sequence of named steps :func:`_regularized_direction`,
 :func:`_filter_line_search`, :func:`_restoration_step` (if no step length is acceptable) and the multiplier
 reset; the constants below carry the names and defaults of their IPOPT counterparts.  Residuals, Jacobian
 assembly, LU factorisations and solves run in the compiled kernels behind
@@ -45,7 +48,7 @@ import numpy as np
 from expert import discretization as dz
 from expert.newton import CONVERGED, MAX_ITER, SINGULAR, STALLED, STATUS_NAMES, NewtonResult, _order
 
-__all__ = ["regularized_newton", "least_squares_multipliers"]
+__all__ = ["regularized_newton", "regularized_newton_reference", "least_squares_multipliers"]
 
 NX = dz.NX
 
@@ -237,7 +240,7 @@ def _restoration_step(ws: dz.Workspace, U: np.ndarray, R: np.ndarray, theta: flo
     return None
 
 
-def regularized_newton(
+def regularized_newton_reference(
     disc: dz.Discretization,
     U0: np.ndarray,
     *,
@@ -251,8 +254,10 @@ def regularized_newton(
     armijo: float = ETA_PHI,
     workspace: dz.Workspace | None = None,
 ) -> NewtonResult:
-    """Solve the discrete system from ``U0`` ``(N, 9)`` (see the module docstring).
+    """Solve the discrete system from ``U0`` ``(N, 9)`` (see the module docstring): the readable reference of
+    :func:`regularized_newton`, its loop in Python over the kernels of ``workspace``.
 
+    ``scale``: callable ``U -> float`` of the convergence test ``||R||_inf <= tol scale(U)`` (default 1).
     ``workspace``: a :class:`expert.discretization.Workspace` of ``disc`` to reuse (one is made otherwise).
     """
     N = disc.N
@@ -307,3 +312,59 @@ def regularized_newton(
             return done(STALLED, it + 1,
                         f" (diverged: the residual grew to {rn:.1e} after {state.n_resets} multiplier resets)")
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+_RESET = 4
+"""Status of :func:`expert._kernels.regularized_newton` asking for a least-squares multiplier reset."""
+_CONSTS = np.array([GAMMA_THETA, GAMMA_PHI, DELTA_SWITCH, S_THETA, S_PHI, THETA_MAX_FACT, FULL_STEP_DECREASE,
+                    DELTA_INC, DELTA_DEC, RESTORE_DELTA, MAX_RESTORE, DUAL_RESET, DIVERGED, MAX_DUAL_RESETS],
+                   dtype=np.float64)
+
+
+def regularized_newton(
+    disc: dz.Discretization,
+    U0: np.ndarray,
+    *,
+    tol: float = 1e-9,
+    max_iter: int = 200,
+    min_step: float = MIN_STEP,
+    kappa: float = KAPPA,
+    delta0: float = DELTA_FIRST,
+    delta_max: float = DELTA_MAX,
+    armijo: float = ETA_PHI,
+    workspace: dz.Workspace | None = None,
+) -> NewtonResult:
+    """:func:`regularized_newton_reference` in one compiled call (:func:`expert._kernels.regularized_newton`):
+    the same algorithm, constants and floating-point operations inside each step, hence the same iterates
+    (the tests check them), with the convergence test ``||R||_inf <= tol (1 + max_k |u_k|)`` (the solver's).
+    The least-squares multiplier reset (at most ``MAX_DUAL_RESETS`` per start) returns to Python and calls
+    :func:`least_squares_multipliers` between two compiled calls.  ``U0`` ``(N, 9)`` or flat, not modified."""
+    from expert import _kernels  # noqa: PLC0415
+
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 0:
+        raise ValueError(f"max_iter must be a non-negative integer, got {max_iter!r}")
+    N = disc.N
+    ws = dz.Workspace(disc) if workspace is None else workspace
+    U = ws._U(U0).copy()
+    U[-1, disc.fixed] = disc.target[disc.fixed]
+    primal = np.zeros((N, NX), dtype=bool)
+    primal[:, :5] = True
+    primal[-1, disc.fixed] = False
+    pidx = np.flatnonzero(primal.ravel()).astype(np.int64)
+    pmask = primal.ravel().astype(np.float64)
+    m = int(max_iter)
+    hist, steps, fa, fb, state = np.empty(m + 1), np.empty(m + 1), np.empty(m + 2), np.empty(m + 2), np.empty(8)
+    args = (ws.X0, ws.cf, ws.fixed, ws.target, ws.pos, ws.perm, pidx, pmask, float(tol), m, float(min_step),
+            float(kappa), float(delta0), float(delta_max), float(armijo), _CONSTS, hist, steps, fa, fb, state)
+    status, it, nh, rn, why, n_resets = _kernels.regularized_newton(U, *args, 0)
+    while status == _RESET:  # the multipliers ran away: least-squares values, then the loop goes on
+        U = np.ascontiguousarray(least_squares_multipliers(disc, U, ws))
+        status, it, nh, rn, why, n_resets = _kernels.regularized_newton(U, *args, 1)
+    extra = {0: " (non-finite residual at the start)",
+             1: " (no regularisation gave a step with positive curvature)",
+             2: f" (no step accepted by the filter down to {min_step:.1e})",
+             3: f" (diverged: the residual grew to {rn:.1e} after {n_resets} multiplier resets)"}.get(why, "")
+    msg = STATUS_NAMES[int(status)] + f" after {it} iterations, ||R||_inf = {rn:.3e}" + extra
+    h = [float(v) for v in hist[:nh]]
+    return NewtonResult(U.ravel(), status == CONVERGED, int(status), msg, int(it), float(rn), tuple(h),
+                        tuple(float(v) for v in steps[:nh - 1]), _order(h))

@@ -10,8 +10,12 @@
    once the residual falls fast; ``iterations`` counts factorisations, the message the chord steps); if that
    fails, the globalised Newton from the same start, and if that fails too, the default starts.
 3. Without a guess: ``n_starts`` default starts (:func:`expert.initial.default_starts`; more, up to
-   ``max_starts``, while none has converged), each solved by the globalised Newton (:func:`expert.globalization.regularized_newton`); the converged solution of lowest
-   energy is returned, and ``how`` / ``starts`` say which start gave it and what every start did.
+   ``max_starts``, while none has converged), each solved by the globalised Newton
+   (:func:`expert.globalization.regularized_newton`, one compiled loop per start); the converged solution of
+   lowest energy *whose controls replay onto the target* (:func:`rr_env.integrators.rollout`, the same N, to
+   ``REPLAY_TOL``; a converged start that does not is a spurious root of the midpoint equations and is
+   skipped, lazily, in increasing J) is returned, and ``how`` / ``starts`` say which start gave it and what
+   every start did.  (Warm-start solutions are not replayed: a replay costs about as much as a warm solve.)
 
 ## Status codes (``Solution.status``)
 
@@ -21,6 +25,7 @@
 | 1 | no start converged; best attempt stopped at the iteration limit |
 | 2 | no start converged; best attempt's line search stalled |
 | 3 | no start converged; best attempt hit a singular or non-finite Newton system |
+| 4 | starts converged, but every one to a spurious root: its controls, replayed by the env's midpoint rule, miss the target (``REPLAY_TOL``) |
 
 ``success`` is ``status == 0``.  A non-converged Solution still carries the last iterate of the attempt
 with the smallest residual, clearly flagged; it is never returned as a success.
@@ -48,7 +53,9 @@ STATUS_MEANING = {
     1: "no start converged (iteration limit)",
     2: "no start converged (line search stalled)",
     3: "no start converged (singular Newton system)",
+    4: "every converged start is a spurious root (its controls do not replay onto the target)",
 }
+SPURIOUS = 4
 
 
 @dataclass(frozen=True)
@@ -186,26 +193,59 @@ def _nan(v: Any) -> float:
 
 def _run(disc: dz.Discretization, start: Start, method: str, opts: SolverOptions) -> tuple[NewtonResult, StartReport]:
     ws = dz.Workspace(disc)
-
-    def scale(U: np.ndarray) -> float:  # 1 + max_k |u_k|
-        return ws.scale(np.asarray(U).reshape(disc.N, dz.NX))
-
     U0 = start.X[1:].copy()
     U0[-1, disc.fixed] = disc.target[disc.fixed]
     t0 = time.perf_counter()
     with np.errstate(all="ignore"):
-        res = _newton(disc, ws, U0, method, opts, scale)
+        res = _newton(disc, ws, U0, method, opts)
     cost = dz.objective(disc, res.z) if np.all(np.isfinite(res.z)) else math.inf
     rep = StartReport(start.label, method, res.converged, res.status, res.iterations, cost, res.residual_norm,
                       time.perf_counter() - t0)
     return res, rep
 
 
-def _newton(disc: dz.Discretization, ws: dz.Workspace, U0: np.ndarray, method: str, opts: SolverOptions,
-            scale) -> NewtonResult:
+def _newton(disc: dz.Discretization, ws: dz.Workspace, U0: np.ndarray, method: str, opts: SolverOptions) -> NewtonResult:
     if method == "newton":
         return damped_newton_compiled(ws, U0, tol=opts.tol, max_iter=opts.max_iter)
-    return regularized_newton(disc, U0, tol=opts.tol, scale=scale, max_iter=opts.max_iter, workspace=ws)
+    return regularized_newton(disc, U0, tol=opts.tol, max_iter=opts.max_iter, workspace=ws)
+
+
+REPLAY_TOL = 1e-6
+"""A converged start counts only when its controls, replayed by :func:`rr_env.integrators.rollout` (implicit
+midpoint, same N), reach the imposed target components to this tolerance (the suite's check)."""
+
+
+class _ReplayCheck:
+    """Picks the multistart's answer: the converged start of lowest J whose controls replay onto the target.
+
+    A root of the discrete system (38)-(39) can be spurious: with large velocities the midpoint equations have
+    further roots that the env's stepper (started from the previous state) never finds, and a start that
+    converged to such a root would be returned as the optimum.  Replays are run lazily, in increasing J, and
+    each start is replayed at most once; ``rejected`` holds the indices of converged starts that failed."""
+
+    def __init__(self, problem: Problem, disc: dz.Discretization, attempts: list[tuple[NewtonResult, StartReport]]):
+        self.problem, self.disc, self.attempts = problem, disc, attempts
+        self.accepted: set[int] = set()
+        self.rejected: set[int] = set()
+
+    def replays(self, res: NewtonResult) -> bool:
+        """True when the controls of ``res`` replay onto the target within :data:`REPLAY_TOL`."""
+        from expert.suite import verify_solution  # noqa: PLC0415 - the suite's check, imported when first needed
+
+        _, u, _ = dz.trajectory_from_nodes(self.disc.full(res.z), self.problem.h)
+        return verify_solution(self.problem, u, float(self.problem.h * np.sum(u * u)), REPLAY_TOL).ok
+
+    def best(self) -> int | None:
+        """Index of the lowest-J converged attempt that replays, or None."""
+        conv = sorted((a[1].cost, i) for i, a in enumerate(self.attempts) if a[0].converged and i not in self.rejected)
+        for _, i in conv:
+            if i in self.accepted:
+                return i
+            if self.replays(self.attempts[i][0]):
+                self.accepted.add(i)
+                return i
+            self.rejected.add(i)
+        return None
 
 
 def _solution(problem: Problem, disc: dz.Discretization, res: NewtonResult, how: str,
@@ -258,21 +298,31 @@ def solve(problem: Problem, *, guess: Solution | None = None, options: SolverOpt
                              best[0].status, "warm start did not converge: " + best[0].message)
 
     starts = default_starts(problem, max(opts.n_starts, opts.max_starts), opts.seed)
+    replay = _ReplayCheck(problem, disc, attempts)
     for i, start in enumerate(starts):
-        if i >= opts.n_starts and any(a[0].converged for a in attempts):
+        if i >= opts.n_starts and replay.best() is not None:
             break
         res, rep = _run(disc, start, "regularized", opts)
         reports.append(rep)
         attempts.append((res, rep))
-    conv = [(i, a) for i, a in enumerate(attempts) if a[0].converged]
+    best = replay.best()
+    conv = [(i, a) for i, a in enumerate(attempts) if a[0].converged and i not in replay.rejected]
     n_default = opts.n_starts
     prefix = "warm start failed; " if guess is not None else ""
-    if conv:
-        i, (res, rep) = min(conv, key=lambda ia: ia[1][1].cost)
+    spurious = (f"; {len(replay.rejected)} converged start(s) rejected: their controls do not replay onto the "
+                f"target (spurious roots)") if replay.rejected else ""
+    if best is not None:
+        res, rep = attempts[best]
         costs = sorted({round(a[1].cost, 6) for _, a in conv})
         how = (f"{prefix}multistart: {len(conv)}/{len(attempts)} starts converged, lowest J = {rep.cost:.6g} from "
-               f"start {i} ({rep.label}); distinct J: {', '.join(f'{c:.6g}' for c in costs)}{imp_note}")
+               f"start {best} ({rep.label}); distinct J: {', '.join(f'{c:.6g}' for c in costs)}{spurious}{imp_note}")
         return _solution(problem, disc, res, how, reports, t0, 0, res.message)
+    if replay.rejected:
+        i = min(replay.rejected, key=lambda j: attempts[j][0].residual_norm)
+        res, rep = attempts[i]
+        msg = (f"every converged start ({len(replay.rejected)} of {len(attempts)}) is a spurious root: its controls do "
+               f"not replay onto the target (expert.suite.verify_solution); the returned one came from '{rep.label}'")
+        return _solution(problem, disc, res, prefix + "multistart failed" + spurious, reports, t0, SPURIOUS, msg)
     best_res, best_rep = min(attempts, key=lambda a: a[0].residual_norm)
     msg = (f"no start converged ({len(attempts)} tried, {n_default} default); the smallest residual "
            f"{best_res.residual_norm:.3e} came from '{best_rep.label}': {best_res.message}")

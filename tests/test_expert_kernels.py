@@ -130,7 +130,7 @@ def test_workspace_checks_shapes_before_the_kernels():
 def test_small_N_solves_or_fails_through_the_status(k, N):
     """Issue 10: N = 2..4 used to raise an AssertionError in the band stencil."""
     sol = solve(paper_problem(k, N=N), options=SolverOptions(n_starts=2, max_starts=2, max_iter=50))
-    assert sol.status in (0, 1, 2, 3)
+    assert sol.status in (0, 1, 2, 3, 4)  # 4: converged only to roots the env's midpoint replay does not reproduce
     assert sol.success == (sol.status == 0)
     if sol.success:
         assert np.all(np.isfinite(sol.u)) and math.isfinite(sol.cost)
@@ -175,4 +175,36 @@ def test_compiled_damped_newton_equals_the_python_reference(k):
     bad = U0.copy()
     bad[2, 3] = np.inf
     out = damped_newton_compiled(dz.Workspace(disc), bad)
+    assert out.status == SINGULAR and "non-finite" in out.message
+
+
+def test_compiled_globalized_newton_takes_the_reference_steps(monkeypatch):
+    """expert.globalization.regularized_newton (one compiled loop) and regularized_newton_reference (its loop in
+    Python) take the same steps from far-away default starts: same statuses, iterations, residual histories and
+    step lengths, including starts that go through restoration steps and least-squares multiplier resets."""
+    from expert import globalization as gl
+    from expert.initial import default_starts
+    from rr_env.tasks import TaskSampler
+
+    task = TaskSampler("elbow").sample_many(1, 0)[0]
+    prob = Problem.from_task(task, "elbow")
+    disc = dz.Discretization.from_problem(prob)
+    resets = []
+    ls = gl.least_squares_multipliers
+    monkeypatch.setattr(gl, "least_squares_multipliers", lambda *a: resets.append(1) or ls(*a))
+    statuses = set()
+    for st in default_starts(prob, 8, 0):
+        U0 = st.X[1:].copy()
+        ws = dz.Workspace(disc)
+        with np.errstate(all="ignore"):
+            a = gl.regularized_newton(disc, U0, tol=1e-10, max_iter=200, workspace=dz.Workspace(disc))
+            b = gl.regularized_newton_reference(disc, U0, tol=1e-10, scale=ws.scale, max_iter=200, workspace=ws)
+        assert (a.status, a.iterations, a.message) == (b.status, b.iterations, b.message), st.label
+        np.testing.assert_allclose(a.residual_history, b.residual_history, rtol=1e-9)
+        np.testing.assert_allclose(a.steps, b.steps, rtol=0)
+        np.testing.assert_allclose(a.z, b.z, rtol=1e-9, atol=1e-9)
+        statuses.add(a.status)
+    assert 0 in statuses and len(resets) >= 2  # both variants reset the multipliers at least once
+    bad = np.full((disc.N, dz.NX), np.nan)
+    out = gl.regularized_newton(disc, bad)
     assert out.status == SINGULAR and "non-finite" in out.message
