@@ -46,7 +46,7 @@ def main(argv=None) -> None:
             U0 = s.X[1:].copy()
             U0[-1, disc.fixed] = disc.target[disc.fixed]
             with np.errstate(all="ignore"):
-                r = regularized_newton(disc, U0, tol=1e-10, scale=lambda U: ws.scale(np.asarray(U).reshape(disc.N, 9)))
+                r = regularized_newton(disc, U0, tol=1e-10, workspace=ws)  # the compiled loop (scale: its own 1 + max |u|)
             if r.converged:
                 found.append((dz.objective(disc, r.z), certify(disc, r.z)))
         cnt = collections.Counter(_verdict(c) for _, c in found)

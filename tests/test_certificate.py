@@ -27,7 +27,7 @@ def _newton_from_start(problem, index: int, n: int = 40, seed: int = 1) -> np.nd
     ws = dz.Workspace(disc)
     U0 = default_starts(problem, n, seed)[index].X[1:].copy()
     U0[-1, disc.fixed] = disc.target[disc.fixed]
-    res = regularized_newton(disc, U0, tol=1e-10, scale=lambda U: ws.scale(np.asarray(U).reshape(disc.N, 9)))
+    res = regularized_newton(disc, U0, tol=1e-10, workspace=ws)  # the compiled loop (scale: its own 1 + max |u|)
     assert res.converged, res.message
     return res.z.reshape(disc.N, 9)
 
