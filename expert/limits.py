@@ -52,6 +52,15 @@ multiplier is a stationary point that the limit pushes the wrong way) and ``|u_k
 If the continuation stalls above ``max_torque`` (the limit too small to reach the target in T, or the
 continuation lost), the result is a failure whose message names the smallest limit reached.
 
+## The returned Solution
+
+``x``, ``u``, ``cost``, ``lam`` and ``multipliers`` as for any solve (X1..X9); ``iterations`` counts the Newton
+iterations of the whole continuation (without the unconstrained solve), ``residual_norm`` is ``max |R|`` of
+the 11-component system (the limit rows in N^2 m^2); ``info["on_limit"]`` (a bool per step, ``|u_k| >= u_max
+(1 - 1e-6)``) and ``info["limits"]`` (``nu`` per step, ``mu``, ``polished``, the unconstrained peak and J, the
+number of continuation solves, a message).  ``local_minimum`` is None: the certificate of
+:mod:`expert.certificate` covers the unconstrained system.
+
 ## Linear algebra
 
 The compiled kernels of :mod:`expert._kernels` serve the unconstrained problem only.  Here the Jacobian is
@@ -343,11 +352,17 @@ def solve_limited(problem: Problem, *, guess=None, options=None):
 
     disc = Discretization.from_problem(dataclasses.replace(problem, max_torque=None))
     X = nodes_from_trajectory(free.x, free.u, free.lam, problem.h)
+    its = [0]
+
+    def run_newton(d, U, tol):  # newton(), counting iterations over the whole continuation
+        r = newton(d, U, tol=tol)
+        its[0] += r.iterations
+        return r
     # --- 2. continuation in u_max with the barrier mu = MU_REL u_max^2
     MU_REL = 1e-4  # barrier weight mu = MU_REL u_max^2 during the u_max continuation
     level = 1.02 * peak
     d = LimitedDiscretization(disc, level, MU_REL * level ** 2)
-    out = newton(d, _start(d, X[1:]), tol=opts.tol)
+    out = run_newton(d, _start(d, X[1:]), tol=opts.tol)
     steps, log = 1, []
     if not out.converged:
         return done(free, np.zeros(N, bool), {"message": "continuation could not start: " + out.message},
@@ -358,7 +373,7 @@ def solve_limited(problem: Problem, *, guess=None, options=None):
         nxt = max(cur * ratio, umax)
         dn = d.with_(umax=nxt, mu=MU_REL * nxt ** 2)
         Ui = U.copy()  # keep s: shrink it with the limit where the interval is free
-        res = newton(dn, Ui, tol=opts.tol)
+        res = run_newton(dn, Ui, tol=opts.tol)
         steps += 1
         if res.converged:
             cur, U, d = nxt, res.U, dn
@@ -369,12 +384,12 @@ def solve_limited(problem: Problem, *, guess=None, options=None):
                    f"with |u| <= u_max below u_max = {cur:.6g} N m (the continuation from the unconstrained peak "
                    f"{peak:.6g} N m stalled: {res.message}); the limit is probably too small for this task and "
                    f"horizon")
-            return _failure(problem, d, U, free, done, msg, steps)
+            return _failure(problem, d, U, free, done, msg, steps, its[0])
     # --- 3. continuation in mu
     factor = 0.1
     while d.mu > MU_MIN * umax ** 2 and steps <= 400:
         mu = max(d.mu * factor, MU_MIN * umax ** 2)
-        res = newton(d.with_(mu=mu), U, tol=opts.tol)
+        res = run_newton(d.with_(mu=mu), U, tol=opts.tol)
         steps += 1
         if res.converged:
             U, d = res.U, d.with_(mu=mu)
@@ -384,13 +399,13 @@ def solve_limited(problem: Problem, *, guess=None, options=None):
             if factor > 0.95:
                 break
     # --- 4. polish on the exact system (mu = 0)
-    pol = newton(d.with_(mu=0.0), U, tol=opts.tol)
+    pol = run_newton(d.with_(mu=0.0), U, tol=opts.tol)
     polished = False
     if pol.converged:
         u, nu, s = _rates(d, pol.U)
         if np.all(nu >= -1e-9 * (1.0 + np.max(np.abs(nu)))) and np.all(np.abs(u) <= umax * (1.0 + 1e-9)):
             U, d, polished = pol.U, d.with_(mu=0.0), True
-    return _result(problem, d, U, free, done, steps, polished)
+    return _result(problem, d, U, free, done, steps, polished, its[0])
 
 
 MU_MIN = 1e-12
@@ -400,7 +415,7 @@ MU_OK = 1e-9
 
 
 def _as_solution(problem: Problem, d: LimitedDiscretization, U: np.ndarray, free, *, success: bool, message: str,
-                 how: str, rn: float):
+                 how: str, rn: float, iterations: int = 0):
     from expert.discretization import trajectory_from_nodes
 
     X = d.full(U)
@@ -409,14 +424,14 @@ def _as_solution(problem: Problem, d: LimitedDiscretization, U: np.ndarray, free
         u = np.clip(u, -d.umax, d.umax)
     return dataclasses.replace(
         free, problem=problem, t=problem.t, x=x, u=u, cost=float(problem.h * np.sum(u * u)), success=success,
-        status=0 if success else 1, message=message, iterations=0, residual_norm=rn, residual_history=(rn,),
+        status=0 if success else 1, message=message, iterations=iterations, residual_norm=rn, residual_history=(rn,),
         multipliers=X[:, 5:9].copy(), lam=lam, how=how, local_minimum=None,
         info={"certificate": {"local_minimum": None, "message": "not available with a torque limit: the "
                               "certificate (expert.certificate) covers the unconstrained system (38)-(39)"}},
     )
 
 
-def _result(problem, d, U, free, done, steps, polished):
+def _result(problem, d, U, free, done, steps, polished, iterations):
     u, nu, s = _rates(d, U)
     rn = float(np.max(np.abs(residual(d, U))))
     umax = d.umax
@@ -435,14 +450,16 @@ def _result(problem, d, U, free, done, steps, polished):
         msg = ("torque limit: " + (why or "the stationary point violates |u| <= u_max or has a negative multiplier; ")
                + msg)
     sol = _as_solution(problem, d, U, free, success=ok, message=msg,
-                       how=f"continuation in u_max and mu from the unconstrained optimum ({free.how})", rn=rn)
+                       how=f"continuation in u_max and mu from the unconstrained optimum ({free.how})", rn=rn,
+                       iterations=iterations)
     return done(sol, on, {"message": msg, "polished": polished, "mu": d.mu, "steps": steps,
                           "nu": nu.tolist(), "max_nu": float(np.max(nu))})
 
 
-def _failure(problem, d, U, free, done, msg, steps):
+def _failure(problem, d, U, free, done, msg, steps, iterations):
     u, nu, s = _rates(d, U)
     rn = float(np.max(np.abs(residual(d, U))))
-    sol = _as_solution(problem, d, U, free, success=False, message=msg, how="torque-limit continuation failed", rn=rn)
+    sol = _as_solution(problem, d, U, free, success=False, message=msg, how="torque-limit continuation failed", rn=rn,
+                       iterations=iterations)
     return done(sol, np.abs(u) >= d.umax * (1.0 - 1e-6), {"message": msg, "polished": False, "steps": steps,
                                                           "stalled_at": d.umax})
