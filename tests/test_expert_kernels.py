@@ -130,7 +130,7 @@ def test_workspace_checks_shapes_before_the_kernels():
 def test_small_N_solves_or_fails_through_the_status(k, N):
     """Issue 10: N = 2..4 used to raise an AssertionError in the band stencil."""
     sol = solve(paper_problem(k, N=N), options=SolverOptions(n_starts=2, max_starts=2, max_iter=50))
-    assert sol.status in (0, 1, 2, 3)
+    assert sol.status in (0, 1, 2, 3, 4)  # 4: converged only to roots the env's midpoint replay does not reproduce
     assert sol.success == (sol.status == 0)
     if sol.success:
         assert np.all(np.isfinite(sol.u)) and math.isfinite(sol.cost)
@@ -144,3 +144,67 @@ def test_absurd_velocities_and_non_finite_guesses_end_in_a_status():
     bad = type(base)(**{**base.__dict__, "x": np.full_like(base.x, np.nan)})
     sol = solve(paper_problem(3, N=16), guess=bad, options=SolverOptions(fallback=False))
     assert not sol.success and sol.status == SINGULAR and "non-finite" in sol.message
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_compiled_damped_newton_equals_the_python_reference(k):
+    """The warm path's compiled damped Newton (chord steps included) takes the same steps as
+    expert.newton.damped_newton driven by the Workspace kernels."""
+    from expert.initial import warm_start
+    from expert.newton import damped_newton, damped_newton_compiled
+
+    p = paper_problem(k, N=32)
+    base = solve(p)
+    xf = list(p.xf)
+    xf[1] += 0.05
+    q = Problem(p.passive, p.x0, tuple(xf), p.T, p.N)
+    disc = dz.Discretization.from_problem(q)
+    U0 = warm_start(q, p, base.x, base.u, base.lam).X[1:].copy()
+    U0[-1, disc.fixed] = disc.target[disc.fixed]
+    ws = dz.Workspace(disc)
+    shape = (disc.N, dz.NX)
+    ref_res = damped_newton(lambda z: ws.residual(z.reshape(shape)), lambda z, R: ws.direction(z.reshape(shape), R).ravel(),
+                            U0.ravel(), tol=1e-10, scale=ws.scale, max_iter=200,
+                            chord=lambda z, R: ws.solve_factored(-R.ravel()))
+    res = damped_newton_compiled(dz.Workspace(disc), U0, tol=1e-10, max_iter=200)
+    assert res.converged and ref_res.converged
+    assert (res.iterations, res.chord_steps, len(res.residual_history)) == (
+        ref_res.iterations, ref_res.chord_steps, len(ref_res.residual_history))
+    np.testing.assert_allclose(res.steps, ref_res.steps, rtol=1e-6)
+    np.testing.assert_allclose(res.z, ref_res.z, rtol=1e-8, atol=1e-8)
+    bad = U0.copy()
+    bad[2, 3] = np.inf
+    out = damped_newton_compiled(dz.Workspace(disc), bad)
+    assert out.status == SINGULAR and "non-finite" in out.message
+
+
+def test_compiled_globalized_newton_takes_the_reference_steps(monkeypatch):
+    """expert.globalization.regularized_newton (one compiled loop) and regularized_newton_reference (its loop in
+    Python) take the same steps from far-away default starts: same statuses, iterations, residual histories and
+    step lengths, including starts that go through restoration steps and least-squares multiplier resets."""
+    from expert import globalization as gl
+    from expert.initial import default_starts
+    from rr_env.tasks import TaskSampler
+
+    task = TaskSampler("elbow").sample_many(1, 0)[0]
+    prob = Problem.from_task(task, "elbow")
+    disc = dz.Discretization.from_problem(prob)
+    resets = []
+    ls = gl.least_squares_multipliers
+    monkeypatch.setattr(gl, "least_squares_multipliers", lambda *a: resets.append(1) or ls(*a))
+    statuses = set()
+    for st in default_starts(prob, 8, 0):
+        U0 = st.X[1:].copy()
+        ws = dz.Workspace(disc)
+        with np.errstate(all="ignore"):
+            a = gl.regularized_newton(disc, U0, tol=1e-10, max_iter=200, workspace=dz.Workspace(disc))
+            b = gl.regularized_newton_reference(disc, U0, tol=1e-10, scale=ws.scale, max_iter=200, workspace=ws)
+        assert (a.status, a.iterations, a.message) == (b.status, b.iterations, b.message), st.label
+        np.testing.assert_allclose(a.residual_history, b.residual_history, rtol=1e-9)
+        np.testing.assert_allclose(a.steps, b.steps, rtol=0)
+        np.testing.assert_allclose(a.z, b.z, rtol=1e-9, atol=1e-9)
+        statuses.add(a.status)
+    assert 0 in statuses and len(resets) >= 2  # both variants reset the multipliers at least once
+    bad = np.full((disc.N, dz.NX), np.nan)
+    out = gl.regularized_newton(disc, bad)
+    assert out.status == SINGULAR and "non-finite" in out.message
