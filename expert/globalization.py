@@ -33,9 +33,11 @@ paper with quadratic convergence.  Result: :class:`expert.newton.NewtonResult`.
 loop in Python, kept as the documented reference that ``tests/test_expert_kernels.py`` checks it against.  One
 iteration of :func:`regularized_newton_reference` is the sequence of named steps :func:`_regularized_direction`,
 :func:`_filter_line_search`, :func:`_restoration_step` (if no step length is acceptable) and the multiplier
-reset; the constants below carry the names and defaults of their IPOPT counterparts.  Residuals, Jacobian
-assembly, LU factorisations and solves run in the compiled kernels behind
-:class:`expert.discretization.Workspace`.
+reset; the constants below carry the names and defaults of their IPOPT counterparts (the compiled loop gets
+them as one array, ``_CONSTS``).  The reference's residuals, Jacobian assembly, LU factorisations and solves run
+in the same compiled kernels, behind :class:`expert.discretization.Workspace`, so both variants take the same
+steps; the least-squares multiplier reset (:func:`least_squares_multipliers`, at most 3 per start) is shared
+Python code that the compiled loop returns to.
 """
 
 from __future__ import annotations
