@@ -412,6 +412,8 @@ def run_benchmark(cfg: BenchmarkConfig, out: str | Path, ray_address: str | None
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
+    git = _git()  # at the start: the code that ran
     stage_s: dict[str, float] = {}
     datasets, ds_summaries = {}, {}
     if any(a in ("bc", "dagger") for a in cfg.agents):
@@ -485,7 +487,7 @@ def run_benchmark(cfg: BenchmarkConfig, out: str | Path, ray_address: str | None
     stage_s["report"] = round(time.perf_counter() - t2, 1)
     results = {
         "config": asdict(cfg), "rows": rows, "datasets": ds_summaries, "jobs": summaries, "errors": errors,
-        "versions": _versions(), "git": _git(), "seeds": list(cfg.seeds), "dataset_seed": cfg.dataset_seed,
+        "versions": _versions(), "git": git, "seeds": list(cfg.seeds), "dataset_seed": cfg.dataset_seed,
         "suites": {env: {"name": f"{env}", "tasks": rows[0]["n_tasks"] if rows else None} for env in cfg.envs},
         "wall_s": round(time.perf_counter() - t0, 1), "stage_s": stage_s, "plots": plots,
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

@@ -35,7 +35,7 @@ RRPassiveShoulder-v0:
     - training.wrappers.ActionScale:
         scale: 0.05
     - training.wrappers.FeatureObservation:
-        kind: errors
+        kind: invariant
 
 RRPassiveElbow-v0:
   n_envs: 64
@@ -63,4 +63,4 @@ RRPassiveElbow-v0:
     - training.wrappers.ActionScale:
         scale: 0.5
     - training.wrappers.FeatureObservation:
-        kind: errors
+        kind: invariant
