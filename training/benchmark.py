@@ -314,6 +314,9 @@ def _versions() -> dict:
 
 
 def _git() -> dict:
+    """The commit of the code (``RR_GIT_COMMIT`` if set, e.g. for a run from ``git archive``)."""
+    if os.environ.get("RR_GIT_COMMIT"):
+        return {"commit": os.environ["RR_GIT_COMMIT"], "dirty": False, "from": "RR_GIT_COMMIT"}
     root = Path(__file__).resolve().parents[1]
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10).stdout.strip()
