@@ -217,6 +217,12 @@ def generate(
         s.update(wall_s=time.perf_counter() - t0, episodes_per_s=0.0, new_in_this_run=0,
                  reused_records=s["kept"], workers=n_workers, backend=backend)
         return GenerateSummary(**s)
+    if ray_address is not None:
+        from training._parallel import connect_ray
+
+        ray = connect_ray(ray_address)  # a bad address fails here, before anything is written
+        if workers is None:  # Ray tasks in flight: the cluster's CPUs
+            n_workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
 
     work = out / ".work" / _name(cfg.dataset_id)
     records = work / "records"
@@ -228,6 +234,24 @@ def generate(
         for tmp in records.glob("*.tmp*"):
             tmp.unlink()
         return _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_record, t0)
+
+
+def warm_kernels() -> None:
+    """Compile (or load from numba's cache) the env's and the expert's compiled kernels, where they exist.
+
+    Called in the parent before the pool forks, so that every worker inherits them instead of paying the
+    seconds of loading each.
+    """
+    import importlib
+
+    for name in ("rr_env._kernels", "expert._kernels"):
+        try:
+            mod = importlib.import_module(name)
+        except ImportError:
+            continue
+        warm = getattr(mod, "warm_up", None)
+        if callable(warm):
+            warm()
 
 
 def _load_records(records: Path) -> dict[int, dict]:
@@ -282,10 +306,14 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
     refresh()
     new = 0
     drawn = cfg.episodes
+    warmed = False
     try:
         while True:
             todo = [i for i in range(drawn) if i not in done]
             if todo:
+                if ray_address is None and not warmed:
+                    warm_kernels()  # before the fork: workers inherit the compiled kernels
+                    warmed = True
                 tasks = sampler.sample_many(drawn, cfg.seed)
                 jobs = [EpisodeJob(i, tasks[i].to_dict(), cfg.env_id, cfg.max_torque, cfg.seed, solver) for i in todo]
                 for pos, outcome in run_tasks(make_episode, jobs, workers=n_workers, ray_address=ray_address,

@@ -12,7 +12,7 @@
 | ``final_error`` | ``(4,)`` replay's final errors (NaN for free components) |
 | ``replay_max_error``, ``success`` | largest fixed-component error; env's success flag |
 | ``replay_energy``, ``return`` | env's energy and undiscounted return of the stored episode |
-| ``random_return`` | return of uniform random actions on the same task (``ref_min_score`` is their mean) |
+| ``random_return`` | return of uniform random actions on the same task, for tasks ``index < 100`` (NaN after); ``ref_min_score`` is their mean |
 
 The same metadata, and every episode array, is in the ``.npz`` export (:func:`write_npz`, :func:`load_npz`).
 """
@@ -54,21 +54,26 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temp file in the same directory, fsync and ``os.replace``."""
+def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
+    """Write ``data`` to ``path`` via a temp file in the same directory and ``os.replace``.
+
+    ``durable``: fsync the file and the directory too (survives an OS crash, not only a killed process).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         with_suppress_unlink(tmp)
         raise
-    _fsync_dir(path.parent)
+    if durable:
+        _fsync_dir(path.parent)
 
 
 def with_suppress_unlink(path: str | Path) -> None:
@@ -92,19 +97,24 @@ def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 
 
 def write_record(records: Path, rec: dict[str, Any]) -> Path:
-    """Save one task's outcome: ``ep_<index>.npz`` (kept: arrays + metadata) or ``ep_<index>.json`` (left out)."""
+    """Save one task's outcome: ``ep_<index>.npz`` (kept: arrays + metadata) or ``ep_<index>.json`` (left out).
+
+    Atomic (temp file + rename) but not fsynced: a killed process never leaves a partial record, and one
+    damaged by an OS crash fails :func:`read_record`'s checks and is redone (an fsync per record would cost
+    about 20 ms here, more than a passive-shoulder solve).
+    """
     i = int(rec["index"])
     head = {"index": i, "kept": bool(rec["kept"]), "reason": rec["reason"], "meta": rec["meta"]}
     if not rec["kept"]:
         path = records / f"ep_{i:08d}.json"
-        atomic_write_text(path, meta_json(head))
+        atomic_write_bytes(path, meta_json(head).encode("utf-8"), durable=False)
         return path
     a = rec["arrays"]
     arrays = {k: a[k] for k in _ARRAY_KEYS}
     arrays.update({f"info_{k}": a["infos"][k] for k in INFO_KEYS})
     arrays["head"] = np.array(meta_json(head))
     path = records / f"ep_{i:08d}.npz"
-    atomic_write_bytes(path, _npz_bytes(arrays))
+    atomic_write_bytes(path, _npz_bytes(arrays), durable=False)
     return path
 
 
@@ -142,7 +152,7 @@ def _episode_attrs(meta: dict) -> dict[str, Any]:
         "how": str(meta["how"]), "iterations": int(meta["iterations"]), "solve_seconds": float(meta["solve_seconds"]),
         "max_abs_u": float(meta["max_abs_u"]), "final_error": np.array(fe), "replay_max_error": float(meta["replay_max_error"]),
         "success": bool(meta["success"]), "replay_energy": float(meta["replay_energy"]), "return": float(meta["return"]),
-        "random_return": float(meta["random_return"]),
+        "random_return": math.nan if meta["random_return"] is None else float(meta["random_return"]),
     }
 
 
@@ -231,7 +241,7 @@ def _create(minari, cfg, buffers, spec, commit, returns, randoms, description):
         dataset_id=cfg.dataset_id, buffer=buffers, env=spec, eval_env=spec,
         algorithm_name="expert.solve (cold default multistart, paper's variational method) + open-loop replay",
         author="rr-underactuated", code_permalink=f"rr-underactuated training/datasets (git {commit or 'unknown'})",
-        ref_max_score=float(returns.mean()), ref_min_score=float(randoms.mean()), description=description,
+        ref_max_score=float(returns.mean()), ref_min_score=float(np.nanmean(randoms)), description=description,
         requirements=_requirements(),
     )
 
@@ -288,7 +298,7 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
     dataset_meta = {"dataset_id": cfg.dataset_id, "env_id": cfg.env_id, "max_torque": cfg.max_torque,
                     "seed": cfg.seed, "episodes": len(kept_idx), "tasks_drawn": tasks_drawn, "left_out": left_out,
                     "complete": complete, "git_commit": commit, "ref_max_score": float(returns.mean()),
-                    "ref_min_score": float(randoms.mean())}
+                    "ref_min_score": float(np.nanmean(randoms))}
     staged_npz = staging / npz_path(Path("."), cfg.dataset_id).name
     write_npz(staged_npz, episodes, attrs, dataset_meta)
     # Move into place: the .npz first, then the dataset directory (a kill in between leaves the records, and a
