@@ -54,6 +54,9 @@ def test_dagger_aggregates_closed_loop_labels(tmp_path, refs):
     assert [r["round"] for r in rounds] == [0, 1, 2]
     assert rounds[1]["samples"] == len(demos) + rounds[1]["new_samples"] and rounds[2]["samples"] > rounds[1]["samples"]
     assert 0.2 < rounds[1]["expert_step_fraction"] < 0.8
+    # only states inside the closed-loop expert's trusted region are labelled
+    assert 0.0 < rounds[1]["label_fraction"] <= 1.0
+    assert rounds[1]["new_samples"] == round(rounds[1]["label_fraction"] * 3 * 64)
     loaded = load_agent(tmp_path / "dagger", env_id=ENV)
     assert loaded.kind == "dagger"
     assert evaluate_suite(loaded, "shoulder-heldout", 3).aggregate["n_tasks"] == 3

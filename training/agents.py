@@ -200,6 +200,9 @@ class ClosedLoopExpertAgent(Agent):
         self._given: dict[Task, Any] = {}
         self._solutions: dict[Task, Any] = {}
         self._experts: list[Any] = []
+        self.last_trusted = np.zeros(0, dtype=bool)
+        """After ``predict``: per row, whether the state was inside the expert's trusted region of its (possibly
+        just re-solved) plan, i.e. whether the action is TVLQR on an optimal plan and not an extrapolation."""
 
     def provide_references(self, references):
         self._given = {r.task: r for r in references}
@@ -232,10 +235,19 @@ class ClosedLoopExpertAgent(Agent):
         return int(sum(e.resolves for e in self._experts))
 
     def _act(self, obs, deterministic):
+        from training.experts import state_from_obs
+
         if len(obs) != len(self._experts):
             raise ValueError(f"reset with {len(self._experts)} tasks but predict got {len(obs)} observations")
-        return np.concatenate([np.asarray(e.predict(o, deterministic=True)[0], dtype=np.float64).reshape(1, 1)
-                               for e, o in zip(self._experts, obs)])
+        out = np.empty((len(obs), 1))
+        trusted = np.empty(len(obs), dtype=bool)
+        for i, (e, o) in enumerate(zip(self._experts, obs)):
+            out[i, 0] = float(np.asarray(e.predict(o, deterministic=True)[0]).reshape(-1)[0])
+            plan = e.plan
+            x, k = state_from_obs(o[None], e.task.N, plan.x, plan.k0)
+            trusted[i] = e.deviation(x[0], int(min(k[0], e.task.N - 1)), plan) <= 1.0
+        self.last_trusted = trusted
+        return out
 
 
 def _accepts(fn, name: str) -> bool:

@@ -60,6 +60,9 @@ class DAggerConfig:
     """Refit from the previous round's weights (else from scratch)."""
     finetune_epochs: int = 100
     """Epochs of each refit after round 0."""
+    trusted_labels_only: bool = True
+    """Keep only the labels of states inside the closed-loop expert's trusted region (after its re-solve):
+    far from every plan its action is a saturated extrapolation of TVLQR, not an optimal action."""
 
     def __post_init__(self) -> None:
         if isinstance(self.bc, dict):
@@ -80,11 +83,12 @@ def beta_schedule(cfg: DAggerConfig) -> list[float]:
 
 
 def collect(env_id: str, tasks: Sequence[Task], actor, oracle, beta: float, references: Sequence[Any] | None = None,
-            rng: np.random.Generator | None = None) -> Demonstrations:
+            rng: np.random.Generator | None = None, trusted_only: bool = False) -> Demonstrations:
     """Roll out ``beta * oracle + (1 - beta) * actor`` on ``tasks`` (batched) and label every state with the oracle.
 
-    Returns the visited observations with the oracle's actions; ``source`` holds the rollouts' success rate
-    and the fraction of steps the oracle acted.
+    Returns the visited observations with the oracle's actions (with ``trusted_only``, only those where the
+    oracle's ``last_trusted`` flag is set); ``source`` holds the rollouts' success rate, the fraction of steps
+    the oracle acted and the fraction of labels kept.
     """
     import gymnasium as gym
 
@@ -103,7 +107,7 @@ def collect(env_id: str, tasks: Sequence[Task], actor, oracle, beta: float, refe
     success = np.zeros(n, dtype=bool)
     O, A, E = [], [], []
     frozen = obs.copy()
-    expert_steps = total_steps = 0
+    expert_steps = total_steps = n_labels = 0
     for _ in range(max(t.N for t in tasks) + 1):
         if done.all():
             break
@@ -116,9 +120,13 @@ def collect(env_id: str, tasks: Sequence[Task], actor, oracle, beta: float, refe
             a_l, _ = actor.predict(o_in)
             a = np.where(use[:, None], a_o, a_l)
         act = np.flatnonzero(~done)
-        O.append(obs[act])
-        A.append(a_o[act])
-        E.append(act)
+        labelled = act
+        if trusted_only and getattr(oracle, "last_trusted", None) is not None and len(oracle.last_trusted) == n:
+            labelled = act[oracle.last_trusted[act]]
+        n_labels += len(labelled)
+        O.append(obs[labelled])
+        A.append(a_o[labelled])
+        E.append(labelled)
         expert_steps += int(use[act].sum())
         total_steps += len(act)
         a = np.where(done[:, None], 0.0, a)
@@ -133,7 +141,8 @@ def collect(env_id: str, tasks: Sequence[Task], actor, oracle, beta: float, refe
     order = np.argsort(E, kind="stable")  # episode by episode, in time order
     return Demonstrations(np.concatenate(O)[order], np.concatenate(A)[order], E[order],
                           {"rollout_success": float(success.mean()), "beta": beta,
-                           "expert_step_fraction": expert_steps / max(1, total_steps), "episodes": n})
+                           "expert_step_fraction": expert_steps / max(1, total_steps), "episodes": n,
+                           "label_fraction": n_labels / max(1, total_steps)})
 
 
 def _oracle(cfg: DAggerConfig, env_id: str):
@@ -178,13 +187,15 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
 
             tasks = TaskSampler(passive_of(env_id)).sample_many(cfg.episodes_per_round, seed=bc.seed * 1000 + r)
             refs = optimal_references(tasks, env_id)
-        new = collect(env_id, [x.task for x in refs], agent, oracle, beta, refs, rng)
+        new = collect(env_id, [x.task for x in refs], agent, oracle, beta, refs, rng,
+                      trusted_only=cfg.trusted_labels_only and cfg.oracle == "closed-loop-expert")
         data = data.concat(new)
         rcfg = BCConfig(**{**asdict(refit), "seed": bc.seed + r})
         agent, h = fit_bc(data, rcfg, init=agent if cfg.finetune else None, kind="dagger")
         history.append({"round": r, "beta": beta, "samples": len(data), "new_samples": len(new),
                         "rollout_success": new.source["rollout_success"],
                         "expert_step_fraction": new.source["expert_step_fraction"],
+                        "label_fraction": new.source["label_fraction"],
                         "best_val_loss": h["best_val_loss"], "epochs_run": h["epochs_run"],
                         "wall_s": round(time.perf_counter() - t0, 2)})
     wall = time.perf_counter() - t0
