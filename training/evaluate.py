@@ -151,7 +151,8 @@ def _run_batch(agent, env_id: str, tasks: list[Task], refs: list, env_kwargs: di
             if term[i] or trunc[i]:
                 done[i] = True
                 frozen[i] = obs[i]
-                err = np.asarray(info["final_error"][i], dtype=np.float64)
+                err = np.asarray(info["final_error"][i], dtype=np.float64).copy()
+                err[~np.asarray(info["fixed"][i], dtype=bool)] = np.nan  # free (or implied) components: no error
                 bad = bool(info["overspeed"][i]) or bool(info["integration_failed"][i])
                 s = np.where(np.isnan(err), 0.0, np.abs(err) / tol)
                 scaled = math.inf if bad else float(np.max(s))

@@ -204,7 +204,7 @@ def generate(
     """
     t0 = time.perf_counter()
     cfg = config.checked()
-    out = Path(out)
+    out = Path(out).absolute()  # minari resolves relative dataset paths against its own root
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is not a directory")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
