@@ -1,0 +1,75 @@
+"""Final-value problems (issue 9, item 2): the expert (time reversal) against CasADi + IPOPT with the free initial
+components as free variables, the node-0 transversality residual, and the replay through ``gym.make`` from the
+solved initial state.
+
+    python benchmarks/final_value_check.py [--N 64]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from casadi_midpoint import solve_problem  # noqa: E402
+
+import rr_env  # noqa: E402
+from expert import Problem, solve  # noqa: E402
+from expert import formulation as fm  # noqa: E402
+from expert.final_value import env_task  # noqa: E402
+from rr_env.integrators import rollout  # noqa: E402
+
+PI = math.pi
+
+
+def node0_transversality(sol) -> float:
+    p = sol.problem
+    X = np.zeros((p.N + 1, 9))
+    X[:, :4] = sol.x
+    X[1:, 4] = np.cumsum(p.h * sol.u)
+    X[:, 5:] = sol.multipliers
+    z = np.hstack([0.5 * (X[0] + X[1]), (X[1] - X[0]) / p.h])[None]
+    g = fm.gradient(fm.coefficients(p.params, p.passive), z)[0]
+    r = -g[9:] + 0.5 * p.h * g[:9]
+    return float(max(abs(r[i]) for i, v in enumerate(p.x0) if v is None))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--N", type=int, default=64)
+    a = ap.parse_args(argv)
+    cases = [("elbow, dtheta1(0) free", Problem("elbow", (0, -PI / 2, None, 0), (PI / 2, -PI / 2, 0, 0), N=a.N)),
+             ("shoulder, theta1(0), dtheta1(0) free", Problem("shoulder", (None, 0, None, 0), (0.3, PI, 0, 0), N=a.N))]
+    print("| case | expert J | x(0) | certificate | node-0 transversality | IPOPT J (from expert + 0.05) | IPOPT J (line start) | "
+          "env replay error |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, p in cases:
+        sol = solve(p)
+        r1 = solve_problem(p, x_guess=sol.x + 0.05, u_guess=sol.u * 1.1)
+        r2 = solve_problem(p)
+        imposed = [i for i in range(4) if i not in sol.implied]
+        try:
+            env = gym.make(rr_env.ENV_IDS[p.passive], task=env_task(sol))
+        except ValueError as exc:
+            # passive shoulder: the env checks the target against the continuous dynamics' conserved momentum,
+            # which the midpoint map keeps only to O(h^2); the solved x(0) misses it by about that much
+            err_text = f"env rejects the task ({str(exc).split(':')[1].strip()[:40]}...); rollout " + \
+                f"{float(np.max(np.abs(rollout(p.params, p.passive, sol.x[0], sol.u, p.h)[-1, imposed] - np.array(p.xf)[imposed]))):.1e}"
+        else:
+            env.reset(seed=0)
+            for u in sol.u:
+                *_, info = env.step(np.array([u / env.unwrapped.max_torque], dtype=np.float64))
+            err_text = f"{float(np.max(np.abs(np.asarray(info['final_error'])[imposed]))):.1e}"
+        x0 = ", ".join(f"{v:.6f}" for v in sol.x[0])
+        print(f"| {name} | {sol.cost:.6f} | ({x0}) | {sol.local_minimum} | {node0_transversality(sol):.1e} | "
+              f"{r1.cost:.6f} ({r1.status}) | {r2.cost:.6f} ({r2.status}) | {err_text} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
