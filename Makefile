@@ -33,7 +33,7 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
 
-## Benchmarks (environment speed, integrator accuracy, expert vs CasADi+IPOPT, convergence order, expert JIT start-up).
+## Every benchmark of benchmarks/ (the README's figures): env speed, integrators, expert vs CasADi+IPOPT, datasets, issue-9 classes.
 ## The expert's run single-threaded BLAS (OMP_NUM_THREADS=1): on a shared machine threaded BLAS oversubscribes the cores.
 bench: $(STAMP)
 	$(PY) benchmarks/bench_env.py --markdown --compile-time
@@ -43,7 +43,13 @@ bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(PY) benchmarks/expert_profile.py
 	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_expert.py --n 200
 	$(PY) benchmarks/bench_datasets.py --all
+	OMP_NUM_THREADS=1 $(PY) benchmarks/physical_arms.py
+	$(PY) benchmarks/replay_accuracy.py
+	OMP_NUM_THREADS=1 $(PY) benchmarks/certificate_cost.py --N 32 64 128 --repeat 20
+	OMP_NUM_THREADS=1 $(PY) benchmarks/certificate_survey.py --N 64 --starts 16 --tasks 20
+	OMP_NUM_THREADS=1 $(PY) benchmarks/free_time_curve.py --N 64 --w 1e3 1e4 1e5 --out $(OUT)/free_time
 	OMP_NUM_THREADS=1 $(PY) benchmarks/torque_limits.py --out $(OUT)/limits
+	OMP_NUM_THREADS=1 $(PY) benchmarks/final_value_check.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache
