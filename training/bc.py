@@ -17,6 +17,10 @@ Saved in ``--out``: ``agent.json`` (kind, env, feature set), ``model.pt`` (weigh
 
 from __future__ import annotations
 
+from training._extras import require
+
+require('torch', 'minari', by='training.bc')
+
 import json
 import math
 import time

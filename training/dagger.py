@@ -23,6 +23,10 @@ entry per round: beta, aggregated samples, validation loss, the rollouts' succes
 
 from __future__ import annotations
 
+from training._extras import require
+
+require('torch', 'minari', by='training.dagger')
+
 import json
 import math
 import time

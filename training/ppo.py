@@ -28,6 +28,10 @@ latest), ``tb/`` (TensorBoard: SB3's ``train/``, ``rollout/`` and this module's 
 
 from __future__ import annotations
 
+from training._extras import require
+
+require('torch', 'stable_baselines3', by='training.ppo')
+
 import json
 import math
 import re

@@ -26,6 +26,10 @@ the episode through the env, with its terminal term computed at the last valid s
 
 from __future__ import annotations
 
+from training._extras import require
+
+require('stable_baselines3', by='training.wrappers')
+
 import math
 from dataclasses import asdict, dataclass
 from typing import Any
