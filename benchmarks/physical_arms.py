@@ -18,7 +18,7 @@ cost recomputed).  Arm ``i`` belongs to category ``i % 4``, drawn with ``numpy.r
 | point masses | as random | as random | r_i = l_i U[0.5, 1] | 0 |
 | heavy second link | m2 = m1 x logU[3, 30] | as random | as random | as random |
 
-    python benchmarks/physical_arms.py [--n 40] [--seed 0] [--passive elbow shoulder] [--markdown]
+    python benchmarks/physical_arms.py [--n 40] [--seed 0] [--passive elbow shoulder]
 """
 
 from __future__ import annotations
