@@ -20,23 +20,16 @@ from casadi_midpoint import solve_problem  # noqa: E402
 
 import rr_env  # noqa: E402
 from expert import Problem, solve  # noqa: E402
-from expert import formulation as fm  # noqa: E402
-from expert.final_value import env_task  # noqa: E402
+from expert.final_value import env_task, node0_transversality  # noqa: E402
 from rr_env.integrators import rollout  # noqa: E402
 
 PI = math.pi
 
 
-def node0_transversality(sol) -> float:
-    p = sol.problem
-    X = np.zeros((p.N + 1, 9))
-    X[:, :4] = sol.x
-    X[1:, 4] = np.cumsum(p.h * sol.u)
-    X[:, 5:] = sol.multipliers
-    z = np.hstack([0.5 * (X[0] + X[1]), (X[1] - X[0]) / p.h])[None]
-    g = fm.gradient(fm.coefficients(p.params, p.passive), z)[0]
-    r = -g[9:] + 0.5 * p.h * g[:9]
-    return float(max(abs(r[i]) for i, v in enumerate(p.x0) if v is None))
+def _free_residual(sol) -> float:
+    """Largest node-0 transversality residual over the free initial components."""
+    r = node0_transversality(sol)
+    return float(max(abs(r[i]) for i, v in enumerate(sol.problem.x0) if v is None))
 
 
 def main(argv=None) -> int:
@@ -66,7 +59,7 @@ def main(argv=None) -> int:
                 *_, info = env.step(np.array([u / env.unwrapped.max_torque], dtype=np.float64))
             err_text = f"{float(np.max(np.abs(np.asarray(info['final_error'])[imposed]))):.1e}"
         x0 = ", ".join(f"{v:.6f}" for v in sol.x[0])
-        print(f"| {name} | {sol.cost:.6f} | ({x0}) | {sol.local_minimum} | {node0_transversality(sol):.1e} | "
+        print(f"| {name} | {sol.cost:.6f} | ({x0}) | {sol.local_minimum} | {_free_residual(sol):.1e} | "
               f"{r1.cost:.6f} ({r1.status}) | {r2.cost:.6f} ({r2.status}) | {err_text} |")
     return 0
 

@@ -120,3 +120,21 @@ def env_task(sol) -> Task:
     problem's target, T and N (for a final-value problem the way to replay it in ``gym.make(..., task=...)``)."""
     p = sol.problem
     return Task(x0=tuple(float(v) for v in sol.x[0]), xf=p.xf, T=p.T, N=p.N)
+
+
+def node0_transversality(sol) -> np.ndarray:
+    """``-G_X'(0) + h/2 G_X(0)`` of the original (not reversed) hat-function system on the first interval (9,).
+
+    The components of a free initial state must vanish there (the transversality conditions at t = 0); a check
+    of a solved final-value problem that does not go through the time reversal.
+    """
+    from expert import formulation as fm
+
+    p = sol.problem
+    X = np.zeros((p.N + 1, 9))
+    X[:, :4] = sol.x
+    X[1:, 4] = np.cumsum(p.h * sol.u)
+    X[:, 5:] = sol.multipliers
+    z = np.hstack([0.5 * (X[0] + X[1]), (X[1] - X[0]) / p.h])[None]
+    g = fm.gradient(fm.coefficients(p.params, p.passive), z)[0]
+    return -g[9:] + 0.5 * p.h * g[:9]

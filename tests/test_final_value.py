@@ -16,8 +16,7 @@ import pytest
 import expert.__main__ as expert_cli
 import rr_env
 from expert import Problem, Solution, solve
-from expert import formulation as fm
-from expert.final_value import env_task, reverse
+from expert.final_value import env_task, node0_transversality, reverse
 from rr_env.integrators import rollout
 
 PI = math.pi
@@ -36,18 +35,6 @@ def cm():
     return mod
 
 
-def _node0_transversality(sol):
-    """``-G_X'(0) + h/2 G_X(0)`` of the original (not reversed) hat-function system on the first interval."""
-    p = sol.problem
-    X = np.zeros((p.N + 1, 9))
-    X[:, :4] = sol.x
-    X[1:, 4] = np.cumsum(p.h * sol.u)
-    X[:, 5:] = sol.multipliers
-    z = np.hstack([0.5 * (X[0] + X[1]), (X[1] - X[0]) / p.h])[None]
-    g = fm.gradient(fm.coefficients(p.params, p.passive), z)[0]
-    return -g[9:] + 0.5 * p.h * g[:9]
-
-
 @pytest.mark.parametrize("p", [ELBOW, SHOULDER], ids=["elbow", "shoulder"])
 def test_final_value_problem_meets_transversality_at_t0_and_ipopt(p, cm):
     sol = solve(p)
@@ -55,7 +42,7 @@ def test_final_value_problem_meets_transversality_at_t0_and_ipopt(p, cm):
     free = [i for i, v in enumerate(p.x0) if v is None]
     fixed = [i for i, v in enumerate(p.x0) if v is not None]
     np.testing.assert_allclose(sol.x[0, fixed], np.array(p.x0, dtype=object)[fixed].astype(float), atol=1e-12)
-    r0 = _node0_transversality(sol)
+    r0 = node0_transversality(sol)
     assert np.max(np.abs(r0[free])) < 1e-8 * (1 + np.max(np.abs(sol.u)))
     # replayed forwards from the solved initial state it reaches the target
     X = rollout(p.params, p.passive, sol.x[0], sol.u, p.h)
