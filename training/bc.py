@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from training._extras import require
 
-require('torch', 'minari', by='training.bc')
+require("torch", "minari", by="training.bc")
 
 import json
 import math

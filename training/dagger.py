@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from training._extras import require
 
-require('torch', 'minari', by='training.dagger')
+require("torch", "minari", by="training.dagger")
 
 import json
 import math

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from training._extras import require
 
-require('torch', 'stable_baselines3', by='training.ppo')
+require("torch", "stable_baselines3", by="training.ppo")
 
 import json
 import math

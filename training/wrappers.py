@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from training._extras import require
 
-require('stable_baselines3', by='training.wrappers')
+require("stable_baselines3", by="training.wrappers")
 
 import math
 from dataclasses import asdict, dataclass

@@ -15,7 +15,7 @@ Modules: :mod:`training.datasets.generate` (the procedure, files and ids), :mod:
 
 from training._extras import require
 
-require('minari', 'h5py', by='training.datasets')
+require("minari", "h5py", by="training.datasets")
 
 from training.datasets.generate import GenerateConfig, GenerateSummary, default_dataset_id, generate
 from training.datasets.storage import EPISODE_META_KEYS, episode_metadata, load_npz, npz_path
