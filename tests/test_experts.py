@@ -141,3 +141,33 @@ def test_batched_predict_equals_rowwise_and_errors(shoulder):
         cl.predict(np.zeros((2, 17)))
     with pytest.raises(ValueError, match="unknown env id"):
         ClosedLoopExpert("NoSuch-v0")
+
+
+def test_resolving_expert_labels_a_state_off_the_plan_with_the_optimum_posed_there(shoulder):
+    """The DAgger oracle's action from an off-plan state is the first control of the optimum from that state
+    (same function of the state as the demonstrations); the closed-loop expert's TVLQR action is not."""
+    from training.agents import ClosedLoopExpertAgent, ResolvingExpertAgent
+    from training.suites import OptimalReference
+
+    task, sol = shoulder
+    env_id = "RRPassiveShoulder-v0"
+    env = gym.make(env_id)
+    obs, _ = env.reset(options={"task": task})
+    k = 10
+    for j in range(k):
+        obs, *_ = env.step(np.array([sol.u[j] / 400.0 + (0.002 if j == 0 else 0.0)], dtype=np.float32))
+    x = env.unwrapped.state.copy()
+    rest = solve(Problem("shoulder", tuple(x), task.xf, task.T - k * task.dt, task.N - k, P))
+    assert rest.success
+    ref = OptimalReference(task=task, J_star=sol.cost, u_star=np.asarray(sol.u), success=True,
+                           peak_torque=float(np.abs(sol.u).max()))
+    actions = {}
+    for cls in (ResolvingExpertAgent, ClosedLoopExpertAgent):
+        agent = cls(env_id)
+        agent.provide_references([ref])
+        agent.reset(task)
+        actions[cls.name] = float(agent.predict(obs[None])[0][0, 0]) * 400.0
+        trusted = bool(agent.last_trusted[0])
+    assert actions["resolving-expert"] == pytest.approx(rest.u[0], rel=1e-5, abs=1e-4)
+    assert abs(actions["closed-loop-expert"] - rest.u[0]) > 1e-3 * max(1.0, abs(rest.u[0]))
+    assert trusted  # the closed-loop expert is inside its trusted region here: its label would be kept

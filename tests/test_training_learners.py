@@ -10,10 +10,10 @@ import torch
 import rr_env
 from rr_env import TaskSampler
 from training import load_agent
-from training.bc import BCConfig, demonstrations_from_references, train_bc
+from training.bc import BCConfig, demonstrations_from_references, fit_bc, step_weights, train_bc
 from training.dagger import DAggerConfig, beta_schedule, train_dagger
 from training.evaluate import evaluate_suite
-from training.features import angle_errors, features
+from training.features import angle_errors, features, mirror_observations
 from training.suites import optimal_references
 from training.wrappers import RewardConfig, ShapedReward, VecShapedReward, potential
 
@@ -93,6 +93,50 @@ def test_features_give_wrapped_angle_errors():
     assert e[0, 0] == 0.0  # theta1 free for the shoulder sampler
     assert e[0, 1] == pytest.approx(rr_env.tasks.wrap_angle(x[1] - task.xf[1]), abs=1e-5)
     assert features(obs).shape == (26,)
+
+
+@pytest.mark.parametrize("env_id", ["RRPassiveShoulder-v0", "RRPassiveElbow-v0"])
+def test_mirrored_rollout_is_the_rollout_of_the_mirrored_task(env_id):
+    """The reflection (theta, dtheta, u) -> (-theta, -dtheta, -u) maps env rollouts to env rollouts, same energy."""
+    env = gym.make(env_id)
+    obs, info = env.reset(seed=5)
+    task = info["task"]
+    acts = np.random.default_rng(0).uniform(-0.05, 0.05, size=(task.N, 1)).astype(np.float32)
+    runs = []
+    for t, sign in ((task, 1.0), (rr_env.Task(tuple(-v for v in task.x0), tuple(None if v is None else -v for v in task.xf),
+                                                task.T, task.N), -1.0)):
+        obs, _ = env.reset(options={"task": t})
+        O = [obs]
+        for a in acts:
+            obs, _, term, trunc, info = env.step(sign * a)
+            O.append(obs)
+        runs.append((np.array(O), info["energy"]))
+    mo, ma = mirror_observations(runs[0][0], acts[:1].repeat(len(runs[0][0]), 0))
+    assert np.array_equal(mo, runs[1][0]) and np.array_equal(ma[:, 0], -acts[0, 0].repeat(len(mo)))
+    assert runs[0][1] == runs[1][1] > 0
+    # the features of the reflection are those of the reflected state (errors flip sign, |errors| stay)
+    f0, f1 = features(runs[0][0], "invariant"), features(mo, "invariant")
+    assert np.allclose(np.abs(f0), np.abs(f1), atol=1e-6) and not np.allclose(f0, f1)
+
+
+def test_step_weights_mark_the_last_steps_of_each_episode(refs):
+    demos = demonstrations_from_references(ENV, refs)
+    w = step_weights(demos.obs, 4, 20.0)
+    per_episode = w[:, 0].reshape(8, 64)
+    assert np.all(per_episode[:, -4:] == 20.0) and np.all(per_episode[:, :-4] == 1.0)
+    assert np.all(step_weights(demos.obs, 4, 1.0) == 1.0)
+    with pytest.raises(ValueError, match="final_steps_weight"):
+        BCConfig(final_steps_weight=0.0)
+
+
+def test_bc_mirror_doubles_the_training_split(refs):
+    demos = demonstrations_from_references(ENV, refs)
+    cfg = dict(env_id=ENV, hidden=(16,), epochs=2, patience=2)
+    _, plain = fit_bc(demos, BCConfig(**cfg))
+    _, mirrored = fit_bc(demos, BCConfig(**cfg, mirror=True))
+    assert mirrored["train_steps"] == 2 * plain["train_steps"] and mirrored["val_steps"] == plain["val_steps"]
+    with pytest.raises(ValueError, match="shape"):
+        mirror_observations(demos.obs[0], demos.actions[:1])
 
 
 def test_shaping_telescopes_and_vec_matches_single_env():

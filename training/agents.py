@@ -17,6 +17,7 @@ torque ``u / max_torque`` of the env ``env_id`` with its default ``max_torque``.
 | ``"random"`` | :class:`RandomAgent` | uniform actions in [-1, 1] (seeded) |
 | ``"open-loop-expert"`` | :class:`OpenLoopExpertAgent` | replays the optimal controls u* of a cold expert solve, step by step |
 | ``"closed-loop-expert"`` | :class:`ClosedLoopExpertAgent` | ``training.experts.ClosedLoopExpert`` (TVLQR around u*, re-solving) |
+| ``"resolving-expert"`` | :class:`ResolvingExpertAgent` | re-solves the rest of the task from every state: the optimal feedback u*(x, t) (DAgger's oracle) |
 | a directory | BC, DAgger (:mod:`training.bc`), PPO (:mod:`training.ppo`) | a trained agent saved with ``agent.json`` |
 
 Expert agents take the optimal references of the evaluator (:meth:`Agent.provide_references`) so that the
@@ -33,7 +34,8 @@ import numpy as np
 
 from rr_env import Task
 
-__all__ = ["Agent", "ZeroAgent", "RandomAgent", "OpenLoopExpertAgent", "ClosedLoopExpertAgent", "BUILTIN_AGENTS",
+__all__ = ["Agent", "ZeroAgent", "RandomAgent", "OpenLoopExpertAgent", "ClosedLoopExpertAgent", "ResolvingExpertAgent",
+           "BUILTIN_AGENTS",
            "load_agent", "as_task_list", "step_index"]
 
 
@@ -250,6 +252,48 @@ class ClosedLoopExpertAgent(Agent):
         return out
 
 
+class ResolvingExpertAgent(ClosedLoopExpertAgent):
+    """The optimal feedback ``u*(x, t)``: from every state it re-solves the rest of the task and acts by its first
+    optimal control (model-predictive, shrinking horizon), so every label is the optimum of the problem posed at
+    that state.
+
+    This is the consistent DAgger oracle.  The closed-loop expert's TVLQR, with its running tracking weights,
+    acts differently from the optimum off the plan, so its labels and the demonstrations' disagree near the plan
+    (measured: one DAgger round with those labels took the passive-shoulder BC agent from 43 % to 7 % success;
+    see the README's benchmark section).  Implementation: ``ClosedLoopExpert`` with no running weights and a
+    trusted region of ``1e-6`` rad / ``1e-5`` rad/s, so it re-solves (warm-started from the previous plan)
+    whenever the state is not on the plan; with fewer than ``MIN_RESOLVE_STEPS`` steps left it acts by TVLQR with
+    the terminal weight only around the last re-solved plan.  ``last_trusted`` marks the rows whose action is
+    a successful re-solve's, or (in the last steps) TVLQR within the closed-loop expert's default region.
+    """
+
+    name = "resolving-expert"
+    ANGLE_SCALE = 1e-6
+    VELOCITY_SCALE = 1e-5
+
+    def __init__(self, env_id: str, **expert_kwargs: Any) -> None:
+        from training.experts import TVLQRWeights
+
+        expert_kwargs.setdefault("weights", TVLQRWeights(q_angle=0.0, q_velocity=0.0, angle_scale=self.ANGLE_SCALE,
+                                                         velocity_scale=self.VELOCITY_SCALE))
+        super().__init__(env_id, **expert_kwargs)
+
+    def _act(self, obs, deterministic):
+        from training.experts import MIN_RESOLVE_STEPS, TVLQRWeights, state_from_obs
+
+        out = super()._act(obs, deterministic)
+        default = TVLQRWeights()
+        for i, (e, o) in enumerate(zip(self._experts, obs)):
+            if self.last_trusted[i]:
+                continue
+            x, k = state_from_obs(o[None], e.task.N, e.plan.x, e.plan.k0)
+            k = int(min(k[0], e.task.N - 1))
+            if e.task.N - k < MIN_RESOLVE_STEPS:
+                dx = np.abs(x[0] - e.plan.x[min(max(k - e.plan.k0, 0), e.plan.x.shape[0] - 1)])
+                self.last_trusted[i] = bool(np.all(dx[:2] <= default.angle_scale) and np.all(dx[2:] <= default.velocity_scale))
+        return out
+
+
 def _accepts(fn, name: str) -> bool:
     import inspect
 
@@ -260,7 +304,7 @@ def _accepts(fn, name: str) -> bool:
 
 
 BUILTIN_AGENTS = {"zero": ZeroAgent, "random": RandomAgent, "open-loop-expert": OpenLoopExpertAgent,
-                  "closed-loop-expert": ClosedLoopExpertAgent}
+                  "closed-loop-expert": ClosedLoopExpertAgent, "resolving-expert": ResolvingExpertAgent}
 
 
 def load_agent(path_or_name: str | Path, env_id: str | None = None, **kwargs: Any) -> Agent:

@@ -62,11 +62,25 @@ class BCConfig:
     """Early stopping: epochs without a better validation loss."""
     seed: int = 0
     """Seed of the split, the initialisation and the minibatches."""
+    final_steps: int = 4
+    """The last control steps of an episode whose samples get ``final_steps_weight`` in the loss."""
+    final_steps_weight: float = 1.0
+    """Loss weight of the last ``final_steps`` steps (others 1).  The final state is decided there: with two
+    steps left the two remaining controls must cancel the deviation accumulated so far (a high-gain, deadbeat
+    correction), and a uniform loss spends ~3 % of its weight on them."""
+    mirror: bool = False
+    """Add the reflection of every training step (:func:`training.features.mirror_observations`: optimal for the
+    reflected task); the validation episodes stay as they are."""
 
     def __post_init__(self) -> None:
         self.hidden = tuple(int(h) for h in self.hidden)
         if self.activation not in ("silu", "tanh", "relu"):
             raise ValueError(f"BCConfig.activation must be silu, tanh or relu, got {self.activation!r}")
+        if isinstance(self.final_steps_weight, bool) or not (math.isfinite(self.final_steps_weight)
+                                                             and self.final_steps_weight > 0):
+            raise ValueError(f"BCConfig.final_steps_weight must be a positive number, got {self.final_steps_weight!r}")
+        if int(self.final_steps) < 1:
+            raise ValueError(f"BCConfig.final_steps must be >= 1, got {self.final_steps!r}")
         if not 0.0 < self.val_fraction < 1.0:
             raise ValueError(f"BCConfig.val_fraction must be in (0, 1), got {self.val_fraction!r}")
         for k in ("epochs", "batch_size", "patience"):
@@ -222,6 +236,23 @@ class MLPAgent(Agent):
         return cls(meta["env_id"], net, meta["feature_kind"], ck["hidden"], ck["activation"], meta["kind"], extra)
 
 
+def step_weights(obs: np.ndarray, final_steps: int, weight: float) -> np.ndarray:
+    """Per-sample loss weights ``(M, 1)``: ``weight`` where at most ``final_steps`` control steps are left, else 1.
+
+    The steps left are ``obs[:, 16] * N`` (time-left fraction times the env's N); N is read from the data as
+    ``1 / (smallest positive time-left fraction)``, the last step of an episode, so ``obs`` must come from
+    whole episodes of one env (as demonstrations and DAgger rollouts do).
+    """
+    o = np.asarray(obs, dtype=np.float64)
+    w = np.ones((len(o), 1), dtype=np.float32)
+    frac = o[:, 16] if len(o) else o[:, :0]
+    if weight == 1.0 or not np.any(frac > 0):
+        return w
+    n_steps = round(1.0 / frac[frac > 0].min())
+    w[np.rint(frac * n_steps) <= final_steps, 0] = weight
+    return w
+
+
 def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, kind: str = "bc",
            progress: bool = False) -> tuple[MLPAgent, dict]:
     """Fit the MLP to ``demos`` (episode-wise validation split, early stopping); returns the agent and the history.
@@ -231,7 +262,7 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
     torch = _torch()
     from tqdm import tqdm
 
-    from training.features import features
+    from training.features import features, mirror_observations
 
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
@@ -243,8 +274,14 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
     is_val = np.array([e in val_eps for e in demos.episode])
     X = features(demos.obs, cfg.feature_kind)
     Y = demos.actions.astype(np.float32)
-    Xt, Yt = torch.as_tensor(X[~is_val]), torch.as_tensor(Y[~is_val])
-    Xv, Yv = torch.as_tensor(X[is_val]), torch.as_tensor(Y[is_val])
+    W = step_weights(demos.obs, cfg.final_steps, cfg.final_steps_weight)
+    Xtr, Ytr, Wtr = X[~is_val], Y[~is_val], W[~is_val]
+    if cfg.mirror:
+        mo, ma = mirror_observations(demos.obs[~is_val], Ytr)
+        Xtr, Ytr = np.concatenate([Xtr, features(mo, cfg.feature_kind)]), np.concatenate([Ytr, ma])
+        Wtr = np.concatenate([Wtr, Wtr])
+    Xt, Yt, Wt = torch.as_tensor(Xtr), torch.as_tensor(Ytr), torch.as_tensor(Wtr / Wtr.mean())
+    Xv, Yv, Wv = torch.as_tensor(X[is_val]), torch.as_tensor(Y[is_val]), torch.as_tensor(W[is_val] / W[is_val].mean())
     if init is not None:
         net = MLPPolicy.build(X.shape[1], init.hidden, init.activation)
         net.load_state_dict(init.net.state_dict())
@@ -271,7 +308,7 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
         tot = 0.0
         for s in range(0, n, cfg.batch_size):
             idx = perm[s: s + cfg.batch_size]
-            loss = torch.mean((net(Xt[idx]) - ynorm(Yt[idx])) ** 2)
+            loss = torch.mean(Wt[idx] * (net(Xt[idx]) - ynorm(Yt[idx])) ** 2)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -279,7 +316,7 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
         sched.step()
         net.eval()
         with torch.no_grad():
-            vl = float(torch.mean((net(Xv) - ynorm(Yv)) ** 2))
+            vl = float(torch.mean(Wv * (net(Xv) - ynorm(Yv)) ** 2))
         hist["train_loss"].append(tot / n)
         hist["val_loss"].append(vl)
         bar.set_postfix(train=f"{tot / n:.2e}", val=f"{vl:.2e}")

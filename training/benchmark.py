@@ -27,6 +27,7 @@ import json
 import math
 import os
 import platform
+import shutil
 import subprocess
 import time
 from dataclasses import asdict, dataclass, field
@@ -39,7 +40,7 @@ __all__ = ["BenchmarkConfig", "load_config", "run_benchmark", "bootstrap_ci", "r
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 LEARNED = ("bc", "dagger", "ppo")
-BASELINES = ("zero", "random", "open-loop-expert", "closed-loop-expert")
+BASELINES = ("zero", "random", "open-loop-expert", "closed-loop-expert", "resolving-expert")
 
 
 @dataclass
@@ -134,6 +135,25 @@ def _merge(base: dict, over: dict | None) -> dict:
     return out
 
 
+def _initial_bc(job: dict, demos, bc_cfg) -> str:
+    """DAgger's round 0 is the BC agent of the same seed: the BC job's if it has finished, else fitted here and
+    put where the BC job finds it (written to a temporary directory and renamed, so that a BC job running at
+    the same time never reads a partial agent; if the rename loses the race, this job's copy is used)."""
+    from training.bc import train_bc
+
+    bc_dir = Path(job["bc_agent_dir"])
+    if (bc_dir / "agent.json").exists():
+        return str(bc_dir)
+    tmp = bc_dir.with_name(f".{bc_dir.name}.dagger-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    train_bc(demos, bc_cfg, tmp)
+    try:
+        os.rename(tmp, bc_dir)
+    except OSError:
+        return str(tmp)
+    return str(bc_dir)
+
+
 def _job(job: dict) -> dict:
     """Train (learned) or build (baseline) one agent, evaluate it on the suite, write its eval JSON."""
     import torch
@@ -173,7 +193,7 @@ def _job(job: dict) -> dict:
                           "epochs_run": hist["epochs_run"]}
             else:
                 refs = references_from_minari(ds_id, env, ds_path)
-                dcfg = DAggerConfig(bc=bc_cfg, **job["dagger"])
+                dcfg = DAggerConfig(bc=bc_cfg, **{**job["dagger"], "initial": _initial_bc(job, demos, bc_cfg)})
                 agent, hist = train_dagger(demos, dcfg, refs, agent_dir)
                 budget = {"samples": hist["samples"], "demonstration_samples": len(demos),
                           "wall_s": round(hist["wall_s"], 1), "rounds": hist["rounds"]}
@@ -348,6 +368,7 @@ def _jobs(cfg: BenchmarkConfig, out: Path, datasets: dict) -> list[dict]:
             for seed in cfg.seeds:
                 jobs.append({"out": str(out), "env": env, "kind": kind, "seed": int(seed),
                              "agent_dir": str(_agent_dir(out, env, kind, seed, first)),
+                             "bc_agent_dir": str(_agent_dir(out, env, "bc", seed, first)),
                              "eval_path": str(_eval_path(out, env, kind, seed, first)),
                              "suite_tasks": cfg.suite_tasks, "bc": bc, "dagger": dagger, "ppo": ppo_env,
                              "datasets_path": str(out / "datasets"), "dataset_id": datasets.get(env)})

@@ -11,10 +11,13 @@ probability ``beta_r``) on ``episodes_per_round`` training tasks, labels *every 
 oracle's action there, aggregates the labelled states with all earlier data, and refits (fine-tuning the
 previous network by default).  ``beta_r = beta0 * beta_decay^(r - 1)``.
 
-The oracle is :class:`training.agents.ClosedLoopExpertAgent` (``training.experts.ClosedLoopExpert``): it
-follows the rolled-out trajectory and acts from whatever state the mixture reaches (TVLQR around the optimal
-trajectory, re-solving the rest of the task when the state leaves the region where TVLQR holds), which is
-what makes its labels right off the optimal trajectory.  Training tasks come from the demonstrations
+The oracle (``oracle``) is by default :class:`training.agents.ResolvingExpertAgent`: from every state the
+mixture reaches it re-solves the rest of the task (warm-started from its previous plan) and labels the state
+with the first optimal control, so every label is the optimum of the problem posed at that state, the same
+function of the state as the demonstrations.  The closed-loop expert (``"closed-loop-expert"``: TVLQR with
+running tracking weights around the plan, re-solving only outside a trusted region) keeps the arm on the plan
+but its labels off the plan are not the optimum's, and one round of them made the agent worse (README,
+benchmark section); it is kept for ablations, as is the time-indexed ``"open-loop-expert"``.  Training tasks come from the demonstrations
 (``task_source="dataset"``, their optimal solutions known) or fresh draws of the env's sampler.
 
 Saved like BC (``agent.json`` with kind ``"dagger"``, ``model.pt``, ``config.json``, ``history.json`` with one
@@ -42,6 +45,10 @@ from training.bc import BCConfig, Demonstrations, MLPAgent, fit_bc
 __all__ = ["DAggerConfig", "collect", "train_dagger", "beta_schedule"]
 
 
+ORACLES = ("resolving-expert", "closed-loop-expert", "open-loop-expert")
+"""DAgger's oracles (built-in agents of :mod:`training.agents`)."""
+
+
 @dataclass
 class DAggerConfig:
     """DAgger settings (the per-round fit uses ``bc``; ``finetune_epochs`` replaces its epochs after round 0)."""
@@ -56,8 +63,10 @@ class DAggerConfig:
     """Expert probability of round 1."""
     beta_decay: float = 0.5
     """beta_r = beta0 * beta_decay^(r - 1)."""
-    oracle: str = "closed-loop-expert"
-    """``"closed-loop-expert"`` (default) or ``"open-loop-expert"`` (time-indexed u*, for ablations)."""
+    oracle: str = "resolving-expert"
+    """``"resolving-expert"`` (default: the optimum re-solved from every visited state), ``"closed-loop-expert"``
+    (TVLQR with tracking weights near the plan: inconsistent labels, for ablations) or ``"open-loop-expert"``
+    (time-indexed u*, for ablations)."""
     task_source: str = "dataset"
     """``"dataset"``: the demonstrations' tasks (their references known); ``"sampler"``: fresh tasks (cold solves)."""
     finetune: bool = True
@@ -65,14 +74,18 @@ class DAggerConfig:
     finetune_epochs: int = 100
     """Epochs of each refit after round 0."""
     trusted_labels_only: bool = True
-    """Keep only the labels of states inside the closed-loop expert's trusted region (after its re-solve):
-    far from every plan its action is a saturated extrapolation of TVLQR, not an optimal action."""
+    """Keep only the labels the oracle marks as trusted (``last_trusted``): for the re-solving expert, successful
+    re-solves (and TVLQR close to the plan in the last steps); for the closed-loop expert, states inside its
+    trusted region (after its re-solve).  Elsewhere the action is a saturated extrapolation of TVLQR."""
+    initial: str | None = None
+    """Directory of a trained BC agent to start from (round 0), instead of fitting one (the benchmark passes the
+    BC agent of the same seed, which is what round 0 would fit)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.bc, dict):
             self.bc = BCConfig(**self.bc)
-        if self.oracle not in ("closed-loop-expert", "open-loop-expert"):
-            raise ValueError(f"DAggerConfig.oracle must be closed-loop-expert or open-loop-expert, got {self.oracle!r}")
+        if self.oracle not in ORACLES:
+            raise ValueError(f"DAggerConfig.oracle must be one of {', '.join(ORACLES)}, got {self.oracle!r}")
         if self.task_source not in ("dataset", "sampler"):
             raise ValueError(f"DAggerConfig.task_source must be dataset or sampler, got {self.task_source!r}")
         if not (0.0 <= self.beta0 <= 1.0 and 0.0 <= self.beta_decay <= 1.0):
@@ -150,9 +163,9 @@ def collect(env_id: str, tasks: Sequence[Task], actor, oracle, beta: float, refe
 
 
 def _oracle(cfg: DAggerConfig, env_id: str):
-    from training.agents import ClosedLoopExpertAgent, OpenLoopExpertAgent
+    from training.agents import BUILTIN_AGENTS
 
-    return ClosedLoopExpertAgent(env_id) if cfg.oracle == "closed-loop-expert" else OpenLoopExpertAgent(env_id)
+    return BUILTIN_AGENTS[cfg.oracle](env_id)
 
 
 def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[Any] | None = None,
@@ -172,9 +185,20 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     t0 = time.perf_counter()
     if cfg.task_source == "dataset" and not references:
         raise ValueError("task_source='dataset' needs the references (tasks and optimal solves) of the demonstrations")
-    agent, h0 = fit_bc(demos, bc, kind="dagger", progress=progress)
+    if cfg.initial is not None:
+        from training.bc import MLPAgent
+
+        agent = MLPAgent.load(cfg.initial)
+        if agent.env_id != env_id:
+            raise ValueError(f"DAggerConfig.initial {cfg.initial!r} was trained on {agent.env_id!r}, not {env_id!r}")
+        agent.kind = agent.name = "dagger"
+        t0 -= float(agent.meta.get("wall_s") or 0.0)  # the initial BC fit is part of DAgger's training time
+        bc_hist = Path(cfg.initial, "history.json")
+        h0 = json.loads(bc_hist.read_text()) if bc_hist.is_file() else {"best_val_loss": None, "epochs_run": None}
+    else:
+        agent, h0 = fit_bc(demos, bc, kind="dagger", progress=progress)
     history = [{"round": 0, "beta": None, "samples": len(demos), "best_val_loss": h0["best_val_loss"],
-                "epochs_run": h0["epochs_run"], "wall_s": round(time.perf_counter() - t0, 2)}]
+                "epochs_run": h0["epochs_run"], "initial": cfg.initial, "wall_s": round(time.perf_counter() - t0, 2)}]
     oracle = _oracle(cfg, env_id)
     rng = np.random.default_rng([bc.seed, 1])
     data = demos
@@ -192,7 +216,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
             tasks = TaskSampler(passive_of(env_id)).sample_many(cfg.episodes_per_round, seed=bc.seed * 1000 + r)
             refs = optimal_references(tasks, env_id)
         new = collect(env_id, [x.task for x in refs], agent, oracle, beta, refs, rng,
-                      trusted_only=cfg.trusted_labels_only and cfg.oracle == "closed-loop-expert")
+                      trusted_only=cfg.trusted_labels_only and cfg.oracle != "open-loop-expert")
         data = data.concat(new)
         rcfg = BCConfig(**{**asdict(refit), "seed": bc.seed + r})
         agent, h = fit_bc(data, rcfg, init=agent if cfg.finetune else None, kind="dagger")
@@ -229,7 +253,8 @@ def _main(argv: Iterable[str] | None = None) -> int:
     p.add_argument("--episodes-per-round", type=int, default=DAggerConfig.episodes_per_round)
     p.add_argument("--beta0", type=float, default=DAggerConfig.beta0)
     p.add_argument("--beta-decay", type=float, default=DAggerConfig.beta_decay)
-    p.add_argument("--oracle", default="closed-loop-expert", choices=("closed-loop-expert", "open-loop-expert"))
+    p.add_argument("--oracle", default=DAggerConfig.oracle, choices=ORACLES)
+    p.add_argument("--initial", default=None, help="directory of a trained BC agent to start from (round 0)")
     a = p.parse_args(None if argv is None else list(argv))
     torch.set_num_threads(1)
     from training.bc import references_from_minari
@@ -237,7 +262,7 @@ def _main(argv: Iterable[str] | None = None) -> int:
     demos = load_minari(a.dataset, a.datasets_path)
     refs = references_from_minari(a.dataset, a.env, a.datasets_path)
     cfg = DAggerConfig(bc=BCConfig(env_id=a.env, seed=a.seed), rounds=a.rounds, episodes_per_round=a.episodes_per_round,
-                       beta0=a.beta0, beta_decay=a.beta_decay, oracle=a.oracle)
+                       beta0=a.beta0, beta_decay=a.beta_decay, oracle=a.oracle, initial=a.initial)
     agent, hist = train_dagger(demos, cfg, refs, a.out, progress=True)
     print(json.dumps({"out": a.out, "samples": hist["samples"], "rounds": hist["rounds"][-1]}))
     return 0

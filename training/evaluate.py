@@ -272,7 +272,7 @@ def _main(argv: Iterable[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m training.evaluate", description=__doc__.split("\n\n")[0])
     p.add_argument("--agent", required=True, help="a saved agent's directory or a built-in: zero, random, "
-                   "open-loop-expert, closed-loop-expert")
+                   "open-loop-expert, closed-loop-expert, resolving-expert")
     p.add_argument("--env", required=True, help="RRPassiveElbow-v0 or RRPassiveShoulder-v0")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--tasks", help="JSON list of task dicts {x0, xf, T, N} (optionally J_star)")

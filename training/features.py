@@ -27,6 +27,25 @@ per second of time left (the average rate the rest of the task needs):
 | 12-19 | features 18-25 of ``"errors"`` | |
 | 20-23 | the two angle errors and two velocity errors divided by (time left + 0.05 s) | 1/s, rad/s^2 |
 
+The ``"terminal"`` set adds to ``"invariant"`` the scale of the correction that the last steps must make: to
+cancel an angle error ``e`` and a velocity error ``dv`` in the time ``tau`` left, the acceleration needed is of
+order ``e / tau^2`` and ``dv / tau`` -- a gain that grows without bound at the end, which the ``+ 0.05 s`` rates
+above cap at ~1/0.05 s:
+
+| index | feature | unit |
+|-------|---------|------|
+| 0-23 | the ``"invariant"`` features | |
+| 24, 25 | the two angle errors divided by (time left + 0.01 s)^2 | 1/s^2 |
+| 26, 27 | the two velocity errors divided by (time left + 0.01 s) | 1/s^2 |
+
+## Mirror symmetry
+
+Both envs are symmetric under the reflection ``(theta, dtheta, u) -> (-theta, -dtheta, -u)``: the mass matrix
+depends on cos theta2 only and the Coriolis terms are odd, so ``f(-x, -u) = -f(x, u)`` and the env's midpoint
+step maps a reflected state and torque to the reflected next state, with the same energy.  An optimal
+trajectory reflected is therefore the optimal trajectory of the reflected task, and the task sampler's ranges
+are symmetric: :func:`mirror_observations` doubles a demonstration set for free (``BCConfig.mirror``).
+
 Every learned agent stores the name of its feature set; the same function runs in training (a VecEnv or
 Gymnasium wrapper, :mod:`training.wrappers`) and in ``predict``, so there is nothing to keep in sync.
 """
@@ -35,9 +54,21 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["FEATURE_SETS", "features", "feature_size", "angle_errors"]
+__all__ = ["FEATURE_SETS", "features", "feature_size", "angle_errors", "mirror_observations", "MIRROR_SIGNS"]
 
-FEATURE_SETS = ("raw", "errors", "invariant")
+FEATURE_SETS = ("raw", "errors", "invariant", "terminal")
+
+
+MIRROR_SIGNS = np.array([1, -1, 1, -1, -1, -1, 1, -1, 1, -1, -1, -1, 1, 1, 1, 1, 1, 1], dtype=np.float32)
+"""Per observation entry, its sign under the reflection (sines and velocities flip; cosines, masks, time stay)."""
+
+
+def mirror_observations(obs: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The reflected observations ``(n, 18)`` and actions ``(n, k)`` (module docstring, "Mirror symmetry")."""
+    o = np.asarray(obs, dtype=np.float32)
+    if o.ndim != 2 or o.shape[1] != 18:
+        raise ValueError(f"observations must have shape (n, 18), got {o.shape}")
+    return o * MIRROR_SIGNS, -np.asarray(actions, dtype=np.float32)
 
 
 def angle_errors(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -70,7 +101,11 @@ def features(obs: np.ndarray, kind: str = "errors") -> np.ndarray:
             out = np.concatenate([o2, err], axis=1).astype(np.float32)
         else:
             rate = np.concatenate([e, dv], axis=1) / (o2[:, 17:18] + 0.05)
-            out = np.concatenate([o2[:, 2:6], o2[:, 10:18], err, rate], axis=1).astype(np.float32)
+            parts = [o2[:, 2:6], o2[:, 10:18], err, rate]
+            if kind == "terminal":
+                tau = o2[:, 17:18] + 0.01
+                parts += [e / tau ** 2, dv / tau]
+            out = np.concatenate(parts, axis=1).astype(np.float32)
     return out[0] if single else out
 
 

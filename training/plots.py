@@ -11,6 +11,7 @@ import numpy as np
 __all__ = ["plot_ratio_distributions", "plot_success_vs_tolerance", "plot_learning_curves", "plot_example"]
 
 _COLORS = {"zero": "0.6", "random": "0.4", "open-loop-expert": "k", "closed-loop-expert": "tab:green",
+           "resolving-expert": "tab:olive",
            "bc": "tab:blue", "dagger": "tab:purple", "ppo": "tab:orange"}
 
 

@@ -1,21 +1,23 @@
-# Full benchmark (the README's table): 3 seeds per learned agent, larger datasets, more DAgger rounds, 5M PPO steps.
+# Full benchmark (the README's table): 3 seeds per learned agent, 2000 / 1000 demonstrations, BC on the "terminal"
+# features with mirrored data, DAgger with the re-solving oracle (3 rounds of 250 episodes, started from the BC agent
+# of the same seed), PPO 2 M steps per env and seed.  About 80 minutes on 2 cores.
 # python -m training.benchmark --config full --out out/benchmark-full [--ray-address auto]
 name: full
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
 seeds: [0, 1, 2]
 agents: [bc, dagger, ppo]
-baselines: [zero, random, open-loop-expert, closed-loop-expert]
+baselines: [zero, random, open-loop-expert, closed-loop-expert, resolving-expert]
 suite_tasks: null
 workers: 2
 dataset_seed: 0
 dataset_episodes: {RRPassiveShoulder-v0: 2000, RRPassiveElbow-v0: 1000}
-bc: {hidden: [256, 256, 256], epochs: 300, patience: 30, batch_size: 512, lr: 0.001, feature_kind: invariant}
-dagger: {rounds: 8, episodes_per_round: 500, beta0: 0.5, beta_decay: 0.6, finetune_epochs: 80,
-         oracle: closed-loop-expert, task_source: dataset}
+bc: {hidden: [256, 256, 256], epochs: 300, patience: 30, batch_size: 512, lr: 0.001, feature_kind: terminal, mirror: true}
+dagger: {rounds: 3, episodes_per_round: 250, beta0: 0.5, beta_decay: 0.6, finetune_epochs: 25,
+         oracle: resolving-expert, task_source: dataset}
 ppo:
   hyperparams: training/configs/ppo.yml
-  timesteps: {RRPassiveShoulder-v0: 5000000, RRPassiveElbow-v0: 5000000}
-  eval_freq: 250000
+  timesteps: {RRPassiveShoulder-v0: 2000000, RRPassiveElbow-v0: 2000000}
+  eval_freq: 200000
   eval_tasks: 64
   checkpoint_freq: 500000
 example_tasks: 2

@@ -1,5 +1,5 @@
-# Medium benchmark: the full configuration's datasets, seeds and BC, with DAgger and PPO budgets cut so that the
-# whole run fits about 80 minutes on 2 cores (the README's multi-seed table comes from it).
+# Medium benchmark, the ablation of the full one: "invariant" features, no mirrored data, the closed-loop expert as
+# DAgger's oracle; 2000 / 1000 demonstrations, 3 seeds, DAgger 4 x 250, PPO 1 M steps (README, 78 min on 2 cores).
 # python -m training.benchmark --config medium --out out/benchmark-medium
 name: medium
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]

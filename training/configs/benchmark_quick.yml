@@ -9,9 +9,9 @@ suite_tasks: null            # all 200 tasks of each held-out suite
 workers: 2
 dataset_seed: 0
 dataset_episodes: {RRPassiveShoulder-v0: 300, RRPassiveElbow-v0: 120}
-bc: {hidden: [256, 256, 256], epochs: 150, patience: 30, batch_size: 512, lr: 0.001, feature_kind: invariant}
+bc: {hidden: [256, 256, 256], epochs: 150, patience: 30, batch_size: 512, lr: 0.001, feature_kind: terminal, mirror: true}
 dagger: {rounds: 3, episodes_per_round: 150, beta0: 0.5, beta_decay: 0.5, finetune_epochs: 60,
-         oracle: closed-loop-expert, task_source: dataset}
+         oracle: resolving-expert, task_source: dataset}
 per_env:
   RRPassiveElbow-v0:
     dagger: {rounds: 2, episodes_per_round: 100}

@@ -1,0 +1,88 @@
+"""Where a learned agent loses the task: it acts for the first N - m steps, the re-solving expert for the last m.
+
+    python benchmarks/handover.py --agent out/benchmark/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0
+    python benchmarks/handover.py --agent DIR --env ID --n 200 --m 0,1,2,4,8,16 --markdown
+
+For each m of the list, every held-out task of the env's suite (its first ``--n``) is rolled out with the
+agent's actions for steps ``0 .. N - m - 1`` and :class:`training.agents.ResolvingExpertAgent`'s for the last
+``m`` (re-solving the rest of the task while at least 5 steps are left, TVLQR with the terminal weight only in
+the last 4).  ``m = 0`` is the agent alone.  Reported: success at the env's tolerances and at 3x them, the
+median final error in tolerances, and the median energy ratio J/J* over the successes.  If a handover of the last one or
+two steps already gives (nearly) every task, the agent brings the arm close enough all the way and loses it
+in the final, high-gain correction (README, "Targets (issue 8)").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import gymnasium as gym  # noqa: E402
+
+import rr_env  # noqa: E402,F401
+
+
+def handover(agent_path: str, env_id: str, n: int, ms: list[int]) -> list[dict]:
+    """One row per m: success, success at 3x, median scaled final error, median J/J* of the successes."""
+    from training.agents import ResolvingExpertAgent, load_agent
+    from training.suites import default_suite, load_suite
+
+    suite = load_suite(default_suite(env_id), n)
+    tasks, refs = list(suite.tasks), list(suite.references)
+    J_star = np.array([r.J_star for r in refs])
+    agent = load_agent(agent_path, env_id=env_id)
+    rows = []
+    for m in ms:
+        expert = ResolvingExpertAgent(env_id)
+        expert.provide_references(refs)
+        venv = gym.make_vec(env_id, num_envs=len(tasks), vectorization_mode="vector_entry_point")
+        obs, _ = venv.reset(options={"tasks": tasks})
+        agent.reset(tasks)
+        expert.reset(tasks)
+        N = tasks[0].N
+        for k in range(N):
+            a = agent.predict(obs, deterministic=True)[0] if k < N - m else expert.predict(obs)[0]
+            obs, _, _, _, info = venv.step(a)
+        tol = np.asarray(venv.unwrapped.config.tolerances)
+        venv.close()
+        ok = np.asarray(info["success"], dtype=bool)
+        fixed = np.asarray(info["fixed"], dtype=bool)
+        scaled = np.max(np.where(fixed, np.abs(np.asarray(info["final_error"])) / tol, 0.0), axis=1)
+        ratio = np.asarray(info["energy"]) / J_star
+        rows.append({"m": m, "success": float(ok.mean()), "success_3x": float(np.mean(scaled <= 3.0)),
+                     "median_scaled_error": float(np.median(scaled)),
+                     "median_J_ratio": float(np.median(ratio[ok])) if ok.any() else None})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--agent", required=True, help="a saved agent's directory (or a built-in name)")
+    p.add_argument("--env", default="RRPassiveShoulder-v0")
+    p.add_argument("--n", type=int, default=200, help="held-out suite tasks")
+    p.add_argument("--m", default="0,1,2,4,8,16", help="comma-separated numbers of final steps handed over")
+    p.add_argument("--markdown", action="store_true")
+    a = p.parse_args(argv)
+    rows = handover(a.agent, a.env, a.n, [int(v) for v in a.m.split(",")])
+    if a.markdown:
+        print(f"{a.agent} on {a.env}, {a.n} held-out tasks\n")
+        print("| last steps by the expert | success | 3x tol | median error / tol | median J/J* |")
+        print("|---|---|---|---|---|")
+        for r in rows:
+            jr = "-" if r["median_J_ratio"] is None else f"{r['median_J_ratio']:.3f}"
+            print(f"| {r['m']} | {100 * r['success']:.1f} % | {100 * r['success_3x']:.1f} % | "
+                  f"{r['median_scaled_error']:.2f} | {jr} |")
+    else:
+        for r in rows:
+            print(json.dumps(r))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
