@@ -38,7 +38,7 @@ def test_bc_train_save_load_evaluate(tmp_path, refs):
     obs = demos.obs[:50]
     assert np.array_equal(agent.predict(obs)[0], loaded.predict(obs)[0])
     meta = json.loads((tmp_path / "bc" / "agent.json").read_text())
-    assert meta["kind"] == "bc" and meta["feature_kind"] == "invariant"
+    assert meta["kind"] == "bc" and meta["feature_kind"] == "terminal"
     assert json.loads((tmp_path / "bc" / "config.json").read_text())["bc"]["hidden"] == [32, 32]
     res = evaluate_suite(loaded, "shoulder-heldout", 4)
     assert res.aggregate["n_tasks"] == 4 and res.agent["kind"] == "bc"
@@ -82,6 +82,20 @@ def test_ppo_train_resume_load_evaluate(tmp_path):
     a, _ = agent.predict(obs)
     assert np.array_equal(a, r2.agent.predict(obs)[0]) and np.all(np.abs(a) <= 0.05 + 1e-12)  # ActionScale 0.05
     assert evaluate_suite(agent, "shoulder-heldout", 3).aggregate["n_tasks"] == 3
+
+
+def test_dagger_starts_from_a_given_bc_agent(tmp_path, refs):
+    demos = demonstrations_from_references(ENV, refs)
+    bc, _ = train_bc(demos, BCConfig(env_id=ENV, hidden=(16,), epochs=3, patience=3, feature_kind="invariant"),
+                     tmp_path / "bc")
+    cfg = DAggerConfig(bc=BCConfig(env_id=ENV), rounds=0, initial=str(tmp_path / "bc"))
+    agent, hist = train_dagger(demos, cfg, refs, tmp_path / "dagger")
+    assert hist["rounds"][0]["initial"] == str(tmp_path / "bc") and agent.kind == "dagger"
+    assert agent.feature_kind == "invariant"  # the refits keep the initial network's features
+    assert np.array_equal(agent.predict(demos.obs[:20])[0], bc.predict(demos.obs[:20])[0])
+    with pytest.raises(ValueError, match="trained on"):
+        train_dagger(demos, DAggerConfig(bc=BCConfig(env_id="RRPassiveElbow-v0"), rounds=0,
+                                         initial=str(tmp_path / "bc")), refs)
 
 
 def test_features_give_wrapped_angle_errors():
@@ -132,7 +146,7 @@ def test_step_weights_mark_the_last_steps_of_each_episode(refs):
 def test_bc_mirror_doubles_the_training_split(refs):
     demos = demonstrations_from_references(ENV, refs)
     cfg = dict(env_id=ENV, hidden=(16,), epochs=2, patience=2)
-    _, plain = fit_bc(demos, BCConfig(**cfg))
+    _, plain = fit_bc(demos, BCConfig(**cfg, mirror=False))
     _, mirrored = fit_bc(demos, BCConfig(**cfg, mirror=True))
     assert mirrored["train_steps"] == 2 * plain["train_steps"] and mirrored["val_steps"] == plain["val_steps"]
     with pytest.raises(ValueError, match="shape"):

@@ -1,15 +1,16 @@
 """Behaviour cloning: an MLP policy fitted to expert demonstrations (own torch code), and the saved :class:`MLPAgent`.
 
 ```bash
-python -m training.bc --env RRPassiveShoulder-v0 --dataset rr/shoulder-expert-v0 --datasets-path out/datasets \
+python -m training.bc --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v0 --datasets-path out/datasets \
     --out out/bc/shoulder --seed 0
 ```
 
-The policy maps the features of the observation (:mod:`training.features`, default ``"errors"``) to the
-normalised torque.  Inputs and targets are standardised with the training split's mean and standard deviation,
-stored in the model (buffers of :class:`MLPPolicy`), so a saved agent is self-contained.  Episodes (not steps)
-are split into training and validation sets (``val_fraction``); training stops when the validation loss has
-not improved for ``patience`` epochs and the best epoch's weights are kept.
+The policy maps the features of the observation (:mod:`training.features`, default ``"terminal"``) to the
+normalised torque; the training split is doubled by the arm's mirror symmetry (``mirror``).  Inputs and targets
+are standardised with the training split's mean and standard deviation, stored in the model (buffers of
+:class:`MLPPolicy`), so a saved agent is self-contained.  Episodes (not steps) are split into training and
+validation sets (``val_fraction``); training stops when the validation loss has not improved for ``patience``
+epochs and the best epoch's weights are kept.
 
 Saved in ``--out``: ``agent.json`` (kind, env, feature set), ``model.pt`` (weights and normalisation),
 ``config.json`` (the :class:`BCConfig` and the data it saw) and ``history.json`` (losses per epoch).
@@ -46,8 +47,8 @@ class BCConfig:
     """Hidden layer widths of the MLP."""
     activation: str = "silu"
     """``"silu"``, ``"tanh"`` or ``"relu"``."""
-    feature_kind: str = "invariant"
-    """Feature set of :mod:`training.features`."""
+    feature_kind: str = "terminal"
+    """Feature set of :mod:`training.features` (``"terminal"``: the invariant features and the last steps' gains)."""
     epochs: int = 300
     """Maximum number of epochs."""
     batch_size: int = 512
@@ -68,7 +69,7 @@ class BCConfig:
     """Loss weight of the last ``final_steps`` steps (others 1).  The final state is decided there: with two
     steps left the two remaining controls must cancel the deviation accumulated so far (a high-gain, deadbeat
     correction), and a uniform loss spends ~3 % of its weight on them."""
-    mirror: bool = False
+    mirror: bool = True
     """Add the reflection of every training step (:func:`training.features.mirror_observations`: optimal for the
     reflected task); the validation episodes stay as they are."""
 
@@ -357,6 +358,8 @@ def _main(argv: Iterable[str] | None = None) -> int:
 
     import torch
 
+    from training.features import FEATURE_SETS
+
     p = argparse.ArgumentParser(prog="python -m training.bc", description="Behaviour cloning on a Minari dataset.")
     p.add_argument("--env", default="RRPassiveShoulder-v0")
     p.add_argument("--dataset", required=True, help="Minari dataset id")
@@ -365,11 +368,15 @@ def _main(argv: Iterable[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--epochs", type=int, default=BCConfig.epochs)
     p.add_argument("--hidden", type=int, nargs="+", default=list(BCConfig.hidden))
-    p.add_argument("--features", default="invariant", choices=("raw", "errors", "invariant"))
+    p.add_argument("--features", default=BCConfig.feature_kind, choices=FEATURE_SETS)
+    p.add_argument("--no-mirror", action="store_true", help="do not add the reflected training steps")
+    p.add_argument("--final-steps-weight", type=float, default=BCConfig.final_steps_weight,
+                   help="loss weight of the last 4 steps of each episode")
     a = p.parse_args(None if argv is None else list(argv))
     torch.set_num_threads(1)
     demos = load_minari(a.dataset, a.datasets_path)
-    cfg = BCConfig(env_id=a.env, seed=a.seed, epochs=a.epochs, hidden=tuple(a.hidden), feature_kind=a.features)
+    cfg = BCConfig(env_id=a.env, seed=a.seed, epochs=a.epochs, hidden=tuple(a.hidden), feature_kind=a.features,
+                   mirror=not a.no_mirror, final_steps_weight=a.final_steps_weight)
     agent, hist = train_bc(demos, cfg, a.out, progress=True)
     print(json.dumps({"out": a.out, "best_val_loss": hist["best_val_loss"], "epochs_run": hist["epochs_run"],
                       "samples": len(demos)}))

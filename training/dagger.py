@@ -1,7 +1,7 @@
 """DAgger on top of behaviour cloning, with the closed-loop expert as the oracle.
 
 ```bash
-python -m training.dagger --env RRPassiveShoulder-v0 --dataset rr/shoulder-expert-v0 --datasets-path out/datasets \
+python -m training.dagger --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v0 --datasets-path out/datasets \
     --out out/dagger/shoulder --rounds 4 --episodes-per-round 200 --seed 0
 ```
 
@@ -192,6 +192,8 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
         if agent.env_id != env_id:
             raise ValueError(f"DAggerConfig.initial {cfg.initial!r} was trained on {agent.env_id!r}, not {env_id!r}")
         agent.kind = agent.name = "dagger"
+        if agent.feature_kind != bc.feature_kind:  # the refits continue the initial network: its features
+            bc = BCConfig(**{**asdict(bc), "feature_kind": agent.feature_kind})
         t0 -= float(agent.meta.get("wall_s") or 0.0)  # the initial BC fit is part of DAgger's training time
         bc_hist = Path(cfg.initial, "history.json")
         h0 = json.loads(bc_hist.read_text()) if bc_hist.is_file() else {"best_val_loss": None, "epochs_run": None}
@@ -255,14 +257,18 @@ def _main(argv: Iterable[str] | None = None) -> int:
     p.add_argument("--beta-decay", type=float, default=DAggerConfig.beta_decay)
     p.add_argument("--oracle", default=DAggerConfig.oracle, choices=ORACLES)
     p.add_argument("--initial", default=None, help="directory of a trained BC agent to start from (round 0)")
+    p.add_argument("--finetune-epochs", type=int, default=DAggerConfig.finetune_epochs)
+    p.add_argument("--features", default=BCConfig.feature_kind, help="feature set of the fits (if no --initial)")
+    p.add_argument("--no-mirror", action="store_true", help="do not add the reflected training steps")
     a = p.parse_args(None if argv is None else list(argv))
     torch.set_num_threads(1)
     from training.bc import references_from_minari
 
     demos = load_minari(a.dataset, a.datasets_path)
     refs = references_from_minari(a.dataset, a.env, a.datasets_path)
-    cfg = DAggerConfig(bc=BCConfig(env_id=a.env, seed=a.seed), rounds=a.rounds, episodes_per_round=a.episodes_per_round,
-                       beta0=a.beta0, beta_decay=a.beta_decay, oracle=a.oracle, initial=a.initial)
+    bc = BCConfig(env_id=a.env, seed=a.seed, feature_kind=a.features, mirror=not a.no_mirror)
+    cfg = DAggerConfig(bc=bc, rounds=a.rounds, episodes_per_round=a.episodes_per_round, beta0=a.beta0,
+                       beta_decay=a.beta_decay, oracle=a.oracle, initial=a.initial, finetune_epochs=a.finetune_epochs)
     agent, hist = train_dagger(demos, cfg, refs, a.out, progress=True)
     print(json.dumps({"out": a.out, "samples": hist["samples"], "rounds": hist["rounds"][-1]}))
     return 0

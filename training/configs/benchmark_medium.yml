@@ -10,7 +10,7 @@ suite_tasks: null
 workers: 2
 dataset_seed: 0
 dataset_episodes: {RRPassiveShoulder-v0: 2000, RRPassiveElbow-v0: 1000}
-bc: {hidden: [256, 256, 256], epochs: 300, patience: 30, batch_size: 512, lr: 0.001, feature_kind: invariant}
+bc: {hidden: [256, 256, 256], epochs: 300, patience: 30, batch_size: 512, lr: 0.001, feature_kind: invariant, mirror: false}
 dagger: {rounds: 4, episodes_per_round: 250, beta0: 0.5, beta_decay: 0.6, finetune_epochs: 60,
          oracle: closed-loop-expert, task_source: dataset}
 ppo:
