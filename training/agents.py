@@ -259,12 +259,12 @@ class ResolvingExpertAgent(ClosedLoopExpertAgent):
 
     This is the consistent DAgger oracle.  The closed-loop expert's TVLQR, with its running tracking weights,
     acts differently from the optimum off the plan, so its labels and the demonstrations' disagree near the plan
-    (measured: one DAgger round with those labels took the passive-shoulder BC agent from 43 % to 7 % success;
-    see the README's benchmark section).  Implementation: ``ClosedLoopExpert`` with no running weights and a
-    trusted region of ``1e-6`` rad / ``1e-5`` rad/s, so it re-solves (warm-started from the previous plan)
-    whenever the state is not on the plan; with fewer than ``MIN_RESOLVE_STEPS`` steps left it acts by TVLQR with
-    the terminal weight only around the last re-solved plan.  ``last_trusted`` marks the rows whose action is
-    a successful re-solve's, or (in the last steps) TVLQR within the closed-loop expert's default region.
+    (measured: one DAgger round with those labels took the passive-shoulder BC agent from 45.5 % to 9.5 % success,
+    with this oracle's to 50.5 %; README, "Targets (issue 8)").  Implementation: ``ClosedLoopExpert`` with no
+    running weights and a trusted region of ``1e-6`` rad / ``1e-5`` rad/s, so it re-solves (warm-started from the
+    previous plan) whenever the state is not on the plan; with fewer than ``MIN_RESOLVE_STEPS`` steps left it acts
+    by TVLQR with the terminal weight only around the last re-solved plan.  ``last_trusted`` marks the rows whose
+    action is a successful re-solve's, or (in the last steps) TVLQR within the closed-loop expert's default region.
     """
 
     name = "resolving-expert"
@@ -290,7 +290,8 @@ class ResolvingExpertAgent(ClosedLoopExpertAgent):
             k = int(min(k[0], e.task.N - 1))
             if e.task.N - k < MIN_RESOLVE_STEPS:
                 dx = np.abs(x[0] - e.plan.x[min(max(k - e.plan.k0, 0), e.plan.x.shape[0] - 1)])
-                self.last_trusted[i] = bool(np.all(dx[:2] <= default.angle_scale) and np.all(dx[2:] <= default.velocity_scale))
+                self.last_trusted[i] = bool(np.all(dx[:2] <= default.angle_scale)
+                                            and np.all(dx[2:] <= default.velocity_scale))
         return out
 
 
