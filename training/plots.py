@@ -80,14 +80,15 @@ def plot_learning_curves(curves: dict[str, dict[int, list[dict]]], path: Path | 
     fig = Figure(figsize=(5.0 * max(1, len(envs)), 6.0), dpi=110)
     axes = fig.subplots(2, max(1, len(envs)), squeeze=False)
     for j, env in enumerate(envs):
-        for seed, rows in curves[env].items():
+        shades = ("tab:orange", "tab:red", "tab:brown", "tab:olive", "tab:pink")  # one per seed
+        for i, (seed, rows) in enumerate(curves[env].items()):
+            c = shades[i % len(shades)]
             t = [r["timesteps"] for r in rows]
-            axes[0, j].plot(t, [r["success_rate"] for r in rows], color="tab:orange", lw=1.4,
-                            label=f"seed {seed}, env tol")
-            axes[0, j].plot(t, [r["success_rate_10x"] for r in rows], color="tab:orange", lw=1.0, ls="--",
+            axes[0, j].plot(t, [r["success_rate"] for r in rows], color=c, lw=1.4, label=f"seed {seed}, env tol")
+            axes[0, j].plot(t, [r["success_rate_10x"] for r in rows], color=c, lw=1.0, ls="--",
                             label=f"seed {seed}, 10x tol")
             jr = [r["J_ratio_10x_median"] if r["J_ratio_10x_median"] is not None else math.nan for r in rows]
-            axes[1, j].plot(t, jr, color="tab:orange", lw=1.4, label=f"seed {seed}")
+            axes[1, j].plot(t, jr, color=c, lw=1.4, label=f"seed {seed}")
         axes[0, j].set_title(env, fontsize=9)
         axes[0, j].set_ylabel("success rate (held-out)")
         axes[0, j].set_ylim(-0.02, 1.02)
