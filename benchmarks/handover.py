@@ -7,7 +7,8 @@ For each m of the list, every held-out task of the env's suite (its first ``--n`
 agent's actions for steps ``0 .. N - m - 1`` and :class:`training.agents.ResolvingExpertAgent`'s for the last
 ``m`` (re-solving the rest of the task while at least 5 steps are left, TVLQR with the terminal weight only in
 the last 4).  ``m = 0`` is the agent alone.  Reported: success at the env's tolerances and at 3x them, the
-median final error in tolerances, and the median energy ratio J/J* over the successes.  If a handover of the last one or
+median final error in tolerances, and the median energy ratio J/J* over the successes, all from the
+benchmark's evaluator (:func:`training.evaluate.evaluate`).  If a handover of the last one or
 two steps already gives (nearly) every task, the agent brings the arm close enough all the way and loses it
 in the final, high-gain correction (README, "Targets (issue 8)").
 """
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -23,41 +25,55 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import gymnasium as gym  # noqa: E402
-
 import rr_env  # noqa: E402,F401
 
 
+class Handover:
+    """An agent for the steps ``k < N - m`` of each episode and the re-solving expert for the last ``m``."""
+
+    def __init__(self, agent, env_id: str, m: int) -> None:
+        from training.agents import ResolvingExpertAgent
+
+        self.agent, self.expert, self.m = agent, ResolvingExpertAgent(env_id), int(m)
+        self.name = f"{getattr(agent, 'name', 'agent')}+last-{self.m}-resolving-expert"
+
+    def provide_references(self, references) -> None:
+        self.agent.provide_references(references)
+        self.expert.provide_references(references)
+
+    def reset(self, tasks) -> None:
+        self.agent.reset(tasks)
+        self.expert.reset(tasks)
+        self.N = np.array([t.N for t in self.expert.tasks])
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        from training.agents import step_index
+
+        late = step_index(obs, self.N) >= self.N - self.m
+        a = np.asarray(self.agent.predict(obs, deterministic=True)[0], dtype=np.float64)
+        if late.any():  # the expert follows every row from here (it needs the whole batch)
+            a = np.where(late[:, None], self.expert.predict(obs)[0], a)
+        return a, None
+
+    def describe(self) -> dict:
+        return {"name": self.name, "agent": self.agent.describe(), "m": self.m}
+
+
 def handover(agent_path: str, env_id: str, n: int, ms: list[int]) -> list[dict]:
-    """One row per m: success, success at 3x, median scaled final error, median J/J* of the successes."""
-    from training.agents import ResolvingExpertAgent, load_agent
+    """One row per m: success, success at 3x, median scaled final error, median J/J* of the successes, from
+    :func:`training.evaluate.evaluate` of :class:`Handover` on the env's held-out suite."""
+    from training.agents import load_agent
+    from training.evaluate import evaluate
     from training.suites import default_suite, load_suite
 
     suite = load_suite(default_suite(env_id), n)
-    tasks, refs = list(suite.tasks), list(suite.references)
-    J_star = np.array([r.J_star for r in refs])
     agent = load_agent(agent_path, env_id=env_id)
     rows = []
     for m in ms:
-        expert = ResolvingExpertAgent(env_id)
-        expert.provide_references(refs)
-        venv = gym.make_vec(env_id, num_envs=len(tasks), vectorization_mode="vector_entry_point")
-        obs, _ = venv.reset(options={"tasks": tasks})
-        agent.reset(tasks)
-        expert.reset(tasks)
-        N = tasks[0].N
-        for k in range(N):
-            a = agent.predict(obs, deterministic=True)[0] if k < N - m else expert.predict(obs)[0]
-            obs, _, _, _, info = venv.step(a)
-        tol = np.asarray(venv.unwrapped.config.tolerances)
-        venv.close()
-        ok = np.asarray(info["success"], dtype=bool)
-        fixed = np.asarray(info["fixed"], dtype=bool)
-        scaled = np.max(np.where(fixed, np.abs(np.asarray(info["final_error"])) / tol, 0.0), axis=1)
-        ratio = np.asarray(info["energy"]) / J_star
-        rows.append({"m": m, "success": float(ok.mean()), "success_3x": float(np.mean(scaled <= 3.0)),
-                     "median_scaled_error": float(np.median(scaled)),
-                     "median_J_ratio": float(np.median(ratio[ok])) if ok.any() else None})
+        agg = evaluate(Handover(agent, env_id, m), env_id, list(suite.tasks), list(suite.references)).aggregate
+        rows.append({"m": m, "success": agg["success_rate"], "success_3x": agg["success_rate_3x"],
+                     "median_scaled_error": (agg["scaled_error"] or {}).get("median", math.nan),
+                     "median_J_ratio": agg["J_ratio"]["median"] if agg["J_ratio"] else None})
     return rows
 
 

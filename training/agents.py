@@ -289,9 +289,7 @@ class ResolvingExpertAgent(ClosedLoopExpertAgent):
             x, k = state_from_obs(o[None], e.task.N, e.plan.x, e.plan.k0)
             k = int(min(k[0], e.task.N - 1))
             if e.task.N - k < MIN_RESOLVE_STEPS:
-                dx = np.abs(x[0] - e.plan.x[min(max(k - e.plan.k0, 0), e.plan.x.shape[0] - 1)])
-                self.last_trusted[i] = bool(np.all(dx[:2] <= default.angle_scale)
-                                            and np.all(dx[2:] <= default.velocity_scale))
+                self.last_trusted[i] = e.deviation(x[0], k, e.plan, default) <= 1.0
         return out
 
 

@@ -246,7 +246,7 @@ def step_weights(obs: np.ndarray, final_steps: int, weight: float) -> np.ndarray
     """
     o = np.asarray(obs, dtype=np.float64)
     w = np.ones((len(o), 1), dtype=np.float32)
-    frac = o[:, 16] if len(o) else o[:, :0]
+    frac = o[:, 16]
     if weight == 1.0 or not np.any(frac > 0):
         return w
     n_steps = round(1.0 / frac[frac > 0].min())

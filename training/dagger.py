@@ -1,4 +1,4 @@
-"""DAgger on top of behaviour cloning, with the closed-loop expert as the oracle.
+"""DAgger on top of behaviour cloning, with the re-solving expert as the oracle.
 
 ```bash
 python -m training.dagger --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v0 --datasets-path out/datasets \
@@ -17,8 +17,9 @@ with the first optimal control, so every label is the optimum of the problem pos
 function of the state as the demonstrations.  The closed-loop expert (``"closed-loop-expert"``: TVLQR with
 running tracking weights around the plan, re-solving only outside a trusted region) keeps the arm on the plan
 but its labels off the plan are not the optimum's, and one round of them made the agent worse (README,
-benchmark section); it is kept for ablations, as is the time-indexed ``"open-loop-expert"``.  Training tasks come from the demonstrations
-(``task_source="dataset"``, their optimal solutions known) or fresh draws of the env's sampler.
+benchmark section); it is kept for ablations, as is the time-indexed ``"open-loop-expert"``.  Training tasks
+come from the demonstrations (``task_source="dataset"``, their optimal solutions known) or fresh draws of the
+env's sampler.
 
 Saved like BC (``agent.json`` with kind ``"dagger"``, ``model.pt``, ``config.json``, ``history.json`` with one
 entry per round: beta, aggregated samples, validation loss, the rollouts' success rate).
@@ -186,8 +187,6 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     if cfg.task_source == "dataset" and not references:
         raise ValueError("task_source='dataset' needs the references (tasks and optimal solves) of the demonstrations")
     if cfg.initial is not None:
-        from training.bc import MLPAgent
-
         agent = MLPAgent.load(cfg.initial)
         if agent.env_id != env_id:
             raise ValueError(f"DAggerConfig.initial {cfg.initial!r} was trained on {agent.env_id!r}, not {env_id!r}")

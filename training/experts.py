@@ -329,11 +329,13 @@ class ClosedLoopExpert(OpenLoopExpert):
         return self._make_plan(k, sol)
 
     # -- acting --------------------------------------------------------------------------------------------
-    def deviation(self, x: np.ndarray, k: int, plan: _Plan | None = None) -> float:
-        """Scaled deviation ``d`` of state ``x`` at step ``k`` from the plan (trusted region: ``d <= 1``)."""
+    def deviation(self, x: np.ndarray, k: int, plan: _Plan | None = None,
+                  weights: TVLQRWeights | None = None) -> float:
+        """Scaled deviation ``d`` of state ``x`` at step ``k`` from the plan (trusted region: ``d <= 1``), with the
+        trusted region's scales of ``weights`` (default: this expert's)."""
         plan = self.plan if plan is None else plan
         dx = np.asarray(x, dtype=np.float64) - plan.x[min(max(k - plan.k0, 0), plan.x.shape[0] - 1)]
-        w = self.weights
+        w = self.weights if weights is None else weights
         return float(max(np.max(np.abs(dx[:2])) / w.angle_scale, np.max(np.abs(dx[2:])) / w.velocity_scale))
 
     def act_state(self, x: np.ndarray, k: int, adopt: bool = True, plan: _Plan | None = None) -> float:
