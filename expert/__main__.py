@@ -88,6 +88,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="weight W >= 0 of T in the free-time objective J + W T (only with --free-T; default 0)")
     s.add_argument("--max-torque", type=float_in(1e-9, 1e9, unit=" N m"), default=None, metavar="UMAX",
                    help="torque limit |u| <= UMAX N m, UMAX in (0, 1e9] (paper eq. 25, expert.limits)")
+    s.add_argument("--angles", choices=("modulo", "literal"), default=None,
+                   help="how the target angles count: modulo 2 pi (the environments' scoring; the lowest-energy "
+                        "winding is returned; default for --passive tasks) or literal (exactly as written; default "
+                        "for --paper-problem)")
     s.add_argument("--json", action="store_true", help="print the Solution as one JSON object")
     s.add_argument("--plot", metavar="OUT.png", help="write the figures (controls/states and stroboscope)")
     t = sub.add_parser("table", help="the paper's four problems beside the paper's numbers (Markdown)")
@@ -107,6 +111,8 @@ def _summary(sol: Solution) -> str:
         f"J = {sol.cost:.6f}   x(T) = ({x[0]:.6f}, {x[1]:.6f}, {x[2]:.6f}, {x[3]:.6f})",
         f"iterations: {sol.iterations}, ||R||_inf = {sol.residual_norm:.3e}, time {sol.seconds:.3f} s",
         f"how: {sol.how}",
+        *([f"winding: {sol.winding} (whole turns added to the requested target angles; the target reached is the "
+           f"xf above)"] if sol.winding != (0, 0) else []),
         f"local minimum: {sol.local_minimum} - {sol.info.get('certificate', {}).get('message', 'no certificate')}",
     ]
     if "final_value" in sol.info:
@@ -203,11 +209,14 @@ def _problem_fixed(a: argparse.Namespace, ap: argparse.ArgumentParser) -> Proble
             ap.error("--paper-problem cannot be combined with --passive/--x0/--xf")
         problem = paper_problem(a.paper_problem, N=a.N)
         if a.T is not None:
-            problem = Problem(problem.passive, problem.x0, problem.xf, a.T, a.N, problem.params)
+            problem = Problem(problem.passive, problem.x0, problem.xf, a.T, a.N, problem.params, angles=problem.angles)
+        if a.angles is not None:
+            problem = Problem(problem.passive, problem.x0, problem.xf, problem.T, a.N, problem.params, angles=a.angles)
         return problem
     if not (a.passive and a.x0 and a.xf):
         ap.error("give --paper-problem K, or all of --passive, --x0 and --xf")
-    return Problem(passive=a.passive, x0=tuple(a.x0), xf=tuple(a.xf), T=1.0 if a.T is None else a.T, N=a.N)
+    return Problem(passive=a.passive, x0=tuple(a.x0), xf=tuple(a.xf), T=1.0 if a.T is None else a.T, N=a.N,
+                   angles="modulo" if a.angles is None else a.angles)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

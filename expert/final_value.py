@@ -70,7 +70,7 @@ def reverse(problem):
             raise ValueError(f"Problem.x0[{i}] must be a number or None (free), got {v!r}")
     try:
         return Problem(problem.passive, _rev(xf), _rev(problem.x0), problem.T, problem.N, problem.params,
-                       problem.T_bounds, problem.time_weight, problem.max_torque)
+                       problem.T_bounds, problem.time_weight, problem.max_torque, problem.angles)
     except ValueError as exc:
         raise ValueError(f"{exc} (final-value problem, validated as its time reversal x0' = R xf, xf' = R x0)") from None
 
@@ -119,7 +119,7 @@ def env_task(sol) -> Task:
     """The env :class:`~rr_env.tasks.Task` of a solved problem: ``x0`` = the solution's initial state (full), the
     problem's target, T and N (for a final-value problem the way to replay it in ``gym.make(..., task=...)``)."""
     p = sol.problem
-    return Task(x0=tuple(float(v) for v in sol.x[0]), xf=p.xf, T=p.T, N=p.N)
+    return Task(x0=tuple(float(v) for v in sol.x[0]), xf=p.xf, T=p.T, N=p.N, angles=p.angles)
 
 
 def node0_transversality(sol) -> np.ndarray:

@@ -18,7 +18,7 @@ import numpy as np
 
 from rr_env.dynamics import check_passive
 from rr_env.params import ArmParams
-from rr_env.tasks import PAPER_TASK_PASSIVE, Task, check_N, check_T, implied_components, paper_task
+from rr_env.tasks import PAPER_TASK_PASSIVE, Task, check_angles, check_N, check_T, implied_components, paper_task
 
 __all__ = ["Problem", "paper_problem"]
 
@@ -42,6 +42,7 @@ class Problem:
     | ``T_bounds`` | ``(T_min, T_max)`` for a free final time (then ``T`` must be None): :func:`expert.solve` minimises ``J + time_weight T`` over it (:mod:`expert.free_time`) | s |
     | ``time_weight`` | ``w >= 0`` of the free-time objective (only with ``T_bounds``) | J/s |
     | ``max_torque`` | ``None`` or a torque limit ``u_max > 0``: ``|u| <= u_max`` by the paper's excess variables (:mod:`expert.limits`) | N m |
+    | ``angles`` | how fixed target angles count: ``"modulo"`` (default, as the environments score them: :func:`expert.solve` returns the lowest-energy winding, :mod:`expert.windings`) or ``"literal"`` (exactly as written, the paper's problems) | - |
 
     Numbers may be Python or numpy scalars; state components must be finite with ``|v| <= 1e6`` (the limits
     of :mod:`rr_env.tasks`).  Construction validates everything and raises ``ValueError`` with a precise
@@ -60,8 +61,10 @@ class Problem:
     T_bounds: tuple[float, float] | None = None
     time_weight: float = 0.0
     max_torque: float | None = None
+    angles: str = "modulo"
 
     def __post_init__(self) -> None:
+        check_angles(self.angles, "Problem.angles")
         if not isinstance(self.passive, str) or self.passive not in ("elbow", "shoulder"):
             raise ValueError(f"Problem.passive must be 'elbow' or 'shoulder', got {self.passive!r}")
         check_passive(self.passive)
@@ -72,7 +75,7 @@ class Problem:
         if _final_value_hook(self):  # --- issue 9 hook: free initial components (expert.final_value)
             return
         try:
-            task = Task(x0=self.x0, xf=self.xf, T=T_check, N=self.N)
+            task = Task(x0=self.x0, xf=self.xf, T=T_check, N=self.N, angles=self.angles)
         except ValueError as exc:
             raise _task_error(exc) from None
         object.__setattr__(self, "x0", task.x0)
@@ -133,15 +136,16 @@ class Problem:
         if self.final_value:
             raise ValueError("a final-value problem (free initial components) is no env Task: solve it and use "
                              "expert.final_value.env_task(solution), whose x0 is the solved initial state")
-        return Task(x0=self.x0, xf=self.xf, T=self._fixed_T(), N=self.N)
+        return Task(x0=self.x0, xf=self.xf, T=self._fixed_T(), N=self.N, angles=self.angles)
 
     @classmethod
     def from_task(cls, task: Task, passive: str, params: ArmParams | None = None) -> "Problem":
-        """The problem of reaching ``task``'s target with the named ``passive`` joint."""
+        """The problem of reaching ``task``'s target with the named ``passive`` joint (its angles counted as the
+        task counts them)."""
         if not isinstance(task, Task):
             raise ValueError(f"task must be an rr_env.tasks.Task, got {type(task).__name__}")
         return cls(passive=passive, x0=task.x0, xf=task.xf, T=task.T, N=task.N,
-                   params=ArmParams() if params is None else params)
+                   params=ArmParams() if params is None else params, angles=task.angles)
 
     def with_N(self, N: int) -> "Problem":
         """The same problem on another grid."""
@@ -150,7 +154,7 @@ class Problem:
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly dict (free target components as ``None``)."""
         d = {"passive": self.passive, "x0": list(self.x0), "xf": list(self.xf), "T": self.T, "N": self.N,
-             "params": self.params.to_dict()}
+             "params": self.params.to_dict(), "angles": self.angles}
         # issue 9 fields only when set (dicts of plain problems are unchanged)
         if self.T_bounds is not None:
             d["T_bounds"], d["time_weight"] = list(self.T_bounds), self.time_weight
@@ -163,7 +167,7 @@ class Problem:
         """Inverse of :meth:`to_dict`."""
         if not isinstance(d, dict):
             raise ValueError(f"a problem dict must be a dict, got {type(d).__name__}")
-        keys = {"passive", "x0", "xf", "T", "N", "params", "T_bounds", "time_weight", "max_torque"}
+        keys = {"passive", "x0", "xf", "T", "N", "params", "T_bounds", "time_weight", "max_torque", "angles"}
         unknown = sorted(set(d) - keys)
         if unknown:
             raise ValueError(f"unknown problem keys {unknown}; a problem dict has the keys {sorted(keys)}")
@@ -181,7 +185,8 @@ class Problem:
         tb = d.get("T_bounds")
         return cls(passive=d["passive"], x0=d["x0"], xf=d["xf"], T=d.get("T", None if tb is not None else 1.0),
                    N=d.get("N", 64), params=params, T_bounds=None if tb is None else tuple(tb),
-                   time_weight=d.get("time_weight", 0.0), max_torque=d.get("max_torque"))
+                   time_weight=d.get("time_weight", 0.0), max_torque=d.get("max_torque"),
+                   angles=d.get("angles", "modulo"))
 
     def describe(self) -> str:
         """One line: passive joint, x0 -> xf (free as 'free'), T, N."""
@@ -191,8 +196,9 @@ class Problem:
         else:
             horizon = f"T = {self.T:g} s"
         lim = "" if self.max_torque is None else f", |u| <= {self.max_torque:g} N m"
+        mod = " (angles mod 2 pi)" if self.angles == "modulo" and any(v is not None for v in self.xf[:2]) else ""
         return (f"passive {self.passive}, x0 = ({', '.join(f(v) for v in self.x0)}) -> "
-                f"xf = ({', '.join(f(v) for v in self.xf)}), {horizon}, N = {self.N}{lim}")
+                f"xf = ({', '.join(f(v) for v in self.xf)}){mod}, {horizon}, N = {self.N}{lim}")
 
 
 def _final_value_hook(p: Problem) -> bool:

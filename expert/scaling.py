@@ -114,7 +114,8 @@ def problem_in(problem: "Problem", u: Units) -> "Problem":
     f = u.state_factors()
     return Problem(problem.passive, _map_state(problem.x0, f, True), _map_state(problem.xf, f, True),
                    problem.T / u.time, problem.N, params,
-                   max_torque=None if problem.max_torque is None else problem.max_torque / u.torque)
+                   max_torque=None if problem.max_torque is None else problem.max_torque / u.torque,
+                   angles=problem.angles)
 
 
 def solution_in(sol: "Solution", problem: "Problem", u: Units, to_physical: bool) -> "Solution":

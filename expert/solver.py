@@ -46,6 +46,7 @@ from expert.globalization import regularized_newton
 from expert.initial import Start, default_starts, warm_start
 from expert.newton import NewtonResult, damped_newton_compiled
 from expert.problem import Problem
+from expert import windings as _windings
 
 __all__ = ["SolverOptions", "Solution", "StartReport", "solve", "STATUS_MEANING"]
 
@@ -126,7 +127,8 @@ class Solution:
 
     | field | meaning | unit |
     |-------|---------|------|
-    | ``problem`` | the Problem solved | - |
+    | ``problem`` | the Problem solved: for a request with ``angles="modulo"``, the literal problem of the winding reached (its target turned by ``winding``) | - |
+    | ``winding`` | ``(k1, k2)``: whole turns added to the requested target angles (:mod:`expert.windings`; ``(0, 0)`` for a literal request) | - |
     | ``t`` | node times ``(N+1,)`` | s |
     | ``x`` | states ``(N+1, 4)`` at the nodes | rad, rad/s |
     | ``u`` | torque ``(N,)``, constant on each interval (``X5'``) | N m |
@@ -165,6 +167,7 @@ class Solution:
     seconds: float = 0.0
     local_minimum: bool | None = None
     info: dict = field(default_factory=dict)
+    winding: tuple[int, int] = (0, 0)
 
     @property
     def x_final(self) -> np.ndarray:
@@ -183,6 +186,7 @@ class Solution:
             "implied": list(self.implied), "implied_error": list(self.implied_error),
             "how": self.how, "starts": [{k: _finite(v) for k, v in r._asdict().items()} for r in self.starts],
             "seconds": self.seconds, "local_minimum": self.local_minimum, "info": self.info,
+            "winding": list(self.winding),
         }
 
     @classmethod
@@ -199,6 +203,7 @@ class Solution:
             starts=tuple(StartReport(**{k: (_nan(v) if k in ("cost", "residual_norm") else v) for k, v in r.items()})
                          for r in d.get("starts", [])), seconds=float(d.get("seconds", 0.0)),
             local_minimum=d.get("local_minimum"), info=dict(d.get("info") or {}),
+            winding=tuple(int(k) for k in d.get("winding", (0, 0))),
         )
 
 
@@ -301,7 +306,18 @@ def solve(problem: Problem, *, guess: Solution | None = None, options: SolverOpt
     ``guess``: a previous :class:`Solution` to warm-start from (any task, horizon or N; it is interpolated).
     ``options``: :class:`SolverOptions` (defaults documented there).  Never raises for a failed solve:
     check ``success`` / ``status`` / ``message``.  Invalid arguments raise ``ValueError``.
+
+    A problem whose fixed target angles count modulo 2 pi (``angles="modulo"``, the default) is solved over
+    the windings of its target (:func:`expert.windings.search`): the Solution is that of the lowest-energy
+    winding found, ``Solution.problem`` its literal problem and ``Solution.winding`` the turns added.
     """
+    if isinstance(problem, Problem) and _windings.relevant(problem):
+        if guess is not None and not isinstance(guess, Solution):
+            raise ValueError(f"guess must be an expert.Solution or None, got {type(guess).__name__}")
+        opts = SolverOptions() if options is None else options
+        if not isinstance(opts, SolverOptions):
+            raise ValueError(f"options must be an expert.SolverOptions or None, got {type(opts).__name__}")
+        return _windings.search(problem, solve, opts, guess)
     hooked = _issue9_dispatch(problem, guess, options)  # --- issue 9 hook: free final time, torque limits
     if hooked is not None:
         return hooked

@@ -342,8 +342,9 @@ def terminals(active, status, x, k, N, max_speed, terminated, overspeed):
 
 
 @njit(**_JIT)
-def final_errors(rows, x, xf, fixed, tol, err, penalty, within):
-    """Rows where ``rows`` is True: ``err`` = ``x - xf`` on the fixed components (angles wrapped, 0 elsewhere),
+def final_errors(rows, x, xf, fixed, wrap, tol, err, penalty, within):
+    """Rows where ``rows`` is True: ``err`` = ``x - xf`` on the fixed components (angles wrapped to (-pi, pi] where
+    ``wrap`` is True, the task's ``angles == "modulo"``; 0 elsewhere),
     ``penalty`` = ``sum (err / tol)^2``, ``within`` = every fixed ``|err| <= tol``.  Other rows: 0, 0, False."""
     for i in range(x.shape[0]):
         p = 0.0
@@ -352,7 +353,7 @@ def final_errors(rows, x, xf, fixed, tol, err, penalty, within):
             e = 0.0
             if rows[i] and fixed[i, j]:
                 e = x[i, j] - xf[i, j]
-                if j < 2:
+                if j < 2 and wrap[i]:
                     e = wrap_angle(e)
                 s = e / tol[j]
                 p += s * s
@@ -393,7 +394,7 @@ def observations(rows, x, target, k, N, T, obs):
 
 
 @njit(**_JIT)
-def env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, target, T, N, dt, active,
+def env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, wrap, target, T, N, dt, active,
                reward, terminated, status, overspeed, success, err, obs):
     """The env step of every active row once the new states ``y`` and their statuses (in ``status``, from
     :func:`advance_serial` / :func:`advance_parallel` or the scipy reference) are known, in place:
@@ -403,7 +404,7 @@ def env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, 
     apply_steps(active, y, status, u, x, k, energy, dt)
     terminals(active, status, x, k, N, max_speed, terminated, overspeed)
     penalty = np.empty(n)
-    final_errors(terminated, x, xf, fixed, tol, err, penalty, success)
+    final_errors(terminated, x, xf, fixed, wrap, tol, err, penalty, success)
     rewards(active, u, dt, terminated, penalty, terminal_penalty, reward)
     for i in range(n):
         success[i] = success[i] and status[i] == OK and not overspeed[i]
@@ -428,12 +429,12 @@ def warm_up(parallel: bool = True) -> None:
     tol = np.full(4, 0.01)
     k, N = np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64)
     err, pen, within = np.zeros((1, 4)), np.zeros(1), np.zeros(1, dtype=bool)
-    final_errors(yes, x, x, yes.reshape(1, 1).repeat(4, 1), tol, err, pen, within)
+    final_errors(yes, x, x, yes.reshape(1, 1).repeat(4, 1), yes, tol, err, pen, within)
     terminals(yes, status, x, k, N, 50.0, within.copy(), within.copy())
     rewards(yes, u, dt, within, pen, 10.0, np.zeros(1))
     obs = np.zeros((1, 18), dtype=np.float32)
     observations(np.zeros(1, dtype=np.int64), x, np.zeros((1, 10)), k, N, dt, obs)
-    state = (x.copy(), k.copy(), np.zeros(1), x.copy(), yes.reshape(1, 1).repeat(4, 1), np.zeros((1, 10)),
+    state = (x.copy(), k.copy(), np.zeros(1), x.copy(), yes.reshape(1, 1).repeat(4, 1), yes, np.zeros((1, 10)),
              np.ones(1), N, dt, yes)
     outputs = (np.zeros(1), np.zeros(1, dtype=bool), status, np.zeros(1, dtype=bool), np.zeros(1, dtype=bool),
                np.zeros((1, 4)), obs)

@@ -211,9 +211,10 @@ def target_observation(xf: np.ndarray, fixed: np.ndarray) -> np.ndarray:
 
 def _task_unchecked(x0: tuple, xf: tuple, T: float, N: int) -> Task:
     """A :class:`Task` from values already known valid (drawn by a ``TaskSampler``), skipping the validation
-    (which costs ~20 us, too much for thousands of autoresets per second); equal to ``Task(x0, xf, T, N)``."""
+    (which costs ~20 us, too much for thousands of autoresets per second); equal to ``Task(x0, xf, T, N)``
+    (angles modulo 2 pi, the sampler's tasks)."""
     task = object.__new__(Task)
-    task.__dict__.update(x0=x0, xf=xf, T=T, N=N)  # what the frozen dataclass's __init__ stores
+    task.__dict__.update(x0=x0, xf=xf, T=T, N=N, angles="modulo")  # what the frozen dataclass's __init__ stores
     return task
 
 
@@ -236,6 +237,8 @@ class Episodes:
         """Targets (0 for free components)."""
         self.fixed = np.zeros((n, 4), dtype=bool)
         """Mask of the fixed target components."""
+        self.wrap = np.ones(n, dtype=bool)
+        """Rows whose angle errors are wrapped to (-pi, pi]: the task's ``angles`` is ``"modulo"``."""
         self.T = np.ones(n)
         self.N = np.ones(n, dtype=np.int64)
         self.dt = np.ones(n)
@@ -261,6 +264,7 @@ class Episodes:
         T = np.array([t.T for t in tasks], dtype=np.float64)
         N = np.array([t.N for t in tasks], dtype=np.int64)
         self._set(idx, x0, xf, fixed, T, N, tasks)
+        self.wrap[idx] = [t.angles == "modulo" for t in tasks]
 
     def set_sampled(self, idx: np.ndarray, sampler, draws: np.ndarray) -> None:
         """Start the episodes ``idx`` on the tasks of stacked ``TaskSampler.draw`` results (no Task validation)."""
@@ -277,6 +281,7 @@ class Episodes:
                 row[j] = None
         tasks = [_task_unchecked(tuple(a), tuple(b), t, sampler.N) for a, b, t in zip(x0.tolist(), targets, T.tolist())]
         self._set(idx, x0, xf, fixed, T, N, tasks)
+        self.wrap[idx] = True
 
     def _set(self, idx, x0, xf, fixed, T, N, tasks) -> None:
         self.x[idx] = x0
@@ -321,13 +326,15 @@ def terminal(cfg: EnvConfig, x: np.ndarray, status: np.ndarray, k: np.ndarray, N
     return terminated, overspeed
 
 
-def final_error(cfg: EnvConfig, x: np.ndarray, xf: np.ndarray, fixed: np.ndarray):
-    """``(error (n, 4), penalty (n,), within (n,))``: the errors ``x_i - xf_i`` (angles wrapped to (-pi, pi],
-    0 for free components), ``sum_i (e_i / tol_i)^2`` over the fixed components, and all of them within tolerance."""
+def final_error(cfg: EnvConfig, x: np.ndarray, xf: np.ndarray, fixed: np.ndarray, wrap: np.ndarray | None = None):
+    """``(error (n, 4), penalty (n,), within (n,))``: the errors ``x_i - xf_i`` (angles wrapped to (-pi, pi] in
+    the rows where ``wrap`` is True, every row if None: tasks with ``angles="modulo"``; 0 for free components),
+    ``sum_i (e_i / tol_i)^2`` over the fixed components, and all of them within tolerance."""
     n = len(x)
     err, penalty, within = np.zeros((n, 4)), np.zeros(n), np.zeros(n, dtype=bool)
+    wrap = np.ones(n, dtype=bool) if wrap is None else np.ascontiguousarray(wrap, dtype=bool)
     K.final_errors(np.ones(n, dtype=bool), np.ascontiguousarray(x, dtype=np.float64),
-                   np.ascontiguousarray(xf, dtype=np.float64), np.ascontiguousarray(fixed, dtype=bool),
+                   np.ascontiguousarray(xf, dtype=np.float64), np.ascontiguousarray(fixed, dtype=bool), wrap,
                    cfg.episode_args[2], err, penalty, within)
     return err, penalty, within
 
@@ -371,6 +378,6 @@ def step(cfg: EnvConfig, ep: Episodes, actions: np.ndarray) -> np.ndarray:
         kernel = K.advance_parallel if K.use_parallel(ep.n) else K.advance_serial
         kernel(*cfg.integrator_args, ep.x, u, ep.dt, ep.active, y, ep.status)
     obs = np.empty((ep.n, OBS_SIZE), dtype=np.float32)
-    K.env_update(*cfg.episode_args, y, u, ep.x, ep.k, ep.energy, ep.xf, ep.fixed, ep.target, ep.T,
+    K.env_update(*cfg.episode_args, y, u, ep.x, ep.k, ep.energy, ep.xf, ep.fixed, ep.wrap, ep.target, ep.T,
                  ep.N, ep.dt, ep.active, ep.reward, ep.terminated, ep.status, ep.overspeed, ep.success, ep.error, obs)
     return obs

@@ -145,7 +145,9 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
 
     Each step: `-u^2 dt` [J] (the energy increment of eq. 7).  At the final step additionally
     `-terminal_penalty * sum_i (e_i / tol_i)^2` over the fixed target components, with the errors
-    `e_i = x_i(T) - xf_i` (angle errors wrapped to (-pi, pi], since the observation only sees cos/sin) and
+    `e_i = x_i(T) - xf_i` (angle errors wrapped to (-pi, pi] for a task with `angles="modulo"`, the default and
+    every sampled task, since the observation only sees cos/sin; as written for `angles="literal"`, e.g. the
+    paper's problems) and
     `tol_i = angle_tol` or `velocity_tol`: an error of one tolerance in one component costs `terminal_penalty` J.
     Rewards are in joules, like the paper's cost (problem 1's optimum at N = 64 spends 34528.7 J; the paper reports 34518.5 J).
 
@@ -156,7 +158,7 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     | `energy` | always | energy so far, `sum u^2 dt` [J] |
     | `time` | always | time t [s] |
     | `task` | always | the episode's `Task` |
-    | `final_error` | final step | `(4,)` float64 errors e_i (wrapped for angles); 0.0 for free components |
+    | `final_error` | final step | `(4,)` float64 errors e_i (angles wrapped for a modulo task); 0.0 for free components |
     | `fixed` | final step | `(4,)` bool mask of the fixed target components (where `final_error` is meaningful) |
     | `success` | final step | bool: every fixed component within its tolerance |
     | `integration_failed` | final step | bool: the integration failed (see Episode End) |
@@ -168,7 +170,7 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Starting State
 
     The task's `x0`.  The task is, in order of precedence: `reset(options={"task": t})` (a `Task`, a dict with
-    keys `x0, xf, T, N`, or a paper problem number 1-4), the constructor's `task`, or a draw from the
+    keys `x0, xf, T, N` and optionally `angles`, or a paper problem number 1-4), the constructor's `task`, or a draw from the
     `TaskSampler` (default `TaskSampler(passive)`, see `rr_env.tasks`) with the env's `np_random`, which
     `reset(seed=...)` seeds: the same seed gives the same episode.  A passive-shoulder task that contradicts the
     conserved momentum or the holonomic constraint raises `ValueError` at reset.
@@ -305,7 +307,7 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     def final_error(self) -> np.ndarray:
         """Errors x_i - xf_i of the current state (angles wrapped to (-pi, pi]); 0 for free components."""
         ep = self._ep
-        return core.final_error(self.config, ep.x, ep.xf, ep.fixed)[0][0]
+        return core.final_error(self.config, ep.x, ep.xf, ep.fixed, ep.wrap)[0][0]
 
     def step(self, action):
         if self._done:

@@ -2,11 +2,15 @@
 
 A :class:`Task` is one episode of the environments and one problem of the expert::
 
-    Task(x0=(theta1, theta2, dtheta1, dtheta2), xf=(theta1, theta2, dtheta1, dtheta2 or None), T=1.0, N=64)
+    Task(x0=(theta1, theta2, dtheta1, dtheta2), xf=(theta1, theta2, dtheta1, dtheta2 or None), T=1.0, N=64,
+         angles="modulo")
 
 ``None`` in ``xf`` marks a free component (initial-value problems of the paper); ``dt = T / N`` is the
-control step.  :func:`paper_task` gives the paper's four problems, :class:`TaskSampler` a documented,
-seedable distribution of tasks, and :func:`implied_components` checks a task against the conservation laws
+control step.  ``angles`` says how fixed target angles count: ``"modulo"`` (the default, what the
+environments score: the arm may stop any whole number of turns from the written value, see
+:data:`ANGLE_MODES`) or ``"literal"`` (exactly the written value, as in the paper's problems).
+:func:`paper_task` gives the paper's four problems, :class:`TaskSampler` a documented, seedable distribution of
+tasks, and :func:`implied_components` checks a task against the conservation laws
 of the passive shoulder (eq. 58 and 62) and tells which fixed target components are implied by them.
 
 ## Limits
@@ -46,10 +50,12 @@ __all__ = [
     "T_RANGE",
     "N_MAX",
     "STATE_MAX",
+    "ANGLE_MODES",
+    "angle_errors",
 ]
 
 STATE_NAMES: tuple[str, str, str, str] = ("theta1", "theta2", "dtheta1", "dtheta2")
-_TASK_KEYS = ("x0", "xf", "T", "N")
+_TASK_KEYS = ("x0", "xf", "T", "N", "angles")
 
 T_RANGE: tuple[float, float] = (1e-3, 1e3)
 """Allowed horizons T [s]."""
@@ -59,6 +65,14 @@ STATE_MAX = 1e6
 """Largest magnitude of a state component (rad or rad/s) in x0 and xf."""
 
 
+ANGLE_MODES: dict[str, str] = {
+    "modulo": "a fixed target angle counts modulo 2 pi: theta(T) = theta_f + 2 pi k for any integer k (the angle "
+              "error is wrapped to (-pi, pi]); the expert returns the lowest-energy winding k",
+    "literal": "a fixed target angle counts as written: theta(T) = theta_f (the paper's problems)",
+}
+"""How fixed target angles of a :class:`Task` count (its ``angles`` field)."""
+
+
 def wrap_angle(a):
     """Wrap an angle [rad] to (-pi, pi]: a float for a float, an array (elementwise) for an array."""
     if isinstance(a, np.ndarray):
@@ -66,6 +80,23 @@ def wrap_angle(a):
         return np.where(w == -math.pi, math.pi, w)
     w = math.remainder(a, 2.0 * math.pi)
     return math.pi if w == -math.pi else w
+
+
+def angle_errors(x: np.ndarray, xf: np.ndarray, angles: str = "modulo") -> np.ndarray:
+    """``x - xf`` for states ``(..., 4)``, the two angle components wrapped to (-pi, pi] when ``angles`` is
+    ``"modulo"`` (the environments' success test), as they are for ``"literal"``."""
+    e = np.asarray(x, dtype=np.float64) - np.asarray(xf, dtype=np.float64)
+    if angles == "modulo":
+        e = e.copy()
+        e[..., :2] = wrap_angle(e[..., :2])
+    return e
+
+
+def check_angles(value: Any, what: str = "Task.angles") -> str:
+    """``value`` if it is one of :data:`ANGLE_MODES`, else ``ValueError`` naming ``what``."""
+    if not isinstance(value, str) or value not in ANGLE_MODES:
+        raise ValueError(f"{what} must be one of {sorted(ANGLE_MODES)}, got {value!r}")
+    return value
 
 
 def _real(value: Any, what: str) -> float:
@@ -124,6 +155,7 @@ class Task:
     | ``xf`` | target state, ``None`` for a free component | same |
     | ``T``  | horizon, in ``[1e-3, 1e3]`` | s |
     | ``N``  | number of control steps, an integer in ``[1, 100_000]``; the control step is ``dt = T / N`` | - |
+    | ``angles`` | how fixed target angles count: ``"modulo"`` (default; any whole number of turns from the written value, as the environments score it) or ``"literal"`` (:data:`ANGLE_MODES`) | - |
 
     Numbers may be Python or numpy scalars; state components must be finite with ``|v| <= 1e6``.  Invalid
     values raise ``ValueError`` naming the field and the allowed range: wrong length, NaN/inf, out of range,
@@ -134,8 +166,10 @@ class Task:
     xf: tuple[float | None, float | None, float | None, float | None]
     T: float = 1.0
     N: int = 64
+    angles: str = "modulo"
 
     def __post_init__(self) -> None:
+        check_angles(self.angles)
         x0 = tuple(_state(v, f"Task.x0[{i}] ({STATE_NAMES[i]})") for i, v in enumerate(_four(self.x0, "x0")))
         xf = tuple(
             None if v is None else _state(v, f"Task.xf[{i}] ({STATE_NAMES[i]})")
@@ -161,12 +195,26 @@ class Task:
         return tuple(v is not None for v in self.xf)  # type: ignore[return-value]
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-friendly dict with the keys ``x0, xf, T, N`` (free components as ``None``)."""
-        return {"x0": list(self.x0), "xf": list(self.xf), "T": self.T, "N": self.N}
+        """JSON-friendly dict with the keys ``x0, xf, T, N, angles`` (free components as ``None``)."""
+        return {"x0": list(self.x0), "xf": list(self.xf), "T": self.T, "N": self.N, "angles": self.angles}
+
+    def literal(self, winding: tuple[int, int] = (0, 0)) -> "Task":
+        """The task with literal angles whose target is this one's turned by ``winding`` = (k1, k2) whole turns:
+        ``theta_i(T) = xf_i + 2 pi k_i`` for each fixed angle (``k_i`` must be 0 for a free one)."""
+        xf = list(self.xf)
+        for i, k in enumerate(winding):
+            if isinstance(k, bool) or not isinstance(k, Integral):
+                raise ValueError(f"winding must be two integers (k1, k2), got {winding!r}")
+            if k and xf[i] is None:
+                raise ValueError(f"winding k{i + 1} = {k} turns a free target angle ({STATE_NAMES[i]} is None)")
+            if k:
+                xf[i] = xf[i] + 2.0 * math.pi * int(k)
+        return Task(x0=self.x0, xf=tuple(xf), T=self.T, N=self.N, angles="literal")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Task":
-        """Inverse of :meth:`to_dict`; ``x0`` and ``xf`` are required, ``T`` and ``N`` default to 1.0 and 64."""
+        """Inverse of :meth:`to_dict`; ``x0`` and ``xf`` are required, ``T``, ``N`` and ``angles`` default to 1.0,
+        64 and ``"modulo"``."""
         if not isinstance(d, dict):
             raise ValueError(f"a task dict must be a dict, got {type(d).__name__}")
         unknown = sorted(set(d) - set(_TASK_KEYS))
@@ -195,14 +243,15 @@ _PAPER_TASKS: dict[int, tuple[tuple, tuple]] = {
 
 
 def paper_task(k: int, N: int = 64) -> Task:
-    """The paper's problem ``k`` (1-4; eq. 54, 55, 59, 77) with T = 1 s and ``N`` control steps.
+    """The paper's problem ``k`` (1-4; eq. 54, 55, 59, 77) with T = 1 s and ``N`` control steps, its target
+    angles literal (as the paper solves them: problem 1's shoulder turns a quarter turn, not five quarters back).
 
     Problems 1 and 2 are for the passive elbow, 3 and 4 for the passive shoulder (:data:`PAPER_TASK_PASSIVE`).
     """
     if isinstance(k, bool) or not isinstance(k, Integral) or int(k) not in _PAPER_TASKS:
         raise ValueError(f"paper task k must be one of {sorted(_PAPER_TASKS)}, got {k!r}")
     x0, xf = _PAPER_TASKS[int(k)]
-    return Task(x0=x0, xf=xf, T=1.0, N=N)
+    return Task(x0=x0, xf=xf, T=1.0, N=N, angles="literal")
 
 
 def _close(a: float, b: float, rtol: float, scale: float, floor: float = 1.0) -> bool:
@@ -226,11 +275,13 @@ def implied_components(
     * ``xf`` fixes dth1 and dth2 but not th2: some ``cos th2 in [-1, 1]`` must satisfy ``p(x0) = p(xf)``, else
       ``ValueError``.
     * ``p(x0) = 0`` and ``xf`` fixes th1 and th2: th1(T) is implied by the holonomic constraint (eq. 62) ->
-      index 0 is returned; a different th1 (compared modulo 2 pi, like the environments' angle errors) raises
-      ``ValueError``.  theta2 is taken to travel to the target value as written (not to another winding).
+      index 0 is returned; a different th1 (compared modulo 2 pi for a ``"modulo"`` task, like the environments'
+      angle errors, exactly for a ``"literal"`` one) raises ``ValueError``.  theta2 is taken to travel to the
+      target value as written (another winding of theta2 moves the holonomic theta1 by a non-integer number of
+      turns, so it is another task: :mod:`expert.windings` tries it only where it is consistent).
     * ``p(x0) != 0`` and ``xf`` fixes th1 and th2: th1(T) lies within ``T p / (alpha + 2 beta)`` and
-      ``T p / (alpha - 2 beta)`` of the holonomic part; a target outside (modulo 2 pi) raises ``ValueError``,
-      one inside is a genuine constraint and is not returned.
+      ``T p / (alpha - 2 beta)`` of the holonomic part; a target outside (modulo 2 pi for a
+      ``"modulo"`` task) raises ``ValueError``, one inside is a genuine constraint and is not returned.
     """
     check = dynamics.check_passive(passive)
     if check == "elbow":
@@ -241,6 +292,9 @@ def implied_components(
     p0 = float(dynamics.momentum_c(params, x0[1], x0[2], x0[3]))
     implied: list[int] = []
     prefix = "task unreachable with a passive shoulder: "
+    # Target angles count as the task says: modulo 2 pi (errors wrapped) or literally.
+    turn = wrap_angle if task.angles == "modulo" else (lambda a: a)
+    mod = " (mod 2 pi)" if task.angles == "modulo" else ""
     # Momentum comparisons are relative to p_ref = alpha / T (and angles are dimensionless), so the verdict does
     # not change when the arm's masses and inertias, or the task's time scale, are rescaled.
     p_ref = al / task.T
@@ -278,22 +332,22 @@ def implied_components(
     if th1f is not None and th2f is not None:
         holo = float(dynamics.holonomic_theta1(params, np.asarray(x0), th2f))
         if _close(p0, 0.0, rtol, 0.0, p_ref):
-            if abs(wrap_angle(th1f - holo)) > rtol * (1.0 + abs(holo)):
+            if abs(turn(th1f - holo)) > rtol * (1.0 + abs(holo)):
                 raise ValueError(
                     prefix + f"the target's theta1 = {th1f!r} contradicts the holonomic constraint (eq. 62) "
-                    f"of the zero-momentum motion from x0, which requires theta1(T) = {holo!r} (mod 2 pi) "
+                    f"of the zero-momentum motion from x0, which requires theta1(T) = {holo!r}{mod} "
                     f"at theta2(T) = {th2f!r}"
                 )
             implied.append(0)
         else:
             a, b = task.T * p0 / (al + 2.0 * be), task.T * p0 / (al - 2.0 * be)
             lo, hi = holo + min(a, b), holo + max(a, b)
-            if hi - lo < 2.0 * math.pi:
+            if hi - lo < 2.0 * math.pi or task.angles == "literal":
                 mid = 0.5 * (lo + hi)
-                dist = abs(wrap_angle(th1f - mid))
+                dist = abs(turn(th1f - mid))
                 if dist > 0.5 * (hi - lo) + rtol * (1.0 + abs(mid)):
                     raise ValueError(
-                        prefix + f"the target's theta1 = {th1f!r} is outside the range [{lo!r}, {hi!r}] (mod 2 pi) "
+                        prefix + f"the target's theta1 = {th1f!r} is outside the range [{lo!r}, {hi!r}]{mod} "
                         f"that the conserved momentum (eq. 58) p(x0) = {p0!r} allows in T = {task.T!r} s: "
                         f"theta1(T) = theta1(0) + Phi(theta2(T)) - Phi(theta2(0)) + int p / (alpha + 2 beta cos theta2) dt"
                     )

@@ -179,12 +179,12 @@ def test_same_arrays_inline_as_with_a_pool_and_left_out_counted(made, tmp_path):
     s = generate(CFG, tmp_path / "inline", workers=0)
     _same_arrays(Path(s.npz), npz_path(made[0], DID))
     # A torque limit below some optima: those tasks are left out, counted, and replaced by later tasks.
-    low = GenerateConfig(env_id=ENV, episodes=3, seed=3, N=16, max_torque=3.0)
+    low = GenerateConfig(env_id=ENV, episodes=3, seed=3, N=16, max_torque=1.5)
     s = generate(low, tmp_path / "low", workers=0)
     assert s.kept == 3 and s.left_out.get("torque_above_max", 0) >= 1
     assert s.tasks_drawn == 3 + sum(s.left_out.values())
     metas = episode_metadata(_load(tmp_path / "low"))
-    assert all(m["max_abs_u"] <= 3.0 for m in metas)
+    assert all(m["max_abs_u"] <= 1.5 for m in metas)
 
 
 def test_tasks_that_time_out_cost_themselves_and_are_retried_by_the_same_command(made, tmp_path):

@@ -24,7 +24,7 @@ def test_solve_paper_problem_json(capsys):
 
 def test_solve_custom_task_json(capsys):
     argv = ["solve", "--passive", "shoulder", "--x0", "0", "0", "5", "0", "--xf", "free", "3.14159", "free", "0",
-            "--T", "1", "--N", "64", "--json"]
+            "--T", "1", "--N", "64", "--angles", "literal", "--json"]
     assert main(argv) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["problem"]["xf"] == [None, 3.14159, None, 0.0]

@@ -100,7 +100,7 @@ def test_multipliers_obey_the_control_row(paper_solutions):
 def test_warm_start_from_a_neighbouring_task_and_another_N(paper_solutions):
     base = paper_solutions[1]
     p = base.problem
-    q = Problem(p.passive, p.x0, (p.xf[0], p.xf[1] + 0.05, 0.0, 0.0), p.T, p.N)
+    q = Problem(p.passive, p.x0, (p.xf[0], p.xf[1] + 0.05, 0.0, 0.0), p.T, p.N, angles="literal")
     warm = solve(q, guess=base)
     assert warm.success and warm.how.startswith("warm start")
     assert warm.iterations <= 8

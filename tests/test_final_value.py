@@ -20,8 +20,8 @@ from expert.final_value import env_task, node0_transversality, reverse
 from rr_env.integrators import rollout
 
 PI = math.pi
-ELBOW = Problem("elbow", x0=(0.0, -PI / 2, None, 0.0), xf=(PI / 2, -PI / 2, 0.0, 0.0), N=32)
-SHOULDER = Problem("shoulder", x0=(None, 0.0, None, 0.0), xf=(0.3, PI, 0.0, 0.0), N=32)
+ELBOW = Problem("elbow", x0=(0.0, -PI / 2, None, 0.0), xf=(PI / 2, -PI / 2, 0.0, 0.0), N=32, angles="literal")
+SHOULDER = Problem("shoulder", x0=(None, 0.0, None, 0.0), xf=(0.3, PI, 0.0, 0.0), N=32, angles="literal")
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import pytest
 import expert.__main__ as expert_cli
 from expert import Problem, Solution, paper_problem, solve
 
-P1 = dict(passive="elbow", x0=(0.0, -math.pi / 2, 0.0, 0.0), xf=(math.pi / 2, -math.pi / 2, 0.0, 0.0))
+P1 = dict(passive="elbow", x0=(0.0, -math.pi / 2, 0.0, 0.0), xf=(math.pi / 2, -math.pi / 2, 0.0, 0.0), angles="literal")
 
 
 def test_every_solve_carries_the_certificate_and_it_round_trips():

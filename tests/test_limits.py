@@ -112,7 +112,8 @@ def test_problem_1_at_250_Nm_saturates_and_ipopt_agrees(cm):
 @pytest.mark.parametrize("index, J", [(ELBOW_TASK, 58815.5605), (112, 51510.9144)])
 def test_sampler_task_above_400_Nm_replays_in_the_env_within_the_limit(cm, index, J):
     # task 112 (peak 432 N m) needs the adaptive mu continuation: a fixed mu / 10 schedule stopped at mu = 160
-    task = TaskSampler("elbow").sample_many(index + 1, 0)[index]
+    # the literal target: the winding the env would also accept needs far less (test_windings)
+    task = TaskSampler("elbow").sample_many(index + 1, 0)[index].literal()
     p = dataclasses.replace(Problem.from_task(task, "elbow"), max_torque=400.0)
     sol = solve(p)
     assert sol.success, sol.message

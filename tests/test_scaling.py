@@ -23,7 +23,7 @@ def _rescaled(p: Problem, mass: float = 1.0, length: float = 1.0, tau: float = 1
     f = (1.0, 1.0, 1.0 / tau, 1.0 / tau)
     x0 = tuple(v * k for v, k in zip(p.x0, f))
     xf = tuple(None if v is None else v * k for v, k in zip(p.xf, f))
-    return Problem(p.passive, x0, xf, p.T * tau, p.N, _arm(p.params, mass, length))
+    return Problem(p.passive, x0, xf, p.T * tau, p.N, _arm(p.params, mass, length), angles=p.angles)
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,333 @@
+"""Windings: the optimum of a problem whose fixed target angles count modulo 2 pi.
+
+The environments score a target angle modulo 2 pi (:data:`rr_env.tasks.ANGLE_MODES`): a task with
+``angles="modulo"`` (the default of :class:`rr_env.Task` and :class:`~expert.problem.Problem`) is reached by
+every *winding* ``k = (k1, k2)``, the literal target ``theta_i(T) = xf_i + 2 pi k_i``.  Its optimum is the lowest
+energy over the windings; :func:`search` finds it and returns the Solution of the literal problem it reached
+(``Solution.problem`` has ``angles="literal"`` and the turned target, ``Solution.winding`` says by how much).
+Only angles fixed at both ends and imposed by the solver have a winding (a free or initial-free angle, and the
+passive shoulder's theta1 when the conservation laws imply it, are reached wherever the motion takes them).
+
+## Which windings can win (the physics)
+
+*Passive elbow.*  Link 2 hangs on a free joint, so a slow motion leaves its angular momentum about the elbow
+``p2 = (delta + beta cos th2) dth1 + delta dth2`` at zero, and ``p2 = 0`` conserves the first-order invariant
+``G = th1 + Gamma(th2)``, ``Gamma' = delta / (delta + beta cos th2)`` (when ``delta > beta``).  A target's
+*deficit* ``dG = G(xf) - G(x0)`` has to be built up by second-order effects (the arm is not linearly
+controllable at rest, Section 3), which is what makes these motions expensive.  Turning the target by
+``(k, -k)`` -- the shoulder k more turns, the passive link keeping its absolute orientation ``th1 + th2`` --
+changes the deficit by ``2 pi k (1 - rho)``, ``rho = delta / sqrt(delta^2 - beta^2)`` (-0.572 k rad on the paper's
+arm), at the price of the spin.  So the cheap windings lie on that diagonal, near
+``k* = dG / (2 pi (rho - 1))``; every other winding asks the passive link for whole absolute turns.  Measured on
+the sampler's tasks the energy along the diagonal is unimodal in k with its minimum within one turn of
+``0.8 k*`` (``benchmarks/windings_check.py``), and no off-diagonal winding came within 1.8x of the best.
+
+*Passive shoulder.*  The elbow's coordinate obeys a one-degree-of-freedom motion in the centrifugal potential
+of the conserved momentum (Routh reduction); a start spinning at ``w`` stops most cheaply about ``w T / 2``
+ahead, so the cheap windings of theta2 lie around the half-coasting point (:func:`plan`).
+
+## The search
+
+From the predicted winding (``plan``: the diagonal's ``k*`` for the passive elbow, the half-coasting point
+otherwise) a full multistart (``SolverOptions.n_starts``); then along each search direction (the diagonal
+``(1, -1)`` for the passive elbow with both angles fixed, plus ``(1, 0)`` when ``delta <= beta``; each fixed
+angle's axis otherwise), both ways, multistarts of :data:`WINDING_STARTS` starts while the energy decreases.
+A winding whose rigorous lower bound (:func:`lower_bound`) exceeds the best energy found by more than
+:data:`BOUND_MARGIN` is not solved: it cannot win.
+
+## Lower bounds (any arm, any horizon; exact for the continuous problem)
+
+* Passive elbow (both angles and velocities fixed at both ends): the shoulder torque is the rate of the
+  arm's angular momentum, ``u = dp/dt``, ``p = b11 dth1 + b12 dth2``, and ``int p / b11 dt = Q = dth1 +
+  Psi(th2(T)) - Psi(th2(0))`` with ``Psi' = b12 / b11``, a function of the winding.  With ``b11 >= alpha - 2
+  beta`` and ``p = p_lin + q`` (``p_lin`` linear between the end momenta): ``J >= (pT - p0)^2 / T +
+  12 max(0, (alpha - 2 beta) |Q| - int |p_lin|)^2 / T^3``.
+* Passive shoulder (theta2 fixed at both ends): with ``m = det B / b11`` and ``s = int sqrt(m) dth2``, the
+  reduced motion is ``s'' = v + d``, ``v = u / sqrt(m)``, ``|d| <= g`` (the centrifugal force), and
+  ``J >= m_min int v^2``.  Two bounds on ``int v^2``: the double integrator with a bounded disturbance
+  (``min`` over the disturbance's reachable box of the minimum-energy control), and the travel bound
+  ``|s(T)| <= c T + sqrt(T^3 / 3) sqrt(int v^2)`` with ``c = sqrt(2 (E0 - V_min))`` (energy argument).
+* Otherwise 0 (no pruning).  A free final time or a final-value problem gets no bound either.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+from rr_env import dynamics, integrators
+from expert.problem import Problem
+
+__all__ = ["WINDING_STARTS", "BOUND_MARGIN", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan",
+           "search"]
+
+WINDING_STARTS = 7
+"""Starts of the multistart at each winding other than the predicted one (the deterministic ladder of
+:data:`expert.initial.LADDER`)."""
+BOUND_MARGIN = 0.02
+"""A winding is skipped when ``lower_bound > (1 + BOUND_MARGIN) * best J``: the bounds hold for the continuous
+problem; the discrete J differs from it by O(h^2), far below 2 % at the env's N."""
+CENTER_SHRINK = 0.8
+"""The passive elbow's predicted diagonal winding is ``round(CENTER_SHRINK * k*)``: the spin costs, so the
+optimum stops short of cancelling the deficit (fitted on 40 sampler tasks; only where the search starts)."""
+
+Winding = tuple[int, int]
+SolveFn = Callable[..., "object"]
+
+
+def relevant(problem: Problem) -> tuple[int, ...]:
+    """Indices (0 = theta1, 1 = theta2) of the angles whose target has a winding: fixed at both ends, imposed
+    by the solver (not implied by the passive shoulder's conservation laws); () for a literal problem."""
+    if problem.angles != "modulo":
+        return ()
+    fixed = problem.solver_fixed
+    return tuple(i for i in (0, 1) if fixed[i] and problem.x0[i] is not None)
+
+
+def _implied_theta1_winding(problem: Problem, k2: int) -> int:
+    """The winding of a passive-shoulder theta1 target implied by the holonomic constraint (eq. 62) when theta2
+    is turned by ``k2``: the one nearest the value the motion reaches."""
+    th2f = problem.xf[1] + 2.0 * math.pi * k2
+    holo = float(dynamics.holonomic_theta1(problem.params, np.asarray(problem.x0, dtype=float), th2f))
+    return int(round((holo - problem.xf[0]) / (2.0 * math.pi)))
+
+
+def literal(problem: Problem, winding: Winding) -> Problem:
+    """The literal problem of ``problem`` turned by ``winding``: ``xf_i + 2 pi k_i`` on the angles of
+    :func:`relevant` (``ValueError`` if that target is unreachable, e.g. inconsistent with the passive
+    shoulder's holonomic constraint)."""
+    xf = list(problem.xf)
+    rel = relevant(problem)
+    for i in (0, 1):
+        if winding[i] and i not in rel:
+            raise ValueError(f"winding {winding}: the target angle {i + 1} has no winding in this problem")
+    if problem.angles == "modulo" and 0 in problem.implied and problem.xf[0] is not None:
+        xf[0] = problem.xf[0] + 2.0 * math.pi * _implied_theta1_winding(problem, winding[1])
+    for i in rel:
+        xf[i] = problem.xf[i] + 2.0 * math.pi * winding[i]
+    return dataclasses.replace(problem, xf=tuple(xf), angles="literal")
+
+
+def nearest(problem: Problem, x_final: np.ndarray) -> Winding:
+    """The winding whose literal target lies nearest the state ``x_final`` (a warm start's continuation)."""
+    k = [0, 0]
+    for i in relevant(problem):
+        k[i] = int(round((float(x_final[i]) - problem.xf[i]) / (2.0 * math.pi)))
+    return (k[0], k[1])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Lower bounds
+# ---------------------------------------------------------------------------------------------------------
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(16)
+
+
+def _integral(f: Callable[[np.ndarray], np.ndarray], a: float, b: float) -> float:
+    """``int_a^b f`` by 16-point Gauss-Legendre on pieces of at most pi/8 (f smooth and 2 pi periodic here)."""
+    if a == b:
+        return 0.0
+    n = max(1, int(math.ceil(abs(b - a) / (math.pi / 8))))
+    edges = np.linspace(a, b, n + 1)
+    mid, half = 0.5 * (edges[1:] + edges[:-1]), 0.5 * (edges[1:] - edges[:-1])
+    pts = mid[:, None] + half[:, None] * _GL_X[None, :]
+    return float(np.sum(half[:, None] * _GL_W[None, :] * f(pts)))
+
+
+_COS_GRID = np.cos(np.linspace(0.0, math.pi, 4001))
+_ANG_GRID = np.linspace(-math.pi, math.pi, 8001)
+
+
+def _momentum_bound(p: Problem) -> float:
+    al, be, de = p.params.alpha, p.params.beta, p.params.delta
+    bmin = al - 2.0 * be
+    if bmin <= 0.0 or any(v is None for v in p.x0) or any(v is None for v in p.xf):
+        return 0.0
+    x0, xf, T = p.x0, p.xf, p.T
+    p0 = float(dynamics.momentum_c(p.params, x0[1], x0[2], x0[3]))
+    pT = float(dynamics.momentum_c(p.params, xf[1], xf[2], xf[3]))
+    Q = (xf[0] - x0[0]) + _integral(lambda q: (de + be * np.cos(q)) / (al + 2.0 * be * np.cos(q)), x0[1], xf[1])
+    if p0 * pT >= 0.0:
+        lin = 0.5 * T * (abs(p0) + abs(pT))
+    else:
+        lin = 0.5 * T * (p0 * p0 + pT * pT) / (abs(p0) + abs(pT))
+    return (pT - p0) ** 2 / T + 12.0 * max(0.0, bmin * abs(Q) - lin) ** 2 / T**3
+
+
+def _box_min(E: np.ndarray, Ginv: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """``min (E - D)^T Ginv (E - D)`` over the box ``lo <= D <= hi`` (Ginv positive definite, 2 x 2)."""
+    if np.all(E >= lo) and np.all(E <= hi):
+        return 0.0
+    best = math.inf
+    for j in (0, 1):  # the minimum lies on an edge: fix D_j at a bound, minimise over the other coordinate
+        o = 1 - j
+        for dj in (lo[j], hi[j]):
+            # f(D_o) = (E - D)^T Ginv (E - D) with D_j = dj: minimiser r_o = -Ginv[o,j] r_j / Ginv[o,o], r = E - D
+            rj = E[j] - dj
+            ro = -Ginv[o, j] * rj / Ginv[o, o]
+            do = min(max(E[o] - ro, lo[o]), hi[o])
+            r = np.empty(2)
+            r[j], r[o] = rj, E[o] - do
+            best = min(best, float(r @ Ginv @ r))
+    return best
+
+
+def _routh_bound(p: Problem) -> float:
+    al, be, de = p.params.alpha, p.params.beta, p.params.delta
+    x0, xf, T = p.x0, p.xf, p.T
+    if any(v is None for v in x0) or xf[1] is None:
+        return 0.0
+    pm = float(dynamics.momentum_c(p.params, x0[1], x0[2], x0[3]))
+    m = lambda c: (al * de - de * de - be * be * c * c) / (al + 2.0 * be * c)  # noqa: E731
+    m_min = 0.999 * float(np.min(m(_COS_GRID)))
+    if m_min <= 0.0:
+        return 0.0
+    S = _integral(lambda q: np.sqrt(m(np.cos(q))), x0[1], xf[1])
+    sd0 = math.sqrt(m(math.cos(x0[1]))) * x0[3]
+    V = lambda q: 0.5 * pm * pm / (al + 2.0 * be * np.cos(q))  # noqa: E731
+    E0 = 0.5 * sd0 * sd0 + float(V(x0[1]))
+    c = math.sqrt(max(0.0, 2.0 * (E0 - 0.5 * pm * pm / (al + 2.0 * be))))
+    travel = 3.0 * max(0.0, abs(S) - c * T) ** 2 / T**3
+    g = 1.001 * float(np.max(np.abs(pm * pm * be * np.sin(_ANG_GRID) / (al + 2.0 * be * np.cos(_ANG_GRID)) ** 2)
+                             / np.sqrt(m(np.cos(_ANG_GRID)))))
+    E1 = S - sd0 * T
+    if xf[3] is None:
+        di = 3.0 * max(0.0, abs(E1) - 0.5 * g * T * T) ** 2 / T**3
+    else:
+        E = np.array([E1, math.sqrt(m(math.cos(xf[1]))) * xf[3] - sd0])
+        G = np.array([[T**3 / 3.0, T * T / 2.0], [T * T / 2.0, T]])
+        lim = np.array([0.5 * g * T * T, g * T])
+        di = _box_min(E, np.linalg.inv(G), -lim, lim)
+    return m_min * max(travel, di)
+
+
+def lower_bound(problem: Problem) -> float:
+    """A lower bound [J] on the energy of every motion that solves the literal ``problem`` (module docstring),
+    0.0 where none applies (free final time, free initial components, free angles)."""
+    if problem.T is None or problem.final_value or problem.xf[0 if problem.passive == "elbow" else 1] is None:
+        return 0.0
+    if problem.passive == "elbow":
+        if problem.xf[1] is None:
+            return 0.0
+        return _momentum_bound(problem)
+    return _routh_bound(problem)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The search
+# ---------------------------------------------------------------------------------------------------------
+class Plan(NamedTuple):
+    """Where the search starts and along which lattice directions it walks."""
+
+    center: Winding
+    directions: tuple[Winding, ...]
+    why: str
+
+
+def _coast(problem: Problem) -> np.ndarray:
+    """The state reached at T with zero torque (the uncontrolled motion from x0)."""
+    x0 = np.array([0.0 if v is None else v for v in problem.x0])
+    x = integrators.rollout(problem.params, problem.passive, x0, np.zeros(problem.N), problem.h)
+    return x[-1] if np.all(np.isfinite(x[-1])) else x0
+
+
+def plan(problem: Problem) -> Plan:
+    """The predicted winding and the search directions for a modulo ``problem`` (module docstring)."""
+    rel = relevant(problem)
+    p = problem.params
+    if problem.passive == "elbow" and rel == (0, 1):
+        de, be = p.delta, p.beta
+        if de > be:
+            rho = de / math.sqrt(de * de - be * be)
+            dG = (problem.xf[0] - problem.x0[0]) + _integral(lambda q: de / (de + be * np.cos(q)),
+                                                             problem.x0[1], problem.xf[1])
+            kstar = dG / (2.0 * math.pi * (rho - 1.0))
+            k = int(round(CENTER_SHRINK * kstar))
+            return Plan((k, -k), ((1, -1),), f"passive-link deficit {dG:.4g} rad: k* = {kstar:.3g}, start at ({k}, {-k})")
+        return Plan(nearest(problem, _half_coast(problem)), ((1, -1), (1, 0)), "delta <= beta: half-coasting point")
+    center = nearest(problem, _half_coast(problem))
+    dirs = tuple((1, 0) if i == 0 else (0, 1) for i in rel)
+    return Plan(center, dirs, "half-coasting point")
+
+
+def _half_coast(problem: Problem) -> np.ndarray:
+    x0 = np.array([0.0 if v is None else v for v in problem.x0])
+    return x0 + 0.5 * (_coast(problem) - x0)
+
+
+def _add(a: Winding, b: Winding, s: int = 1) -> Winding:
+    return (a[0] + s * b[0], a[1] + s * b[1])
+
+
+def search(problem: Problem, solve_literal: SolveFn, options, guess=None):
+    """The lowest-energy Solution of the modulo ``problem`` over its windings (module docstring).
+
+    ``solve_literal(problem, guess=, options=)`` solves one literal problem (:func:`expert.solve`); ``options``
+    are its :class:`~expert.solver.SolverOptions`.  With ``guess``, the winding nearest the guess's final state
+    is solved warm first (no fallback); if that fails and ``options.fallback``, the cold search follows.
+    """
+    t0 = time.perf_counter()
+    if guess is not None:
+        k = nearest(problem, guess.x[-1])
+        sol = solve_literal(literal(problem, k), guess=guess, options=dataclasses.replace(options, fallback=False))
+        if sol.success or not options.fallback:
+            return dataclasses.replace(sol, winding=k, seconds=time.perf_counter() - t0,
+                                       info={**sol.info, "windings": {"warm": list(k)}})
+    pl = plan(problem)
+    tried: dict[Winding, object] = {}
+    bounds: dict[Winding, float] = {}
+    skipped: dict[str, list] = {"pruned": [], "unreachable": []}
+    nb_opts = dataclasses.replace(options, n_starts=min(options.n_starts, WINDING_STARTS),
+                                  max_starts=min(options.n_starts, WINDING_STARTS))
+
+    def best_J() -> float:
+        return min((s.cost for s in tried.values() if s.success), default=math.inf)
+
+    def evaluate(k: Winding, opts) -> object | None:
+        if k in tried:
+            return tried[k]
+        try:
+            lp = literal(problem, k)
+        except ValueError:
+            skipped["unreachable"].append(list(k))
+            return None
+        bounds[k] = lower_bound(lp)
+        if bounds[k] > (1.0 + BOUND_MARGIN) * best_J():
+            skipped["pruned"].append(list(k))
+            return None
+        tried[k] = solve_literal(lp, options=opts)
+        return tried[k]
+
+    center = pl.center
+    if evaluate(center, options) is None and center != (0, 0):  # the predicted winding is unreachable
+        center = (0, 0)
+        evaluate(center, options)
+    for d in pl.directions:
+        for s in (1, -1):
+            prev, k = tried.get(center), center
+            while True:
+                k = _add(k, d, s)
+                sol = evaluate(k, nb_opts)
+                if sol is None or not sol.success or (prev is not None and prev.success and sol.cost >= prev.cost):
+                    break
+                prev = sol
+    ok = [(s.cost, k) for k, s in tried.items() if s.success]
+    if ok:
+        k = min(ok)[1]
+    elif tried:
+        k = min(tried, key=lambda w: tried[w].residual_norm)
+    else:
+        raise ValueError(f"no winding of the target is reachable: {problem.describe()}")
+    best = tried[k]
+    summary = {
+        "center": list(pl.center), "why": pl.why, "directions": [list(d) for d in pl.directions],
+        "tried": {f"{w[0]},{w[1]}": (s.cost if s.success else None) for w, s in tried.items()},
+        "bounds": {f"{w[0]},{w[1]}": b for w, b in bounds.items()}, **skipped, "best": list(k),
+    }
+    note = (f"windings: best ({k[0]}, {k[1]}) of {len(tried)} solved from ({pl.center[0]}, {pl.center[1]})"
+            + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "") + "; ")
+    return dataclasses.replace(best, winding=k, how=note + best.how, seconds=time.perf_counter() - t0,
+                               info={**best.info, "windings": summary})
