@@ -48,7 +48,7 @@ from tqdm.auto import tqdm
 from rr_env.envs import DEFAULT_MAX_TORQUE
 from rr_env.integrators import rollout
 from rr_env.params import ArmParams
-from rr_env.tasks import Task, TaskSampler
+from rr_env.tasks import Task, TaskSampler, angle_errors
 
 __all__ = ["TaskResult", "SuiteReport", "Verification", "verify_solution", "run_suite", "load_results",
            "compare_costs", "main"]
@@ -71,7 +71,8 @@ class Verification:
 
 
 def verify_solution(problem: Any, u: np.ndarray, cost: float, tol: float = DEFAULT_TOL) -> Verification:
-    """Replay ``u`` for ``problem`` (an :class:`expert.Problem`) and recompute the cost."""
+    """Replay ``u`` for ``problem`` (an :class:`expert.Problem`) and recompute the cost; the target angles of a
+    ``"modulo"`` problem are compared modulo 2 pi, as the environments do."""
     u = np.asarray(u, dtype=np.float64)
     if u.shape != (problem.N,):
         return Verification(math.inf, math.inf, False, f"u has shape {u.shape}, expected ({problem.N},)")
@@ -84,7 +85,9 @@ def verify_solution(problem: Any, u: np.ndarray, cost: float, tol: float = DEFAU
     except Exception as exc:  # noqa: BLE001 - the midpoint iteration may fail on a wild u; that is a finding
         return Verification(math.inf, cost_error, False, f"replay failed: {exc}")
     fixed = getattr(problem, "solver_fixed", problem.fixed)
-    errs = [abs(float(xs[-1, i]) - float(problem.xf[i])) for i in range(4) if fixed[i]]
+    target = np.array([0.0 if v is None else float(v) for v in problem.xf])
+    e = angle_errors(xs[-1], target, getattr(problem, "angles", "literal"))  # a modulo target: any winding
+    errs = [abs(float(e[i])) for i in range(4) if fixed[i]]
     replay_error = max(errs) if errs else 0.0
     if not math.isfinite(replay_error):
         replay_error = math.inf

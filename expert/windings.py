@@ -28,8 +28,9 @@ ahead, so the cheap windings of theta2 lie around the half-coasting point (:func
 
 ## The search
 
-From the predicted winding (``plan``: the diagonal's ``k*`` for the passive elbow, the half-coasting point
-otherwise) a full multistart (``SolverOptions.n_starts``); then along each search direction (the diagonal
+From the predicted winding (``plan``: each angle's winding nearest the half-coasting point ``x0 + (x_coast(T) -
+x0) / 2`` -- for a start at rest the wrapped change -- and for the passive elbow from there the diagonal's
+``k*``) a full multistart (``SolverOptions.n_starts``); then along each search direction (the diagonal
 ``(1, -1)`` for the passive elbow with both angles fixed, plus ``(1, 0)`` when ``delta <= beta``; each fixed
 angle's axis otherwise), both ways, multistarts of :data:`WINDING_STARTS` starts while the energy decreases.
 A winding whose rigorous lower bound (:func:`lower_bound`) exceeds the best energy found by more than
@@ -238,19 +239,20 @@ def plan(problem: Problem) -> Plan:
     """The predicted winding and the search directions for a modulo ``problem`` (module docstring)."""
     rel = relevant(problem)
     p = problem.params
+    base = nearest(problem, _half_coast(problem))  # each angle's winding nearest the half-coasting point
     if problem.passive == "elbow" and rel == (0, 1):
         de, be = p.delta, p.beta
         if de > be:
             rho = de / math.sqrt(de * de - be * be)
-            dG = (problem.xf[0] - problem.x0[0]) + _integral(lambda q: de / (de + be * np.cos(q)),
-                                                             problem.x0[1], problem.xf[1])
+            xf = literal(problem, base).xf
+            dG = (xf[0] - problem.x0[0]) + _integral(lambda q: de / (de + be * np.cos(q)), problem.x0[1], xf[1])
             kstar = dG / (2.0 * math.pi * (rho - 1.0))
             k = int(round(CENTER_SHRINK * kstar))
-            return Plan((k, -k), ((1, -1),), f"passive-link deficit {dG:.4g} rad: k* = {kstar:.3g}, start at ({k}, {-k})")
-        return Plan(nearest(problem, _half_coast(problem)), ((1, -1), (1, 0)), "delta <= beta: half-coasting point")
-    center = nearest(problem, _half_coast(problem))
+            center = (base[0] + k, base[1] - k)
+            return Plan(center, ((1, -1),), f"passive-link deficit {dG:.4g} rad at winding {base}: k* = {kstar:.3g}")
+        return Plan(base, ((1, -1), (1, 0)), "delta <= beta: half-coasting point")
     dirs = tuple((1, 0) if i == 0 else (0, 1) for i in rel)
-    return Plan(center, dirs, "half-coasting point")
+    return Plan(base, dirs, "half-coasting point")
 
 
 def _half_coast(problem: Problem) -> np.ndarray:
