@@ -30,7 +30,8 @@ ahead, so the cheap windings of theta2 lie around the half-coasting point (:func
 
 From the predicted winding (``plan``: each angle's winding nearest the half-coasting point ``x0 + (x_coast(T) -
 x0) / 2`` -- for a start at rest the wrapped change -- and for the passive elbow from there the diagonal's
-``k*``) a full multistart (``SolverOptions.n_starts``); then along each search direction (the diagonal
+``k*``) and from the nearest winding a full multistart each (``SolverOptions.n_starts``: so the result is never
+above the plain cold solve of the nearest target); then along each search direction (the diagonal
 ``(1, -1)`` for the passive elbow with both angles fixed, plus ``(1, 0)`` when ``delta <= beta``; each fixed
 angle's axis otherwise), both ways, multistarts of :data:`WINDING_STARTS` starts while the energy decreases.
 A winding whose rigorous lower bound (:func:`lower_bound`) exceeds the best energy found by more than
@@ -224,6 +225,10 @@ class Plan(NamedTuple):
     """Where the search starts and along which lattice directions it walks."""
 
     center: Winding
+    """The predicted winding (solved first, with the full multistart)."""
+    base: Winding
+    """Each angle's winding nearest the half-coasting point (for a start at rest the literal target, wrapped):
+    also solved with the full multistart, so the optimum is never above the plain cold solve of that target."""
     directions: tuple[Winding, ...]
     why: str
 
@@ -249,10 +254,10 @@ def plan(problem: Problem) -> Plan:
             kstar = dG / (2.0 * math.pi * (rho - 1.0))
             k = int(round(CENTER_SHRINK * kstar))
             center = (base[0] + k, base[1] - k)
-            return Plan(center, ((1, -1),), f"passive-link deficit {dG:.4g} rad at winding {base}: k* = {kstar:.3g}")
-        return Plan(base, ((1, -1), (1, 0)), "delta <= beta: half-coasting point")
+            return Plan(center, base, ((1, -1),), f"passive-link deficit {dG:.4g} rad at winding {base}: k* = {kstar:.3g}")
+        return Plan(base, base, ((1, -1), (1, 0)), "delta <= beta: half-coasting point")
     dirs = tuple((1, 0) if i == 0 else (0, 1) for i in rel)
-    return Plan(base, dirs, "half-coasting point")
+    return Plan(base, base, dirs, "half-coasting point")
 
 
 def _half_coast(problem: Problem) -> np.ndarray:
@@ -304,9 +309,9 @@ def search(problem: Problem, solve_literal: SolveFn, options, guess=None):
         return tried[k]
 
     center = pl.center
-    if evaluate(center, options) is None and center != (0, 0):  # the predicted winding is unreachable
-        center = (0, 0)
-        evaluate(center, options)
+    if evaluate(center, options) is None and center != pl.base:  # the predicted winding is unreachable
+        center = pl.base
+    evaluate(pl.base, options)
     for d in pl.directions:
         for s in (1, -1):
             prev, k = tried.get(center), center

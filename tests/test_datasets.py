@@ -26,7 +26,7 @@ from training.datasets import GenerateConfig, episode_metadata, generate, load_n
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = "RRPassiveShoulder-v0"
-DID = "rr/passive-shoulder/expert-v0"
+DID = "rr/passive-shoulder/expert-v1"
 CFG = GenerateConfig(env_id=ENV, episodes=4, seed=3, N=16)
 ARRAY_KEYS = ("observations", "actions", "rewards", "terminations", "truncations", "obs_offsets", "step_offsets",
               "info_energy", "info_final_error", "info_success", "J_star", "task_index", "x0", "xf", "T", "N")

@@ -1,7 +1,7 @@
 """Behaviour cloning: an MLP policy fitted to expert demonstrations (own torch code), and the saved :class:`MLPAgent`.
 
 ```bash
-python -m training.bc --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v0 --datasets-path out/datasets \
+python -m training.bc --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v1 --datasets-path out/datasets \
     --out out/bc/shoulder --seed 0
 ```
 

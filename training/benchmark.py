@@ -166,7 +166,13 @@ def _job(job: dict) -> dict:
     out, env, kind, seed = Path(job["out"]), job["env"], job["kind"], job.get("seed")
     eval_path = Path(job["eval_path"])
     if eval_path.exists():
-        return json.loads(eval_path.read_text())["job"]
+        from training.suites import load_suite
+
+        prev = json.loads(eval_path.read_text())
+        if prev.get("suite") == {**load_suite(default_suite(env), job.get("suite_tasks")).identity,
+                                 "seed": prev.get("suite", {}).get("seed")}:
+            return prev["job"]
+        # made on another suite (version, tasks or J*): evaluate again
     t0 = time.perf_counter()
     budget: dict[str, Any] = {}
     if kind in BASELINES:
@@ -301,8 +307,8 @@ def _fmt(v: float | None, spec: str = ".3f") -> str:
 def render_table(rows: list[dict]) -> str:
     """The Markdown table of the results' rows."""
     head = ("| env | agent | seeds | success | 95 % CI | 3x tol | 10x tol | median J/J* [q25, q75] | IQM J/J* "
-            "| median error / tol | train samples | train wall [s] |")
-    lines = [head, "|" + "---|" * 12]
+            "| min J/J* | median error / tol | train samples | train wall [s] |")
+    lines = [head, "|" + "---|" * 13]
     for r in rows:
         sr = r["success_rate"]
         jr = r["J_ratio"]
@@ -314,7 +320,7 @@ def render_table(rows: list[dict]) -> str:
             f"| {100 * sr['mean']:.1f} % | [{100 * sr['ci95'][0]:.1f}, {100 * sr['ci95'][1]:.1f}] "
             f"| {100 * r['success_rate_3x']['mean']:.1f} % | {100 * r['success_rate_10x']['mean']:.1f} % "
             f"| {_fmt(jr and jr['median'])} [{_fmt(jr and jr['q25'])}, {_fmt(jr and jr['q75'])}] "
-            f"| {_fmt(jr and jr['iqm'])} | {_fmt(r['scaled_error']['median'], '.3g')} "
+            f"| {_fmt(jr and jr['iqm'])} | {_fmt(jr and jr.get('min'))} | {_fmt(r['scaled_error']['median'], '.3g')} "
             f"| {_fmt(float(np.mean(samples)) if samples else None, '.3g')} "
             f"| {_fmt(float(np.mean(walls)) if walls else None, '.0f')} |"
         )

@@ -1,7 +1,7 @@
 """DAgger on top of behaviour cloning, with the re-solving expert as the oracle.
 
 ```bash
-python -m training.dagger --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v0 --datasets-path out/datasets \
+python -m training.dagger --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v1 --datasets-path out/datasets \
     --out out/dagger/shoulder --rounds 4 --episodes-per-round 200 --seed 0
 ```
 

@@ -26,7 +26,9 @@ default settings, batched over tasks); the agent is reset with the tasks and act
 ## Aggregate
 
 ``n_tasks``; ``success_rate`` and ``success_rate_3x`` / ``_10x``; over the tasks that succeed at the env's
-tolerances: ``J_ratio`` and ``J_regret`` as ``{median, q25, q75, mean, iqm, max}`` (None when nothing succeeds);
+tolerances: ``J_ratio`` and ``J_regret`` as ``{median, q25, q75, mean, iqm, min, max}`` (None when nothing succeeds;
+a ``J_ratio`` ``min`` below ~0.99 would be an agent beating the optimum: a bug of J*, which is the optimum over
+the target's windings of the task the env scores);
 ``J_ratio_10x`` the same over the tasks that succeed at 10x; ``scaled_error`` ``{median, q25, q75}`` over all
 tasks; ``success_vs_tolerance`` (success rate at tolerance multiples 0.1 ... 1000).  A failed task is a failure,
 never a low energy: it does not enter the J/J* statistics, and the success rate stands beside them.
@@ -61,13 +63,13 @@ def iqm(x: np.ndarray) -> float:
 
 
 def summary_stats(x: Sequence[float]) -> dict | None:
-    """``{median, q25, q75, mean, iqm, max, n}`` of finite values, or None if there are none."""
+    """``{median, q25, q75, mean, iqm, min, max, n}`` of finite values, or None if there are none."""
     a = np.asarray([v for v in x if v is not None and math.isfinite(v)], dtype=np.float64)
     if a.size == 0:
         return None
     q25, med, q75 = np.percentile(a, [25, 50, 75])
     return {"median": float(med), "q25": float(q25), "q75": float(q75), "mean": float(a.mean()), "iqm": iqm(a),
-            "max": float(a.max()), "n": int(a.size)}
+            "min": float(a.min()), "max": float(a.max()), "n": int(a.size)}
 
 
 @dataclass
@@ -246,7 +248,7 @@ def evaluate_suite(agent, suite: str, n: int | None = None, **kwargs) -> EvalRes
 
     s = load_suite(suite, n)
     res = evaluate(agent, s.env_id, list(s.tasks), list(s.references), **kwargs)
-    res.extra["suite"] = {"name": s.name, "seed": s.seed, "n": len(s)}
+    res.extra["suite"] = {**s.identity, "seed": s.seed}
     return res
 
 

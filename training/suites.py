@@ -4,17 +4,22 @@ Every benchmark number is measured on a *suite*: a list of tasks drawn from the 
 :class:`rr_env.TaskSampler` with a seed reserved for evaluation, each with the optimal energy J* and the optimal
 controls u* of a cold default :func:`expert.solve` on exactly the env's discretisation.
 
-| suite | env | seed | tasks |
-|-------|-----|------|-------|
-| ``elbow-heldout`` | ``RRPassiveElbow-v0`` | 7_000_001 | 200 |
-| ``shoulder-heldout`` | ``RRPassiveShoulder-v0`` | 7_000_002 | 200 |
+| suite | env | seed | tasks | version |
+|-------|-----|------|-------|---------|
+| ``elbow-heldout`` | ``RRPassiveElbow-v0`` | 7_000_001 | 200 | 2 |
+| ``shoulder-heldout`` | ``RRPassiveShoulder-v0`` | 7_000_002 | 200 | 2 |
+
+Version 2 (:data:`SUITE_VERSION`): the tasks count their target angles modulo 2 pi, as the env scores them, and
+J* is the lowest energy over the target's windings (:mod:`expert.windings`); version 1 solved the written
+angles literally.  A suite's identity is ``(name, version, sha256)`` (:attr:`Suite.identity`, the hash of its
+stored tasks and J*); evaluations record it, and the benchmark reuses an evaluation only for the same identity.
 
 Seeds in ``[7_000_000, 8_000_000)`` are reserved for evaluation: :func:`check_training_seed` rejects them, and
 every trainer in :mod:`training` calls it, so no training task stream can be a suite's stream.  A suite keeps
 the first ``n`` draws whose cold solve succeeds with a peak torque within the env's ``max_torque`` and whose
 replay through ``gym.make(env_id)`` succeeds (the task is then solvable inside the env); the draws left out are
-counted by reason in the suite file.  The suites are stored in ``training/suite_data/<name>.json`` (tasks, J*,
-peak torques, provenance) and ``<name>.npz`` (u*), and rebuilt by::
+counted by reason in the suite file.  The suites are stored in ``training/suite_data/<name>-v<version>.json``
+(tasks, J*, peak torques, windings, provenance) and ``<name>-v<version>.npz`` (u*), and rebuilt by::
 
     python -m training.suites build --suite elbow-heldout          # about 1 s per elbow task (cold multistart)
 
@@ -41,8 +46,13 @@ from rr_env import ENV_IDS, Task, TaskSampler
 __all__ = [
     "SuiteSpec", "Suite", "SUITES", "RESERVED_SEEDS", "check_training_seed", "passive_of", "load_suite",
     "default_suite", "build_suite", "optimal_references", "OptimalReference", "task_key", "DEFAULT_CACHE",
-    "solution_from_reference", "tasks_from_json",
+    "solution_from_reference", "tasks_from_json", "SUITE_VERSION", "JSTAR_VERSION",
 ]
+
+SUITE_VERSION = 2
+"""Version of the stored suites: 2 = target angles modulo 2 pi, J* over the windings (1: literal angles)."""
+JSTAR_VERSION = 2
+"""Version of the J* computation, part of :func:`task_key` (so cached references of another one are not reused)."""
 
 RESERVED_SEEDS = range(7_000_000, 8_000_000)
 """Seeds reserved for held-out evaluation suites; training code rejects them (:func:`check_training_seed`)."""
@@ -60,6 +70,12 @@ class SuiteSpec:
     env_id: str
     seed: int
     n: int = 200
+    version: int = SUITE_VERSION
+
+    @property
+    def stem(self) -> str:
+        """File name stem of the stored suite, ``<name>-v<version>``."""
+        return f"{self.name}-v{self.version}"
 
 
 SUITES: dict[str, SuiteSpec] = {
@@ -95,8 +111,8 @@ def check_training_seed(seed: int) -> int:
 
 
 def task_key(task: Task, passive: str) -> str:
-    """A stable hash of (passive, task) used as cache key."""
-    blob = json.dumps({"passive": passive, **task.to_dict()}, sort_keys=True)
+    """A stable hash of (passive, task, :data:`JSTAR_VERSION`) used as cache key."""
+    blob = json.dumps({"passive": passive, "jstar": JSTAR_VERSION, **task.to_dict()}, sort_keys=True)
     return hashlib.sha1(blob.encode()).hexdigest()[:20]
 
 
@@ -110,6 +126,8 @@ class OptimalReference:
     success: bool
     peak_torque: float
     message: str = ""
+    winding: tuple[int, int] = (0, 0)
+    """Whole turns added to the task's target angles by the optimum (:mod:`expert.windings`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,6 +143,12 @@ class Suite:
 
     def __len__(self) -> int:
         return len(self.tasks)
+
+    @property
+    def identity(self) -> dict:
+        """``{"name", "version", "sha256", "n"}``: what an evaluation on this suite records."""
+        return {"name": self.name, "version": int(self.meta.get("version", 1)), "sha256": self.meta.get("sha256"),
+                "n": len(self)}
 
     def subset(self, n: int | None) -> "Suite":
         """The first ``n`` tasks (all for None)."""
@@ -152,7 +176,7 @@ def _solve_cold(task: Task, passive: str) -> OptimalReference:
     sol = solve(Problem.from_task(task, passive))
     u = np.asarray(sol.u, dtype=np.float64)
     peak = float(np.max(np.abs(u))) if u.size else 0.0
-    return OptimalReference(task, float(sol.cost), u, bool(sol.success), peak, sol.message)
+    return OptimalReference(task, float(sol.cost), u, bool(sol.success), peak, sol.message, tuple(sol.winding))
 
 
 def _replay_success(env_id: str, task: Task, u: np.ndarray) -> bool:
@@ -210,17 +234,21 @@ def build_suite(spec: SuiteSpec | str, out_dir: Path | str | None = None, progre
     meta = {
         "name": spec.name, "env_id": spec.env_id, "seed": spec.seed, "n": spec.n, "draws": draw,
         "sampler": f"TaskSampler({passive!r}) defaults, np.random.default_rng({spec.seed}), tasks in draw order",
-        "max_torque": max_torque, "left_out": left_out, "solver": "expert.solve(Problem.from_task(task, passive)) cold defaults",
+        "max_torque": max_torque, "left_out": left_out, "version": spec.version,
+        "solver": "expert.solve(Problem.from_task(task, passive)) cold defaults; target angles modulo 2 pi, J* the "
+                  "lowest energy over the windings (expert.windings)",
         "build_seconds": round(time.perf_counter() - t0, 1),
     }
-    doc = {**meta, "tasks": [{"draw": i, "task": r.task.to_dict(), "J_star": r.J_star, "peak_torque": r.peak_torque}
-                             for i, r in kept]}
+    rows = [{"draw": i, "task": r.task.to_dict(), "J_star": r.J_star, "peak_torque": r.peak_torque,
+             "winding": list(r.winding)} for i, r in kept]
+    meta["sha256"] = _content_hash(rows)
+    doc = {**meta, "tasks": rows}
     import io
 
     buf = io.BytesIO()
     np.savez_compressed(buf, u_star=np.stack([r.u_star for _, r in kept]))
-    _atomic_write(out / f"{spec.name}.npz", buf.getvalue())
-    path = out / f"{spec.name}.json"
+    _atomic_write(out / f"{spec.stem}.npz", buf.getvalue())
+    path = out / f"{spec.stem}.json"
     _atomic_write(path, (json.dumps(doc, indent=1) + "\n").encode())
     return path
 
@@ -230,16 +258,23 @@ def load_suite(name: str, n: int | None = None, suite_dir: Path | str | None = N
     if name not in SUITES and suite_dir is None:
         raise ValueError(f"unknown suite {name!r}; known suites: {sorted(SUITES)}")
     d = Path(suite_dir) if suite_dir is not None else SUITE_DIR
-    path = d / f"{name}.json"
+    stem = SUITES[name].stem if name in SUITES else f"{name}-v{SUITE_VERSION}"
+    path = d / f"{stem}.json"
     if not path.exists():
         raise ValueError(f"suite file {path} is missing; build it with `python -m training.suites build --suite {name}`")
     doc = json.loads(path.read_text())
-    u = np.load(d / f"{name}.npz")["u_star"]
+    if int(doc.get("version", 1)) != SUITE_VERSION:
+        raise ValueError(f"{path} is suite version {doc.get('version', 1)}, this code needs version {SUITE_VERSION}; "
+                         f"rebuild it with `python -m training.suites build --suite {name}`")
+    if _content_hash(doc["tasks"]) != doc.get("sha256"):
+        raise ValueError(f"{path}: its tasks do not match its sha256 (edited or corrupt); rebuild the suite")
+    u = np.load(d / f"{stem}.npz")["u_star"]
     tasks, refs = [], []
     for k, row in enumerate(doc["tasks"]):
         t = Task.from_dict(row["task"])
         tasks.append(t)
-        refs.append(OptimalReference(t, float(row["J_star"]), u[k], True, float(row["peak_torque"])))
+        refs.append(OptimalReference(t, float(row["J_star"]), u[k], True, float(row["peak_torque"]),
+                                     winding=tuple(row.get("winding", (0, 0)))))
     meta = {k: v for k, v in doc.items() if k != "tasks"}
     return Suite(name, doc["env_id"], int(doc["seed"]), tuple(tasks), tuple(refs), meta).subset(n)
 
@@ -257,14 +292,16 @@ def optimal_references(
         path = None if cache is None else cache / f"{task_key(task, passive)}.npz"
         if path is not None and path.exists():
             z = np.load(path)
-            out.append(OptimalReference(task, float(z["J_star"]), z["u_star"], bool(z["success"]), float(z["peak"])))
+            out.append(OptimalReference(task, float(z["J_star"]), z["u_star"], bool(z["success"]), float(z["peak"]),
+                                        winding=tuple(int(k) for k in z["winding"])))
             continue
         ref = _solve_cold(task, passive)
         if path is not None:
             import io
 
             buf = io.BytesIO()
-            np.savez(buf, J_star=ref.J_star, u_star=ref.u_star, success=ref.success, peak=ref.peak_torque)
+            np.savez(buf, J_star=ref.J_star, u_star=ref.u_star, success=ref.success, peak=ref.peak_torque,
+                     winding=np.array(ref.winding))
             _atomic_write(path, buf.getvalue())
         out.append(ref)
     return out
@@ -289,14 +326,20 @@ def solution_from_reference(ref: OptimalReference, passive: str):
         x = integrators.rollout(ArmParams(), passive, np.array(task.x0), u, task.dt)
         lam = np.zeros((task.N, 4))
         lam[:, 0 if passive == "elbow" else 1] = 2.0 * u  # the actuated row's multiplier is 2 u
-        guess = Solution(problem=p, t=p.t, x=x, u=u, cost=float(p.h * np.sum(u * u)), success=True, status=0,
+        lit = Problem.from_task(task.literal(ref.winding), passive) if task.angles == "modulo" else p
+        guess = Solution(problem=lit, t=p.t, x=x, u=u, cost=float(p.h * np.sum(u * u)), success=True, status=0,
                          message="", iterations=0, residual_norm=0.0, residual_history=(),
-                         multipliers=np.zeros((task.N + 1, 4)), lam=lam, implied=p.implied, implied_error=(),
-                         how="from stored controls")
+                         multipliers=np.zeros((task.N + 1, 4)), lam=lam, implied=lit.implied, implied_error=(),
+                         how="from stored controls", winding=tuple(ref.winding))
         sol = solve(p, guess=guess, options=SolverOptions(fallback=False))
         if sol.success and abs(sol.cost - ref.J_star) <= 1e-6 * max(1.0, abs(ref.J_star)):
             return sol
     return solve(p)
+
+
+def _content_hash(rows: list[dict]) -> str:
+    """sha256 of a suite's task rows (tasks, J*, peak torques, windings) in canonical JSON."""
+    return hashlib.sha256(json.dumps(rows, sort_keys=True).encode()).hexdigest()
 
 
 def tasks_from_json(path: Path | str) -> list[Task]:

@@ -4,7 +4,7 @@
 
     import os, minari
     os.environ["MINARI_DATASETS_PATH"] = "DIR"
-    ds = minari.load_dataset("rr/passive-elbow/expert-v0")
+    ds = minari.load_dataset("rr/passive-elbow/expert-v1")
     from training.datasets import episode_metadata
     J_star = [m["J_star"] for m in episode_metadata(ds)]       # without loading the episodes
 

@@ -37,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local worker processes, or Ray tasks in flight (default: all cores; 0 = inline)")
     g.add_argument("--ray-address", default=None, help="run on this existing Ray cluster (e.g. auto)")
     g.add_argument("--max-torque", type=float, default=None, help="env max_torque [N m] (default: the env's, 400)")
-    g.add_argument("--dataset-id", default=None, help="Minari id (default rr/passive-<joint>/expert-v0)")
+    g.add_argument("--dataset-id", default=None, help="Minari id (default rr/passive-<joint>/expert-v1)")
     g.add_argument("--N", type=_int, default=64, help="control steps per task (default %(default)s)")
     g.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per task (default %(default)s)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")

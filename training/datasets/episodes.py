@@ -119,7 +119,7 @@ def make_episode(job: EpisodeJob) -> dict[str, Any]:
     meta: dict[str, Any] = {"index": job.index, "task": job.task}
     try:
         problem = Problem(passive=passive, x0=tuple(job.task["x0"]), xf=tuple(job.task["xf"]), T=job.task["T"],
-                          N=job.task["N"])
+                          N=job.task["N"], angles=job.task.get("angles", "modulo"))
     except ValueError as exc:
         meta["message"] = str(exc)
         return {"index": job.index, "kept": False, "reason": "unreachable", "meta": meta, "arrays": None}
@@ -127,7 +127,8 @@ def make_episode(job: EpisodeJob) -> dict[str, Any]:
     max_abs_u = float(np.max(np.abs(sol.u))) if np.all(np.isfinite(sol.u)) else math.inf
     meta.update({"J_star": float(sol.cost), "solver_status": int(sol.status), "solver_success": bool(sol.success),
                  "solver_message": sol.message, "how": sol.how, "iterations": int(sol.iterations),
-                 "solve_seconds": float(sol.seconds), "max_abs_u": max_abs_u})
+                 "solve_seconds": float(sol.seconds), "max_abs_u": max_abs_u, "winding": list(sol.winding),
+                 "literal_target": list(sol.problem.xf)})
     if not sol.success:
         return {"index": job.index, "kept": False, "reason": "solver_failed", "meta": meta, "arrays": None}
     if max_abs_u > max_torque:

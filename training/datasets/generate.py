@@ -9,7 +9,7 @@
 | ``DIR/<name>.npz`` | the same episodes as flat arrays (:func:`training.datasets.storage.write_npz`), ``name`` = the id with ``/`` -> ``-`` |
 | ``DIR/.work/<name>/`` | while generating: the settings, one record file per task, a lock; removed at the end |
 
-Dataset ids: ``rr/passive-elbow/expert-v0`` and ``rr/passive-shoulder/expert-v0`` (namespace ``rr``, Minari's
+Dataset ids: ``rr/passive-elbow/expert-v1`` and ``rr/passive-shoulder/expert-v1`` (namespace ``rr``, Minari's
 ``namespace/env_name/dataset_name-vN`` convention); ``dataset_id=`` overrides it.
 
 ## Procedure
@@ -55,11 +55,11 @@ __all__ = ["GenerateConfig", "GenerateSummary", "generate", "default_dataset_id"
 
 FORMAT_VERSION = 1
 DEFAULT_TIMEOUT = 600.0
-_DATASET_NAMES = {"elbow": "rr/passive-elbow/expert-v0", "shoulder": "rr/passive-shoulder/expert-v0"}
+_DATASET_NAMES = {"elbow": "rr/passive-elbow/expert-v1", "shoulder": "rr/passive-shoulder/expert-v1"}
 
 
 def default_dataset_id(env_id: str) -> str:
-    """``rr/passive-elbow/expert-v0`` or ``rr/passive-shoulder/expert-v0`` for the env id."""
+    """``rr/passive-elbow/expert-v1`` or ``rr/passive-shoulder/expert-v1`` for the env id."""
     from training.experts import env_settings
 
     return _DATASET_NAMES[env_settings(env_id)[0]]
@@ -78,7 +78,7 @@ class GenerateConfig:
     max_torque: float | None = None
     """Env ``max_torque`` [N m]; None = the env's default (400)."""
     dataset_id: str | None = None
-    """Minari dataset id; None = ``rr/passive-<joint>/expert-v0``."""
+    """Minari dataset id; None = ``rr/passive-<joint>/expert-v1``."""
     N: int = 64
     """Control steps per task (``TaskSampler.N``; 64, the paper's grid, by default)."""
 
@@ -358,8 +358,9 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
         if i < limit and not r["kept"]:
             left_out[r["reason"]] += 1
     left_out = {k: v for k, v in left_out.items() if v}
-    optimality = ("every task cold-solved by expert.solve with default options (no warm starts), so each J* "
-                  "is the cold default solve's")
+    optimality = ("every task cold-solved by expert.solve with default options (no warm starts); its target angles "
+                  "count modulo 2 pi as the env scores them, so J* is the lowest energy over the windings of the "
+                  "target that expert.windings.search finds (the episode's literal target is in its metadata)")
     transient = sum(left_out.get(k, 0) for k in ("timeout", "crash", "error"))
     if not kept_idx or (not complete and transient):
         # Short of episodes because tasks timed out, crashed or raised: no dataset yet; the records stay, and
