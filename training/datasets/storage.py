@@ -37,7 +37,7 @@ __all__ = ["atomic_write_text", "atomic_write_bytes", "write_record", "read_reco
 
 EPISODE_META_KEYS = ("task_index", "task", "J_star", "solver_status", "solver_success", "how", "iterations",
                      "solve_seconds", "max_abs_u", "final_error", "replay_max_error", "success", "replay_energy",
-                     "return", "random_return")
+                     "return", "random_return", "winding")
 _ARRAY_KEYS = ("observations", "actions", "rewards", "terminations", "truncations")
 
 
@@ -153,6 +153,7 @@ def _episode_attrs(meta: dict) -> dict[str, Any]:
         "max_abs_u": float(meta["max_abs_u"]), "final_error": np.array(fe), "replay_max_error": float(meta["replay_max_error"]),
         "success": bool(meta["success"]), "replay_energy": float(meta["replay_energy"]), "return": float(meta["return"]),
         "random_return": math.nan if meta["random_return"] is None else float(meta["random_return"]),
+        "winding": np.array(meta.get("winding", (0, 0)), dtype=np.int64),
     }
 
 
@@ -167,7 +168,7 @@ def write_npz(path: Path, episodes: list[dict], attrs: list[dict], dataset_meta:
     | ``info_<key>`` | ``(sum (N_e + 1), ...)`` | per-step infos (:data:`training.datasets.episodes.INFO_KEYS`), indexed like observations |
     | ``obs_offsets``, ``step_offsets`` | ``(E + 1,)`` int64 | |
     | ``x0``, ``xf`` (NaN = free), ``T``, ``N`` | ``(E, 4)``, ``(E, 4)``, ``(E,)``, ``(E,)`` | the tasks |
-    | ``J_star``, ``task_index``, ``success``, ``final_error``, ... | ``(E, ...)`` | the episode metadata (:data:`EPISODE_META_KEYS`) |
+    | ``J_star``, ``task_index``, ``success``, ``final_error``, ``winding``, ... | ``(E, ...)`` | the episode metadata (:data:`EPISODE_META_KEYS`; ``winding`` the whole turns (k1, k2) J*'s motion adds to the target angles) |
     | ``metadata`` | ``()`` str | JSON of the dataset's metadata |
     """
     n_obs = np.cumsum([0] + [e["observations"].shape[0] for e in episodes])
