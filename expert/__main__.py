@@ -30,7 +30,7 @@ import json
 import sys
 from typing import Sequence
 
-from rr_env._cli import Parser, finite_float, float_in, image_suffixes, int_in, output_dir, output_file
+from rr_env.cli import Parser, finite_float, float_in, image_suffixes, int_in, output_dir, output_file
 from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c
 from rr_env.tasks import N_MAX, T_RANGE
 from expert.problem import Problem, paper_problem

@@ -86,7 +86,7 @@ def plot_solution(sol: Solution, path: str | Path) -> list[Path]:
     ``ValueError`` before anything is drawn if ``path`` has a suffix Matplotlib cannot write or its folder
     cannot be written (the folder is created if missing).
     """
-    from rr_env._cli import image_suffixes, output_file
+    from rr_env.cli import image_suffixes, output_file
 
     if not isinstance(sol, Solution):
         raise ValueError(f"sol must be an expert.Solution, got {type(sol).__name__}")

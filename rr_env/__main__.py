@@ -9,7 +9,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rr_env._cli import Parser, int_in, output_dir
+from rr_env.cli import Parser, int_in, output_dir
+from rr_env.demo import run_demo
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,8 +27,6 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as exc:
             print(f"{parser.prog} demo: error: {exc}", file=sys.stderr)
             return 2
-        from rr_env.demo import run_demo
-
         for path in run_demo(Path(out), seed=args.seed):
             print(path)
     return 0

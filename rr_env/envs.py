@@ -19,6 +19,7 @@ from rr_env import core, integrators
 from rr_env.core import DEFAULT_MAX_SPEED, DEFAULT_MAX_STEP_ANGLE, DEFAULT_MAX_TORQUE, OBS_NAMES, OBS_SIZE, EnvConfig
 from rr_env.integrators import MAX_REFINE, refinement
 from rr_env.params import ArmParams
+from rr_env.rendering import ArmRenderer
 from rr_env.tasks import PAPER_TASK_PASSIVE, Task, TaskSampler, implied_components, paper_task
 
 __all__ = ["RRArmEnv", "OBS_SIZE", "OBS_NAMES", "observation_space", "coerce_task", "advance", "refinement",
@@ -334,8 +335,6 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'.")
             return None
         if self._renderer is None:
-            from rr_env.rendering import ArmRenderer
-
             self._renderer = ArmRenderer(self.params, mode=self.render_mode, fps=self.metadata["render_fps"])
         target = None if self.task is None else self.task.xf
         return self._renderer.render(self._ep.x[0], target, self.time)

@@ -37,6 +37,8 @@ except ImportError as _exc:  # pragma: no cover - exercised by tests/test_confor
         "pip install 'rr-underactuated[train]'"
     ) from _exc
 
+from rr_env import ENV_IDS  # importing the package registers the ids
+from rr_env.envs import coerce_task
 from rr_env.vector import RRArmVectorEnv
 
 __all__ = ["SB3VecEnvAdapter", "make_sb3_vec_env"]
@@ -102,8 +104,6 @@ class SB3VecEnvAdapter(VecEnv):
                 tasks = [o.get("task") for o in self._options]
                 if any(t is None for t in tasks):
                     raise ValueError("set_options: give a task to every sub-env (or to none)")
-                from rr_env.envs import coerce_task  # validate before the batched env is touched
-
                 options = {"tasks": [coerce_task(t, self.venv.passive, self.venv.params) for t in tasks]}
             obs, info = self.venv.reset(seed=seed, options=options)
         except Exception:
@@ -227,8 +227,6 @@ def make_sb3_vec_env(
     ``i`` gets ``seed + i``); ``max_torque`` overrides the env's default.  Bad arguments raise ``ValueError``
     before anything is built.  For other options build the :class:`RRArmVectorEnv` yourself and wrap it.
     """
-    from rr_env import ENV_IDS  # registers the ids
-
     name = env_id[len("rr_env:"):] if isinstance(env_id, str) and env_id.startswith("rr_env:") else env_id
     if name not in ENV_IDS.values():
         raise ValueError(f"env_id must be one of {sorted(ENV_IDS.values())} (optionally with 'rr_env:'), got {env_id!r}")

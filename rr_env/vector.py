@@ -23,6 +23,7 @@ from rr_env import core
 from rr_env.core import DEFAULT_MAX_SPEED, DEFAULT_MAX_STEP_ANGLE, DEFAULT_MAX_TORQUE, EnvConfig
 from rr_env.envs import coerce_task, config_fields, observation_space
 from rr_env.params import ArmParams
+from rr_env.rendering import ArmRenderer
 from rr_env.tasks import Task, TaskSampler
 
 __all__ = ["RRArmVectorEnv"]
@@ -253,8 +254,6 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
             gym.logger.warn("render() called without render_mode='rgb_array'.")
             return None
         if self._renderer is None:
-            from rr_env.rendering import ArmRenderer
-
             self._renderer = ArmRenderer(self.params, mode="rgb_array")
         frames = []
         for i in range(self.num_envs):

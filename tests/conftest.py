@@ -17,3 +17,11 @@ def expert_jit_warm():
     from expert import _kernels
 
     _kernels.warm_up()
+
+
+@pytest.fixture
+def file_in_the_way(tmp_path):
+    """A file where a command line is asked to create a folder (its bad-path checks)."""
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    return f

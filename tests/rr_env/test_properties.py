@@ -1,53 +1,20 @@
-"""Property-based tests (hypothesis) of the input contract of Task, ArmParams, Problem and the envs' step
-(issue 10, item 3): random valid inputs never raise, random invalid ones always raise ValueError (never another
-exception), and after an error the env's state, RNG and episode are as before."""
+"""Property-based tests (hypothesis) of the input contract of Task, ArmParams and the envs' step: random valid
+inputs never raise, random invalid ones always raise ValueError (never another exception), and after an error
+the env's state, RNG and episode are as before."""
 
 import math
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 import rr_env
-from expert import Problem, SolverOptions
 from rr_env import ArmParams, Task
 from rr_env.params import ALPHA_RANGE, FIELD_MAX, MAX_CONDITION
 from rr_env.tasks import N_MAX, STATE_MAX, T_RANGE
-
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-ENV_SETTINGS = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-
-# numbers as users pass them: Python and numpy scalars
-_SCALAR_TYPES = (float, np.float64, np.float32, int, np.int64)
-
-
-def _as(kind, v):
-    if kind in (int, np.int64):
-        return kind(round(v)) if abs(v) < 2**62 else float(v)
-    return kind(v)
-
-
-def reals(lo, hi):
-    """Finite reals in [lo, hi], as Python floats or numpy scalars (rounded ints when the type is integral)."""
-    return st.tuples(st.sampled_from(_SCALAR_TYPES), st.floats(lo, hi, allow_nan=False)).map(
-        lambda kv: _as(*kv)).filter(lambda v: lo <= float(v) <= hi)
-
-
-def counts(lo, hi):
-    return st.tuples(st.sampled_from((int, np.int64, np.int32)), st.integers(lo, min(hi, 2**31 - 1))).map(
-        lambda kv: kv[0](kv[1]))
-
-
-BAD_NUMBERS = st.sampled_from([math.nan, math.inf, -math.inf, np.float32("nan"), "1.0", b"1", 1 + 2j,
-                               np.complex128(1), None, [1.0], {"v": 1.0}, object(), True, np.bool_(False)])
-
-state = reals(-STATE_MAX, STATE_MAX)
-states = st.lists(state, min_size=4, max_size=4)
-targets = st.lists(st.one_of(st.none(), state), min_size=4, max_size=4).filter(lambda xf: any(v is not None for v in xf))
-horizons = reals(*T_RANGE)
-steps = counts(1, N_MAX)
+from tests.strategies import BAD_NUMBERS, ENV_SETTINGS, SCALAR_TYPES, SETTINGS, horizons, states, steps, targets
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -117,7 +84,7 @@ def arms(draw):
     l1, l2 = draw(_log(1e-2, 1e2)), draw(_log(1e-2, 1e2))
     r1, r2 = l1 * draw(st.floats(0.0, 1.0)), l2 * draw(st.floats(0.0, 1.0))
     Iz1, Iz2 = m1 * l1**2 * draw(st.floats(0.01, 1.0)), m2 * l2**2 * draw(st.floats(0.01, 1.0))
-    kind = draw(st.sampled_from(_SCALAR_TYPES[:3]))
+    kind = draw(st.sampled_from(SCALAR_TYPES[:3]))
     return dict(m1=kind(m1), m2=kind(m2), l1=kind(l1), l2=kind(l2), r1=kind(min(r1, l1)), r2=kind(min(r2, l2)),
                 Iz1=kind(Iz1), Iz2=kind(Iz2))
 
@@ -158,69 +125,6 @@ def test_any_floats_construct_or_raise_value_error(values):
     except ValueError:
         return
     assert math.isfinite(p.alpha) and p.condition_number <= MAX_CONDITION
-
-
-# --------------------------------------------------------------------------------------------------------
-# Problem and SolverOptions
-# --------------------------------------------------------------------------------------------------------
-@SETTINGS
-@given(x0=states, xf=targets, T=horizons, N=counts(2, N_MAX), passive=st.sampled_from(("elbow", "shoulder")))
-def test_problems_construct_or_raise_value_error(x0, xf, T, N, passive):
-    try:
-        p = Problem(passive, x0, xf, T, N)
-    except ValueError as exc:
-        assert passive == "shoulder" and "unreachable" in str(exc)  # the passive elbow reaches every target
-        return
-    assert p.task() == Task(x0, xf, T, N) and Problem.from_dict(p.to_dict()).to_dict() == p.to_dict()
-
-
-_BAD_PROBLEM = {
-    "passive": ["knee", "", "Elbow", 1],
-    "x0": [(0, 0, 0), (0, 0, 0, 0, 0), "0000", 3.0, (0, math.nan, 0, 0), (0, 0, 2e6, 0), (0, 0, "1", 0)],
-    "xf": [(None,) * 4, (1, 0, 0), (1, 0, math.inf, 0), (1j, 0, 0, 0)],
-    "T": [0, -1.0, 1e-4, 1e4, 1e300, math.nan, "1"],
-    "N": [1, 0, -3, N_MAX + 1, 10**9, 2.5, 64.0, "64"],
-    "params": ["default", {"m1": 1.0}, 1.0],
-}
-
-
-@SETTINGS
-@given(case=st.sampled_from([(f, v) for f, vs in _BAD_PROBLEM.items() for v in vs]) | st.tuples(
-    st.sampled_from(tuple(_BAD_PROBLEM)), BAD_NUMBERS))
-def test_invalid_problems_raise_value_error(case):
-    field, bad = case
-    kwargs = dict(passive="elbow", x0=(0, 0, 0, 0), xf=(1, 0, 0, 0), T=1.0, N=16)
-    kwargs[field] = bad
-    if field == "xf" and bad is None:
-        kwargs["xf"] = (None,) * 4
-    with pytest.raises(ValueError, match="Problem"):
-        Problem(**kwargs)
-
-
-@SETTINGS
-@given(tol=reals(1e-15, 1e-2), max_iter=counts(1, 10_000), n_starts=counts(1, 1000), seed=counts(0, 2**31 - 1))
-def test_solver_options_accept_numpy_scalars(tol, max_iter, n_starts, seed):
-    o = SolverOptions(tol=tol, max_iter=max_iter, n_starts=n_starts, seed=seed)
-    assert type(o.tol) is float and type(o.n_starts) is int and o.n_starts == int(n_starts)
-
-
-_BAD_OPTIONS = {
-    "tol": [0, 0.0, -1e-10, 1e-16, 0.1, math.nan, "1e-10"],
-    "max_iter": [0, -1, 10_001, 2.5, 200.0, "200"],
-    "n_starts": [0, -1, 1001, 1.0, "16"],
-    "max_starts": [0, 1001, 24.0],
-    "seed": [-1, -(2**40), 0.5, "0"],
-    "fallback": [0, 1, "True", None],
-}
-
-
-@SETTINGS
-@given(case=st.sampled_from([(f, v) for f, vs in _BAD_OPTIONS.items() for v in vs]) | st.tuples(
-    st.sampled_from(tuple(_BAD_OPTIONS)), BAD_NUMBERS.filter(lambda v: not isinstance(v, (bool, np.bool_)))))
-def test_invalid_solver_options_raise_value_error(case):
-    field, bad = case
-    with pytest.raises(ValueError, match=f"SolverOptions.{field}"):
-        SolverOptions(**{field: bad})
 
 
 # --------------------------------------------------------------------------------------------------------

@@ -8,6 +8,7 @@ import pytest
 
 from rr_env import ArmParams, Task, _kernels as K, core, integrators as I
 from rr_env.tasks import TaskSampler, wrap_angle
+from tests.rr_env.integrators_reference import midpoint_reference, refinement_reference, rk4_reference
 
 P = ArmParams()
 ODD = ArmParams(m1=2.0, m2=0.7, l1=1.3, l2=0.8, r1=0.4, r2=0.3, Iz1=0.5, Iz2=0.2)
@@ -32,23 +33,23 @@ def test_midpoint_kernel_agrees_with_the_reference_to_1e12_per_step(params, pass
         res = I.advance(params, passive, x, u, dt, substeps=substeps)
         ok = res.status == 0
         assert ok.mean() > 0.98
-        assert _close(res.x[ok], I.midpoint_reference(params, passive, x[ok], u[ok], dt, substeps))
+        assert _close(res.x[ok], midpoint_reference(params, passive, x[ok], u[ok], dt, substeps))
         for i in list(range(0, 300, 37)) + np.flatnonzero(~ok).tolist():
             if not ok[i]:  # the reference fails on the same states
                 with pytest.raises(I.MidpointDidNotConverge):
-                    I.midpoint_reference(params, passive, x[i], float(u[i]), dt, substeps)
+                    midpoint_reference(params, passive, x[i], float(u[i]), dt, substeps)
                 continue
-            single = I.midpoint_reference(params, passive, x[i], float(u[i]), dt, substeps)
+            single = midpoint_reference(params, passive, x[i], float(u[i]), dt, substeps)
             assert np.array_equal(I.midpoint_step(params, passive, x[i], u[i], dt, substeps), single)
 
 
 @pytest.mark.parametrize("passive", ["elbow", "shoulder"])
 def test_rk4_kernel_and_refinement_agree_with_the_reference(passive):
     x, u = _states(200, 1, speed=30.0)
-    assert _close(I.rk4_step(ODD, passive, x, u, 0.02, 4), I.rk4_reference(ODD, passive, x, u, 0.02, 4))
+    assert _close(I.rk4_step(ODD, passive, x, u, 0.02, 4), rk4_reference(ODD, passive, x, u, 0.02, 4))
     for dt in (1 / 64, 3 / 64, 0.3):
         m = I.refinement(P, passive, x, u, dt, 1.0)
-        assert np.array_equal(m, I.refinement_reference(P, passive, x, u, dt, 1.0))
+        assert np.array_equal(m, refinement_reference(P, passive, x, u, dt, 1.0))
     assert m.max() > 10
     assert I.refinement(P, passive, x[0], u[0], 0.3, None) == 1
 

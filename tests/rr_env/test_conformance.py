@@ -1,4 +1,4 @@
-"""Conformance with the ecosystem's own tests (issue 10, item 4), over both environments.
+"""Conformance with the ecosystem's own tests, over both environments.
 
 Gymnasium 1.4 and stable-baselines3 2.9 do not ship their test suites in their wheels, so the relevant tests are
 reimplemented here as faithfully as possible, with the env ids changed (upstream names in each docstring); the
@@ -294,7 +294,7 @@ def test_vecenv_wrapper_stacks(env_id):
 
 
 def test_failed_reset_does_not_keep_its_options():
-    """A ``set_options`` whose reset raises must not stick: the next ``reset()`` works (issue 10)."""
+    """A ``set_options`` whose reset raises must not stick: the next ``reset()`` works."""
     vec_env = make_sb3_vec_env(SHOULDER, num_envs=2, seed=SEED)
     vec_env.reset()
     states = vec_env.venv.states

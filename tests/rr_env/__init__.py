@@ -1,0 +1,1 @@
+"""Tests of rr_env (mirrors rr_env/); integrators_reference.py holds the test-only reference formulas."""

@@ -1,0 +1,39 @@
+"""Every bad command-line value of ``python -m rr_env``: exit status 2, one line on stderr naming the argument, no
+traceback, and nothing run or written."""
+
+import subprocess
+import sys
+
+import pytest
+
+import rr_env.__main__ as rr_env_cli
+from tests.cli_errors import run_expecting_usage_error as _run
+
+
+@pytest.mark.parametrize(
+    "argv, names",
+    [
+        (["demo", "--seed", "-1"], ["--seed", ">= 0"]),
+        (["demo", "--seed", "x"], ["--seed"]),
+        (["nope"], ["invalid choice"]),
+        ([], ["command"]),
+    ],
+)
+def test_rr_env_cli_bad_values(argv, names, capsys):
+    err = _run(rr_env_cli.main, argv, capsys)
+    for name in names:
+        assert name in err, err
+
+
+def test_rr_env_cli_bad_out_checked_before_any_episode(file_in_the_way, monkeypatch, capsys):
+    monkeypatch.setattr(rr_env_cli, "run_demo", lambda *a, **k: pytest.fail("ran although --out is bad"))
+    for out in (file_in_the_way, file_in_the_way / "sub"):
+        err = _run(rr_env_cli.main, ["demo", "--out", str(out)], capsys)
+        assert "--out" in err
+
+
+def test_no_traceback_from_the_module_entry_point():
+    proc = subprocess.run([sys.executable, "-m", "rr_env", "demo", "--seed", "-1"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr
