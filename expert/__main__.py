@@ -26,6 +26,7 @@ an integer >= 0, ``--plot``/``--out`` paths that can be written, with an image s
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from typing import Sequence
@@ -33,8 +34,10 @@ from typing import Sequence
 from rr_env.cli import Parser, finite_float, float_in, image_suffixes, int_in, output_dir, output_file
 from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c
 from rr_env.tasks import N_MAX, T_RANGE
+from expert.plotting import plot_solution
 from expert.problem import Problem, paper_problem
-from expert.solver import Solution, SolverOptions, solve
+from expert.solution import Solution, SolverOptions
+from expert.solver import solve
 
 PAPER = {
     1: {"J": 34518.5},
@@ -81,13 +84,13 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--T", type=float_in(*T_RANGE, unit=" s"), default=None,
                    help="horizon [s] in [1e-3, 1e3] (default 1; with --paper-problem it replaces the paper's T = 1)")
     _add_solver_args(s)
-    # --- issue 9: free final time and torque limits
+    # free final time and torque limits
     s.add_argument("--free-T", type=float_in(*T_RANGE, unit=" s"), nargs=2, metavar=("TMIN", "TMAX"), default=None,
                    help="free final time in [TMIN, TMAX] s (each in [1e-3, 1e3], TMIN < TMAX): minimise J + W T")
     s.add_argument("--time-weight", type=float_in(0.0, 1e12, unit=" J/s"), default=None, metavar="W",
                    help="weight W >= 0 of T in the free-time objective J + W T (only with --free-T; default 0)")
     s.add_argument("--max-torque", type=float_in(1e-9, 1e9, unit=" N m"), default=None, metavar="UMAX",
-                   help="torque limit |u| <= UMAX N m, UMAX in (0, 1e9] (paper eq. 25, expert.limits)")
+                   help="torque limit |u| <= UMAX N m, UMAX in (0, 1e9] (paper eq. 25, expert.variants.limits)")
     s.add_argument("--angles", choices=("modulo", "literal"), default=None,
                    help="how the target angles count: modulo 2 pi (the environments' scoring; the lowest-energy "
                         "winding is returned; default for --passive tasks) or literal (exactly as written; default "
@@ -118,7 +121,7 @@ def _summary(sol: Solution) -> str:
     if "final_value" in sol.info:
         x0 = sol.x[0]
         lines.append(f"x(0) = ({x0[0]:.6f}, {x0[1]:.6f}, {x0[2]:.6f}, {x0[3]:.6f}) (solved initial state of the "
-                     "final-value problem; expert.final_value.env_task gives the env Task)")
+                     "final-value problem; expert.variants.final_value.env_task gives the env Task)")
     if "free_time" in sol.info:
         lines.append(f"free final time: {sol.info['free_time']['message']}")
     if "on_limit" in sol.info:
@@ -170,8 +173,6 @@ def table(N: int, options: SolverOptions, solutions: dict[int, Solution] | None 
 
 
 def _paper(N: int, opts: SolverOptions, folder) -> int:
-    from expert.plotting import plot_solution
-
     solutions = solve_paper(N, opts)
     text, ok = table(N, opts, solutions)
     folder.mkdir(parents=True, exist_ok=True)
@@ -185,8 +186,6 @@ def _paper(N: int, opts: SolverOptions, folder) -> int:
 
 
 def _problem(a: argparse.Namespace, ap: argparse.ArgumentParser) -> Problem:
-    import dataclasses
-
     base = _problem_fixed(a, ap)
     if a.free_T is None and a.time_weight is not None:
         raise ValueError("--time-weight needs --free-T TMIN TMAX")
@@ -249,8 +248,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         print(_summary(sol))
     if plot is not None:
-        from expert.plotting import plot_solution
-
         plot.parent.mkdir(parents=True, exist_ok=True)
         paths = plot_solution(sol, plot)
         if not a.json:

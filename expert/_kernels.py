@@ -10,8 +10,8 @@ Non-finite inputs propagate to non-finite outputs (they never crash a kernel); t
 the solver's ``SINGULAR`` status.
 
 The formulas are those of :mod:`expert.formulation` (integrand G, its gradient and Hessian) and of
-:mod:`expert.reference` (the direct NumPy assembly), written out per interval.  ``tests/test_expert_kernels.py``
-checks every kernel against those references.
+the direct NumPy assembly of ``tests/expert/discretization_reference.py``, written out per interval.
+``tests/expert/test_kernels.py`` checks every kernel against those references.
 
 ## Conventions
 
@@ -365,7 +365,8 @@ def _solve_natural(lu, piv, perm, R, d):
 @njit(cache=True)
 def damped_newton(U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, armijo, chord_trigger, chord_ratio,
                   hist, steps):
-    """:func:`expert.newton.damped_newton` on the system (38)-(39), entirely compiled (the warm-start path).
+    """The damped Newton loop of :mod:`expert.newton` (``damped_newton`` of ``tests/expert/newton_reference.py``)
+    on the system (38)-(39), entirely compiled (the warm-start path).
 
     ``U`` ``(N, 9)`` is the start and is overwritten by the last iterate.  ``hist`` / ``steps`` receive the
     residual history and the accepted step lengths.  Returns ``(status, iterations, chord_steps, n_hist,
@@ -481,9 +482,9 @@ def _gd(U, X0, d, invh):
 @njit(cache=True)
 def regularized_newton(U, X0, cf, fixed, target, pos, perm, pidx, pmask, tol, max_iter, min_step, kappa, delta0,
                        delta_max, armijo, consts, hist, steps, fa, fb, state, resume):
-    """:func:`expert.globalization.regularized_newton_reference` entirely compiled: the same iteration (regularised
-    direction, filter line search, restoration, least-squares multiplier resets) with the same constants
-    (``consts``: GAMMA_THETA, GAMMA_PHI, DELTA_SWITCH, S_THETA, S_PHI, THETA_MAX_FACT, FULL_STEP_DECREASE,
+    """``regularized_newton_reference`` (``tests/expert/globalization_reference.py``) entirely compiled: the same
+    iteration (regularised direction, filter line search, restoration, least-squares multiplier resets) with the
+    same constants (``consts``: GAMMA_THETA, GAMMA_PHI, DELTA_SWITCH, S_THETA, S_PHI, THETA_MAX_FACT, FULL_STEP_DECREASE,
     DELTA_INC, DELTA_DEC, RESTORE_DELTA, MAX_RESTORE, DUAL_RESET, DIVERGED, MAX_DUAL_RESETS).
 
     ``U`` ``(N, 9)`` (fixed components of node N already imposed) is overwritten by the last iterate; ``pidx``

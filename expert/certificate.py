@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -64,8 +65,10 @@ from numba import njit
 
 from expert import discretization as dz
 from expert.problem import Problem
+from expert.solution import Solution
 
-__all__ = ["Certificate", "certify", "kkt_blocks", "equilibrate", "kkt_dense", "inertia_block_ldl", "inertia_dense"]
+__all__ = ["Certificate", "certify", "with_certificate", "kkt_blocks", "equilibrate", "kkt_dense",
+           "inertia_block_ldl", "inertia_dense"]
 
 NX = dz.NX
 NC = 4
@@ -110,8 +113,6 @@ class Certificate(NamedTuple):
 # ----------------------------------------------------------------------------------------------------
 def _unknowns(disc: dz.Discretization, point) -> tuple[np.ndarray, bool | None]:
     """``(U (N, 9), converged flag or None)`` from a Solution, node values ``(N + 1, 9)`` or unknowns."""
-    from expert.solver import Solution  # local: the solver imports this module at merge time
-
     if isinstance(point, Solution):
         if point.problem.N != disc.N:
             raise ValueError(f"the solution has N = {point.problem.N}, the discretisation N = {disc.N}")
@@ -374,8 +375,6 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
     """
     t0 = time.perf_counter()
     if isinstance(problem_or_disc, Problem):
-        from expert.solver import Solution
-
         if isinstance(point, Solution) and point.problem != problem_or_disc:
             raise ValueError("the solution belongs to another problem: "
                              f"{point.problem.describe()} vs {problem_or_disc.describe()}")
@@ -399,7 +398,7 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
     scale = 1.0 + float(np.max(np.abs(np.diff(X5)))) / disc.h
     if converged is None:
         with np.errstate(all="ignore"):
-            rn = float(np.max(np.abs(dz.residual_reference(disc, U))))
+            rn = float(np.max(np.abs(dz.residual(disc, U))))
         stationary = rn <= stationary_tol * scale
     else:  # a Solution: its own convergence test (||R||_inf <= tol (1 + max |u|))
         rn = float(point.residual_norm)
@@ -440,3 +439,15 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
     else:  # neg < m with no zero eigenvalue cannot happen for a KKT matrix; report it
         verdict, msg = None, f"undecided: inertia {inertia} is not that of a KKT matrix with {m} constraints"
     return Certificate(verdict, inertia, m, n_p, m, used, time.perf_counter() - t0, msg, rn, ratio)
+
+
+def with_certificate(sol: Solution) -> Solution:
+    """``sol`` with ``local_minimum`` and ``info["certificate"]`` from :func:`certify` (about 0.4 ms at N = 64;
+    :func:`expert.solve` certifies every plain solve); a certificate that cannot be computed leaves
+    ``local_minimum = None``."""
+    try:
+        c = certify(sol.problem, sol)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:  # pragma: no cover - defensive
+        return replace(sol, local_minimum=None, info={**sol.info, "certificate": {"local_minimum": None,
+                                                                                  "message": f"not computed: {exc}"}})
+    return replace(sol, local_minimum=c.local_minimum, info={**sol.info, "certificate": c.to_dict()})

@@ -33,8 +33,9 @@ banded LU with partial pivoting in O(N) work.
 
 :class:`Workspace` is what the solver uses: it holds the buffers of one solve and calls the compiled kernels
 of :mod:`expert._kernels` (residual, band assembly, LU, solves, products).  :func:`residual`,
-:func:`jacobian_banded` and :func:`newton_direction` are one-shot conveniences over it.  The readable
-NumPy formulas the kernels are tested against live in :mod:`expert.reference`.
+:func:`jacobian_banded` and :func:`newton_direction` are one-shot conveniences over it.  :func:`blocks` is the
+NumPy block form of the Jacobian (the certificate's matrix); the readable NumPy formulas the kernels are
+tested against (test-only) live in ``tests/expert/discretization_reference.py``.
 """
 
 from __future__ import annotations
@@ -64,6 +65,9 @@ __all__ = [
     "objective_gradient_dot",
     "constraint_values",
     "jacobian_banded",
+    "Blocks",
+    "blocks",
+    "interval_blocks",
     "Workspace",
     "newton_direction",
 ]
@@ -357,6 +361,48 @@ def _orderings(N: int, variant: str) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return pos, perm, iperm
 
 
+class Blocks(NamedTuple):
+    """The block-tridiagonal matrix dR/dU (the Hessian of ``I_h`` with the fixed rows replaced by unit rows)."""
+
+    diag: np.ndarray
+    """``(N, n, n)``: dR_j / dU_j."""
+    lower: np.ndarray
+    """``(N-1, n, n)``: dR_j / dU_{j-1} (``lower[i]`` is row block ``i + 1``)."""
+    upper: np.ndarray
+    """``(N-1, n, n)``: dR_j / dU_{j+1} (``upper[i]`` is row block ``i``)."""
+
+
+def interval_blocks(H: np.ndarray, h: float, fixed: np.ndarray) -> Blocks:
+    """The blocks of dR/dU from the Hessians ``H`` ``(N, 2n, 2n)`` of the integrand at the interval midpoints
+    ``z = (X_mid, X')``, for ``n`` components per node (9 here, 11 with a torque limit, :mod:`expert.variants.limits`).
+
+    Interval k contributes ``h P^T H_k P`` with ``P = [[I/2, I/2], [-I/h, I/h]]``; the rows of the ``fixed``
+    ``(n,)`` components of node N are unit rows."""
+    n = H.shape[-1] // 2
+    A = 0.25 * h * H[:, :n, :n]
+    B = 0.5 * H[:, :n, n:]
+    Bt = np.swapaxes(B, 1, 2)
+    C = H[:, n:, n:] / h
+    Laa = A - B - Bt + C
+    Lab = A + B - Bt - C
+    Lbb = A + B + Bt + C
+    diag = Lbb.copy()
+    diag[:-1] += Laa[1:]
+    lower = np.swapaxes(Lab, 1, 2)[1:].copy()  # row node j, column node j-1:  d^2 L_{j-1} / db da
+    upper = Lab[1:]  # row node j, column node j+1: d^2 L_j / da db
+    if fixed.any():
+        diag[-1, fixed, :] = 0.0
+        diag[-1, fixed, fixed] = 1.0
+        lower[-1, fixed, :] = 0.0
+    return Blocks(diag, lower, upper)
+
+
+def blocks(disc: Discretization, U: np.ndarray) -> Blocks:
+    """The blocks of dR/dU at ``U`` from :func:`expert.formulation.hessian` (NumPy; the certificate's matrix,
+    :mod:`expert.certificate`)."""
+    return interval_blocks(fm.hessian(disc.cf, disc.points(U)), disc.h, disc.fixed)
+
+
 def jacobian_banded(disc: Discretization, U: np.ndarray) -> Banded:
     """dR/dU in LAPACK band storage (:class:`Banded`), assembled by the compiled kernel."""
     ws = Workspace(disc)
@@ -366,15 +412,3 @@ def jacobian_banded(disc: Discretization, U: np.ndarray) -> Banded:
 def newton_direction(disc: Discretization, U: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Solve ``J(U) dU = -R`` in O(N) (banded LU); raises ``numpy.linalg.LinAlgError`` when J is singular."""
     return Workspace(disc).direction(U, R).ravel()
-
-
-_REFERENCE_NAMES = ("residual_reference", "Blocks", "blocks", "jacobian_banded_reference", "jacobian_dense")
-
-
-def __getattr__(name: str):
-    """The reference formulas moved to :mod:`expert.reference`; old names keep working."""
-    if name in _REFERENCE_NAMES:
-        from expert import reference
-
-        return getattr(reference, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -28,7 +28,7 @@ with ``B11 = alpha + 2 beta cos x2`` and ``B12 = delta + beta cos x2`` (eq. 3). 
 | ``"elbow"``    | (1, 0) | eq. (50): shoulder actuated, ``c2`` is the passive elbow's equation |
 | ``"shoulder"`` | (0, 1) | eq. (75): elbow actuated; the holonomic constraint (70) after the Section 5.1 treatment applied twice is ``c1 = 0`` (eq. 74) |
 
-The derivatives below were derived by hand; ``tests/test_expert_formulation.py`` checks them against finite
+The derivatives below were derived by hand; ``tests/expert/test_formulation.py`` checks them against finite
 differences.  All functions are vectorised over a leading axis of ``M`` evaluation points (the interval
 midpoints of the discretisation).
 """

@@ -20,7 +20,7 @@ runs several starts and keeps the lowest energy).
 
 ## Warm starts
 
-:func:`warm_start` maps a previous :class:`~expert.solver.Solution` (possibly of another task, horizon or N)
+:func:`warm_start` maps a previous :class:`~expert.solution.Solution` (possibly of another task, horizon or N)
 onto the problem's grid: states, torques and multipliers are interpolated in normalised time ``t / T``,
 and the states are shifted by a linear blend so that they start at the new ``x0`` and end on the new
 fixed target components.

@@ -1,4 +1,4 @@
-"""Replay a torque-limited expert solution through the Gymnasium environment (issue 9's acceptance check).
+"""Replay a torque-limited expert solution through the Gymnasium environment (the torque limit's acceptance check).
 
     from expert.limits_check import replay_in_env
     r = replay_in_env(sol)          # sol = solve(Problem(..., max_torque=400)); env max_torque = the same limit
@@ -19,9 +19,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
+import gymnasium as gym
 import numpy as np
+
+import rr_env
+from expert.problem import Problem
+from expert.solution import Solution
+from expert.solver import solve
 
 __all__ = ["EnvReplay", "replay_in_env", "limited_solver"]
 
@@ -37,12 +43,8 @@ class EnvReplay(NamedTuple):
     message: str
 
 
-def replay_in_env(sol, max_torque: float | None = None, tol: float = 1e-6) -> EnvReplay:
+def replay_in_env(sol: Solution, max_torque: float | None = None, tol: float = 1e-6) -> EnvReplay:
     """Step ``gym.make(<env of sol's passive joint>, task=<sol's task>, max_torque=...)`` with ``sol.u``."""
-    import gymnasium as gym
-
-    import rr_env
-
     p = sol.problem
     umax = float(p.max_torque if max_torque is None else max_torque)
     env = gym.make(rr_env.ENV_IDS[p.passive], task=p.task(), params=p.params, max_torque=umax)
@@ -67,11 +69,10 @@ def replay_in_env(sol, max_torque: float | None = None, tol: float = 1e-6) -> En
     return EnvReplay(err, ma, float(info.get("energy", math.nan)), not msgs, "; ".join(msgs))
 
 
-def limited_solver(max_torque: float, tol: float = 1e-6):
+def limited_solver(max_torque: float, tol: float = 1e-6) -> Callable[[Problem], Solution]:
     """``problem -> Solution``: :func:`expert.solve` with ``max_torque`` and the env replay as part of success."""
-    from expert.solver import solve
 
-    def run(problem):
+    def run(problem: Problem) -> Solution:
         sol = solve(dataclasses.replace(problem, max_torque=float(max_torque)))
         if not sol.success:
             return sol

@@ -1,4 +1,4 @@
-"""Figures of a :class:`~expert.solver.Solution`, like the paper's Figures 2-9.
+"""Figures of a :class:`~expert.solution.Solution`, like the paper's Figures 2-9.
 
 * :func:`plot_controls_states`: the control (piecewise constant) and the four states against time
   (Figures 3, 5, 7, 9);
@@ -13,7 +13,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from expert.solver import Solution
+from rr_env.cli import image_suffixes, output_file
+from rr_env.rendering import plot_stroboscope as _strobe
+from expert.solution import Solution
 
 __all__ = ["plot_controls_states", "plot_stroboscope", "plot_solution"]
 
@@ -38,7 +40,7 @@ def plot_controls_states(sol: Solution, path: str | Path) -> Path:
     ax.stairs(sol.u, sol.t, color="k", lw=1.5, baseline=None)
     ax.set_ylabel(("$u_1$" if p.passive == "elbow" else "$u_2$") + " [N m]")
     ax.set_title("control")
-    if p.max_torque is not None:  # issue 9: the torque limit and the steps on it
+    if p.max_torque is not None:  # the torque limit and the steps on it
         _limit_marks(ax, sol)
     ax = axes[0, 1]
     ax.plot(sol.t[:-1] + 0.5 * p.h, sol.lam, lw=1)
@@ -72,8 +74,6 @@ def _limit_marks(ax, sol: Solution) -> None:
 
 def plot_stroboscope(sol: Solution, path: str | Path, frames: int = 32, panels: int = 4) -> Path:
     """Configurations at ``frames + 1`` equally spaced node times, split into ``panels`` (Figures 2, 4, 6, 8)."""
-    from rr_env.rendering import plot_stroboscope as _strobe
-
     N = sol.problem.N
     every = max(1, N // frames)
     return Path(_strobe(sol.x, sol.problem.params, path=path, every=every, title=_title(sol), panels=panels,
@@ -86,8 +86,6 @@ def plot_solution(sol: Solution, path: str | Path) -> list[Path]:
     ``ValueError`` before anything is drawn if ``path`` has a suffix Matplotlib cannot write or its folder
     cannot be written (the folder is created if missing).
     """
-    from rr_env.cli import image_suffixes, output_file
-
     if not isinstance(sol, Solution):
         raise ValueError(f"sol must be an expert.Solution, got {type(sol).__name__}")
     path = output_file(path, "path", image_suffixes())

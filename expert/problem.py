@@ -12,7 +12,8 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from numbers import Real
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -20,7 +21,7 @@ from rr_env.dynamics import check_passive
 from rr_env.params import ArmParams
 from rr_env.tasks import PAPER_TASK_PASSIVE, Task, check_angles, check_N, check_T, implied_components, paper_task
 
-__all__ = ["Problem", "paper_problem"]
+__all__ = ["Problem", "paper_problem", "time_reversed", "TIME_REVERSAL"]
 
 
 def _task_error(exc: ValueError) -> ValueError:
@@ -34,15 +35,15 @@ class Problem:
     | field | meaning | unit |
     |-------|---------|------|
     | ``passive`` | ``"elbow"`` (shoulder actuated, eq. 40) or ``"shoulder"`` (elbow actuated, eq. 56-57) | - |
-    | ``x0`` | initial state (theta1, theta2, dtheta1, dtheta2); ``None`` marks a free initial component (final-value problem, :mod:`expert.final_value`; then every ``xf`` component must be fixed) | rad, rad, rad/s, rad/s |
+    | ``x0`` | initial state (theta1, theta2, dtheta1, dtheta2); ``None`` marks a free initial component (final-value problem, :mod:`expert.variants.final_value`; then every ``xf`` component must be fixed) | rad, rad, rad/s, rad/s |
     | ``xf`` | target state; ``None`` marks a free final component (initial-value problem) | same |
     | ``T`` | horizon t_F - t_I, in ``[1e-3, 1e3]`` | s |
     | ``N`` | number of subintervals of the hat-function discretisation, an integer in ``[2, 100_000]``; ``h = T / N`` | - |
     | ``params`` | arm parameters (any :class:`rr_env.ArmParams`: the solver works in units where alpha = 3.5, :mod:`expert.scaling`) | - |
-    | ``T_bounds`` | ``(T_min, T_max)`` for a free final time (then ``T`` must be None): :func:`expert.solve` minimises ``J + time_weight T`` over it (:mod:`expert.free_time`) | s |
+    | ``T_bounds`` | ``(T_min, T_max)`` for a free final time (then ``T`` must be None): :func:`expert.solve` minimises ``J + time_weight T`` over it (:mod:`expert.variants.free_time`) | s |
     | ``time_weight`` | ``w >= 0`` of the free-time objective (only with ``T_bounds``) | J/s |
-    | ``max_torque`` | ``None`` or a torque limit ``u_max > 0``: ``|u| <= u_max`` by the paper's excess variables (:mod:`expert.limits`) | N m |
-    | ``angles`` | how fixed target angles count: ``"modulo"`` (default, as the environments score them: :func:`expert.solve` returns the lowest-energy winding, :mod:`expert.windings`) or ``"literal"`` (exactly as written, the paper's problems) | - |
+    | ``max_torque`` | ``None`` or a torque limit ``u_max > 0``: ``|u| <= u_max`` by the paper's excess variables (:mod:`expert.variants.limits`) | N m |
+    | ``angles`` | how fixed target angles count: ``"modulo"`` (default, as the environments score them: :func:`expert.solve` returns the lowest-energy winding, :mod:`expert.variants.windings`) or ``"literal"`` (exactly as written, the paper's problems) | - |
 
     Numbers may be Python or numpy scalars; state components must be finite with ``|v| <= 1e6`` (the limits
     of :mod:`rr_env.tasks`).  Construction validates everything and raises ``ValueError`` with a precise
@@ -71,20 +72,29 @@ class Problem:
         if not isinstance(self.params, ArmParams):
             raise ValueError(f"Problem.params must be an rr_env.ArmParams, got {type(self.params).__name__}")
         check_N(self.N, "Problem.N", minimum=2)
-        T_check = _check_issue9_fields(self)  # --- issue 9 hook: free final time, torque limit
-        if _final_value_hook(self):  # --- issue 9 hook: free initial components (expert.final_value)
-            return
-        try:
-            task = Task(x0=self.x0, xf=self.xf, T=T_check, N=self.N, angles=self.angles)
-        except ValueError as exc:
-            raise _task_error(exc) from None
-        object.__setattr__(self, "x0", task.x0)
-        object.__setattr__(self, "xf", task.xf)
+        # every field is validated by the pure functions below, then stored normalised (floats, tuples)
+        horizon = _checked_horizon_and_limit(self)
+        object.__setattr__(self, "T_bounds", horizon.T_bounds)
+        object.__setattr__(self, "time_weight", horizon.time_weight)
+        object.__setattr__(self, "max_torque", horizon.max_torque)
+        if _has_free_initial(self.x0):  # a final-value problem: validated as its time reversal
+            rev = time_reversed(self)
+            x0 = tuple(None if v is None else (rev.xf[i] if i < 2 else -rev.xf[i]) for i, v in enumerate(self.x0))
+            xf = tuple(rev.x0[i] if i < 2 else -rev.x0[i] for i in range(4))
+            N, T, implied = rev.N, rev.T, ()
+        else:
+            try:
+                task = Task(x0=self.x0, xf=self.xf, T=horizon.T_check, N=self.N, angles=self.angles)
+            except ValueError as exc:
+                raise _task_error(exc) from None
+            # raises ValueError when unreachable
+            x0, xf, N, T, implied = task.x0, task.xf, task.N, task.T, implied_components(task, self.passive, self.params)
+        object.__setattr__(self, "x0", x0)
+        object.__setattr__(self, "xf", xf)
         if self.T is not None:
-            object.__setattr__(self, "T", task.T)
-        object.__setattr__(self, "N", task.N)
-        # raises ValueError when unreachable; cached (the dataclass is frozen)
-        object.__setattr__(self, "_implied", implied_components(task, self.passive, self.params))
+            object.__setattr__(self, "T", T)
+        object.__setattr__(self, "N", N)
+        object.__setattr__(self, "_implied", implied)  # cached (the dataclass is frozen)
 
     # ------------------------------------------------------------------------------------------------
     @property
@@ -127,15 +137,15 @@ class Problem:
     @property
     def final_value(self) -> bool:
         """True for a final-value problem: some initial component is None (free), solved by time reversal
-        (:mod:`expert.final_value`)."""
+        (:mod:`expert.variants.final_value`)."""
         return any(v is None for v in self.x0)
 
     def task(self) -> Task:
         """The same problem as an :class:`rr_env.tasks.Task` (without the passive joint and the arm); a
-        final-value problem has no full initial state: use :func:`expert.final_value.env_task` on its Solution."""
+        final-value problem has no full initial state: use :func:`expert.variants.final_value.env_task` on its Solution."""
         if self.final_value:
             raise ValueError("a final-value problem (free initial components) is no env Task: solve it and use "
-                             "expert.final_value.env_task(solution), whose x0 is the solved initial state")
+                             "expert.variants.final_value.env_task(solution), whose x0 is the solved initial state")
         return Task(x0=self.x0, xf=self.xf, T=self._fixed_T(), N=self.N, angles=self.angles)
 
     @classmethod
@@ -155,7 +165,7 @@ class Problem:
         """JSON-friendly dict (free target components as ``None``)."""
         d = {"passive": self.passive, "x0": list(self.x0), "xf": list(self.xf), "T": self.T, "N": self.N,
              "params": self.params.to_dict(), "angles": self.angles}
-        # issue 9 fields only when set (dicts of plain problems are unchanged)
+        # free-time and torque-limit fields only when set (dicts of plain problems are unchanged)
         if self.T_bounds is not None:
             d["T_bounds"], d["time_weight"] = list(self.T_bounds), self.time_weight
         if self.max_torque is not None:
@@ -201,43 +211,69 @@ class Problem:
                 f"xf = ({', '.join(f(v) for v in self.xf)}){mod}, {horizon}, N = {self.N}{lim}")
 
 
-def _final_value_hook(p: Problem) -> bool:
-    """A final-value problem (some ``x0`` component None): validate it through its time reversal
-    (:func:`expert.final_value.reverse`, which raises the precise ``ValueError``) and return True."""
+TIME_REVERSAL = np.array([1.0, 1.0, -1.0, -1.0])
+"""``R``: time reversal of a state (angles kept, velocities negated).  With ``x~_j = R x_{N-j}``,
+``u~_k = u_{N-1-k}`` the discrete trajectories of the arm (no gravity, no friction) map onto discrete
+trajectories with the same energy (:mod:`expert.variants.final_value`)."""
+
+
+def _reversed_state(v) -> tuple[float | None, ...]:
+    return tuple(None if c is None else float(c) * float(TIME_REVERSAL[i]) for i, c in enumerate(v))
+
+
+def _has_free_initial(x0) -> bool:
+    """True when ``x0`` is a 4-sequence with a None (free) component: a final-value problem."""
     try:
-        x0 = tuple(p.x0)
+        x0 = tuple(x0)
     except TypeError:
         return False
-    if len(x0) != 4 or not any(v is None for v in x0):
-        return False
-    from expert.final_value import reverse
-
-    rev = reverse(p)  # validates everything (including the passive shoulder's reachability)
-    f0 = rev.xf
-    object.__setattr__(p, "x0", tuple(None if v is None else (f0[i] if i < 2 else -f0[i]) for i, v in enumerate(x0)))
-    object.__setattr__(p, "xf", tuple(rev.x0[i] if i < 2 else -rev.x0[i] for i in range(4)))
-    object.__setattr__(p, "N", rev.N)
-    if p.T is not None:
-        object.__setattr__(p, "T", rev.T)
-    object.__setattr__(p, "_implied", ())
-    return True
+    return len(x0) == 4 and any(v is None for v in x0)
 
 
-def _check_issue9_fields(p: Problem) -> float:
-    """Validate ``T`` / ``T_bounds`` / ``time_weight`` / ``max_torque`` (normalising them in place); returns the
-    horizon used to validate the task (``T``, or the geometric mean of ``T_bounds`` for a free final time)."""
-    from numbers import Real
+def time_reversed(problem: Problem) -> Problem:
+    """The time-reversed problem of a final-value ``problem``: ``x0~ = R xf`` (all fixed), ``xf~ = R x0``
+    (its free components free), the same horizon, grid, arm, torque limit and angle semantics.
 
-    def number(v) -> bool:
-        return isinstance(v, Real) and not isinstance(v, (bool, np.bool_))
+    A final-value problem is validated through it (``ValueError`` with the reversed problem's message, e.g. a
+    target the passive shoulder cannot reach); free components at both ends are not supported."""
+    xf = tuple(problem.xf)
+    if len(xf) != 4 or any(v is None for v in xf):
+        raise ValueError("Problem.x0 has free (None) components, so Problem.xf must fix all four components: free "
+                         f"components at both ends are not supported, got xf = {problem.xf!r}")
+    for i, v in enumerate(problem.x0):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer))):
+            raise ValueError(f"Problem.x0[{i}] must be a number or None (free), got {v!r}")
+    try:
+        return Problem(problem.passive, _reversed_state(xf), _reversed_state(problem.x0), problem.T, problem.N,
+                       problem.params, problem.T_bounds, problem.time_weight, problem.max_torque, problem.angles)
+    except ValueError as exc:
+        raise ValueError(f"{exc} (final-value problem, validated as its time reversal x0' = R xf, xf' = R x0)") from None
 
+
+class _Horizon(NamedTuple):
+    """The validated, normalised horizon and limit fields of a Problem."""
+
+    T_bounds: tuple[float, float] | None
+    time_weight: float
+    max_torque: float | None
+    T_check: float
+    """The horizon the task is validated with: ``T``, or the geometric mean of ``T_bounds`` for a free T."""
+
+
+def _number(v) -> bool:
+    return isinstance(v, Real) and not isinstance(v, (bool, np.bool_))
+
+
+def _checked_horizon_and_limit(p: Problem) -> _Horizon:
+    """Validate ``T`` / ``T_bounds`` / ``time_weight`` / ``max_torque`` (``ValueError`` naming the field)."""
     tb = p.T_bounds
+    w = p.time_weight
     if tb is None:
         if p.T is None:
             raise ValueError("Problem.T is None (free final time) but Problem.T_bounds is not given: pass "
                              "T_bounds=(T_min, T_max), or a fixed T")
-        if not (number(p.time_weight) and float(p.time_weight) == 0.0):
-            raise ValueError(f"Problem.time_weight = {p.time_weight!r} needs a free final time: pass T=None and "
+        if not (_number(w) and float(w) == 0.0):
+            raise ValueError(f"Problem.time_weight = {w!r} needs a free final time: pass T=None and "
                              "T_bounds=(T_min, T_max)")
         check_T(p.T, "Problem.T")
         T_check = p.T
@@ -249,28 +285,25 @@ def _check_issue9_fields(p: Problem) -> float:
             lo, hi = tb
         except (TypeError, ValueError):
             raise ValueError(f"Problem.T_bounds must be a pair (T_min, T_max), got {tb!r}") from None
-        if not (number(lo) and number(hi)):
+        if not (_number(lo) and _number(hi)):
             raise ValueError(f"Problem.T_bounds must be two numbers, got {tb!r}")
         lo, hi = float(lo), float(hi)
         check_T(lo, "Problem.T_bounds[0]")
         check_T(hi, "Problem.T_bounds[1]")
         if not lo < hi:
             raise ValueError(f"Problem.T_bounds must satisfy T_min < T_max, got {tb!r}")
-        w = p.time_weight
-        if not number(w) or not math.isfinite(float(w)) or float(w) < 0.0:
+        if not _number(w) or not math.isfinite(float(w)) or float(w) < 0.0:
             raise ValueError(f"Problem.time_weight must be a finite number >= 0, got {w!r}")
-        object.__setattr__(p, "T_bounds", (lo, hi))
-        object.__setattr__(p, "time_weight", float(w))
+        tb = (lo, hi)
         T_check = math.sqrt(lo * hi)
-    if not number(p.time_weight):
-        raise ValueError(f"Problem.time_weight must be a number, got {p.time_weight!r}")
-    object.__setattr__(p, "time_weight", float(p.time_weight))
+    if not _number(w):
+        raise ValueError(f"Problem.time_weight must be a number, got {w!r}")
     m = p.max_torque
     if m is not None:
-        if not number(m) or not math.isfinite(float(m)) or not 0.0 < float(m) <= 1e9:
+        if not _number(m) or not math.isfinite(float(m)) or not 0.0 < float(m) <= 1e9:
             raise ValueError(f"Problem.max_torque must be None or a number in (0, 1e9] N m, got {m!r}")
-        object.__setattr__(p, "max_torque", float(m))
-    return T_check
+        m = float(m)
+    return _Horizon(tb, float(w), m, T_check)
 
 
 def paper_problem(k: int, N: int = 64, params: ArmParams | None = None) -> Problem:

@@ -9,14 +9,15 @@ optimal trajectory unchanged and scales the torque by ``s`` and the energy by ``
 ``tau^-3``; rescaling lengths by ``lambda`` (with the inertias as length squared) scales alpha, beta, delta by
 ``lambda^2``.  The discrete system (38)-(39) is exactly covariant under these changes of units, but the
 solver's convergence test, regularisation, filter constants and default starts are tuned to the paper's unit
-arm (alpha = 3.5 kg m^2) and horizons of 1-3 s.  So :func:`expert.solver.solve` maps each problem to
+arm (alpha = 3.5 kg m^2) and horizons of 1-3 s.  So :func:`expert.solve` maps each fixed-horizon problem to
 
 | canonical unit | value | effect |
 |----------------|-------|--------|
 | inertia ``M`` [kg m^2] | ``alpha / 3.5`` | canonical alpha = 3.5 (the paper's arm has M = 1) |
 | time ``Tc`` [s] | ``T / clip(T, 1, 3)`` | canonical horizon in [1, 3] s (``Tc = 1`` for the paper's and the sampler's tasks) |
 
-solves there and maps the :class:`~expert.solver.Solution` back.  Physical = canonical times:
+solves there and maps the :class:`~expert.solution.Solution` back (:func:`in_canonical_units`; a free final time is
+scaled at each horizon its search solves, since the time unit depends on T).  Physical = canonical times:
 
 | quantity | factor |
 |----------|--------|
@@ -37,18 +38,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
 from rr_env.params import ArmParams
-
-if TYPE_CHECKING:  # pragma: no cover
-    from expert.problem import Problem
-    from expert.solver import Solution
+from expert.problem import Problem
+from expert.solution import Solution, SolveFn, SolverOptions
 
 __all__ = ["Units", "ALPHA_CANONICAL", "T_CANONICAL", "units", "to_canonical", "problem_in", "solution_in",
-           "Canonical", "canonical"]
+           "Canonical", "canonical", "in_canonical_units"]
 
 ALPHA_CANONICAL = 3.5
 """alpha of the canonical arm [kg m^2] (the paper's unit arm)."""
@@ -92,7 +91,7 @@ class Units(NamedTuple):
         return abs(self.mass - 1.0) <= _IDENTITY_TOL and abs(self.time - 1.0) <= _IDENTITY_TOL
 
 
-def units(problem: "Problem") -> Units:
+def units(problem: Problem) -> Units:
     """The canonical units of ``problem`` (module docstring)."""
     lo, hi = T_CANONICAL
     return Units(problem.params.alpha / ALPHA_CANONICAL, problem.T / min(max(problem.T, lo), hi))
@@ -105,10 +104,8 @@ def _map_state(values, factors, inverse: bool):
     return tuple(out)
 
 
-def problem_in(problem: "Problem", u: Units) -> "Problem":
+def problem_in(problem: Problem, u: Units) -> Problem:
     """``problem`` expressed in the units ``u`` (i.e. with every quantity divided by its factor)."""
-    from expert.problem import Problem
-
     p = problem.params
     params = ArmParams.from_inertia_constants(p.alpha / u.mass, p.beta / u.mass, p.delta / u.mass)
     f = u.state_factors()
@@ -118,7 +115,7 @@ def problem_in(problem: "Problem", u: Units) -> "Problem":
                    angles=problem.angles)
 
 
-def solution_in(sol: "Solution", problem: "Problem", u: Units, to_physical: bool) -> "Solution":
+def solution_in(sol: Solution, problem: Problem, u: Units, to_physical: bool) -> Solution:
     """``sol`` with every quantity multiplied (``to_physical``) or divided by its factor in units ``u``;
     ``problem`` is the Problem the result belongs to."""
     k = (lambda a, f: a * f) if to_physical else (lambda a, f: a / f)  # noqa: E731
@@ -137,12 +134,12 @@ def solution_in(sol: "Solution", problem: "Problem", u: Units, to_physical: bool
 class Canonical(NamedTuple):
     """A problem (and guess) in canonical units, and the way back."""
 
-    problem: "Problem"
-    guess: "Solution | None"
+    problem: Problem
+    guess: Solution | None
     units: Units
-    original: "Problem"
+    original: Problem
 
-    def restore(self, sol: "Solution") -> "Solution":
+    def restore(self, sol: Solution) -> Solution:
         """The canonical ``sol`` in the original problem's units."""
         back = solution_in(sol, self.original, self.units, to_physical=True)
         note = (f"; solved in canonical units (inertia unit {self.units.mass:.6g} kg m^2, time unit "
@@ -151,11 +148,8 @@ class Canonical(NamedTuple):
 
 
 def canonical(problem, guess=None) -> Canonical | None:
-    """The canonical form of ``problem`` and ``guess`` for :func:`expert.solver.solve`, or None when the
+    """The canonical form of ``problem`` and ``guess`` for :func:`expert.solve`, or None when the
     canonical units are 1 (or the arguments are not a Problem / Solution: ``solve`` then reports the error)."""
-    from expert.problem import Problem
-    from expert.solver import Solution
-
     if not isinstance(problem, Problem) or (guess is not None and not isinstance(guess, Solution)):
         return None
     u = units(problem)
@@ -171,7 +165,17 @@ def canonical(problem, guess=None) -> Canonical | None:
     return Canonical(cp, cg, u, problem)
 
 
-def to_canonical(problem: "Problem") -> "Problem":
+def to_canonical(problem: Problem) -> Problem:
     """``problem`` in its canonical units (itself when they are 1)."""
     c = canonical(problem)
     return problem if c is None else c.problem
+
+
+def in_canonical_units(method: SolveFn, problem: Problem, guess: Solution | None = None,
+                       options: SolverOptions | None = None) -> Solution:
+    """``method(problem, guess=guess, options=options)`` solved in the canonical units of ``problem`` (a fixed
+    horizon) and mapped back; ``method`` itself when those units are 1 (module docstring)."""
+    c = canonical(problem, guess)
+    if c is None:
+        return method(problem, guess=guess, options=options)
+    return c.restore(method(c.problem, guess=c.guess, options=options))

@@ -1,4 +1,4 @@
-"""Seeded random robustness suite of the expert (issue 3, acceptance 5).
+"""Seeded random robustness suite of the expert: solve sampled tasks, check every solution independently.
 
 The tasks come from :class:`rr_env.tasks.TaskSampler` (its class docstring documents the distribution):
 
@@ -15,6 +15,8 @@ checked independently of the solver:
   the solver imposes (``Problem.solver_fixed``: fixed and not implied by the conservation laws);
 * **cost**: ``cost_error = |T/N sum u_k^2 - cost| / max(1, |cost|)``.
 
+(:func:`verify_solution` and :class:`Verification` are those of :mod:`expert.replay`, re-exported here.)
+
 A task counts as solved when the solver reports success *and* both checks pass (``tol`` = 1e-6).
 Results are appended to a JSON-lines file as they come (one object per task), so an interrupted run resumes
 where it stopped: tasks already in the file (same passive joint, seed, index and task) are not solved again.
@@ -25,7 +27,7 @@ CLI::
     python -m expert.suite --passive elbow --n 200 --seed 0 --out out/suite_elbow.jsonl
     python -m expert.suite --passive elbow --n 50 --seed 0 --max-torque 400 --out out/suite_elbow_400.jsonl
 
-With ``--max-torque U`` every task is solved with ``|u| <= U`` (:mod:`expert.limits`) and a task counts as solved
+With ``--max-torque U`` every task is solved with ``|u| <= U`` (:mod:`expert.variants.limits`) and a task counts as solved
 only when the torques also replay through ``gym.make(..., max_torque=U)`` onto the target (1e-6) with
 ``|action| <= 1`` (:func:`expert.limits_check.limited_solver`).
 """
@@ -46,58 +48,15 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from rr_env.envs import DEFAULT_MAX_TORQUE
-from rr_env.integrators import rollout
 from rr_env.params import ArmParams
-from rr_env.tasks import Task, TaskSampler, angle_errors
+from rr_env.tasks import Task, TaskSampler
+from expert.limits_check import limited_solver
+from expert.problem import Problem
+from expert.replay import DEFAULT_TOL, Verification, verify_solution
+from expert.solver import solve as expert_solve
 
 __all__ = ["TaskResult", "SuiteReport", "Verification", "verify_solution", "run_suite", "load_results",
            "compare_costs", "main"]
-
-DEFAULT_TOL = 1e-6
-
-
-@dataclass(frozen=True)
-class Verification:
-    """Independent check of one solution (see the module docstring)."""
-
-    replay_error: float
-    """Max |x_replayed(T)[i] - xf[i]| over the imposed target components (inf if the replay failed)."""
-    cost_error: float
-    """|T/N sum u^2 - cost| / max(1, |cost|)."""
-    ok: bool
-    """Both errors <= tol."""
-    message: str
-    """Empty when ok, else what failed."""
-
-
-def verify_solution(problem: Any, u: np.ndarray, cost: float, tol: float = DEFAULT_TOL) -> Verification:
-    """Replay ``u`` for ``problem`` (an :class:`expert.Problem`) and recompute the cost; the target angles of a
-    ``"modulo"`` problem are compared modulo 2 pi, as the environments do."""
-    u = np.asarray(u, dtype=np.float64)
-    if u.shape != (problem.N,):
-        return Verification(math.inf, math.inf, False, f"u has shape {u.shape}, expected ({problem.N},)")
-    dt = problem.T / problem.N
-    cost_error = abs(dt * float(np.sum(u * u)) - float(cost)) / max(1.0, abs(float(cost)))
-    if not np.all(np.isfinite(u)):
-        return Verification(math.inf, cost_error, False, "u is not finite")
-    try:
-        xs = rollout(problem.params, problem.passive, np.asarray(problem.x0, dtype=np.float64), u, dt, method="midpoint")
-    except Exception as exc:  # noqa: BLE001 - the midpoint iteration may fail on a wild u; that is a finding
-        return Verification(math.inf, cost_error, False, f"replay failed: {exc}")
-    fixed = getattr(problem, "solver_fixed", problem.fixed)
-    target = np.array([0.0 if v is None else float(v) for v in problem.xf])
-    e = angle_errors(xs[-1], target, getattr(problem, "angles", "literal"))  # a modulo target: any winding
-    errs = [abs(float(e[i])) for i in range(4) if fixed[i]]
-    replay_error = max(errs) if errs else 0.0
-    if not math.isfinite(replay_error):
-        replay_error = math.inf
-    msgs = []
-    if not replay_error <= tol:
-        msgs.append(f"replay misses the target by {replay_error:.3g} > {tol:g}")
-    if not cost_error <= tol:
-        msgs.append(f"recomputed cost differs by {cost_error:.3g} (relative) > {tol:g}")
-    return Verification(replay_error, cost_error, not msgs, "; ".join(msgs))
-
 
 @dataclass(frozen=True)
 class TaskResult:
@@ -288,8 +247,6 @@ def run_suite(
     | ``tol`` | tolerance of the replay and cost checks |
     | ``progress`` | show a tqdm bar |
     """
-    from expert.problem import Problem  # noqa: PLC0415 - keep the import light for the CLI's --help
-
     sampler = TaskSampler(passive) if sampler is None else sampler
     if sampler.passive != passive:
         raise ValueError(f"sampler.passive = {sampler.passive!r} differs from passive = {passive!r}")
@@ -298,8 +255,6 @@ def run_suite(
     if not (tol > 0):
         raise ValueError(f"tol must be positive, got {tol!r}")
     if solve is None:
-        from expert import solve as expert_solve  # noqa: PLC0415
-
         solve = expert_solve
     tasks = sampler.sample_many(n_tasks, seed)
     path = None if out is None else Path(out)
@@ -392,16 +347,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--compare", default=None, metavar="BASE.jsonl",
                     help="after the run, compare its optima with an earlier run's results file (e.g. of another solver version)")
-    ap.add_argument("--max-torque", type=float, default=None, metavar="U",  # --- issue 9 hook
-                    help="solve every task with |u| <= U N m (expert.limits); a task then counts as solved only if "
+    ap.add_argument("--max-torque", type=float, default=None, metavar="U",
+                    help="solve every task with |u| <= U N m (expert.variants.limits); a task then counts as solved only if "
                          "its torques also replay through gym.make(..., max_torque=U) onto the target with |action| <= 1")
     a = ap.parse_args(argv)
     solver = None
     if a.max_torque is not None:
         if not (math.isfinite(a.max_torque) and a.max_torque > 0):
             ap.error(f"--max-torque must be a positive number, got {a.max_torque!r}")
-        from expert.limits_check import limited_solver  # noqa: PLC0415
-
         solver = limited_solver(a.max_torque, tol=a.tol)
     report = run_suite(a.passive, a.n, a.seed, out=a.out, tol=a.tol, progress=not a.no_progress, solve=solver)
     print(report.to_markdown())

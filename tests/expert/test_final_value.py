@@ -1,13 +1,10 @@
-"""Final-value problems (issue 9, item 2): free initial components, transversality at t = 0, both variants,
+"""Final-value problems: free initial components, transversality at t = 0, both variants,
 cross-checked against CasADi + IPOPT with the free initial components as free variables; the env replay."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-import sys
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -16,23 +13,12 @@ import pytest
 import expert.__main__ as expert_cli
 import rr_env
 from expert import Problem, Solution, solve
-from expert.final_value import env_task, node0_transversality, reverse
+from expert.variants.final_value import env_task, node0_transversality, reverse
 from rr_env.integrators import rollout
 
 PI = math.pi
 ELBOW = Problem("elbow", x0=(0.0, -PI / 2, None, 0.0), xf=(PI / 2, -PI / 2, 0.0, 0.0), N=32, angles="literal")
 SHOULDER = Problem("shoulder", x0=(None, 0.0, None, 0.0), xf=(0.3, PI, 0.0, 0.0), N=32, angles="literal")
-
-
-@pytest.fixture(scope="module")
-def cm():
-    pytest.importorskip("casadi")
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "casadi_midpoint.py"
-    spec = importlib.util.spec_from_file_location("casadi_midpoint", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("casadi_midpoint", mod)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 @pytest.mark.parametrize("p", [ELBOW, SHOULDER], ids=["elbow", "shoulder"])

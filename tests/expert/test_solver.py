@@ -11,6 +11,11 @@ from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c, shoulde
 from rr_env.integrators import rollout
 from rr_env.tasks import TaskSampler
 from expert import Problem, Solution, SolverOptions, paper_problem, solve
+from expert import discretization as dz
+from expert import multistart as ms
+from expert.newton import NewtonResult
+from expert.replay import verify_solution
+from expert.solution import SPURIOUS
 
 # Lowest J of the same discrete problem found by CasADi + IPOPT from 93 starts (independent check,
 # /work/notes/casadi_paper.md, benchmarks/casadi_midpoint.py); the paper's numbers are 34518.5 and 5647.2.
@@ -193,54 +198,47 @@ def test_multistart_skips_converged_starts_whose_controls_do_not_replay(monkeypa
     """A converged start whose controls miss the target on replay (a spurious root of the midpoint equations)
     is never the returned optimum: the next-lowest converged start that replays is; if none replays, the solve
     fails with status 4."""
-    from expert import solver as sv
-
     p = paper_problem(1, N=32)
     base = solve(p, options=SolverOptions(n_starts=8))
     conv = sorted({round(r.cost, 6) for r in base.starts if r.converged})
     assert base.success and len(conv) >= 2 and "rejected" not in base.how
     lowest = base.cost
-    real = sv._ReplayCheck.replays
+    real = ms._ReplayCheck.replays
     calls = []
 
     def fake(self, res):  # the lowest-J root "does not replay"
         calls.append(1)
-        J = sv.dz.objective(self.disc, res.z)
+        J = dz.objective(self.disc, res.z)
         return False if abs(J - lowest) <= 1e-6 * lowest else real(self, res)
 
-    monkeypatch.setattr(sv._ReplayCheck, "replays", fake)
+    monkeypatch.setattr(ms._ReplayCheck, "replays", fake)
     sol = solve(p, options=SolverOptions(n_starts=8))
     assert sol.success and sol.cost > lowest * (1 + 1e-6) and abs(sol.cost - conv[1]) <= 1e-5 * conv[1]
     assert "rejected" in sol.how and "spurious" in sol.how
     assert len(calls) <= sum(r.converged for r in sol.starts)  # lazily: each start replayed at most once
-    monkeypatch.setattr(sv._ReplayCheck, "replays", lambda self, res: False)
+    monkeypatch.setattr(ms._ReplayCheck, "replays", lambda self, res: False)
     bad = solve(p, options=SolverOptions(n_starts=4, max_starts=6))
-    assert not bad.success and bad.status == sv.SPURIOUS and "spurious" in bad.message
+    assert not bad.success and bad.status == SPURIOUS and "spurious" in bad.message
 
 
 def test_a_spurious_root_of_the_midpoint_equations_is_not_returned():
     """Problem 4 at N = 2 (h = 0.5 s, 5 rad/s at the start): both starts converge to a root of (38)-(39) whose
     controls, replayed by the env's midpoint stepper, miss the target; before the replay check solve reported it
     as a success."""
-    from expert import solver as sv
-    from expert.suite import verify_solution
-
     p = paper_problem(4, N=2)
     sol = solve(p, options=SolverOptions(n_starts=2, max_starts=2, max_iter=50))
     assert all(r.converged for r in sol.starts)
-    assert sol.status == sv.SPURIOUS and not sol.success
+    assert sol.status == SPURIOUS and not sol.success
     assert not verify_solution(p, sol.u, sol.cost).ok
 
 
 def test_replay_check_accepts_a_real_solution_and_rejects_perturbed_controls():
-    from expert import solver as sv
-
     p = paper_problem(3, N=32)
     sol = solve(p)
-    disc = sv.dz.Discretization.from_problem(p)
-    chk = sv._ReplayCheck(p, disc, [])
-    U = sv.dz.nodes_from_trajectory(sol.x, sol.u, sol.lam, p.h)[1:]
-    res = sv.NewtonResult(U.ravel(), True, 0, "", 0, 0.0, (), (), float("nan"))
+    disc = dz.Discretization.from_problem(p)
+    chk = ms._ReplayCheck(p, disc, [])
+    U = dz.nodes_from_trajectory(sol.x, sol.u, sol.lam, p.h)[1:]
+    res = NewtonResult(U.ravel(), True, 0, "", 0, 0.0, (), (), float("nan"))
     assert chk.replays(res)
     U2 = U.copy()
     U2[:, 4] *= 1.01  # 1 % more torque everywhere: the replay misses the target

@@ -63,6 +63,7 @@ import numpy as np
 
 from rr_env import dynamics, integrators
 from expert.problem import Problem
+from expert.solution import Solution, SolveFn, SolverOptions
 
 __all__ = ["WINDING_STARTS", "BOUND_MARGIN", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan",
            "search"]
@@ -78,7 +79,6 @@ CENTER_SHRINK = 0.8
 optimum stops short of cancelling the deficit (fitted on 40 sampler tasks; only where the search starts)."""
 
 Winding = tuple[int, int]
-SolveFn = Callable[..., "object"]
 
 
 def relevant(problem: Problem) -> tuple[int, ...]:
@@ -269,11 +269,12 @@ def _add(a: Winding, b: Winding, s: int = 1) -> Winding:
     return (a[0] + s * b[0], a[1] + s * b[1])
 
 
-def search(problem: Problem, solve_literal: SolveFn, options, guess=None):
+def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, guess: Solution | None = None) -> Solution:
     """The lowest-energy Solution of the modulo ``problem`` over its windings (module docstring).
 
-    ``solve_literal(problem, guess=, options=)`` solves one literal problem (:func:`expert.solve`); ``options``
-    are its :class:`~expert.solver.SolverOptions`.  With ``guess``, the winding nearest the guess's final state
+    ``solve_literal(problem, guess=, options=)`` solves one literal problem (:func:`expert.solve` passes its
+    dispatch over the problem classes, so a winding's literal problem may have a torque limit, free initial
+    components or a free final time); ``options`` are its :class:`~expert.solution.SolverOptions`.  With ``guess``, the winding nearest the guess's final state
     is solved warm first (no fallback); if that fails and ``options.fallback``, the cold search follows.
     """
     t0 = time.perf_counter()
@@ -284,7 +285,7 @@ def search(problem: Problem, solve_literal: SolveFn, options, guess=None):
             return dataclasses.replace(sol, winding=k, seconds=time.perf_counter() - t0,
                                        info={**sol.info, "windings": {"warm": list(k)}})
     pl = plan(problem)
-    tried: dict[Winding, object] = {}
+    tried: dict[Winding, Solution] = {}
     bounds: dict[Winding, float] = {}
     skipped: dict[str, list] = {"pruned": [], "unreachable": []}
     nb_opts = dataclasses.replace(options, n_starts=min(options.n_starts, WINDING_STARTS),
@@ -293,7 +294,7 @@ def search(problem: Problem, solve_literal: SolveFn, options, guess=None):
     def best_J() -> float:
         return min((s.cost for s in tried.values() if s.success), default=math.inf)
 
-    def evaluate(k: Winding, opts) -> object | None:
+    def evaluate(k: Winding, opts: SolverOptions) -> Solution | None:
         if k in tried:
             return tried[k]
         try:

@@ -66,7 +66,7 @@ number of continuation solves, a message).  ``local_minimum`` is None: the certi
 The compiled kernels of :mod:`expert._kernels` serve the unconstrained problem only.  Here the Jacobian is
 assembled generically from the Hessian of ``G_lim`` (block tridiagonal with 11x11 blocks, 21 sub- and
 super-diagonals in the natural ordering) and solved by SciPy's LAPACK ``dgbsv``: O(N), about 1 ms per Newton
-step at N = 64 (speed is secondary here).  ``tests/test_limits.py`` checks the gradient and Hessian against
+step at N = 64 (speed is secondary here).  ``tests/expert/test_limits.py`` checks the gradient and Hessian against
 finite differences and the residual's Jacobian against finite differences of the residual.
 """
 
@@ -81,8 +81,9 @@ import numpy as np
 from scipy.linalg.lapack import dgbsv
 
 from expert import formulation as fm
-from expert.discretization import Discretization, nodes_from_trajectory
+from expert.discretization import Discretization, interval_blocks, nodes_from_trajectory, trajectory_from_nodes
 from expert.problem import Problem
+from expert.solution import Solution, SolveFn, SolverOptions
 
 __all__ = ["NL", "integrand", "gradient", "hessian", "LimitedDiscretization", "residual", "jacobian_blocks",
            "newton", "solve_limited"]
@@ -188,25 +189,9 @@ def residual(d: LimitedDiscretization, U: np.ndarray) -> np.ndarray:
 
 def jacobian_blocks(d: LimitedDiscretization, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """dR/dU as blocks ``(diag (N, 11, 11), lower (N-1, 11, 11), upper (N-1, 11, 11))``: interval k contributes
-    ``h P^T H_k P`` with ``P = [[I/2, I/2], [-I/h, I/h]]`` (as :func:`expert.reference.blocks`)."""
+    ``h P^T H_k P`` with ``P = [[I/2, I/2], [-I/h, I/h]]`` (:func:`expert.discretization.interval_blocks`)."""
     U = np.asarray(U, dtype=np.float64).reshape(d.N, NL)
-    H = hessian(d.base.cf, d.umax, d.mu, d.points(U))
-    h = d.h
-    A = 0.25 * h * H[:, :NL, :NL]
-    B = 0.5 * H[:, :NL, NL:]
-    Bt = np.swapaxes(B, 1, 2)
-    C = H[:, NL:, NL:] / h
-    Laa, Lab, Lbb = A - B - Bt + C, A + B - Bt - C, A + B + Bt + C
-    diag = Lbb.copy()
-    diag[:-1] += Laa[1:]
-    lower = np.swapaxes(Lab, 1, 2)[1:].copy()
-    upper = Lab[1:].copy()
-    fx = d.fixed
-    if fx.any():
-        diag[-1, fx, :] = 0.0
-        diag[-1, fx, fx] = 1.0
-        lower[-1, fx, :] = 0.0
-    return diag, lower, upper
+    return tuple(interval_blocks(hessian(d.base.cf, d.umax, d.mu, d.points(U)), d.h, d.fixed))
 
 
 _K = 2 * NL - 1  # sub- and super-diagonals of a block tridiagonal matrix with 11x11 blocks
@@ -312,20 +297,15 @@ def _start(d: LimitedDiscretization, base_U: np.ndarray) -> np.ndarray:
     return U
 
 
-def solve_limited(problem: Problem, *, guess=None, options=None):
-    """Solve ``problem`` (with ``max_torque`` set) with ``|u| <= max_torque`` (module docstring); returns an
-    :class:`expert.Solution` whose ``info["on_limit"]`` marks the steps on the limit and ``info["limits"]``
-    reports the continuation.  Never raises for a failed solve."""
-    from expert import scaling as _scaling
-    from expert.solver import Solution, SolverOptions, solve
-
+def solve_limited(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
+                  solve: SolveFn) -> Solution:
+    """Solve ``problem`` (with ``max_torque`` set) with ``|u| <= max_torque`` (module docstring), in the units it
+    is given (:func:`expert.solve` calls it in canonical units, :mod:`expert.scaling`); ``solve`` solves the
+    unconstrained problem (step 1, from ``guess``).  Returns an :class:`expert.Solution` whose
+    ``info["on_limit"]`` marks the steps on the limit and ``info["limits"]`` reports the continuation.  Never
+    raises for a failed solve."""
     if not isinstance(problem, Problem) or problem.max_torque is None:
         raise ValueError("solve_limited needs an expert.Problem with max_torque set")
-    scaled = _scaling.canonical(problem, guess)
-    if scaled is not None:
-        sol = solve_limited(scaled.problem, guess=scaled.guess, options=options)
-        back = scaled.restore(sol)
-        return dataclasses.replace(back, info=sol.info)
     t0 = time.perf_counter()
     opts = SolverOptions() if options is None else options
     umax = float(problem.max_torque)
@@ -363,7 +343,7 @@ def solve_limited(problem: Problem, *, guess=None, options=None):
     level = 1.02 * peak
     d = LimitedDiscretization(disc, level, MU_REL * level ** 2)
     out = run_newton(d, _start(d, X[1:]), tol=opts.tol)
-    steps, log = 1, []
+    steps = 1
     if not out.converged:
         return done(free, np.zeros(N, bool), {"message": "continuation could not start: " + out.message},
                     success=False, message="torque limit: the continuation could not start: " + out.message)
@@ -415,9 +395,7 @@ MU_OK = 1e-9
 
 
 def _as_solution(problem: Problem, d: LimitedDiscretization, U: np.ndarray, free, *, success: bool, message: str,
-                 how: str, rn: float, iterations: int = 0):
-    from expert.discretization import trajectory_from_nodes
-
+                 how: str, rn: float, iterations: int = 0) -> Solution:
     X = d.full(U)
     x, u, lam = trajectory_from_nodes(X[:, :9], problem.h)
     if success:  # |u| = u_max to rounding on the limit (u^2 + s^2 = u_max^2 with s -> 0): clip the last ulps

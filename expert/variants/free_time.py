@@ -1,14 +1,17 @@
 """Free final time: minimise ``J(T) + w T`` over ``T`` in ``[T_min, T_max]`` by a 1-D search over inner solves.
 
-    from expert import paper_problem
-    from expert.free_time import solve_free_time
-    r = solve_free_time(paper_problem(1), T_bounds=(0.5, 5.0), time_weight=1e4)
+    from expert import paper_problem, solve
+    from expert.variants.free_time import solve_free_time
+    r = solve_free_time(paper_problem(1), T_bounds=(0.5, 5.0), time_weight=1e4, solve=solve)
     r.T, r.cost, r.objective, r.solution       # T* ~ 1.79 s, J(T*), J + w T*, the Solution at T*
+
+(:func:`expert.solve` of a ``Problem(T=None, T_bounds=..., time_weight=...)`` runs the same search through
+:func:`solve_free_time_problem` and returns the Solution at ``T*`` with this summary in ``info["free_time"]``.)
 
 ## Method
 
-``J(T)`` is the optimal energy of the fixed-``T`` problem (the paper's method, :func:`expert.solve`, on the
-same N subintervals, ``h = T / N``).  The search:
+``J(T)`` is the optimal energy of the fixed-``T`` problem (the paper's method, the ``solve`` passed in --
+:func:`expert.solve` --, on the same N subintervals, ``h = T / N``).  The search:
 
 1. **Scan**: ``n_scan`` horizons geometrically spaced over ``[T_min, T_max]`` (both ends included).  A cold
    solve (the default multistart) at the scan point nearest to ``problem.T``, then warm solves
@@ -54,9 +57,10 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from expert.problem import Problem
-from expert.solver import Solution, SolverOptions, solve
+from expert.solution import Solution, SolveFn, SolverOptions
 
-__all__ = ["FreeTimeOptions", "FreeTimeSolution", "solve_free_time", "rest_to_rest", "fixed_horizon"]
+__all__ = ["FreeTimeOptions", "FreeTimeSolution", "solve_free_time", "solve_free_time_problem", "rest_to_rest",
+           "fixed_horizon"]
 
 
 @dataclass(frozen=True)
@@ -172,7 +176,7 @@ def _check(problem, T_bounds, time_weight, options) -> tuple[float, float, float
         raise ValueError(f"time_weight must be a finite number >= 0, got {time_weight!r}")
     opts = FreeTimeOptions() if options is None else options
     if not isinstance(opts, FreeTimeOptions):
-        raise ValueError(f"options must be an expert.free_time.FreeTimeOptions or None, got {type(opts).__name__}")
+        raise ValueError(f"options must be an expert.variants.free_time.FreeTimeOptions or None, got {type(opts).__name__}")
     return lo, hi, w, opts
 
 
@@ -186,8 +190,8 @@ def fixed_horizon(problem: Problem, T: float) -> Problem:
 class _Search:
     """Evaluations of J(T) with a cache of the best solution per horizon (warm starts from the nearest)."""
 
-    def __init__(self, problem: Problem, w: float, opts: FreeTimeOptions):
-        self.problem, self.w, self.opts = problem, w, opts
+    def __init__(self, problem: Problem, w: float, opts: FreeTimeOptions, solve: SolveFn):
+        self.problem, self.w, self.opts, self.solve = problem, w, opts, solve
         self.warm_options = dataclasses.replace(opts.inner, fallback=False)  # a failed warm start stays failed
         self.best: dict[float, Solution] = {}
         self.n_solves = 0
@@ -204,13 +208,13 @@ class _Search:
         return sol
 
     def cold(self, T: float) -> Solution:
-        return self._record(T, solve(fixed_horizon(self.problem, T), options=self.opts.inner), True)
+        return self._record(T, self.solve(fixed_horizon(self.problem, T), options=self.opts.inner), True)
 
     def warm(self, T: float, guess: Solution | None = None) -> Solution:
         if guess is None:
             solved = [t for t, s in self.best.items() if s.success] or list(self.best)
             guess = self.best[min(solved, key=lambda t: abs(math.log(t / T)))]
-        sol = solve(fixed_horizon(self.problem, T), guess=guess, options=self.warm_options)
+        sol = self.solve(fixed_horizon(self.problem, T), guess=guess, options=self.warm_options)
         return self._record(T, sol, False)
 
     def F(self, T: float) -> float:
@@ -224,8 +228,9 @@ class _Search:
 
 
 def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight: float = 0.0,
-                    options: FreeTimeOptions | None = None) -> FreeTimeSolution:
-    """Minimise ``J(T) + time_weight * T`` over ``T`` in ``T_bounds`` (module docstring).
+                    options: FreeTimeOptions | None = None, *, solve: SolveFn) -> FreeTimeSolution:
+    """Minimise ``J(T) + time_weight * T`` over ``T`` in ``T_bounds`` (module docstring); ``solve`` solves the
+    fixed-horizon problems (:func:`expert.solve`).
 
     ``problem.T`` only picks the horizon of the first (cold) solve: the scan point nearest to it (the geometric
     mean of the bounds when ``problem.T`` is None); everything else (task, N, arm) is kept.  Never raises for a
@@ -233,7 +238,7 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
     """
     t0 = time.perf_counter()
     lo, hi, w, opts = _check(problem, T_bounds, time_weight, options)
-    S = _Search(problem, w, opts)
+    S = _Search(problem, w, opts, solve)
     grid = [float(v) for v in np.geomspace(lo, hi, opts.n_scan)]
     grid[0], grid[-1] = lo, hi
     T_start = math.sqrt(lo * hi) if getattr(problem, "T", None) is None else float(problem.T)
@@ -342,3 +347,14 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
 
 def _curve(S: _Search) -> tuple[tuple[float, float], ...]:
     return tuple((t, S.best[t].cost) for t in sorted(S.best) if S.best[t].success)
+
+
+def solve_free_time_problem(problem: Problem, *, guess: Solution | None = None,
+                            options: SolverOptions | None = None, solve: SolveFn) -> Solution:
+    """A ``Problem`` with a free final time (``T=None``, ``T_bounds``, ``time_weight``): :func:`solve_free_time`
+    over its bounds and weight with ``options`` for the inner solves, and the Solution at ``T*`` with the
+    search's summary (:meth:`FreeTimeSolution.summary`) in ``info["free_time"]``.  ``guess`` is not used (the
+    search starts cold at the scan point nearest the geometric mean of the bounds)."""
+    fo = FreeTimeOptions() if options is None else FreeTimeOptions(inner=options)
+    r = solve_free_time(problem, problem.T_bounds, problem.time_weight, fo, solve=solve)
+    return dataclasses.replace(r.solution, info={**r.solution.info, "free_time": r.summary()})

@@ -1,7 +1,7 @@
 """Second-order certificate (expert.certificate): the inertia of the KKT matrix of the discrete problem.
 
 Checked against (a) a dense eigen-decomposition of the same matrix, (b) a KKT matrix built from scratch in the
-``(p, mu)`` form with CasADi (tests/kkt_reference.py; Sylvester's law: same inertia), and (c) for the saddle,
+``(p, mu)`` form with CasADi (tests/expert/kkt_reference.py; Sylvester's law: same inertia), and (c) for the saddle,
 a feasible perturbation that lowers the energy (so the verdict "not a local minimum" is checked without
 any eigenvalue).
 """
@@ -55,11 +55,11 @@ def test_paper_problems_are_strict_local_minima(solutions32, k):
     assert c.to_dict()["inertia"] == list(c.inertia)
 
 
-def test_saddle_reached_by_the_globalised_newton_is_rejected():
+def test_saddle_reached_by_the_globalised_newton_is_rejected(kkt_ref):
     """Start 14 of the default starts (seed 1) of problem 1 at N = 16 converges to a stationary point with
     J = 112378.46 that has one direction of negative curvature: certify says False, and moving along that
     direction (projected back onto the constraints) lowers J as predicted by the curvature."""
-    ref_mod = pytest.importorskip("kkt_reference")
+    ref_mod = kkt_ref
     p = paper_problem(1, N=16)
     disc = dz.Discretization.from_problem(p)
     U = _newton_from_start(p, 14)
@@ -82,8 +82,8 @@ def test_saddle_reached_by_the_globalised_newton_is_rejected():
         assert dJ == pytest.approx(0.5 * eps**2 * w[0], rel=1e-2)
 
 
-def test_minimum_from_the_same_starts_rises_in_every_reduced_direction():
-    ref_mod = pytest.importorskip("kkt_reference")
+def test_minimum_from_the_same_starts_rises_in_every_reduced_direction(kkt_ref):
+    ref_mod = kkt_ref
     p = paper_problem(1, N=16)
     disc = dz.Discretization.from_problem(p)
     U = _newton_from_start(p, 0)
@@ -130,9 +130,9 @@ def test_block_ldl_agrees_with_dense_eigh_on_random_points():
     assert len(seen) >= 3  # the points cover several saddle indices, not one inertia
 
 
-def test_kkt_matrix_has_the_inertia_of_the_from_scratch_p_mu_form():
+def test_kkt_matrix_has_the_inertia_of_the_from_scratch_p_mu_form(kkt_ref):
     """Sylvester's law: the solver's Hessian in (p, X6..X9) is congruent to [[W, A^T], [A, 0]] in (p, mu)."""
-    ref_mod = pytest.importorskip("kkt_reference")
+    ref_mod = kkt_ref
     rng = np.random.default_rng(3)
     for k in (1, 2, 3, 4):
         for N in (3, 6):

@@ -1,5 +1,5 @@
 """The expert at any physical scale (expert.scaling): rescaled arms and horizons give the same trajectory,
-with u and J scaled exactly (issue 10, item 2)."""
+with u and J scaled exactly."""
 
 import numpy as np
 import pytest
@@ -44,7 +44,7 @@ def _check(sol, ref, torque: float, energy: float, tau: float = 1.0):
 @pytest.mark.parametrize("k", [1, 3])
 @pytest.mark.parametrize("s", [1e-3, 100.0, 1e6])
 def test_masses_and_inertias_scaled_by_s(base, k, s):
-    """u scales by s and J by s^2; the trajectory is the same (the issue's failures: P1 at s = 100, 1e3, 1e6)."""
+    """u scales by s and J by s^2; the trajectory is the same (P1 at s = 100, 1e3, 1e6 failed before the scaling)."""
     sol = solve(_rescaled(paper_problem(k, N=N), mass=s))
     _check(sol, base[k], torque=s, energy=s * s)
 

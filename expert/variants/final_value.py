@@ -2,7 +2,7 @@
 
     from math import pi
     from expert import Problem, solve
-    from expert.final_value import env_task
+    from expert.variants.final_value import env_task
     p = Problem("elbow", x0=(0, -pi/2, None, 0), xf=(pi/2, -pi/2, 0, 0))   # dtheta1(0) free
     sol = solve(p)              # sol.x[0] is the full initial state, sol.info["final_value"]
     task = env_task(sol)        # an rr_env Task with that x0: gym.make(..., task=task) replays sol.u
@@ -22,9 +22,9 @@ onto minus themselves (so ``lam~ = S lam`` reversed, ``S = diag(1, 1, -1, -1)``)
 (``x0~ = R xf``, ``xf~ = R x0`` with the same free components) composed with this linear bijection of the
 unknowns (X5..X9 enter only through differences, so their normalisation at either end does not matter), and
 its stationary points, transversality at ``t = 0`` included, are the reversed problem's, transversality at
-``t = T`` included.  :func:`solve_final_value` solves the reversed problem with :func:`expert.solve` (default
-initialiser, torque limits and free final time as for any problem) and maps the Solution back; the second-order
-certificate carries over (a congruence preserves the inertia).  ``tests/test_final_value.py`` checks the
+``t = T`` included.  :func:`solve_final_value` solves the reversed problem with the ``solve`` passed in (:func:`expert.solve` passes
+its own: default initialiser, torque limits and free final time as for any problem) and maps the Solution back; the second-order
+certificate carries over (a congruence preserves the inertia).  ``tests/expert/test_final_value.py`` checks the
 node-0 transversality residual of the mapped solution directly, and the optimum against CasADi + IPOPT with the
 free initial components as free variables.
 
@@ -44,41 +44,23 @@ import dataclasses
 import numpy as np
 
 from rr_env.tasks import Task
+from expert import formulation as fm
+from expert.problem import TIME_REVERSAL, Problem, time_reversed
+from expert.solution import Solution, SolveFn, SolverOptions
 
-__all__ = ["reverse", "solve_final_value", "env_task", "R"]
+__all__ = ["reverse", "solve_final_value", "env_task", "node0_transversality", "R"]
 
-R = np.array([1.0, 1.0, -1.0, -1.0])
-"""Time reversal of a state: angles kept, velocities negated."""
+R = TIME_REVERSAL
+"""Time reversal of a state: angles kept, velocities negated (:data:`expert.problem.TIME_REVERSAL`)."""
 _S = R
 """Signs of the multiplier rates lam1..lam4 under time reversal (kinematic rows change sign)."""
 
-
-def _rev(v):
-    return tuple(None if c is None else float(c) * float(R[i]) for i, c in enumerate(v))
-
-
-def reverse(problem):
-    """The time-reversed problem of a final-value ``problem``: ``x0~ = R xf`` (all fixed), ``xf~ = R x0``."""
-    from expert.problem import Problem
-
-    xf = tuple(problem.xf)
-    if len(xf) != 4 or any(v is None for v in xf):
-        raise ValueError("Problem.x0 has free (None) components, so Problem.xf must fix all four components: free "
-                         f"components at both ends are not supported, got xf = {problem.xf!r}")
-    for i, v in enumerate(problem.x0):
-        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer))):
-            raise ValueError(f"Problem.x0[{i}] must be a number or None (free), got {v!r}")
-    try:
-        return Problem(problem.passive, _rev(xf), _rev(problem.x0), problem.T, problem.N, problem.params,
-                       problem.T_bounds, problem.time_weight, problem.max_torque, problem.angles)
-    except ValueError as exc:
-        raise ValueError(f"{exc} (final-value problem, validated as its time reversal x0' = R xf, xf' = R x0)") from None
+reverse = time_reversed
+"""The time-reversed problem of a final-value problem (:func:`expert.problem.time_reversed`)."""
 
 
-def _back(sol_r, problem):
+def _back(sol_r: Solution, problem: Problem) -> Solution:
     """The reversed problem's Solution mapped back onto the final-value ``problem``."""
-    from expert.solver import Solution  # noqa: F401 - type of sol_r
-
     p = dataclasses.replace(problem, T=sol_r.problem.T, T_bounds=None, time_weight=0.0) \
         if problem.T is None else problem
     x = (sol_r.x * R)[::-1].copy()
@@ -102,10 +84,11 @@ def _back(sol_r, problem):
                                implied_error=err, how="time reversal (final-value problem): " + sol_r.how, info=info)
 
 
-def solve_final_value(problem, *, guess=None, options=None):
-    """Solve a final-value ``problem`` (module docstring); ``guess``: a Solution of this problem (it is reversed)."""
-    from expert.solver import solve
-
+def solve_final_value(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
+                      solve: SolveFn) -> Solution:
+    """Solve a final-value ``problem`` (module docstring): ``solve`` solves its time reversal (an initial-value
+    problem; :func:`expert.solve` passes its own literal solve, so a torque limit or a free final time of the
+    reversed problem is handled as for any problem); ``guess``: a Solution of this problem (it is reversed)."""
     rev = reverse(problem)
     g = None
     if guess is not None:
@@ -115,21 +98,19 @@ def solve_final_value(problem, *, guess=None, options=None):
     return _back(solve(rev, guess=g, options=options), problem)
 
 
-def env_task(sol) -> Task:
+def env_task(sol: Solution) -> Task:
     """The env :class:`~rr_env.tasks.Task` of a solved problem: ``x0`` = the solution's initial state (full), the
     problem's target, T and N (for a final-value problem the way to replay it in ``gym.make(..., task=...)``)."""
     p = sol.problem
     return Task(x0=tuple(float(v) for v in sol.x[0]), xf=p.xf, T=p.T, N=p.N, angles=p.angles)
 
 
-def node0_transversality(sol) -> np.ndarray:
+def node0_transversality(sol: Solution) -> np.ndarray:
     """``-G_X'(0) + h/2 G_X(0)`` of the original (not reversed) hat-function system on the first interval (9,).
 
     The components of a free initial state must vanish there (the transversality conditions at t = 0); a check
     of a solved final-value problem that does not go through the time reversal.
     """
-    from expert import formulation as fm
-
     p = sol.problem
     X = np.zeros((p.N + 1, 9))
     X[:, :4] = sol.x

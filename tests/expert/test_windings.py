@@ -1,4 +1,4 @@
-"""Target angles modulo 2 pi (expert.windings): the expert's optimum is the optimum of the task the env scores."""
+"""Target angles modulo 2 pi (expert.variants.windings): the expert's optimum is the optimum of the task the env scores."""
 
 import dataclasses
 import json
@@ -10,7 +10,7 @@ import pytest
 
 import rr_env
 from expert import Problem, Solution, SolverOptions, paper_problem, solve
-from expert.windings import literal, lower_bound, nearest, plan, relevant
+from expert.variants.windings import literal, lower_bound, nearest, plan, relevant
 from rr_env import Task, TaskSampler
 
 PI = math.pi

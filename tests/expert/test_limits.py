@@ -1,6 +1,6 @@
-"""Torque limits |u| <= u_max by the paper's derivative multiplier and excess variable (issue 9, item 1).
+"""Torque limits |u| <= u_max by the paper's derivative multiplier and excess variable.
 
-The formulas of :mod:`expert.limits` against finite differences; problem 1 at 250 N m and a passive-elbow
+The formulas of :mod:`expert.variants.limits` against finite differences; problem 1 at 250 N m and a passive-elbow
 sampler task at 400 N m (unconstrained peaks 329 and 689 N m) against CasADi + IPOPT with the bound as a box
 on the same transcription, replayed through ``gym.make``; an infeasible limit; the CLI.
 """
@@ -8,10 +8,7 @@ on the same transcription, replayed through ``gym.make``; an infeasible limit; t
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +16,7 @@ import pytest
 import expert.__main__ as expert_cli
 from expert import Problem, Solution, paper_problem, solve
 from expert import formulation as fm
-from expert import limits as L
+from expert.variants import limits as L
 from expert.discretization import Discretization
 from expert.limits_check import replay_in_env
 from rr_env.integrators import rollout
@@ -27,17 +24,6 @@ from rr_env.tasks import TaskSampler
 
 ELBOW_TASK = 53
 """Index in ``TaskSampler("elbow").sample_many(200, 0)``: unconstrained peak 688.6 N m (the suite's largest)."""
-
-
-@pytest.fixture(scope="module")
-def cm():
-    pytest.importorskip("casadi")
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "casadi_midpoint.py"
-    spec = importlib.util.spec_from_file_location("casadi_midpoint", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("casadi_midpoint", mod)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 @pytest.mark.parametrize("mu", [0.0, 0.3])

@@ -1,4 +1,4 @@
-"""Free final time (expert.free_time): min J(T) + w T over an interval of horizons.
+"""Free final time (expert.variants.free_time): min J(T) + w T over an interval of horizons.
 
 Oracle for the rest-to-rest problem 1: retiming is exact on the discrete problem, so J(T) = J(1) / T^3 and
 T* = (3 J(1) / w)^(1/4).  Problem 4 (initial velocity 5 rad/s) has no such law and several branches.
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from expert import paper_problem, solve
-from expert.free_time import FreeTimeOptions, FreeTimeSolution, rest_to_rest, solve_free_time
+from expert.variants.free_time import FreeTimeOptions, FreeTimeSolution, rest_to_rest, solve_free_time
 
 N = 16
 
@@ -27,7 +27,7 @@ def p1():
 def test_problem1_optimal_time_matches_the_scaling_law_and_a_fine_scan(p1):
     p, sol1 = p1
     w = 1e4
-    r = solve_free_time(p, T_bounds=(0.5, 5.0), time_weight=w)
+    r = solve_free_time(p, T_bounds=(0.5, 5.0), time_weight=w, solve=solve)
     assert isinstance(r, FreeTimeSolution) and r.success and r.status == 0
     assert r.bound_active is None and "interior optimum" in r.message
     T_law = (3.0 * sol1.cost / w) ** 0.25
@@ -53,7 +53,7 @@ def test_problem1_optimal_time_matches_the_scaling_law_and_a_fine_scan(p1):
 def test_stationarity_at_the_interior_optimum(p1):
     p, _ = p1
     w = 1e3
-    r = solve_free_time(p, T_bounds=(0.5, 5.0), time_weight=w)
+    r = solve_free_time(p, T_bounds=(0.5, 5.0), time_weight=w, solve=solve)
     assert r.bound_active is None
     assert r.dJdT == pytest.approx(-w, rel=1e-4)
     # independent central difference from the returned solution
@@ -67,7 +67,7 @@ def test_stationarity_at_the_interior_optimum(p1):
 
 def test_zero_weight_makes_the_upper_bound_active(p1):
     p, sol1 = p1
-    r = solve_free_time(p, T_bounds=(0.5, 3.0), time_weight=0.0)
+    r = solve_free_time(p, T_bounds=(0.5, 3.0), time_weight=0.0, solve=solve)
     assert r.success and r.T == 3.0 and r.bound_active == "upper"
     assert "upper bound active" in r.message and "energy alone decreases with T" in r.message
     assert r.cost == pytest.approx(sol1.cost / 27.0, rel=1e-8)
@@ -77,7 +77,7 @@ def test_zero_weight_makes_the_upper_bound_active(p1):
 
 def test_a_heavy_weight_makes_the_lower_bound_active(p1):
     p, sol1 = p1
-    r = solve_free_time(p, T_bounds=(1.2, 3.0), time_weight=1e5)  # T_law = 0.80 < T_min
+    r = solve_free_time(p, T_bounds=(1.2, 3.0), time_weight=1e5, solve=solve)  # T_law = 0.80 < T_min
     assert r.T == 1.2 and r.bound_active == "lower" and "lower bound active" in r.message
     assert r.cost == pytest.approx(sol1.cost / 1.2**3, rel=1e-8)
 
@@ -87,7 +87,7 @@ def test_problem4_interior_optimum_without_a_scaling_law():
     that a cold solve at T* does not beat."""
     p = paper_problem(4, N=N)
     w = 10.0
-    r = solve_free_time(p, T_bounds=(0.5, 5.0), time_weight=w)
+    r = solve_free_time(p, T_bounds=(0.5, 5.0), time_weight=w, solve=solve)
     assert r.success and r.bound_active is None
     assert r.n_cold == 9 + 1  # not rest to rest: a cold scan (9) and the cold check
     # better than cold solves at horizons of its own choosing (a warm chain from T = 1 alone ends at 88.47)
@@ -108,14 +108,14 @@ def test_bad_arguments_raise():
     p = paper_problem(1, N=4)
     for bounds in [(0.0, 1.0), (2.0, 1.0), (1.0, math.inf), (1.0,), "ab"]:
         with pytest.raises(ValueError, match="T_bounds"):
-            solve_free_time(p, T_bounds=bounds, time_weight=1.0)
+            solve_free_time(p, T_bounds=bounds, time_weight=1.0, solve=solve)
     for w in (-1.0, math.nan, "1", True):
         with pytest.raises(ValueError, match="time_weight"):
-            solve_free_time(p, T_bounds=(0.5, 2.0), time_weight=w)
+            solve_free_time(p, T_bounds=(0.5, 2.0), time_weight=w, solve=solve)
     with pytest.raises(ValueError, match="problem"):
-        solve_free_time("p1", T_bounds=(0.5, 2.0), time_weight=1.0)
+        solve_free_time("p1", T_bounds=(0.5, 2.0), time_weight=1.0, solve=solve)
     with pytest.raises(ValueError, match="options"):
-        solve_free_time(p, T_bounds=(0.5, 2.0), time_weight=1.0, options={"n_scan": 3})
+        solve_free_time(p, T_bounds=(0.5, 2.0), time_weight=1.0, options={"n_scan": 3}, solve=solve)
     with pytest.raises(ValueError, match="n_scan"):
         FreeTimeOptions(n_scan=2)
     with pytest.raises(ValueError, match="xtol"):
@@ -128,7 +128,7 @@ def test_failed_inner_solves_are_reported_not_hidden():
     from expert import SolverOptions
 
     opts = FreeTimeOptions(n_scan=3, inner=SolverOptions(max_iter=1, n_starts=1, max_starts=1))
-    r = solve_free_time(paper_problem(1, N=8), T_bounds=(0.5, 2.0), time_weight=1.0, options=opts)
+    r = solve_free_time(paper_problem(1, N=8), T_bounds=(0.5, 2.0), time_weight=1.0, options=opts, solve=solve)
     assert not r.success and r.status == 1 and "no inner solve converged" in r.message
     assert not r.solution.success and r.curve == () and math.isinf(r.objective)
     import json

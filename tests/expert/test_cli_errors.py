@@ -1,5 +1,5 @@
-"""Every bad command-line value of ``python -m expert`` and ``python -m rr_env``: exit status 2, one line on stderr
-naming the argument, no traceback, and nothing solved or written (issue 10, item 1)."""
+"""Every bad command-line value of ``python -m expert``: exit status 2, one line on stderr naming the argument, no
+traceback, and nothing solved or written."""
 
 import json
 import subprocess
@@ -8,7 +8,7 @@ import sys
 import pytest
 
 import expert.__main__ as expert_cli
-import rr_env.__main__ as rr_env_cli
+from tests.cli_errors import run_expecting_usage_error as _run
 
 P1 = ["solve", "--paper-problem", "1"]
 CUSTOM = ["solve", "--passive", "elbow", "--x0", "0", "0", "0", "0"]
@@ -23,25 +23,6 @@ def _no_work(monkeypatch):
     monkeypatch.setattr(expert_cli, "table", forbidden)
 
 
-def _run(main, argv, capsys) -> str:
-    with pytest.raises(SystemExit) as exc:
-        raise SystemExit(main(argv))
-    assert exc.value.code == 2
-    captured = capsys.readouterr()
-    err = captured.err.strip()
-    assert captured.out == ""
-    assert len(err.splitlines()) == 1, err
-    assert "error" in err and "Traceback" not in err
-    return err
-
-
-@pytest.fixture
-def file_in_the_way(tmp_path):
-    f = tmp_path / "a_file"
-    f.write_text("x")
-    return f
-
-
 @pytest.mark.parametrize(
     "argv, names",
     [
@@ -53,7 +34,7 @@ def file_in_the_way(tmp_path):
         (CUSTOM + ["--xf", "none", "0", "0", "0"], ["--xf", "'free'"]),
         (CUSTOM + ["--xf", "FREE", "0", "0", "0"], ["--xf", "'free'"]),
         (CUSTOM + ["--xf", "inf", "0", "0", "0"], ["--xf"]),
-        # a free initial component is a final-value problem (issue 9); free at both ends is not supported
+        # a free initial component is a final-value problem; free at both ends is not supported
         (["solve", "--passive", "elbow", "--x0", "free", "0", "0", "0", "--xf", "1", "0", "free", "0"], ["free components at both ends"]),
         (["solve", "--passive", "elbow", "--x0", "nan", "0", "0", "0", "--xf", "1", "0", "0", "0"], ["--x0"]),
         (P1 + ["--seed", "-5"], ["--seed", ">= 0"]),
@@ -111,33 +92,8 @@ def test_plot_directory_is_created(tmp_path, capsys):
     assert out.stat().st_size > 1000 and (tmp_path / "new" / "p3_stroboscope.svg").exists()
 
 
-@pytest.mark.parametrize(
-    "argv, names",
-    [
-        (["demo", "--seed", "-1"], ["--seed", ">= 0"]),
-        (["demo", "--seed", "x"], ["--seed"]),
-        (["nope"], ["invalid choice"]),
-        ([], ["command"]),
-    ],
-)
-def test_rr_env_cli_bad_values(argv, names, capsys):
-    err = _run(rr_env_cli.main, argv, capsys)
-    for name in names:
-        assert name in err, err
-
-
-def test_rr_env_cli_bad_out_checked_before_any_episode(file_in_the_way, monkeypatch, capsys):
-    import rr_env.demo
-
-    monkeypatch.setattr(rr_env.demo, "run_demo", lambda *a, **k: pytest.fail("ran although --out is bad"))
-    for out in (file_in_the_way, file_in_the_way / "sub"):
-        err = _run(rr_env_cli.main, ["demo", "--out", str(out)], capsys)
-        assert "--out" in err
-
-
-@pytest.mark.parametrize("module, argv", [("expert", ["solve", "--paper-problem", "1", "--plot", "/dev/null/x.png"]),
-                                          ("rr_env", ["demo", "--seed", "-1"])])
-def test_no_traceback_from_the_module_entry_points(module, argv):
-    proc = subprocess.run([sys.executable, "-m", module, *argv], capture_output=True, text=True, timeout=120)
+def test_no_traceback_from_the_module_entry_point():
+    proc = subprocess.run([sys.executable, "-m", "expert", "solve", "--paper-problem", "1", "--plot", "/dev/null/x.png"],
+                          capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and proc.stdout == ""
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr

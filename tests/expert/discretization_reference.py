@@ -1,15 +1,16 @@
-"""Readable NumPy reference formulas of the discrete system (38)-(39) and its Jacobian: **test references only**.
+"""Readable NumPy reference formulas of the discrete system (38)-(39) and its Jacobian: **test references only**
+(moved here from ``expert/reference.py``).
 
 The solver never calls these; it uses the compiled kernels of :mod:`expert._kernels` through
-:class:`expert.discretization.Workspace`.  They are kept because they are written directly from
-:mod:`expert.formulation` (vectorised over the intervals, no hand-fused arithmetic) and therefore serve as
-the independent reference that ``tests/test_expert_kernels.py`` and ``tests/test_expert_formulation.py``
-check the kernels against (and as a baseline in ``benchmarks/expert_profile.py``).
+:class:`expert.discretization.Workspace`.  They are written directly from :mod:`expert.formulation`
+(vectorised over the intervals, no hand-fused arithmetic) and therefore serve as the independent reference
+that ``test_kernels.py`` and ``test_formulation.py`` check the kernels against (and as a baseline in
+``benchmarks/expert_profile.py``).
 
 | function | what |
 |----------|------|
 | :func:`residual_reference` | R of eq. (38)-(39) from :func:`expert.formulation.gradient` |
-| :func:`blocks` | the block-tridiagonal Jacobian (9x9 blocks) from :func:`expert.formulation.hessian` |
+| :func:`banded` | the blocks of :func:`expert.discretization.blocks` in LAPACK band storage |
 | :func:`jacobian_banded_reference` | the same in LAPACK band storage by one sparse product (:func:`_assembly`) |
 | :func:`jacobian_dense` | dense ``(9N, 9N)`` Jacobian (tests and small diagnostics) |
 
@@ -19,14 +20,14 @@ The band solves here go through SciPy's LAPACK ``gbsv`` (:meth:`expert.discretiz
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import NamedTuple
 
 import numpy as np
+from scipy.sparse import coo_matrix
 
 from expert import formulation as fm
-from expert.discretization import _ORDER, KL, KU, NX, Banded, Discretization, _variant
+from expert.discretization import _ORDER, KL, KU, NX, Banded, Blocks, Discretization, _variant, blocks
 
-__all__ = ["residual_reference", "Blocks", "blocks", "jacobian_banded_reference", "jacobian_dense"]
+__all__ = ["residual_reference", "banded", "jacobian_banded_reference", "jacobian_dense"]
 
 _DIAG_ROW = KL + KU
 
@@ -62,58 +63,15 @@ def residual_reference(disc: Discretization, U: np.ndarray) -> np.ndarray:
     return R
 
 
-class Blocks(NamedTuple):
-    """The block-tridiagonal Jacobian dR/dU (reference)."""
-
-    diag: np.ndarray
-    """``(N, 9, 9)``: dR_j / dU_j."""
-    lower: np.ndarray
-    """``(N-1, 9, 9)``: dR_j / dU_{j-1} (``lower[i]`` is row block ``i + 1``)."""
-    upper: np.ndarray
-    """``(N-1, 9, 9)``: dR_j / dU_{j+1} (``upper[i]`` is row block ``i``)."""
-
-    def matvec(self, v: np.ndarray) -> np.ndarray:
-        """``J v`` for ``v`` of shape ``(N, 9)`` (or flat) -> ``(N, 9)``."""
-        v = np.asarray(v).reshape(self.diag.shape[0], NX)
-        out = np.einsum("nij,nj->ni", self.diag, v)
-        out[1:] += np.einsum("nij,nj->ni", self.lower, v[:-1])
-        out[:-1] += np.einsum("nij,nj->ni", self.upper, v[1:])
-        return out
-
-    def banded(self, variant: str) -> Banded:
-        """The matrix in LAPACK ``gbsv`` band storage, unknowns in the band ordering of ``variant``."""
-        N = self.diag.shape[0]
-        rows, cols, perm = _band_index(N, variant)
-        vals = np.concatenate([self.diag.ravel(), self.lower.ravel(), self.upper.ravel()])
-        keep = rows >= 0
-        ab = np.zeros((2 * KL + KU + 1, NX * N), order="F")
-        ab[rows[keep], cols[keep]] = vals[keep]
-        return Banded(ab, perm)
-
-
-def blocks(disc: Discretization, U: np.ndarray) -> Blocks:
-    """The blocks of dR/dU at ``U`` from :func:`expert.formulation.hessian` (reference).
-
-    Interval k contributes ``h P^T H_k P`` with ``P = [[I/2, I/2], [-I/h, I/h]]``."""
-    H = fm.hessian(disc.cf, disc.points(U))
-    h = disc.h
-    A = 0.25 * h * H[:, :NX, :NX]
-    B = 0.5 * H[:, :NX, NX:]
-    Bt = np.swapaxes(B, 1, 2)
-    C = H[:, NX:, NX:] / h
-    Laa = A - B - Bt + C
-    Lab = A + B - Bt - C
-    Lbb = A + B + Bt + C
-    diag = Lbb.copy()
-    diag[:-1] += Laa[1:]
-    lower = np.swapaxes(Lab, 1, 2)[1:].copy()  # row node j, column node j-1:  d^2 L_{j-1} / db da
-    upper = Lab[1:]  # row node j, column node j+1: d^2 L_j / da db
-    fixed = disc.fixed
-    if fixed.any():
-        diag[-1, fixed, :] = 0.0
-        diag[-1, fixed, fixed] = 1.0
-        lower[-1, fixed, :] = 0.0
-    return Blocks(diag, lower, upper)
+def banded(b: Blocks, variant: str) -> Banded:
+    """The block-tridiagonal matrix ``b`` in LAPACK ``gbsv`` band storage, unknowns in the band ordering of ``variant``."""
+    N = b.diag.shape[0]
+    rows, cols, perm = _band_index(N, variant)
+    vals = np.concatenate([b.diag.ravel(), b.lower.ravel(), b.upper.ravel()])
+    keep = rows >= 0
+    ab = np.zeros((2 * KL + KU + 1, NX * N), order="F")
+    ab[rows[keep], cols[keep]] = vals[keep]
+    return Banded(ab, perm)
 
 
 @lru_cache(maxsize=256)
@@ -125,8 +83,6 @@ def _assembly(N: int, variant: str, fixed: tuple[bool, ...]):
     entry of :data:`expert.formulation.HESSIAN_PATTERN`, scaled by h/4, 1/2 or 1/h, adds with coefficients
     +-1 to fixed band positions.  Returns ``(S, const, scale_class)``: ``ab.ravel() = S @ w + const``.
     """
-    from scipy.sparse import coo_matrix
-
     _, _, perm = _band_index(N, variant)
     nrow = 2 * KL + KU + 1
     n = NX * N
@@ -188,7 +144,7 @@ def jacobian_banded_reference(disc: Discretization, U: np.ndarray) -> Banded:
 
 
 def jacobian_dense(disc: Discretization, U: np.ndarray) -> np.ndarray:
-    """dR/dU as a dense ``(9N, 9N)`` matrix from :func:`blocks` (reference; tests and small diagnostics)."""
+    """dR/dU as a dense ``(9N, 9N)`` matrix from :func:`expert.discretization.blocks` (tests and small diagnostics)."""
     diag, lower, upper = blocks(disc, np.asarray(U, dtype=np.float64).reshape(disc.N, NX))
     n = NX * disc.N
     J = np.zeros((n, n))

@@ -7,11 +7,16 @@ import numpy as np
 import pytest
 from scipy.linalg.lapack import dgbsv
 
+from rr_env.tasks import TaskSampler
 from expert import Problem, SolverOptions, paper_problem, solve
 from expert import _kernels as K
 from expert import discretization as dz
-from expert import reference as ref
-from expert.newton import SINGULAR
+from expert import globalization as gl
+from expert.initial import default_starts, warm_start
+from expert.newton import SINGULAR, damped_newton_compiled
+from tests.expert import discretization_reference as ref
+from tests.expert.globalization_reference import regularized_newton_reference
+from tests.expert.newton_reference import damped_newton
 
 pytestmark = pytest.mark.usefixtures("expert_jit_warm")
 
@@ -38,7 +43,7 @@ def test_residual_and_assembly_match_the_reference(k, N):
     assert ws.rmax == np.max(np.abs(R))
     ab, ab_ref = ws.jacobian(U), ref.jacobian_banded_reference(disc, U).ab
     assert np.max(np.abs(ab - ab_ref)) <= 1e-13 * np.max(np.abs(ab_ref))
-    np.testing.assert_allclose(ab, ref.blocks(disc, U).banded(disc_variant(disc)).ab, rtol=0, atol=1e-12 * np.max(np.abs(ab)))
+    np.testing.assert_allclose(ab, ref.banded(dz.blocks(disc, U), disc_variant(disc)).ab, rtol=0, atol=1e-12 * np.max(np.abs(ab)))
     J = ref.jacobian_dense(disc, U)
     np.testing.assert_array_equal(ws.dense_jacobian(U) != 0, np.abs(J) > 0)
     v = np.random.default_rng(N).normal(size=dz.NX * N)
@@ -149,9 +154,7 @@ def test_absurd_velocities_and_non_finite_guesses_end_in_a_status():
 @pytest.mark.parametrize("k", [1, 2, 3, 4])
 def test_compiled_damped_newton_equals_the_python_reference(k):
     """The warm path's compiled damped Newton (chord steps included) takes the same steps as
-    expert.newton.damped_newton driven by the Workspace kernels."""
-    from expert.initial import warm_start
-    from expert.newton import damped_newton, damped_newton_compiled
+    the Python reference damped_newton (tests/expert/newton_reference.py) driven by the Workspace kernels."""
 
     p = paper_problem(k, N=32)
     base = solve(p)
@@ -182,10 +185,6 @@ def test_compiled_globalized_newton_takes_the_reference_steps(monkeypatch):
     """expert.globalization.regularized_newton (one compiled loop) and regularized_newton_reference (its loop in
     Python) take the same steps from far-away default starts: same statuses, iterations, residual histories and
     step lengths, including starts that go through restoration steps and least-squares multiplier resets."""
-    from expert import globalization as gl
-    from expert.initial import default_starts
-    from rr_env.tasks import TaskSampler
-
     task = TaskSampler("elbow").sample_many(1, 0)[0]
     prob = Problem.from_task(task, "elbow")
     disc = dz.Discretization.from_problem(prob)
@@ -198,7 +197,7 @@ def test_compiled_globalized_newton_takes_the_reference_steps(monkeypatch):
         ws = dz.Workspace(disc)
         with np.errstate(all="ignore"):
             a = gl.regularized_newton(disc, U0, tol=1e-10, max_iter=200, workspace=dz.Workspace(disc))
-            b = gl.regularized_newton_reference(disc, U0, tol=1e-10, scale=ws.scale, max_iter=200, workspace=ws)
+            b = regularized_newton_reference(disc, U0, tol=1e-10, scale=ws.scale, max_iter=200, workspace=ws)
         assert (a.status, a.iterations, a.message) == (b.status, b.iterations, b.message), st.label
         np.testing.assert_allclose(a.residual_history, b.residual_history, rtol=1e-9)
         np.testing.assert_allclose(a.steps, b.steps, rtol=0)

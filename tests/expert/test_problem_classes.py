@@ -1,5 +1,5 @@
-"""Issue 9 wiring: the certificate on every solve, Problem's free final time (T=None, T_bounds, time_weight)
-through :func:`expert.solve`, the torque-limit field, their round trips and the CLI options."""
+"""The problem classes through :func:`expert.solve`: the certificate on every solve, Problem's free final time
+(T=None, T_bounds, time_weight), the torque-limit field, their round trips and the CLI options."""
 
 import json
 import math
@@ -69,7 +69,7 @@ def test_problem_round_trips_with_the_new_fields():
     (dict(max_torque=math.inf), "max_torque"),
     (dict(max_torque="400"), "max_torque"),
 ])
-def test_problem_rejects_bad_issue9_fields(kwargs, match):
+def test_problem_rejects_bad_free_time_and_limit_fields(kwargs, match):
     with pytest.raises(ValueError, match=match):
         Problem(**P1, **kwargs)
 
@@ -90,7 +90,7 @@ def test_a_free_time_problem_has_no_grid():
     (["--max-torque", "0"], "--max-torque"),
     (["--max-torque", "nan"], "--max-torque"),
 ])
-def test_cli_rejects_bad_issue9_values(argv, match, capsys, monkeypatch):
+def test_cli_rejects_bad_free_time_and_limit_values(argv, match, capsys, monkeypatch):
     monkeypatch.setattr(expert_cli, "solve", lambda *a, **k: pytest.fail("solved despite a bad argument"))
     with pytest.raises(SystemExit) as exc:
         raise SystemExit(expert_cli.main(["solve", "--paper-problem", "1", "--N", "16"] + argv))

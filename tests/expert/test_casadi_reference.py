@@ -1,34 +1,18 @@
 """The CasADi + IPOPT reference (benchmarks/casadi_midpoint.py) solves the same discrete problem that rr_env replays.
 
-Skipped when casadi (a benchmark extra) is not installed.
+The tests of the reference are skipped when casadi (a benchmark extra) is not installed (the ``cm`` fixture).
 """
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-pytest.importorskip("casadi")
-
-from rr_env import ArmParams  # noqa: E402
-from rr_env.dynamics import holonomic_theta1  # noqa: E402
-from rr_env.integrators import rollout  # noqa: E402
-
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "casadi_midpoint.py"
-
-
-@pytest.fixture(scope="module")
-def cm():
-    spec = importlib.util.spec_from_file_location("casadi_midpoint", _PATH)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("casadi_midpoint", mod)  # dataclasses look their module up there
-    spec.loader.exec_module(mod)
-    return sys.modules["casadi_midpoint"]
+from rr_env import ArmParams
+from rr_env.dynamics import holonomic_theta1
+from rr_env.integrators import rollout
 
 
 def _replay(passive, x0, u, T):
@@ -63,7 +47,7 @@ def test_problem3_free_components_and_holonomic_constraint(cm):
 def test_bad_input_raises(cm):
     with pytest.raises(ValueError, match="xf must have 4"):
         cm.solve_casadi("elbow", (0, 0, 0, 0), (1, 0, 0), 1.0, 16)
-    with pytest.raises(ValueError, match="x0 components must be finite"):  # None is a free component (issue 9)
+    with pytest.raises(ValueError, match="x0 components must be finite"):  # None is a free component
         cm.solve_casadi("elbow", (float("nan"), 0, 0, 0), (1, 0, 0, 0), 1.0, 16)
     with pytest.raises(ValueError, match="max_torque"):
         cm.solve_casadi("elbow", (0, 0, 0, 0), (1, 0, 0, 0), 1.0, 16, max_torque=-1.0)

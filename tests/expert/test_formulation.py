@@ -8,7 +8,7 @@ from rr_env.integrators import rollout
 from expert import Problem, paper_problem
 from expert import discretization as dz
 from expert import formulation as fm
-from expert import reference as ref
+from tests.expert import discretization_reference as ref
 
 PASSIVE = ("elbow", "shoulder")
 
@@ -65,7 +65,7 @@ def test_discrete_jacobian_matches_finite_differences(k):
     mask = np.abs(np.subtract.outer(np.arange(45) // 9, np.arange(45) // 9)) > 1
     assert np.all(J[mask] == 0.0)
     variant = p.passive
-    np.testing.assert_allclose(dz.jacobian_banded(disc, U).ab, ref.blocks(disc, U).banded(variant).ab, atol=1e-12)
+    np.testing.assert_allclose(dz.jacobian_banded(disc, U).ab, ref.banded(dz.blocks(disc, U), variant).ab, atol=1e-12)
     R = dz.residual(disc, U).ravel()
     np.testing.assert_allclose(dz.newton_direction(disc, U, R), np.linalg.solve(J, -R), rtol=1e-8, atol=1e-10)
 
