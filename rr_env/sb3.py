@@ -31,7 +31,7 @@ from gymnasium.vector import AutoresetMode
 
 try:
     from stable_baselines3.common.vec_env import VecEnv
-except ImportError as _exc:  # pragma: no cover - exercised by tests/test_conformance.py in a subprocess
+except ImportError as _exc:  # pragma: no cover - exercised by tests/rr_env/test_conformance.py in a subprocess
     raise ImportError(
         "rr_env.sb3 needs stable-baselines3, which is part of the 'train' extra: "
         "pip install 'rr-underactuated[train]'"

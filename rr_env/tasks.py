@@ -278,7 +278,7 @@ def implied_components(
       index 0 is returned; a different th1 (compared modulo 2 pi for a ``"modulo"`` task, like the environments'
       angle errors, exactly for a ``"literal"`` one) raises ``ValueError``.  theta2 is taken to travel to the
       target value as written (another winding of theta2 moves the holonomic theta1 by a non-integer number of
-      turns, so it is another task: :mod:`expert.windings` tries it only where it is consistent).
+      turns, so it is another task: :mod:`expert.variants.windings` tries it only where it is consistent).
     * ``p(x0) != 0`` and ``xf`` fixes th1 and th2: th1(T) lies within ``T p / (alpha + 2 beta)`` and
       ``T p / (alpha - 2 beta)`` of the holonomic part; a target outside (modulo 2 pi for a
       ``"modulo"`` task) raises ``ValueError``, one inside is a genuine constraint and is not returned.
