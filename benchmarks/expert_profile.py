@@ -23,16 +23,19 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy.linalg import lapack
 
-from expert import paper_problem, solve
-from expert import discretization as dz
-from expert import reference as ref
-from expert.initial import warm_start
-from expert.problem import Problem
-from rr_env.tasks import TaskSampler
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests' reference formulas (tests/expert/)
+
+from expert import paper_problem, solve  # noqa: E402
+from expert import discretization as dz  # noqa: E402
+from expert.initial import warm_start  # noqa: E402
+from expert.problem import Problem  # noqa: E402
+from rr_env.tasks import TaskSampler  # noqa: E402
+from tests.expert import discretization_reference as ref  # noqa: E402
 
 
 def neighbour(p: Problem, delta: float) -> Problem:
@@ -55,7 +58,7 @@ def _median_us(f, n: int = 50) -> float:
 def kernel_times(disc: dz.Discretization, U: np.ndarray) -> dict[str, float]:
     """Median microseconds of the kernels of one Newton iteration at ``U`` ``(N, 9)``: the compiled kernels the
     solver uses (through :class:`expert.discretization.Workspace`) and, for comparison, the NumPy reference
-    formulas (:mod:`expert.reference`) and SciPy's LAPACK ``dgbtrf`` / ``dgbtrs`` on the same band matrix."""
+    formulas (``tests/expert/discretization_reference.py``) and SciPy's LAPACK ``dgbtrf`` / ``dgbtrs`` on the same band matrix."""
     ws = dz.Workspace(disc)
     Uf = np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, dz.NX)
     R = ws.residual(Uf)

@@ -20,7 +20,7 @@ from casadi_midpoint import solve_problem  # noqa: E402
 
 import rr_env  # noqa: E402
 from expert import Problem, solve  # noqa: E402
-from expert.final_value import env_task, node0_transversality  # noqa: E402
+from expert.variants.final_value import env_task, node0_transversality  # noqa: E402
 from rr_env.integrators import rollout  # noqa: E402
 
 PI = math.pi

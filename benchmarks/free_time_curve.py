@@ -1,7 +1,7 @@
 """Free final time: the J-T curve of problem 1 (and 4) and the optimal T for several time weights w.
 
-For problem 1 (rest to rest) the discrete J(T) follows J(1) / T^3 exactly (retiming; expert.free_time), so
-T* = (3 J(1) / w)^(1/4) is known in closed form; the script compares :func:`expert.free_time.solve_free_time`
+For problem 1 (rest to rest) the discrete J(T) follows J(1) / T^3 exactly (retiming; expert.variants.free_time), so
+T* = (3 J(1) / w)^(1/4) is known in closed form; the script compares :func:`expert.variants.free_time.solve_free_time`
 with it and with a fine scan (warm solves on 201 horizons within +-10 % of T*, parabola through the three
 lowest), and reports the search's cost in inner solves.  Problem 4 (initial velocity 5 rad/s) has no such
 law: its curve comes from cold solves and shows several branches.
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from expert import paper_problem, solve
-from expert.free_time import solve_free_time
+from expert.variants.free_time import solve_free_time
 
 
 def fine_scan(p, sol, w: float, T0: float, n: int = 201) -> float:
@@ -52,14 +52,14 @@ def main(argv=None) -> None:
     rows = []
     results = {}
     for w in a.w:
-        r = solve_free_time(p1, T_bounds=(lo, hi), time_weight=w)
+        r = solve_free_time(p1, T_bounds=(lo, hi), time_weight=w, solve=solve)
         law = float(np.clip((3.0 * J1 / w) ** 0.25, lo, hi))
         scan = fine_scan(p1, sol1, w, r.T) if r.bound_active is None else float("nan")
         results[w] = r
         rows.append(f"| P1 | {w:g} | {r.T:.6f} | {law:.6f} | {abs(r.T - law):.1e} | {abs(r.T - scan):.1e} | "
                     f"{r.cost:.2f} | {r.objective:.2f} | {r.dJdT + w:.2g} | {r.bound_active} | {r.n_solves} "
                     f"({r.n_cold} cold) | {r.seconds:.2f} |")
-    r0 = solve_free_time(p1, T_bounds=(lo, hi), time_weight=0.0)
+    r0 = solve_free_time(p1, T_bounds=(lo, hi), time_weight=0.0, solve=solve)
     rows.append(f"| P1 | 0 | {r0.T:.6f} | {hi:.6f} | {abs(r0.T - hi):.1e} | - | {r0.cost:.2f} | {r0.objective:.2f} | "
                 f"{r0.dJdT:.3g} | {r0.bound_active} | {r0.n_solves} ({r0.n_cold} cold) | {r0.seconds:.2f} |")
 
@@ -69,7 +69,7 @@ def main(argv=None) -> None:
     t_cold1 = (time.perf_counter() - t0) / len(Tc)
 
     p4 = paper_problem(4, N=a.N)
-    r4 = solve_free_time(p4, T_bounds=(lo, hi), time_weight=a.w4)
+    r4 = solve_free_time(p4, T_bounds=(lo, hi), time_weight=a.w4, solve=solve)
     rows.append(f"| P4 | {a.w4:g} | {r4.T:.6f} | - | - | {abs(r4.T - fine_scan(p4, r4.solution, a.w4, r4.T)):.1e} | "
                 f"{r4.cost:.3f} | {r4.objective:.3f} | {r4.dJdT + a.w4:.2g} | {r4.bound_active} | {r4.n_solves} "
                 f"({r4.n_cold} cold) | {r4.seconds:.2f} |")

@@ -90,7 +90,7 @@ def section() -> str:
     lines += [
         "",
         "Halving dt divides the midpoint error by about 4 and the RK4 error by 16 asymptotically (more at N = 64-128 "
-        "here, still pre-asymptotic for RK4); tests/test_integrators.py asserts these orders.  Drift of the conserved momentum of eq. (58) at N = 64 (max over the trajectory; p(0) = 0 in "
+        "here, still pre-asymptotic for RK4); tests/rr_env/test_integrators.py asserts these orders.  Drift of the conserved momentum of eq. (58) at N = 64 (max over the trajectory; p(0) = 0 in "
         "problem 3 and 22.5 N m s in problem 4):",
         "",
         "| case | midpoint | rk4 | rk4, 4 substeps |",
