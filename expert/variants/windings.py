@@ -49,7 +49,9 @@ A winding whose rigorous lower bound (:func:`lower_bound`) exceeds the best ener
   ``J >= m_min int v^2``.  Two bounds on ``int v^2``: the double integrator with a bounded disturbance
   (``min`` over the disturbance's reachable box of the minimum-energy control), and the travel bound
   ``|s(T)| <= c T + sqrt(T^3 / 3) sqrt(int v^2)`` with ``c = sqrt(2 (E0 - V_min))`` (energy argument).
-* Otherwise 0 (no pruning).  A free final time or a final-value problem gets no bound either.
+* Otherwise 0 (no pruning).  A free final time or a final-value problem gets no bound either; a free final time
+  is planned at the geometric mean of its bounds (where its search starts), and its windings compete on
+  ``J + w T``.
 """
 
 from __future__ import annotations
@@ -234,9 +236,15 @@ class Plan(NamedTuple):
 
 
 def _coast(problem: Problem) -> np.ndarray:
-    """The state reached at T with zero torque (the uncontrolled motion from x0)."""
+    """The state reached at T with zero torque (the uncontrolled motion from x0); for a free final time at the
+    geometric mean of the bounds (where its search starts).  x0 when the midpoint rule cannot follow that motion
+    (absurd velocities)."""
     x0 = np.array([0.0 if v is None else v for v in problem.x0])
-    x = integrators.rollout(problem.params, problem.passive, x0, np.zeros(problem.N), problem.h)
+    T = problem.T if problem.T is not None else math.sqrt(problem.T_bounds[0] * problem.T_bounds[1])
+    try:
+        x = integrators.rollout(problem.params, problem.passive, x0, np.zeros(problem.N), T / problem.N)
+    except integrators.IntegrationFailed:
+        return x0
     return x[-1] if np.all(np.isfinite(x[-1])) else x0
 
 
@@ -270,12 +278,14 @@ def _add(a: Winding, b: Winding, s: int = 1) -> Winding:
 
 
 def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, guess: Solution | None = None) -> Solution:
-    """The lowest-energy Solution of the modulo ``problem`` over its windings (module docstring).
+    """The lowest-energy Solution of the modulo ``problem`` over its windings (module docstring); for a free final
+    time the windings compete on ``J + time_weight T`` at their optimal horizons.
 
     ``solve_literal(problem, guess=, options=)`` solves one literal problem (:func:`expert.solve` passes its
     dispatch over the problem classes, so a winding's literal problem may have a torque limit, free initial
-    components or a free final time); ``options`` are its :class:`~expert.solution.SolverOptions`.  With ``guess``, the winding nearest the guess's final state
-    is solved warm first (no fallback); if that fails and ``options.fallback``, the cold search follows.
+    components or a free final time); ``options`` are its :class:`~expert.solution.SolverOptions`.  With
+    ``guess``, the winding nearest the guess's final state is solved warm first (no fallback); if that fails and
+    ``options.fallback``, the cold search follows.
     """
     t0 = time.perf_counter()
     if guess is not None:
@@ -285,6 +295,11 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
             return dataclasses.replace(sol, winding=k, seconds=time.perf_counter() - t0,
                                        info={**sol.info, "windings": {"warm": list(k)}})
     pl = plan(problem)
+    w = problem.time_weight  # a free final time: the windings compete on J + w T (0 for a fixed horizon)
+
+    def objective(s: Solution) -> float:
+        return s.cost if w == 0.0 else s.cost + w * s.problem.T
+
     tried: dict[Winding, Solution] = {}
     bounds: dict[Winding, float] = {}
     skipped: dict[str, list] = {"pruned": [], "unreachable": []}
@@ -292,7 +307,7 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
                                   max_starts=min(options.n_starts, WINDING_STARTS))
 
     def best_J() -> float:
-        return min((s.cost for s in tried.values() if s.success), default=math.inf)
+        return min((objective(s) for s in tried.values() if s.success), default=math.inf)
 
     def evaluate(k: Winding, opts: SolverOptions) -> Solution | None:
         if k in tried:
@@ -319,21 +334,21 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
             while True:
                 k = _add(k, d, s)
                 sol = evaluate(k, nb_opts)
-                if sol is None or not sol.success or (prev is not None and prev.success and sol.cost >= prev.cost):
+                if sol is None or not sol.success or (prev is not None and prev.success and objective(sol) >= objective(prev)):
                     break
                 prev = sol
-    ok = [(s.cost, k) for k, s in tried.items() if s.success]
+    ok = [(objective(s), k) for k, s in tried.items() if s.success]
     if ok:
         k = min(ok)[1]
     elif tried:
-        k = min(tried, key=lambda w: tried[w].residual_norm)
+        k = min(tried, key=lambda t: tried[t].residual_norm)
     else:
         raise ValueError(f"no winding of the target is reachable: {problem.describe()}")
     best = tried[k]
     summary = {
         "center": list(pl.center), "why": pl.why, "directions": [list(d) for d in pl.directions],
-        "tried": {f"{w[0]},{w[1]}": (s.cost if s.success else None) for w, s in tried.items()},
-        "bounds": {f"{w[0]},{w[1]}": b for w, b in bounds.items()}, **skipped, "best": list(k),
+        "tried": {f"{t[0]},{t[1]}": (objective(s) if s.success else None) for t, s in tried.items()},
+        "bounds": {f"{t[0]},{t[1]}": b for t, b in bounds.items()}, **skipped, "best": list(k),
     }
     note = (f"windings: best ({k[0]}, {k[1]}) of {len(tried)} solved from ({pl.center[0]}, {pl.center[1]})"
             + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "") + "; ")
