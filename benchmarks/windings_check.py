@@ -1,14 +1,14 @@
 """J* is the optimum of the env's task: the held-out suites' J* against cold solves at other windings.
 
 For every task of a held-out suite (target angles modulo 2 pi, J* from ``expert.solve``'s winding search,
-``expert.windings``) this solves, cold and with the default multistart (16 starts), the literal problem at
+``expert.variants.windings``) this solves, cold and with the default multistart (16 starts), the literal problem at
 
 * the literal target (winding (0, 0)) and its neighbours: the 8 windings around it (passive elbow) or the 2
   (passive shoulder, theta2 only);
 * the 8 / 2 neighbours of the winding J* reached (off-diagonal ones included: the passive link's whole absolute
   turns, which the search does not try);
 * every winding along the search direction (the elbow's diagonal (k, -k), the shoulder's theta2 axis) whose
-  rigorous lower bound (``expert.windings.lower_bound``) does not exclude it, i.e. every winding of that line
+  rigorous lower bound (``expert.variants.windings.lower_bound``) does not exclude it, i.e. every winding of that line
   that could still beat J*.
 
 A *violation* is a winding whose cold solve beats J* by more than 1e-6 (relative).  It also times the search
@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import header, write  # noqa: E402
 
 from expert import Problem, solve  # noqa: E402
-from expert.windings import BOUND_MARGIN, literal, lower_bound, plan  # noqa: E402
+from expert.variants.windings import BOUND_MARGIN, literal, lower_bound, plan  # noqa: E402
 from training.suites import SUITES, load_suite, passive_of  # noqa: E402
 
 REL = 1e-6
