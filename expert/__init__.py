@@ -4,7 +4,7 @@
     sol = solve(paper_problem(1))          # N = 64; sol.cost ~ 34528.7, sol.success, sol.how
     sol.x, sol.u, sol.multipliers          # states (N+1, 4), torques (N,), X6..X9 at the nodes
 
-## Layers (each imports only the layers above it in this table; ``tests/test_import_structure.py`` checks it)
+## Layers (a module imports only its own layer and the rows before it; ``tests/test_import_structure.py`` checks it)
 
 | layer | modules |
 |-------|---------|

@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,9 +18,10 @@ from expert.newton import NewtonResult
 from expert.replay import verify_solution
 from expert.solution import SPURIOUS
 
-# Lowest J of the same discrete problem found by CasADi + IPOPT from 93 starts (independent check,
-# /work/notes/casadi_paper.md, benchmarks/casadi_midpoint.py); the paper's numbers are 34518.5 and 5647.2.
-IPOPT_J = {1: 34528.676438, 2: 5713.391667, 3: 73.415403, 4: 173.007036}
+# Lowest J of the same discrete problem found by CasADi + IPOPT from 37 starts per problem (independent check;
+# tests/data/ipopt_paper_optima.json says which command produced them); the paper's numbers are 34518.5 and 5647.2.
+IPOPT = json.loads((Path(__file__).resolve().parents[1] / "data" / "ipopt_paper_optima.json").read_text())
+IPOPT_J = {int(k): v["lowest_J"] for k, v in IPOPT["N64"]["problems"].items()}
 
 
 @pytest.fixture(scope="module")
@@ -114,7 +116,7 @@ def test_warm_start_from_a_neighbouring_task_and_another_N(paper_solutions):
     assert_replays(warm)
     fine = solve(p.with_N(128), guess=base)
     assert fine.success and fine.iterations <= 8
-    assert fine.cost == pytest.approx(34694.258977, rel=1e-7)  # IPOPT at N = 128
+    assert fine.cost == pytest.approx(IPOPT["N128"]["problems"]["1"]["lowest_J"], rel=1e-7)  # IPOPT at N = 128
 
 
 @pytest.mark.parametrize("passive", ["elbow", "shoulder"])
