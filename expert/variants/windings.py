@@ -19,8 +19,8 @@ controllable at rest, Section 3), which is what makes these motions expensive.  
 changes the deficit by ``2 pi k (1 - rho)``, ``rho = delta / sqrt(delta^2 - beta^2)`` (-0.572 k rad on the paper's
 arm), at the price of the spin.  So the cheap windings lie on that diagonal, near
 ``k* = dG / (2 pi (rho - 1))``; every other winding asks the passive link for whole absolute turns.  Measured on
-the sampler's tasks the energy along the diagonal is unimodal in k with its minimum within one turn of
-``0.8 k*`` (``benchmarks/windings_check.py``), and no off-diagonal winding came within 1.8x of the best.
+the held-out suite (``benchmarks/windings_check.py``) the optimum lies on the diagonal, within one turn of
+``0.8 k*`` or near the literal target, and no off-diagonal winding beat it (the closest came within 1.1x).
 
 *Passive shoulder.*  The elbow's coordinate obeys a one-degree-of-freedom motion in the centrifugal potential
 of the conserved momentum (Routh reduction); a start spinning at ``w`` stops most cheaply about ``w T / 2``
@@ -28,12 +28,22 @@ ahead, so the cheap windings of theta2 lie around the half-coasting point (:func
 
 ## The search
 
-From the predicted winding (``plan``: each angle's winding nearest the half-coasting point ``x0 + (x_coast(T) -
-x0) / 2`` -- for a start at rest the wrapped change -- and for the passive elbow from there the diagonal's
-``k*``) and from the nearest winding a full multistart each (``SolverOptions.n_starts``: so the result is never
-above the plain cold solve of the nearest target); then along each search direction (the diagonal
-``(1, -1)`` for the passive elbow with both angles fixed, plus ``(1, 0)`` when ``delta <= beta``; each fixed
-angle's axis otherwise), both ways, multistarts of :data:`WINDING_STARTS` starts while the energy decreases.
+Along each search direction (the diagonal ``(1, -1)`` for the passive elbow with both angles fixed, plus ``(1,
+0)`` when ``delta <= beta``; each fixed angle's axis otherwise) the energy of the windings is a profile ``J(t)``
+with one minimum on most tasks, two on a few (the spin near ``k*`` against the short way near the literal
+target, measured by ``benchmarks/windings_check.py``).  So:
+
+1. a full multistart (``SolverOptions.n_starts``) at the *base* winding -- each angle's winding nearest the
+   half-coasting point ``x0 + (x_coast(T) - x0) / 2``, for a start at rest the literal target wrapped, so the
+   result is never above the plain cold solve of that target -- and at the *predicted* one (``plan``: for the
+   passive elbow the diagonal's ``round(0.8 k*)`` from the base);
+2. every winding between them and one beyond each by warm continuation (the neighbour's optimum turned by one
+   more turn, :func:`expert.initial.warm_start`) plus one cold start; one sweep each way in which a winding
+   takes its neighbour's optimum when that one is lower;
+3. further out, by continuation, while the energy decreases;
+4. a full multistart at the winner when it had none (the continuation found its winding, not necessarily its
+   best mode).
+
 A winding whose rigorous lower bound (:func:`lower_bound`) exceeds the best energy found by more than
 :data:`BOUND_MARGIN` is not solved: it cannot win.
 
@@ -67,12 +77,13 @@ from rr_env import dynamics, integrators
 from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
 
-__all__ = ["WINDING_STARTS", "BOUND_MARGIN", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan",
+__all__ = ["CONTINUATION_STARTS", "WINDING_STARTS", "BOUND_MARGIN", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan",
            "search"]
 
-WINDING_STARTS = 7
-"""Starts of the multistart at each winding other than the predicted one (the deterministic ladder of
-:data:`expert.initial.LADDER`)."""
+CONTINUATION_STARTS = 1
+"""Cold starts (the "line" of :mod:`expert.initial`) beside the warm continuation at a winding that gets no full
+multistart."""
+WINDING_STARTS = CONTINUATION_STARTS  # deprecated name (the neighbours got a 7-start multistart before)
 BOUND_MARGIN = 0.02
 """A winding is skipped when ``lower_bound > (1 + BOUND_MARGIN) * best J``: the bounds hold for the continuous
 problem; the discrete J differs from it by O(h^2), far below 2 % at the env's N."""
@@ -273,10 +284,6 @@ def _half_coast(problem: Problem) -> np.ndarray:
     return x0 + 0.5 * (_coast(problem) - x0)
 
 
-def _add(a: Winding, b: Winding, s: int = 1) -> Winding:
-    return (a[0] + s * b[0], a[1] + s * b[1])
-
-
 def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, guess: Solution | None = None) -> Solution:
     """The lowest-energy Solution of the modulo ``problem`` over its windings (module docstring); for a free final
     time the windings compete on ``J + time_weight T`` at their optimal horizons.
@@ -300,57 +307,116 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     def objective(s: Solution) -> float:
         return s.cost if w == 0.0 else s.cost + w * s.problem.T
 
-    tried: dict[Winding, Solution] = {}
+    best_of: dict[Winding, Solution] = {}      # the lowest-objective converged Solution found at each winding
+    full: set[Winding] = set()                 # windings solved with the full multistart
+    failed: dict[Winding, Solution] = {}       # a failed attempt, kept when nothing converged there
     bounds: dict[Winding, float] = {}
     skipped: dict[str, list] = {"pruned": [], "unreachable": []}
-    nb_opts = dataclasses.replace(options, n_starts=min(options.n_starts, WINDING_STARTS),
-                                  max_starts=min(options.n_starts, WINDING_STARTS))
+    one = dataclasses.replace(options, n_starts=CONTINUATION_STARTS, max_starts=CONTINUATION_STARTS)
+    warm = dataclasses.replace(options, fallback=False)
 
     def best_J() -> float:
-        return min((objective(s) for s in tried.values() if s.success), default=math.inf)
+        return min((objective(s) for s in best_of.values()), default=math.inf)
 
-    def evaluate(k: Winding, opts: SolverOptions) -> Solution | None:
-        if k in tried:
-            return tried[k]
+    def J(k: Winding) -> float:
+        return objective(best_of[k]) if k in best_of else math.inf
+
+    def keep(k: Winding, sol: Solution) -> bool:
+        """Record ``sol`` at ``k``; True when it is the best there so far."""
+        if not sol.success:
+            failed.setdefault(k, sol)
+            return False
+        if k not in best_of or objective(sol) < J(k) * (1.0 - 1e-12):
+            best_of[k] = sol
+            return True
+        return False
+
+    def admissible(k: Winding) -> Problem | None:
         try:
             lp = literal(problem, k)
         except ValueError:
-            skipped["unreachable"].append(list(k))
+            if list(k) not in skipped["unreachable"]:
+                skipped["unreachable"].append(list(k))
             return None
-        bounds[k] = lower_bound(lp)
+        if k not in bounds:
+            bounds[k] = lower_bound(lp)
         if bounds[k] > (1.0 + BOUND_MARGIN) * best_J():
-            skipped["pruned"].append(list(k))
+            if list(k) not in skipped["pruned"]:
+                skipped["pruned"].append(list(k))
             return None
-        tried[k] = solve_literal(lp, options=opts)
-        return tried[k]
+        return lp
 
-    center = pl.center
-    if evaluate(center, options) is None and center != pl.base:  # the predicted winding is unreachable
-        center = pl.base
-    evaluate(pl.base, options)
+    def multistart(k: Winding) -> bool:
+        lp = admissible(k)
+        if lp is None or k in full:
+            return False
+        full.add(k)
+        return keep(k, solve_literal(lp, options=options))
+
+    def continue_from(k: Winding, src: Winding) -> bool:
+        """Warm continuation into winding ``k`` from the best Solution at ``src`` (plus a one-start cold solve
+        when ``k`` has no full multistart yet); True when ``k`` improved."""
+        lp = admissible(k)
+        if lp is None or src not in best_of:
+            return False
+        improved = keep(k, solve_literal(lp, guess=best_of[src], options=warm))
+        if k not in full:
+            improved |= keep(k, solve_literal(lp, options=one))
+        return improved
+
+    multistart(pl.center)
+    multistart(pl.base)
     for d in pl.directions:
-        for s in (1, -1):
-            prev, k = tried.get(center), center
-            while True:
-                k = _add(k, d, s)
-                sol = evaluate(k, nb_opts)
-                if sol is None or not sol.success or (prev is not None and prev.success and objective(sol) >= objective(prev)):
+        line = lambda t, d=d: (pl.base[0] + t * d[0], pl.base[1] + t * d[1])  # noqa: E731
+        tc = _steps(pl.base, pl.center, d)
+        lo, hi = min(0, tc) - 1, max(0, tc) + 1
+        # 1. out from the solved windings to cover [lo, hi]
+        for t in range(1, hi + 1):
+            if line(t) not in best_of:
+                continue_from(line(t), line(t - 1))
+        for t in range(-1, lo - 1, -1):
+            if line(t) not in best_of:
+                continue_from(line(t), line(t + 1))
+        # 2. one sweep each way: a winding takes its neighbour's optimum when that one is better
+        for ts, step in ((range(lo + 1, hi + 1), -1), (range(hi - 1, lo - 1, -1), 1)):
+            for t in ts:
+                if J(line(t + step)) < J(line(t)):
+                    continue_from(line(t), line(t + step))
+        # 3. further out while the energy decreases
+        for sgn, edge in ((1, hi), (-1, lo)):
+            t = edge
+            while line(t) in best_of:
+                nxt = line(t + sgn)
+                continue_from(nxt, line(t))
+                if J(nxt) >= J(line(t)):
                     break
-                prev = sol
-    ok = [(objective(s), k) for k, s in tried.items() if s.success]
-    if ok:
-        k = min(ok)[1]
-    elif tried:
-        k = min(tried, key=lambda t: tried[t].residual_norm)
+                t += sgn
+    if best_of:
+        k = min(best_of, key=J)
+        if k not in full and multistart(k):  # the winner's own full multistart (another mode of that winding)
+            pass
+        k = min(best_of, key=J)
+        best = best_of[k]
+    elif failed:
+        k = min(failed, key=lambda t: failed[t].residual_norm)
+        best = failed[k]
     else:
         raise ValueError(f"no winding of the target is reachable: {problem.describe()}")
-    best = tried[k]
+    tried = sorted(set(best_of) | set(failed))
     summary = {
-        "center": list(pl.center), "why": pl.why, "directions": [list(d) for d in pl.directions],
-        "tried": {f"{t[0]},{t[1]}": (objective(s) if s.success else None) for t, s in tried.items()},
+        "center": list(pl.center), "base": list(pl.base), "why": pl.why, "directions": [list(d) for d in pl.directions],
+        "tried": {f"{t[0]},{t[1]}": (J(t) if t in best_of else None) for t in tried},
+        "full_multistart": sorted(list(t) for t in full),
         "bounds": {f"{t[0]},{t[1]}": b for t, b in bounds.items()}, **skipped, "best": list(k),
     }
     note = (f"windings: best ({k[0]}, {k[1]}) of {len(tried)} solved from ({pl.center[0]}, {pl.center[1]})"
             + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "") + "; ")
     return dataclasses.replace(best, winding=k, how=note + best.how, seconds=time.perf_counter() - t0,
                                info={**best.info, "windings": summary})
+
+
+def _steps(a: Winding, b: Winding, d: Winding) -> int:
+    """How many steps ``d`` lead from ``a`` to ``b`` (0 when ``b`` is not on that line)."""
+    i = 0 if d[0] else 1
+    t = (b[i] - a[i]) // d[i]
+    return t if (a[0] + t * d[0], a[1] + t * d[1]) == b else 0
