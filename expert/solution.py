@@ -55,9 +55,11 @@ class SolverOptions:
     | ``max_starts`` [24] | if none of them converges, further (random) starts up to this total |
     | ``seed`` [0] | seed of the random starts beyond the ladder |
     | ``fallback`` [True] | after a failed warm start, try the default starts |
+    | ``library`` [0] | cold solve of a sampler-like task with angles modulo 2 pi: warm starts from this many nearest solved tasks of :func:`expert.library.default_library` first; the winding search's multistarts only when none converges (0: the multistart search alone) |
 
     Limits (``ValueError`` naming the field otherwise; numpy scalars accepted): ``tol`` in [1e-15, 1e-2],
-    ``max_iter`` in [1, 10000], ``n_starts`` and ``max_starts`` in [1, 1000], ``seed`` an integer >= 0.
+    ``max_iter`` in [1, 10000], ``n_starts`` and ``max_starts`` in [1, 1000], ``seed`` an integer >= 0,
+    ``library`` in [0, 64].
     """
 
     tol: float = 1e-10
@@ -66,6 +68,7 @@ class SolverOptions:
     max_starts: int = 24
     seed: int = 0
     fallback: bool = True
+    library: int = 0
 
     def __post_init__(self) -> None:
         # Limits: tol in [1e-15, 1e-2]; max_iter in [1, 10_000]; n_starts, max_starts in [1, 1000]; seed an
@@ -74,9 +77,10 @@ class SolverOptions:
         if isinstance(tol, (bool, np.bool_)) or not isinstance(tol, Real) or not 1e-15 <= float(tol) <= 1e-2:
             raise ValueError(f"SolverOptions.tol must be a number in [1e-15, 1e-2], got {tol!r}")
         object.__setattr__(self, "tol", float(tol))
-        for name, hi in (("max_iter", 10_000), ("n_starts", 1000), ("max_starts", 1000), ("seed", None)):
+        for name, hi in (("max_iter", 10_000), ("n_starts", 1000), ("max_starts", 1000), ("seed", None),
+                         ("library", 64)):
             v = getattr(self, name)
-            lo = 0 if name == "seed" else 1
+            lo = 0 if name in ("seed", "library") else 1
             if (isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral) or int(v) < lo
                     or (hi is not None and int(v) > hi)):
                 allowed = "an integer >= 0" if hi is None else f"an integer in [{lo}, {hi}]"

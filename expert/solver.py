@@ -29,6 +29,7 @@ from functools import partial
 from typing import Callable, NamedTuple
 
 from expert.certificate import with_certificate
+from expert.library import default_library
 from expert.multistart import REPLAY_TOL, solve_plain
 from expert.problem import Problem
 from expert.scaling import in_canonical_units
@@ -103,5 +104,6 @@ def solve(problem: Problem, *, guess: Solution | None = None, options: SolverOpt
     """
     opts = check_arguments(problem, guess, options)
     if windings.relevant(problem):
-        return windings.search(problem, _solve_literal, opts, guess)
+        return windings.search(problem, _solve_literal, opts, guess,
+                               default_library(problem.passive) if opts.library else None)
     return _solve_literal(problem, guess=guess, options=opts)

@@ -15,7 +15,7 @@ EXPERT_LAYERS = {
     # core: imports nothing above it
     "expert.problem": 0, "expert.solution": 0, "expert.formulation": 0, "expert._kernels": 0,
     "expert.discretization": 0, "expert.newton": 0, "expert.globalization": 0, "expert.initial": 0,
-    "expert.replay": 0, "expert.multistart": 0, "expert.scaling": 0,
+    "expert.replay": 0, "expert.multistart": 0, "expert.scaling": 0, "expert.targets": 0, "expert.library": 0,
     "expert.certificate": 1,
     # the problem classes: the core (and the certificate) only, never the driver
     "expert.variants": 2, "expert.variants.limits": 2, "expert.variants.final_value": 2,

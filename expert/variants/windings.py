@@ -75,6 +75,8 @@ import numpy as np
 
 from rr_env import dynamics, integrators
 from expert.problem import Problem
+from expert.library import Library
+from expert.targets import Winding, base_winding, literal, nearest, relevant
 from expert.solution import Solution, SolveFn, SolverOptions
 
 __all__ = ["CONTINUATION_STARTS", "WINDING_STARTS", "BOUND_MARGIN", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan",
@@ -91,48 +93,6 @@ CENTER_SHRINK = 0.8
 """The passive elbow's predicted diagonal winding is ``round(CENTER_SHRINK * k*)``: the spin costs, so the
 optimum stops short of cancelling the deficit (fitted on 40 sampler tasks; only where the search starts)."""
 
-Winding = tuple[int, int]
-
-
-def relevant(problem: Problem) -> tuple[int, ...]:
-    """Indices (0 = theta1, 1 = theta2) of the angles whose target has a winding: fixed at both ends, imposed
-    by the solver (not implied by the passive shoulder's conservation laws); () for a literal problem."""
-    if problem.angles != "modulo":
-        return ()
-    fixed = problem.solver_fixed
-    return tuple(i for i in (0, 1) if fixed[i] and problem.x0[i] is not None)
-
-
-def _implied_theta1_winding(problem: Problem, k2: int) -> int:
-    """The winding of a passive-shoulder theta1 target implied by the holonomic constraint (eq. 62) when theta2
-    is turned by ``k2``: the one nearest the value the motion reaches."""
-    th2f = problem.xf[1] + 2.0 * math.pi * k2
-    holo = float(dynamics.holonomic_theta1(problem.params, np.asarray(problem.x0, dtype=float), th2f))
-    return int(round((holo - problem.xf[0]) / (2.0 * math.pi)))
-
-
-def literal(problem: Problem, winding: Winding) -> Problem:
-    """The literal problem of ``problem`` turned by ``winding``: ``xf_i + 2 pi k_i`` on the angles of
-    :func:`relevant` (``ValueError`` if that target is unreachable, e.g. inconsistent with the passive
-    shoulder's holonomic constraint)."""
-    xf = list(problem.xf)
-    rel = relevant(problem)
-    for i in (0, 1):
-        if winding[i] and i not in rel:
-            raise ValueError(f"winding {winding}: the target angle {i + 1} has no winding in this problem")
-    if problem.angles == "modulo" and 0 in problem.implied and problem.xf[0] is not None:
-        xf[0] = problem.xf[0] + 2.0 * math.pi * _implied_theta1_winding(problem, winding[1])
-    for i in rel:
-        xf[i] = problem.xf[i] + 2.0 * math.pi * winding[i]
-    return dataclasses.replace(problem, xf=tuple(xf), angles="literal")
-
-
-def nearest(problem: Problem, x_final: np.ndarray) -> Winding:
-    """The winding whose literal target lies nearest the state ``x_final`` (a warm start's continuation)."""
-    k = [0, 0]
-    for i in relevant(problem):
-        k[i] = int(round((float(x_final[i]) - problem.xf[i]) / (2.0 * math.pi)))
-    return (k[0], k[1])
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -246,24 +206,11 @@ class Plan(NamedTuple):
     why: str
 
 
-def _coast(problem: Problem) -> np.ndarray:
-    """The state reached at T with zero torque (the uncontrolled motion from x0); for a free final time at the
-    geometric mean of the bounds (where its search starts).  x0 when the midpoint rule cannot follow that motion
-    (absurd velocities)."""
-    x0 = np.array([0.0 if v is None else v for v in problem.x0])
-    T = problem.T if problem.T is not None else math.sqrt(problem.T_bounds[0] * problem.T_bounds[1])
-    try:
-        x = integrators.rollout(problem.params, problem.passive, x0, np.zeros(problem.N), T / problem.N)
-    except integrators.IntegrationFailed:
-        return x0
-    return x[-1] if np.all(np.isfinite(x[-1])) else x0
-
-
 def plan(problem: Problem) -> Plan:
     """The predicted winding and the search directions for a modulo ``problem`` (module docstring)."""
     rel = relevant(problem)
     p = problem.params
-    base = nearest(problem, _half_coast(problem))  # each angle's winding nearest the half-coasting point
+    base = base_winding(problem)  # each angle's winding nearest the half-coasting point
     if problem.passive == "elbow" and rel == (0, 1):
         de, be = p.delta, p.beta
         if de > be:
@@ -279,12 +226,8 @@ def plan(problem: Problem) -> Plan:
     return Plan(base, base, dirs, "half-coasting point")
 
 
-def _half_coast(problem: Problem) -> np.ndarray:
-    x0 = np.array([0.0 if v is None else v for v in problem.x0])
-    return x0 + 0.5 * (_coast(problem) - x0)
-
-
-def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, guess: Solution | None = None) -> Solution:
+def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, guess: Solution | None = None,
+           library: Library | None = None) -> Solution:
     """The lowest-energy Solution of the modulo ``problem`` over its windings (module docstring); for a free final
     time the windings compete on ``J + time_weight T`` at their optimal horizons.
 
@@ -292,7 +235,9 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     dispatch over the problem classes, so a winding's literal problem may have a torque limit, free initial
     components or a free final time); ``options`` are its :class:`~expert.solution.SolverOptions`.  With
     ``guess``, the winding nearest the guess's final state is solved warm first (no fallback); if that fails and
-    ``options.fallback``, the cold search follows.
+    ``options.fallback``, the cold search follows.  With a ``library`` that covers the problem and
+    ``options.library > 0``, the cold search first solves warm from that many nearest solved tasks and, when one
+    converges, only continues one winding each way from the best (:mod:`expert.library`).
     """
     t0 = time.perf_counter()
     if guess is not None:
@@ -364,6 +309,47 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
             improved |= keep(k, solve_literal(lp, options=one))
         return improved
 
+    starts = library.starts(problem, options.library) if library is not None and options.library > 0 else []
+    for st in starts:  # memory of motion: the neighbours' optima
+        lp = admissible(st.winding)
+        if lp is not None:
+            keep(st.winding, solve_literal(lp, guess=st.guess, options=warm))
+    searched = not best_of
+    if best_of:
+        kb = min(best_of, key=J)
+        for d in pl.directions:
+            for sgn in (1, -1):
+                continue_from((kb[0] + sgn * d[0], kb[1] + sgn * d[1]), kb)
+    else:
+        _multistart_search(pl, multistart, continue_from, J, best_of)
+    if best_of:
+        k = min(best_of, key=J)
+        if searched and k not in full:
+            multistart(k)  # the winner's own full multistart (the continuation found its winding, maybe not its mode)
+        k = min(best_of, key=J)
+        best = best_of[k]
+    elif failed:
+        k = min(failed, key=lambda t: failed[t].residual_norm)
+        best = failed[k]
+    else:
+        raise ValueError(f"no winding of the target is reachable: {problem.describe()}")
+    tried = sorted(set(best_of) | set(failed))
+    summary = {
+        "center": list(pl.center), "base": list(pl.base), "why": pl.why, "directions": [list(d) for d in pl.directions],
+        "library_starts": [[*st.winding, st.distance] for st in starts],
+        "tried": {f"{t[0]},{t[1]}": (J(t) if t in best_of else None) for t in tried},
+        "full_multistart": sorted(list(t) for t in full),
+        "bounds": {f"{t[0]},{t[1]}": b for t, b in bounds.items()}, **skipped, "best": list(k),
+    }
+    src = f"{len(starts)} library neighbours" if starts else f"({pl.center[0]}, {pl.center[1]})"
+    note = (f"windings: best ({k[0]}, {k[1]}) of {len(tried)} solved from {src}"
+            + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "") + "; ")
+    return dataclasses.replace(best, winding=k, how=note + best.how, seconds=time.perf_counter() - t0,
+                               info={**best.info, "windings": summary})
+
+
+def _multistart_search(pl: Plan, multistart, continue_from, J, best_of) -> None:
+    """Steps 1-3 of the module docstring's search (the caller does step 4)."""
     multistart(pl.center)
     multistart(pl.base)
     for d in pl.directions:
@@ -391,28 +377,6 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
                 if J(nxt) >= J(line(t)):
                     break
                 t += sgn
-    if best_of:
-        k = min(best_of, key=J)
-        if k not in full and multistart(k):  # the winner's own full multistart (another mode of that winding)
-            pass
-        k = min(best_of, key=J)
-        best = best_of[k]
-    elif failed:
-        k = min(failed, key=lambda t: failed[t].residual_norm)
-        best = failed[k]
-    else:
-        raise ValueError(f"no winding of the target is reachable: {problem.describe()}")
-    tried = sorted(set(best_of) | set(failed))
-    summary = {
-        "center": list(pl.center), "base": list(pl.base), "why": pl.why, "directions": [list(d) for d in pl.directions],
-        "tried": {f"{t[0]},{t[1]}": (J(t) if t in best_of else None) for t in tried},
-        "full_multistart": sorted(list(t) for t in full),
-        "bounds": {f"{t[0]},{t[1]}": b for t, b in bounds.items()}, **skipped, "best": list(k),
-    }
-    note = (f"windings: best ({k[0]}, {k[1]}) of {len(tried)} solved from ({pl.center[0]}, {pl.center[1]})"
-            + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "") + "; ")
-    return dataclasses.replace(best, winding=k, how=note + best.how, seconds=time.perf_counter() - t0,
-                               info={**best.info, "windings": summary})
 
 
 def _steps(a: Winding, b: Winding, d: Winding) -> int:

@@ -1,0 +1,218 @@
+"""A library of solved tasks ("memory of motion", Lembono et al.): warm starts for the cold solve of the sampler's tasks.
+
+The optimum of a task of the environments' sampler lies near the optima of its neighbours in task space, in the
+same winding relative to the nearest target and mostly in the same mode.  A :class:`Library` holds solved
+tasks (task, winding reached, optimal controls); for a new task it returns its ``k`` nearest entries as warm
+starts, which :func:`expert.variants.windings.search` solves before (and, when one converges, instead of) its
+multistarts.
+
+## Task keys (the invariances)
+
+Neither arm's dynamics depends on theta1, so a task is keyed without it; the mirror ``(theta, dtheta, u) ->
+(-theta, -dtheta, -u)`` maps optimal motions onto optimal motions (:mod:`training.features`), so every entry
+and query is stored with ``theta2(0) >= 0`` (mirrored otherwise).  The target enters at its *base* winding
+(:func:`expert.targets.base_winding`: for a start at rest the literal target wrapped) and an entry's winding is
+stored relative to that base, so it carries over to a neighbour whose base differs.
+
+| passive | covered tasks | key (after the mirror) |
+|---------|---------------|------------------------|
+| elbow | rest to rest, both target angles fixed, target velocities 0 | ``theta2(0)``, ``dtheta1``, ``dtheta2`` (to the base target), ``T`` |
+| shoulder | ``xf = (free, theta2, free, 0)`` from any initial velocities | ``theta2(0)``, ``dtheta1(0)``, ``dtheta2(0)``, ``dtheta2`` (to the base target), ``T`` |
+
+An entry covers only problems of the same passive joint, arm (:class:`rr_env.ArmParams`), N and kind of task,
+with angles modulo 2 pi, no torque limit and a fixed horizon.  The package ships one library per passive joint
+(``expert/data/library-<passive>.npz``, :func:`default_library`), built by :func:`build` from expert datasets
+of training seeds (``python -m expert.library build``); none of the held-out suites' tasks is in it.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple, Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from rr_env import integrators
+from rr_env.params import ArmParams
+from rr_env.tasks import Task
+from expert.problem import Problem
+from expert.solution import Solution
+from expert.targets import Winding, base_winding, literal
+
+__all__ = ["Library", "LibraryStart", "default_library", "DATA_DIR", "build"]
+
+DATA_DIR = Path(__file__).resolve().parent / "data"
+"""Where the package's libraries are stored."""
+
+
+class LibraryStart(NamedTuple):
+    """One warm start from the library."""
+
+    winding: Winding
+    """The winding of the query's target this start aims at."""
+    guess: Solution
+    """The neighbour's optimum (mirrored into the query's orientation), a warm start for ``solve(..., guess=)``."""
+    distance: float
+    """Distance of the neighbour's key from the query's."""
+
+
+def _kind(problem: Problem) -> str | None:
+    """``"elbow"`` / ``"shoulder"`` when the library can cover ``problem`` (module docstring), else None."""
+    if (problem.angles != "modulo" or problem.T is None or problem.max_torque is not None or problem.final_value):
+        return None
+    x0, xf = problem.x0, problem.xf
+    if problem.passive == "elbow":
+        if x0[2] == 0.0 and x0[3] == 0.0 and xf[0] is not None and xf[1] is not None and xf[2] == 0.0 and xf[3] == 0.0:
+            return "elbow"
+        return None
+    if xf[0] is None and xf[1] is not None and xf[2] is None and xf[3] == 0.0:
+        return "shoulder"
+    return None
+
+
+def _key(problem: Problem) -> tuple[np.ndarray, bool, Winding]:
+    """``(key, mirrored, base winding)`` of a covered problem (module docstring)."""
+    base = base_winding(problem)
+    xb = literal(problem, base).xf
+    x0 = problem.x0
+    th2 = math.remainder(x0[1], 2.0 * math.pi)
+    if problem.passive == "elbow":
+        k = np.array([th2, xb[0] - x0[0], xb[1] - x0[1], problem.T])
+    else:
+        k = np.array([th2, x0[2], x0[3], xb[1] - x0[1], problem.T])
+    mirrored = th2 < 0.0
+    if mirrored:
+        k[:-1] = -k[:-1]
+    return k, mirrored, base
+
+
+@dataclass(frozen=True, eq=False)
+class Library:
+    """Solved tasks of one passive joint, arm and N (module docstring); arrays over entries.
+
+    | field | shape | meaning |
+    |-------|-------|---------|
+    | ``passive``, ``N``, ``params`` | - | what the entries are tasks of |
+    | ``x0``, ``xf`` | ``(n, 4)`` | each entry's task with its literal target (the winding reached), mirrored so that ``theta2(0) >= 0``; NaN marks a free component |
+    | ``T`` | ``(n,)`` | horizons [s] |
+    | ``winding`` | ``(n, 2)`` int | the winding reached, relative to the entry's base winding |
+    | ``u`` | ``(n, N)`` float32 | the optimal controls [N m] |
+    | ``keys`` | ``(n, d)`` | the task keys (module docstring) |
+    """
+
+    passive: str
+    N: int
+    params: ArmParams
+    x0: np.ndarray
+    xf: np.ndarray
+    T: np.ndarray
+    winding: np.ndarray
+    u: np.ndarray
+    keys: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.T.shape[0])
+
+    @functools.cached_property
+    def _tree(self) -> cKDTree:
+        return cKDTree(self.keys)
+
+    def covers(self, problem: Problem) -> bool:
+        """True when ``problem`` is a task this library has neighbours for."""
+        return (len(self) > 0 and _kind(problem) == self.passive and problem.passive == self.passive
+                and problem.N == self.N and problem.params == self.params)
+
+    def starts(self, problem: Problem, k: int = 6) -> list[LibraryStart]:
+        """Warm starts from the ``k`` nearest entries (empty when the library does not cover ``problem``)."""
+        if not self.covers(problem):
+            return []
+        key, mirrored, base = _key(problem)
+        kk = min(k, len(self))
+        dist, idx = self._tree.query(key, kk)
+        dist, idx = np.atleast_1d(dist), np.atleast_1d(idx)
+        out = []
+        for d, j in zip(dist.tolist(), idx.tolist()):
+            s = -1.0 if mirrored else 1.0
+            rel = (int(self.winding[j, 0]), int(self.winding[j, 1]))
+            winding = (base[0] + int(s) * rel[0], base[1] + int(s) * rel[1])
+            out.append(LibraryStart(winding, self._guess(j, s), float(d)))
+        return out
+
+    def _guess(self, j: int, s: float) -> Solution:
+        """Entry ``j`` as a Solution (states by the env's midpoint rollout of its controls), mirrored by ``s``."""
+        x0 = s * self.x0[j]
+        xf = tuple(None if math.isnan(v) else float(s * v) for v in self.xf[j])
+        u = s * self.u[j].astype(np.float64)
+        T = float(self.T[j])
+        p = Problem(self.passive, tuple(float(v) for v in x0), xf, T, self.N, self.params, angles="literal")
+        x = integrators.rollout(self.params, self.passive, x0, u, T / self.N)
+        lam = np.zeros((self.N, 4))
+        lam[:, 0 if self.passive == "elbow" else 1] = 2.0 * u  # the actuated row's multiplier; Newton finds the rest
+        return Solution(problem=p, t=p.t, x=x, u=u, cost=float(p.h * np.sum(u * u)), success=True, status=0,
+                        message="library entry", iterations=0, residual_norm=math.nan, residual_history=(),
+                        multipliers=np.zeros((self.N + 1, 4)), lam=lam, implied=p.implied, implied_error=(),
+                        how="library entry")
+
+    # -- building and storing ----------------------------------------------------------------------------------
+    @classmethod
+    def from_solutions(cls, solutions: Sequence[tuple[Task, Solution]], passive: str, params: ArmParams = ArmParams()
+                       ) -> "Library":
+        """A library from ``(task, solution)`` pairs: the optimum of each task (angles modulo 2 pi) found by
+        :func:`expert.solve`; pairs whose task the library would not cover, or whose solve failed, are skipped."""
+        rows = []
+        for task, sol in solutions:
+            p = Problem.from_task(task, passive, params)
+            if not sol.success or _kind(p) != passive:
+                continue
+            key, mirrored, base = _key(p)
+            s = -1.0 if mirrored else 1.0
+            lit = sol.problem
+            xf = [math.nan if v is None else float(v) for v in lit.xf]
+            rel = (int(s) * (sol.winding[0] - base[0]), int(s) * (sol.winding[1] - base[1]))
+            rows.append((s * np.array(lit.x0, dtype=float), s * np.array(xf), lit.T, rel, s * np.asarray(sol.u), key))
+        N = solutions[0][0].N if solutions else 64
+        if not rows:
+            z = np.zeros((0, 4))
+            return cls(passive, N, params, z, z, np.zeros(0), np.zeros((0, 2), np.int64), np.zeros((0, N), np.float32),
+                       np.zeros((0, 4 if passive == "elbow" else 5)))
+        x0, xf, T, w, u, k = zip(*rows)
+        return cls(passive, N, params, np.array(x0), np.array(xf), np.array(T), np.array(w, dtype=np.int64),
+                   np.array(u, dtype=np.float32), np.array(k))
+
+    def save(self, path: str | Path) -> Path:
+        """Store as a compressed ``.npz`` (about 260 bytes per entry at N = 64)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, passive=self.passive, N=self.N, params=np.array(list(self.params.to_dict().values())),
+                            params_names=np.array(list(self.params.to_dict())), x0=self.x0.astype(np.float32),
+                            xf=self.xf.astype(np.float32), T=self.T.astype(np.float32), winding=self.winding,
+                            u=self.u, keys=self.keys.astype(np.float32))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Library":
+        """Read a library written by :meth:`save` (``ValueError`` naming the file if it is not one)."""
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                params = ArmParams(**{str(n): float(v) for n, v in zip(z["params_names"], z["params"])})
+                return cls(str(z["passive"]), int(z["N"]), params, z["x0"].astype(np.float64),
+                           z["xf"].astype(np.float64), z["T"].astype(np.float64), z["winding"].astype(np.int64),
+                           z["u"], z["keys"].astype(np.float64))
+        except (OSError, KeyError, ValueError) as exc:
+            raise ValueError(f"{path}: not an expert library ({exc})") from None
+
+
+@functools.lru_cache(maxsize=None)
+def default_library(passive: str) -> Library | None:
+    """The package's library of ``passive`` (``expert/data/library-<passive>.npz``), None if it is not shipped."""
+    path = DATA_DIR / f"library-{passive}.npz"
+    return Library.load(path) if path.exists() else None
+
+
+def build(tasks: Sequence[Task], solutions: Sequence[Solution], passive: str) -> Library:
+    """:meth:`Library.from_solutions` of parallel sequences (the dataset generator's tasks and optima)."""
+    return Library.from_solutions(list(zip(tasks, solutions)), passive)
