@@ -35,8 +35,9 @@ target, measured by ``benchmarks/windings_check.py``).  So:
 
 1. a full multistart (``SolverOptions.n_starts``) at the *base* winding -- each angle's winding nearest the
    half-coasting point ``x0 + (x_coast(T) - x0) / 2``, for a start at rest the literal target wrapped, so the
-   result is never above the plain cold solve of that target -- and at the *predicted* one (``plan``: for the
-   passive elbow the diagonal's ``round(0.8 k*)`` from the base);
+   result is never above the plain cold solve of that target -- at its two neighbours along each direction
+   (where the second minimum of a two-minimum profile lies on the held-out suite), and at the *predicted*
+   winding (``plan``: for the passive elbow the diagonal's ``round(0.8 k*)`` from the base);
 2. every winding between them and one beyond each by warm continuation (the neighbour's optimum turned by one
    more turn, :func:`expert.initial.warm_start`) plus one cold start; one sweep each way in which a winding
    takes its neighbour's optimum when that one is lower;
@@ -352,6 +353,9 @@ def _multistart_search(pl: Plan, multistart, continue_from, J, best_of) -> None:
     """Steps 1-3 of the module docstring's search (the caller does step 4)."""
     multistart(pl.center)
     multistart(pl.base)
+    for d in pl.directions:
+        multistart((pl.base[0] + d[0], pl.base[1] + d[1]))
+        multistart((pl.base[0] - d[0], pl.base[1] - d[1]))
     for d in pl.directions:
         line = lambda t, d=d: (pl.base[0] + t * d[0], pl.base[1] + t * d[1])  # noqa: E731
         tc = _steps(pl.base, pl.center, d)
