@@ -4,22 +4,22 @@
     agent = training.load_agent("out/benchmark/agents/RRPassiveElbow-v0/dagger")    # or "closed-loop-expert", env_id=...
     res = training.evaluate_suite(agent, "elbow-heldout")                             # per task J, J*, success, ...
 
-Modules: :mod:`training.agents` (the agent interface, built-ins, :func:`load_agent`), :mod:`training.evaluate`
-(the evaluator, ``python -m training.evaluate``), :mod:`training.suites` (held-out suites, J* cache),
-:mod:`training.bc`, :mod:`training.dagger`, :mod:`training.ppo` (learners), :mod:`training.wrappers` and
-:mod:`training.features` (reward and observation design), :mod:`training.benchmark` (``python -m
-training.benchmark``), :mod:`training.plots`; :mod:`training.datasets` and :mod:`training.experts` (expert
-datasets and the open-/closed-loop experts), :mod:`training._parallel` (process pool / Ray runner).
+The layers, each importing only the ones below it (as SB3's algorithms import only its ``common``):
+
+| layer | modules |
+|-------|---------|
+| the benchmark | :mod:`training.benchmark` (configuration, jobs, report, ``python -m training.benchmark``) |
+| learners | :mod:`training.bc`, :mod:`training.dagger` (on BC's fit), :mod:`training.ppo` |
+| agents and evaluation | :mod:`training.agents` (the built-in agents, registered for :func:`load_agent`), :mod:`training.experts` (the expert agents), :mod:`training.evaluate` (the evaluator), :mod:`training.wrappers` (reward, observation and action wrappers) |
+| data | :mod:`training.datasets` (writing and reading expert datasets), :mod:`training.suites` (held-out suites), :mod:`training.features` (observation features), :mod:`training.plots` |
+| :mod:`training.common` | the env spec, the observation table, the agent interface and registry, optimal references, rollouts, demonstrations, command lines, atomic writes, the process pool / Ray runner |
 """
 
-from training.agents import Agent, load_agent
+from training.common.agent import Agent
+from training.common.registry import load_agent, register_agent, register_agent_kind
+from training.common.spec import EnvSpec, env_spec
+from training import agents as _agents  # noqa: F401 - registers the built-in agents and the saved kinds
+from training.evaluate import evaluate, evaluate_suite
 
-
-def evaluate_suite(agent, suite, n=None, **kwargs):
-    """:func:`training.evaluate.evaluate_suite` (imported lazily)."""
-    from training.evaluate import evaluate_suite as _f
-
-    return _f(agent, suite, n, **kwargs)
-
-
-__all__ = ["Agent", "load_agent", "evaluate_suite"]
+__all__ = ["Agent", "load_agent", "evaluate_suite", "evaluate", "register_agent", "register_agent_kind", "EnvSpec",
+           "env_spec"]

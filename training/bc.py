@@ -12,29 +12,44 @@ are standardised with the training split's mean and standard deviation, stored i
 validation sets (``val_fraction``); training stops when the validation loss has not improved for ``patience``
 epochs and the best epoch's weights are kept.
 
-Saved in ``--out``: ``agent.json`` (kind, env, feature set), ``model.pt`` (weights and normalisation),
+The agent acts for the env of its demonstrations (a dataset's recorded env spec: ``max_torque``, N); a dataset of
+the other passive joint than ``env_id`` is refused.
+
+Saved in ``--out``: ``agent.json`` (kind, env, max_torque, N, feature set), ``model.pt`` (weights and normalisation),
 ``config.json`` (the :class:`BCConfig` and the data it saw) and ``history.json`` (losses per epoch).
 """
 
 from __future__ import annotations
 
-from training._extras import require
+from training.common.extras import require
 
 require("torch", "minari", by="training.bc")
 
-import json
-import math
-import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
-from typing import Any, Iterable, Sequence
+import json  # noqa: E402
+import math  # noqa: E402
+import time  # noqa: E402
+from dataclasses import asdict, dataclass, field  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Iterable, Literal, Sequence  # noqa: E402
 
-import numpy as np
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from torch import nn  # noqa: E402
+from tqdm import tqdm  # noqa: E402
 
-from training.agents import Agent
+from training.common.agent import Agent  # noqa: E402
+from training.common.cli import fail, parse  # noqa: E402
+from training.common.demonstrations import Demonstrations  # noqa: E402
+from training.common.deprecation import deprecated_module_getattr  # noqa: E402
+from training.common.observation import TIME_LEFT_FRACTION, steps_left  # noqa: E402
+from training.common.spec import EnvSpec, env_spec  # noqa: E402
+from training.datasets.reader import load_demonstrations, load_references  # noqa: E402
+from training.experts import expert_demonstrations  # noqa: E402
+from training.features import FeatureSet, features, mirror_observations  # noqa: E402
+from training.suites import check_training_seed  # noqa: E402
 
-__all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "Demonstrations", "fit_bc", "train_bc", "load_minari",
-           "demonstrations_from_references"]
+__all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "Demonstrations", "fit_bc", "train_bc", "step_weights",
+           "BCCommand"]
 
 
 @dataclass
@@ -45,9 +60,9 @@ class BCConfig:
     """Environment id."""
     hidden: tuple[int, ...] = (256, 256, 256)
     """Hidden layer widths of the MLP."""
-    activation: str = "silu"
+    activation: Literal["silu", "tanh", "relu"] = "silu"
     """``"silu"``, ``"tanh"`` or ``"relu"``."""
-    feature_kind: str = "terminal"
+    feature_kind: FeatureSet = "terminal"
     """Feature set of :mod:`training.features` (``"terminal"``: the invariant features and the last steps' gains)."""
     epochs: int = 300
     """Maximum number of epochs."""
@@ -89,124 +104,57 @@ class BCConfig:
                 raise ValueError(f"BCConfig.{k} must be a positive integer, got {getattr(self, k)!r}")
 
 
-@dataclass
-class Demonstrations:
-    """Observations ``(M, 18)``, expert actions ``(M, 1)`` and the episode of each step ``(M,)``."""
-
-    obs: np.ndarray
-    actions: np.ndarray
-    episode: np.ndarray
-    source: dict = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        self.obs = np.asarray(self.obs, dtype=np.float32).reshape(-1, 18)
-        self.actions = np.asarray(self.actions, dtype=np.float32).reshape(-1, 1)
-        self.episode = np.asarray(self.episode, dtype=np.int64).reshape(-1)
-        if not (len(self.obs) == len(self.actions) == len(self.episode)):
-            raise ValueError(f"obs, actions and episode must have the same length, got {len(self.obs)}, "
-                             f"{len(self.actions)}, {len(self.episode)}")
-
-    def __len__(self) -> int:
-        return len(self.obs)
-
-    @property
-    def n_episodes(self) -> int:
-        return int(len(np.unique(self.episode)))
-
-    def concat(self, other: "Demonstrations") -> "Demonstrations":
-        """Both sets, ``other``'s episodes renumbered after this one's."""
-        off = int(self.episode.max()) + 1 if len(self) else 0
-        return Demonstrations(np.concatenate([self.obs, other.obs]), np.concatenate([self.actions, other.actions]),
-                              np.concatenate([self.episode, other.episode + off]),
-                              {**self.source, "aggregated": self.source.get("aggregated", 0) + 1})
-
-
-def load_minari(dataset_id: str, datasets_path: str | Path | None = None) -> Demonstrations:
-    """All steps of a Minari dataset (observations without the final one, actions, episode index)."""
-    import os
-
-    if datasets_path is not None:
-        os.environ["MINARI_DATASETS_PATH"] = str(Path(datasets_path).resolve())
-    import minari
-
-    ds = minari.load_dataset(dataset_id)
-    obs, act, ep = [], [], []
-    for k, e in enumerate(ds.iterate_episodes()):
-        o = np.asarray(e.observations, dtype=np.float32)
-        a = np.asarray(e.actions, dtype=np.float32).reshape(-1, 1)
-        obs.append(o[: len(a)])
-        act.append(a)
-        ep.append(np.full(len(a), k))
-    if not obs:
-        raise ValueError(f"dataset {dataset_id!r} has no episodes")
-    return Demonstrations(np.concatenate(obs), np.concatenate(act), np.concatenate(ep),
-                          {"minari": dataset_id, "episodes": len(obs)})
-
-
-def demonstrations_from_references(env_id: str, references: Sequence[Any]) -> Demonstrations:
-    """Expert demonstrations by stepping the env with each reference's u* (what a generated dataset holds)."""
-    from training.agents import OpenLoopExpertAgent
-    from training.dagger import collect
-
-    agent = OpenLoopExpertAgent(env_id)
-    return collect(env_id, [r.task for r in references], agent, agent, beta=1.0, references=references)
-
-
 _ACT = {"silu": "SiLU", "tanh": "Tanh", "relu": "ReLU"}
 
 
-def _torch():
-    import torch
+class MLPNet(nn.Module):
+    """An MLP ``n_in -> hidden... -> 1`` on standardised inputs, with the standardisation in its buffers
+    ``x_mean, x_std`` (inputs) and ``y_mean, y_std`` (targets), so that a saved network is self-contained."""
 
-    return torch
+    def __init__(self, n_in: int, hidden: Sequence[int], activation: str) -> None:
+        super().__init__()
+        layers, d = [], n_in
+        for h in hidden:
+            layers += [nn.Linear(d, h), getattr(nn, _ACT[activation])()]
+            d = h
+        layers.append(nn.Linear(d, 1))
+        self.body = nn.Sequential(*layers)
+        self.register_buffer("x_mean", torch.zeros(n_in))
+        self.register_buffer("x_std", torch.ones(n_in))
+        self.register_buffer("y_mean", torch.zeros(1))
+        self.register_buffer("y_std", torch.ones(1))
+
+    def forward(self, x):  # normalised output
+        return self.body((x - self.x_mean) / self.x_std)
+
+    def act(self, x):
+        return self.forward(x) * self.y_std + self.y_mean
 
 
-class MLPPolicy:  # a thin factory; the module is a torch.nn.Module built in build()
-    """``build(n_in, hidden, activation)``: an ``nn.Module`` with buffers ``x_mean, x_std, y_mean, y_std``."""
+class MLPPolicy:
+    """``build(n_in, hidden, activation)``: the :class:`MLPNet` of a BC or DAgger agent."""
 
     @staticmethod
-    def build(n_in: int, hidden: Sequence[int], activation: str):
-        torch = _torch()
-        nn = torch.nn
-
-        class _Net(nn.Module):
-            def __init__(self):
-                super().__init__()
-                layers, d = [], n_in
-                for h in hidden:
-                    layers += [nn.Linear(d, h), getattr(nn, _ACT[activation])()]
-                    d = h
-                layers.append(nn.Linear(d, 1))
-                self.body = nn.Sequential(*layers)
-                self.register_buffer("x_mean", torch.zeros(n_in))
-                self.register_buffer("x_std", torch.ones(n_in))
-                self.register_buffer("y_mean", torch.zeros(1))
-                self.register_buffer("y_std", torch.ones(1))
-
-            def forward(self, x):  # normalised output
-                return self.body((x - self.x_mean) / self.x_std)
-
-            def act(self, x):
-                return self.forward(x) * self.y_std + self.y_mean
-
-        return _Net()
+    def build(n_in: int, hidden: Sequence[int], activation: str) -> MLPNet:
+        return MLPNet(n_in, hidden, activation)
 
 
 class MLPAgent(Agent):
-    """A BC or DAgger policy: features -> standardise -> MLP -> action (clipped to [-1, 1])."""
+    """A BC or DAgger policy: features -> standardise -> MLP -> action (clipped to [-1, 1]).
 
-    def __init__(self, env_id: str, net, feature_kind: str, hidden: Sequence[int], activation: str,
+    ``env`` is the env the actions are for (an :class:`EnvSpec`: the demonstrations'), saved in ``agent.json``
+    with ``max_torque`` and ``N``.
+    """
+
+    def __init__(self, env: str | EnvSpec, net: MLPNet, feature_kind: str, hidden: Sequence[int], activation: str,
                  kind: str = "bc", meta: dict | None = None) -> None:
-        super().__init__(env_id)
+        super().__init__(env)
         self.net, self.feature_kind, self.hidden, self.activation = net, feature_kind, tuple(hidden), activation
         self.kind = kind
         self.name = kind
         self.meta = meta or {}
 
     def _act(self, obs, deterministic):
-        torch = _torch()
-        from training.features import features
-
         with torch.no_grad():
             x = torch.as_tensor(features(obs, self.feature_kind), dtype=torch.float32)
             return self.net.act(x).numpy().astype(np.float64)
@@ -215,56 +163,65 @@ class MLPAgent(Agent):
         return {**super().describe(), "kind": self.kind, **{k: self.meta[k] for k in ("seed",) if k in self.meta}}
 
     def save(self, path: str | Path) -> Path:
-        torch = _torch()
         d = Path(path)
         d.mkdir(parents=True, exist_ok=True)
         torch.save({"state_dict": self.net.state_dict(), "n_in": int(self.net.x_mean.shape[0]),
                     "hidden": list(self.hidden), "activation": self.activation}, d / "model.pt")
         (d / "agent.json").write_text(json.dumps({"kind": self.kind, "env_id": self.env_id,
+                                                  "max_torque": self.spec.max_torque, "N": self.spec.N,
                                                   "feature_kind": self.feature_kind, **self.meta}, indent=1) + "\n")
         return d
 
     @classmethod
     def load(cls, path: str | Path) -> "MLPAgent":
-        torch = _torch()
         d = Path(path)
         meta = json.loads((d / "agent.json").read_text())
         ck = torch.load(d / "model.pt", map_location="cpu", weights_only=True)
         net = MLPPolicy.build(ck["n_in"], ck["hidden"], ck["activation"])
         net.load_state_dict(ck["state_dict"])
         net.eval()
-        extra = {k: v for k, v in meta.items() if k not in ("kind", "env_id", "feature_kind")}
-        return cls(meta["env_id"], net, meta["feature_kind"], ck["hidden"], ck["activation"], meta["kind"], extra)
+        spec = env_spec(meta["env_id"], N=meta.get("N"), max_torque=meta.get("max_torque"))
+        extra = {k: v for k, v in meta.items() if k not in ("kind", "env_id", "feature_kind", "max_torque", "N")}
+        return cls(spec, net, meta["feature_kind"], ck["hidden"], ck["activation"], meta["kind"], extra)
 
 
-def step_weights(obs: np.ndarray, final_steps: int, weight: float) -> np.ndarray:
+def step_weights(obs: np.ndarray, final_steps: int, weight: float, N: int | None = None) -> np.ndarray:
     """Per-sample loss weights ``(M, 1)``: ``weight`` where at most ``final_steps`` control steps are left, else 1.
 
-    The steps left are ``obs[:, 16] * N`` (time-left fraction times the env's N); N is read from the data as
-    ``1 / (smallest positive time-left fraction)``, the last step of an episode, so ``obs`` must come from
-    whole episodes of one env (as demonstrations and DAgger rollouts do).
+    The steps left are ``round(time_left_fraction * N)`` for tasks of ``N`` steps (the demonstrations' spec);
+    with ``N=None`` it is read from the data as ``1 / (smallest positive time-left fraction)``, the last step of
+    an episode, so ``obs`` must then come from whole episodes of one N (as demonstrations and DAgger rollouts do).
     """
     o = np.asarray(obs, dtype=np.float64)
     w = np.ones((len(o), 1), dtype=np.float32)
-    frac = o[:, 16]
+    frac = o[:, TIME_LEFT_FRACTION]
     if weight == 1.0 or not np.any(frac > 0):
         return w
-    n_steps = round(1.0 / frac[frac > 0].min())
-    w[np.rint(frac * n_steps) <= final_steps, 0] = weight
+    n_steps = round(1.0 / frac[frac > 0].min()) if N is None else int(N)
+    w[steps_left(o, n_steps) <= final_steps, 0] = weight
     return w
+
+
+def agent_spec(cfg: BCConfig, demos: Demonstrations) -> EnvSpec:
+    """The env of an agent fitted to ``demos``: the demonstrations' (their ``max_torque`` and N; ``cfg.env_id``
+    without a recorded spec).  ``ValueError`` if ``cfg.env_id`` is another env (the other passive joint)."""
+    if demos.spec is None:
+        return env_spec(cfg.env_id)
+    source = demos.source.get("minari")
+    env_spec(cfg.env_id, max_torque=demos.spec.max_torque).require_compatible(
+        demos.spec, what=f"BCConfig.env_id {cfg.env_id!r}",
+        other_what=f"dataset {source!r}" if source else "the demonstrations' env")
+    return demos.spec
 
 
 def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, kind: str = "bc",
            progress: bool = False) -> tuple[MLPAgent, dict]:
     """Fit the MLP to ``demos`` (episode-wise validation split, early stopping); returns the agent and the history.
 
-    With ``init`` the network starts from ``init``'s weights and keeps its normalisation (DAgger rounds).
+    With ``init`` the network starts from ``init``'s weights and keeps its normalisation (DAgger rounds).  The
+    agent acts for the demonstrations' env (:func:`agent_spec`).
     """
-    torch = _torch()
-    from tqdm import tqdm
-
-    from training.features import features, mirror_observations
-
+    spec = agent_spec(cfg, demos)
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
     eps = np.unique(demos.episode)
@@ -275,7 +232,7 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
     is_val = np.array([e in val_eps for e in demos.episode])
     X = features(demos.obs, cfg.feature_kind)
     Y = demos.actions.astype(np.float32)
-    W = step_weights(demos.obs, cfg.final_steps, cfg.final_steps_weight)
+    W = step_weights(demos.obs, cfg.final_steps, cfg.final_steps_weight, spec.N)
     Xtr, Ytr, Wtr = X[~is_val], Y[~is_val], W[~is_val]
     if cfg.mirror:
         mo, ma = mirror_observations(demos.obs[~is_val], Ytr)
@@ -332,15 +289,13 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
     net.eval()
     hist.update({"best_val_loss": best, "epochs_run": len(hist["val_loss"]), "seconds": time.perf_counter() - t0,
                  "train_steps": int(n), "val_steps": int(len(Xv)), "episodes": int(len(eps))})
-    agent = MLPAgent(cfg.env_id.split(":", 1)[-1], net, cfg.feature_kind, hidden, activation, kind, {"seed": cfg.seed})
+    agent = MLPAgent(spec, net, cfg.feature_kind, hidden, activation, kind, {"seed": cfg.seed})
     return agent, hist
 
 
 def train_bc(demos: Demonstrations, cfg: BCConfig, out: str | Path | None = None,
              progress: bool = False) -> tuple[MLPAgent, dict]:
     """:func:`fit_bc` and, with ``out``, save the agent, its config and its history there."""
-    from training.suites import check_training_seed
-
     check_training_seed(cfg.seed)
     t0 = time.perf_counter()
     agent, hist = fit_bc(demos, cfg, progress=progress)
@@ -353,59 +308,54 @@ def train_bc(demos: Demonstrations, cfg: BCConfig, out: str | Path | None = None
     return agent, hist
 
 
-def _main(argv: Iterable[str] | None = None) -> int:
-    import argparse
+@dataclass
+class BCCommand:
+    """``python -m training.bc``: behaviour cloning on a dataset of :mod:`training.datasets`."""
 
-    import torch
+    dataset: str
+    """Minari dataset id, e.g. rr/passive-shoulder/expert-v1 (its env must be --env's)."""
+    out: str
+    """Output directory of the agent."""
+    datasets_path: str | None = None
+    """Directory of the dataset (the --out of python -m training.datasets generate; None: Minari's default)."""
+    bc: BCConfig = field(default_factory=BCConfig)
+    """The behaviour-cloning settings."""
 
-    from training.features import FEATURE_SETS
 
-    p = argparse.ArgumentParser(prog="python -m training.bc", description="Behaviour cloning on a Minari dataset.")
-    p.add_argument("--env", default="RRPassiveShoulder-v0")
-    p.add_argument("--dataset", required=True, help="Minari dataset id")
-    p.add_argument("--datasets-path", default=None, help="MINARI_DATASETS_PATH (directory of the dataset)")
-    p.add_argument("--out", required=True)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--epochs", type=int, default=BCConfig.epochs)
-    p.add_argument("--hidden", type=int, nargs="+", default=list(BCConfig.hidden))
-    p.add_argument("--features", default=BCConfig.feature_kind, choices=FEATURE_SETS)
-    p.add_argument("--no-mirror", action="store_true", help="do not add the reflected training steps")
-    p.add_argument("--final-steps-weight", type=float, default=BCConfig.final_steps_weight,
-                   help="loss weight of the last 4 steps of each episode")
-    a = p.parse_args(None if argv is None else list(argv))
+BC_ALIASES = {"env_id": ["--env"], "feature_kind": ["--features"]}
+"""Flags of the learners' command lines kept from earlier releases."""
+
+
+def main(argv: Iterable[str] | None = None) -> int:
+    """``python -m training.bc`` (:class:`BCCommand`); bad input, a dataset that is missing or for another env:
+    one ``error:`` line, exit status 2, before training."""
+    cmd = parse(BCCommand, None if argv is None else list(argv), prog="python -m training.bc",
+                description=__doc__.split("\n\n")[0], aliases=BC_ALIASES)
+    try:
+        check_training_seed(cmd.bc.seed)
+        demos = load_demonstrations(cmd.dataset, cmd.datasets_path)
+        agent_spec(cmd.bc, demos)
+    except ValueError as exc:
+        return fail(exc)
     torch.set_num_threads(1)
-    demos = load_minari(a.dataset, a.datasets_path)
-    cfg = BCConfig(env_id=a.env, seed=a.seed, epochs=a.epochs, hidden=tuple(a.hidden), feature_kind=a.features,
-                   mirror=not a.no_mirror, final_steps_weight=a.final_steps_weight)
-    agent, hist = train_bc(demos, cfg, a.out, progress=True)
-    print(json.dumps({"out": a.out, "best_val_loss": hist["best_val_loss"], "epochs_run": hist["epochs_run"],
+    agent, hist = train_bc(demos, cmd.bc, cmd.out, progress=True)
+    print(json.dumps({"out": cmd.out, "best_val_loss": hist["best_val_loss"], "epochs_run": hist["epochs_run"],
                       "samples": len(demos)}))
     return 0
 
 
+_main = main  # the old name, kept for one release
+
+
+def _references_from_minari(dataset_id: str, env_id: str, datasets_path: str | Path | None = None) -> list:
+    return load_references(dataset_id, datasets_path, env_id=env_id)
+
+
+__getattr__ = deprecated_module_getattr("training.bc", {
+    "load_minari": (load_demonstrations, "training.datasets.load_demonstrations"),
+    "references_from_minari": (_references_from_minari, "training.datasets.load_references"),
+    "demonstrations_from_references": (expert_demonstrations, "training.experts.expert_demonstrations"),
+})
+
 if __name__ == "__main__":
-    raise SystemExit(_main())
-
-
-
-def references_from_minari(dataset_id: str, env_id: str, datasets_path: str | Path | None = None) -> list:
-    """The optimal references (task, J*, u* = action * max_torque) of a dataset's episodes, in episode order."""
-    import os
-
-    if datasets_path is not None:
-        os.environ["MINARI_DATASETS_PATH"] = str(Path(datasets_path).resolve())
-    import minari
-
-    from rr_env import Task
-    from training.datasets import episode_metadata
-    from training.experts import env_settings
-    from training.suites import OptimalReference
-
-    _, max_torque = env_settings(env_id)
-    ds = minari.load_dataset(dataset_id)
-    metas = episode_metadata(ds)
-    refs = []
-    for m, e in zip(metas, ds.iterate_episodes()):
-        u = np.asarray(e.actions, dtype=np.float64).reshape(-1) * max_torque
-        refs.append(OptimalReference(Task.from_dict(m["task"]), float(m["J_star"]), u, True, float(np.max(np.abs(u)))))
-    return refs
+    raise SystemExit(main())

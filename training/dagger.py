@@ -27,26 +27,35 @@ entry per round: beta, aggregated samples, validation loss, the rollouts' succes
 
 from __future__ import annotations
 
-from training._extras import require
+from training.common.extras import require
 
 require("torch", "minari", by="training.dagger")
 
-import json
-import math
-import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
-from typing import Any, Iterable, Sequence
+import json  # noqa: E402
+import time  # noqa: E402
+from dataclasses import asdict, dataclass, field  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Iterable, Literal, Sequence  # noqa: E402
 
-import numpy as np
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from tqdm import tqdm  # noqa: E402
 
-from rr_env import Task
-from training.bc import BCConfig, Demonstrations, MLPAgent, fit_bc
+from rr_env import TaskSampler  # noqa: E402
+from training.bc import BC_ALIASES, BCConfig, MLPAgent, agent_spec, fit_bc  # noqa: E402
+from training.common.cli import fail, parse  # noqa: E402
+from training.common.demonstrations import Demonstrations  # noqa: E402
+from training.common.references import OptimalReference, optimal_references  # noqa: E402
+from training.common.registry import make_agent  # noqa: E402
+from training.common.rollout import collect  # noqa: E402
+from training.datasets.reader import load_demonstrations, load_references  # noqa: E402
+from training.suites import check_training_seed  # noqa: E402
 
-__all__ = ["DAggerConfig", "collect", "train_dagger", "beta_schedule"]
+__all__ = ["DAggerConfig", "collect", "train_dagger", "beta_schedule", "ORACLES", "DAggerCommand"]
 
 
-ORACLES = ("resolving-expert", "closed-loop-expert", "open-loop-expert")
+Oracle = Literal["resolving-expert", "closed-loop-expert", "open-loop-expert"]
+ORACLES: tuple[str, ...] = ("resolving-expert", "closed-loop-expert", "open-loop-expert")
 """DAgger's oracles (built-in agents of :mod:`training.agents`)."""
 
 
@@ -64,11 +73,11 @@ class DAggerConfig:
     """Expert probability of round 1."""
     beta_decay: float = 0.5
     """beta_r = beta0 * beta_decay^(r - 1)."""
-    oracle: str = "resolving-expert"
+    oracle: Oracle = "resolving-expert"
     """``"resolving-expert"`` (default: the optimum re-solved from every visited state), ``"closed-loop-expert"``
     (TVLQR with tracking weights near the plan: inconsistent labels, for ablations) or ``"open-loop-expert"``
     (time-indexed u*, for ablations)."""
-    task_source: str = "dataset"
+    task_source: Literal["dataset", "sampler"] = "dataset"
     """``"dataset"``: the demonstrations' tasks (their references known); ``"sampler"``: fresh tasks (cold solves)."""
     finetune: bool = True
     """Refit from the previous round's weights (else from scratch)."""
@@ -100,88 +109,19 @@ def beta_schedule(cfg: DAggerConfig) -> list[float]:
     return [cfg.beta0 * cfg.beta_decay ** (r - 1) for r in range(1, cfg.rounds + 1)]
 
 
-def collect(env_id: str, tasks: Sequence[Task], actor, oracle, beta: float, references: Sequence[Any] | None = None,
-            rng: np.random.Generator | None = None, trusted_only: bool = False) -> Demonstrations:
-    """Roll out ``beta * oracle + (1 - beta) * actor`` on ``tasks`` (batched) and label every state with the oracle.
-
-    Returns the visited observations with the oracle's actions (with ``trusted_only``, only those where the
-    oracle's ``last_trusted`` flag is set); ``source`` holds the rollouts' success rate, the fraction of steps
-    the oracle acted and the fraction of labels kept.
-    """
-    import gymnasium as gym
-
-    import rr_env  # noqa: F401
-
-    rng = np.random.default_rng(0) if rng is None else rng
-    tasks = list(tasks)
-    n = len(tasks)
-    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
-    obs, _ = venv.reset(options={"tasks": tasks})
-    for ag in {id(actor): actor, id(oracle): oracle}.values():
-        if references is not None:
-            ag.provide_references(list(references))
-        ag.reset(tasks)
-    done = np.zeros(n, dtype=bool)
-    success = np.zeros(n, dtype=bool)
-    O, A, E = [], [], []
-    frozen = obs.copy()
-    expert_steps = total_steps = n_labels = 0
-    for _ in range(max(t.N for t in tasks) + 1):
-        if done.all():
-            break
-        o_in = np.where(done[:, None], frozen, obs)
-        a_o, _ = oracle.predict(o_in)
-        use = rng.random(n) < beta
-        if actor is oracle or use.all():
-            a = a_o
-        else:
-            a_l, _ = actor.predict(o_in)
-            a = np.where(use[:, None], a_o, a_l)
-        act = np.flatnonzero(~done)
-        labelled = act
-        if trusted_only and getattr(oracle, "last_trusted", None) is not None and len(oracle.last_trusted) == n:
-            labelled = act[oracle.last_trusted[act]]
-        n_labels += len(labelled)
-        O.append(obs[labelled])
-        A.append(a_o[labelled])
-        E.append(labelled)
-        expert_steps += int(use[act].sum())
-        total_steps += len(act)
-        a = np.where(done[:, None], 0.0, a)
-        obs, _, term, trunc, info = venv.step(a)
-        ended = (term | trunc) & ~done
-        for i in np.flatnonzero(ended).tolist():
-            success[i] = bool(info["success"][i])
-            frozen[i] = obs[i]
-        done |= ended
-    venv.close()
-    E = np.concatenate(E)
-    order = np.argsort(E, kind="stable")  # episode by episode, in time order
-    return Demonstrations(np.concatenate(O)[order], np.concatenate(A)[order], E[order],
-                          {"rollout_success": float(success.mean()), "beta": beta,
-                           "expert_step_fraction": expert_steps / max(1, total_steps), "episodes": n,
-                           "label_fraction": n_labels / max(1, total_steps)})
-
-
-def _oracle(cfg: DAggerConfig, env_id: str):
-    from training.agents import BUILTIN_AGENTS
-
-    return BUILTIN_AGENTS[cfg.oracle](env_id)
-
-
-def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[Any] | None = None,
+def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[OptimalReference] | None = None,
                  out: str | Path | None = None, progress: bool = False) -> tuple[MLPAgent, dict]:
     """DAgger from the demonstrations (module docstring); ``references`` are the training tasks' optimal solves.
 
     With ``task_source="dataset"`` the round tasks are drawn (without replacement within a round) from
-    ``references``; with ``"sampler"`` fresh tasks are drawn with ``np.random.default_rng([seed, round])`` and solved cold.
+    ``references``; with ``"sampler"`` fresh tasks of the demonstrations' N are drawn with
+    ``np.random.default_rng([seed, round])`` and solved cold.  The agent, the oracle and the rollouts act for
+    the demonstrations' env (``max_torque``, N: :func:`training.bc.agent_spec`; ``ValueError`` for another
+    passive joint than ``cfg.bc.env_id``).
     """
-    from tqdm import tqdm
-
-    from training.suites import check_training_seed, optimal_references, passive_of
-
     bc = cfg.bc
-    env_id = bc.env_id.split(":", 1)[-1]
+    spec = agent_spec(bc, demos)
+    env_id = spec.env_id
     check_training_seed(bc.seed)
     t0 = time.perf_counter()
     if cfg.task_source == "dataset" and not references:
@@ -190,6 +130,8 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
         agent = MLPAgent.load(cfg.initial)
         if agent.env_id != env_id:
             raise ValueError(f"DAggerConfig.initial {cfg.initial!r} was trained on {agent.env_id!r}, not {env_id!r}")
+        agent.spec.require_compatible(spec, what=f"DAggerConfig.initial {cfg.initial!r}",
+                                      other_what="the demonstrations' env")
         agent.kind = agent.name = "dagger"
         if agent.feature_kind != bc.feature_kind:  # the refits continue the initial network: its features
             bc = BCConfig(**{**asdict(bc), "feature_kind": agent.feature_kind})
@@ -200,7 +142,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
         agent, h0 = fit_bc(demos, bc, kind="dagger", progress=progress)
     history = [{"round": 0, "beta": None, "samples": len(demos), "best_val_loss": h0["best_val_loss"],
                 "epochs_run": h0["epochs_run"], "initial": cfg.initial, "wall_s": round(time.perf_counter() - t0, 2)}]
-    oracle = _oracle(cfg, env_id)
+    oracle = make_agent(cfg.oracle, spec.with_N(None))
     rng = np.random.default_rng([bc.seed, 1])
     data = demos
     refit = BCConfig(**{**asdict(bc), "epochs": cfg.finetune_epochs}) if cfg.finetune else bc
@@ -212,11 +154,10 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
             if k < cfg.episodes_per_round:
                 refs += [references[i] for i in rng.choice(len(references), cfg.episodes_per_round - k)]
         else:
-            from rr_env import TaskSampler
-
-            tasks = TaskSampler(passive_of(env_id)).sample_many(cfg.episodes_per_round, seed=bc.seed * 1000 + r)
+            sampler = TaskSampler(spec.passive) if spec.N is None else TaskSampler(spec.passive, N=spec.N)
+            tasks = sampler.sample_many(cfg.episodes_per_round, seed=bc.seed * 1000 + r)
             refs = optimal_references(tasks, env_id)
-        new = collect(env_id, [x.task for x in refs], agent, oracle, beta, refs, rng,
+        new = collect(spec, [x.task for x in refs], agent, oracle, beta, refs, rng,
                       trusted_only=cfg.trusted_labels_only and cfg.oracle != "open-loop-expert")
         data = data.concat(new)
         rcfg = BCConfig(**{**asdict(refit), "seed": bc.seed + r})
@@ -237,41 +178,41 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     return agent, {"rounds": history, "wall_s": wall, "samples": len(data)}
 
 
-def _main(argv: Iterable[str] | None = None) -> int:
-    import argparse
+@dataclass
+class DAggerCommand:
+    """``python -m training.dagger``: DAgger from a dataset of :mod:`training.datasets` (its demonstrations and tasks)."""
 
-    import torch
+    dataset: str
+    """Minari dataset id: the initial demonstrations and the rounds' tasks (its env must be --env's)."""
+    out: str
+    """Output directory of the agent."""
+    datasets_path: str | None = None
+    """Directory of the dataset (the --out of python -m training.datasets generate; None: Minari's default)."""
+    dagger: DAggerConfig = field(default_factory=DAggerConfig)
+    """The DAgger settings (and the behaviour-cloning settings of every fit)."""
 
-    from training.bc import load_minari
 
-    p = argparse.ArgumentParser(prog="python -m training.dagger", description="DAgger with the closed-loop expert.")
-    p.add_argument("--env", default="RRPassiveShoulder-v0")
-    p.add_argument("--dataset", required=True, help="Minari dataset id (the initial demonstrations)")
-    p.add_argument("--datasets-path", default=None)
-    p.add_argument("--out", required=True)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--rounds", type=int, default=DAggerConfig.rounds)
-    p.add_argument("--episodes-per-round", type=int, default=DAggerConfig.episodes_per_round)
-    p.add_argument("--beta0", type=float, default=DAggerConfig.beta0)
-    p.add_argument("--beta-decay", type=float, default=DAggerConfig.beta_decay)
-    p.add_argument("--oracle", default=DAggerConfig.oracle, choices=ORACLES)
-    p.add_argument("--initial", default=None, help="directory of a trained BC agent to start from (round 0)")
-    p.add_argument("--finetune-epochs", type=int, default=DAggerConfig.finetune_epochs)
-    p.add_argument("--features", default=BCConfig.feature_kind, help="feature set of the fits (if no --initial)")
-    p.add_argument("--no-mirror", action="store_true", help="do not add the reflected training steps")
-    a = p.parse_args(None if argv is None else list(argv))
+def main(argv: Iterable[str] | None = None) -> int:
+    """``python -m training.dagger`` (:class:`DAggerCommand`); bad input, a dataset that is missing or for another
+    env: one ``error:`` line, exit status 2, before training."""
+    cmd = parse(DAggerCommand, None if argv is None else list(argv), prog="python -m training.dagger",
+                description=__doc__.split("\n\n")[0], aliases=BC_ALIASES)
+    try:
+        check_training_seed(cmd.dagger.bc.seed)
+        demos = load_demonstrations(cmd.dataset, cmd.datasets_path)
+        agent_spec(cmd.dagger.bc, demos)
+        refs = load_references(cmd.dataset, cmd.datasets_path, env_id=cmd.dagger.bc.env_id)
+        if cmd.dagger.initial is not None and not Path(cmd.dagger.initial, "agent.json").is_file():
+            raise ValueError(f"--initial {cmd.dagger.initial}: no agent.json there")
+    except ValueError as exc:
+        return fail(exc)
     torch.set_num_threads(1)
-    from training.bc import references_from_minari
-
-    demos = load_minari(a.dataset, a.datasets_path)
-    refs = references_from_minari(a.dataset, a.env, a.datasets_path)
-    bc = BCConfig(env_id=a.env, seed=a.seed, feature_kind=a.features, mirror=not a.no_mirror)
-    cfg = DAggerConfig(bc=bc, rounds=a.rounds, episodes_per_round=a.episodes_per_round, beta0=a.beta0,
-                       beta_decay=a.beta_decay, oracle=a.oracle, initial=a.initial, finetune_epochs=a.finetune_epochs)
-    agent, hist = train_dagger(demos, cfg, refs, a.out, progress=True)
-    print(json.dumps({"out": a.out, "samples": hist["samples"], "rounds": hist["rounds"][-1]}))
+    agent, hist = train_dagger(demos, cmd.dagger, refs, cmd.out, progress=True)
+    print(json.dumps({"out": cmd.out, "samples": hist["samples"], "rounds": hist["rounds"][-1]}))
     return 0
 
 
+_main = main  # the old name, kept for one release
+
 if __name__ == "__main__":
-    raise SystemExit(_main())
+    raise SystemExit(main())

@@ -7,7 +7,10 @@ python -m training.evaluate --agent out/benchmark/agents/RRPassiveShoulder-v0/da
 ```
 
 Each task is one episode of the plain env (``gym.make_vec(env_id, vectorization_mode="vector_entry_point")``,
-default settings, batched over tasks); the agent is reset with the tasks and acts on the raw observations.
+default settings unless ``env_kwargs`` are given, batched over tasks: :func:`training.common.rollout.rollout`);
+the agent is reset with the tasks and acts on the raw observations.  An agent made for another env (passive
+joint, ``max_torque``) or for tasks of another N (:attr:`training.common.agent.Agent.spec`) is refused with a
+``ValueError`` before anything runs.
 
 ## Per task (``tasks[i]``)
 
@@ -44,10 +47,19 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
+from tqdm import tqdm
 
 from rr_env import Task
+from training.common.agent import as_task_list
+from training.common.cli import fail, parse
+from training.common.references import DEFAULT_CACHE, OptimalReference, optimal_references
+from training.common.registry import load_agent
+from training.common.rollout import rollout
+from training.common.spec import EnvSpec, bare_env_id, env_spec
+from training.suites import SUITES, load_suite
 
-__all__ = ["EvalResult", "evaluate", "evaluate_suite", "aggregate", "TOLERANCE_MULTIPLES", "summary_stats", "iqm"]
+__all__ = ["EvalResult", "evaluate", "evaluate_suite", "aggregate", "TOLERANCE_MULTIPLES", "summary_stats", "iqm",
+           "check_agent", "EvaluateCommand"]
 
 TOLERANCE_MULTIPLES = tuple(float(v) for v in np.round(np.logspace(-1, 3, 25), 6))
 
@@ -118,56 +130,37 @@ def aggregate(rows: Sequence[dict]) -> dict:
     }
 
 
+def check_agent(agent: Any, spec: EnvSpec, tasks: Sequence[Task]) -> None:
+    """``ValueError`` if ``agent`` (its ``spec``, when it has one) is made for another env than ``spec`` or for
+    tasks of another N than ``tasks``'."""
+    own = getattr(agent, "spec", None)
+    if not isinstance(own, EnvSpec):
+        return
+    what = f"agent {getattr(agent, 'name', type(agent).__name__)!r}"
+    own.require_compatible(spec, what=what, other_what="the env it is evaluated on")
+    own.require_tasks([t.N for t in tasks], what=what)
+
+
 def _run_batch(agent, env_id: str, tasks: list[Task], refs: list, env_kwargs: dict, record: bool):
-    import gymnasium as gym
-
-    import rr_env  # noqa: F401
-
-    n = len(tasks)
-    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs)
-    base = venv.unwrapped if hasattr(venv, "unwrapped") else venv
-    tol = np.array([base.angle_tol, base.angle_tol, base.velocity_tol, base.velocity_tol])
-    max_torque = float(base.max_torque)
-    obs, _ = venv.reset(options={"tasks": tasks})
     agent.provide_references(refs)
     agent.reset(tasks)
-    N = max(t.N for t in tasks)
-    done = np.zeros(n, dtype=bool)
-    out: list[dict | None] = [None] * n
-    xs = [[base.states[i].copy()] for i in range(n)] if record else None
-    us: list[list[float]] | None = [[] for _ in range(n)] if record else None
-    frozen = obs.copy()
-    steps = np.zeros(n, dtype=np.int64)
-    for _ in range(N + 1):
-        if done.all():
-            break
-        act, _ = agent.predict(np.where(done[:, None], frozen, obs), deterministic=True)
-        act = np.where(done[:, None], 0.0, np.asarray(act, dtype=np.float64).reshape(n, 1))
-        obs, _, term, trunc, info = venv.step(act)
-        states = base.states
-        steps[~done] += 1
-        for i in np.flatnonzero(~done).tolist():
-            if record:
-                xs[i].append(states[i].copy())
-                us[i].append(float(np.clip(act[i, 0], -1, 1) * max_torque))
-            if term[i] or trunc[i]:
-                done[i] = True
-                frozen[i] = obs[i]
-                err = np.asarray(info["final_error"][i], dtype=np.float64).copy()
-                err[~np.asarray(info["fixed"][i], dtype=bool)] = np.nan  # free (or implied) components: no error
-                bad = bool(info["overspeed"][i]) or bool(info["integration_failed"][i])
-                s = np.where(np.isnan(err), 0.0, np.abs(err) / tol)
-                scaled = math.inf if bad else float(np.max(s))
-                out[i] = {"J": float(info["energy"][i]), "success": bool(info["success"][i]),
-                          "success_3x": (not bad) and scaled <= 3.0, "success_10x": (not bad) and scaled <= 10.0,
-                          "final_error": [None if math.isnan(v) else float(v) for v in err],
-                          "scaled_error": None if bad else scaled, "overspeed": bool(info["overspeed"][i]),
-                          "integration_failed": bool(info["integration_failed"][i]),
-                          "steps": int(steps[i])}
-    venv.close()
+    run = rollout(env_id, tasks, lambda o: agent.predict(o, deterministic=True)[0], env_kwargs=env_kwargs,
+                  record=record)
+    tol = np.array(run.config.tolerances)
+    out = []
+    for end in run.ends:
+        err = end.final_error
+        bad = end.overspeed or end.integration_failed
+        s = np.where(np.isnan(err), 0.0, np.abs(err) / tol)
+        scaled = math.inf if bad else float(np.max(s))
+        out.append({"J": end.energy, "success": end.success,
+                    "success_3x": (not bad) and scaled <= 3.0, "success_10x": (not bad) and scaled <= 10.0,
+                    "final_error": [None if math.isnan(v) else float(v) for v in err],
+                    "scaled_error": None if bad else scaled, "overspeed": end.overspeed,
+                    "integration_failed": end.integration_failed, "steps": end.steps})
     traj = None
     if record:
-        traj = [{"x": np.array(xs[i]), "u": np.array(us[i])} for i in range(n)]
+        traj = [{"x": x, "u": u} for x, u in zip(run.states, run.torques)]
     return out, traj
 
 
@@ -186,18 +179,16 @@ def evaluate(
 ) -> EvalResult:
     """Run ``agent`` on every task (one episode each) and compare with J* (module docstring).
 
-    ``references`` (:class:`training.suites.OptimalReference`, e.g. a suite's) give J* and u*; otherwise J* is
-    taken from ``J_star`` where given and else from :func:`training.suites.optimal_references` (cold solves,
-    cached in ``cache_dir``, default :data:`training.suites.DEFAULT_CACHE`).
+    ``references`` (:class:`training.common.references.OptimalReference`, e.g. a suite's) give J* and u*;
+    otherwise J* is taken from ``J_star`` where given and else from
+    :func:`training.common.references.optimal_references` (cold solves, cached in ``cache_dir``, default
+    :data:`training.common.references.DEFAULT_CACHE`).  ``env_kwargs`` are ``gym.make`` settings of the env;
+    the agent must be made for it (:func:`check_agent`).
     """
-    from tqdm import tqdm
-
-    from training.agents import as_task_list
-    from training.suites import DEFAULT_CACHE, OptimalReference, optimal_references
-
     t0 = time.perf_counter()
-    env_id = env_id.split(":", 1)[-1]
+    env_id = bare_env_id(env_id)
     tl = as_task_list(list(tasks))
+    check_agent(agent, env_spec(env_id, **dict(env_kwargs or {})), tl)
     if references is None:
         given = list(J_star) if J_star is not None else [None] * len(tl)
         if len(given) != len(tl):
@@ -242,12 +233,16 @@ def evaluate(
                       trajectories=trajs if record else None, seconds=time.perf_counter() - t0)
 
 
-def evaluate_suite(agent, suite: str, n: int | None = None, **kwargs) -> EvalResult:
-    """:func:`evaluate` on the stored held-out suite ``suite`` (its first ``n`` tasks if given)."""
-    from training.suites import load_suite
+def evaluate_suite(agent, suite: str, n: int | None = None, *, cache_dir: Path | str | None = None,
+                   env_kwargs: dict | None = None, batch_size: int = 256, record: bool = False,
+                   progress: bool = False) -> EvalResult:
+    """:func:`evaluate` on the stored held-out suite ``suite`` (its first ``n`` tasks if given), on the suite's env.
 
+    The result's ``extra["suite"]`` is the suite's identity (name, version, sha256, n) and seed.
+    """
     s = load_suite(suite, n)
-    res = evaluate(agent, s.env_id, list(s.tasks), list(s.references), **kwargs)
+    res = evaluate(agent, s.env_id, list(s.tasks), list(s.references), cache_dir=cache_dir, env_kwargs=env_kwargs,
+                   batch_size=batch_size, record=record, progress=progress)
     res.extra["suite"] = {**s.identity, "seed": s.seed}
     return res
 
@@ -267,43 +262,81 @@ def _load_tasks_file(path: str) -> tuple[list[Task], list[float | None]]:
     return tasks, js
 
 
-def _main(argv: Iterable[str] | None = None) -> int:
-    import argparse
+@dataclass(frozen=True)
+class EvaluateCommand:
+    """``python -m training.evaluate``: an agent on a held-out suite or a task file, against J*."""
 
-    from training.agents import load_agent
+    agent: str
+    """A saved agent's directory or a built-in: zero, random, open-loop-expert, closed-loop-expert, resolving-expert."""
+    env: str
+    """The env id: RRPassiveElbow-v0 or RRPassiveShoulder-v0."""
+    out: str
+    """Result JSON."""
+    suite: str | None = None
+    """A held-out suite: elbow-heldout, shoulder-heldout (or give --tasks)."""
+    tasks: str | None = None
+    """JSON list of task dicts {x0, xf, T, N} (optionally J_star) (or give --suite)."""
+    n: int | None = None
+    """Only the first n tasks of the suite / file."""
+    cache_dir: str | None = None
+    """J* cache (default ~/.cache/rr-underactuated/jstar, or RR_JSTAR_CACHE)."""
 
-    p = argparse.ArgumentParser(prog="python -m training.evaluate", description=__doc__.split("\n\n")[0])
-    p.add_argument("--agent", required=True, help="a saved agent's directory or a built-in: zero, random, "
-                   "open-loop-expert, closed-loop-expert, resolving-expert")
-    p.add_argument("--env", required=True, help="RRPassiveElbow-v0 or RRPassiveShoulder-v0")
-    g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--tasks", help="JSON list of task dicts {x0, xf, T, N} (optionally J_star)")
-    g.add_argument("--suite", help="a held-out suite: elbow-heldout, shoulder-heldout")
-    p.add_argument("--n", type=int, default=None, help="only the first n tasks of the suite / file")
-    p.add_argument("--out", required=True, help="result JSON")
-    p.add_argument("--cache-dir", default=None, help="J* cache (default ~/.cache/rr-underactuated/jstar)")
-    a = p.parse_args(None if argv is None else list(argv))
-    extra = {"cache_dir": a.cache_dir} if a.agent == "open-loop-expert" and a.cache_dir else {}
-    agent = load_agent(a.agent, env_id=a.env, **extra)
-    if a.suite:
-        res = evaluate_suite(agent, a.suite, a.n, cache_dir=a.cache_dir, progress=True)
-        if res.env != a.env.split(":", 1)[-1]:
-            raise SystemExit(f"suite {a.suite} is for {res.env}, not {a.env}")
+    def __post_init__(self) -> None:
+        if (self.suite is None) == (self.tasks is None):
+            raise ValueError("give exactly one of --suite and --tasks")
+        if self.suite is not None and self.suite not in SUITES:
+            raise ValueError(f"--suite: unknown suite {self.suite!r}; known suites: {', '.join(SUITES)}")
+        if self.n is not None and self.n < 1:
+            raise ValueError(f"--n must be a positive integer, got {self.n}")
+
+
+def _check_out(path: Path) -> None:
+    if path.is_dir():
+        raise ValueError(f"--out {path} is a directory")
+    parent = next((p for p in path.absolute().parents if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise ValueError(f"--out {path}: {parent} is not a directory")
+
+
+def main(argv: Iterable[str] | None = None) -> int:
+    """``python -m training.evaluate`` (:class:`EvaluateCommand`); bad input: one ``error:`` line, exit status 2."""
+    cmd = parse(EvaluateCommand, None if argv is None else list(argv), prog="python -m training.evaluate",
+                description=__doc__.split("\n\n")[0])
+    try:  # everything the run needs, checked before it starts
+        out = Path(cmd.out)
+        _check_out(out)
+        extra = {"cache_dir": cmd.cache_dir} if cmd.agent == "open-loop-expert" and cmd.cache_dir else {}
+        agent = load_agent(cmd.agent, env_id=cmd.env, **extra)
+        spec = env_spec(cmd.env)
+        if cmd.suite:
+            suite = load_suite(cmd.suite, cmd.n)
+            if suite.env_id != spec.env_id:
+                raise ValueError(f"suite {cmd.suite} is for {suite.env_id}, not {spec.env_id}")
+            tasks, js = list(suite.tasks), None
+        else:
+            tasks, js = _load_tasks_file(cmd.tasks)
+            if cmd.n is not None:
+                tasks, js = tasks[: cmd.n], js[: cmd.n]
+            if not tasks:
+                raise ValueError(f"--tasks {cmd.tasks} holds no tasks")
+        check_agent(agent, spec, tasks)
+    except (ValueError, OSError) as exc:
+        return fail(exc)
+    if cmd.suite:
+        res = evaluate_suite(agent, cmd.suite, cmd.n, cache_dir=cmd.cache_dir, progress=True)
     else:
-        tasks, js = _load_tasks_file(a.tasks)
-        if a.n is not None:
-            tasks, js = tasks[: a.n], js[: a.n]
-        res = evaluate(agent, a.env, tasks, J_star=js, cache_dir=a.cache_dir, progress=True)
-    out = Path(a.out)
+        res = evaluate(agent, cmd.env, tasks, J_star=js, cache_dir=cmd.cache_dir, progress=True)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res.to_dict(), indent=1) + "\n")
     ag = res.aggregate
     jr = ag["J_ratio"]
-    print(json.dumps({"agent": a.agent, "env": res.env, "n_tasks": ag["n_tasks"], "success_rate": ag["success_rate"],
+    print(json.dumps({"agent": cmd.agent, "env": res.env, "n_tasks": ag["n_tasks"], "success_rate": ag["success_rate"],
                       "success_rate_10x": ag["success_rate_10x"],
                       "J_ratio_median": None if jr is None else jr["median"], "out": str(out)}))
     return 0
 
 
+_main = main  # the old name, kept for one release
+
 if __name__ == "__main__":
-    raise SystemExit(_main())
+    raise SystemExit(main())

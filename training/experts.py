@@ -1,28 +1,32 @@
-"""Expert agents with an SB3-style interface: the optimal open-loop controls and a closed-loop TVLQR expert.
+"""The expert agents: the optimal open-loop controls, TVLQR around the optimum, and the re-solving optimal feedback.
 
-    from training.experts import ClosedLoopExpert, OpenLoopExpert
-    agent = ClosedLoopExpert("RRPassiveElbow-v0")
-    env = gym.make("RRPassiveElbow-v0")
-    obs, info = env.reset(seed=0)
-    agent.reset(info["task"])                       # cold default expert.solve (or reset(task, solution=sol))
-    while True:
-        action, _ = agent.predict(obs)              # float32 (1,), u / max_torque clipped to [-1, 1]
-        obs, r, terminated, truncated, info = env.step(action)
-        if terminated or truncated: break
+```python
+from training.experts import ClosedLoopExpertAgent
+agent = ClosedLoopExpertAgent("RRPassiveElbow-v0")       # an Agent (training.common.agent): batched over tasks
+agent.reset(tasks)                                      # cold default expert.solve per task (or reset(tasks, solutions=...))
+actions, _ = agent.predict(obs)                         # obs (n, 18) of the n episodes -> (n, 1) in [-1, 1]
+```
 
-Both agents are reset with one task and then act for that task; ``predict`` takes one observation ``(18,)``
-or a batch ``(n, 18)`` (all of the current task) and returns actions ``(1,)`` or ``(n, 1)``.
+| agent | acts by |
+|-------|---------|
+| :class:`OpenLoopExpertAgent` | u*_k / max_torque of each task's optimum at the control step k read from the observation |
+| :class:`ClosedLoopExpertAgent` | TVLQR around each task's optimum, re-solving the rest of the task outside a trusted region (:class:`TVLQRController`) |
+| :class:`ResolvingExpertAgent` | the optimum re-solved from every state (DAgger's oracle) |
+
+They are :class:`training.common.agent.Agent` s like every other agent: built for the env they act in
+(``max_torque`` from its :class:`training.common.spec.EnvSpec`), reset with one task per row.  (The single-task
+``OpenLoopExpert`` / ``ClosedLoopExpert`` of earlier releases are kept, deprecated, for one release.)
 
 ## Reading the state from an observation
 
-The observation (see :class:`rr_env.envs.RRArmEnv`) carries cos/sin of both angles, both velocities and the
-fraction of time left.  The step index is ``k = round(N (1 - obs[16]))``.  The velocities are read directly.
-An angle is known only modulo 2 pi from ``atan2(sin, cos)``; it is **unwrapped to the representative closest
-to the nominal (optimal) angle at step k**: ``theta = theta_nom[k] + wrap(atan2(s, c) - theta_nom[k])``.
-This is exact whenever the true angle is within pi of the nominal, which holds for every state the expert is
-meant to act from (a state more than pi away from the plan is far outside any tracking regime anyway).
+The observation carries cos/sin of both angles, both velocities and the fraction of time left
+(:mod:`training.common.observation`).  The step index is ``k = N - round(N * time_left_fraction)``.  The
+velocities are read directly.  An angle is known only modulo 2 pi from ``atan2(sin, cos)``; it is **unwrapped
+to the representative closest to the nominal (optimal) angle at step k** (:func:`state_from_obs`).  This is
+exact whenever the true angle is within pi of the nominal, which holds for every state the expert is meant to
+act from (a state more than pi away from the plan is far outside any tracking regime anyway).
 
-## ClosedLoopExpert: TVLQR around the optimum, re-solved when far from it
+## The closed-loop expert: TVLQR around the optimum, re-solved when far from it
 
 * **Linearisation.**  The env's step is the implicit midpoint rule ``x+ = x + dt f((x + x+)/2, u)``
   (:func:`rr_env.integrators.step`).  Along the nominal trajectory its exact derivatives follow from the
@@ -47,61 +51,37 @@ meant to act from (a state more than pi away from the plan is far outside any tr
   :data:`MIN_RESOLVE_STEPS` = 5 steps left (no ``Problem`` has N < 2, and the expert's workspace fails for
   N <= 4), keeps TVLQR on the current plan.  ``benchmarks/bench_datasets.py
   --closed-loop`` measures success and J/J* against the open-loop replay for a table of noise levels.
-* **Batches.**  Each row of a batch is acted on independently from the current plan (rows may be at different
-  steps).  A single observation (shape ``(18,)`` or ``(1, 18)``) that triggers a re-solve makes the new
-  optimum the plan for the following steps, which is the sequential episode case; in a batch of several
-  rows a re-solve only gives that row's action.  ``episode_start`` (or step 0) returns to the reset plan.
+* **Rows.**  :meth:`TVLQRController.torques` acts on rows of one task: a single observation that triggers a
+  re-solve makes the new optimum the plan for the following steps (the sequential episode case); in several
+  rows a re-solve only gives that row's action.  ``episode_start`` (or step 0) returns to the reset plan.  The
+  batched agent gives each task its own controller and each controller one row per step.  Its actions are
+  rounded to float32 (the env's action dtype), as the expert's always were.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Sequence
 
-import gymnasium as gym
 import numpy as np
 
-import rr_env  # noqa: F401 - registers the environments
+from expert import Problem, Solution, SolverOptions, solve
 from rr_env import dynamics
-from rr_env.envs import DEFAULT_MAX_TORQUE, OBS_SIZE, coerce_task
+from rr_env.envs import coerce_task
 from rr_env.params import ArmParams
-from rr_env.tasks import Task, wrap_angle
+from rr_env.tasks import Task
+from training.common.agent import Agent
+from training.common.deprecation import warn_deprecated
+from training.common.demonstrations import Demonstrations
+from training.common.observation import as_batch, state_from_obs, step_index
+from training.common.references import DEFAULT_CACHE, OptimalReference, optimal_references, solution_from_reference
+from training.common.rollout import collect
+from training.common.spec import EnvSpec, env_spec
 
-__all__ = ["OpenLoopExpert", "ClosedLoopExpert", "TVLQRWeights", "linearize_midpoint", "tvlqr_gains",
-           "state_from_obs", "env_settings"]
-
-
-def env_settings(env_id: str, max_torque: float | None = None) -> tuple[str, float]:
-    """``(passive, max_torque)`` of a registered env id (``max_torque`` defaults to the env's)."""
-    try:
-        spec = gym.spec(env_id)
-    except Exception as exc:  # gymnasium raises several error types for unknown ids
-        raise ValueError(f"unknown env id {env_id!r}; registered rr_env ids: {sorted(rr_env.ENV_IDS.values())}") from exc
-    passive = spec.kwargs.get("passive")
-    if passive not in ("elbow", "shoulder"):
-        raise ValueError(f"{env_id!r} is not an rr_env environment (ids: {sorted(rr_env.ENV_IDS.values())})")
-    mt = spec.kwargs.get("max_torque", DEFAULT_MAX_TORQUE) if max_torque is None else max_torque
-    if isinstance(mt, bool) or not isinstance(mt, (int, float)) or not math.isfinite(mt) or mt <= 0:
-        raise ValueError(f"max_torque must be a positive number [N m], got {max_torque!r}")
-    return passive, float(mt)
-
-
-def state_from_obs(obs: np.ndarray, N: int, x_nom: np.ndarray, k0: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """States ``(n, 4)`` and step indices ``(n,)`` from observations ``(n, 18)`` (module docstring).
-
-    ``x_nom`` are the nominal states ``(M + 1, 4)`` from step ``k0`` on; steps outside are clamped into it.
-    """
-    obs = np.asarray(obs, dtype=np.float64)
-    k = np.rint(N * (1.0 - obs[:, 16])).astype(np.int64).clip(0, N)
-    j = (k - k0).clip(0, x_nom.shape[0] - 1)
-    nom = x_nom[j]
-    th = np.arctan2(obs[:, [1, 3]], obs[:, [0, 2]])
-    x = np.empty((obs.shape[0], 4))
-    x[:, :2] = nom[:, :2] + wrap_angle(th - nom[:, :2])
-    x[:, 2:] = obs[:, 4:6]
-    return x, k
+__all__ = ["OpenLoopExpertAgent", "ClosedLoopExpertAgent", "ResolvingExpertAgent", "TVLQRController",
+           "TVLQRWeights", "Plan", "MIN_RESOLVE_STEPS", "linearize_midpoint", "tvlqr_gains", "state_from_obs",
+           "expert_demonstrations", "OpenLoopExpert", "ClosedLoopExpert", "env_settings"]
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -185,124 +165,63 @@ def tvlqr_gains(Ak: np.ndarray, Bk: np.ndarray, dt: float, Qf: np.ndarray, weigh
     return K
 
 
-# --------------------------------------------------------------------------------------------------------
-# Agents
-# --------------------------------------------------------------------------------------------------------
-def _as_batch(obs: Any) -> tuple[np.ndarray, bool]:
-    arr = np.asarray(obs, dtype=np.float64)
-    single = arr.ndim == 1
-    arr = arr.reshape(1, -1) if single else arr
-    if arr.ndim != 2 or arr.shape[1] != OBS_SIZE:
-        raise ValueError(f"obs must have shape ({OBS_SIZE},) or (n, {OBS_SIZE}), got {np.shape(obs)}")
+@dataclass
+class Plan:
+    """The trajectory a controller tracks from step ``k0``: nominal states ``(M + 1, 4)``, torques and gains ``(M, 4)``."""
+
+    k0: int
+    x: np.ndarray
+    u: np.ndarray
+    K: np.ndarray
+    solution: Solution
+
+
+def _finite_batch(obs: Any) -> tuple[np.ndarray, bool]:
+    arr, single = as_batch(obs, dtype=np.float64)
     if not np.all(np.isfinite(arr)):
         raise ValueError("obs must be finite")
     return arr, single
 
 
-@dataclass
-class _Plan:
-    k0: int
-    x: np.ndarray   # (M + 1, 4) nominal states from step k0
-    u: np.ndarray   # (M,)
-    K: np.ndarray   # (M, 4)
-    solution: Any
+def _check_solution(task: Task, solution: Any) -> Solution:
+    if not isinstance(solution, Solution):
+        raise ValueError(f"solution must be an expert.Solution, got {type(solution).__name__}")
+    if (solution.problem.N != task.N or not np.allclose(solution.problem.x0, task.x0)
+            or abs(solution.problem.T - task.T) > 1e-12 * task.T):
+        raise ValueError("solution is not a solution of this task (x0, T or N differ)")
+    return solution
 
 
-class OpenLoopExpert:
-    """Replays the optimal torques of a cold default :func:`expert.solve`: action ``u_k / max_torque`` at step k.
+class TVLQRController:
+    """TVLQR on the env's implicit-midpoint map around one task's optimum, re-solving outside the trusted region.
 
-    ``reset(task, solution=None)`` solves the task (or takes a precomputed ``expert.Solution`` of it);
-    ``predict`` reads the step index from the observation's time-left fraction and ignores everything else.
+    See the module docstring for the linearisation, the weights, the re-solve criterion and the rows.
+    ``resolves`` counts the re-solves since construction (``resolve_failures`` the failed ones).
     """
 
-    def __init__(self, env_id: str = "RRPassiveElbow-v0", *, max_torque: float | None = None,
-                 params: ArmParams | None = None, solver_options: Any = None) -> None:
-        self.env_id = env_id
-        self.passive, self.max_torque = env_settings(env_id, max_torque)
-        if params is not None and not isinstance(params, ArmParams):
-            raise ValueError(f"params must be an rr_env.ArmParams, got {type(params).__name__}")
-        self.params = ArmParams() if params is None else params
+    def __init__(self, passive: str, task: Task, solution: Solution, *, params: ArmParams,
+                 weights: TVLQRWeights, resolve: bool, resolve_fallback: bool, tolerances: np.ndarray,
+                 solver_options: SolverOptions | None) -> None:
+        self.passive, self.task, self.params = passive, task, params
+        self.weights, self.resolve, self.resolve_fallback = weights, bool(resolve), bool(resolve_fallback)
+        self.tolerances = np.asarray(tolerances, dtype=np.float64)
         self.solver_options = solver_options
-        self.task: Task | None = None
-        self.solution: Any = None
-
-    def reset(self, task: Task | dict, solution: Any = None) -> None:
-        """Prepare for ``task`` (a Task or its dict): solve it cold, or use ``solution`` (an ``expert.Solution`` of it)."""
-        from expert import Problem, Solution, solve
-
-        task = coerce_task(task, self.passive, self.params)
-        problem = Problem.from_task(task, self.passive, self.params)
-        if solution is None:
-            solution = solve(problem, options=self.solver_options)
-        elif not isinstance(solution, Solution):
-            raise ValueError(f"solution must be an expert.Solution, got {type(solution).__name__}")
-        elif (solution.problem.N != task.N or not np.allclose(solution.problem.x0, task.x0)
-              or abs(solution.problem.T - task.T) > 1e-12 * task.T):
-            raise ValueError("solution is not a solution of this task (x0, T or N differ)")
-        self.task, self.solution = task, solution
-        self._after_reset()
-
-    def _after_reset(self) -> None:
-        pass
-
-    def _check_reset(self) -> Task:
-        if self.task is None:
-            raise RuntimeError("call reset(task) before predict()")
-        return self.task
-
-    def _actions(self, u: np.ndarray, single: bool) -> np.ndarray:
-        a = np.clip(u / self.max_torque, -1.0, 1.0).astype(np.float32).reshape(-1, 1)
-        return a[0] if single else a
-
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        """Actions ``(1,)`` or ``(n, 1)`` float32 for observations ``(18,)`` or ``(n, 18)``; returns ``(action, None)``."""
-        task = self._check_reset()
-        arr, single = _as_batch(obs)
-        k = np.rint(task.N * (1.0 - arr[:, 16])).astype(np.int64).clip(0, task.N - 1)
-        return self._actions(self.solution.u[k], single), None
-
-
-class ClosedLoopExpert(OpenLoopExpert):
-    """TVLQR on the env's implicit-midpoint map around the optimum, re-solving outside the trusted region.
-
-    See the module docstring for the linearisation, the weights, the re-solve criterion and batching.
-    ``resolves`` counts the re-solves since the last ``reset`` (``resolve_failures`` the failed ones).
-    """
-
-    def __init__(self, env_id: str = "RRPassiveElbow-v0", *, max_torque: float | None = None,
-                 params: ArmParams | None = None, solver_options: Any = None,
-                 weights: TVLQRWeights = TVLQRWeights(), resolve: bool = True, resolve_fallback: bool = False,
-                 angle_tol: float = 1e-2, velocity_tol: float = 1e-2) -> None:
-        super().__init__(env_id, max_torque=max_torque, params=params, solver_options=solver_options)
-        if not isinstance(weights, TVLQRWeights):
-            raise ValueError(f"weights must be a TVLQRWeights, got {type(weights).__name__}")
-        self.weights = weights
-        self.resolve = bool(resolve)
-        self.resolve_fallback = bool(resolve_fallback)
-        self.tolerances = np.array([angle_tol, angle_tol, velocity_tol, velocity_tol], dtype=np.float64)
+        self.root = self._make_plan(0, solution)
+        self.plan = self.root
         self.resolves = 0
         self.resolve_failures = 0
 
-    # -- plans -------------------------------------------------------------------------------------------
-    def _qf(self, solution: Any) -> np.ndarray:
+    def _qf(self, solution: Solution) -> np.ndarray:
         imposed = np.array(solution.problem.solver_fixed, dtype=bool)
         return np.diag(np.where(imposed, self.weights.terminal_weight / self.tolerances ** 2, 0.0))
 
-    def _make_plan(self, k0: int, solution: Any) -> _Plan:
+    def _make_plan(self, k0: int, solution: Solution) -> Plan:
         dt = self.task.dt
         Ak, Bk = linearize_midpoint(self.params, self.passive, solution.x, solution.u, dt)
         K = tvlqr_gains(Ak, Bk, dt, self._qf(solution), self.weights)
-        return _Plan(k0, np.asarray(solution.x, dtype=np.float64), np.asarray(solution.u, dtype=np.float64), K, solution)
+        return Plan(k0, np.asarray(solution.x, dtype=np.float64), np.asarray(solution.u, dtype=np.float64), K, solution)
 
-    def _after_reset(self) -> None:
-        self._root = self._make_plan(0, self.solution)
-        self.plan = self._root
-        self.resolves = 0
-        self.resolve_failures = 0
-
-    def _resolve(self, plan: _Plan, k: int, x: np.ndarray) -> _Plan | None:
-        from expert import Problem, SolverOptions, solve
-
+    def _resolve(self, plan: Plan, k: int, x: np.ndarray) -> Plan | None:
         task = self.task
         left = task.N - k
         if left < MIN_RESOLVE_STEPS:
@@ -328,23 +247,22 @@ class ClosedLoopExpert(OpenLoopExpert):
             return None
         return self._make_plan(k, sol)
 
-    # -- acting --------------------------------------------------------------------------------------------
-    def deviation(self, x: np.ndarray, k: int, plan: _Plan | None = None,
+    def deviation(self, x: np.ndarray, k: int, plan: Plan | None = None,
                   weights: TVLQRWeights | None = None) -> float:
         """Scaled deviation ``d`` of state ``x`` at step ``k`` from the plan (trusted region: ``d <= 1``), with the
-        trusted region's scales of ``weights`` (default: this expert's)."""
+        trusted region's scales of ``weights`` (default: this controller's)."""
         plan = self.plan if plan is None else plan
         dx = np.asarray(x, dtype=np.float64) - plan.x[min(max(k - plan.k0, 0), plan.x.shape[0] - 1)]
         w = self.weights if weights is None else weights
         return float(max(np.max(np.abs(dx[:2])) / w.angle_scale, np.max(np.abs(dx[2:])) / w.velocity_scale))
 
-    def act_state(self, x: np.ndarray, k: int, adopt: bool = True, plan: _Plan | None = None) -> float:
+    def act_state(self, x: np.ndarray, k: int, adopt: bool = True, plan: Plan | None = None) -> float:
         """Torque [N m] (unclipped) at step ``k`` from the true state ``x``; ``adopt`` a re-solved plan.
 
         ``plan`` defaults to the current plan (the reset plan for a step before the current plan's start).
         """
         if plan is None:
-            plan = self.plan if k >= self.plan.k0 else self._root
+            plan = self.plan if k >= self.plan.k0 else self.root
         if self.resolve and self.deviation(x, k, plan) > 1.0:
             new = self._resolve(plan, k, x)
             if new is not None:
@@ -355,17 +273,297 @@ class ClosedLoopExpert(OpenLoopExpert):
         dx = np.asarray(x, dtype=np.float64) - plan.x[j]
         return float(plan.u[j] - plan.K[j] @ dx)
 
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        task = self._check_reset()
-        arr, single = _as_batch(obs)
-        n = arr.shape[0]
-        starts = np.zeros(n, dtype=bool) if episode_start is None else np.broadcast_to(np.asarray(episode_start, dtype=bool), (n,))
-        k_all = np.rint(task.N * (1.0 - arr[:, 16])).astype(np.int64).clip(0, task.N - 1)
+    def state(self, obs: np.ndarray, plan: Plan | None = None) -> tuple[np.ndarray, int]:
+        """The state ``(4,)`` and step (at most N - 1) of one observation ``(18,)``, unwrapped near ``plan``."""
+        plan = self.plan if plan is None else plan
+        x, k = state_from_obs(np.asarray(obs, dtype=np.float64)[None], self.task.N, plan.x, plan.k0)
+        return x[0], int(min(k[0], self.task.N - 1))
+
+    def torques(self, obs: np.ndarray, episode_start: Any = None) -> np.ndarray:
+        """Torques ``(n,)`` [N m] (unclipped) for float64 observations ``(n, 18)`` of this task (module docstring)."""
+        n = obs.shape[0]
+        N = self.task.N
+        starts = np.zeros(n, dtype=bool) if episode_start is None else np.broadcast_to(
+            np.asarray(episode_start, dtype=bool), (n,))
+        k_all = np.minimum(step_index(obs, N), N - 1)
         if n == 1 and (starts[0] or k_all[0] == 0 or k_all[0] < self.plan.k0):
-            self.plan = self._root
+            self.plan = self.root
         u = np.empty(n)
         for i in range(n):
-            plan = self.plan if k_all[i] >= self.plan.k0 and not starts[i] else self._root
-            x, k = state_from_obs(arr[i:i + 1], task.N, plan.x, plan.k0)
-            u[i] = self.act_state(x[0], int(min(k[0], task.N - 1)), adopt=(n == 1), plan=plan)
-        return self._actions(u, single), None
+            plan = self.plan if k_all[i] >= self.plan.k0 and not starts[i] else self.root
+            x, k = self.state(obs[i], plan)
+            u[i] = self.act_state(x, k, adopt=(n == 1), plan=plan)
+        return u
+
+
+def _float32_actions(u: np.ndarray, max_torque: float) -> np.ndarray:
+    """``clip(u / max_torque)`` rounded to float32, the env's action dtype, as ``(n, 1)``."""
+    return np.clip(np.asarray(u) / max_torque, -1.0, 1.0).astype(np.float32).reshape(-1, 1)
+
+
+# --------------------------------------------------------------------------------------------------------
+# The expert agents
+# --------------------------------------------------------------------------------------------------------
+class OpenLoopExpertAgent(Agent):
+    """Replays u* / max_torque of each task's cold expert solve at the control step read from the observation.
+
+    The solves come from :meth:`provide_references` (the evaluator's, e.g. a suite's stored ones), from
+    ``reset(tasks, solutions=...)``, or else from :func:`training.common.references.optimal_references` (cold
+    solves, cached in ``cache_dir``).
+    """
+
+    name = "open-loop-expert"
+
+    def __init__(self, env: str | EnvSpec, *, max_torque: float | None = None,
+                 cache_dir: str | None = None) -> None:
+        super().__init__(env, max_torque=max_torque)
+        self.cache_dir = DEFAULT_CACHE if cache_dir is None else cache_dir
+        self._given: dict[Task, np.ndarray] = {}
+        self._u = np.zeros((0, 1))
+
+    def provide_references(self, references: Sequence[OptimalReference]) -> None:
+        self._given = {r.task: np.asarray(r.u_star, dtype=np.float64) for r in references
+                       if np.size(r.u_star) == r.task.N}
+
+    def reset(self, task, solutions: Sequence[Solution] | None = None) -> None:
+        """Start one episode per task; ``solutions`` (one ``expert.Solution`` per task) give u* directly."""
+        super().reset(task)
+        if solutions is not None:
+            if len(solutions) != len(self.tasks):
+                raise ValueError(f"{len(solutions)} solutions for {len(self.tasks)} tasks")
+            for t, s in zip(self.tasks, solutions):
+                self._given[t] = np.asarray(_check_solution(t, s).u, dtype=np.float64)
+        missing = [t for t in self.tasks if t not in self._given]
+        if missing:
+            for r in optimal_references(missing, self.env_id, self.cache_dir):
+                self._given[r.task] = np.asarray(r.u_star, dtype=np.float64)
+        self._u = np.zeros((len(self.tasks), max(t.N for t in self.tasks)))
+        for i, t in enumerate(self.tasks):
+            self._u[i, : t.N] = self.actions_from_torques(self._given[t])
+
+    def _act(self, obs, deterministic):
+        return self._u[np.arange(len(obs)), self.step_index(obs)]
+
+
+class ClosedLoopExpertAgent(Agent):
+    """TVLQR around each task's optimum, re-solving the rest of the task outside the trusted region (module docstring).
+
+    Each task's :class:`TVLQRController` starts from the task's full optimal :class:`expert.Solution`: from
+    ``reset(tasks, solutions=...)``, else from the provided reference's u* through
+    :func:`training.common.references.solution_from_reference` (a warm solve, checked against J*), else a cold
+    solve.  ``angle_tol`` / ``velocity_tol`` are the env's success tolerances (the terminal weight's scale).
+    """
+
+    name = "closed-loop-expert"
+
+    def __init__(self, env: str | EnvSpec, *, max_torque: float | None = None, params: ArmParams | None = None,
+                 solver_options: SolverOptions | None = None, weights: TVLQRWeights = TVLQRWeights(),
+                 resolve: bool = True, resolve_fallback: bool = False, angle_tol: float = 1e-2,
+                 velocity_tol: float = 1e-2) -> None:
+        super().__init__(env, max_torque=max_torque)
+        if params is not None and not isinstance(params, ArmParams):
+            raise ValueError(f"params must be an rr_env.ArmParams, got {type(params).__name__}")
+        if not isinstance(weights, TVLQRWeights):
+            raise ValueError(f"weights must be a TVLQRWeights, got {type(weights).__name__}")
+        self.params = ArmParams() if params is None else params
+        self.solver_options = solver_options
+        self.weights, self.resolve, self.resolve_fallback = weights, bool(resolve), bool(resolve_fallback)
+        self.tolerances = np.array([angle_tol, angle_tol, velocity_tol, velocity_tol], dtype=np.float64)
+        self._given: dict[Task, OptimalReference] = {}
+        self._solutions: dict[Task, Solution] = {}
+        self.controllers: list[TVLQRController] = []
+        self.last_trusted = np.zeros(0, dtype=bool)
+        """After ``predict``: per row, whether the state was inside the expert's trusted region of its (possibly
+        just re-solved) plan, i.e. whether the action is TVLQR on an optimal plan and not an extrapolation."""
+
+    def provide_references(self, references: Sequence[OptimalReference]) -> None:
+        self._given = {r.task: r for r in references}
+
+    def solution(self, task: Task) -> Solution:
+        """The optimal Solution used for ``task`` (cached per agent)."""
+        if task not in self._solutions:
+            ref = self._given.get(task)
+            if ref is not None and np.size(ref.u_star) == task.N:
+                self._solutions[task] = solution_from_reference(ref, self.passive)
+            else:
+                self._solutions[task] = solve(Problem.from_task(task, self.passive))
+        return self._solutions[task]
+
+    def controller(self, task: Task, solution: Solution) -> TVLQRController:
+        """A fresh controller of ``task`` around ``solution``."""
+        task = coerce_task(task, self.passive, self.params)
+        return TVLQRController(self.passive, task, _check_solution(task, solution), params=self.params,
+                               weights=self.weights, resolve=self.resolve, resolve_fallback=self.resolve_fallback,
+                               tolerances=self.tolerances, solver_options=self.solver_options)
+
+    def reset(self, task, solutions: Sequence[Solution] | None = None) -> None:
+        """Start one episode per task; ``solutions`` (one ``expert.Solution`` per task) are used as the optima."""
+        super().reset(task)
+        if solutions is not None and len(solutions) != len(self.tasks):
+            raise ValueError(f"{len(solutions)} solutions for {len(self.tasks)} tasks")
+        self.controllers = [self.controller(t, self.solution(t) if solutions is None else solutions[i])
+                            for i, t in enumerate(self.tasks)]
+
+    @property
+    def resolves(self) -> int:
+        """Re-solves of the current batch's controllers since the last reset."""
+        return int(sum(c.resolves for c in self.controllers))
+
+    def _act(self, obs, deterministic):
+        if len(obs) != len(self.controllers):
+            raise ValueError(f"reset with {len(self.controllers)} tasks but predict got {len(obs)} observations")
+        out = np.empty((len(obs), 1))
+        trusted = np.empty(len(obs), dtype=bool)
+        for i, (c, o) in enumerate(zip(self.controllers, obs)):
+            row = np.asarray(o, dtype=np.float64)[None]
+            if not np.all(np.isfinite(row)):
+                raise ValueError("obs must be finite")
+            out[i, 0] = float(_float32_actions(c.torques(row), self.max_torque)[0, 0])
+            x, k = c.state(o)
+            trusted[i] = c.deviation(x, k, c.plan) <= 1.0
+        self.last_trusted = trusted
+        return out
+
+
+class ResolvingExpertAgent(ClosedLoopExpertAgent):
+    """The optimal feedback ``u*(x, t)``: from every state it re-solves the rest of the task and acts by its first
+    optimal control (model-predictive, shrinking horizon), so every label is the optimum of the problem posed at
+    that state.
+
+    This is the consistent DAgger oracle.  The closed-loop expert's TVLQR, with its running tracking weights,
+    acts differently from the optimum off the plan, so its labels and the demonstrations' disagree near the plan
+    (measured: one DAgger round with those labels took the passive-shoulder BC agent from 45.5 % to 9.5 % success,
+    with this oracle's to 50.5 %; README, "Targets").  Implementation: the closed-loop expert with no running
+    weights and a trusted region of ``1e-6`` rad / ``1e-5`` rad/s, so it re-solves (warm-started from the
+    previous plan) whenever the state is not on the plan; with fewer than ``MIN_RESOLVE_STEPS`` steps left it acts
+    by TVLQR with the terminal weight only around the last re-solved plan.  ``last_trusted`` marks the rows whose
+    action is a successful re-solve's, or (in the last steps) TVLQR within the closed-loop expert's default region.
+    """
+
+    name = "resolving-expert"
+    ANGLE_SCALE = 1e-6
+    VELOCITY_SCALE = 1e-5
+
+    def __init__(self, env: str | EnvSpec, *, max_torque: float | None = None, params: ArmParams | None = None,
+                 solver_options: SolverOptions | None = None, weights: TVLQRWeights | None = None,
+                 resolve: bool = True, resolve_fallback: bool = False, angle_tol: float = 1e-2,
+                 velocity_tol: float = 1e-2) -> None:
+        if weights is None:
+            weights = TVLQRWeights(q_angle=0.0, q_velocity=0.0, angle_scale=self.ANGLE_SCALE,
+                                   velocity_scale=self.VELOCITY_SCALE)
+        super().__init__(env, max_torque=max_torque, params=params, solver_options=solver_options, weights=weights,
+                         resolve=resolve, resolve_fallback=resolve_fallback, angle_tol=angle_tol,
+                         velocity_tol=velocity_tol)
+
+    def _act(self, obs, deterministic):
+        out = super()._act(obs, deterministic)
+        default = TVLQRWeights()
+        for i, (c, o) in enumerate(zip(self.controllers, obs)):
+            if self.last_trusted[i]:
+                continue
+            x, k = c.state(o)
+            if c.task.N - k < MIN_RESOLVE_STEPS:
+                self.last_trusted[i] = c.deviation(x, k, c.plan, default) <= 1.0
+        return out
+
+
+def expert_demonstrations(env: str | EnvSpec, references: Sequence[OptimalReference]) -> Demonstrations:
+    """Expert demonstrations by stepping the env with each reference's u* (what a generated dataset holds)."""
+    agent = OpenLoopExpertAgent(env)
+    return collect(agent.spec, [r.task for r in references], agent, agent, beta=1.0, references=references)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Deprecated: the single-task experts of earlier releases
+# --------------------------------------------------------------------------------------------------------
+def env_settings(env_id: str, max_torque: float | None = None) -> tuple[str, float]:
+    """Deprecated: :func:`training.common.spec.env_spec` (``(passive, max_torque)`` of an env id)."""
+    warn_deprecated("training.experts.env_settings", "training.common.spec.env_spec")
+    spec = env_spec(env_id, max_torque=max_torque)
+    return spec.passive, spec.max_torque
+
+
+class OpenLoopExpert(OpenLoopExpertAgent):
+    """Deprecated: :class:`OpenLoopExpertAgent`.  One task at a time: ``reset(task, solution=None)`` (a cold
+    ``expert.solve`` with ``params`` and ``solver_options``), then ``predict`` of rows of that task -> float32."""
+
+    def __init__(self, env_id: str = "RRPassiveElbow-v0", *, max_torque: float | None = None,
+                 params: ArmParams | None = None, solver_options: SolverOptions | None = None) -> None:
+        warn_deprecated(f"training.experts.{type(self).__name__}", f"training.experts.{type(self).__name__}Agent")
+        super().__init__(env_id, max_torque=max_torque)
+        if params is not None and not isinstance(params, ArmParams):
+            raise ValueError(f"params must be an rr_env.ArmParams, got {type(params).__name__}")
+        self.params = ArmParams() if params is None else params
+        self.solver_options = solver_options
+        self.task: Task | None = None
+        self.solution: Solution | None = None
+
+    def reset(self, task: Task | dict, solution: Solution | None = None) -> None:
+        """Prepare for ``task``: solve it cold, or use ``solution`` (an ``expert.Solution`` of it)."""
+        task = coerce_task(task, self.passive, self.params)
+        if solution is None:
+            solution = solve(Problem.from_task(task, self.passive, self.params), options=self.solver_options)
+        self.task, self.solution = task, _check_solution(task, solution)
+        self.tasks = [task]
+        self._after_reset()
+
+    def _after_reset(self) -> None:
+        pass
+
+    def _check_reset(self) -> Task:
+        if self.task is None:
+            raise RuntimeError("call reset(task) before predict()")
+        return self.task
+
+    def _torques(self, arr: np.ndarray, episode_start: Any) -> np.ndarray:
+        return self.solution.u[np.minimum(step_index(arr, self.task.N), self.task.N - 1)]
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        """Actions ``(1,)`` or ``(n, 1)`` float32 for observations ``(18,)`` or ``(n, 18)`` of the task; ``(action, None)``."""
+        self._check_reset()
+        arr, single = _finite_batch(obs)
+        a = _float32_actions(self._torques(arr, episode_start), self.max_torque)
+        return (a[0] if single else a), None
+
+
+class ClosedLoopExpert(OpenLoopExpert):
+    """Deprecated: :class:`ClosedLoopExpertAgent`.  One task at a time (:class:`OpenLoopExpert`), acting by its
+    :class:`TVLQRController` (``plan``, ``resolves``, ``deviation``, ``act_state`` are the controller's)."""
+
+    def __init__(self, env_id: str = "RRPassiveElbow-v0", *, max_torque: float | None = None,
+                 params: ArmParams | None = None, solver_options: SolverOptions | None = None,
+                 weights: TVLQRWeights = TVLQRWeights(), resolve: bool = True, resolve_fallback: bool = False,
+                 angle_tol: float = 1e-2, velocity_tol: float = 1e-2) -> None:
+        super().__init__(env_id, max_torque=max_torque, params=params, solver_options=solver_options)
+        if not isinstance(weights, TVLQRWeights):
+            raise ValueError(f"weights must be a TVLQRWeights, got {type(weights).__name__}")
+        self.weights, self.resolve, self.resolve_fallback = weights, bool(resolve), bool(resolve_fallback)
+        self.tolerances = np.array([angle_tol, angle_tol, velocity_tol, velocity_tol], dtype=np.float64)
+        self.controller: TVLQRController | None = None
+
+    def _after_reset(self) -> None:
+        self.controller = TVLQRController(self.passive, self.task, self.solution, params=self.params,
+                                          weights=self.weights, resolve=self.resolve,
+                                          resolve_fallback=self.resolve_fallback, tolerances=self.tolerances,
+                                          solver_options=self.solver_options)
+
+    @property
+    def plan(self) -> Plan:
+        return self.controller.plan
+
+    @property
+    def resolves(self) -> int:
+        return 0 if self.controller is None else self.controller.resolves
+
+    @property
+    def resolve_failures(self) -> int:
+        return 0 if self.controller is None else self.controller.resolve_failures
+
+    def deviation(self, x, k, plan=None, weights=None) -> float:
+        return self.controller.deviation(x, k, plan, weights)
+
+    def act_state(self, x, k, adopt=True, plan=None) -> float:
+        return self.controller.act_state(x, k, adopt, plan)
+
+    def _torques(self, arr: np.ndarray, episode_start: Any) -> np.ndarray:
+        return self.controller.torques(arr, episode_start)

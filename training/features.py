@@ -1,6 +1,7 @@
 """Observation features for learned agents: pure functions of the env's 18-float observation.
 
-The env's observation (see :class:`rr_env.envs.RRArmEnv`) gives the state as cos/sin and velocities and the
+The columns are read by name (:mod:`training.common.observation`).  The env's observation (see
+:class:`rr_env.envs.RRArmEnv`) gives the state as cos/sin and velocities and the
 target as cos/sin, velocities and a mask.  A network must learn the angle *errors* from products of those;
 the ``"errors"`` feature set adds them explicitly:
 
@@ -52,58 +53,67 @@ Gymnasium wrapper, :mod:`training.wrappers`) and in ``predict``, so there is not
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 
-__all__ = ["FEATURE_SETS", "features", "feature_size", "angle_errors", "mirror_observations", "MIRROR_SIGNS"]
+from training.common.observation import (COS, FIXED_ANGLE, FIXED_VELOCITY, MIRROR_SIGNS, OBS_SIZE, SIN, TARGET_COS,
+                                         TARGET_SIN, TARGET_VELOCITY, TIME_LEFT, VELOCITY, as_batch, columns)
 
-FEATURE_SETS = ("raw", "errors", "invariant", "terminal")
+__all__ = ["FEATURE_SETS", "FeatureSet", "features", "feature_size", "angle_errors", "velocity_errors",
+           "mirror_observations", "MIRROR_SIGNS"]
 
+FeatureSet = Literal["raw", "errors", "invariant", "terminal"]
+FEATURE_SETS: tuple[str, ...] = ("raw", "errors", "invariant", "terminal")
 
-MIRROR_SIGNS = np.array([1, -1, 1, -1, -1, -1, 1, -1, 1, -1, -1, -1, 1, 1, 1, 1, 1, 1], dtype=np.float32)
-"""Per observation entry, its sign under the reflection (sines and velocities flip; cosines, masks, time stay)."""
+_INVARIANT_STATE = columns("cos_theta2", "sin_theta2", "dtheta1", "dtheta2")
+_INVARIANT_TARGET = columns("target_dtheta1", "target_dtheta2", "fixed_theta1", "fixed_theta2", "fixed_dtheta1",
+                            "fixed_dtheta2", "time_left_fraction", "time_left")
+_TIME_LEFT = slice(TIME_LEFT, TIME_LEFT + 1)
 
 
 def mirror_observations(obs: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The reflected observations ``(n, 18)`` and actions ``(n, k)`` (module docstring, "Mirror symmetry")."""
     o = np.asarray(obs, dtype=np.float32)
-    if o.ndim != 2 or o.shape[1] != 18:
-        raise ValueError(f"observations must have shape (n, 18), got {o.shape}")
+    if o.ndim != 2 or o.shape[1] != OBS_SIZE:
+        raise ValueError(f"observations must have shape (n, {OBS_SIZE}), got {o.shape}")
     return o * MIRROR_SIGNS, -np.asarray(actions, dtype=np.float32)
 
 
 def angle_errors(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(sin e, cos e, e)`` of the two angle errors ``e_i = theta_i - target theta_i`` (masked: 0 if free), each ``(n, 2)``."""
     o = np.asarray(obs, dtype=np.float64)
-    c, s = o[:, 0:4:2], o[:, 1:4:2]
-    ct, st = o[:, 6:10:2], o[:, 7:10:2]
-    m = o[:, 12:14]
+    c, s = o[:, COS], o[:, SIN]
+    ct, st = o[:, TARGET_COS], o[:, TARGET_SIN]
+    m = o[:, FIXED_ANGLE]
     sin_e = (s * ct - c * st) * m
     cos_e = np.where(m > 0, c * ct + s * st, 1.0)
     return sin_e, cos_e, np.arctan2(sin_e, cos_e) * m
+
+
+def velocity_errors(obs: np.ndarray) -> np.ndarray:
+    """``mask_i * (dtheta_i - target dtheta_i)`` ``(n, 2)`` [rad/s], in the observations' dtype."""
+    return (obs[:, VELOCITY] - obs[:, TARGET_VELOCITY]) * obs[:, FIXED_VELOCITY]
 
 
 def features(obs: np.ndarray, kind: str = "errors") -> np.ndarray:
     """Features ``(n, F)`` float32 of observations ``(n, 18)`` (or ``(18,)`` -> ``(F,)``), feature set ``kind``."""
     if kind not in FEATURE_SETS:
         raise ValueError(f"feature set must be one of {FEATURE_SETS}, got {kind!r}")
-    o = np.asarray(obs, dtype=np.float32)
-    single = o.ndim == 1
-    o2 = o[None] if single else o
-    if o2.ndim != 2 or o2.shape[1] != 18:
-        raise ValueError(f"observations must have shape (n, 18) or (18,), got {o.shape}")
+    o2, single = as_batch(obs)
     if kind == "raw":
         out = o2
     else:
         sin_e, cos_e, e = angle_errors(o2)
-        dv = (o2[:, 4:6] - o2[:, 10:12]) * o2[:, 14:16]
+        dv = velocity_errors(o2)
         err = np.concatenate([sin_e, 1.0 - cos_e, dv, e], axis=1)
         if kind == "errors":
             out = np.concatenate([o2, err], axis=1).astype(np.float32)
         else:
-            rate = np.concatenate([e, dv], axis=1) / (o2[:, 17:18] + 0.05)
-            parts = [o2[:, 2:6], o2[:, 10:18], err, rate]
+            rate = np.concatenate([e, dv], axis=1) / (o2[:, _TIME_LEFT] + 0.05)
+            parts = [o2[:, _INVARIANT_STATE], o2[:, _INVARIANT_TARGET], err, rate]
             if kind == "terminal":
-                tau = o2[:, 17:18] + 0.01
+                tau = o2[:, _TIME_LEFT] + 0.01
                 parts += [e / tau ** 2, dv / tau]
             out = np.concatenate(parts, axis=1).astype(np.float32)
     return out[0] if single else out
@@ -111,4 +121,4 @@ def features(obs: np.ndarray, kind: str = "errors") -> np.ndarray:
 
 def feature_size(kind: str) -> int:
     """Number of features of the set ``kind``."""
-    return int(features(np.zeros((1, 18), dtype=np.float32), kind).shape[1])
+    return int(features(np.zeros((1, OBS_SIZE), dtype=np.float32), kind).shape[1])

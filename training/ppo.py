@@ -28,23 +28,40 @@ latest), ``tb/`` (TensorBoard: SB3's ``train/``, ``rollout/`` and this module's 
 
 from __future__ import annotations
 
-from training._extras import require
+from training.common.extras import require
 
 require("torch", "stable_baselines3", by="training.ppo")
 
-import json
-import math
-import re
-import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
-from typing import Any, Iterable
+import json  # noqa: E402
+import math  # noqa: E402
+import re  # noqa: E402
+import time  # noqa: E402
+from dataclasses import asdict, dataclass, field  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any, Iterable  # noqa: E402
 
-import numpy as np
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+import torch.nn as nn  # noqa: E402
+import yaml  # noqa: E402
+from gymnasium.vector import AutoresetMode  # noqa: E402
+from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback  # noqa: E402
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E402
 
-from training.agents import Agent
+import rr_env  # noqa: E402,F401 - registers the environments
+from rr_env.sb3 import SB3VecEnvAdapter  # noqa: E402
+from training.common.agent import Agent  # noqa: E402
+from training.common.cli import parse  # noqa: E402
+from training.common.spec import EnvSpec, bare_env_id, env_spec  # noqa: E402
+from training.evaluate import evaluate_suite  # noqa: E402
+from training.features import features  # noqa: E402
+from training.suites import check_training_seed, default_suite  # noqa: E402
+from training.wrappers import wrap_vec_env, wrapper_settings  # noqa: E402
 
-__all__ = ["PPOConfig", "PPOAgent", "load_hyperparams", "make_train_env", "train_ppo", "PPOResult"]
+__all__ = ["PPOConfig", "PPOAgent", "load_hyperparams", "make_train_env", "train_ppo", "PPOResult",
+           "HeldOutEvalCallback", "PPOCommand"]
 
 DEFAULT_YAML = Path(__file__).resolve().parent / "configs" / "ppo.yml"
 _ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_wrapper", "env_kwargs", "policy_kwargs")
@@ -89,15 +106,11 @@ def _lin(v: Any) -> Any:
 
 def load_hyperparams(path: str | Path, env_id: str, overrides: dict | None = None) -> dict:
     """The YAML entry of ``env_id`` (rl-zoo3 format: strings for ``normalize``/``policy_kwargs`` evaluated)."""
-    import yaml
-
     doc = yaml.safe_load(Path(path).read_text())
     if env_id not in doc:
         raise ValueError(f"{path} has no entry for {env_id!r} (entries: {sorted(doc)})")
     hp = dict(doc[env_id])
     hp.update(overrides or {})
-    import torch.nn as nn
-
     for k in ("normalize", "policy_kwargs"):
         if isinstance(hp.get(k), str):
             hp[k] = eval(hp[k], {"__builtins__": {}}, {"dict": dict, "nn": nn, "True": True, "False": False})
@@ -105,21 +118,12 @@ def load_hyperparams(path: str | Path, env_id: str, overrides: dict | None = Non
 
 
 def _check_seeds(seed: int, n_envs: int) -> None:
-    from training.suites import check_training_seed
-
     check_training_seed(seed)
     check_training_seed(seed + n_envs - 1)
 
 
 def make_train_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict | None = None):
     """The SB3 VecEnv over the native vector env (SAME_STEP autoreset), seeded, under a ``VecMonitor``."""
-    import gymnasium as gym
-    from gymnasium.vector import AutoresetMode
-    from stable_baselines3.common.vec_env import VecMonitor
-
-    import rr_env  # noqa: F401
-    from rr_env.sb3 import SB3VecEnvAdapter
-
     _check_seeds(seed, n_envs)
     venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
                         autoreset_mode=AutoresetMode.SAME_STEP, **(env_kwargs or {}))
@@ -129,8 +133,6 @@ def make_train_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict | None 
 
 
 def _wrap(venv, hp: dict):
-    from training.wrappers import wrap_vec_env
-
     gamma = float(hp.get("gamma", 0.99))
     for entry in hp.get("env_wrapper") or []:
         if isinstance(entry, dict) and "training.wrappers.ShapedReward" in entry:
@@ -141,8 +143,6 @@ def _wrap(venv, hp: dict):
 
 
 def _agent_settings(hp: dict) -> tuple[str, float]:
-    from training.wrappers import wrapper_settings
-
     ws = wrapper_settings(hp.get("env_wrapper"))
     kind = ws.get("training.wrappers.FeatureObservation", None)
     kind = "raw" if kind is None else kind.get("kind", "errors")
@@ -150,26 +150,32 @@ def _agent_settings(hp: dict) -> tuple[str, float]:
     return kind, scale
 
 
+def _train_env_spec(env_id: str, hp: dict) -> EnvSpec:
+    """The env PPO trains on: ``env_id`` with the YAML's ``env_kwargs``."""
+    return env_spec(env_id, **dict(hp.get("env_kwargs") or {}))
+
+
 class PPOAgent(Agent):
-    """A trained PPO policy: features -> frozen VecNormalize statistics -> SB3 policy -> action scale."""
+    """A trained PPO policy: features -> frozen VecNormalize statistics -> SB3 policy -> action scale.
+
+    ``env`` is the env it was trained on (its ``max_torque`` is saved in ``agent.json``).
+    """
 
     name = "ppo"
 
-    def __init__(self, env_id: str, model, obs_mean: np.ndarray | None, obs_var: np.ndarray | None,
+    def __init__(self, env: str | EnvSpec, model, obs_mean: np.ndarray | None, obs_var: np.ndarray | None,
                  clip_obs: float, epsilon: float, feature_kind: str, action_scale: float, meta: dict | None = None):
-        super().__init__(env_id)
+        super().__init__(env)
         self.model, self.feature_kind, self.action_scale = model, feature_kind, float(action_scale)
         self.obs_mean, self.obs_var, self.clip_obs, self.epsilon = obs_mean, obs_var, float(clip_obs), float(epsilon)
         self.meta = meta or {}
 
     def _act(self, obs, deterministic):
-        from training.features import features
-
         f = features(obs, self.feature_kind).astype(np.float64)
         if self.obs_mean is not None:
             f = np.clip((f - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon), -self.clip_obs, self.clip_obs)
         a, _ = self.model.predict(f.astype(np.float32), deterministic=deterministic)
-        return self.action_scale * np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
+        return a
 
     def describe(self):
         return {**super().describe(), "kind": "ppo", **{k: self.meta[k] for k in ("seed", "timesteps") if k in self.meta}}
@@ -183,7 +189,7 @@ class PPOAgent(Agent):
         else:
             mean = var = None
             clip, eps = math.inf, 1e-8
-        return cls(env_id, model, mean, var, clip, eps, kind, scale, meta)
+        return cls(_train_env_spec(env_id, hp), model, mean, var, clip, eps, kind, scale, meta)
 
     def save(self, path: str | Path) -> Path:
         d = Path(path)
@@ -192,14 +198,12 @@ class PPOAgent(Agent):
         if self.obs_mean is not None:
             np.savez(d / "obs_norm.npz", mean=self.obs_mean, var=self.obs_var, clip_obs=self.clip_obs, epsilon=self.epsilon)
         (d / "agent.json").write_text(json.dumps({
-            "kind": "ppo", "env_id": self.env_id, "feature_kind": self.feature_kind, "action_scale": self.action_scale,
-            "obs_norm": self.obs_mean is not None, **self.meta}, indent=1) + "\n")
+            "kind": "ppo", "env_id": self.env_id, "max_torque": self.spec.max_torque, "feature_kind": self.feature_kind,
+            "action_scale": self.action_scale, "obs_norm": self.obs_mean is not None, **self.meta}, indent=1) + "\n")
         return d
 
     @classmethod
     def load(cls, path: str | Path) -> "PPOAgent":
-        from stable_baselines3 import PPO
-
         d = Path(path)
         meta = json.loads((d / "agent.json").read_text())
         model = PPO.load(d / "model.zip", device="cpu")
@@ -208,8 +212,10 @@ class PPOAgent(Agent):
         if meta.get("obs_norm"):
             z = np.load(d / "obs_norm.npz")
             mean, var, clip, eps = z["mean"], z["var"], float(z["clip_obs"]), float(z["epsilon"])
-        extra = {k: v for k, v in meta.items() if k not in ("kind", "env_id", "feature_kind", "action_scale", "obs_norm")}
-        return cls(meta["env_id"], model, mean, var, clip, eps, meta["feature_kind"], meta["action_scale"], extra)
+        spec = env_spec(meta["env_id"], max_torque=meta.get("max_torque"))
+        extra = {k: v for k, v in meta.items()
+                 if k not in ("kind", "env_id", "max_torque", "feature_kind", "action_scale", "obs_norm")}
+        return cls(spec, model, mean, var, clip, eps, meta["feature_kind"], meta["action_scale"], extra)
 
 
 @dataclass
@@ -223,62 +229,62 @@ class PPOResult:
     curve: list[dict]
 
 
-def _callbacks(cfg: PPOConfig, hp: dict, out: Path, n_envs: int, curve: list[dict], t0: float):
-    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+class HeldOutEvalCallback(BaseCallback):
+    """Every ``eval_freq`` env steps (and at the start and the end): the current policy on the first
+    ``eval_tasks`` tasks of the env's held-out suite; a row per evaluation in ``curve``, ``out/eval_curve.jsonl``
+    and TensorBoard's ``eval/`` keys."""
 
-    cbs = []
+    def __init__(self, cfg: "PPOConfig", hp: dict, out: Path, curve: list[dict], t0: float) -> None:
+        super().__init__()
+        self.cfg, self.hp, self.out, self.curve, self.t0 = cfg, hp, out, curve, t0
+        self.next_at = 0
+
+    def _on_training_start(self) -> None:
+        freq = self.cfg.eval_freq
+        self.next_at = (self.num_timesteps // freq + 1) * freq if self.num_timesteps else 0
+        if self.num_timesteps == 0:
+            self._evaluate()
+            self.next_at = freq
+
+    def _evaluate(self) -> None:
+        cfg = self.cfg
+        agent = PPOAgent.from_training(cfg.env_id, self.model, self.model.get_env(), self.hp)
+        res = evaluate_suite(agent, default_suite(cfg.env_id), cfg.eval_tasks)
+        ag = res.aggregate
+        jr = ag["J_ratio"]["median"] if ag["J_ratio"] else None
+        jr10 = ag["J_ratio_10x"]["median"] if ag["J_ratio_10x"] else None
+        row = {"timesteps": int(self.num_timesteps), "wall_s": round(time.perf_counter() - self.t0, 1),
+               "success_rate": ag["success_rate"], "success_rate_3x": ag["success_rate_3x"],
+               "success_rate_10x": ag["success_rate_10x"], "J_ratio_median": jr, "J_ratio_10x_median": jr10,
+               "scaled_error_median": (ag["scaled_error"] or {}).get("median")}
+        self.curve.append(row)
+        with open(self.out / "eval_curve.jsonl", "a") as f:
+            f.write(json.dumps(row) + "\n")
+        for k in ("success_rate", "success_rate_3x", "success_rate_10x"):
+            self.logger.record(f"eval/{k}", row[k])
+        if jr is not None:
+            self.logger.record("eval/J_ratio_median", jr)
+        if jr10 is not None:
+            self.logger.record("eval/J_ratio_10x_median", jr10)
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.next_at:
+            self._evaluate()
+            self.next_at += self.cfg.eval_freq
+        return True
+
+    def _on_training_end(self) -> None:
+        if not self.curve or self.curve[-1]["timesteps"] != self.num_timesteps:
+            self._evaluate()
+
+
+def _callbacks(cfg: PPOConfig, hp: dict, out: Path, n_envs: int, curve: list[dict], t0: float) -> list[BaseCallback]:
+    cbs: list[BaseCallback] = []
     if cfg.checkpoint_freq > 0:
         cbs.append(CheckpointCallback(save_freq=max(1, cfg.checkpoint_freq // n_envs), save_path=str(out / "checkpoints"),
                                       name_prefix="ppo", save_vecnormalize=True))
-
-    class SuiteEval(BaseCallback):
-        """Every ``eval_freq`` env steps: the current policy on the first ``eval_tasks`` held-out tasks."""
-
-        def __init__(self):
-            super().__init__()
-            self.next_at = 0
-
-        def _on_training_start(self) -> None:
-            self.next_at = (self.num_timesteps // cfg.eval_freq + 1) * cfg.eval_freq if self.num_timesteps else 0
-            if self.num_timesteps == 0:
-                self._evaluate()
-                self.next_at = cfg.eval_freq
-
-        def _evaluate(self) -> None:
-            from training.evaluate import evaluate_suite
-            from training.suites import default_suite
-
-            agent = PPOAgent.from_training(cfg.env_id, self.model, self.model.get_env(), hp)
-            res = evaluate_suite(agent, default_suite(cfg.env_id), cfg.eval_tasks)
-            ag = res.aggregate
-            jr = ag["J_ratio"]["median"] if ag["J_ratio"] else None
-            jr10 = ag["J_ratio_10x"]["median"] if ag["J_ratio_10x"] else None
-            row = {"timesteps": int(self.num_timesteps), "wall_s": round(time.perf_counter() - t0, 1),
-                   "success_rate": ag["success_rate"], "success_rate_3x": ag["success_rate_3x"],
-                   "success_rate_10x": ag["success_rate_10x"], "J_ratio_median": jr, "J_ratio_10x_median": jr10,
-                   "scaled_error_median": (ag["scaled_error"] or {}).get("median")}
-            curve.append(row)
-            with open(out / "eval_curve.jsonl", "a") as f:
-                f.write(json.dumps(row) + "\n")
-            for k in ("success_rate", "success_rate_3x", "success_rate_10x"):
-                self.logger.record(f"eval/{k}", row[k])
-            if jr is not None:
-                self.logger.record("eval/J_ratio_median", jr)
-            if jr10 is not None:
-                self.logger.record("eval/J_ratio_10x_median", jr10)
-
-        def _on_step(self) -> bool:
-            if self.num_timesteps >= self.next_at:
-                self._evaluate()
-                self.next_at += cfg.eval_freq
-            return True
-
-        def _on_training_end(self) -> None:
-            if not curve or curve[-1]["timesteps"] != self.num_timesteps:
-                self._evaluate()
-
     if cfg.eval_freq > 0:
-        cbs.append(SuiteEval())
+        cbs.append(HeldOutEvalCallback(cfg, hp, out, curve, t0))
     return cbs
 
 
@@ -297,12 +303,8 @@ def _latest_checkpoint(out: Path) -> tuple[Path, Path] | None:
 
 def train_ppo(cfg: PPOConfig) -> PPOResult:
     """Train (or resume) PPO as configured; save the agent in ``cfg.out`` and return it (module docstring)."""
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
     t0 = time.perf_counter()
-    env_id = cfg.env_id.split(":", 1)[-1]
+    env_id = bare_env_id(cfg.env_id)
     cfg.env_id = env_id
     hp = load_hyperparams(cfg.hyperparams, env_id, cfg.overrides)
     total = int(cfg.total_timesteps if cfg.total_timesteps is not None else float(hp["n_timesteps"]))
@@ -351,34 +353,36 @@ def train_ppo(cfg: PPOConfig) -> PPOResult:
     return PPOResult(agent, out, int(model.num_timesteps), wall, curve)
 
 
-def _main(argv: Iterable[str] | None = None) -> int:
-    import argparse
+@dataclass
+class PPOCommand:
+    """``python -m training.ppo``: PPO on the batched rr_env vector env."""
 
-    p = argparse.ArgumentParser(prog="python -m training.ppo", description="PPO on the batched rr_env vector env.")
-    p.add_argument("--env", default="RRPassiveShoulder-v0")
-    p.add_argument("--out", required=True)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--timesteps", type=int, default=None, help="env steps (default: the YAML's n_timesteps)")
-    p.add_argument("--conf-file", default=str(DEFAULT_YAML), help="rl-zoo3 style hyperparameter YAML")
-    p.add_argument("--n-envs", type=int, default=None, help="override the YAML's n_envs")
-    p.add_argument("--eval-freq", type=int, default=100_000)
-    p.add_argument("--eval-tasks", type=int, default=64)
-    p.add_argument("--checkpoint-freq", type=int, default=200_000)
-    p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in OUT/checkpoints")
-    p.add_argument("--no-progress", action="store_true")
-    a = p.parse_args(None if argv is None else list(argv))
-    import torch
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    """The run's settings."""
+    n_envs: int | None = None
+    """Override the YAML's n_envs."""
 
+
+PPO_ALIASES = {"env_id": ["--env"], "total_timesteps": ["--timesteps"], "hyperparams": ["--conf-file"],
+               "progress_bar": ["--progress"]}
+"""Flags kept from earlier releases."""
+
+
+def main(argv: Iterable[str] | None = None) -> int:
+    """``python -m training.ppo`` (:class:`PPOCommand`); bad input: one ``error:`` line, exit status 2."""
+    cmd = parse(PPOCommand, None if argv is None else list(argv), prog="python -m training.ppo",
+                description=__doc__.split("\n\n")[0], aliases=PPO_ALIASES)
     torch.set_num_threads(1)
-    ov = {} if a.n_envs is None else {"n_envs": a.n_envs}
-    cfg = PPOConfig(env_id=a.env, out=a.out, seed=a.seed, total_timesteps=a.timesteps, hyperparams=a.conf_file,
-                    overrides=ov, eval_freq=a.eval_freq, eval_tasks=a.eval_tasks, checkpoint_freq=a.checkpoint_freq,
-                    resume=a.resume, progress_bar=not a.no_progress)
+    cfg = cmd.ppo
+    if cmd.n_envs is not None:
+        cfg.overrides = {**cfg.overrides, "n_envs": cmd.n_envs}
     res = train_ppo(cfg)
     last = res.curve[-1] if res.curve else {}
     print(json.dumps({"out": str(res.out), "timesteps": res.timesteps, "wall_s": round(res.wall_s, 1), **last}))
     return 0
 
 
+_main = main  # the old name, kept for one release
+
 if __name__ == "__main__":
-    raise SystemExit(_main())
+    raise SystemExit(main())

@@ -23,25 +23,31 @@ counted by reason in the suite file.  The suites are stored in ``training/suite_
 
     python -m training.suites build --suite elbow-heldout          # about 1 s per elbow task (cold multistart)
 
-Task lists that are not suites get J* from :func:`optimal_references`, which solves each task cold once and
-caches the result (J*, u*) by a hash of the task in a cache directory.
+Task lists that are not suites get J* from :func:`training.common.references.optimal_references` (also
+importable from here), which solves each task cold once and caches the result (J*, u*) by a hash of the task.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
-import math
-import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Literal
 
+import gymnasium as gym
 import numpy as np
+from tqdm import tqdm
 
+import rr_env  # noqa: F401 - registers the environments
 from rr_env import ENV_IDS, Task, TaskSampler
+from training.common.cli import parse_subcommands
+from training.common.io import atomic_write_bytes
+from training.common.references import (DEFAULT_CACHE, JSTAR_VERSION, OptimalReference, optimal_references,
+                                        solution_from_reference, solve_cold, task_key)
+from training.common.spec import env_spec, passive_of
 
 __all__ = [
     "SuiteSpec", "Suite", "SUITES", "RESERVED_SEEDS", "check_training_seed", "passive_of", "load_suite",
@@ -51,15 +57,11 @@ __all__ = [
 
 SUITE_VERSION = 2
 """Version of the stored suites: 2 = target angles modulo 2 pi, J* over the windings (1: literal angles)."""
-JSTAR_VERSION = 2
-"""Version of the J* computation, part of :func:`task_key` (so cached references of another one are not reused)."""
 
 RESERVED_SEEDS = range(7_000_000, 8_000_000)
 """Seeds reserved for held-out evaluation suites; training code rejects them (:func:`check_training_seed`)."""
 
 SUITE_DIR = Path(__file__).resolve().parent / "suite_data"
-DEFAULT_CACHE = Path(os.environ.get("RR_JSTAR_CACHE", Path.home() / ".cache" / "rr-underactuated" / "jstar"))
-"""Where :func:`optimal_references` caches cold solves (override with ``RR_JSTAR_CACHE``)."""
 
 
 @dataclass(frozen=True)
@@ -84,15 +86,6 @@ SUITES: dict[str, SuiteSpec] = {
 }
 
 
-def passive_of(env_id: str) -> str:
-    """``"elbow"`` or ``"shoulder"`` for a registered env id (with or without the ``rr_env:`` prefix)."""
-    bare = env_id.split(":", 1)[-1]
-    for passive, eid in ENV_IDS.items():
-        if eid == bare:
-            return passive
-    raise ValueError(f"unknown env id {env_id!r}; expected one of {sorted(ENV_IDS.values())}")
-
-
 def default_suite(env_id: str) -> str:
     """The name of the held-out suite of ``env_id``."""
     return f"{passive_of(env_id)}-heldout"
@@ -108,26 +101,6 @@ def check_training_seed(seed: int) -> int:
             "train with another seed"
         )
     return int(seed)
-
-
-def task_key(task: Task, passive: str) -> str:
-    """A stable hash of (passive, task, :data:`JSTAR_VERSION`) used as cache key."""
-    blob = json.dumps({"passive": passive, "jstar": JSTAR_VERSION, **task.to_dict()}, sort_keys=True)
-    return hashlib.sha1(blob.encode()).hexdigest()[:20]
-
-
-@dataclass(frozen=True, eq=False)
-class OptimalReference:
-    """The cold expert solve of one task: ``J_star`` [J], controls ``u_star`` ``(N,)`` [N m], and its outcome."""
-
-    task: Task
-    J_star: float
-    u_star: np.ndarray
-    success: bool
-    peak_torque: float
-    message: str = ""
-    winding: tuple[int, int] = (0, 0)
-    """Whole turns added to the task's target angles by the optimum (:mod:`expert.windings`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,31 +130,7 @@ class Suite:
         return Suite(self.name, self.env_id, self.seed, self.tasks[:n], self.references[:n], self.meta)
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _solve_cold(task: Task, passive: str) -> OptimalReference:
-    from expert import Problem, solve
-
-    sol = solve(Problem.from_task(task, passive))
-    u = np.asarray(sol.u, dtype=np.float64)
-    peak = float(np.max(np.abs(u))) if u.size else 0.0
-    return OptimalReference(task, float(sol.cost), u, bool(sol.success), peak, sol.message, tuple(sol.winding))
-
-
 def _replay_success(env_id: str, task: Task, u: np.ndarray) -> bool:
-    import gymnasium as gym
-
     env = gym.make(env_id)
     env.reset(options={"task": task})
     mt = env.unwrapped.max_torque
@@ -198,17 +147,12 @@ def build_suite(spec: SuiteSpec | str, out_dir: Path | str | None = None, progre
 
     Writes ``<out_dir>/<name>.json`` and ``<name>.npz`` atomically (default ``training/suite_data/``); returns the JSON path.
     """
-    import gymnasium as gym
-    from tqdm import tqdm
-
-    import rr_env  # noqa: F401
-
     if isinstance(spec, str):
         if spec not in SUITES:
             raise ValueError(f"unknown suite {spec!r}; known suites: {sorted(SUITES)}")
         spec = SUITES[spec]
     passive = passive_of(spec.env_id)
-    max_torque = gym.make(spec.env_id).unwrapped.max_torque
+    max_torque = env_spec(spec.env_id).max_torque
     sampler = TaskSampler(passive)
     rng = np.random.default_rng(spec.seed)
     kept: list[tuple[int, OptimalReference]] = []
@@ -218,7 +162,7 @@ def build_suite(spec: SuiteSpec | str, out_dir: Path | str | None = None, progre
     bar = tqdm(total=spec.n, desc=f"suite {spec.name}", disable=not progress)
     while len(kept) < spec.n:
         task = sampler.sample(rng)
-        ref = _solve_cold(task, passive)
+        ref = solve_cold(task, passive)
         if not ref.success:
             left_out["solve_failed"].append(draw)
         elif ref.peak_torque > max_torque:
@@ -243,13 +187,11 @@ def build_suite(spec: SuiteSpec | str, out_dir: Path | str | None = None, progre
              "winding": list(r.winding)} for i, r in kept]
     meta["sha256"] = _content_hash(rows)
     doc = {**meta, "tasks": rows}
-    import io
-
     buf = io.BytesIO()
     np.savez_compressed(buf, u_star=np.stack([r.u_star for _, r in kept]))
-    _atomic_write(out / f"{spec.stem}.npz", buf.getvalue())
+    atomic_write_bytes(out / f"{spec.stem}.npz", buf.getvalue(), durable=False)
     path = out / f"{spec.stem}.json"
-    _atomic_write(path, (json.dumps(doc, indent=1) + "\n").encode())
+    atomic_write_bytes(path, (json.dumps(doc, indent=1) + "\n").encode(), durable=False)
     return path
 
 
@@ -279,64 +221,6 @@ def load_suite(name: str, n: int | None = None, suite_dir: Path | str | None = N
     return Suite(name, doc["env_id"], int(doc["seed"]), tuple(tasks), tuple(refs), meta).subset(n)
 
 
-def optimal_references(
-    tasks: Sequence[Task], env_id: str, cache_dir: Path | str | None = DEFAULT_CACHE, progress: bool = False,
-) -> list[OptimalReference]:
-    """Cold expert solves of ``tasks`` for ``env_id``, cached as ``<cache_dir>/<task_key>.npz`` (None: no cache)."""
-    from tqdm import tqdm
-
-    passive = passive_of(env_id)
-    cache = None if cache_dir is None else Path(cache_dir)
-    out = []
-    for task in tqdm(tasks, desc="J* (cold solves)", disable=not progress):
-        path = None if cache is None else cache / f"{task_key(task, passive)}.npz"
-        if path is not None and path.exists():
-            z = np.load(path)
-            out.append(OptimalReference(task, float(z["J_star"]), z["u_star"], bool(z["success"]), float(z["peak"]),
-                                        winding=tuple(int(k) for k in z["winding"])))
-            continue
-        ref = _solve_cold(task, passive)
-        if path is not None:
-            import io
-
-            buf = io.BytesIO()
-            np.savez(buf, J_star=ref.J_star, u_star=ref.u_star, success=ref.success, peak=ref.peak_torque,
-                     winding=np.array(ref.winding))
-            _atomic_write(path, buf.getvalue())
-        out.append(ref)
-    return out
-
-
-def solution_from_reference(ref: OptimalReference, passive: str):
-    """The full :class:`expert.Solution` (states, multipliers) of a reference known only by its controls u*.
-
-    The states are the env's rollout of u*; the multipliers are found by a warm solve started there (the
-    primal is already optimal, so Newton only fills in the multipliers: about 10 ms for a shoulder task).  The
-    result is accepted only if it reproduces J* to 1e-6 relative; otherwise the task is solved cold.  This is
-    how the closed-loop expert gets the suites' and datasets' optima without a second multistart.
-    """
-    from expert import Problem, Solution, SolverOptions, solve
-
-    from rr_env import ArmParams, integrators
-
-    task = ref.task
-    p = Problem.from_task(task, passive)
-    u = np.asarray(ref.u_star, dtype=np.float64)
-    if u.shape == (task.N,) and np.all(np.isfinite(u)):
-        x = integrators.rollout(ArmParams(), passive, np.array(task.x0), u, task.dt)
-        lam = np.zeros((task.N, 4))
-        lam[:, 0 if passive == "elbow" else 1] = 2.0 * u  # the actuated row's multiplier is 2 u
-        lit = Problem.from_task(task.literal(ref.winding), passive) if task.angles == "modulo" else p
-        guess = Solution(problem=lit, t=p.t, x=x, u=u, cost=float(p.h * np.sum(u * u)), success=True, status=0,
-                         message="", iterations=0, residual_norm=0.0, residual_history=(),
-                         multipliers=np.zeros((task.N + 1, 4)), lam=lam, implied=lit.implied, implied_error=(),
-                         how="from stored controls", winding=tuple(ref.winding))
-        sol = solve(p, guess=guess, options=SolverOptions(fallback=False))
-        if sol.success and abs(sol.cost - ref.J_star) <= 1e-6 * max(1.0, abs(ref.J_star)):
-            return sol
-    return solve(p)
-
-
 def _content_hash(rows: list[dict]) -> str:
     """sha256 of a suite's task rows (tasks, J*, peak torques, windings) in canonical JSON."""
     return hashlib.sha256(json.dumps(rows, sort_keys=True).encode()).hexdigest()
@@ -350,25 +234,43 @@ def tasks_from_json(path: Path | str) -> list[Task]:
     return [Task.from_dict(d) for d in doc]
 
 
-def _main(argv: Iterable[str] | None = None) -> int:
-    import argparse
+SuiteName = Literal["elbow-heldout", "shoulder-heldout"]
 
-    p = argparse.ArgumentParser(prog="python -m training.suites", description="Held-out evaluation suites.")
-    sub = p.add_subparsers(dest="cmd", required=True)
-    b = sub.add_parser("build", help="draw, solve and store a suite")
-    b.add_argument("--suite", required=True, choices=sorted(SUITES))
-    b.add_argument("--out", default=None, help="directory (default: training/suite_data/)")
-    s = sub.add_parser("show", help="print a suite's provenance")
-    s.add_argument("--suite", required=True, choices=sorted(SUITES))
-    a = p.parse_args(None if argv is None else list(argv))
-    if a.cmd == "build":
-        print(build_suite(a.suite, a.out))
+
+@dataclass(frozen=True)
+class BuildCommand:
+    """``python -m training.suites build``: draw, solve and store a suite."""
+
+    suite: SuiteName
+    """The suite to build."""
+    out: str | None = None
+    """Directory (None: training/suite_data/)."""
+
+
+@dataclass(frozen=True)
+class ShowCommand:
+    """``python -m training.suites show``: print a suite's provenance."""
+
+    suite: SuiteName
+    """The suite to show."""
+
+
+def main(argv: Iterable[str] | None = None) -> int:
+    """``python -m training.suites build|show --suite NAME``."""
+    name, cmd = parse_subcommands({"build": (BuildCommand, "draw, solve and store a suite"),
+                                   "show": (ShowCommand, "print a suite's provenance")},
+                                  None if argv is None else list(argv), prog="python -m training.suites",
+                                  description="Held-out evaluation suites.")
+    if name == "build":
+        print(build_suite(cmd.suite, cmd.out))
     else:
-        su = load_suite(a.suite)
+        su = load_suite(cmd.suite)
         J = np.array([r.J_star for r in su.references])
         print(json.dumps({**su.meta, "J_star_median": float(np.median(J)), "J_star_max": float(J.max())}, indent=1))
     return 0
 
 
+_main = main  # the old name, kept for one release
+
 if __name__ == "__main__":
-    raise SystemExit(_main())
+    raise SystemExit(main())

@@ -26,7 +26,7 @@ the episode through the env, with its terminal term computed at the last valid s
 
 from __future__ import annotations
 
-from training._extras import require
+from training.common.extras import require
 
 require("stable_baselines3", by="training.wrappers")
 
@@ -39,7 +39,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from training.features import FEATURE_SETS, angle_errors, features
+from training.features import FEATURE_SETS, angle_errors, feature_size, features, velocity_errors
 
 __all__ = [
     "RewardConfig", "potential", "terminal_reward", "VecFeatureObservation", "VecActionScale", "VecShapedReward",
@@ -83,7 +83,7 @@ def potential(obs: np.ndarray, cfg: RewardConfig) -> np.ndarray:
     if cfg.shaping_weight == 0.0:
         return np.zeros(len(o))
     _, cos_e, _ = angle_errors(o)
-    dv = (o[:, 4:6] - o[:, 10:12]) * o[:, 14:16]
+    dv = velocity_errors(o)
     return -cfg.shaping_weight * (np.sum(2.0 * (1.0 - cos_e), axis=1) + cfg.velocity_weight * np.sum(dv * dv, axis=1))
 
 
@@ -116,8 +116,7 @@ class VecFeatureObservation(VecEnvWrapper):
         if kind not in FEATURE_SETS:
             raise ValueError(f"feature set must be one of {FEATURE_SETS}, got {kind!r}")
         self.kind = kind
-        size = features(np.zeros((1, 18), dtype=np.float32), kind).shape[1]
-        space = spaces.Box(-np.inf, np.inf, (size,), dtype=np.float32)
+        space = spaces.Box(-np.inf, np.inf, (feature_size(kind),), dtype=np.float32)
         super().__init__(venv, observation_space=space)
 
     def reset(self) -> np.ndarray:
@@ -199,8 +198,7 @@ class FeatureObservation(gym.ObservationWrapper):
         if kind not in FEATURE_SETS:
             raise ValueError(f"feature set must be one of {FEATURE_SETS}, got {kind!r}")
         self.kind = kind
-        size = features(np.zeros(18, dtype=np.float32), kind).shape[0]
-        self.observation_space = spaces.Box(-np.inf, np.inf, (size,), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (feature_size(kind),), dtype=np.float32)
 
     def observation(self, observation):
         return features(observation, self.kind)

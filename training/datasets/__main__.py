@@ -1,61 +1,49 @@
 """CLI of :mod:`training.datasets`: ``python -m training.datasets generate ...`` (the last line printed is JSON).
 
+The flags are the fields of :class:`GenerateCommand` (and of :class:`training.datasets.GenerateConfig` in it).
 Bad arguments print one line ``error: ...`` to stderr and exit with status 2, touching nothing.  Exit status 1:
 fewer episodes than asked were kept (``"complete": false`` in the summary).
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
+from dataclasses import dataclass, field
 
-from training.datasets.generate import DEFAULT_TIMEOUT
+from training.common.cli import fail, parse_subcommands
+from training.datasets.generate import DEFAULT_TIMEOUT, GenerateConfig, generate
 
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, status 2 (argparse prints the usage too)
-        self.exit(2, f"error: {message.splitlines()[0]}\n")
-
-
-def _int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    return v
+ALIASES = {"env_id": ["--env"]}
+"""Flags kept from earlier releases."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m training.datasets", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    g = sub.add_parser("generate", help="generate (or resume) a dataset of expert demonstrations")
-    g.add_argument("--env", default="RRPassiveElbow-v0", help="rr_env id (default %(default)s)")
-    g.add_argument("--episodes", type=_int, default=1000, help="episodes to keep (default %(default)s)")
-    g.add_argument("--seed", type=_int, default=0, help="seed of the task stream (default %(default)s)")
-    g.add_argument("--out", required=True, help="directory of the dataset (MINARI_DATASETS_PATH to load it)")
-    g.add_argument("--workers", type=_int, default=None,
-                   help="local worker processes, or Ray tasks in flight (default: all cores; 0 = inline)")
-    g.add_argument("--ray-address", default=None, help="run on this existing Ray cluster (e.g. auto)")
-    g.add_argument("--max-torque", type=float, default=None, help="env max_torque [N m] (default: the env's, 400)")
-    g.add_argument("--dataset-id", default=None, help="Minari id (default rr/passive-<joint>/expert-v1)")
-    g.add_argument("--N", type=_int, default=64, help="control steps per task (default %(default)s)")
-    g.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per task (default %(default)s)")
-    g.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return p
+@dataclass(frozen=True)
+class GenerateCommand:
+    """Generate (or resume) a dataset of expert demonstrations."""
+
+    out: str
+    """Directory of the dataset (MINARI_DATASETS_PATH to load it with minari)."""
+    config: GenerateConfig = field(default_factory=GenerateConfig)
+    """The dataset's settings."""
+    workers: int | None = None
+    """Local worker processes, or Ray tasks in flight (None: all cores; 0 = inline)."""
+    ray_address: str | None = None
+    """Run on this existing Ray cluster (e.g. auto)."""
+    timeout: float = DEFAULT_TIMEOUT
+    """Seconds per task."""
+    progress: bool = True
+    """Show a progress bar."""
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    from training.datasets.generate import GenerateConfig, generate
-
-    cfg = GenerateConfig(env_id=args.env, episodes=args.episodes, seed=args.seed, max_torque=args.max_torque,
-                         dataset_id=args.dataset_id, N=args.N)
+    _, cmd = parse_subcommands({"generate": (GenerateCommand, "generate (or resume) a dataset of expert demonstrations")},
+                               argv, prog="python -m training.datasets", description=__doc__.splitlines()[0],
+                               aliases=ALIASES)
     try:
-        summary = generate(cfg, args.out, workers=args.workers, ray_address=args.ray_address, timeout=args.timeout,
-                           progress=not args.no_progress)
+        summary = generate(cmd.config, cmd.out, workers=cmd.workers, ray_address=cmd.ray_address,
+                           timeout=cmd.timeout, progress=cmd.progress)
     except ValueError as exc:
-        print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
-        return 2
+        return fail(exc)
     print(summary.to_json(), flush=True)
     return 0 if summary.complete else 1
 

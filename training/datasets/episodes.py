@@ -21,7 +21,12 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
+
+import rr_env  # noqa: F401 - registers the environments
+from expert import Problem, SolverOptions, solve
+from training.common.spec import env_spec
 
 __all__ = ["EpisodeJob", "make_episode", "replay_actions", "INFO_KEYS", "LEFT_OUT_REASONS"]
 
@@ -62,10 +67,6 @@ def replay_actions(env_id: str, task: dict, actions: np.ndarray, max_torque: flo
     Returns ``observations (N+1, 18) float32``, ``actions``, ``rewards (N,)``, ``terminations``,
     ``truncations`` (bool ``(N,)``) and ``infos`` (dict of ``(N+1, ...)`` arrays, :data:`INFO_KEYS`).
     """
-    import gymnasium as gym
-
-    import rr_env  # noqa: F401 - registers the environments
-
     key = (env_id, float(max_torque))
     env = _ENVS.get(key)
     if env is None:  # one env per worker process and setting (gym.make costs about a millisecond)
@@ -111,11 +112,8 @@ def make_episode(job: EpisodeJob) -> dict[str, Any]:
 
     Returns ``{"index", "kept", "reason", "meta", "arrays"}``; ``arrays`` is None for a left-out task.
     """
-    from expert import Problem, SolverOptions, solve
-
-    from training.experts import env_settings
-
-    passive, max_torque = env_settings(job.env_id, job.max_torque)
+    spec = env_spec(job.env_id, max_torque=job.max_torque)
+    passive, max_torque = spec.passive, spec.max_torque
     meta: dict[str, Any] = {"index": job.index, "task": job.task}
     try:
         problem = Problem(passive=passive, x0=tuple(job.task["x0"]), xf=tuple(job.task["xf"]), T=job.task["T"],
@@ -164,6 +162,4 @@ def meta_json(meta: dict) -> str:
 
 def job_solver_dict(options: Any = None) -> dict:
     """``SolverOptions`` as a dict (default options when None)."""
-    from expert import SolverOptions
-
     return asdict(SolverOptions() if options is None else options)

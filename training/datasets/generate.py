@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import importlib
 import json
 import math
 import os
@@ -46,10 +47,16 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from minari.dataset.minari_dataset import parse_dataset_id
+from tqdm.auto import tqdm
 
-from training._parallel import default_workers, run_tasks
+import rr_env
+from rr_env.tasks import TaskSampler
+from training.common.io import atomic_write_text
+from training.common.parallel import connect_ray, default_workers, run_tasks
+from training.common.spec import env_spec
 from training.datasets.episodes import LEFT_OUT_REASONS, EpisodeJob, job_solver_dict, make_episode
-from training.datasets.storage import atomic_write_text, build_outputs, read_record, write_record
+from training.datasets.storage import build_outputs, read_record, write_record
 
 __all__ = ["GenerateConfig", "GenerateSummary", "generate", "default_dataset_id", "FORMAT_VERSION"]
 
@@ -60,9 +67,7 @@ _DATASET_NAMES = {"elbow": "rr/passive-elbow/expert-v1", "shoulder": "rr/passive
 
 def default_dataset_id(env_id: str) -> str:
     """``rr/passive-elbow/expert-v1`` or ``rr/passive-shoulder/expert-v1`` for the env id."""
-    from training.experts import env_settings
-
-    return _DATASET_NAMES[env_settings(env_id)[0]]
+    return _DATASET_NAMES[env_spec(env_id).passive]
 
 
 @dataclass(frozen=True)
@@ -84,13 +89,9 @@ class GenerateConfig:
 
     def checked(self) -> "GenerateConfig":
         """Validated copy with defaults filled in; ``ValueError`` with a one-line message otherwise."""
-        from minari.dataset.minari_dataset import parse_dataset_id
-
-        from training.experts import env_settings
-
         if not isinstance(self.env_id, str):
             raise ValueError(f"env id must be a string, got {self.env_id!r}")
-        _, mt = env_settings(self.env_id, self.max_torque)
+        mt = env_spec(self.env_id, max_torque=self.max_torque).max_torque
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes <= 0:
             raise ValueError(f"episodes must be a positive integer, got {self.episodes!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -106,12 +107,7 @@ class GenerateConfig:
 
     def settings(self) -> dict[str, Any]:
         """What identifies the dataset: these settings plus the task sampler and the solver options."""
-        from rr_env.tasks import TaskSampler
-
-        from training.experts import env_settings
-
-        passive, _ = env_settings(self.env_id)
-        sampler = TaskSampler(passive, N=self.N)
+        sampler = TaskSampler(env_spec(self.env_id).passive, N=self.N)
         settings = {"format": FORMAT_VERSION, **asdict(self), "sampler": asdict(sampler),
                     "solver": job_solver_dict(), "solve": "cold default expert.solve per task (no warm starts)"}
         return json.loads(json.dumps(settings))  # as it reads back from the file (tuples -> lists)
@@ -221,8 +217,6 @@ def generate(
                  reused_records=s["kept"], workers=n_workers, backend=backend)
         return GenerateSummary(**s)
     if ray_address is not None:
-        from training._parallel import connect_ray
-
         ray = connect_ray(ray_address)  # a bad address fails here, before anything is written
         if workers is None:  # Ray tasks in flight: the cluster's CPUs
             n_workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -243,18 +237,15 @@ def warm_kernels() -> None:
     """Compile (or load from numba's cache) the env's and the expert's compiled kernels, where they exist.
 
     Called in the parent before the pool forks, so that every worker inherits them instead of paying the
-    seconds of loading each.
+    seconds of loading each.  (The expert has no public warm-up yet: its kernels module is looked up by name.)
     """
-    import importlib
-
-    for name in ("rr_env._kernels", "expert._kernels"):
-        try:
-            mod = importlib.import_module(name)
-        except ImportError:
-            continue
-        warm = getattr(mod, "warm_up", None)
-        if callable(warm):
-            warm()
+    rr_env.warm_up_kernels()
+    try:
+        warm = getattr(importlib.import_module("expert._kernels"), "warm_up", None)
+    except ImportError:
+        return
+    if callable(warm):
+        warm()
 
 
 def _load_records(records: Path) -> dict[int, dict]:
@@ -274,12 +265,7 @@ def _load_records(records: Path) -> dict[int, dict]:
 
 
 def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_record, t0) -> GenerateSummary:
-    from rr_env.tasks import TaskSampler
-
-    from training.experts import env_settings
-
-    passive, _ = env_settings(cfg.env_id)
-    sampler = TaskSampler(passive, N=cfg.N)
+    sampler = TaskSampler(env_spec(cfg.env_id).passive, N=cfg.N)
     records = work / "records"
     done = _load_records(records)
     reused = len(done)
@@ -287,8 +273,6 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
     cap = 2 * cfg.episodes + 100
     bar = None
     if progress:
-        from tqdm.auto import tqdm
-
         bar = tqdm(total=cfg.episodes, unit="ep", desc=cfg.dataset_id, dynamic_ncols=True)
 
     def kept_before(limit: int) -> int:

@@ -1,4 +1,5 @@
-"""Files of a dataset: atomic writes, per-task record files, the Minari dataset and the ``.npz`` export.
+"""Files of a dataset: per-task record files, the Minari dataset and the ``.npz`` export (atomic writes:
+:mod:`training.common.io`; reading: :mod:`training.datasets.reader`).
 
 ## Per-episode metadata (Minari episode attributes, ``MinariDataset.storage.get_episode_metadata``)
 
@@ -19,17 +20,23 @@ The same metadata, and every episode array, is in the ``.npz`` export (:func:`wr
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
 import shutil
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
+import minari
 import numpy as np
+from minari.data_collector import EpisodeBuffer
 
+import rr_env  # noqa: F401 - registers the environments
+from training.common.io import atomic_write_bytes, atomic_write_text
+from training.common.provenance import git_state, package_version
 from training.datasets.episodes import INFO_KEYS, meta_json
 
 __all__ = ["atomic_write_text", "atomic_write_bytes", "write_record", "read_record", "build_outputs", "write_npz",
@@ -41,56 +48,7 @@ EPISODE_META_KEYS = ("task_index", "task", "J_star", "solver_status", "solver_su
 _ARRAY_KEYS = ("observations", "actions", "rewards", "terminations", "truncations")
 
 
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
-    """Write ``data`` to ``path`` via a temp file in the same directory and ``os.replace``.
-
-    ``durable``: fsync the file and the directory too (survives an OS crash, not only a killed process).
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            if durable:
-                fh.flush()
-                os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        _unlink_quietly(tmp)
-        raise
-    if durable:
-        _fsync_dir(path.parent)
-
-
-def _unlink_quietly(path: str | Path) -> None:
-    try:
-        os.unlink(path)
-    except OSError:
-        pass
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """:func:`atomic_write_bytes` of UTF-8 text."""
-    atomic_write_bytes(path, text.encode("utf-8"))
-
-
 def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
-    import io
-
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     return buf.getvalue()
@@ -215,26 +173,12 @@ def episode_metadata(dataset: Any) -> list[dict[str, Any]]:
 
 
 def _requirements() -> list[str]:
-    from importlib.metadata import PackageNotFoundError, version
-
     reqs = []
     for name in ("rr-underactuated", "gymnasium", "numpy"):
-        try:
-            reqs.append(f"{name}>={version(name)}" if name != "rr-underactuated" else f"{name}=={version(name)}")
-        except PackageNotFoundError:
-            pass
+        v = package_version(name)
+        if v is not None:
+            reqs.append(f"{name}=={v}" if name == "rr-underactuated" else f"{name}>={v}")
     return reqs
-
-
-def _git_commit() -> str | None:
-    import subprocess
-
-    try:
-        root = Path(__file__).resolve().parents[2]
-        return subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                              timeout=10, check=True).stdout.strip() or None
-    except Exception:  # noqa: BLE001 - not a git checkout
-        return None
 
 
 def _create(minari, cfg, buffers, spec, commit, returns, randoms, description):
@@ -253,12 +197,6 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
 
     Returns ``{"npz": path, "J_star": {"mean", "min", "max"}}``.
     """
-    import gymnasium as gym
-    import minari
-    from minari.data_collector import EpisodeBuffer
-
-    import rr_env  # noqa: F401
-
     records = work / "records"
     staging = work / "staging"
     shutil.rmtree(staging, ignore_errors=True)
@@ -278,7 +216,7 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
     J = np.array([a["J_star"] for a in attrs])
     returns = np.array([a["return"] for a in attrs])
     randoms = np.array([a["random_return"] for a in attrs])
-    commit = _git_commit()
+    commit = git_state()["commit"]
     description = (
         f"Energy-optimal demonstrations for {cfg.env_id} (max_torque {cfg.max_torque:g} N m): tasks {cfg.seed=} of "
         f"rr_env.TaskSampler, each solved by a cold default expert.solve and replayed through gym.make "

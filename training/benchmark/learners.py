@@ -1,0 +1,185 @@
+"""The learners the benchmark trains, one :class:`Learner` per agent kind in :data:`LEARNERS` (the jobs dispatch on it).
+
+A learner turns the configuration's blocks into its typed settings in the parent process (so a bad block fails
+before any work), trains an agent from them in a worker, and reports the training budget of an agent that is
+already on disk (a rerun reuses it).
+
+| kind | settings | trains with | needs |
+|------|----------|-------------|-------|
+| ``"bc"`` | :class:`BCSettings` (a :class:`training.bc.BCConfig`) | :func:`training.bc.train_bc` | the env's dataset |
+| ``"dagger"`` | :class:`DAggerSettings` (a :class:`training.dagger.DAggerConfig`) | :func:`training.dagger.train_dagger`, from the BC agent of the same seed | the env's dataset |
+| ``"ppo"`` | :class:`PPOSettings` (a :class:`training.ppo.PPOConfig`) | :func:`training.ppo.train_ppo` (resumed from its checkpoints) | - |
+
+A new learner adds its settings type, a :class:`Learner` and one entry here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from training.bc import BCConfig, train_bc
+from training.common.agent import Agent
+from training.common.registry import load_agent
+from training.dagger import DAggerConfig, train_dagger
+from training.datasets.reader import load_demonstrations, load_references
+from training.ppo import PPOAgent, PPOConfig, train_ppo
+
+__all__ = ["DatasetRef", "LearnerInputs", "BCSettings", "DAggerSettings", "PPOSettings", "Trained", "Learner",
+           "LEARNERS"]
+
+
+@dataclass(frozen=True)
+class DatasetRef:
+    """A generated dataset: its Minari id and the directory it is in."""
+
+    dataset_id: str
+    path: str
+
+
+@dataclass(frozen=True)
+class LearnerInputs:
+    """What the configuration gives one learned agent (env, seed, where it goes, the merged YAML blocks)."""
+
+    env: str
+    seed: int
+    agent_dir: Path
+    bc_agent_dir: Path
+    """Where the BC agent of the same env and seed goes (DAgger starts from it)."""
+    bc: dict
+    dagger: dict
+    ppo: dict
+    """The ppo block with ``timesteps`` resolved for the env."""
+    dataset: DatasetRef | None
+
+
+@dataclass(frozen=True)
+class BCSettings:
+    config: BCConfig
+    dataset: DatasetRef
+
+
+@dataclass(frozen=True)
+class DAggerSettings:
+    config: DAggerConfig
+    """``initial`` is set when the job runs (the BC agent of the same seed)."""
+    dataset: DatasetRef
+    bc_agent_dir: str
+
+
+@dataclass(frozen=True)
+class PPOSettings:
+    config: PPOConfig
+    """``resume`` is set when the job runs (from the checkpoints on disk)."""
+
+
+@dataclass(frozen=True)
+class Trained:
+    """An agent made by a learner and its training budget (samples, wall time, ...)."""
+
+    agent: Agent
+    budget: dict
+
+
+@dataclass(frozen=True)
+class Learner:
+    """How the benchmark makes agents of one kind."""
+
+    kind: str
+    cost: int
+    """Scheduling weight: heavier jobs start first."""
+    needs_dataset: bool
+    settings: Callable[[LearnerInputs], Any]
+    """The typed settings from the configuration's blocks (in the parent process)."""
+    train: Callable[[Any, Path], Trained]
+    """Train (or resume) into the agent directory."""
+    reuse: Callable[[Path], Trained | None]
+    """The finished agent in the directory and its budget, or None."""
+
+
+def _dataset(inputs: LearnerInputs) -> DatasetRef:
+    if inputs.dataset is None:
+        raise ValueError(f"the learner of {inputs.agent_dir} needs a dataset of {inputs.env}")
+    return inputs.dataset
+
+
+def _bc_config(inputs: LearnerInputs) -> BCConfig:
+    return BCConfig(**{**inputs.bc, "env_id": inputs.env, "seed": inputs.seed})
+
+
+def _reuse_mlp(agent_dir: Path) -> Trained | None:
+    if not (agent_dir / "agent.json").exists():
+        return None
+    agent = load_agent(agent_dir)
+    return Trained(agent, {k: agent.meta.get(k) for k in ("samples", "wall_s")})
+
+
+def _train_bc(s: BCSettings, agent_dir: Path) -> Trained:
+    demos = load_demonstrations(s.dataset.dataset_id, s.dataset.path)
+    agent, hist = train_bc(demos, s.config, agent_dir)
+    return Trained(agent, {"samples": len(demos), "episodes": demos.n_episodes, "wall_s": round(hist["wall_s"], 1),
+                           "epochs_run": hist["epochs_run"]})
+
+
+def _initial_bc(bc_dir: Path, demos, bc_cfg: BCConfig) -> str:
+    """DAgger's round 0 is the BC agent of the same seed: the BC job's if it has finished, else fitted here and
+    put where the BC job finds it (written to a temporary directory and renamed, so that a BC job running at
+    the same time never reads a partial agent; if the rename loses the race, this job's copy is used)."""
+    if (bc_dir / "agent.json").exists():
+        return str(bc_dir)
+    tmp = bc_dir.with_name(f".{bc_dir.name}.dagger-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    train_bc(demos, bc_cfg, tmp)
+    try:
+        os.rename(tmp, bc_dir)
+    except OSError:
+        return str(tmp)
+    return str(bc_dir)
+
+
+def _train_dagger(s: DAggerSettings, agent_dir: Path) -> Trained:
+    demos = load_demonstrations(s.dataset.dataset_id, s.dataset.path)
+    refs = load_references(s.dataset.dataset_id, s.dataset.path, env_id=s.config.bc.env_id)
+    cfg = dataclasses.replace(s.config, initial=_initial_bc(Path(s.bc_agent_dir), demos, s.config.bc))
+    agent, hist = train_dagger(demos, cfg, refs, agent_dir)
+    return Trained(agent, {"samples": hist["samples"], "demonstration_samples": len(demos),
+                           "wall_s": round(hist["wall_s"], 1), "rounds": hist["rounds"]})
+
+
+def _ppo_settings(inputs: LearnerInputs) -> PPOSettings:
+    p = inputs.ppo
+    return PPOSettings(PPOConfig(env_id=inputs.env, out=str(inputs.agent_dir), seed=inputs.seed,
+                                 total_timesteps=p["timesteps"], hyperparams=p["hyperparams"],
+                                 overrides=p.get("overrides", {}), eval_freq=p.get("eval_freq", 50_000),
+                                 eval_tasks=p.get("eval_tasks", 64), checkpoint_freq=p.get("checkpoint_freq", 100_000),
+                                 resume=False, progress_bar=False))
+
+
+def _train_ppo(s: PPOSettings, agent_dir: Path) -> Trained:
+    ck = agent_dir / "checkpoints"
+    resume = ck.is_dir() and any(ck.glob("ppo_*_steps.zip"))
+    res = train_ppo(dataclasses.replace(s.config, resume=resume))
+    return Trained(res.agent, {"samples": res.timesteps, "wall_s": round(res.wall_s, 1)})
+
+
+def _reuse_ppo(agent_dir: Path) -> Trained | None:
+    if not (agent_dir / "agent.json").exists():
+        return None
+    agent = PPOAgent.load(agent_dir)
+    return Trained(agent, {"samples": agent.meta.get("timesteps"), "wall_s": agent.meta.get("wall_s")})
+
+
+LEARNERS: dict[str, Learner] = {
+    "bc": Learner("bc", cost=1, needs_dataset=True,
+                  settings=lambda i: BCSettings(_bc_config(i), _dataset(i)), train=_train_bc, reuse=_reuse_mlp),
+    "dagger": Learner("dagger", cost=2, needs_dataset=True,
+                      settings=lambda i: DAggerSettings(DAggerConfig(bc=_bc_config(i), **i.dagger), _dataset(i),
+                                                        str(i.bc_agent_dir)),
+                      train=_train_dagger, reuse=_reuse_mlp),
+    "ppo": Learner("ppo", cost=3, needs_dataset=False, settings=_ppo_settings, train=_train_ppo, reuse=_reuse_ppo),
+}
+"""The benchmark's learners by agent kind."""

@@ -1,0 +1,113 @@
+"""The one agent interface of :mod:`training`: batched over tasks, SB3's ``predict``, the env's own settings.
+
+```python
+agent.reset(tasks)                                    # a Task or a list of n Tasks: one episode per task
+actions, _ = agent.predict(obs, deterministic=True)   # obs (n, 18) -> actions (n, 1) in [-1, 1]; (18,) -> (1,)
+```
+
+Every controller of the benchmark is an :class:`Agent`: the baselines, the experts, the learned agents.  Row i
+of a batch is the episode of ``tasks[i]`` (rows may be at different steps).  ``predict`` follows SB3's signature
+(``state`` and ``episode_start`` are accepted and ignored; the second value returned is always None), so an
+agent also works with SB3's ``evaluate_policy``.  A subclass implements :meth:`Agent._act`.
+
+| what | where |
+|------|-------|
+| the env it acts for | :attr:`Agent.spec` (:class:`training.common.spec.EnvSpec`: env id, passive joint, ``max_torque``, N); the evaluator refuses an env or tasks that differ |
+| observations | the env's raw 18 floats, read by name (:mod:`training.common.observation`); learned agents compute their features |
+| the step index | :meth:`Agent.step_index` (from ``time_left_fraction`` and each task's N) |
+| actions | the policy's ``a`` in [-1, 1] times :attr:`Agent.action_scale` (a lower torque range), clipped: the env's normalised torque ``u / max_torque``; :meth:`Agent.actions_from_torques` divides torques [N m] by ``max_torque`` |
+| optimal references | :meth:`Agent.provide_references` (the evaluator's, e.g. a suite's stored solves; ignored by default) |
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+from rr_env import Task
+from training.common.observation import as_batch, step_index
+from training.common.spec import EnvSpec, env_spec
+
+__all__ = ["Agent", "as_task_list"]
+
+
+def as_task_list(task: Task | dict | Sequence[Task | dict]) -> list[Task]:
+    """A list of Tasks from a Task, a task dict, or a non-empty sequence of either."""
+    if isinstance(task, Task):
+        return [task]
+    if isinstance(task, dict):
+        return [Task.from_dict(task)]
+    out = [t if isinstance(t, Task) else Task.from_dict(t) for t in task]
+    if not out:
+        raise ValueError("reset needs at least one task")
+    return out
+
+
+class Agent:
+    """Base class: ``reset(tasks)`` before each batch of episodes, ``predict(obs)`` every step (module docstring).
+
+    ``env`` is the env id (its default settings; ``max_torque`` overrides the torque limit) or an
+    :class:`EnvSpec`.
+    """
+
+    name: str = "agent"
+    action_scale: float = 1.0
+    """Policy action 1 is env action ``action_scale`` (1: the env's full torque range)."""
+
+    def __init__(self, env: str | EnvSpec, *, max_torque: float | None = None) -> None:
+        if isinstance(env, EnvSpec):
+            if max_torque is not None and max_torque != env.max_torque:
+                raise ValueError(f"max_torque {max_torque!r} contradicts the spec's {env.max_torque:g} N m")
+            self.spec = env
+        else:
+            self.spec = env_spec(env, max_torque=max_torque)
+        self.tasks: list[Task] = []
+
+    @property
+    def env_id(self) -> str:
+        return self.spec.env_id
+
+    @property
+    def passive(self) -> str:
+        return self.spec.passive
+
+    @property
+    def max_torque(self) -> float:
+        return self.spec.max_torque
+
+    def reset(self, task: Task | dict | Sequence[Task | dict]) -> None:
+        """Start one episode per task (a Task or a list of n Tasks; then ``predict`` takes ``(n, 18)``)."""
+        self.tasks = as_task_list(task)
+
+    def provide_references(self, references: Sequence[Any]) -> None:
+        """Optimal references (:class:`training.common.references.OptimalReference`) of the next ``reset``'s tasks;
+        ignored by default."""
+
+    def step_index(self, obs: np.ndarray) -> np.ndarray:
+        """Control step of each row of ``obs`` (row i an episode of ``tasks[i]``), at most N - 1."""
+        N = np.array([t.N for t in self.tasks], dtype=np.int64)
+        if len(obs) != len(N):
+            raise ValueError(f"reset with {len(N)} tasks but predict got {len(obs)} observations")
+        return np.minimum(step_index(obs, N), N - 1)
+
+    def actions_from_torques(self, u: np.ndarray) -> np.ndarray:
+        """Env actions for torques ``u`` [N m]: ``u / max_torque`` (not clipped)."""
+        return np.asarray(u, dtype=np.float64) / self.max_torque
+
+    def _act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
+        """Policy actions ``(n, 1)`` (before :attr:`action_scale`) for float32 observations ``(n, 18)``."""
+        raise NotImplementedError
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """Actions ``(n, 1)`` float64 in [-1, 1] for observations ``(n, 18)`` (``(1,)`` for ``(18,)``), and None."""
+        o, single = as_batch(obs)
+        a = np.asarray(self._act(o, deterministic), dtype=np.float64).reshape(len(o), 1)
+        if self.action_scale != 1.0:
+            a = self.action_scale * np.clip(a, -1.0, 1.0)
+        a = np.clip(a, -1.0, 1.0)
+        return (a[0] if single else a), None
+
+    def describe(self) -> dict:
+        """JSON-able description (name, kind, settings) for result files."""
+        return {"name": self.name, "env_id": self.env_id}

@@ -1,0 +1,233 @@
+"""Command lines built from config dataclasses: one flag per field, its docstring the help, its default the default.
+
+```python
+@dataclass
+class Command:
+    out: str
+    \"\"\"Output directory.\"\"\"
+    seed: int = 0
+    \"\"\"Seed of everything random.\"\"\"
+
+cmd = parse(Command, argv, prog="python -m training.x", description="...", aliases={"seed": ["-s"]})
+```
+
+| field type | flag |
+|------------|------|
+| ``int``, ``float``, ``str`` | ``--name VALUE`` (bad numbers: "must be an integer, got 'x'") |
+| ``Literal["a", "b"]`` | ``--name {a,b}`` |
+| ``bool`` | ``--name`` / ``--no-name`` |
+| ``tuple[int, ...]``, ``list[str]`` | ``--name V [V ...]`` (``metadata={"cli": {"action": "append"}}``: repeated ``--name V``) |
+| a nested dataclass | its fields' flags, flattened (``DAggerConfig.bc.seed`` is ``--seed``) |
+| ``X | None`` | as ``X``, default None |
+| anything else (``dict``, ``Any``) | not on the command line |
+
+A field without a default is a required flag.  Underscores become dashes (``env_id`` -> ``--env-id``);
+``aliases`` adds flags (old names kept working).  Bad input, including a ``ValueError`` of the dataclass's own
+checks, is one line ``error: ...`` on stderr and exit status 2 (:class:`Parser`), before any work starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import math
+import re
+import sys
+import textwrap
+import types
+import typing
+from typing import Any, Callable, Literal, Mapping, Sequence
+
+__all__ = ["Parser", "field_docs", "add_dataclass", "parse", "parse_subcommands", "fail", "Binder"]
+
+
+class Parser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` whose errors are one line ``error: ...`` and exit status 2."""
+
+    def error(self, message: str):  # argparse prints the usage too
+        self.exit(2, f"error: {str(message).splitlines()[0]}\n")
+
+
+def fail(message: Any) -> int:
+    """Print ``error: <first line of message>`` to stderr; return exit status 2."""
+    print(f"error: {str(message).splitlines()[0] if str(message) else type(message).__name__}", file=sys.stderr)
+    return 2
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring of each field of a dataclass (the string literal after its annotated assignment), with bases'."""
+    out: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        try:
+            tree = ast.parse(textwrap.dedent(inspect.getsource(klass)))
+        except (OSError, TypeError, SyntaxError):
+            continue
+        body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+        for node, nxt in zip(body, body[1:]):
+            if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr)
+                    and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)):
+                out[node.target.id] = inspect.cleandoc(nxt.value.value)
+    return out
+
+
+_ROLE = re.compile(r":[a-z]+:`~?([^`]+)`")
+
+
+def _plain(doc: str) -> str:
+    """Docstring markup to plain help text: ``x`` -> x, :func:`m.f` -> m.f, one line."""
+    text = _ROLE.sub(r"\1", doc).replace("``", "")
+    return " ".join(text.split()).replace("%", "%%")
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+
+
+_CONVERT: dict[Any, Callable[[str], Any]] = {int: _int, float: _float, str: str}
+
+
+def _strip_optional(tp: Any) -> Any:
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if len(args) == 1:
+            return args[0]
+    return tp
+
+
+@dataclasses.dataclass
+class Binder:
+    """Builds the dataclass ``cls`` from parsed arguments (``dests``: field -> argparse dest or nested Binder)."""
+
+    cls: type
+    dests: dict[str, "str | Binder"]
+    converters: dict[str, Callable[[Any], Any]]
+
+    def __call__(self, ns: argparse.Namespace) -> Any:
+        kwargs = {}
+        for name, dest in self.dests.items():
+            if isinstance(dest, Binder):
+                kwargs[name] = dest(ns)
+            else:
+                value = getattr(ns, dest)
+                if value is not None and name in self.converters:
+                    value = self.converters[name](value)
+                kwargs[name] = value
+        return self.cls(**kwargs)
+
+
+def _default_text(value: Any) -> str:
+    if isinstance(value, float) and math.isfinite(value) and value == int(value) and abs(value) >= 1e5:
+        return f"{value:g}"
+    if isinstance(value, (tuple, list)):
+        return " ".join(str(v) for v in value)
+    return str(value)
+
+
+def add_dataclass(parser: argparse.ArgumentParser, cls: type, *, aliases: Mapping[str, Sequence[str]] | None = None,
+                  skip: Sequence[str] = (), defaults: Mapping[str, Any] | None = None, _prefix: str = "") -> Binder:
+    """Add one flag per field of the dataclass ``cls`` (module docstring) to ``parser``; returns its :class:`Binder`.
+
+    ``aliases``: extra flags per field name (nested fields by their own name); ``skip``: fields left at their
+    defaults; ``defaults``: other defaults than the dataclass's (per field name).
+    """
+    aliases = dict(aliases or {})
+    defaults = dict(defaults or {})
+    hints = typing.get_type_hints(cls)
+    docs = field_docs(cls)
+    dests: dict[str, str | Binder] = {}
+    converters: dict[str, Callable[[Any], Any]] = {}
+    for f in dataclasses.fields(cls):
+        if f.name in skip or not f.init:
+            continue
+        tp = _strip_optional(hints[f.name])
+        if dataclasses.is_dataclass(tp):
+            dests[f.name] = add_dataclass(parser, tp, aliases=aliases, skip=skip, defaults=defaults,
+                                          _prefix=f"{_prefix}{f.name}__")
+            continue
+        has_default = f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+        if f.name in defaults:
+            default, has_default = defaults[f.name], True
+        elif f.default is not dataclasses.MISSING:
+            default = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            default = f.default_factory()
+        else:
+            default = None
+        kwargs: dict[str, Any] = {"dest": f"{_prefix}{f.name}", "default": default}
+        origin = typing.get_origin(tp)
+        if tp is bool:
+            kwargs["action"] = argparse.BooleanOptionalAction
+        elif origin is Literal:
+            kwargs["choices"] = list(typing.get_args(tp))
+        elif origin in (tuple, list) and typing.get_args(tp):
+            item = typing.get_args(tp)[0]
+            if item not in _CONVERT:
+                continue
+            kwargs.update(type=_CONVERT[item], nargs="+")
+            if origin is tuple:
+                converters[f.name] = tuple
+        elif tp in _CONVERT:
+            kwargs["type"] = _CONVERT[tp]
+        else:
+            continue  # dicts, Any, ...: not on the command line
+        kwargs.update(f.metadata.get("cli", {}))
+        if kwargs.get("action") == "append":
+            kwargs.pop("nargs", None)
+        doc = _plain(docs.get(f.name, ""))
+        if not has_default:
+            kwargs["required"] = True
+            kwargs["help"] = f"{doc} (required)" if doc else "(required)"
+        elif kwargs.get("action") is argparse.BooleanOptionalAction:
+            kwargs["help"] = f"{doc} (default: {'yes' if default else 'no'})"
+        else:
+            kwargs["help"] = f"{doc} (default: {_default_text(default)})"
+        flags = [f"--{f.name.replace('_', '-')}", *aliases.get(f.name, ())]
+        parser.add_argument(*dict.fromkeys(flags), **kwargs)
+        dests[f.name] = kwargs["dest"]
+    return Binder(cls, dests, converters)
+
+
+def parse(cls: type, argv: Sequence[str] | None, *, prog: str, description: str = "",
+          aliases: Mapping[str, Sequence[str]] | None = None, skip: Sequence[str] = (),
+          defaults: Mapping[str, Any] | None = None, epilog: str | None = None) -> Any:
+    """The dataclass ``cls`` from the command line ``argv`` (None: ``sys.argv[1:]``); bad input exits 2."""
+    parser = Parser(prog=prog, description=description, epilog=epilog,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
+    binder = add_dataclass(parser, cls, aliases=aliases, skip=skip, defaults=defaults)
+    ns = parser.parse_args(None if argv is None else list(argv))
+    try:
+        return binder(ns)
+    except (ValueError, TypeError) as exc:
+        parser.error(str(exc))
+
+
+def parse_subcommands(commands: Mapping[str, tuple[type, str]], argv: Sequence[str] | None, *, prog: str,
+                      description: str = "", aliases: Mapping[str, Sequence[str]] | None = None,
+                      epilog: str | None = None) -> tuple[str, Any]:
+    """``(name, dataclass)`` of the subcommand given: ``commands`` maps a name to ``(its dataclass, its help)``."""
+    parser = Parser(prog=prog, description=description, epilog=epilog,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    binders = {}
+    for name, (cls, help_) in commands.items():
+        p = sub.add_parser(name, help=help_, description=help_)
+        binders[name] = add_dataclass(p, cls, aliases=aliases)
+    ns = parser.parse_args(None if argv is None else list(argv))
+    try:
+        return ns.command, binders[ns.command](ns)
+    except (ValueError, TypeError) as exc:
+        parser.error(str(exc))
