@@ -41,7 +41,7 @@ import rr_env  # noqa: E402,F401
 from expert import Problem, solve  # noqa: E402
 from rr_env.tasks import Task, TaskSampler  # noqa: E402
 from training.datasets import GenerateConfig, generate  # noqa: E402
-from training.experts import ClosedLoopExpert, OpenLoopExpert, TVLQRWeights, linearize_midpoint  # noqa: E402
+from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, TVLQRWeights, linearize_midpoint  # noqa: E402
 
 ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
 
@@ -80,7 +80,7 @@ def _episode(agent, env_id, task, sig_x, sig_a, rng):
         start = Task(x0=tuple(np.array(task.x0) + sig_x * rng.standard_normal(4)), xf=task.xf, T=task.T, N=task.N)
     obs, _ = env.reset(options={"task": start})
     while True:
-        a, _ = agent.predict(obs)
+        a = np.asarray(agent.predict(obs)[0], dtype=np.float32)  # the env's action dtype
         if sig_a:
             a = (a + sig_a * rng.standard_normal(1)).astype(np.float32)
         obs, _, term, trunc, info = env.step(a)
@@ -109,8 +109,8 @@ def bench_closed_loop(args) -> None:
             print("| noise on | sigma | floor | open-loop success | closed-loop success | open 10x tol | closed 10x tol "
               "| open median J/J* | closed median J/J* | re-solves / episode |")
             print("|---|---|---|---|---|---|---|---|---|---|")
-        ol = OpenLoopExpert(env_id)
-        cl = ClosedLoopExpert(env_id)
+        ol = OpenLoopExpertAgent(env_id)
+        cl = ClosedLoopExpertAgent(env_id)
         for mode in ("x0", "actions", "both"):
             for sig in (sigmas if not args.region_only else []):
                 sx = sig if mode in ("x0", "both") else 0.0
@@ -119,14 +119,14 @@ def bench_closed_loop(args) -> None:
                 resolves = 0
                 for ti, (t, s) in enumerate(keep):
                     for name, agent in (("open", ol), ("closed", cl)):
-                        agent.reset(t, solution=s)
+                        agent.reset(t, solutions=[s])
                         rng = np.random.default_rng([ti, int(sig * 1e6), ("x0", "actions", "both").index(mode)])
                         for _ in range(args.reps):
                             ok, ok10, J = _episode(agent, env_id, t, sx, sa, rng)
                             res[name].append((ok, ok10, J / s.cost))
                             if name == "closed":
                                 resolves += cl.resolves
-                                agent.reset(t, solution=s)
+                                agent.reset(t, solutions=[s])
                 o, c = np.array(res["open"]), np.array(res["closed"])
                 fl = f"{floor * sa:.2g}" if sa else "-"
                 print(f"| {mode} | {sig:g} | {fl} | {o[:, 0].mean():.0%} | {c[:, 0].mean():.0%} | {o[:, 1].mean():.0%} | "
@@ -141,15 +141,15 @@ def bench_closed_loop(args) -> None:
         for scale in (0.25, 1.0, 4.0, None):
             w = TVLQRWeights() if scale is None else dataclasses.replace(TVLQRWeights(), angle_scale=0.05 * scale,
                                                                          velocity_scale=0.5 * scale)
-            agent = ClosedLoopExpert(env_id, weights=w, resolve=scale is not None)
+            agent = ClosedLoopExpertAgent(env_id, weights=w, resolve=scale is not None)
             out, resolves, t0 = [], 0, time.perf_counter()
             for ti, (t, s) in enumerate(keep):
-                agent.reset(t, solution=s)
+                agent.reset(t, solutions=[s])
                 rng = np.random.default_rng([ti, 7])
                 for _ in range(args.reps):
                     out.append(_episode(agent, env_id, t, sx, sa, rng))
                     resolves += agent.resolves
-                    agent.reset(t, solution=s)
+                    agent.reset(t, solutions=[s])
             out = np.array([(a, b, J) for a, b, J in out], dtype=float)
             Js = out[:, 2] / np.repeat([s.cost for _, s in keep], args.reps)
             label = "no re-solve (TVLQR only)" if scale is None else f"{0.05 * scale:g} rad, {0.5 * scale:g} rad/s"

@@ -19,7 +19,6 @@ from training.common.agent import Agent
 from training.common.registry import load_agent, register_agent, register_agent_kind
 from training.common.spec import EnvSpec, env_spec
 from training import agents as _agents  # noqa: F401 - registers the built-in agents and the saved kinds
-from training.evaluate import evaluate, evaluate_suite
+from training.evaluate import evaluate_suite  # (not evaluate: that name is the module training.evaluate)
 
-__all__ = ["Agent", "load_agent", "evaluate_suite", "evaluate", "register_agent", "register_agent_kind", "EnvSpec",
-           "env_spec"]
+__all__ = ["Agent", "load_agent", "evaluate_suite", "register_agent", "register_agent_kind", "EnvSpec", "env_spec"]

@@ -8,6 +8,8 @@ from typing import Sequence
 
 import numpy as np
 
+from rr_env.rendering import forward_kinematics
+
 __all__ = ["plot_ratio_distributions", "plot_success_vs_tolerance", "plot_learning_curves", "plot_example"]
 
 _COLORS = {"zero": "0.6", "random": "0.4", "open-loop-expert": "k", "closed-loop-expert": "tab:green",
@@ -103,8 +105,6 @@ def plot_learning_curves(curves: dict[str, dict[int, list[dict]]], path: Path | 
 def plot_example(params, task, x_opt: np.ndarray, u_opt: np.ndarray, runs: dict[str, tuple[np.ndarray, np.ndarray]],
                  path: Path | str, title: str = "") -> Path:
     """One task: the arm at 9 instants (optimal dashed grey, each agent in colour) and the torques over time."""
-    from rr_env.rendering import forward_kinematics
-
     from matplotlib.figure import Figure
 
     names = list(runs)

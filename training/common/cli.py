@@ -50,6 +50,13 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {str(message).splitlines()[0]}\n")
 
 
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """The description as written; help lines wrapped without breaking ids like ``resolving-expert``."""
+
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False, break_long_words=False)
+
+
 def fail(message: Any) -> int:
     """Print ``error: <first line of message>`` to stderr; return exit status 2."""
     print(f"error: {str(message).splitlines()[0] if str(message) else type(message).__name__}", file=sys.stderr)
@@ -130,6 +137,8 @@ class Binder:
 
 
 def _default_text(value: Any) -> str:
+    if isinstance(value, (tuple, list)) and not value:
+        return "none"
     if isinstance(value, float) and math.isfinite(value) and value == int(value) and abs(value) >= 1e5:
         return f"{value:g}"
     if isinstance(value, (tuple, list)):
@@ -184,6 +193,8 @@ def add_dataclass(parser: argparse.ArgumentParser, cls: type, *, aliases: Mappin
             kwargs["type"] = _CONVERT[tp]
         else:
             continue  # dicts, Any, ...: not on the command line
+        if "type" in kwargs:
+            kwargs["metavar"] = f.name.upper()
         kwargs.update(f.metadata.get("cli", {}))
         if kwargs.get("action") == "append":
             kwargs.pop("nargs", None)
@@ -206,7 +217,7 @@ def parse(cls: type, argv: Sequence[str] | None, *, prog: str, description: str 
           defaults: Mapping[str, Any] | None = None, epilog: str | None = None) -> Any:
     """The dataclass ``cls`` from the command line ``argv`` (None: ``sys.argv[1:]``); bad input exits 2."""
     parser = Parser(prog=prog, description=description, epilog=epilog,
-                    formatter_class=argparse.RawDescriptionHelpFormatter)
+                    formatter_class=_HelpFormatter)
     binder = add_dataclass(parser, cls, aliases=aliases, skip=skip, defaults=defaults)
     ns = parser.parse_args(None if argv is None else list(argv))
     try:
@@ -220,11 +231,11 @@ def parse_subcommands(commands: Mapping[str, tuple[type, str]], argv: Sequence[s
                       epilog: str | None = None) -> tuple[str, Any]:
     """``(name, dataclass)`` of the subcommand given: ``commands`` maps a name to ``(its dataclass, its help)``."""
     parser = Parser(prog=prog, description=description, epilog=epilog,
-                    formatter_class=argparse.RawDescriptionHelpFormatter)
+                    formatter_class=_HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     binders = {}
     for name, (cls, help_) in commands.items():
-        p = sub.add_parser(name, help=help_, description=help_)
+        p = sub.add_parser(name, help=help_, description=help_, formatter_class=_HelpFormatter)
         binders[name] = add_dataclass(p, cls, aliases=aliases)
     ns = parser.parse_args(None if argv is None else list(argv))
     try:

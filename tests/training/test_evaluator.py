@@ -1,4 +1,5 @@
-"""The evaluator, the held-out suites and the built-in agents (passive shoulder: fast solves)."""
+"""The evaluator: J against J* task by task, failures never counted as low energy, its command line (passive
+shoulder: fast solves)."""
 
 import json
 import math
@@ -6,12 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from rr_env import Task, TaskSampler
-from training.agents import Agent, ClosedLoopExpertAgent, load_agent
-from training.evaluate import _main as evaluate_main
-from training.evaluate import aggregate, evaluate, evaluate_suite
-from training.suites import (RESERVED_SEEDS, SUITES, check_training_seed, load_suite, optimal_references,
-                             solution_from_reference)
+from rr_env import TaskSampler
+from training import Agent, load_agent
+from training.evaluate import aggregate, evaluate_suite
+from training.evaluate import main as evaluate_main
+from training.experts import ClosedLoopExpertAgent
 
 ENV = "RRPassiveShoulder-v0"
 
@@ -45,8 +45,7 @@ class _Wasteful(Agent):
 
     def _act(self, obs, deterministic):
         a, _ = self.inner.predict(obs)
-        k = np.rint((1 - obs[:, 16]) * 64)
-        return a + np.where(k < 4, 0.004, 0.0)[:, None]
+        return a + np.where(self.step_index(obs) < 4, 0.004, 0.0)[:, None]
 
 
 def test_extra_energy_gives_ratio_above_one():
@@ -90,32 +89,3 @@ def test_cli_on_a_task_file_solves_and_caches_j_star(tmp_path):
     assert len(list(cache.glob("*.npz"))) == 3  # the open-loop agent's u* of the third task is cached too
     assert set(doc["aggregate"]) >= {"n_tasks", "success_rate", "success_rate_3x", "success_rate_10x", "J_ratio",
                                      "J_regret", "scaled_error", "success_vs_tolerance"}
-
-
-def test_suites_are_seeded_held_out_and_optimal():
-    for name, spec in SUITES.items():
-        s = load_suite(name)
-        assert len(s) >= 200 and s.seed in RESERVED_SEEDS and s.env_id == spec.env_id
-        assert len({t.x0 for t in s.tasks}) == len(s)
-    with pytest.raises(ValueError, match="reserved"):
-        check_training_seed(7_000_001)
-    s = load_suite("shoulder-heldout", 3)
-    fresh = optimal_references(list(s.tasks), ENV, cache_dir=None)
-    for a, b in zip(s.references, fresh):
-        assert abs(a.J_star - b.J_star) <= 1e-6 * b.J_star
-        sol = solution_from_reference(a, "shoulder")
-        assert sol.success and abs(sol.cost - a.J_star) <= 1e-6 * a.J_star
-    train = TaskSampler("shoulder").sample_many(200, seed=0)
-    assert not {t.x0 for t in train} & {t.x0 for t in load_suite("shoulder-heldout").tasks}
-
-
-def test_load_agent_errors():
-    with pytest.raises(ValueError, match="needs env_id"):
-        load_agent("zero")
-    with pytest.raises(ValueError, match="neither a built-in"):
-        load_agent("no-such-agent", env_id=ENV)
-    with pytest.raises(ValueError, match="unknown env id"):
-        load_agent("zero", env_id="CartPole-v1")
-    a = load_agent("random", env_id=ENV)
-    act, state = a.predict(np.zeros(18, dtype=np.float32))
-    assert act.shape == (1,) and state is None and -1 <= act[0] <= 1

@@ -1,5 +1,6 @@
-"""training.experts: exact linearisation of the midpoint step, angle unwrapping, open-loop replay, and the
-closed-loop expert recovering from perturbations where the open-loop replay fails."""
+"""training.experts: exact linearisation of the midpoint step, angle unwrapping, open-loop replay, the closed-loop
+expert recovering from perturbations where the open-loop replay fails, the re-solving oracle, and the deprecated
+single-task experts."""
 
 from __future__ import annotations
 
@@ -12,7 +13,9 @@ from expert import Problem, solve
 from rr_env import integrators
 from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler, paper_task
-from training.experts import ClosedLoopExpert, OpenLoopExpert, linearize_midpoint, state_from_obs
+from training.common.references import OptimalReference
+from training.experts import (ClosedLoopExpert, ClosedLoopExpertAgent, OpenLoopExpert, OpenLoopExpertAgent,
+                              ResolvingExpertAgent, linearize_midpoint, state_from_obs)
 
 P = ArmParams()
 
@@ -83,12 +86,12 @@ def _episode(agent, env_id, task, x0_offset=None, action_noise=0.0, seed=0):
 
 def test_open_loop_expert_replays_the_optimum(shoulder):
     task, sol = shoulder
-    agent = OpenLoopExpert("RRPassiveShoulder-v0")
-    agent.reset(task, solution=sol)
+    agent = OpenLoopExpertAgent("RRPassiveShoulder-v0")
+    agent.reset(task, solutions=[sol])
     info = _episode(agent, "RRPassiveShoulder-v0", task)
     assert info["success"] and info["energy"] == pytest.approx(sol.cost, rel=1e-6)
     with pytest.raises(ValueError, match="not a solution of this task"):
-        agent.reset(Task(x0=(0, 0, 0, 0), xf=task.xf, T=task.T, N=task.N), solution=sol)
+        agent.reset(Task(x0=(0, 0, 0, 0), xf=task.xf, T=task.T, N=task.N), solutions=[sol])
 
 
 @pytest.mark.parametrize("which, env_id, offset", [
@@ -98,11 +101,11 @@ def test_open_loop_expert_replays_the_optimum(shoulder):
 def test_closed_loop_recovers_from_a_perturbed_start_where_open_loop_fails(which, env_id, offset, request):
     task, sol = request.getfixturevalue(which)
     off = np.array(offset)
-    ol = OpenLoopExpert(env_id)
-    ol.reset(task, solution=sol)
+    ol = OpenLoopExpertAgent(env_id)
+    ol.reset(task, solutions=[sol])
     assert not _episode(ol, env_id, task, off)["success"]
-    cl = ClosedLoopExpert(env_id)
-    cl.reset(task, solution=sol)
+    cl = ClosedLoopExpertAgent(env_id)
+    cl.reset(task, solutions=[sol])
     info = _episode(cl, env_id, task, off)
     assert info["success"] and info["energy"] < 1.5 * sol.cost
 
@@ -110,19 +113,47 @@ def test_closed_loop_recovers_from_a_perturbed_start_where_open_loop_fails(which
 def test_closed_loop_re_solves_outside_the_trusted_region(shoulder):
     task, sol = shoulder
     off = np.array([0.3, -0.3, 0.5, 0.5])
-    cl = ClosedLoopExpert("RRPassiveShoulder-v0")
-    cl.reset(task, solution=sol)
+    cl = ClosedLoopExpertAgent("RRPassiveShoulder-v0")
+    cl.reset(task, solutions=[sol])
     info = _episode(cl, "RRPassiveShoulder-v0", task, off)
     assert cl.resolves >= 1 and info["success"]
-    no = ClosedLoopExpert("RRPassiveShoulder-v0", resolve=False)
-    no.reset(task, solution=sol)
+    no = ClosedLoopExpertAgent("RRPassiveShoulder-v0", resolve=False)
+    no.reset(task, solutions=[sol])
     _episode(no, "RRPassiveShoulder-v0", task, off)
     assert no.resolves == 0
 
 
-def test_batched_predict_equals_rowwise_and_errors(shoulder):
+def test_a_batch_of_tasks_acts_as_each_task_alone_and_errors(shoulder):
     task, sol = shoulder
-    cl = ClosedLoopExpert("RRPassiveShoulder-v0")
+    env_id = "RRPassiveShoulder-v0"
+    tasks = TaskSampler("shoulder", N=32).sample_many(3, 5)
+    sols = [sol] + [solve(Problem.from_task(t, "shoulder")) for t in tasks[1:]]
+    venv = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
+    obs, _ = venv.reset(options={"tasks": tasks})
+    for k in range(3):
+        obs, *_ = venv.step(np.array([[s.u[k] / 400.0 + 1e-4] for s in sols]))
+    batch = ClosedLoopExpertAgent(env_id)
+    batch.reset(tasks, solutions=sols)
+    actions, state = batch.predict(obs)
+    assert state is None and actions.shape == (3, 1) and actions.dtype == np.float64
+    for i, (t, s) in enumerate(zip(tasks, sols)):
+        alone = ClosedLoopExpertAgent(env_id)
+        alone.reset(t, solutions=[s])
+        single, _ = alone.predict(obs[i])
+        assert single.shape == (1,) and single[0] == actions[i, 0]
+        assert single[0] == np.float32(single[0])  # the expert's actions are float32 values, as always
+    with pytest.raises(ValueError, match="reset with 3 tasks"):
+        batch.predict(obs[:2])
+    with pytest.raises(ValueError, match="shape"):
+        batch.predict(np.zeros((3, 17)))
+    with pytest.raises(ValueError, match="unknown env id"):
+        ClosedLoopExpertAgent("NoSuch-v0")
+
+
+def test_the_deprecated_single_task_experts_still_act_on_rows_of_one_task(shoulder):
+    task, sol = shoulder
+    with pytest.warns(DeprecationWarning, match="ClosedLoopExpertAgent"):
+        cl = ClosedLoopExpert("RRPassiveShoulder-v0")
     with pytest.raises(RuntimeError, match="reset"):
         cl.predict(np.zeros(18, dtype=np.float32))
     cl.reset(task, solution=sol)
@@ -137,18 +168,16 @@ def test_batched_predict_equals_rowwise_and_errors(shoulder):
     for r, a in zip(rows, batch):
         single, _ = cl.predict(r)
         assert single.shape == (1,) and single[0] == a[0]
-    with pytest.raises(ValueError, match="shape"):
-        cl.predict(np.zeros((2, 17)))
-    with pytest.raises(ValueError, match="unknown env id"):
-        ClosedLoopExpert("NoSuch-v0")
+    with pytest.warns(DeprecationWarning, match="OpenLoopExpertAgent"):
+        ol = OpenLoopExpert("RRPassiveShoulder-v0")
+    ol.reset(task, solution=sol)
+    info = _episode(ol, "RRPassiveShoulder-v0", task)
+    assert info["success"] and info["energy"] == pytest.approx(sol.cost, rel=1e-6)
 
 
 def test_resolving_expert_labels_a_state_off_the_plan_with_the_optimum_posed_there(shoulder):
     """The DAgger oracle's action from an off-plan state is the first control of the optimum from that state
     (same function of the state as the demonstrations); the closed-loop expert's TVLQR action is not."""
-    from training.agents import ClosedLoopExpertAgent, ResolvingExpertAgent
-    from training.suites import OptimalReference
-
     task, sol = shoulder
     env_id = "RRPassiveShoulder-v0"
     env = gym.make(env_id)

@@ -1,11 +1,11 @@
-"""A missing optional dependency gets an ImportError naming the extra (issue 6, item 6), not a bare ModuleNotFoundError."""
+"""A missing optional dependency gets an ImportError naming the extra, not a bare ModuleNotFoundError."""
 
 import subprocess
 import sys
 
 import pytest
 
-from training._extras import available, require
+from training.common.extras import available, require
 
 
 def test_require_names_the_extra(monkeypatch):
@@ -31,10 +31,12 @@ def test_training_modules_name_their_extra(module, blocked, extra):
     assert f"part of the '{extra}' extra" in out, out
 
 
-def test_base_packages_import_without_the_extras():
-    code = ("import sys\nfor m in ('torch', 'stable_baselines3', 'minari'): sys.modules[m] = None\n"
+def test_the_base_packages_the_evaluator_and_the_built_in_agents_need_no_extra():
+    code = ("import sys\nfor m in ('torch', 'stable_baselines3', 'minari', 'h5py'): sys.modules[m] = None\n"
             "import rr_env, expert, gymnasium as gym\n"
             "env = gym.make('RRPassiveElbow-v0'); env.reset(seed=0); env.step(env.action_space.sample())\n"
-            "print('ok')")
+            "import training\n"
+            "res = training.evaluate_suite(training.load_agent('zero', env_id='RRPassiveShoulder-v0'), 'shoulder-heldout', 2)\n"
+            "print('ok', res.aggregate['n_tasks'])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert out.stdout.strip().endswith("ok"), out.stderr[-2000:]
+    assert out.stdout.strip().endswith("ok 2"), out.stderr[-2000:]

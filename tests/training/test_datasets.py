@@ -1,5 +1,5 @@
 """training.datasets: generation, Minari round trip, replay, optimality, resume after SIGKILL, determinism,
-error paths, left-out accounting, and the process-pool / Ray runner.
+error paths, left-out accounting, the reader (demonstrations, references, the recorded env spec), and the Ray backend.
 
 Kept small: passive-shoulder tasks (about 0.1 s per cold solve) on N = 16 steps.
 """
@@ -21,15 +21,22 @@ import pytest
 import rr_env  # noqa: F401
 from expert import Problem, solve
 from rr_env.tasks import Task
-from training._parallel import run_tasks
-from training.datasets import GenerateConfig, episode_metadata, generate, load_npz, npz_path
+from training.common.parallel import run_tasks
+from training.datasets.__main__ import main as datasets_main
+from training.datasets import (GenerateConfig, dataset_spec, episode_metadata, generate, load_demonstrations,
+                               load_npz, load_references, npz_path, open_dataset)
 
-ROOT = Path(__file__).resolve().parents[1]
-ENV = "RRPassiveShoulder-v0"
-DID = "rr/passive-shoulder/expert-v1"
-CFG = GenerateConfig(env_id=ENV, episodes=4, seed=3, N=16)
+from small_datasets import SHOULDER as ENV, SHOULDER_DATASET as DID, SMALL as CFG  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
 ARRAY_KEYS = ("observations", "actions", "rewards", "terminations", "truncations", "obs_offsets", "step_offsets",
               "info_energy", "info_final_error", "info_success", "J_star", "task_index", "x0", "xf", "T", "N")
+
+
+def _in_process(capsys, *args: str) -> tuple[int, str]:
+    """``python -m training.datasets ARGS`` run in this process: its exit status and stderr."""
+    code = datasets_main(list(args))
+    return code, capsys.readouterr().err
 
 
 def _cli(*args: str, env: dict | None = None, **kw) -> subprocess.CompletedProcess:
@@ -38,24 +45,12 @@ def _cli(*args: str, env: dict | None = None, **kw) -> subprocess.CompletedProce
 
 
 @pytest.fixture(scope="module")
-def made(tmp_path_factory):
-    out = tmp_path_factory.mktemp("ds")
-    summary = generate(CFG, out, workers=2)
-    return out, summary
+def made(small_dataset):
+    return small_dataset
 
 
 def _load(out: Path):
-    import minari
-
-    old = os.environ.get("MINARI_DATASETS_PATH")
-    os.environ["MINARI_DATASETS_PATH"] = str(out)
-    try:
-        return minari.load_dataset(DID)
-    finally:
-        if old is None:
-            os.environ.pop("MINARI_DATASETS_PATH")
-        else:
-            os.environ["MINARI_DATASETS_PATH"] = old
+    return open_dataset(DID, out)
 
 
 def _same_arrays(a: Path, b: Path) -> None:
@@ -126,13 +121,13 @@ def test_npz_export_matches_minari(made):
     assert z["metadata"]["dataset_id"] == DID and len(z["J_star"]) == 4
 
 
-def test_rerun_of_a_finished_dataset_reports_it_and_other_settings_are_refused(made, tmp_path):
+def test_rerun_of_a_finished_dataset_reports_it_and_other_settings_are_refused(made, tmp_path, capsys):
     out, s = made
     again = generate(CFG, out, workers=1)
     assert again.kept == s.kept and again.new_in_this_run == 0 and again.J_star == s.J_star
     before = sorted(p.relative_to(out) for p in out.rglob("*"))
-    r = _cli("generate", "--env", ENV, "--episodes", "5", "--seed", "3", "--N", "16", "--out", str(out))
-    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "other settings" in r.stderr
+    code, err = _in_process(capsys, "generate", "--env", ENV, "--episodes", "5", "--seed", "3", "--N", "16", "--out", str(out))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "other settings" in err
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
 
 
@@ -143,11 +138,19 @@ def test_rerun_of_a_finished_dataset_reports_it_and_other_settings_are_refused(m
     (["--episodes", "x"], "must be an integer"),
     (["--max-torque", "-1"], "max_torque"),
 ])
-def test_bad_arguments_exit_2_with_one_line_and_touch_nothing(tmp_path, args, text):
+def test_bad_arguments_exit_2_with_one_line_and_touch_nothing(tmp_path, args, text, capsys):
     out = tmp_path / "out"
-    r = _cli("generate", "--out", str(out), *args)
-    assert r.returncode == 2 and text in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    try:
+        code, err = _in_process(capsys, "generate", "--out", str(out), *args)
+    except SystemExit as exc:  # argparse's own errors exit
+        code, err = exc.code, capsys.readouterr().err
+    assert code == 2 and text in err and len(err.strip().splitlines()) == 1, err
     assert not out.exists()
+
+
+def test_the_module_entry_point_gives_no_traceback(tmp_path):
+    r = _cli("generate", "--out", str(tmp_path / "out"), "--episodes", "0")
+    assert r.returncode == 2 and "episodes must be a positive" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 def test_sigkill_mid_run_then_same_command_finishes_without_duplicates(made, tmp_path):
@@ -175,16 +178,31 @@ def test_sigkill_mid_run_then_same_command_finishes_without_duplicates(made, tmp
     _same_arrays(npz_path(out, DID), npz_path(made[0], DID))
 
 
-def test_same_arrays_inline_as_with_a_pool_and_left_out_counted(made, tmp_path):
+def test_same_arrays_inline_as_with_a_pool_and_left_out_counted(made, low_torque_dataset, tmp_path):
     s = generate(CFG, tmp_path / "inline", workers=0)
     _same_arrays(Path(s.npz), npz_path(made[0], DID))
     # A torque limit below some optima: those tasks are left out, counted, and replaced by later tasks.
-    low = GenerateConfig(env_id=ENV, episodes=3, seed=3, N=16, max_torque=1.5)
-    s = generate(low, tmp_path / "low", workers=0)
+    out, s = low_torque_dataset
     assert s.kept == 3 and s.left_out.get("torque_above_max", 0) >= 1
     assert s.tasks_drawn == 3 + sum(s.left_out.values())
-    metas = episode_metadata(_load(tmp_path / "low"))
+    metas = episode_metadata(_load(out))
     assert all(m["max_abs_u"] <= 1.5 for m in metas)
+
+
+def test_the_reader_gives_the_recorded_spec_and_leaves_the_environment_alone(made, monkeypatch):
+    out, _ = made
+    monkeypatch.delenv("MINARI_DATASETS_PATH", raising=False)
+    demos = load_demonstrations(DID, out)
+    assert "MINARI_DATASETS_PATH" not in os.environ
+    assert demos.spec.env_id == ENV and demos.spec.max_torque == 400.0 and demos.spec.N == 16
+    assert len(demos) == 4 * 16 and demos.n_episodes == 4
+    assert dataset_spec(open_dataset(DID, out)) == demos.spec
+    refs = load_references(DID, out)
+    metas = episode_metadata(_load(out))
+    assert [r.J_star for r in refs] == [m["J_star"] for m in metas]
+    assert np.allclose(refs[0].u_star, demos.actions[:16, 0].astype(np.float64) * 400.0)
+    with pytest.raises(ValueError, match="no dataset"):
+        load_demonstrations("rr/passive-shoulder/expert-v9", out)
 
 
 def test_tasks_that_time_out_cost_themselves_and_are_retried_by_the_same_command(made, tmp_path):
@@ -206,29 +224,6 @@ def test_a_failed_solve_is_left_out_with_its_reason():
     rec = make_episode(EpisodeJob(0, task, ENV, 400.0, 0, solver))
     assert not rec["kept"] and rec["reason"] == "solver_failed" and rec["arrays"] is None
     assert rec["meta"]["solver_status"] != 0 and rec["meta"]["task"] == task
-
-
-# ---------------------------------------------------------------------------------------------------------
-# The runner
-# ---------------------------------------------------------------------------------------------------------
-def _job(x):
-    if x == "hang":
-        time.sleep(60)
-    if x == "crash":
-        os._exit(3)
-    if x == "raise":
-        raise ValueError("bad item")
-    return x * 2
-
-
-def test_pool_survives_a_hanging_a_crashing_and_a_raising_item():
-    items = [1, "hang", 2, "crash", 3, "raise", 4]
-    t0 = time.monotonic()
-    got = dict(run_tasks(_job, items, workers=2, timeout=1.5))
-    assert time.monotonic() - t0 < 30
-    assert [got[i].value for i in (0, 2, 4, 6)] == [2, 4, 6, 8]
-    assert got[1].kind == "timeout" and got[3].kind == "crash" and "exit code 3" in got[3].error
-    assert got[5].kind == "exception" and "bad item" in got[5].error
 
 
 def test_ray_backend_gives_the_same_dataset(made, tmp_path):

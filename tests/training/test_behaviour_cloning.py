@@ -1,0 +1,57 @@
+"""Behaviour cloning end to end at tiny size (train, save, load, evaluate), the loss weights of the last steps,
+the mirrored training split."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from training import evaluate_suite, load_agent
+from training.bc import BCConfig, fit_bc, step_weights, train_bc
+from training.experts import expert_demonstrations
+from training.features import mirror_observations
+
+ENV = "RRPassiveShoulder-v0"
+torch.set_num_threads(1)
+
+
+def test_bc_train_save_load_evaluate(tmp_path, shoulder_references):
+    refs = shoulder_references
+    demos = expert_demonstrations(ENV, refs)
+    assert len(demos) == 8 * 64 and demos.n_episodes == 8
+    # the demonstrations are the optimal controls
+    assert np.allclose(demos.actions[:64, 0] * 400.0, refs[0].u_star, rtol=1e-6, atol=1e-5)
+    agent, hist = train_bc(demos, BCConfig(env_id=ENV, hidden=(32, 32), epochs=30, patience=5), tmp_path / "bc")
+    assert hist["val_steps"] > 0 and hist["epochs_run"] <= 30
+    assert min(hist["val_loss"]) == hist["best_val_loss"]
+    loaded = load_agent(tmp_path / "bc", env_id=ENV)
+    obs = demos.obs[:50]
+    assert np.array_equal(agent.predict(obs)[0], loaded.predict(obs)[0])
+    meta = json.loads((tmp_path / "bc" / "agent.json").read_text())
+    assert meta["kind"] == "bc" and meta["feature_kind"] == "terminal"
+    assert json.loads((tmp_path / "bc" / "config.json").read_text())["bc"]["hidden"] == [32, 32]
+    res = evaluate_suite(loaded, "shoulder-heldout", 4)
+    assert res.aggregate["n_tasks"] == 4 and res.agent["kind"] == "bc"
+
+
+def test_step_weights_mark_the_last_steps_of_each_episode(shoulder_references):
+    refs = shoulder_references
+    demos = expert_demonstrations(ENV, refs)
+    w = step_weights(demos.obs, 4, 20.0)
+    per_episode = w[:, 0].reshape(8, 64)
+    assert np.all(per_episode[:, -4:] == 20.0) and np.all(per_episode[:, :-4] == 1.0)
+    assert np.all(step_weights(demos.obs, 4, 1.0) == 1.0)
+    with pytest.raises(ValueError, match="final_steps_weight"):
+        BCConfig(final_steps_weight=0.0)
+
+
+def test_bc_mirror_doubles_the_training_split(shoulder_references):
+    refs = shoulder_references
+    demos = expert_demonstrations(ENV, refs)
+    cfg = dict(env_id=ENV, hidden=(16,), epochs=2, patience=2)
+    _, plain = fit_bc(demos, BCConfig(**cfg, mirror=False))
+    _, mirrored = fit_bc(demos, BCConfig(**cfg, mirror=True))
+    assert mirrored["train_steps"] == 2 * plain["train_steps"] and mirrored["val_steps"] == plain["val_steps"]
+    with pytest.raises(ValueError, match="shape"):
+        mirror_observations(demos.obs[0], demos.actions[:1])

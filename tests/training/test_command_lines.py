@@ -1,0 +1,169 @@
+"""The command lines of training: built from their config dataclasses (help and defaults cannot drift), the flags
+of earlier releases kept, bad input one ``error:`` line with exit status 2 before any work."""
+
+import dataclasses
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from typing import Literal
+
+import pytest
+
+import training.bc as bc
+import training.benchmark.__main__ as benchmark_cli
+import training.dagger as dagger
+import training.evaluate as evaluate_cli
+import training.ppo as ppo
+import training.suites as suites
+from training.bc import BCCommand, BCConfig
+from training.common.cli import field_docs, parse
+from training.dagger import DAggerConfig
+from training.ppo import PPOConfig
+
+ENV = "RRPassiveShoulder-v0"
+
+
+@dataclass
+class _Inner:
+    rate: float = 0.5
+    """Learning rate [1/s] (``rate``, :func:`x.y`)."""
+    widths: tuple[int, ...] = (3, 4)
+    """Layer widths."""
+
+
+@dataclass
+class _Command:
+    out: str
+    """Where to write."""
+    kind: Literal["a", "b"] = "a"
+    """Which kind."""
+    fast: bool = True
+    """Go fast."""
+    count: int | None = None
+    """How many."""
+    inner: _Inner = field(default_factory=_Inner)
+    """Nested settings."""
+    tags: list[str] = field(default_factory=list, metadata={"cli": {"action": "append"}})
+    """Repeatable."""
+
+
+def _fails(main, argv, capsys) -> str:
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(argv))
+    assert exc.value.code == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("error:") and "Traceback" not in err, err
+    return err
+
+
+def test_a_command_line_from_a_dataclass(capsys):
+    assert field_docs(_Command)["fast"] == "Go fast."
+    cmd = parse(_Command, ["--out", "o", "--no-fast", "--rate", "2", "--widths", "7", "8", "9", "--tags", "x",
+                           "--tags", "y", "--k", "b"], prog="p", aliases={"kind": ["--k"]})
+    assert cmd == _Command("o", "b", False, None, _Inner(2.0, (7, 8, 9)), ["x", "y"])
+    assert parse(_Command, ["--out", "o"], prog="p") == _Command("o")
+    with pytest.raises(SystemExit):
+        parse(_Command, ["--help"], prog="p")
+    text = " ".join(capsys.readouterr().out.split())
+    assert "Learning rate [1/s] (rate, x.y). (default: 0.5)" in text and "Where to write. (required)" in text
+    assert "--fast, --no-fast" in text and "(default: 3 4)" in text
+    for argv, what in ((["--count", "x"], "must be an integer, got 'x'"), (["--out", "o", "--kind", "c"], "invalid choice"),
+                       ([], "required: --out"), (["--out", "o", "--rate", "fast"], "must be a number")):
+        err = _fails(lambda a: parse(_Command, a, prog="p"), argv, capsys)
+        assert what in err, err
+
+
+@pytest.mark.parametrize("module, cls, skip", [(bc, BCConfig, ()), (dagger, DAggerConfig, ("bc",)),
+                                               (ppo, PPOConfig, ("overrides",))])
+def test_every_config_field_is_a_flag_with_its_default_in_the_help(module, cls, skip, capsys):
+    with pytest.raises(SystemExit):
+        module.main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for f in dataclasses.fields(cls):
+        if f.name in skip:
+            continue
+        assert f"--{f.name.replace('_', '-')}" in text, f.name
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if not isinstance(default, bool) and default is not None:
+            shown = " ".join(map(str, default)) if isinstance(default, tuple) else str(default)
+            assert f"(default: {shown})" in text or f"(default: {default:g})" in text, (f.name, shown)
+
+
+def test_the_flags_of_earlier_releases_still_parse():
+    cmd = parse(BCCommand, ["--env", ENV, "--dataset", "d", "--out", "o", "--features", "invariant", "--no-mirror",
+                            "--final-steps-weight", "3", "--hidden", "8", "8", "--epochs", "5", "--seed", "2"],
+                prog="p", aliases=bc.BC_ALIASES)
+    assert cmd.bc == BCConfig(env_id=ENV, feature_kind="invariant", mirror=False, final_steps_weight=3.0,
+                              hidden=(8, 8), epochs=5, seed=2)
+    cmd = parse(dagger.DAggerCommand, ["--env", ENV, "--dataset", "d", "--out", "o", "--rounds", "2",
+                                       "--episodes-per-round", "5", "--beta0", "0.3", "--beta-decay", "0.7",
+                                       "--oracle", "closed-loop-expert", "--initial", "dir", "--finetune-epochs", "9",
+                                       "--features", "raw", "--no-mirror", "--seed", "4"],
+                prog="p", aliases=bc.BC_ALIASES)
+    d = cmd.dagger
+    assert (d.rounds, d.episodes_per_round, d.beta0, d.beta_decay, d.oracle, d.initial, d.finetune_epochs) == (
+        2, 5, 0.3, 0.7, "closed-loop-expert", "dir", 9)
+    assert (d.bc.env_id, d.bc.feature_kind, d.bc.mirror, d.bc.seed) == (ENV, "raw", False, 4)
+    cmd = parse(ppo.PPOCommand, ["--env", ENV, "--out", "o", "--timesteps", "100", "--conf-file", "f.yml",
+                                 "--n-envs", "4", "--eval-freq", "10", "--eval-tasks", "3", "--checkpoint-freq", "0",
+                                 "--resume", "--no-progress"], prog="p", aliases=ppo.PPO_ALIASES)
+    p = cmd.ppo
+    assert (p.env_id, p.out, p.total_timesteps, p.hyperparams, p.eval_freq, p.eval_tasks, p.checkpoint_freq,
+            p.resume, p.progress_bar, cmd.n_envs) == (ENV, "o", 100, "f.yml", 10, 3, 0, True, False, 4)
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    def forbidden(*args, **kwargs):
+        raise AssertionError("work started although the input was bad")
+
+    for module, name in ((bc, "train_bc"), (dagger, "train_dagger"), (ppo, "train_ppo"),
+                         (evaluate_cli, "evaluate"), (evaluate_cli, "evaluate_suite"),
+                         (benchmark_cli, "run_benchmark"), (suites, "build_suite")):
+        monkeypatch.setattr(module, name, forbidden)
+
+
+@pytest.mark.parametrize("main, argv, what", [
+    (bc.main, ["--dataset", "d", "--out", "o", "--epochs", "0"], "epochs must be a positive integer"),
+    (bc.main, ["--dataset", "d", "--out", "o", "--seed", "7000001"], "reserved"),
+    (bc.main, ["--dataset", "rr/none/expert-v1", "--out", "o", "--datasets-path", "/nonexistent"], "no dataset"),
+    (bc.main, ["--dataset", "d", "--out", "o", "--activation", "gelu"], "invalid choice"),
+    (dagger.main, ["--dataset", "d", "--out", "o", "--oracle", "nobody"], "invalid choice"),
+    (dagger.main, ["--dataset", "d", "--out", "o", "--beta0", "2"], "beta0"),
+    (ppo.main, ["--timesteps", "many"], "must be an integer"),
+    (evaluate_cli.main, ["--agent", "bogus", "--env", ENV, "--suite", "shoulder-heldout", "--out", "r.json"],
+     "neither a built-in"),
+    (evaluate_cli.main, ["--agent", "zero", "--env", ENV, "--suite", "nope", "--out", "r.json"], "unknown suite"),
+    (evaluate_cli.main, ["--agent", "zero", "--env", ENV, "--suite", "shoulder-heldout", "--n", "0", "--out", "r"],
+     "--n must be a positive"),
+    (evaluate_cli.main, ["--agent", "zero", "--env", ENV, "--suite", "elbow-heldout", "--out", "r.json"],
+     "is for RRPassiveElbow-v0"),
+    (evaluate_cli.main, ["--agent", "zero", "--env", ENV, "--out", "r.json"], "exactly one of --suite and --tasks"),
+    (evaluate_cli.main, ["--agent", "zero", "--env", "CartPole-v1", "--suite", "shoulder-heldout", "--out", "r"],
+     "not an rr_env"),
+    (benchmark_cli.main, ["--config", "nope"], "no benchmark config"),
+    (benchmark_cli.main, ["--set", "colour=1"], "unknown keys"),
+    (benchmark_cli.main, ["--workers", "two"], "must be an integer"),
+    (suites.main, ["build", "--suite", "nope"], "invalid choice"),
+])
+def test_bad_input_is_one_error_line_and_status_2_before_any_work(main, argv, what, no_work, capsys, tmp_path,
+                                                                   monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    err = _fails(main, argv, capsys)
+    assert what in err, err
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_the_evaluate_out_path_is_checked_before_the_run(tmp_path, no_work, capsys):
+    (tmp_path / "file").write_text("x")
+    err = _fails(evaluate_cli.main, ["--agent", "zero", "--env", ENV, "--suite", "shoulder-heldout",
+                                     "--out", str(tmp_path / "file" / "r.json")], capsys)
+    assert "--out" in err and "not a directory" in err
+
+
+@pytest.mark.parametrize("module", ["training.benchmark", "training.datasets"])
+def test_the_package_command_lines_answer_help(module):
+    """(The module command lines' ``main`` run in-process above; these two are packages' ``__main__``.)"""
+    out = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and "usage: python -m " + module in out.stdout, out.stderr[-2000:]

@@ -1,0 +1,47 @@
+"""DAgger end to end at tiny size: aggregated labels of the oracle, starting from a given BC agent."""
+
+import numpy as np
+import pytest
+import torch
+
+from training import evaluate_suite, load_agent
+from training.bc import BCConfig, train_bc
+from training.dagger import DAggerConfig, beta_schedule, train_dagger
+from training.experts import expert_demonstrations
+
+ENV = "RRPassiveShoulder-v0"
+torch.set_num_threads(1)
+
+
+def test_dagger_aggregates_closed_loop_labels(tmp_path, shoulder_references):
+    refs = shoulder_references
+    demos = expert_demonstrations(ENV, refs)
+    cfg = DAggerConfig(bc=BCConfig(env_id=ENV, hidden=(32, 32), epochs=10, patience=3), rounds=2,
+                       episodes_per_round=3, beta0=0.5, beta_decay=0.5, finetune_epochs=3)
+    assert beta_schedule(cfg) == [0.5, 0.25]
+    agent, hist = train_dagger(demos, cfg, refs, tmp_path / "dagger")
+    rounds = hist["rounds"]
+    assert [r["round"] for r in rounds] == [0, 1, 2]
+    assert rounds[1]["samples"] == len(demos) + rounds[1]["new_samples"] and rounds[2]["samples"] > rounds[1]["samples"]
+    assert 0.2 < rounds[1]["expert_step_fraction"] < 0.8
+    # only states inside the closed-loop expert's trusted region are labelled
+    assert 0.0 < rounds[1]["label_fraction"] <= 1.0
+    assert rounds[1]["new_samples"] == round(rounds[1]["label_fraction"] * 3 * 64)
+    loaded = load_agent(tmp_path / "dagger", env_id=ENV)
+    assert loaded.kind == "dagger"
+    assert evaluate_suite(loaded, "shoulder-heldout", 3).aggregate["n_tasks"] == 3
+
+
+def test_dagger_starts_from_a_given_bc_agent(tmp_path, shoulder_references):
+    refs = shoulder_references
+    demos = expert_demonstrations(ENV, refs)
+    bc, _ = train_bc(demos, BCConfig(env_id=ENV, hidden=(16,), epochs=3, patience=3, feature_kind="invariant"),
+                     tmp_path / "bc")
+    cfg = DAggerConfig(bc=BCConfig(env_id=ENV), rounds=0, initial=str(tmp_path / "bc"))
+    agent, hist = train_dagger(demos, cfg, refs, tmp_path / "dagger")
+    assert hist["rounds"][0]["initial"] == str(tmp_path / "bc") and agent.kind == "dagger"
+    assert agent.feature_kind == "invariant"  # the refits keep the initial network's features
+    assert np.array_equal(agent.predict(demos.obs[:20])[0], bc.predict(demos.obs[:20])[0])
+    with pytest.raises(ValueError, match="passive joint elbow vs shoulder"):  # demonstrations of the other arm
+        train_dagger(demos, DAggerConfig(bc=BCConfig(env_id="RRPassiveElbow-v0"), rounds=0,
+                                         initial=str(tmp_path / "bc")), refs)

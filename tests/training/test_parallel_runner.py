@@ -1,0 +1,31 @@
+"""training.common.parallel: the process pool survives items that hang, crash or raise (the Ray backend is tested
+with the datasets, tests/training/test_datasets.py)."""
+
+from __future__ import annotations
+
+import os
+import time
+
+from training.common.parallel import run_tasks
+
+
+def _job(x):
+    if x == "hang":
+        time.sleep(60)
+    if x == "crash":
+        os._exit(3)
+    if x == "raise":
+        raise ValueError("bad item")
+    return x * 2
+
+
+def test_pool_survives_a_hanging_a_crashing_and_a_raising_item():
+    items = [1, "hang", 2, "crash", 3, "raise", 4]
+    t0 = time.monotonic()
+    got = dict(run_tasks(_job, items, workers=2, timeout=1.5))
+    assert time.monotonic() - t0 < 30
+    assert [got[i].value for i in (0, 2, 4, 6)] == [2, 4, 6, 8]
+    assert got[1].kind == "timeout" and got[3].kind == "crash" and "exit code 3" in got[3].error
+    assert got[5].kind == "exception" and "bad item" in got[5].error
+
+
