@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from training.common.extras import require
 
-require("torch", "stable_baselines3", by="training.ppo")
+require("torch", "stable_baselines3", "yaml", by="training.ppo")
 
 import json  # noqa: E402
 import math  # noqa: E402

@@ -14,7 +14,7 @@
 
 from training.common.extras import require
 
-require("torch", "stable_baselines3", "minari", by="training.benchmark")
+require("torch", "stable_baselines3", "yaml", "minari", by="training.benchmark")
 
 from training.benchmark.config import BASELINES, LEARNED, BenchmarkConfig, load_config  # noqa: E402
 from training.benchmark.jobs import Job, make_jobs, run_job  # noqa: E402

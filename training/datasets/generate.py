@@ -22,7 +22,7 @@ Dataset ids: ``rr/passive-elbow/expert-v1`` and ``rr/passive-shoulder/expert-v1`
    ``episodes`` kept tasks in stream order, and ``left_out`` counts the tasks before the last of them that were
    left out, by reason (:mod:`training.datasets.episodes`).
 2. Each task is solved by a **cold default** ``expert.solve`` (16 starts, no warm start), so every stored J*
-   is by construction what a cold default solve gives (the issue's "optimal means optimal"; warm-start
+   is by construction what a cold default solve gives ("optimal means optimal"; warm-start
    chains drift to worse local optima on the passive elbow).  Its torques, as float32 actions
    ``u / max_torque``, are replayed through ``gym.make(env_id, max_torque=...)``; the episode's arrays are the
    env's, never the solver's.
