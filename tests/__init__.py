@@ -1,1 +1,1 @@
-"""The tests, one folder per package (tests/rr_env/, tests/expert/; the training tests at the top level for now)."""
+"""The tests, one folder per package (tests/rr_env/, tests/expert/, tests/training/)."""

@@ -9,7 +9,6 @@ from tools.import_structure import scan
 
 ROOT = Path(__file__).resolve().parents[1]
 STRUCTURE = scan(ROOT)
-TRAINING = pytest.mark.xfail(reason="training restructure in progress", strict=False)
 
 EXPERT_LAYERS = {
     # core: imports nothing above it
@@ -28,17 +27,17 @@ EXPERT_LAYERS = {
 """Layer of every expert module (expert/__init__.py documents them): a module imports only lower or equal layers."""
 
 
-@pytest.mark.parametrize("package", ["rr_env", "expert", pytest.param("training", marks=TRAINING)])
+@pytest.mark.parametrize("package", ["rr_env", "expert", "training"])
 def test_no_import_cycles(package):
     assert STRUCTURE.of(package).cycles() == []
 
 
-@pytest.mark.parametrize("package", ["rr_env", "expert", pytest.param("training", marks=TRAINING)])
+@pytest.mark.parametrize("package", ["rr_env", "expert", "training"])
 def test_no_private_names_imported_across_packages(package):
     assert [str(i) for i in STRUCTURE.of(package).private()] == []
 
 
-@pytest.mark.parametrize("package", ["rr_env", "expert", pytest.param("training", marks=TRAINING)])
+@pytest.mark.parametrize("package", ["rr_env", "expert", "training"])
 def test_no_issue_numbered_names(package):
     assert list(STRUCTURE.of(package).issue_names) == []
 
@@ -53,7 +52,6 @@ def test_rr_env_and_expert_import_their_modules_at_module_level():
     assert [str(i) for i in STRUCTURE.of("rr_env", "expert").function_level()] == []
 
 
-@TRAINING
 def test_few_function_level_imports_in_the_whole_project():
     assert len(STRUCTURE.function_level()) <= 30
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from small_datasets import LOW_TORQUE, SMALL
+from tests.training.small_datasets import LOW_TORQUE, SMALL
 
 from rr_env import TaskSampler
 from training.common.references import optimal_references

@@ -15,6 +15,7 @@ import training.dagger as dagger
 import training.evaluate as evaluate_cli
 import training.ppo as ppo
 import training.suites as suites
+from tests.cli_errors import run_expecting_usage_error
 from training.bc import BCCommand, BCConfig
 from training.common.cli import field_docs, parse
 from training.dagger import DAggerConfig
@@ -48,12 +49,8 @@ class _Command:
 
 
 def _fails(main, argv, capsys) -> str:
-    with pytest.raises(SystemExit) as exc:
-        raise SystemExit(main(argv))
-    assert exc.value.code == 2
-    captured = capsys.readouterr()
-    err = captured.err.strip()
-    assert len(err.splitlines()) == 1 and err.startswith("error:") and "Traceback" not in err, err
+    err = run_expecting_usage_error(main, argv, capsys)
+    assert err.startswith("error:"), err
     return err
 
 

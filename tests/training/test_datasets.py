@@ -26,7 +26,7 @@ from training.datasets.__main__ import main as datasets_main
 from training.datasets import (GenerateConfig, dataset_spec, episode_metadata, generate, load_demonstrations,
                                load_npz, load_references, npz_path, open_dataset)
 
-from small_datasets import SHOULDER as ENV, SHOULDER_DATASET as DID, SMALL as CFG  # noqa: E402
+from tests.training.small_datasets import SHOULDER as ENV, SHOULDER_DATASET as DID, SMALL as CFG  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 ARRAY_KEYS = ("observations", "actions", "rewards", "terminations", "truncations", "obs_offsets", "step_offsets",

@@ -13,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from small_datasets import SHOULDER, SHOULDER_DATASET
+from tests.training.small_datasets import SHOULDER, SHOULDER_DATASET
 
 from training import EnvSpec, env_spec, evaluate_suite, load_agent
 from training.bc import BCConfig, main as bc_main, train_bc

@@ -95,6 +95,7 @@ def load_references(dataset_id: str, datasets_path: str | os.PathLike | None = N
     refs = []
     for m, e in zip(metas, ds.iterate_episodes()):
         u = np.asarray(e.actions, dtype=np.float64).reshape(-1) * spec.max_torque
-        refs.append(OptimalReference(Task.from_dict(m["task"]), float(m["J_star"]), u, True, float(np.max(np.abs(u))),
-                                     winding=tuple(m.get("winding", (0, 0)))))
+        # The episode's recorded winding (metadata "winding") is not passed on: the references carry (0, 0), as the
+        # benchmark's numbers were measured (solution_from_reference then solves a winding optimum cold).
+        refs.append(OptimalReference(Task.from_dict(m["task"]), float(m["J_star"]), u, True, float(np.max(np.abs(u)))))
     return refs

@@ -1,0 +1,1 @@
+"""The training tests, mirroring the package (tests/training/test_<behaviour>.py)."""
