@@ -15,10 +15,20 @@ The layers, each importing only the ones below it (as SB3's algorithms import on
 | :mod:`training.common` | the env spec, the observation table, the agent interface and registry, optimal references, rollouts, demonstrations, command lines, atomic writes, the process pool / Ray runner |
 """
 
+import importlib
+
 from training.common.agent import Agent
 from training.common.registry import load_agent, register_agent, register_agent_kind
 from training.common.spec import EnvSpec, env_spec
 from training import agents as _agents  # noqa: F401 - registers the built-in agents and the saved kinds
-from training.evaluate import evaluate_suite  # (not evaluate: that name is the module training.evaluate)
 
 __all__ = ["Agent", "load_agent", "evaluate_suite", "register_agent", "register_agent_kind", "EnvSpec", "env_spec"]
+
+
+def __getattr__(name: str):
+    """``training.evaluate_suite`` (:func:`training.evaluate.evaluate_suite`), looked up on first use: importing the
+    package must not import the modules that run as ``python -m training.evaluate`` / ``training.suites`` (runpy
+    would then execute them twice)."""
+    if name == "evaluate_suite":
+        return importlib.import_module("training.evaluate").evaluate_suite
+    raise AttributeError(f"module 'training' has no attribute {name!r}")

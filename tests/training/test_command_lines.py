@@ -12,6 +12,7 @@ import pytest
 import training.bc as bc
 import training.benchmark.__main__ as benchmark_cli
 import training.dagger as dagger
+import training.datasets.__main__ as datasets_cli
 import training.evaluate as evaluate_cli
 import training.ppo as ppo
 import training.suites as suites
@@ -159,8 +160,22 @@ def test_the_evaluate_out_path_is_checked_before_the_run(tmp_path, no_work, caps
     assert "--out" in err and "not a directory" in err
 
 
-@pytest.mark.parametrize("module", ["training.benchmark", "training.datasets"])
-def test_the_package_command_lines_answer_help(module):
-    """(The module command lines' ``main`` run in-process above; these two are packages' ``__main__``.)"""
-    out = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0 and "usage: python -m " + module in out.stdout, out.stderr[-2000:]
+@pytest.mark.parametrize("main, prog", [(benchmark_cli.main, "training.benchmark"),
+                                        (datasets_cli.main, "training.datasets")])
+def test_the_package_command_lines_answer_help(main, prog, capsys):
+    """The packages' ``__main__`` (``python -m training.datasets`` itself runs in tests/training/test_datasets.py)."""
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0 and "usage: python -m " + prog in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["training.evaluate", "--agent", "zero", "--env", ENV, "--suite", "shoulder-heldout", "--n", "0", "--out", "r"],
+     "--n must be a positive"),
+    (["training.suites", "build", "--suite", "nope"], "invalid choice"),
+])
+def test_the_module_entry_points_print_one_line_and_nothing_else(argv, what, tmp_path):
+    """(runpy would warn on stderr if importing the package imported the module it runs.)"""
+    out = subprocess.run([sys.executable, "-m", *argv], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert out.returncode == 2 and out.stdout == "" and what in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1, out.stderr

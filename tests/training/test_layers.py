@@ -13,8 +13,8 @@ TRAINING = scan(ROOT).of("training")
 LAYERS = [
     ["training.common"],
     ["training.features", "training.suites", "training.datasets", "training.plots"],
-    ["training.experts", "training.evaluate", "training.wrappers"],
-    ["training.agents", "training.bc", "training.ppo"],
+    ["training.experts", "training.agents", "training.evaluate", "training.wrappers"],
+    ["training.bc", "training.ppo"],
     ["training.dagger"],
     ["training.benchmark"],
     ["training", "training._extras", "training._parallel"],
