@@ -8,7 +8,7 @@ import pytest
 import training.bc
 import training.experts
 from training.common import parallel, references, rollout, spec
-from training.datasets import load_demonstrations, load_references
+from training.datasets import load_demonstrations
 from training.experts import expert_demonstrations
 
 REEXPORTS = [

@@ -2,7 +2,6 @@
 shoulder: fast solves)."""
 
 import json
-import math
 
 import numpy as np
 import pytest
