@@ -38,7 +38,7 @@ from torch import nn  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from training.common.agent import Agent  # noqa: E402
-from training.common.cli import fail, parse  # noqa: E402
+from training.common.cli import check_output_dir, fail, parse  # noqa: E402
 from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.deprecation import deprecated_module_getattr  # noqa: E402
 from training.common.observation import TIME_LEFT_FRACTION, steps_left  # noqa: E402
@@ -333,6 +333,7 @@ def main(argv: Iterable[str] | None = None) -> int:
                 description=__doc__.split("\n\n")[0], aliases=BC_ALIASES)
     try:
         check_training_seed(cmd.bc.seed)
+        check_output_dir(cmd.out)
         demos = load_demonstrations(cmd.dataset, cmd.datasets_path)
         agent_spec(cmd.bc, demos)
     except ValueError as exc:

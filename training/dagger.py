@@ -43,7 +43,7 @@ from tqdm import tqdm  # noqa: E402
 
 from rr_env import TaskSampler  # noqa: E402
 from training.bc import BC_ALIASES, BCConfig, MLPAgent, agent_spec, fit_bc  # noqa: E402
-from training.common.cli import fail, parse  # noqa: E402
+from training.common.cli import check_output_dir, fail, parse  # noqa: E402
 from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.references import OptimalReference, optimal_references  # noqa: E402
 from training.common.registry import make_agent  # noqa: E402
@@ -199,6 +199,7 @@ def main(argv: Iterable[str] | None = None) -> int:
                 description=__doc__.split("\n\n")[0], aliases=BC_ALIASES)
     try:
         check_training_seed(cmd.dagger.bc.seed)
+        check_output_dir(cmd.out)
         demos = load_demonstrations(cmd.dataset, cmd.datasets_path)
         agent_spec(cmd.dagger.bc, demos)
         refs = load_references(cmd.dataset, cmd.datasets_path, env_id=cmd.dagger.bc.env_id)

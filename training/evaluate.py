@@ -51,7 +51,7 @@ from tqdm import tqdm
 
 from rr_env import Task
 from training.common.agent import as_task_list
-from training.common.cli import fail, parse
+from training.common.cli import check_output_file, fail, parse
 from training.common.references import DEFAULT_CACHE, OptimalReference, optimal_references
 from training.common.registry import load_agent
 from training.common.rollout import rollout
@@ -290,21 +290,13 @@ class EvaluateCommand:
             raise ValueError(f"--n must be a positive integer, got {self.n}")
 
 
-def _check_out(path: Path) -> None:
-    if path.is_dir():
-        raise ValueError(f"--out {path} is a directory")
-    parent = next((p for p in path.absolute().parents if p.exists()), None)
-    if parent is not None and not parent.is_dir():
-        raise ValueError(f"--out {path}: {parent} is not a directory")
-
-
 def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.evaluate`` (:class:`EvaluateCommand`); bad input: one ``error:`` line, exit status 2."""
     cmd = parse(EvaluateCommand, None if argv is None else list(argv), prog="python -m training.evaluate",
                 description=__doc__.split("\n\n")[0])
     try:  # everything the run needs, checked before it starts
         out = Path(cmd.out)
-        _check_out(out)
+        check_output_file(out)
         extra = {"cache_dir": cmd.cache_dir} if cmd.agent == "open-loop-expert" and cmd.cache_dir else {}
         agent = load_agent(cmd.agent, env_id=cmd.env, **extra)
         spec = env_spec(cmd.env)

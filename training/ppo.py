@@ -53,7 +53,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E
 import rr_env  # noqa: E402,F401 - registers the environments
 from rr_env.sb3 import SB3VecEnvAdapter  # noqa: E402
 from training.common.agent import Agent  # noqa: E402
-from training.common.cli import parse  # noqa: E402
+from training.common.cli import check_output_dir, fail, parse  # noqa: E402
 from training.common.spec import EnvSpec, bare_env_id, env_spec  # noqa: E402
 from training.evaluate import evaluate_suite  # noqa: E402
 from training.features import features  # noqa: E402
@@ -372,8 +372,14 @@ def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.ppo`` (:class:`PPOCommand`); bad input: one ``error:`` line, exit status 2."""
     cmd = parse(PPOCommand, None if argv is None else list(argv), prog="python -m training.ppo",
                 description=__doc__.split("\n\n")[0], aliases=PPO_ALIASES)
-    torch.set_num_threads(1)
     cfg = cmd.ppo
+    try:  # checked before any work
+        check_output_dir(cfg.out)
+        check_training_seed(cfg.seed)
+        load_hyperparams(cfg.hyperparams, bare_env_id(cfg.env_id))
+    except (ValueError, OSError) as exc:
+        return fail(exc)
+    torch.set_num_threads(1)
     if cmd.n_envs is not None:
         cfg.overrides = {**cfg.overrides, "n_envs": cmd.n_envs}
     res = train_ppo(cfg)

@@ -153,11 +153,19 @@ def test_bad_input_is_one_error_line_and_status_2_before_any_work(main, argv, wh
     assert list(tmp_path.iterdir()) == []  # nothing written
 
 
-def test_the_evaluate_out_path_is_checked_before_the_run(tmp_path, no_work, capsys):
-    (tmp_path / "file").write_text("x")
-    err = _fails(evaluate_cli.main, ["--agent", "zero", "--env", ENV, "--suite", "shoulder-heldout",
-                                     "--out", str(tmp_path / "file" / "r.json")], capsys)
-    assert "--out" in err and "not a directory" in err
+@pytest.mark.parametrize("main, argv", [
+    (evaluate_cli.main, ["--agent", "zero", "--env", ENV, "--suite", "shoulder-heldout"]),
+    (bc.main, ["--dataset", "d"]), (dagger.main, ["--dataset", "d"]), (ppo.main, []), (benchmark_cli.main, []),
+])
+def test_an_out_path_under_a_file_is_refused_before_the_run(main, argv, file_in_the_way, no_work, capsys):
+    err = _fails(main, argv + ["--out", str(file_in_the_way / "sub")], capsys)
+    assert "--out" in err and "not a directory" in err, err
+
+
+def test_ppo_checks_its_hyperparameter_file_first(tmp_path, no_work, capsys):
+    err = _fails(ppo.main, ["--out", str(tmp_path / "ppo"), "--conf-file", str(tmp_path / "none.yml")], capsys)
+    assert "none.yml" in err
+    assert not (tmp_path / "ppo").exists()
 
 
 @pytest.mark.parametrize("main, prog", [(benchmark_cli.main, "training.benchmark"),

@@ -13,7 +13,7 @@ from typing import Iterable
 
 from training.benchmark.config import load_config
 from training.benchmark.run import run_benchmark
-from training.common.cli import fail, parse
+from training.common.cli import check_output_dir, fail, parse
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,7 @@ def main(argv: Iterable[str] | None = None) -> int:
     cmd = parse(BenchmarkCommand, None if argv is None else list(argv), prog="python -m training.benchmark",
                 description=BenchmarkCommand.__doc__)
     try:
+        check_output_dir(cmd.out)
         cfg = load_config(cmd.config, cmd.set)
     except ValueError as exc:
         return fail(exc)

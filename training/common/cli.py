@@ -38,9 +38,11 @@ import sys
 import textwrap
 import types
 import typing
+from pathlib import Path
 from typing import Any, Callable, Literal, Mapping, Sequence
 
-__all__ = ["Parser", "field_docs", "add_dataclass", "parse", "parse_subcommands", "fail", "Binder"]
+__all__ = ["Parser", "field_docs", "add_dataclass", "parse", "parse_subcommands", "fail", "Binder",
+           "check_output_dir", "check_output_file"]
 
 
 class Parser(argparse.ArgumentParser):
@@ -61,6 +63,30 @@ def fail(message: Any) -> int:
     """Print ``error: <first line of message>`` to stderr; return exit status 2."""
     print(f"error: {str(message).splitlines()[0] if str(message) else type(message).__name__}", file=sys.stderr)
     return 2
+
+
+def _existing_parent(path: Path) -> Path | None:
+    return next((p for p in path.absolute().parents if p.exists()), None)
+
+
+def check_output_dir(path: str | Path, flag: str = "--out") -> None:
+    """``ValueError`` (naming ``flag``) unless ``path`` is a directory or can be created as one."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{flag} {path} is not a directory")
+    parent = _existing_parent(path)
+    if parent is not None and not parent.is_dir():
+        raise ValueError(f"{flag} {path}: {parent} is not a directory")
+
+
+def check_output_file(path: str | Path, flag: str = "--out") -> None:
+    """``ValueError`` (naming ``flag``) unless ``path`` can be written as a file (its folder created if need be)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{flag} {path} is a directory")
+    parent = _existing_parent(path)
+    if parent is not None and not parent.is_dir():
+        raise ValueError(f"{flag} {path}: {parent} is not a directory")
 
 
 def field_docs(cls: type) -> dict[str, str]:
