@@ -18,12 +18,15 @@ Batched kernels come in two flavours with the same arithmetic: ``*_serial`` (a p
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 
 import numba
 import numpy as np
-from numba import njit, prange
+from llvmlite import ir
+from numba import njit, prange, types
+from numba.extending import intrinsic
 
 __all__ = [
     "OK", "NOT_CONVERGED", "NON_FINITE", "MIDPOINT", "RK4",
@@ -31,7 +34,10 @@ __all__ = [
     "accelerations", "refinement", "midpoint_step", "rk4_step", "advance_state",
     "advance_serial", "advance_parallel", "rollout_serial", "refinement_batch", "use_parallel",
     "wrap_angle",
-    "apply_steps", "observations", "final_errors", "terminals", "rewards", "env_update", "warm_up",
+    "apply_steps", "observations", "final_errors", "terminals", "rewards", "env_update",
+    "bit_generator_entry", "uniform_draws", "sampled_task", "sampled_tasks", "sample_rows", "start_rows",
+    "target_rows", "clip_actions",
+    "warm_up",
 ]
 
 OK = 0
@@ -409,6 +415,147 @@ def env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, 
     for i in range(n):
         success[i] = success[i] and status[i] == OK and not overspeed[i]
     observations(np.arange(n), x, target, k, N, T, obs)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Episode starts (autoresets): the sampler's draws from many generators, its tasks, the rows of new episodes
+# ---------------------------------------------------------------------------------------------------------
+def bit_generator_entry(rng: np.random.Generator) -> tuple[int, int]:
+    """``(address of next_double, address of the state)`` of ``rng``'s bit generator (its ``ctypes`` interface), the
+    entry point :func:`uniform_draws` calls; valid as long as ``rng`` lives."""
+    c = rng.bit_generator.ctypes
+    return ctypes.cast(c.next_double, ctypes.c_void_p).value, c.state_address
+
+
+@intrinsic
+def _next_double(typingctx, fn, state):
+    """``fn(state)`` for the addresses (integers) of a bit generator's ``double next_double(void *state)`` and state."""
+    if not (isinstance(fn, types.Integer) and isinstance(state, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ptr = ir.IntType(8).as_pointer()
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.DoubleType(), [ptr]).as_pointer())
+        return builder.call(f, [builder.inttoptr(args[1], ptr)])
+
+    return types.float64(fn, state), codegen
+
+
+@njit(cache=True, error_model="numpy")  # keeps the GIL: it advances numpy generators
+def uniform_draws(next_double, state, rows, lo, width, out):
+    """``out[j] = lo + width * g.random(len(lo))`` for the generator ``g`` of row ``i = rows[j]``, given by its
+    :func:`bit_generator_entry` ``(next_double[i], state[i])``: ``Generator.random(k)`` fills its result with ``k``
+    calls of ``next_double`` in order, so this draws the same numbers and leaves ``g`` in the same state."""
+    for j in range(rows.shape[0]):
+        i = rows[j]
+        for c in range(lo.shape[0]):
+            out[j, c] = lo[c] + width[c] * _next_double(next_double[i], state[i])
+
+
+@njit(**_JIT)
+def sampled_task(shoulder, d0, d1, d2, d3, d4, d5):
+    """One task of ``TaskSampler`` (its class table) from its uniform numbers ``d0..d5`` (elbow: th1, th2, d1, d2,
+    T and an unused d5; shoulder: th1, th2, w1, w2, d2, T): ``(x0 (4 floats), xf (4 floats, NaN = free), T)``."""
+    if shoulder:
+        return d0, d1, d2, d3, math.nan, d1 + d4, math.nan, 0.0, d5
+    return d0, d1, 0.0, 0.0, d0 + d2, d1 + d3, 0.0, 0.0, d4
+
+
+@njit(**_JIT)
+def sampled_tasks(shoulder, d, x0, xf, T):
+    """:func:`sampled_task` of each row of the stacked ``TaskSampler.draw`` results ``d`` into ``x0`` ``(m, 4)``,
+    ``xf`` ``(m, 4)`` (NaN for the free components) and ``T`` ``(m,)``."""
+    for j in range(d.shape[0]):
+        d5 = d[j, 5] if shoulder else 0.0
+        (x0[j, 0], x0[j, 1], x0[j, 2], x0[j, 3], xf[j, 0], xf[j, 1], xf[j, 2], xf[j, 3],
+         T[j]) = sampled_task(shoulder, d[j, 0], d[j, 1], d[j, 2], d[j, 3], d[j, 4], d5)
+
+
+@njit(cache=True, error_model="numpy")  # keeps the GIL: it advances numpy generators
+def sample_rows(shoulder, next_double, state, rows, lo, width, N, x0, xf, T,
+                x_, xf_, fixed_, wrap_, T_, N_, dt_, k_, energy_, active_):
+    """Start the episodes ``rows[j]`` on new tasks of a ``TaskSampler`` (bounds ``lo``, ``width``, ``N`` steps): each
+    row draws its numbers with its own generator as :func:`uniform_draws` does, :func:`sampled_task` makes them a
+    task (also written to ``x0``, ``xf``, ``T`` row ``j``: the ``Task`` objects are built from these), and the
+    episode starts as in :func:`start_rows` (angles modulo 2 pi).  The observation's target entries are left to
+    :func:`target_rows`."""
+    k = lo.shape[0]
+    for j in range(rows.shape[0]):
+        i = rows[j]
+        f, s = next_double[i], state[i]
+        d0 = lo[0] + width[0] * _next_double(f, s)
+        d1 = lo[1] + width[1] * _next_double(f, s)
+        d2 = lo[2] + width[2] * _next_double(f, s)
+        d3 = lo[3] + width[3] * _next_double(f, s)
+        d4 = lo[4] + width[4] * _next_double(f, s)
+        d5 = lo[5] + width[5] * _next_double(f, s) if k == 6 else 0.0
+        (x0[j, 0], x0[j, 1], x0[j, 2], x0[j, 3], xf[j, 0], xf[j, 1], xf[j, 2], xf[j, 3],
+         T[j]) = sampled_task(shoulder, d0, d1, d2, d3, d4, d5)
+        for c in range(4):
+            x_[i, c] = x0[j, c]
+            v = xf[j, c]
+            fixed_[i, c] = v == v  # not NaN
+            xf_[i, c] = v if v == v else 0.0
+        wrap_[i] = True
+        T_[i] = T[j]
+        N_[i] = N
+        dt_[i] = T[j] / N
+        k_[i] = 0
+        energy_[i] = 0.0
+        active_[i] = True
+
+
+@njit(**_JIT)
+def start_rows(rows, x0, xf, fixed, wrap, T, N, x_, xf_, fixed_, wrap_, T_, N_, dt_, k_, energy_, active_):
+    """Start the episodes ``rows[j]`` (arrays with a trailing ``_``: the episodes' state, see rr_env.core.Episodes)
+    on the tasks ``j``: state ``x0``, target ``xf`` (0.0 where not ``fixed``), ``wrap``, ``T``, ``N``,
+    ``dt = T / N``, step 0, energy 0, active.  The observation's target entries are left to :func:`target_rows`."""
+    for j in range(rows.shape[0]):
+        i = rows[j]
+        for c in range(4):
+            x_[i, c] = x0[j, c]
+            f = fixed[j, c]
+            fixed_[i, c] = f
+            xf_[i, c] = xf[j, c] if f else 0.0
+        wrap_[i] = wrap[j]
+        T_[i] = T[j]
+        N_[i] = N[j]
+        dt_[i] = T[j] / N[j]
+        k_[i] = 0
+        energy_[i] = 0.0
+        active_[i] = True
+
+
+@njit(**_JIT)
+def target_rows(rows, cos, sin, xf, fixed, target):
+    """Observation entries 6-15 of row ``i = rows[j]`` from its target ``xf[i]`` (0.0 where free) and mask
+    ``fixed[i]``, with the cos/sin of its target angles in row ``j`` of ``cos``, ``sin`` ``(m, 2)`` (computed by the
+    caller): cos, sin of each fixed target angle, the target velocities, the mask as 1.0/0.0; 0.0 where free."""
+    for j in range(rows.shape[0]):
+        i = rows[j]
+        for a in range(2):
+            f = fixed[i, a]
+            target[i, 2 * a] = cos[j, a] if f else 0.0
+            target[i, 2 * a + 1] = sin[j, a] if f else 0.0
+            target[i, 4 + a] = xf[i, 2 + a]
+        for c in range(4):
+            target[i, 6 + c] = 1.0 if fixed[i, c] else 0.0
+
+
+@njit(**_JIT)
+def clip_actions(a, out):
+    """``out = a`` (float32 or float64) as float64 clipped to [-1, 1]; returns -1, or the index of the first action
+    that is not finite (``out`` is then incomplete)."""
+    for i in range(a.shape[0]):
+        v = np.float64(a[i])
+        if not math.isfinite(v):
+            return i
+        if v < -1.0:
+            v = -1.0
+        elif v > 1.0:
+            v = 1.0
+        out[i] = v
+    return -1
 
 
 def warm_up(parallel: bool = True) -> None:

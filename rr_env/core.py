@@ -30,11 +30,12 @@ from numbers import Integral, Real
 from typing import Any, Sequence
 
 import numpy as np
+from gymnasium.utils import seeding
 
 from rr_env import _kernels as K
 from rr_env import dynamics, integrators
 from rr_env.params import ArmParams
-from rr_env.tasks import Task
+from rr_env.tasks import Task, TaskSampler
 
 __all__ = [
     "DEFAULT_MAX_TORQUE", "DEFAULT_MAX_SPEED", "DEFAULT_MAX_STEP_ANGLE", "OBS_NAMES", "OBS_SIZE",
@@ -189,6 +190,10 @@ def parse_actions(actions: Any, n: int) -> np.ndarray:
         arr = arr[:, 0]
     elif arr.shape != (n,):
         raise ValueError(f"actions must have shape ({n}, 1) (or ({n},)), got {arr.shape}; nothing was stepped")
+    if arr.dtype in _FAST_ACTION_DTYPES and arr.flags.c_contiguous:  # the hot path: one compiled pass
+        a = np.empty(n)
+        if K.clip_actions(arr, a) < 0:
+            return a
     a = arr.astype(np.float64)
     bad = ~np.isfinite(a)
     if bad.any():
@@ -197,25 +202,88 @@ def parse_actions(actions: Any, n: int) -> np.ndarray:
     return np.clip(a, -1.0, 1.0, out=a)
 
 
+_FAST_ACTION_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
 def target_observation(xf: np.ndarray, fixed: np.ndarray) -> np.ndarray:
     """Observation entries 6-15 ``(n, 10)``: cos/sin of the target angles, the target velocities (0 where free),
     and the mask of fixed components.  ``xf`` may hold anything (e.g. NaN) where ``fixed`` is False."""
     xf = np.where(fixed, xf, 0.0)
     out = np.zeros((len(xf), 10))
-    out[:, 0:4:2] = np.where(fixed[:, :2], np.cos(xf[:, :2]), 0.0)
-    out[:, 1:4:2] = np.where(fixed[:, :2], np.sin(xf[:, :2]), 0.0)
-    out[:, 4:6] = xf[:, 2:]
-    out[:, 6:10] = fixed
+    K.target_rows(np.arange(len(xf)), np.cos(xf[:, :2]), np.sin(xf[:, :2]), xf, np.ascontiguousarray(fixed, dtype=bool),
+                  out)
     return out
 
 
-def _task_unchecked(x0: tuple, xf: tuple, T: float, N: int) -> Task:
-    """A :class:`Task` from values already known valid (drawn by a ``TaskSampler``), skipping the validation
-    (which costs ~20 us, too much for thousands of autoresets per second); equal to ``Task(x0, xf, T, N)``
-    (angles modulo 2 pi, the sampler's tasks)."""
-    task = object.__new__(Task)
-    task.__dict__.update(x0=x0, xf=xf, T=T, N=N, angles="modulo")  # what the frozen dataclass's __init__ stores
-    return task
+def _tasks_unchecked(rows: np.ndarray, x0: np.ndarray, xf: np.ndarray, T: np.ndarray, N: int,
+                     fixed: tuple[bool, ...], out: np.ndarray) -> None:
+    """``out[rows[j]]`` = the :class:`Task` of row ``j`` of values already known valid (drawn by a ``TaskSampler``:
+    ``x0 (m, 4)``, ``xf (m, 4)``, ``T (m,)``, the components ``fixed`` in every row), skipping the validation (which
+    costs ~20 us, too much for thousands of autoresets per second); equal to ``Task(x0, xf, T, N)`` with the free
+    components ``None`` (angles modulo 2 pi, the sampler's tasks)."""
+    free = [j for j in range(4) if not fixed[j]]
+    new = object.__new__
+    for i, a, b, t in zip(rows.tolist(), x0.tolist(), xf.tolist(), T.tolist()):
+        for j in free:
+            b[j] = None
+        task = new(Task)
+        d = task.__dict__  # what the frozen dataclass's __init__ stores
+        d["x0"], d["xf"], d["T"], d["N"], d["angles"] = tuple(a), tuple(b), t, N, "modulo"
+        out[i] = task
+
+
+class Generators:
+    """The numpy Generators of ``n`` rows and their bit generators' C entry points, so that one compiled call
+    (:func:`rr_env._kernels.uniform_draws`) draws from many of them.
+
+    :meth:`draw` returns exactly ``np.stack([sampler.draw(rngs[i]) for i in rows])`` and leaves every generator in
+    the state those calls leave it in: ``Generator.random(k)`` is ``k`` calls of its bit generator's
+    ``next_double``, and the kernel makes those calls.  A missing generator (``None``) is created from fresh
+    entropy when first drawn from, as ``gymnasium.utils.seeding.np_random(None)`` does.  A copy or a pickle holds
+    copies of the generators (same states) with their own entry points.  Not thread-safe (the kernel does not take
+    the generators' locks), like the environments.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.rngs: list[np.random.Generator | None] = [None] * n
+        """The generators (read-only: set them with :meth:`set`)."""
+        self._next_double = np.zeros(n, dtype=np.uint64)
+        self._state = np.zeros(n, dtype=np.uint64)
+        self._unset = n
+
+    def set(self, i: int, rng: np.random.Generator) -> None:
+        """Row ``i`` draws with ``rng`` from now on."""
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng must be a numpy Generator, got {type(rng).__name__}")
+        if self.rngs[i] is None:
+            self._unset -= 1
+        self.rngs[i] = rng
+        self._next_double[i], self._state[i] = K.bit_generator_entry(rng)
+
+    def entry(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The bit generators' entry points ``(next_double, state)`` ``(n,)`` uint64 (all rows, see
+        :func:`rr_env._kernels.bit_generator_entry`), after creating the missing generators of ``rows``."""
+        if self._unset:
+            for i in rows.tolist():
+                if self.rngs[i] is None:
+                    self.set(i, seeding.np_random(None)[0])
+        return self._next_double, self._state
+
+    def draw(self, sampler: TaskSampler, rows: np.ndarray) -> np.ndarray:
+        """``(len(rows), k)``: the stacked ``sampler.draw(rngs[i])`` for the int64 row indices ``rows``."""
+        lo, width = sampler.bounds
+        out = np.empty((len(rows), len(lo)))
+        K.uniform_draws(*self.entry(rows), rows, lo, width, out)
+        return out
+
+    def __getstate__(self) -> dict:
+        return {"rngs": self.rngs}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(len(state["rngs"]))
+        for i, rng in enumerate(state["rngs"]):
+            if rng is not None:
+                self.set(i, rng)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -263,40 +331,54 @@ class Episodes:
         xf = np.array([[0.0 if v is None else v for v in t.xf] for t in tasks], dtype=np.float64).reshape(-1, 4)
         T = np.array([t.T for t in tasks], dtype=np.float64)
         N = np.array([t.N for t in tasks], dtype=np.int64)
-        self._set(idx, x0, xf, fixed, T, N, tasks)
-        self.wrap[idx] = [t.angles == "modulo" for t in tasks]
+        wrap = np.array([t.angles == "modulo" for t in tasks], dtype=bool)
+        idx = np.asarray(idx, dtype=np.int64).reshape(-1)
+        K.start_rows(idx, x0, xf, fixed, wrap, T, N, *self._starts)
+        self._start_targets(idx, xf)
+        for i, t in zip(idx.tolist(), tasks):
+            self.task[i] = t
 
-    def set_sampled(self, idx: np.ndarray, sampler, draws: np.ndarray) -> None:
+    def set_task(self, idx: np.ndarray, task: Task) -> None:
+        """Start the episodes ``idx`` (int64 indices) on the same ``task`` (its arrays built once)."""
+        one = Episodes(1)
+        one.set_tasks([0], [task])
+        m = len(idx)
+        rep = lambda a: np.repeat(a, m, axis=0)  # noqa: E731
+        K.start_rows(idx, rep(one.x), rep(one.xf), rep(one.fixed), rep(one.wrap), rep(one.T), rep(one.N), *self._starts)
+        self._start_targets(idx, rep(one.xf))
+        self.task[idx] = one.task[0]
+
+    def set_sampled(self, idx: np.ndarray, sampler: TaskSampler, draws: np.ndarray) -> None:
         """Start the episodes ``idx`` on the tasks of stacked ``TaskSampler.draw`` results (no Task validation)."""
         x0, xf, T = sampler.task_arrays(draws)
-        if len(T) == 0:
-            return
-        fixed = ~np.isnan(xf)
-        xf = np.where(fixed, xf, 0.0)
-        N = np.full(len(T), sampler.N, dtype=np.int64)
-        free = [j for j in range(4) if not fixed[0, j]]  # the same components for every draw of a sampler
-        targets = xf.tolist()
-        for row in targets:
-            for j in free:
-                row[j] = None
-        tasks = [_task_unchecked(tuple(a), tuple(b), t, sampler.N) for a, b, t in zip(x0.tolist(), targets, T.tolist())]
-        self._set(idx, x0, xf, fixed, T, N, tasks)
-        self.wrap[idx] = True
+        m = len(T)
+        idx = np.asarray(idx, dtype=np.int64).reshape(-1)
+        K.start_rows(idx, x0, xf, ~np.isnan(xf), np.ones(m, dtype=bool), T, np.full(m, sampler.N, dtype=np.int64),
+                     *self._starts)
+        self._start_targets(idx, xf)
+        _tasks_unchecked(idx, x0, xf, T, sampler.N, sampler.fixed, self.task)
 
-    def _set(self, idx, x0, xf, fixed, T, N, tasks) -> None:
-        self.x[idx] = x0
-        self.xf[idx] = xf
-        self.fixed[idx] = fixed
-        self.T[idx] = T
-        self.N[idx] = N
-        self.dt[idx] = T / N
-        self.k[idx] = 0
-        self.energy[idx] = 0.0
-        self.target[idx] = target_observation(xf, fixed)
-        task_col = np.empty(len(tasks), dtype=object)
-        task_col[:] = list(tasks)
-        self.task[idx] = task_col
-        self.active[idx] = True
+    def set_drawn(self, idx: np.ndarray, sampler: TaskSampler, generators: Generators) -> None:
+        """Start the episodes ``idx`` (int64 indices) on tasks of ``sampler`` drawn with their generators: the
+        tasks and generator states of ``set_sampled(idx, sampler, generators.draw(sampler, idx))``, in one compiled
+        pass (:func:`rr_env._kernels.sample_rows`) plus the ``Task`` objects."""
+        m = len(idx)
+        x0, xf, T = np.empty((m, 4)), np.empty((m, 4)), np.empty(m)
+        lo, width = sampler.bounds
+        K.sample_rows(sampler.passive == "shoulder", *generators.entry(idx), idx, lo, width, sampler.N, x0, xf, T,
+                      *self._starts)
+        self._start_targets(idx, xf)
+        _tasks_unchecked(idx, x0, xf, T, sampler.N, sampler.fixed, self.task)
+
+    @property
+    def _starts(self) -> tuple:
+        """The episode arrays :func:`rr_env._kernels.start_rows` and ``sample_rows`` write."""
+        return (self.x, self.xf, self.fixed, self.wrap, self.T, self.N, self.dt, self.k, self.energy, self.active)
+
+    def _start_targets(self, idx: np.ndarray, xf: np.ndarray) -> None:
+        """The target entries of the observations of the rows ``idx`` just started on targets ``xf`` (row ``j``
+        for ``idx[j]``); cos/sin by NumPy, as :func:`target_observation`."""
+        K.target_rows(idx, np.cos(xf[:, :2]), np.sin(xf[:, :2]), self.xf, self.fixed, self.target)
 
 
 # ---------------------------------------------------------------------------------------------------------

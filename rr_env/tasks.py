@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from rr_env import dynamics
+from rr_env import _kernels, dynamics
 from rr_env.params import ArmParams
 
 __all__ = [
@@ -417,8 +417,9 @@ class TaskSampler:
         object.__setattr__(self, "N", check_N(self.N, "TaskSampler.N"))
 
     @cached_property
-    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Lower bounds and widths of the one uniform draw per task (in the order of the class table)."""
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, width)``: lower bounds and widths of the uniform numbers of one task, in the order of the class
+        table (elbow: th1, th2, d1, d2, T; shoulder: th1, th2, w1, w2, d2, T) [rad, rad/s, s]."""
         a_lo, a_hi = self.angle_range
         t_lo, t_hi = self.T_range
         if self.passive == "elbow":
@@ -430,31 +431,32 @@ class TaskSampler:
             lo, hi = (a_lo, a_lo, v_lo, v_lo, -d, t_lo), (a_hi, a_hi, v_hi, v_hi, d, t_hi)
         return np.array(lo), np.array(hi) - np.array(lo)
 
+    @property
+    def fixed(self) -> tuple[bool, bool, bool, bool]:
+        """Which target components the tasks fix (elbow: all four; shoulder: theta2 and dtheta2)."""
+        return (True, True, True, True) if self.passive == "elbow" else (False, True, False, True)
+
     def draw(self, rng: np.random.Generator) -> np.ndarray:
-        """The raw uniform numbers of one task (elbow: th1, th2, d1, d2, T; shoulder: th1, th2, w1, w2, d2, T)."""
-        lo, width = self._bounds
+        """The raw uniform numbers of one task (elbow: th1, th2, d1, d2, T; shoulder: th1, th2, w1, w2, d2, T):
+        ``lo + width * rng.random(k)`` (:attr:`bounds`)."""
+        lo, width = self.bounds
         return lo + width * rng.random(lo.shape[0])
 
     def task_arrays(self, draws: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Batched tasks from stacked :meth:`draw` results ``(n, k)``: ``x0 (n, 4)``, ``xf (n, 4)`` (NaN = free), ``T (n,)``.
 
-        Used by the vector environment to reset many sub-environments without building :class:`Task` objects;
-        row ``i`` equals ``sample`` with the generator that produced ``draws[i]``.
+        Used by the vector environment to reset many sub-environments without validating :class:`Task` objects
+        (one compiled pass, ``rr_env._kernels.sampled_tasks``); row ``i`` equals ``sample`` with the generator that
+        produced ``draws[i]``.
         """
-        d = np.asarray(draws, dtype=np.float64)
+        d = np.ascontiguousarray(draws, dtype=np.float64)
+        k = self.bounds[0].shape[0]
+        if d.ndim != 2 or d.shape[1] != k:
+            raise ValueError(f"draws must have shape (n, {k}) (stacked TaskSampler.draw results), got {d.shape}")
         n = d.shape[0]
-        x0 = np.zeros((n, 4))
-        xf = np.zeros((n, 4))
-        x0[:, 0], x0[:, 1] = d[:, 0], d[:, 1]
-        if self.passive == "elbow":
-            xf[:, 0] = d[:, 0] + d[:, 2]
-            xf[:, 1] = d[:, 1] + d[:, 3]
-        else:
-            x0[:, 2], x0[:, 3] = d[:, 2], d[:, 3]
-            xf[:, 0] = np.nan
-            xf[:, 1] = d[:, 1] + d[:, 4]
-            xf[:, 2] = np.nan
-        return x0, xf, d[:, -1].copy()
+        x0, xf, T = np.empty((n, 4)), np.empty((n, 4)), np.empty(n)
+        _kernels.sampled_tasks(self.passive == "shoulder", d, x0, xf, T)
+        return x0, xf, T
 
     def sample(self, rng: np.random.Generator) -> Task:
         """Draw one task with ``rng`` (see the class docstring for the distribution)."""

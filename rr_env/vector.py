@@ -133,7 +133,7 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         self.action_space = batch_space(self.single_action_space, n)
         self.single_observation_space = observation_space()
         self.observation_space = batch_space(self.single_observation_space, n)
-        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._generators = core.Generators(n)
         self._ep = core.Episodes(n)
         self._needs_reset = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)
@@ -156,20 +156,20 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         return self._ep.task[i]
 
     # ----------------------------------------------------------------------------------------------------
-    def _rng(self, i: int) -> np.random.Generator:
-        if self._rngs[i] is None:
-            self._rngs[i], _ = seeding.np_random(None)
-        return self._rngs[i]
+    @property
+    def _rngs(self) -> list[np.random.Generator | None]:
+        """The sub-envs' generators (None until seeded or first used)."""
+        return self._generators.rngs
 
     def _reset_idx(self, idx: np.ndarray, tasks: Sequence[Task] | None = None) -> None:
-        """Reset the sub-envs ``idx`` (int array) with the given tasks, the default task, or the sampler."""
-        if tasks is None and self.default_task is not None:
-            tasks = [self.default_task] * len(idx)
+        """Reset the sub-envs ``idx`` (int64 array) with the given tasks, the default task, or the sampler (drawing
+        with each sub-env's generator: :class:`rr_env.core.Generators`)."""
         if tasks is not None:
             self._ep.set_tasks(idx, tasks)
+        elif self.default_task is not None:
+            self._ep.set_task(idx, self.default_task)
         else:
-            draws = np.stack([self.sampler.draw(self._rng(i)) for i in idx.tolist()])
-            self._ep.set_sampled(idx, self.sampler, draws)
+            self._ep.set_drawn(idx, self.sampler, self._generators)
 
     def _every_step_info(self) -> dict[str, Any]:
         ep = self._ep
@@ -184,7 +184,7 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
                 raise ValueError(f"seed must be an int or a list of num_envs={n} seeds, got {len(seeds)}")
             for i, s in enumerate(seeds):
                 if s is not None:
-                    self._rngs[i], _ = seeding.np_random(int(s))
+                    self._generators.set(i, seeding.np_random(int(s))[0])
             super().reset(seed=seeds[0])
         tasks = None
         if options is not None:
@@ -220,14 +220,12 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         a = core.parse_actions(actions, self.num_envs)
         ep = self._ep
         resetting = self._needs_reset
+        if resetting.any():  # NEXT_STEP: these sub-envs ignore their action and start a new episode now; the step
+            self._reset_idx(np.flatnonzero(resetting))  # leaves them alone and returns their first observation
         np.logical_not(resetting, out=ep.active)
         obs = core.step(self.config, ep, a)
         rewards, terminated = ep.reward.copy(), ep.terminated.copy()
         info: dict[str, Any] = {}
-        if resetting.any():  # NEXT_STEP: these sub-envs ignored their action and start a new episode now
-            idx = np.flatnonzero(resetting)
-            self._reset_idx(idx)
-            core.observation(ep, idx, out=obs)
         if terminated.any():
             fin = self._final_info(terminated)
             if self.autoreset_mode == AutoresetMode.SAME_STEP:
