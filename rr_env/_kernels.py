@@ -139,6 +139,69 @@ def refinement(al: float, be: float, de: float, act: int, th2: float, w1: float,
     return int(math.ceil(r))
 
 
+_ITERATING = -1  # a Newton iteration that has neither converged nor failed
+
+
+@njit(inline="always", **_JIT)
+def midpoint_start(al: float, be: float, de: float, act: int, th2: float, w1: float, w2: float, u: float, dt: float):
+    """The start of :func:`midpoint_step`'s Newton iteration: ``(a, b, tol)``, the explicit half-step predictor of
+    the midpoint velocities and the stopping tolerance ``MIDPOINT_TOL * (1 + max |w|)``."""
+    h = 0.5 * dt
+    acc1, acc2 = accelerations(al, be, de, act, th2 + h * w2, w1, w2, u)
+    return w1 + h * acc1, w2 + h * acc2, MIDPOINT_TOL * (1.0 + max(abs(w1), abs(w2)))
+
+
+@njit(inline="always", **_JIT)
+def midpoint_iteration(al: float, be: float, de: float, act: int, th2: float, w1: float, w2: float, u: float,
+                       dt: float, a: float, b: float, last: float, tol: float):
+    """One Newton iteration of :func:`midpoint_step` from the midpoint velocities ``(a, b)`` and the previous step
+    size ``last`` (inf at first): ``(a, b, size, state)``, ``state`` :data:`OK` (converged), :data:`NON_FINITE` or
+    -1 (go on)."""
+    h = 0.5 * dt
+    zero = 0.0 * u
+    t1 = u if act == 0 else zero
+    t2 = zero if act == 0 else u
+    th2m = th2 + h * b
+    c = math.cos(th2m)
+    s = math.sin(th2m)
+    b11 = al + 2.0 * be * c
+    b12 = de + be * c
+    da = a - w1  # = dt/2 * accelerations
+    db = b - w2
+    bs = be * s
+    bc = be * c
+    r1 = b11 * da + b12 * db - h * (t1 + bs * (2.0 * a * b + b * b))
+    r2 = b12 * da + de * db - h * (t2 - bs * a * a)
+    j11 = b11 - 2.0 * h * bs * b
+    j12 = b12 - h * bs * (2.0 * da + db) - h * (h * bc * (2.0 * a * b + b * b) + 2.0 * bs * (a + b))
+    j21 = b12 + 2.0 * h * bs * a
+    j22 = de - h * bs * da + h * h * bc * a * a
+    det = j11 * j22 - j12 * j21
+    sa = (j22 * r1 - j12 * r2) / det
+    sb = (j11 * r2 - j21 * r1) / det
+    a = a - sa
+    b = b - sb
+    if not (math.isfinite(sa) and math.isfinite(sb)):
+        return a, b, last, NON_FINITE
+    size = max(abs(sa), abs(sb))
+    theta = size / last
+    if (size <= tol or (theta < 0.5 and last < math.inf and theta / (1.0 - theta) * size <= tol)
+            or (size >= last and size <= 1e3 * tol)):
+        return a, b, size, OK
+    return a, b, size, _ITERATING
+
+
+@njit(inline="always", **_JIT)
+def midpoint_end(th1: float, th2: float, w1: float, w2: float, dt: float, a: float, b: float, status: int):
+    """The end of :func:`midpoint_step` once its iteration stopped with ``status`` at the midpoint velocities
+    ``(a, b)``: ``(th1, th2, w1, w2, status)``, the input state with the status on failure."""
+    if status == OK and not (math.isfinite(a) and math.isfinite(b)):
+        status = NON_FINITE
+    if status != OK:
+        return th1, th2, w1, w2, status
+    return th1 + dt * a, th2 + dt * b, 2.0 * a - w1, 2.0 * b - w2, OK
+
+
 @njit(**_JIT)
 def midpoint_step(al: float, be: float, de: float, act: int, th1: float, th2: float, w1: float, w2: float,
                   u: float, dt: float):
@@ -153,55 +216,19 @@ def midpoint_step(al: float, be: float, de: float, act: int, th1: float, th2: fl
     equations have spurious roots far away when dt * speed is large).  Stopping rule: the step, or the error left
     after it as the contraction rate theta = size / last predicts it (theta / (1 - theta) * size, the rule of
     Hairer & Wanner's implicit Runge-Kutta codes), is below ``MIDPOINT_TOL * (1 + max |w|)``; or the iteration
-    stalled at the round-off floor.  On failure the input state is returned with the status.
+    stalled at the round-off floor.  On failure the input state is returned with the status.  The three parts
+    (:func:`midpoint_start`, :func:`midpoint_iteration`, :func:`midpoint_end`) are also run interleaved for two
+    states by :func:`advance_two`.
     """
-    h = 0.5 * dt
-    zero = 0.0 * u
-    t1 = u if act == 0 else zero
-    t2 = zero if act == 0 else u
-    acc1, acc2 = accelerations(al, be, de, act, th2 + h * w2, w1, w2, u)
-    a = w1 + h * acc1
-    b = w2 + h * acc2
-    scale = 1.0 + max(abs(w1), abs(w2))
-    tol = MIDPOINT_TOL * scale
+    a, b, tol = midpoint_start(al, be, de, act, th2, w1, w2, u, dt)
     last = math.inf
     status = NOT_CONVERGED
     for _ in range(MIDPOINT_MAX_ITER):
-        th2m = th2 + h * b
-        c = math.cos(th2m)
-        s = math.sin(th2m)
-        b11 = al + 2.0 * be * c
-        b12 = de + be * c
-        da = a - w1  # = dt/2 * accelerations
-        db = b - w2
-        bs = be * s
-        bc = be * c
-        r1 = b11 * da + b12 * db - h * (t1 + bs * (2.0 * a * b + b * b))
-        r2 = b12 * da + de * db - h * (t2 - bs * a * a)
-        j11 = b11 - 2.0 * h * bs * b
-        j12 = b12 - h * bs * (2.0 * da + db) - h * (h * bc * (2.0 * a * b + b * b) + 2.0 * bs * (a + b))
-        j21 = b12 + 2.0 * h * bs * a
-        j22 = de - h * bs * da + h * h * bc * a * a
-        det = j11 * j22 - j12 * j21
-        sa = (j22 * r1 - j12 * r2) / det
-        sb = (j11 * r2 - j21 * r1) / det
-        a = a - sa
-        b = b - sb
-        if not (math.isfinite(sa) and math.isfinite(sb)):
-            status = NON_FINITE
+        a, b, last, state = midpoint_iteration(al, be, de, act, th2, w1, w2, u, dt, a, b, last, tol)
+        if state != _ITERATING:
+            status = state
             break
-        size = max(abs(sa), abs(sb))
-        theta = size / last
-        if (size <= tol or (theta < 0.5 and last < math.inf and theta / (1.0 - theta) * size <= tol)
-                or (size >= last and size <= 1e3 * tol)):
-            status = OK
-            break
-        last = size
-    if status == OK and not (math.isfinite(a) and math.isfinite(b)):
-        status = NON_FINITE
-    if status != OK:
-        return th1, th2, w1, w2, status
-    return th1 + dt * a, th2 + dt * b, 2.0 * a - w1, 2.0 * b - w2, OK
+    return midpoint_end(th1, th2, w1, w2, dt, a, b, status)
 
 
 @njit(**_JIT)
@@ -254,30 +281,107 @@ def advance_state(al: float, be: float, de: float, act: int, method: int, subste
 # ---------------------------------------------------------------------------------------------------------
 # Batches: x (n, 4), u (n,), dt (n,), active (n,) -> out (n, 4), status (n,)
 # (Array-taking helpers are avoided inside the row loops: numba reference-counts every array argument of every
-# call, which would cost more than the step itself; each kernel below is one loop over the rows.)
+# call, which would cost more than the step itself; the row helpers below are inlined into the loops.)
 # ---------------------------------------------------------------------------------------------------------
+@njit(inline="always", **_JIT)
+def _lane_start(al, be, de, act, substeps, max_step_angle, th2, w1, w2, u, dt, y1, y2, y3, y4):
+    """A midpoint "lane": :func:`advance_state` (MIDPOINT) of one state ``(., th2, w1, w2)`` as data, advanced by
+    :func:`_lane_tick` one Newton iteration at a time: ``(y1, y2, y3, y4, h, m, j, a, b, last, tol, iterations,
+    state)`` with ``y`` the current substep's start (here ``y1..y4``, the state) or the result, ``h`` the substep,
+    ``j`` of ``m``, and ``state`` -1 while iterating, else the final status (then ``y`` is meaningless on failure:
+    the caller returns the input state)."""
+    m = refinement(al, be, de, act, th2, w1, w2, u, dt, max_step_angle) * substeps
+    h = dt / m
+    a, b, tol = midpoint_start(al, be, de, act, y2, y3, y4, u, h)
+    return y1, y2, y3, y4, h, m, 0, a, b, math.inf, tol, 0, _ITERATING
+
+
+@njit(inline="always", **_JIT)
+def _lane_tick(al, be, de, act, u, lane):
+    """One Newton iteration of a lane (see :func:`_lane_start`), then, if its substep ended, the substep's end
+    (:func:`midpoint_end`) and the next substep's start, or the lane's end (as :func:`advance_state` ends)."""
+    y1, y2, y3, y4, h, m, j, a, b, last, tol, it, state = lane
+    a, b, last, state = midpoint_iteration(al, be, de, act, y2, y3, y4, u, h, a, b, last, tol)
+    it += 1
+    if state == _ITERATING:
+        if it < MIDPOINT_MAX_ITER:
+            return y1, y2, y3, y4, h, m, j, a, b, last, tol, it, _ITERATING
+        state = NOT_CONVERGED
+    y1, y2, y3, y4, state = midpoint_end(y1, y2, y3, y4, h, a, b, state)
+    if state == OK:
+        j += 1
+        if j < m:
+            a, b, tol = midpoint_start(al, be, de, act, y2, y3, y4, u, h)
+            return y1, y2, y3, y4, h, m, j, a, b, math.inf, tol, 0, _ITERATING
+        if not (math.isfinite(y1) and math.isfinite(y2) and math.isfinite(y3) and math.isfinite(y4)):
+            state = NON_FINITE
+    return y1, y2, y3, y4, h, m, j, a, b, last, tol, it, state
+
+
+@njit(inline="always", **_JIT)
+def _advance_two(al, be, de, act, substeps, max_step_angle, x, u, dt, out, status, i, k):
+    """:func:`advance_state` (MIDPOINT) of the rows ``i`` and ``k``, their Newton iterations interleaved: two
+    independent chains of dependent arithmetic keep the core busier than one, and each row runs exactly the
+    arithmetic of advance_state (same results)."""
+    ui, uk = u[i], u[k]
+    p = _lane_start(al, be, de, act, substeps, max_step_angle, x[i, 1], x[i, 2], x[i, 3], ui, dt[i],
+                    x[i, 0], x[i, 1], x[i, 2], x[i, 3])
+    q = _lane_start(al, be, de, act, substeps, max_step_angle, x[k, 1], x[k, 2], x[k, 3], uk, dt[k],
+                    x[k, 0], x[k, 1], x[k, 2], x[k, 3])
+    while p[12] == _ITERATING or q[12] == _ITERATING:
+        if p[12] == _ITERATING:
+            p = _lane_tick(al, be, de, act, ui, p)
+        if q[12] == _ITERATING:
+            q = _lane_tick(al, be, de, act, uk, q)
+    for r, lane in ((i, p), (k, q)):
+        st = lane[12]
+        status[r] = st
+        if st == OK:
+            out[r, 0], out[r, 1], out[r, 2], out[r, 3] = lane[0], lane[1], lane[2], lane[3]
+        else:  # the input state, as advance_state returns on failure
+            out[r, 0], out[r, 1], out[r, 2], out[r, 3] = x[r, 0], x[r, 1], x[r, 2], x[r, 3]
+
+
+@njit(inline="always", **_JIT)
+def _advance_one(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status, i):
+    """:func:`advance_state` of row ``i`` if it is active, else its copy with status OK."""
+    y1, y2, y3, y4, st = x[i, 0], x[i, 1], x[i, 2], x[i, 3], OK
+    if active[i]:
+        y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4,
+                                           u[i], dt[i])
+    out[i, 0], out[i, 1], out[i, 2], out[i, 3] = y1, y2, y3, y4
+    status[i] = st
+
+
 @njit(**_JIT)
 def advance_serial(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status):
-    """:func:`advance_state` for the active rows of ``x`` (the others are copied with status OK)."""
+    """:func:`advance_state` for the active rows of ``x`` (the others are copied with status OK); with the midpoint
+    rule, two active rows at a time (:func:`_advance_two`)."""
+    pending = -1
     for i in range(x.shape[0]):
-        y1, y2, y3, y4, st = x[i, 0], x[i, 1], x[i, 2], x[i, 3], OK
-        if active[i]:
-            y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4,
-                                               u[i], dt[i])
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = y1, y2, y3, y4
-        status[i] = st
+        if method != MIDPOINT or not active[i]:
+            _advance_one(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status, i)
+        elif pending < 0:
+            pending = i
+        else:
+            _advance_two(al, be, de, act, substeps, max_step_angle, x, u, dt, out, status, pending, i)
+            pending = -1
+    if pending >= 0:
+        _advance_one(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status, pending)
 
 
 @njit(parallel=True, **_JIT)
 def advance_parallel(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status):
-    """:func:`advance_serial` with ``prange`` over the rows (same arithmetic, same results)."""
-    for i in prange(x.shape[0]):
-        y1, y2, y3, y4, st = x[i, 0], x[i, 1], x[i, 2], x[i, 3], OK
-        if active[i]:
-            y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4,
-                                               u[i], dt[i])
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = y1, y2, y3, y4
-        status[i] = st
+    """:func:`advance_serial` with ``prange`` over pairs of rows (same arithmetic, same results)."""
+    n = x.shape[0]
+    for p in prange((n + 1) // 2):
+        i, k = 2 * p, 2 * p + 1
+        if method == MIDPOINT and k < n and active[i] and active[k]:
+            _advance_two(al, be, de, act, substeps, max_step_angle, x, u, dt, out, status, i, k)
+        else:
+            _advance_one(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status, i)
+            if k < n:
+                _advance_one(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status, k)
 
 
 @njit(**_JIT)
@@ -401,20 +505,27 @@ def observations(rows, x, target, k, N, T, obs):
 
 @njit(**_JIT)
 def env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, wrap, target, T, N, dt, active,
-               reward, terminated, status, overspeed, success, err, obs):
+               reward, terminated, status, overspeed, success, err, fixed_end, obs):
     """The env step of every active row once the new states ``y`` and their statuses (in ``status``, from
     :func:`advance_serial` / :func:`advance_parallel` or the scipy reference) are known, in place:
     :func:`apply_steps`, :func:`terminals`, :func:`final_errors` (terminated rows), :func:`rewards` for the torques
-    ``u``, success, and :func:`observations` of all rows."""
+    ``u``, success, ``fixed_end`` (the mask ``fixed`` of the terminated rows, False elsewhere), and
+    :func:`observations` of all rows.  Returns the number of terminated rows."""
     n = x.shape[0]
     apply_steps(active, y, status, u, x, k, energy, dt)
     terminals(active, status, x, k, N, max_speed, terminated, overspeed)
     penalty = np.empty(n)
     final_errors(terminated, x, xf, fixed, wrap, tol, err, penalty, success)
     rewards(active, u, dt, terminated, penalty, terminal_penalty, reward)
+    ended = 0
     for i in range(n):
         success[i] = success[i] and status[i] == OK and not overspeed[i]
+        t = terminated[i]
+        ended += t
+        for j in range(4):
+            fixed_end[i, j] = t and fixed[i, j]
     observations(np.arange(n), x, target, k, N, T, obs)
+    return ended
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -472,13 +583,13 @@ def sampled_tasks(shoulder, d, x0, xf, T):
 
 
 @njit(cache=True, error_model="numpy")  # keeps the GIL: it advances numpy generators
-def sample_rows(shoulder, next_double, state, rows, lo, width, N, x0, xf, T,
+def sample_rows(shoulder, next_double, state, rows, lo, width, N, tasks,
                 x_, xf_, fixed_, wrap_, T_, N_, dt_, k_, energy_, active_):
     """Start the episodes ``rows[j]`` on new tasks of a ``TaskSampler`` (bounds ``lo``, ``width``, ``N`` steps): each
     row draws its numbers with its own generator as :func:`uniform_draws` does, :func:`sampled_task` makes them a
-    task (also written to ``x0``, ``xf``, ``T`` row ``j``: the ``Task`` objects are built from these), and the
-    episode starts as in :func:`start_rows` (angles modulo 2 pi).  The observation's target entries are left to
-    :func:`target_rows`."""
+    task, written to ``tasks[j]`` ``(m, 9)``: x0 (4), xf (4, NaN = free), T (the ``Task`` objects are built from
+    these), and the episode starts as in :func:`start_rows` (angles modulo 2 pi).  The observation's target
+    entries are left to :func:`target_rows`."""
     k = lo.shape[0]
     for j in range(rows.shape[0]):
         i = rows[j]
@@ -489,17 +600,17 @@ def sample_rows(shoulder, next_double, state, rows, lo, width, N, x0, xf, T,
         d3 = lo[3] + width[3] * _next_double(f, s)
         d4 = lo[4] + width[4] * _next_double(f, s)
         d5 = lo[5] + width[5] * _next_double(f, s) if k == 6 else 0.0
-        (x0[j, 0], x0[j, 1], x0[j, 2], x0[j, 3], xf[j, 0], xf[j, 1], xf[j, 2], xf[j, 3],
-         T[j]) = sampled_task(shoulder, d0, d1, d2, d3, d4, d5)
+        (tasks[j, 0], tasks[j, 1], tasks[j, 2], tasks[j, 3], tasks[j, 4], tasks[j, 5], tasks[j, 6], tasks[j, 7],
+         tasks[j, 8]) = sampled_task(shoulder, d0, d1, d2, d3, d4, d5)
         for c in range(4):
-            x_[i, c] = x0[j, c]
-            v = xf[j, c]
+            x_[i, c] = tasks[j, c]
+            v = tasks[j, 4 + c]
             fixed_[i, c] = v == v  # not NaN
             xf_[i, c] = v if v == v else 0.0
         wrap_[i] = True
-        T_[i] = T[j]
+        T_[i] = tasks[j, 8]
         N_[i] = N
-        dt_[i] = T[j] / N
+        dt_[i] = tasks[j, 8] / N
         k_[i] = 0
         energy_[i] = 0.0
         active_[i] = True
@@ -584,7 +695,20 @@ def warm_up(parallel: bool = True) -> None:
     state = (x.copy(), k.copy(), np.zeros(1), x.copy(), yes.reshape(1, 1).repeat(4, 1), yes, np.zeros((1, 10)),
              np.ones(1), N, dt, yes)
     outputs = (np.zeros(1), np.zeros(1, dtype=bool), status, np.zeros(1, dtype=bool), np.zeros(1, dtype=bool),
-               np.zeros((1, 4)), obs)
+               np.zeros((1, 4)), np.zeros((1, 4), dtype=bool), obs)
     env_update(50.0, 10.0, tol, out, u, *state, *outputs)
+    rng = np.random.default_rng(0)  # a throwaway generator for the draws
+    f, st = bit_generator_entry(rng)
+    entry, rows = (np.array([f], dtype=np.uint64), np.array([st], dtype=np.uint64)), np.zeros(1, dtype=np.int64)
+    draws, x0, xf, T = np.empty((1, 6)), np.empty((1, 4)), np.empty((1, 4)), np.empty(1)
+    uniform_draws(*entry, rows, np.zeros(6), np.ones(6), draws)
+    sampled_tasks(True, draws, x0, xf, T)
+    ep = (x.copy(), x.copy(), yes.reshape(1, 1).repeat(4, 1), yes.copy(), np.ones(1), N.copy(), dt.copy(), k.copy(),
+          np.zeros(1), yes.copy())
+    sample_rows(True, *entry, rows, np.zeros(6), np.ones(6), 64, np.empty((1, 9)), *ep)
+    start_rows(rows, x0, xf, ep[2], yes, T, N, *ep)
+    target_rows(rows, np.ones((1, 2)), np.zeros((1, 2)), ep[1], ep[2], np.zeros((1, 10)))
+    for dtype in (np.float32, np.float64):
+        clip_actions(np.zeros(1, dtype=dtype), np.empty(1))
     if parallel:
         advance_parallel(*args, x, u, dt, yes, out, status)

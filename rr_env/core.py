@@ -185,15 +185,16 @@ def parse_actions(actions: Any, n: int) -> np.ndarray:
 
     ``ValueError`` (naming the first bad sub-env) for another shape, a non-real dtype, NaN or inf.
     """
+    if (type(actions) is np.ndarray and actions.dtype in _FAST_ACTION_DTYPES and actions.shape in ((n, 1), (n,))
+            and actions.flags.c_contiguous):  # the hot path: one compiled pass
+        a = np.empty(n)
+        if K.clip_actions(actions.reshape(n), a) < 0:
+            return a
     arr = _real_actions(actions, "actions")
     if arr.shape == (n, 1):
         arr = arr[:, 0]
     elif arr.shape != (n,):
         raise ValueError(f"actions must have shape ({n}, 1) (or ({n},)), got {arr.shape}; nothing was stepped")
-    if arr.dtype in _FAST_ACTION_DTYPES and arr.flags.c_contiguous:  # the hot path: one compiled pass
-        a = np.empty(n)
-        if K.clip_actions(arr, a) < 0:
-            return a
     a = arr.astype(np.float64)
     bad = ~np.isfinite(a)
     if bad.any():
@@ -215,21 +216,26 @@ def target_observation(xf: np.ndarray, fixed: np.ndarray) -> np.ndarray:
     return out
 
 
-def _tasks_unchecked(rows: np.ndarray, x0: np.ndarray, xf: np.ndarray, T: np.ndarray, N: int,
-                     fixed: tuple[bool, ...], out: np.ndarray) -> None:
-    """``out[rows[j]]`` = the :class:`Task` of row ``j`` of values already known valid (drawn by a ``TaskSampler``:
-    ``x0 (m, 4)``, ``xf (m, 4)``, ``T (m,)``, the components ``fixed`` in every row), skipping the validation (which
-    costs ~20 us, too much for thousands of autoresets per second); equal to ``Task(x0, xf, T, N)`` with the free
-    components ``None`` (angles modulo 2 pi, the sampler's tasks)."""
-    free = [j for j in range(4) if not fixed[j]]
+def _tasks_unchecked(rows: np.ndarray, tasks: np.ndarray, N: int, fixed: tuple[bool, ...], out: np.ndarray) -> None:
+    """``out[rows[j]]`` = the :class:`Task` of row ``j`` of ``tasks`` ``(m, 9)`` (x0, xf, T) drawn by a
+    ``TaskSampler`` whose tasks fix the components ``fixed`` (its :attr:`~rr_env.tasks.TaskSampler.fixed`: all, or
+    theta2 and dtheta2), skipping the validation (~20 us, too much for thousands of autoresets per second): equal
+    to ``Task(x0, xf, T, N)`` with the free components ``None`` (angles modulo 2 pi, the sampler's tasks)."""
     new = object.__new__
-    for i, a, b, t in zip(rows.tolist(), x0.tolist(), xf.tolist(), T.tolist()):
-        for j in free:
-            b[j] = None
-        task = new(Task)
-        d = task.__dict__  # what the frozen dataclass's __init__ stores
-        d["x0"], d["xf"], d["T"], d["N"], d["angles"] = tuple(a), tuple(b), t, N, "modulo"
-        out[i] = task
+    if fixed == (True, True, True, True):
+        for i, (a, b, c, d, e, f, g, h, t) in zip(rows.tolist(), tasks.tolist()):
+            task = new(Task)
+            v = task.__dict__  # what the frozen dataclass's __init__ stores
+            v["x0"], v["xf"], v["T"], v["N"], v["angles"] = (a, b, c, d), (e, f, g, h), t, N, "modulo"
+            out[i] = task
+    elif fixed == (False, True, False, True):
+        for i, (a, b, c, d, _, f, _, h, t) in zip(rows.tolist(), tasks.tolist()):
+            task = new(Task)
+            v = task.__dict__
+            v["x0"], v["xf"], v["T"], v["N"], v["angles"] = (a, b, c, d), (None, f, None, h), t, N, "modulo"
+            out[i] = task
+    else:
+        raise ValueError(f"no sampler fixes the target components {fixed}")
 
 
 class Generators:
@@ -323,6 +329,10 @@ class Episodes:
         self.overspeed = np.zeros(n, dtype=bool)
         self.success = np.zeros(n, dtype=bool)
         self.error = np.zeros((n, 4))
+        self.fixed_end = np.zeros((n, 4), dtype=bool)
+        """``fixed`` of the rows that terminated (False elsewhere)."""
+        self.ended = 0
+        """The number of rows that terminated."""
 
     def set_tasks(self, idx: np.ndarray | Sequence[int], tasks: Sequence[Task]) -> None:
         """Start the episodes ``idx`` on ``tasks`` (t = 0, zero energy)."""
@@ -356,19 +366,18 @@ class Episodes:
         K.start_rows(idx, x0, xf, ~np.isnan(xf), np.ones(m, dtype=bool), T, np.full(m, sampler.N, dtype=np.int64),
                      *self._starts)
         self._start_targets(idx, xf)
-        _tasks_unchecked(idx, x0, xf, T, sampler.N, sampler.fixed, self.task)
+        _tasks_unchecked(idx, np.column_stack((x0, xf, T)), sampler.N, sampler.fixed, self.task)
 
     def set_drawn(self, idx: np.ndarray, sampler: TaskSampler, generators: Generators) -> None:
         """Start the episodes ``idx`` (int64 indices) on tasks of ``sampler`` drawn with their generators: the
         tasks and generator states of ``set_sampled(idx, sampler, generators.draw(sampler, idx))``, in one compiled
         pass (:func:`rr_env._kernels.sample_rows`) plus the ``Task`` objects."""
-        m = len(idx)
-        x0, xf, T = np.empty((m, 4)), np.empty((m, 4)), np.empty(m)
+        tasks = np.empty((len(idx), 9))
         lo, width = sampler.bounds
-        K.sample_rows(sampler.passive == "shoulder", *generators.entry(idx), idx, lo, width, sampler.N, x0, xf, T,
+        K.sample_rows(sampler.passive == "shoulder", *generators.entry(idx), idx, lo, width, sampler.N, tasks,
                       *self._starts)
-        self._start_targets(idx, xf)
-        _tasks_unchecked(idx, x0, xf, T, sampler.N, sampler.fixed, self.task)
+        self._start_targets(idx, tasks[:, 4:8])
+        _tasks_unchecked(idx, tasks, sampler.N, sampler.fixed, self.task)
 
     @property
     def _starts(self) -> tuple:
@@ -447,8 +456,8 @@ def step(cfg: EnvConfig, ep: Episodes, actions: np.ndarray) -> np.ndarray:
     ``actions``: ``(n,)`` float64 from :func:`parse_action(s)`.  The integrator kernel behind :func:`transition`
     (``prange`` over large batches), then one kernel running those behind :func:`terminal`, :func:`final_error`
     (terminated rows), :func:`reward` and :func:`observation` in sequence.  A failed step keeps the state.  The
-    outputs land in ``ep.reward``, ``ep.terminated``, ``ep.status``, ``ep.overspeed``, ``ep.success`` and
-    ``ep.error`` (zeros for rows that did not terminate).  Inactive rows (``ep.active`` False) are not advanced
+    outputs land in ``ep.reward``, ``ep.terminated``, ``ep.status``, ``ep.overspeed``, ``ep.success``, ``ep.error``
+    and ``ep.fixed_end`` (zeros for rows that did not terminate), and their count in ``ep.ended``.  Inactive rows (``ep.active`` False) are not advanced
     and get zero outputs.
     """
     u = actions * cfg.max_torque
@@ -460,6 +469,7 @@ def step(cfg: EnvConfig, ep: Episodes, actions: np.ndarray) -> np.ndarray:
         kernel = K.advance_parallel if K.use_parallel(ep.n) else K.advance_serial
         kernel(*cfg.integrator_args, ep.x, u, ep.dt, ep.active, y, ep.status)
     obs = np.empty((ep.n, OBS_SIZE), dtype=np.float32)
-    K.env_update(*cfg.episode_args, y, u, ep.x, ep.k, ep.energy, ep.xf, ep.fixed, ep.wrap, ep.target, ep.T,
-                 ep.N, ep.dt, ep.active, ep.reward, ep.terminated, ep.status, ep.overspeed, ep.success, ep.error, obs)
+    ep.ended = K.env_update(*cfg.episode_args, y, u, ep.x, ep.k, ep.energy, ep.xf, ep.fixed, ep.wrap, ep.target, ep.T,
+                            ep.N, ep.dt, ep.active, ep.reward, ep.terminated, ep.status, ep.overspeed, ep.success,
+                            ep.error, ep.fixed_end, obs)
     return obs

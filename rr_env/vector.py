@@ -136,6 +136,7 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         self._generators = core.Generators(n)
         self._ep = core.Episodes(n)
         self._needs_reset = np.zeros(n, dtype=bool)
+        self._resets = 0  # the number of sub-envs in _needs_reset
         self._all = np.ones(n, dtype=bool)
         self._is_reset = False
         self._renderer = None
@@ -199,6 +200,7 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
                 tasks = [coerce_task(t, self.passive, self.params) for t in given]
         self._reset_idx(np.arange(n), tasks)
         self._needs_reset[:] = False
+        self._resets = 0
         self._is_reset = True
         return core.observation(self._ep), self._every_step_info()
 
@@ -208,9 +210,9 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         mask = terminated.copy
         return {
             "final_error": ep.error.copy(), "_final_error": mask(),
-            "fixed": ep.fixed & terminated[:, None], "_fixed": mask(),
+            "fixed": ep.fixed_end.copy(), "_fixed": mask(),
             "success": ep.success.copy(), "_success": mask(),
-            "integration_failed": ep.status != 0, "_integration_failed": mask(),
+            "integration_failed": ep.status.astype(bool), "_integration_failed": mask(),
             "overspeed": ep.overspeed.copy(), "_overspeed": mask(),
         }
 
@@ -220,16 +222,17 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         a = core.parse_actions(actions, self.num_envs)
         ep = self._ep
         resetting = self._needs_reset
-        if resetting.any():  # NEXT_STEP: these sub-envs ignore their action and start a new episode now; the step
-            self._reset_idx(np.flatnonzero(resetting))  # leaves them alone and returns their first observation
+        if self._resets:  # NEXT_STEP: these sub-envs ignore their action and start a new episode now; the step
+            self._reset_idx(resetting.nonzero()[0])  # leaves them alone and returns their first observation
         np.logical_not(resetting, out=ep.active)
         obs = core.step(self.config, ep, a)
         rewards, terminated = ep.reward.copy(), ep.terminated.copy()
         info: dict[str, Any] = {}
-        if terminated.any():
+        self._resets = 0
+        if ep.ended:
             fin = self._final_info(terminated)
             if self.autoreset_mode == AutoresetMode.SAME_STEP:
-                idx = np.flatnonzero(terminated)
+                idx = terminated.nonzero()[0]
                 fin.update({"energy": np.where(terminated, ep.energy, 0.0), "_energy": terminated.copy(),
                             "time": np.where(terminated, ep.k * ep.dt, 0.0), "_time": terminated.copy(),
                             "task": np.where(terminated, ep.task, None), "_task": terminated.copy()})
@@ -242,7 +245,9 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
                 core.observation(ep, idx, out=obs)
             else:
                 info.update(fin)
-        self._needs_reset = terminated if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros_like(terminated)
+                self._resets = ep.ended
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            np.copyto(self._needs_reset, terminated)
         info.update(self._every_step_info())
         return obs, rewards, terminated, np.zeros(self.num_envs, dtype=bool), info
 
