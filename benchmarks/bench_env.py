@@ -2,6 +2,7 @@
 
     python benchmarks/bench_env.py                 # table on stdout
     python benchmarks/bench_env.py --markdown      # the same as a Markdown section (for the README)
+    python benchmarks/bench_env.py --markdown results/bench_env.md   # ... written to a file, with a provenance header
     python benchmarks/bench_env.py --seconds 0.5   # quicker, noisier
     python benchmarks/bench_env.py --threads 1 2   # the vector env on 1 and on 2 numba threads (default)
     python benchmarks/bench_env.py --compile-time  # JIT start-up: empty numba cache, then a cache hit
@@ -12,7 +13,8 @@ Acrobot-v1 TimeLimit) and stepped with pre-drawn random actions, resetting at ep
 ``num_envs`` env-steps per call, once per ``--threads`` setting (``numba.set_num_threads``).  Each figure is the
 best of ``--repeats`` timed runs of about ``--seconds``, alternating with as many Acrobot-v1 runs; each ratio
 divides by the best of those adjacent Acrobot-v1 runs, so a load change during the benchmark (the machine may be
-shared) affects both sides alike.  The Acrobot-v1 row shows its best rate over the whole benchmark.
+shared) affects both sides alike; the ratio of each run to its adjacent Acrobot-v1 run is reported too, as the
+range over the runs (how much the load moved).  The Acrobot-v1 row shows its best rate over the whole benchmark.
 Targets (issue 6): one env at least 2x Acrobot-v1; the vector env at 1024 envs at least 100x Acrobot-v1.
 
 ``--compile-time`` runs two fresh interpreters with ``NUMBA_CACHE_DIR`` set to a new temporary directory: the
@@ -38,6 +40,7 @@ import numba
 import numpy as np
 
 import rr_env  # noqa: F401  (registers the ids)
+from report import header, write
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,8 @@ class Measurement:
     threads: int = 1
     baseline: float = float("nan")
     """Acrobot-v1's steps/s measured interleaved with this figure (the ratio's denominator)."""
+    run_ratios: tuple[float, ...] = ()
+    """The ratio of each timed run to its adjacent Acrobot-v1 run."""
 
 
 class Runner:
@@ -103,13 +108,17 @@ def vector_runner(env_id: str, num_envs: int, seconds: float, seed: int = 0, max
     return Runner(run, num_envs, seconds)
 
 
-def paired(target: Runner, baseline: Runner, repeats: int) -> tuple[float, float]:
-    """Best rates of ``target`` and ``baseline`` over ``repeats`` alternating runs (so both see the same load)."""
+def paired(target: Runner, baseline: Runner, repeats: int) -> tuple[float, float, tuple[float, ...]]:
+    """Best rates of ``target`` and ``baseline`` over ``repeats`` alternating runs (so both see the same load), and
+    the ratio of each target run to the baseline run before it."""
     best_t = best_b = 0.0
+    ratios = []
     for _ in range(repeats):
-        best_b = max(best_b, baseline.rate())
-        best_t = max(best_t, target.rate())
-    return best_t, best_b
+        b = baseline.rate()
+        t = target.rate()
+        best_b, best_t = max(best_b, b), max(best_t, t)
+        ratios.append(t / b)
+    return best_t, best_b, tuple(ratios)
 
 
 def run_benchmark(
@@ -120,29 +129,35 @@ def run_benchmark(
     acrobot = single_runner("Acrobot-v1", seconds)
     out = []
     for env_id in rr_env.ENV_IDS.values():
-        rate, base = paired(single_runner(env_id, seconds, max_torque=max_torque), acrobot, repeats)
-        out.append(Measurement(env_id, 1, rate, baseline=base))
+        rate, base, ratios = paired(single_runner(env_id, seconds, max_torque=max_torque), acrobot, repeats)
+        out.append(Measurement(env_id, 1, rate, baseline=base, run_ratios=ratios))
         for n in sizes:
             for t in threads:
                 numba.set_num_threads(t)
-                rate, base = paired(vector_runner(env_id, n, seconds, max_torque=max_torque), acrobot, repeats)
-                out.append(Measurement(f"{env_id} (vector)", n, rate, t, base))
+                rate, base, ratios = paired(vector_runner(env_id, n, seconds, max_torque=max_torque), acrobot, repeats)
+                out.append(Measurement(f"{env_id} (vector)", n, rate, t, base, ratios))
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     best = max(m.baseline for m in out)
     return [Measurement("Acrobot-v1", 1, best, baseline=best)] + out
 
 
+def _spread(m: Measurement) -> str:
+    return f"{min(m.run_ratios):.1f}-{max(m.run_ratios):.1f}" if m.run_ratios else "-"
+
+
 def format_table(results: list[Measurement], markdown: bool) -> str:
     rows = [(m.name, m.num_envs, "-" if "vector" not in m.name else m.threads, m.env_steps_per_s,
-             1e6 / m.env_steps_per_s, m.env_steps_per_s / m.baseline) for m in results]
+             1e6 / m.env_steps_per_s, m.env_steps_per_s / m.baseline, _spread(m)) for m in results]
     lines = []
     if markdown:
-        lines.append("| environment | num_envs | threads | env-steps/s | us per env-step | x Acrobot-v1 (interleaved) |")
-        lines.append("|---|---:|---:|---:|---:|---:|")
-        lines += [f"| {n} | {k} | {t} | {s:,.0f} | {us:.2f} | {r:.2f} |" for n, k, t, s, us, r in rows]
+        lines.append("| environment | num_envs | threads | env-steps/s | us per env-step | x Acrobot-v1 (interleaved) "
+                     "| range over runs |")
+        lines.append("|---|---:|---:|---:|---:|---:|---:|")
+        lines += [f"| {n} | {k} | {t} | {s:,.0f} | {us:.2f} | {r:.2f} | {sp} |" for n, k, t, s, us, r, sp in rows]
     else:
-        lines.append(f"{'environment':34s} {'num_envs':>8s} {'threads':>7s} {'env-steps/s':>13s} {'us/env-step':>12s} {'x Acrobot':>10s}")
-        lines += [f"{n:34s} {k:8d} {t!s:>7s} {s:13,.0f} {us:12.2f} {r:10.2f}" for n, k, t, s, us, r in rows]
+        lines.append(f"{'environment':34s} {'num_envs':>8s} {'threads':>7s} {'env-steps/s':>13s} {'us/env-step':>12s} "
+                     f"{'x Acrobot':>10s} {'run range':>11s}")
+        lines += [f"{n:34s} {k:8d} {t!s:>7s} {s:13,.0f} {us:12.2f} {r:10.2f} {sp:>11s}" for n, k, t, s, us, r, sp in rows]
     single = min(r[5] for r in rows[1:] if r[1] == 1 and "vector" not in r[0])
     big = max(r[1] for r in rows)
     per_thread = {}
@@ -192,33 +207,42 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seconds", type=float, default=2.0, help="approximate duration of each timed run")
     p.add_argument("--repeats", type=int, default=3, help="timed runs per figure (best is kept)")
-    p.add_argument("--markdown", action="store_true", help="print a Markdown section instead of a plain table")
+    p.add_argument("--markdown", nargs="?", const="-", default=None, metavar="PATH",
+                   help="a Markdown section instead of a plain table: printed, or written to PATH with a provenance "
+                        "header (command, date, commit, machine, versions)")
     p.add_argument("--max-torque", type=float, default=None, help="max_torque of the rr_env envs (default: theirs, 400 N m)")
     p.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="numba thread counts for the vector env")
     p.add_argument("--compile-time", action="store_true", help="also measure the JIT start-up (two fresh processes)")
     args = p.parse_args(argv)
+    markdown = args.markdown is not None
+    sections = []
     if args.compile_time:
         runs = compile_times()
-        if args.markdown:
-            print("#### JIT start-up\n")
-            print("Measured by `python benchmarks/bench_env.py --compile-time --markdown` (two fresh interpreters with "
-                  "`NUMBA_CACHE_DIR` set to a new empty directory).\n")
-        print(format_compile_times(runs) + "\n")
+        intro = ("#### JIT start-up\n\nMeasured by `python benchmarks/bench_env.py --compile-time --markdown` (two fresh "
+                 "interpreters with `NUMBA_CACHE_DIR` set to a new empty directory).\n\n") if markdown else ""
+        sections.append(intro + format_compile_times(runs) + "\n")
     results = run_benchmark(args.seconds, args.repeats, max_torque=args.max_torque, threads=tuple(args.threads))
-    table = format_table(results, args.markdown)
-    if args.markdown:
+    table = format_table(results, markdown)
+    if markdown:
         torque = "default max_torque = 400 N m" if args.max_torque is None else f"max_torque = {args.max_torque:g} N m"
         flag = "" if args.max_torque is None else f" --max-torque {args.max_torque:g}"
-        print(f"#### Speed, random actions, {torque}\n")
-        print(
+        table = (
+            f"#### Speed, random actions, {torque}\n\n"
             f"Measured by `python benchmarks/bench_env.py --markdown{flag}` (Python {platform.python_version()}, "
             f"gymnasium {gym.__version__}, numpy {np.__version__}, numba {numba.__version__} "
             f"(threading layer {numba.config.THREADING_LAYER}), {platform.processor() or platform.machine()}, "
             f"{os.cpu_count()} cores; best of {args.repeats} runs of ~{args.seconds:g} s, each alternating with an "
-            "Acrobot-v1 run, the ratio taken against those). Single envs via `gym.make` with default wrappers and random actions, resetting at episode end; the vector env via "
-            "`gym.make_vec(..., vectorization_mode=\"vector_entry_point\")`.\n"
+            "Acrobot-v1 run, the ratio taken against those, and the range of the runs' own ratios). Single envs via "
+            "`gym.make` with default wrappers and random actions, resetting at episode end; the vector env via "
+            "`gym.make_vec(..., vectorization_mode=\"vector_entry_point\")`.\n\n" + table
         )
-    print(table)
+    sections.append(table)
+    text = "\n".join(sections)
+    if args.markdown not in (None, "-"):
+        command = "python benchmarks/bench_env.py " + " ".join(sys.argv[1:] if argv is None else argv)
+        print(f"wrote {write(args.markdown, header(command) + text)}")
+    else:
+        print(text)
     return 0
 
 

@@ -187,6 +187,7 @@ def test_fused_step_is_the_composition_of_the_pure_functions(passive):
         assert np.array_equal(ep.terminated, term) and np.array_equal(ep.overspeed, over)
         assert np.array_equal(ep.error, np.where(term[:, None], err, 0.0))
         assert np.array_equal(ep.success, term & within & ~over & (status == 0))
+        assert np.array_equal(ep.fixed_end, ep.fixed & term[:, None]) and ep.ended == term.sum()
         assert np.array_equal(ep.reward, np.where(act, core.reward(cfg, a, ep.dt, term, pen), 0.0))
         assert np.array_equal(ep.energy, energy + np.where(act, (a * cfg.max_torque) ** 2 * ep.dt, 0.0))
         assert np.array_equal(obs, core.observation(ep))
@@ -195,3 +196,141 @@ def test_fused_step_is_the_composition_of_the_pure_functions(passive):
     assert partial and not ep.active.any()
     with pytest.raises(ValueError, match="max_torque must be positive"):
         core.EnvConfig(passive, max_torque=-1.0)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The batch kernels' interleaved midpoint lanes, the generators' compiled draws and the episode starts
+# ---------------------------------------------------------------------------------------------------------
+def _advance_rows_one_by_one(args, x, u, dt, active):
+    out, status = np.empty_like(x), np.zeros(len(x), dtype=np.int8)
+    for i in range(len(x)):
+        y1, y2, y3, y4, st = x[i, 0], x[i, 1], x[i, 2], x[i, 3], K.OK
+        if active[i]:
+            y1, y2, y3, y4, st = K.advance_state(*args, *x[i], u[i], dt[i])
+        out[i], status[i] = (y1, y2, y3, y4), st
+    return out, status
+
+
+@pytest.mark.parametrize("method, substeps, max_step_angle", [(K.MIDPOINT, 1, 1.0), (K.MIDPOINT, 2, 0.3),
+                                                              (K.MIDPOINT, 1, 0.0), (K.RK4, 3, 0.0)])
+@pytest.mark.parametrize("passive", ["elbow", "shoulder"])
+def test_batch_kernels_equal_advance_state_row_by_row(passive, method, substeps, max_step_angle):
+    """advance_serial / advance_parallel run two rows' Newton iterations interleaved: bit for bit advance_state of
+    each row, with refined steps (up to MAX_REFINE substeps), failures (absurd speeds, NaN), inactive rows and an
+    odd number of rows."""
+    n = 301
+    x, u = _states(n, 3, speed=40.0)
+    x[::17, 2] = 1e200  # cannot be integrated
+    x[5, 3] = math.nan
+    rng = np.random.default_rng(4)
+    dt = rng.uniform(0.005, 0.2, n)
+    active = rng.random(n) > 0.2
+    args = (ODD.alpha, ODD.beta, ODD.delta, 0 if passive == "elbow" else 1, method, substeps, max_step_angle)
+    ref, ref_status = _advance_rows_one_by_one(args, x, u, dt, active)
+    assert len(set(ref_status.tolist())) > 1 or method == K.RK4
+    for kernel in (K.advance_serial, K.advance_parallel):
+        out, status = np.full_like(x, -7.0), np.full(n, 9, dtype=np.int8)
+        kernel(*args, x, u, dt, active, out, status)
+        assert np.array_equal(out, ref, equal_nan=True) and np.array_equal(status, ref_status)
+    if method == K.MIDPOINT and max_step_angle > 0:
+        assert I.refinement(ODD, passive, x[active & (ref_status == 0)], u[active & (ref_status == 0)], 0.2,
+                            max_step_angle).max() > 1
+
+
+@pytest.mark.parametrize("make", [np.random.PCG64, np.random.Philox, np.random.SFC64, np.random.MT19937])
+def test_uniform_draws_are_the_generators_own(make):
+    """uniform_draws calls each bit generator's own next_double: the numbers of lo + width * g.random(k), in order,
+    and the generators end in the same states as after those calls (any numpy bit generator)."""
+    n, k = 12, 6
+    mine = [np.random.Generator(make(s)) for s in range(n)]
+    theirs = [np.random.Generator(make(s)) for s in range(n)]
+    entry = np.array([K.bit_generator_entry(g) for g in mine], dtype=np.uint64).T.copy()
+    lo, width = np.linspace(-3.0, 1.0, k), np.linspace(0.5, 7.0, k)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        rows = np.flatnonzero(rng.random(n) < 0.5)
+        rows = rng.permutation(rows)  # any order of rows
+        out = np.empty((len(rows), k))
+        K.uniform_draws(entry[0], entry[1], rows, lo, width, out)
+        expected = np.array([lo + width * theirs[i].random(k) for i in rows.tolist()]).reshape(-1, k)
+        assert np.array_equal(out, expected)
+    assert [repr(g.bit_generator.state) for g in mine] == [repr(g.bit_generator.state) for g in theirs]
+
+
+@pytest.mark.parametrize("passive", ["elbow", "shoulder"])
+def test_generators_and_set_drawn_equal_the_samplers_sample(passive):
+    """Episodes.set_drawn (one compiled pass for the draws, the tasks and the episode starts) gives what single envs
+    get from sampler.sample(rng) and Episodes.set_tasks: the same Task objects (fields, vars, hash), the same episode
+    arrays bit for bit (targets' observation entries included), and the generators in the same states."""
+    sampler = TaskSampler(passive, T_range=(0.5, 2.5), N=17)
+    n = 9
+    gens, ep = core.Generators(n), core.Episodes(n)
+    for i in range(n):
+        gens.set(i, np.random.default_rng(100 + i))
+    singles = [np.random.default_rng(100 + i) for i in range(n)]
+    ref = core.Episodes(n)
+    rng = np.random.default_rng(5)
+    for _ in range(6):
+        rows = np.flatnonzero(rng.random(n) < 0.6).astype(np.int64)
+        ep.set_drawn(rows, sampler, gens)
+        tasks = [sampler.sample(singles[i]) for i in rows.tolist()]
+        ref.set_tasks(rows, tasks)
+        for i, t in zip(rows.tolist(), tasks):
+            assert type(ep.task[i]) is Task and ep.task[i] == t and vars(ep.task[i]) == vars(t)
+            assert hash(ep.task[i]) == hash(t) and ep.task[i].angles == "modulo"
+        for name in ("x", "xf", "fixed", "wrap", "T", "N", "dt", "k", "energy", "target", "active"):
+            assert np.array_equal(getattr(ep, name), getattr(ref, name)), name
+    assert [repr(g.bit_generator.state) for g in gens.rngs] == [repr(g.bit_generator.state) for g in singles]
+    # Generators.draw: the stacked sampler.draw of each row's generator
+    rows = np.array([3, 0, 7], dtype=np.int64)
+    d = gens.draw(sampler, rows)
+    assert np.array_equal(d, np.stack([sampler.draw(singles[i]) for i in rows.tolist()]))
+    with pytest.raises(ValueError, match="numpy Generator"):
+        gens.set(0, np.random.PCG64(0))
+
+
+def test_generators_create_missing_ones_and_survive_copies():
+    import copy
+    import pickle
+
+    sampler = TaskSampler("shoulder")
+    gens = core.Generators(4)
+    gens.set(1, np.random.default_rng(1))
+    d = gens.draw(sampler, np.array([0, 1, 2], dtype=np.int64))  # rows 0 and 2 get fresh-entropy generators
+    assert d.shape == (3, 6) and gens.rngs[3] is None and all(g is not None for g in gens.rngs[:3])
+    rows = np.arange(3, dtype=np.int64)
+    for clone in (copy.deepcopy, lambda g: pickle.loads(pickle.dumps(g))):
+        c = clone(gens)
+        assert c.rngs[0] is not gens.rngs[0] and c.rngs[3] is None
+        assert np.array_equal(c.draw(sampler, rows), gens.draw(sampler, rows))  # own generators, same streams
+        assert [repr(g.bit_generator.state) for g in c.rngs[:3]] == [repr(g.bit_generator.state) for g in gens.rngs[:3]]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_parse_actions_hot_path_equals_the_general_one(dtype):
+    rng = np.random.default_rng(0)
+    a = (rng.uniform(-2, 2, (50, 1)) * np.array([1.0] * 49 + [-0.0])[:, None]).astype(dtype)
+    a[3, 0], a[4, 0] = -1.0, 1.0
+    fast = core.parse_actions(a, 50)
+    general = np.clip(a[:, 0].astype(np.float64), -1.0, 1.0)
+    assert fast.dtype == np.float64 and np.array_equal(fast, general)
+    assert np.array_equal(np.signbit(fast), np.signbit(general))  # -0.0 stays -0.0
+    assert np.array_equal(core.parse_actions(a[:, 0].copy(), 50), general)
+    assert np.array_equal(core.parse_actions(np.asfortranarray(np.repeat(a, 2, axis=1))[:, :1], 50), general)
+    a[7, 0] = np.nan
+    with pytest.raises(ValueError, match=r"sub-env 7 got .*nan.*\(1 bad\); nothing was stepped"):
+        core.parse_actions(a, 50)
+
+
+def test_target_observation_is_the_numpy_formula():
+    rng = np.random.default_rng(0)
+    xf = rng.uniform(-7, 7, (40, 4))
+    fixed = rng.random((40, 4)) < 0.6
+    xf[~fixed] = np.nan
+    x0 = np.where(fixed, xf, 0.0)
+    expected = np.zeros((40, 10))
+    expected[:, 0:4:2] = np.where(fixed[:, :2], np.cos(x0[:, :2]), 0.0)
+    expected[:, 1:4:2] = np.where(fixed[:, :2], np.sin(x0[:, :2]), 0.0)
+    expected[:, 4:6] = x0[:, 2:]
+    expected[:, 6:10] = fixed
+    assert np.array_equal(core.target_observation(xf, fixed), expected)

@@ -215,3 +215,90 @@ def test_forked_child_steps_a_big_vector_env_after_the_parent_used_the_thread_po
     p.start()
     p.join(timeout=120)
     assert p.exitcode == 0 and queue.get(timeout=5) == expected
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Autoresets in compiled passes: the same task stream, Task objects and generator states as single envs
+# ---------------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("passive, env_id", IDS)
+def test_autoresets_draw_the_task_stream_of_single_envs_seeded_alike(passive, env_id):
+    """Sub-env i of a vector env reset with seed s draws the tasks sampler.sample draws from seeding.np_random(s + i),
+    in order, across autoresets at different times (episodes end at N or earlier by overspeed), and its generator
+    ends in the same state."""
+    from gymnasium.utils import seeding
+
+    n, seed = 7, 20
+    sampler = TaskSampler(passive, N=12)
+    v = RRArmVectorEnv(n, passive, sampler=sampler, max_speed=6.0)
+    _, info = v.reset(seed=seed)
+    seen = [[t] for t in info["task"]]
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(150):
+        _, _, term, _, info = v.step(rng.uniform(-1, 1, (n, 1)))
+        ends += int(term.sum())
+        for i, t in enumerate(info["task"]):
+            if t is not seen[i][-1]:
+                seen[i].append(t)
+    assert ends > 3 * n and len({len(s) for s in seen}) > 1  # the sub-envs reset at different times
+    for i in range(n):
+        g = seeding.np_random(seed + i)[0]
+        expected = [sampler.sample(g) for _ in seen[i]]
+        assert seen[i] == expected and all(type(t) is Task and vars(t) == vars(e) for t, e in zip(seen[i], expected))
+        assert repr(v._rngs[i].bit_generator.state) == repr(g.bit_generator.state)
+
+
+def test_info_task_holds_tasks_equal_to_validated_ones_in_a_fresh_array():
+    v = RRArmVectorEnv(5, "shoulder", sampler=TaskSampler("shoulder", N=3))
+    _, first = v.reset(seed=1)
+    for _ in range(4):
+        _, _, _, _, info = v.step(np.zeros((5, 1), np.float32))
+    tasks = info["task"]
+    assert tasks.dtype == object and tasks.shape == (5,) and info["_task"].all()
+    for t in tasks:
+        ref = Task(**t.to_dict())
+        assert type(t) is Task and t == ref and hash(t) == hash(ref) and vars(t) == vars(ref)
+    tasks[:] = None  # the caller's array: the env keeps its own
+    assert all(isinstance(v.task(i), Task) for i in range(5)) and first["task"][0] is not None
+
+
+def test_pickled_and_copied_vector_envs_continue_alike():
+    import copy
+    import pickle
+
+    from gymnasium.utils.env_checker import data_equivalence
+
+    v = RRArmVectorEnv(6, "elbow", sampler=TaskSampler("elbow", N=5), max_speed=5.0)
+    v.reset(seed=4)
+    rng = np.random.default_rng(1)
+    for _ in range(7):
+        v.step(rng.uniform(-1, 1, (6, 1)))
+    clones = [copy.deepcopy(v), pickle.loads(pickle.dumps(v))]
+    for _ in range(12):
+        a = rng.uniform(-1, 1, (6, 1))
+        out = v.step(a)
+        for c in clones:
+            assert data_equivalence(out, c.step(a), exact=True)
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_constructor_task_and_unseeded_resets_equal_sync_vector_env(mode):
+    """Autoresets onto the constructor's task (one task's arrays reused) equal SyncVectorEnv's, and a caller that
+    edits the returned arrays in place does not change which sub-envs reset."""
+    from gymnasium.utils.env_checker import data_equivalence
+
+    task = Task((0.1, -0.2, 0.0, 0.0), (0.5, None, 0.0, None), T=0.3, N=6)
+    sync, native = _sync_and_native("RRPassiveElbow-v0", 3, mode, task=task)
+    assert data_equivalence(sync.reset(seed=0), native.reset(seed=0), exact=True)
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        a = rng.uniform(-1, 1, (3, 1)).astype(np.float32)
+        out_s, out_n = sync.step(a), native.step(a)
+        assert data_equivalence(out_s, out_n, exact=True)
+        out_s[2][:] = False  # the caller's arrays
+        out_n[2][:] = False
+    unseeded = RRArmVectorEnv(4, "shoulder", sampler=TaskSampler("shoulder", N=2))
+    unseeded.reset(options={"task": paper_task(3, N=2)})  # no generator yet: created at the first autoreset
+    for _ in range(3):
+        unseeded.step(np.zeros((4, 1)))
+    assert all(g is not None for g in unseeded._rngs) and unseeded.task(0) != paper_task(3, N=2)
