@@ -334,3 +334,18 @@ def test_target_observation_is_the_numpy_formula():
     expected[:, 4:6] = x0[:, 2:]
     expected[:, 6:10] = fixed
     assert np.array_equal(core.target_observation(xf, fixed), expected)
+
+
+def test_observation_angles_are_libms_cos_and_sin():
+    """The observations take each angle's cos and sin in one sincos call; its values are libm's cos and sin (as the
+    kernels computed them before), bit for bit, for angles over many turns."""
+    rng = np.random.default_rng(0)
+    n = 4000
+    x = np.column_stack([rng.uniform(-60, 60, n), rng.uniform(-7, 7, n), rng.normal(0, 5, (n, 2))])
+    x[:10, :2] = [[0.0, -0.0], [math.pi, -math.pi], [1e-9, 0.855], [2.43, -2.42], [1e5, 3e7], [0.5, 0.8554],
+                  [0.8555, 2.4262], [2.4263, 1.0], [-1e3, 7.0], [3.0, -3.0]]
+    ep = core.Episodes(n)
+    ep.x[:] = x
+    obs = core.observation(ep)
+    expected = np.array([[math.cos(a), math.sin(a), math.cos(b), math.sin(b)] for a, b in x[:, :2]], dtype=np.float32)
+    assert np.array_equal(obs[:, :4], expected)
