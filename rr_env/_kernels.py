@@ -319,38 +319,23 @@ def _lane_tick(al, be, de, act, u, lane):
 
 
 @njit(inline="always", **_JIT)
-def _advance_two(al, be, de, act, substeps, max_step_angle, x, u, dt, out, status, i, k):
-    """:func:`advance_state` (MIDPOINT) of the rows ``i`` and ``k``, their Newton iterations interleaved: two
-    independent chains of dependent arithmetic keep the core busier than one, and each row runs exactly the
-    arithmetic of advance_state (same results)."""
-    ui, uk = u[i], u[k]
-    p = _lane_start(al, be, de, act, substeps, max_step_angle, x[i, 1], x[i, 2], x[i, 3], ui, dt[i],
-                    x[i, 0], x[i, 1], x[i, 2], x[i, 3])
-    q = _lane_start(al, be, de, act, substeps, max_step_angle, x[k, 1], x[k, 2], x[k, 3], uk, dt[k],
-                    x[k, 0], x[k, 1], x[k, 2], x[k, 3])
+def _advance_two(al, be, de, act, substeps, max_step_angle, p1, p2, p3, p4, pu, pdt, q1, q2, q3, q4, qu, qdt):
+    """:func:`advance_state` (MIDPOINT) of the states ``p`` and ``q`` (torques ``pu``, ``qu``, steps ``pdt``,
+    ``qdt``), their Newton iterations interleaved: two independent chains of dependent arithmetic keep the core
+    busier than one, and each state runs exactly the arithmetic of advance_state (same results).  Returns
+    ``(p1, p2, p3, p4, p_status, q1, q2, q3, q4, q_status)``."""
+    p = _lane_start(al, be, de, act, substeps, max_step_angle, p2, p3, p4, pu, pdt, p1, p2, p3, p4)
+    q = _lane_start(al, be, de, act, substeps, max_step_angle, q2, q3, q4, qu, qdt, q1, q2, q3, q4)
     while p[12] == _ITERATING or q[12] == _ITERATING:
         if p[12] == _ITERATING:
-            p = _lane_tick(al, be, de, act, ui, p)
+            p = _lane_tick(al, be, de, act, pu, p)
         if q[12] == _ITERATING:
-            q = _lane_tick(al, be, de, act, uk, q)
-    for r, lane in ((i, p), (k, q)):
-        st = lane[12]
-        status[r] = st
-        if st == OK:
-            out[r, 0], out[r, 1], out[r, 2], out[r, 3] = lane[0], lane[1], lane[2], lane[3]
-        else:  # the input state, as advance_state returns on failure
-            out[r, 0], out[r, 1], out[r, 2], out[r, 3] = x[r, 0], x[r, 1], x[r, 2], x[r, 3]
-
-
-@njit(inline="always", **_JIT)
-def _advance_one(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status, i):
-    """:func:`advance_state` of row ``i`` if it is active, else its copy with status OK."""
-    y1, y2, y3, y4, st = x[i, 0], x[i, 1], x[i, 2], x[i, 3], OK
-    if active[i]:
-        y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4,
-                                           u[i], dt[i])
-    out[i, 0], out[i, 1], out[i, 2], out[i, 3] = y1, y2, y3, y4
-    status[i] = st
+            q = _lane_tick(al, be, de, act, qu, q)
+    if p[12] == OK:  # else the input state, as advance_state returns on failure
+        p1, p2, p3, p4 = p[0], p[1], p[2], p[3]
+    if q[12] == OK:
+        q1, q2, q3, q4 = q[0], q[1], q[2], q[3]
+    return p1, p2, p3, p4, p[12], q1, q2, q3, q4, q[12]
 
 
 @njit(**_JIT)
@@ -359,15 +344,25 @@ def advance_serial(al, be, de, act, method, substeps, max_step_angle, x, u, dt, 
     rule, two active rows at a time (:func:`_advance_two`)."""
     pending = -1
     for i in range(x.shape[0]):
-        if method != MIDPOINT or not active[i]:
-            _advance_one(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status, i)
-        elif pending < 0:
+        if method == MIDPOINT and active[i] and pending < 0:
             pending = i
-        else:
-            _advance_two(al, be, de, act, substeps, max_step_angle, x, u, dt, out, status, pending, i)
+            continue
+        y1, y2, y3, y4, st = x[i, 0], x[i, 1], x[i, 2], x[i, 3], OK
+        if method == MIDPOINT and active[i]:
+            k = pending
+            (out[k, 0], out[k, 1], out[k, 2], out[k, 3], status[k], y1, y2, y3, y4, st) = _advance_two(
+                al, be, de, act, substeps, max_step_angle, x[k, 0], x[k, 1], x[k, 2], x[k, 3], u[k], dt[k],
+                y1, y2, y3, y4, u[i], dt[i])
             pending = -1
+        elif active[i]:
+            y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4,
+                                               u[i], dt[i])
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = y1, y2, y3, y4
+        status[i] = st
     if pending >= 0:
-        _advance_one(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status, pending)
+        k = pending
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3], status[k] = advance_state(
+            al, be, de, act, method, substeps, max_step_angle, x[k, 0], x[k, 1], x[k, 2], x[k, 3], u[k], dt[k])
 
 
 @njit(parallel=True, **_JIT)
@@ -377,11 +372,18 @@ def advance_parallel(al, be, de, act, method, substeps, max_step_angle, x, u, dt
     for p in prange((n + 1) // 2):
         i, k = 2 * p, 2 * p + 1
         if method == MIDPOINT and k < n and active[i] and active[k]:
-            _advance_two(al, be, de, act, substeps, max_step_angle, x, u, dt, out, status, i, k)
+            (out[i, 0], out[i, 1], out[i, 2], out[i, 3], status[i],
+             out[k, 0], out[k, 1], out[k, 2], out[k, 3], status[k]) = _advance_two(
+                al, be, de, act, substeps, max_step_angle, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], dt[i],
+                x[k, 0], x[k, 1], x[k, 2], x[k, 3], u[k], dt[k])
         else:
-            _advance_one(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status, i)
-            if k < n:
-                _advance_one(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, out, status, k)
+            for r in range(i, min(k + 1, n)):
+                y1, y2, y3, y4, st = x[r, 0], x[r, 1], x[r, 2], x[r, 3], OK
+                if active[r]:
+                    y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle,
+                                                       y1, y2, y3, y4, u[r], dt[r])
+                out[r, 0], out[r, 1], out[r, 2], out[r, 3] = y1, y2, y3, y4
+                status[r] = st
 
 
 @njit(**_JIT)
