@@ -590,13 +590,15 @@ def sampled_tasks(shoulder, d, x0, xf, T):
 
 
 @njit(cache=True, error_model="numpy")  # keeps the GIL: it advances numpy generators
-def sample_rows(shoulder, next_double, state, rows, lo, width, N, tasks,
+def sample_rows(shoulder, next_double, state, rows, lo, width, N, values, angles,
                 x_, xf_, fixed_, wrap_, T_, N_, dt_, k_, energy_, active_):
     """Start the episodes ``rows[j]`` on new tasks of a ``TaskSampler`` (bounds ``lo``, ``width``, ``N`` steps): each
     row draws its numbers with its own generator as :func:`uniform_draws` does, :func:`sampled_task` makes them a
-    task, written to ``tasks[j]`` ``(m, 9)``: x0 (4), xf (4, NaN = free), T (the ``Task`` objects are built from
-    these), and the episode starts as in :func:`start_rows` (angles modulo 2 pi).  The observation's target
-    entries are left to :func:`target_rows`."""
+    task, and the episode starts as in :func:`start_rows` (angles modulo 2 pi).  Row ``j`` of ``values`` gets the
+    task's numbers that are not the sampler's constants (elbow: theta1(0), theta2(0), theta1(T), theta2(T), T;
+    shoulder: theta1(0), theta2(0), dtheta1(0), dtheta2(0), theta2(T), T; the others are 0.0 or free), from which
+    the ``Task`` objects are built, and row ``j`` of ``angles`` its target angles (0.0 where free), whose cos/sin
+    :func:`target_rows` takes for the observation."""
     k = lo.shape[0]
     for j in range(rows.shape[0]):
         i = rows[j]
@@ -607,17 +609,20 @@ def sample_rows(shoulder, next_double, state, rows, lo, width, N, tasks,
         d3 = lo[3] + width[3] * _next_double(f, s)
         d4 = lo[4] + width[4] * _next_double(f, s)
         d5 = lo[5] + width[5] * _next_double(f, s) if k == 6 else 0.0
-        (tasks[j, 0], tasks[j, 1], tasks[j, 2], tasks[j, 3], tasks[j, 4], tasks[j, 5], tasks[j, 6], tasks[j, 7],
-         tasks[j, 8]) = sampled_task(shoulder, d0, d1, d2, d3, d4, d5)
-        for c in range(4):
-            x_[i, c] = tasks[j, c]
-            v = tasks[j, 4 + c]
+        a0, a1, a2, a3, b0, b1, b2, b3, T = sampled_task(shoulder, d0, d1, d2, d3, d4, d5)
+        if shoulder:
+            values[j, 0], values[j, 1], values[j, 2], values[j, 3], values[j, 4], values[j, 5] = a0, a1, a2, a3, b1, T
+        else:
+            values[j, 0], values[j, 1], values[j, 2], values[j, 3], values[j, 4] = a0, a1, b0, b1, T
+        x_[i, 0], x_[i, 1], x_[i, 2], x_[i, 3] = a0, a1, a2, a3
+        for c, v in enumerate((b0, b1, b2, b3)):
             fixed_[i, c] = v == v  # not NaN
             xf_[i, c] = v if v == v else 0.0
+        angles[j, 0], angles[j, 1] = xf_[i, 0], xf_[i, 1]
         wrap_[i] = True
-        T_[i] = tasks[j, 8]
+        T_[i] = T
         N_[i] = N
-        dt_[i] = tasks[j, 8] / N
+        dt_[i] = T / N
         k_[i] = 0
         energy_[i] = 0.0
         active_[i] = True
@@ -712,7 +717,7 @@ def warm_up(parallel: bool = True) -> None:
     sampled_tasks(True, draws, x0, xf, T)
     ep = (x.copy(), x.copy(), yes.reshape(1, 1).repeat(4, 1), yes.copy(), np.ones(1), N.copy(), dt.copy(), k.copy(),
           np.zeros(1), yes.copy())
-    sample_rows(True, *entry, rows, np.zeros(6), np.ones(6), 64, np.empty((1, 9)), *ep)
+    sample_rows(True, *entry, rows, np.zeros(6), np.ones(6), 64, np.empty((1, 6)), np.empty((1, 2)), *ep)
     start_rows(rows, x0, xf, ep[2], yes, T, N, *ep)
     target_rows(rows, np.ones((1, 2)), np.zeros((1, 2)), ep[1], ep[2], np.zeros((1, 10)))
     for dtype in (np.float32, np.float64):

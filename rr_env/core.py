@@ -185,8 +185,8 @@ def parse_actions(actions: Any, n: int) -> np.ndarray:
 
     ``ValueError`` (naming the first bad sub-env) for another shape, a non-real dtype, NaN or inf.
     """
-    if (type(actions) is np.ndarray and actions.dtype in _FAST_ACTION_DTYPES and actions.shape in ((n, 1), (n,))
-            and actions.flags.c_contiguous):  # the hot path: one compiled pass
+    if type(actions) is np.ndarray and actions.dtype in _FAST_ACTION_DTYPES and actions.size == n and (
+            actions.shape == (n, 1) or actions.ndim == 1):  # the hot path: one compiled pass
         a = np.empty(n)
         if K.clip_actions(actions.reshape(n), a) < 0:
             return a
@@ -216,26 +216,27 @@ def target_observation(xf: np.ndarray, fixed: np.ndarray) -> np.ndarray:
     return out
 
 
-def _tasks_unchecked(rows: np.ndarray, tasks: np.ndarray, N: int, fixed: tuple[bool, ...], out: np.ndarray) -> None:
-    """``out[rows[j]]`` = the :class:`Task` of row ``j`` of ``tasks`` ``(m, 9)`` (x0, xf, T) drawn by a
-    ``TaskSampler`` whose tasks fix the components ``fixed`` (its :attr:`~rr_env.tasks.TaskSampler.fixed`: all, or
-    theta2 and dtheta2), skipping the validation (~20 us, too much for thousands of autoresets per second): equal
-    to ``Task(x0, xf, T, N)`` with the free components ``None`` (angles modulo 2 pi, the sampler's tasks)."""
-    new = object.__new__
-    if fixed == (True, True, True, True):
-        for i, (a, b, c, d, e, f, g, h, t) in zip(rows.tolist(), tasks.tolist()):
+_ZERO = 0.0  # one float object for the sampler's constant components of every Task
+
+
+def _tasks_unchecked(rows: np.ndarray, values: np.ndarray, sampler: TaskSampler, out: np.ndarray) -> None:
+    """``out[rows[j]]`` = the :class:`Task` of ``sampler`` whose numbers are row ``j`` of ``values`` (the layout of
+    :func:`rr_env._kernels.sample_rows`: elbow theta1(0), theta2(0), theta1(T), theta2(T), T; shoulder theta1(0),
+    theta2(0), dtheta1(0), dtheta2(0), theta2(T), T), skipping the validation (~20 us, too much for thousands of
+    autoresets per second): equal to the ``Task(x0, xf, T, N)`` that ``sampler.sample`` returns."""
+    new, N, z = object.__new__, sampler.N, _ZERO
+    if sampler.passive == "elbow":
+        for i, (a, b, c, d, t) in zip(rows.tolist(), values.tolist()):
             task = new(Task)
             v = task.__dict__  # what the frozen dataclass's __init__ stores
-            v["x0"], v["xf"], v["T"], v["N"], v["angles"] = (a, b, c, d), (e, f, g, h), t, N, "modulo"
-            out[i] = task
-    elif fixed == (False, True, False, True):
-        for i, (a, b, c, d, _, f, _, h, t) in zip(rows.tolist(), tasks.tolist()):
-            task = new(Task)
-            v = task.__dict__
-            v["x0"], v["xf"], v["T"], v["N"], v["angles"] = (a, b, c, d), (None, f, None, h), t, N, "modulo"
+            v["x0"], v["xf"], v["T"], v["N"], v["angles"] = (a, b, z, z), (c, d, z, z), t, N, "modulo"
             out[i] = task
     else:
-        raise ValueError(f"no sampler fixes the target components {fixed}")
+        for i, (a, b, c, d, e, t) in zip(rows.tolist(), values.tolist()):
+            task = new(Task)
+            v = task.__dict__
+            v["x0"], v["xf"], v["T"], v["N"], v["angles"] = (a, b, c, d), (None, e, None, z), t, N, "modulo"
+            out[i] = task
 
 
 class Generators:
@@ -344,7 +345,7 @@ class Episodes:
         wrap = np.array([t.angles == "modulo" for t in tasks], dtype=bool)
         idx = np.asarray(idx, dtype=np.int64).reshape(-1)
         K.start_rows(idx, x0, xf, fixed, wrap, T, N, *self._starts)
-        self._start_targets(idx, xf)
+        self._start_targets(idx, xf[:, :2])
         for i, t in zip(idx.tolist(), tasks):
             self.task[i] = t
 
@@ -355,7 +356,7 @@ class Episodes:
         m = len(idx)
         rep = lambda a: np.repeat(a, m, axis=0)  # noqa: E731
         K.start_rows(idx, rep(one.x), rep(one.xf), rep(one.fixed), rep(one.wrap), rep(one.T), rep(one.N), *self._starts)
-        self._start_targets(idx, rep(one.xf))
+        self._start_targets(idx, rep(one.xf[:, :2]))
         self.task[idx] = one.task[0]
 
     def set_sampled(self, idx: np.ndarray, sampler: TaskSampler, draws: np.ndarray) -> None:
@@ -365,29 +366,30 @@ class Episodes:
         idx = np.asarray(idx, dtype=np.int64).reshape(-1)
         K.start_rows(idx, x0, xf, ~np.isnan(xf), np.ones(m, dtype=bool), T, np.full(m, sampler.N, dtype=np.int64),
                      *self._starts)
-        self._start_targets(idx, xf)
-        _tasks_unchecked(idx, np.column_stack((x0, xf, T)), sampler.N, sampler.fixed, self.task)
+        self._start_targets(idx, xf[:, :2])
+        cols = (x0[:, :4], xf[:, 1:2]) if sampler.passive == "shoulder" else (x0[:, :2], xf[:, :2])
+        _tasks_unchecked(idx, np.column_stack((*cols, T)), sampler, self.task)
 
     def set_drawn(self, idx: np.ndarray, sampler: TaskSampler, generators: Generators) -> None:
         """Start the episodes ``idx`` (int64 indices) on tasks of ``sampler`` drawn with their generators: the
         tasks and generator states of ``set_sampled(idx, sampler, generators.draw(sampler, idx))``, in one compiled
         pass (:func:`rr_env._kernels.sample_rows`) plus the ``Task`` objects."""
-        tasks = np.empty((len(idx), 9))
         lo, width = sampler.bounds
-        K.sample_rows(sampler.passive == "shoulder", *generators.entry(idx), idx, lo, width, sampler.N, tasks,
+        values, angles = np.empty((len(idx), len(lo))), np.empty((len(idx), 2))
+        K.sample_rows(sampler.passive == "shoulder", *generators.entry(idx), idx, lo, width, sampler.N, values, angles,
                       *self._starts)
-        self._start_targets(idx, tasks[:, 4:8])
-        _tasks_unchecked(idx, tasks, sampler.N, sampler.fixed, self.task)
+        self._start_targets(idx, angles)
+        _tasks_unchecked(idx, values, sampler, self.task)
 
     @property
     def _starts(self) -> tuple:
         """The episode arrays :func:`rr_env._kernels.start_rows` and ``sample_rows`` write."""
         return (self.x, self.xf, self.fixed, self.wrap, self.T, self.N, self.dt, self.k, self.energy, self.active)
 
-    def _start_targets(self, idx: np.ndarray, xf: np.ndarray) -> None:
-        """The target entries of the observations of the rows ``idx`` just started on targets ``xf`` (row ``j``
-        for ``idx[j]``); cos/sin by NumPy, as :func:`target_observation`."""
-        K.target_rows(idx, np.cos(xf[:, :2]), np.sin(xf[:, :2]), self.xf, self.fixed, self.target)
+    def _start_targets(self, idx: np.ndarray, angles: np.ndarray) -> None:
+        """The target entries of the observations of the rows ``idx`` just started on target angles ``angles``
+        ``(m, 2)`` (row ``j`` for ``idx[j]``; anything where free); cos/sin by NumPy, as :func:`target_observation`."""
+        K.target_rows(idx, np.cos(angles), np.sin(angles), self.xf, self.fixed, self.target)
 
 
 # ---------------------------------------------------------------------------------------------------------
