@@ -413,8 +413,9 @@ def rollout_serial(al, be, de, act, method, substeps, max_step_angle, x0, u, dt,
 
 
 # ---------------------------------------------------------------------------------------------------------
-# The environments' core (see rr_env.core for the conventions; one row = one sub-environment).  Each function is
-# one pass over the rows; env_update runs them in sequence, so the fused step is their composition.
+# The environments' core (see rr_env.core for the conventions; one row = one sub-environment).  Each batch function
+# is one pass over the rows, each row by a scalar row function (``_..._one``, inlined); env_update runs the row
+# functions in sequence in one pass, then the observations, so the fused step is their composition row by row.
 # ---------------------------------------------------------------------------------------------------------
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
@@ -431,15 +432,30 @@ def wrap_angle(a: float) -> float:
     return w
 
 
+@njit(inline="always", **_JIT)
+def _applied_one(active, ok, x1, x2, x3, x4, y1, y2, y3, y4, k, energy, u, dt):
+    """One row of :func:`apply_steps`: ``(x1, x2, x3, x4, k, energy)`` after it."""
+    if not active:
+        return x1, x2, x3, x4, k, energy
+    if ok:
+        x1, x2, x3, x4 = y1, y2, y3, y4
+    return x1, x2, x3, x4, k + 1, energy + u * u * dt
+
+
 @njit(**_JIT)
 def apply_steps(active, y, status, u, x, k, energy, dt):
     """Active rows: take the new state ``y`` unless the step failed (status != 0), count the step, add ``u^2 dt``."""
     for i in range(x.shape[0]):
-        if active[i]:
-            if status[i] == OK:
-                x[i, 0], x[i, 1], x[i, 2], x[i, 3] = y[i, 0], y[i, 1], y[i, 2], y[i, 3]
-            k[i] += 1
-            energy[i] += u[i] * u[i] * dt[i]
+        x[i, 0], x[i, 1], x[i, 2], x[i, 3], k[i], energy[i] = _applied_one(
+            active[i], status[i] == OK, x[i, 0], x[i, 1], x[i, 2], x[i, 3], y[i, 0], y[i, 1], y[i, 2], y[i, 3], k[i],
+            energy[i], u[i], dt[i])
+
+
+@njit(inline="always", **_JIT)
+def _terminal_one(active, failed, w1, w2, k, N, max_speed):
+    """``(terminated, overspeed)`` of one row (:func:`terminals`)."""
+    fast = active and (not failed) and max(abs(w1), abs(w2)) > max_speed
+    return active and (failed or fast or k >= N), fast
 
 
 @njit(**_JIT)
@@ -447,10 +463,21 @@ def terminals(active, status, x, k, N, max_speed, terminated, overspeed):
     """Active rows: ``overspeed`` = a joint faster than ``max_speed`` after a successful step; ``terminated`` =
     the step failed, overspeed, or the N-th step was taken.  Inactive rows: both False."""
     for i in range(x.shape[0]):
-        failed = status[i] != OK
-        fast = active[i] and (not failed) and max(abs(x[i, 2]), abs(x[i, 3])) > max_speed
-        overspeed[i] = fast
-        terminated[i] = active[i] and (failed or fast or k[i] >= N[i])
+        terminated[i], overspeed[i] = _terminal_one(active[i], status[i] != OK, x[i, 2], x[i, 3], k[i], N[i],
+                                                    max_speed)
+
+
+@njit(inline="always", **_JIT)
+def _error_one(on, fixed, x, xf, wrap, tol):
+    """One component of :func:`final_errors`: ``(error, (error / tol)^2, within)``; ``(0, 0, True)`` unless ``on``
+    and ``fixed``."""
+    if not (on and fixed):
+        return 0.0, 0.0, True
+    e = x - xf
+    if wrap:
+        e = wrap_angle(e)
+    s = e / tol
+    return e, s * s, abs(s) <= 1.0
 
 
 @njit(**_JIT)
@@ -462,30 +489,30 @@ def final_errors(rows, x, xf, fixed, wrap, tol, err, penalty, within):
         p = 0.0
         ok = True
         for j in range(4):
-            e = 0.0
-            if rows[i] and fixed[i, j]:
-                e = x[i, j] - xf[i, j]
-                if j < 2 and wrap[i]:
-                    e = wrap_angle(e)
-                s = e / tol[j]
-                p += s * s
-                if not abs(s) <= 1.0:
-                    ok = False
+            e, q, w = _error_one(rows[i], fixed[i, j], x[i, j], xf[i, j], j < 2 and wrap[i], tol[j])
             err[i, j] = e
+            p += q
+            ok = ok and w
         penalty[i] = p
         within[i] = rows[i] and ok
+
+
+@njit(inline="always", **_JIT)
+def _reward_one(active, u, dt, terminated, penalty, terminal_penalty):
+    """The reward of one row (:func:`rewards`)."""
+    r = 0.0
+    if active:
+        r = -(u * u * dt)
+        if terminated:
+            r -= terminal_penalty * penalty
+    return r
 
 
 @njit(**_JIT)
 def rewards(active, u, dt, terminated, penalty, terminal_penalty, out):
     """Active rows: ``-u^2 dt``, minus ``terminal_penalty * penalty`` where terminated.  Inactive rows: 0."""
     for i in range(u.shape[0]):
-        r = 0.0
-        if active[i]:
-            r = -(u[i] * u[i] * dt[i])
-            if terminated[i]:
-                r -= terminal_penalty * penalty[i]
-        out[i] = r
+        out[i] = _reward_one(active[i], u[i], dt[i], terminated[i], penalty[i], terminal_penalty)
 
 
 @njit(**_JIT)
@@ -514,24 +541,30 @@ def observations(rows, x, target, k, N, T, obs):
 def env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, wrap, target, T, N, dt, active,
                reward, terminated, status, overspeed, success, err, fixed_end, obs):
     """The env step of every active row once the new states ``y`` and their statuses (in ``status``, from
-    :func:`advance_serial` / :func:`advance_parallel` or the scipy reference) are known, in place:
-    :func:`apply_steps`, :func:`terminals`, :func:`final_errors` (terminated rows), :func:`rewards` for the torques
-    ``u``, success, ``fixed_end`` (the mask ``fixed`` of the terminated rows, False elsewhere), and
-    :func:`observations` of all rows.  Returns the number of terminated rows."""
-    n = x.shape[0]
-    apply_steps(active, y, status, u, x, k, energy, dt)
-    terminals(active, status, x, k, N, max_speed, terminated, overspeed)
-    penalty = np.empty(n)
-    final_errors(terminated, x, xf, fixed, wrap, tol, err, penalty, success)
-    rewards(active, u, dt, terminated, penalty, terminal_penalty, reward)
+    :func:`advance_serial` / :func:`advance_parallel` or the scipy reference) are known, in place, row by row:
+    :func:`apply_steps`, :func:`terminals`, :func:`final_errors` (if terminated), :func:`rewards` for the torques
+    ``u``, success, ``fixed_end`` (the mask ``fixed`` if terminated, else False); then :func:`observations` of all
+    rows.  Returns the number of terminated rows."""
     ended = 0
-    for i in range(n):
-        success[i] = success[i] and status[i] == OK and not overspeed[i]
-        t = terminated[i]
-        ended += t
+    for i in range(x.shape[0]):
+        act, st = active[i], status[i]
+        x[i, 0], x[i, 1], x[i, 2], x[i, 3], k[i], energy[i] = _applied_one(
+            act, st == OK, x[i, 0], x[i, 1], x[i, 2], x[i, 3], y[i, 0], y[i, 1], y[i, 2], y[i, 3], k[i], energy[i],
+            u[i], dt[i])
+        term, fast = _terminal_one(act, st != OK, x[i, 2], x[i, 3], k[i], N[i], max_speed)
+        terminated[i], overspeed[i] = term, fast
+        p = 0.0  # final_errors
+        ok = True
         for j in range(4):
-            fixed_end[i, j] = t and fixed[i, j]
-    observations(np.arange(n), x, target, k, N, T, obs)
+            e, q, w = _error_one(term, fixed[i, j], x[i, j], xf[i, j], j < 2 and wrap[i], tol[j])
+            err[i, j] = e
+            p += q
+            ok = ok and w
+            fixed_end[i, j] = term and fixed[i, j]
+        reward[i] = _reward_one(act, u[i], dt[i], term, p, terminal_penalty)
+        success[i] = term and ok and st == OK and not fast
+        ended += term
+    observations(np.arange(x.shape[0]), x, target, k, N, T, obs)
     return ended
 
 
