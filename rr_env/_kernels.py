@@ -30,8 +30,8 @@ from numba.extending import intrinsic
 
 __all__ = [
     "OK", "NOT_CONVERGED", "NON_FINITE", "MIDPOINT", "RK4",
-    "MIDPOINT_TOL", "MIDPOINT_MAX_ITER", "MAX_REFINE", "PARALLEL_MIN_STATES",
-    "accelerations", "refinement", "midpoint_step", "rk4_step", "advance_state",
+    "MIDPOINT_TOL", "MIDPOINT_MAX_ITER", "MAX_REFINE", "REFINEMENT_MARGIN", "PARALLEL_MIN_STATES",
+    "accelerations", "surely_resolved", "refinement", "midpoint_step", "rk4_step", "advance_state",
     "advance_serial", "advance_parallel", "rollout_serial", "refinement_batch", "use_parallel",
     "wrap_angle",
     "apply_steps", "observations", "final_errors", "terminals", "rewards", "env_update",
@@ -114,6 +114,43 @@ def accelerations(al: float, be: float, de: float, act: int, th2: float, w1: flo
     return (b22 * r1 - b12 * r2) / det, (b11 * r2 - b12 * r1) / det
 
 
+REFINEMENT_MARGIN = 1e-6
+"""Relative margin of :func:`surely_resolved` below ``max_step_angle`` (the rounding it covers is ~1e-12)."""
+
+
+@njit(**_JIT)
+def surely_resolved(al: float, be: float, de: float, act: int, w1: float, w2: float, u: float, dt: float,
+                    max_step_angle: float) -> bool:
+    """True only if :func:`refinement` returns 1 for these arguments at every ``th2``: its test without cos/sin.
+
+    With ``|cos|, |sin| <= 1``: ``|B11| <= |alpha| + 2 |beta|``, ``|B12| <= |delta| + |beta|``, ``B22 = delta``,
+    ``|tau_i - n_i| <= |tau_i| + |beta| (2 |w1 w2| + w2^2)`` resp. ``|beta| w1^2``, and ``det B = alpha delta -
+    delta^2 - beta^2 cos^2 th2 >= alpha delta - delta^2 - beta^2 = det_min``, so ``|ddtheta_i| <= (|adj B| |tau -
+    n|)_i / det_min``.  If the prediction ``|dtheta| dt + |ddtheta| dt^2 / 2`` so bounded is at most ``max_step_angle
+    (1 - REFINEMENT_MARGIN)`` for both joints, refinement's own prediction is below ``max_step_angle``: its rounding
+    errors are relative, ~20 ulp, except the determinant's, which is below ``5 ulp * (|B11| delta + B12^2)``,
+    i.e. ``5e3 ulp`` of ``det_min`` since this test requires ``det_min >= 1e-3 (|B11| delta + B12^2)`` (else
+    False; the paper's arm has 0.29).  False also when unsure, for non-finite inputs and for ``max_step_angle <
+    1e-200`` (where underflow would spoil relative errors).
+    """
+    if not max_step_angle >= 1e-200:
+        return False
+    aal, abe, ade = abs(al), abs(be), abs(de)
+    b11 = aal + 2.0 * abe  # >= |B11|
+    b12 = ade + abe  # >= |B12|
+    det_min = al * de - de * de - be * be
+    if not det_min >= 1e-3 * (b11 * ade + b12 * b12):
+        return False
+    aw1, aw2, au = abs(w1), abs(w2), abs(u)
+    r1 = (au if act == 0 else 0.0) + abe * (2.0 * aw1 * aw2 + aw2 * aw2)  # >= |tau1 - n1|
+    r2 = (0.0 if act == 0 else au) + abe * aw1 * aw1  # >= |tau2 - n2|
+    h = 0.5 * dt * dt
+    e1 = aw1 * dt + (ade * r1 + b12 * r2) / det_min * h
+    e2 = aw2 * dt + (b11 * r2 + b12 * r1) / det_min * h
+    limit = max_step_angle * (1.0 - REFINEMENT_MARGIN)
+    return e1 <= limit and e2 <= limit
+
+
 @njit(**_JIT)
 def refinement(al: float, be: float, de: float, act: int, th2: float, w1: float, w2: float, u: float,
                dt: float, max_step_angle: float) -> int:
@@ -125,6 +162,8 @@ def refinement(al: float, be: float, de: float, act: int, th2: float, w1: float,
     """
     if not max_step_angle > 0.0:
         return 1
+    if surely_resolved(al, be, de, act, w1, w2, u, dt, max_step_angle):
+        return 1  # what the test below returns, known without its cos/sin
     a1, a2 = accelerations(al, be, de, act, th2, w1, w2, u)
     e1 = abs(w1) * dt + 0.5 * abs(a1) * dt * dt
     e2 = abs(w2) * dt + 0.5 * abs(a2) * dt * dt

@@ -349,3 +349,36 @@ def test_observation_angles_are_libms_cos_and_sin():
     obs = core.observation(ep)
     expected = np.array([[math.cos(a), math.sin(a), math.cos(b), math.sin(b)] for a, b in x[:, :2]], dtype=np.float32)
     assert np.array_equal(obs[:, :4], expected)
+
+
+@pytest.mark.parametrize("params", [P, ODD, ArmParams(m1=1.0, m2=3.0, l1=0.5, l2=2.0, r1=0.25, r2=1.0, Iz1=0.0, Iz2=0.0)])
+def test_surely_resolved_implies_refinements_own_test(params):
+    """refinement skips its cos/sin where surely_resolved holds: there its own prediction (any th2) is resolved, so
+    the result is the one it would compute; near the threshold and with the paper's and odd arms."""
+    rng = np.random.default_rng(7)
+    n = 20000
+    w = rng.uniform(-30, 30, (n, 2)) * rng.choice([1e-3, 0.1, 1.0], (n, 1))
+    u = rng.uniform(-500, 500, n)
+    dt = rng.uniform(1e-3, 0.2, n)
+    th2 = rng.uniform(-4, 4, n)
+    hits = 0
+    for passive in ("elbow", "shoulder"):
+        act = 0 if passive == "elbow" else 1
+        for i in range(n):
+            args = (params.alpha, params.beta, params.delta, act)
+            msa = 1.0
+            if not K.surely_resolved(*args, w[i, 0], w[i, 1], u[i], dt[i], msa):
+                continue
+            hits += 1
+            a1, a2 = K.accelerations(*args, th2[i], w[i, 0], w[i, 1], u[i])
+            est = max(abs(w[i, 0]) * dt[i] + 0.5 * abs(a1) * dt[i] * dt[i],
+                      abs(w[i, 1]) * dt[i] + 0.5 * abs(a2) * dt[i] * dt[i])
+            assert est <= msa
+        x = np.column_stack([rng.uniform(-4, 4, n), th2, w])
+        for msa in (1.0, 0.1):
+            assert np.array_equal(I.refinement(params, passive, x, u, dt, msa),
+                                  refinement_reference(params, passive, x, u, dt, msa))
+    assert hits > n // 10
+    assert not K.surely_resolved(3.5, 0.5, 1.25, 0, math.nan, 0.0, 0.0, 0.01, 1.0)
+    assert not K.surely_resolved(3.5, 0.5, 1.25, 0, 0.0, 0.0, 0.0, 0.01, 1e-300)
+    assert not K.surely_resolved(1.0, 0.5, 1.0, 0, 0.0, 0.0, 0.0, 0.01, 1.0)  # det_min = -0.25: no bound
