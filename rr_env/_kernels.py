@@ -13,7 +13,13 @@ follows IEEE (``error_model="numpy"``: 1/0 is inf, not ``ZeroDivisionError``), a
 ``math domain error``.  Callers validate their inputs (finite, right shapes and dtypes) before calling.
 
 Batched kernels come in two flavours with the same arithmetic: ``*_serial`` (a plain loop) and ``*_parallel``
-(``prange`` over the states, run on numba's thread pool, see :func:`use_parallel`).
+(``prange`` over the states, run on numba's thread pool, see :func:`use_parallel`).  With the midpoint rule both
+advance two states at a time, their Newton iterations interleaved (the parts of :func:`midpoint_step`, per state
+in the same order: the same results as :func:`advance_state` state by state, about 10 % faster).
+
+The environments' autoresets run here too (:func:`sample_rows`): each sub-environment's numpy ``Generator`` is
+called through its bit generator's C function ``next_double`` (:func:`bit_generator_entry`), which is what
+``Generator.random`` calls, so the draws and the generators' states are those of ``TaskSampler.sample``.
 """
 
 from __future__ import annotations

@@ -19,6 +19,11 @@ num_envs``, so both compute the same numbers (bit for bit).
 
 The compiled kernels of :mod:`rr_env._kernels` implement each of them once (one pass over the rows each);
 :func:`step` runs the same kernels in sequence, without Python in between.
+
+Episodes start with :meth:`Episodes.set_tasks` (given tasks) or, for the vector env's autoresets,
+:meth:`Episodes.set_drawn`: one compiled pass draws each row's task with the row's own numpy generator
+(:class:`Generators`; the numbers and generator states of ``TaskSampler.sample``) and starts the rows; the
+``Task`` objects of ``info["task"]`` are then built without validation (the sampler's tasks are valid).
 """
 
 from __future__ import annotations
@@ -459,8 +464,8 @@ def step(cfg: EnvConfig, ep: Episodes, actions: np.ndarray) -> np.ndarray:
     (``prange`` over large batches), then one kernel running those behind :func:`terminal`, :func:`final_error`
     (terminated rows), :func:`reward` and :func:`observation` in sequence.  A failed step keeps the state.  The
     outputs land in ``ep.reward``, ``ep.terminated``, ``ep.status``, ``ep.overspeed``, ``ep.success``, ``ep.error``
-    and ``ep.fixed_end`` (zeros for rows that did not terminate), and their count in ``ep.ended``.  Inactive rows (``ep.active`` False) are not advanced
-    and get zero outputs.
+    and ``ep.fixed_end`` (zeros for rows that did not terminate), and their count in ``ep.ended``.  Inactive rows
+    (``ep.active`` False) are not advanced and get zero outputs.
     """
     u = actions * cfg.max_torque
     if cfg.integrator == "reference":

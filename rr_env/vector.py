@@ -68,7 +68,8 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
     ## Seeding and tasks
 
     `reset(seed=s)` seeds sub-env `i` with `s + i` (a list gives one seed per sub-env; None keeps the current
-    generators).  `reset(options={"task": t})` gives every sub-env the task `t`, `options={"tasks": [...]}` one
+    generators).  Autoresets draw from each sub-env's generator in one compiled pass (`rr_env.core.Generators`):
+    the same numbers, in the same order, as a single env's `TaskSampler.sample(np_random)`.  `reset(options={"task": t})` gives every sub-env the task `t`, `options={"tasks": [...]}` one
     task per sub-env, for this reset only; autoresets use the constructor's `task`, else the sampler.
 
     ## Arguments
