@@ -224,6 +224,17 @@ def target_observation(xf: np.ndarray, fixed: np.ndarray) -> np.ndarray:
 _ZERO = 0.0  # one float object for the sampler's constant components of every Task
 
 
+def _tasks_from_arrays(rows: np.ndarray, x0: np.ndarray, xf: np.ndarray, T: np.ndarray, N: int, out: np.ndarray):
+    """``out[rows[j]]`` = ``Task(x0[j], xf[j], T[j], N)`` (NaN in ``xf``: free, ``None``) for values already known
+    valid (drawn by a ``TaskSampler``), skipping the validation; angles modulo 2 pi."""
+    new = object.__new__
+    for i, a, b, t in zip(rows.tolist(), x0.tolist(), xf.tolist(), T.tolist()):
+        task = new(Task)
+        v = task.__dict__  # what the frozen dataclass's __init__ stores
+        v["x0"], v["xf"], v["T"], v["N"], v["angles"] = tuple(a), tuple(None if c != c else c for c in b), t, N, "modulo"
+        out[i] = task
+
+
 def _tasks_unchecked(rows: np.ndarray, values: np.ndarray, sampler: TaskSampler, out: np.ndarray) -> None:
     """``out[rows[j]]`` = the :class:`Task` of ``sampler`` whose numbers are row ``j`` of ``values`` (the layout of
     :func:`rr_env._kernels.sample_rows`: elbow theta1(0), theta2(0), theta1(T), theta2(T), T; shoulder theta1(0),
@@ -272,13 +283,18 @@ class Generators:
         self.rngs[i] = rng
         self._next_double[i], self._state[i] = K.bit_generator_entry(rng)
 
+    def rng(self, i: int) -> np.random.Generator:
+        """The generator of row ``i`` (created from fresh entropy if missing)."""
+        if self.rngs[i] is None:
+            self.set(i, seeding.np_random(None)[0])
+        return self.rngs[i]
+
     def entry(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The bit generators' entry points ``(next_double, state)`` ``(n,)`` uint64 (all rows, see
         :func:`rr_env._kernels.bit_generator_entry`), after creating the missing generators of ``rows``."""
         if self._unset:
             for i in rows.tolist():
-                if self.rngs[i] is None:
-                    self.set(i, seeding.np_random(None)[0])
+                self.rng(i)
         return self._next_double, self._state
 
     def draw(self, sampler: TaskSampler, rows: np.ndarray) -> np.ndarray:
@@ -372,13 +388,17 @@ class Episodes:
         K.start_rows(idx, x0, xf, ~np.isnan(xf), np.ones(m, dtype=bool), T, np.full(m, sampler.N, dtype=np.int64),
                      *self._starts)
         self._start_targets(idx, xf[:, :2])
-        cols = (x0[:, :4], xf[:, 1:2]) if sampler.passive == "shoulder" else (x0[:, :2], xf[:, :2])
-        _tasks_unchecked(idx, np.column_stack((*cols, T)), sampler, self.task)
+        _tasks_from_arrays(idx, x0, xf, T, sampler.N, self.task)
 
     def set_drawn(self, idx: np.ndarray, sampler: TaskSampler, generators: Generators) -> None:
         """Start the episodes ``idx`` (int64 indices) on tasks of ``sampler`` drawn with their generators: the
         tasks and generator states of ``set_sampled(idx, sampler, generators.draw(sampler, idx))``, in one compiled
-        pass (:func:`rr_env._kernels.sample_rows`) plus the ``Task`` objects."""
+        pass (:func:`rr_env._kernels.sample_rows`) plus the ``Task`` objects.  A subclass of ``TaskSampler`` takes
+        that path (its own ``draw`` and ``task_arrays``, each generator called from Python)."""
+        if type(sampler) is not TaskSampler:
+            rngs = [generators.rng(i) for i in idx.tolist()]
+            self.set_sampled(idx, sampler, np.array([sampler.draw(g) for g in rngs]).reshape(len(idx), -1))
+            return
         lo, width = sampler.bounds
         values, angles = np.empty((len(idx), len(lo))), np.empty((len(idx), 2))
         K.sample_rows(sampler.passive == "shoulder", *generators.entry(idx), idx, lo, width, sampler.N, values, angles,

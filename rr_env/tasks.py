@@ -431,11 +431,6 @@ class TaskSampler:
             lo, hi = (a_lo, a_lo, v_lo, v_lo, -d, t_lo), (a_hi, a_hi, v_hi, v_hi, d, t_hi)
         return np.array(lo), np.array(hi) - np.array(lo)
 
-    @property
-    def fixed(self) -> tuple[bool, bool, bool, bool]:
-        """Which target components the tasks fix (elbow: all four; shoulder: theta2 and dtheta2)."""
-        return (True, True, True, True) if self.passive == "elbow" else (False, True, False, True)
-
     def draw(self, rng: np.random.Generator) -> np.ndarray:
         """The raw uniform numbers of one task (elbow: th1, th2, d1, d2, T; shoulder: th1, th2, w1, w2, d2, T):
         ``lo + width * rng.random(k)`` (:attr:`bounds`)."""

@@ -302,3 +302,22 @@ def test_constructor_task_and_unseeded_resets_equal_sync_vector_env(mode):
     for _ in range(3):
         unseeded.step(np.zeros((4, 1)))
     assert all(g is not None for g in unseeded._rngs) and unseeded.task(0) != paper_task(3, N=2)
+
+
+class _FixedHorizonSampler(TaskSampler):
+    """A TaskSampler subclass with its own draw (every horizon 0.25 s)."""
+
+    def draw(self, rng):
+        d = super().draw(rng)
+        d[-1] = 0.25
+        return d
+
+
+def test_a_sampler_subclass_keeps_its_own_draw():
+    sampler = _FixedHorizonSampler("shoulder", N=4)
+    v = RRArmVectorEnv(3, "shoulder", sampler=sampler)
+    _, info = v.reset(seed=0)
+    for _ in range(9):
+        _, _, _, _, info = v.step(np.zeros((3, 1)))
+    assert all(t.T == 0.25 and type(t) is Task and t == Task(**t.to_dict()) for t in info["task"])
+    assert v.task(0) != TaskSampler("shoulder", N=4).sample(gym.utils.seeding.np_random(0)[0])
