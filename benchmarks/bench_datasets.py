@@ -43,6 +43,9 @@ from rr_env.tasks import Task, TaskSampler  # noqa: E402
 from training.datasets import GenerateConfig, generate  # noqa: E402
 from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, TVLQRWeights, linearize_midpoint  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
+
 ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
 
 
@@ -174,12 +177,14 @@ def main(argv=None) -> None:
     p.add_argument("--region-sigma-x", type=float, default=0.1, help="trusted-region table: x0 noise")
     p.add_argument("--region-sigma-a", type=float, default=1e-4, help="trusted-region table: action noise")
     p.add_argument("--region-only", action="store_true", help="only the trusted-region table")
+    p.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     args = p.parse_args(argv)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    if args.closed_loop or args.all:
-        bench_closed_loop(args)
-    if not args.closed_loop or args.all:
-        bench_speed(args)
+    with markdown(args.markdown, __file__, argv):
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
+        if args.closed_loop or args.all:
+            bench_closed_loop(args)
+        if not args.closed_loop or args.all:
+            bench_speed(args)
 
 
 if __name__ == "__main__":

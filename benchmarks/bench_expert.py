@@ -47,6 +47,9 @@ from expert.problem import Problem  # noqa: E402
 from expert.suite import verify_solution  # noqa: E402
 from rr_env.tasks import TaskSampler  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
+
 REL_FLAG = 1e-6
 
 
@@ -251,20 +254,22 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--passive", choices=("elbow", "shoulder", "both"), default="both")
     ap.add_argument("--no-chain", action="store_true")
     ap.add_argument("--no-multistart", action="store_true", help="skip IPOPT's extra starts on the suite (reference J)")
+    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     a = ap.parse_args(argv)
-    n, repeats, chain = (10, 1, False) if a.quick else (a.n, a.repeats, not a.no_chain)
-    t0 = time.perf_counter()
-    for passive in ("elbow", "shoulder"):  # build the IPOPT NLPs before timing anything
-        cm.solve_casadi(passive, (0, 0, 0, 0), (0.1, 0.1, 0, 0) if passive == "elbow" else (None, 0.1, None, 0), 1.0, 64)
-    for k in (1, 2, 3, 4):  # and the expert's compiled kernels (numba; loaded from the on-disk cache after the first run)
-        solve(paper_problem(k))
-    print(f"Command: `python benchmarks/bench_expert.py {' '.join(argv if argv is not None else sys.argv[1:])}`  "
-          f"(IPOPT NLP construction and expert JIT warm-up: {time.perf_counter() - t0:.2f} s, excluded)\n")
-    print(bench_paper(a.delta, repeats))
-    print()
-    for passive in (("elbow", "shoulder") if a.passive == "both" else (a.passive,)):
-        print(bench_suite(passive, n, a.seed, a.delta, chain, not (a.quick or a.no_multistart)))
+    with markdown(a.markdown, __file__, argv):
+        n, repeats, chain = (10, 1, False) if a.quick else (a.n, a.repeats, not a.no_chain)
+        t0 = time.perf_counter()
+        for passive in ("elbow", "shoulder"):  # build the IPOPT NLPs before timing anything
+            cm.solve_casadi(passive, (0, 0, 0, 0), (0.1, 0.1, 0, 0) if passive == "elbow" else (None, 0.1, None, 0), 1.0, 64)
+        for k in (1, 2, 3, 4):  # and the expert's compiled kernels (numba; loaded from the on-disk cache after the first run)
+            solve(paper_problem(k))
+        print(f"Command: `python benchmarks/bench_expert.py {' '.join(argv if argv is not None else sys.argv[1:])}`  "
+              f"(IPOPT NLP construction and expert JIT warm-up: {time.perf_counter() - t0:.2f} s, excluded)\n")
+        print(bench_paper(a.delta, repeats))
         print()
+        for passive in (("elbow", "shoulder") if a.passive == "both" else (a.passive,)):
+            print(bench_suite(passive, n, a.seed, a.delta, chain, not (a.quick or a.no_multistart)))
+            print()
 
 
 if __name__ == "__main__":

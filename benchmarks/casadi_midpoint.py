@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -330,39 +332,43 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--md", default=None, help="write the Markdown summary here")
     ap.add_argument("--npz", default=None, help="write the best trajectories here (x1,u1,...,x4,u4)")
+    ap.add_argument("--markdown", default=None, metavar="PATH", help="also write what is printed to PATH under a provenance header (benchmarks/report.py)")
     a = ap.parse_args(argv)
-    paper = {1: "J = 34518.5", 2: "J = 5647.2", 3: "theta1(T) = -1.10248", 4: "theta1(T) = 6.17172, dtheta1(T) = 9.00163"}
-    res = study(a.N, a.random, a.seed)
-    lines = [f"# CasADi + IPOPT on the paper's problems (implicit-midpoint transcription, N = {a.N}, T = 1)", "",
-             f"Command: `python benchmarks/casadi_midpoint.py --N {a.N} --random {a.random} --seed {a.seed}`", "",
-             "| problem | paper | starts (converged) | lowest J | theta1(T) | dtheta1(T) | max abs u | median solve s | distinct local optima J (count) |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    details = []
-    arrays = {}
-    for k, runs in res.items():
-        ok = [(n, r) for n, r in runs if r.success]
-        if not ok:
-            lines.append(f"| {k} | {paper[k]} | {len(runs)} (0) | - | - | - | - | - | - |")
-            continue
-        name, best = min(ok, key=lambda nr: nr[1].cost)
-        arrays[f"x{k}"], arrays[f"u{k}"] = best.x, best.u
-        dist = _distinct([r.cost for _, r in ok])
-        med = float(np.median([r.wall_time for _, r in runs]))
-        lines.append(
-            f"| {k} | {paper[k]} | {len(runs)} ({len(ok)}) | {best.cost:.6f} | {best.x[-1, 0]:.6f} | {best.x[-1, 2]:.6f} | "
-            f"{np.max(np.abs(best.u)):.3f} | {med:.3f} | " + ", ".join(f"{v:.4f} ({c})" for v, c in dist) + " |"
-        )
-        details.append(f"\n## Problem {k} — every start\n\n| start | status | J | theta1(T) | dtheta1(T) | iters | s |\n|---|---|---|---|---|---|---|")
-        for n, r in runs:
-            details.append(f"| {n} | {r.status} | {r.cost:.6f} | {r.x[-1, 0]:.6f} | {r.x[-1, 2]:.6f} | {r.iterations} | {r.wall_time:.3f} |")
-        details.append(f"\nBest start: {name}.")
-    text = "\n".join(lines + details) + "\n"
-    if a.md:
-        with open(a.md, "w") as f:
-            f.write(text)
-    if a.npz:
-        np.savez(a.npz, **arrays)
-    print(text)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+    from report import markdown
+    with markdown(a.markdown, __file__, argv):
+        paper = {1: "J = 34518.5", 2: "J = 5647.2", 3: "theta1(T) = -1.10248", 4: "theta1(T) = 6.17172, dtheta1(T) = 9.00163"}
+        res = study(a.N, a.random, a.seed)
+        lines = [f"# CasADi + IPOPT on the paper's problems (implicit-midpoint transcription, N = {a.N}, T = 1)", "",
+                 f"Command: `python benchmarks/casadi_midpoint.py --N {a.N} --random {a.random} --seed {a.seed}`", "",
+                 "| problem | paper | starts (converged) | lowest J | theta1(T) | dtheta1(T) | max abs u | median solve s | distinct local optima J (count) |",
+                 "|---|---|---|---|---|---|---|---|---|"]
+        details = []
+        arrays = {}
+        for k, runs in res.items():
+            ok = [(n, r) for n, r in runs if r.success]
+            if not ok:
+                lines.append(f"| {k} | {paper[k]} | {len(runs)} (0) | - | - | - | - | - | - |")
+                continue
+            name, best = min(ok, key=lambda nr: nr[1].cost)
+            arrays[f"x{k}"], arrays[f"u{k}"] = best.x, best.u
+            dist = _distinct([r.cost for _, r in ok])
+            med = float(np.median([r.wall_time for _, r in runs]))
+            lines.append(
+                f"| {k} | {paper[k]} | {len(runs)} ({len(ok)}) | {best.cost:.6f} | {best.x[-1, 0]:.6f} | {best.x[-1, 2]:.6f} | "
+                f"{np.max(np.abs(best.u)):.3f} | {med:.3f} | " + ", ".join(f"{v:.4f} ({c})" for v, c in dist) + " |"
+            )
+            details.append(f"\n## Problem {k} — every start\n\n| start | status | J | theta1(T) | dtheta1(T) | iters | s |\n|---|---|---|---|---|---|---|")
+            for n, r in runs:
+                details.append(f"| {n} | {r.status} | {r.cost:.6f} | {r.x[-1, 0]:.6f} | {r.x[-1, 2]:.6f} | {r.iterations} | {r.wall_time:.3f} |")
+            details.append(f"\nBest start: {name}.")
+        text = "\n".join(lines + details) + "\n"
+        if a.md:
+            with open(a.md, "w") as f:
+                f.write(text)
+        if a.npz:
+            np.savez(a.npz, **arrays)
+        print(text)
 
 
 if __name__ == "__main__":

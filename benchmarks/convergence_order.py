@@ -23,6 +23,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
+
 
 class Row(NamedTuple):
     N: int
@@ -113,12 +116,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--problems", type=int, nargs="+", default=[1, 4])
     ap.add_argument("--N", type=int, nargs="+", default=[32, 64, 128, 256, 512])
     ap.add_argument("--casadi", action="store_true", help="also solve each N with CasADi + IPOPT (independent check)")
+    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     a = ap.parse_args(argv)
-    print(f"Command: `python benchmarks/convergence_order.py --problems {' '.join(map(str, a.problems))} "
-          f"--N {' '.join(map(str, a.N))}{' --casadi' if a.casadi else ''}`\n")
-    for k in a.problems:
-        print(table(k, study(k, sorted(a.N), a.casadi)))
-        print()
+    with markdown(a.markdown, __file__, argv):
+        print(f"Command: `python benchmarks/convergence_order.py --problems {' '.join(map(str, a.problems))} "
+              f"--N {' '.join(map(str, a.N))}{' --casadi' if a.casadi else ''}`\n")
+        for k in a.problems:
+            print(table(k, study(k, sorted(a.N), a.casadi)))
+            print()
 
 
 if __name__ == "__main__":

@@ -37,6 +37,9 @@ from expert.problem import Problem  # noqa: E402
 from rr_env.tasks import TaskSampler  # noqa: E402
 from tests.expert import discretization_reference as ref  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
+
 
 def neighbour(p: Problem, delta: float) -> Problem:
     """The same task with the theta2(T) target moved by ``delta`` rad."""
@@ -90,98 +93,100 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5, help="warm solves per pair (best counts)")
     ap.add_argument("--save", help="store J, x, u of every solve in this .npz")
     ap.add_argument("--compare", help="compare J, x, u with a file written by --save")
+    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     a = ap.parse_args(argv)
+    with markdown(a.markdown, __file__, argv):
 
-    names, bases = [], []
-    for k in (1, 2, 3, 4):
-        names.append(f"paper {k}")
-        bases.append(paper_problem(k))
-    for passive in ("elbow", "shoulder"):
-        for i, task in enumerate(TaskSampler(passive).sample_many(a.n, a.seed)):
-            names.append(f"{passive} {i}")
-            bases.append(Problem.from_task(task, passive))
+        names, bases = [], []
+        for k in (1, 2, 3, 4):
+            names.append(f"paper {k}")
+            bases.append(paper_problem(k))
+        for passive in ("elbow", "shoulder"):
+            for i, task in enumerate(TaskSampler(passive).sample_many(a.n, a.seed)):
+                names.append(f"{passive} {i}")
+                bases.append(Problem.from_task(task, passive))
 
-    cold_t, warm_t, warm_it, kern, store = [], [], [], [], {}
-    fails = []
-    for name, p in zip(names, bases):
-        t0 = time.perf_counter()
-        base = solve(p)
-        cold_t.append(time.perf_counter() - t0)
-        store[f"{name}/cold/J"] = base.cost
-        store[f"{name}/cold/x"] = base.x
-        store[f"{name}/cold/u"] = base.u
-        if not base.success:
-            fails.append(f"{name} cold")
-            continue
-        q = neighbour(p, a.delta)
-        best, sol = np.inf, None
-        for _ in range(a.repeats):
+        cold_t, warm_t, warm_it, kern, store = [], [], [], [], {}
+        fails = []
+        for name, p in zip(names, bases):
             t0 = time.perf_counter()
-            sol = solve(q, guess=base)
-            best = min(best, time.perf_counter() - t0)
-        if not (sol.success and sol.how.startswith("warm start") and "failed" not in sol.how):
-            fails.append(f"{name} warm ({sol.how[:40]})")
-        warm_t.append(best)
-        warm_it.append(sol.iterations)
-        store[f"{name}/warm/J"] = sol.cost
-        store[f"{name}/warm/x"] = sol.x
-        store[f"{name}/warm/u"] = sol.u
-        disc = dz.Discretization.from_problem(q)
-        st = warm_start(q, p, base.x, base.u, base.lam)
-        U0 = st.X[1:].copy()
-        U0[-1, disc.fixed] = disc.target[disc.fixed]
-        kern.append(kernel_times(disc, U0))
-
-    wt, ct = 1e3 * np.array(warm_t), 1e3 * np.array(cold_t)
-    paper_w = wt[:4]
-    print(f"Command: `python benchmarks/expert_profile.py {' '.join(sys.argv[1:] if argv is None else argv)}`\n")
-    print(f"{len(bases)} pairs (paper problems 1-4, {a.n} elbow + {a.n} shoulder TaskSampler tasks, seed {a.seed}); "
-          f"neighbour: theta2(T) + {a.delta} rad; N = 64\n")
-    print("| solve | median ms | mean ms | min ms | max ms | median iterations |")
-    print("|---|---|---|---|---|---|")
-    print(f"| warm (best of {a.repeats}) | {np.median(wt):.3f} | {np.mean(wt):.3f} | {np.min(wt):.3f} | "
-          f"{np.max(wt):.3f} | {np.median(warm_it):.0f} |")
-    print(f"| warm, paper problems 1-4 | {np.median(paper_w):.3f} | {np.mean(paper_w):.3f} | {np.min(paper_w):.3f} | "
-          f"{np.max(paper_w):.3f} | {np.median(warm_it[:4]):.0f} |")
-    print(f"| cold (default initialiser, once) | {np.median(ct):.2f} | {np.mean(ct):.2f} | {np.min(ct):.2f} | "
-          f"{np.max(ct):.2f} | - |")
-    print()
-    med = {k: float(np.median([d[k] for d in kern])) for k in kern[0]}
-    print("| kernel of one Newton iteration (median over pairs) | us |")
-    print("|---|---|")
-    for k in med:
-        print(f"| {k} | {med[k]:.1f} |")
-    comp = [k for k in med if "(compiled" in k]
-    print(f"| sum of the compiled kernels | {sum(med[k] for k in comp):.1f} |")
-    print("\n(compiled: expert._kernels through expert.discretization.Workspace, as the solver calls them; LU = "
-          "assembled matrix copied and factorised in place.)")
-    print()
-    print("Warm solve ms per paper problem: " + ", ".join(f"{n}: {t:.3f} ({i} it)" for n, t, i in
-                                                        zip(names[:4], paper_w, warm_it[:4])))
-    if fails:
-        print("Not a converged warm solve / failed cold solve: " + ", ".join(fails))
-    if a.save:
-        np.savez(a.save, **store)
-    if a.compare:
-        ref = np.load(a.compare)
-        dJ = dx = du = 0.0
-        changed = []
-        for key in ref.files:
-            if key not in store:
+            base = solve(p)
+            cold_t.append(time.perf_counter() - t0)
+            store[f"{name}/cold/J"] = base.cost
+            store[f"{name}/cold/x"] = base.x
+            store[f"{name}/cold/u"] = base.u
+            if not base.success:
+                fails.append(f"{name} cold")
                 continue
-            if key.endswith("/J"):
-                e = abs(float(store[key]) - float(ref[key])) / max(1.0, abs(float(ref[key])))
-                dJ = max(dJ, e)
-                if e > 1e-6:
-                    changed.append(f"{key[:-2]}: J {float(ref[key]):.6f} -> {float(store[key]):.6f}")
-            elif key.endswith("/x"):
-                dx = max(dx, float(np.max(np.abs(store[key] - ref[key]))))
-            else:
-                du = max(du, float(np.max(np.abs(store[key] - ref[key])) / (1.0 + np.max(np.abs(ref[key])))))
-        print(f"\nAgainst {a.compare}: max rel dJ = {dJ:.2e}, max |dx| = {dx:.2e}, max |du| / (1 + max|u|) = {du:.2e}")
-        if changed:
-            print("Solves whose J changed by more than 1e-6 (relative): " + "; ".join(changed))
-    return 0
+            q = neighbour(p, a.delta)
+            best, sol = np.inf, None
+            for _ in range(a.repeats):
+                t0 = time.perf_counter()
+                sol = solve(q, guess=base)
+                best = min(best, time.perf_counter() - t0)
+            if not (sol.success and sol.how.startswith("warm start") and "failed" not in sol.how):
+                fails.append(f"{name} warm ({sol.how[:40]})")
+            warm_t.append(best)
+            warm_it.append(sol.iterations)
+            store[f"{name}/warm/J"] = sol.cost
+            store[f"{name}/warm/x"] = sol.x
+            store[f"{name}/warm/u"] = sol.u
+            disc = dz.Discretization.from_problem(q)
+            st = warm_start(q, p, base.x, base.u, base.lam)
+            U0 = st.X[1:].copy()
+            U0[-1, disc.fixed] = disc.target[disc.fixed]
+            kern.append(kernel_times(disc, U0))
+
+        wt, ct = 1e3 * np.array(warm_t), 1e3 * np.array(cold_t)
+        paper_w = wt[:4]
+        print(f"Command: `python benchmarks/expert_profile.py {' '.join(sys.argv[1:] if argv is None else argv)}`\n")
+        print(f"{len(bases)} pairs (paper problems 1-4, {a.n} elbow + {a.n} shoulder TaskSampler tasks, seed {a.seed}); "
+              f"neighbour: theta2(T) + {a.delta} rad; N = 64\n")
+        print("| solve | median ms | mean ms | min ms | max ms | median iterations |")
+        print("|---|---|---|---|---|---|")
+        print(f"| warm (best of {a.repeats}) | {np.median(wt):.3f} | {np.mean(wt):.3f} | {np.min(wt):.3f} | "
+              f"{np.max(wt):.3f} | {np.median(warm_it):.0f} |")
+        print(f"| warm, paper problems 1-4 | {np.median(paper_w):.3f} | {np.mean(paper_w):.3f} | {np.min(paper_w):.3f} | "
+              f"{np.max(paper_w):.3f} | {np.median(warm_it[:4]):.0f} |")
+        print(f"| cold (default initialiser, once) | {np.median(ct):.2f} | {np.mean(ct):.2f} | {np.min(ct):.2f} | "
+              f"{np.max(ct):.2f} | - |")
+        print()
+        med = {k: float(np.median([d[k] for d in kern])) for k in kern[0]}
+        print("| kernel of one Newton iteration (median over pairs) | us |")
+        print("|---|---|")
+        for k in med:
+            print(f"| {k} | {med[k]:.1f} |")
+        comp = [k for k in med if "(compiled" in k]
+        print(f"| sum of the compiled kernels | {sum(med[k] for k in comp):.1f} |")
+        print("\n(compiled: expert._kernels through expert.discretization.Workspace, as the solver calls them; LU = "
+              "assembled matrix copied and factorised in place.)")
+        print()
+        print("Warm solve ms per paper problem: " + ", ".join(f"{n}: {t:.3f} ({i} it)" for n, t, i in
+                                                            zip(names[:4], paper_w, warm_it[:4])))
+        if fails:
+            print("Not a converged warm solve / failed cold solve: " + ", ".join(fails))
+        if a.save:
+            np.savez(a.save, **store)
+        if a.compare:
+            ref = np.load(a.compare)
+            dJ = dx = du = 0.0
+            changed = []
+            for key in ref.files:
+                if key not in store:
+                    continue
+                if key.endswith("/J"):
+                    e = abs(float(store[key]) - float(ref[key])) / max(1.0, abs(float(ref[key])))
+                    dJ = max(dJ, e)
+                    if e > 1e-6:
+                        changed.append(f"{key[:-2]}: J {float(ref[key]):.6f} -> {float(store[key]):.6f}")
+                elif key.endswith("/x"):
+                    dx = max(dx, float(np.max(np.abs(store[key] - ref[key]))))
+                else:
+                    du = max(du, float(np.max(np.abs(store[key] - ref[key])) / (1.0 + np.max(np.abs(ref[key])))))
+            print(f"\nAgainst {a.compare}: max rel dJ = {dJ:.2e}, max |dx| = {dx:.2e}, max |du| / (1 + max|u|) = {du:.2e}")
+            if changed:
+                print("Solves whose J changed by more than 1e-6 (relative): " + "; ".join(changed))
+        return 0
 
 
 if __name__ == "__main__":

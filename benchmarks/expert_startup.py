@@ -6,16 +6,21 @@ Each reports the wall time of ``import expert``, of the first ``solve(paper_prob
 loads the cold path's kernels), of a second identical solve (the steady state), and of a first and second warm
 solve of a neighbour (which compile or load the compiled damped Newton of the warm path).
 
-    python benchmarks/expert_startup.py
+    python benchmarks/expert_startup.py [--markdown results/expert_startup.md]
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
 import sys
 import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
 
 CHILD = r"""
 import json, time
@@ -41,21 +46,25 @@ print(json.dumps({"import": t1 - t0, "first solve": t3 - t2, "second solve": t4 
 """
 
 
-def main() -> int:
-    with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        rows = []
-        for name in ("fresh checkout (empty cache: compile)", "second process (cache hit)"):
-            out = subprocess.run([sys.executable, "-c", CHILD], env=env, check=True, capture_output=True, text=True)
-            rows.append((name, json.loads(out.stdout.strip().splitlines()[-1])))
-    print("Command: `python benchmarks/expert_startup.py`\n")
-    print("| process | import expert [s] | first cold solve, paper problem 3 [s] | second cold solve [s] | "
-          "first warm solve (target moved 0.02 rad) [s] | second warm solve [s] |")
-    print("|---|---|---|---|---|---|")
-    for name, r in rows:
-        print(f"| {name} | {r['import']:.2f} | {r['first solve']:.2f} | {r['second solve']:.3f} | "
-              f"{r['first warm']:.2f} | {r['second warm']:.4f} |")
-    return 0
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
+    a = ap.parse_args(argv)
+    with markdown(a.markdown, __file__, argv):
+        with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+            rows = []
+            for name in ("fresh checkout (empty cache: compile)", "second process (cache hit)"):
+                out = subprocess.run([sys.executable, "-c", CHILD], env=env, check=True, capture_output=True, text=True)
+                rows.append((name, json.loads(out.stdout.strip().splitlines()[-1])))
+        print("Command: `python benchmarks/expert_startup.py`\n")
+        print("| process | import expert [s] | first cold solve, paper problem 3 [s] | second cold solve [s] | "
+              "first warm solve (target moved 0.02 rad) [s] | second warm solve [s] |")
+        print("|---|---|---|---|---|---|")
+        for name, r in rows:
+            print(f"| {name} | {r['import']:.2f} | {r['first solve']:.2f} | {r['second solve']:.3f} | "
+                  f"{r['first warm']:.2f} | {r['second warm']:.4f} |")
+        return 0
 
 
 if __name__ == "__main__":

@@ -23,6 +23,9 @@ from expert import Problem, solve  # noqa: E402
 from expert.variants.final_value import env_task, node0_transversality  # noqa: E402
 from rr_env.integrators import rollout  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
+
 PI = math.pi
 
 
@@ -35,33 +38,35 @@ def _free_residual(sol) -> float:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--N", type=int, default=64)
+    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     a = ap.parse_args(argv)
-    cases = [("elbow, dtheta1(0) free", Problem("elbow", (0, -PI / 2, None, 0), (PI / 2, -PI / 2, 0, 0), N=a.N)),
-             ("shoulder, theta1(0), dtheta1(0) free", Problem("shoulder", (None, 0, None, 0), (0.3, PI, 0, 0), N=a.N))]
-    print("| case | expert J | x(0) | certificate | node-0 transversality | IPOPT J (from expert + 0.05) | IPOPT J (line start) | "
-          "env replay error |")
-    print("|---|---|---|---|---|---|---|---|")
-    for name, p in cases:
-        sol = solve(p)
-        r1 = solve_problem(p, x_guess=sol.x + 0.05, u_guess=sol.u * 1.1)
-        r2 = solve_problem(p)
-        imposed = [i for i in range(4) if i not in sol.implied]
-        try:
-            env = gym.make(rr_env.ENV_IDS[p.passive], task=env_task(sol))
-        except ValueError as exc:
-            # passive shoulder: the env checks the target against the continuous dynamics' conserved momentum,
-            # which the midpoint map keeps only to O(h^2); the solved x(0) misses it by about that much
-            err_text = f"env rejects the task ({str(exc).split(':')[1].strip()[:40]}...); rollout " + \
-                f"{float(np.max(np.abs(rollout(p.params, p.passive, sol.x[0], sol.u, p.h)[-1, imposed] - np.array(p.xf)[imposed]))):.1e}"
-        else:
-            env.reset(seed=0)
-            for u in sol.u:
-                *_, info = env.step(np.array([u / env.unwrapped.max_torque], dtype=np.float64))
-            err_text = f"{float(np.max(np.abs(np.asarray(info['final_error'])[imposed]))):.1e}"
-        x0 = ", ".join(f"{v:.6f}" for v in sol.x[0])
-        print(f"| {name} | {sol.cost:.6f} | ({x0}) | {sol.local_minimum} | {_free_residual(sol):.1e} | "
-              f"{r1.cost:.6f} ({r1.status}) | {r2.cost:.6f} ({r2.status}) | {err_text} |")
-    return 0
+    with markdown(a.markdown, __file__, argv):
+        cases = [("elbow, dtheta1(0) free", Problem("elbow", (0, -PI / 2, None, 0), (PI / 2, -PI / 2, 0, 0), N=a.N)),
+                 ("shoulder, theta1(0), dtheta1(0) free", Problem("shoulder", (None, 0, None, 0), (0.3, PI, 0, 0), N=a.N))]
+        print("| case | expert J | x(0) | certificate | node-0 transversality | IPOPT J (from expert + 0.05) | IPOPT J (line start) | "
+              "env replay error |")
+        print("|---|---|---|---|---|---|---|---|")
+        for name, p in cases:
+            sol = solve(p)
+            r1 = solve_problem(p, x_guess=sol.x + 0.05, u_guess=sol.u * 1.1)
+            r2 = solve_problem(p)
+            imposed = [i for i in range(4) if i not in sol.implied]
+            try:
+                env = gym.make(rr_env.ENV_IDS[p.passive], task=env_task(sol))
+            except ValueError as exc:
+                # passive shoulder: the env checks the target against the continuous dynamics' conserved momentum,
+                # which the midpoint map keeps only to O(h^2); the solved x(0) misses it by about that much
+                err_text = f"env rejects the task ({str(exc).split(':')[1].strip()[:40]}...); rollout " + \
+                    f"{float(np.max(np.abs(rollout(p.params, p.passive, sol.x[0], sol.u, p.h)[-1, imposed] - np.array(p.xf)[imposed]))):.1e}"
+            else:
+                env.reset(seed=0)
+                for u in sol.u:
+                    *_, info = env.step(np.array([u / env.unwrapped.max_torque], dtype=np.float64))
+                err_text = f"{float(np.max(np.abs(np.asarray(info['final_error'])[imposed]))):.1e}"
+            x0 = ", ".join(f"{v:.6f}" for v in sol.x[0])
+            print(f"| {name} | {sol.cost:.6f} | ({x0}) | {sol.local_minimum} | {_free_residual(sol):.1e} | "
+                  f"{r1.cost:.6f} ({r1.status}) | {r2.cost:.6f} ({r2.status}) | {err_text} |")
+        return 0
 
 
 if __name__ == "__main__":

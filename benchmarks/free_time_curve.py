@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 from pathlib import Path
 
@@ -22,6 +23,9 @@ import numpy as np
 
 from expert import paper_problem, solve
 from expert.variants.free_time import solve_free_time
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
 
 
 def fine_scan(p, sol, w: float, T0: float, n: int = 201) -> float:
@@ -41,84 +45,86 @@ def main(argv=None) -> None:
     ap.add_argument("--w4", type=float, default=10.0, help="time weight for problem 4")
     ap.add_argument("--n-cold", type=int, default=12, help="cold solves along the curves")
     ap.add_argument("--out", default="out/free_time")
+    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     a = ap.parse_args(argv)
-    lo, hi = a.bounds
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    with markdown(a.markdown, __file__, argv):
+        lo, hi = a.bounds
+        out = Path(a.out)
+        out.mkdir(parents=True, exist_ok=True)
 
-    p1 = paper_problem(1, N=a.N)
-    sol1 = solve(p1)
-    J1 = sol1.cost
-    rows = []
-    results = {}
-    for w in a.w:
-        r = solve_free_time(p1, T_bounds=(lo, hi), time_weight=w, solve=solve)
-        law = float(np.clip((3.0 * J1 / w) ** 0.25, lo, hi))
-        scan = fine_scan(p1, sol1, w, r.T) if r.bound_active is None else float("nan")
-        results[w] = r
-        rows.append(f"| P1 | {w:g} | {r.T:.6f} | {law:.6f} | {abs(r.T - law):.1e} | {abs(r.T - scan):.1e} | "
-                    f"{r.cost:.2f} | {r.objective:.2f} | {r.dJdT + w:.2g} | {r.bound_active} | {r.n_solves} "
-                    f"({r.n_cold} cold) | {r.seconds:.2f} |")
-    r0 = solve_free_time(p1, T_bounds=(lo, hi), time_weight=0.0, solve=solve)
-    rows.append(f"| P1 | 0 | {r0.T:.6f} | {hi:.6f} | {abs(r0.T - hi):.1e} | - | {r0.cost:.2f} | {r0.objective:.2f} | "
-                f"{r0.dJdT:.3g} | {r0.bound_active} | {r0.n_solves} ({r0.n_cold} cold) | {r0.seconds:.2f} |")
+        p1 = paper_problem(1, N=a.N)
+        sol1 = solve(p1)
+        J1 = sol1.cost
+        rows = []
+        results = {}
+        for w in a.w:
+            r = solve_free_time(p1, T_bounds=(lo, hi), time_weight=w, solve=solve)
+            law = float(np.clip((3.0 * J1 / w) ** 0.25, lo, hi))
+            scan = fine_scan(p1, sol1, w, r.T) if r.bound_active is None else float("nan")
+            results[w] = r
+            rows.append(f"| P1 | {w:g} | {r.T:.6f} | {law:.6f} | {abs(r.T - law):.1e} | {abs(r.T - scan):.1e} | "
+                        f"{r.cost:.2f} | {r.objective:.2f} | {r.dJdT + w:.2g} | {r.bound_active} | {r.n_solves} "
+                        f"({r.n_cold} cold) | {r.seconds:.2f} |")
+        r0 = solve_free_time(p1, T_bounds=(lo, hi), time_weight=0.0, solve=solve)
+        rows.append(f"| P1 | 0 | {r0.T:.6f} | {hi:.6f} | {abs(r0.T - hi):.1e} | - | {r0.cost:.2f} | {r0.objective:.2f} | "
+                    f"{r0.dJdT:.3g} | {r0.bound_active} | {r0.n_solves} ({r0.n_cold} cold) | {r0.seconds:.2f} |")
 
-    Tc = np.geomspace(lo, hi, a.n_cold)
-    t0 = time.perf_counter()
-    cold1 = [solve(dataclasses.replace(p1, T=float(T))).cost for T in Tc]
-    t_cold1 = (time.perf_counter() - t0) / len(Tc)
+        Tc = np.geomspace(lo, hi, a.n_cold)
+        t0 = time.perf_counter()
+        cold1 = [solve(dataclasses.replace(p1, T=float(T))).cost for T in Tc]
+        t_cold1 = (time.perf_counter() - t0) / len(Tc)
 
-    p4 = paper_problem(4, N=a.N)
-    r4 = solve_free_time(p4, T_bounds=(lo, hi), time_weight=a.w4, solve=solve)
-    rows.append(f"| P4 | {a.w4:g} | {r4.T:.6f} | - | - | {abs(r4.T - fine_scan(p4, r4.solution, a.w4, r4.T)):.1e} | "
-                f"{r4.cost:.3f} | {r4.objective:.3f} | {r4.dJdT + a.w4:.2g} | {r4.bound_active} | {r4.n_solves} "
-                f"({r4.n_cold} cold) | {r4.seconds:.2f} |")
-    cold4 = [solve(dataclasses.replace(p4, T=float(T))).cost for T in Tc]
+        p4 = paper_problem(4, N=a.N)
+        r4 = solve_free_time(p4, T_bounds=(lo, hi), time_weight=a.w4, solve=solve)
+        rows.append(f"| P4 | {a.w4:g} | {r4.T:.6f} | - | - | {abs(r4.T - fine_scan(p4, r4.solution, a.w4, r4.T)):.1e} | "
+                    f"{r4.cost:.3f} | {r4.objective:.3f} | {r4.dJdT + a.w4:.2g} | {r4.bound_active} | {r4.n_solves} "
+                    f"({r4.n_cold} cold) | {r4.seconds:.2f} |")
+        cold4 = [solve(dataclasses.replace(p4, T=float(T))).cost for T in Tc]
 
-    from matplotlib.figure import Figure
+        from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(13, 4.8), constrained_layout=True)
-    ax1, ax2, ax3 = fig.subplots(1, 3)
-    Tf = np.geomspace(lo, hi, 400)
-    ax1.loglog(Tf, J1 / Tf**3, "k-", lw=1, label=r"$J(1)/T^3$ (retiming law)")
-    ax1.loglog(Tc, cold1, "o", mfc="none", label="cold solves")
-    ticks = [t for t in (0.5, 1.0, 2.0, 3.0, 5.0, 10.0) if lo <= t <= hi]
-    ax1.set_xticks(ticks, [f"{t:g}" for t in ticks])
-    ax1.minorticks_off()
-    ax1.set_xlabel("T [s]")
-    ax1.set_ylabel("J [J]")
-    ax1.set_title(f"problem 1, N = {a.N}: J(T)")
-    ax1.legend(fontsize=8)
-    for w, r in results.items():
-        line, = ax2.plot(Tf, J1 / Tf**3 + w * Tf, lw=1, label=f"w = {w:g}: T* = {r.T:.4f} s")
-        ax2.plot([r.T], [r.objective], "o", color=line.get_color())
-    ax2.set_yscale("log")
-    ax2.set_xlabel("T [s]")
-    ax2.set_ylabel("J + w T [J]")
-    ax2.set_title("problem 1: J + w T and the optimum found")
-    ax2.legend(fontsize=8)
-    T4, J4 = np.array(r4.curve).T
-    ax3.semilogy(Tc, cold4, "o", mfc="none", label="cold solves")
-    ax3.semilogy(T4, J4, ".", ms=3, label="search evaluations")
-    ax3.semilogy(T4, J4 + a.w4 * T4, "-", lw=1, color="0.4", label=f"J + {a.w4:g} T (search)")
-    ax3.plot([r4.T], [r4.cost], "r*", ms=10, label=f"T* = {r4.T:.4f} s")
-    ax3.plot([r4.T], [r4.objective], "r*", ms=10)
-    ax3.set_xlabel("T [s]")
-    ax3.set_ylabel("J, J + w T [J]")
-    ax3.set_title(f"problem 4, N = {a.N}: J(T) and J + w T")
-    ax3.legend(fontsize=8)
-    png = out / "free_time_curve.png"
-    fig.savefig(png, dpi=120)
+        fig = Figure(figsize=(13, 4.8), constrained_layout=True)
+        ax1, ax2, ax3 = fig.subplots(1, 3)
+        Tf = np.geomspace(lo, hi, 400)
+        ax1.loglog(Tf, J1 / Tf**3, "k-", lw=1, label=r"$J(1)/T^3$ (retiming law)")
+        ax1.loglog(Tc, cold1, "o", mfc="none", label="cold solves")
+        ticks = [t for t in (0.5, 1.0, 2.0, 3.0, 5.0, 10.0) if lo <= t <= hi]
+        ax1.set_xticks(ticks, [f"{t:g}" for t in ticks])
+        ax1.minorticks_off()
+        ax1.set_xlabel("T [s]")
+        ax1.set_ylabel("J [J]")
+        ax1.set_title(f"problem 1, N = {a.N}: J(T)")
+        ax1.legend(fontsize=8)
+        for w, r in results.items():
+            line, = ax2.plot(Tf, J1 / Tf**3 + w * Tf, lw=1, label=f"w = {w:g}: T* = {r.T:.4f} s")
+            ax2.plot([r.T], [r.objective], "o", color=line.get_color())
+        ax2.set_yscale("log")
+        ax2.set_xlabel("T [s]")
+        ax2.set_ylabel("J + w T [J]")
+        ax2.set_title("problem 1: J + w T and the optimum found")
+        ax2.legend(fontsize=8)
+        T4, J4 = np.array(r4.curve).T
+        ax3.semilogy(Tc, cold4, "o", mfc="none", label="cold solves")
+        ax3.semilogy(T4, J4, ".", ms=3, label="search evaluations")
+        ax3.semilogy(T4, J4 + a.w4 * T4, "-", lw=1, color="0.4", label=f"J + {a.w4:g} T (search)")
+        ax3.plot([r4.T], [r4.cost], "r*", ms=10, label=f"T* = {r4.T:.4f} s")
+        ax3.plot([r4.T], [r4.objective], "r*", ms=10)
+        ax3.set_xlabel("T [s]")
+        ax3.set_ylabel("J, J + w T [J]")
+        ax3.set_title(f"problem 4, N = {a.N}: J(T) and J + w T")
+        ax3.legend(fontsize=8)
+        png = out / "free_time_curve.png"
+        fig.savefig(png, dpi=120)
 
-    print(f"problem 1, N = {a.N}: J(1) = {J1:.6f} (cold); J T^3 over {len(Tc)} cold solves in [{lo:g}, {hi:g}]: "
-          f"{min(c * T**3 for c, T in zip(cold1, Tc)):.6f} .. {max(c * T**3 for c, T in zip(cold1, Tc)):.6f}; "
-          f"{t_cold1:.2f} s per cold solve")
-    print()
-    print("| problem | w | T* (search) | T* (law) | search - law | search - fine scan | J(T*) | J + w T* | dJ/dT + w | bound | inner solves | seconds |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    print("\n".join(rows))
-    print()
-    print(f"figure: {png}")
+        print(f"problem 1, N = {a.N}: J(1) = {J1:.6f} (cold); J T^3 over {len(Tc)} cold solves in [{lo:g}, {hi:g}]: "
+              f"{min(c * T**3 for c, T in zip(cold1, Tc)):.6f} .. {max(c * T**3 for c, T in zip(cold1, Tc)):.6f}; "
+              f"{t_cold1:.2f} s per cold solve")
+        print()
+        print("| problem | w | T* (search) | T* (law) | search - law | search - fine scan | J(T*) | J + w T* | dJ/dT + w | bound | inner solves | seconds |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+        print("\n".join(rows))
+        print()
+        print(f"figure: {png}")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Where a learned agent loses the task: it acts for the first N - m steps, the re-solving expert for the last m.
 
     python benchmarks/handover.py --agent out/benchmark/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0
-    python benchmarks/handover.py --agent DIR --env ID --n 200 --m 0,1,2,4,8,16 --markdown
+    python benchmarks/handover.py --agent DIR --env ID --n 200 --m 0,1,2,4,8,16 --markdown [results/handover.md]
 
 For each m of the list, every held-out task of the env's suite (its first ``--n``) is rolled out with the
 agent's actions for steps ``0 .. N - m - 1`` and :class:`training.agents.ResolvingExpertAgent`'s for the last
@@ -24,8 +24,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
 
 import rr_env  # noqa: E402,F401
+from report import markdown  # noqa: E402
 
 
 class Handover:
@@ -83,8 +85,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--env", default="RRPassiveShoulder-v0")
     p.add_argument("--n", type=int, default=200, help="held-out suite tasks")
     p.add_argument("--m", default="0,1,2,4,8,16", help="comma-separated numbers of final steps handed over")
-    p.add_argument("--markdown", action="store_true")
+    p.add_argument("--markdown", nargs="?", const="-", default=None, metavar="PATH",
+                   help="a Markdown table instead of JSON lines: printed, and with PATH also written there under a "
+                        "provenance header (benchmarks/report.py)")
     a = p.parse_args(argv)
+    with markdown(None if a.markdown in (None, "-") else a.markdown, __file__, argv):
+        return _report(a)
+
+
+def _report(a) -> int:
     rows = handover(a.agent, a.env, a.n, [int(v) for v in a.m.split(",")])
     if a.markdown:
         print(f"{a.agent} on {a.env}, {a.n} held-out tasks\n")

@@ -21,6 +21,9 @@ import numpy as np
 
 from rr_env import ArmParams, dynamics, integrators, paper_task
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
+
 P = ArmParams()
 CASES = [
     ("problem 1 (passive elbow), u = 300 sin(2 pi t) N m", 1, "elbow", lambda t: 300.0 * np.sin(2 * np.pi * t)),
@@ -110,13 +113,15 @@ def section() -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", type=Path, default=None, help="also write the section to this file")
+    p.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     args = p.parse_args(argv)
-    text = section()
-    print(text)
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text)
-    return 0
+    with markdown(args.markdown, __file__, argv):
+        text = section()
+        print(text)
+        if args.out is not None:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(text)
+        return 0
 
 
 if __name__ == "__main__":

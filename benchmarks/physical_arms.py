@@ -39,6 +39,9 @@ from expert import Problem, solve  # noqa: E402
 from expert.suite import verify_solution  # noqa: E402
 from rr_env import ArmParams, TaskSampler  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
+
 CATEGORIES = ("random", "unequal links", "point masses", "heavy second link")
 REL_EQUAL = 1e-6
 
@@ -147,11 +150,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--n", type=int, default=40, help="tasks (and arms) per passive joint (default 40)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the arms and tasks (default 0)")
     ap.add_argument("--passive", nargs="+", choices=("elbow", "shoulder"), default=["elbow", "shoulder"])
+    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     a = ap.parse_args(argv)
-    print(f"Command: `python benchmarks/physical_arms.py --n {a.n} --seed {a.seed} --passive {' '.join(a.passive)}`\n")
-    for passive in a.passive:
-        print(table(passive, run(passive, a.n, a.seed)))
-        print()
+    with markdown(a.markdown, __file__, argv):
+        print(f"Command: `python benchmarks/physical_arms.py --n {a.n} --seed {a.seed} --passive {' '.join(a.passive)}`\n")
+        for passive in a.passive:
+            print(table(passive, run(passive, a.n, a.seed)))
+            print()
 
 
 if __name__ == "__main__":

@@ -19,6 +19,8 @@ no action is clipped).  Angles are compared modulo 2 pi (``info["final_error"]``
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -28,6 +30,9 @@ import rr_env
 from expert import Problem, paper_problem, solve
 from rr_env.envs import DEFAULT_MAX_TORQUE
 from rr_env.tasks import TaskSampler, wrap_angle
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
 
 
 def replay(problem: Problem, u: np.ndarray, dtype) -> tuple[np.ndarray, float]:
@@ -96,33 +101,35 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--n", type=int, default=20, help="sampler tasks per passive joint (default 20)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--N", type=int, default=64)
+    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     a = ap.parse_args(argv)
-    problems = [(f"paper {k}", paper_problem(k, N=a.N)) for k in (1, 2, 3, 4)]
-    for passive in ("elbow", "shoulder"):
-        sampler = TaskSampler(passive, N=a.N)
-        problems += [(f"{passive} #{i}", Problem.from_task(t, passive))
-                     for i, t in enumerate(sampler.sample_many(a.n, a.seed))]
-    print(f"Command: `python benchmarks/replay_accuracy.py --n {a.n} --seed {a.seed} --N {a.N}`\n")
-    rows = measure(problems)
-    text = report(rows)
-    # Paper problems in full, the sampler tasks summarised per passive joint.
-    lines = text.split("\n")
-    head, body = lines[:2], lines[2:2 + len(rows)]
-    keep = [ln for ln, r in zip(body, rows) if r["name"].startswith("paper")]
-    summary = []
-    for passive in ("elbow", "shoulder"):
-        rs = [r for r in rows if r["name"].startswith(passive) and r["ok"]]
-        if rs:
-            cells = [f"max over {len(rs)} sampler tasks", passive, f"{max(r['umax'] for r in rs):.4g}"]
-            for d in ("f64", "f32"):
-                for k in ("imposed", "implied", "energy"):
-                    vals = [r[f"{d}_{k}"] for r in rs if r[f"{d}_{k}"] == r[f"{d}_{k}"]]
-                    cells.append(_fmt(max(vals)) if vals else "-")
-            summary.append("| " + " | ".join(cells) + " |")
-    failed = [r["name"] for r in rows if not r["ok"]]
-    print("\n".join(head + keep + summary + lines[2 + len(rows):]))
-    if failed:
-        print("\nExpert did not converge (not replayed): " + ", ".join(failed))
+    with markdown(a.markdown, __file__, argv):
+        problems = [(f"paper {k}", paper_problem(k, N=a.N)) for k in (1, 2, 3, 4)]
+        for passive in ("elbow", "shoulder"):
+            sampler = TaskSampler(passive, N=a.N)
+            problems += [(f"{passive} #{i}", Problem.from_task(t, passive))
+                         for i, t in enumerate(sampler.sample_many(a.n, a.seed))]
+        print(f"Command: `python benchmarks/replay_accuracy.py --n {a.n} --seed {a.seed} --N {a.N}`\n")
+        rows = measure(problems)
+        text = report(rows)
+        # Paper problems in full, the sampler tasks summarised per passive joint.
+        lines = text.split("\n")
+        head, body = lines[:2], lines[2:2 + len(rows)]
+        keep = [ln for ln, r in zip(body, rows) if r["name"].startswith("paper")]
+        summary = []
+        for passive in ("elbow", "shoulder"):
+            rs = [r for r in rows if r["name"].startswith(passive) and r["ok"]]
+            if rs:
+                cells = [f"max over {len(rs)} sampler tasks", passive, f"{max(r['umax'] for r in rs):.4g}"]
+                for d in ("f64", "f32"):
+                    for k in ("imposed", "implied", "energy"):
+                        vals = [r[f"{d}_{k}"] for r in rs if r[f"{d}_{k}"] == r[f"{d}_{k}"]]
+                        cells.append(_fmt(max(vals)) if vals else "-")
+                summary.append("| " + " | ".join(cells) + " |")
+        failed = [r["name"] for r in rows if not r["ok"]]
+        print("\n".join(head + keep + summary + lines[2 + len(rows):]))
+        if failed:
+            print("\nExpert did not converge (not replayed): " + ", ".join(failed))
 
 
 if __name__ == "__main__":

@@ -26,6 +26,9 @@ from expert import Problem, paper_problem, solve  # noqa: E402
 from expert.limits_check import replay_in_env  # noqa: E402
 from rr_env.tasks import TaskSampler  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
+
 
 def cases(elbow_tasks=(53,)):
     tasks = TaskSampler("elbow").sample_many(200, 0)
@@ -39,48 +42,50 @@ def main(argv=None) -> int:
     ap.add_argument("--elbow-tasks", type=int, nargs="+", default=[53],
                     help="indices of TaskSampler('elbow').sample_many(200, 0) solved at 400 N m (the figure shows the "
                          "first); 53 112 152 155 166 are the five whose unconstrained peak exceeds 400 N m")
+    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     a = ap.parse_args(argv)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    rows = ["| case | u_max [N m] | unconstrained J / peak | J with the limit | IPOPT J (box) | relative difference | "
-            "steps on the limit | env replay error / max abs(action) | expert s / IPOPT s |", "|---|---|---|---|---|---|---|---|---|"]
-    sols = []
-    for name, p, umax in cases(a.elbow_tasks):
-        free = solve(p)
-        t0 = time.perf_counter()
-        sol = solve(dataclasses.replace(p, max_torque=umax))
-        ts = time.perf_counter() - t0
-        r = solve_problem(sol.problem, x_guess=free.x, u_guess=free.u)
-        env = replay_in_env(sol)
-        rows.append(f"| {name} | {umax:g} | {free.cost:.6f} / {np.max(np.abs(free.u)):.1f} | {sol.cost:.6f} | "
-                    f"{r.cost:.6f} ({r.status}) | {(sol.cost - r.cost) / r.cost:+.1e} | "
-                    f"{sum(sol.info['on_limit'])}/{p.N} | {env.final_error:.1e} / {env.max_action:.12g} | "
-                    f"{ts:.2f} / {r.wall_time:.2f} |")
-        sols.append((name, free, sol))
-    bad = solve(dataclasses.replace(paper_problem(1, N=64), max_torque=100.0))
-    print("\n".join(rows))
-    print(f"\nproblem 1 at 100 N m: success = {bad.success}: {bad.message}")
+    with markdown(a.markdown, __file__, argv):
+        out = Path(a.out)
+        out.mkdir(parents=True, exist_ok=True)
+        rows = ["| case | u_max [N m] | unconstrained J / peak | J with the limit | IPOPT J (box) | relative difference | "
+                "steps on the limit | env replay error / max abs(action) | expert s / IPOPT s |", "|---|---|---|---|---|---|---|---|---|"]
+        sols = []
+        for name, p, umax in cases(a.elbow_tasks):
+            free = solve(p)
+            t0 = time.perf_counter()
+            sol = solve(dataclasses.replace(p, max_torque=umax))
+            ts = time.perf_counter() - t0
+            r = solve_problem(sol.problem, x_guess=free.x, u_guess=free.u)
+            env = replay_in_env(sol)
+            rows.append(f"| {name} | {umax:g} | {free.cost:.6f} / {np.max(np.abs(free.u)):.1f} | {sol.cost:.6f} | "
+                        f"{r.cost:.6f} ({r.status}) | {(sol.cost - r.cost) / r.cost:+.1e} | "
+                        f"{sum(sol.info['on_limit'])}/{p.N} | {env.final_error:.1e} / {env.max_action:.12g} | "
+                        f"{ts:.2f} / {r.wall_time:.2f} |")
+            sols.append((name, free, sol))
+        bad = solve(dataclasses.replace(paper_problem(1, N=64), max_torque=100.0))
+        print("\n".join(rows))
+        print(f"\nproblem 1 at 100 N m: success = {bad.success}: {bad.message}")
 
-    from matplotlib.figure import Figure
+        from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(11, 4), constrained_layout=True)
-    for ax, (name, free, sol) in zip(fig.subplots(1, 2), sols[:2]):
-        umax = sol.problem.max_torque
-        ax.stairs(free.u, free.t, color="0.5", lw=1, baseline=None, label=f"unconstrained, J = {free.cost:.1f}")
-        ax.stairs(sol.u, sol.t, color="k", lw=1.5, baseline=None, label=f"|u| <= {umax:g}, J = {sol.cost:.1f}")
-        for k, on in enumerate(sol.info["on_limit"]):
-            if on:
-                ax.axvspan(sol.t[k], sol.t[k + 1], color="r", alpha=0.15, lw=0)
-        for s in (1, -1):
-            ax.axhline(s * umax, color="r", ls="--", lw=0.8)
-        ax.set_title(f"{name}: saturated arcs shaded")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("u1 [N m]")
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
-    fig.savefig(out / "torque_limits.png", dpi=110)
-    print(f"\nwrote {out / 'torque_limits.png'}")
-    return 0
+        fig = Figure(figsize=(11, 4), constrained_layout=True)
+        for ax, (name, free, sol) in zip(fig.subplots(1, 2), sols[:2]):
+            umax = sol.problem.max_torque
+            ax.stairs(free.u, free.t, color="0.5", lw=1, baseline=None, label=f"unconstrained, J = {free.cost:.1f}")
+            ax.stairs(sol.u, sol.t, color="k", lw=1.5, baseline=None, label=f"|u| <= {umax:g}, J = {sol.cost:.1f}")
+            for k, on in enumerate(sol.info["on_limit"]):
+                if on:
+                    ax.axvspan(sol.t[k], sol.t[k + 1], color="r", alpha=0.15, lw=0)
+            for s in (1, -1):
+                ax.axhline(s * umax, color="r", ls="--", lw=0.8)
+            ax.set_title(f"{name}: saturated arcs shaded")
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel("u1 [N m]")
+            ax.legend(fontsize=8)
+            ax.grid(alpha=0.3)
+        fig.savefig(out / "torque_limits.png", dpi=110)
+        print(f"\nwrote {out / 'torque_limits.png'}")
+        return 0
 
 
 if __name__ == "__main__":
