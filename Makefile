@@ -33,23 +33,43 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
 
-## Every benchmark of benchmarks/ (the README's figures): env speed, integrators, expert vs CasADi+IPOPT, datasets, issue-9 classes.
-## The expert's run single-threaded BLAS (OMP_NUM_THREADS=1): on a shared machine threaded BLAS oversubscribes the cores.
+## Every benchmark of benchmarks/, one after the other, each rewriting its file of results/ (--markdown results/<name>.md,
+## a provenance header with command, date, commit, machine and versions); tables printed by the packages' own command
+## lines go through benchmarks/report.py.  The cheap ones first, then the expensive ones, then the learning
+## benchmarks (hours on 2 cores; they reuse what make run left in $(OUT)/benchmark) and what needs their agents.
+## The expert's benchmarks run single-threaded BLAS (OMP_NUM_THREADS=1): on a shared machine threaded BLAS
+## oversubscribes the cores.
+EXPERT := OMP_NUM_THREADS=1 $(PY)
+REPORT := $(PY) benchmarks/report.py
 bench: $(STAMP)
-	$(PY) benchmarks/bench_env.py --markdown --compile-time
-	$(PY) benchmarks/integrator_accuracy.py
-	OMP_NUM_THREADS=1 $(PY) benchmarks/convergence_order.py --casadi
-	OMP_NUM_THREADS=1 $(PY) benchmarks/expert_startup.py
-	OMP_NUM_THREADS=1 $(PY) benchmarks/expert_profile.py
-	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_expert.py --n 200
-	$(PY) benchmarks/bench_datasets.py --all
-	OMP_NUM_THREADS=1 $(PY) benchmarks/physical_arms.py
-	$(PY) benchmarks/replay_accuracy.py
-	OMP_NUM_THREADS=1 $(PY) benchmarks/certificate_cost.py --N 32 64 128 --repeat 20
-	OMP_NUM_THREADS=1 $(PY) benchmarks/certificate_survey.py --N 64 --starts 16 --tasks 20
-	OMP_NUM_THREADS=1 $(PY) benchmarks/free_time_curve.py --N 64 --w 1e3 1e4 1e5 --out $(OUT)/free_time
-	OMP_NUM_THREADS=1 $(PY) benchmarks/torque_limits.py --out $(OUT)/limits
-	OMP_NUM_THREADS=1 $(PY) benchmarks/final_value_check.py
+	$(PY) benchmarks/integrator_accuracy.py --markdown results/integrator_accuracy.md
+	$(EXPERT) benchmarks/report.py --markdown results/paper_problems.md -- python -m expert table
+	$(EXPERT) benchmarks/convergence_order.py --problems 1 2 4 --casadi --markdown results/convergence_order.md
+	$(EXPERT) benchmarks/casadi_midpoint.py --N 64 --random 40 --seed 0 --markdown results/casadi_midpoint.md
+	$(EXPERT) benchmarks/expert_startup.py --markdown results/expert_startup.md
+	$(EXPERT) benchmarks/expert_profile.py --markdown results/expert_profile.md
+	$(EXPERT) benchmarks/replay_accuracy.py --n 20 --seed 0 --markdown results/replay_accuracy.md
+	$(EXPERT) benchmarks/final_value_check.py --markdown results/final_value_check.md
+	$(EXPERT) benchmarks/certificate_cost.py --N 32 64 128 --repeat 20 --markdown results/certificate_cost.md
+	$(EXPERT) benchmarks/report.py --markdown results/expert_suite_shoulder.md -- python -m expert.suite --passive shoulder --n 200 --seed 0 --no-progress
+	$(PY) benchmarks/bench_env.py --markdown results/bench_env.md --compile-time
+	$(EXPERT) benchmarks/report.py --markdown results/expert_suite_elbow.md -- python -m expert.suite --passive elbow --n 200 --seed 0 --no-progress
+	$(EXPERT) benchmarks/report.py --markdown results/expert_suite_elbow_400.md -- python -m expert.suite --passive elbow --n 200 --seed 0 --max-torque 400 --no-progress
+	$(EXPERT) benchmarks/bench_expert.py --n 200 --no-chain --markdown results/bench_expert.md
+	$(EXPERT) benchmarks/physical_arms.py --n 40 --seed 0 --markdown results/physical_arms.md
+	$(EXPERT) benchmarks/certificate_survey.py --N 64 --starts 16 --tasks 100 --markdown results/certificate_survey.md
+	$(EXPERT) benchmarks/free_time_curve.py --N 64 --w 1e3 1e4 1e5 --out $(OUT)/free_time --markdown results/free_time_curve.md
+	$(EXPERT) benchmarks/torque_limits.py --elbow-tasks 53 112 152 155 166 --out $(OUT)/limits --markdown results/torque_limits.md
+	$(EXPERT) benchmarks/windings_check.py --workers 2 --markdown results/windings_check.md
+	$(PY) benchmarks/bench_datasets.py --all --episodes-elbow 64 --episodes-shoulder 256 --markdown results/bench_datasets.md
+	$(REPORT) --markdown results/benchmark_quick.md -- python -m training.benchmark --config quick --out $(OUT)/benchmark --no-progress
+	$(REPORT) --markdown results/benchmark_full.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --no-progress
+	$(REPORT) --markdown results/benchmark_medium.md -- python -m training.benchmark --config medium --out $(OUT)/benchmark-medium --no-progress
+	$(PY) benchmarks/elbow_modes.py --dataset $(OUT)/benchmark/datasets/rr-passive-elbow-expert-v1.npz --markdown results/elbow_modes.md
+	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc.md
+	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/dagger --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_dagger.md
+	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-medium/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc_medium.md
+	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-medium/agents/RRPassiveElbow-v0/bc --env RRPassiveElbow-v0 --m 0,1,4,16,32,63 --markdown results/handover_elbow_bc_medium.md
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

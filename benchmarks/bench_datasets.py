@@ -9,7 +9,7 @@ random-policy reference return, Minari and ``.npz`` assembly) into a temporary d
 worker count: episodes per second end to end (start-up, kernel loading and the Minari / ``.npz`` assembly
 included) and in steady state (between the first and the last finished task of the workers), per core
 (= per worker), with the mean cold-solve time per task.
-Targets of the datasets issue: >= 20 optimal episodes/s per core (passive elbow), >= 200 (passive shoulder).
+Targets: >= 20 optimal episodes/s per core (passive elbow), >= 200 (passive shoulder).
 
 **Robustness.**  Held-out tasks (sampler seed 1000, N = 64) are solved once; each episode then starts from
 ``x0 + N(0, sigma^2)`` on all four state components (rad, rad/s) and/or adds ``N(0, sigma^2)`` to every

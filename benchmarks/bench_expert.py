@@ -1,4 +1,4 @@
-"""Speed and optimality of the expert beside CasADi + IPOPT on the same discrete problem (issue 3, acceptance 6).
+"""Speed and optimality of the expert beside CasADi + IPOPT on the same discrete problem.
 
 Both solve the implicit-midpoint transcription at the same N (IPOPT: exact Hessian, SX expressions, tol 1e-10;
 see ``benchmarks/casadi_midpoint.py``; its NLP is built once per (passive, N) before any timing).  Every

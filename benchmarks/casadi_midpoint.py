@@ -141,7 +141,7 @@ class CasadiSolver:
         max_torque: float | None = None,
     ) -> CasadiResult:
         """Solve from the guess (default: straight-line states, zero torque); ``max_torque``: the box
-        ``|u_k| <= max_torque`` on every step (issue 9's torque limit as IPOPT bounds)."""
+        ``|u_k| <= max_torque`` on every step (the expert's torque limit as IPOPT bounds)."""
         N = int(self.N)
         x0 = _check_state("x0", x0, allow_none=True)  # None: a free initial component (final-value problem)
         xf = _check_state("xf", xf, allow_none=True)

@@ -1,4 +1,4 @@
-"""Convergence order of the expert's discretisation (issue 3, acceptance 3).
+"""Convergence order of the expert's discretisation.
 
 For the paper's problems 1 and 4 at N = 32, 64, 128, 256, 512: J_N (and for problem 4 theta1(T), dtheta1(T)),
 the successive differences d_N = J_N - J_{N/2}, their ratios d_{N/2} / d_N (about 4 for O(h^2)) and the

@@ -1,4 +1,4 @@
-"""Final-value problems (issue 9, item 2): the expert (time reversal) against CasADi + IPOPT with the free initial
+"""Final-value problems: the expert (time reversal) against CasADi + IPOPT with the free initial
 components as free variables, the node-0 transversality residual, and the replay through ``gym.make`` from the
 solved initial state.
 

@@ -10,7 +10,7 @@ the last 4).  ``m = 0`` is the agent alone.  Reported: success at the env's tole
 median final error in tolerances, and the median energy ratio J/J* over the successes, all from the
 benchmark's evaluator (:func:`training.evaluate.evaluate`).  If a handover of the last one or
 two steps already gives (nearly) every task, the agent brings the arm close enough all the way and loses it
-in the final, high-gain correction (README, "Targets (issue 8)").
+in the final, high-gain correction (docs/experiments/handover.md).
 """
 
 from __future__ import annotations

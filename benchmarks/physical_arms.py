@@ -1,4 +1,4 @@
-"""The expert on arms other than the paper's: success rate and J against CasADi + IPOPT (issue 10, item 2).
+"""The expert on arms other than the paper's: success rate and J against CasADi + IPOPT.
 
 Seeded random physical arms, each paired with one task of ``TaskSampler(passive)`` (the same task list as the
 paper-arm suite, ``sample_many(n, seed)``), solved cold by

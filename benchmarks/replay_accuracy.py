@@ -1,4 +1,4 @@
-"""How accurately the expert's optimal torques replay through the environments (the README's replay claims).
+"""How accurately the expert's optimal torques replay through the environments (docs/environments.md).
 
 For the paper's four problems and a seeded sample of sampler tasks of each passive joint (N = 64), the expert's
 ``u`` is fed to ``gym.make(env_id, task=..., max_torque=...)`` as normalised actions ``u / max_torque`` in

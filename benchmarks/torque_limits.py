@@ -1,4 +1,4 @@
-"""Torque limits (issue 9, item 1): the expert's |u| <= u_max solutions against CasADi + IPOPT with the bound as a
+"""Torque limits: the expert's |u| <= u_max solutions against CasADi + IPOPT with the bound as a
 box on the same transcription, replayed through ``gym.make(..., max_torque=u_max)``, and the figure.
 
     python benchmarks/torque_limits.py --out out/limits          # table on stdout, figure out/limits/torque_limits.png
