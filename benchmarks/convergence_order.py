@@ -1,4 +1,4 @@
-"""Convergence order of the expert's discretisation (issue 3, acceptance 3).
+"""Convergence order of the expert's discretisation.
 
 For the paper's problems 1 and 4 at N = 32, 64, 128, 256, 512: J_N (and for problem 4 theta1(T), dtheta1(T)),
 the successive differences d_N = J_N - J_{N/2}, their ratios d_{N/2} / d_N (about 4 for O(h^2)) and the
@@ -22,6 +22,9 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
 
 
 class Row(NamedTuple):
@@ -113,12 +116,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--problems", type=int, nargs="+", default=[1, 4])
     ap.add_argument("--N", type=int, nargs="+", default=[32, 64, 128, 256, 512])
     ap.add_argument("--casadi", action="store_true", help="also solve each N with CasADi + IPOPT (independent check)")
+    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     a = ap.parse_args(argv)
-    print(f"Command: `python benchmarks/convergence_order.py --problems {' '.join(map(str, a.problems))} "
-          f"--N {' '.join(map(str, a.N))}{' --casadi' if a.casadi else ''}`\n")
-    for k in a.problems:
-        print(table(k, study(k, sorted(a.N), a.casadi)))
-        print()
+    with markdown(a.markdown, __file__, argv):
+        print(f"Command: `python benchmarks/convergence_order.py --problems {' '.join(map(str, a.problems))} "
+              f"--N {' '.join(map(str, a.N))}{' --casadi' if a.casadi else ''}`\n")
+        for k in a.problems:
+            print(table(k, study(k, sorted(a.N), a.casadi)))
+            print()
 
 
 if __name__ == "__main__":
