@@ -22,6 +22,13 @@ settings (``max_torque`` for another torque limit than the env's default).
 |------------------------------|-----------|
 | ``"bc"``, ``"dagger"`` | :meth:`training.bc.MLPAgent.load` |
 | ``"ppo"`` | :meth:`training.ppo.PPOAgent.load` |
+| ``"sb3"`` | :func:`training.sb3.load_sb3_dir` (written by :func:`training.sb3.save_sb3_agent`: any SB3 algorithm) |
+
+| format | recognised by | loaded by |
+|--------|---------------|-----------|
+| ``"sb3-zip"`` | a ``.zip`` file | :func:`training.sb3.load_sb3_zip` (``algo=``, ``hyperparams=``, ``vecnormalize=``) |
+| ``"rl-zoo3"`` | a directory with ``<env>.zip`` beside ``<env>/config.yml`` | :func:`training.sb3.load_zoo_run` (``best=``) |
+| ``"sb3-model"`` | an SB3 model object | :func:`training.sb3.agent_from_model` |
 
 A learner of its own registers its kind with :func:`training.common.registry.register_agent_kind` (an entry
 point ``"module:attribute"`` is imported only when such an agent is loaded).  Expert agents take the optimal
@@ -35,12 +42,14 @@ import numpy as np
 
 from training.common.agent import Agent, as_task_list
 from training.common.observation import step_index
-from training.common.registry import load_agent, register_agent, register_agent_kind
+from pathlib import Path
+
+from training.common.registry import load_agent, register_agent, register_agent_format, register_agent_kind
 from training.common.spec import EnvSpec
 from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, ResolvingExpertAgent
 
 __all__ = ["Agent", "ZeroAgent", "RandomAgent", "OpenLoopExpertAgent", "ClosedLoopExpertAgent", "ResolvingExpertAgent",
-           "BUILTIN_AGENTS", "SAVED_AGENT_KINDS", "load_agent", "as_task_list", "step_index"]
+           "BUILTIN_AGENTS", "SAVED_AGENT_KINDS", "AGENT_FORMATS", "load_agent", "as_task_list", "step_index"]
 
 
 class ZeroAgent(Agent):
@@ -48,7 +57,7 @@ class ZeroAgent(Agent):
 
     name = "zero"
 
-    def _act(self, obs, deterministic):
+    def act(self, obs, deterministic):
         return np.zeros((len(obs), 1))
 
 
@@ -62,7 +71,7 @@ class RandomAgent(Agent):
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
 
-    def _act(self, obs, deterministic):
+    def act(self, obs, deterministic):
         return self.rng.uniform(-1.0, 1.0, (len(obs), 1))
 
     def describe(self):
@@ -77,10 +86,31 @@ BUILTIN_AGENTS: dict[str, type[Agent]] = {
 
 SAVED_AGENT_KINDS: dict[str, str] = {
     "bc": "training.bc:MLPAgent.load", "dagger": "training.bc:MLPAgent.load", "ppo": "training.ppo:PPOAgent.load",
+    "sb3": "training.sb3:load_sb3_dir",
 }
 """Loaders (entry points) of the project's saved-agent kinds."""
+
+
+def is_sb3_zip(path: Path) -> bool:
+    """A ``.zip`` file (a Stable-Baselines3 model)."""
+    return path.suffix == ".zip" and path.is_file()
+
+
+def is_zoo_run(path: Path) -> bool:
+    """An rl-zoo3 run directory: ``<env>.zip`` beside ``<env>/config.yml``."""
+    return path.is_dir() and any((path / z.stem / "config.yml").is_file() for z in path.glob("*.zip"))
+
+
+AGENT_FORMATS: dict[str, tuple] = {
+    "sb3-zip": (is_sb3_zip, "training.sb3:load_sb3_zip"),
+    "rl-zoo3": (is_zoo_run, "training.sb3:load_zoo_run"),
+    "sb3-model": (lambda path: False, "training.sb3:agent_from_model"),
+}
+"""File formats :func:`load_agent` recognises: a test of the path and the loader's entry point."""
 
 for _name, _cls in BUILTIN_AGENTS.items():
     register_agent(_name, _cls)
 for _kind, _loader in SAVED_AGENT_KINDS.items():
     register_agent_kind(_kind, _loader)
+for _fmt, (_detect, _loader) in AGENT_FORMATS.items():
+    register_agent_format(_fmt, _detect, _loader)

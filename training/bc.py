@@ -15,8 +15,9 @@ epochs and the best epoch's weights are kept.
 The agent acts for the env of its demonstrations (a dataset's recorded env spec: ``max_torque``, N); a dataset of
 the other passive joint than ``env_id`` is refused.
 
-Saved in ``--out``: ``agent.json`` (kind, env, max_torque, N, feature set), ``model.pt`` (weights and normalisation),
-``config.json`` (the :class:`BCConfig` and the data it saw) and ``history.json`` (losses per epoch).
+Saved in ``--out``: ``agent.json`` (kind, env, max_torque, N, feature set, ``config_hash``), ``model.pt`` (weights
+and normalisation), ``config.json`` (the :class:`BCConfig` and the data it saw) and ``history.json`` (losses per
+epoch); ``agent.json`` is written last, so a directory that has it is a finished agent.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from training.common.extras import require
 
 require("torch", "minari", by="training.bc")
 
+import io  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import time  # noqa: E402
@@ -38,7 +40,10 @@ from torch import nn  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from training.common.agent import Agent  # noqa: E402
-from training.common.cli import check_output_dir, fail, parse  # noqa: E402
+from training.common.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
+from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text  # noqa: E402
+from training.common.provenance import settings_hash  # noqa: E402
+from training.common.registry import read_agent_json  # noqa: E402
 from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.deprecation import deprecated_module_getattr  # noqa: E402
 from training.common.observation import TIME_LEFT_FRACTION, steps_left  # noqa: E402
@@ -49,7 +54,7 @@ from training.features import FeatureSet, features, mirror_observations  # noqa:
 from training.suites import check_training_seed  # noqa: E402
 
 __all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "Demonstrations", "fit_bc", "train_bc", "step_weights",
-           "BCCommand"]
+           "BCCommand", "bc_settings", "finished_agent"]
 
 
 @dataclass
@@ -154,7 +159,7 @@ class MLPAgent(Agent):
         self.name = kind
         self.meta = meta or {}
 
-    def _act(self, obs, deterministic):
+    def act(self, obs, deterministic):
         with torch.no_grad():
             x = torch.as_tensor(features(obs, self.feature_kind), dtype=torch.float32)
             return self.net.act(x).numpy().astype(np.float64)
@@ -162,23 +167,39 @@ class MLPAgent(Agent):
     def describe(self):
         return {**super().describe(), "kind": self.kind, **{k: self.meta[k] for k in ("seed",) if k in self.meta}}
 
-    def save(self, path: str | Path) -> Path:
+    def save(self, path: str | Path, extra_files: dict[str, str] | None = None) -> Path:
+        """``model.pt``, the ``extra_files`` (name -> text) and last ``agent.json`` into the directory ``path``, each
+        written atomically: a directory with ``agent.json`` is a finished agent (a kill before leaves none)."""
         d = Path(path)
-        d.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
         torch.save({"state_dict": self.net.state_dict(), "n_in": int(self.net.x_mean.shape[0]),
-                    "hidden": list(self.hidden), "activation": self.activation}, d / "model.pt")
-        (d / "agent.json").write_text(json.dumps({"kind": self.kind, "env_id": self.env_id,
-                                                  "max_torque": self.spec.max_torque, "N": self.spec.N,
-                                                  "feature_kind": self.feature_kind, **self.meta}, indent=1) + "\n")
+                    "hidden": list(self.hidden), "activation": self.activation}, buf)
+        atomic_write_bytes(d / "model.pt", buf.getvalue())
+        for name, text in (extra_files or {}).items():
+            atomic_write_text(d / name, text)
+        atomic_write_text(d / "agent.json", json.dumps({"kind": self.kind, "env_id": self.env_id,
+                                                        "max_torque": self.spec.max_torque, "N": self.spec.N,
+                                                        "feature_kind": self.feature_kind, **self.meta}, indent=1) + "\n")
         return d
 
     @classmethod
     def load(cls, path: str | Path) -> "MLPAgent":
+        """The agent saved by :meth:`save`; ``ValueError`` naming the file that is missing or damaged."""
         d = Path(path)
-        meta = json.loads((d / "agent.json").read_text())
-        ck = torch.load(d / "model.pt", map_location="cpu", weights_only=True)
-        net = MLPPolicy.build(ck["n_in"], ck["hidden"], ck["activation"])
-        net.load_state_dict(ck["state_dict"])
+        meta = read_agent_json(d)
+        for key in ("env_id", "feature_kind"):
+            if key not in meta:
+                raise ValueError(f"{d / 'agent.json'}: no {key!r} entry")
+        model = d / "model.pt"
+        if not model.is_file():
+            raise ValueError(f"{model} is missing (a partial agent directory)")
+        try:
+            ck = torch.load(model, map_location="cpu", weights_only=True)
+            net = MLPPolicy.build(ck["n_in"], ck["hidden"], ck["activation"])
+            net.load_state_dict(ck["state_dict"])
+        except Exception as exc:  # noqa: BLE001 - truncated zip, wrong keys, shapes
+            raise ValueError(f"{model}: damaged ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+                             ) from None
         net.eval()
         spec = env_spec(meta["env_id"], N=meta.get("N"), max_torque=meta.get("max_torque"))
         extra = {k: v for k, v in meta.items() if k not in ("kind", "env_id", "feature_kind", "max_torque", "N")}
@@ -293,19 +314,38 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
     return agent, hist
 
 
+def bc_settings(cfg: BCConfig, demos: Demonstrations) -> dict:
+    """What a BC agent depends on (its ``config_hash``): the settings and the demonstrations' identity."""
+    return {"bc": asdict(cfg), "data": {k: demos.source.get(k) for k in ("minari", "episodes", "dataset_hash")}}
+
+
 def train_bc(demos: Demonstrations, cfg: BCConfig, out: str | Path | None = None,
              progress: bool = False) -> tuple[MLPAgent, dict]:
-    """:func:`fit_bc` and, with ``out``, save the agent, its config and its history there."""
+    """:func:`fit_bc` and, with ``out``, save the agent, its config and its history there (``agent.json`` last,
+    with the ``config_hash`` of :func:`bc_settings`)."""
     check_training_seed(cfg.seed)
     t0 = time.perf_counter()
     agent, hist = fit_bc(demos, cfg, progress=progress)
     hist["wall_s"] = time.perf_counter() - t0
-    agent.meta.update({"samples": int(len(demos)), "episodes": demos.n_episodes, "wall_s": round(hist["wall_s"], 2)})
+    agent.meta.update({"samples": int(len(demos)), "episodes": demos.n_episodes, "wall_s": round(hist["wall_s"], 2),
+                       "config_hash": settings_hash(bc_settings(cfg, demos))})
     if out is not None:
-        agent.save(out)
-        Path(out, "config.json").write_text(json.dumps({"bc": asdict(cfg), "data": demos.source}, indent=1) + "\n")
-        Path(out, "history.json").write_text(json.dumps(hist) + "\n")
+        agent.save(out, {"config.json": json.dumps({"bc": asdict(cfg), "data": demos.source}, indent=1) + "\n",
+                         "history.json": json.dumps(hist) + "\n"})
     return agent, hist
+
+
+def finished_agent(out: str | Path, config_hash: str, what: str = "agent") -> dict | None:
+    """``agent.json`` of the finished agent in ``out`` if it was made with ``config_hash``; None if there is none;
+    ``ValueError`` if there is one of other settings (or a damaged one)."""
+    d = Path(out)
+    if not (d / "agent.json").exists():
+        return None
+    meta = read_agent_json(d)
+    if meta.get("config_hash") != config_hash:
+        raise ValueError(f"{d} holds a {what} trained with other settings (config hash {meta.get('config_hash')}, "
+                         f"this one {config_hash}); use another --out or remove it")
+    return meta
 
 
 @dataclass
@@ -326,23 +366,40 @@ BC_ALIASES = {"env_id": ["--env"], "feature_kind": ["--features"]}
 """Flags of the learners' command lines kept from earlier releases."""
 
 
+@interruptible
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.bc`` (:class:`BCCommand`); bad input, a dataset that is missing or for another env:
-    one ``error:`` line, exit status 2, before training."""
+    """``python -m training.bc`` (:class:`BCCommand`); bad input, a dataset that is missing, damaged or for another
+    env, an ``--out`` with an agent of other settings or one another run is writing: one ``error:`` line, exit
+    status 2, before training.  An ``--out`` with this agent already trained is reported as it is."""
     cmd = parse(BCCommand, None if argv is None else list(argv), prog="python -m training.bc",
-                description=__doc__.split("\n\n")[0], aliases=BC_ALIASES)
+                description=__doc__.split("\n\n")[0], aliases=BC_ALIASES, epilog=RESUME_EPILOG)
     try:
         check_training_seed(cmd.bc.seed)
         check_output_dir(cmd.out)
         demos = load_demonstrations(cmd.dataset, cmd.datasets_path)
         agent_spec(cmd.bc, demos)
+        done = finished_agent(cmd.out, settings_hash(bc_settings(cmd.bc, demos)), "BC agent")
+        lock = OutputLock(cmd.out, "training").acquire() if done is None else None
     except ValueError as exc:
         return fail(exc)
+    if done is not None:
+        hist = json.loads(Path(cmd.out, "history.json").read_text())
+        print(json.dumps({"out": cmd.out, "best_val_loss": hist["best_val_loss"], "epochs_run": hist["epochs_run"],
+                          "samples": len(demos), "reused": True}))
+        return 0
     torch.set_num_threads(1)
-    agent, hist = train_bc(demos, cmd.bc, cmd.out, progress=True)
+    try:
+        agent, hist = train_bc(demos, cmd.bc, cmd.out, progress=True)
+    finally:
+        lock.release()
     print(json.dumps({"out": cmd.out, "best_val_loss": hist["best_val_loss"], "epochs_run": hist["epochs_run"],
                       "samples": len(demos)}))
     return 0
+
+
+RESUME_EPILOG = """Rerunning: a finished agent in --out made with the same settings and data (its config_hash) is reported
+and kept; a run killed before it finished leaves no agent (agent.json is written last), and the same command
+trains it again, to the same weights (training is deterministic on one thread)."""
 
 
 _main = main  # the old name, kept for one release

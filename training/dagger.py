@@ -42,8 +42,12 @@ import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from rr_env import TaskSampler  # noqa: E402
-from training.bc import BC_ALIASES, BCConfig, MLPAgent, agent_spec, fit_bc  # noqa: E402
-from training.common.cli import check_output_dir, fail, parse  # noqa: E402
+from training.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, MLPAgent, agent_spec, bc_settings,  # noqa: E402
+                         finished_agent, fit_bc)
+from training.common.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
+from training.common.io import OutputLock  # noqa: E402
+from training.common.provenance import settings_hash  # noqa: E402
+from training.common.registry import read_agent_json  # noqa: E402
 from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.references import OptimalReference, optimal_references  # noqa: E402
 from training.common.registry import make_agent  # noqa: E402
@@ -51,7 +55,7 @@ from training.common.rollout import collect  # noqa: E402
 from training.datasets.reader import load_demonstrations, load_references  # noqa: E402
 from training.suites import check_training_seed  # noqa: E402
 
-__all__ = ["DAggerConfig", "collect", "train_dagger", "beta_schedule", "ORACLES", "DAggerCommand"]
+__all__ = ["DAggerConfig", "collect", "train_dagger", "beta_schedule", "ORACLES", "DAggerCommand", "dagger_settings"]
 
 
 Oracle = Literal["resolving-expert", "closed-loop-expert", "open-loop-expert"]
@@ -171,11 +175,22 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     wall = time.perf_counter() - t0
     agent.meta.update({"seed": bc.seed, "samples": int(len(data)), "wall_s": round(wall, 2), "rounds": cfg.rounds,
                        "oracle": cfg.oracle})
+    agent.meta["config_hash"] = settings_hash(dagger_settings(cfg, demos))
     if out is not None:
-        agent.save(out)
-        Path(out, "config.json").write_text(json.dumps({"dagger": asdict(cfg), "data": demos.source}, indent=1) + "\n")
-        Path(out, "history.json").write_text(json.dumps({"rounds": history}, indent=1) + "\n")
+        agent.save(out, {"config.json": json.dumps({"dagger": asdict(cfg), "data": demos.source}, indent=1) + "\n",
+                         "history.json": json.dumps({"rounds": history}, indent=1) + "\n"})
     return agent, {"rounds": history, "wall_s": wall, "samples": len(data)}
+
+
+def dagger_settings(cfg: DAggerConfig, demos: Demonstrations) -> dict:
+    """What a DAgger agent depends on (its ``config_hash``): the settings (the initial agent by its own
+    ``config_hash``, not its path) and the demonstrations' identity."""
+    initial = None
+    if cfg.initial is not None:
+        initial = read_agent_json(Path(cfg.initial)).get("config_hash")
+    d = asdict(cfg)
+    d.pop("initial")
+    return {"dagger": d, "initial": initial, "data": bc_settings(cfg.bc, demos)["data"]}
 
 
 @dataclass
@@ -192,23 +207,34 @@ class DAggerCommand:
     """The DAgger settings (and the behaviour-cloning settings of every fit)."""
 
 
+@interruptible
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.dagger`` (:class:`DAggerCommand`); bad input, a dataset that is missing or for another
-    env: one ``error:`` line, exit status 2, before training."""
+    """``python -m training.dagger`` (:class:`DAggerCommand`); bad input, a dataset that is missing, damaged or for
+    another env, an ``--out`` with an agent of other settings or one another run is writing: one ``error:`` line,
+    exit status 2, before training.  An ``--out`` with this agent already trained is reported as it is."""
     cmd = parse(DAggerCommand, None if argv is None else list(argv), prog="python -m training.dagger",
-                description=__doc__.split("\n\n")[0], aliases=BC_ALIASES)
+                description=__doc__.split("\n\n")[0], aliases=BC_ALIASES, epilog=RESUME_EPILOG)
     try:
         check_training_seed(cmd.dagger.bc.seed)
         check_output_dir(cmd.out)
+        if cmd.dagger.initial is not None:
+            read_agent_json(Path(cmd.dagger.initial))
         demos = load_demonstrations(cmd.dataset, cmd.datasets_path)
         agent_spec(cmd.dagger.bc, demos)
         refs = load_references(cmd.dataset, cmd.datasets_path, env_id=cmd.dagger.bc.env_id)
-        if cmd.dagger.initial is not None and not Path(cmd.dagger.initial, "agent.json").is_file():
-            raise ValueError(f"--initial {cmd.dagger.initial}: no agent.json there")
+        done = finished_agent(cmd.out, settings_hash(dagger_settings(cmd.dagger, demos)), "DAgger agent")
+        lock = OutputLock(cmd.out, "training").acquire() if done is None else None
     except ValueError as exc:
         return fail(exc)
+    if done is not None:
+        rounds = json.loads(Path(cmd.out, "history.json").read_text())["rounds"]
+        print(json.dumps({"out": cmd.out, "samples": done.get("samples"), "rounds": rounds[-1], "reused": True}))
+        return 0
     torch.set_num_threads(1)
-    agent, hist = train_dagger(demos, cmd.dagger, refs, cmd.out, progress=True)
+    try:
+        agent, hist = train_dagger(demos, cmd.dagger, refs, cmd.out, progress=True)
+    finally:
+        lock.release()
     print(json.dumps({"out": cmd.out, "samples": hist["samples"], "rounds": hist["rounds"][-1]}))
     return 0
 

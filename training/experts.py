@@ -341,7 +341,7 @@ class OpenLoopExpertAgent(Agent):
         for i, t in enumerate(self.tasks):
             self._u[i, : t.N] = self.actions_from_torques(self._given[t])
 
-    def _act(self, obs, deterministic):
+    def act(self, obs, deterministic):
         return self._u[np.arange(len(obs)), self.step_index(obs)]
 
 
@@ -409,7 +409,7 @@ class ClosedLoopExpertAgent(Agent):
         """Re-solves of the current batch's controllers since the last reset."""
         return int(sum(c.resolves for c in self.controllers))
 
-    def _act(self, obs, deterministic):
+    def act(self, obs, deterministic):
         if len(obs) != len(self.controllers):
             raise ValueError(f"reset with {len(self.controllers)} tasks but predict got {len(obs)} observations")
         out = np.empty((len(obs), 1))
@@ -455,8 +455,8 @@ class ResolvingExpertAgent(ClosedLoopExpertAgent):
                          resolve=resolve, resolve_fallback=resolve_fallback, angle_tol=angle_tol,
                          velocity_tol=velocity_tol)
 
-    def _act(self, obs, deterministic):
-        out = super()._act(obs, deterministic)
+    def act(self, obs, deterministic):
+        out = super().act(obs, deterministic)
         default = TVLQRWeights()
         for i, (c, o) in enumerate(zip(self.controllers, obs)):
             if self.last_trusted[i]:

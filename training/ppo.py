@@ -2,7 +2,7 @@
 
 ```bash
 python -m training.ppo --env RRPassiveShoulder-v0 --timesteps 1000000 --seed 0 --out out/ppo/shoulder
-python -m training.ppo --env RRPassiveShoulder-v0 --timesteps 2000000 --seed 0 --out out/ppo/shoulder --resume
+python -m training.ppo --env RRPassiveShoulder-v0 --timesteps 2000000 --seed 0 --out out/ppo/shoulder   # continues
 tensorboard --logdir out/ppo/shoulder/tb
 ```
 
@@ -21,9 +21,12 @@ entries become their VecEnv forms on :class:`rr_env.vector.RRArmVectorEnv` throu
 
 Outputs in ``--out``: ``agent.json`` + ``model.zip`` + ``obs_norm.npz`` (the :class:`PPOAgent` that
 :func:`training.load_agent` reads), ``vecnormalize.pkl``, ``config.json`` (everything needed to rerun),
-``checkpoints/`` (model and VecNormalize every ``checkpoint_freq`` steps; ``--resume`` continues from the
-latest), ``tb/`` (TensorBoard: SB3's ``train/``, ``rollout/`` and this module's ``eval/`` keys) and
-``eval_curve.jsonl`` (success and J/J* on held-out tasks against env steps).
+``checkpoints/step_<n>/`` (the newest full-state checkpoint: model, env stack, RNGs, learning curve, every
+``checkpoint_freq`` steps and at the end; the same command continues from it, bit for bit), ``tb/``
+(TensorBoard: SB3's ``train/``, ``rollout/`` -- with ``rollout/success_rate`` from ``info["is_success"]`` -- and
+the ``eval/`` keys of :class:`training.callbacks.HeldOutEvalCallback`, at the steps of ``eval_curve.jsonl``) and
+``eval_curve.jsonl`` (success and J/J* on held-out tasks against env steps).  ``agent.json`` holds the run's
+``config_hash`` (:func:`run_settings`): the same ``--out`` with other settings is refused.
 """
 
 from __future__ import annotations
@@ -34,7 +37,9 @@ require("torch", "stable_baselines3", "yaml", by="training.ppo")
 
 import json  # noqa: E402
 import math  # noqa: E402
-import re  # noqa: E402
+import os  # noqa: E402
+import pickle  # noqa: E402
+import shutil  # noqa: E402
 import time  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -47,21 +52,23 @@ import torch.nn as nn  # noqa: E402
 import yaml  # noqa: E402
 from gymnasium.vector import AutoresetMode  # noqa: E402
 from stable_baselines3 import PPO  # noqa: E402
-from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback  # noqa: E402
+from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E402
 
 import rr_env  # noqa: E402,F401 - registers the environments
 from rr_env.sb3 import SB3VecEnvAdapter  # noqa: E402
-from training.common.agent import Agent  # noqa: E402
-from training.common.cli import check_output_dir, fail, parse  # noqa: E402
+from training.callbacks import HeldOutEvalCallback  # noqa: E402
+from training.common.checkpoint import env_state, restore_env_state, restore_rng_state, rng_state  # noqa: E402
+from training.common.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
+from training.common.io import OutputLock, atomic_write_text, staged_directory  # noqa: E402
+from training.common.provenance import settings_hash  # noqa: E402
 from training.common.spec import EnvSpec, bare_env_id, env_spec  # noqa: E402
-from training.evaluate import evaluate_suite  # noqa: E402
-from training.features import features  # noqa: E402
-from training.suites import check_training_seed, default_suite  # noqa: E402
+from training.sb3 import ObsNorm, SB3Agent, load_sb3_dir  # noqa: E402
+from training.suites import check_training_seed  # noqa: E402
 from training.wrappers import wrap_vec_env, wrapper_settings  # noqa: E402
 
 __all__ = ["PPOConfig", "PPOAgent", "load_hyperparams", "make_train_env", "train_ppo", "PPOResult",
-           "HeldOutEvalCallback", "PPOCommand"]
+           "HeldOutEvalCallback", "PPOCommand", "check_run_dir", "latest_checkpoint", "save_checkpoint", "run_settings"]
 
 DEFAULT_YAML = Path(__file__).resolve().parent / "configs" / "ppo.yml"
 _ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_wrapper", "env_kwargs", "policy_kwargs")
@@ -88,9 +95,9 @@ class PPOConfig:
     eval_tasks: int = 64
     """Number of held-out suite tasks in those evaluations."""
     checkpoint_freq: int = 200_000
-    """Checkpoint every this many env steps (0: never)."""
+    """Full-state checkpoint (model, envs, RNGs) every this many env steps (0: only at the end)."""
     resume: bool = False
-    """Continue from the latest checkpoint in out/checkpoints."""
+    """Accepted for earlier releases: a run always continues from its newest checkpoint."""
     progress_bar: bool = True
     """Show SB3's progress bar."""
     device: str = "cpu"
@@ -155,67 +162,33 @@ def _train_env_spec(env_id: str, hp: dict) -> EnvSpec:
     return env_spec(env_id, **dict(hp.get("env_kwargs") or {}))
 
 
-class PPOAgent(Agent):
-    """A trained PPO policy: features -> frozen VecNormalize statistics -> SB3 policy -> action scale.
+class PPOAgent(SB3Agent):
+    """A trained PPO policy: features -> frozen VecNormalize statistics -> SB3 policy -> action scale
+    (:class:`training.sb3.SB3Agent` with the algorithm PPO; saved as kind ``"ppo"``).
 
     ``env`` is the env it was trained on (its ``max_torque`` is saved in ``agent.json``).
     """
 
     name = "ppo"
+    kind = "ppo"
 
-    def __init__(self, env: str | EnvSpec, model, obs_mean: np.ndarray | None, obs_var: np.ndarray | None,
-                 clip_obs: float, epsilon: float, feature_kind: str, action_scale: float, meta: dict | None = None):
-        super().__init__(env)
-        self.model, self.feature_kind, self.action_scale = model, feature_kind, float(action_scale)
-        self.obs_mean, self.obs_var, self.clip_obs, self.epsilon = obs_mean, obs_var, float(clip_obs), float(epsilon)
-        self.meta = meta or {}
-
-    def _act(self, obs, deterministic):
-        f = features(obs, self.feature_kind).astype(np.float64)
-        if self.obs_mean is not None:
-            f = np.clip((f - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon), -self.clip_obs, self.clip_obs)
-        a, _ = self.model.predict(f.astype(np.float32), deterministic=deterministic)
-        return a
-
-    def describe(self):
-        return {**super().describe(), "kind": "ppo", **{k: self.meta[k] for k in ("seed", "timesteps") if k in self.meta}}
+    def __init__(self, env: str | EnvSpec, model, *, algo: str = "ppo", feature_kind: str = "raw",
+                 action_scale: float = 1.0, obs_norm: ObsNorm | None = None, meta: dict | None = None) -> None:
+        super().__init__(env, model, algo=algo, feature_kind=feature_kind, action_scale=action_scale,
+                         obs_norm=obs_norm, meta=meta)
+        self.name = "ppo"
 
     @classmethod
     def from_training(cls, env_id: str, model, vecnorm, hp: dict, meta: dict | None = None) -> "PPOAgent":
+        """The agent of a model being trained here, with its hyperparameters' wrappers and its VecNormalize."""
         kind, scale = _agent_settings(hp)
-        if vecnorm is not None and vecnorm.norm_obs:
-            mean, var = vecnorm.obs_rms.mean.copy(), vecnorm.obs_rms.var.copy()
-            clip, eps = vecnorm.clip_obs, vecnorm.epsilon
-        else:
-            mean = var = None
-            clip, eps = math.inf, 1e-8
-        return cls(_train_env_spec(env_id, hp), model, mean, var, clip, eps, kind, scale, meta)
-
-    def save(self, path: str | Path) -> Path:
-        d = Path(path)
-        d.mkdir(parents=True, exist_ok=True)
-        self.model.save(d / "model.zip")
-        if self.obs_mean is not None:
-            np.savez(d / "obs_norm.npz", mean=self.obs_mean, var=self.obs_var, clip_obs=self.clip_obs, epsilon=self.epsilon)
-        (d / "agent.json").write_text(json.dumps({
-            "kind": "ppo", "env_id": self.env_id, "max_torque": self.spec.max_torque, "feature_kind": self.feature_kind,
-            "action_scale": self.action_scale, "obs_norm": self.obs_mean is not None, **self.meta}, indent=1) + "\n")
-        return d
+        obs_norm = ObsNorm.of(vecnorm) if isinstance(vecnorm, VecNormalize) else None
+        return cls(_train_env_spec(env_id, hp), model, feature_kind=kind, action_scale=scale, obs_norm=obs_norm,
+                   meta=meta)
 
     @classmethod
     def load(cls, path: str | Path) -> "PPOAgent":
-        d = Path(path)
-        meta = json.loads((d / "agent.json").read_text())
-        model = PPO.load(d / "model.zip", device="cpu")
-        mean = var = None
-        clip, eps = math.inf, 1e-8
-        if meta.get("obs_norm"):
-            z = np.load(d / "obs_norm.npz")
-            mean, var, clip, eps = z["mean"], z["var"], float(z["clip_obs"]), float(z["epsilon"])
-        spec = env_spec(meta["env_id"], max_torque=meta.get("max_torque"))
-        extra = {k: v for k, v in meta.items()
-                 if k not in ("kind", "env_id", "max_torque", "feature_kind", "action_scale", "obs_norm")}
-        return cls(spec, model, mean, var, clip, eps, meta["feature_kind"], meta["action_scale"], extra)
+        return load_sb3_dir(path, cls=cls)
 
 
 @dataclass
@@ -227,130 +200,217 @@ class PPOResult:
     timesteps: int
     wall_s: float
     curve: list[dict]
+    resumed_from: int | None = None
+    """The env step of the checkpoint the run continued from (None: started afresh)."""
 
 
-class HeldOutEvalCallback(BaseCallback):
-    """Every ``eval_freq`` env steps (and at the start and the end): the current policy on the first
-    ``eval_tasks`` tasks of the env's held-out suite; a row per evaluation in ``curve``, ``out/eval_curve.jsonl``
-    and TensorBoard's ``eval/`` keys."""
+CHECKPOINT_VERSION = 1
+"""Version of the full-state checkpoints of ``out/checkpoints/step_<n>/``."""
 
-    def __init__(self, cfg: "PPOConfig", hp: dict, out: Path, curve: list[dict], t0: float) -> None:
+
+def run_settings(cfg: PPOConfig, hp: dict) -> dict:
+    """What a run's results depend on (the agent's ``config_hash``): env, seed, the YAML entry as read (with the
+    overrides), the held-out evaluations; not the output directory, the checkpoints, the progress bar or the
+    total steps (a longer run continues a shorter one)."""
+    return {"env_id": bare_env_id(cfg.env_id), "seed": cfg.seed, "device": cfg.device, "eval_freq": cfg.eval_freq,
+            "eval_tasks": cfg.eval_tasks,
+            "hyperparams": {k: v for k, v in hp.items() if k != "n_timesteps"}}
+
+
+def _raw_entry(path: str | Path, env_id: str, overrides: dict | None) -> dict:
+    doc = yaml.safe_load(Path(path).read_text())
+    return {**dict(doc[env_id]), **dict(overrides or {})}
+
+
+class _FullCheckpoint(BaseCallback):
+    """At the start of a rollout every ``freq`` env steps: the model, the whole env stack, the RNGs and the
+    learning curve into ``out/checkpoints/step_<n>/`` (written aside and renamed: a kill leaves the previous one);
+    only the newest is kept.  With ``restore``, the RNGs are set at the start of training (the resumed run)."""
+
+    def __init__(self, out: Path, freq: int, config_hash: str, curve: list[dict], restore: dict | None) -> None:
         super().__init__()
-        self.cfg, self.hp, self.out, self.curve, self.t0 = cfg, hp, out, curve, t0
-        self.next_at = 0
+        self.dir, self.freq, self.config_hash, self.curve = out / "checkpoints", freq, config_hash, curve
+        self.restore = restore
+        self.next_at: float = 0
+        self.skip_once = restore is not None
 
     def _on_training_start(self) -> None:
-        freq = self.cfg.eval_freq
-        self.next_at = (self.num_timesteps // freq + 1) * freq if self.num_timesteps else 0
-        if self.num_timesteps == 0:
-            self._evaluate()
-            self.next_at = freq
+        self.next_at = (self.num_timesteps // self.freq + 1) * self.freq if self.freq > 0 else math.inf
+        if self.restore is not None:
+            restore_rng_state(self.restore)
 
-    def _evaluate(self) -> None:
-        cfg = self.cfg
-        agent = PPOAgent.from_training(cfg.env_id, self.model, self.model.get_env(), self.hp)
-        res = evaluate_suite(agent, default_suite(cfg.env_id), cfg.eval_tasks)
-        ag = res.aggregate
-        jr = ag["J_ratio"]["median"] if ag["J_ratio"] else None
-        jr10 = ag["J_ratio_10x"]["median"] if ag["J_ratio_10x"] else None
-        row = {"timesteps": int(self.num_timesteps), "wall_s": round(time.perf_counter() - self.t0, 1),
-               "success_rate": ag["success_rate"], "success_rate_3x": ag["success_rate_3x"],
-               "success_rate_10x": ag["success_rate_10x"], "J_ratio_median": jr, "J_ratio_10x_median": jr10,
-               "scaled_error_median": (ag["scaled_error"] or {}).get("median")}
-        self.curve.append(row)
-        with open(self.out / "eval_curve.jsonl", "a") as f:
-            f.write(json.dumps(row) + "\n")
-        for k in ("success_rate", "success_rate_3x", "success_rate_10x"):
-            self.logger.record(f"eval/{k}", row[k])
-        if jr is not None:
-            self.logger.record("eval/J_ratio_median", jr)
-        if jr10 is not None:
-            self.logger.record("eval/J_ratio_10x_median", jr10)
+    def _on_rollout_start(self) -> None:
+        if self.skip_once:  # the state just restored
+            self.skip_once = False
+            return
+        if self.num_timesteps >= self.next_at:
+            save_checkpoint(self.dir, self.model, self.curve, self.config_hash)
+            while self.next_at <= self.num_timesteps:
+                self.next_at += self.freq
 
     def _on_step(self) -> bool:
-        if self.num_timesteps >= self.next_at:
-            self._evaluate()
-            self.next_at += self.cfg.eval_freq
         return True
 
-    def _on_training_end(self) -> None:
-        if not self.curve or self.curve[-1]["timesteps"] != self.num_timesteps:
-            self._evaluate()
+
+def save_checkpoint(directory: Path, model, curve: list[dict], config_hash: str) -> Path:
+    """One full-state checkpoint (model, env stack, RNGs, curve) as ``directory/step_<n>``; older ones removed."""
+    n = int(model.num_timesteps)
+    target = directory / f"step_{n:012d}"
+    with staged_directory(target) as tmp:
+        model.save(tmp / "model.zip")
+        state = {"version": CHECKPOINT_VERSION, "num_timesteps": n, "config_hash": config_hash,
+                 "env": env_state(model.get_env()), "rng": rng_state(), "curve": list(curve)}
+        (tmp / "state.pkl").write_bytes(pickle.dumps(state))
+    for old in directory.glob("step_*"):
+        if old != target and old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+    return target
 
 
-def _callbacks(cfg: PPOConfig, hp: dict, out: Path, n_envs: int, curve: list[dict], t0: float) -> list[BaseCallback]:
-    cbs: list[BaseCallback] = []
-    if cfg.checkpoint_freq > 0:
-        cbs.append(CheckpointCallback(save_freq=max(1, cfg.checkpoint_freq // n_envs), save_path=str(out / "checkpoints"),
-                                      name_prefix="ppo", save_vecnormalize=True))
-    if cfg.eval_freq > 0:
-        cbs.append(HeldOutEvalCallback(cfg, hp, out, curve, t0))
-    return cbs
+def latest_checkpoint(out: str | Path) -> Path | None:
+    """The newest complete full-state checkpoint of a run directory (None if there is none)."""
+    ck = Path(out) / "checkpoints"
+    found = sorted(p for p in ck.glob("step_*") if (p / "state.pkl").is_file() and (p / "model.zip").is_file())
+    return found[-1] if found else None
 
 
-def _latest_checkpoint(out: Path) -> tuple[Path, Path] | None:
-    ck = out / "checkpoints"
-    best = None
-    for p in ck.glob("ppo_*_steps.zip") if ck.is_dir() else []:
-        m = re.match(r"ppo_(\d+)_steps\.zip", p.name)
-        if m and (best is None or int(m.group(1)) > best[0]):
-            best = (int(m.group(1)), p)
-    if best is None:
+def _read_checkpoint(path: Path) -> dict:
+    try:
+        state = pickle.loads((path / "state.pkl").read_bytes())
+    except Exception as exc:  # noqa: BLE001 - truncated or foreign
+        raise ValueError(f"{path / 'state.pkl'}: damaged checkpoint ({type(exc).__name__}); remove {path}") from None
+    if not isinstance(state, dict) or state.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"{path / 'state.pkl'}: not a checkpoint of this version; remove {path}")
+    return state
+
+
+def finished_run(out: str | Path) -> dict | None:
+    """``agent.json`` of a finished run in ``out`` (None if there is none)."""
+    p = Path(out) / "agent.json"
+    if not p.is_file():
         return None
-    vn = ck / f"ppo_vecnormalize_{best[0]}_steps.pkl"
-    return best[1], vn
+    try:
+        doc = json.loads(p.read_text())
+    except ValueError:
+        raise ValueError(f"{p}: not valid JSON (a damaged run); remove {out}") from None
+    return doc if isinstance(doc, dict) else None
+
+
+def check_run_dir(cfg: PPOConfig) -> str:
+    """The run's ``config_hash``; ``ValueError`` if ``cfg.out`` holds a run (finished, or a checkpoint) made with
+    other settings, or a finished run longer than asked."""
+    env_id = bare_env_id(cfg.env_id)
+    hp = load_hyperparams(cfg.hyperparams, env_id, cfg.overrides)
+    h = settings_hash(run_settings(cfg, _raw_entry(cfg.hyperparams, env_id, cfg.overrides)))
+    total = int(cfg.total_timesteps if cfg.total_timesteps is not None else float(hp["n_timesteps"]))
+    done = finished_run(cfg.out)
+    if done is not None and done.get("config_hash") != h:
+        raise ValueError(f"{cfg.out} holds a PPO run made with other settings (config hash {done.get('config_hash')}, "
+                         f"this one {h}); use another --out or remove it")
+    if done is not None and int(done.get("timesteps", 0)) > total:
+        raise ValueError(f"{cfg.out} holds a finished run of {done['timesteps']} steps, more than the {total} asked")
+    ck = latest_checkpoint(cfg.out)
+    if ck is not None:
+        saved = _read_checkpoint(ck).get("config_hash")
+        if saved != h:
+            raise ValueError(f"{ck} is a checkpoint of other settings (config hash {saved}, this one {h}); use "
+                             f"another --out or remove {Path(cfg.out) / 'checkpoints'}")
+    return h
 
 
 def train_ppo(cfg: PPOConfig) -> PPOResult:
-    """Train (or resume) PPO as configured; save the agent in ``cfg.out`` and return it (module docstring)."""
+    """Train PPO as configured, continuing the run in ``cfg.out`` if there is one; save the agent there.
+
+    A run killed at any point (SIGKILL included) and started again with the same settings continues from its
+    newest full-state checkpoint (model, env stack, RNGs, learning curve) and ends with the same agent and the
+    same learning curve as an uninterrupted run; a finished run of as many steps is returned as it is, one of
+    fewer steps is continued from its last state.  ``ValueError`` (before any work) if ``cfg.out`` holds a run of
+    other settings (:func:`check_run_dir`) or another process is writing it (:class:`training.common.io.OutputLock`).
+    """
     t0 = time.perf_counter()
     env_id = bare_env_id(cfg.env_id)
     cfg.env_id = env_id
+    config_hash = check_run_dir(cfg)
     hp = load_hyperparams(cfg.hyperparams, env_id, cfg.overrides)
     total = int(cfg.total_timesteps if cfg.total_timesteps is not None else float(hp["n_timesteps"]))
     n_envs = int(hp.get("n_envs", 64))
+    _check_seeds(cfg.seed, n_envs)
     out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
+    with OutputLock(out, "PPO run"):
+        done = finished_run(out)
+        if done is not None and int(done.get("timesteps", 0)) == total:
+            agent = PPOAgent.load(out)
+            return PPOResult(agent, out, total, float(done.get("wall_s", 0.0)), _read_curve(out), resumed_from=total)
+        return _train(cfg, hp, total, n_envs, out, config_hash, t0)
+
+
+def _read_curve(out: Path) -> list[dict]:
+    f = out / "eval_curve.jsonl"
+    return [json.loads(line) for line in f.read_text().splitlines() if line.strip()] if f.exists() else []
+
+
+def _train(cfg: PPOConfig, hp: dict, total: int, n_envs: int, out: Path, config_hash: str, t0: float) -> PPOResult:
+    env_id = cfg.env_id
     venv = _wrap(make_train_env(env_id, n_envs, cfg.seed, hp.get("env_kwargs")), hp)
     gamma = float(hp.get("gamma", 0.99))
     norm = hp.get("normalize", False)
     norm_kwargs = dict(norm) if isinstance(norm, dict) else ({} if norm else None)
     algo_kwargs = {k: _lin(v) for k, v in hp.items() if k not in _ZOO_KEYS}
-    latest = _latest_checkpoint(out) if cfg.resume else None
-    if cfg.resume and latest is None:
-        raise ValueError(f"--resume: no checkpoint in {out / 'checkpoints'}")
-    if latest is not None:
-        if norm_kwargs is not None:
-            venv = VecNormalize.load(str(latest[1]), venv)
-            venv.training, venv.norm_reward = True, bool(norm_kwargs.get("norm_reward", True))
-        model = PPO.load(latest[0], env=venv, device=cfg.device, tensorboard_log=str(out / "tb"))
+    if norm_kwargs is not None:
+        norm_kwargs["gamma"] = gamma
+        venv = VecNormalize(venv, **norm_kwargs)
+    ck = latest_checkpoint(out)
+    state = _read_checkpoint(ck) if ck is not None else None
+    if state is not None:
+        restore_env_state(venv, state["env"])
+        model = PPO.load(ck / "model.zip", env=venv, device=cfg.device, tensorboard_log=str(out / "tb"), force_reset=False,
+                         custom_objects={k: _lin(v) for k, v in algo_kwargs.items() if k in ("learning_rate",
+                                                                                             "clip_range")})
+        curve = list(state["curve"])
+        t0 -= float(curve[-1]["wall_s"]) if curve else 0.0
     else:
-        if norm_kwargs is not None:
-            norm_kwargs["gamma"] = gamma
-            venv = VecNormalize(venv, **norm_kwargs)
         model = PPO(hp.get("policy", "MlpPolicy"), venv, seed=cfg.seed, verbose=0, device=cfg.device,
                     tensorboard_log=str(out / "tb"), policy_kwargs=hp.get("policy_kwargs"), **algo_kwargs)
-    torch.manual_seed(cfg.seed)
-    (out / "config.json").write_text(json.dumps({"config": asdict(cfg), "hyperparams": {
-        k: (v if not callable(v) else str(v)) for k, v in hp.items()}}, indent=1, default=str) + "\n")
-    curve: list[dict] = []
-    if cfg.resume and (out / "eval_curve.jsonl").exists():
-        curve = [json.loads(line) for line in (out / "eval_curve.jsonl").read_text().splitlines() if line.strip()]
-    elif (out / "eval_curve.jsonl").exists():
-        (out / "eval_curve.jsonl").unlink()
+        curve = []
+    atomic_write_text(out / "eval_curve.jsonl", "".join(json.dumps(r) + "\n" for r in curve), durable=False)
+    atomic_write_text(out / "config.json", json.dumps(
+        {"config": asdict(cfg), "config_hash": config_hash,
+         "hyperparams": {k: (v if not callable(v) else str(v)) for k, v in hp.items()}},
+        indent=1, default=str) + "\n", durable=False)
+    callbacks: list[BaseCallback] = [_FullCheckpoint(out, cfg.checkpoint_freq, config_hash, curve,
+                                                     None if state is None else state["rng"])]
+    if cfg.eval_freq > 0:
+        callbacks.append(HeldOutEvalCallback(
+            eval_freq=cfg.eval_freq, n_tasks=cfg.eval_tasks, curve_path=out / "eval_curve.jsonl", curve=curve, t0=t0,
+            make_agent=lambda m: PPOAgent.from_training(env_id, m, m.get_env(), hp)))
     remaining = max(0, total - int(model.num_timesteps))
-    model.learn(remaining, callback=_callbacks(cfg, hp, out, n_envs, curve, t0), progress_bar=cfg.progress_bar,
-                reset_num_timesteps=latest is None, tb_log_name="PPO")
+    model.learn(remaining, callback=callbacks, progress_bar=cfg.progress_bar, reset_num_timesteps=state is None,
+                tb_log_name="PPO")
     vecnorm = model.get_env() if isinstance(model.get_env(), VecNormalize) else None
     if vecnorm is not None:
         vecnorm.save(str(out / "vecnormalize.pkl"))
+    save_checkpoint(out / "checkpoints", model, curve, config_hash)  # a longer run continues from here
     wall = time.perf_counter() - t0
     meta = {"seed": cfg.seed, "timesteps": int(model.num_timesteps), "wall_s": round(wall, 1), "n_envs": n_envs,
-            "hyperparams_file": str(cfg.hyperparams)}
+            "hyperparams_file": str(cfg.hyperparams), "config_hash": config_hash}
     agent = PPOAgent.from_training(env_id, model, vecnorm, hp, meta)
-    agent.save(out)
+    _save_in_place(agent, out)
     venv.close()
-    return PPOResult(agent, out, int(model.num_timesteps), wall, curve)
+    return PPOResult(agent, out, int(model.num_timesteps), wall, curve,
+                     resumed_from=None if state is None else int(state["num_timesteps"]))
+
+
+def _save_in_place(agent: PPOAgent, out: Path) -> None:
+    """The agent's files into the run directory: model.zip and obs_norm.npz first, agent.json (what makes the run
+    finished) last, each renamed into place."""
+    tmp = out / ".agent"
+    shutil.rmtree(tmp, ignore_errors=True)
+    agent.save(tmp)
+    for name in ("model.zip", "obs_norm.npz"):
+        if (tmp / name).exists():
+            os.replace(tmp / name, out / name)
+    os.replace(tmp / "agent.json", out / "agent.json")
+    shutil.rmtree(tmp, ignore_errors=True)
 
 
 @dataclass
@@ -368,24 +428,46 @@ PPO_ALIASES = {"env_id": ["--env"], "total_timesteps": ["--timesteps"], "hyperpa
 """Flags kept from earlier releases."""
 
 
+@interruptible
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.ppo`` (:class:`PPOCommand`); bad input: one ``error:`` line, exit status 2."""
+    """``python -m training.ppo`` (:class:`PPOCommand`); bad input, an ``--out`` of another run's settings or one
+    another process is writing: one ``error:`` line, exit status 2, before any work.  Rerun the same command
+    after an interruption (Ctrl-C, a kill) to continue from the newest checkpoint."""
     cmd = parse(PPOCommand, None if argv is None else list(argv), prog="python -m training.ppo",
-                description=__doc__.split("\n\n")[0], aliases=PPO_ALIASES)
+                description=__doc__.split("\n\n")[0], aliases=PPO_ALIASES, epilog=CLI_EPILOG)
     cfg = cmd.ppo
+    if cmd.n_envs is not None:
+        cfg.overrides = {**cfg.overrides, "n_envs": cmd.n_envs}
     try:  # checked before any work
         check_output_dir(cfg.out)
         check_training_seed(cfg.seed)
-        load_hyperparams(cfg.hyperparams, bare_env_id(cfg.env_id))
-    except (ValueError, OSError) as exc:
+        hp = load_hyperparams(cfg.hyperparams, bare_env_id(cfg.env_id), cfg.overrides)
+        _check_seeds(cfg.seed, int(hp.get("n_envs", 64)))
+        for k in ("eval_freq", "eval_tasks", "checkpoint_freq"):
+            if getattr(cfg, k) < (1 if k == "eval_tasks" else 0):
+                raise ValueError(f"--{k.replace('_', '-')} must be {'positive' if k == 'eval_tasks' else '>= 0'}, "
+                                 f"got {getattr(cfg, k)}")
+        if cfg.total_timesteps is not None and cfg.total_timesteps < 1:
+            raise ValueError(f"--timesteps must be a positive integer, got {cfg.total_timesteps}")
+        check_run_dir(cfg)
+        lock = OutputLock(cfg.out, "PPO run").acquire()
+    except (ValueError, OSError, yaml.YAMLError) as exc:
         return fail(exc)
     torch.set_num_threads(1)
-    if cmd.n_envs is not None:
-        cfg.overrides = {**cfg.overrides, "n_envs": cmd.n_envs}
-    res = train_ppo(cfg)
+    try:
+        res = train_ppo(cfg)
+    finally:
+        lock.release()
     last = res.curve[-1] if res.curve else {}
-    print(json.dumps({"out": str(res.out), "timesteps": res.timesteps, "wall_s": round(res.wall_s, 1), **last}))
+    print(json.dumps({"out": str(res.out), "timesteps": res.timesteps, "wall_s": round(res.wall_s, 1),
+                      "resumed_from": res.resumed_from, **last}))
     return 0
+
+
+CLI_EPILOG = """Resuming: a run killed at any point (Ctrl-C, SIGKILL) continues from its newest full-state checkpoint when
+the same command is run again, and ends with the same agent as an uninterrupted run; a finished run is reported
+as it is, and asked for more --timesteps it continues (--resume is accepted and changes nothing).  An --out that
+holds a run of other settings is refused."""
 
 
 _main = main  # the old name, kept for one release

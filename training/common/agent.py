@@ -8,7 +8,10 @@ actions, _ = agent.predict(obs, deterministic=True)   # obs (n, 18) -> actions (
 Every controller of the benchmark is an :class:`Agent`: the baselines, the experts, the learned agents.  Row i
 of a batch is the episode of ``tasks[i]`` (rows may be at different steps).  ``predict`` follows SB3's signature
 (``state`` and ``episode_start`` are accepted and ignored; the second value returned is always None), so an
-agent also works with SB3's ``evaluate_policy``.  A subclass implements :meth:`Agent._act`.
+agent also works with SB3's ``evaluate_policy``.  A subclass implements :meth:`Agent.act` (the policy on a batch of
+float32 observations; ``predict`` batches, scales, clips and casts around it); any function ``obs -> action`` is
+an agent through :class:`CallableAgent` (``training.load_agent(fn, env_id=...)``).  docs/agents.md walks through
+it, with SB3 models of any algorithm, rl-zoo3 runs and one's own row of the benchmark table.
 
 | what | where |
 |------|-------|
@@ -29,7 +32,7 @@ from rr_env import Task
 from training.common.observation import as_batch, step_index
 from training.common.spec import EnvSpec, env_spec
 
-__all__ = ["Agent", "as_task_list"]
+__all__ = ["Agent", "CallableAgent", "as_task_list"]
 
 
 def as_task_list(task: Task | dict | Sequence[Task | dict]) -> list[Task]:
@@ -95,14 +98,26 @@ class Agent:
         """Env actions for torques ``u`` [N m]: ``u / max_torque`` (not clipped)."""
         return np.asarray(u, dtype=np.float64) / self.max_torque
 
+    def act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
+        """The policy: actions ``(n, 1)`` or ``(n,)`` (before :attr:`action_scale`) for float32 observations
+        ``(n, 18)``, row i an episode of ``tasks[i]``.  What a subclass implements (module docstring)."""
+        if type(self)._act is not Agent._act:  # a subclass of an earlier release, implementing the old hook
+            return self._act(obs, deterministic)
+        raise NotImplementedError(f"{type(self).__name__} must implement act(obs, deterministic)")
+
     def _act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
-        """Policy actions ``(n, 1)`` (before :attr:`action_scale`) for float32 observations ``(n, 18)``."""
-        raise NotImplementedError
+        """The hook of earlier releases (still honoured when a subclass overrides it): implement :meth:`act`."""
+        raise NotImplementedError(f"{type(self).__name__} must implement act(obs, deterministic)")
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True) -> tuple[np.ndarray, None]:
-        """Actions ``(n, 1)`` float64 in [-1, 1] for observations ``(n, 18)`` (``(1,)`` for ``(18,)``), and None."""
+        """Actions ``(n, 1)`` float64 in [-1, 1] for observations ``(n, 18)`` (``(1,)`` float64 for ``(18,)``), and
+        None: :meth:`act` on float32 observations, times :attr:`action_scale`, clipped."""
         o, single = as_batch(obs)
-        a = np.asarray(self._act(o, deterministic), dtype=np.float64).reshape(len(o), 1)
+        a = np.asarray(self.act(o, deterministic), dtype=np.float64)
+        if a.size != len(o):
+            raise ValueError(f"{type(self).__name__}.act returned {a.shape} for {len(o)} observations; "
+                             f"expected ({len(o)}, 1) or ({len(o)},)")
+        a = a.reshape(len(o), 1)
         if self.action_scale != 1.0:
             a = self.action_scale * np.clip(a, -1.0, 1.0)
         a = np.clip(a, -1.0, 1.0)
@@ -111,3 +126,37 @@ class Agent:
     def describe(self) -> dict:
         """JSON-able description (name, kind, settings) for result files."""
         return {"name": self.name, "env_id": self.env_id}
+
+
+class CallableAgent(Agent):
+    """Any function ``obs -> action`` as an :class:`Agent`, e.g. ``CallableAgent("RRPassiveShoulder-v0", policy)``.
+
+    ``fn`` gets float32 observations ``(n, 18)`` (the raw env observation, a batch of n episodes; with
+    ``batched=False`` one ``(18,)`` observation per call) and returns the env's actions ``(n, 1)`` or ``(n,)``
+    (``(1,)`` or a number per observation) in [-1, 1] (torque / ``max_torque``); a returned tuple, as SB3's
+    ``predict`` gives, counts by its first element.  It is called once per step for the whole batch.
+    """
+
+    name = "callable"
+
+    def __init__(self, env: str | EnvSpec, fn: Any, *, batched: bool = True, name: str | None = None,
+                 max_torque: float | None = None) -> None:
+        if not callable(fn):
+            raise ValueError(f"CallableAgent needs a callable obs -> action, got {type(fn).__name__}")
+        super().__init__(env, max_torque=max_torque)
+        self.fn, self.batched = fn, bool(batched)
+        self.name = name or getattr(fn, "__qualname__", None) or getattr(fn, "__name__", None) or type(fn).__name__
+
+    @staticmethod
+    def _first(a: Any) -> np.ndarray:
+        return np.asarray(a[0] if isinstance(a, tuple) else a, dtype=np.float64)
+
+    def act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
+        if self.batched:
+            return self._first(self.fn(obs)).reshape(len(obs), -1)[:, :1]
+        return np.array([self._first(self.fn(o)).reshape(-1)[0] for o in obs]).reshape(-1, 1)
+
+    def describe(self) -> dict:
+        module = getattr(self.fn, "__module__", None)
+        return {**super().describe(), "kind": "callable",
+                "callable": f"{module}:{self.name}" if module else self.name}

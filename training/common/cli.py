@@ -23,13 +23,16 @@ cmd = parse(Command, argv, prog="python -m training.x", description="...", alias
 
 A field without a default is a required flag.  Underscores become dashes (``env_id`` -> ``--env-id``);
 ``aliases`` adds flags (old names kept working).  Bad input, including a ``ValueError`` of the dataclass's own
-checks, is one line ``error: ...`` on stderr and exit status 2 (:class:`Parser`), before any work starts.
+checks, is one line ``error: ...`` on stderr and exit status 2 (:class:`Parser`), before any work starts.  Every
+parser answers ``--version``.  :func:`interruptible` turns Ctrl-C during the work into the one line
+``interrupted; rerun the same command to resume`` and exit status 130, instead of a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
+import functools
 import dataclasses
 import inspect
 import math
@@ -41,12 +44,36 @@ import typing
 from pathlib import Path
 from typing import Any, Callable, Literal, Mapping, Sequence
 
+from training.common.version import __version__
+
 __all__ = ["Parser", "field_docs", "add_dataclass", "parse", "parse_subcommands", "fail", "Binder",
-           "check_output_dir", "check_output_file"]
+           "check_output_dir", "check_output_file", "interruptible", "INTERRUPTED", "plain_doc"]
+
+INTERRUPTED = "interrupted; rerun the same command to resume"
+"""What a training CLI prints (stderr) when Ctrl-C stops its work."""
+
+
+def interruptible(main: Callable[..., int]) -> Callable[..., int]:
+    """``main`` with Ctrl-C (``KeyboardInterrupt``) as the line :data:`INTERRUPTED` on stderr and exit status 130
+    (what is finished is on disk: every long command of training resumes where it stopped)."""
+
+    @functools.wraps(main)
+    def wrapper(*args: Any, **kwargs: Any) -> int:
+        try:
+            return main(*args, **kwargs)
+        except KeyboardInterrupt:
+            print(INTERRUPTED, file=sys.stderr, flush=True)
+            return 130
+
+    return wrapper
 
 
 class Parser(argparse.ArgumentParser):
-    """``argparse.ArgumentParser`` whose errors are one line ``error: ...`` and exit status 2."""
+    """``argparse.ArgumentParser`` whose errors are one line ``error: ...`` and exit status 2, with ``--version``."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.add_argument("--version", action="version", version=f"%(prog)s (rr-underactuated {__version__})")
 
     def error(self, message: str):  # argparse prints the usage too
         self.exit(2, f"error: {str(message).splitlines()[0]}\n")
@@ -110,10 +137,14 @@ def field_docs(cls: type) -> dict[str, str]:
 _ROLE = re.compile(r":[a-z]+:`~?([^`]+)`")
 
 
+def plain_doc(doc: str) -> str:
+    """Docstring markup to plain text: ``x`` -> x, :func:`m.f` -> m.f (whitespace kept)."""
+    return _ROLE.sub(r"\1", doc).replace("``", "")
+
+
 def _plain(doc: str) -> str:
-    """Docstring markup to plain help text: ``x`` -> x, :func:`m.f` -> m.f, one line."""
-    text = _ROLE.sub(r"\1", doc).replace("``", "")
-    return " ".join(text.split()).replace("%", "%%")
+    """Docstring markup to plain help text on one line (``%`` escaped for argparse)."""
+    return " ".join(plain_doc(doc).split()).replace("%", "%%")
 
 
 def _int(text: str) -> int:
@@ -242,7 +273,7 @@ def parse(cls: type, argv: Sequence[str] | None, *, prog: str, description: str 
           aliases: Mapping[str, Sequence[str]] | None = None, skip: Sequence[str] = (),
           defaults: Mapping[str, Any] | None = None, epilog: str | None = None) -> Any:
     """The dataclass ``cls`` from the command line ``argv`` (None: ``sys.argv[1:]``); bad input exits 2."""
-    parser = Parser(prog=prog, description=description, epilog=epilog,
+    parser = Parser(prog=prog, description=plain_doc(description), epilog=None if epilog is None else plain_doc(epilog),
                     formatter_class=_HelpFormatter)
     binder = add_dataclass(parser, cls, aliases=aliases, skip=skip, defaults=defaults)
     ns = parser.parse_args(None if argv is None else list(argv))
@@ -256,12 +287,12 @@ def parse_subcommands(commands: Mapping[str, tuple[type, str]], argv: Sequence[s
                       description: str = "", aliases: Mapping[str, Sequence[str]] | None = None,
                       epilog: str | None = None) -> tuple[str, Any]:
     """``(name, dataclass)`` of the subcommand given: ``commands`` maps a name to ``(its dataclass, its help)``."""
-    parser = Parser(prog=prog, description=description, epilog=epilog,
+    parser = Parser(prog=prog, description=plain_doc(description), epilog=None if epilog is None else plain_doc(epilog),
                     formatter_class=_HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     binders = {}
     for name, (cls, help_) in commands.items():
-        p = sub.add_parser(name, help=help_, description=help_, formatter_class=_HelpFormatter)
+        p = sub.add_parser(name, help=plain_doc(help_), description=plain_doc(help_), formatter_class=_HelpFormatter)
         binders[name] = add_dataclass(p, cls, aliases=aliases)
     ns = parser.parse_args(None if argv is None else list(argv))
     try:

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import os
 import platform
 import subprocess
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+from typing import Any
 
-__all__ = ["git_state", "versions", "package_version", "PACKAGES"]
+__all__ = ["git_state", "versions", "package_version", "PACKAGES", "settings_hash", "provenance"]
 
 ROOT = Path(__file__).resolve().parents[2]
 """The checkout (or install) the code runs from."""
@@ -44,3 +48,27 @@ def versions() -> dict:
     """Python, the platform and the versions of :data:`PACKAGES`."""
     return {"python": platform.python_version(), "platform": platform.platform(),
             **{p: package_version(p) for p in PACKAGES}}
+
+
+def settings_hash(settings: Any) -> str:
+    """sha256 (first 16 hex digits) of ``settings`` as canonical JSON (dataclasses as dicts, tuples as lists): what
+    a finished piece (an agent, an evaluation) stores, so that a rerun reuses it only for the same settings."""
+    def plain(v: Any) -> Any:
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
+            return plain(dataclasses.asdict(v))
+        if isinstance(v, dict):
+            return {str(k): plain(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [plain(x) for x in v]
+        if isinstance(v, Path):
+            return str(v)
+        if isinstance(v, float) and v == int(v) and abs(v) < 2**53:
+            return int(v)  # 1e6 and 1000000 are the same setting
+        return v
+    blob = json.dumps(plain(settings), sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def provenance() -> dict:
+    """``{"versions", "git"}``: what every result file records."""
+    return {"versions": versions(), "git": git_state()}

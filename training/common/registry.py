@@ -8,8 +8,17 @@ dependencies, e.g. torch, are imported only when one of its agents is loaded).
 |-------|-----|-----------------------|-----------------|
 | built-in agents | a name, e.g. ``"zero"`` | ``factory(env, **kwargs)`` -> :class:`training.common.agent.Agent` | :func:`register_agent` |
 | saved agents | the ``kind`` of a directory's ``agent.json`` | ``loader(directory)`` -> Agent | :func:`register_agent_kind` |
+| file formats | a name, with a test ``detect(path) -> bool`` | ``loader(path, env_id, **kwargs)`` -> Agent | :func:`register_agent_format` |
 
-The project's own agents are registered by :mod:`training.agents` (imported with :mod:`training`).
+The project's own agents are registered by :mod:`training.agents` (imported with :mod:`training`): the built-ins,
+the kinds ``bc``, ``dagger``, ``ppo`` and ``sb3``, and the formats ``sb3-zip`` (a Stable-Baselines3 ``.zip`` of
+any algorithm) and ``rl-zoo3`` (an rl-zoo3 run directory).
+
+:func:`load_agent` takes, in this order: an :class:`Agent` (returned as it is); an object with SB3's ``predict``
+or any callable ``obs -> action`` (:class:`training.common.agent.CallableAgent`; an SB3 model through the
+``"sb3-model"`` loader, its wrappers read from its env); a built-in's name; ``"module:attribute"`` naming one of
+these (an :class:`Agent` subclass is built with the env); a directory with ``agent.json``; a path a registered
+format detects.  Anything else, a missing or damaged file included, is a ``ValueError`` naming it.
 """
 
 from __future__ import annotations
@@ -19,16 +28,19 @@ import json
 from pathlib import Path
 from typing import Any, Callable
 
-from training.common.agent import Agent
+from training.common.agent import Agent, CallableAgent
 from training.common.spec import EnvSpec, bare_env_id
 
-__all__ = ["register_agent", "register_agent_kind", "agent_names", "agent_kinds", "make_agent", "load_agent",
-           "resolve_entry_point"]
+__all__ = ["register_agent", "register_agent_kind", "register_agent_format", "agent_names", "agent_kinds",
+           "agent_formats", "make_agent", "load_agent", "resolve_entry_point", "read_agent_json"]
 
 EntryPoint = Callable[..., Agent] | str
 
 _AGENTS: dict[str, EntryPoint] = {}
 _KINDS: dict[str, EntryPoint] = {}
+_FORMATS: dict[str, tuple[Callable[[Path], bool], EntryPoint]] = {}
+_MODEL_LOADER = "sb3-model"
+"""The format whose loader takes an SB3 model object (registered by training.agents)."""
 
 
 def resolve_entry_point(entry_point: EntryPoint) -> Callable[..., Any]:
@@ -61,6 +73,18 @@ def register_agent_kind(kind: str, loader: EntryPoint) -> None:
     _KINDS[kind] = loader
 
 
+def register_agent_format(name: str, detect: Callable[[Path], bool], loader: EntryPoint) -> None:
+    """Register a file format: ``detect(path)`` says whether a path is one (cheap, imports nothing heavy);
+    ``loader(path, env_id, **kwargs)`` loads it (an entry point, imported when first used)."""
+    _check_key("format", name)
+    _FORMATS[name] = (detect, loader)
+
+
+def agent_formats() -> tuple[str, ...]:
+    """The registered file formats."""
+    return tuple(_FORMATS)
+
+
 def agent_names() -> tuple[str, ...]:
     """The registered built-in agents."""
     return tuple(_AGENTS)
@@ -78,31 +102,102 @@ def make_agent(name: str, env: str | EnvSpec, **kwargs: Any) -> Agent:
     return resolve_entry_point(_AGENTS[name])(env, **kwargs)
 
 
-def load_agent(path_or_name: str | Path, env_id: str | EnvSpec | None = None, **kwargs: Any) -> Agent:
-    """A built-in agent by name (:func:`agent_names`; needs ``env_id``) or a saved agent from its directory.
+def read_agent_json(path: Path) -> dict:
+    """The ``agent.json`` of a saved agent's directory; ``ValueError`` naming the file if it is damaged."""
+    meta_path = Path(path) / "agent.json"
+    try:
+        meta = json.loads(meta_path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{meta_path} is missing") from None
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{meta_path}: not valid JSON ({exc}); the directory is damaged or partial") from None
+    if not isinstance(meta, dict) or "kind" not in meta:
+        raise ValueError(f"{meta_path}: not an agent description (a JSON object with a 'kind')")
+    return meta
 
-    A saved agent's directory holds ``agent.json`` (``{"kind": ..., "env_id": ..., ...}``) and the files of its
-    kind (:func:`agent_kinds`); ``env_id``, if given, must be the saved one.  ``kwargs`` go to a built-in's
-    factory (e.g. ``max_torque``, ``seed``).
-    """
-    if isinstance(path_or_name, str) and path_or_name in _AGENTS:
+
+def _want(env_id: str | EnvSpec | None) -> str | None:
+    if env_id is None:
+        return None
+    return env_id.env_id if isinstance(env_id, EnvSpec) else bare_env_id(env_id)
+
+
+def _from_object(obj: Any, env_id: str | EnvSpec | None, kwargs: dict, what: str) -> Agent:
+    if isinstance(obj, Agent):
+        agent = obj
+    elif isinstance(obj, type) and issubclass(obj, Agent):
         if env_id is None:
-            raise ValueError(f"the built-in agent {path_or_name!r} needs env_id")
-        return make_agent(path_or_name, env_id, **kwargs)
-    path = Path(path_or_name)
-    meta_path = path / "agent.json"
-    if not meta_path.is_file():
-        raise ValueError(f"{str(path_or_name)!r} is neither a built-in agent ({', '.join(_AGENTS)}) "
-                         f"nor a directory with agent.json")
-    meta = json.loads(meta_path.read_text())
-    if env_id is not None:
-        want = env_id.env_id if isinstance(env_id, EnvSpec) else bare_env_id(env_id)
-        if meta.get("env_id") != want:
-            raise ValueError(f"agent {path} was trained on {meta.get('env_id')!r}, not {want!r}")
-    kind = meta.get("kind")
-    if kind not in _KINDS:
-        raise ValueError(f"{meta_path}: unknown agent kind {kind!r} (known: {', '.join(_KINDS)})")
-    agent = resolve_entry_point(_KINDS[kind])(path)
-    if isinstance(env_id, EnvSpec):
-        agent.spec.require_compatible(env_id, what=f"agent {path}", other_what="the env asked for")
+            raise ValueError(f"{what} is an Agent class: give env_id (--env) to build it")
+        agent = obj(env_id, **kwargs)
+    elif hasattr(obj, "predict") and hasattr(obj, "get_env") and _MODEL_LOADER in _FORMATS:
+        agent = resolve_entry_point(_FORMATS[_MODEL_LOADER][1])(obj, env_id, **kwargs)
+    elif callable(obj) or hasattr(obj, "predict"):
+        if env_id is None:
+            raise ValueError(f"{what} is a function obs -> action: give env_id (--env), the env it acts in")
+        fn = obj if callable(obj) and not hasattr(obj, "predict") else obj.predict
+        agent = CallableAgent(env_id, fn, **kwargs)
+    else:
+        raise ValueError(f"{what} is neither an Agent, an SB3 model nor a callable obs -> action")
     return agent
+
+
+def _checked(agent: Agent, env_id: str | EnvSpec | None, what: str) -> Agent:
+    want = _want(env_id)
+    if want is not None and agent.env_id != want:
+        raise ValueError(f"{what} acts in {agent.env_id!r}, not {want!r}")
+    if isinstance(env_id, EnvSpec):
+        agent.spec.require_compatible(env_id, what=what, other_what="the env asked for")
+    return agent
+
+
+def _entry_point_like(text: str) -> bool:
+    module, sep, attr = text.partition(":")
+    return bool(sep) and bool(module) and bool(attr) and "/" not in module and not Path(text).exists() and all(
+        p.isidentifier() for p in module.split(".") + attr.split("."))
+
+
+def load_agent(path_or_name: Any, env_id: str | EnvSpec | None = None, **kwargs: Any) -> Agent:
+    """An agent from whatever describes one (module docstring): a built-in's name (needs ``env_id``), a saved
+    agent's directory, an SB3 ``.zip`` of any algorithm, an rl-zoo3 run directory, ``"module:attribute"``, an
+    SB3 model, or any callable ``obs -> action`` (needs ``env_id``).
+
+    ``env_id``, if given, must be the env the agent was made for.  ``kwargs`` go to a built-in's factory (e.g.
+    ``max_torque``, ``seed``), a format's loader (e.g. ``algo=`` for a ``.zip``) or :class:`CallableAgent`
+    (``batched=False``).
+    """
+    if not isinstance(path_or_name, (str, Path)):
+        what = f"the {type(path_or_name).__name__} given"
+        return _checked(_from_object(path_or_name, env_id, kwargs, what), env_id, what)
+    text = str(path_or_name)
+    if isinstance(path_or_name, str) and text in _AGENTS:
+        if env_id is None:
+            raise ValueError(f"the built-in agent {text!r} needs env_id (--env)")
+        return make_agent(text, env_id, **kwargs)
+    if isinstance(path_or_name, str) and _entry_point_like(text):
+        try:
+            obj = resolve_entry_point(text)
+        except (ImportError, AttributeError) as exc:
+            raise ValueError(f"cannot import the agent {text!r}: {type(exc).__name__}: {exc}") from None
+        return _checked(_from_object(obj, env_id, kwargs, repr(text)), env_id, repr(text))
+    path = Path(path_or_name)
+    if path.is_dir() and (path / "agent.json").exists():
+        meta = read_agent_json(path)
+        want = _want(env_id)
+        if want is not None and meta.get("env_id") != want:
+            raise ValueError(f"agent {path} was trained on {meta.get('env_id')!r}, not {want!r}")
+        kind = meta.get("kind")
+        if kind not in _KINDS:
+            raise ValueError(f"{path / 'agent.json'}: unknown agent kind {kind!r} (known: {', '.join(_KINDS)})")
+        agent = resolve_entry_point(_KINDS[kind])(path)
+        return _checked(agent, env_id, f"agent {path}")
+    for name, (detect, loader) in _FORMATS.items():
+        if name != _MODEL_LOADER and detect(path):
+            return _checked(resolve_entry_point(loader)(path, env_id, **kwargs), env_id, str(path))
+    if not path.exists():
+        known = ", ".join(_AGENTS)
+        raise ValueError(f"{text!r} is neither a built-in agent ({known}), 'module:function', nor an existing "
+                         f"path (a saved agent's directory, an SB3 .zip, an rl-zoo3 run)")
+    if path.is_dir():
+        raise ValueError(f"{path} holds no agent: no agent.json (a saved agent), no SB3 .zip, no rl-zoo3 run "
+                         f"(<env>.zip beside <env>/config.yml)")
+    raise ValueError(f"{path} is not an agent file (an SB3 model is a .zip)")

@@ -18,6 +18,7 @@ joint).
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from typing import Any
@@ -29,10 +30,11 @@ from minari.storage import get_dataset_path
 from rr_env import Task
 from training.common.demonstrations import Demonstrations
 from training.common.references import OptimalReference
+from training.common.provenance import settings_hash
 from training.common.spec import EnvSpec, env_spec
 from training.datasets.storage import episode_metadata
 
-__all__ = ["open_dataset", "dataset_spec", "load_demonstrations", "load_references"]
+__all__ = ["open_dataset", "dataset_spec", "load_demonstrations", "load_references", "dataset_hash"]
 
 
 def open_dataset(dataset_id: str, datasets_path: str | os.PathLike | None = None) -> MinariDataset:
@@ -43,7 +45,28 @@ def open_dataset(dataset_id: str, datasets_path: str | os.PathLike | None = None
         where = "MINARI_DATASETS_PATH or ~/.minari/datasets" if datasets_path is None else str(datasets_path)
         raise ValueError(f"no dataset {dataset_id!r} in {where} (expected {data}); generate it with "
                          f"`python -m training.datasets generate --out DIR` and give that directory")
-    return MinariDataset(str(data))
+    for name in ("metadata.json", "main_data.hdf5"):
+        if not (data / name).is_file():
+            raise ValueError(f"{data / name} is missing: the dataset {dataset_id!r} is partial; generate it again")
+    try:
+        return MinariDataset(str(data))
+    except Exception as exc:  # noqa: BLE001 - h5py / json / minari errors of a damaged file
+        raise ValueError(f"dataset {dataset_id!r} in {data} is damaged ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else ''}); generate it again") from None
+
+
+def dataset_hash(dataset_id: str, datasets_path: str | os.PathLike | None = None) -> str | None:
+    """The identity of a generated dataset: :func:`training.common.provenance.settings_hash` of its
+    ``generation.json`` settings and episode count (None for a dataset not made by training.datasets)."""
+    root = Path(datasets_path).resolve() / dataset_id if datasets_path is not None else Path(get_dataset_path(dataset_id))
+    gen = root / "generation.json"
+    try:
+        doc = json.loads(gen.read_text())
+    except (OSError, ValueError):
+        return None
+    settings = dict(doc.get("settings", {}))
+    settings.pop("episodes", None)  # an extended dataset keeps the same first episodes
+    return settings_hash({"settings": settings, "kept": doc.get("summary", {}).get("kept")})
 
 
 def dataset_spec(dataset: MinariDataset, metadata: list[dict] | None = None) -> EnvSpec:
@@ -59,7 +82,11 @@ def dataset_spec(dataset: MinariDataset, metadata: list[dict] | None = None) -> 
 
 def _opened(dataset_id: str, datasets_path: Any, env_id: str | None) -> tuple[MinariDataset, list[dict], EnvSpec]:
     ds = open_dataset(dataset_id, datasets_path)
-    metas = episode_metadata(ds)
+    try:
+        metas = episode_metadata(ds)
+    except Exception as exc:  # noqa: BLE001 - a damaged hdf5 file
+        raise ValueError(f"dataset {dataset_id!r}: its episode metadata is unreadable ({type(exc).__name__}); "
+                         f"generate it again") from None
     spec = dataset_spec(ds, metas)
     if env_id is not None:
         env_spec(env_id).require_compatible(spec.with_N(None), what=f"the env {env_id}",
@@ -75,16 +102,21 @@ def load_demonstrations(dataset_id: str, datasets_path: str | os.PathLike | None
     """
     ds, _, spec = _opened(dataset_id, datasets_path, env_id)
     obs, act, ep = [], [], []
-    for k, e in enumerate(ds.iterate_episodes()):
-        o = np.asarray(e.observations, dtype=np.float32)
-        a = np.asarray(e.actions, dtype=np.float32).reshape(-1, 1)
-        obs.append(o[: len(a)])
-        act.append(a)
-        ep.append(np.full(len(a), k))
+    try:
+        for k, e in enumerate(ds.iterate_episodes()):
+            o = np.asarray(e.observations, dtype=np.float32)
+            a = np.asarray(e.actions, dtype=np.float32).reshape(-1, 1)
+            obs.append(o[: len(a)])
+            act.append(a)
+            ep.append(np.full(len(a), k))
+    except Exception as exc:  # noqa: BLE001 - a damaged hdf5 file
+        raise ValueError(f"dataset {dataset_id!r}: episode {len(obs)} is unreadable ({type(exc).__name__}); "
+                         f"generate it again") from None
     if not obs:
         raise ValueError(f"dataset {dataset_id!r} has no episodes")
     return Demonstrations(np.concatenate(obs), np.concatenate(act), np.concatenate(ep),
-                          {"minari": dataset_id, "episodes": len(obs)}, spec)
+                          {"minari": dataset_id, "episodes": len(obs),
+                           "dataset_hash": dataset_hash(dataset_id, datasets_path)}, spec)
 
 
 def load_references(dataset_id: str, datasets_path: str | os.PathLike | None = None,
