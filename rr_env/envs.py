@@ -162,6 +162,7 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     | `final_error` | final step | `(4,)` float64 errors e_i (angles wrapped for a modulo task); 0.0 for free components |
     | `fixed` | final step | `(4,)` bool mask of the fixed target components (where `final_error` is meaningful) |
     | `success` | final step | bool: every fixed component within its tolerance |
+    | `is_success` | final step | the same bool, under the key SB3's `Monitor`, `EvalCallback` and `rollout/success_rate` read |
     | `integration_failed` | final step | bool: the integration failed (see Episode End) |
     | `overspeed` | final step | bool: a joint exceeded `max_speed` (see Episode End) |
 
@@ -323,6 +324,7 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
             info["final_error"] = ep.error[0].copy()
             info["fixed"] = ep.fixed[0].copy()
             info["success"] = bool(ep.success[0])
+            info["is_success"] = info["success"]  # the key SB3's Monitor / EvalCallback read
             info["integration_failed"] = bool(ep.status[0])
             info["overspeed"] = bool(ep.overspeed[0])
         if self.render_mode == "human":

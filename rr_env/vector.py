@@ -210,6 +210,7 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
             "final_error": ep.error.copy(), "_final_error": mask(),
             "fixed": ep.fixed & terminated[:, None], "_fixed": mask(),
             "success": ep.success.copy(), "_success": mask(),
+            "is_success": ep.success.copy(), "_is_success": mask(),
             "integration_failed": ep.status != 0, "_integration_failed": mask(),
             "overspeed": ep.overspeed.copy(), "_overspeed": mask(),
         }

@@ -13,11 +13,12 @@ TRAINING = scan(ROOT).of("training")
 LAYERS = [
     ["training.common"],
     ["training.features", "training.suites", "training.datasets", "training.plots"],
-    ["training.experts", "training.agents", "training.evaluate", "training.wrappers"],
+    ["training.experts", "training.agents", "training.evaluate", "training.wrappers", "training.sb3",
+     "training.callbacks", "training.score"],
     ["training.bc", "training.ppo"],
     ["training.dagger"],
     ["training.benchmark"],
-    ["training", "training._extras", "training._parallel"],
+    ["training", "training._extras", "training._parallel", "training.__main__"],
 ]
 """Lowest first; a module is in the layer of its longest listed prefix (training/__init__.py documents them)."""
 
