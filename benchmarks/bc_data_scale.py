@@ -10,6 +10,10 @@ progress or interrupted (``--records OUT/.work/<name>/records``), so a long gene
     python -m training.datasets generate --env RRPassiveElbow-v0 --episodes 4000 --seed 100 --out out/elbow-4000
     python benchmarks/bc_data_scale.py --records out/elbow-4000/.work/rr-passive-elbow-expert-v1/records \
         --env RRPassiveElbow-v0 --sizes 150 300 600 1100 [--epochs 150] [--markdown results/bc_data_scale_elbow.md]
+
+Class consistency: ``--winding K1 K2`` trains on the demonstrations whose optimum has that winding only and
+evaluates on the suite tasks whose J* has it; ``--winding-all K1 K2`` trains on all demonstrations (the same n)
+and evaluates on those tasks, the comparison that says whether one class at a time is easier to learn.
 """
 
 from __future__ import annotations
@@ -27,7 +31,8 @@ from training.bc import BCConfig, fit_bc  # noqa: E402
 from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.spec import env_spec  # noqa: E402
 from training.datasets.storage import load_npz, read_record  # noqa: E402
-from training.evaluate import evaluate_suite  # noqa: E402
+from training.evaluate import evaluate, evaluate_suite  # noqa: E402
+from training.suites import load_suite  # noqa: E402
 
 
 def episodes_from_records(records: Path, limit: int) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
@@ -73,6 +78,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=[150, 300, 600, 1100])
     ap.add_argument("--epochs", type=int, default=150)
     ap.add_argument("--seed", type=int, default=0)
+    cls = ap.add_mutually_exclusive_group()
+    cls.add_argument("--winding", type=int, nargs=2, default=None, metavar=("K1", "K2"),
+                     help="train on this winding's demonstrations only, evaluate on the suite tasks of this winding")
+    cls.add_argument("--winding-all", type=int, nargs=2, default=None, metavar=("K1", "K2"),
+                     help="train on all demonstrations, evaluate on the suite tasks of this winding")
     ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     a = ap.parse_args(argv)
     src_path = a.records if a.records is not None else a.npz
@@ -81,8 +91,11 @@ def main(argv: list[str] | None = None) -> int:
     if any(s < 2 for s in a.sizes) or a.epochs < 1:
         ap.error("--sizes must be >= 2 and --epochs >= 1")
     sizes = sorted(set(a.sizes))
-    eps = (episodes_from_records(a.records, sizes[-1]) if a.records is not None
-           else episodes_from_npz(a.npz, sizes[-1]))
+    limit = 10 ** 9 if a.winding else sizes[-1]
+    eps = (episodes_from_records(a.records, limit) if a.records is not None else episodes_from_npz(a.npz, limit))
+    only = tuple(a.winding or a.winding_all or ()) or None
+    if a.winding:
+        eps = [e for e in eps if tuple(e[2]) == only][: sizes[-1]]
     if len(eps) < sizes[0]:
         ap.error(f"{src_path} has {len(eps)} episodes, fewer than the smallest size {sizes[0]}")
     suite = f"{env_spec(a.env).passive}-heldout"
@@ -96,7 +109,12 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             cfg = BCConfig(env_id=a.env, epochs=a.epochs, seed=a.seed)
             agent, hist = fit_bc(demonstrations(eps, n, a.env), cfg)
-            res = evaluate_suite(agent, suite)
+            if only is None:
+                res = evaluate_suite(agent, suite)
+            else:
+                st = load_suite(suite)
+                sel = [i for i, r in enumerate(st.references) if tuple(r.winding) == only]
+                res = evaluate(agent, st.env_id, [st.tasks[i] for i in sel], [st.references[i] for i in sel])
             g = res.aggregate
             jr = g["J_ratio"]["median"] if g["J_ratio"] else None
             val = hist.get("best_val_loss")
@@ -104,8 +122,10 @@ def main(argv: list[str] | None = None) -> int:
                   f"| {100 * g['success_rate_3x']:.1f} % | {100 * g['success_rate_10x']:.1f} % "
                   f"| {g['scaled_error']['median']:.3g} | {'-' if jr is None else f'{jr:.3f}'} "
                   f"| {'-' if val is None else f'{val:.3g}'} |", flush=True)
-        print(f"\nBC ({a.epochs} epochs at most, seed {a.seed}, the quick configuration's network) on the first n "
-              f"demonstrations of {src_path}, evaluated on all 200 tasks of {suite}.")
+        which = "all 200 tasks" if only is None else f"the tasks whose J* has the winding {only}"
+        trained = f"the first n demonstrations of winding {only}" if a.winding else "the first n demonstrations"
+        print(f"\nBC ({a.epochs} epochs at most, seed {a.seed}, the quick configuration's network) on {trained} of "
+              f"{src_path}, evaluated on {which} of {suite}.")
     return 0
 
 
