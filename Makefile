@@ -61,11 +61,15 @@ bench: $(STAMP)
 	$(EXPERT) benchmarks/free_time_curve.py --N 64 --w 1e3 1e4 1e5 --out $(OUT)/free_time --markdown results/free_time_curve.md
 	$(EXPERT) benchmarks/torque_limits.py --elbow-tasks 53 112 152 155 166 --out $(OUT)/limits --markdown results/torque_limits.md
 	$(EXPERT) benchmarks/windings_check.py --workers 2 --markdown results/windings_check.md
+	$(EXPERT) benchmarks/control_precision.py --n 30 --workers 2 --markdown results/control_precision.md
 	$(PY) benchmarks/bench_datasets.py --all --episodes-elbow 64 --episodes-shoulder 256 --markdown results/bench_datasets.md
 	$(REPORT) --markdown results/benchmark_quick.md -- python -m training.benchmark --config quick --out $(OUT)/benchmark --no-progress
 	$(REPORT) --markdown results/benchmark_full.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --no-progress
 	$(REPORT) --markdown results/benchmark_medium.md -- python -m training.benchmark --config medium --out $(OUT)/benchmark-medium --no-progress
 	$(PY) benchmarks/elbow_modes.py --dataset $(OUT)/benchmark/datasets/rr-passive-elbow-expert-v1.npz --markdown results/elbow_modes.md
+	$(PY) benchmarks/bc_data_scale.py --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --sizes 125 250 500 1000 --markdown results/bc_data_scale_elbow.md
+	$(PY) benchmarks/bc_data_scale.py --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --winding 0 0 --sizes 100 200 --markdown results/bc_one_class_elbow.md
+	$(PY) benchmarks/bc_data_scale.py --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --winding-all 0 0 --sizes 100 200 1000 --markdown results/bc_all_classes_elbow.md
 	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc.md
 	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/dagger --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_dagger.md
 	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-medium/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc_medium.md
