@@ -3,6 +3,11 @@
     import training
     agent = training.load_agent("out/benchmark/agents/RRPassiveElbow-v0/dagger")    # or "closed-loop-expert", env_id=...
     res = training.evaluate_suite(agent, "elbow-heldout")                             # per task J, J*, success, ...
+    row = training.score(res.to_dict(), name="dagger").row                            # the benchmark table's row
+
+``load_agent`` also takes an SB3 model or ``.zip`` of any algorithm, an rl-zoo3 run directory, ``module:function``
+or any function ``obs -> action`` (docs/agents.md); ``save_sb3_agent(model, DIR)`` saves an SB3 model with its
+wrappers and ``VecNormalize`` statistics.  ``python -m training`` lists the command lines.
 
 The layers, each importing only the ones below it (as SB3's algorithms import only its ``common``):
 
@@ -20,15 +25,21 @@ import importlib
 from training.common.agent import Agent
 from training.common.registry import load_agent, register_agent, register_agent_kind
 from training.common.spec import EnvSpec, env_spec
+from training.common.version import __version__
 from training import agents as _agents  # noqa: F401 - registers the built-in agents and the saved kinds
 
-__all__ = ["Agent", "load_agent", "evaluate_suite", "register_agent", "register_agent_kind", "EnvSpec", "env_spec"]
+__all__ = ["Agent", "load_agent", "evaluate_suite", "score", "save_sb3_agent", "register_agent",
+           "register_agent_kind", "EnvSpec", "env_spec", "__version__"]
+
+_LAZY = {"evaluate_suite": "training.evaluate", "score": "training.score", "save_sb3_agent": "training.sb3"}
+"""Names looked up on first use, in the module that defines them."""
 
 
 def __getattr__(name: str):
-    """``training.evaluate_suite`` (:func:`training.evaluate.evaluate_suite`), looked up on first use: importing the
-    package must not import the modules that run as ``python -m training.evaluate`` / ``training.suites`` (runpy
-    would then execute them twice)."""
-    if name == "evaluate_suite":
-        return importlib.import_module("training.evaluate").evaluate_suite
+    """``training.evaluate_suite`` (:func:`training.evaluate.evaluate_suite`), ``training.score``
+    (:func:`training.score.score`) and ``training.save_sb3_agent`` (:func:`training.sb3.save_sb3_agent`, which
+    needs stable-baselines3), looked up on first use: importing the package must not import the modules that run
+    as ``python -m training.evaluate`` / ``training.score`` (runpy would then execute them twice)."""
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'training' has no attribute {name!r}")

@@ -1,7 +1,10 @@
 """The one evaluator: an agent on a task list, task by task against the optimal energy J*.
 
 ```bash
-python -m training.evaluate --agent closed-loop-expert --env RRPassiveElbow-v0 --suite elbow-heldout --out r.json
+python -m training.evaluate --agent closed-loop-expert --env RRPassiveElbow-v0 --out r.json   # the env's suite
+python -m training.evaluate --agent runs/sac/model.zip --env RRPassiveShoulder-v0 --out sac.json   # any SB3 algorithm
+python -m training.evaluate --agent logs/sac/RRPassiveShoulder-v0_1 --out sac.json               # an rl-zoo3 run
+python -m training.evaluate --agent my_pkg.policies:policy --env RRPassiveShoulder-v0 --out mine.json  # obs -> action
 python -m training.evaluate --agent out/benchmark/agents/RRPassiveShoulder-v0/dagger --env RRPassiveShoulder-v0 \
     --tasks my_tasks.json --out r.json     # a JSON list of {"x0", "xf", "T", "N"} (optionally "J_star")
 ```
@@ -28,13 +31,22 @@ joint, ``max_torque``) or for tasks of another N (:attr:`training.common.agent.A
 
 ## Aggregate
 
-``n_tasks``; ``success_rate`` and ``success_rate_3x`` / ``_10x``; over the tasks that succeed at the env's
+``n_tasks``; ``success_rate`` (with ``success_rate_ci95``, a 95 % bootstrap interval over the tasks) and
+``success_rate_3x`` / ``_10x``; over the tasks that succeed at the env's
 tolerances: ``J_ratio`` and ``J_regret`` as ``{median, q25, q75, mean, iqm, min, max}`` (None when nothing succeeds;
 a ``J_ratio`` ``min`` below ~0.99 would be an agent beating the optimum: a bug of J*, which is the optimum over
 the target's windings of the task the env scores);
 ``J_ratio_10x`` the same over the tasks that succeed at 10x; ``scaled_error`` ``{median, q25, q75}`` over all
 tasks; ``success_vs_tolerance`` (success rate at tolerance multiples 0.1 ... 1000).  A failed task is a failure,
 never a low energy: it does not enter the J/J* statistics, and the success rate stands beside them.
+``J_ratio_median_ci95`` is a 95 % bootstrap interval of the median J/J*.
+
+## The file
+
+``{"format": 2, "agent": describe(), "env", "tasks": [per task, with its "index" in the suite or file],
+"aggregate", "seconds", "provenance": {"versions", "git"}, "created", "suite": {"name", "version", "sha256",
+"n", "seed"} (a suite) or "tasks_file": {"path", "sha256", "n"} (a task file)}``; :func:`training.score.score`
+turns one or more of them (one per training seed) into a row of the benchmark's table.
 """
 
 from __future__ import annotations
@@ -51,37 +63,23 @@ from tqdm import tqdm
 
 from rr_env import Task
 from training.common.agent import as_task_list
-from training.common.cli import check_output_file, fail, parse
+from training.common.cli import check_output_file, fail, interruptible, parse
+from training.common.io import atomic_write_text
+from training.common.provenance import provenance, settings_hash
 from training.common.references import DEFAULT_CACHE, OptimalReference, optimal_references
 from training.common.registry import load_agent
 from training.common.rollout import rollout
 from training.common.spec import EnvSpec, bare_env_id, env_spec
-from training.suites import SUITES, load_suite
+from training.common.stats import bootstrap_ci, iqm, summary_stats
+from training.suites import SUITES, default_suite, load_suite
 
 __all__ = ["EvalResult", "evaluate", "evaluate_suite", "aggregate", "TOLERANCE_MULTIPLES", "summary_stats", "iqm",
-           "check_agent", "EvaluateCommand"]
+           "check_agent", "EvaluateCommand", "RESULT_FORMAT"]
+
+RESULT_FORMAT = 2
+"""Version of the result file: 2 adds ``index`` per task, the intervals, ``provenance``, ``created``, ``format``."""
 
 TOLERANCE_MULTIPLES = tuple(float(v) for v in np.round(np.logspace(-1, 3, 25), 6))
-
-
-def iqm(x: np.ndarray) -> float:
-    """Interquartile mean (mean of the middle 50 %, as rliable)."""
-    x = np.sort(np.asarray(x, dtype=np.float64))
-    n = len(x)
-    if n == 0:
-        return math.nan
-    lo, hi = int(math.floor(0.25 * n)), int(math.ceil(0.75 * n))
-    return float(np.mean(x[lo:hi])) if hi > lo else float(np.mean(x))
-
-
-def summary_stats(x: Sequence[float]) -> dict | None:
-    """``{median, q25, q75, mean, iqm, min, max, n}`` of finite values, or None if there are none."""
-    a = np.asarray([v for v in x if v is not None and math.isfinite(v)], dtype=np.float64)
-    if a.size == 0:
-        return None
-    q25, med, q75 = np.percentile(a, [25, 50, 75])
-    return {"median": float(med), "q25": float(q25), "q75": float(q75), "mean": float(a.mean()), "iqm": iqm(a),
-            "min": float(a.min()), "max": float(a.max()), "n": int(a.size)}
 
 
 @dataclass
@@ -97,9 +95,14 @@ class EvalResult:
     seconds: float = 0.0
     extra: dict = field(default_factory=dict)
 
+    provenance: dict = field(default_factory=provenance)
+    """Versions of the packages and the git commit of the code that computed it."""
+    created: str = field(default_factory=lambda: time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+
     def to_dict(self) -> dict:
-        return {"agent": self.agent, "env": self.env, "tasks": self.tasks, "aggregate": self.aggregate,
-                "seconds": self.seconds, **self.extra}
+        return {"format": RESULT_FORMAT, "agent": self.agent, "env": self.env, "tasks": self.tasks,
+                "aggregate": self.aggregate, "seconds": self.seconds, "provenance": self.provenance,
+                "created": self.created, **self.extra}
 
 
 def _none_if_nan(v: float) -> float | None:
@@ -114,9 +117,12 @@ def aggregate(rows: Sequence[dict]) -> dict:
     scaled = np.array([r["scaled_error"] if r["scaled_error"] is not None else math.inf for r in rows])
     curve = [float(np.mean(scaled <= m)) if n else 0.0 for m in TOLERANCE_MULTIPLES]
     fin_scaled = scaled[np.isfinite(scaled)]
+    ratios = [r["J_ratio"] for r in succ if r["J_ratio"] is not None]
     return {
         "n_tasks": n,
         "success_rate": len(succ) / n if n else 0.0,
+        "success_rate_ci95": list(bootstrap_ci(np.array([r["success"] for r in rows], dtype=float))) if n else None,
+        "J_ratio_median_ci95": (list(bootstrap_ci(np.array(ratios), stat=np.median)) if len(ratios) > 1 else None),
         "success_rate_3x": sum(r["success_3x"] for r in rows) / n if n else 0.0,
         "success_rate_10x": len(succ10) / n if n else 0.0,
         "J_ratio": summary_stats([r["J_ratio"] for r in succ]),
@@ -213,15 +219,18 @@ def evaluate(
             groups[-1].append(i)
         else:
             groups.append([i])
-    for g in tqdm(groups, desc=f"evaluate {getattr(agent, 'name', 'agent')}", disable=not progress):
+    bar = tqdm(total=len(tl), unit="task", desc=f"evaluate {getattr(agent, 'name', 'agent')}", disable=not progress)
+    for g in groups:
         out, traj = _run_batch(agent, env_id, [tl[i] for i in g], [refs[i] for i in g], dict(env_kwargs or {}), record)
         for j, i in enumerate(g):
             results[i] = (out[j], None if traj is None else traj[j])
+        bar.update(len(g))
+    bar.close()
     for i, t in enumerate(tl):
         row, traj = results[i]
         js = refs[i].J_star
         ok_ref = bool(refs[i].success) and math.isfinite(js) and js > 0
-        row = {"task": t.to_dict(), "J": row["J"], "J_star": _none_if_nan(js) if ok_ref else None,
+        row = {"index": i, "task": t.to_dict(), "J": row["J"], "J_star": _none_if_nan(js) if ok_ref else None,
                "J_ratio": row["J"] / js if ok_ref else None, "J_regret": row["J"] - js if ok_ref else None,
                **{k: v for k, v in row.items() if k != "J"}}
         if not ok_ref:
@@ -236,9 +245,22 @@ def evaluate(
 def evaluate_suite(agent, suite: str, n: int | None = None, *, cache_dir: Path | str | None = None,
                    env_kwargs: dict | None = None, batch_size: int = 256, record: bool = False,
                    progress: bool = False) -> EvalResult:
-    """:func:`evaluate` on the stored held-out suite ``suite`` (its first ``n`` tasks if given), on the suite's env.
+    """Evaluate ``agent`` on the stored held-out suite ``suite`` (its first ``n`` tasks if given), on the suite's env.
 
-    The result's ``extra["suite"]`` is the suite's identity (name, version, sha256, n) and seed.
+    ``agent`` is an :class:`training.Agent` (``training.load_agent`` makes one of a saved agent, an SB3 model of
+    any algorithm, an rl-zoo3 run or any function ``obs -> action``), made for the suite's env: another passive
+    joint, ``max_torque`` or N is a ``ValueError`` before anything runs.  Each task is one episode of the plain
+    env, batched over tasks (``batch_size`` at a time), with deterministic actions; J* and u* are the suite's
+    stored optima (``cache_dir`` only matters for an agent that solves tasks itself).  ``env_kwargs``: other
+    ``gym.make`` settings of the env; ``record``: also return the states and torques of every episode;
+    ``progress``: a progress bar over the tasks (stderr).
+
+    Returns an :class:`EvalResult`: per task J, J*, J/J*, J - J*, success at 1x / 3x / 10x the env's
+    tolerances, the final errors, how the episode ended; the aggregate (success rates with a bootstrap interval,
+    J/J* statistics over the successful tasks, success against the tolerance multiple); ``extra["suite"]``: the
+    suite's identity (name, version, sha256, n) and seed; the provenance (versions, git commit).
+    ``res.to_dict()`` is the JSON of ``python -m training.evaluate``, and :func:`training.score.score` makes a
+    benchmark row of it.  The module docstring defines every key.
     """
     s = load_suite(suite, n)
     res = evaluate(agent, s.env_id, list(s.tasks), list(s.references), cache_dir=cache_dir, env_kwargs=env_kwargs,
@@ -267,43 +289,70 @@ class EvaluateCommand:
     """``python -m training.evaluate``: an agent on a held-out suite or a task file, against J*."""
 
     agent: str
-    """A saved agent's directory or a built-in: zero, random, open-loop-expert, closed-loop-expert, resolving-expert."""
-    env: str
-    """The env id: RRPassiveElbow-v0 or RRPassiveShoulder-v0."""
+    """What to evaluate: a built-in (zero, random, open-loop-expert, closed-loop-expert, resolving-expert), a saved
+    agent's directory, a Stable-Baselines3 .zip of any algorithm, an rl-zoo3 run directory
+    (logs/ALGO/ENV_N), or module:function (any function obs -> action, or an Agent)."""
     out: str
-    """Result JSON."""
+    """Result JSON (checked writable before the run)."""
+    env: str | None = None
+    """The env id, RRPassiveElbow-v0 or RRPassiveShoulder-v0 (default: the suite's, else the agent's)."""
     suite: str | None = None
-    """A held-out suite: elbow-heldout, shoulder-heldout (or give --tasks)."""
+    """A held-out suite, elbow-heldout or shoulder-heldout (default: the env's, unless --tasks)."""
     tasks: str | None = None
-    """JSON list of task dicts {x0, xf, T, N} (optionally J_star) (or give --suite)."""
+    """JSON list of task dicts {x0, xf, T, N} (optionally J_star) instead of a suite."""
     n: int | None = None
-    """Only the first n tasks of the suite / file."""
+    """Only the first n tasks (default: all)."""
+    algo: str | None = None
+    """The algorithm of an SB3 .zip, e.g. sac (default: read from the zip)."""
+    hyperparams: str | None = None
+    """The rl-zoo3 YAML an SB3 .zip was trained with (its env_wrapper is replayed; default: none recorded)."""
     cache_dir: str | None = None
     """J* cache (default ~/.cache/rr-underactuated/jstar, or RR_JSTAR_CACHE)."""
 
     def __post_init__(self) -> None:
-        if (self.suite is None) == (self.tasks is None):
-            raise ValueError("give exactly one of --suite and --tasks")
+        if self.suite is not None and self.tasks is not None:
+            raise ValueError("give one of --suite and --tasks, not both")
         if self.suite is not None and self.suite not in SUITES:
             raise ValueError(f"--suite: unknown suite {self.suite!r}; known suites: {', '.join(SUITES)}")
         if self.n is not None and self.n < 1:
             raise ValueError(f"--n must be a positive integer, got {self.n}")
 
 
+def _tasks_hash(tasks: Sequence[Task]) -> str:
+    return settings_hash([t.to_dict() for t in tasks])
+
+
+def _agent_of(cmd: EvaluateCommand, env: str | None):
+    kwargs: dict[str, Any] = {}
+    if cmd.agent == "open-loop-expert" and cmd.cache_dir:
+        kwargs["cache_dir"] = cmd.cache_dir
+    if cmd.algo is not None or cmd.hyperparams is not None:
+        if not cmd.agent.endswith(".zip"):
+            raise ValueError("--algo and --hyperparams are for an SB3 .zip")
+        kwargs.update({k: v for k, v in (("algo", cmd.algo), ("hyperparams", cmd.hyperparams)) if v is not None})
+    return load_agent(cmd.agent, env_id=env, **kwargs)
+
+
+@interruptible
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.evaluate`` (:class:`EvaluateCommand`); bad input: one ``error:`` line, exit status 2."""
+    """``python -m training.evaluate`` (:class:`EvaluateCommand`); bad input (an agent, suite, env or task file
+    that is wrong, missing or damaged, an unwritable --out): one ``error:`` line, exit status 2, before the run."""
     cmd = parse(EvaluateCommand, None if argv is None else list(argv), prog="python -m training.evaluate",
                 description=__doc__.split("\n\n")[0])
     try:  # everything the run needs, checked before it starts
         out = Path(cmd.out)
         check_output_file(out)
-        extra = {"cache_dir": cmd.cache_dir} if cmd.agent == "open-loop-expert" and cmd.cache_dir else {}
-        agent = load_agent(cmd.agent, env_id=cmd.env, **extra)
-        spec = env_spec(cmd.env)
-        if cmd.suite:
-            suite = load_suite(cmd.suite, cmd.n)
+        env = cmd.env if cmd.env is not None else (SUITES[cmd.suite].env_id if cmd.suite else None)
+        if env is not None:
+            env_spec(env)
+        agent = _agent_of(cmd, env)
+        env = env or agent.env_id
+        spec = env_spec(env)
+        suite_name = cmd.suite if cmd.suite is not None or cmd.tasks is not None else default_suite(env)
+        if suite_name:
+            suite = load_suite(suite_name, cmd.n)
             if suite.env_id != spec.env_id:
-                raise ValueError(f"suite {cmd.suite} is for {suite.env_id}, not {spec.env_id}")
+                raise ValueError(f"suite {suite_name} is for {suite.env_id}, not {spec.env_id}")
             tasks, js = list(suite.tasks), None
         else:
             tasks, js = _load_tasks_file(cmd.tasks)
@@ -314,15 +363,16 @@ def main(argv: Iterable[str] | None = None) -> int:
         check_agent(agent, spec, tasks)
     except (ValueError, OSError) as exc:
         return fail(exc)
-    if cmd.suite:
-        res = evaluate_suite(agent, cmd.suite, cmd.n, cache_dir=cmd.cache_dir, progress=True)
+    if suite_name:
+        res = evaluate_suite(agent, suite_name, cmd.n, cache_dir=cmd.cache_dir, progress=True)
     else:
-        res = evaluate(agent, cmd.env, tasks, J_star=js, cache_dir=cmd.cache_dir, progress=True)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(res.to_dict(), indent=1) + "\n")
+        res = evaluate(agent, env, tasks, J_star=js, cache_dir=cmd.cache_dir, progress=True)
+        res.extra["tasks_file"] = {"path": str(cmd.tasks), "sha256": _tasks_hash(tasks), "n": len(tasks)}
+    atomic_write_text(out, json.dumps(res.to_dict(), indent=1) + "\n", durable=False)
     ag = res.aggregate
     jr = ag["J_ratio"]
-    print(json.dumps({"agent": cmd.agent, "env": res.env, "n_tasks": ag["n_tasks"], "success_rate": ag["success_rate"],
+    print(json.dumps({"agent": cmd.agent, "env": res.env, "suite": suite_name or cmd.tasks, "n_tasks": ag["n_tasks"],
+                      "success_rate": ag["success_rate"], "success_rate_ci95": ag["success_rate_ci95"],
                       "success_rate_10x": ag["success_rate_10x"],
                       "J_ratio_median": None if jr is None else jr["median"], "out": str(out)}))
     return 0

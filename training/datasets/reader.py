@@ -34,7 +34,8 @@ from training.common.provenance import settings_hash
 from training.common.spec import EnvSpec, env_spec
 from training.datasets.storage import episode_metadata
 
-__all__ = ["open_dataset", "dataset_spec", "load_demonstrations", "load_references", "dataset_hash"]
+__all__ = ["open_dataset", "dataset_spec", "load_demonstrations", "load_references", "dataset_hash",
+           "dataset_identity"]
 
 
 def open_dataset(dataset_id: str, datasets_path: str | os.PathLike | None = None) -> MinariDataset:
@@ -55,18 +56,27 @@ def open_dataset(dataset_id: str, datasets_path: str | os.PathLike | None = None
                          f"{str(exc).splitlines()[0] if str(exc) else ''}); generate it again") from None
 
 
-def dataset_hash(dataset_id: str, datasets_path: str | os.PathLike | None = None) -> str | None:
-    """The identity of a generated dataset: :func:`training.common.provenance.settings_hash` of its
-    ``generation.json`` settings and episode count (None for a dataset not made by training.datasets)."""
+def _generation(dataset_id: str, datasets_path: str | os.PathLike | None) -> dict | None:
     root = Path(datasets_path).resolve() / dataset_id if datasets_path is not None else Path(get_dataset_path(dataset_id))
-    gen = root / "generation.json"
     try:
-        doc = json.loads(gen.read_text())
+        return json.loads((root / "generation.json").read_text())
     except (OSError, ValueError):
         return None
-    settings = dict(doc.get("settings", {}))
-    settings.pop("episodes", None)  # an extended dataset keeps the same first episodes
-    return settings_hash({"settings": settings, "kept": doc.get("summary", {}).get("kept")})
+
+
+def dataset_hash(dataset_id: str, datasets_path: str | os.PathLike | None = None) -> str | None:
+    """The identity of a generated dataset: :func:`training.common.provenance.settings_hash` of its
+    ``generation.json`` settings (None for a dataset not made by training.datasets)."""
+    doc = _generation(dataset_id, datasets_path)
+    return None if doc is None else settings_hash(doc.get("settings", {}))
+
+
+def dataset_identity(dataset_id: str, datasets_path: str | os.PathLike | None = None) -> dict:
+    """``{"minari", "episodes", "dataset_hash"}``: what a learner's ``config_hash`` records of its data (the
+    ``source`` of :func:`load_demonstrations`), read without loading the episodes."""
+    doc = _generation(dataset_id, datasets_path) or {}
+    return {"minari": dataset_id, "episodes": (doc.get("summary") or {}).get("kept"),
+            "dataset_hash": dataset_hash(dataset_id, datasets_path)}
 
 
 def dataset_spec(dataset: MinariDataset, metadata: list[dict] | None = None) -> EnvSpec:
