@@ -1,12 +1,16 @@
 """The benchmark driver end to end at a tiny size (the quick configuration's code path), and its results schema."""
 
 import json
+import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
 from training import load_agent
 from training.benchmark import bootstrap_ci, load_config, run_benchmark
+from training.benchmark.config import external_agents
 
 
 def test_configs_load_and_are_checked(tmp_path):
@@ -17,6 +21,25 @@ def test_configs_load_and_are_checked(tmp_path):
         load_config("quick", ["seeds=[7000001]"])
     with pytest.raises(ValueError, match="unknown keys"):
         load_config("quick", ["colour=1"])
+
+
+def test_set_reaches_into_blocks_and_merges_mappings():
+    quick = load_config("quick")
+    cfg = load_config("quick", ["bc.epochs=5", "ppo.timesteps.RRPassiveElbow-v0=1000",
+                                "per_env.RRPassiveElbow-v0.dagger.rounds=1", "dagger={rounds: 7}"])
+    assert cfg.bc == {**quick.bc, "epochs": 5}
+    assert cfg.ppo["timesteps"] == {**quick.ppo["timesteps"], "RRPassiveElbow-v0": 1000}
+    assert cfg.per_env["RRPassiveElbow-v0"]["dagger"] == {**quick.per_env["RRPassiveElbow-v0"]["dagger"], "rounds": 1}
+    assert cfg.dagger == {**quick.dagger, "rounds": 7}  # a mapping merges into its block
+    assert load_config("quick", ["seeds=[0,1]"]).seeds == [0, 1]  # a list replaces
+    for ov, what in (("bc.epochs.x=1", "bc.epochs is 150, not a mapping"), ("bc..x=1", "bad key"),
+                     ("agents=[sac]", "external.sac.<env id>=PATH"), ("external.bc.RRPassiveShoulder-v0=x", "learner"),
+                     ("external.mine.CartPole-v1=x", "not one of the config's envs"), ("bc=[", "not YAML")):
+        with pytest.raises(ValueError, match=re.escape(what)):
+            load_config("quick", [ov])
+    ext = load_config("quick", ["external.mine.RRPassiveShoulder-v0=[a.zip, b.zip]"])
+    assert external_agents(ext, "RRPassiveShoulder-v0") == {"mine": ["a.zip", "b.zip"]}
+    assert external_agents(ext, "RRPassiveElbow-v0") == {}
 
 
 def test_bootstrap_interval():
@@ -60,3 +83,32 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     cfg.example_tasks = 0
     res2 = run_benchmark(cfg, out, progress=False)
     assert res2["rows"] == res["rows"]
+    # another BC setting: BC and DAgger (trained from BC) are made again, PPO and the baselines are reused; one's
+    # own agent joins the table
+    ev = out / "eval" / "RRPassiveShoulder-v0"
+    stamps = {p.stem: p.stat().st_mtime_ns for p in ev.glob("*.json")}
+    hashes = {k: json.loads((out / "agents" / "RRPassiveShoulder-v0" / k / "agent.json").read_text())["config_hash"]
+              for k in ("bc", "dagger", "ppo")}
+    cfg3 = load_config("quick", ov + ["bc.epochs=2", "example_tasks=0",
+                                      "external.mine.RRPassiveShoulder-v0=tests.training.test_own_agents:half_policy"])
+    res3 = run_benchmark(cfg3, out, progress=False)
+    assert not res3["errors"]
+    again = {p.stem: p.stat().st_mtime_ns for p in ev.glob("*.json")}
+    assert {k for k in stamps if again[k] != stamps[k]} == {"bc", "dagger"}
+    for k in ("bc", "dagger", "ppo"):
+        h = json.loads((out / "agents" / "RRPassiveShoulder-v0" / k / "agent.json").read_text())["config_hash"]
+        assert (h != hashes[k]) == (k != "ppo")
+    mine = next(r for r in res3["rows"] if r["agent"] == "mine")
+    assert mine["success_rate"]["mean"] == 0.0 and mine["n_tasks"] == 4
+    assert "| mine |" in (out / "table.md").read_text()
+    # two runs into one directory at once: refused
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from training.common.io import OutputLock; "
+                               "lock = OutputLock(sys.argv[1]).acquire(); print('held', flush=True); time.sleep(60)", str(out)],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(ValueError, match="another .* is writing"):
+            run_benchmark(cfg3, out, progress=False)
+    finally:
+        holder.kill()
+        holder.wait()

@@ -7,13 +7,13 @@ status 1: some jobs failed (listed in ``OUT/results.json``).
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Iterable
 
-from training.benchmark.config import load_config
+from training.benchmark.config import BenchmarkConfig, config_names, load_config
 from training.benchmark.run import run_benchmark
-from training.common.cli import check_output_dir, fail, parse
+from training.common.cli import check_output_dir, fail, field_docs, interruptible, parse, plain_doc
 
 
 @dataclass(frozen=True)
@@ -25,7 +25,8 @@ class BenchmarkCommand:
     out: str = "out/benchmark"
     """Output directory (a rerun into it reuses every finished piece)."""
     set: list[str] = field(default_factory=list, metadata={"cli": {"action": "append", "metavar": "KEY=VALUE"}})
-    """Override a config entry (a YAML value), e.g. --set seeds=[0,1]; repeatable."""
+    """Override a config entry (a YAML value; dotted keys reach into blocks, a mapping merges), e.g.
+    --set seeds=[0,1] --set bc.epochs=5; repeatable (the keys are listed below)."""
     ray_address: str | None = None
     """Run the jobs on this Ray cluster (e.g. auto)."""
     workers: int | None = None
@@ -34,9 +35,27 @@ class BenchmarkCommand:
     """Show progress bars."""
 
 
+def epilog() -> str:
+    """The end of ``--help``: the shipped configurations, the config keys, resuming, your own agents."""
+    docs = field_docs(BenchmarkConfig)
+    keys = "\n".join(f"  {f.name:<17} {' '.join(plain_doc(docs.get(f.name, '')).split())}" for f in fields(BenchmarkConfig))
+    return (f"configurations: {', '.join(config_names())} (training/configs/benchmark_<name>.yml): quick is make run's "
+            f"(one seed, ~20 min on 2 cores), medium an ablation of full (invariant features, no mirrored data, "
+            f"three seeds, ~80 min), full the published table (hours; --ray-address for a cluster).\n\n"
+            f"config keys (YAML, or --set KEY=VALUE; dotted KEY reaches into a block, e.g. bc.epochs=5, "
+            f"ppo.timesteps.RRPassiveElbow-v0=100000, per_env.RRPassiveElbow-v0.dagger.rounds=1):\n{keys}\n\n"
+            "resuming: rerun the same command after an interruption (Ctrl-C, a kill): finished datasets, agents and "
+            "evaluations in --out are reused when they were made with the same settings (a config hash in each), "
+            "a PPO run continues from its checkpoint; a piece of other settings is made again.  Two runs into one "
+            "--out at once are refused.\n\n"
+            "your own agents: --set external.NAME.ENV_ID=PATH (an SB3 .zip, an rl-zoo3 run, a saved agent or "
+            "module:function) evaluates them on the same suites and adds their rows to the table (docs/benchmark.md).")
+
+
+@interruptible
 def main(argv: Iterable[str] | None = None) -> int:
     cmd = parse(BenchmarkCommand, None if argv is None else list(argv), prog="python -m training.benchmark",
-                description=BenchmarkCommand.__doc__)
+                description=BenchmarkCommand.__doc__, epilog=epilog())
     try:
         check_output_dir(cmd.out)
         cfg = load_config(cmd.config, cmd.set)
@@ -44,8 +63,11 @@ def main(argv: Iterable[str] | None = None) -> int:
         return fail(exc)
     if cmd.workers is not None:
         cfg.workers = cmd.workers
-    res = run_benchmark(cfg, cmd.out, cmd.ray_address, progress=cmd.progress,
-                        log=lambda m: print(m, file=sys.stderr, flush=True))
+    try:
+        res = run_benchmark(cfg, cmd.out, cmd.ray_address, progress=cmd.progress,
+                            log=lambda m: print(m, file=sys.stderr, flush=True))
+    except ValueError as exc:  # another run writing --out, a dataset of other settings in it
+        return fail(exc)
     print(Path(cmd.out, "table.md").read_text())
     print(f"wall time {res['wall_s']:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in res['stage_s'].items())}); "
           f"results in {Path(cmd.out) / 'results.json'}; {len(res['errors'])} failed jobs")

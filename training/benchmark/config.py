@@ -3,7 +3,11 @@
 | key | meaning |
 |-----|---------|
 | the fields of :class:`BenchmarkConfig` | one YAML key each; unknown keys are refused |
-| ``--set key=value`` | replaces one top-level key (the value parsed as YAML) |
+| ``--set key=value`` | sets one entry, the value parsed as YAML: ``seeds=[0,1]`` replaces a list or a number; a mapping *merges* into the block it names (``bc={epochs: 5}`` changes ``bc.epochs`` only) |
+| ``--set a.b.c=value`` | a dotted key reaches into the blocks: ``bc.epochs=5``, ``ppo.timesteps.RRPassiveElbow-v0=100000``, ``per_env.RRPassiveElbow-v0.dagger.rounds=1``, ``external.sac.RRPassiveShoulder-v0=runs/sac/model.zip`` |
+
+Every override is checked with the rest of the configuration (the learners' settings built, the external agents'
+paths looked at) before any work starts.
 
 Output layout (``OUT``): ``OUT/datasets/`` (the demonstrations), ``OUT/agents/<env id>/<agent>[-seed<s>]/`` (a
 trained agent: the first seed's without the suffix), ``OUT/eval/<env id>/<agent>[-seed<s>].json`` (its
@@ -24,7 +28,7 @@ from training.common.spec import passive_of
 from training.suites import check_training_seed
 
 __all__ = ["BenchmarkConfig", "load_config", "CONFIG_DIR", "LEARNED", "BASELINES", "agent_dir", "eval_path",
-           "merge"]
+           "merge", "config_names", "config_path", "external_agents"]
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 """``training/configs/``."""
@@ -66,6 +70,9 @@ class BenchmarkConfig:
     """``timesteps`` (per env id), ``hyperparams`` (YAML path), ``overrides``, ``eval_freq``, ``eval_tasks``."""
     per_env: dict = field(default_factory=dict)
     """Per env id: overrides of ``bc`` / ``dagger`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
+    external: dict = field(default_factory=dict)
+    """Your own agents, evaluated and tabled like the baselines: name -> {env id: what training.load_agent takes
+    (an SB3 .zip, an rl-zoo3 run, a saved agent, module:function), or a list of them, one per training seed}."""
     example_tasks: int = 1
     """Suite tasks drawn as example trajectories per env."""
     stroboscopes: bool = True
@@ -82,19 +89,57 @@ class BenchmarkConfig:
         return int(d.get(env, 200)) if isinstance(d, dict) else int(d)
 
 
-def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> BenchmarkConfig:
-    """``quick`` / ``medium`` / ``full`` or a YAML path, with ``key=value`` overrides (values parsed as YAML)."""
+def _set(doc: dict, key: str, value) -> None:
+    """``doc[key] = value`` with dotted keys reaching into nested mappings and mappings merged (module docstring)."""
+    parts = [p for p in key.strip().split(".")]
+    if not all(parts):
+        raise ValueError(f"--set: bad key {key!r}")
+    node = doc
+    for i, p in enumerate(parts[:-1]):
+        nxt = node.get(p)
+        if nxt is None:
+            nxt = node[p] = {}
+        elif not isinstance(nxt, dict):
+            raise ValueError(f"--set {key}: {'.'.join(parts[: i + 1])} is {nxt!r}, not a mapping")
+        node = nxt
+    last = parts[-1]
+    if isinstance(value, dict) and isinstance(node.get(last), dict):
+        node[last] = merge(node[last], value)
+    else:
+        node[last] = value
+
+
+def config_path(name_or_path: str) -> Path:
+    """The YAML file of ``quick`` / ``medium`` / ``full`` (``training/configs/benchmark_<name>.yml``) or a path."""
     path = Path(name_or_path)
-    if not path.suffix:
-        path = CONFIG_DIR / f"benchmark_{name_or_path}.yml"
+    return CONFIG_DIR / f"benchmark_{name_or_path}.yml" if not path.suffix else path
+
+
+def config_names() -> list[str]:
+    """The shipped configurations (``training/configs/benchmark_<name>.yml``)."""
+    return sorted(p.stem.removeprefix("benchmark_") for p in CONFIG_DIR.glob("benchmark_*.yml"))
+
+
+def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> BenchmarkConfig:
+    """``quick`` / ``medium`` / ``full`` or a YAML path, with ``key=value`` overrides (module docstring)."""
+    path = config_path(name_or_path)
     if not path.is_file():
-        raise ValueError(f"no benchmark config {name_or_path!r} (looked for {path})")
-    doc = yaml.safe_load(path.read_text()) or {}
+        raise ValueError(f"no benchmark config {name_or_path!r} (looked for {path}; shipped: {', '.join(config_names())})")
+    try:
+        doc = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not readable YAML ({str(exc).splitlines()[0]})") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: a benchmark config is a mapping of keys")
     for ov in overrides:
         if "=" not in ov:
             raise ValueError(f"--set needs key=value, got {ov!r}")
         k, v = ov.split("=", 1)
-        doc[k.strip()] = yaml.safe_load(v)
+        try:
+            value = yaml.safe_load(v)
+        except yaml.YAMLError as exc:
+            raise ValueError(f"--set {k}: the value is not YAML ({str(exc).splitlines()[0]})") from None
+        _set(doc, k, value)
     known = set(BenchmarkConfig.__dataclass_fields__)
     unknown = sorted(set(doc) - known)
     if unknown:
@@ -106,11 +151,32 @@ def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> BenchmarkCo
         passive_of(e)
     for a in cfg.agents:
         if a not in LEARNERS:
-            raise ValueError(f"unknown learned agent {a!r}; known: {LEARNED}")
+            raise ValueError(f"unknown learned agent {a!r}; the learners are {', '.join(LEARNED)}; to table your own "
+                             f"agent, evaluate it with --set external.{a}.<env id>=PATH (docs/agents.md)")
     for a in cfg.baselines:
         if a not in BASELINES or a not in agent_names():
             raise ValueError(f"unknown baseline {a!r}; known: {BASELINES}")
+    for name, per in cfg.external.items():
+        if name in LEARNERS or name in BASELINES:
+            raise ValueError(f"external.{name}: the name of a learner or baseline; name your agent otherwise")
+        if not isinstance(per, dict):
+            raise ValueError(f"external.{name} must map env ids to agents, got {per!r}")
+        for env, what in per.items():
+            if env not in cfg.envs:
+                raise ValueError(f"external.{name}.{env}: not one of the config's envs {cfg.envs}")
+            for w in (what if isinstance(what, list) else [what]):
+                if not isinstance(w, str) or not w:
+                    raise ValueError(f"external.{name}.{env}: an agent is a path or module:function, got {w!r}")
     return cfg
+
+
+def external_agents(cfg: BenchmarkConfig, env: str) -> dict[str, list[str]]:
+    """The external agents of ``env``: name -> one agent (path / entry point) per seed."""
+    out = {}
+    for name, per in cfg.external.items():
+        if env in per:
+            out[name] = per[env] if isinstance(per[env], list) else [per[env]]
+    return out
 
 
 def merge(base: dict, over: dict | None) -> dict:

@@ -1,16 +1,22 @@
 """The benchmark's jobs: for every env, learned agent and seed, and every baseline, make the agent and evaluate it.
 
 A :class:`Job` is typed and picklable (it runs in a worker process or on Ray).  :func:`run_job` makes its agent --
-a learner of :data:`training.benchmark.learners.LEARNERS` trains it (or its finished agent on disk is reused), a
-baseline is built by name -- evaluates it on the env's held-out suite and writes ``OUT/eval/<env>/<name>.json``
-(the evaluator's result with a ``job`` summary).  A finished evaluation is reused when it was made on the same
-suite (name, version, sha256, tasks).
+a learner of :data:`training.benchmark.learners.LEARNERS` trains it, a baseline is built by name, an external
+agent (the config's ``external`` block) is loaded with :func:`training.load_agent` -- evaluates it on the env's
+held-out suite and writes ``OUT/eval/<env>/<name>.json`` (the evaluator's result with a ``job`` summary).
+
+Resuming: every job has a ``config_hash`` (a learner's: its settings and its data; an external agent's: what it
+is loaded from, and the file's size and time).  A finished agent on disk is reused only when it records the
+job's hash (else it is removed and trained again; a PPO run of the same settings continues from its checkpoint),
+and a finished evaluation only when it records the same hash and was made on the same suite (name, version,
+sha256, tasks).  A rerun with another configuration therefore never reports a piece it did not make.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,10 +24,12 @@ from typing import Any
 
 import torch
 
-from training.benchmark.config import CONFIG_DIR, REPO, BenchmarkConfig, agent_dir, eval_path, merge
+from training.benchmark.config import (CONFIG_DIR, REPO, BenchmarkConfig, agent_dir, eval_path, external_agents,
+                                       merge)
 from training.benchmark.learners import LEARNERS, DatasetRef, LearnerInputs, Trained
 from training.common.io import atomic_write_text
-from training.common.registry import make_agent
+from training.common.provenance import settings_hash
+from training.common.registry import load_agent, make_agent
 from training.evaluate import evaluate_suite
 from training.suites import default_suite, load_suite
 
@@ -43,10 +51,27 @@ class Job:
     """Where a learned agent goes (None for a baseline)."""
     settings: Any = None
     """The learner's typed settings (:mod:`training.benchmark.learners`; None for a baseline)."""
+    config_hash: str = ""
+    """What the agent is made from (module docstring); a piece on disk with another hash is made again."""
+    source: str | None = None
+    """An external agent: what :func:`training.load_agent` loads (None otherwise)."""
 
     @property
     def learned(self) -> bool:
         return self.settings is not None
+
+
+def source_hash(source: str) -> str:
+    """The ``config_hash`` of an external agent: its path (or ``module:function``) and, for a file or a directory,
+    the size and modification time of its files (a retrained model is evaluated again)."""
+    p = Path(source)
+    stamp: list = []
+    if p.is_file():
+        stamp = [p.stat().st_size, p.stat().st_mtime_ns]
+    elif p.is_dir():
+        stamp = sorted([str(f.relative_to(p)), f.stat().st_size, f.stat().st_mtime_ns]
+                       for f in p.rglob("*") if f.is_file())
+    return settings_hash({"external": source, "files": stamp})
 
 
 def _ppo_block(cfg: BenchmarkConfig) -> dict:
@@ -74,30 +99,52 @@ def make_jobs(cfg: BenchmarkConfig, out: Path, datasets: dict[str, str]) -> list
                                        bc_agent_dir=agent_dir(out, env, "bc", seed, first),
                                        bc=merge(cfg.bc, per.get("bc")), dagger=merge(cfg.dagger, per.get("dagger")),
                                        ppo=ppo_env, dataset=dataset)
+                learner = LEARNERS[kind]
                 jobs.append(Job(env, kind, int(seed), str(eval_path(out, env, kind, seed, first)), cfg.suite_tasks,
-                                str(inputs.agent_dir), LEARNERS[kind].settings(inputs)))
+                                str(inputs.agent_dir), learner.settings(inputs), learner.config_hash(inputs)))
         for kind in cfg.baselines:
-            jobs.append(Job(env, kind, None, str(eval_path(out, env, kind, None, None)), cfg.suite_tasks))
+            jobs.append(Job(env, kind, None, str(eval_path(out, env, kind, None, None)), cfg.suite_tasks,
+                            config_hash=settings_hash({"baseline": kind})))
+        for name, sources in external_agents(cfg, env).items():
+            for i, src in enumerate(sources):
+                seed = None if len(sources) == 1 else i
+                jobs.append(Job(env, name, seed, str(eval_path(out, env, name, seed, 0)), cfg.suite_tasks,
+                                config_hash=source_hash(src), source=src))
     jobs.sort(key=lambda j: -(LEARNERS[j.kind].cost if j.learned else 0) - (1 if "Elbow" in j.env else 0))
     return jobs
 
 
 def _reusable(job: Job) -> dict | None:
-    """The summary of a finished evaluation of ``job`` made on the same suite, else None."""
+    """The summary of a finished evaluation of ``job`` made on the same suite with the same ``config_hash``, else
+    None (a damaged file is evaluated again)."""
     path = Path(job.eval_path)
     if not path.exists():
         return None
-    prev = json.loads(path.read_text())
+    try:
+        prev = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
     same = {**load_suite(default_suite(job.env), job.suite_tasks).identity, "seed": prev.get("suite", {}).get("seed")}
-    return prev["job"] if prev.get("suite") == same else None  # else made on another suite: evaluate again
+    summary = prev.get("job") or {}
+    if prev.get("suite") != same or summary.get("config_hash") != job.config_hash:
+        return None  # made on another suite or of another agent: evaluate again
+    return summary
 
 
 def _make_agent(job: Job) -> Trained:
+    if job.source is not None:
+        return Trained(load_agent(job.source, env_id=job.env), {})
     if not job.learned:
         return Trained(make_agent(job.kind, job.env), {})
     learner = LEARNERS[job.kind]
     d = Path(job.agent_dir)
-    return learner.reuse(d) or learner.train(job.settings, d)
+    if learner.finished(d, job.config_hash, job.settings):
+        reused = learner.reuse(d)
+        if reused is not None:
+            return reused
+    if d.exists() and not learner.continues(d, job.config_hash, job.settings):
+        shutil.rmtree(d)  # made with another configuration (or damaged): train again
+    return learner.train(job.settings, d)
 
 
 def run_job(job: Job) -> dict:
@@ -113,6 +160,7 @@ def run_job(job: Job) -> dict:
     res = evaluate_suite(made.agent, default_suite(job.env), job.suite_tasks)
     summary = {"env": job.env, "kind": job.kind, "seed": job.seed, "budget": made.budget,
                "job_wall_s": round(time.perf_counter() - t0, 1), "train_or_setup_s": round(train_s, 1),
-               "eval_s": round(res.seconds, 1), "agent_dir": job.agent_dir, "aggregate": res.aggregate}
+               "eval_s": round(res.seconds, 1), "agent_dir": job.agent_dir, "config_hash": job.config_hash,
+               "source": job.source, "aggregate": res.aggregate}
     atomic_write_text(Path(job.eval_path), json.dumps({**res.to_dict(), "job": summary}) + "\n", durable=False)
     return summary

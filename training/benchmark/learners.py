@@ -2,7 +2,9 @@
 
 A learner turns the configuration's blocks into its typed settings in the parent process (so a bad block fails
 before any work), trains an agent from them in a worker, and reports the training budget of an agent that is
-already on disk (a rerun reuses it).
+already on disk.  Every agent records the ``config_hash`` of what it was made from (its settings and its data);
+a rerun reuses an agent on disk only when that hash is the job's (:attr:`Learner.config_hash`), and otherwise
+removes it and trains again, so a changed configuration never reports an agent it did not make.
 
 | kind | settings | trains with | needs |
 |------|----------|-------------|-------|
@@ -10,7 +12,8 @@ already on disk (a rerun reuses it).
 | ``"dagger"`` | :class:`DAggerSettings` (a :class:`training.dagger.DAggerConfig`) | :func:`training.dagger.train_dagger`, from the BC agent of the same seed | the env's dataset |
 | ``"ppo"`` | :class:`PPOSettings` (a :class:`training.ppo.PPOConfig`) | :func:`training.ppo.train_ppo` (resumed from its checkpoints) | - |
 
-A new learner adds its settings type, a :class:`Learner` and one entry here.
+A new learner adds its settings type, a :class:`Learner` (with its ``config_hash`` and ``finished`` test) and one
+entry here.
 """
 
 from __future__ import annotations
@@ -24,10 +27,11 @@ from typing import Any, Callable
 
 from training.bc import BCConfig, train_bc
 from training.common.agent import Agent
-from training.common.registry import load_agent
+from training.common.provenance import settings_hash
+from training.common.registry import load_agent, read_agent_json
 from training.dagger import DAggerConfig, train_dagger
-from training.datasets.reader import load_demonstrations, load_references
-from training.ppo import PPOAgent, PPOConfig, train_ppo
+from training.datasets.reader import dataset_identity, load_demonstrations, load_references
+from training.ppo import PPOAgent, PPOConfig, check_run_dir, train_ppo
 
 __all__ = ["DatasetRef", "LearnerInputs", "BCSettings", "DAggerSettings", "PPOSettings", "Trained", "Learner",
            "LEARNERS"]
@@ -99,6 +103,12 @@ class Learner:
     """Train (or resume) into the agent directory."""
     reuse: Callable[[Path], Trained | None]
     """The finished agent in the directory and its budget, or None."""
+    config_hash: Callable[[LearnerInputs], str] = lambda inputs: ""
+    """The ``config_hash`` an agent of these inputs records (its settings and its data)."""
+    finished: Callable[[Path, str, Any], bool] = lambda d, h, s: False
+    """Whether the directory holds the finished agent of this hash and settings (else the job trains)."""
+    continues: Callable[[Path, str, Any], bool] = lambda d, h, s: False
+    """Whether an unfinished directory holds work of this hash that training continues (else it is removed)."""
 
 
 def _dataset(inputs: LearnerInputs) -> DatasetRef:
@@ -109,6 +119,34 @@ def _dataset(inputs: LearnerInputs) -> DatasetRef:
 
 def _bc_config(inputs: LearnerInputs) -> BCConfig:
     return BCConfig(**{**inputs.bc, "env_id": inputs.env, "seed": inputs.seed})
+
+
+def _data(inputs: LearnerInputs) -> dict:
+    d = _dataset(inputs)
+    return dataset_identity(d.dataset_id, d.path)
+
+
+def _bc_hash(inputs: LearnerInputs) -> str:
+    return settings_hash({"bc": dataclasses.asdict(_bc_config(inputs)), "data": _data(inputs)})
+
+
+def _dagger_config(inputs: LearnerInputs) -> DAggerConfig:
+    return DAggerConfig(bc=_bc_config(inputs), **inputs.dagger)
+
+
+def _dagger_hash(inputs: LearnerInputs) -> str:
+    d = dataclasses.asdict(_dagger_config(inputs))
+    d.pop("initial")
+    return settings_hash({"dagger": d, "initial": _bc_hash(inputs), "data": _data(inputs)})
+
+
+def _finished_mlp(agent_dir: Path, config_hash: str, settings: Any) -> bool:
+    if not (agent_dir / "agent.json").exists():
+        return False
+    try:
+        return read_agent_json(agent_dir).get("config_hash") == config_hash
+    except ValueError:
+        return False
 
 
 def _reuse_mlp(agent_dir: Path) -> Trained | None:
@@ -150,6 +188,28 @@ def _train_dagger(s: DAggerSettings, agent_dir: Path) -> Trained:
                            "wall_s": round(hist["wall_s"], 1), "rounds": hist["rounds"]})
 
 
+def _ppo_hash(inputs: LearnerInputs) -> str:
+    cfg = _ppo_settings(inputs).config
+    return check_run_dir(dataclasses.replace(cfg, out=str(Path(cfg.out) / ".no-run-here")))
+
+
+def _finished_ppo(agent_dir: Path, config_hash: str, settings: Any) -> bool:
+    if not (agent_dir / "agent.json").exists():
+        return False
+    try:
+        meta = read_agent_json(agent_dir)
+    except ValueError:
+        return False
+    return meta.get("config_hash") == config_hash and int(meta.get("timesteps", -1)) == settings.config.total_timesteps
+
+
+def _continues_ppo(agent_dir: Path, config_hash: str, settings: Any) -> bool:
+    try:
+        return check_run_dir(settings.config) == config_hash  # a checkpoint or a shorter run of these settings
+    except ValueError:
+        return False
+
+
 def _ppo_settings(inputs: LearnerInputs) -> PPOSettings:
     p = inputs.ppo
     return PPOSettings(PPOConfig(env_id=inputs.env, out=str(inputs.agent_dir), seed=inputs.seed,
@@ -160,9 +220,7 @@ def _ppo_settings(inputs: LearnerInputs) -> PPOSettings:
 
 
 def _train_ppo(s: PPOSettings, agent_dir: Path) -> Trained:
-    ck = agent_dir / "checkpoints"
-    resume = ck.is_dir() and any(ck.glob("ppo_*_steps.zip"))
-    res = train_ppo(dataclasses.replace(s.config, resume=resume))
+    res = train_ppo(s.config)  # continues from the newest checkpoint of the same settings
     return Trained(res.agent, {"samples": res.timesteps, "wall_s": round(res.wall_s, 1)})
 
 
@@ -175,11 +233,12 @@ def _reuse_ppo(agent_dir: Path) -> Trained | None:
 
 LEARNERS: dict[str, Learner] = {
     "bc": Learner("bc", cost=1, needs_dataset=True,
-                  settings=lambda i: BCSettings(_bc_config(i), _dataset(i)), train=_train_bc, reuse=_reuse_mlp),
+                  settings=lambda i: BCSettings(_bc_config(i), _dataset(i)), train=_train_bc, reuse=_reuse_mlp,
+                  config_hash=_bc_hash, finished=_finished_mlp),
     "dagger": Learner("dagger", cost=2, needs_dataset=True,
-                      settings=lambda i: DAggerSettings(DAggerConfig(bc=_bc_config(i), **i.dagger), _dataset(i),
-                                                        str(i.bc_agent_dir)),
-                      train=_train_dagger, reuse=_reuse_mlp),
-    "ppo": Learner("ppo", cost=3, needs_dataset=False, settings=_ppo_settings, train=_train_ppo, reuse=_reuse_ppo),
+                      settings=lambda i: DAggerSettings(_dagger_config(i), _dataset(i), str(i.bc_agent_dir)),
+                      train=_train_dagger, reuse=_reuse_mlp, config_hash=_dagger_hash, finished=_finished_mlp),
+    "ppo": Learner("ppo", cost=3, needs_dataset=False, settings=_ppo_settings, train=_train_ppo, reuse=_reuse_ppo,
+                   config_hash=_ppo_hash, finished=_finished_ppo, continues=_continues_ppo),
 }
 """The benchmark's learners by agent kind."""

@@ -37,6 +37,7 @@ from training.benchmark.config import BenchmarkConfig
 from training.benchmark.jobs import make_jobs, run_job
 from training.benchmark.learners import LEARNERS
 from training.benchmark.report import collate, render_table, write_figures
+from training.common.io import OutputLock
 from training.common.parallel import run_tasks
 from training.common.provenance import git_state, versions
 from training.datasets import GenerateConfig, generate
@@ -62,10 +63,16 @@ def run_benchmark(cfg: BenchmarkConfig, out: str | Path, ray_address: str | None
     """Run the whole benchmark (module docstring); returns the results dict also written to ``OUT/results.json``.
 
     ``log`` receives one line per dataset and job (the CLI prints them); the library prints nothing.
+    ``ValueError`` if another process is running a benchmark into ``out``.
     """
     log = log or (lambda *_: None)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    with OutputLock(out, "benchmark"):  # a second run into the same OUT at once: ValueError before any work
+        return _run(cfg, out, ray_address, progress, log)
+
+
+def _run(cfg: BenchmarkConfig, out: Path, ray_address: str | None, progress: bool,
+         log: Callable[[str], None]) -> dict:
     t0 = time.perf_counter()
     git = git_state()  # at the start: the code that ran
     stage_s: dict[str, float] = {}
