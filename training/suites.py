@@ -43,7 +43,7 @@ from tqdm import tqdm
 
 import rr_env  # noqa: F401 - registers the environments
 from rr_env import ENV_IDS, Task, TaskSampler
-from training.common.cli import parse_subcommands
+from training.common.cli import interruptible, parse_subcommands
 from training.common.io import atomic_write_bytes
 from training.common.references import (DEFAULT_CACHE, JSTAR_VERSION, OptimalReference, optimal_references,
                                         solution_from_reference, solve_cold, task_key)
@@ -255,8 +255,10 @@ class ShowCommand:
     """The suite to show."""
 
 
+@interruptible(message="interrupted; nothing was written (a suite is stored when it is complete); rerun the same "
+                       "command to build it")
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.suites build|show --suite NAME``."""
+    """``python -m training.suites build|show --suite NAME``; Ctrl-C: one line "interrupted; ...", status 130."""
     name, cmd = parse_subcommands({"build": (BuildCommand, "draw, solve and store a suite"),
                                    "show": (ShowCommand, "print a suite's provenance")},
                                   None if argv is None else list(argv), prog="python -m training.suites",

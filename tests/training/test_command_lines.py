@@ -118,7 +118,7 @@ def no_work(monkeypatch):
 
     for module, name in ((bc, "train_bc"), (dagger, "train_dagger"), (ppo, "train_ppo"),
                          (evaluate_cli, "evaluate"), (evaluate_cli, "evaluate_suite"),
-                         (benchmark_cli, "run_benchmark"), (suites, "build_suite")):
+                         (benchmark_cli, "run_benchmark"), (suites, "build_suite"), (datasets_cli, "generate")):
         monkeypatch.setattr(module, name, forbidden)
 
 
@@ -145,6 +145,10 @@ def no_work(monkeypatch):
     (benchmark_cli.main, ["--set", "colour=1"], "unknown keys"),
     (benchmark_cli.main, ["--workers", "two"], "must be an integer"),
     (suites.main, ["build", "--suite", "nope"], "invalid choice"),
+    (benchmark_cli.main, ["--set", "agents=[sac]"], "external.sac"),
+    (benchmark_cli.main, ["--set", "bc.epochs.x=1"], "not a mapping"),
+    (datasets_cli.main, ["generate", "--out", "/proc/nope", "--episodes", "2"], "cannot write in /proc"),
+    (evaluate_cli.main, ["--agent", "zero", "--env", ENV, "--out", "/proc/nope/r.json"], "cannot write in /proc"),
 ])
 def test_bad_input_is_one_error_line_and_status_2_before_any_work(main, argv, what, no_work, capsys, tmp_path,
                                                                    monkeypatch):
@@ -176,6 +180,33 @@ def test_the_package_command_lines_answer_help(main, prog, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["--help"])
     assert exc.value.code == 0 and "usage: python -m " + prog in capsys.readouterr().out
+
+
+def test_the_benchmark_help_lists_the_configurations_the_keys_and_resuming(capsys):
+    with pytest.raises(SystemExit):
+        benchmark_cli.main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "configurations: full, medium, quick" in text and "bc.epochs=5" in text
+    for key in ("dataset_episodes", "per_env", "external", "suite_tasks"):
+        assert f" {key} " in text, key
+    assert "resuming: rerun the same command" in text and "config hash" in text
+
+
+@pytest.mark.parametrize("module, name, argv", [
+    (datasets_cli, "generate", ["generate", "--out", "OUT", "--episodes", "2"]),
+    (benchmark_cli, "run_benchmark", ["--out", "OUT"]),
+    (evaluate_cli, "evaluate_suite", ["--agent", "zero", "--env", ENV, "--n", "1", "--out", "OUT/r.json"]),
+    (suites, "build_suite", ["build", "--suite", "elbow-heldout", "--out", "OUT"]),
+])
+def test_ctrl_c_is_one_line_and_status_130(module, name, argv, monkeypatch, tmp_path, capsys):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(module, name, interrupted)
+    main = module.main
+    assert main([a.replace("OUT", str(tmp_path / "o")) for a in argv]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("interrupted;") and "rerun the same command" in err[0]
 
 
 @pytest.mark.parametrize("argv, what", [

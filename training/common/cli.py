@@ -16,7 +16,7 @@ cmd = parse(Command, argv, prog="python -m training.x", description="...", alias
 | ``int``, ``float``, ``str`` | ``--name VALUE`` (bad numbers: "must be an integer, got 'x'") |
 | ``Literal["a", "b"]`` | ``--name {a,b}`` |
 | ``bool`` | ``--name`` / ``--no-name`` |
-| ``tuple[int, ...]``, ``list[str]`` | ``--name V [V ...]`` (``metadata={"cli": {"action": "append"}}``: repeated ``--name V``) |
+| ``tuple[int, ...]``, ``list[str]`` | ``--name V [V ...]`` (``metadata={"cli": {"action": "append"}}``: repeated ``--name V``; ``{"positional": True}``: arguments) |
 | a nested dataclass | its fields' flags, flattened (``DAggerConfig.bc.seed`` is ``--seed``) |
 | ``X | None`` | as ``X``, default None |
 | anything else (``dict``, ``Any``) | not on the command line |
@@ -36,8 +36,10 @@ import functools
 import dataclasses
 import inspect
 import math
+import os
 import re
 import sys
+import tempfile
 import textwrap
 import types
 import typing
@@ -53,19 +55,23 @@ INTERRUPTED = "interrupted; rerun the same command to resume"
 """What a training CLI prints (stderr) when Ctrl-C stops its work."""
 
 
-def interruptible(main: Callable[..., int]) -> Callable[..., int]:
-    """``main`` with Ctrl-C (``KeyboardInterrupt``) as the line :data:`INTERRUPTED` on stderr and exit status 130
-    (what is finished is on disk: every long command of training resumes where it stopped)."""
+def interruptible(main: Callable[..., int] | None = None, *, message: str = INTERRUPTED) -> Any:
+    """``main`` with Ctrl-C (``KeyboardInterrupt``) as the line ``message`` (:data:`INTERRUPTED`) on stderr and
+    exit status 130 (what is finished is on disk: every long command of training resumes where it stopped).
+    ``@interruptible`` or ``@interruptible(message="...")`` for a command that does not resume."""
 
-    @functools.wraps(main)
-    def wrapper(*args: Any, **kwargs: Any) -> int:
-        try:
-            return main(*args, **kwargs)
-        except KeyboardInterrupt:
-            print(INTERRUPTED, file=sys.stderr, flush=True)
-            return 130
+    def wrap(fn: Callable[..., int]) -> Callable[..., int]:
+        @functools.wraps(fn)
+        def wrapper(*args: Any, **kwargs: Any) -> int:
+            try:
+                return fn(*args, **kwargs)
+            except KeyboardInterrupt:
+                print(message, file=sys.stderr, flush=True)
+                return 130
 
-    return wrapper
+        return wrapper
+
+    return wrap if main is None else wrap(main)
 
 
 class Parser(argparse.ArgumentParser):
@@ -96,14 +102,24 @@ def _existing_parent(path: Path) -> Path | None:
     return next((p for p in path.absolute().parents if p.exists()), None)
 
 
+def _check_writable(directory: Path, path: Path, flag: str) -> None:
+    """``ValueError`` unless a folder can be made in ``directory`` (tried, and removed: nothing is left)."""
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".write-check-", dir=directory))
+    except OSError as exc:
+        raise ValueError(f"{flag} {path}: cannot write in {directory} ({exc.strerror or exc})") from None
+
+
 def check_output_dir(path: str | Path, flag: str = "--out") -> None:
-    """``ValueError`` (naming ``flag``) unless ``path`` is a directory or can be created as one."""
+    """``ValueError`` (naming ``flag``) unless ``path`` is a directory or can be created as one, and is writable."""
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise ValueError(f"{flag} {path} is not a directory")
-    parent = _existing_parent(path)
+    parent = path if path.is_dir() else _existing_parent(path)
     if parent is not None and not parent.is_dir():
         raise ValueError(f"{flag} {path}: {parent} is not a directory")
+    if parent is not None:
+        _check_writable(parent, path, flag)
 
 
 def check_output_file(path: str | Path, flag: str = "--out") -> None:
@@ -114,6 +130,8 @@ def check_output_file(path: str | Path, flag: str = "--out") -> None:
     parent = _existing_parent(path)
     if parent is not None and not parent.is_dir():
         raise ValueError(f"{flag} {path}: {parent} is not a directory")
+    if parent is not None:
+        _check_writable(parent, path, flag)
 
 
 def field_docs(cls: type) -> dict[str, str]:
@@ -261,11 +279,18 @@ def add_dataclass(parser: argparse.ArgumentParser, cls: type, *, aliases: Mappin
             kwargs["help"] = f"{doc} (required)" if doc else "(required)"
         elif kwargs.get("action") is argparse.BooleanOptionalAction:
             kwargs["help"] = f"{doc} (default: {'yes' if default else 'no'})"
+        elif default is None and ("default" in doc.lower() or "None" in doc):
+            kwargs["help"] = doc  # the docstring says what None means
         else:
-            kwargs["help"] = f"{doc} (default: {_default_text(default)})"
+            kwargs["help"] = f"{doc} (default: {'none' if default is None else _default_text(default)})"
+        dests[f.name] = kwargs["dest"]
+        if kwargs.pop("positional", False):  # metadata={"cli": {"positional": True}}: an argument, not a flag
+            kwargs.pop("required", None)
+            kwargs["metavar"] = f.name.upper()
+            parser.add_argument(kwargs.pop("dest"), **kwargs)
+            continue
         flags = [f"--{f.name.replace('_', '-')}", *aliases.get(f.name, ())]
         parser.add_argument(*dict.fromkeys(flags), **kwargs)
-        dests[f.name] = kwargs["dest"]
     return Binder(cls, dests, converters)
 
 

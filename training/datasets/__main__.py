@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass, field
 
-from training.common.cli import fail, parse_subcommands
+from training.common.cli import check_output_dir, fail, interruptible, parse_subcommands
 from training.datasets.generate import DEFAULT_TIMEOUT, GenerateConfig, generate
 
 ALIASES = {"env_id": ["--env"]}
@@ -35,11 +35,16 @@ class GenerateCommand:
     """Show a progress bar."""
 
 
+@interruptible
 def main(argv: list[str] | None = None) -> int:
+    """``python -m training.datasets generate ...``; bad input (an unwritable --out too) is one ``error:`` line and
+    exit status 2 before any work; Ctrl-C: "interrupted; rerun the same command to resume" (the solved tasks are
+    kept), status 130."""
     _, cmd = parse_subcommands({"generate": (GenerateCommand, "generate (or resume) a dataset of expert demonstrations")},
                                argv, prog="python -m training.datasets", description=__doc__.splitlines()[0],
                                aliases=ALIASES)
     try:
+        check_output_dir(cmd.out)
         summary = generate(cmd.config, cmd.out, workers=cmd.workers, ray_address=cmd.ray_address,
                            timeout=cmd.timeout, progress=cmd.progress)
     except ValueError as exc:
