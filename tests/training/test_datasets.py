@@ -22,6 +22,7 @@ import rr_env  # noqa: F401
 from expert import Problem, solve
 from rr_env.tasks import Task
 from training.common.parallel import run_tasks
+from training.datasets.storage import zero_torque_returns
 from training.datasets.__main__ import main as datasets_main
 from training.datasets import (GenerateConfig, dataset_spec, episode_metadata, generate, load_demonstrations,
                                load_npz, load_references, npz_path, open_dataset)
@@ -83,6 +84,20 @@ def test_summary_and_minari_round_trip_in_a_fresh_process(made):
     for key in ("ref_max_score", "ref_min_score", "algorithm_name", "code_permalink", "requirements"):
         assert key in d["meta"]
     assert all(j > 0 for j in d["J"])
+
+
+def test_normalised_scores_are_one_for_the_expert_and_zero_for_doing_nothing(made):
+    import minari
+
+    out, _ = made
+    ds = _load(out)
+    metas = episode_metadata(ds)
+    zero = zero_torque_returns(ENV, 400.0, [m["task"] for m in metas])
+    expert = np.array([m["return"] for m in metas])
+    assert np.all(zero < expert)
+    assert float(minari.get_normalized_score(ds, expert).mean()) == pytest.approx(1.0)
+    assert float(minari.get_normalized_score(ds, zero).mean()) == pytest.approx(0.0, abs=1e-9)
+    assert "cfg.seed" not in ds.storage.metadata["description"]
 
 
 def test_every_stored_episode_replays_through_the_env(made):
@@ -170,6 +185,7 @@ def test_sigkill_mid_run_then_same_command_finishes_without_duplicates(made, tmp
     assert n_before >= 1
     r = _cli(*cmd)
     assert r.returncode == 0, r.stderr
+    assert f"MINARI_DATASETS_PATH={out.resolve()}" in r.stderr  # how minari.load_dataset finds it
     s = json.loads(r.stdout.strip().splitlines()[-1])
     assert s["kept"] == 4 and s["reused_records"] >= n_before - 1 and s["new_in_this_run"] == 4 - s["reused_records"]
     assert not (out / ".work").exists()

@@ -1,7 +1,9 @@
 """CLI of :mod:`training.datasets`: ``python -m training.datasets generate ...`` (the last line printed is JSON).
 
 The flags are the fields of :class:`GenerateCommand` (and of :class:`training.datasets.GenerateConfig` in it).
-Bad arguments print one line ``error: ...`` to stderr and exit with status 2, touching nothing.  Exit status 1:
+Bad arguments print one line ``error: ...`` to stderr and exit with status 2, touching nothing.  At the end it
+says on stderr how to load the dataset (Minari looks in ``MINARI_DATASETS_PATH``, default ``~/.minari/datasets``:
+``--out ~/.minari/datasets`` stores it where ``minari.load_dataset`` finds it without any setting).  Exit status 1:
 fewer episodes than asked were kept (``"complete": false`` in the summary).
 """
 
@@ -9,6 +11,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from training.common.cli import check_output_dir, fail, interruptible, parse_subcommands
 from training.datasets.generate import DEFAULT_TIMEOUT, GenerateConfig, generate
@@ -49,6 +52,10 @@ def main(argv: list[str] | None = None) -> int:
                            timeout=cmd.timeout, progress=cmd.progress)
     except ValueError as exc:
         return fail(exc)
+    where = Path(cmd.out).resolve()
+    print(f"load it with: MINARI_DATASETS_PATH={where} python -c \"import minari; "
+          f"minari.load_dataset('{summary.dataset_id}')\"  (or training.datasets.open_dataset("
+          f"'{summary.dataset_id}', '{where}'), which needs no environment variable)", file=sys.stderr, flush=True)
     print(summary.to_json(), flush=True)
     return 0 if summary.complete else 1
 

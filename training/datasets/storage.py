@@ -13,7 +13,15 @@
 | ``final_error`` | ``(4,)`` replay's final errors (NaN for free components) |
 | ``replay_max_error``, ``success`` | largest fixed-component error; env's success flag |
 | ``replay_energy``, ``return`` | env's energy and undiscounted return of the stored episode |
-| ``random_return`` | return of uniform random actions on the same task, for tasks ``index < 100`` (NaN after); ``ref_min_score`` is their mean |
+| ``random_return`` | return of uniform random actions on the same task, for tasks ``index < 100`` (NaN after) |
+
+## Reference scores (``minari.get_normalized_score``)
+
+``ref_max_score`` is the mean return of the stored (expert) episodes, ``ref_min_score`` the mean return of the
+zero-torque policy on the first (at most) 100 stored tasks: a normalised score of 1 is the expert's, 0 doing
+nothing (which misses the target and pays the env's terminal penalty).  Uniform random actions are far worse
+than doing nothing (their mean return, ``random_return_mean`` in the ``.npz`` metadata, is orders of magnitude
+below): as Minari's default minimum they made every policy that merely stays still score ~1.
 
 The same metadata, and every episode array, is in the ``.npz`` export (:func:`write_npz`, :func:`load_npz`).
 """
@@ -37,7 +45,7 @@ from minari.data_collector import EpisodeBuffer
 import rr_env  # noqa: F401 - registers the environments
 from training.common.io import atomic_write_bytes, atomic_write_text
 from training.common.provenance import git_state, package_version
-from training.datasets.episodes import INFO_KEYS, meta_json
+from training.datasets.episodes import INFO_KEYS, meta_json, replay_actions
 
 __all__ = ["atomic_write_text", "atomic_write_bytes", "write_record", "read_record", "build_outputs", "write_npz",
            "load_npz", "episode_metadata", "npz_path", "EPISODE_META_KEYS"]
@@ -181,13 +189,22 @@ def _requirements() -> list[str]:
     return reqs
 
 
-def _create(minari, cfg, buffers, spec, commit, returns, randoms, description):
+ZERO_REFERENCE_TASKS = 100
+"""``ref_min_score`` is the zero-torque policy's mean return over the first (at most) this many stored tasks."""
+
+
+def zero_torque_returns(env_id: str, max_torque: float, tasks: list[dict]) -> np.ndarray:
+    """The return of the zero-torque policy on each task (the env's reward, one episode each)."""
+    return np.array([float(np.sum(replay_actions(env_id, t, np.zeros((int(t["N"]), 1), np.float32),
+                                                 max_torque)["rewards"])) for t in tasks])
+
+
+def _create(minari, cfg, buffers, spec, commit, ref_max, ref_min, description):
     return minari.create_dataset_from_buffers(
         dataset_id=cfg.dataset_id, buffer=buffers, env=spec, eval_env=spec,
         algorithm_name="expert.solve (cold default multistart, paper's variational method) + open-loop replay",
         author="rr-underactuated", code_permalink=f"rr-underactuated training/datasets (git {commit or 'unknown'})",
-        ref_max_score=float(returns.mean()), ref_min_score=float(np.nanmean(randoms)), description=description,
-        requirements=_requirements(),
+        ref_max_score=ref_max, ref_min_score=ref_min, description=description, requirements=_requirements(),
     )
 
 
@@ -217,17 +234,21 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
     returns = np.array([a["return"] for a in attrs])
     randoms = np.array([a["random_return"] for a in attrs])
     commit = git_state()["commit"]
+    ref_max = float(returns.mean())
+    ref_min = float(zero_torque_returns(cfg.env_id, cfg.max_torque,
+                                        [json.loads(a["task"]) for a in attrs[:ZERO_REFERENCE_TASKS]]).mean())
     description = (
-        f"Energy-optimal demonstrations for {cfg.env_id} (max_torque {cfg.max_torque:g} N m): tasks {cfg.seed=} of "
-        f"rr_env.TaskSampler, each solved by a cold default expert.solve and replayed through gym.make "
-        f"({len(kept_idx)} kept of {tasks_drawn} tasks; left out: {json.dumps(left_out)}). Per-episode metadata "
-        f"(J_star, task, solver report, replay error) is in the episode attributes.")
+        f"Energy-optimal demonstrations for {cfg.env_id} (max_torque {cfg.max_torque:g} N m): the tasks of "
+        f"rr_env.TaskSampler's seeded stream (seed {cfg.seed}), each solved by a cold default expert.solve and "
+        f"replayed through gym.make ({len(kept_idx)} kept of {tasks_drawn} tasks; left out: {json.dumps(left_out)}). "
+        f"Per-episode metadata (J_star, task, solver report, replay error) is in the episode attributes. Reference "
+        f"scores: ref_max_score the expert's mean return, ref_min_score the zero-torque policy's.")
     old = os.environ.get("MINARI_DATASETS_PATH")
     os.environ["MINARI_DATASETS_PATH"] = str(staging)
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*author_email.*")
-            ds = _create(minari, cfg, buffers, spec, commit, returns, randoms, description)
+            ds = _create(minari, cfg, buffers, spec, commit, ref_max, ref_min, description)
         ds.storage.update_episode_metadata(attrs)
     finally:
         if old is None:
@@ -236,8 +257,8 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
             os.environ["MINARI_DATASETS_PATH"] = old
     dataset_meta = {"dataset_id": cfg.dataset_id, "env_id": cfg.env_id, "max_torque": cfg.max_torque,
                     "seed": cfg.seed, "episodes": len(kept_idx), "tasks_drawn": tasks_drawn, "left_out": left_out,
-                    "complete": complete, "git_commit": commit, "ref_max_score": float(returns.mean()),
-                    "ref_min_score": float(np.nanmean(randoms))}
+                    "complete": complete, "git_commit": commit, "ref_max_score": ref_max, "ref_min_score": ref_min,
+                    "random_return_mean": float(np.nanmean(randoms)) if np.isfinite(randoms).any() else None}
     staged_npz = staging / npz_path(Path("."), cfg.dataset_id).name
     write_npz(staged_npz, episodes, attrs, dataset_meta)
     # Move into place: the .npz first, then the dataset directory (a kill in between leaves the records, and a
