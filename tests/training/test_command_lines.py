@@ -219,3 +219,22 @@ def test_the_module_entry_points_print_one_line_and_nothing_else(argv, what, tmp
     out = subprocess.run([sys.executable, "-m", *argv], capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert out.returncode == 2 and out.stdout == "" and what in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+def test_python_m_training_lists_every_command_line_and_the_version():
+    import importlib
+
+    import training
+    from training.__main__ import COMMANDS
+
+    out = subprocess.run([sys.executable, "-m", "training"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stderr == ""
+    for module, _ in COMMANDS:
+        assert f"python -m {module}" in out.stdout
+        mod = importlib.import_module(module.split()[0] + ("" if module.split()[0] != "training.datasets" and
+                                                           module.split()[0] != "training.benchmark" else ".__main__"))
+        assert callable(mod.main), module
+    assert training.__version__ in out.stdout
+    v = subprocess.run([sys.executable, "-m", "training.evaluate", "--version"], capture_output=True, text=True,
+                       timeout=120)
+    assert v.returncode == 0 and training.__version__ in v.stdout

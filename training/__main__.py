@@ -1,0 +1,43 @@
+"""``python -m training``: the index of the training command lines (each answers ``--help`` and ``--version``)."""
+
+from __future__ import annotations
+
+import sys
+from typing import Iterable
+
+from training.common.cli import Parser
+from training.common.version import __version__
+
+COMMANDS = (
+    ("training.datasets generate", "expert demonstrations as a Minari dataset (resumable)"),
+    ("training.bc", "behaviour cloning on a dataset"),
+    ("training.dagger", "DAgger from a BC agent, labelled by the re-solving expert"),
+    ("training.ppo", "PPO on the batched vector env (full-state checkpoints, resumable)"),
+    ("training.evaluate", "any agent (built-in, saved, SB3 .zip, rl-zoo3 run, module:function) on a held-out suite"),
+    ("training.score", "evaluation files as a row of the benchmark table, with bootstrap intervals"),
+    ("training.benchmark", "the whole benchmark from a configuration (quick, medium, full; resumable)"),
+    ("training.suites", "build or show the held-out suites"),
+)
+"""``(module, what it does)`` of every command line of :mod:`training`."""
+
+
+def index() -> str:
+    """The text ``python -m training`` prints."""
+    width = max(len(m) for m, _ in COMMANDS) + len("python -m ")
+    lines = [f"rr-underactuated {__version__}: the training command lines (each has --help)", ""]
+    lines += [f"  {'python -m ' + m:<{width}}  {what}" for m, what in COMMANDS]
+    lines += ["", "Python: import training; training.load_agent(...), training.evaluate_suite(...), "
+              "training.score(...) (docs/agents.md)"]
+    return "\n".join(lines)
+
+
+def main(argv: Iterable[str] | None = None) -> int:
+    """Print :func:`index` (``--help`` and ``--version`` as every training command line)."""
+    Parser(prog="python -m training", description="The index of the training command lines.").parse_args(
+        None if argv is None else list(argv))
+    print(index())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
