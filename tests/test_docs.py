@@ -33,9 +33,9 @@ DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 SLOW_MARKER = "<!-- readme-test: slow -->"
 RESULT = re.compile(r"^(?P<indent>\s*)(?P<expr>\S.*?)\s+# -> (?P<value>.+?)(?:;.*)?$")
 RESULTS_TABLE = re.compile(r"^<!-- results-table: (?P<path>results/[\w./-]+\.md) -->$")
-PENDING = {"docs/agents.md", "results/windings_check.md", "results/bench_env.md"}
-"""Files other work writes (the guide to bringing one's own agent; the results of benchmarks/windings_check.py and
-benchmarks/bench_env.py): linked from the docs, not necessarily present in every checkout."""
+PENDING = {"results/windings_check.md", "results/bench_env.md"}
+"""Files other work writes (the results of benchmarks/windings_check.py and benchmarks/bench_env.py): linked from
+the docs, not necessarily present in every checkout."""
 
 
 def rel(path: Path) -> str:

@@ -40,6 +40,8 @@ def __getattr__(name: str):
     (:func:`training.score.score`) and ``training.save_sb3_agent`` (:func:`training.sb3.save_sb3_agent`, which
     needs stable-baselines3), looked up on first use: importing the package must not import the modules that run
     as ``python -m training.evaluate`` / ``training.score`` (runpy would then execute them twice)."""
+    if name == "score":  # the module, callable as its function (training.score.score) either way
+        return importlib.import_module("training.score")
     if name in _LAZY:
         return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'training' has no attribute {name!r}")
