@@ -5,6 +5,7 @@ one command and scored as a row of the benchmark's table (training.score)."""
 from __future__ import annotations
 
 import json
+import re
 import sys
 
 import numpy as np
@@ -118,3 +119,23 @@ def test_score_beside_a_benchmark_run_refuses_another_suite(tmp_path):
     other = training.evaluate_suite(training.load_agent(zero_policy, env_id=ENV), "shoulder-heldout", n=2)
     with pytest.raises(ValueError, match="not comparable"):
         score_cli.benchmark_table(bench, [score(other.to_dict(), name="mine").row])
+
+
+@pytest.mark.parametrize("files, named", [
+    ({"agent.json": "{"}, "agent.json: not valid JSON"),
+    ({"agent.json": json.dumps({"kind": "bc", "env_id": ENV})}, "agent.json: no 'feature_kind'"),
+    ({"agent.json": json.dumps({"kind": "sb3", "algo": "sac", "env_id": ENV, "feature_kind": "raw",
+                                "action_scale": 1.0, "obs_norm": False})}, "model.zip is missing"),
+    ({"agent.json": json.dumps({"kind": "nobody", "env_id": ENV})}, "unknown agent kind 'nobody'"),
+])
+def test_a_damaged_or_partial_agent_directory_is_one_error_naming_the_file(files, named, tmp_path, capsys):
+    d = tmp_path / "agent"
+    d.mkdir()
+    for name, text in files.items():
+        (d / name).write_text(text)
+    with pytest.raises(ValueError, match=re.escape(named)):
+        training.load_agent(d)
+    assert evaluate_cli.main(["--agent", str(d), "--n", "1", "--out", str(tmp_path / "r.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and named in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "r.json").exists()

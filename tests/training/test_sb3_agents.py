@@ -116,3 +116,24 @@ def test_an_rl_zoo3_run_directory_is_an_agent(sac, tmp_path):
     shutil.rmtree(run / ENV)
     with pytest.raises(ValueError, match="holds no agent.*no rl-zoo3 run"):
         training.load_agent(run)
+
+
+def test_the_held_out_evaluation_callback_logs_every_point_at_its_step(tmp_path):
+    """TensorBoard's eval/* points and eval_curve.jsonl hold the same evaluations, at their env steps, the last
+    included (any algorithm: here SAC)."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from training.callbacks import HeldOutEvalCallback
+
+    venv = VecNormalize(DummyVecEnv([_make_env]), norm_reward=False)
+    model = SAC("MlpPolicy", venv, learning_starts=8, batch_size=8, buffer_size=200, seed=0,
+                policy_kwargs={"net_arch": [8]}, tensorboard_log=str(tmp_path / "tb"))
+    cb = HeldOutEvalCallback(eval_freq=16, n_tasks=2, curve_path=tmp_path / "eval_curve.jsonl")
+    model.learn(40, callback=cb)
+    rows = [json.loads(x) for x in (tmp_path / "eval_curve.jsonl").read_text().splitlines()]
+    assert [r["timesteps"] for r in rows] == [0, 16, 32, 40] == [r["timesteps"] for r in cb.curve]
+    (run,) = list((tmp_path / "tb").iterdir())
+    acc = EventAccumulator(str(run))
+    acc.Reload()
+    assert [e.step for e in acc.Scalars("eval/success_rate")] == [0, 16, 32, 40]
+    assert [e.value for e in acc.Scalars("eval/success_rate")] == [r["success_rate"] for r in rows]
