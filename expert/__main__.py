@@ -29,6 +29,7 @@ import argparse
 import dataclasses
 import json
 import sys
+import time
 from typing import Sequence
 
 from rr_env.cli import Parser, finite_float, float_in, image_suffixes, int_in, output_dir, output_file
@@ -106,13 +107,25 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _summary(sol: Solution) -> str:
+def _g(v: float) -> str:
+    """A number to 7 significant digits (34528.68, 3.452868e+13, 3.512346e-05), never a fixed number of decimals."""
+    return f"{v:.7g}"
+
+
+def _summary(sol: Solution, wall_s: float | None = None) -> str:
     x = sol.x[-1]
+    xt = f"x(T) = ({', '.join(_g(v) for v in x)})"
+    if sol.success:
+        energy = f"J = {_g(sol.cost)}   {xt}"
+    else:  # the iterate's final state is the imposed target whether or not its dynamics hold
+        energy = (f"J = {_g(sol.cost)} of the last iterate, not a solution: its {xt} has the target's fixed "
+                  f"components imposed, not reached (residual ||R||_inf = {sol.residual_norm:.3e})")
+    seconds = sol.seconds if wall_s is None else wall_s
     lines = [
         sol.problem.describe(),
         f"success: {sol.success} (status {sol.status}) - {sol.message}",
-        f"J = {sol.cost:.6f}   x(T) = ({x[0]:.6f}, {x[1]:.6f}, {x[2]:.6f}, {x[3]:.6f})",
-        f"iterations: {sol.iterations}, ||R||_inf = {sol.residual_norm:.3e}, time {sol.seconds:.3f} s",
+        energy,
+        f"iterations: {sol.iterations}, ||R||_inf = {sol.residual_norm:.3e}, time {seconds:.3f} s (the whole solve)",
         f"how: {sol.how}",
         *([f"winding: {sol.winding} (whole turns added to the requested target angles; the target reached is the "
            f"xf above)"] if sol.winding != (0, 0) else []),
@@ -242,11 +255,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             out.parent.mkdir(parents=True, exist_ok=True)
             out.write_text(text + "\n")
         return 0 if ok else 1
+    t0 = time.perf_counter()
     sol = solve(problem, options=opts)
+    wall_s = time.perf_counter() - t0  # the whole solve (a free-T solve's Solution.seconds is its last inner one)
     if a.json:
         print(json.dumps(sol.to_dict()))
     else:
-        print(_summary(sol))
+        print(_summary(sol, wall_s))
     if plot is not None:
         plot.parent.mkdir(parents=True, exist_ok=True)
         paths = plot_solution(sol, plot)

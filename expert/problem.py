@@ -149,9 +149,12 @@ class Problem:
         return Task(x0=self.x0, xf=self.xf, T=self._fixed_T(), N=self.N, angles=self.angles)
 
     @classmethod
-    def from_task(cls, task: Task, passive: str, params: ArmParams | None = None) -> "Problem":
+    def from_task(cls, task: Task | str, passive: str | Task, params: ArmParams | None = None) -> "Problem":
         """The problem of reaching ``task``'s target with the named ``passive`` joint (its angles counted as the
-        task counts them)."""
+        task counts them).  ``Problem.from_task(passive, task)``, in the order of ``Problem(passive, ...)``, is the
+        same."""
+        if isinstance(task, str) and isinstance(passive, Task):
+            task, passive = passive, task
         if not isinstance(task, Task):
             raise ValueError(f"task must be an rr_env.tasks.Task, got {type(task).__name__}")
         return cls(passive=passive, x0=task.x0, xf=task.xf, T=task.T, N=task.N,

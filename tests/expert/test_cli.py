@@ -85,3 +85,14 @@ def test_paper_command_writes_table_results_and_figures(tmp_path, capsys):
         assert sol.success and sol.problem.N == 32
         assert (tmp_path / f"problem_{k}.png").stat().st_size > 10_000
         assert (tmp_path / f"problem_{k}_stroboscope.png").stat().st_size > 10_000
+
+
+def test_the_summary_gives_significant_digits_labels_a_failed_solve_and_times_the_whole_solve(capsys):
+    assert main(["solve", "--paper-problem", "4", "--T", "0.001"]) == 0
+    text = capsys.readouterr().out
+    j = next(line for line in text.splitlines() if line.startswith("J = "))
+    assert "e+10" in j.split()[2] and len(j.split()[2]) <= 13  # 7.341535e+10, not 73415350000.000000
+    assert "(the whole solve)" in text
+    assert main(["solve", "--paper-problem", "4", "--max-iter", "1", "--n-starts", "1"]) == 1
+    text = capsys.readouterr().out
+    assert "success: False" in text and "of the last iterate, not a solution" in text and "not reached" in text

@@ -149,6 +149,7 @@ def test_paper_problem_definitions():
     assert p.xf == (math.pi / 2, -math.pi / 2, None, 0.0)
     assert paper_problem(3).implied == (2,) and paper_problem(4).implied == ()
     assert Problem.from_task(p.task(), "elbow") == p
+    assert Problem.from_task("elbow", p.task()) == p  # also in the order of Problem(passive, ...)
 
 
 @pytest.mark.parametrize(
