@@ -86,6 +86,15 @@ def test_summary_and_minari_round_trip_in_a_fresh_process(made):
     assert all(j > 0 for j in d["J"])
 
 
+def test_dataset_files_get_the_usual_mode_not_a_temp_files_0600(made):
+    from training.common.io import file_mode
+
+    out, _ = made
+    files = [p for p in out.rglob("*") if p.is_file()]
+    assert files and {p.stat().st_mode & 0o777 for p in files} == {file_mode()}, \
+        {str(p.relative_to(out)): oct(p.stat().st_mode & 0o777) for p in files}
+
+
 def test_normalised_scores_are_one_for_the_expert_and_zero_for_doing_nothing(made):
     import minari
 
@@ -142,7 +151,9 @@ def test_rerun_of_a_finished_dataset_reports_it_and_other_settings_are_refused(m
     assert again.kept == s.kept and again.new_in_this_run == 0 and again.J_star == s.J_star
     before = sorted(p.relative_to(out) for p in out.rglob("*"))
     code, err = _in_process(capsys, "generate", "--env", ENV, "--episodes", "5", "--seed", "3", "--N", "16", "--out", str(out))
-    assert code == 2 and len(err.strip().splitlines()) == 1 and "other settings" in err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "of 4 episodes; one of 5 is another dataset" in err
+    code, err = _in_process(capsys, "generate", "--env", ENV, "--episodes", "4", "--seed", "4", "--N", "16", "--out", str(out))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "other settings (seed differ)" in err
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
 
 

@@ -173,6 +173,11 @@ def check_out_dir(cfg: GenerateConfig, out: Path) -> dict | None:
             old = saved.get("settings", saved)
             if old != settings:
                 diff = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
+                if diff == ["episodes"] and path.name == "generation.json":
+                    raise ValueError(
+                        f"{out} holds the finished dataset {cfg.dataset_id!r} of {old.get('episodes')} episodes; one "
+                        f"of {settings.get('episodes')} is another dataset (its tasks begin with the same ones): "
+                        f"generate it into another --out, or remove {path.parent} to replace it")
                 raise ValueError(f"{out} holds dataset {cfg.dataset_id!r} made with other settings ({', '.join(diff)} "
                                  f"differ); use another --out or remove {path.parent}")
             if path.name == "generation.json":
