@@ -238,3 +238,22 @@ def test_python_m_training_lists_every_command_line_and_the_version():
     v = subprocess.run([sys.executable, "-m", "training.evaluate", "--version"], capture_output=True, text=True,
                        timeout=120)
     assert v.returncode == 0 and training.__version__ in v.stdout
+
+
+@pytest.mark.parametrize("main, argv", [(bc.main, ["--help"]), (dagger.main, ["--help"]), (ppo.main, ["--help"]),
+                                        (benchmark_cli.main, ["--help"]), (evaluate_cli.main, ["--help"]),
+                                        (datasets_cli.main, ["generate", "--help"])])
+def test_help_is_plain_text_with_a_help_line_for_every_flag(main, argv, capsys):
+    import re
+
+    with pytest.raises(SystemExit):
+        main(argv)
+    text = capsys.readouterr().out
+    assert "``" not in text and not re.search(r":(func|class|mod|meth|attr|data):", text), text
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        m = re.match(r"^  (--[\w-]+)", line)
+        if m and m.group(1) not in ("--help", "--version"):
+            same_line = re.search(r"\S {2,}\S", line.strip())
+            next_line = i + 1 < len(lines) and re.match(r"^ {20,}\S", lines[i + 1])
+            assert same_line or next_line, f"{m.group(1)} has no help"
