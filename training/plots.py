@@ -24,6 +24,18 @@ def _fig(n: int, w: float = 5.0, h: float = 3.6):
     return fig, fig.subplots(1, n, squeeze=False)[0]
 
 
+def _plain_log_axis(ax, values: Sequence[float]) -> None:
+    """A log y axis that spans at least 0.9 .. 1.1 with plain tick labels (1, 1.05, 2, ...), not 9.99999e-1."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    v = np.asarray([x for x in values if np.isfinite(x) and x > 0], dtype=float)
+    lo, hi = (float(v.min()), float(v.max())) if v.size else (1.0, 1.0)
+    ax.set_ylim(min(0.9, lo / 1.05), max(1.1, hi * 1.05))
+    ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 1.2, 1.5, 2.0, 3.0, 5.0)))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
 def _save(fig, path: Path | str) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
@@ -46,8 +58,10 @@ def plot_ratio_distributions(ratios: dict[str, dict[str, list[float]]], success:
             for el in bp["medians"]:
                 el.set_color("k")
         ax.set_xticks(range(len(names)))
-        ax.set_xticklabels([f"{a}\n{100 * success[env][a]:.0f} %" for a in names], fontsize=7)
+        ax.set_xticklabels([f"{a}\n{100 * success[env][a]:.0f} % success" for a in names], fontsize=7, rotation=30,
+                           ha="right", rotation_mode="anchor")
         ax.set_yscale("log")
+        _plain_log_axis(ax, [x for d in data for x in d])
         ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
         ax.set_ylabel("J / J* (successful tasks)")
         ax.set_title(env, fontsize=9)
@@ -59,18 +73,22 @@ def plot_success_vs_tolerance(curves: dict[str, dict[str, tuple[Sequence[float],
                               path: Path | str) -> Path:
     """Success rate against the tolerance multiple (1 = the env's tolerances), per env and agent."""
     envs = list(curves)
-    fig, axes = _fig(len(envs))
+    fig, axes = _fig(len(envs), w=6.2)
     for ax, env in zip(axes, envs):
         for a, (m, s) in curves[env].items():
-            ax.plot(m, s, label=a, color=_COLORS.get(a.split("-seed")[0]), lw=1.4)
-        ax.axvline(1.0, color="0.5", lw=0.8, ls="--")
+            kind = a.split("-seed")[0]
+            # the open-loop expert on top, dashed: it coincides with the closed-loop one where both succeed
+            top = kind == "open-loop-expert"
+            ax.plot(m, s, label=a, color=_COLORS.get(kind), lw=2.0 if top else 1.4, ls=(0, (4, 2)) if top else "-",
+                    zorder=3 if top else 2)
+        ax.axvline(1.0, color="0.5", lw=0.8, ls=":")
         ax.set_xscale("log")
         ax.set_ylim(-0.02, 1.02)
         ax.set_xlabel("tolerance / env tolerance")
         ax.set_ylabel("success rate")
         ax.set_title(env, fontsize=9)
         ax.grid(True, lw=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside the curves
     return _save(fig, path)
 
 
@@ -99,6 +117,7 @@ def plot_learning_curves(curves: dict[str, dict[int, list[dict]]], path: Path | 
         for ax in axes[:, j]:
             ax.grid(True, lw=0.3)
             ax.legend(fontsize=6)
+            ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))  # 1e6, not overlapping 1000000 labels
     return _save(fig, path)
 
 
@@ -131,7 +150,9 @@ def plot_example(params, task, x_opt: np.ndarray, u_opt: np.ndarray, runs: dict[
         ax.set_xlim(-reach, reach)
         ax.set_ylim(-reach, reach)
         ax.set_aspect("equal")
-        ax.set_title(name if name == "optimal" else f"{name} (solid) vs optimal", fontsize=8)
+        ax.set_title(name if name == "optimal" else f"{name} (solid) vs optimal (dashed)", fontsize=8)
+        ax.set_xlabel("x [m]", fontsize=7)
+        ax.set_ylabel("y [m]", fontsize=7)
         ax.tick_params(labelsize=6)
     ax = fig.add_subplot(gs[1, :])
     t = np.arange(N) * task.dt
@@ -139,8 +160,9 @@ def plot_example(params, task, x_opt: np.ndarray, u_opt: np.ndarray, runs: dict[
     for name in names:
         u = runs[name][1]
         ax.step(np.arange(len(u)) * task.dt, u, where="post", color=_COLORS.get(name, "tab:red"), lw=1.2, label=name)
-    span = float(np.max(np.abs(u_opt))) if len(u_opt) else 1.0
-    ax.set_ylim(-2.0 * span, 2.0 * span)
+    every = [np.asarray(u_opt, dtype=float)] + [np.asarray(runs[n][1], dtype=float) for n in names]
+    span = max([float(np.max(np.abs(u))) for u in every if len(u) and np.all(np.isfinite(u))] or [1.0])
+    ax.set_ylim(-1.1 * span, 1.1 * span)  # every torque on the axis
     ax.set_xlabel("t [s]")
     ax.set_ylabel("torque u [N m]")
     ax.grid(True, lw=0.3)
