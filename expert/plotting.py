@@ -66,10 +66,14 @@ def _limit_marks(ax, sol: Solution) -> None:
     """Dashed lines at +-max_torque and shading over the steps on the limit (``info["on_limit"]``)."""
     p = sol.problem
     for sgn in (1, -1):
-        ax.axhline(sgn * p.max_torque, color="r", ls="--", lw=0.8)
+        ax.axhline(sgn * p.max_torque, color="r", ls="--", lw=0.8, label=f"|u| = {p.max_torque:g} N m (limit)"
+                   if sgn == 1 else None)
+    first = True
     for k, on in enumerate(sol.info.get("on_limit", ())):
         if on:
-            ax.axvspan(sol.t[k], sol.t[k + 1], color="r", alpha=0.15, lw=0)
+            ax.axvspan(sol.t[k], sol.t[k + 1], color="r", alpha=0.15, lw=0, label="steps on the limit" if first else None)
+            first = False
+    ax.legend(fontsize=7, loc="best")
 
 
 def plot_stroboscope(sol: Solution, path: str | Path, frames: int = 32, panels: int = 4) -> Path:

@@ -25,10 +25,13 @@ _GAINS = {"elbow": (300.0, 60.0), "shoulder": (150.0, 25.0)}
 
 
 class DemoEpisode:
-    """States ``(N + 1, 4)``, torques ``(N,)`` [N m], frames, and the final info of one demo episode."""
+    """States ``(N + 1, 4)``, torques ``(N,)`` [N m], frames (and their times [s]), and the final info of one demo
+    episode."""
 
-    def __init__(self, passive: str, states: np.ndarray, torques: np.ndarray, frames: list[np.ndarray], info: dict) -> None:
+    def __init__(self, passive: str, states: np.ndarray, torques: np.ndarray, frames: list[np.ndarray], info: dict,
+                 frame_times: list[float] | None = None) -> None:
         self.passive, self.states, self.torques, self.frames, self.info = passive, states, torques, frames, info
+        self.frame_times = frame_times
 
 
 def _check(passive: str, seed: int, frame_every: int = 1) -> None:
@@ -55,6 +58,7 @@ def run_episode(passive: str, seed: int = 0, frame_every: int = 1) -> DemoEpisod
     env.reset(seed=seed)
     base = env.unwrapped
     states, torques, frames = [base.state], [], [env.render()]
+    times = [0.0]
     done, k, info = False, 0, {}
     while not done:
         x = base.state
@@ -66,8 +70,9 @@ def run_episode(passive: str, seed: int = 0, frame_every: int = 1) -> DemoEpisod
         torques.append(float(a[0]) * base.max_torque)
         if k % frame_every == 0 or done:
             frames.append(env.render())
+            times.append(float(info.get("time", k * base.task.dt)))
     env.close()
-    return DemoEpisode(passive, np.array(states), np.array(torques), frames, info)
+    return DemoEpisode(passive, np.array(states), np.array(torques), frames, info, times)
 
 
 def _strip(frames: list[np.ndarray], count: int = 6) -> np.ndarray:
@@ -79,10 +84,25 @@ def _strip(frames: list[np.ndarray], count: int = 6) -> np.ndarray:
     return np.concatenate(parts[:-1], axis=1)
 
 
+def _write_strip(path: Path, frames: list[np.ndarray], times: list[float], count: int = 6) -> Path:
+    """The frame strip as a PNG with each frame's time above it."""
+    from matplotlib.figure import Figure
+
+    idx = np.linspace(0, len(frames) - 1, count).round().astype(int)
+    h, w = frames[0].shape[:2]
+    fig = Figure(figsize=(count * 2.0 * w / max(h, 1), 2.0 + 0.3), dpi=110)
+    for j, i in enumerate(idx):
+        ax = fig.add_subplot(1, count, j + 1)
+        ax.imshow(frames[i])
+        ax.set_title(f"t = {times[i]:.2f} s", fontsize=8)
+        ax.set_axis_off()
+    fig.tight_layout()
+    fig.savefig(path)
+    return path
+
+
 def run_demo(out_dir: Path, seed: int = 0) -> list[Path]:
     """Write ``<id>_frames.png`` and ``<id>_stroboscope.png`` for both environments into ``out_dir``; return the paths."""
-    import matplotlib.image
-
     _check("elbow", seed)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -90,7 +110,7 @@ def run_demo(out_dir: Path, seed: int = 0) -> list[Path]:
     for passive, env_id in ENV_IDS.items():
         ep = run_episode(passive, seed=seed)
         strip_path = out_dir / f"{env_id}_frames.png"
-        matplotlib.image.imsave(strip_path, _strip(ep.frames))
+        _write_strip(strip_path, ep.frames, ep.frame_times)
         paths.append(strip_path)
         k = _DEMO_TASK[passive]
         title = (

@@ -176,7 +176,7 @@ def plot_stroboscope(
     bounds = np.linspace(0, len(idx) - 1, panels + 1).round().astype(int)
     elbow, tip = forward_kinematics(params, s)
     reach = 1.08 * (params.l1 + params.l2)
-    fig = Figure(figsize=(3.2 * panels, 3.4), dpi=110)
+    fig = Figure(figsize=(3.2 * panels, 3.7), dpi=110)
     axes = fig.subplots(1, panels, squeeze=False)[0]
     blues, oranges = colormaps["Blues"], colormaps["Oranges"]
     for p, ax in enumerate(axes):
@@ -196,7 +196,17 @@ def plot_stroboscope(
         ax.set_aspect("equal")
         ax.grid(True, lw=0.3, alpha=0.5)
         ax.set_title(f"steps {sel[0]}-{sel[-1]}", fontsize=9)
+        ax.set_xlabel("x [m]", fontsize=8)
+        if p == 0:
+            ax.set_ylabel("y [m]", fontsize=8)
         ax.tick_params(labelsize=7)
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=blues(0.8), lw=2, label="link 1 (light: early, dark: late)"),
+               Line2D([], [], color=oranges(0.8), lw=2, label="link 2")]
+    if target is not None and target[0] is not None and target[1] is not None:
+        handles.append(Line2D([], [], color="0.4", ls="--", lw=1.2, label="target pose"))
+    axes[-1].legend(handles=handles, fontsize=6, loc="lower right")
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
