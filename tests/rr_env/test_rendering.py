@@ -79,3 +79,14 @@ def test_demo_and_cli(tmp_path):
     assert len(paths) == 4 and all(p.exists() and p.suffix == ".png" for p in paths)
     assert main(["demo", "--out", str(tmp_path / "cli")]) == 0
     assert sorted(p.name for p in (tmp_path / "cli").iterdir()) == sorted(p.name for p in paths)
+
+
+def test_the_demo_records_each_frames_time_and_writes_them_on_the_strip(tmp_path):
+    from rr_env.demo import run_demo, run_episode
+
+    ep = run_episode("shoulder", seed=0, frame_every=8)
+    assert len(ep.frame_times) == len(ep.frames) and ep.frame_times[0] == 0.0
+    assert ep.frame_times[-1] == pytest.approx(paper_task(4).T)
+    assert all(b > a for a, b in zip(ep.frame_times, ep.frame_times[1:]))
+    paths = run_demo(tmp_path)
+    assert all(p.stat().st_size > 5_000 for p in paths)
