@@ -139,3 +139,24 @@ def test_a_damaged_or_partial_agent_directory_is_one_error_naming_the_file(files
     err = capsys.readouterr().err
     assert err.startswith("error:") and named in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "r.json").exists()
+
+
+def test_the_public_interface_is_documented_typed_and_consistent(capsys):
+    from pathlib import Path
+
+    doc = training.evaluate_suite.__doc__
+    assert "Returns" in doc and "training.score" in doc and "load_agent" in doc  # not a stub
+    assert (Path(training.__file__).parent / "py.typed").is_file()
+    assert isinstance(training.__version__, str) and training.__version__.count(".") == 2
+    expert = training.load_agent("closed-loop-expert", env_id=ENV)
+    res = training.evaluate_suite(expert, "shoulder-heldout", n=3, progress=True)
+    assert "3/3" in capsys.readouterr().err  # the progress bar counts tasks
+    tasks = list(training.evaluate.load_suite("shoulder-heldout", 2).tasks)
+    expert.reset(tasks)
+    obs = np.zeros((2, 18), np.float32)
+    obs[:, 16] = 1.0
+    batch, _ = expert.predict(obs)
+    expert.reset(tasks[0])
+    one, _ = expert.predict(obs[0])
+    assert batch.dtype == one.dtype == np.float64 and batch.shape == (2, 1) and one.shape == (1,)
+    assert res.aggregate["success_rate"] == 1.0
