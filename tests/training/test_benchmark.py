@@ -112,3 +112,39 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     finally:
         holder.kill()
         holder.wait()
+
+
+TINY = ["envs=[RRPassiveShoulder-v0]", "suite_tasks=3", "workers=1", "dataset_episodes={RRPassiveShoulder-v0: 4}",
+        "bc={hidden: [16, 16], epochs: 3, patience: 2}", "dagger={rounds: 1, episodes_per_round: 2, finetune_epochs: 2}",
+        "per_env={}", "stroboscopes=false", "example_tasks=0", "baselines=[zero, open-loop-expert]",
+        "ppo={timesteps: 1024, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 512, overrides: {n_envs: 8, "
+        "n_steps: 64, batch_size: 256, n_epochs: 1}}"]
+
+
+def _outcome(results: dict) -> list[tuple]:
+    """What a benchmark found, without its timings."""
+    return [(r["agent"], r["success_rate"]["mean"], r["success_rate_10x"]["mean"], r["scaled_error"]["median"],
+             r["J_ratio"] and r["J_ratio"]["median"], r["budget"]["samples_per_seed"]) for r in results["rows"]]
+
+
+def test_a_benchmark_killed_mid_way_and_started_again_ends_as_an_uninterrupted_one(tmp_path):
+    import os
+    import signal
+    import time
+
+    whole = run_benchmark(load_config("quick", TINY), tmp_path / "whole", progress=False)
+    out = tmp_path / "killed"
+    argv = [sys.executable, "-m", "training.benchmark", "--out", str(out), "--no-progress"]
+    for ov in TINY:
+        argv += ["--set", ov]
+    proc = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None and not list((out / "agents").rglob("agent.json")):
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "results.json").exists(), "the run finished before it was killed"
+    again = subprocess.run(argv, capture_output=True, text=True, timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert _outcome(json.loads((out / "results.json").read_text())) == _outcome(whole)
