@@ -16,7 +16,6 @@ way), :func:`bootstrap_ci` :mod:`training.common.stats`'s.  Provenance (versions
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
