@@ -66,9 +66,14 @@ def _generation(dataset_id: str, datasets_path: str | os.PathLike | None) -> dic
 
 def dataset_hash(dataset_id: str, datasets_path: str | os.PathLike | None = None) -> str | None:
     """The identity of a generated dataset: :func:`training.common.provenance.settings_hash` of its
-    ``generation.json`` settings (None for a dataset not made by training.datasets)."""
+    ``generation.json`` settings and episode count (None for a dataset not made by training.datasets); the
+    definition of the agents' config hashes since they record one (agents on disk stay reusable)."""
     doc = _generation(dataset_id, datasets_path)
-    return None if doc is None else settings_hash(doc.get("settings", {}))
+    if doc is None:
+        return None
+    settings = dict(doc.get("settings", {}))
+    settings.pop("episodes", None)  # the count kept stands for it
+    return settings_hash({"settings": settings, "kept": doc.get("summary", {}).get("kept")})
 
 
 def dataset_identity(dataset_id: str, datasets_path: str | os.PathLike | None = None) -> dict:
