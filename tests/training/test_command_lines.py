@@ -118,7 +118,7 @@ def no_work(monkeypatch):
 
     for module, name in ((bc, "train_bc"), (dagger, "train_dagger"), (ppo, "train_ppo"),
                          (evaluate_cli, "evaluate"), (evaluate_cli, "evaluate_suite"),
-                         (benchmark_cli, "run_benchmark"), (suites, "build_suite")):
+                         (benchmark_cli, "run_benchmark"), (suites, "build_suite"), (datasets_cli, "generate")):
         monkeypatch.setattr(module, name, forbidden)
 
 
@@ -137,13 +137,18 @@ def no_work(monkeypatch):
      "--n must be a positive"),
     (evaluate_cli.main, ["--agent", "zero", "--env", ENV, "--suite", "elbow-heldout", "--out", "r.json"],
      "is for RRPassiveElbow-v0"),
-    (evaluate_cli.main, ["--agent", "zero", "--env", ENV, "--out", "r.json"], "exactly one of --suite and --tasks"),
+    (evaluate_cli.main, ["--agent", "zero", "--suite", "shoulder-heldout", "--tasks", "t.json", "--out", "r.json"],
+     "not both"),
     (evaluate_cli.main, ["--agent", "zero", "--env", "CartPole-v1", "--suite", "shoulder-heldout", "--out", "r"],
      "not an rr_env"),
     (benchmark_cli.main, ["--config", "nope"], "no benchmark config"),
     (benchmark_cli.main, ["--set", "colour=1"], "unknown keys"),
     (benchmark_cli.main, ["--workers", "two"], "must be an integer"),
     (suites.main, ["build", "--suite", "nope"], "invalid choice"),
+    (benchmark_cli.main, ["--set", "agents=[sac]"], "external.sac"),
+    (benchmark_cli.main, ["--set", "bc.epochs.x=1"], "not a mapping"),
+    (datasets_cli.main, ["generate", "--out", "/proc/nope", "--episodes", "2"], "cannot write in /proc"),
+    (evaluate_cli.main, ["--agent", "zero", "--env", ENV, "--out", "/proc/nope/r.json"], "cannot write in /proc"),
 ])
 def test_bad_input_is_one_error_line_and_status_2_before_any_work(main, argv, what, no_work, capsys, tmp_path,
                                                                    monkeypatch):
@@ -177,6 +182,33 @@ def test_the_package_command_lines_answer_help(main, prog, capsys):
     assert exc.value.code == 0 and "usage: python -m " + prog in capsys.readouterr().out
 
 
+def test_the_benchmark_help_lists_the_configurations_the_keys_and_resuming(capsys):
+    with pytest.raises(SystemExit):
+        benchmark_cli.main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "configurations: full, medium, quick" in text and "bc.epochs=5" in text
+    for key in ("dataset_episodes", "per_env", "external", "suite_tasks"):
+        assert f" {key} " in text, key
+    assert "resuming: rerun the same command" in text and "config hash" in text
+
+
+@pytest.mark.parametrize("module, name, argv", [
+    (datasets_cli, "generate", ["generate", "--out", "OUT", "--episodes", "2"]),
+    (benchmark_cli, "run_benchmark", ["--out", "OUT"]),
+    (evaluate_cli, "evaluate_suite", ["--agent", "zero", "--env", ENV, "--n", "1", "--out", "OUT/r.json"]),
+    (suites, "build_suite", ["build", "--suite", "elbow-heldout", "--out", "OUT"]),
+])
+def test_ctrl_c_is_one_line_and_status_130(module, name, argv, monkeypatch, tmp_path, capsys):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(module, name, interrupted)
+    main = module.main
+    assert main([a.replace("OUT", str(tmp_path / "o")) for a in argv]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("interrupted;") and "rerun the same command" in err[0]
+
+
 @pytest.mark.parametrize("argv, what", [
     (["training.evaluate", "--agent", "zero", "--env", ENV, "--suite", "shoulder-heldout", "--n", "0", "--out", "r"],
      "--n must be a positive"),
@@ -187,3 +219,41 @@ def test_the_module_entry_points_print_one_line_and_nothing_else(argv, what, tmp
     out = subprocess.run([sys.executable, "-m", *argv], capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert out.returncode == 2 and out.stdout == "" and what in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+def test_python_m_training_lists_every_command_line_and_the_version():
+    import importlib
+
+    import training
+    from training.__main__ import COMMANDS
+
+    out = subprocess.run([sys.executable, "-m", "training"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stderr == ""
+    for module, _ in COMMANDS:
+        assert f"python -m {module}" in out.stdout
+        mod = importlib.import_module(module.split()[0] + ("" if module.split()[0] != "training.datasets" and
+                                                           module.split()[0] != "training.benchmark" else ".__main__"))
+        assert callable(mod.main), module
+    assert training.__version__ in out.stdout
+    v = subprocess.run([sys.executable, "-m", "training.evaluate", "--version"], capture_output=True, text=True,
+                       timeout=120)
+    assert v.returncode == 0 and training.__version__ in v.stdout
+
+
+@pytest.mark.parametrize("main, argv", [(bc.main, ["--help"]), (dagger.main, ["--help"]), (ppo.main, ["--help"]),
+                                        (benchmark_cli.main, ["--help"]), (evaluate_cli.main, ["--help"]),
+                                        (datasets_cli.main, ["generate", "--help"])])
+def test_help_is_plain_text_with_a_help_line_for_every_flag(main, argv, capsys):
+    import re
+
+    with pytest.raises(SystemExit):
+        main(argv)
+    text = capsys.readouterr().out
+    assert "``" not in text and not re.search(r":(func|class|mod|meth|attr|data):", text), text
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        m = re.match(r"^  (--[\w-]+)", line)
+        if m and m.group(1) not in ("--help", "--version"):
+            same_line = re.search(r"\S {2,}\S", line.strip())
+            next_line = i + 1 < len(lines) and re.match(r"^ {20,}\S", lines[i + 1])
+            assert same_line or next_line, f"{m.group(1)} has no help"

@@ -22,6 +22,7 @@ import rr_env  # noqa: F401
 from expert import Problem, solve
 from rr_env.tasks import Task
 from training.common.parallel import run_tasks
+from training.datasets.storage import zero_torque_returns
 from training.datasets.__main__ import main as datasets_main
 from training.datasets import (GenerateConfig, dataset_spec, episode_metadata, generate, load_demonstrations,
                                load_npz, load_references, npz_path, open_dataset)
@@ -85,6 +86,29 @@ def test_summary_and_minari_round_trip_in_a_fresh_process(made):
     assert all(j > 0 for j in d["J"])
 
 
+def test_dataset_files_get_the_usual_mode_not_a_temp_files_0600(made):
+    from training.common.io import file_mode
+
+    out, _ = made
+    files = [p for p in out.rglob("*") if p.is_file()]
+    assert files and {p.stat().st_mode & 0o777 for p in files} == {file_mode()}, \
+        {str(p.relative_to(out)): oct(p.stat().st_mode & 0o777) for p in files}
+
+
+def test_normalised_scores_are_one_for_the_expert_and_zero_for_doing_nothing(made):
+    import minari
+
+    out, _ = made
+    ds = _load(out)
+    metas = episode_metadata(ds)
+    zero = zero_torque_returns(ENV, 400.0, [m["task"] for m in metas])
+    expert = np.array([m["return"] for m in metas])
+    assert np.all(zero < expert)
+    assert float(minari.get_normalized_score(ds, expert).mean()) == pytest.approx(1.0)
+    assert float(minari.get_normalized_score(ds, zero).mean()) == pytest.approx(0.0, abs=1e-9)
+    assert "cfg.seed" not in ds.storage.metadata["description"]
+
+
 def test_every_stored_episode_replays_through_the_env(made):
     out, _ = made
     ds = _load(out)
@@ -127,7 +151,9 @@ def test_rerun_of_a_finished_dataset_reports_it_and_other_settings_are_refused(m
     assert again.kept == s.kept and again.new_in_this_run == 0 and again.J_star == s.J_star
     before = sorted(p.relative_to(out) for p in out.rglob("*"))
     code, err = _in_process(capsys, "generate", "--env", ENV, "--episodes", "5", "--seed", "3", "--N", "16", "--out", str(out))
-    assert code == 2 and len(err.strip().splitlines()) == 1 and "other settings" in err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "of 4 episodes; one of 5 is another dataset" in err
+    code, err = _in_process(capsys, "generate", "--env", ENV, "--episodes", "4", "--seed", "4", "--N", "16", "--out", str(out))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "other settings (seed differ)" in err
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
 
 
@@ -170,6 +196,7 @@ def test_sigkill_mid_run_then_same_command_finishes_without_duplicates(made, tmp
     assert n_before >= 1
     r = _cli(*cmd)
     assert r.returncode == 0, r.stderr
+    assert f"MINARI_DATASETS_PATH={out.resolve()}" in r.stderr  # how minari.load_dataset finds it
     s = json.loads(r.stdout.strip().splitlines()[-1])
     assert s["kept"] == 4 and s["reused_records"] >= n_before - 1 and s["new_in_this_run"] == 4 - s["reused_records"]
     assert not (out / ".work").exists()
