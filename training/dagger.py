@@ -51,7 +51,7 @@ from training.common.registry import read_agent_json  # noqa: E402
 from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.references import OptimalReference, optimal_references  # noqa: E402
 from training.common.registry import make_agent  # noqa: E402
-from training.common.rollout import collect  # noqa: E402
+from training.common.rollout import collect, rollout  # noqa: E402
 from training.datasets.reader import load_demonstrations, load_references  # noqa: E402
 from training.suites import check_training_seed  # noqa: E402
 
@@ -91,6 +91,12 @@ class DAggerConfig:
     """Keep only the labels the oracle marks as trusted (``last_trusted``): for the re-solving expert, successful
     re-solves (and TVLQR close to the plan in the last steps); for the closed-loop expert, states inside its
     trusted region (after its re-solve).  Elsewhere the action is a saturated extrapolation of TVLQR."""
+    select_tasks: int = 0
+    """Model selection by rollouts: after round 0 and every round, the agent is rolled out on this many
+    validation tasks (fresh draws of the env's sampler, seed 5_000_000 + seed: neither training
+    nor held-out tasks) and the round with the highest success rate (then the lowest median final error in
+    tolerances; the later round on a tie) is the one saved.  So DAgger is never worse on them than its BC start.
+    0: the last round is saved."""
     initial: str | None = None
     """Directory of a trained BC agent to start from (round 0), instead of fitting one (the benchmark passes the
     BC agent of the same seed, which is what round 0 would fit)."""
@@ -106,6 +112,29 @@ class DAggerConfig:
             raise ValueError(f"beta0 and beta_decay must be in [0, 1], got {self.beta0!r}, {self.beta_decay!r}")
         if int(self.rounds) < 0 or int(self.episodes_per_round) < 1:
             raise ValueError("rounds must be >= 0 and episodes_per_round >= 1")
+        if isinstance(self.select_tasks, bool) or int(self.select_tasks) < 0:
+            raise ValueError(f"DAggerConfig.select_tasks must be an integer >= 0, got {self.select_tasks!r}")
+
+
+SELECT_SEED_BASE = 5_000_000
+"""Validation tasks of :attr:`DAggerConfig.select_tasks` are ``TaskSampler.sample_many(n, seed=SELECT_SEED_BASE +
+seed)``: a stream apart from the datasets' (small seeds) and the held-out suites' (:data:`training.suites.RESERVED_SEEDS`)."""
+
+
+def validation_tasks(spec, n: int, seed: int) -> list:
+    """The ``n`` model-selection tasks of :attr:`DAggerConfig.select_tasks` for an agent of ``spec`` and ``seed``."""
+    sampler = TaskSampler(spec.passive) if spec.N is None else TaskSampler(spec.passive, N=spec.N)
+    return list(sampler.sample_many(n, seed=SELECT_SEED_BASE + int(seed)))
+
+
+def rollout_score(agent: MLPAgent, env_id: str, tasks: Sequence) -> tuple[float, float]:
+    """``(success rate, median final error in tolerances)`` of ``agent`` on ``tasks`` (one episode each)."""
+    agent.reset(list(tasks))
+    run = rollout(env_id, tasks, lambda o: agent.predict(o, deterministic=True)[0])
+    tol = np.asarray(run.config.tolerances, dtype=np.float64)
+    scaled = [float(np.nanmax(np.abs(e.final_error) / tol)) if np.any(np.isfinite(e.final_error)) else np.inf
+              for e in run.ends]
+    return float(np.mean([e.success for e in run.ends])), float(np.median(scaled))
 
 
 def beta_schedule(cfg: DAggerConfig) -> list[float]:
@@ -146,6 +175,20 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
         agent, h0 = fit_bc(demos, bc, kind="dagger", progress=progress)
     history = [{"round": 0, "beta": None, "samples": len(demos), "best_val_loss": h0["best_val_loss"],
                 "epochs_run": h0["epochs_run"], "initial": cfg.initial, "wall_s": round(time.perf_counter() - t0, 2)}]
+    val_tasks = validation_tasks(spec, int(cfg.select_tasks), bc.seed) if cfg.select_tasks else []
+    best = None  # (key, round, state of the network) of the selected round
+
+    def consider(r: int, a: MLPAgent) -> None:
+        nonlocal best
+        if not val_tasks:
+            return
+        succ, err = rollout_score(a, env_id, val_tasks)
+        history[-1].update({"validation_success": succ, "validation_error": err})
+        key = (succ, -err)
+        if best is None or key >= best[0]:
+            best = (key, r, {k: v.detach().clone() for k, v in a.net.state_dict().items()})
+
+    consider(0, agent)
     oracle = make_agent(cfg.oracle, spec.with_N(None))
     rng = np.random.default_rng([bc.seed, 1])
     data = demos
@@ -172,14 +215,19 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
                         "label_fraction": new.source["label_fraction"],
                         "best_val_loss": h["best_val_loss"], "epochs_run": h["epochs_run"],
                         "wall_s": round(time.perf_counter() - t0, 2)})
+        consider(r, agent)
+    selected = cfg.rounds
+    if best is not None:
+        selected = best[1]
+        agent.net.load_state_dict(best[2])
     wall = time.perf_counter() - t0
     agent.meta.update({"seed": bc.seed, "samples": int(len(data)), "wall_s": round(wall, 2), "rounds": cfg.rounds,
-                       "oracle": cfg.oracle})
+                       "oracle": cfg.oracle, "selected_round": selected})
     agent.meta["config_hash"] = settings_hash(dagger_settings(cfg, demos))
     if out is not None:
         agent.save(out, {"config.json": json.dumps({"dagger": asdict(cfg), "data": demos.source}, indent=1) + "\n",
-                         "history.json": json.dumps({"rounds": history}, indent=1) + "\n"})
-    return agent, {"rounds": history, "wall_s": wall, "samples": len(data)}
+                         "history.json": json.dumps({"rounds": history, "selected_round": selected}, indent=1) + "\n"})
+    return agent, {"rounds": history, "wall_s": wall, "samples": len(data), "selected_round": selected}
 
 
 def dagger_settings(cfg: DAggerConfig, demos: Demonstrations) -> dict:
@@ -190,6 +238,8 @@ def dagger_settings(cfg: DAggerConfig, demos: Demonstrations) -> dict:
         initial = read_agent_json(Path(cfg.initial)).get("config_hash")
     d = asdict(cfg)
     d.pop("initial")
+    if not d["select_tasks"]:
+        d.pop("select_tasks")  # off: the hash of the agents made before the option existed
     return {"dagger": d, "initial": initial, "data": bc_settings(cfg.bc, demos)["data"]}
 
 

@@ -45,3 +45,29 @@ def test_dagger_starts_from_a_given_bc_agent(tmp_path, shoulder_references):
     with pytest.raises(ValueError, match="passive joint elbow vs shoulder"):  # demonstrations of the other arm
         train_dagger(demos, DAggerConfig(bc=BCConfig(env_id="RRPassiveElbow-v0"), rounds=0,
                                          initial=str(tmp_path / "bc")), refs)
+
+
+def test_dagger_keeps_the_round_that_rolls_out_best(tmp_path, shoulder_references):
+    """select_tasks: every round (BC start included) is rolled out on fresh validation tasks and the best is saved,
+    so DAgger cannot end below its start on them; the validation tasks are neither held-out nor training tasks."""
+    from training.dagger import SELECT_SEED_BASE, rollout_score, validation_tasks
+    from training.suites import RESERVED_SEEDS, load_suite
+
+    refs = shoulder_references
+    demos = expert_demonstrations(ENV, refs)
+    cfg = DAggerConfig(bc=BCConfig(env_id=ENV, hidden=(32, 32), epochs=10, patience=3), rounds=2,
+                       episodes_per_round=3, finetune_epochs=3, select_tasks=6)
+    agent, hist = train_dagger(demos, cfg, refs, tmp_path / "dagger")
+    rounds = hist["rounds"]
+    keys = [(r["validation_success"], -r["validation_error"]) for r in rounds]
+    best = max(range(len(keys)), key=lambda i: (keys[i], i))
+    assert hist["selected_round"] == best == agent.meta["selected_round"]
+    tasks = validation_tasks(agent.spec, 6, 0)
+    assert rollout_score(agent, ENV, tasks) == (rounds[best]["validation_success"], rounds[best]["validation_error"])
+    loaded = load_agent(tmp_path / "dagger", env_id=ENV)  # the saved weights are the selected round's
+    assert rollout_score(loaded, ENV, tasks) == rollout_score(agent, ENV, tasks)
+    assert SELECT_SEED_BASE not in RESERVED_SEEDS
+    held_out = {t.x0 for t in load_suite("shoulder-heldout").tasks}
+    assert not held_out & {t.x0 for t in tasks}
+    with pytest.raises(ValueError, match="select_tasks"):
+        DAggerConfig(select_tasks=-1)

@@ -10,7 +10,7 @@ workers: 2
 dataset_seed: 0
 dataset_episodes: {RRPassiveShoulder-v0: 300, RRPassiveElbow-v0: 120}
 bc: {hidden: [256, 256, 256], epochs: 150, patience: 30, batch_size: 512, lr: 0.001, feature_kind: terminal, mirror: true}
-dagger: {rounds: 3, episodes_per_round: 150, beta0: 0.5, beta_decay: 0.5, finetune_epochs: 60,
+dagger: {rounds: 3, episodes_per_round: 150, beta0: 0.5, beta_decay: 0.5, finetune_epochs: 60, select_tasks: 100,
          oracle: resolving-expert, task_source: dataset}
 per_env:
   RRPassiveElbow-v0:
