@@ -3,7 +3,7 @@
     import training
     agent = training.load_agent("out/benchmark/agents/RRPassiveElbow-v0/dagger")    # or "closed-loop-expert", env_id=...
     res = training.evaluate_suite(agent, "elbow-heldout")                             # per task J, J*, success, ...
-    row = training.score(res.to_dict(), name="dagger").row                            # the benchmark table's row
+    row = training.score.score(res.to_dict(), name="dagger").row                      # the benchmark table's row
 
 ``load_agent`` also takes an SB3 model or ``.zip`` of any algorithm, an rl-zoo3 run directory, ``module:function``
 or any function ``obs -> action`` (docs/agents.md); ``save_sb3_agent(model, DIR)`` saves an SB3 model with its
@@ -36,11 +36,11 @@ _LAZY = {"evaluate_suite": "training.evaluate", "score": "training.score", "save
 
 
 def __getattr__(name: str):
-    """``training.evaluate_suite`` (:func:`training.evaluate.evaluate_suite`), ``training.score``
-    (:func:`training.score.score`) and ``training.save_sb3_agent`` (:func:`training.sb3.save_sb3_agent`, which
+    """``training.evaluate_suite`` (:func:`training.evaluate.evaluate_suite`), the module ``training.score``
+    (its :func:`training.score.score`) and ``training.save_sb3_agent`` (:func:`training.sb3.save_sb3_agent`, which
     needs stable-baselines3), looked up on first use: importing the package must not import the modules that run
     as ``python -m training.evaluate`` / ``training.score`` (runpy would then execute them twice)."""
-    if name == "score":  # the module, callable as its function (training.score.score) either way
+    if name == "score":  # the module (its function is training.score.score)
         return importlib.import_module("training.score")
     if name in _LAZY:
         return getattr(importlib.import_module(_LAZY[name]), name)

@@ -27,8 +27,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-import types
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -243,16 +241,6 @@ def main(argv: Iterable[str] | None = None) -> int:
           f"-{100 * sr['ci95'][1]:.1f}) over {len(s.row['seeds'])} evaluation(s) of {s.row['n_tasks']} tasks")
     return 0
 
-
-class _CallableModule(types.ModuleType):
-    """This module, callable: ``training.score(...)`` is :func:`score` whether or not the submodule
-    ``training.score`` (which shadows a package attribute of the same name once imported) was imported."""
-
-    def __call__(self, *args: Any, **kwargs: Any) -> Score:
-        return score(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
 
 if __name__ == "__main__":
     raise SystemExit(main())
