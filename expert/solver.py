@@ -15,7 +15,17 @@ as ``scipy.integrate.solve_ivp`` picks its method class from its ``METHODS``:
 | ``"free_time"`` | ``T`` is None (``T_bounds``, ``time_weight``) | :func:`expert.variants.free_time.solve_free_time_problem` |
 | ``"final_value"`` | a free initial component (``x0`` with None) | :func:`expert.variants.final_value.solve_final_value` |
 | ``"limited"`` | ``max_torque`` set | :func:`expert.variants.limits.solve_limited` |
-| ``"plain"`` | everything else | :func:`expert.multistart.solve_plain` with the second-order certificate (:func:`expert.certificate.with_certificate`) |
+| ``"plain"`` | everything else | :func:`expert.multistart.solve_plain`, then the second-order certificate (:func:`expert.certificate.with_certificate`; ``Method.certified``) |
+
+## The lean warm re-solve
+
+:func:`resolve` is :func:`solve` from a guess without the second-order certificate: the same steps, the same
+``x``, ``u``, ``cost``, ``status`` and ``how`` (bit for bit: the certificate only reads the solution), with
+``local_minimum`` None and no ``info["certificate"]``.  The certificate (a block LDL^T of the KKT matrix, about
+0.4 ms at N = 64, a dense eigendecomposition when a pivot is nearly singular) costs more than a warm Newton
+solve that starts on the optimum; callers that re-solve the rest of a task at every step (the closed-loop and
+re-solving experts of :mod:`training.experts`, DAgger's oracle) only need the optimum.  It is not an option of
+:class:`~expert.solution.SolverOptions`, whose fields identify datasets and configurations.
 
 Status codes: :mod:`expert.solution`.  ``Solution``, ``SolverOptions``, ``StartReport``, ``STATUS_MEANING``,
 ``SPURIOUS`` (:mod:`expert.solution`), ``REPLAY_TOL`` (:mod:`expert.multistart`) and ``with_certificate``
@@ -36,15 +46,15 @@ from expert.scaling import in_canonical_units
 from expert.solution import SPURIOUS, STATUS_MEANING, Solution, SolverOptions, StartReport, check_arguments
 from expert.variants import final_value, free_time, limits, windings
 
-__all__ = ["solve", "METHODS", "Method", "problem_class",
+__all__ = ["solve", "resolve", "METHODS", "Method", "problem_class",
            # re-exported for the old import paths (module docstring)
            "SolverOptions", "Solution", "StartReport", "STATUS_MEANING", "SPURIOUS", "REPLAY_TOL", "with_certificate"]
 
 
 def _plain(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
            solve: Callable[..., Solution] | None = None) -> Solution:
-    """The plain multistart with the certificate (``solve`` unused: no sub-problems)."""
-    return with_certificate(solve_plain(problem, guess=guess, options=options))
+    """The plain multistart (``solve`` unused: no sub-problems); the driver adds the certificate."""
+    return solve_plain(problem, guess=guess, options=options)
 
 
 class Method(NamedTuple):
@@ -56,13 +66,16 @@ class Method(NamedTuple):
     canonical_units: bool
     """Run in canonical units (:mod:`expert.scaling`): a fixed horizon and a full initial state.  The other
     methods reach a fixed horizon only through their sub-problems, which the driver scales."""
+    certified: bool = False
+    """The driver adds the second-order certificate (:func:`expert.certificate.with_certificate`) to the
+    method's Solution, in the units it was solved in (not for :func:`resolve`)."""
 
 
 METHODS: dict[str, Method] = {
     "free_time": Method(free_time.solve_free_time_problem, canonical_units=False),
     "final_value": Method(final_value.solve_final_value, canonical_units=False),
     "limited": Method(limits.solve_limited, canonical_units=True),
-    "plain": Method(_plain, canonical_units=True),
+    "plain": Method(_plain, canonical_units=True, certified=True),
 }
 """The method of each problem class (module docstring), keyed by :func:`problem_class`."""
 
@@ -79,14 +92,36 @@ def problem_class(problem: Problem) -> str:
     return "plain"
 
 
-def _solve_literal(problem: Problem, *, guess: Solution | None = None,
-                   options: SolverOptions | None = None) -> Solution:
-    """Steps 3-4 of the module docstring: ``problem`` with its target angles as written."""
+def _certified(run: Callable[..., Solution]) -> Callable[..., Solution]:
+    def run_certified(problem: Problem, *, guess: Solution | None = None,
+                      options: SolverOptions | None = None) -> Solution:
+        return with_certificate(run(problem, guess=guess, options=options))
+    return run_certified
+
+
+def _solve_literal(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
+                   certify: bool = True) -> Solution:
+    """Steps 3-4 of the module docstring: ``problem`` with its target angles as written; ``certify``: add the
+    certificate to the methods that have one (``Method.certified``), also in the sub-problems."""
     method = METHODS[problem_class(problem)]
-    run = partial(method.run, solve=_solve_literal)
+    run = partial(method.run, solve=_solve_literal if certify else _solve_literal_lean)
+    if certify and method.certified:
+        run = _certified(run)
     if method.canonical_units:
         return in_canonical_units(run, problem, guess, options)
     return run(problem, guess=guess, options=options)
+
+
+_solve_literal_lean = partial(_solve_literal, certify=False)
+
+
+def _solve(problem: Problem, guess: Solution | None, options: SolverOptions | None, certify: bool) -> Solution:
+    opts = check_arguments(problem, guess, options)
+    literal_solve = _solve_literal if certify else _solve_literal_lean
+    if windings.relevant(problem):
+        return windings.search(problem, literal_solve, opts, guess,
+                               default_library(problem.passive) if opts.library else None)
+    return literal_solve(problem, guess=guess, options=opts)
 
 
 def solve(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None) -> Solution:
@@ -102,8 +137,19 @@ def solve(problem: Problem, *, guess: Solution | None = None, options: SolverOpt
     lowest-energy winding found, ``Solution.problem`` its literal problem and ``Solution.winding`` the turns
     added.
     """
-    opts = check_arguments(problem, guess, options)
-    if windings.relevant(problem):
-        return windings.search(problem, _solve_literal, opts, guess,
-                               default_library(problem.passive) if opts.library else None)
-    return _solve_literal(problem, guess=guess, options=opts)
+    return _solve(problem, guess, options, certify=True)
+
+
+def resolve(problem: Problem, guess: Solution, options: SolverOptions | None = None) -> Solution:
+    """The lean warm re-solve (module docstring): :func:`solve` ``(problem, guess=guess, options=options)``
+    without the second-order certificate, for callers that re-solve the rest of a task from the current state.
+
+    The returned Solution has the same ``x``, ``u``, ``cost``, ``status`` and ``how`` as :func:`solve`'s, with
+    ``local_minimum`` None and no ``"certificate"`` in ``info``; every sub-problem it solves is uncertified too
+    (the multistart after a failed warm start when ``options.fallback``, a variant's sub-problems).  ``guess``
+    is required (``ValueError`` for None: a cold solve is :func:`solve`'s, and certifying it is cheap beside
+    its multistart); ``options`` and every other error as for :func:`solve`.
+    """
+    if guess is None:
+        raise ValueError("resolve needs a guess (an expert.Solution to warm-start from); use expert.solve for a cold solve")
+    return _solve(problem, guess, options, certify=False)
