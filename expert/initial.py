@@ -21,9 +21,9 @@ runs several starts and keeps the lowest energy).
 ## Warm starts
 
 :func:`warm_start` maps a previous :class:`~expert.solution.Solution` (possibly of another task, horizon or N)
-onto the problem's grid: states, torques and multipliers are interpolated in normalised time ``t / T``,
-and the states are shifted by a linear blend so that they start at the new ``x0`` and end on the new
-fixed target components.
+onto the problem's grid: states, torques and multipliers are interpolated in normalised time ``t / T`` (taken
+as they are when the guess has the problem's N: the same normalised grid), and the states are shifted by a
+linear blend so that they start at the new ``x0`` and end on the new fixed target components.
 """
 
 from __future__ import annotations
@@ -148,16 +148,21 @@ def warm_start(problem: Problem, guess_problem: Problem, x: np.ndarray, u: np.nd
     """Map a solution ``(x, u, lam)`` of ``guess_problem`` onto ``problem``'s grid (module docstring)."""
     x, u, lam = (np.asarray(a, dtype=np.float64) for a in (x, u, lam))
     Ng = x.shape[0] - 1
-    sg_nodes = np.linspace(0.0, 1.0, Ng + 1)
-    sg_mid = (np.arange(Ng) + 0.5) / Ng
     N = problem.N
     s = np.linspace(0.0, 1.0, N + 1)
-    smid = (np.arange(N) + 0.5) / N
     r = guess_problem.T / problem.T  # time scaling: same path in normalised time
-    xn = np.stack([np.interp(s, sg_nodes, x[:, i]) for i in range(4)], -1)
+    if Ng == N:  # the same grid: interpolating at the guess's own nodes and midpoints returns its values
+        xn = x.copy()
+        un = u * r * r
+        lamn = lam.reshape(N, 4) * r * r
+    else:
+        sg_nodes = np.linspace(0.0, 1.0, Ng + 1)
+        sg_mid = (np.arange(Ng) + 0.5) / Ng
+        smid = (np.arange(N) + 0.5) / N
+        xn = np.stack([np.interp(s, sg_nodes, x[:, i]) for i in range(4)], -1)
+        un = np.interp(smid, sg_mid, u) * r * r
+        lamn = np.stack([np.interp(smid, sg_mid, lam[:, i]) for i in range(4)], -1) * r * r
     xn[:, 2:] *= r
-    un = np.interp(smid, sg_mid, u) * r * r
-    lamn = np.stack([np.interp(smid, sg_mid, lam[:, i]) for i in range(4)], -1) * r * r
     d0 = np.asarray(problem.x0) - xn[0]
     end = xn[-1].copy()
     df = np.array([0.0 if v is None else v - end[i] for i, v in enumerate(problem.xf)])

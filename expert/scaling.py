@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -104,10 +105,17 @@ def _map_state(values, factors, inverse: bool):
     return tuple(out)
 
 
+@lru_cache(maxsize=64)
+def _arm(alpha: float, beta: float, delta: float) -> ArmParams:
+    """The arm of the given inertia constants (an immutable ArmParams, built and validated once: a re-solve
+    maps its problem and its guess's to the same canonical arm at every step)."""
+    return ArmParams.from_inertia_constants(alpha, beta, delta)
+
+
 def problem_in(problem: Problem, u: Units) -> Problem:
     """``problem`` expressed in the units ``u`` (i.e. with every quantity divided by its factor)."""
     p = problem.params
-    params = ArmParams.from_inertia_constants(p.alpha / u.mass, p.beta / u.mass, p.delta / u.mass)
+    params = _arm(p.alpha / u.mass, p.beta / u.mass, p.delta / u.mass)
     f = u.state_factors()
     return Problem(problem.passive, _map_state(problem.x0, f, True), _map_state(problem.xf, f, True),
                    problem.T / u.time, problem.N, params,

@@ -243,7 +243,8 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     t0 = time.perf_counter()
     if guess is not None:
         k = nearest(problem, guess.x[-1])
-        sol = solve_literal(literal(problem, k), guess=guess, options=dataclasses.replace(options, fallback=False))
+        warm = options if not options.fallback else dataclasses.replace(options, fallback=False)
+        sol = solve_literal(literal(problem, k), guess=guess, options=warm)
         if sol.success or not options.fallback:
             return dataclasses.replace(sol, winding=k, seconds=time.perf_counter() - t0,
                                        info={**sol.info, "windings": {"warm": list(k)}})
