@@ -45,9 +45,12 @@ act from (a state more than pi away from the plan is far outside any tracking re
 * **Trusted region and re-solve.**  The scaled deviation from the plan at step k is
   ``d = max(|delta theta_i| / angle_scale, |delta dtheta_i| / velocity_scale)`` (defaults 0.05 rad and
   0.5 rad/s).  While ``d <= 1`` the TVLQR action is used.  When ``d > 1`` and at least 2 steps remain, the
-  rest of the task is solved again from the current state (``expert.solve`` of ``Problem(x0=x, xf, T - t,
-  N - k)``, warm-started from the remaining nominal, no multistart fallback unless ``resolve_fallback``); on
-  success the new optimum and its TVLQR gains become the plan.  A failed re-solve, or fewer than
+  rest of the task is solved again from the current state (``expert.resolve`` of ``Problem(x0=x, xf, T - t,
+  N - k)``, warm-started from the remaining nominal, no multistart fallback unless ``resolve_fallback``: the
+  optimum ``expert.solve`` finds from that guess, without its second-order certificate, which a re-solve at
+  every step does not need and which costs more than the warm solve itself); on success the new optimum and
+  its TVLQR gains become the plan, and the action is its first control (the plan starts at the current state;
+  the gains are computed when a later step first needs them).  A failed re-solve, or fewer than
   :data:`MIN_RESOLVE_STEPS` = 5 steps left (no ``Problem`` has N < 2, and the expert's workspace fails for
   N <= 4), keeps TVLQR on the current plan.  ``benchmarks/bench_datasets.py
   --closed-loop`` measures success and J/J* against the open-loop replay for a table of noise levels.
@@ -62,11 +65,11 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from expert import Problem, Solution, SolverOptions, solve
+from expert import Problem, Solution, SolverOptions, resolve, solve
 from rr_env import dynamics
 from rr_env.envs import coerce_task
 from rr_env.params import ArmParams
@@ -165,15 +168,26 @@ def tvlqr_gains(Ak: np.ndarray, Bk: np.ndarray, dt: float, Qf: np.ndarray, weigh
     return K
 
 
-@dataclass
 class Plan:
-    """The trajectory a controller tracks from step ``k0``: nominal states ``(M + 1, 4)``, torques and gains ``(M, 4)``."""
+    """The trajectory a controller tracks from step ``k0``: nominal states ``x (M + 1, 4)``, torques ``u (M,)`` and
+    TVLQR gains ``K (M, 4)``, of the optimum ``solution``.
 
-    k0: int
-    x: np.ndarray
-    u: np.ndarray
-    K: np.ndarray
-    solution: Solution
+    ``K`` is either given or computed by ``gains()`` when first read: a plan made by a re-solve acts at its first
+    step by its first control (it starts at the state it was solved from) and is usually replaced by the next
+    re-solve before its gains are needed (the re-solving expert re-solves at every step)."""
+
+    def __init__(self, k0: int, x: np.ndarray, u: np.ndarray, K: np.ndarray | None, solution: Solution,
+                 gains: Callable[[], np.ndarray] | None = None) -> None:
+        if K is None and gains is None:
+            raise ValueError("Plan needs its gains K or a function gains() that computes them")
+        self.k0, self.x, self.u, self.solution = k0, x, u, solution
+        self._K, self._gains = K, gains
+
+    @property
+    def K(self) -> np.ndarray:
+        if self._K is None:
+            self._K = self._gains()
+        return self._K
 
 
 def _finite_batch(obs: Any) -> tuple[np.ndarray, bool]:
@@ -192,6 +206,9 @@ def _check_solution(task: Task, solution: Any) -> Solution:
     return solution
 
 
+_DEFAULT_OPTIONS = SolverOptions()
+
+
 class TVLQRController:
     """TVLQR on the env's implicit-midpoint map around one task's optimum, re-solving outside the trusted region.
 
@@ -206,6 +223,7 @@ class TVLQRController:
         self.weights, self.resolve, self.resolve_fallback = weights, bool(resolve), bool(resolve_fallback)
         self.tolerances = np.asarray(tolerances, dtype=np.float64)
         self.solver_options = solver_options
+        self._resolve_options: tuple[SolverOptions | None, SolverOptions | None] = (None, None)
         self.root = self._make_plan(0, solution)
         self.plan = self.root
         self.resolves = 0
@@ -216,10 +234,14 @@ class TVLQRController:
         return np.diag(np.where(imposed, self.weights.terminal_weight / self.tolerances ** 2, 0.0))
 
     def _make_plan(self, k0: int, solution: Solution) -> Plan:
-        dt = self.task.dt
-        Ak, Bk = linearize_midpoint(self.params, self.passive, solution.x, solution.u, dt)
-        K = tvlqr_gains(Ak, Bk, dt, self._qf(solution), self.weights)
-        return Plan(k0, np.asarray(solution.x, dtype=np.float64), np.asarray(solution.u, dtype=np.float64), K, solution)
+        x, u = np.asarray(solution.x, dtype=np.float64), np.asarray(solution.u, dtype=np.float64)
+
+        def gains() -> np.ndarray:
+            dt = self.task.dt
+            Ak, Bk = linearize_midpoint(self.params, self.passive, x, u, dt)
+            return tvlqr_gains(Ak, Bk, dt, self._qf(solution), self.weights)
+
+        return Plan(k0, x, u, None, solution, gains)
 
     def _resolve(self, plan: Plan, k: int, x: np.ndarray) -> Plan | None:
         task = self.task
@@ -234,11 +256,14 @@ class TVLQRController:
         s = plan.solution
         guess = dataclasses.replace(s, problem=problem, t=problem.t, x=plan.x[j:], u=plan.u[j:],
                                     lam=s.lam[j:], multipliers=s.multipliers[j:])
-        base = self.solver_options if self.solver_options is not None else SolverOptions()
-        opts = dataclasses.replace(base, fallback=self.resolve_fallback)
+        base = self.solver_options if self.solver_options is not None else _DEFAULT_OPTIONS
+        cached = self._resolve_options  # built once per options, not at every re-solve
+        if cached[0] is not base or cached[1].fallback != self.resolve_fallback:
+            self._resolve_options = (base, dataclasses.replace(base, fallback=self.resolve_fallback))
+        opts = self._resolve_options[1]
         self.resolves += 1
         try:
-            sol = solve(problem, guess=guess, options=opts)
+            sol = resolve(problem, guess, opts)
         except Exception:  # noqa: BLE001 - a solver error on the remaining task: keep tracking the current plan
             self.resolve_failures += 1
             return None
@@ -266,9 +291,9 @@ class TVLQRController:
         if self.resolve and self.deviation(x, k, plan) > 1.0:
             new = self._resolve(plan, k, x)
             if new is not None:
-                plan = new
                 if adopt:
                     self.plan = new
+                return float(new.u[0])  # the optimum re-solved from x: its first control (its gains unused)
         j = min(max(k - plan.k0, 0), plan.u.shape[0] - 1)
         dx = np.asarray(x, dtype=np.float64) - plan.x[j]
         return float(plan.u[j] - plan.K[j] @ dx)

@@ -200,3 +200,75 @@ def test_resolving_expert_labels_a_state_off_the_plan_with_the_optimum_posed_the
     assert actions["resolving-expert"] == pytest.approx(rest.u[0], rel=1e-5, abs=1e-4)
     assert abs(actions["closed-loop-expert"] - rest.u[0]) > 1e-3 * max(1.0, abs(rest.u[0]))
     assert trusted  # the closed-loop expert is inside its trusted region here: its label would be kept
+
+
+def _actions(agent, env_id, task, action_noise, seed=0):
+    """The agent's actions along one noisy episode."""
+    rng = np.random.default_rng(seed)
+    env = gym.make(env_id)
+    obs, _ = env.reset(options={"task": task})
+    out = []
+    while True:
+        a, _ = agent.predict(obs)
+        out.append(float(a[0]))
+        obs, _, term, trunc, _ = env.step((a + action_noise * rng.standard_normal(1)).astype(np.float32))
+        if term or trunc:
+            return np.array(out)
+
+
+def _act_state_before(self, x, k, adopt=True, plan=None):
+    """TVLQRController.act_state as it was before the lean re-solve: every plan's gains applied, also at the
+    step of its re-solve (where the deviation from it is zero or rounding)."""
+    if plan is None:
+        plan = self.plan if k >= self.plan.k0 else self.root
+    if self.resolve and self.deviation(x, k, plan) > 1.0:
+        new = self._resolve(plan, k, x)
+        if new is not None:
+            plan = new
+            if adopt:
+                self.plan = new
+    j = min(max(k - plan.k0, 0), plan.u.shape[0] - 1)
+    dx = np.asarray(x, dtype=np.float64) - plan.x[j]
+    return float(plan.u[j] - plan.K[j] @ dx)
+
+
+@pytest.mark.parametrize("which, env_id", [("shoulder", "RRPassiveShoulder-v0"), ("elbow", "RRPassiveElbow-v0")])
+def test_re_solving_experts_act_as_with_the_certified_solve(which, env_id, request, monkeypatch):
+    """The experts re-solve by expert.resolve (no certificate; a re-solved plan acts by its first control, its
+    gains computed when first needed): the same actions as re-solving by expert.solve with the gains applied."""
+    import training.experts as ex
+
+    task, sol = request.getfixturevalue(which)
+    runs = {}
+    for name in ("lean", "before"):
+        if name == "before":
+            monkeypatch.setattr(ex, "resolve", lambda p, g, o: solve(p, guess=g, options=o))
+            monkeypatch.setattr(ex.TVLQRController, "act_state", _act_state_before)
+        for cls in (ResolvingExpertAgent, ClosedLoopExpertAgent):
+            agent = cls(env_id)
+            agent.reset(task, solutions=[sol])
+            runs[name, cls.name] = (_actions(agent, env_id, task, 0.05), agent.resolves)
+    assert runs["lean", "resolving-expert"][1] > 0
+    for cls in (ResolvingExpertAgent, ClosedLoopExpertAgent):
+        lean, before = runs["lean", cls.name], runs["before", cls.name]
+        assert lean[1] == before[1]
+        np.testing.assert_array_equal(lean[0], before[0])
+
+
+def test_a_re_solved_plan_computes_its_gains_when_first_read(shoulder):
+    from training.experts import Plan, tvlqr_gains
+
+    task, sol = shoulder
+    agent = ResolvingExpertAgent("RRPassiveShoulder-v0")
+    agent.reset(task, solutions=[sol])
+    c = agent.controllers[0]
+    x = sol.x[3] + np.array([1e-3, 0.0, 0.0, 0.0])  # off the plan at step 3: re-solved from there
+    u = c.act_state(x, 3)
+    plan = c.plan
+    assert c.resolves == 1 and plan.k0 == 3 and u == plan.u[0] and plan._K is None
+    c.act_state(plan.x[1], 4)  # on the new plan: TVLQR, which needs the gains
+    assert c.resolves == 1 and plan._K is not None
+    Ak, Bk = linearize_midpoint(P, "shoulder", plan.x, plan.u, task.dt)
+    np.testing.assert_array_equal(plan.K, tvlqr_gains(Ak, Bk, task.dt, c._qf(plan.solution), c.weights))
+    with pytest.raises(ValueError, match="gains"):
+        Plan(0, plan.x, plan.u, None, plan.solution)
