@@ -17,6 +17,12 @@ the cores; the speed-up columns are ratios of medians measured in the same run):
    ``--delta`` rad (theta1(T) and theta2(T) for the passive elbow, theta2(T) for the passive shoulder).  Both
    solvers start the neighbour from the same guess, the expert's cold solution of the task (the expert gets
    ``guess=solution``, IPOPT gets its x and u).  This is what dataset generation along a continuation does.
+   On the suites the neighbour is the literal problem of the winding the expert's cold solve reached
+   (``solution.problem``, target angles as written), so both solvers solve the same problem (IPOPT solves
+   target angles as written; the expert would search the windings of a modulo target).
+   The expert is timed twice per task, interleaved with IPOPT: ``expert.solve`` (with its second-order
+   certificate) and the lean re-solve ``expert.resolve`` (the same solution without the certificate, what the
+   re-solving experts of ``training.experts`` call; absent from runs of code that has no ``expert.resolve``).
 3. **Warm, sorted chain**: the suite tasks ordered by a greedy nearest-neighbour walk in task space
    (x0, target and T, T scaled by 1 rad/s); each task is warm-started from the previous task's solution of the
    same solver.  Neighbours in a random 200-task suite are far apart, so this is the harder warm start.
@@ -42,6 +48,7 @@ from tqdm.auto import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import casadi_midpoint as cm  # noqa: E402
 
+import expert  # noqa: E402
 from expert import paper_problem, solve  # noqa: E402
 from expert.problem import Problem  # noqa: E402
 from expert.suite import verify_solution  # noqa: E402
@@ -65,10 +72,17 @@ class Run:
     sol: Any = None
 
 
-def _expert(problem: Problem, guess: Any = None) -> Run:
+LEAN = getattr(expert, "resolve", None)
+"""``expert.resolve`` (the lean warm re-solve), None in code that predates it."""
+
+
+def _expert(problem: Problem, guess: Any = None, lean: bool = False) -> Run:
     t0 = time.perf_counter()
     try:
-        sol = solve(problem) if guess is None else solve(problem, guess=guess)
+        if lean:
+            sol = LEAN(problem, guess)
+        else:
+            sol = solve(problem) if guess is None else solve(problem, guess=guess)
     except (KeyboardInterrupt, SystemExit):
         raise
     except Exception as exc:  # noqa: BLE001
@@ -106,7 +120,7 @@ def _perturbed(problem: Problem, delta: float) -> Problem:
     for i in idx:
         if xf[i] is not None:
             xf[i] = xf[i] + delta
-    return Problem(problem.passive, problem.x0, tuple(xf), problem.T, problem.N, problem.params)
+    return Problem(problem.passive, problem.x0, tuple(xf), problem.T, problem.N, problem.params, angles=problem.angles)
 
 
 def _flag(e: Run, i: Run) -> bool:
@@ -131,19 +145,22 @@ def _greedy_order(problems: list[Problem]) -> list[int]:
 def _stats(runs: list[Run]) -> str:
     t = np.array([r.seconds for r in runs])
     n_ok = sum(r.solved for r in runs)
-    return f"{n_ok}/{len(runs)} | {1e3 * np.median(t):.2f} | {1e3 * np.mean(t):.2f} | {1e3 * np.max(t):.2f} | {len(t) / np.sum(t):.1f}"
+    return (f"{n_ok}/{len(runs)} | {1e3 * np.median(t):.2f} | {1e3 * np.percentile(t, 90):.2f} | {1e3 * np.mean(t):.2f} | "
+            f"{1e3 * np.max(t):.2f} | {len(t) / np.sum(t):.1f}")
 
 
 def _ratio(a: list[Run], b: list[Run]) -> str:
     ta, tb = np.median([r.seconds for r in a]), np.median([r.seconds for r in b])
-    return f"{tb / ta:.1f}x"
+    pa, pb = np.percentile([r.seconds for r in a], 90), np.percentile([r.seconds for r in b], 90)
+    return f"{tb / ta:.1f}x | {pb / pa:.1f}x"
 
 
 def bench_paper(delta: float, repeats: int) -> str:
     lines = ["## Paper problems (N = 64)", "",
              "| problem | expert J | expert cold ms | IPOPT(line) J | IPOPT cold ms | IPOPT best-of-starts J | flag | "
-             "expert warm ms | IPOPT warm ms | warm speed-up | expert warm J | IPOPT warm J |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "expert warm ms | lean re-solve ms | IPOPT warm ms | warm speed-up | lean speed-up | expert warm J | "
+             "IPOPT warm J |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for k in (1, 2, 3, 4):
         pb = paper_problem(k)
         e = min((_expert(pb) for _ in range(repeats)), key=lambda r: r.seconds)
@@ -151,11 +168,16 @@ def bench_paper(delta: float, repeats: int) -> str:
         best = _ipopt_best(pb)
         nb = _perturbed(pb, delta)
         if e.solved:
-            ew = min((_expert(nb, e.sol) for _ in range(repeats)), key=lambda r: r.seconds)
-            iw = min((_ipopt(nb, e.x, e.u) for _ in range(repeats)), key=lambda r: r.seconds)
-            warm = f"{1e3 * ew.seconds:.2f} | {1e3 * iw.seconds:.2f} | {iw.seconds / ew.seconds:.1f}x | {ew.cost:.6f} | {iw.cost:.6f}"
+            runs = [(_expert(nb, e.sol), _expert(nb, e.sol, lean=True) if LEAN else None, _ipopt(nb, e.x, e.u))
+                    for _ in range(repeats)]  # interleaved
+            ew = min((r[0] for r in runs), key=lambda r: r.seconds)
+            iw = min((r[2] for r in runs), key=lambda r: r.seconds)
+            lw = min((r[1] for r in runs), key=lambda r: r.seconds) if LEAN else None
+            lean = (f"{1e3 * lw.seconds:.2f}", f"{iw.seconds / lw.seconds:.1f}x") if lw else ("-", "-")
+            warm = (f"{1e3 * ew.seconds:.2f} | {lean[0]} | {1e3 * iw.seconds:.2f} | {iw.seconds / ew.seconds:.1f}x | "
+                    f"{lean[1]} | {ew.cost:.6f} | {iw.cost:.6f}")
         else:
-            warm = "- | - | - | - | -"
+            warm = "- | - | - | - | - | - | -"
         lines.append(
             f"| {k} | {e.cost:.6f}{'' if e.solved else ' (FAILED: ' + e.status + ')'} | {1e3 * e.seconds:.2f} | "
             f"{i.cost:.6f}{'' if i.solved else ' (failed)'} | {1e3 * i.seconds:.2f} | {best:.6f} | "
@@ -169,7 +191,7 @@ def bench_paper(delta: float, repeats: int) -> str:
 def bench_suite(passive: str, n: int, seed: int, delta: float, chain: bool, multistart: bool) -> str:
     tasks = TaskSampler(passive).sample_many(n, seed)
     problems = [Problem.from_task(t, passive) for t in tasks]
-    ec, ic, ew, iw, flags, flags_w, best = [], [], [], [], [], [], []
+    ec, ic, ew, lw, iw, flags, flags_w, best = [], [], [], [], [], [], [], []
     for j, pb in enumerate(tqdm(problems, desc=f"bench {passive}")):
         e, i = _expert(pb), _ipopt(pb)
         ec.append(e)
@@ -179,21 +201,30 @@ def bench_suite(passive: str, n: int, seed: int, delta: float, chain: bool, mult
         if _flag(e, i):
             flags.append((j, e.cost, i.cost))
         if e.solved:
-            nb = _perturbed(pb, delta)
-            a, b = _expert(nb, e.sol), _ipopt(nb, e.x, e.u)
+            nb = _perturbed(e.sol.problem, delta)  # the literal problem of the winding the cold solve reached
+            a = _expert(nb, e.sol)
+            if LEAN:
+                lean = _expert(nb, e.sol, lean=True)
+                lw.append(lean)
+                if lean.cost != a.cost and not (math.isnan(lean.cost) and math.isnan(a.cost)):
+                    raise AssertionError(f"task {j}: expert.resolve's J {lean.cost!r} differs from solve's {a.cost!r}")
+            b = _ipopt(nb, e.x, e.u)
             ew.append(a)
             iw.append(b)
             if _flag(a, b):
                 flags_w.append((j, a.cost, b.cost))
     both = sum(a.solved and b.solved for a, b in zip(ec, ic))
     lines = [f"## Suite sample: passive {passive}, {n} tasks, seed {seed}, N = {problems[0].N if problems else '-'}", "",
-             "| run | solver | solved | median ms | mean ms | max ms | tasks/s | median speed-up vs IPOPT |",
-             "|---|---|---|---|---|---|---|---|",
+             "| run | solver | solved | median ms | p90 ms | mean ms | max ms | tasks/s | median speed-up vs IPOPT | "
+             "p90 speed-up |",
+             "|---|---|---|---|---|---|---|---|---|---|",
              f"| cold (default init / straight line) | expert | {_stats(ec)} | {_ratio(ec, ic)} |",
-             f"| cold (default init / straight line) | IPOPT | {_stats(ic)} | |"]
+             f"| cold (default init / straight line) | IPOPT | {_stats(ic)} | | |"]
     if ew:
-        lines += [f"| warm, target moved {delta} rad | expert | {_stats(ew)} | {_ratio(ew, iw)} |",
-                  f"| warm, target moved {delta} rad | IPOPT | {_stats(iw)} | |"]
+        lines += [f"| warm, target moved {delta} rad | expert (`solve`, certified) | {_stats(ew)} | {_ratio(ew, iw)} |"]
+        if lw:
+            lines += [f"| warm, target moved {delta} rad | expert (`resolve`, lean) | {_stats(lw)} | {_ratio(lw, iw)} |"]
+        lines += [f"| warm, target moved {delta} rad | IPOPT | {_stats(iw)} | | |"]
     fc: list = []
     ech: list = []
     ich: list = []
@@ -211,7 +242,7 @@ def bench_suite(passive: str, n: int, seed: int, delta: float, chain: bool, mult
             if _flag(a, b):
                 fc.append((j, a.cost, b.cost))
         lines += [f"| warm, sorted chain (previous task's own solution) | expert | {_stats(ech)} | {_ratio(ech, ich)} |",
-                  f"| warm, sorted chain | IPOPT | {_stats(ich)} | |"]
+                  f"| warm, sorted chain | IPOPT | {_stats(ich)} | | |"]
     lines += ["", f"Tasks solved by both (cold): {both}. Expert failures (cold): "
               + (", ".join(f"#{j} {r.status}" for j, r in enumerate(ec) if not r.solved) or "none")
               + ". IPOPT failures (cold): " + (", ".join(f"#{j} {r.status}" for j, r in enumerate(ic) if not r.solved) or "none") + "."]
