@@ -261,7 +261,7 @@ class _Horizon(NamedTuple):
 
 
 def _number(v) -> bool:
-    return isinstance(v, Real) and not isinstance(v, (bool, np.bool_))
+    return type(v) is float or type(v) is int or (isinstance(v, Real) and not isinstance(v, (bool, np.bool_)))
 
 
 def _checked_horizon_and_limit(p: Problem) -> _Horizon:

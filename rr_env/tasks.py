@@ -100,6 +100,8 @@ def check_angles(value: Any, what: str = "Task.angles") -> str:
 
 
 def _real(value: Any, what: str) -> float:
+    if type(value) is float and math.isfinite(value):  # the common case, without the abstract-class checks
+        return value
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (Real, np.floating, np.integer)):
         raise ValueError(f"{what} must be a real number, got {value!r}")
     v = float(value)
@@ -126,6 +128,8 @@ def check_T(value: Any, what: str = "Task.T") -> float:
 
 def check_N(value: Any, what: str = "Task.N", minimum: int = 1) -> int:
     """``value`` as an int number of steps in ``[minimum, N_MAX]``, else ``ValueError`` naming ``what``."""
+    if type(value) is int and minimum <= value <= N_MAX:  # the common case, without the abstract-class checks
+        return value
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, Integral) or not minimum <= int(value) <= N_MAX:
         raise ValueError(f"{what} must be an integer in [{minimum}, {N_MAX}], got {value!r}")
     return int(value)
