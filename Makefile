@@ -65,6 +65,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_datasets.py --all --episodes-elbow 64 --episodes-shoulder 256 --markdown results/bench_datasets.md
 	$(REPORT) --markdown results/benchmark_quick.md -- python -m training.benchmark --config quick --out $(OUT)/benchmark --no-progress
 	$(REPORT) --markdown results/benchmark_full.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --no-progress
+	$(EXPERT) benchmarks/windings_check.py --evals $(OUT)/benchmark-full/eval/*/*.json --markdown results/windings_check_evals.md
 	$(REPORT) --markdown results/benchmark_medium.md -- python -m training.benchmark --config medium --out $(OUT)/benchmark-medium --no-progress
 	$(PY) benchmarks/elbow_modes.py --dataset $(OUT)/benchmark/datasets/rr-passive-elbow-expert-v1.npz --markdown results/elbow_modes.md
 	$(PY) benchmarks/bc_data_scale.py --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --sizes 125 250 500 1000 --markdown results/bc_data_scale_elbow.md
