@@ -15,7 +15,7 @@ best of ``--repeats`` timed runs of about ``--seconds``, alternating with as man
 divides by the best of those adjacent Acrobot-v1 runs, so a load change during the benchmark (the machine may be
 shared) affects both sides alike; the ratio of each run to its adjacent Acrobot-v1 run is reported too, as the
 range over the runs (how much the load moved).  The Acrobot-v1 row shows its best rate over the whole benchmark.
-Targets (issue 6): one env at least 2x Acrobot-v1; the vector env at 1024 envs at least 100x Acrobot-v1.
+Targets: one env at least 2x Acrobot-v1; the vector env at 1024 envs at least 100x Acrobot-v1.
 
 ``--compile-time`` runs two fresh interpreters with ``NUMBA_CACHE_DIR`` set to a new temporary directory: the
 first pays the JIT compilation (a fresh checkout), the second loads the kernels from the cache.  Each reports the
