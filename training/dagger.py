@@ -131,9 +131,7 @@ def rollout_score(agent: MLPAgent, env_id: str, tasks: Sequence) -> tuple[float,
     """``(success rate, median final error in tolerances)`` of ``agent`` on ``tasks`` (one episode each)."""
     agent.reset(list(tasks))
     run = rollout(env_id, tasks, lambda o: agent.predict(o, deterministic=True)[0])
-    tol = np.asarray(run.config.tolerances, dtype=np.float64)
-    scaled = [float(np.nanmax(np.abs(e.final_error) / tol)) if np.any(np.isfinite(e.final_error)) else np.inf
-              for e in run.ends]
+    scaled = [e.scaled_error(run.config.tolerances) for e in run.ends]
     return float(np.mean([e.success for e in run.ends])), float(np.median(scaled))
 
 

@@ -157,8 +157,7 @@ def _run_batch(agent, env_id: str, tasks: list[Task], refs: list, env_kwargs: di
     for end in run.ends:
         err = end.final_error
         bad = end.overspeed or end.integration_failed
-        s = np.where(np.isnan(err), 0.0, np.abs(err) / tol)
-        scaled = math.inf if bad else float(np.max(s))
+        scaled = end.scaled_error(tol)
         out.append({"J": end.energy, "success": end.success,
                     "success_3x": (not bad) and scaled <= 3.0, "success_10x": (not bad) and scaled <= 10.0,
                     "final_error": [None if math.isnan(v) else float(v) for v in err],

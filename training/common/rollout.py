@@ -11,6 +11,7 @@ the oracle's action (DAgger's data; with ``beta = 1`` and the open-loop expert, 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
@@ -40,6 +41,14 @@ class EpisodeEnd:
     integration_failed: bool
     steps: int
     """Control steps taken."""
+
+    def scaled_error(self, tolerances: Sequence[float]) -> float:
+        """max_i |e_i| / tol_i over the fixed components (free ones count 0): the tolerance multiple this episode
+        would need; inf after an overspeed or an integration failure."""
+        if self.overspeed or self.integration_failed:
+            return math.inf
+        err = self.final_error
+        return float(np.max(np.where(np.isnan(err), 0.0, np.abs(err) / np.asarray(tolerances, dtype=np.float64))))
 
 
 @dataclass
