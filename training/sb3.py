@@ -50,7 +50,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 import rr_env  # noqa: E402,F401 - registers the environments
 from rr_env.core import EnvConfig  # noqa: E402
 from training.common.agent import Agent  # noqa: E402
-from training.common.io import atomic_write_text, staged_directory  # noqa: E402
+from training.common.io import atomic_write_text, read_json, staged_directory  # noqa: E402
 from training.common.spec import EnvSpec, bare_env_id, env_spec  # noqa: E402
 from training.features import FEATURE_SETS, feature_size, features  # noqa: E402
 from training.wrappers import (ActionScale, FeatureObservation, ShapedReward, VecActionScale,  # noqa: E402
@@ -263,12 +263,7 @@ def load_sb3_dir(path: str | Path, cls: type[SB3Agent] = SB3Agent) -> SB3Agent:
 
 
 def _read_json(path: Path) -> dict:
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{path} is missing") from None
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    doc = read_json(path)
     if not isinstance(doc, dict):
         raise ValueError(f"{path}: expected a JSON object, got {type(doc).__name__}")
     return doc

@@ -34,7 +34,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from training.common.cli import check_output_file, fail, interruptible, parse
-from training.common.io import atomic_write_text
+from training.common.io import atomic_write_text, read_json
 from training.common.stats import bootstrap_ci, iqm, summary_stats
 
 __all__ = ["Score", "score", "summarise", "render_table", "read_evaluation", "ScoreCommand", "TABLE_HEAD"]
@@ -46,12 +46,7 @@ TABLE_HEAD = ("| env | agent | seeds | success | 95 % CI | 3x tol | 10x tol | me
 def read_evaluation(path: str | Path) -> dict:
     """An evaluation file's document; ``ValueError`` naming the file if it is missing, damaged or not one."""
     p = Path(path)
-    try:
-        doc = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{p} is missing") from None
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{p}: not valid JSON ({exc})") from None
+    doc = read_json(p)
     if not isinstance(doc, dict) or not isinstance(doc.get("tasks"), list) or "env" not in doc:
         raise ValueError(f"{p}: not an evaluation file of training.evaluate (no 'env' and 'tasks')")
     if not doc["tasks"]:

@@ -12,14 +12,15 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import json
 import os
 import shutil
 import sys
 import tempfile
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "staged_directory", "OutputLock", "file_mode"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "staged_directory", "OutputLock", "file_mode", "read_json"]
 
 
 def _umask() -> int:
@@ -51,6 +52,18 @@ def _unlink_quietly(path: str | Path) -> None:
         os.unlink(path)
     except OSError:
         pass
+
+
+def read_json(path: str | os.PathLike, damaged: str = "") -> Any:
+    """The JSON document in ``path``; ``ValueError`` naming the file if it is missing or not valid JSON (with
+    ``damaged`` appended, e.g. what that says about the directory).  The caller checks the document's shape."""
+    p = Path(path)
+    try:
+        return json.loads(p.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{p} is missing") from None
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{p}: not valid JSON ({exc}){damaged}") from None
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes, durable: bool = True) -> None:

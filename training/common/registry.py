@@ -24,11 +24,11 @@ format detects.  Anything else, a missing or damaged file included, is a ``Value
 from __future__ import annotations
 
 import importlib
-import json
 from pathlib import Path
 from typing import Any, Callable
 
 from training.common.agent import Agent, CallableAgent
+from training.common.io import read_json
 from training.common.spec import EnvSpec, bare_env_id
 
 __all__ = ["register_agent", "register_agent_kind", "register_agent_format", "agent_names", "agent_kinds",
@@ -105,12 +105,7 @@ def make_agent(name: str, env: str | EnvSpec, **kwargs: Any) -> Agent:
 def read_agent_json(path: Path) -> dict:
     """The ``agent.json`` of a saved agent's directory; ``ValueError`` naming the file if it is damaged."""
     meta_path = Path(path) / "agent.json"
-    try:
-        meta = json.loads(meta_path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{meta_path} is missing") from None
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{meta_path}: not valid JSON ({exc}); the directory is damaged or partial") from None
+    meta = read_json(meta_path, "; the directory is damaged or partial")
     if not isinstance(meta, dict) or "kind" not in meta:
         raise ValueError(f"{meta_path}: not an agent description (a JSON object with a 'kind')")
     return meta
