@@ -16,7 +16,7 @@ from training.benchmark.config import external_agents
 def test_configs_load_and_are_checked(tmp_path):
     quick, full = load_config("quick"), load_config("full")
     assert quick.workers == 2 and len(full.seeds) >= 3
-    assert set(quick.agents) == {"bc", "dagger", "ppo"}
+    assert set(quick.agents) == {"bc", "dagger", "ppo", "plan-library"}
     with pytest.raises(ValueError, match="reserved"):
         load_config("quick", ["seeds=[7000001]"])
     with pytest.raises(ValueError, match="unknown keys"):
@@ -52,7 +52,7 @@ def test_bootstrap_interval():
 def test_tiny_benchmark_end_to_end(tmp_path):
     ov = ["envs=[RRPassiveShoulder-v0]", "suite_tasks=4", "workers=0", "dataset_episodes={RRPassiveShoulder-v0: 5}",
           "bc={hidden: [16, 16], epochs: 3, patience: 2}", "dagger={rounds: 1, episodes_per_round: 2, finetune_epochs: 2}",
-          "per_env={}", "stroboscopes=false",
+          "per_env={}", "stroboscopes=false", "plan_library={extra_tasks: 2}",
           "ppo={timesteps: 512, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 0, overrides: {n_envs: 8, n_steps: 64, "
           "batch_size: 256, n_epochs: 1}}"]
     cfg = load_config("quick", ov)
@@ -63,7 +63,8 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     assert set(doc) >= {"config", "rows", "versions", "git", "seeds", "wall_s", "plots", "datasets"}
     assert doc["versions"]["torch"] and "commit" in doc["git"]
     agents = {r["agent"]: r for r in doc["rows"]}
-    assert set(agents) == {"zero", "random", "open-loop-expert", "closed-loop-expert", "bc", "dagger", "ppo"}
+    assert set(agents) == {"zero", "random", "open-loop-expert", "closed-loop-expert", "bc", "dagger", "ppo",
+                           "plan-library"}
     for r in doc["rows"]:
         assert set(r) >= {"success_rate", "success_rate_3x", "success_rate_10x", "J_ratio", "scaled_error", "budget",
                           "final_error_abs_median"}
@@ -73,10 +74,10 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     assert agents["zero"]["success_rate"]["mean"] == 0.0
     assert agents["ppo"]["budget"]["samples_per_seed"] == [512]
     table = (out / "table.md").read_text()
-    assert table.count("\n") == 2 + 7 and "open-loop-expert" in table
+    assert table.count("\n") == 2 + 8 and "open-loop-expert" in table
     for name in ("J_ratio_distributions.png", "success_vs_tolerance.png", "ppo_learning_curves.png"):
         assert (out / "plots" / name).stat().st_size > 0
-    for kind in ("bc", "dagger", "ppo"):  # where load_agent reads them
+    for kind in ("bc", "dagger", "ppo", "plan-library"):  # where load_agent reads them
         agent = load_agent(out / "agents" / "RRPassiveShoulder-v0" / kind, env_id="RRPassiveShoulder-v0")
         assert agent.describe()["kind"] == kind
     # resumable: a second run reuses every finished job
@@ -116,7 +117,7 @@ def test_tiny_benchmark_end_to_end(tmp_path):
 
 TINY = ["envs=[RRPassiveShoulder-v0]", "suite_tasks=3", "workers=1", "dataset_episodes={RRPassiveShoulder-v0: 4}",
         "bc={hidden: [16, 16], epochs: 3, patience: 2}", "dagger={rounds: 1, episodes_per_round: 2, finetune_epochs: 2}",
-        "per_env={}", "stroboscopes=false", "example_tasks=0", "baselines=[zero, open-loop-expert]",
+        "per_env={}", "stroboscopes=false", "example_tasks=0", "baselines=[zero, open-loop-expert]", "plan_library={extra_tasks: 2}",
         "ppo={timesteps: 1024, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 512, overrides: {n_envs: 8, "
         "n_steps: 64, batch_size: 256, n_epochs: 1}}"]
 

@@ -68,8 +68,10 @@ class BenchmarkConfig:
     """training.dagger.DAggerConfig fields except bc (the bc block above is used)."""
     ppo: dict = field(default_factory=dict)
     """``timesteps`` (per env id), ``hyperparams`` (YAML path), ``overrides``, ``eval_freq``, ``eval_tasks``."""
+    plan_library: dict = field(default_factory=dict)
+    """training.plan_library.PlanLibraryConfig fields (env_id and seed are set per job)."""
     per_env: dict = field(default_factory=dict)
-    """Per env id: overrides of ``bc`` / ``dagger`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
+    """Per env id: overrides of ``bc`` / ``dagger`` / ``ppo`` / ``plan_library`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
     external: dict = field(default_factory=dict)
     """Your own agents, evaluated and tabled like the baselines: name -> {env id: what training.load_agent takes
     (an SB3 .zip, an rl-zoo3 run, a saved agent, module:function), or a list of them, one per training seed}."""

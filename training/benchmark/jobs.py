@@ -98,7 +98,8 @@ def make_jobs(cfg: BenchmarkConfig, out: Path, datasets: dict[str, str]) -> list
                 inputs = LearnerInputs(env=env, seed=int(seed), agent_dir=agent_dir(out, env, kind, seed, first),
                                        bc_agent_dir=agent_dir(out, env, "bc", seed, first),
                                        bc=merge(cfg.bc, per.get("bc")), dagger=merge(cfg.dagger, per.get("dagger")),
-                                       ppo=ppo_env, dataset=dataset)
+                                       ppo=ppo_env, dataset=dataset,
+                                       plan_library=merge(cfg.plan_library, per.get("plan_library")))
                 learner = LEARNERS[kind]
                 jobs.append(Job(env, kind, int(seed), str(eval_path(out, env, kind, seed, first)), cfg.suite_tasks,
                                 str(inputs.agent_dir), learner.settings(inputs), learner.config_hash(inputs)))

@@ -11,6 +11,7 @@ removes it and trains again, so a changed configuration never reports an agent i
 | ``"bc"`` | :class:`BCSettings` (a :class:`training.bc.BCConfig`) | :func:`training.bc.train_bc` | the env's dataset |
 | ``"dagger"`` | :class:`DAggerSettings` (a :class:`training.dagger.DAggerConfig`) | :func:`training.dagger.train_dagger`, from the BC agent of the same seed | the env's dataset |
 | ``"ppo"`` | :class:`PPOSettings` (a :class:`training.ppo.PPOConfig`) | :func:`training.ppo.train_ppo` (resumed from its checkpoints) | - |
+| ``"plan-library"`` | :class:`PlanLibrarySettings` (a :class:`training.plan_library.PlanLibraryConfig`) | :func:`training.plan_library.train_plan_library` (resumed from its partial library) | the env's dataset |
 
 A new learner adds its settings type, a :class:`Learner` (with its ``config_hash`` and ``finished`` test) and one
 entry here.
@@ -31,10 +32,11 @@ from training.common.provenance import settings_hash
 from training.common.registry import load_agent, read_agent_json
 from training.dagger import DAggerConfig, train_dagger
 from training.datasets.reader import dataset_identity, load_demonstrations, load_references
+from training.plan_library import KIND as PLAN_LIBRARY, PlanLibraryAgent, PlanLibraryConfig, train_plan_library
 from training.ppo import PPOAgent, PPOConfig, check_run_dir, train_ppo
 
-__all__ = ["DatasetRef", "LearnerInputs", "BCSettings", "DAggerSettings", "PPOSettings", "Trained", "Learner",
-           "LEARNERS"]
+__all__ = ["DatasetRef", "LearnerInputs", "BCSettings", "DAggerSettings", "PPOSettings", "PlanLibrarySettings",
+           "Trained", "Learner", "LEARNERS"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,8 @@ class LearnerInputs:
     ppo: dict
     """The ppo block with ``timesteps`` resolved for the env."""
     dataset: DatasetRef | None
+    plan_library: dict = dataclasses.field(default_factory=dict)
+    """The plan_library block (per-env overrides merged)."""
 
 
 @dataclass(frozen=True)
@@ -79,6 +83,12 @@ class DAggerSettings:
 class PPOSettings:
     config: PPOConfig
     """``resume`` is set when the job runs (from the checkpoints on disk)."""
+
+
+@dataclass(frozen=True)
+class PlanLibrarySettings:
+    config: PlanLibraryConfig
+    dataset: DatasetRef
 
 
 @dataclass(frozen=True)
@@ -231,6 +241,31 @@ def _reuse_ppo(agent_dir: Path) -> Trained | None:
     return Trained(agent, {"samples": agent.meta.get("timesteps"), "wall_s": agent.meta.get("wall_s")})
 
 
+def _plan_library_settings(inputs: LearnerInputs) -> PlanLibrarySettings:
+    cfg = PlanLibraryConfig(**{**inputs.plan_library, "env_id": inputs.env, "seed": inputs.seed})
+    return PlanLibrarySettings(cfg, _dataset(inputs))
+
+
+def _plan_library_hash(inputs: LearnerInputs) -> str:
+    return settings_hash({"plan_library": dataclasses.asdict(_plan_library_settings(inputs).config),
+                          "data": _data(inputs)})
+
+
+def _train_plan_library(s: PlanLibrarySettings, agent_dir: Path) -> Trained:
+    refs = load_references(s.dataset.dataset_id, s.dataset.path, env_id=s.config.env_id)
+    data = dataset_identity(s.dataset.dataset_id, s.dataset.path)
+    agent, hist = train_plan_library(refs, s.config, agent_dir, data=data)
+    return Trained(agent, {"samples": hist["entries"], "demonstrations": hist["demonstrations_kept"],
+                           "extra_tasks": hist["extra_kept"], "resolves": hist["resolves"], "wall_s": hist["build_s"]})
+
+
+def _reuse_plan_library(agent_dir: Path) -> Trained | None:
+    if not (agent_dir / "agent.json").exists():
+        return None
+    agent = PlanLibraryAgent.load(agent_dir)
+    return Trained(agent, {k: agent.meta.get(k) for k in ("samples", "wall_s")})
+
+
 LEARNERS: dict[str, Learner] = {
     "bc": Learner("bc", cost=1, needs_dataset=True,
                   settings=lambda i: BCSettings(_bc_config(i), _dataset(i)), train=_train_bc, reuse=_reuse_mlp,
@@ -240,5 +275,8 @@ LEARNERS: dict[str, Learner] = {
                       train=_train_dagger, reuse=_reuse_mlp, config_hash=_dagger_hash, finished=_finished_mlp),
     "ppo": Learner("ppo", cost=3, needs_dataset=False, settings=_ppo_settings, train=_train_ppo, reuse=_reuse_ppo,
                    config_hash=_ppo_hash, finished=_finished_ppo, continues=_continues_ppo),
+    PLAN_LIBRARY: Learner(PLAN_LIBRARY, cost=2, needs_dataset=True, settings=_plan_library_settings,
+                          train=_train_plan_library, reuse=_reuse_plan_library, config_hash=_plan_library_hash,
+                          finished=_finished_mlp),
 }
 """The benchmark's learners by agent kind."""

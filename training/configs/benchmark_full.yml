@@ -5,7 +5,7 @@
 name: full
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
 seeds: [0, 1, 2]
-agents: [bc, dagger, ppo]
+agents: [bc, dagger, ppo, plan-library]
 baselines: [zero, random, open-loop-expert, closed-loop-expert, resolving-expert]
 suite_tasks: null
 workers: 2
@@ -20,4 +20,8 @@ ppo:
   eval_freq: 200000
   eval_tasks: 64
   checkpoint_freq: 500000
+plan_library: {extra_tasks: 4000}
+per_env:
+  RRPassiveElbow-v0:
+    plan_library: {extra_tasks: 12000}
 example_tasks: 2

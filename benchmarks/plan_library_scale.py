@@ -1,0 +1,116 @@
+"""The plan library against its size and its design choices, on the env's held-out suite.
+
+Builds one library (``training.plan_library.build_library``) from the first ``--demos`` demonstrations of a
+finished dataset (its ``.npz`` twin) and ``max(--extra)`` continued tasks, storing states and gains from the first
+step (``feedback_from = 0``) so that every feedback start can be measured, then evaluates:
+
+* the library after each number of ``--extra`` tasks (a build with fewer extra tasks is a prefix of this one: the
+  extra tasks are one stream, appended in order), with the default agent settings;
+* at the largest size, each selection rule (``trust``, ``nearest``, ``energy``) and each feedback start of
+  ``--feedback``.
+
+Success at 1x, 3x and 10x the env's tolerances, the median J/J* of the successes and the median final error in
+tolerances, J* the suite's (the optimum over the target's windings).
+
+    python benchmarks/plan_library_scale.py --npz out/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz \
+        --env RRPassiveElbow-v0 --demos 1000 --extra 0 2000 6000 12000 [--markdown results/plan_library_elbow.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report import MARKDOWN_HELP, markdown  # noqa: E402
+
+from rr_env import Task  # noqa: E402
+from training.common.references import OptimalReference  # noqa: E402
+from training.common.spec import env_spec  # noqa: E402
+from training.datasets.storage import load_npz  # noqa: E402
+from training.evaluate import evaluate  # noqa: E402
+from training.plan_library import PlanLibraryAgent, PlanLibraryConfig, build_library  # noqa: E402
+from training.suites import default_suite, load_suite  # noqa: E402
+
+
+def references_from_npz(path: Path, limit: int, max_torque: float) -> list[OptimalReference]:
+    """The first ``limit`` episodes of a dataset's ``.npz`` twin as optimal references (u* = action * max_torque)."""
+    d = load_npz(path)
+    out = []
+    for e in range(min(limit, len(d["T"]))):
+        xf = tuple(None if np.isnan(v) else float(v) for v in d["xf"][e])
+        task = Task(tuple(float(v) for v in d["x0"][e]), xf, float(d["T"][e]), int(d["N"][e]))
+        u = d["actions"][d["step_offsets"][e]:d["step_offsets"][e + 1]].reshape(-1).astype(np.float64) * max_torque
+        out.append(OptimalReference(task, float(d["J_star"][e]), u, True, float(np.max(np.abs(u)))))
+    return out
+
+
+def measure(agent, env: str, suite) -> dict:
+    a = evaluate(agent, env, suite.tasks, suite.references).aggregate
+    return {"success": a["success_rate"], "3x": a["success_rate_3x"], "10x": a["success_rate_10x"],
+            "J": a["J_ratio"]["median"] if a["J_ratio"] else None, "err": a["scaled_error"]["median"]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--npz", type=Path, required=True, help="the .npz twin of a finished dataset")
+    ap.add_argument("--env", default="RRPassiveElbow-v0")
+    ap.add_argument("--demos", type=int, default=1000, help="demonstrations used (the first n)")
+    ap.add_argument("--extra", type=int, nargs="+", default=[0, 2000, 6000, 12000], help="continued tasks")
+    ap.add_argument("--feedback", type=float, nargs="+", default=[0.0, 0.5, 0.75, 1.0], help="feedback starts")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the continued tasks' stream")
+    ap.add_argument("--markdown", type=Path, help=MARKDOWN_HELP)
+    args = ap.parse_args(argv)
+    if not args.npz.is_file():
+        ap.error(f"--npz {args.npz}: no such file")
+    spec = env_spec(args.env)
+    refs = references_from_npz(args.npz, args.demos, spec.max_torque)
+    suite = load_suite(default_suite(args.env))
+    extra = sorted(set(args.extra))
+    cfg = PlanLibraryConfig(env_id=args.env, seed=args.seed, extra_tasks=extra[-1], feedback_from=0.0)
+    t0 = time.perf_counter()
+    marks: dict[int, int] = {}  # entries after each number of continued tasks
+
+    def progress(done: int, total: int, entries: int) -> None:
+        marks[done] = entries
+
+    library, hist = build_library(refs, cfg, progress=progress)
+    build_s = time.perf_counter() - t0
+    marks[0] = hist["demonstrations_kept"]
+    default = PlanLibraryConfig(env_id=args.env)
+    rows = []
+    for e in extra:
+        n = marks.get(e, library.n)
+        agent = PlanLibraryAgent(library.prefix(n), dataclasses.replace(default, feedback_from=0.75))
+        rows.append((f"{len(refs)} demos + {e} continued", n, "trust", 0.75, measure(agent, args.env, suite)))
+    for sel in ("nearest", "energy"):
+        agent = PlanLibraryAgent(library, dataclasses.replace(default, selection=sel))
+        rows.append((f"{len(refs)} demos + {extra[-1]} continued", library.n, sel, 0.75, measure(agent, args.env, suite)))
+    for fb in args.feedback:
+        if fb == 0.75:
+            continue
+        agent = PlanLibraryAgent(library, dataclasses.replace(default, feedback_from=fb))
+        rows.append((f"{len(refs)} demos + {extra[-1]} continued", library.n, "trust", fb, measure(agent, args.env, suite)))
+    lines = [f"Plan library on {args.env}: {suite.name} ({len(suite.tasks)} tasks), library built in {build_s:.0f} s "
+             f"({hist['resolves']} warm re-solves; {hist['demonstrations_kept']} of {hist['demonstrations']} "
+             f"demonstrations kept, {hist['extra_kept']} of {hist['extra_tasks']} continued tasks)", "",
+             "| data | entries | selection | feedback from | success | 3x tol | 10x tol | median J/J* | median error / tol |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for what, n, sel, fb, m in rows:
+        J = "-" if m["J"] is None else f"{m['J']:.4f}"
+        lines.append(f"| {what} | {n} | {sel} | {fb:g} N | {100 * m['success']:.1f} % | {100 * m['3x']:.1f} % | "
+                     f"{100 * m['10x']:.1f} % | {J} | {m['err']:.3g} |")
+    text = "\n".join(lines)
+    print(text)
+    if args.markdown:
+        markdown(args.markdown, text, argv=sys.argv)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

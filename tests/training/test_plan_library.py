@@ -1,0 +1,136 @@
+"""The plan library: its frames (base rotation, mirror, time scaling), the order of its expansion, storage, resume,
+and its errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import expert
+from expert import Problem
+from rr_env import Task
+from training.evaluate import evaluate
+from rr_env import ArmParams
+from rr_env.integrators import rollout
+from training.plan_library import _guess
+from training.plan_library import (PlanLibraryAgent, PlanLibraryConfig, build_library, canonical_key, main,
+                                   train_plan_library)
+from training.suites import load_suite
+
+ELBOW = "RRPassiveElbow-v0"
+SHOULDER = "RRPassiveShoulder-v0"
+
+
+@pytest.fixture(scope="module")
+def elbow_refs():
+    return list(load_suite("elbow-heldout", 2).references)
+
+
+def _transformed(task: Task, rotate: float, mirror: bool, scale: float) -> Task:
+    """The same motion turned by ``rotate`` about the base, mirrored, and ``scale`` times as long."""
+    s = -1.0 if mirror else 1.0
+    x0 = [s * task.x0[0] + rotate, s * task.x0[1], s * task.x0[2] / scale, s * task.x0[3] / scale]
+    xf = [None if v is None else (s * v + (rotate if i == 0 else 0.0)) / (scale if i >= 2 else 1.0)
+          for i, v in enumerate(task.xf)]
+    return Task(tuple(x0), tuple(xf), task.T * scale, task.N)
+
+
+@pytest.mark.parametrize("rotate, mirror, scale", [(0.0, False, 1.0), (1.3, False, 1.0), (0.0, True, 1.0),
+                                                   (0.0, False, 1.7), (-2.0, True, 0.6)])
+def test_one_entry_reproduces_its_optimum_in_every_frame_of_the_arms_symmetries(elbow_refs, rotate, mirror, scale):
+    """Base rotation, mirror and time scaling map an optimum onto an optimum (energy times scale^-3): a library of
+    one demonstration drives each transformed task to its target at the transformed optimal energy."""
+    ref = elbow_refs[0]
+    lib, hist = build_library([ref], PlanLibraryConfig(env_id=ELBOW))
+    assert hist["demonstrations_kept"] == 1 and lib.n == 1
+    agent = PlanLibraryAgent(lib, PlanLibraryConfig(env_id=ELBOW))
+    task = _transformed(ref.task, rotate, mirror, scale)
+    res = evaluate(agent, ELBOW, [task], J_star=[ref.J_star * scale ** -3])
+    row = res.tasks[0]
+    assert row["success"] and row["scaled_error"] < 0.05
+    assert row["J_ratio"] == pytest.approx(1.0, abs=1e-5)
+
+
+def test_the_expansion_is_second_order_in_the_task_offset(elbow_refs):
+    """The predicted controls at a task offset d from the entry differ from the expert's optimum there by O(d^3):
+    halving d divides the error by about 8."""
+    ref = elbow_refs[1]
+    lib, _ = build_library([ref], PlanLibraryConfig(env_id=ELBOW))
+    key, T = canonical_key(ref.task, "elbow")
+    errors = []
+    direction = np.array([0.6, -0.5, 0.62])
+    for d in (0.1, 0.05):
+        pred = lib.predict(key + d * direction, 1, "nearest")
+        task = Task((0.0, pred.p[0], 0.0, 0.0), (pred.p[1], pred.p[0] + pred.p[2], 0.0, 0.0), 1.0, ref.task.N,
+                    angles="literal")
+        problem = Problem.from_task(task, "elbow")
+        x = rollout(ArmParams(), "elbow", np.asarray(problem.x0), pred.U, problem.h)
+        exact = expert.resolve(problem, _guess(problem, "elbow", x, pred.U))  # the optimum of the entry's class
+        assert exact.success
+        errors.append(np.max(np.abs(pred.U - exact.u)) / np.max(np.abs(exact.u)))
+    assert errors[1] < 5e-3
+    assert errors[0] / errors[1] > 6.0  # 8 for an exact third-order remainder
+
+
+def test_shoulder_library_round_trips_and_acts_on_its_own_tasks(tmp_path, shoulder_references):
+    refs = shoulder_references[:3]
+    cfg = PlanLibraryConfig(env_id=SHOULDER)
+    agent, hist = train_plan_library(refs, cfg, tmp_path / "pl")
+    assert hist["demonstrations_kept"] == 3
+    loaded = PlanLibraryAgent.load(tmp_path / "pl")
+    tasks = [r.task for r in refs]
+    res = evaluate(loaded, SHOULDER, tasks, J_star=[r.J_star for r in refs])
+    assert all(t["success"] for t in res.tasks)
+    assert res.aggregate["J_ratio"]["max"] == pytest.approx(1.0, abs=1e-4)
+    obs = np.zeros((3, 18), dtype=np.float32)
+    agent.reset(tasks)
+    loaded.reset(tasks)
+    np.testing.assert_array_equal(agent.predict(obs)[0], loaded.predict(obs)[0])
+    assert json.loads((tmp_path / "pl" / "agent.json").read_text())["kind"] == "plan-library"
+
+
+def test_an_interrupted_build_resumes_to_the_same_library(tmp_path, elbow_refs):
+    cfg = PlanLibraryConfig(env_id=ELBOW, extra_tasks=4, checkpoint_every=2, candidates=1, neighbours=2)
+    whole, _ = build_library(elbow_refs[:1], cfg)
+    partial = tmp_path / "library.partial.npz"
+
+    def stop(done, total, entries):
+        if done == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        build_library(elbow_refs[:1], cfg, partial=partial, progress=stop)
+    assert partial.exists()
+    resumed, hist = build_library(elbow_refs[:1], cfg, partial=partial)
+    assert resumed.n == whole.n
+    np.testing.assert_array_equal(resumed.key[: whole.n], whole.key[: whole.n])
+    np.testing.assert_array_equal(resumed.arrays["U"][: whole.n], whole.arrays["U"][: whole.n])
+
+
+def test_tasks_outside_the_library_and_bad_settings_are_refused(elbow_refs):
+    lib, _ = build_library(elbow_refs[:1], PlanLibraryConfig(env_id=ELBOW))
+    agent = PlanLibraryAgent(lib, PlanLibraryConfig(env_id=ELBOW))
+    moving = dataclasses.replace(elbow_refs[0].task, x0=(0.0, 1.0, 0.5, 0.0))
+    with pytest.raises(ValueError, match="rest-to-rest"):
+        agent.reset(moving)
+    with pytest.raises(ValueError, match="N = 64"):
+        agent.reset(dataclasses.replace(elbow_refs[0].task, N=32))
+    with pytest.raises(ValueError, match="cannot act in"):
+        PlanLibraryAgent(lib, PlanLibraryConfig(env_id=SHOULDER))
+    for bad, match in (({"extra_tasks": -1}, "extra_tasks"), ({"selection": "best"}, "selection"),
+                       ({"feedback_from": 1.5}, "feedback_from"), ({"seed": 7_000_001}, "reserved")):
+        with pytest.raises(ValueError, match=match):
+            PlanLibraryConfig(**bad)
+
+
+def test_command_line_errors_are_one_line_and_status_2(tmp_path, capsys):
+    assert main(["--dataset", "rr/none/expert-v1", "--out", str(tmp_path / "x"), "--datasets-path",
+                 str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:")
+    with pytest.raises(SystemExit) as exc:
+        main(["--dataset", "d", "--out", str(tmp_path / "x"), "--feedback-from", "2"])
+    assert exc.value.code == 2
