@@ -23,5 +23,5 @@ ppo:
 plan_library: {extra_tasks: 4000}
 per_env:
   RRPassiveElbow-v0:
-    plan_library: {extra_tasks: 12000}
+    plan_library: {extra_tasks: 8000}
 example_tasks: 2
