@@ -11,6 +11,7 @@ import pytest
 from training import load_agent
 from training.benchmark import bootstrap_ci, load_config, run_benchmark
 from training.benchmark.config import external_agents
+from training.benchmark.learners import _ran_to
 
 
 def test_configs_load_and_are_checked(tmp_path):
@@ -40,6 +41,12 @@ def test_set_reaches_into_blocks_and_merges_mappings():
     ext = load_config("quick", ["external.mine.RRPassiveShoulder-v0=[a.zip, b.zip]"])
     assert external_agents(ext, "RRPassiveShoulder-v0") == {"mine": ["a.zip", "b.zip"]}
     assert external_agents(ext, "RRPassiveElbow-v0") == {}
+
+
+def test_a_finished_ppo_run_counts_as_finished_though_sb3_ends_on_a_whole_rollout():
+    assert _ran_to(2_007_040, 2_000_000, 64)  # 245 rollouts of 64 x 128 steps: the full configuration's runs
+    assert not _ran_to(1_998_848, 2_000_000, 64)  # a shorter run: continued
+    assert not _ran_to(4_014_080, 2_000_000, 64)  # a longer one is not this configuration's
 
 
 def test_bootstrap_interval():

@@ -210,7 +210,20 @@ def _finished_ppo(agent_dir: Path, config_hash: str, settings: Any) -> bool:
         meta = read_agent_json(agent_dir)
     except ValueError:
         return False
-    return meta.get("config_hash") == config_hash and int(meta.get("timesteps", -1)) == settings.config.total_timesteps
+    return meta.get("config_hash") == config_hash and _ran_to(int(meta.get("timesteps", -1)),
+                                                              settings.config.total_timesteps, meta.get("n_envs"))
+
+
+def _ran_to(timesteps: int, total: int, n_envs: int | None) -> bool:
+    """Whether a run that stopped at ``timesteps`` ran the ``total`` steps asked: SB3 stops at the end of the first
+    rollout at or past it (2 M steps of 64 envs x 128 steps: 2 007 040), so at most one rollout more."""
+    if timesteps < total:
+        return False
+    return n_envs is None or timesteps - total < int(n_envs) * _MAX_ROLLOUT_STEPS
+
+
+_MAX_ROLLOUT_STEPS = 4096
+"""A bound on the steps per env of one PPO rollout (``n_steps``): what a run may overshoot its total by, per env."""
 
 
 def _continues_ppo(agent_dir: Path, config_hash: str, settings: Any) -> bool:
