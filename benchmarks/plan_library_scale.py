@@ -7,7 +7,10 @@ step (``feedback_from = 0``) so that every feedback start can be measured, then 
 * the library after each number of ``--extra`` tasks (a build with fewer extra tasks is a prefix of this one: the
   extra tasks are one stream, appended in order), with the default agent settings;
 * at the largest size, each selection rule (``trust``, ``nearest``, ``energy``) and each feedback start of
-  ``--feedback``.
+  ``--feedback``;
+* the continuation the extra tasks are made with, as a solver of the suite's tasks (``--candidates``): its energy
+  against the suite's J* (the cold solve with the windings search), and its time per task.  A task solved below
+  J* is one whose J* is not the optimum.
 
 Success at 1x, 3x and 10x the env's tolerances, the median J/J* of the successes and the median final error in
 tolerances, J* the suite's (the optimum over the target's windings).
@@ -34,7 +37,8 @@ from training.common.references import OptimalReference  # noqa: E402
 from training.common.spec import env_spec  # noqa: E402
 from training.datasets.storage import load_npz  # noqa: E402
 from training.evaluate import evaluate  # noqa: E402
-from training.plan_library import PlanLibraryAgent, PlanLibraryConfig, build_library  # noqa: E402
+from training.plan_library import (PlanLibraryAgent, PlanLibraryConfig, build_library,  # noqa: E402
+                                   canonical_key, solve_by_continuation)
 from training.suites import default_suite, load_suite  # noqa: E402
 
 
@@ -64,6 +68,7 @@ def main(argv=None) -> int:
     ap.add_argument("--extra", type=int, nargs="+", default=[0, 2000, 6000, 12000], help="continued tasks")
     ap.add_argument("--feedback", type=float, nargs="+", default=[0.0, 0.5, 0.75, 1.0], help="feedback starts")
     ap.add_argument("--seed", type=int, default=0, help="seed of the continued tasks' stream")
+    ap.add_argument("--candidates", type=int, nargs="+", default=[1, 3, 8], help="continuation candidates")
     ap.add_argument("--markdown", type=Path, help=MARKDOWN_HELP)
     args = ap.parse_args(argv)
     if not args.npz.is_file():
@@ -105,6 +110,22 @@ def main(argv=None) -> int:
         J = "-" if m["J"] is None else f"{m['J']:.4f}"
         lines.append(f"| {what} | {n} | {sel} | {fb:g} N | {100 * m['success']:.1f} % | {100 * m['3x']:.1f} % | "
                      f"{100 * m['10x']:.1f} % | {J} | {m['err']:.3g} |")
+    lines += ["", f"Continuation from the {library.n}-entry library as a solver of the suite's tasks (energy against "
+              "the suite's J*, the cold solve with the windings search):", "",
+              "| candidates | ms / task | at J* or below (1e-6) | within 1 % | below J* by > 0.1 % | no optimum |",
+              "|---|---|---|---|---|---|"]
+    for c in args.candidates:
+        t1 = time.perf_counter()
+        ratios = []
+        for task, ref in zip(suite.tasks, suite.references):
+            sol = solve_by_continuation(library, task, candidates=c)
+            T = canonical_key(task, library.passive)[1]
+            ratios.append(np.inf if sol is None else sol.cost / (ref.J_star * T ** 3))
+        ms = 1e3 * (time.perf_counter() - t1) / len(suite.tasks)
+        r = np.array(ratios)
+        below = ", ".join(f"#{i}: {r[i]:.3f}" for i in np.flatnonzero(r < 0.999))
+        lines.append(f"| {c} | {ms:.1f} | {100 * np.mean(r <= 1 + 1e-6):.1f} % | {100 * np.mean(r <= 1.01):.1f} % | "
+                     f"{int(np.sum(r < 0.999))}{f' ({below})' if below else ''} | {int(np.sum(~np.isfinite(r)))} |")
     text = "\n".join(lines)
     print(text)
     if args.markdown:

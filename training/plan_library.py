@@ -77,7 +77,7 @@ from training.experts import TVLQRWeights, linearize_midpoint, tvlqr_gains
 from training.suites import check_training_seed
 
 __all__ = ["PlanLibraryConfig", "PlanLibrary", "PlanLibraryAgent", "build_library", "train_plan_library",
-           "canonical_key", "PlanLibraryCommand", "KIND"]
+           "solve_by_continuation", "canonical_key", "PlanLibraryCommand", "KIND"]
 
 KIND = "plan-library"
 """The ``kind`` of a saved plan-library agent (``agent.json``)."""
@@ -464,12 +464,15 @@ def _add_demonstration(lib: PlanLibrary, builder: _EntryBuilder, ref: OptimalRef
     return True
 
 
-def _add_continued(lib: PlanLibrary, builder: _EntryBuilder, task: Task, config: PlanLibraryConfig) -> bool:
+def _continue(lib: PlanLibrary, builder: _EntryBuilder, task: Task, candidates: int, neighbours: int
+              ) -> tuple[Solution | None, np.ndarray | None]:
+    """The lowest-energy canonical optimum of ``task`` reached by warm re-solves from the ``candidates`` most
+    trustworthy distinct predictions among the ``neighbours`` nearest entries, and its parameters ``p``."""
     key, _ = canonical_key(task, lib.passive)
-    cands = sorted(lib.candidates(key, config.neighbours), key=lambda c: c.trust)
+    cands = sorted(lib.candidates(key, neighbours), key=lambda c: c.trust)
     best, best_p, tried = None, None, []
     for c in cands:
-        if len(tried) == config.candidates:
+        if len(tried) == candidates:
             break
         if any(np.linalg.norm(c.sign * c.U - V) < 0.05 * np.linalg.norm(V) for V in tried):
             continue  # the same plan as a candidate already solved
@@ -485,12 +488,33 @@ def _add_continued(lib: PlanLibrary, builder: _EntryBuilder, task: Task, config:
         s = builder.resolve(p, _guess(problem, lib.passive, x, u), _CONTINUATION)
         if s is not None and (best is None or s.cost < best.cost):
             best, best_p = s, p
+    return best, best_p
+
+
+def solve_by_continuation(library: PlanLibrary, task: Task, *, candidates: int = 3, neighbours: int = 8,
+                          params: ArmParams | None = None) -> Solution | None:
+    """An optimum of ``task`` by continuation from the library (what its extra tasks are made with): warm expert
+    re-solves from the most trustworthy predictions, the lowest energy kept; None if none converges.
+
+    The solution is the canonical literal problem's (theta1(0) = 0, T = 1; its energy times ``T**-3`` is the
+    task's).  A local optimum of one of the neighbours' classes, not a search of every class: how often it is the
+    best known optimum is measured by ``benchmarks/plan_library_scale.py``.
+    """
+    why = _family_error(task, library.passive)
+    if why is not None:
+        raise ValueError(f"task {task.to_dict()} is outside the plan library: {why}")
+    builder = _EntryBuilder(library.passive, library.N, 1e-2, ArmParams() if params is None else params, library.k0)
+    return _continue(library, builder, task, candidates, neighbours)[0]
+
+
+def _add_continued(lib: PlanLibrary, builder: _EntryBuilder, task: Task, config: PlanLibraryConfig) -> bool:
+    best, best_p = _continue(lib, builder, task, config.candidates, config.neighbours)
     if best is None:
         return False
     entry = builder.entry(best_p, best)
     if entry is None:
         return False
-    lib.add(key, entry)
+    lib.add(canonical_key(task, lib.passive)[0], entry)
     return True
 
 
