@@ -61,7 +61,7 @@ from expert import Problem
 from expert.solution import Solution, SolverOptions
 from rr_env import Task, TaskSampler
 from rr_env.dynamics import actuated_index
-from rr_env.integrators import rollout
+from rr_env.integrators import IntegrationFailed, rollout
 from rr_env.params import ArmParams
 from rr_env.tasks import wrap_angle
 from training.common.agent import Agent
@@ -446,7 +446,7 @@ def _add_demonstration(lib: PlanLibrary, builder: _EntryBuilder, ref: OptimalRef
     u = np.asarray(ref.u_star, dtype=np.float64)
     try:
         x = rollout(params, passive, np.asarray(task.x0, dtype=np.float64), u, task.dt, max_step_angle=MAX_STEP_ANGLE)
-    except (ValueError, ArithmeticError):
+    except (ValueError, ArithmeticError, IntegrationFailed):
         return False
     p = _params_of(task, passive, x[-1])
     problem = builder.problem(p)
@@ -483,8 +483,8 @@ def _continue(lib: PlanLibrary, builder: _EntryBuilder, task: Task, candidates: 
         try:
             x = rollout(builder.params, lib.passive, np.asarray(problem.x0, dtype=np.float64), u, problem.h,
                         max_step_angle=MAX_STEP_ANGLE)
-        except (ValueError, ArithmeticError):
-            continue
+        except (ValueError, ArithmeticError, IntegrationFailed):
+            continue  # a prediction the arm cannot even replay
         s = builder.resolve(p, _guess(problem, lib.passive, x, u), _CONTINUATION)
         if s is not None and (best is None or s.cost < best.cost):
             best, best_p = s, p

@@ -17,6 +17,7 @@ from rr_env import ArmParams
 from rr_env.integrators import rollout
 from training.plan_library import _guess
 from training.plan_library import (PlanLibraryAgent, PlanLibraryConfig, build_library, canonical_key, main,
+                                   solve_by_continuation,
                                    train_plan_library)
 from training.suites import load_suite
 
@@ -134,3 +135,15 @@ def test_command_line_errors_are_one_line_and_status_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["--dataset", "d", "--out", str(tmp_path / "x"), "--feedback-from", "2"])
     assert exc.value.code == 2
+
+
+def test_continuation_from_a_neighbour_reaches_the_neighbours_optimum_and_a_prefix_is_a_smaller_build(elbow_refs):
+    """solve_by_continuation (how the extra tasks are solved) from an entry at distance 0 is the entry's optimum
+    (energy J* T^3 in the canonical frame); the library of fewer extra tasks is a prefix of a bigger build."""
+    ref = elbow_refs[0]
+    lib, _ = build_library([ref], PlanLibraryConfig(env_id=ELBOW, extra_tasks=2, candidates=1, neighbours=1))
+    sol = solve_by_continuation(lib.prefix(1), ref.task, candidates=1)
+    assert sol is not None and sol.cost == pytest.approx(ref.J_star * ref.task.T ** 3, rel=1e-9)
+    small, _ = build_library([ref], PlanLibraryConfig(env_id=ELBOW, extra_tasks=1, candidates=1, neighbours=1))
+    assert lib.prefix(small.n).n == small.n
+    np.testing.assert_array_equal(lib.prefix(small.n).arrays["hU"], small.arrays["hU"][: small.n])
