@@ -11,7 +11,7 @@ import pytest
 from training import load_agent
 from training.benchmark import bootstrap_ci, load_config, run_benchmark
 from training.benchmark.config import external_agents
-from training.benchmark.learners import _ran_to
+from training.benchmark.learners import DatasetRef, LearnerInputs, _dagger_hash, _ran_to
 
 
 def test_configs_load_and_are_checked(tmp_path):
@@ -156,3 +156,13 @@ def test_a_benchmark_killed_mid_way_and_started_again_ends_as_an_uninterrupted_o
     again = subprocess.run(argv, capture_output=True, text=True, timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert again.returncode == 0, again.stderr[-2000:]
     assert _outcome(json.loads((out / "results.json").read_text())) == _outcome(whole)
+
+
+def test_a_dagger_field_added_later_leaves_the_hash_of_agents_made_before_it(tmp_path):
+    """select_tasks = 0 is DAgger as it was before the field existed: the agents made then stay reusable."""
+    def inputs(dagger):
+        return LearnerInputs(env="RRPassiveShoulder-v0", seed=0, agent_dir=tmp_path / "a", bc_agent_dir=tmp_path / "b",
+                             bc={}, dagger=dagger, ppo={}, dataset=DatasetRef("rr/x/expert-v1", str(tmp_path)))
+
+    assert _dagger_hash(inputs({})) == _dagger_hash(inputs({"select_tasks": 0}))
+    assert _dagger_hash(inputs({"select_tasks": 100})) != _dagger_hash(inputs({}))

@@ -144,9 +144,17 @@ def _dagger_config(inputs: LearnerInputs) -> DAggerConfig:
     return DAggerConfig(bc=_bc_config(inputs), **inputs.dagger)
 
 
+_DAGGER_ADDED = {"select_tasks": 0}
+"""DAggerConfig fields added after agents were made, with the value that reproduces the algorithm before them: at
+that value a field is left out of the hash, so the agents made before it stay reusable."""
+
+
 def _dagger_hash(inputs: LearnerInputs) -> str:
     d = dataclasses.asdict(_dagger_config(inputs))
     d.pop("initial")
+    for k, v in _DAGGER_ADDED.items():
+        if d.get(k) == v:
+            d.pop(k)
     return settings_hash({"dagger": d, "initial": _bc_hash(inputs), "data": _data(inputs)})
 
 
