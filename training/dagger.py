@@ -55,7 +55,8 @@ from training.common.rollout import collect, rollout  # noqa: E402
 from training.datasets.reader import load_demonstrations, load_references  # noqa: E402
 from training.suites import check_training_seed  # noqa: E402
 
-__all__ = ["DAggerConfig", "collect", "train_dagger", "beta_schedule", "ORACLES", "DAggerCommand", "dagger_settings"]
+__all__ = ["DAggerConfig", "collect", "train_dagger", "beta_schedule", "ORACLES", "DAggerCommand", "dagger_settings",
+           "settings_of"]
 
 
 Oracle = Literal["resolving-expert", "closed-loop-expert", "open-loop-expert"]
@@ -234,11 +235,17 @@ def dagger_settings(cfg: DAggerConfig, demos: Demonstrations) -> dict:
     initial = None
     if cfg.initial is not None:
         initial = read_agent_json(Path(cfg.initial)).get("config_hash")
+    return settings_of(cfg, initial, bc_settings(cfg.bc, demos)["data"])
+
+
+def settings_of(cfg: DAggerConfig, initial_hash: str | None, data: dict) -> dict:
+    """The settings a DAgger agent's ``config_hash`` is taken of, from the initial agent's hash and the data's
+    identity (:func:`dagger_settings`; the benchmark computes it before the initial agent exists)."""
     d = asdict(cfg)
     d.pop("initial")
     if not d["select_tasks"]:
         d.pop("select_tasks")  # off: the hash of the agents made before the option existed
-    return {"dagger": d, "initial": initial, "data": bc_settings(cfg.bc, demos)["data"]}
+    return {"dagger": d, "initial": initial_hash, "data": data}
 
 
 @dataclass

@@ -30,7 +30,7 @@ from training.bc import BCConfig, train_bc
 from training.common.agent import Agent
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent, read_agent_json
-from training.dagger import DAggerConfig, train_dagger
+from training.dagger import DAggerConfig, settings_of as dagger_settings_of, train_dagger
 from training.datasets.reader import dataset_identity, load_demonstrations, load_references
 from training.plan_library import KIND as PLAN_LIBRARY, PlanLibraryAgent, PlanLibraryConfig, train_plan_library
 from training.ppo import PPOAgent, PPOConfig, check_run_dir, train_ppo
@@ -144,18 +144,8 @@ def _dagger_config(inputs: LearnerInputs) -> DAggerConfig:
     return DAggerConfig(bc=_bc_config(inputs), **inputs.dagger)
 
 
-_DAGGER_ADDED = {"select_tasks": 0}
-"""DAggerConfig fields added after agents were made, with the value that reproduces the algorithm before them: at
-that value a field is left out of the hash, so the agents made before it stay reusable."""
-
-
 def _dagger_hash(inputs: LearnerInputs) -> str:
-    d = dataclasses.asdict(_dagger_config(inputs))
-    d.pop("initial")
-    for k, v in _DAGGER_ADDED.items():
-        if d.get(k) == v:
-            d.pop(k)
-    return settings_hash({"dagger": d, "initial": _bc_hash(inputs), "data": _data(inputs)})
+    return settings_hash(dagger_settings_of(_dagger_config(inputs), _bc_hash(inputs), _data(inputs)))
 
 
 def _finished_mlp(agent_dir: Path, config_hash: str, settings: Any) -> bool:
