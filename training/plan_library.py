@@ -607,10 +607,14 @@ def _settings(config: PlanLibraryConfig, data: dict) -> dict:
 def train_plan_library(references: Sequence[OptimalReference], config: PlanLibraryConfig, out: str | Path,
                        *, data: dict | None = None, progress: bool = False) -> tuple[PlanLibraryAgent, dict]:
     """Build the library of ``references`` (a dataset's demonstrations) and save the agent in ``out``
-    (module docstring; resumed from ``out/library.partial.npz`` if an earlier build of these settings stopped)."""
+    (module docstring; resumed from ``out/library.partial.npz`` if an earlier build of these settings stopped; an
+    ``out`` that holds the agent of these settings is loaded, ``hist["reused"]`` True)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     config_hash = settings_hash(_settings(config, data or {}))
+    if (out / "agent.json").exists() and read_agent_json(out).get("config_hash") == config_hash:
+        hist = json.loads((out / "history.json").read_text())
+        return PlanLibraryAgent.load(out), {**hist, "reused": True}  # this agent is already built
     partial = out / "library.partial.npz"
     stamp = out / "partial.json"
     if partial.exists() and (not stamp.exists() or json.loads(stamp.read_text()).get("config_hash") != config_hash):
@@ -672,7 +676,7 @@ def main(argv: Iterable[str] | None = None) -> int:
     finally:
         lock.release()
     print(json.dumps({"out": cmd.out, **{k: hist[k] for k in ("entries", "demonstrations_kept", "extra_kept",
-                                                                "resolves", "build_s")}}))
+                                                                "resolves", "build_s")}, "reused": hist.get("reused", False)}))
     return 0
 
 

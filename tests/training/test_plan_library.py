@@ -147,3 +147,16 @@ def test_continuation_from_a_neighbour_reaches_the_neighbours_optimum_and_a_pref
     small, _ = build_library([ref], PlanLibraryConfig(env_id=ELBOW, extra_tasks=1, candidates=1, neighbours=1))
     assert lib.prefix(small.n).n == small.n
     np.testing.assert_array_equal(lib.prefix(small.n).arrays["hU"], small.arrays["hU"][: small.n])
+
+
+def test_the_command_line_builds_an_agent_and_a_second_run_reuses_it(tmp_path, small_dataset, capsys):
+    ds_dir, _ = small_dataset
+    out = tmp_path / "pl"
+    args = ["--env", SHOULDER, "--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(ds_dir), "--out",
+            str(out), "--extra-tasks", "1"]
+    assert main(args) == 0
+    first = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert first["entries"] >= 4 and not first["reused"]
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["reused"]
+    assert PlanLibraryAgent.load(out).library.n == first["entries"]
