@@ -126,10 +126,8 @@ def main(argv=None) -> int:
         below = ", ".join(f"#{i}: {r[i]:.3f}" for i in np.flatnonzero(r < 0.999))
         lines.append(f"| {c} | {ms:.1f} | {100 * np.mean(r <= 1 + 1e-6):.1f} % | {100 * np.mean(r <= 1.01):.1f} % | "
                      f"{int(np.sum(r < 0.999))}{f' ({below})' if below else ''} | {int(np.sum(~np.isfinite(r)))} |")
-    text = "\n".join(lines)
-    print(text)
-    if args.markdown:
-        markdown(args.markdown, text, argv=sys.argv)
+    with markdown(args.markdown, __file__):
+        print("\n".join(lines))
     return 0
 
 
