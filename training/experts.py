@@ -83,7 +83,7 @@ from training.common.rollout import collect
 from training.common.spec import EnvSpec, env_spec
 
 __all__ = ["OpenLoopExpertAgent", "ClosedLoopExpertAgent", "ResolvingExpertAgent", "TVLQRController",
-           "TVLQRWeights", "Plan", "MIN_RESOLVE_STEPS", "linearize_midpoint", "tvlqr_gains", "state_from_obs",
+           "TVLQRWeights", "Plan", "MIN_RESOLVE_STEPS", "linearize_midpoint", "tvlqr_gains", "optimum_gains", "terminal_weights", "state_from_obs",
            "expert_demonstrations", "OpenLoopExpert", "ClosedLoopExpert", "env_settings"]
 
 
@@ -168,6 +168,21 @@ def tvlqr_gains(Ak: np.ndarray, Bk: np.ndarray, dt: float, Qf: np.ndarray, weigh
     return K
 
 
+def optimum_gains(params: ArmParams, passive: str, solution: Solution, dt: float, weights: TVLQRWeights,
+                  tolerances: np.ndarray) -> np.ndarray:
+    """TVLQR gains ``K (N, 4)`` along an optimum on the env's midpoint map of step ``dt``, with
+    ``Qf = terminal_weight / tol^2`` on the target components the solver imposes (0 on free or implied ones)."""
+    x, u = np.asarray(solution.x, dtype=np.float64), np.asarray(solution.u, dtype=np.float64)
+    Ak, Bk = linearize_midpoint(params, passive, x, u, dt)
+    return tvlqr_gains(Ak, Bk, dt, terminal_weights(solution, weights, tolerances), weights)
+
+
+def terminal_weights(solution: Solution, weights: TVLQRWeights, tolerances: np.ndarray) -> np.ndarray:
+    """``Qf (4, 4)``: ``terminal_weight / tol^2`` on the target components the solver imposes, 0 on the others."""
+    imposed = np.array(solution.problem.solver_fixed, dtype=bool)
+    return np.diag(np.where(imposed, weights.terminal_weight / np.asarray(tolerances, dtype=np.float64) ** 2, 0.0))
+
+
 class Plan:
     """The trajectory a controller tracks from step ``k0``: nominal states ``x (M + 1, 4)``, torques ``u (M,)`` and
     TVLQR gains ``K (M, 4)``, of the optimum ``solution``.
@@ -230,16 +245,13 @@ class TVLQRController:
         self.resolve_failures = 0
 
     def _qf(self, solution: Solution) -> np.ndarray:
-        imposed = np.array(solution.problem.solver_fixed, dtype=bool)
-        return np.diag(np.where(imposed, self.weights.terminal_weight / self.tolerances ** 2, 0.0))
+        return terminal_weights(solution, self.weights, self.tolerances)
 
     def _make_plan(self, k0: int, solution: Solution) -> Plan:
         x, u = np.asarray(solution.x, dtype=np.float64), np.asarray(solution.u, dtype=np.float64)
 
         def gains() -> np.ndarray:
-            dt = self.task.dt
-            Ak, Bk = linearize_midpoint(self.params, self.passive, x, u, dt)
-            return tvlqr_gains(Ak, Bk, dt, self._qf(solution), self.weights)
+            return optimum_gains(self.params, self.passive, solution, self.task.dt, self.weights, self.tolerances)
 
         return Plan(k0, x, u, None, solution, gains)
 

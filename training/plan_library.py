@@ -73,7 +73,7 @@ from training.common.references import OptimalReference
 from training.common.registry import read_agent_json
 from training.common.spec import EnvSpec, env_spec
 from training.datasets.reader import dataset_identity, load_references
-from training.experts import TVLQRWeights, linearize_midpoint, tvlqr_gains
+from training.experts import TVLQRWeights, optimum_gains
 from training.suites import check_training_seed
 
 __all__ = ["PlanLibraryConfig", "PlanLibrary", "PlanLibraryAgent", "build_library", "train_plan_library",
@@ -196,10 +196,11 @@ k0 = round(feedback_from N) on, states (N+1-k0, 4) with their gradient and Hessi
 (the states are needed only where the feedback acts; their Hessian matters as much as the controls')."""
 
 
-_NEIGHBOUR = SolverOptions(fallback=False)
+_RESOLVE = SolverOptions(fallback=False)
 """Re-solves at a neighbouring task and of an extra task from a library prediction: the same local optimum or
 nothing (no multistart, which could land in another class)."""
-_CONTINUATION = _NEIGHBOUR
+_TOLERANCES = np.full(4, 1e-2)
+"""The env's success tolerances [rad, rad/s], the scale of the gains' terminal weight (as the closed-loop expert's)."""
 
 
 class _EntryBuilder:
@@ -207,16 +208,15 @@ class _EntryBuilder:
 
     def __init__(self, passive: str, N: int, fd_step: float, params: ArmParams, k0: int) -> None:
         self.passive, self.N, self.h, self.params, self.k0 = passive, N, float(fd_step), params, k0
-        self.weights = TVLQRWeights()
         self.resolves = 0
 
     def problem(self, p: np.ndarray) -> Problem:
         return Problem.from_task(_canonical_task(self.passive, p, self.N), self.passive, self.params)
 
-    def resolve(self, p: np.ndarray, guess: Solution, options: SolverOptions = _NEIGHBOUR) -> Solution | None:
+    def resolve(self, p: np.ndarray, guess: Solution) -> Solution | None:
         self.resolves += 1
         try:
-            s = expert.resolve(self.problem(p), guess, options)
+            s = expert.resolve(self.problem(p), guess, _RESOLVE)
         except (ValueError, ArithmeticError):
             return None
         return s if s.success and np.all(np.isfinite(s.u)) else None
@@ -245,11 +245,7 @@ class _EntryBuilder:
                     return None
                 hU[:, a, b] = hU[:, b, a] = 0.5 * ((up.u - 2 * s.u + down.u) / h ** 2 - hU[:, a, a] - hU[:, b, b])
                 hX[..., a, b] = hX[..., b, a] = 0.5 * ((up.x - 2 * s.x + down.x) / h ** 2 - hX[..., a, a] - hX[..., b, b])
-        dt = 1.0 / N
-        Ak, Bk = linearize_midpoint(self.params, self.passive, s.x, s.u, dt)
-        imposed = np.array(s.problem.solver_fixed, dtype=bool)
-        Qf = np.diag(np.where(imposed, self.weights.terminal_weight / 1e-4, 0.0))
-        K = tvlqr_gains(Ak, Bk, dt, Qf, self.weights)
+        K = optimum_gains(self.params, self.passive, s, 1.0 / N, TVLQRWeights(), _TOLERANCES)
         return {"p": p, "J": float(s.cost), "U": s.u, "gU": gU, "hU": hU, "X": s.x[k0:], "gX": gX[k0:],
                 "hX": hX[k0:], "K": K[k0:]}
 
@@ -454,7 +450,7 @@ def _add_demonstration(lib: PlanLibrary, builder: _EntryBuilder, ref: OptimalRef
     x_can[:, 0] -= task.x0[0]
     x_can[:, 1] += p[0] - task.x0[1]
     x_can[:, 2:] *= T
-    s = builder.resolve(p, _guess(problem, passive, x_can, u * T * T), _CONTINUATION)
+    s = builder.resolve(p, _guess(problem, passive, x_can, u * T * T))
     if s is None or abs(s.cost - ref.J_star * T ** 3) > 1e-6 * max(ref.J_star * T ** 3, 1.0):
         return False  # the demonstration is not this problem's optimum (it should be: a damaged dataset?)
     entry = builder.entry(p, s)
@@ -485,7 +481,7 @@ def _continue(lib: PlanLibrary, builder: _EntryBuilder, task: Task, candidates: 
                         max_step_angle=MAX_STEP_ANGLE)
         except (ValueError, ArithmeticError, IntegrationFailed):
             continue  # a prediction the arm cannot even replay
-        s = builder.resolve(p, _guess(problem, lib.passive, x, u), _CONTINUATION)
+        s = builder.resolve(p, _guess(problem, lib.passive, x, u))
         if s is not None and (best is None or s.cost < best.cost):
             best, best_p = s, p
     return best, best_p

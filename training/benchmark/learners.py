@@ -32,7 +32,7 @@ from training.common.provenance import settings_hash
 from training.common.registry import load_agent, read_agent_json
 from training.dagger import DAggerConfig, settings_of as dagger_settings_of, train_dagger
 from training.datasets.reader import dataset_identity, load_demonstrations, load_references
-from training.plan_library import KIND as PLAN_LIBRARY, PlanLibraryAgent, PlanLibraryConfig, train_plan_library
+from training.plan_library import KIND as PLAN_LIBRARY, PlanLibraryConfig, train_plan_library
 from training.ppo import PPOAgent, PPOConfig, check_run_dir, train_ppo
 
 __all__ = ["DatasetRef", "LearnerInputs", "BCSettings", "DAggerSettings", "PPOSettings", "PlanLibrarySettings",
@@ -148,7 +148,7 @@ def _dagger_hash(inputs: LearnerInputs) -> str:
     return settings_hash(dagger_settings_of(_dagger_config(inputs), _bc_hash(inputs), _data(inputs)))
 
 
-def _finished_mlp(agent_dir: Path, config_hash: str, settings: Any) -> bool:
+def _finished_saved(agent_dir: Path, config_hash: str, settings: Any) -> bool:
     if not (agent_dir / "agent.json").exists():
         return False
     try:
@@ -157,7 +157,7 @@ def _finished_mlp(agent_dir: Path, config_hash: str, settings: Any) -> bool:
         return False
 
 
-def _reuse_mlp(agent_dir: Path) -> Trained | None:
+def _reuse_saved(agent_dir: Path) -> Trained | None:
     if not (agent_dir / "agent.json").exists():
         return None
     agent = load_agent(agent_dir)
@@ -270,24 +270,17 @@ def _train_plan_library(s: PlanLibrarySettings, agent_dir: Path) -> Trained:
                            "extra_tasks": hist["extra_kept"], "resolves": hist["resolves"], "wall_s": hist["build_s"]})
 
 
-def _reuse_plan_library(agent_dir: Path) -> Trained | None:
-    if not (agent_dir / "agent.json").exists():
-        return None
-    agent = PlanLibraryAgent.load(agent_dir)
-    return Trained(agent, {k: agent.meta.get(k) for k in ("samples", "wall_s")})
-
-
 LEARNERS: dict[str, Learner] = {
     "bc": Learner("bc", cost=1, needs_dataset=True,
-                  settings=lambda i: BCSettings(_bc_config(i), _dataset(i)), train=_train_bc, reuse=_reuse_mlp,
-                  config_hash=_bc_hash, finished=_finished_mlp),
+                  settings=lambda i: BCSettings(_bc_config(i), _dataset(i)), train=_train_bc, reuse=_reuse_saved,
+                  config_hash=_bc_hash, finished=_finished_saved),
     "dagger": Learner("dagger", cost=2, needs_dataset=True,
                       settings=lambda i: DAggerSettings(_dagger_config(i), _dataset(i), str(i.bc_agent_dir)),
-                      train=_train_dagger, reuse=_reuse_mlp, config_hash=_dagger_hash, finished=_finished_mlp),
+                      train=_train_dagger, reuse=_reuse_saved, config_hash=_dagger_hash, finished=_finished_saved),
     "ppo": Learner("ppo", cost=3, needs_dataset=False, settings=_ppo_settings, train=_train_ppo, reuse=_reuse_ppo,
                    config_hash=_ppo_hash, finished=_finished_ppo, continues=_continues_ppo),
     PLAN_LIBRARY: Learner(PLAN_LIBRARY, cost=2, needs_dataset=True, settings=_plan_library_settings,
-                          train=_train_plan_library, reuse=_reuse_plan_library, config_hash=_plan_library_hash,
-                          finished=_finished_mlp),
+                          train=_train_plan_library, reuse=_reuse_saved, config_hash=_plan_library_hash,
+                          finished=_finished_saved),
 }
 """The benchmark's learners by agent kind."""
