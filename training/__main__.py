@@ -18,6 +18,7 @@ COMMANDS = (
     ("training.score", "evaluation files as a row of the benchmark table, with bootstrap intervals"),
     ("training.benchmark", "the whole benchmark from a configuration (quick, medium, full; resumable)"),
     ("training.suites", "build or show the held-out suites"),
+    ("training.suite_refine", "lower a suite's J* where continuation from plan libraries finds a lower optimum"),
 )
 """``(module, what it does)`` of every command line of :mod:`training`."""
 

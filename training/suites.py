@@ -9,9 +9,12 @@ controls u* of a cold default :func:`expert.solve` on exactly the env's discreti
 | ``elbow-heldout`` | ``RRPassiveElbow-v0`` | 7_000_001 | 200 | 2 |
 | ``shoulder-heldout`` | ``RRPassiveShoulder-v0`` | 7_000_002 | 200 | 2 |
 
-Version 2 (:data:`SUITE_VERSION`): the tasks count their target angles modulo 2 pi, as the env scores them, and
-J* is the lowest energy over the target's windings (:mod:`expert.windings`); version 1 solved the written
-angles literally.  A suite's identity is ``(name, version, sha256)`` (:attr:`Suite.identity`, the hash of its
+Version 3 (:data:`SUITE_VERSION`): J* is the lowest energy of the cold solve and of a *refinement* by continuation
+from plan libraries of the training seeds (:func:`refine_suite`, ``python -m training.suite_refine``), which
+finds lower optima of the same task that the cold multistart misses (6 of the 200 elbow tasks of version 2, up
+to 29 % lower); each row keeps its cold ``J_cold`` and says where J* comes from (``source``).  Version 2: the
+tasks count their target angles modulo 2 pi, as the env scores them, and J* is the cold solve's lowest energy
+over the target's windings (:mod:`expert.windings`); version 1 solved the written angles literally.  A suite's identity is ``(name, version, sha256)`` (:attr:`Suite.identity`, the hash of its
 stored tasks and J*); evaluations record it, and the benchmark reuses an evaluation only for the same identity.
 
 Seeds in ``[7_000_000, 8_000_000)`` are reserved for evaluation: :func:`check_training_seed` rejects them, and
@@ -22,6 +25,7 @@ counted by reason in the suite file.  The suites are stored in ``training/suite_
 (tasks, J*, peak torques, windings, provenance) and ``<name>-v<version>.npz`` (u*), and rebuilt by::
 
     python -m training.suites build --suite elbow-heldout          # about 1 s per elbow task (cold multistart)
+    python -m training.suite_refine --suite elbow-heldout --library out/benchmark-full/agents/RRPassiveElbow-v0/plan-library ...
 
 Task lists that are not suites get J* from :func:`training.common.references.optimal_references` (also
 importable from here), which solves each task cold once and caches the result (J*, u*) by a hash of the task.
@@ -35,13 +39,15 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Literal
+from typing import Callable, Iterable, Literal, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
 import rr_env  # noqa: F401 - registers the environments
+from expert import Problem
+from expert.targets import nearest
 from rr_env import ENV_IDS, Task, TaskSampler
 from training.common.cli import interruptible, parse_subcommands
 from training.common.io import atomic_write_bytes
@@ -52,11 +58,13 @@ from training.common.spec import env_spec, passive_of
 __all__ = [
     "SuiteSpec", "Suite", "SUITES", "RESERVED_SEEDS", "check_training_seed", "passive_of", "load_suite",
     "default_suite", "build_suite", "optimal_references", "OptimalReference", "task_key", "DEFAULT_CACHE",
-    "solution_from_reference", "tasks_from_json", "SUITE_VERSION", "JSTAR_VERSION",
+    "solution_from_reference", "tasks_from_json", "SUITE_VERSION", "JSTAR_VERSION", "refine_suite", "Refinement",
+    "write_suite",
 ]
 
-SUITE_VERSION = 2
-"""Version of the stored suites: 2 = target angles modulo 2 pi, J* over the windings (1: literal angles)."""
+SUITE_VERSION = 3
+"""Version of the stored suites: 3 = J* the lowest of the cold solve and a refinement by continuation; 2 = target
+angles modulo 2 pi, J* over the windings of the cold solve (1: literal angles)."""
 
 RESERVED_SEEDS = range(7_000_000, 8_000_000)
 """Seeds reserved for held-out evaluation suites; training code rejects them (:func:`check_training_seed`)."""
@@ -130,7 +138,15 @@ class Suite:
         return Suite(self.name, self.env_id, self.seed, self.tasks[:n], self.references[:n], self.meta)
 
 
-def _replay_success(env_id: str, task: Task, u: np.ndarray) -> bool:
+class _Replay(NamedTuple):
+    success: bool
+    energy: float
+    """The env's energy of the replay, sum u^2 dt [J]."""
+    x_final: np.ndarray
+
+
+def _replay(env_id: str, task: Task, u: np.ndarray) -> _Replay:
+    """``u`` [N m] replayed through ``gym.make(env_id)`` from ``task``."""
     env = gym.make(env_id)
     env.reset(options={"task": task})
     mt = env.unwrapped.max_torque
@@ -139,7 +155,7 @@ def _replay_success(env_id: str, task: Task, u: np.ndarray) -> bool:
         _, _, term, _, info = env.step(np.array([uk / mt]))
         if term:
             break
-    return bool(info.get("success", False))
+    return _Replay(bool(info.get("success", False)), float(env.unwrapped.energy), np.array(env.unwrapped.state))
 
 
 def build_suite(spec: SuiteSpec | str, out_dir: Path | str | None = None, progress: bool = True) -> Path:
@@ -167,32 +183,98 @@ def build_suite(spec: SuiteSpec | str, out_dir: Path | str | None = None, progre
             left_out["solve_failed"].append(draw)
         elif ref.peak_torque > max_torque:
             left_out["peak_torque_above_max_torque"].append(draw)
-        elif not _replay_success(spec.env_id, task, ref.u_star):
+        elif not _replay(spec.env_id, task, ref.u_star).success:
             left_out["replay_missed"].append(draw)
         else:
             kept.append((draw, ref))
             bar.update(1)
         draw += 1
     bar.close()
-    out = Path(out_dir) if out_dir is not None else SUITE_DIR
     meta = {
         "name": spec.name, "env_id": spec.env_id, "seed": spec.seed, "n": spec.n, "draws": draw,
         "sampler": f"TaskSampler({passive!r}) defaults, np.random.default_rng({spec.seed}), tasks in draw order",
         "max_torque": max_torque, "left_out": left_out, "version": spec.version,
         "solver": "expert.solve(Problem.from_task(task, passive)) cold defaults; target angles modulo 2 pi, J* the "
                   "lowest energy over the windings (expert.windings)",
-        "build_seconds": round(time.perf_counter() - t0, 1),
+        "build_seconds": round(time.perf_counter() - t0, 1), "refinement": None,
     }
     rows = [{"draw": i, "task": r.task.to_dict(), "J_star": r.J_star, "peak_torque": r.peak_torque,
-             "winding": list(r.winding)} for i, r in kept]
-    meta["sha256"] = _content_hash(rows)
-    doc = {**meta, "tasks": rows}
+             "winding": list(r.winding), "J_cold": r.J_star, "source": "cold"} for i, r in kept]
+    return write_suite(Path(out_dir) if out_dir is not None else SUITE_DIR, spec.stem, meta, rows,
+                  np.stack([r.u_star for _, r in kept]))
+
+
+def write_suite(out: Path, stem: str, meta: dict, rows: list[dict], u_star: np.ndarray) -> Path:
+    """Store a suite as ``<out>/<stem>.json`` (meta, rows, their sha256) and ``<stem>.npz`` (u*); the JSON path."""
+    meta = {**meta, "sha256": _content_hash(rows)}
     buf = io.BytesIO()
-    np.savez_compressed(buf, u_star=np.stack([r.u_star for _, r in kept]))
-    atomic_write_bytes(out / f"{spec.stem}.npz", buf.getvalue(), durable=False)
-    path = out / f"{spec.stem}.json"
-    atomic_write_bytes(path, (json.dumps(doc, indent=1) + "\n").encode(), durable=False)
+    np.savez_compressed(buf, u_star=u_star)
+    atomic_write_bytes(out / f"{stem}.npz", buf.getvalue(), durable=False)
+    path = out / f"{stem}.json"
+    atomic_write_bytes(path, (json.dumps({**meta, "tasks": rows}, indent=1) + "\n").encode(), durable=False)
     return path
+
+
+class Refinement(NamedTuple):
+    """What :func:`refine_suite` changed."""
+
+    path: Path
+    """The rewritten suite file."""
+    improved: tuple[int, ...]
+    """Indices (in the suite) of the tasks whose J* fell."""
+    ratios: tuple[float, ...]
+    """New J* / old J* of those tasks."""
+    tried: int
+    """Tasks for which ``solve`` returned controls."""
+    rejected: int
+    """Lower-energy controls rejected: peak torque above the env's limit, or the env's replay missed the target."""
+
+
+def refine_suite(name: str, solve: Callable[[Task], np.ndarray | None], description: dict,
+                 suite_dir: Path | str | None = None, progress: bool = True) -> Refinement:
+    """Lower the stored suite ``name``'s J* where ``solve(task)`` finds controls of lower energy, and rewrite it.
+
+    ``solve`` returns controls u [N m] of the task (an optimum of another solver: the suite only keeps them if
+    the env's replay of them succeeds, their peak torque is within the env's limit and their energy, the env's
+    own ``sum u^2 dt``, is below J* by more than 1e-9 relative) or None.  ``description`` (JSON) is recorded in
+    the suite's ``refinement`` with the tasks improved; a suite refined again keeps the lowest J*.
+    """
+    su = load_suite(name, suite_dir=suite_dir)
+    d = Path(suite_dir) if suite_dir is not None else SUITE_DIR
+    stem = SUITES[name].stem if name in SUITES else f"{name}-v{SUITE_VERSION}"
+    doc = json.loads((d / f"{stem}.json").read_text())
+    rows = doc.pop("tasks")
+    u_star = np.load(d / f"{stem}.npz")["u_star"].copy()
+    passive, max_torque = passive_of(su.env_id), float(doc["max_torque"])
+    t0 = time.perf_counter()
+    improved, ratios, tried, rejected = [], [], 0, 0
+    for i, (task, row) in enumerate(tqdm(list(zip(su.tasks, rows)), desc=f"refine {name}", disable=not progress)):
+        u = solve(task)
+        if u is None:
+            continue
+        tried += 1
+        u = np.asarray(u, dtype=np.float64)
+        replay = _replay(su.env_id, task, u)
+        if replay.energy >= row["J_star"] * (1.0 - 1e-9):
+            continue
+        peak = float(np.max(np.abs(u)))
+        if peak > max_torque or not replay.success:
+            rejected += 1
+            continue
+        improved.append(i)
+        ratios.append(replay.energy / row["J_star"])
+        row.update({"J_star": replay.energy, "peak_torque": peak, "source": "continuation",
+                    "winding": list(nearest(Problem.from_task(task, passive), replay.x_final))})
+        u_star[i] = u
+    previous = doc.get("refinement") or {"runs": []}
+    doc["refinement"] = {"runs": [*previous["runs"], {**description, "improved": improved,
+                                                      "ratios": [round(r, 6) for r in ratios], "tried": tried,
+                                                      "rejected": rejected,
+                                                      "seconds": round(time.perf_counter() - t0, 1)}],
+                         "improved_total": sum(r.get("source") == "continuation" for r in rows)}
+    doc.pop("sha256", None)
+    path = write_suite(d, stem, doc, rows, u_star)
+    return Refinement(path, tuple(improved), tuple(ratios), tried, rejected)
 
 
 def load_suite(name: str, n: int | None = None, suite_dir: Path | str | None = None) -> Suite:

@@ -1,11 +1,17 @@
-"""The held-out suites: seeded with reserved seeds, disjoint from training streams, their J* a cold solve's."""
+"""The held-out suites: seeded with reserved seeds, disjoint from training streams, their J* a cold solve's or a
+lower optimum found by refinement (replayed by the env within its torque limit)."""
 
+import json
+
+import numpy as np
 import pytest
 
 from rr_env import TaskSampler
 from training import evaluate_suite, load_agent
 from training.common.references import optimal_references, solution_from_reference
-from training.suites import RESERVED_SEEDS, SUITES, check_training_seed, load_suite
+from training.plan_library import PlanLibraryConfig, train_plan_library
+from training.suite_refine import main as refine_main
+from training.suites import RESERVED_SEEDS, SUITE_DIR, SUITES, write_suite, check_training_seed, load_suite, refine_suite
 
 ENV = "RRPassiveShoulder-v0"
 
@@ -18,11 +24,17 @@ def test_suites_are_seeded_held_out_and_optimal():
     with pytest.raises(ValueError, match="reserved"):
         check_training_seed(7_000_001)
     s = load_suite("shoulder-heldout", 3)
+    rows = json.loads((SUITE_DIR / f"{SUITES['shoulder-heldout'].stem}.json").read_text())["tasks"]
     fresh = optimal_references(list(s.tasks), ENV, cache_dir=None)
-    for a, b in zip(s.references, fresh):
-        assert abs(a.J_star - b.J_star) <= 1e-6 * b.J_star
+    for a, b, row in zip(s.references, fresh, rows):
+        assert abs(row["J_cold"] - b.J_star) <= 1e-6 * b.J_star and a.J_star <= row["J_cold"] * (1 + 1e-12)
         sol = solution_from_reference(a, "shoulder")
         assert sol.success and abs(sol.cost - a.J_star) <= 1e-6 * a.J_star
+    for name in SUITES:  # a refined J* is below the cold one, and says so
+        doc = json.loads((SUITE_DIR / f"{SUITES[name].stem}.json").read_text())
+        for row in doc["tasks"]:
+            assert row["J_star"] <= row["J_cold"] * (1 + 1e-12)
+            assert (row["source"] == "continuation") == (row["J_star"] < row["J_cold"] * (1 - 1e-9))
     train = TaskSampler("shoulder").sample_many(200, seed=0)
     assert not {t.x0 for t in train} & {t.x0 for t in load_suite("shoulder-heldout").tasks}
 
@@ -30,5 +42,61 @@ def test_suites_are_seeded_held_out_and_optimal():
 def test_suite_identity_is_recorded_by_the_evaluation():
     res = evaluate_suite(load_agent("zero", env_id=ENV), "shoulder-heldout", 2)
     s = load_suite("shoulder-heldout", 2)
-    assert res.extra["suite"] == {**s.identity, "seed": s.seed} and s.identity["version"] == 2
+    assert res.extra["suite"] == {**s.identity, "seed": s.seed} and s.identity["version"] == 3
     assert s.identity["sha256"] and s.identity["n"] == 2
+
+
+def _copy_suite(tmp_path, n):
+    """The first ``n`` tasks of the shoulder suite in ``tmp_path``, task 0's J* raised by half (as if its cold
+    solve had missed the optimum)."""
+    stem = SUITES["shoulder-heldout"].stem
+    doc = json.loads((SUITE_DIR / f"{stem}.json").read_text())
+    rows = doc.pop("tasks")[:n]
+    doc.pop("sha256")
+    rows[0]["J_star"] *= 1.5
+    rows[0]["J_cold"] = rows[0]["J_star"]
+    write_suite(tmp_path, stem, doc, rows, np.load(SUITE_DIR / f"{stem}.npz")["u_star"][:n])
+    return load_suite("shoulder-heldout", suite_dir=tmp_path)
+
+
+def test_refinement_keeps_only_lower_energies_the_env_replays(tmp_path):
+    truth = load_suite("shoulder-heldout", 3)
+    raised = _copy_suite(tmp_path, 3)
+    answers = {0: truth.references[0].u_star,  # the true optimum: 1 / 1.5 of the raised J*
+               1: 0.9 * truth.references[1].u_star}  # lower energy, but misses the target: rejected
+    r = refine_suite("shoulder-heldout", lambda t: answers.get(raised.tasks.index(t)), {"by": "test"},
+                     suite_dir=tmp_path, progress=False)
+    assert r.improved == (0,) and r.rejected == 1 and r.tried == 2
+    assert r.ratios[0] == pytest.approx(1 / 1.5, rel=1e-6)
+    again = load_suite("shoulder-heldout", suite_dir=tmp_path)  # the rewritten file loads (its hash is right)
+    assert again.references[0].J_star == pytest.approx(truth.references[0].J_star, rel=1e-9)
+    assert again.references[1].J_star == truth.references[1].J_star
+    assert again.identity["sha256"] != raised.identity["sha256"]
+    doc = json.loads((tmp_path / f"{SUITES['shoulder-heldout'].stem}.json").read_text())
+    assert doc["tasks"][0]["source"] == "continuation" and doc["refinement"]["runs"][-1]["improved"] == [0]
+    r2 = refine_suite("shoulder-heldout", lambda t: answers.get(raised.tasks.index(t)), {"by": "test"},
+                      suite_dir=tmp_path, progress=False)  # a second run finds nothing lower, keeps the first
+    runs = json.loads((tmp_path / f"{SUITES['shoulder-heldout'].stem}.json").read_text())["refinement"]["runs"]
+    assert r2.improved == () and len(runs) == len(doc["refinement"]["runs"]) + 1
+
+
+def test_refine_cli_rejects_bad_input_before_work(tmp_path, capsys):
+    assert refine_main(["--suite", "shoulder-heldout"]) == 2
+    assert capsys.readouterr().err.strip().startswith("error:")
+    assert refine_main(["--suite", "shoulder-heldout", "--library", str(tmp_path / "none")]) == 2
+    assert "no plan library" in capsys.readouterr().err
+
+
+def test_refinement_from_a_plan_library_maps_its_canonical_optimum_onto_the_task(tmp_path):
+    """A library holding task 0's optimum (in the canonical frame theta1(0) = 0, T = 1) recovers it for the raised
+    J*: the controls u / T**2 replay to success at the true J*, through the same command users run."""
+    truth = load_suite("shoulder-heldout", 3)
+    (tmp_path / "suite").mkdir()
+    _copy_suite(tmp_path / "suite", 3)
+    train_plan_library(list(truth.references), PlanLibraryConfig(env_id=ENV), tmp_path / "pl")
+    assert refine_main(["--suite", "shoulder-heldout", "--suite-dir", str(tmp_path / "suite"),
+                        "--library", str(tmp_path / "pl"), "--candidates", "1"]) == 0
+    doc = json.loads((tmp_path / "suite" / f"{SUITES['shoulder-heldout'].stem}.json").read_text())
+    assert [r["source"] for r in doc["tasks"]] == ["continuation", "cold", "cold"]
+    assert doc["tasks"][0]["J_star"] == pytest.approx(truth.references[0].J_star, rel=1e-6)
+    assert doc["refinement"]["runs"][-1]["libraries"][0]["entries"] == 3

@@ -15,7 +15,7 @@ LAYERS = [
     ["training.features", "training.suites", "training.datasets", "training.plots"],
     ["training.experts", "training.agents", "training.evaluate", "training.wrappers", "training.sb3",
      "training.callbacks", "training.score"],
-    ["training.bc", "training.ppo", "training.plan_library"],
+    ["training.bc", "training.ppo", "training.plan_library", "training.suite_refine"],
     ["training.dagger"],
     ["training.benchmark"],
     ["training", "training._extras", "training._parallel", "training.__main__"],
