@@ -6,7 +6,7 @@
 For each m of the list, every held-out task of the env's suite (its first ``--n``) is rolled out with the
 agent's actions for steps ``0 .. N - m - 1`` and :class:`training.agents.ResolvingExpertAgent`'s for the last
 ``m`` (re-solving the rest of the task while at least 5 steps are left, TVLQR with the terminal weight only in
-the last 4).  ``m = 0`` is the agent alone.  Reported: success at the env's tolerances and at 3x them, the
+the last 4): :func:`training.handover.handover_curve`, which the benchmark runs for every learned agent.  ``m = 0`` is the agent alone.  Reported: success at the env's tolerances and at 3x them, the
 median final error in tolerances, and the median energy ratio J/J* over the successes, all from the
 benchmark's evaluator (:func:`training.evaluate.evaluate`).  If a handover of the last one or
 two steps already gives (nearly) every task, the agent brings the arm close enough all the way and loses it
@@ -17,11 +17,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
-
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
@@ -30,53 +27,15 @@ import rr_env  # noqa: E402,F401
 from report import markdown  # noqa: E402
 
 
-class Handover:
-    """An agent for the steps ``k < N - m`` of each episode and the re-solving expert for the last ``m``."""
-
-    def __init__(self, agent, env_id: str, m: int) -> None:
-        from training.agents import ResolvingExpertAgent
-
-        self.agent, self.expert, self.m = agent, ResolvingExpertAgent(env_id), int(m)
-        self.name = f"{getattr(agent, 'name', 'agent')}+last-{self.m}-resolving-expert"
-
-    def provide_references(self, references) -> None:
-        self.agent.provide_references(references)
-        self.expert.provide_references(references)
-
-    def reset(self, tasks) -> None:
-        self.agent.reset(tasks)
-        self.expert.reset(tasks)
-        self.N = np.array([t.N for t in self.expert.tasks])
-
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        from training.agents import step_index
-
-        late = step_index(obs, self.N) >= self.N - self.m
-        a = np.asarray(self.agent.predict(obs, deterministic=True)[0], dtype=np.float64)
-        if late.any():  # the expert follows every row from here (it needs the whole batch)
-            a = np.where(late[:, None], self.expert.predict(obs)[0], a)
-        return a, None
-
-    def describe(self) -> dict:
-        return {"name": self.name, "agent": self.agent.describe(), "m": self.m}
-
-
 def handover(agent_path: str, env_id: str, n: int, ms: list[int]) -> list[dict]:
-    """One row per m: success, success at 3x, median scaled final error, median J/J* of the successes, from
-    :func:`training.evaluate.evaluate` of :class:`Handover` on the env's held-out suite."""
+    """One row per m (:class:`training.handover.HandoverPoint` as a dict) on the env's held-out suite."""
     from training.agents import load_agent
-    from training.evaluate import evaluate
+    from training.handover import handover_curve
     from training.suites import default_suite, load_suite
 
     suite = load_suite(default_suite(env_id), n)
     agent = load_agent(agent_path, env_id=env_id)
-    rows = []
-    for m in ms:
-        agg = evaluate(Handover(agent, env_id, m), env_id, list(suite.tasks), list(suite.references)).aggregate
-        rows.append({"m": m, "success": agg["success_rate"], "success_3x": agg["success_rate_3x"],
-                     "median_scaled_error": (agg["scaled_error"] or {}).get("median", math.nan),
-                     "median_J_ratio": agg["J_ratio"]["median"] if agg["J_ratio"] else None})
-    return rows
+    return [p.to_dict() for p in handover_curve(agent, env_id, suite.tasks, suite.references, ms)]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,11 +10,13 @@ import numpy as np
 
 from rr_env.rendering import forward_kinematics
 
-__all__ = ["plot_ratio_distributions", "plot_success_vs_tolerance", "plot_learning_curves", "plot_example"]
+__all__ = ["plot_ratio_distributions", "plot_success_vs_tolerance", "plot_handover", "plot_learning_curves",
+           "plot_example"]
 
 _COLORS = {"zero": "0.6", "random": "0.4", "open-loop-expert": "k", "closed-loop-expert": "tab:green",
            "resolving-expert": "tab:olive",
-           "bc": "tab:blue", "dagger": "tab:purple", "ppo": "tab:orange", "plan-library": "tab:brown"}
+           "bc": "tab:blue", "dagger": "tab:purple", "ppo": "tab:orange", "plan-library": "tab:brown",
+           "ppo-residual": "tab:pink"}
 
 
 def _fig(n: int, w: float = 5.0, h: float = 3.6):
@@ -92,23 +94,47 @@ def plot_success_vs_tolerance(curves: dict[str, dict[str, tuple[Sequence[float],
     return _save(fig, path)
 
 
-def plot_learning_curves(curves: dict[str, dict[int, list[dict]]], path: Path | str) -> Path:
-    """PPO: success (at 1x and 10x tolerance) and median J/J* (10x successes) against env steps, per env and seed."""
+def plot_handover(curves: dict[str, dict[str, tuple[Sequence[int], Sequence[float]]]], path: Path | str) -> Path:
+    """Success rate against the number of final steps handed to the re-solving expert, per env and agent
+    (:mod:`training.handover`; 0 = the agent alone)."""
+    envs = list(curves)
+    fig, axes = _fig(len(envs), w=6.2)
+    for ax, env in zip(axes, envs):
+        ms: set[int] = set()
+        for a, (m, s) in curves[env].items():
+            ax.plot(m, s, label=a, color=_COLORS.get(a), lw=1.4, marker="o", ms=3)
+            ms.update(int(v) for v in m)
+        ax.set_xscale("symlog", linthresh=1.0)
+        ax.set_xticks(sorted(ms))
+        ax.set_xticklabels([str(v) for v in sorted(ms)])
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel("final steps handed to the re-solving expert [of N = 64]")
+        ax.set_ylabel("success rate (held-out, env tolerance)")
+        ax.set_title(env, fontsize=9)
+        ax.grid(True, lw=0.3)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside the curves
+    return _save(fig, path)
+
+
+def plot_learning_curves(curves: dict[str, dict[str, list[dict]]], path: Path | str) -> Path:
+    """PPO runs: success (at 1x and 10x tolerance) and median J/J* (10x successes) against env steps, per env and
+    run (``curves[env][label]``, e.g. label ``"ppo, seed 0"``)."""
     envs = list(curves)
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(5.0 * max(1, len(envs)), 6.0), dpi=110)
+    fig = Figure(figsize=(7.0 * max(1, len(envs)), 6.0), dpi=110)
     axes = fig.subplots(2, max(1, len(envs)), squeeze=False)
     for j, env in enumerate(envs):
-        shades = ("tab:orange", "tab:red", "tab:brown", "tab:olive", "tab:pink")  # one per seed
-        for i, (seed, rows) in enumerate(curves[env].items()):
+        shades = ("tab:orange", "tab:red", "tab:brown", "tab:olive", "tab:pink", "tab:cyan", "tab:blue", "tab:green",
+                  "tab:purple")  # one per run
+        for i, (label, rows) in enumerate(curves[env].items()):
             c = shades[i % len(shades)]
             t = [r["timesteps"] for r in rows]
-            axes[0, j].plot(t, [r["success_rate"] for r in rows], color=c, lw=1.4, label=f"seed {seed}, env tol")
+            axes[0, j].plot(t, [r["success_rate"] for r in rows], color=c, lw=1.4, label=f"{label}, env tol")
             axes[0, j].plot(t, [r["success_rate_10x"] for r in rows], color=c, lw=1.0, ls="--",
-                            label=f"seed {seed}, 10x tol")
+                            label=f"{label}, 10x tol")
             jr = [r["J_ratio_10x_median"] if r["J_ratio_10x_median"] is not None else math.nan for r in rows]
-            axes[1, j].plot(t, jr, color=c, lw=1.4, label=f"seed {seed}")
+            axes[1, j].plot(t, jr, color=c, lw=1.4, label=label)
         axes[0, j].set_title(env, fontsize=9)
         axes[0, j].set_ylabel("success rate (held-out)")
         axes[0, j].set_ylim(-0.02, 1.02)
@@ -116,7 +142,7 @@ def plot_learning_curves(curves: dict[str, dict[int, list[dict]]], path: Path | 
         axes[1, j].set_xlabel("env steps")
         for ax in axes[:, j]:
             ax.grid(True, lw=0.3)
-            ax.legend(fontsize=6)
+            ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # off the curves
             ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))  # 1e6, not overlapping 1000000 labels
     return _save(fig, path)
 

@@ -27,6 +27,13 @@ Outputs in ``--out``: ``agent.json`` + ``model.zip`` + ``obs_norm.npz`` (the :cl
 the ``eval/`` keys of :class:`training.callbacks.HeldOutEvalCallback`, at the steps of ``eval_curve.jsonl``) and
 ``eval_curve.jsonl`` (success and J/J* on held-out tasks against env steps).  ``agent.json`` holds the run's
 ``config_hash`` (:func:`run_settings`): the same ``--out`` with other settings is refused.
+
+**Residual PPO** (``--base-agent DIR``, e.g. a plan-library agent; hyperparameters
+``training/configs/ppo_residual.yml``): the policy's action is added to a fixed base agent's,
+``clip(base(obs) + a, -1, 1)`` (:class:`training.wrappers.VecResidualAction` at the bottom of the stack), and
+its action head starts at zero, so training starts from the base agent and PPO only learns corrections
+(residual RL, Silver et al. 2018; Johannink et al. 2019).  The base agent is copied into ``OUT/base/``; the
+saved agent (kind ``"ppo-residual"``, :class:`ResidualPPOAgent`) is that copy plus the residual policy.
 """
 
 from __future__ import annotations
@@ -58,19 +65,23 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E
 import rr_env  # noqa: E402,F401 - registers the environments
 from rr_env.sb3 import SB3VecEnvAdapter  # noqa: E402
 from training.callbacks import HeldOutEvalCallback  # noqa: E402
+from training.common.agent import Agent  # noqa: E402
 from training.common.checkpoint import env_state, restore_env_state, restore_rng_state, rng_state  # noqa: E402
 from training.common.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.io import OutputLock, atomic_write_text, staged_directory  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
+from training.common.registry import load_agent, read_agent_json  # noqa: E402
 from training.common.spec import EnvSpec, bare_env_id, env_spec  # noqa: E402
 from training.sb3 import ObsNorm, SB3Agent, load_sb3_dir  # noqa: E402
 from training.suites import check_training_seed  # noqa: E402
-from training.wrappers import wrap_vec_env, wrapper_settings  # noqa: E402
+from training.wrappers import VecResidualAction, wrap_vec_env, wrapper_settings  # noqa: E402
 
-__all__ = ["PPOConfig", "PPOAgent", "load_hyperparams", "make_train_env", "train_ppo", "PPOResult",
+__all__ = ["PPOConfig", "PPOAgent", "ResidualPPOAgent", "RESIDUAL_YAML", "load_hyperparams", "make_train_env", "train_ppo", "PPOResult",
            "HeldOutEvalCallback", "PPOCommand", "check_run_dir", "latest_checkpoint", "save_checkpoint", "run_settings"]
 
 DEFAULT_YAML = Path(__file__).resolve().parent / "configs" / "ppo.yml"
+RESIDUAL_YAML = Path(__file__).resolve().parent / "configs" / "ppo_residual.yml"
+"""The hyperparameters of residual PPO (a smaller action range and exploration than PPO from scratch)."""
 _ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_wrapper", "env_kwargs", "policy_kwargs")
 
 
@@ -102,6 +113,15 @@ class PPOConfig:
     """Show SB3's progress bar."""
     device: str = "cpu"
     """Torch device."""
+    base_agent: str | None = None
+    """A saved agent directory whose actions the policy corrects: residual PPO (module docstring; give it the
+    hyperparameters of training/configs/ppo_residual.yml).  None: PPO from scratch."""
+    critic_warmup: int = 0
+    """Env steps during which only the value function learns, the policy frozen (residual PPO: a critic of the
+    base agent before the policy moves; 0: none)."""
+    base_agent_hash: str | None = None
+    """The config_hash the base agent must record (None: the one it records; the benchmark sets the hash of the
+    agent it builds there, so a rebuilt base is never corrected by a policy trained on another)."""
 
 
 def _lin(v: Any) -> Any:
@@ -195,7 +215,8 @@ class PPOAgent(SB3Agent):
 class PPOResult:
     """What :func:`train_ppo` returns."""
 
-    agent: PPOAgent
+    agent: Agent
+    """A :class:`PPOAgent`, or a :class:`ResidualPPOAgent` for a run with a base agent."""
     out: Path
     timesteps: int
     wall_s: float
@@ -212,9 +233,64 @@ def run_settings(cfg: PPOConfig, hp: dict) -> dict:
     """What a run's results depend on (the agent's ``config_hash``): env, seed, the YAML entry as read (with the
     overrides), the held-out evaluations; not the output directory, the checkpoints, the progress bar or the
     total steps (a longer run continues a shorter one)."""
-    return {"env_id": bare_env_id(cfg.env_id), "seed": cfg.seed, "device": cfg.device, "eval_freq": cfg.eval_freq,
-            "eval_tasks": cfg.eval_tasks,
-            "hyperparams": {k: v for k, v in hp.items() if k != "n_timesteps"}}
+    out = {"env_id": bare_env_id(cfg.env_id), "seed": cfg.seed, "device": cfg.device, "eval_freq": cfg.eval_freq,
+           "eval_tasks": cfg.eval_tasks,
+           "hyperparams": {k: v for k, v in hp.items() if k != "n_timesteps"}}
+    if cfg.base_agent is not None:
+        out["base_agent"] = _base_identity(cfg)
+    if cfg.critic_warmup:
+        out["critic_warmup"] = cfg.critic_warmup
+    return out
+
+
+def _base_identity(cfg: PPOConfig) -> dict:
+    """The base agent of a residual run as its settings know it: its kind and config_hash (``ValueError`` if it
+    records another hash than ``cfg.base_agent_hash``)."""
+    if cfg.base_agent_hash is not None:
+        return {"config_hash": cfg.base_agent_hash}
+    meta = read_agent_json(Path(cfg.base_agent))
+    return {"config_hash": meta.get("config_hash")}
+
+
+RESIDUAL_KIND = "ppo-residual"
+"""The ``kind`` of a saved residual PPO agent."""
+
+
+class ResidualPPOAgent(Agent):
+    """Residual PPO (module docstring): ``clip(base(obs) + residual(obs), -1, 1)``, the base a saved agent and the
+    residual a :class:`PPOAgent`; saved as the residual's files with ``agent.json`` of kind ``"ppo-residual"`` and
+    the base agent in ``base/``."""
+
+    name = RESIDUAL_KIND
+    kind = RESIDUAL_KIND
+
+    def __init__(self, base: Agent, residual: PPOAgent, meta: dict | None = None) -> None:
+        super().__init__(residual.spec)
+        if base.env_id != residual.env_id:
+            raise ValueError(f"the base agent acts in {base.env_id}, the residual policy in {residual.env_id}")
+        self.base, self.residual = base, residual
+        self.meta = dict(meta if meta is not None else residual.meta)
+
+    def reset(self, task) -> None:
+        super().reset(task)
+        self.base.reset(self.tasks)
+        self.residual.reset(self.tasks)
+
+    def act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
+        b, _ = self.base.predict(obs)
+        r, _ = self.residual.predict(obs, deterministic=deterministic)
+        return np.clip(b + r, -1.0, 1.0)
+
+    def describe(self) -> dict:
+        return {**super().describe(), "kind": RESIDUAL_KIND, "base": self.base.describe(),
+                "residual": self.residual.describe(), **{k: self.meta[k] for k in ("seed", "timesteps") if k in self.meta}}
+
+    @classmethod
+    def load(cls, path: str | Path) -> "ResidualPPOAgent":
+        """The agent saved in the run directory ``path`` (its base agent in ``path/base``)."""
+        path = Path(path)
+        residual = PPOAgent.load(path)
+        return cls(load_agent(path / "base"), residual, residual.meta)
 
 
 def _raw_entry(path: str | Path, env_id: str, overrides: dict | None) -> dict:
@@ -247,6 +323,28 @@ class _FullCheckpoint(BaseCallback):
             save_checkpoint(self.dir, self.model, self.curve, self.config_hash)
             while self.next_at <= self.num_timesteps:
                 self.next_at += self.freq
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class _CriticWarmup(BaseCallback):
+    """Freeze the policy (its MLP branch, action head and log std) for the updates of the first ``steps`` env
+    steps, so that only the value function learns (Adam skips parameters without a gradient)."""
+
+    def __init__(self, steps: int) -> None:
+        super().__init__()
+        self.steps = int(steps)
+
+    def _actor(self) -> list:
+        pol = self.model.policy
+        params = list(pol.mlp_extractor.policy_net.parameters()) + list(pol.action_net.parameters())
+        return params + ([pol.log_std] if hasattr(pol, "log_std") else [])
+
+    def _on_rollout_end(self) -> None:
+        frozen = self.num_timesteps <= self.steps
+        for prm in self._actor():
+            prm.requires_grad_(not frozen)
 
     def _on_step(self) -> bool:
         return True
@@ -339,7 +437,7 @@ def train_ppo(cfg: PPOConfig) -> PPOResult:
     with OutputLock(out, "PPO run"):
         done = finished_run(out)
         if done is not None and int(done.get("timesteps", 0)) == total:
-            agent = PPOAgent.load(out)
+            agent = ResidualPPOAgent.load(out) if cfg.base_agent is not None else PPOAgent.load(out)
             return PPOResult(agent, out, total, float(done.get("wall_s", 0.0)), _read_curve(out), resumed_from=total)
         return _train(cfg, hp, total, n_envs, out, config_hash, t0)
 
@@ -351,7 +449,11 @@ def _read_curve(out: Path) -> list[dict]:
 
 def _train(cfg: PPOConfig, hp: dict, total: int, n_envs: int, out: Path, config_hash: str, t0: float) -> PPOResult:
     env_id = cfg.env_id
-    venv = _wrap(make_train_env(env_id, n_envs, cfg.seed, hp.get("env_kwargs")), hp)
+    base = _base_agent(cfg, out) if cfg.base_agent is not None else None
+    venv = make_train_env(env_id, n_envs, cfg.seed, hp.get("env_kwargs"))
+    if base is not None:
+        venv = VecResidualAction(venv, base)
+    venv = _wrap(venv, hp)
     gamma = float(hp.get("gamma", 0.99))
     norm = hp.get("normalize", False)
     norm_kwargs = dict(norm) if isinstance(norm, dict) else ({} if norm else None)
@@ -371,6 +473,10 @@ def _train(cfg: PPOConfig, hp: dict, total: int, n_envs: int, out: Path, config_
     else:
         model = PPO(hp.get("policy", "MlpPolicy"), venv, seed=cfg.seed, verbose=0, device=cfg.device,
                     tensorboard_log=str(out / "tb"), policy_kwargs=hp.get("policy_kwargs"), **algo_kwargs)
+        if base is not None:  # the residual starts at zero: the first policy is the base agent
+            with torch.no_grad():
+                model.policy.action_net.weight.zero_()
+                model.policy.action_net.bias.zero_()
         curve = []
     atomic_write_text(out / "eval_curve.jsonl", "".join(json.dumps(r) + "\n" for r in curve), durable=False)
     atomic_write_text(out / "config.json", json.dumps(
@@ -379,10 +485,12 @@ def _train(cfg: PPOConfig, hp: dict, total: int, n_envs: int, out: Path, config_
         indent=1, default=str) + "\n", durable=False)
     callbacks: list[BaseCallback] = [_FullCheckpoint(out, cfg.checkpoint_freq, config_hash, curve,
                                                      None if state is None else state["rng"])]
+    if cfg.critic_warmup > 0:
+        callbacks.append(_CriticWarmup(cfg.critic_warmup))
     if cfg.eval_freq > 0:
         callbacks.append(HeldOutEvalCallback(
             eval_freq=cfg.eval_freq, n_tasks=cfg.eval_tasks, curve_path=out / "eval_curve.jsonl", curve=curve, t0=t0,
-            make_agent=lambda m: PPOAgent.from_training(env_id, m, m.get_env(), hp)))
+            make_agent=lambda m: _run_agent(PPOAgent.from_training(env_id, m, m.get_env(), hp), base)))
     remaining = max(0, total - int(model.num_timesteps))
     model.learn(remaining, callback=callbacks, progress_bar=cfg.progress_bar, reset_num_timesteps=state is None,
                 tb_log_name="PPO")
@@ -393,11 +501,32 @@ def _train(cfg: PPOConfig, hp: dict, total: int, n_envs: int, out: Path, config_
     wall = time.perf_counter() - t0
     meta = {"seed": cfg.seed, "timesteps": int(model.num_timesteps), "wall_s": round(wall, 1), "n_envs": n_envs,
             "hyperparams_file": str(cfg.hyperparams), "config_hash": config_hash}
-    agent = PPOAgent.from_training(env_id, model, vecnorm, hp, meta)
-    _save_in_place(agent, out)
+    residual = PPOAgent.from_training(env_id, model, vecnorm, hp, meta)
+    if base is not None:
+        residual.kind = RESIDUAL_KIND  # agent.json: the run is a residual agent (its base in out/base)
+        residual.meta["base_agent"] = "base"
+    _save_in_place(residual, out)
+    agent = _run_agent(residual, base)
     venv.close()
     return PPOResult(agent, out, int(model.num_timesteps), wall, curve,
                      resumed_from=None if state is None else int(state["num_timesteps"]))
+
+
+def _run_agent(residual: PPOAgent, base: Agent | None) -> Agent:
+    """The agent of a run: the PPO policy, or the residual agent on ``base``."""
+    return residual if base is None else ResidualPPOAgent(base, residual, residual.meta)
+
+
+def _base_agent(cfg: PPOConfig, out: Path) -> Agent:
+    """The base agent of a residual run, copied into ``out/base`` (kept if it is already the same agent)."""
+    src, dst = Path(cfg.base_agent), out / "base"
+    want = _base_identity(cfg)["config_hash"]
+    if read_agent_json(src).get("config_hash") != want:
+        raise ValueError(f"{src} records config_hash {read_agent_json(src).get('config_hash')!r}, this run needs {want!r}")
+    if not (dst / "agent.json").exists() or read_agent_json(dst).get("config_hash") != want:
+        with staged_directory(dst) as tmp:
+            shutil.copytree(src, tmp, dirs_exist_ok=True, ignore=shutil.ignore_patterns("checkpoints", "tb", "*.partial.*"))
+    return load_agent(dst)
 
 
 def _save_in_place(agent: PPOAgent, out: Path) -> None:
@@ -418,7 +547,7 @@ class PPOCommand:
     """``python -m training.ppo``: PPO on the batched rr_env vector env."""
 
     ppo: PPOConfig = field(default_factory=PPOConfig)
-    """The run's settings."""
+    """The run's settings (``--base-agent DIR --hyperparams training/configs/ppo_residual.yml``: residual PPO)."""
     n_envs: int | None = None
     """Override the YAML's n_envs."""
 
@@ -449,6 +578,8 @@ def main(argv: Iterable[str] | None = None) -> int:
                                  f"got {getattr(cfg, k)}")
         if cfg.total_timesteps is not None and cfg.total_timesteps < 1:
             raise ValueError(f"--timesteps must be a positive integer, got {cfg.total_timesteps}")
+        if cfg.base_agent is not None:
+            read_agent_json(Path(cfg.base_agent))  # a saved agent directory
         check_run_dir(cfg)
         lock = OutputLock(cfg.out, "PPO run").acquire()
     except (ValueError, OSError, yaml.YAMLError) as exc:

@@ -10,6 +10,7 @@ single envs) means the same on the native batched vector env (:func:`wrap_vec_en
 | features | :class:`VecFeatureObservation` | :class:`FeatureObservation` | observation -> :func:`training.features.features` |
 | action scale | :class:`VecActionScale` | :class:`ActionScale` | agent action a in [-1, 1] -> env action ``scale * a`` (a lower torque range for the policy) |
 | reward | :class:`VecShapedReward` | :class:`ShapedReward` | the learning reward of :class:`RewardConfig` |
+| residual | :class:`VecResidualAction` | - | env action ``clip(base(obs) + a, -1, 1)``: the learner corrects a fixed agent (residual PPO, :mod:`training.ppo`) |
 
 ## The learning reward (:class:`RewardConfig`)
 
@@ -39,10 +40,13 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from rr_env.sb3 import SB3VecEnvAdapter
+from training.common.agent import Agent
 from training.features import FEATURE_SETS, angle_errors, feature_size, features, velocity_errors
 
 __all__ = [
     "RewardConfig", "potential", "terminal_reward", "VecFeatureObservation", "VecActionScale", "VecShapedReward",
+    "VecResidualAction",
     "FeatureObservation", "ActionScale", "ShapedReward", "wrap_vec_env", "WRAPPERS",
 ]
 
@@ -147,6 +151,57 @@ class VecActionScale(VecEnvWrapper):
 
     def step_wait(self):
         return self.venv.step_wait()
+
+
+class VecResidualAction(VecEnvWrapper):
+    """The learner's actions added to a fixed base agent's: the env receives ``clip(base(obs) + a, -1, 1)``
+    (residual reinforcement learning: Silver et al. 2018, Johannink et al. 2019).
+
+    It sits on the raw observations of an rr_env vector env (the :class:`rr_env.sb3.SB3VecEnvAdapter`, directly
+    or under a ``VecMonitor``), reads the sub-envs' tasks there and resets ``base_agent`` with them whenever an
+    episode starts (every sub-env at once: the base agent's plans are a function of the task, so the others'
+    are unchanged).  A checkpoint (:mod:`training.common.checkpoint`) keeps the tasks and the last
+    observations, not the agent: restored, the agent is reset on the tasks before the next step.
+    """
+
+    def __init__(self, venv: VecEnv, base_agent: Agent) -> None:
+        super().__init__(venv)
+        self.base_agent = base_agent
+        self._obs: np.ndarray | None = None
+        self._tasks: list | None = None
+        self._adapter()  # fails now if there is no rr_env vector env below
+
+    def _adapter(self) -> SB3VecEnvAdapter:
+        v = self.venv
+        while not isinstance(v, SB3VecEnvAdapter):
+            v = getattr(v, "venv", None)
+            if v is None:
+                raise ValueError("VecResidualAction must wrap an rr_env vector env (rr_env.sb3.SB3VecEnvAdapter)")
+        return v
+
+    def _sync_tasks(self) -> None:
+        vec = self._adapter().venv.unwrapped
+        self._tasks = [vec.task(i) for i in range(self.num_envs)]
+        self.base_agent.reset(self._tasks)
+
+    def reset(self) -> np.ndarray:
+        self._obs = self.venv.reset()
+        self._sync_tasks()
+        return self._obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        if self.base_agent.tasks != self._tasks:  # a restored checkpoint: the agent's plans are another run's
+            self.base_agent.reset(self._tasks)
+        base, _ = self.base_agent.predict(self._obs)
+        a = np.asarray(actions, dtype=np.float64).reshape(base.shape)
+        self.venv.step_async(np.clip(base + a, -1.0, 1.0))
+
+    def step_wait(self):
+        obs, rew, done, infos = self.venv.step_wait()
+        self._obs = obs
+        if np.any(done):
+            self._sync_tasks()
+        return obs, rew, done, infos
 
 
 class VecShapedReward(VecEnvWrapper):

@@ -14,7 +14,7 @@ LAYERS = [
     ["training.common"],
     ["training.features", "training.suites", "training.datasets", "training.plots"],
     ["training.experts", "training.agents", "training.evaluate", "training.wrappers", "training.sb3",
-     "training.callbacks", "training.score"],
+     "training.callbacks", "training.score", "training.handover"],
     ["training.bc", "training.ppo", "training.plan_library", "training.suite_refine"],
     ["training.dagger"],
     ["training.benchmark"],

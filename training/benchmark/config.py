@@ -25,6 +25,7 @@ import yaml
 from training.benchmark.learners import LEARNERS
 from training.common.registry import agent_names
 from training.common.spec import passive_of
+from training.handover import DEFAULT_HANDOVER
 from training.suites import check_training_seed
 
 __all__ = ["BenchmarkConfig", "load_config", "CONFIG_DIR", "LEARNED", "BASELINES", "agent_dir", "eval_path",
@@ -67,14 +68,21 @@ class BenchmarkConfig:
     dagger: dict = field(default_factory=dict)
     """training.dagger.DAggerConfig fields except bc (the bc block above is used)."""
     ppo: dict = field(default_factory=dict)
-    """``timesteps`` (per env id), ``hyperparams`` (YAML path), ``overrides``, ``eval_freq``, ``eval_tasks``."""
+    """``timesteps`` (per env id), ``hyperparams`` (YAML path), ``overrides``, ``eval_freq``, ``eval_tasks``,
+    ``checkpoint_freq``, ``critic_warmup``."""
     plan_library: dict = field(default_factory=dict)
     """training.plan_library.PlanLibraryConfig fields (env_id and seed are set per job)."""
+    ppo_residual: dict = field(default_factory=dict)
+    """Residual PPO on the plan-library agent of the same env and seed: the keys of ``ppo`` (``hyperparams``
+    default training/configs/ppo_residual.yml) and ``critic_warmup`` (env steps with the policy frozen)."""
     per_env: dict = field(default_factory=dict)
-    """Per env id: overrides of ``bc`` / ``dagger`` / ``ppo`` / ``plan_library`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
+    """Per env id: overrides of ``bc`` / ``dagger`` / ``ppo`` / ``plan_library`` / ``ppo_residual`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
     external: dict = field(default_factory=dict)
     """Your own agents, evaluated and tabled like the baselines: name -> {env id: what training.load_agent takes
     (an SB3 .zip, an rl-zoo3 run, a saved agent, module:function), or a list of them, one per training seed}."""
+    handover: list = field(default_factory=lambda: list(DEFAULT_HANDOVER))
+    """Final steps handed to the re-solving expert in every learned (and external) agent's handover curve
+    (:mod:`training.handover`; ``OUT/plots/handover.png``); [] for none."""
     example_tasks: int = 1
     """Suite tasks drawn as example trajectories per env."""
     stroboscopes: bool = True
@@ -149,6 +157,9 @@ def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> BenchmarkCo
     cfg = BenchmarkConfig(**doc)
     for s in list(cfg.seeds) + [cfg.dataset_seed]:
         check_training_seed(s)
+    if not isinstance(cfg.handover, list) or any(isinstance(m, bool) or not isinstance(m, int) or m < 0
+                                                 for m in cfg.handover):
+        raise ValueError(f"handover must be a list of integers >= 0 (final steps handed over), got {cfg.handover!r}")
     for e in cfg.envs:
         passive_of(e)
     for a in cfg.agents:

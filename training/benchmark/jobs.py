@@ -31,6 +31,8 @@ from training.common.io import atomic_write_text
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent, make_agent
 from training.evaluate import evaluate_suite
+from training.handover import handover_curve
+from training.plan_library import KIND as PLAN_LIBRARY
 from training.suites import default_suite, load_suite
 
 __all__ = ["Job", "make_jobs", "run_job"]
@@ -55,6 +57,8 @@ class Job:
     """What the agent is made from (module docstring); a piece on disk with another hash is made again."""
     source: str | None = None
     """An external agent: what :func:`training.load_agent` loads (None otherwise)."""
+    handover: tuple[int, ...] = ()
+    """Final steps handed to the re-solving expert in the agent's handover curve (empty: none; baselines: none)."""
 
     @property
     def learned(self) -> bool:
@@ -74,24 +78,31 @@ def source_hash(source: str) -> str:
     return settings_hash({"external": source, "files": stamp})
 
 
-def _ppo_block(cfg: BenchmarkConfig) -> dict:
-    ppo = {"hyperparams": str(CONFIG_DIR / "ppo.yml"), "eval_freq": 50_000, "eval_tasks": 64, **cfg.ppo}
+def _ppo_block(block: dict, yaml_name: str) -> dict:
+    ppo = {"hyperparams": str(CONFIG_DIR / yaml_name), "eval_freq": 50_000, "eval_tasks": 64, **block}
     hp = Path(ppo["hyperparams"])
     if not hp.is_absolute() and not hp.exists() and (REPO / hp).exists():
         ppo["hyperparams"] = str(REPO / hp)  # relative to the repository
     return ppo
 
 
+def _ppo_for_env(block: dict, per: dict | None, env: str) -> dict:
+    """A ppo-like block with the per-env overrides merged and ``timesteps`` resolved for ``env``."""
+    out = merge({k: v for k, v in block.items() if k != "timesteps"}, per)
+    ts = block.get("timesteps", 200_000)
+    out["timesteps"] = int(float(ts.get(env, 200_000) if isinstance(ts, dict) else ts))
+    return out
+
+
 def make_jobs(cfg: BenchmarkConfig, out: Path, datasets: dict[str, str]) -> list[Job]:
     """Every job of ``cfg`` (heaviest first); ``datasets`` maps an env id to its dataset id in ``OUT/datasets``."""
     first = cfg.first_seed
     jobs = []
-    ppo = _ppo_block(cfg)
+    ppo, residual = _ppo_block(cfg.ppo, "ppo.yml"), _ppo_block(cfg.ppo_residual, "ppo_residual.yml")
     for env in cfg.envs:
         per = cfg.per_env.get(env, {})
-        ppo_env = merge({k: v for k, v in ppo.items() if k != "timesteps"}, per.get("ppo"))
-        ts = ppo.get("timesteps", 200_000)
-        ppo_env["timesteps"] = int(float(ts.get(env, 200_000) if isinstance(ts, dict) else ts))
+        ppo_env = _ppo_for_env(ppo, per.get("ppo"), env)
+        residual_env = _ppo_for_env(residual, per.get("ppo_residual"), env)
         dataset = DatasetRef(datasets[env], str(out / "datasets")) if env in datasets else None
         for kind in cfg.agents:
             for seed in cfg.seeds:
@@ -99,10 +110,13 @@ def make_jobs(cfg: BenchmarkConfig, out: Path, datasets: dict[str, str]) -> list
                                        bc_agent_dir=agent_dir(out, env, "bc", seed, first),
                                        bc=merge(cfg.bc, per.get("bc")), dagger=merge(cfg.dagger, per.get("dagger")),
                                        ppo=ppo_env, dataset=dataset,
-                                       plan_library=merge(cfg.plan_library, per.get("plan_library")))
+                                       plan_library=merge(cfg.plan_library, per.get("plan_library")),
+                                       ppo_residual=residual_env,
+                                       plan_library_dir=agent_dir(out, env, PLAN_LIBRARY, seed, first))
                 learner = LEARNERS[kind]
                 jobs.append(Job(env, kind, int(seed), str(eval_path(out, env, kind, seed, first)), cfg.suite_tasks,
-                                str(inputs.agent_dir), learner.settings(inputs), learner.config_hash(inputs)))
+                                str(inputs.agent_dir), learner.settings(inputs), learner.config_hash(inputs),
+                                handover=tuple(cfg.handover)))
         for kind in cfg.baselines:
             jobs.append(Job(env, kind, None, str(eval_path(out, env, kind, None, None)), cfg.suite_tasks,
                             config_hash=settings_hash({"baseline": kind})))
@@ -110,7 +124,7 @@ def make_jobs(cfg: BenchmarkConfig, out: Path, datasets: dict[str, str]) -> list
             for i, src in enumerate(sources):
                 seed = None if len(sources) == 1 else i
                 jobs.append(Job(env, name, seed, str(eval_path(out, env, name, seed, 0)), cfg.suite_tasks,
-                                config_hash=source_hash(src), source=src))
+                                config_hash=source_hash(src), source=src, handover=tuple(cfg.handover)))
     jobs.sort(key=lambda j: -(LEARNERS[j.kind].cost if j.learned else 0) - (1 if "Elbow" in j.env else 0))
     return jobs
 
@@ -127,8 +141,9 @@ def _reusable(job: Job) -> dict | None:
         return None
     same = {**load_suite(default_suite(job.env), job.suite_tasks).identity, "seed": prev.get("suite", {}).get("seed")}
     summary = prev.get("job") or {}
-    if prev.get("suite") != same or summary.get("config_hash") != job.config_hash:
-        return None  # made on another suite or of another agent: evaluate again
+    if (prev.get("suite") != same or summary.get("config_hash") != job.config_hash
+            or summary.get("handover_m", []) != list(job.handover)):
+        return None  # made on another suite, of another agent or without this handover curve: evaluate again
     return summary
 
 
@@ -159,9 +174,15 @@ def run_job(job: Job) -> dict:
     made = _make_agent(job)
     train_s = time.perf_counter() - t0
     res = evaluate_suite(made.agent, default_suite(job.env), job.suite_tasks)
+    extra = {}
+    if job.handover:
+        suite = load_suite(default_suite(job.env), job.suite_tasks)
+        extra["handover"] = [p.to_dict() for p in handover_curve(made.agent, job.env, suite.tasks, suite.references,
+                                                                 job.handover)]
     summary = {"env": job.env, "kind": job.kind, "seed": job.seed, "budget": made.budget,
                "job_wall_s": round(time.perf_counter() - t0, 1), "train_or_setup_s": round(train_s, 1),
                "eval_s": round(res.seconds, 1), "agent_dir": job.agent_dir, "config_hash": job.config_hash,
-               "source": job.source, "aggregate": res.aggregate}
-    atomic_write_text(Path(job.eval_path), json.dumps({**res.to_dict(), "job": summary}) + "\n", durable=False)
+               "source": job.source, "handover_m": list(job.handover), "aggregate": res.aggregate}
+    atomic_write_text(Path(job.eval_path), json.dumps({**res.to_dict(), **extra, "job": summary}) + "\n",
+                      durable=False)
     return summary

@@ -12,6 +12,7 @@ removes it and trains again, so a changed configuration never reports an agent i
 | ``"dagger"`` | :class:`DAggerSettings` (a :class:`training.dagger.DAggerConfig`) | :func:`training.dagger.train_dagger`, from the BC agent of the same seed | the env's dataset |
 | ``"ppo"`` | :class:`PPOSettings` (a :class:`training.ppo.PPOConfig`) | :func:`training.ppo.train_ppo` (resumed from its checkpoints) | - |
 | ``"plan-library"`` | :class:`PlanLibrarySettings` (a :class:`training.plan_library.PlanLibraryConfig`) | :func:`training.plan_library.train_plan_library` (resumed from its partial library) | the env's dataset |
+| ``"ppo-residual"`` | :class:`ResidualPPOSettings` (a :class:`training.ppo.PPOConfig` with a base agent) | :func:`training.ppo.train_ppo` on the plan-library agent of the same seed (built here if its job has not finished) | the env's dataset |
 
 A new learner adds its settings type, a :class:`Learner` (with its ``config_hash`` and ``finished`` test) and one
 entry here.
@@ -33,10 +34,10 @@ from training.common.registry import load_agent, read_agent_json
 from training.dagger import DAggerConfig, settings_of as dagger_settings_of, train_dagger
 from training.datasets.reader import dataset_identity, load_demonstrations, load_references
 from training.plan_library import KIND as PLAN_LIBRARY, PlanLibraryConfig, train_plan_library
-from training.ppo import PPOAgent, PPOConfig, check_run_dir, train_ppo
+from training.ppo import RESIDUAL_KIND, PPOAgent, PPOConfig, ResidualPPOAgent, check_run_dir, train_ppo
 
 __all__ = ["DatasetRef", "LearnerInputs", "BCSettings", "DAggerSettings", "PPOSettings", "PlanLibrarySettings",
-           "Trained", "Learner", "LEARNERS"]
+           "ResidualPPOSettings", "Trained", "Learner", "LEARNERS"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,10 @@ class LearnerInputs:
     dataset: DatasetRef | None
     plan_library: dict = dataclasses.field(default_factory=dict)
     """The plan_library block (per-env overrides merged)."""
+    ppo_residual: dict = dataclasses.field(default_factory=dict)
+    """The ppo_residual block with ``timesteps`` resolved for the env."""
+    plan_library_dir: Path | None = None
+    """Where the plan-library agent of the same env and seed goes (residual PPO corrects it)."""
 
 
 @dataclass(frozen=True)
@@ -89,6 +94,14 @@ class PPOSettings:
 class PlanLibrarySettings:
     config: PlanLibraryConfig
     dataset: DatasetRef
+
+
+@dataclass(frozen=True)
+class ResidualPPOSettings:
+    config: PPOConfig
+    """``base_agent`` is the plan-library agent's directory, ``base_agent_hash`` its settings' hash."""
+    base: PlanLibrarySettings
+    """How to build the base if its job has not finished."""
 
 
 @dataclass(frozen=True)
@@ -231,13 +244,16 @@ def _continues_ppo(agent_dir: Path, config_hash: str, settings: Any) -> bool:
         return False
 
 
+def _ppo_config(inputs: LearnerInputs, block: dict, **base) -> PPOConfig:
+    return PPOConfig(env_id=inputs.env, out=str(inputs.agent_dir), seed=inputs.seed, total_timesteps=block["timesteps"],
+                     hyperparams=block["hyperparams"], overrides=block.get("overrides", {}),
+                     eval_freq=block.get("eval_freq", 50_000), eval_tasks=block.get("eval_tasks", 64),
+                     checkpoint_freq=block.get("checkpoint_freq", 100_000), critic_warmup=block.get("critic_warmup", 0),
+                     resume=False, progress_bar=False, **base)
+
+
 def _ppo_settings(inputs: LearnerInputs) -> PPOSettings:
-    p = inputs.ppo
-    return PPOSettings(PPOConfig(env_id=inputs.env, out=str(inputs.agent_dir), seed=inputs.seed,
-                                 total_timesteps=p["timesteps"], hyperparams=p["hyperparams"],
-                                 overrides=p.get("overrides", {}), eval_freq=p.get("eval_freq", 50_000),
-                                 eval_tasks=p.get("eval_tasks", 64), checkpoint_freq=p.get("checkpoint_freq", 100_000),
-                                 resume=False, progress_bar=False))
+    return PPOSettings(_ppo_config(inputs, inputs.ppo))
 
 
 def _train_ppo(s: PPOSettings, agent_dir: Path) -> Trained:
@@ -270,6 +286,41 @@ def _train_plan_library(s: PlanLibrarySettings, agent_dir: Path) -> Trained:
                            "extra_tasks": hist["extra_kept"], "resolves": hist["resolves"], "wall_s": hist["build_s"]})
 
 
+def _residual_settings(inputs: LearnerInputs) -> ResidualPPOSettings:
+    if inputs.plan_library_dir is None:
+        raise ValueError(f"the residual PPO of {inputs.agent_dir} needs the plan-library agent's directory")
+    cfg = _ppo_config(inputs, inputs.ppo_residual, base_agent=str(inputs.plan_library_dir),
+                      base_agent_hash=_plan_library_hash(inputs))
+    return ResidualPPOSettings(cfg, _plan_library_settings(inputs))
+
+
+def _residual_hash(inputs: LearnerInputs) -> str:
+    cfg = _residual_settings(inputs).config
+    return check_run_dir(dataclasses.replace(cfg, out=str(Path(cfg.out) / ".no-run-here")))
+
+
+def _train_residual(s: ResidualPPOSettings, agent_dir: Path) -> Trained:
+    base_dir = Path(s.config.base_agent)
+    if not _finished_saved(base_dir, s.config.base_agent_hash, s.base):
+        # the plan-library job has not finished (it is scheduled first): build the base here, as DAgger its BC
+        tmp = base_dir.with_name(f".{base_dir.name}.residual-{os.getpid()}")
+        shutil.rmtree(tmp, ignore_errors=True)
+        _train_plan_library(s.base, tmp)
+        try:
+            os.rename(tmp, base_dir)
+        except OSError:
+            base_dir = tmp
+    res = train_ppo(dataclasses.replace(s.config, base_agent=str(base_dir)))
+    return Trained(res.agent, {"samples": res.timesteps, "wall_s": round(res.wall_s, 1)})
+
+
+def _reuse_residual(agent_dir: Path) -> Trained | None:
+    if not (agent_dir / "agent.json").exists():
+        return None
+    agent = ResidualPPOAgent.load(agent_dir)
+    return Trained(agent, {"samples": agent.meta.get("timesteps"), "wall_s": agent.meta.get("wall_s")})
+
+
 LEARNERS: dict[str, Learner] = {
     "bc": Learner("bc", cost=1, needs_dataset=True,
                   settings=lambda i: BCSettings(_bc_config(i), _dataset(i)), train=_train_bc, reuse=_reuse_saved,
@@ -282,5 +333,8 @@ LEARNERS: dict[str, Learner] = {
     PLAN_LIBRARY: Learner(PLAN_LIBRARY, cost=2, needs_dataset=True, settings=_plan_library_settings,
                           train=_train_plan_library, reuse=_reuse_saved, config_hash=_plan_library_hash,
                           finished=_finished_saved),
+    RESIDUAL_KIND: Learner(RESIDUAL_KIND, cost=0, needs_dataset=True, settings=_residual_settings,
+                           train=_train_residual, reuse=_reuse_residual, config_hash=_residual_hash,
+                           finished=_finished_ppo, continues=_continues_ppo),
 }
 """The benchmark's learners by agent kind."""

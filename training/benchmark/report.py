@@ -6,7 +6,7 @@
 | :func:`summarise` | one row: success rates with intervals, J/J* statistics, final errors, training budget |
 | :func:`collate` | the rows of every env and agent from ``OUT/eval/``, and the series the figures draw |
 | :func:`render_table` | the Markdown table of the rows |
-| :func:`write_figures` | ``OUT/plots/``: J/J* distributions, success against tolerance, PPO learning curves, examples |
+| :func:`write_figures` | ``OUT/plots/``: J/J* distributions, success against tolerance, handover curves, PPO learning curves, examples |
 
 :func:`summarise` and :func:`render_table` are :mod:`training.score`'s (one's own agent's row is made the same
 way), :func:`bootstrap_ci` :mod:`training.common.stats`'s.  Provenance (versions, git commit) comes from
@@ -30,7 +30,8 @@ from training.common.spec import passive_of
 from training.common.stats import bootstrap_ci
 from training.evaluate import evaluate
 from training.score import render_table, summarise
-from training.plots import plot_example, plot_learning_curves, plot_ratio_distributions, plot_success_vs_tolerance
+from training.plots import (plot_example, plot_handover, plot_learning_curves, plot_ratio_distributions,
+                            plot_success_vs_tolerance)
 from training.suites import default_suite, load_suite
 
 __all__ = ["bootstrap_ci", "summarise", "Collated", "collate", "render_table", "write_figures"]
@@ -48,7 +49,10 @@ class Collated:
     curves: dict = field(default_factory=dict)
     """Success against tolerance multiple: ``(multiples, success)``."""
     learning_curves: dict = field(default_factory=dict)
-    """PPO: per env and seed the rows of ``eval_curve.jsonl``."""
+    """PPO and residual PPO: per env and ``"<kind>, seed <s>"`` the rows of ``eval_curve.jsonl``."""
+    handover: dict = field(default_factory=dict)
+    """Per env and agent: ``(m, success)``, the success rate (mean over seeds) with the last m steps handed to the
+    re-solving expert."""
 
 
 def collate(cfg: BenchmarkConfig, out: Path) -> Collated:
@@ -56,7 +60,7 @@ def collate(cfg: BenchmarkConfig, out: Path) -> Collated:
     c = Collated()
     first = cfg.first_seed
     for env in cfg.envs:
-        c.ratios[env], c.success[env], c.curves[env], c.learning_curves[env] = {}, {}, {}, {}
+        c.ratios[env], c.success[env], c.curves[env], c.learning_curves[env], c.handover[env] = {}, {}, {}, {}, {}
         external = {name: [None] if len(srcs) == 1 else list(range(len(srcs)))
                     for name, srcs in external_agents(cfg, env).items()}
         for kind in list(cfg.baselines) + list(cfg.agents) + list(external):
@@ -72,11 +76,16 @@ def collate(cfg: BenchmarkConfig, out: Path) -> Collated:
             c.success[env][kind] = row["success_rate"]["mean"]
             curve = np.mean([d["aggregate"]["success_vs_tolerance"]["success"] for d in docs], axis=0)
             c.curves[env][kind] = (docs[0]["aggregate"]["success_vs_tolerance"]["multiples"], curve.tolist())
-            if kind == "ppo":
+            with_handover = [d["handover"] for d in docs if d.get("handover")]
+            if with_handover and all([p["m"] for p in h] == [p["m"] for p in with_handover[0]] for h in with_handover):
+                c.handover[env][kind] = ([p["m"] for p in with_handover[0]],
+                                         np.mean([[p["success"] for p in h] for h in with_handover], axis=0).tolist())
+            if kind in ("ppo", "ppo-residual"):
                 for s in seeds:
-                    f = agent_dir(out, env, "ppo", s, first) / "eval_curve.jsonl"
+                    f = agent_dir(out, env, kind, s, first) / "eval_curve.jsonl"
                     if f.exists():
-                        c.learning_curves[env][s] = [json.loads(x) for x in f.read_text().splitlines() if x.strip()]
+                        c.learning_curves[env][f"{kind}, seed {s}"] = [json.loads(x) for x in f.read_text().splitlines()
+                                                                       if x.strip()]
     return c
 
 
@@ -118,6 +127,8 @@ def write_figures(cfg: BenchmarkConfig, out: Path, c: Collated) -> list[str]:
         return []
     plots = [str(plot_ratio_distributions(c.ratios, c.success, out / "plots" / "J_ratio_distributions.png")),
              str(plot_success_vs_tolerance(c.curves, out / "plots" / "success_vs_tolerance.png"))]
+    if any(c.handover[e] for e in c.handover):
+        plots.append(str(plot_handover({e: h for e, h in c.handover.items() if h}, out / "plots" / "handover.png")))
     if any(c.learning_curves[e] for e in c.learning_curves):
         plots.append(str(plot_learning_curves({e: lc for e, lc in c.learning_curves.items() if lc},
                                               out / "plots" / "ppo_learning_curves.png")))

@@ -19,8 +19,9 @@ import numpy as np
 
 __all__ = ["env_state", "restore_env_state", "rng_state", "restore_rng_state"]
 
-_SKIP = frozenset({"venv", "class_attributes", "results_writer", "_renderer", "env", "envs"})
-"""Attributes that are the stack itself, class data, or open files."""
+_SKIP = frozenset({"venv", "class_attributes", "results_writer", "_renderer", "env", "envs", "base_agent"})
+"""Attributes that are the stack itself, class data, open files, or an agent acting inside the stack (rebuilt by
+its wrapper from the saved tasks: :class:`training.wrappers.VecResidualAction`)."""
 
 
 def _layers(venv: Any) -> list[Any]:

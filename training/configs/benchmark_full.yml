@@ -5,7 +5,7 @@
 name: full
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
 seeds: [0, 1, 2]
-agents: [bc, dagger, ppo, plan-library]
+agents: [bc, dagger, ppo, plan-library, ppo-residual]
 baselines: [zero, random, open-loop-expert, closed-loop-expert, resolving-expert]
 suite_tasks: null
 workers: 2
@@ -18,6 +18,12 @@ ppo:
   hyperparams: training/configs/ppo.yml
   timesteps: {RRPassiveShoulder-v0: 2000000, RRPassiveElbow-v0: 2000000}
   eval_freq: 200000
+  eval_tasks: 64
+  checkpoint_freq: 500000
+ppo_residual:                # PPO from the plan-library agent of the same seed (training/configs/ppo_residual.yml)
+  timesteps: {RRPassiveShoulder-v0: 1000000, RRPassiveElbow-v0: 1000000}
+  critic_warmup: 100000
+  eval_freq: 100000
   eval_tasks: 64
   checkpoint_freq: 500000
 plan_library: {extra_tasks: 4000}

@@ -4,7 +4,7 @@
 name: quick
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
 seeds: [0]
-agents: [bc, dagger, ppo, plan-library]
+agents: [bc, dagger, ppo, plan-library, ppo-residual]
 baselines: [zero, random, open-loop-expert, closed-loop-expert]
 suite_tasks: null            # all 200 tasks of each held-out suite
 workers: 2
@@ -13,6 +13,12 @@ dataset_episodes: {RRPassiveShoulder-v0: 300, RRPassiveElbow-v0: 120}
 bc: {hidden: [256, 256, 256], epochs: 150, patience: 30, batch_size: 512, lr: 0.001, feature_kind: terminal, mirror: true}
 dagger: {rounds: 3, episodes_per_round: 150, beta0: 0.5, beta_decay: 0.5, finetune_epochs: 60, select_tasks: 100,
          oracle: resolving-expert, task_source: dataset}
+ppo_residual:                # PPO from the plan-library agent of the same seed (training/configs/ppo_residual.yml)
+  timesteps: {RRPassiveShoulder-v0: 300000, RRPassiveElbow-v0: 300000}
+  critic_warmup: 100000
+  eval_freq: 50000
+  eval_tasks: 64
+  checkpoint_freq: 100000
 plan_library: {extra_tasks: 1000}
 per_env:
   RRPassiveElbow-v0:
