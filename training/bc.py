@@ -10,7 +10,11 @@ normalised torque; the training split is doubled by the arm's mirror symmetry (`
 are standardised with the training split's mean and standard deviation, stored in the model (buffers of
 :class:`MLPPolicy`), so a saved agent is self-contained.  Episodes (not steps) are split into training and
 validation sets (``val_fraction``); training stops when the validation loss has not improved for ``patience``
-epochs and the best epoch's weights are kept.
+epochs and the best epoch's weights are kept.  With ``select_tasks = n`` the weights are chosen by what matters
+instead of the loss: every ``select_every`` epochs (and at the best-loss epoch) the policy is rolled out on ``n``
+validation tasks of the env's sampler (:func:`validation_tasks`: neither training nor held-out tasks) and the
+weights with the highest success, then the lowest median final error, are kept (a loss a little lower can lose
+the last step's precision).
 
 The agent acts for the env of its demonstrations (a dataset's recorded env spec: ``max_torque``, N); a dataset of
 the other passive joint than ``env_id`` is refused.
@@ -47,6 +51,8 @@ from training.common.registry import read_agent_json  # noqa: E402
 from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.deprecation import deprecated_module_getattr  # noqa: E402
 from training.common.observation import TIME_LEFT_FRACTION, steps_left  # noqa: E402
+from training.common.rollout import rollout  # noqa: E402
+from rr_env import TaskSampler  # noqa: E402
 from training.common.spec import EnvSpec, env_spec  # noqa: E402
 from training.datasets.reader import load_demonstrations, load_references  # noqa: E402
 from training.experts import expert_demonstrations  # noqa: E402
@@ -54,7 +60,7 @@ from training.features import FeatureSet, features, mirror_observations  # noqa:
 from training.suites import check_training_seed  # noqa: E402
 
 __all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "Demonstrations", "fit_bc", "train_bc", "step_weights",
-           "BCCommand", "bc_settings", "finished_agent"]
+           "BCCommand", "bc_settings", "settings_of", "config_dict", "finished_agent", "validation_tasks", "rollout_score", "SELECT_SEED_BASE"]
 
 
 @dataclass
@@ -92,6 +98,11 @@ class BCConfig:
     mirror: bool = True
     """Add the reflection of every training step (:func:`training.features.mirror_observations`: optimal for the
     reflected task); the validation episodes stay as they are."""
+    select_tasks: int = 0
+    """Choose the weights by rollout success on this many validation tasks (module docstring; 0: by the
+    validation loss)."""
+    select_every: int = 10
+    """Epochs between the rollouts of ``select_tasks``."""
 
     def __post_init__(self) -> None:
         self.hidden = tuple(int(h) for h in self.hidden)
@@ -104,9 +115,30 @@ class BCConfig:
             raise ValueError(f"BCConfig.final_steps must be >= 1, got {self.final_steps!r}")
         if not 0.0 < self.val_fraction < 1.0:
             raise ValueError(f"BCConfig.val_fraction must be in (0, 1), got {self.val_fraction!r}")
-        for k in ("epochs", "batch_size", "patience"):
+        for k in ("epochs", "batch_size", "patience", "select_every"):
             if int(getattr(self, k)) < 1:
                 raise ValueError(f"BCConfig.{k} must be a positive integer, got {getattr(self, k)!r}")
+        if isinstance(self.select_tasks, bool) or int(self.select_tasks) < 0:
+            raise ValueError(f"BCConfig.select_tasks must be an integer >= 0, got {self.select_tasks!r}")
+
+
+SELECT_SEED_BASE = 5_000_000
+"""Validation tasks of ``select_tasks`` (BC's and DAgger's) are ``TaskSampler.sample_many(n, seed=SELECT_SEED_BASE +
+seed)``: a stream apart from the datasets' (small seeds) and the held-out suites' (:data:`training.suites.RESERVED_SEEDS`)."""
+
+
+def validation_tasks(spec, n: int, seed: int) -> list:
+    """The ``n`` model-selection tasks of ``select_tasks`` for an agent of ``spec`` and ``seed``."""
+    sampler = TaskSampler(spec.passive) if spec.N is None else TaskSampler(spec.passive, N=spec.N)
+    return list(sampler.sample_many(n, seed=SELECT_SEED_BASE + int(seed)))
+
+
+def rollout_score(agent: Agent, env_id: str, tasks: Sequence) -> tuple[float, float]:
+    """``(success rate, median final error in tolerances)`` of ``agent`` on ``tasks`` (one episode each)."""
+    agent.reset(list(tasks))
+    run = rollout(env_id, tasks, lambda o: agent.predict(o, deterministic=True)[0])
+    scaled = [e.scaled_error(run.config.tolerances) for e in run.ends]
+    return float(np.mean([e.success for e in run.ends])), float(np.median(scaled))
 
 
 _ACT = {"silu": "SiLU", "tanh": "Tanh", "relu": "ReLU"}
@@ -277,6 +309,19 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
     ynorm = lambda y: (y - net.y_mean) / net.y_std  # noqa: E731
     best, best_state, bad = math.inf, None, 0
     hist: dict[str, list] = {"train_loss": [], "val_loss": []}
+    sel_tasks = validation_tasks(spec, int(cfg.select_tasks), cfg.seed) if cfg.select_tasks else []
+    chosen = None  # (key, epoch, state) of the best rollout
+
+    def consider(epoch: int, state: dict) -> None:
+        nonlocal chosen
+        probe = MLPAgent(spec, net, cfg.feature_kind, hidden, activation, kind, {})
+        saved = {k: v.clone() for k, v in net.state_dict().items()}
+        net.load_state_dict(state)
+        succ, err = rollout_score(probe, spec.env_id, sel_tasks)
+        net.load_state_dict(saved)
+        hist.setdefault("selection", []).append({"epoch": epoch, "success": succ, "median_error": err})
+        if chosen is None or (succ, -err) > chosen[0]:
+            chosen = ((succ, -err), epoch, state)
     t0 = time.perf_counter()
     n = len(Xt)
     g = torch.Generator().manual_seed(cfg.seed)
@@ -302,10 +347,17 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
         if vl < best - 1e-12:
             best, bad = vl, 0
             best_state = {k: v.clone() for k, v in net.state_dict().items()}
+            best_epoch = epoch
         else:
             bad += 1
-            if bad >= cfg.patience:
-                break
+        if sel_tasks and (epoch + 1) % cfg.select_every == 0:
+            consider(epoch, {k: v.clone() for k, v in net.state_dict().items()})
+        if bad >= cfg.patience:
+            break
+    if sel_tasks:
+        consider(best_epoch, best_state)  # the best loss competes too
+        best_state = chosen[2]
+        hist["selected_epoch"] = chosen[1]
     net.load_state_dict(best_state)
     net.eval()
     hist.update({"best_val_loss": best, "epochs_run": len(hist["val_loss"]), "seconds": time.perf_counter() - t0,
@@ -316,7 +368,23 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
 
 def bc_settings(cfg: BCConfig, demos: Demonstrations) -> dict:
     """What a BC agent depends on (its ``config_hash``): the settings and the demonstrations' identity."""
-    return {"bc": asdict(cfg), "data": {k: demos.source.get(k) for k in ("minari", "episodes", "dataset_hash")}}
+    return settings_of(cfg, {k: demos.source.get(k) for k in ("minari", "episodes", "dataset_hash")})
+
+
+def config_dict(cfg: BCConfig) -> dict:
+    """``cfg`` as the hashes see it: without the rollout selection when it is off (the hash of the agents made
+    before it existed)."""
+    d = asdict(cfg)
+    if not d["select_tasks"]:
+        d.pop("select_tasks")
+        d.pop("select_every")
+    return d
+
+
+def settings_of(cfg: BCConfig, data: dict) -> dict:
+    """The settings a BC agent's ``config_hash`` is taken of, from the data's identity (:func:`bc_settings`; the
+    benchmark computes it before the data is loaded)."""
+    return {"bc": config_dict(cfg), "data": data}
 
 
 def train_bc(demos: Demonstrations, cfg: BCConfig, out: str | Path | None = None,

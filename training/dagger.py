@@ -42,7 +42,8 @@ import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from rr_env import TaskSampler  # noqa: E402
-from training.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, MLPAgent, agent_spec, bc_settings,  # noqa: E402
+from training.bc import (SELECT_SEED_BASE, BC_ALIASES, RESUME_EPILOG, BCConfig, MLPAgent, agent_spec,  # noqa: E402
+                         bc_settings, config_dict, rollout_score, validation_tasks,
                          finished_agent, fit_bc)
 from training.common.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.io import OutputLock  # noqa: E402
@@ -51,7 +52,7 @@ from training.common.registry import read_agent_json  # noqa: E402
 from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.references import OptimalReference, optimal_references  # noqa: E402
 from training.common.registry import make_agent  # noqa: E402
-from training.common.rollout import collect, rollout  # noqa: E402
+from training.common.rollout import collect  # noqa: E402
 from training.datasets.reader import load_demonstrations, load_references  # noqa: E402
 from training.suites import check_training_seed  # noqa: E402
 
@@ -117,25 +118,6 @@ class DAggerConfig:
             raise ValueError(f"DAggerConfig.select_tasks must be an integer >= 0, got {self.select_tasks!r}")
 
 
-SELECT_SEED_BASE = 5_000_000
-"""Validation tasks of :attr:`DAggerConfig.select_tasks` are ``TaskSampler.sample_many(n, seed=SELECT_SEED_BASE +
-seed)``: a stream apart from the datasets' (small seeds) and the held-out suites' (:data:`training.suites.RESERVED_SEEDS`)."""
-
-
-def validation_tasks(spec, n: int, seed: int) -> list:
-    """The ``n`` model-selection tasks of :attr:`DAggerConfig.select_tasks` for an agent of ``spec`` and ``seed``."""
-    sampler = TaskSampler(spec.passive) if spec.N is None else TaskSampler(spec.passive, N=spec.N)
-    return list(sampler.sample_many(n, seed=SELECT_SEED_BASE + int(seed)))
-
-
-def rollout_score(agent: MLPAgent, env_id: str, tasks: Sequence) -> tuple[float, float]:
-    """``(success rate, median final error in tolerances)`` of ``agent`` on ``tasks`` (one episode each)."""
-    agent.reset(list(tasks))
-    run = rollout(env_id, tasks, lambda o: agent.predict(o, deterministic=True)[0])
-    scaled = [e.scaled_error(run.config.tolerances) for e in run.ends]
-    return float(np.mean([e.success for e in run.ends])), float(np.median(scaled))
-
-
 def beta_schedule(cfg: DAggerConfig) -> list[float]:
     """The expert probability of rounds 1..rounds."""
     return [cfg.beta0 * cfg.beta_decay ** (r - 1) for r in range(1, cfg.rounds + 1)]
@@ -191,7 +173,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     oracle = make_agent(cfg.oracle, spec.with_N(None))
     rng = np.random.default_rng([bc.seed, 1])
     data = demos
-    refit = BCConfig(**{**asdict(bc), "epochs": cfg.finetune_epochs}) if cfg.finetune else bc
+    refit = BCConfig(**{**asdict(bc), "epochs": cfg.finetune_epochs, "select_tasks": 0}) if cfg.finetune else bc
     for r, beta in enumerate(tqdm(beta_schedule(cfg), desc="DAgger rounds", disable=not progress), start=1):
         if cfg.task_source == "dataset":
             k = min(cfg.episodes_per_round, len(references))
@@ -242,6 +224,7 @@ def settings_of(cfg: DAggerConfig, initial_hash: str | None, data: dict) -> dict
     """The settings a DAgger agent's ``config_hash`` is taken of, from the initial agent's hash and the data's
     identity (:func:`dagger_settings`; the benchmark computes it before the initial agent exists)."""
     d = asdict(cfg)
+    d["bc"] = config_dict(cfg.bc)
     d.pop("initial")
     if not d["select_tasks"]:
         d.pop("select_tasks")  # off: the hash of the agents made before the option existed

@@ -10,8 +10,8 @@ import numpy as np
 
 from rr_env.rendering import forward_kinematics
 
-__all__ = ["plot_ratio_distributions", "plot_success_vs_tolerance", "plot_handover", "plot_learning_curves",
-           "plot_example"]
+__all__ = ["plot_ratio_distributions", "plot_ratio_cdf", "plot_success_vs_tolerance", "plot_handover",
+           "plot_learning_curves", "plot_example"]
 
 _COLORS = {"zero": "0.6", "random": "0.4", "open-loop-expert": "k", "closed-loop-expert": "tab:green",
            "resolving-expert": "tab:olive",
@@ -68,6 +68,38 @@ def plot_ratio_distributions(ratios: dict[str, dict[str, list[float]]], success:
         ax.set_ylabel("J / J* (successful tasks)")
         ax.set_title(env, fontsize=9)
         ax.grid(True, axis="y", lw=0.3)
+    return _save(fig, path)
+
+
+def plot_ratio_cdf(ratios: dict[str, dict[str, list[float]]], n_tasks: dict[str, dict[str, int]],
+                   path: Path | str) -> Path:
+    """The distribution of J/J* over all tasks per env and agent: the fraction of tasks (seeds pooled) solved at
+    J/J* <= x.  A failed task never counts, so each curve ends at the agent's success rate."""
+    envs = list(ratios)
+    fig, axes = _fig(len(envs), w=6.2)
+    for ax, env in zip(axes, envs):
+        hi = 1.1
+        for a, r in ratios[env].items():
+            n = n_tasks[env].get(a, 0)
+            v = np.sort(np.asarray(r, dtype=float))
+            if not n or not v.size:
+                continue
+            hi = max(hi, float(np.quantile(v, 0.95)))
+            x = np.concatenate([[v[0]], v])
+            y = np.concatenate([[0.0], np.arange(1, v.size + 1) / n])
+            ax.step(x, y, where="post", label=a, color=_COLORS.get(a), lw=1.4)
+        ax.set_xscale("log")
+        ax.set_xlim(0.98, min(hi * 1.1, 20.0))
+        from matplotlib.ticker import FuncFormatter, NullFormatter
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.axvline(1.0, color="0.5", lw=0.8, ls="--")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel("J / J* (energy over the optimal energy)")
+        ax.set_ylabel("fraction of tasks solved at J/J* <= x")
+        ax.set_title(env, fontsize=9)
+        ax.grid(True, lw=0.3)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside the curves
     return _save(fig, path)
 
 

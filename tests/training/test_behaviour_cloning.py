@@ -55,3 +55,25 @@ def test_bc_mirror_doubles_the_training_split(shoulder_references):
     assert mirrored["train_steps"] == 2 * plain["train_steps"] and mirrored["val_steps"] == plain["val_steps"]
     with pytest.raises(ValueError, match="shape"):
         mirror_observations(demos.obs[0], demos.actions[:1])
+
+
+def test_bc_keeps_the_weights_that_roll_out_best(tmp_path, shoulder_references):
+    """select_tasks: the weights every select_every epochs and the best-loss ones are rolled out on validation
+    tasks; the saved agent is the first with the highest (success, -median error), and turning it off leaves the
+    config hash of the agents made before the option existed."""
+    from training.bc import bc_settings, rollout_score, validation_tasks
+    from training.common.provenance import settings_hash
+
+    demos = expert_demonstrations(ENV, shoulder_references)
+    cfg = BCConfig(env_id=ENV, hidden=(32, 32), epochs=6, patience=50, select_tasks=4, select_every=2)
+    agent, hist = train_bc(demos, cfg, tmp_path / "bc")
+    sel = hist["selection"]
+    assert [s["epoch"] for s in sel[:-1]] == [1, 3, 5]  # and the best-loss epoch last
+    best = max(range(len(sel)), key=lambda i: ((sel[i]["success"], -sel[i]["median_error"]), -i))
+    assert hist["selected_epoch"] == sel[best]["epoch"]
+    tasks = validation_tasks(agent.spec, 4, 0)
+    loaded = load_agent(tmp_path / "bc", env_id=ENV)
+    assert rollout_score(loaded, ENV, tasks) == (sel[best]["success"], sel[best]["median_error"])
+    off = BCConfig(env_id=ENV, hidden=(32, 32), epochs=6, patience=50)
+    legacy = {k: v for k, v in bc_settings(off, demos)["bc"].items()}
+    assert "select_tasks" not in legacy and settings_hash(bc_settings(off, demos)) != settings_hash(bc_settings(cfg, demos))

@@ -84,7 +84,8 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     assert agents["ppo"]["budget"]["samples_per_seed"] == [512]
     table = (out / "table.md").read_text()
     assert table.count("\n") == 2 + 9 and "open-loop-expert" in table
-    for name in ("J_ratio_distributions.png", "success_vs_tolerance.png", "ppo_learning_curves.png"):
+    for name in ("J_ratio_distributions.png", "J_ratio_cdf.png", "success_vs_tolerance.png", "handover.png",
+                 "ppo_learning_curves.png"):
         assert (out / "plots" / name).stat().st_size > 0
     assert agents["ppo-residual"]["budget"]["samples_per_seed"] == [512]
     for kind in ("bc", "dagger", "ppo", "plan-library", "ppo-residual"):  # where load_agent reads them

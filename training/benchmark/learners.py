@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from training.bc import BCConfig, train_bc
+from training.bc import BCConfig, settings_of as bc_settings_of, train_bc
 from training.common.agent import Agent
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent, read_agent_json
@@ -150,7 +150,7 @@ def _data(inputs: LearnerInputs) -> dict:
 
 
 def _bc_hash(inputs: LearnerInputs) -> str:
-    return settings_hash({"bc": dataclasses.asdict(_bc_config(inputs)), "data": _data(inputs)})
+    return settings_hash(bc_settings_of(_bc_config(inputs), _data(inputs)))
 
 
 def _dagger_config(inputs: LearnerInputs) -> DAggerConfig:

@@ -6,7 +6,7 @@
 | :func:`summarise` | one row: success rates with intervals, J/J* statistics, final errors, training budget |
 | :func:`collate` | the rows of every env and agent from ``OUT/eval/``, and the series the figures draw |
 | :func:`render_table` | the Markdown table of the rows |
-| :func:`write_figures` | ``OUT/plots/``: J/J* distributions, success against tolerance, handover curves, PPO learning curves, examples |
+| :func:`write_figures` | ``OUT/plots/``: J/J* distributions (box plots and CDFs), success against tolerance, handover curves, PPO learning curves, examples |
 
 :func:`summarise` and :func:`render_table` are :mod:`training.score`'s (one's own agent's row is made the same
 way), :func:`bootstrap_ci` :mod:`training.common.stats`'s.  Provenance (versions, git commit) comes from
@@ -30,8 +30,8 @@ from training.common.spec import passive_of
 from training.common.stats import bootstrap_ci
 from training.evaluate import evaluate
 from training.score import render_table, summarise
-from training.plots import (plot_example, plot_handover, plot_learning_curves, plot_ratio_distributions,
-                            plot_success_vs_tolerance)
+from training.plots import (plot_example, plot_handover, plot_learning_curves, plot_ratio_cdf,
+                            plot_ratio_distributions, plot_success_vs_tolerance)
 from training.suites import default_suite, load_suite
 
 __all__ = ["bootstrap_ci", "summarise", "Collated", "collate", "render_table", "write_figures"]
@@ -46,6 +46,8 @@ class Collated:
     """J/J* of the successful tasks."""
     success: dict = field(default_factory=dict)
     """Mean success rate."""
+    n_tasks: dict = field(default_factory=dict)
+    """Tasks evaluated (seeds pooled): the denominator of the J/J* distribution."""
     curves: dict = field(default_factory=dict)
     """Success against tolerance multiple: ``(multiples, success)``."""
     learning_curves: dict = field(default_factory=dict)
@@ -61,6 +63,7 @@ def collate(cfg: BenchmarkConfig, out: Path) -> Collated:
     first = cfg.first_seed
     for env in cfg.envs:
         c.ratios[env], c.success[env], c.curves[env], c.learning_curves[env], c.handover[env] = {}, {}, {}, {}, {}
+        c.n_tasks[env] = {}
         external = {name: [None] if len(srcs) == 1 else list(range(len(srcs)))
                     for name, srcs in external_agents(cfg, env).items()}
         for kind in list(cfg.baselines) + list(cfg.agents) + list(external):
@@ -74,6 +77,7 @@ def collate(cfg: BenchmarkConfig, out: Path) -> Collated:
             c.rows.append(row)
             c.ratios[env][kind] = [t["J_ratio"] for d in docs for t in d["tasks"] if t["success"] and t["J_ratio"]]
             c.success[env][kind] = row["success_rate"]["mean"]
+            c.n_tasks[env][kind] = sum(len(d["tasks"]) for d in docs)
             curve = np.mean([d["aggregate"]["success_vs_tolerance"]["success"] for d in docs], axis=0)
             c.curves[env][kind] = (docs[0]["aggregate"]["success_vs_tolerance"]["multiples"], curve.tolist())
             with_handover = [d["handover"] for d in docs if d.get("handover")]
@@ -126,6 +130,7 @@ def write_figures(cfg: BenchmarkConfig, out: Path, c: Collated) -> list[str]:
     if not c.rows:
         return []
     plots = [str(plot_ratio_distributions(c.ratios, c.success, out / "plots" / "J_ratio_distributions.png")),
+             str(plot_ratio_cdf(c.ratios, c.n_tasks, out / "plots" / "J_ratio_cdf.png")),
              str(plot_success_vs_tolerance(c.curves, out / "plots" / "success_vs_tolerance.png"))]
     if any(c.handover[e] for e in c.handover):
         plots.append(str(plot_handover({e: h for e, h in c.handover.items() if h}, out / "plots" / "handover.png")))

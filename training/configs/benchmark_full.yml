@@ -1,6 +1,8 @@
 # Full benchmark (the README's table): 3 seeds per learned agent, 2000 / 1000 demonstrations, BC on the "terminal"
-# features with mirrored data, DAgger with the re-solving oracle (3 rounds of 250 episodes, started from the BC agent
-# of the same seed), PPO 2 M steps per env and seed.  About 80 minutes on 2 cores.
+# features with mirrored data and weights chosen by validation rollouts, DAgger with the re-solving oracle (3 rounds
+# of 250 episodes, started from the BC agent of the same seed, the round chosen by validation rollouts), PPO 2 M
+# steps per env and seed, the plan library (4000 / 8000 continued tasks), residual PPO 1 M steps on it, and the
+# handover curve of every learned agent.  About 3 hours on 2 cores (docs/benchmark.md).
 # python -m training.benchmark --config full --out out/benchmark-full [--ray-address auto]
 name: full
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
@@ -11,9 +13,10 @@ suite_tasks: null
 workers: 2
 dataset_seed: 0
 dataset_episodes: {RRPassiveShoulder-v0: 2000, RRPassiveElbow-v0: 1000}
-bc: {hidden: [256, 256, 256], epochs: 300, patience: 30, batch_size: 512, lr: 0.001, feature_kind: terminal, mirror: true}
+bc: {hidden: [256, 256, 256], epochs: 300, patience: 30, batch_size: 512, lr: 0.001, feature_kind: terminal, mirror: true,
+     select_tasks: 100}       # weights chosen by rollout success on 100 validation tasks (every 10 epochs)
 dagger: {rounds: 3, episodes_per_round: 250, beta0: 0.5, beta_decay: 0.6, finetune_epochs: 25,
-         oracle: resolving-expert, task_source: dataset}
+         oracle: resolving-expert, task_source: dataset, select_tasks: 100}
 ppo:
   hyperparams: training/configs/ppo.yml
   timesteps: {RRPassiveShoulder-v0: 2000000, RRPassiveElbow-v0: 2000000}

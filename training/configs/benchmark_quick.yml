@@ -1,5 +1,6 @@
 # Quick benchmark (make run): one seed, small datasets and budgets; the held-out suites in full (200 tasks each).
-# The plan library adds 1000 / 3000 tasks solved by continuation to the 300 / 120 demonstrations.
+# The plan library adds 1000 / 3000 tasks solved by continuation to the 300 / 120 demonstrations; residual PPO
+# (300 000 steps) corrects it; every learned agent also gets its handover curve.
 # python -m training.benchmark --config quick --out out/benchmark
 name: quick
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
@@ -10,7 +11,8 @@ suite_tasks: null            # all 200 tasks of each held-out suite
 workers: 2
 dataset_seed: 0
 dataset_episodes: {RRPassiveShoulder-v0: 300, RRPassiveElbow-v0: 120}
-bc: {hidden: [256, 256, 256], epochs: 150, patience: 30, batch_size: 512, lr: 0.001, feature_kind: terminal, mirror: true}
+bc: {hidden: [256, 256, 256], epochs: 150, patience: 30, batch_size: 512, lr: 0.001, feature_kind: terminal, mirror: true,
+     select_tasks: 100}
 dagger: {rounds: 3, episodes_per_round: 150, beta0: 0.5, beta_decay: 0.5, finetune_epochs: 60, select_tasks: 100,
          oracle: resolving-expert, task_source: dataset}
 ppo_residual:                # PPO from the plan-library agent of the same seed (training/configs/ppo_residual.yml)
