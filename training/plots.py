@@ -38,6 +38,16 @@ def _plain_log_axis(ax, values: Sequence[float]) -> None:
     ax.yaxis.set_minor_formatter(NullFormatter())
 
 
+def _finish_rate_axes(ax, env: str, xlabel: str, ylabel: str) -> None:
+    """A success-rate panel: y in [0, 1], labels, the env as title, a grid and the legend beside the curves."""
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(env, fontsize=9)
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # off the curves
+
+
 def _save(fig, path: Path | str) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
@@ -75,6 +85,8 @@ def plot_ratio_cdf(ratios: dict[str, dict[str, list[float]]], n_tasks: dict[str,
                    path: Path | str) -> Path:
     """The distribution of J/J* over all tasks per env and agent: the fraction of tasks (seeds pooled) solved at
     J/J* <= x.  A failed task never counts, so each curve ends at the agent's success rate."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
     envs = list(ratios)
     fig, axes = _fig(len(envs), w=6.2)
     for ax, env in zip(axes, envs):
@@ -84,22 +96,17 @@ def plot_ratio_cdf(ratios: dict[str, dict[str, list[float]]], n_tasks: dict[str,
             v = np.sort(np.asarray(r, dtype=float))
             if not n or not v.size:
                 continue
-            hi = max(hi, float(np.quantile(v, 0.95)))
+            hi = max(hi, float(v[-1]))
             x = np.concatenate([[v[0]], v])
             y = np.concatenate([[0.0], np.arange(1, v.size + 1) / n])
             ax.step(x, y, where="post", label=a, color=_COLORS.get(a), lw=1.4)
         ax.set_xscale("log")
-        ax.set_xlim(0.98, min(hi * 1.1, 20.0))
-        from matplotlib.ticker import FuncFormatter, NullFormatter
+        ax.set_xlim(0.98, min(hi * 1.05, 20.0))
+        ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 1.5, 2.0, 3.0, 5.0)))
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.axvline(1.0, color="0.5", lw=0.8, ls="--")
-        ax.set_ylim(-0.02, 1.02)
-        ax.set_xlabel("J / J* (energy over the optimal energy)")
-        ax.set_ylabel("fraction of tasks solved at J/J* <= x")
-        ax.set_title(env, fontsize=9)
-        ax.grid(True, lw=0.3)
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside the curves
+        _finish_rate_axes(ax, env, "J / J* (energy over the optimal energy)", "fraction of tasks solved at J/J* <= x")
     return _save(fig, path)
 
 
@@ -117,12 +124,7 @@ def plot_success_vs_tolerance(curves: dict[str, dict[str, tuple[Sequence[float],
                     zorder=3 if top else 2)
         ax.axvline(1.0, color="0.5", lw=0.8, ls=":")
         ax.set_xscale("log")
-        ax.set_ylim(-0.02, 1.02)
-        ax.set_xlabel("tolerance / env tolerance")
-        ax.set_ylabel("success rate")
-        ax.set_title(env, fontsize=9)
-        ax.grid(True, lw=0.3)
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside the curves
+        _finish_rate_axes(ax, env, "tolerance / env tolerance", "success rate")
     return _save(fig, path)
 
 
@@ -139,12 +141,8 @@ def plot_handover(curves: dict[str, dict[str, tuple[Sequence[int], Sequence[floa
         ax.set_xscale("symlog", linthresh=1.0)
         ax.set_xticks(sorted(ms))
         ax.set_xticklabels([str(v) for v in sorted(ms)])
-        ax.set_ylim(-0.02, 1.02)
-        ax.set_xlabel("final steps handed to the re-solving expert [of N = 64]")
-        ax.set_ylabel("success rate (held-out, env tolerance)")
-        ax.set_title(env, fontsize=9)
-        ax.grid(True, lw=0.3)
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside the curves
+        _finish_rate_axes(ax, env, "final steps handed to the re-solving expert [of N = 64]",
+                          "success rate (held-out, env tolerance)")
     return _save(fig, path)
 
 

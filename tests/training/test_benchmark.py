@@ -172,3 +172,22 @@ def test_a_dagger_field_added_later_leaves_the_hash_of_agents_made_before_it(tmp
 
     assert _dagger_hash(inputs({})) == _dagger_hash(inputs({"select_tasks": 0}))
     assert _dagger_hash(inputs({"select_tasks": 100})) != _dagger_hash(inputs({}))
+
+
+def test_an_agent_of_another_job_of_other_settings_is_replaced_not_used(tmp_path):
+    """DAgger's BC start (and residual PPO's base) on disk with another config_hash is built again and swapped in;
+    with the right hash it is used as it is."""
+    from training.benchmark.learners import _agent_of_another_job
+
+    target = tmp_path / "bc"
+    target.mkdir()
+    (target / "agent.json").write_text(json.dumps({"kind": "bc", "config_hash": "old"}))
+
+    def build(d):
+        d.mkdir()
+        (d / "agent.json").write_text(json.dumps({"kind": "bc", "config_hash": "new"}))
+
+    assert _agent_of_another_job(target, "new", build, "test") == target
+    assert json.loads((target / "agent.json").read_text())["config_hash"] == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bc"]  # no stale or temporary copy left
+    assert _agent_of_another_job(target, "new", lambda d: pytest.fail("built again"), "test") == target

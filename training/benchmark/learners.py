@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from training.bc import BCConfig, settings_of as bc_settings_of, train_bc
+from training.bc import BCConfig, bc_settings, settings_of as bc_settings_of, train_bc
 from training.common.agent import Agent
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent, read_agent_json
@@ -184,20 +184,32 @@ def _train_bc(s: BCSettings, agent_dir: Path) -> Trained:
                            "epochs_run": hist["epochs_run"]})
 
 
-def _initial_bc(bc_dir: Path, demos, bc_cfg: BCConfig) -> str:
-    """DAgger's round 0 is the BC agent of the same seed: the BC job's if it has finished, else fitted here and
-    put where the BC job finds it (written to a temporary directory and renamed, so that a BC job running at
+def _agent_of_another_job(target: Path, config_hash: str, build: Callable[[Path], Any], who: str) -> Path:
+    """The agent another job makes in ``target`` (DAgger's BC start, residual PPO's base): ``target`` if it holds
+    the finished agent of ``config_hash``; else built here and put where that job finds it (written to a
+    temporary directory and renamed, a stale agent of other settings moved aside first, so that a job running at
     the same time never reads a partial agent; if the rename loses the race, this job's copy is used)."""
-    if (bc_dir / "agent.json").exists():
-        return str(bc_dir)
-    tmp = bc_dir.with_name(f".{bc_dir.name}.dagger-{os.getpid()}")
+    if _finished_saved(target, config_hash, None):
+        return target
+    tmp = target.with_name(f".{target.name}.{who}-{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
-    train_bc(demos, bc_cfg, tmp)
+    build(tmp)
+    stale = target.with_name(f".{target.name}.stale-{os.getpid()}")
     try:
-        os.rename(tmp, bc_dir)
+        if target.exists() and not _finished_saved(target, config_hash, None):
+            os.rename(target, stale)
+        os.rename(tmp, target)
     except OSError:
-        return str(tmp)
-    return str(bc_dir)
+        return tmp
+    finally:
+        shutil.rmtree(stale, ignore_errors=True)
+    return target
+
+
+def _initial_bc(bc_dir: Path, demos, bc_cfg: BCConfig) -> str:
+    """DAgger's round 0: the BC agent of the same seed and settings (:func:`_agent_of_another_job`)."""
+    want = settings_hash(bc_settings(bc_cfg, demos))
+    return str(_agent_of_another_job(bc_dir, want, lambda d: train_bc(demos, bc_cfg, d), "dagger"))
 
 
 def _train_dagger(s: DAggerSettings, agent_dir: Path) -> Trained:
@@ -300,16 +312,9 @@ def _residual_hash(inputs: LearnerInputs) -> str:
 
 
 def _train_residual(s: ResidualPPOSettings, agent_dir: Path) -> Trained:
-    base_dir = Path(s.config.base_agent)
-    if not _finished_saved(base_dir, s.config.base_agent_hash, s.base):
-        # the plan-library job has not finished (it is scheduled first): build the base here, as DAgger its BC
-        tmp = base_dir.with_name(f".{base_dir.name}.residual-{os.getpid()}")
-        shutil.rmtree(tmp, ignore_errors=True)
-        _train_plan_library(s.base, tmp)
-        try:
-            os.rename(tmp, base_dir)
-        except OSError:
-            base_dir = tmp
+    # the plan-library job is scheduled first; if it has not finished, the base is built here (as DAgger its BC)
+    base_dir = _agent_of_another_job(Path(s.config.base_agent), s.config.base_agent_hash,
+                                     lambda d: _train_plan_library(s.base, d), "residual")
     res = train_ppo(dataclasses.replace(s.config, base_agent=str(base_dir)))
     return Trained(res.agent, {"samples": res.timesteps, "wall_s": round(res.wall_s, 1)})
 
