@@ -257,3 +257,14 @@ def test_help_is_plain_text_with_a_help_line_for_every_flag(main, argv, capsys):
             same_line = re.search(r"\S {2,}\S", line.strip())
             next_line = i + 1 < len(lines) and re.match(r"^ {20,}\S", lines[i + 1])
             assert same_line or next_line, f"{m.group(1)} has no help"
+
+
+def test_a_nested_field_named_like_an_enclosing_one_gets_its_path_as_a_prefix():
+    """DAgger's --select-tasks (its rounds) and --bc-select-tasks (BC's epochs) are two flags, not a conflict."""
+    from training.common.cli import parse
+
+    cmd = parse(dagger.DAggerCommand, ["--dataset", "d", "--out", "o", "--select-tasks", "5", "--bc-select-tasks", "7",
+                                       "--select-every", "3"], prog="x")
+    assert (cmd.dagger.select_tasks, cmd.dagger.bc.select_tasks, cmd.dagger.bc.select_every) == (5, 7, 3)
+    b = parse(bc.BCCommand, ["--dataset", "d", "--out", "o", "--select-tasks", "4"], prog="x")
+    assert b.bc.select_tasks == 4  # no enclosing field of that name: the plain flag

@@ -222,11 +222,14 @@ def _default_text(value: Any) -> str:
 
 
 def add_dataclass(parser: argparse.ArgumentParser, cls: type, *, aliases: Mapping[str, Sequence[str]] | None = None,
-                  skip: Sequence[str] = (), defaults: Mapping[str, Any] | None = None, _prefix: str = "") -> Binder:
+                  skip: Sequence[str] = (), defaults: Mapping[str, Any] | None = None, _prefix: str = "",
+                  _taken: frozenset[str] = frozenset()) -> Binder:
     """Add one flag per field of the dataclass ``cls`` (module docstring) to ``parser``; returns its :class:`Binder`.
 
     ``aliases``: extra flags per field name (nested fields by their own name); ``skip``: fields left at their
-    defaults; ``defaults``: other defaults than the dataclass's (per field name).
+    defaults; ``defaults``: other defaults than the dataclass's (per field name).  A nested field named like a
+    field of an enclosing dataclass gets the nested field's path as a prefix (``DAggerConfig.bc.select_tasks`` is
+    ``--bc-select-tasks`` beside ``DAggerConfig.select_tasks``'s ``--select-tasks``).
     """
     aliases = dict(aliases or {})
     defaults = dict(defaults or {})
@@ -234,13 +237,14 @@ def add_dataclass(parser: argparse.ArgumentParser, cls: type, *, aliases: Mappin
     docs = field_docs(cls)
     dests: dict[str, str | Binder] = {}
     converters: dict[str, Callable[[Any], Any]] = {}
+    own = frozenset(f.name for f in dataclasses.fields(cls) if not dataclasses.is_dataclass(_strip_optional(hints[f.name])))
     for f in dataclasses.fields(cls):
         if f.name in skip or not f.init:
             continue
         tp = _strip_optional(hints[f.name])
         if dataclasses.is_dataclass(tp):
             dests[f.name] = add_dataclass(parser, tp, aliases=aliases, skip=skip, defaults=defaults,
-                                          _prefix=f"{_prefix}{f.name}__")
+                                          _prefix=f"{_prefix}{f.name}__", _taken=_taken | own)
             continue
         has_default = f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
         if f.name in defaults:
@@ -289,7 +293,10 @@ def add_dataclass(parser: argparse.ArgumentParser, cls: type, *, aliases: Mappin
             kwargs["metavar"] = f.name.upper()
             parser.add_argument(kwargs.pop("dest"), **kwargs)
             continue
-        flags = [f"--{f.name.replace('_', '-')}", *aliases.get(f.name, ())]
+        if f.name in _taken:  # an enclosing dataclass's field has this name: the path tells them apart
+            flags = [f"--{_prefix.rstrip('_').split('__')[-1]}-{f.name}".replace("_", "-")]
+        else:
+            flags = [f"--{f.name.replace('_', '-')}", *aliases.get(f.name, ())]
         parser.add_argument(*dict.fromkeys(flags), **kwargs)
     return Binder(cls, dests, converters)
 
