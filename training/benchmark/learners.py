@@ -221,9 +221,13 @@ def _train_dagger(s: DAggerSettings, agent_dir: Path) -> Trained:
                            "wall_s": round(hist["wall_s"], 1), "rounds": hist["rounds"]})
 
 
-def _ppo_hash(inputs: LearnerInputs) -> str:
-    cfg = _ppo_settings(inputs).config
+def _run_hash(cfg: PPOConfig) -> str:
+    """The ``config_hash`` a PPO run of ``cfg`` records (whatever its directory holds now)."""
     return check_run_dir(dataclasses.replace(cfg, out=str(Path(cfg.out) / ".no-run-here")))
+
+
+def _ppo_hash(inputs: LearnerInputs) -> str:
+    return _run_hash(_ppo_settings(inputs).config)
 
 
 def _finished_ppo(agent_dir: Path, config_hash: str, settings: Any) -> bool:
@@ -273,11 +277,16 @@ def _train_ppo(s: PPOSettings, agent_dir: Path) -> Trained:
     return Trained(res.agent, {"samples": res.timesteps, "wall_s": round(res.wall_s, 1)})
 
 
-def _reuse_ppo(agent_dir: Path) -> Trained | None:
+def _reuse_run(agent_dir: Path, load: Callable[[Path], Agent]) -> Trained | None:
+    """A finished PPO run's agent (``load``: :class:`PPOAgent` or :class:`ResidualPPOAgent`) and its budget."""
     if not (agent_dir / "agent.json").exists():
         return None
-    agent = PPOAgent.load(agent_dir)
+    agent = load(agent_dir)
     return Trained(agent, {"samples": agent.meta.get("timesteps"), "wall_s": agent.meta.get("wall_s")})
+
+
+def _reuse_ppo(agent_dir: Path) -> Trained | None:
+    return _reuse_run(agent_dir, PPOAgent.load)
 
 
 def _plan_library_settings(inputs: LearnerInputs) -> PlanLibrarySettings:
@@ -307,8 +316,7 @@ def _residual_settings(inputs: LearnerInputs) -> ResidualPPOSettings:
 
 
 def _residual_hash(inputs: LearnerInputs) -> str:
-    cfg = _residual_settings(inputs).config
-    return check_run_dir(dataclasses.replace(cfg, out=str(Path(cfg.out) / ".no-run-here")))
+    return _run_hash(_residual_settings(inputs).config)
 
 
 def _train_residual(s: ResidualPPOSettings, agent_dir: Path) -> Trained:
@@ -320,10 +328,7 @@ def _train_residual(s: ResidualPPOSettings, agent_dir: Path) -> Trained:
 
 
 def _reuse_residual(agent_dir: Path) -> Trained | None:
-    if not (agent_dir / "agent.json").exists():
-        return None
-    agent = ResidualPPOAgent.load(agent_dir)
-    return Trained(agent, {"samples": agent.meta.get("timesteps"), "wall_s": agent.meta.get("wall_s")})
+    return _reuse_run(agent_dir, ResidualPPOAgent.load)
 
 
 LEARNERS: dict[str, Learner] = {
