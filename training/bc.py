@@ -43,6 +43,7 @@ import torch  # noqa: E402
 from torch import nn  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from rr_env import TaskSampler  # noqa: E402
 from training.common.agent import Agent  # noqa: E402
 from training.common.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text  # noqa: E402
@@ -52,7 +53,6 @@ from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.deprecation import deprecated_module_getattr  # noqa: E402
 from training.common.observation import TIME_LEFT_FRACTION, steps_left  # noqa: E402
 from training.common.rollout import rollout  # noqa: E402
-from rr_env import TaskSampler  # noqa: E402
 from training.common.spec import EnvSpec, env_spec  # noqa: E402
 from training.datasets.reader import load_demonstrations, load_references  # noqa: E402
 from training.experts import expert_demonstrations  # noqa: E402
@@ -60,7 +60,8 @@ from training.features import FeatureSet, features, mirror_observations  # noqa:
 from training.suites import check_training_seed  # noqa: E402
 
 __all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "Demonstrations", "fit_bc", "train_bc", "step_weights",
-           "BCCommand", "bc_settings", "settings_of", "config_dict", "finished_agent", "validation_tasks", "rollout_score", "SELECT_SEED_BASE"]
+           "BCCommand", "bc_settings", "settings_of", "config_dict", "finished_agent", "validation_tasks",
+           "rollout_score", "SELECT_SEED_BASE"]
 
 
 @dataclass
@@ -307,21 +308,18 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.epochs, eta_min=cfg.lr / 20)
     ynorm = lambda y: (y - net.y_mean) / net.y_std  # noqa: E731
-    best, best_state, bad = math.inf, None, 0
+    best, best_state, best_epoch, bad = math.inf, None, 0, 0
     hist: dict[str, list] = {"train_loss": [], "val_loss": []}
     sel_tasks = validation_tasks(spec, int(cfg.select_tasks), cfg.seed) if cfg.select_tasks else []
+    probe = MLPAgent(spec, net, cfg.feature_kind, hidden, activation, kind, {})  # acts with the current weights
     chosen = None  # (key, epoch, state) of the best rollout
 
-    def consider(epoch: int, state: dict) -> None:
+    def consider(epoch: int) -> None:
         nonlocal chosen
-        probe = MLPAgent(spec, net, cfg.feature_kind, hidden, activation, kind, {})
-        saved = {k: v.clone() for k, v in net.state_dict().items()}
-        net.load_state_dict(state)
         succ, err = rollout_score(probe, spec.env_id, sel_tasks)
-        net.load_state_dict(saved)
         hist.setdefault("selection", []).append({"epoch": epoch, "success": succ, "median_error": err})
         if chosen is None or (succ, -err) > chosen[0]:
-            chosen = ((succ, -err), epoch, state)
+            chosen = ((succ, -err), epoch, {k: v.clone() for k, v in net.state_dict().items()})
     t0 = time.perf_counter()
     n = len(Xt)
     g = torch.Generator().manual_seed(cfg.seed)
@@ -351,11 +349,12 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
         else:
             bad += 1
         if sel_tasks and (epoch + 1) % cfg.select_every == 0:
-            consider(epoch, {k: v.clone() for k, v in net.state_dict().items()})
+            consider(epoch)
         if bad >= cfg.patience:
             break
     if sel_tasks:
-        consider(best_epoch, best_state)  # the best loss competes too
+        net.load_state_dict(best_state)
+        consider(best_epoch)  # the best loss competes too
         best_state = chosen[2]
         hist["selected_epoch"] = chosen[1]
     net.load_state_dict(best_state)

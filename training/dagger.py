@@ -42,7 +42,7 @@ import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from rr_env import TaskSampler  # noqa: E402
-from training.bc import (SELECT_SEED_BASE, BC_ALIASES, RESUME_EPILOG, BCConfig, MLPAgent, agent_spec,  # noqa: E402
+from training.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, MLPAgent, agent_spec,  # noqa: E402
                          bc_settings, config_dict, rollout_score, validation_tasks,
                          finished_agent, fit_bc)
 from training.common.cli import check_output_dir, fail, interruptible, parse  # noqa: E402

@@ -83,7 +83,8 @@ from training.common.rollout import collect
 from training.common.spec import EnvSpec, env_spec
 
 __all__ = ["OpenLoopExpertAgent", "ClosedLoopExpertAgent", "ResolvingExpertAgent", "TVLQRController",
-           "TVLQRWeights", "Plan", "MIN_RESOLVE_STEPS", "linearize_midpoint", "tvlqr_gains", "optimum_gains", "terminal_weights", "state_from_obs",
+           "TVLQRWeights", "Plan", "MIN_RESOLVE_STEPS", "linearize_midpoint", "tvlqr_gains", "optimum_gains",
+           "terminal_weights", "state_from_obs",
            "expert_demonstrations", "OpenLoopExpert", "ClosedLoopExpert", "env_settings"]
 
 

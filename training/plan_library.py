@@ -77,7 +77,7 @@ from training.experts import TVLQRWeights, optimum_gains
 from training.suites import check_training_seed
 
 __all__ = ["PlanLibraryConfig", "PlanLibrary", "PlanLibraryAgent", "build_library", "train_plan_library",
-           "solve_by_continuation", "canonical_key", "PlanLibraryCommand", "KIND"]
+           "solve_by_continuation", "task_controls", "canonical_key", "PlanLibraryCommand", "KIND"]
 
 KIND = "plan-library"
 """The ``kind`` of a saved plan-library agent (``agent.json``)."""
@@ -499,8 +499,15 @@ def solve_by_continuation(library: PlanLibrary, task: Task, *, candidates: int =
     why = _family_error(task, library.passive)
     if why is not None:
         raise ValueError(f"task {task.to_dict()} is outside the plan library: {why}")
-    builder = _EntryBuilder(library.passive, library.N, 1e-2, ArmParams() if params is None else params, library.k0)
+    builder = _EntryBuilder(library.passive, library.N, PlanLibraryConfig.fd_step,
+                            ArmParams() if params is None else params, library.k0)  # (no sensitivities here)
     return _continue(library, builder, task, candidates, neighbours)[0]
+
+
+def task_controls(solution: Solution, task: Task) -> np.ndarray:
+    """The torques [N m] of ``task`` from the optimum ``solution`` of its canonical problem (T = 1, e.g. of
+    :func:`solve_by_continuation`): ``u(t / T) / T**2``, the time scaling (module docstring)."""
+    return np.asarray(solution.u, dtype=np.float64) / float(task.T) ** 2
 
 
 def _add_continued(lib: PlanLibrary, builder: _EntryBuilder, task: Task, config: PlanLibraryConfig) -> bool:

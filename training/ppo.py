@@ -76,8 +76,8 @@ from training.sb3 import ObsNorm, SB3Agent, load_sb3_dir  # noqa: E402
 from training.suites import check_training_seed  # noqa: E402
 from training.wrappers import VecResidualAction, wrap_vec_env, wrapper_settings  # noqa: E402
 
-__all__ = ["PPOConfig", "PPOAgent", "ResidualPPOAgent", "RESIDUAL_YAML", "load_hyperparams", "make_train_env", "train_ppo", "PPOResult",
-           "HeldOutEvalCallback", "PPOCommand", "check_run_dir", "latest_checkpoint", "save_checkpoint", "run_settings"]
+__all__ = ["PPOConfig", "PPOAgent", "ResidualPPOAgent", "RESIDUAL_YAML", "RESIDUAL_KIND", "load_hyperparams",
+           "make_train_env", "train_ppo", "PPOResult", "HeldOutEvalCallback", "PPOCommand", "check_run_dir", "latest_checkpoint", "save_checkpoint", "run_settings"]
 
 DEFAULT_YAML = Path(__file__).resolve().parent / "configs" / "ppo.yml"
 RESIDUAL_YAML = Path(__file__).resolve().parent / "configs" / "ppo_residual.yml"
@@ -244,8 +244,8 @@ def run_settings(cfg: PPOConfig, hp: dict) -> dict:
 
 
 def _base_identity(cfg: PPOConfig) -> dict:
-    """The base agent of a residual run as its settings know it: its kind and config_hash (``ValueError`` if it
-    records another hash than ``cfg.base_agent_hash``)."""
+    """The base agent of a residual run as its settings know it: its config_hash (``cfg.base_agent_hash``, else
+    the one its ``agent.json`` records; :func:`_base_agent` refuses a base that records another)."""
     if cfg.base_agent_hash is not None:
         return {"config_hash": cfg.base_agent_hash}
     meta = read_agent_json(Path(cfg.base_agent))
@@ -520,9 +520,9 @@ def _run_agent(residual: PPOAgent, base: Agent | None) -> Agent:
 def _base_agent(cfg: PPOConfig, out: Path) -> Agent:
     """The base agent of a residual run, copied into ``out/base`` (kept if it is already the same agent)."""
     src, dst = Path(cfg.base_agent), out / "base"
-    want = _base_identity(cfg)["config_hash"]
-    if read_agent_json(src).get("config_hash") != want:
-        raise ValueError(f"{src} records config_hash {read_agent_json(src).get('config_hash')!r}, this run needs {want!r}")
+    want, has = _base_identity(cfg)["config_hash"], read_agent_json(src).get("config_hash")
+    if has != want:
+        raise ValueError(f"{src} records config_hash {has!r}, this run needs {want!r}")
     if not (dst / "agent.json").exists() or read_agent_json(dst).get("config_hash") != want:
         with staged_directory(dst) as tmp:
             shutil.copytree(src, tmp, dirs_exist_ok=True, ignore=shutil.ignore_patterns("checkpoints", "tb", "*.partial.*"))
@@ -572,7 +572,7 @@ def main(argv: Iterable[str] | None = None) -> int:
         check_training_seed(cfg.seed)
         hp = load_hyperparams(cfg.hyperparams, bare_env_id(cfg.env_id), cfg.overrides)
         _check_seeds(cfg.seed, int(hp.get("n_envs", 64)))
-        for k in ("eval_freq", "eval_tasks", "checkpoint_freq"):
+        for k in ("eval_freq", "eval_tasks", "checkpoint_freq", "critic_warmup"):
             if getattr(cfg, k) < (1 if k == "eval_tasks" else 0):
                 raise ValueError(f"--{k.replace('_', '-')} must be {'positive' if k == 'eval_tasks' else '>= 0'}, "
                                  f"got {getattr(cfg, k)}")

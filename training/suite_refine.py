@@ -31,8 +31,8 @@ import numpy as np
 
 from rr_env import Task
 from training.common.cli import fail, interruptible, parse
-from training.plan_library import PlanLibrary, solve_by_continuation
-from training.suites import SUITES, Refinement, SuiteName, load_suite, passive_of, refine_suite
+from training.plan_library import PlanLibrary, solve_by_continuation, task_controls
+from training.suites import Refinement, SuiteName, load_suite, passive_of, refine_suite
 
 __all__ = ["refine_with_libraries", "library_identity", "RefineCommand"]
 
@@ -42,13 +42,13 @@ def _library_file(path: Path) -> Path:
     return path / "library.npz" if path.is_dir() else path
 
 
-def library_identity(path: Path | str) -> dict:
-    """What a refinement records of a library: its file, sha256 (first 16 hex digits) and entries."""
+def library_identity(path: Path | str, library: PlanLibrary) -> dict:
+    """What a refinement records of the ``library`` loaded from ``path``: its file, sha256 (first 16 hex digits),
+    entries and the seed of its agent."""
     f = _library_file(Path(path))
-    lib, meta = PlanLibrary.load(f)
     agent = f.parent / "agent.json"
     seed = json.loads(agent.read_text()).get("config", {}).get("seed") if agent.exists() else None
-    return {"file": str(f), "sha256": hashlib.sha256(f.read_bytes()).hexdigest()[:16], "entries": lib.n,
+    return {"file": str(f), "sha256": hashlib.sha256(f.read_bytes()).hexdigest()[:16], "entries": library.n,
             "seed": seed}
 
 
@@ -71,10 +71,11 @@ def refine_with_libraries(suite: str, libraries: Sequence[Path | str], *, candid
             s = solve_by_continuation(lib, task, candidates=candidates, neighbours=neighbours)
             if s is not None and (best is None or s.cost < best.cost):
                 best = s
-        return None if best is None else np.asarray(best.u) / float(task.T) ** 2  # canonical T = 1 -> the task's T
+        return None if best is None else task_controls(best, task)
 
     description = {"by": "training.suite_refine (continuation from plan libraries)", "candidates": candidates,
-                   "neighbours": neighbours, "libraries": [library_identity(p) for p in libraries]}
+                   "neighbours": neighbours,
+                   "libraries": [library_identity(p, lib) for p, lib in zip(libraries, libs)]}
     return refine_suite(suite, solve, description, suite_dir=suite_dir, progress=progress)
 
 
@@ -108,9 +109,7 @@ def main(argv: Iterable[str] | None = None) -> int:
         for p in cmd.library:
             if not _library_file(Path(p)).exists():
                 raise ValueError(f"--library {p}: no plan library there (an agent directory or a library.npz)")
-        if cmd.suite_dir is None and cmd.suite not in SUITES:
-            raise ValueError(f"unknown suite {cmd.suite!r}")
-        load_suite(cmd.suite, suite_dir=cmd.suite_dir)
+        load_suite(cmd.suite, suite_dir=cmd.suite_dir)  # unknown, missing or damaged: refused here
     except ValueError as exc:
         return fail(exc)
     try:

@@ -6,16 +6,17 @@ controls u* of a cold default :func:`expert.solve` on exactly the env's discreti
 
 | suite | env | seed | tasks | version |
 |-------|-----|------|-------|---------|
-| ``elbow-heldout`` | ``RRPassiveElbow-v0`` | 7_000_001 | 200 | 2 |
-| ``shoulder-heldout`` | ``RRPassiveShoulder-v0`` | 7_000_002 | 200 | 2 |
+| ``elbow-heldout`` | ``RRPassiveElbow-v0`` | 7_000_001 | 200 | 3 |
+| ``shoulder-heldout`` | ``RRPassiveShoulder-v0`` | 7_000_002 | 200 | 3 |
 
 Version 3 (:data:`SUITE_VERSION`): J* is the lowest energy of the cold solve and of a *refinement* by continuation
 from plan libraries of the training seeds (:func:`refine_suite`, ``python -m training.suite_refine``), which
 finds lower optima of the same task that the cold multistart misses (6 of the 200 elbow tasks of version 2, up
 to 29 % lower); each row keeps its cold ``J_cold`` and says where J* comes from (``source``).  Version 2: the
 tasks count their target angles modulo 2 pi, as the env scores them, and J* is the cold solve's lowest energy
-over the target's windings (:mod:`expert.windings`); version 1 solved the written angles literally.  A suite's identity is ``(name, version, sha256)`` (:attr:`Suite.identity`, the hash of its
-stored tasks and J*); evaluations record it, and the benchmark reuses an evaluation only for the same identity.
+over the target's windings (:mod:`expert.windings`); version 1 solved the written angles literally.  A suite's
+identity is ``(name, version, sha256)`` (:attr:`Suite.identity`, the hash of its stored tasks and J*); evaluations
+record it, and the benchmark reuses an evaluation only for the same identity.
 
 Seeds in ``[7_000_000, 8_000_000)`` are reserved for evaluation: :func:`check_training_seed` rejects them, and
 every trainer in :mod:`training` calls it, so no training task stream can be a suite's stream.  A suite keeps
@@ -201,7 +202,7 @@ def build_suite(spec: SuiteSpec | str, out_dir: Path | str | None = None, progre
     rows = [{"draw": i, "task": r.task.to_dict(), "J_star": r.J_star, "peak_torque": r.peak_torque,
              "winding": list(r.winding), "J_cold": r.J_star, "source": "cold"} for i, r in kept]
     return write_suite(Path(out_dir) if out_dir is not None else SUITE_DIR, spec.stem, meta, rows,
-                  np.stack([r.u_star for _, r in kept]))
+                       np.stack([r.u_star for _, r in kept]))
 
 
 def write_suite(out: Path, stem: str, meta: dict, rows: list[dict], u_star: np.ndarray) -> Path:
@@ -240,8 +241,7 @@ def refine_suite(name: str, solve: Callable[[Task], np.ndarray | None], descript
     the suite's ``refinement`` with the tasks improved; a suite refined again keeps the lowest J*.
     """
     su = load_suite(name, suite_dir=suite_dir)
-    d = Path(suite_dir) if suite_dir is not None else SUITE_DIR
-    stem = SUITES[name].stem if name in SUITES else f"{name}-v{SUITE_VERSION}"
+    d, stem = _location(name, suite_dir)
     doc = json.loads((d / f"{stem}.json").read_text())
     rows = doc.pop("tasks")
     u_star = np.load(d / f"{stem}.npz")["u_star"].copy()
@@ -281,8 +281,7 @@ def load_suite(name: str, n: int | None = None, suite_dir: Path | str | None = N
     """Load the stored suite ``name`` (its first ``n`` tasks if given)."""
     if name not in SUITES and suite_dir is None:
         raise ValueError(f"unknown suite {name!r}; known suites: {sorted(SUITES)}")
-    d = Path(suite_dir) if suite_dir is not None else SUITE_DIR
-    stem = SUITES[name].stem if name in SUITES else f"{name}-v{SUITE_VERSION}"
+    d, stem = _location(name, suite_dir)
     path = d / f"{stem}.json"
     if not path.exists():
         raise ValueError(f"suite file {path} is missing; build it with `python -m training.suites build --suite {name}`")
@@ -301,6 +300,12 @@ def load_suite(name: str, n: int | None = None, suite_dir: Path | str | None = N
                                      winding=tuple(row.get("winding", (0, 0)))))
     meta = {k: v for k, v in doc.items() if k != "tasks"}
     return Suite(name, doc["env_id"], int(doc["seed"]), tuple(tasks), tuple(refs), meta).subset(n)
+
+
+def _location(name: str, suite_dir: Path | str | None) -> tuple[Path, str]:
+    """The directory and file stem of the stored suite ``name``."""
+    d = Path(suite_dir) if suite_dir is not None else SUITE_DIR
+    return d, SUITES[name].stem if name in SUITES else f"{name}-v{SUITE_VERSION}"
 
 
 def _content_hash(rows: list[dict]) -> str:
