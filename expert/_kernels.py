@@ -363,10 +363,31 @@ def _solve_natural(lu, piv, perm, R, d):
 
 
 @njit(cache=True)
-def damped_newton(U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, armijo, chord_trigger, chord_ratio,
+def _norm2(d):
+    s = 0.0
+    for v in d.ravel():
+        s += v * v
+    return math.sqrt(s)
+
+
+@njit(cache=True)
+def _diff_norm2(a, b, c):
+    """``||a - c b||_2``."""
+    s = 0.0
+    af = a.ravel()
+    bf = b.ravel()
+    for i in range(af.shape[0]):
+        v = af[i] - c * bf[i]
+        s += v * v
+    return math.sqrt(s)
+
+
+@njit(cache=True)
+def damped_newton(U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, chord_contraction, chord_ratio,
                   hist, steps):
     """The damped Newton loop of :mod:`expert.newton` (``damped_newton`` of ``tests/expert/newton_reference.py``)
-    on the system (38)-(39), entirely compiled (the warm-start path).
+    on the system (38)-(39), entirely compiled (the warm-start path): Deuflhard's affine-covariant damping (the
+    natural monotonicity test on the simplified Newton correction, NLEQ-ERR) with chord steps.
 
     ``U`` ``(N, 9)`` is the start and is overwritten by the last iterate.  ``hist`` / ``steps`` receive the
     residual history and the accepted step lengths.  Returns ``(status, iterations, chord_steps, n_hist,
@@ -380,6 +401,8 @@ def damped_newton(U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, 
     Rt = np.empty((N, NX))
     Ut = np.empty((N, NX))
     d = np.empty((N, NX))
+    db = np.empty((N, NX))
+    db_prev = np.empty((N, NX))
     lu = np.empty((n, LDAB))
     piv = np.empty(n, dtype=np.int64)
     cap = hist.shape[0]
@@ -389,20 +412,81 @@ def damped_newton(U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, 
     ns = 0
     n_chord = 0
     it = 0
-    factorised = False
-    try_chord = False
+    have_prev = False
+    nd_prev = 0.0
+    ndb_prev = 0.0
+    lam_prev = 1.0
     if not math.isfinite(rn):
         return 3, 0, 0, nh, rn, 0
     while True:
         if rn <= tol * _scale(U, X0, invh):
             return 0, it, n_chord, nh, rn, -1
-        if try_chord and factorised and nh < cap:
-            _solve_natural(lu, piv, perm, R, d)
+        if it == max_iter or nh >= cap:
+            return 1, it, n_chord, nh, rn, -1
+        it += 1
+        assemble(U, X0, cf, fixed, pos, lu)
+        info = band_lu(lu, piv)
+        if info != 0:
+            return 3, it - 1, n_chord, nh, rn, 1 if info > 0 else 2
+        _solve_natural(lu, piv, perm, R, d)
+        nd = _norm2(d)
+        if not math.isfinite(nd):
+            return 3, it - 1, n_chord, nh, rn, 3
+        lam = 1.0
+        if have_prev:  # predicted step length (Deuflhard's a-priori estimate)
+            den = _diff_norm2(db_prev, d, 1.0) * nd
+            if den > 0.0:
+                lam = min(1.0, nd_prev * ndb_prev / den * lam_prev)
+        reduced = False
+        theta = 0.0
+        while True:
+            if lam < min_step:
+                return 2, it, n_chord, nh, rn, -1
             for k in range(N):
                 for c in range(NX):
-                    Ut[k, c] = U[k, c] + d[k, c]
+                    Ut[k, c] = U[k, c] + lam * d[k, c]
             rt, _, _ = residual(Ut, X0, cf, fixed, target, Rt)
-            if rt <= chord_ratio * rn:  # False for NaN
+            ndb = math.inf
+            if math.isfinite(rt):
+                _solve_natural(lu, piv, perm, Rt, db)
+                ndb = _norm2(db)
+            if not math.isfinite(ndb):
+                lam *= 0.1
+                reduced = True
+                continue
+            theta = ndb / nd
+            den = _diff_norm2(db, d, 1.0 - lam)
+            mu = 0.5 * nd * lam * lam / den if den > 0.0 else math.inf
+            if theta >= 1.0:  # natural monotonicity test failed: a-posteriori estimate
+                lam = min(mu, 0.5 * lam)
+                reduced = True
+                continue
+            lam_new = min(1.0, mu)
+            if lam < 1.0 and not reduced and lam_new >= 4.0 * lam:
+                lam = lam_new
+                continue
+            break
+        U[:, :] = Ut
+        R[:, :] = Rt
+        rn = rt
+        hist[nh] = rn
+        nh += 1
+        steps[ns] = lam
+        ns += 1
+        have_prev = True
+        nd_prev = nd
+        ndb_prev = ndb
+        lam_prev = lam
+        db_prev[:, :] = db
+        if lam == 1.0 and theta <= chord_contraction:
+            # chord steps: db is the simplified Newton correction at the new iterate (the same factorisation)
+            while rn > tol * _scale(U, X0, invh) and nh < cap:
+                for k in range(N):
+                    for c in range(NX):
+                        Ut[k, c] = U[k, c] + db[k, c]
+                rt, _, _ = residual(Ut, X0, cf, fixed, target, Rt)
+                if not rt <= chord_ratio * rn:  # also for NaN
+                    break
                 U[:, :] = Ut
                 R[:, :] = Rt
                 rn = rt
@@ -411,54 +495,8 @@ def damped_newton(U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, 
                 steps[ns] = 1.0
                 ns += 1
                 n_chord += 1
-                continue
-        try_chord = False
-        if it == max_iter or nh >= cap:
-            return 1, it, n_chord, nh, rn, -1
-        it += 1
-        assemble(U, X0, cf, fixed, pos, lu)
-        info = band_lu(lu, piv)
-        factorised = info == 0
-        if info != 0:
-            return 3, it - 1, n_chord, nh, rn, 1 if info > 0 else 2
-        _solve_natural(lu, piv, perm, R, d)
-        phi = 0.0
-        for k in range(N):
-            for c in range(NX):
-                if not math.isfinite(d[k, c]):
-                    return 3, it - 1, n_chord, nh, rn, 3
-                phi += R[k, c] * R[k, c]
-        phi *= 0.5
-        t = 1.0
-        while True:
-            for k in range(N):
-                for c in range(NX):
-                    Ut[k, c] = U[k, c] + t * d[k, c]
-            rt, _, _ = residual(Ut, X0, cf, fixed, target, Rt)
-            phit = 0.0
-            for k in range(N):
-                for c in range(NX):
-                    phit += Rt[k, c] * Rt[k, c]
-            phit *= 0.5
-            if math.isfinite(phit) and phit <= (1.0 - 2.0 * armijo * t) * phi:
-                break
-            if t <= min_step:
-                return 2, it, n_chord, nh, rn, -1
-            if math.isfinite(phit):
-                denom = 2.0 * (phit - phi * (1.0 - 2.0 * t))
-                tq = 2.0 * phi * t * t / denom if denom > 0.0 else 0.5 * t
-                t = min(0.5 * t, max(0.1 * t, tq))
-            else:
-                t = 0.1 * t
-        rn_old = rn
-        U[:, :] = Ut
-        R[:, :] = Rt
-        rn = rt
-        hist[nh] = rn
-        nh += 1
-        steps[ns] = t
-        ns += 1
-        try_chord = t == 1.0 and rn <= chord_trigger * rn_old
+                have_prev = False  # the a-priori estimate needs the correction of a Newton step
+                _solve_natural(lu, piv, perm, R, db)
 
 
 # -- globalised Newton (expert.globalization.regularized_newton, compiled) ------------------------------------
@@ -693,7 +731,7 @@ def warm_up() -> None:
     band_matvec(abT, b, np.empty(NX * N))
     perm = np.arange(NX * N, dtype=np.int64)
     perm.setflags(write=False)
-    damped_newton(U, X0, cf, fixed, np.zeros(NX), pos, perm, 1e-9, 2, 1e-8, 1e-4, 0.05, 0.1, np.zeros(8), np.zeros(8))
+    damped_newton(U, X0, cf, fixed, np.zeros(NX), pos, perm, 1e-9, 2, 1e-8, 0.5, 0.1, np.zeros(8), np.zeros(8))
     pidx = np.arange(5, dtype=np.int64)
     consts = np.array([1e-5, 1e-5, 1.0, 1.1, 2.3, 1e4, 0.9, 8.0, 0.25, 1e6, 50.0, 1e8, 1e14, 3.0])
     for resume in (0, 1):

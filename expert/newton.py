@@ -1,4 +1,4 @@
-"""Damped Newton's method with a backtracking line search (a pure function with a named result).
+"""Damped Newton's method with affine-covariant step-length control (a pure function with a named result).
 
 :func:`damped_newton_compiled` runs the algorithm on the discrete system (38)-(39) entirely in compiled code
 (:func:`expert._kernels.damped_newton`); the solver's warm path uses it, and the tests check it against the
@@ -6,18 +6,26 @@ readable Python loop ``damped_newton`` of ``tests/expert/newton_reference.py`` (
 direction callables).
 
 The paper solved its difference equations "using a damped Newton algorithm within a line search
-methodology" (Section 7.3).  This one minimises the merit ``phi(z) = 1/2 ||R(z)||^2`` along the Newton
-direction: full steps when they decrease ``phi`` enough (Armijo), otherwise backtracking with safeguarded
-quadratic interpolation.  Optionally (``chord=``), once the iteration is in its quadratic regime, it tries
-simplified-Newton (chord) steps that reuse the last factorisation and keeps them while they reduce
-``||R||_inf`` at least tenfold; convergence is always judged on the true residual.  It never prints; the
-outcome is a :class:`NewtonResult`.
+methodology" (Section 7.3).  This one damps the Newton step by Deuflhard's affine-covariant strategy (P.
+Deuflhard, *Newton Methods for Nonlinear Problems*, Springer 2004, Section 3.3, the NLEQ-ERR algorithm): a trial
+step ``z + t dz`` is accepted when the *simplified Newton correction* there, ``dz_bar = -J(z)^{-1} R(z + t dz)``
+(the same factorisation, one back-substitution), is shorter than ``dz`` (the natural monotonicity test
+``||dz_bar|| < ||dz||``); the step length comes from Lipschitz estimates of the Jacobian (a prediction from the
+previous step, a correction after a failed test), not from halving.  The test is invariant under any scaling
+of the equations, which a residual merit ``||R||^2`` is not: on the system (38)-(39), whose rows mix
+state, control and multiplier equations of very different sizes, the residual merit accepted steps of 0.1 for
+tens of iterations from warm starts a few hundredths of a radian away (the median of 5 factorisations, the
+mean of 18 and failures only after 200 on the passive elbow; 3, 3.8 and about 10 with this test; same roots,
+``benchmarks/bench_expert.py``).  After a full step that contracts (``||dz_bar|| <= chord_contraction
+||dz||``) it takes simplified-Newton (chord) steps ``dz_bar`` with the same factorisation while each reduces
+``||R||_inf`` at least ``1 / chord_ratio``-fold; convergence is always judged on the true residual.  It never
+prints; the outcome is a :class:`NewtonResult`.
 
 | status | name | meaning |
 |--------|------|---------|
 | 0 | ``CONVERGED`` | ``||R||_inf <= tol * scale(z)`` |
 | 1 | ``MAX_ITER`` | the iteration limit was reached first |
-| 2 | ``STALLED`` | the line search found no step >= ``min_step`` that decreases the merit |
+| 2 | ``STALLED`` | no step length >= ``min_step`` passes the natural monotonicity test |
 | 3 | ``SINGULAR`` | the Newton system could not be solved (singular Jacobian) or produced non-finite values |
 """
 
@@ -82,26 +90,26 @@ def damped_newton_compiled(
     tol: float = 1e-9,
     max_iter: int = 100,
     min_step: float = 1e-8,
-    armijo: float = 1e-4,
-    chord_trigger: float = 0.05,
+    chord_contraction: float = 0.5,
     chord_ratio: float = 0.1,
 ) -> NewtonResult:
     """Damped Newton with chord steps (module docstring) on the system of an :class:`expert.discretization.Workspace`
     ``ws``, in one compiled call; the convergence test is ``||R||_inf <= tol (1 + max_k |u_k|)``.  ``U0``:
-    ``(N, 9)`` or flat, not modified.  ``chord_trigger``: chord steps are tried after a full Newton step that
-    reduced ``||R||_inf`` by at least this factor (and after every accepted chord step); ``chord_ratio``: a chord
-    step is kept only if it reduces ``||R||_inf`` by at least this factor."""
+    ``(N, 9)`` or flat, not modified.  ``min_step``: the smallest step length tried before the iteration is
+    declared stalled; ``chord_contraction``: chord steps are tried after a full Newton step whose simplified
+    correction is at most this fraction of the Newton step; ``chord_ratio``: a chord step is kept only if it
+    reduces ``||R||_inf`` by at least this factor."""
     U = ws._U(U0).copy()
     cap = max_iter + 64
     hist = np.empty(cap)
     steps = np.empty(cap)
     status, it, n_chord, nh, rn, why = _kernels.damped_newton(
         U, ws.X0, ws.cf, ws.fixed, ws.target, ws.pos, ws.perm, float(tol), int(max_iter), float(min_step),
-        float(armijo), float(chord_trigger), float(chord_ratio), hist, steps)
+        float(chord_contraction), float(chord_ratio), hist, steps)
     h = [float(v) for v in hist[:nh]]
     ch = f" (+ {n_chord} chord steps)" if n_chord else ""
     extra = _WHY.get(why, "") if status == SINGULAR else (
-        f" (no decrease along the Newton direction down to step {min_step:.1e})" if status == STALLED else "")
+        f" (no step length down to {min_step:.1e} passes the natural monotonicity test)" if status == STALLED else "")
     msg = STATUS_NAMES[status] + f" after {it} iterations{ch}, ||R||_inf = {rn:.3e}" + extra
     return NewtonResult(U.ravel(), status == CONVERGED, int(status), msg, int(it), float(rn), tuple(h),
                         tuple(float(v) for v in steps[:nh - 1]), _order(h), int(n_chord))

@@ -151,24 +151,37 @@ def test_absurd_velocities_and_non_finite_guesses_end_in_a_status():
     assert not sol.success and sol.status == SINGULAR and "non-finite" in sol.message
 
 
-@pytest.mark.parametrize("k", [1, 2, 3, 4])
-def test_compiled_damped_newton_equals_the_python_reference(k):
-    """The warm path's compiled damped Newton (chord steps included) takes the same steps as
-    the Python reference damped_newton (tests/expert/newton_reference.py) driven by the Workspace kernels."""
+def _warm_system(k: int, delta: float):
+    """Paper problem k (N = 32) with its theta2 target moved by ``delta``, and the warm start from its optimum."""
+    p = paper_problem(k, N=32)
+    base = solve(p)
+    xf = list(p.xf)
+    xf[1] += delta
+    q = Problem(p.passive, p.x0, tuple(xf), p.T, p.N)
+    disc = dz.Discretization.from_problem(q)
+    U0 = warm_start(q, p, base.x, base.u, base.lam).X[1:].copy()
+    U0[-1, disc.fixed] = disc.target[disc.fixed]
+    return disc, U0
+
+
+@pytest.mark.parametrize("k,delta", [(1, 0.05), (2, 0.05), (3, 0.05), (4, 0.05), (1, 1.0), (2, 1.0)])
+def test_compiled_damped_newton_equals_the_python_reference(k, delta):
+    """The warm path's compiled damped Newton (damped steps and chord steps included: a target moved by 1 rad
+    needs step lengths down to 0.03) takes the same steps as the Python reference damped_newton
+    (tests/expert/newton_reference.py) driven by the Workspace kernels."""
 
     p = paper_problem(k, N=32)
     base = solve(p)
     xf = list(p.xf)
-    xf[1] += 0.05
+    xf[1] += delta
     q = Problem(p.passive, p.x0, tuple(xf), p.T, p.N)
     disc = dz.Discretization.from_problem(q)
     U0 = warm_start(q, p, base.x, base.u, base.lam).X[1:].copy()
     U0[-1, disc.fixed] = disc.target[disc.fixed]
     ws = dz.Workspace(disc)
     shape = (disc.N, dz.NX)
-    ref_res = damped_newton(lambda z: ws.residual(z.reshape(shape)), lambda z, R: ws.direction(z.reshape(shape), R).ravel(),
-                            U0.ravel(), tol=1e-10, scale=ws.scale, max_iter=200,
-                            chord=lambda z, R: ws.solve_factored(-R.ravel()))
+    ref_res = damped_newton(lambda z: ws.residual(z.reshape(shape)).ravel(), lambda z: ws.factorise(z.reshape(shape)),
+                            ws.solve_factored, U0.ravel(), tol=1e-10, scale=ws.scale, max_iter=200)
     res = damped_newton_compiled(dz.Workspace(disc), U0, tol=1e-10, max_iter=200)
     assert res.converged and ref_res.converged
     assert (res.iterations, res.chord_steps, len(res.residual_history)) == (
@@ -179,6 +192,29 @@ def test_compiled_damped_newton_equals_the_python_reference(k):
     bad[2, 3] = np.inf
     out = damped_newton_compiled(dz.Workspace(disc), bad)
     assert out.status == SINGULAR and "non-finite" in out.message
+    if delta > 0.5:
+        assert min(res.steps) < 0.5
+
+
+def test_damped_newton_steps_do_not_depend_on_the_scaling_of_the_equations():
+    """The step-length control is affine covariant: multiplying the equations by any non-singular diagonal
+    matrix D (R -> D R, J -> D J) leaves the iterates unchanged, which a residual merit ||R||^2 does not (the
+    rows of (38)-(39) mix equations of very different sizes).  Checked on the reference loop from a far warm
+    start (damped steps), with the convergence test switched off for a fixed number of iterations."""
+    disc, U0 = _warm_system(1, 1.0)
+    ws = dz.Workspace(disc)
+    shape = (disc.N, dz.NX)
+    D = np.exp(np.random.default_rng(0).uniform(-6.0, 6.0, U0.size))  # row scales over 5 orders of magnitude
+    runs = []
+    for w in (np.ones(U0.size), D):
+        res = damped_newton(lambda z, w=w: w * ws.residual(z.reshape(shape)).ravel(),
+                            lambda z: ws.factorise(z.reshape(shape)),
+                            lambda rhs, w=w: ws.solve_factored(rhs / w), U0.ravel(), tol=0.0, max_iter=6)
+        runs.append(res)
+    a, b = runs
+    assert a.iterations == b.iterations == 6 and min(a.steps) < 0.5
+    np.testing.assert_allclose(a.steps, b.steps, rtol=1e-6)  # equal up to the rounding of ill-conditioned solves
+    np.testing.assert_allclose(a.z, b.z, rtol=1e-6, atol=1e-6)
 
 
 def test_compiled_globalized_newton_takes_the_reference_steps(monkeypatch):
