@@ -9,7 +9,7 @@ plan libraries, ``training.suite_refine``).  A task counts *at the lowest J* whe
 cold solve's wall time in one worker process per task.
 
     python benchmarks/suite_optimality.py [--suites elbow-heldout shoulder-heldout] [--n 200] [--workers 2]
-        [--library 0] [--markdown results/suite_optimality.md]
+        [--library 16 0] [--markdown results/suite_optimality.md]
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def solve_task(job: tuple[int, dict, str, int]) -> dict:
             "seconds": time.perf_counter() - t0}
 
 
-def summarise(name: str, rows: list[dict], j_cold: np.ndarray, j_star: np.ndarray) -> tuple[str, list[str]]:
+def summarise(name: str, library: int, rows: list[dict], j_cold: np.ndarray, j_star: np.ndarray) -> tuple[str, list[str]]:
     """One Markdown row for a suite and the list of its tasks above the lowest known J."""
     J = np.array([r["J"] for r in rows])
     t = np.array([r["seconds"] for r in rows])
@@ -63,7 +63,7 @@ def summarise(name: str, rows: list[dict], j_cold: np.ndarray, j_star: np.ndarra
     higher = ~ok | (J > j_cold * (1 + REL))
     below_star = ok & (J < j_star * (1 - REL))
     worse = [f"#{i} {J[i]:.6g} (J* {j_star[i]:.6g})" for i in np.flatnonzero(~at_best)]
-    row = (f"| {name} | {len(rows)} | {int(ok.sum())} | **{int(at_best.sum())} / {len(rows)}** | "
+    row = (f"| {name} | {library} | {len(rows)} | {int(ok.sum())} | **{int(at_best.sum())} / {len(rows)}** | "
            f"{int((ok & (np.abs(J - j_cold) <= REL * j_cold)).sum())} / {int(lower.sum())} / {int(higher.sum())} | "
            f"{int(below_star.sum())} | {np.median(t):.3f} / {np.percentile(t, 90):.3f} / {t.max():.3f} |")
     return row, worse
@@ -74,20 +74,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--suites", nargs="+", default=sorted(SUITES), choices=sorted(SUITES))
     ap.add_argument("--n", type=int, default=None, help="first n tasks of each suite (default: all)")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--library", type=int, default=0,
-                    help="SolverOptions.library: warm starts from this many nearest tasks of the package's library of "
-                         "solved tasks before the windings' multistarts (0, the default: the multistart search alone)")
+    ap.add_argument("--library", type=int, nargs="+", default=[SolverOptions().library, 0],
+                    help="values of SolverOptions.library to compare: warm starts from this many nearest tasks of the "
+                         "package's library of solved tasks before the windings' multistarts (0: the multistart "
+                         "search alone; default: the default and 0)")
     ap.add_argument("--markdown", default=None, help="write the table to this file (e.g. results/suite_optimality.md)")
     a = ap.parse_args(argv)
     if a.n is not None and a.n < 1:
         ap.error("--n must be >= 1")
     if a.workers < 1:
         ap.error("--workers must be >= 1")
-    if not 0 <= a.library <= 64:
-        ap.error("--library must be in [0, 64]")
-    lines = ["| suite | tasks | solved | at the lowest known J | J vs the suite's cold J: equal / lower / higher "
+    if not all(0 <= k <= 64 for k in a.library):
+        ap.error("--library values must be in [0, 64]")
+    lines = ["| suite | library | tasks | solved | at the lowest known J | J vs the suite's cold J: equal / lower / higher "
              "| below the suite's J* | cold solve [s]: median / p90 / max |",
-             "|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|"]
     notes = []
     for name in a.suites:
         suite = load_suite(name, a.n)
@@ -95,14 +96,16 @@ def main(argv: list[str] | None = None) -> int:
         stored = json.loads((SUITE_DIR / f"{SUITES[name].stem}.json").read_text())["tasks"][:len(suite)]
         j_star = np.array([r.J_star for r in suite.references])
         j_cold = np.array([float(row.get("J_cold", row["J_star"])) for row in stored])
-        jobs = [(i, t.to_dict(), passive, a.library) for i, t in enumerate(suite.tasks)]
-        with ProcessPoolExecutor(a.workers, initializer=_warm_up) as pool:
-            rows = list(tqdm(pool.map(solve_task, jobs), total=len(jobs), desc=name))
-        row, worse = summarise(name, rows, j_cold, j_star)
-        lines.append(row)
-        notes.append(f"* {name}: above the lowest known J: {', '.join(worse) if worse else 'none'}")
+        for k in a.library:
+            jobs = [(i, t.to_dict(), passive, k) for i, t in enumerate(suite.tasks)]
+            with ProcessPoolExecutor(a.workers, initializer=_warm_up) as pool:
+                rows = list(tqdm(pool.map(solve_task, jobs), total=len(jobs), desc=f"{name}, library {k}"))
+            row, worse = summarise(name, k, rows, j_cold, j_star)
+            lines.append(row)
+            notes.append(f"* {name}, library {k}: above the lowest known J: {', '.join(worse) if worse else 'none'}")
     text = "\n".join(lines) + "\n\n" + "\n".join(notes) + (
-        f"\n\nSolver: cold `expert.solve(Problem.from_task(task, passive), options=SolverOptions(library={a.library}))`.  "
+        f"\n\nSolver: cold `expert.solve(Problem.from_task(task, passive), options=SolverOptions(library=K))`, K in the "
+        f"column library ({SolverOptions().library}: the default).  "
         f"At the lowest known J: within {REL:g} (relative) of min(suite J*, this solve).  Times: one process per "
         f"task, {a.workers} worker processes on this machine.\n")
     print(text)

@@ -9,29 +9,34 @@ multistarts.
 ## Task keys (the invariances)
 
 Neither arm's dynamics depends on theta1, so a task is keyed without it; the mirror ``(theta, dtheta, u) ->
-(-theta, -dtheta, -u)`` maps optimal motions onto optimal motions (:mod:`training.features`), so every entry
-and query is stored with ``theta2(0) >= 0`` (mirrored otherwise).  The target enters at its *base* winding
+(-theta, -dtheta, -u)`` maps optimal motions onto optimal motions, so every entry and query is stored with
+``theta2(0) >= 0`` (mirrored otherwise); and without gravity the dynamics are invariant under a change of time
+scale (``theta(t) -> theta(t / c)``: velocities / c, torques / c^2, J / c^3), so the horizon enters only
+through the initial velocities times ``T`` and an entry of any horizon is a warm start for a query of any other
+(:func:`expert.initial.warm_start` applies the scaling).  The target enters at its *base* winding
 (:func:`expert.targets.base_winding`: for a start at rest the literal target wrapped) and an entry's winding is
 stored relative to that base, so it carries over to a neighbour whose base differs.
 
 | passive | covered tasks | key (after the mirror) |
 |---------|---------------|------------------------|
-| elbow | rest to rest, both target angles fixed, target velocities 0 | ``theta2(0)``, ``dtheta1``, ``dtheta2`` (to the base target), ``T`` |
-| shoulder | ``xf = (free, theta2, free, 0)`` from any initial velocities | ``theta2(0)``, ``dtheta1(0)``, ``dtheta2(0)``, ``dtheta2`` (to the base target), ``T`` |
+| elbow | rest to rest, both target angles fixed, target velocities 0 | ``theta2(0)``, ``Delta theta1``, ``Delta theta2`` (to the base target) |
+| shoulder | ``xf = (free, theta2, free, 0)`` from any initial velocities | ``theta2(0)``, ``T dtheta1(0)``, ``T dtheta2(0)``, ``Delta theta2`` (to the base target) |
 
 An entry covers only problems of the same passive joint, arm (:class:`rr_env.ArmParams`), N and kind of task,
 with angles modulo 2 pi, no torque limit and a fixed horizon.  The package ships one library per passive joint
-(``expert/data/library-<passive>.npz``, :func:`default_library`), built by :func:`build` from expert datasets
-of training seeds (``python -m expert.library build``); none of the held-out suites' tasks is in it.
+(``expert/data/library-<passive>.npz``, :func:`default_library`), built by :meth:`Library.from_controls` from
+the optima of training seeds (expert datasets and plan libraries: ``python -m training.expert_library``, which
+documents the command that built the shipped files); none of the held-out suites' tasks is in it.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple, Sequence
+from typing import Iterable, NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -41,12 +46,15 @@ from rr_env.params import ArmParams
 from rr_env.tasks import Task
 from expert.problem import Problem
 from expert.solution import Solution
-from expert.targets import Winding, base_winding, literal
+from expert.targets import Winding, base_winding, literal, nearest
 
-__all__ = ["Library", "LibraryStart", "default_library", "DATA_DIR", "build"]
+__all__ = ["Library", "LibraryStart", "default_library", "DATA_DIR", "REACH_TOL"]
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 """Where the package's libraries are stored."""
+REACH_TOL = 1e-3
+"""An entry's controls must replay onto its task's fixed target components to this tolerance [rad, rad/s] (the
+entries are warm starts, stored in float32: the solve they start makes them exact)."""
 
 
 class LibraryStart(NamedTuple):
@@ -81,12 +89,12 @@ def _key(problem: Problem) -> tuple[np.ndarray, bool, Winding]:
     x0 = problem.x0
     th2 = math.remainder(x0[1], 2.0 * math.pi)
     if problem.passive == "elbow":
-        k = np.array([th2, xb[0] - x0[0], xb[1] - x0[1], problem.T])
+        k = np.array([th2, xb[0] - x0[0], xb[1] - x0[1]])
     else:
-        k = np.array([th2, x0[2], x0[3], xb[1] - x0[1], problem.T])
+        k = np.array([th2, x0[2] * problem.T, x0[3] * problem.T, xb[1] - x0[1]])
     mirrored = th2 < 0.0
     if mirrored:
-        k[:-1] = -k[:-1]
+        k = -k
     return k, mirrored, base
 
 
@@ -159,29 +167,48 @@ class Library:
 
     # -- building and storing ----------------------------------------------------------------------------------
     @classmethod
-    def from_solutions(cls, solutions: Sequence[tuple[Task, Solution]], passive: str, params: ArmParams = ArmParams()
-                       ) -> "Library":
-        """A library from ``(task, solution)`` pairs: the optimum of each task (angles modulo 2 pi) found by
-        :func:`expert.solve`; pairs whose task the library would not cover, or whose solve failed, are skipped."""
+    def from_controls(cls, pairs: Iterable[tuple[Task, np.ndarray]], passive: str, params: ArmParams = ArmParams(),
+                      tol: float = REACH_TOL) -> "Library":
+        """A library from ``(task, u)`` pairs: a task (angles modulo 2 pi) and its optimal controls [N m] (of a
+        dataset episode, a plan-library entry, an :func:`expert.solve` Solution's ``u``).  The winding an entry
+        reaches is read off the env's midpoint replay of ``u``; pairs whose task the library would not cover, of
+        another N, or whose replay misses the task's fixed target components by more than ``tol`` are skipped."""
         rows = []
-        for task, sol in solutions:
-            p = Problem.from_task(task, passive, params)
-            if not sol.success or _kind(p) != passive:
+        N = None
+        for task, u in pairs:
+            problem = Problem.from_task(task, passive, params)
+            u = np.asarray(u, dtype=np.float64).reshape(-1)
+            if _kind(problem) != passive or u.shape[0] != problem.N or (N is not None and problem.N != N):
                 continue
-            key, mirrored, base = _key(p)
+            x = integrators.rollout(params, passive, np.asarray(problem.x0, dtype=np.float64), u, problem.h)
+            if not np.all(np.isfinite(x[-1])):
+                continue
+            winding = nearest(problem, x[-1])
+            lit = literal(problem, winding)
+            if max(abs(float(x[-1, i]) - lit.xf[i]) for i in range(4) if lit.xf[i] is not None) > tol:
+                continue
+            N = problem.N
+            key, mirrored, base = _key(problem)
             s = -1.0 if mirrored else 1.0
-            lit = sol.problem
             xf = [math.nan if v is None else float(v) for v in lit.xf]
-            rel = (int(s) * (sol.winding[0] - base[0]), int(s) * (sol.winding[1] - base[1]))
-            rows.append((s * np.array(lit.x0, dtype=float), s * np.array(xf), lit.T, rel, s * np.asarray(sol.u), key))
-        N = solutions[0][0].N if solutions else 64
+            rel = (int(s) * (winding[0] - base[0]), int(s) * (winding[1] - base[1]))
+            rows.append((s * np.array(lit.x0, dtype=float), s * np.array(xf), lit.T, rel, s * u, key))
+        N = 64 if N is None else N
         if not rows:
             z = np.zeros((0, 4))
             return cls(passive, N, params, z, z, np.zeros(0), np.zeros((0, 2), np.int64), np.zeros((0, N), np.float32),
-                       np.zeros((0, 4 if passive == "elbow" else 5)))
+                       np.zeros((0, 3 if passive == "elbow" else 4)))
         x0, xf, T, w, u, k = zip(*rows)
         return cls(passive, N, params, np.array(x0), np.array(xf), np.array(T), np.array(w, dtype=np.int64),
                    np.array(u, dtype=np.float32), np.array(k))
+
+    def identity(self) -> dict:
+        """``{"passive", "N", "entries", "sha256"}``: what a dataset solved with this library records."""
+        h = hashlib.sha256()  # of the arrays as :meth:`save` stores them
+        for a in (self.keys, self.u, self.x0, self.xf, self.T):
+            h.update(np.ascontiguousarray(a, dtype=np.float32).tobytes())
+        h.update(np.ascontiguousarray(self.winding, dtype=np.int64).tobytes())
+        return {"passive": self.passive, "N": self.N, "entries": len(self), "sha256": h.hexdigest()}
 
     def save(self, path: str | Path) -> Path:
         """Store as a compressed ``.npz`` (about 260 bytes per entry at N = 64)."""
@@ -211,8 +238,3 @@ def default_library(passive: str) -> Library | None:
     """The package's library of ``passive`` (``expert/data/library-<passive>.npz``), None if it is not shipped."""
     path = DATA_DIR / f"library-{passive}.npz"
     return Library.load(path) if path.exists() else None
-
-
-def build(tasks: Sequence[Task], solutions: Sequence[Solution], passive: str) -> Library:
-    """:meth:`Library.from_solutions` of parallel sequences (the dataset generator's tasks and optima)."""
-    return Library.from_solutions(list(zip(tasks, solutions)), passive)

@@ -77,7 +77,7 @@ from training.experts import TVLQRWeights, optimum_gains
 from training.suites import check_training_seed
 
 __all__ = ["PlanLibraryConfig", "PlanLibrary", "PlanLibraryAgent", "build_library", "train_plan_library",
-           "solve_by_continuation", "task_controls", "canonical_key", "PlanLibraryCommand", "KIND"]
+           "solve_by_continuation", "task_controls", "canonical_key", "entry_tasks", "PlanLibraryCommand", "KIND"]
 
 KIND = "plan-library"
 """The ``kind`` of a saved plan-library agent (``agent.json``)."""
@@ -162,6 +162,17 @@ def _canonical_task(passive: str, p: np.ndarray, N: int) -> Task:
     if passive == "elbow":
         return Task((0.0, p[0], 0.0, 0.0), (p[1], p[0] + p[2], 0.0, 0.0), 1.0, N, angles="literal")
     return Task((0.0, p[0], p[1], p[2]), (None, p[0] + p[3], None, 0.0), 1.0, N, angles="literal")
+
+
+def entry_tasks(library: "PlanLibrary") -> list[tuple[Task, np.ndarray]]:
+    """Every entry of ``library`` as ``(task, u)``: its canonical task (theta1(0) = 0, T = 1, the literal target of
+    the winding it reaches, written with angles modulo 2 pi as the env's tasks) and its optimal controls [N m]
+    (e.g. to fill the expert's library of solved tasks, ``python -m training.expert_library``)."""
+    out = []
+    for p, U in zip(library.p[:library.n], library.arrays["U"][:library.n]):
+        t = _canonical_task(library.passive, p, library.N)
+        out.append((Task(t.x0, t.xf, t.T, t.N), np.asarray(U, dtype=np.float64)))
+    return out
 
 
 def _params_of(task: Task, passive: str, x_final: np.ndarray) -> np.ndarray:

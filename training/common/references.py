@@ -32,7 +32,7 @@ from training.common.spec import passive_of
 __all__ = ["OptimalReference", "solve_cold", "optimal_references", "solution_from_reference", "task_key",
            "JSTAR_VERSION", "DEFAULT_CACHE"]
 
-JSTAR_VERSION = 2
+JSTAR_VERSION = 3
 """Version of the J* computation, part of :func:`task_key` (so cached references of another one are not reused)."""
 
 DEFAULT_CACHE = Path(os.environ.get("RR_JSTAR_CACHE", Path.home() / ".cache" / "rr-underactuated" / "jstar"))

@@ -51,6 +51,7 @@ from minari.dataset.minari_dataset import parse_dataset_id
 from tqdm.auto import tqdm
 
 import rr_env
+from expert.library import default_library
 from rr_env.tasks import TaskSampler
 from training.common.io import atomic_write_text
 from training.common.parallel import connect_ray, default_workers, run_tasks
@@ -107,9 +108,13 @@ class GenerateConfig:
 
     def settings(self) -> dict[str, Any]:
         """What identifies the dataset: these settings plus the task sampler and the solver options."""
-        sampler = TaskSampler(env_spec(self.env_id).passive, N=self.N)
+        passive = env_spec(self.env_id).passive
+        sampler = TaskSampler(passive, N=self.N)
+        library = default_library(passive)
         settings = {"format": FORMAT_VERSION, **asdict(self), "sampler": asdict(sampler),
-                    "solver": job_solver_dict(), "solve": "cold default expert.solve per task (no warm starts)"}
+                    "solver": job_solver_dict(), "library": None if library is None else library.identity(),
+                    "solve": "cold default expert.solve per task (no warm starts between the dataset's tasks; warm "
+                             "starts from the package's library of solved tasks, SolverOptions.library)"}
         return json.loads(json.dumps(settings))  # as it reads back from the file (tuples -> lists)
 
 
@@ -347,7 +352,9 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
         if i < limit and not r["kept"]:
             left_out[r["reason"]] += 1
     left_out = {k: v for k, v in left_out.items() if v}
-    optimality = ("every task cold-solved by expert.solve with default options (no warm starts); its target angles "
+    optimality = ("every task cold-solved by expert.solve with default options (no warm starts between the dataset's "
+                  "tasks; warm starts from the 16 nearest solved tasks of training seeds in the package's library, "
+                  "then the windings' continuation, the multistart search when none converges); its target angles "
                   "count modulo 2 pi as the env scores them, so J* is the lowest energy over the windings of the "
                   "target that expert.windings.search finds (the episode's literal target is in its metadata)")
     transient = sum(left_out.get(k, 0) for k in ("timeout", "crash", "error"))

@@ -1,0 +1,84 @@
+"""The expert's library of solved tasks (memory of motion): its keys' invariances, its storage and its use by the
+cold solve."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from expert import Problem, SolverOptions, solve
+from expert.library import Library, default_library
+from rr_env.tasks import Task, TaskSampler
+
+
+@pytest.fixture(scope="module")
+def elbow_optimum():
+    task = TaskSampler("elbow").sample_many(1, 3)[0]
+    sol = solve(Problem.from_task(task, "elbow"), options=SolverOptions(library=0))
+    assert sol.success
+    return task, sol
+
+
+def _transformed(task: Task, shift: float, c: float, mirror: bool) -> Task:
+    """``task`` with theta1 shifted by ``shift``, its horizon times ``c`` (velocities / c) and mirrored."""
+    s = -1.0 if mirror else 1.0
+    x0 = (s * (task.x0[0] + shift), s * task.x0[1], s * task.x0[2] / c, s * task.x0[3] / c)
+    xf = tuple(None if v is None else s * (v + (shift if i == 0 else 0.0)) / (c if i >= 2 else 1.0)
+               for i, v in enumerate(task.xf))
+    return Task(x0, xf, task.T * c, task.N)
+
+
+@pytest.mark.parametrize("shift,c,mirror", [(0.7, 1.0, False), (0.0, 1.6, False), (0.0, 1.0, True), (-2.0, 0.7, True)])
+def test_a_task_is_its_own_neighbour_under_theta1_shifts_time_scaling_and_the_mirror(elbow_optimum, shift, c, mirror):
+    """Without gravity the optimum of the transformed task is the transformed optimum (torques / c^2, J / c^3,
+    mirrored); the library finds the entry at distance 0 and the warm start from it converges to that optimum."""
+    task, sol = elbow_optimum
+    lib = Library.from_controls([(task, sol.u)], "elbow")
+    assert len(lib) == 1
+    q = _transformed(task, shift, c, mirror)
+    starts = lib.starts(Problem.from_task(q, "elbow"), 4)
+    assert len(starts) == 1 and starts[0].distance < 1e-6
+    warm = solve(Problem.from_task(q, "elbow"), guess=starts[0].guess, options=SolverOptions(fallback=False, library=0))
+    assert warm.success
+    assert warm.cost == pytest.approx(sol.cost / c ** 3, rel=1e-7)
+    np.testing.assert_allclose(warm.u, (-1.0 if mirror else 1.0) * sol.u / c ** 2, rtol=1e-5, atol=1e-6 * np.abs(sol.u).max())
+
+
+def test_entries_that_do_not_reach_their_target_or_are_not_covered_are_skipped(elbow_optimum):
+    task, sol = elbow_optimum
+    literal_task = Task(task.x0, task.xf, task.T, task.N, angles="literal")
+    coarse = Task(task.x0, task.xf, task.T, 32)
+    lib = Library.from_controls([(task, np.zeros_like(sol.u)), (literal_task, sol.u), (coarse, sol.u[:32]),
+                                 (task, sol.u)], "elbow")
+    assert len(lib) == 1
+    assert not lib.covers(Problem.from_task(coarse, "elbow"))
+    assert lib.starts(Problem.from_task(literal_task, "elbow"), 4) == []
+
+
+def test_save_and_load_round_trip(tmp_path, elbow_optimum):
+    task, sol = elbow_optimum
+    lib = Library.from_controls([(task, sol.u)], "elbow")
+    back = Library.load(lib.save(tmp_path / "lib.npz"))
+    assert back.identity() == lib.identity() and back.identity()["entries"] == 1
+    with pytest.raises(ValueError, match="not an expert library"):
+        Library.load(tmp_path / "missing.npz")
+
+
+@pytest.mark.parametrize("passive", ["elbow", "shoulder"])
+def test_the_package_ships_a_library_that_covers_the_sampler(passive):
+    lib = default_library(passive)
+    assert lib is not None and len(lib) >= 1000
+    task = TaskSampler(passive).sample_many(1, 11)[0]
+    starts = lib.starts(Problem.from_task(task, passive), 16)
+    assert len(starts) == 16 and all(math.isfinite(s.distance) for s in starts)
+
+
+def test_the_cold_solve_with_the_library_is_not_above_the_multistart_search(elbow_optimum):
+    """On a task the shipped library never saw (sampler seed 3) the library's cold solve reaches an optimum at
+    most as high as the multistart search's (on this task: the same one), and says where it came from."""
+    task, sol = elbow_optimum
+    fast = solve(Problem.from_task(task, "elbow"))
+    assert fast.success and fast.cost <= sol.cost * (1 + 1e-9)
+    assert "library neighbours" in fast.how
