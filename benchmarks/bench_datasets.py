@@ -6,7 +6,8 @@
 
 **Speed.**  ``training.datasets.generate`` end to end (cold default solves, replay through ``gym.make``, the
 random-policy reference return, Minari and ``.npz`` assembly) into a temporary directory, for each env and
-worker count: episodes per second end to end (start-up, kernel loading and the Minari / ``.npz`` assembly
+worker count (dataset seed 5 by default: none of its tasks is in the expert's library of solved tasks,
+whose exact hits would flatter the figure): episodes per second end to end (start-up, kernel loading and the Minari / ``.npz`` assembly
 included) and in steady state (between the first and the last finished task of the workers), per core
 (= per worker), with the mean cold-solve time per task.
 Targets: >= 20 optimal episodes/s per core (passive elbow), >= 200 (passive shoulder).
@@ -167,7 +168,9 @@ def main(argv=None) -> None:
     p.add_argument("--all", action="store_true", help="the speed table and the robustness tables (make bench)")
     p.add_argument("--envs", nargs="+", default=["elbow", "shoulder"], choices=list(ENVS))
     p.add_argument("--N", type=int, default=64)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=5,
+                   help="dataset seed of the speed table (5: a stream none of whose tasks is in the package's library of "
+                        "solved tasks, which holds training seeds' optima; seed 0's tasks are in it)")
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     p.add_argument("--episodes-elbow", type=int, default=16)
     p.add_argument("--episodes-shoulder", type=int, default=64)

@@ -35,6 +35,7 @@ Status codes: :mod:`expert.solution`.  ``Solution``, ``SolverOptions``, ``StartR
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import partial
 from typing import Callable, NamedTuple
 
@@ -115,12 +116,31 @@ def _solve_literal(problem: Problem, *, guess: Solution | None = None, options: 
 _solve_literal_lean = partial(_solve_literal, certify=False)
 
 
+def _certify_only(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
+                  solve: Callable[..., Solution] | None = None) -> Solution:
+    """The certificate of ``guess`` (a solution of ``problem``), nothing solved."""
+    return with_certificate(guess)
+
+
+def _with_winner_certificate(best: Solution) -> Solution:
+    """``best`` (the winner of a plain problem's winding search, solved uncertified) with the certificate that its
+    certified solve would carry: computed in the canonical units it was solved in; ``x``, ``u`` and J unchanged."""
+    if not best.success:
+        return best
+    c = in_canonical_units(_certify_only, best.problem, best)
+    return replace(best, local_minimum=c.local_minimum, info={**best.info, "certificate": c.info["certificate"]})
+
+
 def _solve(problem: Problem, guess: Solution | None, options: SolverOptions | None, certify: bool) -> Solution:
     opts = check_arguments(problem, guess, options)
     literal_solve = _solve_literal if certify else _solve_literal_lean
     if windings.relevant(problem):
-        return windings.search(problem, literal_solve, opts, guess,
-                               default_library(problem.passive) if opts.library else None)
+        library = default_library(problem.passive) if opts.library else None
+        if certify and problem_class(problem) == "plain":
+            # every winding's literal problem is plain too: solve them lean, certify the winner only (the search
+            # solves up to ~20 sub-problems, and a certificate can cost a dense eigendecomposition)
+            return _with_winner_certificate(windings.search(problem, _solve_literal_lean, opts, guess, library))
+        return windings.search(problem, literal_solve, opts, guess, library)
     return literal_solve(problem, guess=guess, options=opts)
 
 
