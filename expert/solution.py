@@ -55,7 +55,7 @@ class SolverOptions:
     | ``max_starts`` [24] | if none of them converges, further (random) starts up to this total |
     | ``seed`` [0] | seed of the random starts beyond the ladder |
     | ``fallback`` [True] | after a failed warm start, try the default starts |
-    | ``library`` [16] | cold solve of a sampler-like task with angles modulo 2 pi (N = 64, the default arm): warm starts from this many nearest solved tasks of :func:`expert.library.default_library` first, then one winding each way from the best; the winding search's multistarts only when none converges (0: the multistart search alone). On the held-out suites 16 finds the lowest known J on 199 / 200 elbow tasks (the multistart search alone: 194) in a seventh of the time (``benchmarks/suite_optimality.py``) |
+    | ``library`` [16] | cold solve of a sampler-like task with angles modulo 2 pi (N = 64, the default arm): warm starts from this many nearest solved tasks of :func:`expert.library.default_library` first, then one winding each way from the best; the winding search's multistarts only when none converges (0: the multistart search alone). On the held-out suites 16 finds the lowest known J on 199 / 200 elbow tasks (the multistart search alone: 194) in about a ninth of the time (``benchmarks/suite_optimality.py``) |
 
     Limits (``ValueError`` naming the field otherwise; numpy scalars accepted): ``tol`` in [1e-15, 1e-2],
     ``max_iter`` in [1, 10000], ``n_starts`` and ``max_starts`` in [1, 1000], ``seed`` an integer >= 0,
