@@ -41,7 +41,7 @@ tested against (test-only) live in ``tests/expert/discretization_reference.py``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -227,11 +227,6 @@ class Workspace:
         self.fixed_idx = np.flatnonzero(disc.fixed)
         self.target_fixed = disc.target[disc.fixed]
         self.pos, self.perm, self.iperm = _orderings(N, _variant(cf))
-        self._ab = np.zeros((n, _k.LDAB))
-        self._lu = np.zeros((n, _k.LDAB))
-        self._piv = np.zeros(n, dtype=np.int64)
-        self._b = np.zeros(n)
-        self._y = np.zeros(n)
         self._assembled_at: np.ndarray | None = None
         self.factorised = False
         self.theta = float("nan")
@@ -240,6 +235,27 @@ class Workspace:
         """``max |R|`` of the last :meth:`residual` call."""
         self.cost = float("nan")
         """Energy ``J = sum_k h u_k^2`` at the point of the last :meth:`residual` call."""
+
+    # -- buffers of the Python-level factorisation (allocated on first use: the compiled Newton loops have their own)
+    @cached_property
+    def _ab(self) -> np.ndarray:
+        return np.zeros((self.n, _k.LDAB))
+
+    @cached_property
+    def _lu(self) -> np.ndarray:
+        return np.zeros((self.n, _k.LDAB))
+
+    @cached_property
+    def _piv(self) -> np.ndarray:
+        return np.zeros(self.n, dtype=np.int64)
+
+    @cached_property
+    def _b(self) -> np.ndarray:
+        return np.zeros(self.n)
+
+    @cached_property
+    def _y(self) -> np.ndarray:
+        return np.zeros(self.n)
 
     # -- input checks ------------------------------------------------------------------------------
     def _U(self, U: np.ndarray) -> np.ndarray:

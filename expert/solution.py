@@ -43,6 +43,9 @@ STATUS_MEANING = {
 SPURIOUS = 4
 
 
+_INT_FIELDS = ("max_iter", "n_starts", "max_starts", "seed", "library")
+
+
 @dataclass(frozen=True)
 class SolverOptions:
     """Options of :func:`expert.solve` (defaults in brackets).
@@ -73,6 +76,11 @@ class SolverOptions:
     def __post_init__(self) -> None:
         # Limits: tol in [1e-15, 1e-2]; max_iter in [1, 10_000]; n_starts, max_starts in [1, 1000]; seed an
         # integer >= 0 (numpy's generators take no negative seeds); fallback a bool.  numpy scalars are accepted.
+        if (type(self.tol) is float and 1e-15 <= self.tol <= 1e-2 and type(self.fallback) is bool
+                and all(type(getattr(self, f)) is int for f in _INT_FIELDS) and 1 <= self.max_iter <= 10_000
+                and 1 <= self.n_starts <= 1000 and 1 <= self.max_starts <= 1000 and self.seed >= 0
+                and 0 <= self.library <= 64):
+            return  # plain Python values within the limits (the common case; the checks below say what is wrong)
         tol = self.tol
         if isinstance(tol, (bool, np.bool_)) or not isinstance(tol, Real) or not 1e-15 <= float(tol) <= 1e-2:
             raise ValueError(f"SolverOptions.tol must be a number in [1e-15, 1e-2], got {tol!r}")
