@@ -106,10 +106,10 @@ def damped_newton_compiled(
     status, it, n_chord, nh, rn, why = _kernels.damped_newton(
         U, ws.X0, ws.cf, ws.fixed, ws.target, ws.pos, ws.perm, float(tol), int(max_iter), float(min_step),
         float(chord_contraction), float(chord_ratio), hist, steps)
-    h = [float(v) for v in hist[:nh]]
+    h = hist[:nh].tolist()
     ch = f" (+ {n_chord} chord steps)" if n_chord else ""
     extra = _WHY.get(why, "") if status == SINGULAR else (
         f" (no step length down to {min_step:.1e} passes the natural monotonicity test)" if status == STALLED else "")
     msg = STATUS_NAMES[status] + f" after {it} iterations{ch}, ||R||_inf = {rn:.3e}" + extra
     return NewtonResult(U.ravel(), status == CONVERGED, int(status), msg, int(it), float(rn), tuple(h),
-                        tuple(float(v) for v in steps[:nh - 1]), _order(h), int(n_chord))
+                        tuple(steps[:nh - 1].tolist()), _order(h), int(n_chord))
