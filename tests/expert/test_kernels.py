@@ -169,15 +169,7 @@ def test_compiled_damped_newton_equals_the_python_reference(k, delta):
     """The warm path's compiled damped Newton (damped steps and chord steps included: a target moved by 1 rad
     needs step lengths down to 0.03) takes the same steps as the Python reference damped_newton
     (tests/expert/newton_reference.py) driven by the Workspace kernels."""
-
-    p = paper_problem(k, N=32)
-    base = solve(p)
-    xf = list(p.xf)
-    xf[1] += delta
-    q = Problem(p.passive, p.x0, tuple(xf), p.T, p.N)
-    disc = dz.Discretization.from_problem(q)
-    U0 = warm_start(q, p, base.x, base.u, base.lam).X[1:].copy()
-    U0[-1, disc.fixed] = disc.target[disc.fixed]
+    disc, U0 = _warm_system(k, delta)
     ws = dz.Workspace(disc)
     shape = (disc.N, dz.NX)
     ref_res = damped_newton(lambda z: ws.residual(z.reshape(shape)).ravel(), lambda z: ws.factorise(z.reshape(shape)),
