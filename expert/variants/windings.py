@@ -80,13 +80,17 @@ from expert.library import Library
 from expert.targets import Winding, base_winding, literal, nearest, relevant
 from expert.solution import Solution, SolveFn, SolverOptions
 
-__all__ = ["CONTINUATION_STARTS", "WINDING_STARTS", "BOUND_MARGIN", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan",
+__all__ = ["CONTINUATION_STARTS", "WINDING_STARTS", "LIBRARY_MAX_ITER", "BOUND_MARGIN", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan",
            "search"]
 
 CONTINUATION_STARTS = 1
 """Cold starts (the "line" of :mod:`expert.initial`) beside the warm continuation at a winding that gets no full
 multistart."""
 WINDING_STARTS = CONTINUATION_STARTS  # deprecated name (the neighbours got a 7-start multistart before)
+LIBRARY_MAX_ITER = 30
+"""Newton iterations (each of the warm damped Newton and its globalised fallback) allowed a library start: one
+that needs more is far from its optimum.  On the held-out elbow suite 30 keeps 199 / 200 at the lowest known J
+and cuts the p90 cold solve by a fifth; 15 loses two tasks (``benchmarks/suite_optimality.py``)."""
 BOUND_MARGIN = 0.02
 """A winding is skipped when ``lower_bound > (1 + BOUND_MARGIN) * best J``: the bounds hold for the continuous
 problem; the discrete J differs from it by O(h^2), far below 2 % at the env's N."""
@@ -312,10 +316,11 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
         return improved
 
     starts = library.starts(problem, options.library) if library is not None and options.library > 0 else []
+    from_library = dataclasses.replace(warm, max_iter=min(warm.max_iter, LIBRARY_MAX_ITER))
     for st in starts:  # memory of motion: the neighbours' optima
         lp = admissible(st.winding)
         if lp is not None:
-            keep(st.winding, solve_literal(lp, guess=st.guess, options=warm))
+            keep(st.winding, solve_literal(lp, guess=st.guess, options=from_library))
     searched = not best_of
     if best_of:
         kb = min(best_of, key=J)
