@@ -15,7 +15,6 @@ cold solve's wall time in one worker process per task.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -30,7 +29,7 @@ from report import command, header, write  # noqa: E402
 
 from expert import Problem, SolverOptions, paper_problem, solve  # noqa: E402
 from rr_env.tasks import Task  # noqa: E402
-from training.suites import SUITE_DIR, SUITES, load_suite, passive_of  # noqa: E402
+from training.suites import SUITES, load_suite, passive_of  # noqa: E402
 
 REL = 1e-6
 
@@ -93,9 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in a.suites:
         suite = load_suite(name, a.n)
         passive = passive_of(suite.env_id)
-        stored = json.loads((SUITE_DIR / f"{SUITES[name].stem}.json").read_text())["tasks"][:len(suite)]
         j_star = np.array([r.J_star for r in suite.references])
-        j_cold = np.array([float(row.get("J_cold", row["J_star"])) for row in stored])
+        j_cold = np.array(suite.J_cold)
         for k in a.library:
             jobs = [(i, t.to_dict(), passive, k) for i, t in enumerate(suite.tasks)]
             with ProcessPoolExecutor(a.workers, initializer=_warm_up) as pool:

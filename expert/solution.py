@@ -43,7 +43,9 @@ STATUS_MEANING = {
 SPURIOUS = 4
 
 
-_INT_FIELDS = ("max_iter", "n_starts", "max_starts", "seed", "library")
+_INT_LIMITS = {"max_iter": (1, 10_000), "n_starts": (1, 1000), "max_starts": (1, 1000), "seed": (0, None),
+               "library": (0, 64)}
+"""Allowed ranges of :class:`SolverOptions`' integer fields (None: no upper bound)."""
 
 
 @dataclass(frozen=True)
@@ -76,19 +78,16 @@ class SolverOptions:
     def __post_init__(self) -> None:
         # Limits: tol in [1e-15, 1e-2]; max_iter in [1, 10_000]; n_starts, max_starts in [1, 1000]; seed an
         # integer >= 0 (numpy's generators take no negative seeds); fallback a bool.  numpy scalars are accepted.
-        if (type(self.tol) is float and 1e-15 <= self.tol <= 1e-2 and type(self.fallback) is bool
-                and all(type(getattr(self, f)) is int for f in _INT_FIELDS) and 1 <= self.max_iter <= 10_000
-                and 1 <= self.n_starts <= 1000 and 1 <= self.max_starts <= 1000 and self.seed >= 0
-                and 0 <= self.library <= 64):
-            return  # plain Python values within the limits (the common case; the checks below say what is wrong)
+        # Plain Python values (the common case) are checked by type() first: the number ABCs are slow.
         tol = self.tol
-        if isinstance(tol, (bool, np.bool_)) or not isinstance(tol, Real) or not 1e-15 <= float(tol) <= 1e-2:
+        if not (type(tol) is float and 1e-15 <= tol <= 1e-2) and (
+                isinstance(tol, (bool, np.bool_)) or not isinstance(tol, Real) or not 1e-15 <= float(tol) <= 1e-2):
             raise ValueError(f"SolverOptions.tol must be a number in [1e-15, 1e-2], got {tol!r}")
         object.__setattr__(self, "tol", float(tol))
-        for name, hi in (("max_iter", 10_000), ("n_starts", 1000), ("max_starts", 1000), ("seed", None),
-                         ("library", 64)):
+        for name, (lo, hi) in _INT_LIMITS.items():
             v = getattr(self, name)
-            lo = 0 if name in ("seed", "library") else 1
+            if type(v) is int and lo <= v and (hi is None or v <= hi):
+                continue
             if (isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral) or int(v) < lo
                     or (hi is not None and int(v) > hi)):
                 allowed = "an integer >= 0" if hi is None else f"an integer in [{lo}, {hi}]"

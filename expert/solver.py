@@ -116,17 +116,19 @@ def _solve_literal(problem: Problem, *, guess: Solution | None = None, options: 
 _solve_literal_lean = partial(_solve_literal, certify=False)
 
 
-def _certify_only(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
-                  solve: Callable[..., Solution] | None = None) -> Solution:
-    """The certificate of ``guess`` (a solution of ``problem``), nothing solved."""
+def _certify_only(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None) -> Solution:
+    """The certificate of ``guess`` (a solution of ``problem``), nothing solved (a method for
+    :func:`expert.scaling.in_canonical_units`)."""
     return with_certificate(guess)
 
 
 def _with_winner_certificate(best: Solution) -> Solution:
     """``best`` (the winner of a plain problem's winding search, solved uncertified) with the certificate that its
-    certified solve would carry: computed in the canonical units it was solved in; ``x``, ``u`` and J unchanged."""
+    certified solve would carry: computed in the canonical units it was solved in; ``x``, ``u`` and J unchanged.
+    A failed search's Solution gets the certificate's verdict on it directly (``local_minimum`` None, no units
+    needed), as its certified solve gave it."""
     if not best.success:
-        return best
+        return with_certificate(best)
     c = in_canonical_units(_certify_only, best.problem, best)
     return replace(best, local_minimum=c.local_minimum, info={**best.info, "certificate": c.info["certificate"]})
 

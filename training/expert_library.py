@@ -35,14 +35,9 @@ from expert.library import DATA_DIR, Library
 from rr_env import Task
 from training.common.cli import fail, interruptible, parse
 from training.datasets.reader import load_references
-from training.plan_library import PlanLibrary, entry_tasks
+from training.plan_library import PlanLibrary, entry_tasks, library_file
 
 __all__ = ["build_expert_library", "ExpertLibraryCommand"]
-
-
-def _library_file(path: Path) -> Path:
-    """``path`` itself (a ``library.npz``) or the ``library.npz`` of a plan-library agent directory."""
-    return path / "library.npz" if path.is_dir() else path
 
 
 def build_expert_library(passive: str, datasets: Sequence[str] = (), plan_libraries: Sequence[str | Path] = (),
@@ -55,7 +50,7 @@ def build_expert_library(passive: str, datasets: Sequence[str] = (), plan_librar
         refs = load_references(did, datasets_path)
         pairs += [(r.task, r.u_star) for r in refs]
     for path in plan_libraries:
-        lib, _ = PlanLibrary.load(_library_file(Path(path)))
+        lib, _ = PlanLibrary.load(library_file(path))
         if lib.passive != passive:
             raise ValueError(f"{path}: a plan library of the passive {lib.passive}, not {passive}")
         pairs += entry_tasks(lib)
@@ -87,7 +82,7 @@ def main(argv: Iterable[str] | None = None) -> int:
         if not cmd.dataset and not cmd.plan_library:
             raise ValueError("give at least one --dataset or --plan-library")
         for p in cmd.plan_library:
-            if not _library_file(Path(p)).exists():
+            if not library_file(p).exists():
                 raise ValueError(f"--plan-library {p}: no plan library there (an agent directory or a library.npz)")
         lib = build_expert_library(cmd.passive, cmd.dataset, cmd.plan_library, cmd.datasets_path)
     except ValueError as exc:

@@ -77,7 +77,8 @@ from training.experts import TVLQRWeights, optimum_gains
 from training.suites import check_training_seed
 
 __all__ = ["PlanLibraryConfig", "PlanLibrary", "PlanLibraryAgent", "build_library", "train_plan_library",
-           "solve_by_continuation", "task_controls", "canonical_key", "entry_tasks", "PlanLibraryCommand", "KIND"]
+           "solve_by_continuation", "task_controls", "canonical_key", "entry_tasks", "library_file",
+           "PlanLibraryCommand", "KIND"]
 
 KIND = "plan-library"
 """The ``kind`` of a saved plan-library agent (``agent.json``)."""
@@ -162,6 +163,12 @@ def _canonical_task(passive: str, p: np.ndarray, N: int) -> Task:
     if passive == "elbow":
         return Task((0.0, p[0], 0.0, 0.0), (p[1], p[0] + p[2], 0.0, 0.0), 1.0, N, angles="literal")
     return Task((0.0, p[0], p[1], p[2]), (None, p[0] + p[3], None, 0.0), 1.0, N, angles="literal")
+
+
+def library_file(path: str | Path) -> Path:
+    """``path`` itself (a ``library.npz``) or the ``library.npz`` of a plan-library agent directory."""
+    path = Path(path)
+    return path / "library.npz" if path.is_dir() else path
 
 
 def entry_tasks(library: "PlanLibrary") -> list[tuple[Task, np.ndarray]]:

@@ -31,21 +31,16 @@ import numpy as np
 
 from rr_env import Task
 from training.common.cli import fail, interruptible, parse
-from training.plan_library import PlanLibrary, solve_by_continuation, task_controls
+from training.plan_library import PlanLibrary, library_file, solve_by_continuation, task_controls
 from training.suites import Refinement, SuiteName, load_suite, passive_of, refine_suite
 
 __all__ = ["refine_with_libraries", "library_identity", "RefineCommand"]
 
 
-def _library_file(path: Path) -> Path:
-    """``path`` itself (a ``library.npz``) or the ``library.npz`` of a plan-library agent directory."""
-    return path / "library.npz" if path.is_dir() else path
-
-
 def library_identity(path: Path | str, library: PlanLibrary) -> dict:
     """What a refinement records of the ``library`` loaded from ``path``: its file, sha256 (first 16 hex digits),
     entries and the seed of its agent."""
-    f = _library_file(Path(path))
+    f = library_file(path)
     agent = f.parent / "agent.json"
     seed = json.loads(agent.read_text()).get("config", {}).get("seed") if agent.exists() else None
     return {"file": str(f), "sha256": hashlib.sha256(f.read_bytes()).hexdigest()[:16], "entries": library.n,
@@ -59,7 +54,7 @@ def refine_with_libraries(suite: str, libraries: Sequence[Path | str], *, candid
     passive, N = passive_of(su.env_id), su.tasks[0].N
     libs = []
     for path in libraries:
-        lib, _ = PlanLibrary.load(_library_file(Path(path)))
+        lib, _ = PlanLibrary.load(library_file(path))
         if lib.passive != passive or lib.N != N:
             raise ValueError(f"{path}: a plan library of the passive {lib.passive} with N = {lib.N}; suite {suite} "
                              f"needs the passive {passive} with N = {N}")
@@ -107,7 +102,7 @@ def main(argv: Iterable[str] | None = None) -> int:
         if cmd.candidates < 1 or cmd.neighbours < 1:
             raise ValueError("--candidates and --neighbours must be >= 1")
         for p in cmd.library:
-            if not _library_file(Path(p)).exists():
+            if not library_file(p).exists():
                 raise ValueError(f"--library {p}: no plan library there (an agent directory or a library.npz)")
         load_suite(cmd.suite, suite_dir=cmd.suite_dir)  # unknown, missing or damaged: refused here
     except ValueError as exc:

@@ -122,6 +122,8 @@ class Suite:
     tasks: tuple[Task, ...]
     references: tuple[OptimalReference, ...]
     meta: dict
+    J_cold: tuple[float, ...] = ()
+    """Each task's energy [J] from the cold solve that built the suite (J* when no refinement lowered it)."""
 
     def __len__(self) -> int:
         return len(self.tasks)
@@ -136,7 +138,7 @@ class Suite:
         """The first ``n`` tasks (all for None)."""
         if n is None or n >= len(self.tasks):
             return self
-        return Suite(self.name, self.env_id, self.seed, self.tasks[:n], self.references[:n], self.meta)
+        return Suite(self.name, self.env_id, self.seed, self.tasks[:n], self.references[:n], self.meta, self.J_cold[:n])
 
 
 class _Replay(NamedTuple):
@@ -299,7 +301,8 @@ def load_suite(name: str, n: int | None = None, suite_dir: Path | str | None = N
         refs.append(OptimalReference(t, float(row["J_star"]), u[k], True, float(row["peak_torque"]),
                                      winding=tuple(row.get("winding", (0, 0)))))
     meta = {k: v for k, v in doc.items() if k != "tasks"}
-    return Suite(name, doc["env_id"], int(doc["seed"]), tuple(tasks), tuple(refs), meta).subset(n)
+    J_cold = tuple(float(row.get("J_cold", row["J_star"])) for row in doc["tasks"])
+    return Suite(name, doc["env_id"], int(doc["seed"]), tuple(tasks), tuple(refs), meta, J_cold).subset(n)
 
 
 def _location(name: str, suite_dir: Path | str | None) -> tuple[Path, str]:
