@@ -14,7 +14,7 @@ The layers, each importing only the ones below it (as SB3's algorithms import on
 | layer | modules |
 |-------|---------|
 | the benchmark | :mod:`training.benchmark` (configuration, jobs, report, ``python -m training.benchmark``) |
-| learners | :mod:`training.bc`, :mod:`training.dagger` (on BC's fit), :mod:`training.ppo` (from scratch, or residual on a saved agent), :mod:`training.plan_library` (the expert's optima and their sensitivities), :mod:`training.suite_refine` (the suites' J* by continuation from plan libraries) |
+| learners | :mod:`training.bc`, :mod:`training.dagger` (on BC's fit), :mod:`training.ppo` (from scratch, or residual on a saved agent), :mod:`training.plan_library` (the expert's optima and their sensitivities), :mod:`training.plan_network` (a network of plans and gains on a plan library's entries), :mod:`training.suite_refine` (the suites' J* by continuation from plan libraries) |
 | agents and evaluation | :mod:`training.agents` (the built-in agents, registered for :func:`load_agent`), :mod:`training.experts` (the expert agents), :mod:`training.evaluate` (the evaluator), :mod:`training.handover` (the handover curve), :mod:`training.wrappers` (reward, observation, action and residual wrappers) |
 | data | :mod:`training.datasets` (writing and reading expert datasets), :mod:`training.suites` (held-out suites), :mod:`training.features` (observation features), :mod:`training.plots` |
 | :mod:`training.common` | the env spec, the observation table, the agent interface and registry, optimal references, rollouts, demonstrations, command lines, atomic writes, the process pool / Ray runner |

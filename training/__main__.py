@@ -14,6 +14,7 @@ COMMANDS = (
     ("training.dagger", "DAgger from a BC agent, labelled by the re-solving expert"),
     ("training.ppo", "PPO on the batched vector env (full-state checkpoints, resumable)"),
     ("training.plan_library", "the plan-library agent: the expert's optima and their sensitivities (resumable)"),
+    ("training.plan_network", "the plan-network agent: a network of plans and gains fitted to a plan library"),
     ("training.evaluate", "any agent (built-in, saved, SB3 .zip, rl-zoo3 run, module:function) on a held-out suite"),
     ("training.score", "evaluation files as a row of the benchmark table, with bootstrap intervals"),
     ("training.benchmark", "the whole benchmark from a configuration (quick, medium, full; resumable)"),

@@ -87,6 +87,7 @@ BUILTIN_AGENTS: dict[str, type[Agent]] = {
 SAVED_AGENT_KINDS: dict[str, str] = {
     "bc": "training.bc:MLPAgent.load", "dagger": "training.bc:MLPAgent.load", "ppo": "training.ppo:PPOAgent.load",
     "plan-library": "training.plan_library:PlanLibraryAgent.load",
+    "plan-network": "training.plan_network:PlanNetworkAgent.load",
     "ppo-residual": "training.ppo:ResidualPPOAgent.load",
     "sb3": "training.sb3:load_sb3_dir",
 }

@@ -76,7 +76,8 @@ from training.datasets.reader import dataset_identity, load_references
 from training.experts import TVLQRWeights, optimum_gains
 from training.suites import check_training_seed
 
-__all__ = ["PlanLibraryConfig", "PlanLibrary", "PlanLibraryAgent", "build_library", "train_plan_library",
+__all__ = ["PlanLibraryConfig", "PlanLibrary", "PlanLibraryAgent", "Prediction", "TaskPlan", "family_error",
+           "feedback_step", "build_library", "train_plan_library",
            "solve_by_continuation", "task_controls", "canonical_key", "entry_tasks", "library_file",
            "PlanLibraryCommand", "KIND"]
 
@@ -134,7 +135,7 @@ class PlanLibraryConfig:
 # --------------------------------------------------------------------------------------------------------
 # The canonical frame
 # --------------------------------------------------------------------------------------------------------
-def _family_error(task: Task, passive: str) -> str | None:
+def family_error(task: Task, passive: str) -> str | None:
     """Why ``task`` is not of the family the library covers (None: it is)."""
     fixed = tuple(v is not None for v in task.xf)
     if passive == "elbow":
@@ -415,7 +416,7 @@ def build_library(references: Sequence[OptimalReference], config: PlanLibraryCon
     if any(r.task.N != N for r in refs):
         raise ValueError("the demonstrations' tasks have different N")
     for r in refs:
-        why = _family_error(r.task, passive)
+        why = family_error(r.task, passive)
         if why is not None:
             raise ValueError(f"a demonstration's task is not of the library's family: {why}")
     k0 = feedback_step(config, N)
@@ -514,7 +515,7 @@ def solve_by_continuation(library: PlanLibrary, task: Task, *, candidates: int =
     task's).  A local optimum of one of the neighbours' classes, not a search of every class: how often it is the
     best known optimum is measured by ``benchmarks/plan_library_scale.py``.
     """
-    why = _family_error(task, library.passive)
+    why = family_error(task, library.passive)
     if why is not None:
         raise ValueError(f"task {task.to_dict()} is outside the plan library: {why}")
     builder = _EntryBuilder(library.passive, library.N, PlanLibraryConfig.fd_step,
@@ -542,7 +543,7 @@ def _add_continued(lib: PlanLibrary, builder: _EntryBuilder, task: Task, config:
 # --------------------------------------------------------------------------------------------------------
 # The agent
 # --------------------------------------------------------------------------------------------------------
-class _TaskPlan:
+class TaskPlan:
     """One task's plan in the task's own frame: states ``X (N+1, 4)``, torques ``U (N,)`` [N m], gains ``K (N, 4)``
     of ``u = U_k - K_k (x - X_k)`` in the env's units."""
 
@@ -560,6 +561,17 @@ class _TaskPlan:
         K[:, 2:] /= T
         self.K, self.prediction = K, pred
 
+    def torque(self, obs: np.ndarray, k: int, N: int, k0: int, feedback_from: int) -> float:
+        """The torque [N m] at step ``k`` of the episode whose observation is ``obs`` (18,): ``U_k``, with the
+        feedback ``- K_j (x - X_j)`` from step ``feedback_from`` on (``j = k - k0``: the plan stores states and
+        gains from step ``k0``)."""
+        u = float(self.U[k])
+        if k >= feedback_from:
+            j = k - k0
+            x, _ = state_from_obs(obs[None], N, self.X, k0)
+            u -= float(self.K[j] @ (x[0] - self.X[j]))
+        return u
+
 
 class PlanLibraryAgent(Agent):
     """The plan-library policy (module docstring): a plan per task at ``reset``, TVLQR feedback along it."""
@@ -573,7 +585,7 @@ class PlanLibraryAgent(Agent):
         super().__init__(spec.with_N(library.N))
         self.library, self.config = library, config
         self.meta = dict(meta or {})
-        self.plans: list[_TaskPlan] = []
+        self.plans: list[TaskPlan] = []
         self.feedback_step = feedback_step(config, library.N)
         if self.feedback_step < library.k0:
             raise ValueError(f"feedback_from {config.feedback_from} acts before step {library.k0}, the first step the "
@@ -583,26 +595,19 @@ class PlanLibraryAgent(Agent):
         super().reset(task)
         plans = []
         for t in self.tasks:
-            why = _family_error(t, self.passive)
+            why = family_error(t, self.passive)
             if why is not None:
                 raise ValueError(f"task {t.to_dict()} is outside the plan library: {why}")
             if t.N != self.library.N:
                 raise ValueError(f"the plan library is made for N = {self.library.N}, the task has N = {t.N}")
             key, _ = canonical_key(t, self.passive)
-            plans.append(_TaskPlan(t, self.library.predict(key, self.config.neighbours, self.config.selection)))
+            plans.append(TaskPlan(t, self.library.predict(key, self.config.neighbours, self.config.selection)))
         self.plans = plans
 
     def act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
         k = self.step_index(obs)
-        out = np.empty(len(obs))
         N, k0 = self.library.N, self.library.k0
-        for i, plan in enumerate(self.plans):
-            u = plan.U[k[i]]
-            if k[i] >= self.feedback_step:
-                j = k[i] - k0
-                x, _ = state_from_obs(obs[i : i + 1], N, plan.X, k0)
-                u = u - plan.K[j] @ (x[0] - plan.X[j])
-            out[i] = u
+        out = np.array([plan.torque(obs[i], int(k[i]), N, k0, self.feedback_step) for i, plan in enumerate(self.plans)])
         return self.actions_from_torques(out)
 
     def describe(self) -> dict:

@@ -16,7 +16,7 @@ LAYERS = [
     ["training.experts", "training.agents", "training.evaluate", "training.wrappers", "training.sb3",
      "training.callbacks", "training.score", "training.handover"],
     ["training.bc", "training.ppo", "training.plan_library", "training.suite_refine"],
-    ["training.dagger"],
+    ["training.dagger", "training.plan_network"],
     ["training.benchmark"],
     ["training", "training._extras", "training._parallel", "training.__main__"],
 ]

@@ -72,11 +72,14 @@ class BenchmarkConfig:
     ``checkpoint_freq``, ``critic_warmup``."""
     plan_library: dict = field(default_factory=dict)
     """training.plan_library.PlanLibraryConfig fields (env_id and seed are set per job)."""
+    plan_network: dict = field(default_factory=dict)
+    """training.plan_network.PlanNetworkConfig fields (env_id and seed are set per job); it learns the entries of
+    the plan-library agent of the same env and seed."""
     ppo_residual: dict = field(default_factory=dict)
     """Residual PPO on the plan-library agent of the same env and seed: the keys of ``ppo`` (``hyperparams``
     default training/configs/ppo_residual.yml) and ``critic_warmup`` (env steps with the policy frozen)."""
     per_env: dict = field(default_factory=dict)
-    """Per env id: overrides of ``bc`` / ``dagger`` / ``ppo`` / ``plan_library`` / ``ppo_residual`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
+    """Per env id: overrides of ``bc`` / ``dagger`` / ``ppo`` / ``plan_library`` / ``plan_network`` / ``ppo_residual`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
     external: dict = field(default_factory=dict)
     """Your own agents, evaluated and tabled like the baselines: name -> {env id: what training.load_agent takes
     (an SB3 .zip, an rl-zoo3 run, a saved agent, module:function), or a list of them, one per training seed}."""

@@ -13,6 +13,7 @@ removes it and trains again, so a changed configuration never reports an agent i
 | ``"ppo"`` | :class:`PPOSettings` (a :class:`training.ppo.PPOConfig`) | :func:`training.ppo.train_ppo` (resumed from its checkpoints) | - |
 | ``"plan-library"`` | :class:`PlanLibrarySettings` (a :class:`training.plan_library.PlanLibraryConfig`) | :func:`training.plan_library.train_plan_library` (resumed from its partial library) | the env's dataset |
 | ``"ppo-residual"`` | :class:`ResidualPPOSettings` (a :class:`training.ppo.PPOConfig` with a base agent) | :func:`training.ppo.train_ppo` on the plan-library agent of the same seed (built here if its job has not finished) | the env's dataset |
+| ``"plan-network"`` | :class:`PlanNetworkSettings` (a :class:`training.plan_network.PlanNetworkConfig`) | :func:`training.plan_network.train_plan_network` on the plan-library agent's entries of the same seed (built here if its job has not finished) | the env's dataset |
 
 A new learner adds its settings type, a :class:`Learner` (with its ``config_hash`` and ``finished`` test) and one
 entry here.
@@ -34,10 +35,11 @@ from training.common.registry import load_agent, read_agent_json
 from training.dagger import DAggerConfig, settings_of as dagger_settings_of, train_dagger
 from training.datasets.reader import dataset_identity, load_demonstrations, load_references
 from training.plan_library import KIND as PLAN_LIBRARY, PlanLibraryConfig, train_plan_library
+from training.plan_network import KIND as PLAN_NETWORK, PlanNetworkConfig, network_hash, train_plan_network
 from training.ppo import RESIDUAL_KIND, PPOAgent, PPOConfig, ResidualPPOAgent, check_run_dir, train_ppo
 
 __all__ = ["DatasetRef", "LearnerInputs", "BCSettings", "DAggerSettings", "PPOSettings", "PlanLibrarySettings",
-           "ResidualPPOSettings", "Trained", "Learner", "LEARNERS"]
+           "ResidualPPOSettings", "PlanNetworkSettings", "Trained", "Learner", "LEARNERS"]
 
 
 @dataclass(frozen=True)
@@ -67,7 +69,10 @@ class LearnerInputs:
     ppo_residual: dict = dataclasses.field(default_factory=dict)
     """The ppo_residual block with ``timesteps`` resolved for the env."""
     plan_library_dir: Path | None = None
-    """Where the plan-library agent of the same env and seed goes (residual PPO corrects it)."""
+    """Where the plan-library agent of the same env and seed goes (residual PPO corrects it, the plan network
+    learns its entries)."""
+    plan_network: dict = dataclasses.field(default_factory=dict)
+    """The plan_network block (per-env overrides merged)."""
 
 
 @dataclass(frozen=True)
@@ -102,6 +107,17 @@ class ResidualPPOSettings:
     """``base_agent`` is the plan-library agent's directory, ``base_agent_hash`` its settings' hash."""
     base: PlanLibrarySettings
     """How to build the base if its job has not finished."""
+
+
+@dataclass(frozen=True)
+class PlanNetworkSettings:
+    config: PlanNetworkConfig
+    library_dir: str
+    """The plan-library agent's directory whose entries are the labels."""
+    library_hash: str
+    """The ``config_hash`` of that agent."""
+    base: PlanLibrarySettings
+    """How to build the library if its job has not finished."""
 
 
 @dataclass(frozen=True)
@@ -331,6 +347,27 @@ def _reuse_residual(agent_dir: Path) -> Trained | None:
     return _reuse_run(agent_dir, ResidualPPOAgent.load)
 
 
+def _plan_network_settings(inputs: LearnerInputs) -> PlanNetworkSettings:
+    if inputs.plan_library_dir is None:
+        raise ValueError(f"the plan network of {inputs.agent_dir} needs the plan-library agent's directory")
+    cfg = PlanNetworkConfig(**{**inputs.plan_network, "env_id": inputs.env, "seed": inputs.seed})
+    return PlanNetworkSettings(cfg, str(inputs.plan_library_dir), _plan_library_hash(inputs),
+                               _plan_library_settings(inputs))
+
+
+def _plan_network_hash(inputs: LearnerInputs) -> str:
+    s = _plan_network_settings(inputs)
+    return network_hash(s.config, s.library_hash)
+
+
+def _train_plan_network(s: PlanNetworkSettings, agent_dir: Path) -> Trained:
+    base_dir = _agent_of_another_job(Path(s.library_dir), s.library_hash,
+                                     lambda d: _train_plan_library(s.base, d), "network")
+    agent, hist = train_plan_network(base_dir, s.config, agent_dir, library_hash=s.library_hash)
+    return Trained(agent, {"samples": hist["entries"], "classes": hist["classes"],
+                           "val_plan_error": hist["val_plan_error"]["median"], "wall_s": hist["wall_s"]})
+
+
 LEARNERS: dict[str, Learner] = {
     "bc": Learner("bc", cost=1, needs_dataset=True,
                   settings=lambda i: BCSettings(_bc_config(i), _dataset(i)), train=_train_bc, reuse=_reuse_saved,
@@ -342,6 +379,9 @@ LEARNERS: dict[str, Learner] = {
                    config_hash=_ppo_hash, finished=_finished_ppo, continues=_continues_ppo),
     PLAN_LIBRARY: Learner(PLAN_LIBRARY, cost=2, needs_dataset=True, settings=_plan_library_settings,
                           train=_train_plan_library, reuse=_reuse_saved, config_hash=_plan_library_hash,
+                          finished=_finished_saved),
+    PLAN_NETWORK: Learner(PLAN_NETWORK, cost=0, needs_dataset=True, settings=_plan_network_settings,
+                          train=_train_plan_network, reuse=_reuse_saved, config_hash=_plan_network_hash,
                           finished=_finished_saved),
     RESIDUAL_KIND: Learner(RESIDUAL_KIND, cost=0, needs_dataset=True, settings=_residual_settings,
                            train=_train_residual, reuse=_reuse_residual, config_hash=_residual_hash,

@@ -1,13 +1,14 @@
 # Full benchmark (the README's table): 3 seeds per learned agent, 2000 / 1000 demonstrations, BC on the "terminal"
 # features with mirrored data and weights chosen by validation rollouts, DAgger with the re-solving oracle (3 rounds
 # of 250 episodes, started from the BC agent of the same seed, the round chosen by validation rollouts), PPO 2 M
-# steps per env and seed, the plan library (4000 / 8000 continued tasks), residual PPO 1 M steps on it, and the
+# steps per env and seed, the plan library (4000 / 8000 continued tasks), residual PPO 1 M steps on it, the plan
+# network fitted to its entries, and the
 # handover curve of every learned agent.  About 3 hours on 2 cores (docs/benchmark.md).
 # python -m training.benchmark --config full --out out/benchmark-full [--ray-address auto]
 name: full
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
 seeds: [0, 1, 2]
-agents: [bc, dagger, ppo, plan-library, ppo-residual]
+agents: [bc, dagger, ppo, plan-library, plan-network, ppo-residual]
 baselines: [zero, random, open-loop-expert, closed-loop-expert, resolving-expert]
 suite_tasks: null
 workers: 2
@@ -30,6 +31,7 @@ ppo_residual:                # PPO from the plan-library agent of the same seed 
   eval_tasks: 64
   checkpoint_freq: 500000
 plan_library: {extra_tasks: 4000}
+plan_network: {epochs: 300}   # fitted to the plan library's entries of the same seed
 per_env:
   RRPassiveElbow-v0:
     plan_library: {extra_tasks: 8000}

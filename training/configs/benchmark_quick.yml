@@ -1,11 +1,11 @@
 # Quick benchmark (make run): one seed, small datasets and budgets; the held-out suites in full (200 tasks each).
 # The plan library adds 1000 / 3000 tasks solved by continuation to the 300 / 120 demonstrations; residual PPO
-# (300 000 steps) corrects it; every learned agent also gets its handover curve.
+# (300 000 steps) corrects it and the plan network learns its entries; every learned agent also gets its handover curve.
 # python -m training.benchmark --config quick --out out/benchmark
 name: quick
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
 seeds: [0]
-agents: [bc, dagger, ppo, plan-library, ppo-residual]
+agents: [bc, dagger, ppo, plan-library, plan-network, ppo-residual]
 baselines: [zero, random, open-loop-expert, closed-loop-expert]
 suite_tasks: null            # all 200 tasks of each held-out suite
 workers: 2
@@ -22,6 +22,7 @@ ppo_residual:                # PPO from the plan-library agent of the same seed 
   eval_tasks: 64
   checkpoint_freq: 100000
 plan_library: {extra_tasks: 1000}
+plan_network: {epochs: 150}   # fitted to the plan library's entries of the same seed
 per_env:
   RRPassiveElbow-v0:
     dagger: {rounds: 2, episodes_per_round: 100}
