@@ -85,8 +85,9 @@ class PlanNetworkConfig:
     """Entries per gradient step."""
     lr: float = 2e-3
     """Peak learning rate of the one-cycle schedule (Adam)."""
-    sobolev: float = 0.1
-    """Weight of the loss on the torques' derivatives in the task parameters (0: plain regression)."""
+    sobolev: float = 0.0
+    """Weight of the loss on the torques' derivatives in the task parameters (0: plain regression; it costs about
+    4x the training time, results/plan_network_elbow.md measures what it buys)."""
     validation: float = 0.1
     """Share of the library's entries held out to report the plan error on (and to choose the weights by)."""
     select: bool = True

@@ -31,7 +31,7 @@ ppo_residual:                # PPO from the plan-library agent of the same seed 
   eval_tasks: 64
   checkpoint_freq: 500000
 plan_library: {extra_tasks: 4000}
-plan_network: {epochs: 300}   # fitted to the plan library's entries of the same seed
+plan_network: {epochs: 150}   # fitted to the plan library's entries of the same seed
 per_env:
   RRPassiveElbow-v0:
     plan_library: {extra_tasks: 8000}

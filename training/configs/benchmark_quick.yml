@@ -22,7 +22,7 @@ ppo_residual:                # PPO from the plan-library agent of the same seed 
   eval_tasks: 64
   checkpoint_freq: 100000
 plan_library: {extra_tasks: 1000}
-plan_network: {epochs: 150}   # fitted to the plan library's entries of the same seed
+plan_network: {epochs: 100}   # fitted to the plan library's entries of the same seed
 per_env:
   RRPassiveElbow-v0:
     dagger: {rounds: 2, episodes_per_round: 100}
