@@ -85,7 +85,8 @@ BUILTIN_AGENTS: dict[str, type[Agent]] = {
 """The built-in agents by name."""
 
 SAVED_AGENT_KINDS: dict[str, str] = {
-    "bc": "training.bc:MLPAgent.load", "dagger": "training.bc:MLPAgent.load", "ppo": "training.ppo:PPOAgent.load",
+    "bc": "training.bc:MLPAgent.load", "dagger": "training.bc:MLPAgent.load", "dart": "training.bc:MLPAgent.load",
+    "ppo": "training.ppo:PPOAgent.load",
     "plan-library": "training.plan_library:PlanLibraryAgent.load",
     "plan-network": "training.plan_network:PlanNetworkAgent.load",
     "ppo-residual": "training.ppo:ResidualPPOAgent.load",

@@ -99,6 +99,11 @@ class DAggerConfig:
     nor held-out tasks) and the round with the highest success rate (then the lowest median final error in
     tolerances; the later round on a tie) is the one saved.  So DAgger is never worse on them than its BC start.
     0: the last round is saved."""
+    action_noise: float = 0.0
+    """Standard deviation of Gaussian noise added to the executed actions of the rollouts (a fraction of
+    ``max_torque``), the labels staying the oracle's.  With ``beta0 = beta_decay = 1`` (the expert always acts)
+    this is DART (Laskey et al. 2017): noise-injected expert rollouts that show the learner the states its own
+    errors lead to, labelled by the oracle (the benchmark's ``dart`` learner)."""
     initial: str | None = None
     """Directory of a trained BC agent to start from (round 0), instead of fitting one (the benchmark passes the
     BC agent of the same seed, which is what round 0 would fit)."""
@@ -114,6 +119,8 @@ class DAggerConfig:
             raise ValueError(f"beta0 and beta_decay must be in [0, 1], got {self.beta0!r}, {self.beta_decay!r}")
         if int(self.rounds) < 0 or int(self.episodes_per_round) < 1:
             raise ValueError("rounds must be >= 0 and episodes_per_round >= 1")
+        if not 0.0 <= float(self.action_noise) <= 1.0:
+            raise ValueError(f"DAggerConfig.action_noise must lie in [0, 1], got {self.action_noise!r}")
         if isinstance(self.select_tasks, bool) or int(self.select_tasks) < 0:
             raise ValueError(f"DAggerConfig.select_tasks must be an integer >= 0, got {self.select_tasks!r}")
 
@@ -124,8 +131,9 @@ def beta_schedule(cfg: DAggerConfig) -> list[float]:
 
 
 def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[OptimalReference] | None = None,
-                 out: str | Path | None = None, progress: bool = False) -> tuple[MLPAgent, dict]:
-    """DAgger from the demonstrations (module docstring); ``references`` are the training tasks' optimal solves.
+                 out: str | Path | None = None, progress: bool = False, kind: str = "dagger") -> tuple[MLPAgent, dict]:
+    """DAgger from the demonstrations (module docstring); ``references`` are the training tasks' optimal solves;
+    ``kind`` the saved agent's (``"dart"`` for the benchmark's DART learner).
 
     With ``task_source="dataset"`` the round tasks are drawn (without replacement within a round) from
     ``references``; with ``"sampler"`` fresh tasks of the demonstrations' N are drawn with
@@ -146,14 +154,14 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
             raise ValueError(f"DAggerConfig.initial {cfg.initial!r} was trained on {agent.env_id!r}, not {env_id!r}")
         agent.spec.require_compatible(spec, what=f"DAggerConfig.initial {cfg.initial!r}",
                                       other_what="the demonstrations' env")
-        agent.kind = agent.name = "dagger"
+        agent.kind = agent.name = kind
         if agent.feature_kind != bc.feature_kind:  # the refits continue the initial network: its features
             bc = BCConfig(**{**asdict(bc), "feature_kind": agent.feature_kind})
         t0 -= float(agent.meta.get("wall_s") or 0.0)  # the initial BC fit is part of DAgger's training time
         bc_hist = Path(cfg.initial, "history.json")
         h0 = json.loads(bc_hist.read_text()) if bc_hist.is_file() else {"best_val_loss": None, "epochs_run": None}
     else:
-        agent, h0 = fit_bc(demos, bc, kind="dagger", progress=progress)
+        agent, h0 = fit_bc(demos, bc, kind=kind, progress=progress)
     history = [{"round": 0, "beta": None, "samples": len(demos), "best_val_loss": h0["best_val_loss"],
                 "epochs_run": h0["epochs_run"], "initial": cfg.initial, "wall_s": round(time.perf_counter() - t0, 2)}]
     val_tasks = validation_tasks(spec, int(cfg.select_tasks), bc.seed) if cfg.select_tasks else []
@@ -186,10 +194,11 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
             tasks = sampler.sample_many(cfg.episodes_per_round, seed=bc.seed * 1000 + r)
             refs = optimal_references(tasks, env_id)
         new = collect(spec, [x.task for x in refs], agent, oracle, beta, refs, rng,
-                      trusted_only=cfg.trusted_labels_only and cfg.oracle != "open-loop-expert")
+                      trusted_only=cfg.trusted_labels_only and cfg.oracle != "open-loop-expert",
+                      action_noise=float(cfg.action_noise))
         data = data.concat(new)
         rcfg = BCConfig(**{**asdict(refit), "seed": bc.seed + r})
-        agent, h = fit_bc(data, rcfg, init=agent if cfg.finetune else None, kind="dagger")
+        agent, h = fit_bc(data, rcfg, init=agent if cfg.finetune else None, kind=kind)
         history.append({"round": r, "beta": beta, "samples": len(data), "new_samples": len(new),
                         "rollout_success": new.source["rollout_success"],
                         "expert_step_fraction": new.source["expert_step_fraction"],
@@ -228,6 +237,8 @@ def settings_of(cfg: DAggerConfig, initial_hash: str | None, data: dict) -> dict
     d.pop("initial")
     if not d["select_tasks"]:
         d.pop("select_tasks")  # off: the hash of the agents made before the option existed
+    if not d["action_noise"]:
+        d.pop("action_noise")  # likewise
     return {"dagger": d, "initial": initial_hash, "data": data}
 
 

@@ -16,7 +16,7 @@ __all__ = ["plot_ratio_distributions", "plot_ratio_cdf", "plot_success_vs_tolera
 _COLORS = {"zero": "0.6", "random": "0.4", "open-loop-expert": "k", "closed-loop-expert": "tab:green",
            "resolving-expert": "tab:olive",
            "bc": "tab:blue", "dagger": "tab:purple", "ppo": "tab:orange", "plan-library": "tab:brown",
-           "ppo-residual": "tab:pink", "plan-network": "tab:cyan"}
+           "ppo-residual": "tab:pink", "plan-network": "tab:cyan", "dart": "tab:red"}
 
 
 def _fig(n: int, w: float = 5.0, h: float = 3.6):

@@ -17,7 +17,7 @@ from training.benchmark.learners import DatasetRef, LearnerInputs, _dagger_hash,
 def test_configs_load_and_are_checked(tmp_path):
     quick, full = load_config("quick"), load_config("full")
     assert quick.workers == 2 and len(full.seeds) >= 3
-    assert set(quick.agents) == {"bc", "dagger", "ppo", "plan-library", "plan-network", "ppo-residual"}
+    assert set(quick.agents) == {"bc", "dagger", "dart", "ppo", "plan-library", "plan-network", "ppo-residual"}
     with pytest.raises(ValueError, match="reserved"):
         load_config("quick", ["seeds=[7000001]"])
     with pytest.raises(ValueError, match="unknown keys"):
@@ -60,7 +60,7 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     ov = ["envs=[RRPassiveShoulder-v0]", "suite_tasks=4", "workers=0", "dataset_episodes={RRPassiveShoulder-v0: 5}",
           "bc={hidden: [16, 16], epochs: 3, patience: 2}", "dagger={rounds: 1, episodes_per_round: 2, finetune_epochs: 2}",
           "per_env={}", "stroboscopes=false", "plan_library={extra_tasks: 2}",
-          "plan_network={epochs: 2, hidden: [16], gate_hidden: [8]}",
+          "plan_network={epochs: 2, hidden: [16], gate_hidden: [8]}", "dart={rounds: 1, episodes_per_round: 2, finetune_epochs: 2, select_tasks: 0}",
           "ppo={timesteps: 512, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 0, overrides: {n_envs: 8, n_steps: 64, "
           "batch_size: 256, n_epochs: 1}}",
           "ppo_residual={timesteps: 512, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 0, overrides: {n_envs: 8, "
@@ -73,7 +73,7 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     assert set(doc) >= {"config", "rows", "versions", "git", "seeds", "wall_s", "plots", "datasets"}
     assert doc["versions"]["torch"] and "commit" in doc["git"]
     agents = {r["agent"]: r for r in doc["rows"]}
-    assert set(agents) == {"zero", "random", "open-loop-expert", "closed-loop-expert", "bc", "dagger", "ppo",
+    assert set(agents) == {"zero", "random", "open-loop-expert", "closed-loop-expert", "bc", "dagger", "dart", "ppo",
                            "plan-library", "plan-network", "ppo-residual"}
     for r in doc["rows"]:
         assert set(r) >= {"success_rate", "success_rate_3x", "success_rate_10x", "J_ratio", "scaled_error", "budget",
@@ -84,19 +84,19 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     assert agents["zero"]["success_rate"]["mean"] == 0.0
     assert agents["ppo"]["budget"]["samples_per_seed"] == [512]
     table = (out / "table.md").read_text()
-    assert table.count("\n") == 2 + 10 and "open-loop-expert" in table
+    assert table.count("\n") == 2 + 11 and "open-loop-expert" in table
     for name in ("J_ratio_distributions.png", "J_ratio_cdf.png", "success_vs_tolerance.png", "handover.png",
                  "ppo_learning_curves.png"):
         assert (out / "plots" / name).stat().st_size > 0
     assert agents["ppo-residual"]["budget"]["samples_per_seed"] == [512]
-    for kind in ("bc", "dagger", "ppo", "plan-library", "plan-network", "ppo-residual"):  # where load_agent reads them
+    for kind in ("bc", "dagger", "dart", "ppo", "plan-library", "plan-network", "ppo-residual"):  # where load_agent reads them
         agent = load_agent(out / "agents" / "RRPassiveShoulder-v0" / kind, env_id="RRPassiveShoulder-v0")
         assert agent.describe()["kind"] == kind
     # resumable: a second run reuses every finished job
     cfg.example_tasks = 0
     res2 = run_benchmark(cfg, out, progress=False)
     assert res2["rows"] == res["rows"]
-    # another BC setting: BC and DAgger (trained from BC) are made again, PPO and the baselines are reused; one's
+    # another BC setting: BC, DAgger and DART (trained from BC) are made again, PPO and the baselines are reused; one's
     # own agent joins the table
     ev = out / "eval" / "RRPassiveShoulder-v0"
     stamps = {p.stem: p.stat().st_mtime_ns for p in ev.glob("*.json")}
@@ -107,7 +107,7 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     res3 = run_benchmark(cfg3, out, progress=False)
     assert not res3["errors"]
     again = {p.stem: p.stat().st_mtime_ns for p in ev.glob("*.json")}
-    assert {k for k in stamps if again[k] != stamps[k]} == {"bc", "dagger"}
+    assert {k for k in stamps if again[k] != stamps[k]} == {"bc", "dagger", "dart"}
     for k in ("bc", "dagger", "ppo"):
         h = json.loads((out / "agents" / "RRPassiveShoulder-v0" / k / "agent.json").read_text())["config_hash"]
         assert (h != hashes[k]) == (k != "ppo")
@@ -130,7 +130,7 @@ def test_tiny_benchmark_end_to_end(tmp_path):
 TINY = ["envs=[RRPassiveShoulder-v0]", "suite_tasks=3", "workers=1", "dataset_episodes={RRPassiveShoulder-v0: 4}",
         "bc={hidden: [16, 16], epochs: 3, patience: 2}", "dagger={rounds: 1, episodes_per_round: 2, finetune_epochs: 2}",
         "per_env={}", "stroboscopes=false", "example_tasks=0", "baselines=[zero, open-loop-expert]", "plan_library={extra_tasks: 2}",
-        "plan_network={epochs: 2, hidden: [16], gate_hidden: [8]}",
+        "plan_network={epochs: 2, hidden: [16], gate_hidden: [8]}", "dart={rounds: 1, episodes_per_round: 2, finetune_epochs: 2, select_tasks: 0}",
         "ppo={timesteps: 1024, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 512, overrides: {n_envs: 8, "
         "n_steps: 64, batch_size: 256, n_epochs: 1}}",
         "ppo_residual={timesteps: 512, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 512, overrides: {n_envs: 8, "

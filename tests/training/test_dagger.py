@@ -1,4 +1,4 @@
-"""DAgger end to end at tiny size: aggregated labels of the oracle, starting from a given BC agent."""
+"""DAgger end to end at tiny size: aggregated labels of the oracle, starting from a given BC agent; DART's noise."""
 
 import numpy as np
 import pytest
@@ -6,6 +6,8 @@ import torch
 
 from training import evaluate_suite, load_agent
 from training.bc import BCConfig, train_bc
+from training.common.registry import make_agent
+from training.common.rollout import collect
 from training.dagger import DAggerConfig, beta_schedule, train_dagger
 from training.experts import expert_demonstrations
 
@@ -71,3 +73,24 @@ def test_dagger_keeps_the_round_that_rolls_out_best(tmp_path, shoulder_reference
     assert not held_out & {t.x0 for t in tasks}
     with pytest.raises(ValueError, match="select_tasks"):
         DAggerConfig(select_tasks=-1)
+
+
+def test_dart_rollouts_leave_the_plan_by_the_injected_noise_and_keep_the_oracles_labels(shoulder_references):
+    """DART: the expert acts on every step with noise added; the visited states leave the noiseless rollout's by
+    an amount that grows with the noise, and every label is the oracle's action at the state it visited."""
+    refs = shoulder_references[:3]
+    tasks = [r.task for r in refs]
+    spread = {}
+    for noise in (0.0, 0.01, 0.05):
+        oracle = make_agent("open-loop-expert", ENV)
+        d = collect(ENV, tasks, oracle, oracle, 1.0, refs, np.random.default_rng(3), action_noise=noise)
+        assert d.source["action_noise"] == noise and d.source["expert_step_fraction"] == 1.0
+        spread[noise] = d
+    clean = spread[0.0]
+    assert clean.source["rollout_success"] == 1.0
+    dev = {s: float(np.abs(spread[s].obs - clean.obs).max()) for s in (0.01, 0.05)}
+    assert 0.0 < dev[0.01] < dev[0.05]
+    # the open-loop expert's label is u*_k whatever the state: the noisy rollouts carry the clean labels
+    np.testing.assert_allclose(spread[0.05].actions, clean.actions)
+    with pytest.raises(ValueError, match="action_noise"):
+        DAggerConfig(action_noise=-0.1)

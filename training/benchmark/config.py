@@ -67,6 +67,9 @@ class BenchmarkConfig:
     """training.bc.BCConfig fields (env_id and seed are set per job)."""
     dagger: dict = field(default_factory=dict)
     """training.dagger.DAggerConfig fields except bc (the bc block above is used)."""
+    dart: dict = field(default_factory=dict)
+    """DART (noise-injected expert rollouts labelled by the re-solving expert, from the BC agent of the same seed):
+    training.dagger.DAggerConfig fields over training.benchmark.learners.DART_DEFAULTS."""
     ppo: dict = field(default_factory=dict)
     """``timesteps`` (per env id), ``hyperparams`` (YAML path), ``overrides``, ``eval_freq``, ``eval_tasks``,
     ``checkpoint_freq``, ``critic_warmup``."""
@@ -79,7 +82,7 @@ class BenchmarkConfig:
     """Residual PPO on the plan-library agent of the same env and seed: the keys of ``ppo`` (``hyperparams``
     default training/configs/ppo_residual.yml) and ``critic_warmup`` (env steps with the policy frozen)."""
     per_env: dict = field(default_factory=dict)
-    """Per env id: overrides of ``bc`` / ``dagger`` / ``ppo`` / ``plan_library`` / ``plan_network`` / ``ppo_residual`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
+    """Per env id: overrides of ``bc`` / ``dagger`` / ``dart`` / ``ppo`` / ``plan_library`` / ``plan_network`` / ``ppo_residual`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
     external: dict = field(default_factory=dict)
     """Your own agents, evaluated and tabled like the baselines: name -> {env id: what training.load_agent takes
     (an SB3 .zip, an rl-zoo3 run, a saved agent, module:function), or a list of them, one per training seed}."""

@@ -113,6 +113,7 @@ def make_jobs(cfg: BenchmarkConfig, out: Path, datasets: dict[str, str]) -> list
                                        plan_library=merge(cfg.plan_library, per.get("plan_library")),
                                        ppo_residual=residual_env,
                                        plan_network=merge(cfg.plan_network, per.get("plan_network")),
+                                       dart=merge(cfg.dart, per.get("dart")),
                                        plan_library_dir=agent_dir(out, env, PLAN_LIBRARY, seed, first))
                 learner = LEARNERS[kind]
                 jobs.append(Job(env, kind, int(seed), str(eval_path(out, env, kind, seed, first)), cfg.suite_tasks,

@@ -10,6 +10,7 @@ removes it and trains again, so a changed configuration never reports an agent i
 |------|----------|-------------|-------|
 | ``"bc"`` | :class:`BCSettings` (a :class:`training.bc.BCConfig`) | :func:`training.bc.train_bc` | the env's dataset |
 | ``"dagger"`` | :class:`DAggerSettings` (a :class:`training.dagger.DAggerConfig`) | :func:`training.dagger.train_dagger`, from the BC agent of the same seed | the env's dataset |
+| ``"dart"`` | :class:`DAggerSettings` (a :class:`training.dagger.DAggerConfig` with the expert always acting and ``action_noise``) | :func:`training.dagger.train_dagger`, from the BC agent of the same seed | the env's dataset |
 | ``"ppo"`` | :class:`PPOSettings` (a :class:`training.ppo.PPOConfig`) | :func:`training.ppo.train_ppo` (resumed from its checkpoints) | - |
 | ``"plan-library"`` | :class:`PlanLibrarySettings` (a :class:`training.plan_library.PlanLibraryConfig`) | :func:`training.plan_library.train_plan_library` (resumed from its partial library) | the env's dataset |
 | ``"ppo-residual"`` | :class:`ResidualPPOSettings` (a :class:`training.ppo.PPOConfig` with a base agent) | :func:`training.ppo.train_ppo` on the plan-library agent of the same seed (built here if its job has not finished) | the env's dataset |
@@ -38,7 +39,7 @@ from training.plan_library import KIND as PLAN_LIBRARY, PlanLibraryConfig, train
 from training.plan_network import KIND as PLAN_NETWORK, PlanNetworkConfig, network_hash, train_plan_network
 from training.ppo import RESIDUAL_KIND, PPOAgent, PPOConfig, ResidualPPOAgent, check_run_dir, train_ppo
 
-__all__ = ["DatasetRef", "LearnerInputs", "BCSettings", "DAggerSettings", "PPOSettings", "PlanLibrarySettings",
+__all__ = ["DART_DEFAULTS", "DatasetRef", "LearnerInputs", "BCSettings", "DAggerSettings", "PPOSettings", "PlanLibrarySettings",
            "ResidualPPOSettings", "PlanNetworkSettings", "Trained", "Learner", "LEARNERS"]
 
 
@@ -73,6 +74,8 @@ class LearnerInputs:
     learns its entries)."""
     plan_network: dict = dataclasses.field(default_factory=dict)
     """The plan_network block (per-env overrides merged)."""
+    dart: dict = dataclasses.field(default_factory=dict)
+    """The dart block (per-env overrides merged): DAgger fields over :data:`DART_DEFAULTS`."""
 
 
 @dataclass(frozen=True)
@@ -177,6 +180,22 @@ def _dagger_hash(inputs: LearnerInputs) -> str:
     return settings_hash(dagger_settings_of(_dagger_config(inputs), _bc_hash(inputs), _data(inputs)))
 
 
+DART_DEFAULTS = {"beta0": 1.0, "beta_decay": 1.0, "action_noise": 0.005, "rounds": 2, "episodes_per_round": 150,
+                 "oracle": "resolving-expert", "task_source": "dataset"}
+"""DART's settings where the configuration's ``dart`` block is silent: the expert acts on every step of the
+rollouts (``beta = 1``), its actions perturbed by noise of 0.5 % of ``max_torque`` (on the quick shoulder
+0.5 % gave 91 % validation success, 1 % 73 %, 2 % 57 %: docs/experiments/learning-targets.md), the re-solving
+expert labels."""
+
+
+def _dart_config(inputs: LearnerInputs) -> DAggerConfig:
+    return DAggerConfig(bc=_bc_config(inputs), **{**DART_DEFAULTS, **inputs.dart})
+
+
+def _dart_hash(inputs: LearnerInputs) -> str:
+    return settings_hash(dagger_settings_of(_dart_config(inputs), _bc_hash(inputs), _data(inputs)))
+
+
 def _finished_saved(agent_dir: Path, config_hash: str, settings: Any) -> bool:
     if not (agent_dir / "agent.json").exists():
         return False
@@ -228,11 +247,11 @@ def _initial_bc(bc_dir: Path, demos, bc_cfg: BCConfig) -> str:
     return str(_agent_of_another_job(bc_dir, want, lambda d: train_bc(demos, bc_cfg, d), "dagger"))
 
 
-def _train_dagger(s: DAggerSettings, agent_dir: Path) -> Trained:
+def _train_dagger(s: DAggerSettings, agent_dir: Path, kind: str = "dagger") -> Trained:
     demos = load_demonstrations(s.dataset.dataset_id, s.dataset.path)
     refs = load_references(s.dataset.dataset_id, s.dataset.path, env_id=s.config.bc.env_id)
     cfg = dataclasses.replace(s.config, initial=_initial_bc(Path(s.bc_agent_dir), demos, s.config.bc))
-    agent, hist = train_dagger(demos, cfg, refs, agent_dir)
+    agent, hist = train_dagger(demos, cfg, refs, agent_dir, kind=kind)
     return Trained(agent, {"samples": hist["samples"], "demonstration_samples": len(demos),
                            "wall_s": round(hist["wall_s"], 1), "rounds": hist["rounds"]})
 
@@ -375,6 +394,10 @@ LEARNERS: dict[str, Learner] = {
     "dagger": Learner("dagger", cost=2, needs_dataset=True,
                       settings=lambda i: DAggerSettings(_dagger_config(i), _dataset(i), str(i.bc_agent_dir)),
                       train=_train_dagger, reuse=_reuse_saved, config_hash=_dagger_hash, finished=_finished_saved),
+    "dart": Learner("dart", cost=2, needs_dataset=True,
+                    settings=lambda i: DAggerSettings(_dart_config(i), _dataset(i), str(i.bc_agent_dir)),
+                    train=lambda s, d: _train_dagger(s, d, kind="dart"), reuse=_reuse_saved, config_hash=_dart_hash,
+                    finished=_finished_saved),
     "ppo": Learner("ppo", cost=3, needs_dataset=False, settings=_ppo_settings, train=_train_ppo, reuse=_reuse_ppo,
                    config_hash=_ppo_hash, finished=_finished_ppo, continues=_continues_ppo),
     PLAN_LIBRARY: Learner(PLAN_LIBRARY, cost=2, needs_dataset=True, settings=_plan_library_settings,

@@ -113,11 +113,13 @@ def rollout(env_id: str, tasks: Sequence[Task], act: Callable[[np.ndarray], np.n
 
 def collect(env_id: str | EnvSpec, tasks: Sequence[Task], actor: Any, oracle: Any, beta: float,
             references: Sequence[Any] | None = None, rng: np.random.Generator | None = None,
-            trusted_only: bool = False) -> Demonstrations:
+            trusted_only: bool = False, action_noise: float = 0.0) -> Demonstrations:
     """Roll out ``beta * oracle + (1 - beta) * actor`` on ``tasks`` (batched) and label every state with the oracle.
 
     ``env_id`` may be an :class:`EnvSpec` (the env is then made with its ``max_torque``).  Per step each row
-    takes the oracle's action with probability ``beta`` (``rng``).  Returns the visited observations with the
+    takes the oracle's action with probability ``beta`` (``rng``); with ``action_noise`` > 0 the env executes it
+    plus Gaussian noise of that standard deviation (in actions, i.e. a fraction of ``max_torque``; clipped to
+    [-1, 1]) while the label stays the oracle's action: DART's noise-injected rollouts (Laskey et al. 2017).  Returns the visited observations with the
     oracle's actions (with ``trusted_only``, only where the oracle's ``last_trusted`` flag is set), episode by
     episode in time order; ``source`` holds the rollouts' success rate, the fraction of steps the oracle acted
     and the fraction of labels kept; ``spec`` is the env's.
@@ -135,14 +137,21 @@ def collect(env_id: str | EnvSpec, tasks: Sequence[Task], actor: Any, oracle: An
     counts = {"expert": 0, "total": 0, "labels": 0}
     last: dict[str, np.ndarray] = {}
 
+    if not action_noise >= 0.0:
+        raise ValueError(f"action_noise must be >= 0, got {action_noise!r}")
+
     def act(o_in: np.ndarray) -> np.ndarray:
         a_o, _ = oracle.predict(o_in)
         use = rng.random(n) < beta
         last["oracle"], last["use"] = a_o, use
         if actor is oracle or use.all():
-            return a_o
-        a_l, _ = actor.predict(o_in)
-        return np.where(use[:, None], a_o, a_l)
+            a = a_o
+        else:
+            a_l, _ = actor.predict(o_in)
+            a = np.where(use[:, None], a_o, a_l)
+        if action_noise > 0.0:
+            a = np.clip(a + rng.normal(0.0, action_noise, size=np.shape(a)), -1.0, 1.0)
+        return a
 
     def on_step(o_in: np.ndarray, _a: np.ndarray, active: np.ndarray) -> None:
         rows = np.flatnonzero(active)
@@ -164,7 +173,7 @@ def collect(env_id: str | EnvSpec, tasks: Sequence[Task], actor: Any, oracle: An
     order = np.argsort(E_all, kind="stable")  # episode by episode, in time order
     total = max(1, counts["total"])
     return Demonstrations(np.concatenate(O)[order], np.concatenate(A)[order], E_all[order],
-                          {"rollout_success": float(success.mean()), "beta": beta,
+                          {"rollout_success": float(success.mean()), "beta": beta, "action_noise": action_noise,
                            "expert_step_fraction": counts["expert"] / total, "episodes": n,
                            "label_fraction": counts["labels"] / total},
                           EnvSpec.from_config(bare, out.config, None if spec is None else spec.N))

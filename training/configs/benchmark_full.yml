@@ -8,7 +8,7 @@
 name: full
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
 seeds: [0, 1, 2]
-agents: [bc, dagger, ppo, plan-library, plan-network, ppo-residual]
+agents: [bc, dagger, dart, ppo, plan-library, plan-network, ppo-residual]
 baselines: [zero, random, open-loop-expert, closed-loop-expert, resolving-expert]
 suite_tasks: null
 workers: 2
@@ -31,6 +31,7 @@ ppo_residual:                # PPO from the plan-library agent of the same seed 
   eval_tasks: 64
   checkpoint_freq: 500000
 plan_library: {extra_tasks: 4000}
+dart: {rounds: 3, episodes_per_round: 250, select_tasks: 100, finetune_epochs: 25}   # noise-injected expert rollouts
 plan_network: {epochs: 150}   # fitted to the plan library's entries of the same seed
 per_env:
   RRPassiveElbow-v0:

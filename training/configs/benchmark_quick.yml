@@ -5,7 +5,7 @@
 name: quick
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
 seeds: [0]
-agents: [bc, dagger, ppo, plan-library, plan-network, ppo-residual]
+agents: [bc, dagger, dart, ppo, plan-library, plan-network, ppo-residual]
 baselines: [zero, random, open-loop-expert, closed-loop-expert]
 suite_tasks: null            # all 200 tasks of each held-out suite
 workers: 2
@@ -22,10 +22,12 @@ ppo_residual:                # PPO from the plan-library agent of the same seed 
   eval_tasks: 64
   checkpoint_freq: 100000
 plan_library: {extra_tasks: 1000}
+dart: {select_tasks: 100, finetune_epochs: 60}   # noise-injected expert rollouts (training.benchmark.learners.DART_DEFAULTS)
 plan_network: {epochs: 100}   # fitted to the plan library's entries of the same seed
 per_env:
   RRPassiveElbow-v0:
     dagger: {rounds: 2, episodes_per_round: 100}
+    dart: {episodes_per_round: 100}
     plan_library: {extra_tasks: 3000}
 ppo:
   hyperparams: training/configs/ppo.yml
