@@ -73,6 +73,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bc_data_scale.py --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --winding 0 0 --sizes 100 200 --markdown results/bc_one_class_elbow.md
 	$(PY) benchmarks/bc_data_scale.py --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --winding-all 0 0 --sizes 100 200 1000 --markdown results/bc_all_classes_elbow.md
 	$(PY) benchmarks/plan_library_scale.py --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --demos 1000 --extra 0 2000 6000 --markdown results/plan_library_elbow.md
+	$(PY) benchmarks/plan_network_scale.py --library $(OUT)/benchmark/agents/RRPassiveElbow-v0/plan-library --env RRPassiveElbow-v0 --sizes 1000 3116 --sobolev 0 0.1 --epochs 100 --markdown results/plan_network_elbow.md
 	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc.md
 	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/dagger --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_dagger.md
 	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-medium/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc_medium.md

@@ -180,12 +180,12 @@ def _dagger_hash(inputs: LearnerInputs) -> str:
     return settings_hash(dagger_settings_of(_dagger_config(inputs), _bc_hash(inputs), _data(inputs)))
 
 
-DART_DEFAULTS = {"beta0": 1.0, "beta_decay": 1.0, "action_noise": 0.005, "rounds": 2, "episodes_per_round": 150,
+DART_DEFAULTS = {"beta0": 1.0, "beta_decay": 1.0, "action_noise": 0.0025, "rounds": 3, "episodes_per_round": 150,
                  "oracle": "resolving-expert", "task_source": "dataset"}
 """DART's settings where the configuration's ``dart`` block is silent: the expert acts on every step of the
-rollouts (``beta = 1``), its actions perturbed by noise of 0.5 % of ``max_torque`` (on the quick shoulder
-0.5 % gave 91 % validation success, 1 % 73 %, 2 % 57 %: docs/experiments/learning-targets.md), the re-solving
-expert labels."""
+rollouts (``beta = 1``), its actions perturbed by noise of 0.25 % of ``max_torque`` (the smallest of the noise
+levels measured on the quick shoulder, and the best: docs/experiments/learning-targets.md), the re-solving expert
+labels."""
 
 
 def _dart_config(inputs: LearnerInputs) -> DAggerConfig:
