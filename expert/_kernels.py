@@ -738,3 +738,65 @@ def warm_up() -> None:
         regularized_newton(U, X0, cf, fixed, np.zeros(NX), pos, perm, pidx, np.ones(NX * N), 1e-9, 2, 1e-10, 1e-8,
                            1e-3, 1e12, 1e-4, consts, np.zeros(3), np.zeros(3), np.zeros(4), np.zeros(4), np.zeros(8),
                            resume)
+
+
+# -- warm starts and solutions (the Python-side bookkeeping of a warm re-solve, compiled) -----------------------
+
+@njit(cache=True)
+def warm_nodes(x, u, lam, r, x0, fixed4, xf, h):
+    """Node values ``(N + 1, 9)`` of a warm start on the guess's own grid (``expert.initial.warm_start``): states
+    ``x`` ``(N+1, 4)``, torques ``u`` ``(N,)``, multipliers ``lam`` ``(N, 4)`` of a solution of horizon ``r`` times
+    the problem's, time-scaled (velocities ``* r``, torques and multipliers ``* r**2``) and blended linearly in
+    normalised time onto the problem's initial state ``x0`` and its fixed target components (``fixed4``, values
+    ``xf``); the integrated columns as in ``expert.discretization.nodes_from_trajectory``."""
+    N = u.shape[0]
+    X = np.zeros((N + 1, NX))
+    d0 = np.empty(4)
+    df = np.zeros(4)
+    for i in range(4):
+        sc = r if i >= 2 else 1.0
+        d0[i] = x0[i] - x[0, i] * sc
+        if fixed4[i]:
+            df[i] = xf[i] - x[N, i] * sc
+    for k in range(N + 1):
+        s = k / N
+        for i in range(4):
+            sc = r if i >= 2 else 1.0
+            X[k, i] = x[k, i] * sc + (1.0 - s) * d0[i] + s * df[i]
+    for k in range(N):  # (v r) r, as numpy's u * r * r: the same floats as the uncompiled warm start
+        X[k + 1, 4] = X[k, 4] + h * (u[k] * r * r)
+        for i in range(4):
+            X[k + 1, 5 + i] = X[k, 5 + i] + h * (lam[k, i] * r * r)
+    return X
+
+
+@njit(cache=True)
+def node_trajectory(U, X0, h):
+    """From the unknowns ``U`` ``(N, 9)``: all node values ``(N + 1, 9)``, states ``(N + 1, 4)``, torques ``(N,)``,
+    multipliers ``(N, 4)`` (``expert.discretization.trajectory_from_nodes``) and the energy ``sum_k h u_k^2``."""
+    N = U.shape[0]
+    X = np.empty((N + 1, NX))
+    X[0, :] = X0
+    X[1:, :] = U
+    x = X[:, :4].copy()
+    u = np.empty(N)
+    lam = np.empty((N, 4))
+    J = 0.0
+    for k in range(N):
+        u[k] = (X[k + 1, 4] - X[k, 4]) / h
+        J += h * u[k] * u[k]
+        for i in range(4):
+            lam[k, i] = (X[k + 1, 5 + i] - X[k, 5 + i]) / h
+    return X, x, u, lam, J
+
+
+@njit(cache=True)
+def energy(U, X0, h):
+    """``J = sum_k h u_k^2`` with ``u_k = (X5_{k+1} - X5_k) / h`` at the unknowns ``U`` ``(N, 9)``."""
+    s = 0.0
+    prev = X0[4]
+    for k in range(U.shape[0]):
+        d = U[k, 4] - prev
+        s += d * d
+        prev = U[k, 4]
+    return s / h

@@ -58,6 +58,8 @@ __all__ = [
     "KU",
     "NX",
     "nodes_from_trajectory",
+    "warm_nodes",
+    "solution_arrays",
     "trajectory_from_nodes",
     "residual",
     "objective",
@@ -120,6 +122,23 @@ def nodes_from_trajectory(x: np.ndarray, u: np.ndarray, lam: np.ndarray, h: floa
     return X
 
 
+def warm_nodes(x: np.ndarray, u: np.ndarray, lam: np.ndarray, r: float, problem: Problem) -> np.ndarray:
+    """Node values ``(N + 1, 9)`` of a solution ``(x, u, lam)`` on ``problem``'s grid (the same N) of a horizon
+    ``r`` times ``problem.T``: time-scaled and blended onto ``problem``'s initial state and fixed target
+    components (:func:`expert.initial.warm_start`, compiled)."""
+    fixed4 = np.array([v is not None for v in problem.xf])
+    xf = np.array([0.0 if v is None else v for v in problem.xf], dtype=np.float64)
+    return _k.warm_nodes(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),
+                         np.ascontiguousarray(lam, dtype=np.float64).reshape(-1, 4), float(r),
+                         np.asarray(problem.x0, dtype=np.float64), fixed4, xf, float(problem.h))
+
+
+def solution_arrays(disc: Discretization, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """From the unknowns ``U``: all node values ``(N + 1, 9)``, states, torques, multipliers (as
+    :func:`trajectory_from_nodes` of :meth:`Discretization.full`) and the energy J, in one compiled pass."""
+    return _k.node_trajectory(np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, NX), disc.X0, float(disc.h))
+
+
 def trajectory_from_nodes(X: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse of :func:`nodes_from_trajectory`: states ``(N+1, 4)``, torques ``(N,)``, multipliers ``(N, 4)``."""
     d = np.diff(X, axis=0) / h
@@ -133,8 +152,7 @@ def residual(disc: Discretization, U: np.ndarray) -> np.ndarray:
 
 def objective(disc: Discretization, U: np.ndarray) -> float:
     """J = sum_k h u_k^2 with ``u_k = (X5_{k+1} - X5_k) / h``."""
-    X5 = np.concatenate([[disc.X0[4]], np.asarray(U).reshape(disc.N, NX)[:, 4]])
-    return float(np.sum(np.diff(X5) ** 2) / disc.h)
+    return float(_k.energy(np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, NX), disc.X0, float(disc.h)))
 
 
 def objective_gradient(disc: Discretization, U: np.ndarray) -> np.ndarray:

@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from rr_env.dynamics import holonomic_offset, mass_matrix_c, momentum_c
-from expert.discretization import nodes_from_trajectory
+from expert.discretization import nodes_from_trajectory, warm_nodes
 from expert.problem import Problem
 
 __all__ = ["Start", "line_states", "bump_states", "start_from", "default_starts", "warm_start", "LADDER"]
@@ -149,22 +149,13 @@ def warm_start(problem: Problem, guess_problem: Problem, x: np.ndarray, u: np.nd
     x, u, lam = (np.asarray(a, dtype=np.float64) for a in (x, u, lam))
     Ng = x.shape[0] - 1
     N = problem.N
-    s = np.linspace(0.0, 1.0, N + 1)
     r = guess_problem.T / problem.T  # time scaling: same path in normalised time
-    if Ng == N:  # the same grid: interpolating at the guess's own nodes and midpoints returns its values
-        xn = x.copy()
-        un = u * r * r
-        lamn = lam.reshape(N, 4) * r * r
-    else:
+    if Ng != N:  # onto the problem's nodes and midpoints (on the same grid these are the guess's own values)
+        s = np.linspace(0.0, 1.0, N + 1)
         sg_nodes = np.linspace(0.0, 1.0, Ng + 1)
         sg_mid = (np.arange(Ng) + 0.5) / Ng
         smid = (np.arange(N) + 0.5) / N
-        xn = np.stack([np.interp(s, sg_nodes, x[:, i]) for i in range(4)], -1)
-        un = np.interp(smid, sg_mid, u) * r * r
-        lamn = np.stack([np.interp(smid, sg_mid, lam[:, i]) for i in range(4)], -1) * r * r
-    xn[:, 2:] *= r
-    d0 = np.asarray(problem.x0) - xn[0]
-    end = xn[-1].copy()
-    df = np.array([0.0 if v is None else v - end[i] for i, v in enumerate(problem.xf)])
-    xn += (1.0 - s)[:, None] * d0[None, :] + s[:, None] * df[None, :]
-    return Start(nodes_from_trajectory(xn, un, lamn, problem.h), label)
+        x = np.stack([np.interp(s, sg_nodes, x[:, i]) for i in range(4)], -1)
+        u = np.interp(smid, sg_mid, u)
+        lam = np.stack([np.interp(smid, sg_mid, lam[:, i]) for i in range(4)], -1)
+    return Start(warm_nodes(x, u, lam, r, problem), label)  # time-scaled, blended onto the boundary values

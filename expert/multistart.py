@@ -101,11 +101,10 @@ class _ReplayCheck:
 
 def _solution(problem: Problem, disc: dz.Discretization, res: NewtonResult, how: str,
               reports: list[StartReport], t0: float, status: int, message: str) -> Solution:
-    X = disc.full(res.z)
-    x, u, lam = dz.trajectory_from_nodes(X, problem.h)
+    X, x, u, lam, cost = dz.solution_arrays(disc, res.z)
     implied = problem.implied
     err = tuple(float(x[-1, i] - problem.xf[i]) for i in implied)
-    return Solution(problem=problem, t=problem.t, x=x, u=u, cost=float(problem.h * np.sum(u * u)),
+    return Solution(problem=problem, t=problem.t, x=x, u=u, cost=float(cost),
                     success=status == 0, status=status, message=message, iterations=res.iterations,
                     residual_norm=res.residual_norm, residual_history=res.residual_history,
                     multipliers=X[:, 5:].copy(), lam=lam, implied=implied, implied_error=err, how=how,
