@@ -9,7 +9,7 @@ plan libraries, ``training.suite_refine``).  A task counts *at the lowest J* whe
 cold solve's wall time in one worker process per task.
 
     python benchmarks/suite_optimality.py [--suites elbow-heldout shoulder-heldout] [--n 200] [--workers 2]
-        [--library 16 0] [--markdown results/suite_optimality.md]
+        [--library default 0] [--markdown results/suite_optimality.md]
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import command, header, write  # noqa: E402
 
 from expert import Problem, SolverOptions, paper_problem, solve  # noqa: E402
+from expert.solution import LIBRARY_STARTS  # noqa: E402
 from rr_env.tasks import Task  # noqa: E402
 from training.suites import SUITES, load_suite, passive_of  # noqa: E402
 
@@ -51,7 +52,16 @@ def solve_task(job: tuple[int, dict, str, int]) -> dict:
             "seconds": time.perf_counter() - t0}
 
 
-def summarise(name: str, library: int, rows: list[dict], j_cold: np.ndarray, j_star: np.ndarray) -> tuple[str, list[str]]:
+def _library_value(text: str) -> int | None:
+    """``--library``: an integer, or ``default`` (None: the arm's default)."""
+    return None if text == "default" else int(text)
+
+
+def _label(library: int | None, passive: str) -> str:
+    return f"default ({LIBRARY_STARTS[passive]})" if library is None else str(library)
+
+
+def summarise(name: str, library: str, rows: list[dict], j_cold: np.ndarray, j_star: np.ndarray) -> tuple[str, list[str]]:
     """One Markdown row for a suite and the list of its tasks above the lowest known J."""
     J = np.array([r["J"] for r in rows])
     t = np.array([r["seconds"] for r in rows])
@@ -73,17 +83,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--suites", nargs="+", default=sorted(SUITES), choices=sorted(SUITES))
     ap.add_argument("--n", type=int, default=None, help="first n tasks of each suite (default: all)")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--library", type=int, nargs="+", default=[SolverOptions().library, 0],
+    ap.add_argument("--library", type=_library_value, nargs="+", default=[None, 0],
                     help="values of SolverOptions.library to compare: warm starts from this many nearest tasks of the "
                          "package's library of solved tasks before the windings' multistarts (0: the multistart "
-                         "search alone; default: the default and 0)")
+                         "search alone; 'default': the arm's default, expert.solution.LIBRARY_STARTS; default: "
+                         "'default' and 0)")
     ap.add_argument("--markdown", default=None, help="write the table to this file (e.g. results/suite_optimality.md)")
     a = ap.parse_args(argv)
     if a.n is not None and a.n < 1:
         ap.error("--n must be >= 1")
     if a.workers < 1:
         ap.error("--workers must be >= 1")
-    if not all(0 <= k <= 64 for k in a.library):
+    if not all(k is None or 0 <= k <= 64 for k in a.library):
         ap.error("--library values must be in [0, 64]")
     lines = ["| suite | library | tasks | solved | at the lowest known J | J vs the suite's cold J: equal / lower / higher "
              "| below the suite's J* | cold solve [s]: median / p90 / max |",
@@ -98,12 +109,12 @@ def main(argv: list[str] | None = None) -> int:
             jobs = [(i, t.to_dict(), passive, k) for i, t in enumerate(suite.tasks)]
             with ProcessPoolExecutor(a.workers, initializer=_warm_up) as pool:
                 rows = list(tqdm(pool.map(solve_task, jobs), total=len(jobs), desc=f"{name}, library {k}"))
-            row, worse = summarise(name, k, rows, j_cold, j_star)
+            row, worse = summarise(name, _label(k, passive), rows, j_cold, j_star)
             lines.append(row)
-            notes.append(f"* {name}, library {k}: above the lowest known J: {', '.join(worse) if worse else 'none'}")
+            notes.append(f"* {name}, library {_label(k, passive)}: above the lowest known J: {', '.join(worse) if worse else 'none'}")
     text = "\n".join(lines) + "\n\n" + "\n".join(notes) + (
         f"\n\nSolver: cold `expert.solve(Problem.from_task(task, passive), options=SolverOptions(library=K))`, K in the "
-        f"column library ({SolverOptions().library}: the default).  "
+        f"column library (default: the arm's, expert.solution.LIBRARY_STARTS).  "
         f"At the lowest known J: within {REL:g} (relative) of min(suite J*, this solve).  Times: one process per "
         f"task, {a.workers} worker processes on this machine.\n")
     print(text)

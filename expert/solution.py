@@ -46,6 +46,10 @@ SPURIOUS = 4
 _INT_LIMITS = {"max_iter": (1, 10_000), "n_starts": (1, 1000), "max_starts": (1, 1000), "seed": (0, None),
                "library": (0, 64)}
 """Allowed ranges of :class:`SolverOptions`' integer fields (None: no upper bound)."""
+LIBRARY_STARTS = {"elbow": 16, "shoulder": 2}
+"""The library starts of a cold solve per passive joint when ``SolverOptions.library`` is None (the default):
+the fewest that keep every held-out task at its lowest known J (``benchmarks/suite_optimality.py``: elbow 16
+-> 199 / 200, 8 -> 196; shoulder 2 and 4 -> 200 / 200)."""
 
 
 @dataclass(frozen=True)
@@ -60,11 +64,11 @@ class SolverOptions:
     | ``max_starts`` [24] | if none of them converges, further (random) starts up to this total |
     | ``seed`` [0] | seed of the random starts beyond the ladder |
     | ``fallback`` [True] | after a failed warm start, try the default starts |
-    | ``library`` [16] | cold solve of a sampler-like task with angles modulo 2 pi (N = 64, the default arm): warm starts from this many nearest solved tasks of :func:`expert.library.default_library` first, then one winding each way from the best; the winding search's multistarts only when none converges (0: the multistart search alone). On the held-out suites 16 finds the lowest known J on 199 / 200 elbow tasks (the multistart search alone: 194) in about a ninth of the time (``benchmarks/suite_optimality.py``) |
+    | ``library`` [None] | cold solve of a sampler-like task with angles modulo 2 pi (N = 64, the default arm): warm starts from this many nearest solved tasks of :func:`expert.library.default_library` first, then one winding each way from the best; the winding search's multistarts only when none converges (0: the multistart search alone; None: the arm's :data:`LIBRARY_STARTS`, elbow 16, shoulder 2). On the held-out suites the defaults find the lowest known J on 199 / 200 elbow tasks (the multistart search alone: 194) in about a ninth of the time, and on 200 / 200 shoulder tasks in a sixth (``benchmarks/suite_optimality.py``) |
 
     Limits (``ValueError`` naming the field otherwise; numpy scalars accepted): ``tol`` in [1e-15, 1e-2],
     ``max_iter`` in [1, 10000], ``n_starts`` and ``max_starts`` in [1, 1000], ``seed`` an integer >= 0,
-    ``library`` in [0, 64].
+    ``library`` None or in [0, 64].
     """
 
     tol: float = 1e-10
@@ -73,7 +77,11 @@ class SolverOptions:
     max_starts: int = 24
     seed: int = 0
     fallback: bool = True
-    library: int = 16
+    library: int | None = None
+
+    def library_starts(self, passive: str) -> int:
+        """The library starts of a cold solve of the passive ``passive`` arm: ``library``, or the arm's default."""
+        return LIBRARY_STARTS[passive] if self.library is None else self.library
 
     def __post_init__(self) -> None:
         # Limits: tol in [1e-15, 1e-2]; max_iter in [1, 10_000]; n_starts, max_starts in [1, 1000]; seed an
@@ -86,7 +94,7 @@ class SolverOptions:
         object.__setattr__(self, "tol", float(tol))
         for name, (lo, hi) in _INT_LIMITS.items():
             v = getattr(self, name)
-            if type(v) is int and lo <= v and (hi is None or v <= hi):
+            if type(v) is int and lo <= v and (hi is None or v <= hi) or (v is None and name == "library"):
                 continue
             if (isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral) or int(v) < lo
                     or (hi is not None and int(v) > hi)):

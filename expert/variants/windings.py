@@ -241,7 +241,7 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     components or a free final time); ``options`` are its :class:`~expert.solution.SolverOptions`.  With
     ``guess``, the winding nearest the guess's final state is solved warm first (no fallback); if that fails and
     ``options.fallback``, the cold search follows.  With a ``library`` that covers the problem and
-    ``options.library > 0``, the cold search first solves warm from that many nearest solved tasks and, when one
+    ``options.library_starts(passive) > 0``, the cold search first solves warm from that many nearest solved tasks and, when one
     converges, only continues one winding each way from the best (:mod:`expert.library`).
     """
     t0 = time.perf_counter()
@@ -315,7 +315,8 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
             improved |= keep(k, solve_literal(lp, options=one))
         return improved
 
-    starts = library.starts(problem, options.library) if library is not None and options.library > 0 else []
+    n_library = options.library_starts(problem.passive)
+    starts = library.starts(problem, n_library) if library is not None and n_library > 0 else []
     from_library = dataclasses.replace(warm, max_iter=min(warm.max_iter, LIBRARY_MAX_ITER))
     for st in starts:  # memory of motion: the neighbours' optima
         lp = admissible(st.winding)
