@@ -10,6 +10,7 @@ paper's four problems (Section 7).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from numbers import Real
@@ -113,10 +114,12 @@ class Problem:
         """Step of the time grid T / N [s]."""
         return self._fixed_T() / self.N
 
-    @property
+    @functools.cached_property
     def t(self) -> np.ndarray:
-        """Node times ``(N + 1,)`` [s]."""
-        return np.linspace(0.0, self._fixed_T(), self.N + 1)
+        """Node times ``(N + 1,)`` [s] (one read-only array per problem, shared by its solutions)."""
+        t = np.linspace(0.0, self._fixed_T(), self.N + 1)
+        t.setflags(write=False)
+        return t
 
     @property
     def fixed(self) -> tuple[bool, bool, bool, bool]:
