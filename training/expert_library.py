@@ -32,7 +32,7 @@ from typing import Iterable, Literal, Sequence
 import numpy as np
 
 from expert.library import DATA_DIR, Library
-from rr_env import Task
+from rr_env import ENV_IDS, Task
 from training.common.cli import fail, interruptible, parse
 from training.datasets.reader import load_references
 from training.plan_library import PlanLibrary, entry_tasks, library_file
@@ -47,7 +47,7 @@ def build_expert_library(passive: str, datasets: Sequence[str] = (), plan_librar
     passive joint."""
     pairs: list[tuple[Task, np.ndarray]] = []
     for did in datasets:
-        refs = load_references(did, datasets_path)
+        refs = load_references(did, datasets_path, env_id=ENV_IDS[passive])  # ValueError for another arm's dataset
         pairs += [(r.task, r.u_star) for r in refs]
     for path in plan_libraries:
         lib, _ = PlanLibrary.load(library_file(path))

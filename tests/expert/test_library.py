@@ -11,6 +11,7 @@ import pytest
 from expert import Problem, SolverOptions, solve
 from expert.library import Library, default_library
 from rr_env.tasks import Task, TaskSampler
+from tests.symmetries import transformed
 
 
 @pytest.fixture(scope="module")
@@ -21,15 +22,6 @@ def elbow_optimum():
     return task, sol
 
 
-def _transformed(task: Task, shift: float, c: float, mirror: bool) -> Task:
-    """``task`` with theta1 shifted by ``shift``, its horizon times ``c`` (velocities / c) and mirrored."""
-    s = -1.0 if mirror else 1.0
-    x0 = (s * (task.x0[0] + shift), s * task.x0[1], s * task.x0[2] / c, s * task.x0[3] / c)
-    xf = tuple(None if v is None else s * (v + (shift if i == 0 else 0.0)) / (c if i >= 2 else 1.0)
-               for i, v in enumerate(task.xf))
-    return Task(x0, xf, task.T * c, task.N)
-
-
 @pytest.mark.parametrize("shift,c,mirror", [(0.7, 1.0, False), (0.0, 1.6, False), (0.0, 1.0, True), (-2.0, 0.7, True)])
 def test_a_task_is_its_own_neighbour_under_theta1_shifts_time_scaling_and_the_mirror(elbow_optimum, shift, c, mirror):
     """Without gravity the optimum of the transformed task is the transformed optimum (torques / c^2, J / c^3,
@@ -37,7 +29,7 @@ def test_a_task_is_its_own_neighbour_under_theta1_shifts_time_scaling_and_the_mi
     task, sol = elbow_optimum
     lib = Library.from_controls([(task, sol.u)], "elbow")
     assert len(lib) == 1
-    q = _transformed(task, shift, c, mirror)
+    q = transformed(task, rotate=shift, mirror=mirror, scale=c)
     starts = lib.starts(Problem.from_task(q, "elbow"), 4)
     assert len(starts) == 1 and starts[0].distance < 1e-6
     warm = solve(Problem.from_task(q, "elbow"), guess=starts[0].guess, options=SolverOptions(fallback=False, library=0))

@@ -34,6 +34,11 @@ def test_a_library_from_a_dataset_and_a_plan_library_warm_starts_the_datasets_ow
     assert start.distance < 1e-5
     warm = solve(Problem.from_task(ref.task, "shoulder"), guess=start.guess, options=SolverOptions(library=0))
     assert warm.success and np.isclose(warm.cost, ref.J_star, rtol=1e-6)
+    # a dataset of the other arm: one error line, nothing written
+    assert main(["--passive", "elbow", *ds, "--out", str(tmp_path / "elbow.npz")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and "RRPassiveShoulder-v0" in err[0]
+    assert not (tmp_path / "elbow.npz").exists()
 
 
 def test_command_line_errors_are_one_line_and_status_2(tmp_path, capsys):

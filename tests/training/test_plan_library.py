@@ -20,6 +20,7 @@ from training.plan_library import (PlanLibraryAgent, PlanLibraryConfig, build_li
                                    solve_by_continuation,
                                    train_plan_library)
 from training.suites import load_suite
+from tests.symmetries import transformed
 
 ELBOW = "RRPassiveElbow-v0"
 SHOULDER = "RRPassiveShoulder-v0"
@@ -28,15 +29,6 @@ SHOULDER = "RRPassiveShoulder-v0"
 @pytest.fixture(scope="module")
 def elbow_refs():
     return list(load_suite("elbow-heldout", 2).references)
-
-
-def _transformed(task: Task, rotate: float, mirror: bool, scale: float) -> Task:
-    """The same motion turned by ``rotate`` about the base, mirrored, and ``scale`` times as long."""
-    s = -1.0 if mirror else 1.0
-    x0 = [s * task.x0[0] + rotate, s * task.x0[1], s * task.x0[2] / scale, s * task.x0[3] / scale]
-    xf = [None if v is None else (s * v + (rotate if i == 0 else 0.0)) / (scale if i >= 2 else 1.0)
-          for i, v in enumerate(task.xf)]
-    return Task(tuple(x0), tuple(xf), task.T * scale, task.N)
 
 
 @pytest.mark.parametrize("rotate, mirror, scale", [(0.0, False, 1.0), (1.3, False, 1.0), (0.0, True, 1.0),
@@ -48,7 +40,7 @@ def test_one_entry_reproduces_its_optimum_in_every_frame_of_the_arms_symmetries(
     lib, hist = build_library([ref], PlanLibraryConfig(env_id=ELBOW))
     assert hist["demonstrations_kept"] == 1 and lib.n == 1
     agent = PlanLibraryAgent(lib, PlanLibraryConfig(env_id=ELBOW))
-    task = _transformed(ref.task, rotate, mirror, scale)
+    task = transformed(ref.task, rotate, mirror, scale)
     res = evaluate(agent, ELBOW, [task], J_star=[ref.J_star * scale ** -3])
     row = res.tasks[0]
     assert row["success"] and row["scaled_error"] < 0.05
