@@ -205,8 +205,14 @@ def plan_error(net: PlanNetwork, data: _Data, rows: np.ndarray, N: int) -> np.nd
     return np.linalg.norm(out - U, axis=1) / np.maximum(np.linalg.norm(U, axis=1), 1e-12)
 
 
-def fit_plan_network(library: PlanLibrary, config: PlanNetworkConfig, progress=None) -> tuple[PlanNetwork, np.ndarray, dict]:
-    """The network fitted to ``library`` (module docstring), its classes' windings, and its history."""
+def _f32(a: np.ndarray):
+    return torch.as_tensor(a, dtype=torch.float32)
+
+
+def fit_plan_network(library: PlanLibrary, config: PlanNetworkConfig,
+                     progress: Callable[[int, int, float], None] | None = None) -> tuple[PlanNetwork, np.ndarray, dict]:
+    """The network fitted to ``library`` (module docstring), its classes' windings (``(C, w)``), and its history
+    (the validation entries, their plan error, the gate's accuracy against the epochs)."""
     if library.n < 2:
         raise ValueError(f"a plan network needs a library of at least 2 entries, got {library.n}")
     torch.manual_seed(config.seed)
@@ -224,10 +230,9 @@ def fit_plan_network(library: PlanLibrary, config: PlanNetworkConfig, progress=N
     net.y_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
     net.y_std.copy_(torch.as_tensor(std, dtype=torch.float32))
     net.k_std.copy_(torch.as_tensor(data.key[train].std(0) + 1e-6, dtype=torch.float32))
-    T = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
-    key, Y, gU, cls = T(data.key), T((data.Y - mean) / std), T(data.gU), torch.as_tensor(data.cls)
+    key, Y, gU, cls = _f32(data.key), _f32((data.Y - mean) / std), _f32(data.gU), torch.as_tensor(data.cls)
     onehot = nn.functional.one_hot(cls, len(classes)).float()
-    gU_scale = T(np.sqrt(np.mean(data.gU[train] ** 2, axis=(0, 1))) + 1e-9)
+    gU_scale = _f32(np.sqrt(np.mean(data.gU[train] ** 2, axis=(0, 1))) + 1e-9)
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
     steps = config.epochs * math.ceil(len(train) / config.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=config.lr, total_steps=steps)
@@ -324,7 +329,8 @@ class PlanNetworkAgent(Agent):
         return {**super().describe(), "kind": KIND, "classes": len(self.classes),
                 "feedback_from": self.config.feedback_from}
 
-    def save(self, path: Path, meta: dict) -> None:
+    def save(self, path: Path) -> None:
+        """Write ``model.pt`` (weights, standardisation, classes) into directory ``path``."""
         bio = io.BytesIO()
         torch.save({"format": _FORMAT, "state": self.net.state_dict(), "classes": self.classes.tolist(),
                     "passive": self.passive, "N": self.N, "k0": self.k0, "m": self.net.m, "d": self.net.d}, bio)
@@ -395,7 +401,7 @@ def train_plan_network(library_dir: str | Path, config: PlanNetworkConfig, out: 
             "config": asdict(config), "config_hash": config_hash, "samples": library.n, "wall_s": hist["wall_s"],
             "library": str(library_dir)}
     agent = PlanNetworkAgent(net, classes, library.passive, library.N, library.k0, config, meta)
-    agent.save(out, meta)
+    agent.save(out)
     atomic_write_text(out / "history.json", json.dumps(hist, indent=1))
     atomic_write_text(out / "config.json", json.dumps(_settings(config, lib_hash), indent=1))
     atomic_write_text(out / "agent.json", json.dumps(meta, indent=1))
