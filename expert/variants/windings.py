@@ -68,6 +68,7 @@ A winding whose rigorous lower bound (:func:`lower_bound`) exceeds the best ener
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from typing import Callable, NamedTuple
@@ -155,6 +156,19 @@ def _box_min(E: np.ndarray, Ginv: np.ndarray, lo: np.ndarray, hi: np.ndarray) ->
     return best
 
 
+@functools.lru_cache(maxsize=64)
+def _routh_constants(al: float, be: float, de: float) -> tuple[float, float]:
+    """The arm's constants of :func:`_routh_bound` (grid evaluations, so computed once per arm): ``0.999 min m``
+    and ``max_q |be sin q / (al + 2 be cos q)^2 / sqrt(m(cos q))|``, the centrifugal bound per unit momentum^2."""
+    m = lambda c: (al * de - de * de - be * be * c * c) / (al + 2.0 * be * c)  # noqa: E731
+    m_min = 0.999 * float(np.min(m(_COS_GRID)))
+    if m_min <= 0.0:
+        return m_min, math.nan
+    g1 = float(np.max(np.abs(be * np.sin(_ANG_GRID) / (al + 2.0 * be * np.cos(_ANG_GRID)) ** 2)
+                      / np.sqrt(m(np.cos(_ANG_GRID)))))
+    return m_min, g1
+
+
 def _routh_bound(p: Problem) -> float:
     al, be, de = p.params.alpha, p.params.beta, p.params.delta
     x0, xf, T = p.x0, p.xf, p.T
@@ -162,7 +176,7 @@ def _routh_bound(p: Problem) -> float:
         return 0.0
     pm = float(dynamics.momentum_c(p.params, x0[1], x0[2], x0[3]))
     m = lambda c: (al * de - de * de - be * be * c * c) / (al + 2.0 * be * c)  # noqa: E731
-    m_min = 0.999 * float(np.min(m(_COS_GRID)))
+    m_min, g1 = _routh_constants(float(al), float(be), float(de))
     if m_min <= 0.0:
         return 0.0
     S = _integral(lambda q: np.sqrt(m(np.cos(q))), x0[1], xf[1])
@@ -171,8 +185,7 @@ def _routh_bound(p: Problem) -> float:
     E0 = 0.5 * sd0 * sd0 + float(V(x0[1]))
     c = math.sqrt(max(0.0, 2.0 * (E0 - 0.5 * pm * pm / (al + 2.0 * be))))
     travel = 3.0 * max(0.0, abs(S) - c * T) ** 2 / T**3
-    g = 1.001 * float(np.max(np.abs(pm * pm * be * np.sin(_ANG_GRID) / (al + 2.0 * be * np.cos(_ANG_GRID)) ** 2)
-                             / np.sqrt(m(np.cos(_ANG_GRID)))))
+    g = 1.001 * pm * pm * g1
     E1 = S - sd0 * T
     if xf[3] is None:
         di = 3.0 * max(0.0, abs(E1) - 0.5 * g * T * T) ** 2 / T**3
