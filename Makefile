@@ -66,6 +66,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_datasets.py --all --episodes-elbow 64 --episodes-shoulder 256 --markdown results/bench_datasets.md
 	$(REPORT) --markdown results/benchmark_quick.md -- python -m training.benchmark --config quick --out $(OUT)/benchmark --no-progress
 	$(REPORT) --markdown results/benchmark_full.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --no-progress
+	$(REPORT) --markdown results/benchmark_full_new_learners.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --set 'agents=[bc, dart, plan-library, plan-network]' --set 'baselines=[zero, open-loop-expert]' --no-progress
 	$(EXPERT) benchmarks/windings_check.py --evals $(OUT)/benchmark-full/eval/*/*.json --markdown results/windings_check_evals.md
 	$(REPORT) --markdown results/benchmark_medium.md -- python -m training.benchmark --config medium --out $(OUT)/benchmark-medium --no-progress
 	$(PY) benchmarks/elbow_modes.py --dataset $(OUT)/benchmark/datasets/rr-passive-elbow-expert-v1.npz --markdown results/elbow_modes.md
