@@ -24,8 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import MARKDOWN_HELP, markdown  # noqa: E402
 from plan_library_scale import measure  # noqa: E402
 
-from training.common.spec import env_spec  # noqa: E402
-from training.plan_library import PlanLibrary, PlanLibraryAgent, PlanLibraryConfig, library_file  # noqa: E402
+from training.plan_library import PlanLibraryAgent, PlanLibraryConfig, load_library  # noqa: E402
 from training.plan_network import PlanNetworkAgent, PlanNetworkConfig, fit_plan_network  # noqa: E402
 from training.suites import default_suite, load_suite  # noqa: E402
 
@@ -40,17 +39,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--markdown", type=Path, help=MARKDOWN_HELP)
     args = ap.parse_args(argv)
-    f = library_file(args.library)
-    if not f.is_file():
-        ap.error(f"--library {args.library}: no plan library there (no {f})")
     try:
-        spec = env_spec(args.env)
         base = PlanNetworkConfig(env_id=args.env, epochs=args.epochs, seed=args.seed)
+        library = load_library(args.library, args.env)  # its errors name the path
     except ValueError as exc:
         ap.error(str(exc))
-    library, _ = PlanLibrary.load(f)
-    if library.passive != spec.passive:
-        ap.error(f"--library {args.library}: a library of the passive {library.passive}, not of {args.env}")
     torch.set_num_threads(1)
     suite = load_suite(default_suite(args.env))
     rows = []

@@ -77,7 +77,7 @@ from training.experts import TVLQRWeights, optimum_gains
 from training.suites import check_training_seed
 
 __all__ = ["PlanLibraryConfig", "PlanLibrary", "PlanLibraryAgent", "Prediction", "TaskPlan", "family_error",
-           "feedback_step", "build_library", "train_plan_library",
+           "feedback_step", "check_feedback", "load_library", "build_library", "train_plan_library",
            "solve_by_continuation", "task_controls", "canonical_key", "entry_tasks", "library_file",
            "PlanLibraryCommand", "KIND"]
 
@@ -170,6 +170,28 @@ def library_file(path: str | Path) -> Path:
     """``path`` itself (a ``library.npz``) or the ``library.npz`` of a plan-library agent directory."""
     path = Path(path)
     return path / "library.npz" if path.is_dir() else path
+
+
+def load_library(path: str | Path, env_id: str) -> "PlanLibrary":
+    """The plan library in ``path`` (an agent directory or its ``library.npz``) for an agent of ``env_id``;
+    ``ValueError`` naming ``path`` if there is none or it is of the other passive joint."""
+    f = library_file(path)
+    if not f.is_file():
+        raise ValueError(f"{path}: no plan library there (no {f})")
+    library, _ = PlanLibrary.load(f)
+    if env_spec(env_id).passive != library.passive:
+        raise ValueError(f"{path}: a library of the passive {library.passive}, not of {env_id}")
+    return library
+
+
+def check_feedback(config: "PlanLibraryConfig", library_k0: int, N: int) -> int:
+    """The feedback step of ``config`` (:func:`feedback_step`); ``ValueError`` if it acts before ``library_k0``,
+    the first step a library stores states and gains for."""
+    k = feedback_step(config, N)
+    if k < library_k0:
+        raise ValueError(f"feedback_from {config.feedback_from} acts before step {library_k0}, the first step the "
+                         "library stores states and gains for (build it with a lower feedback_from)")
+    return k
 
 
 def entry_tasks(library: "PlanLibrary") -> list[tuple[Task, np.ndarray]]:
@@ -586,10 +608,7 @@ class PlanLibraryAgent(Agent):
         self.library, self.config = library, config
         self.meta = dict(meta or {})
         self.plans: list[TaskPlan] = []
-        self.feedback_step = feedback_step(config, library.N)
-        if self.feedback_step < library.k0:
-            raise ValueError(f"feedback_from {config.feedback_from} acts before step {library.k0}, the first step the "
-                             "library stores states and gains for (build it with a lower feedback_from)")
+        self.feedback_step = check_feedback(config, library.k0, library.N)
 
     def reset(self, task) -> None:
         super().reset(task)

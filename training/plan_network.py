@@ -54,8 +54,8 @@ from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import read_agent_json  # noqa: E402
 from training.common.spec import env_spec  # noqa: E402
-from training.plan_library import (PlanLibrary, Prediction, TaskPlan, canonical_key, family_error,  # noqa: E402
-                                   feedback_step, library_file)
+from training.plan_library import (PlanLibrary, Prediction, TaskPlan, canonical_key, check_feedback,  # noqa: E402
+                                   family_error, library_file, load_library)
 
 __all__ = ["PlanNetworkConfig", "PlanNetwork", "PlanNetworkAgent", "fit_plan_network", "train_plan_network",
            "plan_error", "library_identity", "network_hash",
@@ -282,10 +282,7 @@ class PlanNetworkAgent(Agent):
         super().__init__(spec.with_N(N))
         self.net, self.classes, self.N, self.k0, self.config = net, np.asarray(classes), int(N), int(k0), config
         self.meta = dict(meta or {})
-        self.feedback_step = feedback_step(config, self.N)
-        if self.feedback_step < self.k0:
-            raise ValueError(f"feedback_from {config.feedback_from} acts before step {self.k0}, the first step the "
-                             "library stores states and gains for")
+        self.feedback_step = check_feedback(config, self.k0, self.N)
         self.plans: list[TaskPlan] = []
 
     def predictions(self, key: np.ndarray) -> list[Prediction]:
@@ -389,12 +386,8 @@ def train_plan_network(library_dir: str | Path, config: PlanNetworkConfig, out: 
     config_hash = network_hash(config, lib_hash)
     if (out / "agent.json").exists() and read_agent_json(out).get("config_hash") == config_hash:
         return PlanNetworkAgent.load(out), {**json.loads((out / "history.json").read_text()), "reused": True}
-    library, _ = PlanLibrary.load(library_file(library_dir))
-    if env_spec(config.env_id).passive != library.passive:
-        raise ValueError(f"{library_dir}: a library of the passive {library.passive}, not of {config.env_id}")
-    if feedback_step(config, library.N) < library.k0:
-        raise ValueError(f"feedback_from {config.feedback_from} acts before step {library.k0}, the first step the "
-                         "library stores states and gains for")
+    library = load_library(library_dir, config.env_id)
+    check_feedback(config, library.k0, library.N)  # before the training, not when the agent is made after it
     torch.set_num_threads(1)
     net, classes, hist = fit_plan_network(library, config, progress)
     meta = {"kind": KIND, "env_id": config.env_id, "passive": library.passive, "N": library.N,
@@ -431,13 +424,8 @@ def main(argv: Iterable[str] | None = None) -> int:
                 description=__doc__.split("\n\n")[0], aliases={"env_id": ["--env"]})
     try:
         check_output_dir(cmd.out)
-        f = library_file(cmd.library)
-        if not f.is_file():
-            raise ValueError(f"--library {cmd.library}: no plan library there (no {f})")
-        library, _ = PlanLibrary.load(f)
-        if env_spec(cmd.network.env_id).passive != library.passive:
-            raise ValueError(f"--library {cmd.library}: a library of the passive {library.passive}, not of "
-                             f"{cmd.network.env_id} (--env)")
+        library = load_library(cmd.library, cmd.network.env_id)
+        check_feedback(cmd.network, library.k0, library.N)
         lock = OutputLock(cmd.out, "training").acquire()
     except ValueError as exc:
         return fail(exc)
