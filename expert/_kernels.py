@@ -496,6 +496,8 @@ def damped_newton(U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, 
                 ns += 1
                 n_chord += 1
                 have_prev = False  # the a-priori estimate needs the correction of a Newton step
+                if rn <= tol * _scale(U, X0, invh):
+                    break  # converged: the next correction would not be used (the loop's head returns)
                 _solve_natural(lu, piv, perm, R, db)
 
 
