@@ -104,6 +104,12 @@ class DAggerConfig:
     ``max_torque``), the labels staying the oracle's.  With ``beta0 = beta_decay = 1`` (the expert always acts)
     this is DART (Laskey et al. 2017): noise-injected expert rollouts that show the learner the states its own
     errors lead to, labelled by the oracle (the benchmark's ``dart`` learner)."""
+    class_consistent_labels: bool = False
+    """Keep only the labels whose motion (the states visited so far, then the oracle's plan from there) is in the
+    homotopy class ``(k, s)`` of the task's optimum, the demonstration's (:mod:`training.common.homotopy`): on the
+    passive elbow the re-solving oracle keeps the winding k of every label but the passive link's swing flips on
+    about 13 % of them (results/dagger_label_classes.md).  Needs ``oracle="resolving-expert"``; no effect on
+    the passive shoulder."""
     initial: str | None = None
     """Directory of a trained BC agent to start from (round 0), instead of fitting one (the benchmark passes the
     BC agent of the same seed, which is what round 0 would fit)."""
@@ -121,6 +127,9 @@ class DAggerConfig:
             raise ValueError("rounds must be >= 0 and episodes_per_round >= 1")
         if not 0.0 <= float(self.action_noise) <= 1.0:
             raise ValueError(f"DAggerConfig.action_noise must lie in [0, 1], got {self.action_noise!r}")
+        if self.class_consistent_labels and self.oracle != "resolving-expert":
+            raise ValueError("DAggerConfig.class_consistent_labels needs oracle='resolving-expert' (the oracle that "
+                             f"reports its labels' class), got oracle={self.oracle!r}")
         if isinstance(self.select_tasks, bool) or int(self.select_tasks) < 0:
             raise ValueError(f"DAggerConfig.select_tasks must be an integer >= 0, got {self.select_tasks!r}")
 
@@ -195,7 +204,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
             refs = optimal_references(tasks, env_id)
         new = collect(spec, [x.task for x in refs], agent, oracle, beta, refs, rng,
                       trusted_only=cfg.trusted_labels_only and cfg.oracle != "open-loop-expert",
-                      action_noise=float(cfg.action_noise))
+                      action_noise=float(cfg.action_noise), in_class_only=bool(cfg.class_consistent_labels))
         data = data.concat(new)
         rcfg = BCConfig(**{**asdict(refit), "seed": bc.seed + r})
         agent, h = fit_bc(data, rcfg, init=agent if cfg.finetune else None, kind=kind)
@@ -239,6 +248,8 @@ def settings_of(cfg: DAggerConfig, initial_hash: str | None, data: dict) -> dict
         d.pop("select_tasks")  # off: the hash of the agents made before the option existed
     if not d["action_noise"]:
         d.pop("action_noise")  # likewise
+    if not d["class_consistent_labels"]:
+        d.pop("class_consistent_labels")  # likewise
     return {"dagger": d, "initial": initial_hash, "data": data}
 
 

@@ -77,6 +77,7 @@ from rr_env.tasks import Task
 from training.common.agent import Agent
 from training.common.deprecation import warn_deprecated
 from training.common.demonstrations import Demonstrations
+from training.common.homotopy import motion_class
 from training.common.observation import as_batch, state_from_obs, step_index
 from training.common.references import DEFAULT_CACHE, OptimalReference, optimal_references, solution_from_reference
 from training.common.rollout import collect
@@ -481,6 +482,10 @@ class ResolvingExpertAgent(ClosedLoopExpertAgent):
     name = "resolving-expert"
     ANGLE_SCALE = 1e-6
     VELOCITY_SCALE = 1e-5
+    last_in_class: np.ndarray
+    """After ``predict``: per row, whether the label belongs to a motion in the homotopy class ``(k, s)`` of the
+    task's optimum (the states visited since the reset, then the current plan; :mod:`training.common.homotopy`),
+    on the passive elbow; always True on the passive shoulder."""
 
     def __init__(self, env: str | EnvSpec, *, max_torque: float | None = None, params: ArmParams | None = None,
                  solver_options: SolverOptions | None = None, weights: TVLQRWeights | None = None,
@@ -493,16 +498,38 @@ class ResolvingExpertAgent(ClosedLoopExpertAgent):
                          resolve=resolve, resolve_fallback=resolve_fallback, angle_tol=angle_tol,
                          velocity_tol=velocity_tol)
 
+    def reset(self, task, solutions: Sequence[Solution] | None = None) -> None:
+        super().reset(task, solutions)
+        self._visited = [np.full((c.task.N + 1, 4), np.nan) for c in self.controllers]
+        self._root_class = [motion_class(c.root.x, c.root.x[-1, 0]) if self.passive == "elbow" else None
+                            for c in self.controllers]
+        self.last_in_class = np.ones(len(self.controllers), dtype=bool)
+
     def act(self, obs, deterministic):
         out = super().act(obs, deterministic)
         default = TVLQRWeights()
+        in_class = np.ones(len(obs), dtype=bool)
         for i, (c, o) in enumerate(zip(self.controllers, obs)):
+            x, k = c.state(o)
+            if self.passive == "elbow":
+                in_class[i] = self._in_class(i, c, x, k)
             if self.last_trusted[i]:
                 continue
-            x, k = c.state(o)
             if c.task.N - k < MIN_RESOLVE_STEPS:
                 self.last_trusted[i] = c.deviation(x, k, c.plan, default) <= 1.0
+        self.last_in_class = in_class
         return out
+
+    def _in_class(self, i: int, c: TVLQRController, x: np.ndarray, k: int) -> bool:
+        """Whether row ``i``'s label at step ``k`` belongs to a motion (the states visited so far, then the
+        current plan) in the class of the task's optimum (:func:`training.common.homotopy.motion_class`)."""
+        visited = self._visited[i]
+        visited[k] = x
+        plan = c.plan if k >= c.plan.k0 else c.root
+        path = np.vstack([visited[: k + 1], plan.x[k - plan.k0 + 1:]])
+        if not np.all(np.isfinite(path)):  # a step not seen (a batch started mid-episode): no judgement
+            return True
+        return motion_class(path, c.root.x[-1, 0]) == self._root_class[i]
 
 
 def expert_demonstrations(env: str | EnvSpec, references: Sequence[OptimalReference]) -> Demonstrations:

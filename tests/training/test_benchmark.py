@@ -15,8 +15,13 @@ from training.benchmark.learners import DatasetRef, LearnerInputs, _dagger_hash,
 
 
 def test_configs_load_and_are_checked(tmp_path):
-    quick, full = load_config("quick"), load_config("full")
+    quick, full, cluster = load_config("quick"), load_config("full"), load_config("cluster")
     assert quick.workers == 2 and len(full.seeds) >= 3
+    # the cluster configuration is the full one at a larger scale: every learner and baseline, more of everything
+    assert set(cluster.agents) == set(full.agents) and set(cluster.baselines) == set(full.baselines)
+    assert len(cluster.seeds) > len(full.seeds) and cluster.workers > full.workers
+    assert all(cluster.episodes(e) >= full.episodes(e) for e in full.envs)
+    assert cluster.ppo["timesteps"]["RRPassiveElbow-v0"] > full.ppo["timesteps"]["RRPassiveElbow-v0"]
     assert set(quick.agents) == {"bc", "dagger", "dart", "ppo", "plan-library", "plan-network", "ppo-residual"}
     with pytest.raises(ValueError, match="reserved"):
         load_config("quick", ["seeds=[7000001]"])
@@ -174,6 +179,8 @@ def test_a_dagger_field_added_later_leaves_the_hash_of_agents_made_before_it(tmp
 
     assert _dagger_hash(inputs({})) == _dagger_hash(inputs({"select_tasks": 0}))
     assert _dagger_hash(inputs({"select_tasks": 100})) != _dagger_hash(inputs({}))
+    assert _dagger_hash(inputs({"class_consistent_labels": False})) == _dagger_hash(inputs({}))
+    assert _dagger_hash(inputs({"class_consistent_labels": True})) != _dagger_hash(inputs({}))
 
 
 def test_an_agent_of_another_job_of_other_settings_is_replaced_not_used(tmp_path):

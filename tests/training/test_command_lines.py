@@ -186,7 +186,7 @@ def test_the_benchmark_help_lists_the_configurations_the_keys_and_resuming(capsy
     with pytest.raises(SystemExit):
         benchmark_cli.main(["--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "configurations: full, medium, quick" in text and "bc.epochs=5" in text
+    assert "configurations: cluster, full, medium, quick" in text and "bc.epochs=5" in text
     for key in ("dataset_episodes", "per_env", "external", "suite_tasks"):
         assert f" {key} " in text, key
     assert "resuming: rerun the same command" in text and "config hash" in text

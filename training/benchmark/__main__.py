@@ -21,7 +21,7 @@ class BenchmarkCommand:
     """The benchmark: datasets, BC, DAgger, PPO and the baselines, evaluated on the held-out suites."""
 
     config: str = "quick"
-    """quick, medium, full (training/configs/benchmark_<name>.yml) or a YAML path."""
+    """quick, medium, full, cluster (training/configs/benchmark_<name>.yml) or a YAML path."""
     out: str = "out/benchmark"
     """Output directory (a rerun into it reuses every finished piece)."""
     set: list[str] = field(default_factory=list, metadata={"cli": {"action": "append", "metavar": "KEY=VALUE"}})
@@ -41,7 +41,8 @@ def epilog() -> str:
     keys = "\n".join(f"  {f.name:<17} {' '.join(plain_doc(docs.get(f.name, '')).split())}" for f in fields(BenchmarkConfig))
     return (f"configurations: {', '.join(config_names())} (training/configs/benchmark_<name>.yml): quick is make run's "
             f"(one seed, ~20 min on 2 cores), medium an ablation of full (invariant features, no mirrored data, "
-            f"three seeds, ~80 min), full the published table (hours; --ray-address for a cluster).\n\n"
+            f"three seeds, ~80 min), full the published table (~2.5 hours on 2 cores), cluster the full configuration at "
+            f"the experiments' data scale (five seeds, ~20 core-hours: --ray-address).\n\n"
             f"config keys (YAML, or --set KEY=VALUE; dotted KEY reaches into a block, e.g. bc.epochs=5, "
             f"ppo.timesteps.RRPassiveElbow-v0=100000, per_env.RRPassiveElbow-v0.dagger.rounds=1):\n{keys}\n\n"
             "resuming: rerun the same command after an interruption (Ctrl-C, a kill): finished datasets, agents and "

@@ -113,14 +113,16 @@ def rollout(env_id: str, tasks: Sequence[Task], act: Callable[[np.ndarray], np.n
 
 def collect(env_id: str | EnvSpec, tasks: Sequence[Task], actor: Any, oracle: Any, beta: float,
             references: Sequence[Any] | None = None, rng: np.random.Generator | None = None,
-            trusted_only: bool = False, action_noise: float = 0.0) -> Demonstrations:
+            trusted_only: bool = False, action_noise: float = 0.0, in_class_only: bool = False) -> Demonstrations:
     """Roll out ``beta * oracle + (1 - beta) * actor`` on ``tasks`` (batched) and label every state with the oracle.
 
     ``env_id`` may be an :class:`EnvSpec` (the env is then made with its ``max_torque``).  Per step each row
     takes the oracle's action with probability ``beta`` (``rng``); with ``action_noise`` > 0 the env executes it
     plus Gaussian noise of that standard deviation (in actions, i.e. a fraction of ``max_torque``; clipped to
     [-1, 1]) while the label stays the oracle's action: DART's noise-injected rollouts (Laskey et al. 2017).  Returns the visited observations with the
-    oracle's actions (with ``trusted_only``, only where the oracle's ``last_trusted`` flag is set), episode by
+    oracle's actions (with ``trusted_only``, only where the oracle's ``last_trusted`` flag is set; with
+    ``in_class_only``, only where its ``last_in_class`` flag is set: the label's motion in the homotopy class of the
+    task's optimum, :class:`training.experts.ResolvingExpertAgent`), episode by
     episode in time order; ``source`` holds the rollouts' success rate, the fraction of steps the oracle acted
     and the fraction of labels kept; ``spec`` is the env's.
     """
@@ -159,6 +161,9 @@ def collect(env_id: str | EnvSpec, tasks: Sequence[Task], actor: Any, oracle: An
         trusted = getattr(oracle, "last_trusted", None)
         if trusted_only and trusted is not None and len(trusted) == n:
             labelled = rows[trusted[rows]]
+        in_class = getattr(oracle, "last_in_class", None)
+        if in_class_only and in_class is not None and len(in_class) == n:
+            labelled = labelled[in_class[labelled]]
         counts["labels"] += len(labelled)
         O.append(o_in[labelled])
         A.append(last["oracle"][labelled])
