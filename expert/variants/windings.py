@@ -255,7 +255,8 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     ``guess``, the winding nearest the guess's final state is solved warm first (no fallback); if that fails and
     ``options.fallback``, the cold search follows.  With a ``library`` that covers the problem and
     ``options.library_starts(passive) > 0``, the cold search first solves warm from that many nearest solved tasks and, when one
-    converges, only continues one winding each way from the best (:mod:`expert.library`).
+    converges, only continues one winding each way from the best (:mod:`expert.library`), warm, with a one-start
+    cold solve of that winding only where the continuation fails.
     """
     t0 = time.perf_counter()
     if guess is not None:
