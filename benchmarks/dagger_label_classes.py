@@ -42,14 +42,13 @@ DATASET_ID = "rr/passive-elbow/expert-v1"
 
 
 class RecordingOracle:
-    """The re-solving expert, recording at every call the class of each row's current plan (the label's
-    motion: the visited states so far, then the plan), beside the demonstration's class."""
+    """The re-solving expert, recording at every call each row's visited state and the class of its label's
+    motion (the visited states so far, then the plan: ``ResolvingExpertAgent.last_classes``)."""
 
     def __init__(self, oracle, n: int):
         self._o = oracle
         self.visited: list[list[np.ndarray]] = [[] for _ in range(n)]
-        self.label_classes: list[list[tuple[int, int]]] = [[] for _ in range(n)]
-        self.label_states: list[list[tuple[int, np.ndarray]]] = [[] for _ in range(n)]
+        self.label_classes: list[list[tuple[int, int] | None]] = [[] for _ in range(n)]
         self.flags: list[list[bool]] = [[] for _ in range(n)]
 
     def __getattr__(self, name):
@@ -62,12 +61,8 @@ class RecordingOracle:
             if k < len(self.visited[i]):  # a row that has finished (frozen observations)
                 continue
             self.visited[i].append(x)
-            plan = c.plan
-            j = k - plan.k0
-            path = np.vstack([np.array(self.visited[i]), plan.x[j + 1:]])
-            self.label_classes[i].append(motion_class(path, c.root.x[-1, 0]))
+            self.label_classes[i].append(self._o.last_classes[i])
             self.flags[i].append(bool(self._o.last_in_class[i]))
-            self.label_states[i].append((k, x))
         return out
 
 
@@ -82,11 +77,12 @@ def run(datasets_path: str, agent_dir: str, episodes: int, beta: float, seed: in
     spec = env_spec(ENV_ID)
     oracle = RecordingOracle(make_agent("resolving-expert", spec), len(tasks))
     demos = collect(spec, tasks, learner, oracle, beta, refs, np.random.default_rng([seed, 1]))
-    demo_class = [motion_class(c.root.x, c.root.x[-1, 0]) for c in oracle.controllers]
+    demo_class = oracle.root_classes
     flags = [f for fl in oracle.flags for f in fl]
     same_k = same_ks = total = 0
     episode_all_same = 0
-    for i, labels in enumerate(oracle.label_classes):
+    for i, judged in enumerate(oracle.label_classes):
+        labels = [cl for cl in judged if cl is not None]
         kk, ss = demo_class[i]
         sk = sum(1 for k, s in labels if k == kk)
         sks = sum(1 for k, s in labels if k == kk and s == ss)
@@ -101,7 +97,8 @@ def run(datasets_path: str, agent_dir: str, episodes: int, beta: float, seed: in
         task = c.task
         kk, ss = demo_class[i]
         visited = np.array(oracle.visited[i])
-        for k, x in oracle.label_states[i][::cold_every]:
+        for k in range(0, len(visited), cold_every):
+            x = visited[k]
             left = task.N - k
             if left < 4:
                 continue

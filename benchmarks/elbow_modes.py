@@ -15,7 +15,6 @@ average across.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from collections import Counter
 from pathlib import Path
@@ -27,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import header, write  # noqa: E402
 
 from rr_env.tasks import wrap_angle  # noqa: E402
+from training.common.homotopy import motion_class  # noqa: E402
 from training.datasets.storage import load_npz  # noqa: E402
 
 
@@ -43,10 +43,8 @@ def classes(d: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         for j in range(1, len(ang)):
             th[j] = th[j - 1] + wrap_angle(ang[j] - th[j - 1])
         d1, d2 = wrap_angle(xf[0] - x0[0]), wrap_angle(xf[1] - x0[1])  # the base (nearest) target
-        k = int(round((th[-1, 0] - (x0[0] + d1)) / (2 * math.pi)))  # diagonal turns (k, -k)
-        lin = np.linspace(th[0, 1], th[-1, 1], len(th))
-        dev = th[:, 1] - lin
-        s = int(np.sign(dev[np.argmax(np.abs(dev))]))
+        # diagonal turns (k, -k) against the base target, and the passive link's swing
+        k, s = motion_class(np.hstack([th, np.zeros_like(th)]), x0[0] + d1)
         key = np.array([wrap_angle(x0[1]), d1, d2, T])
         if key[0] < 0:  # the mirror maps (k, s) to (-k, -s)
             key[:3] *= -1

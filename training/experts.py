@@ -484,8 +484,14 @@ class ResolvingExpertAgent(ClosedLoopExpertAgent):
     VELOCITY_SCALE = 1e-5
     last_in_class: np.ndarray
     """After ``predict``: per row, whether the label belongs to a motion in the homotopy class ``(k, s)`` of the
-    task's optimum (the states visited since the reset, then the current plan; :mod:`training.common.homotopy`),
-    on the passive elbow; always True on the passive shoulder."""
+    task's optimum (:attr:`last_classes` equal to :attr:`root_classes`, or not judged); always True on the passive
+    shoulder."""
+    last_classes: list
+    """After ``predict``: per row, the class ``(k, s)`` (:func:`training.common.homotopy.motion_class`) of the
+    label's motion -- the states visited since the reset, then the current plan -- on the passive elbow; None
+    where it is not judged (the passive shoulder, or a batch started mid-episode)."""
+    root_classes: list
+    """Per task of the last reset, the class of its optimum (None on the passive shoulder)."""
 
     def __init__(self, env: str | EnvSpec, *, max_torque: float | None = None, params: ArmParams | None = None,
                  solver_options: SolverOptions | None = None, weights: TVLQRWeights | None = None,
@@ -500,36 +506,39 @@ class ResolvingExpertAgent(ClosedLoopExpertAgent):
 
     def reset(self, task, solutions: Sequence[Solution] | None = None) -> None:
         super().reset(task, solutions)
+        elbow = self.passive == "elbow"
         self._visited = [np.full((c.task.N + 1, 4), np.nan) for c in self.controllers]
-        self._root_class = [motion_class(c.root.x, c.root.x[-1, 0]) if self.passive == "elbow" else None
-                            for c in self.controllers]
+        self.root_classes = [motion_class(c.root.x, c.root.x[-1, 0]) if elbow else None for c in self.controllers]
+        self.last_classes = [None] * len(self.controllers)
         self.last_in_class = np.ones(len(self.controllers), dtype=bool)
 
     def act(self, obs, deterministic):
         out = super().act(obs, deterministic)
         default = TVLQRWeights()
+        elbow = self.passive == "elbow"
+        classes: list = [None] * len(obs)
         in_class = np.ones(len(obs), dtype=bool)
         for i, (c, o) in enumerate(zip(self.controllers, obs)):
-            x, k = c.state(o)
-            if self.passive == "elbow":
-                in_class[i] = self._in_class(i, c, x, k)
-            if self.last_trusted[i]:
+            if self.last_trusted[i] and not elbow:
                 continue
-            if c.task.N - k < MIN_RESOLVE_STEPS:
+            x, k = c.state(o)
+            if elbow:
+                classes[i] = self._label_class(i, c, x, k)
+                in_class[i] = classes[i] is None or classes[i] == self.root_classes[i]
+            if not self.last_trusted[i] and c.task.N - k < MIN_RESOLVE_STEPS:
                 self.last_trusted[i] = c.deviation(x, k, c.plan, default) <= 1.0
-        self.last_in_class = in_class
+        self.last_classes, self.last_in_class = classes, in_class
         return out
 
-    def _in_class(self, i: int, c: TVLQRController, x: np.ndarray, k: int) -> bool:
-        """Whether row ``i``'s label at step ``k`` belongs to a motion (the states visited so far, then the
-        current plan) in the class of the task's optimum (:func:`training.common.homotopy.motion_class`)."""
+    def _label_class(self, i: int, c: TVLQRController, x: np.ndarray, k: int) -> tuple[int, int] | None:
+        """The class of row ``i``'s label at step ``k`` (:attr:`last_classes`), recording its state ``x``."""
         visited = self._visited[i]
         visited[k] = x
         plan = c.plan if k >= c.plan.k0 else c.root
         path = np.vstack([visited[: k + 1], plan.x[k - plan.k0 + 1:]])
         if not np.all(np.isfinite(path)):  # a step not seen (a batch started mid-episode): no judgement
-            return True
-        return motion_class(path, c.root.x[-1, 0]) == self._root_class[i]
+            return None
+        return motion_class(path, c.root.x[-1, 0])
 
 
 def expert_demonstrations(env: str | EnvSpec, references: Sequence[OptimalReference]) -> Demonstrations:
