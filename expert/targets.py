@@ -9,6 +9,7 @@ target ``theta_i(T) = xf_i + 2 pi k_i``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -80,6 +81,8 @@ def half_coast(problem: Problem) -> np.ndarray:
     return x0 + 0.5 * (coast(problem) - x0)
 
 
+@functools.lru_cache(maxsize=256)
 def base_winding(problem: Problem) -> Winding:
-    """Each angle's winding nearest the half-coasting point: for a start at rest, the literal target wrapped."""
+    """Each angle's winding nearest the half-coasting point: for a start at rest, the literal target wrapped
+    (memoised: a cold solve asks for it twice, for the library's key and the search plan)."""
     return nearest(problem, half_coast(problem))

@@ -613,6 +613,35 @@ def env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, 
     return ended
 
 
+@njit(**_JIT)
+def replay_row(al, be, de, act, method, substeps, max_step_angle, max_speed, terminal_penalty, tol, actions,
+               max_torque, x, k, energy, xf, fixed, wrap, target, T, N, dt, active, reward, terminated, status,
+               overspeed, success, err, fixed_end, obs_out, reward_out, energy_out):
+    """One episode of a one-row batch under the clipped actions ``actions (n,)``, in one call: at each step the
+    two kernels of ``rr_env.core.step`` (:func:`advance_serial`, :func:`env_update`, the serial path a one-row
+    batch takes) with the torque ``actions[s] * max_torque``, until the episode terminates or the actions run
+    out.  Writes the observations after each step to ``obs_out[s + 1]``, the rewards to ``reward_out[s]`` and the
+    energies to ``energy_out[s + 1]``; returns the number of steps taken.  The row's episode arrays hold the last
+    step's outputs, as after ``core.step``."""
+    y = np.empty((1, 4))
+    u = np.empty(1)
+    obs = np.empty((1, obs_out.shape[1]), dtype=np.float32)
+    steps = 0
+    for s in range(actions.shape[0]):
+        u[0] = actions[s] * max_torque
+        advance_serial(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, y, status)
+        env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, wrap, target, T, N, dt, active,
+                   reward, terminated, status, overspeed, success, err, fixed_end, obs)
+        for j in range(obs.shape[1]):
+            obs_out[s + 1, j] = obs[0, j]
+        reward_out[s] = reward[0]
+        energy_out[s + 1] = energy[0]
+        steps = s + 1
+        if terminated[0]:
+            break
+    return steps
+
+
 # ---------------------------------------------------------------------------------------------------------
 # Episode starts (autoresets): the sampler's draws from many generators, its tasks, the rows of new episodes
 # ---------------------------------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ num_envs``, so both compute the same numbers (bit for bit).
 | :func:`reward` | actions, dt, terminated, penalty sums | ``-u^2 dt`` minus the terminal penalty |
 | :func:`observation` | :class:`Episodes` | ``(n, 18)`` float32 observations |
 | :func:`step` | :class:`Episodes`, actions | all of the above, fused in two compiled calls (in place) |
+| :func:`replay` | one task, a sequence of actions | the whole episode (:class:`Replay`): :func:`step` at each action, in one compiled call |
 
 The compiled kernels of :mod:`rr_env._kernels` implement each of them once (one pass over the rows each);
 :func:`step` runs the same kernels in sequence, without Python in between.
@@ -45,7 +46,7 @@ from rr_env.tasks import Task, TaskSampler
 __all__ = [
     "DEFAULT_MAX_TORQUE", "DEFAULT_MAX_SPEED", "DEFAULT_MAX_STEP_ANGLE", "OBS_NAMES", "OBS_SIZE",
     "EnvConfig", "Episodes", "parse_action", "parse_actions", "target_observation", "initial", "transition",
-    "terminal", "final_error", "reward", "observation", "step",
+    "terminal", "final_error", "reward", "observation", "step", "Replay", "replay",
 ]
 
 DEFAULT_MAX_TORQUE = 400.0
@@ -500,3 +501,67 @@ def step(cfg: EnvConfig, ep: Episodes, actions: np.ndarray) -> np.ndarray:
                             ep.N, ep.dt, ep.active, ep.reward, ep.terminated, ep.status, ep.overspeed, ep.success,
                             ep.error, ep.fixed_end, obs)
     return obs
+
+
+@dataclass(frozen=True)
+class Replay:
+    """One episode of a single env replayed by :func:`replay`: what ``reset(options={"task": task})`` and
+    ``step(actions[s])`` return at each step, as arrays (``steps + 1`` entries from the reset, ``steps`` from the
+    steps)."""
+
+    observations: np.ndarray
+    """``(steps + 1, 18)`` float32: the reset's observation, then each step's."""
+    actions: np.ndarray
+    """``(steps,)`` float64: the actions taken, clipped to [-1, 1] as the env clips them."""
+    rewards: np.ndarray
+    """``(steps,)`` [J]."""
+    energy: np.ndarray
+    """``(steps + 1,)`` [J]: ``info["energy"]`` after the reset and after each step."""
+    time: np.ndarray
+    """``(steps + 1,)`` [s]: ``info["time"]``."""
+    terminated: bool
+    """The last step ended the episode (N steps taken, the integration failed or a joint was too fast)."""
+    final_error: np.ndarray
+    """``(4,)``: ``info["final_error"]`` of the terminal step (0 for free components); zeros if not terminated."""
+    success: bool
+    integration_failed: bool
+    overspeed: bool
+
+    @property
+    def steps(self) -> int:
+        """Steps taken: ``len(actions)``, or fewer when the episode terminated before the actions ran out."""
+        return len(self.rewards)
+
+
+def replay(cfg: EnvConfig, task: Task, actions: Any) -> Replay:
+    """The episode of a single env with settings ``cfg`` reset to ``task`` and stepped with ``actions`` ``(n, 1)``
+    or ``(n,)`` (normalised torques) until it terminates or the actions run out: bit for bit what
+    :class:`rr_env.envs.RRArmEnv` returns, with the steps of :func:`step` in one compiled call
+    (:func:`rr_env._kernels.replay_row`; the ``"reference"`` integrator steps from Python).  ``ValueError`` for
+    actions that are not finite reals of one of those shapes."""
+    n = len(actions) if hasattr(actions, "__len__") else -1
+    if n < 0:
+        raise ValueError(f"actions must be an array of shape (n, 1) or (n,), got {type(actions).__name__}")
+    a = parse_actions(actions, n)
+    ep = initial([task])
+    obs = np.empty((n + 1, OBS_SIZE), dtype=np.float32)
+    observation(ep, out=obs[:1])
+    rewards, energy = np.zeros(n), np.zeros(n + 1)
+    if cfg.integrator == "reference":
+        steps = 0
+        for s in range(n):
+            obs[s + 1] = step(cfg, ep, a[s:s + 1])[0]
+            rewards[s], energy[s + 1], steps = ep.reward[0], ep.energy[0], s + 1
+            if ep.terminated[0]:
+                break
+    else:
+        steps = K.replay_row(*cfg.integrator_args, *cfg.episode_args, a, float(cfg.max_torque), ep.x, ep.k, ep.energy,
+                             ep.xf, ep.fixed, ep.wrap, ep.target, ep.T, ep.N, ep.dt, ep.active, ep.reward,
+                             ep.terminated, ep.status, ep.overspeed, ep.success, ep.error, ep.fixed_end, obs, rewards,
+                             energy)
+    done = steps > 0 and bool(ep.terminated[0])
+    dt = float(ep.dt[0])
+    return Replay(observations=obs[:steps + 1], actions=a[:steps], rewards=rewards[:steps], energy=energy[:steps + 1],
+                  time=np.arange(steps + 1) * dt, terminated=done,
+                  final_error=ep.error[0].copy() if done else np.zeros(4), success=done and bool(ep.success[0]),
+                  integration_failed=done and bool(ep.status[0]), overspeed=done and bool(ep.overspeed[0]))

@@ -266,6 +266,18 @@ def rollout(params: ArmParams, passive: str, x0, u_seq, dt, method: str = "midpo
 
     Midpoint and RK4 run the whole sequence in one compiled call.  Raises :class:`IntegrationFailed` if a step fails.
     """
+    if (method == "midpoint" and substeps == 1 and max_step_angle is None and type(x0) is np.ndarray
+            and x0.shape == (4,) and x0.dtype == np.float64 and type(u_seq) is np.ndarray and u_seq.ndim == 1
+            and u_seq.dtype == np.float64 and type(dt) is float and dt > 0.0 and type(params) is ArmParams
+            and np.isfinite(x0).all() and np.isfinite(u_seq).all() and math.isfinite(dt)):
+        # the common case of a solver's guess (one state, float64 torques): the same kernel, fewer checks
+        N = u_seq.shape[0]
+        out = np.empty((N + 1, 1, 4))
+        status = np.zeros(1, dtype=np.int8)
+        K.rollout_serial(*_constants(params, passive), K.MIDPOINT, 1, 0.0, np.ascontiguousarray(x0).reshape(1, 4),
+                         np.ascontiguousarray(u_seq).reshape(N, 1), np.full(1, dt), out, status)
+        _raise_for(status, method, "rollout")
+        return out.reshape(N + 1, 4)
     _check_method(method)
     m = _check_substeps(substeps)
     msa = check_max_step_angle(max_step_angle)

@@ -138,21 +138,24 @@ def _momentum_bound(p: Problem) -> float:
     return (pT - p0) ** 2 / T + 12.0 * max(0.0, bmin * abs(Q) - lin) ** 2 / T**3
 
 
-def _box_min(E: np.ndarray, Ginv: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
-    """``min (E - D)^T Ginv (E - D)`` over the box ``lo <= D <= hi`` (Ginv positive definite, 2 x 2)."""
-    if np.all(E >= lo) and np.all(E <= hi):
+def _box_min(E: tuple[float, float], Ginv: tuple[float, float, float], lo: tuple[float, float],
+             hi: tuple[float, float]) -> float:
+    """``min (E - D)^T Ginv (E - D)`` over the box ``lo <= D <= hi``; ``Ginv = (g00, g01, g11)`` is a positive
+    definite symmetric 2 x 2 matrix."""
+    if lo[0] <= E[0] <= hi[0] and lo[1] <= E[1] <= hi[1]:
         return 0.0
+    g = ((Ginv[0], Ginv[1]), (Ginv[1], Ginv[2]))
     best = math.inf
     for j in (0, 1):  # the minimum lies on an edge: fix D_j at a bound, minimise over the other coordinate
         o = 1 - j
         for dj in (lo[j], hi[j]):
             # f(D_o) = (E - D)^T Ginv (E - D) with D_j = dj: minimiser r_o = -Ginv[o,j] r_j / Ginv[o,o], r = E - D
             rj = E[j] - dj
-            ro = -Ginv[o, j] * rj / Ginv[o, o]
+            ro = -g[o][j] * rj / g[o][o]
             do = min(max(E[o] - ro, lo[o]), hi[o])
-            r = np.empty(2)
+            r = [0.0, 0.0]
             r[j], r[o] = rj, E[o] - do
-            best = min(best, float(r @ Ginv @ r))
+            best = min(best, g[0][0] * r[0] * r[0] + 2.0 * g[0][1] * r[0] * r[1] + g[1][1] * r[1] * r[1])
     return best
 
 
@@ -190,10 +193,11 @@ def _routh_bound(p: Problem) -> float:
     if xf[3] is None:
         di = 3.0 * max(0.0, abs(E1) - 0.5 * g * T * T) ** 2 / T**3
     else:
-        E = np.array([E1, math.sqrt(m(math.cos(xf[1]))) * xf[3] - sd0])
-        G = np.array([[T**3 / 3.0, T * T / 2.0], [T * T / 2.0, T]])
-        lim = np.array([0.5 * g * T * T, g * T])
-        di = _box_min(E, np.linalg.inv(G), -lim, lim)
+        E = (E1, math.sqrt(m(math.cos(xf[1]))) * xf[3] - sd0)
+        # the inverse of G = [[T^3 / 3, T^2 / 2], [T^2 / 2, T]], whose determinant is T^4 / 12
+        Ginv = (12.0 / T**3, -6.0 / T**2, 4.0 / T)
+        lim = (0.5 * g * T * T, g * T)
+        di = _box_min(E, Ginv, (-lim[0], -lim[1]), lim)
     return m_min * max(travel, di)
 
 

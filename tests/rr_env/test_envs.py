@@ -276,3 +276,50 @@ def test_overspeed_terminates_as_failure():
     assert np.max(np.abs(env.unwrapped.state[2:])) > 5.0
     with pytest.raises(ValueError, match="max_speed"):
         gym.make("RRPassiveElbow-v0", max_speed=-1.0)
+
+
+@pytest.mark.parametrize("integrator", ["midpoint", "rk4", "reference"])
+@pytest.mark.parametrize("passive, env_id", IDS)
+def test_core_replay_is_the_env_episode_bit_for_bit(passive, env_id, integrator):
+    """``rr_env.core.replay`` (one compiled call per episode) returns exactly what ``reset`` and ``step`` return:
+    observations, rewards, energies, times and the terminal flags, on full episodes, on episodes ended early by
+    overspeed, and with actions beyond [-1, 1] (clipped) or fewer than N."""
+    from rr_env import core
+
+    env = gym.make(env_id, integrator=integrator, max_speed=20.0)
+    cfg = env.unwrapped.config
+    rng = np.random.default_rng(1)
+    early = 0
+    for task in TaskSampler(passive).sample_many(4 if integrator == "reference" else 12, seed=2):
+        for scale, n in ((0.2, task.N), (3.0, task.N), (0.5, task.N // 2)):
+            actions = (rng.uniform(-1, 1, (n, 1)) * scale).astype(np.float32)
+            r = core.replay(cfg, task, actions)
+            obs, info = env.reset(options={"task": task})
+            observations, rewards, energy, time, term = [obs], [], [0.0], [0.0], False
+            for a in actions:
+                obs, rew, term, trunc, info = env.step(a)
+                observations.append(obs), rewards.append(rew), energy.append(info["energy"]), time.append(info["time"])
+                if term:
+                    break
+            early += term and len(rewards) < task.N
+            assert np.array_equal(np.array(observations), r.observations) and r.steps == len(rewards)
+            assert np.array_equal(rewards, r.rewards) and np.array_equal(energy, r.energy)
+            assert np.array_equal(time, r.time) and r.terminated == term
+            assert np.array_equal(r.actions, np.clip(actions[: r.steps, 0].astype(np.float64), -1, 1))
+            if term:
+                assert np.array_equal(info["final_error"], r.final_error)
+                assert (r.success, r.overspeed, r.integration_failed) == (
+                    info["success"], info["overspeed"], info["integration_failed"])
+            else:
+                assert not (r.success or r.overspeed or r.integration_failed)
+    assert early > 0  # the overspeed path was taken
+
+
+def test_core_replay_refuses_bad_actions():
+    from rr_env import core
+
+    env = gym.make("RRPassiveElbow-v0")
+    task = TaskSampler("elbow").sample_many(1, seed=0)[0]
+    for bad in (np.full((4, 1), np.nan), np.zeros((4, 2)), "left", None):
+        with pytest.raises(ValueError, match="actions"):
+            core.replay(env.unwrapped.config, task, bad)

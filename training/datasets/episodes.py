@@ -25,8 +25,9 @@ import gymnasium as gym
 import numpy as np
 
 import rr_env  # noqa: F401 - registers the environments
+from rr_env import core
+from rr_env.envs import coerce_task
 from expert import Problem, SolverOptions, solve
-from training.common.spec import env_spec
 
 __all__ = ["EpisodeJob", "make_episode", "replay_actions", "INFO_KEYS", "LEFT_OUT_REASONS"]
 
@@ -61,42 +62,39 @@ RANDOM_REFERENCE_TASKS = 100
 ``ref_min_score`` is its mean over the kept ones among them (Minari's default also averages 100 episodes)."""
 
 
-def replay_actions(env_id: str, task: dict, actions: np.ndarray, max_torque: float) -> dict[str, Any]:
-    """Step ``gym.make(env_id, max_torque=...)`` reset to ``task`` with ``actions`` ``(N, 1)``; the episode's arrays.
-
-    Returns ``observations (N+1, 18) float32``, ``actions``, ``rewards (N,)``, ``terminations``,
-    ``truncations`` (bool ``(N,)``) and ``infos`` (dict of ``(N+1, ...)`` arrays, :data:`INFO_KEYS`).
-    """
-    key = (env_id, float(max_torque))
+def _env(env_id: str, max_torque: float | None):
+    """The unwrapped ``gym.make(env_id, max_torque=max_torque)`` of this worker process (made once per setting:
+    it costs about a millisecond), for its config and task checks."""
+    key = (env_id, max_torque)
     env = _ENVS.get(key)
-    if env is None:  # one env per worker process and setting (gym.make costs about a millisecond)
-        env = _ENVS[key] = gym.make(env_id, max_torque=max_torque)
-    obs, info = env.reset(options={"task": task})
-    n = actions.shape[0]
-    observations = np.empty((n + 1, obs.shape[0]), dtype=np.float32)
-    observations[0] = obs
-    rewards = np.zeros(n)
-    term = np.zeros(n, dtype=bool)
-    trunc = np.zeros(n, dtype=bool)
-    infos = {"energy": np.zeros(n + 1), "time": np.zeros(n + 1), "final_error": np.full((n + 1, 4), np.nan),
-             "success": np.zeros(n + 1, dtype=bool), "integration_failed": np.zeros(n + 1, dtype=bool),
-             "overspeed": np.zeros(n + 1, dtype=bool)}
-    steps = 0
-    for k in range(n):
-        obs, r, te, tr, info = env.step(actions[k])
-        observations[k + 1] = obs
-        rewards[k], term[k], trunc[k] = r, te, tr
-        infos["energy"][k + 1] = info["energy"]
-        infos["time"][k + 1] = info["time"]
-        steps = k + 1
-        if te or tr:
-            infos["final_error"][k + 1] = info["final_error"]
-            for name in ("success", "integration_failed", "overspeed"):
-                infos[name][k + 1] = bool(info[name])
-            break
-    return {"observations": observations[: steps + 1], "actions": actions[:steps], "rewards": rewards[:steps],
-            "terminations": term[:steps], "truncations": trunc[:steps],
-            "infos": {k: v[: steps + 1] for k, v in infos.items()}}
+    if env is None:
+        env = _ENVS[key] = gym.make(env_id, **({} if max_torque is None else {"max_torque": max_torque})).unwrapped
+    return env
+
+
+def replay_actions(env_id: str, task: dict, actions: np.ndarray, max_torque: float) -> dict[str, Any]:
+    """The episode of ``gym.make(env_id, max_torque=...)`` reset to ``task`` and stepped with ``actions``
+    ``(N, 1)``, as arrays.
+
+    The env's own core replays it in one compiled call (:func:`rr_env.core.replay`, bit for bit the env's
+    ``reset`` and ``step``; tests/training/test_datasets.py compares them).  Returns ``observations (N+1, 18)
+    float32``, ``actions``, ``rewards (N,)``, ``terminations``, ``truncations`` (bool ``(N,)``) and ``infos``
+    (dict of ``(N+1, ...)`` arrays, :data:`INFO_KEYS`).
+    """
+    env = _env(env_id, max_torque)
+    r = core.replay(env.config, coerce_task(task, env.passive, env.params), actions)
+    steps = r.steps
+    infos = {"energy": r.energy, "time": r.time, "final_error": np.full((steps + 1, 4), np.nan),
+             "success": np.zeros(steps + 1, dtype=bool), "integration_failed": np.zeros(steps + 1, dtype=bool),
+             "overspeed": np.zeros(steps + 1, dtype=bool)}
+    term = np.zeros(steps, dtype=bool)
+    if r.terminated:
+        term[-1] = True
+        infos["final_error"][-1] = r.final_error
+        infos["success"][-1], infos["integration_failed"][-1], infos["overspeed"][-1] = (
+            r.success, r.integration_failed, r.overspeed)
+    return {"observations": r.observations, "actions": actions[:steps], "rewards": r.rewards, "terminations": term,
+            "truncations": np.zeros(steps, dtype=bool), "infos": infos}
 
 
 def _random_return(env_id: str, task: dict, max_torque: float, seed: int, index: int) -> float:
@@ -112,8 +110,8 @@ def make_episode(job: EpisodeJob) -> dict[str, Any]:
 
     Returns ``{"index", "kept", "reason", "meta", "arrays"}``; ``arrays`` is None for a left-out task.
     """
-    spec = env_spec(job.env_id, max_torque=job.max_torque)
-    passive, max_torque = spec.passive, spec.max_torque
+    config = _env(job.env_id, job.max_torque).config
+    passive, max_torque = config.passive, config.max_torque
     meta: dict[str, Any] = {"index": job.index, "task": job.task}
     try:
         problem = Problem(passive=passive, x0=tuple(job.task["x0"]), xf=tuple(job.task["xf"]), T=job.task["T"],
