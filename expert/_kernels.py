@@ -243,6 +243,26 @@ def add_diagonal(abT, src, idx, value):
 
 
 @njit(cache=True)
+def band_blocks(abT, perm, diag, lower):
+    """The node blocks of the assembled (unfactorised) band matrix ``abT`` (band ordering ``perm``: band
+    position of natural unknown ``i``): ``diag[j] = A[node j, node j]`` ``(N, 9, 9)`` and ``lower[j - 1] =
+    A[node j, node j - 1]`` ``(N - 1, 9, 9)``, in natural ordering (the certificate's block-tridiagonal form)."""
+    N = diag.shape[0]
+    for j in range(N):
+        for a in range(NX):
+            ra = perm[NX * j + a]
+            for b in range(NX):
+                cb = perm[NX * j + b]
+                off = ra - cb
+                diag[j, a, b] = abT[cb, KV + off] if -KU <= off <= KL else 0.0
+            if j > 0:
+                for b in range(NX):
+                    cb = perm[NX * (j - 1) + b]
+                    off = ra - cb
+                    lower[j - 1, a, b] = abT[cb, KV + off] if -KU <= off <= KL else 0.0
+
+
+@njit(cache=True)
 def band_lu(abT, piv):
     """LU factorisation with partial pivoting of the band matrix in ``abT``, in place (LAPACK ``dgbtf2``).
 

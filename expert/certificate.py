@@ -63,6 +63,7 @@ import numpy as np
 import scipy.linalg
 from numba import njit
 
+from expert import _kernels
 from expert import discretization as dz
 from expert.problem import Problem
 from expert.solution import Solution
@@ -141,7 +142,9 @@ def kkt_blocks(disc: dz.Discretization, U: np.ndarray) -> tuple[np.ndarray, np.n
     replaced by unit rows and columns (``diag[-1]`` gets a 1 on their diagonal, nothing else), which adds
     exactly ``n_fixed`` positive eigenvalues (the matrix is the direct sum of the reduced one and an
     identity).  Unscaled; :func:`equilibrate` scales it."""
-    diag, lower, _ = dz.blocks(disc, np.asarray(U, dtype=np.float64).reshape(disc.N, NX))
+    diag, lower = np.empty((disc.N, NX, NX)), np.empty((max(disc.N - 1, 0), NX, NX))
+    ws = dz.Workspace(disc)  # dR/dU by the Newton kernels' compiled assembly, read off as node blocks
+    _kernels.band_blocks(ws.jacobian(U).T, ws.perm, diag, lower)
     fixed = disc.fixed
     if fixed.any():
         diag[-1][fixed, :] = 0.0

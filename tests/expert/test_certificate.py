@@ -189,3 +189,22 @@ def test_bad_input_raises():
         certify(paper_problem(4, N=8), other)
     with pytest.raises(ValueError, match="N = 8"):
         certify(disc, solve(paper_problem(3, N=8), options=SolverOptions(n_starts=1, max_starts=1)))
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_kkt_blocks_are_the_hessian_blocks_of_the_integrand(solutions32, k):
+    """The certificate reads its matrix off the Newton kernels' compiled assembly; it is the NumPy Hessian
+    blocks of the integrand (expert.discretization.blocks) with the fixed rows and columns eliminated."""
+    sol = solutions32[k]
+    disc = dz.Discretization.from_problem(sol.problem)
+    U = dz.nodes_from_trajectory(sol.x, sol.u, sol.lam, sol.problem.h)[1:]
+    D, L = kkt_blocks(disc, U)
+    ref_D, ref_L, _ = dz.blocks(disc, U)
+    f = disc.fixed
+    ref_D, ref_L = ref_D.copy(), ref_L.copy()
+    ref_D[-1][f, :], ref_D[-1][:, f], ref_L[-1][f, :] = 0.0, 0.0, 0.0
+    ref_D[-1][f, f] = 1.0
+    scale = np.max(np.abs(ref_D))
+    np.testing.assert_allclose(D, ref_D, rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(L, ref_L, rtol=0, atol=1e-13 * scale)
+    assert np.array_equal(D, np.swapaxes(D, 1, 2))
