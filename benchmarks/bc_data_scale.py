@@ -38,7 +38,7 @@ from training.suites import load_suite  # noqa: E402
 def episodes_from_records(records: Path, limit: int) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
     """``(observations without the last, actions, winding)`` of the first ``limit`` kept records, by task index."""
     out = []
-    for p in sorted(records.glob("ep_*.npz")):
+    for p in sorted(q for q in records.glob("ep_*") if q.suffix in (".rec", ".npz")):
         rec = read_record(p, arrays=True)
         if rec is None or not rec["kept"]:
             continue

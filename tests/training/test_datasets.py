@@ -267,3 +267,42 @@ def test_ray_backend_gives_the_same_dataset(made, tmp_path):
         assert got[0].kind == "timeout"
     finally:
         ray.shutdown()
+
+
+def test_records_round_trip_and_damaged_ones_are_redone(tmp_path):
+    """A kept record reads back bit for bit; a truncated or foreign file reads as None (the task is redone);
+    an ``.npz`` record of an earlier version still reads."""
+    import io as _io
+
+    from training.datasets.episodes import INFO_KEYS
+    from training.datasets.storage import kept_record, read_record, record_path, write_record
+
+    n = 5
+    rng = np.random.default_rng(0)
+    arrays = {"observations": rng.normal(size=(n + 1, 18)).astype(np.float32), "actions": rng.normal(size=(n, 1)).astype(np.float32),
+              "rewards": rng.normal(size=n), "terminations": np.arange(n) == n - 1, "truncations": np.zeros(n, dtype=bool),
+              "infos": {k: (np.full((n + 1, 4), np.nan) if k == "final_error" else rng.normal(size=n + 1))
+                        for k in INFO_KEYS}}
+    rec = {"index": 7, "kept": True, "reason": "", "meta": {"index": 7, "J_star": 1.5, "x": float("nan")}, "arrays": arrays}
+    path = write_record(tmp_path, rec)
+    assert path == record_path(tmp_path, 7, True) and path.suffix == ".rec"
+    back = kept_record(tmp_path, 7)
+    assert back["meta"] == {"index": 7, "J_star": 1.5, "x": None} and back["kept"]
+    for k in ("observations", "actions", "rewards", "terminations", "truncations"):
+        assert back["arrays"][k].dtype == arrays[k].dtype and np.array_equal(back["arrays"][k], arrays[k])
+    for k in INFO_KEYS:
+        assert np.array_equal(back["arrays"]["infos"][k], arrays["infos"][k], equal_nan=True)
+    assert read_record(path)["arrays"] is None
+    data = path.read_bytes()
+    for bad in (data[:-3], data[:20], b"PK\x03\x04" + data[4:]):
+        path.write_bytes(bad)
+        assert read_record(path) is None
+    path.unlink()
+    flat = {k: arrays[k] for k in ("observations", "actions", "rewards", "terminations", "truncations")}
+    flat.update({f"info_{k}": arrays["infos"][k] for k in INFO_KEYS})
+    flat["head"] = np.array(json.dumps({"index": 7, "kept": True, "reason": "", "meta": {"index": 7}}))
+    buf = _io.BytesIO()
+    np.savez(buf, **flat)
+    record_path(tmp_path, 7, True).with_suffix(".npz").write_bytes(buf.getvalue())
+    old = kept_record(tmp_path, 7)
+    assert old is not None and np.array_equal(old["arrays"]["observations"], arrays["observations"])

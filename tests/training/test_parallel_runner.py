@@ -29,3 +29,14 @@ def test_pool_survives_a_hanging_a_crashing_and_a_raising_item():
     assert got[5].kind == "exception" and "bad item" in got[5].error
 
 
+
+
+def test_items_sent_ahead_of_a_crash_or_timeout_still_run_once():
+    """A worker holds the next item before it starts (PREFETCH): when the running item crashes or times out,
+    the item waiting behind it runs on the replacement worker, and every item is reported exactly once."""
+    items = [1, "crash", 2, "hang", 3, 4]
+    seen = [i for i, _ in run_tasks(_job, items, workers=1, timeout=1.0)]
+    assert sorted(seen) == list(range(len(items)))
+    got = dict(run_tasks(_job, items, workers=1, timeout=1.0))
+    assert [got[i].value for i in (0, 2, 4, 5)] == [2, 4, 6, 8]
+    assert got[1].kind == "crash" and got[3].kind == "timeout"

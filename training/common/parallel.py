@@ -8,7 +8,8 @@
 ``fn`` must be a picklable module-level function of one item.  Outcomes come back in completion order (the
 caller sorts by index when order matters), so a consumer can save each result as soon as it arrives.
 
-* **Process pool** (default): ``workers`` processes, each running one item at a time.  A worker whose item
+* **Process pool** (default): ``workers`` processes, each running one item at a time (with the next one
+  already sent: :data:`PREFETCH`).  A worker whose item
   runs past ``timeout`` seconds is killed and replaced, and so is a worker that dies (segfault, ``os._exit``,
   OOM kill): either costs that item (an outcome with ``ok=False``), never the run.  An exception raised by
   ``fn`` is reported the same way and the worker lives on.  ``workers=0`` runs inline in the calling process
@@ -27,6 +28,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
@@ -81,17 +83,28 @@ def _worker_main(fn: Callable[[Any], Any], conn) -> None:
 
 
 class _Worker:
+    """One worker process and the items sent to it that have not come back (in order; the first is running)."""
+
     def __init__(self, ctx, fn) -> None:
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker_main, args=(fn, child), daemon=True)
         self.proc.start()
         child.close()
-        self.index: int | None = None
+        self.queue: deque[tuple[int, Any]] = deque()
         self.started = 0.0
+        """When the first item of the queue started (its submission, or the previous item's return)."""
 
     def submit(self, index: int, item: Any) -> None:
-        self.index, self.started = index, time.monotonic()
+        if not self.queue:
+            self.started = time.monotonic()
+        self.queue.append((index, item))
         self.conn.send((index, item))
+
+    def returned(self) -> int:
+        """The first item came back: drop it, and the next one starts now."""
+        index, _ = self.queue.popleft()
+        self.started = time.monotonic()
+        return index
 
     def kill(self) -> None:
         if self.proc.is_alive():
@@ -120,6 +133,11 @@ def _context(start_method: str | None):
     return mp.get_context(start_method)
 
 
+PREFETCH = 2
+"""Items sent to a worker ahead of their turn (the one running included): the next item is already in the
+worker's pipe when an item finishes, so a worker never waits for the parent to handle a result."""
+
+
 def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None,
           start_method: str | None) -> Iterator[tuple[int, Outcome]]:
     from multiprocessing.connection import wait
@@ -127,22 +145,29 @@ def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None,
     ctx = _context(start_method)
     pending = list(range(len(items)))[::-1]  # pop() from the end = in order
     pool: list[_Worker] = []
+
+    def fill(w: _Worker) -> None:
+        while pending and len(w.queue) < PREFETCH:
+            i = pending.pop()
+            w.submit(i, items[i])
+
     try:
         for _ in range(min(workers, len(items))):
             pool.append(_Worker(ctx, fn))
-        for w in pool:
-            if pending:
-                i = pending.pop()
-                w.submit(i, items[i])
-        while any(w.index is not None for w in pool):
-            busy = [w for w in pool if w.index is not None]
+        for depth in range(1, PREFETCH + 1):  # the first items go one to each worker, in order
+            for w in pool:
+                if pending and len(w.queue) < depth:
+                    i = pending.pop()
+                    w.submit(i, items[i])
+        while any(w.queue for w in pool):
+            busy = [w for w in pool if w.queue]
             now = time.monotonic()
             wait_for = None
             if timeout is not None:
                 wait_for = max(0.0, min(w.started + timeout for w in busy) - now)
             ready = wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], timeout=wait_for)
             for slot, w in enumerate(pool):
-                if w.index is None:
+                if not w.queue:
                     continue
                 out: Outcome | None = None
                 if w.conn in ready:
@@ -151,17 +176,14 @@ def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None,
                     except (EOFError, OSError):
                         out = None
                     if out is not None:
-                        index = w.index
-                        w.index = None
-                        if pending:  # keep the worker busy while the caller handles this result
-                            j = pending.pop()
-                            w.submit(j, items[j])
+                        index = w.returned()
+                        fill(w)  # keep the worker's pipe full while the caller handles this result
                         yield index, out
                         continue
                 dead = not w.proc.is_alive() or w.conn in ready
                 late = timeout is not None and time.monotonic() - w.started >= timeout
                 if dead or late:
-                    index = w.index
+                    index = w.queue[0][0]
                     elapsed = time.monotonic() - w.started
                     code = w.proc.exitcode
                     w.kill()
@@ -169,15 +191,15 @@ def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None,
                         out = Outcome(False, error=f"worker crashed (exit code {code})", kind="crash", seconds=elapsed)
                     else:
                         out = Outcome(False, error=f"timeout after {timeout:g} s", kind="timeout", seconds=elapsed)
+                    for j, _ in reversed(list(w.queue)[1:]):  # sent but not started: they run next, elsewhere
+                        pending.append(j)
                     nw = _Worker(ctx, fn)
                     pool[slot] = nw
-                    if pending:
-                        j = pending.pop()
-                        nw.submit(j, items[j])
+                    fill(nw)
                     yield index, out
     finally:
         for w in pool:
-            if w.index is None:
+            if not w.queue:
                 w.stop()
             else:
                 w.kill()

@@ -288,16 +288,14 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
     def kept_before(limit: int) -> int:
         return sum(1 for i, r in done.items() if r["kept"] and i < limit)
 
+    counts = {"kept": sum(1 for r in done.values() if r["kept"])}
+    counts["left_out"] = len(done) - counts["kept"]
+
     def refresh() -> None:
         if bar is None:
             return
-        kept = sum(1 for r in done.values() if r["kept"])
-        bar.n = min(kept, cfg.episodes)
-        left: dict[str, int] = {}
-        for r in done.values():
-            if not r["kept"]:
-                left[r["reason"]] = left.get(r["reason"], 0) + 1
-        bar.set_postfix(kept=min(kept, cfg.episodes), left_out=sum(left.values()), refresh=False)
+        bar.n = min(counts["kept"], cfg.episodes)
+        bar.set_postfix(kept=bar.n, left_out=counts["left_out"], refresh=False)
         bar.refresh()
 
     refresh()
@@ -324,6 +322,7 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
                                "meta": {"index": i, "task": jobs[pos].task, "message": outcome.error}}
                     write_record(records, rec)
                     done[i] = {k: v for k, v in rec.items() if k != "arrays"} | {"path": None}
+                    counts["kept" if rec["kept"] else "left_out"] += 1
                     if rec["kept"]:
                         new_kept.add(i)
                     if on_record is not None:
