@@ -50,31 +50,43 @@ from report import MARKDOWN_HELP, markdown  # noqa: E402
 ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
 
 
+def _generation_run(env_id: str, n: int, seed: int, N: int, workers: int) -> tuple[float, float, int, float]:
+    """One generation into a temporary directory: ``(wall s, steady episodes/s, kept, mean cold-solve s)``."""
+    with tempfile.TemporaryDirectory() as d:
+        solve_s: list[float] = []
+        stamps: list[float] = []
+
+        def record(r):
+            solve_s.append(r["meta"].get("solve_seconds", np.nan))
+            stamps.append(time.perf_counter())
+
+        t0 = time.perf_counter()
+        s = generate(GenerateConfig(env_id=env_id, episodes=n, seed=seed, N=N), d, workers=workers, on_record=record,
+                     progress=False)
+        wall = time.perf_counter() - t0
+    steady = (len(stamps) - workers) / (stamps[-1] - stamps[workers - 1]) if len(stamps) > workers else float("nan")
+    return wall, steady, s.kept, float(np.nanmean(solve_s))
+
+
 def bench_speed(args) -> None:
+    r = args.repeats
     print(f"## Generation speed (N = {args.N}; {os.cpu_count()} cores on this machine, shared)\n")
+    print(f"Each row: {r} run{'s' if r > 1 else ''} of the same generation; the columns give the run with the highest "
+          "steady rate (the machine's speed with the least interference from other tenants: this shared VM's speed "
+          "varies by up to 1.5x between runs) and, for the steady rate per core, the range over the runs.\n")
     print("| env | workers | episodes | kept | wall s | episodes/s end to end | episodes/s steady | per core (steady) "
-          "| mean cold solve s | target per core |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "| per core, all runs | mean cold solve s | target per core |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for passive in args.envs:
         n = args.episodes_elbow if passive == "elbow" else args.episodes_shoulder
         target = 20 if passive == "elbow" else 200
         for w in args.workers:
-            with tempfile.TemporaryDirectory() as d:
-                solve_s: list[float] = []
-                stamps: list[float] = []
-
-                def record(r):
-                    solve_s.append(r["meta"].get("solve_seconds", np.nan))
-                    stamps.append(time.perf_counter())
-
-                cfg = GenerateConfig(env_id=ENVS[passive], episodes=n, seed=args.seed, N=args.N)
-                t0 = time.perf_counter()
-                s = generate(cfg, d, workers=w, on_record=record)
-                wall = time.perf_counter() - t0
-            eps = s.kept / wall
-            steady = (len(stamps) - w) / (stamps[-1] - stamps[w - 1]) if len(stamps) > w else float("nan")
-            print(f"| {ENVS[passive]} | {w} | {n} | {s.kept} | {wall:.2f} | {eps:.2f} | {steady:.2f} | {steady / w:.2f} | "
-                  f"{np.nanmean(solve_s):.3f} | {target} |", flush=True)
+            runs = [_generation_run(ENVS[passive], n, args.seed, args.N, w) for _ in range(r)]
+            wall, steady, kept, solve_mean = max(runs, key=lambda x: x[1])
+            per_core = sorted(x[1] / w for x in runs)
+            spread = f"{per_core[0]:.1f}-{per_core[-1]:.1f}" if r > 1 else f"{per_core[0]:.1f}"
+            print(f"| {ENVS[passive]} | {w} | {n} | {kept} | {wall:.2f} | {kept / wall:.2f} | {steady:.2f} | "
+                  f"{steady / w:.2f} | {spread} | {solve_mean:.3f} | {target} |", flush=True)
 
 
 def _episode(agent, env_id, task, sig_x, sig_a, rng):
@@ -172,6 +184,8 @@ def main(argv=None) -> None:
                    help="dataset seed of the speed table (5: a stream none of whose tasks is in the package's library of "
                         "solved tasks, which holds training seeds' optima; seed 0's tasks are in it)")
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    p.add_argument("--repeats", type=int, default=1, help="speed: runs of each generation (the table gives the fastest "
+                   "and the range)")
     p.add_argument("--episodes-elbow", type=int, default=16)
     p.add_argument("--episodes-shoulder", type=int, default=64)
     p.add_argument("--tasks", type=int, default=8, help="robustness: tasks per env")
@@ -182,6 +196,8 @@ def main(argv=None) -> None:
     p.add_argument("--region-only", action="store_true", help="only the trusted-region table")
     p.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
     args = p.parse_args(argv)
+    if args.repeats < 1:
+        p.error("--repeats must be >= 1")
     with markdown(args.markdown, __file__, argv):
         os.environ.setdefault("OMP_NUM_THREADS", "1")
         if args.closed_loop or args.all:
