@@ -9,7 +9,7 @@
 caller sorts by index when order matters), so a consumer can save each result as soon as it arrives.
 
 * **Process pool** (default): ``workers`` processes, each running one item at a time (with the next one
-  already sent: :data:`PREFETCH`).  A worker whose item
+  already sent while items are short: :data:`PREFETCH`).  A worker whose item
   runs past ``timeout`` seconds is killed and replaced, and so is a worker that dies (segfault, ``os._exit``,
   OOM kill): either costs that item (an outcome with ``ok=False``), never the run.  An exception raised by
   ``fn`` is reported the same way and the worker lives on.  ``workers=0`` runs inline in the calling process
@@ -25,6 +25,7 @@ worker starts in milliseconds), else ``spawn``; ``start_method=`` chooses.
 
 from __future__ import annotations
 
+import math
 import multiprocessing as mp
 import os
 import time
@@ -134,8 +135,13 @@ def _context(start_method: str | None):
 
 
 PREFETCH = 2
-"""Items sent to a worker ahead of their turn (the one running included): the next item is already in the
-worker's pipe when an item finishes, so a worker never waits for the parent to handle a result."""
+"""Items a worker holds (the one running included) while items are short (:data:`PREFETCH_BELOW`): the next item is
+already in the worker's pipe when an item finishes, so a worker never waits for the parent to handle a result."""
+
+PREFETCH_BELOW = 0.05
+"""Items are sent ahead only while the last ones took less than this [s] on average (where the parent's round trip
+is a noticeable part of an item) and at least one item per worker is still pending: an item queued behind a long
+one would wait while another worker may be idle at the end of the run."""
 
 
 def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None,
@@ -146,19 +152,19 @@ def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None,
     pending = list(range(len(items)))[::-1]  # pop() from the end = in order
     pool: list[_Worker] = []
 
+    recent = [math.inf]  # running mean of the items' durations [s]
+
     def fill(w: _Worker) -> None:
-        while pending and len(w.queue) < PREFETCH:
+        depth = PREFETCH if recent[0] < PREFETCH_BELOW and len(pending) >= len(pool) else 1
+        while pending and len(w.queue) < depth:
             i = pending.pop()
             w.submit(i, items[i])
 
     try:
         for _ in range(min(workers, len(items))):
             pool.append(_Worker(ctx, fn))
-        for depth in range(1, PREFETCH + 1):  # the first items go one to each worker, in order
-            for w in pool:
-                if pending and len(w.queue) < depth:
-                    i = pending.pop()
-                    w.submit(i, items[i])
+        for w in pool:  # the first items go one to each worker, in order
+            fill(w)
         while any(w.queue for w in pool):
             busy = [w for w in pool if w.queue]
             now = time.monotonic()
@@ -177,6 +183,8 @@ def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None,
                         out = None
                     if out is not None:
                         index = w.returned()
+                        d = out.seconds
+                        recent[0] = d if not math.isfinite(recent[0]) else 0.8 * recent[0] + 0.2 * d
                         fill(w)  # keep the worker's pipe full while the caller handles this result
                         yield index, out
                         continue
