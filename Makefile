@@ -63,7 +63,7 @@ bench: $(STAMP)
 	$(EXPERT) benchmarks/windings_check.py --workers 2 --markdown results/windings_check.md
 	$(EXPERT) benchmarks/suite_optimality.py --workers 2 --markdown results/suite_optimality.md
 	$(EXPERT) benchmarks/control_precision.py --n 30 --workers 2 --markdown results/control_precision.md
-	$(PY) benchmarks/bench_datasets.py --all --episodes-elbow 64 --episodes-shoulder 256 --repeats 3 --markdown results/bench_datasets.md
+	$(PY) benchmarks/bench_datasets.py --all --episodes-elbow 64 --episodes-shoulder 256 --repeats 5 --markdown results/bench_datasets.md
 	$(REPORT) --markdown results/benchmark_quick.md -- python -m training.benchmark --config quick --out $(OUT)/benchmark --no-progress
 	$(REPORT) --markdown results/benchmark_full.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --no-progress
 	$(REPORT) --markdown results/benchmark_full_new_learners.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --set 'agents=[bc, dart, plan-library, plan-network]' --set 'baselines=[zero, open-loop-expert]' --no-progress

@@ -258,6 +258,23 @@ def warm_kernels() -> None:
         warm()
 
 
+@dataclass(frozen=True)
+class SavedEpisodeJob:
+    """An :class:`EpisodeJob` whose worker saves its record itself, in ``records`` (a local directory)."""
+
+    job: EpisodeJob
+    records: str
+
+
+def make_and_save_episode(item: SavedEpisodeJob) -> dict[str, Any]:
+    """:func:`make_episode` in a local worker, which saves the record (``write_record``) before it returns; the
+    parent gets the record without its arrays (and ``"saved": True``).  The record is on disk once the worker is done with the task, so
+    a parent killed before it booked the result loses nothing."""
+    rec = make_episode(item.job)
+    write_record(Path(item.records), rec)
+    return {k: v for k, v in rec.items() if k != "arrays"} | {"arrays": None, "saved": True}
+
+
 def _load_records(records: Path) -> dict[int, dict]:
     done: dict[int, dict] = {}
     for path in sorted(records.iterdir()):
@@ -311,16 +328,20 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
                     warmed = True
                 tasks = sampler.sample_many(drawn, cfg.seed)
                 jobs = [EpisodeJob(i, tasks[i].to_dict(), cfg.env_id, cfg.max_torque, cfg.seed, solver) for i in todo]
-                for pos, outcome in run_tasks(make_episode, jobs, workers=n_workers, ray_address=ray_address,
-                                              timeout=timeout):
+                # local workers save their own records (the parent only books them); Ray's may not share the disk
+                fn, items = ((make_episode, jobs) if ray_address is not None
+                             else (make_and_save_episode, [SavedEpisodeJob(j, str(records)) for j in jobs]))
+                for pos, outcome in run_tasks(fn, items, workers=n_workers, ray_address=ray_address, timeout=timeout):
                     i = jobs[pos].index
                     if outcome.ok:
                         rec = outcome.value
+                        if not rec.pop("saved", False):
+                            write_record(records, rec)
                     else:
                         reason = outcome.kind if outcome.kind in ("timeout", "crash") else "error"
                         rec = {"index": i, "kept": False, "reason": reason, "arrays": None,
                                "meta": {"index": i, "task": jobs[pos].task, "message": outcome.error}}
-                    write_record(records, rec)
+                        write_record(records, rec)
                     done[i] = {k: v for k, v in rec.items() if k != "arrays"} | {"path": None}
                     counts["kept" if rec["kept"] else "left_out"] += 1
                     if rec["kept"]:
