@@ -1,7 +1,9 @@
-"""One dataset episode: a cold expert solve of a task and its replay through ``gym.make(env_id)``.
+"""One dataset episode: a cold expert solve of a task and its replay through the env (``gym.make(env_id)``'s own
+core, :func:`rr_env.core.replay`: bit for bit its ``reset`` and ``step``, in one compiled call).
 
 :func:`make_episode` is the unit of work that :mod:`training.datasets.generate` runs on the process pool or
-on Ray.  It returns a plain dict (picklable, no Minari objects), which the parent saves as one record file.
+on Ray.  It returns a plain dict (picklable, no Minari objects), saved as one record file (by the local
+worker itself, or by the parent for Ray).
 
 Leaving a task out is never silent; the reasons are:
 

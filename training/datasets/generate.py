@@ -24,9 +24,10 @@ Dataset ids: ``rr/passive-elbow/expert-v1`` and ``rr/passive-shoulder/expert-v1`
 2. Each task is solved by a **cold default** ``expert.solve`` (16 starts, no warm start), so every stored J*
    is by construction what a cold default solve gives ("optimal means optimal"; warm-start
    chains drift to worse local optima on the passive elbow).  Its torques, as float32 actions
-   ``u / max_torque``, are replayed through ``gym.make(env_id, max_torque=...)``; the episode's arrays are the
-   env's, never the solver's.
-3. Every finished task is saved at once as one record file (temp file + ``os.replace``).  A killed run
+   ``u / max_torque``, are replayed through ``gym.make(env_id, max_torque=...)``'s core (:func:`rr_env.core.replay`,
+   bit for bit the env's ``reset`` and ``step``); the episode's arrays are the env's, never the solver's.
+3. Every finished task is saved at once as one record file (temp file + ``os.replace``; by the local worker
+   that made it, or by the parent for Ray's).  A killed run
    (even SIGKILL) rerun with the same arguments reuses the records (a corrupt or partial one is redone) and
    continues; records of tasks that timed out or crashed are retried.  Each episode's arrays depend only on
    its task, so they are identical whatever the number of workers or the backend.
