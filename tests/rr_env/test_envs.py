@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import rr_env
-from rr_env import ArmParams, Task, TaskSampler, integrators, paper_task
+from rr_env import ArmParams, Task, TaskSampler, core, integrators, paper_task
 from rr_env.envs import OBS_SIZE, RRArmEnv
 from rr_env.integrators import MidpointDidNotConverge
 
@@ -284,8 +284,6 @@ def test_core_replay_is_the_env_episode_bit_for_bit(passive, env_id, integrator)
     """``rr_env.core.replay`` (one compiled call per episode) returns exactly what ``reset`` and ``step`` return:
     observations, rewards, energies, times and the terminal flags, on full episodes, on episodes ended early by
     overspeed, and with actions beyond [-1, 1] (clipped) or fewer than N."""
-    from rr_env import core
-
     env = gym.make(env_id, integrator=integrator, max_speed=20.0)
     cfg = env.unwrapped.config
     rng = np.random.default_rng(1)
@@ -316,8 +314,6 @@ def test_core_replay_is_the_env_episode_bit_for_bit(passive, env_id, integrator)
 
 
 def test_core_replay_refuses_bad_actions():
-    from rr_env import core
-
     env = gym.make("RRPassiveElbow-v0")
     task = TaskSampler("elbow").sample_many(1, seed=0)[0]
     for bad in (np.full((4, 1), np.nan), np.zeros((4, 2)), "left", None):

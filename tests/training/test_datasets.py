@@ -6,6 +6,7 @@ Kept small: passive-shoulder tasks (about 0.1 s per cold solve) on N = 16 steps.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import signal
@@ -22,7 +23,8 @@ import rr_env  # noqa: F401
 from expert import Problem, solve
 from rr_env.tasks import Task
 from training.common.parallel import run_tasks
-from training.datasets.storage import zero_torque_returns
+from training.datasets.episodes import INFO_KEYS
+from training.datasets.storage import kept_record, read_record, record_path, write_record, zero_torque_returns
 from training.datasets.__main__ import main as datasets_main
 from training.datasets import (GenerateConfig, dataset_spec, episode_metadata, generate, load_demonstrations,
                                load_npz, load_references, npz_path, open_dataset)
@@ -272,11 +274,6 @@ def test_ray_backend_gives_the_same_dataset(made, tmp_path):
 def test_records_round_trip_and_damaged_ones_are_redone(tmp_path):
     """A kept record reads back bit for bit; a truncated or foreign file reads as None (the task is redone);
     an ``.npz`` record of an earlier version still reads."""
-    import io as _io
-
-    from training.datasets.episodes import INFO_KEYS
-    from training.datasets.storage import kept_record, read_record, record_path, write_record
-
     n = 5
     rng = np.random.default_rng(0)
     arrays = {"observations": rng.normal(size=(n + 1, 18)).astype(np.float32), "actions": rng.normal(size=(n, 1)).astype(np.float32),
@@ -301,7 +298,7 @@ def test_records_round_trip_and_damaged_ones_are_redone(tmp_path):
     flat = {k: arrays[k] for k in ("observations", "actions", "rewards", "terminations", "truncations")}
     flat.update({f"info_{k}": arrays["infos"][k] for k in INFO_KEYS})
     flat["head"] = np.array(json.dumps({"index": 7, "kept": True, "reason": "", "meta": {"index": 7}}))
-    buf = _io.BytesIO()
+    buf = io.BytesIO()
     np.savez(buf, **flat)
     record_path(tmp_path, 7, True).with_suffix(".npz").write_bytes(buf.getvalue())
     old = kept_record(tmp_path, 7)
