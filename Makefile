@@ -53,6 +53,7 @@ bench: $(STAMP)
 	$(EXPERT) benchmarks/certificate_cost.py --N 32 64 128 --repeat 20 --markdown results/certificate_cost.md
 	$(EXPERT) benchmarks/report.py --markdown results/expert_suite_shoulder.md -- python -m expert.suite --passive shoulder --n 200 --seed 0 --no-progress
 	$(PY) benchmarks/bench_env.py --markdown results/bench_env.md --compile-time
+	$(EXPERT) benchmarks/bench_overheads.py --markdown results/bench_overheads.md
 	$(EXPERT) benchmarks/report.py --markdown results/expert_suite_elbow.md -- python -m expert.suite --passive elbow --n 200 --seed 0 --no-progress
 	$(EXPERT) benchmarks/report.py --markdown results/expert_suite_elbow_400.md -- python -m expert.suite --passive elbow --n 200 --seed 0 --max-torque 400 --no-progress
 	$(EXPERT) benchmarks/bench_expert.py --n 200 --no-chain --markdown results/bench_expert.md

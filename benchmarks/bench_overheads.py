@@ -1,0 +1,95 @@
+"""The small costs around a dataset episode and a cold solve, each beside the path it replaced where that still exists.
+
+    python benchmarks/bench_overheads.py [--tasks 20] [--markdown PATH]
+
+On sampler tasks (seed 5) of both arms, the median over the tasks of the best of 5 timings of each call:
+
+* a dataset episode's replay of the optimal actions: ``rr_env.core.replay`` (one compiled call) against the
+  ``gym.make`` ``reset`` / ``step`` loop it replaced (the same arrays, bit for bit: tests/rr_env/test_envs.py);
+* ``rr_env.integrators.rollout`` of one state (a library guess's states): the fast path (float64 arrays) against
+  the general path (the same call with Python lists);
+* the passive shoulder's winding lower bound ``expert.variants.windings.lower_bound`` of a literal problem;
+* the second-order certificate ``expert.certificate.certify`` of a cold solve's Solution (N = 64).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report import MARKDOWN_HELP, markdown  # noqa: E402
+
+import rr_env  # noqa: E402,F401
+from expert import Problem, solve  # noqa: E402
+from expert.certificate import certify  # noqa: E402
+from expert.targets import literal  # noqa: E402
+from expert.variants.windings import lower_bound  # noqa: E402
+from rr_env import core, integrators  # noqa: E402
+from rr_env.tasks import TaskSampler  # noqa: E402
+
+ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
+
+
+def per_call(fn, items, repeats: int = 5) -> float:
+    """Median over ``items`` of the best of ``repeats`` timings [us] of ``fn(item)``."""
+    for it in items[:2]:
+        fn(it)
+    best = []
+    for it in items:
+        t = np.inf
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn(it)
+            t = min(t, time.perf_counter() - t0)
+        best.append(t)
+    return 1e6 * float(np.median(best))
+
+
+def gym_replay(env, task, actions) -> None:
+    env.reset(options={"task": task})
+    for a in actions:
+        *_, term, _, _ = env.step(a)
+        if term:
+            break
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--tasks", type=int, default=20, help="sampler tasks per arm")
+    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
+    a = ap.parse_args(argv)
+    if a.tasks < 1:
+        ap.error("--tasks must be >= 1")
+    with markdown(a.markdown, __file__, argv):
+        print("| arm | what | per call [us] | the path it replaced [us] |")
+        print("|---|---|---:|---:|")
+        for passive, env_id in ENVS.items():
+            tasks = TaskSampler(passive).sample_many(a.tasks, seed=5)
+            sols = [solve(Problem.from_task(t, passive)) for t in tasks]
+            env = gym.make(env_id)
+            cfg = env.unwrapped.config
+            eps = [(t, (s.u / cfg.max_torque).astype(np.float32).reshape(-1, 1)) for t, s in zip(tasks, sols)]
+            fast = per_call(lambda e: core.replay(cfg, e[0], e[1]), eps)
+            slow = per_call(lambda e: gym_replay(env, e[0], e[1]), eps)
+            print(f"| {passive} | episode replay: `core.replay` vs the `gym.make` step loop | {fast:.1f} | {slow:.1f} |")
+            rolls = [(s.problem.params, np.asarray(s.x[0], dtype=np.float64), np.asarray(s.u, dtype=np.float64),
+                      float(s.problem.h)) for s in sols]
+            fast = per_call(lambda r: integrators.rollout(r[0], passive, r[1], r[2], r[3]), rolls)
+            slow = per_call(lambda r: integrators.rollout(r[0], passive, list(r[1]), list(r[2]), r[3]), rolls)
+            print(f"| {passive} | `integrators.rollout` of one state: float64 arrays vs lists | {fast:.1f} | {slow:.1f} |")
+            if passive == "shoulder":
+                lits = [literal(Problem.from_task(t, passive), (0, 0)) for t in tasks]
+                print(f"| {passive} | winding lower bound of a literal problem | {per_call(lower_bound, lits):.1f} | - |")
+            print(f"| {passive} | certificate of a cold solve (N = 64) | "
+                  f"{per_call(lambda s: certify(s.problem, s), sols):.1f} | - |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
