@@ -206,8 +206,9 @@ def generate(
     """Generate (or finish, or just report) the dataset of ``config`` in ``out`` (module docstring).
 
     ``workers``: local processes (default: all cores) or Ray tasks in flight; ``ray_address``: use that Ray
-    cluster; ``timeout``: seconds per task; ``progress``: show a tqdm bar (stderr).  Bad settings raise
-    ``ValueError`` before anything is written.
+    cluster; ``timeout``: seconds per task; ``progress``: show a tqdm bar (stderr); ``on_record``: called with
+    each task's outcome as it is booked, ``{"index", "kept", "reason", "meta"}`` (its arrays are in its record
+    file).  Bad settings raise ``ValueError`` before anything is written.
     """
     t0 = time.perf_counter()
     cfg = config.checked()
@@ -269,8 +270,8 @@ class SavedEpisodeJob:
 
 def make_and_save_episode(item: SavedEpisodeJob) -> dict[str, Any]:
     """:func:`make_episode` in a local worker, which saves the record (``write_record``) before it returns; the
-    parent gets the record without its arrays (and ``"saved": True``).  The record is on disk once the worker is done with the task, so
-    a parent killed before it booked the result loses nothing."""
+    parent gets the record without its arrays (and ``"saved": True``).  The record is on disk once the worker is
+    done with the task, so a parent killed before it booked the result loses nothing."""
     rec = make_episode(item.job)
     write_record(Path(item.records), rec)
     return {k: v for k, v in rec.items() if k != "arrays"} | {"arrays": None, "saved": True}
@@ -343,12 +344,13 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
                         rec = {"index": i, "kept": False, "reason": reason, "arrays": None,
                                "meta": {"index": i, "task": jobs[pos].task, "message": outcome.error}}
                         write_record(records, rec)
-                    done[i] = {k: v for k, v in rec.items() if k != "arrays"} | {"path": None}
+                    booked = {k: v for k, v in rec.items() if k != "arrays"}
+                    done[i] = booked | {"path": None}
                     counts["kept" if rec["kept"] else "left_out"] += 1
                     if rec["kept"]:
                         new_kept.add(i)
                     if on_record is not None:
-                        on_record(rec)
+                        on_record(booked)
                     refresh()
             kept = kept_before(drawn)
             # Tasks that timed out, crashed or raised are not replaced by later ones (that would change which
