@@ -242,8 +242,6 @@ class Workspace:
         self.X0 = np.ascontiguousarray(disc.X0, dtype=np.float64)
         self.fixed = disc.fixed.astype(np.int64)
         self.target = np.ascontiguousarray(disc.target, dtype=np.float64)
-        self.fixed_idx = np.flatnonzero(disc.fixed)
-        self.target_fixed = disc.target[disc.fixed]
         self.pos, self.perm, self.iperm = _orderings(N, _variant(cf))
         self._assembled_at: np.ndarray | None = None
         self.factorised = False

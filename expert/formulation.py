@@ -35,6 +35,8 @@ midpoints of the discretisation).
 
 from __future__ import annotations
 
+import functools
+
 from typing import NamedTuple
 
 import numpy as np
@@ -74,6 +76,7 @@ class Coefficients(NamedTuple):
     S2: float
 
 
+@functools.lru_cache(maxsize=256)
 def coefficients(params: ArmParams, passive: str) -> Coefficients:
     """Constants of G for the arm ``params`` with the named ``passive`` joint ("elbow" or "shoulder")."""
     act = actuated_index(passive)

@@ -49,8 +49,11 @@ def _run(disc: dz.Discretization, start: Start, method: str, opts: SolverOptions
     U0 = start.X[1:].copy()
     U0[-1, disc.fixed] = disc.target[disc.fixed]
     t0 = time.perf_counter()
-    with np.errstate(all="ignore"):
+    if method == "newton":  # one compiled call: no NumPy floating-point warnings to silence
         res = _newton(disc, ws, U0, method, opts)
+    else:
+        with np.errstate(all="ignore"):
+            res = _newton(disc, ws, U0, method, opts)
     cost = dz.objective(disc, res.z) if np.all(np.isfinite(res.z)) else math.inf
     rep = StartReport(start.label, method, res.converged, res.status, res.iterations, cost, res.residual_norm,
                       time.perf_counter() - t0)

@@ -227,6 +227,10 @@ class SolveFn(Protocol):
                  options: SolverOptions | None = None) -> Solution: ...
 
 
+_DEFAULT_OPTIONS = SolverOptions()
+"""The defaults, built (and validated) once: the options are frozen."""
+
+
 def check_arguments(problem: Any, guess: Any, options: Any) -> SolverOptions:
     """Validate the arguments of a solve (``ValueError`` naming the argument) and return the options, defaults
     filled in (``SolverOptions()`` for None)."""
@@ -234,7 +238,7 @@ def check_arguments(problem: Any, guess: Any, options: Any) -> SolverOptions:
         raise ValueError(f"problem must be an expert.Problem, got {type(problem).__name__}")
     if guess is not None and not isinstance(guess, Solution):
         raise ValueError(f"guess must be an expert.Solution or None, got {type(guess).__name__}")
-    opts = SolverOptions() if options is None else options
+    opts = _DEFAULT_OPTIONS if options is None else options
     if not isinstance(opts, SolverOptions):
         raise ValueError(f"options must be an expert.SolverOptions or None, got {type(opts).__name__}")
     return opts
