@@ -29,7 +29,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import command, header, write  # noqa: E402
+from report import markdown  # noqa: E402
 
 from expert import Problem, SolverOptions  # noqa: E402
 from expert import discretization as dz  # noqa: E402
@@ -171,9 +171,8 @@ def main(argv: list[str] | None = None) -> int:
                      f"{saved['globalised']} / {spent['globalised']} ({100 * saved['globalised'] / max(spent['globalised'], 1):.1f} %) | "
                      f"{n_stop} | {wrong} |")
     text = "\n".join(lines) + "\n"
-    print(text)
-    if a.markdown:
-        write(a.markdown, header(command("benchmarks/elbow_cold_trace.py", argv)) + text)
+    with markdown(a.markdown, __file__, argv):
+        print(text, end="")
     return 0
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import command, header, write  # noqa: E402
+from report import markdown  # noqa: E402
 
 from expert import Problem, SolverOptions, paper_problem, solve  # noqa: E402
 from expert.solution import LIBRARY_STARTS  # noqa: E402
@@ -117,9 +117,8 @@ def main(argv: list[str] | None = None) -> int:
         f"column library (default: the arm's, expert.solution.LIBRARY_STARTS).  "
         f"At the lowest known J: within {REL:g} (relative) of min(suite J*, this solve).  Times: one process per "
         f"task, {a.workers} worker processes on this machine.\n")
-    print(text)
-    if a.markdown:
-        write(a.markdown, header(command("benchmarks/suite_optimality.py", argv)) + text)
+    with markdown(a.markdown, __file__, argv):
+        print(text, end="")
     return 0
 
 

@@ -430,8 +430,8 @@ def interval_blocks(H: np.ndarray, h: float, fixed: np.ndarray) -> Blocks:
 
 
 def blocks(disc: Discretization, U: np.ndarray) -> Blocks:
-    """The blocks of dR/dU at ``U`` from :func:`expert.formulation.hessian` (NumPy; the certificate's matrix,
-    :mod:`expert.certificate`)."""
+    """The blocks of dR/dU at ``U`` from :func:`expert.formulation.hessian` (NumPy: the reference for the
+    compiled assembly, which :func:`expert.certificate.kkt_blocks` reads its blocks off)."""
     return interval_blocks(fm.hessian(disc.cf, disc.points(U)), disc.h, disc.fixed)
 
 

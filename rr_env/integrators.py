@@ -270,31 +270,27 @@ def rollout(params: ArmParams, passive: str, x0, u_seq, dt, method: str = "midpo
             and x0.shape == (4,) and x0.dtype == np.float64 and type(u_seq) is np.ndarray and u_seq.ndim == 1
             and u_seq.dtype == np.float64 and type(dt) is float and dt > 0.0 and type(params) is ArmParams
             and np.isfinite(x0).all() and np.isfinite(u_seq).all() and math.isfinite(dt)):
-        # the common case of a solver's guess (one state, float64 torques): the same kernel, fewer checks
+        # the common case of a solver's guess (one float64 state and torque sequence): valid as given
+        m, msa, shape, N = 1, None, (), u_seq.shape[0]
+        xs, us, dts = np.ascontiguousarray(x0).reshape(1, 4), np.ascontiguousarray(u_seq).reshape(N, 1), np.full(1, dt)
+    else:
+        _check_method(method)
+        m = _check_substeps(substeps)
+        msa = check_max_step_angle(max_step_angle)
+        u_seq = _real_array(u_seq, "u_seq")
+        if u_seq.ndim == 0:
+            raise ValueError(f"u_seq must have a leading time axis (shape (N, ...)), got a scalar {u_seq!r}")
+        xs, _, dts, shape = _prepare(params, passive, x0, 0.0, dt)
         N = u_seq.shape[0]
-        out = np.empty((N + 1, 1, 4))
-        status = np.zeros(1, dtype=np.int8)
-        K.rollout_serial(*_constants(params, passive), K.MIDPOINT, 1, 0.0, np.ascontiguousarray(x0).reshape(1, 4),
-                         np.ascontiguousarray(u_seq).reshape(N, 1), np.full(1, dt), out, status)
-        _raise_for(status, method, "rollout")
-        return out.reshape(N + 1, 4)
-    _check_method(method)
-    m = _check_substeps(substeps)
-    msa = check_max_step_angle(max_step_angle)
-    u_seq = _real_array(u_seq, "u_seq")
-    if u_seq.ndim == 0:
-        raise ValueError(f"u_seq must have a leading time axis (shape (N, ...)), got a scalar {u_seq!r}")
-    xs, _, dts, shape = _prepare(params, passive, x0, 0.0, dt)
-    N = u_seq.shape[0]
-    try:
-        us = np.ascontiguousarray(np.broadcast_to(u_seq, (N, *shape)).reshape(N, len(xs)))
-    except ValueError:
-        raise ValueError(f"u_seq must have shape (N, ...) broadcastable to (N, {shape}), got {u_seq.shape}") from None
-    if method == "reference":
-        out = [xs]
-        for k in range(N):
-            out.append(step(params, passive, out[-1], us[k], dts, "reference"))
-        return np.stack(out).reshape(N + 1, *shape, 4)
+        try:
+            us = np.ascontiguousarray(np.broadcast_to(u_seq, (N, *shape)).reshape(N, len(xs)))
+        except ValueError:
+            raise ValueError(f"u_seq must have shape (N, ...) broadcastable to (N, {shape}), got {u_seq.shape}") from None
+        if method == "reference":
+            out = [xs]
+            for k in range(N):
+                out.append(step(params, passive, out[-1], us[k], dts, "reference"))
+            return np.stack(out).reshape(N + 1, *shape, 4)
     out = np.empty((N + 1, len(xs), 4))
     status = np.zeros(len(xs), dtype=np.int8)
     K.rollout_serial(*_constants(params, passive), _METHOD_CODES[method], m, msa or 0.0, xs, us, dts, out, status)

@@ -72,7 +72,7 @@ def _record_bytes(head: dict, arrays: dict[str, np.ndarray]) -> bytes:
     arrays = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
     layout = [[k, v.dtype.str, list(v.shape)] for k, v in arrays.items()]
     payload = b"".join(v.tobytes() for v in arrays.values())
-    header = json.dumps({"head": json.loads(meta_json(head)), "arrays": layout, "nbytes": len(payload)}).encode()
+    header = f'{{"head": {meta_json(head)}, "arrays": {json.dumps(layout)}, "nbytes": {len(payload)}}}'.encode()
     return _REC_MAGIC + len(header).to_bytes(8, "little") + header + payload
 
 
