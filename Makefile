@@ -63,6 +63,7 @@ bench: $(STAMP)
 	$(EXPERT) benchmarks/torque_limits.py --elbow-tasks 53 112 152 155 166 --out $(OUT)/limits --markdown results/torque_limits.md
 	$(EXPERT) benchmarks/windings_check.py --workers 2 --markdown results/windings_check.md
 	$(EXPERT) benchmarks/suite_optimality.py --workers 2 --markdown results/suite_optimality.md
+	$(EXPERT) benchmarks/library_duplicates.py --workers 2 --markdown results/library_duplicates.md
 	$(EXPERT) benchmarks/elbow_cold_trace.py --workers 2 --markdown results/elbow_cold_trace.md
 	$(EXPERT) benchmarks/control_precision.py --n 30 --workers 2 --markdown results/control_precision.md
 	$(PY) benchmarks/bench_datasets.py --all --episodes-elbow 64 --episodes-shoulder 256 --repeats 5 --markdown results/bench_datasets.md

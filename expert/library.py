@@ -48,13 +48,19 @@ from expert.problem import Problem
 from expert.solution import Solution
 from expert.targets import Winding, base_winding, literal, nearest
 
-__all__ = ["Library", "LibraryStart", "default_library", "DATA_DIR", "REACH_TOL"]
+__all__ = ["Library", "LibraryStart", "default_library", "DATA_DIR", "REACH_TOL", "DUPLICATE_TOL"]
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 """Where the package's libraries are stored."""
 REACH_TOL = 1e-3
 """An entry's controls must replay onto its task's fixed target components to this tolerance [rad, rad/s] (the
 entries are warm starts, stored in float32: the solve they start makes them exact)."""
+DUPLICATE_TOL = 0.15
+"""Two library starts are duplicates (:meth:`LibraryStart.duplicates`) when they aim at the same winding and their
+time-scaled controls ``u T^2`` (the time scaling's invariant) differ by less than this, relative, in the 2-norm:
+they start the same mode, and :func:`expert.variants.windings.search` skips a start that duplicates one that has
+converged.  ``benchmarks/library_duplicates.py`` measures it: on the held-out elbow suite and on 300 tasks of a
+training seed, 0.15 and 0.2 keep every task's best library J, 0.3 loses one task of each."""
 
 
 class LibraryStart(NamedTuple):
@@ -66,6 +72,15 @@ class LibraryStart(NamedTuple):
     """The neighbour's optimum (mirrored into the query's orientation), a warm start for ``solve(..., guess=)``."""
     distance: float
     """Distance of the neighbour's key from the query's."""
+
+    def duplicates(self, other: "LibraryStart", tol: float = DUPLICATE_TOL) -> bool:
+        """True when ``other`` aims at the same winding with time-scaled controls ``u T^2`` within ``tol``
+        (relative, 2-norm) of this start's (:data:`DUPLICATE_TOL`)."""
+        if self.winding != other.winding:
+            return False
+        a = self.guess.u * self.guess.problem.T ** 2
+        b = other.guess.u * other.guess.problem.T ** 2
+        return bool(np.linalg.norm(a - b) < tol * max(np.linalg.norm(a), np.linalg.norm(b)))
 
 
 def _kind(problem: Problem) -> str | None:

@@ -3,13 +3,14 @@ cold solve."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from expert import Problem, SolverOptions, solve
-from expert.library import Library, default_library
+from expert.library import DUPLICATE_TOL, Library, default_library
 from rr_env.tasks import Task, TaskSampler
 from tests.symmetries import transformed
 
@@ -74,3 +75,33 @@ def test_the_cold_solve_with_the_library_is_not_above_the_multistart_search(elbo
     fast = solve(Problem.from_task(task, "elbow"))
     assert fast.success and fast.cost <= sol.cost * (1 + 1e-9)
     assert "library neighbours" in fast.how
+
+
+
+def test_duplicate_starts_share_the_winding_and_the_time_scaled_controls(elbow_optimum):
+    """A start duplicates another when it aims at the same winding with controls ``u T^2`` within DUPLICATE_TOL:
+    the time-scaled copy of an entry duplicates it; controls 3 DUPLICATE_TOL off, or another winding, do not."""
+    task, sol = elbow_optimum
+    c = 1.3
+    lib = Library.from_controls([(task, sol.u), (Task(task.x0, task.xf, task.T * c, task.N), sol.u / c ** 2)], "elbow")
+    starts = sorted(lib.starts(Problem.from_task(task, "elbow"), 2), key=lambda s: s.guess.problem.T)
+    assert len(starts) == 2
+    entry, scaled = starts
+    off = entry._replace(guess=dataclasses.replace(entry.guess, u=entry.guess.u * (1 + 3 * DUPLICATE_TOL)))
+    assert scaled.duplicates(entry) and entry.duplicates(scaled)
+    assert not off.duplicates(entry) and not off.duplicates(scaled)
+    assert not entry.duplicates(scaled, tol=0.0)
+    turned = scaled._replace(winding=(scaled.winding[0] + 1, scaled.winding[1] - 1))
+    assert not turned.duplicates(entry)
+
+
+def test_the_cold_solve_skips_duplicates_and_unanimous_continuations():
+    """With the shipped library, the cold solve of a sampler task whose 16 neighbours agree on the winding skips
+    the starts that duplicate a converged one and tries no other winding; the search records both."""
+    task = TaskSampler("elbow").sample_many(1, 424242)[0]
+    sol = solve(Problem.from_task(task, "elbow"))
+    w = sol.info["windings"]
+    assert sol.success and len(w["library_starts"]) == 16
+    assert w["unanimous"] and len({(s[0], s[1]) for s in w["library_starts"]}) == 1
+    assert list(w["tried"]) == [f"{sol.winding[0]},{sol.winding[1]}"]
+    assert w["duplicates"] > 0 and f"({w['duplicates']} duplicates skipped)" in sol.how
