@@ -1,20 +1,23 @@
-"""Which library starts of the passive elbow's cold solve are worth solving: duplicates and unanimous windings.
+"""Which library starts and continuations of the passive elbow's cold solve are worth solving.
 
 The cold solve of an elbow task solves warm from its 16 nearest solved tasks of the package's library
 (:mod:`expert.library`), then continues into the neighbouring windings (:func:`expert.variants.windings.search`).
 Two rules cut that work, and this script measures both on the held-out elbow suite and on tasks of a training
 seed:
 
-* **Duplicates** (:data:`expert.library.DUPLICATE_TOL`): a start is skipped when its time-scaled controls ``u T^2``
-  lie within ``tol`` (relative) of those of a start of the same winding that has converged.  Every one of the 16
-  starts of each task is solved once, and the rule is replayed on the outcomes for several ``tol``: the starts
-  and the share of their solve time that remain, and the tasks whose best library J would rise.
-* **Unanimous windings** (:data:`expert.variants.windings.UNANIMOUS_NEIGHBOURS`): when all 16 neighbours reached
-  the same winding, the search does not continue into the neighbouring windings.  Each task is solved cold with
-  the rule switched off (for this measurement only) and the tasks are counted where the solve beat the best of
-  the 16 library starts, by whether their neighbours were unanimous.
+* **Redundant starts** (:func:`expert.library.redundant`): a start is skipped when its time-scaled controls
+  ``u T^2`` lie within ``DUPLICATE_TOL`` (relative) of those of a start of the same winding that has converged, or
+  within ``OPTIMUM_TOL`` of the optimum that start reached.  Every one of the 16 starts of each task is solved
+  once, and the rule is replayed on the outcomes for several pairs of tolerances: the starts and the share of
+  their solve time that remain, and the tasks whose best library J would rise.
+* **Continuations toward the neighbours' windings** (:data:`expert.variants.windings.VOTE_NEIGHBOURS`): from the
+  best library winding ``kb`` the search continues one winding toward each side only where one of the 16
+  neighbours reached a winding, or the predicted winding (``windings.plan``'s center) lies, on that side (none
+  when they all agree with ``kb``).  Each task is solved cold with the rule switched off (for this measurement
+  only: every task continues both ways) and the tasks are counted where that solve beat the best of the 16
+  library starts, by whether a neighbour or the predicted winding lay on the side of the winding it won.
 
-    python benchmarks/library_duplicates.py [--n-suite 200] [--n-seed 300] [--seed 424242] [--workers 2]
+    python benchmarks/library_duplicates.py [--n-suite 200] [--n-seed 300 400] [--seed 424242 99] [--workers 2]
         [--markdown results/library_duplicates.md]
 """
 
@@ -35,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import MARKDOWN_HELP, markdown  # noqa: E402
 
 from expert import Problem, SolverOptions, paper_problem, solve  # noqa: E402
-from expert.library import DUPLICATE_TOL, default_library  # noqa: E402
+from expert.library import DUPLICATE_TOL, OPTIMUM_TOL, default_library  # noqa: E402
 from expert.solver import resolve  # noqa: E402
 from expert.targets import literal  # noqa: E402
 from expert.variants import windings  # noqa: E402
@@ -44,19 +47,21 @@ from rr_env.tasks import Task, TaskSampler  # noqa: E402
 from training.suites import check_training_seed, load_suite  # noqa: E402
 
 REL = 1e-6
-TOLS = (0.05, 0.1, 0.15, 0.2, 0.3)
+TOLS = ((0.05, 0.0), (0.1, 0.0), (0.15, 0.0), (0.2, 0.0), (0.3, 0.0),
+        (0.15, 0.15), (0.15, 0.3), (0.15, 0.5), (0.15, 0.7), (0.15, 1.0))
+"""(DUPLICATE_TOL, OPTIMUM_TOL) pairs replayed (0: that test off)."""
 K = 16
 
 
 def _warm_up() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     solve(paper_problem(1))
-    windings.UNANIMOUS_NEIGHBOURS = 10**9  # this worker measures what the rule skips: switched off
+    windings.VOTE_NEIGHBOURS = 10**9  # this worker measures what the rule skips: switched off
 
 
 def measure(task: dict) -> dict:
     """Every one of the K library starts of ``task`` solved (as the search solves them), and its cold solve
-    without the unanimity rule."""
+    without the continuation rule (VOTE_NEIGHBOURS)."""
     problem = Problem.from_task(Task.from_dict(task), "elbow")
     opts = dataclasses.replace(SolverOptions(), fallback=False, max_iter=LIBRARY_MAX_ITER)
     starts = []
@@ -64,24 +69,31 @@ def measure(task: dict) -> dict:
         t0 = time.perf_counter()
         sol = resolve(literal(problem, st.winding), st.guess, opts)
         starts.append({"winding": st.winding, "v": st.guess.u * st.guess.problem.T ** 2, "ok": bool(sol.success),
-                       "J": float(sol.cost) if sol.success else np.inf, "seconds": time.perf_counter() - t0})
+                       "J": float(sol.cost) if sol.success else np.inf, "seconds": time.perf_counter() - t0,
+                       "optimum": sol.u * sol.problem.T ** 2 if sol.success else None})
     full = solve(problem)
-    return {"starts": starts, "J": float(full.cost) if full.success else np.inf}
+    return {"starts": starts, "J": float(full.cost) if full.success else np.inf, "winding": tuple(full.winding),
+            "center": tuple(windings.plan(problem).center)}
 
 
-def _duplicate(a: dict, b: dict, tol: float) -> bool:
-    return (a["winding"] == b["winding"]
-            and np.linalg.norm(a["v"] - b["v"]) < tol * max(np.linalg.norm(a["v"]), np.linalg.norm(b["v"])))
+def _close(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
+    return bool(np.linalg.norm(a - b) < tol * max(np.linalg.norm(a), np.linalg.norm(b)))
 
 
-def replay_rule(rows: list[dict], tol: float) -> tuple[float, float, int]:
-    """(starts per task, share of the starts' time, tasks whose best library J rises) under the duplicate rule."""
+def _redundant(s: dict, converged: list[dict], dup: float, opt: float) -> bool:
+    return any(k["winding"] == s["winding"] and (_close(s["v"], k["v"], dup) or _close(s["v"], k["optimum"], opt))
+               for k in converged)
+
+
+def replay_rule(rows: list[dict], dup: float, opt: float) -> tuple[float, float, int]:
+    """(starts per task, share of the starts' time, tasks whose best library J rises) under the redundancy rule
+    with these tolerances."""
     n = t = t_all = 0.0
     lost = 0
     for r in rows:
         kept = []
         for s in r["starts"]:
-            if not any(k["ok"] and _duplicate(k, s, tol) for k in kept):
+            if not _redundant(s, [k for k in kept if k["ok"]], dup, opt):
                 kept.append(s)
         n += len(kept)
         t += sum(s["seconds"] for s in kept)
@@ -92,58 +104,78 @@ def replay_rule(rows: list[dict], tol: float) -> tuple[float, float, int]:
     return n / len(rows), t / t_all, lost
 
 
-def unanimity(rows: list[dict]) -> tuple[int, int, int, int]:
-    """(unanimous tasks, tasks the full search improved beyond the best library start, of which unanimous,
-    tasks) ."""
-    un = better = better_un = 0
+def sides(rows: list[dict]) -> dict[str, int]:
+    """Counts over the tasks: the neighbours all at one winding / on one side of the best library winding / on
+    both sides; the tasks whose full search beat the best library start, and of those the ones whose winning
+    winding lies on a side with no neighbour (the rule would have lost them)."""
+    c = {"unanimous": 0, "one side": 0, "both sides": 0, "beat": 0, "beat, no neighbour on its side": 0,
+         "beat, only the predicted winding on its side": 0}
     for r in rows:
-        u = len({s["winding"] for s in r["starts"]}) == 1
-        b = r["J"] < min((s["J"] for s in r["starts"]), default=np.inf) * (1 - REL)
-        un += u
-        better += b
-        better_un += b and u
-    return un, better, better_un, len(rows)
+        ok = [s for s in r["starts"] if s["ok"]]
+        if not ok:
+            continue
+        kb = min(ok, key=lambda s: s["J"])["winding"]
+        rel = [(w[0] - kb[0], w[1] - kb[1]) for w in {s["winding"] for s in r["starts"]}]
+        signs = {np.sign(a - b) for a, b in rel if (a, b) != (0, 0)}  # along the elbow's diagonal (1, -1)
+        c["unanimous" if not signs else "one side" if len(signs) == 1 else "both sides"] += 1
+        if r["J"] < min(s["J"] for s in ok) * (1 - REL):
+            c["beat"] += 1
+            side = (r["winding"][0] - kb[0], r["winding"][1] - kb[1])
+            if not any(a * side[0] + b * side[1] > 0 for a, b in rel):
+                ctr = (r["center"][0] - kb[0], r["center"][1] - kb[1])
+                c["beat, only the predicted winding on its side" if ctr[0] * side[0] + ctr[1] * side[1] > 0
+                  else "beat, no neighbour on its side"] += 1
+    return c
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n-suite", type=int, default=200, help="first tasks of the held-out elbow suite")
-    ap.add_argument("--n-seed", type=int, default=300, help="tasks of the sampler drawn with --seed")
-    ap.add_argument("--seed", type=int, default=424242, help="a training seed (not reserved for evaluation)")
+    ap.add_argument("--n-seed", type=int, nargs="+", default=[300, 400], help="tasks of the sampler drawn with each --seed")
+    ap.add_argument("--seed", type=int, nargs="+", default=[424242, 99],
+                    help="training seeds (not reserved for evaluation), one per --n-seed")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--markdown", default=None, help=MARKDOWN_HELP)
     a = ap.parse_args(argv)
-    if a.n_suite < 1 or a.n_seed < 1 or a.workers < 1:
+    if a.n_suite < 1 or min(a.n_seed) < 1 or a.workers < 1:
         ap.error("--n-suite, --n-seed and --workers must be >= 1")
-    try:
-        check_training_seed(a.seed)
-    except ValueError as exc:
-        ap.error(str(exc))
-    rng = np.random.default_rng(a.seed)
+    if len(a.n_seed) != len(a.seed):
+        ap.error("give one --n-seed per --seed")
+    for seed in a.seed:
+        try:
+            check_training_seed(seed)
+        except ValueError as exc:
+            ap.error(str(exc))
     sampler = TaskSampler("elbow")
-    sets = {"elbow-heldout": [t.to_dict() for t in load_suite("elbow-heldout", a.n_suite).tasks],
-            f"sampler, seed {a.seed}": [sampler.sample(rng).to_dict() for _ in range(a.n_seed)]}
+    sets = {"elbow-heldout": [t.to_dict() for t in load_suite("elbow-heldout", a.n_suite).tasks]}
+    for seed, n in zip(a.seed, a.n_seed):
+        rng = np.random.default_rng(seed)
+        sets[f"sampler, seed {seed}"] = [sampler.sample(rng).to_dict() for _ in range(n)]
     results = {}
     with ProcessPoolExecutor(a.workers, initializer=_warm_up) as pool:
         for name, tasks in sets.items():
             results[name] = list(tqdm(pool.map(measure, tasks), total=len(tasks), desc=name))
     with markdown(a.markdown, __file__, argv):
-        print(f"## Duplicate library starts (of the {K} nearest; a start is skipped when it duplicates a converged one)\n")
-        print("| tasks | tol | starts solved per task | share of the starts' solve time | tasks whose best library J rises |")
-        print("|---|---|---|---|---|")
+        print(f"## Redundant library starts (of the {K} nearest; a start is skipped when it would repeat a converged one)\n")
+        print("| tasks | DUPLICATE_TOL | OPTIMUM_TOL | starts solved per task | share of the starts' solve time "
+              "| tasks whose best library J rises |")
+        print("|---|---|---|---|---|---|")
         for name, rows in results.items():
-            for tol in TOLS:
-                n, share, lost = replay_rule(rows, tol)
-                mark = " (default)" if tol == DUPLICATE_TOL else ""
-                print(f"| {name} ({len(rows)}) | {tol:g}{mark} | {n:.2f} | {100 * share:.1f} % | {lost} |")
-        print("\n## Continuations into the neighbouring windings, by whether the 16 neighbours agree on the winding\n")
-        print("| tasks | neighbours unanimous | the full search beat the best library start | of which unanimous |")
-        print("|---|---|---|---|")
+            for dup, opt in TOLS:
+                n, share, lost = replay_rule(rows, dup, opt)
+                mark = " (default)" if (dup, opt) == (DUPLICATE_TOL, OPTIMUM_TOL) else ""
+                print(f"| {name} ({len(rows)}) | {dup:g} | {opt:g}{mark} | {n:.2f} | {100 * share:.1f} % | {lost} |")
+        print("\n## Continuations from the best library winding, by where the 16 neighbours' windings lie\n")
+        print("| tasks | neighbours at one winding | on one side | on both sides | the full search beat the best "
+              "library start | of which on a side with no neighbour but the predicted winding | on a side with "
+              "neither (lost by the rule) |")
+        print("|---|---|---|---|---|---|---|")
         for name, rows in results.items():
-            un, better, better_un, n = unanimity(rows)
-            print(f"| {name} | {un} / {n} | {better} | {better_un} |")
-        print("\nFull search: the cold `expert.solve` with the unanimity rule switched off (every task continues into "
-              "its neighbouring windings) and the duplicate rule on.  Start times: one process per task, "
+            c = sides(rows)
+            print(f"| {name} | {c['unanimous']} | {c['one side']} | {c['both sides']} | {c['beat']} | "
+                  f"{c['beat, only the predicted winding on its side']} | {c['beat, no neighbour on its side']} |")
+        print("\nFull search: the cold `expert.solve` with the continuation rule switched off (every task continues "
+              "both ways from its best library winding) and the redundancy rule on.  Start times: one process per task, "
               f"{a.workers} worker processes.\n")
     return 0
 

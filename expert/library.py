@@ -48,7 +48,7 @@ from expert.problem import Problem
 from expert.solution import Solution
 from expert.targets import Winding, base_winding, literal, nearest
 
-__all__ = ["Library", "LibraryStart", "default_library", "DATA_DIR", "REACH_TOL", "DUPLICATE_TOL"]
+__all__ = ["Library", "LibraryStart", "default_library", "DATA_DIR", "REACH_TOL", "DUPLICATE_TOL", "OPTIMUM_TOL", "redundant"]
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 """Where the package's libraries are stored."""
@@ -56,11 +56,15 @@ REACH_TOL = 1e-3
 """An entry's controls must replay onto its task's fixed target components to this tolerance [rad, rad/s] (the
 entries are warm starts, stored in float32: the solve they start makes them exact)."""
 DUPLICATE_TOL = 0.15
-"""Two library starts are duplicates (:meth:`LibraryStart.duplicates`) when they aim at the same winding and their
-time-scaled controls ``u T^2`` (the time scaling's invariant) differ by less than this, relative, in the 2-norm:
-they start the same mode, and :func:`expert.variants.windings.search` skips a start that duplicates one that has
-converged.  ``benchmarks/library_duplicates.py`` measures it: on the held-out elbow suite and on 300 tasks of a
-training seed, 0.15 and 0.2 keep every task's best library J, 0.3 loses one task of each."""
+"""A library start is *redundant* (:func:`redundant`) when it aims at the winding of a start that has converged and
+its time-scaled controls ``u T^2`` (the time scaling's invariant) differ from that start's by less than this,
+relative, in the 2-norm, or from the optimum that start converged to by less than :data:`OPTIMUM_TOL`: it would
+start the same mode, and :func:`expert.variants.windings.search` skips it.  ``benchmarks/library_duplicates.py``
+measures both tolerances on the held-out elbow suite and on 300 tasks of a training seed: no task's best library
+J rises up to 0.2 (this one alone) and 0.7 (:data:`OPTIMUM_TOL` beside this one); 0.3 and 1.0 lose a task of
+each set."""
+OPTIMUM_TOL = 0.3
+"""See :data:`DUPLICATE_TOL`: the tolerance against the optimum a converged start reached."""
 
 
 class LibraryStart(NamedTuple):
@@ -73,14 +77,27 @@ class LibraryStart(NamedTuple):
     distance: float
     """Distance of the neighbour's key from the query's."""
 
-    def duplicates(self, other: "LibraryStart", tol: float = DUPLICATE_TOL) -> bool:
-        """True when ``other`` aims at the same winding with time-scaled controls ``u T^2`` within ``tol``
-        (relative, 2-norm) of this start's (:data:`DUPLICATE_TOL`)."""
-        if self.winding != other.winding:
-            return False
-        a = self.guess.u * self.guess.problem.T ** 2
-        b = other.guess.u * other.guess.problem.T ** 2
-        return bool(np.linalg.norm(a - b) < tol * max(np.linalg.norm(a), np.linalg.norm(b)))
+    def scaled_controls(self) -> np.ndarray:
+        """The guess's controls times its horizon squared, ``u T^2`` [N m s^2]: invariant under the time scale."""
+        return self.guess.u * self.guess.problem.T ** 2
+
+
+def _close(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
+    return bool(np.linalg.norm(a - b) < tol * max(np.linalg.norm(a), np.linalg.norm(b)))
+
+
+def redundant(start: LibraryStart, converged: Iterable[tuple[LibraryStart, Solution]],
+              duplicate_tol: float = DUPLICATE_TOL, optimum_tol: float = OPTIMUM_TOL) -> bool:
+    """True when ``start`` aims at the winding of one of the ``converged`` ``(start, its optimum)`` pairs with
+    time-scaled controls ``u T^2`` within ``duplicate_tol`` (relative, 2-norm) of that start's or within
+    ``optimum_tol`` of the optimum's (:data:`DUPLICATE_TOL`, :data:`OPTIMUM_TOL`)."""
+    v = start.scaled_controls()
+    for other, optimum in converged:
+        if other.winding != start.winding:
+            continue
+        if _close(v, other.scaled_controls(), duplicate_tol) or _close(v, optimum.u * optimum.problem.T ** 2, optimum_tol):
+            return True
+    return False
 
 
 def _kind(problem: Problem) -> str | None:

@@ -77,11 +77,11 @@ import numpy as np
 
 from rr_env import dynamics, integrators
 from expert.problem import Problem
-from expert.library import Library
+from expert.library import Library, LibraryStart, redundant
 from expert.targets import Winding, base_winding, literal, nearest, relevant
 from expert.solution import Solution, SolveFn, SolverOptions
 
-__all__ = ["CONTINUATION_STARTS", "WINDING_STARTS", "LIBRARY_MAX_ITER", "UNANIMOUS_NEIGHBOURS", "BOUND_MARGIN", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan",
+__all__ = ["CONTINUATION_STARTS", "WINDING_STARTS", "LIBRARY_MAX_ITER", "VOTE_NEIGHBOURS", "BOUND_MARGIN", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan",
            "search"]
 
 CONTINUATION_STARTS = 1
@@ -92,12 +92,14 @@ LIBRARY_MAX_ITER = 30
 """Newton iterations (each of the warm damped Newton and its globalised fallback) allowed a library start: one
 that needs more is far from its optimum.  On the held-out elbow suite 30 keeps 199 / 200 at the lowest known J
 and cuts the p90 cold solve by a fifth; 15 loses two tasks (``benchmarks/suite_optimality.py``)."""
-UNANIMOUS_NEIGHBOURS = 8
+VOTE_NEIGHBOURS = 8
 """When at least this many library neighbours are asked for (the elbow's default 16; the shoulder's 2 are too few
-to tell) and all of them reached the same winding, the task lies away from the borders between the windings'
-regions in task space and the search does not continue into the neighbouring windings.  On the held-out elbow
-suite 112 of 200 tasks are unanimous, and on none of them did a continuation give the optimum
-(``benchmarks/library_duplicates.py``)."""
+to tell), the search continues from the best winding only toward the sides (``+d`` / ``-d`` along each search
+direction) on which a neighbour reached its optimum or the predicted winding (:func:`plan`'s center) lies, and
+not at all when all of them are at the best winding: a task whose neighbours agree lies away from the borders
+between the windings' regions in task space.  On the held-out elbow suite and 700 tasks of two training seeds,
+a continuation gave a lower J than every library start on two tasks: one toward a side where neighbours lay,
+one (all 16 neighbours at one winding) toward the predicted winding (``benchmarks/library_duplicates.py``)."""
 BOUND_MARGIN = 0.02
 """A winding is skipped when ``lower_bound > (1 + BOUND_MARGIN) * best J``: the bounds hold for the continuous
 problem; the discrete J differs from it by O(h^2), far below 2 % at the env's N."""
@@ -265,10 +267,10 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     ``guess``, the winding nearest the guess's final state is solved warm first (no fallback); if that fails and
     ``options.fallback``, the cold search follows.  With a ``library`` that covers the problem and
     ``options.library_starts(passive) > 0``, the cold search first solves warm from that many nearest solved tasks,
-    nearest first, skipping a start that duplicates one that has converged (:meth:`expert.library.LibraryStart.duplicates`),
+    nearest first, skipping a start that would repeat one that has converged (:func:`expert.library.redundant`),
     and, when one converges, only continues one winding each way from the best (:mod:`expert.library`), warm, with
-    a one-start cold solve of that winding only where the continuation fails; not even that when at least
-    :data:`UNANIMOUS_NEIGHBOURS` neighbours were asked for and all reached the same winding.
+    a one-start cold solve of that winding only where the continuation fails; with at least
+    :data:`VOTE_NEIGHBOURS` neighbours, only toward the sides where a neighbour's winding or the predicted one lies.
     """
     t0 = time.perf_counter()
     if guess is not None:
@@ -288,7 +290,7 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     full: set[Winding] = set()                 # windings solved with the full multistart
     failed: dict[Winding, Solution] = {}       # a failed attempt, kept when nothing converged there
     bounds: dict[Winding, float] = {}
-    skipped: dict = {"pruned": [], "unreachable": [], "duplicates": 0}
+    skipped: dict = {"pruned": [], "unreachable": [], "redundant": 0}
     one = dataclasses.replace(options, n_starts=CONTINUATION_STARTS, max_starts=CONTINUATION_STARTS)
     warm = dataclasses.replace(options, fallback=False)
 
@@ -345,26 +347,29 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     n_library = options.library_starts(problem.passive)
     starts = library.starts(problem, n_library) if library is not None and n_library > 0 else []
     from_library = dataclasses.replace(warm, max_iter=min(warm.max_iter, LIBRARY_MAX_ITER))
-    converged: list = []  # the library starts that converged
-    for st in starts:  # memory of motion: the neighbours' optima, less the duplicates of converged ones
-        if any(c.duplicates(st) for c in converged):
-            skipped["duplicates"] += 1
+    converged: list[tuple[LibraryStart, Solution]] = []  # the library starts that converged, and their optima
+    for st in starts:  # memory of motion: the neighbours' optima, less those that would repeat a converged start
+        if redundant(st, converged):
+            skipped["redundant"] += 1
             continue
         lp = admissible(st.winding)
         if lp is not None:
             sol = solve_literal(lp, guess=st.guess, options=from_library)
             keep(st.winding, sol)
             if sol.success:
-                converged.append(st)
+                converged.append((st, sol))
     searched = not best_of
-    unanimous = n_library >= UNANIMOUS_NEIGHBOURS and len({st.winding for st in starts}) == 1
-    if best_of and unanimous:
-        pass  # the neighbours agree on the winding (UNANIMOUS_NEIGHBOURS): no continuation
-    elif best_of:
+    sides: list[list[int]] = []  # the continuations' (direction, sign) that the neighbours' windings skip
+    if best_of:
         kb = min(best_of, key=J)
         for d in pl.directions:
             for sgn in (1, -1):  # the neighbours' one-start cold solves only where the continuation fails: on the
                 # held-out suites none of them gave a task's optimum beside the library starts
+                if n_library >= VOTE_NEIGHBOURS and not any(
+                        sgn * ((k[0] - kb[0]) * d[0] + (k[1] - kb[1]) * d[1]) > 0
+                        for k in [pl.center] + [st.winding for st in starts]):
+                    sides.append([*d, sgn])  # no neighbour, nor the predicted winding, on that side (VOTE_NEIGHBOURS)
+                    continue
                 continue_from((kb[0] + sgn * d[0], kb[1] + sgn * d[1]), kb, backup_only=True)
     else:
         _multistart_search(pl, multistart, continue_from, J, best_of)
@@ -382,13 +387,13 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     tried = sorted(set(best_of) | set(failed))
     summary = {
         "center": list(pl.center), "base": list(pl.base), "why": pl.why, "directions": [list(d) for d in pl.directions],
-        "library_starts": [[*st.winding, st.distance] for st in starts], "unanimous": unanimous,
+        "library_starts": [[*st.winding, st.distance] for st in starts], "sides_skipped": sides,
         "tried": {f"{t[0]},{t[1]}": (J(t) if t in best_of else None) for t in tried},
         "full_multistart": sorted(list(t) for t in full),
         "bounds": {f"{t[0]},{t[1]}": b for t, b in bounds.items()}, **skipped, "best": list(k),
     }
-    src = (f"{len(starts)} library neighbours" + (f" ({skipped['duplicates']} duplicates skipped)"
-                                                   if skipped["duplicates"] else "")
+    src = (f"{len(starts)} library neighbours" + (f" ({skipped['redundant']} redundant skipped)"
+                                                   if skipped["redundant"] else "")
            if starts else f"({pl.center[0]}, {pl.center[1]})")
     note = (f"windings: best ({k[0]}, {k[1]}) of {len(tried)} solved from {src}"
             + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "") + "; ")

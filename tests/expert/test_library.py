@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from expert import Problem, SolverOptions, solve
-from expert.library import DUPLICATE_TOL, Library, default_library
+from expert.library import OPTIMUM_TOL, Library, default_library, redundant
 from rr_env.tasks import Task, TaskSampler
 from tests.symmetries import transformed
 
@@ -78,30 +78,42 @@ def test_the_cold_solve_with_the_library_is_not_above_the_multistart_search(elbo
 
 
 
-def test_duplicate_starts_share_the_winding_and_the_time_scaled_controls(elbow_optimum):
-    """A start duplicates another when it aims at the same winding with controls ``u T^2`` within DUPLICATE_TOL:
-    the time-scaled copy of an entry duplicates it; controls 3 DUPLICATE_TOL off, or another winding, do not."""
+def test_a_start_is_redundant_near_a_converged_start_or_its_optimum_of_the_same_winding(elbow_optimum):
+    """A start is redundant beside a converged one of the same winding when its controls ``u T^2`` lie within
+    DUPLICATE_TOL of that start's (the time-scaled copy of an entry is) or within OPTIMUM_TOL of the optimum that
+    start reached; controls 3 DUPLICATE_TOL off the start and 3 OPTIMUM_TOL off the optimum, or another winding,
+    are not."""
     task, sol = elbow_optimum
     c = 1.3
     lib = Library.from_controls([(task, sol.u), (Task(task.x0, task.xf, task.T * c, task.N), sol.u / c ** 2)], "elbow")
     starts = sorted(lib.starts(Problem.from_task(task, "elbow"), 2), key=lambda s: s.guess.problem.T)
     assert len(starts) == 2
     entry, scaled = starts
-    off = entry._replace(guess=dataclasses.replace(entry.guess, u=entry.guess.u * (1 + 3 * DUPLICATE_TOL)))
-    assert scaled.duplicates(entry) and entry.duplicates(scaled)
-    assert not off.duplicates(entry) and not off.duplicates(scaled)
-    assert not entry.duplicates(scaled, tol=0.0)
+    np.testing.assert_allclose(scaled.scaled_controls(), entry.scaled_controls(), rtol=1e-5, atol=1e-3)
+    far = sol.u * (1 + 3 * OPTIMUM_TOL)  # not within OPTIMUM_TOL of the optimum sol.u nor DUPLICATE_TOL of entry
+    other = entry._replace(guess=dataclasses.replace(entry.guess, u=far))
+    assert redundant(scaled, [(entry, sol)]) and redundant(entry, [(scaled, sol)])
+    assert not redundant(other, [(entry, sol)]) and not redundant(entry, [])
+    assert not redundant(scaled, [(entry, sol)], duplicate_tol=0.0, optimum_tol=0.0)
+    # near the optimum only: the start's own guess is far, the optimum it converged to is this one's controls
+    assert redundant(other, [(entry, dataclasses.replace(sol, u=far * (1 + 0.5 * OPTIMUM_TOL)))], duplicate_tol=0.0)
     turned = scaled._replace(winding=(scaled.winding[0] + 1, scaled.winding[1] - 1))
-    assert not turned.duplicates(entry)
+    assert not redundant(turned, [(entry, sol)])
 
 
-def test_the_cold_solve_skips_duplicates_and_unanimous_continuations():
+def test_the_cold_solve_skips_redundant_starts_and_continuations_away_from_the_neighbours():
     """With the shipped library, the cold solve of a sampler task whose 16 neighbours agree on the winding skips
-    the starts that duplicate a converged one and tries no other winding; the search records both."""
+    the starts that would repeat a converged one and continues into no other winding; one whose neighbours lie on
+    one side of the best winding continues only toward it.  The search records both."""
     task = TaskSampler("elbow").sample_many(1, 424242)[0]
     sol = solve(Problem.from_task(task, "elbow"))
     w = sol.info["windings"]
     assert sol.success and len(w["library_starts"]) == 16
-    assert w["unanimous"] and len({(s[0], s[1]) for s in w["library_starts"]}) == 1
+    assert len({(s[0], s[1]) for s in w["library_starts"]}) == 1
+    assert sorted(w["sides_skipped"]) == [[1, -1, -1], [1, -1, 1]]
     assert list(w["tried"]) == [f"{sol.winding[0]},{sol.winding[1]}"]
-    assert w["duplicates"] > 0 and f"({w['duplicates']} duplicates skipped)" in sol.how
+    assert w["redundant"] > 0 and f"({w['redundant']} redundant skipped)" in sol.how
+    one_side = solve(Problem.from_task(TaskSampler("elbow").sample_many(1, 5)[0], "elbow")).info["windings"]
+    k = one_side["best"]
+    along = {(s[0] - k[0] > 0) - (s[0] - k[0] < 0) for s in one_side["library_starts"]} - {0}
+    assert len(along) == 1 and one_side["sides_skipped"] == [[1, -1, -along.pop()]]
