@@ -2,8 +2,8 @@
 
 The cold solve of an elbow task solves warm from its 16 nearest solved tasks of the package's library
 (:mod:`expert.library`), then continues into the neighbouring windings (:func:`expert.variants.windings.search`).
-Two rules cut that work, and this script measures both on the held-out elbow suite and on tasks of a training
-seed:
+Two rules cut that work, and this script measures both on the held-out elbow suite and on tasks of two training
+seeds:
 
 * **Redundant starts** (:func:`expert.library.redundant`): a start is skipped when its time-scaled controls
   ``u T^2`` lie within ``DUPLICATE_TOL`` (relative) of those of a start of the same winding that has converged, or
@@ -16,6 +16,9 @@ seed:
   when they all agree with ``kb``).  Each task is solved cold with the rule switched off (for this measurement
   only: every task continues both ways) and the tasks are counted where that solve beat the best of the 16
   library starts, by whether a neighbour or the predicted winding lay on the side of the winding it won.
+
+End to end, each task is also solved cold without both rules (the search before them) and with both (the
+default), in the same worker: their J and times.
 
     python benchmarks/library_duplicates.py [--n-suite 200] [--n-seed 300 400] [--seed 424242 99] [--workers 2]
         [--markdown results/library_duplicates.md]
@@ -53,15 +56,30 @@ TOLS = ((0.05, 0.0), (0.1, 0.0), (0.15, 0.0), (0.2, 0.0), (0.3, 0.0),
 K = 16
 
 
+_VOTE, _REDUNDANT = windings.VOTE_NEIGHBOURS, windings.redundant
+
+
 def _warm_up() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     solve(paper_problem(1))
-    windings.VOTE_NEIGHBOURS = 10**9  # this worker measures what the rule skips: switched off
+
+
+def _cold(problem: Problem, continuation_rule: bool, redundancy_rule: bool) -> tuple[float, tuple, float]:
+    """``(J, winding, seconds)`` of the cold ``expert.solve`` with either rule switched off (for this measurement
+    only: the module's constant and function are restored after the solve)."""
+    windings.VOTE_NEIGHBOURS = _VOTE if continuation_rule else 10**9
+    windings.redundant = _REDUNDANT if redundancy_rule else (lambda *args, **kwargs: False)
+    try:
+        t0 = time.perf_counter()
+        sol = solve(problem)
+        return (float(sol.cost) if sol.success else np.inf), tuple(sol.winding), time.perf_counter() - t0
+    finally:
+        windings.VOTE_NEIGHBOURS, windings.redundant = _VOTE, _REDUNDANT
 
 
 def measure(task: dict) -> dict:
-    """Every one of the K library starts of ``task`` solved (as the search solves them), and its cold solve
-    without the continuation rule (VOTE_NEIGHBOURS)."""
+    """Every one of the K library starts of ``task`` solved (as the search solves them); the cold solve without
+    the continuation rule (VOTE_NEIGHBOURS), without both rules (the search before them) and with both."""
     problem = Problem.from_task(Task.from_dict(task), "elbow")
     opts = dataclasses.replace(SolverOptions(), fallback=False, max_iter=LIBRARY_MAX_ITER)
     starts = []
@@ -71,9 +89,25 @@ def measure(task: dict) -> dict:
         starts.append({"winding": st.winding, "v": st.guess.u * st.guess.problem.T ** 2, "ok": bool(sol.success),
                        "J": float(sol.cost) if sol.success else np.inf, "seconds": time.perf_counter() - t0,
                        "optimum": sol.u * sol.problem.T ** 2 if sol.success else None})
-    full = solve(problem)
-    return {"starts": starts, "J": float(full.cost) if full.success else np.inf, "winding": tuple(full.winding),
-            "center": tuple(windings.plan(problem).center)}
+    J, winding, _ = _cold(problem, continuation_rule=False, redundancy_rule=True)
+    J_before, _, t_before = _cold(problem, continuation_rule=False, redundancy_rule=False)
+    J_now, _, t_now = _cold(problem, continuation_rule=True, redundancy_rule=True)
+    return {"starts": starts, "J": J, "winding": winding, "center": tuple(windings.plan(problem).center),
+            "J_before": J_before, "seconds_before": t_before, "J_now": J_now, "seconds_now": t_now}
+
+
+def end_to_end(rows: list[dict]) -> str:
+    """A Markdown row: the cold solve with both rules against the search without them."""
+    jb = np.array([r["J_before"] for r in rows])
+    jn = np.array([r["J_now"] for r in rows])
+    tb = np.array([r["seconds_before"] for r in rows])
+    tn = np.array([r["seconds_now"] for r in rows])
+    lower = int(np.sum(jn < jb * (1 - REL)))
+    higher = int(np.sum(jn > jb * (1 + REL)))
+    worse = ", ".join(f"{i}: {jn[i] / jb[i]:.4f}" for i in np.flatnonzero(jn > jb * (1 + REL)))
+    return (f"{len(rows) - lower - higher} / {lower} / {higher}{f' ({worse})' if worse else ''} | "
+            f"{np.median(tb):.3f} / {np.mean(tb):.3f} | {np.median(tn):.3f} / {np.mean(tn):.3f} | "
+            f"{np.mean(tb) / np.mean(tn):.2f}x")
 
 
 def _close(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
@@ -174,6 +208,12 @@ def main(argv: list[str] | None = None) -> int:
             c = sides(rows)
             print(f"| {name} | {c['unanimous']} | {c['one side']} | {c['both sides']} | {c['beat']} | "
                   f"{c['beat, only the predicted winding on its side']} | {c['beat, no neighbour on its side']} |")
+        print("\n## Both rules, end to end (the cold `expert.solve` against the same search without them)\n")
+        print("| tasks | J with the rules vs without: equal / lower / higher | without: median / mean s | with: "
+              "median / mean s | mean speed-up |")
+        print("|---|---|---|---|---|")
+        for name, rows in results.items():
+            print(f"| {name} ({len(rows)}) | {end_to_end(rows)} |")
         print("\nFull search: the cold `expert.solve` with the continuation rule switched off (every task continues "
               "both ways from its best library winding) and the redundancy rule on.  Start times: one process per task, "
               f"{a.workers} worker processes.\n")

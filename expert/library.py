@@ -48,7 +48,7 @@ from expert.problem import Problem
 from expert.solution import Solution
 from expert.targets import Winding, base_winding, literal, nearest
 
-__all__ = ["Library", "LibraryStart", "default_library", "DATA_DIR", "REACH_TOL", "DUPLICATE_TOL", "OPTIMUM_TOL", "redundant"]
+__all__ = ["Library", "LibraryStart", "Neighbour", "Converged", "default_library", "DATA_DIR", "REACH_TOL", "DUPLICATE_TOL", "OPTIMUM_TOL", "redundant"]
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 """Where the package's libraries are stored."""
@@ -67,6 +67,20 @@ OPTIMUM_TOL = 0.3
 """See :data:`DUPLICATE_TOL`: the tolerance against the optimum a converged start reached."""
 
 
+class Neighbour(NamedTuple):
+    """One of a query's nearest library entries (:meth:`Library.neighbours`); its warm start is built on demand
+    (:meth:`Library.guess`)."""
+
+    winding: Winding
+    """The winding of the query's target this entry's optimum aims at."""
+    distance: float
+    """Distance of the entry's key from the query's."""
+    entry: int
+    """The entry's index in the library."""
+    sign: float
+    """-1 when the entry is mirrored into the query's orientation, else 1."""
+
+
 class LibraryStart(NamedTuple):
     """One warm start from the library."""
 
@@ -77,25 +91,24 @@ class LibraryStart(NamedTuple):
     distance: float
     """Distance of the neighbour's key from the query's."""
 
-    def scaled_controls(self) -> np.ndarray:
-        """The guess's controls times its horizon squared, ``u T^2`` [N m s^2]: invariant under the time scale."""
-        return self.guess.u * self.guess.problem.T ** 2
+
+Converged = tuple[Winding, np.ndarray, np.ndarray]
+"""A converged start for :func:`redundant`: ``(winding, its guess's u T^2, its optimum's u T^2)``."""
 
 
 def _close(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
     return bool(np.linalg.norm(a - b) < tol * max(np.linalg.norm(a), np.linalg.norm(b)))
 
 
-def redundant(start: LibraryStart, converged: Iterable[tuple[LibraryStart, Solution]],
+def redundant(winding: Winding, scaled_controls: np.ndarray, converged: Iterable[Converged],
               duplicate_tol: float = DUPLICATE_TOL, optimum_tol: float = OPTIMUM_TOL) -> bool:
-    """True when ``start`` aims at the winding of one of the ``converged`` ``(start, its optimum)`` pairs with
-    time-scaled controls ``u T^2`` within ``duplicate_tol`` (relative, 2-norm) of that start's or within
-    ``optimum_tol`` of the optimum's (:data:`DUPLICATE_TOL`, :data:`OPTIMUM_TOL`)."""
-    v = start.scaled_controls()
-    for other, optimum in converged:
-        if other.winding != start.winding:
-            continue
-        if _close(v, other.scaled_controls(), duplicate_tol) or _close(v, optimum.u * optimum.problem.T ** 2, optimum_tol):
+    """True when a start aiming at ``winding`` with time-scaled controls ``u T^2`` = ``scaled_controls`` would
+    repeat one of the ``converged`` starts: one of the same winding whose guess's ``u T^2`` lies within
+    ``duplicate_tol`` (relative, 2-norm) of it, or whose optimum's within ``optimum_tol``
+    (:data:`DUPLICATE_TOL`, :data:`OPTIMUM_TOL`)."""
+    for w, guess, optimum in converged:
+        if w == winding and (_close(scaled_controls, guess, duplicate_tol)
+                             or _close(scaled_controls, optimum, optimum_tol)):
             return True
     return False
 
@@ -166,21 +179,31 @@ class Library:
         return (len(self) > 0 and _kind(problem) == self.passive and problem.passive == self.passive
                 and problem.N == self.N and problem.params == self.params)
 
-    def starts(self, problem: Problem, k: int = 6) -> list[LibraryStart]:
-        """Warm starts from the ``k`` nearest entries (empty when the library does not cover ``problem``)."""
+    def neighbours(self, problem: Problem, k: int = 6) -> list[Neighbour]:
+        """The ``k`` nearest entries, nearest first (empty when the library does not cover ``problem``)."""
         if not self.covers(problem):
             return []
         key, mirrored, base = _key(problem)
-        kk = min(k, len(self))
-        dist, idx = self._tree.query(key, kk)
-        dist, idx = np.atleast_1d(dist), np.atleast_1d(idx)
+        dist, idx = self._tree.query(key, min(k, len(self)))
+        s = -1 if mirrored else 1
         out = []
-        for d, j in zip(dist.tolist(), idx.tolist()):
-            s = -1.0 if mirrored else 1.0
-            rel = (int(self.winding[j, 0]), int(self.winding[j, 1]))
-            winding = (base[0] + int(s) * rel[0], base[1] + int(s) * rel[1])
-            out.append(LibraryStart(winding, self._guess(j, s), float(d)))
+        for d, j in zip(np.atleast_1d(dist).tolist(), np.atleast_1d(idx).tolist()):
+            winding = (base[0] + s * int(self.winding[j, 0]), base[1] + s * int(self.winding[j, 1]))
+            out.append(Neighbour(winding, float(d), int(j), float(s)))
         return out
+
+    def scaled_controls(self, n: Neighbour) -> np.ndarray:
+        """The neighbour's controls times its horizon squared, ``u T^2`` [N m s^2], in the query's orientation:
+        invariant under the time scale (what :func:`redundant` compares)."""
+        return n.sign * self.T[n.entry] ** 2 * self.u[n.entry].astype(np.float64)
+
+    def guess(self, n: Neighbour) -> Solution:
+        """The neighbour's optimum as a warm start for ``solve(..., guess=)``, mirrored into the query's orientation."""
+        return self._guess(n.entry, n.sign)
+
+    def starts(self, problem: Problem, k: int = 6) -> list[LibraryStart]:
+        """Warm starts from the ``k`` nearest entries (empty when the library does not cover ``problem``)."""
+        return [LibraryStart(n.winding, self.guess(n), n.distance) for n in self.neighbours(problem, k)]
 
     def _guess(self, j: int, s: float) -> Solution:
         """Entry ``j`` as a Solution (states by the env's midpoint rollout of its controls), mirrored by ``s``."""

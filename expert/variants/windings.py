@@ -77,7 +77,7 @@ import numpy as np
 
 from rr_env import dynamics, integrators
 from expert.problem import Problem
-from expert.library import Library, LibraryStart, redundant
+from expert.library import Converged, Library, redundant
 from expert.targets import Winding, base_winding, literal, nearest, relevant
 from expert.solution import Solution, SolveFn, SolverOptions
 
@@ -345,19 +345,20 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
         return improved
 
     n_library = options.library_starts(problem.passive)
-    starts = library.starts(problem, n_library) if library is not None and n_library > 0 else []
+    neighbours = library.neighbours(problem, n_library) if library is not None and n_library > 0 else []
     from_library = dataclasses.replace(warm, max_iter=min(warm.max_iter, LIBRARY_MAX_ITER))
-    converged: list[tuple[LibraryStart, Solution]] = []  # the library starts that converged, and their optima
-    for st in starts:  # memory of motion: the neighbours' optima, less those that would repeat a converged start
-        if redundant(st, converged):
+    converged: list[Converged] = []  # the library starts that converged
+    for nb in neighbours:  # memory of motion: the neighbours' optima, less those that would repeat a converged start
+        v = library.scaled_controls(nb)
+        if redundant(nb.winding, v, converged):
             skipped["redundant"] += 1
             continue
-        lp = admissible(st.winding)
+        lp = admissible(nb.winding)
         if lp is not None:
-            sol = solve_literal(lp, guess=st.guess, options=from_library)
-            keep(st.winding, sol)
+            sol = solve_literal(lp, guess=library.guess(nb), options=from_library)
+            keep(nb.winding, sol)
             if sol.success:
-                converged.append((st, sol))
+                converged.append((nb.winding, v, sol.u * sol.problem.T ** 2))
     searched = not best_of
     sides: list[list[int]] = []  # the continuations' (direction, sign) that the neighbours' windings skip
     if best_of:
@@ -367,7 +368,7 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
                 # held-out suites none of them gave a task's optimum beside the library starts
                 if n_library >= VOTE_NEIGHBOURS and not any(
                         sgn * ((k[0] - kb[0]) * d[0] + (k[1] - kb[1]) * d[1]) > 0
-                        for k in [pl.center] + [st.winding for st in starts]):
+                        for k in [pl.center] + [nb.winding for nb in neighbours]):
                     sides.append([*d, sgn])  # no neighbour, nor the predicted winding, on that side (VOTE_NEIGHBOURS)
                     continue
                 continue_from((kb[0] + sgn * d[0], kb[1] + sgn * d[1]), kb, backup_only=True)
@@ -387,14 +388,14 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     tried = sorted(set(best_of) | set(failed))
     summary = {
         "center": list(pl.center), "base": list(pl.base), "why": pl.why, "directions": [list(d) for d in pl.directions],
-        "library_starts": [[*st.winding, st.distance] for st in starts], "sides_skipped": sides,
+        "library_starts": [[*nb.winding, nb.distance] for nb in neighbours], "sides_skipped": sides,
         "tried": {f"{t[0]},{t[1]}": (J(t) if t in best_of else None) for t in tried},
         "full_multistart": sorted(list(t) for t in full),
         "bounds": {f"{t[0]},{t[1]}": b for t, b in bounds.items()}, **skipped, "best": list(k),
     }
-    src = (f"{len(starts)} library neighbours" + (f" ({skipped['redundant']} redundant skipped)"
+    src = (f"{len(neighbours)} library neighbours" + (f" ({skipped['redundant']} redundant skipped)"
                                                    if skipped["redundant"] else "")
-           if starts else f"({pl.center[0]}, {pl.center[1]})")
+           if neighbours else f"({pl.center[0]}, {pl.center[1]})")
     note = (f"windings: best ({k[0]}, {k[1]}) of {len(tried)} solved from {src}"
             + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "") + "; ")
     return dataclasses.replace(best, winding=k, how=note + best.how, seconds=time.perf_counter() - t0,

@@ -3,7 +3,6 @@ cold solve."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -80,25 +79,27 @@ def test_the_cold_solve_with_the_library_is_not_above_the_multistart_search(elbo
 
 def test_a_start_is_redundant_near_a_converged_start_or_its_optimum_of_the_same_winding(elbow_optimum):
     """A start is redundant beside a converged one of the same winding when its controls ``u T^2`` lie within
-    DUPLICATE_TOL of that start's (the time-scaled copy of an entry is) or within OPTIMUM_TOL of the optimum that
-    start reached; controls 3 DUPLICATE_TOL off the start and 3 OPTIMUM_TOL off the optimum, or another winding,
-    are not."""
+    DUPLICATE_TOL of that start's (the time-scaled copy of an entry does) or within OPTIMUM_TOL of the optimum that
+    start reached; controls 3 OPTIMUM_TOL off both, or another winding, are not."""
     task, sol = elbow_optimum
     c = 1.3
     lib = Library.from_controls([(task, sol.u), (Task(task.x0, task.xf, task.T * c, task.N), sol.u / c ** 2)], "elbow")
-    starts = sorted(lib.starts(Problem.from_task(task, "elbow"), 2), key=lambda s: s.guess.problem.T)
-    assert len(starts) == 2
-    entry, scaled = starts
-    np.testing.assert_allclose(scaled.scaled_controls(), entry.scaled_controls(), rtol=1e-5, atol=1e-3)
-    far = sol.u * (1 + 3 * OPTIMUM_TOL)  # not within OPTIMUM_TOL of the optimum sol.u nor DUPLICATE_TOL of entry
-    other = entry._replace(guess=dataclasses.replace(entry.guess, u=far))
-    assert redundant(scaled, [(entry, sol)]) and redundant(entry, [(scaled, sol)])
-    assert not redundant(other, [(entry, sol)]) and not redundant(entry, [])
-    assert not redundant(scaled, [(entry, sol)], duplicate_tol=0.0, optimum_tol=0.0)
-    # near the optimum only: the start's own guess is far, the optimum it converged to is this one's controls
-    assert redundant(other, [(entry, dataclasses.replace(sol, u=far * (1 + 0.5 * OPTIMUM_TOL)))], duplicate_tol=0.0)
-    turned = scaled._replace(winding=(scaled.winding[0] + 1, scaled.winding[1] - 1))
-    assert not redundant(turned, [(entry, sol)])
+    entry, scaled = sorted(lib.neighbours(Problem.from_task(task, "elbow"), 2), key=lambda n: lib.T[n.entry])
+    v, w = lib.scaled_controls(entry), lib.scaled_controls(scaled)
+    np.testing.assert_allclose(w, v, rtol=1e-5, atol=1e-3)
+    assert scaled.winding == entry.winding
+    opt = sol.u * sol.problem.T ** 2
+    converged = [(entry.winding, v, opt)]
+    assert redundant(scaled.winding, w, converged)
+    far = v * (1 + 3 * OPTIMUM_TOL)
+    assert not redundant(entry.winding, far, converged) and not redundant(entry.winding, v, [])
+    assert not redundant(scaled.winding, w, converged, duplicate_tol=0.0, optimum_tol=0.0)
+    # near the optimum only: the converged start's guess is far from this one, its optimum is not
+    assert redundant(entry.winding, far, [(entry.winding, v, far * (1 + 0.5 * OPTIMUM_TOL))], duplicate_tol=0.0)
+    assert not redundant((entry.winding[0] + 1, entry.winding[1] - 1), w, converged)
+    # the neighbours' warm starts are the library's starts
+    start = lib.starts(Problem.from_task(task, "elbow"), 1)[0]
+    np.testing.assert_array_equal(lib.guess(lib.neighbours(Problem.from_task(task, "elbow"), 1)[0]).u, start.guess.u)
 
 
 def test_the_cold_solve_skips_redundant_starts_and_continuations_away_from_the_neighbours():
