@@ -98,8 +98,9 @@ to tell), the search continues from the best winding only toward the sides (``+d
 direction) on which a neighbour reached its optimum or the predicted winding (:func:`plan`'s center) lies, and
 not at all when all of them are at the best winding: a task whose neighbours agree lies away from the borders
 between the windings' regions in task space.  On the held-out elbow suite and 700 tasks of two training seeds,
-a continuation gave a lower J than every library start on two tasks: one toward a side where neighbours lay,
-one (all 16 neighbours at one winding) toward the predicted winding (``benchmarks/library_duplicates.py``)."""
+a continuation gave a lower J than every library start on four tasks: three toward a side where neighbours
+lay, one (all 16 neighbours at one winding) toward the predicted winding; none toward a side with neither
+(``benchmarks/library_duplicates.py``)."""
 BOUND_MARGIN = 0.02
 """A winding is skipped when ``lower_bound > (1 + BOUND_MARGIN) * best J``: the bounds hold for the continuous
 problem; the discrete J differs from it by O(h^2), far below 2 % at the env's N."""
