@@ -374,19 +374,20 @@ def network_hash(config: PlanNetworkConfig, library: str) -> str:
 
 
 def train_plan_network(library_dir: str | Path, config: PlanNetworkConfig, out: str | Path, *,
-                       library_hash: str | None = None,
+                       library_hash: str | None = None, library: PlanLibrary | None = None,
                        progress: Callable[[int, int, float], None] | None = None) -> tuple[PlanNetworkAgent, dict]:
     """Fit the plan network of the plan library in ``library_dir`` (a plan-library agent's directory or its
-    ``library.npz``; ``library_hash`` what identifies it, default :func:`library_identity`) and save the agent in
-    ``out``; an ``out`` holding the agent of these settings is loaded (``hist["reused"]`` True).
-    ``progress(epoch, epochs, val_plan_error)`` is called every few epochs."""
+    ``library.npz``; ``library_hash`` what identifies it, default :func:`library_identity`; ``library`` the
+    library already loaded from it, when the caller has it) and save the agent in ``out``; an ``out`` holding the
+    agent of these settings is loaded (``hist["reused"]`` True).  ``progress(epoch, epochs, val_plan_error)`` is
+    called every few epochs."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     lib_hash = library_identity(library_dir) if library_hash is None else library_hash
     config_hash = network_hash(config, lib_hash)
     if (out / "agent.json").exists() and read_agent_json(out).get("config_hash") == config_hash:
         return PlanNetworkAgent.load(out), {**json.loads((out / "history.json").read_text()), "reused": True}
-    library = load_library(library_dir, config.env_id)
+    library = load_library(library_dir, config.env_id) if library is None else library
     check_feedback(config, library.k0, library.N)  # before the training, not when the agent is made after it
     torch.set_num_threads(1)
     net, classes, hist = fit_plan_network(library, config, progress)
@@ -431,7 +432,7 @@ def main(argv: Iterable[str] | None = None) -> int:
         return fail(exc)
     try:
         bar = tqdm(total=cmd.network.epochs, desc="epochs", unit="epoch")
-        agent, hist = train_plan_network(cmd.library, cmd.network, cmd.out,
+        agent, hist = train_plan_network(cmd.library, cmd.network, cmd.out, library=library,
                                          progress=lambda e, n, err: (bar.update(e - bar.n),
                                                                      bar.set_postfix(val_plan_error=f"{err:.4f}")))
         bar.close()
