@@ -365,13 +365,14 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     if best_of:
         kb = min(best_of, key=J)
         for d in pl.directions:
-            for sgn in (1, -1):  # the neighbours' one-start cold solves only where the continuation fails: on the
-                # held-out suites none of them gave a task's optimum beside the library starts
+            for sgn in (1, -1):
                 if n_library >= VOTE_NEIGHBOURS and not any(
                         sgn * ((k[0] - kb[0]) * d[0] + (k[1] - kb[1]) * d[1]) > 0
                         for k in [pl.center] + [nb.winding for nb in neighbours]):
                     sides.append([*d, sgn])  # no neighbour, nor the predicted winding, on that side (VOTE_NEIGHBOURS)
                     continue
+                # the one-start cold solve only where the continuation fails: on the held-out suites none of them
+                # gave a task's optimum beside the library starts
                 continue_from((kb[0] + sgn * d[0], kb[1] + sgn * d[1]), kb, backup_only=True)
     else:
         _multistart_search(pl, multistart, continue_from, J, best_of)
