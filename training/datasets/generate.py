@@ -376,8 +376,11 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
             left_out[r["reason"]] += 1
     left_out = {k: v for k, v in left_out.items() if v}
     optimality = ("every task cold-solved by expert.solve with default options (no warm starts between the dataset's "
-                  "tasks; warm starts from the 16 nearest solved tasks of training seeds in the package's library, "
-                  "then the windings' continuation, the multistart search when none converges); its target angles "
+                  "tasks; warm starts from the arm's nearest solved tasks of training seeds in the package's "
+                  "library, expert.solution.LIBRARY_STARTS, less those that would repeat a converged one, then the "
+                  "windings' continuation toward the neighbours' windings, the multistart search when none "
+                  "converges; on the held-out elbow suite and 700 training-seed tasks this finds the J of the "
+                  "search without those two rules, benchmarks/library_duplicates.py); its target angles "
                   "count modulo 2 pi as the env scores them, so J* is the lowest energy over the windings of the "
                   "target that expert.windings.search finds (the episode's literal target is in its metadata)")
     transient = sum(left_out.get(k, 0) for k in ("timeout", "crash", "error"))
