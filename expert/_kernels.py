@@ -37,6 +37,8 @@ import math
 import numpy as np
 from numba import njit
 
+from expert.formulation import HESSIAN_PATTERN
+
 __all__ = ["pack", "residual", "assemble", "band_lu", "band_solve", "band_matvec", "add_diagonal", "damped_newton", "regularized_newton",
            "warm_up", "KL", "KU", "LDAB"]
 
@@ -47,6 +49,29 @@ KV = KL + KU
 """Column of ``abT`` that holds the main diagonal."""
 LDAB = 2 * KL + KU + 1
 """Columns of ``abT``."""
+
+
+def _block_pairs() -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns ``(r, c)`` of the 9 x 9 node blocks to which an interval's Hessian can contribute: where
+    one of ``A[r, c]``, ``B[r, c]``, ``B[c, r]``, ``C[r, c]`` (:func:`assemble`) holds an entry of
+    :data:`expert.formulation.HESSIAN_PATTERN` (or its mirror), in row-major order.  The other pairs would add
+    exact zeros, so :func:`assemble` skips them (34 of 81 pairs are kept)."""
+    keep = np.zeros((NX, NX), dtype=np.bool_)
+    for i, j in HESSIAN_PATTERN:
+        for a, b in ((i, j), (j, i)):
+            if a < NX and b < NX:  # A
+                keep[a, b] = True
+            elif a < NX:  # B[a, b - NX], used as B[r, c] at (a, b - NX) and as B[c, r] at (b - NX, a)
+                keep[a, b - NX] = True
+                keep[b - NX, a] = True
+            elif b >= NX:  # C
+                keep[a - NX, b - NX] = True
+    r, c = np.nonzero(keep)
+    return r.astype(np.int64), c.astype(np.int64)
+
+
+PAIR_R, PAIR_C = _block_pairs()
+"""The node-block entries :func:`assemble` scatters (:func:`_block_pairs`)."""
 
 
 def pack(alpha: float, beta: float, delta: float, S1: float, S2: float, h: float) -> np.ndarray:
@@ -150,9 +175,7 @@ def assemble(U, X0, cf, fixed, pos, abT):
         for r in range(LDAB):
             abT[j, r] = 0.0
     H = np.zeros((2 * NX, 2 * NX))
-    A = np.empty((NX, NX))
-    B = np.empty((NX, NX))
-    C = np.empty((NX, NX))
+    npairs = PAIR_R.shape[0]
     for k in range(N):
         P = X0 if k == 0 else U[k - 1]  # node k (node 0 is known)
         x2 = 0.5 * (P[1] + U[k, 1])
@@ -188,34 +211,31 @@ def assemble(U, X0, cf, fixed, pos, abT):
         for i0, j0, val in entries:
             H[i0, j0] = val
             H[j0, i0] = val
-        for r in range(NX):
-            for c in range(NX):
-                A[r, c] = 0.25 * h * H[r, c]
-                B[r, c] = 0.5 * H[r, NX + c]
-                C[r, c] = invh * H[NX + r, NX + c]
-        # scatter: rows/columns of node k are unknown block k - 1 (node 0 is known), of node k + 1 block k
+        # scatter: rows/columns of node k are unknown block k - 1 (node 0 is known), of node k + 1 block k; only
+        # the pairs (r, c) that the pattern can make non-zero (PAIR_R, PAIR_C: the others would add exact zeros)
         ra = NX * (k - 1)
         rb = NX * k
-        for r in range(NX):
+        for t in range(npairs):
+            r = PAIR_R[t]
+            c = PAIR_C[t]
             pr = pos[r]
-            for c in range(NX):
-                pc = pos[c]
-                Ac = A[r, c]
-                Brc = B[r, c]
-                Bcr = B[c, r]
-                Cc = C[r, c]
-                # Lbb -> (block k, block k)
-                abT[rb + pc, KV + pr - pc] += Ac + Brc + Bcr + Cc
-                if k > 0:
-                    # Laa -> (block k-1, block k-1); Lab -> (row block k-1, col block k); Lab^T -> (k, k-1)
-                    abT[ra + pc, KV + pr - pc] += Ac - Brc - Bcr + Cc
-                    lab = Ac + Brc - Bcr - Cc  # Lab[r, c]: row in node k, column in node k+1
-                    dlt = (ra + pr) - (rb + pc)
-                    if -KU <= dlt:
-                        abT[rb + pc, KV + dlt] += lab
-                    dlt = (rb + pc) - (ra + pr)  # Lab^T: row (block k, c), column (block k-1, r)
-                    if dlt <= KL:
-                        abT[ra + pr, KV + dlt] += lab
+            pc = pos[c]
+            Ac = 0.25 * h * H[r, c]
+            Brc = 0.5 * H[r, NX + c]
+            Bcr = 0.5 * H[c, NX + r]
+            Cc = invh * H[NX + r, NX + c]
+            # Lbb -> (block k, block k)
+            abT[rb + pc, KV + pr - pc] += Ac + Brc + Bcr + Cc
+            if k > 0:
+                # Laa -> (block k-1, block k-1); Lab -> (row block k-1, col block k); Lab^T -> (k, k-1)
+                abT[ra + pc, KV + pr - pc] += Ac - Brc - Bcr + Cc
+                lab = Ac + Brc - Bcr - Cc  # Lab[r, c]: row in node k, column in node k+1
+                dlt = (ra + pr) - (rb + pc)
+                if -KU <= dlt:
+                    abT[rb + pc, KV + dlt] += lab
+                dlt = (rb + pc) - (ra + pr)  # Lab^T: row (block k, c), column (block k-1, r)
+                if dlt <= KL:
+                    abT[ra + pr, KV + dlt] += lab
         for i0, j0, val in entries:
             H[i0, j0] = 0.0
             H[j0, i0] = 0.0
