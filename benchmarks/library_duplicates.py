@@ -41,7 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import MARKDOWN_HELP, markdown  # noqa: E402
 
 from expert import Problem, SolverOptions, paper_problem, solve  # noqa: E402
-from expert.library import DUPLICATE_TOL, OPTIMUM_TOL, default_library  # noqa: E402
+from expert.library import DUPLICATE_TOL, OPTIMUM_TOL, default_library, redundant  # noqa: E402
 from expert.solver import resolve  # noqa: E402
 from expert.targets import literal  # noqa: E402
 from expert.variants import windings  # noqa: E402
@@ -82,11 +82,12 @@ def measure(task: dict) -> dict:
     the continuation rule (VOTE_NEIGHBOURS), without both rules (the search before them) and with both."""
     problem = Problem.from_task(Task.from_dict(task), "elbow")
     opts = dataclasses.replace(SolverOptions(), fallback=False, max_iter=LIBRARY_MAX_ITER)
+    library = default_library("elbow")
     starts = []
-    for st in default_library("elbow").starts(problem, K):
+    for nb in library.neighbours(problem, K):  # as the search solves them, each once
         t0 = time.perf_counter()
-        sol = resolve(literal(problem, st.winding), st.guess, opts)
-        starts.append({"winding": st.winding, "v": st.guess.u * st.guess.problem.T ** 2, "ok": bool(sol.success),
+        sol = resolve(literal(problem, nb.winding), library.guess(nb), opts)
+        starts.append({"winding": nb.winding, "v": library.scaled_controls(nb), "ok": bool(sol.success),
                        "J": float(sol.cost) if sol.success else np.inf, "seconds": time.perf_counter() - t0,
                        "optimum": sol.u * sol.problem.T ** 2 if sol.success else None})
     J, winding, _ = _cold(problem, continuation_rule=False, redundancy_rule=True)
@@ -110,25 +111,18 @@ def end_to_end(rows: list[dict]) -> str:
             f"{np.mean(tb) / np.mean(tn):.2f}x")
 
 
-def _close(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
-    return bool(np.linalg.norm(a - b) < tol * max(np.linalg.norm(a), np.linalg.norm(b)))
-
-
-def _redundant(s: dict, converged: list[dict], dup: float, opt: float) -> bool:
-    return any(k["winding"] == s["winding"] and (_close(s["v"], k["v"], dup) or _close(s["v"], k["optimum"], opt))
-               for k in converged)
-
-
 def replay_rule(rows: list[dict], dup: float, opt: float) -> tuple[float, float, int]:
     """(starts per task, share of the starts' time, tasks whose best library J rises) under the redundancy rule
     with these tolerances."""
     n = t = t_all = 0.0
     lost = 0
     for r in rows:
-        kept = []
-        for s in r["starts"]:
-            if not _redundant(s, [k for k in kept if k["ok"]], dup, opt):
+        kept, converged = [], []
+        for s in r["starts"]:  # the search's rule (expert.library.redundant) with these tolerances
+            if not redundant(s["winding"], s["v"], converged, duplicate_tol=dup, optimum_tol=opt):
                 kept.append(s)
+                if s["ok"]:
+                    converged.append((s["winding"], s["v"], s["optimum"]))
         n += len(kept)
         t += sum(s["seconds"] for s in kept)
         t_all += sum(s["seconds"] for s in r["starts"])

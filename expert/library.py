@@ -61,7 +61,7 @@ its time-scaled controls ``u T^2`` (the time scaling's invariant) differ from th
 relative, in the 2-norm, or from the optimum that start converged to by less than :data:`OPTIMUM_TOL`: it would
 start the same mode, and :func:`expert.variants.windings.search` skips it.  ``benchmarks/library_duplicates.py``
 measures both tolerances on the held-out elbow suite and 700 tasks of two training seeds: these defaults skip
-56-59 % of the 16 starts' solve time, the best library J rises on one of the 900 tasks (a continuation finds
+56-60 % of the 16 starts' solve time, the best library J rises on one of the 900 tasks (a continuation finds
 its optimum), and the cold solve's J is that of the search without the rule on all 900; a tolerance of 0.3
 alone, or 1.0 against the optimum, raises the best library J on one to three tasks of each set."""
 OPTIMUM_TOL = 0.3

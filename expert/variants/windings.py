@@ -364,11 +364,11 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     sides: list[list[int]] = []  # the continuations' (direction, sign) that the neighbours' windings skip
     if best_of:
         kb = min(best_of, key=J)
+        votes = [pl.center] + [nb.winding for nb in neighbours] if n_library >= VOTE_NEIGHBOURS else None
         for d in pl.directions:
             for sgn in (1, -1):
-                if n_library >= VOTE_NEIGHBOURS and not any(
-                        sgn * ((k[0] - kb[0]) * d[0] + (k[1] - kb[1]) * d[1]) > 0
-                        for k in [pl.center] + [nb.winding for nb in neighbours]):
+                if votes is not None and not any(
+                        sgn * ((k[0] - kb[0]) * d[0] + (k[1] - kb[1]) * d[1]) > 0 for k in votes):
                     sides.append([*d, sgn])  # no neighbour, nor the predicted winding, on that side (VOTE_NEIGHBOURS)
                     continue
                 # the one-start cold solve only where the continuation fails: on the held-out suites none of them
