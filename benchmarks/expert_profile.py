@@ -14,6 +14,15 @@ neighbour (median of 50 calls each): residual R(U), Jacobian assembly into band 
 factorisation and the triangular solves, compiled (what the solver uses) beside the NumPy reference formulas
 and LAPACK's banded LU on the same matrix.
 
+The lean re-solve breakdown takes, for every sampler task, the literal problem of the winding its cold solve
+reached (``Solution.problem``) with the theta2(T) target moved by ``--delta`` rad, and re-solves it with
+``expert.resolve`` from the cold solution (best of ``--repeats``).  It times, on the same warm start, the compiled
+Newton loop alone (``expert.newton.damped_newton_compiled``: every factorisation, banded solve and residual of
+the re-solve) and a re-solve of the guess's own problem (no Newton iteration: the Python around a re-solve and
+one residual).  The loop's time is fitted by least squares as ``a * factorisations + b * reuse steps + c`` (a
+factorisation: assembly, LU, the Newton step and its simplified correction; a reuse step: a chord step on the
+same LU, one residual and one banded solve), which is what limits the warm re-solve.
+
 ``--save`` stores J, x, u of every warm and cold solve; ``--compare`` checks a later run against such a file
 (max |dJ| / J, max |dx|, max |du| / (1 + max |u|)), to show that a speed-up did not change the results.
 """
@@ -30,9 +39,12 @@ from scipy.linalg import lapack
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests' reference formulas (tests/expert/)
 
-from expert import paper_problem, solve  # noqa: E402
+from expert import SolverOptions, paper_problem, resolve, solve  # noqa: E402
 from expert import discretization as dz  # noqa: E402
 from expert.initial import warm_start  # noqa: E402
+from expert.newton import damped_newton_compiled  # noqa: E402
+from expert.scaling import units  # noqa: E402
+from expert.solution import Solution  # noqa: E402
 from expert.problem import Problem  # noqa: E402
 from rr_env.tasks import TaskSampler  # noqa: E402
 from tests.expert import discretization_reference as ref  # noqa: E402
@@ -85,6 +97,53 @@ def kernel_times(disc: dz.Discretization, U: np.ndarray) -> dict[str, float]:
     }
 
 
+def _best_s(f, repeats: int) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def resolve_breakdown(bases: list[Solution], delta: float, repeats: int) -> list[str]:
+    """Rows of the lean re-solve table for the cold solutions ``bases`` of one arm (module docstring)."""
+    opts = SolverOptions()
+    t_res, t_loop, t_floor, n_lu, n_reuse, skipped = [], [], [], [], [], 0
+    for base in bases:
+        lit = base.problem
+        xf = list(lit.xf)
+        xf[1] = xf[1] + delta
+        q = Problem(lit.passive, lit.x0, tuple(xf), lit.T, lit.N, lit.params, angles=lit.angles)
+        sol = resolve(q, base)
+        if not (sol.success and len(sol.starts) == 1 and units(q).is_identity):
+            skipped += 1  # not a converged damped-Newton warm start in the solver's own units
+            continue
+        t_res.append(_best_s(lambda: resolve(q, base), repeats))
+        disc = dz.Discretization.from_problem(q)
+        ws = dz.Workspace(disc)
+        U0 = ws.start(warm_start(q, base.problem, base.x, base.u, base.lam).X)
+        res = damped_newton_compiled(ws, U0, tol=opts.tol, max_iter=opts.max_iter)
+        if res.iterations != sol.iterations:
+            raise AssertionError("the compiled loop on the warm start took other steps than the re-solve")
+        t_loop.append(_best_s(lambda: damped_newton_compiled(ws, U0, tol=opts.tol, max_iter=opts.max_iter), repeats))
+        t_floor.append(_best_s(lambda: resolve(lit, base), repeats))
+        n_lu.append(res.iterations)
+        n_reuse.append(res.chord_steps)
+    if not t_res:
+        return [f"| {bases[0].problem.passive if bases else '-'} | 0 | - | - | - | - | - | - | - | - |"]
+    tr, tl, tf = (1e3 * np.array(v) for v in (t_res, t_loop, t_floor))
+    A = np.column_stack([n_lu, n_reuse, np.ones(len(n_lu))]).astype(float)
+    fit = "- | -"  # the counts do not vary enough to separate the two costs
+    if np.linalg.matrix_rank(A) == 3:
+        (a_lu, b_reuse, _), *_ = np.linalg.lstsq(A, tl, rcond=None)
+        fit = f"{1e3 * a_lu:.0f} | {1e3 * b_reuse:.0f}"
+    passive = bases[0].problem.passive
+    return [f"| {passive} | {len(tr)} ({skipped} skipped) | {np.median(tr):.3f} | {np.median(tl):.3f} | "
+            f"{np.median(tr - tl):.3f} | {np.median(tf):.3f} | {np.median(n_lu):.0f} ({np.mean(n_lu):.2f}) | "
+            f"{np.median(n_reuse):.0f} ({np.mean(n_reuse):.2f}) | {fit} |"]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=25, help="suite tasks per passive joint")
@@ -106,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
                 names.append(f"{passive} {i}")
                 bases.append(Problem.from_task(task, passive))
 
-        cold_t, warm_t, warm_it, kern, store = [], [], [], [], {}
+        cold_t, warm_t, warm_it, kern, store, sols = [], [], [], [], {}, {}
         fails = []
         for name, p in zip(names, bases):
             t0 = time.perf_counter()
@@ -118,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
             if not base.success:
                 fails.append(f"{name} cold")
                 continue
+            sols[len(cold_t) - 1] = base
             q = neighbour(p, a.delta)
             best, sol = np.inf, None
             for _ in range(a.repeats):
@@ -133,8 +193,7 @@ def main(argv: list[str] | None = None) -> int:
             store[f"{name}/warm/u"] = sol.u
             disc = dz.Discretization.from_problem(q)
             st = warm_start(q, p, base.x, base.u, base.lam)
-            U0 = st.X[1:].copy()
-            U0[-1, disc.fixed] = disc.target[disc.fixed]
+            U0 = dz.Workspace(disc).start(st.X)
             kern.append(kernel_times(disc, U0))
 
         wt, ct = 1e3 * np.array(warm_t), 1e3 * np.array(cold_t)
@@ -163,6 +222,17 @@ def main(argv: list[str] | None = None) -> int:
         print()
         print("Warm solve ms per paper problem: " + ", ".join(f"{n}: {t:.3f} ({i} it)" for n, t, i in
                                                             zip(names[:4], paper_w, warm_it[:4])))
+        print(f"\n## The lean re-solve (`expert.resolve`): where its time goes\n\nNeighbour: the literal problem of the "
+              f"winding the cold solve reached, theta2(T) + {a.delta} rad; best of {a.repeats}; fit of the loop's time: "
+              "a * factorisations + b * reuse steps + c (module docstring).\n")
+        print("| arm | re-solves | re-solve median ms | compiled Newton loop median ms | Python around it, median ms | "
+              "re-solve without an iteration, median ms | factorisations, median (mean) | reuse steps, median (mean) | "
+              "fit: us per factorisation | fit: us per reuse step |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
+        for passive in ("elbow", "shoulder"):
+            arm = [sols[i] for i, nm in enumerate(names) if nm.startswith(passive + " ") and i in sols]
+            for line in resolve_breakdown(arm, a.delta, a.repeats):
+                print(line)
         if fails:
             print("Not a converged warm solve / failed cold solve: " + ", ".join(fails))
         if a.save:

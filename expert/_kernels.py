@@ -797,6 +797,21 @@ def warm_up() -> None:
 # -- warm starts and solutions (the Python-side bookkeeping of a warm re-solve, compiled) -----------------------
 
 @njit(cache=True)
+def start_unknowns(X, fixed, target):
+    """The unknowns ``U`` ``(N, 9)`` of a start ``X`` ``(N + 1, 9)`` (nodes 1..N, a new array) with the fixed
+    components of node N set to their ``target`` values (``expert.discretization.Workspace.start``)."""
+    N = X.shape[0] - 1
+    U = np.empty((N, NX))
+    for k in range(N):
+        for c in range(NX):
+            U[k, c] = X[k + 1, c]
+    for c in range(NX):
+        if fixed[c]:
+            U[N - 1, c] = target[c]
+    return U
+
+
+@njit(cache=True)
 def warm_nodes(x, u, lam, r, x0, fixed4, xf, h):
     """Node values ``(N + 1, 9)`` of a warm start on the guess's own grid (``expert.initial.warm_start``): states
     ``x`` ``(N+1, 4)``, torques ``u`` ``(N,)``, multipliers ``lam`` ``(N, 4)`` of a solution of horizon ``r`` times

@@ -95,10 +95,11 @@ class Discretization:
     def from_problem(cls, problem: Problem) -> "Discretization":
         X0 = np.zeros(NX)
         X0[:4] = problem.x0
+        solver_fixed = problem.solver_fixed
         fixed = np.zeros(NX, dtype=bool)
-        fixed[:4] = problem.solver_fixed
+        fixed[:4] = solver_fixed
         target = np.zeros(NX)
-        target[:4] = [v if f else 0.0 for v, f in zip(problem.xf, fixed[:4])]
+        target[:4] = [v if f else 0.0 for v, f in zip(problem.xf, solver_fixed)]
         return cls(fm.coefficients(problem.params, problem.passive), problem.N, problem.h, X0, fixed, target)
 
     def full(self, U: np.ndarray) -> np.ndarray:
@@ -126,7 +127,7 @@ def warm_nodes(x: np.ndarray, u: np.ndarray, lam: np.ndarray, r: float, problem:
     """Node values ``(N + 1, 9)`` of a solution ``(x, u, lam)`` on ``problem``'s grid (the same N) of a horizon
     ``r`` times ``problem.T``: time-scaled and blended onto ``problem``'s initial state and fixed target
     components (:func:`expert.initial.warm_start`, compiled)."""
-    fixed4 = np.array([v is not None for v in problem.xf])
+    fixed4 = np.array(problem.fixed)
     xf = np.array([0.0 if v is None else v for v in problem.xf], dtype=np.float64)
     return _k.warm_nodes(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),
                          np.ascontiguousarray(lam, dtype=np.float64).reshape(-1, 4), float(r),
@@ -287,6 +288,15 @@ class Workspace:
         return v
 
     # -- evaluation ---------------------------------------------------------------------------------
+    def start(self, X: np.ndarray) -> np.ndarray:
+        """The unknowns ``U`` ``(N, 9)`` of a start ``X`` (node values ``(N + 1, 9)``, e.g.
+        :attr:`expert.initial.Start.X`): nodes 1..N, a new array, with the fixed components of node N set to
+        their target values (one compiled pass)."""
+        X = np.asarray(X, dtype=np.float64)
+        if X.shape != (self.N + 1, NX):
+            raise ValueError(f"a start must have shape ({self.N + 1}, {NX}) (node values), got {X.shape}")
+        return _k.start_unknowns(np.ascontiguousarray(X), self.fixed, self.target)
+
     def scale(self, U: np.ndarray) -> float:
         """``1 + max_k |u_k|`` (the residual scale of the convergence test)."""
         c = np.asarray(U).reshape(self.N, NX)[:, 4]

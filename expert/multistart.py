@@ -46,15 +46,14 @@ __all__ = ["solve_plain", "REPLAY_TOL"]
 
 def _run(disc: dz.Discretization, start: Start, method: str, opts: SolverOptions) -> tuple[NewtonResult, StartReport]:
     ws = dz.Workspace(disc)
-    U0 = start.X[1:].copy()
-    U0[-1, disc.fixed] = disc.target[disc.fixed]
+    U0 = ws.start(start.X)
     t0 = time.perf_counter()
     if method == "newton":  # one compiled call: no NumPy floating-point warnings to silence
         res = _newton(disc, ws, U0, method, opts)
     else:
         with np.errstate(all="ignore"):
             res = _newton(disc, ws, U0, method, opts)
-    cost = dz.objective(disc, res.z) if np.all(np.isfinite(res.z)) else math.inf
+    cost = dz.objective(disc, res.z) if np.isfinite(res.z).all() else math.inf
     rep = StartReport(start.label, method, res.converged, res.status, res.iterations, cost, res.residual_norm,
                       time.perf_counter() - t0)
     return res, rep

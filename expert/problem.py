@@ -121,9 +121,9 @@ class Problem:
         t.setflags(write=False)
         return t
 
-    @property
+    @functools.cached_property
     def fixed(self) -> tuple[bool, bool, bool, bool]:
-        """Which target components are fixed in ``xf``."""
+        """Which target components are fixed in ``xf`` (computed once per problem: the frozen fields decide it)."""
         return tuple(v is not None for v in self.xf)  # type: ignore[return-value]
 
     @property
@@ -131,9 +131,10 @@ class Problem:
         """Fixed target components implied by the conservation laws (passive shoulder); the solver frees them."""
         return self._implied  # type: ignore[attr-defined]
 
-    @property
+    @functools.cached_property
     def solver_fixed(self) -> tuple[bool, bool, bool, bool]:
-        """Components the solver imposes at t = T: fixed and not implied (the others get transversality)."""
+        """Components the solver imposes at t = T: fixed and not implied (the others get transversality;
+        computed once per problem)."""
         imp = self.implied
         return tuple(f and i not in imp for i, f in enumerate(self.fixed))  # type: ignore[return-value]
 

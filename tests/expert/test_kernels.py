@@ -128,6 +128,24 @@ def test_workspace_checks_shapes_before_the_kernels():
     ws.factorise(_point(ws.disc, 0))
     with pytest.raises(ValueError, match="9 N"):
         ws.solve_factored(np.zeros(5))
+    with pytest.raises(ValueError, match=r"shape \(9, 9\)"):
+        ws.start(np.zeros((8, 9)))
+
+
+@pytest.mark.parametrize("passive", ["elbow", "shoulder"])
+def test_workspace_start_takes_nodes_1_to_N_and_imposes_the_fixed_target(passive):
+    """``Workspace.start`` (compiled) is ``X[1:]`` with the solver-fixed components of node N set to the target:
+    the free (and, on the passive shoulder, implied) components keep the start's values; ``X`` is not modified."""
+    task = TaskSampler(passive).sample_many(1, 3)[0]
+    p = Problem.from_task(task, passive)
+    disc = dz.Discretization.from_problem(p)
+    X = np.random.default_rng(0).standard_normal((p.N + 1, dz.NX))
+    X0 = X.copy()
+    U = dz.Workspace(disc).start(X)
+    expected = X[1:].copy()
+    expected[-1, disc.fixed] = disc.target[disc.fixed]
+    assert np.array_equal(U, expected) and np.array_equal(X, X0) and not np.shares_memory(U, X)
+    assert np.array_equal(disc.fixed[:4], p.solver_fixed) and (passive == "elbow" or not disc.fixed[:4].all())
 
 
 @pytest.mark.parametrize("k", [1, 2, 3, 4])
