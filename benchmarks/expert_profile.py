@@ -14,8 +14,10 @@ neighbour (median of 50 calls each): residual R(U), Jacobian assembly into band 
 factorisation and the triangular solves, compiled (what the solver uses) beside the NumPy reference formulas
 and LAPACK's banded LU on the same matrix.
 
-The lean re-solve breakdown takes, for every sampler task, the literal problem of the winding its cold solve
-reached (``Solution.problem``) with the theta2(T) target moved by ``--delta`` rad, and re-solves it with
+The lean re-solve breakdown takes, for every sampler task, the neighbour of ``benchmarks/bench_expert.py``'s warm
+rows: the literal problem of the winding its cold solve reached (``Solution.problem``) with the target moved by
+``--resolve-delta`` rad (theta1(T) and theta2(T) on the passive elbow, theta2(T) on the passive shoulder), and
+re-solves it with
 ``expert.resolve`` from the cold solution (best of ``--repeats``).  It times, on the same warm start, the compiled
 Newton loop alone (``expert.newton.damped_newton_compiled``: every factorisation, banded solve and residual of
 the re-solve) and a re-solve of the guess's own problem (no Newton iteration: the Python around a re-solve and
@@ -113,7 +115,8 @@ def resolve_breakdown(bases: list[Solution], delta: float, repeats: int) -> list
     for base in bases:
         lit = base.problem
         xf = list(lit.xf)
-        xf[1] = xf[1] + delta
+        for i in ((0, 1) if lit.passive == "elbow" else (1,)):  # as bench_expert.py's warm neighbour
+            xf[i] = xf[i] + delta
         q = Problem(lit.passive, lit.x0, tuple(xf), lit.T, lit.N, lit.params, angles=lit.angles)
         sol = resolve(q, base)
         if not (sol.success and len(sol.starts) == 1 and units(q).is_identity):
@@ -150,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--delta", type=float, default=0.05, help="theta2(T) shift of the neighbour [rad]")
     ap.add_argument("--repeats", type=int, default=5, help="warm solves per pair (best counts)")
+    ap.add_argument("--resolve-delta", type=float, default=0.02,
+                    help="target shift of the lean re-solve breakdown's neighbour [rad] (bench_expert.py's --delta)")
     ap.add_argument("--save", help="store J, x, u of every solve in this .npz")
     ap.add_argument("--compare", help="compare J, x, u with a file written by --save")
     ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
@@ -222,16 +227,17 @@ def main(argv: list[str] | None = None) -> int:
         print()
         print("Warm solve ms per paper problem: " + ", ".join(f"{n}: {t:.3f} ({i} it)" for n, t, i in
                                                             zip(names[:4], paper_w, warm_it[:4])))
-        print(f"\n## The lean re-solve (`expert.resolve`): where its time goes\n\nNeighbour: the literal problem of the "
-              f"winding the cold solve reached, theta2(T) + {a.delta} rad; best of {a.repeats}; fit of the loop's time: "
-              "a * factorisations + b * reuse steps + c (module docstring).\n")
+        print(f"\n## The lean re-solve (`expert.resolve`): where its time goes\n\nNeighbour (as bench_expert.py's): the "
+              f"literal problem of the winding the cold solve reached, target moved {a.resolve_delta} rad (elbow: theta1(T) "
+              f"and theta2(T), shoulder: theta2(T)); best of {a.repeats}; fit of the loop's time: a * factorisations + "
+              "b * reuse steps + c (module docstring).\n")
         print("| arm | re-solves | re-solve median ms | compiled Newton loop median ms | Python around it, median ms | "
               "re-solve without an iteration, median ms | factorisations, median (mean) | reuse steps, median (mean) | "
               "fit: us per factorisation | fit: us per reuse step |")
         print("|---|---|---|---|---|---|---|---|---|---|")
         for passive in ("elbow", "shoulder"):
             arm = [sols[i] for i, nm in enumerate(names) if nm.startswith(passive + " ") and i in sols]
-            for line in resolve_breakdown(arm, a.delta, a.repeats):
+            for line in resolve_breakdown(arm, a.resolve_delta, a.repeats):
                 print(line)
         if fails:
             print("Not a converged warm solve / failed cold solve: " + ", ".join(fails))
