@@ -345,33 +345,52 @@ def band_lu(abT, piv):
 
 @njit(cache=True)
 def band_solve(lu, piv, b):
-    """Solve ``A x = b`` in place with the factorisation of :func:`band_lu` (LAPACK ``dgbtrs``, no transpose)."""
+    """Solve ``A x = b`` in place with the factorisation of :func:`band_lu` (LAPACK ``dgbtrs``, no transpose).
+
+    The arithmetic of ``dgbtrs`` in its order (the same floats); each substitution carries the entry it needs
+    next in a local variable instead of reading it back from the vector update that just wrote it, which
+    shortens the chain of dependent operations from one entry to the next (11-12 against 14 us at N = 64).
+    """
     n = lu.shape[0]
+    if n == 0:
+        return
+    # forward: L with the row interchanges applied as they come; cur is b[j] (its slot in b is stale)
+    cur = b[0]
     for j in range(n - 1):
-        lm = min(KL, n - 1 - j)
         l = piv[j]
         if l != j:
             t = b[l]
-            b[l] = b[j]
-            b[j] = t
-        bj = b[j]
-        if bj != 0.0:
-            if lm == KL:  # constant-length loops vectorise (as in band_lu)
-                for i in range(KL):
-                    b[j + 1 + i] -= lu[j, KV + 1 + i] * bj
+            b[l] = cur
+            cur = t
+        b[j] = cur
+        nxt = b[j + 1]
+        if cur != 0.0:
+            nxt -= lu[j, KV + 1] * cur
+            if n - 1 - j >= KL:  # constant-length loops vectorise (as in band_lu)
+                for i in range(1, KL):
+                    b[j + 1 + i] -= lu[j, KV + 1 + i] * cur
             else:
-                for i in range(1, lm + 1):
-                    b[j + i] -= lu[j, KV + i] * bj
+                for i in range(2, n - j):
+                    b[j + i] -= lu[j, KV + i] * cur
+        cur = nxt
+    b[n - 1] = cur
+    # backward: U; cur is b[j] (its slot in b is stale)
     for j in range(n - 1, -1, -1):
-        if b[j] != 0.0:
-            b[j] /= lu[j, KV]
-            t = b[j]
+        if cur != 0.0:
+            t = cur / lu[j, KV]
+            b[j] = t
+            if j >= 1:
+                cur = b[j - 1] - t * lu[j, KV - 1]
             if j >= KV:
-                for i in range(KV):
+                for i in range(KV - 1):
                     b[j - KV + i] -= t * lu[j, i]
             else:
-                for i in range(j):
+                for i in range(j - 1):
                     b[i] -= t * lu[j, KV + i - j]
+        else:
+            b[j] = cur
+            if j >= 1:
+                cur = b[j - 1]
 
 
 @njit(cache=True)

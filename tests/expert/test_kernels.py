@@ -77,9 +77,11 @@ def test_band_lu_matches_lapack_and_dense_solve(k):
     np.testing.assert_allclose(Js @ ws.solve_factored(rhs), rhs, atol=1e-8 * np.max(np.abs(rhs)) * np.linalg.cond(Js))
 
 
-def test_band_lu_on_random_band_matrices_equals_lapack():
-    rng = np.random.default_rng(3)
-    n = 60
+@pytest.mark.parametrize("n", [1, 2, 3, 12, 13, 25, 60])
+def test_band_lu_on_random_band_matrices_equals_lapack(n):
+    """Any size (also below the band's width, where the loops' short branches run) and right-hand sides with
+    zero entries (the substitutions skip them)."""
+    rng = np.random.default_rng(3 + n)
     for trial in range(5):
         A = np.zeros((n, n))
         for i in range(n):
@@ -89,9 +91,11 @@ def test_band_lu_on_random_band_matrices_equals_lapack():
         for j in range(n):
             for i in range(max(0, j - K.KU), min(n, j + K.KL + 1)):
                 abT[j, K.KV + i - j] = A[i, j]
-        b = rng.normal(size=n)
+        b = rng.normal(size=n) * (rng.random(n) < (0.5 if trial % 2 else 1.0))
         lu, piv = abT.copy(), np.zeros(n, dtype=np.int64)
-        assert K.band_lu(lu, piv) == 0
+        if K.band_lu(lu, piv) != 0:  # a structurally singular draw (possible at small n): LAPACK agrees
+            assert dgbsv(K.KL, K.KU, abT.T.copy(order="F"), b.copy())[3] != 0
+            continue
         x = b.copy()
         K.band_solve(lu, piv, x)
         _, _, x_lapack, info = dgbsv(K.KL, K.KU, abT.T.copy(order="F"), b.copy())
