@@ -25,8 +25,7 @@ def _newton_from_start(problem, index: int, n: int = 40, seed: int = 1) -> np.nd
     """The globalised Newton (the solver's cold path) from default start ``index``: converged unknowns."""
     disc = dz.Discretization.from_problem(problem)
     ws = dz.Workspace(disc)
-    U0 = default_starts(problem, n, seed)[index].X[1:].copy()
-    U0[-1, disc.fixed] = disc.target[disc.fixed]
+    U0 = ws.start(default_starts(problem, n, seed)[index].X)
     res = regularized_newton(disc, U0, tol=1e-10, workspace=ws)  # the compiled loop (scale: its own 1 + max |u|)
     assert res.converged, res.message
     return res.z.reshape(disc.N, 9)

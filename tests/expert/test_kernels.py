@@ -181,9 +181,7 @@ def _warm_system(k: int, delta: float):
     xf[1] += delta
     q = Problem(p.passive, p.x0, tuple(xf), p.T, p.N)
     disc = dz.Discretization.from_problem(q)
-    U0 = warm_start(q, p, base.x, base.u, base.lam).X[1:].copy()
-    U0[-1, disc.fixed] = disc.target[disc.fixed]
-    return disc, U0
+    return disc, dz.Workspace(disc).start(warm_start(q, p, base.x, base.u, base.lam).X)
 
 
 @pytest.mark.parametrize("k,delta", [(1, 0.05), (2, 0.05), (3, 0.05), (4, 0.05), (1, 1.0), (2, 1.0)])
