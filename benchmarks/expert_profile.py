@@ -91,7 +91,7 @@ def kernel_times(disc: dz.Discretization, U: np.ndarray) -> dict[str, float]:
         "residual (NumPy reference)": _median_us(lambda: ref.residual_reference(disc, Uf)),
         "Jacobian assembly (compiled)": _median_us(lambda: ws.assemble(Uf)),
         "Jacobian assembly (NumPy reference, sparse map)": _median_us(lambda: ref.jacobian_banded_reference(disc, Uf)),
-        "banded LU (compiled, dgbtf2, vectorised rank-1 updates)": _median_us(lambda: ws.factorise()),
+        "banded LU (compiled, dgbtf2)": _median_us(lambda: ws.factorise()),
         "banded LU (LAPACK dgbtrf via SciPy, copy excluded)": _median_us(
             lambda: lapack.dgbtrf(ab.copy(order="F"), dz.KL, dz.KU, overwrite_ab=1)) - copy_us,
         "triangular solves (compiled)": _median_us(lambda: ws.solve_factored(r)),
