@@ -32,7 +32,10 @@ so a block-tridiagonal LU without pivoting across blocks is not safe.
 Numba checks every signed array index for wrap-around (a negative index counts from the end); the hot loops of
 :func:`band_lu`, :func:`band_solve` and :func:`assemble` address the band storage through its flat view with unsigned indices,
 which it does not check (the LU 1.5x, the assembly 1.25x faster than with ``abT[j, r]``; the same operations,
-hence the same floats).
+hence the same floats).  Numba also leaves LLVM's SLP vectoriser off, so a loop of 12 or 24 elements runs one
+element at a time; the full-column updates of the LU are written as vector operations
+(:func:`_sub_scaled`, an intrinsic that emits LLVM ``<4 x double>`` multiplies and subtractions: the same
+floats as the scalar loop).
 """
 
 from __future__ import annotations
@@ -40,7 +43,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from expert.formulation import HESSIAN_PATTERN
 
@@ -50,12 +55,50 @@ __all__ = ["pack", "residual", "assemble", "band_lu", "band_solve", "band_matvec
 NX = 9
 KL = KU = 12
 """Sub- and super-diagonals of the Jacobian in the band ordering."""
-if KL != 12:  # pragma: no cover - band_lu writes the rank-1 update of a full column out for 12 multipliers
-    raise ImportError("expert._kernels.band_lu's unrolled column update is written for KL = 12")
 KV = KL + KU
 """Column of ``abT`` that holds the main diagonal."""
 LDAB = 2 * KL + KU + 1
 """Columns of ``abT``."""
+
+
+def _sub_scaled(width: int):
+    """A compiled-code intrinsic ``sub_scaled(a, i, b, j, f)``: ``a[i:i + width] -= b[j:j + width] * f`` for
+    C-contiguous float64 arrays, written as LLVM ``<4 x double>`` multiplies and subtractions (``width`` a
+    multiple of 4).  The floats are those of the scalar loop (a multiply, then a subtraction, lane by lane: no
+    fused multiply-add); numba leaves LLVM's SLP vectoriser off, so the scalar loop itself runs one element at a
+    time.  The caller guarantees that both ranges lie inside their arrays (nothing is checked)."""
+    if width % 4:
+        raise ValueError(f"width must be a multiple of 4, got {width}")
+
+    @intrinsic
+    def sub_scaled(typingctx, a, i, b, j, f):
+        if not (isinstance(a, types.Array) and isinstance(b, types.Array) and isinstance(i, types.Integer)
+                and isinstance(j, types.Integer)):
+            return None
+
+        def codegen(context, builder, signature, args):
+            a_v, i_v, b_v, j_v, f_v = args
+            pa0 = builder.gep(context.make_array(signature.args[0])(context, builder, a_v).data, [i_v])
+            pb0 = builder.gep(context.make_array(signature.args[2])(context, builder, b_v).data, [j_v])
+            vec = ir.VectorType(ir.DoubleType(), 4)
+            fv = ir.Constant(vec, ir.Undefined)
+            for k in range(4):
+                fv = builder.insert_element(fv, f_v, ir.Constant(ir.IntType(32), k))
+            for k in range(0, width, 4):
+                off = ir.Constant(ir.IntType(64), k)
+                pa = builder.bitcast(builder.gep(pa0, [off]), vec.as_pointer())
+                pb = builder.bitcast(builder.gep(pb0, [off]), vec.as_pointer())
+                va = builder.load(pa, align=8)
+                builder.store(builder.fsub(va, builder.fmul(builder.load(pb, align=8), fv)), pa, align=8)
+            return context.get_dummy_value()
+
+        return types.void(a, i, b, j, types.float64), codegen
+
+    return sub_scaled
+
+
+_sub_scaled_kl = _sub_scaled(KL)
+"""``a[i:i + KL] -= b[j:j + KL] * f`` in vector registers (:func:`_sub_scaled`): a column's rank-1 update."""
 
 
 def _block_pairs() -> tuple[np.ndarray, np.ndarray]:
@@ -301,8 +344,7 @@ def band_lu(abT, piv):
     is ``flat[c (LDAB - 1) + KV + i]``, and the ``KL`` entries below it in column ``c`` follow it.  Numba
     checks a signed index for wrap-around on every access; with unsigned ones it does not, which makes the
     factorisation about 1.5x faster (the same operations in the same order, so the same floats).  The rank-1
-    update of a full column keeps the ``KL`` multipliers in local variables, which spares reloading them for
-    every column (the compiler cannot prove that the column's stores leave them unchanged).
+    update of a full column runs in vector registers (:func:`_sub_scaled`, again the same floats): another 1.4x.
     """
     n = abT.shape[0]
     flat = abT.reshape(-1)
@@ -347,23 +389,10 @@ def band_lu(abT, piv):
                 if nz:
                     q = d + step  # (j, j + 1)
                     if km == KL:
-                        l0, l1, l2, l3, l4, l5 = lv[0], lv[1], lv[2], lv[3], lv[4], lv[5]
-                        l6, l7, l8, l9, l10, l11 = lv[6], lv[7], lv[8], lv[9], lv[10], lv[11]
                         for c in range(j + 1, ju + 1):
                             f = flat[q]
                             if f != 0.0:
-                                flat[q + np.uint64(1)] -= l0 * f
-                                flat[q + np.uint64(2)] -= l1 * f
-                                flat[q + np.uint64(3)] -= l2 * f
-                                flat[q + np.uint64(4)] -= l3 * f
-                                flat[q + np.uint64(5)] -= l4 * f
-                                flat[q + np.uint64(6)] -= l5 * f
-                                flat[q + np.uint64(7)] -= l6 * f
-                                flat[q + np.uint64(8)] -= l7 * f
-                                flat[q + np.uint64(9)] -= l8 * f
-                                flat[q + np.uint64(10)] -= l9 * f
-                                flat[q + np.uint64(11)] -= l10 * f
-                                flat[q + np.uint64(12)] -= l11 * f
+                                _sub_scaled_kl(flat, q + np.uint64(1), lv, 0, f)
                             q += step
                     else:
                         for c in range(j + 1, ju + 1):
@@ -384,7 +413,8 @@ def band_solve(lu, piv, b):
     The arithmetic of ``dgbtrs`` in its order (the same floats); each substitution carries the entry it needs
     next in a local variable instead of reading it back from the vector update that just wrote it, which
     shortens the chain of dependent operations from one entry to the next.  Indices are unsigned, as in
-    :func:`band_lu` (no wrap-around checks).
+    :func:`band_lu` (no wrap-around checks).  (Vector registers, as in :func:`band_lu`, do not make it faster:
+    each substitution waits for the one before.)
     """
     n = lu.shape[0]
     if n == 0:

@@ -104,6 +104,82 @@ def test_band_lu_on_random_band_matrices_equals_lapack(n):
         np.testing.assert_allclose(x, x_lapack, rtol=1e-12, atol=1e-12)
 
 
+def _dgbtf2_dense(A):
+    """LAPACK's unblocked band LU (dgbtf2) written densely with NumPy: the pivot is the first largest entry of
+    the column within the band, the interchange covers the columns from j on (earlier multipliers stay where
+    they were computed), the multipliers are the column times the pivot's reciprocal, and the update is one
+    multiply and one subtraction per entry."""
+    A = A.copy()
+    n = A.shape[0]
+    piv = np.zeros(n, dtype=np.int64)
+    for j in range(n):
+        km = min(K.KL, n - 1 - j)
+        p = int(np.argmax(np.abs(A[j:j + km + 1, j])))
+        piv[j] = j + p
+        if A[j + p, j] != 0.0:
+            if p:
+                A[[j, j + p], j:] = A[[j + p, j], j:]
+            A[j + 1:j + km + 1, j] *= 1.0 / A[j, j]
+            A[j + 1:j + km + 1, j + 1:] -= np.outer(A[j + 1:j + km + 1, j], A[j, j + 1:])
+    return A, piv
+
+
+@pytest.mark.parametrize("n", [1, 13, 60])
+def test_band_lu_factors_are_those_of_dgbtf2_bit_for_bit(n):
+    """The compiled LU (unsigned flat indices, vector-register column updates) performs dgbtf2's operations in
+    its order: its factors equal the dense NumPy transcription exactly, not just to rounding."""
+    rng = np.random.default_rng(40 + n)
+    for trial in range(4):
+        A = np.zeros((n, n))
+        for i in range(n):
+            for j in range(max(0, i - K.KL), min(n, i + K.KU + 1)):
+                A[i, j] = rng.normal() * 10.0 ** rng.integers(-3, 4) if rng.random() < 0.6 else 0.0
+        abT = np.zeros((n, K.LDAB))
+        for j in range(n):
+            for i in range(max(0, j - K.KU), min(n, j + K.KL + 1)):
+                abT[j, K.KV + i - j] = A[i, j]
+        lu, piv = abT.copy(), np.zeros(n, dtype=np.int64)
+        K.band_lu(lu, piv)
+        F, piv_ref = _dgbtf2_dense(A)
+        np.testing.assert_array_equal(piv, piv_ref)
+        for j in range(n):
+            for i in range(max(0, j - K.KV), min(n, j + K.KL + 1)):
+                assert lu[j, K.KV + i - j] == F[i, j], (trial, i, j)
+
+
+def test_vector_register_update_is_the_scalar_loop_bit_for_bit():
+    """``a[i:i + 12] -= b[j:j + 12] * f`` in LLVM vector operations gives the floats of the scalar loop (no
+    fused multiply-add), signed zeros, infinities and NaN included, and touches nothing outside the range."""
+    from numba import njit
+
+    sub = K._sub_scaled_kl
+
+    @njit
+    def vector(a, i, b, j, f):
+        sub(a, i, b, j, f)
+
+    @njit
+    def scalar(a, i, b, j, f):
+        for k in range(12):
+            a[i + k] -= b[j + k] * f
+
+    rng = np.random.default_rng(7)
+    special = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, 1e308])
+    for trial in range(20):
+        a = rng.normal(size=40) * 10.0 ** rng.integers(-300, 300, size=40)
+        b = rng.normal(size=30) * 10.0 ** rng.integers(-10, 10, size=30)
+        if trial % 2:
+            a[rng.integers(0, 40, size=5)] = rng.choice(special, size=5)
+            b[rng.integers(0, 30, size=5)] = rng.choice(special, size=5)
+        i, j, f = int(rng.integers(0, 28)), int(rng.integers(0, 18)), float(rng.normal() * 10.0 ** rng.integers(-5, 5))
+        x, y = a.copy(), a.copy()
+        vector(x, np.uint64(i), b, j, f)
+        scalar(y, i, b, j, f)
+        assert x.tobytes() == y.tobytes()
+    with pytest.raises(ValueError, match="multiple of 4"):
+        K._sub_scaled(10)
+
+
 def test_singular_and_non_finite_matrices_raise_linalg_error():
     disc = dz.Discretization.from_problem(paper_problem(1, N=8))
     ws = dz.Workspace(disc)
