@@ -29,13 +29,13 @@ The band LU is LAPACK's unblocked ``dgbtf2`` (partial pivoting by rows inside th
 Jacobian is the Hessian of a Lagrangian (a saddle-point matrix), whose 9x9 diagonal blocks may be singular,
 so a block-tridiagonal LU without pivoting across blocks is not safe.
 
-Numba checks every signed array index for wrap-around (a negative index counts from the end); the hot loops of
-:func:`band_lu`, :func:`band_solve` and :func:`assemble` address the band storage through its flat view with unsigned indices,
-which it does not check (the LU 1.5x, the assembly 1.25x faster than with ``abT[j, r]``; the same operations,
-hence the same floats).  Numba also leaves LLVM's SLP vectoriser off, so a loop of 12 or 24 elements runs one
-element at a time; the full-column updates of the LU are written as vector operations
-(:func:`_sub_scaled`, an intrinsic that emits LLVM ``<4 x double>`` multiplies and subtractions: the same
-floats as the scalar loop).
+Numba checks every signed array index for wrap-around (a negative index counts from the end); the hot loops
+of :func:`band_lu`, :func:`band_solve` and :func:`assemble` address the band storage through its flat view
+with unsigned indices, which it does not check (the LU 1.5x, the assembly 1.25x faster than with
+``abT[j, r]``; the same operations, hence the same floats).  Numba also leaves LLVM's SLP vectoriser off, so a
+loop of 12 elements runs one element at a time; the full-column updates of the LU are written as vector
+operations (:func:`_sub_scaled`, an intrinsic that emits LLVM ``<4 x double>`` multiplies and subtractions:
+the same floats as the scalar loop).
 """
 
 from __future__ import annotations
