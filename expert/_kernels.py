@@ -45,7 +45,7 @@ import math
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
 from expert.formulation import HESSIAN_PATTERN
 
@@ -97,8 +97,19 @@ def _sub_scaled(width: int):
     return sub_scaled
 
 
-_sub_scaled_kl = _sub_scaled(KL)
-"""``a[i:i + KL] -= b[j:j + KL] * f`` in vector registers (:func:`_sub_scaled`): a column's rank-1 update."""
+_vector_kl = _sub_scaled(KL)
+
+
+def _sub_scaled_kl(a, i, b, j, f):
+    """``a[i:i + KL] -= b[j:j + KL] * f``: a column's rank-1 update.  Compiled code runs it in vector registers
+    (:func:`_sub_scaled`, through the overload below); this loop is what runs with ``NUMBA_DISABLE_JIT=1``."""
+    for k in range(KL):
+        a[i + k] -= b[j + k] * f
+
+
+@overload(_sub_scaled_kl)
+def _sub_scaled_kl_compiled(a, i, b, j, f):
+    return lambda a, i, b, j, f: _vector_kl(a, i, b, j, f)
 
 
 def _block_pairs() -> tuple[np.ndarray, np.ndarray]:

@@ -149,7 +149,8 @@ def test_band_lu_factors_are_those_of_dgbtf2_bit_for_bit(n):
 
 def test_vector_register_update_is_the_scalar_loop_bit_for_bit():
     """``a[i:i + 12] -= b[j:j + 12] * f`` in LLVM vector operations gives the floats of the scalar loop (no
-    fused multiply-add), signed zeros, infinities and NaN included, and touches nothing outside the range."""
+    fused multiply-add), signed zeros, infinities and NaN included, and touches nothing outside the range; so
+    does the helper called from Python (its uncompiled loop)."""
     from numba import njit
 
     sub = K._sub_scaled_kl
@@ -172,10 +173,12 @@ def test_vector_register_update_is_the_scalar_loop_bit_for_bit():
             a[rng.integers(0, 40, size=5)] = rng.choice(special, size=5)
             b[rng.integers(0, 30, size=5)] = rng.choice(special, size=5)
         i, j, f = int(rng.integers(0, 28)), int(rng.integers(0, 18)), float(rng.normal() * 10.0 ** rng.integers(-5, 5))
-        x, y = a.copy(), a.copy()
+        x, y, z = a.copy(), a.copy(), a.copy()
         vector(x, np.uint64(i), b, j, f)
         scalar(y, i, b, j, f)
-        assert x.tobytes() == y.tobytes()
+        with np.errstate(all="ignore"):  # uncompiled (what runs with NUMBA_DISABLE_JIT=1): NumPy scalars warn
+            sub(z, np.uint64(i), b, j, f)
+        assert x.tobytes() == y.tobytes() == z.tobytes()
     with pytest.raises(ValueError, match="multiple of 4"):
         K._sub_scaled(10)
 
