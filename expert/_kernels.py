@@ -359,6 +359,7 @@ def band_lu(abT, piv):
     """
     n = abT.shape[0]
     flat = abT.reshape(-1)
+    step = np.uint64(LDAB - 1)  # from entry (i, c) to (i, c + 1)
     ju = 0
     info = 0
     lv = np.empty(KL)
@@ -380,7 +381,6 @@ def band_lu(abT, piv):
             return -1
         if flat[d + np.uint64(p)] != 0.0:
             ju = max(ju, min(j + KU + p, n - 1))
-            step = np.uint64(LDAB - 1)  # from (j, c) to (j, c + 1)
             if p != 0:
                 up = np.uint64(p)
                 q = d
