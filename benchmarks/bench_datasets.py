@@ -42,7 +42,8 @@ import rr_env  # noqa: E402,F401
 from expert import Problem, solve  # noqa: E402
 from rr_env.tasks import Task, TaskSampler  # noqa: E402
 from training.datasets import GenerateConfig, generate  # noqa: E402
-from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, TVLQRWeights, linearize_midpoint  # noqa: E402
+from rr_env.integrators import midpoint_jacobians  # noqa: E402
+from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, TVLQRWeights  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
 from report import MARKDOWN_HELP, markdown  # noqa: E402
@@ -117,7 +118,7 @@ def bench_closed_loop(args) -> None:
         keep = [(t, s) for t, s in zip(tasks, sols) if s.success and np.max(np.abs(s.u)) <= 400.0]
         floors = []
         for t, s in keep:
-            _, B = linearize_midpoint(rr_env.ArmParams(), passive, s.x, s.u, t.dt)
+            _, B = midpoint_jacobians(rr_env.ArmParams(), passive, s.x, s.u, t.dt)
             floors.append(np.max(np.abs(B[-1][2:])) * 400.0 / 1e-2)
         floor = float(np.median(floors))
         print(f"### {env_id} ({len(keep)} tasks)\n")

@@ -40,7 +40,8 @@ import rr_env  # noqa: E402,F401  (registers the envs)
 from rr_env import ArmParams  # noqa: E402
 from training.common.references import solution_from_reference  # noqa: E402
 from training.common.spec import env_spec  # noqa: E402
-from training.experts import TVLQRController, TVLQRWeights, linearize_midpoint, tvlqr_gains  # noqa: E402
+from rr_env.integrators import midpoint_jacobians  # noqa: E402
+from training.experts import TVLQRController, TVLQRWeights, tvlqr_gains  # noqa: E402
 from training.suites import load_suite  # noqa: E402
 
 EXPERIMENTS = ("plan", "plan-free-ends", "feedback")
@@ -62,7 +63,7 @@ def _episode_plan(env_id, task, sol, eps, pinned, rng):
     N, dt = task.N, task.dt
     u = sol.u * (1.0 + eps * _smooth(rng, N, pinned))
     x = sol.x + eps * np.stack([_smooth(rng, N + 1, pinned) * s for s in STATE_SCALE], -1)
-    Ak, Bk = linearize_midpoint(ArmParams(), spec.passive, x, u, dt)
+    Ak, Bk = midpoint_jacobians(ArmParams(), spec.passive, x, u, dt)
     w = TVLQRWeights()
     imposed = np.array(sol.problem.solver_fixed, dtype=bool)
     K = tvlqr_gains(Ak, Bk, dt, np.diag(np.where(imposed, w.terminal_weight / TOL ** 2, 0.0)), w)

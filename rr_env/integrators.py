@@ -40,14 +40,14 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from rr_env import _kernels as K
-from rr_env.dynamics import actuated_index, state_derivative
+from rr_env.dynamics import accelerations_c, actuated_index, state_derivative
 from rr_env.params import ArmParams
 
 __all__ = [
     "Method", "METHODS", "MAX_REFINE", "MAX_SUBSTEPS", "STATUS_MESSAGES", "OK", "NOT_CONVERGED", "NON_FINITE",
     "REFERENCE_FAILED", "IntegrationFailed", "MidpointDidNotConverge", "StepResult",
     "advance", "step", "rollout", "refinement", "midpoint_step", "rk4_step", "reference_step",
-    "check_max_step_angle",
+    "check_max_step_angle", "midpoint_jacobians",
 ]
 
 Method = Literal["midpoint", "rk4", "reference"]
@@ -307,3 +307,45 @@ def refinement(params: ArmParams, passive: str, x, u, dt, max_step_angle: float 
     if msa is not None:
         K.refinement_batch(*_constants(params, passive), xs, us, dts, msa, out)
     return int(out[0]) if shape == () else out.reshape(shape)
+
+
+def _f_jacobians(params: ArmParams, passive: str, xm: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``df/dx (n, 4, 4)`` and ``df/du (n, 4)`` of ``f = (dtheta, accelerations)`` by complex steps."""
+    n = xm.shape[0]
+    h = 1e-30
+    A = np.zeros((n, 4, 4))
+    A[:, 0, 2] = 1.0
+    A[:, 1, 3] = 1.0
+    th2, w1, w2 = (xm[:, i].astype(complex) for i in (1, 2, 3))
+    uc = u.astype(complex)
+    for col, args in ((1, (th2 + 1j * h, w1, w2, uc)), (2, (th2, w1 + 1j * h, w2, uc)),
+                      (3, (th2, w1, w2 + 1j * h, uc))):
+        a1, a2 = accelerations_c(params, passive, *args)
+        A[:, 2, col] = np.imag(a1) / h
+        A[:, 3, col] = np.imag(a2) / h
+    a1, a2 = accelerations_c(params, passive, th2, w1, w2, uc + 1j * h)
+    b = np.zeros((n, 4))
+    b[:, 2] = np.imag(a1) / h
+    b[:, 3] = np.imag(a2) / h
+    return A, b
+
+
+def midpoint_jacobians(params: ArmParams, passive: str, x: np.ndarray, u: np.ndarray, dt: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Exact Jacobians ``A_k = dx_{k+1}/dx_k (M, 4, 4)`` and ``B_k = dx_{k+1}/du_k (M, 4)`` of the implicit midpoint
+    step (one substep, no refinement) along a trajectory ``x (M + 1, 4)`` of the torques ``u (M,)`` [N m].
+
+    ``x[k+1]`` must be the midpoint step of ``x[k]`` under ``u[k]``.  By the implicit function theorem on
+    ``x+ - x - dt f((x + x+)/2, u) = 0``, with ``A = df/dx`` and ``b = df/du`` at the midpoint,
+    ``A_k = (I - dt/2 A)^-1 (I + dt/2 A)`` and ``B_k = (I - dt/2 A)^-1 dt b``; ``A`` and ``b`` by complex-step
+    differentiation of :func:`rr_env.dynamics.accelerations_c`, exact to rounding.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    xm = 0.5 * (x[:-1] + x[1:])
+    Af, bf = _f_jacobians(params, passive, xm, u)
+    eye = np.eye(4)
+    M = eye - 0.5 * dt * Af
+    Ak = np.linalg.solve(M, eye + 0.5 * dt * Af)
+    Bk = np.linalg.solve(M, dt * bf[..., None])[..., 0]
+    return Ak, Bk

@@ -32,8 +32,7 @@ act from (a state more than pi away from the plan is far outside any tracking re
   (:func:`rr_env.integrators.step`).  Along the nominal trajectory its exact derivatives follow from the
   implicit function theorem: with ``A = df/dx``, ``b = df/du`` at the nominal midpoint ``(x_k + x_k+1)/2``,
   ``A_k = (I - dt/2 A)^-1 (I + dt/2 A)`` and ``B_k = (I - dt/2 A)^-1 dt b``.  ``df/dx`` and ``df/du`` are
-  evaluated by complex-step differentiation of :func:`rr_env.dynamics.accelerations_c`, exact to rounding
-  (tests compare ``A_k``, ``B_k`` with finite differences of :func:`rr_env.integrators.step`).
+  evaluated by complex-step differentiation, exact to rounding (:func:`rr_env.integrators.midpoint_jacobians`).
 * **Riccati.**  ``delta u_k = -K_k delta x_k`` from the backward recursion with
 
   | weight | value | why |
@@ -70,7 +69,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from expert import Problem, Solution, SolverOptions, resolve, solve
-from rr_env import dynamics
+from rr_env.integrators import midpoint_jacobians
 from rr_env.envs import coerce_task
 from rr_env.params import ArmParams
 from rr_env.tasks import Task
@@ -84,53 +83,14 @@ from training.common.rollout import collect
 from training.common.spec import EnvSpec, env_spec
 
 __all__ = ["OpenLoopExpertAgent", "ClosedLoopExpertAgent", "ResolvingExpertAgent", "TVLQRController",
-           "TVLQRWeights", "Plan", "MIN_RESOLVE_STEPS", "linearize_midpoint", "tvlqr_gains", "optimum_gains",
+           "TVLQRWeights", "Plan", "MIN_RESOLVE_STEPS", "tvlqr_gains", "optimum_gains",
            "terminal_weights", "state_from_obs",
            "expert_demonstrations", "OpenLoopExpert", "ClosedLoopExpert", "env_settings"]
 
 
 # --------------------------------------------------------------------------------------------------------
-# Linearisation of the implicit midpoint step and TVLQR
+# TVLQR along the optimum (the midpoint step's Jacobians: rr_env.integrators.midpoint_jacobians)
 # --------------------------------------------------------------------------------------------------------
-def _f_jacobians(params: ArmParams, passive: str, xm: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``df/dx (n, 4, 4)`` and ``df/du (n, 4)`` of ``f = (dtheta, accelerations)`` by complex steps."""
-    n = xm.shape[0]
-    h = 1e-30
-    A = np.zeros((n, 4, 4))
-    A[:, 0, 2] = 1.0
-    A[:, 1, 3] = 1.0
-    th2, w1, w2 = (xm[:, i].astype(complex) for i in (1, 2, 3))
-    uc = u.astype(complex)
-    for col, args in ((1, (th2 + 1j * h, w1, w2, uc)), (2, (th2, w1 + 1j * h, w2, uc)),
-                      (3, (th2, w1, w2 + 1j * h, uc))):
-        a1, a2 = dynamics.accelerations_c(params, passive, *args)
-        A[:, 2, col] = np.imag(a1) / h
-        A[:, 3, col] = np.imag(a2) / h
-    a1, a2 = dynamics.accelerations_c(params, passive, th2, w1, w2, uc + 1j * h)
-    b = np.zeros((n, 4))
-    b[:, 2] = np.imag(a1) / h
-    b[:, 3] = np.imag(a2) / h
-    return A, b
-
-
-def linearize_midpoint(params: ArmParams, passive: str, x: np.ndarray, u: np.ndarray, dt: float
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """Exact Jacobians ``A_k (M, 4, 4)``, ``B_k (M, 4)`` of the implicit midpoint step along ``x (M+1, 4)``, ``u (M,)``.
-
-    ``x[k+1]`` must be the midpoint step of ``x[k]`` under ``u[k]`` (a nominal trajectory); the derivative
-    follows from the implicit function theorem on ``x+ - x - dt f((x + x+)/2, u) = 0``.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    u = np.asarray(u, dtype=np.float64)
-    xm = 0.5 * (x[:-1] + x[1:])
-    Af, bf = _f_jacobians(params, passive, xm, u)
-    eye = np.eye(4)
-    M = eye - 0.5 * dt * Af
-    Ak = np.linalg.solve(M, eye + 0.5 * dt * Af)
-    Bk = np.linalg.solve(M, dt * bf[..., None])[..., 0]
-    return Ak, Bk
-
-
 MIN_RESOLVE_STEPS = 5
 """Fewest remaining steps for which the rest of the task is re-solved.  A ``Problem`` needs N >= 2, and the
 NumPy expert's banded workspace fails (AssertionError) for N <= 4 (the compiled-kernel expert does not), so
@@ -175,7 +135,7 @@ def optimum_gains(params: ArmParams, passive: str, solution: Solution, dt: float
     """TVLQR gains ``K (N, 4)`` along an optimum on the env's midpoint map of step ``dt``, with
     ``Qf = terminal_weight / tol^2`` on the target components the solver imposes (0 on free or implied ones)."""
     x, u = np.asarray(solution.x, dtype=np.float64), np.asarray(solution.u, dtype=np.float64)
-    Ak, Bk = linearize_midpoint(params, passive, x, u, dt)
+    Ak, Bk = midpoint_jacobians(params, passive, x, u, dt)
     return tvlqr_gains(Ak, Bk, dt, terminal_weights(solution, weights, tolerances), weights)
 
 

@@ -111,3 +111,33 @@ def test_midpoint_substeps_equal_smaller_steps():
     assert np.allclose(batch, a[None], rtol=0, atol=1e-13)
     with pytest.raises(ValueError, match="substeps must be a positive integer"):
         I.step(P, "elbow", X0, 0.0, 0.1, method="midpoint", substeps=0)
+
+
+def _fd_jacobians(passive, x, u, dt, eps=1e-6):
+    P = ArmParams()
+    A = np.zeros((4, 4))
+    for j in range(4):
+        e = np.zeros(4)
+        e[j] = eps
+        A[:, j] = (I.step(P, passive, x + e, u, dt) - I.step(P, passive, x - e, u, dt)) / (2 * eps)
+    du = eps * max(1.0, abs(u))
+    B = (I.step(P, passive, x, u + du, dt) - I.step(P, passive, x, u - du, dt)) / (2 * du)
+    return A, B
+
+
+@pytest.mark.parametrize("passive", ["shoulder", "elbow"])
+def test_midpoint_jacobians_match_finite_differences_and_propagate_to_second_order(passive):
+    P, N, dt = ArmParams(), 32, 1.0 / 32
+    t = (np.arange(N) + 0.5) / N
+    u = 40.0 * np.sin(2 * np.pi * t) + 15.0 * np.cos(5 * np.pi * t)
+    x = I.rollout(P, passive, np.array([0.3, -1.0, 0.5, -0.2]), u, dt)
+    A, B = I.midpoint_jacobians(P, passive, x, u, dt)
+    assert A.shape == (N, 4, 4) and B.shape == (N, 4)
+    for k in (0, N // 2, N - 1):
+        Af, Bf = _fd_jacobians(passive, x[k], u[k], dt)
+        assert np.abs(A[k] - Af).max() <= 1e-7 * (1 + np.abs(Af).max())
+        assert np.abs(B[k] - Bf).max() <= 1e-7 * (1 + np.abs(Bf).max())
+    # the derivative: a small perturbation of the state and torque propagates linearly to second order
+    dx, du, k = 1e-4 * np.array([1.0, -0.5, 2.0, 1.0]), 1e-3, 3
+    nxt = I.step(P, passive, x[k] + dx, u[k] + du, dt)
+    assert np.abs(nxt - x[k + 1] - A[k] @ dx - B[k] * du).max() < 1e-6

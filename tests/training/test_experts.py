@@ -1,4 +1,4 @@
-"""training.experts: exact linearisation of the midpoint step, angle unwrapping, open-loop replay, the closed-loop
+"""training.experts: angle unwrapping, open-loop replay, the closed-loop
 expert recovering from perturbations where the open-loop replay fails, the re-solving oracle, and the deprecated
 single-task experts."""
 
@@ -15,7 +15,7 @@ from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler, paper_task
 from training.common.references import OptimalReference
 from training.experts import (ClosedLoopExpert, ClosedLoopExpertAgent, OpenLoopExpert, OpenLoopExpertAgent,
-                              ResolvingExpertAgent, linearize_midpoint, state_from_obs)
+                              ResolvingExpertAgent, state_from_obs)
 
 P = ArmParams()
 
@@ -30,32 +30,6 @@ def shoulder():
 def elbow():
     task = paper_task(1, N=32)
     return task, solve(Problem.from_task(task, "elbow"))
-
-
-def _fd(passive, x, u, dt, eps=1e-6):
-    A = np.zeros((4, 4))
-    for j in range(4):
-        e = np.zeros(4)
-        e[j] = eps
-        A[:, j] = (integrators.step(P, passive, x + e, u, dt) - integrators.step(P, passive, x - e, u, dt)) / (2 * eps)
-    du = eps * max(1.0, abs(u))
-    B = (integrators.step(P, passive, x, u + du, dt) - integrators.step(P, passive, x, u - du, dt)) / (2 * du)
-    return A, B
-
-
-@pytest.mark.parametrize("which", ["shoulder", "elbow"])
-def test_midpoint_linearisation_matches_finite_differences(which, request):
-    task, sol = request.getfixturevalue(which)
-    A, B = linearize_midpoint(P, which, sol.x, sol.u, task.dt)
-    for k in (0, task.N // 2, task.N - 1):
-        Af, Bf = _fd(which, sol.x[k], sol.u[k], task.dt)
-        assert np.abs(A[k] - Af).max() <= 1e-7 * (1 + np.abs(Af).max())
-        assert np.abs(B[k] - Bf).max() <= 1e-7 * (1 + np.abs(Bf).max())
-    # and it is the derivative: a small perturbation propagates linearly to second order
-    dx = 1e-4 * np.array([1.0, -0.5, 2.0, 1.0])
-    k = 3
-    nxt = integrators.step(P, which, sol.x[k] + dx, sol.u[k], task.dt)
-    assert np.abs(nxt - sol.x[k + 1] - A[k] @ dx).max() < 1e-6
 
 
 def test_state_from_obs_unwraps_angles_to_the_nominal():
@@ -268,7 +242,7 @@ def test_a_re_solved_plan_computes_its_gains_when_first_read(shoulder):
     assert c.resolves == 1 and plan.k0 == 3 and u == plan.u[0] and plan._K is None
     c.act_state(plan.x[1], 4)  # on the new plan: TVLQR, which needs the gains
     assert c.resolves == 1 and plan._K is not None
-    Ak, Bk = linearize_midpoint(P, "shoulder", plan.x, plan.u, task.dt)
+    Ak, Bk = integrators.midpoint_jacobians(P, "shoulder", plan.x, plan.u, task.dt)
     np.testing.assert_array_equal(plan.K, tvlqr_gains(Ak, Bk, task.dt, c._qf(plan.solution), c.weights))
     with pytest.raises(ValueError, match="gains"):
         Plan(0, plan.x, plan.u, None, plan.solution)
