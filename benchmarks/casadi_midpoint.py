@@ -139,9 +139,12 @@ class CasadiSolver:
         x_guess: np.ndarray | None = None,
         u_guess: np.ndarray | None = None,
         max_torque: float | None = None,
+        xf_tol: Sequence[float] | None = None,
     ) -> CasadiResult:
         """Solve from the guess (default: straight-line states, zero torque); ``max_torque``: the box
-        ``|u_k| <= max_torque`` on every step (the expert's torque limit as IPOPT bounds)."""
+        ``|u_k| <= max_torque`` on every step (the expert's torque limit as IPOPT bounds); ``xf_tol``: each fixed
+        final component within ``xf_i +- xf_tol_i`` instead of exactly (the expert's ``Problem.tolerance``).
+        IPOPT relaxes every bound by its ``bound_relax_factor`` (1e-8): a box optimum can sit that far outside."""
         N = int(self.N)
         x0 = _check_state("x0", x0, allow_none=True)  # None: a free initial component (final-value problem)
         xf = _check_state("xf", xf, allow_none=True)
@@ -165,16 +168,22 @@ class CasadiSolver:
             if not (max_torque > 0 and math.isfinite(max_torque)):
                 raise ValueError(f"max_torque must be positive and finite, got {max_torque!r}")
             lbx[4 * (N + 1):], ubx[4 * (N + 1):] = -float(max_torque), float(max_torque)
+        if xf_tol is not None:
+            xf_tol = [float(v) for v in xf_tol]
+            if len(xf_tol) != 4 or not all(v > 0 and math.isfinite(v) for v in xf_tol):
+                raise ValueError(f"xf_tol must be 4 positive finite numbers, got {xf_tol!r}")
         for i, v in enumerate(xf):
             if v is not None:
                 lbx[4 * N + i] = ubx[4 * N + i] = v
+                if xf_tol is not None:
+                    lbx[4 * N + i], ubx[4 * N + i] = v - xf_tol[i], v + xf_tol[i]
         xg = x_guess.copy()
         for i, v in enumerate(x0):
             if v is not None:
                 xg[0, i] = v
         for i, v in enumerate(xf):
             if v is not None:
-                xg[N, i] = v
+                xg[N, i] = np.clip(xg[N, i], lbx[4 * N + i], ubx[4 * N + i])
         if max_torque is not None:
             u_guess = np.clip(u_guess, -max_torque, max_torque)
         w0 = np.concatenate([xg.reshape(-1), u_guess])
@@ -206,24 +215,28 @@ def solve_casadi(
     x_guess: np.ndarray | None = None,
     u_guess: np.ndarray | None = None,
     max_torque: float | None = None,
+    xf_tol: Sequence[float] | None = None,
 ) -> CasadiResult:
     """Solve the discrete problem with IPOPT; the NLP for ``(passive, N)`` is built on first use and cached."""
     key = (check_passive(passive), int(N))
     if key not in _CACHE:
         _CACHE[key] = CasadiSolver(passive, int(N))
-    return _CACHE[key].solve(x0, xf, T, params, x_guess, u_guess, max_torque)
+    return _CACHE[key].solve(x0, xf, T, params, x_guess, u_guess, max_torque, xf_tol)
 
 
 def solve_problem(problem, x_guess: np.ndarray | None = None, u_guess: np.ndarray | None = None) -> CasadiResult:
     """Solve an :class:`expert.Problem` (duck-typed: passive, x0, xf, T, N, params, optional solver_fixed).
 
     Target components the conservation laws imply (``solver_fixed`` False although fixed) are left free, as the
-    expert does; imposing them too would make the discrete constraints redundant (degenerate).
+    expert does; imposing them too would make the discrete constraints redundant (degenerate).  With a
+    ``tolerance`` every fixed component is boxed, the implied ones too (an inequality is not redundant).
     """
-    fixed = getattr(problem, "solver_fixed", tuple(v is not None for v in problem.xf))
+    tol = getattr(problem, "tolerance", None)
+    fixed = tuple(v is not None for v in problem.xf) if tol is not None else getattr(
+        problem, "solver_fixed", tuple(v is not None for v in problem.xf))
     xf = [v if f else None for v, f in zip(problem.xf, fixed)]
     return solve_casadi(problem.passive, problem.x0, xf, problem.T, problem.N, problem.params, x_guess, u_guess,
-                        getattr(problem, "max_torque", None))
+                        getattr(problem, "max_torque", None), tol)
 
 
 # -------------------------------------------------------------------------------------------------------------

@@ -22,7 +22,7 @@ from rr_env.dynamics import check_passive
 from rr_env.params import ArmParams
 from rr_env.tasks import PAPER_TASK_PASSIVE, Task, check_angles, check_N, check_T, implied_components, paper_task
 
-__all__ = ["Problem", "paper_problem", "time_reversed", "TIME_REVERSAL"]
+__all__ = ["Problem", "paper_problem", "time_reversed", "TIME_REVERSAL", "MAX_TOLERANCE"]
 
 
 def _task_error(exc: ValueError) -> ValueError:
@@ -45,6 +45,7 @@ class Problem:
     | ``time_weight`` | ``w >= 0`` of the free-time objective (only with ``T_bounds``) | J/s |
     | ``max_torque`` | ``None`` or a torque limit ``u_max > 0``: ``|u| <= u_max`` by the paper's excess variables (:mod:`expert.variants.limits`) | N m |
     | ``angles`` | how fixed target angles count: ``"modulo"`` (default, as the environments score them: :func:`expert.solve` returns the lowest-energy winding, :mod:`expert.variants.windings`) or ``"literal"`` (exactly as written, the paper's problems) | - |
+    | ``tolerance`` | ``None`` (default: the target exactly) or ``(tol_1, .., tol_4)``, each in ``(0, 1]``: every fixed target component may end anywhere within ``xf_i +- tol_i`` (angles modulo 2 pi as ``angles`` says), the success box of the environments; :func:`expert.solve` returns the least energy over the box (:mod:`expert.variants.tolerance`); not with free initial components or a free final time | rad, rad, rad/s, rad/s |
 
     Numbers may be Python or numpy scalars; state components must be finite with ``|v| <= 1e6`` (the limits
     of :mod:`rr_env.tasks`).  Construction validates everything and raises ``ValueError`` with a precise
@@ -64,9 +65,11 @@ class Problem:
     time_weight: float = 0.0
     max_torque: float | None = None
     angles: str = "modulo"
+    tolerance: tuple[float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
         check_angles(self.angles, "Problem.angles")
+        object.__setattr__(self, "tolerance", _checked_tolerance(self))
         if not isinstance(self.passive, str) or self.passive not in ("elbow", "shoulder"):
             raise ValueError(f"Problem.passive must be 'elbow' or 'shoulder', got {self.passive!r}")
         check_passive(self.passive)
@@ -153,16 +156,21 @@ class Problem:
         return Task(x0=self.x0, xf=self.xf, T=self._fixed_T(), N=self.N, angles=self.angles)
 
     @classmethod
-    def from_task(cls, task: Task | str, passive: str | Task, params: ArmParams | None = None) -> "Problem":
+    def from_task(cls, task: Task | str, passive: str | Task, params: ArmParams | None = None,
+                  tolerance: tuple[float, float, float, float] | None = None) -> "Problem":
         """The problem of reaching ``task``'s target with the named ``passive`` joint (its angles counted as the
-        task counts them).  ``Problem.from_task(passive, task)``, in the order of ``Problem(passive, ...)``, is the
-        same."""
+        task counts them; within ``tolerance``, e.g. an env's ``EnvConfig.tolerances``, if given).
+        ``Problem.from_task(passive, task)``, in the order of ``Problem(passive, ...)``, is the same."""
         if isinstance(task, str) and isinstance(passive, Task):
             task, passive = passive, task
         if not isinstance(task, Task):
             raise ValueError(f"task must be an rr_env.tasks.Task, got {type(task).__name__}")
         return cls(passive=passive, x0=task.x0, xf=task.xf, T=task.T, N=task.N,
-                   params=ArmParams() if params is None else params, angles=task.angles)
+                   params=ArmParams() if params is None else params, angles=task.angles, tolerance=tolerance)
+
+    def exact(self) -> "Problem":
+        """The same problem with its target exactly (``tolerance`` None)."""
+        return self if self.tolerance is None else dataclasses.replace(self, tolerance=None)
 
     def with_N(self, N: int) -> "Problem":
         """The same problem on another grid."""
@@ -177,6 +185,8 @@ class Problem:
             d["T_bounds"], d["time_weight"] = list(self.T_bounds), self.time_weight
         if self.max_torque is not None:
             d["max_torque"] = self.max_torque
+        if self.tolerance is not None:
+            d["tolerance"] = list(self.tolerance)
         return d
 
     @classmethod
@@ -184,7 +194,8 @@ class Problem:
         """Inverse of :meth:`to_dict`."""
         if not isinstance(d, dict):
             raise ValueError(f"a problem dict must be a dict, got {type(d).__name__}")
-        keys = {"passive", "x0", "xf", "T", "N", "params", "T_bounds", "time_weight", "max_torque", "angles"}
+        keys = {"passive", "x0", "xf", "T", "N", "params", "T_bounds", "time_weight", "max_torque", "angles",
+                "tolerance"}
         unknown = sorted(set(d) - keys)
         if unknown:
             raise ValueError(f"unknown problem keys {unknown}; a problem dict has the keys {sorted(keys)}")
@@ -203,7 +214,8 @@ class Problem:
         return cls(passive=d["passive"], x0=d["x0"], xf=d["xf"], T=d.get("T", None if tb is not None else 1.0),
                    N=d.get("N", 64), params=params, T_bounds=None if tb is None else tuple(tb),
                    time_weight=d.get("time_weight", 0.0), max_torque=d.get("max_torque"),
-                   angles=d.get("angles", "modulo"))
+                   angles=d.get("angles", "modulo"),
+                   tolerance=None if d.get("tolerance") is None else tuple(d["tolerance"]))
 
     def describe(self) -> str:
         """One line: passive joint, x0 -> xf (free as 'free'), T, N."""
@@ -214,8 +226,9 @@ class Problem:
             horizon = f"T = {self.T:g} s"
         lim = "" if self.max_torque is None else f", |u| <= {self.max_torque:g} N m"
         mod = " (angles mod 2 pi)" if self.angles == "modulo" and any(v is not None for v in self.xf[:2]) else ""
+        box = "" if self.tolerance is None else f" within +-({', '.join(f'{v:g}' for v in self.tolerance)})"
         return (f"passive {self.passive}, x0 = ({', '.join(f(v) for v in self.x0)}) -> "
-                f"xf = ({', '.join(f(v) for v in self.xf)}){mod}, {horizon}, N = {self.N}{lim}")
+                f"xf = ({', '.join(f(v) for v in self.xf)}){box}{mod}, {horizon}, N = {self.N}{lim}")
 
 
 TIME_REVERSAL = np.array([1.0, 1.0, -1.0, -1.0])
@@ -255,6 +268,31 @@ def time_reversed(problem: Problem) -> Problem:
                        problem.params, problem.T_bounds, problem.time_weight, problem.max_torque, problem.angles)
     except ValueError as exc:
         raise ValueError(f"{exc} (final-value problem, validated as its time reversal x0' = R xf, xf' = R x0)") from None
+
+
+MAX_TOLERANCE = 1.0
+"""Largest accepted ``Problem.tolerance`` component (rad or rad/s): a box well inside one turn of an angle."""
+
+
+def _checked_tolerance(p: Problem) -> tuple[float, float, float, float] | None:
+    """``Problem.tolerance`` validated and normalised (``ValueError`` naming the field)."""
+    tol = p.tolerance
+    if tol is None:
+        return None
+    try:
+        vals = tuple(tol)
+    except TypeError:
+        raise ValueError(f"Problem.tolerance must be None or 4 numbers (one per state component), got {tol!r}") from None
+    if len(vals) != 4 or not all(_number(v) for v in vals):
+        raise ValueError(f"Problem.tolerance must be None or 4 numbers (one per state component), got {tol!r}")
+    vals = tuple(float(v) for v in vals)
+    if not all(math.isfinite(v) and 0.0 < v <= MAX_TOLERANCE for v in vals):
+        raise ValueError(f"Problem.tolerance components must lie in (0, {MAX_TOLERANCE:g}], got {tol!r}")
+    if p.T is None or p.T_bounds is not None:
+        raise ValueError("Problem.tolerance is not supported with a free final time (T_bounds): give a fixed T")
+    if _has_free_initial(p.x0):
+        raise ValueError("Problem.tolerance is not supported with free initial components (a final-value problem)")
+    return vals  # type: ignore[return-value]
 
 
 class _Horizon(NamedTuple):

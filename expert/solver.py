@@ -6,9 +6,10 @@ as ``scipy.integrate.solve_ivp`` picks its method class from its ``METHODS``:
 | step | what |
 |------|------|
 | 1 | the arguments are checked (:func:`expert.solution.check_arguments`; ``ValueError`` naming the argument) |
-| 2 | target angles that count modulo 2 pi (``angles="modulo"``, the default): :func:`expert.variants.windings.search` over the target's windings, each winding's literal problem solved by steps 3-4 |
-| 3 | the literal problem's class (:func:`problem_class`) picks its :class:`Method` from :data:`METHODS`; a variant solves its sub-problems (a horizon of the free-time search, the reversed final-value problem, the unconstrained start of a torque-limit continuation) by steps 3-4 again |
-| 4 | a method on a fixed horizon with a full initial state (``limited``, ``plain``) runs in canonical units (:func:`expert.scaling.in_canonical_units`): the one place where the units change, once per fixed-horizon solve (the time unit depends on the horizon, so a free-time search is scaled at each horizon it solves) |
+| 2 | a target with a ``tolerance`` box: :func:`expert.variants.tolerance.search` (the exact target's optimum by steps 3-5, a descent into the box from it and from the other windings within reach, each polished by steps 4-5 on its active set; the winner's active set certified) |
+| 3 | target angles that count modulo 2 pi (``angles="modulo"``, the default): :func:`expert.variants.windings.search` over the target's windings, each winding's literal problem solved by steps 4-5 |
+| 4 | the literal problem's class (:func:`problem_class`) picks its :class:`Method` from :data:`METHODS`; a variant solves its sub-problems (a horizon of the free-time search, the reversed final-value problem, the unconstrained start of a torque-limit continuation) by steps 4-5 again |
+| 5 | a method on a fixed horizon with a full initial state (``limited``, ``plain``) runs in canonical units (:func:`expert.scaling.in_canonical_units`): the one place where the units change, once per fixed-horizon solve (the time unit depends on the horizon, so a free-time search is scaled at each horizon it solves) |
 
 | key of :data:`METHODS` | problem class (the first that applies) | method |
 |------------------------|------------------------------------------|--------|
@@ -45,7 +46,7 @@ from expert.multistart import REPLAY_TOL, solve_plain
 from expert.problem import Problem
 from expert.scaling import in_canonical_units
 from expert.solution import SPURIOUS, STATUS_MEANING, Solution, SolverOptions, StartReport, check_arguments
-from expert.variants import final_value, free_time, limits, windings
+from expert.variants import final_value, free_time, limits, tolerance, windings
 
 __all__ = ["solve", "resolve", "METHODS", "Method", "problem_class",
            # re-exported for the old import paths (module docstring)
@@ -102,7 +103,7 @@ def _certified(run: Callable[..., Solution]) -> Callable[..., Solution]:
 
 def _solve_literal(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
                    certify: bool = True) -> Solution:
-    """Steps 3-4 of the module docstring: ``problem`` with its target angles as written; ``certify``: add the
+    """Steps 4-5 of the module docstring: ``problem`` with its target angles as written; ``certify``: add the
     certificate to the methods that have one (``Method.certified``), also in the sub-problems."""
     method = METHODS[problem_class(problem)]
     run = partial(method.run, solve=_solve_literal if certify else _solve_literal_lean)
@@ -133,8 +134,30 @@ def _with_winner_certificate(best: Solution) -> Solution:
     return replace(best, local_minimum=c.local_minimum, info={**best.info, "certificate": c.info["certificate"]})
 
 
+def _solve_exact_lean(problem: Problem, *, guess: Solution | None = None,
+                      options: SolverOptions | None = None) -> Solution:
+    """Steps 3-5 for an exact target, uncertified: the tolerance search's candidates."""
+    return _solve(problem, guess, options, certify=False)
+
+
+def _certified_config(best: Solution) -> Solution:
+    """``best`` (a tolerance search's winner, solved uncertified) with the certificate of its active set's literal
+    problem (the faces fixed, the freed components free), in the canonical units it was solved in."""
+    if not best.success or best.cost == 0.0:
+        return best
+    landing = best.info["tolerance"]["landing"]
+    config = replace(best.problem, xf=tuple(landing), tolerance=None)
+    c = in_canonical_units(_certify_only, config, replace(best, problem=config))
+    return replace(best, local_minimum=c.local_minimum, info={**best.info, "certificate": c.info["certificate"]})
+
+
 def _solve(problem: Problem, guess: Solution | None, options: SolverOptions | None, certify: bool) -> Solution:
     opts = check_arguments(problem, guess, options)
+    if problem.tolerance is not None:
+        # the least energy over the tolerance box: candidates solved exactly, descents into the box, the winner's
+        # active set certified
+        best = tolerance.search(problem, _solve_exact_lean, _solve_literal_lean, opts, guess)
+        return _certified_config(best) if certify else best
     literal_solve = _solve_literal if certify else _solve_literal_lean
     if windings.relevant(problem):
         library = default_library(problem.passive) if opts.library_starts(problem.passive) else None

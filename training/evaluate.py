@@ -1,4 +1,4 @@
-"""The one evaluator: an agent on a task list, task by task against the optimal energy J*.
+"""The one evaluator: an agent on a task list, task by task against the optimal energy J*_tol of the task the env scores.
 
 ```bash
 python -m training.evaluate --agent closed-loop-expert --env RRPassiveElbow-v0 --out r.json   # the env's suite
@@ -6,7 +6,7 @@ python -m training.evaluate --agent runs/sac/model.zip --env RRPassiveShoulder-v
 python -m training.evaluate --agent logs/sac/RRPassiveShoulder-v0_1 --out sac.json               # an rl-zoo3 run
 python -m training.evaluate --agent my_pkg.policies:policy --env RRPassiveShoulder-v0 --out mine.json  # obs -> action
 python -m training.evaluate --agent out/benchmark/agents/RRPassiveShoulder-v0/dagger --env RRPassiveShoulder-v0 \
-    --tasks my_tasks.json --out r.json     # a JSON list of {"x0", "xf", "T", "N"} (optionally "J_star")
+    --tasks my_tasks.json --out r.json     # a JSON list of {"x0", "xf", "T", "N"} (optionally "J_star", "J_star_tol")
 ```
 
 Each task is one episode of the plain env (``gym.make_vec(env_id, vectorization_mode="vector_entry_point")``,
@@ -21,8 +21,10 @@ joint, ``max_torque``) or for tasks of another N (:attr:`training.common.agent.A
 |-----|---------|
 | ``task`` | the task dict |
 | ``J`` | the energy the agent spent, the env's ``info["energy"]`` at the end of the episode [J] |
-| ``J_star`` | the optimum of a cold expert solve on the env's discretisation [J] |
-| ``J_ratio``, ``J_regret`` | J / J*, J - J* (reported for every task, aggregated over successful ones only) |
+| ``J_star_tol`` | the optimum of the task the env scores: the least energy of any motion ending within the env's tolerances of the target (:mod:`training.common.references`) [J] |
+| ``J_ratio``, ``J_regret`` | J / J*_tol, J - J*_tol [J]: how far the agent is from optimal (reported for every task, aggregated over successful ones only; ``J_ratio`` is None where J*_tol = 0) |
+| ``J_star`` | the optimum of reaching the target exactly, on the env's discretisation [J] |
+| ``J_ratio_exact``, ``J_regret_exact`` | J / J*, J - J*: against the exact target's optimum (an agent landing short of the target can be far below 1) |
 | ``success`` | the env's ``info["success"]`` (every fixed component within its tolerance, no overspeed or failure) |
 | ``success_3x``, ``success_10x`` | the same test at 3 and 10 times the tolerances |
 | ``final_error`` | x(T) - xf per component (angles wrapped), None for free components |
@@ -33,13 +35,14 @@ joint, ``max_torque``) or for tasks of another N (:attr:`training.common.agent.A
 
 ``n_tasks``; ``success_rate`` (with ``success_rate_ci95``, a 95 % bootstrap interval over the tasks) and
 ``success_rate_3x`` / ``_10x``; over the tasks that succeed at the env's
-tolerances: ``J_ratio`` and ``J_regret`` as ``{median, q25, q75, mean, iqm, min, max}`` (None when nothing succeeds;
-a ``J_ratio`` ``min`` below ~0.99 would be an agent beating the optimum: a bug of J*, which is the optimum over
-the target's windings of the task the env scores);
+tolerances: ``J_ratio``, ``J_regret`` and ``J_ratio_exact`` as ``{median, q25, q75, mean, iqm, min, max}`` (None
+when nothing succeeds); ``below_optimum``: the successful tasks with J / J*_tol below ``1 - BELOW_OPTIMUM`` (an agent
+beating the optimum of the task the env scores: a wrong J*_tol, never expected; the box's margin is 1e-8);
 ``J_ratio_10x`` the same over the tasks that succeed at 10x; ``scaled_error`` ``{median, q25, q75}`` over all
 tasks; ``success_vs_tolerance`` (success rate at tolerance multiples 0.1 ... 1000).  A failed task is a failure,
-never a low energy: it does not enter the J/J* statistics, and the success rate stands beside them.
-``J_ratio_median_ci95`` is a 95 % bootstrap interval of the median J/J*.
+never a low energy: it does not enter the J/J*_tol statistics, and the success rate stands beside them.
+``J_ratio_median_ci95`` is a 95 % bootstrap interval of the median J/J*_tol.  Where J*_tol is small (a task the
+box makes almost free) the ratio is extreme; the regret J - J*_tol [J] beside it says how much energy that is.
 
 ## The file
 
@@ -51,6 +54,7 @@ turns one or more of them (one per training seed) into a row of the benchmark's 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -66,10 +70,10 @@ from training.common.agent import as_task_list
 from training.common.cli import check_output_file, fail, interruptible, parse
 from training.common.io import atomic_write_text
 from training.common.provenance import provenance, settings_hash
-from training.common.references import DEFAULT_CACHE, OptimalReference, optimal_references
+from training.common.references import BELOW_OPTIMUM, DEFAULT_CACHE, OptimalReference, optimal_references
 from training.common.registry import load_agent
 from training.common.rollout import rollout
-from training.common.spec import EnvSpec, bare_env_id, env_spec
+from training.common.spec import EnvSpec, bare_env_id, env_config, env_spec
 from training.common.stats import bootstrap_ci, iqm, summary_stats
 from training.suites import SUITES, default_suite, load_suite
 
@@ -80,6 +84,7 @@ RESULT_FORMAT = 2
 """Version of the result file: 2 adds ``index`` per task, the intervals, ``provenance``, ``created``, ``format``."""
 
 TOLERANCE_MULTIPLES = tuple(float(v) for v in np.round(np.logspace(-1, 3, 25), 6))
+
 
 
 @dataclass
@@ -127,6 +132,8 @@ def aggregate(rows: Sequence[dict]) -> dict:
         "success_rate_10x": len(succ10) / n if n else 0.0,
         "J_ratio": summary_stats([r["J_ratio"] for r in succ]),
         "J_regret": summary_stats([r["J_regret"] for r in succ]),
+        "J_ratio_exact": summary_stats([r.get("J_ratio_exact") for r in succ]),
+        "below_optimum": sum(1 for r in succ if r.get("J_ratio") is not None and r["J_ratio"] < 1.0 - BELOW_OPTIMUM),
         "J_ratio_10x": summary_stats([r["J_ratio"] for r in succ10]),
         "scaled_error": summary_stats(list(scaled)) if np.all(np.isfinite(scaled)) else (
             {**(summary_stats(list(fin_scaled)) or {}), "n_nonfinite": int(np.sum(~np.isfinite(scaled)))}),
@@ -134,6 +141,25 @@ def aggregate(rows: Sequence[dict]) -> dict:
         "J_median_all": summary_stats([r["J"] for r in rows])["median"] if n else None,
         "success_vs_tolerance": {"multiples": list(TOLERANCE_MULTIPLES), "success": curve},
     }
+
+
+def _optimum_fields(J: float, ref: Any) -> dict:
+    """A task row's fields of its optima: J*, J*_tol, the ratios and regrets (module docstring)."""
+    js = float(ref.J_star)
+    jt = None if ref.J_star_tol is None else float(ref.J_star_tol)
+    ok = bool(ref.success) and math.isfinite(js) and js > 0
+    ok_tol = ok and jt is not None and math.isfinite(jt) and jt >= 0
+    out = {"J_star": js if ok else None, "J_star_tol": jt if ok_tol else None,
+           "J_ratio": (J / jt if jt > 0 else None) if ok_tol else None,
+           "J_regret": J - jt if ok_tol else None,
+           "J_ratio_exact": J / js if ok else None, "J_regret_exact": J - js if ok else None}
+    if not ok:
+        out["note"] = "no optimal reference (the cold expert solve failed)"
+    elif not ok_tol:
+        out["note"] = "no tolerance optimum J*_tol (its box solve failed): J_ratio is None"
+    elif jt == 0:
+        out["note"] = "J*_tol = 0 (the zero-torque motion ends in the box): J_ratio is None, J_regret = J"
+    return out
 
 
 def check_agent(agent: Any, spec: EnvSpec, tasks: Sequence[Task]) -> None:
@@ -176,6 +202,7 @@ def evaluate(
     references: Sequence[Any] | None = None,
     *,
     J_star: Sequence[float | None] | None = None,
+    J_star_tol: Sequence[float | None] | None = None,
     cache_dir: Path | str | None = None,
     env_kwargs: dict | None = None,
     batch_size: int = 256,
@@ -184,30 +211,44 @@ def evaluate(
 ) -> EvalResult:
     """Run ``agent`` on every task (one episode each) and compare with J* (module docstring).
 
-    ``references`` (:class:`training.common.references.OptimalReference`, e.g. a suite's) give J* and u*;
-    otherwise J* is taken from ``J_star`` where given and else from
+    ``references`` (:class:`training.common.references.OptimalReference`, e.g. a suite's) give J*, J*_tol and u*;
+    otherwise J* and J*_tol are taken from ``J_star`` / ``J_star_tol`` where given and else from
     :func:`training.common.references.optimal_references` (cold solves, cached in ``cache_dir``, default
     :data:`training.common.references.DEFAULT_CACHE`).  ``env_kwargs`` are ``gym.make`` settings of the env;
-    the agent must be made for it (:func:`check_agent`).
+    the agent must be made for it (:func:`check_agent`), and references whose J*_tol is of another tolerance box
+    than the env's are a ``ValueError``.
     """
     t0 = time.perf_counter()
     env_id = bare_env_id(env_id)
     tl = as_task_list(list(tasks))
     check_agent(agent, env_spec(env_id, **dict(env_kwargs or {})), tl)
+    tolerances = tuple(float(v) for v in env_config(env_id, **dict(env_kwargs or {})).tolerances)
     if references is None:
         given = list(J_star) if J_star is not None else [None] * len(tl)
-        if len(given) != len(tl):
-            raise ValueError(f"J_star has {len(given)} entries for {len(tl)} tasks")
-        need = [t for t, j in zip(tl, given) if j is None]
+        given_tol = list(J_star_tol) if J_star_tol is not None else [None] * len(tl)
+        for what, v in (("J_star", given), ("J_star_tol", given_tol)):
+            if len(v) != len(tl):
+                raise ValueError(f"{what} has {len(v)} entries for {len(tl)} tasks")
+        need = [t for t, j, jt in zip(tl, given, given_tol) if j is None or jt is None]
         solved = iter(optimal_references(need, env_id, DEFAULT_CACHE if cache_dir is None else cache_dir,
-                                         progress=progress))
+                                         progress=progress, env_kwargs=env_kwargs))
         refs = []
-        for t, j in zip(tl, given):
-            refs.append(next(solved) if j is None else OptimalReference(t, float(j), np.zeros(0), True, math.nan))
+        for t, j, jt in zip(tl, given, given_tol):
+            ref = next(solved) if j is None or jt is None else OptimalReference(
+                t, float(j), np.zeros(0), True, math.nan, J_star_tol=float(jt), tolerances=tolerances)
+            if j is not None or jt is not None:  # the task file's own optima replace the solved ones
+                ref = dataclasses.replace(ref, J_star=ref.J_star if j is None else float(j),
+                                          J_star_tol=ref.J_star_tol if jt is None else float(jt))
+            refs.append(ref)
     else:
         refs = list(references)
         if len(refs) != len(tl):
             raise ValueError(f"{len(refs)} references for {len(tl)} tasks")
+    for r in refs:
+        if r.tolerances is not None and tuple(r.tolerances) != tolerances:
+            raise ValueError(f"the optimal references' J*_tol is the optimum of the tolerance box +-{r.tolerances}, "
+                             f"the env's tolerances are +-{tolerances}: evaluate on the env the references are of "
+                             "(a suite is of its env's default settings)")
     rows: list[dict] = []
     trajs: list[dict] = []
     order = sorted(range(len(tl)), key=lambda i: tl[i].N)
@@ -227,14 +268,8 @@ def evaluate(
     bar.close()
     for i, t in enumerate(tl):
         row, traj = results[i]
-        js = refs[i].J_star
-        ok_ref = bool(refs[i].success) and math.isfinite(js) and js > 0
-        row = {"index": i, "task": t.to_dict(), "J": row["J"], "J_star": _none_if_nan(js) if ok_ref else None,
-               "J_ratio": row["J"] / js if ok_ref else None, "J_regret": row["J"] - js if ok_ref else None,
-               **{k: v for k, v in row.items() if k != "J"}}
-        if not ok_ref:
-            row["note"] = "no optimal reference (the cold expert solve failed)"
-        rows.append(row)
+        rows.append({"index": i, "task": t.to_dict(), "J": row["J"], **_optimum_fields(row["J"], refs[i]),
+                     **{k: v for k, v in row.items() if k != "J"}})
         if traj is not None:
             trajs.append(traj)
     return EvalResult(agent=agent.describe(), env=env_id, tasks=rows, aggregate=aggregate(rows),
@@ -254,9 +289,9 @@ def evaluate_suite(agent, suite: str, n: int | None = None, *, cache_dir: Path |
     ``gym.make`` settings of the env; ``record``: also return the states and torques of every episode;
     ``progress``: a progress bar over the tasks (stderr).
 
-    Returns an :class:`EvalResult`: per task J, J*, J/J*, J - J*, success at 1x / 3x / 10x the env's
-    tolerances, the final errors, how the episode ended; the aggregate (success rates with a bootstrap interval,
-    J/J* statistics over the successful tasks, success against the tolerance multiple); ``extra["suite"]``: the
+    Returns an :class:`EvalResult`: per task J, J*_tol, J/J*_tol, J - J*_tol, J* and J/J*, success at 1x / 3x /
+    10x the env's tolerances, the final errors, how the episode ended; the aggregate (success rates with a bootstrap interval,
+    J/J*_tol statistics over the successful tasks, success against the tolerance multiple); ``extra["suite"]``: the
     suite's identity (name, version, sha256, n) and seed; the provenance (versions, git commit).
     ``res.to_dict()`` is the JSON of ``python -m training.evaluate``, and :func:`training.score.score` makes a
     benchmark row of it.  The module docstring defines every key.
@@ -268,24 +303,26 @@ def evaluate_suite(agent, suite: str, n: int | None = None, *, cache_dir: Path |
     return res
 
 
-def _load_tasks_file(path: str) -> tuple[list[Task], list[float | None]]:
+def _load_tasks_file(path: str) -> tuple[list[Task], list[float | None], list[float | None]]:
     doc = json.loads(Path(path).read_text())
     if not isinstance(doc, list):
         raise ValueError(f"{path}: a task file holds a JSON list of {{'x0', 'xf', 'T', 'N'}} dicts")
-    tasks, js = [], []
+    tasks, js, jts = [], [], []
     for k, d in enumerate(doc):
         if not isinstance(d, dict):
             raise ValueError(f"{path}: entry {k} is not a task dict: {d!r}")
         d = dict(d)
         j = d.pop("J_star", None)
+        jt = d.pop("J_star_tol", None)
         tasks.append(Task.from_dict(d))
         js.append(None if j is None else float(j))
-    return tasks, js
+        jts.append(None if jt is None else float(jt))
+    return tasks, js, jts
 
 
 @dataclass(frozen=True)
 class EvaluateCommand:
-    """``python -m training.evaluate``: an agent on a held-out suite or a task file, against J*."""
+    """``python -m training.evaluate``: an agent on a held-out suite or a task file, against the optimum J*_tol."""
 
     agent: str
     """What to evaluate: a built-in (zero, random, open-loop-expert, closed-loop-expert, resolving-expert), a saved
@@ -352,11 +389,11 @@ def main(argv: Iterable[str] | None = None) -> int:
             suite = load_suite(suite_name, cmd.n)
             if suite.env_id != spec.env_id:
                 raise ValueError(f"suite {suite_name} is for {suite.env_id}, not {spec.env_id}")
-            tasks, js = list(suite.tasks), None
+            tasks, js, jts = list(suite.tasks), None, None
         else:
-            tasks, js = _load_tasks_file(cmd.tasks)
+            tasks, js, jts = _load_tasks_file(cmd.tasks)
             if cmd.n is not None:
-                tasks, js = tasks[: cmd.n], js[: cmd.n]
+                tasks, js, jts = tasks[: cmd.n], js[: cmd.n], jts[: cmd.n]
             if not tasks:
                 raise ValueError(f"--tasks {cmd.tasks} holds no tasks")
         check_agent(agent, spec, tasks)
@@ -365,7 +402,7 @@ def main(argv: Iterable[str] | None = None) -> int:
     if suite_name:
         res = evaluate_suite(agent, suite_name, cmd.n, cache_dir=cmd.cache_dir, progress=True)
     else:
-        res = evaluate(agent, env, tasks, J_star=js, cache_dir=cmd.cache_dir, progress=True)
+        res = evaluate(agent, env, tasks, J_star=js, J_star_tol=jts, cache_dir=cmd.cache_dir, progress=True)
         res.extra["tasks_file"] = {"path": str(cmd.tasks), "sha256": _tasks_hash(tasks), "n": len(tasks)}
     atomic_write_text(out, json.dumps(res.to_dict(), indent=1) + "\n", durable=False)
     ag = res.aggregate
@@ -373,7 +410,8 @@ def main(argv: Iterable[str] | None = None) -> int:
     print(json.dumps({"agent": cmd.agent, "env": res.env, "suite": suite_name or cmd.tasks, "n_tasks": ag["n_tasks"],
                       "success_rate": ag["success_rate"], "success_rate_ci95": ag["success_rate_ci95"],
                       "success_rate_10x": ag["success_rate_10x"],
-                      "J_ratio_median": None if jr is None else jr["median"], "out": str(out)}))
+                      "J_ratio_median": None if jr is None else jr["median"],
+                      "below_optimum": ag["below_optimum"], "out": str(out)}))
     return 0
 
 

@@ -76,7 +76,7 @@ class HandoverPoint:
     median_scaled_error: float
     """Median final error in tolerances (the worst component)."""
     median_J_ratio: float | None
-    """Median J/J* over the successes (None if there are none)."""
+    """Median J/J*_tol over the successes (None if there are none)."""
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -58,7 +58,7 @@ def _save(fig, path: Path | str) -> Path:
 
 def plot_ratio_distributions(ratios: dict[str, dict[str, list[float]]], success: dict[str, dict[str, float]],
                              path: Path | str) -> Path:
-    """Box plots of J/J* over the successful tasks, per env (panel) and agent; the success rate under each box."""
+    """Box plots of J/J*_tol over the successful tasks, per env (panel) and agent; the success rate under each box."""
     envs = list(ratios)
     fig, axes = _fig(len(envs))
     for ax, env in zip(axes, envs):
@@ -75,7 +75,7 @@ def plot_ratio_distributions(ratios: dict[str, dict[str, list[float]]], success:
         ax.set_yscale("log")
         _plain_log_axis(ax, [x for d in data for x in d])
         ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
-        ax.set_ylabel("J / J* (successful tasks)")
+        ax.set_ylabel("J / J*_tol (successful tasks)")
         ax.set_title(env, fontsize=9)
         ax.grid(True, axis="y", lw=0.3)
     return _save(fig, path)
@@ -83,8 +83,8 @@ def plot_ratio_distributions(ratios: dict[str, dict[str, list[float]]], success:
 
 def plot_ratio_cdf(ratios: dict[str, dict[str, list[float]]], n_tasks: dict[str, dict[str, int]],
                    path: Path | str) -> Path:
-    """The distribution of J/J* over all tasks per env and agent: the fraction of tasks (seeds pooled) solved at
-    J/J* <= x.  A failed task never counts, so each curve ends at the agent's success rate."""
+    """The distribution of J/J*_tol over all tasks per env and agent: the fraction of tasks (seeds pooled) solved at
+    J/J*_tol <= x.  A failed task never counts, so each curve ends at the agent's success rate."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     envs = list(ratios)
@@ -106,7 +106,7 @@ def plot_ratio_cdf(ratios: dict[str, dict[str, list[float]]], n_tasks: dict[str,
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.axvline(1.0, color="0.5", lw=0.8, ls="--")
-        _finish_rate_axes(ax, env, "J / J* (energy over the optimal energy)", "fraction of tasks solved at J/J* <= x")
+        _finish_rate_axes(ax, env, "J / J*_tol (energy over the optimum of the task the env scores)", "fraction of tasks solved at J/J*_tol <= x")
     return _save(fig, path)
 
 
@@ -147,7 +147,7 @@ def plot_handover(curves: dict[str, dict[str, tuple[Sequence[int], Sequence[floa
 
 
 def plot_learning_curves(curves: dict[str, dict[str, list[dict]]], path: Path | str) -> Path:
-    """PPO runs: success (at 1x and 10x tolerance) and median J/J* (10x successes) against env steps, per env and
+    """PPO runs: success (at 1x and 10x tolerance) and median J/J*_tol (10x successes) against env steps, per env and
     run (``curves[env][label]``, e.g. label ``"ppo, seed 0"``)."""
     envs = list(curves)
     from matplotlib.figure import Figure
@@ -168,7 +168,7 @@ def plot_learning_curves(curves: dict[str, dict[str, list[dict]]], path: Path | 
         axes[0, j].set_title(env, fontsize=9)
         axes[0, j].set_ylabel("success rate (held-out)")
         axes[0, j].set_ylim(-0.02, 1.02)
-        axes[1, j].set_ylabel("median J/J* (10x-tolerance successes)")
+        axes[1, j].set_ylabel("median J/J*_tol (10x-tolerance successes)")
         axes[1, j].set_xlabel("env steps")
         for ax in axes[:, j]:
             ax.grid(True, lw=0.3)

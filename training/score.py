@@ -16,8 +16,9 @@ s.row["success_rate"]["ci95"], s.markdown                 # the row (as results.
 or the benchmark's ``OUT/eval/<env>/<agent>.json``): one per training seed of the same agent, all on the same
 suite (name, version, sha256, tasks) and env, else ``ValueError``.  The row is :func:`summarise`'s, the
 benchmark's own statistics (the same function makes the benchmark's rows): success rate at 1x, 3x and 10x the
-env's tolerances with 95 % intervals of a two-level bootstrap (seeds, then tasks), J/J* over the successful
-tasks (median, quartiles, IQM, min, an interval of the median), J - J*, the final errors, the training budget
+env's tolerances with 95 % intervals of a two-level bootstrap (seeds, then tasks), J/J*_tol over the successful
+tasks (median, quartiles, IQM, min, an interval of the median), J - J*_tol, J/J* (the exact target's optimum),
+``below_optimum`` (successful tasks below J*_tol: a wrong reference, never expected), the final errors, the training budget
 where the file records one, and ``provenance``: the suite's identity and each evaluation's versions, git commit
 and time.  ``--benchmark OUT`` adds the row to the table of a benchmark run (``OUT/results.json``), refusing an
 evaluation on another suite than the benchmark's.
@@ -36,11 +37,14 @@ import numpy as np
 from training.common.cli import check_output_file, fail, interruptible, parse
 from training.common.io import atomic_write_text, read_json
 from training.common.stats import bootstrap_ci, iqm, summary_stats
+from training.common.references import BELOW_OPTIMUM
 
 __all__ = ["Score", "score", "summarise", "render_table", "read_evaluation", "ScoreCommand", "TABLE_HEAD"]
 
-TABLE_HEAD = ("| env | agent | seeds | success | 95 % CI | 3x tol | 10x tol | median J/J* [q25, q75] | IQM J/J* "
-              "| min J/J* | median error / tol | train samples | train wall [s] |")
+TABLE_HEAD = ("| env | agent | seeds | success | 95 % CI | 3x tol | 10x tol | median J/J*_tol [q25, q75] | IQM J/J*_tol "
+              "| min J/J*_tol | median J - J*_tol [J] | median J/J* | median error / tol | train samples | train wall [s] |")
+"""The columns (``docs/benchmark.md``): J*_tol is the optimum of the task the env scores (the least energy over its
+tolerance box), J* the exact target's; the ratios are over the successful tasks."""
 
 
 def read_evaluation(path: str | Path) -> dict:
@@ -101,6 +105,9 @@ def summarise(env: str, kind: str, docs: list[dict]) -> dict:
         "J_ratio_10x": summary_stats(ratios10),
         "J_regret": summary_stats([t["J_regret"] for d in docs for t in d["tasks"] if t["success"]
                                    and t["J_regret"] is not None]),
+        "J_ratio_exact": summary_stats([t.get("J_ratio_exact") for d in docs for t in d["tasks"] if t["success"]]),
+        "below_optimum": sum(1 for d in docs for t in d["tasks"] if t["success"] and t["J_ratio"] is not None
+                             and t["J_ratio"] < 1.0 - BELOW_OPTIMUM),
         "scaled_error": {k: float(np.percentile(sc, q, method="nearest")) for k, q in (("median", 50), ("q25", 25), ("q75", 75))},
         "final_error_abs_median": _final_error_median(docs),
         "overspeed_rate": float(np.mean([t["overspeed"] for d in docs for t in d["tasks"]])),
@@ -118,6 +125,8 @@ def table_line(r: dict) -> str:
     """One row's line of the Markdown table (:data:`TABLE_HEAD`)."""
     sr = r["success_rate"]
     jr = r["J_ratio"]
+    jg = r.get("J_regret")
+    je = r.get("J_ratio_exact")
     b = r["budget"]
     samples = b["samples_per_seed"]
     walls = b["wall_s_per_seed"]
@@ -126,14 +135,15 @@ def table_line(r: dict) -> str:
             f"| {100 * sr['mean']:.1f} % | [{100 * sr['ci95'][0]:.1f}, {100 * sr['ci95'][1]:.1f}] "
             f"| {100 * r['success_rate_3x']['mean']:.1f} % | {100 * r['success_rate_10x']['mean']:.1f} % "
             f"| {_fmt(jr and jr['median'])} [{_fmt(jr and jr['q25'])}, {_fmt(jr and jr['q75'])}] "
-            f"| {_fmt(jr and jr['iqm'])} | {_fmt(jr and jr.get('min'))} | {_fmt(r['scaled_error']['median'], '.3g')} "
+            f"| {_fmt(jr and jr['iqm'])} | {_fmt(jr and jr.get('min'))} | {_fmt(jg and jg['median'], '.3g')} "
+            f"| {_fmt(je and je['median'])} | {_fmt(r['scaled_error']['median'], '.3g')} "
             f"| {_fmt(float(np.mean(samples)) if samples else None, '.3g')} "
             f"| {_fmt(float(np.mean(walls)) if walls else None, '.0f')} |")
 
 
 def render_table(rows: list[dict]) -> str:
     """The Markdown table of rows (the benchmark's ``table.md``)."""
-    return "\n".join([TABLE_HEAD, "|" + "---|" * 13] + [table_line(r) for r in rows]) + "\n"
+    return "\n".join([TABLE_HEAD, "|" + "---|" * TABLE_HEAD.count(" |")] + [table_line(r) for r in rows]) + "\n"
 
 
 @dataclass(frozen=True)

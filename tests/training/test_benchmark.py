@@ -85,7 +85,8 @@ def test_tiny_benchmark_end_to_end(tmp_path):
                           "final_error_abs_median"}
         assert set(r["success_rate"]) >= {"mean", "ci95", "iqm_over_seeds"}
     assert agents["open-loop-expert"]["success_rate"]["mean"] == 1.0
-    assert abs(agents["open-loop-expert"]["J_ratio"]["median"] - 1) < 1e-6
+    assert abs(agents["open-loop-expert"]["J_ratio_exact"]["median"] - 1) < 1e-6
+    assert agents["open-loop-expert"]["J_ratio"]["median"] > 1 and all(r["below_optimum"] == 0 for r in doc["rows"])
     assert agents["zero"]["success_rate"]["mean"] == 0.0
     assert agents["ppo"]["budget"]["samples_per_seed"] == [512]
     table = (out / "table.md").read_text()

@@ -53,7 +53,7 @@ def test_an_agent_is_made_for_the_max_torque_of_the_env_it_is_evaluated_on():
                        env_kwargs={"max_torque": 200.0})
     agent = load_agent("open-loop-expert", env_id=SHOULDER, max_torque=200.0)
     res = evaluate_suite(agent, "shoulder-heldout", 3, env_kwargs={"max_torque": 200.0})
-    assert res.aggregate["success_rate"] == 1.0 and all(abs(t["J_ratio"] - 1) < 1e-6 for t in res.tasks)
+    assert res.aggregate["success_rate"] == 1.0 and all(abs(t["J_ratio_exact"] - 1) < 1e-6 for t in res.tasks)
     s = load_suite("shoulder-heldout", 3)
     agent.provide_references(s.references)
     agent.reset(list(s.tasks))

@@ -1,5 +1,5 @@
-"""The evaluator: J against J* task by task, failures never counted as low energy, its command line (passive
-shoulder: fast solves)."""
+"""The evaluator: J against J*_tol (the optimum of the task the env scores) and J* task by task, failures never
+counted as low energy, its command line (passive shoulder: fast solves)."""
 
 import json
 
@@ -15,12 +15,30 @@ from training.experts import ClosedLoopExpertAgent
 ENV = "RRPassiveShoulder-v0"
 
 
+class _BoxOptimum(Agent):
+    """Replays each task's tolerance-box optimum u*_tol (the suite's reference): it lands on the box's faces."""
+
+    name = "box-optimum"
+
+    def provide_references(self, refs):
+        self.u = np.stack([r.u_star_tol for r in refs])
+
+    def _act(self, obs, deterministic):
+        k = np.minimum(self.step_index(obs), self.u.shape[1] - 1)
+        return (self.u[np.arange(len(obs)), k] / self.max_torque)[:, None]
+
+
 def test_open_loop_expert_is_optimal_and_zero_torque_fails():
     res = evaluate_suite(load_agent("open-loop-expert", env_id=ENV), "shoulder-heldout", 20)
     ag = res.aggregate
     assert ag["n_tasks"] == 20 and ag["success_rate"] == 1.0
-    assert all(abs(t["J_ratio"] - 1.0) <= 1e-6 for t in res.tasks)
-    assert abs(ag["J_ratio"]["median"] - 1.0) <= 1e-6 and ag["J_ratio"]["n"] == 20
+    # on the exact target's optimum; the env's tolerance box has a cheaper success: J / J*_tol above 1
+    assert all(abs(t["J_ratio_exact"] - 1.0) <= 1e-6 for t in res.tasks)
+    assert all(t["J_ratio"] > 1.0 and t["J_regret"] > 0 for t in res.tasks)
+    assert ag["J_ratio"]["n"] == 20 and ag["below_optimum"] == 0
+    box = evaluate_suite(_BoxOptimum(ENV), "shoulder-heldout", 20)  # the box's own optimum: exactly 1
+    assert box.aggregate["success_rate"] == 1.0 and box.aggregate["below_optimum"] == 0
+    assert all(abs(t["J_ratio"] - 1.0) <= 1e-6 and t["J_ratio_exact"] < 1.0 for t in box.tasks)
     zero = evaluate_suite(load_agent("zero", env_id=ENV), "shoulder-heldout", 20).aggregate
     assert zero["success_rate"] == 0.0 and zero["J_ratio"] is None  # failures never count as low energy
     assert zero["J_median_all"] == 0.0
@@ -72,7 +90,8 @@ def test_aggregate_counts_failures_as_failures():
 def test_cli_on_a_task_file_solves_and_caches_j_star(tmp_path):
     tasks = TaskSampler("shoulder").sample_many(3, seed=123)
     f = tmp_path / "tasks.json"
-    f.write_text(json.dumps([t.to_dict() for t in tasks[:2]] + [{**tasks[2].to_dict(), "J_star": 1e9}]))
+    f.write_text(json.dumps([t.to_dict() for t in tasks[:2]] + [{**tasks[2].to_dict(), "J_star": 1e9,
+                                                                   "J_star_tol": 2e9}]))
     out = tmp_path / "r.json"
     cache = tmp_path / "cache"
     assert evaluate_main(["--agent", "open-loop-expert", "--env", ENV, "--tasks", str(f), "--out", str(out),
@@ -80,11 +99,12 @@ def test_cli_on_a_task_file_solves_and_caches_j_star(tmp_path):
     doc = json.loads(out.read_text())
     assert set(doc) >= {"agent", "env", "tasks", "aggregate"} and doc["env"] == ENV
     row = doc["tasks"][0]
-    assert set(row) >= {"task", "J", "J_star", "J_ratio", "J_regret", "success", "success_3x", "success_10x",
-                        "final_error", "scaled_error", "overspeed", "integration_failed", "steps"}
-    assert row["success"] and abs(row["J_ratio"] - 1) < 1e-6 and row["steps"] == 64
+    assert set(row) >= {"task", "J", "J_star", "J_star_tol", "J_ratio", "J_regret", "J_ratio_exact", "success",
+                        "success_3x", "success_10x", "final_error", "scaled_error", "overspeed", "integration_failed",
+                        "steps"}
+    assert row["success"] and abs(row["J_ratio_exact"] - 1) < 1e-6 and row["J_ratio"] >= 1 and row["steps"] == 64
     assert row["final_error"][0] is None and row["final_error"][2] is None  # free components
-    assert doc["tasks"][2]["J_star"] == 1e9  # given J* is used as is
+    assert doc["tasks"][2]["J_star"] == 1e9 and doc["tasks"][2]["J_star_tol"] == 2e9  # given optima used as they are
     assert len(list(cache.glob("*.npz"))) == 3  # the open-loop agent's u* of the third task is cached too
     assert set(doc["aggregate"]) >= {"n_tasks", "success_rate", "success_rate_3x", "success_rate_10x", "J_ratio",
                                      "J_regret", "scaled_error", "success_vs_tolerance"}

@@ -1,5 +1,6 @@
 """The held-out suites: seeded with reserved seeds, disjoint from training streams, their J* a cold solve's or a
-lower optimum found by refinement (replayed by the env within its torque limit)."""
+lower optimum found by refinement (replayed by the env within its torque limit), their J*_tol the optimum over the
+env's tolerance box (at most J*, replayed by the env as a success), computed by a resumable command."""
 
 import json
 
@@ -11,7 +12,9 @@ from training import evaluate_suite, load_agent
 from training.common.references import optimal_references, solution_from_reference
 from training.plan_library import PlanLibraryConfig, train_plan_library
 from training.suite_refine import main as refine_main
-from training.suites import RESERVED_SEEDS, SUITE_DIR, SUITES, write_suite, check_training_seed, load_suite, refine_suite
+from training.suites import (RESERVED_SEEDS, SUITE_DIR, SUITES, add_tolerance_optima, check_training_seed, load_suite,
+                             refine_suite, write_suite)
+from training.suites import main as suites_main
 
 ENV = "RRPassiveShoulder-v0"
 
@@ -42,7 +45,7 @@ def test_suites_are_seeded_held_out_and_optimal():
 def test_suite_identity_is_recorded_by_the_evaluation():
     res = evaluate_suite(load_agent("zero", env_id=ENV), "shoulder-heldout", 2)
     s = load_suite("shoulder-heldout", 2)
-    assert res.extra["suite"] == {**s.identity, "seed": s.seed} and s.identity["version"] == 3
+    assert res.extra["suite"] == {**s.identity, "seed": s.seed} and s.identity["version"] == 4
     assert s.identity["sha256"] and s.identity["n"] == 2
 
 
@@ -55,7 +58,8 @@ def _copy_suite(tmp_path, n):
     doc.pop("sha256")
     rows[0]["J_star"] *= 1.5
     rows[0]["J_cold"] = rows[0]["J_star"]
-    write_suite(tmp_path, stem, doc, rows, np.load(SUITE_DIR / f"{stem}.npz")["u_star"][:n])
+    z = np.load(SUITE_DIR / f"{stem}.npz")
+    write_suite(tmp_path, stem, doc, rows, z["u_star"][:n], z["u_star_tol"][:n])
     return load_suite("shoulder-heldout", suite_dir=tmp_path)
 
 
@@ -100,3 +104,70 @@ def test_refinement_from_a_plan_library_maps_its_canonical_optimum_onto_the_task
     assert [r["source"] for r in doc["tasks"]] == ["continuation", "cold", "cold"]
     assert doc["tasks"][0]["J_star"] == pytest.approx(truth.references[0].J_star, rel=1e-6)
     assert doc["refinement"]["runs"][-1]["libraries"][0]["entries"] == 3
+
+
+def test_the_tolerance_optimum_is_at_most_j_star_inside_the_box_and_the_env_replays_it():
+    import gymnasium as gym
+
+    for name in SUITES:
+        s = load_suite(name)
+        doc = json.loads((SUITE_DIR / f"{SUITES[name].stem}.json").read_text())
+        tol = np.array(doc["tolerances"])
+        assert doc["version"] == 4 and doc["upgraded_from"]["version"] == 3
+        for ref, row in zip(s.references, doc["tasks"]):
+            assert 0.0 <= ref.J_star_tol <= ref.J_star * (1 + 1e-12)
+            assert ref.tolerances == tuple(tol)
+            err = np.array(row["x_final_tol"]) - np.array([np.nan if v is None else v for v in ref.task.xf])
+            err[:2] = (err[:2] + np.pi) % (2 * np.pi) - np.pi
+            fixed = ~np.isnan(err)
+            assert np.all(np.abs(err[fixed]) <= tol[fixed])
+        for ref in s.references[:3]:  # the env's own test accepts the stored controls, at the stored energy
+            env = gym.make(s.env_id)
+            env.reset(options={"task": ref.task})
+            for u in ref.u_star_tol:
+                _, _, term, _, info = env.step(np.array([u / env.unwrapped.max_torque]))
+            assert term and info["success"]
+            assert env.unwrapped.energy == pytest.approx(ref.J_star_tol, rel=1e-9)
+
+
+def _v3_copy(tmp_path, n):
+    """The first ``n`` shoulder tasks as a version-3 suite (tasks, J*, u*) named ``mini`` in ``tmp_path``."""
+    stem = SUITES["shoulder-heldout"].stem
+    doc = json.loads((SUITE_DIR / f"{stem}.json").read_text())
+    rows = [{k: v for k, v in r.items() if not k.endswith("_tol")} for r in doc["tasks"][:n]]
+    meta = {k: v for k, v in doc.items() if k not in ("tasks", "sha256", "tolerances", "tolerance_solver",
+                                                       "tolerance_seconds", "upgraded_from")}
+    meta["version"] = 3
+    (tmp_path / "mini-v3.json").write_text(json.dumps({**meta, "tasks": rows}))
+    np.savez(tmp_path / "mini-v3.npz", u_star=np.load(SUITE_DIR / f"{stem}.npz")["u_star"][:n])
+
+
+def test_the_tolerance_command_upgrades_a_stored_suite_and_resumes_from_its_journal(tmp_path):
+    _v3_copy(tmp_path, 3)
+    seen = []
+
+    def stop_after_two(i, row):
+        seen.append(i)
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        add_tolerance_optima("mini", from_version=3, suite_dir=tmp_path, progress=False, on_result=stop_after_two)
+    journal = tmp_path / "mini-v4.tolerance-partial.jsonl"
+    assert len(journal.read_text().splitlines()) == 2 and not (tmp_path / "mini-v4.json").exists()
+    again = []
+    add_tolerance_optima("mini", from_version=3, suite_dir=tmp_path, progress=False,
+                         on_result=lambda i, r: again.append(i))
+    assert len(again) == 1 and not journal.exists()  # only the task that was not finished
+    s = load_suite("mini", suite_dir=tmp_path)
+    truth = load_suite("shoulder-heldout", 3)
+    for a, b in zip(s.references, truth.references):
+        assert a.J_star == b.J_star and a.J_star_tol == pytest.approx(b.J_star_tol, rel=1e-9)
+    assert s.identity["version"] == 4
+
+
+def test_the_tolerance_command_rejects_bad_input(capsys):
+    assert suites_main(["tolerance", "--suite", "shoulder-heldout", "--workers", "0"]) == 2
+    assert capsys.readouterr().err.strip() == "error: --workers must be at least 1"
+    assert suites_main(["tolerance", "--suite", "shoulder-heldout", "--from-version", "1"]) == 2
+    assert "no stored version 1" in capsys.readouterr().err

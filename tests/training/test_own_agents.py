@@ -86,7 +86,7 @@ def test_score_makes_the_benchmarks_row_with_intervals_and_provenance(tmp_path, 
     r = s.row
     assert r["agent"] == "expert" and r["env"] == ENV and r["n_tasks"] == 4 and len(r["seeds"]) == 2
     assert r["success_rate"]["mean"] == 1.0 and r["success_rate"]["ci95"] == [1.0, 1.0]
-    assert abs(r["J_ratio"]["median"] - 1) < 1e-6
+    assert abs(r["J_ratio_exact"]["median"] - 1) < 1e-6
     assert r["provenance"]["suite"]["sha256"] == res.extra["suite"]["sha256"]
     assert r["provenance"]["evaluations"][0]["versions"]["numpy"]
     assert s.markdown.startswith(f"| {ENV} | expert | 2 | 100.0 % | [100.0, 100.0] |")

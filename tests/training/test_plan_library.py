@@ -41,10 +41,12 @@ def test_one_entry_reproduces_its_optimum_in_every_frame_of_the_arms_symmetries(
     assert hist["demonstrations_kept"] == 1 and lib.n == 1
     agent = PlanLibraryAgent(lib, PlanLibraryConfig(env_id=ELBOW))
     task = transformed(ref.task, rotate, mirror, scale)
-    res = evaluate(agent, ELBOW, [task], J_star=[ref.J_star * scale ** -3])
+    # the exact target's optimum (this test is about it; J_star_tol given so that no box is solved)
+    J = ref.J_star * scale ** -3
+    res = evaluate(agent, ELBOW, [task], J_star=[J], J_star_tol=[J])
     row = res.tasks[0]
     assert row["success"] and row["scaled_error"] < 0.05
-    assert row["J_ratio"] == pytest.approx(1.0, abs=1e-5)
+    assert row["J_ratio_exact"] == pytest.approx(1.0, abs=1e-5)
 
 
 def test_the_expansion_is_second_order_in_the_task_offset(elbow_refs):
@@ -75,9 +77,9 @@ def test_shoulder_library_round_trips_and_acts_on_its_own_tasks(tmp_path, should
     assert hist["demonstrations_kept"] == 3
     loaded = PlanLibraryAgent.load(tmp_path / "pl")
     tasks = [r.task for r in refs]
-    res = evaluate(loaded, SHOULDER, tasks, J_star=[r.J_star for r in refs])
+    res = evaluate(loaded, SHOULDER, tasks, J_star=[r.J_star for r in refs], J_star_tol=[r.J_star for r in refs])
     assert all(t["success"] for t in res.tasks)
-    assert res.aggregate["J_ratio"]["max"] == pytest.approx(1.0, abs=1e-4)
+    assert res.aggregate["J_ratio_exact"]["max"] == pytest.approx(1.0, abs=1e-4)
     obs = np.zeros((3, 18), dtype=np.float32)
     agent.reset(tasks)
     loaded.reset(tasks)

@@ -59,9 +59,10 @@ def test_an_exact_plan_drives_the_arm_home_and_the_agent_round_trips(tmp_path, s
     cfg = PlanNetworkConfig(env_id=SHOULDER, epochs=1500, sobolev=0.0, seed=1, **SMALL)
     agent, hist = train_plan_network(tmp_path / "pl", cfg, tmp_path / "pn")
     train = [r for i, r in enumerate(refs) if i not in hist["val_entries"]]
-    res = evaluate(agent, SHOULDER, [r.task for r in train], J_star=[r.J_star for r in train])
+    res = evaluate(agent, SHOULDER, [r.task for r in train], J_star=[r.J_star for r in train],
+                   J_star_tol=[r.J_star for r in train])  # the exact target's optimum: no box solved
     row = res.tasks[0]
-    assert row["scaled_error"] < 1.0 and row["J_ratio"] == pytest.approx(1.0, abs=0.02)
+    assert row["scaled_error"] < 1.0 and row["J_ratio_exact"] == pytest.approx(1.0, abs=0.02)
     loaded = PlanNetworkAgent.load(tmp_path / "pn")
     tasks = [r.task for r in refs]
     obs = np.zeros((2, 18), dtype=np.float32)

@@ -3,10 +3,10 @@
 | function | gives |
 |----------|-------|
 | :func:`bootstrap_ci` | a 95 % interval by a two-level bootstrap (seeds, then tasks) |
-| :func:`summarise` | one row: success rates with intervals, J/J* statistics, final errors, training budget |
+| :func:`summarise` | one row: success rates with intervals, J/J*_tol statistics, final errors, training budget |
 | :func:`collate` | the rows of every env and agent from ``OUT/eval/``, and the series the figures draw |
 | :func:`render_table` | the Markdown table of the rows |
-| :func:`write_figures` | ``OUT/plots/``: J/J* distributions (box plots and CDFs), success against tolerance, handover curves, PPO learning curves, examples |
+| :func:`write_figures` | ``OUT/plots/``: J/J*_tol distributions (box plots and CDFs), success against tolerance, handover curves, PPO learning curves, examples |
 
 :func:`summarise` and :func:`render_table` are :mod:`training.score`'s (one's own agent's row is made the same
 way), :func:`bootstrap_ci` :mod:`training.common.stats`'s.  Provenance (versions, git commit) comes from
@@ -43,11 +43,11 @@ class Collated:
 
     rows: list[dict] = field(default_factory=list)
     ratios: dict = field(default_factory=dict)
-    """J/J* of the successful tasks."""
+    """J/J*_tol of the successful tasks."""
     success: dict = field(default_factory=dict)
     """Mean success rate."""
     n_tasks: dict = field(default_factory=dict)
-    """Tasks evaluated (seeds pooled): the denominator of the J/J* distribution."""
+    """Tasks evaluated (seeds pooled): the denominator of the J/J*_tol distribution."""
     curves: dict = field(default_factory=dict)
     """Success against tolerance multiple: ``(multiples, success)``."""
     learning_curves: dict = field(default_factory=dict)
@@ -116,11 +116,11 @@ def _examples(cfg: BenchmarkConfig, out: Path, kinds: list[str]) -> list[str]:
                     continue
                 p = plot_stroboscope(tr["x"], ArmParams(), out / "plots" / f"example_{env}_{j}_{kind}_stroboscope.png",
                                      every=4, panels=2, title=f"{kind} on {env} task {j}: success {ok}, "
-                                     f"J/J* {r.tasks[0]['J_ratio']:.3f}", target=list(task.xf))
+                                     f"J/J*_tol {r.tasks[0]['J_ratio']:.3f}", target=list(task.xf))
                 written.append(str(p))
             x_opt = integ.rollout(ArmParams(), passive, np.array(task.x0), ref.u_star, task.dt)
             p = plot_example(ArmParams(), task, x_opt, ref.u_star, runs, out / "plots" / f"example_{env}_{j}.png",
-                             title=f"{env}, held-out task {j}: T = {task.T:.2f} s, J* = {ref.J_star:.4g} J")
+                             title=f"{env}, held-out task {j}: T = {task.T:.2f} s, J*_tol = {ref.J_star_tol:.4g} J, J* = {ref.J_star:.4g} J")
             written.append(str(p))
     return written
 

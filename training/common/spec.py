@@ -32,7 +32,7 @@ import gymnasium as gym
 import rr_env
 from rr_env.core import EnvConfig
 
-__all__ = ["EnvSpec", "env_spec", "spec_of", "passive_of", "bare_env_id"]
+__all__ = ["EnvSpec", "env_spec", "env_config", "spec_of", "passive_of", "bare_env_id"]
 
 _CONFIG_FIELDS = frozenset(f.name for f in dataclasses.fields(EnvConfig))
 _NOT_SETTINGS = frozenset({"task", "sampler", "render_mode", "autoreset_mode"})
@@ -137,20 +137,23 @@ class EnvSpec:
                              f"{', '.join(map(str, other))}")
 
 
-def env_spec(env_id: str, N: int | None = None, **env_kwargs: Any) -> EnvSpec:
-    """The :class:`EnvSpec` of ``gym.make(env_id, **env_kwargs)``, without making the env.
-
-    The settings are those of the env's own :class:`rr_env.core.EnvConfig` built from the registered keyword
-    arguments updated with ``env_kwargs`` (so invalid values raise the env's ``ValueError``; ``max_torque=None``
-    means the env's default); ``N`` is the tasks' control steps if fixed.
-    """
+def env_config(env_id: str, **env_kwargs: Any) -> EnvConfig:
+    """The :class:`rr_env.core.EnvConfig` of ``gym.make(env_id, **env_kwargs)``, without making the env: the
+    registered keyword arguments updated with ``env_kwargs`` (so invalid values raise the env's ``ValueError``;
+    ``max_torque=None`` means the env's default)."""
     bare = bare_env_id(env_id)
     kwargs = _registered_kwargs(bare)
     unknown = sorted(set(env_kwargs) - _CONFIG_FIELDS - _NOT_SETTINGS)
     if unknown:
         raise ValueError(f"unknown env settings {unknown} for {bare}; known: {sorted(_CONFIG_FIELDS - {'passive'})}")
     kwargs.update({k: v for k, v in env_kwargs.items() if not (k == "max_torque" and v is None)})  # None: default
-    return EnvSpec.from_config(bare, EnvConfig(**{k: v for k, v in kwargs.items() if k in _CONFIG_FIELDS}), N)
+    return EnvConfig(**{k: v for k, v in kwargs.items() if k in _CONFIG_FIELDS})
+
+
+def env_spec(env_id: str, N: int | None = None, **env_kwargs: Any) -> EnvSpec:
+    """The :class:`EnvSpec` of ``gym.make(env_id, **env_kwargs)``, without making the env (its settings those of
+    :func:`env_config`); ``N`` is the tasks' control steps if fixed."""
+    return EnvSpec.from_config(bare_env_id(env_id), env_config(env_id, **env_kwargs), N)
 
 
 def spec_of(env: Any, env_id: str | None = None, N: int | None = None) -> EnvSpec:
