@@ -43,7 +43,6 @@ import torch  # noqa: E402
 from torch import nn  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from rr_env import TaskSampler  # noqa: E402
 from training.common.agent import Agent  # noqa: E402
 from training.common.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text  # noqa: E402
@@ -53,7 +52,8 @@ from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.deprecation import deprecated_module_getattr  # noqa: E402
 from training.common.observation import TIME_LEFT_FRACTION, steps_left  # noqa: E402
 from training.common.rollout import rollout  # noqa: E402
-from training.common.spec import EnvSpec, env_spec  # noqa: E402
+from training.common.spec import EnvSpec, env_spec, saved_spec  # noqa: E402
+from training.common.validation import SELECT_SEED_BASE, validation_tasks  # noqa: E402
 from training.datasets.reader import load_demonstrations, load_references  # noqa: E402
 from training.experts import expert_demonstrations  # noqa: E402
 from training.features import FeatureSet, features, mirror_observations  # noqa: E402
@@ -123,17 +123,6 @@ class BCConfig:
             raise ValueError(f"BCConfig.select_tasks must be an integer >= 0, got {self.select_tasks!r}")
 
 
-SELECT_SEED_BASE = 5_000_000
-"""Validation tasks of ``select_tasks`` (BC's and DAgger's) are ``TaskSampler.sample_many(n, seed=SELECT_SEED_BASE +
-seed)``: a stream apart from the datasets' (small seeds) and the held-out suites' (:data:`training.suites.RESERVED_SEEDS`)."""
-
-
-def validation_tasks(spec, n: int, seed: int) -> list:
-    """The ``n`` model-selection tasks of ``select_tasks`` for an agent of ``spec`` and ``seed``."""
-    sampler = TaskSampler(spec.passive) if spec.N is None else TaskSampler(spec.passive, N=spec.N)
-    return list(sampler.sample_many(n, seed=SELECT_SEED_BASE + int(seed)))
-
-
 def rollout_score(agent: Agent, env_id: str, tasks: Sequence) -> tuple[float, float]:
     """``(success rate, median final error in tolerances)`` of ``agent`` on ``tasks`` (one episode each)."""
     agent.reset(list(tasks))
@@ -181,7 +170,7 @@ class MLPAgent(Agent):
     """A BC or DAgger policy: features -> standardise -> MLP -> action (clipped to [-1, 1]).
 
     ``env`` is the env the actions are for (an :class:`EnvSpec`: the demonstrations'), saved in ``agent.json``
-    with ``max_torque`` and ``N``.
+    (``"spec"``: the arm, ``max_torque``, the N and T range of the demonstrations' tasks).
     """
 
     def __init__(self, env: str | EnvSpec, net: MLPNet, feature_kind: str, hidden: Sequence[int], activation: str,
@@ -210,9 +199,11 @@ class MLPAgent(Agent):
         atomic_write_bytes(d / "model.pt", buf.getvalue())
         for name, text in (extra_files or {}).items():
             atomic_write_text(d / name, text)
+        meta = {k: v for k, v in self.meta.items() if k != "spec"}
         atomic_write_text(d / "agent.json", json.dumps({"kind": self.kind, "env_id": self.env_id,
                                                         "max_torque": self.spec.max_torque, "N": self.spec.N,
-                                                        "feature_kind": self.feature_kind, **self.meta}, indent=1) + "\n")
+                                                        "spec": self.spec.to_dict(),
+                                                        "feature_kind": self.feature_kind, **meta}, indent=1) + "\n")
         return d
 
     @classmethod
@@ -234,9 +225,11 @@ class MLPAgent(Agent):
             raise ValueError(f"{model}: damaged ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
                              ) from None
         net.eval()
-        spec = env_spec(meta["env_id"], N=meta.get("N"), max_torque=meta.get("max_torque"))
-        extra = {k: v for k, v in meta.items() if k not in ("kind", "env_id", "feature_kind", "max_torque", "N")}
-        return cls(spec, net, meta["feature_kind"], ck["hidden"], ck["activation"], meta["kind"], extra)
+        spec, assumed = saved_spec(meta, str(d / "agent.json"))
+        extra = {k: v for k, v in meta.items() if k not in ("kind", "env_id", "feature_kind", "max_torque", "N", "spec")}
+        agent = cls(spec, net, meta["feature_kind"], ck["hidden"], ck["activation"], meta["kind"], extra)
+        agent.spec_assumed = assumed
+        return agent
 
 
 def step_weights(obs: np.ndarray, final_steps: int, weight: float, N: int | None = None) -> np.ndarray:

@@ -12,8 +12,14 @@ python -m training.evaluate --agent out/benchmark/agents/RRPassiveShoulder-v0/da
 Each task is one episode of the plain env (``gym.make_vec(env_id, vectorization_mode="vector_entry_point")``,
 default settings unless ``env_kwargs`` are given, batched over tasks: :func:`training.common.rollout.rollout`);
 the agent is reset with the tasks and acts on the raw observations.  An agent made for another env (passive
-joint, ``max_torque``) or for tasks of another N (:attr:`training.common.agent.Agent.spec`) is refused with a
-``ValueError`` before anything runs.
+joint, ``max_torque``, arm ``ArmParams``, the other env settings) or for other tasks (another N, a T outside its
+range: :attr:`training.common.agent.Agent.spec`) is refused with a ``ValueError`` naming the setting before
+anything runs, unless ``allow_mismatch`` (``--allow-mismatch``): then the differences are the file's
+``"mismatch"`` and :func:`training.score.score` refuses the file.  The agent's actions must be ``(n, 1)`` or
+``(n,)`` finite real numbers: anything else stops the run with one
+:class:`training.common.agent.AgentOutputError` naming the agent, the task and the step, whose ``partial`` holds
+the tasks finished before (the command line saves them as ``OUT.partial.json``, :func:`partial_path`, and says
+so).  Actions beyond [-1, 1] are clipped, and counted.
 
 ## Per task (``tasks[i]``)
 
@@ -28,6 +34,7 @@ joint, ``max_torque``) or for tasks of another N (:attr:`training.common.agent.A
 | ``final_error`` | x(T) - xf per component (angles wrapped), None for free components |
 | ``scaled_error`` | max_i abs(e_i) / tol_i: the tolerance multiple the task would need (inf after overspeed/failure) |
 | ``overspeed``, ``integration_failed``, ``steps`` | how the episode ended |
+| ``clipped_steps`` | control steps at which the agent's action lay beyond [-1, 1] and was clipped |
 
 ## Aggregate
 
@@ -39,14 +46,20 @@ the target's windings of the task the env scores);
 ``J_ratio_10x`` the same over the tasks that succeed at 10x; ``scaled_error`` ``{median, q25, q75}`` over all
 tasks; ``success_vs_tolerance`` (success rate at tolerance multiples 0.1 ... 1000).  A failed task is a failure,
 never a low energy: it does not enter the J/J* statistics, and the success rate stands beside them.
-``J_ratio_median_ci95`` is a 95 % bootstrap interval of the median J/J*.
+``J_ratio_median_ci95`` is a 95 % bootstrap interval of the median J/J*.  ``clipped_steps`` (the tasks' total)
+and ``clipped_task_rate`` (the fraction of tasks with a clipped step).
 
 ## The file
 
 ``{"format": 2, "agent": describe(), "env", "tasks": [per task, with its "index" in the suite or file],
 "aggregate", "seconds", "provenance": {"versions", "git"}, "created", "suite": {"name", "version", "sha256",
-"n", "seed"} (a suite) or "tasks_file": {"path", "sha256", "n"} (a task file)}``; :func:`training.score.score`
-turns one or more of them (one per training seed) into a row of the benchmark's table.
+"n", "seed"} (a suite) or "tasks_file": {"path", "sha256", "n"} (a task file)}``, with ``"mismatch"`` (a list of
+what differed) only if the run was allowed one, and ``"partial": {"error", "finished", "of"}`` only in a partial
+file.  ``agent`` holds the agent's ``spec`` (what it is made for), ``files`` (``{"path", "sha256", "n_files"}``
+of what it was loaded from: the sha256 of a single file such as a ``.zip``; for a directory, the sha256 of its
+manifest, one line ``"<sha256 of the file>  <relative path>\n"`` per file in path order, hidden files left out)
+and, for an ``agent.json`` of an earlier release, ``spec_assumed``.  :func:`training.score.score` turns one or
+more of them (one per training seed) into a row of the benchmark's table.
 """
 
 from __future__ import annotations
@@ -62,19 +75,20 @@ import numpy as np
 from tqdm import tqdm
 
 from rr_env import Task
-from training.common.agent import as_task_list
+from training.common.agent import AgentOutputError, as_task_list, check_actions
 from training.common.cli import check_output_file, fail, interruptible, parse
 from training.common.io import atomic_write_text
 from training.common.provenance import provenance, settings_hash
 from training.common.references import DEFAULT_CACHE, OptimalReference, optimal_references
-from training.common.registry import load_agent
+from training.common.registry import entry_point_like, load_agent
 from training.common.rollout import rollout
 from training.common.spec import EnvSpec, bare_env_id, env_spec
+from rr_env import ArmParams
 from training.common.stats import bootstrap_ci, iqm, summary_stats
 from training.suites import SUITES, default_suite, load_suite
 
 __all__ = ["EvalResult", "evaluate", "evaluate_suite", "aggregate", "TOLERANCE_MULTIPLES", "summary_stats", "iqm",
-           "check_agent", "EvaluateCommand", "RESULT_FORMAT"]
+           "check_agent", "EvaluateCommand", "RESULT_FORMAT", "AgentOutputError", "partial_path"]
 
 RESULT_FORMAT = 2
 """Version of the result file: 2 adds ``index`` per task, the intervals, ``provenance``, ``created``, ``format``."""
@@ -133,28 +147,71 @@ def aggregate(rows: Sequence[dict]) -> dict:
         "overspeed_rate": sum(r["overspeed"] for r in rows) / n if n else 0.0,
         "J_median_all": summary_stats([r["J"] for r in rows])["median"] if n else None,
         "success_vs_tolerance": {"multiples": list(TOLERANCE_MULTIPLES), "success": curve},
+        "clipped_steps": int(sum(r.get("clipped_steps") or 0 for r in rows)),
+        "clipped_task_rate": sum(bool(r.get("clipped_steps")) for r in rows) / n if n else 0.0,
     }
 
 
-def check_agent(agent: Any, spec: EnvSpec, tasks: Sequence[Task]) -> None:
-    """``ValueError`` if ``agent`` (its ``spec``, when it has one) is made for another env than ``spec`` or for
-    tasks of another N than ``tasks``'."""
+_ALLOW = "allow_mismatch=True (--allow-mismatch) evaluates it anyway, recorded in the result"
+
+
+def check_agent(agent: Any, spec: EnvSpec, tasks: Sequence[Task], *, allow_mismatch: bool = False) -> list[str]:
+    """``ValueError`` if ``agent`` (its ``spec``, when it has one) is made for another env than ``spec`` (passive
+    joint, ``max_torque``, arm, other env settings) or for other tasks than ``tasks`` (their N, a T outside its
+    range), naming the settings.  With ``allow_mismatch``, the differences are returned instead (empty: none)."""
     own = getattr(agent, "spec", None)
     if not isinstance(own, EnvSpec):
-        return
+        return []
     what = f"agent {getattr(agent, 'name', type(agent).__name__)!r}"
-    own.require_compatible(spec, what=what, other_what="the env it is evaluated on")
-    own.require_tasks([t.N for t in tasks], what=what)
+    env, diff = spec.env_only(), own.env_only().mismatch(spec.env_only())
+    if diff and not allow_mismatch:
+        raise ValueError(f"{what} is for {own.describe()} but the env it is evaluated on is {env.describe()}: "
+                         f"{'; '.join(diff)} differ ({_ALLOW})")
+    tdiff = own.tasks_mismatch(tasks)
+    if tdiff and not allow_mismatch:
+        raise ValueError(f"{what} is made for {own.describe()}, not for {'; '.join(tdiff)} ({_ALLOW})")
+    return diff + tdiff
+
+
+_DYNAMICS = ("integrator", "substeps", "max_step_angle")
+"""Env settings besides the arm that change the motion an action sequence makes (so the optimum J*)."""
+_TOLERANCES = ("angle_tol", "velocity_tol")
+
+
+def _optima_mismatch(env: EnvSpec, *, tolerances: bool) -> list[str]:
+    """The settings of ``env`` that the evaluator's optima (the expert's, of the registered env's default arm and
+    discretisation; a suite's also at its tolerances) do not hold for."""
+    keep = {k: v for k, v in env.settings.items() if k not in _DYNAMICS + (_TOLERANCES if tolerances else ())}
+    reference = EnvSpec(env.env_id, env.passive, env.max_torque, params=ArmParams(), settings=keep)
+    return reference.mismatch(env.env_only())
 
 
 def _run_batch(agent, env_id: str, tasks: list[Task], refs: list, env_kwargs: dict, record: bool):
     agent.provide_references(refs)
     agent.reset(tasks)
-    run = rollout(env_id, tasks, lambda o: agent.predict(o, deterministic=True)[0], env_kwargs=env_kwargs,
-                  record=record)
+    n = len(tasks)
+    state = {"step": 0, "clipped": np.zeros(n, dtype=bool)}
+    clipped_steps = np.zeros(n, dtype=np.int64)
+    what = f"{type(agent).__name__}.predict"
+
+    def act(o: np.ndarray) -> np.ndarray:
+        try:
+            a = check_actions(agent.predict(o, deterministic=True)[0], n, what=what)
+        except AgentOutputError as exc:
+            exc.step = state["step"]
+            raise
+        state["step"] += 1
+        c = getattr(agent, "last_clipped", None)
+        state["clipped"] = c if isinstance(c, np.ndarray) and c.shape == (n,) else np.abs(a[:, 0]) > 1.0
+        return np.clip(a, -1.0, 1.0)
+
+    def on_step(_o: np.ndarray, _a: np.ndarray, active: np.ndarray) -> None:
+        clipped_steps[active & state["clipped"]] += 1
+
+    run = rollout(env_id, tasks, act, env_kwargs=env_kwargs, record=record, on_step=on_step)
     tol = np.array(run.config.tolerances)
     out = []
-    for end in run.ends:
+    for end, clipped in zip(run.ends, clipped_steps.tolist()):
         err = end.final_error
         bad = end.overspeed or end.integration_failed
         scaled = end.scaled_error(tol)
@@ -162,7 +219,7 @@ def _run_batch(agent, env_id: str, tasks: list[Task], refs: list, env_kwargs: di
                     "success_3x": (not bad) and scaled <= 3.0, "success_10x": (not bad) and scaled <= 10.0,
                     "final_error": [None if math.isnan(v) else float(v) for v in err],
                     "scaled_error": None if bad else scaled, "overspeed": end.overspeed,
-                    "integration_failed": end.integration_failed, "steps": end.steps})
+                    "integration_failed": end.integration_failed, "steps": end.steps, "clipped_steps": clipped})
     traj = None
     if record:
         traj = [{"x": x, "u": u} for x, u in zip(run.states, run.torques)]
@@ -181,24 +238,36 @@ def evaluate(
     batch_size: int = 256,
     record: bool = False,
     progress: bool = False,
+    allow_mismatch: bool = False,
 ) -> EvalResult:
     """Run ``agent`` on every task (one episode each) and compare with J* (module docstring).
 
     ``references`` (:class:`training.common.references.OptimalReference`, e.g. a suite's) give J* and u*;
     otherwise J* is taken from ``J_star`` where given and else from
-    :func:`training.common.references.optimal_references` (cold solves, cached in ``cache_dir``, default
-    :data:`training.common.references.DEFAULT_CACHE`).  ``env_kwargs`` are ``gym.make`` settings of the env;
-    the agent must be made for it (:func:`check_agent`).
+    :func:`training.common.references.optimal_references` (cold solves of the registered env's default arm and
+    discretisation, cached in ``cache_dir``, default :data:`training.common.references.DEFAULT_CACHE`; an env of
+    other dynamics needs ``J_star``).  ``env_kwargs`` are ``gym.make`` settings of the env; the agent must be made
+    for it and for the tasks (:func:`check_agent`), unless ``allow_mismatch``: then the differences are recorded in
+    ``extra["mismatch"]`` (and :func:`training.score.score` refuses the result).
+
+    An agent's output that is not ``(n, 1)`` / ``(n,)`` finite real numbers stops the run with an
+    :class:`AgentOutputError` naming the agent, the task and the step; its ``partial`` is the result of the tasks
+    finished before (``extra["partial"]`` says so).
     """
     t0 = time.perf_counter()
     env_id = bare_env_id(env_id)
     tl = as_task_list(list(tasks))
-    check_agent(agent, env_spec(env_id, **dict(env_kwargs or {})), tl)
+    env = env_spec(env_id, **dict(env_kwargs or {}))
+    mismatch = check_agent(agent, env, tl, allow_mismatch=allow_mismatch)
     if references is None:
         given = list(J_star) if J_star is not None else [None] * len(tl)
         if len(given) != len(tl):
             raise ValueError(f"J_star has {len(given)} entries for {len(tl)} tasks")
         need = [t for t, j in zip(tl, given) if j is None]
+        other = _optima_mismatch(env, tolerances=False) if need else []
+        if other:
+            raise ValueError(f"the expert's optima J* are of {env.env_id}'s default arm and discretisation, the env "
+                             f"asked for differs ({'; '.join(other)}): give J_star for every task")
         solved = iter(optimal_references(need, env_id, DEFAULT_CACHE if cache_dir is None else cache_dir,
                                          progress=progress))
         refs = []
@@ -219,13 +288,21 @@ def evaluate(
         else:
             groups.append([i])
     bar = tqdm(total=len(tl), unit="task", desc=f"evaluate {getattr(agent, 'name', 'agent')}", disable=not progress)
+    error: AgentOutputError | None = None
     for g in groups:
-        out, traj = _run_batch(agent, env_id, [tl[i] for i in g], [refs[i] for i in g], dict(env_kwargs or {}), record)
+        try:
+            out, traj = _run_batch(agent, env_id, [tl[i] for i in g], [refs[i] for i in g], dict(env_kwargs or {}),
+                                   record)
+        except AgentOutputError as exc:
+            error = _located(exc, agent, g, len(results))
+            break
         for j, i in enumerate(g):
             results[i] = (out[j], None if traj is None else traj[j])
         bar.update(len(g))
     bar.close()
     for i, t in enumerate(tl):
+        if i not in results:  # not run: an agent's output stopped the run before
+            continue
         row, traj = results[i]
         js = refs[i].J_star
         ok_ref = bool(refs[i].success) and math.isfinite(js) and js > 0
@@ -237,18 +314,45 @@ def evaluate(
         rows.append(row)
         if traj is not None:
             trajs.append(traj)
-    return EvalResult(agent=agent.describe(), env=env_id, tasks=rows, aggregate=aggregate(rows),
-                      trajectories=trajs if record else None, seconds=time.perf_counter() - t0)
+    res = EvalResult(agent=agent.describe(), env=env_id, tasks=rows, aggregate=aggregate(rows),
+                     trajectories=trajs if record else None, seconds=time.perf_counter() - t0)
+    if mismatch:
+        res.extra["mismatch"] = mismatch
+    if error is not None:
+        res.extra["partial"] = {"error": str(error), "finished": len(rows), "of": len(tl)}
+        error.partial = res
+        raise error
+    return res
+
+
+def _located(exc: AgentOutputError, agent: Any, batch: list[int], finished: int) -> AgentOutputError:
+    """``exc`` (of a batch of the tasks ``batch``) as one error naming the agent, the task and the step."""
+    name = str(getattr(agent, "name", type(agent).__name__))
+    rows = exc.rows or []
+    task = batch[rows[0]] if rows and rows[0] < len(batch) else batch[0]
+    where = f"task {task}" if rows or len(batch) == 1 else f"task {task} (the first of a batch of {len(batch)})"
+    msg = (f"agent {name!r} on {where} at step {exc.step}: {exc}; the run stopped, the {finished} tasks finished "
+           f"before are the error's partial result")
+    return AgentOutputError(msg, rows=exc.rows, agent=name, task=task, step=exc.step)
+
+
+def partial_path(out: str | Path) -> Path:
+    """Where ``python -m training.evaluate --out OUT`` saves the tasks finished before an agent's output stopped
+    the run: ``OUT`` with ``.partial`` before its suffix (``r.json`` -> ``r.partial.json``)."""
+    p = Path(out)
+    return p.with_name(f"{p.stem}.partial{p.suffix or '.json'}")
 
 
 def evaluate_suite(agent, suite: str, n: int | None = None, *, cache_dir: Path | str | None = None,
                    env_kwargs: dict | None = None, batch_size: int = 256, record: bool = False,
-                   progress: bool = False) -> EvalResult:
+                   progress: bool = False, allow_mismatch: bool = False) -> EvalResult:
     """Evaluate ``agent`` on the stored held-out suite ``suite`` (its first ``n`` tasks if given), on the suite's env.
 
     ``agent`` is an :class:`training.Agent` (``training.load_agent`` makes one of a saved agent, an SB3 model of
     any algorithm, an rl-zoo3 run or any function ``obs -> action``), made for the suite's env: another passive
-    joint, ``max_torque`` or N is a ``ValueError`` before anything runs.  Each task is one episode of the plain
+    joint, ``max_torque``, arm, other env settings, N or a T outside its range is a ``ValueError`` before anything
+    runs (unless ``allow_mismatch``: recorded in ``extra["mismatch"]``); an env whose arm, discretisation or
+    tolerances are not those of the suite's stored optima is refused too.  Each task is one episode of the plain
     env, batched over tasks (``batch_size`` at a time), with deterministic actions; J* and u* are the suite's
     stored optima (``cache_dir`` only matters for an agent that solves tasks itself).  ``env_kwargs``: other
     ``gym.make`` settings of the env; ``record``: also return the states and torques of every episode;
@@ -262,8 +366,17 @@ def evaluate_suite(agent, suite: str, n: int | None = None, *, cache_dir: Path |
     benchmark row of it.  The module docstring defines every key.
     """
     s = load_suite(suite, n)
-    res = evaluate(agent, s.env_id, list(s.tasks), list(s.references), cache_dir=cache_dir, env_kwargs=env_kwargs,
-                   batch_size=batch_size, record=record, progress=progress)
+    other = _optima_mismatch(env_spec(s.env_id, **dict(env_kwargs or {})), tolerances=True)
+    if other:
+        raise ValueError(f"suite {suite}'s stored optima are of {s.env_id}'s default arm, discretisation and "
+                         f"tolerances; the env asked for differs: {'; '.join(other)}")
+    try:
+        res = evaluate(agent, s.env_id, list(s.tasks), list(s.references), cache_dir=cache_dir,
+                       env_kwargs=env_kwargs, batch_size=batch_size, record=record, progress=progress,
+                       allow_mismatch=allow_mismatch)
+    except AgentOutputError as exc:
+        exc.partial.extra["suite"] = {**s.identity, "seed": s.seed}
+        raise
     res.extra["suite"] = {**s.identity, "seed": s.seed}
     return res
 
@@ -304,7 +417,22 @@ class EvaluateCommand:
     algo: str | None = None
     """The algorithm of an SB3 .zip, e.g. sac (default: read from the zip)."""
     hyperparams: str | None = None
-    """The rl-zoo3 YAML an SB3 .zip was trained with (its env_wrapper is replayed; default: none recorded)."""
+    """The rl-zoo3 YAML a bare SB3 .zip was trained with (its env_wrapper and env_kwargs are replayed)."""
+    plain_env: bool = False
+    """Your word that a bare SB3 .zip was trained on gym.make(ENV) itself: no wrappers (raw observations, action
+    scale 1), the env's default settings and tasks (a bare .zip records no pipeline, so one of --plain-env,
+    --action-scale, --hyperparams is needed)."""
+    action_scale: float | None = None
+    """A bare SB3 .zip was trained behind training.wrappers.ActionScale(scale=S) on the raw observations."""
+    vecnormalize: str | None = None
+    """The VecNormalize.save file of a bare SB3 .zip (default: vec_normalize.pkl, vecnormalize.pkl or
+    <stem>_vecnormalize.pkl beside it)."""
+    unbatched: bool = False
+    """A module:function agent takes one observation (18,) per call and returns one action (default: a batch
+    (n, 18) -> (n, 1))."""
+    allow_mismatch: bool = False
+    """Evaluate an agent on an env or tasks it was not made for (another arm, torque limit, N, T range): the
+    differences are recorded in the result, and training.score refuses it."""
     cache_dir: str | None = None
     """J* cache (default ~/.cache/rr-underactuated/jstar, or RR_JSTAR_CACHE)."""
 
@@ -315,21 +443,38 @@ class EvaluateCommand:
             raise ValueError(f"--suite: unknown suite {self.suite!r}; known suites: {', '.join(SUITES)}")
         if self.n is not None and self.n < 1:
             raise ValueError(f"--n must be a positive integer, got {self.n}")
+        if self.action_scale is not None and not (math.isfinite(self.action_scale) and 0 < self.action_scale <= 1):
+            raise ValueError(f"--action-scale must be in (0, 1], got {self.action_scale}")
 
 
 def _tasks_hash(tasks: Sequence[Task]) -> str:
     return settings_hash([t.to_dict() for t in tasks])
 
 
+_ZIP_FLAGS = ("algo", "hyperparams", "plain_env", "action_scale", "vecnormalize")
+"""The flags of a bare SB3 .zip (:func:`training.sb3.load_sb3_zip`'s keyword arguments)."""
+
+
 def _agent_of(cmd: EvaluateCommand, env: str | None):
     kwargs: dict[str, Any] = {}
     if cmd.agent == "open-loop-expert" and cmd.cache_dir:
         kwargs["cache_dir"] = cmd.cache_dir
-    if cmd.algo is not None or cmd.hyperparams is not None:
+    given = {k: getattr(cmd, k) for k in _ZIP_FLAGS if getattr(cmd, k) not in (None, False)}
+    if given:
         if not cmd.agent.endswith(".zip"):
-            raise ValueError("--algo and --hyperparams are for an SB3 .zip")
-        kwargs.update({k: v for k, v in (("algo", cmd.algo), ("hyperparams", cmd.hyperparams)) if v is not None})
-    return load_agent(cmd.agent, env_id=env, **kwargs)
+            flags = ", ".join("--" + k.replace("_", "-") for k in given)
+            raise ValueError(f"{flags}: for a bare SB3 .zip, not {cmd.agent!r} (a saved agent's directory and an "
+                             f"rl-zoo3 run record their pipeline)")
+        kwargs.update(given)
+    if cmd.unbatched:
+        if not entry_point_like(cmd.agent):
+            raise ValueError(f"--unbatched is for a module:function agent, not {cmd.agent!r}")
+        kwargs["batched"] = False
+    agent = load_agent(cmd.agent, env_id=env, **kwargs)
+    if cmd.unbatched and not getattr(agent, "batched", True) is False:
+        raise ValueError(f"--unbatched is for a module:function agent (a function obs -> action); {cmd.agent!r} is "
+                         f"a {type(agent).__name__}")
+    return agent
 
 
 @interruptible
@@ -359,14 +504,26 @@ def main(argv: Iterable[str] | None = None) -> int:
                 tasks, js = tasks[: cmd.n], js[: cmd.n]
             if not tasks:
                 raise ValueError(f"--tasks {cmd.tasks} holds no tasks")
-        check_agent(agent, spec, tasks)
+        check_agent(agent, spec, tasks, allow_mismatch=cmd.allow_mismatch)
+        check_output_file(partial_path(out))
     except (ValueError, OSError) as exc:
         return fail(exc)
-    if suite_name:
-        res = evaluate_suite(agent, suite_name, cmd.n, cache_dir=cmd.cache_dir, progress=True)
-    else:
-        res = evaluate(agent, env, tasks, J_star=js, cache_dir=cmd.cache_dir, progress=True)
-        res.extra["tasks_file"] = {"path": str(cmd.tasks), "sha256": _tasks_hash(tasks), "n": len(tasks)}
+    where = ({"tasks_file": {"path": str(cmd.tasks), "sha256": _tasks_hash(tasks), "n": len(tasks)}}
+             if not suite_name else {})
+    try:
+        if suite_name:
+            res = evaluate_suite(agent, suite_name, cmd.n, cache_dir=cmd.cache_dir, progress=True,
+                                 allow_mismatch=cmd.allow_mismatch)
+        else:
+            res = evaluate(agent, env, tasks, J_star=js, cache_dir=cmd.cache_dir, progress=True,
+                           allow_mismatch=cmd.allow_mismatch)
+    except AgentOutputError as exc:  # the agent's output stopped the run: keep what finished, say where
+        part = exc.partial
+        part.extra.update(where)
+        path = partial_path(out)
+        atomic_write_text(path, json.dumps(part.to_dict(), indent=1) + "\n", durable=False)
+        return fail(f"{exc}, saved in {path}")
+    res.extra.update(where)
     atomic_write_text(out, json.dumps(res.to_dict(), indent=1) + "\n", durable=False)
     ag = res.aggregate
     jr = ag["J_ratio"]

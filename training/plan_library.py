@@ -71,7 +71,7 @@ from training.common.observation import state_from_obs
 from training.common.provenance import settings_hash
 from training.common.references import OptimalReference
 from training.common.registry import read_agent_json
-from training.common.spec import EnvSpec, env_spec
+from training.common.spec import EnvSpec, env_spec, saved_spec, training_spec
 from training.datasets.reader import dataset_identity, load_references
 from training.experts import TVLQRWeights, optimum_gains
 from training.suites import check_training_seed
@@ -79,7 +79,7 @@ from training.suites import check_training_seed
 __all__ = ["PlanLibraryConfig", "PlanLibrary", "PlanLibraryAgent", "Prediction", "TaskPlan", "family_error",
            "feedback_step", "check_feedback", "load_library", "build_library", "train_plan_library",
            "solve_by_continuation", "task_controls", "canonical_key", "entry_tasks", "library_file",
-           "PlanLibraryCommand", "KIND"]
+           "PlanLibraryCommand", "KIND", "library_spec"]
 
 KIND = "plan-library"
 """The ``kind`` of a saved plan-library agent (``agent.json``)."""
@@ -604,7 +604,7 @@ class PlanLibraryAgent(Agent):
         spec = env_spec(config.env_id)
         if spec.passive != library.passive:
             raise ValueError(f"a library of the passive {library.passive} cannot act in {config.env_id}")
-        super().__init__(spec.with_N(library.N))
+        super().__init__(library_spec(config.env_id, library.N, meta))
         self.library, self.config = library, config
         self.meta = dict(meta or {})
         self.plans: list[TaskPlan] = []
@@ -642,7 +642,18 @@ class PlanLibraryAgent(Agent):
             raise ValueError(f"{path / 'agent.json'}: kind {meta.get('kind')!r}, not {KIND!r}")
         library, _ = PlanLibrary.load(path / "library.npz")
         config = PlanLibraryConfig(**meta["config"])
-        return cls(library, config, meta)
+        agent = cls(library, config, meta)
+        agent.spec_assumed = saved_spec(meta, str(path / "agent.json"))[1]
+        return agent
+
+
+def library_spec(env_id: str, N: int, meta: dict | None = None) -> EnvSpec:
+    """What a plan library (or a plan network of one) of tasks of ``N`` steps is made for: the spec its
+    ``agent.json`` records (``meta``), else the registered env's default arm and settings and the tasks of its
+    default sampler with that N (the dataset's and the extra tasks' family)."""
+    if meta is not None and "spec" in meta:
+        return saved_spec(meta, "agent.json")[0]
+    return training_spec(env_id, sampler=TaskSampler(env_spec(env_id).passive, N=N))
 
 
 def _settings(config: PlanLibraryConfig, data: dict) -> dict:
@@ -676,6 +687,7 @@ def train_plan_library(references: Sequence[OptimalReference], config: PlanLibra
             bar.close()
     library.save(out / "library.npz", {})
     meta = {"kind": KIND, "env_id": config.env_id, "passive": library.passive, "N": library.N,
+            "spec": library_spec(config.env_id, library.N).to_dict(),
             "config": asdict(config), "config_hash": config_hash, "entries": library.n,
             "samples": library.n, "wall_s": hist["build_s"]}
     atomic_write_text(out / "history.json", json.dumps(hist, indent=1))

@@ -53,9 +53,9 @@ from training.common.cli import check_output_dir, fail, interruptible, parse  # 
 from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import read_agent_json  # noqa: E402
-from training.common.spec import env_spec  # noqa: E402
+from training.common.spec import env_spec, saved_spec  # noqa: E402
 from training.plan_library import (PlanLibrary, Prediction, TaskPlan, canonical_key, check_feedback,  # noqa: E402
-                                   family_error, library_file, load_library)
+                                   family_error, library_file, library_spec, load_library)
 
 __all__ = ["PlanNetworkConfig", "PlanNetwork", "PlanNetworkAgent", "fit_plan_network", "train_plan_network",
            "plan_error", "library_identity", "network_hash",
@@ -279,7 +279,7 @@ class PlanNetworkAgent(Agent):
         spec = env_spec(config.env_id)
         if spec.passive != passive:
             raise ValueError(f"a plan network of the passive {passive} cannot act in {config.env_id}")
-        super().__init__(spec.with_N(N))
+        super().__init__(library_spec(config.env_id, N, meta))
         self.net, self.classes, self.N, self.k0, self.config = net, np.asarray(classes), int(N), int(k0), config
         self.meta = dict(meta or {})
         self.feedback_step = check_feedback(config, self.k0, self.N)
@@ -349,7 +349,9 @@ class PlanNetworkAgent(Agent):
         config = PlanNetworkConfig(**meta["config"])
         net = PlanNetwork(blob["m"], blob["d"], len(blob["classes"]), config.hidden, config.gate_hidden)
         net.load_state_dict(blob["state"])
-        return cls(net.eval(), np.array(blob["classes"]), blob["passive"], blob["N"], blob["k0"], config, meta)
+        agent = cls(net.eval(), np.array(blob["classes"]), blob["passive"], blob["N"], blob["k0"], config, meta)
+        agent.spec_assumed = saved_spec(meta, str(path / "agent.json"))[1]
+        return agent
 
 
 def _settings(config: PlanNetworkConfig, library_hash: str) -> dict:
@@ -392,6 +394,7 @@ def train_plan_network(library_dir: str | Path, config: PlanNetworkConfig, out: 
     torch.set_num_threads(1)
     net, classes, hist = fit_plan_network(library, config, progress)
     meta = {"kind": KIND, "env_id": config.env_id, "passive": library.passive, "N": library.N,
+            "spec": library_spec(config.env_id, library.N).to_dict(),
             "config": asdict(config), "config_hash": config_hash, "samples": library.n, "wall_s": hist["wall_s"],
             "library": str(library_dir)}
     agent = PlanNetworkAgent(net, classes, library.passive, library.N, library.k0, config, meta)

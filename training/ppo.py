@@ -24,7 +24,8 @@ Outputs in ``--out``: ``agent.json`` + ``model.zip`` + ``obs_norm.npz`` (the :cl
 ``checkpoints/step_<n>/`` (the newest full-state checkpoint: model, env stack, RNGs, learning curve, every
 ``checkpoint_freq`` steps and at the end; the same command continues from it, bit for bit), ``tb/``
 (TensorBoard: SB3's ``train/``, ``rollout/`` -- with ``rollout/success_rate`` from ``info["is_success"]`` -- and
-the ``eval/`` keys of :class:`training.callbacks.HeldOutEvalCallback`, at the steps of ``eval_curve.jsonl``) and
+the ``heldout/`` keys of :class:`training.callbacks.HeldOutEvalCallback` on the env's held-out suite, at the steps
+of ``eval_curve.jsonl``: a learning curve for the report, nothing is selected on it) and
 ``eval_curve.jsonl`` (success and J/J* on held-out tasks against env steps).  ``agent.json`` holds the run's
 ``config_hash`` (:func:`run_settings`): the same ``--out`` with other settings is refused.
 
@@ -71,9 +72,9 @@ from training.common.cli import check_output_dir, fail, interruptible, parse  # 
 from training.common.io import OutputLock, atomic_write_text, staged_directory  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import load_agent, read_agent_json  # noqa: E402
-from training.common.spec import EnvSpec, bare_env_id, env_spec  # noqa: E402
+from training.common.spec import EnvSpec, bare_env_id, training_spec  # noqa: E402
 from training.sb3 import ObsNorm, SB3Agent, load_sb3_dir  # noqa: E402
-from training.suites import check_training_seed  # noqa: E402
+from training.suites import check_training_seed, default_suite  # noqa: E402
 from training.wrappers import VecResidualAction, wrap_vec_env, wrapper_settings  # noqa: E402
 
 __all__ = ["PPOConfig", "PPOAgent", "ResidualPPOAgent", "RESIDUAL_YAML", "RESIDUAL_KIND", "load_hyperparams",
@@ -178,8 +179,8 @@ def _agent_settings(hp: dict) -> tuple[str, float]:
 
 
 def _train_env_spec(env_id: str, hp: dict) -> EnvSpec:
-    """The env PPO trains on: ``env_id`` with the YAML's ``env_kwargs``."""
-    return env_spec(env_id, **dict(hp.get("env_kwargs") or {}))
+    """The env PPO trains on and its tasks: ``env_id`` with the YAML's ``env_kwargs``, its default sampler's tasks."""
+    return training_spec(env_id, **dict(hp.get("env_kwargs") or {}))
 
 
 class PPOAgent(SB3Agent):
@@ -203,8 +204,10 @@ class PPOAgent(SB3Agent):
         """The agent of a model being trained here, with its hyperparameters' wrappers and its VecNormalize."""
         kind, scale = _agent_settings(hp)
         obs_norm = ObsNorm.of(vecnorm) if isinstance(vecnorm, VecNormalize) else None
+        pipeline = {"wrappers": wrapper_settings(hp.get("env_wrapper")),  # the pipeline agent.json records
+                    "norm_reward": bool(isinstance(vecnorm, VecNormalize) and vecnorm.norm_reward)}
         return cls(_train_env_spec(env_id, hp), model, feature_kind=kind, action_scale=scale, obs_norm=obs_norm,
-                   meta=meta)
+                   meta={**pipeline, **(meta or {})})
 
     @classmethod
     def load(cls, path: str | Path) -> "PPOAgent":
@@ -488,8 +491,9 @@ def _train(cfg: PPOConfig, hp: dict, total: int, n_envs: int, out: Path, config_
     if cfg.critic_warmup > 0:
         callbacks.append(_CriticWarmup(cfg.critic_warmup))
     if cfg.eval_freq > 0:
-        callbacks.append(HeldOutEvalCallback(
-            eval_freq=cfg.eval_freq, n_tasks=cfg.eval_tasks, curve_path=out / "eval_curve.jsonl", curve=curve, t0=t0,
+        callbacks.append(HeldOutEvalCallback(  # the learning curve of the report (nothing selects on it)
+            eval_freq=cfg.eval_freq, n_tasks=cfg.eval_tasks, suite=default_suite(env_id),
+            curve_path=out / "eval_curve.jsonl", curve=curve, t0=t0,
             make_agent=lambda m: _run_agent(PPOAgent.from_training(env_id, m, m.get_env(), hp), base)))
     remaining = max(0, total - int(model.num_timesteps))
     model.learn(remaining, callback=callbacks, progress_bar=cfg.progress_bar, reset_num_timesteps=state is None,

@@ -17,13 +17,24 @@ observation statistics, the policy (``deterministic`` by default), and the torqu
 | :func:`save_sb3_agent` directory (``agent.json`` kind ``"sb3"``) | recorded | recorded from the model's env | ``obs_norm.npz`` |
 | a model in memory (:func:`agent_from_model`) | its class | read from ``model.get_env()`` | read from it |
 | an rl-zoo3 run (``logs/<algo>/<env>_<n>/``) | ``args.yml`` | ``<env>/config.yml`` (``env_wrapper``) | ``<env>/vecnormalize.pkl`` |
-| a bare ``.zip`` | the policy class stored in the zip | ``hyperparams=`` (an rl-zoo3 YAML) or, without it, none: then the observation must be the raw 18 floats | ``vecnormalize.pkl`` / ``<stem>_vecnormalize.pkl`` beside it |
+| a bare ``.zip`` | the policy class stored in the zip | the user's word: ``hyperparams=`` (an rl-zoo3 YAML), ``action_scale=`` (an ``ActionScale`` on the raw observations) or ``plain_env=True`` (none) | ``vecnormalize=``, else ``<stem>_vecnormalize.pkl``, ``<stem>_vec_normalize.pkl``, ``<stem>/vecnormalize.pkl``, ``vec_normalize.pkl`` (SB3's usual name) or ``vecnormalize.pkl`` beside it |
+| a model in memory without an env | its class | the user's word, as a bare ``.zip`` | ``vecnormalize=`` |
 
-A bare ``.zip`` whose observation space is not the raw 18 floats was trained behind wrappers that the zip does
-not record: it is refused (a policy run without its action scale would silently apply, e.g., 20 times the
-torque).  Every agent checks its model's observation size against its feature set.  Only the wrappers of
-:mod:`training.wrappers` and Gymnasium's bookkeeping wrappers can be replayed; any other wrapper that changes
-observations or actions is refused by name.
+**A bare ``.zip`` records no pipeline**: an action scale leaves nothing in the zip (its action space is still
+[-1, 1]), so a policy trained behind ``ActionScale(0.05)`` and run without it applies 20 times the torque.  Such
+a zip is therefore refused unless the user says how it was trained: ``plain_env=True`` (``--plain-env``: on
+``gym.make(env_id)`` itself, no wrappers), ``action_scale=S`` (``--action-scale``) or ``hyperparams=`` (the
+rl-zoo3 YAML).  Its VecNormalize is read from the zip itself: a model trained behind ``VecNormalize`` stores its
+last un-normalised observations, so such a zip without statistics is refused, and statistics beside a zip that
+was not trained behind ``VecNormalize`` (they belong to another model) are refused too.  The zip's own record of
+its training (``seed``, ``num_timesteps``, and the wall time: the ``Monitor`` time of its last finished episode,
+else its save time less the start of its last ``learn``) is the agent's ``seed``, ``timesteps``, ``wall_s``.
+The ``model.zip`` of a saved agent's directory is refused on its own: the directory records its pipeline.
+
+Every agent records the env it is made for (:class:`training.common.spec.EnvSpec`, with the tasks of its training
+env: :func:`training.common.spec.training_spec`) and checks its model's observation size against its feature set
+and its action space (one action).  Only the wrappers of :mod:`training.wrappers` and Gymnasium's bookkeeping
+wrappers can be replayed; any other wrapper that changes observations or actions is refused by name.
 """
 
 from __future__ import annotations
@@ -36,6 +47,7 @@ import importlib  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import pickle  # noqa: E402
+import time  # noqa: E402
 import zipfile  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -51,7 +63,8 @@ import rr_env  # noqa: E402,F401 - registers the environments
 from rr_env.core import EnvConfig  # noqa: E402
 from training.common.agent import Agent  # noqa: E402
 from training.common.io import atomic_write_text, read_json, staged_directory  # noqa: E402
-from training.common.spec import EnvSpec, bare_env_id, env_spec  # noqa: E402
+from training.common.provenance import files_digest  # noqa: E402
+from training.common.spec import EnvSpec, bare_env_id, env_spec, saved_spec, training_spec  # noqa: E402
 from training.features import FEATURE_SETS, feature_size, features  # noqa: E402
 from training.wrappers import (ActionScale, FeatureObservation, ShapedReward, VecActionScale,  # noqa: E402
                                VecFeatureObservation, VecShapedReward, wrapper_settings)
@@ -78,6 +91,8 @@ class ObsNorm:
     var: np.ndarray
     clip_obs: float = 10.0
     epsilon: float = 1e-8
+    norm_reward: bool = False
+    """Whether training normalised the returns too (it changes nothing the agent does: recorded only)."""
 
     @classmethod
     def of(cls, vecnormalize: Any) -> "ObsNorm | None":
@@ -86,7 +101,8 @@ class ObsNorm:
             return None
         rms = vecnormalize.obs_rms
         return cls(np.array(rms.mean, dtype=np.float64), np.array(rms.var, dtype=np.float64),
-                   float(vecnormalize.clip_obs), float(vecnormalize.epsilon))
+                   float(vecnormalize.clip_obs), float(vecnormalize.epsilon),
+                   bool(getattr(vecnormalize, "norm_reward", False)))
 
     @classmethod
     def from_pickle(cls, path: str | Path) -> "ObsNorm | None":
@@ -178,6 +194,10 @@ class SB3Agent(Agent):
             raise ValueError(f"feature set must be one of {FEATURE_SETS}, got {feature_kind!r}")
         if not (isinstance(action_scale, (int, float)) and 0.0 < action_scale <= 1.0):
             raise ValueError(f"action scale must be in (0, 1], got {action_scale!r}")
+        shape = getattr(getattr(model, "action_space", None), "shape", None)
+        if shape is not None and tuple(shape) != (1,):
+            raise ValueError(f"the {type(model).__name__} model's action space has shape {tuple(shape)}: the env takes "
+                             f"one action (the actuated joint's torque), shape (1,)")
         self.model, self.algo, self.feature_kind = model, str(algo), feature_kind
         self.action_scale = float(action_scale)
         self.obs_norm = obs_norm
@@ -206,17 +226,30 @@ class SB3Agent(Agent):
         if self.obs_norm is not None:
             f = self.obs_norm(f)
         a, _ = self.model.predict(f.astype(np.float32), deterministic=deterministic)
-        return np.asarray(a, dtype=np.float64).reshape(len(obs), -1)[:, :1]
+        a = np.asarray(a)
+        return a.reshape(len(obs), -1) if a.size == len(obs) else a  # a wrong shape is the evaluator's error
+
+    @property
+    def pipeline(self) -> dict:
+        """What stands between the env and the policy, as ``agent.json`` records it: features, action scale,
+        observation (and return) normalisation, the wrappers' settings."""
+        n = self.obs_norm
+        return {"feature_kind": self.feature_kind, "action_scale": self.action_scale, "obs_norm": n is not None,
+                "norm_reward": bool(self.meta.get("norm_reward", n.norm_reward if n is not None else False)),
+                "wrappers": dict(self.meta.get("wrappers") or {})}
 
     def describe(self) -> dict:
-        keep = {k: self.meta[k] for k in ("seed", "timesteps", "source") if k in self.meta}
+        keep = {k: self.meta[k] for k in ("seed", "timesteps", "wall_s", "source") if k in self.meta}
         return {**super().describe(), "kind": self.kind, "algo": self.algo, "feature_kind": self.feature_kind,
-                "action_scale": self.action_scale, "obs_norm": self.obs_norm is not None, **keep}
+                "action_scale": self.action_scale, "obs_norm": self.obs_norm is not None,
+                "pipeline": self.pipeline, **keep}
 
     def save(self, path: str | Path) -> Path:
-        """``model.zip``, ``obs_norm.npz`` (if normalised) and ``agent.json`` in the directory ``path``, which
-        appears complete or not at all (written aside and renamed into place)."""
+        """``model.zip``, ``obs_norm.npz`` (if normalised) and ``agent.json`` (the spec it is made for and its
+        pipeline) in the directory ``path``, which appears complete or not at all (written aside and renamed
+        into place)."""
         d = Path(path)
+        meta = {k: v for k, v in self.meta.items() if k not in ("wrappers", "norm_reward", "spec", "pipeline")}
         with staged_directory(d) as tmp:
             self.model.save(tmp / "model.zip")
             if self.obs_norm is not None:
@@ -224,8 +257,9 @@ class SB3Agent(Agent):
                 np.savez(tmp / "obs_norm.npz", mean=n.mean, var=n.var, clip_obs=n.clip_obs, epsilon=n.epsilon)
             atomic_write_text(tmp / "agent.json", json.dumps({
                 "kind": self.kind, "algo": self.algo, "env_id": self.env_id, "max_torque": self.spec.max_torque,
+                "spec": self.spec.to_dict(), "pipeline": self.pipeline,
                 "feature_kind": self.feature_kind, "action_scale": self.action_scale,
-                "obs_norm": self.obs_norm is not None, **self.meta}, indent=1) + "\n")
+                "obs_norm": self.obs_norm is not None, **meta}, indent=1) + "\n")
         return d
 
     @classmethod
@@ -253,12 +287,16 @@ def load_sb3_dir(path: str | Path, cls: type[SB3Agent] = SB3Agent) -> SB3Agent:
                 obs_norm = ObsNorm(z["mean"], z["var"], float(z["clip_obs"]), float(z["epsilon"]))
         except Exception as exc:  # noqa: BLE001 - missing, truncated, keys missing
             raise ValueError(f"{z_path}: missing or damaged ({type(exc).__name__}: {exc})") from None
-    spec = env_spec(meta["env_id"], max_torque=meta.get("max_torque"))
+    spec, assumed = saved_spec(meta, str(meta_path))
+    pipeline = meta.get("pipeline") or {}
     extra = {k: v for k, v in meta.items() if k not in ("kind", "algo", "env_id", "max_torque", "feature_kind",
-                                                         "action_scale", "obs_norm")}
+                                                         "action_scale", "obs_norm", "spec", "pipeline")}
+    if pipeline:
+        extra.update(wrappers=pipeline.get("wrappers") or {}, norm_reward=bool(pipeline.get("norm_reward")))
     _check_obs(model, meta["feature_kind"], str(d / "model.zip"))
     agent = cls(spec, model, algo=algo, feature_kind=meta["feature_kind"], action_scale=float(meta["action_scale"]),
                 obs_norm=obs_norm, meta=extra)
+    agent.spec_assumed = assumed
     return agent
 
 
@@ -351,7 +389,19 @@ def _spec_of_vec(v: Any) -> EnvSpec | None:
     except Exception:  # noqa: BLE001
         gspec = None
     env_id = getattr(gspec, "id", None) or rr_env.ENV_IDS[config.passive]
-    return EnvSpec.from_config(env_id, config)
+    task = sampler = None
+    for name in ("default_task", "sampler"):  # the tasks it trains on: what the agent is made for
+        try:
+            value = v.get_attr(name, [0])[0]
+        except Exception:  # noqa: BLE001 - not exposed by this VecEnv
+            continue
+        task, sampler = (value, sampler) if name == "default_task" else (task, value)
+    base = EnvSpec.from_config(env_id, config)
+    if task is not None:
+        return base.with_tasks(task.N, (float(task.T), float(task.T)))
+    if sampler is not None:
+        return base.with_tasks(sampler.N, sampler.T_range)
+    return training_spec(env_id, **base.env_kwargs())
 
 
 def _spec(pipeline_spec: EnvSpec | None, env_id: str | EnvSpec | None, where: str) -> EnvSpec:
@@ -371,14 +421,27 @@ def _spec(pipeline_spec: EnvSpec | None, env_id: str | EnvSpec | None, where: st
 
 
 def agent_from_model(model: Any, env_id: str | EnvSpec | None = None, *, algo: str | None = None,
-                     meta: dict | None = None) -> SB3Agent:
-    """The agent of an SB3 model in memory, its pipeline read from ``model.get_env()`` (:func:`pipeline_of_env`)."""
+                     meta: dict | None = None, plain_env: bool = False, action_scale: float | None = None,
+                     vecnormalize: str | Path | None = None) -> SB3Agent:
+    """The agent of an SB3 model in memory, its pipeline read from ``model.get_env()`` (:func:`pipeline_of_env`).
+
+    A model without an env (``SAC.load(path)``) records no pipeline: as for a bare ``.zip`` (module docstring),
+    ``plain_env=True`` or ``action_scale=`` says how it was trained, and ``vecnormalize=`` gives its statistics."""
+    where = f"the {type(model).__name__} model"
     venv = model.get_env() if hasattr(model, "get_env") else None
-    p = pipeline_of_env(venv) if venv is not None else Pipeline()
-    spec = _spec(p.spec, env_id, f"the {type(model).__name__} model")
-    _check_obs(model, p.feature_kind, f"the {type(model).__name__} model")
+    if venv is None:
+        return _agent_on_word(model, where, env_id, algo or type(model).__name__.lower(), plain_env=plain_env,
+                              action_scale=action_scale, vecnormalize=vecnormalize, beside=None, meta=meta)
+    if plain_env or action_scale is not None or vecnormalize is not None:
+        raise ValueError(f"{where} has its env: its pipeline is read from it (plain_env, action_scale and "
+                         f"vecnormalize are for a model without one)")
+    p = pipeline_of_env(venv)
+    spec = _spec(p.spec, env_id, where)
+    _check_obs(model, p.feature_kind, where)
+    norm = {"norm_reward": p.obs_norm.norm_reward} if p.obs_norm is not None else {}
     return SB3Agent(spec, model, algo=algo or type(model).__name__.lower(), feature_kind=p.feature_kind,
-                    action_scale=p.action_scale, obs_norm=p.obs_norm, meta={"wrappers": p.wrappers, **(meta or {})})
+                    action_scale=p.action_scale, obs_norm=p.obs_norm,
+                    meta={"wrappers": p.wrappers, **norm, **(meta or {})})
 
 
 def save_sb3_agent(model: Any, path: str | Path, *, env_id: str | None = None, meta: dict | None = None) -> Path:
@@ -400,53 +463,130 @@ def _pipeline_of_hyperparams(hp: dict, where: str) -> tuple[str, float, dict]:
 
 
 def _vecnormalize_beside(path: Path) -> Path | None:
-    for p in (path.with_name(f"{path.stem}_vecnormalize.pkl"), path.parent / "vecnormalize.pkl",
-              path.parent / path.stem / "vecnormalize.pkl"):
+    """The ``VecNormalize.save`` file of the model ``path``, by the names SB3, rl-zoo3 and scripts give it."""
+    for p in (path.with_name(f"{path.stem}_vecnormalize.pkl"), path.with_name(f"{path.stem}_vec_normalize.pkl"),
+              path.parent / path.stem / "vecnormalize.pkl", path.parent / "vec_normalize.pkl",
+              path.parent / "vecnormalize.pkl"):
         if p.is_file():
             return p
     return None
 
 
-def load_sb3_zip(path: str | Path, env_id: str | EnvSpec | None = None, *, algo: str | None = None,
-                 hyperparams: str | Path | dict | None = None, vecnormalize: str | Path | None = None) -> SB3Agent:
-    """The agent of a bare SB3 ``.zip`` (module docstring).
+_WORDS = ("plain_env (--plain-env: trained on gym.make(ENV) itself, no wrappers), action_scale (--action-scale S: "
+          "behind training.wrappers.ActionScale(S) on the raw observations) or hyperparams (--hyperparams: its "
+          "rl-zoo3 YAML)")
 
-    ``algo``: the algorithm (default: read from the zip); ``hyperparams``: the rl-zoo3 YAML file (or its entry as
-    a dict) it was trained with, whose ``env_wrapper`` and ``env_kwargs`` are replayed; ``vecnormalize``: the
-    ``VecNormalize.save`` file (default: ``vecnormalize.pkl`` or ``<stem>_vecnormalize.pkl`` beside the zip).
+
+def _training_record(model: Any, path: Path | None) -> dict:
+    """What a saved model records of its training: ``seed``, ``timesteps`` (``num_timesteps``) and ``wall_s`` (the
+    Monitor time of its last finished episode, else the zip's save time less the start of its last ``learn``)."""
+    out: dict[str, Any] = {"seed": getattr(model, "seed", None)}
+    n = getattr(model, "num_timesteps", None)
+    if isinstance(n, (int, np.integer)) and n > 0:
+        out["timesteps"] = int(n)
+    ts = [float(e["t"]) for e in (getattr(model, "ep_info_buffer", None) or []) if isinstance(e, dict) and "t" in e]
+    if ts:
+        out["wall_s"], out["wall_s_from"] = round(max(ts), 1), "the Monitor time of its last finished episode"
+    elif path is not None and isinstance(getattr(model, "start_time", None), (int, np.integer)):
+        try:
+            with zipfile.ZipFile(path) as z:
+                saved = time.mktime(z.getinfo("data").date_time + (0, 0, -1))
+        except (OSError, KeyError, zipfile.BadZipFile, OverflowError, ValueError):
+            saved = None
+        wall = None if saved is None else saved - model.start_time / 1e9
+        if wall is not None and 0 <= wall < 1e8:
+            out["wall_s"], out["wall_s_from"] = round(wall, 1), "the zip's save time less the start of its last learn"
+    return out
+
+
+def _agent_on_word(model: Any, where: str, env_id: str | EnvSpec | None, algo: str, *, plain_env: bool,
+                   action_scale: float | None, vecnormalize: str | Path | None, beside: Path | None,
+                   meta: dict | None, hyperparams: Any = None, path: Path | None = None) -> SB3Agent:
+    """The agent of a model that records no pipeline, on the user's word for it (module docstring)."""
+    words = [k for k, v in (("plain_env", plain_env), ("action_scale", action_scale is not None),
+                            ("hyperparams", hyperparams is not None)) if v]
+    if len(words) > 1:
+        raise ValueError(f"{where}: {' and '.join(words)} contradict each other; give one of {_WORDS}")
+    if not words:
+        raise ValueError(f"{where} records no pipeline (no wrappers, action scale or env settings: an action scale "
+                         f"leaves nothing in a zip); give {_WORDS}, or save it with training.save_sb3_agent(model, "
+                         f"DIR) from its training env")
+    if action_scale is not None and not (isinstance(action_scale, (int, float)) and 0 < action_scale <= 1):
+        raise ValueError(f"action_scale must be in (0, 1], got {action_scale!r}")
+    if isinstance(env_id, EnvSpec):
+        spec = env_id
+    elif env_id is not None:
+        spec = training_spec(env_id)
+    else:
+        spec = None
+    if hyperparams is not None:
+        if spec is None:
+            raise ValueError(f"{where}: give env_id (--env) to read its entry of the hyperparameter file")
+        hp = hyperparams if isinstance(hyperparams, dict) else _yaml_entry(Path(hyperparams), spec.env_id)
+        kind, scale, ws = _pipeline_of_hyperparams(hp, str(hyperparams))
+        if hp.get("env_kwargs") and not isinstance(env_id, EnvSpec):
+            spec = training_spec(spec.env_id, **dict(hp["env_kwargs"]))
+        word = f"with the wrappers of {hyperparams if not isinstance(hyperparams, dict) else 'a dict'}"
+    elif plain_env:
+        kind, scale, ws = "raw", 1.0, {}
+        word = f"on the user's word: trained on the plain env {spec.env_id if spec else ''}, no wrappers"
+    else:
+        kind, scale = "raw", float(action_scale)
+        ws = {"training.wrappers.ActionScale": {"scale": scale}}
+        word = f"on the user's word: trained behind ActionScale({scale:g}) on the raw observations"
+    if spec is None:
+        raise ValueError(f"{where} does not record its env; give env_id (--env)")
+    n = _model_obs_size(model)
+    if hyperparams is None and n is not None and n != feature_size("raw"):
+        guess = [k for k in FEATURE_SETS if feature_size(k) == n]
+        raise ValueError(
+            f"{where} takes {n} observation entries, not the env's 18: it was trained behind wrappers (features "
+            f"{guess[0] if guess else '?'!r}, perhaps an action scale) that it does not record; save it with "
+            f"training.save_sb3_agent(model, DIR), or give its hyperparameter file (--hyperparams)")
+    vn = Path(vecnormalize) if vecnormalize is not None else beside
+    trained_norm = getattr(model, "_last_original_obs", None) is not None
+    known = getattr(model, "_last_obs", None) is not None  # trained at all: the zip tells VecNormalize or not
+    if trained_norm and vn is None:
+        raise ValueError(f"{where} was trained behind VecNormalize (it stores un-normalised last observations) but "
+                         f"no statistics are given or beside it (vec_normalize.pkl, vecnormalize.pkl, "
+                         f"<stem>_vecnormalize.pkl): give its VecNormalize.save file (--vecnormalize FILE)")
+    if vn is not None and known and not trained_norm:
+        raise ValueError(f"{where} was not trained behind VecNormalize, so the statistics {vn} belong to another "
+                         f"model; remove or rename them")
+    obs_norm = ObsNorm.from_pickle(vn) if vn is not None else None
+    _check_obs(model, kind, where)
+    source = f"{path if path is not None else where} ({word}" + (f"; VecNormalize statistics {vn})" if vn else ")")
+    extra: dict[str, Any] = {"source": source, "wrappers": ws, **_training_record(model, path)}
+    if vn is not None:
+        extra.update(vecnormalize=str(vn), vecnormalize_sha256=files_digest(vn)["sha256"],
+                     norm_reward=bool(obs_norm.norm_reward) if obs_norm is not None else False)
+    return SB3Agent(spec, model, algo=algo, feature_kind=kind, action_scale=scale, obs_norm=obs_norm,
+                    meta={**extra, **(meta or {})})
+
+
+def load_sb3_zip(path: str | Path, env_id: str | EnvSpec | None = None, *, algo: str | None = None,
+                 hyperparams: str | Path | dict | None = None, vecnormalize: str | Path | None = None,
+                 plain_env: bool = False, action_scale: float | None = None) -> SB3Agent:
+    """The agent of a bare SB3 ``.zip`` (module docstring), on the user's word for its pipeline.
+
+    ``algo``: the algorithm (default: read from the zip); one of ``plain_env=True`` (trained on
+    ``gym.make(env_id)`` itself, no wrappers), ``action_scale=S`` (behind ``ActionScale(S)`` on the raw
+    observations) or ``hyperparams``: the rl-zoo3 YAML file (or its entry as a dict) it was trained with, whose
+    ``env_wrapper`` and ``env_kwargs`` are replayed; ``vecnormalize``: the ``VecNormalize.save`` file (default:
+    one beside the zip by the usual names).  Without one of the three, or with a VecNormalize that the zip and the
+    statistics disagree on, ``ValueError``.  The agent is made for ``env_id``'s env and the tasks of its default
+    sampler (the YAML's ``env_kwargs`` if given; an :class:`EnvSpec` as given).
     """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path} is missing")
+    if path.name == "model.zip" and (path.parent / "agent.json").is_file():
+        raise ValueError(f"{path} is the model of the saved agent {path.parent}: evaluate the directory, whose "
+                         f"agent.json records its env and pipeline")
     model = _load_model(path, algo)
-    algo = algo or algo_of_zip(path)
-    spec = None if env_id is None else (env_id if isinstance(env_id, EnvSpec) else env_spec(env_id))
-    if hyperparams is not None:
-        if spec is None:
-            raise ValueError(f"{path}: give env_id (--env) to read its entry of the hyperparameter file")
-        hp = hyperparams if isinstance(hyperparams, dict) else _yaml_entry(Path(hyperparams), spec.env_id)
-        kind, scale, ws = _pipeline_of_hyperparams(hp, str(hyperparams))
-        if hp.get("env_kwargs"):
-            spec = env_spec(spec.env_id, **dict(hp["env_kwargs"]))
-        source = f"{path} with the wrappers of {hyperparams if not isinstance(hyperparams, dict) else 'a dict'}"
-    else:
-        kind, scale, ws = "raw", 1.0, {}
-        n = _model_obs_size(model)
-        if n is not None and n != feature_size("raw"):
-            guess = [k for k in FEATURE_SETS if feature_size(k) == n]
-            raise ValueError(
-                f"{path} takes {n} observation entries, not the env's 18: it was trained behind wrappers "
-                f"(features {guess[0] if guess else '?'!r}, perhaps an action scale) that a bare .zip does not "
-                f"record; save it with training.save_sb3_agent(model, DIR), or give its hyperparameter file "
-                f"(--hyperparams)")
-        source = f"{path} (no wrappers recorded: the plain env)"
-    if spec is None:
-        raise ValueError(f"{path}: a bare .zip does not record its env; give env_id (--env)")
-    vn = Path(vecnormalize) if vecnormalize is not None else _vecnormalize_beside(path)
-    obs_norm = ObsNorm.from_pickle(vn) if vn is not None else None
-    _check_obs(model, kind, str(path))
-    return SB3Agent(spec, model, algo=algo, feature_kind=kind, action_scale=scale, obs_norm=obs_norm,
-                    meta={"source": source, "wrappers": ws, **({"vecnormalize": str(vn)} if vn else {})})
+    return _agent_on_word(model, str(path), env_id, algo or algo_of_zip(path), plain_env=plain_env,
+                          action_scale=action_scale, vecnormalize=vecnormalize, beside=_vecnormalize_beside(path),
+                          meta=None, hyperparams=hyperparams, path=path)
 
 
 class _ZooLoader(yaml.SafeLoader):
@@ -494,7 +634,7 @@ def load_zoo_run(path: str | Path, env_id: str | EnvSpec | None = None, *, best:
     hp = _zoo_yaml(params / "config.yml")
     algo = str(args.get("algo") or p.parent.name)
     zoo_env = bare_env_id(str(args.get("env") or name))
-    spec = env_spec(zoo_env, **dict(args.get("env_kwargs") or hp.get("env_kwargs") or {}))
+    spec = training_spec(zoo_env, **dict(args.get("env_kwargs") or hp.get("env_kwargs") or {}))
     if env_id is not None:
         want = env_id.env_id if isinstance(env_id, EnvSpec) else bare_env_id(env_id)
         if want != spec.env_id:
@@ -509,4 +649,5 @@ def load_zoo_run(path: str | Path, env_id: str | EnvSpec | None = None, *, best:
         raise ValueError(f"{params / 'config.yml'} says normalize but {params / 'vecnormalize.pkl'} is missing")
     _check_obs(model, kind, str(model_path))
     return SB3Agent(spec, model, algo=algo, feature_kind=kind, action_scale=scale, obs_norm=obs_norm,
-                    meta={"source": f"rl-zoo3 run {p}", "wrappers": ws})
+                    meta={"source": f"rl-zoo3 run {p}", "wrappers": ws, **_training_record(model, model_path),
+                          **({"norm_reward": obs_norm.norm_reward} if obs_norm is not None else {})})

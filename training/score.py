@@ -14,12 +14,15 @@ s.row["success_rate"]["ci95"], s.markdown                 # the row (as results.
 
 :func:`score` reads evaluation files of :func:`training.evaluate.evaluate_suite` (``python -m training.evaluate``,
 or the benchmark's ``OUT/eval/<env>/<agent>.json``): one per training seed of the same agent, all on the same
-suite (name, version, sha256, tasks) and env, else ``ValueError``.  The row is :func:`summarise`'s, the
+suite (name, version, sha256, tasks) and env, of one agent (one name and kind), each a distinct seed (the same
+file or evaluation twice, two of one recorded seed or of the same agent files, two of the same agent without a
+seed, an evaluation allowed a mismatch or a partial one: ``ValueError``).  The row is :func:`summarise`'s, the
 benchmark's own statistics (the same function makes the benchmark's rows): success rate at 1x, 3x and 10x the
 env's tolerances with 95 % intervals of a two-level bootstrap (seeds, then tasks), J/J* over the successful
-tasks (median, quartiles, IQM, min, an interval of the median), J - J*, the final errors, the training budget
-where the file records one, and ``provenance``: the suite's identity and each evaluation's versions, git commit
-and time.  ``--benchmark OUT`` adds the row to the table of a benchmark run (``OUT/results.json``), refusing an
+tasks (median, quartiles, IQM, min, an interval of the median), J - J*, the final errors, the training seed and
+budget where the file records them (a benchmark job's; else the agent's own record: an SB3 zip's ``seed``,
+``num_timesteps`` and wall time, a saved agent's ``seed``, ``samples`` and ``wall_s``), and ``provenance``: the
+suite's identity and each evaluation's versions, git commit and time.  ``--benchmark OUT`` adds the row to the table of a benchmark run (``OUT/results.json``), refusing an
 evaluation on another suite than the benchmark's.
 """
 
@@ -35,6 +38,7 @@ import numpy as np
 
 from training.common.cli import check_output_file, fail, interruptible, parse
 from training.common.io import atomic_write_text, read_json
+from training.common.provenance import settings_hash
 from training.common.stats import bootstrap_ci, iqm, summary_stats
 
 __all__ = ["Score", "score", "summarise", "render_table", "read_evaluation", "ScoreCommand", "TABLE_HEAD"]
@@ -67,6 +71,14 @@ def _job(d: dict) -> dict:
     return d.get("job") or {}
 
 
+def _agent_budget(d: dict) -> dict:
+    """The training budget an evaluation's agent records (an SB3 zip's ``timesteps`` and ``wall_s``, a saved
+    agent's ``samples``), where no benchmark job records one."""
+    a = d.get("agent") or {}
+    samples = a.get("samples", a.get("timesteps"))
+    return {k: v for k, v in (("samples", samples), ("wall_s", a.get("wall_s"))) if v is not None}
+
+
 def _provenance(docs: list[dict]) -> dict:
     suite = docs[0].get("suite")
     runs = [{"git": (d.get("provenance") or {}).get("git"), "versions": (d.get("provenance") or {}).get("versions"),
@@ -85,7 +97,7 @@ def summarise(env: str, kind: str, docs: list[dict]) -> dict:
     per_seed = succ.mean(axis=1)
     lo, hi = bootstrap_ci(succ)
     jr = summary_stats(ratios)
-    budgets = [_job(d).get("budget") or {} for d in docs]
+    budgets = [_job(d).get("budget") or _agent_budget(d) for d in docs]
     samples = [b.get("samples") for b in budgets if b.get("samples") is not None]
     walls = [b.get("wall_s") for b in budgets if b.get("wall_s") is not None]
     sc = np.array(scaled)
@@ -153,14 +165,69 @@ def _suite_key(doc: dict) -> Any:
     return [t["task"] for t in doc["tasks"]]
 
 
+def _evaluation_key(doc: dict) -> str:
+    """What makes an evaluation the same as another: its agent, tasks and time of creation."""
+    return settings_hash({k: doc.get(k) for k in ("agent", "env", "tasks", "created", "seconds", "suite",
+                                                  "tasks_file")})
+
+
+def _check_distinct(docs: list[dict], what: list[str]) -> None:
+    """``ValueError`` unless ``docs`` are evaluations of one agent (one name and kind), each a distinct training
+    seed: not the same evaluation twice, not two of one recorded seed or of the same agent files, nor (without a
+    recorded seed) two of the same agent; none run outside what the agent was made for, none partial."""
+    for w, d in zip(what, docs):
+        if d.get("mismatch"):
+            raise ValueError(f"{w} evaluated the agent outside what it was made for ({'; '.join(d['mismatch'])}; "
+                             f"--allow-mismatch): not a benchmark evaluation")
+        if d.get("partial"):
+            raise ValueError(f"{w} is a partial evaluation ({d['partial'].get('error')})")
+    agents = [d.get("agent") or {} for d in docs]
+    names = {(a.get("name"), a.get("kind")) for a in agents}
+    if len(names) > 1:
+        listed = ", ".join(f"{a.get('name')!r} ({w})" for a, w in zip(agents, what))
+        raise ValueError(f"the evaluations are of different agents: {listed}; a row is one agent, one evaluation per "
+                         f"training seed")
+    seen: dict[str, str] = {}
+    for w, d in zip(what, docs):
+        key = _evaluation_key(d)
+        if key in seen:
+            raise ValueError(f"{w} and {seen[key]} are the same evaluation: one evaluation per training seed")
+        seen[key] = w
+    seeds: dict[Any, str] = {}
+    files: dict[str, str] = {}
+    unseeded: dict[str, str] = {}
+    for w, d, a in zip(what, docs, agents):
+        seed = _job(d).get("seed", a.get("seed"))
+        if seed is not None:
+            if seed in seeds:
+                raise ValueError(f"{w} and {seeds[seed]} are both of seed {seed}: one evaluation per training seed")
+            seeds[seed] = w
+        digest = (a.get("files") or {}).get("sha256")
+        if digest is not None:
+            if digest in files:
+                raise ValueError(f"{w} and {files[digest]} evaluate the same agent files (sha256 {digest[:12]}...): "
+                                 f"one evaluation per training seed")
+            files[digest] = w
+        if seed is None:  # nothing tells two of them apart but the agent itself
+            same = settings_hash(a)
+            if same in unseeded:
+                raise ValueError(f"{w} and {unseeded[same]} evaluate the same agent (no seed and no other files "
+                                 f"recorded): one evaluation per training seed")
+            unseeded[same] = w
+
+
 def score(evaluations: str | Path | dict | Sequence[str | Path | dict], *, name: str | None = None) -> Score:
     """The benchmark row of an agent from its evaluation files (module docstring): one file (or a loaded
     document) per training seed; ``name`` is the row's agent name (default: the files' agent name)."""
     items = [evaluations] if isinstance(evaluations, (str, Path, dict)) else list(evaluations)
     if not items:
         raise ValueError("score needs at least one evaluation")
-    docs = [it if isinstance(it, dict) else read_evaluation(it) for it in items]
     what = [str(it) if not isinstance(it, dict) else f"evaluation {i}" for i, it in enumerate(items)]
+    paths = [Path(it).resolve() for it in items if not isinstance(it, dict)]
+    if len(set(paths)) < len(paths):
+        twice = next(str(p) for p in paths if paths.count(p) > 1)
+        raise ValueError(f"{twice} is given twice: the same evaluation, one evaluation per training seed")
+    docs = [it if isinstance(it, dict) else read_evaluation(it) for it in items]
     envs = {d["env"] for d in docs}
     if len(envs) > 1:
         raise ValueError(f"the evaluations are of different envs: {sorted(envs)}")
@@ -168,6 +235,7 @@ def score(evaluations: str | Path | dict | Sequence[str | Path | dict], *, name:
     for w, d in zip(what[1:], docs[1:]):
         if _suite_key(d) != key:
             raise ValueError(f"{w} is on other tasks than {what[0]} (suite {d.get('suite')} vs {docs[0].get('suite')})")
+    _check_distinct(docs, what)
     label = name or (docs[0].get("agent") or {}).get("name") or "agent"
     row = summarise(docs[0]["env"], label, docs)
     if len(docs) > 1 and all(s is None for s in row["seeds"]):

@@ -68,7 +68,7 @@ def test_references_of_a_dataset_use_the_max_torque_it_records(low_torque_datase
     so its energy is the stored J*."""
     out, _ = low_torque_dataset
     demos = load_demonstrations(SHOULDER_DATASET, out)
-    assert demos.spec == EnvSpec(SHOULDER, "shoulder", 1.5, 16)
+    assert demos.spec == EnvSpec(SHOULDER, "shoulder", 1.5, 16, T_range=(1.0, 3.0))
     refs = load_references(SHOULDER_DATASET, out)
     metas = episode_metadata(open_dataset(SHOULDER_DATASET, out))
     for r, m in zip(refs, metas):
@@ -99,7 +99,7 @@ def test_a_learned_agent_acts_for_its_datasets_env_and_refuses_others(low_torque
     on tasks of another N than its dataset's (16), it is refused."""
     demos = load_demonstrations(SHOULDER_DATASET, low_torque_dataset[0])
     agent, _ = train_bc(demos, BCConfig(env_id=SHOULDER, hidden=(8,), epochs=2, patience=2), tmp_path / "bc")
-    assert agent.spec == EnvSpec(SHOULDER, "shoulder", 1.5, 16)
+    assert agent.spec == EnvSpec(SHOULDER, "shoulder", 1.5, 16, T_range=(1.0, 3.0))
     meta = json.loads((tmp_path / "bc" / "agent.json").read_text())
     assert meta["max_torque"] == 1.5 and meta["N"] == 16
     loaded = load_agent(tmp_path / "bc", env_id=SHOULDER)
@@ -111,7 +111,7 @@ def test_a_learned_agent_acts_for_its_datasets_env_and_refuses_others(low_torque
         evaluate(loaded, SHOULDER, tasks, J_star=[1.0] * len(tasks))
     default = train_bc(load_demonstrations(SHOULDER_DATASET, small_dataset[0]),
                        BCConfig(env_id=SHOULDER, hidden=(8,), epochs=2, patience=2))[0]
-    with pytest.raises(ValueError, match="N = 16 control steps, got tasks with N = 64"):
+    with pytest.raises(ValueError, match=r"tasks with N = 64 \(it is made for N = 16\)"):
         evaluate_suite(default, "shoulder-heldout", 2)
 
 

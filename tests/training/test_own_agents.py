@@ -82,14 +82,16 @@ def test_one_command_evaluates_a_module_function_and_the_file_carries_its_proven
 def test_score_makes_the_benchmarks_row_with_intervals_and_provenance(tmp_path, capsys):
     res = training.evaluate_suite(training.load_agent("open-loop-expert", env_id=ENV), "shoulder-heldout", n=4)
     zero = training.evaluate_suite(training.load_agent(zero_policy, env_id=ENV), "shoulder-heldout", n=4)
-    s = score([res.to_dict(), res.to_dict()], name="expert")
+    with pytest.raises(ValueError, match="same"):  # one evaluation twice is not two seeds
+        score([res.to_dict(), res.to_dict()], name="expert")
+    s = score(res.to_dict(), name="expert")
     r = s.row
-    assert r["agent"] == "expert" and r["env"] == ENV and r["n_tasks"] == 4 and len(r["seeds"]) == 2
+    assert r["agent"] == "expert" and r["env"] == ENV and r["n_tasks"] == 4 and r["seeds"] == [None]
     assert r["success_rate"]["mean"] == 1.0 and r["success_rate"]["ci95"] == [1.0, 1.0]
     assert abs(r["J_ratio"]["median"] - 1) < 1e-6
     assert r["provenance"]["suite"]["sha256"] == res.extra["suite"]["sha256"]
     assert r["provenance"]["evaluations"][0]["versions"]["numpy"]
-    assert s.markdown.startswith(f"| {ENV} | expert | 2 | 100.0 % | [100.0, 100.0] |")
+    assert s.markdown.startswith(f"| {ENV} | expert | - | 100.0 % | [100.0, 100.0] |")
     # the same from files, on the command line
     paths = []
     for i, doc in enumerate((res.to_dict(), zero.to_dict())):

@@ -40,8 +40,8 @@ def test_one_entry_reproduces_its_optimum_in_every_frame_of_the_arms_symmetries(
     lib, hist = build_library([ref], PlanLibraryConfig(env_id=ELBOW))
     assert hist["demonstrations_kept"] == 1 and lib.n == 1
     agent = PlanLibraryAgent(lib, PlanLibraryConfig(env_id=ELBOW))
-    task = transformed(ref.task, rotate, mirror, scale)
-    res = evaluate(agent, ELBOW, [task], J_star=[ref.J_star * scale ** -3])
+    task = transformed(ref.task, rotate, mirror, scale)  # its T may leave the sampler's range: asked for explicitly
+    res = evaluate(agent, ELBOW, [task], J_star=[ref.J_star * scale ** -3], allow_mismatch=True)
     row = res.tasks[0]
     assert row["success"] and row["scaled_error"] < 0.05
     assert row["J_ratio"] == pytest.approx(1.0, abs=1e-5)

@@ -84,8 +84,10 @@ def test_a_model_saved_with_its_pipeline_acts_as_trained(sac, tmp_path, capsys):
 
 def test_a_bare_zip_needs_its_wrappers_and_gets_them_from_its_hyperparameter_file(sac, tmp_path):
     sac.save(tmp_path / "model.zip")
-    with pytest.raises(ValueError, match="trained behind wrappers"):
+    with pytest.raises(ValueError, match="records no pipeline"):
         training.load_agent(tmp_path / "model.zip", env_id=ENV)
+    with pytest.raises(ValueError, match="trained behind wrappers"):  # its observation is not the env's 18 floats
+        training.load_agent(tmp_path / "model.zip", env_id=ENV, plain_env=True)
     sac.get_env().save(str(tmp_path / "model_vecnormalize.pkl"))
     hp = tmp_path / "sac.yml"
     hp.write_text(yaml.safe_dump({ENV: {"policy": "MlpPolicy", "normalize": True, "env_wrapper": WRAPPERS}}))
@@ -119,8 +121,8 @@ def test_an_rl_zoo3_run_directory_is_an_agent(sac, tmp_path):
 
 
 def test_the_held_out_evaluation_callback_logs_every_point_at_its_step(tmp_path):
-    """TensorBoard's eval/* points and eval_curve.jsonl hold the same evaluations, at their env steps, the last
-    included (any algorithm: here SAC)."""
+    """TensorBoard's heldout/* points and eval_curve.jsonl hold the same evaluations, at their env steps, the last
+    included (any algorithm: here SAC; on the held-out suite, asked for)."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     from training.callbacks import HeldOutEvalCallback
@@ -128,12 +130,12 @@ def test_the_held_out_evaluation_callback_logs_every_point_at_its_step(tmp_path)
     venv = VecNormalize(DummyVecEnv([_make_env]), norm_reward=False)
     model = SAC("MlpPolicy", venv, learning_starts=8, batch_size=8, buffer_size=200, seed=0,
                 policy_kwargs={"net_arch": [8]}, tensorboard_log=str(tmp_path / "tb"))
-    cb = HeldOutEvalCallback(eval_freq=16, n_tasks=2, curve_path=tmp_path / "eval_curve.jsonl")
+    cb = HeldOutEvalCallback(eval_freq=16, n_tasks=2, suite="shoulder-heldout", curve_path=tmp_path / "eval_curve.jsonl")
     model.learn(40, callback=cb)
     rows = [json.loads(x) for x in (tmp_path / "eval_curve.jsonl").read_text().splitlines()]
     assert [r["timesteps"] for r in rows] == [0, 16, 32, 40] == [r["timesteps"] for r in cb.curve]
     (run,) = list((tmp_path / "tb").iterdir())
     acc = EventAccumulator(str(run))
     acc.Reload()
-    assert [e.step for e in acc.Scalars("eval/success_rate")] == [0, 16, 32, 40]
-    assert [e.value for e in acc.Scalars("eval/success_rate")] == [r["success_rate"] for r in rows]
+    assert [e.step for e in acc.Scalars("heldout/success_rate")] == [0, 16, 32, 40]
+    assert [e.value for e in acc.Scalars("heldout/success_rate")] == [r["success_rate"] for r in rows]

@@ -28,7 +28,7 @@ from training.benchmark.config import (CONFIG_DIR, REPO, BenchmarkConfig, agent_
                                        merge)
 from training.benchmark.learners import LEARNERS, DatasetRef, LearnerInputs, Trained
 from training.common.io import atomic_write_text
-from training.common.provenance import settings_hash
+from training.common.provenance import files_digest, settings_hash
 from training.common.registry import load_agent, make_agent
 from training.evaluate import evaluate_suite
 from training.handover import handover_curve
@@ -175,6 +175,8 @@ def run_job(job: Job) -> dict:
     t0 = time.perf_counter()
     made = _make_agent(job)
     train_s = time.perf_counter() - t0
+    if job.learned and made.agent.files is None and job.agent_dir and Path(job.agent_dir).is_dir():
+        made.agent.files = files_digest(job.agent_dir)  # the evaluation records the sha256 of the agent's files
     res = evaluate_suite(made.agent, default_suite(job.env), job.suite_tasks)
     extra = {}
     if job.handover:

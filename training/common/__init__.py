@@ -4,7 +4,8 @@ It imports only :mod:`rr_env`, :mod:`expert` and third-party packages, never a m
 
 | module | holds |
 |--------|-------|
-| :mod:`~training.common.spec` | :class:`EnvSpec`: the env settings an agent or a dataset is made for (passive joint, ``max_torque``, N), from the env's own config |
+| :mod:`~training.common.spec` | :class:`EnvSpec`: the env settings and tasks an agent or a dataset is made for (passive joint, ``max_torque``, arm, other settings, N and T range), from the env's own config |
+| :mod:`~training.common.validation` | validation tasks: training-seed tasks of the sampler to select on |
 | :mod:`~training.common.observation` | the observation's columns by name (:data:`rr_env.core.OBS_NAMES`), the step index, the state |
 | :mod:`~training.common.agent` | :class:`Agent`: the one batched agent interface |
 | :mod:`~training.common.registry` | built-in agents by name, saved agents by kind: :func:`load_agent` |

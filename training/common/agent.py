@@ -15,10 +15,11 @@ it, with SB3 models of any algorithm, rl-zoo3 runs and one's own row of the benc
 
 | what | where |
 |------|-------|
-| the env it acts for | :attr:`Agent.spec` (:class:`training.common.spec.EnvSpec`: env id, passive joint, ``max_torque``, N); the evaluator refuses an env or tasks that differ |
+| the env it acts for | :attr:`Agent.spec` (:class:`training.common.spec.EnvSpec`: env id, passive joint, ``max_torque``, arm, other env settings, N and T range of its tasks); the evaluator refuses an env or tasks that differ |
+| where it came from | :attr:`Agent.files` (set by :func:`training.load_agent`: the path and sha256 of the files it was loaded from), :attr:`Agent.spec_assumed` (what was assumed of an ``agent.json`` of an earlier release) |
 | observations | the env's raw 18 floats, read by name (:mod:`training.common.observation`); learned agents compute their features |
 | the step index | :meth:`Agent.step_index` (from ``time_left_fraction`` and each task's N) |
-| actions | the policy's ``a`` in [-1, 1] times :attr:`Agent.action_scale` (a lower torque range), clipped: the env's normalised torque ``u / max_torque``; :meth:`Agent.actions_from_torques` divides torques [N m] by ``max_torque`` |
+| actions | the policy's ``a``: ``(n, 1)`` or ``(n,)`` finite real numbers (anything else is an :class:`AgentOutputError`), clipped to [-1, 1] (the rows clipped: :attr:`Agent.last_clipped`), times :attr:`Agent.action_scale` (a lower torque range): the env's normalised torque ``u / max_torque``; :meth:`Agent.actions_from_torques` divides torques [N m] by ``max_torque`` |
 | optimal references | :meth:`Agent.provide_references` (the evaluator's, e.g. a suite's stored solves; ignored by default) |
 """
 
@@ -32,7 +33,54 @@ from rr_env import Task
 from training.common.observation import as_batch, step_index
 from training.common.spec import EnvSpec, env_spec
 
-__all__ = ["Agent", "CallableAgent", "as_task_list"]
+__all__ = ["Agent", "CallableAgent", "AgentOutputError", "check_actions", "as_task_list"]
+
+
+class AgentOutputError(ValueError):
+    """An agent's actions are not ``(n, 1)`` / ``(n,)`` finite real numbers for ``n`` observations.
+
+    ``rows``: the rows at fault (None: the whole output, e.g. its shape).  The evaluator adds the agent's name,
+    the task and the step (``agent``, ``task``, ``step``) and the tasks finished before (``partial``, an
+    :class:`training.evaluate.EvalResult`)."""
+
+    def __init__(self, message: str, *, rows: Any = None, agent: str | None = None, task: int | None = None,
+                 step: int | None = None, partial: Any = None) -> None:
+        super().__init__(message)
+        self.rows = None if rows is None else [int(r) for r in rows]
+        self.agent, self.task, self.step, self.partial = agent, task, step, partial
+
+
+def _describe_output(a: Any) -> str:
+    arr = a if isinstance(a, np.ndarray) else None
+    if arr is None:
+        try:
+            arr = np.asarray(a)
+        except Exception:  # noqa: BLE001 - ragged lists and the like
+            return type(a).__name__
+    return f"{type(a).__name__} of shape {arr.shape} and dtype {arr.dtype}"
+
+
+def check_actions(a: Any, n: int, *, what: str = "the agent") -> np.ndarray:
+    """``a`` as float64 ``(n, 1)`` if it is ``(n, 1)`` or ``(n,)`` finite real numbers (ints or floats, not bools,
+    strings, objects or complex numbers); else :class:`AgentOutputError` saying what ``what`` returned."""
+    try:
+        arr = np.asarray(a)
+    except Exception:  # noqa: BLE001 - ragged sequences
+        raise AgentOutputError(f"{what} returned {type(a).__name__}, not an array of {n} actions") from None
+    kind = arr.dtype.kind
+    if kind not in "iuf":
+        raise AgentOutputError(f"{what} returned {_describe_output(a)}: not real numbers (expected ({n}, 1) or ({n},) "
+                               f"floats)")
+    if arr.shape not in ((n, 1), (n,)):
+        raise AgentOutputError(f"{what} returned an array of shape {arr.shape} for {n} observations; expected "
+                               f"({n}, 1) or ({n},)")
+    out = arr.astype(np.float64).reshape(n, 1)
+    bad = ~np.isfinite(out[:, 0])
+    if bad.any():
+        rows = np.flatnonzero(bad)
+        raise AgentOutputError(f"{what} returned {float(out[rows[0], 0])} in row {int(rows[0])}: actions must be finite "
+                               f"(not finite in {len(rows)} of {n} rows)", rows=rows)
+    return out
 
 
 def as_task_list(task: Task | dict | Sequence[Task | dict]) -> list[Task]:
@@ -57,6 +105,10 @@ class Agent:
     name: str = "agent"
     action_scale: float = 1.0
     """Policy action 1 is env action ``action_scale`` (1: the env's full torque range)."""
+    files: dict | None = None
+    """``{"path", "sha256", "n_files"}`` of the files it was loaded from (:func:`training.load_agent`), or None."""
+    spec_assumed: str | None = None
+    """What was assumed of its :attr:`spec` (an ``agent.json`` of an earlier release), or None: recorded."""
 
     def __init__(self, env: str | EnvSpec, *, max_torque: float | None = None) -> None:
         if isinstance(env, EnvSpec):
@@ -66,6 +118,8 @@ class Agent:
         else:
             self.spec = env_spec(env, max_torque=max_torque)
         self.tasks: list[Task] = []
+        self.last_clipped = np.zeros(0, dtype=bool)
+        """After :meth:`predict`: per row, whether the policy's action lay beyond [-1, 1] and was clipped."""
 
     @property
     def env_id(self) -> str:
@@ -111,21 +165,25 @@ class Agent:
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True) -> tuple[np.ndarray, None]:
         """Actions ``(n, 1)`` float64 in [-1, 1] for observations ``(n, 18)`` (``(1,)`` float64 for ``(18,)``), and
-        None: :meth:`act` on float32 observations, times :attr:`action_scale`, clipped."""
+        None: :meth:`act` on float32 observations (checked: :func:`check_actions`), clipped to [-1, 1] (the rows
+        clipped in :attr:`last_clipped`), times :attr:`action_scale`."""
         o, single = as_batch(obs)
-        a = np.asarray(self.act(o, deterministic), dtype=np.float64)
-        if a.size != len(o):
-            raise ValueError(f"{type(self).__name__}.act returned {a.shape} for {len(o)} observations; "
-                             f"expected ({len(o)}, 1) or ({len(o)},)")
-        a = a.reshape(len(o), 1)
-        if self.action_scale != 1.0:
-            a = self.action_scale * np.clip(a, -1.0, 1.0)
+        a = check_actions(self.act(o, deterministic), len(o), what=f"{type(self).__name__}.act")
+        self.last_clipped = np.abs(a[:, 0]) > 1.0
         a = np.clip(a, -1.0, 1.0)
+        if self.action_scale != 1.0:
+            a = np.clip(self.action_scale * a, -1.0, 1.0)
         return (a[0] if single else a), None
 
     def describe(self) -> dict:
-        """JSON-able description (name, kind, settings) for result files."""
-        return {"name": self.name, "env_id": self.env_id}
+        """JSON-able description (name, kind, settings) for result files: with the spec it is made for, the files
+        it was loaded from (their sha256) and what was assumed of an earlier release's record."""
+        out = {"name": self.name, "env_id": self.env_id, "spec": self.spec.to_dict()}
+        if self.files is not None:
+            out["files"] = dict(self.files)
+        if self.spec_assumed is not None:
+            out["spec_assumed"] = self.spec_assumed
+        return out
 
 
 class CallableAgent(Agent):
@@ -133,30 +191,48 @@ class CallableAgent(Agent):
 
     ``fn`` gets float32 observations ``(n, 18)`` (the raw env observation, a batch of n episodes; with
     ``batched=False`` one ``(18,)`` observation per call) and returns the env's actions ``(n, 1)`` or ``(n,)``
-    (``(1,)`` or a number per observation) in [-1, 1] (torque / ``max_torque``); a returned tuple, as SB3's
-    ``predict`` gives, counts by its first element.  It is called once per step for the whole batch.
+    (with ``batched=False``: a number, ``(1,)`` or ``(1, 1)`` per observation) in [-1, 1] (torque /
+    ``max_torque``); a returned tuple, as SB3's ``predict`` gives, counts by its first element.  Anything else
+    (another shape, a string, a bool, inf, NaN) is an :class:`AgentOutputError`.  It is called once per step for
+    the whole batch (``batched=False``: once per row).  ``seed``: the training seed of the policy, recorded in
+    its description (:func:`training.score.score` takes one evaluation per seed).
     """
 
     name = "callable"
 
     def __init__(self, env: str | EnvSpec, fn: Any, *, batched: bool = True, name: str | None = None,
-                 max_torque: float | None = None) -> None:
+                 max_torque: float | None = None, seed: int | None = None) -> None:
         if not callable(fn):
             raise ValueError(f"CallableAgent needs a callable obs -> action, got {type(fn).__name__}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+            raise ValueError(f"seed must be an integer (the policy's training seed) or None, got {seed!r}")
         super().__init__(env, max_torque=max_torque)
         self.fn, self.batched = fn, bool(batched)
+        self.seed = None if seed is None else int(seed)
         self.name = name or getattr(fn, "__qualname__", None) or getattr(fn, "__name__", None) or type(fn).__name__
 
     @staticmethod
-    def _first(a: Any) -> np.ndarray:
-        return np.asarray(a[0] if isinstance(a, tuple) else a, dtype=np.float64)
+    def _first(a: Any) -> Any:
+        return a[0] if isinstance(a, tuple) else a
 
-    def act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
+    def act(self, obs: np.ndarray, deterministic: bool) -> Any:
         if self.batched:
-            return self._first(self.fn(obs)).reshape(len(obs), -1)[:, :1]
-        return np.array([self._first(self.fn(o)).reshape(-1)[0] for o in obs]).reshape(-1, 1)
+            return self._first(self.fn(obs))
+        rows = []
+        for i, o in enumerate(obs):
+            a = self._first(self.fn(o))
+            try:
+                arr = np.asarray(a)
+            except Exception:  # noqa: BLE001 - ragged sequences
+                arr = np.empty((0,))
+            if arr.shape not in ((), (1,), (1, 1)):
+                raise AgentOutputError(f"{self.name} (unbatched) returned {_describe_output(a)} for one observation "
+                                       f"(row {i}); expected a number, (1,) or (1, 1)", rows=[i])
+            rows.append(arr.reshape(1))
+        return np.concatenate(rows)  # checked by predict (dtype, finite) like a batched output
 
     def describe(self) -> dict:
         module = getattr(self.fn, "__module__", None)
         return {**super().describe(), "kind": "callable",
-                "callable": f"{module}:{self.name}" if module else self.name}
+                "callable": f"{module}:{self.name}" if module else self.name,
+                **({"seed": self.seed} if self.seed is not None else {})}

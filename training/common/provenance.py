@@ -12,7 +12,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
-__all__ = ["git_state", "versions", "package_version", "PACKAGES", "settings_hash", "provenance"]
+__all__ = ["git_state", "versions", "package_version", "PACKAGES", "settings_hash", "provenance", "files_digest"]
 
 ROOT = Path(__file__).resolve().parents[2]
 """The checkout (or install) the code runs from."""
@@ -72,3 +72,29 @@ def settings_hash(settings: Any) -> str:
 def provenance() -> dict:
     """``{"versions", "git"}``: what every result file records."""
     return {"versions": versions(), "git": git_state()}
+
+
+def _file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def files_digest(path: str | Path) -> dict:
+    """``{"path", "sha256", "n_files"}`` of a file or a directory: what an evaluation records of an agent's files.
+
+    A file: its sha256 (what ``sha256sum FILE`` prints).  A directory: the sha256 of its manifest, one line
+    ``"<sha256 of the file>  <relative path>\n"`` (``sha256sum``'s format, POSIX paths) per file, in path order;
+    hidden files and directories (a name starting with ``.``: locks, staging copies) are left out.
+    ``ValueError`` if the path does not exist."""
+    p = Path(path)
+    if p.is_file():
+        return {"path": str(p), "sha256": _file_sha256(p), "n_files": 1}
+    if not p.is_dir():
+        raise ValueError(f"{p} is missing")
+    files = sorted((f.relative_to(p).as_posix(), f) for f in p.rglob("*") if f.is_file())
+    lines = [f"{_file_sha256(f)}  {rel}\n" for rel, f in files
+             if not any(part.startswith(".") for part in rel.split("/"))]
+    return {"path": str(p), "sha256": hashlib.sha256("".join(lines).encode()).hexdigest(), "n_files": len(lines)}

@@ -18,7 +18,8 @@ any algorithm) and ``rl-zoo3`` (an rl-zoo3 run directory).
 or any callable ``obs -> action`` (:class:`training.common.agent.CallableAgent`; an SB3 model through the
 ``"sb3-model"`` loader, its wrappers read from its env); a built-in's name; ``"module:attribute"`` naming one of
 these (an :class:`Agent` subclass is built with the env); a directory with ``agent.json``; a path a registered
-format detects.  Anything else, a missing or damaged file included, is a ``ValueError`` naming it.
+format detects.  Anything else, a missing or damaged file included, is a ``ValueError`` naming it.  An agent
+loaded from files (a saved agent's directory, a ``.zip``, an rl-zoo3 run) carries their digest (:attr:`Agent.files`, :func:`training.common.provenance.files_digest`), which its evaluation records.
 """
 
 from __future__ import annotations
@@ -29,10 +30,11 @@ from typing import Any, Callable
 
 from training.common.agent import Agent, CallableAgent
 from training.common.io import read_json
+from training.common.provenance import files_digest
 from training.common.spec import EnvSpec, bare_env_id
 
 __all__ = ["register_agent", "register_agent_kind", "register_agent_format", "agent_names", "agent_kinds",
-           "agent_formats", "make_agent", "load_agent", "resolve_entry_point", "read_agent_json"]
+           "agent_formats", "make_agent", "load_agent", "resolve_entry_point", "read_agent_json", "entry_point_like"]
 
 EntryPoint = Callable[..., Agent] | str
 
@@ -145,10 +147,22 @@ def _checked(agent: Agent, env_id: str | EnvSpec | None, what: str) -> Agent:
     return agent
 
 
-def _entry_point_like(text: str) -> bool:
+def entry_point_like(text: str) -> bool:
+    """Whether ``text`` reads as ``"module:attribute"`` (and is not an existing path)."""
     module, sep, attr = text.partition(":")
     return bool(sep) and bool(module) and bool(attr) and "/" not in module and not Path(text).exists() and all(
         p.isidentifier() for p in module.split(".") + attr.split("."))
+
+
+_entry_point_like = entry_point_like  # the earlier name
+
+
+def _with_files(agent: Agent, path: Path | None) -> Agent:
+    """``agent`` with :attr:`Agent.files` the digest of ``path`` (its files' sha256), if there is one."""
+    if path is not None and path.exists() and agent.files is None:
+        agent.files = files_digest(path)
+    return agent
+
 
 
 def load_agent(path_or_name: Any, env_id: str | EnvSpec | None = None, **kwargs: Any) -> Agent:
@@ -176,6 +190,9 @@ def load_agent(path_or_name: Any, env_id: str | EnvSpec | None = None, **kwargs:
         return _checked(_from_object(obj, env_id, kwargs, repr(text)), env_id, repr(text))
     path = Path(path_or_name)
     if path.is_dir() and (path / "agent.json").exists():
+        if kwargs:
+            raise ValueError(f"agent {path} is a saved agent's directory: its agent.json records everything it "
+                             f"needs, {sorted(kwargs)} are not taken")
         meta = read_agent_json(path)
         want = _want(env_id)
         if want is not None and meta.get("env_id") != want:
@@ -184,10 +201,10 @@ def load_agent(path_or_name: Any, env_id: str | EnvSpec | None = None, **kwargs:
         if kind not in _KINDS:
             raise ValueError(f"{path / 'agent.json'}: unknown agent kind {kind!r} (known: {', '.join(_KINDS)})")
         agent = resolve_entry_point(_KINDS[kind])(path)
-        return _checked(agent, env_id, f"agent {path}")
+        return _with_files(_checked(agent, env_id, f"agent {path}"), path)
     for name, (detect, loader) in _FORMATS.items():
         if name != _MODEL_LOADER and detect(path):
-            return _checked(resolve_entry_point(loader)(path, env_id, **kwargs), env_id, str(path))
+            return _with_files(_checked(resolve_entry_point(loader)(path, env_id, **kwargs), env_id, str(path)), path)
     if not path.exists():
         known = ", ".join(_AGENTS)
         raise ValueError(f"{text!r} is neither a built-in agent ({known}), 'module:function', nor an existing "

@@ -84,15 +84,30 @@ def dataset_identity(dataset_id: str, datasets_path: str | os.PathLike | None = 
             "dataset_hash": dataset_hash(dataset_id, datasets_path)}
 
 
+def _sampler_T_range(dataset: MinariDataset) -> tuple[float, float] | None:
+    """The T range of the task sampler a dataset of :mod:`training.datasets` was drawn from (its
+    ``generation.json``), None if it does not record one."""
+    try:
+        doc = json.loads((Path(dataset.storage.data_path).parent / "generation.json").read_text())
+        lo, hi = doc["settings"]["sampler"]["T_range"]
+        return float(lo), float(hi)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+
+
 def dataset_spec(dataset: MinariDataset, metadata: list[dict] | None = None) -> EnvSpec:
-    """The env a dataset's actions are for: its recorded env id and ``max_torque``, and its tasks' N (if one)."""
+    """The env a dataset's actions are for: its recorded env id and ``max_torque``, its tasks' N (if one) and T
+    range (the sampler's of its ``generation.json``, else its tasks' own ``[min, max]``)."""
     spec = dataset.spec.env_spec
     if spec is None:
         raise ValueError(f"dataset {dataset.spec.dataset_id!r} records no env spec")
     kwargs = dict(spec.kwargs or {})
     metas = episode_metadata(dataset) if metadata is None else metadata
     Ns = {int(m["task"]["N"]) for m in metas}
-    return env_spec(spec.id, N=Ns.pop() if len(Ns) == 1 else None, max_torque=kwargs.get("max_torque"))
+    Ts = [float(m["task"]["T"]) for m in metas]
+    T_range = _sampler_T_range(dataset) or ((min(Ts), max(Ts)) if Ts else None)
+    return env_spec(spec.id, N=Ns.pop() if len(Ns) == 1 else None, T_range=T_range,
+                    max_torque=kwargs.get("max_torque"))
 
 
 def _opened(dataset_id: str, datasets_path: Any, env_id: str | None) -> tuple[MinariDataset, list[dict], EnvSpec]:
