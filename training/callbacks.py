@@ -27,6 +27,7 @@ from training.common.extras import require
 require("stable_baselines3", by="training.callbacks")
 
 import json  # noqa: E402
+import math  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any, Callable  # noqa: E402
@@ -100,15 +101,19 @@ class HeldOutEvalCallback(BaseCallback):
 
     def _evaluate(self) -> None:
         agent = self.make_agent(self.model)
+        env_kwargs = agent.spec.env_kwargs()  # the training env's settings: the agent is made for them
         if self.suite is not None:
-            res = evaluate_suite(agent, self.suite, self.n_tasks)
+            res = evaluate_suite(agent, self.suite, self.n_tasks, env_kwargs=env_kwargs)
             self.tasks = list(load_suite(self.suite, self.n_tasks).tasks)
         else:
             if not self.tasks:
                 seed = self.seed if self.seed is not None else int(getattr(self.model, "seed", None) or 0)
                 self.task_seed = validation_seed(seed)
                 self.tasks = validation_tasks(agent.spec, self.n_tasks, seed)
-            res = evaluate(agent, agent.env_id, self.tasks, cache_dir=self.cache_dir)
+            # the expert's optima are of the default arm and discretisation: another env's curve has no J/J*
+            J_star = [math.nan] * len(self.tasks) if agent.spec.reference_mismatch() else None
+            res = evaluate(agent, agent.env_id, self.tasks, J_star=J_star, cache_dir=self.cache_dir,
+                           env_kwargs=env_kwargs)
         row = curve_row(self.num_timesteps, time.perf_counter() - self.t0, res.aggregate)
         self.curve.append(row)
         if self.curve_path is not None:

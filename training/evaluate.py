@@ -83,7 +83,6 @@ from training.common.references import DEFAULT_CACHE, OptimalReference, optimal_
 from training.common.registry import entry_point_like, load_agent
 from training.common.rollout import rollout
 from training.common.spec import EnvSpec, bare_env_id, env_spec
-from rr_env import ArmParams
 from training.common.stats import bootstrap_ci, iqm, summary_stats
 from training.suites import SUITES, default_suite, load_suite
 
@@ -173,19 +172,6 @@ def check_agent(agent: Any, spec: EnvSpec, tasks: Sequence[Task], *, allow_misma
     return diff + tdiff
 
 
-_DYNAMICS = ("integrator", "substeps", "max_step_angle")
-"""Env settings besides the arm that change the motion an action sequence makes (so the optimum J*)."""
-_TOLERANCES = ("angle_tol", "velocity_tol")
-
-
-def _optima_mismatch(env: EnvSpec, *, tolerances: bool) -> list[str]:
-    """The settings of ``env`` that the evaluator's optima (the expert's, of the registered env's default arm and
-    discretisation; a suite's also at its tolerances) do not hold for."""
-    keep = {k: v for k, v in env.settings.items() if k not in _DYNAMICS + (_TOLERANCES if tolerances else ())}
-    reference = EnvSpec(env.env_id, env.passive, env.max_torque, params=ArmParams(), settings=keep)
-    return reference.mismatch(env.env_only())
-
-
 def _run_batch(agent, env_id: str, tasks: list[Task], refs: list, env_kwargs: dict, record: bool):
     agent.provide_references(refs)
     agent.reset(tasks)
@@ -264,7 +250,7 @@ def evaluate(
         if len(given) != len(tl):
             raise ValueError(f"J_star has {len(given)} entries for {len(tl)} tasks")
         need = [t for t, j in zip(tl, given) if j is None]
-        other = _optima_mismatch(env, tolerances=False) if need else []
+        other = env.reference_mismatch() if need else []
         if other:
             raise ValueError(f"the expert's optima J* are of {env.env_id}'s default arm and discretisation, the env "
                              f"asked for differs ({'; '.join(other)}): give J_star for every task")
@@ -366,7 +352,7 @@ def evaluate_suite(agent, suite: str, n: int | None = None, *, cache_dir: Path |
     benchmark row of it.  The module docstring defines every key.
     """
     s = load_suite(suite, n)
-    other = _optima_mismatch(env_spec(s.env_id, **dict(env_kwargs or {})), tolerances=True)
+    other = env_spec(s.env_id, **dict(env_kwargs or {})).reference_mismatch(tolerances=True)
     if other:
         raise ValueError(f"suite {suite}'s stored optima are of {s.env_id}'s default arm, discretisation and "
                          f"tolerances; the env asked for differs: {'; '.join(other)}")

@@ -356,6 +356,11 @@ class OpenLoopExpertAgent(Agent):
     def __init__(self, env: str | EnvSpec, *, max_torque: float | None = None,
                  cache_dir: str | None = None) -> None:
         super().__init__(env, max_torque=max_torque)
+        other = self.spec.reference_mismatch()
+        if other:
+            raise ValueError(f"the open-loop expert replays optima of {self.env_id}'s default arm and discretisation, "
+                             f"not of {self.spec.describe()} ({'; '.join(other)}): use the closed-loop expert with "
+                             f"that env's spec")
         self.cache_dir = DEFAULT_CACHE if cache_dir is None else cache_dir
         self._given: dict[Task, np.ndarray] = {}
         self._u = np.zeros((0, 1))
@@ -400,11 +405,15 @@ class ClosedLoopExpertAgent(Agent):
                  resolve: bool = True, resolve_fallback: bool = False, angle_tol: float = 1e-2,
                  velocity_tol: float = 1e-2) -> None:
         super().__init__(env, max_torque=max_torque)
-        if params is not None and not isinstance(params, ArmParams):
-            raise ValueError(f"params must be an rr_env.ArmParams, got {type(params).__name__}")
+        if params is not None:  # the arm is the spec's: one setting, in one place
+            if not isinstance(params, ArmParams):
+                raise ValueError(f"params must be an rr_env.ArmParams, got {type(params).__name__}")
+            if isinstance(env, EnvSpec) and params != env.params:
+                raise ValueError(f"params {params} contradict the spec's arm {env.params}")
+            self.spec = dataclasses.replace(self.spec, params=params)
         if not isinstance(weights, TVLQRWeights):
             raise ValueError(f"weights must be a TVLQRWeights, got {type(weights).__name__}")
-        self.params = ArmParams() if params is None else params
+        self.params = self.spec.params
         self.solver_options = solver_options
         self.weights, self.resolve, self.resolve_fallback = weights, bool(resolve), bool(resolve_fallback)
         self.tolerances = np.array([angle_tol, angle_tol, velocity_tol, velocity_tol], dtype=np.float64)
@@ -422,10 +431,10 @@ class ClosedLoopExpertAgent(Agent):
         """The optimal Solution used for ``task`` (cached per agent)."""
         if task not in self._solutions:
             ref = self._given.get(task)
-            if ref is not None and np.size(ref.u_star) == task.N:
-                self._solutions[task] = solution_from_reference(ref, self.passive)
+            if ref is not None and np.size(ref.u_star) == task.N and self.params == ArmParams():
+                self._solutions[task] = solution_from_reference(ref, self.passive)  # (references: the default arm)
             else:
-                self._solutions[task] = solve(Problem.from_task(task, self.passive))
+                self._solutions[task] = solve(Problem.from_task(task, self.passive, self.params))
         return self._solutions[task]
 
     def controller(self, task: Task, solution: Solution) -> TVLQRController:

@@ -22,7 +22,8 @@ env's tolerances with 95 % intervals of a two-level bootstrap (seeds, then tasks
 tasks (median, quartiles, IQM, min, an interval of the median), J - J*, the final errors, the training seed and
 budget where the file records them (a benchmark job's; else the agent's own record: an SB3 zip's ``seed``,
 ``num_timesteps`` and wall time, a saved agent's ``seed``, ``samples`` and ``wall_s``), and ``provenance``: the
-suite's identity and each evaluation's versions, git commit and time.  ``--benchmark OUT`` adds the row to the table of a benchmark run (``OUT/results.json``), refusing an
+suite's identity and each evaluation's versions, git commit, time, the agent's files (sha256) and, for an agent
+saved by an earlier release, what was assumed of its spec.  ``--benchmark OUT`` adds the row to the table of a benchmark run (``OUT/results.json``), refusing an
 evaluation on another suite than the benchmark's.
 """
 
@@ -82,7 +83,8 @@ def _agent_budget(d: dict) -> dict:
 def _provenance(docs: list[dict]) -> dict:
     suite = docs[0].get("suite")
     runs = [{"git": (d.get("provenance") or {}).get("git"), "versions": (d.get("provenance") or {}).get("versions"),
-             "created": d.get("created")} for d in docs]
+             "created": d.get("created"), **{k: (d.get("agent") or {})[k] for k in ("files", "spec_assumed")
+                                             if k in (d.get("agent") or {})}} for d in docs]
     return {"suite": suite, "evaluations": runs}
 
 

@@ -203,3 +203,17 @@ def test_saved_agents_record_their_spec_and_pipeline(scaled_ppo, tmp_path):
     assert agent.spec == training_spec(ENV) and agent.action_scale == 0.05
     with pytest.raises(ValueError, match="ArmParams.m2"):
         evaluate_suite(agent, "shoulder-heldout", 1, env_kwargs={"params": HEAVIER})
+
+
+def test_an_expert_of_another_arm_is_made_for_it(expert_jit_warm):
+    """The closed-loop expert's arm is its spec's (``params=`` sets it): it solves for that arm and is evaluated
+    on it; the open-loop expert replays the default arm's optima and refuses another."""
+    expert = training.load_agent("closed-loop-expert", env_id=ENV, params=HEAVIER)
+    assert expert.spec == env_spec(ENV, params=HEAVIER) and expert.params == HEAVIER
+    tasks = list(load_suite("shoulder-heldout", 2).tasks)
+    res = evaluate(expert, ENV, tasks, J_star=[1.0, 1.0], env_kwargs={"params": HEAVIER})
+    assert res.aggregate["success_rate"] == 1.0
+    with pytest.raises(ValueError, match="J_star"):  # the cached optima are of the default arm
+        evaluate(expert, ENV, tasks, env_kwargs={"params": HEAVIER})
+    with pytest.raises(ValueError, match="open-loop expert replays optima of .* default arm"):
+        training.load_agent("open-loop-expert", env_id=env_spec(ENV, params=HEAVIER))

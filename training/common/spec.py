@@ -59,6 +59,9 @@ _OWN_FIELDS = frozenset({"passive", "params", "max_torque"})
 """``EnvConfig`` fields with a field of their own in :class:`EnvSpec`; the others are its ``settings``."""
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(EnvConfig) if f.name not in _OWN_FIELDS}
 _PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(ArmParams))
+_DYNAMICS = ("integrator", "substeps", "max_step_angle")
+"""Env settings besides the arm that change the motion an action sequence makes (so an optimum)."""
+_TOLERANCES = ("angle_tol", "velocity_tol")
 _T_REL = 1e-9
 """Relative slack of the T range test (a task's T read back from JSON)."""
 
@@ -182,6 +185,15 @@ class EnvSpec:
         if self.params != ArmParams():
             out["params"] = self.params
         return {**out, **self.settings}
+
+    def reference_mismatch(self, *, tolerances: bool = False) -> list[str]:
+        """How this env differs from the registered env's default arm and discretisation (with ``tolerances``: and
+        success tolerances): the settings for which the expert's stored or cached optima (solved for that env) do
+        not hold.  ``max_torque`` is not one (an optimum does not depend on it)."""
+        drop = _DYNAMICS + (_TOLERANCES if tolerances else ())
+        keep = {k: v for k, v in self.settings.items() if k not in drop}
+        reference = EnvSpec(self.env_id, self.passive, self.max_torque, params=ArmParams(), settings=keep)
+        return reference.mismatch(self.env_only())
 
     def describe(self) -> str:
         """One line: ``RRPassiveElbow-v0 (passive elbow, max_torque 400 N m, N = 64, T in [1, 3] s)``."""

@@ -27,7 +27,11 @@ def validation_seed(seed: int) -> int:
 
 
 def validation_tasks(spec: Any, n: int, seed: int) -> list[Task]:
-    """The ``n`` validation tasks of training seed ``seed`` for an agent of ``spec`` (its passive joint and N: the
-    env's default sampler of tasks of that N)."""
-    sampler = TaskSampler(spec.passive) if spec.N is None else TaskSampler(spec.passive, N=spec.N)
-    return list(sampler.sample_many(n, seed=validation_seed(seed)))
+    """The ``n`` validation tasks of training seed ``seed`` for an agent of ``spec``: the env's default sampler of
+    its passive joint, with the N and T range of its tasks where ``spec`` gives them."""
+    kwargs: dict[str, Any] = {}
+    if spec.N is not None:
+        kwargs["N"] = spec.N
+    if getattr(spec, "T_range", None) is not None:
+        kwargs["T_range"] = spec.T_range
+    return list(TaskSampler(spec.passive, **kwargs).sample_many(n, seed=validation_seed(seed)))
