@@ -441,7 +441,7 @@ def agent_from_model(model: Any, env_id: str | EnvSpec | None = None, *, algo: s
     norm = {"norm_reward": p.obs_norm.norm_reward} if p.obs_norm is not None else {}
     return SB3Agent(spec, model, algo=algo or type(model).__name__.lower(), feature_kind=p.feature_kind,
                     action_scale=p.action_scale, obs_norm=p.obs_norm,
-                    meta={"wrappers": p.wrappers, **norm, **(meta or {})})
+                    meta={"wrappers": p.wrappers, **norm, **_training_record(model, None), **(meta or {})})
 
 
 def save_sb3_agent(model: Any, path: str | Path, *, env_id: str | None = None, meta: dict | None = None) -> Path:

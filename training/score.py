@@ -23,8 +23,8 @@ tasks (median, quartiles, IQM, min, an interval of the median), J - J*, the fina
 budget where the file records them (a benchmark job's; else the agent's own record: an SB3 zip's ``seed``,
 ``num_timesteps`` and wall time, a saved agent's ``seed``, ``samples`` and ``wall_s``), and ``provenance``: the
 suite's identity and each evaluation's versions, git commit, time, the agent's files (sha256) and, for an agent
-saved by an earlier release, what was assumed of its spec.  ``--benchmark OUT`` adds the row to the table of a benchmark run (``OUT/results.json``), refusing an
-evaluation on another suite than the benchmark's.
+saved by an earlier release, what was assumed of its spec.  ``--benchmark OUT`` adds the row to the table of a
+benchmark run (``OUT/results.json``), refusing an evaluation on another suite than the benchmark's.
 """
 
 from __future__ import annotations

@@ -73,7 +73,8 @@ def test_a_plan_library_of_the_default_arm_is_refused_on_another_arm_torque_limi
     assert agent.spec == recorded
     suite = load_suite("shoulder-heldout", 2)
     tasks = list(suite.tasks)
-    for kwargs, named in (({"params": HEAVIER}, "ArmParams.m2 1 vs 1.01"), ({"max_torque": 200.0}, "max_torque 400 vs 200"),
+    for kwargs, named in (({"params": HEAVIER}, "ArmParams.m2 1 vs 1.01"),
+                          ({"max_torque": 200.0}, "max_torque 400 vs 200"),
                           ({"integrator": "rk4"}, "integrator 'midpoint' vs 'rk4'")):
         with pytest.raises(ValueError, match=named):
             evaluate(agent, ENV, tasks, J_star=[1.0, 1.0], env_kwargs=kwargs)
@@ -101,7 +102,8 @@ def test_a_suites_stored_optima_are_not_scored_against_another_arm():
     agent made for it."""
     heavier = env_spec(ENV, params=HEAVIER)
     with pytest.raises(ValueError, match="suite.*ArmParams.m2"):
-        evaluate_suite(training.load_agent("zero", env_id=heavier), "shoulder-heldout", 2, env_kwargs={"params": HEAVIER})
+        evaluate_suite(training.load_agent("zero", env_id=heavier), "shoulder-heldout", 2,
+                       env_kwargs={"params": HEAVIER})
 
 
 def test_an_agent_saved_before_the_spec_record_is_loaded_as_made_for_the_default_env(plan_library, tmp_path):

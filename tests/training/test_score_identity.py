@@ -99,7 +99,9 @@ def test_an_evaluation_records_the_hash_of_the_agents_files(ppo_zip, tmp_path):
     assert res.agent["files"] == {"path": str(z), "sha256": hashlib.sha256(z.read_bytes()).hexdigest(), "n_files": 1}
     d = training.save_sb3_agent(model, tmp_path / "saved")
     (d / ".lock").write_text("not the agent")  # hidden files (locks, staging) are not the agent's
-    files = training.load_agent(d).describe()["files"]
+    saved = training.load_agent(d).describe()
+    assert (saved["seed"], saved["timesteps"]) == (3, 192) and saved["wall_s"] > 0  # the model's own record
+    files = saved["files"]
     assert files["sha256"] == _sha256_manifest(d) and files["n_files"] == len(list(d.iterdir())) - 1
     (d / "agent.json").write_text((d / "agent.json").read_text() + " ")
     assert training.load_agent(d).describe()["files"]["sha256"] != files["sha256"]  # any change shows

@@ -199,7 +199,8 @@ class EnvSpec:
         """One line: ``RRPassiveElbow-v0 (passive elbow, max_torque 400 N m, N = 64, T in [1, 3] s)``."""
         parts = [f"passive {self.passive}", f"max_torque {self.max_torque:g} N m"]
         default = ArmParams()
-        arm = [f"{k} {getattr(self.params, k):g}" for k in _PARAM_FIELDS if getattr(self.params, k) != getattr(default, k)]
+        arm = [f"{k} {getattr(self.params, k):g}" for k in _PARAM_FIELDS
+               if getattr(self.params, k) != getattr(default, k)]
         if arm:
             parts.append("ArmParams(" + ", ".join(arm) + ")")
         parts += [f"{k} {v!r}" for k, v in self.settings.items()]
@@ -227,7 +228,8 @@ class EnvSpec:
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{where}: {exc}") from None
         if doc.get("passive", spec.passive) != spec.passive:
-            raise ValueError(f"{where}: passive {doc.get('passive')!r} but {spec.env_id} has the passive {spec.passive}")
+            raise ValueError(f"{where}: passive {doc.get('passive')!r} but {spec.env_id} has the passive "
+                             f"{spec.passive}")
         return spec
 
     def mismatch(self, other: "EnvSpec") -> list[str]:
@@ -269,7 +271,8 @@ class EnvSpec:
             lo, hi = self.T_range
             outside = sorted({float(t.T) for t in tasks if not lo * (1 - _T_REL) <= float(t.T) <= hi * (1 + _T_REL)})
             if outside:
-                shown = ", ".join(f"{T:g}" for T in outside[:3]) + (f" and {len(outside) - 3} more" if len(outside) > 3 else "")
+                more = f" and {len(outside) - 3} more" if len(outside) > 3 else ""
+                shown = ", ".join(f"{T:g}" for T in outside[:3]) + more
                 out.append(f"tasks with T = {shown} s outside its T range {_fmt_range(self.T_range)}")
         return out
 
