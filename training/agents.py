@@ -26,7 +26,7 @@ settings (``max_torque`` for another torque limit than the env's default).
 
 | format | recognised by | loaded by |
 |--------|---------------|-----------|
-| ``"sb3-zip"`` | a ``.zip`` file | :func:`training.sb3.load_sb3_zip` (``algo=``, ``hyperparams=``, ``vecnormalize=``) |
+| ``"sb3-zip"`` | a ``.zip`` file | :func:`training.sb3.load_sb3_zip` (one of ``plain_env=``, ``action_scale=``, ``hyperparams=``; ``algo=``, ``vecnormalize=``) |
 | ``"rl-zoo3"`` | a directory with ``<env>.zip`` beside ``<env>/config.yml`` | :func:`training.sb3.load_zoo_run` (``best=``) |
 | ``"sb3-model"`` | an SB3 model object | :func:`training.sb3.agent_from_model` |
 

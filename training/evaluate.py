@@ -2,7 +2,8 @@
 
 ```bash
 python -m training.evaluate --agent closed-loop-expert --env RRPassiveElbow-v0 --out r.json   # the env's suite
-python -m training.evaluate --agent runs/sac/model.zip --env RRPassiveShoulder-v0 --out sac.json   # any SB3 algorithm
+python -m training.evaluate --agent runs/sac --out sac.json          # training.save_sb3_agent(model, "runs/sac")
+python -m training.evaluate --agent sac.zip --env RRPassiveShoulder-v0 --action-scale 0.05 --out sac.json  # a bare zip
 python -m training.evaluate --agent logs/sac/RRPassiveShoulder-v0_1 --out sac.json               # an rl-zoo3 run
 python -m training.evaluate --agent my_pkg.policies:policy --env RRPassiveShoulder-v0 --out mine.json  # obs -> action
 python -m training.evaluate --agent out/benchmark/agents/RRPassiveShoulder-v0/dagger --env RRPassiveShoulder-v0 \
@@ -75,12 +76,12 @@ import numpy as np
 from tqdm import tqdm
 
 from rr_env import Task
-from training.common.agent import AgentOutputError, as_task_list, check_actions
+from training.common.agent import Agent, AgentOutputError, as_task_list, check_actions
 from training.common.cli import check_output_file, fail, interruptible, parse
 from training.common.io import atomic_write_text
 from training.common.provenance import provenance, settings_hash
 from training.common.references import DEFAULT_CACHE, OptimalReference, optimal_references
-from training.common.registry import entry_point_like, load_agent
+from training.common.registry import entry_point_like, load_agent, resolve_entry_point
 from training.common.rollout import rollout
 from training.common.spec import EnvSpec, bare_env_id, env_spec
 from training.common.stats import bootstrap_ci, iqm, summary_stats
@@ -453,14 +454,17 @@ def _agent_of(cmd: EvaluateCommand, env: str | None):
                              f"rl-zoo3 run record their pipeline)")
         kwargs.update(given)
     if cmd.unbatched:
-        if not entry_point_like(cmd.agent):
-            raise ValueError(f"--unbatched is for a module:function agent, not {cmd.agent!r}")
+        obj = None
+        if entry_point_like(cmd.agent):
+            try:
+                obj = resolve_entry_point(cmd.agent)
+            except (ImportError, AttributeError) as exc:
+                raise ValueError(f"cannot import the agent {cmd.agent!r}: {type(exc).__name__}: {exc}") from None
+        if obj is None or isinstance(obj, (type, Agent)) or hasattr(obj, "predict") or not callable(obj):
+            raise ValueError(f"--unbatched is for a module:function agent (a function of one observation), not "
+                             f"{cmd.agent!r}")
         kwargs["batched"] = False
-    agent = load_agent(cmd.agent, env_id=env, **kwargs)
-    if cmd.unbatched and not getattr(agent, "batched", True) is False:
-        raise ValueError(f"--unbatched is for a module:function agent (a function obs -> action); {cmd.agent!r} is "
-                         f"a {type(agent).__name__}")
-    return agent
+    return load_agent(cmd.agent, env_id=env, **kwargs)
 
 
 @interruptible

@@ -1,7 +1,7 @@
 """Stable-Baselines3 models of any algorithm as agents: a ``.zip``, an rl-zoo3 run, a model in memory.
 
 ```python
-agent = training.load_agent("runs/sac/model.zip", env_id="RRPassiveShoulder-v0")   # SAC, TD3, PPO, A2C, TQC, ...
+agent = training.load_agent("sac.zip", env_id="RRPassiveShoulder-v0", plain_env=True)  # a bare zip: your word
 agent = training.load_agent("logs/sac/RRPassiveShoulder-v0_1")                     # an rl-zoo3 run directory
 agent = training.load_agent(model)                                                # a model in memory (its env read)
 training.save_sb3_agent(model, "runs/sac")       # model.zip + obs_norm.npz + agent.json: nothing copied by hand

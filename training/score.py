@@ -1,7 +1,7 @@
 """An evaluation as a row of the benchmark's table: success rates with bootstrap intervals, J/J*, provenance.
 
 ```bash
-python -m training.evaluate --agent runs/sac/model.zip --env RRPassiveShoulder-v0 --suite shoulder-heldout --out sac.json
+python -m training.evaluate --agent runs/sac --suite shoulder-heldout --out sac.json    # a saved agent's directory
 python -m training.score sac.json --name sac                                   # the row, as the benchmark's table
 python -m training.score sac-s0.json sac-s1.json sac-s2.json --name sac --benchmark out/benchmark   # beside its rows
 ```

@@ -112,8 +112,11 @@ def test_unbatched_takes_a_function_of_one_observation(policies, tmp_path, capsy
     assert evaluate_cli.main(["--agent", f"{policies}:one", "--env", ENV, "--n", "2", "--out", str(out),
                               "--unbatched"]) == 0
     assert json.loads(out.read_text())["aggregate"]["n_tasks"] == 2
-    assert evaluate_cli.main(["--agent", "zero", "--env", ENV, "--n", "1", "--out", str(out), "--unbatched"]) == 2
-    assert "--unbatched" in capsys.readouterr().err
+    capsys.readouterr()
+    for agent in ("zero", "training.agents:ZeroAgent"):  # a built-in, an Agent class: not functions
+        assert evaluate_cli.main(["--agent", agent, "--env", ENV, "--n", "1", "--out", str(out), "--unbatched"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error:") and "--unbatched" in err and len(err.splitlines()) == 1, err
 
 
 def test_actions_beyond_the_range_are_clipped_and_counted_per_task():
