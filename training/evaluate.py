@@ -515,6 +515,7 @@ def main(argv: Iterable[str] | None = None) -> int:
         return fail(f"{exc}, saved in {path}")
     res.extra.update(where)
     atomic_write_text(out, json.dumps(res.to_dict(), indent=1) + "\n", durable=False)
+    partial_path(out).unlink(missing_ok=True)  # an earlier run's partial result is not this one's
     ag = res.aggregate
     jr = ag["J_ratio"]
     print(json.dumps({"agent": cmd.agent, "env": res.env, "suite": suite_name or cmd.tasks, "n_tasks": ag["n_tasks"],

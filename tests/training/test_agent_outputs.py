@@ -105,6 +105,8 @@ def test_the_command_line_saves_the_finished_tasks_and_says_where(policies, tmp_
     assert not out.exists()
     doc = json.loads(partial.read_text())
     assert doc["partial"]["error"] in err and doc["tasks"] == [] and doc["suite"]["name"] == "shoulder-heldout"
+    assert evaluate_cli.main(["--agent", "zero", "--env", ENV, "--n", "1", "--out", str(out)]) == 0
+    assert out.exists() and not partial.exists()  # a finished run leaves no earlier partial result beside it
 
 
 def test_unbatched_takes_a_function_of_one_observation(policies, tmp_path, capsys):
