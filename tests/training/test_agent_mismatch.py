@@ -11,6 +11,7 @@ T = 0.5 s without a word."""
 from __future__ import annotations
 
 import json
+import pickle
 
 import gymnasium as gym
 import numpy as np
@@ -46,6 +47,7 @@ def test_the_spec_holds_the_arm_the_other_settings_and_the_tasks():
     spec = env_spec(ENV, params=HEAVIER, integrator="rk4", N=64, T_range=(1.0, 3.0))
     assert spec.params == HEAVIER and dict(spec.settings) == {"integrator": "rk4"}
     assert EnvSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec  # agent.json's record, round trip
+    assert pickle.loads(pickle.dumps(spec)) == spec and hash(pickle.loads(pickle.dumps(spec))) == hash(spec)
     assert spec.mismatch(env_spec(ENV)) == ["ArmParams.m2 1.01 vs 1", "integrator 'rk4' vs 'midpoint'"]
     assert env_spec(ENV) == EnvSpec(ENV, "shoulder", 400.0)  # the defaults are not recorded as settings
     plain = training_spec(ENV)  # what an agent trained on gym.make(ENV) is made for: the default sampler's tasks

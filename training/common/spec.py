@@ -302,6 +302,9 @@ class _Frozen(dict):
     def __hash__(self) -> int:  # type: ignore[override]
         return hash(tuple(self.items()))
 
+    def __reduce__(self) -> tuple:  # pickled and copied by its items, not item by item
+        return (_Frozen, (list(self.items()),))
+
 
 def env_spec(env_id: str, N: int | None = None, *, T_range: tuple[float, float] | None = None,
              **env_kwargs: Any) -> EnvSpec:
