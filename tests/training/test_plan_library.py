@@ -40,10 +40,10 @@ def test_one_entry_reproduces_its_optimum_in_every_frame_of_the_arms_symmetries(
     lib, hist = build_library([ref], PlanLibraryConfig(env_id=ELBOW))
     assert hist["demonstrations_kept"] == 1 and lib.n == 1
     agent = PlanLibraryAgent(lib, PlanLibraryConfig(env_id=ELBOW))
-    task = transformed(ref.task, rotate, mirror, scale)
+    task = transformed(ref.task, rotate, mirror, scale)  # its T may leave the sampler's range: asked for explicitly
     # the exact target's optimum (this test is about it; J_star_tol given so that no box is solved)
     J = ref.J_star * scale ** -3
-    res = evaluate(agent, ELBOW, [task], J_star=[J], J_star_tol=[J])
+    res = evaluate(agent, ELBOW, [task], J_star=[J], J_star_tol=[J], allow_mismatch=True)
     row = res.tasks[0]
     assert row["success"] and row["scaled_error"] < 0.05
     assert row["J_ratio_exact"] == pytest.approx(1.0, abs=1e-5)
