@@ -83,12 +83,13 @@ def task_key(task: Task, passive: str, tolerances: Sequence[float] | None = None
 
 
 def tolerance_optimum(task: Task, passive: str, tolerances: Sequence[float], starts: Sequence[np.ndarray] = (),
-                      max_torque: float | None = None) -> Solution:
-    """J*_tol of ``task``: the lowest of the cold :func:`expert.solve` of its tolerance box and of warm descents
-    into the box from each of ``starts`` (controls [N m] of the task, e.g. a stored exact optimum lower than the
-    cold solve's, or an agent's successful episode).  With ``max_torque``, an optimum whose peak torque exceeds
-    it is solved again with that torque limit (the env clips there).  A failed box solve: the Solution says so."""
-    box = Problem.from_task(task, passive, tolerance=tuple(float(v) for v in tolerances))
+                      max_torque: float | None = None, params: ArmParams | None = None) -> Solution:
+    """J*_tol of ``task`` (for the arm ``params``, default the paper's): the lowest of the cold :func:`expert.solve`
+    of its tolerance box and of warm descents into the box from each of ``starts`` (controls [N m] of the task,
+    e.g. a stored exact optimum lower than the cold solve's, or an agent's successful episode).  With
+    ``max_torque``, an optimum whose peak torque exceeds it is solved again with that torque limit (the env clips
+    there).  A failed box solve: the Solution says so."""
+    box = Problem.from_task(task, passive, params, tolerance=tuple(float(v) for v in tolerances))
     best = solve(box)
     for u in starts:
         u = np.asarray(u, dtype=np.float64)
@@ -104,15 +105,16 @@ def tolerance_optimum(task: Task, passive: str, tolerances: Sequence[float], sta
 
 
 def solve_cold(task: Task, passive: str, tolerances: Sequence[float] | None = None,
-               max_torque: float | None = None) -> OptimalReference:
-    """The cold default :func:`expert.solve` of ``task`` for the ``passive`` joint; with ``tolerances`` (the env's
-    ``EnvConfig.tolerances``) also J*_tol (:func:`tolerance_optimum`, from the exact optimum too)."""
-    sol = solve(Problem.from_task(task, passive))
+               max_torque: float | None = None, params: ArmParams | None = None) -> OptimalReference:
+    """The cold default :func:`expert.solve` of ``task`` for the ``passive`` joint (of the arm ``params``, default
+    the paper's); with ``tolerances`` (the env's ``EnvConfig.tolerances``) also J*_tol (:func:`tolerance_optimum`,
+    from the exact optimum too)."""
+    sol = solve(Problem.from_task(task, passive, params))
     u = np.asarray(sol.u, dtype=np.float64)
     peak = float(np.max(np.abs(u))) if u.size else 0.0
     J_tol, u_tol = None, None
     if tolerances is not None and sol.success:
-        box = tolerance_optimum(task, passive, tolerances, starts=[u], max_torque=max_torque)
+        box = tolerance_optimum(task, passive, tolerances, starts=[u], max_torque=max_torque, params=params)
         if box.success:
             J_tol, u_tol = float(box.cost), np.asarray(box.u, dtype=np.float64)
     return OptimalReference(task, float(sol.cost), u, bool(sol.success), peak, sol.message, tuple(sol.winding),
