@@ -268,3 +268,24 @@ def test_a_nested_field_named_like_an_enclosing_one_gets_its_path_as_a_prefix():
     assert (cmd.dagger.select_tasks, cmd.dagger.bc.select_tasks, cmd.dagger.bc.select_every) == (5, 7, 3)
     b = parse(bc.BCCommand, ["--dataset", "d", "--out", "o", "--select-tasks", "4"], prog="x")
     assert b.bc.select_tasks == 4  # no enclosing field of that name: the plain flag
+
+
+def test_one_version_number_read_from_the_package_metadata():
+    """``--version``, ``training.__version__`` and every results header (the provenance's package versions) give
+    the installed package's version; no module writes a version number of its own."""
+    import importlib.metadata
+    import re
+    from pathlib import Path
+
+    import training
+    from training.common.provenance import versions
+
+    installed = importlib.metadata.version("rr-underactuated")
+    assert training.__version__ == installed == versions()["rr-underactuated"]
+    v = subprocess.run([sys.executable, "-m", "training", "--version"], capture_output=True, text=True, timeout=120)
+    assert v.returncode == 0 and installed in v.stdout, v.stdout
+    root = Path(training.__file__).resolve().parents[1]
+    literal = re.compile(r"^\s*__version__\s*=\s*['\"]\d+\.\d+", re.M)  # a release number (not the fallback)
+    for package in ("rr_env", "expert", "training"):
+        for path in (root / package).rglob("*.py"):
+            assert not literal.search(path.read_text()), f"{path} writes its own version number"

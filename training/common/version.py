@@ -1,3 +1,15 @@
-"""The version of the project's packages (``training.__version__``, ``--version`` of every training CLI)."""
+"""The version of the project (``training.__version__``, ``--version`` of every training CLI): the installed
+package's, read from its metadata (``pyproject.toml``'s ``version`` is the one place it is written), so the
+command lines and the results' provenance (:func:`training.common.provenance.versions`) always agree."""
 
-__version__ = "0.2.0"
+from importlib.metadata import PackageNotFoundError, version
+
+__all__ = ["__version__", "DISTRIBUTION"]
+
+DISTRIBUTION = "rr-underactuated"
+"""The distribution name (``pip install rr-underactuated``)."""
+
+try:
+    __version__ = version(DISTRIBUTION)
+except PackageNotFoundError:  # pragma: no cover - the source tree on sys.path without an install
+    __version__ = "0+unknown"
