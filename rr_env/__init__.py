@@ -29,6 +29,10 @@ def _register() -> None:
                 vector_entry_point="rr_env.vector:RRArmVectorEnv",
                 kwargs={"passive": passive},
                 max_episode_steps=None,
+                # Gymnasium 1.4's PassiveEnvChecker marks itself checked before the first reset returns: after a
+                # first reset that raises (a task of the other joint), the first step fails inside the checker.
+                # The env passes gymnasium.utils.env_checker.check_env (tests/rr_env/test_envs.py).
+                disable_env_checker=True,
             )
 
 

@@ -2,6 +2,8 @@
 
 ``--seed`` is an integer >= 0, ``--out`` a folder that exists or can be created and written.  Both are
 checked before any episode runs; a bad value ends the program with exit status 2 and one line on stderr.
+Ctrl-C stops it with one line on stderr and exit status 130; the pictures written before are whole (each is
+written aside and renamed into place), and the same command writes them all again.
 """
 
 from __future__ import annotations
@@ -27,7 +29,13 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as exc:
             print(f"{parser.prog} demo: error: {exc}", file=sys.stderr)
             return 2
-        for path in run_demo(Path(out), seed=args.seed):
+        try:
+            paths = run_demo(Path(out), seed=args.seed)
+        except KeyboardInterrupt:
+            print(f"{parser.prog} demo: interrupted; the pictures finished so far are in {out}; rerun the same "
+                  f"command to write them all", file=sys.stderr, flush=True)
+            return 130
+        for path in paths:
             print(path)
     return 0
 

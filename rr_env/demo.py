@@ -9,6 +9,7 @@ it shows the passive joint swinging along).  For each environment two PNGs are w
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import gymnasium as gym
@@ -101,24 +102,37 @@ def _write_strip(path: Path, frames: list[np.ndarray], times: list[float], count
     return path
 
 
+def _written_aside(path: Path, write) -> Path:
+    """``write(tmp)`` a picture to a temporary name beside ``path`` and rename it into place (an interrupted
+    write leaves no partial picture under the final name)."""
+    tmp = path.with_name(f".{path.stem}.partial{path.suffix}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
 def run_demo(out_dir: Path, seed: int = 0) -> list[Path]:
-    """Write ``<id>_frames.png`` and ``<id>_stroboscope.png`` for both environments into ``out_dir``; return the paths."""
+    """Write ``<id>_frames.png`` and ``<id>_stroboscope.png`` for both environments into ``out_dir``; return the paths.
+
+    Each picture is written aside and renamed into place, so an interrupted run (Ctrl-C) leaves whole pictures only.
+    """
     _check("elbow", seed)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     for passive, env_id in ENV_IDS.items():
         ep = run_episode(passive, seed=seed)
-        strip_path = out_dir / f"{env_id}_frames.png"
-        _write_strip(strip_path, ep.frames, ep.frame_times)
-        paths.append(strip_path)
+        paths.append(_written_aside(out_dir / f"{env_id}_frames.png",
+                                    lambda p: _write_strip(p, ep.frames, ep.frame_times)))
         k = _DEMO_TASK[passive]
         title = (
             f"{env_id}, paper problem {k}, PD demo controller: energy {ep.info['energy']:.0f} J, "
             f"success {ep.info['success']}"
         )
-        paths.append(
-            plot_stroboscope(ep.states, path=out_dir / f"{env_id}_stroboscope.png", every=2, title=title,
-                             target=paper_task(k).xf)
-        )
+        paths.append(_written_aside(out_dir / f"{env_id}_stroboscope.png",
+                                    lambda p: plot_stroboscope(ep.states, path=p, every=2, title=title,
+                                                               target=paper_task(k).xf)))
     return paths

@@ -175,7 +175,9 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     keys `x0, xf, T, N` and optionally `angles`, or a paper problem number 1-4), the constructor's `task`, or a draw from the
     `TaskSampler` (default `TaskSampler(passive)`, see `rr_env.tasks`) with the env's `np_random`, which
     `reset(seed=...)` seeds: the same seed gives the same episode.  A passive-shoulder task that contradicts the
-    conserved momentum or the holonomic constraint raises `ValueError` at reset.
+    conserved momentum or the holonomic constraint, a paper problem of the other passive joint or bad options
+    raise `ValueError` at reset; such a reset changes nothing (the generator is not seeded) except that the env
+    then needs a successful reset before it steps, as a fresh one.
 
     ## Episode End
 
@@ -226,7 +228,11 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Version History
 
     * v0: initial version.  Later in v0: `info["final_error"]` holds 0.0 instead of NaN for free components (NaN
-      made identical runs compare unequal), with the mask in `info["fixed"]`; the flags are Python bools.
+      made identical runs compare unequal), with the mask in `info["fixed"]`; the flags are Python bools.  A
+      reset that raises changes nothing and leaves the env needing a reset; `gym.make` adds no Gymnasium passive
+      env checker (`disable_env_checker=True` in the registration: Gymnasium 1.4's checker marks itself checked
+      before the first reset returns, so after a first reset that raised, the first step failed inside it; the
+      env passes `gymnasium.utils.env_checker.check_env`, tested).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
@@ -289,13 +295,14 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
         return float(self._ep.energy[0])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+        self._done = True  # until this reset succeeds: a reset that raises leaves an env that needs one
         task = None
-        if options is not None:
+        if options is not None:  # checked before anything changes (the generator is seeded after)
             if not isinstance(options, dict) or set(options) - {"task"}:
                 raise ValueError(f"reset options may only contain the key 'task', got {options!r}")
             if options.get("task") is not None:
                 task = coerce_task(options["task"], self.passive, self.params)
+        super().reset(seed=seed)
         if task is None:
             task = self.default_task if self.default_task is not None else self.sampler.sample(self.np_random)
         self.task = task

@@ -180,16 +180,14 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
         n = self.num_envs
+        self._is_reset = False  # until this reset succeeds: a reset that raises leaves an env that needs one
+        seeds = None
         if seed is not None:
             seeds = [seed + i for i in range(n)] if isinstance(seed, (Integral, np.integer)) else list(seed)
             if len(seeds) != n:
                 raise ValueError(f"seed must be an int or a list of num_envs={n} seeds, got {len(seeds)}")
-            for i, s in enumerate(seeds):
-                if s is not None:
-                    self._generators.set(i, seeding.np_random(int(s))[0])
-            super().reset(seed=seeds[0])
         tasks = None
-        if options is not None:
+        if options is not None:  # checked before anything changes (the generators are seeded after)
             if not isinstance(options, dict) or set(options) - {"task", "tasks"} or ("task" in options and "tasks" in options):
                 raise ValueError(f"reset options may contain either 'task' or 'tasks', got {options!r}")
             if options.get("task") is not None:
@@ -199,6 +197,11 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
                 if len(given) != n:
                     raise ValueError(f"options['tasks'] must hold num_envs={n} tasks, got {len(given)}")
                 tasks = [coerce_task(t, self.passive, self.params) for t in given]
+        if seeds is not None:
+            for i, s in enumerate(seeds):
+                if s is not None:
+                    self._generators.set(i, seeding.np_random(int(s))[0])
+            super().reset(seed=seeds[0])
         self._reset_idx(np.arange(n), tasks)
         self._needs_reset[:] = False
         self._resets = 0

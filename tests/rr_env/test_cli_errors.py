@@ -37,3 +37,25 @@ def test_no_traceback_from_the_module_entry_point():
                           timeout=120)
     assert proc.returncode == 2 and proc.stdout == ""
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_ctrl_c_in_the_demo_is_one_line_and_status_130(tmp_path, monkeypatch, capsys):
+    """Ctrl-C during ``python -m rr_env demo`` (here: while the second env's episode runs) stops it with one line
+    saying what to do, exit status 130, no traceback; the pictures finished before it are whole, none partial."""
+    import rr_env.demo as demo
+
+    real, calls = demo.run_episode, []
+
+    def interrupted_second(passive, **kwargs):
+        calls.append(passive)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(passive, **kwargs)
+
+    monkeypatch.setattr(demo, "run_episode", interrupted_second)
+    assert rr_env_cli.main(["demo", "--out", str(tmp_path / "demo")]) == 130
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and "interrupted" in err[0] and "rerun" in err[0] and "Traceback" not in captured.err
+    names = sorted(p.name for p in (tmp_path / "demo").iterdir())
+    assert names == ["RRPassiveElbow-v0_frames.png", "RRPassiveElbow-v0_stroboscope.png"], names

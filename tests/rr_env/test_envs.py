@@ -319,3 +319,51 @@ def test_core_replay_refuses_bad_actions():
     for bad in (np.full((4, 1), np.nan), np.zeros((4, 2)), "left", None):
         with pytest.raises(ValueError, match="actions"):
             core.replay(env.unwrapped.config, task, bad)
+
+
+@pytest.mark.parametrize("passive, env_id", IDS)
+def test_a_failed_reset_leaves_the_env_clean(passive, env_id):
+    """A reset whose task raises its documented ``ValueError`` changes nothing (not the generator, even with a
+    seed) and leaves the env needing a reset: the next ``reset(seed=0)`` and its steps are a fresh env's, through
+    ``gym.make``'s default wrappers.  (Those leave out Gymnasium's passive checker: in Gymnasium 1.4 it marks itself
+    checked before the first reset returns, so after a first reset that raises its first step fails inside the
+    checker, whatever the env; ``check_env`` runs its checks in test_passes_gymnasium_and_sb3_checkers.)"""
+    other = {"elbow": 4, "shoulder": 1}[passive]  # a paper problem of the other passive joint
+    a = np.array([0.3], np.float32)
+
+    def run(env):
+        obs, info = env.reset(seed=0)
+        steps = [env.step(a) for _ in range(3)]
+        return obs, [s[0] for s in steps], [s[1] for s in steps]
+
+    fresh = run(gym.make(env_id))
+    for env in (gym.make(env_id), gym.make(env_id, render_mode="rgb_array")):
+        with pytest.raises(ValueError, match=f"paper problem {other}"):
+            env.reset(options={"task": other})
+        again = run(env)
+        assert np.array_equal(again[0], fresh[0]) and all(map(np.array_equal, again[1], fresh[1]))
+        assert again[2] == fresh[2]
+        # mid-episode: a failed reset ends nothing silently; the env wants a reset, as a fresh one
+        with pytest.raises(ValueError):
+            env.reset(seed=5, options={"task": other})
+        with pytest.raises(RuntimeError, match="reset"):
+            env.step(a)
+        # ... and the failed seeded reset did not reseed: the next unseeded reset continues the seed-0 stream
+        follow = gym.make(env_id)
+        follow.reset(seed=0)
+        assert np.array_equal(env.reset()[0], follow.reset()[0])
+
+
+def test_a_failed_vector_reset_changes_nothing():
+    """The vector env likewise: a reset whose tasks raise leaves the sub-envs' generators as they were and the
+    env needing a reset."""
+    from rr_env.vector import RRArmVectorEnv
+
+    venv, ref = RRArmVectorEnv(2, "elbow"), RRArmVectorEnv(2, "elbow")
+    venv.reset(seed=1)
+    ref.reset(seed=1)
+    with pytest.raises(ValueError, match="paper problem 4"):
+        venv.reset(seed=9, options={"tasks": [1, 4]})
+    with pytest.raises(RuntimeError, match="reset"):
+        venv.step(np.zeros((2, 1), np.float32))
+    assert np.array_equal(venv.reset()[0], ref.reset()[0])
