@@ -60,7 +60,7 @@ from training.features import FeatureSet, features, mirror_observations  # noqa:
 from training.suites import check_training_seed  # noqa: E402
 
 __all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "Demonstrations", "fit_bc", "train_bc", "step_weights",
-           "BCCommand", "bc_settings", "settings_of", "config_dict", "finished_agent", "validation_tasks",
+           "BCCommand", "bc_settings", "agent_spec", "resolved", "settings_of", "config_dict", "finished_agent", "validation_tasks",
            "rollout_score", "SELECT_SEED_BASE"]
 
 
@@ -68,8 +68,9 @@ __all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "Demonstrations", "fit_bc", "tra
 class BCConfig:
     """Behaviour-cloning settings."""
 
-    env_id: str = "RRPassiveShoulder-v0"
-    """Environment id."""
+    env_id: str | None = None
+    """Environment id; None (the default): the demonstrations' env (a dataset records it); an id given must be
+    the dataset's env."""
     hidden: tuple[int, ...] = (256, 256, 256)
     """Hidden layer widths of the MLP."""
     activation: Literal["silu", "tanh", "relu"] = "silu"
@@ -106,21 +107,39 @@ class BCConfig:
     """Epochs between the rollouts of ``select_tasks``."""
 
     def __post_init__(self) -> None:
-        self.hidden = tuple(int(h) for h in self.hidden)
+        if self.env_id is not None and not isinstance(self.env_id, str):
+            raise ValueError(f"BCConfig.env_id must be an env id or None (the demonstrations' env), got {self.env_id!r}")
+        hidden = self.hidden if isinstance(self.hidden, (list, tuple)) else None
+        if hidden is None or any(not _is_int(h) or h < 1 for h in hidden):
+            raise ValueError(f"BCConfig.hidden must be a list of positive layer widths, got {self.hidden!r}")
+        self.hidden = tuple(int(h) for h in hidden)
         if self.activation not in ("silu", "tanh", "relu"):
             raise ValueError(f"BCConfig.activation must be silu, tanh or relu, got {self.activation!r}")
-        if isinstance(self.final_steps_weight, bool) or not (math.isfinite(self.final_steps_weight)
-                                                             and self.final_steps_weight > 0):
-            raise ValueError(f"BCConfig.final_steps_weight must be a positive number, got {self.final_steps_weight!r}")
-        if int(self.final_steps) < 1:
-            raise ValueError(f"BCConfig.final_steps must be >= 1, got {self.final_steps!r}")
-        if not 0.0 < self.val_fraction < 1.0:
+        for k, positive in (("lr", True), ("final_steps_weight", True), ("weight_decay", False)):
+            v = getattr(self, k)
+            if not _is_real(v) or not math.isfinite(v) or (v <= 0 if positive else v < 0):
+                raise ValueError(f"BCConfig.{k} must be a {'positive' if positive else 'non-negative'} finite number, "
+                                 f"got {v!r}")
+        if not _is_real(self.val_fraction) or not 0.0 < self.val_fraction < 1.0:
             raise ValueError(f"BCConfig.val_fraction must be in (0, 1), got {self.val_fraction!r}")
-        for k in ("epochs", "batch_size", "patience", "select_every"):
-            if int(getattr(self, k)) < 1:
+        for k in ("epochs", "batch_size", "patience", "select_every", "final_steps"):
+            if not _is_int(getattr(self, k)) or getattr(self, k) < 1:
                 raise ValueError(f"BCConfig.{k} must be a positive integer, got {getattr(self, k)!r}")
-        if isinstance(self.select_tasks, bool) or int(self.select_tasks) < 0:
-            raise ValueError(f"BCConfig.select_tasks must be an integer >= 0, got {self.select_tasks!r}")
+        for k in ("select_tasks", "seed"):
+            if not _is_int(getattr(self, k)) or getattr(self, k) < 0:
+                raise ValueError(f"BCConfig.{k} must be an integer >= 0, got {getattr(self, k)!r}")
+        if not isinstance(self.mirror, bool):
+            raise ValueError(f"BCConfig.mirror must be true or false, got {self.mirror!r}")
+
+
+def _is_int(v) -> bool:
+    """An integer (numpy's too), not a bool."""
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def _is_real(v) -> bool:
+    """A real number (an int or a float, numpy's too), not a bool."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
 
 SELECT_SEED_BASE = 5_000_000
@@ -258,14 +277,29 @@ def step_weights(obs: np.ndarray, final_steps: int, weight: float, N: int | None
 
 def agent_spec(cfg: BCConfig, demos: Demonstrations) -> EnvSpec:
     """The env of an agent fitted to ``demos``: the demonstrations' (their ``max_torque`` and N; ``cfg.env_id``
-    without a recorded spec).  ``ValueError`` if ``cfg.env_id`` is another env (the other passive joint)."""
+    without a recorded spec).  ``ValueError`` if ``cfg.env_id`` is another env (the other passive joint), or is
+    None for demonstrations that record no env."""
     if demos.spec is None:
+        if cfg.env_id is None:
+            raise ValueError("the demonstrations record no env: give BCConfig.env_id (--env)")
         return env_spec(cfg.env_id)
+    if cfg.env_id is None:
+        return demos.spec
     source = demos.source.get("minari")
-    env_spec(cfg.env_id, max_torque=demos.spec.max_torque).require_compatible(
-        demos.spec, what=f"BCConfig.env_id {cfg.env_id!r}",
-        other_what=f"dataset {source!r}" if source else "the demonstrations' env")
+    mine = env_spec(cfg.env_id, max_torque=demos.spec.max_torque)
+    diff = mine.mismatch(demos.spec)
+    if diff:
+        held = f"dataset {source!r} holds" if source else "the demonstrations are"
+        raise ValueError(f"{held} demonstrations of {demos.spec.describe()}, not of {cfg.env_id} "
+                         f"({'; '.join(diff)} differ): leave out --env (env_id) to train for the dataset's env")
     return demos.spec
+
+
+def resolved(cfg: BCConfig, demos: Demonstrations) -> BCConfig:
+    """``cfg`` with ``env_id`` the env the agent acts in (:func:`agent_spec`): what the agent's settings record, so
+    an agent made with ``env_id=None`` and one made with the dataset's id are the same agent (the same hash)."""
+    env = agent_spec(cfg, demos).env_id
+    return cfg if cfg.env_id == env else BCConfig(**{**asdict(cfg), "env_id": env})
 
 
 def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, kind: str = "bc",
@@ -366,8 +400,9 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
 
 
 def bc_settings(cfg: BCConfig, demos: Demonstrations) -> dict:
-    """What a BC agent depends on (its ``config_hash``): the settings and the demonstrations' identity."""
-    return settings_of(cfg, {k: demos.source.get(k) for k in ("minari", "episodes", "dataset_hash")})
+    """What a BC agent depends on (its ``config_hash``): the settings (``env_id`` resolved: :func:`resolved`) and
+    the demonstrations' identity."""
+    return settings_of(resolved(cfg, demos), {k: demos.source.get(k) for k in ("minari", "episodes", "dataset_hash")})
 
 
 def config_dict(cfg: BCConfig) -> dict:
@@ -391,6 +426,7 @@ def train_bc(demos: Demonstrations, cfg: BCConfig, out: str | Path | None = None
     """:func:`fit_bc` and, with ``out``, save the agent, its config and its history there (``agent.json`` last,
     with the ``config_hash`` of :func:`bc_settings`)."""
     check_training_seed(cfg.seed)
+    cfg = resolved(cfg, demos)
     t0 = time.perf_counter()
     agent, hist = fit_bc(demos, cfg, progress=progress)
     hist["wall_s"] = time.perf_counter() - t0
@@ -420,7 +456,7 @@ class BCCommand:
     """``python -m training.bc``: behaviour cloning on a dataset of :mod:`training.datasets`."""
 
     dataset: str
-    """Minari dataset id, e.g. rr/passive-shoulder/expert-v1 (its env must be --env's)."""
+    """Minari dataset id, e.g. rr/passive-shoulder/expert-v1 (the agent acts in its env; --env, if given, must be it)."""
     out: str
     """Output directory of the agent."""
     datasets_path: str | None = None

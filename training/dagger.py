@@ -31,6 +31,7 @@ from training.common.extras import require
 
 require("torch", "minari", by="training.dagger")
 
+import dataclasses  # noqa: E402
 import json  # noqa: E402
 import time  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
@@ -43,7 +44,7 @@ from tqdm import tqdm  # noqa: E402
 
 from rr_env import TaskSampler  # noqa: E402
 from training.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, MLPAgent, agent_spec,  # noqa: E402
-                         bc_settings, config_dict, rollout_score, validation_tasks,
+                         bc_settings, config_dict, resolved, rollout_score, validation_tasks,
                          finished_agent, fit_bc)
 from training.common.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.io import OutputLock  # noqa: E402
@@ -57,7 +58,7 @@ from training.datasets.reader import load_demonstrations, load_references  # noq
 from training.suites import check_training_seed  # noqa: E402
 
 __all__ = ["DAggerConfig", "collect", "train_dagger", "beta_schedule", "ORACLES", "DAggerCommand", "dagger_settings",
-           "settings_of"]
+           "settings_of", "load_initial"]
 
 
 Oracle = Literal["resolving-expert", "closed-loop-expert", "open-loop-expert"]
@@ -121,17 +122,31 @@ class DAggerConfig:
             raise ValueError(f"DAggerConfig.oracle must be one of {', '.join(ORACLES)}, got {self.oracle!r}")
         if self.task_source not in ("dataset", "sampler"):
             raise ValueError(f"DAggerConfig.task_source must be dataset or sampler, got {self.task_source!r}")
-        if not (0.0 <= self.beta0 <= 1.0 and 0.0 <= self.beta_decay <= 1.0):
-            raise ValueError(f"beta0 and beta_decay must be in [0, 1], got {self.beta0!r}, {self.beta_decay!r}")
-        if int(self.rounds) < 0 or int(self.episodes_per_round) < 1:
-            raise ValueError("rounds must be >= 0 and episodes_per_round >= 1")
-        if not 0.0 <= float(self.action_noise) <= 1.0:
-            raise ValueError(f"DAggerConfig.action_noise must lie in [0, 1], got {self.action_noise!r}")
+        for k in ("beta0", "beta_decay", "action_noise"):
+            v = getattr(self, k)
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                    or not 0.0 <= v <= 1.0:
+                raise ValueError(f"DAggerConfig.{k} must lie in [0, 1], got {v!r}")
+        for k, least in (("rounds", 0), ("episodes_per_round", 1), ("finetune_epochs", 1)):
+            v = getattr(self, k)
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < least:
+                raise ValueError(f"DAggerConfig.{k} must be an integer >= {least}, got {v!r}")
         if self.class_consistent_labels and self.oracle != "resolving-expert":
             raise ValueError("DAggerConfig.class_consistent_labels needs oracle='resolving-expert' (the oracle that "
                              f"reports its labels' class), got oracle={self.oracle!r}")
         if isinstance(self.select_tasks, bool) or int(self.select_tasks) < 0:
             raise ValueError(f"DAggerConfig.select_tasks must be an integer >= 0, got {self.select_tasks!r}")
+
+
+def load_initial(path: str | Path, spec) -> MLPAgent:
+    """The BC agent saved in ``path`` that DAgger starts from, checked to act in ``spec`` (the demonstrations'
+    env); ``ValueError`` naming ``path`` for a missing or damaged agent, another kind, or another env."""
+    try:
+        agent = MLPAgent.load(path)
+    except ValueError as exc:
+        raise ValueError(f"the initial agent {path}: {exc}") from None
+    agent.spec.require_compatible(spec, what=f"the initial agent {path}", other_what="the demonstrations' env")
+    return agent
 
 
 def beta_schedule(cfg: DAggerConfig) -> list[float]:
@@ -150,6 +165,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     the demonstrations' env (``max_torque``, N: :func:`training.bc.agent_spec`; ``ValueError`` for another
     passive joint than ``cfg.bc.env_id``).
     """
+    cfg = _resolved(cfg, demos)
     bc = cfg.bc
     spec = agent_spec(bc, demos)
     env_id = spec.env_id
@@ -158,11 +174,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     if cfg.task_source == "dataset" and not references:
         raise ValueError("task_source='dataset' needs the references (tasks and optimal solves) of the demonstrations")
     if cfg.initial is not None:
-        agent = MLPAgent.load(cfg.initial)
-        if agent.env_id != env_id:
-            raise ValueError(f"DAggerConfig.initial {cfg.initial!r} was trained on {agent.env_id!r}, not {env_id!r}")
-        agent.spec.require_compatible(spec, what=f"DAggerConfig.initial {cfg.initial!r}",
-                                      other_what="the demonstrations' env")
+        agent = load_initial(cfg.initial, spec)
         agent.kind = agent.name = kind
         if agent.feature_kind != bc.feature_kind:  # the refits continue the initial network: its features
             bc = BCConfig(**{**asdict(bc), "feature_kind": agent.feature_kind})
@@ -229,13 +241,19 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     return agent, {"rounds": history, "wall_s": wall, "samples": len(data), "selected_round": selected}
 
 
+def _resolved(cfg: DAggerConfig, demos: Demonstrations) -> DAggerConfig:
+    """``cfg`` with ``bc.env_id`` the demonstrations' env if it was None (:func:`training.bc.resolved`)."""
+    bc = resolved(cfg.bc, demos)
+    return cfg if bc is cfg.bc else dataclasses.replace(cfg, bc=bc)
+
+
 def dagger_settings(cfg: DAggerConfig, demos: Demonstrations) -> dict:
     """What a DAgger agent depends on (its ``config_hash``): the settings (the initial agent by its own
-    ``config_hash``, not its path) and the demonstrations' identity."""
+    ``config_hash``, not its path; ``bc.env_id`` resolved) and the demonstrations' identity."""
     initial = None
     if cfg.initial is not None:
         initial = read_agent_json(Path(cfg.initial)).get("config_hash")
-    return settings_of(cfg, initial, bc_settings(cfg.bc, demos)["data"])
+    return settings_of(_resolved(cfg, demos), initial, bc_settings(cfg.bc, demos)["data"])
 
 
 def settings_of(cfg: DAggerConfig, initial_hash: str | None, data: dict) -> dict:
@@ -258,7 +276,8 @@ class DAggerCommand:
     """``python -m training.dagger``: DAgger from a dataset of :mod:`training.datasets` (its demonstrations and tasks)."""
 
     dataset: str
-    """Minari dataset id: the initial demonstrations and the rounds' tasks (its env must be --env's)."""
+    """Minari dataset id: the initial demonstrations and the rounds' tasks (the agent acts in its env; --env, if
+    given, must be it)."""
     out: str
     """Output directory of the agent."""
     datasets_path: str | None = None
@@ -280,7 +299,9 @@ def main(argv: Iterable[str] | None = None) -> int:
         if cmd.dagger.initial is not None:
             read_agent_json(Path(cmd.dagger.initial))
         demos = load_demonstrations(cmd.dataset, cmd.datasets_path)
-        agent_spec(cmd.dagger.bc, demos)
+        spec = agent_spec(cmd.dagger.bc, demos)
+        if cmd.dagger.initial is not None:
+            load_initial(cmd.dagger.initial, spec)
         refs = load_references(cmd.dataset, cmd.datasets_path, env_id=cmd.dagger.bc.env_id)
         done = finished_agent(cmd.out, settings_hash(dagger_settings(cmd.dagger, demos)), "DAgger agent")
         lock = OutputLock(cmd.out, "training").acquire() if done is None else None

@@ -77,7 +77,8 @@ from training.suites import check_training_seed  # noqa: E402
 from training.wrappers import VecResidualAction, wrap_vec_env, wrapper_settings  # noqa: E402
 
 __all__ = ["PPOConfig", "PPOAgent", "ResidualPPOAgent", "RESIDUAL_YAML", "RESIDUAL_KIND", "load_hyperparams",
-           "make_train_env", "train_ppo", "PPOResult", "HeldOutEvalCallback", "PPOCommand", "check_run_dir", "latest_checkpoint", "save_checkpoint", "run_settings"]
+           "make_train_env", "train_ppo", "PPOResult", "HeldOutEvalCallback", "PPOCommand", "check_run_dir", "latest_checkpoint", "save_checkpoint", "run_settings",
+           "check_base_agent"]
 
 DEFAULT_YAML = Path(__file__).resolve().parent / "configs" / "ppo.yml"
 RESIDUAL_YAML = Path(__file__).resolve().parent / "configs" / "ppo_residual.yml"
@@ -91,8 +92,8 @@ class PPOConfig:
 
     env_id: str = "RRPassiveShoulder-v0"
     """Environment id."""
-    out: str = "out/ppo"
-    """Output directory."""
+    out: str = field(kw_only=True)
+    """Output directory (required, as every learner's)."""
     seed: int = 0
     """Seed of PPO and of the training task streams (sub-env i draws with seed + i)."""
     total_timesteps: int | None = None
@@ -123,6 +124,23 @@ class PPOConfig:
     """The config_hash the base agent must record (None: the one it records; the benchmark sets the hash of the
     agent it builds there, so a rebuilt base is never corrected by a policy trained on another)."""
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.out, str) or not self.out:
+            raise ValueError(f"PPOConfig.out must be a directory, got {self.out!r}")
+        check_training_seed(self.seed)
+        if self.seed < 0:
+            raise ValueError(f"PPOConfig.seed must be an integer >= 0, got {self.seed!r}")
+        for k, least in (("total_timesteps", 1), ("eval_freq", 0), ("eval_tasks", 1), ("checkpoint_freq", 0),
+                         ("critic_warmup", 0)):
+            v = getattr(self, k)
+            if v is None and k == "total_timesteps":
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < least:
+                flag = "--timesteps" if k == "total_timesteps" else f"--{k.replace('_', '-')}"
+                raise ValueError(f"PPOConfig.{k} ({flag}) must be an integer >= {least}, got {v!r}")
+        if not isinstance(self.overrides, dict):
+            raise ValueError(f"PPOConfig.overrides must be a mapping of hyperparameters, got {self.overrides!r}")
+
 
 def _lin(v: Any) -> Any:
     if isinstance(v, str) and v.startswith("lin_"):
@@ -132,12 +150,16 @@ def _lin(v: Any) -> Any:
 
 
 def load_hyperparams(path: str | Path, env_id: str, overrides: dict | None = None) -> dict:
-    """The YAML entry of ``env_id`` (rl-zoo3 format: strings for ``normalize``/``policy_kwargs`` evaluated)."""
-    doc = yaml.safe_load(Path(path).read_text())
+    """The YAML entry of ``env_id`` (rl-zoo3 format: strings for ``normalize``/``policy_kwargs`` evaluated);
+    ``ValueError`` naming the file if it is unreadable, has no such entry or a bad ``n_envs``."""
+    doc = _read_yaml(path)
     if env_id not in doc:
         raise ValueError(f"{path} has no entry for {env_id!r} (entries: {sorted(doc)})")
     hp = dict(doc[env_id])
     hp.update(overrides or {})
+    n = hp.get("n_envs", 64)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n_envs must be a positive integer (sub-envs), got {n!r} ({path} with the overrides)")
     for k in ("normalize", "policy_kwargs"):
         if isinstance(hp.get(k), str):
             hp[k] = eval(hp[k], {"__builtins__": {}}, {"dict": dict, "nn": nn, "True": True, "False": False})
@@ -293,8 +315,21 @@ class ResidualPPOAgent(Agent):
         return cls(load_agent(path / "base"), residual, residual.meta)
 
 
+def _read_yaml(path: str | Path) -> dict:
+    """The hyperparameter file as a mapping; ``ValueError`` naming it if it is missing or not a YAML mapping."""
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise ValueError(f"hyperparameter file {path}: {exc.strerror or exc}") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"hyperparameter file {path}: not readable YAML ({str(exc).splitlines()[0]})") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"hyperparameter file {path}: not a mapping of env ids to hyperparameters")
+    return doc
+
+
 def _raw_entry(path: str | Path, env_id: str, overrides: dict | None) -> dict:
-    doc = yaml.safe_load(Path(path).read_text())
+    doc = _read_yaml(path)
     return {**dict(doc[env_id]), **dict(overrides or {})}
 
 
@@ -401,6 +436,9 @@ def check_run_dir(cfg: PPOConfig) -> str:
     hp = load_hyperparams(cfg.hyperparams, env_id, cfg.overrides)
     h = settings_hash(run_settings(cfg, _raw_entry(cfg.hyperparams, env_id, cfg.overrides)))
     total = int(cfg.total_timesteps if cfg.total_timesteps is not None else float(hp["n_timesteps"]))
+    if cfg.base_agent is None and (Path(cfg.out) / "base").exists():
+        raise ValueError(f"{cfg.out} holds a base agent (base/) of a residual run; this run has no --base-agent: use "
+                         f"another --out or remove it")
     done = finished_run(cfg.out)
     if done is not None and done.get("config_hash") != h:
         raise ValueError(f"{cfg.out} holds a PPO run made with other settings (config hash {done.get('config_hash')}, "
@@ -517,9 +555,26 @@ def _run_agent(residual: PPOAgent, base: Agent | None) -> Agent:
     return residual if base is None else ResidualPPOAgent(base, residual, residual.meta)
 
 
+def check_base_agent(cfg: PPOConfig, hp: dict) -> Agent:
+    """The base agent of a residual run, loaded and checked to act in the env the run trains on; ``ValueError``
+    naming it if it is missing, damaged or made for another env (the other arm, another ``max_torque``)."""
+    src = Path(cfg.base_agent)
+    try:
+        base = load_agent(src)
+    except Exception as exc:  # noqa: BLE001 - a loader's own errors for a damaged file: one line, named
+        what = str(exc).splitlines()[0] if str(exc) else ""
+        raise ValueError(f"the base agent {src}: {what if isinstance(exc, ValueError) else type(exc).__name__ + ': ' + what}"
+                         ) from None
+    base.spec.require_compatible(_train_env_spec(bare_env_id(cfg.env_id), hp), what=f"the base agent {src}",
+                                 other_what="the env this run trains on")
+    return base
+
+
 def _base_agent(cfg: PPOConfig, out: Path) -> Agent:
-    """The base agent of a residual run, copied into ``out/base`` (kept if it is already the same agent)."""
+    """The base agent of a residual run, copied into ``out/base`` (kept if it is already the same agent), after
+    :func:`check_base_agent` (a damaged or foreign base is never copied)."""
     src, dst = Path(cfg.base_agent), out / "base"
+    check_base_agent(cfg, load_hyperparams(cfg.hyperparams, bare_env_id(cfg.env_id), cfg.overrides))
     want, has = _base_identity(cfg)["config_hash"], read_agent_json(src).get("config_hash")
     if has != want:
         raise ValueError(f"{src} records config_hash {has!r}, this run needs {want!r}")
@@ -567,19 +622,12 @@ def main(argv: Iterable[str] | None = None) -> int:
     cfg = cmd.ppo
     if cmd.n_envs is not None:
         cfg.overrides = {**cfg.overrides, "n_envs": cmd.n_envs}
-    try:  # checked before any work
+    try:  # checked before any work (the numbers by PPOConfig itself)
         check_output_dir(cfg.out)
-        check_training_seed(cfg.seed)
         hp = load_hyperparams(cfg.hyperparams, bare_env_id(cfg.env_id), cfg.overrides)
         _check_seeds(cfg.seed, int(hp.get("n_envs", 64)))
-        for k in ("eval_freq", "eval_tasks", "checkpoint_freq", "critic_warmup"):
-            if getattr(cfg, k) < (1 if k == "eval_tasks" else 0):
-                raise ValueError(f"--{k.replace('_', '-')} must be {'positive' if k == 'eval_tasks' else '>= 0'}, "
-                                 f"got {getattr(cfg, k)}")
-        if cfg.total_timesteps is not None and cfg.total_timesteps < 1:
-            raise ValueError(f"--timesteps must be a positive integer, got {cfg.total_timesteps}")
         if cfg.base_agent is not None:
-            read_agent_json(Path(cfg.base_agent))  # a saved agent directory
+            check_base_agent(cfg, hp)
         check_run_dir(cfg)
         lock = OutputLock(cfg.out, "PPO run").acquire()
     except (ValueError, OSError, yaml.YAMLError) as exc:

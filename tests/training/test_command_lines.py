@@ -7,6 +7,7 @@ import sys
 from dataclasses import dataclass, field
 from typing import Literal
 
+import numpy as np
 import pytest
 
 import training.bc as bc
@@ -82,6 +83,8 @@ def test_every_config_field_is_a_flag_with_its_default_in_the_help(module, cls, 
         if f.name in skip:
             continue
         assert f"--{f.name.replace('_', '-')}" in text, f.name
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            continue  # required (PPO's --out)
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         if not isinstance(default, bool) and default is not None:
             shown = " ".join(map(str, default)) if isinstance(default, tuple) else str(default)
@@ -289,3 +292,156 @@ def test_one_version_number_read_from_the_package_metadata():
     for package in ("rr_env", "expert", "training"):
         for path in (root / package).rglob("*.py"):
             assert not literal.search(path.read_text()), f"{path} writes its own version number"
+
+
+@pytest.mark.parametrize("override, what", [
+    ("bc.epochs=0", "bc: BCConfig.epochs must be a positive integer"),
+    ("bc.lr=-1", "BCConfig.lr"),
+    ("bc.hidden=[0]", "BCConfig.hidden"),
+    ("dagger.rounds=-1", "dagger: DAggerConfig.rounds"),
+    ("dart.rounds=-1", "dart: DAggerConfig.rounds"),
+    ("per_env.RRPassiveElbow-v0.bc.epochs=0", "per_env.RRPassiveElbow-v0.bc: BCConfig.epochs"),
+    ("bc.nokey=3", "bc.nokey: not a setting"),
+    ("bc.seed=3", "bc.seed: set by the benchmark"),
+    ("dagger.nokey=3", "dagger.nokey: not a setting"),
+    ("ppo.nokey=3", "ppo.nokey: not a setting"),
+    ("plan_library.nokey=3", "plan_library.nokey: not a setting"),
+    ("plan_network.hidden=[0]", "plan_network"),
+    ("per_env.RRPassiveElbow-v0.colour=1", "per_env.RRPassiveElbow-v0.colour"),
+    ("per_env.CartPole-v1.bc={epochs: 3}", "per_env.CartPole-v1: unknown env id"),
+    ("bc=3", "bc must be a mapping"),
+    ("seeds=-1", "seeds must be a non-empty list"),
+    ("seeds=[]", "seeds must be a non-empty list"),
+    ("seeds=[0, 0]", "seeds: 0 twice"),
+    ("seeds=[a]", "seeds"),
+    ("envs=[]", "envs must be a non-empty list"),
+    ("suite_tasks=0", "suite_tasks must be"),
+    ("suite_tasks=201", "suite_tasks must be"),
+    ("ppo.timesteps=-5", "ppo.timesteps"),
+    ("ppo.timesteps.RRPassiveElbow-v0=-1", "ppo.timesteps"),
+    ("ppo_residual.timesteps=0", "ppo_residual.timesteps"),
+    ("ppo.eval_tasks=0", "eval_tasks"),
+    ("ppo.hyperparams=none.yml", "none.yml"),
+    ("ppo.overrides={n_envs: 0}", "n_envs"),
+    ("dataset_episodes=0", "dataset_episodes"),
+    ("dataset_episodes.RRPassiveElbow-v0=1", "dataset_episodes"),
+    ("workers=-1", "workers"),
+    ("example_tasks=-1", "example_tasks"),
+])
+def test_every_benchmark_override_is_checked_before_any_work(override, what, no_work, capsys, tmp_path, monkeypatch):
+    """docs/benchmark.md: every --set is checked with the rest of the configuration before any work starts (no
+    dataset built, no learner run): one ``error:`` line naming the entry, exit status 2."""
+    import training.benchmark.run as run
+
+    monkeypatch.setattr(run, "generate", lambda *a, **k: pytest.fail("a dataset was built"))
+    monkeypatch.chdir(tmp_path)
+    err = _fails(benchmark_cli.main, ["--out", str(tmp_path / "o"), "--set", override], capsys)
+    assert what in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def _saved_mlp_agent(path, env_id, max_torque=400.0):
+    """A saved (untrained) BC agent of ``env_id``: what ``--initial`` / ``--base-agent`` take."""
+    from training.bc import MLPAgent, MLPPolicy
+    from training.common.spec import env_spec
+    from training.features import features
+
+    n_in = features(np.zeros((1, 18), np.float32), "terminal").shape[1]
+    agent = MLPAgent(env_spec(env_id, max_torque=max_torque), MLPPolicy.build(n_in, (4,), "silu"), "terminal", (4,),
+                     "silu", "bc", {"config_hash": "x"})
+    return agent.save(path)
+
+
+def _damaged_agent(path):
+    """A directory with a valid ``agent.json`` whose weights are truncated (a copy interrupted, a disk full)."""
+    d = _saved_mlp_agent(path, ENV)
+    (d / "model.pt").write_bytes((d / "model.pt").read_bytes()[:100])
+    return d
+
+
+@pytest.mark.parametrize("which", ["damaged", "other-arm", "other-torque"])
+def test_dagger_checks_its_initial_agent_before_any_work(which, small_dataset, tmp_path, no_work, capsys):
+    out, _ = small_dataset
+    agent = {"damaged": lambda p: _damaged_agent(p), "other-arm": lambda p: _saved_mlp_agent(p, "RRPassiveElbow-v0"),
+             "other-torque": lambda p: _saved_mlp_agent(p, ENV, 50.0)}[which](tmp_path / "bc")
+    err = _fails(dagger.main, ["--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(out),
+                               "--out", str(tmp_path / "d"), "--initial", str(agent)], capsys)
+    assert str(agent) in err and {"damaged": "model.pt", "other-arm": "passive", "other-torque": "max_torque"}[which] in err
+    assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.parametrize("which", ["damaged", "other-arm"])
+def test_ppo_checks_its_base_agent_before_copying_it(which, tmp_path, capsys, monkeypatch):
+    """A damaged base agent (or one of the other arm) is refused before anything is written: no copy in OUT/base
+    that a later run would take for the base of this run; and a plain run refuses an OUT that holds one."""
+    agent = (_damaged_agent(tmp_path / "base") if which == "damaged"
+             else _saved_mlp_agent(tmp_path / "base", "RRPassiveElbow-v0"))
+    out = tmp_path / "run"
+    err = _fails(ppo.main, ["--out", str(out), "--base-agent", str(agent), "--timesteps", "64", "--n-envs", "2",
+                            "--no-progress"], capsys)
+    assert str(agent) in err and ("model.pt" in err if which == "damaged" else "passive" in err), err
+    assert not out.exists()
+    with pytest.raises(ValueError, match="base agent"):  # the library refuses it before copying it too
+        ppo.train_ppo(PPOConfig(env_id=ENV, out=str(out), total_timesteps=64, overrides={"n_envs": 2},
+                                base_agent=str(agent), progress_bar=False, eval_freq=0))
+    assert not (out / "base").exists()
+    (out / "base").mkdir(parents=True)  # as a residual run killed before its first checkpoint leaves it
+    err = _fails(ppo.main, ["--out", str(out), "--timesteps", "64", "--n-envs", "2"], capsys)
+    assert "base" in err and "residual" in err, err
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["--n-envs", "0"], "n_envs"),
+    (["--n-envs", "-2"], "n_envs"),
+    (["--eval-tasks", "0"], "eval_tasks"),
+    (["--timesteps", "0"], "timesteps"),
+    (["--seed", "-1"], "seed"),
+])
+def test_ppo_bad_numbers_are_one_error_line(argv, what, tmp_path, no_work, capsys):
+    err = _fails(ppo.main, ["--out", str(tmp_path / "p")] + argv, capsys)
+    assert what in err, err
+    assert not (tmp_path / "p").exists()
+
+
+def test_ppo_needs_an_out_as_every_learner(no_work, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    err = _fails(ppo.main, ["--timesteps", "64"], capsys)
+    assert "--out" in err and "required" in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["--lr", "-1"], "BCConfig.lr"),
+    (["--lr", "nan"], "BCConfig.lr"),
+    (["--hidden", "0"], "BCConfig.hidden"),
+    (["--hidden", "8", "-1"], "BCConfig.hidden"),
+    (["--weight-decay", "-0.1"], "BCConfig.weight_decay"),
+    (["--batch-size", "0"], "BCConfig.batch_size"),
+])
+def test_bc_bad_numbers_are_one_error_line(argv, what, tmp_path, no_work, capsys):
+    err = _fails(bc.main, ["--dataset", "d", "--out", str(tmp_path / "b")] + argv, capsys)
+    assert what in err, err
+    assert not (tmp_path / "b").exists()
+
+
+@pytest.mark.parametrize("module", [bc, dagger])
+def test_the_learners_take_the_env_from_the_dataset(module, small_dataset, tmp_path, monkeypatch, capsys):
+    """No --env: the agent is for the dataset's env (here the passive shoulder's, though DAgger's or BC's --env
+    default was once another); a --env of the other arm is one error line saying so."""
+    from training.datasets import generate
+    from tests.training.small_datasets import SMALL
+
+    out, _ = small_dataset
+    seen = {}
+    monkeypatch.setattr(module, "train_bc" if module is bc else "train_dagger",
+                        lambda demos, cfg, *a, **k: (seen.setdefault("cfg", cfg), pytest.skip("checked")))
+    argv = ["--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(out), "--out", str(tmp_path / "a")]
+    err = _fails(module.main, argv + ["--env", "RRPassiveElbow-v0"], capsys)
+    assert "dataset 'rr/passive-shoulder/expert-v1' holds demonstrations of RRPassiveShoulder-v0" in err, err
+    assert "RRPassiveElbow-v0" in err and "leave out --env" in err, err
+    try:
+        module.main(argv)
+    except pytest.skip.Exception:
+        pass
+    cfg = seen["cfg"] if module is bc else seen["cfg"].bc
+    assert cfg.env_id in (None, SMALL.env_id)

@@ -6,8 +6,11 @@
 | ``--set key=value`` | sets one entry, the value parsed as YAML: ``seeds=[0,1]`` replaces a list or a number; a mapping *merges* into the block it names (``bc={epochs: 5}`` changes ``bc.epochs`` only) |
 | ``--set a.b.c=value`` | a dotted key reaches into the blocks: ``bc.epochs=5``, ``ppo.timesteps.RRPassiveElbow-v0=100000``, ``per_env.RRPassiveElbow-v0.dagger.rounds=1``, ``external.sac.RRPassiveShoulder-v0=runs/sac/model.zip`` |
 
-Every override is checked with the rest of the configuration (the learners' settings built, the external agents'
-paths looked at) before any work starts.
+Every override is checked with the rest of the configuration before any work starts (:func:`load_config`): every
+key of every block is a setting of its learner (the keys the benchmark sets per job -- env id, seed, DAgger's
+BC start -- refused), every learner's settings are built for every env and seed (so a value its config refuses
+is refused here), PPO's hyperparameter files read, and the numbers of the top level (seeds, suite tasks,
+episodes, workers) in range.
 
 Output layout (``OUT``): ``OUT/datasets/`` (the demonstrations), ``OUT/agents/<env id>/<agent>[-seed<s>]/`` (a
 trained agent: the first seed's without the suffix), ``OUT/eval/<env id>/<agent>[-seed<s>].json`` (its
@@ -16,20 +19,26 @@ evaluation), ``OUT/results.json``, ``OUT/table.md`` and ``OUT/plots/``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable
 
 import yaml
 
-from training.benchmark.learners import LEARNERS
+from training.bc import BCConfig
+from training.benchmark.learners import DART_DEFAULTS, LEARNERS, DatasetRef, LearnerInputs
 from training.common.registry import agent_names
 from training.common.spec import passive_of
+from training.dagger import DAggerConfig
+from training.datasets.generate import default_dataset_id
 from training.handover import DEFAULT_HANDOVER
-from training.suites import check_training_seed
+from training.plan_library import KIND as PLAN_LIBRARY, PlanLibraryConfig
+from training.plan_network import PlanNetworkConfig
+from training.suites import check_training_seed, default_suite, load_suite
 
 __all__ = ["BenchmarkConfig", "load_config", "CONFIG_DIR", "LEARNED", "BASELINES", "agent_dir", "eval_path",
-           "merge", "config_names", "config_path", "external_agents"]
+           "merge", "config_names", "config_path", "external_agents", "learner_inputs", "BLOCKS", "PPO_KEYS"]
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 """``training/configs/``."""
@@ -161,13 +170,10 @@ def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> BenchmarkCo
     if unknown:
         raise ValueError(f"{path}: unknown keys {unknown}; known: {sorted(known)}")
     cfg = BenchmarkConfig(**doc)
-    for s in list(cfg.seeds) + [cfg.dataset_seed]:
-        check_training_seed(s)
+    _check_top_level(cfg)
     if not isinstance(cfg.handover, list) or any(isinstance(m, bool) or not isinstance(m, int) or m < 0
                                                  for m in cfg.handover):
         raise ValueError(f"handover must be a list of integers >= 0 (final steps handed over), got {cfg.handover!r}")
-    for e in cfg.envs:
-        passive_of(e)
     for a in cfg.agents:
         if a not in LEARNERS:
             raise ValueError(f"unknown learned agent {a!r}; the learners are {', '.join(LEARNED)}; to table your own "
@@ -186,7 +192,199 @@ def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> BenchmarkCo
             for w in (what if isinstance(what, list) else [what]):
                 if not isinstance(w, str) or not w:
                     raise ValueError(f"external.{name}.{env}: an agent is a path or module:function, got {w!r}")
+    _check_blocks(cfg)
+    _check_learners(cfg)
     return cfg
+
+
+PPO_KEYS = ("timesteps", "hyperparams", "overrides", "eval_freq", "eval_tasks", "checkpoint_freq", "critic_warmup")
+"""The keys of the ``ppo`` and ``ppo_residual`` blocks (:class:`BenchmarkConfig`)."""
+
+BLOCKS: dict[str, tuple[type | None, tuple[str, ...], str]] = {
+    "bc": (BCConfig, ("env_id", "seed"), "the env and the seed are the job's: envs=..., seeds=..."),
+    "dagger": (DAggerConfig, ("bc", "initial"), "its fits take the bc block; it starts from the BC agent of its seed"),
+    "dart": (DAggerConfig, ("bc", "initial"), "its fits take the bc block; it starts from the BC agent of its seed"),
+    "ppo": (None, (), ""),
+    "plan_library": (PlanLibraryConfig, ("env_id", "seed"), "the env and the seed are the job's: envs=..., seeds=..."),
+    "plan_network": (PlanNetworkConfig, ("env_id", "seed"), "the env and the seed are the job's: envs=..., seeds=..."),
+    "ppo_residual": (None, (), ""),
+}
+"""The learners' blocks: ``(the config dataclass whose fields they set, the fields each job sets, why)``; the
+ppo blocks take :data:`PPO_KEYS`."""
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _check_top_level(cfg: BenchmarkConfig) -> None:
+    """The top-level numbers and lists (``ValueError`` naming the key)."""
+    if not isinstance(cfg.envs, list) or not cfg.envs:
+        raise ValueError(f"envs must be a non-empty list of env ids, got {cfg.envs!r}")
+    for e in cfg.envs:
+        if not isinstance(e, str):
+            raise ValueError(f"envs: an env id is a string, got {e!r}")
+        passive_of(e)
+    if len(set(cfg.envs)) != len(cfg.envs):
+        raise ValueError(f"envs: an env is listed twice in {cfg.envs}")
+    if not isinstance(cfg.seeds, list) or not cfg.seeds:
+        raise ValueError(f"seeds must be a non-empty list of training seeds (integers >= 0), got {cfg.seeds!r}")
+    for s in cfg.seeds:
+        if not _is_int(s) or s < 0:
+            raise ValueError(f"seeds: a training seed is an integer >= 0, got {s!r}")
+        check_training_seed(s)
+        if cfg.seeds.count(s) > 1:
+            raise ValueError(f"seeds: {s} twice in {cfg.seeds} (one agent per seed)")
+    if not _is_int(cfg.dataset_seed) or cfg.dataset_seed < 0:
+        raise ValueError(f"dataset_seed must be an integer >= 0, got {cfg.dataset_seed!r}")
+    check_training_seed(cfg.dataset_seed)
+    for key in ("agents", "baselines"):
+        v = getattr(cfg, key)
+        if not isinstance(v, list) or any(not isinstance(a, str) for a in v) or len(set(v)) != len(v):
+            raise ValueError(f"{key} must be a list of distinct names, got {v!r}")
+    if not _is_int(cfg.workers) or cfg.workers < 0:
+        raise ValueError(f"workers must be an integer >= 0 (0: in this process), got {cfg.workers!r}")
+    if not _is_int(cfg.example_tasks) or cfg.example_tasks < 0:
+        raise ValueError(f"example_tasks must be an integer >= 0, got {cfg.example_tasks!r}")
+    if not isinstance(cfg.stroboscopes, bool):
+        raise ValueError(f"stroboscopes must be true or false, got {cfg.stroboscopes!r}")
+    if not isinstance(cfg.name, str):
+        raise ValueError(f"name must be a string, got {cfg.name!r}")
+    if cfg.suite_tasks is not None:
+        sizes = {e: len(load_suite(default_suite(e)).tasks) for e in cfg.envs}
+        if not _is_int(cfg.suite_tasks) or not 1 <= cfg.suite_tasks <= min(sizes.values()):
+            raise ValueError(f"suite_tasks must be an integer from 1 to the suites' size ({min(sizes.values())}), or "
+                             f"null for all of them; got {cfg.suite_tasks!r}")
+    d = cfg.dataset_episodes
+    per = d if isinstance(d, dict) else {e: d for e in cfg.envs}
+    least = 2 if any(LEARNERS[a].needs_dataset for a in cfg.agents if a in LEARNERS) else 1
+    for e, n in per.items():
+        where = "dataset_episodes" + (f".{e}" if isinstance(d, dict) else "")
+        if isinstance(d, dict):
+            passive_of(e)
+        if not _is_int(n) or n < least:
+            raise ValueError(f"{where} must be an integer >= {least} (behaviour cloning validates on at least one "
+                             f"episode), got {n!r}")
+
+
+def _check_block(where: str, name: str, block) -> None:
+    """``ValueError`` unless ``block`` is a mapping of settings of the block ``name``."""
+    if not isinstance(block, dict):
+        raise ValueError(f"{where} must be a mapping of settings, got {block!r}")
+    cls, per_job, why = BLOCKS[name]
+    known = PPO_KEYS if cls is None else tuple(f for f in cls.__dataclass_fields__ if f not in per_job)
+    for k in block:
+        if k in per_job:
+            raise ValueError(f"{where}.{k}: set by the benchmark per job ({why})")
+        if k not in known:
+            raise ValueError(f"{where}.{k}: not a setting of the {name} block; its settings: {', '.join(known)}")
+    if cls is None:
+        _check_timesteps(f"{where}.timesteps", block.get("timesteps"))
+
+
+def _check_timesteps(where: str, ts) -> None:
+    """A ppo block's ``timesteps``: a positive whole number, or one per env id."""
+    if ts is None:
+        return
+    for env, v in (ts.items() if isinstance(ts, dict) else [(None, ts)]):
+        at = where if env is None else f"{where}.{env}"
+        if env is not None:
+            passive_of(env)
+        try:
+            n = float(v)
+        except (TypeError, ValueError):
+            n = math.nan
+        if isinstance(v, bool) or not (math.isfinite(n) and n == int(n) and n >= 1):
+            raise ValueError(f"{at} must be a positive whole number of env steps, got {v!r}")
+
+
+def _check_blocks(cfg: BenchmarkConfig) -> None:
+    """The learners' blocks and their per-env overrides: known keys, and values their configs accept."""
+    for name in BLOCKS:
+        _check_block(name, name, getattr(cfg, name))
+    if not isinstance(cfg.per_env, dict):
+        raise ValueError(f"per_env must map env ids to blocks, got {cfg.per_env!r}")
+    for env, blocks in cfg.per_env.items():
+        try:  # an env of the shipped configs left out by --set envs=[...] keeps its (unused) block
+            passive_of(env)
+        except ValueError as exc:
+            raise ValueError(f"per_env.{env}: {exc}") from None
+        if not isinstance(blocks, dict):
+            raise ValueError(f"per_env.{env} must map block names to settings, got {blocks!r}")
+        for name, block in blocks.items():
+            if name not in BLOCKS:
+                raise ValueError(f"per_env.{env}.{name}: not a learner's block; the blocks: {', '.join(BLOCKS)}")
+            _check_block(f"per_env.{env}.{name}", name, block)
+    for env in [None, *cfg.envs]:
+        per = {} if env is None else cfg.per_env.get(env, {})
+        for name, (cls, _, _) in BLOCKS.items():
+            if cls is None or (env is not None and name not in per):
+                continue
+            where = name if env is None else f"per_env.{env}.{name}"
+            block = merge(getattr(cfg, name), per.get(name))
+            try:
+                if cls is DAggerConfig:
+                    cls(**{**(DART_DEFAULTS if name == "dart" else {}), **block})
+                else:
+                    cls(**block)
+            except (ValueError, TypeError) as exc:
+                raise ValueError(f"{where}: {exc}") from None
+
+
+def _check_learners(cfg: BenchmarkConfig) -> None:
+    """Every learner's settings and config hash, built as the jobs build them (a dataset id in place of the
+    datasets, which do not exist yet): whatever a learner refuses is refused before any work."""
+    for env in cfg.envs:
+        dataset = DatasetRef(default_dataset_id(env), str(Path("OUT") / "datasets"))
+        for kind in cfg.agents:
+            learner = LEARNERS[kind]
+            for seed in cfg.seeds:
+                inputs = learner_inputs(cfg, Path("OUT"), env, kind, seed, dataset if learner.needs_dataset else None)
+                try:
+                    learner.settings(inputs)
+                    learner.config_hash(inputs)
+                except Exception as exc:  # noqa: BLE001 - a learner's config, a YAML file, ...: one line, named
+                    what = str(exc).splitlines()[0] if str(exc) else ""
+                    raise ValueError(f"{kind} of {env} (seed {seed}): "
+                                     f"{what if isinstance(exc, ValueError) else f'{type(exc).__name__}: {what}'}"
+                                     ) from None
+
+
+def ppo_block(block: dict, yaml_name: str) -> dict:
+    """A ppo-like block with its defaults (``hyperparams`` ``training/configs/<yaml_name>``; a relative path is
+    looked up from the repository too)."""
+    ppo = {"hyperparams": str(CONFIG_DIR / yaml_name), "eval_freq": 50_000, "eval_tasks": 64, **block}
+    hp = Path(ppo["hyperparams"])
+    if not hp.is_absolute() and not hp.exists() and (REPO / hp).exists():
+        ppo["hyperparams"] = str(REPO / hp)  # relative to the repository
+    return ppo
+
+
+def ppo_for_env(block: dict, per: dict | None, env: str) -> dict:
+    """A ppo-like block with the per-env overrides merged and ``timesteps`` resolved for ``env``."""
+    out = merge({k: v for k, v in block.items() if k != "timesteps"}, per)
+    ts = (per or {}).get("timesteps", block.get("timesteps", 200_000))
+    out["timesteps"] = int(float(ts.get(env, 200_000) if isinstance(ts, dict) else ts))
+    return out
+
+
+def learner_inputs(cfg: BenchmarkConfig, out: Path, env: str, kind: str, seed: int,
+                   dataset: DatasetRef | None) -> LearnerInputs:
+    """What the configuration gives the learner ``kind`` of ``env`` and ``seed`` (its blocks with the env's
+    overrides merged, where its agent and the agents it builds on go)."""
+    first = cfg.first_seed
+    per = cfg.per_env.get(env, {})
+    ppo_env = ppo_for_env(ppo_block(cfg.ppo, "ppo.yml"), per.get("ppo"), env)
+    residual_env = ppo_for_env(ppo_block(cfg.ppo_residual, "ppo_residual.yml"), per.get("ppo_residual"), env)
+    return LearnerInputs(env=env, seed=int(seed), agent_dir=agent_dir(out, env, kind, seed, first),
+                         bc_agent_dir=agent_dir(out, env, "bc", seed, first),
+                         bc=merge(cfg.bc, per.get("bc")), dagger=merge(cfg.dagger, per.get("dagger")),
+                         ppo=ppo_env, dataset=dataset,
+                         plan_library=merge(cfg.plan_library, per.get("plan_library")),
+                         ppo_residual=residual_env,
+                         plan_network=merge(cfg.plan_network, per.get("plan_network")),
+                         dart=merge(cfg.dart, per.get("dart")),
+                         plan_library_dir=agent_dir(out, env, PLAN_LIBRARY, seed, first))
 
 
 def external_agents(cfg: BenchmarkConfig, env: str) -> dict[str, list[str]]:

@@ -24,15 +24,13 @@ from typing import Any
 
 import torch
 
-from training.benchmark.config import (CONFIG_DIR, REPO, BenchmarkConfig, agent_dir, eval_path, external_agents,
-                                       merge)
-from training.benchmark.learners import LEARNERS, DatasetRef, LearnerInputs, Trained
+from training.benchmark.config import BenchmarkConfig, eval_path, external_agents, learner_inputs
+from training.benchmark.learners import LEARNERS, DatasetRef, Trained
 from training.common.io import atomic_write_text
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent, make_agent
 from training.evaluate import evaluate_suite
 from training.handover import handover_curve
-from training.plan_library import KIND as PLAN_LIBRARY
 from training.suites import default_suite, load_suite
 
 __all__ = ["Job", "make_jobs", "run_job"]
@@ -78,43 +76,15 @@ def source_hash(source: str) -> str:
     return settings_hash({"external": source, "files": stamp})
 
 
-def _ppo_block(block: dict, yaml_name: str) -> dict:
-    ppo = {"hyperparams": str(CONFIG_DIR / yaml_name), "eval_freq": 50_000, "eval_tasks": 64, **block}
-    hp = Path(ppo["hyperparams"])
-    if not hp.is_absolute() and not hp.exists() and (REPO / hp).exists():
-        ppo["hyperparams"] = str(REPO / hp)  # relative to the repository
-    return ppo
-
-
-def _ppo_for_env(block: dict, per: dict | None, env: str) -> dict:
-    """A ppo-like block with the per-env overrides merged and ``timesteps`` resolved for ``env``."""
-    out = merge({k: v for k, v in block.items() if k != "timesteps"}, per)
-    ts = block.get("timesteps", 200_000)
-    out["timesteps"] = int(float(ts.get(env, 200_000) if isinstance(ts, dict) else ts))
-    return out
-
-
 def make_jobs(cfg: BenchmarkConfig, out: Path, datasets: dict[str, str]) -> list[Job]:
     """Every job of ``cfg`` (heaviest first); ``datasets`` maps an env id to its dataset id in ``OUT/datasets``."""
     first = cfg.first_seed
     jobs = []
-    ppo, residual = _ppo_block(cfg.ppo, "ppo.yml"), _ppo_block(cfg.ppo_residual, "ppo_residual.yml")
     for env in cfg.envs:
-        per = cfg.per_env.get(env, {})
-        ppo_env = _ppo_for_env(ppo, per.get("ppo"), env)
-        residual_env = _ppo_for_env(residual, per.get("ppo_residual"), env)
         dataset = DatasetRef(datasets[env], str(out / "datasets")) if env in datasets else None
         for kind in cfg.agents:
             for seed in cfg.seeds:
-                inputs = LearnerInputs(env=env, seed=int(seed), agent_dir=agent_dir(out, env, kind, seed, first),
-                                       bc_agent_dir=agent_dir(out, env, "bc", seed, first),
-                                       bc=merge(cfg.bc, per.get("bc")), dagger=merge(cfg.dagger, per.get("dagger")),
-                                       ppo=ppo_env, dataset=dataset,
-                                       plan_library=merge(cfg.plan_library, per.get("plan_library")),
-                                       ppo_residual=residual_env,
-                                       plan_network=merge(cfg.plan_network, per.get("plan_network")),
-                                       dart=merge(cfg.dart, per.get("dart")),
-                                       plan_library_dir=agent_dir(out, env, PLAN_LIBRARY, seed, first))
+                inputs = learner_inputs(cfg, out, env, kind, seed, dataset)
                 learner = LEARNERS[kind]
                 jobs.append(Job(env, kind, int(seed), str(eval_path(out, env, kind, seed, first)), cfg.suite_tasks,
                                 str(inputs.agent_dir), learner.settings(inputs), learner.config_hash(inputs),
