@@ -269,17 +269,26 @@ def evaluate_suite(agent, suite: str, n: int | None = None, *, cache_dir: Path |
 
 
 def _load_tasks_file(path: str) -> tuple[list[Task], list[float | None]]:
-    doc = json.loads(Path(path).read_text())
+    """The tasks (and J* where given) of a task file; ``ValueError`` naming the file (and the entry) otherwise."""
+    try:
+        doc = json.loads(Path(path).read_text())
+    except OSError as exc:
+        raise ValueError(f"task file {path}: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise ValueError(f"task file {path}: not JSON ({exc})") from None
     if not isinstance(doc, list):
-        raise ValueError(f"{path}: a task file holds a JSON list of {{'x0', 'xf', 'T', 'N'}} dicts")
+        raise ValueError(f"task file {path}: a task file holds a JSON list of {{'x0', 'xf', 'T', 'N'}} dicts")
     tasks, js = [], []
     for k, d in enumerate(doc):
         if not isinstance(d, dict):
-            raise ValueError(f"{path}: entry {k} is not a task dict: {d!r}")
+            raise ValueError(f"task file {path}: entry {k} is not a task dict: {d!r}")
         d = dict(d)
         j = d.pop("J_star", None)
-        tasks.append(Task.from_dict(d))
-        js.append(None if j is None else float(j))
+        try:
+            tasks.append(Task.from_dict(d))
+            js.append(None if j is None else float(j))
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"task file {path}: entry {k}: {exc}") from None
     return tasks, js
 
 

@@ -445,3 +445,15 @@ def test_the_learners_take_the_env_from_the_dataset(module, small_dataset, tmp_p
         pass
     cfg = seen["cfg"] if module is bc else seen["cfg"].bc
     assert cfg.env_id in (None, SMALL.env_id)
+
+
+@pytest.mark.parametrize("content", ["garbage{", '{"x0": 1}', '[{"x0": 1}]', '[{"x0": [0, 0, 0, 0], "xf": [1, 0, 0, 0], '
+                                     '"T": "a", "N": 16}]', '[3]', None])
+def test_a_bad_task_file_is_one_error_line_naming_it(content, tmp_path, no_work, capsys):
+    path = tmp_path / "tasks.json"
+    if content is not None:
+        path.write_text(content)
+    err = _fails(evaluate_cli.main, ["--agent", "zero", "--env", "RRPassiveElbow-v0", "--tasks", str(path),
+                                     "--out", str(tmp_path / "r.json")], capsys)
+    assert str(path) in err, err
+    assert not (tmp_path / "r.json").exists()
