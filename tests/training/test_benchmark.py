@@ -1,9 +1,13 @@
 """The benchmark driver end to end at a tiny size (the quick configuration's code path), and its results schema."""
 
 import json
+import os
 import re
+import shutil
 import subprocess
 import sys
+from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -97,6 +101,8 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     for kind in ("bc", "dagger", "dart", "ppo", "plan-library", "plan-network", "ppo-residual"):  # where load_agent reads them
         agent = load_agent(out / "agents" / "RRPassiveShoulder-v0" / kind, env_id="RRPassiveShoulder-v0")
         assert agent.describe()["kind"] == kind
+    listed = sorted(p.name for p in (out / "agents" / "RRPassiveShoulder-v0").iterdir())
+    assert listed == sorted(("bc", "dagger", "dart", "ppo", "plan-library", "plan-network", "ppo-residual")), listed
     # resumable: a second run reuses every finished job
     cfg.example_tasks = 0
     res2 = run_benchmark(cfg, out, progress=False)
@@ -196,7 +202,46 @@ def test_an_agent_of_another_job_of_other_settings_is_replaced_not_used(tmp_path
         d.mkdir()
         (d / "agent.json").write_text(json.dumps({"kind": "bc", "config_hash": "new"}))
 
-    assert _agent_of_another_job(target, "new", build, "test") == target
+    with _agent_of_another_job(target, "new", build, "test") as got:
+        assert got == target
     assert json.loads((target / "agent.json").read_text())["config_hash"] == "new"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bc"]  # no stale or temporary copy left
-    assert _agent_of_another_job(target, "new", lambda d: pytest.fail("built again"), "test") == target
+    with _agent_of_another_job(target, "new", lambda d: pytest.fail("built again"), "test") as got:
+        assert got == target
+
+
+def test_an_agent_of_another_job_that_job_finishes_meanwhile_leaves_no_working_copy(tmp_path):
+    """DAgger and DART of one seed start together and both build their BC start; the one that loses the race to
+    put it in place uses the finished agent (the same settings) and removes its working copy, which a finished
+    ``make run`` left beside the agents (``agents/<env>/.bc.dagger-<pid>/``)."""
+    from training.benchmark.learners import _agent_of_another_job
+
+    target = tmp_path / "bc"
+
+    def build_while_the_other_job_finishes(d):
+        for where in (target, d):  # the other job puts its agent in place while this one builds its own
+            where.mkdir()
+            (where / "agent.json").write_text(json.dumps({"kind": "bc", "config_hash": "h"}))
+
+    with _agent_of_another_job(target, "h", build_while_the_other_job_finishes, "dagger") as got:
+        assert got == target
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bc"]
+
+    def build_while_another_writes_other_settings(d):  # a copy that cannot be put in place is used, then removed
+        shutil.rmtree(target)
+        for where, h in ((target, "other"), (d, "h2")):
+            where.mkdir()
+            (where / "agent.json").write_text(json.dumps({"kind": "bc", "config_hash": h}))
+        (target / "busy").mkdir()
+
+    real_rename = os.rename
+
+    def rename_refused_onto_target(src, dst):  # the other job holds the directory (another file system, say)
+        if target in (Path(src), Path(dst)):
+            raise OSError("directory busy")
+        return real_rename(src, dst)
+
+    with mock.patch("os.rename", rename_refused_onto_target):
+        with _agent_of_another_job(target, "h2", build_while_another_writes_other_settings, "dagger") as got:
+            assert got != target and json.loads((got / "agent.json").read_text())["config_hash"] == "h2"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bc"]

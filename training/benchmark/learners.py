@@ -22,12 +22,13 @@ entry here.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 from training.bc import BCConfig, bc_settings, settings_of as bc_settings_of, train_bc
 from training.common.agent import Agent
@@ -219,39 +220,52 @@ def _train_bc(s: BCSettings, agent_dir: Path) -> Trained:
                            "epochs_run": hist["epochs_run"]})
 
 
-def _agent_of_another_job(target: Path, config_hash: str, build: Callable[[Path], Any], who: str) -> Path:
-    """The agent another job makes in ``target`` (DAgger's BC start, residual PPO's base): ``target`` if it holds
-    the finished agent of ``config_hash``; else built here and put where that job finds it (written to a
-    temporary directory and renamed, a stale agent of other settings moved aside first, so that a job running at
-    the same time never reads a partial agent; if the rename loses the race, this job's copy is used)."""
+@contextlib.contextmanager
+def _agent_of_another_job(target: Path, config_hash: str, build: Callable[[Path], Any], who: str) -> Iterator[Path]:
+    """The agent another job makes in ``target`` (DAgger's BC start, residual PPO's base), for the duration of the
+    ``with`` block: ``target`` if it holds the finished agent of ``config_hash``; else built here and put where
+    that job finds it (written to a working directory ``.<name>.<who>-<pid>`` beside it and renamed, a stale
+    agent of other settings moved aside first, so that a job running at the same time never reads a partial
+    agent).  If the rename loses the race to that job, its finished agent (the same settings) is used; only if
+    ``target`` then holds something else is the working copy used.  No working copy outlives the block."""
     if _finished_saved(target, config_hash, None):
-        return target
+        yield target
+        return
     tmp = target.with_name(f".{target.name}.{who}-{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
-    build(tmp)
+    try:
+        build(tmp)
+        yield _put_in_place(tmp, target, config_hash)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)  # gone already once renamed into place
+
+
+def _put_in_place(tmp: Path, target: Path, config_hash: str) -> Path:
+    """Rename the agent built in ``tmp`` to ``target`` (module docstring of :func:`_agent_of_another_job`)."""
     stale = target.with_name(f".{target.name}.stale-{os.getpid()}")
     try:
         if target.exists() and not _finished_saved(target, config_hash, None):
             os.rename(target, stale)
         os.rename(tmp, target)
     except OSError:
-        return tmp
+        return target if _finished_saved(target, config_hash, None) else tmp
     finally:
         shutil.rmtree(stale, ignore_errors=True)
     return target
 
 
-def _initial_bc(bc_dir: Path, demos, bc_cfg: BCConfig) -> str:
+def _initial_bc(bc_dir: Path, demos, bc_cfg: BCConfig) -> contextlib.AbstractContextManager[Path]:
     """DAgger's round 0: the BC agent of the same seed and settings (:func:`_agent_of_another_job`)."""
     want = settings_hash(bc_settings(bc_cfg, demos))
-    return str(_agent_of_another_job(bc_dir, want, lambda d: train_bc(demos, bc_cfg, d), "dagger"))
+    return _agent_of_another_job(bc_dir, want, lambda d: train_bc(demos, bc_cfg, d), "dagger")
 
 
 def _train_dagger(s: DAggerSettings, agent_dir: Path, kind: str = "dagger") -> Trained:
     demos = load_demonstrations(s.dataset.dataset_id, s.dataset.path)
     refs = load_references(s.dataset.dataset_id, s.dataset.path, env_id=s.config.bc.env_id)
-    cfg = dataclasses.replace(s.config, initial=_initial_bc(Path(s.bc_agent_dir), demos, s.config.bc))
-    agent, hist = train_dagger(demos, cfg, refs, agent_dir, kind=kind)
+    with _initial_bc(Path(s.bc_agent_dir), demos, s.config.bc) as initial:
+        agent, hist = train_dagger(demos, dataclasses.replace(s.config, initial=str(initial)), refs, agent_dir,
+                                   kind=kind)
     return Trained(agent, {"samples": hist["samples"], "demonstration_samples": len(demos),
                            "wall_s": round(hist["wall_s"], 1), "rounds": hist["rounds"]})
 
@@ -356,9 +370,9 @@ def _residual_hash(inputs: LearnerInputs) -> str:
 
 def _train_residual(s: ResidualPPOSettings, agent_dir: Path) -> Trained:
     # the plan-library job is scheduled first; if it has not finished, the base is built here (as DAgger its BC)
-    base_dir = _agent_of_another_job(Path(s.config.base_agent), s.config.base_agent_hash,
-                                     lambda d: _train_plan_library(s.base, d), "residual")
-    res = train_ppo(dataclasses.replace(s.config, base_agent=str(base_dir)))
+    with _agent_of_another_job(Path(s.config.base_agent), s.config.base_agent_hash,
+                               lambda d: _train_plan_library(s.base, d), "residual") as base_dir:
+        res = train_ppo(dataclasses.replace(s.config, base_agent=str(base_dir)))  # copied into the run's base/
     return Trained(res.agent, {"samples": res.timesteps, "wall_s": round(res.wall_s, 1)})
 
 
@@ -380,9 +394,9 @@ def _plan_network_hash(inputs: LearnerInputs) -> str:
 
 
 def _train_plan_network(s: PlanNetworkSettings, agent_dir: Path) -> Trained:
-    base_dir = _agent_of_another_job(Path(s.library_dir), s.library_hash,
-                                     lambda d: _train_plan_library(s.base, d), "network")
-    agent, hist = train_plan_network(base_dir, s.config, agent_dir, library_hash=s.library_hash)
+    with _agent_of_another_job(Path(s.library_dir), s.library_hash,
+                               lambda d: _train_plan_library(s.base, d), "network") as base_dir:
+        agent, hist = train_plan_network(base_dir, s.config, agent_dir, library_hash=s.library_hash)
     return Trained(agent, {"samples": hist["entries"], "classes": hist["classes"],
                            "val_plan_error": hist["val_plan_error"]["median"], "wall_s": hist["wall_s"]})
 
