@@ -21,7 +21,9 @@ the other passive joint than ``env_id`` is refused.
 
 Saved in ``--out``: ``agent.json`` (kind, env, max_torque, N, feature set, ``config_hash``), ``model.pt`` (weights
 and normalisation), ``config.json`` (the :class:`BCConfig` and the data it saw) and ``history.json`` (losses per
-epoch); ``agent.json`` is written last, so a directory that has it is a finished agent.
+epoch); ``agent.json`` is written last, so a directory that has it is a finished agent.  While it trains,
+``checkpoints/bc.pt`` holds the fit's whole state (every :data:`CHECKPOINT_SECONDS`): an interrupted run started
+again continues from it to the same agent (removed once the agent is saved).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ require("torch", "minari", by="training.bc")
 import io  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
+import shutil  # noqa: E402
 import time  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -60,7 +63,8 @@ from training.features import FeatureSet, features, mirror_observations  # noqa:
 from training.suites import check_training_seed  # noqa: E402
 
 __all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "Demonstrations", "fit_bc", "train_bc", "step_weights",
-           "BCCommand", "bc_settings", "agent_spec", "resolved", "settings_of", "config_dict", "finished_agent", "validation_tasks",
+           "BCCommand", "bc_settings", "agent_spec", "resolved", "FitCheckpoint", "CHECKPOINT_SECONDS",
+           "checkpoint_path", "checkpoint_key", "check_checkpoint", "settings_of", "config_dict", "finished_agent", "validation_tasks",
            "rollout_score", "SELECT_SEED_BASE"]
 
 
@@ -302,12 +306,49 @@ def resolved(cfg: BCConfig, demos: Demonstrations) -> BCConfig:
     return cfg if cfg.env_id == env else BCConfig(**{**asdict(cfg), "env_id": env})
 
 
+CHECKPOINT_SECONDS = 10.0
+"""A fit with a checkpoint file saves its state at the end of an epoch once this long has passed since the last
+save (and after the first epoch): what a Ctrl-C or a kill loses at most."""
+
+
+@dataclass(frozen=True)
+class FitCheckpoint:
+    """Where :func:`fit_bc` keeps the state it resumes from: ``path`` (a torch file, written aside and renamed) and
+    the ``key`` that state must record (the agent's ``config_hash``: a checkpoint of other settings is not
+    resumed)."""
+
+    path: Path
+    key: str
+
+    def read(self) -> dict | None:
+        """The saved state if it is this fit's (None if there is none, or one of other settings or damaged)."""
+        if not self.path.is_file():
+            return None
+        try:
+            state = torch.load(self.path, map_location="cpu", weights_only=True)
+        except Exception:  # noqa: BLE001 - truncated or foreign: start again
+            return None
+        return state if isinstance(state, dict) and state.get("key") == self.key else None
+
+    def write(self, state: dict) -> None:
+        buf = io.BytesIO()
+        torch.save({**state, "key": self.key}, buf)
+        atomic_write_bytes(self.path, buf.getvalue(), durable=False)
+
+
+def _copy_state(net: nn.Module) -> dict:
+    return {k: v.clone() for k, v in net.state_dict().items()}
+
+
 def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, kind: str = "bc",
-           progress: bool = False) -> tuple[MLPAgent, dict]:
+           progress: bool = False, checkpoint: FitCheckpoint | None = None) -> tuple[MLPAgent, dict]:
     """Fit the MLP to ``demos`` (episode-wise validation split, early stopping); returns the agent and the history.
 
     With ``init`` the network starts from ``init``'s weights and keeps its normalisation (DAgger rounds).  The
-    agent acts for the demonstrations' env (:func:`agent_spec`).
+    agent acts for the demonstrations' env (:func:`agent_spec`).  With ``checkpoint`` the fit saves its whole
+    state (weights, optimiser, schedule, generators, the best weights so far, the history) at the end of an epoch
+    every :data:`CHECKPOINT_SECONDS`, and a fit started with a checkpoint of the same key continues from it: an
+    interrupted fit, started again, ends with the same weights and history as an uninterrupted one.
     """
     spec = agent_spec(cfg, demos)
     rng = np.random.default_rng(cfg.seed)
@@ -353,11 +394,34 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
         succ, err = rollout_score(probe, spec.env_id, sel_tasks)
         hist.setdefault("selection", []).append({"epoch": epoch, "success": succ, "median_error": err})
         if chosen is None or (succ, -err) > chosen[0]:
-            chosen = ((succ, -err), epoch, {k: v.clone() for k, v in net.state_dict().items()})
+            chosen = ((succ, -err), epoch, _copy_state(net))
     t0 = time.perf_counter()
     n = len(Xt)
     g = torch.Generator().manual_seed(cfg.seed)
-    bar = tqdm(range(cfg.epochs), desc=f"{kind} fit", disable=not progress)
+    start, stopped, resumed = 0, False, {}
+    saved = checkpoint.read() if checkpoint is not None else None
+    if saved is not None:  # continue where the interrupted fit saved its state
+        net.load_state_dict(saved["net"])
+        opt.load_state_dict(saved["opt"])
+        sched.load_state_dict(saved["sched"])
+        g.set_state(saved["generator"])
+        torch.set_rng_state(saved["torch_rng"])
+        best, best_epoch, bad, stopped = saved["best"], saved["best_epoch"], saved["bad"], saved["stopped"]
+        best_state, hist = saved["best_state"], saved["hist"]
+        chosen = None if saved["chosen"] is None else (tuple(saved["chosen"][0]), *saved["chosen"][1:])
+        start = saved["epoch"]
+        t0 -= saved["seconds"]
+        resumed = {"resumed_from_epoch": start, "seconds_before_resume": saved["seconds"]}
+    last_save = time.perf_counter()
+
+    def save(next_epoch: int, stop: bool) -> None:
+        checkpoint.write({"epoch": next_epoch, "stopped": stop, "net": net.state_dict(), "opt": opt.state_dict(),
+                          "sched": sched.state_dict(), "generator": g.get_state(), "torch_rng": torch.get_rng_state(),
+                          "best": best, "best_epoch": best_epoch, "bad": bad, "best_state": best_state,
+                          "hist": hist, "chosen": None if chosen is None else list(chosen),
+                          "seconds": time.perf_counter() - t0})
+    bar = tqdm(range(start, cfg.epochs if not stopped else start), desc=f"{kind} fit", disable=not progress,
+               initial=start, total=cfg.epochs)
     for epoch in bar:
         net.train()
         perm = torch.randperm(n, generator=g)
@@ -384,8 +448,13 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
             bad += 1
         if sel_tasks and (epoch + 1) % cfg.select_every == 0:
             consider(epoch)
-        if bad >= cfg.patience:
+        stop = bad >= cfg.patience
+        if checkpoint is not None and (epoch == start or time.perf_counter() - last_save >= CHECKPOINT_SECONDS):
+            save(epoch + 1, stop)
+            last_save = time.perf_counter()
+        if stop:
             break
+    bar.close()
     if sel_tasks:
         net.load_state_dict(best_state)
         consider(best_epoch)  # the best loss competes too
@@ -393,6 +462,7 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
         hist["selected_epoch"] = chosen[1]
     net.load_state_dict(best_state)
     net.eval()
+    hist.update(resumed)
     hist.update({"best_val_loss": best, "epochs_run": len(hist["val_loss"]), "seconds": time.perf_counter() - t0,
                  "train_steps": int(n), "val_steps": int(len(Xv)), "episodes": int(len(eps))})
     agent = MLPAgent(spec, net, cfg.feature_kind, hidden, activation, kind, {"seed": cfg.seed})
@@ -427,15 +497,46 @@ def train_bc(demos: Demonstrations, cfg: BCConfig, out: str | Path | None = None
     with the ``config_hash`` of :func:`bc_settings`)."""
     check_training_seed(cfg.seed)
     cfg = resolved(cfg, demos)
+    config_hash = settings_hash(bc_settings(cfg, demos))
+    ck = None if out is None else FitCheckpoint(checkpoint_path(out), config_hash)
     t0 = time.perf_counter()
-    agent, hist = fit_bc(demos, cfg, progress=progress)
-    hist["wall_s"] = time.perf_counter() - t0
+    agent, hist = fit_bc(demos, cfg, progress=progress, checkpoint=ck)
+    hist["wall_s"] = time.perf_counter() - t0 + hist.get("seconds_before_resume", 0.0)
     agent.meta.update({"samples": int(len(demos)), "episodes": demos.n_episodes, "wall_s": round(hist["wall_s"], 2),
-                       "config_hash": settings_hash(bc_settings(cfg, demos))})
+                       "config_hash": config_hash})
     if out is not None:
         agent.save(out, {"config.json": json.dumps({"bc": asdict(cfg), "data": demos.source}, indent=1) + "\n",
                          "history.json": json.dumps(hist) + "\n"})
+        shutil.rmtree(Path(out) / "checkpoints", ignore_errors=True)  # the agent is finished
     return agent, hist
+
+
+def checkpoint_path(out: str | Path) -> Path:
+    """Where :func:`train_bc` keeps the state of an unfinished fit: ``out/checkpoints/bc.pt``."""
+    return Path(out) / "checkpoints" / "bc.pt"
+
+
+def checkpoint_key(path: str | Path) -> str | None:
+    """The ``config_hash`` of the unfinished work whose state the checkpoint file ``path`` holds (None: none, or a
+    damaged one)."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # noqa: BLE001 - truncated or foreign
+        return None
+    return state.get("key") if isinstance(state, dict) else None
+
+
+def check_checkpoint(path: str | Path, config_hash: str, what: str) -> None:
+    """``ValueError`` if the checkpoint file ``path`` holds the state of unfinished work of other settings (a
+    command line does not silently throw away another run's work; the benchmark replaces it)."""
+    key = checkpoint_key(path)
+    if key is not None and key != config_hash:
+        out = Path(path).parent.parent
+        raise ValueError(f"{out} holds an unfinished {what} of other settings (config hash {key}, this one "
+                         f"{config_hash}); use another --out or remove {Path(path).parent}")
 
 
 def finished_agent(out: str | Path, config_hash: str, what: str = "agent") -> dict | None:
@@ -481,7 +582,10 @@ def main(argv: Iterable[str] | None = None) -> int:
         check_output_dir(cmd.out)
         demos = load_demonstrations(cmd.dataset, cmd.datasets_path)
         agent_spec(cmd.bc, demos)
-        done = finished_agent(cmd.out, settings_hash(bc_settings(cmd.bc, demos)), "BC agent")
+        config_hash = settings_hash(bc_settings(cmd.bc, demos))
+        done = finished_agent(cmd.out, config_hash, "BC agent")
+        if done is None:
+            check_checkpoint(checkpoint_path(cmd.out), config_hash, "BC fit")
         lock = OutputLock(cmd.out, "training").acquire() if done is None else None
     except ValueError as exc:
         return fail(exc)
@@ -501,8 +605,10 @@ def main(argv: Iterable[str] | None = None) -> int:
 
 
 RESUME_EPILOG = """Rerunning: a finished agent in --out made with the same settings and data (its config_hash) is reported
-and kept; a run killed before it finished leaves no agent (agent.json is written last), and the same command
-trains it again, to the same weights (training is deterministic on one thread)."""
+and kept.  A run interrupted before it finished (Ctrl-C, a kill) leaves no agent (agent.json is written last)
+but the state of its fit (OUT/checkpoints/, saved every 10 s of training); the same command continues from
+it and ends with the same weights and history as an uninterrupted run (training is deterministic on one
+thread).  An --out holding an agent or an unfinished fit of other settings is refused."""
 
 
 _main = main  # the old name, kept for one release

@@ -22,7 +22,9 @@ come from the demonstrations (``task_source="dataset"``, their optimal solutions
 env's sampler.
 
 Saved like BC (``agent.json`` with kind ``"dagger"``, ``model.pt``, ``config.json``, ``history.json`` with one
-entry per round: beta, aggregated samples, validation loss, the rollouts' success rate).
+entry per round: beta, aggregated samples, validation loss, the rollouts' success rate).  While it trains,
+``checkpoints/`` holds its state after every finished round (and the round-0 fit's, as BC's): an interrupted run
+started again continues after the last finished round and ends with the same agent.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ require("torch", "minari", by="training.dagger")
 
 import dataclasses  # noqa: E402
 import json  # noqa: E402
+import shutil  # noqa: E402
 import time  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -43,9 +46,9 @@ import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from rr_env import TaskSampler  # noqa: E402
-from training.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, MLPAgent, agent_spec,  # noqa: E402
-                         bc_settings, config_dict, resolved, rollout_score, validation_tasks,
-                         finished_agent, fit_bc)
+from training.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, FitCheckpoint, MLPAgent, MLPPolicy,  # noqa: E402
+                         agent_spec, bc_settings, check_checkpoint, config_dict, resolved, rollout_score,
+                         validation_tasks, finished_agent, fit_bc)
 from training.common.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.io import OutputLock  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
@@ -173,20 +176,43 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     t0 = time.perf_counter()
     if cfg.task_source == "dataset" and not references:
         raise ValueError("task_source='dataset' needs the references (tasks and optimal solves) of the demonstrations")
-    if cfg.initial is not None:
-        agent = load_initial(cfg.initial, spec)
-        agent.kind = agent.name = kind
-        if agent.feature_kind != bc.feature_kind:  # the refits continue the initial network: its features
-            bc = BCConfig(**{**asdict(bc), "feature_kind": agent.feature_kind})
-        t0 -= float(agent.meta.get("wall_s") or 0.0)  # the initial BC fit is part of DAgger's training time
-        bc_hist = Path(cfg.initial, "history.json")
-        h0 = json.loads(bc_hist.read_text()) if bc_hist.is_file() else {"best_val_loss": None, "epochs_run": None}
-    else:
-        agent, h0 = fit_bc(demos, bc, kind=kind, progress=progress)
-    history = [{"round": 0, "beta": None, "samples": len(demos), "best_val_loss": h0["best_val_loss"],
-                "epochs_run": h0["epochs_run"], "initial": cfg.initial, "wall_s": round(time.perf_counter() - t0, 2)}]
+    config_hash = settings_hash(dagger_settings(cfg, demos))
+    ck = None if out is None else FitCheckpoint(round_checkpoint_path(out), config_hash)
+    saved = None if ck is None else ck.read()
     val_tasks = validation_tasks(spec, int(cfg.select_tasks), bc.seed) if cfg.select_tasks else []
     best = None  # (key, round, state of the network) of the selected round
+    rng = np.random.default_rng([bc.seed, 1])
+    data, done = demos, 0
+    if saved is not None:  # continue after the last round the interrupted run finished
+        bc = BCConfig(**saved["bc"])
+        net = MLPPolicy.build(int(saved["n_in"]), saved["hidden"], saved["activation"])
+        net.load_state_dict(saved["net"])
+        net.eval()
+        agent = MLPAgent(spec, net, bc.feature_kind, saved["hidden"], saved["activation"], kind,
+                         json.loads(saved["meta"]))
+        history = json.loads(saved["history"])
+        best = None if saved["best"] is None else (tuple(saved["best"][0]), *saved["best"][1:])
+        rng.bit_generator.state = json.loads(saved["rng"])
+        if saved["extra"] is not None:
+            data = demos.concat(Demonstrations(saved["extra"]["obs"].numpy(), saved["extra"]["actions"].numpy(),
+                                               saved["extra"]["episode"].numpy(), {}, spec))
+            data.source = json.loads(saved["extra_source"])
+        done = int(saved["round"])
+        t0 -= float(saved["seconds"])
+    else:
+        if cfg.initial is not None:
+            agent = load_initial(cfg.initial, spec)
+            agent.kind = agent.name = kind
+            if agent.feature_kind != bc.feature_kind:  # the refits continue the initial network: its features
+                bc = BCConfig(**{**asdict(bc), "feature_kind": agent.feature_kind})
+            t0 -= float(agent.meta.get("wall_s") or 0.0)  # the initial BC fit is part of DAgger's training time
+            bc_hist = Path(cfg.initial, "history.json")
+            h0 = json.loads(bc_hist.read_text()) if bc_hist.is_file() else {"best_val_loss": None, "epochs_run": None}
+        else:
+            fit0 = None if out is None else FitCheckpoint(fit_checkpoint_path(out), config_hash)
+            agent, h0 = fit_bc(demos, bc, kind=kind, progress=progress, checkpoint=fit0)
+        history = [{"round": 0, "beta": None, "samples": len(demos), "best_val_loss": h0["best_val_loss"],
+                    "epochs_run": h0["epochs_run"], "initial": cfg.initial, "wall_s": round(time.perf_counter() - t0, 2)}]
 
     def consider(r: int, a: MLPAgent) -> None:
         nonlocal best
@@ -198,12 +224,29 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
         if best is None or key >= best[0]:
             best = (key, r, {k: v.detach().clone() for k, v in a.net.state_dict().items()})
 
-    consider(0, agent)
+    def save(r: int) -> None:
+        if ck is None:
+            return
+        extra = None
+        if len(data) > len(demos):
+            extra = {k: torch.from_numpy(np.ascontiguousarray(getattr(data, k)[len(demos):]))
+                     for k in ("obs", "actions", "episode")}
+            extra["episode"] = extra["episode"] - int(demos.episode.max()) - 1
+        ck.write({"round": r, "bc": asdict(bc), "n_in": int(agent.net.x_mean.shape[0]), "hidden": list(agent.hidden),
+                  "activation": agent.activation, "net": agent.net.state_dict(), "meta": json.dumps(agent.meta),
+                  "history": json.dumps(history), "best": None if best is None else list(best),
+                  "rng": json.dumps(rng.bit_generator.state), "extra": extra,
+                  "extra_source": json.dumps(data.source), "seconds": time.perf_counter() - t0})
+
+    if saved is None:
+        consider(0, agent)
+        save(0)
     oracle = make_agent(cfg.oracle, spec.with_N(None))
-    rng = np.random.default_rng([bc.seed, 1])
-    data = demos
     refit = BCConfig(**{**asdict(bc), "epochs": cfg.finetune_epochs, "select_tasks": 0}) if cfg.finetune else bc
-    for r, beta in enumerate(tqdm(beta_schedule(cfg), desc="DAgger rounds", disable=not progress), start=1):
+    rounds = tqdm(beta_schedule(cfg), desc="DAgger rounds", disable=not progress, initial=done)
+    for r, beta in enumerate(rounds, start=1):
+        if r <= done:
+            continue  # finished before the interruption (its draws are in the restored generator)
         if cfg.task_source == "dataset":
             k = min(cfg.episodes_per_round, len(references))
             idx = rng.choice(len(references), k, replace=False)
@@ -227,6 +270,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
                         "best_val_loss": h["best_val_loss"], "epochs_run": h["epochs_run"],
                         "wall_s": round(time.perf_counter() - t0, 2)})
         consider(r, agent)
+        save(r)
     selected = cfg.rounds
     if best is not None:
         selected = best[1]
@@ -234,11 +278,22 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     wall = time.perf_counter() - t0
     agent.meta.update({"seed": bc.seed, "samples": int(len(data)), "wall_s": round(wall, 2), "rounds": cfg.rounds,
                        "oracle": cfg.oracle, "selected_round": selected})
-    agent.meta["config_hash"] = settings_hash(dagger_settings(cfg, demos))
+    agent.meta["config_hash"] = config_hash
     if out is not None:
         agent.save(out, {"config.json": json.dumps({"dagger": asdict(cfg), "data": demos.source}, indent=1) + "\n",
                          "history.json": json.dumps({"rounds": history, "selected_round": selected}, indent=1) + "\n"})
+        shutil.rmtree(Path(out) / "checkpoints", ignore_errors=True)  # the agent is finished
     return agent, {"rounds": history, "wall_s": wall, "samples": len(data), "selected_round": selected}
+
+
+def round_checkpoint_path(out: str | Path) -> Path:
+    """Where :func:`train_dagger` keeps its state after each finished round: ``out/checkpoints/dagger.pt``."""
+    return Path(out) / "checkpoints" / "dagger.pt"
+
+
+def fit_checkpoint_path(out: str | Path) -> Path:
+    """Where :func:`train_dagger` keeps the state of its round-0 fit (without ``initial``)."""
+    return Path(out) / "checkpoints" / "round0-fit.pt"
 
 
 def _resolved(cfg: DAggerConfig, demos: Demonstrations) -> DAggerConfig:
@@ -303,7 +358,11 @@ def main(argv: Iterable[str] | None = None) -> int:
         if cmd.dagger.initial is not None:
             load_initial(cmd.dagger.initial, spec)
         refs = load_references(cmd.dataset, cmd.datasets_path, env_id=cmd.dagger.bc.env_id)
-        done = finished_agent(cmd.out, settings_hash(dagger_settings(cmd.dagger, demos)), "DAgger agent")
+        config_hash = settings_hash(dagger_settings(cmd.dagger, demos))
+        done = finished_agent(cmd.out, config_hash, "DAgger agent")
+        if done is None:
+            for path in (round_checkpoint_path(cmd.out), fit_checkpoint_path(cmd.out)):
+                check_checkpoint(path, config_hash, "DAgger run")
         lock = OutputLock(cmd.out, "training").acquire() if done is None else None
     except ValueError as exc:
         return fail(exc)

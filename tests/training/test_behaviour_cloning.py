@@ -77,3 +77,65 @@ def test_bc_keeps_the_weights_that_roll_out_best(tmp_path, shoulder_references):
     off = BCConfig(env_id=ENV, hidden=(32, 32), epochs=6, patience=50)
     legacy = {k: v for k, v in bc_settings(off, demos)["bc"].items()}
     assert "select_tasks" not in legacy and settings_hash(bc_settings(off, demos)) != settings_hash(bc_settings(cfg, demos))
+
+
+class _InterruptedAt:
+    """A stand-in for BC's tqdm that stops the fit with Ctrl-C (``KeyboardInterrupt``) when it reaches ``epoch``."""
+
+    def __init__(self, epoch: int):
+        self.epoch = epoch
+
+    def __call__(self, iterable, **kwargs):
+        stop = self.epoch
+
+        class Bar:
+            def __iter__(self):
+                for e in iterable:
+                    if e == stop:
+                        raise KeyboardInterrupt
+                    yield e
+
+            def set_postfix(self, **kw):
+                pass
+
+            def close(self):
+                pass
+
+        return Bar()
+
+
+@pytest.mark.parametrize("select", [0, 3])
+def test_bc_interrupted_by_ctrl_c_resumes_to_the_uninterrupted_agent(select, small_dataset, tmp_path, monkeypatch,
+                                                                     capsys):
+    """``python -m training.bc`` stopped by Ctrl-C says "rerun the same command to resume", and the rerun continues
+    from the saved state of the fit (not from scratch) and ends with the same weights, history and selection as a
+    run never interrupted."""
+    import training.bc as bc
+
+    out, _ = small_dataset
+    argv = ["--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(out), "--hidden", "16", "16",
+            "--epochs", "12", "--patience", "50", "--batch-size", "16"]
+    if select:
+        argv += ["--select-tasks", str(select), "--select-every", "4"]
+    assert bc.main(argv + ["--out", str(tmp_path / "whole")]) == 0
+    monkeypatch.setattr(bc, "CHECKPOINT_SECONDS", 0.0)  # save at every epoch
+    monkeypatch.setattr(bc, "tqdm", _InterruptedAt(7))
+    capsys.readouterr()
+    assert bc.main(argv + ["--out", str(tmp_path / "cut")]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["interrupted; rerun the same command to resume"], err
+    assert not (tmp_path / "cut" / "agent.json").exists() and bc.checkpoint_path(tmp_path / "cut").is_file()
+    monkeypatch.setattr(bc, "tqdm", _InterruptedAt(-1))
+    assert bc.main(argv + ["--out", str(tmp_path / "cut")]) == 0
+    whole, cut = (torch.load(tmp_path / d / "model.pt", weights_only=True)["state_dict"] for d in ("whole", "cut"))
+    assert all(torch.equal(whole[k], cut[k]) for k in whole)
+    hw, hc = (json.loads((tmp_path / d / "history.json").read_text()) for d in ("whole", "cut"))
+    assert hc["resumed_from_epoch"] == 7
+    for key in ("train_loss", "val_loss", "best_val_loss", "epochs_run", "selection", "selected_epoch"):
+        assert hw.get(key) == hc.get(key), key
+    assert not (tmp_path / "cut" / "checkpoints").exists()  # removed with the agent saved
+    # a checkpoint of other settings in --out is refused, not thrown away
+    monkeypatch.setattr(bc, "tqdm", _InterruptedAt(3))
+    assert bc.main(argv + ["--out", str(tmp_path / "other")]) == 130
+    assert bc.main(argv + ["--out", str(tmp_path / "other"), "--lr", "0.002"]) == 2
+    assert "unfinished BC fit of other settings" in capsys.readouterr().err

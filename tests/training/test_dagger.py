@@ -1,5 +1,7 @@
 """DAgger end to end at tiny size: aggregated labels of the oracle, starting from a given BC agent; DART's noise."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -94,3 +96,46 @@ def test_dart_rollouts_leave_the_plan_by_the_injected_noise_and_keep_the_oracles
     np.testing.assert_allclose(spread[0.05].actions, clean.actions)
     with pytest.raises(ValueError, match="action_noise"):
         DAggerConfig(action_noise=-0.1)
+
+
+@pytest.mark.parametrize("initial", [False, True])
+def test_dagger_interrupted_by_ctrl_c_resumes_after_its_last_round(initial, small_dataset, tmp_path, monkeypatch,
+                                                                   capsys):
+    """``python -m training.dagger`` stopped by Ctrl-C in its second round says "rerun the same command to
+    resume"; the rerun continues after the first round (the rollouts of round 1 are not made again) and ends
+    with the same weights and history as a run never interrupted."""
+    import training.dagger as dagger_module
+    from training.bc import main as bc_main
+
+    out, _ = small_dataset
+    data = ["--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(out)]
+    small = ["--hidden", "16", "--epochs", "4", "--patience", "50", "--batch-size", "16"]
+    argv = data + small + ["--rounds", "3", "--episodes-per-round", "2", "--finetune-epochs", "2", "--select-tasks", "2"]
+    if initial:
+        assert bc_main(data + small + ["--out", str(tmp_path / "bc")]) == 0
+        argv += ["--initial", str(tmp_path / "bc")]
+    assert dagger_module.main(argv + ["--out", str(tmp_path / "whole")]) == 0
+    real, calls = dagger_module.collect, []
+
+    def interrupted_in_round_2(*args, **kwargs):
+        calls.append(1)
+        if calls == [1, 1] and not interrupted:
+            interrupted.append(True)
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    interrupted: list = []
+
+    monkeypatch.setattr(dagger_module, "collect", interrupted_in_round_2)
+    capsys.readouterr()
+    assert dagger_module.main(argv + ["--out", str(tmp_path / "cut")]) == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "interrupted; rerun the same command to resume"
+    calls.clear()
+    assert dagger_module.main(argv + ["--out", str(tmp_path / "cut")]) == 0
+    assert len(calls) == 2  # rounds 2 and 3 only
+    whole, cut = (torch.load(tmp_path / d / "model.pt", weights_only=True)["state_dict"] for d in ("whole", "cut"))
+    assert all(torch.equal(whole[k], cut[k]) for k in whole)
+    hw, hc = (json.loads((tmp_path / d / "history.json").read_text()) for d in ("whole", "cut"))
+    strip = lambda h: [{k: v for k, v in r.items() if k != "wall_s"} for r in h["rounds"]]  # noqa: E731
+    assert strip(hw) == strip(hc) and hw["selected_round"] == hc["selected_round"]
+    assert not (tmp_path / "cut" / "checkpoints").exists()

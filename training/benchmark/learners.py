@@ -30,11 +30,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from training.bc import BCConfig, bc_settings, settings_of as bc_settings_of, train_bc
+from training.bc import BCConfig, bc_settings, checkpoint_key, checkpoint_path, settings_of as bc_settings_of, train_bc
 from training.common.agent import Agent
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent, read_agent_json
-from training.dagger import DAggerConfig, settings_of as dagger_settings_of, train_dagger
+from training.dagger import (DAggerConfig, fit_checkpoint_path, round_checkpoint_path, settings_of as dagger_settings_of,
+                             train_dagger)
 from training.datasets.reader import dataset_identity, load_demonstrations, load_references
 from training.plan_library import KIND as PLAN_LIBRARY, PlanLibraryConfig, train_plan_library
 from training.plan_network import KIND as PLAN_NETWORK, PlanNetworkConfig, network_hash, train_plan_network
@@ -204,6 +205,18 @@ def _finished_saved(agent_dir: Path, config_hash: str, settings: Any) -> bool:
         return read_agent_json(agent_dir).get("config_hash") == config_hash
     except ValueError:
         return False
+
+
+def _continues_bc(agent_dir: Path, config_hash: str, settings: Any) -> bool:
+    """Whether the directory holds the saved state of an unfinished BC fit of this hash (training continues it)."""
+    return checkpoint_key(checkpoint_path(agent_dir)) == config_hash
+
+
+def _continues_dagger(agent_dir: Path, config_hash: str, settings: Any) -> bool:
+    """Whether the directory holds the saved state of an unfinished DAgger run of this hash (its rounds or its
+    round-0 fit)."""
+    return any(checkpoint_key(p) == config_hash
+               for p in (round_checkpoint_path(agent_dir), fit_checkpoint_path(agent_dir)))
 
 
 def _reuse_saved(agent_dir: Path) -> Trained | None:
@@ -404,14 +417,15 @@ def _train_plan_network(s: PlanNetworkSettings, agent_dir: Path) -> Trained:
 LEARNERS: dict[str, Learner] = {
     "bc": Learner("bc", cost=1, needs_dataset=True,
                   settings=lambda i: BCSettings(_bc_config(i), _dataset(i)), train=_train_bc, reuse=_reuse_saved,
-                  config_hash=_bc_hash, finished=_finished_saved),
+                  config_hash=_bc_hash, finished=_finished_saved, continues=_continues_bc),
     "dagger": Learner("dagger", cost=2, needs_dataset=True,
                       settings=lambda i: DAggerSettings(_dagger_config(i), _dataset(i), str(i.bc_agent_dir)),
-                      train=_train_dagger, reuse=_reuse_saved, config_hash=_dagger_hash, finished=_finished_saved),
+                      train=_train_dagger, reuse=_reuse_saved, config_hash=_dagger_hash, finished=_finished_saved,
+                      continues=_continues_dagger),
     "dart": Learner("dart", cost=2, needs_dataset=True,
                     settings=lambda i: DAggerSettings(_dart_config(i), _dataset(i), str(i.bc_agent_dir)),
                     train=lambda s, d: _train_dagger(s, d, kind="dart"), reuse=_reuse_saved, config_hash=_dart_hash,
-                    finished=_finished_saved),
+                    finished=_finished_saved, continues=_continues_dagger),
     "ppo": Learner("ppo", cost=3, needs_dataset=False, settings=_ppo_settings, train=_train_ppo, reuse=_reuse_ppo,
                    config_hash=_ppo_hash, finished=_finished_ppo, continues=_continues_ppo),
     PLAN_LIBRARY: Learner(PLAN_LIBRARY, cost=2, needs_dataset=True, settings=_plan_library_settings,
