@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from tests.training.small_datasets import LOW_TORQUE, SMALL
+from tests.training.small_datasets import LOW_TORQUE, SMALL, SMALL_ELBOW
 
 from rr_env import TaskSampler
 from training.common.references import optimal_references
@@ -15,6 +15,13 @@ def small_dataset(tmp_path_factory):
     """``(directory, summary)`` of :data:`small_datasets.SMALL`, generated on a pool of two workers."""
     out = tmp_path_factory.mktemp("ds")
     return out, generate(SMALL, out, workers=2)
+
+
+@pytest.fixture(scope="session")
+def small_elbow_dataset(tmp_path_factory):
+    """``(directory, summary)`` of :data:`small_datasets.SMALL_ELBOW`, generated inline."""
+    out = tmp_path_factory.mktemp("elbow")
+    return out, generate(SMALL_ELBOW, out, workers=0)
 
 
 @pytest.fixture(scope="session")

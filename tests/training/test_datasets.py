@@ -23,7 +23,7 @@ import rr_env  # noqa: F401
 from expert import Problem, solve
 from rr_env.tasks import Task
 from training.common.parallel import run_tasks
-from training.datasets.episodes import INFO_KEYS
+from training.datasets.episodes import INFO_KEYS, replay_actions
 from training.datasets.storage import kept_record, read_record, record_path, write_record, zero_torque_returns
 from training.datasets.__main__ import main as datasets_main
 from training.datasets import (GenerateConfig, dataset_spec, episode_metadata, generate, load_demonstrations,
@@ -97,18 +97,68 @@ def test_dataset_files_get_the_usual_mode_not_a_temp_files_0600(made):
         {str(p.relative_to(out)): oct(p.stat().st_mode & 0o777) for p in files}
 
 
-def test_normalised_scores_are_one_for_the_expert_and_zero_for_doing_nothing(made):
+@pytest.mark.parametrize("which", ["shoulder", "elbow"])
+def test_the_normalised_score_ranks_the_expert_above_twice_its_energy_above_failures(which, made,
+                                                                                    small_elbow_dataset):
+    """Minari's normalised score (dataset metadata ``ref_max_score``, ``ref_min_score``) is 1 for the expert and
+    0 for an agent whose return is twice the expert's: reaching every target at twice the optimal energy scores
+    0 (<= 0.5), at 100 times -98 (not 0.9988, as with the zero-torque minimum the terminal penalty dominated);
+    failing to reach the targets (no torque, the expert's torques cut off halfway or 10 % short) scores lower
+    still.  The convention is stated in the dataset's metadata; the average is over all its episodes."""
     import minari
+
+    out, _ = made if which == "shoulder" else small_elbow_dataset
+    ds = open_dataset(DID if which == "shoulder" else "rr/passive-elbow/expert-v1", out)
+    metas = episode_metadata(ds)
+    meta = ds.storage.metadata
+    env, mt = ds.spec.env_spec.id, 400.0
+    expert = np.array([m["return"] for m in metas])
+    energy = np.array([m["replay_energy"] for m in metas])
+    assert meta["ref_max_score"] == pytest.approx(expert.mean()) and meta["ref_min_score"] == pytest.approx(
+        2 * expert.mean())
+    assert meta["num_episodes_average_score"] == ds.total_episodes == len(metas)
+    assert "twice" in meta["score_convention"] and meta["rr_metadata_version"] == 2
+
+    def score(returns):
+        return float(minari.get_normalized_score(ds, np.mean(returns)))
+
+    def replayed(f):
+        return [float(np.sum(replay_actions(env, m["task"], f(np.asarray(e.actions, np.float32)), mt)["rewards"]))
+                for m, e in zip(metas, ds.iterate_episodes())]
+
+    assert score(expert) == pytest.approx(1.0)
+    twice, hundred = score(expert - energy), score(expert - 99 * energy)  # the same final states, more energy
+    assert twice <= 0.5 and twice == pytest.approx(0.0, abs=1e-9) and hundred == pytest.approx(-98.0, rel=1e-6)
+    failures = {"zero torque": replayed(lambda a: 0 * a),
+                "cut off halfway": replayed(lambda a: np.concatenate([a[: len(a) // 2], 0 * a[len(a) // 2:]])),
+                "10 % short": replayed(lambda a: (0.9 * a).astype(np.float32))}
+    for name, returns in failures.items():
+        assert score(returns) < twice, (name, score(returns))
+    z = load_npz(npz_path(out, ds.spec.dataset_id))["metadata"]
+    assert (z["ref_max_score"], z["ref_min_score"]) == (meta["ref_max_score"], meta["ref_min_score"])
+    assert z["score_convention"] == meta["score_convention"] and z["rr_metadata_version"] == 2
+    assert z["zero_torque_return_mean"] == pytest.approx(np.mean(failures["zero torque"]))
+
+
+def test_the_infos_keep_is_success_and_the_episodes_their_seed(made):
+    """The stored infos keep the env's ``is_success`` (the key SB3 reads); every episode records the seed of its
+    task stream and its place in it: an env sampling the dataset's tasks (its N), reset with that seed and then
+    ``task_index`` times more, starts it."""
+    from rr_env import TaskSampler
 
     out, _ = made
     ds = _load(out)
     metas = episode_metadata(ds)
-    zero = zero_torque_returns(ENV, 400.0, [m["task"] for m in metas])
-    expert = np.array([m["return"] for m in metas])
-    assert np.all(zero < expert)
-    assert float(minari.get_normalized_score(ds, expert).mean()) == pytest.approx(1.0)
-    assert float(minari.get_normalized_score(ds, zero).mean()) == pytest.approx(0.0, abs=1e-9)
-    assert "cfg.seed" not in ds.storage.metadata["description"]
+    env = gym.make(ENV, max_torque=400.0, sampler=TaskSampler("shoulder", N=CFG.N))
+    z = load_npz(npz_path(out, DID))
+    for k, (ep, meta) in enumerate(zip(ds.iterate_episodes(), metas)):
+        assert np.array_equal(ep.infos["is_success"], ep.infos["success"]) and ep.infos["is_success"][-1]
+        assert meta["seed"] == CFG.seed and z["seed"][k] == CFG.seed
+        obs, info = env.reset(seed=meta["seed"])
+        for _ in range(meta["task_index"]):
+            obs, info = env.reset()
+        assert info["task"] == Task.from_dict(meta["task"]) and np.array_equal(obs, ep.observations[0])
+    assert np.array_equal(z["info_is_success"], z["info_success"])
 
 
 def test_every_stored_episode_replays_through_the_env(made):
@@ -303,3 +353,21 @@ def test_records_round_trip_and_damaged_ones_are_redone(tmp_path):
     record_path(tmp_path, 7, True).with_suffix(".npz").write_bytes(buf.getvalue())
     old = kept_record(tmp_path, 7)
     assert old is not None and np.array_equal(old["arrays"]["observations"], arrays["observations"])
+
+
+def test_a_record_of_metadata_version_1_reads_with_is_success_from_success(tmp_path):
+    """Records written before the infos kept ``is_success`` (a generation resumed across the upgrade) are not
+    redone: their ``is_success`` is their ``success``."""
+    from training.datasets.storage import _record_bytes
+
+    n = 4
+    old_keys = [k for k in INFO_KEYS if k != "is_success"]
+    infos = {k: (np.full((n + 1, 4), np.nan) if k == "final_error" else np.zeros(n + 1)) for k in old_keys}
+    infos["success"] = np.arange(n + 1) == n
+    arrays = {"observations": np.zeros((n + 1, 18), np.float32), "actions": np.zeros((n, 1), np.float32),
+              "rewards": np.zeros(n), "terminations": np.arange(n) == n - 1, "truncations": np.zeros(n, dtype=bool),
+              **{f"info_{k}": v for k, v in infos.items()}}
+    path = record_path(tmp_path, 3, True)
+    path.write_bytes(_record_bytes({"index": 3, "kept": True, "reason": "", "meta": {"index": 3}}, arrays))
+    back = kept_record(tmp_path, 3)
+    assert back is not None and np.array_equal(back["arrays"]["infos"]["is_success"], infos["success"])

@@ -35,10 +35,12 @@ __all__ = ["EpisodeJob", "make_episode", "replay_actions", "INFO_KEYS", "LEFT_OU
 
 LEFT_OUT_REASONS = ("solver_failed", "torque_above_max", "replay_failed", "unreachable", "timeout", "crash", "error")
 
-INFO_KEYS = ("energy", "time", "final_error", "success", "integration_failed", "overspeed")
+INFO_KEYS = ("energy", "time", "final_error", "success", "is_success", "integration_failed", "overspeed")
 """Per-step infos stored for each episode (``N + 1`` entries, the first from ``reset``): ``energy`` [J] and
 ``time`` [s] at every step; ``final_error`` ``(4,)`` (NaN before the last step and for free components),
-``success``, ``integration_failed`` and ``overspeed`` (False before the last step)."""
+``success``, ``is_success`` (the same flag under the key SB3 reads, as the env's info), ``integration_failed``
+and ``overspeed`` (False before the last step).  Records and datasets of metadata version 1 have no
+``is_success`` (:func:`training.datasets.storage.read_record` derives it from ``success``)."""
 
 
 @dataclass(frozen=True)
@@ -60,8 +62,8 @@ class EpisodeJob:
 _ENVS: dict = {}
 
 RANDOM_REFERENCE_TASKS = 100
-"""Tasks ``index < 100`` also get the return of uniform random actions (``random_return``); Minari's
-``ref_min_score`` is its mean over the kept ones among them (Minari's default also averages 100 episodes)."""
+"""Tasks ``index < 100`` also get the return of uniform random actions (``random_return``; its mean is the
+``.npz`` metadata's ``random_return_mean``)."""
 
 
 def _env(env_id: str, max_torque: float | None):
@@ -95,12 +97,13 @@ def replay_actions(env_id: str, task: dict, actions: np.ndarray, max_torque: flo
         infos["final_error"][-1] = r.final_error
         infos["success"][-1], infos["integration_failed"][-1], infos["overspeed"][-1] = (
             r.success, r.integration_failed, r.overspeed)
+    infos["is_success"] = infos["success"].copy()  # the env's info["is_success"] (SB3's key)
     return {"observations": r.observations, "actions": actions[:steps], "rewards": r.rewards, "terminations": term,
             "truncations": np.zeros(steps, dtype=bool), "infos": infos}
 
 
 def _random_return(env_id: str, task: dict, max_torque: float, seed: int, index: int) -> float:
-    """Return of uniform random actions on this task (Minari's ``ref_min_score`` is their mean)."""
+    """Return of uniform random actions on this task (for comparison: ``random_return_mean``)."""
     rng = np.random.default_rng([seed, index, 1])
     n = int(task["N"])
     actions = rng.uniform(-1.0, 1.0, size=(n, 1)).astype(np.float32)

@@ -58,7 +58,7 @@ from training.common.io import atomic_write_text
 from training.common.parallel import connect_ray, default_workers, run_tasks
 from training.common.spec import env_spec
 from training.datasets.episodes import LEFT_OUT_REASONS, EpisodeJob, job_solver_dict, make_episode
-from training.datasets.storage import build_outputs, read_record, write_record
+from training.datasets.storage import METADATA_VERSION, build_outputs, read_record, write_record
 
 __all__ = ["GenerateConfig", "GenerateSummary", "generate", "default_dataset_id", "FORMAT_VERSION"]
 
@@ -399,7 +399,7 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
         left_out=left_out, tasks_drawn=limit, wall_s=wall, episodes_per_s=new / wall if wall > 0 else 0.0,
         new_in_this_run=new, reused_records=reused, workers=n_workers, backend=backend,
         optimality=optimality, J_star=summary["J_star"], complete=complete)
-    gen = {"settings": cfg.settings(), "summary": asdict(result)}
+    gen = {"settings": cfg.settings(), "summary": asdict(result), "rr_metadata_version": METADATA_VERSION}
     atomic_write_text(summary["staged"] / "generation.json", json.dumps(gen, indent=1))
     os.replace(summary["staged"], summary["final"])  # the dataset appears complete or not at all
     shutil.rmtree(work, ignore_errors=True)

@@ -14,14 +14,23 @@
 | ``replay_max_error``, ``success`` | largest fixed-component error; env's success flag |
 | ``replay_energy``, ``return`` | env's energy and undiscounted return of the stored episode |
 | ``random_return`` | return of uniform random actions on the same task, for tasks ``index < 100`` (NaN after) |
+| ``winding`` | the whole turns (k1, k2) J*'s motion adds to the target angles |
+| ``seed`` | the seed of the task stream: the task is task ``task_index`` of ``TaskSampler(passive, N).sample_many(., seed)``, i.e. what ``gym.make(env_id, sampler=TaskSampler(passive, N))`` (for N = 64 the env's own sampler) starts after ``reset(seed=seed)`` and then ``task_index`` resets without a seed; ``reset(options={"task": task})`` starts it directly |
 
-## Reference scores (``minari.get_normalized_score``)
+## Reference scores (``minari.get_normalized_score``): :data:`SCORE_CONVENTION`
 
-``ref_max_score`` is the mean return of the stored (expert) episodes, ``ref_min_score`` the mean return of the
-zero-torque policy on the first (at most) 100 stored tasks: a normalised score of 1 is the expert's, 0 doing
-nothing (which misses the target and pays the env's terminal penalty).  Uniform random actions are far worse
-than doing nothing (their mean return, ``random_return_mean`` in the ``.npz`` metadata, is orders of magnitude
-below): as Minari's default minimum they made every policy that merely stays still score ~1.
+``ref_max_score`` is the mean return of the stored (expert) episodes and ``ref_min_score`` twice it, so the
+normalised score of a mean return R over the dataset's tasks is ``2 - R / ref_max_score``: 1 for the expert,
+0 for twice the expert's cost (reaching every target with twice the optimal energy), ``1 - k`` for ``1 + k``
+times it; a miss pays the env's terminal penalty (10 J per tolerance squared and component), so failing agents
+score low (doing nothing far below 0; docs/datasets.md says what the score does not tell: it is linear in the
+return, and a narrow miss can cost less than extra energy).  ``num_episodes_average_score``
+is the number of episodes averaged: all of them.  Metadata version 1 (``rr_metadata_version`` absent) had the
+zero-torque policy's mean return as ``ref_min_score``: the terminal penalty dominated it, and an agent spending
+100 times the optimal energy that reached the targets scored 0.9988; its ``num_episodes_average_score`` said
+100 whatever the episodes, its infos had no ``is_success`` and its episodes no ``seed``.  The zero-torque
+policy's mean return is kept for comparison as ``zero_torque_return_mean`` (first 100 tasks), as is that of
+uniform random actions (``random_return_mean``, ``.npz`` only).
 
 The same metadata, and every episode array, is in the ``.npz`` export (:func:`write_npz`, :func:`load_npz`).
 """
@@ -48,11 +57,30 @@ from training.common.provenance import git_state, package_version
 from training.datasets.episodes import INFO_KEYS, meta_json, replay_actions
 
 __all__ = ["atomic_write_text", "atomic_write_bytes", "write_record", "read_record", "build_outputs", "write_npz",
-           "load_npz", "episode_metadata", "npz_path", "record_path", "kept_record", "EPISODE_META_KEYS"]
+           "load_npz", "episode_metadata", "npz_path", "record_path", "kept_record", "EPISODE_META_KEYS",
+           "METADATA_VERSION", "SCORE_CONVENTION", "REF_MIN_FACTOR", "metadata_version"]
 
 EPISODE_META_KEYS = ("task_index", "task", "J_star", "solver_status", "solver_success", "how", "iterations",
                      "solve_seconds", "max_abs_u", "final_error", "replay_max_error", "success", "replay_energy",
-                     "return", "random_return", "winding")
+                     "return", "random_return", "winding", "seed")
+
+METADATA_VERSION = 2
+"""Version of a dataset's metadata (``rr_metadata_version`` in the Minari metadata and the ``.npz``'s; absent:
+1).  2: ``ref_min_score`` twice the expert's mean return (:data:`SCORE_CONVENTION`), ``num_episodes_average_score``
+the episodes averaged, ``is_success`` in the infos, ``seed`` per episode.  The episodes' observations, actions
+and rewards are those of version 1."""
+
+REF_MIN_FACTOR = 2.0
+"""``ref_min_score = REF_MIN_FACTOR * ref_max_score`` (module docstring)."""
+
+SCORE_CONVENTION = (
+    "minari.get_normalized_score(dataset, R) = (R - ref_min_score) / (ref_max_score - ref_min_score) with "
+    "ref_max_score the mean return of the dataset's expert episodes and ref_min_score twice it, i.e. "
+    "2 - R / ref_max_score for R an agent's mean return over the dataset's tasks (reset(options={'task': ...})): "
+    "1 is the expert's, 0 twice the expert's cost (every target reached with twice the optimal energy), 1 - k "
+    "(1 + k) times it; the return charges a miss the env's terminal penalty (10 J per tolerance squared and "
+    "component), so a failing agent scores low (doing nothing scores far below 0).")
+"""The normalised-score convention, as the datasets' metadata states it (``score_convention``)."""
 _ARRAY_KEYS = ("observations", "actions", "rewards", "terminations", "truncations")
 
 
@@ -141,12 +169,17 @@ def read_record(path: Path, arrays: bool = False) -> dict[str, Any] | None:
         else:
             return None
         n = shapes["actions"][0]
-        if shapes["observations"][0] != n + 1 or any(shapes[f"info_{k}"][0] != n + 1 for k in INFO_KEYS):
+        old = "info_is_success" not in shapes  # a record of metadata version 1: derived from info_success
+        if shapes["observations"][0] != n + 1 or any(shapes[f"info_{k}"][0] != n + 1 for k in INFO_KEYS
+                                                      if not (old and k == "is_success")):
             return None
         if not arrays:
             return head | {"arrays": None, "path": path}
         a = {k: z[k] for k in _ARRAY_KEYS}
-        a["infos"] = {k: z[f"info_{k}"] for k in INFO_KEYS}
+        a["infos"] = {k: z[f"info_{k}"] for k in INFO_KEYS if not (old and k == "is_success")}
+        if old:
+            a["infos"]["is_success"] = z["info_success"].copy()
+        a["infos"] = {k: a["infos"][k] for k in INFO_KEYS}  # in INFO_KEYS' order
         return head | {"arrays": a, "path": path}
     except Exception:  # noqa: BLE001 - any damage (truncated file, bad JSON, missing key) means: redo this task
         return None
@@ -163,7 +196,8 @@ def npz_path(out: Path, dataset_id: str) -> Path:
     return Path(out) / (dataset_id.replace("/", "-") + ".npz")
 
 
-def _episode_attrs(meta: dict) -> dict[str, Any]:
+def _episode_attrs(meta: dict, seed: int) -> dict[str, Any]:
+    """The Minari episode attributes of a kept record's ``meta`` (module docstring); ``seed`` the task stream's."""
     fe = [math.nan if v is None else float(v) for v in meta["final_error"]]
     return {
         "task_index": int(meta["index"]), "task": json.dumps(meta["task"]), "J_star": float(meta["J_star"]),
@@ -173,6 +207,7 @@ def _episode_attrs(meta: dict) -> dict[str, Any]:
         "success": bool(meta["success"]), "replay_energy": float(meta["replay_energy"]), "return": float(meta["return"]),
         "random_return": math.nan if meta["random_return"] is None else float(meta["random_return"]),
         "winding": np.array(meta.get("winding", (0, 0)), dtype=np.int64),
+        "seed": int(seed),
     }
 
 
@@ -257,8 +292,14 @@ def _create(minari, cfg, buffers, spec, commit, ref_max, ref_min, description):
         dataset_id=cfg.dataset_id, buffer=buffers, env=spec, eval_env=spec,
         algorithm_name="expert.solve (cold default multistart, paper's variational method) + open-loop replay",
         author="rr-underactuated", code_permalink=f"rr-underactuated training/datasets (git {commit or 'unknown'})",
-        ref_max_score=ref_max, ref_min_score=ref_min, description=description, requirements=_requirements(),
+        ref_max_score=ref_max, ref_min_score=ref_min, num_episodes_average_score=len(buffers),
+        description=description, requirements=_requirements(),
     )
+
+
+def metadata_version(metadata: dict) -> int:
+    """The metadata version of a dataset from its Minari or ``.npz`` metadata (1 when it records none)."""
+    return int(metadata.get("rr_metadata_version", 1))
 
 
 def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out: dict[str, int], tasks_drawn: int,
@@ -278,7 +319,7 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
             raise RuntimeError(f"record of task {i} vanished or is corrupt while building the dataset; rerun")
         a = rec["arrays"]
         episodes.append(a)
-        attrs.append(_episode_attrs(rec["meta"]))
+        attrs.append(_episode_attrs(rec["meta"], cfg.seed))
         buffers.append(EpisodeBuffer(id=j, observations=a["observations"], actions=a["actions"],
                                      rewards=a["rewards"], terminations=a["terminations"],
                                      truncations=a["truncations"], infos=dict(a["infos"])))
@@ -288,20 +329,24 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
     randoms = np.array([a["random_return"] for a in attrs])
     commit = git_state()["commit"]
     ref_max = float(returns.mean())
-    ref_min = float(zero_torque_returns(cfg.env_id, cfg.max_torque,
-                                        [json.loads(a["task"]) for a in attrs[:ZERO_REFERENCE_TASKS]]).mean())
+    ref_min = REF_MIN_FACTOR * ref_max
+    zero = float(zero_torque_returns(cfg.env_id, cfg.max_torque,
+                                     [json.loads(a["task"]) for a in attrs[:ZERO_REFERENCE_TASKS]]).mean())
     description = (
         f"Energy-optimal demonstrations for {cfg.env_id} (max_torque {cfg.max_torque:g} N m): the tasks of "
         f"rr_env.TaskSampler's seeded stream (seed {cfg.seed}), each solved by a cold default expert.solve and "
         f"replayed through gym.make ({len(kept_idx)} kept of {tasks_drawn} tasks; left out: {json.dumps(left_out)}). "
-        f"Per-episode metadata (J_star, task, solver report, replay error) is in the episode attributes. Reference "
-        f"scores: ref_max_score the expert's mean return, ref_min_score the zero-torque policy's.")
+        f"Per-episode metadata (J_star, task, task_index and seed in the task stream, solver report, replay error) "
+        f"is in the episode attributes. Normalised score: {SCORE_CONVENTION}")
+    extra_meta = {"rr_metadata_version": METADATA_VERSION, "score_convention": SCORE_CONVENTION,
+                  "zero_torque_return_mean": zero}
     old = os.environ.get("MINARI_DATASETS_PATH")
     os.environ["MINARI_DATASETS_PATH"] = str(staging)
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*author_email.*")
             ds = _create(minari, cfg, buffers, spec, commit, ref_max, ref_min, description)
+        ds.storage.update_metadata(extra_meta)
         ds.storage.update_episode_metadata(attrs)
     finally:
         if old is None:
@@ -311,6 +356,7 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
     dataset_meta = {"dataset_id": cfg.dataset_id, "env_id": cfg.env_id, "max_torque": cfg.max_torque,
                     "seed": cfg.seed, "episodes": len(kept_idx), "tasks_drawn": tasks_drawn, "left_out": left_out,
                     "complete": complete, "git_commit": commit, "ref_max_score": ref_max, "ref_min_score": ref_min,
+                    "num_episodes_average_score": len(kept_idx), **extra_meta,
                     "random_return_mean": float(np.nanmean(randoms)) if np.isfinite(randoms).any() else None}
     staged_npz = staging / npz_path(Path("."), cfg.dataset_id).name
     write_npz(staged_npz, episodes, attrs, dataset_meta)
