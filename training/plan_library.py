@@ -49,7 +49,7 @@ import io
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable, Literal, Sequence
 
@@ -72,7 +72,7 @@ from training.common.provenance import settings_hash
 from training.common.references import OptimalReference
 from training.common.registry import read_agent_json
 from training.common.spec import EnvSpec, env_spec
-from training.datasets.reader import dataset_identity, load_references
+from training.datasets.reader import dataset_identity, dataset_spec, load_references, open_dataset
 from training.experts import TVLQRWeights, optimum_gains
 from training.suites import check_training_seed
 
@@ -94,7 +94,7 @@ class PlanLibraryConfig:
     """Settings of a plan library (module docstring)."""
 
     env_id: str = "RRPassiveElbow-v0"
-    """Env the agent acts in (its dataset's env)."""
+    """Env the agent acts in (its dataset's env; on the command line the default is the dataset's)."""
     seed: int = 0
     """Seed of the extra tasks' stream."""
     extra_tasks: int = 0
@@ -694,7 +694,7 @@ class PlanLibraryCommand:
     """``python -m training.plan_library``: build a plan-library agent from a dataset of :mod:`training.datasets`."""
 
     dataset: str
-    """Minari dataset id, e.g. rr/passive-elbow/expert-v1 (its env must be --env's)."""
+    """Minari dataset id, e.g. rr/passive-elbow/expert-v1 (the agent acts in its env; --env, if given, must be it)."""
     out: str
     """Output directory of the agent."""
     datasets_path: str | None = None
@@ -708,10 +708,12 @@ def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.plan_library`` (:class:`PlanLibraryCommand`); bad input or a dataset that is missing or
     for another env: one ``error:`` line, exit status 2, before any solve."""
     cmd = parse(PlanLibraryCommand, None if argv is None else list(argv), prog="python -m training.plan_library",
-                description=__doc__.split("\n\n")[0], aliases={"env_id": ["--env"]})
+                description=__doc__.split("\n\n")[0], aliases={"env_id": ["--env"]}, defaults={"env_id": None})
     try:
         check_output_dir(cmd.out)
         refs = load_references(cmd.dataset, cmd.datasets_path, env_id=cmd.library.env_id)
+        if cmd.library.env_id is None:  # the dataset's env
+            cmd.library = replace(cmd.library, env_id=dataset_spec(open_dataset(cmd.dataset, cmd.datasets_path)).env_id)
         data = dataset_identity(cmd.dataset, cmd.datasets_path)
         lock = OutputLock(cmd.out, "training").acquire()
     except ValueError as exc:

@@ -424,27 +424,36 @@ def test_bc_bad_numbers_are_one_error_line(argv, what, tmp_path, no_work, capsys
     assert not (tmp_path / "b").exists()
 
 
-@pytest.mark.parametrize("module", [bc, dagger])
-def test_the_learners_take_the_env_from_the_dataset(module, small_dataset, tmp_path, monkeypatch, capsys):
-    """No --env: the agent is for the dataset's env (here the passive shoulder's, though DAgger's or BC's --env
-    default was once another); a --env of the other arm is one error line saying so."""
-    from training.datasets import generate
+class _Stop(Exception):
+    pass
+
+
+@pytest.mark.parametrize("name", ["bc", "dagger", "plan_library"])
+def test_the_learners_take_the_env_from_the_dataset(name, small_dataset, tmp_path, monkeypatch, capsys):
+    """No --env: the agent is for the dataset's env (the passive shoulder's here, where BC's and DAgger's --env
+    default was the shoulder and the plan library's the elbow); a --env of the other arm is one plain error line."""
+    import importlib
+
     from tests.training.small_datasets import SMALL
 
+    module = importlib.import_module(f"training.{name}")
     out, _ = small_dataset
     seen = {}
-    monkeypatch.setattr(module, "train_bc" if module is bc else "train_dagger",
-                        lambda demos, cfg, *a, **k: (seen.setdefault("cfg", cfg), pytest.skip("checked")))
+
+    def stop(*args, **kwargs):  # train_bc(demos, cfg, ...), train_dagger(demos, cfg, ...), train_plan_library(refs, cfg, ...)
+        seen["cfg"] = args[1]
+        raise _Stop
+
+    monkeypatch.setattr(module, {"bc": "train_bc", "dagger": "train_dagger", "plan_library": "train_plan_library"}[name],
+                        stop)
     argv = ["--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(out), "--out", str(tmp_path / "a")]
     err = _fails(module.main, argv + ["--env", "RRPassiveElbow-v0"], capsys)
     assert "dataset 'rr/passive-shoulder/expert-v1' holds demonstrations of RRPassiveShoulder-v0" in err, err
-    assert "RRPassiveElbow-v0" in err and "leave out --env" in err, err
-    try:
+    assert "not of RRPassiveElbow-v0" in err and "passive joint" in err, err
+    with pytest.raises(_Stop):
         module.main(argv)
-    except pytest.skip.Exception:
-        pass
-    cfg = seen["cfg"] if module is bc else seen["cfg"].bc
-    assert cfg.env_id in (None, SMALL.env_id)
+    cfg = {"bc": lambda c: c, "dagger": lambda c: c.bc, "plan_library": lambda c: c}[name](seen["cfg"])
+    assert cfg.env_id in ((None, SMALL.env_id) if name != "plan_library" else (SMALL.env_id,))
 
 
 @pytest.mark.parametrize("content", ["garbage{", '{"x0": 1}', '[{"x0": 1}]', '[{"x0": [0, 0, 0, 0], "xf": [1, 0, 0, 0], '

@@ -104,8 +104,10 @@ def _opened(dataset_id: str, datasets_path: Any, env_id: str | None) -> tuple[Mi
                          f"generate it again") from None
     spec = dataset_spec(ds, metas)
     if env_id is not None:
-        env_spec(env_id).require_compatible(spec.with_N(None), what=f"the env {env_id}",
-                                            other_what=f"dataset {dataset_id!r}'s")
+        diff = env_spec(env_id).mismatch(spec.with_N(None))
+        if diff:
+            raise ValueError(f"dataset {dataset_id!r} holds demonstrations of {spec.describe()}, not of {env_id} "
+                             f"({'; '.join(diff)} differ)")
     return ds, metas, spec
 
 
