@@ -7,8 +7,8 @@
     python benchmarks/bench_env.py --threads 1 2   # the vector env on 1 and on 2 numba threads (default)
     python benchmarks/bench_env.py --compile-time  # JIT start-up: empty numba cache, then a cache hit
 
-Single envs are created with ``gym.make`` (default wrappers: OrderEnforcing, PassiveEnvChecker, and for
-Acrobot-v1 TimeLimit) and stepped with pre-drawn random actions, resetting at episode end; the vector env is
+Single envs are created with ``gym.make`` (default wrappers: OrderEnforcing; for Acrobot-v1 also PassiveEnvChecker
+and TimeLimit -- rr_env registers its envs without the checker, which acts on the first reset and step only) and stepped with pre-drawn random actions, resetting at episode end; the vector env is
 ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` (RRArmVectorEnv, autoreset inside) and counts
 ``num_envs`` env-steps per call, once per ``--threads`` setting (``numba.set_num_threads``).  Each figure is the
 best of ``--repeats`` timed runs of about ``--seconds``, alternating with as many Acrobot-v1 runs; each ratio
