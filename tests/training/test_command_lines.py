@@ -338,6 +338,9 @@ def test_every_benchmark_override_is_checked_before_any_work(override, what, no_
     err = _fails(benchmark_cli.main, ["--out", str(tmp_path / "o"), "--set", override], capsys)
     assert what in err, err
     assert list(tmp_path.iterdir()) == []
+    if override == "workers=-1":  # the flag is checked as the key
+        assert what in _fails(benchmark_cli.main, ["--out", str(tmp_path / "o"), "--workers", "-1"], capsys)
+        assert list(tmp_path.iterdir()) == []
 
 
 def _saved_mlp_agent(path, env_id, max_torque=400.0):

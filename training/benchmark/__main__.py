@@ -59,11 +59,9 @@ def main(argv: Iterable[str] | None = None) -> int:
                 description=BenchmarkCommand.__doc__, epilog=epilog())
     try:
         check_output_dir(cmd.out)
-        cfg = load_config(cmd.config, cmd.set)
+        cfg = load_config(cmd.config, cmd.set + ([] if cmd.workers is None else [f"workers={cmd.workers}"]))
     except ValueError as exc:
         return fail(exc)
-    if cmd.workers is not None:
-        cfg.workers = cmd.workers
     try:
         res = run_benchmark(cfg, cmd.out, cmd.ray_address, progress=cmd.progress,
                             log=lambda m: print(m, file=sys.stderr, flush=True))
