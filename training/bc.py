@@ -21,7 +21,9 @@ the other passive joint than ``env_id`` is refused.
 
 Saved in ``--out``: ``agent.json`` (kind, env, max_torque, N, feature set, ``config_hash``), ``model.pt`` (weights
 and normalisation), ``config.json`` (the :class:`BCConfig` and the data it saw) and ``history.json`` (losses per
-epoch); ``agent.json`` is written last, so a directory that has it is a finished agent.
+epoch); ``agent.json`` is written last, so a directory that has it is a finished agent.  While it trains,
+``checkpoints/bc.pt`` holds the fit's whole state (every :data:`CHECKPOINT_SECONDS`): an interrupted run started
+again continues from it to the same agent (removed once the agent is saved).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ require("torch", "minari", by="training.bc")
 import io  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
+import shutil  # noqa: E402
 import time  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -60,7 +63,8 @@ from training.features import FeatureSet, features, mirror_observations  # noqa:
 from training.suites import check_training_seed  # noqa: E402
 
 __all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "Demonstrations", "fit_bc", "train_bc", "step_weights",
-           "BCCommand", "bc_settings", "settings_of", "config_dict", "finished_agent", "validation_tasks",
+           "BCCommand", "bc_settings", "agent_spec", "resolved", "FitCheckpoint", "CHECKPOINT_SECONDS",
+           "checkpoint_path", "checkpoint_key", "check_checkpoint", "settings_of", "config_dict", "finished_agent", "validation_tasks",
            "rollout_score", "SELECT_SEED_BASE"]
 
 
@@ -68,8 +72,9 @@ __all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "Demonstrations", "fit_bc", "tra
 class BCConfig:
     """Behaviour-cloning settings."""
 
-    env_id: str = "RRPassiveShoulder-v0"
-    """Environment id."""
+    env_id: str | None = None
+    """Environment id; None (the default): the demonstrations' env (a dataset records it); an id given must be
+    the dataset's env."""
     hidden: tuple[int, ...] = (256, 256, 256)
     """Hidden layer widths of the MLP."""
     activation: Literal["silu", "tanh", "relu"] = "silu"
@@ -106,21 +111,39 @@ class BCConfig:
     """Epochs between the rollouts of ``select_tasks``."""
 
     def __post_init__(self) -> None:
-        self.hidden = tuple(int(h) for h in self.hidden)
+        if self.env_id is not None and not isinstance(self.env_id, str):
+            raise ValueError(f"BCConfig.env_id must be an env id or None (the demonstrations' env), got {self.env_id!r}")
+        hidden = self.hidden if isinstance(self.hidden, (list, tuple)) else None
+        if hidden is None or any(not _is_int(h) or h < 1 for h in hidden):
+            raise ValueError(f"BCConfig.hidden must be a list of positive layer widths, got {self.hidden!r}")
+        self.hidden = tuple(int(h) for h in hidden)
         if self.activation not in ("silu", "tanh", "relu"):
             raise ValueError(f"BCConfig.activation must be silu, tanh or relu, got {self.activation!r}")
-        if isinstance(self.final_steps_weight, bool) or not (math.isfinite(self.final_steps_weight)
-                                                             and self.final_steps_weight > 0):
-            raise ValueError(f"BCConfig.final_steps_weight must be a positive number, got {self.final_steps_weight!r}")
-        if int(self.final_steps) < 1:
-            raise ValueError(f"BCConfig.final_steps must be >= 1, got {self.final_steps!r}")
-        if not 0.0 < self.val_fraction < 1.0:
+        for k, positive in (("lr", True), ("final_steps_weight", True), ("weight_decay", False)):
+            v = getattr(self, k)
+            if not _is_real(v) or not math.isfinite(v) or (v <= 0 if positive else v < 0):
+                raise ValueError(f"BCConfig.{k} must be a {'positive' if positive else 'non-negative'} finite number, "
+                                 f"got {v!r}")
+        if not _is_real(self.val_fraction) or not 0.0 < self.val_fraction < 1.0:
             raise ValueError(f"BCConfig.val_fraction must be in (0, 1), got {self.val_fraction!r}")
-        for k in ("epochs", "batch_size", "patience", "select_every"):
-            if int(getattr(self, k)) < 1:
+        for k in ("epochs", "batch_size", "patience", "select_every", "final_steps"):
+            if not _is_int(getattr(self, k)) or getattr(self, k) < 1:
                 raise ValueError(f"BCConfig.{k} must be a positive integer, got {getattr(self, k)!r}")
-        if isinstance(self.select_tasks, bool) or int(self.select_tasks) < 0:
-            raise ValueError(f"BCConfig.select_tasks must be an integer >= 0, got {self.select_tasks!r}")
+        for k in ("select_tasks", "seed"):
+            if not _is_int(getattr(self, k)) or getattr(self, k) < 0:
+                raise ValueError(f"BCConfig.{k} must be an integer >= 0, got {getattr(self, k)!r}")
+        if not isinstance(self.mirror, bool):
+            raise ValueError(f"BCConfig.mirror must be true or false, got {self.mirror!r}")
+
+
+def _is_int(v) -> bool:
+    """An integer (numpy's too), not a bool."""
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def _is_real(v) -> bool:
+    """A real number (an int or a float, numpy's too), not a bool."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
 
 def rollout_score(agent: Agent, env_id: str, tasks: Sequence) -> tuple[float, float]:
@@ -251,22 +274,74 @@ def step_weights(obs: np.ndarray, final_steps: int, weight: float, N: int | None
 
 def agent_spec(cfg: BCConfig, demos: Demonstrations) -> EnvSpec:
     """The env of an agent fitted to ``demos``: the demonstrations' (their ``max_torque`` and N; ``cfg.env_id``
-    without a recorded spec).  ``ValueError`` if ``cfg.env_id`` is another env (the other passive joint)."""
+    without a recorded spec).  ``ValueError`` if ``cfg.env_id`` is another env (the other passive joint), or is
+    None for demonstrations that record no env."""
     if demos.spec is None:
+        if cfg.env_id is None:
+            raise ValueError("the demonstrations record no env: give BCConfig.env_id (--env)")
         return env_spec(cfg.env_id)
+    if cfg.env_id is None:
+        return demos.spec
     source = demos.source.get("minari")
-    env_spec(cfg.env_id, max_torque=demos.spec.max_torque).require_compatible(
-        demos.spec, what=f"BCConfig.env_id {cfg.env_id!r}",
-        other_what=f"dataset {source!r}" if source else "the demonstrations' env")
+    mine = env_spec(cfg.env_id, max_torque=demos.spec.max_torque)
+    diff = mine.mismatch(demos.spec)
+    if diff:
+        held = f"dataset {source!r} holds" if source else "the demonstrations are"
+        raise ValueError(f"{held} demonstrations of {demos.spec.describe()}, not of {cfg.env_id} "
+                         f"({'; '.join(diff)} differ): leave out --env (env_id) to train for the dataset's env")
     return demos.spec
 
 
+def resolved(cfg: BCConfig, demos: Demonstrations) -> BCConfig:
+    """``cfg`` with ``env_id`` the env the agent acts in (:func:`agent_spec`): what the agent's settings record, so
+    an agent made with ``env_id=None`` and one made with the dataset's id are the same agent (the same hash)."""
+    env = agent_spec(cfg, demos).env_id
+    return cfg if cfg.env_id == env else BCConfig(**{**asdict(cfg), "env_id": env})
+
+
+CHECKPOINT_SECONDS = 10.0
+"""A fit with a checkpoint file saves its state at the end of an epoch once this long has passed since the last
+save (and after the first epoch): what a Ctrl-C or a kill loses at most."""
+
+
+@dataclass(frozen=True)
+class FitCheckpoint:
+    """Where :func:`fit_bc` keeps the state it resumes from: ``path`` (a torch file, written aside and renamed) and
+    the ``key`` that state must record (the agent's ``config_hash``: a checkpoint of other settings is not
+    resumed)."""
+
+    path: Path
+    key: str
+
+    def read(self) -> dict | None:
+        """The saved state if it is this fit's (None if there is none, or one of other settings or damaged)."""
+        if not self.path.is_file():
+            return None
+        try:
+            state = torch.load(self.path, map_location="cpu", weights_only=True)
+        except Exception:  # noqa: BLE001 - truncated or foreign: start again
+            return None
+        return state if isinstance(state, dict) and state.get("key") == self.key else None
+
+    def write(self, state: dict) -> None:
+        buf = io.BytesIO()
+        torch.save({**state, "key": self.key}, buf)
+        atomic_write_bytes(self.path, buf.getvalue(), durable=False)
+
+
+def _copy_state(net: nn.Module) -> dict:
+    return {k: v.clone() for k, v in net.state_dict().items()}
+
+
 def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, kind: str = "bc",
-           progress: bool = False) -> tuple[MLPAgent, dict]:
+           progress: bool = False, checkpoint: FitCheckpoint | None = None) -> tuple[MLPAgent, dict]:
     """Fit the MLP to ``demos`` (episode-wise validation split, early stopping); returns the agent and the history.
 
     With ``init`` the network starts from ``init``'s weights and keeps its normalisation (DAgger rounds).  The
-    agent acts for the demonstrations' env (:func:`agent_spec`).
+    agent acts for the demonstrations' env (:func:`agent_spec`).  With ``checkpoint`` the fit saves its whole
+    state (weights, optimiser, schedule, generators, the best weights so far, the history) at the end of an epoch
+    every :data:`CHECKPOINT_SECONDS`, and a fit started with a checkpoint of the same key continues from it: an
+    interrupted fit, started again, ends with the same weights and history as an uninterrupted one.
     """
     spec = agent_spec(cfg, demos)
     rng = np.random.default_rng(cfg.seed)
@@ -312,11 +387,34 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
         succ, err = rollout_score(probe, spec.env_id, sel_tasks)
         hist.setdefault("selection", []).append({"epoch": epoch, "success": succ, "median_error": err})
         if chosen is None or (succ, -err) > chosen[0]:
-            chosen = ((succ, -err), epoch, {k: v.clone() for k, v in net.state_dict().items()})
+            chosen = ((succ, -err), epoch, _copy_state(net))
     t0 = time.perf_counter()
     n = len(Xt)
     g = torch.Generator().manual_seed(cfg.seed)
-    bar = tqdm(range(cfg.epochs), desc=f"{kind} fit", disable=not progress)
+    start, stopped, resumed = 0, False, {}
+    saved = checkpoint.read() if checkpoint is not None else None
+    if saved is not None:  # continue where the interrupted fit saved its state
+        net.load_state_dict(saved["net"])
+        opt.load_state_dict(saved["opt"])
+        sched.load_state_dict(saved["sched"])
+        g.set_state(saved["generator"])
+        torch.set_rng_state(saved["torch_rng"])
+        best, best_epoch, bad, stopped = saved["best"], saved["best_epoch"], saved["bad"], saved["stopped"]
+        best_state, hist = saved["best_state"], saved["hist"]
+        chosen = None if saved["chosen"] is None else (tuple(saved["chosen"][0]), *saved["chosen"][1:])
+        start = saved["epoch"]
+        t0 -= saved["seconds"]
+        resumed = {"resumed_from_epoch": start, "seconds_before_resume": saved["seconds"]}
+    last_save = time.perf_counter()
+
+    def save(next_epoch: int, stop: bool) -> None:
+        checkpoint.write({"epoch": next_epoch, "stopped": stop, "net": net.state_dict(), "opt": opt.state_dict(),
+                          "sched": sched.state_dict(), "generator": g.get_state(), "torch_rng": torch.get_rng_state(),
+                          "best": best, "best_epoch": best_epoch, "bad": bad, "best_state": best_state,
+                          "hist": hist, "chosen": None if chosen is None else list(chosen),
+                          "seconds": time.perf_counter() - t0})
+    bar = tqdm(range(start, cfg.epochs if not stopped else start), desc=f"{kind} fit", disable=not progress,
+               initial=start, total=cfg.epochs)
     for epoch in bar:
         net.train()
         perm = torch.randperm(n, generator=g)
@@ -343,8 +441,13 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
             bad += 1
         if sel_tasks and (epoch + 1) % cfg.select_every == 0:
             consider(epoch)
-        if bad >= cfg.patience:
+        stop = bad >= cfg.patience
+        if checkpoint is not None and (epoch == start or time.perf_counter() - last_save >= CHECKPOINT_SECONDS):
+            save(epoch + 1, stop)
+            last_save = time.perf_counter()
+        if stop:
             break
+    bar.close()
     if sel_tasks:
         net.load_state_dict(best_state)
         consider(best_epoch)  # the best loss competes too
@@ -352,6 +455,7 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
         hist["selected_epoch"] = chosen[1]
     net.load_state_dict(best_state)
     net.eval()
+    hist.update(resumed)
     hist.update({"best_val_loss": best, "epochs_run": len(hist["val_loss"]), "seconds": time.perf_counter() - t0,
                  "train_steps": int(n), "val_steps": int(len(Xv)), "episodes": int(len(eps))})
     agent = MLPAgent(spec, net, cfg.feature_kind, hidden, activation, kind, {"seed": cfg.seed})
@@ -359,8 +463,9 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
 
 
 def bc_settings(cfg: BCConfig, demos: Demonstrations) -> dict:
-    """What a BC agent depends on (its ``config_hash``): the settings and the demonstrations' identity."""
-    return settings_of(cfg, {k: demos.source.get(k) for k in ("minari", "episodes", "dataset_hash")})
+    """What a BC agent depends on (its ``config_hash``): the settings (``env_id`` resolved: :func:`resolved`) and
+    the demonstrations' identity."""
+    return settings_of(resolved(cfg, demos), {k: demos.source.get(k) for k in ("minari", "episodes", "dataset_hash")})
 
 
 def config_dict(cfg: BCConfig) -> dict:
@@ -384,15 +489,47 @@ def train_bc(demos: Demonstrations, cfg: BCConfig, out: str | Path | None = None
     """:func:`fit_bc` and, with ``out``, save the agent, its config and its history there (``agent.json`` last,
     with the ``config_hash`` of :func:`bc_settings`)."""
     check_training_seed(cfg.seed)
+    cfg = resolved(cfg, demos)
+    config_hash = settings_hash(bc_settings(cfg, demos))
+    ck = None if out is None else FitCheckpoint(checkpoint_path(out), config_hash)
     t0 = time.perf_counter()
-    agent, hist = fit_bc(demos, cfg, progress=progress)
-    hist["wall_s"] = time.perf_counter() - t0
+    agent, hist = fit_bc(demos, cfg, progress=progress, checkpoint=ck)
+    hist["wall_s"] = time.perf_counter() - t0 + hist.get("seconds_before_resume", 0.0)
     agent.meta.update({"samples": int(len(demos)), "episodes": demos.n_episodes, "wall_s": round(hist["wall_s"], 2),
-                       "config_hash": settings_hash(bc_settings(cfg, demos))})
+                       "config_hash": config_hash})
     if out is not None:
         agent.save(out, {"config.json": json.dumps({"bc": asdict(cfg), "data": demos.source}, indent=1) + "\n",
                          "history.json": json.dumps(hist) + "\n"})
+        shutil.rmtree(Path(out) / "checkpoints", ignore_errors=True)  # the agent is finished
     return agent, hist
+
+
+def checkpoint_path(out: str | Path) -> Path:
+    """Where :func:`train_bc` keeps the state of an unfinished fit: ``out/checkpoints/bc.pt``."""
+    return Path(out) / "checkpoints" / "bc.pt"
+
+
+def checkpoint_key(path: str | Path) -> str | None:
+    """The ``config_hash`` of the unfinished work whose state the checkpoint file ``path`` holds (None: none, or a
+    damaged one)."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # noqa: BLE001 - truncated or foreign
+        return None
+    return state.get("key") if isinstance(state, dict) else None
+
+
+def check_checkpoint(path: str | Path, config_hash: str, what: str) -> None:
+    """``ValueError`` if the checkpoint file ``path`` holds the state of unfinished work of other settings (a
+    command line does not silently throw away another run's work; the benchmark replaces it)."""
+    key = checkpoint_key(path)
+    if key is not None and key != config_hash:
+        out = Path(path).parent.parent
+        raise ValueError(f"{out} holds an unfinished {what} of other settings (config hash {key}, this one "
+                         f"{config_hash}); use another --out or remove {Path(path).parent}")
 
 
 def finished_agent(out: str | Path, config_hash: str, what: str = "agent") -> dict | None:
@@ -413,7 +550,7 @@ class BCCommand:
     """``python -m training.bc``: behaviour cloning on a dataset of :mod:`training.datasets`."""
 
     dataset: str
-    """Minari dataset id, e.g. rr/passive-shoulder/expert-v1 (its env must be --env's)."""
+    """Minari dataset id, e.g. rr/passive-shoulder/expert-v1 (the agent acts in its env; --env, if given, must be it)."""
     out: str
     """Output directory of the agent."""
     datasets_path: str | None = None
@@ -438,7 +575,10 @@ def main(argv: Iterable[str] | None = None) -> int:
         check_output_dir(cmd.out)
         demos = load_demonstrations(cmd.dataset, cmd.datasets_path)
         agent_spec(cmd.bc, demos)
-        done = finished_agent(cmd.out, settings_hash(bc_settings(cmd.bc, demos)), "BC agent")
+        config_hash = settings_hash(bc_settings(cmd.bc, demos))
+        done = finished_agent(cmd.out, config_hash, "BC agent")
+        if done is None:
+            check_checkpoint(checkpoint_path(cmd.out), config_hash, "BC fit")
         lock = OutputLock(cmd.out, "training").acquire() if done is None else None
     except ValueError as exc:
         return fail(exc)
@@ -458,8 +598,10 @@ def main(argv: Iterable[str] | None = None) -> int:
 
 
 RESUME_EPILOG = """Rerunning: a finished agent in --out made with the same settings and data (its config_hash) is reported
-and kept; a run killed before it finished leaves no agent (agent.json is written last), and the same command
-trains it again, to the same weights (training is deterministic on one thread)."""
+and kept.  A run interrupted before it finished (Ctrl-C, a kill) leaves no agent (agent.json is written last)
+but the state of its fit (OUT/checkpoints/, saved every 10 s of training); the same command continues from
+it and ends with the same weights and history as an uninterrupted run (training is deterministic on one
+thread).  An --out holding an agent or an unfinished fit of other settings is refused."""
 
 
 _main = main  # the old name, kept for one release
