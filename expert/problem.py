@@ -51,7 +51,9 @@ class Problem:
     message: wrong lengths, NaN/inf, values out of range, ``N`` not an integer, no fixed target component, an
     unknown passive joint, and a target that the passive shoulder's conservation laws make unreachable
     (:func:`rr_env.tasks.implied_components`).  The memory of a solve grows as ``N`` (about 10 kB per
-    subinterval), its time about linearly.
+    subinterval), its time about linearly (the certificate's dense fallback only up to N = 128,
+    :data:`expert.certificate.DENSE_MAX_N`; a winding search solves at most
+    :data:`expert.variants.windings.MAX_WINDINGS` windings and refuses a plan beyond ``MAX_SPAN`` turns).
     """
 
     passive: str

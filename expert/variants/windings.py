@@ -48,6 +48,24 @@ target, measured by ``benchmarks/windings_check.py``).  So:
 A winding whose rigorous lower bound (:func:`lower_bound`) exceeds the best energy found by more than
 :data:`BOUND_MARGIN` is not solved: it cannot win.
 
+## The work of a search (its limits)
+
+* The walk covers the windings between the base and the predicted winding: :func:`plan` refuses (``ValueError``,
+  before any solve) a problem whose predicted winding lies more than :data:`MAX_SPAN` turns from the base.  The
+  prediction comes from the conservation of the passive link's invariant ``G`` in slow motions; a start spinning
+  fast is no slow motion, and its deficit put the prediction hundreds of thousands of turns away (1e6 rad/s:
+  698,892), a walk that never ended.
+* It solves at most :data:`MAX_WINDINGS` windings beside the library's starts (each a multistart, a one-start
+  cold solve and a few warm continuations at most); a winding the lower bound prunes costs no solve.  A search
+  that would need more stops, and its Solution says so (status 1, ``success`` False: the winding returned solves
+  its literal target, but is not established as the optimum over the windings).  On the held-out suites, 300
+  sampler tasks and starts spinning at up to 1,000 rad/s no search solved more than 12.
+* A lower bound costs O(1) however many turns its winding is away (:data:`EXACT_TURNS`).
+
+So a cold search costs a bounded number of solves of its literal problems (a few per winding: a multistart or a
+one-start cold solve, and warm continuations from its neighbours; plus the library's starts,
+``SolverOptions.library``), each linear in N, and ``O(MAX_SPAN)`` bound evaluations of 0.1-0.3 ms.
+
 ## Lower bounds (any arm, any horizon; exact for the continuous problem)
 
 * Passive elbow (both angles and velocities fixed at both ends): the shoulder torque is the rate of the
@@ -81,8 +99,8 @@ from expert.library import Converged, Library, redundant
 from expert.targets import Winding, base_winding, literal, nearest, relevant
 from expert.solution import Solution, SolveFn, SolverOptions
 
-__all__ = ["CONTINUATION_STARTS", "WINDING_STARTS", "LIBRARY_MAX_ITER", "VOTE_NEIGHBOURS", "BOUND_MARGIN", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan",
-           "search"]
+__all__ = ["CONTINUATION_STARTS", "WINDING_STARTS", "LIBRARY_MAX_ITER", "VOTE_NEIGHBOURS", "BOUND_MARGIN", "MAX_SPAN",
+           "MAX_WINDINGS", "EXACT_TURNS", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan", "search"]
 
 CONTINUATION_STARTS = 1
 """Cold starts (the "line" of :mod:`expert.initial`) beside the warm continuation at a winding that gets no full
@@ -107,6 +125,19 @@ problem; the discrete J differs from it by O(h^2), far below 2 % at the env's N.
 CENTER_SHRINK = 0.8
 """The passive elbow's predicted diagonal winding is ``round(CENTER_SHRINK * k*)``: the spin costs, so the
 optimum stops short of cancelling the deficit (fitted on 40 sampler tasks; only where the search starts)."""
+MAX_SPAN = 1024
+"""The farthest the predicted winding may lie from the base, in turns along the search direction: the search
+walks every winding between them, so :func:`plan` refuses a problem whose prediction lies farther
+(``ValueError``, before any solve).  The sampler's tasks lie within 10 turns; a start spinning at 1,000 rad/s over
+1 s predicts 695 turns, one at 1e6 rad/s 698,892 (the slow-motion deficit of a motion that is anything but
+slow).  Such a task is solved at a literal target of the user's choice (``angles="literal"``)."""
+MAX_WINDINGS = 32
+"""The most windings one search solves beside the library's starts (each winding: its warm continuations, one-start
+or full multistarts; a winding pruned by its lower bound costs no solve and does not count).  A search that
+would solve more stops there: its Solution is that of the best winding found, with status 1 (``success``
+False), a message saying so and ``info["windings"]["limit_reached"]``.  The most any search solved on the held-out
+suites, 300 sampler tasks and starts spinning at up to 1,000 rad/s was 12 (``SolverOptions(library=0)``: 9 on
+the suites)."""
 
 
 
@@ -116,10 +147,25 @@ optimum stops short of cancelling the deficit (fitted on 40 sampler tasks; only 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(16)
 
 
+EXACT_TURNS = 16
+"""An integral of a bound over at most this many turns is summed piece by piece (16-point Gauss-Legendre on at
+most 272 pieces of pi / 8, as before the limit; the sampler's tasks lie within 10 turns); over more, it is the
+whole turns times the integral over one turn plus the rest (the integrands are 2 pi periodic), so a bound costs
+the same (about 0.3 ms) however many turns its winding is away (it grew linearly: 10 ms at 500 turns, 4.5 GB of
+arrays at 700,000)."""
+
+
 def _integral(f: Callable[[np.ndarray], np.ndarray], a: float, b: float) -> float:
-    """``int_a^b f`` by 16-point Gauss-Legendre on pieces of at most pi/8 (f smooth and 2 pi periodic here)."""
+    """``int_a^b f`` by 16-point Gauss-Legendre on pieces of at most pi/8 (f smooth and 2 pi periodic here);
+    beyond :data:`EXACT_TURNS` turns by the periodicity."""
     if a == b:
         return 0.0
+    lo, hi = min(a, b), max(a, b)
+    turns = math.floor((hi - lo) / (2.0 * math.pi))
+    if turns > EXACT_TURNS:
+        rest = lo + turns * 2.0 * math.pi
+        v = turns * _integral(f, lo, lo + 2.0 * math.pi) + _integral(f, rest, hi)
+        return v if b > a else -v
     n = max(1, int(math.ceil(abs(b - a) / (math.pi / 8))))
     edges = np.linspace(a, b, n + 1)
     mid, half = 0.5 * (edges[1:] + edges[:-1]), 0.5 * (edges[1:] - edges[:-1])
@@ -251,6 +297,13 @@ def plan(problem: Problem) -> Plan:
             kstar = dG / (2.0 * math.pi * (rho - 1.0))
             k = int(round(CENTER_SHRINK * kstar))
             center = (base[0] + k, base[1] - k)
+            if abs(k) > MAX_SPAN:
+                raise ValueError(
+                    f"the winding search of {problem.describe()} would span {abs(k)} windings: the predicted winding "
+                    f"{center} lies {abs(k)} turns along (1, -1) from the half-coasting winding {base} (passive-link "
+                    f"deficit {dG:.4g} rad), more than expert.variants.windings.MAX_SPAN = {MAX_SPAN}; solve a literal "
+                    "target instead (Problem(..., angles='literal'), or expert.variants.windings.literal(problem, k) "
+                    "for a winding k of your choice)")
             return Plan(center, base, ((1, -1),), f"passive-link deficit {dG:.4g} rad at winding {base}: k* = {kstar:.3g}")
         return Plan(base, base, ((1, -1), (1, 0)), "delta <= beta: half-coasting point")
     dirs = tuple((1, 0) if i == 0 else (0, 1) for i in rel)
@@ -291,7 +344,8 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     full: set[Winding] = set()                 # windings solved with the full multistart
     failed: dict[Winding, Solution] = {}       # a failed attempt, kept when nothing converged there
     bounds: dict[Winding, float] = {}
-    skipped: dict = {"pruned": [], "unreachable": [], "redundant": 0}
+    skipped: dict = {"pruned": [], "unreachable": [], "redundant": 0, "beyond_limit": []}
+    solved: set[Winding] = set()               # the windings the search solved (the library's starts aside)
     one = dataclasses.replace(options, n_starts=CONTINUATION_STARTS, max_starts=CONTINUATION_STARTS)
     warm = dataclasses.replace(options, fallback=False)
 
@@ -326,9 +380,18 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
             return None
         return lp
 
+    def within_limit(k: Winding) -> bool:
+        """True when ``k`` may be solved: solved before, or fewer than MAX_WINDINGS windings solved so far."""
+        if k in solved or len(solved) < MAX_WINDINGS:
+            solved.add(k)
+            return True
+        if list(k) not in skipped["beyond_limit"]:
+            skipped["beyond_limit"].append(list(k))
+        return False
+
     def multistart(k: Winding) -> bool:
         lp = admissible(k)
-        if lp is None or k in full:
+        if lp is None or k in full or not within_limit(k):
             return False
         full.add(k)
         return keep(k, solve_literal(lp, options=options))
@@ -338,7 +401,7 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
         when ``k`` has no full multistart yet (with ``backup_only``, only when nothing has converged at ``k``);
         True when ``k`` improved."""
         lp = admissible(k)
-        if lp is None or src not in best_of:
+        if lp is None or src not in best_of or not within_limit(k):
             return False
         improved = keep(k, solve_literal(lp, guess=best_of[src], options=warm))
         if k not in full and not (backup_only and k in best_of):
@@ -388,20 +451,30 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     else:
         raise ValueError(f"no winding of the target is reachable: {problem.describe()}")
     tried = sorted(set(best_of) | set(failed))
+    limited = bool(skipped["beyond_limit"])
     summary = {
         "center": list(pl.center), "base": list(pl.base), "why": pl.why, "directions": [list(d) for d in pl.directions],
         "library_starts": [[*nb.winding, nb.distance] for nb in neighbours], "sides_skipped": sides,
         "tried": {f"{t[0]},{t[1]}": (J(t) if t in best_of else None) for t in tried},
         "full_multistart": sorted(list(t) for t in full),
         "bounds": {f"{t[0]},{t[1]}": b for t, b in bounds.items()}, **skipped, "best": list(k),
+        "limit_reached": limited,
     }
     src = (f"{len(neighbours)} library neighbours" + (f" ({skipped['redundant']} redundant skipped)"
                                                    if skipped["redundant"] else "")
            if neighbours else f"({pl.center[0]}, {pl.center[1]})")
     note = (f"windings: best ({k[0]}, {k[1]}) of {len(tried)} solved from {src}"
-            + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "") + "; ")
-    return dataclasses.replace(best, winding=k, how=note + best.how, seconds=time.perf_counter() - t0,
-                               info={**best.info, "windings": summary})
+            + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "")
+            + (f", stopped at the limit of {MAX_WINDINGS} windings with {len(skipped['beyond_limit'])} left"
+               if limited else "") + "; ")
+    out = dict(winding=k, how=note + best.how, seconds=time.perf_counter() - t0, info={**best.info, "windings": summary})
+    if limited and best.success:  # the winding's solve converged, the search over the windings did not finish
+        out.update(success=False, status=1, message=(
+            f"the winding search stopped at its limit of {MAX_WINDINGS} solved windings "
+            f"(expert.variants.windings.MAX_WINDINGS) with windings left to solve: the returned trajectory, of "
+            f"winding ({k[0]}, {k[1]}), solves its literal target but is not established as the optimum over the "
+            f"windings ({best.message})"))
+    return dataclasses.replace(best, **out)
 
 
 def _multistart_search(pl: Plan, multistart, continue_from, J, best_of) -> None:
