@@ -41,8 +41,22 @@ additivity, ``inertia = sum_k inertia(S_k)`` whenever every ``S_k`` is nonsingul
 Bunch-Kaufman pivoting (1x1 and 2x2 pivots, interchanges inside the block), which gives the inertia of
 ``S_k`` (Sylvester) and leaves ``S_{k+1}`` in the trailing block.  A pivot whose eigenvalue is below
 ``pivot_rtol`` times the largest entry of ``S_k`` sends the computation to the dense fallback
-(``scipy.linalg.eigh`` of the whole matrix, O(N^3); also used for ``N <= dense_below``).
-``Certificate.method`` says which one ran.  The matrix is first equilibrated by a symmetric Ruiz scaling (a
+(``scipy.linalg.eigh`` of the whole matrix; also used for ``N <= dense_below``).
+``Certificate.method`` says which one ran.
+
+## Large N: no dense fallback above ``DENSE_MAX_N``
+
+The dense fallback costs O(N^3) time and O(N^2) memory (the 9N x 9N matrix: 0.3 s and 11 MB at N = 128, 30 s
+and 170 MB at N = 512, minutes and 2.7 GB at N = 2048), so it runs only for ``N <= dense_max_n``
+(:data:`DENSE_MAX_N` = 128).  The pivots of the equilibrated matrix shrink with the step: the smallest pivot
+ratio falls like h to h^2 as N grows (paper problem 1: 1.5e-6 at N = 64, 3.1e-8 at 1024, 8.7e-9 at 2048;
+problem 3: 1.8e-3, 1.1e-4, 5.6e-5; ``benchmarks/expert_large_n.py``), so a fixed ``pivot_rtol`` would call
+every large-N solution "nearly singular".  Above ``dense_max_n`` the threshold therefore scales as
+``pivot_rtol (dense_max_n / N)^2`` (continuous at ``dense_max_n``, never below :data:`PIVOT_FLOOR`, 4500 times
+the unit roundoff): at N = 2048 it is 3.9e-11, and the block method decides what the dense method decided at
+the N where both run (``tests/expert/test_certificate.py``) and what a banded eigenvalue computation gives at
+N = 2048 (``benchmarks/expert_large_n.py --reference``).  A pivot below it leaves the verdict undecided
+(``local_minimum = None``, the message says why), so a certificate costs O(N) time and memory at every N.  The matrix is first equilibrated by a symmetric Ruiz scaling (a
 diagonal congruence, inertia unchanged): its entries range from ``h/4`` to ``1/h`` times the problem's
 scales, and unscaled pivot blocks reach eigenvalue ratios of 1e-11 already at N = 16 (1e-5 after scaling).
 The elimination and the scaling are compiled (numba); at N = 64 a certificate takes about 0.35 ms, most of
@@ -69,11 +83,25 @@ from expert.problem import Problem
 from expert.solution import Solution
 
 __all__ = ["Certificate", "certify", "with_certificate", "kkt_blocks", "equilibrate", "kkt_dense",
-           "inertia_block_ldl", "inertia_dense"]
+           "inertia_block_ldl", "inertia_dense", "pivot_threshold", "DENSE_MAX_N", "PIVOT_FLOOR"]
 
 NX = dz.NX
 NC = 4
 """Constraints per interval (c1..c4)."""
+DENSE_MAX_N = 128
+"""The largest N at which :func:`certify` runs the dense eigendecomposition (module docstring: O(N^3) time and
+O(N^2) memory, 0.3 s and 11 MB at N = 128)."""
+PIVOT_FLOOR = 1e-12
+"""The block method's pivot threshold never falls below this (about 4500 times the unit roundoff)."""
+
+
+def pivot_threshold(N: int, pivot_rtol: float = 1e-8, dense_max_n: int = DENSE_MAX_N) -> float:
+    """The block LDL^T's pivot threshold at ``N``: ``pivot_rtol`` up to ``dense_max_n``, ``pivot_rtol
+    (dense_max_n / N)^2`` above (the pivots shrink with the step; module docstring), at least
+    ``min(pivot_rtol, PIVOT_FLOOR)``."""
+    if N <= dense_max_n:
+        return float(pivot_rtol)
+    return max(pivot_rtol * (dense_max_n / N) ** 2, min(pivot_rtol, PIVOT_FLOOR))
 
 
 class Certificate(NamedTuple):
@@ -165,7 +193,7 @@ def equilibrate(diag: np.ndarray, lower: np.ndarray, sweeps: int = 4) -> tuple[n
     return D, L
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _equilibrate(D, L, sweeps):  # pragma: no cover - compiled
     N, n = D.shape[0], D.shape[1]
     r = np.empty((N, n))
@@ -236,7 +264,7 @@ def inertia_block_ldl(diag: np.ndarray, lower: np.ndarray,
     return (int(pos), int(neg), 0), worst
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _bunch_kaufman(M, m, rtol):  # pragma: no cover - compiled
     """Eliminate the leading ``m`` rows and columns of the symmetric ``M`` in place by LDL^T with
     Bunch-Kaufman pivoting (1x1 and 2x2 pivots, interchanges restricted to the leading ``m`` indices), so
@@ -329,7 +357,7 @@ def _bunch_kaufman(M, m, rtol):  # pragma: no cover - compiled
     return pos, neg, worst
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _block_ldl(D, L, pivot_rtol):  # pragma: no cover - compiled
     """Block LDL^T: for every node the 2x2-block matrix [[S_k, L_k^T], [L_k, D_{k+1}]] is eliminated by
     :func:`_bunch_kaufman` in its leading block, which leaves S_{k+1} in the trailing one."""
@@ -366,12 +394,14 @@ def _block_ldl(D, L, pivot_rtol):  # pragma: no cover - compiled
 
 def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str = "auto",
             dense_below: int = 0, pivot_rtol: float = 1e-8, zero_rtol: float = 1e-11,
-            stationary_tol: float = 1e-6) -> Certificate:
+            stationary_tol: float = 1e-6, dense_max_n: int = DENSE_MAX_N) -> Certificate:
     """Second-order certificate of the point ``point`` of the discrete problem (module docstring).
 
     ``point``: an :class:`expert.Solution` of this problem, node values ``(N + 1, 9)`` or the unknowns
-    ``U`` ``(N, 9)``.  ``method``: ``"auto"`` (block LDL^T, dense fallback), ``"block"`` (no fallback: an
-    undecided pivot gives ``local_minimum = None``) or ``"dense"``.  A point whose residual exceeds
+    ``U`` ``(N, 9)``.  ``method``: ``"auto"`` (block LDL^T, dense fallback up to ``dense_max_n``), ``"block"``
+    (no fallback: an undecided pivot gives ``local_minimum = None``) or ``"dense"`` (``ValueError`` for ``N >
+    dense_max_n``: raise ``dense_max_n`` to pay its O(N^3) time and O(N^2) memory).  The block method's pivot
+    threshold is :func:`pivot_threshold` (``pivot_rtol`` up to ``dense_max_n``).  A point whose residual exceeds
     ``stationary_tol * (1 + max |u|)`` (or a Solution with ``success = False``) gets ``local_minimum = None``
     with its inertia still reported.  The fixed final components of ``U`` are taken from the problem's target
     for the matrix (the residual, hence the stationarity test, uses them as given).
@@ -388,8 +418,16 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
         raise ValueError(f"certify needs an expert.Problem or a Discretization, got {type(problem_or_disc).__name__}")
     if method not in ("auto", "block", "dense"):
         raise ValueError(f"method must be 'auto', 'block' or 'dense', got {method!r}")
-    U, converged = _unknowns(disc, point)
+    if isinstance(dense_max_n, bool) or not isinstance(dense_max_n, (int, np.integer)) or dense_max_n < 0:
+        raise ValueError(f"dense_max_n must be an integer >= 0, got {dense_max_n!r}")
+    if dense_below > dense_max_n:
+        raise ValueError(f"dense_below = {dense_below} exceeds dense_max_n = {dense_max_n}")
     N = disc.N
+    if method == "dense" and N > dense_max_n:
+        raise ValueError(f"method='dense' at N = {N}: the dense eigendecomposition (O(N^3) time, O(N^2) memory: "
+                         f"{(NX * N) ** 2 * 8 / 1e9:.2g} GB here) runs only for N <= dense_max_n = {dense_max_n} "
+                         "(expert.certificate.DENSE_MAX_N); pass a larger dense_max_n to pay for it")
+    U, converged = _unknowns(disc, point)
     nf = int(np.sum(disc.fixed))
     m = NC * N
     n_p = 5 * N - nf
@@ -413,15 +451,18 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
     inertia = None
     used = "block-ldl"
     ratio = math.nan
+    rtol = pivot_threshold(N, pivot_rtol, dense_max_n)
     if method != "dense" and N > dense_below:
-        inertia, ratio = inertia_block_ldl(D, L, pivot_rtol)
-    if inertia is None and method != "block":
+        inertia, ratio = inertia_block_ldl(D, L, rtol)
+    if inertia is None and method != "block" and N <= dense_max_n:
         used = "dense-eigh"
         inertia, ratio = inertia_dense(kkt_dense(D, L), zero_rtol)
     if inertia is None:
-        return Certificate(None, (0, 0, 0), m, n_p, m, used, time.perf_counter() - t0,
-                           f"undecided: a pivot block of the block LDL^T is nearly singular (ratio {ratio:.1e})",
-                           rn, ratio)
+        why = f"undecided: a pivot block of the block LDL^T is nearly singular (ratio {ratio:.1e})"
+        if method == "auto":  # N > dense_max_n
+            why = (f"{why[:-1]} < {rtol:.1e} at N = {N}), and the dense fallback runs only for N <= {dense_max_n} "
+                   "(O(N^3) time, O(N^2) memory; expert.certificate.DENSE_MAX_N)")
+        return Certificate(None, (0, 0, 0), m, n_p, m, used, time.perf_counter() - t0, why, rn, ratio)
     if nf and inertia[0] < nf:  # pragma: no cover - the unit rows always contribute nf positive eigenvalues
         raise AssertionError("inertia lost the unit rows of the fixed components")
     inertia = (inertia[0] - nf, inertia[1], inertia[2])

@@ -108,8 +108,11 @@ def least_squares_multipliers(disc: dz.Discretization, U: np.ndarray, ws: dz.Wor
     The residual (38)-(39) is linear in the multiplier nodes, so for fixed states and torques one linear
     least-squares solve gives the multipliers that best satisfy the stationarity rows (as interior-point codes
     initialise their multipliers).  The normal equations of that problem are banded (the multipliers of
-    nodes more than two apart share no row; 11 off-diagonals) and are solved by banded Cholesky; a
-    rank-deficient case falls back to a dense minimum-norm least-squares solve.
+    nodes more than two apart share no row; 11 off-diagonals) and are solved by banded Cholesky, read off the
+    sparse normal matrix (O(N) time and memory).  A rank-deficient case falls back to a dense minimum-norm
+    least-squares solve up to ``N = LSTSQ_DENSE_MAX_N`` and, above (where the dense ``(9N, 4N)`` matrix and its
+    SVD would cost O(N^2) memory and O(N^3) time), to the banded Cholesky of the normal equations with the
+    ridge ``LSTSQ_RIDGE`` times their largest diagonal entry (the minimum-norm solution's approximation).
     """
     ws = dz.Workspace(disc) if ws is None else ws
     U = np.array(U, dtype=np.float64).reshape(disc.N, NX)
@@ -119,23 +122,41 @@ def least_squares_multipliers(disc: dz.Discretization, U: np.ndarray, ws: dz.Wor
     R = ws.residual(U).ravel()
     i, j, v = ws.jacobian_entries(U)
     Jc = csc_matrix((v, (i, j)), shape=(ws.n, ws.n))[:, cols]
-    A = (Jc.T @ Jc).toarray()
+    A = Jc.T @ Jc  # sparse: the same entries as before, never densified
     g = Jc.T @ (-R)
     bw = 11
     m = A.shape[0]
     ab = np.zeros((bw + 1, m))
     for k in range(bw + 1):
-        ab[bw - k, k:] = np.diagonal(A, k)
-    try:
-        step = solveh_banded(ab, g)
-        ok = bool(np.all(np.isfinite(step)))
-    except (LinAlgError, ValueError):
-        ok = False
-    if not ok:
+        ab[bw - k, k:] = A.diagonal(k)
+    step = _banded_cholesky(ab, g)
+    if step is None and disc.N <= LSTSQ_DENSE_MAX_N:
         step, *_ = np.linalg.lstsq(Jc.toarray(), -R, rcond=None)
+    elif step is None:
+        ab[bw] += LSTSQ_RIDGE * max(1.0, float(np.max(ab[bw])))
+        step = _banded_cholesky(ab, g)
+        if step is None:  # nothing better than the multipliers as they are
+            step = np.zeros(m)
     flat = U.ravel()
     flat[cols] += step
     return flat.reshape(disc.N, NX)
+
+
+LSTSQ_DENSE_MAX_N = 128
+"""Up to this N a rank-deficient multiplier reset is the dense minimum-norm least-squares solve (a (9N, 4N) matrix:
+4.7 MB at N = 128); above, the ridge-regularised banded solve (:func:`least_squares_multipliers`)."""
+LSTSQ_RIDGE = 1e-12
+"""Ridge of the large-N rank-deficient multiplier reset, relative to the normal matrix's largest diagonal entry."""
+
+
+def _banded_cholesky(ab: np.ndarray, g: np.ndarray) -> np.ndarray | None:
+    """The solution of the banded symmetric system (upper storage ``ab``), or None if it is not positive definite
+    or the result is not finite."""
+    try:
+        step = solveh_banded(ab, g)
+    except (LinAlgError, ValueError):
+        return None
+    return step if bool(np.all(np.isfinite(step))) else None
 
 
 _RESET = 4
