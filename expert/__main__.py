@@ -11,7 +11,9 @@
 short summary.  ``--plot out.png`` writes ``out.png`` (control and states) and ``out_stroboscope.png``.
 ``table`` solves the paper's four problems from the default initialiser and prints a Markdown table
 beside the paper's numbers; ``paper`` does the same and writes the table, each Solution as JSON and its
-figures into a folder (what ``make run`` calls).  Exit status 0 when every solve converged, 1 otherwise, 2 for bad arguments.
+figures into a folder (what ``make run`` calls).  Exit status 0 when every solve converged, 1 otherwise, 2 for bad
+arguments, 130 for Ctrl-C (one line ``python -m expert solve: interrupted (Ctrl-C)`` on stderr, within a fraction
+of a second also inside a compiled solve: :mod:`expert.cli`; ``paper`` writes its files after its solves).
 
 Every argument is checked before any solve starts; a bad one ends the program with exit status 2 and one
 line on stderr naming the argument and what it allows (no traceback): ``--N`` an integer in [2, 100000],
@@ -20,7 +22,8 @@ horizon instead of T = 1 s), ``--x0`` four finite numbers or the word ``free`` (
 ``free``, ``--free-T TMIN TMAX`` two horizons in [1e-3, 1e3] s with TMIN < TMAX (not with ``--T``),
 ``--time-weight`` a number >= 0 (only with ``--free-T``), ``--max-torque`` a number in (0, 1e9] N m, ``--tol`` in [1e-15, 1e-2], ``--max-iter`` in [1, 10000], ``--n-starts`` in [1, 1000], ``--seed``
 an integer >= 0, ``--plot``/``--out`` paths that can be written, with an image suffix Matplotlib knows for
-``--plot``.  A task the passive shoulder cannot reach is reported the same way.
+``--plot``.  A task the passive shoulder cannot reach is reported the same way, and so is a target whose winding
+search would span more windings than :data:`expert.variants.windings.MAX_SPAN` (e.g. a start spinning at 1e6 rad/s).
 """
 
 from __future__ import annotations
@@ -35,10 +38,12 @@ from typing import Sequence
 from rr_env.cli import Parser, finite_float, float_in, image_suffixes, int_in, output_dir, output_file
 from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c
 from rr_env.tasks import N_MAX, T_RANGE
+from expert.cli import INTERRUPTED, exit_process, run_interruptibly
 from expert.plotting import plot_solution
 from expert.problem import Problem, paper_problem
 from expert.solution import Solution, SolverOptions
 from expert.solver import solve
+from expert.variants.windings import plan, relevant
 
 PAPER = {
     1: {"J": 34518.5},
@@ -186,7 +191,7 @@ def table(N: int, options: SolverOptions, solutions: dict[int, Solution] | None 
 
 
 def _paper(N: int, opts: SolverOptions, folder) -> int:
-    solutions = solve_paper(N, opts)
+    solutions = run_interruptibly(lambda: solve_paper(N, opts))
     text, ok = table(N, opts, solutions)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "table.md").write_text(text + "\n")
@@ -231,6 +236,14 @@ def _problem_fixed(a: argparse.Namespace, ap: argparse.ArgumentParser) -> Proble
                    angles="modulo" if a.angles is None else a.angles)
 
 
+def _check_windings(problem: Problem) -> None:
+    """The winding search's plan, for its limits (``ValueError`` beyond expert.variants.windings.MAX_SPAN)."""
+    try:
+        plan(problem)
+    except ValueError as exc:
+        raise ValueError(f"{exc}; on this command line: --angles literal") from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = _parser()
     a = ap.parse_args(argv)
@@ -242,21 +255,35 @@ def main(argv: Sequence[str] | None = None) -> int:
             out = None if a.out is None else output_file(a.out, "--out")
         else:
             problem = _problem(a, ap)
+            if relevant(problem):
+                _check_windings(problem)
             plot = None if a.plot is None else output_file(a.plot, "--plot", image_suffixes())
     except ValueError as exc:
         print(f"{ap.prog} {a.cmd}: error: {exc}", file=sys.stderr)
         return 2
-    if a.cmd == "paper":
-        return _paper(a.N, opts, out)
-    if a.cmd == "table":
-        text, ok = table(a.N, opts)
-        print(text)
-        if out is not None:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(text + "\n")
-        return 0 if ok else 1
+    try:  # Ctrl-C: one line, status 130 (expert.cli), also inside a compiled solve
+        if a.cmd == "paper":
+            return _paper(a.N, opts, out)
+        if a.cmd == "table":
+            return _table(a.N, opts, out)
+        return _solve(a, problem, opts, plot)
+    except KeyboardInterrupt:
+        print(f"{ap.prog} {a.cmd}: interrupted (Ctrl-C)", file=sys.stderr)
+        return INTERRUPTED
+
+
+def _table(N: int, opts: SolverOptions, out) -> int:
+    text, ok = run_interruptibly(lambda: table(N, opts))
+    print(text)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + "\n")
+    return 0 if ok else 1
+
+
+def _solve(a: argparse.Namespace, problem: Problem, opts: SolverOptions, plot) -> int:
     t0 = time.perf_counter()
-    sol = solve(problem, options=opts)
+    sol = run_interruptibly(lambda: solve(problem, options=opts))
     wall_s = time.perf_counter() - t0  # the whole solve (a free-T solve's Solution.seconds is its last inner one)
     if a.json:
         print(json.dumps(sol.to_dict()))
@@ -271,4 +298,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    exit_process(main())

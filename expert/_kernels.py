@@ -1,13 +1,14 @@
 """Compiled kernels of the discrete system (38)-(39): residual, Jacobian assembly, banded LU and solves, and
 the warm path's whole damped Newton loop.
 
-These are the expert's hot loops, compiled with numba (``@njit(cache=True)``: the first process compiles
+These are the expert's hot loops, compiled with numba (``@njit(cache=True, nogil=True)``: the first process compiles
 them, about 5 s for the cold path's kernels and 11 s for :func:`damped_newton`, and stores the machine code
 in ``__pycache__``; later processes load it in well under a second, ``benchmarks/expert_startup.py``).  Every kernel
 is a plain function of float64 arrays and scalars; the shapes are checked by the callers
 (:class:`expert.discretization.Workspace`), never here, so no kernel is reachable with a wrong shape.
 Non-finite inputs propagate to non-finite outputs (they never crash a kernel); the callers turn them into
-the solver's ``SINGULAR`` status.
+the solver's ``SINGULAR`` status.  The kernels release the GIL (``nogil``), so the command lines' main thread takes a
+Ctrl-C at once while a worker thread is inside one of them (:mod:`expert.cli`); the floats are the same.
 
 The formulas are those of :mod:`expert.formulation` (integrand G, its gradient and Hessian) and of
 the direct NumPy assembly of ``tests/expert/discretization_reference.py``, written out per interval.
@@ -140,7 +141,7 @@ def pack(alpha: float, beta: float, delta: float, S1: float, S2: float, h: float
     return np.array([alpha, beta, delta, S1, S2, h], dtype=np.float64)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def residual(U, X0, cf, fixed, target, R):
     """R ``(N, 9)`` of eq. (38)-(39) at ``U`` into ``R``; returns ``(max |R|, theta, J)``: the residual's max
     norm, the constraint violation ``theta = sum_k |c_k|_1`` and the energy ``J = sum_k h u_k^2``.
@@ -220,7 +221,7 @@ def residual(U, X0, cf, fixed, target, R):
     return rmax, theta, du2 * invh
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def assemble(U, X0, cf, fixed, pos, abT):
     """dR/dU at ``U`` into the band storage ``abT`` (band ordering ``pos``; see the module docstring).
 
@@ -313,7 +314,7 @@ def assemble(U, X0, cf, fixed, pos, abT):
             abT[row, KV] = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def add_diagonal(abT, src, idx, value):
     """``abT = src`` with ``value`` added to the diagonal entries ``idx`` (band positions)."""
     n = src.shape[0]
@@ -324,7 +325,7 @@ def add_diagonal(abT, src, idx, value):
         abT[i, KV] += value
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def band_blocks(abT, perm, diag, lower):
     """The node blocks of the assembled (unfactorised) band matrix ``abT`` (band ordering ``perm``: band
     position of natural unknown ``i``): ``diag[j] = A[node j, node j]`` ``(N, 9, 9)`` and ``lower[j - 1] =
@@ -344,7 +345,7 @@ def band_blocks(abT, perm, diag, lower):
                     lower[j - 1, a, b] = abT[cb, KV + off] if -KU <= off <= KL else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def band_lu(abT, piv):
     """LU factorisation with partial pivoting of the band matrix in ``abT``, in place (LAPACK ``dgbtf2``).
 
@@ -417,7 +418,7 @@ def band_lu(abT, piv):
     return info
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def band_solve(lu, piv, b):
     """Solve ``A x = b`` in place with the factorisation of :func:`band_lu` (LAPACK ``dgbtrs``, no transpose).
 
@@ -475,7 +476,7 @@ def band_solve(lu, piv, b):
                 cur = b[ju - one]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def band_matvec(abT, x, y):
     """``y = A x`` for the (unfactorised) band matrix ``abT`` (band ordering)."""
     n = abT.shape[0]
@@ -489,7 +490,7 @@ def band_matvec(abT, x, y):
 
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _scale(U, X0, invh):
     """``1 + max_k |u_k|`` (the residual scale of the convergence test)."""
     N = U.shape[0]
@@ -501,7 +502,7 @@ def _scale(U, X0, invh):
     return 1.0 + m * invh
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve_natural(lu, piv, perm, R, d):
     """``d = -J^{-1} R`` in natural ordering with the band LU (band position of unknown i is ``perm[i]``)."""
     n = lu.shape[0]
@@ -515,7 +516,7 @@ def _solve_natural(lu, piv, perm, R, d):
         df[i] = b[perm[i]]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _norm2(d):
     s = 0.0
     for v in d.ravel():
@@ -523,7 +524,7 @@ def _norm2(d):
     return math.sqrt(s)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _diff_norm2(a, b, c):
     """``||a - c b||_2``."""
     s = 0.0
@@ -535,7 +536,7 @@ def _diff_norm2(a, b, c):
     return math.sqrt(s)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def damped_newton(U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, chord_contraction, chord_ratio,
                   hist, steps):
     """The damped Newton loop of :mod:`expert.newton` (``damped_newton`` of ``tests/expert/newton_reference.py``)
@@ -656,7 +657,7 @@ def damped_newton(U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, 
 
 # -- globalised Newton (expert.globalization.regularized_newton, compiled) ------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gd(U, X0, d, invh):
     """``dJ/dU . d`` (only the X5 column of the gradient is non-zero: ``2 u_k - 2 u_(k+1)``)."""
     N = U.shape[0]
@@ -672,7 +673,7 @@ def _gd(U, X0, d, invh):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def regularized_newton(U, X0, cf, fixed, target, pos, perm, pidx, pmask, tol, max_iter, min_step, kappa, delta0,
                        delta_max, armijo, consts, hist, steps, fa, fb, state, resume):
     """``regularized_newton_reference`` (``tests/expert/globalization_reference.py``) entirely compiled: the same
@@ -897,7 +898,7 @@ def warm_up() -> None:
 
 # -- warm starts and solutions (the Python-side bookkeeping of a warm re-solve, compiled) -----------------------
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def start_unknowns(X, fixed, target):
     """The unknowns ``U`` ``(N, 9)`` of a start ``X`` ``(N + 1, 9)`` (nodes 1..N, a new array) with the fixed
     components of node N set to their ``target`` values (``expert.discretization.Workspace.start``)."""
@@ -912,7 +913,7 @@ def start_unknowns(X, fixed, target):
     return U
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def warm_nodes(x, u, lam, r, x0, fixed4, xf, h):
     """Node values ``(N + 1, 9)`` of a warm start on the guess's own grid (``expert.initial.warm_start``): states
     ``x`` ``(N+1, 4)``, torques ``u`` ``(N,)``, multipliers ``lam`` ``(N, 4)`` of a solution of horizon ``r`` times
@@ -940,7 +941,7 @@ def warm_nodes(x, u, lam, r, x0, fixed4, xf, h):
     return X
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def node_trajectory(U, X0, h):
     """From the unknowns ``U`` ``(N, 9)``: all node values ``(N + 1, 9)``, states ``(N + 1, 4)``, torques ``(N,)``,
     multipliers ``(N, 4)`` (``expert.discretization.trajectory_from_nodes``) and the energy ``sum_k h u_k^2``."""
@@ -960,7 +961,7 @@ def node_trajectory(U, X0, h):
     return X, x, u, lam, J
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def energy(U, X0, h):
     """``J = sum_k h u_k^2`` with ``u_k = (X5_{k+1} - X5_k) / h`` at the unknowns ``U`` ``(N, 9)``."""
     s = 0.0

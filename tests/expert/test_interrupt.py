@@ -1,0 +1,69 @@
+"""Ctrl-C in ``python -m expert`` and ``python -m expert.suite``: one line on stderr, exit status 130, within
+seconds, no traceback -- also while the solver is inside a compiled (numba) loop."""
+
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+import expert.__main__ as expert_cli
+import expert.suite as suite_cli
+
+
+def _status(main, argv) -> int:
+    try:
+        return main(argv)
+    except KeyboardInterrupt:  # pytest would stop the session
+        pytest.fail("Ctrl-C escaped main() (a traceback on the command line)")
+
+
+def test_ctrl_c_inside_a_compiled_solve_stops_it_within_seconds():
+    """N = 20000: one start of the globalised Newton is a single compiled call of tens of seconds (before, the
+    interrupt waited for it to return, then printed a traceback)."""
+    cmd = [sys.executable, "-m", "expert", "solve", "--paper-problem", "1", "--N", "20000", "--n-starts", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)  # imported, set up, and in the first start's Newton loop
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, err = proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f"still running 10 s after Ctrl-C; stderr: {err[-2000:]}")
+    assert proc.returncode == 130, err
+    assert out == "" and err.strip() == "python -m expert solve: interrupted (Ctrl-C)", err
+
+
+@pytest.mark.parametrize("argv, patched", [
+    (["solve", "--paper-problem", "3", "--N", "16"], "solve"),
+    (["table", "--N", "16"], "table"),
+    (["paper", "--N", "16", "--out", "OUT"], "solve_paper"),
+])
+def test_ctrl_c_in_every_command_is_one_line_and_status_130(argv, patched, monkeypatch, tmp_path, capsys):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(expert_cli, patched, interrupted)
+    argv = [str(tmp_path / "out") if a == "OUT" else a for a in argv]
+    assert _status(expert_cli.main, argv) == 130
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err == f"python -m expert {argv[0]}: interrupted (Ctrl-C)\n"
+    assert not (tmp_path / "out").exists()
+
+
+def test_ctrl_c_in_the_suite_says_how_to_resume(monkeypatch, tmp_path, capsys):
+    out = tmp_path / "suite.jsonl"
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(suite_cli, "run_suite", interrupted)
+    assert _status(suite_cli.main, ["--passive", "shoulder", "--n", "2", "--out", str(out), "--no-progress"]) == 130
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err == f"python -m expert.suite: interrupted (Ctrl-C); rerun the same command to resume from {out}\n"
+    assert _status(suite_cli.main, ["--passive", "shoulder", "--n", "2", "--no-progress"]) == 130
+    assert capsys.readouterr().err == "python -m expert.suite: interrupted (Ctrl-C); nothing was kept (no --out)\n"
