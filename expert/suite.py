@@ -30,15 +30,21 @@ CLI::
 With ``--max-torque U`` every task is solved with ``|u| <= U`` (:mod:`expert.variants.limits`) and a task counts as solved
 only when the torques also replay through ``gym.make(..., max_torque=U)`` onto the target (1e-6) with
 ``|action| <= 1`` (:func:`expert.limits_check.limited_solver`).
+
+Every argument is checked before the first task is solved: a bad one is one line ``python -m expert.suite: error:
+...`` on stderr and exit status 2 (``--n`` an integer >= 1, ``--seed`` >= 0, ``--tol`` in [1e-15, 1], ``--min-rate``
+in [0, 1], ``--max-torque`` in (0, 1e9] N m, ``--out`` a file that can be written, ``--compare`` a readable file).
+Ctrl-C stops the run within a fraction of a second (also inside a compiled solve: :mod:`expert.cli`) with one line
+saying how to resume, exit status 130.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
 import re
+import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -47,9 +53,11 @@ from typing import Any, Callable, Iterable
 import numpy as np
 from tqdm.auto import tqdm
 
+from rr_env.cli import Parser, float_in, int_in, output_file
 from rr_env.envs import DEFAULT_MAX_TORQUE
 from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler
+from expert.cli import INTERRUPTED, exit_process, run_interruptibly
 from expert.limits_check import limited_solver
 from expert.problem import Problem
 from expert.replay import DEFAULT_TOL, Verification, verify_solution
@@ -335,35 +343,60 @@ def compare_costs(base: Iterable[TaskResult], new: Iterable[TaskResult], rel: fl
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m expert.suite``: run the suite, print the Markdown report; exit status 1 below ``--min-rate``."""
-    ap = argparse.ArgumentParser(prog="python -m expert.suite", description="Seeded random robustness suite of the expert.")
+def _readable_file(path: str, what: str) -> Path:
+    p = Path(path)
+    if not p.is_file() or not os.access(p, os.R_OK):
+        raise ValueError(f"{what}: {path} is not a readable file" + (" (it is a directory)" if p.is_dir() else ""))
+    return p
+
+
+def _parser() -> Parser:
+    ap = Parser(prog="python -m expert.suite", description="Seeded random robustness suite of the expert.")
     ap.add_argument("--passive", choices=("elbow", "shoulder"), required=True)
-    ap.add_argument("--n", type=int, default=200, help="number of tasks (default 200)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--n", type=int_in(1), default=200, help="number of tasks, an integer >= 1 (default 200)")
+    ap.add_argument("--seed", type=int_in(0), default=0, help="seed of the task sampler, an integer >= 0 (default 0)")
     ap.add_argument("--out", default=None, help="JSON-lines results file (appended; resumes)")
-    ap.add_argument("--tol", type=float, default=DEFAULT_TOL)
-    ap.add_argument("--min-rate", type=float, default=0.99, help="exit status 1 when the success rate is lower")
+    ap.add_argument("--tol", type=float_in(1e-15, 1.0), default=DEFAULT_TOL,
+                    help=f"tolerance of the replay and cost checks, in [1e-15, 1] (default {DEFAULT_TOL:g})")
+    ap.add_argument("--min-rate", type=float_in(0.0, 1.0), default=0.99,
+                    help="exit status 1 when the success rate is lower, in [0, 1] (default 0.99)")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--compare", default=None, metavar="BASE.jsonl",
                     help="after the run, compare its optima with an earlier run's results file (e.g. of another solver version)")
-    ap.add_argument("--max-torque", type=float, default=None, metavar="U",
-                    help="solve every task with |u| <= U N m (expert.variants.limits); a task then counts as solved only if "
-                         "its torques also replay through gym.make(..., max_torque=U) onto the target with |action| <= 1")
+    ap.add_argument("--max-torque", type=float_in(1e-9, 1e9, unit=" N m"), default=None, metavar="U",
+                    help="solve every task with |u| <= U N m, U in (0, 1e9] (expert.variants.limits); a task then counts "
+                         "as solved only if its torques also replay through gym.make(..., max_torque=U) onto the target "
+                         "with |action| <= 1")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m expert.suite``: run the suite, print the Markdown report; exit status 1 below ``--min-rate``, 2
+    for a bad argument (one ``error:`` line, checked before any task is solved), 130 for Ctrl-C (one line; the
+    finished tasks are in ``--out``, and the same command resumes from them)."""
+    ap = _parser()
     a = ap.parse_args(argv)
-    solver = None
-    if a.max_torque is not None:
-        if not (math.isfinite(a.max_torque) and a.max_torque > 0):
-            ap.error(f"--max-torque must be a positive number, got {a.max_torque!r}")
-        solver = limited_solver(a.max_torque, tol=a.tol)
-    report = run_suite(a.passive, a.n, a.seed, out=a.out, tol=a.tol, progress=not a.no_progress, solve=solver)
+    try:
+        out = None if a.out is None else output_file(a.out, "--out")
+        compare = None if a.compare is None else _readable_file(a.compare, "--compare")
+    except ValueError as exc:
+        print(f"{ap.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    solver = None if a.max_torque is None else limited_solver(a.max_torque, tol=a.tol)
+    try:
+        report = run_interruptibly(lambda: run_suite(a.passive, a.n, a.seed, out=out, tol=a.tol,
+                                                     progress=not a.no_progress, solve=solver))
+    except KeyboardInterrupt:
+        where = f"rerun the same command to resume from {a.out}" if out is not None else "nothing was kept (no --out)"
+        print(f"{ap.prog}: interrupted (Ctrl-C); {where}", file=sys.stderr)
+        return INTERRUPTED
     print(report.to_markdown())
-    if a.compare:
-        base = [r for r in load_results(a.compare) if r.passive == a.passive and r.seed == a.seed and r.index < a.n]
+    if compare is not None:
+        base = [r for r in load_results(compare) if r.passive == a.passive and r.seed == a.seed and r.index < a.n]
         print(f"\n### Optima against {a.compare}\n")
         print(compare_costs(base, report.results))
     return 0 if report.success_rate >= a.min_rate else 1
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    exit_process(main())
