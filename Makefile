@@ -51,6 +51,7 @@ bench: $(STAMP)
 	$(EXPERT) benchmarks/replay_accuracy.py --n 20 --seed 0 --markdown results/replay_accuracy.md
 	$(EXPERT) benchmarks/final_value_check.py --markdown results/final_value_check.md
 	$(EXPERT) benchmarks/certificate_cost.py --N 32 64 128 --repeat 20 --markdown results/certificate_cost.md
+	$(EXPERT) benchmarks/expert_large_n.py --N 256 512 1024 2048 4096 --extra-tol 1e-9 --reference 2048 --markdown results/expert_large_n.md
 	$(EXPERT) benchmarks/report.py --markdown results/expert_suite_shoulder.md -- python -m expert.suite --passive shoulder --n 200 --seed 0 --no-progress
 	$(PY) benchmarks/bench_env.py --markdown results/bench_env.md --compile-time
 	$(EXPERT) benchmarks/bench_overheads.py --markdown results/bench_overheads.md

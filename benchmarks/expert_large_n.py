@@ -1,0 +1,166 @@
+"""How the expert's time and memory grow with N, and the work of a winding search on fast starts.
+
+1. ``python -m expert solve --paper-problem 1 --N N`` as a user runs it (one process per N): wall time, peak
+   resident memory, outcome, and which certificate method ran.  (Before the certificate's dense fallback was
+   limited to N <= 128, N = 2048 ran for more than 5 minutes at 3 GB in ``scipy.linalg.eigh`` of the
+   18432 x 18432 KKT matrix.)
+2. The block LDL^T's smallest pivot ratio at the returned optimum (``expert.certificate``): it falls like h to
+   h^2 with N, which is why a fixed threshold failed at large N; the threshold actually used
+   (``expert.certificate.pivot_threshold``) beside it.
+3. With ``--reference N``: the inertia of paper problem 1's KKT matrix at N by a banded eigenvalue computation
+   (``scipy.linalg.eigvals_banded``, O(N^2) time, O(N) memory) against the block method's.
+4. The winding search on a shoulder spinning at w rad/s (passive elbow, target (1, 0, 0, 0) at rest, T = 1 s, N =
+   16): wall time, windings solved and pruned, or the refusal (``expert.variants.windings.MAX_SPAN``).
+
+    python benchmarks/expert_large_n.py --N 256 512 1024 2048 4096 --extra-tol 1e-9 --reference 2048
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+
+from expert import Problem, paper_problem, solve
+from expert import discretization as dz
+from expert.certificate import equilibrate, inertia_block_ldl, kkt_blocks, pivot_threshold
+from rr_env import TaskSampler
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+from report import MARKDOWN_HELP, markdown  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cli(N: int, extra: list[str]) -> tuple[float, float, str]:
+    """Wall time [s], peak RSS [MB] and the summary lines of one ``python -m expert solve`` process."""
+    cmd = [sys.executable, "-m", "expert", "solve", "--paper-problem", "1", "--N", str(N), *extra]
+    with tempfile.TemporaryFile("w+") as out:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+        _, status, usage = os.wait4(proc.pid, 0)  # this child's own peak RSS
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        text = out.read()
+    lines = {ln.split(":")[0]: ln for ln in text.splitlines() if ":" in ln}
+    what = lines.get("success", text.strip()[-200:]) + " / " + lines.get("local minimum", "")[:100]
+    return wall, usage.ru_maxrss / 1024.0, what
+
+
+def _unknowns(problem: Problem, sol) -> np.ndarray:
+    disc = dz.Discretization.from_problem(problem)
+    X = np.zeros((problem.N + 1, dz.NX))
+    X[:, :4] = sol.x
+    X[1:, 4] = np.cumsum(disc.h * sol.u)
+    X[:, 5:] = sol.multipliers
+    U = X[1:].copy()
+    U[-1, disc.fixed] = disc.target[disc.fixed]
+    return disc, U
+
+
+def _min_pivot(problem: Problem) -> tuple[float, float, bool]:
+    """(smallest pivot ratio, the threshold at this N, converged) at the optimum ``solve`` returns (literal)."""
+    sol = solve(problem)
+    disc, U = _unknowns(sol.problem, sol)
+    D, L = equilibrate(*kkt_blocks(disc, U))
+    _, ratio = inertia_block_ldl(D, L, 0.0)
+    return ratio, pivot_threshold(problem.N), sol.success
+
+
+def _banded_inertia(problem: Problem) -> tuple[tuple[int, int], tuple[int, int] | None, float]:
+    sol = solve(problem)
+    disc, U = _unknowns(sol.problem, sol)
+    D, L = equilibrate(*kkt_blocks(disc, U))
+    nf = int(disc.fixed.sum())
+    N, n = problem.N, dz.NX
+    ab = np.zeros((2 * n, N * n))  # lower band storage: ab[i - j, j] = M[i, j], bandwidth 2n - 1
+    for k in range(N):
+        for i in range(n):
+            for j in range(i + 1):
+                ab[i - j, k * n + j] = D[k, i, j]
+    for k in range(N - 1):
+        for i in range(n):
+            for j in range(n):
+                ab[n + i - j, k * n + j] = L[k, i, j]
+    t0 = time.perf_counter()
+    ev = scipy.linalg.eigvals_banded(ab, lower=True, check_finite=False)
+    dt = time.perf_counter() - t0
+    zero = 1e-11 * np.max(np.abs(ev))
+    ref = (int(np.sum(ev > zero)) - nf, int(np.sum(ev < -zero)))
+    inn, _ = inertia_block_ldl(D, L, pivot_threshold(N))
+    return ref, None if inn is None else (inn[0] - nf, inn[1]), dt
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--N", type=int, nargs="+", default=[256, 512, 1024, 2048])
+    ap.add_argument("--extra-tol", type=float, default=None, metavar="TOL",
+                    help="also run the largest N with --tol TOL (the default tolerance meets the residual's "
+                         "round-off floor near N = 4096)")
+    ap.add_argument("--pivot-N", type=int, nargs="+", default=[64, 128, 256, 512, 1024, 2048])
+    ap.add_argument("--reference", type=int, nargs="*", default=[], help="N of the banded-eigenvalue check")
+    ap.add_argument("--spins", type=float, nargs="+", default=[10.0, 100.0, 1000.0, 1e6])
+    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
+    a = ap.parse_args(argv)
+    with markdown(a.markdown, __file__, argv):
+        print(f"### `python -m expert solve --paper-problem 1 --N N` (one process each; OMP_NUM_THREADS="
+              f"{os.environ.get('OMP_NUM_THREADS', 'unset')})\n")
+        print("| N | wall [s] | peak RSS [MB] | outcome / certificate |")
+        print("|---|---|---|---|")
+        runs = [(N, []) for N in sorted(a.N)] + ([(max(a.N), ["--tol", f"{a.extra_tol:g}"])] if a.extra_tol else [])
+        for N, extra in runs:
+            wall, rss, what = _cli(N, extra)
+            print(f"| {N}{' ' + ' '.join(extra) if extra else ''} | {wall:.1f} | {rss:.0f} | {what.replace('|', '/')} |",
+                  flush=True)
+
+        print("\n### Smallest pivot ratio of the block LDL^T at the optimum (and the threshold at that N)\n")
+        probs = [(f"paper {k}", lambda N, k=k: paper_problem(k, N=N)) for k in (1, 2, 3, 4)]
+        for passive in ("elbow", "shoulder"):
+            for i, t in enumerate(TaskSampler(passive).sample_many(2, 0)):
+                probs.append((f"{passive} sampler seed 0 #{i} (literal)",
+                              lambda N, t=t, passive=passive: Problem.from_task(t.literal(), passive).with_N(N)))
+        print("| problem | " + " | ".join(f"N = {N}" for N in a.pivot_N) + " |")
+        print("|---|" + "---|" * len(a.pivot_N))
+        for name, make in probs:
+            cells = []
+            for N in a.pivot_N:
+                ratio, thr, ok = _min_pivot(make(N))
+                cells.append(f"{ratio:.1e} ({thr:.1e}){'' if ok else ' not converged'}")
+            print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+
+        if a.reference:
+            print("\n### Inertia at paper problem 1's optimum: banded eigenvalues against the block LDL^T\n")
+            print("| N | banded eigenvalues (n_pos, n_neg) | block LDL^T | eigvals_banded [s] |")
+            print("|---|---|---|---|")
+            for N in a.reference:
+                ref, blk, dt = _banded_inertia(paper_problem(1, N=N))
+                print(f"| {N} | {ref} | {blk} | {dt:.1f} |", flush=True)
+
+        print("\n### The winding search on a spinning start (passive elbow, x0 = (0, 0, w, 0), xf = (1, 0, 0, 0), "
+              "T = 1 s, N = 16)\n")
+        print("| w [rad/s] | wall [s] | outcome |")
+        print("|---|---|---|")
+        for w in a.spins:
+            p = Problem(passive="elbow", x0=(0, 0, w, 0), xf=(1, 0, 0, 0), T=1.0, N=16)
+            t0 = time.perf_counter()
+            try:
+                s = solve(p)
+                info = s.info["windings"]
+                what = (f"winding {s.winding}, success {s.success} (status {s.status}); {len(info['tried'])} windings "
+                        f"solved, {len(info['pruned'])} pruned by the bound; predicted {tuple(info['center'])}, base "
+                        f"{tuple(info['base'])}")
+            except ValueError as exc:
+                what = "ValueError: " + str(exc).split(": ", 1)[-1][:160] + " ..."
+            print(f"| {w:g} | {time.perf_counter() - t0:.2f} | {what} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
