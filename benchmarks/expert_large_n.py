@@ -1,14 +1,15 @@
 """How the expert's time and memory grow with N, and the work of a winding search on fast starts.
 
-1. ``python -m expert solve --paper-problem 1 --N N`` as a user runs it (one process per N): wall time, peak
-   resident memory, outcome, and which certificate method ran.  (Before the certificate's dense fallback was
+1. ``python -m expert solve --paper-problem 1 --N N --json`` as a user runs it (one process per N): wall time,
+   peak resident memory, outcome, starts, Newton iterations and their cost, the certificate.  (Before the certificate's dense fallback was
    limited to N <= 128, N = 2048 ran for more than 5 minutes at 3 GB in ``scipy.linalg.eigh`` of the
    18432 x 18432 KKT matrix.)
 2. The block LDL^T's smallest pivot ratio at the returned optimum (``expert.certificate``): it falls like h to
    h^2 with N, which is why a fixed threshold failed at large N; the threshold actually used
    (``expert.certificate.pivot_threshold``) beside it.
-3. With ``--reference N``: the inertia of paper problem 1's KKT matrix at N by a banded eigenvalue computation
-   (``scipy.linalg.eigvals_banded``, O(N^2) time, O(N) memory) against the block method's.
+3. With ``--reference N``: the inertia of paper problem 1's KKT matrix at N by the signs of its eigenvalues
+   (``scipy.linalg.eigvals_banded``, O(N^2) time, O(N) memory) against the block method's, and the smallest
+   eigenvalues (relative to the largest: they fall like the pivots).
 4. The winding search on a shoulder spinning at w rad/s (passive elbow, target (1, 0, 0, 0) at rest, T = 1 s, N =
    16): wall time, windings solved and pruned, or the refusal (``expert.variants.windings.MAX_SPAN``).
 
@@ -18,6 +19,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -39,20 +41,37 @@ from report import MARKDOWN_HELP, markdown  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _cli(N: int, extra: list[str]) -> tuple[float, float, str]:
-    """Wall time [s], peak RSS [MB] and the summary lines of one ``python -m expert solve`` process."""
-    cmd = [sys.executable, "-m", "expert", "solve", "--paper-problem", "1", "--N", str(N), *extra]
-    with tempfile.TemporaryFile("w+") as out:
+def _cli(N: int, extra: list[str]) -> tuple[float, float, dict | str]:
+    """Wall time [s], peak RSS [MB] and the Solution dict (or the error output) of one ``python -m expert solve
+    --json`` process."""
+    cmd = [sys.executable, "-m", "expert", "solve", "--paper-problem", "1", "--N", str(N), "--json", *extra]
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         t0 = time.perf_counter()
-        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+        proc = subprocess.Popen(cmd, stdout=out, stderr=err, text=True, cwd=ROOT)
         _, status, usage = os.wait4(proc.pid, 0)  # this child's own peak RSS
         wall = time.perf_counter() - t0
         proc.returncode = os.waitstatus_to_exitcode(status)
         out.seek(0)
-        text = out.read()
-    lines = {ln.split(":")[0]: ln for ln in text.splitlines() if ":" in ln}
-    what = lines.get("success", text.strip()[-200:]) + " / " + lines.get("local minimum", "")[:100]
-    return wall, usage.ru_maxrss / 1024.0, what
+        err.seek(0)
+        text, etext = out.read(), err.read()
+    try:
+        sol = json.loads(text)
+    except ValueError:
+        sol = (etext or text).strip()[-200:]
+    return wall, usage.ru_maxrss / 1024.0, sol
+
+
+def _row(N: int, extra: list[str], wall: float, rss: float, sol: dict | str) -> str:
+    name = f"{N}{' ' + ' '.join(extra) if extra else ''}"
+    if isinstance(sol, str):
+        return f"| {name} | {wall:.1f} | {rss:.0f} | {sol.replace('|', '/')} | | | | |"
+    st = sol["starts"]
+    its = sum(r["iterations"] for r in st)
+    secs = sum(r["seconds"] for r in st)
+    cert = sol["info"].get("certificate", {})
+    verdict = f"{cert.get('method')}: {sol['local_minimum']}"
+    return (f"| {name} | {wall:.1f} | {rss:.0f} | {sol['success']} (status {sol['status']}) | "
+            f"{sum(r['converged'] for r in st)}/{len(st)} | {its} | {1e6 * secs / max(its, 1) / N:.2f} | {verdict} |")
 
 
 def _unknowns(problem: Problem, sol) -> np.ndarray:
@@ -75,7 +94,7 @@ def _min_pivot(problem: Problem) -> tuple[float, float, bool]:
     return ratio, pivot_threshold(problem.N), sol.success
 
 
-def _banded_inertia(problem: Problem) -> tuple[tuple[int, int], tuple[int, int] | None, float]:
+def _banded_inertia(problem: Problem) -> tuple[tuple[int, int], tuple[int, int] | None, float, list[float]]:
     sol = solve(problem)
     disc, U = _unknowns(sol.problem, sol)
     D, L = equilibrate(*kkt_blocks(disc, U))
@@ -93,10 +112,10 @@ def _banded_inertia(problem: Problem) -> tuple[tuple[int, int], tuple[int, int] 
     t0 = time.perf_counter()
     ev = scipy.linalg.eigvals_banded(ab, lower=True, check_finite=False)
     dt = time.perf_counter() - t0
-    zero = 1e-11 * np.max(np.abs(ev))
-    ref = (int(np.sum(ev > zero)) - nf, int(np.sum(ev < -zero)))
+    ref = (int(np.sum(ev > 0)) - nf, int(np.sum(ev < 0)))  # by sign: the smallest ones are tiny, not zero
+    small = sorted(ev[np.argsort(np.abs(ev))[:3]] / np.max(np.abs(ev)), key=abs)
     inn, _ = inertia_block_ldl(D, L, pivot_threshold(N))
-    return ref, None if inn is None else (inn[0] - nf, inn[1]), dt
+    return ref, None if inn is None else (inn[0] - nf, inn[1]), dt, small
 
 
 def main(argv=None) -> None:
@@ -113,13 +132,15 @@ def main(argv=None) -> None:
     with markdown(a.markdown, __file__, argv):
         print(f"### `python -m expert solve --paper-problem 1 --N N` (one process each; OMP_NUM_THREADS="
               f"{os.environ.get('OMP_NUM_THREADS', 'unset')})\n")
-        print("| N | wall [s] | peak RSS [MB] | outcome / certificate |")
-        print("|---|---|---|---|")
+        print("| N | wall [s] | peak RSS [MB] | success | starts converged | Newton iterations (all starts) | "
+              "us per iteration and subinterval | certificate: local minimum |")
+        print("|---|---|---|---|---|---|---|---|")
         runs = [(N, []) for N in sorted(a.N)] + ([(max(a.N), ["--tol", f"{a.extra_tol:g}"])] if a.extra_tol else [])
         for N, extra in runs:
-            wall, rss, what = _cli(N, extra)
-            print(f"| {N}{' ' + ' '.join(extra) if extra else ''} | {wall:.1f} | {rss:.0f} | {what.replace('|', '/')} |",
-                  flush=True)
+            print(_row(N, extra, *_cli(N, extra)), flush=True)
+        print("\nThe time of one Newton iteration grows linearly with N; the total grows faster where more starts stop "
+              "at the iteration limit (200) instead of converging: near N = 4096 the residual's round-off floor "
+              "reaches the default tolerance (1e-10 (1 + max |u|)).")
 
         print("\n### Smallest pivot ratio of the block LDL^T at the optimum (and the threshold at that N)\n")
         probs = [(f"paper {k}", lambda N, k=k: paper_problem(k, N=N)) for k in (1, 2, 3, 4)]
@@ -138,11 +159,12 @@ def main(argv=None) -> None:
 
         if a.reference:
             print("\n### Inertia at paper problem 1's optimum: banded eigenvalues against the block LDL^T\n")
-            print("| N | banded eigenvalues (n_pos, n_neg) | block LDL^T | eigvals_banded [s] |")
-            print("|---|---|---|---|")
+            print("| N | banded eigenvalues (n_pos, n_neg; 4N negative for a strict minimum) | block LDL^T | "
+                  "smallest eigenvalues / largest | eigvals_banded [s] |")
+            print("|---|---|---|---|---|")
             for N in a.reference:
-                ref, blk, dt = _banded_inertia(paper_problem(1, N=N))
-                print(f"| {N} | {ref} | {blk} | {dt:.1f} |", flush=True)
+                ref, blk, dt, small = _banded_inertia(paper_problem(1, N=N))
+                print(f"| {N} | {ref} | {blk} | {', '.join(f'{v:+.1e}' for v in small)} | {dt:.1f} |", flush=True)
 
         print("\n### The winding search on a spinning start (passive elbow, x0 = (0, 0, w, 0), xf = (1, 0, 0, 0), "
               "T = 1 s, N = 16)\n")
