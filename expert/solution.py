@@ -17,7 +17,8 @@ the driver (:func:`expert.solve`) all build on them.
 
 ``success`` is ``status == 0``.  A non-converged Solution still carries the last iterate of the attempt
 with the smallest residual, clearly flagged; it is never returned as a success.  The problem classes use
-status 1 for their own failures (a free-time search or a torque-limit continuation that did not succeed).
+status 1 for their own failures (a free-time search or a torque-limit continuation that did not succeed, a
+winding search stopped at its limit, :data:`expert.variants.windings.MAX_WINDINGS`).
 """
 
 from __future__ import annotations
