@@ -42,7 +42,14 @@ Bunch-Kaufman pivoting (1x1 and 2x2 pivots, interchanges inside the block), whic
 ``S_k`` (Sylvester) and leaves ``S_{k+1}`` in the trailing block.  A pivot whose eigenvalue is below
 ``pivot_rtol`` times the largest entry of ``S_k`` sends the computation to the dense fallback
 (``scipy.linalg.eigh`` of the whole matrix; also used for ``N <= dense_below``).
-``Certificate.method`` says which one ran.
+``Certificate.method`` says which one ran.  The matrix is first equilibrated by a symmetric Ruiz scaling (a
+diagonal congruence, inertia unchanged): its entries range from ``h/4`` to ``1/h`` times the problem's
+scales, and unscaled pivot blocks reach eigenvalue ratios of 1e-11 already at N = 16 (1e-5 after scaling).
+The elimination and the scaling are compiled (numba); at N = 64 a certificate takes about 0.35 ms, most of
+it in :func:`expert.discretization.blocks` (``benchmarks/certificate_cost.py``).
+
+To keep all blocks 9x9 the fixed final components are not deleted but replaced by unit rows and columns,
+which adds exactly ``n_fixed`` positive eigenvalues (a direct sum with an identity); they are subtracted.
 
 ## Large N: no dense fallback above ``DENSE_MAX_N``
 
@@ -51,19 +58,15 @@ and 170 MB at N = 512, minutes and 2.7 GB at N = 2048), so it runs only for ``N 
 (:data:`DENSE_MAX_N` = 128).  The pivots of the equilibrated matrix shrink with the step: the smallest pivot
 ratio falls like h to h^2 as N grows (paper problem 1: 1.5e-6 at N = 64, 3.1e-8 at 1024, 8.7e-9 at 2048;
 problem 3: 1.8e-3, 1.1e-4, 5.6e-5; ``benchmarks/expert_large_n.py``), so a fixed ``pivot_rtol`` would call
-every large-N solution "nearly singular".  Above ``dense_max_n`` the threshold therefore scales as
-``pivot_rtol (dense_max_n / N)^2`` (continuous at ``dense_max_n``, never below :data:`PIVOT_FLOOR`, 4500 times
-the unit roundoff): at N = 2048 it is 3.9e-11, and the block method decides what the dense method decided at
-the N where both run (``tests/expert/test_certificate.py``) and what a banded eigenvalue computation gives at
-N = 2048 (``benchmarks/expert_large_n.py --reference``).  A pivot below it leaves the verdict undecided
-(``local_minimum = None``, the message says why), so a certificate costs O(N) time and memory at every N.  The matrix is first equilibrated by a symmetric Ruiz scaling (a
-diagonal congruence, inertia unchanged): its entries range from ``h/4`` to ``1/h`` times the problem's
-scales, and unscaled pivot blocks reach eigenvalue ratios of 1e-11 already at N = 16 (1e-5 after scaling).
-The elimination and the scaling are compiled (numba); at N = 64 a certificate takes about 0.35 ms, most of
-it in :func:`expert.discretization.blocks` (``benchmarks/certificate_cost.py``).
-
-To keep all blocks 9x9 the fixed final components are not deleted but replaced by unit rows and columns,
-which adds exactly ``n_fixed`` positive eigenvalues (a direct sum with an identity); they are subtracted.
+every large-N solution "nearly singular" (before, that sent paper problem 1 at N = 2048 to the dense fallback
+for minutes at 3 GB).  Above ``dense_max_n`` the threshold therefore scales as ``pivot_rtol (dense_max_n /
+N)^2`` (:func:`pivot_threshold`: continuous at ``dense_max_n``, never below :data:`PIVOT_FLOOR`, 4500 times the
+unit roundoff): at N = 2048 it is 3.9e-11, and the inertia the block method gives there is that of the signs of
+the matrix's eigenvalues from a banded eigenvalue computation (``benchmarks/expert_large_n.py --reference``;
+the two smallest, -4.5e-13 and -4.3e-12 of the largest, are negative).  A pivot below the threshold leaves the
+verdict undecided (``local_minimum = None``, the message says why), so a certificate costs O(N) time and memory
+at every N.  (The dense method's ``zero_rtol`` = 1e-11 would call those two eigenvalues zero: it is meant for
+the small N where it runs.)
 """
 
 from __future__ import annotations
