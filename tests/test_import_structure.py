@@ -18,7 +18,7 @@ EXPERT_LAYERS = {
     "expert.certificate": 1,
     # the problem classes: the core (and the certificate) only, never the driver
     "expert.variants": 2, "expert.variants.limits": 2, "expert.variants.final_value": 2,
-    "expert.variants.free_time": 2, "expert.variants.windings": 2,
+    "expert.variants.free_time": 2, "expert.variants.windings": 2, "expert.variants.tolerance": 2,
     "expert.solver": 3,
     # above the driver (and the package itself, which re-exports the driver's names)
     "expert": 4, "expert.suite": 4, "expert.limits_check": 4, "expert.plotting": 4, "expert.__main__": 4,

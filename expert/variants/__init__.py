@@ -7,6 +7,7 @@ sit under ``solve_ivp``).
 | :mod:`expert.variants.final_value` | ``Problem(x0=(None, ...))`` | free initial components, solved as the time-reversed initial-value problem |
 | :mod:`expert.variants.free_time` | ``Problem(T=None, T_bounds=..., time_weight=...)`` | a 1-D search over the horizon, minimising ``J(T) + w T`` |
 | :mod:`expert.variants.windings` | ``Problem(angles="modulo")`` | the lowest-energy winding of the target angles |
+| :mod:`expert.variants.tolerance` | ``Problem(tolerance=...)`` | the least energy over the target's tolerance box (the optimum of the task the environments score) |
 
 :func:`expert.solve` picks the variant from the problem (its table ``expert.solver.METHODS``; the windings wrap
 the others: each winding's literal problem may itself be limited, final-value or free-time).  A variant never
