@@ -13,7 +13,7 @@
 | core: the discrete system | :mod:`expert.formulation` (G of eq. 50 / 75 and its derivatives), :mod:`expert._kernels` (compiled numba kernels), :mod:`expert.discretization` (eq. 38-39, the banded Jacobian, the solver's ``Workspace``) |
 | core: solving it | :mod:`expert.newton` (damped Newton), :mod:`expert.globalization` (Newton for far-away starts), :mod:`expert.initial` (starts), :mod:`expert.replay` (replay check), :mod:`expert.multistart` (the plain fixed-T multistart solve), :mod:`expert.scaling` (canonical units) |
 | above the core | :mod:`expert.certificate` (second-order certificate, run on every plain solve) |
-| problem classes | :mod:`expert.variants` (torque limits, final value, free final time, windings) |
+| problem classes | :mod:`expert.variants` (torque limits, final value, free final time, windings, tolerance box) |
 | driver | :mod:`expert.solver` (:func:`solve`: one table of methods, ``METHODS``; :func:`resolve`, the lean warm re-solve) |
 | above the driver | :mod:`expert.suite` (robustness suite), :mod:`expert.limits_check` (env replay of limited solutions), :mod:`expert.plotting` (figures), :mod:`expert.cli` (Ctrl-C in the command lines), ``python -m expert`` (:mod:`expert.__main__`) |
 
