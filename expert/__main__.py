@@ -13,7 +13,7 @@ short summary.  ``--plot out.png`` writes ``out.png`` (control and states) and `
 beside the paper's numbers; ``paper`` does the same and writes the table, each Solution as JSON and its
 figures into a folder (what ``make run`` calls).  Exit status 0 when every solve converged, 1 otherwise, 2 for bad
 arguments, 130 for Ctrl-C (one line ``python -m expert solve: interrupted (Ctrl-C)`` on stderr, within a fraction
-of a second also inside a compiled solve: :mod:`expert.cli`; ``paper`` writes its files after its solves).
+of a second also inside a compiled solve: :func:`rr_env.cli.run_interruptibly`; ``paper`` writes its files after its solves).
 
 Every argument is checked before any solve starts; a bad one ends the program with exit status 2 and one
 line on stderr naming the argument and what it allows (no traceback): ``--N`` an integer in [2, 100000],
@@ -35,10 +35,10 @@ import sys
 import time
 from typing import Sequence
 
-from rr_env.cli import Parser, finite_float, float_in, image_suffixes, int_in, output_dir, output_file
+from rr_env.cli import (INTERRUPTED_STATUS as INTERRUPTED, Parser, exit_process, fail, finite_float, float_in, image_suffixes,
+                        int_in, output_dir, output_file, run_interruptibly)
 from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c
 from rr_env.tasks import N_MAX, T_RANGE
-from expert.cli import INTERRUPTED, exit_process, run_interruptibly
 from expert.plotting import plot_solution
 from expert.problem import Problem, paper_problem
 from expert.solution import Solution, SolverOptions
@@ -259,9 +259,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 _check_windings(problem)
             plot = None if a.plot is None else output_file(a.plot, "--plot", image_suffixes())
     except ValueError as exc:
-        print(f"{ap.prog} {a.cmd}: error: {exc}", file=sys.stderr)
-        return 2
-    try:  # Ctrl-C: one line, status 130 (expert.cli), also inside a compiled solve
+        return fail(exc)
+    try:  # Ctrl-C: one line, status 130 (rr_env.cli.run_interruptibly), also inside a compiled solve
         if a.cmd == "paper":
             return _paper(a.N, opts, out)
         if a.cmd == "table":

@@ -8,7 +8,7 @@ is a plain function of float64 arrays and scalars; the shapes are checked by the
 (:class:`expert.discretization.Workspace`), never here, so no kernel is reachable with a wrong shape.
 Non-finite inputs propagate to non-finite outputs (they never crash a kernel); the callers turn them into
 the solver's ``SINGULAR`` status.  The kernels release the GIL (``nogil``), so the command lines' main thread takes a
-Ctrl-C at once while a worker thread is inside one of them (:mod:`expert.cli`); the floats are the same.
+Ctrl-C at once while a worker thread is inside one of them (:func:`rr_env.cli.run_interruptibly`); the floats are the same.
 
 The formulas are those of :mod:`expert.formulation` (integrand G, its gradient and Hessian) and of
 the direct NumPy assembly of ``tests/expert/discretization_reference.py``, written out per interval.

@@ -34,7 +34,7 @@ only when the torques also replay through ``gym.make(..., max_torque=U)`` onto t
 Every argument is checked before the first task is solved: a bad one is one line ``python -m expert.suite: error:
 ...`` on stderr and exit status 2 (``--n`` an integer >= 1, ``--seed`` >= 0, ``--tol`` in [1e-15, 1], ``--min-rate``
 in [0, 1], ``--max-torque`` in (0, 1e9] N m, ``--out`` a file that can be written, ``--compare`` a readable file).
-Ctrl-C stops the run within a fraction of a second (also inside a compiled solve: :mod:`expert.cli`) with one line
+Ctrl-C stops the run within a fraction of a second (also inside a compiled solve: :func:`rr_env.cli.run_interruptibly`) with one line
 saying how to resume, exit status 130.
 """
 
@@ -53,11 +53,10 @@ from typing import Any, Callable, Iterable
 import numpy as np
 from tqdm.auto import tqdm
 
-from rr_env.cli import Parser, float_in, int_in, output_file
+from rr_env.cli import INTERRUPTED_STATUS as INTERRUPTED, Parser, exit_process, fail, float_in, int_in, output_file, run_interruptibly
 from rr_env.envs import DEFAULT_MAX_TORQUE
 from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler
-from expert.cli import INTERRUPTED, exit_process, run_interruptibly
 from expert.limits_check import limited_solver
 from expert.problem import Problem
 from expert.replay import DEFAULT_TOL, Verification, verify_solution
@@ -380,8 +379,7 @@ def main(argv: list[str] | None = None) -> int:
         out = None if a.out is None else output_file(a.out, "--out")
         compare = None if a.compare is None else _readable_file(a.compare, "--compare")
     except ValueError as exc:
-        print(f"{ap.prog}: error: {exc}", file=sys.stderr)
-        return 2
+        return fail(exc)
     solver = None if a.max_torque is None else limited_solver(a.max_torque, tol=a.tol)
     try:
         report = run_interruptibly(lambda: run_suite(a.passive, a.n, a.seed, out=out, tol=a.tol,

@@ -14,6 +14,7 @@ import gymnasium as _gym
 from rr_env.params import ArmParams
 from rr_env import dynamics, integrators
 from rr_env.tasks import PAPER_TASK_PASSIVE, Task, TaskSampler, implied_components, paper_task
+from rr_env.version import __version__
 from rr_env._kernels import warm_up as warm_up_kernels  # compile (or load from numba's cache) the env's kernels
 
 ENV_IDS: dict[str, str] = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
@@ -49,4 +50,5 @@ __all__ = [
     "implied_components",
     "ENV_IDS",
     "warm_up_kernels",
+    "__version__",
 ]

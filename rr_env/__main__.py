@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rr_env.cli import Parser, int_in, output_dir
+from rr_env.cli import Parser, fail, int_in, output_dir
 from rr_env.demo import run_demo
 
 
@@ -27,8 +27,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             out = output_dir(args.out, "--out")
         except ValueError as exc:
-            print(f"{parser.prog} demo: error: {exc}", file=sys.stderr)
-            return 2
+            return fail(exc)
         try:
             paths = run_demo(Path(out), seed=args.seed)
         except KeyboardInterrupt:

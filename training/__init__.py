@@ -25,7 +25,7 @@ import importlib
 from training.common.agent import Agent, AgentOutputError
 from training.common.registry import load_agent, register_agent, register_agent_kind
 from training.common.spec import EnvSpec, env_spec, training_spec
-from training.common.version import __version__
+from rr_env import __version__
 from training import agents as _agents  # noqa: F401 - registers the built-in agents and the saved kinds
 
 __all__ = ["Agent", "AgentOutputError", "load_agent", "evaluate_suite", "score", "save_sb3_agent", "register_agent",

@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 from typing import Iterable
 
-from training.common.cli import Parser
-from training.common.version import __version__
+from rr_env.cli import Parser
+from rr_env.version import __version__
 
 COMMANDS = (
     ("training.datasets generate", "expert demonstrations as a Minari dataset (resumable)"),

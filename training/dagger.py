@@ -49,7 +49,7 @@ from rr_env import TaskSampler  # noqa: E402
 from training.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, FitCheckpoint, MLPAgent, MLPPolicy,  # noqa: E402
                          agent_spec, bc_settings, check_checkpoint, config_dict, resolved, rollout_score,
                          validation_tasks, finished_agent, fit_bc)
-from training.common.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
+from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.io import OutputLock  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import read_agent_json  # noqa: E402

@@ -81,7 +81,7 @@ from tqdm import tqdm
 
 from rr_env import Task
 from training.common.agent import Agent, AgentOutputError, as_task_list, check_actions
-from training.common.cli import check_output_file, fail, interruptible, parse
+from rr_env.cli import check_output_file, fail, interruptible, parse
 from training.common.io import atomic_write_text
 from training.common.provenance import provenance, settings_hash
 from training.common.references import BELOW_OPTIMUM, DEFAULT_CACHE, OptimalReference, optimal_references

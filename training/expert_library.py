@@ -33,7 +33,7 @@ import numpy as np
 
 from expert.library import DATA_DIR, Library
 from rr_env import ENV_IDS, Task
-from training.common.cli import fail, interruptible, parse
+from rr_env.cli import fail, interruptible, parse
 from training.datasets.reader import load_references
 from training.plan_library import PlanLibrary, entry_tasks, library_file
 

@@ -65,7 +65,7 @@ from rr_env.integrators import IntegrationFailed, rollout
 from rr_env.params import ArmParams
 from rr_env.tasks import wrap_angle
 from training.common.agent import Agent
-from training.common.cli import check_output_dir, fail, interruptible, parse
+from rr_env.cli import check_output_dir, fail, interruptible, parse
 from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text
 from training.common.observation import state_from_obs
 from training.common.provenance import settings_hash

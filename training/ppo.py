@@ -68,7 +68,7 @@ from rr_env.sb3 import SB3VecEnvAdapter  # noqa: E402
 from training.callbacks import HeldOutEvalCallback  # noqa: E402
 from training.common.agent import Agent  # noqa: E402
 from training.common.checkpoint import env_state, restore_env_state, restore_rng_state, rng_state  # noqa: E402
-from training.common.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
+from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.io import OutputLock, atomic_write_text, staged_directory  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import load_agent, read_agent_json  # noqa: E402

@@ -38,7 +38,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from training.common.cli import check_output_file, fail, interruptible, parse
+from rr_env.cli import check_output_file, fail, interruptible, parse
 from training.common.io import atomic_write_text, read_json
 from training.common.provenance import settings_hash
 from training.common.stats import bootstrap_ci, iqm, summary_stats

@@ -30,7 +30,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from rr_env import Task
-from training.common.cli import fail, interruptible, parse
+from rr_env.cli import fail, interruptible, parse
 from training.plan_library import PlanLibrary, library_file, solve_by_continuation, task_controls
 from training.suites import Refinement, SuiteName, load_suite, passive_of, refine_suite
 

@@ -59,7 +59,7 @@ import rr_env  # noqa: F401 - registers the environments
 from expert import Problem
 from expert.targets import nearest
 from rr_env import ENV_IDS, Task, TaskSampler
-from training.common.cli import fail, interruptible, parse_subcommands
+from rr_env.cli import fail, interruptible, parse_subcommands
 from training.common.io import atomic_write_bytes
 from training.common.parallel import run_tasks
 from training.common.references import (DEFAULT_CACHE, JSTAR_VERSION, OptimalReference, optimal_references,

@@ -129,7 +129,7 @@ def test_suite_cli_bad_values_before_any_work(argv, names, monkeypatch, capsys):
 
     monkeypatch.setattr(suite_cli, "run_suite", forbidden)
     err = _run(suite_cli.main, argv, capsys)
-    assert err.startswith("python -m expert.suite: error: "), err
+    assert err.startswith("error: "), err
     for name in names:
         assert name in err, err
 

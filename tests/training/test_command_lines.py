@@ -19,7 +19,7 @@ import training.ppo as ppo
 import training.suites as suites
 from tests.cli_errors import run_expecting_usage_error
 from training.bc import BCCommand, BCConfig
-from training.common.cli import field_docs, parse
+from rr_env.cli import field_docs, parse
 from training.dagger import DAggerConfig
 from training.ppo import PPOConfig
 
@@ -264,7 +264,7 @@ def test_help_is_plain_text_with_a_help_line_for_every_flag(main, argv, capsys):
 
 def test_a_nested_field_named_like_an_enclosing_one_gets_its_path_as_a_prefix():
     """DAgger's --select-tasks (its rounds) and --bc-select-tasks (BC's epochs) are two flags, not a conflict."""
-    from training.common.cli import parse
+    from rr_env.cli import parse
 
     cmd = parse(dagger.DAggerCommand, ["--dataset", "d", "--out", "o", "--select-tasks", "5", "--bc-select-tasks", "7",
                                        "--select-every", "3"], prog="x")

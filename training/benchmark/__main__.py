@@ -13,7 +13,7 @@ from typing import Iterable
 
 from training.benchmark.config import BenchmarkConfig, config_names, load_config
 from training.benchmark.run import run_benchmark
-from training.common.cli import check_output_dir, fail, field_docs, interruptible, parse, plain_doc
+from rr_env.cli import check_output_dir, fail, field_docs, interruptible, parse, plain_doc
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,6 @@ It imports only :mod:`rr_env`, :mod:`expert` and third-party packages, never a m
 | :mod:`~training.common.rollout` | episodes on the batched vector env (:func:`rollout`), labelled rollouts (:func:`collect`) |
 | :mod:`~training.common.demonstrations` | :class:`Demonstrations`: labelled states for imitation |
 | :mod:`~training.common.homotopy` | the homotopy class ``(k, s)`` of a passive-elbow motion |
-| :mod:`~training.common.cli` | command lines built from config dataclasses |
 | :mod:`~training.common.io`, :mod:`~training.common.provenance` | atomic writes; git commit and versions |
 | :mod:`~training.common.parallel` | a process pool / Ray runner of independent jobs |
 | :mod:`~training.common.extras` | the optional dependencies' extras (an ``ImportError`` that names the extra) |

@@ -13,7 +13,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from training.common.cli import check_output_dir, fail, interruptible, parse_subcommands
+from rr_env.cli import check_output_dir, fail, interruptible, parse_subcommands
 from training.datasets.generate import DEFAULT_TIMEOUT, GenerateConfig, generate
 
 ALIASES = {"env_id": ["--env"]}

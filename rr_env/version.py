@@ -1,6 +1,6 @@
-"""The version of the project (``training.__version__``, ``--version`` of every training CLI): the installed
-package's, read from its metadata (``pyproject.toml``'s ``version`` is the one place it is written), so the
-command lines and the results' provenance (:func:`training.common.provenance.versions`) always agree."""
+"""The version of the project (``rr_env.__version__``, ``training.__version__``, ``--version`` of every command line):
+the installed package's, read from its metadata (``pyproject.toml``'s ``version`` is the one place it is written), so
+the command lines and the results' provenance always agree."""
 
 from importlib.metadata import PackageNotFoundError, version
 
