@@ -13,11 +13,12 @@ accepts its replay.
 
 ## The method (:func:`search`)
 
-1. **Candidates.**  The exact problem over its windings (:mod:`expert.variants.windings`): its optimum, and the
-   optima of the other windings the search solved whose exact energy is within :data:`WINDING_FACTOR` of the
-   best (at most :data:`MAX_WINDINGS` of them; each winding has a box of its own); and the exact optima of the
-   box's corners (each imposed component on one of its faces; cold solves from the ladder of default starts at
-   the best winding), the :data:`CORNER_STARTS` lowest: the exact target's optimum can lie on a dear branch while a cheap one crosses
+1. **Candidates.**  The exact problem over its windings (:mod:`expert.variants.windings`): its optimum; the
+   optima of its neighbouring windings along the search's directions and of the other windings the search solved
+   within :data:`WINDING_FACTOR` of its energy (at most :data:`MAX_WINDINGS`; each winding has a box of its own,
+   and a neighbour's exact optimum can be dearer and its box's cheaper); and the exact optima of the box's corners
+   (each imposed component on one of its faces; cold multistarts at the best winding), the :data:`CORNER_STARTS`
+   lowest: the exact target's optimum can lie on a dear branch while a cheap one crosses
    the box (a motion that builds up almost no first-order deficit, below).  A warm solve (``guess``) takes
    the winding nearest the guess's final state and the guess itself as its only candidate.
 2. **Descent in the controls** from each candidate: ``min h sum u_k^2`` over the torques ``u`` with the final
@@ -26,7 +27,7 @@ accepts its replay.
    A descent in the controls, not along the optima of moving targets: the value function ``J*(c)`` of the target
    ``c`` is not smooth inside the box (the optimum switches branch at kinks, branches end at folds), and a
    descent of ``J*(c)`` stalls there; one in ``u`` crosses them, as an interior-point NLP solver does.
-3. **Polish and check.**  The components the descent left on a face are fixed there, the others freed (their
+3. **Polish and check.**  The components the descent left on (or beyond, :data:`NEAR`) a face are fixed there, the others freed (their
    transversality condition, eq. 39, makes ``dJ/dx_i(T) = 0``); that literal problem is solved by the expert
    warm from the descent, to the solver's tolerance.  The Karush-Kuhn-Tucker conditions of the box are then
    checked with the final-state sensitivity (:func:`final_sensitivity`, exact by the envelope theorem): a face
@@ -55,10 +56,10 @@ import numpy as np
 from scipy.optimize import minimize
 
 from expert import discretization as dz
-from expert.initial import LADDER
 from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
-from expert.targets import literal, nearest
+from expert.targets import literal, nearest, relevant
+from expert.variants.windings import plan
 from rr_env.integrators import IntegrationFailed, midpoint_jacobians, rollout
 
 __all__ = ["search", "final_sensitivity", "guess_from_controls", "descend", "Descent", "TOL_MARGIN",
@@ -70,10 +71,11 @@ environments' stepper (rounding ~1e-14 rad) must pass their test ``|e_i| <= tol_
 face itself can spend less by about ``TOL_MARGIN`` times the energy the box saves: ``1e-8`` relative."""
 
 WINDING_FACTOR = 3.0
-"""Windings whose exact optimum is within this factor of the best one's are candidates (step 1)."""
+"""Windings the exact search solved within this factor of the best one's energy are candidates (step 1)."""
 
-MAX_WINDINGS = 3
-"""At most this many windings besides the best are candidates (the lowest exact energies first)."""
+MAX_WINDINGS = 4
+"""At most this many windings besides the best are candidates: its neighbours first, then the lowest exact
+energies."""
 
 CORNER_STARTS = 3
 """The lowest-energy corners of the box (exact optima of targets on its corners) that are descent starts too."""
@@ -84,7 +86,15 @@ MAX_ACTIVE_SET_STEPS = 8
 """Corrections of the active set after the descent (step 3)."""
 
 FACE = 1e-7
-"""A component within ``FACE`` (relative to the box's half-width) of a face is on it."""
+"""A component within ``FACE`` (relative to the box's half-width) of a face is on it (or beyond it)."""
+
+FACE_START = 1e-2
+"""The polish starts with a component on a face when the descent ended within ``FACE_START`` of it (relative to
+the half-width; an SQP stopped early lands a little off the face): the check releases a face that does not hold."""
+
+NEAR = 1.5
+"""A descent that ends within this many half-widths of the box's centre is polished (step 3): the polish puts each
+component on the face it ended on or beyond, or frees it."""
 
 _SLSQP_MAXITER = 400
 
@@ -133,6 +143,9 @@ class Descent(NamedTuple):
     """``h sum u^2`` [J]."""
     feasible: bool
     """The final state lies in the box (within the margin's rounding)."""
+    near: bool
+    """The final state lies within :data:`NEAR` times the box: worth polishing (an SQP stopped at its iteration
+    limit on an ill-conditioned task ends close to the box's optimum, a hair outside)."""
     iterations: int
     message: str
 
@@ -201,8 +214,10 @@ def descend(problem: Problem, u0: np.ndarray) -> Descent:
     x, _ = traj(v)
     u = scale * v
     e = np.abs(x[-1, idx] - centre) - half
-    feasible = bool(np.all(np.isfinite(x)) and np.all(e <= 1e-9 * half))
-    return Descent(u, x.copy(), float(h * u @ u), feasible, int(res.nit), str(res.message))
+    finite = bool(np.all(np.isfinite(x)))
+    feasible = finite and bool(np.all(e <= 1e-9 * half))
+    near = finite and bool(np.all(e <= (NEAR - 1.0) * half))
+    return Descent(u, x.copy(), float(h * u @ u), feasible, near, int(res.nit), str(res.message))
 
 
 class _Checked(NamedTuple):
@@ -231,7 +246,7 @@ def _polish(box: Problem, d: Descent, solve_literal: SolveFn, options: SolverOpt
     idx, centre, half = _box(box)
     implied = set(box.implied)
     e = (d.x[-1, idx] - centre) / half
-    modes = {int(i): (int(np.sign(ei)) if abs(ei) >= 1.0 - FACE else 0) for i, ei in zip(idx, e)
+    modes = {int(i): (int(np.sign(ei)) if abs(ei) >= 1.0 - FACE_START else 0) for i, ei in zip(idx, e)
              if int(i) not in implied}
     warm = dataclasses.replace(options, fallback=False)
     guess: Solution | None = None
@@ -297,10 +312,9 @@ def _zero_motion(box: Problem) -> Solution | None:
 def _corner_optima(problem: Problem, exact: Solution, solve_literal: SolveFn,
                    options: SolverOptions) -> list[Solution]:
     """Cold optima of the literal targets on the box's corners at the exact optimum's winding, each from the
-    default ladder of starts (:data:`expert.initial.LADDER`, no random starts): where the exact target's optimum
-    lies on a dear branch, a cheap one that crosses the box is found there."""
+    default multistart (``options``): where the exact target's optimum lies on a dear branch, a cheap one that
+    crosses the box is found there (a corner is itself a point of the box: its optimum bounds J*_tol)."""
     imposed = [i for i, f in enumerate(problem.solver_fixed) if f]
-    ladder = dataclasses.replace(options, n_starts=len(LADDER), max_starts=len(LADDER))
     k = tuple(exact.winding)
     out = []
     for signs in itertools.product((-1.0, 1.0), repeat=len(imposed)):
@@ -311,28 +325,47 @@ def _corner_optima(problem: Problem, exact: Solution, solve_literal: SolveFn,
             corner = literal(dataclasses.replace(problem.exact(), xf=tuple(xf)), k)
         except ValueError:
             continue  # a corner the passive shoulder's conservation laws make unreachable
-        sol = solve_literal(corner, options=ladder)
+        sol = solve_literal(corner, options=options)
         if sol.success:
             out.append(dataclasses.replace(sol, winding=k))
     return out
 
 
-def _candidates(problem: Problem, exact: Solution, solve_exact: SolveFn, solve_literal: SolveFn,
+def _winding_candidates(problem: Problem, exact: Solution) -> list[tuple[int, int]]:
+    """The windings besides the exact optimum's whose boxes are searched too: its neighbours along the winding
+    search's directions, then those the search solved within :data:`WINDING_FACTOR` of its energy, at most
+    :data:`MAX_WINDINGS` (each winding has a box of its own; a neighbour's exact optimum can be dearer and its box's
+    cheaper)."""
+    best = tuple(exact.winding)
+    if problem.angles != "modulo" or not relevant(problem):
+        return []
+    out = []
+    for d in plan(problem).directions:
+        for sg in (1, -1):
+            k = (best[0] + sg * d[0], best[1] + sg * d[1])
+            if k not in out:
+                out.append(k)
+    tried = (exact.info.get("windings") or {}).get("tried") or {}
+    for J, k in sorted(((J, tuple(int(v) for v in key.split(","))) for key, J in tried.items()
+                        if J is not None and math.isfinite(J)), key=lambda t: t[0]):
+        if J > WINDING_FACTOR * exact.cost:
+            break
+        if k != best and k not in out:
+            out.append(k)
+    return out[:MAX_WINDINGS]
+
+
+def _candidates(problem: Problem, exact: Solution, solve_literal: SolveFn,
                 options: SolverOptions) -> list[Solution]:
     """Step 1 of the module docstring: the exact optimum, those of the other windings within reach, and the optima
-    of the box's corners (each a cold exact solve over its windings)."""
+    of the box's corners."""
     out = [exact]
-    tried = (exact.info.get("windings") or {}).get("tried") or {}
-    others = sorted(((J, tuple(int(v) for v in k.split(","))) for k, J in tried.items()
-                     if J is not None and math.isfinite(J)), key=lambda t: t[0])
-    n = 0
-    for J, k in others:
-        if n >= MAX_WINDINGS or J > WINDING_FACTOR * exact.cost:
-            break
-        if k == tuple(exact.winding):
-            continue
-        n += 1
-        sol = solve_literal(literal(problem.exact(), k), options=options)
+    for k in _winding_candidates(problem, exact):
+        try:
+            lp = literal(problem.exact(), k)
+        except ValueError:
+            continue  # a winding the passive shoulder's conservation laws make unreachable
+        sol = solve_literal(lp, options=options)
         if sol.success:
             out.append(dataclasses.replace(sol, winding=k))
     corners = _corner_optima(problem, exact, solve_literal, options)
@@ -378,7 +411,7 @@ def search(problem: Problem, solve_exact: SolveFn, solve_literal: SolveFn, optio
         if not exact.success:
             return dataclasses.replace(exact, seconds=time.perf_counter() - t0,
                                        message="the exact target's solve failed: " + exact.message)
-        starts = [(tuple(s.winding), s) for s in _candidates(problem, exact, solve_exact, solve_literal, options)]
+        starts = [(tuple(s.winding), s) for s in _candidates(problem, exact, solve_literal, options)]
     best: tuple[float, Solution, dict] | None = None
     tried: list[dict] = []
     for k, start in starts:
@@ -387,7 +420,7 @@ def search(problem: Problem, solve_exact: SolveFn, solve_literal: SolveFn, optio
             d = descend(box, start.u)
         except ValueError:
             continue
-        checked = _polish(box, d, solve_literal, options) if d.feasible else None
+        checked = _polish(box, d, solve_literal, options) if d.near else None
         tried.append({"winding": list(k), "J_start": float(start.cost), "J_descent": d.cost,
                       "J": None if checked is None else checked.solution.cost, "descent": d.message})
         if checked is not None and (best is None or checked.solution.cost < best[0]):
