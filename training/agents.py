@@ -40,16 +40,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from training.common.agent import Agent, as_task_list
-from training.common.observation import step_index
 from pathlib import Path
 
-from training.common.registry import load_agent, register_agent, register_agent_format, register_agent_kind
+from training.common.agent import Agent
+from training.common.registry import register_agent, register_agent_format, register_agent_kind
 from training.common.spec import EnvSpec
 from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, ResolvingExpertAgent
 
-__all__ = ["Agent", "ZeroAgent", "RandomAgent", "OpenLoopExpertAgent", "ClosedLoopExpertAgent", "ResolvingExpertAgent",
-           "BUILTIN_AGENTS", "SAVED_AGENT_KINDS", "AGENT_FORMATS", "load_agent", "as_task_list", "step_index"]
+__all__ = ["ZeroAgent", "RandomAgent", "BUILTIN_AGENTS", "SAVED_AGENT_KINDS", "AGENT_FORMATS"]
 
 
 class ZeroAgent(Agent):

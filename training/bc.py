@@ -52,20 +52,17 @@ from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import read_agent_json  # noqa: E402
 from training.common.demonstrations import Demonstrations  # noqa: E402
-from training.common.deprecation import deprecated_module_getattr  # noqa: E402
 from training.common.observation import TIME_LEFT_FRACTION, steps_left  # noqa: E402
 from training.common.rollout import rollout  # noqa: E402
 from training.common.spec import EnvSpec, env_spec, saved_spec  # noqa: E402
-from training.common.validation import SELECT_SEED_BASE, validation_tasks  # noqa: E402
-from training.datasets.reader import load_demonstrations, load_references  # noqa: E402
-from training.experts import expert_demonstrations  # noqa: E402
+from training.common.validation import validation_tasks  # noqa: E402
+from training.datasets.reader import load_demonstrations  # noqa: E402
 from training.features import FeatureSet, features, mirror_observations  # noqa: E402
 from training.suites import check_training_seed  # noqa: E402
 
-__all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "Demonstrations", "fit_bc", "train_bc", "step_weights",
+__all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "fit_bc", "train_bc", "step_weights",
            "BCCommand", "bc_settings", "agent_spec", "resolved", "FitCheckpoint", "CHECKPOINT_SECONDS",
-           "checkpoint_path", "checkpoint_key", "check_checkpoint", "settings_of", "config_dict", "finished_agent", "validation_tasks",
-           "rollout_score", "SELECT_SEED_BASE"]
+           "checkpoint_path", "checkpoint_key", "check_checkpoint", "settings_of", "config_dict", "finished_agent", "rollout_score"]
 
 
 @dataclass
@@ -560,7 +557,7 @@ class BCCommand:
 
 
 BC_ALIASES = {"env_id": ["--env"], "feature_kind": ["--features"]}
-"""Flags of the learners' command lines kept from earlier releases."""
+"""Short flags of the learners' command lines (``--env`` for ``--env-id``, ``--features`` for ``--feature-kind``)."""
 
 
 @interruptible
@@ -603,19 +600,6 @@ but the state of its fit (OUT/checkpoints/, saved every 10 s of training); the s
 it and ends with the same weights and history as an uninterrupted run (training is deterministic on one
 thread).  An --out holding an agent or an unfinished fit of other settings is refused."""
 
-
-_main = main  # the old name, kept for one release
-
-
-def _references_from_minari(dataset_id: str, env_id: str, datasets_path: str | Path | None = None) -> list:
-    return load_references(dataset_id, datasets_path, env_id=env_id)
-
-
-__getattr__ = deprecated_module_getattr("training.bc", {
-    "load_minari": (load_demonstrations, "training.datasets.load_demonstrations"),
-    "references_from_minari": (_references_from_minari, "training.datasets.load_references"),
-    "demonstrations_from_references": (expert_demonstrations, "training.experts.expert_demonstrations"),
-})
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -60,7 +60,7 @@ from training.common.rollout import collect  # noqa: E402
 from training.datasets.reader import load_demonstrations, load_references  # noqa: E402
 from training.suites import check_training_seed  # noqa: E402
 
-__all__ = ["DAggerConfig", "collect", "train_dagger", "beta_schedule", "ORACLES", "DAggerCommand", "dagger_settings",
+__all__ = ["DAggerConfig", "train_dagger", "beta_schedule", "ORACLES", "DAggerCommand", "dagger_settings",
            "settings_of", "load_initial"]
 
 
@@ -379,7 +379,6 @@ def main(argv: Iterable[str] | None = None) -> int:
     return 0
 
 
-_main = main  # the old name, kept for one release
 
 if __name__ == "__main__":
     raise SystemExit(main())

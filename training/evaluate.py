@@ -575,7 +575,6 @@ def main(argv: Iterable[str] | None = None) -> int:
     return 0
 
 
-_main = main  # the old name, kept for one release
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -14,8 +14,7 @@ actions, _ = agent.predict(obs)                         # obs (n, 18) of the n e
 | :class:`ResolvingExpertAgent` | the optimum re-solved from every state (DAgger's oracle) |
 
 They are :class:`training.common.agent.Agent` s like every other agent: built for the env they act in
-(``max_torque`` from its :class:`training.common.spec.EnvSpec`), reset with one task per row.  (The single-task
-``OpenLoopExpert`` / ``ClosedLoopExpert`` of earlier releases are kept, deprecated, for one release.)
+(``max_torque`` from its :class:`training.common.spec.EnvSpec`), reset with one task per row.
 
 ## Reading the state from an observation
 
@@ -74,18 +73,17 @@ from rr_env.envs import coerce_task
 from rr_env.params import ArmParams
 from rr_env.tasks import Task
 from training.common.agent import Agent
-from training.common.deprecation import warn_deprecated
 from training.common.demonstrations import Demonstrations
 from training.common.homotopy import motion_class
 from training.common.observation import as_batch, state_from_obs, step_index
 from training.common.references import DEFAULT_CACHE, OptimalReference, optimal_references, solution_from_reference
 from training.common.rollout import collect
-from training.common.spec import EnvSpec, env_spec
+from training.common.spec import EnvSpec
 
 __all__ = ["OpenLoopExpertAgent", "ClosedLoopExpertAgent", "ResolvingExpertAgent", "TVLQRController",
            "TVLQRWeights", "Plan", "MIN_RESOLVE_STEPS", "tvlqr_gains", "optimum_gains",
-           "terminal_weights", "state_from_obs",
-           "expert_demonstrations", "OpenLoopExpert", "ClosedLoopExpert", "env_settings"]
+           "terminal_weights",
+           "expert_demonstrations"]
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -514,99 +512,3 @@ def expert_demonstrations(env: str | EnvSpec, references: Sequence[OptimalRefere
     """Expert demonstrations by stepping the env with each reference's u* (what a generated dataset holds)."""
     agent = OpenLoopExpertAgent(env)
     return collect(agent.spec, [r.task for r in references], agent, agent, beta=1.0, references=references)
-
-
-# --------------------------------------------------------------------------------------------------------
-# Deprecated: the single-task experts of earlier releases
-# --------------------------------------------------------------------------------------------------------
-def env_settings(env_id: str, max_torque: float | None = None) -> tuple[str, float]:
-    """Deprecated: :func:`training.common.spec.env_spec` (``(passive, max_torque)`` of an env id)."""
-    warn_deprecated("training.experts.env_settings", "training.common.spec.env_spec")
-    spec = env_spec(env_id, max_torque=max_torque)
-    return spec.passive, spec.max_torque
-
-
-class OpenLoopExpert(OpenLoopExpertAgent):
-    """Deprecated: :class:`OpenLoopExpertAgent`.  One task at a time: ``reset(task, solution=None)`` (a cold
-    ``expert.solve`` with ``params`` and ``solver_options``), then ``predict`` of rows of that task -> float32."""
-
-    def __init__(self, env_id: str = "RRPassiveElbow-v0", *, max_torque: float | None = None,
-                 params: ArmParams | None = None, solver_options: SolverOptions | None = None) -> None:
-        warn_deprecated(f"training.experts.{type(self).__name__}", f"training.experts.{type(self).__name__}Agent")
-        super().__init__(env_id, max_torque=max_torque)
-        if params is not None and not isinstance(params, ArmParams):
-            raise ValueError(f"params must be an rr_env.ArmParams, got {type(params).__name__}")
-        self.params = ArmParams() if params is None else params
-        self.solver_options = solver_options
-        self.task: Task | None = None
-        self.solution: Solution | None = None
-
-    def reset(self, task: Task | dict, solution: Solution | None = None) -> None:
-        """Prepare for ``task``: solve it cold, or use ``solution`` (an ``expert.Solution`` of it)."""
-        task = coerce_task(task, self.passive, self.params)
-        if solution is None:
-            solution = solve(Problem.from_task(task, self.passive, self.params), options=self.solver_options)
-        self.task, self.solution = task, _check_solution(task, solution)
-        self.tasks = [task]
-        self._after_reset()
-
-    def _after_reset(self) -> None:
-        pass
-
-    def _check_reset(self) -> Task:
-        if self.task is None:
-            raise RuntimeError("call reset(task) before predict()")
-        return self.task
-
-    def _torques(self, arr: np.ndarray, episode_start: Any) -> np.ndarray:
-        return self.solution.u[np.minimum(step_index(arr, self.task.N), self.task.N - 1)]
-
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        """Actions ``(1,)`` or ``(n, 1)`` float32 for observations ``(18,)`` or ``(n, 18)`` of the task; ``(action, None)``."""
-        self._check_reset()
-        arr, single = _finite_batch(obs)
-        a = _float32_actions(self._torques(arr, episode_start), self.max_torque)
-        return (a[0] if single else a), None
-
-
-class ClosedLoopExpert(OpenLoopExpert):
-    """Deprecated: :class:`ClosedLoopExpertAgent`.  One task at a time (:class:`OpenLoopExpert`), acting by its
-    :class:`TVLQRController` (``plan``, ``resolves``, ``deviation``, ``act_state`` are the controller's)."""
-
-    def __init__(self, env_id: str = "RRPassiveElbow-v0", *, max_torque: float | None = None,
-                 params: ArmParams | None = None, solver_options: SolverOptions | None = None,
-                 weights: TVLQRWeights = TVLQRWeights(), resolve: bool = True, resolve_fallback: bool = False,
-                 angle_tol: float = 1e-2, velocity_tol: float = 1e-2) -> None:
-        super().__init__(env_id, max_torque=max_torque, params=params, solver_options=solver_options)
-        if not isinstance(weights, TVLQRWeights):
-            raise ValueError(f"weights must be a TVLQRWeights, got {type(weights).__name__}")
-        self.weights, self.resolve, self.resolve_fallback = weights, bool(resolve), bool(resolve_fallback)
-        self.tolerances = np.array([angle_tol, angle_tol, velocity_tol, velocity_tol], dtype=np.float64)
-        self.controller: TVLQRController | None = None
-
-    def _after_reset(self) -> None:
-        self.controller = TVLQRController(self.passive, self.task, self.solution, params=self.params,
-                                          weights=self.weights, resolve=self.resolve,
-                                          resolve_fallback=self.resolve_fallback, tolerances=self.tolerances,
-                                          solver_options=self.solver_options)
-
-    @property
-    def plan(self) -> Plan:
-        return self.controller.plan
-
-    @property
-    def resolves(self) -> int:
-        return 0 if self.controller is None else self.controller.resolves
-
-    @property
-    def resolve_failures(self) -> int:
-        return 0 if self.controller is None else self.controller.resolve_failures
-
-    def deviation(self, x, k, plan=None, weights=None) -> float:
-        return self.controller.deviation(x, k, plan, weights)
-
-    def act_state(self, x, k, adopt=True, plan=None) -> float:
-        return self.controller.act_state(x, k, adopt, plan)
-
-    def _torques(self, arr: np.ndarray, episode_start: Any) -> np.ndarray:
-        return self.controller.torques(arr, episode_start)

@@ -109,8 +109,6 @@ class PPOConfig:
     """Number of held-out suite tasks in those evaluations."""
     checkpoint_freq: int = 200_000
     """Full-state checkpoint (model, envs, RNGs) every this many env steps (0: only at the end)."""
-    resume: bool = False
-    """Accepted for earlier releases: a run always continues from its newest checkpoint."""
     progress_bar: bool = True
     """Show SB3's progress bar."""
     device: str = "cpu"
@@ -613,7 +611,7 @@ class PPOCommand:
 
 PPO_ALIASES = {"env_id": ["--env"], "total_timesteps": ["--timesteps"], "hyperparams": ["--conf-file"],
                "progress_bar": ["--progress"]}
-"""Flags kept from earlier releases."""
+"""Short flags (``--env``, ``--timesteps``, rl-zoo3's ``--conf-file``, ``--progress``)."""
 
 
 @interruptible
@@ -649,11 +647,10 @@ def main(argv: Iterable[str] | None = None) -> int:
 
 CLI_EPILOG = """Resuming: a run killed at any point (Ctrl-C, SIGKILL) continues from its newest full-state checkpoint when
 the same command is run again, and ends with the same agent as an uninterrupted run; a finished run is reported
-as it is, and asked for more --timesteps it continues (--resume is accepted and changes nothing).  An --out that
+as it is, and asked for more --timesteps it continues.  An --out that
 holds a run of other settings is refused."""
 
 
-_main = main  # the old name, kept for one release
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -204,14 +204,6 @@ class SB3Agent(Agent):
         self.meta = dict(meta or {})
         self.name = self.meta.get("name", self.kind if self.kind != "sb3" else self.algo)
 
-    # the attributes of the PPOAgent of earlier releases
-    @property
-    def obs_mean(self) -> np.ndarray | None:
-        return None if self.obs_norm is None else self.obs_norm.mean
-
-    @property
-    def obs_var(self) -> np.ndarray | None:
-        return None if self.obs_norm is None else self.obs_norm.var
 
     @property
     def clip_obs(self) -> float:

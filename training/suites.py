@@ -36,8 +36,8 @@ counted by reason in the suite file.  The suites are stored in ``training/suite_
     python -m training.suite_refine --suite elbow-heldout --library out/benchmark-full/agents/RRPassiveElbow-v0/plan-library ...
     python -m training.suites tolerance --suite elbow-heldout --from-version 3   # J*_tol of a stored suite
 
-Task lists that are not suites get J* from :func:`training.common.references.optimal_references` (also
-importable from here), which solves each task cold once and caches the result (J*, u*) by a hash of the task.
+Task lists that are not suites get J* and J*_tol from :func:`training.common.references.optimal_references`,
+which solves each task cold once and caches the result by a hash of the task.
 """
 
 from __future__ import annotations
@@ -62,15 +62,13 @@ from rr_env import ENV_IDS, Task, TaskSampler
 from rr_env.cli import fail, interruptible, parse_subcommands
 from training.common.io import atomic_write_bytes
 from training.common.parallel import run_tasks
-from training.common.references import (DEFAULT_CACHE, JSTAR_VERSION, OptimalReference, optimal_references,
-                                        solution_from_reference, solve_cold, task_key, tolerance_optimum)
+from training.common.references import OptimalReference, solve_cold, tolerance_optimum
 from training.common.spec import env_config, env_spec, passive_of
 
 __all__ = [
-    "SuiteSpec", "Suite", "SUITES", "RESERVED_SEEDS", "check_training_seed", "passive_of", "load_suite",
-    "default_suite", "build_suite", "optimal_references", "OptimalReference", "task_key", "DEFAULT_CACHE",
-    "solution_from_reference", "tasks_from_json", "SUITE_VERSION", "JSTAR_VERSION", "refine_suite", "Refinement",
-    "write_suite", "tolerance_row", "add_tolerance_optima",
+    "SuiteSpec", "Suite", "SUITES", "RESERVED_SEEDS", "check_training_seed", "load_suite", "default_suite",
+    "build_suite", "tasks_from_json", "SUITE_VERSION", "refine_suite", "Refinement", "write_suite", "tolerance_row",
+    "add_tolerance_optima",
 ]
 
 SUITE_VERSION = 4
@@ -385,7 +383,6 @@ def add_tolerance_optima(name: str, *, from_version: int = SUITE_VERSION, suite_
             done[int(r["index"])] = r
     items = [(env_id, row["task"], u_star[i], tolerances, max_torque) for i, row in enumerate(rows)]
     todo = [i for i in range(len(rows)) if i not in done]
-    t0 = time.perf_counter()
     failed = []
     out.mkdir(parents=True, exist_ok=True)
     with open(journal, "a") as fh:
@@ -536,7 +533,6 @@ def main(argv: Iterable[str] | None = None) -> int:
     return 0
 
 
-_main = main  # the old name, kept for one release
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -49,7 +49,7 @@ def test_the_step_index_of_every_step_of_an_episode(N):
 class _Constant(Agent):
     name = "constant"
 
-    def _act(self, obs, deterministic):
+    def act(self, obs, deterministic):
         return np.full((len(obs), 1), 3.0)
 
 

@@ -108,10 +108,10 @@ def test_the_flags_of_earlier_releases_still_parse():
     assert (d.bc.env_id, d.bc.feature_kind, d.bc.mirror, d.bc.seed) == (ENV, "raw", False, 4)
     cmd = parse(ppo.PPOCommand, ["--env", ENV, "--out", "o", "--timesteps", "100", "--conf-file", "f.yml",
                                  "--n-envs", "4", "--eval-freq", "10", "--eval-tasks", "3", "--checkpoint-freq", "0",
-                                 "--resume", "--no-progress"], prog="p", aliases=ppo.PPO_ALIASES)
+                                 "--no-progress"], prog="p", aliases=ppo.PPO_ALIASES)
     p = cmd.ppo
     assert (p.env_id, p.out, p.total_timesteps, p.hyperparams, p.eval_freq, p.eval_tasks, p.checkpoint_freq,
-            p.resume, p.progress_bar, cmd.n_envs) == (ENV, "o", 100, "f.yml", 10, 3, 0, True, False, 4)
+            p.progress_bar, cmd.n_envs) == (ENV, "o", 100, "f.yml", 10, 3, 0, False, 4)
 
 
 @pytest.fixture

@@ -24,7 +24,7 @@ from expert import Problem, solve
 from rr_env.tasks import Task
 from training.common.parallel import run_tasks
 from training.datasets.episodes import INFO_KEYS, replay_actions
-from training.datasets.storage import kept_record, read_record, record_path, write_record, zero_torque_returns
+from training.datasets.storage import kept_record, read_record, record_path, write_record
 from training.datasets.__main__ import main as datasets_main
 from training.datasets import (GenerateConfig, dataset_spec, episode_metadata, generate, load_demonstrations,
                                load_npz, load_references, npz_path, open_dataset)

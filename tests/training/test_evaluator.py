@@ -23,7 +23,7 @@ class _BoxOptimum(Agent):
     def provide_references(self, refs):
         self.u = np.stack([r.u_star_tol for r in refs])
 
-    def _act(self, obs, deterministic):
+    def act(self, obs, deterministic):
         k = np.minimum(self.step_index(obs), self.u.shape[1] - 1)
         return (self.u[np.arange(len(obs)), k] / self.max_torque)[:, None]
 
@@ -60,7 +60,7 @@ class _Wasteful(Agent):
         super().reset(task)
         self.inner.reset(task)
 
-    def _act(self, obs, deterministic):
+    def act(self, obs, deterministic):
         a, _ = self.inner.predict(obs)
         return a + np.where(self.step_index(obs) < 4, 0.004, 0.0)[:, None]
 

@@ -1,6 +1,5 @@
-"""training.experts: angle unwrapping, open-loop replay, the closed-loop
-expert recovering from perturbations where the open-loop replay fails, the re-solving oracle, and the deprecated
-single-task experts."""
+"""training.experts: angle unwrapping, open-loop replay, the closed-loop expert recovering from perturbations where
+the open-loop replay fails, the re-solving oracle, and the batched experts."""
 
 from __future__ import annotations
 
@@ -14,7 +13,7 @@ from rr_env import integrators
 from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler, paper_task
 from training.common.references import OptimalReference
-from training.experts import (ClosedLoopExpert, ClosedLoopExpertAgent, OpenLoopExpert, OpenLoopExpertAgent,
+from training.experts import (ClosedLoopExpertAgent, OpenLoopExpertAgent,
                               ResolvingExpertAgent, state_from_obs)
 
 P = ArmParams()
@@ -122,31 +121,6 @@ def test_a_batch_of_tasks_acts_as_each_task_alone_and_errors(shoulder):
         batch.predict(np.zeros((3, 17)))
     with pytest.raises(ValueError, match="unknown env id"):
         ClosedLoopExpertAgent("NoSuch-v0")
-
-
-def test_the_deprecated_single_task_experts_still_act_on_rows_of_one_task(shoulder):
-    task, sol = shoulder
-    with pytest.warns(DeprecationWarning, match="ClosedLoopExpertAgent"):
-        cl = ClosedLoopExpert("RRPassiveShoulder-v0")
-    with pytest.raises(RuntimeError, match="reset"):
-        cl.predict(np.zeros(18, dtype=np.float32))
-    cl.reset(task, solution=sol)
-    env = gym.make("RRPassiveShoulder-v0")
-    obs, _ = env.reset(options={"task": task})
-    rows = [obs]
-    for k in range(5):
-        obs, *_ = env.step(np.array([sol.u[k] / 400.0 + 1e-4], dtype=np.float32))
-        rows.append(obs)
-    batch, state = cl.predict(np.stack(rows))
-    assert state is None and batch.shape == (6, 1) and batch.dtype == np.float32
-    for r, a in zip(rows, batch):
-        single, _ = cl.predict(r)
-        assert single.shape == (1,) and single[0] == a[0]
-    with pytest.warns(DeprecationWarning, match="OpenLoopExpertAgent"):
-        ol = OpenLoopExpert("RRPassiveShoulder-v0")
-    ol.reset(task, solution=sol)
-    info = _episode(ol, "RRPassiveShoulder-v0", task)
-    assert info["success"] and info["energy"] == pytest.approx(sol.cost, rel=1e-6)
 
 
 def test_resolving_expert_labels_a_state_off_the_plan_with_the_optimum_posed_there(shoulder):

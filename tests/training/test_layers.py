@@ -18,7 +18,7 @@ LAYERS = [
     ["training.bc", "training.ppo", "training.plan_library", "training.suite_refine"],
     ["training.dagger", "training.plan_network"],
     ["training.benchmark"],
-    ["training", "training._extras", "training._parallel", "training.__main__"],
+    ["training", "training.__main__"],
 ]
 """Lowest first; a module is in the layer of its longest listed prefix (training/__init__.py documents them)."""
 

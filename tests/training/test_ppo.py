@@ -18,7 +18,7 @@ def test_ppo_train_resume_load_evaluate(tmp_path):
     r1 = train_ppo(cfg)
     assert r1.timesteps == 512 and (tmp_path / "ppo" / "checkpoints").is_dir()
     assert [c["timesteps"] for c in r1.curve] == [0, 512]
-    cfg2 = PPOConfig(**{**cfg.__dict__, "total_timesteps": 1024, "resume": True})
+    cfg2 = PPOConfig(**{**cfg.__dict__, "total_timesteps": 1024})
     r2 = train_ppo(cfg2)
     assert r2.timesteps == 1024 and r2.curve[-1]["timesteps"] == 1024
     assert list((tmp_path / "ppo" / "tb").iterdir())

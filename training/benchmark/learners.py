@@ -97,7 +97,7 @@ class DAggerSettings:
 @dataclass(frozen=True)
 class PPOSettings:
     config: PPOConfig
-    """``resume`` is set when the job runs (from the checkpoints on disk)."""
+    """The run's settings (it continues from the checkpoints on disk)."""
 
 
 @dataclass(frozen=True)
@@ -327,7 +327,7 @@ def _ppo_config(inputs: LearnerInputs, block: dict, **base) -> PPOConfig:
                      hyperparams=block["hyperparams"], overrides=block.get("overrides", {}),
                      eval_freq=block.get("eval_freq", 50_000), eval_tasks=block.get("eval_tasks", 64),
                      checkpoint_freq=block.get("checkpoint_freq", 100_000), critic_warmup=block.get("critic_warmup", 0),
-                     resume=False, progress_bar=False, **base)
+                     progress_bar=False, **base)
 
 
 def _ppo_settings(inputs: LearnerInputs) -> PPOSettings:

@@ -155,12 +155,6 @@ class Agent:
     def act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
         """The policy: actions ``(n, 1)`` or ``(n,)`` (before :attr:`action_scale`) for float32 observations
         ``(n, 18)``, row i an episode of ``tasks[i]``.  What a subclass implements (module docstring)."""
-        if type(self)._act is not Agent._act:  # a subclass of an earlier release, implementing the old hook
-            return self._act(obs, deterministic)
-        raise NotImplementedError(f"{type(self).__name__} must implement act(obs, deterministic)")
-
-    def _act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
-        """The hook of earlier releases (still honoured when a subclass overrides it): implement :meth:`act`."""
         raise NotImplementedError(f"{type(self).__name__} must implement act(obs, deterministic)")
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True) -> tuple[np.ndarray, None]:

@@ -17,7 +17,7 @@ from rr_env.cli import check_output_dir, fail, interruptible, parse_subcommands
 from training.datasets.generate import DEFAULT_TIMEOUT, GenerateConfig, generate
 
 ALIASES = {"env_id": ["--env"]}
-"""Flags kept from earlier releases."""
+"""Short flags (``--env`` for ``--env-id``)."""
 
 
 @dataclass(frozen=True)

@@ -52,11 +52,11 @@ import numpy as np
 from minari.data_collector import EpisodeBuffer
 
 import rr_env  # noqa: F401 - registers the environments
-from training.common.io import atomic_write_bytes, atomic_write_text
+from training.common.io import atomic_write_bytes
 from training.common.provenance import git_state, package_version
 from training.datasets.episodes import INFO_KEYS, meta_json, replay_actions
 
-__all__ = ["atomic_write_text", "atomic_write_bytes", "write_record", "read_record", "build_outputs", "write_npz",
+__all__ = ["write_record", "read_record", "build_outputs", "write_npz",
            "load_npz", "episode_metadata", "npz_path", "record_path", "kept_record", "EPISODE_META_KEYS",
            "METADATA_VERSION", "SCORE_CONVENTION", "REF_MIN_FACTOR", "metadata_version"]
 
