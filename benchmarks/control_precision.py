@@ -41,7 +41,7 @@ from rr_env import ArmParams  # noqa: E402
 from training.common.references import solution_from_reference  # noqa: E402
 from training.common.spec import env_spec  # noqa: E402
 from rr_env.integrators import midpoint_jacobians  # noqa: E402
-from training.experts import TVLQRController, TVLQRWeights, tvlqr_gains  # noqa: E402
+from training.common.tvlqr import TVLQRController, TVLQRWeights, tvlqr_gains  # noqa: E402
 from training.suites import load_suite  # noqa: E402
 
 EXPERIMENTS = ("plan", "plan-free-ends", "feedback")

@@ -73,7 +73,7 @@ from training.common.references import OptimalReference
 from training.common.registry import read_agent_json
 from training.common.spec import EnvSpec, env_spec, saved_spec, training_spec
 from training.datasets.reader import dataset_identity, dataset_spec, load_references, open_dataset
-from training.experts import TVLQRWeights, optimum_gains
+from training.common.tvlqr import TVLQRWeights, optimum_gains
 from training.suites import check_training_seed
 
 __all__ = ["PlanLibraryConfig", "PlanLibrary", "PlanLibraryAgent", "Prediction", "TaskPlan", "family_error",

@@ -13,8 +13,8 @@ from rr_env import integrators
 from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler, paper_task
 from training.common.references import OptimalReference
-from training.experts import (ClosedLoopExpertAgent, OpenLoopExpertAgent,
-                              ResolvingExpertAgent, state_from_obs)
+from training.common.observation import state_from_obs
+from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, ResolvingExpertAgent
 
 P = ArmParams()
 
@@ -184,14 +184,14 @@ def _act_state_before(self, x, k, adopt=True, plan=None):
 def test_re_solving_experts_act_as_with_the_certified_solve(which, env_id, request, monkeypatch):
     """The experts re-solve by expert.resolve (no certificate; a re-solved plan acts by its first control, its
     gains computed when first needed): the same actions as re-solving by expert.solve with the gains applied."""
-    import training.experts as ex
+    import training.common.tvlqr as tv
 
     task, sol = request.getfixturevalue(which)
     runs = {}
     for name in ("lean", "before"):
         if name == "before":
-            monkeypatch.setattr(ex, "resolve", lambda p, g, o: solve(p, guess=g, options=o))
-            monkeypatch.setattr(ex.TVLQRController, "act_state", _act_state_before)
+            monkeypatch.setattr(tv, "resolve", lambda p, g, o: solve(p, guess=g, options=o))
+            monkeypatch.setattr(tv.TVLQRController, "act_state", _act_state_before)
         for cls in (ResolvingExpertAgent, ClosedLoopExpertAgent):
             agent = cls(env_id)
             agent.reset(task, solutions=[sol])
@@ -204,7 +204,7 @@ def test_re_solving_experts_act_as_with_the_certified_solve(which, env_id, reque
 
 
 def test_a_re_solved_plan_computes_its_gains_when_first_read(shoulder):
-    from training.experts import Plan, tvlqr_gains
+    from training.common.tvlqr import TrackingPlan, tvlqr_gains
 
     task, sol = shoulder
     agent = ResolvingExpertAgent("RRPassiveShoulder-v0")
@@ -219,4 +219,4 @@ def test_a_re_solved_plan_computes_its_gains_when_first_read(shoulder):
     Ak, Bk = integrators.midpoint_jacobians(P, "shoulder", plan.x, plan.u, task.dt)
     np.testing.assert_array_equal(plan.K, tvlqr_gains(Ak, Bk, task.dt, c._qf(plan.solution), c.weights))
     with pytest.raises(ValueError, match="gains"):
-        Plan(0, plan.x, plan.u, None, plan.solution)
+        TrackingPlan(0, plan.x, plan.u, None, plan.solution)
