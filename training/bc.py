@@ -47,6 +47,7 @@ from torch import nn  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from training.common.agent import Agent  # noqa: E402
+from training.common.checkpoint import CHECKPOINT_DIR, StateFile  # noqa: E402
 from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
@@ -61,8 +62,8 @@ from training.features import FeatureSet, features, mirror_observations  # noqa:
 from training.suites import check_training_seed  # noqa: E402
 
 __all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "fit_bc", "train_bc", "step_weights",
-           "BCCommand", "bc_settings", "agent_spec", "resolved", "FitCheckpoint", "CHECKPOINT_SECONDS",
-           "checkpoint_path", "checkpoint_key", "check_checkpoint", "settings_of", "config_dict", "finished_agent", "rollout_score"]
+           "BCCommand", "bc_settings", "agent_spec", "resolved", "CHECKPOINT_SECONDS",
+           "checkpoint_path", "settings_of", "config_dict", "finished_agent", "rollout_score"]
 
 
 @dataclass
@@ -301,37 +302,12 @@ CHECKPOINT_SECONDS = 10.0
 save (and after the first epoch): what a Ctrl-C or a kill loses at most."""
 
 
-@dataclass(frozen=True)
-class FitCheckpoint:
-    """Where :func:`fit_bc` keeps the state it resumes from: ``path`` (a torch file, written aside and renamed) and
-    the ``key`` that state must record (the agent's ``config_hash``: a checkpoint of other settings is not
-    resumed)."""
-
-    path: Path
-    key: str
-
-    def read(self) -> dict | None:
-        """The saved state if it is this fit's (None if there is none, or one of other settings or damaged)."""
-        if not self.path.is_file():
-            return None
-        try:
-            state = torch.load(self.path, map_location="cpu", weights_only=True)
-        except Exception:  # noqa: BLE001 - truncated or foreign: start again
-            return None
-        return state if isinstance(state, dict) and state.get("key") == self.key else None
-
-    def write(self, state: dict) -> None:
-        buf = io.BytesIO()
-        torch.save({**state, "key": self.key}, buf)
-        atomic_write_bytes(self.path, buf.getvalue(), durable=False)
-
-
 def _copy_state(net: nn.Module) -> dict:
     return {k: v.clone() for k, v in net.state_dict().items()}
 
 
 def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, kind: str = "bc",
-           progress: bool = False, checkpoint: FitCheckpoint | None = None) -> tuple[MLPAgent, dict]:
+           progress: bool = False, checkpoint: StateFile | None = None) -> tuple[MLPAgent, dict]:
     """Fit the MLP to ``demos`` (episode-wise validation split, early stopping); returns the agent and the history.
 
     With ``init`` the network starts from ``init``'s weights and keeps its normalisation (DAgger rounds).  The
@@ -488,7 +464,7 @@ def train_bc(demos: Demonstrations, cfg: BCConfig, out: str | Path | None = None
     check_training_seed(cfg.seed)
     cfg = resolved(cfg, demos)
     config_hash = settings_hash(bc_settings(cfg, demos))
-    ck = None if out is None else FitCheckpoint(checkpoint_path(out), config_hash)
+    ck = None if out is None else StateFile(checkpoint_path(out), config_hash)
     t0 = time.perf_counter()
     agent, hist = fit_bc(demos, cfg, progress=progress, checkpoint=ck)
     hist["wall_s"] = time.perf_counter() - t0 + hist.get("seconds_before_resume", 0.0)
@@ -497,36 +473,13 @@ def train_bc(demos: Demonstrations, cfg: BCConfig, out: str | Path | None = None
     if out is not None:
         agent.save(out, {"config.json": json.dumps({"bc": asdict(cfg), "data": demos.source}, indent=1) + "\n",
                          "history.json": json.dumps(hist) + "\n"})
-        shutil.rmtree(Path(out) / "checkpoints", ignore_errors=True)  # the agent is finished
+        shutil.rmtree(Path(out) / CHECKPOINT_DIR, ignore_errors=True)  # the agent is finished
     return agent, hist
 
 
 def checkpoint_path(out: str | Path) -> Path:
     """Where :func:`train_bc` keeps the state of an unfinished fit: ``out/checkpoints/bc.pt``."""
-    return Path(out) / "checkpoints" / "bc.pt"
-
-
-def checkpoint_key(path: str | Path) -> str | None:
-    """The ``config_hash`` of the unfinished work whose state the checkpoint file ``path`` holds (None: none, or a
-    damaged one)."""
-    path = Path(path)
-    if not path.is_file():
-        return None
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception:  # noqa: BLE001 - truncated or foreign
-        return None
-    return state.get("key") if isinstance(state, dict) else None
-
-
-def check_checkpoint(path: str | Path, config_hash: str, what: str) -> None:
-    """``ValueError`` if the checkpoint file ``path`` holds the state of unfinished work of other settings (a
-    command line does not silently throw away another run's work; the benchmark replaces it)."""
-    key = checkpoint_key(path)
-    if key is not None and key != config_hash:
-        out = Path(path).parent.parent
-        raise ValueError(f"{out} holds an unfinished {what} of other settings (config hash {key}, this one "
-                         f"{config_hash}); use another --out or remove {Path(path).parent}")
+    return Path(out) / CHECKPOINT_DIR / "bc.pt"
 
 
 def finished_agent(out: str | Path, config_hash: str, what: str = "agent") -> dict | None:
@@ -575,7 +528,7 @@ def main(argv: Iterable[str] | None = None) -> int:
         config_hash = settings_hash(bc_settings(cmd.bc, demos))
         done = finished_agent(cmd.out, config_hash, "BC agent")
         if done is None:
-            check_checkpoint(checkpoint_path(cmd.out), config_hash, "BC fit")
+            StateFile(checkpoint_path(cmd.out), config_hash).require_resumable("BC fit")
         lock = OutputLock(cmd.out, "training").acquire() if done is None else None
     except ValueError as exc:
         return fail(exc)

@@ -46,10 +46,11 @@ import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from rr_env import TaskSampler  # noqa: E402
-from training.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, FitCheckpoint, MLPAgent, MLPPolicy,  # noqa: E402
-                         agent_spec, bc_settings, check_checkpoint, config_dict, resolved, rollout_score,
+from training.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, MLPAgent, MLPPolicy,  # noqa: E402
+                         agent_spec, bc_settings, config_dict, resolved, rollout_score,
                          validation_tasks, finished_agent, fit_bc)
 from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
+from training.common.checkpoint import StateFile  # noqa: E402
 from training.common.io import OutputLock  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import read_agent_json  # noqa: E402
@@ -177,7 +178,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     if cfg.task_source == "dataset" and not references:
         raise ValueError("task_source='dataset' needs the references (tasks and optimal solves) of the demonstrations")
     config_hash = settings_hash(dagger_settings(cfg, demos))
-    ck = None if out is None else FitCheckpoint(round_checkpoint_path(out), config_hash)
+    ck = None if out is None else StateFile(round_checkpoint_path(out), config_hash)
     saved = None if ck is None else ck.read()
     val_tasks = validation_tasks(spec, int(cfg.select_tasks), bc.seed) if cfg.select_tasks else []
     best = None  # (key, round, state of the network) of the selected round
@@ -209,7 +210,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
             bc_hist = Path(cfg.initial, "history.json")
             h0 = json.loads(bc_hist.read_text()) if bc_hist.is_file() else {"best_val_loss": None, "epochs_run": None}
         else:
-            fit0 = None if out is None else FitCheckpoint(fit_checkpoint_path(out), config_hash)
+            fit0 = None if out is None else StateFile(fit_checkpoint_path(out), config_hash)
             agent, h0 = fit_bc(demos, bc, kind=kind, progress=progress, checkpoint=fit0)
         history = [{"round": 0, "beta": None, "samples": len(demos), "best_val_loss": h0["best_val_loss"],
                     "epochs_run": h0["epochs_run"], "initial": cfg.initial, "wall_s": round(time.perf_counter() - t0, 2)}]
@@ -362,7 +363,7 @@ def main(argv: Iterable[str] | None = None) -> int:
         done = finished_agent(cmd.out, config_hash, "DAgger agent")
         if done is None:
             for path in (round_checkpoint_path(cmd.out), fit_checkpoint_path(cmd.out)):
-                check_checkpoint(path, config_hash, "DAgger run")
+                StateFile(path, config_hash).require_resumable("DAgger run")
         lock = OutputLock(cmd.out, "training").acquire() if done is None else None
     except ValueError as exc:
         return fail(exc)

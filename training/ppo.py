@@ -46,7 +46,6 @@ require("torch", "stable_baselines3", "yaml", by="training.ppo")
 import json  # noqa: E402
 import math  # noqa: E402
 import os  # noqa: E402
-import pickle  # noqa: E402
 import shutil  # noqa: E402
 import time  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
@@ -67,7 +66,9 @@ import rr_env  # noqa: E402,F401 - registers the environments
 from rr_env.sb3 import SB3VecEnvAdapter  # noqa: E402
 from training.callbacks import HeldOutEvalCallback  # noqa: E402
 from training.common.agent import Agent  # noqa: E402
-from training.common.checkpoint import env_state, restore_env_state, restore_rng_state, rng_state  # noqa: E402
+from training.common.checkpoint import (CHECKPOINT_DIR, env_state, latest_checkpoint_dir, read_checkpoint_state,  # noqa: E402
+                                        require_key, restore_env_state, restore_rng_state, rng_state,
+                                        save_checkpoint_dir)
 from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.io import OutputLock, atomic_write_text, staged_directory  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
@@ -341,7 +342,7 @@ class _FullCheckpoint(BaseCallback):
 
     def __init__(self, out: Path, freq: int, config_hash: str, curve: list[dict], restore: dict | None) -> None:
         super().__init__()
-        self.dir, self.freq, self.config_hash, self.curve = out / "checkpoints", freq, config_hash, curve
+        self.dir, self.freq, self.config_hash, self.curve = out / CHECKPOINT_DIR, freq, config_hash, curve
         self.restore = restore
         self.next_at: float = 0
         self.skip_once = restore is not None
@@ -389,33 +390,14 @@ class _CriticWarmup(BaseCallback):
 def save_checkpoint(directory: Path, model, curve: list[dict], config_hash: str) -> Path:
     """One full-state checkpoint (model, env stack, RNGs, curve) as ``directory/step_<n>``; older ones removed."""
     n = int(model.num_timesteps)
-    target = directory / f"step_{n:012d}"
-    with staged_directory(target) as tmp:
-        model.save(tmp / "model.zip")
-        state = {"version": CHECKPOINT_VERSION, "num_timesteps": n, "config_hash": config_hash,
-                 "env": env_state(model.get_env()), "rng": rng_state(), "curve": list(curve)}
-        (tmp / "state.pkl").write_bytes(pickle.dumps(state))
-    for old in directory.glob("step_*"):
-        if old != target and old.is_dir():
-            shutil.rmtree(old, ignore_errors=True)
-    return target
+    state = {"num_timesteps": n, "config_hash": config_hash, "env": env_state(model.get_env()), "rng": rng_state(),
+             "curve": list(curve)}
+    return save_checkpoint_dir(directory, n, state, lambda tmp: model.save(tmp / "model.zip"), CHECKPOINT_VERSION)
 
 
 def latest_checkpoint(out: str | Path) -> Path | None:
     """The newest complete full-state checkpoint of a run directory (None if there is none)."""
-    ck = Path(out) / "checkpoints"
-    found = sorted(p for p in ck.glob("step_*") if (p / "state.pkl").is_file() and (p / "model.zip").is_file())
-    return found[-1] if found else None
-
-
-def _read_checkpoint(path: Path) -> dict:
-    try:
-        state = pickle.loads((path / "state.pkl").read_bytes())
-    except Exception as exc:  # noqa: BLE001 - truncated or foreign
-        raise ValueError(f"{path / 'state.pkl'}: damaged checkpoint ({type(exc).__name__}); remove {path}") from None
-    if not isinstance(state, dict) or state.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"{path / 'state.pkl'}: not a checkpoint of this version; remove {path}")
-    return state
+    return latest_checkpoint_dir(Path(out) / CHECKPOINT_DIR, required=("model.zip",))
 
 
 def finished_run(out: str | Path) -> dict | None:
@@ -448,10 +430,7 @@ def check_run_dir(cfg: PPOConfig) -> str:
         raise ValueError(f"{cfg.out} holds a finished run of {done['timesteps']} steps, more than the {total} asked")
     ck = latest_checkpoint(cfg.out)
     if ck is not None:
-        saved = _read_checkpoint(ck).get("config_hash")
-        if saved != h:
-            raise ValueError(f"{ck} is a checkpoint of other settings (config hash {saved}, this one {h}); use "
-                             f"another --out or remove {Path(cfg.out) / 'checkpoints'}")
+        require_key(read_checkpoint_state(ck, CHECKPOINT_VERSION).get("config_hash"), h, ck, "PPO run")
     return h
 
 
@@ -501,7 +480,7 @@ def _train(cfg: PPOConfig, hp: dict, total: int, n_envs: int, out: Path, config_
         norm_kwargs["gamma"] = gamma
         venv = VecNormalize(venv, **norm_kwargs)
     ck = latest_checkpoint(out)
-    state = _read_checkpoint(ck) if ck is not None else None
+    state = read_checkpoint_state(ck, CHECKPOINT_VERSION) if ck is not None else None
     if state is not None:
         restore_env_state(venv, state["env"])
         model = PPO.load(ck / "model.zip", env=venv, device=cfg.device, tensorboard_log=str(out / "tb"), force_reset=False,
@@ -537,7 +516,7 @@ def _train(cfg: PPOConfig, hp: dict, total: int, n_envs: int, out: Path, config_
     vecnorm = model.get_env() if isinstance(model.get_env(), VecNormalize) else None
     if vecnorm is not None:
         vecnorm.save(str(out / "vecnormalize.pkl"))
-    save_checkpoint(out / "checkpoints", model, curve, config_hash)  # a longer run continues from here
+    save_checkpoint(out / CHECKPOINT_DIR, model, curve, config_hash)  # a longer run continues from here
     wall = time.perf_counter() - t0
     meta = {"seed": cfg.seed, "timesteps": int(model.num_timesteps), "wall_s": round(wall, 1), "n_envs": n_envs,
             "hyperparams_file": str(cfg.hyperparams), "config_hash": config_hash}
@@ -582,7 +561,7 @@ def _base_agent(cfg: PPOConfig, out: Path) -> Agent:
         raise ValueError(f"{src} records config_hash {has!r}, this run needs {want!r}")
     if not (dst / "agent.json").exists() or read_agent_json(dst).get("config_hash") != want:
         with staged_directory(dst) as tmp:
-            shutil.copytree(src, tmp, dirs_exist_ok=True, ignore=shutil.ignore_patterns("checkpoints", "tb", "*.partial.*"))
+            shutil.copytree(src, tmp, dirs_exist_ok=True, ignore=shutil.ignore_patterns(CHECKPOINT_DIR, "tb", "*.partial.*"))
     return load_agent(dst)
 
 

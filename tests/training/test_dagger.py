@@ -54,7 +54,8 @@ def test_dagger_starts_from_a_given_bc_agent(tmp_path, shoulder_references):
 def test_dagger_keeps_the_round_that_rolls_out_best(tmp_path, shoulder_references):
     """select_tasks: every round (BC start included) is rolled out on fresh validation tasks and the best is saved,
     so DAgger cannot end below its start on them; the validation tasks are neither held-out nor training tasks."""
-    from training.bc import SELECT_SEED_BASE, rollout_score, validation_tasks
+    from training.bc import rollout_score
+    from training.common.validation import SELECT_SEED_BASE, validation_tasks
     from training.suites import RESERVED_SEEDS, load_suite
 
     refs = shoulder_references

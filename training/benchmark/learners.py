@@ -30,7 +30,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from training.bc import BCConfig, bc_settings, checkpoint_key, checkpoint_path, settings_of as bc_settings_of, train_bc
+from training.bc import BCConfig, bc_settings, checkpoint_path, settings_of as bc_settings_of, train_bc
+from training.common.checkpoint import StateFile
 from training.common.agent import Agent
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent, read_agent_json
@@ -209,13 +210,13 @@ def _finished_saved(agent_dir: Path, config_hash: str, settings: Any) -> bool:
 
 def _continues_bc(agent_dir: Path, config_hash: str, settings: Any) -> bool:
     """Whether the directory holds the saved state of an unfinished BC fit of this hash (training continues it)."""
-    return checkpoint_key(checkpoint_path(agent_dir)) == config_hash
+    return StateFile(checkpoint_path(agent_dir), config_hash).saved_key() == config_hash
 
 
 def _continues_dagger(agent_dir: Path, config_hash: str, settings: Any) -> bool:
     """Whether the directory holds the saved state of an unfinished DAgger run of this hash (its rounds or its
     round-0 fit)."""
-    return any(checkpoint_key(p) == config_hash
+    return any(StateFile(p, config_hash).saved_key() == config_hash
                for p in (round_checkpoint_path(agent_dir), fit_checkpoint_path(agent_dir)))
 
 
