@@ -48,7 +48,8 @@ from expert.problem import Problem
 from expert.solution import Solution
 from expert.targets import Winding, base_winding, literal, nearest
 
-__all__ = ["Library", "LibraryStart", "Neighbour", "Converged", "default_library", "DATA_DIR", "REACH_TOL", "DUPLICATE_TOL", "OPTIMUM_TOL", "redundant"]
+__all__ = ["Library", "LibraryStart", "Neighbour", "Converged", "default_library", "task_key", "DATA_DIR", "REACH_TOL",
+           "DUPLICATE_TOL", "OPTIMUM_TOL", "redundant"]
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 """Where the package's libraries are stored."""
@@ -128,17 +129,24 @@ def _kind(problem: Problem) -> str | None:
     return None
 
 
-def _key(problem: Problem) -> tuple[np.ndarray, bool, Winding]:
-    """``(key, mirrored, base winding)`` of a covered problem (module docstring)."""
-    base = base_winding(problem)
-    xb = literal(problem, base).xf
+def task_key(problem: Problem, winding: Winding) -> np.ndarray:
+    """The key of a covered ``problem`` (module docstring table, before the mirror) with its target turned by
+    ``winding``: ``theta2(0)`` wrapped, the angles' moves to that target and, for the passive shoulder, the initial
+    velocities times ``T``.  The one definition of the task key of the project's libraries: this library keys a
+    task at its base winding, the plan library (:mod:`training.plan_library`) at the winding nearest the start."""
+    xb = literal(problem, winding).xf
     x0 = problem.x0
     th2 = math.remainder(x0[1], 2.0 * math.pi)
     if problem.passive == "elbow":
-        k = np.array([th2, xb[0] - x0[0], xb[1] - x0[1]])
-    else:
-        k = np.array([th2, x0[2] * problem.T, x0[3] * problem.T, xb[1] - x0[1]])
-    mirrored = th2 < 0.0
+        return np.array([th2, xb[0] - x0[0], xb[1] - x0[1]])
+    return np.array([th2, x0[2] * problem.T, x0[3] * problem.T, xb[1] - x0[1]])
+
+
+def _key(problem: Problem) -> tuple[np.ndarray, bool, Winding]:
+    """``(key, mirrored, base winding)`` of a covered problem (module docstring)."""
+    base = base_winding(problem)
+    k = task_key(problem, base)
+    mirrored = k[0] < 0.0
     if mirrored:
         k = -k
     return k, mirrored, base

@@ -58,6 +58,8 @@ from tqdm import tqdm
 
 import expert
 from expert import Problem
+from expert.library import task_key
+from expert.targets import nearest
 from expert.solution import Solution, SolverOptions
 from rr_env import Task, TaskSampler
 from rr_env.dynamics import actuated_index
@@ -149,14 +151,10 @@ def family_error(task: Task, passive: str) -> str | None:
 
 
 def canonical_key(task: Task, passive: str) -> tuple[np.ndarray, float]:
-    """The search key of ``task`` (module docstring table) and its horizon T [s]."""
-    x0, xf, T = task.x0, task.xf, float(task.T)
-    d2 = float(wrap_angle(xf[1] - x0[1]))
-    if passive == "elbow":
-        key = (float(wrap_angle(x0[1])), float(wrap_angle(xf[0] - x0[0])), d2)
-    else:
-        key = (float(wrap_angle(x0[1])), x0[2] * T, x0[3] * T, d2)
-    return np.array(key, dtype=np.float64), T
+    """The search key of ``task`` (module docstring table) and its horizon T [s]: :func:`expert.library.task_key`
+    at the winding of the target nearest the start (the angles' moves wrapped to (-pi, pi])."""
+    problem = Problem.from_task(task, passive)
+    return task_key(problem, nearest(problem, np.asarray(task.x0, dtype=np.float64))), float(task.T)
 
 
 def _canonical_task(passive: str, p: np.ndarray, N: int) -> Task:
