@@ -124,9 +124,6 @@ class EvalResult:
                 "created": self.created, **self.extra}
 
 
-def _none_if_nan(v: float) -> float | None:
-    return None if not math.isfinite(v) else float(v)
-
 
 def aggregate(rows: Sequence[dict]) -> dict:
     """The aggregate block of a result from its per-task rows (module docstring)."""

@@ -45,7 +45,6 @@ from rr_env.tasks import Task
 from training.common.agent import Agent
 from training.common.demonstrations import Demonstrations
 from training.common.homotopy import motion_class
-from training.common.observation import as_batch
 from training.common.references import DEFAULT_CACHE, OptimalReference, optimal_references, solution_from_reference
 from training.common.rollout import collect
 from training.common.spec import EnvSpec
@@ -57,12 +56,6 @@ __all__ = ["OpenLoopExpertAgent", "ClosedLoopExpertAgent", "ResolvingExpertAgent
 # --------------------------------------------------------------------------------------------------------
 # TVLQR along the optimum (the midpoint step's Jacobians: rr_env.integrators.midpoint_jacobians)
 # --------------------------------------------------------------------------------------------------------
-def _finite_batch(obs: Any) -> tuple[np.ndarray, bool]:
-    arr, single = as_batch(obs, dtype=np.float64)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError("obs must be finite")
-    return arr, single
-
 
 def _check_solution(task: Task, solution: Any) -> Solution:
     if not isinstance(solution, Solution):

@@ -32,7 +32,7 @@ from training.common.extras import require
 require("stable_baselines3", by="training.wrappers")
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -351,6 +351,3 @@ def wrapper_settings(env_wrapper: Any) -> dict[str, dict]:
     """``{class path: kwargs}`` of a config's ``env_wrapper`` list (for agent metadata)."""
     return {name: kw for name, kw in _parse_wrapper_list(env_wrapper)}
 
-
-def reward_config_dict(cfg: RewardConfig) -> dict:
-    return asdict(cfg)
