@@ -3,7 +3,7 @@
     import training
     agent = training.load_agent("out/benchmark/agents/RRPassiveElbow-v0/dagger")    # or "closed-loop-expert", env_id=...
     res = training.evaluate_suite(agent, "elbow-heldout")                             # per task J, J*, success, ...
-    row = training.score.score(res.to_dict(), name="dagger").row                      # the benchmark table's row
+    row = training.score.benchmark_row(res.to_dict(), name="dagger").row               # the benchmark table's row
 
 ``load_agent`` also takes an SB3 model or ``.zip`` of any algorithm, an rl-zoo3 run directory, ``module:function``
 or any function ``obs -> action`` (docs/agents.md); ``save_sb3_agent(model, DIR)`` saves an SB3 model with its
@@ -37,10 +37,10 @@ _LAZY = {"evaluate_suite": "training.evaluate", "score": "training.score", "save
 
 def __getattr__(name: str):
     """``training.evaluate_suite`` (:func:`training.evaluate.evaluate_suite`), the module ``training.score``
-    (its :func:`training.score.score`) and ``training.save_sb3_agent`` (:func:`training.sb3.save_sb3_agent`, which
+    (its :func:`training.score.benchmark_row`) and ``training.save_sb3_agent`` (:func:`training.sb3.save_sb3_agent`, which
     needs stable-baselines3), looked up on first use: importing the package must not import the modules that run
     as ``python -m training.evaluate`` / ``training.score`` (runpy would then execute them twice)."""
-    if name == "score":  # the module (its function is training.score.score)
+    if name == "score":  # the module (its function is training.score.benchmark_row)
         return importlib.import_module("training.score")
     if name in _LAZY:
         return getattr(importlib.import_module(_LAZY[name]), name)

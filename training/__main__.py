@@ -30,7 +30,7 @@ def index() -> str:
     lines = [f"rr-underactuated {__version__}: the training command lines (each has --help)", ""]
     lines += [f"  {'python -m ' + m:<{width}}  {what}" for m, what in COMMANDS]
     lines += ["", "Python: import training; training.load_agent(...), training.evaluate_suite(...), "
-              "training.score.score(...) (docs/agents.md)"]
+              "training.score.benchmark_row(...) (docs/agents.md)"]
     return "\n".join(lines)
 
 

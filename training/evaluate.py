@@ -16,7 +16,7 @@ the agent is reset with the tasks and acts on the raw observations.  An agent ma
 joint, ``max_torque``, arm ``ArmParams``, the other env settings) or for other tasks (another N, a T outside its
 range: :attr:`training.common.agent.Agent.spec`) is refused with a ``ValueError`` naming the setting before
 anything runs, unless ``allow_mismatch`` (``--allow-mismatch``): then the differences are the file's
-``"mismatch"`` and :func:`training.score.score` refuses the file.  The agent's actions must be ``(n, 1)`` or
+``"mismatch"`` and :func:`training.score.benchmark_row` refuses the file.  The agent's actions must be ``(n, 1)`` or
 ``(n,)`` finite real numbers: anything else stops the run with one
 :class:`training.common.agent.AgentOutputError` naming the agent, the task and the step, whose ``partial`` holds
 the tasks finished before (the command line saves them as ``OUT.partial.json``, :func:`partial_path`, and says
@@ -62,7 +62,7 @@ what differed) only if the run was allowed one, and ``"partial": {"error", "fini
 file.  ``agent`` holds the agent's ``spec`` (what it is made for), ``files`` (``{"path", "sha256", "n_files"}``
 of what it was loaded from: the sha256 of a single file such as a ``.zip``; for a directory, the sha256 of its
 manifest, one line ``"<sha256 of the file>  <relative path>\n"`` per file in path order, hidden files left out)
-and, for an ``agent.json`` of an earlier release, ``spec_assumed``.  :func:`training.score.score` turns one or
+and, for an ``agent.json`` of an earlier release, ``spec_assumed``.  :func:`training.score.benchmark_row` turns one or
 more of them (one per training seed) into a row of the benchmark's table.
 """
 
@@ -261,7 +261,7 @@ def evaluate(
     References whose J*_tol is of another tolerance box than the env's are a ``ValueError``.  ``env_kwargs`` are
     ``gym.make`` settings of the env; the agent must be made for it and for the tasks (:func:`check_agent`),
     unless ``allow_mismatch``: then the differences are recorded in ``extra["mismatch"]`` (and
-    :func:`training.score.score` refuses the result).
+    :func:`training.score.benchmark_row` refuses the result).
 
     An agent's output that is not ``(n, 1)`` / ``(n,)`` finite real numbers stops the run with an
     :class:`AgentOutputError` naming the agent, the task and the step; its ``partial`` is the result of the tasks
@@ -383,7 +383,7 @@ def evaluate_suite(agent, suite: str, n: int | None = None, *, cache_dir: Path |
     10x the env's tolerances, the final errors, how the episode ended; the aggregate (success rates with a bootstrap interval,
     J/J*_tol statistics over the successful tasks, success against the tolerance multiple); ``extra["suite"]``: the
     suite's identity (name, version, sha256, n) and seed; the provenance (versions, git commit).
-    ``res.to_dict()`` is the JSON of ``python -m training.evaluate``, and :func:`training.score.score` makes a
+    ``res.to_dict()`` is the JSON of ``python -m training.evaluate``, and :func:`training.score.benchmark_row` makes a
     benchmark row of it.  The module docstring defines every key.
     """
     s = load_suite(suite, n)

@@ -195,7 +195,7 @@ def check_feedback(config: "PlanLibraryConfig", library_k0: int, N: int) -> int:
 def entry_tasks(library: "PlanLibrary") -> list[tuple[Task, np.ndarray]]:
     """Every entry of ``library`` as ``(task, u)``: its canonical task (theta1(0) = 0, T = 1, the literal target of
     the winding it reaches, written with angles modulo 2 pi as the env's tasks) and its optimal controls [N m]
-    (e.g. to fill the expert's library of solved tasks, ``python -m training.expert_library``)."""
+    (e.g. to fill the expert's library of solved tasks, ``python -m training.start_library``)."""
     out = []
     for p, U in zip(library.p[:library.n], library.arrays["U"][:library.n]):
         t = _canonical_task(library.passive, p, library.N)

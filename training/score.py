@@ -7,12 +7,12 @@ python -m training.score sac-s0.json sac-s1.json sac-s2.json --name sac --benchm
 ```
 
 ```python
-from training.score import score
-s = score(["sac-s0.json", "sac-s1.json"], name="sac")    # one evaluation file per training seed
+from training.score import benchmark_row
+s = benchmark_row(["sac-s0.json", "sac-s1.json"], name="sac")  # one evaluation file per training seed
 s.row["success_rate"]["ci95"], s.markdown                 # the row (as results.json's), its table line
 ```
 
-:func:`score` reads evaluation files of :func:`training.evaluate.evaluate_suite` (``python -m training.evaluate``,
+:func:`benchmark_row` reads evaluation files of :func:`training.evaluate.evaluate_suite` (``python -m training.evaluate``,
 or the benchmark's ``OUT/eval/<env>/<agent>.json``): one per training seed of the same agent, all on the same
 suite (name, version, sha256, tasks) and env, of one agent (one name and kind), each a distinct seed (the same
 file or evaluation twice, two of one recorded seed or of the same agent files, two of the same agent without a
@@ -44,7 +44,7 @@ from training.common.provenance import settings_hash
 from training.common.stats import bootstrap_ci, iqm, summary_stats
 from training.common.references import BELOW_OPTIMUM
 
-__all__ = ["Score", "score", "summarise", "render_table", "read_evaluation", "ScoreCommand", "TABLE_HEAD"]
+__all__ = ["Score", "benchmark_row", "summarise", "render_table", "read_evaluation", "ScoreCommand", "TABLE_HEAD"]
 
 TABLE_HEAD = ("| env | agent | seeds | success | 95 % CI | 3x tol | 10x tol | median J/J*_tol [q25, q75] | IQM J/J*_tol "
               "| min J/J*_tol | median J - J*_tol [J] | median J/J* | median error / tol | train samples | train wall [s] |")
@@ -162,7 +162,7 @@ def render_table(rows: list[dict]) -> str:
 
 @dataclass(frozen=True)
 class Score:
-    """What :func:`score` returns."""
+    """What :func:`benchmark_row` returns."""
 
     row: dict
     """The row, as the benchmark's ``results.json`` rows (:func:`summarise`)."""
@@ -228,7 +228,7 @@ def _check_distinct(docs: list[dict], what: list[str]) -> None:
             unseeded[same] = w
 
 
-def score(evaluations: str | Path | dict | Sequence[str | Path | dict], *, name: str | None = None) -> Score:
+def benchmark_row(evaluations: str | Path | dict | Sequence[str | Path | dict], *, name: str | None = None) -> Score:
     """The benchmark row of an agent from its evaluation files (module docstring): one file (or a loaded
     document) per training seed; ``name`` is the row's agent name (default: the files' agent name)."""
     items = [evaluations] if isinstance(evaluations, (str, Path, dict)) else list(evaluations)
@@ -304,7 +304,7 @@ def main(argv: Iterable[str] | None = None) -> int:
     try:
         if cmd.out is not None:
             check_output_file(cmd.out)
-        s = score(cmd.evaluations, name=cmd.name)
+        s = benchmark_row(cmd.evaluations, name=cmd.name)
         text = benchmark_table(cmd.benchmark, [s.row]) if cmd.benchmark else render_table([s.row])
     except ValueError as exc:
         return fail(exc)

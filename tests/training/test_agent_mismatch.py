@@ -29,7 +29,7 @@ from rr_env import ArmParams, TaskSampler  # noqa: E402
 from training.common.spec import EnvSpec, env_spec, saved_spec, training_spec  # noqa: E402
 from training.evaluate import evaluate, evaluate_suite  # noqa: E402
 from training.plan_library import PlanLibraryConfig, train_plan_library  # noqa: E402
-from training.score import score  # noqa: E402
+from training.score import benchmark_row  # noqa: E402
 from training.suites import load_suite  # noqa: E402
 from training.wrappers import ActionScale  # noqa: E402
 
@@ -93,7 +93,7 @@ def test_a_plan_library_of_the_default_arm_is_refused_on_another_arm_torque_limi
     res = evaluate(agent, ENV, short, J_star=[1.0, 1.0], allow_mismatch=True)
     assert res.extra["mismatch"] == ["tasks with T = 0.5 s outside its T range [1, 3] s"]
     with pytest.raises(ValueError, match="outside what it was made for"):
-        score(res.to_dict())
+        benchmark_row(res.to_dict())
     assert evaluate_cli.main(["--agent", str(plan_library), "--tasks", str(f), "--out", str(out),
                               "--allow-mismatch"]) == 0
     assert json.loads(out.read_text())["mismatch"] == res.extra["mismatch"]

@@ -15,7 +15,7 @@ import training
 import training.evaluate as evaluate_cli
 import training.score as score_cli
 from training.common.agent import Agent
-from training.score import score
+from training.score import benchmark_row
 
 ENV = "RRPassiveShoulder-v0"
 
@@ -83,8 +83,8 @@ def test_score_makes_the_benchmarks_row_with_intervals_and_provenance(tmp_path, 
     res = training.evaluate_suite(training.load_agent("open-loop-expert", env_id=ENV), "shoulder-heldout", n=4)
     zero = training.evaluate_suite(training.load_agent(zero_policy, env_id=ENV), "shoulder-heldout", n=4)
     with pytest.raises(ValueError, match="same"):  # one evaluation twice is not two seeds
-        score([res.to_dict(), res.to_dict()], name="expert")
-    s = score(res.to_dict(), name="expert")
+        benchmark_row([res.to_dict(), res.to_dict()], name="expert")
+    s = benchmark_row(res.to_dict(), name="expert")
     r = s.row
     assert r["agent"] == "expert" and r["env"] == ENV and r["n_tasks"] == 4 and r["seeds"] == [None]
     assert r["success_rate"]["mean"] == 1.0 and r["success_rate"]["ci95"] == [1.0, 1.0]
@@ -104,7 +104,7 @@ def test_score_makes_the_benchmarks_row_with_intervals_and_provenance(tmp_path, 
     # evaluations of other tasks are not one agent's seeds
     other = training.evaluate_suite(training.load_agent(zero_policy, env_id=ENV), "shoulder-heldout", n=3)
     with pytest.raises(ValueError, match="other tasks"):
-        score([zero.to_dict(), other.to_dict()])
+        benchmark_row([zero.to_dict(), other.to_dict()])
     (tmp_path / "bad.json").write_text("{")
     assert score_cli.main([str(tmp_path / "bad.json")]) == 2
     assert capsys.readouterr().err.startswith("error:") and "bad.json" in capsys.readouterr().err + "bad.json"
@@ -112,15 +112,15 @@ def test_score_makes_the_benchmarks_row_with_intervals_and_provenance(tmp_path, 
 
 def test_score_beside_a_benchmark_run_refuses_another_suite(tmp_path):
     res = training.evaluate_suite(training.load_agent(zero_policy, env_id=ENV), "shoulder-heldout", n=4)
-    row = score(res.to_dict(), name="zero").row
+    row = benchmark_row(res.to_dict(), name="zero").row
     bench = tmp_path / "bench"
     bench.mkdir()
     (bench / "results.json").write_text(json.dumps({"rows": [row]}))
-    table = score_cli.benchmark_table(bench, [score(res.to_dict(), name="mine").row])
+    table = score_cli.benchmark_table(bench, [benchmark_row(res.to_dict(), name="mine").row])
     assert table.index("| zero |") < table.index("| mine |")
     other = training.evaluate_suite(training.load_agent(zero_policy, env_id=ENV), "shoulder-heldout", n=2)
     with pytest.raises(ValueError, match="not comparable"):
-        score_cli.benchmark_table(bench, [score(other.to_dict(), name="mine").row])
+        score_cli.benchmark_table(bench, [benchmark_row(other.to_dict(), name="mine").row])
 
 
 @pytest.mark.parametrize("files, named", [

@@ -27,7 +27,7 @@ import training.score as score_cli  # noqa: E402
 from rr_env import TaskSampler  # noqa: E402
 from training.callbacks import HeldOutEvalCallback  # noqa: E402
 from training.common.validation import validation_tasks  # noqa: E402
-from training.score import score  # noqa: E402
+from training.score import benchmark_row  # noqa: E402
 from training.suites import load_suite  # noqa: E402
 
 ENV = "RRPassiveShoulder-v0"
@@ -48,9 +48,9 @@ def _eval(policy, n=3):
 def test_a_row_is_one_agent_over_distinct_evaluations(tmp_path, capsys):
     zero, half = _eval(zero_policy), _eval(half_policy)
     with pytest.raises(ValueError, match="different agents.*zero_policy.*half_policy"):
-        score([zero, half])
+        benchmark_row([zero, half])
     with pytest.raises(ValueError, match="the same evaluation"):
-        score([zero, copy.deepcopy(zero)])
+        benchmark_row([zero, copy.deepcopy(zero)])
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     a.write_text(json.dumps(zero))
     b.write_text(json.dumps(zero))  # a copy of one file is not a second seed
@@ -63,14 +63,14 @@ def test_a_row_is_one_agent_over_distinct_evaluations(tmp_path, capsys):
     for d in (s0, s1):
         d["agent"]["seed"] = 0
     with pytest.raises(ValueError, match="seed 0"):
-        score([s0, s1])
+        benchmark_row([s0, s1])
     s1["agent"]["seed"] = 1
-    assert score([s0, s1]).row["seeds"] == [0, 1]
+    assert benchmark_row([s0, s1]).row["seeds"] == [0, 1]
     # two evaluations of the same agent files are one agent evaluated twice
     for d in (s0, s1):
         d["agent"]["files"] = {"path": "x", "sha256": "ab" * 32}
     with pytest.raises(ValueError, match="the same agent files"):
-        score([s0, s1])
+        benchmark_row([s0, s1])
 
 
 def _sha256_manifest(directory):
@@ -111,10 +111,10 @@ def test_an_sb3_row_shows_the_seed_samples_and_wall_time_its_zip_records(ppo_zip
     model, z = ppo_zip
     res = training.evaluate_suite(training.load_agent(z, env_id=ENV, plain_env=True), "shoulder-heldout", 2)
     assert (res.agent["seed"], res.agent["timesteps"]) == (3, 192) and res.agent["wall_s"] > 0
-    row = score(res.to_dict()).row
+    row = benchmark_row(res.to_dict()).row
     assert row["seeds"] == [3] and row["budget"]["samples_per_seed"] == [192]
     assert row["budget"]["wall_s_per_seed"][0] == res.agent["wall_s"]
-    cells = [c.strip() for c in score(res.to_dict()).markdown.split("|")]
+    cells = [c.strip() for c in benchmark_row(res.to_dict()).markdown.split("|")]
     assert cells[3] == "1" and cells[-3] == "192" and cells[-2] != "-"
 
 

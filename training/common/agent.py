@@ -189,7 +189,7 @@ class CallableAgent(Agent):
     ``max_torque``); a returned tuple, as SB3's ``predict`` gives, counts by its first element.  Anything else
     (another shape, a string, a bool, inf, NaN) is an :class:`AgentOutputError`.  It is called once per step for
     the whole batch (``batched=False``: once per row).  ``seed``: the training seed of the policy, recorded in
-    its description (:func:`training.score.score` takes one evaluation per seed).
+    its description (:func:`training.score.benchmark_row` takes one evaluation per seed).
     """
 
     name = "callable"

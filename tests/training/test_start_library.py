@@ -1,4 +1,4 @@
-"""``python -m training.expert_library``: the expert's library of solved tasks from datasets and plan libraries."""
+"""``python -m training.start_library``: the expert's library of solved tasks from datasets and plan libraries."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 from expert import Problem, SolverOptions, solve
 from expert.library import Library
 from training.datasets.reader import load_references
-from training.expert_library import main
+from training.start_library import main
 from training.plan_library import main as plan_library_main
 
 SHOULDER = "RRPassiveShoulder-v0"

@@ -1,4 +1,4 @@
-"""The expert's library of solved tasks (``expert/data/library-<passive>.npz``) from the optima of training seeds.
+"""The expert's library of warm starts: solved tasks (``expert/data/library-<passive>.npz``) from the optima of training seeds.
 
 A cold :func:`expert.solve` of a sampler task first re-solves warm from the ``SolverOptions.library`` nearest
 solved tasks of this library ("memory of motion", :mod:`expert.library`), and runs the windings' multistart
@@ -8,12 +8,12 @@ continuation, in the canonical frame theta1(0) = 0, T = 1; the library's keys ar
 mirror and the time scale).  The shipped files were built from the full benchmark's training seeds:
 
 ```bash
-python -m training.expert_library --passive elbow --datasets-path out/benchmark-full/datasets \
+python -m training.start_library --passive elbow --datasets-path out/benchmark-full/datasets \
     --dataset rr/passive-elbow/expert-v1 \
     --plan-library out/benchmark-full/agents/RRPassiveElbow-v0/plan-library \
     --plan-library out/benchmark-full/agents/RRPassiveElbow-v0/plan-library-seed1 \
     --plan-library out/benchmark-full/agents/RRPassiveElbow-v0/plan-library-seed2
-python -m training.expert_library --passive shoulder --datasets-path out/benchmark-full/datasets \
+python -m training.start_library --passive shoulder --datasets-path out/benchmark-full/datasets \
     --dataset rr/passive-shoulder/expert-v1
 ```
 
@@ -37,10 +37,10 @@ from rr_env.cli import fail, interruptible, parse
 from training.datasets.reader import load_references
 from training.plan_library import PlanLibrary, entry_tasks, library_file
 
-__all__ = ["build_expert_library", "ExpertLibraryCommand"]
+__all__ = ["build_start_library", "StartLibraryCommand"]
 
 
-def build_expert_library(passive: str, datasets: Sequence[str] = (), plan_libraries: Sequence[str | Path] = (),
+def build_start_library(passive: str, datasets: Sequence[str] = (), plan_libraries: Sequence[str | Path] = (),
                          datasets_path: str | Path | None = None) -> Library:
     """The :class:`expert.library.Library` of the optima in ``datasets`` (dataset ids under ``datasets_path``) and
     ``plan_libraries`` (agent directories or ``library.npz`` files); ``ValueError`` for a source of another
@@ -58,8 +58,8 @@ def build_expert_library(passive: str, datasets: Sequence[str] = (), plan_librar
 
 
 @dataclass
-class ExpertLibraryCommand:
-    """``python -m training.expert_library``: build the expert's library of solved tasks."""
+class StartLibraryCommand:
+    """``python -m training.start_library``: build the expert's library of solved tasks."""
 
     passive: Literal["elbow", "shoulder"]
     """The passive joint."""
@@ -75,8 +75,8 @@ class ExpertLibraryCommand:
 
 @interruptible(message="interrupted; nothing was written; rerun the same command")
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.expert_library`` (:class:`ExpertLibraryCommand`); bad input: one ``error:`` line, status 2."""
-    cmd = parse(ExpertLibraryCommand, None if argv is None else list(argv), prog="python -m training.expert_library",
+    """``python -m training.start_library`` (:class:`StartLibraryCommand`); bad input: one ``error:`` line, status 2."""
+    cmd = parse(StartLibraryCommand, None if argv is None else list(argv), prog="python -m training.start_library",
                 description=__doc__.split("\n\n")[0])
     try:
         if not cmd.dataset and not cmd.plan_library:
@@ -84,7 +84,7 @@ def main(argv: Iterable[str] | None = None) -> int:
         for p in cmd.plan_library:
             if not library_file(p).exists():
                 raise ValueError(f"--plan-library {p}: no plan library there (an agent directory or a library.npz)")
-        lib = build_expert_library(cmd.passive, cmd.dataset, cmd.plan_library, cmd.datasets_path)
+        lib = build_start_library(cmd.passive, cmd.dataset, cmd.plan_library, cmd.datasets_path)
     except ValueError as exc:
         return fail(exc)
     if len(lib) == 0:
