@@ -1,6 +1,6 @@
 """Behaviour cloning against the number of demonstrations: does more data close the gap?
 
-Trains the benchmark's BC (``training.bc.fit_bc``, the quick configuration's network and schedule unless given)
+Trains the benchmark's BC (``training.learners.bc.fit_bc``, the quick configuration's network and schedule unless given)
 on the first n episodes of one expert dataset for every n of ``--sizes``, and evaluates each agent on the env's
 held-out suite (J* over the target's windings): success at 1x, 3x and 10x the env's tolerances, the median final
 error in tolerances and the median J/J* of the successes.  The demonstrations are read from a finished dataset
@@ -27,7 +27,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import MARKDOWN_HELP, markdown  # noqa: E402
 
-from training.bc import BCConfig, fit_bc  # noqa: E402
+from training.learners.bc import BCConfig, fit_bc  # noqa: E402
 from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.spec import env_spec  # noqa: E402
 from training.datasets.storage import load_npz, read_record  # noqa: E402

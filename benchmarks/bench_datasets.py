@@ -44,7 +44,7 @@ from rr_env.tasks import Task, TaskSampler  # noqa: E402
 from training.datasets import GenerateConfig, generate  # noqa: E402
 from rr_env.integrators import midpoint_jacobians  # noqa: E402
 from training.common.tvlqr import TVLQRWeights  # noqa: E402
-from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent  # noqa: E402
+from training.agents.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
 from report import MARKDOWN_HELP, markdown  # noqa: E402

@@ -22,7 +22,7 @@ the cores; the speed-up columns are ratios of medians measured in the same run):
    target angles as written; the expert would search the windings of a modulo target).
    The expert is timed twice per task, interleaved with IPOPT: ``expert.solve`` (with its second-order
    certificate) and the lean re-solve ``expert.resolve`` (the same solution without the certificate, what the
-   re-solving experts of ``training.experts`` call; absent from runs of code that has no ``expert.resolve``).
+   re-solving experts of ``training.agents.experts`` call; absent from runs of code that has no ``expert.resolve``).
 3. **Warm, sorted chain**: the suite tasks ordered by a greedy nearest-neighbour walk in task space
    (x0, target and T, T scaled by 1 rad/s); each task is warm-started from the previous task's solution of the
    same solver.  Neighbours in a random 200-task suite are far apart, so this is the harder warm start.

@@ -3,7 +3,7 @@
 DAgger labels every state its mixture policy visits with the oracle's action there.  On the passive elbow,
 neighbouring optima lie in different homotopy classes (``benchmarks/elbow_modes.py``), and a label taken from
 another class than the demonstration's teaches the regression an average of two motions.  The benchmark's oracle,
-the re-solving expert (:class:`training.experts.ResolvingExpertAgent`), starts each episode on the
+the re-solving expert (:class:`training.agents.experts.ResolvingExpertAgent`), starts each episode on the
 demonstration's optimum and re-solves warm from its previous plan, so its labels should keep the class; a cold
 solve from each visited state (the lowest energy over the target's windings, what a naive oracle would give)
 need not.  This script measures both on the DAgger rollouts of a BC agent.

@@ -1,6 +1,6 @@
 """The plan library against its size and its design choices, on the env's held-out suite.
 
-Builds one library (``training.plan_library.build_library``) from the first ``--demos`` demonstrations of a
+Builds one library (``training.learners.plan_library.build_library``) from the first ``--demos`` demonstrations of a
 finished dataset (its ``.npz`` twin) and ``max(--extra)`` continued tasks, storing states and gains from the first
 step (``feedback_from = 0``) so that every feedback start can be measured, then evaluates:
 
@@ -37,7 +37,7 @@ from training.common.references import OptimalReference  # noqa: E402
 from training.common.spec import env_spec  # noqa: E402
 from training.datasets.storage import load_npz  # noqa: E402
 from training.evaluate import evaluate  # noqa: E402
-from training.plan_library import (PlanLibraryAgent, PlanLibraryConfig, build_library,  # noqa: E402
+from training.learners.plan_library import (PlanLibraryAgent, PlanLibraryConfig, build_library,  # noqa: E402
                                    canonical_key, solve_by_continuation)
 from training.suites import default_suite, load_suite  # noqa: E402
 

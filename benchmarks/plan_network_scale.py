@@ -1,6 +1,6 @@
 """The plan network against its data and its loss, beside the plan library of the same entries, on the held-out suite.
 
-Fits ``training.plan_network`` to the first n entries of a finished plan-library agent (``--sizes``; a library's
+Fits ``training.learners.plan_network`` to the first n entries of a finished plan-library agent (``--sizes``; a library's
 first n entries are the library of a build with fewer continued tasks, :meth:`PlanLibrary.prefix`) with each
 weight of the Sobolev loss of ``--sobolev``, and evaluates every network and the plan library of the same entries
 on all tasks of the env's held-out suite: the network's plan error (``||U^ - U|| / ||U||`` on held-out entries,
@@ -24,8 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import MARKDOWN_HELP, markdown  # noqa: E402
 from plan_library_scale import measure  # noqa: E402
 
-from training.plan_library import PlanLibraryAgent, PlanLibraryConfig, load_library  # noqa: E402
-from training.plan_network import PlanNetworkAgent, PlanNetworkConfig, fit_plan_network  # noqa: E402
+from training.learners.plan_library import PlanLibraryAgent, PlanLibraryConfig, load_library  # noqa: E402
+from training.learners.plan_network import PlanNetworkAgent, PlanNetworkConfig, fit_plan_network  # noqa: E402
 from training.suites import default_suite, load_suite  # noqa: E402
 
 

@@ -25,7 +25,7 @@ stored relative to that base, so it carries over to a neighbour whose base diffe
 An entry covers only problems of the same passive joint, arm (:class:`rr_env.ArmParams`), N and kind of task,
 with angles modulo 2 pi, no torque limit and a fixed horizon.  The package ships one library per passive joint
 (``expert/data/library-<passive>.npz``, :func:`default_library`), built by :meth:`Library.from_controls` from
-the optima of training seeds (expert datasets and plan libraries: ``python -m training.expert_library``, which
+the optima of training seeds (expert datasets and plan libraries: ``python -m training.start_library``, which
 documents the command that built the shipped files); none of the held-out suites' tasks is in it.
 """
 
@@ -133,7 +133,7 @@ def task_key(problem: Problem, winding: Winding) -> np.ndarray:
     """The key of a covered ``problem`` (module docstring table, before the mirror) with its target turned by
     ``winding``: ``theta2(0)`` wrapped, the angles' moves to that target and, for the passive shoulder, the initial
     velocities times ``T``.  The one definition of the task key of the project's libraries: this library keys a
-    task at its base winding, the plan library (:mod:`training.plan_library`) at the winding nearest the start."""
+    task at its base winding, the plan library (:mod:`training.learners.plan_library`) at the winding nearest the start."""
     xb = literal(problem, winding).xf
     x0 = problem.x0
     th2 = math.remainder(x0[1], 2.0 * math.pi)

@@ -25,7 +25,7 @@ as ``scipy.integrate.solve_ivp`` picks its method class from its ``METHODS``:
 ``local_minimum`` None and no ``info["certificate"]``.  The certificate (a block LDL^T of the KKT matrix, about
 0.4 ms at N = 64, a dense eigendecomposition when a pivot is nearly singular) costs more than a warm Newton
 solve that starts on the optimum; callers that re-solve the rest of a task at every step (the closed-loop and
-re-solving experts of :mod:`training.experts`, DAgger's oracle) only need the optimum.  It is not an option of
+re-solving experts of :mod:`training.agents.experts`, DAgger's oracle) only need the optimum.  It is not an option of
 :class:`~expert.solution.SolverOptions`, whose fields identify datasets and configurations.
 
 Status codes: :mod:`expert.solution`.  ``Solution``, ``SolverOptions``, ``StartReport``, ``STATUS_MEANING``,

@@ -9,15 +9,14 @@
 or any function ``obs -> action`` (docs/agents.md); ``save_sb3_agent(model, DIR)`` saves an SB3 model with its
 wrappers and ``VecNormalize`` statistics.  ``python -m training`` lists the command lines.
 
-The layers, each importing only the ones below it (as SB3's algorithms import only its ``common``):
-
-| layer | modules |
-|-------|---------|
-| the benchmark | :mod:`training.benchmark` (configuration, jobs, report, ``python -m training.benchmark``) |
-| learners | :mod:`training.bc`, :mod:`training.dagger` (on BC's fit), :mod:`training.ppo` (from scratch, or residual on a saved agent), :mod:`training.plan_library` (the expert's optima and their sensitivities), :mod:`training.plan_network` (a network of plans and gains on a plan library's entries), :mod:`training.suite_refine` (the suites' J* by continuation from plan libraries) |
-| agents and evaluation | :mod:`training.agents` (the built-in agents, registered for :func:`load_agent`), :mod:`training.experts` (the expert agents), :mod:`training.evaluate` (the evaluator), :mod:`training.handover` (the handover curve), :mod:`training.wrappers` (reward, observation, action and residual wrappers) |
-| data | :mod:`training.datasets` (writing and reading expert datasets), :mod:`training.suites` (held-out suites), :mod:`training.features` (observation features), :mod:`training.plots` |
-| :mod:`training.common` | the env spec, the observation table, the agent interface and registry, optimal references, rollouts, demonstrations, command lines, atomic writes, the process pool / Ray runner |
+The layers, each importing only the ones below it (as SB3's algorithms import only its ``common``; the rule is the
+import-linter contract of ``pyproject.toml``, checked by ``lint-imports`` in ``make test``): the benchmark
+(:mod:`training.benchmark`); the learners (:mod:`training.learners`, DAgger and the plan network above the others);
+the agents and their evaluation (:mod:`training.agents`: the built-in and expert agents and SB3 models;
+:mod:`training.evaluate`, :mod:`training.score`, :mod:`training.handover`, :mod:`training.wrappers`,
+:mod:`training.callbacks`); the data (:mod:`training.datasets`, :mod:`training.suites`, :mod:`training.features`,
+:mod:`training.plots`); and :mod:`training.common` (the env spec, the agent interface and registry, optimal
+references, rollouts, demonstrations, TVLQR, checkpoints, atomic writes, the process pool / Ray runner).
 """
 
 import importlib
@@ -31,13 +30,13 @@ from training import agents as _agents  # noqa: F401 - registers the built-in ag
 __all__ = ["Agent", "AgentOutputError", "load_agent", "evaluate_suite", "score", "save_sb3_agent", "register_agent",
            "register_agent_kind", "EnvSpec", "env_spec", "training_spec", "__version__"]
 
-_LAZY = {"evaluate_suite": "training.evaluate", "score": "training.score", "save_sb3_agent": "training.sb3"}
+_LAZY = {"evaluate_suite": "training.evaluate", "score": "training.score", "save_sb3_agent": "training.agents.sb3"}
 """Names looked up on first use, in the module that defines them."""
 
 
 def __getattr__(name: str):
     """``training.evaluate_suite`` (:func:`training.evaluate.evaluate_suite`), the module ``training.score``
-    (its :func:`training.score.benchmark_row`) and ``training.save_sb3_agent`` (:func:`training.sb3.save_sb3_agent`, which
+    (its :func:`training.score.benchmark_row`) and ``training.save_sb3_agent`` (:func:`training.agents.sb3.save_sb3_agent`, which
     needs stable-baselines3), looked up on first use: importing the package must not import the modules that run
     as ``python -m training.evaluate`` / ``training.score`` (runpy would then execute them twice)."""
     if name == "score":  # the module (its function is training.score.benchmark_row)

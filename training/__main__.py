@@ -10,16 +10,18 @@ from rr_env.version import __version__
 
 COMMANDS = (
     ("training.datasets generate", "expert demonstrations as a Minari dataset (resumable)"),
-    ("training.bc", "behaviour cloning on a dataset"),
-    ("training.dagger", "DAgger from a BC agent, labelled by the re-solving expert"),
-    ("training.ppo", "PPO on the batched vector env (full-state checkpoints, resumable)"),
-    ("training.plan_library", "the plan-library agent: the expert's optima and their sensitivities (resumable)"),
-    ("training.plan_network", "the plan-network agent: a network of plans and gains fitted to a plan library"),
+    ("training.learners.bc", "behaviour cloning on a dataset"),
+    ("training.learners.dagger", "DAgger from a BC agent, labelled by the re-solving expert"),
+    ("training.learners.ppo", "PPO on the batched vector env (full-state checkpoints, resumable)"),
+    ("training.learners.plan_library", "the plan-library agent: the expert's optima and their sensitivities (resumable)"),
+    ("training.learners.plan_network", "the plan-network agent: a network of plans and gains fitted to a plan library"),
     ("training.evaluate", "any agent (built-in, saved, SB3 .zip, rl-zoo3 run, module:function) on a held-out suite"),
     ("training.score", "evaluation files as a row of the benchmark table, with bootstrap intervals"),
     ("training.benchmark", "the whole benchmark from a configuration (quick, medium, full, cluster; resumable)"),
     ("training.suites", "build or show the held-out suites"),
+    ("training.suites tolerance", "J*_tol, the optimum over the env's tolerance box, of a stored suite (resumable)"),
     ("training.suite_refine", "lower a suite's J* where continuation from plan libraries finds a lower optimum"),
+    ("training.start_library", "build the expert's library of warm starts from training-seed optima"),
 )
 """``(module, what it does)`` of every command line of :mod:`training`."""
 

@@ -8,7 +8,7 @@ model.learn(100_000, callback=HeldOutEvalCallback(eval_freq=10_000, n_tasks=64, 
 ```
 
 Every ``eval_freq`` env steps, and at the start and the end of training, the current policy (its pipeline read
-from the model's env: :func:`training.sb3.agent_from_model`) is evaluated (:func:`training.evaluate.evaluate`,
+from the model's env: :func:`training.agents.sb3.agent_from_model`) is evaluated (:func:`training.evaluate.evaluate`,
 deterministic actions) on ``n_tasks`` **validation tasks**: training-seed tasks of the env's sampler
 (:func:`training.common.validation.validation_tasks` of the model's seed, their J* cold solves cached), never
 the held-out suites, so that early stopping or picking the best model does not select on the test set.  Only
@@ -37,7 +37,7 @@ from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from training.common.agent import Agent  # noqa: E402
 from training.common.validation import validation_seed, validation_tasks  # noqa: E402
 from training.evaluate import evaluate, evaluate_suite  # noqa: E402
-from training.sb3 import agent_from_model  # noqa: E402
+from training.agents.sb3 import agent_from_model  # noqa: E402
 from training.suites import SUITES, load_suite  # noqa: E402
 
 __all__ = ["HeldOutEvalCallback", "curve_row"]
@@ -62,7 +62,7 @@ class HeldOutEvalCallback(BaseCallback):
     0); ``cache_dir``: the J* cache of the validation tasks (default
     :data:`training.common.references.DEFAULT_CACHE`); ``tag``: the TensorBoard prefix (default ``"validation"``,
     ``"heldout"`` with a suite); ``curve_path``: a JSON-lines file the rows are appended to; ``make_agent``: the
-    agent of the model (default :func:`training.sb3.agent_from_model`); ``curve``: earlier rows (a resumed run),
+    agent of the model (default :func:`training.agents.sb3.agent_from_model`); ``curve``: earlier rows (a resumed run),
     continued.  After the first evaluation, :attr:`tasks` are the tasks it evaluates on.
     """
 

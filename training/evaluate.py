@@ -485,7 +485,7 @@ def _tasks_hash(tasks: Sequence[Task]) -> str:
 
 
 _ZIP_FLAGS = ("algo", "hyperparams", "plain_env", "action_scale", "vecnormalize")
-"""The flags of a bare SB3 .zip (:func:`training.sb3.load_sb3_zip`'s keyword arguments)."""
+"""The flags of a bare SB3 .zip (:func:`training.agents.sb3.load_sb3_zip`'s keyword arguments)."""
 
 
 def _agent_of(cmd: EvaluateCommand, env: str | None):

@@ -4,7 +4,7 @@
     points = handover_curve(agent, "RRPassiveElbow-v0", suite.tasks, suite.references, ms=(0, 1, 2, 4, 8, 16, 32))
 
 For each ``m`` every task is rolled out with the agent's actions for the steps ``0 .. N - m - 1`` and the
-:class:`training.experts.ResolvingExpertAgent`'s for the last ``m`` (it re-solves the rest of the task from the
+:class:`training.agents.experts.ResolvingExpertAgent`'s for the last ``m`` (it re-solves the rest of the task from the
 state the agent left, while at least 5 steps remain, then follows that plan with TVLQR feedback); ``m = 0`` is the
 agent alone.  A curve that rises at ``m = 1, 2`` says the agent brings the arm close all the way and loses the
 final, high-gain correction; one that rises only at large ``m`` says its error is made early, where the passive
@@ -26,7 +26,7 @@ from training.common.agent import Agent
 from training.common.observation import step_index
 from training.common.references import OptimalReference
 from training.evaluate import evaluate
-from training.experts import ResolvingExpertAgent
+from training.agents.experts import ResolvingExpertAgent
 
 __all__ = ["HandoverAgent", "HandoverPoint", "handover_curve", "DEFAULT_HANDOVER"]
 
@@ -77,6 +77,8 @@ class HandoverPoint:
     """Median final error in tolerances (the worst component)."""
     median_J_ratio: float | None
     """Median J/J*_tol over the successes (None if there are none)."""
+    median_J_ratio_exact: float | None = None
+    """Median J/J* (the exact target's optimum) over the successes."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -93,5 +95,6 @@ def handover_curve(agent: Agent, env_id: str, tasks: Sequence[Task], references:
         agg = evaluate(HandoverAgent(agent, m), env_id, list(tasks), list(references)).aggregate
         out.append(HandoverPoint(int(m), agg["success_rate"], agg["success_rate_3x"],
                                  (agg["scaled_error"] or {}).get("median", math.nan),
-                                 agg["J_ratio"]["median"] if agg["J_ratio"] else None))
+                                 agg["J_ratio"]["median"] if agg["J_ratio"] else None,
+                                 agg["J_ratio_exact"]["median"] if agg["J_ratio_exact"] else None))
     return out

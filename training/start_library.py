@@ -35,7 +35,7 @@ from expert.library import DATA_DIR, Library
 from rr_env import ENV_IDS, Task
 from rr_env.cli import fail, interruptible, parse
 from training.datasets.reader import load_references
-from training.plan_library import PlanLibrary, entry_tasks, library_file
+from training.learners.plan_library import PlanLibrary, entry_tasks, library_file
 
 __all__ = ["build_start_library", "StartLibraryCommand"]
 

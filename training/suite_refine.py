@@ -9,7 +9,7 @@ python -m training.suite_refine --suite elbow-heldout \
 
 The cold multistart of :func:`expert.solve` misses a lower optimum of some elbow tasks (6 of the 200 of suite
 version 2, up to 29 % lower), which plan-library agents then "beat" (J/J* < 1).  Continuation from a library of
-solved tasks of the training seeds (:func:`training.plan_library.solve_by_continuation`: warm expert re-solves
+solved tasks of the training seeds (:func:`training.learners.plan_library.solve_by_continuation`: warm expert re-solves
 from the ``candidates`` most trustworthy predictions of the ``neighbours`` nearest entries) reaches optima in
 the classes of the task's neighbours, a search the cold solve's generic starts do not make.  For every suite task
 this command solves by continuation from each ``--library`` (agents of different training seeds: different
@@ -31,7 +31,7 @@ import numpy as np
 
 from rr_env import Task
 from rr_env.cli import fail, interruptible, parse
-from training.plan_library import PlanLibrary, library_file, solve_by_continuation, task_controls
+from training.learners.plan_library import PlanLibrary, library_file, solve_by_continuation, task_controls
 from training.suites import Refinement, SuiteName, load_suite, passive_of, refine_suite
 
 __all__ = ["refine_with_libraries", "library_identity", "RefineCommand"]

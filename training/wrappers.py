@@ -10,7 +10,7 @@ single envs) means the same on the native batched vector env (:func:`wrap_vec_en
 | features | :class:`VecFeatureObservation` | :class:`FeatureObservation` | observation -> :func:`training.features.features` |
 | action scale | :class:`VecActionScale` | :class:`ActionScale` | agent action a in [-1, 1] -> env action ``scale * a`` (a lower torque range for the policy) |
 | reward | :class:`VecShapedReward` | :class:`ShapedReward` | the learning reward of :class:`RewardConfig` |
-| residual | :class:`VecResidualAction` | - | env action ``clip(base(obs) + a, -1, 1)``: the learner corrects a fixed agent (residual PPO, :mod:`training.ppo`) |
+| residual | :class:`VecResidualAction` | - | env action ``clip(base(obs) + a, -1, 1)``: the learner corrects a fixed agent (residual PPO, :mod:`training.learners.ppo`) |
 
 ## The learning reward (:class:`RewardConfig`)
 

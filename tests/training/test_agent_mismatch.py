@@ -28,7 +28,7 @@ import training.evaluate as evaluate_cli  # noqa: E402
 from rr_env import ArmParams, TaskSampler  # noqa: E402
 from training.common.spec import EnvSpec, env_spec, saved_spec, training_spec  # noqa: E402
 from training.evaluate import evaluate, evaluate_suite  # noqa: E402
-from training.plan_library import PlanLibraryConfig, train_plan_library  # noqa: E402
+from training.learners.plan_library import PlanLibraryConfig, train_plan_library  # noqa: E402
 from training.score import benchmark_row  # noqa: E402
 from training.suites import load_suite  # noqa: E402
 from training.wrappers import ActionScale  # noqa: E402

@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from training import evaluate_suite, load_agent
-from training.bc import BCConfig, fit_bc, step_weights, train_bc
-from training.experts import expert_demonstrations
+from training.learners.bc import BCConfig, fit_bc, step_weights, train_bc
+from training.agents.experts import expert_demonstrations
 from training.features import mirror_observations
 
 ENV = "RRPassiveShoulder-v0"
@@ -61,7 +61,7 @@ def test_bc_keeps_the_weights_that_roll_out_best(tmp_path, shoulder_references):
     """select_tasks: the weights every select_every epochs and the best-loss ones are rolled out on validation
     tasks; the saved agent is the first with the highest (success, -median error), and turning it off leaves the
     config hash of the agents made before the option existed."""
-    from training.bc import bc_settings, rollout_score, validation_tasks
+    from training.learners.bc import bc_settings, rollout_score, validation_tasks
     from training.common.provenance import settings_hash
 
     demos = expert_demonstrations(ENV, shoulder_references)
@@ -107,10 +107,10 @@ class _InterruptedAt:
 @pytest.mark.parametrize("select", [0, 3])
 def test_bc_interrupted_by_ctrl_c_resumes_to_the_uninterrupted_agent(select, small_dataset, tmp_path, monkeypatch,
                                                                      capsys):
-    """``python -m training.bc`` stopped by Ctrl-C says "rerun the same command to resume", and the rerun continues
+    """``python -m training.learners.bc`` stopped by Ctrl-C says "rerun the same command to resume", and the rerun continues
     from the saved state of the fit (not from scratch) and ends with the same weights, history and selection as a
     run never interrupted."""
-    import training.bc as bc
+    import training.learners.bc as bc
 
     out, _ = small_dataset
     argv = ["--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(out), "--hidden", "16", "16",

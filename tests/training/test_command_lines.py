@@ -10,18 +10,18 @@ from typing import Literal
 import numpy as np
 import pytest
 
-import training.bc as bc
+import training.learners.bc as bc
 import training.benchmark.__main__ as benchmark_cli
-import training.dagger as dagger
+import training.learners.dagger as dagger
 import training.datasets.__main__ as datasets_cli
 import training.evaluate as evaluate_cli
-import training.ppo as ppo
+import training.learners.ppo as ppo
 import training.suites as suites
 from tests.cli_errors import run_expecting_usage_error
-from training.bc import BCCommand, BCConfig
+from training.learners.bc import BCCommand, BCConfig
 from rr_env.cli import field_docs, parse
-from training.dagger import DAggerConfig
-from training.ppo import PPOConfig
+from training.learners.dagger import DAggerConfig
+from training.learners.ppo import PPOConfig
 
 ENV = "RRPassiveShoulder-v0"
 
@@ -345,7 +345,7 @@ def test_every_benchmark_override_is_checked_before_any_work(override, what, no_
 
 def _saved_mlp_agent(path, env_id, max_torque=400.0):
     """A saved (untrained) BC agent of ``env_id``: what ``--initial`` / ``--base-agent`` take."""
-    from training.bc import MLPAgent, MLPPolicy
+    from training.learners.bc import MLPAgent, MLPPolicy
     from training.common.spec import env_spec
     from training.features import features
 
@@ -439,7 +439,7 @@ def test_the_learners_take_the_env_from_the_dataset(name, small_dataset, tmp_pat
 
     from tests.training.small_datasets import SMALL
 
-    module = importlib.import_module(f"training.{name}")
+    module = importlib.import_module(f"training.learners.{name}")
     out, _ = small_dataset
     seen = {}
 

@@ -7,11 +7,11 @@ import pytest
 import torch
 
 from training import evaluate_suite, load_agent
-from training.bc import BCConfig, train_bc
+from training.learners.bc import BCConfig, train_bc
 from training.common.registry import make_agent
 from training.common.rollout import collect
-from training.dagger import DAggerConfig, beta_schedule, train_dagger
-from training.experts import expert_demonstrations
+from training.learners.dagger import DAggerConfig, beta_schedule, train_dagger
+from training.agents.experts import expert_demonstrations
 
 ENV = "RRPassiveShoulder-v0"
 torch.set_num_threads(1)
@@ -54,7 +54,7 @@ def test_dagger_starts_from_a_given_bc_agent(tmp_path, shoulder_references):
 def test_dagger_keeps_the_round_that_rolls_out_best(tmp_path, shoulder_references):
     """select_tasks: every round (BC start included) is rolled out on fresh validation tasks and the best is saved,
     so DAgger cannot end below its start on them; the validation tasks are neither held-out nor training tasks."""
-    from training.bc import rollout_score
+    from training.learners.bc import rollout_score
     from training.common.validation import SELECT_SEED_BASE, validation_tasks
     from training.suites import RESERVED_SEEDS, load_suite
 
@@ -102,11 +102,11 @@ def test_dart_rollouts_leave_the_plan_by_the_injected_noise_and_keep_the_oracles
 @pytest.mark.parametrize("initial", [False, True])
 def test_dagger_interrupted_by_ctrl_c_resumes_after_its_last_round(initial, small_dataset, tmp_path, monkeypatch,
                                                                    capsys):
-    """``python -m training.dagger`` stopped by Ctrl-C in its second round says "rerun the same command to
+    """``python -m training.learners.dagger`` stopped by Ctrl-C in its second round says "rerun the same command to
     resume"; the rerun continues after the first round (the rollouts of round 1 are not made again) and ends
     with the same weights and history as a run never interrupted."""
-    import training.dagger as dagger_module
-    from training.bc import main as bc_main
+    import training.learners.dagger as dagger_module
+    from training.learners.bc import main as bc_main
 
     out, _ = small_dataset
     data = ["--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(out)]

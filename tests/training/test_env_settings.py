@@ -3,7 +3,7 @@ and N from the env (or the dataset's recorded spec) they run on, and refuse a mi
 
 The three cases of the architecture review: evaluating with ``env_kwargs={"max_torque": 200}`` made the open-loop
 expert normalise by 400; the references of a dataset rebuilt u* with the env's default ``max_torque`` although the
-dataset records its own; ``python -m training.bc --env RRPassiveElbow-v0 --dataset rr/passive-shoulder/...``
+dataset records its own; ``python -m training.learners.bc --env RRPassiveElbow-v0 --dataset rr/passive-shoulder/...``
 trained an elbow agent on shoulder data without a word.
 """
 
@@ -16,11 +16,11 @@ import torch
 from tests.training.small_datasets import SHOULDER, SHOULDER_DATASET
 
 from training import EnvSpec, env_spec, evaluate_suite, load_agent
-from training.bc import BCConfig, main as bc_main, train_bc
+from training.learners.bc import BCConfig, main as bc_main, train_bc
 from training.common.spec import spec_of
 from training.datasets import GenerateConfig, episode_metadata, load_demonstrations, load_references, open_dataset
 from training.evaluate import evaluate
-from training.experts import OpenLoopExpertAgent
+from training.agents.experts import OpenLoopExpertAgent
 from training.suites import load_suite
 
 ELBOW = "RRPassiveElbow-v0"

@@ -10,7 +10,7 @@ from rr_env import TaskSampler
 from training import Agent, load_agent
 from training.evaluate import aggregate, evaluate_suite
 from training.evaluate import main as evaluate_main
-from training.experts import ClosedLoopExpertAgent
+from training.agents.experts import ClosedLoopExpertAgent
 
 ENV = "RRPassiveShoulder-v0"
 

@@ -1,4 +1,4 @@
-"""training.experts: angle unwrapping, open-loop replay, the closed-loop expert recovering from perturbations where
+"""training.agents.experts: angle unwrapping, open-loop replay, the closed-loop expert recovering from perturbations where
 the open-loop replay fails, the re-solving oracle, and the batched experts."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler, paper_task
 from training.common.references import OptimalReference
 from training.common.observation import state_from_obs
-from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, ResolvingExpertAgent
+from training.agents.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, ResolvingExpertAgent
 
 P = ArmParams()
 

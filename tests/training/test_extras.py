@@ -13,16 +13,16 @@ def test_require_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "minari", None)
     assert not available("torch") and available("numpy")
     require("numpy", by="x")  # present: no error
-    with pytest.raises(ImportError, match=r"training.bc needs torch, part of the 'train' extra: "
+    with pytest.raises(ImportError, match=r"training.learners.bc needs torch, part of the 'train' extra: "
                                           r"pip install 'rr-underactuated\[train\]'"):
-        require("torch", "numpy", by="training.bc")
+        require("torch", "numpy", by="training.learners.bc")
     with pytest.raises(ImportError, match=r"needs torch, minari, part of the 'datasets' and 'train' extras: "
                                           r"pip install 'rr-underactuated\[datasets,train\]'"):
-        require("torch", "minari", by="training.dagger")
+        require("torch", "minari", by="training.learners.dagger")
 
 
-@pytest.mark.parametrize("module, blocked, extra", [("training.bc", "torch", "train"),
-                                                    ("training.ppo", "stable_baselines3", "train"),
+@pytest.mark.parametrize("module, blocked, extra", [("training.learners.bc", "torch", "train"),
+                                                    ("training.learners.ppo", "stable_baselines3", "train"),
                                                     ("training.datasets", "minari", "datasets")])
 def test_training_modules_name_their_extra(module, blocked, extra):
     code = (f"import sys; sys.modules[{blocked!r}] = None\n"

@@ -18,7 +18,9 @@ def test_the_ends_of_the_curve_are_the_agent_and_the_expert():
     pts = handover_curve(zero, ENV, su.tasks, su.references, (0, 64))
     alone = evaluate(zero, ENV, list(su.tasks), list(su.references)).aggregate
     assert pts[0].m == 0 and pts[0].success == alone["success_rate"] == 0.0
-    assert pts[1].success == 1.0 and pts[1].median_J_ratio == pytest.approx(1.0, abs=1e-3)  # the expert from rest
+    # the expert from rest: on the exact target's optimum, above the box's
+    assert pts[1].success == 1.0 and pts[1].median_J_ratio_exact == pytest.approx(1.0, abs=1e-3)
+    assert pts[1].median_J_ratio > 1.0
 
 
 def test_a_handover_acts_as_the_agent_before_its_last_steps():

@@ -10,7 +10,7 @@ import pytest
 from rr_env import TaskSampler
 from training import evaluate_suite, load_agent
 from training.common.references import optimal_references, solution_from_reference
-from training.plan_library import PlanLibraryConfig, train_plan_library
+from training.learners.plan_library import PlanLibraryConfig, train_plan_library
 from training.suite_refine import main as refine_main
 from training.suites import (RESERVED_SEEDS, SUITE_DIR, SUITES, add_tolerance_optima, check_training_seed, load_suite,
                              refine_suite, write_suite)

@@ -15,8 +15,8 @@ from rr_env import Task
 from training.evaluate import evaluate
 from rr_env import ArmParams
 from rr_env.integrators import rollout
-from training.plan_library import _guess
-from training.plan_library import (PlanLibraryAgent, PlanLibraryConfig, build_library, canonical_key, main,
+from training.learners.plan_library import _guess
+from training.learners.plan_library import (PlanLibraryAgent, PlanLibraryConfig, build_library, canonical_key, main,
                                    solve_by_continuation,
                                    train_plan_library)
 from training.suites import load_suite

@@ -10,8 +10,8 @@ import pytest
 import torch
 
 from training.evaluate import evaluate
-from training.plan_library import PlanLibraryConfig, build_library, train_plan_library
-from training.plan_network import (PlanNetworkAgent, PlanNetworkConfig, _library_data, fit_plan_network, main,
+from training.learners.plan_library import PlanLibraryConfig, build_library, train_plan_library
+from training.learners.plan_network import (PlanNetworkAgent, PlanNetworkConfig, _library_data, fit_plan_network, main,
                                    plan_error, train_plan_network)
 
 SHOULDER = "RRPassiveShoulder-v0"

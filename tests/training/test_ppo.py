@@ -4,7 +4,7 @@ import numpy as np
 import torch
 
 from training import evaluate_suite, load_agent
-from training.ppo import PPOConfig, train_ppo
+from training.learners.ppo import PPOConfig, train_ppo
 
 ENV = "RRPassiveShoulder-v0"
 torch.set_num_threads(1)
@@ -48,7 +48,7 @@ def test_a_run_killed_mid_way_and_started_again_ends_as_an_uninterrupted_one(tmp
 
     whole = train_ppo(cfg(tmp_path / "whole"))
     killed = tmp_path / "killed"
-    code = ("import sys, torch; torch.set_num_threads(1); from training.ppo import PPOConfig, train_ppo; "
+    code = ("import sys, torch; torch.set_num_threads(1); from training.learners.ppo import PPOConfig, train_ppo; "
             f"train_ppo(PPOConfig(**{json.dumps(cfg(killed).__dict__)}))").replace("true", "True").replace(
                 "false", "False").replace("null", "None")
     proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True, stdout=subprocess.DEVNULL,

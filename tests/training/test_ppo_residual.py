@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from training import evaluate_suite, load_agent
-from training.plan_library import PlanLibraryConfig, train_plan_library
-from training.ppo import RESIDUAL_YAML, PPOConfig, ResidualPPOAgent, main, train_ppo
+from training.learners.plan_library import PlanLibraryConfig, train_plan_library
+from training.learners.ppo import RESIDUAL_YAML, PPOConfig, ResidualPPOAgent, main, train_ppo
 from training.suites import load_suite
 
 ENV = "RRPassiveShoulder-v0"

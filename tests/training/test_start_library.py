@@ -10,7 +10,7 @@ from expert import Problem, SolverOptions, solve
 from expert.library import Library
 from training.datasets.reader import load_references
 from training.start_library import main
-from training.plan_library import main as plan_library_main
+from training.learners.plan_library import main as plan_library_main
 
 SHOULDER = "RRPassiveShoulder-v0"
 

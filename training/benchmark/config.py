@@ -26,15 +26,15 @@ from typing import Iterable
 
 import yaml
 
-from training.bc import BCConfig
+from training.learners.bc import BCConfig
 from training.benchmark.learners import DART_DEFAULTS, LEARNERS, DatasetRef, LearnerInputs
 from training.common.registry import agent_names
 from training.common.spec import passive_of
-from training.dagger import DAggerConfig
+from training.learners.dagger import DAggerConfig
 from training.datasets.generate import default_dataset_id
 from training.handover import DEFAULT_HANDOVER
-from training.plan_library import KIND as PLAN_LIBRARY, PlanLibraryConfig
-from training.plan_network import PlanNetworkConfig
+from training.learners.plan_library import KIND as PLAN_LIBRARY, PlanLibraryConfig
+from training.learners.plan_network import PlanNetworkConfig
 from training.suites import check_training_seed, default_suite, load_suite
 
 __all__ = ["BenchmarkConfig", "load_config", "CONFIG_DIR", "LEARNED", "BASELINES", "agent_dir", "eval_path",
@@ -73,19 +73,19 @@ class BenchmarkConfig:
     dataset_episodes: dict = field(default_factory=lambda: {"RRPassiveShoulder-v0": 300, "RRPassiveElbow-v0": 150})
     """Demonstration episodes per env."""
     bc: dict = field(default_factory=dict)
-    """training.bc.BCConfig fields (env_id and seed are set per job)."""
+    """training.learners.bc.BCConfig fields (env_id and seed are set per job)."""
     dagger: dict = field(default_factory=dict)
-    """training.dagger.DAggerConfig fields except bc (the bc block above is used)."""
+    """training.learners.dagger.DAggerConfig fields except bc (the bc block above is used)."""
     dart: dict = field(default_factory=dict)
     """DART (noise-injected expert rollouts labelled by the re-solving expert, from the BC agent of the same seed):
-    training.dagger.DAggerConfig fields over training.benchmark.learners.DART_DEFAULTS."""
+    training.learners.dagger.DAggerConfig fields over training.benchmark.learners.DART_DEFAULTS."""
     ppo: dict = field(default_factory=dict)
     """``timesteps`` (per env id), ``hyperparams`` (YAML path), ``overrides``, ``eval_freq``, ``eval_tasks``,
     ``checkpoint_freq``, ``critic_warmup``."""
     plan_library: dict = field(default_factory=dict)
-    """training.plan_library.PlanLibraryConfig fields (env_id and seed are set per job)."""
+    """training.learners.plan_library.PlanLibraryConfig fields (env_id and seed are set per job)."""
     plan_network: dict = field(default_factory=dict)
-    """training.plan_network.PlanNetworkConfig fields (env_id and seed are set per job); it learns the entries of
+    """training.learners.plan_network.PlanNetworkConfig fields (env_id and seed are set per job); it learns the entries of
     the plan-library agent of the same env and seed."""
     ppo_residual: dict = field(default_factory=dict)
     """Residual PPO on the plan-library agent of the same env and seed: the keys of ``ppo`` (``hyperparams``

@@ -8,13 +8,13 @@ removes it and trains again, so a changed configuration never reports an agent i
 
 | kind | settings | trains with | needs |
 |------|----------|-------------|-------|
-| ``"bc"`` | :class:`BCSettings` (a :class:`training.bc.BCConfig`) | :func:`training.bc.train_bc` | the env's dataset |
-| ``"dagger"`` | :class:`DAggerSettings` (a :class:`training.dagger.DAggerConfig`) | :func:`training.dagger.train_dagger`, from the BC agent of the same seed | the env's dataset |
-| ``"dart"`` | :class:`DAggerSettings` (a :class:`training.dagger.DAggerConfig` with the expert always acting and ``action_noise``) | :func:`training.dagger.train_dagger`, from the BC agent of the same seed | the env's dataset |
-| ``"ppo"`` | :class:`PPOSettings` (a :class:`training.ppo.PPOConfig`) | :func:`training.ppo.train_ppo` (resumed from its checkpoints) | - |
-| ``"plan-library"`` | :class:`PlanLibrarySettings` (a :class:`training.plan_library.PlanLibraryConfig`) | :func:`training.plan_library.train_plan_library` (resumed from its partial library) | the env's dataset |
-| ``"ppo-residual"`` | :class:`ResidualPPOSettings` (a :class:`training.ppo.PPOConfig` with a base agent) | :func:`training.ppo.train_ppo` on the plan-library agent of the same seed (built here if its job has not finished) | the env's dataset |
-| ``"plan-network"`` | :class:`PlanNetworkSettings` (a :class:`training.plan_network.PlanNetworkConfig`) | :func:`training.plan_network.train_plan_network` on the plan-library agent's entries of the same seed (built here if its job has not finished) | the env's dataset |
+| ``"bc"`` | :class:`BCSettings` (a :class:`training.learners.bc.BCConfig`) | :func:`training.learners.bc.train_bc` | the env's dataset |
+| ``"dagger"`` | :class:`DAggerSettings` (a :class:`training.learners.dagger.DAggerConfig`) | :func:`training.learners.dagger.train_dagger`, from the BC agent of the same seed | the env's dataset |
+| ``"dart"`` | :class:`DAggerSettings` (a :class:`training.learners.dagger.DAggerConfig` with the expert always acting and ``action_noise``) | :func:`training.learners.dagger.train_dagger`, from the BC agent of the same seed | the env's dataset |
+| ``"ppo"`` | :class:`PPOSettings` (a :class:`training.learners.ppo.PPOConfig`) | :func:`training.learners.ppo.train_ppo` (resumed from its checkpoints) | - |
+| ``"plan-library"`` | :class:`PlanLibrarySettings` (a :class:`training.learners.plan_library.PlanLibraryConfig`) | :func:`training.learners.plan_library.train_plan_library` (resumed from its partial library) | the env's dataset |
+| ``"ppo-residual"`` | :class:`ResidualPPOSettings` (a :class:`training.learners.ppo.PPOConfig` with a base agent) | :func:`training.learners.ppo.train_ppo` on the plan-library agent of the same seed (built here if its job has not finished) | the env's dataset |
+| ``"plan-network"`` | :class:`PlanNetworkSettings` (a :class:`training.learners.plan_network.PlanNetworkConfig`) | :func:`training.learners.plan_network.train_plan_network` on the plan-library agent's entries of the same seed (built here if its job has not finished) | the env's dataset |
 
 A new learner adds its settings type, a :class:`Learner` (with its ``config_hash`` and ``finished`` test) and one
 entry here.
@@ -30,17 +30,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from training.bc import BCConfig, bc_settings, checkpoint_path, settings_of as bc_settings_of, train_bc
+from training.learners.bc import BCConfig, bc_settings, checkpoint_path, settings_of as bc_settings_of, train_bc
 from training.common.checkpoint import StateFile
 from training.common.agent import Agent
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent, read_agent_json
-from training.dagger import (DAggerConfig, fit_checkpoint_path, round_checkpoint_path, settings_of as dagger_settings_of,
+from training.learners.dagger import (DAggerConfig, fit_checkpoint_path, round_checkpoint_path, settings_of as dagger_settings_of,
                              train_dagger)
 from training.datasets.reader import dataset_identity, load_demonstrations, load_references
-from training.plan_library import KIND as PLAN_LIBRARY, PlanLibraryConfig, train_plan_library
-from training.plan_network import KIND as PLAN_NETWORK, PlanNetworkConfig, network_hash, train_plan_network
-from training.ppo import RESIDUAL_KIND, PPOAgent, PPOConfig, ResidualPPOAgent, check_run_dir, train_ppo
+from training.learners.plan_library import KIND as PLAN_LIBRARY, PlanLibraryConfig, train_plan_library
+from training.learners.plan_network import KIND as PLAN_NETWORK, PlanNetworkConfig, network_hash, train_plan_network
+from training.learners.ppo import RESIDUAL_KIND, PPOAgent, PPOConfig, ResidualPPOAgent, check_run_dir, train_ppo
 
 __all__ = ["DART_DEFAULTS", "DatasetRef", "LearnerInputs", "BCSettings", "DAggerSettings", "PPOSettings", "PlanLibrarySettings",
            "ResidualPPOSettings", "PlanNetworkSettings", "Trained", "Learner", "LEARNERS"]

@@ -10,7 +10,7 @@ in it):
 
 Two motions of one task in the same class are homotopic in the sense that matters to a regression of the
 controls: a policy that averages two classes' actions follows neither.  DAgger keeps its passive-elbow labels in
-the demonstration's class with this label (:class:`training.dagger.DAggerConfig`, ``class_consistent_labels``).
+the demonstration's class with this label (:class:`training.learners.dagger.DAggerConfig`, ``class_consistent_labels``).
 """
 
 from __future__ import annotations

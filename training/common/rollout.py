@@ -122,7 +122,7 @@ def collect(env_id: str | EnvSpec, tasks: Sequence[Task], actor: Any, oracle: An
     [-1, 1]) while the label stays the oracle's action: DART's noise-injected rollouts (Laskey et al. 2017).  Returns the visited observations with the
     oracle's actions (with ``trusted_only``, only where the oracle's ``last_trusted`` flag is set; with
     ``in_class_only``, only where its ``last_in_class`` flag is set: the label's motion in the homotopy class of the
-    task's optimum, :class:`training.experts.ResolvingExpertAgent`), episode by
+    task's optimum, :class:`training.agents.experts.ResolvingExpertAgent`), episode by
     episode in time order; ``source`` holds the rollouts' success rate, the fraction of steps the oracle acted
     and the fraction of labels kept; ``spec`` is the env's.
     """

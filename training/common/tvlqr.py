@@ -1,5 +1,5 @@
 """TVLQR around an optimum on the env's own midpoint map, re-solving the rest of the task outside a trusted region:
-the feedback of the closed-loop expert (:mod:`training.experts`) and of the plan library (:mod:`training.plan_library`).
+the feedback of the closed-loop expert (:mod:`training.agents.experts`) and of the plan library (:mod:`training.learners.plan_library`).
 
 | name | what |
 |------|------|

@@ -1,4 +1,4 @@
-# PPO hyperparameters in rl-zoo3's format (one entry per env id). Read by `python -m training.ppo` (native batched
+# PPO hyperparameters in rl-zoo3's format (one entry per env id). Read by `python -m training.learners.ppo` (native batched
 # vector env) and accepted as is by rl-zoo3 (single envs + DummyVecEnv):
 #   python -m rl_zoo3.train --algo ppo --env RRPassiveShoulder-v0 --gym-packages rr_env \
 #       --conf-file training/configs/ppo.yml

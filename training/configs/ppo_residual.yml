@@ -1,4 +1,4 @@
-# Residual PPO (python -m training.ppo --base-agent DIR --hyperparams training/configs/ppo_residual.yml; the
+# Residual PPO (python -m training.learners.ppo --base-agent DIR --hyperparams training/configs/ppo_residual.yml; the
 # benchmark's ppo-residual on its plan-library agent): the policy's action is added to the base agent's, its action
 # head starts at zero.  As training/configs/ppo.yml except: the residual's torque range is 1 % of max_torque
 # (ActionScale 0.01: 4 N m of 400 N m; the plan library's torques are tens of N m), its exploration small

@@ -1,11 +1,11 @@
 """DAgger on top of behaviour cloning, with the re-solving expert as the oracle.
 
 ```bash
-python -m training.dagger --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v1 --datasets-path out/datasets \
+python -m training.learners.dagger --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v1 --datasets-path out/datasets \
     --out out/dagger/shoulder --rounds 4 --episodes-per-round 200 --seed 0
 ```
 
-Round 0 is behaviour cloning on the expert demonstrations (:func:`training.bc.fit_bc`).  Round ``r >= 1``
+Round 0 is behaviour cloning on the expert demonstrations (:func:`training.learners.bc.fit_bc`).  Round ``r >= 1``
 rolls out the mixture policy ``beta_r * expert + (1 - beta_r) * learner`` (per step: the expert's action with
 probability ``beta_r``) on ``episodes_per_round`` training tasks, labels *every visited state* with the
 oracle's action there, aggregates the labelled states with all earlier data, and refits (fine-tuning the
@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from training.common.extras import require
 
-require("torch", "minari", by="training.dagger")
+require("torch", "minari", by="training.learners.dagger")
 
 import dataclasses  # noqa: E402
 import json  # noqa: E402
@@ -46,7 +46,7 @@ import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from rr_env import TaskSampler  # noqa: E402
-from training.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, MLPAgent, MLPPolicy,  # noqa: E402
+from training.learners.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, MLPAgent, MLPPolicy,  # noqa: E402
                          agent_spec, bc_settings, config_dict, resolved, rollout_score,
                          validation_tasks, finished_agent, fit_bc)
 from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
@@ -166,7 +166,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     With ``task_source="dataset"`` the round tasks are drawn (without replacement within a round) from
     ``references``; with ``"sampler"`` fresh tasks of the demonstrations' N are drawn with
     ``np.random.default_rng([seed, round])`` and solved cold.  The agent, the oracle and the rollouts act for
-    the demonstrations' env (``max_torque``, N: :func:`training.bc.agent_spec`; ``ValueError`` for another
+    the demonstrations' env (``max_torque``, N: :func:`training.learners.bc.agent_spec`; ``ValueError`` for another
     passive joint than ``cfg.bc.env_id``).
     """
     cfg = _resolved(cfg, demos)
@@ -298,7 +298,7 @@ def fit_checkpoint_path(out: str | Path) -> Path:
 
 
 def _resolved(cfg: DAggerConfig, demos: Demonstrations) -> DAggerConfig:
-    """``cfg`` with ``bc.env_id`` the demonstrations' env if it was None (:func:`training.bc.resolved`)."""
+    """``cfg`` with ``bc.env_id`` the demonstrations' env if it was None (:func:`training.learners.bc.resolved`)."""
     bc = resolved(cfg.bc, demos)
     return cfg if bc is cfg.bc else dataclasses.replace(cfg, bc=bc)
 
@@ -329,7 +329,7 @@ def settings_of(cfg: DAggerConfig, initial_hash: str | None, data: dict) -> dict
 
 @dataclass
 class DAggerCommand:
-    """``python -m training.dagger``: DAgger from a dataset of :mod:`training.datasets` (its demonstrations and tasks)."""
+    """``python -m training.learners.dagger``: DAgger from a dataset of :mod:`training.datasets` (its demonstrations and tasks)."""
 
     dataset: str
     """Minari dataset id: the initial demonstrations and the rounds' tasks (the agent acts in its env; --env, if
@@ -344,10 +344,10 @@ class DAggerCommand:
 
 @interruptible
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.dagger`` (:class:`DAggerCommand`); bad input, a dataset that is missing, damaged or for
+    """``python -m training.learners.dagger`` (:class:`DAggerCommand`); bad input, a dataset that is missing, damaged or for
     another env, an ``--out`` with an agent of other settings or one another run is writing: one ``error:`` line,
     exit status 2, before training.  An ``--out`` with this agent already trained is reported as it is."""
-    cmd = parse(DAggerCommand, None if argv is None else list(argv), prog="python -m training.dagger",
+    cmd = parse(DAggerCommand, None if argv is None else list(argv), prog="python -m training.learners.dagger",
                 description=__doc__.split("\n\n")[0], aliases=BC_ALIASES, epilog=RESUME_EPILOG)
     try:
         check_training_seed(cmd.dagger.bc.seed)

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 from training.common.extras import require
 
-require("stable_baselines3", by="training.sb3")
+require("stable_baselines3", by="training.agents.sb3")
 
 import importlib  # noqa: E402
 import json  # noqa: E402
@@ -256,7 +256,7 @@ class SB3Agent(Agent):
 
     @classmethod
     def load(cls, path: str | Path) -> "SB3Agent":
-        """The agent saved by :meth:`save` (or by :func:`save_sb3_agent`, or a PPO agent of :mod:`training.ppo`)."""
+        """The agent saved by :meth:`save` (or by :func:`save_sb3_agent`, or a PPO agent of :mod:`training.learners.ppo`)."""
         return load_sb3_dir(path, cls=cls)
 
 

@@ -1,7 +1,7 @@
 """Plan library: a learned agent made of the expert's optima and their second-order sensitivities to the task.
 
 ```bash
-python -m training.plan_library --env RRPassiveElbow-v0 --dataset rr/passive-elbow/expert-v1 \
+python -m training.learners.plan_library --env RRPassiveElbow-v0 --dataset rr/passive-elbow/expert-v1 \
     --datasets-path out/datasets --out out/plan-library/elbow --extra-tasks 6000 --seed 0
 ```
 
@@ -701,7 +701,7 @@ def train_plan_library(references: Sequence[OptimalReference], config: PlanLibra
 # --------------------------------------------------------------------------------------------------------
 @dataclass
 class PlanLibraryCommand:
-    """``python -m training.plan_library``: build a plan-library agent from a dataset of :mod:`training.datasets`."""
+    """``python -m training.learners.plan_library``: build a plan-library agent from a dataset of :mod:`training.datasets`."""
 
     dataset: str
     """Minari dataset id, e.g. rr/passive-elbow/expert-v1 (the agent acts in its env; --env, if given, must be it)."""
@@ -715,9 +715,9 @@ class PlanLibraryCommand:
 
 @interruptible
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.plan_library`` (:class:`PlanLibraryCommand`); bad input or a dataset that is missing or
+    """``python -m training.learners.plan_library`` (:class:`PlanLibraryCommand`); bad input or a dataset that is missing or
     for another env: one ``error:`` line, exit status 2, before any solve."""
-    cmd = parse(PlanLibraryCommand, None if argv is None else list(argv), prog="python -m training.plan_library",
+    cmd = parse(PlanLibraryCommand, None if argv is None else list(argv), prog="python -m training.learners.plan_library",
                 description=__doc__.split("\n\n")[0], aliases={"env_id": ["--env"]}, defaults={"env_id": None})
     try:
         check_output_dir(cmd.out)

@@ -1,8 +1,8 @@
 """PPO (stable-baselines3) on the natively batched vector env, and the saved :class:`PPOAgent`.
 
 ```bash
-python -m training.ppo --env RRPassiveShoulder-v0 --timesteps 1000000 --seed 0 --out out/ppo/shoulder
-python -m training.ppo --env RRPassiveShoulder-v0 --timesteps 2000000 --seed 0 --out out/ppo/shoulder   # continues
+python -m training.learners.ppo --env RRPassiveShoulder-v0 --timesteps 1000000 --seed 0 --out out/ppo/shoulder
+python -m training.learners.ppo --env RRPassiveShoulder-v0 --timesteps 2000000 --seed 0 --out out/ppo/shoulder   # continues
 tensorboard --logdir out/ppo/shoulder/tb
 ```
 
@@ -41,7 +41,7 @@ from __future__ import annotations
 
 from training.common.extras import require
 
-require("torch", "stable_baselines3", "yaml", by="training.ppo")
+require("torch", "stable_baselines3", "yaml", by="training.learners.ppo")
 
 import json  # noqa: E402
 import math  # noqa: E402
@@ -74,7 +74,7 @@ from training.common.io import OutputLock, atomic_write_text, staged_directory  
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import load_agent, read_agent_json  # noqa: E402
 from training.common.spec import EnvSpec, bare_env_id, training_spec  # noqa: E402
-from training.sb3 import ObsNorm, SB3Agent, load_sb3_dir  # noqa: E402
+from training.agents.sb3 import ObsNorm, SB3Agent, load_sb3_dir  # noqa: E402
 from training.suites import check_training_seed, default_suite  # noqa: E402
 from training.wrappers import VecResidualAction, wrap_vec_env, wrapper_settings  # noqa: E402
 
@@ -82,8 +82,8 @@ __all__ = ["PPOConfig", "PPOAgent", "ResidualPPOAgent", "RESIDUAL_YAML", "RESIDU
            "make_train_env", "train_ppo", "PPOResult", "HeldOutEvalCallback", "PPOCommand", "check_run_dir", "latest_checkpoint", "save_checkpoint", "run_settings",
            "check_base_agent"]
 
-DEFAULT_YAML = Path(__file__).resolve().parent / "configs" / "ppo.yml"
-RESIDUAL_YAML = Path(__file__).resolve().parent / "configs" / "ppo_residual.yml"
+DEFAULT_YAML = Path(__file__).resolve().parents[1] / "configs" / "ppo.yml"
+RESIDUAL_YAML = Path(__file__).resolve().parents[1] / "configs" / "ppo_residual.yml"
 """The hyperparameters of residual PPO (a smaller action range and exploration than PPO from scratch)."""
 _ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_wrapper", "env_kwargs", "policy_kwargs")
 
@@ -206,7 +206,7 @@ def _train_env_spec(env_id: str, hp: dict) -> EnvSpec:
 
 class PPOAgent(SB3Agent):
     """A trained PPO policy: features -> frozen VecNormalize statistics -> SB3 policy -> action scale
-    (:class:`training.sb3.SB3Agent` with the algorithm PPO; saved as kind ``"ppo"``).
+    (:class:`training.agents.sb3.SB3Agent` with the algorithm PPO; saved as kind ``"ppo"``).
 
     ``env`` is the env it was trained on (its ``max_torque`` is saved in ``agent.json``).
     """
@@ -580,7 +580,7 @@ def _save_in_place(agent: PPOAgent, out: Path) -> None:
 
 @dataclass
 class PPOCommand:
-    """``python -m training.ppo``: PPO on the batched rr_env vector env."""
+    """``python -m training.learners.ppo``: PPO on the batched rr_env vector env."""
 
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """The run's settings (``--base-agent DIR --hyperparams training/configs/ppo_residual.yml``: residual PPO)."""
@@ -595,10 +595,10 @@ PPO_ALIASES = {"env_id": ["--env"], "total_timesteps": ["--timesteps"], "hyperpa
 
 @interruptible
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.ppo`` (:class:`PPOCommand`); bad input, an ``--out`` of another run's settings or one
+    """``python -m training.learners.ppo`` (:class:`PPOCommand`); bad input, an ``--out`` of another run's settings or one
     another process is writing: one ``error:`` line, exit status 2, before any work.  Rerun the same command
     after an interruption (Ctrl-C, a kill) to continue from the newest checkpoint."""
-    cmd = parse(PPOCommand, None if argv is None else list(argv), prog="python -m training.ppo",
+    cmd = parse(PPOCommand, None if argv is None else list(argv), prog="python -m training.learners.ppo",
                 description=__doc__.split("\n\n")[0], aliases=PPO_ALIASES, epilog=CLI_EPILOG)
     cfg = cmd.ppo
     if cmd.n_envs is not None:

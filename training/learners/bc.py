@@ -1,7 +1,7 @@
 """Behaviour cloning: an MLP policy fitted to expert demonstrations (own torch code), and the saved :class:`MLPAgent`.
 
 ```bash
-python -m training.bc --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v1 --datasets-path out/datasets \
+python -m training.learners.bc --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v1 --datasets-path out/datasets \
     --out out/bc/shoulder --seed 0
 ```
 
@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from training.common.extras import require
 
-require("torch", "minari", by="training.bc")
+require("torch", "minari", by="training.learners.bc")
 
 import io  # noqa: E402
 import json  # noqa: E402
@@ -497,7 +497,7 @@ def finished_agent(out: str | Path, config_hash: str, what: str = "agent") -> di
 
 @dataclass
 class BCCommand:
-    """``python -m training.bc``: behaviour cloning on a dataset of :mod:`training.datasets`."""
+    """``python -m training.learners.bc``: behaviour cloning on a dataset of :mod:`training.datasets`."""
 
     dataset: str
     """Minari dataset id, e.g. rr/passive-shoulder/expert-v1 (the agent acts in its env; --env, if given, must be it)."""
@@ -515,10 +515,10 @@ BC_ALIASES = {"env_id": ["--env"], "feature_kind": ["--features"]}
 
 @interruptible
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.bc`` (:class:`BCCommand`); bad input, a dataset that is missing, damaged or for another
+    """``python -m training.learners.bc`` (:class:`BCCommand`); bad input, a dataset that is missing, damaged or for another
     env, an ``--out`` with an agent of other settings or one another run is writing: one ``error:`` line, exit
     status 2, before training.  An ``--out`` with this agent already trained is reported as it is."""
-    cmd = parse(BCCommand, None if argv is None else list(argv), prog="python -m training.bc",
+    cmd = parse(BCCommand, None if argv is None else list(argv), prog="python -m training.learners.bc",
                 description=__doc__.split("\n\n")[0], aliases=BC_ALIASES, epilog=RESUME_EPILOG)
     try:
         check_training_seed(cmd.bc.seed)

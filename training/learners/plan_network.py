@@ -1,13 +1,13 @@
 """Plan network: plan-and-gain imitation by a neural network, the parametric counterpart of the plan library.
 
 ```bash
-python -m training.plan_network --library out/benchmark/agents/RRPassiveElbow-v0/plan-library \
+python -m training.learners.plan_network --library out/benchmark/agents/RRPassiveElbow-v0/plan-library \
     --out out/plan-network/elbow --epochs 300
 ```
 
 **What it learns.**  One network maps a task to its whole optimal plan: the nominal torques ``U`` (N,), the
 states ``X`` and the TVLQR gains ``K`` from the feedback step on, in the plan library's canonical frame
-(``theta1(0) = 0``, ``T = 1``, :mod:`training.plan_library`).  The labels are a plan library's entries (the expert's
+(``theta1(0) = 0``, ``T = 1``, :mod:`training.learners.plan_library`).  The labels are a plan library's entries (the expert's
 optima of the dataset's demonstrations and of the library's continued tasks, their gains on the env's own
 midpoint map); the loss is the mean squared error of the standardised outputs plus, with ``sobolev > 0``, that of
 the torques' derivatives in the task parameters (the entries' first-order sensitivities ``dU/dp``: a Sobolev loss).
@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from training.common.extras import require
 
-require("torch", by="training.plan_network")
+require("torch", by="training.learners.plan_network")
 
 import hashlib  # noqa: E402
 import io  # noqa: E402
@@ -54,7 +54,7 @@ from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import read_agent_json  # noqa: E402
 from training.common.spec import env_spec, saved_spec  # noqa: E402
-from training.plan_library import (PlanLibrary, Prediction, TaskPlan, canonical_key, check_feedback,  # noqa: E402
+from training.learners.plan_library import (PlanLibrary, Prediction, TaskPlan, canonical_key, check_feedback,  # noqa: E402
                                    family_error, library_file, library_spec, load_library)
 
 __all__ = ["PlanNetworkConfig", "PlanNetwork", "PlanNetworkAgent", "fit_plan_network", "train_plan_network",
@@ -128,7 +128,7 @@ def _windings(library: PlanLibrary, key: np.ndarray, p: np.ndarray) -> np.ndarra
 @dataclass(frozen=True)
 class _Data:
     key: np.ndarray
-    """(n, m) search keys (module docstring of :mod:`training.plan_library`)."""
+    """(n, m) search keys (module docstring of :mod:`training.learners.plan_library`)."""
     cls: np.ndarray
     """(n,) class index."""
     Y: np.ndarray
@@ -410,10 +410,10 @@ def train_plan_network(library_dir: str | Path, config: PlanNetworkConfig, out: 
 # --------------------------------------------------------------------------------------------------------
 @dataclass
 class PlanNetworkCommand:
-    """``python -m training.plan_network``: fit a plan-network agent to a plan library."""
+    """``python -m training.learners.plan_network``: fit a plan-network agent to a plan library."""
 
     library: str
-    """A plan-library agent's directory (python -m training.plan_library --out) or its library.npz."""
+    """A plan-library agent's directory (python -m training.learners.plan_library --out) or its library.npz."""
     out: str
     """Output directory of the agent."""
     network: PlanNetworkConfig = field(default_factory=PlanNetworkConfig)
@@ -422,9 +422,9 @@ class PlanNetworkCommand:
 
 @interruptible
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.plan_network`` (:class:`PlanNetworkCommand`); bad input or a library that is missing or
+    """``python -m training.learners.plan_network`` (:class:`PlanNetworkCommand`); bad input or a library that is missing or
     of another env: one ``error:`` line, exit status 2, before any training."""
-    cmd = parse(PlanNetworkCommand, None if argv is None else list(argv), prog="python -m training.plan_network",
+    cmd = parse(PlanNetworkCommand, None if argv is None else list(argv), prog="python -m training.learners.plan_network",
                 description=__doc__.split("\n\n")[0], aliases={"env_id": ["--env"]})
     try:
         check_output_dir(cmd.out)

@@ -1,7 +1,7 @@
 """The expert agents: the optimal open-loop controls, TVLQR around the optimum, and the re-solving optimal feedback.
 
 ```python
-from training.experts import ClosedLoopExpertAgent
+from training.agents.experts import ClosedLoopExpertAgent
 agent = ClosedLoopExpertAgent("RRPassiveElbow-v0")       # an Agent (training.common.agent): batched over tasks
 agent.reset(tasks)                                      # cold default expert.solve per task (or reset(tasks, solutions=...))
 actions, _ = agent.predict(obs)                         # obs (n, 18) of the n episodes -> (n, 1) in [-1, 1]

@@ -14,21 +14,21 @@ settings (``max_torque`` for another torque limit than the env's default).
 |------|-------|------|
 | ``"zero"`` | :class:`ZeroAgent` | zero torque |
 | ``"random"`` | :class:`RandomAgent` | uniform actions in [-1, 1] (seeded) |
-| ``"open-loop-expert"`` | :class:`training.experts.OpenLoopExpertAgent` | replays the optimal controls u* of a cold expert solve, step by step |
-| ``"closed-loop-expert"`` | :class:`training.experts.ClosedLoopExpertAgent` | TVLQR around u*, re-solving outside a trusted region |
-| ``"resolving-expert"`` | :class:`training.experts.ResolvingExpertAgent` | re-solves the rest of the task from every state: the optimal feedback u*(x, t) (DAgger's oracle) |
+| ``"open-loop-expert"`` | :class:`training.agents.experts.OpenLoopExpertAgent` | replays the optimal controls u* of a cold expert solve, step by step |
+| ``"closed-loop-expert"`` | :class:`training.agents.experts.ClosedLoopExpertAgent` | TVLQR around u*, re-solving outside a trusted region |
+| ``"resolving-expert"`` | :class:`training.agents.experts.ResolvingExpertAgent` | re-solves the rest of the task from every state: the optimal feedback u*(x, t) (DAgger's oracle) |
 
 | saved kind (``agent.json``) | loaded by |
 |------------------------------|-----------|
-| ``"bc"``, ``"dagger"`` | :meth:`training.bc.MLPAgent.load` |
-| ``"ppo"`` | :meth:`training.ppo.PPOAgent.load` |
-| ``"sb3"`` | :func:`training.sb3.load_sb3_dir` (written by :func:`training.sb3.save_sb3_agent`: any SB3 algorithm) |
+| ``"bc"``, ``"dagger"`` | :meth:`training.learners.bc.MLPAgent.load` |
+| ``"ppo"`` | :meth:`training.learners.ppo.PPOAgent.load` |
+| ``"sb3"`` | :func:`training.agents.sb3.load_sb3_dir` (written by :func:`training.agents.sb3.save_sb3_agent`: any SB3 algorithm) |
 
 | format | recognised by | loaded by |
 |--------|---------------|-----------|
-| ``"sb3-zip"`` | a ``.zip`` file | :func:`training.sb3.load_sb3_zip` (one of ``plain_env=``, ``action_scale=``, ``hyperparams=``; ``algo=``, ``vecnormalize=``) |
-| ``"rl-zoo3"`` | a directory with ``<env>.zip`` beside ``<env>/config.yml`` | :func:`training.sb3.load_zoo_run` (``best=``) |
-| ``"sb3-model"`` | an SB3 model object | :func:`training.sb3.agent_from_model` |
+| ``"sb3-zip"`` | a ``.zip`` file | :func:`training.agents.sb3.load_sb3_zip` (one of ``plain_env=``, ``action_scale=``, ``hyperparams=``; ``algo=``, ``vecnormalize=``) |
+| ``"rl-zoo3"`` | a directory with ``<env>.zip`` beside ``<env>/config.yml`` | :func:`training.agents.sb3.load_zoo_run` (``best=``) |
+| ``"sb3-model"`` | an SB3 model object | :func:`training.agents.sb3.agent_from_model` |
 
 A learner of its own registers its kind with :func:`training.common.registry.register_agent_kind` (an entry
 point ``"module:attribute"`` is imported only when such an agent is loaded).  Expert agents take the optimal
@@ -45,7 +45,7 @@ from pathlib import Path
 from training.common.agent import Agent
 from training.common.registry import register_agent, register_agent_format, register_agent_kind
 from training.common.spec import EnvSpec
-from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, ResolvingExpertAgent
+from training.agents.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, ResolvingExpertAgent
 
 __all__ = ["ZeroAgent", "RandomAgent", "BUILTIN_AGENTS", "SAVED_AGENT_KINDS", "AGENT_FORMATS"]
 
@@ -83,12 +83,12 @@ BUILTIN_AGENTS: dict[str, type[Agent]] = {
 """The built-in agents by name."""
 
 SAVED_AGENT_KINDS: dict[str, str] = {
-    "bc": "training.bc:MLPAgent.load", "dagger": "training.bc:MLPAgent.load", "dart": "training.bc:MLPAgent.load",
-    "ppo": "training.ppo:PPOAgent.load",
-    "plan-library": "training.plan_library:PlanLibraryAgent.load",
-    "plan-network": "training.plan_network:PlanNetworkAgent.load",
-    "ppo-residual": "training.ppo:ResidualPPOAgent.load",
-    "sb3": "training.sb3:load_sb3_dir",
+    "bc": "training.learners.bc:MLPAgent.load", "dagger": "training.learners.bc:MLPAgent.load", "dart": "training.learners.bc:MLPAgent.load",
+    "ppo": "training.learners.ppo:PPOAgent.load",
+    "plan-library": "training.learners.plan_library:PlanLibraryAgent.load",
+    "plan-network": "training.learners.plan_network:PlanNetworkAgent.load",
+    "ppo-residual": "training.learners.ppo:ResidualPPOAgent.load",
+    "sb3": "training.agents.sb3:load_sb3_dir",
 }
 """Loaders (entry points) of the project's saved-agent kinds."""
 
@@ -104,9 +104,9 @@ def is_zoo_run(path: Path) -> bool:
 
 
 AGENT_FORMATS: dict[str, tuple] = {
-    "sb3-zip": (is_sb3_zip, "training.sb3:load_sb3_zip"),
-    "rl-zoo3": (is_zoo_run, "training.sb3:load_zoo_run"),
-    "sb3-model": (lambda path: False, "training.sb3:agent_from_model"),
+    "sb3-zip": (is_sb3_zip, "training.agents.sb3:load_sb3_zip"),
+    "rl-zoo3": (is_zoo_run, "training.agents.sb3:load_zoo_run"),
+    "sb3-model": (lambda path: False, "training.agents.sb3:agent_from_model"),
 }
 """File formats :func:`load_agent` recognises: a test of the path and the loader's entry point."""
 
