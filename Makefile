@@ -35,57 +35,57 @@ test-slow: $(STAMP)
 
 ## Every benchmark of benchmarks/, one after the other, each rewriting its file of results/ (--markdown results/<name>.md,
 ## a provenance header with command, date, commit, machine and versions); tables printed by the packages' own command
-## lines go through benchmarks/report.py.  The cheap ones first, then the expensive ones, then the learning
+## lines go through python -m benchmarks.report.  The cheap ones first, then the expensive ones, then the learning
 ## benchmarks (hours on 2 cores; they reuse what make run left in $(OUT)/benchmark) and what needs their agents.
 ## The expert's benchmarks run single-threaded BLAS (OMP_NUM_THREADS=1): on a shared machine threaded BLAS
 ## oversubscribes the cores.
 EXPERT := OMP_NUM_THREADS=1 $(PY)
-REPORT := $(PY) benchmarks/report.py
+REPORT := $(PY) -m benchmarks.report
 bench: $(STAMP)
-	$(PY) benchmarks/integrator_accuracy.py --markdown results/integrator_accuracy.md
-	$(EXPERT) benchmarks/report.py --markdown results/paper_problems.md -- python -m expert table
-	$(EXPERT) benchmarks/convergence_order.py --problems 1 2 4 --casadi --markdown results/convergence_order.md
-	$(EXPERT) benchmarks/casadi_midpoint.py --N 64 --random 40 --seed 0 --markdown results/casadi_midpoint.md
-	$(EXPERT) benchmarks/expert_startup.py --markdown results/expert_startup.md
-	$(EXPERT) benchmarks/expert_profile.py --markdown results/expert_profile.md
-	$(EXPERT) benchmarks/replay_accuracy.py --n 20 --seed 0 --markdown results/replay_accuracy.md
-	$(EXPERT) benchmarks/final_value_check.py --markdown results/final_value_check.md
-	$(EXPERT) benchmarks/certificate_cost.py --N 32 64 128 --repeat 20 --markdown results/certificate_cost.md
-	$(EXPERT) benchmarks/expert_large_n.py --N 256 512 1024 2048 4096 --extra-tol 1e-9 --reference 2048 --markdown results/expert_large_n.md
-	$(EXPERT) benchmarks/report.py --markdown results/expert_suite_shoulder.md -- python -m expert.suite --passive shoulder --n 200 --seed 0 --no-progress
-	$(PY) benchmarks/bench_env.py --markdown results/bench_env.md --compile-time
-	$(EXPERT) benchmarks/bench_overheads.py --markdown results/bench_overheads.md
-	$(EXPERT) benchmarks/report.py --markdown results/expert_suite_elbow.md -- python -m expert.suite --passive elbow --n 200 --seed 0 --no-progress
-	$(EXPERT) benchmarks/report.py --markdown results/expert_suite_elbow_400.md -- python -m expert.suite --passive elbow --n 200 --seed 0 --max-torque 400 --no-progress
-	$(EXPERT) benchmarks/bench_expert.py --n 200 --no-chain --markdown results/bench_expert.md
-	$(EXPERT) benchmarks/physical_arms.py --n 40 --seed 0 --markdown results/physical_arms.md
-	$(EXPERT) benchmarks/certificate_survey.py --N 64 --starts 16 --tasks 100 --markdown results/certificate_survey.md
-	$(EXPERT) benchmarks/free_time_curve.py --N 64 --w 1e3 1e4 1e5 --out $(OUT)/free_time --markdown results/free_time_curve.md
-	$(EXPERT) benchmarks/torque_limits.py --elbow-tasks 53 112 152 155 166 --out $(OUT)/limits --markdown results/torque_limits.md
-	$(EXPERT) benchmarks/windings_check.py --workers 2 --markdown results/windings_check.md
-	$(EXPERT) benchmarks/suite_optimality.py --workers 2 --markdown results/suite_optimality.md
-	$(EXPERT) benchmarks/library_duplicates.py --workers 2 --markdown results/library_duplicates.md
-	$(EXPERT) benchmarks/elbow_cold_trace.py --workers 2 --markdown results/elbow_cold_trace.md
-	$(EXPERT) benchmarks/control_precision.py --n 30 --workers 2 --markdown results/control_precision.md
-	$(PY) benchmarks/bench_datasets.py --all --episodes-elbow 64 --episodes-shoulder 256 --repeats 5 --markdown results/bench_datasets.md
+	$(PY) -m benchmarks.integrator_accuracy --markdown results/integrator_accuracy.md
+	$(EXPERT) -m benchmarks.report --markdown results/paper_problems.md -- python -m expert table
+	$(EXPERT) -m benchmarks.convergence_order --problems 1 2 4 --casadi --markdown results/convergence_order.md
+	$(EXPERT) -m benchmarks.casadi_midpoint --N 64 --random 40 --seed 0 --markdown results/casadi_midpoint.md
+	$(EXPERT) -m benchmarks.expert_startup --markdown results/expert_startup.md
+	$(EXPERT) -m benchmarks.expert_profile --markdown results/expert_profile.md
+	$(EXPERT) -m benchmarks.replay_accuracy --n 20 --seed 0 --markdown results/replay_accuracy.md
+	$(EXPERT) -m benchmarks.final_value_check --markdown results/final_value_check.md
+	$(EXPERT) -m benchmarks.certificate_cost --N 32 64 128 --repeat 20 --markdown results/certificate_cost.md
+	$(EXPERT) -m benchmarks.expert_large_n --N 256 512 1024 2048 4096 --extra-tol 1e-9 --reference 2048 --markdown results/expert_large_n.md
+	$(EXPERT) -m benchmarks.expert_suite --passive shoulder --n 200 --seed 0 --no-progress --markdown results/expert_suite_shoulder.md
+	$(PY) -m benchmarks.bench_env --markdown results/bench_env.md --compile-time
+	$(EXPERT) -m benchmarks.bench_overheads --markdown results/bench_overheads.md
+	$(EXPERT) -m benchmarks.expert_suite --passive elbow --n 200 --seed 0 --no-progress --markdown results/expert_suite_elbow.md
+	$(EXPERT) -m benchmarks.expert_suite --passive elbow --n 200 --seed 0 --max-torque 400 --no-progress --markdown results/expert_suite_elbow_400.md
+	$(EXPERT) -m benchmarks.bench_expert --n 200 --no-chain --markdown results/bench_expert.md
+	$(EXPERT) -m benchmarks.physical_arms --n 40 --seed 0 --markdown results/physical_arms.md
+	$(EXPERT) -m benchmarks.certificate_survey --N 64 --starts 16 --tasks 100 --markdown results/certificate_survey.md
+	$(EXPERT) -m benchmarks.free_time_curve --N 64 --w 1e3 1e4 1e5 --out $(OUT)/free_time --markdown results/free_time_curve.md
+	$(EXPERT) -m benchmarks.torque_limits --elbow-tasks 53 112 152 155 166 --out $(OUT)/limits --markdown results/torque_limits.md
+	$(EXPERT) -m benchmarks.windings_check --workers 2 --markdown results/windings_check.md
+	$(EXPERT) -m benchmarks.suite_optimality --workers 2 --markdown results/suite_optimality.md
+	$(EXPERT) -m benchmarks.library_duplicates --workers 2 --markdown results/library_duplicates.md
+	$(EXPERT) -m benchmarks.elbow_cold_trace --workers 2 --markdown results/elbow_cold_trace.md
+	$(EXPERT) -m benchmarks.control_precision --n 30 --workers 2 --markdown results/control_precision.md
+	$(PY) -m benchmarks.bench_datasets --all --episodes-elbow 64 --episodes-shoulder 256 --repeats 5 --markdown results/bench_datasets.md
 	$(REPORT) --markdown results/benchmark_quick.md -- python -m training.benchmark --config quick --out $(OUT)/benchmark --no-progress
 	$(REPORT) --markdown results/benchmark_full.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --no-progress
 	$(REPORT) --markdown results/benchmark_full_new_learners.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --set 'agents=[bc, dart, plan-library, plan-network]' --set 'baselines=[zero, open-loop-expert]' --no-progress
-	$(EXPERT) benchmarks/windings_check.py --evals $(OUT)/benchmark-full/eval/*/*.json --markdown results/windings_check_evals.md
+	$(EXPERT) -m benchmarks.windings_check --evals $(OUT)/benchmark-full/eval/*/*.json --markdown results/windings_check_evals.md
 	$(REPORT) --markdown results/benchmark_medium.md -- python -m training.benchmark --config medium --out $(OUT)/benchmark-medium --no-progress
-	$(PY) benchmarks/elbow_modes.py --dataset $(OUT)/benchmark/datasets/rr-passive-elbow-expert-v1.npz --markdown results/elbow_modes.md
-	$(PY) benchmarks/bc_data_scale.py --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --sizes 125 250 500 1000 --markdown results/bc_data_scale_elbow.md
+	$(PY) -m benchmarks.elbow_modes --dataset $(OUT)/benchmark/datasets/rr-passive-elbow-expert-v1.npz --markdown results/elbow_modes.md
+	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --sizes 125 250 500 1000 --markdown results/bc_data_scale_elbow.md
 	$(PY) -m training.datasets generate --env RRPassiveElbow-v0 --episodes 4000 --seed 0 --out $(OUT)/elbow-4000 --workers 2 --no-progress
-	$(PY) benchmarks/bc_data_scale.py --npz $(OUT)/elbow-4000/rr-passive-elbow-expert-v1.npz --sizes 1000 2000 4000 --markdown results/bc_data_scale_elbow_large.md
-	$(PY) benchmarks/bc_data_scale.py --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --winding 0 0 --sizes 100 200 --markdown results/bc_one_class_elbow.md
-	$(PY) benchmarks/dagger_label_classes.py --datasets-path $(OUT)/benchmark/datasets --agent $(OUT)/benchmark/agents/RRPassiveElbow-v0/bc --episodes 100 --beta 0.3 --cold-episodes 20 --cold-every 8 --markdown results/dagger_label_classes.md
-	$(PY) benchmarks/bc_data_scale.py --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --winding-all 0 0 --sizes 100 200 1000 --markdown results/bc_all_classes_elbow.md
-	$(PY) benchmarks/plan_library_scale.py --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --demos 1000 --extra 0 2000 6000 --markdown results/plan_library_elbow.md
-	$(PY) benchmarks/plan_network_scale.py --library $(OUT)/benchmark/agents/RRPassiveElbow-v0/plan-library --env RRPassiveElbow-v0 --sizes 1000 3116 --sobolev 0 0.1 --epochs 100 --markdown results/plan_network_elbow.md
-	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc.md
-	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/dagger --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_dagger.md
-	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-medium/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc_medium.md
-	$(PY) benchmarks/handover.py --agent $(OUT)/benchmark-medium/agents/RRPassiveElbow-v0/bc --env RRPassiveElbow-v0 --m 0,1,4,16,32,63 --markdown results/handover_elbow_bc_medium.md
+	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/elbow-4000/rr-passive-elbow-expert-v1.npz --sizes 1000 2000 4000 --markdown results/bc_data_scale_elbow_large.md
+	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --winding 0 0 --sizes 100 200 --markdown results/bc_one_class_elbow.md
+	$(PY) -m benchmarks.dagger_label_classes --datasets-path $(OUT)/benchmark/datasets --agent $(OUT)/benchmark/agents/RRPassiveElbow-v0/bc --episodes 100 --beta 0.3 --cold-episodes 20 --cold-every 8 --markdown results/dagger_label_classes.md
+	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --winding-all 0 0 --sizes 100 200 1000 --markdown results/bc_all_classes_elbow.md
+	$(PY) -m benchmarks.plan_library_scale --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --demos 1000 --extra 0 2000 6000 --markdown results/plan_library_elbow.md
+	$(PY) -m benchmarks.plan_network_scale --library $(OUT)/benchmark/agents/RRPassiveElbow-v0/plan-library --env RRPassiveElbow-v0 --sizes 1000 3116 --sobolev 0 0.1 --epochs 100 --markdown results/plan_network_elbow.md
+	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc.md
+	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/dagger --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_dagger.md
+	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark-medium/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc_medium.md
+	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark-medium/agents/RRPassiveElbow-v0/bc --env RRPassiveElbow-v0 --m 0,1,4,16,32,63 --markdown results/handover_elbow_bc_medium.md
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

@@ -8,7 +8,7 @@ error in tolerances and the median J/J* of the successes.  The demonstrations ar
 progress or interrupted (``--records OUT/.work/<name>/records``), so a long generation can be measured while it runs.
 
     python -m training.datasets generate --env RRPassiveElbow-v0 --episodes 4000 --seed 100 --out out/elbow-4000
-    python benchmarks/bc_data_scale.py --records out/elbow-4000/.work/rr-passive-elbow-expert-v1/records \
+    python -m benchmarks.bc_data_scale --records out/elbow-4000/.work/rr-passive-elbow-expert-v1/records \
         --env RRPassiveElbow-v0 --sizes 150 300 600 1100 [--epochs 150] [--markdown results/bc_data_scale_elbow.md]
 
 Class consistency: ``--winding K1 K2`` trains on the demonstrations whose optimum has that winding only and
@@ -18,21 +18,21 @@ and evaluates on those tasks, the comparison that says whether one class at a ti
 
 from __future__ import annotations
 
-import argparse
-import sys
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal, Sequence
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import MARKDOWN_HELP, markdown  # noqa: E402
-
-from training.bc import BCConfig, fit_bc  # noqa: E402
-from training.common.demonstrations import Demonstrations  # noqa: E402
-from training.common.spec import env_spec  # noqa: E402
-from training.datasets.storage import load_npz, read_record  # noqa: E402
-from training.evaluate import evaluate, evaluate_suite  # noqa: E402
-from training.suites import load_suite  # noqa: E402
+from benchmarks.common import (Command, at_least, benchmark_command, check_input_dir, check_input_file, load_suites,
+                               parse_command)
+from benchmarks.report import markdown
+from rr_env.cli import fail
+from training.bc import BCConfig, fit_bc
+from training.common.demonstrations import Demonstrations
+from training.common.spec import env_spec
+from training.datasets.storage import load_npz, read_record
+from training.evaluate import evaluate, evaluate_suite
 
 
 def episodes_from_records(records: Path, limit: int) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
@@ -69,36 +69,59 @@ def demonstrations(eps, n: int, env_id: str) -> Demonstrations:
                           {"episodes": n}, env_spec(env_id))
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    src = ap.add_mutually_exclusive_group(required=True)
-    src.add_argument("--records", type=Path, help="records folder of a dataset generation")
-    src.add_argument("--npz", type=Path, help="a finished dataset's .npz")
-    ap.add_argument("--env", default="RRPassiveElbow-v0", choices=["RRPassiveElbow-v0", "RRPassiveShoulder-v0"])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[150, 300, 600, 1100])
-    ap.add_argument("--epochs", type=int, default=150)
-    ap.add_argument("--seed", type=int, default=0)
-    cls = ap.add_mutually_exclusive_group()
-    cls.add_argument("--winding", type=int, nargs=2, default=None, metavar=("K1", "K2"),
-                     help="train on this winding's demonstrations only, evaluate on the suite tasks of this winding")
-    cls.add_argument("--winding-all", type=int, nargs=2, default=None, metavar=("K1", "K2"),
-                     help="train on all demonstrations, evaluate on the suite tasks of this winding")
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
-    src_path = a.records if a.records is not None else a.npz
-    if not src_path.exists():
-        ap.error(f"{src_path} does not exist")
-    if any(s < 2 for s in a.sizes) or a.epochs < 1:
-        ap.error("--sizes must be >= 2 and --epochs >= 1")
+_WINDING = {"cli": {"nargs": 2, "metavar": ("K1", "K2")}}
+
+
+@dataclass(frozen=True)
+class BCDataScaleCommand(Command):
+    """Behaviour cloning against the number of demonstrations."""
+
+    records: str | None = None
+    """Records folder of a dataset generation (this or --npz)."""
+    npz: str | None = None
+    """A finished dataset's .npz (this or --records)."""
+    env: Literal["RRPassiveElbow-v0", "RRPassiveShoulder-v0"] = "RRPassiveElbow-v0"
+    """The dataset's environment (its held-out suite evaluates the agents)."""
+    sizes: tuple[int, ...] = (150, 300, 600, 1100)
+    """Numbers of demonstrations, each >= 2."""
+    epochs: int = 150
+    """Most BC epochs."""
+    seed: int = 0
+    """Seed of the BC training."""
+    winding: tuple[int, ...] | None = field(default=None, metadata=_WINDING)
+    """Train on this winding's demonstrations only, evaluate on the suite tasks of this winding (default: all)."""
+    winding_all: tuple[int, ...] | None = field(default=None, metadata=_WINDING)
+    """Train on all demonstrations, evaluate on the suite tasks of this winding (default: all)."""
+
+    def __post_init__(self) -> None:
+        if (self.records is None) == (self.npz is None):
+            raise ValueError("give one of --records and --npz")
+        if self.winding is not None and self.winding_all is not None:
+            raise ValueError("give at most one of --winding and --winding-all")
+        if any(s < 2 for s in self.sizes) or self.epochs < 1:
+            raise ValueError("--sizes must be >= 2 and --epochs >= 1")
+        at_least("--seed", self.seed, 0)
+
+    def check(self) -> None:
+        super().check()
+        check_input_dir(self.records, "--records")
+        check_input_file(self.npz, "--npz")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(BCDataScaleCommand, argv, __file__, __doc__)
+    src_path = Path(a.records if a.records is not None else a.npz)
     sizes = sorted(set(a.sizes))
+    suite = f"{env_spec(a.env).passive}-heldout"
+    st = load_suites([suite])[suite]
     limit = 10 ** 9 if a.winding else sizes[-1]
-    eps = (episodes_from_records(a.records, limit) if a.records is not None else episodes_from_npz(a.npz, limit))
+    eps = (episodes_from_records(src_path, limit) if a.records is not None else episodes_from_npz(src_path, limit))
     only = tuple(a.winding or a.winding_all or ()) or None
     if a.winding:
         eps = [e for e in eps if tuple(e[2]) == only][: sizes[-1]]
     if len(eps) < sizes[0]:
-        ap.error(f"{src_path} has {len(eps)} episodes, fewer than the smallest size {sizes[0]}")
-    suite = f"{env_spec(a.env).passive}-heldout"
+        return fail(f"{src_path} has {len(eps)} episodes, fewer than the smallest size {sizes[0]}")
     with markdown(a.markdown, __file__, argv):
         print(f"| demonstrations | distinct windings | success | 3x tol | 10x tol | median final error / tol "
               f"| median J/J* (successes) | validation loss |")
@@ -112,7 +135,6 @@ def main(argv: list[str] | None = None) -> int:
             if only is None:
                 res = evaluate_suite(agent, suite)
             else:
-                st = load_suite(suite)
                 sel = [i for i, r in enumerate(st.references) if tuple(r.winding) == only]
                 res = evaluate(agent, st.env_id, [st.tasks[i] for i in sel], [st.references[i] for i in sel])
             g = res.aggregate
@@ -130,4 +152,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

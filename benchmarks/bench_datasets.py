@@ -1,8 +1,8 @@
 """Dataset generation speed and the closed-loop expert's robustness.
 
-    python benchmarks/bench_datasets.py                 # optimal episodes/s at N = 64, 1 and 2 workers, both envs
-    python benchmarks/bench_datasets.py --closed-loop   # success and J/J* under noise: open-loop vs closed-loop
-    python benchmarks/bench_datasets.py --all           # both (make bench)
+    python -m benchmarks.bench_datasets                 # optimal episodes/s at N = 64, 1 and 2 workers, both envs
+    python -m benchmarks.bench_datasets --closed-loop   # success and J/J* under noise: open-loop vs closed-loop
+    python -m benchmarks.bench_datasets --all           # both (make bench)
 
 **Speed.**  ``training.datasets.generate`` end to end (cold default solves, replay through ``gym.make``, the
 random-policy reference return, Minari and ``.npz`` assembly) into a temporary directory, for each env and
@@ -24,29 +24,24 @@ table varies the trusted-region size (the re-solve criterion) at one noise level
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
-import sys
 import tempfile
 import time
-from pathlib import Path
+from dataclasses import dataclass, field
+from typing import Sequence
 
+import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import gymnasium as gym  # noqa: E402
-
-import rr_env  # noqa: E402,F401
-from expert import Problem, solve  # noqa: E402
-from rr_env.tasks import Task, TaskSampler  # noqa: E402
-from training.datasets import GenerateConfig, generate  # noqa: E402
-from rr_env.integrators import midpoint_jacobians  # noqa: E402
-from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, TVLQRWeights  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
+import rr_env
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import markdown
+from expert import Problem, solve
+from rr_env.integrators import midpoint_jacobians
+from rr_env.tasks import Task, TaskSampler
+from training.datasets import GenerateConfig, generate
+from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, TVLQRWeights
 
 ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
 
@@ -109,7 +104,7 @@ def _episode(agent, env_id, task, sig_x, sig_a, rng):
 
 
 def bench_closed_loop(args) -> None:
-    sigmas = [float(s) for s in args.sigmas.split(",")]
+    sigmas = args.sigma_values
     print(f"## Closed-loop vs open-loop expert under noise ({args.tasks} tasks x {args.reps} draws per cell, N = {args.N})\n")
     for passive in args.envs:
         env_id = ENVS[passive]
@@ -175,37 +170,73 @@ def bench_closed_loop(args) -> None:
         print()
 
 
-def main(argv=None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--closed-loop", action="store_true", help="the robustness tables instead of the speed table")
-    p.add_argument("--all", action="store_true", help="the speed table and the robustness tables (make bench)")
-    p.add_argument("--envs", nargs="+", default=["elbow", "shoulder"], choices=list(ENVS))
-    p.add_argument("--N", type=int, default=64)
-    p.add_argument("--seed", type=int, default=5,
-                   help="dataset seed of the speed table (5: a stream none of whose tasks is in the package's library of "
-                        "solved tasks, which holds training seeds' optima; seed 0's tasks are in it)")
-    p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    p.add_argument("--repeats", type=int, default=1, help="speed: runs of each generation (the table gives the fastest "
-                   "and the range)")
-    p.add_argument("--episodes-elbow", type=int, default=16)
-    p.add_argument("--episodes-shoulder", type=int, default=64)
-    p.add_argument("--tasks", type=int, default=8, help="robustness: tasks per env")
-    p.add_argument("--reps", type=int, default=3, help="robustness: noise draws per task and cell")
-    p.add_argument("--sigmas", default="1e-4,1e-3,1e-2,1e-1")
-    p.add_argument("--region-sigma-x", type=float, default=0.1, help="trusted-region table: x0 noise")
-    p.add_argument("--region-sigma-a", type=float, default=1e-4, help="trusted-region table: action noise")
-    p.add_argument("--region-only", action="store_true", help="only the trusted-region table")
-    p.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    args = p.parse_args(argv)
-    if args.repeats < 1:
-        p.error("--repeats must be >= 1")
+@dataclass(frozen=True)
+class BenchDatasetsCommand(Command):
+    """Dataset generation speed and the closed-loop expert's robustness."""
+
+    closed_loop: bool = False
+    """The robustness tables instead of the speed table."""
+    all: bool = False
+    """The speed table and the robustness tables (make bench)."""
+    envs: tuple[str, ...] = field(default=tuple(ENVS), metadata={"cli": {"choices": list(ENVS)}})
+    """Arms by passive joint."""
+    N: int = 64
+    """Control steps of every task."""
+    seed: int = 5
+    """Dataset seed of the speed table (5: a stream none of whose tasks is in the package's library of solved tasks,
+    which holds training seeds' optima; seed 0's tasks are in it)."""
+    workers: tuple[int, ...] = (1, 2)
+    """Speed: worker counts of the generation."""
+    repeats: int = 1
+    """Speed: runs of each generation (the table gives the fastest and the range)."""
+    episodes_elbow: int = 16
+    """Speed: episodes of the passive-elbow generation."""
+    episodes_shoulder: int = 64
+    """Speed: episodes of the passive-shoulder generation."""
+    tasks: int = 8
+    """Robustness: tasks per env."""
+    reps: int = 3
+    """Robustness: noise draws per task and cell."""
+    sigmas: str = "1e-4,1e-3,1e-2,1e-1"
+    """Robustness: comma-separated noise levels sigma."""
+    region_sigma_x: float = 0.1
+    """Trusted-region table: x0 noise."""
+    region_sigma_a: float = 1e-4
+    """Trusted-region table: action noise."""
+    region_only: bool = False
+    """Only the trusted-region table."""
+
+    def __post_init__(self) -> None:
+        at_least("--repeats", self.repeats, 1)
+        at_least("--N", self.N, 2)
+        at_least("--workers", self.workers, 1)
+        at_least("--episodes-elbow", self.episodes_elbow, 1)
+        at_least("--episodes-shoulder", self.episodes_shoulder, 1)
+        at_least("--tasks", self.tasks, 1)
+        at_least("--reps", self.reps, 1)
+        at_least("--seed", self.seed, 0)
+        self.sigma_values  # noqa: B018 - raises for a bad value
+
+    @property
+    def sigma_values(self) -> list[float]:
+        """``--sigmas`` as numbers."""
+        try:
+            return [float(s) for s in self.sigmas.split(",")]
+        except ValueError:
+            raise ValueError(f"--sigmas must be comma-separated numbers, got {self.sigmas!r}") from None
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_command(BenchDatasetsCommand, argv, __file__, __doc__)
     with markdown(args.markdown, __file__, argv):
         os.environ.setdefault("OMP_NUM_THREADS", "1")
         if args.closed_loop or args.all:
             bench_closed_loop(args)
         if not args.closed_loop or args.all:
             bench_speed(args)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,11 +1,11 @@
 """Steps per second of the rr_env environments against Gymnasium's Acrobot-v1, measured in the same run.
 
-    python benchmarks/bench_env.py                 # table on stdout
-    python benchmarks/bench_env.py --markdown      # the same as a Markdown section (for the README)
-    python benchmarks/bench_env.py --markdown results/bench_env.md   # ... written to a file, with a provenance header
-    python benchmarks/bench_env.py --seconds 0.5   # quicker, noisier
-    python benchmarks/bench_env.py --threads 1 2   # the vector env on 1 and on 2 numba threads (default)
-    python benchmarks/bench_env.py --compile-time  # JIT start-up: empty numba cache, then a cache hit
+    python -m benchmarks.bench_env                 # table on stdout
+    python -m benchmarks.bench_env --markdown      # the same as a Markdown section (for the README)
+    python -m benchmarks.bench_env --markdown results/bench_env.md   # ... written to a file, with a provenance header
+    python -m benchmarks.bench_env --seconds 0.5   # quicker, noisier
+    python -m benchmarks.bench_env --threads 1 2   # the vector env on 1 and on 2 numba threads (default)
+    python -m benchmarks.bench_env --compile-time  # JIT start-up: empty numba cache, then a cache hit
 
 Single envs are created with ``gym.make`` (default wrappers: OrderEnforcing; for Acrobot-v1 also PassiveEnvChecker
 and TimeLimit -- rr_env registers its envs without the checker, which acts on the first reset and step only) and stepped with pre-drawn random actions, resetting at episode end; the vector env is
@@ -25,7 +25,6 @@ env's first ``step``).
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -33,14 +32,17 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Sequence
 
 import gymnasium as gym
 import numba
 import numpy as np
 
 import rr_env  # noqa: F401  (registers the ids)
-from report import header, write
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import command, header, write
+from rr_env.cli import check_output_file
 
 
 @dataclass(frozen=True)
@@ -203,22 +205,46 @@ def format_compile_times(runs: list[dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--seconds", type=float, default=2.0, help="approximate duration of each timed run")
-    p.add_argument("--repeats", type=int, default=3, help="timed runs per figure (best is kept)")
-    p.add_argument("--markdown", nargs="?", const="-", default=None, metavar="PATH",
-                   help="a Markdown section instead of a plain table: printed, or written to PATH with a provenance "
-                        "header (command, date, commit, machine, versions)")
-    p.add_argument("--max-torque", type=float, default=None, help="max_torque of the rr_env envs (default: theirs, 400 N m)")
-    p.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="numba thread counts for the vector env")
-    p.add_argument("--compile-time", action="store_true", help="also measure the JIT start-up (two fresh processes)")
-    args = p.parse_args(argv)
+@dataclass(frozen=True)
+class BenchEnvCommand(Command):
+    """Steps per second of the rr_env environments against Gymnasium's Acrobot-v1."""
+
+    seconds: float = 2.0
+    """Approximate duration of each timed run [s]."""
+    repeats: int = 3
+    """Timed runs per figure (the best is kept)."""
+    markdown: str | None = field(default=None, kw_only=True,
+                                 metadata={"cli": {"nargs": "?", "const": "-", "metavar": "PATH"}})
+    """A Markdown section instead of a plain table: printed, or written to PATH with a provenance header (command,
+    date, commit, machine, versions); default: the plain table."""
+    max_torque: float | None = None
+    """max_torque of the rr_env envs (default: theirs, 400 N m)."""
+    threads: tuple[int, ...] = (1, 2)
+    """Numba thread counts for the vector env."""
+    compile_time: bool = False
+    """Also measure the JIT start-up (two fresh processes)."""
+
+    def __post_init__(self) -> None:
+        if not self.seconds > 0:
+            raise ValueError(f"--seconds must be > 0, got {self.seconds:g}")
+        at_least("--repeats", self.repeats, 1)
+        at_least("--threads", self.threads, 1)
+        if self.max_torque is not None and not self.max_torque > 0:
+            raise ValueError(f"--max-torque must be > 0, got {self.max_torque:g}")
+
+    def check(self) -> None:
+        if self.markdown not in (None, "-"):
+            check_output_file(self.markdown, "--markdown")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_command(BenchEnvCommand, argv, __file__, __doc__)
     markdown = args.markdown is not None
     sections = []
     if args.compile_time:
         runs = compile_times()
-        intro = ("#### JIT start-up\n\nMeasured by `python benchmarks/bench_env.py --compile-time --markdown` (two fresh "
+        intro = ("#### JIT start-up\n\nMeasured by `python -m benchmarks.bench_env --compile-time --markdown` (two fresh "
                  "interpreters with `NUMBA_CACHE_DIR` set to a new empty directory).\n\n") if markdown else ""
         sections.append(intro + format_compile_times(runs) + "\n")
     results = run_benchmark(args.seconds, args.repeats, max_torque=args.max_torque, threads=tuple(args.threads))
@@ -228,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
         flag = "" if args.max_torque is None else f" --max-torque {args.max_torque:g}"
         table = (
             f"#### Speed, random actions, {torque}\n\n"
-            f"Measured by `python benchmarks/bench_env.py --markdown{flag}` (Python {platform.python_version()}, "
+            f"Measured by `python -m benchmarks.bench_env --markdown{flag}` (Python {platform.python_version()}, "
             f"gymnasium {gym.__version__}, numpy {np.__version__}, numba {numba.__version__} "
             f"(threading layer {numba.config.THREADING_LAYER}), {platform.processor() or platform.machine()}, "
             f"{os.cpu_count()} cores; best of {args.repeats} runs of ~{args.seconds:g} s, each alternating with an "
@@ -239,12 +265,11 @@ def main(argv: list[str] | None = None) -> int:
     sections.append(table)
     text = "\n".join(sections)
     if args.markdown not in (None, "-"):
-        command = "python benchmarks/bench_env.py " + " ".join(sys.argv[1:] if argv is None else argv)
-        print(f"wrote {write(args.markdown, header(command) + text)}")
+        print(f"wrote {write(args.markdown, header(command(__file__, argv)) + text)}")
     else:
         print(text)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -3,7 +3,7 @@
 Both solve the implicit-midpoint transcription at the same N (IPOPT: exact Hessian, SX expressions, tol 1e-10;
 see ``benchmarks/casadi_midpoint.py``; its NLP is built once per (passive, N) before any timing).  Every
 solution of either solver is checked independently (replay with rr_env's midpoint rollout reaches the target
-to 1e-6 and the recomputed cost matches, ``expert.suite.verify_solution``); a solve counts as solved only then.
+to 1e-6 and the recomputed cost matches, ``expert.replay.verify_solution``); a solve counts as solved only then.
 
 What is measured (wall time around the solve call; single-threaded Python on the same machine, one run; set
 ``OMP_NUM_THREADS=1`` on a shared machine, as ``make bench`` does, so that neither solver's BLAS oversubscribes
@@ -29,33 +29,28 @@ the cores; the speed-up columns are ratios of medians measured in the same run):
 
 J comparison: a task is flagged when both solve it and J_expert > J_ipopt (1 + 1e-6) + 1e-9.
 
-    python benchmarks/bench_expert.py [--quick] [--n 200] [--seed 0] [--delta 0.02]
+    python -m benchmarks.bench_expert [--quick] [--n 200] [--seed 0] [--delta 0.02]
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Literal, Sequence
 
 import numpy as np
 from tqdm.auto import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import casadi_midpoint as cm  # noqa: E402
-
-import expert  # noqa: E402
-from expert import paper_problem, solve  # noqa: E402
-from expert.problem import Problem  # noqa: E402
-from expert.suite import verify_solution  # noqa: E402
-from rr_env.tasks import TaskSampler  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
+import expert
+from benchmarks import casadi_midpoint as cm
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import markdown
+from expert import paper_problem, solve
+from expert.problem import Problem
+from expert.replay import verify_solution
+from rr_env.tasks import TaskSampler
 
 REL_FLAG = 1e-6
 
@@ -275,33 +270,52 @@ def bench_suite(passive: str, n: int, seed: int, delta: float, chain: bool, mult
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description="Expert vs CasADi + IPOPT on the same discrete problem.")
-    ap.add_argument("--quick", action="store_true", help="10 tasks per variant, 1 repeat, no chain")
-    ap.add_argument("--n", type=int, default=200, help="suite tasks per variant")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--delta", type=float, default=0.02, help="target perturbation of the warm-start neighbour [rad]")
-    ap.add_argument("--repeats", type=int, default=3, help="repeats of the paper-problem timings (best is shown)")
-    ap.add_argument("--passive", choices=("elbow", "shoulder", "both"), default="both")
-    ap.add_argument("--no-chain", action="store_true")
-    ap.add_argument("--no-multistart", action="store_true", help="skip IPOPT's extra starts on the suite (reference J)")
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class BenchExpertCommand(Command):
+    """Expert vs CasADi + IPOPT on the same discrete problem."""
+
+    quick: bool = False
+    """10 tasks per variant, 1 repeat, no chain."""
+    n: int = 200
+    """Suite tasks per variant."""
+    seed: int = 0
+    """Seed of the sampler's tasks."""
+    delta: float = 0.02
+    """Target perturbation of the warm-start neighbour [rad]."""
+    repeats: int = 3
+    """Repeats of the paper-problem timings (the best is shown)."""
+    passive: Literal["elbow", "shoulder", "both"] = "both"
+    """The passive joint(s) of the suite."""
+    chain: bool = True
+    """The warm sorted chain (module docstring)."""
+    multistart: bool = True
+    """IPOPT's extra starts on the suite (the reference J)."""
+
+    def __post_init__(self) -> None:
+        at_least("--n", self.n, 1)
+        at_least("--seed", self.seed, 0)
+        at_least("--repeats", self.repeats, 1)
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(BenchExpertCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
-        n, repeats, chain = (10, 1, False) if a.quick else (a.n, a.repeats, not a.no_chain)
+        n, repeats, chain = (10, 1, False) if a.quick else (a.n, a.repeats, a.chain)
         t0 = time.perf_counter()
         for passive in ("elbow", "shoulder"):  # build the IPOPT NLPs before timing anything
             cm.solve_casadi(passive, (0, 0, 0, 0), (0.1, 0.1, 0, 0) if passive == "elbow" else (None, 0.1, None, 0), 1.0, 64)
         for k in (1, 2, 3, 4):  # and the expert's compiled kernels (numba; loaded from the on-disk cache after the first run)
             solve(paper_problem(k))
-        print(f"Command: `python benchmarks/bench_expert.py {' '.join(argv if argv is not None else sys.argv[1:])}`  "
+        print(f"Command: `python -m benchmarks.bench_expert {' '.join(argv if argv is not None else sys.argv[1:])}`  "
               f"(IPOPT NLP construction and expert JIT warm-up: {time.perf_counter() - t0:.2f} s, excluded)\n")
         print(bench_paper(a.delta, repeats))
         print()
         for passive in (("elbow", "shoulder") if a.passive == "both" else (a.passive,)):
-            print(bench_suite(passive, n, a.seed, a.delta, chain, not (a.quick or a.no_multistart)))
+            print(bench_suite(passive, n, a.seed, a.delta, chain, a.multistart and not a.quick))
             print()
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

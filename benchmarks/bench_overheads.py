@@ -1,6 +1,6 @@
 """The small costs around a dataset episode and a cold solve, each beside the path it replaced where that still exists.
 
-    python benchmarks/bench_overheads.py [--tasks 20] [--markdown PATH]
+    python -m benchmarks.bench_overheads [--tasks 20] [--markdown PATH]
 
 On sampler tasks (seed 5) of both arms, the median over the tasks of the best of 5 timings of each call:
 
@@ -14,24 +14,22 @@ On sampler tasks (seed 5) of both arms, the median over the tasks of the best of
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
-from pathlib import Path
+from dataclasses import dataclass
+from typing import Sequence
 
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import MARKDOWN_HELP, markdown  # noqa: E402
-
-import rr_env  # noqa: E402,F401
-from expert import Problem, solve  # noqa: E402
-from expert.certificate import certify  # noqa: E402
-from expert.targets import literal  # noqa: E402
-from expert.variants.windings import lower_bound  # noqa: E402
-from rr_env import core, integrators  # noqa: E402
-from rr_env.tasks import TaskSampler  # noqa: E402
+import rr_env  # noqa: F401
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import markdown
+from expert import Problem, solve
+from expert.certificate import certify
+from expert.targets import literal
+from expert.variants.windings import lower_bound
+from rr_env import core, integrators
+from rr_env.tasks import TaskSampler
 
 ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
 
@@ -59,13 +57,20 @@ def gym_replay(env, task, actions) -> None:
             break
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--tasks", type=int, default=20, help="sampler tasks per arm")
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
-    if a.tasks < 1:
-        ap.error("--tasks must be >= 1")
+@dataclass(frozen=True)
+class BenchOverheadsCommand(Command):
+    """The small costs around a dataset episode and a cold solve."""
+
+    tasks: int = 20
+    """Sampler tasks per arm."""
+
+    def __post_init__(self) -> None:
+        at_least("--tasks", self.tasks, 1)
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(BenchOverheadsCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
         print("| arm | what | per call [us] | the path it replaced [us] |")
         print("|---|---|---:|---:|")
@@ -92,4 +97,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

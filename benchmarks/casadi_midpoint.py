@@ -15,17 +15,14 @@ so a solve's wall time never includes graph construction (``construction_time`` 
 
 CLI (the paper's four problems from many starts; writes a Markdown summary and the best trajectories)::
 
-    python benchmarks/casadi_midpoint.py --N 64 --md /work/notes/casadi_paper.md --npz /work/notes/casadi_paper.npz
+    python -m benchmarks.casadi_midpoint --N 64 --md out/casadi_paper.md --npz out/casadi_paper.npz
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -33,9 +30,12 @@ import numpy as np
 try:  # CasADi is a benchmark extra
     import casadi as ca
 except ImportError as exc:  # pragma: no cover
-    raise ImportError("benchmarks/casadi_midpoint.py needs casadi: pip install 'rr-underactuated[bench]'") from exc
+    raise ImportError("benchmarks.casadi_midpoint needs casadi: pip install 'rr-underactuated[bench]'") from exc
 
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import markdown
 from rr_env import ArmParams
+from rr_env.cli import check_output_file
 from rr_env.dynamics import check_passive
 from rr_env.integrators import rollout
 
@@ -338,22 +338,41 @@ def _distinct(values: list[float], rel: float = 1e-6) -> list[tuple[float, int]]
     return [(g[0], len(g)) for g in groups]
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--N", type=int, default=64)
-    ap.add_argument("--random", type=int, default=12, help="random-torque starts per problem (each used twice)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--md", default=None, help="write the Markdown summary here")
-    ap.add_argument("--npz", default=None, help="write the best trajectories here (x1,u1,...,x4,u4)")
-    ap.add_argument("--markdown", default=None, metavar="PATH", help="also write what is printed to PATH under a provenance header (benchmarks/report.py)")
-    a = ap.parse_args(argv)
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-    from report import markdown
+@dataclass(frozen=True)
+class CasadiMidpointCommand(Command):
+    """The paper's four problems solved by CasADi + IPOPT from many starts."""
+
+    N: int = 64
+    """Control steps of every problem."""
+    random: int = 12
+    """Random-torque starts per problem (each used twice)."""
+    seed: int = 0
+    """Seed of the random starts."""
+    md: str | None = None
+    """Write the Markdown summary here (without a provenance header)."""
+    npz: str | None = None
+    """Write the best trajectories here (x1, u1, ..., x4, u4)."""
+
+    def __post_init__(self) -> None:
+        at_least("--N", self.N, 2)
+        at_least("--random", self.random, 0)
+        at_least("--seed", self.seed, 0)
+
+    def check(self) -> None:
+        super().check()
+        for flag, path in (("--md", self.md), ("--npz", self.npz)):
+            if path is not None:
+                check_output_file(path, flag)
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(CasadiMidpointCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
         paper = {1: "J = 34518.5", 2: "J = 5647.2", 3: "theta1(T) = -1.10248", 4: "theta1(T) = 6.17172, dtheta1(T) = 9.00163"}
         res = study(a.N, a.random, a.seed)
         lines = [f"# CasADi + IPOPT on the paper's problems (implicit-midpoint transcription, N = {a.N}, T = 1)", "",
-                 f"Command: `python benchmarks/casadi_midpoint.py --N {a.N} --random {a.random} --seed {a.seed}`", "",
+                 f"Command: `python -m benchmarks.casadi_midpoint --N {a.N} --random {a.random} --seed {a.seed}`", "",
                  "| problem | paper | starts (converged) | lowest J | theta1(T) | dtheta1(T) | max abs u | median solve s | distinct local optima J (count) |",
                  "|---|---|---|---|---|---|---|---|---|"]
         details = []
@@ -382,7 +401,8 @@ def main(argv: list[str] | None = None) -> None:
         if a.npz:
             np.savez(a.npz, **arrays)
         print(text)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

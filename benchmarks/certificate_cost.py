@@ -5,24 +5,22 @@ LDL^T, and the dense ``eigh`` reference), a cold solve, and a warm solve of the
 neighbouring task (final theta2 moved by 0.02 rad) from the cold solution.  Ratios
 measured in the same run survive a loaded machine.
 
-    python benchmarks/certificate_cost.py --N 32 64 128 --repeat 20
+    python -m benchmarks.certificate_cost --N 32 64 128 --repeat 20
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import sys
 import time
-from pathlib import Path
+from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import markdown
 from expert import paper_problem, solve
 from expert.certificate import certify
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
 
 
 def _median_seconds(f, repeat: int) -> float:
@@ -35,13 +33,25 @@ def _median_seconds(f, repeat: int) -> float:
     return float(np.median(ts))
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--N", type=int, nargs="+", default=[32, 64, 128])
-    ap.add_argument("--repeat", type=int, default=20)
-    ap.add_argument("--no-dense", action="store_true", help="skip the dense reference timing")
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class CertificateCostCommand(Command):
+    """Cost of the second-order certificate against the solve it certifies."""
+
+    N: tuple[int, ...] = (32, 64, 128)
+    """Control steps of the paper's problems."""
+    repeat: int = 20
+    """Timed calls of certify (the median counts; a quarter of them, at least 3, for the warm solve)."""
+    dense: bool = True
+    """Also time the dense reference (eigh)."""
+
+    def __post_init__(self) -> None:
+        at_least("--N", self.N, 2)
+        at_least("--repeat", self.repeat, 1)
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(CertificateCostCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
         print("| problem | N | verdict | inertia | method | certify [ms] | dense eigh [ms] | cold solve [ms] | warm solve [ms] | certify / warm |")
         print("|---|---|---|---|---|---|---|---|---|---|")
@@ -57,10 +67,11 @@ def main(argv=None) -> None:
                 warm = _median_seconds(lambda: solve(pn, guess=sol), max(3, a.repeat // 4))
                 c = certify(p, sol)
                 tc = _median_seconds(lambda: certify(p, sol), a.repeat)
-                td = float("nan") if a.no_dense else _median_seconds(lambda: certify(p, sol, method="dense"), 3)
+                td = float("nan") if not a.dense else _median_seconds(lambda: certify(p, sol, method="dense"), 3)
                 print(f"| P{k} | {N} | {c.local_minimum} | {c.inertia} | {c.method} | {tc * 1e3:.2f} | {td * 1e3:.1f} | "
                       f"{cold * 1e3:.0f} | {warm * 1e3:.2f} | {tc / warm:.1f} |", flush=True)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -5,19 +5,20 @@
    constraints) and undecided points, and the certificate of the lowest-J start (what ``solve`` returns).
 2. Sampler tasks: the solution ``solve`` returns for each of ``--tasks`` tasks per passive joint, certified.
 
-    python benchmarks/certificate_survey.py --N 64 --starts 16 --tasks 20
+    python -m benchmarks.certificate_survey --N 64 --starts 16 --tasks 20
 """
 
 from __future__ import annotations
 
-import argparse
 import collections
-import sys
 import time
-from pathlib import Path
+from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import markdown
 from expert import Problem, paper_problem, solve
 from expert import discretization as dz
 from expert.certificate import certify
@@ -25,22 +26,34 @@ from expert.globalization import regularized_newton
 from expert.initial import default_starts
 from rr_env.tasks import TaskSampler
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
-
 
 def _verdict(c) -> str:
     return {True: "minimum", False: "saddle", None: "undecided"}[c.local_minimum]
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--N", type=int, default=64)
-    ap.add_argument("--starts", type=int, default=16)
-    ap.add_argument("--tasks", type=int, default=20)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class CertificateSurveyCommand(Command):
+    """How often are the expert's stationary points strict local minima?"""
+
+    N: int = 64
+    """Control steps of every problem."""
+    starts: int = 16
+    """Default starts per paper problem."""
+    tasks: int = 20
+    """Sampler tasks per passive joint."""
+    seed: int = 0
+    """Seed of the starts and of the sampler's tasks."""
+
+    def __post_init__(self) -> None:
+        at_least("--N", self.N, 2)
+        at_least("--starts", self.starts, 1)
+        at_least("--tasks", self.tasks, 1)
+        at_least("--seed", self.seed, 0)
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(CertificateSurveyCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
         print("| problem | converged starts | minima | saddles (index) | undecided | distinct J of saddles | lowest-J start |")
         print("|---|---|---|---|---|---|---|")
@@ -81,7 +94,8 @@ def main(argv=None) -> None:
                 cnt[_verdict(c)] += 1
             print(f"| {passive} | {a.tasks} | {solved} | {cnt['minimum']} | {cnt['saddle']} | {cnt['undecided']} | "
                   f"{np.median(tc) * 1e3:.2f} | {np.median(ts):.2f} |", flush=True)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -16,33 +16,28 @@ The levels are relative errors 1e-3 ... 1e-1.  The learned agents of the benchma
 error of a few percent at best (the validation loss of BC on the passive elbow), so a row that needs ~0.3 % says
 which approach can work at the data scale of the benchmark.
 
-    python benchmarks/control_precision.py [--envs RRPassiveElbow-v0 RRPassiveShoulder-v0] [--n 30] [--workers 2]
+    python -m benchmarks.control_precision [--envs RRPassiveElbow-v0 RRPassiveShoulder-v0] [--n 30] [--workers 2]
         [--levels 0.001 0.003 0.01 0.03 0.1] [--markdown results/control_precision.md]
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import os
-import sys
-from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
+from dataclasses import dataclass, field
+from typing import Sequence
 
 import gymnasium as gym
 import numpy as np
-from tqdm.auto import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import MARKDOWN_HELP, markdown  # noqa: E402
-
-import rr_env  # noqa: E402,F401  (registers the envs)
-from rr_env import ArmParams  # noqa: E402
-from training.common.references import solution_from_reference  # noqa: E402
-from training.common.spec import env_spec  # noqa: E402
-from rr_env.integrators import midpoint_jacobians  # noqa: E402
-from training.experts import TVLQRController, TVLQRWeights, tvlqr_gains  # noqa: E402
-from training.suites import load_suite  # noqa: E402
+import rr_env  # noqa: F401  (registers the envs)
+from benchmarks.common import Command, benchmark_command, load_suites, map_tasks, parse_command
+from benchmarks.report import markdown
+from rr_env import ArmParams
+from rr_env.integrators import midpoint_jacobians
+from training.common.references import solution_from_reference
+from training.common.spec import env_spec
+from training.experts import TVLQRController, TVLQRWeights, tvlqr_gains
+from training.suites import load_suite
 
 EXPERIMENTS = ("plan", "plan-free-ends", "feedback")
 LEVELS = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1)
@@ -99,10 +94,6 @@ def _episode_feedback(env_id, task, sol, delta, rng):
     return bool(info.get("success", False)), float(info.get("energy", math.nan))
 
 
-def _warm_up() -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-
-
 def run_task(job) -> dict:
     """Every experiment and level on one suite task: ``{(experiment, level): (success, J / J*)}`` as a list."""
     env_id, suite_name, index, levels, experiments = job
@@ -121,30 +112,44 @@ def run_task(job) -> dict:
     return {"index": index, "rows": out}
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--envs", nargs="+", default=["RRPassiveElbow-v0", "RRPassiveShoulder-v0"],
-                    choices=["RRPassiveElbow-v0", "RRPassiveShoulder-v0"])
-    ap.add_argument("--n", type=int, default=30, help="first n tasks of each held-out suite")
-    ap.add_argument("--levels", type=float, nargs="+", default=list(LEVELS), help="relative errors eps / delta")
-    ap.add_argument("--experiments", nargs="+", default=list(EXPERIMENTS), choices=EXPERIMENTS)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
-    if a.n < 1 or a.n > 200:
-        ap.error("--n must be in 1..200")
-    if a.workers < 1:
-        ap.error("--workers must be >= 1")
-    if any(not (0.0 <= v < 1.0) for v in a.levels):
-        ap.error("--levels must be in [0, 1)")
+ENVS = ("RRPassiveElbow-v0", "RRPassiveShoulder-v0")
+
+
+@dataclass(frozen=True)
+class ControlPrecisionCommand(Command):
+    """The expert's own controllers with errors of a known size."""
+
+    envs: tuple[str, ...] = field(default=ENVS, metadata={"cli": {"choices": list(ENVS)}})
+    """Environments (their held-out suites)."""
+    n: int = 30
+    """First n tasks of each held-out suite, in [1, 200]."""
+    levels: tuple[float, ...] = LEVELS
+    """Relative errors eps / delta, each in [0, 1)."""
+    experiments: tuple[str, ...] = field(default=EXPERIMENTS, metadata={"cli": {"choices": list(EXPERIMENTS)}})
+    """Experiments (module docstring)."""
+    workers: int = 2
+    """Worker processes (one task at a time each)."""
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.n <= 200:
+            raise ValueError(f"--n must be in 1..200, got {self.n}")
+        if self.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {self.workers}")
+        if any(not (0.0 <= v < 1.0) for v in self.levels):
+            raise ValueError(f"--levels must be in [0, 1), got {' '.join(f'{v:g}' for v in self.levels)}")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(ControlPrecisionCommand, argv, __file__, __doc__)
+    load_suites([f"{env_spec(env_id).passive}-heldout" for env_id in a.envs], a.n)  # present and current
     with markdown(a.markdown, __file__, argv):
         print("| env | experiment | " + " | ".join(f"{v:g}" for v in a.levels) + " |")
         print("|---|---|" + "---|" * len(a.levels))
         for env_id in a.envs:
             suite_name = f"{env_spec(env_id).passive}-heldout"
             jobs = [(env_id, suite_name, i, tuple(a.levels), tuple(a.experiments)) for i in range(a.n)]
-            with ProcessPoolExecutor(a.workers, initializer=_warm_up) as pool:
-                res = list(tqdm(pool.map(run_task, jobs), total=len(jobs), desc=env_id, file=sys.stderr))
+            res = map_tasks(run_task, jobs, workers=a.workers, desc=env_id)
             for exp in a.experiments:
                 cells = []
                 for lev in a.levels:
@@ -159,4 +164,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -9,22 +9,22 @@ the expert interpolates a guess given on another grid).  If the expert refuses a
 script falls back to the default initialiser and says so in the table.  With ``--casadi`` (needs casadi) the
 CasADi + IPOPT solution of the same discrete problem is shown beside each J as an independent check.
 
-    python benchmarks/convergence_order.py [--problems 1 4] [--N 32 64 128 256 512] [--casadi]
+    python -m benchmarks.convergence_order [--problems 1 4] [--N 32 64 128 256 512] [--casadi]
 """
 
 from __future__ import annotations
 
-import argparse
+import importlib.util
 import math
-import sys
 import time
-from pathlib import Path
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import markdown
+from expert import paper_problem, solve
 
 
 class Row(NamedTuple):
@@ -48,12 +48,9 @@ def _interp_guess(x: np.ndarray, u: np.ndarray, N: int) -> tuple[np.ndarray, np.
 
 
 def study(k: int, Ns: list[int], with_casadi: bool) -> list[Row]:
-    from expert import paper_problem, solve
-
     cm = None
     if with_casadi:
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
-        import casadi_midpoint as cm  # noqa: PLC0415
+        from benchmarks import casadi_midpoint as cm  # casadi: the bench extra, only with --casadi
     rows: list[Row] = []
     prev = None
     for N in Ns:
@@ -111,20 +108,36 @@ def table(k: int, rows: list[Row]) -> str:
     return "\n".join(out)
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description="Convergence order of the expert on the paper's problems.")
-    ap.add_argument("--problems", type=int, nargs="+", default=[1, 4])
-    ap.add_argument("--N", type=int, nargs="+", default=[32, 64, 128, 256, 512])
-    ap.add_argument("--casadi", action="store_true", help="also solve each N with CasADi + IPOPT (independent check)")
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class ConvergenceOrderCommand(Command):
+    """Convergence order of the expert on the paper's problems."""
+
+    problems: tuple[int, ...] = (1, 4)
+    """The paper's problems, 1 to 4."""
+    N: tuple[int, ...] = (32, 64, 128, 256, 512)
+    """Control steps, each solve warm from the previous N's."""
+    casadi: bool = False
+    """Also solve each N with CasADi + IPOPT (an independent check; needs casadi, the bench extra)."""
+
+    def __post_init__(self) -> None:
+        if any(k not in (1, 2, 3, 4) for k in self.problems):
+            raise ValueError(f"--problems must be in 1..4, got {' '.join(map(str, self.problems))}")
+        at_least("--N", self.N, 2)
+        if self.casadi and importlib.util.find_spec("casadi") is None:
+            raise ValueError("--casadi needs casadi: pip install 'rr-underactuated[bench]'")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(ConvergenceOrderCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
-        print(f"Command: `python benchmarks/convergence_order.py --problems {' '.join(map(str, a.problems))} "
+        print(f"Command: `python -m benchmarks.convergence_order --problems {' '.join(map(str, a.problems))} "
               f"--N {' '.join(map(str, a.N))}{' --casadi' if a.casadi else ''}`\n")
         for k in a.problems:
             print(table(k, study(k, sorted(a.N), a.casadi)))
             print()
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

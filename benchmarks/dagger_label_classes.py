@@ -13,29 +13,27 @@ visited up to the labelled step followed by the oracle's plan from there (``k``:
 the final angle against the demonstration's; ``s``: the sign of the passive link's largest swing away from
 the straight path), compared with the demonstration's own class.
 
-    python benchmarks/dagger_label_classes.py --datasets-path out/benchmark/datasets \\
+    python -m benchmarks.dagger_label_classes --datasets-path out/benchmark/datasets \\
         --agent out/benchmark/agents/RRPassiveElbow-v0/bc --episodes 60 --beta 0.5 \\
         [--cold-episodes 12 --cold-every 8] [--markdown results/dagger_label_classes.md]
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
-from pathlib import Path
+from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import MARKDOWN_HELP, markdown  # noqa: E402
-
-from expert import Problem, solve  # noqa: E402
-from training import load_agent  # noqa: E402
-from training.common.homotopy import motion_class  # noqa: E402
-from training.common.registry import make_agent  # noqa: E402
-from training.common.rollout import collect  # noqa: E402
-from training.common.spec import env_spec  # noqa: E402
-from training.datasets.reader import load_references  # noqa: E402
+from benchmarks.common import Command, at_least, benchmark_command, check_input_dir, parse_command
+from benchmarks.report import markdown
+from expert import Problem, solve
+from training import load_agent
+from training.common.homotopy import motion_class
+from training.common.registry import make_agent
+from training.common.rollout import collect
+from training.common.spec import env_spec
+from training.datasets.reader import load_references
 
 ENV_ID = "RRPassiveElbow-v0"
 DATASET_ID = "rr/passive-elbow/expert-v1"
@@ -123,23 +121,39 @@ def run(datasets_path: str, agent_dir: str, episodes: int, beta: float, seed: in
             "swing_signs": {int(sg): sum(1 for _, t in demo_class if t == sg) for sg in (-1, 0, 1)}}
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--datasets-path", required=True, help="the directory holding the elbow expert dataset (Minari)")
-    ap.add_argument("--agent", required=True, help="a saved elbow agent directory: DAgger's learner (its BC start)")
-    ap.add_argument("--episodes", type=int, default=60, help="DAgger rollouts (dataset tasks)")
-    ap.add_argument("--beta", type=float, default=0.5, help="the mixture's expert share (DAgger's first round)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--cold-episodes", type=int, default=12, help="episodes whose states are also labelled cold")
-    ap.add_argument("--cold-every", type=int, default=8, help="label every n-th visited state cold")
-    ap.add_argument("--markdown", default=None, help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
-    if not Path(a.datasets_path).is_dir():
-        ap.error(f"--datasets-path {a.datasets_path}: no such directory")
-    if not Path(a.agent).is_dir():
-        ap.error(f"--agent {a.agent}: no such directory")
-    if a.episodes < 1 or a.cold_every < 1 or a.cold_episodes < 0 or not 0.0 <= a.beta <= 1.0:
-        ap.error("--episodes and --cold-every must be >= 1, --cold-episodes >= 0, --beta in [0, 1]")
+@dataclass(frozen=True)
+class DaggerLabelClassesCommand(Command):
+    """Do DAgger's labels on the passive elbow stay in the homotopy class of the demonstration they correct?"""
+
+    datasets_path: str
+    """The directory holding the elbow expert dataset (Minari)."""
+    agent: str
+    """A saved elbow agent directory: DAgger's learner (its BC start)."""
+    episodes: int = 60
+    """DAgger rollouts (dataset tasks)."""
+    beta: float = 0.5
+    """The mixture's expert share (DAgger's first round), in [0, 1]."""
+    seed: int = 0
+    """Seed of the tasks drawn and of the mixture."""
+    cold_episodes: int = 12
+    """Episodes whose states are also labelled cold."""
+    cold_every: int = 8
+    """Label every n-th visited state cold."""
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1 or self.cold_every < 1 or self.cold_episodes < 0 or not 0.0 <= self.beta <= 1.0:
+            raise ValueError("--episodes and --cold-every must be >= 1, --cold-episodes >= 0, --beta in [0, 1]")
+        at_least("--seed", self.seed, 0)
+
+    def check(self) -> None:
+        super().check()
+        check_input_dir(self.datasets_path, "--datasets-path")
+        check_input_dir(self.agent, "--agent")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(DaggerLabelClassesCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
         r = run(a.datasets_path, a.agent, a.episodes, a.beta, a.seed, a.cold_episodes, a.cold_every)
         print(f"DAgger rollouts of `{a.agent}` on {r['episodes']} tasks of `{a.datasets_path}` "

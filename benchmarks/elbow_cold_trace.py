@@ -1,6 +1,6 @@
 """Where a cold passive-elbow solve spends its time, and whether its starts could stop early.
 
-    python benchmarks/elbow_cold_trace.py [--suite elbow-heldout] [--n 200] [--every 5] [--workers 2] [--markdown PATH]
+    python -m benchmarks.elbow_cold_trace [--suite elbow-heldout] [--n 200] [--every 5] [--workers 2] [--markdown PATH]
 
 **Trace.**  Every task of the suite is solved as ``expert.solve`` solves it cold (the windings search with the
 package's library of solved tasks, ``expert.variants.windings.search``), with a ``solve_literal`` that times each
@@ -18,30 +18,26 @@ optimum) would save, and how often such a stop would be wrong (the start converg
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
+from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
-from tqdm.auto import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import markdown  # noqa: E402
-
-from expert import Problem, SolverOptions  # noqa: E402
-from expert import discretization as dz  # noqa: E402
-from expert.globalization import regularized_newton  # noqa: E402
-from expert.initial import warm_start  # noqa: E402
-from expert.library import default_library  # noqa: E402
-from expert.newton import damped_newton_compiled  # noqa: E402
-from expert.solver import _solve_literal_lean  # noqa: E402
-from expert.targets import literal  # noqa: E402
-from expert.variants import windings  # noqa: E402
-from rr_env.tasks import Task  # noqa: E402
-from training.suites import load_suite  # noqa: E402
+from benchmarks.common import Command, at_least, benchmark_command, load_suites, map_tasks, parse_command
+from benchmarks.report import markdown
+from expert import Problem, SolverOptions
+from expert import discretization as dz
+from expert.globalization import regularized_newton
+from expert.initial import warm_start
+from expert.library import default_library
+from expert.newton import damped_newton_compiled
+from expert.solver import _solve_literal_lean
+from expert.targets import literal
+from expert.variants import windings
+from rr_env.cli import fail
+from rr_env.tasks import Task
 
 REL = 1e-6
 RADII = (1e-2, 1e-3, 1e-4)
@@ -108,29 +104,37 @@ def early_stops(task: dict) -> list[dict]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--suite", default="elbow-heldout", help="a passive-elbow suite of training.suites")
-    ap.add_argument("--n", type=int, default=None, help="first n tasks (default: all)")
-    ap.add_argument("--every", type=int, default=5, help="early stops: every k-th task of the trace")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--markdown", default=None, help="write the tables to this file")
-    a = ap.parse_args(argv)
-    if a.n is not None and a.n < 1:
-        ap.error("--n must be >= 1")
-    if a.every < 1 or a.workers < 1:
-        ap.error("--every and --workers must be >= 1")
-    try:
-        suite = load_suite(a.suite, a.n)
-    except ValueError as exc:
-        ap.error(str(exc))
+@dataclass(frozen=True)
+class ElbowColdTraceCommand(Command):
+    """Where a cold passive-elbow solve spends its time."""
+
+    suite: str = "elbow-heldout"
+    """A passive-elbow suite of training.suites."""
+    n: int | None = None
+    """First n tasks (default: all)."""
+    every: int = 5
+    """Early stops: every k-th task of the trace."""
+    workers: int = 2
+    """Worker processes (one task at a time each)."""
+    markdown: str | None = field(default=None, kw_only=True, metadata={"cli": {"metavar": "PATH"}})
+    """Write the tables to this file (under a provenance header: command, date, commit, machine, versions)."""
+
+    def __post_init__(self) -> None:
+        at_least("--n", self.n, 1)
+        at_least("--every", self.every, 1)
+        at_least("--workers", self.workers, 1)
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(ElbowColdTraceCommand, argv, __file__, __doc__)
+    suite = load_suites([a.suite], a.n)[a.suite]
     if "Elbow" not in suite.env_id:
-        ap.error(f"{a.suite} is not a passive-elbow suite")
+        raise SystemExit(fail(f"{a.suite} is not a passive-elbow suite"))
     tasks = [t.to_dict() for t in suite.tasks]
-    with ProcessPoolExecutor(a.workers) as pool:
-        traces = list(tqdm(pool.map(trace_task, tasks, chunksize=2), total=len(tasks), desc="trace"))
-        sample = tasks[::a.every]
-        stops = list(tqdm(pool.map(early_stops, sample), total=len(sample), desc="early stops"))
+    traces = map_tasks(trace_task, tasks, workers=a.workers, desc="trace")
+    sample = tasks[::a.every]
+    stops = map_tasks(early_stops, sample, workers=a.workers, desc="early stops")
 
     total = sum(t["seconds"] for t in traces)
     share: Counter = Counter()
@@ -177,4 +181,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -8,26 +8,25 @@ nearest neighbours in task space (the library's key: ``theta2(0)``, the two angl
 mirror) have another ``k`` or another ``(k, s)`` -- what one regression ``u(state, target, time)`` would have to
 average across.
 
-    python benchmarks/elbow_modes.py --dataset out/benchmark/datasets/rr-passive-elbow-expert-v1.npz \
+    python -m benchmarks.elbow_modes --dataset out/benchmark/datasets/rr-passive-elbow-expert-v1.npz \
         [--neighbours 1 4 16] [--markdown results/elbow_modes.md]
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 from collections import Counter
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import header, write  # noqa: E402
-
-from rr_env.tasks import wrap_angle  # noqa: E402
-from training.common.homotopy import motion_class  # noqa: E402
-from training.datasets.storage import load_npz  # noqa: E402
+from benchmarks.common import Command, at_least, benchmark_command, check_input_file, parse_command
+from benchmarks.report import command, header, write
+from rr_env.tasks import wrap_angle
+from training.common.homotopy import motion_class
+from training.datasets.storage import load_npz
 
 
 def classes(d: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -53,14 +52,28 @@ def classes(d: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return ks, ss, keys
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--dataset", required=True, help="an elbow expert dataset's .npz export")
-    ap.add_argument("--neighbours", type=int, nargs="+", default=[1, 4, 16])
-    ap.add_argument("--markdown", default=None)
-    a = ap.parse_args(argv)
-    if not Path(a.dataset).is_file():
-        ap.error(f"--dataset {a.dataset}: no such file")
+@dataclass(frozen=True)
+class ElbowModesCommand(Command):
+    """The passive elbow's homotopy classes."""
+
+    dataset: str
+    """An elbow expert dataset's .npz export."""
+    neighbours: tuple[int, ...] = (1, 4, 16)
+    """Numbers of nearest neighbours in task space."""
+    markdown: str | None = field(default=None, kw_only=True, metadata={"cli": {"metavar": "PATH"}})
+    """Also write the tables to PATH under a provenance header: command, date, commit, machine, versions."""
+
+    def __post_init__(self) -> None:
+        at_least("--neighbours", self.neighbours, 1)
+
+    def check(self) -> None:
+        super().check()
+        check_input_file(self.dataset, "--dataset")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(ElbowModesCommand, argv, __file__, __doc__)
     d = load_npz(a.dataset)
     k, s, keys = classes(d)
     E = len(k)
@@ -82,10 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(lines) + "\n"
     print(text)
     if a.markdown:
-        cmd = "python benchmarks/elbow_modes.py " + " ".join(argv if argv is not None else sys.argv[1:])
-        write(a.markdown, header(cmd.strip()) + text)
+        write(a.markdown, header(command(__file__, argv)) + text)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

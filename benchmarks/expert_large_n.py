@@ -13,30 +13,30 @@
 4. The winding search on a shoulder spinning at w rad/s (passive elbow, target (1, 0, 0, 0) at rest, T = 1 s, N =
    16): wall time, windings solved and pruned, or the refusal (``expert.variants.windings.MAX_SPAN``).
 
-    python benchmarks/expert_large_n.py --N 256 512 1024 2048 4096 --extra-tol 1e-9 --reference 2048
+    python -m benchmarks.expert_large_n --N 256 512 1024 2048 4096 --extra-tol 1e-9 --reference 2048
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import scipy.linalg
 
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import markdown
 from expert import Problem, paper_problem, solve
 from expert import discretization as dz
 from expert.certificate import equilibrate, inertia_block_ldl, kkt_blocks, pivot_threshold
 from rr_env import TaskSampler
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -118,17 +118,33 @@ def _banded_inertia(problem: Problem) -> tuple[tuple[int, int], tuple[int, int] 
     return ref, None if inn is None else (inn[0] - nf, inn[1]), dt, small
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--N", type=int, nargs="+", default=[256, 512, 1024, 2048])
-    ap.add_argument("--extra-tol", type=float, default=None, metavar="TOL",
-                    help="also run the largest N with --tol TOL (the default tolerance meets the residual's "
-                         "round-off floor near N = 4096)")
-    ap.add_argument("--pivot-N", type=int, nargs="+", default=[64, 128, 256, 512, 1024, 2048])
-    ap.add_argument("--reference", type=int, nargs="*", default=[], help="N of the banded-eigenvalue check")
-    ap.add_argument("--spins", type=float, nargs="+", default=[10.0, 100.0, 1000.0, 1e6])
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class ExpertLargeNCommand(Command):
+    """How the expert's time and memory grow with N."""
+
+    N: tuple[int, ...] = (256, 512, 1024, 2048)
+    """Control steps of paper problem 1, one ``python -m expert solve`` process each."""
+    extra_tol: float | None = field(default=None, metadata={"cli": {"metavar": "TOL"}})
+    """Also run the largest N with --tol TOL (the default tolerance meets the residual's round-off floor near
+    N = 4096); default: not."""
+    pivot_N: tuple[int, ...] = (64, 128, 256, 512, 1024, 2048)
+    """Control steps of the smallest-pivot table."""
+    reference: tuple[int, ...] = field(default=(), metadata={"cli": {"nargs": "*"}})
+    """N of the banded-eigenvalue check."""
+    spins: tuple[float, ...] = (10.0, 100.0, 1000.0, 1e6)
+    """Shoulder speeds w [rad/s] of the winding search's spinning start."""
+
+    def __post_init__(self) -> None:
+        at_least("--N", self.N, 2)
+        at_least("--pivot-N", self.pivot_N, 2)
+        at_least("--reference", self.reference, 2)
+        if self.extra_tol is not None and not self.extra_tol > 0:
+            raise ValueError(f"--extra-tol must be > 0, got {self.extra_tol:g}")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(ExpertLargeNCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
         print(f"### `python -m expert solve --paper-problem 1 --N N` (one process each; OMP_NUM_THREADS="
               f"{os.environ.get('OMP_NUM_THREADS', 'unset')})\n")
@@ -182,7 +198,8 @@ def main(argv=None) -> None:
             except ValueError as exc:
                 what = "ValueError: " + str(exc).split(": ", 1)[-1][:160] + " ..."
             print(f"| {w:g} | {time.perf_counter() - t0:.2f} | {what} |", flush=True)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,6 +1,6 @@
 """Where the expert's time goes: warm-started and cold solves, and the cost of one Newton iteration.
 
-    python benchmarks/expert_profile.py [--n 25] [--seed 0] [--delta 0.05] [--repeats 5]
+    python -m benchmarks.expert_profile [--n 25] [--seed 0] [--delta 0.05] [--repeats 5]
                                         [--save FILE.npz] [--compare FILE.npz]
 
 Pairs: the paper's four problems (N = 64) and ``--n`` tasks per passive joint from
@@ -31,28 +31,26 @@ same LU, one residual and one banded solve), which is what limits the warm re-so
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
-from pathlib import Path
+from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 from scipy.linalg import lapack
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests' reference formulas (tests/expert/)
-
-from expert import SolverOptions, paper_problem, resolve, solve  # noqa: E402
-from expert import discretization as dz  # noqa: E402
-from expert.initial import warm_start  # noqa: E402
-from expert.newton import damped_newton_compiled  # noqa: E402
-from expert.scaling import units  # noqa: E402
-from expert.solution import Solution  # noqa: E402
-from expert.problem import Problem  # noqa: E402
-from rr_env.tasks import TaskSampler  # noqa: E402
-from tests.expert import discretization_reference as ref  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
+from benchmarks.common import Command, at_least, benchmark_command, check_input_file, parse_command
+from benchmarks.report import markdown
+from expert import SolverOptions, paper_problem, resolve, solve
+from expert import discretization as dz
+from expert.initial import warm_start
+from expert.newton import damped_newton_compiled
+from expert.problem import Problem
+from expert.scaling import units
+from expert.solution import Solution
+from rr_env.cli import check_output_file
+from rr_env.tasks import TaskSampler
+from tests.expert import discretization_reference as ref  # the tests' reference formulas (run from the repository root)
 
 
 def neighbour(p: Problem, delta: float) -> Problem:
@@ -147,18 +145,40 @@ def resolve_breakdown(bases: list[Solution], delta: float, repeats: int) -> list
             f"{np.median(n_reuse):.0f} ({np.mean(n_reuse):.2f}) | {fit} |"]
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--n", type=int, default=25, help="suite tasks per passive joint")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--delta", type=float, default=0.05, help="theta2(T) shift of the neighbour [rad]")
-    ap.add_argument("--repeats", type=int, default=5, help="warm solves per pair (best counts)")
-    ap.add_argument("--resolve-delta", type=float, default=0.02,
-                    help="target shift of the lean re-solve breakdown's neighbour [rad] (bench_expert.py's --delta)")
-    ap.add_argument("--save", help="store J, x, u of every solve in this .npz")
-    ap.add_argument("--compare", help="compare J, x, u with a file written by --save")
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class ExpertProfileCommand(Command):
+    """Where the expert's time goes."""
+
+    n: int = 25
+    """Sampler tasks per passive joint."""
+    seed: int = 0
+    """Seed of the sampler's tasks."""
+    delta: float = 0.05
+    """theta2(T) shift of the neighbour [rad]."""
+    repeats: int = 5
+    """Warm solves per pair (the best counts)."""
+    resolve_delta: float = 0.02
+    """Target shift of the lean re-solve breakdown's neighbour [rad] (bench_expert's --delta)."""
+    save: str | None = None
+    """Store J, x, u of every solve in this .npz."""
+    compare: str | None = None
+    """Compare J, x, u with a file written by --save."""
+
+    def __post_init__(self) -> None:
+        at_least("--n", self.n, 0)
+        at_least("--seed", self.seed, 0)
+        at_least("--repeats", self.repeats, 1)
+
+    def check(self) -> None:
+        super().check()
+        if self.save is not None:
+            check_output_file(self.save, "--save")
+        check_input_file(self.compare, "--compare")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(ExpertProfileCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
 
         names, bases = [], []
@@ -203,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
 
         wt, ct = 1e3 * np.array(warm_t), 1e3 * np.array(cold_t)
         paper_w = wt[:4]
-        print(f"Command: `python benchmarks/expert_profile.py {' '.join(sys.argv[1:] if argv is None else argv)}`\n")
+        print(f"Command: `python -m benchmarks.expert_profile {' '.join(sys.argv[1:] if argv is None else argv)}`\n")
         print(f"{len(bases)} pairs (paper problems 1-4, {a.n} elbow + {a.n} shoulder TaskSampler tasks, seed {a.seed}); "
               f"neighbour: theta2(T) + {a.delta} rad; N = 64\n")
         print("| solve | median ms | mean ms | min ms | max ms | median iterations |")

@@ -6,21 +6,21 @@ Each reports the wall time of ``import expert``, of the first ``solve(paper_prob
 loads the cold path's kernels), of a second identical solve (the steady state), and of a first and second warm
 solve of a neighbour (which compile or load the compiled damped Newton of the warm path).
 
-    python benchmarks/expert_startup.py [--markdown results/expert_startup.md]
+    python -m benchmarks.expert_startup [--markdown results/expert_startup.md]
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
 import sys
 import tempfile
-from pathlib import Path
+from dataclasses import dataclass
+from typing import Sequence
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
+from benchmarks.common import Command, benchmark_command, parse_command
+from benchmarks.report import markdown
 
 CHILD = r"""
 import json, time
@@ -46,10 +46,14 @@ print(json.dumps({"import": t1 - t0, "first solve": t3 - t2, "second solve": t4 
 """
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class ExpertStartupCommand(Command):
+    """Start-up cost of the expert's compiled kernels."""
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(ExpertStartupCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
         with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
             env = dict(os.environ, NUMBA_CACHE_DIR=cache)
@@ -57,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
             for name in ("fresh checkout (empty cache: compile)", "second process (cache hit)"):
                 out = subprocess.run([sys.executable, "-c", CHILD], env=env, check=True, capture_output=True, text=True)
                 rows.append((name, json.loads(out.stdout.strip().splitlines()[-1])))
-        print("Command: `python benchmarks/expert_startup.py`\n")
+        print("Command: `python -m benchmarks.expert_startup`\n")
         print("| process | import expert [s] | first cold solve, paper problem 3 [s] | second cold solve [s] | "
               "first warm solve (target moved 0.02 rad) [s] | second warm solve [s] |")
         print("|---|---|---|---|---|---|")

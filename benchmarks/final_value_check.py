@@ -2,29 +2,25 @@
 components as free variables, the node-0 transversality residual, and the replay through ``gym.make`` from the
 solved initial state.
 
-    python benchmarks/final_value_check.py [--N 64]
+    python -m benchmarks.final_value_check [--N 64]
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
-from pathlib import Path
+from dataclasses import dataclass
+from typing import Sequence
 
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from casadi_midpoint import solve_problem  # noqa: E402
-
-import rr_env  # noqa: E402
-from expert import Problem, solve  # noqa: E402
-from expert.variants.final_value import env_task, node0_transversality  # noqa: E402
-from rr_env.integrators import rollout  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
+import rr_env
+from benchmarks.casadi_midpoint import solve_problem
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import markdown
+from expert import Problem, solve
+from expert.variants.final_value import env_task, node0_transversality
+from rr_env.integrators import rollout
 
 PI = math.pi
 
@@ -35,11 +31,20 @@ def _free_residual(sol) -> float:
     return float(max(abs(r[i]) for i, v in enumerate(sol.problem.x0) if v is None))
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--N", type=int, default=64)
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class FinalValueCheckCommand(Command):
+    """Final-value problems: the expert against CasADi + IPOPT."""
+
+    N: int = 64
+    """Control steps of every problem."""
+
+    def __post_init__(self) -> None:
+        at_least("--N", self.N, 2)
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(FinalValueCheckCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
         cases = [("elbow, dtheta1(0) free", Problem("elbow", (0, -PI / 2, None, 0), (PI / 2, -PI / 2, 0, 0), N=a.N)),
                  ("shoulder, theta1(0), dtheta1(0) free", Problem("shoulder", (None, 0, None, 0), (0.3, PI, 0, 0), N=a.N))]

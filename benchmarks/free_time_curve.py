@@ -6,26 +6,26 @@ with it and with a fine scan (warm solves on 201 horizons within +-10 % of T*, p
 lowest), and reports the search's cost in inner solves.  Problem 4 (initial velocity 5 rad/s) has no such
 law: its curve comes from cold solves and shows several branches.
 
-    python benchmarks/free_time_curve.py --N 64 --w 1e3 1e4 1e5 --out out/free_time
+    python -m benchmarks.free_time_curve --N 64 --w 1e3 1e4 1e5 --out out/free_time
 
 writes ``free_time_curve.png`` and prints a Markdown table.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import markdown
 from expert import paper_problem, solve
 from expert.variants.free_time import solve_free_time
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
+from rr_env.cli import check_output_dir
 
 
 def fine_scan(p, sol, w: float, T0: float, n: int = 201) -> float:
@@ -37,16 +37,39 @@ def fine_scan(p, sol, w: float, T0: float, n: int = 201) -> float:
     return float(-c1 / (2.0 * c2))
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--N", type=int, default=64)
-    ap.add_argument("--w", type=float, nargs="+", default=[1e3, 1e4, 1e5], help="time weights for problem 1")
-    ap.add_argument("--bounds", type=float, nargs=2, default=[0.5, 5.0], metavar=("TMIN", "TMAX"))
-    ap.add_argument("--w4", type=float, default=10.0, help="time weight for problem 4")
-    ap.add_argument("--n-cold", type=int, default=12, help="cold solves along the curves")
-    ap.add_argument("--out", default="out/free_time")
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class FreeTimeCurveCommand(Command):
+    """Free final time: the J-T curve of problem 1 (and 4) and the optimal T for several time weights w."""
+
+    N: int = 64
+    """Control steps of the problems."""
+    w: tuple[float, ...] = (1e3, 1e4, 1e5)
+    """Time weights for problem 1."""
+    bounds: tuple[float, ...] = field(default=(0.5, 5.0), metadata={"cli": {"nargs": 2, "metavar": ("TMIN", "TMAX")}})
+    """Bounds of the final time T [s]."""
+    w4: float = 10.0
+    """Time weight for problem 4."""
+    n_cold: int = 12
+    """Cold solves along the curves."""
+    out: str = "out/free_time"
+    """Folder of the figure free_time_curve.png."""
+
+    def __post_init__(self) -> None:
+        at_least("--N", self.N, 2)
+        at_least("--n-cold", self.n_cold, 2)
+        at_least("--w", self.w, 0)
+        at_least("--w4", self.w4, 0)
+        if not 0 < self.bounds[0] < self.bounds[1]:
+            raise ValueError(f"--bounds must be 0 < TMIN < TMAX, got {self.bounds[0]:g} {self.bounds[1]:g}")
+
+    def check(self) -> None:
+        super().check()
+        check_output_dir(self.out)
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(FreeTimeCurveCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
         lo, hi = a.bounds
         out = Path(a.out)
@@ -125,7 +148,8 @@ def main(argv=None) -> None:
         print("\n".join(rows))
         print()
         print(f"figure: {png}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,7 +1,7 @@
 """Where a learned agent loses the task: it acts for the first N - m steps, the re-solving expert for the last m.
 
-    python benchmarks/handover.py --agent out/benchmark/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0
-    python benchmarks/handover.py --agent DIR --env ID --n 200 --m 0,1,2,4,8,16 --markdown [results/handover.md]
+    python -m benchmarks.handover --agent out/benchmark/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0
+    python -m benchmarks.handover --agent DIR --env ID --n 200 --m 0,1,2,4,8,16 --markdown [results/handover.md]
 
 For each m of the list, every held-out task of the env's suite (its first ``--n``) is rolled out with the
 agent's actions for steps ``0 .. N - m - 1`` and :class:`training.agents.ResolvingExpertAgent`'s for the last
@@ -15,45 +15,71 @@ in the final, high-gain correction (docs/experiments/handover.md).
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
-from pathlib import Path
+from dataclasses import dataclass, field
+from typing import Sequence
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
+import rr_env  # noqa: F401
+from benchmarks.common import Command, at_least, benchmark_command, load_suites, parse_command
+from benchmarks.report import markdown
+from rr_env.cli import check_output_file
+from training.agents import load_agent
+from training.handover import handover_curve
+from training.suites import Suite, default_suite
 
-import rr_env  # noqa: E402,F401
-from report import markdown  # noqa: E402
 
-
-def handover(agent_path: str, env_id: str, n: int, ms: list[int]) -> list[dict]:
-    """One row per m (:class:`training.handover.HandoverPoint` as a dict) on the env's held-out suite."""
-    from training.agents import load_agent
-    from training.handover import handover_curve
-    from training.suites import default_suite, load_suite
-
-    suite = load_suite(default_suite(env_id), n)
+def handover(agent_path: str, env_id: str, suite: Suite, ms: list[int]) -> list[dict]:
+    """One row per m (:class:`training.handover.HandoverPoint` as a dict) on the env's held-out suite ``suite``."""
     agent = load_agent(agent_path, env_id=env_id)
     return [p.to_dict() for p in handover_curve(agent, env_id, suite.tasks, suite.references, ms)]
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--agent", required=True, help="a saved agent's directory (or a built-in name)")
-    p.add_argument("--env", default="RRPassiveShoulder-v0")
-    p.add_argument("--n", type=int, default=200, help="held-out suite tasks")
-    p.add_argument("--m", default="0,1,2,4,8,16", help="comma-separated numbers of final steps handed over")
-    p.add_argument("--markdown", nargs="?", const="-", default=None, metavar="PATH",
-                   help="a Markdown table instead of JSON lines: printed, and with PATH also written there under a "
-                        "provenance header (benchmarks/report.py)")
-    a = p.parse_args(argv)
+@dataclass(frozen=True)
+class HandoverCommand(Command):
+    """Where a learned agent loses the task."""
+
+    agent: str
+    """A saved agent's directory (or a built-in name)."""
+    env: str = "RRPassiveShoulder-v0"
+    """The environment (its held-out suite)."""
+    n: int = 200
+    """Held-out suite tasks."""
+    m: str = "0,1,2,4,8,16"
+    """Comma-separated numbers of final steps handed over."""
+    markdown: str | None = field(default=None, kw_only=True,
+                                 metadata={"cli": {"nargs": "?", "const": "-", "metavar": "PATH"}})
+    """A Markdown table instead of JSON lines: printed, and with PATH also written there under a provenance header
+    (benchmarks/report.py); default: JSON lines."""
+
+    def __post_init__(self) -> None:
+        default_suite(self.env)  # a ValueError naming the registered ids for another env
+        at_least("--n", self.n, 1)
+        at_least("--m", self.steps, 0)
+
+    @property
+    def steps(self) -> list[int]:
+        """``--m`` as integers."""
+        try:
+            return [int(v) for v in self.m.split(",")]
+        except ValueError:
+            raise ValueError(f"--m must be comma-separated integers, got {self.m!r}") from None
+
+    def check(self) -> None:
+        if self.markdown not in (None, "-"):
+            check_output_file(self.markdown, "--markdown")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(HandoverCommand, argv, __file__, __doc__)
+    name = default_suite(a.env)
+    suite = load_suites([name], a.n)[name]
     with markdown(None if a.markdown in (None, "-") else a.markdown, __file__, argv):
-        return _report(a)
+        return _report(a, suite)
 
 
-def _report(a) -> int:
-    rows = handover(a.agent, a.env, a.n, [int(v) for v in a.m.split(",")])
+def _report(a: HandoverCommand, suite: Suite) -> int:
+    rows = handover(a.agent, a.env, suite, a.steps)
     if a.markdown:
         print(f"{a.agent} on {a.env}, {a.n} held-out tasks\n")
         print("| last steps by the expert | success | 3x tol | median error / tol | median J/J* |")

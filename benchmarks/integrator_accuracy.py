@@ -1,7 +1,7 @@
 """Accuracy of the integrators against the scipy reference on the paper's tasks, as a Markdown section.
 
-    python benchmarks/integrator_accuracy.py            # prints the section
-    python benchmarks/integrator_accuracy.py --out FILE # also writes it to FILE
+    python -m benchmarks.integrator_accuracy            # prints the section
+    python -m benchmarks.integrator_accuracy --out FILE # also writes it to FILE
 
 For each case the torque is piecewise constant over N control steps of the task (the same sequence for every
 method); the error is the max-norm of the final-state difference to ``rr_env.integrators`` "reference"
@@ -11,18 +11,17 @@ stand-ins for optimal controls (a full sine for the rest-to-rest problem 1, whos
 
 from __future__ import annotations
 
-import argparse
-import math
-import sys
 import timeit
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
+from benchmarks.common import Command, benchmark_command, parse_command
+from benchmarks.report import markdown
 from rr_env import ArmParams, dynamics, integrators, paper_task
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
+from rr_env.cli import check_output_file
 
 P = ArmParams()
 CASES = [
@@ -76,7 +75,7 @@ def section() -> str:
         "at N = 64 never trigger it; `max_step_angle=None` switches it off.",
         "",
         "Final-state error (max over the four components, rad or rad/s) against the reference with the same "
-        "piecewise-constant torque, T = 1 s (measured by `python benchmarks/integrator_accuracy.py`):",
+        "piecewise-constant torque, T = 1 s (measured by `python -m benchmarks.integrator_accuracy`):",
         "",
         "| case | N | midpoint | rk4 | rk4, 4 substeps |",
         "|---|---:|---:|---:|---:|",
@@ -110,19 +109,31 @@ def section() -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--out", type=Path, default=None, help="also write the section to this file")
-    p.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    args = p.parse_args(argv)
-    with markdown(args.markdown, __file__, argv):
+@dataclass(frozen=True)
+class IntegratorAccuracyCommand(Command):
+    """The integrators' accuracy section."""
+
+    out: str | None = None
+    """Also write the section to this file."""
+
+    def check(self) -> None:
+        super().check()
+        if self.out is not None:
+            check_output_file(self.out, "--out")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    cmd = parse_command(IntegratorAccuracyCommand, argv, __file__, __doc__)
+    with markdown(cmd.markdown, __file__, argv):
         text = section()
         print(text)
-        if args.out is not None:
-            args.out.parent.mkdir(parents=True, exist_ok=True)
-            args.out.write_text(text)
+        if cmd.out is not None:
+            out = Path(cmd.out)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(text)
         return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -20,34 +20,29 @@ seeds:
 End to end, each task is also solved cold without both rules (the search before them) and with both (the
 default), in the same worker: their J and times.
 
-    python benchmarks/library_duplicates.py [--n-suite 200] [--n-seed 300 400] [--seed 424242 99] [--workers 2]
+    python -m benchmarks.library_duplicates [--n-suite 200] [--n-seed 300 400] [--seed 424242 99] [--workers 2]
         [--markdown results/library_duplicates.md]
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import os
-import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
+from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
-from tqdm.auto import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import MARKDOWN_HELP, markdown  # noqa: E402
-
-from expert import Problem, SolverOptions, paper_problem, solve  # noqa: E402
-from expert.library import DUPLICATE_TOL, OPTIMUM_TOL, default_library, redundant  # noqa: E402
-from expert.solver import resolve  # noqa: E402
-from expert.targets import literal  # noqa: E402
-from expert.variants import windings  # noqa: E402
-from expert.variants.windings import LIBRARY_MAX_ITER  # noqa: E402
-from rr_env.tasks import Task, TaskSampler  # noqa: E402
-from training.suites import check_training_seed, load_suite  # noqa: E402
+from benchmarks.common import Command, at_least, benchmark_command, load_suites, map_tasks, parse_command
+from benchmarks.report import markdown
+from expert import Problem, SolverOptions, paper_problem, solve
+from expert.library import DUPLICATE_TOL, OPTIMUM_TOL, default_library, redundant
+from expert.solver import resolve
+from expert.targets import literal
+from expert.variants import windings
+from expert.variants.windings import LIBRARY_MAX_ITER
+from rr_env.tasks import Task, TaskSampler
+from training.suites import check_training_seed
 
 REL = 1e-6
 TOLS = ((0.05, 0.0), (0.1, 0.0), (0.15, 0.0), (0.2, 0.0), (0.3, 0.0),
@@ -60,7 +55,7 @@ _VOTE, _REDUNDANT = windings.VOTE_NEIGHBOURS, windings.redundant
 
 
 def _warm_up() -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    """Compile the kernels in a worker before its first timed solve."""
     solve(paper_problem(1))
 
 
@@ -156,33 +151,42 @@ def sides(rows: list[dict]) -> dict[str, int]:
     return c
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--n-suite", type=int, default=200, help="first tasks of the held-out elbow suite")
-    ap.add_argument("--n-seed", type=int, nargs="+", default=[300, 400], help="tasks of the sampler drawn with each --seed")
-    ap.add_argument("--seed", type=int, nargs="+", default=[424242, 99],
-                    help="training seeds (not reserved for evaluation), one per --n-seed")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--markdown", default=None, help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
-    if a.n_suite < 1 or min(a.n_seed) < 1 or a.workers < 1:
-        ap.error("--n-suite, --n-seed and --workers must be >= 1")
-    if len(a.n_seed) != len(a.seed):
-        ap.error("give one --n-seed per --seed")
-    for seed in a.seed:
-        try:
+@dataclass(frozen=True)
+class LibraryDuplicatesCommand(Command):
+    """Which library starts and continuations of the passive elbow's cold solve are worth solving."""
+
+    n_suite: int = 200
+    """First tasks of the held-out elbow suite."""
+    n_seed: tuple[int, ...] = (300, 400)
+    """Tasks of the sampler drawn with each --seed."""
+    seed: tuple[int, ...] = (424242, 99)
+    """Training seeds (not reserved for evaluation), one per --n-seed."""
+    workers: int = 2
+    """Worker processes (one task at a time each)."""
+
+    def __post_init__(self) -> None:
+        at_least("--n-suite", self.n_suite, 1)
+        at_least("--n-seed", self.n_seed, 1)
+        at_least("--workers", self.workers, 1)
+        if len(self.n_seed) != len(self.seed):
+            raise ValueError("give one --n-seed per --seed")
+        for seed in self.seed:
             check_training_seed(seed)
-        except ValueError as exc:
-            ap.error(str(exc))
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(LibraryDuplicatesCommand, argv, __file__, __doc__)
     sampler = TaskSampler("elbow")
-    sets = {"elbow-heldout": [t.to_dict() for t in load_suite("elbow-heldout", a.n_suite).tasks]}
+    suite = load_suites(["elbow-heldout"], a.n_suite)["elbow-heldout"]
+    sets = {"elbow-heldout": [t.to_dict() for t in suite.tasks]}
     for seed, n in zip(a.seed, a.n_seed):
         rng = np.random.default_rng(seed)
         sets[f"sampler, seed {seed}"] = [sampler.sample(rng).to_dict() for _ in range(n)]
-    results = {}
-    with ProcessPoolExecutor(a.workers, initializer=_warm_up) as pool:
-        for name, tasks in sets.items():
-            results[name] = list(tqdm(pool.map(measure, tasks), total=len(tasks), desc=name))
+    # one pool for every set, as the rows' times compare sets measured by the same worker processes
+    flat = [task for tasks in sets.values() for task in tasks]
+    measured = iter(map_tasks(measure, flat, workers=a.workers, warm_up=_warm_up, desc="tasks"))
+    results = {name: [next(measured) for _ in tasks] for name, tasks in sets.items()}
     with markdown(a.markdown, __file__, argv):
         print(f"## Redundant library starts (of the {K} nearest; a start is skipped when it would repeat a converged one)\n")
         print("| tasks | DUPLICATE_TOL | OPTIMUM_TOL | starts solved per task | share of the starts' solve time "
@@ -215,4 +219,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -8,7 +8,7 @@ paper-arm suite, ``sample_many(n, seed)``), solved cold by
   as the reference J, the best of that and four theta2 bumps (+-pi, +-2pi),
 * and, as a control, the expert on the same task with the paper's arm.
 
-Every solution is verified independently (``expert.suite.verify_solution``: replay onto the target to 1e-6,
+Every solution is verified independently (``expert.replay.verify_solution``: replay onto the target to 1e-6,
 cost recomputed).  Arm ``i`` belongs to category ``i % 4``, drawn with ``numpy.random.default_rng(seed)``:
 
 | category | masses [kg] | lengths [m] | centres of mass | inertias [kg m^2] |
@@ -18,29 +18,25 @@ cost recomputed).  Arm ``i`` belongs to category ``i % 4``, drawn with ``numpy.r
 | point masses | as random | as random | r_i = l_i U[0.5, 1] | 0 |
 | heavy second link | m2 = m1 x logU[3, 30] | as random | as random | as random |
 
-    python benchmarks/physical_arms.py [--n 40] [--seed 0] [--passive elbow shoulder]
+    python -m benchmarks.physical_arms [--n 40] [--seed 0] [--passive elbow shoulder]
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 import time
-from pathlib import Path
+from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 from tqdm.auto import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import casadi_midpoint as cm  # noqa: E402
-
-from expert import Problem, solve  # noqa: E402
-from expert.suite import verify_solution  # noqa: E402
-from rr_env import ArmParams, TaskSampler  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
+from benchmarks import casadi_midpoint as cm
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import markdown
+from expert import Problem, solve
+from expert.replay import verify_solution
+from rr_env import ArmParams, TaskSampler
 
 CATEGORIES = ("random", "unequal links", "point masses", "heavy second link")
 REL_EQUAL = 1e-6
@@ -145,19 +141,32 @@ def table(passive: str, rows: list[dict]) -> str:
     return "\n".join(out)
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--n", type=int, default=40, help="tasks (and arms) per passive joint (default 40)")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the arms and tasks (default 0)")
-    ap.add_argument("--passive", nargs="+", choices=("elbow", "shoulder"), default=["elbow", "shoulder"])
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class PhysicalArmsCommand(Command):
+    """The expert on arms other than the paper's."""
+
+    n: int = 40
+    """Tasks (and arms) per passive joint."""
+    seed: int = 0
+    """Seed of the arms and tasks."""
+    passive: tuple[str, ...] = field(default=("elbow", "shoulder"), metadata={"cli": {"choices": ["elbow", "shoulder"]}})
+    """The passive joints."""
+
+    def __post_init__(self) -> None:
+        at_least("--n", self.n, 1)
+        at_least("--seed", self.seed, 0)
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(PhysicalArmsCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
-        print(f"Command: `python benchmarks/physical_arms.py --n {a.n} --seed {a.seed} --passive {' '.join(a.passive)}`\n")
+        print(f"Command: `python -m benchmarks.physical_arms --n {a.n} --seed {a.seed} --passive {' '.join(a.passive)}`\n")
         for passive in a.passive:
             print(table(passive, run(passive, a.n, a.seed)))
             print()
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

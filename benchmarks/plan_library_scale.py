@@ -15,31 +15,30 @@ step (``feedback_from = 0``) so that every feedback start can be measured, then 
 Success at 1x, 3x and 10x the env's tolerances, the median J/J* of the successes and the median final error in
 tolerances, J* the suite's (the optimum over the target's windings).
 
-    python benchmarks/plan_library_scale.py --npz out/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz \
+    python -m benchmarks.plan_library_scale --npz out/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz \
         --env RRPassiveElbow-v0 --demos 1000 --extra 0 2000 6000 12000 [--markdown results/plan_library_elbow.md]
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import MARKDOWN_HELP, markdown  # noqa: E402
-
-from rr_env import Task  # noqa: E402
-from training.common.references import OptimalReference  # noqa: E402
-from training.common.spec import env_spec  # noqa: E402
-from training.datasets.storage import load_npz  # noqa: E402
-from training.evaluate import evaluate  # noqa: E402
-from training.plan_library import (PlanLibraryAgent, PlanLibraryConfig, build_library,  # noqa: E402
-                                   canonical_key, solve_by_continuation)
-from training.suites import default_suite, load_suite  # noqa: E402
+from benchmarks.common import Command, at_least, benchmark_command, check_input_file, load_suites, parse_command
+from benchmarks.report import markdown
+from rr_env import Task
+from training.common.references import OptimalReference
+from training.common.spec import env_spec
+from training.datasets.storage import load_npz
+from training.evaluate import evaluate
+from training.plan_library import (PlanLibraryAgent, PlanLibraryConfig, build_library, canonical_key,
+                                   solve_by_continuation)
+from training.suites import default_suite
 
 
 def references_from_npz(path: Path, limit: int, max_torque: float) -> list[OptimalReference]:
@@ -60,22 +59,44 @@ def measure(agent, env: str, suite) -> dict:
             "J": a["J_ratio"]["median"] if a["J_ratio"] else None, "err": a["scaled_error"]["median"]}
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--npz", type=Path, required=True, help="the .npz twin of a finished dataset")
-    ap.add_argument("--env", default="RRPassiveElbow-v0")
-    ap.add_argument("--demos", type=int, default=1000, help="demonstrations used (the first n)")
-    ap.add_argument("--extra", type=int, nargs="+", default=[0, 2000, 6000, 12000], help="continued tasks")
-    ap.add_argument("--feedback", type=float, nargs="+", default=[0.0, 0.5, 0.75, 1.0], help="feedback starts")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the continued tasks' stream")
-    ap.add_argument("--candidates", type=int, nargs="+", default=[1, 3, 8], help="continuation candidates")
-    ap.add_argument("--markdown", type=Path, help=MARKDOWN_HELP)
-    args = ap.parse_args(argv)
-    if not args.npz.is_file():
-        ap.error(f"--npz {args.npz}: no such file")
+@dataclass(frozen=True)
+class PlanLibraryScaleCommand(Command):
+    """The plan library against its size and its design choices."""
+
+    npz: str
+    """The .npz twin of a finished dataset."""
+    env: str = "RRPassiveElbow-v0"
+    """The dataset's environment (its held-out suite)."""
+    demos: int = 1000
+    """Demonstrations used (the first n)."""
+    extra: tuple[int, ...] = (0, 2000, 6000, 12000)
+    """Continued tasks."""
+    feedback: tuple[float, ...] = (0.0, 0.5, 0.75, 1.0)
+    """Feedback starts."""
+    seed: int = 0
+    """Seed of the continued tasks' stream."""
+    candidates: tuple[int, ...] = (1, 3, 8)
+    """Continuation candidates."""
+
+    def __post_init__(self) -> None:
+        default_suite(self.env)  # a ValueError naming the registered ids for another env
+        at_least("--demos", self.demos, 1)
+        at_least("--extra", self.extra, 0)
+        at_least("--candidates", self.candidates, 1)
+        at_least("--seed", self.seed, 0)
+
+    def check(self) -> None:
+        super().check()
+        check_input_file(self.npz, "--npz")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_command(PlanLibraryScaleCommand, argv, __file__, __doc__)
+    name = default_suite(args.env)
+    suite = load_suites([name])[name]
     spec = env_spec(args.env)
-    refs = references_from_npz(args.npz, args.demos, spec.max_torque)
-    suite = load_suite(default_suite(args.env))
+    refs = references_from_npz(Path(args.npz), args.demos, spec.max_torque)
     extra = sorted(set(args.extra))
     cfg = PlanLibraryConfig(env_id=args.env, seed=args.seed, extra_tasks=extra[-1], feedback_from=0.0)
     t0 = time.perf_counter()
@@ -126,7 +147,7 @@ def main(argv=None) -> int:
         below = ", ".join(f"#{i}: {r[i]:.3f}" for i in np.flatnonzero(r < 0.999))
         lines.append(f"| {c} | {ms:.1f} | {100 * np.mean(r <= 1 + 1e-6):.1f} % | {100 * np.mean(r <= 1.01):.1f} % | "
                      f"{int(np.sum(r < 0.999))}{f' ({below})' if below else ''} | {int(np.sum(~np.isfinite(r)))} |")
-    with markdown(args.markdown, __file__):
+    with markdown(args.markdown, __file__, argv):
         print("\n".join(lines))
     return 0
 

@@ -7,45 +7,62 @@ on all tasks of the env's held-out suite: the network's plan error (``||U^ - U||
 the precision ``benchmarks/control_precision.py`` relates to success), its gate's accuracy, and the success at
 1x, 3x and 10x the env's tolerances with the median J/J* of the successes.
 
-    python benchmarks/plan_network_scale.py --library out/benchmark/agents/RRPassiveElbow-v0/plan-library \
+    python -m benchmarks.plan_network_scale --library out/benchmark/agents/RRPassiveElbow-v0/plan-library \
         --env RRPassiveElbow-v0 --sizes 1000 3116 --sobolev 0 0.1 --epochs 100 [--markdown results/plan_network_elbow.md]
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import sys
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import MARKDOWN_HELP, markdown  # noqa: E402
-from plan_library_scale import measure  # noqa: E402
+from benchmarks.common import Command, at_least, benchmark_command, load_suites, parse_command
+from benchmarks.plan_library_scale import measure
+from benchmarks.report import markdown
+from rr_env.cli import fail
+from training.plan_library import PlanLibraryAgent, PlanLibraryConfig, load_library
+from training.plan_network import PlanNetworkAgent, PlanNetworkConfig, fit_plan_network
+from training.suites import default_suite
 
-from training.plan_library import PlanLibraryAgent, PlanLibraryConfig, load_library  # noqa: E402
-from training.plan_network import PlanNetworkAgent, PlanNetworkConfig, fit_plan_network  # noqa: E402
-from training.suites import default_suite, load_suite  # noqa: E402
+
+@dataclass(frozen=True)
+class PlanNetworkScaleCommand(Command):
+    """The plan network against its data and its loss, beside the plan library of the same entries."""
+
+    library: str
+    """A plan-library agent's directory or its library.npz."""
+    env: str = "RRPassiveElbow-v0"
+    """The library's environment (its held-out suite)."""
+    sizes: tuple[int, ...] = (1000, 3000)
+    """Entries used (the first n)."""
+    sobolev: tuple[float, ...] = (0.0, 0.1)
+    """Weights of the derivative loss."""
+    epochs: int = 100
+    """Training epochs of every network."""
+    seed: int = 0
+    """Seed of the networks' training."""
+
+    def __post_init__(self) -> None:
+        default_suite(self.env)  # a ValueError naming the registered ids for another env
+        at_least("--sizes", self.sizes, 1)
+        at_least("--sobolev", self.sobolev, 0)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--library", type=Path, required=True, help="a plan-library agent's directory or its library.npz")
-    ap.add_argument("--env", default="RRPassiveElbow-v0")
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 3000], help="entries used (the first n)")
-    ap.add_argument("--sobolev", type=float, nargs="+", default=[0.0, 0.1], help="weights of the derivative loss")
-    ap.add_argument("--epochs", type=int, default=100)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--markdown", type=Path, help=MARKDOWN_HELP)
-    args = ap.parse_args(argv)
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_command(PlanNetworkScaleCommand, argv, __file__, __doc__)
     try:
         base = PlanNetworkConfig(env_id=args.env, epochs=args.epochs, seed=args.seed)
-        library = load_library(args.library, args.env)  # its errors name the path
+        library = load_library(Path(args.library), args.env)  # its errors name the path
     except ValueError as exc:
-        ap.error(str(exc))
+        return fail(exc)
+    name = default_suite(args.env)
+    suite = load_suites([name])[name]
     torch.set_num_threads(1)
-    suite = load_suite(default_suite(args.env))
     rows = []
     for n in sorted(set(min(s, library.n) for s in args.sizes)):
         lib = library.prefix(n)
@@ -61,7 +78,7 @@ def main(argv=None) -> int:
                          f"{100 * acc:.1f} %", f"{hist['classes']}", f"{hist['wall_s']:.0f}",
                          measure(agent, args.env, suite)))
     lines = [f"Plan network on {args.env}: {suite.name} ({len(suite.tasks)} tasks); networks of {base.hidden} units, "
-             f"{args.epochs} epochs, seed {args.seed}; entries of {args.library}", "",
+             f"{args.epochs} epochs, seed {args.seed}; entries of {Path(args.library)}", "",
              "| agent | entries | plan error, median / q90 (held-out entries) | gate accuracy | classes | fit s | "
              "success | 3x tol | 10x tol | median J/J* | median error / tol |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -69,7 +86,7 @@ def main(argv=None) -> int:
         J = "-" if m["J"] is None else f"{m['J']:.4f}"
         lines.append(f"| {what} | {n} | {err} | {acc} | {c} | {wall} | {100 * m['success']:.1f} % | "
                      f"{100 * m['3x']:.1f} % | {100 * m['10x']:.1f} % | {J} | {m['err']:.3g} |")
-    with markdown(args.markdown, __file__):
+    with markdown(args.markdown, __file__, argv):
         print("\n".join(lines))
     return 0
 

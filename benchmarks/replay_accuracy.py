@@ -13,26 +13,24 @@ float64 and in float32 (the action space's dtype), and the final state is compar
 ``max_torque`` is the env's default 400 N m, or 1.01 max|u| for the few sampler tasks that need more (so that
 no action is clipped).  Angles are compared modulo 2 pi (``info["final_error"]``).
 
-    python benchmarks/replay_accuracy.py [--n 20] [--seed 0] [--N 64]
+    python -m benchmarks.replay_accuracy [--n 20] [--seed 0] [--N 64]
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
-from pathlib import Path
+from dataclasses import dataclass
+from typing import Sequence
 
 import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
 import rr_env
+from benchmarks.common import Command, at_least, benchmark_command, parse_command
+from benchmarks.report import markdown
 from expert import Problem, paper_problem, solve
 from rr_env.envs import DEFAULT_MAX_TORQUE
 from rr_env.tasks import TaskSampler, wrap_angle
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
 
 
 def replay(problem: Problem, u: np.ndarray, dtype) -> tuple[np.ndarray, float]:
@@ -96,20 +94,33 @@ def report(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--n", type=int, default=20, help="sampler tasks per passive joint (default 20)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--N", type=int, default=64)
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class ReplayAccuracyCommand(Command):
+    """The expert's torques replayed through the environments."""
+
+    n: int = 20
+    """Sampler tasks per passive joint."""
+    seed: int = 0
+    """Seed of the sampler's tasks."""
+    N: int = 64
+    """Control steps of every task."""
+
+    def __post_init__(self) -> None:
+        at_least("--n", self.n, 0)
+        at_least("--seed", self.seed, 0)
+        at_least("--N", self.N, 2)
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(ReplayAccuracyCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
         problems = [(f"paper {k}", paper_problem(k, N=a.N)) for k in (1, 2, 3, 4)]
         for passive in ("elbow", "shoulder"):
             sampler = TaskSampler(passive, N=a.N)
             problems += [(f"{passive} #{i}", Problem.from_task(t, passive))
                          for i, t in enumerate(sampler.sample_many(a.n, a.seed))]
-        print(f"Command: `python benchmarks/replay_accuracy.py --n {a.n} --seed {a.seed} --N {a.N}`\n")
+        print(f"Command: `python -m benchmarks.replay_accuracy --n {a.n} --seed {a.seed} --N {a.N}`\n")
         rows = measure(problems)
         text = report(rows)
         # Paper problems in full, the sampler tasks summarised per passive joint.
@@ -130,7 +141,8 @@ def main(argv: list[str] | None = None) -> None:
         print("\n".join(head + keep + summary + lines[2 + len(rows):]))
         if failed:
             print("\nExpert did not converge (not replayed): " + ", ".join(failed))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,17 +1,18 @@
-"""Provenance header for the Markdown tables the benchmark scripts write to ``results/``.
+"""Provenance header of the Markdown files the benchmarks write to ``results/``.
 
-    from report import header, write
-    write("results/windings_check.md", header("python benchmarks/windings_check.py --markdown ...") + table)
+    from benchmarks.report import header, write
+    write("results/windings_check.md", header("python -m benchmarks.windings_check --markdown ...") + table)
 
-Every script of ``benchmarks/`` takes ``--markdown PATH``: what it prints is also written to PATH under the header
+Every benchmark takes ``--markdown PATH``: what it prints is also written to PATH under the header
 (:func:`markdown`).  Tables that the packages' own command lines print (``python -m expert table``, ``python -m
-expert.suite``, ``python -m training.benchmark``) are written the same way by this module's command line::
+training.benchmark``) are written the same way by this module's command line::
 
-    python benchmarks/report.py --markdown results/paper_problems.md -- python -m expert table
+    python -m benchmarks.report --markdown results/paper_problems.md -- python -m expert table
 """
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import io
 import os
@@ -20,8 +21,12 @@ import shlex
 import subprocess
 import sys
 import time
+from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+from typing import Sequence
+
+from benchmarks.common import Command, benchmark_command, parse_command
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("rr-underactuated", "numpy", "scipy", "numba", "gymnasium", "torch", "stable-baselines3", "casadi")
@@ -69,12 +74,17 @@ def write(path: str | Path, text: str) -> Path:
     return p
 
 
-def command(script: str, argv: list[str] | None = None) -> str:
-    """The command line that ran ``script`` (a path under ``benchmarks/``) with ``argv`` (default ``sys.argv[1:]``),
-    with ``OMP_NUM_THREADS=...`` in front when it is set (``make bench`` sets it for the expert's benchmarks)."""
+def _threads() -> str:
+    """``OMP_NUM_THREADS=... `` when it is set (``make bench`` sets it for the expert's benchmarks), else ``""``."""
+    return f"OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']} " if "OMP_NUM_THREADS" in os.environ else ""
+
+
+def command(script: str, argv: Sequence[str] | None = None) -> str:
+    """The command line that ran the benchmark module ``script`` (a file of ``benchmarks/``, e.g. ``__file__``) with
+    ``argv`` (default ``sys.argv[1:]``): ``python -m benchmarks.<name> ...``, with ``OMP_NUM_THREADS=...`` in front
+    when it is set."""
     args = sys.argv[1:] if argv is None else list(argv)
-    env = f"OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']} " if "OMP_NUM_THREADS" in os.environ else ""
-    return env + shlex.join(["python", f"benchmarks/{Path(script).name}", *args])
+    return _threads() + shlex.join(["python", "-m", f"benchmarks.{Path(script).stem}", *args])
 
 
 class _Tee(io.TextIOBase):
@@ -106,29 +116,38 @@ def markdown(path: str | Path | None, script: str, argv: list[str] | None = None
     print(f"wrote {path}", file=sys.stderr)
 
 
-MARKDOWN_HELP = ("also write what is printed to PATH (e.g. results/<script>.md) under a provenance header: command, "
-                 "date, commit, machine, versions")
+@dataclass(frozen=True)
+class ReportCommand(Command):
+    """A command of the packages' own whose standard output is written to a results file."""
+
+    markdown: str = field(metadata={"cli": {"metavar": "PATH"}})
+    """The results file to write (under a provenance header)."""
+    command: list[str] = field(default_factory=list,
+                               metadata={"cli": {"positional": True, "nargs": argparse.REMAINDER}})
+    """-- then the command (``python`` is this interpreter)."""
+
+    def __post_init__(self) -> None:
+        if not self.argv:
+            raise ValueError("give the command after --")
+
+    @property
+    def argv(self) -> list[str]:
+        """The command without the ``--`` in front."""
+        return self.command[1:] if self.command[:1] == ["--"] else list(self.command)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python benchmarks/report.py --markdown PATH -- COMMAND ...``: run a command of the packages' own (e.g.
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m benchmarks.report --markdown PATH -- COMMAND ...``: run a command of the packages' own (e.g.
     ``python -m expert table``), print its standard output and write it to PATH under :func:`header`, if the command
     succeeds (its exit status is returned either way)."""
-    import argparse
-
-    ap = argparse.ArgumentParser(description=main.__doc__.split("\n")[0])
-    ap.add_argument("--markdown", required=True, metavar="PATH", help="the results file to write")
-    ap.add_argument("cmd", nargs=argparse.REMAINDER, help="-- then the command (python is this interpreter)")
-    a = ap.parse_args(argv)
-    cmd = a.cmd[1:] if a.cmd[:1] == ["--"] else a.cmd
-    if not cmd:
-        ap.error("give the command after --")
+    a = parse_command(ReportCommand, argv, __file__, main.__doc__)
+    cmd = a.argv
     python = cmd[0] in ("python", "python3")
     res = subprocess.run([sys.executable, *cmd[1:]] if python else cmd, stdout=subprocess.PIPE, text=True)
     sys.stdout.write(res.stdout)
     if res.returncode == 0:
-        env = f"OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']} " if "OMP_NUM_THREADS" in os.environ else ""
-        write(a.markdown, header(env + shlex.join(["python", *cmd[1:]] if python else cmd)) + res.stdout)
+        write(a.markdown, header(_threads() + shlex.join(["python", *cmd[1:]] if python else cmd)) + res.stdout)
         print(f"wrote {a.markdown}", file=sys.stderr)
     return res.returncode
 

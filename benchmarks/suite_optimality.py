@@ -8,36 +8,30 @@ plan libraries, ``training.suite_refine``).  A task counts *at the lowest J* whe
 1e-6 (relative) of ``min(J_star, new J)``; *lower* / *higher* compare it with ``J_cold``.  Times are the
 cold solve's wall time in one worker process per task.
 
-    python benchmarks/suite_optimality.py [--suites elbow-heldout shoulder-heldout] [--n 200] [--workers 2]
+    python -m benchmarks.suite_optimality [--suites elbow-heldout shoulder-heldout] [--n 200] [--workers 2]
         [--library default 0] [--markdown results/suite_optimality.md]
 """
 
 from __future__ import annotations
 
-import argparse
-import os
-import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
+from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
-from tqdm.auto import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import markdown  # noqa: E402
-
-from expert import Problem, SolverOptions, paper_problem, solve  # noqa: E402
-from expert.solution import LIBRARY_STARTS  # noqa: E402
-from rr_env.tasks import Task  # noqa: E402
-from training.suites import SUITES, load_suite, passive_of  # noqa: E402
+from benchmarks.common import Command, at_least, benchmark_command, load_suites, map_tasks, parse_command
+from benchmarks.report import markdown
+from expert import Problem, SolverOptions, paper_problem, solve
+from expert.solution import LIBRARY_STARTS
+from rr_env.tasks import Task
+from training.suites import SUITES, passive_of
 
 REL = 1e-6
 
 
 def _warm_up() -> None:
     """Compile the kernels in a worker before its first timed solve."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     for k in (1, 3):
         solve(paper_problem(k))
 
@@ -53,8 +47,16 @@ def solve_task(job: tuple[int, dict, str, int]) -> dict:
 
 
 def _library_value(text: str) -> int | None:
-    """``--library``: an integer, or ``default`` (None: the arm's default)."""
-    return None if text == "default" else int(text)
+    """A value of ``--library``: an integer in [0, 64], or ``default`` (None: the arm's default); ``ValueError``."""
+    if text == "default":
+        return None
+    try:
+        k = int(text)
+    except ValueError:
+        k = -1
+    if not 0 <= k <= 64:
+        raise ValueError(f"--library values must be 'default' or integers in [0, 64], got {text!r}")
+    return k
 
 
 def _label(library: int | None, passive: str) -> str:
@@ -78,37 +80,46 @@ def summarise(name: str, library: str, rows: list[dict], j_cold: np.ndarray, j_s
     return row, worse
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--suites", nargs="+", default=sorted(SUITES), choices=sorted(SUITES))
-    ap.add_argument("--n", type=int, default=None, help="first n tasks of each suite (default: all)")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--library", type=_library_value, nargs="+", default=[None, 0],
-                    help="values of SolverOptions.library to compare: warm starts from this many nearest tasks of the "
-                         "package's library of solved tasks before the windings' multistarts (0: the multistart "
-                         "search alone; 'default': the arm's default, expert.solution.LIBRARY_STARTS; default: "
-                         "'default' and 0)")
-    ap.add_argument("--markdown", default=None, help="write the table to this file (e.g. results/suite_optimality.md)")
-    a = ap.parse_args(argv)
-    if a.n is not None and a.n < 1:
-        ap.error("--n must be >= 1")
-    if a.workers < 1:
-        ap.error("--workers must be >= 1")
-    if not all(k is None or 0 <= k <= 64 for k in a.library):
-        ap.error("--library values must be in [0, 64]")
+@dataclass(frozen=True)
+class SuiteOptimalityCommand(Command):
+    """The held-out suites' tasks re-solved cold."""
+
+    suites: tuple[str, ...] = field(default=tuple(sorted(SUITES)), metadata={"cli": {"choices": sorted(SUITES)}})
+    """Held-out suites (training.suites)."""
+    n: int | None = None
+    """First n tasks of each suite (default: all)."""
+    workers: int = 2
+    """Worker processes (one task at a time each)."""
+    library: tuple[str, ...] = ("default", "0")
+    """Values of SolverOptions.library to compare: warm starts from this many nearest tasks of the package's library
+    of solved tasks before the windings' multistarts (0: the multistart search alone; 'default': the arm's default,
+    expert.solution.LIBRARY_STARTS); integers in [0, 64]."""
+
+    def __post_init__(self) -> None:
+        at_least("--n", self.n, 1)
+        at_least("--workers", self.workers, 1)
+        self.library_values  # noqa: B018 - raises for a bad value
+
+    @property
+    def library_values(self) -> list[int | None]:
+        """``--library`` as ``SolverOptions.library`` values (None: the arm's default)."""
+        return [_library_value(v) for v in self.library]
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(SuiteOptimalityCommand, argv, __file__, __doc__)
     lines = ["| suite | library | tasks | solved | at the lowest known J | J vs the suite's cold J: equal / lower / higher "
              "| below the suite's J* | cold solve [s]: median / p90 / max |",
              "|---|---|---|---|---|---|---|---|"]
     notes = []
-    for name in a.suites:
-        suite = load_suite(name, a.n)
+    for name, suite in load_suites(a.suites, a.n).items():
         passive = passive_of(suite.env_id)
         j_star = np.array([r.J_star for r in suite.references])
         j_cold = np.array(suite.J_cold)
-        for k in a.library:
+        for k in a.library_values:
             jobs = [(i, t.to_dict(), passive, k) for i, t in enumerate(suite.tasks)]
-            with ProcessPoolExecutor(a.workers, initializer=_warm_up) as pool:
-                rows = list(tqdm(pool.map(solve_task, jobs), total=len(jobs), desc=f"{name}, library {k}"))
+            rows = map_tasks(solve_task, jobs, workers=a.workers, warm_up=_warm_up, desc=f"{name}, library {k}")
             row, worse = summarise(name, _label(k, passive), rows, j_cold, j_star)
             lines.append(row)
             notes.append(f"* {name}, library {_label(k, passive)}: above the lowest known J: {', '.join(worse) if worse else 'none'}")
@@ -123,4 +134,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -13,39 +13,39 @@ expert's exact optimum there and the straight line; IPOPT's lowest successful J 
 bounds outward by 1e-8 (``bound_relax_factor``) and the expert's box lies 1e-10 rad inside, so the expert "agrees"
 when its J*_tol is within 1e-5 relative of IPOPT's or below it.
 
-    python benchmarks/tolerance_optimum.py [--n 60] [--tolerances 0.01 0.003 0.001] [--ipopt] [--workers 2]
+    python -m benchmarks.tolerance_optimum [--n 60] [--tolerances 0.01 0.003 0.001] [--ipopt] [--workers 2]
         [--markdown results/tolerance_optimum.md]
 """
 
 from __future__ import annotations
 
-import argparse
+import importlib.util
 import math
 import os
 import sys
 import time
-from pathlib import Path
+from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import markdown  # noqa: E402
-
-from expert import Problem, solve  # noqa: E402
-from expert.targets import literal  # noqa: E402
-from rr_env import ArmParams  # noqa: E402
-from rr_env.integrators import rollout  # noqa: E402
-from rr_env.tasks import Task  # noqa: E402
-from training.common.parallel import run_tasks  # noqa: E402
-from training.common.references import tolerance_optimum  # noqa: E402
-from training.suites import load_suite, passive_of  # noqa: E402
+from benchmarks.common import Command, at_least, benchmark_command, load_suites, parse_command
+from benchmarks.report import command, markdown
+from expert import Problem, solve
+from expert.targets import literal
+from rr_env import ArmParams
+from rr_env.integrators import rollout
+from rr_env.tasks import Task
+from training.common.parallel import run_tasks
+from training.common.references import tolerance_optimum
+from training.suites import SUITES, load_suite, passive_of
 
 AGREE = 1e-5
 
 
 def _ipopt(passive: str, task: Task, winding: tuple[int, int], u_star: np.ndarray, tol: float) -> float:
     """IPOPT's lowest box optimum (module docstring), nan if no start converged."""
-    import casadi_midpoint as cm  # the benchmark extra, imported in the worker that needs it
+    from benchmarks import casadi_midpoint as cm  # casadi: the bench extra, imported in the worker that needs it
 
     rng = np.random.default_rng(0)
     best = math.inf
@@ -115,21 +115,35 @@ def _row(name: str, tol: float, rows: list[dict], ipopt: bool) -> tuple[str, lis
     return "| " + " | ".join(cells) + " |", worse
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--suites", nargs="+", default=["elbow-heldout", "shoulder-heldout"])
-    ap.add_argument("--n", type=int, default=60, help="the first n tasks of each suite")
-    ap.add_argument("--tolerances", type=float, nargs="+", default=[0.01, 0.003, 0.001])
-    ap.add_argument("--ipopt", action="store_true", help="also IPOPT's box optimum (needs casadi, the bench extra)")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--markdown", default=None, metavar="PATH",
-                    help="also write what is printed to PATH under a provenance header (benchmarks/report.py)")
-    a = ap.parse_args(argv)
-    if a.n < 1 or a.workers < 1 or any(not 0 < t <= 1 for t in a.tolerances):
-        ap.error("--n and --workers must be at least 1, each tolerance in (0, 1]")
+@dataclass(frozen=True)
+class ToleranceOptimumCommand(Command):
+    """The optimum over the env's tolerance box, J*_tol, against the exact target's J*."""
+
+    suites: tuple[str, ...] = field(default=("elbow-heldout", "shoulder-heldout"),
+                                    metadata={"cli": {"choices": sorted(SUITES)}})
+    """Held-out suites (training.suites)."""
+    n: int = 60
+    """The first n tasks of each suite."""
+    tolerances: tuple[float, ...] = (0.01, 0.003, 0.001)
+    """Tolerances of the box (every component, rad and rad/s), each in (0, 1]."""
+    ipopt: bool = False
+    """Also IPOPT's box optimum (needs casadi, the bench extra)."""
+    workers: int = 2
+    """Worker processes (one task and tolerance at a time each)."""
+
+    def __post_init__(self) -> None:
+        if self.n < 1 or self.workers < 1 or any(not 0 < t <= 1 for t in self.tolerances):
+            raise ValueError("--n and --workers must be at least 1, each tolerance in (0, 1]")
+        if self.ipopt and importlib.util.find_spec("casadi") is None:
+            raise ValueError("--ipopt needs casadi: pip install 'rr-underactuated[bench]'")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(ToleranceOptimumCommand, argv, __file__, __doc__)
+    suites = load_suites(a.suites, a.n)
     items = []
-    for name in a.suites:
-        s = load_suite(name, a.n)
+    for name, s in suites.items():
         for tol in a.tolerances:
             for i, ref in enumerate(s.references):
                 items.append((name, i, ref.task.to_dict(), ref.u_star, ref.J_star, ref.winding, tol, a.ipopt))
@@ -142,7 +156,7 @@ def main(argv: list[str] | None = None) -> None:
             failed.append(f"{items[j][0]} #{items[j][1]} tol {items[j][6]:g}: {outcome.error}")
         print(f"\r{len(results) + len(failed)} / {len(items)}", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
-    cmd = "python benchmarks/tolerance_optimum.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    cmd = command(__file__, argv)
     with markdown(a.markdown, __file__, argv):
         head = ["suite", "tol", "tasks", "solved", "median J*_tol/J*", "q25", "q10", "min", "< 0.5", "median s"]
         if a.ipopt:
@@ -165,7 +179,8 @@ def main(argv: list[str] | None = None) -> None:
         if failed:
             lines += ["", "Failed items:", *[f"- {f}" for f in failed]]
         print("\n".join(lines))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,7 +1,7 @@
 """Torque limits: the expert's |u| <= u_max solutions against CasADi + IPOPT with the bound as a
 box on the same transcription, replayed through ``gym.make(..., max_torque=u_max)``, and the figure.
 
-    python benchmarks/torque_limits.py --out out/limits          # table on stdout, figure out/limits/torque_limits.png
+    python -m benchmarks.torque_limits --out out/limits          # table on stdout, figure out/limits/torque_limits.png
 
 Cases: the paper's problem 1 (N = 64, unconstrained peak 329 N m) at 250 N m, and the passive-elbow sampler
 task 53 of ``TaskSampler("elbow").sample_many(200, 0)`` (unconstrained peak 689 N m, the largest of the first
@@ -11,23 +11,21 @@ solution (its default straight-line start reports ``Infeasible_Problem_Detected`
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from casadi_midpoint import solve_problem  # noqa: E402
-
-from expert import Problem, paper_problem, solve  # noqa: E402
-from expert.limits_check import replay_in_env  # noqa: E402
-from rr_env.tasks import TaskSampler  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
-from report import MARKDOWN_HELP, markdown  # noqa: E402
+from benchmarks.casadi_midpoint import solve_problem
+from benchmarks.common import Command, benchmark_command, parse_command
+from benchmarks.limits_check import replay_in_env
+from benchmarks.report import markdown
+from expert import Problem, paper_problem, solve
+from rr_env.cli import check_output_dir
+from rr_env.tasks import TaskSampler
 
 
 def cases(elbow_tasks=(53,)):
@@ -36,14 +34,28 @@ def cases(elbow_tasks=(53,)):
         (f"elbow task {i} (seed 0)", Problem.from_task(tasks[i], "elbow"), 400.0) for i in elbow_tasks]
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", default="out/limits")
-    ap.add_argument("--elbow-tasks", type=int, nargs="+", default=[53],
-                    help="indices of TaskSampler('elbow').sample_many(200, 0) solved at 400 N m (the figure shows the "
-                         "first); 53 112 152 155 166 are the five whose unconstrained peak exceeds 400 N m")
-    ap.add_argument("--markdown", default=None, metavar="PATH", help=MARKDOWN_HELP)
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class TorqueLimitsCommand(Command):
+    """Torque limits: the expert's |u| <= u_max solutions against CasADi + IPOPT."""
+
+    out: str = "out/limits"
+    """Folder of the figure torque_limits.png."""
+    elbow_tasks: tuple[int, ...] = (53,)
+    """Indices of TaskSampler('elbow').sample_many(200, 0) solved at 400 N m (the figure shows the first); 53 112 152
+    155 166 are the five whose unconstrained peak exceeds 400 N m."""
+
+    def __post_init__(self) -> None:
+        if any(not 0 <= i < 200 for i in self.elbow_tasks):
+            raise ValueError(f"--elbow-tasks must be in [0, 200), got {' '.join(map(str, self.elbow_tasks))}")
+
+    def check(self) -> None:
+        super().check()
+        check_output_dir(self.out)
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(TorqueLimitsCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
         out = Path(a.out)
         out.mkdir(parents=True, exist_ok=True)

@@ -15,30 +15,29 @@ A *violation* is a winding whose cold solve beats J* by more than 1e-6 (relative
 against the plain cold solve of the literal target (the cost of the windings), and reports how far J* moved
 from the literal optimum.
 
-    python benchmarks/windings_check.py [--suites elbow-heldout shoulder-heldout] [--n 200] [--workers 2]
+    python -m benchmarks.windings_check [--suites elbow-heldout shoulder-heldout] [--n 200] [--workers 2]
         [--markdown results/windings_check.md] [--json out/windings_check.json]
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import os
-import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
-from tqdm.auto import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report import header, write  # noqa: E402
-
-from expert import Problem, solve  # noqa: E402
-from expert.variants.windings import BOUND_MARGIN, literal, lower_bound, plan  # noqa: E402
-from training.suites import SUITES, load_suite, passive_of  # noqa: E402
+from benchmarks.common import (Command, at_least, benchmark_command, check_input_file, load_suites, map_tasks,
+                               parse_command)
+from benchmarks.report import command, header, write
+from expert import Problem, paper_problem, solve
+from expert.variants.windings import BOUND_MARGIN, literal, lower_bound, plan
+from rr_env import Task
+from rr_env.cli import check_output_file
+from training.suites import SUITES, load_suite, passive_of, solution_from_reference
 
 REL = 1e-6
 LINE_MAX = 12
@@ -53,19 +52,13 @@ def _neighbours(k: tuple[int, int], passive: str) -> list[tuple[int, int]]:
 
 def _warm_up() -> None:
     """Compile the kernels in a worker before its first timed solve."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from expert import paper_problem
-
     for k in (1, 3):
         solve(paper_problem(k))
 
 
 def check_task(args: tuple) -> dict:
     """Everything measured for one suite task (runs in a worker)."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     index, task_dict, passive, J_star = args
-    from rr_env import Task
-
     task = Task.from_dict(task_dict)
     p = Problem.from_task(task, passive)
     t0 = time.perf_counter()
@@ -114,9 +107,6 @@ def below_optimum(eval_doc: dict, passive: str) -> dict:
     optimum by more than 1e-6 would mean J* is not the optimum (a bug).  Returns the smallest J/J*, the number
     of tasks below J* and the ones that contradict the reached state's optimum.
     """
-    from rr_env import Task
-    from training.suites import solution_from_reference
-
     suite_id = eval_doc.get("suite", {})
     suite = load_suite(suite_id["name"], suite_id.get("n"))
     rows = eval_doc["tasks"]
@@ -170,17 +160,40 @@ def summarise(name: str, rows: list[dict]) -> tuple[str, dict]:
     return md, s
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--suites", nargs="+", default=sorted(SUITES), choices=sorted(SUITES))
-    ap.add_argument("--n", type=int, default=None, help="first n tasks of each suite (default: all)")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--markdown", default=None, help="write the table to this file (e.g. results/windings_check.md)")
-    ap.add_argument("--json", default=None, help="write every task's row to this JSON file")
-    ap.add_argument("--evals", nargs="+", default=None, metavar="EVAL.json",
-                    help="instead: check these evaluation files (training.evaluate / the benchmark's eval/*/*.json): "
-                         "an agent's successes below J* against the optimum of the state it reached")
-    a = ap.parse_args(argv)
+@dataclass(frozen=True)
+class WindingsCheckCommand(Command):
+    """The held-out suites' J* against cold solves at other windings."""
+
+    suites: tuple[str, ...] = field(default=tuple(sorted(SUITES)), metadata={"cli": {"choices": sorted(SUITES)}})
+    """Held-out suites (training.suites)."""
+    n: int | None = None
+    """First n tasks of each suite (default: all)."""
+    workers: int = 2
+    """Worker processes (one task at a time each)."""
+    markdown: str | None = field(default=None, kw_only=True, metadata={"cli": {"metavar": "PATH"}})
+    """Write the table to this file (e.g. results/windings_check.md) under a provenance header: command, date, commit,
+    machine, versions."""
+    json: str | None = None
+    """Write every task's row to this JSON file."""
+    evals: tuple[str, ...] | None = field(default=None, metadata={"cli": {"metavar": "EVAL.json"}})
+    """Instead: check these evaluation files (training.evaluate / the benchmark's eval/*/*.json): an agent's successes
+    below J* against the optimum of the state it reached (default: none)."""
+
+    def __post_init__(self) -> None:
+        at_least("--n", self.n, 1)
+        at_least("--workers", self.workers, 1)
+
+    def check(self) -> None:
+        super().check()
+        if self.json is not None:
+            check_output_file(self.json, "--json")
+        for f in self.evals or ():
+            check_input_file(f, "--evals")
+
+
+@benchmark_command
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_command(WindingsCheckCommand, argv, __file__, __doc__)
     if a.evals:
         lines = ["| eval file | agent | min J/J* | successes below J* | below the optimum of the reached state |",
                  "|---|---|---|---|---|"]
@@ -193,22 +206,17 @@ def main(argv: list[str] | None = None) -> int:
             lines.append(f"| {f} | {r['agent']} | {mn} | {r['below_J_star']} | {len(r['contradictions'])} |")
         print("\n".join(lines))
         if a.markdown:
-            cmd = "python benchmarks/windings_check.py " + " ".join(argv if argv is not None else sys.argv[1:])
-            write(a.markdown, header(cmd.strip()) + "\n".join(lines) + "\n")
+            write(a.markdown, header(command(__file__, argv)) + "\n".join(lines) + "\n")
         return 1 if worst else 0
-    if a.n is not None and a.n < 1:
-        ap.error("--n must be >= 1")
     lines = ["| suite | tasks | J* below the literal optimum | J* / literal J: min / 10 / 25 / 50 / 75 / 90 % / max "
              "| windings solved per task | violations | closest off-diagonal winding / J* "
              "| cold solve, literal target [s]: median / p90 | winding search [s]: median / p90 |",
              "|---|---|---|---|---|---|---|---|---|"]
     out = {}
-    for name in a.suites:
-        suite = load_suite(name, a.n)
+    for name, suite in load_suites(a.suites, a.n).items():
         passive = passive_of(suite.env_id)
         jobs = [(i, t.to_dict(), passive, r.J_star) for i, (t, r) in enumerate(zip(suite.tasks, suite.references))]
-        with ProcessPoolExecutor(a.workers, initializer=_warm_up) as pool:
-            rows = list(tqdm(pool.map(check_task, jobs), total=len(jobs), desc=name))
+        rows = map_tasks(check_task, jobs, workers=a.workers, warm_up=_warm_up, desc=name)
         md, s = summarise(name, rows)
         lines.append(md)
         out[name] = {"summary": s, "tasks": rows}
@@ -218,12 +226,11 @@ def main(argv: list[str] | None = None) -> int:
     note = ("\nA violation is a winding whose cold solve beats the stored J* by more than 1e-6 (relative).  Times: one "
             f"process per task, {a.workers} worker processes on this machine (the two columns in the same run).\n")
     if a.markdown:
-        cmd = "python benchmarks/windings_check.py " + " ".join(argv if argv is not None else sys.argv[1:])
-        write(a.markdown, header(cmd.strip()) + table + note)
+        write(a.markdown, header(command(__file__, argv)) + table + note)
     if a.json:
         write(a.json, json.dumps(out, default=str))
     return 1 if any(v["summary"]["violations"] for v in out.values()) else 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -6,13 +6,17 @@ The tests of the reference are skipped when casadi (a benchmark extra) is not in
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from benchmarks.expert_suite import run_suite
+from expert.replay import verify_solution
 from rr_env import ArmParams
 from rr_env.dynamics import holonomic_theta1
 from rr_env.integrators import rollout
+from rr_env.tasks import Task, TaskSampler
 
 
 def _replay(passive, x0, u, T):
@@ -56,10 +60,8 @@ def test_bad_input_raises(cm):
 
 
 def test_suite_with_casadi_solver_verifies_and_resumes(cm, tmp_path):
-    """expert.suite's independent checks accept IPOPT's solutions, reject a tampered one, and a rerun resumes."""
-    from types import SimpleNamespace
-
-    from expert.suite import run_suite, verify_solution
+    """The robustness suite's independent checks (benchmarks.expert_suite, expert.replay) accept IPOPT's solutions,
+    reject a tampered one, and a rerun resumes."""
 
     calls = []
 
@@ -88,8 +90,6 @@ def test_suite_with_casadi_solver_verifies_and_resumes(cm, tmp_path):
 
 
 def test_suite_reports_an_unreachable_task_as_a_failure_with_its_reason():
-    from expert.suite import run_suite
-    from rr_env.tasks import Task, TaskSampler
 
     class Unreachable(TaskSampler):
         def sample_many(self, n, seed):  # theta1(T) contradicts the holonomic constraint (eq. 62)

@@ -1,5 +1,5 @@
-"""Every bad command-line value of ``python -m expert`` and ``python -m expert.suite``: exit status 2, one line on stderr naming the argument, no
-traceback, and nothing solved or written."""
+"""Every bad command-line value of ``python -m expert``: exit status 2, one line on stderr naming the argument, no
+traceback, and nothing solved or written (the robustness suite's: tests/benchmarks/test_expert_suite.py)."""
 
 import json
 import subprocess
@@ -8,7 +8,6 @@ import sys
 import pytest
 
 import expert.__main__ as expert_cli
-import expert.suite as suite_cli
 from tests.cli_errors import run_expecting_usage_error as _run
 
 P1 = ["solve", "--paper-problem", "1"]
@@ -101,43 +100,3 @@ def test_no_traceback_from_the_module_entry_point():
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and proc.stdout == ""
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr
-
-
-# ---------------------------------------------------------------------------------------------------------
-# python -m expert.suite: every argument checked before any task is solved
-# ---------------------------------------------------------------------------------------------------------
-SUITE = ["--passive", "shoulder", "--no-progress"]
-
-
-@pytest.mark.parametrize("argv, names", [
-    (SUITE + ["--n", "-3"], ["--n", ">= 1"]),
-    (SUITE + ["--n", "0"], ["--n", ">= 1"]),
-    (SUITE + ["--n", "two"], ["--n", "integer"]),
-    (SUITE + ["--seed", "-1"], ["--seed", ">= 0"]),
-    (SUITE + ["--tol", "0"], ["--tol"]),
-    (SUITE + ["--tol", "nan"], ["--tol"]),
-    (SUITE + ["--min-rate", "1.5"], ["--min-rate", "[0, 1]"]),
-    (SUITE + ["--max-torque", "-2"], ["--max-torque"]),
-    (SUITE + ["--max-torque", "inf"], ["--max-torque"]),
-    (SUITE + ["--out", "/proc/nope"], ["--out", "/proc"]),
-    (SUITE + ["--compare", "/nonexistent/base.jsonl"], ["--compare", "/nonexistent/base.jsonl"]),
-    (["--n", "3"], ["--passive"]),
-])
-def test_suite_cli_bad_values_before_any_work(argv, names, monkeypatch, capsys):
-    def forbidden(*args, **kwargs):
-        raise AssertionError("work started although an argument was invalid")
-
-    monkeypatch.setattr(suite_cli, "run_suite", forbidden)
-    err = _run(suite_cli.main, argv, capsys)
-    assert err.startswith("error: "), err
-    for name in names:
-        assert name in err, err
-
-
-def test_suite_cli_bad_paths_before_any_work(tmp_path, file_in_the_way, monkeypatch, capsys):
-    monkeypatch.setattr(suite_cli, "run_suite", lambda *a, **k: pytest.fail("work started"))
-    for argv in (SUITE + ["--out", str(file_in_the_way / "s.jsonl")], SUITE + ["--out", str(tmp_path)],
-                 SUITE + ["--compare", str(tmp_path)]):
-        err = _run(suite_cli.main, argv, capsys)
-        assert "--out" in err or "--compare" in err, err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]

@@ -1,5 +1,5 @@
-"""Ctrl-C in ``python -m expert`` and ``python -m expert.suite``: one line on stderr, exit status 130, within
-seconds, no traceback -- also while the solver is inside a compiled (numba) loop."""
+"""Ctrl-C in ``python -m expert``: one line on stderr, exit status 130, within seconds, no traceback -- also while
+the solver is inside a compiled (numba) loop (the robustness suite's: tests/benchmarks/test_expert_suite.py)."""
 
 import signal
 import subprocess
@@ -9,7 +9,6 @@ import time
 import pytest
 
 import expert.__main__ as expert_cli
-import expert.suite as suite_cli
 
 
 def _status(main, argv) -> int:
@@ -52,18 +51,3 @@ def test_ctrl_c_in_every_command_is_one_line_and_status_130(argv, patched, monke
     captured = capsys.readouterr()
     assert captured.out == "" and captured.err == f"python -m expert {argv[0]}: interrupted (Ctrl-C)\n"
     assert not (tmp_path / "out").exists()
-
-
-def test_ctrl_c_in_the_suite_says_how_to_resume(monkeypatch, tmp_path, capsys):
-    out = tmp_path / "suite.jsonl"
-
-    def interrupted(*args, **kwargs):
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(suite_cli, "run_suite", interrupted)
-    assert _status(suite_cli.main, ["--passive", "shoulder", "--n", "2", "--out", str(out), "--no-progress"]) == 130
-    captured = capsys.readouterr()
-    assert captured.out == ""
-    assert captured.err == f"python -m expert.suite: interrupted (Ctrl-C); rerun the same command to resume from {out}\n"
-    assert _status(suite_cli.main, ["--passive", "shoulder", "--n", "2", "--no-progress"]) == 130
-    assert capsys.readouterr().err == "python -m expert.suite: interrupted (Ctrl-C); nothing was kept (no --out)\n"

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 import expert.__main__ as expert_cli
+from benchmarks.limits_check import limited_solver, replay_in_env
 from expert import Problem, Solution, paper_problem, solve
 from expert import formulation as fm
 from expert.variants import limits as L
 from expert.discretization import Discretization
-from expert.limits_check import replay_in_env
 from rr_env.integrators import rollout
 from rr_env.tasks import TaskSampler
 
@@ -138,7 +138,5 @@ def test_cli_max_torque(capsys):
 
 
 def test_an_inactive_limit_replays_in_the_env_with_the_limit():
-    from expert.limits_check import limited_solver
-
     sol = limited_solver(400.0)(paper_problem(1, N=64))  # N = 64: the env refines no step
     assert sol.success and sol.problem.max_torque == 400.0 and sol.info["env_replay"]["ok"]

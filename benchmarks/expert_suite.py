@@ -15,7 +15,7 @@ checked independently of the solver:
   the solver imposes (``Problem.solver_fixed``: fixed and not implied by the conservation laws);
 * **cost**: ``cost_error = |T/N sum u_k^2 - cost| / max(1, |cost|)``.
 
-(:func:`verify_solution` and :class:`Verification` are those of :mod:`expert.replay`, re-exported here.)
+(:func:`expert.replay.verify_solution`.)
 
 A task counts as solved when the solver reports success *and* both checks pass (``tol`` = 1e-6).
 Results are appended to a JSON-lines file as they come (one object per task), so an interrupted run resumes
@@ -24,18 +24,19 @@ The file does not record the solver's version: start a new file after changing t
 
 CLI::
 
-    python -m expert.suite --passive elbow --n 200 --seed 0 --out out/suite_elbow.jsonl
-    python -m expert.suite --passive elbow --n 50 --seed 0 --max-torque 400 --out out/suite_elbow_400.jsonl
+    python -m benchmarks.expert_suite --passive elbow --n 200 --seed 0 --out out/suite_elbow.jsonl
+    python -m benchmarks.expert_suite --passive elbow --n 50 --seed 0 --max-torque 400 --out out/suite_elbow_400.jsonl
 
 With ``--max-torque U`` every task is solved with ``|u| <= U`` (:mod:`expert.variants.limits`) and a task counts as solved
 only when the torques also replay through ``gym.make(..., max_torque=U)`` onto the target (1e-6) with
-``|action| <= 1`` (:func:`expert.limits_check.limited_solver`).
+``|action| <= 1`` (:func:`benchmarks.limits_check.limited_solver`).
 
-Every argument is checked before the first task is solved: a bad one is one line ``python -m expert.suite: error:
-...`` on stderr and exit status 2 (``--n`` an integer >= 1, ``--seed`` >= 0, ``--tol`` in [1e-15, 1], ``--min-rate``
-in [0, 1], ``--max-torque`` in (0, 1e9] N m, ``--out`` a file that can be written, ``--compare`` a readable file).
-Ctrl-C stops the run within a fraction of a second (also inside a compiled solve: :func:`rr_env.cli.run_interruptibly`) with one line
-saying how to resume, exit status 130.
+Every argument is checked before the first task is solved: a bad one is one line ``error: ...`` on stderr and exit
+status 2 (``--n`` an integer >= 1, ``--seed`` >= 0, ``--tol`` in [1e-15, 1], ``--min-rate`` in [0, 1],
+``--max-torque`` in (0, 1e9] N m, ``--out`` a file that can be written, ``--compare`` a readable file).  Ctrl-C
+stops the run within a fraction of a second (also inside a compiled solve: :func:`rr_env.cli.run_interruptibly`) with
+one line saying how to resume, exit status 130.  ``--markdown PATH`` also writes the report to PATH under a
+provenance header.
 """
 
 from __future__ import annotations
@@ -46,24 +47,25 @@ import os
 import re
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Literal, Sequence
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from rr_env.cli import INTERRUPTED_STATUS as INTERRUPTED, Parser, exit_process, fail, float_in, int_in, output_file, run_interruptibly
+from benchmarks.common import Command, parse_command
+from benchmarks.limits_check import limited_solver
+from benchmarks.report import markdown
+from expert import Problem
+from expert import solve as expert_solve
+from expert.replay import DEFAULT_TOL, verify_solution
+from rr_env.cli import INTERRUPTED_STATUS as INTERRUPTED, exit_process, output_file, run_interruptibly
 from rr_env.envs import DEFAULT_MAX_TORQUE
 from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler
-from expert.limits_check import limited_solver
-from expert.problem import Problem
-from expert.replay import DEFAULT_TOL, Verification, verify_solution
-from expert.solver import solve as expert_solve
 
-__all__ = ["TaskResult", "SuiteReport", "Verification", "verify_solution", "run_suite", "load_results",
-           "compare_costs", "main"]
+__all__ = ["TaskResult", "SuiteReport", "run_suite", "load_results", "compare_costs", "ExpertSuiteCommand", "main"]
 
 @dataclass(frozen=True)
 class TaskResult:
@@ -349,50 +351,73 @@ def _readable_file(path: str, what: str) -> Path:
     return p
 
 
-def _parser() -> Parser:
-    ap = Parser(prog="python -m expert.suite", description="Seeded random robustness suite of the expert.")
-    ap.add_argument("--passive", choices=("elbow", "shoulder"), required=True)
-    ap.add_argument("--n", type=int_in(1), default=200, help="number of tasks, an integer >= 1 (default 200)")
-    ap.add_argument("--seed", type=int_in(0), default=0, help="seed of the task sampler, an integer >= 0 (default 0)")
-    ap.add_argument("--out", default=None, help="JSON-lines results file (appended; resumes)")
-    ap.add_argument("--tol", type=float_in(1e-15, 1.0), default=DEFAULT_TOL,
-                    help=f"tolerance of the replay and cost checks, in [1e-15, 1] (default {DEFAULT_TOL:g})")
-    ap.add_argument("--min-rate", type=float_in(0.0, 1.0), default=0.99,
-                    help="exit status 1 when the success rate is lower, in [0, 1] (default 0.99)")
-    ap.add_argument("--no-progress", action="store_true")
-    ap.add_argument("--compare", default=None, metavar="BASE.jsonl",
-                    help="after the run, compare its optima with an earlier run's results file (e.g. of another solver version)")
-    ap.add_argument("--max-torque", type=float_in(1e-9, 1e9, unit=" N m"), default=None, metavar="U",
-                    help="solve every task with |u| <= U N m, U in (0, 1e9] (expert.variants.limits); a task then counts "
-                         "as solved only if its torques also replay through gym.make(..., max_torque=U) onto the target "
-                         "with |action| <= 1")
-    return ap
+@dataclass(frozen=True)
+class ExpertSuiteCommand(Command):
+    """Seeded random robustness suite of the expert."""
+
+    passive: Literal["elbow", "shoulder"]
+    """The passive joint (it chooses the tasks' distribution: below)."""
+    n: int = 200
+    """Number of tasks, an integer >= 1."""
+    seed: int = 0
+    """Seed of the task sampler, an integer >= 0."""
+    out: str | None = None
+    """JSON-lines results file (appended; resumes)."""
+    tol: float = DEFAULT_TOL
+    """Tolerance of the replay and cost checks, in [1e-15, 1]."""
+    min_rate: float = 0.99
+    """Exit status 1 when the success rate is lower, in [0, 1]."""
+    progress: bool = True
+    """Show a progress bar (stderr)."""
+    compare: str | None = field(default=None, metadata={"cli": {"metavar": "BASE.jsonl"}})
+    """After the run, compare its optima with an earlier run's results file (e.g. of another solver version)."""
+    max_torque: float | None = field(default=None, metadata={"cli": {"metavar": "U"}})
+    """Solve every task with |u| <= U N m, U in (0, 1e9] (expert.variants.limits); a task then counts as solved only
+    if its torques also replay through gym.make(..., max_torque=U) onto the target with |action| <= 1 (default: no
+    limit)."""
+
+    def __post_init__(self) -> None:
+        if self.n < 1:
+            raise ValueError(f"--n: must be an integer >= 1, got {self.n}")
+        if self.seed < 0:
+            raise ValueError(f"--seed: must be an integer >= 0, got {self.seed}")
+        if not 1e-15 <= self.tol <= 1.0:
+            raise ValueError(f"--tol: must lie in [1e-15, 1], got {self.tol!r}")
+        if not 0.0 <= self.min_rate <= 1.0:
+            raise ValueError(f"--min-rate: must lie in [0, 1], got {self.min_rate!r}")
+        if self.max_torque is not None and not 1e-9 <= self.max_torque <= 1e9:
+            raise ValueError(f"--max-torque: must lie in (0, 1e9] N m, got {self.max_torque!r}")
+
+    def check(self) -> None:
+        super().check()
+        if self.out is not None:
+            output_file(self.out, "--out")
+        if self.compare is not None:
+            _readable_file(self.compare, "--compare")
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m expert.suite``: run the suite, print the Markdown report; exit status 1 below ``--min-rate``, 2
-    for a bad argument (one ``error:`` line, checked before any task is solved), 130 for Ctrl-C (one line; the
-    finished tasks are in ``--out``, and the same command resumes from them)."""
-    ap = _parser()
-    a = ap.parse_args(argv)
-    try:
-        out = None if a.out is None else output_file(a.out, "--out")
-        compare = None if a.compare is None else _readable_file(a.compare, "--compare")
-    except ValueError as exc:
-        return fail(exc)
+PROG = "python -m benchmarks.expert_suite"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m benchmarks.expert_suite``: run the suite, print the Markdown report; exit status 1 below
+    ``--min-rate``, 2 for a bad argument (one ``error:`` line, checked before any task is solved), 130 for Ctrl-C (one
+    line; the finished tasks are in ``--out``, and the same command resumes from them)."""
+    a = parse_command(ExpertSuiteCommand, argv, __file__, __doc__)
     solver = None if a.max_torque is None else limited_solver(a.max_torque, tol=a.tol)
     try:
-        report = run_interruptibly(lambda: run_suite(a.passive, a.n, a.seed, out=out, tol=a.tol,
-                                                     progress=not a.no_progress, solve=solver))
+        report = run_interruptibly(lambda: run_suite(a.passive, a.n, a.seed, out=a.out, tol=a.tol,
+                                                     progress=a.progress, solve=solver))
     except KeyboardInterrupt:
-        where = f"rerun the same command to resume from {a.out}" if out is not None else "nothing was kept (no --out)"
-        print(f"{ap.prog}: interrupted (Ctrl-C); {where}", file=sys.stderr)
+        where = f"rerun the same command to resume from {a.out}" if a.out is not None else "nothing was kept (no --out)"
+        print(f"{PROG}: interrupted (Ctrl-C); {where}", file=sys.stderr)
         return INTERRUPTED
-    print(report.to_markdown())
-    if compare is not None:
-        base = [r for r in load_results(compare) if r.passive == a.passive and r.seed == a.seed and r.index < a.n]
-        print(f"\n### Optima against {a.compare}\n")
-        print(compare_costs(base, report.results))
+    with markdown(a.markdown, __file__, argv):
+        print(report.to_markdown())
+        if a.compare is not None:
+            base = [r for r in load_results(a.compare) if r.passive == a.passive and r.seed == a.seed and r.index < a.n]
+            print(f"\n### Optima against {a.compare}\n")
+            print(compare_costs(base, report.results))
     return 0 if report.success_rate >= a.min_rate else 1
 
 

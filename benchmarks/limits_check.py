@@ -1,13 +1,13 @@
 """Replay a torque-limited expert solution through the Gymnasium environment (the torque limit's acceptance check).
 
-    from expert.limits_check import replay_in_env
+    from benchmarks.limits_check import replay_in_env
     r = replay_in_env(sol)          # sol = solve(Problem(..., max_torque=400)); env max_torque = the same limit
     r.final_error, r.max_action, r.energy, r.ok
 
 The actions are ``u / max_torque`` as float64 (the env's action space is float32, which would round the
 torque at ~6e-8 relative), so ``|action| <= 1`` is exactly the torque limit, and the env integrates with the
 implicit midpoint rule the expert's dynamics rows are.  :func:`limited_solver` is the ``solve`` callable of
-``python -m expert.suite --max-torque U``: a solve with the limit whose success additionally requires this
+``python -m benchmarks.expert_suite --max-torque U``: a solve with the limit whose success additionally requires this
 replay (to 1e-6 on the imposed target components, ``|action| <= 1 + 1e-9``).
 
 The env refines a step whose angle change exceeds ``max_step_angle`` (1 rad by default), which departs from the
@@ -25,9 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 import rr_env
-from expert.problem import Problem
-from expert.solution import Solution
-from expert.solver import solve
+from expert import Problem, Solution, solve
 
 __all__ = ["EnvReplay", "replay_in_env", "limited_solver"]
 
