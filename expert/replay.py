@@ -13,7 +13,7 @@ them), and recomputes ``J = T/N sum u_k^2``:
 | ``message`` | empty when ok, else what failed |
 
 The multistart (:mod:`expert.multistart`) uses it to reject spurious roots of the midpoint equations, the
-robustness suite (:mod:`expert.suite`) to check every returned solution.  It depends on :mod:`rr_env` only
+robustness suite (``benchmarks/expert_suite.py``) to check every returned solution.  It depends on :mod:`rr_env` only
 (the problem is read through its fields), so it sits below the solver.
 """
 
