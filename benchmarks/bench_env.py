@@ -244,7 +244,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     sections = []
     if args.compile_time:
         runs = compile_times()
-        intro = ("#### JIT start-up\n\nMeasured by `python -m benchmarks.bench_env --compile-time --markdown` (two fresh "
+        intro = ("#### JIT start-up\n\nMeasured by `python -m benchmarks.bench_env --compile-time --markdown` "
+                 "(two fresh "
                  "interpreters with `NUMBA_CACHE_DIR` set to a new empty directory).\n\n") if markdown else ""
         sections.append(intro + format_compile_times(runs) + "\n")
     results = run_benchmark(args.seconds, args.repeats, max_torque=args.max_torque, threads=tuple(args.threads))

@@ -33,6 +33,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 from __future__ import annotations
 
 import functools
+import multiprocessing
+import signal
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -135,21 +137,26 @@ def benchmark_command(main: Callable[..., int]) -> Callable[..., int]:
 
 
 _WARMED: set[str] = set()
-"""The warm-ups this process has run (:class:`_WarmedUp`)."""
+"""The warm-ups this process has run (:class:`_InWorker`)."""
 
 
 @dataclass(frozen=True)
-class _WarmedUp:
-    """``fn(item)``, after ``warm_up()`` once in each worker process (module-level callables: picklable)."""
+class _InWorker:
+    """``fn(item)`` in a worker process: there Ctrl-C is left to the parent (the terminal sends SIGINT to the whole
+    process group: the parent stops the pool and prints one line, the workers no traceback each), and ``warm_up()``
+    runs once before the first item.  Module-level callables only: picklable."""
 
     fn: Callable[[Any], Any]
-    warm_up: Callable[[], None]
+    warm_up: Callable[[], None] | None = None
 
     def __call__(self, item: Any) -> Any:
-        key = f"{self.warm_up.__module__}.{self.warm_up.__qualname__}"
-        if key not in _WARMED:
-            self.warm_up()
-            _WARMED.add(key)
+        if multiprocessing.parent_process() is not None:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if self.warm_up is not None:
+            key = f"{self.warm_up.__module__}.{self.warm_up.__qualname__}"
+            if key not in _WARMED:
+                self.warm_up()
+                _WARMED.add(key)
         return self.fn(item)
 
 
@@ -160,12 +167,13 @@ def map_tasks(fn: Callable[[Any], Any], items: Iterable[Any], *, workers: int, d
     :func:`training.common.parallel.run_tasks`, in the items' order, with a progress bar (stderr) named ``desc``.
 
     ``fn`` (and ``warm_up``) must be module-level functions.  ``warm_up``: run once in each worker process before
-    its first item (e.g. the expert's compiled kernels loaded before the first timed solve).  ``timeout``:
+    its first item (e.g. the expert's compiled kernels loaded before the first timed solve).  Ctrl-C stops the run
+    in this process (``KeyboardInterrupt``; the workers are stopped, they print nothing).  ``timeout``:
     seconds per item (None: no limit).  Items that raise, crash their worker or run out of time are reported
     together after every other item has run: :class:`TasksFailed` naming them (by index, with the first line of
     their error)."""
     items = list(items)
-    task = fn if warm_up is None else _WarmedUp(fn, warm_up)
+    task = _InWorker(fn, warm_up)
     values: list[Any] = [None] * len(items)
     failed: list[tuple[int, str]] = []
     with tqdm(total=len(items), desc=desc, disable=not progress) as bar:

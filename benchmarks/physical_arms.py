@@ -149,7 +149,8 @@ class PhysicalArmsCommand(Command):
     """Tasks (and arms) per passive joint."""
     seed: int = 0
     """Seed of the arms and tasks."""
-    passive: tuple[str, ...] = field(default=("elbow", "shoulder"), metadata={"cli": {"choices": ["elbow", "shoulder"]}})
+    passive: tuple[str, ...] = field(default=("elbow", "shoulder"),
+                                     metadata={"cli": {"choices": ["elbow", "shoulder"]}})
     """The passive joints."""
 
     def __post_init__(self) -> None:
@@ -161,7 +162,8 @@ class PhysicalArmsCommand(Command):
 def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(PhysicalArmsCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
-        print(f"Command: `python -m benchmarks.physical_arms --n {a.n} --seed {a.seed} --passive {' '.join(a.passive)}`\n")
+        print(f"Command: `python -m benchmarks.physical_arms --n {a.n} --seed {a.seed} "
+              f"--passive {' '.join(a.passive)}`\n")
         for passive in a.passive:
             print(table(passive, run(passive, a.n, a.seed)))
             print()

@@ -11,14 +11,18 @@ import dataclasses
 import importlib
 import os
 import pkgutil
+import re
+import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
 
 import benchmarks
-from benchmarks.common import Command, TasksFailed, benchmark_command, map_tasks, parse_command
+from benchmarks.common import STOPPED, Command, TasksFailed, benchmark_command, map_tasks, parse_command
 from benchmarks.report import command, markdown
 from rr_env.cli import field_docs
 
@@ -60,7 +64,8 @@ def test_help_is_status_0_and_names_the_module(name, capsys):
         mod.main(["--help"])
     assert exc.value.code == 0
     out = capsys.readouterr().out
-    assert out.startswith(f"usage: python -m benchmarks.{name} ") and ("--markdown PATH" in out or "--markdown [PATH]" in out)
+    assert out.startswith(f"usage: python -m benchmarks.{name} ")
+    assert "--markdown PATH" in out or "--markdown [PATH]" in out
 
 
 @pytest.mark.parametrize("name", COMMANDS)
@@ -154,7 +159,8 @@ def test_the_provenance_header_names_the_module_command(tmp_path, monkeypatch, c
     with markdown(path, str(ROOT / "benchmarks" / "replay_accuracy.py"), ["--n", "3", "--markdown", str(path)]):
         print("| a |")
     text = path.read_text()
-    assert text.startswith(f"<!-- written by `OMP_NUM_THREADS=1 python -m benchmarks.replay_accuracy --n 3 --markdown {path}`")
+    assert text.startswith(f"<!-- written by `OMP_NUM_THREADS=1 python -m benchmarks.replay_accuracy --n 3 "
+                           f"--markdown {path}`")
     assert text.endswith("| a |\n") and capsys.readouterr().out == "| a |\n"
 
 
@@ -204,3 +210,31 @@ def test_failed_items_are_reported_together_after_the_others_ran(capsys):
 
     assert main() == 1
     assert capsys.readouterr().err.strip().splitlines()[-1].startswith("error: squares: 1 of 6 work items failed")
+
+
+def test_ctrl_c_on_the_pool_is_one_line_and_status_130(tmp_path):
+    """A terminal's Ctrl-C (SIGINT to the whole process group) while the workers solve: the command stops within
+    seconds with the line STOPPED and status 130, no worker prints a traceback, and --markdown is not written."""
+    md = tmp_path / "w.md"
+    proc = subprocess.Popen([sys.executable, "-m", "benchmarks.windings_check", "--suites", "shoulder-heldout",
+                             "--workers", "2", "--markdown", str(md)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    err: list[str] = []
+    reader = threading.Thread(target=lambda: err.extend(iter(lambda: proc.stderr.read(1), "")), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None and not re.search(r" [1-9]\d*/200 ", "".join(err)):
+        time.sleep(0.1)
+    assert proc.poll() is None, "".join(err)
+    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail("still running 20 s after Ctrl-C")
+    reader.join(timeout=5)
+    text = "".join(err)
+    assert proc.returncode == 130, text
+    assert "Traceback" not in text and text.strip().splitlines()[-1] == STOPPED, text
+    assert not md.exists()

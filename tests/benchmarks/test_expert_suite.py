@@ -92,12 +92,13 @@ def test_ctrl_c_in_the_suite_says_how_to_resume(monkeypatch, tmp_path, capsys):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(suite_cli, "run_suite", interrupted)
-    argv = ["--passive", "shoulder", "--n", "2", "--out", str(out), "--no-progress", "--markdown", str(tmp_path / "s.md")]
+    argv = ["--passive", "shoulder", "--n", "2", "--out", str(out), "--no-progress",
+            "--markdown", str(tmp_path / "s.md")]
     assert _status(suite_cli.main, argv) == 130
     captured = capsys.readouterr()
     assert captured.out == ""
-    assert captured.err == (f"python -m benchmarks.expert_suite: interrupted (Ctrl-C); rerun the same command to resume "
-                            f"from {out}\n")
+    assert captured.err == ("python -m benchmarks.expert_suite: interrupted (Ctrl-C); rerun the same command to "
+                            f"resume from {out}\n")
     assert not (tmp_path / "s.md").exists()  # the report is written only when the suite has finished
     assert _status(suite_cli.main, ["--passive", "shoulder", "--n", "2", "--no-progress"]) == 130
     assert capsys.readouterr().err == ("python -m benchmarks.expert_suite: interrupted (Ctrl-C); nothing was kept "
@@ -112,7 +113,8 @@ def test_the_command_stops_on_ctrl_c_and_resumes_from_its_file(tmp_path):
            "--no-progress"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and proc.poll() is None and (not out.exists() or len(out.read_text().splitlines()) < 2):
+    while time.monotonic() < deadline and proc.poll() is None and (
+            not out.exists() or len(out.read_text().splitlines()) < 2):
         time.sleep(0.1)
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
