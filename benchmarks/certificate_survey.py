@@ -89,7 +89,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 sol = solve(p)
                 ts.append(time.perf_counter() - t0)
                 solved += sol.success
-                c = certify(p, sol)
+                c = certify(sol.problem, sol)  # the literal problem of the winding solve returned
                 tc.append(c.seconds)
                 cnt[_verdict(c)] += 1
             print(f"| {passive} | {a.tasks} | {solved} | {cnt['minimum']} | {cnt['saddle']} | {cnt['undecided']} | "
