@@ -41,7 +41,8 @@ from expert import Problem, solve
 from rr_env.integrators import midpoint_jacobians
 from rr_env.tasks import Task, TaskSampler
 from training.datasets import GenerateConfig, generate
-from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, TVLQRWeights
+from training.common.tvlqr import TVLQRWeights
+from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent
 
 ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
 

@@ -36,7 +36,7 @@ from rr_env import ArmParams
 from rr_env.integrators import midpoint_jacobians
 from training.common.references import solution_from_reference
 from training.common.spec import env_spec
-from training.experts import TVLQRController, TVLQRWeights, tvlqr_gains
+from training.common.tvlqr import TVLQRController, TVLQRWeights, tvlqr_gains
 from training.suites import load_suite
 
 EXPERIMENTS = ("plan", "plan-free-ends", "feedback")

@@ -1,6 +1,5 @@
-"""training.experts: angle unwrapping, open-loop replay, the closed-loop
-expert recovering from perturbations where the open-loop replay fails, the re-solving oracle, and the deprecated
-single-task experts."""
+"""training.experts: angle unwrapping, open-loop replay, the closed-loop expert recovering from perturbations where
+the open-loop replay fails, the re-solving oracle, and the batched experts."""
 
 from __future__ import annotations
 
@@ -14,8 +13,8 @@ from rr_env import integrators
 from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler, paper_task
 from training.common.references import OptimalReference
-from training.experts import (ClosedLoopExpert, ClosedLoopExpertAgent, OpenLoopExpert, OpenLoopExpertAgent,
-                              ResolvingExpertAgent, state_from_obs)
+from training.common.observation import state_from_obs
+from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, ResolvingExpertAgent
 
 P = ArmParams()
 
@@ -124,31 +123,6 @@ def test_a_batch_of_tasks_acts_as_each_task_alone_and_errors(shoulder):
         ClosedLoopExpertAgent("NoSuch-v0")
 
 
-def test_the_deprecated_single_task_experts_still_act_on_rows_of_one_task(shoulder):
-    task, sol = shoulder
-    with pytest.warns(DeprecationWarning, match="ClosedLoopExpertAgent"):
-        cl = ClosedLoopExpert("RRPassiveShoulder-v0")
-    with pytest.raises(RuntimeError, match="reset"):
-        cl.predict(np.zeros(18, dtype=np.float32))
-    cl.reset(task, solution=sol)
-    env = gym.make("RRPassiveShoulder-v0")
-    obs, _ = env.reset(options={"task": task})
-    rows = [obs]
-    for k in range(5):
-        obs, *_ = env.step(np.array([sol.u[k] / 400.0 + 1e-4], dtype=np.float32))
-        rows.append(obs)
-    batch, state = cl.predict(np.stack(rows))
-    assert state is None and batch.shape == (6, 1) and batch.dtype == np.float32
-    for r, a in zip(rows, batch):
-        single, _ = cl.predict(r)
-        assert single.shape == (1,) and single[0] == a[0]
-    with pytest.warns(DeprecationWarning, match="OpenLoopExpertAgent"):
-        ol = OpenLoopExpert("RRPassiveShoulder-v0")
-    ol.reset(task, solution=sol)
-    info = _episode(ol, "RRPassiveShoulder-v0", task)
-    assert info["success"] and info["energy"] == pytest.approx(sol.cost, rel=1e-6)
-
-
 def test_resolving_expert_labels_a_state_off_the_plan_with_the_optimum_posed_there(shoulder):
     """The DAgger oracle's action from an off-plan state is the first control of the optimum from that state
     (same function of the state as the demonstrations); the closed-loop expert's TVLQR action is not."""
@@ -210,14 +184,14 @@ def _act_state_before(self, x, k, adopt=True, plan=None):
 def test_re_solving_experts_act_as_with_the_certified_solve(which, env_id, request, monkeypatch):
     """The experts re-solve by expert.resolve (no certificate; a re-solved plan acts by its first control, its
     gains computed when first needed): the same actions as re-solving by expert.solve with the gains applied."""
-    import training.experts as ex
+    import training.common.tvlqr as tv
 
     task, sol = request.getfixturevalue(which)
     runs = {}
     for name in ("lean", "before"):
         if name == "before":
-            monkeypatch.setattr(ex, "resolve", lambda p, g, o: solve(p, guess=g, options=o))
-            monkeypatch.setattr(ex.TVLQRController, "act_state", _act_state_before)
+            monkeypatch.setattr(tv, "resolve", lambda p, g, o: solve(p, guess=g, options=o))
+            monkeypatch.setattr(tv.TVLQRController, "act_state", _act_state_before)
         for cls in (ResolvingExpertAgent, ClosedLoopExpertAgent):
             agent = cls(env_id)
             agent.reset(task, solutions=[sol])
@@ -230,7 +204,7 @@ def test_re_solving_experts_act_as_with_the_certified_solve(which, env_id, reque
 
 
 def test_a_re_solved_plan_computes_its_gains_when_first_read(shoulder):
-    from training.experts import Plan, tvlqr_gains
+    from training.common.tvlqr import TrackingPlan, tvlqr_gains
 
     task, sol = shoulder
     agent = ResolvingExpertAgent("RRPassiveShoulder-v0")
@@ -245,4 +219,4 @@ def test_a_re_solved_plan_computes_its_gains_when_first_read(shoulder):
     Ak, Bk = integrators.midpoint_jacobians(P, "shoulder", plan.x, plan.u, task.dt)
     np.testing.assert_array_equal(plan.K, tvlqr_gains(Ak, Bk, task.dt, c._qf(plan.solution), c.weights))
     with pytest.raises(ValueError, match="gains"):
-        Plan(0, plan.x, plan.u, None, plan.solution)
+        TrackingPlan(0, plan.x, plan.u, None, plan.solution)

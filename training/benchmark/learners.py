@@ -30,7 +30,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from training.bc import BCConfig, bc_settings, checkpoint_key, checkpoint_path, settings_of as bc_settings_of, train_bc
+from training.bc import BCConfig, bc_settings, checkpoint_path, settings_of as bc_settings_of, train_bc
+from training.common.checkpoint import StateFile
 from training.common.agent import Agent
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent, read_agent_json
@@ -97,7 +98,7 @@ class DAggerSettings:
 @dataclass(frozen=True)
 class PPOSettings:
     config: PPOConfig
-    """``resume`` is set when the job runs (from the checkpoints on disk)."""
+    """The run's settings (it continues from the checkpoints on disk)."""
 
 
 @dataclass(frozen=True)
@@ -209,13 +210,13 @@ def _finished_saved(agent_dir: Path, config_hash: str, settings: Any) -> bool:
 
 def _continues_bc(agent_dir: Path, config_hash: str, settings: Any) -> bool:
     """Whether the directory holds the saved state of an unfinished BC fit of this hash (training continues it)."""
-    return checkpoint_key(checkpoint_path(agent_dir)) == config_hash
+    return StateFile(checkpoint_path(agent_dir), config_hash).saved_key() == config_hash
 
 
 def _continues_dagger(agent_dir: Path, config_hash: str, settings: Any) -> bool:
     """Whether the directory holds the saved state of an unfinished DAgger run of this hash (its rounds or its
     round-0 fit)."""
-    return any(checkpoint_key(p) == config_hash
+    return any(StateFile(p, config_hash).saved_key() == config_hash
                for p in (round_checkpoint_path(agent_dir), fit_checkpoint_path(agent_dir)))
 
 
@@ -327,7 +328,7 @@ def _ppo_config(inputs: LearnerInputs, block: dict, **base) -> PPOConfig:
                      hyperparams=block["hyperparams"], overrides=block.get("overrides", {}),
                      eval_freq=block.get("eval_freq", 50_000), eval_tasks=block.get("eval_tasks", 64),
                      checkpoint_freq=block.get("checkpoint_freq", 100_000), critic_warmup=block.get("critic_warmup", 0),
-                     resume=False, progress_bar=False, **base)
+                     progress_bar=False, **base)
 
 
 def _ppo_settings(inputs: LearnerInputs) -> PPOSettings:
