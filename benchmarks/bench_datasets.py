@@ -40,8 +40,8 @@ from benchmarks.report import markdown
 from expert import Problem, solve
 from rr_env.integrators import midpoint_jacobians
 from rr_env.tasks import Task, TaskSampler
-from training.datasets import GenerateConfig, generate
 from training.common.tvlqr import TVLQRWeights
+from training.datasets import GenerateConfig, generate
 from training.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent
 
 ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}

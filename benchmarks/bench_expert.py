@@ -38,7 +38,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Literal, Sequence
+from typing import Any, Literal, Sequence
 
 import numpy as np
 from tqdm.auto import tqdm

@@ -29,7 +29,7 @@ from typing import Sequence
 
 import numpy as np
 
-from benchmarks.common import Command, at_least, benchmark_command, load_suites, parse_command
+from benchmarks.common import Command, benchmark_command, load_suites, parse_command
 from benchmarks.report import command, markdown
 from expert import Problem, solve
 from expert.targets import literal
