@@ -23,7 +23,7 @@ import rr_env  # noqa: F401
 from benchmarks.common import Command, at_least, benchmark_command, load_suites, parse_command
 from benchmarks.report import markdown
 from rr_env.cli import check_output_file
-from training.agents import load_agent
+from training import load_agent
 from training.handover import handover_curve
 from training.suites import Suite, default_suite
 

@@ -37,7 +37,8 @@ from expert import Problem, paper_problem, solve
 from expert.variants.windings import BOUND_MARGIN, literal, lower_bound, plan
 from rr_env import Task
 from rr_env.cli import check_output_file
-from training.suites import SUITES, load_suite, passive_of, solution_from_reference
+from training.common.references import solution_from_reference
+from training.suites import SUITES, load_suite, passive_of
 
 REL = 1e-6
 LINE_MAX = 12
