@@ -16,9 +16,6 @@
 | problem classes | :mod:`expert.variants` (torque limits, final value, free final time, windings, tolerance box) |
 | driver | :mod:`expert.solver` (:func:`solve`: one table of methods, ``METHODS``; :func:`resolve`, the lean warm re-solve) |
 | above the driver | :mod:`expert.suite` (robustness suite), :mod:`expert.limits_check` (env replay of limited solutions), :mod:`expert.plotting` (figures), ``python -m expert`` (:mod:`expert.__main__`) |
-
-:mod:`expert.limits`, :mod:`expert.final_value`, :mod:`expert.free_time` and :mod:`expert.windings` are
-deprecated aliases of the modules of :mod:`expert.variants` (kept for one release).
 """
 
 from expert.problem import Problem, paper_problem

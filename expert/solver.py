@@ -28,10 +28,7 @@ solve that starts on the optimum; callers that re-solve the rest of a task at ev
 re-solving experts of :mod:`training.experts`, DAgger's oracle) only need the optimum.  It is not an option of
 :class:`~expert.solution.SolverOptions`, whose fields identify datasets and configurations.
 
-Status codes: :mod:`expert.solution`.  ``Solution``, ``SolverOptions``, ``StartReport``, ``STATUS_MEANING``,
-``SPURIOUS`` (:mod:`expert.solution`), ``REPLAY_TOL`` (:mod:`expert.multistart`) and ``with_certificate``
-(:mod:`expert.certificate`) are re-exported here for the old import paths (deprecated: import them from
-:mod:`expert` or their modules).
+Status codes: :mod:`expert.solution`.
 """
 
 from __future__ import annotations
@@ -42,15 +39,13 @@ from typing import Callable, NamedTuple
 
 from expert.certificate import with_certificate
 from expert.library import default_library
-from expert.multistart import REPLAY_TOL, solve_plain
+from expert.multistart import solve_plain
 from expert.problem import Problem
 from expert.scaling import in_canonical_units
-from expert.solution import SPURIOUS, STATUS_MEANING, Solution, SolverOptions, StartReport, check_arguments
+from expert.solution import Solution, SolverOptions, check_arguments
 from expert.variants import final_value, free_time, limits, tolerance, windings
 
-__all__ = ["solve", "resolve", "METHODS", "Method", "problem_class",
-           # re-exported for the old import paths (module docstring)
-           "SolverOptions", "Solution", "StartReport", "STATUS_MEANING", "SPURIOUS", "REPLAY_TOL", "with_certificate"]
+__all__ = ["solve", "resolve", "METHODS", "Method", "problem_class"]
 
 
 def _plain(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,

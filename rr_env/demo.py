@@ -76,15 +76,6 @@ def run_episode(passive: str, seed: int = 0, frame_every: int = 1) -> DemoEpisod
     return DemoEpisode(passive, np.array(states), np.array(torques), frames, info, times)
 
 
-def _strip(frames: list[np.ndarray], count: int = 6) -> np.ndarray:
-    idx = np.linspace(0, len(frames) - 1, count).round().astype(int)
-    sep = np.full((frames[0].shape[0], 4, 3), 255, dtype=np.uint8)
-    parts: list[np.ndarray] = []
-    for i in idx:
-        parts += [frames[i], sep]
-    return np.concatenate(parts[:-1], axis=1)
-
-
 def _write_strip(path: Path, frames: list[np.ndarray], times: list[float], count: int = 6) -> Path:
     """The frame strip as a PNG with each frame's time above it."""
     from matplotlib.figure import Figure

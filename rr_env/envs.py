@@ -15,15 +15,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rr_env import core, integrators
+from rr_env import core
 from rr_env.core import DEFAULT_MAX_SPEED, DEFAULT_MAX_STEP_ANGLE, DEFAULT_MAX_TORQUE, OBS_NAMES, OBS_SIZE, EnvConfig
-from rr_env.integrators import MAX_REFINE, refinement
 from rr_env.params import ArmParams
 from rr_env.rendering import ArmRenderer
 from rr_env.tasks import PAPER_TASK_PASSIVE, Task, TaskSampler, implied_components, paper_task
 
-__all__ = ["RRArmEnv", "OBS_SIZE", "OBS_NAMES", "observation_space", "coerce_task", "advance", "refinement",
-           "MAX_REFINE", "DEFAULT_MAX_TORQUE", "DEFAULT_MAX_STEP_ANGLE", "DEFAULT_MAX_SPEED"]
+__all__ = ["RRArmEnv", "OBS_SIZE", "OBS_NAMES", "observation_space", "coerce_task",
+           "DEFAULT_MAX_TORQUE", "DEFAULT_MAX_STEP_ANGLE", "DEFAULT_MAX_SPEED"]
 
 
 def observation_space() -> spaces.Box:
@@ -57,14 +56,6 @@ def coerce_task(task: Task | dict | int, passive: str, params: ArmParams) -> Tas
         raise ValueError(f"task must be a Task, a dict with keys x0, xf, T, N, or a paper problem number; got {task!r}")
     implied_components(out, passive, params)  # raises ValueError if unreachable
     return out
-
-
-def advance(params: ArmParams, passive: str, x, u, dt, method: str, substeps: int,
-            max_step_angle: float | None = None) -> np.ndarray:
-    """Compatibility alias of ``rr_env.integrators.step(..., max_step_angle=...)`` (the refinement applies to the
-    midpoint rule only); raises :class:`rr_env.integrators.IntegrationFailed` on failure."""
-    return integrators.step(params, passive, x, u, dt, method, substeps,
-                            max_step_angle if method == "midpoint" else None)
 
 
 class ConfigField:

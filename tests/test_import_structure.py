@@ -22,7 +22,6 @@ EXPERT_LAYERS = {
     "expert.solver": 3,
     # above the driver (and the package itself, which re-exports the driver's names)
     "expert": 4, "expert.suite": 4, "expert.limits_check": 4, "expert.plotting": 4, "expert.__main__": 4,
-    "expert.limits": 4, "expert.final_value": 4, "expert.free_time": 4, "expert.windings": 4,
 }
 """Layer of every expert module (expert/__init__.py documents them): a module imports only lower or equal layers."""
 

@@ -21,7 +21,7 @@ from plan libraries of the training seeds (:func:`refine_suite`, ``python -m tra
 finds lower optima of the same task that the cold multistart misses (6 of the 200 elbow tasks of version 2, up
 to 29 % lower); each row keeps its cold ``J_cold`` and says where J* comes from (``source``).  Version 2: the
 tasks count their target angles modulo 2 pi, as the env scores them, and J* is the cold solve's lowest energy
-over the target's windings (:mod:`expert.windings`); version 1 solved the written angles literally.  A suite's
+over the target's windings (:mod:`expert.variants.windings`); version 1 solved the written angles literally.  A suite's
 identity is ``(name, version, sha256)`` (:attr:`Suite.identity`, the hash of its stored tasks and J*); evaluations
 record it, and the benchmark reuses an evaluation only for the same identity.
 
@@ -216,7 +216,7 @@ def build_suite(spec: SuiteSpec | str, out_dir: Path | str | None = None, progre
         "sampler": f"TaskSampler({passive!r}) defaults, np.random.default_rng({spec.seed}), tasks in draw order",
         "max_torque": max_torque, "tolerances": list(tolerances), "left_out": left_out, "version": spec.version,
         "solver": "expert.solve(Problem.from_task(task, passive)) cold defaults; target angles modulo 2 pi, J* the "
-                  "lowest energy over the windings (expert.windings)",
+                  "lowest energy over the windings (expert.variants.windings)",
         "tolerance_solver": _TOLERANCE_SOLVER,
         "build_seconds": round(time.perf_counter() - t0, 1), "refinement": None,
     }

@@ -93,19 +93,18 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from rr_env import dynamics, integrators
+from rr_env import dynamics
 from expert.problem import Problem
 from expert.library import Converged, Library, redundant
 from expert.targets import Winding, base_winding, literal, nearest, relevant
 from expert.solution import Solution, SolveFn, SolverOptions
 
-__all__ = ["CONTINUATION_STARTS", "WINDING_STARTS", "LIBRARY_MAX_ITER", "VOTE_NEIGHBOURS", "BOUND_MARGIN", "MAX_SPAN",
+__all__ = ["CONTINUATION_STARTS", "LIBRARY_MAX_ITER", "VOTE_NEIGHBOURS", "BOUND_MARGIN", "MAX_SPAN",
            "MAX_WINDINGS", "EXACT_TURNS", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan", "search"]
 
 CONTINUATION_STARTS = 1
 """Cold starts (the "line" of :mod:`expert.initial`) beside the warm continuation at a winding that gets no full
 multistart."""
-WINDING_STARTS = CONTINUATION_STARTS  # deprecated name (the neighbours got a 7-start multistart before)
 LIBRARY_MAX_ITER = 30
 """Newton iterations (each of the warm damped Newton and its globalised fallback) allowed a library start: one
 that needs more is far from its optimum.  On the held-out elbow suite 30 keeps 199 / 200 at the lowest known J

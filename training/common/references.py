@@ -66,7 +66,7 @@ class OptimalReference:
     peak_torque: float
     message: str = ""
     winding: tuple[int, int] = (0, 0)
-    """Whole turns added to the task's target angles by the optimum (:mod:`expert.windings`)."""
+    """Whole turns added to the task's target angles by the optimum (:mod:`expert.variants.windings`)."""
     J_star_tol: float | None = None
     """The least energy over the env's tolerance box [J] (module docstring; None: not computed)."""
     u_star_tol: np.ndarray | None = None

@@ -382,7 +382,7 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
                   "converges; on the held-out elbow suite and 700 training-seed tasks this finds the J of the "
                   "search without those two rules, benchmarks/library_duplicates.py); its target angles "
                   "count modulo 2 pi as the env scores them, so J* is the lowest energy over the windings of the "
-                  "target that expert.windings.search finds (the episode's literal target is in its metadata)")
+                  "target that expert.variants.windings.search finds (the episode's literal target is in its metadata)")
     transient = sum(left_out.get(k, 0) for k in ("timeout", "crash", "error"))
     if not kept_idx or (not complete and transient):
         # Short of episodes because tasks timed out, crashed or raised: no dataset yet; the records stay, and
