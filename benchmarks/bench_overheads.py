@@ -9,7 +9,7 @@ On sampler tasks (seed 5) of both arms, the median over the tasks of the best of
 * ``rr_env.integrators.rollout`` of one state (a library guess's states): the fast path (float64 arrays) against
   the general path (the same call with Python lists);
 * the passive shoulder's winding lower bound ``expert.variants.windings.lower_bound`` of a literal problem;
-* the second-order certificate ``expert.certificate.certify`` of a cold solve's Solution (N = 64).
+* the second-order certificate ``expert.core.certificate.certify`` of a cold solve's Solution (N = 64).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from report import MARKDOWN_HELP, markdown  # noqa: E402
 
 import rr_env  # noqa: E402,F401
 from expert import Problem, solve  # noqa: E402
-from expert.certificate import certify  # noqa: E402
+from expert.core.certificate import certify  # noqa: E402
 from expert.targets import literal  # noqa: E402
 from expert.variants.windings import lower_bound  # noqa: E402
 from rr_env import core, integrators  # noqa: E402

@@ -1,4 +1,4 @@
-"""Cost of the second-order certificate (expert.certificate.certify) against the solve it certifies.
+"""Cost of the second-order certificate (expert.core.certificate.certify) against the solve it certifies.
 
 For the paper's four problems at each N: the verdict and inertia, the median time of ``certify`` (block
 LDL^T, and the dense ``eigh`` reference), a cold solve, and a warm solve of the
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from expert import paper_problem, solve
-from expert.certificate import certify
+from expert.core.certificate import certify
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py
 from report import MARKDOWN_HELP, markdown  # noqa: E402

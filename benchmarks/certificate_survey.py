@@ -1,6 +1,6 @@
-"""How often are the expert's stationary points strict local minima?  (expert.certificate.certify)
+"""How often are the expert's stationary points strict local minima?  (expert.core.certificate.certify)
 
-1. The paper's problems: every default start (expert.initial.default_starts) solved by the globalised Newton
+1. The paper's problems: every default start (expert.core.initial.default_starts) solved by the globalised Newton
    of the cold path; each converged start certified.  Counts minima, saddles (more negative eigenvalues than
    constraints) and undecided points, and the certificate of the lowest-J start (what ``solve`` returns).
 2. Sampler tasks: the solution ``solve`` returns for each of ``--tasks`` tasks per passive joint, certified.
@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from expert import Problem, paper_problem, solve
-from expert import discretization as dz
-from expert.certificate import certify
-from expert.globalization import regularized_newton
-from expert.initial import default_starts
+from expert.core import discretization as dz
+from expert.core.certificate import certify
+from expert.core.globalization import regularized_newton
+from expert.core.initial import default_starts
 from rr_env.tasks import TaskSampler
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py

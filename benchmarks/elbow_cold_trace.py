@@ -32,11 +32,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report import markdown  # noqa: E402
 
 from expert import Problem, SolverOptions  # noqa: E402
-from expert import discretization as dz  # noqa: E402
-from expert.globalization import regularized_newton  # noqa: E402
-from expert.initial import warm_start  # noqa: E402
+from expert.core import discretization as dz  # noqa: E402
+from expert.core.globalization import regularized_newton  # noqa: E402
+from expert.core.initial import warm_start  # noqa: E402
 from expert.library import default_library  # noqa: E402
-from expert.newton import damped_newton_compiled  # noqa: E402
+from expert.core.newton import damped_newton_compiled  # noqa: E402
 from expert.solver import _solve_literal_lean  # noqa: E402
 from expert.targets import literal  # noqa: E402
 from expert.variants import windings  # noqa: E402

@@ -4,9 +4,9 @@
    peak resident memory, outcome, starts, Newton iterations and their cost, the certificate.  (Before the certificate's dense fallback was
    limited to N <= 128, N = 2048 ran for more than 5 minutes at 3 GB in ``scipy.linalg.eigh`` of the
    18432 x 18432 KKT matrix.)
-2. The block LDL^T's smallest pivot ratio at the returned optimum (``expert.certificate``): it falls like h to
+2. The block LDL^T's smallest pivot ratio at the returned optimum (``expert.core.certificate``): it falls like h to
    h^2 with N, which is why a fixed threshold failed at large N; the threshold actually used
-   (``expert.certificate.pivot_threshold``) beside it.
+   (``expert.core.certificate.pivot_threshold``) beside it.
 3. With ``--reference N``: the inertia of paper problem 1's KKT matrix at N by the signs of its eigenvalues
    (``scipy.linalg.eigvals_banded``, O(N^2) time, O(N) memory) against the block method's, and the smallest
    eigenvalues (relative to the largest: they fall like the pivots).
@@ -31,8 +31,8 @@ import numpy as np
 import scipy.linalg
 
 from expert import Problem, paper_problem, solve
-from expert import discretization as dz
-from expert.certificate import equilibrate, inertia_block_ldl, kkt_blocks, pivot_threshold
+from expert.core import discretization as dz
+from expert.core.certificate import equilibrate, inertia_block_ldl, kkt_blocks, pivot_threshold
 from rr_env import TaskSampler
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/report.py

@@ -19,7 +19,7 @@ rows: the literal problem of the winding its cold solve reached (``Solution.prob
 ``--resolve-delta`` rad (theta1(T) and theta2(T) on the passive elbow, theta2(T) on the passive shoulder), and
 re-solves it with
 ``expert.resolve`` from the cold solution (best of ``--repeats``).  It times, on the same warm start, the compiled
-Newton loop alone (``expert.newton.damped_newton_compiled``: every factorisation, banded solve and residual of
+Newton loop alone (``expert.core.newton.damped_newton_compiled``: every factorisation, banded solve and residual of
 the re-solve) and a re-solve of the guess's own problem (no Newton iteration: the Python around a re-solve and
 one residual).  The loop's time is fitted by least squares as ``a * factorisations + b * reuse steps + c`` (a
 factorisation: assembly, LU, the Newton step and its simplified correction; a reuse step: a chord step on the
@@ -42,10 +42,10 @@ from scipy.linalg import lapack
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests' reference formulas (tests/expert/)
 
 from expert import SolverOptions, paper_problem, resolve, solve  # noqa: E402
-from expert import discretization as dz  # noqa: E402
-from expert.initial import warm_start  # noqa: E402
-from expert.newton import damped_newton_compiled  # noqa: E402
-from expert.scaling import units  # noqa: E402
+from expert.core import discretization as dz  # noqa: E402
+from expert.core.initial import warm_start  # noqa: E402
+from expert.core.newton import damped_newton_compiled  # noqa: E402
+from expert.core.scaling import units  # noqa: E402
 from expert.solution import Solution  # noqa: E402
 from expert.problem import Problem  # noqa: E402
 from rr_env.tasks import TaskSampler  # noqa: E402
@@ -74,7 +74,7 @@ def _median_us(f, n: int = 50) -> float:
 
 def kernel_times(disc: dz.Discretization, U: np.ndarray) -> dict[str, float]:
     """Median microseconds of the kernels of one Newton iteration at ``U`` ``(N, 9)``: the compiled kernels the
-    solver uses (through :class:`expert.discretization.Workspace`) and, for comparison, the NumPy reference
+    solver uses (through :class:`expert.core.discretization.Workspace`) and, for comparison, the NumPy reference
     formulas (``tests/expert/discretization_reference.py``) and SciPy's LAPACK ``dgbtrf`` / ``dgbtrs`` on the same band matrix."""
     ws = dz.Workspace(disc)
     Uf = np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, dz.NX)
@@ -222,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {k} | {med[k]:.1f} |")
         comp = [k for k in med if "(compiled" in k]
         print(f"| sum of the compiled kernels | {sum(med[k] for k in comp):.1f} |")
-        print("\n(compiled: expert._kernels through expert.discretization.Workspace, as the solver calls them; LU = "
+        print("\n(compiled: expert._kernels through expert.core.discretization.Workspace, as the solver calls them; LU = "
               "assembled matrix copied and factorised in place.)")
         print()
         print("Warm solve ms per paper problem: " + ", ".join(f"{n}: {t:.3f} ({i} it)" for n, t, i in

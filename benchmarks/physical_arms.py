@@ -3,7 +3,7 @@
 Seeded random physical arms, each paired with one task of ``TaskSampler(passive)`` (the same task list as the
 paper-arm suite, ``sample_many(n, seed)``), solved cold by
 
-* the expert (default options; it works in canonical units, :mod:`expert.scaling`),
+* the expert (default options; it works in canonical units, :mod:`expert.core.scaling`),
 * IPOPT on the same discrete problem (``benchmarks/casadi_midpoint.py``) from its straight-line start and,
   as the reference J, the best of that and four theta2 bumps (+-pi, +-2pi),
 * and, as a control, the expert on the same task with the paper's arm.

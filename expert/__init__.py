@@ -5,21 +5,24 @@
     sol.x, sol.u, sol.multipliers          # states (N+1, 4), torques (N,), X6..X9 at the nodes
     resolve(problem2, sol)                 # a lean warm re-solve: solve(problem2, guess=sol) without the certificate
 
-## Layers (a module imports only its own layer and the rows before it; ``tests/test_import_structure.py`` checks it)
+## Layers
 
-| layer | modules |
-|-------|---------|
-| core: data | :mod:`expert.problem` (Problem, paper_problem, the time reversal), :mod:`expert.solution` (Solution, SolverOptions, StartReport, status codes) |
-| core: the discrete system | :mod:`expert.formulation` (G of eq. 50 / 75 and its derivatives), :mod:`expert._kernels` (compiled numba kernels), :mod:`expert.discretization` (eq. 38-39, the banded Jacobian, the solver's ``Workspace``) |
-| core: solving it | :mod:`expert.newton` (damped Newton), :mod:`expert.globalization` (Newton for far-away starts), :mod:`expert.initial` (starts), :mod:`expert.replay` (replay check), :mod:`expert.multistart` (the plain fixed-T multistart solve), :mod:`expert.scaling` (canonical units) |
-| above the core | :mod:`expert.certificate` (second-order certificate, run on every plain solve) |
-| problem classes | :mod:`expert.variants` (torque limits, final value, free final time, windings, tolerance box) |
-| driver | :mod:`expert.solver` (:func:`solve`: one table of methods, ``METHODS``; :func:`resolve`, the lean warm re-solve) |
-| above the driver | :mod:`expert.suite` (robustness suite), :mod:`expert.limits_check` (env replay of limited solutions), :mod:`expert.plotting` (figures), ``python -m expert`` (:mod:`expert.__main__`) |
+The rule: a module imports only modules of its own row and of the rows above it (``tests/test_import_structure.py``
+checks it).
+
+| row | modules | job |
+|-----|---------|-----|
+| data | :mod:`expert.problem`, :mod:`expert.solution`, :mod:`expert.replay`, :mod:`expert.targets`, :mod:`expert.library` | the problem (and its time reversal), the solution, options and status codes, the env replay check, the windings of a target, the library of solved tasks |
+| core | :mod:`expert.core` (its modules: its docstring) | the discrete system (38)-(39) of one fixed-horizon problem, the band solver, the Newton loops, the starts, the multistart, canonical units, the second-order certificate |
+| problem classes | :mod:`expert.variants` | torque limits, final value, free final time, windings, tolerance box: each over the core, its sub-problems solved by the solve it is given |
+| driver | :mod:`expert.solver` | :func:`solve` (one table of methods, ``METHODS``) and :func:`resolve` (the lean warm re-solve) |
+| commands | :mod:`expert` (this package), :mod:`expert.plotting`, ``python -m expert`` (:mod:`expert.__main__`), :mod:`expert.suite`, :mod:`expert.limits_check` | the public names, figures, the command line, the robustness suite, the env replay of limited solutions |
 """
 
+from expert.core import warm_up as warm_up_kernels  # compile (or load from numba's cache) the expert's kernels
 from expert.problem import Problem, paper_problem
 from expert.solution import STATUS_MEANING, Solution, SolverOptions, StartReport
 from expert.solver import resolve, solve
 
-__all__ = ["Problem", "paper_problem", "solve", "resolve", "Solution", "SolverOptions", "StartReport", "STATUS_MEANING"]
+__all__ = ["Problem", "paper_problem", "solve", "resolve", "Solution", "SolverOptions", "StartReport", "STATUS_MEANING",
+           "warm_up_kernels"]

@@ -13,7 +13,7 @@ Neither arm's dynamics depends on theta1, so a task is keyed without it; the mir
 ``theta2(0) >= 0`` (mirrored otherwise); and without gravity the dynamics are invariant under a change of time
 scale (``theta(t) -> theta(t / c)``: velocities / c, torques / c^2, J / c^3), so the horizon enters only
 through the initial velocities times ``T`` and an entry of any horizon is a warm start for a query of any other
-(:func:`expert.initial.warm_start` applies the scaling).  The target enters at its *base* winding
+(:func:`expert.core.initial.warm_start` applies the scaling).  The target enters at its *base* winding
 (:func:`expert.targets.base_winding`: for a start at rest the literal target wrapped) and an entry's winding is
 stored relative to that base, so it carries over to a neighbour whose base differs.
 

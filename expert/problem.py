@@ -40,7 +40,7 @@ class Problem:
     | ``xf`` | target state; ``None`` marks a free final component (initial-value problem) | same |
     | ``T`` | horizon t_F - t_I, in ``[1e-3, 1e3]`` | s |
     | ``N`` | number of subintervals of the hat-function discretisation, an integer in ``[2, 100_000]``; ``h = T / N`` | - |
-    | ``params`` | arm parameters (any :class:`rr_env.ArmParams`: the solver works in units where alpha = 3.5, :mod:`expert.scaling`) | - |
+    | ``params`` | arm parameters (any :class:`rr_env.ArmParams`: the solver works in units where alpha = 3.5, :mod:`expert.core.scaling`) | - |
     | ``T_bounds`` | ``(T_min, T_max)`` for a free final time (then ``T`` must be None): :func:`expert.solve` minimises ``J + time_weight T`` over it (:mod:`expert.variants.free_time`) | s |
     | ``time_weight`` | ``w >= 0`` of the free-time objective (only with ``T_bounds``) | J/s |
     | ``max_torque`` | ``None`` or a torque limit ``u_max > 0``: ``|u| <= u_max`` by the paper's excess variables (:mod:`expert.variants.limits`) | N m |
@@ -53,7 +53,7 @@ class Problem:
     unknown passive joint, and a target that the passive shoulder's conservation laws make unreachable
     (:func:`rr_env.tasks.implied_components`).  The memory of a solve grows as ``N`` (about 10 kB per
     subinterval), its time about linearly (the certificate's dense fallback only up to N = 128,
-    :data:`expert.certificate.DENSE_MAX_N`; a winding search solves at most
+    :data:`expert.core.certificate.DENSE_MAX_N`; a winding search solves at most
     :data:`expert.variants.windings.MAX_WINDINGS` windings and refuses a plan beyond ``MAX_SPAN`` turns).
     """
 

@@ -12,7 +12,7 @@ them), and recomputes ``J = T/N sum u_k^2``:
 | ``ok`` | both errors ``<= tol`` |
 | ``message`` | empty when ok, else what failed |
 
-The multistart (:mod:`expert.multistart`) uses it to reject spurious roots of the midpoint equations, the
+The multistart (:mod:`expert.core.multistart`) uses it to reject spurious roots of the midpoint equations, the
 robustness suite (:mod:`expert.suite`) to check every returned solution.  It depends on :mod:`rr_env` only
 (the problem is read through its fields), so it sits below the solver.
 """

@@ -2,7 +2,7 @@
 :class:`SolverOptions`, the status codes and the signature :class:`SolveFn` of a solve.
 
 They are pure data (frozen dataclasses and named tuples) and import nothing of the expert but
-:mod:`expert.problem`, so the core (:mod:`expert.multistart`), the problem classes (:mod:`expert.variants`) and
+:mod:`expert.problem`, so the core (:mod:`expert.core.multistart`), the problem classes (:mod:`expert.variants`) and
 the driver (:func:`expert.solve`) all build on them.
 
 ## Status codes (``Solution.status``)
@@ -13,7 +13,7 @@ the driver (:func:`expert.solve`) all build on them.
 | 1 | no start converged; best attempt stopped at the iteration limit |
 | 2 | no start converged; best attempt's line search stalled |
 | 3 | no start converged; best attempt hit a singular or non-finite Newton system |
-| 4 | starts converged, but every one to a spurious root: its controls, replayed by the env's midpoint rule, miss the target (:data:`expert.multistart.REPLAY_TOL`) |
+| 4 | starts converged, but every one to a spurious root: its controls, replayed by the env's midpoint rule, miss the target (:data:`expert.core.multistart.REPLAY_TOL`) |
 
 ``success`` is ``status == 0``.  A non-converged Solution still carries the last iterate of the attempt
 with the smallest residual, clearly flagged; it is never returned as a success.  The problem classes use
@@ -61,7 +61,7 @@ class SolverOptions:
     |-------|---------|
     | ``tol`` [1e-10] | convergence: ``||R||_inf <= tol * (1 + max_k |u_k|)`` (R of eq. 38-39) |
     | ``max_iter`` [200] | Newton iterations per start |
-    | ``n_starts`` [16] | default starts always tried when there is no guess (the 7 of :data:`expert.initial.LADDER`, then random bumps) |
+    | ``n_starts`` [16] | default starts always tried when there is no guess (the 7 of :data:`expert.core.initial.LADDER`, then random bumps) |
     | ``max_starts`` [24] | if none of them converges, further (random) starts up to this total |
     | ``seed`` [0] | seed of the random starts beyond the ladder |
     | ``fallback`` [True] | after a failed warm start, try the default starts |
@@ -144,7 +144,7 @@ class Solution:
     | ``how`` | how the solution was found | - |
     | ``starts`` | one :class:`StartReport` per attempt | - |
     | ``seconds`` | wall time of the solve | s |
-    | ``local_minimum`` | second-order certificate (:mod:`expert.certificate`): ``True`` strict local minimum of the discrete problem, ``False`` saddle/maximum, ``None`` undecided | - |
+    | ``local_minimum`` | second-order certificate (:mod:`expert.core.certificate`): ``True`` strict local minimum of the discrete problem, ``False`` saddle/maximum, ``None`` undecided | - |
     | ``info`` | extra results (JSON-able): ``"certificate"`` (verdict, inertia, method, ...), ``"free_time"`` (free-T summary), ``"on_limit"`` / ``"limits"`` (torque limits) | - |
     """
 

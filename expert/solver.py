@@ -9,14 +9,14 @@ as ``scipy.integrate.solve_ivp`` picks its method class from its ``METHODS``:
 | 2 | a target with a ``tolerance`` box: :func:`expert.variants.tolerance.search` (the exact target's optimum by steps 3-5, a descent into the box from it and from the other windings within reach, each polished by steps 4-5 on its active set; the winner's active set certified) |
 | 3 | target angles that count modulo 2 pi (``angles="modulo"``, the default): :func:`expert.variants.windings.search` over the target's windings, each winding's literal problem solved by steps 4-5 |
 | 4 | the literal problem's class (:func:`problem_class`) picks its :class:`Method` from :data:`METHODS`; a variant solves its sub-problems (a horizon of the free-time search, the reversed final-value problem, the unconstrained start of a torque-limit continuation) by steps 4-5 again |
-| 5 | a method on a fixed horizon with a full initial state (``limited``, ``plain``) runs in canonical units (:func:`expert.scaling.in_canonical_units`): the one place where the units change, once per fixed-horizon solve (the time unit depends on the horizon, so a free-time search is scaled at each horizon it solves) |
+| 5 | a method on a fixed horizon with a full initial state (``limited``, ``plain``) runs in canonical units (:func:`expert.core.scaling.in_canonical_units`): the one place where the units change, once per fixed-horizon solve (the time unit depends on the horizon, so a free-time search is scaled at each horizon it solves) |
 
 | key of :data:`METHODS` | problem class (the first that applies) | method |
 |------------------------|------------------------------------------|--------|
 | ``"free_time"`` | ``T`` is None (``T_bounds``, ``time_weight``) | :func:`expert.variants.free_time.solve_free_time_problem` |
 | ``"final_value"`` | a free initial component (``x0`` with None) | :func:`expert.variants.final_value.solve_final_value` |
 | ``"limited"`` | ``max_torque`` set | :func:`expert.variants.limits.solve_limited` |
-| ``"plain"`` | everything else | :func:`expert.multistart.solve_plain`, then the second-order certificate (:func:`expert.certificate.with_certificate`; ``Method.certified``) |
+| ``"plain"`` | everything else | :func:`expert.core.multistart.solve_plain`, then the second-order certificate (:func:`expert.core.certificate.with_certificate`; ``Method.certified``) |
 
 ## The lean warm re-solve
 
@@ -37,11 +37,11 @@ from dataclasses import replace
 from functools import partial
 from typing import Callable, NamedTuple
 
-from expert.certificate import with_certificate
+from expert.core.certificate import with_certificate
 from expert.library import default_library
-from expert.multistart import solve_plain
+from expert.core.multistart import solve_plain
 from expert.problem import Problem
-from expert.scaling import in_canonical_units
+from expert.core.scaling import in_canonical_units
 from expert.solution import Solution, SolverOptions, check_arguments
 from expert.variants import final_value, free_time, limits, tolerance, windings
 
@@ -61,10 +61,10 @@ class Method(NamedTuple):
     """``run(problem, *, guess, options, solve) -> Solution``; ``solve`` solves its sub-problems (the driver's
     literal solve)."""
     canonical_units: bool
-    """Run in canonical units (:mod:`expert.scaling`): a fixed horizon and a full initial state.  The other
+    """Run in canonical units (:mod:`expert.core.scaling`): a fixed horizon and a full initial state.  The other
     methods reach a fixed horizon only through their sub-problems, which the driver scales."""
     certified: bool = False
-    """The driver adds the second-order certificate (:func:`expert.certificate.with_certificate`) to the
+    """The driver adds the second-order certificate (:func:`expert.core.certificate.with_certificate`) to the
     method's Solution, in the units it was solved in (not for :func:`resolve`)."""
 
 
@@ -114,7 +114,7 @@ _solve_literal_lean = partial(_solve_literal, certify=False)
 
 def _certify_only(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None) -> Solution:
     """The certificate of ``guess`` (a solution of ``problem``), nothing solved (a method for
-    :func:`expert.scaling.in_canonical_units`)."""
+    :func:`expert.core.scaling.in_canonical_units`)."""
     return with_certificate(guess)
 
 

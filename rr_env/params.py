@@ -22,7 +22,7 @@ homogeneous links (r = l/2), which give alpha = 3.5, beta = 0.5, delta = 1.25.
 
 Scaling every mass and inertia by a common factor (or all lengths, with the inertias as length squared) keeps
 the condition number, so any arm inside these limits can be rescaled over many orders of magnitude; the
-expert solves in units where ``alpha = 3.5`` (:mod:`expert.scaling`).
+expert solves in units where ``alpha = 3.5`` (:mod:`expert.core.scaling`).
 """
 
 from __future__ import annotations
@@ -145,7 +145,7 @@ class ArmParams:
 
         Requires ``delta > 0``, ``beta >= 0`` and ``beta^2 < delta (alpha - delta)`` (B positive definite);
         the arm built has ``m1 = m2 = 1``, ``r1 = 0`` and ``l1^2 = (beta^2 / delta + alpha - delta) / 2``.
-        Used by :mod:`expert.scaling` for the canonical arm; ``ValueError`` outside the limits.
+        Used by :mod:`expert.core.scaling` for the canonical arm; ``ValueError`` outside the limits.
         """
         a, b, d = (float(v) for v in (alpha, beta, delta))
         if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(d) and d > 0.0 and b >= 0.0

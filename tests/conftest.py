@@ -14,9 +14,9 @@ def _warm_env_kernels():
 @pytest.fixture(scope="session")
 def expert_jit_warm():
     """The expert's kernels, once per test run."""
-    from expert import _kernels
+    import expert
 
-    _kernels.warm_up()
+    expert.warm_up_kernels()
 
 
 @pytest.fixture

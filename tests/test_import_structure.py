@@ -11,19 +11,21 @@ ROOT = Path(__file__).resolve().parents[1]
 STRUCTURE = scan(ROOT)
 
 EXPERT_LAYERS = {
-    # core: imports nothing above it
-    "expert.problem": 0, "expert.solution": 0, "expert.formulation": 0, "expert._kernels": 0,
-    "expert.discretization": 0, "expert.newton": 0, "expert.globalization": 0, "expert.initial": 0,
-    "expert.replay": 0, "expert.multistart": 0, "expert.scaling": 0, "expert.targets": 0, "expert.library": 0,
-    "expert.certificate": 1,
-    # the problem classes: the core (and the certificate) only, never the driver
+    # data: the problem, the solution, the replay check, the windings of a target, the library of solved tasks
+    "expert.problem": 0, "expert.solution": 0, "expert.replay": 0, "expert.targets": 0, "expert.library": 0,
+    # the core: the discrete system and its Newton solves
+    "expert.core": 1, "expert.core.formulation": 1, "expert.core.band": 1, "expert.core.system": 1,
+    "expert.core.nodes": 1, "expert.core.discretization": 1, "expert.core.newton": 1, "expert.core.globalization": 1,
+    "expert.core.initial": 1, "expert.core.multistart": 1, "expert.core.scaling": 1, "expert.core.certificate": 1,
+    # the problem classes: the core only, never the driver
     "expert.variants": 2, "expert.variants.limits": 2, "expert.variants.final_value": 2,
     "expert.variants.free_time": 2, "expert.variants.windings": 2, "expert.variants.tolerance": 2,
     "expert.solver": 3,
-    # above the driver (and the package itself, which re-exports the driver's names)
+    # the commands (and the package itself, which re-exports the driver's names)
     "expert": 4, "expert.suite": 4, "expert.limits_check": 4, "expert.plotting": 4, "expert.__main__": 4,
 }
-"""Layer of every expert module (expert/__init__.py documents them): a module imports only lower or equal layers."""
+"""Layer of every expert module (the rows of the table in expert/__init__.py): a module imports only lower or equal
+layers."""
 
 
 @pytest.mark.parametrize("package", ["rr_env", "expert", "training"])

@@ -13,7 +13,7 @@ sit under ``solve_ivp``).
 the others: each winding's literal problem may itself be limited, final-value or free-time).  A variant never
 imports the driver: it gets the solve of its sub-problems as an argument (``solve`` / ``solve_literal``, a
 :class:`expert.solution.SolveFn`), so it builds on the core (:mod:`expert.problem`, :mod:`expert.solution`,
-:mod:`expert.discretization`, :mod:`expert.formulation`, ...) only.  To call one directly, pass
+:mod:`expert.core.discretization`, :mod:`expert.core.formulation`, ...) only.  To call one directly, pass
 :func:`expert.solve`::
 
     from expert import paper_problem, solve

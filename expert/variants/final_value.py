@@ -44,7 +44,7 @@ import dataclasses
 import numpy as np
 
 from rr_env.tasks import Task
-from expert import formulation as fm
+from expert.core import formulation as fm
 from expert.problem import TIME_REVERSAL, Problem, time_reversed
 from expert.solution import Solution, SolveFn, SolverOptions
 

@@ -39,7 +39,7 @@ kept, velocities times ``s``, torques times ``s^2``) satisfies the midpoint dyna
 
 Why not the paper's method with ``T`` as an unknown (time scaled to [0, 1], ``T`` appended to the Newton
 system with the transversality condition ``dI_h/dT + w = 0``)?  It would add a dense row and column to the
-block-tridiagonal Jacobian of :mod:`expert.discretization` (a bordered banded solve in every Newton step and
+block-tridiagonal Jacobian of :mod:`expert.core.discretization` (a bordered banded solve in every Newton step and
 in the globalised Newton's curvature test, filter and restoration), in modules being rewritten; and it
 inherits the inner solver's choice of local optimum at whatever ``T`` Newton walks through.  The outer
 search costs about 20-40 warm inner solves (about 1 ms each at N = 64) plus two cold solves (``n_scan + 1``

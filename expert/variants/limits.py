@@ -8,13 +8,13 @@ components of the extended vector, ``X10`` with ``X10' = nu`` (the derivative mu
 
     G_lim = G + nu (u^2 - u_max^2 + s^2)  [ - mu log(s^2) ]
 
-``G`` is eq. (50) / (75) (:mod:`expert.formulation`).  ``z = (X, X')`` has 22 entries here:
+``G`` is eq. (50) / (75) (:mod:`expert.core.formulation`).  ``z = (X, X')`` has 22 entries here:
 
 | index | symbol | meaning |
 |-------|--------|---------|
-| 0-8 | X1..X9 | as in :mod:`expert.formulation` |
+| 0-8 | X1..X9 | as in :mod:`expert.core.formulation` |
 | 9, 10 | X10, X11 | integrals of nu and s (G_lim does not depend on them) |
-| 11-19 | X1'..X9' | as in :mod:`expert.formulation` (u = z[15], lam1..lam4 = z[16..19]) |
+| 11-19 | X1'..X9' | as in :mod:`expert.core.formulation` (u = z[15], lam1..lam4 = z[16..19]) |
 | 20 | X10' = nu | multiplier of the limit |
 | 21 | X11' = s | excess variable: ``u^2 + s^2 = u_max^2`` |
 
@@ -59,7 +59,7 @@ iterations of the whole continuation (without the unconstrained solve), ``residu
 the 11-component system (the limit rows in N^2 m^2); ``info["on_limit"]`` (a bool per step, ``|u_k| >= u_max
 (1 - 1e-6)``) and ``info["limits"]`` (``nu`` per step, ``mu``, ``polished``, the unconstrained peak and J, the
 number of continuation solves, a message).  ``local_minimum`` is None: the certificate of
-:mod:`expert.certificate` covers the unconstrained system.
+:mod:`expert.core.certificate` covers the unconstrained system.
 
 ## Linear algebra
 
@@ -80,8 +80,9 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg.lapack import dgbsv
 
-from expert import formulation as fm
-from expert.discretization import Discretization, interval_blocks, nodes_from_trajectory, trajectory_from_nodes
+from expert.core import formulation as fm
+from expert.core.discretization import Discretization, interval_blocks
+from expert.core.nodes import nodes_from_trajectory, trajectory_from_nodes
 from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
 
@@ -93,7 +94,7 @@ NL = 11
 IU, INU, IS = 4 + NL, 9 + NL, 10 + NL
 """Indices of u, nu and s in z = (X, X') (15, 20, 21)."""
 _OLD = np.array(list(range(9)) + [NL + j for j in range(9)])
-"""Position in the 22-vector of each entry of the 18-vector of :mod:`expert.formulation`."""
+"""Position in the 22-vector of each entry of the 18-vector of :mod:`expert.core.formulation`."""
 
 
 def _old(z: np.ndarray) -> np.ndarray:
@@ -189,7 +190,7 @@ def residual(d: LimitedDiscretization, U: np.ndarray) -> np.ndarray:
 
 def jacobian_blocks(d: LimitedDiscretization, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """dR/dU as blocks ``(diag (N, 11, 11), lower (N-1, 11, 11), upper (N-1, 11, 11))``: interval k contributes
-    ``h P^T H_k P`` with ``P = [[I/2, I/2], [-I/h, I/h]]`` (:func:`expert.discretization.interval_blocks`)."""
+    ``h P^T H_k P`` with ``P = [[I/2, I/2], [-I/h, I/h]]`` (:func:`expert.core.discretization.interval_blocks`)."""
     U = np.asarray(U, dtype=np.float64).reshape(d.N, NL)
     return tuple(interval_blocks(hessian(d.base.cf, d.umax, d.mu, d.points(U)), d.h, d.fixed))
 
@@ -300,7 +301,7 @@ def _start(d: LimitedDiscretization, base_U: np.ndarray) -> np.ndarray:
 def solve_limited(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
                   solve: SolveFn) -> Solution:
     """Solve ``problem`` (with ``max_torque`` set) with ``|u| <= max_torque`` (module docstring), in the units it
-    is given (:func:`expert.solve` calls it in canonical units, :mod:`expert.scaling`); ``solve`` solves the
+    is given (:func:`expert.solve` calls it in canonical units, :mod:`expert.core.scaling`); ``solve`` solves the
     unconstrained problem (step 1, from ``guess``).  Returns an :class:`expert.Solution` whose
     ``info["on_limit"]`` marks the steps on the limit and ``info["limits"]`` reports the continuation.  Never
     raises for a failed solve."""
@@ -405,7 +406,7 @@ def _as_solution(problem: Problem, d: LimitedDiscretization, U: np.ndarray, free
         status=0 if success else 1, message=message, iterations=iterations, residual_norm=rn, residual_history=(rn,),
         multipliers=X[:, 5:9].copy(), lam=lam, how=how, local_minimum=None,
         info={"certificate": {"local_minimum": None, "message": "not available with a torque limit: the "
-                              "certificate (expert.certificate) covers the unconstrained system (38)-(39)"}},
+                              "certificate (expert.core.certificate) covers the unconstrained system (38)-(39)"}},
     )
 
 

@@ -54,8 +54,9 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import minimize
 
-from expert import discretization as dz
-from expert.initial import LADDER
+from expert.core import discretization as dz
+from expert.core.initial import LADDER
+from expert.core.nodes import nodes_from_trajectory
 from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
 from expert.targets import literal, nearest
@@ -101,7 +102,7 @@ def final_sensitivity(solution: Solution) -> np.ndarray:
     p = solution.problem
     d = dz.Discretization.from_problem(p)
     free = dz.Discretization(d.cf, d.N, d.h, d.X0, np.zeros(dz.NX, dtype=bool), np.zeros(dz.NX))
-    X = dz.nodes_from_trajectory(solution.x, solution.u, solution.lam, p.h)
+    X = nodes_from_trajectory(solution.x, solution.u, solution.lam, p.h)
     g = dz.residual(free, X[1:])[-1, :4].copy()
     g[~np.array(p.solver_fixed)] = math.nan
     return g
@@ -297,7 +298,7 @@ def _zero_motion(box: Problem) -> Solution | None:
 def _corner_optima(problem: Problem, exact: Solution, solve_literal: SolveFn,
                    options: SolverOptions) -> list[Solution]:
     """Cold optima of the literal targets on the box's corners at the exact optimum's winding, each from the
-    default ladder of starts (:data:`expert.initial.LADDER`, no random starts): where the exact target's optimum
+    default ladder of starts (:data:`expert.core.initial.LADDER`, no random starts): where the exact target's optimum
     lies on a dear branch, a cheap one that crosses the box is found there."""
     imposed = [i for i, f in enumerate(problem.solver_fixed) if f]
     ladder = dataclasses.replace(options, n_starts=len(LADDER), max_starts=len(LADDER))

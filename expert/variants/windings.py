@@ -39,7 +39,7 @@ target, measured by ``benchmarks/windings_check.py``).  So:
    (where the second minimum of a two-minimum profile lies on the held-out suite), and at the *predicted*
    winding (``plan``: for the passive elbow the diagonal's ``round(0.8 k*)`` from the base);
 2. every winding between them and one beyond each by warm continuation (the neighbour's optimum turned by one
-   more turn, :func:`expert.initial.warm_start`) plus one cold start; one sweep each way in which a winding
+   more turn, :func:`expert.core.initial.warm_start`) plus one cold start; one sweep each way in which a winding
    takes its neighbour's optimum when that one is lower;
 3. further out, by continuation, while the energy decreases;
 4. a full multistart at the winner when it had none (the continuation found its winding, not necessarily its
@@ -103,7 +103,7 @@ __all__ = ["CONTINUATION_STARTS", "LIBRARY_MAX_ITER", "VOTE_NEIGHBOURS", "BOUND_
            "MAX_WINDINGS", "EXACT_TURNS", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan", "search"]
 
 CONTINUATION_STARTS = 1
-"""Cold starts (the "line" of :mod:`expert.initial`) beside the warm continuation at a winding that gets no full
+"""Cold starts (the "line" of :mod:`expert.core.initial`) beside the warm continuation at a winding that gets no full
 multistart."""
 LIBRARY_MAX_ITER = 30
 """Newton iterations (each of the warm damped Newton and its globalised fallback) allowed a library start: one

@@ -1,20 +1,20 @@
 """Readable NumPy reference formulas of the discrete system (38)-(39) and its Jacobian: **test references only**
 (moved here from ``expert/reference.py``).
 
-The solver never calls these; it uses the compiled kernels of :mod:`expert._kernels` through
-:class:`expert.discretization.Workspace`.  They are written directly from :mod:`expert.formulation`
+The solver never calls these; it uses the compiled kernels of :mod:`expert.core.system` through
+:class:`expert.core.discretization.Workspace`.  They are written directly from :mod:`expert.core.formulation`
 (vectorised over the intervals, no hand-fused arithmetic) and therefore serve as the independent reference
 that ``test_kernels.py`` and ``test_formulation.py`` check the kernels against (and as a baseline in
 ``benchmarks/expert_profile.py``).
 
 | function | what |
 |----------|------|
-| :func:`residual_reference` | R of eq. (38)-(39) from :func:`expert.formulation.gradient` |
-| :func:`banded` | the blocks of :func:`expert.discretization.blocks` in LAPACK band storage |
+| :func:`residual_reference` | R of eq. (38)-(39) from :func:`expert.core.formulation.gradient` |
+| :func:`banded` | the blocks of :func:`expert.core.discretization.blocks` in LAPACK band storage |
 | :func:`jacobian_banded_reference` | the same in LAPACK band storage by one sparse product (:func:`_assembly`) |
 | :func:`jacobian_dense` | dense ``(9N, 9N)`` Jacobian (tests and small diagnostics) |
 
-The band solves here go through SciPy's LAPACK ``gbsv`` (:meth:`expert.discretization.Banded.solve`).
+The band solves here go through SciPy's LAPACK ``gbsv`` (:meth:`expert.core.discretization.Banded.solve`).
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.sparse import coo_matrix
 
-from expert import formulation as fm
-from expert.discretization import _ORDER, KL, KU, NX, Banded, Blocks, Discretization, _variant, blocks
+from expert.core import formulation as fm
+from expert.core.discretization import _ORDER, KL, KU, NX, Banded, Blocks, Discretization, _variant, blocks
 
 __all__ = ["residual_reference", "banded", "jacobian_banded_reference", "jacobian_dense"]
 
@@ -51,7 +51,7 @@ def _band_index(N: int, variant: str) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 def residual_reference(disc: Discretization, U: np.ndarray) -> np.ndarray:
-    """R ``(N, 9)`` of eq. (38)-(39), written directly from :func:`expert.formulation.gradient` (reference)."""
+    """R ``(N, 9)`` of eq. (38)-(39), written directly from :func:`expert.core.formulation.gradient` (reference)."""
     U = np.asarray(U, dtype=np.float64).reshape(disc.N, NX)
     g = fm.gradient(disc.cf, disc.points(U))
     half = 0.5 * disc.h * g[:, :NX]
@@ -80,7 +80,7 @@ def _assembly(N: int, variant: str, fixed: tuple[bool, ...]):
 
     Interval k contributes ``h P^T H_k P``; with ``A = h/4 H_xx``, ``B = 1/2 H_xX'``, ``C = 1/h H_X'X'``
     its blocks are ``Laa = A - B - B^T + C``, ``Lab = A + B - B^T - C``, ``Lbb = A + B + B^T + C``, so every
-    entry of :data:`expert.formulation.HESSIAN_PATTERN`, scaled by h/4, 1/2 or 1/h, adds with coefficients
+    entry of :data:`expert.core.formulation.HESSIAN_PATTERN`, scaled by h/4, 1/2 or 1/h, adds with coefficients
     +-1 to fixed band positions.  Returns ``(S, const, scale_class)``: ``ab.ravel() = S @ w + const``.
     """
     _, _, perm = _band_index(N, variant)
@@ -133,7 +133,7 @@ def _assembly(N: int, variant: str, fixed: tuple[bool, ...]):
 
 def jacobian_banded_reference(disc: Discretization, U: np.ndarray) -> Banded:
     """dR/dU in band storage by one sparse product (:func:`_assembly`) of
-    :func:`expert.formulation.hessian_entries` (reference)."""
+    :func:`expert.core.formulation.hessian_entries` (reference)."""
     variant = _variant(disc.cf)
     S, const, cls = _assembly(disc.N, variant, tuple(bool(f) for f in disc.fixed))
     U = np.asarray(U, dtype=np.float64).reshape(disc.N, NX)
@@ -144,7 +144,7 @@ def jacobian_banded_reference(disc: Discretization, U: np.ndarray) -> Banded:
 
 
 def jacobian_dense(disc: Discretization, U: np.ndarray) -> np.ndarray:
-    """dR/dU as a dense ``(9N, 9N)`` matrix from :func:`expert.discretization.blocks` (tests and small diagnostics)."""
+    """dR/dU as a dense ``(9N, 9N)`` matrix from :func:`expert.core.discretization.blocks` (tests and small diagnostics)."""
     diag, lower, upper = blocks(disc, np.asarray(U, dtype=np.float64).reshape(disc.N, NX))
     n = NX * disc.N
     J = np.zeros((n, n))

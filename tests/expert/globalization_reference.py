@@ -1,11 +1,11 @@
-"""The globalised Newton method of :mod:`expert.globalization` with its loop in Python: the readable reference
-:func:`expert.globalization.regularized_newton` (one compiled call) is tested against (test-only; moved here
-from ``expert/globalization.py``).
+"""The globalised Newton method of :mod:`expert.core.globalization` with its loop in Python: the readable reference
+:func:`expert.core.globalization.regularized_newton` (one compiled call) is tested against (test-only; moved here
+from ``expert/core/globalization.py``).
 
 One iteration is the sequence of named steps :func:`_regularized_direction`, :func:`_filter_line_search`,
 :func:`_restoration_step` (if no step length is acceptable) and the least-squares multiplier reset; the
 residuals, Jacobian assembly, LU factorisations and solves run in the compiled kernels behind
-:class:`expert.discretization.Workspace`, so both take the same steps.
+:class:`expert.core.discretization.Workspace`, so both take the same steps.
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from expert import discretization as dz
-from expert import globalization as gl  # gl.least_squares_multipliers: looked up at call time (tests patch it)
-from expert.globalization import (DELTA_DEC, DELTA_FIRST, DELTA_INC, DELTA_MAX, DELTA_SWITCH, DIVERGED, DUAL_RESET,
+from expert.core import discretization as dz
+from expert.core import globalization as gl  # gl.least_squares_multipliers: looked up at call time (tests patch it)
+from expert.core.globalization import (DELTA_DEC, DELTA_FIRST, DELTA_INC, DELTA_MAX, DELTA_SWITCH, DIVERGED, DUAL_RESET,
                                   ETA_PHI, FULL_STEP_DECREASE, GAMMA_PHI, GAMMA_THETA, KAPPA, MAX_DUAL_RESETS,
                                   MAX_RESTORE, MIN_STEP, RESTORE_DELTA, S_PHI, S_THETA, THETA_MAX_FACT)
-from expert.newton import CONVERGED, MAX_ITER, SINGULAR, STALLED, STATUS_NAMES, NewtonResult, _order
+from expert.core.newton import CONVERGED, MAX_ITER, SINGULAR, STALLED, STATUS_NAMES, NewtonResult, _order
 
 __all__ = ["regularized_newton_reference"]
 
@@ -145,7 +145,7 @@ def regularized_newton_reference(
     :func:`regularized_newton`, its loop in Python over the kernels of ``workspace``.
 
     ``scale``: callable ``U -> float`` of the convergence test ``||R||_inf <= tol scale(U)`` (default 1).
-    ``workspace``: a :class:`expert.discretization.Workspace` of ``disc`` to reuse (one is made otherwise).
+    ``workspace``: a :class:`expert.core.discretization.Workspace` of ``disc`` to reuse (one is made otherwise).
     """
     N = disc.N
     ws = dz.Workspace(disc) if workspace is None else workspace

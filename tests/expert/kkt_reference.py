@@ -1,7 +1,7 @@
 """A KKT matrix of the discrete problem built from scratch with CasADi (test helper; CasADi is a bench extra).
 
 The discrete problem, written from the paper's equations (43)-(44) / (56)-(57) and (42), independently of
-``expert.formulation``'s hand-derived derivatives and of the solver's node parametrisation::
+``expert.core.formulation``'s hand-derived derivatives and of the solver's node parametrisation::
 
     min  J = sum_k h u_k^2   over  p = (x_1..x_N without the fixed final components, u_0..u_{N-1})
     s.t. c_k(p) = 0,  k = 0..N-1,  with xm = (x_k + x_{k+1}) / 2, v = (x_{k+1} - x_k) / h:
@@ -19,7 +19,7 @@ import numpy as np
 
 import casadi as ca
 
-from expert import discretization as dz
+from expert.core import discretization as dz
 
 
 class Reference:

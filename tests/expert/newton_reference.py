@@ -1,6 +1,6 @@
-"""The damped Newton method of :mod:`expert.newton` as a readable Python loop over any residual and linear-solve
-callables: the reference :func:`expert.newton.damped_newton_compiled` is tested against (test-only; moved here
-from ``expert/newton.py``).
+"""The damped Newton method of :mod:`expert.core.newton` as a readable Python loop over any residual and linear-solve
+callables: the reference :func:`expert.core.newton.damped_newton_compiled` is tested against (test-only; moved here
+from ``expert/core/newton.py``).
 
 The step-length control is Deuflhard's affine-covariant one (NLEQ-ERR; *Newton Methods for Nonlinear
 Problems*, Springer 2004, Section 3.3): the natural monotonicity test on the simplified Newton correction, an
@@ -14,7 +14,7 @@ from typing import Callable
 
 import numpy as np
 
-from expert.newton import CONVERGED, MAX_ITER, SINGULAR, STALLED, STATUS_NAMES, NewtonResult, _order
+from expert.core.newton import CONVERGED, MAX_ITER, SINGULAR, STALLED, STATUS_NAMES, NewtonResult, _order
 
 __all__ = ["damped_newton"]
 

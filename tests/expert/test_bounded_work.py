@@ -3,9 +3,9 @@
 * The winding search (expert.variants.windings): a plan that would span more than ``MAX_SPAN`` windings is a
   ``ValueError`` before any solve; a search solves at most ``MAX_WINDINGS`` windings, and one stopped by that
   limit says so (status 1); a lower bound costs the same however many turns the target is away.
-* The second-order certificate (expert.certificate): above ``DENSE_MAX_N`` it never runs the dense
+* The second-order certificate (expert.core.certificate): above ``DENSE_MAX_N`` it never runs the dense
   eigendecomposition (O(N^3) time, O(N^2) memory), whatever the block LDL^T finds.
-* The globalised Newton's multiplier reset (expert.globalization.least_squares_multipliers) stays banded.
+* The globalised Newton's multiplier reset (expert.core.globalization.least_squares_multipliers) stays banded.
 """
 
 import dataclasses
@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from expert import Problem, SolverOptions, paper_problem, resolve, solve
-from expert import certificate
-from expert import discretization as dz
-from expert.certificate import DENSE_MAX_N, certify
-from expert.globalization import least_squares_multipliers
+from expert.core import certificate
+from expert.core import discretization as dz
+from expert.core.certificate import DENSE_MAX_N, certify
+from expert.core.globalization import least_squares_multipliers
 from expert.variants.windings import MAX_SPAN, MAX_WINDINGS, literal, lower_bound, plan, search
 from rr_env import TaskSampler
 

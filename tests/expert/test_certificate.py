@@ -1,4 +1,4 @@
-"""Second-order certificate (expert.certificate): the inertia of the KKT matrix of the discrete problem.
+"""Second-order certificate (expert.core.certificate): the inertia of the KKT matrix of the discrete problem.
 
 Checked against (a) a dense eigen-decomposition of the same matrix, (b) a KKT matrix built from scratch in the
 ``(p, mu)`` form with CasADi (tests/expert/kkt_reference.py; Sylvester's law: same inertia), and (c) for the saddle,
@@ -14,11 +14,12 @@ import numpy as np
 import pytest
 
 from expert import SolverOptions, paper_problem, solve
-from expert import discretization as dz
-from expert.certificate import (Certificate, certify, equilibrate, inertia_block_ldl, inertia_dense, kkt_blocks,
+from expert.core import discretization as dz
+from expert.core import nodes
+from expert.core.certificate import (Certificate, certify, equilibrate, inertia_block_ldl, inertia_dense, kkt_blocks,
                                 kkt_dense)
-from expert.globalization import regularized_newton
-from expert.initial import default_starts
+from expert.core.globalization import regularized_newton
+from expert.core.initial import default_starts
 
 
 def _newton_from_start(problem, index: int, n: int = 40, seed: int = 1) -> np.ndarray:
@@ -193,10 +194,10 @@ def test_bad_input_raises():
 @pytest.mark.parametrize("k", [1, 2, 3, 4])
 def test_kkt_blocks_are_the_hessian_blocks_of_the_integrand(solutions32, k):
     """The certificate reads its matrix off the Newton kernels' compiled assembly; it is the NumPy Hessian
-    blocks of the integrand (expert.discretization.blocks) with the fixed rows and columns eliminated."""
+    blocks of the integrand (expert.core.discretization.blocks) with the fixed rows and columns eliminated."""
     sol = solutions32[k]
     disc = dz.Discretization.from_problem(sol.problem)
-    U = dz.nodes_from_trajectory(sol.x, sol.u, sol.lam, sol.problem.h)[1:]
+    U = nodes.nodes_from_trajectory(sol.x, sol.u, sol.lam, sol.problem.h)[1:]
     D, L = kkt_blocks(disc, U)
     ref_D, ref_L, _ = dz.blocks(disc, U)
     f = disc.fixed

@@ -27,7 +27,7 @@ def test_each_problem_class_picks_its_method(problem, key):
 
 
 def test_the_plain_method_is_certified_and_the_multistart_alone_is_not():
-    from expert.multistart import solve_plain
+    from expert.core.multistart import solve_plain
 
     sol = solve(P1)
     bare = solve_plain(P1)

@@ -6,8 +6,9 @@ import pytest
 from rr_env import ArmParams
 from rr_env.integrators import rollout
 from expert import Problem, paper_problem
-from expert import discretization as dz
-from expert import formulation as fm
+from expert.core import discretization as dz
+from expert.core import formulation as fm
+from expert.core import nodes
 from tests.expert import discretization_reference as ref
 
 PASSIVE = ("elbow", "shoulder")
@@ -76,7 +77,7 @@ def test_residual_vanishes_at_the_trivial_exact_solution(passive):
     x0 = (0.3, -1.1, 0.0, 0.0)
     p = Problem(passive=passive, x0=x0, xf=(0.3, -1.1, 0.0, 0.0) if passive == "elbow" else (None, -1.1, None, 0.0), N=16)
     disc = dz.Discretization.from_problem(p)
-    X = dz.nodes_from_trajectory(np.tile(x0, (17, 1)), np.zeros(16), np.zeros((16, 4)), p.h)
+    X = nodes.nodes_from_trajectory(np.tile(x0, (17, 1)), np.zeros(16), np.zeros((16, 4)), p.h)
     assert np.max(np.abs(dz.residual(disc, X[1:]))) < 1e-14
 
 
@@ -87,7 +88,7 @@ def test_multiplier_rows_are_the_implicit_midpoint_rule(passive):
     rng = np.random.default_rng(4)
     u = rng.normal(scale=3.0, size=32)
     x = rollout(p.params, passive, np.array(p.x0), u, p.h, method="midpoint")
-    X = dz.nodes_from_trajectory(x, u, rng.normal(size=(32, 4)), p.h)
+    X = nodes.nodes_from_trajectory(x, u, rng.normal(size=(32, 4)), p.h)
     disc = dz.Discretization.from_problem(p)
     R = dz.residual(disc, X[1:])
     assert np.max(np.abs(R[:, 5:])) < 1e-10

@@ -1,4 +1,4 @@
-"""The expert's compiled kernels (expert._kernels via Workspace) against the NumPy reference formulas,
+"""The expert's compiled kernels (expert.core.system, expert.core.band, via Workspace) against the NumPy reference formulas,
 and their behaviour on bad input (non-finite values, singular matrices, small N)."""
 
 import math
@@ -9,11 +9,12 @@ from scipy.linalg.lapack import dgbsv
 
 from rr_env.tasks import TaskSampler
 from expert import Problem, SolverOptions, paper_problem, solve
-from expert import _kernels as K
-from expert import discretization as dz
-from expert import globalization as gl
-from expert.initial import default_starts, warm_start
-from expert.newton import SINGULAR, damped_newton_compiled
+from expert.core import band
+from expert.core import system as K
+from expert.core import discretization as dz
+from expert.core import globalization as gl
+from expert.core.initial import default_starts, warm_start
+from expert.core.newton import SINGULAR, damped_newton_compiled
 from tests.expert import discretization_reference as ref
 from tests.expert.globalization_reference import regularized_newton_reference
 from tests.expert.newton_reference import damped_newton
@@ -93,11 +94,11 @@ def test_band_lu_on_random_band_matrices_equals_lapack(n):
                 abT[j, K.KV + i - j] = A[i, j]
         b = rng.normal(size=n) * (rng.random(n) < (0.5 if trial % 2 else 1.0))
         lu, piv = abT.copy(), np.zeros(n, dtype=np.int64)
-        if K.band_lu(lu, piv) != 0:  # a structurally singular draw (possible at small n): LAPACK agrees
+        if K.BAND.lu(lu, piv) != 0:  # a structurally singular draw (possible at small n): LAPACK agrees
             assert dgbsv(K.KL, K.KU, abT.T.copy(order="F"), b.copy())[3] != 0
             continue
         x = b.copy()
-        K.band_solve(lu, piv, x)
+        K.BAND.solve(lu, piv, x)
         _, _, x_lapack, info = dgbsv(K.KL, K.KU, abT.T.copy(order="F"), b.copy())
         assert info == 0
         np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-9, atol=1e-9)
@@ -139,7 +140,7 @@ def test_band_lu_factors_are_those_of_dgbtf2_bit_for_bit(n):
             for i in range(max(0, j - K.KU), min(n, j + K.KL + 1)):
                 abT[j, K.KV + i - j] = A[i, j]
         lu, piv = abT.copy(), np.zeros(n, dtype=np.int64)
-        K.band_lu(lu, piv)
+        K.BAND.lu(lu, piv)
         F, piv_ref = _dgbtf2_dense(A)
         np.testing.assert_array_equal(piv, piv_ref)
         for j in range(n):
@@ -153,7 +154,7 @@ def test_vector_register_update_is_the_scalar_loop_bit_for_bit():
     does the helper called from Python (its uncompiled loop)."""
     from numba import njit
 
-    sub = K._sub_scaled_kl
+    sub = band.sub_scaled_column
 
     @njit
     def vector(a, i, b, j, f):
@@ -180,7 +181,7 @@ def test_vector_register_update_is_the_scalar_loop_bit_for_bit():
             sub(z, np.uint64(i), b, j, f)
         assert x.tobytes() == y.tobytes() == z.tobytes()
     with pytest.raises(ValueError, match="multiple of 4"):
-        K._sub_scaled(10)
+        band._sub_scaled(10)
 
 
 def test_singular_and_non_finite_matrices_raise_linalg_error():
@@ -193,7 +194,7 @@ def test_singular_and_non_finite_matrices_raise_linalg_error():
     with pytest.raises(np.linalg.LinAlgError, match="zero pivot"):
         ws.factorise()
     lu, piv = np.zeros((18, K.LDAB)), np.zeros(18, dtype=np.int64)
-    assert K.band_lu(lu, piv) == 1
+    assert K.BAND.lu(lu, piv) == 1
     U[3, 2] = np.nan
     with pytest.raises(np.linalg.LinAlgError, match="non-finite"):
         ws.factorise(U)
@@ -309,7 +310,7 @@ def test_damped_newton_steps_do_not_depend_on_the_scaling_of_the_equations():
 
 
 def test_compiled_globalized_newton_takes_the_reference_steps(monkeypatch):
-    """expert.globalization.regularized_newton (one compiled loop) and regularized_newton_reference (its loop in
+    """expert.core.globalization.regularized_newton (one compiled loop) and regularized_newton_reference (its loop in
     Python) take the same steps from far-away default starts: same statuses, iterations, residual histories and
     step lengths, including starts that go through restoration steps and least-squares multiplier resets."""
     task = TaskSampler("elbow").sample_many(1, 0)[0]

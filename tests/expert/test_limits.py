@@ -15,9 +15,9 @@ import pytest
 
 import expert.__main__ as expert_cli
 from expert import Problem, Solution, paper_problem, solve
-from expert import formulation as fm
+from expert.core import formulation as fm
 from expert.variants import limits as L
-from expert.discretization import Discretization
+from expert.core.discretization import Discretization
 from expert.limits_check import replay_in_env
 from rr_env.integrators import rollout
 from rr_env.tasks import TaskSampler

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from expert import Problem, Solution, SolverOptions, paper_problem, resolve, solve
-from expert.initial import warm_start
+from expert.core.initial import warm_start
 from rr_env.tasks import TaskSampler
 
 NO_FALLBACK = SolverOptions(fallback=False)

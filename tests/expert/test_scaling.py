@@ -1,11 +1,11 @@
-"""The expert at any physical scale (expert.scaling): rescaled arms and horizons give the same trajectory,
+"""The expert at any physical scale (expert.core.scaling): rescaled arms and horizons give the same trajectory,
 with u and J scaled exactly."""
 
 import numpy as np
 import pytest
 
 from expert import Problem, paper_problem, solve
-from expert.scaling import Units, canonical, solution_in, units
+from expert.core.scaling import Units, canonical, solution_in, units
 from rr_env import ArmParams
 
 N = 32

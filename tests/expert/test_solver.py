@@ -12,9 +12,10 @@ from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c, shoulde
 from rr_env.integrators import rollout
 from rr_env.tasks import TaskSampler
 from expert import Problem, Solution, SolverOptions, paper_problem, solve
-from expert import discretization as dz
-from expert import multistart as ms
-from expert.newton import NewtonResult
+from expert.core import discretization as dz
+from expert.core import multistart as ms
+from expert.core import nodes
+from expert.core.newton import NewtonResult
 from expert.replay import verify_solution
 from expert.solution import SPURIOUS
 
@@ -240,7 +241,7 @@ def test_replay_check_accepts_a_real_solution_and_rejects_perturbed_controls():
     sol = solve(p)
     disc = dz.Discretization.from_problem(p)
     chk = ms._ReplayCheck(p, disc, [])
-    U = dz.nodes_from_trajectory(sol.x, sol.u, sol.lam, p.h)[1:]
+    U = nodes.nodes_from_trajectory(sol.x, sol.u, sol.lam, p.h)[1:]
     res = NewtonResult(U.ravel(), True, 0, "", 0, 0.0, (), (), float("nan"))
     assert chk.replays(res)
     U2 = U.copy()

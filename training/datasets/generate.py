@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import importlib
 import json
 import math
 import os
@@ -51,6 +50,7 @@ from typing import Any, Callable
 from minari.dataset.minari_dataset import parse_dataset_id
 from tqdm.auto import tqdm
 
+import expert
 import rr_env
 from expert.library import default_library
 from rr_env.tasks import TaskSampler
@@ -246,18 +246,13 @@ def generate(
 
 
 def warm_kernels() -> None:
-    """Compile (or load from numba's cache) the env's and the expert's compiled kernels, where they exist.
+    """Compile (or load from numba's cache) the env's and the expert's compiled kernels.
 
     Called in the parent before the pool forks, so that every worker inherits them instead of paying the
-    seconds of loading each.  (The expert has no public warm-up yet: its kernels module is looked up by name.)
+    seconds of loading each.
     """
     rr_env.warm_up_kernels()
-    try:
-        warm = getattr(importlib.import_module("expert._kernels"), "warm_up", None)
-    except ImportError:
-        return
-    if callable(warm):
-        warm()
+    expert.warm_up_kernels()
 
 
 @dataclass(frozen=True)

@@ -2,21 +2,21 @@
 
 This is the core of the expert: :func:`solve_plain` solves a :class:`~expert.problem.Problem` with a fixed
 ``T``, a full initial state and no torque limit, exactly as written (literal target angles), in the units it
-is given.  :func:`expert.solve` builds everything else on it: canonical units (:mod:`expert.scaling`), the
-second-order certificate (:mod:`expert.certificate`), and the problem classes of :mod:`expert.variants`.
+is given.  :func:`expert.solve` builds everything else on it: canonical units (:mod:`expert.core.scaling`), the
+second-order certificate (:mod:`expert.core.certificate`), and the problem classes of :mod:`expert.variants`.
 
 ## Algorithm
 
-1. The discrete system (38)-(39) of :mod:`expert.discretization` (paper's hat-function scheme; components
+1. The discrete system (38)-(39) of :mod:`expert.core.discretization` (paper's hat-function scheme; components
    implied by the passive shoulder's conservation laws are freed and get transversality conditions).
 2. With ``guess`` (a previous Solution, e.g. of a neighbouring task or another N): a warm start
-   (:func:`expert.initial.warm_start`) and damped Newton (:func:`expert.newton.damped_newton_compiled`: one
+   (:func:`expert.core.initial.warm_start`) and damped Newton (:func:`expert.core.newton.damped_newton_compiled`: one
    compiled loop, with chord steps that reuse the LU factorisation once the residual falls fast;
    ``iterations`` counts factorisations, the message the chord steps); if that fails, the globalised Newton
    from the same start, and if that fails too, the default starts.
-3. Without a guess: ``n_starts`` default starts (:func:`expert.initial.default_starts`; more, up to
+3. Without a guess: ``n_starts`` default starts (:func:`expert.core.initial.default_starts`; more, up to
    ``max_starts``, while none has converged), each solved by the globalised Newton
-   (:func:`expert.globalization.regularized_newton`, one compiled loop per start); the converged solution of
+   (:func:`expert.core.globalization.regularized_newton`, one compiled loop per start); the converged solution of
    lowest energy *whose controls replay onto the target* (:func:`expert.replay.verify_solution`: the
    env's midpoint rule, the same N, to :data:`REPLAY_TOL`; a converged start that does not is a spurious root
    of the midpoint equations and is skipped, lazily, in increasing J) is returned, and ``how`` / ``starts``
@@ -33,10 +33,11 @@ import time
 
 import numpy as np
 
-from expert import discretization as dz
-from expert.globalization import regularized_newton
-from expert.initial import Start, default_starts, warm_start
-from expert.newton import NewtonResult, damped_newton_compiled
+from expert.core import discretization as dz
+from expert.core.globalization import regularized_newton
+from expert.core.initial import Start, default_starts, warm_start
+from expert.core.newton import NewtonResult, damped_newton_compiled
+from expert.core.nodes import trajectory_from_nodes
 from expert.problem import Problem
 from expert.replay import verify_solution
 from expert.solution import SPURIOUS, Solution, SolverOptions, StartReport, check_arguments
@@ -85,7 +86,7 @@ class _ReplayCheck:
 
     def replays(self, res: NewtonResult) -> bool:
         """True when the controls of ``res`` replay onto the target within :data:`REPLAY_TOL`."""
-        _, u, _ = dz.trajectory_from_nodes(self.disc.full(res.z), self.problem.h)
+        _, u, _ = trajectory_from_nodes(self.disc.full(res.z), self.problem.h)
         return verify_solution(self.problem, u, float(self.problem.h * np.sum(u * u)), REPLAY_TOL).ok
 
     def best(self) -> int | None:

@@ -2,7 +2,7 @@
 
 ## The discrete problem as a constrained minimisation
 
-The residual R of :mod:`expert.discretization` is the gradient of the discrete functional
+The residual R of :mod:`expert.core.discretization` is the gradient of the discrete functional
 ``I_h = sum_k h G(z_k)``.  ``G = u^2 + lam . c`` is linear in the multipliers, so with the primal unknowns
 ``p`` (x1..x4 and X5 at the nodes 1..N, minus the fixed final components) and the interval multipliers
 ``mu_k = X^d_{k+1} - X^d_k = h lam_k`` (``X^d`` = X6..X9, ``X^d_0 = 0``)
@@ -26,7 +26,7 @@ minimum (the second-order necessary condition fails; ``K`` nonsingular implies f
 eigenvalue leaves the question open (``local_minimum = None``).
 
 The matrix used is the Hessian of ``I_h`` in the solver's own unknowns ``(p, X^d)``: the Jacobian dR/dU of
-:func:`expert.discretization.blocks` with the rows **and** columns of the fixed final components deleted
+:func:`expert.core.discretization.blocks` with the rows **and** columns of the fixed final components deleted
 (their rows in dR/dU are unit rows; eliminating them is the same as treating those values as constants).
 It is ``T^T K T`` with ``T = diag(I, D)`` and ``mu = D X^d`` (``D`` unit lower bidiagonal per component, so
 invertible), a congruence: by Sylvester's law of inertia it has the inertia of ``K``.  The tests check this
@@ -46,7 +46,7 @@ Bunch-Kaufman pivoting (1x1 and 2x2 pivots, interchanges inside the block), whic
 diagonal congruence, inertia unchanged): its entries range from ``h/4`` to ``1/h`` times the problem's
 scales, and unscaled pivot blocks reach eigenvalue ratios of 1e-11 already at N = 16 (1e-5 after scaling).
 The elimination and the scaling are compiled (numba); at N = 64 a certificate takes about 0.35 ms, most of
-it in :func:`expert.discretization.blocks` (``benchmarks/certificate_cost.py``).
+it in :func:`expert.core.discretization.blocks` (``benchmarks/certificate_cost.py``).
 
 To keep all blocks 9x9 the fixed final components are not deleted but replaced by unit rows and columns,
 which adds exactly ``n_fixed`` positive eigenvalues (a direct sum with an identity); they are subtracted.
@@ -80,8 +80,8 @@ import numpy as np
 import scipy.linalg
 from numba import njit
 
-from expert import _kernels
-from expert import discretization as dz
+from expert.core import discretization as dz
+from expert.core.system import BAND
 from expert.problem import Problem
 from expert.solution import Solution
 
@@ -175,7 +175,7 @@ def kkt_blocks(disc: dz.Discretization, U: np.ndarray) -> tuple[np.ndarray, np.n
     identity).  Unscaled; :func:`equilibrate` scales it."""
     diag, lower = np.empty((disc.N, NX, NX)), np.empty((max(disc.N - 1, 0), NX, NX))
     ws = dz.Workspace(disc)  # dR/dU by the Newton kernels' compiled assembly, read off as node blocks
-    _kernels.band_blocks(ws.jacobian(U).T, ws.perm, diag, lower)
+    BAND.blocks(ws.jacobian(U).T, ws.perm, diag, lower)
     fixed = disc.fixed
     if fixed.any():
         diag[-1][fixed, :] = 0.0
@@ -429,7 +429,7 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
     if method == "dense" and N > dense_max_n:
         raise ValueError(f"method='dense' at N = {N}: the dense eigendecomposition (O(N^3) time, O(N^2) memory: "
                          f"{(NX * N) ** 2 * 8 / 1e9:.2g} GB here) runs only for N <= dense_max_n = {dense_max_n} "
-                         "(expert.certificate.DENSE_MAX_N); pass a larger dense_max_n to pay for it")
+                         "(expert.core.certificate.DENSE_MAX_N); pass a larger dense_max_n to pay for it")
     U, converged = _unknowns(disc, point)
     nf = int(np.sum(disc.fixed))
     m = NC * N
@@ -464,7 +464,7 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
         why = f"undecided: a pivot block of the block LDL^T is nearly singular (ratio {ratio:.1e})"
         if method == "auto":  # N > dense_max_n
             why = (f"{why[:-1]} < {rtol:.1e} at N = {N}), and the dense fallback runs only for N <= {dense_max_n} "
-                   "(O(N^3) time, O(N^2) memory; expert.certificate.DENSE_MAX_N)")
+                   "(O(N^3) time, O(N^2) memory; expert.core.certificate.DENSE_MAX_N)")
         return Certificate(None, (0, 0, 0), m, n_p, m, used, time.perf_counter() - t0, why, rn, ratio)
     if nf and inertia[0] < nf:  # pragma: no cover - the unit rows always contribute nf positive eigenvalues
         raise AssertionError("inertia lost the unit rows of the fixed components")

@@ -14,7 +14,7 @@ joint-space path with zero torque and zero multipliers:
   swings because the arm is not linearly controllable at rest, Section 3), then on the actuated joint.
 * **"random"**: beyond the ladder, bumps of random amplitude on both joints (``numpy.random.default_rng(seed)``).
 
-These starts are not feasible; :func:`expert.globalization.regularized_newton` takes them to a local
+These starts are not feasible; :func:`expert.core.globalization.regularized_newton` takes them to a local
 minimum (the passive-elbow problem 1 has several, with energies differing by 2x and more, so the solver
 runs several starts and keeps the lowest energy).
 
@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from rr_env.dynamics import holonomic_offset, mass_matrix_c, momentum_c
-from expert.discretization import nodes_from_trajectory, warm_nodes
+from expert.core.nodes import nodes_from_trajectory, warm_nodes
 from expert.problem import Problem
 
 __all__ = ["Start", "line_states", "bump_states", "start_from", "default_starts", "warm_start", "LADDER"]

@@ -32,7 +32,7 @@ banded LU with partial pivoting in O(N) work.
 ## Implementation
 
 :class:`Workspace` is what the solver uses: it holds the buffers of one solve and calls the compiled kernels
-of :mod:`expert._kernels` (residual, band assembly, LU, solves, products).  :func:`residual`,
+of :mod:`expert.core.system` (residual, band assembly) and :mod:`expert.core.band` (LU, solves, products).  :func:`residual`,
 :func:`jacobian_banded` and :func:`newton_direction` are one-shot conveniences over it.  :func:`blocks` is the
 NumPy block form of the Jacobian (the certificate's matrix); the readable NumPy formulas the kernels are
 tested against (test-only) live in ``tests/expert/discretization_reference.py``.
@@ -47,8 +47,9 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg.lapack import dgbsv as _gbsv
 
-from expert import _kernels as _k
-from expert import formulation as fm
+from expert.core import formulation as fm
+from expert.core import system as sy
+from expert.core.nodes import energy, node_trajectory, start_unknowns
 from expert.problem import Problem
 
 __all__ = [
@@ -57,10 +58,7 @@ __all__ = [
     "KL",
     "KU",
     "NX",
-    "nodes_from_trajectory",
-    "warm_nodes",
     "solution_arrays",
-    "trajectory_from_nodes",
     "residual",
     "objective",
     "objective_gradient",
@@ -112,38 +110,10 @@ class Discretization:
         return np.hstack([0.5 * (X[:-1] + X[1:]), (X[1:] - X[:-1]) / self.h])
 
 
-def nodes_from_trajectory(x: np.ndarray, u: np.ndarray, lam: np.ndarray, h: float) -> np.ndarray:
-    """Node values ``(N + 1, 9)`` of X from states ``(N+1, 4)``, torques ``(N,)`` and multipliers ``(N, 4)``."""
-    x = np.asarray(x, dtype=np.float64)
-    N = x.shape[0] - 1
-    X = np.zeros((N + 1, NX))
-    X[:, :4] = x
-    X[1:, 4] = np.cumsum(h * np.asarray(u, dtype=np.float64))
-    X[1:, 5:] = np.cumsum(h * np.asarray(lam, dtype=np.float64).reshape(N, 4), axis=0)
-    return X
-
-
-def warm_nodes(x: np.ndarray, u: np.ndarray, lam: np.ndarray, r: float, problem: Problem) -> np.ndarray:
-    """Node values ``(N + 1, 9)`` of a solution ``(x, u, lam)`` on ``problem``'s grid (the same N) of a horizon
-    ``r`` times ``problem.T``: time-scaled and blended onto ``problem``'s initial state and fixed target
-    components (:func:`expert.initial.warm_start`, compiled)."""
-    fixed4 = np.array(problem.fixed)
-    xf = np.array([0.0 if v is None else v for v in problem.xf], dtype=np.float64)
-    return _k.warm_nodes(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),
-                         np.ascontiguousarray(lam, dtype=np.float64).reshape(-1, 4), float(r),
-                         np.asarray(problem.x0, dtype=np.float64), fixed4, xf, float(problem.h))
-
-
 def solution_arrays(disc: Discretization, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """From the unknowns ``U``: all node values ``(N + 1, 9)``, states, torques, multipliers (as
     :func:`trajectory_from_nodes` of :meth:`Discretization.full`) and the energy J, in one compiled pass."""
-    return _k.node_trajectory(np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, NX), disc.X0, float(disc.h))
-
-
-def trajectory_from_nodes(X: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Inverse of :func:`nodes_from_trajectory`: states ``(N+1, 4)``, torques ``(N,)``, multipliers ``(N, 4)``."""
-    d = np.diff(X, axis=0) / h
-    return X[:, :4].copy(), d[:, 4].copy(), d[:, 5:].copy()
+    return node_trajectory(np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, NX), disc.X0, float(disc.h))
 
 
 def residual(disc: Discretization, U: np.ndarray) -> np.ndarray:
@@ -153,7 +123,7 @@ def residual(disc: Discretization, U: np.ndarray) -> np.ndarray:
 
 def objective(disc: Discretization, U: np.ndarray) -> float:
     """J = sum_k h u_k^2 with ``u_k = (X5_{k+1} - X5_k) / h``."""
-    return float(_k.energy(np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, NX), disc.X0, float(disc.h)))
+    return float(energy(np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, NX), disc.X0, float(disc.h)))
 
 
 def objective_gradient(disc: Discretization, U: np.ndarray) -> np.ndarray:
@@ -183,7 +153,7 @@ _ORDER = {
     "elbow": (0, 4, 7, 5, 2, 1, 3, 6, 8),
     "shoulder": (0, 4, 7, 6, 2, 1, 3, 5, 8),
 }
-KL, KU = _k.KL, _k.KU
+KL, KU = sy.KL, sy.KU
 """Sub- and super-diagonals of the Jacobian in the band ordering."""
 _DIAG_ROW = KL + KU
 """Row of the main diagonal in LAPACK ``gbsv`` band storage ``(2 KL + KU + 1, n)``."""
@@ -215,7 +185,7 @@ class Banded(NamedTuple):
 
 
 class Workspace:
-    """Buffers of one solve and the compiled kernels of :mod:`expert._kernels` behind a small NumPy API.
+    """Buffers of one solve and the compiled kernels of :mod:`expert.core.system` and :mod:`expert.core.band` behind a small NumPy API.
 
     | method | what |
     |--------|------|
@@ -235,11 +205,11 @@ class Workspace:
     def __init__(self, disc: Discretization):
         self.disc = disc
         self.N = N = disc.N
-        self.n = n = NX * N
+        self.n = NX * N
         cf = disc.cf
         self.h = disc.h
         self.invh = 1.0 / disc.h
-        self.cf = _k.pack(cf.alpha, cf.beta, cf.delta, cf.S1, cf.S2, disc.h)
+        self.cf = sy.pack(cf.alpha, cf.beta, cf.delta, cf.S1, cf.S2, disc.h)
         self.X0 = np.ascontiguousarray(disc.X0, dtype=np.float64)
         self.fixed = disc.fixed.astype(np.int64)
         self.target = np.ascontiguousarray(disc.target, dtype=np.float64)
@@ -256,11 +226,11 @@ class Workspace:
     # -- buffers of the Python-level factorisation (allocated on first use: the compiled Newton loops have their own)
     @cached_property
     def _ab(self) -> np.ndarray:
-        return np.zeros((self.n, _k.LDAB))
+        return np.zeros((self.n, sy.LDAB))
 
     @cached_property
     def _lu(self) -> np.ndarray:
-        return np.zeros((self.n, _k.LDAB))
+        return np.zeros((self.n, sy.LDAB))
 
     @cached_property
     def _piv(self) -> np.ndarray:
@@ -290,12 +260,12 @@ class Workspace:
     # -- evaluation ---------------------------------------------------------------------------------
     def start(self, X: np.ndarray) -> np.ndarray:
         """The unknowns ``U`` ``(N, 9)`` of a start ``X`` (node values ``(N + 1, 9)``, e.g.
-        :attr:`expert.initial.Start.X`): nodes 1..N, a new array, with the fixed components of node N set to
+        :attr:`expert.core.initial.Start.X`): nodes 1..N, a new array, with the fixed components of node N set to
         their target values (one compiled pass)."""
         X = np.asarray(X, dtype=np.float64)
         if X.shape != (self.N + 1, NX):
             raise ValueError(f"a start must have shape ({self.N + 1}, {NX}) (node values), got {X.shape}")
-        return _k.start_unknowns(np.ascontiguousarray(X), self.fixed, self.target)
+        return start_unknowns(np.ascontiguousarray(X), self.fixed, self.target)
 
     def scale(self, U: np.ndarray) -> float:
         """``1 + max_k |u_k|`` (the residual scale of the convergence test)."""
@@ -307,7 +277,7 @@ class Workspace:
         """R ``(N, 9)`` at ``U`` (eq. 38-39; fixed rows ``U_N,i - xf_i``), a new array; also sets :attr:`rmax`,
         :attr:`theta` and :attr:`cost`."""
         R = np.empty((self.N, NX))
-        self.rmax, self.theta, self.cost = _k.residual(self._U(U), self.X0, self.cf, self.fixed, self.target, R)
+        self.rmax, self.theta, self.cost = sy.residual(self._U(U), self.X0, self.cf, self.fixed, self.target, R)
         return R
 
     def objective(self, U: np.ndarray) -> float:
@@ -317,14 +287,14 @@ class Workspace:
     def jacobian(self, U: np.ndarray) -> np.ndarray:
         """dR/dU at ``U`` in LAPACK band storage ``(2 KL + KU + 1, 9 N)``, Fortran-ordered, band ordering (a new
         array; the transpose of the kernels' storage)."""
-        abT = np.empty((self.n, _k.LDAB))
-        _k.assemble(self._U(U), self.X0, self.cf, self.fixed, self.pos, abT)
+        abT = np.empty((self.n, sy.LDAB))
+        sy.assemble(self._U(U), self.X0, self.cf, self.fixed, self.pos, abT)
         return abT.T
 
     def assemble(self, U: np.ndarray) -> None:
         """dR/dU at ``U`` into the workspace's band matrix (used by :meth:`factorise` and :meth:`matvec`)."""
         U = self._U(U)
-        _k.assemble(U, self.X0, self.cf, self.fixed, self.pos, self._ab)
+        sy.assemble(U, self.X0, self.cf, self.fixed, self.pos, self._ab)
         self._assembled_at = U.copy()
 
     def factorise(self, U: np.ndarray | None = None, shift: float = 0.0, shift_index: np.ndarray | None = None) -> None:
@@ -337,10 +307,10 @@ class Workspace:
         elif self._assembled_at is None:
             raise np.linalg.LinAlgError("nothing assembled to factorise")
         if shift != 0.0 and shift_index is not None and len(shift_index):
-            _k.add_diagonal(self._lu, self._ab, self.perm[np.asarray(shift_index, dtype=np.int64)], float(shift))
+            sy.BAND.add_diagonal(self._lu, self._ab, self.perm[np.asarray(shift_index, dtype=np.int64)], float(shift))
         else:
             self._lu[:] = self._ab
-        info = _k.band_lu(self._lu, self._piv)
+        info = sy.BAND.lu(self._lu, self._piv)
         if info != 0:
             why = "non-finite entries" if info < 0 else f"zero pivot at unknown {info - 1}"
             raise np.linalg.LinAlgError(f"banded LU: singular Jacobian ({why})")
@@ -352,7 +322,7 @@ class Workspace:
             raise np.linalg.LinAlgError("no factorisation available")
         b = self._b
         b[self.perm] = self._vec(rhs)
-        _k.band_solve(self._lu, self._piv, b)
+        sy.BAND.solve(self._lu, self._piv, b)
         return b[self.perm]
 
     def direction(self, U: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -366,19 +336,19 @@ class Workspace:
             raise np.linalg.LinAlgError("nothing assembled")
         b = self._b
         b[self.perm] = self._vec(v)
-        _k.band_matvec(self._ab, b, self._y)
+        sy.BAND.matvec(self._ab, b, self._y)
         return self._y[self.perm]
 
     def diagonal(self, natural_index: np.ndarray) -> np.ndarray:
         """Diagonal entries of the assembled matrix at the given natural unknowns."""
-        return self._ab[self.perm[natural_index], _k.KV]
+        return self._ab[self.perm[natural_index], sy.KV]
 
     def jacobian_entries(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """dR/dU at ``U`` as coordinate lists ``(row, column, value)`` of its non-zeros in natural ordering."""
-        abT = np.empty((self.n, _k.LDAB))
-        _k.assemble(self._U(U), self.X0, self.cf, self.fixed, self.pos, abT)
+        abT = np.empty((self.n, sy.LDAB))
+        sy.assemble(self._U(U), self.X0, self.cf, self.fixed, self.pos, abT)
         j, r = np.nonzero(abT)
-        i = j + r - _k.KV
+        i = j + r - sy.KV
         return self.iperm[i], self.iperm[j], abT[j, r]
 
     def dense_jacobian(self, U: np.ndarray) -> np.ndarray:
@@ -440,8 +410,8 @@ def interval_blocks(H: np.ndarray, h: float, fixed: np.ndarray) -> Blocks:
 
 
 def blocks(disc: Discretization, U: np.ndarray) -> Blocks:
-    """The blocks of dR/dU at ``U`` from :func:`expert.formulation.hessian` (NumPy: the reference for the
-    compiled assembly, which :func:`expert.certificate.kkt_blocks` reads its blocks off)."""
+    """The blocks of dR/dU at ``U`` from :func:`expert.core.formulation.hessian` (NumPy: the reference for the
+    compiled assembly, which :func:`expert.core.certificate.kkt_blocks` reads its blocks off)."""
     return interval_blocks(fm.hessian(disc.cf, disc.points(U)), disc.h, disc.fixed)
 
 
