@@ -222,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {k} | {med[k]:.1f} |")
         comp = [k for k in med if "(compiled" in k]
         print(f"| sum of the compiled kernels | {sum(med[k] for k in comp):.1f} |")
-        print("\n(compiled: expert._kernels through expert.core.discretization.Workspace, as the solver calls them; LU = "
+        print("\n(compiled: expert.core.system and expert.core.band through expert.core.discretization.Workspace, as the solver calls them; LU = "
               "assembled matrix copied and factorised in place.)")
         print()
         print("Warm solve ms per paper problem: " + ", ".join(f"{n}: {t:.3f} ({i} it)" for n, t, i in

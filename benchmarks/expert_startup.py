@@ -1,7 +1,7 @@
 """Start-up cost of the expert's compiled kernels: a fresh checkout (empty numba cache) and a cache hit.
 
 Runs two child processes with ``NUMBA_CACHE_DIR`` set to a new temporary directory: the first compiles every
-kernel of :mod:`expert._kernels` (numba ``@njit(cache=True)``) and writes the cache, the second loads it.
+kernel of :mod:`expert.core` (numba ``@njit(cache=True)``) and writes the cache, the second loads it.
 Each reports the wall time of ``import expert``, of the first ``solve(paper_problem(3))`` (which compiles or
 loads the cold path's kernels), of a second identical solve (the steady state), and of a first and second warm
 solve of a neighbour (which compile or load the compiled damped Newton of the warm path).
