@@ -19,10 +19,18 @@ checks it).
 | commands | :mod:`expert` (this package), :mod:`expert.plotting`, ``python -m expert`` (:mod:`expert.__main__`), :mod:`expert.suite`, :mod:`expert.limits_check` | the public names, figures, the command line, the robustness suite, the env replay of limited solutions |
 """
 
-from expert.core import warm_up as warm_up_kernels  # compile (or load from numba's cache) the expert's kernels
+from expert.core import warm_up as _warm_up_core
 from expert.problem import Problem, paper_problem
 from expert.solution import STATUS_MEANING, Solution, SolverOptions, StartReport
 from expert.solver import resolve, solve
+from expert.variants import limits as _limits
+
+
+def warm_up_kernels() -> None:
+    """Compile (or load from numba's cache) the expert's kernels: the core's and the torque limits' band solver."""
+    _warm_up_core()
+    _limits.warm_up()
+
 
 __all__ = ["Problem", "paper_problem", "solve", "resolve", "Solution", "SolverOptions", "StartReport", "STATUS_MEANING",
            "warm_up_kernels"]

@@ -63,10 +63,10 @@ number of continuation solves, a message).  ``local_minimum`` is None: the certi
 
 ## Linear algebra
 
-The compiled kernels of :mod:`expert._kernels` serve the unconstrained problem only.  Here the Jacobian is
-assembled generically from the Hessian of ``G_lim`` (block tridiagonal with 11x11 blocks, 21 sub- and
-super-diagonals in the natural ordering) and solved by SciPy's LAPACK ``dgbsv``: O(N), about 1 ms per Newton
-step at N = 64 (speed is secondary here).  ``tests/expert/test_limits.py`` checks the gradient and Hessian against
+The compiled residual and assembly of :mod:`expert.core.system` serve the unconstrained problem only.  Here the
+Jacobian is assembled generically from the Hessian of ``G_lim`` (block tridiagonal with 11x11 blocks, 21 sub- and
+super-diagonals in the natural ordering) and factorised by the band solver of every Newton loop
+(:mod:`expert.core.band`, compiled for this width): O(N) per Newton step.  ``tests/expert/test_limits.py`` checks the gradient and Hessian against
 finite differences and the residual's Jacobian against finite differences of the residual.
 """
 
@@ -78,16 +78,16 @@ import time
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg.lapack import dgbsv
 
 from expert.core import formulation as fm
+from expert.core.band import band_solver
 from expert.core.discretization import Discretization, interval_blocks
 from expert.core.nodes import nodes_from_trajectory, trajectory_from_nodes
 from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
 
 __all__ = ["NL", "integrand", "gradient", "hessian", "LimitedDiscretization", "residual", "jacobian_blocks",
-           "newton", "solve_limited"]
+           "newton", "solve_limited", "warm_up"]
 
 NL = 11
 """Components of the extended vector with the limit (X1..X11)."""
@@ -196,31 +196,48 @@ def jacobian_blocks(d: LimitedDiscretization, U: np.ndarray) -> tuple[np.ndarray
 
 
 _K = 2 * NL - 1  # sub- and super-diagonals of a block tridiagonal matrix with 11x11 blocks
+_BAND = band_solver(_K, _K)
+"""The band solver of the limited system (:mod:`expert.core.band`, the one of every Newton loop)."""
 
 
 def _band(diag, lower, upper) -> np.ndarray:
-    """Generic LAPACK ``gbsv`` band storage ``(2K + K + 1, 11 N)`` of the block tridiagonal matrix."""
+    """The band storage ``(11 N, ldab)`` of :mod:`expert.core.band` of the block tridiagonal matrix (natural
+    ordering)."""
     N = diag.shape[0]
     n = NL * N
-    ab = np.zeros((3 * _K + 1, n), order="F")
+    abT = _BAND.storage(n)
+    kv = _BAND.kv
     i, j = np.meshgrid(np.arange(NL), np.arange(NL), indexing="ij")
     b = np.arange(N)[:, None, None] * NL
     rows, cols = b + i, b + j
-    ab[2 * _K + rows - cols, cols] = diag
+    abT[cols, kv + rows - cols] = diag
     if N > 1:
         r, c = b[1:] + i, b[:-1] + j  # lower: row block k+1, column block k
-        ab[2 * _K + r - c, c] = lower
+        abT[c, kv + r - c] = lower
         r, c = b[:-1] + i, b[1:] + j  # upper: row block k, column block k+1
-        ab[2 * _K + r - c, c] = upper
-    return ab
+        abT[c, kv + r - c] = upper
+    return abT
 
 
 def _direction(d: LimitedDiscretization, U: np.ndarray, R: np.ndarray) -> np.ndarray | None:
-    ab = _band(*jacobian_blocks(d, U))
-    if not np.all(np.isfinite(ab)):
+    abT = _band(*jacobian_blocks(d, U))
+    if not np.all(np.isfinite(abT)):
         return None
-    _, _, x, info = dgbsv(_K, _K, ab, -R.ravel(), overwrite_ab=1)
-    return x.reshape(d.N, NL) if info == 0 and np.all(np.isfinite(x)) else None
+    piv = np.empty(abT.shape[0], dtype=np.int64)
+    if _BAND.lu(abT, piv) != 0:
+        return None
+    x = -R.ravel()
+    _BAND.solve(abT, piv, x)
+    return x.reshape(d.N, NL) if np.all(np.isfinite(x)) else None
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the limited system's band solver."""
+    abT = _BAND.storage(NL)
+    abT[:, _BAND.kv] = 1.0
+    piv = np.empty(NL, dtype=np.int64)
+    _BAND.lu(abT, piv)
+    _BAND.solve(abT, piv, np.ones(NL))
 
 
 class NewtonOutcome(NamedTuple):

@@ -78,34 +78,54 @@ def test_band_lu_matches_lapack_and_dense_solve(k):
     np.testing.assert_allclose(Js @ ws.solve_factored(rhs), rhs, atol=1e-8 * np.max(np.abs(rhs)) * np.linalg.cond(Js))
 
 
+WIDTHS = [(12, 12), (21, 21), (3, 5)]
+"""Band widths: the 9-component system's, the torque limits' (expert.variants.limits) and an unsymmetric one."""
+
+
+def _random_band(rng, n, kl, ku, spread=0):
+    A = np.zeros((n, n))
+    for i in range(n):
+        for j in range(max(0, i - kl), min(n, i + ku + 1)):
+            A[i, j] = rng.normal() * 10.0 ** rng.integers(-spread, spread + 1) if rng.random() < 0.6 else 0.0
+    return A
+
+
+def _storage(solver, A):
+    n = A.shape[0]
+    abT = solver.storage(n)
+    for j in range(n):
+        for i in range(max(0, j - solver.ku), min(n, j + solver.kl + 1)):
+            abT[j, solver.kv + i - j] = A[i, j]
+    return abT
+
+
+@pytest.mark.parametrize("kl, ku", WIDTHS)
 @pytest.mark.parametrize("n", [1, 2, 3, 12, 13, 25, 60])
-def test_band_lu_on_random_band_matrices_equals_lapack(n):
+def test_band_lu_on_random_band_matrices_equals_lapack(n, kl, ku):
     """Any size (also below the band's width, where the loops' short branches run) and right-hand sides with
     zero entries (the substitutions skip them)."""
+    solver = band.band_solver(kl, ku)
     rng = np.random.default_rng(3 + n)
     for trial in range(5):
-        A = np.zeros((n, n))
-        for i in range(n):
-            for j in range(max(0, i - K.KL), min(n, i + K.KU + 1)):
-                A[i, j] = rng.normal() if rng.random() < 0.6 else 0.0
-        abT = np.zeros((n, K.LDAB))
-        for j in range(n):
-            for i in range(max(0, j - K.KU), min(n, j + K.KL + 1)):
-                abT[j, K.KV + i - j] = A[i, j]
+        A = _random_band(rng, n, kl, ku)
+        abT = _storage(solver, A)
         b = rng.normal(size=n) * (rng.random(n) < (0.5 if trial % 2 else 1.0))
         lu, piv = abT.copy(), np.zeros(n, dtype=np.int64)
-        if K.BAND.lu(lu, piv) != 0:  # a structurally singular draw (possible at small n): LAPACK agrees
-            assert dgbsv(K.KL, K.KU, abT.T.copy(order="F"), b.copy())[3] != 0
+        if solver.lu(lu, piv) != 0:  # a structurally singular draw (possible at small n): LAPACK agrees
+            assert dgbsv(kl, ku, abT.T.copy(order="F"), b.copy())[3] != 0
             continue
         x = b.copy()
-        K.BAND.solve(lu, piv, x)
-        _, _, x_lapack, info = dgbsv(K.KL, K.KU, abT.T.copy(order="F"), b.copy())
+        solver.solve(lu, piv, x)
+        _, _, x_lapack, info = dgbsv(kl, ku, abT.T.copy(order="F"), b.copy())
         assert info == 0
         np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(x, x_lapack, rtol=1e-12, atol=1e-12)
+        y = np.empty(n)
+        solver.matvec(abT, x, y)
+        np.testing.assert_allclose(y, A @ x, rtol=1e-12, atol=1e-12 * (1 + np.abs(A).max() * np.abs(x).max()))
 
 
-def _dgbtf2_dense(A):
+def _dgbtf2_dense(A, kl):
     """LAPACK's unblocked band LU (dgbtf2) written densely with NumPy: the pivot is the first largest entry of
     the column within the band, the interchange covers the columns from j on (earlier multipliers stay where
     they were computed), the multipliers are the column times the pivot's reciprocal, and the update is one
@@ -114,7 +134,7 @@ def _dgbtf2_dense(A):
     n = A.shape[0]
     piv = np.zeros(n, dtype=np.int64)
     for j in range(n):
-        km = min(K.KL, n - 1 - j)
+        km = min(kl, n - 1 - j)
         p = int(np.argmax(np.abs(A[j:j + km + 1, j])))
         piv[j] = j + p
         if A[j + p, j] != 0.0:
@@ -125,27 +145,32 @@ def _dgbtf2_dense(A):
     return A, piv
 
 
+@pytest.mark.parametrize("kl, ku", WIDTHS)
 @pytest.mark.parametrize("n", [1, 13, 60])
-def test_band_lu_factors_are_those_of_dgbtf2_bit_for_bit(n):
+def test_band_lu_factors_are_those_of_dgbtf2_bit_for_bit(n, kl, ku):
     """The compiled LU (unsigned flat indices, vector-register column updates) performs dgbtf2's operations in
-    its order: its factors equal the dense NumPy transcription exactly, not just to rounding."""
+    its order, for every band width: its factors equal the dense NumPy transcription exactly, not just to
+    rounding."""
+    solver = band.band_solver(kl, ku)
     rng = np.random.default_rng(40 + n)
     for trial in range(4):
-        A = np.zeros((n, n))
-        for i in range(n):
-            for j in range(max(0, i - K.KL), min(n, i + K.KU + 1)):
-                A[i, j] = rng.normal() * 10.0 ** rng.integers(-3, 4) if rng.random() < 0.6 else 0.0
-        abT = np.zeros((n, K.LDAB))
-        for j in range(n):
-            for i in range(max(0, j - K.KU), min(n, j + K.KL + 1)):
-                abT[j, K.KV + i - j] = A[i, j]
-        lu, piv = abT.copy(), np.zeros(n, dtype=np.int64)
-        K.BAND.lu(lu, piv)
-        F, piv_ref = _dgbtf2_dense(A)
+        A = _random_band(rng, n, kl, ku, spread=3)
+        lu, piv = _storage(solver, A), np.zeros(n, dtype=np.int64)
+        solver.lu(lu, piv)
+        F, piv_ref = _dgbtf2_dense(A, kl)
         np.testing.assert_array_equal(piv, piv_ref)
         for j in range(n):
-            for i in range(max(0, j - K.KV), min(n, j + K.KL + 1)):
-                assert lu[j, K.KV + i - j] == F[i, j], (trial, i, j)
+            for i in range(max(0, j - solver.kv), min(n, j + kl + 1)):
+                assert lu[j, solver.kv + i - j] == F[i, j], (trial, i, j)
+
+
+def test_every_newton_loop_has_the_one_band_solver():
+    """The 9-component system's loops and the torque limits' Newton loop factorise with expert.core.band."""
+    from expert.variants import limits
+
+    assert K.BAND is band.band_solver(12, 12) and limits._BAND is band.band_solver(21, 21)
+    with pytest.raises(ValueError, match="band widths"):
+        band.band_solver(-1, 2)
 
 
 def test_vector_register_update_is_the_scalar_loop_bit_for_bit():

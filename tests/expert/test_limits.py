@@ -52,12 +52,12 @@ def test_banded_jacobian_is_the_derivative_of_the_residual(k):
     rng = np.random.default_rng(k)
     U = rng.normal(size=(p.N, L.NL))
     U[:, -1] = np.cumsum(np.full(p.N, 0.7)) * p.h  # s > 0 for the barrier
-    ab = L._band(*L.jacobian_blocks(d, U))
+    abT = L._band(*L.jacobian_blocks(d, U))  # the band storage of expert.core.band: abT[j, kv + i - j] = A[i, j]
     n, K = p.N * L.NL, L._K
     J = np.zeros((n, n))
     for j in range(n):
         for i in range(max(0, j - K), min(n, j + K + 1)):
-            J[i, j] = ab[2 * K + i - j, j]
+            J[i, j] = abT[j, 2 * K + i - j]
     for j in range(n):
         e = np.zeros(n)
         e[j] = 1e-6
