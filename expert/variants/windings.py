@@ -100,7 +100,7 @@ from expert.targets import Winding, base_winding, literal, nearest, relevant
 from expert.solution import Solution, SolveFn, SolverOptions
 
 __all__ = ["CONTINUATION_STARTS", "LIBRARY_MAX_ITER", "VOTE_NEIGHBOURS", "BOUND_MARGIN", "MAX_SPAN",
-           "MAX_WINDINGS", "EXACT_TURNS", "Plan", "relevant", "literal", "nearest", "lower_bound", "plan", "search"]
+           "MAX_WINDINGS", "EXACT_TURNS", "WindingPlan", "relevant", "literal", "nearest", "lower_bound", "plan", "search"]
 
 CONTINUATION_STARTS = 1
 """Cold starts (the "line" of :mod:`expert.core.initial`) beside the warm continuation at a winding that gets no full
@@ -270,7 +270,7 @@ def lower_bound(problem: Problem) -> float:
 # ---------------------------------------------------------------------------------------------------------
 # The search
 # ---------------------------------------------------------------------------------------------------------
-class Plan(NamedTuple):
+class WindingPlan(NamedTuple):
     """Where the search starts and along which lattice directions it walks."""
 
     center: Winding
@@ -282,7 +282,7 @@ class Plan(NamedTuple):
     why: str
 
 
-def plan(problem: Problem) -> Plan:
+def plan(problem: Problem) -> WindingPlan:
     """The predicted winding and the search directions for a modulo ``problem`` (module docstring)."""
     rel = relevant(problem)
     p = problem.params
@@ -303,10 +303,10 @@ def plan(problem: Problem) -> Plan:
                     f"deficit {dG:.4g} rad), more than expert.variants.windings.MAX_SPAN = {MAX_SPAN}; solve a literal "
                     "target instead (Problem(..., angles='literal'), or expert.variants.windings.literal(problem, k) "
                     "for a winding k of your choice)")
-            return Plan(center, base, ((1, -1),), f"passive-link deficit {dG:.4g} rad at winding {base}: k* = {kstar:.3g}")
-        return Plan(base, base, ((1, -1), (1, 0)), "delta <= beta: half-coasting point")
+            return WindingPlan(center, base, ((1, -1),), f"passive-link deficit {dG:.4g} rad at winding {base}: k* = {kstar:.3g}")
+        return WindingPlan(base, base, ((1, -1), (1, 0)), "delta <= beta: half-coasting point")
     dirs = tuple((1, 0) if i == 0 else (0, 1) for i in rel)
-    return Plan(base, base, dirs, "half-coasting point")
+    return WindingPlan(base, base, dirs, "half-coasting point")
 
 
 def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, guess: Solution | None = None,
@@ -333,181 +333,219 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
         if sol.success or not options.fallback:
             return dataclasses.replace(sol, winding=k, seconds=time.perf_counter() - t0,
                                        info={**sol.info, "windings": {"warm": list(k)}})
-    pl = plan(problem)
-    w = problem.time_weight  # a free final time: the windings compete on J + w T (0 for a fixed horizon)
+    return _WindingSearch(problem, solve_literal, options, plan(problem)).run(library, t0)
 
-    def objective(s: Solution) -> float:
-        return s.cost if w == 0.0 else s.cost + w * s.problem.T
 
-    best_of: dict[Winding, Solution] = {}      # the lowest-objective converged Solution found at each winding
-    full: set[Winding] = set()                 # windings solved with the full multistart
-    failed: dict[Winding, Solution] = {}       # a failed attempt, kept when nothing converged there
-    bounds: dict[Winding, float] = {}
-    skipped: dict = {"pruned": [], "unreachable": [], "redundant": 0, "beyond_limit": []}
-    solved: set[Winding] = set()               # the windings the search solved (the library's starts aside)
-    one = dataclasses.replace(options, n_starts=CONTINUATION_STARTS, max_starts=CONTINUATION_STARTS)
-    warm = dataclasses.replace(options, fallback=False)
+class _WindingSearch:
+    """One cold search over the windings of a modulo problem (:func:`search`): the Solutions found at each
+    winding, the windings solved, pruned or skipped, and the steps of the module docstring's search as methods.
 
-    def best_J() -> float:
-        return min((objective(s) for s in best_of.values()), default=math.inf)
+    A winding ``k`` is *admissible* when its literal target is reachable and its lower bound does not exceed the
+    best objective found by more than :data:`BOUND_MARGIN`; it is *within the limit* while the search has solved
+    fewer than :data:`MAX_WINDINGS` windings (or has solved ``k`` before)."""
 
-    def J(k: Winding) -> float:
-        return objective(best_of[k]) if k in best_of else math.inf
+    def __init__(self, problem: Problem, solve_literal: SolveFn, options: SolverOptions, pl: WindingPlan):
+        self.problem, self.solve_literal, self.options, self.plan = problem, solve_literal, options, pl
+        self.w = problem.time_weight  # a free final time: the windings compete on J + w T (0 for a fixed horizon)
+        self.best_of: dict[Winding, Solution] = {}  # the lowest-objective converged Solution found at each winding
+        self.full: set[Winding] = set()             # windings solved with the full multistart
+        self.failed: dict[Winding, Solution] = {}   # a failed attempt, kept when nothing converged there
+        self.bounds: dict[Winding, float] = {}
+        self.skipped: dict = {"pruned": [], "unreachable": [], "redundant": 0, "beyond_limit": []}
+        self.solved: set[Winding] = set()           # the windings the search solved (the library's starts aside)
+        self.one = dataclasses.replace(options, n_starts=CONTINUATION_STARTS, max_starts=CONTINUATION_STARTS)
+        self.warm = dataclasses.replace(options, fallback=False)
 
-    def keep(k: Winding, sol: Solution) -> bool:
+    # -- the record of what was found -----------------------------------------------------------------------
+    def objective(self, s: Solution) -> float:
+        return s.cost if self.w == 0.0 else s.cost + self.w * s.problem.T
+
+    def best_J(self) -> float:
+        return min((self.objective(s) for s in self.best_of.values()), default=math.inf)
+
+    def J(self, k: Winding) -> float:
+        return self.objective(self.best_of[k]) if k in self.best_of else math.inf
+
+    def keep(self, k: Winding, sol: Solution) -> bool:
         """Record ``sol`` at ``k``; True when it is the best there so far."""
         if not sol.success:
-            failed.setdefault(k, sol)
+            self.failed.setdefault(k, sol)
             return False
-        if k not in best_of or objective(sol) < J(k) * (1.0 - 1e-12):
-            best_of[k] = sol
+        if k not in self.best_of or self.objective(sol) < self.J(k) * (1.0 - 1e-12):
+            self.best_of[k] = sol
             return True
         return False
 
-    def admissible(k: Winding) -> Problem | None:
+    def admissible(self, k: Winding) -> Problem | None:
+        """The literal problem of winding ``k``, or None when it is unreachable or pruned by its lower bound."""
         try:
-            lp = literal(problem, k)
+            lp = literal(self.problem, k)
         except ValueError:
-            if list(k) not in skipped["unreachable"]:
-                skipped["unreachable"].append(list(k))
+            if list(k) not in self.skipped["unreachable"]:
+                self.skipped["unreachable"].append(list(k))
             return None
-        if k not in bounds:
-            bounds[k] = lower_bound(lp)
-        if bounds[k] > (1.0 + BOUND_MARGIN) * best_J():
-            if list(k) not in skipped["pruned"]:
-                skipped["pruned"].append(list(k))
+        if k not in self.bounds:
+            self.bounds[k] = lower_bound(lp)
+        if self.bounds[k] > (1.0 + BOUND_MARGIN) * self.best_J():
+            if list(k) not in self.skipped["pruned"]:
+                self.skipped["pruned"].append(list(k))
             return None
         return lp
 
-    def within_limit(k: Winding) -> bool:
+    def within_limit(self, k: Winding) -> bool:
         """True when ``k`` may be solved: solved before, or fewer than MAX_WINDINGS windings solved so far."""
-        if k in solved or len(solved) < MAX_WINDINGS:
-            solved.add(k)
+        if k in self.solved or len(self.solved) < MAX_WINDINGS:
+            self.solved.add(k)
             return True
-        if list(k) not in skipped["beyond_limit"]:
-            skipped["beyond_limit"].append(list(k))
+        if list(k) not in self.skipped["beyond_limit"]:
+            self.skipped["beyond_limit"].append(list(k))
         return False
 
-    def multistart(k: Winding) -> bool:
-        lp = admissible(k)
-        if lp is None or k in full or not within_limit(k):
+    # -- the solves ---------------------------------------------------------------------------------------
+    def multistart(self, k: Winding) -> bool:
+        """The full multistart at winding ``k`` (once); True when ``k`` improved."""
+        lp = self.admissible(k)
+        if lp is None or k in self.full or not self.within_limit(k):
             return False
-        full.add(k)
-        return keep(k, solve_literal(lp, options=options))
+        self.full.add(k)
+        return self.keep(k, self.solve_literal(lp, options=self.options))
 
-    def continue_from(k: Winding, src: Winding, backup_only: bool = False) -> bool:
+    def continue_from(self, k: Winding, src: Winding, backup_only: bool = False) -> bool:
         """Warm continuation into winding ``k`` from the best Solution at ``src``, plus a one-start cold solve
         when ``k`` has no full multistart yet (with ``backup_only``, only when nothing has converged at ``k``);
         True when ``k`` improved."""
-        lp = admissible(k)
-        if lp is None or src not in best_of or not within_limit(k):
+        lp = self.admissible(k)
+        if lp is None or src not in self.best_of or not self.within_limit(k):
             return False
-        improved = keep(k, solve_literal(lp, guess=best_of[src], options=warm))
-        if k not in full and not (backup_only and k in best_of):
-            improved |= keep(k, solve_literal(lp, options=one))
+        improved = self.keep(k, self.solve_literal(lp, guess=self.best_of[src], options=self.warm))
+        if k not in self.full and not (backup_only and k in self.best_of):
+            improved |= self.keep(k, self.solve_literal(lp, options=self.one))
         return improved
 
-    n_library = options.library_starts(problem.passive)
-    neighbours = library.neighbours(problem, n_library) if library is not None and n_library > 0 else []
-    from_library = dataclasses.replace(warm, max_iter=min(warm.max_iter, LIBRARY_MAX_ITER))
-    converged: list[Converged] = []  # the library starts that converged
-    for nb in neighbours:  # memory of motion: the neighbours' optima, less those that would repeat a converged start
-        v = library.scaled_controls(nb)
-        if redundant(nb.winding, v, converged):
-            skipped["redundant"] += 1
-            continue
-        lp = admissible(nb.winding)
-        if lp is not None:
-            sol = solve_literal(lp, guess=library.guess(nb), options=from_library)
-            keep(nb.winding, sol)
-            if sol.success:
-                converged.append((nb.winding, v, sol.u * sol.problem.T ** 2))
-    searched = not best_of
-    sides: list[list[int]] = []  # the continuations' (direction, sign) that the neighbours' windings skip
-    if best_of:
-        kb = min(best_of, key=J)
-        votes = [pl.center] + [nb.winding for nb in neighbours] if n_library >= VOTE_NEIGHBOURS else None
-        for d in pl.directions:
+    # -- the search ---------------------------------------------------------------------------------------
+    def run(self, library: Library | None, t0: float) -> Solution:
+        """The cold search (module docstring): the library's starts, then the continuation toward the
+        neighbours' windings, or the multistart search when no library start converged."""
+        options, pl = self.options, self.plan
+        n_library = options.library_starts(self.problem.passive)
+        neighbours = library.neighbours(self.problem, n_library) if library is not None and n_library > 0 else []
+        self.from_library(library, neighbours)
+        searched = not self.best_of
+        sides: list[list[int]] = []  # the continuations' (direction, sign) that the neighbours' windings skip
+        if self.best_of:
+            votes = [pl.center] + [nb.winding for nb in neighbours] if n_library >= VOTE_NEIGHBOURS else None
+            sides = self.toward_neighbours(votes)
+        else:
+            self.walk()
+        return self.result(neighbours, sides, searched, t0)
+
+    def from_library(self, library: Library | None, neighbours: list) -> None:
+        """Memory of motion: warm solves from the neighbours' optima, less those that would repeat a converged
+        start (:func:`expert.library.redundant`)."""
+        from_library = dataclasses.replace(self.warm, max_iter=min(self.warm.max_iter, LIBRARY_MAX_ITER))
+        converged: list[Converged] = []  # the library starts that converged
+        for nb in neighbours:
+            v = library.scaled_controls(nb)
+            if redundant(nb.winding, v, converged):
+                self.skipped["redundant"] += 1
+                continue
+            lp = self.admissible(nb.winding)
+            if lp is not None:
+                sol = self.solve_literal(lp, guess=library.guess(nb), options=from_library)
+                self.keep(nb.winding, sol)
+                if sol.success:
+                    converged.append((nb.winding, v, sol.u * sol.problem.T ** 2))
+
+    def toward_neighbours(self, votes: list[Winding] | None) -> list[list[int]]:
+        """One winding each way from the best along each search direction, warm, with a one-start cold solve
+        only where the continuation fails; with ``votes`` (:data:`VOTE_NEIGHBOURS`), only toward the sides where
+        one of them lies.  Returns the sides skipped, ``[d1, d2, sign]``."""
+        kb = min(self.best_of, key=self.J)
+        sides = []
+        for d in self.plan.directions:
             for sgn in (1, -1):
                 if votes is not None and not any(
                         sgn * ((k[0] - kb[0]) * d[0] + (k[1] - kb[1]) * d[1]) > 0 for k in votes):
-                    sides.append([*d, sgn])  # no neighbour, nor the predicted winding, on that side (VOTE_NEIGHBOURS)
+                    sides.append([*d, sgn])  # no neighbour, nor the predicted winding, on that side
                     continue
-                # the one-start cold solve only where the continuation fails: on the held-out suites none of them
-                # gave a task's optimum beside the library starts
-                continue_from((kb[0] + sgn * d[0], kb[1] + sgn * d[1]), kb, backup_only=True)
-    else:
-        _multistart_search(pl, multistart, continue_from, J, best_of)
-    if best_of:
-        k = min(best_of, key=J)
-        if searched and k not in full:
-            multistart(k)  # the winner's own full multistart (the continuation found its winding, maybe not its mode)
-        k = min(best_of, key=J)
-        best = best_of[k]
-    elif failed:
-        k = min(failed, key=lambda t: failed[t].residual_norm)
-        best = failed[k]
-    else:
-        raise ValueError(f"no winding of the target is reachable: {problem.describe()}")
-    tried = sorted(set(best_of) | set(failed))
-    limited = bool(skipped["beyond_limit"])
-    summary = {
-        "center": list(pl.center), "base": list(pl.base), "why": pl.why, "directions": [list(d) for d in pl.directions],
-        "library_starts": [[*nb.winding, nb.distance] for nb in neighbours], "sides_skipped": sides,
-        "tried": {f"{t[0]},{t[1]}": (J(t) if t in best_of else None) for t in tried},
-        "full_multistart": sorted(list(t) for t in full),
-        "bounds": {f"{t[0]},{t[1]}": b for t, b in bounds.items()}, **skipped, "best": list(k),
-        "limit_reached": limited,
-    }
-    src = (f"{len(neighbours)} library neighbours" + (f" ({skipped['redundant']} redundant skipped)"
-                                                   if skipped["redundant"] else "")
-           if neighbours else f"({pl.center[0]}, {pl.center[1]})")
-    note = (f"windings: best ({k[0]}, {k[1]}) of {len(tried)} solved from {src}"
-            + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "")
-            + (f", stopped at the limit of {MAX_WINDINGS} windings with {len(skipped['beyond_limit'])} left"
-               if limited else "") + "; ")
-    out = dict(winding=k, how=note + best.how, seconds=time.perf_counter() - t0, info={**best.info, "windings": summary})
-    if limited and best.success:  # the winding's solve converged, the search over the windings did not finish
-        out.update(success=False, status=1, message=(
-            f"the winding search stopped at its limit of {MAX_WINDINGS} solved windings "
-            f"(expert.variants.windings.MAX_WINDINGS) with windings left to solve: the returned trajectory, of "
-            f"winding ({k[0]}, {k[1]}), solves its literal target but is not established as the optimum over the "
-            f"windings ({best.message})"))
-    return dataclasses.replace(best, **out)
+                self.continue_from((kb[0] + sgn * d[0], kb[1] + sgn * d[1]), kb, backup_only=True)
+        return sides
 
+    def walk(self) -> None:
+        """Steps 1-3 of the module docstring's search (:meth:`result` does step 4)."""
+        pl, best_of, J = self.plan, self.best_of, self.J
+        self.multistart(pl.center)
+        self.multistart(pl.base)
+        for d in pl.directions:
+            self.multistart((pl.base[0] + d[0], pl.base[1] + d[1]))
+            self.multistart((pl.base[0] - d[0], pl.base[1] - d[1]))
+        for d in pl.directions:
+            line = lambda t, d=d: (pl.base[0] + t * d[0], pl.base[1] + t * d[1])  # noqa: E731
+            tc = _steps(pl.base, pl.center, d)
+            lo, hi = min(0, tc) - 1, max(0, tc) + 1
+            # 1. out from the solved windings to cover [lo, hi]
+            for t in range(1, hi + 1):
+                if line(t) not in best_of:
+                    self.continue_from(line(t), line(t - 1))
+            for t in range(-1, lo - 1, -1):
+                if line(t) not in best_of:
+                    self.continue_from(line(t), line(t + 1))
+            # 2. one sweep each way: a winding takes its neighbour's optimum when that one is better
+            for ts, step in ((range(lo + 1, hi + 1), -1), (range(hi - 1, lo - 1, -1), 1)):
+                for t in ts:
+                    if J(line(t + step)) < J(line(t)):
+                        self.continue_from(line(t), line(t + step))
+            # 3. further out while the energy decreases
+            for sgn, edge in ((1, hi), (-1, lo)):
+                t = edge
+                while line(t) in best_of:
+                    nxt = line(t + sgn)
+                    self.continue_from(nxt, line(t))
+                    if J(nxt) >= J(line(t)):
+                        break
+                    t += sgn
 
-def _multistart_search(pl: Plan, multistart, continue_from, J, best_of) -> None:
-    """Steps 1-3 of the module docstring's search (the caller does step 4)."""
-    multistart(pl.center)
-    multistart(pl.base)
-    for d in pl.directions:
-        multistart((pl.base[0] + d[0], pl.base[1] + d[1]))
-        multistart((pl.base[0] - d[0], pl.base[1] - d[1]))
-    for d in pl.directions:
-        line = lambda t, d=d: (pl.base[0] + t * d[0], pl.base[1] + t * d[1])  # noqa: E731
-        tc = _steps(pl.base, pl.center, d)
-        lo, hi = min(0, tc) - 1, max(0, tc) + 1
-        # 1. out from the solved windings to cover [lo, hi]
-        for t in range(1, hi + 1):
-            if line(t) not in best_of:
-                continue_from(line(t), line(t - 1))
-        for t in range(-1, lo - 1, -1):
-            if line(t) not in best_of:
-                continue_from(line(t), line(t + 1))
-        # 2. one sweep each way: a winding takes its neighbour's optimum when that one is better
-        for ts, step in ((range(lo + 1, hi + 1), -1), (range(hi - 1, lo - 1, -1), 1)):
-            for t in ts:
-                if J(line(t + step)) < J(line(t)):
-                    continue_from(line(t), line(t + step))
-        # 3. further out while the energy decreases
-        for sgn, edge in ((1, hi), (-1, lo)):
-            t = edge
-            while line(t) in best_of:
-                nxt = line(t + sgn)
-                continue_from(nxt, line(t))
-                if J(nxt) >= J(line(t)):
-                    break
-                t += sgn
+    def result(self, neighbours: list, sides: list[list[int]], searched: bool, t0: float) -> Solution:
+        """Step 4 (the winner's own full multistart after a multistart search) and the Solution of the best
+        winding, with the search's summary in ``info["windings"]``."""
+        pl, best_of, failed, skipped, J = self.plan, self.best_of, self.failed, self.skipped, self.J
+        if best_of:
+            k = min(best_of, key=J)
+            if searched and k not in self.full:
+                self.multistart(k)  # the winner's own full multistart (the continuation found its winding, maybe not its mode)
+            k = min(best_of, key=J)
+            best = best_of[k]
+        elif failed:
+            k = min(failed, key=lambda t: failed[t].residual_norm)
+            best = failed[k]
+        else:
+            raise ValueError(f"no winding of the target is reachable: {self.problem.describe()}")
+        tried = sorted(set(best_of) | set(failed))
+        limited = bool(skipped["beyond_limit"])
+        summary = {
+            "center": list(pl.center), "base": list(pl.base), "why": pl.why, "directions": [list(d) for d in pl.directions],
+            "library_starts": [[*nb.winding, nb.distance] for nb in neighbours], "sides_skipped": sides,
+            "tried": {f"{t[0]},{t[1]}": (J(t) if t in best_of else None) for t in tried},
+            "full_multistart": sorted(list(t) for t in self.full),
+            "bounds": {f"{t[0]},{t[1]}": b for t, b in self.bounds.items()}, **skipped, "best": list(k),
+            "limit_reached": limited,
+        }
+        src = (f"{len(neighbours)} library neighbours" + (f" ({skipped['redundant']} redundant skipped)"
+                                                       if skipped["redundant"] else "")
+               if neighbours else f"({pl.center[0]}, {pl.center[1]})")
+        note = (f"windings: best ({k[0]}, {k[1]}) of {len(tried)} solved from {src}"
+                + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "")
+                + (f", stopped at the limit of {MAX_WINDINGS} windings with {len(skipped['beyond_limit'])} left"
+                   if limited else "") + "; ")
+        out = dict(winding=k, how=note + best.how, seconds=time.perf_counter() - t0,
+                   info={**best.info, "windings": summary})
+        if limited and best.success:  # the winding's solve converged, the search over the windings did not finish
+            out.update(success=False, status=1, message=(
+                f"the winding search stopped at its limit of {MAX_WINDINGS} solved windings "
+                f"(expert.variants.windings.MAX_WINDINGS) with windings left to solve: the returned trajectory, of "
+                f"winding ({k[0]}, {k[1]}), solves its literal target but is not established as the optimum over the "
+                f"windings ({best.message})"))
+        return dataclasses.replace(best, **out)
 
 
 def _steps(a: Winding, b: Winding, d: Winding) -> int:
