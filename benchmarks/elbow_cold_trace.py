@@ -78,7 +78,7 @@ def early_stops(task: dict) -> list[dict]:
     tol = SolverOptions().tol
     known: dict[tuple, list[np.ndarray]] = {}
     out = []
-    for st in default_library("elbow").starts(problem, SolverOptions().library_starts("elbow")):
+    for st in default_library("elbow").starts(problem, SolverOptions().library_starts_for("elbow")):
         try:
             lp = literal(problem, st.winding)
         except ValueError:

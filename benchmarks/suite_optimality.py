@@ -47,7 +47,7 @@ def solve_task(job: tuple[int, dict, str, int]) -> dict:
     i, task, passive, library = job
     problem = Problem.from_task(Task.from_dict(task), passive)
     t0 = time.perf_counter()
-    sol = solve(problem, options=SolverOptions(library=library))
+    sol = solve(problem, options=SolverOptions(library_starts=library))
     return {"i": i, "J": float(sol.cost) if sol.success else float("nan"), "success": bool(sol.success),
             "seconds": time.perf_counter() - t0}
 
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n", type=int, default=None, help="first n tasks of each suite (default: all)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--library", type=_library_value, nargs="+", default=[None, 0],
-                    help="values of SolverOptions.library to compare: warm starts from this many nearest tasks of the "
+                    help="values of SolverOptions.library_starts to compare: warm starts from this many nearest tasks of the "
                          "package's library of solved tasks before the windings' multistarts (0: the multistart "
                          "search alone; 'default': the arm's default, expert.solution.LIBRARY_STARTS; default: "
                          "'default' and 0)")
@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
             lines.append(row)
             notes.append(f"* {name}, library {_label(k, passive)}: above the lowest known J: {', '.join(worse) if worse else 'none'}")
     text = "\n".join(lines) + "\n\n" + "\n".join(notes) + (
-        f"\n\nSolver: cold `expert.solve(Problem.from_task(task, passive), options=SolverOptions(library=K))`, K in the "
+        f"\n\nSolver: cold `expert.solve(Problem.from_task(task, passive), options=SolverOptions(library_starts=K))`, K in the "
         f"column library (default: the arm's, expert.solution.LIBRARY_STARTS).  "
         f"At the lowest known J: within {REL:g} (relative) of min(suite J*, this solve).  Times: one process per "
         f"task, {a.workers} worker processes on this machine.\n")

@@ -24,7 +24,7 @@ winding search stopped at its limit, :data:`expert.variants.windings.MAX_WINDING
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from numbers import Integral, Real
 from typing import Any, NamedTuple, Protocol
 
@@ -32,7 +32,8 @@ import numpy as np
 
 from expert.problem import Problem
 
-__all__ = ["SolverOptions", "Solution", "StartReport", "STATUS_MEANING", "SPURIOUS", "SolveFn", "check_arguments"]
+__all__ = ["SolverOptions", "Solution", "StartReport", "STATUS_MEANING", "SPURIOUS", "SolveFn", "check_arguments",
+           "LIBRARY_STARTS", "RECORDED_NAMES"]
 
 STATUS_MEANING = {
     0: "converged",
@@ -45,12 +46,15 @@ SPURIOUS = 4
 
 
 _INT_LIMITS = {"max_iter": (1, 10_000), "n_starts": (1, 1000), "max_starts": (1, 1000), "seed": (0, None),
-               "library": (0, 64)}
+               "library_starts": (0, 64)}
 """Allowed ranges of :class:`SolverOptions`' integer fields (None: no upper bound)."""
 LIBRARY_STARTS = {"elbow": 16, "shoulder": 2}
-"""The library starts of a cold solve per passive joint when ``SolverOptions.library`` is None (the default):
-the fewest that keep every held-out task at its lowest known J (``benchmarks/suite_optimality.py``: elbow 16
--> 199 / 200, 8 -> 196; shoulder 2 and 4 -> 200 / 200)."""
+"""The library starts of a cold solve per passive joint when ``SolverOptions.library_starts`` is None (the
+default): the fewest that keep every held-out task at its lowest known J (``benchmarks/suite_optimality.py``,
+``results/suite_optimality.md``)."""
+RECORDED_NAMES = {"library_starts": "library"}
+"""Fields of :class:`SolverOptions` recorded under another name (:meth:`SolverOptions.to_dict`): their name when
+datasets first recorded them, so that a dataset's recorded settings and hash do not change with a rename."""
 
 
 @dataclass(frozen=True)
@@ -65,11 +69,11 @@ class SolverOptions:
     | ``max_starts`` [24] | if none of them converges, further (random) starts up to this total |
     | ``seed`` [0] | seed of the random starts beyond the ladder |
     | ``fallback`` [True] | after a failed warm start, try the default starts |
-    | ``library`` [None] | cold solve of a sampler-like task with angles modulo 2 pi (N = 64, the default arm): warm starts from this many nearest solved tasks of :func:`expert.library.default_library` first (less the redundant ones, :func:`expert.library.redundant`), then one winding from the best toward the neighbours' windings (:func:`expert.variants.windings.search`); the winding search's multistarts only when none converges (0: the multistart search alone; None: the arm's :data:`LIBRARY_STARTS`, elbow 16, shoulder 2). On the held-out suites the defaults find the lowest known J on 199 / 200 elbow tasks (the multistart search alone: 193) in about a thirtieth of the time, and on 200 / 200 shoulder tasks in a tenth (``benchmarks/suite_optimality.py``) |
+    | ``library_starts`` [None] | cold solve of a sampler-like task with angles modulo 2 pi (N = 64, the default arm): warm starts from this many nearest solved tasks of :func:`expert.library.default_library` first (less the redundant ones, :func:`expert.library.redundant`), then one winding from the best toward the neighbours' windings (:func:`expert.variants.windings.search`); the winding search's multistarts only when none converges (0: the multistart search alone; None: the arm's :data:`LIBRARY_STARTS`). How often each setting finds the lowest known J of the held-out suites, and in what time: ``results/suite_optimality.md`` |
 
     Limits (``ValueError`` naming the field otherwise; numpy scalars accepted): ``tol`` in [1e-15, 1e-2],
     ``max_iter`` in [1, 10000], ``n_starts`` and ``max_starts`` in [1, 1000], ``seed`` an integer >= 0,
-    ``library`` None or in [0, 64].
+    ``library_starts`` None or in [0, 64].  Datasets record the options as :meth:`to_dict` gives them.
     """
 
     tol: float = 1e-10
@@ -78,11 +82,26 @@ class SolverOptions:
     max_starts: int = 24
     seed: int = 0
     fallback: bool = True
-    library: int | None = None
+    library_starts: int | None = None
 
-    def library_starts(self, passive: str) -> int:
-        """The library starts of a cold solve of the passive ``passive`` arm: ``library``, or the arm's default."""
-        return LIBRARY_STARTS[passive] if self.library is None else self.library
+    def library_starts_for(self, passive: str) -> int:
+        """The library starts of a cold solve of the passive ``passive`` arm: ``library_starts``, or the arm's
+        default (:data:`LIBRARY_STARTS`)."""
+        return LIBRARY_STARTS[passive] if self.library_starts is None else self.library_starts
+
+    def to_dict(self) -> dict[str, Any]:
+        """The options as datasets record them (JSON-able, in field order): each field under its name, or under
+        its name of :data:`RECORDED_NAMES` (``library_starts`` as ``"library"``); :meth:`from_dict` reads it."""
+        return {RECORDED_NAMES.get(f.name, f.name): getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "SolverOptions":
+        """Inverse of :meth:`to_dict` (``ValueError`` for an unknown key)."""
+        names = {RECORDED_NAMES.get(f.name, f.name): f.name for f in fields(cls)}
+        unknown = sorted(set(d) - set(names))
+        if unknown:
+            raise ValueError(f"unknown SolverOptions keys {unknown}; known: {sorted(names)}")
+        return cls(**{names[k]: v for k, v in d.items()})
 
     def __post_init__(self) -> None:
         # Limits: tol in [1e-15, 1e-2]; max_iter in [1, 10_000]; n_starts, max_starts in [1, 1000]; seed an
@@ -95,7 +114,7 @@ class SolverOptions:
         object.__setattr__(self, "tol", float(tol))
         for name, (lo, hi) in _INT_LIMITS.items():
             v = getattr(self, name)
-            if type(v) is int and lo <= v and (hi is None or v <= hi) or (v is None and name == "library"):
+            if type(v) is int and lo <= v and (hi is None or v <= hi) or (v is None and name == "library_starts"):
                 continue
             if (isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral) or int(v) < lo
                     or (hi is not None and int(v) > hi)):

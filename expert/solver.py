@@ -155,7 +155,7 @@ def _solve(problem: Problem, guess: Solution | None, options: SolverOptions | No
         return _certified_config(best) if certify else best
     literal_solve = _solve_literal if certify else _solve_literal_lean
     if windings.relevant(problem):
-        library = default_library(problem.passive) if opts.library_starts(problem.passive) else None
+        library = default_library(problem.passive) if opts.library_starts_for(problem.passive) else None
         if certify and problem_class(problem) == "plain":
             # every winding's literal problem is plain too: solve them lean, certify the winner only (the search
             # solves up to ~20 sub-problems, and a certificate can cost a dense eigendecomposition)

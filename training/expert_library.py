@@ -1,6 +1,6 @@
 """The expert's library of solved tasks (``expert/data/library-<passive>.npz``) from the optima of training seeds.
 
-A cold :func:`expert.solve` of a sampler task first re-solves warm from the ``SolverOptions.library`` nearest
+A cold :func:`expert.solve` of a sampler task first re-solves warm from the ``SolverOptions.library_starts`` nearest
 solved tasks of this library ("memory of motion", :mod:`expert.library`), and runs the windings' multistart
 search only when none converges.  This command builds the library from expert datasets (their episodes'
 optimal controls) and from plan libraries (their entries: optima of the datasets' tasks and of the tasks added by

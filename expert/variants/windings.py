@@ -64,7 +64,7 @@ A winding whose rigorous lower bound (:func:`lower_bound`) exceeds the best ener
 
 So a cold search costs a bounded number of solves of its literal problems (a few per winding: a multistart or a
 one-start cold solve, and warm continuations from its neighbours; plus the library's starts,
-``SolverOptions.library``), each linear in N, and ``O(MAX_SPAN)`` bound evaluations of 0.1-0.3 ms.
+``SolverOptions.library_starts``), each linear in N, and ``O(MAX_SPAN)`` bound evaluations of 0.1-0.3 ms.
 
 ## Lower bounds (any arm, any horizon; exact for the continuous problem)
 
@@ -135,7 +135,7 @@ MAX_WINDINGS = 32
 or full multistarts; a winding pruned by its lower bound costs no solve and does not count).  A search that
 would solve more stops there: its Solution is that of the best winding found, with status 1 (``success``
 False), a message saying so and ``info["windings"]["limit_reached"]``.  The most any search solved on the held-out
-suites, 300 sampler tasks and starts spinning at up to 1,000 rad/s was 12 (``SolverOptions(library=0)``: 9 on
+suites, 300 sampler tasks and starts spinning at up to 1,000 rad/s was 12 (``SolverOptions(library_starts=0)``: 9 on
 the suites)."""
 
 
@@ -319,7 +319,7 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
     components or a free final time); ``options`` are its :class:`~expert.solution.SolverOptions`.  With
     ``guess``, the winding nearest the guess's final state is solved warm first (no fallback); if that fails and
     ``options.fallback``, the cold search follows.  With a ``library`` that covers the problem and
-    ``options.library_starts(passive) > 0``, the cold search first solves warm from that many nearest solved tasks,
+    ``options.library_starts_for(passive) > 0``, the cold search first solves warm from that many nearest solved tasks,
     nearest first, skipping a start that would repeat one that has converged (:func:`expert.library.redundant`),
     and, when one converges, only continues one winding each way from the best (:mod:`expert.library`), warm, with
     a one-start cold solve of that winding only where the continuation fails; with at least
@@ -427,7 +427,7 @@ class _WindingSearch:
         """The cold search (module docstring): the library's starts, then the continuation toward the
         neighbours' windings, or the multistart search when no library start converged."""
         options, pl = self.options, self.plan
-        n_library = options.library_starts(self.problem.passive)
+        n_library = options.library_starts_for(self.problem.passive)
         neighbours = library.neighbours(self.problem, n_library) if library is not None and n_library > 0 else []
         self.from_library(library, neighbours)
         searched = not self.best_of

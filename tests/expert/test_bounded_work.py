@@ -36,7 +36,7 @@ def test_a_plan_beyond_the_span_limit_is_refused_before_any_solve():
         plan(SPIN)
     assert "698892" in str(exc.value) and "angles='literal'" in str(exc.value)
     with pytest.raises(ValueError, match="MAX_SPAN"):
-        search(SPIN, _no_solve, SolverOptions(library=0))
+        search(SPIN, _no_solve, SolverOptions(library_starts=0))
     with pytest.raises(ValueError, match="MAX_SPAN"):
         solve(SPIN)
     # the way out the message names: a literal target (here the one the spin stops at) is solved as written
@@ -62,7 +62,7 @@ def test_the_search_solves_at_most_max_windings_windings_and_says_when_it_stoppe
             raise RuntimeError("the search does not stop")
         return dataclasses.replace(template, problem=lp, cost=1e6 - calls[-1])
 
-    sol = search(p, falling, SolverOptions(library=0))
+    sol = search(p, falling, SolverOptions(library_starts=0))
     assert 0 < len(set(calls)) <= MAX_WINDINGS
     assert not sol.success and sol.status == 1 and "MAX_WINDINGS" in sol.message
     assert sol.info["windings"]["limit_reached"] and "stopped" in sol.how

@@ -17,7 +17,7 @@ from tests.symmetries import transformed
 @pytest.fixture(scope="module")
 def elbow_optimum():
     task = TaskSampler("elbow").sample_many(1, 3)[0]
-    sol = solve(Problem.from_task(task, "elbow"), options=SolverOptions(library=0))
+    sol = solve(Problem.from_task(task, "elbow"), options=SolverOptions(library_starts=0))
     assert sol.success
     return task, sol
 
@@ -32,7 +32,7 @@ def test_a_task_is_its_own_neighbour_under_theta1_shifts_time_scaling_and_the_mi
     q = transformed(task, rotate=shift, mirror=mirror, scale=c)
     starts = lib.starts(Problem.from_task(q, "elbow"), 4)
     assert len(starts) == 1 and starts[0].distance < 1e-6
-    warm = solve(Problem.from_task(q, "elbow"), guess=starts[0].guess, options=SolverOptions(fallback=False, library=0))
+    warm = solve(Problem.from_task(q, "elbow"), guess=starts[0].guess, options=SolverOptions(fallback=False, library_starts=0))
     assert warm.success
     assert warm.cost == pytest.approx(sol.cost / c ** 3, rel=1e-7)
     np.testing.assert_allclose(warm.u, (-1.0 if mirror else 1.0) * sol.u / c ** 2, rtol=1e-5, atol=1e-6 * np.abs(sol.u).max())

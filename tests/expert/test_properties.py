@@ -65,6 +65,7 @@ _BAD_OPTIONS = {
     "max_starts": [0, 1001, 24.0],
     "seed": [-1, -(2**40), 0.5, "0"],
     "fallback": [0, 1, "True", None],
+    "library_starts": [-1, 65, 2.0, "16"],
 }
 
 
@@ -75,3 +76,16 @@ def test_invalid_solver_options_raise_value_error(case):
     field, bad = case
     with pytest.raises(ValueError, match=f"SolverOptions.{field}"):
         SolverOptions(**{field: bad})
+
+
+def test_the_recorded_options_keep_the_names_datasets_recorded():
+    """Datasets record ``SolverOptions.to_dict()`` (training.datasets' settings and their hash): the field
+    ``library_starts`` keeps its first recorded name, ``library``, so a dataset made before the rename keeps its
+    settings and hash; ``from_dict`` reads the record back and rejects other keys."""
+    assert SolverOptions().to_dict() == {"tol": 1e-10, "max_iter": 200, "n_starts": 16, "max_starts": 24, "seed": 0,
+                                         "fallback": True, "library": None}
+    options = SolverOptions(library_starts=3, seed=2, fallback=False)
+    assert SolverOptions.from_dict(options.to_dict()) == options and options.library_starts_for("elbow") == 3
+    assert SolverOptions().library_starts_for("shoulder") == 2
+    with pytest.raises(ValueError, match="unknown SolverOptions keys"):
+        SolverOptions.from_dict({"library_starts": 3})

@@ -32,7 +32,7 @@ def test_a_library_from_a_dataset_and_a_plan_library_warm_starts_the_datasets_ow
     ref = refs[0]
     start = lib.starts(Problem.from_task(ref.task, "shoulder"), 1)[0]
     assert start.distance < 1e-5
-    warm = solve(Problem.from_task(ref.task, "shoulder"), guess=start.guess, options=SolverOptions(library=0))
+    warm = solve(Problem.from_task(ref.task, "shoulder"), guess=start.guess, options=SolverOptions(library_starts=0))
     assert warm.success and np.isclose(warm.cost, ref.J_star, rtol=1e-6)
     # a dataset of the other arm: one error line, nothing written
     assert main(["--passive", "elbow", *ds, "--out", str(tmp_path / "elbow.npz")]) == 2

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -56,7 +56,7 @@ class EpisodeJob:
     seed: int
     """The generation seed (for the random-policy reference return of this task)."""
     solver: dict
-    """``expert.SolverOptions`` fields."""
+    """``expert.SolverOptions.to_dict()``."""
 
 
 _ENVS: dict = {}
@@ -124,7 +124,7 @@ def make_episode(job: EpisodeJob) -> dict[str, Any]:
     except ValueError as exc:
         meta["message"] = str(exc)
         return {"index": job.index, "kept": False, "reason": "unreachable", "meta": meta, "arrays": None}
-    sol = solve(problem, options=SolverOptions(**job.solver))
+    sol = solve(problem, options=SolverOptions.from_dict(job.solver))
     max_abs_u = float(np.max(np.abs(sol.u))) if np.all(np.isfinite(sol.u)) else math.inf
     meta.update({"J_star": float(sol.cost), "solver_status": int(sol.status), "solver_success": bool(sol.success),
                  "solver_message": sol.message, "how": sol.how, "iterations": int(sol.iterations),
@@ -164,5 +164,5 @@ def meta_json(meta: dict) -> str:
 
 
 def job_solver_dict(options: Any = None) -> dict:
-    """``SolverOptions`` as a dict (default options when None)."""
-    return asdict(SolverOptions() if options is None else options)
+    """``SolverOptions`` as datasets record it (``SolverOptions.to_dict``; default options when None)."""
+    return (SolverOptions() if options is None else options).to_dict()
