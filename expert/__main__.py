@@ -1,4 +1,4 @@
-"""Command line of the expert (a thin layer over :func:`expert.solve`).
+"""Command line of the expert (a thin layer over :func:`expert.solve`, on the dataclass layer of :mod:`rr_env.cli`).
 
     python -m expert solve --paper-problem 1 [--N 64] [--T 1] [--json] [--plot out.png]
     python -m expert solve --passive shoulder --x0 0 0 5 0 --xf free 3.14159 free 0 --T 1 --N 64 [--json]
@@ -7,23 +7,19 @@
     python -m expert table [--N 64] [--out table.md]
     python -m expert paper [--N 64] [--out out/paper]
 
-``solve --json`` prints the Solution as one JSON object (:meth:`expert.Solution.to_dict`); without it a
-short summary.  ``--plot out.png`` writes ``out.png`` (control and states) and ``out_stroboscope.png``.
-``table`` solves the paper's four problems from the default initialiser and prints a Markdown table
-beside the paper's numbers; ``paper`` does the same and writes the table, each Solution as JSON and its
-figures into a folder (what ``make run`` calls).  Exit status 0 when every solve converged, 1 otherwise, 2 for bad
-arguments, 130 for Ctrl-C (one line ``python -m expert solve: interrupted (Ctrl-C)`` on stderr, within a fraction
-of a second also inside a compiled solve: :func:`rr_env.cli.run_interruptibly`; ``paper`` writes its files after its solves).
+The flags are the fields of :class:`SolveCommand`, :class:`TableCommand`, :class:`PaperCommand` and
+:class:`SolverFlags` (their docstrings are the ``--help``).  ``solve --json`` prints the Solution as one JSON
+object (:meth:`expert.Solution.to_dict`), without it a short summary; ``--plot out.png`` writes ``out.png``
+(control and states) and ``out_stroboscope.png``.  ``table`` solves the paper's four problems from the default
+initialiser and prints a Markdown table beside the paper's numbers; ``paper`` also writes the table, each
+Solution as JSON and its figures into a folder (what ``make run`` calls).
 
-Every argument is checked before any solve starts; a bad one ends the program with exit status 2 and one
-line on stderr naming the argument and what it allows (no traceback): ``--N`` an integer in [2, 100000],
-``--T`` a number in [1e-3, 1e3] s (with ``--paper-problem``: the paper's boundary conditions with this
-horizon instead of T = 1 s), ``--x0`` four finite numbers or the word ``free`` (a final-value problem: then ``--xf`` fixes all four), ``--xf`` four finite numbers or the word
-``free``, ``--free-T TMIN TMAX`` two horizons in [1e-3, 1e3] s with TMIN < TMAX (not with ``--T``),
-``--time-weight`` a number >= 0 (only with ``--free-T``), ``--max-torque`` a number in (0, 1e9] N m, ``--tol`` in [1e-15, 1e-2], ``--max-iter`` in [1, 10000], ``--n-starts`` in [1, 1000], ``--seed``
-an integer >= 0, ``--plot``/``--out`` paths that can be written, with an image suffix Matplotlib knows for
-``--plot``.  A task the passive shoulder cannot reach is reported the same way, and so is a target whose winding
-search would span more windings than :data:`expert.variants.windings.MAX_SPAN` (e.g. a start spinning at 1e6 rad/s).
+Every argument is checked before any solve starts, by the library's own checks (:class:`expert.Problem`,
+:class:`expert.SolverOptions`, the winding search's span limit :data:`expert.variants.windings.MAX_SPAN`) with the
+flags named: a bad one is one line ``error: ...`` on stderr and exit status 2.  Exit status 0 when every solve
+converged, 1 otherwise, 130 for Ctrl-C (one line ``python -m expert solve: interrupted (Ctrl-C)`` on stderr,
+within a fraction of a second also inside a compiled solve: :func:`rr_env.cli.interruptible` with
+``in_thread=True``).
 """
 
 from __future__ import annotations
@@ -31,19 +27,23 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
+import math
+import re
 import time
-from typing import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Literal, Sequence
 
-from rr_env.cli import (INTERRUPTED_STATUS as INTERRUPTED, Parser, exit_process, fail, finite_float, float_in, image_suffixes,
-                        int_in, output_dir, output_file, run_interruptibly)
+from rr_env.cli import (check_image_file, check_output_dir, check_output_file, exit_process, fail, interruptible,
+                        parse_subcommands)
 from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c
-from rr_env.tasks import N_MAX, T_RANGE
 from expert.plotting import plot_solution
 from expert.problem import Problem, paper_problem
 from expert.solution import Solution, SolverOptions
 from expert.solver import solve
 from expert.variants.windings import plan, relevant
+
+PROG = "python -m expert"
 
 PAPER = {
     1: {"J": 34518.5},
@@ -53,63 +53,154 @@ PAPER = {
 }
 """The paper's reported numbers (Section 7) at N = 64."""
 
+_DEFAULTS = SolverOptions()
 
-def _value(s: str) -> float | None:
-    if s == "free":
+
+def _state_value(text: str) -> float | None:
+    """A state component on the command line: a finite number, or ``free`` (None)."""
+    if text == "free":
         return None
     try:
-        return finite_float(s)
-    except argparse.ArgumentTypeError:
-        raise argparse.ArgumentTypeError(f"expected a finite number or 'free', got {s!r}") from None
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number or 'free', got {text!r}")
+    return v
 
 
-def _options(a: argparse.Namespace) -> SolverOptions:
-    return SolverOptions(tol=a.tol, max_iter=a.max_iter, n_starts=a.n_starts, seed=a.seed)
+_FLAGS = {"Problem.T_bounds": "--free-T", "Problem.time_weight": "--time-weight", "Problem.max_torque": "--max-torque",
+          "Problem.T": "--T", "Problem.N": "--N", "Problem.x0": "--x0", "Problem.xf": "--xf",
+          "Problem.angles": "--angles", "Problem.passive": "--passive", "SolverOptions.tol": "--tol",
+          "SolverOptions.max_iter": "--max-iter", "SolverOptions.n_starts": "--n-starts", "SolverOptions.seed": "--seed"}
+_FIELD = re.compile(r"\b(?:" + "|".join(re.escape(k) for k in sorted(_FLAGS, key=len, reverse=True)) + r")\b")
 
 
-def _add_solver_args(p: argparse.ArgumentParser) -> None:
-    d = SolverOptions()
-    p.add_argument("--N", type=int_in(2, N_MAX), default=64, help=f"number of subintervals, 2..{N_MAX} (default 64)")
-    p.add_argument("--tol", type=float_in(1e-15, 1e-2), default=d.tol,
-                   help=f"relative residual tolerance in [1e-15, 1e-2] (default {d.tol:g})")
-    p.add_argument("--max-iter", type=int_in(1, 10_000), default=d.max_iter,
-                   help=f"Newton iterations per start, 1..10000 ({d.max_iter})")
-    p.add_argument("--n-starts", type=int_in(1, 1000), default=d.n_starts, help=f"default starts, 1..1000 ({d.n_starts})")
-    p.add_argument("--seed", type=int_in(0), default=d.seed, help="seed of the random starts, an integer >= 0 (0)")
+def _flagged(build: Callable[[], Any]) -> Any:
+    """``build()``, its ``ValueError`` naming the command line's flags instead of the library's fields
+    (``Problem.T`` -> ``--T``): the limits are the library's, checked once, there."""
+    try:
+        return build()
+    except ValueError as exc:
+        raise ValueError(_FIELD.sub(lambda m: _FLAGS[m.group(0)], str(exc))) from None
 
 
-def _parser() -> argparse.ArgumentParser:
-    ap = Parser(prog="python -m expert", description=__doc__.split("\n")[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    s = sub.add_parser("solve", help="solve one problem")
-    s.add_argument("--paper-problem", type=int, choices=(1, 2, 3, 4), help="the paper's problem k")
-    s.add_argument("--passive", choices=("elbow", "shoulder"), help="passive joint of a custom task")
-    s.add_argument("--x0", type=_value, nargs=4, metavar="V",
-                   help="initial state th1 th2 dth1 dth2, 'free' for a free initial component (final-value problem)")
-    s.add_argument("--xf", type=_value, nargs=4, metavar="V", help="target state, 'free' for a free component")
-    s.add_argument("--T", type=float_in(*T_RANGE, unit=" s"), default=None,
-                   help="horizon [s] in [1e-3, 1e3] (default 1; with --paper-problem it replaces the paper's T = 1)")
-    _add_solver_args(s)
-    # free final time and torque limits
-    s.add_argument("--free-T", type=float_in(*T_RANGE, unit=" s"), nargs=2, metavar=("TMIN", "TMAX"), default=None,
-                   help="free final time in [TMIN, TMAX] s (each in [1e-3, 1e3], TMIN < TMAX): minimise J + W T")
-    s.add_argument("--time-weight", type=float_in(0.0, 1e12, unit=" J/s"), default=None, metavar="W",
-                   help="weight W >= 0 of T in the free-time objective J + W T (only with --free-T; default 0)")
-    s.add_argument("--max-torque", type=float_in(1e-9, 1e9, unit=" N m"), default=None, metavar="UMAX",
-                   help="torque limit |u| <= UMAX N m, UMAX in (0, 1e9] (paper eq. 25, expert.variants.limits)")
-    s.add_argument("--angles", choices=("modulo", "literal"), default=None,
-                   help="how the target angles count: modulo 2 pi (the environments' scoring; the lowest-energy "
-                        "winding is returned; default for --passive tasks) or literal (exactly as written; default "
-                        "for --paper-problem)")
-    s.add_argument("--json", action="store_true", help="print the Solution as one JSON object")
-    s.add_argument("--plot", metavar="OUT.png", help="write the figures (controls/states and stroboscope)")
-    t = sub.add_parser("table", help="the paper's four problems beside the paper's numbers (Markdown)")
-    _add_solver_args(t)
-    t.add_argument("--out", metavar="FILE.md", help="also write the table to this file")
-    q = sub.add_parser("paper", help="solve the paper's four problems; write table, JSON results and figures")
-    _add_solver_args(q)
-    q.add_argument("--out", metavar="DIR", default="out/paper", help="output folder (default out/paper)")
-    return ap
+@dataclass(frozen=True)
+class SolverFlags:
+    """The solver options of every command (:class:`expert.SolverOptions`; limits: theirs)."""
+
+    N: int = 64
+    """Subintervals of [0, T], an integer in [2, 100000]."""
+    tol: float = _DEFAULTS.tol
+    """Relative residual tolerance of Newton's method, in [1e-15, 1e-2]."""
+    max_iter: int = _DEFAULTS.max_iter
+    """Newton iterations per start, in [1, 10000]."""
+    n_starts: int = _DEFAULTS.n_starts
+    """Default starts of a cold solve, in [1, 1000]."""
+    seed: int = _DEFAULTS.seed
+    """Seed of the random starts, an integer >= 0."""
+
+    def options(self) -> SolverOptions:
+        """The :class:`expert.SolverOptions` (``ValueError`` naming the flag)."""
+        return _flagged(lambda: SolverOptions(tol=self.tol, max_iter=self.max_iter, n_starts=self.n_starts,
+                                              seed=self.seed))
+
+    def paper_problems(self) -> dict[int, Problem]:
+        """The paper's four problems on ``N`` subintervals (``ValueError`` naming ``--N``)."""
+        return _flagged(lambda: {k: paper_problem(k, N=self.N) for k in (1, 2, 3, 4)})
+
+
+@dataclass(frozen=True)
+class SolveCommand:
+    """``python -m expert solve``: solve one problem and print its Solution."""
+
+    paper_problem: Literal[1, 2, 3, 4] | None = None
+    """The paper's problem K (Section 7: its boundary conditions, T = 1 s unless --T, literal angles)."""
+    passive: Literal["elbow", "shoulder"] | None = None
+    """Passive joint of a custom task (with --x0 and --xf)."""
+    x0: tuple[float | None, ...] | None = field(default=None, metadata={"cli": {"type": _state_value, "nargs": 4,
+                                                                               "metavar": "V"}})
+    """Initial state th1 th2 dth1 dth2 [rad, rad/s]; 'free' for a free initial component (a final-value problem:
+    then --xf fixes all four)."""
+    xf: tuple[float | None, ...] | None = field(default=None, metadata={"cli": {"type": _state_value, "nargs": 4,
+                                                                               "metavar": "V"}})
+    """Target state th1 th2 dth1 dth2 [rad, rad/s]; 'free' for a free component."""
+    T: float | None = None
+    """Horizon [s] in [1e-3, 1e3] (default 1; with --paper-problem it replaces the paper's T = 1)."""
+    free_T: tuple[float, ...] | None = field(default=None, metadata={"cli": {"nargs": 2, "metavar": ("TMIN", "TMAX")}})
+    """Free final time in [TMIN, TMAX] s (each in [1e-3, 1e3], TMIN < TMAX; not with --T): minimise J + W T."""
+    time_weight: float | None = field(default=None, metadata={"cli": {"metavar": "W"}})
+    """Weight W >= 0 [J/s] of T in the free-time objective J + W T (only with --free-T; default 0)."""
+    max_torque: float | None = field(default=None, metadata={"cli": {"metavar": "UMAX"}})
+    """Torque limit |u| <= UMAX [N m], UMAX in (0, 1e9] (the paper's eq. 25, expert.variants.limits)."""
+    angles: Literal["modulo", "literal"] | None = None
+    """How the target angles count: modulo 2 pi (the environments' scoring: the lowest-energy winding is
+    returned; the default for --passive tasks) or literal (exactly as written; the default for --paper-problem)."""
+    json: bool = False
+    """Print the Solution as one JSON object."""
+    plot: str | None = field(default=None, metadata={"cli": {"metavar": "OUT.png"}})
+    """Write the figures (controls and states, and the stroboscope beside it); default: none."""
+    solver: SolverFlags = field(default_factory=SolverFlags)
+
+    def problem(self) -> Problem:
+        """The :class:`expert.Problem` of the flags (``ValueError`` naming the flags), its winding search's span
+        checked (:func:`expert.variants.windings.plan`)."""
+        problem = _flagged(self._problem)
+        if relevant(problem):
+            try:
+                plan(problem)
+            except ValueError as exc:
+                raise ValueError(f"{exc}; on this command line: --angles literal") from None
+        return problem
+
+    def _problem(self) -> Problem:
+        if self.free_T is None and self.time_weight is not None:
+            raise ValueError("--time-weight needs --free-T TMIN TMAX")
+        if self.free_T is not None and self.T is not None:
+            raise ValueError("--T and --free-T exclude each other (a fixed or a free final time)")
+        N = self.solver.N
+        if self.paper_problem is not None:
+            if self.passive or self.x0 or self.xf:
+                raise ValueError("--paper-problem cannot be combined with --passive/--x0/--xf")
+            base = paper_problem(self.paper_problem, N=N)
+            if self.T is not None:
+                base = Problem(base.passive, base.x0, base.xf, self.T, N, base.params, angles=base.angles)
+            if self.angles is not None:
+                base = Problem(base.passive, base.x0, base.xf, base.T, N, base.params, angles=self.angles)
+        else:
+            if not (self.passive and self.x0 and self.xf):
+                raise ValueError("give --paper-problem K, or all of --passive, --x0 and --xf")
+            base = Problem(passive=self.passive, x0=tuple(self.x0), xf=tuple(self.xf), T=1.0 if self.T is None else self.T,
+                           N=N, angles="modulo" if self.angles is None else self.angles)
+        extra: dict[str, Any] = {}
+        if self.free_T is not None:
+            extra.update(T=None, T_bounds=tuple(self.free_T), time_weight=0.0 if self.time_weight is None else self.time_weight)
+        if self.max_torque is not None:
+            extra["max_torque"] = self.max_torque
+        return dataclasses.replace(base, **extra) if extra else base
+
+
+@dataclass(frozen=True)
+class TableCommand:
+    """``python -m expert table``: the paper's four problems beside the paper's numbers (Markdown)."""
+
+    out: str | None = field(default=None, metadata={"cli": {"metavar": "FILE.md"}})
+    """Also write the table to this file; default: none."""
+    solver: SolverFlags = field(default_factory=SolverFlags)
+
+
+@dataclass(frozen=True)
+class PaperCommand:
+    """``python -m expert paper``: solve the paper's four problems; write the table, JSON results and figures."""
+
+    out: str = field(default="out/paper", metadata={"cli": {"metavar": "DIR"}})
+    """Output folder."""
+    solver: SolverFlags = field(default_factory=SolverFlags)
+
+
+COMMANDS = {"solve": (SolveCommand, "solve one problem"),
+            "table": (TableCommand, "the paper's four problems beside the paper's numbers (Markdown)"),
+            "paper": (PaperCommand, "solve the paper's four problems; write table, JSON results and figures")}
 
 
 def _g(v: float) -> str:
@@ -190,8 +281,34 @@ def table(N: int, options: SolverOptions, solutions: dict[int, Solution] | None 
     return "\n".join(rows), ok
 
 
-def _paper(N: int, opts: SolverOptions, folder) -> int:
-    solutions = run_interruptibly(lambda: solve_paper(N, opts))
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m expert solve|table|paper`` (module docstring): 0 when every solve converged, 1 otherwise, 2 for
+    bad input (before any work), 130 for Ctrl-C."""
+    name, cmd = parse_subcommands(COMMANDS, None if argv is None else list(argv), prog=PROG,
+                                  description=__doc__.split("\n")[0])
+    try:  # everything is checked before the first solve
+        opts = cmd.solver.options()
+        if name == "solve":
+            problem = cmd.problem()
+            if cmd.plot is not None:
+                check_image_file(cmd.plot, "--plot")
+            work = lambda: _solve(cmd, problem, opts)  # noqa: E731
+        else:
+            cmd.solver.paper_problems()
+            if name == "paper":
+                check_output_dir(cmd.out)
+                work = lambda: _paper(cmd.solver.N, opts, Path(cmd.out))  # noqa: E731
+            else:
+                if cmd.out is not None:
+                    check_output_file(cmd.out)
+                work = lambda: _table(cmd.solver.N, opts, None if cmd.out is None else Path(cmd.out))  # noqa: E731
+    except ValueError as exc:
+        return fail(exc)
+    return interruptible(work, message=f"{PROG} {name}: interrupted (Ctrl-C)", in_thread=True)()
+
+
+def _paper(N: int, opts: SolverOptions, folder: Path) -> int:
+    solutions = solve_paper(N, opts)
     text, ok = table(N, opts, solutions)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "table.md").write_text(text + "\n")
@@ -203,76 +320,8 @@ def _paper(N: int, opts: SolverOptions, folder) -> int:
     return 0 if ok else 1
 
 
-def _problem(a: argparse.Namespace, ap: argparse.ArgumentParser) -> Problem:
-    base = _problem_fixed(a, ap)
-    if a.free_T is None and a.time_weight is not None:
-        raise ValueError("--time-weight needs --free-T TMIN TMAX")
-    if a.free_T is not None and a.T is not None:
-        raise ValueError("--T and --free-T exclude each other (a fixed or a free final time)")
-    extra = {}
-    if a.free_T is not None:
-        lo, hi = a.free_T
-        if not lo < hi:
-            raise ValueError(f"--free-T needs TMIN < TMAX, got {lo:g} {hi:g}")
-        extra.update(T=None, T_bounds=(lo, hi), time_weight=0.0 if a.time_weight is None else a.time_weight)
-    if a.max_torque is not None:
-        extra["max_torque"] = a.max_torque
-    return dataclasses.replace(base, **extra) if extra else base
-
-
-def _problem_fixed(a: argparse.Namespace, ap: argparse.ArgumentParser) -> Problem:
-    if a.paper_problem is not None:
-        if a.passive or a.x0 or a.xf:
-            ap.error("--paper-problem cannot be combined with --passive/--x0/--xf")
-        problem = paper_problem(a.paper_problem, N=a.N)
-        if a.T is not None:
-            problem = Problem(problem.passive, problem.x0, problem.xf, a.T, a.N, problem.params, angles=problem.angles)
-        if a.angles is not None:
-            problem = Problem(problem.passive, problem.x0, problem.xf, problem.T, a.N, problem.params, angles=a.angles)
-        return problem
-    if not (a.passive and a.x0 and a.xf):
-        ap.error("give --paper-problem K, or all of --passive, --x0 and --xf")
-    return Problem(passive=a.passive, x0=tuple(a.x0), xf=tuple(a.xf), T=1.0 if a.T is None else a.T, N=a.N,
-                   angles="modulo" if a.angles is None else a.angles)
-
-
-def _check_windings(problem: Problem) -> None:
-    """The winding search's plan, for its limits (``ValueError`` beyond expert.variants.windings.MAX_SPAN)."""
-    try:
-        plan(problem)
-    except ValueError as exc:
-        raise ValueError(f"{exc}; on this command line: --angles literal") from None
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = _parser()
-    a = ap.parse_args(argv)
-    try:  # everything is checked before the first solve
-        opts = _options(a)
-        if a.cmd == "paper":
-            out = output_dir(a.out, "--out")
-        elif a.cmd == "table":
-            out = None if a.out is None else output_file(a.out, "--out")
-        else:
-            problem = _problem(a, ap)
-            if relevant(problem):
-                _check_windings(problem)
-            plot = None if a.plot is None else output_file(a.plot, "--plot", image_suffixes())
-    except ValueError as exc:
-        return fail(exc)
-    try:  # Ctrl-C: one line, status 130 (rr_env.cli.run_interruptibly), also inside a compiled solve
-        if a.cmd == "paper":
-            return _paper(a.N, opts, out)
-        if a.cmd == "table":
-            return _table(a.N, opts, out)
-        return _solve(a, problem, opts, plot)
-    except KeyboardInterrupt:
-        print(f"{ap.prog} {a.cmd}: interrupted (Ctrl-C)", file=sys.stderr)
-        return INTERRUPTED
-
-
-def _table(N: int, opts: SolverOptions, out) -> int:
-    text, ok = run_interruptibly(lambda: table(N, opts))
+def _table(N: int, opts: SolverOptions, out: Path | None) -> int:
+    text, ok = table(N, opts)
     print(text)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -280,18 +329,19 @@ def _table(N: int, opts: SolverOptions, out) -> int:
     return 0 if ok else 1
 
 
-def _solve(a: argparse.Namespace, problem: Problem, opts: SolverOptions, plot) -> int:
+def _solve(cmd: SolveCommand, problem: Problem, opts: SolverOptions) -> int:
     t0 = time.perf_counter()
-    sol = run_interruptibly(lambda: solve(problem, options=opts))
+    sol = solve(problem, options=opts)
     wall_s = time.perf_counter() - t0  # the whole solve (a free-T solve's Solution.seconds is its last inner one)
-    if a.json:
+    if cmd.json:
         print(json.dumps(sol.to_dict()))
     else:
         print(_summary(sol, wall_s))
-    if plot is not None:
+    if cmd.plot is not None:
+        plot = Path(cmd.plot)
         plot.parent.mkdir(parents=True, exist_ok=True)
         paths = plot_solution(sol, plot)
-        if not a.json:
+        if not cmd.json:
             print("figures: " + ", ".join(str(p) for p in paths))
     return 0 if sol.success else 1
 

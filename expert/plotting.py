@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rr_env.cli import image_suffixes, output_file
+from rr_env.cli import check_image_file
 from rr_env.rendering import plot_stroboscope as _strobe
 from expert.solution import Solution
 
@@ -92,7 +92,8 @@ def plot_solution(sol: Solution, path: str | Path) -> list[Path]:
     """
     if not isinstance(sol, Solution):
         raise ValueError(f"sol must be an expert.Solution, got {type(sol).__name__}")
-    path = output_file(path, "path", image_suffixes())
+    check_image_file(path, "path")
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     strobe = path.with_name(path.stem + "_stroboscope" + (path.suffix or ".png"))
     return [plot_controls_states(sol, path), plot_stroboscope(sol, strobe)]

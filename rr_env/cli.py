@@ -17,13 +17,16 @@ cmd = parse(Command, argv, prog="python -m training.x", description="...", alias
 | ``int``, ``float``, ``str`` | ``--name VALUE`` (bad numbers: "must be an integer, got 'x'") |
 | ``Literal["a", "b"]`` | ``--name {a,b}`` |
 | ``bool`` | ``--name`` / ``--no-name`` |
-| ``tuple[int, ...]``, ``list[str]`` | ``--name V [V ...]`` (``metadata={"cli": {"action": "append"}}``: repeated ``--name V``; ``{"positional": True}``: arguments) |
+| ``Literal[1, 2]`` | ``--name {1,2}`` (the values' type) |
+| ``tuple[int, ...]``, ``list[str]`` | ``--name V [V ...]`` (``metadata={"cli": {"action": "append"}}``: repeated ``--name V``; ``{"positional": True}``: arguments; ``{"nargs": 4}``: exactly four) |
 | a nested dataclass | its fields' flags, flattened (``DAggerConfig.bc.seed`` is ``--seed``) |
 | ``X | None`` | as ``X``, default None |
 | anything else (``dict``, ``Any``) | not on the command line |
 
 A field without a default is a required flag.  Underscores become dashes (``env_id`` -> ``--env-id``);
-``aliases`` adds flags.  Bad input, including a ``ValueError`` of the dataclass's own checks, is one line
+``aliases`` adds flags.  ``metadata={"cli": {...}}`` passes argparse keywords of its own (``nargs``, ``metavar``, and
+``type``: a converter of one value, raising ``argparse.ArgumentTypeError``, e.g. for a type the table does not
+cover).  Bad input, including a ``ValueError`` of the dataclass's own checks, is one line
 ``error: ...`` on stderr and exit status 2 (:class:`Parser`), before any work starts.  Every parser answers
 ``--version`` (:data:`rr_env.__version__`, the package metadata's).  :func:`interruptible` turns Ctrl-C during the
 work into one line (``interrupted; rerun the same command to resume`` unless the command says otherwise) and exit
@@ -55,8 +58,8 @@ from rr_env.version import __version__
 
 __all__ = ["Parser", "field_docs", "add_dataclass", "parse", "parse_subcommands", "fail", "Binder",
            "check_output_dir", "check_output_file", "interruptible", "INTERRUPTED", "INTERRUPTED_STATUS", "plain_doc",
-           "run_interruptibly", "exit_process", "image_suffixes", "check_image_file", "finite_float", "float_in",
-           "int_in", "output_file", "output_dir"]
+           "run_interruptibly", "exit_process", "image_suffixes", "check_image_file", "float_in", "int_in",
+           "output_file"]
 
 INTERRUPTED = "interrupted; rerun the same command to resume"
 """What a command that resumes prints (stderr) when Ctrl-C stops its work."""
@@ -210,9 +213,8 @@ def check_image_file(path: str | Path, flag: str = "--plot") -> None:
     check_output_file(path, flag)
 
 
-# -- argparse argument types and output checks of the expert's hand-written command line -------------------------
-def finite_float(s: str) -> float:
-    """A finite decimal number (``nan``, ``inf`` and words are rejected)."""
+# -- argparse argument types and output check of expert/suite.py, the one command not on the dataclass layer --------
+def _finite(s: str) -> float:
     try:
         v = float(s)
     except ValueError:
@@ -226,7 +228,7 @@ def float_in(lo: float, hi: float, unit: str = "") -> Callable[[str], float]:
     """Argument type: a finite number in ``[lo, hi]``."""
 
     def parse(s: str) -> float:
-        v = finite_float(s)
+        v = _finite(s)
         if not lo <= v <= hi:
             raise argparse.ArgumentTypeError(f"must lie in [{lo:g}, {hi:g}]{unit}, got {s!r}")
         return v
@@ -277,15 +279,6 @@ def output_file(path: str | os.PathLike, what: str, suffixes: tuple[str, ...] | 
     if p.exists() and not os.access(p, os.W_OK):
         raise ValueError(f"{what}: {p} is not writable")
     _writable_ancestor(p.parent if str(p.parent) else Path("."), what)
-    return p
-
-
-def output_dir(path: str | os.PathLike, what: str) -> Path:
-    """``path`` as a Path after checking that it is, or can be created as, a writable folder."""
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ValueError(f"{what}: {p} exists and is not a directory")
-    _writable_ancestor(p, what)
     return p
 
 
@@ -411,25 +404,30 @@ def add_dataclass(parser: argparse.ArgumentParser, cls: type, *, aliases: Mappin
         else:
             default = None
         kwargs: dict[str, Any] = {"dest": f"{_prefix}{f.name}", "default": default}
+        cli = dict(f.metadata.get("cli", {}))
         origin = typing.get_origin(tp)
         if tp is bool:
             kwargs["action"] = argparse.BooleanOptionalAction
         elif origin is Literal:
-            kwargs["choices"] = list(typing.get_args(tp))
+            values = typing.get_args(tp)
+            kwargs["choices"] = list(values)
+            kinds = {type(v) for v in values}
+            if len(kinds) == 1 and next(iter(kinds)) in (int, float):  # Literal[1, 2, 3]: the values' type
+                kwargs["type"] = _CONVERT[next(iter(kinds))]
         elif origin in (tuple, list) and typing.get_args(tp):
-            item = typing.get_args(tp)[0]
-            if item not in _CONVERT:
+            item = cli.get("type", _CONVERT.get(typing.get_args(tp)[0]))
+            if item is None:
                 continue
-            kwargs.update(type=_CONVERT[item], nargs="+")
+            kwargs.update(type=item, nargs="+")
             if origin is tuple:
                 converters[f.name] = tuple
-        elif tp in _CONVERT:
-            kwargs["type"] = _CONVERT[tp]
+        elif tp in _CONVERT or "type" in cli:
+            kwargs["type"] = cli.get("type", _CONVERT.get(tp))
         else:
             continue  # dicts, Any, ...: not on the command line
-        if "type" in kwargs:
+        if "type" in kwargs and "choices" not in kwargs:
             kwargs["metavar"] = f.name.upper()
-        kwargs.update(f.metadata.get("cli", {}))
+        kwargs.update(cli)
         if kwargs.get("action") == "append":
             kwargs.pop("nargs", None)
         doc = _plain(docs.get(f.name, ""))

@@ -141,3 +141,21 @@ def test_suite_cli_bad_paths_before_any_work(tmp_path, file_in_the_way, monkeypa
         err = _run(suite_cli.main, argv, capsys)
         assert "--out" in err or "--compare" in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
+
+
+def test_the_flags_are_the_command_dataclasses_and_errors_name_the_flags(monkeypatch, capsys):
+    """``python -m expert``'s flags are the fields of its command dataclasses (their docstrings the help), and a
+    value the library refuses is reported with the flag's name, not the library field's."""
+    for name in ("solve", "table", "paper"):
+        with pytest.raises(SystemExit) as exc:
+            expert_cli.main([name, "--help"])
+        assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "Torque limit |u| <= UMAX [N m]" in out and "Subintervals of [0, T]" in out and "Output folder." in out
+    _no_work(monkeypatch)
+    for argv, what in ((P1 + ["--max-torque", "-1"], "--max-torque must be"),
+                       (P1 + ["--free-T", "5", "1"], "--free-T must satisfy T_min < T_max"),
+                       (P1 + ["--free-T", "0.5", "5", "--time-weight", "-1"], "--time-weight must be"),
+                       (CUSTOM + ["--xf", "1e7", "0", "0", "0"], "--xf[0]")):
+        err = _run(expert_cli.main, argv, capsys)
+        assert what in err and "Problem." not in err, err

@@ -59,3 +59,44 @@ def test_ctrl_c_in_the_demo_is_one_line_and_status_130(tmp_path, monkeypatch, ca
     assert len(err) == 1 and "interrupted" in err[0] and "rerun" in err[0] and "Traceback" not in captured.err
     names = sorted(p.name for p in (tmp_path / "demo").iterdir())
     assert names == ["RRPassiveElbow-v0_frames.png", "RRPassiveElbow-v0_stroboscope.png"], names
+
+
+def test_the_dataclass_layer_takes_integer_choices_and_a_field_s_own_value_type(capsys):
+    """``Literal[1, 2]`` flags convert their value before the choice is checked, and ``metadata={"cli": {"type":
+    ...}}`` converts the values of a type the layer's table does not cover (here four numbers or ``free``)."""
+    import argparse
+    from dataclasses import dataclass, field
+    from typing import Literal
+
+    from rr_env.cli import parse
+
+    def value(text):
+        if text == "free":
+            return None
+        try:
+            return float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number or 'free', got {text!r}") from None
+
+    @dataclass
+    class Command:
+        k: Literal[1, 2] = 1
+        """A problem number."""
+        x: tuple[float | None, ...] | None = field(default=None, metadata={"cli": {"type": value, "nargs": 4}})
+        """Four numbers or free."""
+
+    cmd = parse(Command, ["--k", "2", "--x", "1", "free", "3", "-4"], prog="p")
+    assert cmd.k == 2 and cmd.x == (1.0, None, 3.0, -4.0)
+    for argv, what in ((["--k", "3"], "invalid choice: 3"), (["--x", "1", "2", "3"], "expected 4 arguments"),
+                       (["--x", "1", "no", "3", "4"], "'free', got 'no'")):
+        err = _run(lambda a: parse(Command, a, prog="p"), argv, capsys)
+        assert what in err, err
+
+
+def test_the_demo_s_flags_are_its_command_dataclass(capsys):
+    """``python -m rr_env demo --help``: the fields of DemoCommand, their docstrings the help."""
+    with pytest.raises(SystemExit) as exc:
+        rr_env_cli.main(["demo", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "Output directory. (default: out/demo)" in out and "Seed of the demo controller's noise" in out
