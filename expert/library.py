@@ -59,11 +59,9 @@ DUPLICATE_TOL = 0.15
 """A library start is *redundant* (:func:`redundant`) when it aims at the winding of a start that has converged and
 its time-scaled controls ``u T^2`` (the time scaling's invariant) differ from that start's by less than this,
 relative, in the 2-norm, or from the optimum that start converged to by less than :data:`OPTIMUM_TOL`: it would
-start the same mode, and :func:`expert.variants.windings.search` skips it.  ``benchmarks/library_duplicates.py``
-measures both tolerances on the held-out elbow suite and 700 tasks of two training seeds: these defaults skip
-56-60 % of the 16 starts' solve time, the best library J rises on one of the 900 tasks (a continuation finds
-its optimum), and the cold solve's J is that of the search without the rule on all 900; a tolerance of 0.3
-alone, or 1.0 against the optimum, raises the best library J on one to three tasks of each set."""
+start the same mode, and :func:`expert.variants.windings.search` skips it.  What these defaults and larger
+tolerances skip, and what that does to the cold solve's J: ``results/library_duplicates.md``
+(``benchmarks/library_duplicates.py``)."""
 OPTIMUM_TOL = 0.3
 """See :data:`DUPLICATE_TOL`: the tolerance against the optimum a converged start reached."""
 
@@ -267,7 +265,7 @@ class Library:
         return {"passive": self.passive, "N": self.N, "entries": len(self), "sha256": h.hexdigest()}
 
     def save(self, path: str | Path) -> Path:
-        """Store as a compressed ``.npz`` (about 260 bytes per entry at N = 64)."""
+        """Store as a compressed ``.npz`` (the arrays in float32, the windings as int64)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(path, passive=self.passive, N=self.N, params=np.array(list(self.params.to_dict().values())),

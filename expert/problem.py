@@ -51,8 +51,8 @@ class Problem:
     of :mod:`rr_env.tasks`).  Construction validates everything and raises ``ValueError`` with a precise
     message: wrong lengths, NaN/inf, values out of range, ``N`` not an integer, no fixed target component, an
     unknown passive joint, and a target that the passive shoulder's conservation laws make unreachable
-    (:func:`rr_env.tasks.implied_components`).  The memory of a solve grows as ``N`` (about 10 kB per
-    subinterval), its time about linearly (the certificate's dense fallback only up to N = 128,
+    (:func:`rr_env.tasks.implied_components`).  The memory and the time of a solve grow about linearly with ``N``
+    (``results/expert_large_n.md``; the certificate's dense fallback only up to N = 128,
     :data:`expert.core.certificate.DENSE_MAX_N`; a winding search solves at most
     :data:`expert.variants.windings.MAX_WINDINGS` windings and refuses a plan beyond ``MAX_SPAN`` turns).
     """

@@ -22,9 +22,9 @@ as ``scipy.integrate.solve_ivp`` picks its method class from its ``METHODS``:
 
 :func:`resolve` is :func:`solve` from a guess without the second-order certificate: the same steps, the same
 ``x``, ``u``, ``cost``, ``status`` and ``how`` (bit for bit: the certificate only reads the solution), with
-``local_minimum`` None and no ``info["certificate"]``.  The certificate (a block LDL^T of the KKT matrix, about
-0.4 ms at N = 64, a dense eigendecomposition when a pivot is nearly singular) costs more than a warm Newton
-solve that starts on the optimum; callers that re-solve the rest of a task at every step (the closed-loop and
+``local_minimum`` None and no ``info["certificate"]``.  The certificate (a block LDL^T of the KKT matrix, a dense
+eigendecomposition when a pivot is nearly singular) costs more than a warm Newton solve that starts on the
+optimum (``results/certificate_cost.md``); callers that re-solve the rest of a task at every step (the closed-loop and
 re-solving experts of :mod:`training.experts`, DAgger's oracle) only need the optimum.  It is not an option of
 :class:`~expert.solution.SolverOptions`, whose fields identify datasets and configurations.
 

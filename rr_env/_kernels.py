@@ -4,8 +4,8 @@ single env, the vector env and :mod:`rr_env.integrators` (hence the expert's rep
 Everything here works on plain floats and C-contiguous float64 arrays; the arm enters as its inertia constants
 ``(al, be, de) = (alpha, beta, delta)`` of eq. (4) and the index ``act`` of the actuated joint (0 = shoulder,
 i.e. passive elbow; 1 = elbow, i.e. passive shoulder).  The formulas are those of :mod:`rr_env.dynamics` and of
-the NumPy reference implementations in :mod:`rr_env.integrators` (kept for the tests, which check that these
-kernels agree with them to 1e-12 per step).
+the readable NumPy references of ``tests/rr_env/integrators_reference.py`` (test-only), which
+``tests/rr_env/test_kernels.py`` checks these kernels against to 1e-12 per step.
 
 Kernels never raise on bad numbers: a step that does not converge or leaves the finite range reports it through
 an integer status (:data:`OK`, :data:`NOT_CONVERGED`, :data:`NON_FINITE`) and returns its input state.  Division
@@ -15,7 +15,7 @@ follows IEEE (``error_model="numpy"``: 1/0 is inf, not ``ZeroDivisionError``), a
 Batched kernels come in two flavours with the same arithmetic: ``*_serial`` (a plain loop) and ``*_parallel``
 (``prange`` over the states, run on numba's thread pool, see :func:`use_parallel`).  With the midpoint rule both
 advance two states at a time, their Newton iterations interleaved (the parts of :func:`midpoint_step`, per state
-in the same order: the same results as :func:`advance_state` state by state, about 10 % faster).
+in the same order: the same results as :func:`advance_state` state by state, faster: ``results/bench_env.md``).
 
 The environments' autoresets run here too (:func:`sample_rows`): each sub-environment's numpy ``Generator`` is
 called through its bit generator's C function ``next_double`` (:func:`bit_generator_entry`), which is what
@@ -65,15 +65,15 @@ MIDPOINT_MAX_ITER = 50
 MAX_REFINE = 256
 """Largest number of midpoint substeps the step refinement uses for one control step."""
 PARALLEL_MIN_STATES = 256
-"""Batches of at least this many states run on numba's thread pool (``prange``) when it has more than one thread.
-A parallel launch cost about 0.1 ms on the loaded 2-core test machine, about the serial cost of 500 states."""
+"""Batches of at least this many states run on numba's thread pool (``prange``) when it has more than one thread:
+below, a parallel launch costs more than it saves (the vector steps on 1 and 2 threads: ``results/bench_env.md``)."""
 
 _FORKED = False
 
 # GNU OpenMP (numba's default threading layer here) spins its idle threads; when the cores are shared with other
-# processes, a 2-thread step then waits for a descheduled spinner: a 1024-env vector step took 13-20 ms on 2 threads
-# against 1.5-2.7 ms on 1 thread (loaded 2-core machine), and 1.9 ms on 2 threads with the workqueue layer (or with
-# OMP_WAIT_POLICY=PASSIVE).  So workqueue is selected, unless the user has chosen a threading layer
+# processes, a 2-thread step then waits for a descheduled spinner, many times slower than one thread; the
+# workqueue layer (or OMP_WAIT_POLICY=PASSIVE) does not (benchmarks/bench_env.py measures the vector steps on 1 and
+# 2 threads: results/bench_env.md).  So workqueue is selected, unless the user has chosen a threading layer
 # (NUMBA_THREADING_LAYER or numba.config.THREADING_LAYER).
 if "NUMBA_THREADING_LAYER" not in os.environ and numba.config.THREADING_LAYER == "default":
     numba.config.THREADING_LAYER = "workqueue"

@@ -50,10 +50,12 @@ __all__ = [
 ]
 
 DEFAULT_MAX_TORQUE = 400.0
-"""Default torque limit [N m]: covers the paper's optima (about 330 N m peak in problem 1)."""
+"""Default torque limit [N m]: above the peak torques of the paper's optima (problem 1's unconstrained peak:
+``results/torque_limits.md``)."""
 
 DEFAULT_MAX_SPEED = 50.0
-"""Default joint-speed limit [rad/s]: about 3x the peak joint speed of the paper's optimal motions (16.5 rad/s)."""
+"""Default joint-speed limit [rad/s]: a wide margin above the joint speeds of the paper's optimal motions
+(``python -m expert paper`` writes their trajectories)."""
 
 DEFAULT_MAX_STEP_ANGLE = 1.0
 """Default step-refinement threshold [rad] of the midpoint integrator in the envs (see rr_env.integrators)."""
@@ -239,7 +241,7 @@ def _tasks_from_arrays(rows: np.ndarray, x0: np.ndarray, xf: np.ndarray, T: np.n
 def _tasks_unchecked(rows: np.ndarray, values: np.ndarray, sampler: TaskSampler, out: np.ndarray) -> None:
     """``out[rows[j]]`` = the :class:`Task` of ``sampler`` whose numbers are row ``j`` of ``values`` (the layout of
     :func:`rr_env._kernels.sample_rows`: elbow theta1(0), theta2(0), theta1(T), theta2(T), T; shoulder theta1(0),
-    theta2(0), dtheta1(0), dtheta2(0), theta2(T), T), skipping the validation (~20 us, too much for thousands of
+    theta2(0), dtheta1(0), dtheta2(0), theta2(T), T), skipping the validation (too slow for thousands of
     autoresets per second): equal to the ``Task(x0, xf, T, N)`` that ``sampler.sample`` returns."""
     new, N, z = object.__new__, sampler.N, _ZERO
     if sampler.passive == "elbow":

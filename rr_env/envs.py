@@ -203,13 +203,13 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
     * `task`: fixed task for every reset (Task, dict or paper problem number of this passive joint), or None.
     * `sampler`: a `TaskSampler` with the same `passive`; default `TaskSampler(passive)`.
     * `params`: `ArmParams`; defaults are the paper's (alpha = 3.5, beta = 0.5, delta = 1.25).
-    * `max_torque`: torque at action 1 [N m]; 400 covers the paper's optima (about 330 N m peak in problem 1).
+    * `max_torque`: torque at action 1 [N m]; the default 400 covers the paper's optima (`rr_env.core.DEFAULT_MAX_TORQUE`).
     * `integrator`: `"midpoint"` (default), `"rk4"` or `"reference"` (scipy, slow).
     * `substeps`: integrator substeps per control step (midpoint and rk4); 1 keeps the midpoint rule identical to
       the expert's discretisation.
     * `max_step_angle` [rad] or None: the step-refinement threshold (see Step refinement).
     * `max_speed` [rad/s] or None: joint-speed limit; a step that ends faster terminates the episode as a
-      failure with `info["overspeed"] = True` (default 50, about 3x the peak speed of the paper's optima).
+      failure with `info["overspeed"] = True` (default 50, a wide margin above the paper's optima: `rr_env.core.DEFAULT_MAX_SPEED`).
     * The settings other than `task`, `sampler` and `render_mode` are held in `env.unwrapped.config`, a frozen
       `rr_env.core.EnvConfig`; `env.unwrapped.max_torque` etc. read it, and assigning one replaces it (validated).
     * `render_mode`: None, `"rgb_array"` (numpy drawing, no pygame needed) or `"human"` (pygame window).

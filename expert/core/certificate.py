@@ -44,29 +44,26 @@ Bunch-Kaufman pivoting (1x1 and 2x2 pivots, interchanges inside the block), whic
 (``scipy.linalg.eigh`` of the whole matrix; also used for ``N <= dense_below``).
 ``Certificate.method`` says which one ran.  The matrix is first equilibrated by a symmetric Ruiz scaling (a
 diagonal congruence, inertia unchanged): its entries range from ``h/4`` to ``1/h`` times the problem's
-scales, and unscaled pivot blocks reach eigenvalue ratios of 1e-11 already at N = 16 (1e-5 after scaling).
-The elimination and the scaling are compiled (numba); at N = 64 a certificate takes about 0.35 ms, most of
-it in :func:`expert.core.discretization.blocks` (``benchmarks/certificate_cost.py``).
+scales, so unscaled pivot blocks have far smaller eigenvalue ratios than scaled ones, already at small N.
+The elimination and the scaling are compiled (numba); what a certificate costs beside a warm and a cold solve:
+``results/certificate_cost.md`` (``benchmarks/certificate_cost.py``).
 
 To keep all blocks 9x9 the fixed final components are not deleted but replaced by unit rows and columns,
 which adds exactly ``n_fixed`` positive eigenvalues (a direct sum with an identity); they are subtracted.
 
 ## Large N: no dense fallback above ``DENSE_MAX_N``
 
-The dense fallback costs O(N^3) time and O(N^2) memory (the 9N x 9N matrix: 0.3 s and 11 MB at N = 128, 30 s
-and 170 MB at N = 512, minutes and 2.7 GB at N = 2048), so it runs only for ``N <= dense_max_n``
-(:data:`DENSE_MAX_N` = 128).  The pivots of the equilibrated matrix shrink with the step: the smallest pivot
-ratio falls like h to h^2 as N grows (paper problem 1: 1.5e-6 at N = 64, 3.1e-8 at 1024, 8.7e-9 at 2048;
-problem 3: 1.8e-3, 1.1e-4, 5.6e-5; ``benchmarks/expert_large_n.py``), so a fixed ``pivot_rtol`` would call
-every large-N solution "nearly singular" (before, that sent paper problem 1 at N = 2048 to the dense fallback
-for minutes at 3 GB).  Above ``dense_max_n`` the threshold therefore scales as ``pivot_rtol (dense_max_n /
-N)^2`` (:func:`pivot_threshold`: continuous at ``dense_max_n``, never below :data:`PIVOT_FLOOR`, 4500 times the
-unit roundoff): at N = 2048 it is 3.9e-11, and the inertia the block method gives there is that of the signs of
-the matrix's eigenvalues from a banded eigenvalue computation (``benchmarks/expert_large_n.py --reference``;
-the two smallest, -4.5e-13 and -4.3e-12 of the largest, are negative).  A pivot below the threshold leaves the
-verdict undecided (``local_minimum = None``, the message says why), so a certificate costs O(N) time and memory
-at every N.  (The dense method's ``zero_rtol`` = 1e-11 would call those two eigenvalues zero: it is meant for
-the small N where it runs.)
+The dense fallback costs O(N^3) time and O(N^2) memory (the 9N x 9N matrix), so it runs only for
+``N <= dense_max_n`` (:data:`DENSE_MAX_N` = 128).  The pivots of the equilibrated matrix shrink with the step:
+the smallest pivot ratio falls like h to h^2 as N grows, so a fixed ``pivot_rtol`` would call every large-N
+solution "nearly singular" and send it to the dense fallback.  Above ``dense_max_n`` the threshold therefore
+scales as ``pivot_rtol (dense_max_n / N)^2`` (:func:`pivot_threshold`: continuous at ``dense_max_n``, never
+below :data:`PIVOT_FLOOR`); ``benchmarks/expert_large_n.py --reference`` checks the block method's inertia there
+against the signs of the eigenvalues of a banded eigenvalue computation, and measures the pivot ratios, times
+and memory (``results/expert_large_n.md``).  A pivot below the threshold leaves the verdict undecided
+(``local_minimum = None``, the message says why), so a certificate costs O(N) time and memory at every N.  (The
+dense method's ``zero_rtol`` = 1e-11 is meant for the small N where it runs: it would call the smallest
+eigenvalues of a large-N matrix zero.)
 """
 
 from __future__ import annotations
@@ -93,7 +90,7 @@ NC = 4
 """Constraints per interval (c1..c4)."""
 DENSE_MAX_N = 128
 """The largest N at which :func:`certify` runs the dense eigendecomposition (module docstring: O(N^3) time and
-O(N^2) memory, 0.3 s and 11 MB at N = 128)."""
+O(N^2) memory; its cost at this N: ``results/expert_large_n.md``)."""
 PIVOT_FLOOR = 1e-12
 """The block method's pivot threshold never falls below this (about 4500 times the unit roundoff)."""
 
@@ -489,8 +486,8 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
 
 
 def with_certificate(sol: Solution) -> Solution:
-    """``sol`` with ``local_minimum`` and ``info["certificate"]`` from :func:`certify` (about 0.4 ms at N = 64;
-    :func:`expert.solve` certifies every plain solve); a certificate that cannot be computed leaves
+    """``sol`` with ``local_minimum`` and ``info["certificate"]`` from :func:`certify` (:func:`expert.solve`
+    certifies every plain solve; the cost: ``results/certificate_cost.md``); a certificate that cannot be computed leaves
     ``local_minimum = None``."""
     try:
         c = certify(sol.problem, sol)

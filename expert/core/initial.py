@@ -15,8 +15,8 @@ joint-space path with zero torque and zero multipliers:
 * **"random"**: beyond the ladder, bumps of random amplitude on both joints (``numpy.random.default_rng(seed)``).
 
 These starts are not feasible; :func:`expert.core.globalization.regularized_newton` takes them to a local
-minimum (the passive-elbow problem 1 has several, with energies differing by 2x and more, so the solver
-runs several starts and keeps the lowest energy).
+minimum (the passive-elbow problems have several, of very different energies: ``results/casadi_midpoint.md``),
+so the solver runs several starts and keeps the lowest energy.
 
 ## Warm starts
 

@@ -13,10 +13,9 @@ step ``z + t dz`` is accepted when the *simplified Newton correction* there, ``d
 ``||dz_bar|| < ||dz||``); the step length comes from Lipschitz estimates of the Jacobian (a prediction from the
 previous step, a correction after a failed test), not from halving.  The test is invariant under any scaling
 of the equations, which a residual merit ``||R||^2`` is not: on the system (38)-(39), whose rows mix
-state, control and multiplier equations of very different sizes, the residual merit accepted steps of 0.1 for
-tens of iterations from warm starts a few hundredths of a radian away (the median of 5 factorisations, the
-mean of 18 and failures only after 200 on the passive elbow; 3, 3.8 and about 10 with this test; same roots,
-``benchmarks/bench_expert.py``).  After a full step that contracts (``||dz_bar|| <= chord_contraction
+state, control and multiplier equations of very different sizes, the residual merit accepts short steps for
+many iterations even from warm starts close to the root (the warm solves' factorisations:
+``results/bench_expert.md``, ``benchmarks/bench_expert.py``).  After a full step that contracts (``||dz_bar|| <= chord_contraction
 ||dz||``) it takes simplified-Newton (chord) steps ``dz_bar`` with the same factorisation while each reduces
 ``||R||_inf`` at least ``1 / chord_ratio``-fold; convergence is always judged on the true residual.  It never
 prints; the outcome is a :class:`NewtonResult`.

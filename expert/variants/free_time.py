@@ -17,13 +17,13 @@
    solve (the default multistart) at the scan point nearest to ``problem.T``, then warm solves
    (``solve(..., guess=)``, which rescales the neighbour's solution in normalised time) outward along the
    grid.  Unless the task is rest to rest (below), a cold solve at every other scan point too
-   (``FreeTimeOptions.cold_scan``): warm chains follow one branch of local optima, and for the paper's
-   problem 4 at N = 16 the chain from T = 1 ends at J + 10 T = 88.47 where the cold scan leads to 77.24.
+   (``FreeTimeOptions.cold_scan``): warm chains follow one branch of local optima, and a chain from
+   ``problem.T`` can end on a higher one than the cold scan finds (the paper's problem 4 has such chains:
+   ``tests/expert/test_free_time.py``).
    Then one warm sweep each way along the grid, every point warm-started from its neighbour's best.
 2. **Brent**: bounded Brent (``scipy.optimize.minimize_scalar(method="bounded")``) on ``F = J + w T`` in the
    bracket of the scan's minimiser, every evaluation warm-started from the nearest horizon already solved.
-3. **Cold check**: a cold solve at ``T*``.  Warm chains can drift onto a worse local optimum (for the paper's
-   problem 4 at N = 32 a chain from T = 1 reaches J = 85.6 at T = 3 where a cold solve finds 48.3); if the
+3. **Cold check**: a cold solve at ``T*``.  Warm chains can drift onto a worse local optimum; if the
    cold solve is lower, the search restarts from it (a new round: scan and Brent warm-started from the cold solution,
    at most ``max_rounds``).  The returned local-optimum choice is therefore never worse than a cold solve at
    ``T*``.
@@ -42,8 +42,8 @@ system with the transversality condition ``dI_h/dT + w = 0``)?  It would add a d
 block-tridiagonal Jacobian of :mod:`expert.core.discretization` (a bordered banded solve in every Newton step and
 in the globalised Newton's curvature test, filter and restoration), in modules being rewritten; and it
 inherits the inner solver's choice of local optimum at whatever ``T`` Newton walks through.  The outer
-search costs about 20-40 warm inner solves (about 1 ms each at N = 64) plus two cold solves (``n_scan + 1``
-with the cold scan), so the cold solves dominate either way (``benchmarks/free_time_curve.py`` measures it).
+search costs tens of warm inner solves plus two cold solves (``n_scan + 1`` with the cold scan), and the cold
+solves dominate either way (``results/free_time_curve.md``, ``benchmarks/free_time_curve.py``).
 """
 
 from __future__ import annotations

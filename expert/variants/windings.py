@@ -18,9 +18,9 @@ controllable at rest, Section 3), which is what makes these motions expensive.  
 ``(k, -k)`` -- the shoulder k more turns, the passive link keeping its absolute orientation ``th1 + th2`` --
 changes the deficit by ``2 pi k (1 - rho)``, ``rho = delta / sqrt(delta^2 - beta^2)`` (-0.572 k rad on the paper's
 arm), at the price of the spin.  So the cheap windings lie on that diagonal, near
-``k* = dG / (2 pi (rho - 1))``; every other winding asks the passive link for whole absolute turns.  Measured on
-the held-out suite (``benchmarks/windings_check.py``) the optimum lies on the diagonal, within one turn of
-``0.8 k*`` or near the literal target, and no off-diagonal winding beat it (the closest came within 1.1x).
+``k* = dG / (2 pi (rho - 1))``; every other winding asks the passive link for whole absolute turns.  Where the
+held-out suites' optima lie against ``k*``, the literal target and the off-diagonal windings:
+``results/windings_check.md`` (``benchmarks/windings_check.py``).
 
 *Passive shoulder.*  The elbow's coordinate obeys a one-degree-of-freedom motion in the centrifugal potential
 of the conserved momentum (Routh reduction); a start spinning at ``w`` stops most cheaply about ``w T / 2``
@@ -30,13 +30,12 @@ ahead, so the cheap windings of theta2 lie around the half-coasting point (:func
 
 Along each search direction (the diagonal ``(1, -1)`` for the passive elbow with both angles fixed, plus ``(1,
 0)`` when ``delta <= beta``; each fixed angle's axis otherwise) the energy of the windings is a profile ``J(t)``
-with one minimum on most tasks, two on a few (the spin near ``k*`` against the short way near the literal
-target, measured by ``benchmarks/windings_check.py``).  So:
+with one minimum, or two (the spin near ``k*`` against the short way near the literal target).  So:
 
 1. a full multistart (``SolverOptions.n_starts``) at the *base* winding -- each angle's winding nearest the
    half-coasting point ``x0 + (x_coast(T) - x0) / 2``, for a start at rest the literal target wrapped, so the
    result is never above the plain cold solve of that target -- at its two neighbours along each direction
-   (where the second minimum of a two-minimum profile lies on the held-out suite), and at the *predicted*
+   (where the second minimum of a two-minimum profile lies), and at the *predicted*
    winding (``plan``: for the passive elbow the diagonal's ``round(0.8 k*)`` from the base);
 2. every winding between them and one beyond each by warm continuation (the neighbour's optimum turned by one
    more turn, :func:`expert.core.initial.warm_start`) plus one cold start; one sweep each way in which a winding
@@ -48,23 +47,37 @@ target, measured by ``benchmarks/windings_check.py``).  So:
 A winding whose rigorous lower bound (:func:`lower_bound`) exceeds the best energy found by more than
 :data:`BOUND_MARGIN` is not solved: it cannot win.
 
+## The library's starts ("memory of motion")
+
+A cold solve of a task the package's library of solved tasks covers (:mod:`expert.library`: sampler-like tasks
+with angles modulo 2 pi, N = 64, the default arm) first solves warm from the ``SolverOptions.library_starts``
+nearest solved tasks (the arm's :data:`expert.solution.LIBRARY_STARTS` by default), nearest first, each aiming at
+the winding its neighbour reached and allowed :data:`LIBRARY_MAX_ITER` Newton iterations; a start that would
+repeat one that has converged is skipped (:func:`expert.library.redundant`).  When one converges, the search only
+continues one winding each way from the best, warm (a one-start cold solve of that winding only where the
+continuation fails); with at least :data:`VOTE_NEIGHBOURS` neighbours, only toward the sides where a neighbour's
+winding or the predicted one lies.  The multistart search above runs only when no library start converges.  What
+this does to J and time on the held-out suites: ``results/suite_optimality.md`` and
+``results/library_duplicates.md``.
+
 ## The work of a search (its limits)
 
 * The walk covers the windings between the base and the predicted winding: :func:`plan` refuses (``ValueError``,
   before any solve) a problem whose predicted winding lies more than :data:`MAX_SPAN` turns from the base.  The
   prediction comes from the conservation of the passive link's invariant ``G`` in slow motions; a start spinning
-  fast is no slow motion, and its deficit put the prediction hundreds of thousands of turns away (1e6 rad/s:
-  698,892), a walk that never ended.
+  fast is no slow motion, and its deficit can put the prediction any number of turns away: without the limit the
+  walk would not end (``results/expert_large_n.md``, the winding search on a spinning start).
 * It solves at most :data:`MAX_WINDINGS` windings beside the library's starts (each a multistart, a one-start
   cold solve and a few warm continuations at most); a winding the lower bound prunes costs no solve.  A search
   that would need more stops, and its Solution says so (status 1, ``success`` False: the winding returned solves
-  its literal target, but is not established as the optimum over the windings).  On the held-out suites, 300
-  sampler tasks and starts spinning at up to 1,000 rad/s no search solved more than 12.
+  its literal target, but is not established as the optimum over the windings).  How many windings the
+  searches solve: ``results/windings_check.md`` (the held-out suites) and ``results/expert_large_n.md`` (spinning
+  starts).
 * A lower bound costs O(1) however many turns its winding is away (:data:`EXACT_TURNS`).
 
 So a cold search costs a bounded number of solves of its literal problems (a few per winding: a multistart or a
 one-start cold solve, and warm continuations from its neighbours; plus the library's starts,
-``SolverOptions.library_starts``), each linear in N, and ``O(MAX_SPAN)`` bound evaluations of 0.1-0.3 ms.
+``SolverOptions.library_starts``), each linear in N, and ``O(MAX_SPAN)`` bound evaluations of O(1) each.
 
 ## Lower bounds (any arm, any horizon; exact for the continuous problem)
 
@@ -107,37 +120,34 @@ CONTINUATION_STARTS = 1
 multistart."""
 LIBRARY_MAX_ITER = 30
 """Newton iterations (each of the warm damped Newton and its globalised fallback) allowed a library start: one
-that needs more is far from its optimum.  On the held-out elbow suite 30 keeps 199 / 200 at the lowest known J
-and cuts the p90 cold solve by a fifth; 15 loses two tasks (``benchmarks/suite_optimality.py``)."""
+that needs more is far from its optimum (what it keeps of the held-out suites' optima, and the time it saves:
+``results/suite_optimality.md``)."""
 VOTE_NEIGHBOURS = 8
 """When at least this many library neighbours are asked for (the elbow's default 16; the shoulder's 2 are too few
 to tell), the search continues from the best winding only toward the sides (``+d`` / ``-d`` along each search
 direction) on which a neighbour reached its optimum or the predicted winding (:func:`plan`'s center) lies, and
 not at all when all of them are at the best winding: a task whose neighbours agree lies away from the borders
-between the windings' regions in task space.  On the held-out elbow suite and 700 tasks of two training seeds,
-a continuation gave a lower J than every library start on four tasks: three toward a side where neighbours
-lay, one (all 16 neighbours at one winding) toward the predicted winding; none toward a side with neither
-(``benchmarks/library_duplicates.py``)."""
+between the windings' regions in task space.  Where the continuations that gave a lower J than every library
+start went: ``results/library_duplicates.md`` (``benchmarks/library_duplicates.py``)."""
 BOUND_MARGIN = 0.02
 """A winding is skipped when ``lower_bound > (1 + BOUND_MARGIN) * best J``: the bounds hold for the continuous
-problem; the discrete J differs from it by O(h^2), far below 2 % at the env's N."""
+problem; the discrete J differs from it by O(h^2) (``results/convergence_order.md``), well inside the margin at the
+env's N."""
 CENTER_SHRINK = 0.8
 """The passive elbow's predicted diagonal winding is ``round(CENTER_SHRINK * k*)``: the spin costs, so the
-optimum stops short of cancelling the deficit (fitted on 40 sampler tasks; only where the search starts)."""
+optimum stops short of cancelling the deficit (a fit on sampler tasks; it only sets where the search starts)."""
 MAX_SPAN = 1024
 """The farthest the predicted winding may lie from the base, in turns along the search direction: the search
 walks every winding between them, so :func:`plan` refuses a problem whose prediction lies farther
-(``ValueError``, before any solve).  The sampler's tasks lie within 10 turns; a start spinning at 1,000 rad/s over
-1 s predicts 695 turns, one at 1e6 rad/s 698,892 (the slow-motion deficit of a motion that is anything but
-slow).  Such a task is solved at a literal target of the user's choice (``angles="literal"``)."""
+(``ValueError``, before any solve).  A start spinning fast predicts a winding far away (the slow-motion deficit
+of a motion that is anything but slow: ``results/expert_large_n.md``); such a task is solved at a literal target
+of the user's choice (``angles="literal"``)."""
 MAX_WINDINGS = 32
 """The most windings one search solves beside the library's starts (each winding: its warm continuations, one-start
 or full multistarts; a winding pruned by its lower bound costs no solve and does not count).  A search that
 would solve more stops there: its Solution is that of the best winding found, with status 1 (``success``
-False), a message saying so and ``info["windings"]["limit_reached"]``.  The most any search solved on the held-out
-suites, 300 sampler tasks and starts spinning at up to 1,000 rad/s was 12 (``SolverOptions(library_starts=0)``: 9 on
-the suites)."""
-
+False), a message saying so and ``info["windings"]["limit_reached"]``.  How many windings searches solve:
+``results/windings_check.md`` and ``results/expert_large_n.md``."""
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -148,10 +158,9 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(16)
 
 EXACT_TURNS = 16
 """An integral of a bound over at most this many turns is summed piece by piece (16-point Gauss-Legendre on at
-most 272 pieces of pi / 8, as before the limit; the sampler's tasks lie within 10 turns); over more, it is the
-whole turns times the integral over one turn plus the rest (the integrands are 2 pi periodic), so a bound costs
-the same (about 0.3 ms) however many turns its winding is away (it grew linearly: 10 ms at 500 turns, 4.5 GB of
-arrays at 700,000)."""
+most 272 pieces of pi / 8); over more, it is the whole turns times the integral over one turn plus the rest (the
+integrands are 2 pi periodic), so a bound costs the same however many turns its winding is away (summed piece by
+piece, its time and memory would grow with the turns)."""
 
 
 def _integral(f: Callable[[np.ndarray], np.ndarray], a: float, b: float) -> float:
