@@ -155,8 +155,6 @@ _ORDER = {
 }
 KL, KU = sy.KL, sy.KU
 """Sub- and super-diagonals of the Jacobian in the band ordering."""
-_DIAG_ROW = KL + KU
-"""Row of the main diagonal in LAPACK ``gbsv`` band storage ``(2 KL + KU + 1, n)``."""
 
 
 def _variant(cf: fm.Coefficients) -> str:

@@ -50,20 +50,14 @@ def _run(disc: dz.Discretization, start: Start, method: str, opts: SolverOptions
     U0 = ws.start(start.X)
     t0 = time.perf_counter()
     if method == "newton":  # one compiled call: no NumPy floating-point warnings to silence
-        res = _newton(disc, ws, U0, method, opts)
+        res = damped_newton_compiled(ws, U0, tol=opts.tol, max_iter=opts.max_iter)
     else:
-        with np.errstate(all="ignore"):
-            res = _newton(disc, ws, U0, method, opts)
+        with np.errstate(all="ignore"):  # the least-squares multiplier resets run in NumPy
+            res = regularized_newton(disc, U0, tol=opts.tol, max_iter=opts.max_iter, workspace=ws)
     cost = dz.objective(disc, res.z) if np.isfinite(res.z).all() else math.inf
     rep = StartReport(start.label, method, res.converged, res.status, res.iterations, cost, res.residual_norm,
                       time.perf_counter() - t0)
     return res, rep
-
-
-def _newton(disc: dz.Discretization, ws: dz.Workspace, U0: np.ndarray, method: str, opts: SolverOptions) -> NewtonResult:
-    if method == "newton":
-        return damped_newton_compiled(ws, U0, tol=opts.tol, max_iter=opts.max_iter)
-    return regularized_newton(disc, U0, tol=opts.tol, max_iter=opts.max_iter, workspace=ws)
 
 
 REPLAY_TOL = 1e-6

@@ -47,7 +47,7 @@ from rr_env.params import ArmParams
 from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
 
-__all__ = ["Units", "ALPHA_CANONICAL", "T_CANONICAL", "units", "to_canonical", "problem_in", "solution_in",
+__all__ = ["Units", "ALPHA_CANONICAL", "T_CANONICAL", "units", "problem_in", "solution_in",
            "Canonical", "canonical", "in_canonical_units"]
 
 ALPHA_CANONICAL = 3.5
@@ -171,12 +171,6 @@ def canonical(problem, guess=None) -> Canonical | None:
         except ValueError:  # the guess's problem leaves the allowed ranges in these units: solve cold
             cg = None
     return Canonical(cp, cg, u, problem)
-
-
-def to_canonical(problem: Problem) -> Problem:
-    """``problem`` in its canonical units (itself when they are 1)."""
-    c = canonical(problem)
-    return problem if c is None else c.problem
 
 
 def in_canonical_units(method: SolveFn, problem: Problem, guess: Solution | None = None,

@@ -79,8 +79,6 @@ MAX_WINDINGS = 3
 CORNER_STARTS = 3
 """The lowest-energy corners of the box (exact optima of targets on its corners) that are descent starts too."""
 
-CORNER_COMPONENTS = 2
-
 MAX_ACTIVE_SET_STEPS = 8
 """Corrections of the active set after the descent (step 3)."""
 
