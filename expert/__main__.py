@@ -72,7 +72,8 @@ def _state_value(text: str) -> float | None:
 _FLAGS = {"Problem.T_bounds": "--free-T", "Problem.time_weight": "--time-weight", "Problem.max_torque": "--max-torque",
           "Problem.T": "--T", "Problem.N": "--N", "Problem.x0": "--x0", "Problem.xf": "--xf",
           "Problem.angles": "--angles", "Problem.passive": "--passive", "SolverOptions.tol": "--tol",
-          "SolverOptions.max_iter": "--max-iter", "SolverOptions.n_starts": "--n-starts", "SolverOptions.seed": "--seed"}
+          "SolverOptions.max_iter": "--max-iter", "SolverOptions.n_starts": "--n-starts",
+          "SolverOptions.seed": "--seed"}
 _FIELD = re.compile(r"\b(?:" + "|".join(re.escape(k) for k in sorted(_FLAGS, key=len, reverse=True)) + r")\b")
 
 
@@ -170,11 +171,13 @@ class SolveCommand:
         else:
             if not (self.passive and self.x0 and self.xf):
                 raise ValueError("give --paper-problem K, or all of --passive, --x0 and --xf")
-            base = Problem(passive=self.passive, x0=tuple(self.x0), xf=tuple(self.xf), T=1.0 if self.T is None else self.T,
-                           N=N, angles="modulo" if self.angles is None else self.angles)
+            base = Problem(passive=self.passive, x0=tuple(self.x0), xf=tuple(self.xf),
+                           T=1.0 if self.T is None else self.T, N=N,
+                           angles="modulo" if self.angles is None else self.angles)
         extra: dict[str, Any] = {}
         if self.free_T is not None:
-            extra.update(T=None, T_bounds=tuple(self.free_T), time_weight=0.0 if self.time_weight is None else self.time_weight)
+            extra.update(T=None, T_bounds=tuple(self.free_T),
+                         time_weight=0.0 if self.time_weight is None else self.time_weight)
         if self.max_torque is not None:
             extra["max_torque"] = self.max_torque
         return dataclasses.replace(base, **extra) if extra else base

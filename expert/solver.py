@@ -48,31 +48,27 @@ from expert.variants import final_value, free_time, limits, tolerance, windings
 __all__ = ["solve", "resolve", "METHODS", "Method", "problem_class"]
 
 
-def _plain(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
-           solve: Callable[..., Solution] | None = None) -> Solution:
-    """The plain multistart (``solve`` unused: no sub-problems); the driver adds the certificate."""
-    return solve_plain(problem, guess=guess, options=options)
-
-
 class Method(NamedTuple):
     """One entry of :data:`METHODS`."""
 
     run: Callable[..., Solution]
     """``run(problem, *, guess, options, solve) -> Solution``; ``solve`` solves its sub-problems (the driver's
-    literal solve)."""
+    literal solve); without ``solve`` for a method without sub-problems (``subproblems`` False)."""
     canonical_units: bool
     """Run in canonical units (:mod:`expert.core.scaling`): a fixed horizon and a full initial state.  The other
     methods reach a fixed horizon only through their sub-problems, which the driver scales."""
     certified: bool = False
     """The driver adds the second-order certificate (:func:`expert.core.certificate.with_certificate`) to the
     method's Solution, in the units it was solved in (not for :func:`resolve`)."""
+    subproblems: bool = True
+    """``run`` solves sub-problems, with the ``solve`` it is given."""
 
 
 METHODS: dict[str, Method] = {
     "free_time": Method(free_time.solve_free_time_problem, canonical_units=False),
     "final_value": Method(final_value.solve_final_value, canonical_units=False),
     "limited": Method(limits.solve_limited, canonical_units=True),
-    "plain": Method(_plain, canonical_units=True, certified=True),
+    "plain": Method(solve_plain, canonical_units=True, certified=True, subproblems=False),
 }
 """The method of each problem class (module docstring), keyed by :func:`problem_class`."""
 
@@ -101,7 +97,9 @@ def _solve_literal(problem: Problem, *, guess: Solution | None = None, options: 
     """Steps 4-5 of the module docstring: ``problem`` with its target angles as written; ``certify``: add the
     certificate to the methods that have one (``Method.certified``), also in the sub-problems."""
     method = METHODS[problem_class(problem)]
-    run = partial(method.run, solve=_solve_literal if certify else _solve_literal_lean)
+    run = method.run
+    if method.subproblems:
+        run = partial(run, solve=_solve_literal if certify else _solve_literal_lean)
     if certify and method.certified:
         run = _certified(run)
     if method.canonical_units:

@@ -146,8 +146,8 @@ def least_squares_multipliers(disc: dz.Discretization, U: np.ndarray, ws: dz.Wor
 
 
 LSTSQ_DENSE_MAX_N = 128
-"""Up to this N a rank-deficient multiplier reset is the dense minimum-norm least-squares solve (a (9N, 4N) matrix:
-4.7 MB at N = 128); above, the ridge-regularised banded solve (:func:`least_squares_multipliers`)."""
+"""Up to this N a rank-deficient multiplier reset is the dense minimum-norm least-squares solve (a (9N, 4N) matrix
+and its SVD); above, the ridge-regularised banded solve (:func:`least_squares_multipliers`)."""
 LSTSQ_RIDGE = 1e-12
 """Ridge of the large-N rank-deficient multiplier reset, relative to the normal matrix's largest diagonal entry."""
 

@@ -342,12 +342,24 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
         if sol.success or not options.fallback:
             return dataclasses.replace(sol, winding=k, seconds=time.perf_counter() - t0,
                                        info={**sol.info, "windings": {"warm": list(k)}})
-    return _WindingSearch(problem, solve_literal, options, plan(problem)).run(library, t0)
+    search = _WindingSearch(problem, solve_literal, options, plan(problem))
+    n_library = options.library_starts_for(problem.passive)
+    neighbours = library.neighbours(problem, n_library) if library is not None and n_library > 0 else []
+    search.from_library(library, neighbours)
+    searched = not search.best_of
+    sides: list[list[int]] = []  # the continuations' (direction, sign) that the neighbours' windings skip
+    if search.best_of:  # one winding each way from the best, toward the neighbours' windings
+        votes = [search.plan.center] + [nb.winding for nb in neighbours] if n_library >= VOTE_NEIGHBOURS else None
+        sides = search.toward_neighbours(votes)
+    else:  # no library start converged: the multistart search
+        search.walk()
+    return search.result(neighbours, sides, searched, t0)
 
 
 class _WindingSearch:
-    """One cold search over the windings of a modulo problem (:func:`search`): the Solutions found at each
-    winding, the windings solved, pruned or skipped, and the steps of the module docstring's search as methods.
+    """One cold search over the windings of a modulo problem (:func:`search` runs its steps): the Solutions found
+    at each winding, the windings solved, pruned or skipped, and the steps of the module docstring's search as
+    methods.
 
     A winding ``k`` is *admissible* when its literal target is reachable and its lower bound does not exceed the
     best objective found by more than :data:`BOUND_MARGIN`; it is *within the limit* while the search has solved
@@ -432,22 +444,6 @@ class _WindingSearch:
         return improved
 
     # -- the search ---------------------------------------------------------------------------------------
-    def run(self, library: Library | None, t0: float) -> Solution:
-        """The cold search (module docstring): the library's starts, then the continuation toward the
-        neighbours' windings, or the multistart search when no library start converged."""
-        options, pl = self.options, self.plan
-        n_library = options.library_starts_for(self.problem.passive)
-        neighbours = library.neighbours(self.problem, n_library) if library is not None and n_library > 0 else []
-        self.from_library(library, neighbours)
-        searched = not self.best_of
-        sides: list[list[int]] = []  # the continuations' (direction, sign) that the neighbours' windings skip
-        if self.best_of:
-            votes = [pl.center] + [nb.winding for nb in neighbours] if n_library >= VOTE_NEIGHBOURS else None
-            sides = self.toward_neighbours(votes)
-        else:
-            self.walk()
-        return self.result(neighbours, sides, searched, t0)
-
     def from_library(self, library: Library | None, neighbours: list) -> None:
         """Memory of motion: warm solves from the neighbours' optima, less those that would repeat a converged
         start (:func:`expert.library.redundant`)."""
