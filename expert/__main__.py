@@ -159,6 +159,8 @@ class SolveCommand:
             raise ValueError("--time-weight needs --free-T TMIN TMAX")
         if self.free_T is not None and self.T is not None:
             raise ValueError("--T and --free-T exclude each other (a fixed or a free final time)")
+        if self.free_T is not None and not self.free_T[0] < self.free_T[1]:
+            raise ValueError(f"--free-T needs TMIN < TMAX, got {self.free_T[0]:g} {self.free_T[1]:g}")
         N = self.solver.N
         if self.paper_problem is not None:
             if self.passive or self.x0 or self.xf:

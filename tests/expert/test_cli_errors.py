@@ -154,7 +154,7 @@ def test_the_flags_are_the_command_dataclasses_and_errors_name_the_flags(monkeyp
     assert "Torque limit |u| <= UMAX [N m]" in out and "Subintervals of [0, T]" in out and "Output folder." in out
     _no_work(monkeypatch)
     for argv, what in ((P1 + ["--max-torque", "-1"], "--max-torque must be"),
-                       (P1 + ["--free-T", "5", "1"], "--free-T must satisfy T_min < T_max"),
+                       (P1 + ["--free-T", "5", "1"], "--free-T needs TMIN < TMAX"),
                        (P1 + ["--free-T", "0.5", "5", "--time-weight", "-1"], "--time-weight must be"),
                        (CUSTOM + ["--xf", "1e7", "0", "0", "0"], "--xf[0]")):
         err = _run(expert_cli.main, argv, capsys)
