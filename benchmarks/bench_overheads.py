@@ -9,7 +9,7 @@ On sampler tasks (seed 5) of both arms, the median over the tasks of the best of
 * ``rr_env.integrators.rollout`` of one state (a library guess's states): the fast path (float64 arrays) against
   the general path (the same call with Python lists);
 * the passive shoulder's winding lower bound ``expert.variants.windings.lower_bound`` of a literal problem;
-* the second-order certificate ``expert.certificate.certify`` of a cold solve's Solution (N = 64).
+* the second-order certificate ``expert.core.certificate.certify`` of a cold solve's Solution (N = 64).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import rr_env  # noqa: F401
 from benchmarks.common import Command, at_least, benchmark_command, parse_command
 from benchmarks.report import markdown
 from expert import Problem, solve
-from expert.certificate import certify
+from expert.core.certificate import certify
 from expert.targets import literal
 from expert.variants.windings import lower_bound
 from rr_env import core, integrators

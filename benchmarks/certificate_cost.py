@@ -1,4 +1,4 @@
-"""Cost of the second-order certificate (expert.certificate.certify) against the solve it certifies.
+"""Cost of the second-order certificate (expert.core.certificate.certify) against the solve it certifies.
 
 For the paper's four problems at each N: the verdict and inertia, the median time of ``certify`` (block
 LDL^T, and the dense ``eigh`` reference), a cold solve, and a warm solve of the
@@ -20,7 +20,7 @@ import numpy as np
 from benchmarks.common import Command, at_least, benchmark_command, parse_command
 from benchmarks.report import markdown
 from expert import paper_problem, solve
-from expert.certificate import certify
+from expert.core.certificate import certify
 
 
 def _median_seconds(f, repeat: int) -> float:

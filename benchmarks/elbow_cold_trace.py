@@ -28,11 +28,11 @@ import numpy as np
 from benchmarks.common import Command, at_least, benchmark_command, load_suites, map_tasks, parse_command
 from benchmarks.report import markdown
 from expert import Problem, SolverOptions
-from expert import discretization as dz
-from expert.globalization import regularized_newton
-from expert.initial import warm_start
+from expert.core import discretization as dz
+from expert.core.globalization import regularized_newton
+from expert.core.initial import warm_start
 from expert.library import default_library
-from expert.newton import damped_newton_compiled
+from expert.core.newton import damped_newton_compiled
 from expert.solver import _solve_literal_lean
 from expert.targets import literal
 from expert.variants import windings
@@ -74,7 +74,7 @@ def early_stops(task: dict) -> list[dict]:
     tol = SolverOptions().tol
     known: dict[tuple, list[np.ndarray]] = {}
     out = []
-    for st in default_library("elbow").starts(problem, SolverOptions().library_starts("elbow")):
+    for st in default_library("elbow").starts(problem, SolverOptions().library_starts_for("elbow")):
         try:
             lp = literal(problem, st.winding)
         except ValueError:

@@ -19,7 +19,7 @@ rows: the literal problem of the winding its cold solve reached (``Solution.prob
 ``--resolve-delta`` rad (theta1(T) and theta2(T) on the passive elbow, theta2(T) on the passive shoulder), and
 re-solves it with
 ``expert.resolve`` from the cold solution (best of ``--repeats``).  It times, on the same warm start, the compiled
-Newton loop alone (``expert.newton.damped_newton_compiled``: every factorisation, banded solve and residual of
+Newton loop alone (``expert.core.newton.damped_newton_compiled``: every factorisation, banded solve and residual of
 the re-solve) and a re-solve of the guess's own problem (no Newton iteration: the Python around a re-solve and
 one residual).  The loop's time is fitted by least squares as ``a * factorisations + b * reuse steps + c`` (a
 factorisation: assembly, LU, the Newton step and its simplified correction; a reuse step: a chord step on the
@@ -42,11 +42,11 @@ from scipy.linalg import lapack
 from benchmarks.common import Command, at_least, benchmark_command, check_input_file, parse_command
 from benchmarks.report import markdown
 from expert import SolverOptions, paper_problem, resolve, solve
-from expert import discretization as dz
-from expert.initial import warm_start
-from expert.newton import damped_newton_compiled
+from expert.core import discretization as dz
+from expert.core.initial import warm_start
+from expert.core.newton import damped_newton_compiled
 from expert.problem import Problem
-from expert.scaling import units
+from expert.core.scaling import units
 from expert.solution import Solution
 from rr_env.cli import check_output_file
 from rr_env.tasks import TaskSampler
@@ -72,7 +72,7 @@ def _median_us(f, n: int = 50) -> float:
 
 def kernel_times(disc: dz.Discretization, U: np.ndarray) -> dict[str, float]:
     """Median microseconds of the kernels of one Newton iteration at ``U`` ``(N, 9)``: the compiled kernels the
-    solver uses (through :class:`expert.discretization.Workspace`) and, for comparison, the NumPy reference
+    solver uses (through :class:`expert.core.discretization.Workspace`) and, for comparison, the NumPy reference
     formulas (``tests/expert/discretization_reference.py``) and SciPy's LAPACK ``dgbtrf`` / ``dgbtrs`` on the same band matrix."""
     ws = dz.Workspace(disc)
     Uf = np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, dz.NX)
@@ -242,7 +242,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"| {k} | {med[k]:.1f} |")
         comp = [k for k in med if "(compiled" in k]
         print(f"| sum of the compiled kernels | {sum(med[k] for k in comp):.1f} |")
-        print("\n(compiled: expert._kernels through expert.discretization.Workspace, as the solver calls them; LU = "
+        print("\n(compiled: expert.core.system and expert.core.band through expert.core.discretization.Workspace, as the solver calls them; LU = "
               "assembled matrix copied and factorised in place.)")
         print()
         print("Warm solve ms per paper problem: " + ", ".join(f"{n}: {t:.3f} ({i} it)" for n, t, i in

@@ -60,7 +60,7 @@ from benchmarks.report import markdown
 from expert import Problem
 from expert import solve as expert_solve
 from expert.replay import DEFAULT_TOL, verify_solution
-from rr_env.cli import INTERRUPTED_STATUS as INTERRUPTED, exit_process, output_file, run_interruptibly
+from rr_env.cli import INTERRUPTED_STATUS as INTERRUPTED, check_output_file, exit_process, run_interruptibly
 from rr_env.envs import DEFAULT_MAX_TORQUE
 from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler
@@ -391,7 +391,7 @@ class ExpertSuiteCommand(Command):
     def check(self) -> None:
         super().check()
         if self.out is not None:
-            output_file(self.out, "--out")
+            check_output_file(self.out, "--out")
         if self.compare is not None:
             _readable_file(self.compare, "--compare")
 

@@ -9,29 +9,26 @@ as ``scipy.integrate.solve_ivp`` picks its method class from its ``METHODS``:
 | 2 | a target with a ``tolerance`` box: :func:`expert.variants.tolerance.search` (the exact target's optimum by steps 3-5, a descent into the box from it and from the other windings within reach, each polished by steps 4-5 on its active set; the winner's active set certified) |
 | 3 | target angles that count modulo 2 pi (``angles="modulo"``, the default): :func:`expert.variants.windings.search` over the target's windings, each winding's literal problem solved by steps 4-5 |
 | 4 | the literal problem's class (:func:`problem_class`) picks its :class:`Method` from :data:`METHODS`; a variant solves its sub-problems (a horizon of the free-time search, the reversed final-value problem, the unconstrained start of a torque-limit continuation) by steps 4-5 again |
-| 5 | a method on a fixed horizon with a full initial state (``limited``, ``plain``) runs in canonical units (:func:`expert.scaling.in_canonical_units`): the one place where the units change, once per fixed-horizon solve (the time unit depends on the horizon, so a free-time search is scaled at each horizon it solves) |
+| 5 | a method on a fixed horizon with a full initial state (``limited``, ``plain``) runs in canonical units (:func:`expert.core.scaling.in_canonical_units`): the one place where the units change, once per fixed-horizon solve (the time unit depends on the horizon, so a free-time search is scaled at each horizon it solves) |
 
 | key of :data:`METHODS` | problem class (the first that applies) | method |
 |------------------------|------------------------------------------|--------|
 | ``"free_time"`` | ``T`` is None (``T_bounds``, ``time_weight``) | :func:`expert.variants.free_time.solve_free_time_problem` |
 | ``"final_value"`` | a free initial component (``x0`` with None) | :func:`expert.variants.final_value.solve_final_value` |
 | ``"limited"`` | ``max_torque`` set | :func:`expert.variants.limits.solve_limited` |
-| ``"plain"`` | everything else | :func:`expert.multistart.solve_plain`, then the second-order certificate (:func:`expert.certificate.with_certificate`; ``Method.certified``) |
+| ``"plain"`` | everything else | :func:`expert.core.multistart.solve_plain`, then the second-order certificate (:func:`expert.core.certificate.with_certificate`; ``Method.certified``) |
 
 ## The lean warm re-solve
 
 :func:`resolve` is :func:`solve` from a guess without the second-order certificate: the same steps, the same
 ``x``, ``u``, ``cost``, ``status`` and ``how`` (bit for bit: the certificate only reads the solution), with
-``local_minimum`` None and no ``info["certificate"]``.  The certificate (a block LDL^T of the KKT matrix, about
-0.4 ms at N = 64, a dense eigendecomposition when a pivot is nearly singular) costs more than a warm Newton
-solve that starts on the optimum; callers that re-solve the rest of a task at every step (the closed-loop and
+``local_minimum`` None and no ``info["certificate"]``.  The certificate (a block LDL^T of the KKT matrix, a dense
+eigendecomposition when a pivot is nearly singular) costs more than a warm Newton solve that starts on the
+optimum (``results/certificate_cost.md``); callers that re-solve the rest of a task at every step (the closed-loop and
 re-solving experts of :mod:`training.agents.experts`, DAgger's oracle) only need the optimum.  It is not an option of
 :class:`~expert.solution.SolverOptions`, whose fields identify datasets and configurations.
 
-Status codes: :mod:`expert.solution`.  ``Solution``, ``SolverOptions``, ``StartReport``, ``STATUS_MEANING``,
-``SPURIOUS`` (:mod:`expert.solution`), ``REPLAY_TOL`` (:mod:`expert.multistart`) and ``with_certificate``
-(:mod:`expert.certificate`) are re-exported here for the old import paths (deprecated: import them from
-:mod:`expert` or their modules).
+Status codes: :mod:`expert.solution`.
 """
 
 from __future__ import annotations
@@ -40,23 +37,15 @@ from dataclasses import replace
 from functools import partial
 from typing import Callable, NamedTuple
 
-from expert.certificate import with_certificate
+from expert.core.certificate import with_certificate
 from expert.library import default_library
-from expert.multistart import REPLAY_TOL, solve_plain
+from expert.core.multistart import solve_plain
 from expert.problem import Problem
-from expert.scaling import in_canonical_units
-from expert.solution import SPURIOUS, STATUS_MEANING, Solution, SolverOptions, StartReport, check_arguments
+from expert.core.scaling import in_canonical_units
+from expert.solution import Solution, SolverOptions, check_arguments
 from expert.variants import final_value, free_time, limits, tolerance, windings
 
-__all__ = ["solve", "resolve", "METHODS", "Method", "problem_class",
-           # re-exported for the old import paths (module docstring)
-           "SolverOptions", "Solution", "StartReport", "STATUS_MEANING", "SPURIOUS", "REPLAY_TOL", "with_certificate"]
-
-
-def _plain(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
-           solve: Callable[..., Solution] | None = None) -> Solution:
-    """The plain multistart (``solve`` unused: no sub-problems); the driver adds the certificate."""
-    return solve_plain(problem, guess=guess, options=options)
+__all__ = ["solve", "resolve", "METHODS", "Method", "problem_class"]
 
 
 class Method(NamedTuple):
@@ -64,20 +53,22 @@ class Method(NamedTuple):
 
     run: Callable[..., Solution]
     """``run(problem, *, guess, options, solve) -> Solution``; ``solve`` solves its sub-problems (the driver's
-    literal solve)."""
+    literal solve); without ``solve`` for a method without sub-problems (``subproblems`` False)."""
     canonical_units: bool
-    """Run in canonical units (:mod:`expert.scaling`): a fixed horizon and a full initial state.  The other
+    """Run in canonical units (:mod:`expert.core.scaling`): a fixed horizon and a full initial state.  The other
     methods reach a fixed horizon only through their sub-problems, which the driver scales."""
     certified: bool = False
-    """The driver adds the second-order certificate (:func:`expert.certificate.with_certificate`) to the
+    """The driver adds the second-order certificate (:func:`expert.core.certificate.with_certificate`) to the
     method's Solution, in the units it was solved in (not for :func:`resolve`)."""
+    subproblems: bool = True
+    """``run`` solves sub-problems, with the ``solve`` it is given."""
 
 
 METHODS: dict[str, Method] = {
     "free_time": Method(free_time.solve_free_time_problem, canonical_units=False),
     "final_value": Method(final_value.solve_final_value, canonical_units=False),
     "limited": Method(limits.solve_limited, canonical_units=True),
-    "plain": Method(_plain, canonical_units=True, certified=True),
+    "plain": Method(solve_plain, canonical_units=True, certified=True, subproblems=False),
 }
 """The method of each problem class (module docstring), keyed by :func:`problem_class`."""
 
@@ -106,7 +97,9 @@ def _solve_literal(problem: Problem, *, guess: Solution | None = None, options: 
     """Steps 4-5 of the module docstring: ``problem`` with its target angles as written; ``certify``: add the
     certificate to the methods that have one (``Method.certified``), also in the sub-problems."""
     method = METHODS[problem_class(problem)]
-    run = partial(method.run, solve=_solve_literal if certify else _solve_literal_lean)
+    run = method.run
+    if method.subproblems:
+        run = partial(run, solve=_solve_literal if certify else _solve_literal_lean)
     if certify and method.certified:
         run = _certified(run)
     if method.canonical_units:
@@ -119,7 +112,7 @@ _solve_literal_lean = partial(_solve_literal, certify=False)
 
 def _certify_only(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None) -> Solution:
     """The certificate of ``guess`` (a solution of ``problem``), nothing solved (a method for
-    :func:`expert.scaling.in_canonical_units`)."""
+    :func:`expert.core.scaling.in_canonical_units`)."""
     return with_certificate(guess)
 
 
@@ -160,7 +153,7 @@ def _solve(problem: Problem, guess: Solution | None, options: SolverOptions | No
         return _certified_config(best) if certify else best
     literal_solve = _solve_literal if certify else _solve_literal_lean
     if windings.relevant(problem):
-        library = default_library(problem.passive) if opts.library_starts(problem.passive) else None
+        library = default_library(problem.passive) if opts.library_starts_for(problem.passive) else None
         if certify and problem_class(problem) == "plain":
             # every winding's literal problem is plain too: solve them lean, certify the winner only (the search
             # solves up to ~20 sub-problems, and a certificate can cost a dense eigendecomposition)

@@ -1,5 +1,6 @@
 """The packages' import structure (tools/import_structure.py): no import cycle, no private name imported across
-packages, no issue-numbered names, project imports at module level, and the expert's layers importing downwards."""
+packages, no issue-numbered names, project imports at module level; the layers (rr_env <- expert <- training and
+within each) are the import-linter contracts of pyproject.toml, which ``make test`` checks with ``lint-imports``."""
 
 from pathlib import Path
 
@@ -9,23 +10,6 @@ from tools.import_structure import scan
 
 ROOT = Path(__file__).resolve().parents[1]
 STRUCTURE = scan(ROOT)
-
-EXPERT_LAYERS = {
-    # core: imports nothing above it
-    "expert.problem": 0, "expert.solution": 0, "expert.formulation": 0, "expert._kernels": 0,
-    "expert.discretization": 0, "expert.newton": 0, "expert.globalization": 0, "expert.initial": 0,
-    "expert.replay": 0, "expert.multistart": 0, "expert.scaling": 0, "expert.targets": 0, "expert.library": 0,
-    "expert.certificate": 1,
-    # the problem classes: the core (and the certificate) only, never the driver
-    "expert.variants": 2, "expert.variants.limits": 2, "expert.variants.final_value": 2,
-    "expert.variants.free_time": 2, "expert.variants.windings": 2, "expert.variants.tolerance": 2,
-    "expert.solver": 3,
-    # above the driver (and the package itself, which re-exports the driver's names)
-    "expert": 4, "expert.plotting": 4, "expert.__main__": 4,
-    "expert.limits": 4, "expert.final_value": 4, "expert.free_time": 4, "expert.windings": 4,
-}
-"""Layer of every expert module (expert/__init__.py documents them): a module imports only lower or equal layers."""
-
 
 @pytest.mark.parametrize("package", ["rr_env", "expert", "training"])
 def test_no_import_cycles(package):
@@ -56,14 +40,9 @@ def test_few_function_level_imports_in_the_whole_project():
     assert len(STRUCTURE.function_level()) <= 30
 
 
-def test_every_expert_module_has_a_layer():
-    assert sorted(m for m in STRUCTURE.of("expert").modules if m not in EXPERT_LAYERS) == []
-
-
-def test_the_expert_layers_import_downwards():
-    upward = [str(i) for i in STRUCTURE.of("expert").imports
-              if i.target in EXPERT_LAYERS and EXPERT_LAYERS[i.target] > EXPERT_LAYERS[i.module]]
-    assert upward == []
+def test_training_imports_its_modules_at_module_level():
+    """Optional extras (torch, SB3, minari, ray) stay function-level where a module without them must import."""
+    assert [str(i) for i in STRUCTURE.of("training").function_level()] == []
 
 
 def test_the_counter_finds_cycles_private_and_function_level_imports(tmp_path):

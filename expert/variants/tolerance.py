@@ -55,7 +55,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import minimize
 
-from expert import discretization as dz
+from expert.core import discretization as dz
+from expert.core.nodes import nodes_from_trajectory
 from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
 from expert.targets import literal, nearest, relevant
@@ -79,8 +80,6 @@ energies."""
 
 CORNER_STARTS = 3
 """The lowest-energy corners of the box (exact optima of targets on its corners) that are descent starts too."""
-
-CORNER_COMPONENTS = 2
 
 MAX_ACTIVE_SET_STEPS = 8
 """Corrections of the active set after the descent (step 3)."""
@@ -111,7 +110,7 @@ def final_sensitivity(solution: Solution) -> np.ndarray:
     p = solution.problem
     d = dz.Discretization.from_problem(p)
     free = dz.Discretization(d.cf, d.N, d.h, d.X0, np.zeros(dz.NX, dtype=bool), np.zeros(dz.NX))
-    X = dz.nodes_from_trajectory(solution.x, solution.u, solution.lam, p.h)
+    X = nodes_from_trajectory(solution.x, solution.u, solution.lam, p.h)
     g = dz.residual(free, X[1:])[-1, :4].copy()
     g[~np.array(p.solver_fixed)] = math.nan
     return g

@@ -100,3 +100,21 @@ def test_no_traceback_from_the_module_entry_point():
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and proc.stdout == ""
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_the_flags_are_the_command_dataclasses_and_errors_name_the_flags(monkeypatch, capsys):
+    """``python -m expert``'s flags are the fields of its command dataclasses (their docstrings the help), and a
+    value the library refuses is reported with the flag's name, not the library field's."""
+    for name in ("solve", "table", "paper"):
+        with pytest.raises(SystemExit) as exc:
+            expert_cli.main([name, "--help"])
+        assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "Torque limit |u| <= UMAX [N m]" in out and "Subintervals of [0, T]" in out and "Output folder." in out
+    _no_work(monkeypatch)
+    for argv, what in ((P1 + ["--max-torque", "-1"], "--max-torque must be"),
+                       (P1 + ["--free-T", "5", "1"], "--free-T needs TMIN < TMAX"),
+                       (P1 + ["--free-T", "0.5", "5", "--time-weight", "-1"], "--time-weight must be"),
+                       (CUSTOM + ["--xf", "1e7", "0", "0", "0"], "--xf[0]")):
+        err = _run(expert_cli.main, argv, capsys)
+        assert what in err and "Problem." not in err, err

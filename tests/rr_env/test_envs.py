@@ -14,7 +14,6 @@ import pytest
 import rr_env
 from rr_env import ArmParams, Task, TaskSampler, core, integrators, paper_task
 from rr_env.envs import OBS_SIZE, RRArmEnv
-from rr_env.integrators import MidpointDidNotConverge
 
 IDS = list(rr_env.ENV_IDS.items())
 

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import importlib
 import json
 import math
 import os
@@ -51,6 +50,7 @@ from typing import Any, Callable
 from minari.dataset.minari_dataset import parse_dataset_id
 from tqdm.auto import tqdm
 
+import expert
 import rr_env
 from expert.library import default_library
 from rr_env.tasks import TaskSampler
@@ -246,18 +246,13 @@ def generate(
 
 
 def warm_kernels() -> None:
-    """Compile (or load from numba's cache) the env's and the expert's compiled kernels, where they exist.
+    """Compile (or load from numba's cache) the env's and the expert's compiled kernels.
 
     Called in the parent before the pool forks, so that every worker inherits them instead of paying the
-    seconds of loading each.  (The expert has no public warm-up yet: its kernels module is looked up by name.)
+    seconds of loading each.
     """
     rr_env.warm_up_kernels()
-    try:
-        warm = getattr(importlib.import_module("expert._kernels"), "warm_up", None)
-    except ImportError:
-        return
-    if callable(warm):
-        warm()
+    expert.warm_up_kernels()
 
 
 @dataclass(frozen=True)
@@ -382,7 +377,7 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
                   "converges; on the held-out elbow suite and 700 training-seed tasks this finds the J of the "
                   "search without those two rules, benchmarks/library_duplicates.py); its target angles "
                   "count modulo 2 pi as the env scores them, so J* is the lowest energy over the windings of the "
-                  "target that expert.windings.search finds (the episode's literal target is in its metadata)")
+                  "target that expert.variants.windings.search finds (the episode's literal target is in its metadata)")
     transient = sum(left_out.get(k, 0) for k in ("timeout", "crash", "error"))
     if not kept_idx or (not complete and transient):
         # Short of episodes because tasks timed out, crashed or raised: no dataset yet; the records stay, and
