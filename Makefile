@@ -25,13 +25,17 @@ run: $(STAMP)
 	$(PY) -m expert paper --out $(OUT)/paper
 	$(PY) -m training.benchmark --config quick --out $(OUT)/benchmark --no-progress
 
-## The default test suite (slow tests deselected; see test-slow).
+## The default test suite (slow tests deselected; see test-slow) on every core, then the linter, the formatter's
+## check and the layers (the import-linter contracts of pyproject.toml).
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/lint-imports
 
 ## The slow tests only (long solver suites, convergence studies).
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m slow
+	$(PY) -m pytest -q -n auto -m slow
 
 ## Every benchmark of benchmarks/, one after the other, each rewriting its file of results/ (--markdown results/<name>.md,
 ## a provenance header with command, date, commit, machine and versions); tables printed by the packages' own command
