@@ -168,7 +168,13 @@ def test_a_benchmark_killed_mid_way_and_started_again_ends_as_an_uninterrupted_o
     proc = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             env={**os.environ, "OMP_NUM_THREADS": "1"})
     deadline = time.monotonic() + 300
-    while time.monotonic() < deadline and proc.poll() is None and not list((out / "agents").rglob("agent.json")):
+    def finished_agents() -> list:
+        try:  # the run renames staged folders while it is walked
+            return list((out / "agents").rglob("agent.json"))
+        except FileNotFoundError:
+            return []
+
+    while time.monotonic() < deadline and proc.poll() is None and not finished_agents():
         time.sleep(0.02)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
