@@ -86,13 +86,14 @@ from training.common.io import atomic_write_text
 from training.common.provenance import provenance, settings_hash
 from training.common.references import BELOW_OPTIMUM, DEFAULT_CACHE, OptimalReference, optimal_references
 from training.common.registry import entry_point_like, load_agent, resolve_entry_point
-from training.common.rollout import rollout
+from training.common.rollout import EpisodeEnd, rollout
 from training.common.spec import EnvSpec, bare_env_id, env_config, env_spec
 from training.common.stats import bootstrap_ci, iqm, summary_stats
 from training.suites import SUITES, default_suite, load_suite
 
 __all__ = ["EvalResult", "evaluate", "evaluate_suite", "aggregate", "TOLERANCE_MULTIPLES", "summary_stats", "iqm",
-           "check_agent", "EvaluateCommand", "RESULT_FORMAT", "AgentOutputError", "partial_path"]
+           "check_agent", "EvaluateCommand", "RESULT_FORMAT", "AgentOutputError", "partial_path", "optimum_fields",
+           "episode_fields"]
 
 RESULT_FORMAT = 2
 """Version of the result file: 2 adds ``index`` per task, the intervals, ``provenance``, ``created``, ``format``."""
@@ -159,8 +160,9 @@ def aggregate(rows: Sequence[dict]) -> dict:
     }
 
 
-def _optimum_fields(J: float, ref: Any) -> dict:
-    """A task row's fields of its optima: J*, J*_tol, the ratios and regrets (module docstring)."""
+def optimum_fields(J: float, ref: Any) -> dict:
+    """A task row's fields of its optima (``ref``: an :class:`OptimalReference` or anything with ``J_star``,
+    ``J_star_tol`` and ``success``): J*, J*_tol, the ratios and regrets (module docstring)."""
     js = float(ref.J_star)
     jt = None if ref.J_star_tol is None else float(ref.J_star_tol)
     ok = bool(ref.success) and math.isfinite(js) and js > 0
@@ -176,6 +178,18 @@ def _optimum_fields(J: float, ref: Any) -> dict:
     elif jt == 0:
         out["note"] = "J*_tol = 0 (the zero-torque motion ends in the box): J_ratio is None, J_regret = J"
     return out
+
+
+def episode_fields(end: EpisodeEnd, tolerances: Sequence[float], clipped_steps: int) -> dict:
+    """A task row's fields of how its episode ended (module docstring): J, success at 1x / 3x / 10x the
+    ``tolerances``, the final and scaled errors, overspeed, failure, steps and clipped steps."""
+    bad = end.overspeed or end.integration_failed
+    scaled = end.scaled_error(np.asarray(tolerances, dtype=np.float64))
+    return {"J": end.energy, "success": end.success,
+            "success_3x": (not bad) and scaled <= 3.0, "success_10x": (not bad) and scaled <= 10.0,
+            "final_error": [None if math.isnan(v) else float(v) for v in end.final_error],
+            "scaled_error": None if bad else scaled, "overspeed": end.overspeed,
+            "integration_failed": end.integration_failed, "steps": end.steps, "clipped_steps": int(clipped_steps)}
 
 
 _ALLOW = "allow_mismatch=True (--allow-mismatch) evaluates it anyway, recorded in the result"
@@ -222,17 +236,7 @@ def _run_batch(agent, env_id: str, tasks: list[Task], refs: list, env_kwargs: di
         clipped_steps[active & state["clipped"]] += 1
 
     run = rollout(env_id, tasks, act, env_kwargs=env_kwargs, record=record, on_step=on_step)
-    tol = np.array(run.config.tolerances)
-    out = []
-    for end, clipped in zip(run.ends, clipped_steps.tolist()):
-        err = end.final_error
-        bad = end.overspeed or end.integration_failed
-        scaled = end.scaled_error(tol)
-        out.append({"J": end.energy, "success": end.success,
-                    "success_3x": (not bad) and scaled <= 3.0, "success_10x": (not bad) and scaled <= 10.0,
-                    "final_error": [None if math.isnan(v) else float(v) for v in err],
-                    "scaled_error": None if bad else scaled, "overspeed": end.overspeed,
-                    "integration_failed": end.integration_failed, "steps": end.steps, "clipped_steps": clipped})
+    out = [episode_fields(end, run.config.tolerances, clipped) for end, clipped in zip(run.ends, clipped_steps.tolist())]
     traj = None
     if record:
         traj = [{"x": x, "u": u} for x, u in zip(run.states, run.torques)]
@@ -334,7 +338,7 @@ def evaluate(
         if i not in results:  # not run: an agent's output stopped the run before
             continue
         row, traj = results[i]
-        rows.append({"index": i, "task": t.to_dict(), "J": row["J"], **_optimum_fields(row["J"], refs[i]),
+        rows.append({"index": i, "task": t.to_dict(), "J": row["J"], **optimum_fields(row["J"], refs[i]),
                      **{k: v for k, v in row.items() if k != "J"}})
         if traj is not None:
             trajs.append(traj)

@@ -83,20 +83,23 @@ def task_key(task: Task, passive: str, tolerances: Sequence[float] | None = None
 
 
 def tolerance_optimum(task: Task, passive: str, tolerances: Sequence[float], starts: Sequence[np.ndarray] = (),
-                      max_torque: float | None = None, params: ArmParams | None = None) -> Solution:
+                      max_torque: float | None = None, params: ArmParams | None = None, cold: bool = True) -> Solution:
     """J*_tol of ``task`` (for the arm ``params``, default the paper's): the lowest of the cold :func:`expert.solve`
     of its tolerance box and of warm descents into the box from each of ``starts`` (controls [N m] of the task,
     e.g. a stored exact optimum lower than the cold solve's, or an agent's successful episode).  With
     ``max_torque``, an optimum whose peak torque exceeds it is solved again with that torque limit (the env clips
-    there).  A failed box solve: the Solution says so."""
+    there).  ``cold=False``: the descents from ``starts`` only (at least one).  A failed box solve: the Solution
+    says so."""
     box = Problem.from_task(task, passive, params, tolerance=tuple(float(v) for v in tolerances))
-    best = solve(box)
+    if not cold and not len(starts):
+        raise ValueError("tolerance_optimum with cold=False needs at least one start")
+    best = solve(box) if cold else None
     for u in starts:
         u = np.asarray(u, dtype=np.float64)
         if u.shape != (task.N,) or not np.all(np.isfinite(u)):
             raise ValueError(f"a start's controls must be {task.N} finite numbers, got shape {u.shape}")
         warm = resolve(box, guess_from_controls(box.exact(), u))  # in the box of the winding it ends nearest
-        if warm.success and (not best.success or warm.cost < best.cost):
+        if best is None or (warm.success and (not best.success or warm.cost < best.cost)):
             best = warm
     if best.success and max_torque is not None and float(np.max(np.abs(best.u))) > max_torque:
         limited = dataclasses.replace(box, max_torque=float(max_torque))
