@@ -31,7 +31,7 @@ itself: the wrapper passes every call through untouched, bit for bit.
 
 **What the wrappers report.**  The info of ``reset`` says what was drawn: ``"arm"`` (:class:`ArmMismatch`, the
 episode's ArmParams), ``"push"`` (:class:`Push`: ``{"step", "delta_velocity"}``), ``"nominal_task"``
-(:class:`StartOffset`: the task the agent was given; ``"task"`` is the one the env runs).  The actuator wrappers
+(:class:`StartOffset`: the task the agent was given; ``"task"`` is the one the env runs); at size zero, nothing.  The actuator wrappers
 (:class:`ActionNoise`, :class:`ActionDelay`, :class:`TorqueLag`) put the action the env applied in each step's
 ``info["applied_action"]`` (before the env clips it to [-1, 1]).  The env's ``energy`` is the energy of the
 torque applied, and its ``success`` is judged on the true state at the env's tolerances.
@@ -98,9 +98,11 @@ class _Perturbation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     family: str = ""
 
     def __init__(self, env: gym.Env, **kwargs: Any) -> None:
+        base = _base(env, type(self).__name__)
         gym.utils.RecordConstructorArgs.__init__(self, **kwargs)
         gym.Wrapper.__init__(self, env)
-        self.base = _base(env, type(self).__name__)
+        self.base = base
+        """The rr_env env under the wrappers (``env.unwrapped``)."""
         self._salt = zlib.crc32(self.family.encode())
         self.rng: np.random.Generator | None = None
         """The wrapper's own generator (module docstring: seeding)."""
@@ -147,8 +149,9 @@ class ArmMismatch(_Perturbation):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         rng = self._seed(seed)
         signs = rng.choice((-1.0, 1.0), size=len(_FIELDS))
-        if self.rel > 0.0:
-            self.base.params = mismatched_arm(self.nominal, self.rel, signs)
+        if self.rel == 0.0:
+            return self.env.reset(seed=seed, options=options)
+        self.base.params = mismatched_arm(self.nominal, self.rel, signs)
         obs, info = self.env.reset(seed=seed, options=options)
         return obs, {**info, "arm": self.base.params}
 
