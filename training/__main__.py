@@ -18,6 +18,7 @@ COMMANDS = (
     ("training.evaluate", "any agent (built-in, saved, SB3 .zip, rl-zoo3 run, module:function) on a held-out suite"),
     ("training.score", "evaluation files as a row of the benchmark table, with bootstrap intervals"),
     ("training.benchmark", "the whole benchmark from a configuration (quick, medium, full, cluster; resumable)"),
+    ("training.robustness", "a benchmark run's agents under model error, noise, delay, lag, pushes, off starts (resumable)"),
     ("training.suites", "build or show the held-out suites"),
     ("training.suite_refine", "lower a suite's J* where continuation from plan libraries finds a lower optimum"),
 )

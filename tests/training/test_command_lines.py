@@ -231,8 +231,8 @@ def test_python_m_training_lists_every_command_line_and_the_version():
     assert out.returncode == 0 and out.stderr == ""
     for module, _ in COMMANDS:
         assert f"python -m {module}" in out.stdout
-        mod = importlib.import_module(module.split()[0] + ("" if module.split()[0] != "training.datasets" and
-                                                           module.split()[0] != "training.benchmark" else ".__main__"))
+        packages = ("training.datasets", "training.benchmark", "training.robustness")
+        mod = importlib.import_module(module.split()[0] + (".__main__" if module.split()[0] in packages else ""))
         assert callable(mod.main), module
     assert training.__version__ in out.stdout
     v = subprocess.run([sys.executable, "-m", "training.evaluate", "--version"], capture_output=True, text=True,

@@ -93,8 +93,11 @@ def find_agents(cfg: RobustnessConfig, benchmark: Path) -> list[AgentRef]:
         suite = load_suite(default_suite(env), cfg.suite_tasks)
         nominal = env_spec(env)
         for d in found:
-            agent = load_agent(str(d), env_id=env)
-            check_agent(agent, nominal, list(suite.tasks))  # made for the nominal env and these tasks, or refused
+            try:
+                agent = load_agent(str(d), env_id=env)
+                check_agent(agent, nominal, list(suite.tasks))  # made for the nominal env and these tasks, or refused
+            except ValueError as exc:
+                raise ValueError(f"{d}: {exc}") from None
             out.append(AgentRef(env, d.name, str(d), files_digest(d)["sha256"], str(read_agent_json(d)["kind"])))
         for b in cfg.baselines:
             out.append(AgentRef(env, b, b, b, b))
