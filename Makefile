@@ -19,11 +19,13 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 ## The main job on defaults: demo episodes of both environments, the paper's four problems solved by the expert,
-## and the quick benchmark (datasets, BC, DAgger, PPO and baselines on the held-out suites; prints the table).
+## the quick benchmark (datasets, BC, DAgger, PPO and baselines on the held-out suites; prints the table) and the
+## quick robustness sweep of its agents (model error, noise, delay, lag, pushes, off starts; prints the tables).
 run: $(STAMP)
 	$(PY) -m rr_env demo --out $(OUT)/demo
 	$(PY) -m expert paper --out $(OUT)/paper
 	$(PY) -m training.benchmark --config quick --out $(OUT)/benchmark --no-progress
+	$(PY) -m training.robustness --config quick --benchmark $(OUT)/benchmark --out $(OUT)/robustness --no-progress
 
 ## The default test suite (slow tests deselected; see test-slow).
 test: $(STAMP)
@@ -68,7 +70,9 @@ bench: $(STAMP)
 	$(EXPERT) benchmarks/control_precision.py --n 30 --workers 2 --markdown results/control_precision.md
 	$(PY) benchmarks/bench_datasets.py --all --episodes-elbow 64 --episodes-shoulder 256 --repeats 5 --markdown results/bench_datasets.md
 	$(REPORT) --markdown results/benchmark_quick.md -- python -m training.benchmark --config quick --out $(OUT)/benchmark --no-progress
+	$(REPORT) --markdown results/robustness_quick.md -- python -m training.robustness --config quick --benchmark $(OUT)/benchmark --out $(OUT)/robustness --no-progress
 	$(REPORT) --markdown results/benchmark_full.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --no-progress
+	$(REPORT) --markdown results/robustness_full.md -- python -m training.robustness --config full --benchmark $(OUT)/benchmark-full --out $(OUT)/robustness-full --no-progress
 	$(REPORT) --markdown results/benchmark_full_new_learners.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --set 'agents=[bc, dart, plan-library, plan-network]' --set 'baselines=[zero, open-loop-expert]' --no-progress
 	$(EXPERT) benchmarks/windings_check.py --evals $(OUT)/benchmark-full/eval/*/*.json --markdown results/windings_check_evals.md
 	$(REPORT) --markdown results/benchmark_medium.md -- python -m training.benchmark --config medium --out $(OUT)/benchmark-medium --no-progress
