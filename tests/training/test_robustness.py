@@ -114,7 +114,9 @@ def test_a_sweep_runs_resumes_and_reports(benchmark_run, tmp_path):
     out = tmp_path / "rob"
     res = run_robustness(_cfg(), bench, out, progress=False)
     assert res["errors"] == []
-    cells = {(c["agent"], c["family"], c["size"]): c for c in res["cells"]}
+    episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    cells = {(c["agent"], c["family"], c["size"]): {**c, "rows": [e for e in episodes if (
+        e["agent"], e["family"], e["size"]) == (c["agent"], c["family"], c["size"])]} for c in res["cells"]}
     assert set(cells) == {(a, f, s) for a in ("plan-library", "resolving-expert")
                           for f, s in ((NOMINAL, 0.0), ("delay", 1.0), ("start", 0.05), ("start", 0.5))}
     journal = [json.loads(line) for line in (out / "references.jsonl").read_text().splitlines()]

@@ -13,8 +13,9 @@ after an interruption):
    perturbed episode on its true arm from its true start (:mod:`training.robustness.references`), one job per
    task, appended to ``OUT/references.jsonl`` as they finish.
 4. **report**: each episode scored against its reference (:func:`training.evaluate.optimum_fields`, aggregated by
-   :func:`training.evaluate.aggregate`), ``OUT/results.json``, ``OUT/table.md``, ``OUT/plots/``
-   (:mod:`training.robustness.report`).
+   :func:`training.evaluate.aggregate`): ``OUT/results.json`` (the configuration, the agents, every cell's
+   aggregate, the figures, errors, versions, commit), ``OUT/episodes.jsonl`` (every scored episode, one per line),
+   ``OUT/table.md`` and ``OUT/plots/`` (:mod:`training.robustness.report`).
 
 Jobs run on :func:`training.common.parallel.run_tasks` (``workers`` processes).  Every file records the hash of
 what made it (agent files, family, size, seed, suite, tasks): a piece of other settings is made again.
@@ -283,8 +284,12 @@ def _run(cfg: RobustnessConfig, benchmark: Path, agents: list[AgentRef], out: Pa
     wall = time.perf_counter() - t0
     journal = _read_journal(journal_path)
     collated = collate(cfg, out, cells, journal)
+    episodes = [{"env": c["env"], "agent": c["agent"], "family": c["family"], "size": c["size"], **row}
+                for c in collated.cells for row in c["rows"]]
+    atomic_write_text(out / "episodes.jsonl", "".join(json.dumps(e) + "\n" for e in episodes), durable=False)
     results = {"config": cfg.to_dict(), "benchmark": str(benchmark), "agents": [a.__dict__ for a in agents],
-               "cells": collated.cells, "figures": collated.figures, "errors": errors + collated.errors,
+               "cells": [{k: v for k, v in c.items() if k != "rows"} for c in collated.cells],
+               "figures": collated.figures, "errors": errors + collated.errors,
                "versions": versions(), "git": git, "wall_s": round(wall, 1),
                "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     results["plots"] = write_report(cfg, out, collated)
