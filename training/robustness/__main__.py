@@ -73,8 +73,10 @@ def main(argv: Iterable[str] | None = None) -> int:
     except ValueError as exc:  # another run writing --out
         return fail(exc)
     print(Path(cmd.out, "table.md").read_text())
-    print(f"wall time {res['wall_s']:.0f} s; results in {Path(cmd.out) / 'results.json'}, plots "
-          f"{', '.join(res['plots'])}; {len(res['errors'])} failed jobs")
+    ran = res["ran"]
+    print(f"wall time {res['wall_s']:.0f} s ({ran['cells']} of {ran['of_cells']} cells and {ran['optima']} of "
+          f"{ran['of_optima']} perturbed optima run now, the others reused); results in "
+          f"{Path(cmd.out) / 'results.json'}, plots {', '.join(res['plots'])}; {len(res['errors'])} failed jobs")
     return 0 if not res["errors"] else 1
 
 

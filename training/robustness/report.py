@@ -5,7 +5,7 @@
 | ``cells`` (``OUT/results.json``) | per env, agent (the seeds of a learner pooled under its name), family and size: the evaluator's aggregate of the scored episodes (:func:`training.evaluate.aggregate`: success rate with its bootstrap interval, J/J*_tol and J/J* over the successes, ...) and the episodes |
 | :func:`success_matrix` | per env: success at each size of each family, one row per agent (the README's table) |
 | :func:`figures_table` | per env and family: the largest size at which the re-solving expert keeps >= 95 % success, and for each learner the smallest size at which its success falls below half its nominal success |
-| :func:`long_table` | env x agent x family x size: success, median J/J*_tol and J/J* over the successful episodes, episodes |
+| :func:`long_table` | env x agent x family x size: success, median J/J*_tol and J/J* and the regret over the successful episodes, the successes below J*_tol (a reference missed: never expected), episodes |
 | ``OUT/plots/robustness_<env>.png`` | success against size per family, one curve per agent (:func:`plot_success_vs_size`) |
 
 **References.**  An episode of ``mismatch`` or ``start`` (a size > 0) is scored against the optimum of the arm
@@ -245,8 +245,8 @@ def figures_table(figures: Sequence[dict]) -> str:
 
 def long_table(cells: Sequence[dict]) -> str:
     """env x agent x family x size: success, median J/J*_tol and J/J* over the successful episodes, episodes."""
-    lines = ["| env | agent | family | size | success | 95 % CI | median J/J*_tol | median J/J* | median regret [J] | episodes |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| env | agent | family | size | success | 95 % CI | median J/J*_tol | median J/J* | median regret [J] | "
+             "below J*_tol | episodes |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in cells:
         ag = c["aggregate"]
         ci = ag.get("success_rate_ci95")
@@ -254,7 +254,8 @@ def long_table(cells: Sequence[dict]) -> str:
         reg = ag.get("J_regret")
         lines.append(f"| {c['env']} | {c['agent']} | {c['family']} | {c['size']:g} | "
                      f"{100 * ag['success_rate']:.1f} % | {ci_txt} | {_ratio(ag['J_ratio'])} | "
-                     f"{_ratio(ag['J_ratio_exact'])} | {'-' if not reg else format(reg['median'], '.3g')} | {c['n']} |")
+                     f"{_ratio(ag['J_ratio_exact'])} | {'-' if not reg else format(reg['median'], '.3g')} | "
+                     f"{ag['below_optimum']} | {c['n']} |")
     return "\n".join(lines) + "\n"
 
 

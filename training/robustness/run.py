@@ -291,6 +291,7 @@ def _run(cfg: RobustnessConfig, benchmark: Path, agents: list[AgentRef], out: Pa
                "cells": [{k: v for k, v in c.items() if k != "rows"} for c in collated.cells],
                "figures": collated.figures, "errors": errors + collated.errors,
                "versions": versions(), "git": git, "wall_s": round(wall, 1),
+               "ran": {"cells": len(todo_cells), "of_cells": len(cells), "optima": len(todo_refs), "of_optima": len(refs)},
                "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     results["plots"] = write_report(cfg, out, collated)
     atomic_write_text(out / "results.json", json.dumps(results, indent=1, default=str) + "\n", durable=False)

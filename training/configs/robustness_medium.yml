@@ -1,0 +1,21 @@
+# Medium robustness sweep: the full configuration's sizes on the first 20 tasks of each held-out suite, the first
+# seed's agents and the three experts, the perturbed optima continued from the suites' (no cold solves); about half
+# an hour on 2 cores for the quick benchmark's agents (results/robustness_medium.md).
+# python -m training.robustness --config medium --benchmark out/benchmark --out out/robustness-medium
+name: medium
+envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
+suite_tasks: 20
+families:
+  mismatch: [0.001, 0.003, 0.01, 0.03, 0.1]       # relative error of every ArmParams field
+  obs-noise: [0.0003, 0.001, 0.003, 0.01, 0.03]   # std [rad, rad/s]
+  action-noise: [0.0001, 0.0003, 0.001, 0.003, 0.01]   # std / max_torque (0.04 ... 4 N m)
+  delay: [1, 2]                                    # control steps
+  lag: [0.001, 0.003, 0.01, 0.03, 0.1]             # motor time constant [s]
+  push: [0.1, 0.3, 1, 3, 10]                       # velocity impulse [rad/s]
+  start: [0.01, 0.03, 0.1, 0.3, 1]                 # offset of every start component [rad, rad/s]
+agents: null
+all_seeds: false
+baselines: [open-loop-expert, closed-loop-expert, resolving-expert]
+seed: 0
+cold_references: false
+workers: 2
