@@ -104,9 +104,16 @@ def benchmark_run(tmp_path_factory, expert_jit_warm):
     return root / "run", root / "other"
 
 
+def zero_policy(obs):
+    """An agent of one's own (``module:function``): zero torque."""
+    return np.zeros((len(obs), 1))
+
+
 def _cfg(*more):
     return load_config("quick", ["envs=[RRPassiveShoulder-v0]", "suite_tasks=2", "workers=0",
-                                 "families={delay: [1], start: [0.05, 0.5]}", "baselines=[resolving-expert]", *more])
+                                 "families={delay: [1], start: [0.05, 0.5]}", "baselines=[resolving-expert]",
+                                 "external={mine: {RRPassiveShoulder-v0: 'tests.training.test_robustness:zero_policy'}}",
+                                 *more])
 
 
 def test_a_sweep_runs_resumes_and_reports(benchmark_run, tmp_path):
@@ -117,7 +124,7 @@ def test_a_sweep_runs_resumes_and_reports(benchmark_run, tmp_path):
     episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
     cells = {(c["agent"], c["family"], c["size"]): {**c, "rows": [e for e in episodes if (
         e["agent"], e["family"], e["size"]) == (c["agent"], c["family"], c["size"])]} for c in res["cells"]}
-    assert set(cells) == {(a, f, s) for a in ("plan-library", "resolving-expert")
+    assert set(cells) == {(a, f, s) for a in ("plan-library", "mine", "resolving-expert")
                           for f, s in ((NOMINAL, 0.0), ("delay", 1.0), ("start", 0.05), ("start", 0.5))}
     journal = [json.loads(line) for line in (out / "references.jsonl").read_text().splitlines()]
     assert len(journal) == 4 and all(e["success"] and e["replay_success"] for e in journal)
@@ -130,7 +137,8 @@ def test_a_sweep_runs_resumes_and_reports(benchmark_run, tmp_path):
                 assert row["J_star_tol"] == load_suite("shoulder-heldout", 2).references[row["index"]].J_star_tol
     assert cells[("resolving-expert", NOMINAL, 0.0)]["aggregate"]["success_rate"] == 1.0
     fig = {f["family"]: f for f in res["figures"]}
-    assert set(fig) == {"delay", "start"} and "plan-library" in fig["start"]["learners"]
+    assert set(fig) == {"delay", "start"} and set(fig["start"]["learners"]) == {"plan-library", "mine"}
+    assert fig["start"]["learners"]["mine"]["nominal"] == 0.0  # zero torque reaches nothing: no half point
     table = (out / "table.md").read_text()
     assert "| resolving-expert |" in table and "re-solving expert >= 95 % up to" in table
     assert (out / "plots" / f"robustness_{ENV}.png").stat().st_size > 1000
@@ -143,7 +151,7 @@ def test_a_sweep_runs_resumes_and_reports(benchmark_run, tmp_path):
     assert [c["aggregate"] for c in again["cells"]] == [c["aggregate"] for c in res["cells"]]
     logs = []
     run_robustness(_cfg("families={delay: [1], start: [0.05, 0.2]}"), bench, out, progress=False, log=logs.append)
-    assert "(2 to run)" in logs[0] and "(2 to solve)" in logs[0]
+    assert "(3 to run)" in logs[0] and "(2 to solve)" in logs[0]
 
 
 @pytest.mark.parametrize("argv, what", [
@@ -156,13 +164,15 @@ def test_a_sweep_runs_resumes_and_reports(benchmark_run, tmp_path):
     (["--set", "suite_tasks=500"], "has 200 tasks"),
     (["--set", "baselines=[zero]"], "baselines"),
     (["--set", "per_env.CartPole-v1.families={}"], "per_env.CartPole-v1"),
+    (["--set", "external={mine: {RRPassiveElbow-v0: x.zip}}"], "external.mine.RRPassiveElbow-v0"),
+    (["--set", "external={mine: {RRPassiveShoulder-v0: nowhere.zip}}"], "external.mine.RRPassiveShoulder-v0"),
     (["--workers", "-1"], "--workers must be"),
     (["--benchmark", "nowhere"], "no such directory"),
     (["--out", "/proc/nope"], "cannot write in /proc"),
 ])
 def test_bad_input_is_one_error_line_and_status_2_before_any_work(argv, what, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "bench" / "agents").mkdir(parents=True)
+    (tmp_path / "bench" / "agents" / ENV).mkdir(parents=True)
 
     def forbidden(*a, **k):
         raise AssertionError("work started")

@@ -14,6 +14,7 @@ families:
   start: [0.01, 0.03, 0.1, 0.3, 1]                 # offset of every start component [rad, rad/s]
 agents: null
 all_seeds: true
+external: {}
 baselines: [open-loop-expert, closed-loop-expert, resolving-expert]
 seed: 0
 cold_references: true

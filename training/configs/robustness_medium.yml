@@ -15,6 +15,7 @@ families:
   start: [0.01, 0.03, 0.1, 0.3, 1]                 # offset of every start component [rad, rad/s]
 agents: null
 all_seeds: false
+external: {}
 baselines: [open-loop-expert, closed-loop-expert, resolving-expert]
 seed: 0
 cold_references: false

@@ -14,6 +14,7 @@ families:
   start: [0.03, 0.3]             # offset of every start component [rad, rad/s]
 agents: null                     # every agent of BENCHMARK/agents/<env>/
 all_seeds: false
+external: {}                     # your own agents: {name: {env id: path or module:function}}
 baselines: [closed-loop-expert, resolving-expert]
 seed: 0
 cold_references: false

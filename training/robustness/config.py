@@ -48,6 +48,9 @@ class RobustnessConfig:
     """Names of the benchmark run's agents to evaluate (directories of BENCHMARK/agents/<env>/); None: every one."""
     all_seeds: bool = False
     """Also the agents of the other training seeds (<agent>-seed<s>); by default the first seed's only."""
+    external: dict = field(default_factory=dict)
+    """Your own agents beside the run's: name -> {env id: what training.load_agent takes (an SB3 .zip, an rl-zoo3
+    run, a saved agent's directory, module:function)}."""
     baselines: list = field(default_factory=lambda: ["closed-loop-expert", "resolving-expert"])
     """Built-in experts evaluated as reference rows (open-loop-expert, closed-loop-expert, resolving-expert)."""
     seed: int = 0
@@ -140,6 +143,16 @@ def check_config(cfg: RobustnessConfig) -> RobustnessConfig:
                                    or not all(isinstance(a, str) and a and "/" not in a for a in cfg.agents)):
         raise ValueError(f"agents: a list of agent names (directories of BENCHMARK/agents/<env>/) or null, got "
                          f"{cfg.agents!r}")
+    if not isinstance(cfg.external, dict):
+        raise ValueError(f"external: a mapping name -> {{env id: agent}}, got {cfg.external!r}")
+    for name, per in cfg.external.items():
+        if not isinstance(name, str) or not name or "/" in name or name in REFERENCE_AGENTS:
+            raise ValueError(f"external: {name!r} is not a name for an agent of your own (no '/', not an expert's)")
+        if not isinstance(per, dict) or not all(isinstance(w, str) and w for w in per.values()):
+            raise ValueError(f"external.{name} must map env ids to an agent (a path or module:function), got {per!r}")
+        for env in per:
+            if env not in cfg.envs:
+                raise ValueError(f"external.{name}.{env}: not one of the config's envs {cfg.envs}")
     if not isinstance(cfg.baselines, list) or any(b not in REFERENCE_AGENTS for b in cfg.baselines):
         raise ValueError(f"baselines: a list of {', '.join(REFERENCE_AGENTS)}, got {cfg.baselines!r}")
     for name, value in (("all_seeds", cfg.all_seeds), ("cold_references", cfg.cold_references)):

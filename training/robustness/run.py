@@ -3,9 +3,10 @@
 Work, all of it resumable (a finished piece on disk with the same settings is reused; rerun the same command
 after an interruption):
 
-1. **agents**: ``BENCHMARK/agents/<env>/<agent>/`` (the first seed's, or every seed's with ``all_seeds``), each
-   loaded and checked against the nominal env and the suite's tasks before any work (an agent made for another
-   arm, torque limit or tasks is refused), and the built-in experts of ``baselines``.
+1. **agents**: ``BENCHMARK/agents/<env>/<agent>/`` (the first seed's, or every seed's with ``all_seeds``) and the
+   config's ``external`` agents (an SB3 .zip, an rl-zoo3 run, module:function), each loaded and checked against
+   the nominal env and the suite's tasks before any work (an agent made for another arm, torque limit or tasks is
+   refused), and the built-in experts of ``baselines``.
 2. **cells**: one job per env, agent, family and size (and the nominal evaluation, size 0, once per agent):
    :func:`training.robustness.episodes.run_episodes` on the first ``suite_tasks`` tasks of the env's held-out
    suite, written to ``OUT/cells/<env>/<agent>/<family>@<size>.json``.
@@ -100,6 +101,19 @@ def find_agents(cfg: RobustnessConfig, benchmark: Path) -> list[AgentRef]:
             except ValueError as exc:
                 raise ValueError(f"{d}: {exc}") from None
             out.append(AgentRef(env, d.name, str(d), files_digest(d)["sha256"], str(read_agent_json(d)["kind"])))
+        for name, per in cfg.external.items():
+            if env not in per:
+                continue
+            if name in {d.name for d in found}:
+                raise ValueError(f"external.{name}: the benchmark run has an agent of that name for {env}")
+            src = per[env]
+            try:
+                agent = load_agent(src, env_id=env)
+                check_agent(agent, nominal, list(suite.tasks))
+            except ValueError as exc:
+                raise ValueError(f"external.{name}.{env} ({src}): {exc}") from None
+            digest = files_digest(src)["sha256"] if Path(src).exists() else settings_hash({"external": src})
+            out.append(AgentRef(env, name, src, digest, "external"))
         for b in cfg.baselines:
             out.append(AgentRef(env, b, b, b, b))
     return out
