@@ -4,6 +4,7 @@ with the datasets, tests/training/test_datasets.py)."""
 from __future__ import annotations
 
 import os
+import signal
 import time
 
 from training.common.parallel import run_tasks
@@ -29,6 +30,17 @@ def test_pool_survives_a_hanging_a_crashing_and_a_raising_item():
     assert got[5].kind == "exception" and "bad item" in got[5].error
 
 
+def _interrupted_job(x):
+    os.kill(os.getpid(), signal.SIGINT)  # what Ctrl-C in a terminal sends the whole process group
+    time.sleep(0.2)
+    return x * 2
+
+
+def test_workers_leave_ctrl_c_to_the_caller():
+    """A worker signalled SIGINT finishes its item (no KeyboardInterrupt traceback from every worker); the caller,
+    signalled too, stops them."""
+    got = dict(run_tasks(_interrupted_job, [1, 2, 3], workers=2))
+    assert [got[i].value for i in range(3)] == [2, 4, 6] and all(o.ok for o in got.values())
 
 
 def test_items_sent_ahead_of_a_crash_or_timeout_still_run_once():

@@ -12,7 +12,8 @@ caller sorts by index when order matters), so a consumer can save each result as
   already sent while items are short: :data:`PREFETCH`).  A worker whose item
   runs past ``timeout`` seconds is killed and replaced, and so is a worker that dies (segfault, ``os._exit``,
   OOM kill): either costs that item (an outcome with ``ok=False``), never the run.  An exception raised by
-  ``fn`` is reported the same way and the worker lives on.  ``workers=0`` runs inline in the calling process
+  ``fn`` is reported the same way and the worker lives on.  Workers ignore SIGINT: Ctrl-C in a terminal (which
+  signals the whole process group) interrupts the caller, which stops the workers, without a traceback from each.  ``workers=0`` runs inline in the calling process
   (no timeout enforcement; for debugging).
 * **Ray** (``ray_address`` given, e.g. ``"auto"`` or ``"ray://host:10001"``): one remote task per item on the
   cluster (``ray.init(address=ray_address)`` unless Ray is already initialised in this process, in which
@@ -28,6 +29,7 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
+import signal
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -68,6 +70,7 @@ def _call(fn: Callable[[Any], Any], item: Any) -> Outcome:
 
 def _worker_main(fn: Callable[[Any], Any], conn) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops the workers, quietly
     while True:
         try:
             msg = conn.recv()
