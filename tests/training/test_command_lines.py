@@ -7,6 +7,7 @@ import sys
 from dataclasses import dataclass, field
 from typing import Literal
 
+import numpy as np
 import pytest
 
 import training.bc as bc
@@ -18,7 +19,7 @@ import training.ppo as ppo
 import training.suites as suites
 from tests.cli_errors import run_expecting_usage_error
 from training.bc import BCCommand, BCConfig
-from training.common.cli import field_docs, parse
+from rr_env.cli import field_docs, parse
 from training.dagger import DAggerConfig
 from training.ppo import PPOConfig
 
@@ -82,6 +83,8 @@ def test_every_config_field_is_a_flag_with_its_default_in_the_help(module, cls, 
         if f.name in skip:
             continue
         assert f"--{f.name.replace('_', '-')}" in text, f.name
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            continue  # required (PPO's --out)
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         if not isinstance(default, bool) and default is not None:
             shown = " ".join(map(str, default)) if isinstance(default, tuple) else str(default)
@@ -105,10 +108,10 @@ def test_the_flags_of_earlier_releases_still_parse():
     assert (d.bc.env_id, d.bc.feature_kind, d.bc.mirror, d.bc.seed) == (ENV, "raw", False, 4)
     cmd = parse(ppo.PPOCommand, ["--env", ENV, "--out", "o", "--timesteps", "100", "--conf-file", "f.yml",
                                  "--n-envs", "4", "--eval-freq", "10", "--eval-tasks", "3", "--checkpoint-freq", "0",
-                                 "--resume", "--no-progress"], prog="p", aliases=ppo.PPO_ALIASES)
+                                 "--no-progress"], prog="p", aliases=ppo.PPO_ALIASES)
     p = cmd.ppo
     assert (p.env_id, p.out, p.total_timesteps, p.hyperparams, p.eval_freq, p.eval_tasks, p.checkpoint_freq,
-            p.resume, p.progress_bar, cmd.n_envs) == (ENV, "o", 100, "f.yml", 10, 3, 0, True, False, 4)
+            p.progress_bar, cmd.n_envs) == (ENV, "o", 100, "f.yml", 10, 3, 0, False, 4)
 
 
 @pytest.fixture
@@ -261,10 +264,208 @@ def test_help_is_plain_text_with_a_help_line_for_every_flag(main, argv, capsys):
 
 def test_a_nested_field_named_like_an_enclosing_one_gets_its_path_as_a_prefix():
     """DAgger's --select-tasks (its rounds) and --bc-select-tasks (BC's epochs) are two flags, not a conflict."""
-    from training.common.cli import parse
+    from rr_env.cli import parse
 
     cmd = parse(dagger.DAggerCommand, ["--dataset", "d", "--out", "o", "--select-tasks", "5", "--bc-select-tasks", "7",
                                        "--select-every", "3"], prog="x")
     assert (cmd.dagger.select_tasks, cmd.dagger.bc.select_tasks, cmd.dagger.bc.select_every) == (5, 7, 3)
     b = parse(bc.BCCommand, ["--dataset", "d", "--out", "o", "--select-tasks", "4"], prog="x")
     assert b.bc.select_tasks == 4  # no enclosing field of that name: the plain flag
+
+
+def test_one_version_number_read_from_the_package_metadata():
+    """``--version``, ``training.__version__`` and every results header (the provenance's package versions) give
+    the installed package's version; no module writes a version number of its own."""
+    import importlib.metadata
+    import re
+    from pathlib import Path
+
+    import training
+    from training.common.provenance import versions
+
+    installed = importlib.metadata.version("rr-underactuated")
+    assert training.__version__ == installed == versions()["rr-underactuated"]
+    v = subprocess.run([sys.executable, "-m", "training", "--version"], capture_output=True, text=True, timeout=120)
+    assert v.returncode == 0 and installed in v.stdout, v.stdout
+    root = Path(training.__file__).resolve().parents[1]
+    literal = re.compile(r"^\s*__version__\s*=\s*['\"]\d+\.\d+", re.M)  # a release number (not the fallback)
+    for package in ("rr_env", "expert", "training"):
+        for path in (root / package).rglob("*.py"):
+            assert not literal.search(path.read_text()), f"{path} writes its own version number"
+
+
+@pytest.mark.parametrize("override, what", [
+    ("bc.epochs=0", "bc: BCConfig.epochs must be a positive integer"),
+    ("bc.lr=-1", "BCConfig.lr"),
+    ("bc.hidden=[0]", "BCConfig.hidden"),
+    ("dagger.rounds=-1", "dagger: DAggerConfig.rounds"),
+    ("dart.rounds=-1", "dart: DAggerConfig.rounds"),
+    ("per_env.RRPassiveElbow-v0.bc.epochs=0", "per_env.RRPassiveElbow-v0.bc: BCConfig.epochs"),
+    ("bc.nokey=3", "bc.nokey: not a setting"),
+    ("bc.seed=3", "bc.seed: set by the benchmark"),
+    ("dagger.nokey=3", "dagger.nokey: not a setting"),
+    ("ppo.nokey=3", "ppo.nokey: not a setting"),
+    ("plan_library.nokey=3", "plan_library.nokey: not a setting"),
+    ("plan_network.hidden=[0]", "plan_network"),
+    ("per_env.RRPassiveElbow-v0.colour=1", "per_env.RRPassiveElbow-v0.colour"),
+    ("per_env.CartPole-v1.bc={epochs: 3}", "per_env.CartPole-v1: unknown env id"),
+    ("bc=3", "bc must be a mapping"),
+    ("seeds=-1", "seeds must be a non-empty list"),
+    ("seeds=[]", "seeds must be a non-empty list"),
+    ("seeds=[0, 0]", "seeds: 0 twice"),
+    ("seeds=[a]", "seeds"),
+    ("envs=[]", "envs must be a non-empty list"),
+    ("suite_tasks=0", "suite_tasks must be"),
+    ("suite_tasks=201", "suite_tasks must be"),
+    ("ppo.timesteps=-5", "ppo.timesteps"),
+    ("ppo.timesteps.RRPassiveElbow-v0=-1", "ppo.timesteps"),
+    ("ppo_residual.timesteps=0", "ppo_residual.timesteps"),
+    ("ppo.eval_tasks=0", "eval_tasks"),
+    ("ppo.hyperparams=none.yml", "none.yml"),
+    ("ppo.overrides={n_envs: 0}", "n_envs"),
+    ("dataset_episodes=0", "dataset_episodes"),
+    ("dataset_episodes.RRPassiveElbow-v0=1", "dataset_episodes"),
+    ("workers=-1", "workers"),
+    ("example_tasks=-1", "example_tasks"),
+])
+def test_every_benchmark_override_is_checked_before_any_work(override, what, no_work, capsys, tmp_path, monkeypatch):
+    """docs/benchmark.md: every --set is checked with the rest of the configuration before any work starts (no
+    dataset built, no learner run): one ``error:`` line naming the entry, exit status 2."""
+    import training.benchmark.run as run
+
+    monkeypatch.setattr(run, "generate", lambda *a, **k: pytest.fail("a dataset was built"))
+    monkeypatch.chdir(tmp_path)
+    err = _fails(benchmark_cli.main, ["--out", str(tmp_path / "o"), "--set", override], capsys)
+    assert what in err, err
+    assert list(tmp_path.iterdir()) == []
+    if override == "workers=-1":  # the flag is checked as the key
+        assert what in _fails(benchmark_cli.main, ["--out", str(tmp_path / "o"), "--workers", "-1"], capsys)
+        assert list(tmp_path.iterdir()) == []
+
+
+def _saved_mlp_agent(path, env_id, max_torque=400.0):
+    """A saved (untrained) BC agent of ``env_id``: what ``--initial`` / ``--base-agent`` take."""
+    from training.bc import MLPAgent, MLPPolicy
+    from training.common.spec import env_spec
+    from training.features import features
+
+    n_in = features(np.zeros((1, 18), np.float32), "terminal").shape[1]
+    agent = MLPAgent(env_spec(env_id, max_torque=max_torque), MLPPolicy.build(n_in, (4,), "silu"), "terminal", (4,),
+                     "silu", "bc", {"config_hash": "x"})
+    return agent.save(path)
+
+
+def _damaged_agent(path):
+    """A directory with a valid ``agent.json`` whose weights are truncated (a copy interrupted, a disk full)."""
+    d = _saved_mlp_agent(path, ENV)
+    (d / "model.pt").write_bytes((d / "model.pt").read_bytes()[:100])
+    return d
+
+
+@pytest.mark.parametrize("which", ["damaged", "other-arm", "other-torque"])
+def test_dagger_checks_its_initial_agent_before_any_work(which, small_dataset, tmp_path, no_work, capsys):
+    out, _ = small_dataset
+    agent = {"damaged": lambda p: _damaged_agent(p), "other-arm": lambda p: _saved_mlp_agent(p, "RRPassiveElbow-v0"),
+             "other-torque": lambda p: _saved_mlp_agent(p, ENV, 50.0)}[which](tmp_path / "bc")
+    err = _fails(dagger.main, ["--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(out),
+                               "--out", str(tmp_path / "d"), "--initial", str(agent)], capsys)
+    assert str(agent) in err and {"damaged": "model.pt", "other-arm": "passive", "other-torque": "max_torque"}[which] in err
+    assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.parametrize("which", ["damaged", "other-arm"])
+def test_ppo_checks_its_base_agent_before_copying_it(which, tmp_path, capsys, monkeypatch):
+    """A damaged base agent (or one of the other arm) is refused before anything is written: no copy in OUT/base
+    that a later run would take for the base of this run; and a plain run refuses an OUT that holds one."""
+    agent = (_damaged_agent(tmp_path / "base") if which == "damaged"
+             else _saved_mlp_agent(tmp_path / "base", "RRPassiveElbow-v0"))
+    out = tmp_path / "run"
+    err = _fails(ppo.main, ["--out", str(out), "--base-agent", str(agent), "--timesteps", "64", "--n-envs", "2",
+                            "--no-progress"], capsys)
+    assert str(agent) in err and ("model.pt" in err if which == "damaged" else "passive" in err), err
+    assert not out.exists()
+    with pytest.raises(ValueError, match="base agent"):  # the library refuses it before copying it too
+        ppo.train_ppo(PPOConfig(env_id=ENV, out=str(out), total_timesteps=64, overrides={"n_envs": 2},
+                                base_agent=str(agent), progress_bar=False, eval_freq=0))
+    assert not (out / "base").exists()
+    (out / "base").mkdir(parents=True)  # as a residual run killed before its first checkpoint leaves it
+    err = _fails(ppo.main, ["--out", str(out), "--timesteps", "64", "--n-envs", "2"], capsys)
+    assert "base" in err and "residual" in err, err
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["--n-envs", "0"], "n_envs"),
+    (["--n-envs", "-2"], "n_envs"),
+    (["--eval-tasks", "0"], "eval_tasks"),
+    (["--timesteps", "0"], "timesteps"),
+    (["--seed", "-1"], "seed"),
+])
+def test_ppo_bad_numbers_are_one_error_line(argv, what, tmp_path, no_work, capsys):
+    err = _fails(ppo.main, ["--out", str(tmp_path / "p")] + argv, capsys)
+    assert what in err, err
+    assert not (tmp_path / "p").exists()
+
+
+def test_ppo_needs_an_out_as_every_learner(no_work, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    err = _fails(ppo.main, ["--timesteps", "64"], capsys)
+    assert "--out" in err and "required" in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["--lr", "-1"], "BCConfig.lr"),
+    (["--lr", "nan"], "BCConfig.lr"),
+    (["--hidden", "0"], "BCConfig.hidden"),
+    (["--hidden", "8", "-1"], "BCConfig.hidden"),
+    (["--weight-decay", "-0.1"], "BCConfig.weight_decay"),
+    (["--batch-size", "0"], "BCConfig.batch_size"),
+])
+def test_bc_bad_numbers_are_one_error_line(argv, what, tmp_path, no_work, capsys):
+    err = _fails(bc.main, ["--dataset", "d", "--out", str(tmp_path / "b")] + argv, capsys)
+    assert what in err, err
+    assert not (tmp_path / "b").exists()
+
+
+class _Stop(Exception):
+    pass
+
+
+@pytest.mark.parametrize("name", ["bc", "dagger", "plan_library"])
+def test_the_learners_take_the_env_from_the_dataset(name, small_dataset, tmp_path, monkeypatch, capsys):
+    """No --env: the agent is for the dataset's env (the passive shoulder's here, where BC's and DAgger's --env
+    default was the shoulder and the plan library's the elbow); a --env of the other arm is one plain error line."""
+    import importlib
+
+    from tests.training.small_datasets import SMALL
+
+    module = importlib.import_module(f"training.{name}")
+    out, _ = small_dataset
+    seen = {}
+
+    def stop(*args, **kwargs):  # train_bc(demos, cfg, ...), train_dagger(demos, cfg, ...), train_plan_library(refs, cfg, ...)
+        seen["cfg"] = args[1]
+        raise _Stop
+
+    monkeypatch.setattr(module, {"bc": "train_bc", "dagger": "train_dagger", "plan_library": "train_plan_library"}[name],
+                        stop)
+    argv = ["--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(out), "--out", str(tmp_path / "a")]
+    err = _fails(module.main, argv + ["--env", "RRPassiveElbow-v0"], capsys)
+    assert "dataset 'rr/passive-shoulder/expert-v1' holds demonstrations of RRPassiveShoulder-v0" in err, err
+    assert "not of RRPassiveElbow-v0" in err and "passive joint" in err, err
+    with pytest.raises(_Stop):
+        module.main(argv)
+    cfg = {"bc": lambda c: c, "dagger": lambda c: c.bc, "plan_library": lambda c: c}[name](seen["cfg"])
+    assert cfg.env_id in ((None, SMALL.env_id) if name != "plan_library" else (SMALL.env_id,))
+
+
+@pytest.mark.parametrize("content", ["garbage{", '{"x0": 1}', '[{"x0": 1}]', '[{"x0": [0, 0, 0, 0], "xf": [1, 0, 0, 0], '
+                                     '"T": "a", "N": 16}]', '[3]', None])
+def test_a_bad_task_file_is_one_error_line_naming_it(content, tmp_path, no_work, capsys):
+    path = tmp_path / "tasks.json"
+    if content is not None:
+        path.write_text(content)
+    err = _fails(evaluate_cli.main, ["--agent", "zero", "--env", "RRPassiveElbow-v0", "--tasks", str(path),
+                                     "--out", str(tmp_path / "r.json")], capsys)
+    assert str(path) in err, err
+    assert not (tmp_path / "r.json").exists()

@@ -13,7 +13,7 @@ from typing import Iterable
 
 from training.benchmark.config import BenchmarkConfig, config_names, load_config
 from training.benchmark.run import run_benchmark
-from training.common.cli import check_output_dir, fail, field_docs, interruptible, parse, plain_doc
+from rr_env.cli import check_output_dir, fail, field_docs, interruptible, parse, plain_doc
 
 
 @dataclass(frozen=True)
@@ -59,11 +59,9 @@ def main(argv: Iterable[str] | None = None) -> int:
                 description=BenchmarkCommand.__doc__, epilog=epilog())
     try:
         check_output_dir(cmd.out)
-        cfg = load_config(cmd.config, cmd.set)
+        cfg = load_config(cmd.config, cmd.set + ([] if cmd.workers is None else [f"workers={cmd.workers}"]))
     except ValueError as exc:
         return fail(exc)
-    if cmd.workers is not None:
-        cfg.workers = cmd.workers
     try:
         res = run_benchmark(cfg, cmd.out, cmd.ray_address, progress=cmd.progress,
                             log=lambda m: print(m, file=sys.stderr, flush=True))
