@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Iterable
 
-from training.common.cli import check_output_dir, fail, field_docs, interruptible, parse, plain_doc
+from rr_env.cli import check_output_dir, fail, field_docs, interruptible, parse, plain_doc
 from training.robustness.config import RobustnessConfig, config_names, load_config
 from training.robustness.run import find_agents, run_robustness
 
