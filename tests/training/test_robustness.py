@@ -84,7 +84,8 @@ def test_the_reference_of_a_perturbed_episode_is_the_optimum_of_its_true_arm_and
     assert other["success"] and other["replay_success"]  # the box optimum is a success of the env on that arm
     assert other["J_star_tol"] <= other["J_star"] and abs(other["J_star"] / ref.J_star - 1) > 1e-3
     warm, cold = other["candidates"]["warm"], other["candidates"]["cold"]
-    assert other["J_star"] == min(warm, cold) and warm == pytest.approx(cold, rel=1e-6)  # one optimum, two routes
+    assert other["J_star"] == min(v for v in other["candidates"].values() if v is not None)
+    assert warm == pytest.approx(cold, rel=1e-6)  # one optimum, two routes
 
 
 @pytest.fixture(scope="module")
@@ -136,6 +137,7 @@ def test_a_sweep_runs_resumes_and_reports(benchmark_run, tmp_path):
             else:
                 assert row["J_star_tol"] == load_suite("shoulder-heldout", 2).references[row["index"]].J_star_tol
     assert cells[("resolving-expert", NOMINAL, 0.0)]["aggregate"]["success_rate"] == 1.0
+    assert all(c["aggregate"]["below_optimum"] == 0 for c in cells.values())  # no success beats its optimum
     fig = {f["family"]: f for f in res["figures"]}
     assert set(fig) == {"delay", "start"} and set(fig["start"]["learners"]) == {"plan-library", "mine"}
     assert fig["start"]["learners"]["mine"]["nominal"] == 0.0  # zero torque reaches nothing: no half point

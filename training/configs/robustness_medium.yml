@@ -12,7 +12,9 @@ families:
   delay: [1, 2]                                    # control steps
   lag: [0.001, 0.003, 0.01, 0.03, 0.1]             # motor time constant [s]
   push: [0.1, 0.3, 1, 3, 10]                       # velocity impulse [rad/s]
-  start: [0.01, 0.03, 0.1, 0.3, 1]                 # offset of every start component [rad, rad/s]
+  start: [0.01, 0.03, 0.1, 0.3]                    # offset of every start component [rad, rad/s]
+per_env:                   # (the elbow's box optima from starts 1 rad and 1 rad/s off take minutes each: full config)
+  RRPassiveShoulder-v0: {families: {start: [0.01, 0.03, 0.1, 0.3, 1]}}
 agents: null
 all_seeds: false
 external: {}

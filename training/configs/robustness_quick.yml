@@ -11,7 +11,7 @@ families:
   delay: [1, 2]                  # control steps
   lag: [0.003, 0.03]             # motor time constant [s]
   push: [0.3, 3]                 # velocity impulse [rad/s]
-  start: [0.03, 0.3]             # offset of every start component [rad, rad/s]
+  start: [0.01, 0.1]             # offset of every start component [rad, rad/s]
 agents: null                     # every agent of BENCHMARK/agents/<env>/
 all_seeds: false
 external: {}                     # your own agents: {name: {env id: path or module:function}}

@@ -44,7 +44,7 @@ from training.common.spec import env_config, env_spec, passive_of
 from training.evaluate import check_agent
 from training.robustness.config import RobustnessConfig
 from training.robustness.episodes import NOMINAL, draw_setups, episode_seed, run_episodes
-from training.robustness.references import perturbed_reference, reference_key
+from training.robustness.references import REFERENCE_VERSION, perturbed_reference, reference_key
 from training.robustness.report import collate, write_report
 from training.suites import default_suite, load_suite
 
@@ -239,7 +239,8 @@ def plan(cfg: RobustnessConfig, agents: list[AgentRef], out: Path) -> tuple[list
                 continue
             for size in sizes:
                 for i in range(cfg.suite_tasks):
-                    key = settings_hash({**base, "reference": [fam, size, i], "cold": cfg.cold_references})
+                    key = settings_hash({**base, "reference": [fam, size, i], "cold": cfg.cold_references,
+                                         "version": REFERENCE_VERSION})
                     refs.append(ReferenceJob(env, fam, size, i, cfg.suite_tasks, cfg.seed, cfg.cold_references, key))
     return cells, refs
 
