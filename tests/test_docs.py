@@ -192,7 +192,10 @@ def test_quoted_results_tables_are_copies(doc, line, results, table):
 
 
 def test_the_readme_quotes_one_results_table():
-    assert len([q for q in quoted_tables() if q[0] == "README.md"]) == 1
+    """The headline benchmark table once; beside it only the robustness sweep's tables."""
+    quoted = [q[2] for q in quoted_tables() if q[0] == "README.md"]
+    others = [r for r in quoted if not r.startswith("results/robustness_")]
+    assert len(others) == 1, quoted
 
 
 def bench_target() -> str:

@@ -3,7 +3,7 @@
 | output | what |
 |--------|------|
 | ``cells`` (``OUT/results.json``) | per env, agent (the seeds of a learner pooled under its name), family and size: the evaluator's aggregate of the scored episodes (:func:`training.evaluate.aggregate`: success rate with its bootstrap interval, J/J*_tol and J/J* over the successes, ...) and the episodes |
-| :func:`success_matrix` | per env: success at each size of each family, one row per agent (the README's table) |
+| :func:`success_matrix`, :func:`energy_matrix` | per env, one row per agent: the success at each size of each family, and the median J/J*_tol of the successes |
 | :func:`figures_table` | per env and family: the largest size at which the re-solving expert keeps >= 95 % success, and for each learner the smallest size at which its success falls below half its nominal success |
 | :func:`long_table` | env x agent x family x size: success, median J/J*_tol and J/J* and the regret over the successful episodes, the successes below J*_tol (a reference missed: never expected), episodes |
 | ``OUT/plots/robustness_<env>.png`` | success against size per family, one curve per agent (:func:`plot_success_vs_size`) |
@@ -34,7 +34,7 @@ from training.robustness.episodes import NOMINAL
 from training.robustness.references import reference_key
 from training.suites import default_suite, load_suite
 
-__all__ = ["Collated", "collate", "write_report", "success_matrix", "figures_table", "long_table",
+__all__ = ["Collated", "collate", "write_report", "success_matrix", "energy_matrix", "figures_table", "long_table",
            "plot_success_vs_size", "EXPERT_TARGET", "reference_of", "label_of"]
 
 EXPERT_TARGET = 0.95
@@ -182,8 +182,8 @@ def _ratio(stats: dict | None) -> str:
     return "-" if not stats else f"{stats['median']:.3f}"
 
 
-def success_matrix(cells: Sequence[dict], envs: Sequence[str]) -> str:
-    """Per env, one row per agent: the nominal success and, per family, the success at each size (in %)."""
+def _matrix(cells: Sequence[dict], envs: Sequence[str], value, what: str) -> str:
+    """Per env, one row per agent: ``value(aggregate)`` of the nominal cell and, per family, of each size."""
     lines = []
     for env in envs:
         mine = [c for c in cells if c["env"] == env]
@@ -195,7 +195,7 @@ def success_matrix(cells: Sequence[dict], envs: Sequence[str]) -> str:
                     fams[c["family"]].append(c["size"])
         n = next((c["n"] for c in mine if c["family"] == NOMINAL and c["agent"] == "resolving-expert"),
                  mine[0]["n"] if mine else 0)
-        lines.append(f"**{env}** (success in %, {n} tasks per agent and seed; sizes: "
+        lines.append(f"**{env}** ({what}, {n} tasks per agent and seed; sizes: "
                      + "; ".join(f"{f} {', '.join(f'{s:g}' for s in sorted(v))} [{FAMILIES[f].unit}]"
                                  for f, v in fams.items()) + ")\n")
         lines.append("| agent | nominal | " + " | ".join(fams) + " |")
@@ -204,13 +204,27 @@ def success_matrix(cells: Sequence[dict], envs: Sequence[str]) -> str:
         agents = list(dict.fromkeys(c["agent"] for c in mine))
         for a in agents:
             nom = by.get((a, NOMINAL, 0.0))
-            cols = [_pct(nom["aggregate"]["success_rate"]) if nom else "-"]
+            cols = [value(nom["aggregate"]) if nom else "-"]
             for f, sizes in fams.items():
-                cols.append(" / ".join(_pct(by[(a, f, s)]["aggregate"]["success_rate"]) if (a, f, s) in by else "-"
+                cols.append(" / ".join(value(by[(a, f, s)]["aggregate"]) if (a, f, s) in by else "-"
                                        for s in sorted(sizes)))
             lines.append(f"| {a} | " + " | ".join(cols) + " |")
         lines.append("")
     return "\n".join(lines)
+
+
+def success_matrix(cells: Sequence[dict], envs: Sequence[str]) -> str:
+    """Per env, one row per agent: the nominal success and, per family, the success at each size (in %)."""
+    return _matrix(cells, envs, lambda ag: _pct(ag["success_rate"]), "success in %")
+
+
+def energy_matrix(cells: Sequence[dict], envs: Sequence[str]) -> str:
+    """Per env, one row per agent: the median J/J*_tol over the successful episodes, nominal and per family and
+    size (- where none succeeded)."""
+    def med(ag: dict) -> str:
+        r = ag["J_ratio"]
+        return "-" if not r else (f"{r['median']:.2f}" if r["median"] < 10 else f"{r['median']:.0f}")
+    return _matrix(cells, envs, med, "median J/J*_tol of the successes")
 
 
 def figures_table(figures: Sequence[dict]) -> str:
@@ -312,6 +326,7 @@ def plot_success_vs_size(curves: dict[str, dict[str, list[tuple[float, float]]]]
 def render(cfg: RobustnessConfig, c: Collated) -> str:
     """The whole Markdown report (what the command prints and ``OUT/table.md`` holds)."""
     return ("## Success under perturbation\n\n" + success_matrix(c.cells, cfg.envs)
+            + "\n## Energy under perturbation\n\n" + energy_matrix(c.cells, cfg.envs)
             + "\n## Where the agents break\n\n" + figures_table(c.figures)
             + "\n## Every cell\n\n" + long_table(c.cells))
 
