@@ -166,6 +166,7 @@ def test_a_sweep_runs_resumes_and_reports(benchmark_run, tmp_path):
     (["--set", "suite_tasks=500"], "has 200 tasks"),
     (["--set", "baselines=[zero]"], "baselines"),
     (["--set", "per_env.CartPole-v1.families={}"], "per_env.CartPole-v1"),
+    (["--set", "per_env.RRPassiveShoulder-v0.cold_references=maybe"], "cold_references must be true or false"),
     (["--set", "external={mine: {RRPassiveElbow-v0: x.zip}}"], "external.mine.RRPassiveElbow-v0"),
     (["--set", "external={mine: {RRPassiveShoulder-v0: nowhere.zip}}"], "external.mine.RRPassiveShoulder-v0"),
     (["--workers", "-1"], "--workers must be"),

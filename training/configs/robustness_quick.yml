@@ -1,6 +1,6 @@
 # Quick robustness sweep (make run): the quick benchmark's agents and the closed-loop and re-solving experts on the
 # first 8 tasks of each held-out suite, two sizes per family (a decade apart), the perturbed optima continued from
-# the suites' (no cold solves).  python -m training.robustness --config quick --benchmark out/benchmark --out out/robustness
+# the suites' (and the shoulder's solved cold too).  python -m training.robustness --config quick --benchmark out/benchmark --out out/robustness
 name: quick
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
 suite_tasks: 8
@@ -17,5 +17,7 @@ all_seeds: false
 external: {}                     # your own agents: {name: {env id: path or module:function}}
 baselines: [closed-loop-expert, resolving-expert]
 seed: 0
-cold_references: false
+cold_references: false           # the elbow's optima continued (a cold elbow solve takes 10-60 s) ...
+per_env:
+  RRPassiveShoulder-v0: {cold_references: true}   # ... the shoulder's also solved cold (1-3 s)
 workers: 2

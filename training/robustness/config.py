@@ -43,7 +43,8 @@ class RobustnessConfig:
     families: dict = field(default_factory=lambda: {"mismatch": [0.003, 0.03], "obs-noise": [0.001, 0.01]})
     """Perturbation family -> sizes (rr_env.perturbations.FAMILIES; size 0, the nominal evaluation, is always run)."""
     per_env: dict = field(default_factory=dict)
-    """Per env id: {families: {family: sizes}} replacing those families' sizes for that env."""
+    """Per env id: {families: {family: sizes}} replacing those families' sizes for that env, and/or
+    {cold_references: true|false} replacing cold_references for that env."""
     agents: list | None = None
     """Names of the benchmark run's agents to evaluate (directories of BENCHMARK/agents/<env>/); None: every one."""
     all_seeds: bool = False
@@ -66,6 +67,10 @@ class RobustnessConfig:
         fams = dict(self.families)
         fams.update(((self.per_env.get(env) or {}).get("families") or {}))
         return {f: [float(s) for s in fams[f]] for f in FAMILIES if f in fams and fams[f]}
+
+    def cold(self, env: str) -> bool:
+        """Whether ``env``'s perturbed optima are also solved cold (``per_env`` applied)."""
+        return bool((self.per_env.get(env) or {}).get("cold_references", self.cold_references))
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -135,8 +140,11 @@ def check_config(cfg: RobustnessConfig) -> RobustnessConfig:
     for env, per in cfg.per_env.items():
         if env not in cfg.envs:
             raise ValueError(f"per_env.{env}: not one of the config's envs {cfg.envs}")
-        if not isinstance(per, dict) or set(per) - {"families"} or not isinstance(per.get("families", {}), dict):
-            raise ValueError(f"per_env.{env}: a mapping with the key 'families' only, got {per!r}")
+        if (not isinstance(per, dict) or set(per) - {"families", "cold_references"}
+                or not isinstance(per.get("families", {}), dict)):
+            raise ValueError(f"per_env.{env}: a mapping with the keys 'families' and 'cold_references', got {per!r}")
+        if not isinstance(per.get("cold_references", False), bool):
+            raise ValueError(f"per_env.{env}.cold_references must be true or false, got {per['cold_references']!r}")
         for fam, sizes in per.get("families", {}).items():
             _check_sizes(fam, sizes, f"per_env.{env}.families")
     if cfg.agents is not None and (not isinstance(cfg.agents, list)

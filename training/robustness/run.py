@@ -239,9 +239,9 @@ def plan(cfg: RobustnessConfig, agents: list[AgentRef], out: Path) -> tuple[list
                 continue
             for size in sizes:
                 for i in range(cfg.suite_tasks):
-                    key = settings_hash({**base, "reference": [fam, size, i], "cold": cfg.cold_references,
+                    key = settings_hash({**base, "reference": [fam, size, i], "cold": cfg.cold(env),
                                          "version": REFERENCE_VERSION})
-                    refs.append(ReferenceJob(env, fam, size, i, cfg.suite_tasks, cfg.seed, cfg.cold_references, key))
+                    refs.append(ReferenceJob(env, fam, size, i, cfg.suite_tasks, cfg.seed, cfg.cold(env), key))
     return cells, refs
 
 
