@@ -72,6 +72,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_datasets.py --all --episodes-elbow 64 --episodes-shoulder 256 --repeats 5 --markdown results/bench_datasets.md
 	$(REPORT) --markdown results/benchmark_quick.md -- python -m training.benchmark --config quick --out $(OUT)/benchmark --no-progress
 	$(REPORT) --markdown results/robustness_quick.md -- python -m training.robustness --config quick --benchmark $(OUT)/benchmark --out $(OUT)/robustness --no-progress
+	$(REPORT) --markdown results/robustness_medium.md -- python -m training.robustness --config medium --benchmark $(OUT)/benchmark --out $(OUT)/robustness-medium --no-progress
 	$(REPORT) --markdown results/benchmark_full.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --no-progress
 	$(REPORT) --markdown results/robustness_full.md -- python -m training.robustness --config full --benchmark $(OUT)/benchmark-full --out $(OUT)/robustness-full --no-progress
 	$(REPORT) --markdown results/benchmark_full_new_learners.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --set 'agents=[bc, dart, plan-library, plan-network]' --set 'baselines=[zero, open-loop-expert]' --no-progress
