@@ -1,6 +1,6 @@
 # Medium robustness sweep: the full configuration's sizes on the first 20 tasks of each held-out suite, the first
-# seed's agents and the three experts, the perturbed optima continued from the suites' (the shoulder's also solved
-# cold); about half an hour on 2 cores for the quick benchmark's agents (results/robustness_medium.md).
+# seed's agents and the three experts, the perturbed optima continued from the suites' and solved cold; about 40
+# minutes on 2 cores for the quick benchmark's agents (results/robustness_medium.md).
 # python -m training.robustness --config medium --benchmark out/benchmark --out out/robustness-medium
 name: medium
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
@@ -14,11 +14,11 @@ families:
   push: [0.1, 0.3, 1, 3, 10]                       # velocity impulse [rad/s]
   start: [0.01, 0.03, 0.1, 0.3]                    # offset of every start component [rad, rad/s]
 per_env:                   # (the elbow's box optima from starts 1 rad and 1 rad/s off take minutes each: full config)
-  RRPassiveShoulder-v0: {families: {start: [0.01, 0.03, 0.1, 0.3, 1]}, cold_references: true}   # cold: 1-3 s a task
+  RRPassiveShoulder-v0: {families: {start: [0.01, 0.03, 0.1, 0.3, 1]}}
 agents: null
 all_seeds: false
 external: {}
 baselines: [open-loop-expert, closed-loop-expert, resolving-expert]
 seed: 0
-cold_references: false
+cold_references: true      # beside the continuation (a cold solve: 1-3 s a shoulder task, 5-10 s an elbow one)
 workers: 2
