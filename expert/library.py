@@ -13,7 +13,7 @@ Neither arm's dynamics depends on theta1, so a task is keyed without it; the mir
 ``theta2(0) >= 0`` (mirrored otherwise); and without gravity the dynamics are invariant under a change of time
 scale (``theta(t) -> theta(t / c)``: velocities / c, torques / c^2, J / c^3), so the horizon enters only
 through the initial velocities times ``T`` and an entry of any horizon is a warm start for a query of any other
-(:func:`expert.initial.warm_start` applies the scaling).  The target enters at its *base* winding
+(:func:`expert.core.initial.warm_start` applies the scaling).  The target enters at its *base* winding
 (:func:`expert.targets.base_winding`: for a start at rest the literal target wrapped) and an entry's winding is
 stored relative to that base, so it carries over to a neighbour whose base differs.
 
@@ -25,7 +25,7 @@ stored relative to that base, so it carries over to a neighbour whose base diffe
 An entry covers only problems of the same passive joint, arm (:class:`rr_env.ArmParams`), N and kind of task,
 with angles modulo 2 pi, no torque limit and a fixed horizon.  The package ships one library per passive joint
 (``expert/data/library-<passive>.npz``, :func:`default_library`), built by :meth:`Library.from_controls` from
-the optima of training seeds (expert datasets and plan libraries: ``python -m training.expert_library``, which
+the optima of training seeds (expert datasets and plan libraries: ``python -m training.start_library``, which
 documents the command that built the shipped files); none of the held-out suites' tasks is in it.
 """
 
@@ -48,7 +48,8 @@ from expert.problem import Problem
 from expert.solution import Solution
 from expert.targets import Winding, base_winding, literal, nearest
 
-__all__ = ["Library", "LibraryStart", "Neighbour", "Converged", "default_library", "DATA_DIR", "REACH_TOL", "DUPLICATE_TOL", "OPTIMUM_TOL", "redundant"]
+__all__ = ["Library", "LibraryStart", "Neighbour", "Converged", "default_library", "task_key", "DATA_DIR", "REACH_TOL",
+           "DUPLICATE_TOL", "OPTIMUM_TOL", "redundant"]
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 """Where the package's libraries are stored."""
@@ -59,11 +60,9 @@ DUPLICATE_TOL = 0.15
 """A library start is *redundant* (:func:`redundant`) when it aims at the winding of a start that has converged and
 its time-scaled controls ``u T^2`` (the time scaling's invariant) differ from that start's by less than this,
 relative, in the 2-norm, or from the optimum that start converged to by less than :data:`OPTIMUM_TOL`: it would
-start the same mode, and :func:`expert.variants.windings.search` skips it.  ``benchmarks/library_duplicates.py``
-measures both tolerances on the held-out elbow suite and 700 tasks of two training seeds: these defaults skip
-56-60 % of the 16 starts' solve time, the best library J rises on one of the 900 tasks (a continuation finds
-its optimum), and the cold solve's J is that of the search without the rule on all 900; a tolerance of 0.3
-alone, or 1.0 against the optimum, raises the best library J on one to three tasks of each set."""
+start the same mode, and :func:`expert.variants.windings.search` skips it.  What these defaults and larger
+tolerances skip, and what that does to the cold solve's J: ``results/library_duplicates.md``
+(``benchmarks/library_duplicates.py``)."""
 OPTIMUM_TOL = 0.3
 """See :data:`DUPLICATE_TOL`: the tolerance against the optimum a converged start reached."""
 
@@ -128,17 +127,24 @@ def _kind(problem: Problem) -> str | None:
     return None
 
 
-def _key(problem: Problem) -> tuple[np.ndarray, bool, Winding]:
-    """``(key, mirrored, base winding)`` of a covered problem (module docstring)."""
-    base = base_winding(problem)
-    xb = literal(problem, base).xf
+def task_key(problem: Problem, winding: Winding) -> np.ndarray:
+    """The key of a covered ``problem`` (module docstring table, before the mirror) with its target turned by
+    ``winding``: ``theta2(0)`` wrapped, the angles' moves to that target and, for the passive shoulder, the initial
+    velocities times ``T``.  The one definition of the task key of the project's libraries: this library keys a
+    task at its base winding, the plan library (:mod:`training.learners.plan_library`) at the winding nearest the start."""
+    xb = literal(problem, winding).xf
     x0 = problem.x0
     th2 = math.remainder(x0[1], 2.0 * math.pi)
     if problem.passive == "elbow":
-        k = np.array([th2, xb[0] - x0[0], xb[1] - x0[1]])
-    else:
-        k = np.array([th2, x0[2] * problem.T, x0[3] * problem.T, xb[1] - x0[1]])
-    mirrored = th2 < 0.0
+        return np.array([th2, xb[0] - x0[0], xb[1] - x0[1]])
+    return np.array([th2, x0[2] * problem.T, x0[3] * problem.T, xb[1] - x0[1]])
+
+
+def _key(problem: Problem) -> tuple[np.ndarray, bool, Winding]:
+    """``(key, mirrored, base winding)`` of a covered problem (module docstring)."""
+    base = base_winding(problem)
+    k = task_key(problem, base)
+    mirrored = k[0] < 0.0
     if mirrored:
         k = -k
     return k, mirrored, base
@@ -267,7 +273,7 @@ class Library:
         return {"passive": self.passive, "N": self.N, "entries": len(self), "sha256": h.hexdigest()}
 
     def save(self, path: str | Path) -> Path:
-        """Store as a compressed ``.npz`` (about 260 bytes per entry at N = 64)."""
+        """Store as a compressed ``.npz`` (the arrays in float32, the windings as int64)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(path, passive=self.passive, N=self.N, params=np.array(list(self.params.to_dict().values())),

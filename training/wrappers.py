@@ -10,7 +10,7 @@ single envs) means the same on the native batched vector env (:func:`wrap_vec_en
 | features | :class:`VecFeatureObservation` | :class:`FeatureObservation` | observation -> :func:`training.features.features` |
 | action scale | :class:`VecActionScale` | :class:`ActionScale` | agent action a in [-1, 1] -> env action ``scale * a`` (a lower torque range for the policy) |
 | reward | :class:`VecShapedReward` | :class:`ShapedReward` | the learning reward of :class:`RewardConfig` |
-| residual | :class:`VecResidualAction` | - | env action ``clip(base(obs) + a, -1, 1)``: the learner corrects a fixed agent (residual PPO, :mod:`training.ppo`) |
+| residual | :class:`VecResidualAction` | - | env action ``clip(base(obs) + a, -1, 1)``: the learner corrects a fixed agent (residual PPO, :mod:`training.learners.ppo`) |
 
 ## The learning reward (:class:`RewardConfig`)
 
@@ -32,7 +32,7 @@ from training.common.extras import require
 require("stable_baselines3", by="training.wrappers")
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -351,6 +351,3 @@ def wrapper_settings(env_wrapper: Any) -> dict[str, dict]:
     """``{class path: kwargs}`` of a config's ``env_wrapper`` list (for agent metadata)."""
     return {name: kw for name, kw in _parse_wrapper_list(env_wrapper)}
 
-
-def reward_config_dict(cfg: RewardConfig) -> dict:
-    return asdict(cfg)

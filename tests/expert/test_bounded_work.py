@@ -3,9 +3,9 @@
 * The winding search (expert.variants.windings): a plan that would span more than ``MAX_SPAN`` windings is a
   ``ValueError`` before any solve; a search solves at most ``MAX_WINDINGS`` windings, and one stopped by that
   limit says so (status 1); a lower bound costs the same however many turns the target is away.
-* The second-order certificate (expert.certificate): above ``DENSE_MAX_N`` it never runs the dense
+* The second-order certificate (expert.core.certificate): above ``DENSE_MAX_N`` it never runs the dense
   eigendecomposition (O(N^3) time, O(N^2) memory), whatever the block LDL^T finds.
-* The globalised Newton's multiplier reset (expert.globalization.least_squares_multipliers) stays banded.
+* The globalised Newton's multiplier reset (expert.core.globalization.least_squares_multipliers) stays banded.
 """
 
 import dataclasses
@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from expert import Problem, SolverOptions, paper_problem, resolve, solve
-from expert import certificate
-from expert import discretization as dz
-from expert.certificate import DENSE_MAX_N, certify
-from expert.globalization import least_squares_multipliers
+from expert.core import certificate
+from expert.core import discretization as dz
+from expert.core.certificate import DENSE_MAX_N, certify
+from expert.core.globalization import least_squares_multipliers
 from expert.variants.windings import MAX_SPAN, MAX_WINDINGS, literal, lower_bound, plan, search
 from rr_env import TaskSampler
 
@@ -36,7 +36,7 @@ def test_a_plan_beyond_the_span_limit_is_refused_before_any_solve():
         plan(SPIN)
     assert "698892" in str(exc.value) and "angles='literal'" in str(exc.value)
     with pytest.raises(ValueError, match="MAX_SPAN"):
-        search(SPIN, _no_solve, SolverOptions(library=0))
+        search(SPIN, _no_solve, SolverOptions(library_starts=0))
     with pytest.raises(ValueError, match="MAX_SPAN"):
         solve(SPIN)
     # the way out the message names: a literal target (here the one the spin stops at) is solved as written
@@ -62,7 +62,7 @@ def test_the_search_solves_at_most_max_windings_windings_and_says_when_it_stoppe
             raise RuntimeError("the search does not stop")
         return dataclasses.replace(template, problem=lp, cost=1e6 - calls[-1])
 
-    sol = search(p, falling, SolverOptions(library=0))
+    sol = search(p, falling, SolverOptions(library_starts=0))
     assert 0 < len(set(calls)) <= MAX_WINDINGS
     assert not sol.success and sol.status == 1 and "MAX_WINDINGS" in sol.message
     assert sol.info["windings"]["limit_reached"] and "stopped" in sol.how

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 import expert.__main__ as expert_cli
+from benchmarks.limits_check import limited_solver, replay_in_env
 from expert import Problem, Solution, paper_problem, solve
-from expert import formulation as fm
+from expert.core import formulation as fm
 from expert.variants import limits as L
-from expert.discretization import Discretization
-from expert.limits_check import replay_in_env
+from expert.core.discretization import Discretization
 from rr_env.integrators import rollout
 from rr_env.tasks import TaskSampler
 
@@ -52,12 +52,12 @@ def test_banded_jacobian_is_the_derivative_of_the_residual(k):
     rng = np.random.default_rng(k)
     U = rng.normal(size=(p.N, L.NL))
     U[:, -1] = np.cumsum(np.full(p.N, 0.7)) * p.h  # s > 0 for the barrier
-    ab = L._band(*L.jacobian_blocks(d, U))
+    abT = L._band(*L.jacobian_blocks(d, U))  # the band storage of expert.core.band: abT[j, kv + i - j] = A[i, j]
     n, K = p.N * L.NL, L._K
     J = np.zeros((n, n))
     for j in range(n):
         for i in range(max(0, j - K), min(n, j + K + 1)):
-            J[i, j] = ab[2 * K + i - j, j]
+            J[i, j] = abT[j, 2 * K + i - j]
     for j in range(n):
         e = np.zeros(n)
         e[j] = 1e-6
@@ -138,7 +138,5 @@ def test_cli_max_torque(capsys):
 
 
 def test_an_inactive_limit_replays_in_the_env_with_the_limit():
-    from expert.limits_check import limited_solver
-
     sol = limited_solver(400.0)(paper_problem(1, N=64))  # N = 64: the env refines no step
     assert sol.success and sol.problem.max_torque == 400.0 and sol.info["env_replay"]["ok"]

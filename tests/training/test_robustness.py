@@ -17,7 +17,7 @@ from tests.cli_errors import run_expecting_usage_error
 from training.common.agent import Agent
 from training.common.registry import load_agent
 from training.evaluate import evaluate_suite
-from training.plan_library import PlanLibraryConfig, train_plan_library
+from training.learners.plan_library import PlanLibraryConfig, train_plan_library
 from training.robustness import (NOMINAL, draw_setups, episode_seed, load_config, perturbed_reference, run_episodes,
                                  run_robustness)
 from training.suites import load_suite

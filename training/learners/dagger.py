@@ -1,11 +1,11 @@
 """DAgger on top of behaviour cloning, with the re-solving expert as the oracle.
 
 ```bash
-python -m training.dagger --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v1 --datasets-path out/datasets \
+python -m training.learners.dagger --env RRPassiveShoulder-v0 --dataset rr/passive-shoulder/expert-v1 --datasets-path out/datasets \
     --out out/dagger/shoulder --rounds 4 --episodes-per-round 200 --seed 0
 ```
 
-Round 0 is behaviour cloning on the expert demonstrations (:func:`training.bc.fit_bc`).  Round ``r >= 1``
+Round 0 is behaviour cloning on the expert demonstrations (:func:`training.learners.bc.fit_bc`).  Round ``r >= 1``
 rolls out the mixture policy ``beta_r * expert + (1 - beta_r) * learner`` (per step: the expert's action with
 probability ``beta_r``) on ``episodes_per_round`` training tasks, labels *every visited state* with the
 oracle's action there, aggregates the labelled states with all earlier data, and refits (fine-tuning the
@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from training.common.extras import require
 
-require("torch", "minari", by="training.dagger")
+require("torch", "minari", by="training.learners.dagger")
 
 import dataclasses  # noqa: E402
 import json  # noqa: E402
@@ -46,10 +46,11 @@ import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from rr_env import TaskSampler  # noqa: E402
-from training.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, FitCheckpoint, MLPAgent, MLPPolicy,  # noqa: E402
-                         agent_spec, bc_settings, check_checkpoint, config_dict, resolved, rollout_score,
+from training.learners.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, MLPAgent, MLPPolicy,  # noqa: E402
+                         agent_spec, bc_settings, config_dict, resolved, rollout_score,
                          validation_tasks, finished_agent, fit_bc)
 from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
+from training.common.checkpoint import StateFile  # noqa: E402
 from training.common.io import OutputLock  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import read_agent_json  # noqa: E402
@@ -165,7 +166,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     With ``task_source="dataset"`` the round tasks are drawn (without replacement within a round) from
     ``references``; with ``"sampler"`` fresh tasks of the demonstrations' N are drawn with
     ``np.random.default_rng([seed, round])`` and solved cold.  The agent, the oracle and the rollouts act for
-    the demonstrations' env (``max_torque``, N: :func:`training.bc.agent_spec`; ``ValueError`` for another
+    the demonstrations' env (``max_torque``, N: :func:`training.learners.bc.agent_spec`; ``ValueError`` for another
     passive joint than ``cfg.bc.env_id``).
     """
     cfg = _resolved(cfg, demos)
@@ -177,7 +178,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
     if cfg.task_source == "dataset" and not references:
         raise ValueError("task_source='dataset' needs the references (tasks and optimal solves) of the demonstrations")
     config_hash = settings_hash(dagger_settings(cfg, demos))
-    ck = None if out is None else FitCheckpoint(round_checkpoint_path(out), config_hash)
+    ck = None if out is None else StateFile(round_checkpoint_path(out), config_hash)
     saved = None if ck is None else ck.read()
     val_tasks = validation_tasks(spec, int(cfg.select_tasks), bc.seed) if cfg.select_tasks else []
     best = None  # (key, round, state of the network) of the selected round
@@ -209,7 +210,7 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
             bc_hist = Path(cfg.initial, "history.json")
             h0 = json.loads(bc_hist.read_text()) if bc_hist.is_file() else {"best_val_loss": None, "epochs_run": None}
         else:
-            fit0 = None if out is None else FitCheckpoint(fit_checkpoint_path(out), config_hash)
+            fit0 = None if out is None else StateFile(fit_checkpoint_path(out), config_hash)
             agent, h0 = fit_bc(demos, bc, kind=kind, progress=progress, checkpoint=fit0)
         history = [{"round": 0, "beta": None, "samples": len(demos), "best_val_loss": h0["best_val_loss"],
                     "epochs_run": h0["epochs_run"], "initial": cfg.initial, "wall_s": round(time.perf_counter() - t0, 2)}]
@@ -297,7 +298,7 @@ def fit_checkpoint_path(out: str | Path) -> Path:
 
 
 def _resolved(cfg: DAggerConfig, demos: Demonstrations) -> DAggerConfig:
-    """``cfg`` with ``bc.env_id`` the demonstrations' env if it was None (:func:`training.bc.resolved`)."""
+    """``cfg`` with ``bc.env_id`` the demonstrations' env if it was None (:func:`training.learners.bc.resolved`)."""
     bc = resolved(cfg.bc, demos)
     return cfg if bc is cfg.bc else dataclasses.replace(cfg, bc=bc)
 
@@ -328,7 +329,7 @@ def settings_of(cfg: DAggerConfig, initial_hash: str | None, data: dict) -> dict
 
 @dataclass
 class DAggerCommand:
-    """``python -m training.dagger``: DAgger from a dataset of :mod:`training.datasets` (its demonstrations and tasks)."""
+    """``python -m training.learners.dagger``: DAgger from a dataset of :mod:`training.datasets` (its demonstrations and tasks)."""
 
     dataset: str
     """Minari dataset id: the initial demonstrations and the rounds' tasks (the agent acts in its env; --env, if
@@ -343,10 +344,10 @@ class DAggerCommand:
 
 @interruptible
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.dagger`` (:class:`DAggerCommand`); bad input, a dataset that is missing, damaged or for
+    """``python -m training.learners.dagger`` (:class:`DAggerCommand`); bad input, a dataset that is missing, damaged or for
     another env, an ``--out`` with an agent of other settings or one another run is writing: one ``error:`` line,
     exit status 2, before training.  An ``--out`` with this agent already trained is reported as it is."""
-    cmd = parse(DAggerCommand, None if argv is None else list(argv), prog="python -m training.dagger",
+    cmd = parse(DAggerCommand, None if argv is None else list(argv), prog="python -m training.learners.dagger",
                 description=__doc__.split("\n\n")[0], aliases=BC_ALIASES, epilog=RESUME_EPILOG)
     try:
         check_training_seed(cmd.dagger.bc.seed)
@@ -362,7 +363,7 @@ def main(argv: Iterable[str] | None = None) -> int:
         done = finished_agent(cmd.out, config_hash, "DAgger agent")
         if done is None:
             for path in (round_checkpoint_path(cmd.out), fit_checkpoint_path(cmd.out)):
-                check_checkpoint(path, config_hash, "DAgger run")
+                StateFile(path, config_hash).require_resumable("DAgger run")
         lock = OutputLock(cmd.out, "training").acquire() if done is None else None
     except ValueError as exc:
         return fail(exc)

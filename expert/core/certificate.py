@@ -2,7 +2,7 @@
 
 ## The discrete problem as a constrained minimisation
 
-The residual R of :mod:`expert.discretization` is the gradient of the discrete functional
+The residual R of :mod:`expert.core.discretization` is the gradient of the discrete functional
 ``I_h = sum_k h G(z_k)``.  ``G = u^2 + lam . c`` is linear in the multipliers, so with the primal unknowns
 ``p`` (x1..x4 and X5 at the nodes 1..N, minus the fixed final components) and the interval multipliers
 ``mu_k = X^d_{k+1} - X^d_k = h lam_k`` (``X^d`` = X6..X9, ``X^d_0 = 0``)
@@ -26,7 +26,7 @@ minimum (the second-order necessary condition fails; ``K`` nonsingular implies f
 eigenvalue leaves the question open (``local_minimum = None``).
 
 The matrix used is the Hessian of ``I_h`` in the solver's own unknowns ``(p, X^d)``: the Jacobian dR/dU of
-:func:`expert.discretization.blocks` with the rows **and** columns of the fixed final components deleted
+:func:`expert.core.discretization.blocks` with the rows **and** columns of the fixed final components deleted
 (their rows in dR/dU are unit rows; eliminating them is the same as treating those values as constants).
 It is ``T^T K T`` with ``T = diag(I, D)`` and ``mu = D X^d`` (``D`` unit lower bidiagonal per component, so
 invertible), a congruence: by Sylvester's law of inertia it has the inertia of ``K``.  The tests check this
@@ -44,29 +44,26 @@ Bunch-Kaufman pivoting (1x1 and 2x2 pivots, interchanges inside the block), whic
 (``scipy.linalg.eigh`` of the whole matrix; also used for ``N <= dense_below``).
 ``Certificate.method`` says which one ran.  The matrix is first equilibrated by a symmetric Ruiz scaling (a
 diagonal congruence, inertia unchanged): its entries range from ``h/4`` to ``1/h`` times the problem's
-scales, and unscaled pivot blocks reach eigenvalue ratios of 1e-11 already at N = 16 (1e-5 after scaling).
-The elimination and the scaling are compiled (numba); at N = 64 a certificate takes about 0.35 ms, most of
-it in :func:`expert.discretization.blocks` (``benchmarks/certificate_cost.py``).
+scales, so unscaled pivot blocks have far smaller eigenvalue ratios than scaled ones, already at small N.
+The elimination and the scaling are compiled (numba); what a certificate costs beside a warm and a cold solve:
+``results/certificate_cost.md`` (``benchmarks/certificate_cost.py``).
 
 To keep all blocks 9x9 the fixed final components are not deleted but replaced by unit rows and columns,
 which adds exactly ``n_fixed`` positive eigenvalues (a direct sum with an identity); they are subtracted.
 
 ## Large N: no dense fallback above ``DENSE_MAX_N``
 
-The dense fallback costs O(N^3) time and O(N^2) memory (the 9N x 9N matrix: 0.3 s and 11 MB at N = 128, 30 s
-and 170 MB at N = 512, minutes and 2.7 GB at N = 2048), so it runs only for ``N <= dense_max_n``
-(:data:`DENSE_MAX_N` = 128).  The pivots of the equilibrated matrix shrink with the step: the smallest pivot
-ratio falls like h to h^2 as N grows (paper problem 1: 1.5e-6 at N = 64, 3.1e-8 at 1024, 8.7e-9 at 2048;
-problem 3: 1.8e-3, 1.1e-4, 5.6e-5; ``benchmarks/expert_large_n.py``), so a fixed ``pivot_rtol`` would call
-every large-N solution "nearly singular" (before, that sent paper problem 1 at N = 2048 to the dense fallback
-for minutes at 3 GB).  Above ``dense_max_n`` the threshold therefore scales as ``pivot_rtol (dense_max_n /
-N)^2`` (:func:`pivot_threshold`: continuous at ``dense_max_n``, never below :data:`PIVOT_FLOOR`, 4500 times the
-unit roundoff): at N = 2048 it is 3.9e-11, and the inertia the block method gives there is that of the signs of
-the matrix's eigenvalues from a banded eigenvalue computation (``benchmarks/expert_large_n.py --reference``;
-the two smallest, -4.5e-13 and -4.3e-12 of the largest, are negative).  A pivot below the threshold leaves the
-verdict undecided (``local_minimum = None``, the message says why), so a certificate costs O(N) time and memory
-at every N.  (The dense method's ``zero_rtol`` = 1e-11 would call those two eigenvalues zero: it is meant for
-the small N where it runs.)
+The dense fallback costs O(N^3) time and O(N^2) memory (the 9N x 9N matrix), so it runs only for
+``N <= dense_max_n`` (:data:`DENSE_MAX_N` = 128).  The pivots of the equilibrated matrix shrink with the step:
+the smallest pivot ratio falls like h to h^2 as N grows, so a fixed ``pivot_rtol`` would call every large-N
+solution "nearly singular" and send it to the dense fallback.  Above ``dense_max_n`` the threshold therefore
+scales as ``pivot_rtol (dense_max_n / N)^2`` (:func:`pivot_threshold`: continuous at ``dense_max_n``, never
+below :data:`PIVOT_FLOOR`); ``benchmarks/expert_large_n.py --reference`` checks the block method's inertia there
+against the signs of the eigenvalues of a banded eigenvalue computation, and measures the pivot ratios, times
+and memory (``results/expert_large_n.md``).  A pivot below the threshold leaves the verdict undecided
+(``local_minimum = None``, the message says why), so a certificate costs O(N) time and memory at every N.  (The
+dense method's ``zero_rtol`` = 1e-11 is meant for the small N where it runs: it would call the smallest
+eigenvalues of a large-N matrix zero.)
 """
 
 from __future__ import annotations
@@ -80,8 +77,8 @@ import numpy as np
 import scipy.linalg
 from numba import njit
 
-from expert import _kernels
-from expert import discretization as dz
+from expert.core import discretization as dz
+from expert.core.system import BAND
 from expert.problem import Problem
 from expert.solution import Solution
 
@@ -93,7 +90,7 @@ NC = 4
 """Constraints per interval (c1..c4)."""
 DENSE_MAX_N = 128
 """The largest N at which :func:`certify` runs the dense eigendecomposition (module docstring: O(N^3) time and
-O(N^2) memory, 0.3 s and 11 MB at N = 128)."""
+O(N^2) memory; its cost at this N: ``results/expert_large_n.md``)."""
 PIVOT_FLOOR = 1e-12
 """The block method's pivot threshold never falls below this (about 4500 times the unit roundoff)."""
 
@@ -175,7 +172,7 @@ def kkt_blocks(disc: dz.Discretization, U: np.ndarray) -> tuple[np.ndarray, np.n
     identity).  Unscaled; :func:`equilibrate` scales it."""
     diag, lower = np.empty((disc.N, NX, NX)), np.empty((max(disc.N - 1, 0), NX, NX))
     ws = dz.Workspace(disc)  # dR/dU by the Newton kernels' compiled assembly, read off as node blocks
-    _kernels.band_blocks(ws.jacobian(U).T, ws.perm, diag, lower)
+    BAND.blocks(ws.jacobian(U).T, ws.perm, diag, lower)
     fixed = disc.fixed
     if fixed.any():
         diag[-1][fixed, :] = 0.0
@@ -429,7 +426,7 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
     if method == "dense" and N > dense_max_n:
         raise ValueError(f"method='dense' at N = {N}: the dense eigendecomposition (O(N^3) time, O(N^2) memory: "
                          f"{(NX * N) ** 2 * 8 / 1e9:.2g} GB here) runs only for N <= dense_max_n = {dense_max_n} "
-                         "(expert.certificate.DENSE_MAX_N); pass a larger dense_max_n to pay for it")
+                         "(expert.core.certificate.DENSE_MAX_N); pass a larger dense_max_n to pay for it")
     U, converged = _unknowns(disc, point)
     nf = int(np.sum(disc.fixed))
     m = NC * N
@@ -464,7 +461,7 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
         why = f"undecided: a pivot block of the block LDL^T is nearly singular (ratio {ratio:.1e})"
         if method == "auto":  # N > dense_max_n
             why = (f"{why[:-1]} < {rtol:.1e} at N = {N}), and the dense fallback runs only for N <= {dense_max_n} "
-                   "(O(N^3) time, O(N^2) memory; expert.certificate.DENSE_MAX_N)")
+                   "(O(N^3) time, O(N^2) memory; expert.core.certificate.DENSE_MAX_N)")
         return Certificate(None, (0, 0, 0), m, n_p, m, used, time.perf_counter() - t0, why, rn, ratio)
     if nf and inertia[0] < nf:  # pragma: no cover - the unit rows always contribute nf positive eigenvalues
         raise AssertionError("inertia lost the unit rows of the fixed components")
@@ -489,8 +486,8 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
 
 
 def with_certificate(sol: Solution) -> Solution:
-    """``sol`` with ``local_minimum`` and ``info["certificate"]`` from :func:`certify` (about 0.4 ms at N = 64;
-    :func:`expert.solve` certifies every plain solve); a certificate that cannot be computed leaves
+    """``sol`` with ``local_minimum`` and ``info["certificate"]`` from :func:`certify` (:func:`expert.solve`
+    certifies every plain solve; the cost: ``results/certificate_cost.md``); a certificate that cannot be computed leaves
     ``local_minimum = None``."""
     try:
         c = certify(sol.problem, sol)

@@ -1,4 +1,4 @@
-"""``python -m training.expert_library``: the expert's library of solved tasks from datasets and plan libraries."""
+"""``python -m training.start_library``: the expert's library of solved tasks from datasets and plan libraries."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 from expert import Problem, SolverOptions, solve
 from expert.library import Library
 from training.datasets.reader import load_references
-from training.expert_library import main
-from training.plan_library import main as plan_library_main
+from training.start_library import main
+from training.learners.plan_library import main as plan_library_main
 
 SHOULDER = "RRPassiveShoulder-v0"
 
@@ -32,7 +32,7 @@ def test_a_library_from_a_dataset_and_a_plan_library_warm_starts_the_datasets_ow
     ref = refs[0]
     start = lib.starts(Problem.from_task(ref.task, "shoulder"), 1)[0]
     assert start.distance < 1e-5
-    warm = solve(Problem.from_task(ref.task, "shoulder"), guess=start.guess, options=SolverOptions(library=0))
+    warm = solve(Problem.from_task(ref.task, "shoulder"), guess=start.guess, options=SolverOptions(library_starts=0))
     assert warm.success and np.isclose(warm.cost, ref.J_star, rtol=1e-6)
     # a dataset of the other arm: one error line, nothing written
     assert main(["--passive", "elbow", *ds, "--out", str(tmp_path / "elbow.npz")]) == 2
