@@ -18,21 +18,29 @@ and evaluates on those tasks, the comparison that says whether one class at a ti
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal, Sequence
+from typing import Literal
 
 import numpy as np
 
-from benchmarks.common import (Command, at_least, benchmark_command, check_input_dir, check_input_file, load_suites,
-                               parse_command)
+from benchmarks.common import (
+    Command,
+    at_least,
+    benchmark_command,
+    check_input_dir,
+    check_input_file,
+    load_suites,
+    parse_command,
+)
 from benchmarks.report import markdown
 from rr_env.cli import fail
-from training.learners.bc import BCConfig, fit_bc
 from training.common.demonstrations import Demonstrations
 from training.common.spec import env_spec
 from training.datasets.storage import load_npz, read_record
 from training.evaluate import evaluate, evaluate_suite
+from training.learners.bc import BCConfig, fit_bc
 
 
 def episodes_from_records(records: Path, limit: int) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
@@ -44,8 +52,13 @@ def episodes_from_records(records: Path, limit: int) -> list[tuple[np.ndarray, n
             continue
         a = rec["arrays"]
         act = np.asarray(a["actions"], dtype=np.float32).reshape(-1, 1)
-        out.append((np.asarray(a["observations"], dtype=np.float32)[: len(act)], act,
-                    tuple(rec["meta"].get("winding", (0, 0)))))
+        out.append(
+            (
+                np.asarray(a["observations"], dtype=np.float32)[: len(act)],
+                act,
+                tuple(rec["meta"].get("winding", (0, 0))),
+            )
+        )
         if len(out) >= limit:
             break
     return out
@@ -55,8 +68,8 @@ def episodes_from_npz(path: Path, limit: int) -> list[tuple[np.ndarray, np.ndarr
     d = load_npz(path)
     out = []
     for e in range(min(limit, len(d["T"]))):
-        o = d["observations"][d["obs_offsets"][e]:d["obs_offsets"][e + 1]]
-        a = d["actions"][d["step_offsets"][e]:d["step_offsets"][e + 1]].reshape(-1, 1)
+        o = d["observations"][d["obs_offsets"][e] : d["obs_offsets"][e + 1]]
+        a = d["actions"][d["step_offsets"][e] : d["step_offsets"][e + 1]].reshape(-1, 1)
         w = tuple(d["winding"][e]) if "winding" in d else (0, 0)
         out.append((np.asarray(o[: len(a)], np.float32), np.asarray(a, np.float32), w))
     return out
@@ -64,9 +77,13 @@ def episodes_from_npz(path: Path, limit: int) -> list[tuple[np.ndarray, np.ndarr
 
 def demonstrations(eps, n: int, env_id: str) -> Demonstrations:
     sub = eps[:n]
-    return Demonstrations(np.concatenate([o for o, _, _ in sub]), np.concatenate([a for _, a, _ in sub]),
-                          np.concatenate([np.full(len(a), k) for k, (_, a, _) in enumerate(sub)]),
-                          {"episodes": n}, env_spec(env_id))
+    return Demonstrations(
+        np.concatenate([o for o, _, _ in sub]),
+        np.concatenate([a for _, a, _ in sub]),
+        np.concatenate([np.full(len(a), k) for k, (_, a, _) in enumerate(sub)]),
+        {"episodes": n},
+        env_spec(env_id),
+    )
 
 
 _WINDING = {"cli": {"nargs": 2, "metavar": ("K1", "K2")}}
@@ -115,16 +132,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     sizes = sorted(set(a.sizes))
     suite = f"{env_spec(a.env).passive}-heldout"
     st = load_suites([suite])[suite]
-    limit = 10 ** 9 if a.winding else sizes[-1]
-    eps = (episodes_from_records(src_path, limit) if a.records is not None else episodes_from_npz(src_path, limit))
+    limit = 10**9 if a.winding else sizes[-1]
+    eps = episodes_from_records(src_path, limit) if a.records is not None else episodes_from_npz(src_path, limit)
     only = tuple(a.winding or a.winding_all or ()) or None
     if a.winding:
         eps = [e for e in eps if tuple(e[2]) == only][: sizes[-1]]
     if len(eps) < sizes[0]:
         return fail(f"{src_path} has {len(eps)} episodes, fewer than the smallest size {sizes[0]}")
     with markdown(a.markdown, __file__, argv):
-        print(f"| demonstrations | distinct windings | success | 3x tol | 10x tol | median final error / tol "
-              f"| median J/J* (successes) | validation loss |")
+        print(
+            "| demonstrations | distinct windings | success | 3x tol | 10x tol | median final error / tol "
+            "| median J/J* (successes) | validation loss |"
+        )
         print("|---|---|---|---|---|---|---|---|")
         for n in sizes:
             if n > len(eps):
@@ -140,14 +159,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             g = res.aggregate
             jr = g["J_ratio"]["median"] if g["J_ratio"] else None
             val = hist.get("best_val_loss")
-            print(f"| {n} | {len({w for _, _, w in eps[:n]})} | {100 * g['success_rate']:.1f} % "
-                  f"| {100 * g['success_rate_3x']:.1f} % | {100 * g['success_rate_10x']:.1f} % "
-                  f"| {g['scaled_error']['median']:.3g} | {'-' if jr is None else f'{jr:.3f}'} "
-                  f"| {'-' if val is None else f'{val:.3g}'} |", flush=True)
+            print(
+                f"| {n} | {len({w for _, _, w in eps[:n]})} | {100 * g['success_rate']:.1f} % "
+                f"| {100 * g['success_rate_3x']:.1f} % | {100 * g['success_rate_10x']:.1f} % "
+                f"| {g['scaled_error']['median']:.3g} | {'-' if jr is None else f'{jr:.3f}'} "
+                f"| {'-' if val is None else f'{val:.3g}'} |",
+                flush=True,
+            )
         which = "all 200 tasks" if only is None else f"the tasks whose J* has the winding {only}"
         trained = f"the first n demonstrations of winding {only}" if a.winding else "the first n demonstrations"
-        print(f"\nBC ({a.epochs} epochs at most, seed {a.seed}, the quick configuration's network) on {trained} of "
-              f"{src_path}, evaluated on {which} of {suite}.")
+        print(
+            f"\nBC ({a.epochs} epochs at most, seed {a.seed}, the quick configuration's network) on {trained} of "
+            f"{src_path}, evaluated on {which} of {suite}."
+        )
     return 0
 
 

@@ -28,8 +28,8 @@ import dataclasses
 import os
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -40,9 +40,9 @@ from benchmarks.report import markdown
 from expert import Problem, solve
 from rr_env.integrators import midpoint_jacobians
 from rr_env.tasks import Task, TaskSampler
+from training.agents.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent
 from training.common.tvlqr import TVLQRWeights
 from training.datasets import GenerateConfig, generate
-from training.agents.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent
 
 ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
 
@@ -58,8 +58,13 @@ def _generation_run(env_id: str, n: int, seed: int, N: int, workers: int) -> tup
             stamps.append(time.perf_counter())
 
         t0 = time.perf_counter()
-        s = generate(GenerateConfig(env_id=env_id, episodes=n, seed=seed, N=N), d, workers=workers, on_record=record,
-                     progress=False)
+        s = generate(
+            GenerateConfig(env_id=env_id, episodes=n, seed=seed, N=N),
+            d,
+            workers=workers,
+            on_record=record,
+            progress=False,
+        )
         wall = time.perf_counter() - t0
     steady = (len(stamps) - workers) / (stamps[-1] - stamps[workers - 1]) if len(stamps) > workers else float("nan")
     return wall, steady, s.kept, float(np.nanmean(solve_s))
@@ -68,11 +73,15 @@ def _generation_run(env_id: str, n: int, seed: int, N: int, workers: int) -> tup
 def bench_speed(args) -> None:
     r = args.repeats
     print(f"## Generation speed (N = {args.N}; {os.cpu_count()} cores on this machine, shared)\n")
-    print(f"Each row: {r} run{'s' if r > 1 else ''} of the same generation; the columns give the run with the highest "
-          "steady rate (the machine's speed with the least interference from other tenants: this shared VM's speed "
-          "varies by up to 1.5x between runs) and, for the steady rate per core, the range over the runs.\n")
-    print("| env | workers | episodes | kept | wall s | episodes/s end to end | episodes/s steady | per core (steady) "
-          "| per core, all runs | mean cold solve s | target per core |")
+    print(
+        f"Each row: {r} run{'s' if r > 1 else ''} of the same generation; the columns give the run with the highest "
+        "steady rate (the machine's speed with the least interference from other tenants: this shared VM's speed "
+        "varies by up to 1.5x between runs) and, for the steady rate per core, the range over the runs.\n"
+    )
+    print(
+        "| env | workers | episodes | kept | wall s | episodes/s end to end | episodes/s steady | per core (steady) "
+        "| per core, all runs | mean cold solve s | target per core |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for passive in args.envs:
         n = args.episodes_elbow if passive == "elbow" else args.episodes_shoulder
@@ -82,8 +91,11 @@ def bench_speed(args) -> None:
             wall, steady, kept, solve_mean = max(runs, key=lambda x: x[1])
             per_core = sorted(x[1] / w for x in runs)
             spread = f"{per_core[0]:.1f}-{per_core[-1]:.1f}" if r > 1 else f"{per_core[0]:.1f}"
-            print(f"| {ENVS[passive]} | {w} | {n} | {kept} | {wall:.2f} | {kept / wall:.2f} | {steady:.2f} | "
-                  f"{steady / w:.2f} | {spread} | {solve_mean:.3f} | {target} |", flush=True)
+            print(
+                f"| {ENVS[passive]} | {w} | {n} | {kept} | {wall:.2f} | {kept / wall:.2f} | {steady:.2f} | "
+                f"{steady / w:.2f} | {spread} | {solve_mean:.3f} | {target} |",
+                flush=True,
+            )
 
 
 def _episode(agent, env_id, task, sig_x, sig_a, rng):
@@ -106,7 +118,9 @@ def _episode(agent, env_id, task, sig_x, sig_a, rng):
 
 def bench_closed_loop(args) -> None:
     sigmas = args.sigma_values
-    print(f"## Closed-loop vs open-loop expert under noise ({args.tasks} tasks x {args.reps} draws per cell, N = {args.N})\n")
+    print(
+        f"## Closed-loop vs open-loop expert under noise ({args.tasks} tasks x {args.reps} draws per cell, N = {args.N})\n"
+    )
     for passive in args.envs:
         env_id = ENVS[passive]
         tasks = TaskSampler(passive, N=args.N).sample_many(args.tasks, 1000)
@@ -119,13 +133,15 @@ def bench_closed_loop(args) -> None:
         floor = float(np.median(floors))
         print(f"### {env_id} ({len(keep)} tasks)\n")
         if not args.region_only:
-            print("| noise on | sigma | floor | open-loop success | closed-loop success | open 10x tol | closed 10x tol "
-              "| open median J/J* | closed median J/J* | re-solves / episode |")
+            print(
+                "| noise on | sigma | floor | open-loop success | closed-loop success | open 10x tol | closed 10x tol "
+                "| open median J/J* | closed median J/J* | re-solves / episode |"
+            )
             print("|---|---|---|---|---|---|---|---|---|---|")
         ol = OpenLoopExpertAgent(env_id)
         cl = ClosedLoopExpertAgent(env_id)
         for mode in ("x0", "actions", "both"):
-            for sig in (sigmas if not args.region_only else []):
+            for sig in sigmas if not args.region_only else []:
                 sx = sig if mode in ("x0", "both") else 0.0
                 sa = sig if mode in ("actions", "both") else 0.0
                 res = {"open": [], "closed": []}
@@ -142,18 +158,26 @@ def bench_closed_loop(args) -> None:
                                 agent.reset(t, solutions=[s])
                 o, c = np.array(res["open"]), np.array(res["closed"])
                 fl = f"{floor * sa:.2g}" if sa else "-"
-                print(f"| {mode} | {sig:g} | {fl} | {o[:, 0].mean():.0%} | {c[:, 0].mean():.0%} | {o[:, 1].mean():.0%} | "
-                      f"{c[:, 1].mean():.0%} | {np.median(o[:, 2]):.4f} | {np.median(c[:, 2]):.4f} | "
-                      f"{resolves / len(c):.1f} |", flush=True)
+                print(
+                    f"| {mode} | {sig:g} | {fl} | {o[:, 0].mean():.0%} | {c[:, 0].mean():.0%} | {o[:, 1].mean():.0%} | "
+                    f"{c[:, 1].mean():.0%} | {np.median(o[:, 2]):.4f} | {np.median(c[:, 2]):.4f} | "
+                    f"{resolves / len(c):.1f} |",
+                    flush=True,
+                )
         # Trusted-region size at one noise level
         sx, sa = args.region_sigma_x, args.region_sigma_a
-        print(f"\nTrusted region (re-solve when an angle leaves the plan by > angle_scale or a velocity by > "
-              f"velocity_scale); x0 noise sigma = {sx:g}, action noise sigma = {sa:g}:\n")
+        print(
+            f"\nTrusted region (re-solve when an angle leaves the plan by > angle_scale or a velocity by > "
+            f"velocity_scale); x0 noise sigma = {sx:g}, action noise sigma = {sa:g}:\n"
+        )
         print("| angle_scale, velocity_scale | success | 10x tol | median J/J* | re-solves / episode | s / episode |")
         print("|---|---|---|---|---|---|")
         for scale in (0.25, 1.0, 4.0, None):
-            w = TVLQRWeights() if scale is None else dataclasses.replace(TVLQRWeights(), angle_scale=0.05 * scale,
-                                                                         velocity_scale=0.5 * scale)
+            w = (
+                TVLQRWeights()
+                if scale is None
+                else dataclasses.replace(TVLQRWeights(), angle_scale=0.05 * scale, velocity_scale=0.5 * scale)
+            )
             agent = ClosedLoopExpertAgent(env_id, weights=w, resolve=scale is not None)
             out, resolves, t0 = [], 0, time.perf_counter()
             for ti, (t, s) in enumerate(keep):
@@ -166,8 +190,11 @@ def bench_closed_loop(args) -> None:
             out = np.array([(a, b, J) for a, b, J in out], dtype=float)
             Js = out[:, 2] / np.repeat([s.cost for _, s in keep], args.reps)
             label = "no re-solve (TVLQR only)" if scale is None else f"{0.05 * scale:g} rad, {0.5 * scale:g} rad/s"
-            print(f"| {label} | {out[:, 0].mean():.0%} | {out[:, 1].mean():.0%} | {np.median(Js):.4f} | "
-                  f"{resolves / len(out):.1f} | {(time.perf_counter() - t0) / len(out):.3f} |", flush=True)
+            print(
+                f"| {label} | {out[:, 0].mean():.0%} | {out[:, 1].mean():.0%} | {np.median(Js):.4f} | "
+                f"{resolves / len(out):.1f} | {(time.perf_counter() - t0) / len(out):.3f} |",
+                flush=True,
+            )
         print()
 
 

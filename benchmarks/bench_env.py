@@ -32,8 +32,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import gymnasium as gym
 import numba
@@ -124,7 +124,10 @@ def paired(target: Runner, baseline: Runner, repeats: int) -> tuple[float, float
 
 
 def run_benchmark(
-    seconds: float = 2.0, repeats: int = 3, sizes: tuple[int, ...] = (1, 64, 1024), max_torque: float | None = None,
+    seconds: float = 2.0,
+    repeats: int = 3,
+    sizes: tuple[int, ...] = (1, 64, 1024),
+    max_torque: float | None = None,
     threads: tuple[int, ...] = (1, 2),
 ) -> list[Measurement]:
     """Every rr_env figure interleaved with Acrobot-v1 runs; results[0] is Acrobot-v1's best rate overall."""
@@ -148,18 +151,34 @@ def _spread(m: Measurement) -> str:
 
 
 def format_table(results: list[Measurement], markdown: bool) -> str:
-    rows = [(m.name, m.num_envs, "-" if "vector" not in m.name else m.threads, m.env_steps_per_s,
-             1e6 / m.env_steps_per_s, m.env_steps_per_s / m.baseline, _spread(m)) for m in results]
+    rows = [
+        (
+            m.name,
+            m.num_envs,
+            "-" if "vector" not in m.name else m.threads,
+            m.env_steps_per_s,
+            1e6 / m.env_steps_per_s,
+            m.env_steps_per_s / m.baseline,
+            _spread(m),
+        )
+        for m in results
+    ]
     lines = []
     if markdown:
-        lines.append("| environment | num_envs | threads | env-steps/s | us per env-step | x Acrobot-v1 (interleaved) "
-                     "| range over runs |")
+        lines.append(
+            "| environment | num_envs | threads | env-steps/s | us per env-step | x Acrobot-v1 (interleaved) "
+            "| range over runs |"
+        )
         lines.append("|---|---:|---:|---:|---:|---:|---:|")
         lines += [f"| {n} | {k} | {t} | {s:,.0f} | {us:.2f} | {r:.2f} | {sp} |" for n, k, t, s, us, r, sp in rows]
     else:
-        lines.append(f"{'environment':34s} {'num_envs':>8s} {'threads':>7s} {'env-steps/s':>13s} {'us/env-step':>12s} "
-                     f"{'x Acrobot':>10s} {'run range':>11s}")
-        lines += [f"{n:34s} {k:8d} {t!s:>7s} {s:13,.0f} {us:12.2f} {r:10.2f} {sp:>11s}" for n, k, t, s, us, r, sp in rows]
+        lines.append(
+            f"{'environment':34s} {'num_envs':>8s} {'threads':>7s} {'env-steps/s':>13s} {'us/env-step':>12s} "
+            f"{'x Acrobot':>10s} {'run range':>11s}"
+        )
+        lines += [
+            f"{n:34s} {k:8d} {t!s:>7s} {s:13,.0f} {us:12.2f} {r:10.2f} {sp:>11s}" for n, k, t, s, us, r, sp in rows
+        ]
     single = min(r[5] for r in rows[1:] if r[1] == 1 and "vector" not in r[0])
     big = max(r[1] for r in rows)
     per_thread = {}
@@ -167,8 +186,11 @@ def format_table(results: list[Measurement], markdown: bool) -> str:
         if "vector" in r[0] and r[1] == big:
             per_thread[r[2]] = min(per_thread.get(r[2], np.inf), r[5])
     vec = ", ".join(f"{v:.1f}x on {t} thread{'s' if t != 1 else ''}" for t, v in sorted(per_thread.items()))
-    lines += ["", f"single env vs Acrobot-v1: {single:.2f}x (target >= 2); "
-                  f"vector env at {big} envs vs Acrobot-v1 (slower variant): {vec} (target >= 100)"]
+    lines += [
+        "",
+        f"single env vs Acrobot-v1: {single:.2f}x (target >= 2); "
+        f"vector env at {big} envs vs Acrobot-v1 (slower variant): {vec} (target >= 100)",
+    ]
     return "\n".join(lines)
 
 
@@ -198,8 +220,10 @@ def compile_times() -> list[dict[str, float]]:
 
 
 def format_compile_times(runs: list[dict[str, float]]) -> str:
-    lines = ["| process | import rr_env [s] | first single-env step [s] | first 1024-env vector step [s] |",
-             "|---|---:|---:|---:|"]
+    lines = [
+        "| process | import rr_env [s] | first single-env step [s] | first 1024-env vector step [s] |",
+        "|---|---:|---:|---:|",
+    ]
     for name, r in zip(("fresh checkout (empty numba cache)", "second process (cache hit)"), runs):
         lines.append(f"| {name} | {r['import']:.2f} | {r['first_step']:.2f} | {r['first_vector_step']:.2f} |")
     return "\n".join(lines)
@@ -213,8 +237,9 @@ class BenchEnvCommand(Command):
     """Approximate duration of each timed run [s]."""
     repeats: int = 3
     """Timed runs per figure (the best is kept)."""
-    markdown: str | None = field(default=None, kw_only=True,
-                                 metadata={"cli": {"nargs": "?", "const": "-", "metavar": "PATH"}})
+    markdown: str | None = field(
+        default=None, kw_only=True, metadata={"cli": {"nargs": "?", "const": "-", "metavar": "PATH"}}
+    )
     """A Markdown section instead of a plain table: printed, or written to PATH with a provenance header (command,
     date, commit, machine, versions); default: the plain table."""
     max_torque: float | None = None
@@ -244,9 +269,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     sections = []
     if args.compile_time:
         runs = compile_times()
-        intro = ("#### JIT start-up\n\nMeasured by `python -m benchmarks.bench_env --compile-time --markdown` "
-                 "(two fresh "
-                 "interpreters with `NUMBA_CACHE_DIR` set to a new empty directory).\n\n") if markdown else ""
+        intro = (
+            (
+                "#### JIT start-up\n\nMeasured by `python -m benchmarks.bench_env --compile-time --markdown` "
+                "(two fresh "
+                "interpreters with `NUMBA_CACHE_DIR` set to a new empty directory).\n\n"
+            )
+            if markdown
+            else ""
+        )
         sections.append(intro + format_compile_times(runs) + "\n")
     results = run_benchmark(args.seconds, args.repeats, max_torque=args.max_torque, threads=tuple(args.threads))
     table = format_table(results, markdown)
@@ -261,7 +292,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{os.cpu_count()} cores; best of {args.repeats} runs of ~{args.seconds:g} s, each alternating with an "
             "Acrobot-v1 run, the ratio taken against those, and the range of the runs' own ratios). Single envs via "
             "`gym.make` with default wrappers and random actions, resetting at episode end; the vector env via "
-            "`gym.make_vec(..., vectorization_mode=\"vector_entry_point\")`.\n\n" + table
+            '`gym.make_vec(..., vectorization_mode="vector_entry_point")`.\n\n' + table
         )
     sections.append(table)
     text = "\n".join(sections)

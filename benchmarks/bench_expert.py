@@ -37,8 +37,9 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal, Sequence
+from typing import Any, Literal
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -81,12 +82,15 @@ def _expert(problem: Problem, guess: Any = None, lean: bool = False) -> Run:
     except (KeyboardInterrupt, SystemExit):
         raise
     except Exception as exc:  # noqa: BLE001
-        return Run(False, math.nan, time.perf_counter() - t0, None, f"exception {type(exc).__name__}: {exc}", None, None)
+        return Run(
+            False, math.nan, time.perf_counter() - t0, None, f"exception {type(exc).__name__}: {exc}", None, None
+        )
     dt = time.perf_counter() - t0
     ok = bool(sol.success) and verify_solution(problem, sol.u, sol.cost).ok
     status = f"{getattr(sol, 'status', '')}: {str(getattr(sol, 'message', ''))[:100]}"
-    return Run(ok, float(sol.cost), dt, getattr(sol, "iterations", None), status,
-               np.asarray(sol.x), np.asarray(sol.u), sol)
+    return Run(
+        ok, float(sol.cost), dt, getattr(sol, "iterations", None), status, np.asarray(sol.x), np.asarray(sol.u), sol
+    )
 
 
 def _ipopt(problem: Problem, x_guess: np.ndarray | None = None, u_guess: np.ndarray | None = None) -> Run:
@@ -140,8 +144,10 @@ def _greedy_order(problems: list[Problem]) -> list[int]:
 def _stats(runs: list[Run]) -> str:
     t = np.array([r.seconds for r in runs])
     n_ok = sum(r.solved for r in runs)
-    return (f"{n_ok}/{len(runs)} | {1e3 * np.median(t):.2f} | {1e3 * np.percentile(t, 90):.2f} | {1e3 * np.mean(t):.2f} | "
-            f"{1e3 * np.max(t):.2f} | {len(t) / np.sum(t):.1f}")
+    return (
+        f"{n_ok}/{len(runs)} | {1e3 * np.median(t):.2f} | {1e3 * np.percentile(t, 90):.2f} | {1e3 * np.mean(t):.2f} | "
+        f"{1e3 * np.max(t):.2f} | {len(t) / np.sum(t):.1f}"
+    )
 
 
 def _ratio(a: list[Run], b: list[Run]) -> str:
@@ -151,11 +157,14 @@ def _ratio(a: list[Run], b: list[Run]) -> str:
 
 
 def bench_paper(delta: float, repeats: int) -> str:
-    lines = ["## Paper problems (N = 64)", "",
-             "| problem | expert J | expert cold ms | IPOPT(line) J | IPOPT cold ms | IPOPT best-of-starts J | flag | "
-             "expert warm ms | lean re-solve ms | IPOPT warm ms | warm speed-up | lean speed-up | expert warm J | "
-             "IPOPT warm J |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "## Paper problems (N = 64)",
+        "",
+        "| problem | expert J | expert cold ms | IPOPT(line) J | IPOPT cold ms | IPOPT best-of-starts J | flag | "
+        "expert warm ms | lean re-solve ms | IPOPT warm ms | warm speed-up | lean speed-up | expert warm J | "
+        "IPOPT warm J |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for k in (1, 2, 3, 4):
         pb = paper_problem(k)
         e = min((_expert(pb) for _ in range(repeats)), key=lambda r: r.seconds)
@@ -163,14 +172,18 @@ def bench_paper(delta: float, repeats: int) -> str:
         best = _ipopt_best(pb)
         nb = _perturbed(pb, delta)
         if e.solved:
-            runs = [(_expert(nb, e.sol), _expert(nb, e.sol, lean=True) if LEAN else None, _ipopt(nb, e.x, e.u))
-                    for _ in range(repeats)]  # interleaved
+            runs = [
+                (_expert(nb, e.sol), _expert(nb, e.sol, lean=True) if LEAN else None, _ipopt(nb, e.x, e.u))
+                for _ in range(repeats)
+            ]  # interleaved
             ew = min((r[0] for r in runs), key=lambda r: r.seconds)
             iw = min((r[2] for r in runs), key=lambda r: r.seconds)
             lw = min((r[1] for r in runs), key=lambda r: r.seconds) if LEAN else None
             lean = (f"{1e3 * lw.seconds:.2f}", f"{iw.seconds / lw.seconds:.1f}x") if lw else ("-", "-")
-            warm = (f"{1e3 * ew.seconds:.2f} | {lean[0]} | {1e3 * iw.seconds:.2f} | {iw.seconds / ew.seconds:.1f}x | "
-                    f"{lean[1]} | {ew.cost:.6f} | {iw.cost:.6f}")
+            warm = (
+                f"{1e3 * ew.seconds:.2f} | {lean[0]} | {1e3 * iw.seconds:.2f} | {iw.seconds / ew.seconds:.1f}x | "
+                f"{lean[1]} | {ew.cost:.6f} | {iw.cost:.6f}"
+            )
         else:
             warm = "- | - | - | - | - | - | -"
         lines.append(
@@ -178,8 +191,11 @@ def bench_paper(delta: float, repeats: int) -> str:
             f"{i.cost:.6f}{'' if i.solved else ' (failed)'} | {1e3 * i.seconds:.2f} | {best:.6f} | "
             f"{'**J higher**' if e.solved and e.cost > best * (1 + REL_FLAG) + 1e-9 else ''} | {warm} |"
         )
-    lines += ["", f"Cold: best of {repeats}. Warm: neighbour = target moved by {delta} rad, both from the expert's "
-              "cold solution; best of the same repeats. Best-of-starts: IPOPT from theta2 bumps +-pi, +-2pi."]
+    lines += [
+        "",
+        f"Cold: best of {repeats}. Warm: neighbour = target moved by {delta} rad, both from the expert's "
+        "cold solution; best of the same repeats. Best-of-starts: IPOPT from theta2 bumps +-pi, +-2pi.",
+    ]
     return "\n".join(lines)
 
 
@@ -209,16 +225,21 @@ def bench_suite(passive: str, n: int, seed: int, delta: float, chain: bool, mult
             if _flag(a, b):
                 flags_w.append((j, a.cost, b.cost))
     both = sum(a.solved and b.solved for a, b in zip(ec, ic))
-    lines = [f"## Suite sample: passive {passive}, {n} tasks, seed {seed}, N = {problems[0].N if problems else '-'}", "",
-             "| run | solver | solved | median ms | p90 ms | mean ms | max ms | tasks/s | median speed-up vs IPOPT | "
-             "p90 speed-up |",
-             "|---|---|---|---|---|---|---|---|---|---|",
-             f"| cold (default init / straight line) | expert | {_stats(ec)} | {_ratio(ec, ic)} |",
-             f"| cold (default init / straight line) | IPOPT | {_stats(ic)} | | |"]
+    lines = [
+        f"## Suite sample: passive {passive}, {n} tasks, seed {seed}, N = {problems[0].N if problems else '-'}",
+        "",
+        "| run | solver | solved | median ms | p90 ms | mean ms | max ms | tasks/s | median speed-up vs IPOPT | "
+        "p90 speed-up |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+        f"| cold (default init / straight line) | expert | {_stats(ec)} | {_ratio(ec, ic)} |",
+        f"| cold (default init / straight line) | IPOPT | {_stats(ic)} | | |",
+    ]
     if ew:
         lines += [f"| warm, target moved {delta} rad | expert (`solve`, certified) | {_stats(ew)} | {_ratio(ew, iw)} |"]
         if lw:
-            lines += [f"| warm, target moved {delta} rad | expert (`resolve`, lean) | {_stats(lw)} | {_ratio(lw, iw)} |"]
+            lines += [
+                f"| warm, target moved {delta} rad | expert (`resolve`, lean) | {_stats(lw)} | {_ratio(lw, iw)} |"
+            ]
         lines += [f"| warm, target moved {delta} rad | IPOPT | {_stats(iw)} | | |"]
     fc: list = []
     ech: list = []
@@ -236,37 +257,66 @@ def bench_suite(passive: str, n: int, seed: int, delta: float, chain: bool, mult
             prev_e, prev_i = a, b
             if _flag(a, b):
                 fc.append((j, a.cost, b.cost))
-        lines += [f"| warm, sorted chain (previous task's own solution) | expert | {_stats(ech)} | {_ratio(ech, ich)} |",
-                  f"| warm, sorted chain | IPOPT | {_stats(ich)} | | |"]
-    lines += ["", f"Tasks solved by both (cold): {both}. Expert failures (cold): "
-              + (", ".join(f"#{j} {r.status}" for j, r in enumerate(ec) if not r.solved) or "none")
-              + ". IPOPT failures (cold): " + (", ".join(f"#{j} {r.status}" for j, r in enumerate(ic) if not r.solved) or "none") + "."]
-    lines += ["", "| J comparison (both solved) | tasks | expert lower by > 1e-6 rel | equal within 1e-6 | expert higher | "
-              "min / median / max (J_e - J_i) / J_i |", "|---|---|---|---|---|---|"]
-    for name, A, B in (("cold", ec, ic), (f"warm, target moved {delta} rad (same guess)", ew, iw),
-                       ("sorted chain (each solver follows its own path)", ech, ich)):
+        lines += [
+            f"| warm, sorted chain (previous task's own solution) | expert | {_stats(ech)} | {_ratio(ech, ich)} |",
+            f"| warm, sorted chain | IPOPT | {_stats(ich)} | | |",
+        ]
+    lines += [
+        "",
+        f"Tasks solved by both (cold): {both}. Expert failures (cold): "
+        + (", ".join(f"#{j} {r.status}" for j, r in enumerate(ec) if not r.solved) or "none")
+        + ". IPOPT failures (cold): "
+        + (", ".join(f"#{j} {r.status}" for j, r in enumerate(ic) if not r.solved) or "none")
+        + ".",
+    ]
+    lines += [
+        "",
+        "| J comparison (both solved) | tasks | expert lower by > 1e-6 rel | equal within 1e-6 | expert higher | "
+        "min / median / max (J_e - J_i) / J_i |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, A, B in (
+        ("cold", ec, ic),
+        (f"warm, target moved {delta} rad (same guess)", ew, iw),
+        ("sorted chain (each solver follows its own path)", ech, ich),
+    ):
         cmp_ = [(a.cost, b.cost) for a, b in zip(A, B) if a.solved and b.solved]
         if not cmp_:
             continue
         d = np.array([(a - b) / max(1.0, abs(b)) for a, b in cmp_])
-        lines.append(f"| {name} | {len(d)} | {int(np.sum(d < -REL_FLAG))} | {int(np.sum(np.abs(d) <= REL_FLAG))} | "
-                     f"{int(np.sum(d > REL_FLAG))} | {d.min():.3g} / {np.median(d):.3g} / {d.max():.3g} |")
+        lines.append(
+            f"| {name} | {len(d)} | {int(np.sum(d < -REL_FLAG))} | {int(np.sum(np.abs(d) <= REL_FLAG))} | "
+            f"{int(np.sum(d > REL_FLAG))} | {d.min():.3g} / {np.median(d):.3g} / {d.max():.3g} |"
+        )
     lines.append("")
     if best:
-        hi = [(j, a.cost, b) for j, (a, b) in enumerate(zip(ec, best)) if a.solved and math.isfinite(b) and a.cost > b * (1 + REL_FLAG) + 1e-9]
+        hi = [
+            (j, a.cost, b)
+            for j, (a, b) in enumerate(zip(ec, best))
+            if a.solved and math.isfinite(b) and a.cost > b * (1 + REL_FLAG) + 1e-9
+        ]
         lo = sum(a.solved and math.isfinite(b) and a.cost < b * (1 - REL_FLAG) for a, b in zip(ec, best))
-        lines.append(f"Against IPOPT's best of 5 starts (line, theta2 bumps +-pi, +-2pi): expert J higher on {len(hi)} tasks "
-                     f"({', '.join(f'#{j}: {a:.4f} vs {b:.4f}' for j, a, b in hi[:10])}{' ...' if len(hi) > 10 else ''}), lower on {lo}.")
+        lines.append(
+            f"Against IPOPT's best of 5 starts (line, theta2 bumps +-pi, +-2pi): expert J higher on {len(hi)} tasks "
+            f"({', '.join(f'#{j}: {a:.4f} vs {b:.4f}' for j, a, b in hi[:10])}{' ...' if len(hi) > 10 else ''}), lower on {lo}."
+        )
     if flags or flags_w:
-        lines += ["", "| flagged task (expert J higher than IPOPT's from the same kind of start) | run | J expert | J IPOPT |",
-                  "|---|---|---|---|"]
+        lines += [
+            "",
+            "| flagged task (expert J higher than IPOPT's from the same kind of start) | run | J expert | J IPOPT |",
+            "|---|---|---|---|",
+        ]
         lines += [f"| {j} | cold | {a:.6f} | {b:.6f} |" for j, a, b in flags]
         lines += [f"| {j} | warm (same guess) | {a:.6f} | {b:.6f} |" for j, a, b in flags_w]
     else:
-        lines.append("No cold or same-guess warm task where the expert's J is higher than IPOPT's by more than 1e-6 relative.")
+        lines.append(
+            "No cold or same-guess warm task where the expert's J is higher than IPOPT's by more than 1e-6 relative."
+        )
     if fc:
-        lines.append(f"Sorted chain: the expert's J is higher on {len(fc)} tasks (path dependence: each solver walks its own "
-                     "sequence of local optima; not a like-for-like comparison).")
+        lines.append(
+            f"Sorted chain: the expert's J is higher on {len(fc)} tasks (path dependence: each solver walks its own "
+            "sequence of local optima; not a like-for-like comparison)."
+        )
     return "\n".join(lines)
 
 
@@ -304,14 +354,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         n, repeats, chain = (10, 1, False) if a.quick else (a.n, a.repeats, a.chain)
         t0 = time.perf_counter()
         for passive in ("elbow", "shoulder"):  # build the IPOPT NLPs before timing anything
-            cm.solve_casadi(passive, (0, 0, 0, 0), (0.1, 0.1, 0, 0) if passive == "elbow" else (None, 0.1, None, 0), 1.0, 64)
-        for k in (1, 2, 3, 4):  # and the expert's compiled kernels (numba; loaded from the on-disk cache after the first run)
+            cm.solve_casadi(
+                passive, (0, 0, 0, 0), (0.1, 0.1, 0, 0) if passive == "elbow" else (None, 0.1, None, 0), 1.0, 64
+            )
+        for k in (
+            1,
+            2,
+            3,
+            4,
+        ):  # and the expert's compiled kernels (numba; loaded from the on-disk cache after the first run)
             solve(paper_problem(k))
-        print(f"Command: `python -m benchmarks.bench_expert {' '.join(argv if argv is not None else sys.argv[1:])}`  "
-              f"(IPOPT NLP construction and expert JIT warm-up: {time.perf_counter() - t0:.2f} s, excluded)\n")
+        print(
+            f"Command: `python -m benchmarks.bench_expert {' '.join(argv if argv is not None else sys.argv[1:])}`  "
+            f"(IPOPT NLP construction and expert JIT warm-up: {time.perf_counter() - t0:.2f} s, excluded)\n"
+        )
         print(bench_paper(a.delta, repeats))
         print()
-        for passive in (("elbow", "shoulder") if a.passive == "both" else (a.passive,)):
+        for passive in ("elbow", "shoulder") if a.passive == "both" else (a.passive,):
             print(bench_suite(passive, n, a.seed, a.delta, chain, a.multistart and not a.quick))
             print()
     return 0

@@ -15,8 +15,8 @@ On sampler tasks (seed 5) of both arms, the median over the tasks of the best of
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -82,17 +82,32 @@ def main(argv: Sequence[str] | None = None) -> int:
             eps = [(t, (s.u / cfg.max_torque).astype(np.float32).reshape(-1, 1)) for t, s in zip(tasks, sols)]
             fast = per_call(lambda e: core.replay(cfg, e[0], e[1]), eps)
             slow = per_call(lambda e: gym_replay(env, e[0], e[1]), eps)
-            print(f"| {passive} | episode replay: `core.replay` vs the `gym.make` step loop | {fast:.1f} | {slow:.1f} |")
-            rolls = [(s.problem.params, np.asarray(s.x[0], dtype=np.float64), np.asarray(s.u, dtype=np.float64),
-                      float(s.problem.h)) for s in sols]
+            print(
+                f"| {passive} | episode replay: `core.replay` vs the `gym.make` step loop | {fast:.1f} | {slow:.1f} |"
+            )
+            rolls = [
+                (
+                    s.problem.params,
+                    np.asarray(s.x[0], dtype=np.float64),
+                    np.asarray(s.u, dtype=np.float64),
+                    float(s.problem.h),
+                )
+                for s in sols
+            ]
             fast = per_call(lambda r: integrators.rollout(r[0], passive, r[1], r[2], r[3]), rolls)
             slow = per_call(lambda r: integrators.rollout(r[0], passive, list(r[1]), list(r[2]), r[3]), rolls)
-            print(f"| {passive} | `integrators.rollout` of one state: float64 arrays vs lists | {fast:.1f} | {slow:.1f} |")
+            print(
+                f"| {passive} | `integrators.rollout` of one state: float64 arrays vs lists | {fast:.1f} | {slow:.1f} |"
+            )
             if passive == "shoulder":
                 lits = [literal(Problem.from_task(t, passive), (0, 0)) for t in tasks]
-                print(f"| {passive} | winding lower bound of a literal problem | {per_call(lower_bound, lits):.1f} | - |")
-            print(f"| {passive} | certificate of a cold solve (N = 64) | "
-                  f"{per_call(lambda s: certify(s.problem, s), sols):.1f} | - |")
+                print(
+                    f"| {passive} | winding lower bound of a literal problem | {per_call(lower_bound, lits):.1f} | - |"
+                )
+            print(
+                f"| {passive} | certificate of a cold solve (N = 64) | "
+                f"{per_call(lambda s: certify(s.problem, s), sols):.1f} | - |"
+            )
     return 0
 
 

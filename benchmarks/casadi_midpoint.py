@@ -22,8 +22,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,7 +40,16 @@ from rr_env.cli import check_output_file
 from rr_env.dynamics import check_passive
 from rr_env.integrators import rollout
 
-__all__ = ["CasadiResult", "CasadiSolver", "solve_casadi", "solve_problem", "paper_problems", "guess_line", "guess_bump", "guess_random_u"]
+__all__ = [
+    "CasadiResult",
+    "CasadiSolver",
+    "solve_casadi",
+    "solve_problem",
+    "paper_problems",
+    "guess_line",
+    "guess_bump",
+    "guess_random_u",
+]
 
 Target = Sequence["float | None"]
 
@@ -151,8 +161,9 @@ class CasadiSolver:
         if not (T > 0 and math.isfinite(T)):
             raise ValueError(f"T must be positive and finite, got {T!r}")
         if x_guess is None:
-            x_guess = guess_line([v if v is not None else (w if w is not None else 0.0) for v, w in zip(x0, xf)],
-                                 xf, N, T)
+            x_guess = guess_line(
+                [v if v is not None else (w if w is not None else 0.0) for v, w in zip(x0, xf)], xf, N, T
+            )
         x_guess = np.asarray(x_guess, dtype=float)
         if x_guess.shape != (N + 1, 4):
             raise ValueError(f"x_guess must have shape ({N + 1}, 4), got {x_guess.shape}")
@@ -167,7 +178,7 @@ class CasadiSolver:
         if max_torque is not None:
             if not (max_torque > 0 and math.isfinite(max_torque)):
                 raise ValueError(f"max_torque must be positive and finite, got {max_torque!r}")
-            lbx[4 * (N + 1):], ubx[4 * (N + 1):] = -float(max_torque), float(max_torque)
+            lbx[4 * (N + 1) :], ubx[4 * (N + 1) :] = -float(max_torque), float(max_torque)
         if xf_tol is not None:
             xf_tol = [float(v) for v in xf_tol]
             if len(xf_tol) != 4 or not all(v > 0 and math.isfinite(v) for v in xf_tol):
@@ -194,11 +205,17 @@ class CasadiSolver:
         st = self._solver.stats()
         w = np.asarray(sol["x"]).reshape(-1)
         x = w[: 4 * (N + 1)].reshape(N + 1, 4)
-        u = w[4 * (N + 1):]
+        u = w[4 * (N + 1) :]
         ctime, self.construction_time = self.construction_time, 0.0
         return CasadiResult(
-            x=x, u=u, cost=float(sol["f"]), success=bool(st["success"]), status=str(st["return_status"]),
-            wall_time=wall, iterations=int(st.get("iter_count", -1)), construction_time=ctime,
+            x=x,
+            u=u,
+            cost=float(sol["f"]),
+            success=bool(st["success"]),
+            status=str(st["return_status"]),
+            wall_time=wall,
+            iterations=int(st.get("iter_count", -1)),
+            construction_time=ctime,
         )
 
 
@@ -232,11 +249,24 @@ def solve_problem(problem, x_guess: np.ndarray | None = None, u_guess: np.ndarra
     ``tolerance`` every fixed component is boxed, the implied ones too (an inequality is not redundant).
     """
     tol = getattr(problem, "tolerance", None)
-    fixed = tuple(v is not None for v in problem.xf) if tol is not None else getattr(
-        problem, "solver_fixed", tuple(v is not None for v in problem.xf))
+    fixed = (
+        tuple(v is not None for v in problem.xf)
+        if tol is not None
+        else getattr(problem, "solver_fixed", tuple(v is not None for v in problem.xf))
+    )
     xf = [v if f else None for v, f in zip(problem.xf, fixed)]
-    return solve_casadi(problem.passive, problem.x0, xf, problem.T, problem.N, problem.params, x_guess, u_guess,
-                        getattr(problem, "max_torque", None), tol)
+    return solve_casadi(
+        problem.passive,
+        problem.x0,
+        xf,
+        problem.T,
+        problem.N,
+        problem.params,
+        x_guess,
+        u_guess,
+        getattr(problem, "max_torque", None),
+        tol,
+    )
 
 
 # -------------------------------------------------------------------------------------------------------------
@@ -271,8 +301,15 @@ def guess_bump(x0: Sequence[float], xf: Target, N: int, T: float = 1.0, a1: floa
     return x
 
 
-def guess_random_u(passive: str, x0: Sequence[float], N: int, T: float, rng: np.random.Generator, scale: float,
-                   params: ArmParams = ArmParams()) -> tuple[np.ndarray, np.ndarray]:
+def guess_random_u(
+    passive: str,
+    x0: Sequence[float],
+    N: int,
+    T: float,
+    rng: np.random.Generator,
+    scale: float,
+    params: ArmParams = ArmParams(),
+) -> tuple[np.ndarray, np.ndarray]:
     """A random smooth torque (a few sine modes) and its midpoint rollout (feasible dynamics, target missed)."""
     t = (np.arange(N) + 0.5) / N
     u = np.zeros(N)
@@ -369,12 +406,21 @@ class CasadiMidpointCommand(Command):
 def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(CasadiMidpointCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
-        paper = {1: "J = 34518.5", 2: "J = 5647.2", 3: "theta1(T) = -1.10248", 4: "theta1(T) = 6.17172, dtheta1(T) = 9.00163"}
+        paper = {
+            1: "J = 34518.5",
+            2: "J = 5647.2",
+            3: "theta1(T) = -1.10248",
+            4: "theta1(T) = 6.17172, dtheta1(T) = 9.00163",
+        }
         res = study(a.N, a.random, a.seed)
-        lines = [f"# CasADi + IPOPT on the paper's problems (implicit-midpoint transcription, N = {a.N}, T = 1)", "",
-                 f"Command: `python -m benchmarks.casadi_midpoint --N {a.N} --random {a.random} --seed {a.seed}`", "",
-                 "| problem | paper | starts (converged) | lowest J | theta1(T) | dtheta1(T) | max abs u | median solve s | distinct local optima J (count) |",
-                 "|---|---|---|---|---|---|---|---|---|"]
+        lines = [
+            f"# CasADi + IPOPT on the paper's problems (implicit-midpoint transcription, N = {a.N}, T = 1)",
+            "",
+            f"Command: `python -m benchmarks.casadi_midpoint --N {a.N} --random {a.random} --seed {a.seed}`",
+            "",
+            "| problem | paper | starts (converged) | lowest J | theta1(T) | dtheta1(T) | max abs u | median solve s | distinct local optima J (count) |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         details = []
         arrays = {}
         for k, runs in res.items():
@@ -390,9 +436,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"| {k} | {paper[k]} | {len(runs)} ({len(ok)}) | {best.cost:.6f} | {best.x[-1, 0]:.6f} | {best.x[-1, 2]:.6f} | "
                 f"{np.max(np.abs(best.u)):.3f} | {med:.3f} | " + ", ".join(f"{v:.4f} ({c})" for v, c in dist) + " |"
             )
-            details.append(f"\n## Problem {k} — every start\n\n| start | status | J | theta1(T) | dtheta1(T) | iters | s |\n|---|---|---|---|---|---|---|")
+            details.append(
+                f"\n## Problem {k} — every start\n\n| start | status | J | theta1(T) | dtheta1(T) | iters | s |\n|---|---|---|---|---|---|---|"
+            )
             for n, r in runs:
-                details.append(f"| {n} | {r.status} | {r.cost:.6f} | {r.x[-1, 0]:.6f} | {r.x[-1, 2]:.6f} | {r.iterations} | {r.wall_time:.3f} |")
+                details.append(
+                    f"| {n} | {r.status} | {r.cost:.6f} | {r.x[-1, 0]:.6f} | {r.x[-1, 2]:.6f} | {r.iterations} | {r.wall_time:.3f} |"
+                )
             details.append(f"\nBest start: {name}.")
         text = "\n".join(lines + details) + "\n"
         if a.md:

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -53,7 +53,9 @@ class CertificateCostCommand(Command):
 def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(CertificateCostCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
-        print("| problem | N | verdict | inertia | method | certify [ms] | dense eigh [ms] | cold solve [ms] | warm solve [ms] | certify / warm |")
+        print(
+            "| problem | N | verdict | inertia | method | certify [ms] | dense eigh [ms] | cold solve [ms] | warm solve [ms] | certify / warm |"
+        )
         print("|---|---|---|---|---|---|---|---|---|---|")
         for N in a.N:
             for k in (1, 2, 3, 4):
@@ -68,8 +70,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 c = certify(p, sol)
                 tc = _median_seconds(lambda: certify(p, sol), a.repeat)
                 td = float("nan") if not a.dense else _median_seconds(lambda: certify(p, sol, method="dense"), 3)
-                print(f"| P{k} | {N} | {c.local_minimum} | {c.inertia} | {c.method} | {tc * 1e3:.2f} | {td * 1e3:.1f} | "
-                      f"{cold * 1e3:.0f} | {warm * 1e3:.2f} | {tc / warm:.1f} |", flush=True)
+                print(
+                    f"| P{k} | {N} | {c.local_minimum} | {c.inertia} | {c.method} | {tc * 1e3:.2f} | {td * 1e3:.1f} | "
+                    f"{cold * 1e3:.0f} | {warm * 1e3:.2f} | {tc / warm:.1f} |",
+                    flush=True,
+                )
     return 0
 
 

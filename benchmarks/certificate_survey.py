@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import collections
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -55,7 +55,9 @@ class CertificateSurveyCommand(Command):
 def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(CertificateSurveyCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
-        print("| problem | converged starts | minima | saddles (index) | undecided | distinct J of saddles | lowest-J start |")
+        print(
+            "| problem | converged starts | minima | saddles (index) | undecided | distinct J of saddles | lowest-J start |"
+        )
         print("|---|---|---|---|---|---|---|")
         for k in (1, 2, 3, 4):
             p = paper_problem(k, N=a.N)
@@ -66,18 +68,24 @@ def main(argv: Sequence[str] | None = None) -> int:
                 U0 = s.X[1:].copy()
                 U0[-1, disc.fixed] = disc.target[disc.fixed]
                 with np.errstate(all="ignore"):
-                    r = regularized_newton(disc, U0, tol=1e-10, workspace=ws)  # the compiled loop (scale: its own 1 + max |u|)
+                    r = regularized_newton(
+                        disc, U0, tol=1e-10, workspace=ws
+                    )  # the compiled loop (scale: its own 1 + max |u|)
                 if r.converged:
                     found.append((dz.objective(disc, r.z), certify(disc, r.z)))
             cnt = collections.Counter(_verdict(c) for _, c in found)
             idx = collections.Counter(c.inertia[1] - c.n_constraints for _, c in found if c.local_minimum is False)
             sJ = sorted({round(J, 2) for J, c in found if c.local_minimum is False})
             best = min(found, key=lambda f: f[0])
-            print(f"| P{k} | {len(found)}/{a.starts} | {cnt['minimum']} | {cnt['saddle']} {dict(idx) if idx else ''} | "
-                  f"{cnt['undecided']} | {', '.join(f'{j:g}' for j in sJ) or '-'} | J = {best[0]:.6g}: {_verdict(best[1])} |",
-                  flush=True)
+            print(
+                f"| P{k} | {len(found)}/{a.starts} | {cnt['minimum']} | {cnt['saddle']} {dict(idx) if idx else ''} | "
+                f"{cnt['undecided']} | {', '.join(f'{j:g}' for j in sJ) or '-'} | J = {best[0]:.6g}: {_verdict(best[1])} |",
+                flush=True,
+            )
         print()
-        print("| passive | tasks | solved | certified minima | saddles | undecided | median certify [ms] | median solve [s] |")
+        print(
+            "| passive | tasks | solved | certified minima | saddles | undecided | median certify [ms] | median solve [s] |"
+        )
         print("|---|---|---|---|---|---|---|---|")
         for passive in ("elbow", "shoulder"):
             tasks = TaskSampler(passive, N=a.N).sample_many(a.tasks, a.seed)
@@ -92,8 +100,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 c = certify(sol.problem, sol)  # the literal problem of the winding solve returned
                 tc.append(c.seconds)
                 cnt[_verdict(c)] += 1
-            print(f"| {passive} | {a.tasks} | {solved} | {cnt['minimum']} | {cnt['saddle']} | {cnt['undecided']} | "
-                  f"{np.median(tc) * 1e3:.2f} | {np.median(ts):.2f} |", flush=True)
+            print(
+                f"| {passive} | {a.tasks} | {solved} | {cnt['minimum']} | {cnt['saddle']} | {cnt['undecided']} | "
+                f"{np.median(tc) * 1e3:.2f} | {np.median(ts):.2f} |",
+                flush=True,
+            )
     return 0
 
 

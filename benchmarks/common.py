@@ -36,9 +36,10 @@ import functools
 import multiprocessing
 import signal
 import sys
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence, TypeVar
+from typing import Any, TypeVar
 
 from tqdm.auto import tqdm
 
@@ -46,8 +47,19 @@ from rr_env.cli import check_output_file, fail, interruptible, parse
 from training.common.parallel import run_tasks
 from training.suites import Suite, load_suite
 
-__all__ = ["Command", "parse_command", "prog", "benchmark_command", "STOPPED", "TasksFailed", "map_tasks",
-           "at_least", "check_input_file", "check_input_dir", "load_suites"]
+__all__ = [
+    "Command",
+    "parse_command",
+    "prog",
+    "benchmark_command",
+    "STOPPED",
+    "TasksFailed",
+    "map_tasks",
+    "at_least",
+    "check_input_file",
+    "check_input_dir",
+    "load_suites",
+]
 
 STOPPED = "interrupted; the results were not written: rerun the same command"
 """What a benchmark stopped by Ctrl-C prints (stderr): benchmarks do not resume, and ``--markdown`` is written only
@@ -160,9 +172,16 @@ class _InWorker:
         return self.fn(item)
 
 
-def map_tasks(fn: Callable[[Any], Any], items: Iterable[Any], *, workers: int, desc: str,
-              warm_up: Callable[[], None] | None = None, timeout: float | None = None,
-              progress: bool = True) -> list[Any]:
+def map_tasks(
+    fn: Callable[[Any], Any],
+    items: Iterable[Any],
+    *,
+    workers: int,
+    desc: str,
+    warm_up: Callable[[], None] | None = None,
+    timeout: float | None = None,
+    progress: bool = True,
+) -> list[Any]:
     """``[fn(item) for item in items]`` on ``workers`` worker processes of
     :func:`training.common.parallel.run_tasks`, in the items' order, with a progress bar (stderr) named ``desc``.
 

@@ -23,8 +23,8 @@ which approach can work at the data scale of the benchmark.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -61,7 +61,7 @@ def _episode_plan(env_id, task, sol, eps, pinned, rng):
     Ak, Bk = midpoint_jacobians(ArmParams(), spec.passive, x, u, dt)
     w = TVLQRWeights()
     imposed = np.array(sol.problem.solver_fixed, dtype=bool)
-    K = tvlqr_gains(Ak, Bk, dt, np.diag(np.where(imposed, w.terminal_weight / TOL ** 2, 0.0)), w)
+    K = tvlqr_gains(Ak, Bk, dt, np.diag(np.where(imposed, w.terminal_weight / TOL**2, 0.0)), w)
     env = gym.make(env_id)
     env.reset(options={"task": task})
     mt = env.unwrapped.max_torque
@@ -78,9 +78,18 @@ def _episode_plan(env_id, task, sol, eps, pinned, rng):
 
 def _episode_feedback(env_id, task, sol, delta, rng):
     spec = env_spec(env_id)
-    c = TVLQRController(spec.passive, task, sol, params=ArmParams(), weights=TVLQRWeights(), resolve=True,
-                        resolve_fallback=False, tolerances=TOL, solver_options=None)
-    sig = float(np.sqrt(np.mean(sol.u ** 2)))
+    c = TVLQRController(
+        spec.passive,
+        task,
+        sol,
+        params=ArmParams(),
+        weights=TVLQRWeights(),
+        resolve=True,
+        resolve_fallback=False,
+        tolerances=TOL,
+        solver_options=None,
+    )
+    sig = float(np.sqrt(np.mean(sol.u**2)))
     env = gym.make(env_id)
     obs, _ = env.reset(options={"task": task})
     mt = env.unwrapped.max_torque
@@ -158,8 +167,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                     qs = [q for ok, q in r if ok]
                     cells.append(f"{succ:.0f} %" + (f" ({np.median(qs):.3f})" if qs else ""))
                 print(f"| {env_id} | {exp} | " + " | ".join(cells) + " |")
-        print(f"\nSuccess over the first {a.n} tasks of each held-out suite at the env's tolerances (median J/J* of "
-              "the successes in brackets), by relative error of the plan (eps) or of the actions (delta).")
+        print(
+            f"\nSuccess over the first {a.n} tasks of each held-out suite at the env's tolerances (median J/J* of "
+            "the successes in brackets), by relative error of the plan (eps) or of the actions (delta)."
+        )
     return 0
 
 

@@ -17,8 +17,9 @@ from __future__ import annotations
 import importlib.util
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -79,9 +80,12 @@ def study(k: int, Ns: list[int], with_casadi: bool) -> list[Row]:
 
 
 def table(k: int, rows: list[Row]) -> str:
-    out = [f"### Problem {k}", "",
-           "| N | success | J_N | J_N - J_N/2 | ratio | Richardson J | theta1(T) | ratio | dtheta1(T) | ratio | CasADi J_N | s | start |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        f"### Problem {k}",
+        "",
+        "| N | success | J_N | J_N - J_N/2 | ratio | Richardson J | theta1(T) | ratio | dtheta1(T) | ratio | CasADi J_N | s | start |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     d_prev = {"J": math.nan, "t": math.nan, "w": math.nan}
     for i, r in enumerate(rows):
         cells = {"J": "", "t": "", "w": ""}
@@ -103,8 +107,10 @@ def table(k: int, rows: list[Row]) -> str:
             f"{r.dtheta1:.7f} | {ratio['w']} | {'' if math.isnan(r.J_casadi) else f'{r.J_casadi:.6f}'} | {r.seconds:.3f} | {r.start} |"
         )
     out.append("")
-    out.append("ratio = (X_{N/2} - X_{N/4}) / (X_N - X_{N/2}); about 4 for second order. "
-               "Richardson J = J_N + (J_N - J_{N/2}) / 3.")
+    out.append(
+        "ratio = (X_{N/2} - X_{N/4}) / (X_N - X_{N/2}); about 4 for second order. "
+        "Richardson J = J_N + (J_N - J_{N/2}) / 3."
+    )
     return "\n".join(out)
 
 
@@ -131,8 +137,10 @@ class ConvergenceOrderCommand(Command):
 def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(ConvergenceOrderCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
-        print(f"Command: `python -m benchmarks.convergence_order --problems {' '.join(map(str, a.problems))} "
-              f"--N {' '.join(map(str, a.N))}{' --casadi' if a.casadi else ''}`\n")
+        print(
+            f"Command: `python -m benchmarks.convergence_order --problems {' '.join(map(str, a.problems))} "
+            f"--N {' '.join(map(str, a.N))}{' --casadi' if a.casadi else ''}`\n"
+        )
         for k in a.problems:
             print(table(k, study(k, sorted(a.N), a.casadi)))
             print()

@@ -20,8 +20,8 @@ the straight path), compared with the demonstration's own class.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -64,8 +64,9 @@ class RecordingOracle:
         return out
 
 
-def run(datasets_path: str, agent_dir: str, episodes: int, beta: float, seed: int, cold_episodes: int,
-        cold_every: int) -> dict:
+def run(
+    datasets_path: str, agent_dir: str, episodes: int, beta: float, seed: int, cold_episodes: int, cold_every: int
+) -> dict:
     refs_all = load_references(DATASET_ID, datasets_path, env_id=ENV_ID)
     rng = np.random.default_rng(seed)
     idx = rng.choice(len(refs_all), min(episodes, len(refs_all)), replace=False)
@@ -106,19 +107,28 @@ def run(datasets_path: str, agent_dir: str, episodes: int, beta: float, seed: in
                 cold_fail += 1
                 continue
             # the cold solve's angles are continuous from x, the state as the controller unwrapped it
-            path = np.vstack([visited[:k + 1], np.asarray(sol.x)[1:]])
+            path = np.vstack([visited[: k + 1], np.asarray(sol.x)[1:]])
             k2, s2 = motion_class(path, c.root.x[-1, 0])
             cold_total += 1
             cold_same_k += int(k2 == kk)
             cold_same_ks += int(k2 == kk and s2 == ss)
-    return {"episodes": len(tasks), "beta": beta, "labels": total, "rollout_success": demos.source["rollout_success"],
-            "expert_step_fraction": demos.source["expert_step_fraction"], "resolves": oracle.resolves,
-            "same_k": same_k / max(total, 1), "same_class": same_ks / max(total, 1),
-            "flagged_in_class": float(np.mean(flags)) if flags else float("nan"),
-            "episodes_all_same": episode_all_same / max(len(tasks), 1),
-            "cold_labels": cold_total, "cold_failed": cold_fail,
-            "cold_same_k": cold_same_k / max(cold_total, 1), "cold_same_class": cold_same_ks / max(cold_total, 1),
-            "swing_signs": {int(sg): sum(1 for _, t in demo_class if t == sg) for sg in (-1, 0, 1)}}
+    return {
+        "episodes": len(tasks),
+        "beta": beta,
+        "labels": total,
+        "rollout_success": demos.source["rollout_success"],
+        "expert_step_fraction": demos.source["expert_step_fraction"],
+        "resolves": oracle.resolves,
+        "same_k": same_k / max(total, 1),
+        "same_class": same_ks / max(total, 1),
+        "flagged_in_class": float(np.mean(flags)) if flags else float("nan"),
+        "episodes_all_same": episode_all_same / max(len(tasks), 1),
+        "cold_labels": cold_total,
+        "cold_failed": cold_fail,
+        "cold_same_k": cold_same_k / max(cold_total, 1),
+        "cold_same_class": cold_same_ks / max(cold_total, 1),
+        "swing_signs": {int(sg): sum(1 for _, t in demo_class if t == sg) for sg in (-1, 0, 1)},
+    }
 
 
 @dataclass(frozen=True)
@@ -156,20 +166,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(DaggerLabelClassesCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
         r = run(a.datasets_path, a.agent, a.episodes, a.beta, a.seed, a.cold_episodes, a.cold_every)
-        print(f"DAgger rollouts of `{a.agent}` on {r['episodes']} tasks of `{a.datasets_path}` "
-              f"(beta {r['beta']}: the expert acted on {100 * r['expert_step_fraction']:.0f} % of the steps; "
-              f"rollout success {100 * r['rollout_success']:.1f} %; {r['resolves']} re-solves; "
-              f"the demonstrations' swing signs s = -1 / 0 / +1: {r['swing_signs'][-1]} / {r['swing_signs'][0]} / "
-              f"{r['swing_signs'][1]}; the oracle flagged {100 * r['flagged_in_class']:.1f} % of its labels in class, "
-              "the labels DAgger keeps with `class_consistent_labels`).\n")
-        print("| oracle | labels | same winding k as the demonstration | same class (k, s) | episodes with every label in class |")
+        print(
+            f"DAgger rollouts of `{a.agent}` on {r['episodes']} tasks of `{a.datasets_path}` "
+            f"(beta {r['beta']}: the expert acted on {100 * r['expert_step_fraction']:.0f} % of the steps; "
+            f"rollout success {100 * r['rollout_success']:.1f} %; {r['resolves']} re-solves; "
+            f"the demonstrations' swing signs s = -1 / 0 / +1: {r['swing_signs'][-1]} / {r['swing_signs'][0]} / "
+            f"{r['swing_signs'][1]}; the oracle flagged {100 * r['flagged_in_class']:.1f} % of its labels in class, "
+            "the labels DAgger keeps with `class_consistent_labels`).\n"
+        )
+        print(
+            "| oracle | labels | same winding k as the demonstration | same class (k, s) | episodes with every label in class |"
+        )
         print("|---|---|---|---|---|")
-        print(f"| re-solving expert (warm from the demonstration's plan; the benchmark's) | {r['labels']} | "
-              f"{100 * r['same_k']:.1f} % | {100 * r['same_class']:.1f} % | {100 * r['episodes_all_same']:.1f} % |")
+        print(
+            f"| re-solving expert (warm from the demonstration's plan; the benchmark's) | {r['labels']} | "
+            f"{100 * r['same_k']:.1f} % | {100 * r['same_class']:.1f} % | {100 * r['episodes_all_same']:.1f} % |"
+        )
         if r["cold_labels"]:
-            print(f"| cold solve from the visited state (lowest energy over the windings) | {r['cold_labels']} "
-                  f"(every {a.cold_every}th state of {a.cold_episodes} episodes; {r['cold_failed']} failed) | "
-                  f"{100 * r['cold_same_k']:.1f} % | {100 * r['cold_same_class']:.1f} % | - |")
+            print(
+                f"| cold solve from the visited state (lowest energy over the windings) | {r['cold_labels']} "
+                f"(every {a.cold_every}th state of {a.cold_episodes} episodes; {r['cold_failed']} failed) | "
+                f"{100 * r['cold_same_k']:.1f} % | {100 * r['cold_same_class']:.1f} % | - |"
+            )
     return 0
 
 

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import time
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -31,8 +31,8 @@ from expert import Problem, SolverOptions
 from expert.core import discretization as dz
 from expert.core.globalization import regularized_newton
 from expert.core.initial import warm_start
-from expert.library import default_library
 from expert.core.newton import damped_newton_compiled
+from expert.library import default_library
 from expert.solver import _solve_literal_lean
 from expert.targets import literal
 from expert.variants import windings
@@ -52,9 +52,18 @@ def trace_task(task: dict) -> dict:
     def timed(p, guess=None, options=None):
         t0 = time.perf_counter()
         s = _solve_literal_lean(p, guess=guess, options=options)
-        kind = "library" if options.max_iter == LIBRARY_OPTIONS_ITER else ("continuation" if guess is not None else "cold")
-        calls.append({"kind": kind, "seconds": time.perf_counter() - t0, "ok": bool(s.success), "J": float(s.cost),
-                      "phases": [(r.method, bool(r.converged), float(r.seconds)) for r in s.starts]})
+        kind = (
+            "library" if options.max_iter == LIBRARY_OPTIONS_ITER else ("continuation" if guess is not None else "cold")
+        )
+        calls.append(
+            {
+                "kind": kind,
+                "seconds": time.perf_counter() - t0,
+                "ok": bool(s.success),
+                "J": float(s.cost),
+                "phases": [(r.method, bool(r.converged), float(r.seconds)) for r in s.starts],
+            }
+        )
         return s
 
     opts = SolverOptions()
@@ -82,8 +91,10 @@ def early_stops(task: dict) -> list[dict]:
         disc = dz.Discretization.from_problem(lp)
         U0 = warm_start(lp, st.guess.problem, st.guess.x, st.guess.u, st.guess.lam).X[1:].copy()
         U0[-1, disc.fixed] = disc.target[disc.fixed]
-        phases = (("damped", lambda k: damped_newton_compiled(dz.Workspace(disc), U0, tol=tol, max_iter=k)),
-                  ("globalised", lambda k: regularized_newton(disc, U0, tol=tol, max_iter=k, workspace=dz.Workspace(disc))))
+        phases = (
+            ("damped", lambda k: damped_newton_compiled(dz.Workspace(disc), U0, tol=tol, max_iter=k)),
+            ("globalised", lambda k: regularized_newton(disc, U0, tol=tol, max_iter=k, workspace=dz.Workspace(disc))),
+        )
         for phase, run in phases:
             res = run(LIBRARY_OPTIONS_ITER)
             roots = known.get(st.winding, [])
@@ -96,8 +107,15 @@ def early_stops(task: dict) -> list[dict]:
                     break
             Uf = res.z.reshape(disc.N, 9)
             joins_known = bool(res.converged and roots and min(_distance(Uf, K) for K in roots) <= 1e-6)
-            out.append({"phase": phase, "converged": bool(res.converged), "iterations": int(res.iterations),
-                        "first": first, "joins_known": joins_known})
+            out.append(
+                {
+                    "phase": phase,
+                    "converged": bool(res.converged),
+                    "iterations": int(res.iterations),
+                    "first": first,
+                    "joins_known": joins_known,
+                }
+            )
             if res.converged:
                 known.setdefault(st.winding, []).append(Uf.copy())
                 break
@@ -133,7 +151,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise SystemExit(fail(f"{a.suite} is not a passive-elbow suite"))
     tasks = [t.to_dict() for t in suite.tasks]
     traces = map_tasks(trace_task, tasks, workers=a.workers, desc="trace")
-    sample = tasks[::a.every]
+    sample = tasks[:: a.every]
     stops = map_tasks(early_stops, sample, workers=a.workers, desc="early stops")
 
     total = sum(t["seconds"] for t in traces)
@@ -148,18 +166,26 @@ def main(argv: Sequence[str] | None = None) -> int:
             if c["ok"] and abs(c["J"] - t["J"]) <= REL * t["J"]:
                 won.add(f"{c['kind']} ({'globalised' if c['phases'][-1][0] != 'newton' else 'damped'})")
         sources[" and ".join(sorted(won)) or "none"] += 1
-    lines = [f"## Time of the cold solve by sub-solve ({a.suite}, {len(traces)} tasks, median "
-             f"{np.median([t['seconds'] for t in traces]):.3f} s)", "",
-             "| sub-solve | Newton phase | outcome | share of the time |", "|---|---|---|---|"]
+    lines = [
+        f"## Time of the cold solve by sub-solve ({a.suite}, {len(traces)} tasks, median "
+        f"{np.median([t['seconds'] for t in traces]):.3f} s)",
+        "",
+        "| sub-solve | Newton phase | outcome | share of the time |",
+        "|---|---|---|---|",
+    ]
     for (kind, phase, outcome), sec in sorted(share.items(), key=lambda kv: -kv[1]):
         lines.append(f"| {kind} | {phase} | {outcome} | {100 * sec / total:.1f} % |")
     lines += ["", "| where the task's optimum came from (sub-solves within 1e-6 of its J) | tasks |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in sources.most_common()]
     n_conv = sum(1 for s in sum(stops, []) if s["converged"])
-    lines += ["", f"## Early stops at a known optimum (every {a.every}th task: {len(sample)} tasks, "
-              f"{sum(len(s) for s in stops)} Newton phases of library starts, {n_conv} converged)", "",
-              "| radius r | damped iterations saved | globalised iterations saved | stops | stops at the wrong optimum |",
-              "|---|---|---|---|---|"]
+    lines += [
+        "",
+        f"## Early stops at a known optimum (every {a.every}th task: {len(sample)} tasks, "
+        f"{sum(len(s) for s in stops)} Newton phases of library starts, {n_conv} converged)",
+        "",
+        "| radius r | damped iterations saved | globalised iterations saved | stops | stops at the wrong optimum |",
+        "|---|---|---|---|---|",
+    ]
     for r in RADII:
         saved = {"damped": 0, "globalised": 0}
         spent = {"damped": 0, "globalised": 0}
@@ -171,9 +197,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 n_stop += 1
                 saved[s["phase"]] += s["iterations"] - k
                 wrong += s["converged"] and not s["joins_known"]
-        lines.append(f"| {r:g} | {saved['damped']} / {spent['damped']} ({100 * saved['damped'] / max(spent['damped'], 1):.1f} %) | "
-                     f"{saved['globalised']} / {spent['globalised']} ({100 * saved['globalised'] / max(spent['globalised'], 1):.1f} %) | "
-                     f"{n_stop} | {wrong} |")
+        lines.append(
+            f"| {r:g} | {saved['damped']} / {spent['damped']} ({100 * saved['damped'] / max(spent['damped'], 1):.1f} %) | "
+            f"{saved['globalised']} / {spent['globalised']} ({100 * saved['globalised'] / max(spent['globalised'], 1):.1f} %) | "
+            f"{n_stop} | {wrong} |"
+        )
     text = "\n".join(lines) + "\n"
     with markdown(a.markdown, __file__, argv):
         print(text, end="")

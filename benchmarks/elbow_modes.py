@@ -15,9 +15,9 @@ average across.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -34,7 +34,7 @@ def classes(d: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     E = len(d["T"])
     ks, ss, keys = np.zeros(E, int), np.zeros(E, int), np.zeros((E, 4))
     for e in range(E):
-        o = d["observations"][d["obs_offsets"][e]:d["obs_offsets"][e + 1]].astype(np.float64)
+        o = d["observations"][d["obs_offsets"][e] : d["obs_offsets"][e + 1]].astype(np.float64)
         x0, xf, T = d["x0"][e], d["xf"][e], float(d["T"][e])
         ang = np.arctan2(o[:, [1, 3]], o[:, [0, 2]])
         th = np.zeros_like(ang)
@@ -79,13 +79,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     E = len(k)
     tree = cKDTree(keys)
     dist_k = Counter(k.tolist())
-    lines = [f"{E} episodes of `{Path(a.dataset).name}` (classes after the mirror, so k >= 0 and k < 0 are both "
-             "counted as they occur with theta2(0) >= 0).", "",
-             "| winding k | episodes | share |", "|---|---|---|"]
+    lines = [
+        f"{E} episodes of `{Path(a.dataset).name}` (classes after the mirror, so k >= 0 and k < 0 are both "
+        "counted as they occur with theta2(0) >= 0).",
+        "",
+        "| winding k | episodes | share |",
+        "|---|---|---|",
+    ]
     for kk in sorted(dist_k):
         lines.append(f"| {kk:+d} | {dist_k[kk]} | {100 * dist_k[kk] / E:.1f} % |")
-    lines += ["", f"{len(set(zip(k.tolist(), s.tolist())))} classes (k, s).", "",
-              "| neighbours | median distance | another k | another (k, s) |", "|---|---|---|---|"]
+    lines += [
+        "",
+        f"{len(set(zip(k.tolist(), s.tolist())))} classes (k, s).",
+        "",
+        "| neighbours | median distance | another k | another (k, s) |",
+        "|---|---|---|---|",
+    ]
     for n in a.neighbours:
         dist, idx = tree.query(keys, n + 1)
         nb = idx[:, 1:]

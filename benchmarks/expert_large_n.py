@@ -24,9 +24,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import scipy.linalg
@@ -70,8 +70,10 @@ def _row(N: int, extra: list[str], wall: float, rss: float, sol: dict | str) -> 
     secs = sum(r["seconds"] for r in st)
     cert = sol["info"].get("certificate", {})
     verdict = f"{cert.get('method')}: {sol['local_minimum']}"
-    return (f"| {name} | {wall:.1f} | {rss:.0f} | {sol['success']} (status {sol['status']}) | "
-            f"{sum(r['converged'] for r in st)}/{len(st)} | {its} | {1e6 * secs / max(its, 1) / N:.2f} | {verdict} |")
+    return (
+        f"| {name} | {wall:.1f} | {rss:.0f} | {sol['success']} (status {sol['status']}) | "
+        f"{sum(r['converged'] for r in st)}/{len(st)} | {its} | {1e6 * secs / max(its, 1) / N:.2f} | {verdict} |"
+    )
 
 
 def _unknowns(problem: Problem, sol) -> np.ndarray:
@@ -146,24 +148,34 @@ class ExpertLargeNCommand(Command):
 def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(ExpertLargeNCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
-        print(f"### `python -m expert solve --paper-problem 1 --N N` (one process each; OMP_NUM_THREADS="
-              f"{os.environ.get('OMP_NUM_THREADS', 'unset')})\n")
-        print("| N | wall [s] | peak RSS [MB] | success | starts converged | Newton iterations (all starts) | "
-              "us per iteration and subinterval | certificate: local minimum |")
+        print(
+            f"### `python -m expert solve --paper-problem 1 --N N` (one process each; OMP_NUM_THREADS="
+            f"{os.environ.get('OMP_NUM_THREADS', 'unset')})\n"
+        )
+        print(
+            "| N | wall [s] | peak RSS [MB] | success | starts converged | Newton iterations (all starts) | "
+            "us per iteration and subinterval | certificate: local minimum |"
+        )
         print("|---|---|---|---|---|---|---|---|")
         runs = [(N, []) for N in sorted(a.N)] + ([(max(a.N), ["--tol", f"{a.extra_tol:g}"])] if a.extra_tol else [])
         for N, extra in runs:
             print(_row(N, extra, *_cli(N, extra)), flush=True)
-        print("\nThe time of one Newton iteration grows linearly with N; the total grows faster where more starts stop "
-              "at the iteration limit (200) instead of converging: near N = 4096 the residual's round-off floor "
-              "reaches the default tolerance (1e-10 (1 + max |u|)).")
+        print(
+            "\nThe time of one Newton iteration grows linearly with N; the total grows faster where more starts stop "
+            "at the iteration limit (200) instead of converging: near N = 4096 the residual's round-off floor "
+            "reaches the default tolerance (1e-10 (1 + max |u|))."
+        )
 
         print("\n### Smallest pivot ratio of the block LDL^T at the optimum (and the threshold at that N)\n")
         probs = [(f"paper {k}", lambda N, k=k: paper_problem(k, N=N)) for k in (1, 2, 3, 4)]
         for passive in ("elbow", "shoulder"):
             for i, t in enumerate(TaskSampler(passive).sample_many(2, 0)):
-                probs.append((f"{passive} sampler seed 0 #{i} (literal)",
-                              lambda N, t=t, passive=passive: Problem.from_task(t.literal(), passive).with_N(N)))
+                probs.append(
+                    (
+                        f"{passive} sampler seed 0 #{i} (literal)",
+                        lambda N, t=t, passive=passive: Problem.from_task(t.literal(), passive).with_N(N),
+                    )
+                )
         print("| problem | " + " | ".join(f"N = {N}" for N in a.pivot_N) + " |")
         print("|---|" + "---|" * len(a.pivot_N))
         for name, make in probs:
@@ -175,15 +187,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         if a.reference:
             print("\n### Inertia at paper problem 1's optimum: banded eigenvalues against the block LDL^T\n")
-            print("| N | banded eigenvalues (n_pos, n_neg; 4N negative for a strict minimum) | block LDL^T | "
-                  "smallest eigenvalues / largest | eigvals_banded [s] |")
+            print(
+                "| N | banded eigenvalues (n_pos, n_neg; 4N negative for a strict minimum) | block LDL^T | "
+                "smallest eigenvalues / largest | eigvals_banded [s] |"
+            )
             print("|---|---|---|---|---|")
             for N in a.reference:
                 ref, blk, dt, small = _banded_inertia(paper_problem(1, N=N))
                 print(f"| {N} | {ref} | {blk} | {', '.join(f'{v:+.1e}' for v in small)} | {dt:.1f} |", flush=True)
 
-        print("\n### The winding search on a spinning start (passive elbow, x0 = (0, 0, w, 0), xf = (1, 0, 0, 0), "
-              "T = 1 s, N = 16)\n")
+        print(
+            "\n### The winding search on a spinning start (passive elbow, x0 = (0, 0, w, 0), xf = (1, 0, 0, 0), "
+            "T = 1 s, N = 16)\n"
+        )
         print("| w [rad/s] | wall [s] | outcome |")
         print("|---|---|---|")
         for w in a.spins:
@@ -192,9 +208,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             try:
                 s = solve(p)
                 info = s.info["windings"]
-                what = (f"winding {s.winding}, success {s.success} (status {s.status}); {len(info['tried'])} windings "
-                        f"solved, {len(info['pruned'])} pruned by the bound; predicted {tuple(info['center'])}, base "
-                        f"{tuple(info['base'])}")
+                what = (
+                    f"winding {s.winding}, success {s.success} (status {s.status}); {len(info['tried'])} windings "
+                    f"solved, {len(info['pruned'])} pruned by the bound; predicted {tuple(info['center'])}, base "
+                    f"{tuple(info['base'])}"
+                )
             except ValueError as exc:
                 what = "ValueError: " + str(exc).split(": ", 1)[-1][:160] + " ..."
             print(f"| {w:g} | {time.perf_counter() - t0:.2f} | {what} |", flush=True)

@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from scipy.linalg import lapack
@@ -45,8 +45,8 @@ from expert import SolverOptions, paper_problem, resolve, solve
 from expert.core import discretization as dz
 from expert.core.initial import warm_start
 from expert.core.newton import damped_newton_compiled
-from expert.problem import Problem
 from expert.core.scaling import units
+from expert.problem import Problem
 from expert.solution import Solution
 from rr_env.cli import check_output_file
 from rr_env.tasks import TaskSampler
@@ -91,7 +91,9 @@ def kernel_times(disc: dz.Discretization, U: np.ndarray) -> dict[str, float]:
         "Jacobian assembly (NumPy reference, sparse map)": _median_us(lambda: ref.jacobian_banded_reference(disc, Uf)),
         "banded LU (compiled, dgbtf2)": _median_us(lambda: ws.factorise()),
         "banded LU (LAPACK dgbtrf via SciPy, copy excluded)": _median_us(
-            lambda: lapack.dgbtrf(ab.copy(order="F"), dz.KL, dz.KU, overwrite_ab=1)) - copy_us,
+            lambda: lapack.dgbtrf(ab.copy(order="F"), dz.KL, dz.KU, overwrite_ab=1)
+        )
+        - copy_us,
         "triangular solves (compiled)": _median_us(lambda: ws.solve_factored(r)),
         "triangular solves (LAPACK dgbtrs)": _median_us(lambda: lapack.dgbtrs(lu, dz.KL, dz.KU, b, piv)),
     }
@@ -113,7 +115,7 @@ def resolve_breakdown(bases: list[Solution], delta: float, repeats: int) -> list
     for base in bases:
         lit = base.problem
         xf = list(lit.xf)
-        for i in ((0, 1) if lit.passive == "elbow" else (1,)):  # as bench_expert.py's warm neighbour
+        for i in (0, 1) if lit.passive == "elbow" else (1,):  # as bench_expert.py's warm neighbour
             xf[i] = xf[i] + delta
         q = Problem(lit.passive, lit.x0, tuple(xf), lit.T, lit.N, lit.params, angles=lit.angles)
         sol = resolve(q, base)
@@ -140,9 +142,11 @@ def resolve_breakdown(bases: list[Solution], delta: float, repeats: int) -> list
         (a_lu, b_reuse, _), *_ = np.linalg.lstsq(A, tl, rcond=None)
         fit = f"{1e3 * a_lu:.0f} | {1e3 * b_reuse:.0f}"
     passive = bases[0].problem.passive
-    return [f"| {passive} | {len(tr)} ({skipped} skipped) | {np.median(tr):.3f} | {np.median(tl):.3f} | "
-            f"{np.median(tr - tl):.3f} | {np.median(tf):.3f} | {np.median(n_lu):.0f} ({np.mean(n_lu):.2f}) | "
-            f"{np.median(n_reuse):.0f} ({np.mean(n_reuse):.2f}) | {fit} |"]
+    return [
+        f"| {passive} | {len(tr)} ({skipped} skipped) | {np.median(tr):.3f} | {np.median(tl):.3f} | "
+        f"{np.median(tr - tl):.3f} | {np.median(tf):.3f} | {np.median(n_lu):.0f} ({np.mean(n_lu):.2f}) | "
+        f"{np.median(n_reuse):.0f} ({np.mean(n_reuse):.2f}) | {fit} |"
+    ]
 
 
 @dataclass(frozen=True)
@@ -180,7 +184,6 @@ class ExpertProfileCommand(Command):
 def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(ExpertProfileCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
-
         names, bases = [], []
         for k in (1, 2, 3, 4):
             names.append(f"paper {k}")
@@ -224,16 +227,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         wt, ct = 1e3 * np.array(warm_t), 1e3 * np.array(cold_t)
         paper_w = wt[:4]
         print(f"Command: `python -m benchmarks.expert_profile {' '.join(sys.argv[1:] if argv is None else argv)}`\n")
-        print(f"{len(bases)} pairs (paper problems 1-4, {a.n} elbow + {a.n} shoulder TaskSampler tasks, seed {a.seed}); "
-              f"neighbour: theta2(T) + {a.delta} rad; N = 64\n")
+        print(
+            f"{len(bases)} pairs (paper problems 1-4, {a.n} elbow + {a.n} shoulder TaskSampler tasks, seed {a.seed}); "
+            f"neighbour: theta2(T) + {a.delta} rad; N = 64\n"
+        )
         print("| solve | median ms | mean ms | min ms | max ms | median iterations |")
         print("|---|---|---|---|---|---|")
-        print(f"| warm (best of {a.repeats}) | {np.median(wt):.3f} | {np.mean(wt):.3f} | {np.min(wt):.3f} | "
-              f"{np.max(wt):.3f} | {np.median(warm_it):.0f} |")
-        print(f"| warm, paper problems 1-4 | {np.median(paper_w):.3f} | {np.mean(paper_w):.3f} | {np.min(paper_w):.3f} | "
-              f"{np.max(paper_w):.3f} | {np.median(warm_it[:4]):.0f} |")
-        print(f"| cold (default initialiser, once) | {np.median(ct):.2f} | {np.mean(ct):.2f} | {np.min(ct):.2f} | "
-              f"{np.max(ct):.2f} | - |")
+        print(
+            f"| warm (best of {a.repeats}) | {np.median(wt):.3f} | {np.mean(wt):.3f} | {np.min(wt):.3f} | "
+            f"{np.max(wt):.3f} | {np.median(warm_it):.0f} |"
+        )
+        print(
+            f"| warm, paper problems 1-4 | {np.median(paper_w):.3f} | {np.mean(paper_w):.3f} | {np.min(paper_w):.3f} | "
+            f"{np.max(paper_w):.3f} | {np.median(warm_it[:4]):.0f} |"
+        )
+        print(
+            f"| cold (default initialiser, once) | {np.median(ct):.2f} | {np.mean(ct):.2f} | {np.min(ct):.2f} | "
+            f"{np.max(ct):.2f} | - |"
+        )
         print()
         med = {k: float(np.median([d[k] for d in kern])) for k in kern[0]}
         print("| kernel of one Newton iteration (median over pairs) | us |")
@@ -242,18 +253,26 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"| {k} | {med[k]:.1f} |")
         comp = [k for k in med if "(compiled" in k]
         print(f"| sum of the compiled kernels | {sum(med[k] for k in comp):.1f} |")
-        print("\n(compiled: expert.core.system and expert.core.band through expert.core.discretization.Workspace, as the solver calls them; LU = "
-              "assembled matrix copied and factorised in place.)")
+        print(
+            "\n(compiled: expert.core.system and expert.core.band through expert.core.discretization.Workspace, as the solver calls them; LU = "
+            "assembled matrix copied and factorised in place.)"
+        )
         print()
-        print("Warm solve ms per paper problem: " + ", ".join(f"{n}: {t:.3f} ({i} it)" for n, t, i in
-                                                            zip(names[:4], paper_w, warm_it[:4])))
-        print(f"\n## The lean re-solve (`expert.resolve`): where its time goes\n\nNeighbour (as bench_expert.py's): the "
-              f"literal problem of the winding the cold solve reached, target moved {a.resolve_delta} rad (elbow: theta1(T) "
-              f"and theta2(T), shoulder: theta2(T)); best of {a.repeats}; fit of the loop's time: a * factorisations + "
-              "b * reuse steps + c (module docstring).\n")
-        print("| arm | re-solves | re-solve median ms | compiled Newton loop median ms | Python around it, median ms | "
-              "re-solve without an iteration, median ms | factorisations, median (mean) | reuse steps, median (mean) | "
-              "fit: us per factorisation | fit: us per reuse step |")
+        print(
+            "Warm solve ms per paper problem: "
+            + ", ".join(f"{n}: {t:.3f} ({i} it)" for n, t, i in zip(names[:4], paper_w, warm_it[:4]))
+        )
+        print(
+            f"\n## The lean re-solve (`expert.resolve`): where its time goes\n\nNeighbour (as bench_expert.py's): the "
+            f"literal problem of the winding the cold solve reached, target moved {a.resolve_delta} rad (elbow: theta1(T) "
+            f"and theta2(T), shoulder: theta2(T)); best of {a.repeats}; fit of the loop's time: a * factorisations + "
+            "b * reuse steps + c (module docstring).\n"
+        )
+        print(
+            "| arm | re-solves | re-solve median ms | compiled Newton loop median ms | Python around it, median ms | "
+            "re-solve without an iteration, median ms | factorisations, median (mean) | reuse steps, median (mean) | "
+            "fit: us per factorisation | fit: us per reuse step |"
+        )
         print("|---|---|---|---|---|---|---|---|---|---|")
         for passive in ("elbow", "shoulder"):
             arm = [sols[i] for i, nm in enumerate(names) if nm.startswith(passive + " ") and i in sols]
@@ -279,7 +298,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     dx = max(dx, float(np.max(np.abs(store[key] - ref[key]))))
                 else:
                     du = max(du, float(np.max(np.abs(store[key] - ref[key])) / (1.0 + np.max(np.abs(ref[key])))))
-            print(f"\nAgainst {a.compare}: max rel dJ = {dJ:.2e}, max |dx| = {dx:.2e}, max |du| / (1 + max|u|) = {du:.2e}")
+            print(
+                f"\nAgainst {a.compare}: max rel dJ = {dJ:.2e}, max |dx| = {dx:.2e}, max |du| / (1 + max|u|) = {du:.2e}"
+            )
             if changed:
                 print("Solves whose J changed by more than 1e-6 (relative): " + "; ".join(changed))
         return 0

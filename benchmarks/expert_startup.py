@@ -16,8 +16,8 @@ import os
 import subprocess
 import sys
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from benchmarks.common import Command, benchmark_command, parse_command
 from benchmarks.report import markdown
@@ -62,12 +62,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                 out = subprocess.run([sys.executable, "-c", CHILD], env=env, check=True, capture_output=True, text=True)
                 rows.append((name, json.loads(out.stdout.strip().splitlines()[-1])))
         print("Command: `python -m benchmarks.expert_startup`\n")
-        print("| process | import expert [s] | first cold solve, paper problem 3 [s] | second cold solve [s] | "
-              "first warm solve (target moved 0.02 rad) [s] | second warm solve [s] |")
+        print(
+            "| process | import expert [s] | first cold solve, paper problem 3 [s] | second cold solve [s] | "
+            "first warm solve (target moved 0.02 rad) [s] | second warm solve [s] |"
+        )
         print("|---|---|---|---|---|---|")
         for name, r in rows:
-            print(f"| {name} | {r['import']:.2f} | {r['first solve']:.2f} | {r['second solve']:.3f} | "
-                  f"{r['first warm']:.2f} | {r['second warm']:.4f} |")
+            print(
+                f"| {name} | {r['import']:.2f} | {r['first solve']:.2f} | {r['second solve']:.3f} | "
+                f"{r['first warm']:.2f} | {r['second warm']:.4f} |"
+            )
         return 0
 
 

@@ -47,9 +47,10 @@ import os
 import re
 import sys
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Literal, Sequence
+from typing import Any, Literal
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -60,12 +61,14 @@ from benchmarks.report import markdown
 from expert import Problem
 from expert import solve as expert_solve
 from expert.replay import DEFAULT_TOL, verify_solution
-from rr_env.cli import INTERRUPTED_STATUS as INTERRUPTED, check_output_file, exit_process, run_interruptibly
+from rr_env.cli import INTERRUPTED_STATUS as INTERRUPTED
+from rr_env.cli import check_output_file, exit_process, run_interruptibly
 from rr_env.envs import DEFAULT_MAX_TORQUE
 from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler
 
 __all__ = ["TaskResult", "SuiteReport", "run_suite", "load_results", "compare_costs", "ExpertSuiteCommand", "main"]
+
 
 @dataclass(frozen=True)
 class TaskResult:
@@ -102,7 +105,7 @@ class TaskResult:
         return json.dumps(d)
 
     @classmethod
-    def from_json(cls, line: str) -> "TaskResult":
+    def from_json(cls, line: str) -> TaskResult:
         d = json.loads(line)
         for k in ("cost", "replay_error", "cost_error"):
             if isinstance(d.get(k), str):
@@ -146,8 +149,8 @@ class SuiteReport:
         its = np.array([r.iterations for r in ok if r.iterations is not None] or [math.nan], dtype=float)
         rep = np.array([r.replay_error for r in ok if r.replay_error is not None] or [math.nan])
         lines = [
-            f"| passive | seed | tasks | solved | success rate | solver-reported success but failed check | "
-            f"median / max solve s | tasks/s | median iterations | max replay error (solved) |",
+            "| passive | seed | tasks | solved | success rate | solver-reported success but failed check | "
+            "median / max solve s | tasks/s | median iterations | max replay error (solved) |",
             "|---|---|---|---|---|---|---|---|---|---|",
             f"| {self.passive} | {self.seed} | {self.n_tasks} | {self.n_solved} | {100 * self.success_rate:.1f}% | "
             f"{len(self.false_successes)} | {np.median(wt):.4f} / {np.max(wt):.4f} | {(len(wt) / np.sum(wt) if np.sum(wt) > 0 else math.nan):.2f} | "
@@ -155,17 +158,28 @@ class SuiteReport:
         ]
         um = np.array([r.max_abs_u for r in ok if r.max_abs_u is not None])
         if um.size:
-            lines += ["", f"Peak optimal torque max_k |u_k| over the solved tasks: median {np.median(um):.1f} N m, "
-                          f"max {np.max(um):.1f} N m; {int(np.sum(um > DEFAULT_MAX_TORQUE))} tasks above the environments' "
-                          f"default max_torque of {DEFAULT_MAX_TORQUE:g} N m."]
+            lines += [
+                "",
+                f"Peak optimal torque max_k |u_k| over the solved tasks: median {np.median(um):.1f} N m, "
+                f"max {np.max(um):.1f} N m; {int(np.sum(um > DEFAULT_MAX_TORQUE))} tasks above the environments' "
+                f"default max_torque of {DEFAULT_MAX_TORQUE:g} N m.",
+            ]
         hows: dict[str, int] = {}
         for r in ok:
             hows[_how_key(r.how)] = hows.get(_how_key(r.how), 0) + 1
         if hows:
-            lines += ["", "How the solved tasks were found (from `Solution.how`: the start that gave the returned optimum):", ""]
+            lines += [
+                "",
+                "How the solved tasks were found (from `Solution.how`: the start that gave the returned optimum):",
+                "",
+            ]
             lines += [f"- {k}: {v}" for k, v in sorted(hows.items(), key=lambda kv: -kv[1])]
         if self.failures:
-            lines += ["", "| index | task | status | message | replay error | cost error |", "|---|---|---|---|---|---|"]
+            lines += [
+                "",
+                "| index | task | status | message | replay error | cost error |",
+                "|---|---|---|---|---|---|",
+            ]
             for r in self.failures:
                 t = r.task
                 lines.append(
@@ -203,20 +217,41 @@ def _load_done(path: Path, passive: str, seed: int, tasks: list[Task]) -> dict[i
                 r = TaskResult.from_json(line)
             except (ValueError, TypeError, KeyError):
                 continue  # a line cut short by an interruption
-            if r.passive == passive and r.seed == seed and 0 <= r.index < len(tasks) and r.task == tasks[r.index].to_dict():
+            if (
+                r.passive == passive
+                and r.seed == seed
+                and 0 <= r.index < len(tasks)
+                and r.task == tasks[r.index].to_dict()
+            ):
                 done[r.index] = r
     return done
 
 
-def _solve_one(solve: Callable, problem: Any, passive: str, seed: int, index: int, task: Task, tol: float) -> TaskResult:
+def _solve_one(
+    solve: Callable, problem: Any, passive: str, seed: int, index: int, task: Task, tol: float
+) -> TaskResult:
     t0 = time.perf_counter()
     try:
         sol = solve(problem)
     except (KeyboardInterrupt, SystemExit):
         raise
     except Exception as exc:  # noqa: BLE001 - a crash on one task is a reported failure, not a crashed suite
-        return TaskResult(passive, seed, index, task.to_dict(), False, False, "exception",
-                          f"{type(exc).__name__}: {exc}", None, None, time.perf_counter() - t0, None, None, "")
+        return TaskResult(
+            passive,
+            seed,
+            index,
+            task.to_dict(),
+            False,
+            False,
+            "exception",
+            f"{type(exc).__name__}: {exc}",
+            None,
+            None,
+            time.perf_counter() - t0,
+            None,
+            None,
+            "",
+        )
     wall = time.perf_counter() - t0
     success = bool(getattr(sol, "success", False))
     status = str(getattr(sol, "status", ""))
@@ -224,14 +259,29 @@ def _solve_one(solve: Callable, problem: Any, passive: str, seed: int, index: in
     cost = float(getattr(sol, "cost", math.nan))
     iters = getattr(sol, "iterations", None)
     how = str(getattr(sol, "how", "") or "")
-    v = verify_solution(problem, getattr(sol, "u"), cost, tol)
+    v = verify_solution(problem, sol.u, cost, tol)
     solved = success and v.ok
     if success and not v.ok:
         status, message = "verification_failed", f"solver reported success but {v.message}"
-    u = np.asarray(getattr(sol, "u"), dtype=np.float64)
+    u = np.asarray(sol.u, dtype=np.float64)
     umax = float(np.max(np.abs(u))) if u.size and np.all(np.isfinite(u)) else None
-    return TaskResult(passive, seed, index, task.to_dict(), solved, success, status, message, cost,
-                      None if iters is None else int(iters), wall, v.replay_error, v.cost_error, how, umax)
+    return TaskResult(
+        passive,
+        seed,
+        index,
+        task.to_dict(),
+        solved,
+        success,
+        status,
+        message,
+        cost,
+        None if iters is None else int(iters),
+        wall,
+        v.replay_error,
+        v.cost_error,
+        how,
+        umax,
+    )
 
 
 def run_suite(
@@ -286,8 +336,22 @@ def run_suite(
             try:
                 problem = Problem.from_task(tasks[i], passive, params)
             except ValueError as exc:  # e.g. unreachable with a passive shoulder: a reported failure
-                r = TaskResult(passive, seed, i, tasks[i].to_dict(), False, False, "invalid_problem", str(exc),
-                               None, None, 0.0, None, None, "")
+                r = TaskResult(
+                    passive,
+                    seed,
+                    i,
+                    tasks[i].to_dict(),
+                    False,
+                    False,
+                    "invalid_problem",
+                    str(exc),
+                    None,
+                    None,
+                    0.0,
+                    None,
+                    None,
+                    "",
+                )
             else:
                 r = _solve_one(solve, problem, passive, seed, i, tasks[i], tol)
             results[i] = r
@@ -332,9 +396,11 @@ def compare_costs(base: Iterable[TaskResult], new: Iterable[TaskResult], rel: fl
         jmin = min(jb, jn)
         at_min_b += jb <= jmin + rel * max(1.0, abs(jmin))
         at_min_n += jn <= jmin + rel * max(1.0, abs(jmin))
-    lines = ["| tasks solved by both | new J lower | equal (rel 1e-6) | new J higher | at the lowest J found: base | new |",
-             "|---|---|---|---|---|---|",
-             f"| {len(both)} | {len(lower)} | {len(equal)} | {len(higher)} | {at_min_b} | {at_min_n} |"]
+    lines = [
+        "| tasks solved by both | new J lower | equal (rel 1e-6) | new J higher | at the lowest J found: base | new |",
+        "|---|---|---|---|---|---|",
+        f"| {len(both)} | {len(lower)} | {len(equal)} | {len(higher)} | {at_min_b} | {at_min_n} |",
+    ]
     for name, rows in (("lower", lower), ("higher", higher)):
         if rows:
             lines.append(f"\nNew J {name}: " + ", ".join(f"#{i}: {jb:.6g} -> {jn:.6g}" for i, jb, jn in rows))
@@ -406,8 +472,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(ExpertSuiteCommand, argv, __file__, __doc__)
     solver = None if a.max_torque is None else limited_solver(a.max_torque, tol=a.tol)
     try:
-        report = run_interruptibly(lambda: run_suite(a.passive, a.n, a.seed, out=a.out, tol=a.tol,
-                                                     progress=a.progress, solve=solver))
+        report = run_interruptibly(
+            lambda: run_suite(a.passive, a.n, a.seed, out=a.out, tol=a.tol, progress=a.progress, solve=solver)
+        )
     except KeyboardInterrupt:
         where = f"rerun the same command to resume from {a.out}" if a.out is not None else "nothing was kept (no --out)"
         print(f"{PROG}: interrupted (Ctrl-C); {where}", file=sys.stderr)

@@ -8,8 +8,8 @@ solved initial state.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -46,10 +46,14 @@ class FinalValueCheckCommand(Command):
 def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(FinalValueCheckCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
-        cases = [("elbow, dtheta1(0) free", Problem("elbow", (0, -PI / 2, None, 0), (PI / 2, -PI / 2, 0, 0), N=a.N)),
-                 ("shoulder, theta1(0), dtheta1(0) free", Problem("shoulder", (None, 0, None, 0), (0.3, PI, 0, 0), N=a.N))]
-        print("| case | expert J | x(0) | certificate | node-0 transversality | IPOPT J (from expert + 0.05) | IPOPT J (line start) | "
-              "env replay error |")
+        cases = [
+            ("elbow, dtheta1(0) free", Problem("elbow", (0, -PI / 2, None, 0), (PI / 2, -PI / 2, 0, 0), N=a.N)),
+            ("shoulder, theta1(0), dtheta1(0) free", Problem("shoulder", (None, 0, None, 0), (0.3, PI, 0, 0), N=a.N)),
+        ]
+        print(
+            "| case | expert J | x(0) | certificate | node-0 transversality | IPOPT J (from expert + 0.05) | IPOPT J (line start) | "
+            "env replay error |"
+        )
         print("|---|---|---|---|---|---|---|---|")
         for name, p in cases:
             sol = solve(p)
@@ -61,16 +65,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             except ValueError as exc:
                 # passive shoulder: the env checks the target against the continuous dynamics' conserved momentum,
                 # which the midpoint map keeps only to O(h^2); the solved x(0) misses it by about that much
-                err_text = f"env rejects the task ({str(exc).split(':')[1].strip()[:40]}...); rollout " + \
-                    f"{float(np.max(np.abs(rollout(p.params, p.passive, sol.x[0], sol.u, p.h)[-1, imposed] - np.array(p.xf)[imposed]))):.1e}"
+                err_text = (
+                    f"env rejects the task ({str(exc).split(':')[1].strip()[:40]}...); rollout "
+                    + f"{float(np.max(np.abs(rollout(p.params, p.passive, sol.x[0], sol.u, p.h)[-1, imposed] - np.array(p.xf)[imposed]))):.1e}"
+                )
             else:
                 env.reset(seed=0)
                 for u in sol.u:
                     *_, info = env.step(np.array([u / env.unwrapped.max_torque], dtype=np.float64))
                 err_text = f"{float(np.max(np.abs(np.asarray(info['final_error'])[imposed]))):.1e}"
             x0 = ", ".join(f"{v:.6f}" for v in sol.x[0])
-            print(f"| {name} | {sol.cost:.6f} | ({x0}) | {sol.local_minimum} | {_free_residual(sol):.1e} | "
-                  f"{r1.cost:.6f} ({r1.status}) | {r2.cost:.6f} ({r2.status}) | {err_text} |")
+            print(
+                f"| {name} | {sol.cost:.6f} | ({x0}) | {sol.local_minimum} | {_free_residual(sol):.1e} | "
+                f"{r1.cost:.6f} ({r1.status}) | {r2.cost:.6f} ({r2.status}) | {err_text} |"
+            )
         return 0
 
 

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -33,7 +33,7 @@ def fine_scan(p, sol, w: float, T0: float, n: int = 201) -> float:
     Ts = np.linspace(0.9 * T0, 1.1 * T0, n)
     F = np.array([solve(dataclasses.replace(p, T=float(T)), guess=sol).cost + w * T for T in Ts])
     i = int(np.clip(np.argmin(F), 1, n - 2))
-    c2, c1, _ = np.polyfit(Ts[i - 1:i + 2], F[i - 1:i + 2], 2)
+    c2, c1, _ = np.polyfit(Ts[i - 1 : i + 2], F[i - 1 : i + 2], 2)
     return float(-c1 / (2.0 * c2))
 
 
@@ -85,12 +85,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             law = float(np.clip((3.0 * J1 / w) ** 0.25, lo, hi))
             scan = fine_scan(p1, sol1, w, r.T) if r.bound_active is None else float("nan")
             results[w] = r
-            rows.append(f"| P1 | {w:g} | {r.T:.6f} | {law:.6f} | {abs(r.T - law):.1e} | {abs(r.T - scan):.1e} | "
-                        f"{r.cost:.2f} | {r.objective:.2f} | {r.dJdT + w:.2g} | {r.bound_active} | {r.n_solves} "
-                        f"({r.n_cold} cold) | {r.seconds:.2f} |")
+            rows.append(
+                f"| P1 | {w:g} | {r.T:.6f} | {law:.6f} | {abs(r.T - law):.1e} | {abs(r.T - scan):.1e} | "
+                f"{r.cost:.2f} | {r.objective:.2f} | {r.dJdT + w:.2g} | {r.bound_active} | {r.n_solves} "
+                f"({r.n_cold} cold) | {r.seconds:.2f} |"
+            )
         r0 = solve_free_time(p1, T_bounds=(lo, hi), time_weight=0.0, solve=solve)
-        rows.append(f"| P1 | 0 | {r0.T:.6f} | {hi:.6f} | {abs(r0.T - hi):.1e} | - | {r0.cost:.2f} | {r0.objective:.2f} | "
-                    f"{r0.dJdT:.3g} | {r0.bound_active} | {r0.n_solves} ({r0.n_cold} cold) | {r0.seconds:.2f} |")
+        rows.append(
+            f"| P1 | 0 | {r0.T:.6f} | {hi:.6f} | {abs(r0.T - hi):.1e} | - | {r0.cost:.2f} | {r0.objective:.2f} | "
+            f"{r0.dJdT:.3g} | {r0.bound_active} | {r0.n_solves} ({r0.n_cold} cold) | {r0.seconds:.2f} |"
+        )
 
         Tc = np.geomspace(lo, hi, a.n_cold)
         t0 = time.perf_counter()
@@ -99,9 +103,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         p4 = paper_problem(4, N=a.N)
         r4 = solve_free_time(p4, T_bounds=(lo, hi), time_weight=a.w4, solve=solve)
-        rows.append(f"| P4 | {a.w4:g} | {r4.T:.6f} | - | - | {abs(r4.T - fine_scan(p4, r4.solution, a.w4, r4.T)):.1e} | "
-                    f"{r4.cost:.3f} | {r4.objective:.3f} | {r4.dJdT + a.w4:.2g} | {r4.bound_active} | {r4.n_solves} "
-                    f"({r4.n_cold} cold) | {r4.seconds:.2f} |")
+        rows.append(
+            f"| P4 | {a.w4:g} | {r4.T:.6f} | - | - | {abs(r4.T - fine_scan(p4, r4.solution, a.w4, r4.T)):.1e} | "
+            f"{r4.cost:.3f} | {r4.objective:.3f} | {r4.dJdT + a.w4:.2g} | {r4.bound_active} | {r4.n_solves} "
+            f"({r4.n_cold} cold) | {r4.seconds:.2f} |"
+        )
         cold4 = [solve(dataclasses.replace(p4, T=float(T))).cost for T in Tc]
 
         from matplotlib.figure import Figure
@@ -119,7 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ax1.set_title(f"problem 1, N = {a.N}: J(T)")
         ax1.legend(fontsize=8)
         for w, r in results.items():
-            line, = ax2.plot(Tf, J1 / Tf**3 + w * Tf, lw=1, label=f"w = {w:g}: T* = {r.T:.4f} s")
+            (line,) = ax2.plot(Tf, J1 / Tf**3 + w * Tf, lw=1, label=f"w = {w:g}: T* = {r.T:.4f} s")
             ax2.plot([r.T], [r.objective], "o", color=line.get_color())
         ax2.set_yscale("log")
         ax2.set_xlabel("T [s]")
@@ -139,11 +145,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         png = out / "free_time_curve.png"
         fig.savefig(png, dpi=120)
 
-        print(f"problem 1, N = {a.N}: J(1) = {J1:.6f} (cold); J T^3 over {len(Tc)} cold solves in [{lo:g}, {hi:g}]: "
-              f"{min(c * T**3 for c, T in zip(cold1, Tc)):.6f} .. {max(c * T**3 for c, T in zip(cold1, Tc)):.6f}; "
-              f"{t_cold1:.2f} s per cold solve")
+        print(
+            f"problem 1, N = {a.N}: J(1) = {J1:.6f} (cold); J T^3 over {len(Tc)} cold solves in [{lo:g}, {hi:g}]: "
+            f"{min(c * T**3 for c, T in zip(cold1, Tc)):.6f} .. {max(c * T**3 for c, T in zip(cold1, Tc)):.6f}; "
+            f"{t_cold1:.2f} s per cold solve"
+        )
         print()
-        print("| problem | w | T* (search) | T* (law) | search - law | search - fine scan | J(T*) | J + w T* | dJ/dT + w | bound | inner solves | seconds |")
+        print(
+            "| problem | w | T* (search) | T* (law) | search - law | search - fine scan | J(T*) | J + w T* | dJ/dT + w | bound | inner solves | seconds |"
+        )
         print("|---|---|---|---|---|---|---|---|---|---|---|---|")
         print("\n".join(rows))
         print()

@@ -16,8 +16,8 @@ in the final, high-gain correction (docs/experiments/handover.md).
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import rr_env  # noqa: F401
 from benchmarks.common import Command, at_least, benchmark_command, load_suites, parse_command
@@ -46,8 +46,9 @@ class HandoverCommand(Command):
     """Held-out suite tasks."""
     m: str = "0,1,2,4,8,16"
     """Comma-separated numbers of final steps handed over."""
-    markdown: str | None = field(default=None, kw_only=True,
-                                 metadata={"cli": {"nargs": "?", "const": "-", "metavar": "PATH"}})
+    markdown: str | None = field(
+        default=None, kw_only=True, metadata={"cli": {"nargs": "?", "const": "-", "metavar": "PATH"}}
+    )
     """A Markdown table instead of JSON lines: printed, and with PATH also written there under a provenance header
     (benchmarks/report.py); default: JSON lines."""
 
@@ -86,8 +87,10 @@ def _report(a: HandoverCommand, suite: Suite) -> int:
         print("|---|---|---|---|---|")
         for r in rows:
             jr = "-" if r["median_J_ratio"] is None else f"{r['median_J_ratio']:.3f}"
-            print(f"| {r['m']} | {100 * r['success']:.1f} % | {100 * r['success_3x']:.1f} % | "
-                  f"{r['median_scaled_error']:.2f} | {jr} |")
+            print(
+                f"| {r['m']} | {100 * r['success']:.1f} % | {100 * r['success_3x']:.1f} % | "
+                f"{r['median_scaled_error']:.2f} | {jr} |"
+            )
     else:
         for r in rows:
             print(json.dumps(r))

@@ -12,9 +12,9 @@ stand-ins for optimal controls (a full sine for the rest-to-rest problem 1, whos
 from __future__ import annotations
 
 import timeit
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -43,7 +43,9 @@ def final_errors(k: int, passive: str, torque, N: int) -> dict[str, float]:
         X = integrators.rollout(P, passive, x0, u, task.dt, m, s)
         out[f"{m}/{s}"] = float(np.abs(X[-1] - ref[-1]).max())
         if passive == "shoulder":
-            out[f"{m}/{s} momentum"] = float(np.abs(dynamics.shoulder_momentum(P, X) - dynamics.shoulder_momentum(P, x0)).max())
+            out[f"{m}/{s} momentum"] = float(
+                np.abs(dynamics.shoulder_momentum(P, X) - dynamics.shoulder_momentum(P, x0)).max()
+            )
     return out
 
 
@@ -52,7 +54,11 @@ def step_times() -> dict[str, float]:
     res = {}
     for m, s in METHODS:
         n = 2000
-        res[f"{m}/{s}"] = 1e6 * min(timeit.repeat(lambda: integrators.step(P, "elbow", x, 10.0, 1 / 64, m, s), number=n, repeat=3)) / n
+        res[f"{m}/{s}"] = (
+            1e6
+            * min(timeit.repeat(lambda: integrators.step(P, "elbow", x, 10.0, 1 / 64, m, s), number=n, repeat=3))
+            / n
+        )
     return res
 
 
@@ -61,12 +67,12 @@ def section() -> str:
         "### Integration",
         "",
         "The environments advance the arm with the **implicit midpoint rule, the torque held constant over each "
-        "control step** (`integrator=\"midpoint\"`, the default): `x+ = x + dt f((x + x+)/2, u)`, solved per step by "
+        'control step** (`integrator="midpoint"`, the default): `x+ = x + dt f((x + x+)/2, u)`, solved per step by '
         "a 2x2 Newton iteration to round-off.  This is exactly the discretisation of the dynamics constraints that "
         "the paper's hat-function scheme produces (eq. 36-38: piecewise-linear states, derivatives as difference "
         "quotients, everything else at the interval midpoint), so an optimal control sequence computed by the expert "
         "at the same N replays in the environment onto its target to solver tolerance.  It is second order and "
-        "symplectic.  `integrator=\"rk4\"` (with `substeps`) is fourth order; `\"reference\"` is scipy's DOP853 at "
+        'symplectic.  `integrator="rk4"` (with `substeps`) is fourth order; `"reference"` is scipy\'s DOP853 at '
         "rtol = 1e-12, for tests.",
         "",
         "A step whose predicted rotation `|dtheta| dt + |ddtheta| dt^2/2` of a joint exceeds `max_step_angle` "

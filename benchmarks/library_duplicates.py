@@ -28,8 +28,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -45,8 +45,18 @@ from rr_env.tasks import Task, TaskSampler
 from training.suites import check_training_seed
 
 REL = 1e-6
-TOLS = ((0.05, 0.0), (0.1, 0.0), (0.15, 0.0), (0.2, 0.0), (0.3, 0.0),
-        (0.15, 0.15), (0.15, 0.3), (0.15, 0.5), (0.15, 0.7), (0.15, 1.0))
+TOLS = (
+    (0.05, 0.0),
+    (0.1, 0.0),
+    (0.15, 0.0),
+    (0.2, 0.0),
+    (0.3, 0.0),
+    (0.15, 0.15),
+    (0.15, 0.3),
+    (0.15, 0.5),
+    (0.15, 0.7),
+    (0.15, 1.0),
+)
 """(DUPLICATE_TOL, OPTIMUM_TOL) pairs replayed (0: that test off)."""
 K = 16
 
@@ -82,14 +92,29 @@ def measure(task: dict) -> dict:
     for nb in library.neighbours(problem, K):  # as the search solves them, each once
         t0 = time.perf_counter()
         sol = resolve(literal(problem, nb.winding), library.guess(nb), opts)
-        starts.append({"winding": nb.winding, "v": library.scaled_controls(nb), "ok": bool(sol.success),
-                       "J": float(sol.cost) if sol.success else np.inf, "seconds": time.perf_counter() - t0,
-                       "optimum": sol.u * sol.problem.T ** 2 if sol.success else None})
+        starts.append(
+            {
+                "winding": nb.winding,
+                "v": library.scaled_controls(nb),
+                "ok": bool(sol.success),
+                "J": float(sol.cost) if sol.success else np.inf,
+                "seconds": time.perf_counter() - t0,
+                "optimum": sol.u * sol.problem.T**2 if sol.success else None,
+            }
+        )
     J, winding, _ = _cold(problem, continuation_rule=False, redundancy_rule=True)
     J_before, _, t_before = _cold(problem, continuation_rule=False, redundancy_rule=False)
     J_now, _, t_now = _cold(problem, continuation_rule=True, redundancy_rule=True)
-    return {"starts": starts, "J": J, "winding": winding, "center": tuple(windings.plan(problem).center),
-            "J_before": J_before, "seconds_before": t_before, "J_now": J_now, "seconds_now": t_now}
+    return {
+        "starts": starts,
+        "J": J,
+        "winding": winding,
+        "center": tuple(windings.plan(problem).center),
+        "J_before": J_before,
+        "seconds_before": t_before,
+        "J_now": J_now,
+        "seconds_now": t_now,
+    }
 
 
 def end_to_end(rows: list[dict]) -> str:
@@ -101,9 +126,11 @@ def end_to_end(rows: list[dict]) -> str:
     lower = int(np.sum(jn < jb * (1 - REL)))
     higher = int(np.sum(jn > jb * (1 + REL)))
     worse = ", ".join(f"{i}: {jn[i] / jb[i]:.4f}" for i in np.flatnonzero(jn > jb * (1 + REL)))
-    return (f"{len(rows) - lower - higher} / {lower} / {higher}{f' ({worse})' if worse else ''} | "
-            f"{np.median(tb):.3f} / {np.mean(tb):.3f} | {np.median(tn):.3f} / {np.mean(tn):.3f} | "
-            f"{np.mean(tb) / np.mean(tn):.2f}x")
+    return (
+        f"{len(rows) - lower - higher} / {lower} / {higher}{f' ({worse})' if worse else ''} | "
+        f"{np.median(tb):.3f} / {np.mean(tb):.3f} | {np.median(tn):.3f} / {np.mean(tn):.3f} | "
+        f"{np.mean(tb) / np.mean(tn):.2f}x"
+    )
 
 
 def replay_rule(rows: list[dict], dup: float, opt: float) -> tuple[float, float, int]:
@@ -131,8 +158,14 @@ def sides(rows: list[dict]) -> dict[str, int]:
     """Counts over the tasks: the neighbours all at one winding / on one side of the best library winding / on
     both sides; the tasks whose full search beat the best library start, and of those the ones whose winning
     winding lies on a side with no neighbour (the rule would have lost them)."""
-    c = {"unanimous": 0, "one side": 0, "both sides": 0, "beat": 0, "beat, no neighbour on its side": 0,
-         "beat, only the predicted winding on its side": 0}
+    c = {
+        "unanimous": 0,
+        "one side": 0,
+        "both sides": 0,
+        "beat": 0,
+        "beat, no neighbour on its side": 0,
+        "beat, only the predicted winding on its side": 0,
+    }
     for r in rows:
         ok = [s for s in r["starts"] if s["ok"]]
         if not ok:
@@ -146,8 +179,11 @@ def sides(rows: list[dict]) -> dict[str, int]:
             side = (r["winding"][0] - kb[0], r["winding"][1] - kb[1])
             if not any(a * side[0] + b * side[1] > 0 for a, b in rel):
                 ctr = (r["center"][0] - kb[0], r["center"][1] - kb[1])
-                c["beat, only the predicted winding on its side" if ctr[0] * side[0] + ctr[1] * side[1] > 0
-                  else "beat, no neighbour on its side"] += 1
+                c[
+                    "beat, only the predicted winding on its side"
+                    if ctr[0] * side[0] + ctr[1] * side[1] > 0
+                    else "beat, no neighbour on its side"
+                ] += 1
     return c
 
 
@@ -188,9 +224,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     measured = iter(map_tasks(measure, flat, workers=a.workers, warm_up=_warm_up, desc="tasks"))
     results = {name: [next(measured) for _ in tasks] for name, tasks in sets.items()}
     with markdown(a.markdown, __file__, argv):
-        print(f"## Redundant library starts (of the {K} nearest; a start is skipped when it would repeat a converged one)\n")
-        print("| tasks | DUPLICATE_TOL | OPTIMUM_TOL | starts solved per task | share of the starts' solve time "
-              "| tasks whose best library J rises |")
+        print(
+            f"## Redundant library starts (of the {K} nearest; a start is skipped when it would repeat a converged one)\n"
+        )
+        print(
+            "| tasks | DUPLICATE_TOL | OPTIMUM_TOL | starts solved per task | share of the starts' solve time "
+            "| tasks whose best library J rises |"
+        )
         print("|---|---|---|---|---|---|")
         for name, rows in results.items():
             for dup, opt in TOLS:
@@ -198,23 +238,31 @@ def main(argv: Sequence[str] | None = None) -> int:
                 mark = " (default)" if (dup, opt) == (DUPLICATE_TOL, OPTIMUM_TOL) else ""
                 print(f"| {name} ({len(rows)}) | {dup:g} | {opt:g}{mark} | {n:.2f} | {100 * share:.1f} % | {lost} |")
         print("\n## Continuations from the best library winding, by where the 16 neighbours' windings lie\n")
-        print("| tasks | neighbours at one winding | on one side | on both sides | the full search beat the best "
-              "library start | of which on a side with no neighbour but the predicted winding | on a side with "
-              "neither (lost by the rule) |")
+        print(
+            "| tasks | neighbours at one winding | on one side | on both sides | the full search beat the best "
+            "library start | of which on a side with no neighbour but the predicted winding | on a side with "
+            "neither (lost by the rule) |"
+        )
         print("|---|---|---|---|---|---|---|")
         for name, rows in results.items():
             c = sides(rows)
-            print(f"| {name} | {c['unanimous']} | {c['one side']} | {c['both sides']} | {c['beat']} | "
-                  f"{c['beat, only the predicted winding on its side']} | {c['beat, no neighbour on its side']} |")
+            print(
+                f"| {name} | {c['unanimous']} | {c['one side']} | {c['both sides']} | {c['beat']} | "
+                f"{c['beat, only the predicted winding on its side']} | {c['beat, no neighbour on its side']} |"
+            )
         print("\n## Both rules, end to end (the cold `expert.solve` against the same search without them)\n")
-        print("| tasks | J with the rules vs without: equal / lower / higher | without: median / mean s | with: "
-              "median / mean s | mean speed-up |")
+        print(
+            "| tasks | J with the rules vs without: equal / lower / higher | without: median / mean s | with: "
+            "median / mean s | mean speed-up |"
+        )
         print("|---|---|---|---|---|")
         for name, rows in results.items():
             print(f"| {name} ({len(rows)}) | {end_to_end(rows)} |")
-        print("\nFull search: the cold `expert.solve` with the continuation rule switched off (every task continues "
-              "both ways from its best library winding) and the redundancy rule on.  Start times: one process per task, "
-              f"{a.workers} worker processes.\n")
+        print(
+            "\nFull search: the cold `expert.solve` with the continuation rule switched off (every task continues "
+            "both ways from its best library winding) and the redundancy rule on.  Start times: one process per task, "
+            f"{a.workers} worker processes.\n"
+        )
     return 0
 
 

@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -77,8 +78,9 @@ def limited_solver(max_torque: float, tol: float = 1e-6) -> Callable[[Problem], 
         r = replay_in_env(sol, tol=tol)
         info = {**sol.info, "env_replay": r._asdict()}
         if not r.ok:
-            return dataclasses.replace(sol, success=False, status=1, info=info,
-                                       message=f"env replay failed: {r.message}; {sol.message}")
+            return dataclasses.replace(
+                sol, success=False, status=1, info=info, message=f"env replay failed: {r.message}; {sol.message}"
+            )
         return dataclasses.replace(sol, info=info)
 
     return run

@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -101,18 +101,34 @@ def run(passive: str, n: int, seed: int, progress: bool = True) -> list[dict]:
         ok_e, j_e, t_e = _expert(problem)
         ok_l, j_best, ok_any = _ipopt_best(problem)
         ok_p, j_p, t_p = _expert(Problem.from_task(task, passive))
-        rows.append(dict(i=i, category=cat, alpha=arm.alpha, beta=arm.beta, delta=arm.delta,
-                         cond=arm.condition_number, expert_ok=ok_e, expert_J=j_e, expert_s=t_e,
-                         ipopt_line_ok=ok_l, ipopt_best_J=j_best, ipopt_any_ok=ok_any, paper_arm_ok=ok_p,
-                         paper_arm_s=t_p))
+        rows.append(
+            dict(
+                i=i,
+                category=cat,
+                alpha=arm.alpha,
+                beta=arm.beta,
+                delta=arm.delta,
+                cond=arm.condition_number,
+                expert_ok=ok_e,
+                expert_J=j_e,
+                expert_s=t_e,
+                ipopt_line_ok=ok_l,
+                ipopt_best_J=j_best,
+                ipopt_any_ok=ok_any,
+                paper_arm_ok=ok_p,
+                paper_arm_s=t_p,
+            )
+        )
     return rows
 
 
 def table(passive: str, rows: list[dict]) -> str:
-    out = [f"#### Passive {passive}",
-           "",
-           "| arms | tasks | expert solved | IPOPT (line) solved | IPOPT (best of 5) solved | expert J vs IPOPT best: lower / equal / higher | worst (J_e - J_i) / J_i | expert median s | paper arm, same tasks: solved |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        f"#### Passive {passive}",
+        "",
+        "| arms | tasks | expert solved | IPOPT (line) solved | IPOPT (best of 5) solved | expert J vs IPOPT best: lower / equal / higher | worst (J_e - J_i) / J_i | expert median s | paper arm, same tasks: solved |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for cat in CATEGORIES + ("all",):
         rs = [r for r in rows if cat in ("all", r["category"])]
         if not rs:
@@ -125,16 +141,26 @@ def table(passive: str, rows: list[dict]) -> str:
         out.append(
             f"| {cat} | {len(rs)} | {sum(r['expert_ok'] for r in rs)} | {sum(r['ipopt_line_ok'] for r in rs)} | "
             f"{sum(r['ipopt_any_ok'] for r in rs)} | {lower} / {len(rel) - lower - higher} / {higher} | {worst} | "
-            f"{np.median([r['expert_s'] for r in rs]):.3f} | {sum(r['paper_arm_ok'] for r in rs)} |")
+            f"{np.median([r['expert_s'] for r in rs]):.3f} | {sum(r['paper_arm_ok'] for r in rs)} |"
+        )
     alphas = [r["alpha"] for r in rows]
     conds = [r["cond"] for r in rows]
-    out += ["", f"alpha from {min(alphas):.3g} to {max(alphas):.3g} kg m^2; condition number of B from "
-                f"{min(conds):.3g} to {max(conds):.3g}."]
-    flagged = [r for r in rows if r["expert_ok"] and r["ipopt_any_ok"]
-               and r["expert_J"] > r["ipopt_best_J"] * (1 + REL_EQUAL) + 1e-9]
+    out += [
+        "",
+        f"alpha from {min(alphas):.3g} to {max(alphas):.3g} kg m^2; condition number of B from "
+        f"{min(conds):.3g} to {max(conds):.3g}.",
+    ]
+    flagged = [
+        r
+        for r in rows
+        if r["expert_ok"] and r["ipopt_any_ok"] and r["expert_J"] > r["ipopt_best_J"] * (1 + REL_EQUAL) + 1e-9
+    ]
     if flagged:
-        out.append("Expert J above IPOPT's best: " + ", ".join(
-            f"#{r['i']} ({r['category']}): {r['expert_J']:.6g} vs {r['ipopt_best_J']:.6g}" for r in flagged) + ".")
+        out.append(
+            "Expert J above IPOPT's best: "
+            + ", ".join(f"#{r['i']} ({r['category']}): {r['expert_J']:.6g} vs {r['ipopt_best_J']:.6g}" for r in flagged)
+            + "."
+        )
     failed = [r for r in rows if not r["expert_ok"]]
     if failed:
         out.append("Expert failures: " + ", ".join(f"#{r['i']} ({r['category']})" for r in failed) + ".")
@@ -149,8 +175,9 @@ class PhysicalArmsCommand(Command):
     """Tasks (and arms) per passive joint."""
     seed: int = 0
     """Seed of the arms and tasks."""
-    passive: tuple[str, ...] = field(default=("elbow", "shoulder"),
-                                     metadata={"cli": {"choices": ["elbow", "shoulder"]}})
+    passive: tuple[str, ...] = field(
+        default=("elbow", "shoulder"), metadata={"cli": {"choices": ["elbow", "shoulder"]}}
+    )
     """The passive joints."""
 
     def __post_init__(self) -> None:
@@ -162,8 +189,9 @@ class PhysicalArmsCommand(Command):
 def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(PhysicalArmsCommand, argv, __file__, __doc__)
     with markdown(a.markdown, __file__, argv):
-        print(f"Command: `python -m benchmarks.physical_arms --n {a.n} --seed {a.seed} "
-              f"--passive {' '.join(a.passive)}`\n")
+        print(
+            f"Command: `python -m benchmarks.physical_arms --n {a.n} --seed {a.seed} --passive {' '.join(a.passive)}`\n"
+        )
         for passive in a.passive:
             print(table(passive, run(passive, a.n, a.seed)))
             print()

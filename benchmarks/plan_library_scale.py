@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -36,8 +36,13 @@ from training.common.references import OptimalReference
 from training.common.spec import env_spec
 from training.datasets.storage import load_npz
 from training.evaluate import evaluate
-from training.learners.plan_library import (PlanLibraryAgent, PlanLibraryConfig, build_library, canonical_key,
-                                   solve_by_continuation)
+from training.learners.plan_library import (
+    PlanLibraryAgent,
+    PlanLibraryConfig,
+    build_library,
+    canonical_key,
+    solve_by_continuation,
+)
 from training.suites import default_suite
 
 
@@ -48,15 +53,20 @@ def references_from_npz(path: Path, limit: int, max_torque: float) -> list[Optim
     for e in range(min(limit, len(d["T"]))):
         xf = tuple(None if np.isnan(v) else float(v) for v in d["xf"][e])
         task = Task(tuple(float(v) for v in d["x0"][e]), xf, float(d["T"][e]), int(d["N"][e]))
-        u = d["actions"][d["step_offsets"][e]:d["step_offsets"][e + 1]].reshape(-1).astype(np.float64) * max_torque
+        u = d["actions"][d["step_offsets"][e] : d["step_offsets"][e + 1]].reshape(-1).astype(np.float64) * max_torque
         out.append(OptimalReference(task, float(d["J_star"][e]), u, True, float(np.max(np.abs(u)))))
     return out
 
 
 def measure(agent, env: str, suite) -> dict:
     a = evaluate(agent, env, suite.tasks, suite.references).aggregate
-    return {"success": a["success_rate"], "3x": a["success_rate_3x"], "10x": a["success_rate_10x"],
-            "J": a["J_ratio"]["median"] if a["J_ratio"] else None, "err": a["scaled_error"]["median"]}
+    return {
+        "success": a["success_rate"],
+        "3x": a["success_rate_3x"],
+        "10x": a["success_rate_10x"],
+        "J": a["J_ratio"]["median"] if a["J_ratio"] else None,
+        "err": a["scaled_error"]["median"],
+    }
 
 
 @dataclass(frozen=True)
@@ -116,37 +126,52 @@ def main(argv: Sequence[str] | None = None) -> int:
         rows.append((f"{len(refs)} demos + {e} continued", n, "trust", 0.75, measure(agent, args.env, suite)))
     for sel in ("nearest", "energy"):
         agent = PlanLibraryAgent(library, dataclasses.replace(default, selection=sel))
-        rows.append((f"{len(refs)} demos + {extra[-1]} continued", library.n, sel, 0.75, measure(agent, args.env, suite)))
+        rows.append(
+            (f"{len(refs)} demos + {extra[-1]} continued", library.n, sel, 0.75, measure(agent, args.env, suite))
+        )
     for fb in args.feedback:
         if fb == 0.75:
             continue
         agent = PlanLibraryAgent(library, dataclasses.replace(default, feedback_from=fb))
-        rows.append((f"{len(refs)} demos + {extra[-1]} continued", library.n, "trust", fb, measure(agent, args.env, suite)))
-    lines = [f"Plan library on {args.env}: {suite.name} ({len(suite.tasks)} tasks), library built in {build_s:.0f} s "
-             f"({hist['resolves']} warm re-solves; {hist['demonstrations_kept']} of {hist['demonstrations']} "
-             f"demonstrations kept, {hist['extra_kept']} of {hist['extra_tasks']} continued tasks)", "",
-             "| data | entries | selection | feedback from | success | 3x tol | 10x tol | median J/J* | median error / tol |",
-             "|---|---|---|---|---|---|---|---|---|"]
+        rows.append(
+            (f"{len(refs)} demos + {extra[-1]} continued", library.n, "trust", fb, measure(agent, args.env, suite))
+        )
+    lines = [
+        f"Plan library on {args.env}: {suite.name} ({len(suite.tasks)} tasks), library built in {build_s:.0f} s "
+        f"({hist['resolves']} warm re-solves; {hist['demonstrations_kept']} of {hist['demonstrations']} "
+        f"demonstrations kept, {hist['extra_kept']} of {hist['extra_tasks']} continued tasks)",
+        "",
+        "| data | entries | selection | feedback from | success | 3x tol | 10x tol | median J/J* | median error / tol |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for what, n, sel, fb, m in rows:
         J = "-" if m["J"] is None else f"{m['J']:.4f}"
-        lines.append(f"| {what} | {n} | {sel} | {fb:g} N | {100 * m['success']:.1f} % | {100 * m['3x']:.1f} % | "
-                     f"{100 * m['10x']:.1f} % | {J} | {m['err']:.3g} |")
-    lines += ["", f"Continuation from the {library.n}-entry library as a solver of the suite's tasks (energy against "
-              "the suite's J*, the cold solve with the windings search):", "",
-              "| candidates | ms / task | at J* or below (1e-6) | within 1 % | below J* by > 0.1 % | no optimum |",
-              "|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {what} | {n} | {sel} | {fb:g} N | {100 * m['success']:.1f} % | {100 * m['3x']:.1f} % | "
+            f"{100 * m['10x']:.1f} % | {J} | {m['err']:.3g} |"
+        )
+    lines += [
+        "",
+        f"Continuation from the {library.n}-entry library as a solver of the suite's tasks (energy against "
+        "the suite's J*, the cold solve with the windings search):",
+        "",
+        "| candidates | ms / task | at J* or below (1e-6) | within 1 % | below J* by > 0.1 % | no optimum |",
+        "|---|---|---|---|---|---|",
+    ]
     for c in args.candidates:
         t1 = time.perf_counter()
         ratios = []
         for task, ref in zip(suite.tasks, suite.references):
             sol = solve_by_continuation(library, task, candidates=c)
             T = canonical_key(task, library.passive)[1]
-            ratios.append(np.inf if sol is None else sol.cost / (ref.J_star * T ** 3))
+            ratios.append(np.inf if sol is None else sol.cost / (ref.J_star * T**3))
         ms = 1e3 * (time.perf_counter() - t1) / len(suite.tasks)
         r = np.array(ratios)
         below = ", ".join(f"#{i}: {r[i]:.3f}" for i in np.flatnonzero(r < 0.999))
-        lines.append(f"| {c} | {ms:.1f} | {100 * np.mean(r <= 1 + 1e-6):.1f} % | {100 * np.mean(r <= 1.01):.1f} % | "
-                     f"{int(np.sum(r < 0.999))}{f' ({below})' if below else ''} | {int(np.sum(~np.isfinite(r)))} |")
+        lines.append(
+            f"| {c} | {ms:.1f} | {100 * np.mean(r <= 1 + 1e-6):.1f} % | {100 * np.mean(r <= 1.01):.1f} % | "
+            f"{int(np.sum(r < 0.999))}{f' ({below})' if below else ''} | {int(np.sum(~np.isfinite(r)))} |"
+        )
     with markdown(args.markdown, __file__, argv):
         print("\n".join(lines))
     return 0

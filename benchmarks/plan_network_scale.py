@@ -14,9 +14,9 @@ the precision ``benchmarks/control_precision.py`` relates to success), its gate'
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import torch
 
@@ -74,18 +74,31 @@ def main(argv: Sequence[str] | None = None) -> int:
             agent = PlanNetworkAgent(net, classes, lib.passive, lib.N, lib.k0, cfg)
             acc = hist["curve"][-1]["val_gate_accuracy"] if hist["curve"] else float("nan")
             err = hist["val_plan_error"]
-            rows.append((f"plan network, Sobolev {sob:g}", n, f"{100 * err['median']:.2f} % / {100 * err['q90']:.1f} %",
-                         f"{100 * acc:.1f} %", f"{hist['classes']}", f"{hist['wall_s']:.0f}",
-                         measure(agent, args.env, suite)))
-    lines = [f"Plan network on {args.env}: {suite.name} ({len(suite.tasks)} tasks); networks of {base.hidden} units, "
-             f"{args.epochs} epochs, seed {args.seed}; entries of {Path(args.library)}", "",
-             "| agent | entries | plan error, median / q90 (held-out entries) | gate accuracy | classes | fit s | "
-             "success | 3x tol | 10x tol | median J/J* | median error / tol |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+            rows.append(
+                (
+                    f"plan network, Sobolev {sob:g}",
+                    n,
+                    f"{100 * err['median']:.2f} % / {100 * err['q90']:.1f} %",
+                    f"{100 * acc:.1f} %",
+                    f"{hist['classes']}",
+                    f"{hist['wall_s']:.0f}",
+                    measure(agent, args.env, suite),
+                )
+            )
+    lines = [
+        f"Plan network on {args.env}: {suite.name} ({len(suite.tasks)} tasks); networks of {base.hidden} units, "
+        f"{args.epochs} epochs, seed {args.seed}; entries of {Path(args.library)}",
+        "",
+        "| agent | entries | plan error, median / q90 (held-out entries) | gate accuracy | classes | fit s | "
+        "success | 3x tol | 10x tol | median J/J* | median error / tol |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for what, n, err, acc, c, wall, m in rows:
         J = "-" if m["J"] is None else f"{m['J']:.4f}"
-        lines.append(f"| {what} | {n} | {err} | {acc} | {c} | {wall} | {100 * m['success']:.1f} % | "
-                     f"{100 * m['3x']:.1f} % | {100 * m['10x']:.1f} % | {J} | {m['err']:.3g} |")
+        lines.append(
+            f"| {what} | {n} | {err} | {acc} | {c} | {wall} | {100 * m['success']:.1f} % | "
+            f"{100 * m['3x']:.1f} % | {100 * m['10x']:.1f} % | {J} | {m['err']:.3g} |"
+        )
     with markdown(args.markdown, __file__, argv):
         print("\n".join(lines))
     return 0

@@ -18,8 +18,8 @@ no action is clipped).  Angles are compared modulo 2 pi (``info["final_error"]``
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -75,22 +75,29 @@ def _fmt(v: float) -> str:
 
 
 def report(rows: list[dict]) -> str:
-    out = ["| problem | passive | max abs u [N m] | float64: imposed | float64: implied | float64: energy vs J (rel) | "
-           "float32: imposed | float32: implied | float32: energy vs J (rel) |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        "| problem | passive | max abs u [N m] | float64: imposed | float64: implied | float64: energy vs J (rel) | "
+        "float32: imposed | float32: implied | float32: energy vs J (rel) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         if not r["ok"]:
             out.append(f"| {r['name']} | {r['passive']} | expert did not converge | | | | | | |")
             continue
-        out.append(f"| {r['name']} | {r['passive']} | {r['umax']:.4g} | " + " | ".join(
-            _fmt(r[f"{d}_{k}"]) for d in ("f64", "f32") for k in ("imposed", "implied", "energy")) + " |")
+        out.append(
+            f"| {r['name']} | {r['passive']} | {r['umax']:.4g} | "
+            + " | ".join(_fmt(r[f"{d}_{k}"]) for d in ("f64", "f32") for k in ("imposed", "implied", "energy"))
+            + " |"
+        )
     ok = [r for r in rows if r["ok"]]
     out.append("")
     for d, name in (("f64", "float64"), ("f32", "float32")):
         imp = [r[f"{d}_implied"] for r in ok if r[f"{d}_implied"] == r[f"{d}_implied"]]
-        out.append(f"Max over all rows, {name} actions: imposed components {max(r[f'{d}_imposed'] for r in ok):.2g}, "
-                   f"implied components {max(imp) if imp else float('nan'):.2g}, "
-                   f"energy vs J {max(r[f'{d}_energy'] for r in ok):.2g} (relative).")
+        out.append(
+            f"Max over all rows, {name} actions: imposed components {max(r[f'{d}_imposed'] for r in ok):.2g}, "
+            f"implied components {max(imp) if imp else float('nan'):.2g}, "
+            f"energy vs J {max(r[f'{d}_energy'] for r in ok):.2g} (relative)."
+        )
     return "\n".join(out)
 
 
@@ -118,14 +125,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         problems = [(f"paper {k}", paper_problem(k, N=a.N)) for k in (1, 2, 3, 4)]
         for passive in ("elbow", "shoulder"):
             sampler = TaskSampler(passive, N=a.N)
-            problems += [(f"{passive} #{i}", Problem.from_task(t, passive))
-                         for i, t in enumerate(sampler.sample_many(a.n, a.seed))]
+            problems += [
+                (f"{passive} #{i}", Problem.from_task(t, passive))
+                for i, t in enumerate(sampler.sample_many(a.n, a.seed))
+            ]
         print(f"Command: `python -m benchmarks.replay_accuracy --n {a.n} --seed {a.seed} --N {a.N}`\n")
         rows = measure(problems)
         text = report(rows)
         # Paper problems in full, the sampler tasks summarised per passive joint.
         lines = text.split("\n")
-        head, body = lines[:2], lines[2:2 + len(rows)]
+        head, body = lines[:2], lines[2 : 2 + len(rows)]
         keep = [ln for ln, r in zip(body, rows) if r["name"].startswith("paper")]
         summary = []
         for passive in ("elbow", "shoulder"):
@@ -138,7 +147,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         cells.append(_fmt(max(vals)) if vals else "-")
                 summary.append("| " + " | ".join(cells) + " |")
         failed = [r["name"] for r in rows if not r["ok"]]
-        print("\n".join(head + keep + summary + lines[2 + len(rows):]))
+        print("\n".join(head + keep + summary + lines[2 + len(rows) :]))
         if failed:
             print("\nExpert did not converge (not replayed): " + ", ".join(failed))
     return 0

@@ -21,10 +21,10 @@ import shlex
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Sequence
 
 from benchmarks.common import Command, benchmark_command, parse_command
 
@@ -35,10 +35,15 @@ PACKAGES = ("rr-underactuated", "numpy", "scipy", "numba", "gymnasium", "torch",
 def commit() -> str:
     """The repository's commit (with ``-dirty`` when the work tree has changes), or ``unknown``."""
     try:
-        sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                             check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True).stdout.strip()
+        sha = subprocess.run(
+            ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
         return sha + ("-dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
@@ -61,9 +66,11 @@ def versions() -> str:
 
 def header(command: str) -> str:
     """A Markdown header: the command that wrote the file, when, the commit, the machine and the versions."""
-    return (f"<!-- written by `{command}`; do not edit by hand -->\n"
-            f"_Command_: `{command}`  \n_Date_: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}  \n"
-            f"_Commit_: {commit()}  \n_Machine_: {machine()}  \n_Versions_: {versions()}\n\n")
+    return (
+        f"<!-- written by `{command}`; do not edit by hand -->\n"
+        f"_Command_: `{command}`  \n_Date_: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}  \n"
+        f"_Commit_: {commit()}  \n_Machine_: {machine()}  \n_Versions_: {versions()}\n\n"
+    )
 
 
 def write(path: str | Path, text: str) -> Path:
@@ -122,8 +129,9 @@ class ReportCommand(Command):
 
     markdown: str = field(metadata={"cli": {"metavar": "PATH"}})
     """The results file to write (under a provenance header)."""
-    command: list[str] = field(default_factory=list,
-                               metadata={"cli": {"positional": True, "nargs": argparse.REMAINDER}})
+    command: list[str] = field(
+        default_factory=list, metadata={"cli": {"positional": True, "nargs": argparse.REMAINDER}}
+    )
     """-- then the command (``python`` is this interpreter)."""
 
     def __post_init__(self) -> None:

@@ -15,8 +15,8 @@ cold solve's wall time in one worker process per task.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -42,8 +42,12 @@ def solve_task(job: tuple[int, dict, str, int]) -> dict:
     problem = Problem.from_task(Task.from_dict(task), passive)
     t0 = time.perf_counter()
     sol = solve(problem, options=SolverOptions(library_starts=library))
-    return {"i": i, "J": float(sol.cost) if sol.success else float("nan"), "success": bool(sol.success),
-            "seconds": time.perf_counter() - t0}
+    return {
+        "i": i,
+        "J": float(sol.cost) if sol.success else float("nan"),
+        "success": bool(sol.success),
+        "seconds": time.perf_counter() - t0,
+    }
 
 
 def _library_value(text: str) -> int | None:
@@ -63,7 +67,9 @@ def _label(library: int | None, passive: str) -> str:
     return f"default ({LIBRARY_STARTS[passive]})" if library is None else str(library)
 
 
-def summarise(name: str, library: str, rows: list[dict], j_cold: np.ndarray, j_star: np.ndarray) -> tuple[str, list[str]]:
+def summarise(
+    name: str, library: str, rows: list[dict], j_cold: np.ndarray, j_star: np.ndarray
+) -> tuple[str, list[str]]:
     """One Markdown row for a suite and the list of its tasks above the lowest known J."""
     J = np.array([r["J"] for r in rows])
     t = np.array([r["seconds"] for r in rows])
@@ -74,9 +80,11 @@ def summarise(name: str, library: str, rows: list[dict], j_cold: np.ndarray, j_s
     higher = ~ok | (J > j_cold * (1 + REL))
     below_star = ok & (J < j_star * (1 - REL))
     worse = [f"#{i} {J[i]:.6g} (J* {j_star[i]:.6g})" for i in np.flatnonzero(~at_best)]
-    row = (f"| {name} | {library} | {len(rows)} | {int(ok.sum())} | **{int(at_best.sum())} / {len(rows)}** | "
-           f"{int((ok & (np.abs(J - j_cold) <= REL * j_cold)).sum())} / {int(lower.sum())} / {int(higher.sum())} | "
-           f"{int(below_star.sum())} | {np.median(t):.3f} / {np.percentile(t, 90):.3f} / {t.max():.3f} |")
+    row = (
+        f"| {name} | {library} | {len(rows)} | {int(ok.sum())} | **{int(at_best.sum())} / {len(rows)}** | "
+        f"{int((ok & (np.abs(J - j_cold) <= REL * j_cold)).sum())} / {int(lower.sum())} / {int(higher.sum())} | "
+        f"{int(below_star.sum())} | {np.median(t):.3f} / {np.percentile(t, 90):.3f} / {t.max():.3f} |"
+    )
     return row, worse
 
 
@@ -109,9 +117,11 @@ class SuiteOptimalityCommand(Command):
 @benchmark_command
 def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(SuiteOptimalityCommand, argv, __file__, __doc__)
-    lines = ["| suite | library | tasks | solved | at the lowest known J | J vs the suite's cold J: equal / lower / higher "
-             "| below the suite's J* | cold solve [s]: median / p90 / max |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| suite | library | tasks | solved | at the lowest known J | J vs the suite's cold J: equal / lower / higher "
+        "| below the suite's J* | cold solve [s]: median / p90 / max |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     notes = []
     for name, suite in load_suites(a.suites, a.n).items():
         passive = passive_of(suite.env_id)
@@ -122,12 +132,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             rows = map_tasks(solve_task, jobs, workers=a.workers, warm_up=_warm_up, desc=f"{name}, library {k}")
             row, worse = summarise(name, _label(k, passive), rows, j_cold, j_star)
             lines.append(row)
-            notes.append(f"* {name}, library {_label(k, passive)}: above the lowest known J: {', '.join(worse) if worse else 'none'}")
-    text = "\n".join(lines) + "\n\n" + "\n".join(notes) + (
-        f"\n\nSolver: cold `expert.solve(Problem.from_task(task, passive), options=SolverOptions(library_starts=K))`, K in the "
-        f"column library (default: the arm's, expert.solution.LIBRARY_STARTS).  "
-        f"At the lowest known J: within {REL:g} (relative) of min(suite J*, this solve).  Times: one process per "
-        f"task, {a.workers} worker processes on this machine.\n")
+            notes.append(
+                f"* {name}, library {_label(k, passive)}: above the lowest known J: {', '.join(worse) if worse else 'none'}"
+            )
+    text = (
+        "\n".join(lines)
+        + "\n\n"
+        + "\n".join(notes)
+        + (
+            f"\n\nSolver: cold `expert.solve(Problem.from_task(task, passive), options=SolverOptions(library_starts=K))`, K in the "
+            f"column library (default: the arm's, expert.solution.LIBRARY_STARTS).  "
+            f"At the lowest known J: within {REL:g} (relative) of min(suite J*, this solve).  Times: one process per "
+            f"task, {a.workers} worker processes on this machine.\n"
+        )
+    )
     with markdown(a.markdown, __file__, argv):
         print(text, end="")
     return 0

@@ -24,8 +24,8 @@ import math
 import os
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -84,8 +84,15 @@ def solve_item(item: tuple) -> dict:
     t0 = time.perf_counter()
     sol = tolerance_optimum(task, passive, (tol,) * 4, starts=[np.asarray(u_star)])
     t1 = time.perf_counter()
-    out = {"suite": suite, "i": i, "tol": tol, "J_star": J_star, "J_tol": float(sol.cost) if sol.success else math.nan,
-           "seconds": t1 - t0, "faces": (sol.info.get("tolerance") or {}).get("faces")}
+    out = {
+        "suite": suite,
+        "i": i,
+        "tol": tol,
+        "J_star": J_star,
+        "J_tol": float(sol.cost) if sol.success else math.nan,
+        "seconds": t1 - t0,
+        "faces": (sol.info.get("tolerance") or {}).get("faces"),
+    }
     if ipopt:
         out["J_ipopt"] = _ipopt(passive, task, tuple(winding), np.asarray(u_star), tol)
         out["seconds_ipopt"] = time.perf_counter() - t1
@@ -99,8 +106,18 @@ def _row(name: str, tol: float, rows: list[dict], ipopt: bool) -> tuple[str, lis
     ok = np.isfinite(ratio)
     r = ratio[ok]
     t = np.array([r_["seconds"] for r_ in rows])
-    cells = [name, f"{tol:g}", str(len(rows)), str(int(ok.sum())), f"{np.median(r):.3f}", f"{np.percentile(r, 25):.3f}",
-             f"{np.percentile(r, 10):.3f}", f"{r.min():.3g}", str(int((r < 0.5).sum())), f"{np.median(t):.2f}"]
+    cells = [
+        name,
+        f"{tol:g}",
+        str(len(rows)),
+        str(int(ok.sum())),
+        f"{np.median(r):.3f}",
+        f"{np.percentile(r, 25):.3f}",
+        f"{np.percentile(r, 10):.3f}",
+        f"{r.min():.3g}",
+        str(int((r < 0.5).sum())),
+        f"{np.median(t):.2f}",
+    ]
     worse = []
     if ipopt:
         Ji = np.array([r_["J_ipopt"] for r_ in rows])
@@ -110,8 +127,12 @@ def _row(name: str, tol: float, rows: list[dict], ipopt: bool) -> tuple[str, lis
         worse = [f"#{rows[k]['i']}: expert {J[k]:.6g}, IPOPT {Ji[k]:.6g}" for k in np.flatnonzero(both & ~agree)]
         lower = both & (rel < -AGREE)
         ti = np.array([r_["seconds_ipopt"] for r_ in rows])
-        cells += [f"{int(agree.sum())} / {int(both.sum())}", str(int(lower.sum())),
-                  f"{np.max(rel[both]):.2e}" if both.any() else "-", f"{np.median(ti):.2f}"]
+        cells += [
+            f"{int(agree.sum())} / {int(both.sum())}",
+            str(int(lower.sum())),
+            f"{np.max(rel[both]):.2e}" if both.any() else "-",
+            f"{np.median(ti):.2f}",
+        ]
     return "| " + " | ".join(cells) + " |", worse
 
 
@@ -119,8 +140,9 @@ def _row(name: str, tol: float, rows: list[dict], ipopt: bool) -> tuple[str, lis
 class ToleranceOptimumCommand(Command):
     """The optimum over the env's tolerance box, J*_tol, against the exact target's J*."""
 
-    suites: tuple[str, ...] = field(default=("elbow-heldout", "shoulder-heldout"),
-                                    metadata={"cli": {"choices": sorted(SUITES)}})
+    suites: tuple[str, ...] = field(
+        default=("elbow-heldout", "shoulder-heldout"), metadata={"cli": {"choices": sorted(SUITES)}}
+    )
     """Held-out suites (training.suites)."""
     n: int = 60
     """The first n tasks of each suite."""
@@ -160,11 +182,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     with markdown(a.markdown, __file__, argv):
         head = ["suite", "tol", "tasks", "solved", "median J*_tol/J*", "q25", "q10", "min", "< 0.5", "median s"]
         if a.ipopt:
-            head += ["expert <= IPOPT (1e-5)", "expert lower by > 1e-5", "max (expert - IPOPT) / IPOPT", "IPOPT median s"]
-        lines = [f"# J*_tol, the optimum over the tolerance box, against J* (and IPOPT's box optimum)", "",
-                 f"Command: `{cmd.strip()}`; the first {a.n} tasks of each suite, every fixed component boxed by "
-                 f"+-tol; {a.workers} worker processes, {time.perf_counter() - t0:.0f} s in all.", "",
-                 "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+            head += [
+                "expert <= IPOPT (1e-5)",
+                "expert lower by > 1e-5",
+                "max (expert - IPOPT) / IPOPT",
+                "IPOPT median s",
+            ]
+        lines = [
+            "# J*_tol, the optimum over the tolerance box, against J* (and IPOPT's box optimum)",
+            "",
+            f"Command: `{cmd.strip()}`; the first {a.n} tasks of each suite, every fixed component boxed by "
+            f"+-tol; {a.workers} worker processes, {time.perf_counter() - t0:.0f} s in all.",
+            "",
+            "| " + " | ".join(head) + " |",
+            "|" + "---|" * len(head),
+        ]
         notes = []
         for name in a.suites:
             for tol in a.tolerances:

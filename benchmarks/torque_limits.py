@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -31,7 +31,8 @@ from rr_env.tasks import TaskSampler
 def cases(elbow_tasks=(53,)):
     tasks = TaskSampler("elbow").sample_many(200, 0)
     return [("problem 1", paper_problem(1, N=64), 250.0)] + [
-        (f"elbow task {i} (seed 0)", Problem.from_task(tasks[i], "elbow"), 400.0) for i in elbow_tasks]
+        (f"elbow task {i} (seed 0)", Problem.from_task(tasks[i], "elbow"), 400.0) for i in elbow_tasks
+    ]
 
 
 @dataclass(frozen=True)
@@ -59,8 +60,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     with markdown(a.markdown, __file__, argv):
         out = Path(a.out)
         out.mkdir(parents=True, exist_ok=True)
-        rows = ["| case | u_max [N m] | unconstrained J / peak | J with the limit | IPOPT J (box) | relative difference | "
-                "steps on the limit | env replay error / max abs(action) | expert s / IPOPT s |", "|---|---|---|---|---|---|---|---|---|"]
+        rows = [
+            "| case | u_max [N m] | unconstrained J / peak | J with the limit | IPOPT J (box) | relative difference | "
+            "steps on the limit | env replay error / max abs(action) | expert s / IPOPT s |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         sols = []
         for name, p, umax in cases(a.elbow_tasks):
             free = solve(p)
@@ -69,10 +73,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             ts = time.perf_counter() - t0
             r = solve_problem(sol.problem, x_guess=free.x, u_guess=free.u)
             env = replay_in_env(sol)
-            rows.append(f"| {name} | {umax:g} | {free.cost:.6f} / {np.max(np.abs(free.u)):.1f} | {sol.cost:.6f} | "
-                        f"{r.cost:.6f} ({r.status}) | {(sol.cost - r.cost) / r.cost:+.1e} | "
-                        f"{sum(sol.info['on_limit'])}/{p.N} | {env.final_error:.1e} / {env.max_action:.12g} | "
-                        f"{ts:.2f} / {r.wall_time:.2f} |")
+            rows.append(
+                f"| {name} | {umax:g} | {free.cost:.6f} / {np.max(np.abs(free.u)):.1f} | {sol.cost:.6f} | "
+                f"{r.cost:.6f} ({r.status}) | {(sol.cost - r.cost) / r.cost:+.1e} | "
+                f"{sum(sol.info['on_limit'])}/{p.N} | {env.final_error:.1e} / {env.max_action:.12g} | "
+                f"{ts:.2f} / {r.wall_time:.2f} |"
+            )
             sols.append((name, free, sol))
         bad = solve(dataclasses.replace(paper_problem(1, N=64), max_torque=100.0))
         print("\n".join(rows))

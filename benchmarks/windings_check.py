@@ -24,14 +24,21 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
-from benchmarks.common import (Command, at_least, benchmark_command, check_input_file, load_suites, map_tasks,
-                               parse_command)
+from benchmarks.common import (
+    Command,
+    at_least,
+    benchmark_command,
+    check_input_file,
+    load_suites,
+    map_tasks,
+    parse_command,
+)
 from benchmarks.report import command, header, write
 from expert import Problem, paper_problem, solve
 from expert.variants.windings import BOUND_MARGIN, literal, lower_bound, plan
@@ -92,11 +99,20 @@ def check_task(args: tuple) -> dict:
     ok = {k: v for k, v in Js.items() if v is not None}
     kmin = min(ok, key=ok.get)
     off = [v for k, v in ok.items() if (k[0] + k[1] != found[0] + found[1]) and passive == "elbow"]
-    return {"index": index, "J_star": J_star, "J_search": sol.cost if sol.success else None, "winding": list(found),
-            "J_literal": Js[(0, 0)], "t_search": t_mod, "t_literal": t_lit, "checked": len(Js),
-            "J_min_checked": ok[kmin], "winding_min_checked": list(kmin),
-            "violation": ok[kmin] < J_star * (1.0 - REL),
-            "off_diagonal_ratio": (min(off) / J_star) if off else None}
+    return {
+        "index": index,
+        "J_star": J_star,
+        "J_search": sol.cost if sol.success else None,
+        "winding": list(found),
+        "J_literal": Js[(0, 0)],
+        "t_search": t_mod,
+        "t_literal": t_lit,
+        "checked": len(Js),
+        "J_min_checked": ok[kmin],
+        "winding_min_checked": list(kmin),
+        "violation": ok[kmin] < J_star * (1.0 - REL),
+        "off_diagonal_ratio": (min(off) / J_star) if off else None,
+    }
 
 
 def below_optimum(eval_doc: dict, passive: str) -> dict:
@@ -129,8 +145,12 @@ def below_optimum(eval_doc: dict, passive: str) -> dict:
             r = solve(reached)
         if r.success and row["J"] < r.cost * (1.0 - REL):
             bad.append({"index": i, "J": row["J"], "J_star": ref.J_star, "J_star_reached": r.cost})
-    return {"agent": eval_doc.get("agent", {}).get("kind", "?"), "min_J_ratio": min(ratios) if ratios else None,
-            "below_J_star": below, "contradictions": bad}
+    return {
+        "agent": eval_doc.get("agent", {}).get("kind", "?"),
+        "min_J_ratio": min(ratios) if ratios else None,
+        "below_J_star": below,
+        "contradictions": bad,
+    }
 
 
 def _q(a, qs=(50, 90)) -> str:
@@ -146,18 +166,28 @@ def summarise(name: str, rows: list[dict]) -> tuple[str, dict]:
     ts, tl = np.array([r["t_search"] for r in rows]), np.array([r["t_literal"] for r in rows])
     off = [r["off_diagonal_ratio"] for r in rows if r["off_diagonal_ratio"] is not None]
     search_dev = max(abs(r["J_search"] - r["J_star"]) / r["J_star"] for r in rows if r["J_search"] is not None)
-    s = {"suite": name, "tasks": len(rows), "moved": int(moved.sum()), "violations": len(viol),
-         "ratio_quantiles": {q: float(np.percentile(ratio, q)) for q in (0, 10, 25, 50, 75, 90, 100)},
-         "t_search_median": float(np.median(ts)), "t_search_p90": float(np.percentile(ts, 90)),
-         "t_literal_median": float(np.median(tl)), "t_literal_p90": float(np.percentile(tl, 90)),
-         "windings_checked_mean": float(np.mean([r["checked"] for r in rows])),
-         "off_diagonal_min_ratio": min(off) if off else None, "search_vs_stored_max_rel": search_dev,
-         "violating_tasks": [r["index"] for r in viol]}
+    s = {
+        "suite": name,
+        "tasks": len(rows),
+        "moved": int(moved.sum()),
+        "violations": len(viol),
+        "ratio_quantiles": {q: float(np.percentile(ratio, q)) for q in (0, 10, 25, 50, 75, 90, 100)},
+        "t_search_median": float(np.median(ts)),
+        "t_search_p90": float(np.percentile(ts, 90)),
+        "t_literal_median": float(np.median(tl)),
+        "t_literal_p90": float(np.percentile(tl, 90)),
+        "windings_checked_mean": float(np.mean([r["checked"] for r in rows])),
+        "off_diagonal_min_ratio": min(off) if off else None,
+        "search_vs_stored_max_rel": search_dev,
+        "violating_tasks": [r["index"] for r in viol],
+    }
     q = s["ratio_quantiles"]
     offr = "-" if s["off_diagonal_min_ratio"] is None else f"{s['off_diagonal_min_ratio']:.2f}"
-    md = (f"| {name} | {len(rows)} | {s['moved']} ({100 * s['moved'] / len(rows):.1f} %) | "
-          f"{q[0]:.3f} / {q[10]:.3f} / {q[25]:.3f} / {q[50]:.3f} / {q[75]:.3f} / {q[90]:.3f} / {q[100]:.3f} | "
-          f"{s['windings_checked_mean']:.1f} | {s['violations']} | {offr} | {_q(tl)} | {_q(ts)} |")
+    md = (
+        f"| {name} | {len(rows)} | {s['moved']} ({100 * s['moved'] / len(rows):.1f} %) | "
+        f"{q[0]:.3f} / {q[10]:.3f} / {q[25]:.3f} / {q[50]:.3f} / {q[75]:.3f} / {q[90]:.3f} / {q[100]:.3f} | "
+        f"{s['windings_checked_mean']:.1f} | {s['violations']} | {offr} | {_q(tl)} | {_q(ts)} |"
+    )
     return md, s
 
 
@@ -196,8 +226,10 @@ class WindingsCheckCommand(Command):
 def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(WindingsCheckCommand, argv, __file__, __doc__)
     if a.evals:
-        lines = ["| eval file | agent | min J/J* | successes below J* | below the optimum of the reached state |",
-                 "|---|---|---|---|---|"]
+        lines = [
+            "| eval file | agent | min J/J* | successes below J* | below the optimum of the reached state |",
+            "|---|---|---|---|---|",
+        ]
         worst = 0
         for f in a.evals:
             doc = json.loads(Path(f).read_text())
@@ -209,10 +241,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if a.markdown:
             write(a.markdown, header(command(__file__, argv)) + "\n".join(lines) + "\n")
         return 1 if worst else 0
-    lines = ["| suite | tasks | J* below the literal optimum | J* / literal J: min / 10 / 25 / 50 / 75 / 90 % / max "
-             "| windings solved per task | violations | closest off-diagonal winding / J* "
-             "| cold solve, literal target [s]: median / p90 | winding search [s]: median / p90 |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| suite | tasks | J* below the literal optimum | J* / literal J: min / 10 / 25 / 50 / 75 / 90 % / max "
+        "| windings solved per task | violations | closest off-diagonal winding / J* "
+        "| cold solve, literal target [s]: median / p90 | winding search [s]: median / p90 |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     out = {}
     for name, suite in load_suites(a.suites, a.n).items():
         passive = passive_of(suite.env_id)
@@ -224,8 +258,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps(s), flush=True)
     table = "\n".join(lines) + "\n"
     print(table)
-    note = ("\nA violation is a winding whose cold solve beats the stored J* by more than 1e-6 (relative).  Times: one "
-            f"process per task, {a.workers} worker processes on this machine (the two columns in the same run).\n")
+    note = (
+        "\nA violation is a winding whose cold solve beats the stored J* by more than 1e-6 (relative).  Times: one "
+        f"process per task, {a.workers} worker processes on this machine (the two columns in the same run).\n"
+    )
     if a.markdown:
         write(a.markdown, header(command(__file__, argv)) + table + note)
     if a.json:

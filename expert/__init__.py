@@ -32,5 +32,14 @@ def warm_up_kernels() -> None:
     _limits.warm_up()
 
 
-__all__ = ["Problem", "paper_problem", "solve", "resolve", "Solution", "SolverOptions", "StartReport", "STATUS_MEANING",
-           "warm_up_kernels"]
+__all__ = [
+    "Problem",
+    "paper_problem",
+    "solve",
+    "resolve",
+    "Solution",
+    "SolverOptions",
+    "StartReport",
+    "STATUS_MEANING",
+    "warm_up_kernels",
+]

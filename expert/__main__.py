@@ -30,18 +30,26 @@ import json
 import math
 import re
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Literal, Sequence
+from typing import Any, Literal
 
-from rr_env.cli import (check_image_file, check_output_dir, check_output_file, exit_process, fail, interruptible,
-                        parse_subcommands)
-from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c
 from expert.plotting import plot_solution
 from expert.problem import Problem, paper_problem
 from expert.solution import Solution, SolverOptions
 from expert.solver import solve
 from expert.variants.windings import plan, relevant
+from rr_env.cli import (
+    check_image_file,
+    check_output_dir,
+    check_output_file,
+    exit_process,
+    fail,
+    interruptible,
+    parse_subcommands,
+)
+from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c
 
 PROG = "python -m expert"
 
@@ -69,11 +77,21 @@ def _state_value(text: str) -> float | None:
     return v
 
 
-_FLAGS = {"Problem.T_bounds": "--free-T", "Problem.time_weight": "--time-weight", "Problem.max_torque": "--max-torque",
-          "Problem.T": "--T", "Problem.N": "--N", "Problem.x0": "--x0", "Problem.xf": "--xf",
-          "Problem.angles": "--angles", "Problem.passive": "--passive", "SolverOptions.tol": "--tol",
-          "SolverOptions.max_iter": "--max-iter", "SolverOptions.n_starts": "--n-starts",
-          "SolverOptions.seed": "--seed"}
+_FLAGS = {
+    "Problem.T_bounds": "--free-T",
+    "Problem.time_weight": "--time-weight",
+    "Problem.max_torque": "--max-torque",
+    "Problem.T": "--T",
+    "Problem.N": "--N",
+    "Problem.x0": "--x0",
+    "Problem.xf": "--xf",
+    "Problem.angles": "--angles",
+    "Problem.passive": "--passive",
+    "SolverOptions.tol": "--tol",
+    "SolverOptions.max_iter": "--max-iter",
+    "SolverOptions.n_starts": "--n-starts",
+    "SolverOptions.seed": "--seed",
+}
 _FIELD = re.compile(r"\b(?:" + "|".join(re.escape(k) for k in sorted(_FLAGS, key=len, reverse=True)) + r")\b")
 
 
@@ -103,8 +121,9 @@ class SolverFlags:
 
     def options(self) -> SolverOptions:
         """The :class:`expert.SolverOptions` (``ValueError`` naming the flag)."""
-        return _flagged(lambda: SolverOptions(tol=self.tol, max_iter=self.max_iter, n_starts=self.n_starts,
-                                              seed=self.seed))
+        return _flagged(
+            lambda: SolverOptions(tol=self.tol, max_iter=self.max_iter, n_starts=self.n_starts, seed=self.seed)
+        )
 
     def paper_problems(self) -> dict[int, Problem]:
         """The paper's four problems on ``N`` subintervals (``ValueError`` naming ``--N``)."""
@@ -119,12 +138,14 @@ class SolveCommand:
     """The paper's problem K (Section 7: its boundary conditions, T = 1 s unless --T, literal angles)."""
     passive: Literal["elbow", "shoulder"] | None = None
     """Passive joint of a custom task (with --x0 and --xf)."""
-    x0: tuple[float | None, ...] | None = field(default=None, metadata={"cli": {"type": _state_value, "nargs": 4,
-                                                                               "metavar": "V"}})
+    x0: tuple[float | None, ...] | None = field(
+        default=None, metadata={"cli": {"type": _state_value, "nargs": 4, "metavar": "V"}}
+    )
     """Initial state th1 th2 dth1 dth2 [rad, rad/s]; 'free' for a free initial component (a final-value problem:
     then --xf fixes all four)."""
-    xf: tuple[float | None, ...] | None = field(default=None, metadata={"cli": {"type": _state_value, "nargs": 4,
-                                                                               "metavar": "V"}})
+    xf: tuple[float | None, ...] | None = field(
+        default=None, metadata={"cli": {"type": _state_value, "nargs": 4, "metavar": "V"}}
+    )
     """Target state th1 th2 dth1 dth2 [rad, rad/s]; 'free' for a free component."""
     T: float | None = None
     """Horizon [s] in [1e-3, 1e3] (default 1; with --paper-problem it replaces the paper's T = 1)."""
@@ -173,13 +194,19 @@ class SolveCommand:
         else:
             if not (self.passive and self.x0 and self.xf):
                 raise ValueError("give --paper-problem K, or all of --passive, --x0 and --xf")
-            base = Problem(passive=self.passive, x0=tuple(self.x0), xf=tuple(self.xf),
-                           T=1.0 if self.T is None else self.T, N=N,
-                           angles="modulo" if self.angles is None else self.angles)
+            base = Problem(
+                passive=self.passive,
+                x0=tuple(self.x0),
+                xf=tuple(self.xf),
+                T=1.0 if self.T is None else self.T,
+                N=N,
+                angles="modulo" if self.angles is None else self.angles,
+            )
         extra: dict[str, Any] = {}
         if self.free_T is not None:
-            extra.update(T=None, T_bounds=tuple(self.free_T),
-                         time_weight=0.0 if self.time_weight is None else self.time_weight)
+            extra.update(
+                T=None, T_bounds=tuple(self.free_T), time_weight=0.0 if self.time_weight is None else self.time_weight
+            )
         if self.max_torque is not None:
             extra["max_torque"] = self.max_torque
         return dataclasses.replace(base, **extra) if extra else base
@@ -203,9 +230,11 @@ class PaperCommand:
     solver: SolverFlags = field(default_factory=SolverFlags)
 
 
-COMMANDS = {"solve": (SolveCommand, "solve one problem"),
-            "table": (TableCommand, "the paper's four problems beside the paper's numbers (Markdown)"),
-            "paper": (PaperCommand, "solve the paper's four problems; write table, JSON results and figures")}
+COMMANDS = {
+    "solve": (SolveCommand, "solve one problem"),
+    "table": (TableCommand, "the paper's four problems beside the paper's numbers (Markdown)"),
+    "paper": (PaperCommand, "solve the paper's four problems; write table, JSON results and figures"),
+}
 
 
 def _g(v: float) -> str:
@@ -219,8 +248,10 @@ def _summary(sol: Solution, wall_s: float | None = None) -> str:
     if sol.success:
         energy = f"J = {_g(sol.cost)}   {xt}"
     else:  # the iterate's final state is the imposed target whether or not its dynamics hold
-        energy = (f"J = {_g(sol.cost)} of the last iterate, not a solution: its {xt} has the target's fixed "
-                  f"components imposed, not reached (residual ||R||_inf = {sol.residual_norm:.3e})")
+        energy = (
+            f"J = {_g(sol.cost)} of the last iterate, not a solution: its {xt} has the target's fixed "
+            f"components imposed, not reached (residual ||R||_inf = {sol.residual_norm:.3e})"
+        )
     seconds = sol.seconds if wall_s is None else wall_s
     lines = [
         sol.problem.describe(),
@@ -228,21 +259,31 @@ def _summary(sol: Solution, wall_s: float | None = None) -> str:
         energy,
         f"iterations: {sol.iterations}, ||R||_inf = {sol.residual_norm:.3e}, time {seconds:.3f} s (the whole solve)",
         f"how: {sol.how}",
-        *([f"winding: {sol.winding} (whole turns added to the requested target angles; the target reached is the "
-           f"xf above)"] if sol.winding != (0, 0) else []),
+        *(
+            [
+                f"winding: {sol.winding} (whole turns added to the requested target angles; the target reached is the "
+                f"xf above)"
+            ]
+            if sol.winding != (0, 0)
+            else []
+        ),
         f"local minimum: {sol.local_minimum} - {sol.info.get('certificate', {}).get('message', 'no certificate')}",
     ]
     if "final_value" in sol.info:
         x0 = sol.x[0]
-        lines.append(f"x(0) = ({x0[0]:.6f}, {x0[1]:.6f}, {x0[2]:.6f}, {x0[3]:.6f}) (solved initial state of the "
-                     "final-value problem; expert.variants.final_value.env_task gives the env Task)")
+        lines.append(
+            f"x(0) = ({x0[0]:.6f}, {x0[1]:.6f}, {x0[2]:.6f}, {x0[3]:.6f}) (solved initial state of the "
+            "final-value problem; expert.variants.final_value.env_task gives the env Task)"
+        )
     if "free_time" in sol.info:
         lines.append(f"free final time: {sol.info['free_time']['message']}")
     if "on_limit" in sol.info:
         lines.append(f"torque limit: {sol.info.get('limits', {}).get('message', '')}")
     if sol.implied:
-        lines.append("implied components freed: " + ", ".join(
-            f"{i} (reached - target = {e:.3e})" for i, e in zip(sol.implied, sol.implied_error)))
+        lines.append(
+            "implied components freed: "
+            + ", ".join(f"{i} (reached - target = {e:.3e})" for i, e in zip(sol.implied, sol.implied_error))
+        )
     return "\n".join(lines)
 
 
@@ -259,9 +300,11 @@ def table(N: int, options: SolverOptions, solutions: dict[int, Solution] | None 
     """Markdown table of the paper's problems solved from the default initialiser; (text, all converged)."""
     if solutions is None:
         solutions = solve_paper(N, options)
-    rows = ["| problem | passive | J | theta1(T) | dtheta1(T) | paper | deviation from paper | check | iterations | "
-            "starts converged | time [s] |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = [
+        "| problem | passive | J | theta1(T) | dtheta1(T) | paper | deviation from paper | check | iterations | "
+        "starts converged | time [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     ok = True
     for k, sol in solutions.items():
         p = sol.problem
@@ -281,16 +324,19 @@ def table(N: int, options: SolverOptions, solutions: dict[int, Solution] | None 
         else:
             check = "-"
         nconv = sum(r.converged for r in sol.starts)
-        rows.append(f"| {k} | {p.passive} | {sol.cost:.4f} | {x[0]:.6f} | {x[2]:.6f} | {paper} | {dev} | {check} | "
-                    f"{sol.iterations} | {nconv}/{len(sol.starts)} | {sol.seconds:.3f} |")
+        rows.append(
+            f"| {k} | {p.passive} | {sol.cost:.4f} | {x[0]:.6f} | {x[2]:.6f} | {paper} | {dev} | {check} | "
+            f"{sol.iterations} | {nconv}/{len(sol.starts)} | {sol.seconds:.3f} |"
+        )
     return "\n".join(rows), ok
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m expert solve|table|paper`` (module docstring): 0 when every solve converged, 1 otherwise, 2 for
     bad input (before any work), 130 for Ctrl-C."""
-    name, cmd = parse_subcommands(COMMANDS, None if argv is None else list(argv), prog=PROG,
-                                  description=__doc__.split("\n")[0])
+    name, cmd = parse_subcommands(
+        COMMANDS, None if argv is None else list(argv), prog=PROG, description=__doc__.split("\n")[0]
+    )
     try:  # everything is checked before the first solve
         opts = cmd.solver.options()
         if name == "solve":

@@ -34,22 +34,34 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from rr_env import integrators
-from rr_env.params import ArmParams
-from rr_env.tasks import Task
 from expert.problem import Problem
 from expert.solution import Solution
 from expert.targets import Winding, base_winding, literal, nearest
+from rr_env import integrators
+from rr_env.params import ArmParams
+from rr_env.tasks import Task
 
-__all__ = ["Library", "LibraryStart", "Neighbour", "Converged", "default_library", "task_key", "DATA_DIR", "REACH_TOL",
-           "DUPLICATE_TOL", "OPTIMUM_TOL", "redundant"]
+__all__ = [
+    "Library",
+    "LibraryStart",
+    "Neighbour",
+    "Converged",
+    "default_library",
+    "task_key",
+    "DATA_DIR",
+    "REACH_TOL",
+    "DUPLICATE_TOL",
+    "OPTIMUM_TOL",
+    "redundant",
+]
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 """Where the package's libraries are stored."""
@@ -100,22 +112,28 @@ def _close(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
     return bool(np.linalg.norm(a - b) < tol * max(np.linalg.norm(a), np.linalg.norm(b)))
 
 
-def redundant(winding: Winding, scaled_controls: np.ndarray, converged: Iterable[Converged],
-              duplicate_tol: float = DUPLICATE_TOL, optimum_tol: float = OPTIMUM_TOL) -> bool:
+def redundant(
+    winding: Winding,
+    scaled_controls: np.ndarray,
+    converged: Iterable[Converged],
+    duplicate_tol: float = DUPLICATE_TOL,
+    optimum_tol: float = OPTIMUM_TOL,
+) -> bool:
     """True when a start aiming at ``winding`` with time-scaled controls ``u T^2`` = ``scaled_controls`` would
     repeat one of the ``converged`` starts: one of the same winding whose guess's ``u T^2`` lies within
     ``duplicate_tol`` (relative, 2-norm) of it, or whose optimum's within ``optimum_tol``
     (:data:`DUPLICATE_TOL`, :data:`OPTIMUM_TOL`)."""
     for w, guess, optimum in converged:
-        if w == winding and (_close(scaled_controls, guess, duplicate_tol)
-                             or _close(scaled_controls, optimum, optimum_tol)):
+        if w == winding and (
+            _close(scaled_controls, guess, duplicate_tol) or _close(scaled_controls, optimum, optimum_tol)
+        ):
             return True
     return False
 
 
 def _kind(problem: Problem) -> str | None:
     """``"elbow"`` / ``"shoulder"`` when the library can cover ``problem`` (module docstring), else None."""
-    if (problem.angles != "modulo" or problem.T is None or problem.max_torque is not None or problem.final_value):
+    if problem.angles != "modulo" or problem.T is None or problem.max_torque is not None or problem.final_value:
         return None
     x0, xf = problem.x0, problem.xf
     if problem.passive == "elbow":
@@ -183,8 +201,13 @@ class Library:
 
     def covers(self, problem: Problem) -> bool:
         """True when ``problem`` is a task this library has neighbours for."""
-        return (len(self) > 0 and _kind(problem) == self.passive and problem.passive == self.passive
-                and problem.N == self.N and problem.params == self.params)
+        return (
+            len(self) > 0
+            and _kind(problem) == self.passive
+            and problem.passive == self.passive
+            and problem.N == self.N
+            and problem.params == self.params
+        )
 
     def neighbours(self, problem: Problem, k: int = 6) -> list[Neighbour]:
         """The ``k`` nearest entries, nearest first (empty when the library does not cover ``problem``)."""
@@ -222,15 +245,34 @@ class Library:
         x = integrators.rollout(self.params, self.passive, x0, u, T / self.N)
         lam = np.zeros((self.N, 4))
         lam[:, 0 if self.passive == "elbow" else 1] = 2.0 * u  # the actuated row's multiplier; Newton finds the rest
-        return Solution(problem=p, t=p.t, x=x, u=u, cost=float(p.h * np.sum(u * u)), success=True, status=0,
-                        message="library entry", iterations=0, residual_norm=math.nan, residual_history=(),
-                        multipliers=np.zeros((self.N + 1, 4)), lam=lam, implied=p.implied, implied_error=(),
-                        how="library entry")
+        return Solution(
+            problem=p,
+            t=p.t,
+            x=x,
+            u=u,
+            cost=float(p.h * np.sum(u * u)),
+            success=True,
+            status=0,
+            message="library entry",
+            iterations=0,
+            residual_norm=math.nan,
+            residual_history=(),
+            multipliers=np.zeros((self.N + 1, 4)),
+            lam=lam,
+            implied=p.implied,
+            implied_error=(),
+            how="library entry",
+        )
 
     # -- building and storing ----------------------------------------------------------------------------------
     @classmethod
-    def from_controls(cls, pairs: Iterable[tuple[Task, np.ndarray]], passive: str, params: ArmParams = ArmParams(),
-                      tol: float = REACH_TOL) -> "Library":
+    def from_controls(
+        cls,
+        pairs: Iterable[tuple[Task, np.ndarray]],
+        passive: str,
+        params: ArmParams = ArmParams(),
+        tol: float = REACH_TOL,
+    ) -> Library:
         """A library from ``(task, u)`` pairs: a task (angles modulo 2 pi) and its optimal controls [N m] (of a
         dataset episode, a plan-library entry, an :func:`expert.solve` Solution's ``u``).  The winding an entry
         reaches is read off the env's midpoint replay of ``u``; pairs whose task the library would not cover, of
@@ -258,11 +300,29 @@ class Library:
         N = 64 if N is None else N
         if not rows:
             z = np.zeros((0, 4))
-            return cls(passive, N, params, z, z, np.zeros(0), np.zeros((0, 2), np.int64), np.zeros((0, N), np.float32),
-                       np.zeros((0, 3 if passive == "elbow" else 4)))
+            return cls(
+                passive,
+                N,
+                params,
+                z,
+                z,
+                np.zeros(0),
+                np.zeros((0, 2), np.int64),
+                np.zeros((0, N), np.float32),
+                np.zeros((0, 3 if passive == "elbow" else 4)),
+            )
         x0, xf, T, w, u, k = zip(*rows)
-        return cls(passive, N, params, np.array(x0), np.array(xf), np.array(T), np.array(w, dtype=np.int64),
-                   np.array(u, dtype=np.float32), np.array(k))
+        return cls(
+            passive,
+            N,
+            params,
+            np.array(x0),
+            np.array(xf),
+            np.array(T),
+            np.array(w, dtype=np.int64),
+            np.array(u, dtype=np.float32),
+            np.array(k),
+        )
 
     def identity(self) -> dict:
         """``{"passive", "N", "entries", "sha256"}``: what a dataset solved with this library records."""
@@ -276,26 +336,43 @@ class Library:
         """Store as a compressed ``.npz`` (the arrays in float32, the windings as int64)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, passive=self.passive, N=self.N, params=np.array(list(self.params.to_dict().values())),
-                            params_names=np.array(list(self.params.to_dict())), x0=self.x0.astype(np.float32),
-                            xf=self.xf.astype(np.float32), T=self.T.astype(np.float32), winding=self.winding,
-                            u=self.u, keys=self.keys.astype(np.float32))
+        np.savez_compressed(
+            path,
+            passive=self.passive,
+            N=self.N,
+            params=np.array(list(self.params.to_dict().values())),
+            params_names=np.array(list(self.params.to_dict())),
+            x0=self.x0.astype(np.float32),
+            xf=self.xf.astype(np.float32),
+            T=self.T.astype(np.float32),
+            winding=self.winding,
+            u=self.u,
+            keys=self.keys.astype(np.float32),
+        )
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> "Library":
+    def load(cls, path: str | Path) -> Library:
         """Read a library written by :meth:`save` (``ValueError`` naming the file if it is not one)."""
         try:
             with np.load(path, allow_pickle=False) as z:
                 params = ArmParams(**{str(n): float(v) for n, v in zip(z["params_names"], z["params"])})
-                return cls(str(z["passive"]), int(z["N"]), params, z["x0"].astype(np.float64),
-                           z["xf"].astype(np.float64), z["T"].astype(np.float64), z["winding"].astype(np.int64),
-                           z["u"], z["keys"].astype(np.float64))
+                return cls(
+                    str(z["passive"]),
+                    int(z["N"]),
+                    params,
+                    z["x0"].astype(np.float64),
+                    z["xf"].astype(np.float64),
+                    z["T"].astype(np.float64),
+                    z["winding"].astype(np.int64),
+                    z["u"],
+                    z["keys"].astype(np.float64),
+                )
         except (OSError, KeyError, ValueError) as exc:
             raise ValueError(f"{path}: not an expert library ({exc})") from None
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def default_library(passive: str) -> Library | None:
     """The package's library of ``passive`` (``expert/data/library-<passive>.npz``), None if it is not shipped."""
     path = DATA_DIR / f"library-{passive}.npz"

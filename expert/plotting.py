@@ -13,9 +13,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from expert.solution import Solution
 from rr_env.cli import check_image_file
 from rr_env.rendering import plot_stroboscope as _strobe
-from expert.solution import Solution
 
 __all__ = ["plot_controls_states", "plot_stroboscope", "plot_solution"]
 
@@ -66,12 +66,19 @@ def _limit_marks(ax, sol: Solution) -> None:
     """Dashed lines at +-max_torque and shading over the steps on the limit (``info["on_limit"]``)."""
     p = sol.problem
     for sgn in (1, -1):
-        ax.axhline(sgn * p.max_torque, color="r", ls="--", lw=0.8, label=f"|u| = {p.max_torque:g} N m (limit)"
-                   if sgn == 1 else None)
+        ax.axhline(
+            sgn * p.max_torque,
+            color="r",
+            ls="--",
+            lw=0.8,
+            label=f"|u| = {p.max_torque:g} N m (limit)" if sgn == 1 else None,
+        )
     first = True
     for k, on in enumerate(sol.info.get("on_limit", ())):
         if on:
-            ax.axvspan(sol.t[k], sol.t[k + 1], color="r", alpha=0.15, lw=0, label="steps on the limit" if first else None)
+            ax.axvspan(
+                sol.t[k], sol.t[k + 1], color="r", alpha=0.15, lw=0, label="steps on the limit" if first else None
+            )
             first = False
     ax.legend(fontsize=7, loc="best")
 
@@ -80,8 +87,11 @@ def plot_stroboscope(sol: Solution, path: str | Path, frames: int = 32, panels: 
     """Configurations at ``frames + 1`` equally spaced node times, split into ``panels`` (Figures 2, 4, 6, 8)."""
     N = sol.problem.N
     every = max(1, N // frames)
-    return Path(_strobe(sol.x, sol.problem.params, path=path, every=every, title=_title(sol), panels=panels,
-                        target=sol.problem.xf))
+    return Path(
+        _strobe(
+            sol.x, sol.problem.params, path=path, every=every, title=_title(sol), panels=panels, target=sol.problem.xf
+        )
+    )
 
 
 def plot_solution(sol: Solution, path: str | Path) -> list[Path]:
@@ -97,4 +107,3 @@ def plot_solution(sol: Solution, path: str | Path) -> list[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     strobe = path.with_name(path.stem + "_stroboscope" + (path.suffix or ".png"))
     return [plot_controls_states(sol, path), plot_stroboscope(sol, strobe)]
-

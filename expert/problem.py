@@ -94,7 +94,13 @@ class Problem:
             except ValueError as exc:
                 raise _task_error(exc) from None
             # raises ValueError when unreachable
-            x0, xf, N, T, implied = task.x0, task.xf, task.N, task.T, implied_components(task, self.passive, self.params)
+            x0, xf, N, T, implied = (
+                task.x0,
+                task.xf,
+                task.N,
+                task.T,
+                implied_components(task, self.passive, self.params),
+            )
         object.__setattr__(self, "x0", x0)
         object.__setattr__(self, "xf", xf)
         if self.T is not None:
@@ -110,8 +116,10 @@ class Problem:
 
     def _fixed_T(self) -> float:
         if self.T is None:
-            raise ValueError("this Problem has a free final time (T = None, T_bounds given): it has no fixed grid "
-                             "until solved; use solve(problem).problem")
+            raise ValueError(
+                "this Problem has a free final time (T = None, T_bounds given): it has no fixed grid "
+                "until solved; use solve(problem).problem"
+            )
         return self.T
 
     @property
@@ -153,13 +161,20 @@ class Problem:
         """The same problem as an :class:`rr_env.tasks.Task` (without the passive joint and the arm); a
         final-value problem has no full initial state: use :func:`expert.variants.final_value.env_task` on its Solution."""
         if self.final_value:
-            raise ValueError("a final-value problem (free initial components) is no env Task: solve it and use "
-                             "expert.variants.final_value.env_task(solution), whose x0 is the solved initial state")
+            raise ValueError(
+                "a final-value problem (free initial components) is no env Task: solve it and use "
+                "expert.variants.final_value.env_task(solution), whose x0 is the solved initial state"
+            )
         return Task(x0=self.x0, xf=self.xf, T=self._fixed_T(), N=self.N, angles=self.angles)
 
     @classmethod
-    def from_task(cls, task: Task | str, passive: str | Task, params: ArmParams | None = None,
-                  tolerance: tuple[float, float, float, float] | None = None) -> "Problem":
+    def from_task(
+        cls,
+        task: Task | str,
+        passive: str | Task,
+        params: ArmParams | None = None,
+        tolerance: tuple[float, float, float, float] | None = None,
+    ) -> Problem:
         """The problem of reaching ``task``'s target with the named ``passive`` joint (its angles counted as the
         task counts them; within ``tolerance``, e.g. an env's ``EnvConfig.tolerances``, if given).
         ``Problem.from_task(passive, task)``, in the order of ``Problem(passive, ...)``, is the same."""
@@ -167,21 +182,36 @@ class Problem:
             task, passive = passive, task
         if not isinstance(task, Task):
             raise ValueError(f"task must be an rr_env.tasks.Task, got {type(task).__name__}")
-        return cls(passive=passive, x0=task.x0, xf=task.xf, T=task.T, N=task.N,
-                   params=ArmParams() if params is None else params, angles=task.angles, tolerance=tolerance)
+        return cls(
+            passive=passive,
+            x0=task.x0,
+            xf=task.xf,
+            T=task.T,
+            N=task.N,
+            params=ArmParams() if params is None else params,
+            angles=task.angles,
+            tolerance=tolerance,
+        )
 
-    def exact(self) -> "Problem":
+    def exact(self) -> Problem:
         """The same problem with its target exactly (``tolerance`` None)."""
         return self if self.tolerance is None else dataclasses.replace(self, tolerance=None)
 
-    def with_N(self, N: int) -> "Problem":
+    def with_N(self, N: int) -> Problem:
         """The same problem on another grid."""
         return dataclasses.replace(self, N=N)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly dict (free target components as ``None``)."""
-        d = {"passive": self.passive, "x0": list(self.x0), "xf": list(self.xf), "T": self.T, "N": self.N,
-             "params": self.params.to_dict(), "angles": self.angles}
+        d = {
+            "passive": self.passive,
+            "x0": list(self.x0),
+            "xf": list(self.xf),
+            "T": self.T,
+            "N": self.N,
+            "params": self.params.to_dict(),
+            "angles": self.angles,
+        }
         # free-time and torque-limit fields only when set (dicts of plain problems are unchanged)
         if self.T_bounds is not None:
             d["T_bounds"], d["time_weight"] = list(self.T_bounds), self.time_weight
@@ -192,12 +222,23 @@ class Problem:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Problem":
+    def from_dict(cls, d: dict[str, Any]) -> Problem:
         """Inverse of :meth:`to_dict`."""
         if not isinstance(d, dict):
             raise ValueError(f"a problem dict must be a dict, got {type(d).__name__}")
-        keys = {"passive", "x0", "xf", "T", "N", "params", "T_bounds", "time_weight", "max_torque", "angles",
-                "tolerance"}
+        keys = {
+            "passive",
+            "x0",
+            "xf",
+            "T",
+            "N",
+            "params",
+            "T_bounds",
+            "time_weight",
+            "max_torque",
+            "angles",
+            "tolerance",
+        }
         unknown = sorted(set(d) - keys)
         if unknown:
             raise ValueError(f"unknown problem keys {unknown}; a problem dict has the keys {sorted(keys)}")
@@ -213,11 +254,19 @@ class Problem:
                 raise ValueError(f"unknown params keys {sorted(set(params) - names)}; ArmParams has {sorted(names)}")
             params = ArmParams(**params)
         tb = d.get("T_bounds")
-        return cls(passive=d["passive"], x0=d["x0"], xf=d["xf"], T=d.get("T", None if tb is not None else 1.0),
-                   N=d.get("N", 64), params=params, T_bounds=None if tb is None else tuple(tb),
-                   time_weight=d.get("time_weight", 0.0), max_torque=d.get("max_torque"),
-                   angles=d.get("angles", "modulo"),
-                   tolerance=None if d.get("tolerance") is None else tuple(d["tolerance"]))
+        return cls(
+            passive=d["passive"],
+            x0=d["x0"],
+            xf=d["xf"],
+            T=d.get("T", None if tb is not None else 1.0),
+            N=d.get("N", 64),
+            params=params,
+            T_bounds=None if tb is None else tuple(tb),
+            time_weight=d.get("time_weight", 0.0),
+            max_torque=d.get("max_torque"),
+            angles=d.get("angles", "modulo"),
+            tolerance=None if d.get("tolerance") is None else tuple(d["tolerance"]),
+        )
 
     def describe(self) -> str:
         """One line: passive joint, x0 -> xf (free as 'free'), T, N."""
@@ -229,8 +278,10 @@ class Problem:
         lim = "" if self.max_torque is None else f", |u| <= {self.max_torque:g} N m"
         mod = " (angles mod 2 pi)" if self.angles == "modulo" and any(v is not None for v in self.xf[:2]) else ""
         box = "" if self.tolerance is None else f" within +-({', '.join(f'{v:g}' for v in self.tolerance)})"
-        return (f"passive {self.passive}, x0 = ({', '.join(f(v) for v in self.x0)}) -> "
-                f"xf = ({', '.join(f(v) for v in self.xf)}){box}{mod}, {horizon}, N = {self.N}{lim}")
+        return (
+            f"passive {self.passive}, x0 = ({', '.join(f(v) for v in self.x0)}) -> "
+            f"xf = ({', '.join(f(v) for v in self.xf)}){box}{mod}, {horizon}, N = {self.N}{lim}"
+        )
 
 
 TIME_REVERSAL = np.array([1.0, 1.0, -1.0, -1.0])
@@ -260,16 +311,30 @@ def time_reversed(problem: Problem) -> Problem:
     target the passive shoulder cannot reach); free components at both ends are not supported."""
     xf = tuple(problem.xf)
     if len(xf) != 4 or any(v is None for v in xf):
-        raise ValueError("Problem.x0 has free (None) components, so Problem.xf must fix all four components: free "
-                         f"components at both ends are not supported, got xf = {problem.xf!r}")
+        raise ValueError(
+            "Problem.x0 has free (None) components, so Problem.xf must fix all four components: free "
+            f"components at both ends are not supported, got xf = {problem.xf!r}"
+        )
     for i, v in enumerate(problem.x0):
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer))):
             raise ValueError(f"Problem.x0[{i}] must be a number or None (free), got {v!r}")
     try:
-        return Problem(problem.passive, _reversed_state(xf), _reversed_state(problem.x0), problem.T, problem.N,
-                       problem.params, problem.T_bounds, problem.time_weight, problem.max_torque, problem.angles)
+        return Problem(
+            problem.passive,
+            _reversed_state(xf),
+            _reversed_state(problem.x0),
+            problem.T,
+            problem.N,
+            problem.params,
+            problem.T_bounds,
+            problem.time_weight,
+            problem.max_torque,
+            problem.angles,
+        )
     except ValueError as exc:
-        raise ValueError(f"{exc} (final-value problem, validated as its time reversal x0' = R xf, xf' = R x0)") from None
+        raise ValueError(
+            f"{exc} (final-value problem, validated as its time reversal x0' = R xf, xf' = R x0)"
+        ) from None
 
 
 MAX_TOLERANCE = 1.0
@@ -284,7 +349,9 @@ def _checked_tolerance(p: Problem) -> tuple[float, float, float, float] | None:
     try:
         vals = tuple(tol)
     except TypeError:
-        raise ValueError(f"Problem.tolerance must be None or 4 numbers (one per state component), got {tol!r}") from None
+        raise ValueError(
+            f"Problem.tolerance must be None or 4 numbers (one per state component), got {tol!r}"
+        ) from None
     if len(vals) != 4 or not all(_number(v) for v in vals):
         raise ValueError(f"Problem.tolerance must be None or 4 numbers (one per state component), got {tol!r}")
     vals = tuple(float(v) for v in vals)
@@ -317,17 +384,21 @@ def _checked_horizon_and_limit(p: Problem) -> _Horizon:
     w = p.time_weight
     if tb is None:
         if p.T is None:
-            raise ValueError("Problem.T is None (free final time) but Problem.T_bounds is not given: pass "
-                             "T_bounds=(T_min, T_max), or a fixed T")
+            raise ValueError(
+                "Problem.T is None (free final time) but Problem.T_bounds is not given: pass "
+                "T_bounds=(T_min, T_max), or a fixed T"
+            )
         if not (_number(w) and float(w) == 0.0):
-            raise ValueError(f"Problem.time_weight = {w!r} needs a free final time: pass T=None and "
-                             "T_bounds=(T_min, T_max)")
+            raise ValueError(
+                f"Problem.time_weight = {w!r} needs a free final time: pass T=None and T_bounds=(T_min, T_max)"
+            )
         check_T(p.T, "Problem.T")
         T_check = p.T
     else:
         if p.T is not None:
-            raise ValueError(f"Problem.T must be None when Problem.T_bounds is given (free final time), got "
-                             f"T = {p.T!r}")
+            raise ValueError(
+                f"Problem.T must be None when Problem.T_bounds is given (free final time), got T = {p.T!r}"
+            )
         try:
             lo, hi = tb
         except (TypeError, ValueError):
@@ -366,4 +437,3 @@ def paper_problem(k: int, N: int = 64, params: ArmParams | None = None) -> Probl
     check_N(N, "Problem.N", minimum=2)
     task = paper_task(k, N=N)
     return Problem.from_task(task, PAPER_TASK_PASSIVE[int(k)], params)
-

@@ -59,7 +59,9 @@ def verify_solution(problem: Any, u: np.ndarray, cost: float, tol: float = DEFAU
     if not np.all(np.isfinite(u)):
         return Verification(math.inf, cost_error, False, "u is not finite")
     try:
-        xs = rollout(problem.params, problem.passive, np.asarray(problem.x0, dtype=np.float64), u, dt, method="midpoint")
+        xs = rollout(
+            problem.params, problem.passive, np.asarray(problem.x0, dtype=np.float64), u, dt, method="midpoint"
+        )
     except Exception as exc:  # noqa: BLE001 - the midpoint iteration may fail on a wild u; that is a finding
         return Verification(math.inf, cost_error, False, f"replay failed: {exc}")
     fixed = getattr(problem, "solver_fixed", problem.fixed)

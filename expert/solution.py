@@ -32,8 +32,17 @@ import numpy as np
 
 from expert.problem import Problem
 
-__all__ = ["SolverOptions", "Solution", "StartReport", "STATUS_MEANING", "SPURIOUS", "SolveFn", "check_arguments",
-           "LIBRARY_STARTS", "RECORDED_NAMES"]
+__all__ = [
+    "SolverOptions",
+    "Solution",
+    "StartReport",
+    "STATUS_MEANING",
+    "SPURIOUS",
+    "SolveFn",
+    "check_arguments",
+    "LIBRARY_STARTS",
+    "RECORDED_NAMES",
+]
 
 STATUS_MEANING = {
     0: "converged",
@@ -45,8 +54,13 @@ STATUS_MEANING = {
 SPURIOUS = 4
 
 
-_INT_LIMITS = {"max_iter": (1, 10_000), "n_starts": (1, 1000), "max_starts": (1, 1000), "seed": (0, None),
-               "library_starts": (0, 64)}
+_INT_LIMITS = {
+    "max_iter": (1, 10_000),
+    "n_starts": (1, 1000),
+    "max_starts": (1, 1000),
+    "seed": (0, None),
+    "library_starts": (0, 64),
+}
 """Allowed ranges of :class:`SolverOptions`' integer fields (None: no upper bound)."""
 LIBRARY_STARTS = {"elbow": 16, "shoulder": 2}
 """The library starts of a cold solve per passive joint when ``SolverOptions.library_starts`` is None (the
@@ -95,7 +109,7 @@ class SolverOptions:
         return {RECORDED_NAMES.get(f.name, f.name): getattr(self, f.name) for f in fields(self)}
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "SolverOptions":
+    def from_dict(cls, d: dict[str, Any]) -> SolverOptions:
         """Inverse of :meth:`to_dict` (``ValueError`` for an unknown key)."""
         names = {RECORDED_NAMES.get(f.name, f.name): f.name for f in fields(cls)}
         unknown = sorted(set(d) - set(names))
@@ -109,15 +123,20 @@ class SolverOptions:
         # Plain Python values (the common case) are checked by type() first: the number ABCs are slow.
         tol = self.tol
         if not (type(tol) is float and 1e-15 <= tol <= 1e-2) and (
-                isinstance(tol, (bool, np.bool_)) or not isinstance(tol, Real) or not 1e-15 <= float(tol) <= 1e-2):
+            isinstance(tol, (bool, np.bool_)) or not isinstance(tol, Real) or not 1e-15 <= float(tol) <= 1e-2
+        ):
             raise ValueError(f"SolverOptions.tol must be a number in [1e-15, 1e-2], got {tol!r}")
         object.__setattr__(self, "tol", float(tol))
         for name, (lo, hi) in _INT_LIMITS.items():
             v = getattr(self, name)
             if type(v) is int and lo <= v and (hi is None or v <= hi) or (v is None and name == "library_starts"):
                 continue
-            if (isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral) or int(v) < lo
-                    or (hi is not None and int(v) > hi)):
+            if (
+                isinstance(v, (bool, np.bool_))
+                or not isinstance(v, Integral)
+                or int(v) < lo
+                or (hi is not None and int(v) > hi)
+            ):
                 allowed = "an integer >= 0" if hi is None else f"an integer in [{lo}, {hi}]"
                 raise ValueError(f"SolverOptions.{name} must be {allowed}, got {v!r}")
             object.__setattr__(self, name, int(v))
@@ -198,31 +217,56 @@ class Solution:
         """JSON-able dict (arrays as nested lists)."""
         return {
             "problem": self.problem.to_dict(),
-            "t": self.t.tolist(), "x": self.x.tolist(), "u": self.u.tolist(),
-            "cost": _finite(self.cost), "success": self.success, "status": self.status, "message": self.message,
-            "iterations": self.iterations, "residual_norm": _finite(self.residual_norm),
+            "t": self.t.tolist(),
+            "x": self.x.tolist(),
+            "u": self.u.tolist(),
+            "cost": _finite(self.cost),
+            "success": self.success,
+            "status": self.status,
+            "message": self.message,
+            "iterations": self.iterations,
+            "residual_norm": _finite(self.residual_norm),
             "residual_history": [_finite(v) for v in self.residual_history],
-            "multipliers": self.multipliers.tolist(), "lam": self.lam.tolist(),
-            "implied": list(self.implied), "implied_error": list(self.implied_error),
-            "how": self.how, "starts": [{k: _finite(v) for k, v in r._asdict().items()} for r in self.starts],
-            "seconds": self.seconds, "local_minimum": self.local_minimum, "info": self.info,
+            "multipliers": self.multipliers.tolist(),
+            "lam": self.lam.tolist(),
+            "implied": list(self.implied),
+            "implied_error": list(self.implied_error),
+            "how": self.how,
+            "starts": [{k: _finite(v) for k, v in r._asdict().items()} for r in self.starts],
+            "seconds": self.seconds,
+            "local_minimum": self.local_minimum,
+            "info": self.info,
             "winding": list(self.winding),
         }
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Solution":
+    def from_dict(cls, d: dict[str, Any]) -> Solution:
         """Inverse of :meth:`to_dict`."""
         arr = lambda k: np.asarray(d[k], dtype=np.float64)  # noqa: E731
         return cls(
-            problem=Problem.from_dict(d["problem"]), t=arr("t"), x=arr("x"), u=arr("u"), cost=_nan(d["cost"]),
-            success=bool(d["success"]), status=int(d["status"]), message=str(d["message"]),
-            iterations=int(d["iterations"]), residual_norm=_nan(d["residual_norm"]),
-            residual_history=tuple(_nan(v) for v in d["residual_history"]), multipliers=arr("multipliers"),
-            lam=arr("lam"), implied=tuple(int(i) for i in d["implied"]),
-            implied_error=tuple(float(v) for v in d["implied_error"]), how=str(d["how"]),
-            starts=tuple(StartReport(**{k: (_nan(v) if k in ("cost", "residual_norm") else v) for k, v in r.items()})
-                         for r in d.get("starts", [])), seconds=float(d.get("seconds", 0.0)),
-            local_minimum=d.get("local_minimum"), info=dict(d.get("info") or {}),
+            problem=Problem.from_dict(d["problem"]),
+            t=arr("t"),
+            x=arr("x"),
+            u=arr("u"),
+            cost=_nan(d["cost"]),
+            success=bool(d["success"]),
+            status=int(d["status"]),
+            message=str(d["message"]),
+            iterations=int(d["iterations"]),
+            residual_norm=_nan(d["residual_norm"]),
+            residual_history=tuple(_nan(v) for v in d["residual_history"]),
+            multipliers=arr("multipliers"),
+            lam=arr("lam"),
+            implied=tuple(int(i) for i in d["implied"]),
+            implied_error=tuple(float(v) for v in d["implied_error"]),
+            how=str(d["how"]),
+            starts=tuple(
+                StartReport(**{k: (_nan(v) if k in ("cost", "residual_norm") else v) for k, v in r.items()})
+                for r in d.get("starts", [])
+            ),
+            seconds=float(d.get("seconds", 0.0)),
+            local_minimum=d.get("local_minimum"),
+            info=dict(d.get("info") or {}),
             winding=tuple(int(k) for k in d.get("winding", (0, 0))),
         )
 
@@ -243,8 +287,9 @@ class SolveFn(Protocol):
     sub-problems (a winding's literal problem, a horizon of a free-time search, a reversed final-value
     problem, the unconstrained start of a torque-limit continuation) instead of importing the driver."""
 
-    def __call__(self, problem: Problem, *, guess: Solution | None = None,
-                 options: SolverOptions | None = None) -> Solution: ...
+    def __call__(
+        self, problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None
+    ) -> Solution: ...
 
 
 _DEFAULT_OPTIONS = SolverOptions()

@@ -33,15 +33,16 @@ Status codes: :mod:`expert.solution`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from functools import partial
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 from expert.core.certificate import with_certificate
-from expert.library import default_library
 from expert.core.multistart import solve_plain
-from expert.problem import Problem
 from expert.core.scaling import in_canonical_units
+from expert.library import default_library
+from expert.problem import Problem
 from expert.solution import Solution, SolverOptions, check_arguments
 from expert.variants import final_value, free_time, limits, tolerance, windings
 
@@ -86,14 +87,17 @@ def problem_class(problem: Problem) -> str:
 
 
 def _certified(run: Callable[..., Solution]) -> Callable[..., Solution]:
-    def run_certified(problem: Problem, *, guess: Solution | None = None,
-                      options: SolverOptions | None = None) -> Solution:
+    def run_certified(
+        problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None
+    ) -> Solution:
         return with_certificate(run(problem, guess=guess, options=options))
+
     return run_certified
 
 
-def _solve_literal(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
-                   certify: bool = True) -> Solution:
+def _solve_literal(
+    problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None, certify: bool = True
+) -> Solution:
     """Steps 4-5 of the module docstring: ``problem`` with its target angles as written; ``certify``: add the
     certificate to the methods that have one (``Method.certified``), also in the sub-problems."""
     method = METHODS[problem_class(problem)]
@@ -127,8 +131,9 @@ def _with_winner_certificate(best: Solution) -> Solution:
     return replace(best, local_minimum=c.local_minimum, info={**best.info, "certificate": c.info["certificate"]})
 
 
-def _solve_exact_lean(problem: Problem, *, guess: Solution | None = None,
-                      options: SolverOptions | None = None) -> Solution:
+def _solve_exact_lean(
+    problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None
+) -> Solution:
     """Steps 3-5 for an exact target, uncertified: the tolerance search's candidates."""
     return _solve(problem, guess, options, certify=False)
 
@@ -189,5 +194,7 @@ def resolve(problem: Problem, guess: Solution, options: SolverOptions | None = N
     its multistart); ``options`` and every other error as for :func:`solve`.
     """
     if guess is None:
-        raise ValueError("resolve needs a guess (an expert.Solution to warm-start from); use expert.solve for a cold solve")
+        raise ValueError(
+            "resolve needs a guess (an expert.Solution to warm-start from); use expert.solve for a cold solve"
+        )
     return _solve(problem, guess, options, certify=False)

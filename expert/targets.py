@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-from rr_env import dynamics, integrators
 from expert.problem import Problem
+from rr_env import dynamics, integrators
 
 __all__ = ["Winding", "relevant", "literal", "nearest", "coast", "half_coast", "base_winding"]
 

@@ -11,11 +11,11 @@ Importing the package registers ``RRPassiveElbow-v0`` (shoulder actuated, Sectio
 
 import gymnasium as _gym
 
-from rr_env.params import ArmParams
 from rr_env import dynamics, integrators
+from rr_env._kernels import warm_up as warm_up_kernels  # compile (or load from numba's cache) the env's kernels
+from rr_env.params import ArmParams
 from rr_env.tasks import PAPER_TASK_PASSIVE, Task, TaskSampler, implied_components, paper_task
 from rr_env.version import __version__
-from rr_env._kernels import warm_up as warm_up_kernels  # compile (or load from numba's cache) the env's kernels
 
 ENV_IDS: dict[str, str] = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
 """Registered environment id for each passive joint."""

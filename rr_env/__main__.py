@@ -10,9 +10,9 @@ into place), and the same command writes them all again.
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 from rr_env.cli import check_output_dir, fail, interruptible, parse_subcommands
 from rr_env.demo import run_demo
@@ -39,14 +39,17 @@ COMMANDS = {"demo": (DemoCommand, "roll out one episode of each environment and 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m rr_env demo`` (module docstring): 0 on success, 2 for bad input, 130 for Ctrl-C."""
-    name, cmd = parse_subcommands(COMMANDS, None if argv is None else list(argv), prog=PROG,
-                                  description="rr_env command line")
+    name, cmd = parse_subcommands(
+        COMMANDS, None if argv is None else list(argv), prog=PROG, description="rr_env command line"
+    )
     try:
         check_output_dir(cmd.out)
     except ValueError as exc:
         return fail(exc)
-    message = (f"{PROG} {name}: interrupted; the pictures finished so far are in {cmd.out}; rerun the same command "
-               "to write them all")
+    message = (
+        f"{PROG} {name}: interrupted; the pictures finished so far are in {cmd.out}; rerun the same command "
+        "to write them all"
+    )
     return interruptible(lambda: _demo(cmd), message=message)()
 
 

@@ -35,14 +35,42 @@ from numba import njit, prange, types
 from numba.extending import intrinsic
 
 __all__ = [
-    "OK", "NOT_CONVERGED", "NON_FINITE", "MIDPOINT", "RK4",
-    "MIDPOINT_TOL", "MIDPOINT_MAX_ITER", "MAX_REFINE", "REFINEMENT_MARGIN", "PARALLEL_MIN_STATES",
-    "accelerations", "surely_resolved", "refinement", "midpoint_step", "rk4_step", "advance_state",
-    "advance_serial", "advance_parallel", "rollout_serial", "refinement_batch", "use_parallel",
+    "OK",
+    "NOT_CONVERGED",
+    "NON_FINITE",
+    "MIDPOINT",
+    "RK4",
+    "MIDPOINT_TOL",
+    "MIDPOINT_MAX_ITER",
+    "MAX_REFINE",
+    "REFINEMENT_MARGIN",
+    "PARALLEL_MIN_STATES",
+    "accelerations",
+    "surely_resolved",
+    "refinement",
+    "midpoint_step",
+    "rk4_step",
+    "advance_state",
+    "advance_serial",
+    "advance_parallel",
+    "rollout_serial",
+    "refinement_batch",
+    "use_parallel",
     "wrap_angle",
-    "apply_steps", "observations", "final_errors", "terminals", "rewards", "env_update",
-    "bit_generator_entry", "uniform_draws", "sampled_task", "sampled_tasks", "sample_rows", "start_rows",
-    "target_rows", "clip_actions",
+    "apply_steps",
+    "observations",
+    "final_errors",
+    "terminals",
+    "rewards",
+    "env_update",
+    "bit_generator_entry",
+    "uniform_draws",
+    "sampled_task",
+    "sampled_tasks",
+    "sample_rows",
+    "start_rows",
+    "target_rows",
+    "clip_actions",
     "warm_up",
 ]
 
@@ -125,8 +153,9 @@ REFINEMENT_MARGIN = 1e-6
 
 
 @njit(**_JIT)
-def surely_resolved(al: float, be: float, de: float, act: int, w1: float, w2: float, u: float, dt: float,
-                    max_step_angle: float) -> bool:
+def surely_resolved(
+    al: float, be: float, de: float, act: int, w1: float, w2: float, u: float, dt: float, max_step_angle: float
+) -> bool:
     """True only if :func:`refinement` returns 1 for these arguments at every ``th2``: its test without cos/sin.
 
     With ``|cos|, |sin| <= 1``: ``|B11| <= |alpha| + 2 |beta|``, ``|B12| <= |delta| + |beta|``, ``B22 = delta``,
@@ -158,8 +187,18 @@ def surely_resolved(al: float, be: float, de: float, act: int, w1: float, w2: fl
 
 
 @njit(**_JIT)
-def refinement(al: float, be: float, de: float, act: int, th2: float, w1: float, w2: float, u: float,
-               dt: float, max_step_angle: float) -> int:
+def refinement(
+    al: float,
+    be: float,
+    de: float,
+    act: int,
+    th2: float,
+    w1: float,
+    w2: float,
+    u: float,
+    dt: float,
+    max_step_angle: float,
+) -> int:
     """Midpoint substeps so that no joint is predicted to turn more than ``max_step_angle`` [rad] per substep.
 
     The prediction is ``|dtheta| dt + |ddtheta| dt^2 / 2`` from the state at the start of the step; the result is
@@ -197,8 +236,21 @@ def midpoint_start(al: float, be: float, de: float, act: int, th2: float, w1: fl
 
 
 @njit(inline="always", **_JIT)
-def midpoint_iteration(al: float, be: float, de: float, act: int, th2: float, w1: float, w2: float, u: float,
-                       dt: float, a: float, b: float, last: float, tol: float):
+def midpoint_iteration(
+    al: float,
+    be: float,
+    de: float,
+    act: int,
+    th2: float,
+    w1: float,
+    w2: float,
+    u: float,
+    dt: float,
+    a: float,
+    b: float,
+    last: float,
+    tol: float,
+):
     """One Newton iteration of :func:`midpoint_step` from the midpoint velocities ``(a, b)`` and the previous step
     size ``last`` (inf at first): ``(a, b, size, state)``, ``state`` :data:`OK` (converged), :data:`NON_FINITE` or
     -1 (go on)."""
@@ -230,8 +282,11 @@ def midpoint_iteration(al: float, be: float, de: float, act: int, th2: float, w1
         return a, b, last, NON_FINITE
     size = max(abs(sa), abs(sb))
     theta = size / last
-    if (size <= tol or (theta < 0.5 and last < math.inf and theta / (1.0 - theta) * size <= tol)
-            or (size >= last and size <= 1e3 * tol)):
+    if (
+        size <= tol
+        or (theta < 0.5 and last < math.inf and theta / (1.0 - theta) * size <= tol)
+        or (size >= last and size <= 1e3 * tol)
+    ):
         return a, b, size, OK
     return a, b, size, _ITERATING
 
@@ -248,8 +303,9 @@ def midpoint_end(th1: float, th2: float, w1: float, w2: float, dt: float, a: flo
 
 
 @njit(**_JIT)
-def midpoint_step(al: float, be: float, de: float, act: int, th1: float, th2: float, w1: float, w2: float,
-                  u: float, dt: float):
+def midpoint_step(
+    al: float, be: float, de: float, act: int, th1: float, th2: float, w1: float, w2: float, u: float, dt: float
+):
     """One implicit-midpoint step ``x+ = x + dt f((x + x+)/2, u)``: ``(th1, th2, w1, w2, status)``.
 
     Unknowns: the midpoint velocities ``(a, b)``, with ``th2m = th2 + dt/2 b``; equations (the dynamics
@@ -277,8 +333,9 @@ def midpoint_step(al: float, be: float, de: float, act: int, th1: float, th2: fl
 
 
 @njit(**_JIT)
-def rk4_step(al: float, be: float, de: float, act: int, th1: float, th2: float, w1: float, w2: float,
-             u: float, h: float):
+def rk4_step(
+    al: float, be: float, de: float, act: int, th1: float, th2: float, w1: float, w2: float, u: float, h: float
+):
     """One classical RK4 step of length ``h``: ``(th1, th2, w1, w2)`` (the caller checks finiteness)."""
     k1a, k1b = accelerations(al, be, de, act, th2, w1, w2, u)
     k1 = (w1, w2, k1a, k1b)
@@ -292,15 +349,30 @@ def rk4_step(al: float, be: float, de: float, act: int, th1: float, th2: float, 
     k4a, k4b = accelerations(al, be, de, act, y4[1], y4[2], y4[3], u)
     k4 = (y4[2], y4[3], k4a, k4b)
     g = h / 6.0
-    return (th1 + g * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-            th2 + g * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-            w1 + g * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-            w2 + g * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]))
+    return (
+        th1 + g * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        th2 + g * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        w1 + g * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        w2 + g * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+    )
 
 
 @njit(**_JIT)
-def advance_state(al: float, be: float, de: float, act: int, method: int, substeps: int, max_step_angle: float,
-                  th1: float, th2: float, w1: float, w2: float, u: float, dt: float):
+def advance_state(
+    al: float,
+    be: float,
+    de: float,
+    act: int,
+    method: int,
+    substeps: int,
+    max_step_angle: float,
+    th1: float,
+    th2: float,
+    w1: float,
+    w2: float,
+    u: float,
+    dt: float,
+):
     """One control step ``dt`` with constant torque ``u``: ``(th1, th2, w1, w2, status)``.
 
     ``method`` :data:`MIDPOINT`: ``refinement(...) * substeps`` equal midpoint substeps (``max_step_angle <= 0``:
@@ -396,18 +468,37 @@ def advance_serial(al, be, de, act, method, substeps, max_step_angle, x, u, dt, 
         if method == MIDPOINT and active[i]:
             k = pending
             (out[k, 0], out[k, 1], out[k, 2], out[k, 3], status[k], y1, y2, y3, y4, st) = _advance_two(
-                al, be, de, act, substeps, max_step_angle, x[k, 0], x[k, 1], x[k, 2], x[k, 3], u[k], dt[k],
-                y1, y2, y3, y4, u[i], dt[i])
+                al,
+                be,
+                de,
+                act,
+                substeps,
+                max_step_angle,
+                x[k, 0],
+                x[k, 1],
+                x[k, 2],
+                x[k, 3],
+                u[k],
+                dt[k],
+                y1,
+                y2,
+                y3,
+                y4,
+                u[i],
+                dt[i],
+            )
             pending = -1
         elif active[i]:
-            y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4,
-                                               u[i], dt[i])
+            y1, y2, y3, y4, st = advance_state(
+                al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4, u[i], dt[i]
+            )
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = y1, y2, y3, y4
         status[i] = st
     if pending >= 0:
         k = pending
         out[k, 0], out[k, 1], out[k, 2], out[k, 3], status[k] = advance_state(
-            al, be, de, act, method, substeps, max_step_angle, x[k, 0], x[k, 1], x[k, 2], x[k, 3], u[k], dt[k])
+            al, be, de, act, method, substeps, max_step_angle, x[k, 0], x[k, 1], x[k, 2], x[k, 3], u[k], dt[k]
+        )
 
 
 @njit(parallel=True, **_JIT)
@@ -417,16 +508,44 @@ def advance_parallel(al, be, de, act, method, substeps, max_step_angle, x, u, dt
     for p in prange((n + 1) // 2):
         i, k = 2 * p, 2 * p + 1
         if method == MIDPOINT and k < n and active[i] and active[k]:
-            (out[i, 0], out[i, 1], out[i, 2], out[i, 3], status[i],
-             out[k, 0], out[k, 1], out[k, 2], out[k, 3], status[k]) = _advance_two(
-                al, be, de, act, substeps, max_step_angle, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i], dt[i],
-                x[k, 0], x[k, 1], x[k, 2], x[k, 3], u[k], dt[k])
+            (
+                out[i, 0],
+                out[i, 1],
+                out[i, 2],
+                out[i, 3],
+                status[i],
+                out[k, 0],
+                out[k, 1],
+                out[k, 2],
+                out[k, 3],
+                status[k],
+            ) = _advance_two(
+                al,
+                be,
+                de,
+                act,
+                substeps,
+                max_step_angle,
+                x[i, 0],
+                x[i, 1],
+                x[i, 2],
+                x[i, 3],
+                u[i],
+                dt[i],
+                x[k, 0],
+                x[k, 1],
+                x[k, 2],
+                x[k, 3],
+                u[k],
+                dt[k],
+            )
         else:
             for r in range(i, min(k + 1, n)):
                 y1, y2, y3, y4, st = x[r, 0], x[r, 1], x[r, 2], x[r, 3], OK
                 if active[r]:
-                    y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle,
-                                                       y1, y2, y3, y4, u[r], dt[r])
+                    y1, y2, y3, y4, st = advance_state(
+                        al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4, u[r], dt[r]
+                    )
                 out[r, 0], out[r, 1], out[r, 2], out[r, 3] = y1, y2, y3, y4
                 status[r] = st
 
@@ -451,8 +570,9 @@ def rollout_serial(al, be, de, act, method, substeps, max_step_angle, x0, u, dt,
         for i in range(n):
             y1, y2, y3, y4 = out[k, i, 0], out[k, i, 1], out[k, i, 2], out[k, i, 3]
             if status[i] == OK:
-                y1, y2, y3, y4, st = advance_state(al, be, de, act, method, substeps, max_step_angle,
-                                                   y1, y2, y3, y4, u[k, i], dt[i])
+                y1, y2, y3, y4, st = advance_state(
+                    al, be, de, act, method, substeps, max_step_angle, y1, y2, y3, y4, u[k, i], dt[i]
+                )
                 status[i] = st
             out[k + 1, i, 0], out[k + 1, i, 1], out[k + 1, i, 2], out[k + 1, i, 3] = y1, y2, y3, y4
 
@@ -492,8 +612,21 @@ def apply_steps(active, y, status, u, x, k, energy, dt):
     """Active rows: take the new state ``y`` unless the step failed (status != 0), count the step, add ``u^2 dt``."""
     for i in range(x.shape[0]):
         x[i, 0], x[i, 1], x[i, 2], x[i, 3], k[i], energy[i] = _applied_one(
-            active[i], status[i] == OK, x[i, 0], x[i, 1], x[i, 2], x[i, 3], y[i, 0], y[i, 1], y[i, 2], y[i, 3], k[i],
-            energy[i], u[i], dt[i])
+            active[i],
+            status[i] == OK,
+            x[i, 0],
+            x[i, 1],
+            x[i, 2],
+            x[i, 3],
+            y[i, 0],
+            y[i, 1],
+            y[i, 2],
+            y[i, 3],
+            k[i],
+            energy[i],
+            u[i],
+            dt[i],
+        )
 
 
 @njit(inline="always", **_JIT)
@@ -508,8 +641,7 @@ def terminals(active, status, x, k, N, max_speed, terminated, overspeed):
     """Active rows: ``overspeed`` = a joint faster than ``max_speed`` after a successful step; ``terminated`` =
     the step failed, overspeed, or the N-th step was taken.  Inactive rows: both False."""
     for i in range(x.shape[0]):
-        terminated[i], overspeed[i] = _terminal_one(active[i], status[i] != OK, x[i, 2], x[i, 3], k[i], N[i],
-                                                    max_speed)
+        terminated[i], overspeed[i] = _terminal_one(active[i], status[i] != OK, x[i, 2], x[i, 3], k[i], N[i], max_speed)
 
 
 @njit(inline="always", **_JIT)
@@ -583,8 +715,32 @@ def observations(rows, x, target, k, N, T, obs):
 
 
 @njit(**_JIT)
-def env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, wrap, target, T, N, dt, active,
-               reward, terminated, status, overspeed, success, err, fixed_end, obs):
+def env_update(
+    max_speed,
+    terminal_penalty,
+    tol,
+    y,
+    u,
+    x,
+    k,
+    energy,
+    xf,
+    fixed,
+    wrap,
+    target,
+    T,
+    N,
+    dt,
+    active,
+    reward,
+    terminated,
+    status,
+    overspeed,
+    success,
+    err,
+    fixed_end,
+    obs,
+):
     """The env step of every active row once the new states ``y`` and their statuses (in ``status``, from
     :func:`advance_serial` / :func:`advance_parallel` or the scipy reference) are known, in place, row by row:
     :func:`apply_steps`, :func:`terminals`, :func:`final_errors` (if terminated), :func:`rewards` for the torques
@@ -594,8 +750,21 @@ def env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, 
     for i in range(x.shape[0]):
         act, st = active[i], status[i]
         x[i, 0], x[i, 1], x[i, 2], x[i, 3], k[i], energy[i] = _applied_one(
-            act, st == OK, x[i, 0], x[i, 1], x[i, 2], x[i, 3], y[i, 0], y[i, 1], y[i, 2], y[i, 3], k[i], energy[i],
-            u[i], dt[i])
+            act,
+            st == OK,
+            x[i, 0],
+            x[i, 1],
+            x[i, 2],
+            x[i, 3],
+            y[i, 0],
+            y[i, 1],
+            y[i, 2],
+            y[i, 3],
+            k[i],
+            energy[i],
+            u[i],
+            dt[i],
+        )
         term, fast = _terminal_one(act, st != OK, x[i, 2], x[i, 3], k[i], N[i], max_speed)
         terminated[i], overspeed[i] = term, fast
         p = 0.0  # final_errors
@@ -614,9 +783,41 @@ def env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, 
 
 
 @njit(**_JIT)
-def replay_row(al, be, de, act, method, substeps, max_step_angle, max_speed, terminal_penalty, tol, actions,
-               max_torque, x, k, energy, xf, fixed, wrap, target, T, N, dt, active, reward, terminated, status,
-               overspeed, success, err, fixed_end, obs_out, reward_out, energy_out):
+def replay_row(
+    al,
+    be,
+    de,
+    act,
+    method,
+    substeps,
+    max_step_angle,
+    max_speed,
+    terminal_penalty,
+    tol,
+    actions,
+    max_torque,
+    x,
+    k,
+    energy,
+    xf,
+    fixed,
+    wrap,
+    target,
+    T,
+    N,
+    dt,
+    active,
+    reward,
+    terminated,
+    status,
+    overspeed,
+    success,
+    err,
+    fixed_end,
+    obs_out,
+    reward_out,
+    energy_out,
+):
     """One episode of a one-row batch under the clipped actions ``actions (n,)``, in one call: at each step the
     two kernels of ``rr_env.core.step`` (:func:`advance_serial`, :func:`env_update`, the serial path a one-row
     batch takes) with the torque ``actions[s] * max_torque``, until the episode terminates or the actions run
@@ -630,8 +831,32 @@ def replay_row(al, be, de, act, method, substeps, max_step_angle, max_speed, ter
     for s in range(actions.shape[0]):
         u[0] = actions[s] * max_torque
         advance_serial(al, be, de, act, method, substeps, max_step_angle, x, u, dt, active, y, status)
-        env_update(max_speed, terminal_penalty, tol, y, u, x, k, energy, xf, fixed, wrap, target, T, N, dt, active,
-                   reward, terminated, status, overspeed, success, err, fixed_end, obs)
+        env_update(
+            max_speed,
+            terminal_penalty,
+            tol,
+            y,
+            u,
+            x,
+            k,
+            energy,
+            xf,
+            fixed,
+            wrap,
+            target,
+            T,
+            N,
+            dt,
+            active,
+            reward,
+            terminated,
+            status,
+            overspeed,
+            success,
+            err,
+            fixed_end,
+            obs,
+        )
         for j in range(obs.shape[1]):
             obs_out[s + 1, j] = obs[0, j]
         reward_out[s] = reward[0]
@@ -692,13 +917,33 @@ def sampled_tasks(shoulder, d, x0, xf, T):
     ``xf`` ``(m, 4)`` (NaN for the free components) and ``T`` ``(m,)``."""
     for j in range(d.shape[0]):
         d5 = d[j, 5] if shoulder else 0.0
-        (x0[j, 0], x0[j, 1], x0[j, 2], x0[j, 3], xf[j, 0], xf[j, 1], xf[j, 2], xf[j, 3],
-         T[j]) = sampled_task(shoulder, d[j, 0], d[j, 1], d[j, 2], d[j, 3], d[j, 4], d5)
+        (x0[j, 0], x0[j, 1], x0[j, 2], x0[j, 3], xf[j, 0], xf[j, 1], xf[j, 2], xf[j, 3], T[j]) = sampled_task(
+            shoulder, d[j, 0], d[j, 1], d[j, 2], d[j, 3], d[j, 4], d5
+        )
 
 
 @njit(cache=True, error_model="numpy")  # keeps the GIL: it advances numpy generators
-def sample_rows(shoulder, next_double, state, rows, lo, width, N, values, angles,
-                x_, xf_, fixed_, wrap_, T_, N_, dt_, k_, energy_, active_):
+def sample_rows(
+    shoulder,
+    next_double,
+    state,
+    rows,
+    lo,
+    width,
+    N,
+    values,
+    angles,
+    x_,
+    xf_,
+    fixed_,
+    wrap_,
+    T_,
+    N_,
+    dt_,
+    k_,
+    energy_,
+    active_,
+):
     """Start the episodes ``rows[j]`` on new tasks of a ``TaskSampler`` (bounds ``lo``, ``width``, ``N`` steps): each
     row draws its numbers with its own generator as :func:`uniform_draws` does, :func:`sampled_task` makes them a
     task, and the episode starts as in :func:`start_rows` (angles modulo 2 pi).  Row ``j`` of ``values`` gets the
@@ -811,10 +1056,29 @@ def warm_up(parallel: bool = True) -> None:
     rewards(yes, u, dt, within, pen, 10.0, np.zeros(1))
     obs = np.zeros((1, 18), dtype=np.float32)
     observations(np.zeros(1, dtype=np.int64), x, np.zeros((1, 10)), k, N, dt, obs)
-    state = (x.copy(), k.copy(), np.zeros(1), x.copy(), yes.reshape(1, 1).repeat(4, 1), yes, np.zeros((1, 10)),
-             np.ones(1), N, dt, yes)
-    outputs = (np.zeros(1), np.zeros(1, dtype=bool), status, np.zeros(1, dtype=bool), np.zeros(1, dtype=bool),
-               np.zeros((1, 4)), np.zeros((1, 4), dtype=bool), obs)
+    state = (
+        x.copy(),
+        k.copy(),
+        np.zeros(1),
+        x.copy(),
+        yes.reshape(1, 1).repeat(4, 1),
+        yes,
+        np.zeros((1, 10)),
+        np.ones(1),
+        N,
+        dt,
+        yes,
+    )
+    outputs = (
+        np.zeros(1),
+        np.zeros(1, dtype=bool),
+        status,
+        np.zeros(1, dtype=bool),
+        np.zeros(1, dtype=bool),
+        np.zeros((1, 4)),
+        np.zeros((1, 4), dtype=bool),
+        obs,
+    )
     env_update(50.0, 10.0, tol, out, u, *state, *outputs)
     rng = np.random.default_rng(0)  # a throwaway generator for the draws
     f, st = bit_generator_entry(rng)
@@ -822,8 +1086,18 @@ def warm_up(parallel: bool = True) -> None:
     draws, x0, xf, T = np.empty((1, 6)), np.empty((1, 4)), np.empty((1, 4)), np.empty(1)
     uniform_draws(*entry, rows, np.zeros(6), np.ones(6), draws)
     sampled_tasks(True, draws, x0, xf, T)
-    ep = (x.copy(), x.copy(), yes.reshape(1, 1).repeat(4, 1), yes.copy(), np.ones(1), N.copy(), dt.copy(), k.copy(),
-          np.zeros(1), yes.copy())
+    ep = (
+        x.copy(),
+        x.copy(),
+        yes.reshape(1, 1).repeat(4, 1),
+        yes.copy(),
+        np.ones(1),
+        N.copy(),
+        dt.copy(),
+        k.copy(),
+        np.zeros(1),
+        yes.copy(),
+    )
     sample_rows(True, *entry, rows, np.zeros(6), np.ones(6), 64, np.empty((1, 6)), np.empty((1, 2)), *ep)
     start_rows(rows, x0, xf, ep[2], yes, T, N, *ep)
     target_rows(rows, np.ones((1, 2)), np.zeros((1, 2)), ep[1], ep[2], np.zeros((1, 10)))

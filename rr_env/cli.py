@@ -51,14 +51,31 @@ import textwrap
 import threading
 import types
 import typing
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Callable, Literal, Mapping, NoReturn, Sequence, TypeVar
+from typing import Any, Literal, NoReturn, TypeVar
 
 from rr_env.version import __version__
 
-__all__ = ["Parser", "field_docs", "add_dataclass", "parse", "parse_subcommands", "fail", "Binder",
-           "check_output_dir", "check_output_file", "interruptible", "INTERRUPTED", "INTERRUPTED_STATUS", "plain_doc",
-           "run_interruptibly", "exit_process", "image_suffixes", "check_image_file"]
+__all__ = [
+    "Parser",
+    "field_docs",
+    "add_dataclass",
+    "parse",
+    "parse_subcommands",
+    "fail",
+    "Binder",
+    "check_output_dir",
+    "check_output_file",
+    "interruptible",
+    "INTERRUPTED",
+    "INTERRUPTED_STATUS",
+    "plain_doc",
+    "run_interruptibly",
+    "exit_process",
+    "image_suffixes",
+    "check_image_file",
+]
 
 INTERRUPTED = "interrupted; rerun the same command to resume"
 """What a command that resumes prints (stderr) when Ctrl-C stops its work."""
@@ -111,8 +128,9 @@ def exit_process(status: int) -> NoReturn:
     os._exit(status)
 
 
-def interruptible(main: Callable[..., int] | None = None, *, message: str = INTERRUPTED,
-                  in_thread: bool = False) -> Any:
+def interruptible(
+    main: Callable[..., int] | None = None, *, message: str = INTERRUPTED, in_thread: bool = False
+) -> Any:
     """``main`` with Ctrl-C (``KeyboardInterrupt``) as the line ``message`` (:data:`INTERRUPTED`) on stderr and
     exit status 130 (what is finished is on disk: every long command that can resumes where it stopped).
     ``@interruptible`` or ``@interruptible(message="...")`` for a command that does not resume; ``in_thread``:
@@ -207,8 +225,9 @@ def check_image_file(path: str | Path, flag: str = "--plot") -> None:
     p = Path(path)
     suffixes = image_suffixes()
     if p.suffix and p.suffix.lower().lstrip(".") not in suffixes:
-        raise ValueError(f"{flag} {path}: unsupported file type {p.suffix!r}; use one of "
-                         f"{', '.join('.' + x for x in suffixes)}")
+        raise ValueError(
+            f"{flag} {path}: unsupported file type {p.suffix!r}; use one of {', '.join('.' + x for x in suffixes)}"
+        )
     check_output_file(path, flag)
 
 
@@ -224,8 +243,13 @@ def field_docs(cls: type) -> dict[str, str]:
             continue
         body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
         for node, nxt in zip(body, body[1:]):
-            if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr)
-                    and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)):
+            if (
+                isinstance(node, ast.AnnAssign)
+                and isinstance(node.target, ast.Name)
+                and isinstance(nxt, ast.Expr)
+                and isinstance(nxt.value, ast.Constant)
+                and isinstance(nxt.value.value, str)
+            ):
                 out[node.target.id] = inspect.cleandoc(nxt.value.value)
     return out
 
@@ -273,7 +297,7 @@ class Binder:
     """Builds the dataclass ``cls`` from parsed arguments (``dests``: field -> argparse dest or nested Binder)."""
 
     cls: type
-    dests: dict[str, "str | Binder"]
+    dests: dict[str, str | Binder]
     converters: dict[str, Callable[[Any], Any]]
 
     def __call__(self, ns: argparse.Namespace) -> Any:
@@ -299,9 +323,16 @@ def _default_text(value: Any) -> str:
     return str(value)
 
 
-def add_dataclass(parser: argparse.ArgumentParser, cls: type, *, aliases: Mapping[str, Sequence[str]] | None = None,
-                  skip: Sequence[str] = (), defaults: Mapping[str, Any] | None = None, _prefix: str = "",
-                  _taken: frozenset[str] = frozenset()) -> Binder:
+def add_dataclass(
+    parser: argparse.ArgumentParser,
+    cls: type,
+    *,
+    aliases: Mapping[str, Sequence[str]] | None = None,
+    skip: Sequence[str] = (),
+    defaults: Mapping[str, Any] | None = None,
+    _prefix: str = "",
+    _taken: frozenset[str] = frozenset(),
+) -> Binder:
     """Add one flag per field of the dataclass ``cls`` (module docstring) to ``parser``; returns its :class:`Binder`.
 
     ``aliases``: extra flags per field name (nested fields by their own name); ``skip``: fields left at their
@@ -315,14 +346,23 @@ def add_dataclass(parser: argparse.ArgumentParser, cls: type, *, aliases: Mappin
     docs = field_docs(cls)
     dests: dict[str, str | Binder] = {}
     converters: dict[str, Callable[[Any], Any]] = {}
-    own = frozenset(f.name for f in dataclasses.fields(cls) if not dataclasses.is_dataclass(_strip_optional(hints[f.name])))
+    own = frozenset(
+        f.name for f in dataclasses.fields(cls) if not dataclasses.is_dataclass(_strip_optional(hints[f.name]))
+    )
     for f in dataclasses.fields(cls):
         if f.name in skip or not f.init:
             continue
         tp = _strip_optional(hints[f.name])
         if dataclasses.is_dataclass(tp):
-            dests[f.name] = add_dataclass(parser, tp, aliases=aliases, skip=skip, defaults=defaults,
-                                          _prefix=f"{_prefix}{f.name}__", _taken=_taken | own)
+            dests[f.name] = add_dataclass(
+                parser,
+                tp,
+                aliases=aliases,
+                skip=skip,
+                defaults=defaults,
+                _prefix=f"{_prefix}{f.name}__",
+                _taken=_taken | own,
+            )
             continue
         has_default = f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
         if f.name in defaults:
@@ -384,12 +424,24 @@ def add_dataclass(parser: argparse.ArgumentParser, cls: type, *, aliases: Mappin
     return Binder(cls, dests, converters)
 
 
-def parse(cls: type, argv: Sequence[str] | None, *, prog: str, description: str = "",
-          aliases: Mapping[str, Sequence[str]] | None = None, skip: Sequence[str] = (),
-          defaults: Mapping[str, Any] | None = None, epilog: str | None = None) -> Any:
+def parse(
+    cls: type,
+    argv: Sequence[str] | None,
+    *,
+    prog: str,
+    description: str = "",
+    aliases: Mapping[str, Sequence[str]] | None = None,
+    skip: Sequence[str] = (),
+    defaults: Mapping[str, Any] | None = None,
+    epilog: str | None = None,
+) -> Any:
     """The dataclass ``cls`` from the command line ``argv`` (None: ``sys.argv[1:]``); bad input exits 2."""
-    parser = Parser(prog=prog, description=plain_doc(description), epilog=None if epilog is None else plain_doc(epilog),
-                    formatter_class=_HelpFormatter)
+    parser = Parser(
+        prog=prog,
+        description=plain_doc(description),
+        epilog=None if epilog is None else plain_doc(epilog),
+        formatter_class=_HelpFormatter,
+    )
     binder = add_dataclass(parser, cls, aliases=aliases, skip=skip, defaults=defaults)
     ns = parser.parse_args(None if argv is None else list(argv))
     try:
@@ -398,12 +450,22 @@ def parse(cls: type, argv: Sequence[str] | None, *, prog: str, description: str 
         parser.error(str(exc))
 
 
-def parse_subcommands(commands: Mapping[str, tuple[type, str]], argv: Sequence[str] | None, *, prog: str,
-                      description: str = "", aliases: Mapping[str, Sequence[str]] | None = None,
-                      epilog: str | None = None) -> tuple[str, Any]:
+def parse_subcommands(
+    commands: Mapping[str, tuple[type, str]],
+    argv: Sequence[str] | None,
+    *,
+    prog: str,
+    description: str = "",
+    aliases: Mapping[str, Sequence[str]] | None = None,
+    epilog: str | None = None,
+) -> tuple[str, Any]:
     """``(name, dataclass)`` of the subcommand given: ``commands`` maps a name to ``(its dataclass, its help)``."""
-    parser = Parser(prog=prog, description=plain_doc(description), epilog=None if epilog is None else plain_doc(epilog),
-                    formatter_class=_HelpFormatter)
+    parser = Parser(
+        prog=prog,
+        description=plain_doc(description),
+        epilog=None if epilog is None else plain_doc(epilog),
+        formatter_class=_HelpFormatter,
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     binders = {}
     for name, (cls, help_) in commands.items():

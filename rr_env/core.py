@@ -30,10 +30,11 @@ Episodes start with :meth:`Episodes.set_tasks` (given tasks) or, for the vector 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from numbers import Integral, Real
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from gymnasium.utils import seeding
@@ -44,9 +45,25 @@ from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler
 
 __all__ = [
-    "DEFAULT_MAX_TORQUE", "DEFAULT_MAX_SPEED", "DEFAULT_MAX_STEP_ANGLE", "OBS_NAMES", "OBS_SIZE",
-    "EnvConfig", "Episodes", "parse_action", "parse_actions", "target_observation", "initial", "transition",
-    "terminal", "final_error", "reward", "observation", "step", "Replay", "replay",
+    "DEFAULT_MAX_TORQUE",
+    "DEFAULT_MAX_SPEED",
+    "DEFAULT_MAX_STEP_ANGLE",
+    "OBS_NAMES",
+    "OBS_SIZE",
+    "EnvConfig",
+    "Episodes",
+    "parse_action",
+    "parse_actions",
+    "target_observation",
+    "initial",
+    "transition",
+    "terminal",
+    "final_error",
+    "reward",
+    "observation",
+    "step",
+    "Replay",
+    "replay",
 ]
 
 DEFAULT_MAX_TORQUE = 400.0
@@ -61,11 +78,24 @@ DEFAULT_MAX_STEP_ANGLE = 1.0
 """Default step-refinement threshold [rad] of the midpoint integrator in the envs (see rr_env.integrators)."""
 
 OBS_NAMES: tuple[str, ...] = (
-    "cos_theta1", "sin_theta1", "cos_theta2", "sin_theta2", "dtheta1", "dtheta2",
-    "target_cos_theta1", "target_sin_theta1", "target_cos_theta2", "target_sin_theta2",
-    "target_dtheta1", "target_dtheta2",
-    "fixed_theta1", "fixed_theta2", "fixed_dtheta1", "fixed_dtheta2",
-    "time_left_fraction", "time_left",
+    "cos_theta1",
+    "sin_theta1",
+    "cos_theta2",
+    "sin_theta2",
+    "dtheta1",
+    "dtheta2",
+    "target_cos_theta1",
+    "target_sin_theta1",
+    "target_cos_theta2",
+    "target_sin_theta2",
+    "target_dtheta1",
+    "target_dtheta2",
+    "fixed_theta1",
+    "fixed_theta2",
+    "fixed_dtheta1",
+    "fixed_dtheta2",
+    "time_left_fraction",
+    "time_left",
 )
 OBS_SIZE = len(OBS_NAMES)
 
@@ -147,7 +177,11 @@ class EnvConfig:
     def episode_args(self) -> tuple:
         """The episode kernels' leading arguments (max_speed or inf, terminal_penalty, tolerances (4,)), see
         :func:`rr_env._kernels.env_update`."""
-        return (math.inf if self.max_speed is None else self.max_speed, self.terminal_penalty, np.array(self.tolerances))
+        return (
+            math.inf if self.max_speed is None else self.max_speed,
+            self.terminal_penalty,
+            np.array(self.tolerances),
+        )
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -157,16 +191,19 @@ def _real_actions(actions: Any, name: str) -> np.ndarray:
     if isinstance(actions, np.ndarray):
         arr = actions
     elif isinstance(actions, (str, bytes, dict)) or actions is None:
-        raise ValueError(f"{name} must be an array of real numbers, got {type(actions).__name__} {actions!r}; "
-                         "nothing was stepped")
+        raise ValueError(
+            f"{name} must be an array of real numbers, got {type(actions).__name__} {actions!r}; nothing was stepped"
+        )
     else:
         try:
             arr = np.asarray(actions)
         except Exception:  # noqa: BLE001  (ragged sequences and the like)
             raise ValueError(f"{name} must be an array of real numbers, got {actions!r}; nothing was stepped") from None
     if arr.dtype.kind not in "fiu":
-        raise ValueError(f"{name} must hold real numbers (a float or int array), got dtype {arr.dtype} "
-                         f"({actions!r}); nothing was stepped")
+        raise ValueError(
+            f"{name} must hold real numbers (a float or int array), got dtype {arr.dtype} "
+            f"({actions!r}); nothing was stepped"
+        )
     return arr
 
 
@@ -180,8 +217,10 @@ def parse_action(action: Any) -> float:
     else:
         arr = _real_actions(action, "action")
         if arr.shape != (1,):
-            raise ValueError(f"action must have shape (1,) (the normalised torque), got {action!r} of shape "
-                             f"{arr.shape}; nothing was stepped")
+            raise ValueError(
+                f"action must have shape (1,) (the normalised torque), got {action!r} of shape "
+                f"{arr.shape}; nothing was stepped"
+            )
         a = float(arr[0])
     if not math.isfinite(a):
         raise ValueError(f"action must be finite, got {a!r}; the state is unchanged")
@@ -193,8 +232,12 @@ def parse_actions(actions: Any, n: int) -> np.ndarray:
 
     ``ValueError`` (naming the first bad sub-env) for another shape, a non-real dtype, NaN or inf.
     """
-    if type(actions) is np.ndarray and actions.dtype in _FAST_ACTION_DTYPES and actions.size == n and (
-            actions.shape == (n, 1) or actions.ndim == 1):  # the hot path: one compiled pass
+    if (
+        type(actions) is np.ndarray
+        and actions.dtype in _FAST_ACTION_DTYPES
+        and actions.size == n
+        and (actions.shape == (n, 1) or actions.ndim == 1)
+    ):  # the hot path: one compiled pass
         a = np.empty(n)
         if K.clip_actions(actions.reshape(n), a) < 0:
             return a
@@ -207,7 +250,9 @@ def parse_actions(actions: Any, n: int) -> np.ndarray:
     bad = ~np.isfinite(a)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"actions must be finite: sub-env {i} got {a[i]!r} ({int(bad.sum())} bad); nothing was stepped")
+        raise ValueError(
+            f"actions must be finite: sub-env {i} got {a[i]!r} ({int(bad.sum())} bad); nothing was stepped"
+        )
     return np.clip(a, -1.0, 1.0, out=a)
 
 
@@ -219,8 +264,9 @@ def target_observation(xf: np.ndarray, fixed: np.ndarray) -> np.ndarray:
     and the mask of fixed components.  ``xf`` may hold anything (e.g. NaN) where ``fixed`` is False."""
     xf = np.where(fixed, xf, 0.0)
     out = np.zeros((len(xf), 10))
-    K.target_rows(np.arange(len(xf)), np.cos(xf[:, :2]), np.sin(xf[:, :2]), xf, np.ascontiguousarray(fixed, dtype=bool),
-                  out)
+    K.target_rows(
+        np.arange(len(xf)), np.cos(xf[:, :2]), np.sin(xf[:, :2]), xf, np.ascontiguousarray(fixed, dtype=bool), out
+    )
     return out
 
 
@@ -234,7 +280,13 @@ def _tasks_from_arrays(rows: np.ndarray, x0: np.ndarray, xf: np.ndarray, T: np.n
     for i, a, b, t in zip(rows.tolist(), x0.tolist(), xf.tolist(), T.tolist()):
         task = new(Task)
         v = task.__dict__  # what the frozen dataclass's __init__ stores
-        v["x0"], v["xf"], v["T"], v["N"], v["angles"] = tuple(a), tuple(None if c != c else c for c in b), t, N, "modulo"
+        v["x0"], v["xf"], v["T"], v["N"], v["angles"] = (
+            tuple(a),
+            tuple(None if c != c else c for c in b),
+            t,
+            N,
+            "modulo",
+        )
         out[i] = task
 
 
@@ -388,8 +440,9 @@ class Episodes:
         x0, xf, T = sampler.task_arrays(draws)
         m = len(T)
         idx = np.asarray(idx, dtype=np.int64).reshape(-1)
-        K.start_rows(idx, x0, xf, ~np.isnan(xf), np.ones(m, dtype=bool), T, np.full(m, sampler.N, dtype=np.int64),
-                     *self._starts)
+        K.start_rows(
+            idx, x0, xf, ~np.isnan(xf), np.ones(m, dtype=bool), T, np.full(m, sampler.N, dtype=np.int64), *self._starts
+        )
         self._start_targets(idx, xf[:, :2])
         _tasks_from_arrays(idx, x0, xf, T, sampler.N, self.task)
 
@@ -404,8 +457,17 @@ class Episodes:
             return
         lo, width = sampler.bounds
         values, angles = np.empty((len(idx), len(lo))), np.empty((len(idx), 2))
-        K.sample_rows(sampler.passive == "shoulder", *generators.entry(idx), idx, lo, width, sampler.N, values, angles,
-                      *self._starts)
+        K.sample_rows(
+            sampler.passive == "shoulder",
+            *generators.entry(idx),
+            idx,
+            lo,
+            width,
+            sampler.N,
+            values,
+            angles,
+            *self._starts,
+        )
         self._start_targets(idx, angles)
         _tasks_unchecked(idx, values, sampler, self.task)
 
@@ -433,8 +495,16 @@ def initial(tasks: Sequence[Task]) -> Episodes:
 def transition(cfg: EnvConfig, x: np.ndarray, actions: np.ndarray, dt: np.ndarray) -> integrators.StepResult:
     """New states and statuses after one control step with torques ``actions * max_torque`` (the integrator
     ``cfg.integrator`` with ``cfg.substeps`` and the step refinement ``cfg.max_step_angle``)."""
-    return integrators.advance(cfg.params, cfg.passive, x, actions * cfg.max_torque, dt, cfg.integrator,
-                               cfg.substeps, cfg.max_step_angle if cfg.integrator == "midpoint" else None)
+    return integrators.advance(
+        cfg.params,
+        cfg.passive,
+        x,
+        actions * cfg.max_torque,
+        dt,
+        cfg.integrator,
+        cfg.substeps,
+        cfg.max_step_angle if cfg.integrator == "midpoint" else None,
+    )
 
 
 def terminal(cfg: EnvConfig, x: np.ndarray, status: np.ndarray, k: np.ndarray, N: np.ndarray):
@@ -442,8 +512,16 @@ def terminal(cfg: EnvConfig, x: np.ndarray, status: np.ndarray, k: np.ndarray, N
     integration failed, a joint is faster than ``cfg.max_speed``, or the N-th step was taken."""
     n = len(x)
     terminated, overspeed = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-    K.terminals(np.ones(n, dtype=bool), np.asarray(status, dtype=np.int8), np.ascontiguousarray(x, dtype=np.float64),
-                np.asarray(k, dtype=np.int64), np.asarray(N, dtype=np.int64), cfg.episode_args[0], terminated, overspeed)
+    K.terminals(
+        np.ones(n, dtype=bool),
+        np.asarray(status, dtype=np.int8),
+        np.ascontiguousarray(x, dtype=np.float64),
+        np.asarray(k, dtype=np.int64),
+        np.asarray(N, dtype=np.int64),
+        cfg.episode_args[0],
+        terminated,
+        overspeed,
+    )
     return terminated, overspeed
 
 
@@ -454,19 +532,35 @@ def final_error(cfg: EnvConfig, x: np.ndarray, xf: np.ndarray, fixed: np.ndarray
     n = len(x)
     err, penalty, within = np.zeros((n, 4)), np.zeros(n), np.zeros(n, dtype=bool)
     wrap = np.ones(n, dtype=bool) if wrap is None else np.ascontiguousarray(wrap, dtype=bool)
-    K.final_errors(np.ones(n, dtype=bool), np.ascontiguousarray(x, dtype=np.float64),
-                   np.ascontiguousarray(xf, dtype=np.float64), np.ascontiguousarray(fixed, dtype=bool), wrap,
-                   cfg.episode_args[2], err, penalty, within)
+    K.final_errors(
+        np.ones(n, dtype=bool),
+        np.ascontiguousarray(x, dtype=np.float64),
+        np.ascontiguousarray(xf, dtype=np.float64),
+        np.ascontiguousarray(fixed, dtype=bool),
+        wrap,
+        cfg.episode_args[2],
+        err,
+        penalty,
+        within,
+    )
     return err, penalty, within
 
 
-def reward(cfg: EnvConfig, actions: np.ndarray, dt: np.ndarray, terminated: np.ndarray, penalty: np.ndarray) -> np.ndarray:
+def reward(
+    cfg: EnvConfig, actions: np.ndarray, dt: np.ndarray, terminated: np.ndarray, penalty: np.ndarray
+) -> np.ndarray:
     """Rewards ``-u^2 dt`` [J], minus ``terminal_penalty * penalty`` where the episode ends."""
     n = len(actions)
     out = np.zeros(n)
-    K.rewards(np.ones(n, dtype=bool), np.asarray(actions, dtype=np.float64) * cfg.max_torque,
-              np.asarray(dt, dtype=np.float64), np.asarray(terminated, dtype=bool),
-              np.asarray(penalty, dtype=np.float64), cfg.terminal_penalty, out)
+    K.rewards(
+        np.ones(n, dtype=bool),
+        np.asarray(actions, dtype=np.float64) * cfg.max_torque,
+        np.asarray(dt, dtype=np.float64),
+        np.asarray(terminated, dtype=bool),
+        np.asarray(penalty, dtype=np.float64),
+        cfg.terminal_penalty,
+        out,
+    )
     return out
 
 
@@ -499,9 +593,30 @@ def step(cfg: EnvConfig, ep: Episodes, actions: np.ndarray) -> np.ndarray:
         kernel = K.advance_parallel if K.use_parallel(ep.n) else K.advance_serial
         kernel(*cfg.integrator_args, ep.x, u, ep.dt, ep.active, y, ep.status)
     obs = np.empty((ep.n, OBS_SIZE), dtype=np.float32)
-    ep.ended = K.env_update(*cfg.episode_args, y, u, ep.x, ep.k, ep.energy, ep.xf, ep.fixed, ep.wrap, ep.target, ep.T,
-                            ep.N, ep.dt, ep.active, ep.reward, ep.terminated, ep.status, ep.overspeed, ep.success,
-                            ep.error, ep.fixed_end, obs)
+    ep.ended = K.env_update(
+        *cfg.episode_args,
+        y,
+        u,
+        ep.x,
+        ep.k,
+        ep.energy,
+        ep.xf,
+        ep.fixed,
+        ep.wrap,
+        ep.target,
+        ep.T,
+        ep.N,
+        ep.dt,
+        ep.active,
+        ep.reward,
+        ep.terminated,
+        ep.status,
+        ep.overspeed,
+        ep.success,
+        ep.error,
+        ep.fixed_end,
+        obs,
+    )
     return obs
 
 
@@ -552,18 +667,49 @@ def replay(cfg: EnvConfig, task: Task, actions: Any) -> Replay:
     if cfg.integrator == "reference":
         steps = 0
         for s in range(n):
-            obs[s + 1] = step(cfg, ep, a[s:s + 1])[0]
+            obs[s + 1] = step(cfg, ep, a[s : s + 1])[0]
             rewards[s], energy[s + 1], steps = ep.reward[0], ep.energy[0], s + 1
             if ep.terminated[0]:
                 break
     else:
-        steps = K.replay_row(*cfg.integrator_args, *cfg.episode_args, a, float(cfg.max_torque), ep.x, ep.k, ep.energy,
-                             ep.xf, ep.fixed, ep.wrap, ep.target, ep.T, ep.N, ep.dt, ep.active, ep.reward,
-                             ep.terminated, ep.status, ep.overspeed, ep.success, ep.error, ep.fixed_end, obs, rewards,
-                             energy)
+        steps = K.replay_row(
+            *cfg.integrator_args,
+            *cfg.episode_args,
+            a,
+            float(cfg.max_torque),
+            ep.x,
+            ep.k,
+            ep.energy,
+            ep.xf,
+            ep.fixed,
+            ep.wrap,
+            ep.target,
+            ep.T,
+            ep.N,
+            ep.dt,
+            ep.active,
+            ep.reward,
+            ep.terminated,
+            ep.status,
+            ep.overspeed,
+            ep.success,
+            ep.error,
+            ep.fixed_end,
+            obs,
+            rewards,
+            energy,
+        )
     done = steps > 0 and bool(ep.terminated[0])
     dt = float(ep.dt[0])
-    return Replay(observations=obs[:steps + 1], actions=a[:steps], rewards=rewards[:steps], energy=energy[:steps + 1],
-                  time=np.arange(steps + 1) * dt, terminated=done,
-                  final_error=ep.error[0].copy() if done else np.zeros(4), success=done and bool(ep.success[0]),
-                  integration_failed=done and bool(ep.status[0]), overspeed=done and bool(ep.overspeed[0]))
+    return Replay(
+        observations=obs[: steps + 1],
+        actions=a[:steps],
+        rewards=rewards[:steps],
+        energy=energy[: steps + 1],
+        time=np.arange(steps + 1) * dt,
+        terminated=done,
+        final_error=ep.error[0].copy() if done else np.zeros(4),
+        success=done and bool(ep.success[0]),
+        integration_failed=done and bool(ep.status[0]),
+        overspeed=done and bool(ep.overspeed[0]),
+    )

@@ -29,8 +29,15 @@ class DemoEpisode:
     """States ``(N + 1, 4)``, torques ``(N,)`` [N m], frames (and their times [s]), and the final info of one demo
     episode."""
 
-    def __init__(self, passive: str, states: np.ndarray, torques: np.ndarray, frames: list[np.ndarray], info: dict,
-                 frame_times: list[float] | None = None) -> None:
+    def __init__(
+        self,
+        passive: str,
+        states: np.ndarray,
+        torques: np.ndarray,
+        frames: list[np.ndarray],
+        info: dict,
+        frame_times: list[float] | None = None,
+    ) -> None:
         self.passive, self.states, self.torques, self.frames, self.info = passive, states, torques, frames, info
         self.frame_times = frame_times
 
@@ -116,14 +123,18 @@ def run_demo(out_dir: Path, seed: int = 0) -> list[Path]:
     paths: list[Path] = []
     for passive, env_id in ENV_IDS.items():
         ep = run_episode(passive, seed=seed)
-        paths.append(_written_aside(out_dir / f"{env_id}_frames.png",
-                                    lambda p: _write_strip(p, ep.frames, ep.frame_times)))
+        paths.append(
+            _written_aside(out_dir / f"{env_id}_frames.png", lambda p: _write_strip(p, ep.frames, ep.frame_times))
+        )
         k = _DEMO_TASK[passive]
         title = (
             f"{env_id}, paper problem {k}, PD demo controller: energy {ep.info['energy']:.0f} J, "
             f"success {ep.info['success']}"
         )
-        paths.append(_written_aside(out_dir / f"{env_id}_stroboscope.png",
-                                    lambda p: plot_stroboscope(ep.states, path=p, every=2, title=title,
-                                                               target=paper_task(k).xf)))
+        paths.append(
+            _written_aside(
+                out_dir / f"{env_id}_stroboscope.png",
+                lambda p: plot_stroboscope(ep.states, path=p, every=2, title=title, target=paper_task(k).xf),
+            )
+        )
     return paths

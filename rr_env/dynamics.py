@@ -21,7 +21,7 @@ use :mod:`math`) or NumPy arrays.  The time stepping of the envs, the vector env
 from __future__ import annotations
 
 import math
-from typing import Literal, Union
+from typing import Literal
 
 import numpy as np
 
@@ -46,7 +46,7 @@ __all__ = [
 
 Passive = Literal["elbow", "shoulder"]
 PASSIVE_JOINTS: tuple[str, ...] = ("elbow", "shoulder")
-Scalar = Union[float, np.ndarray]
+Scalar = float | np.ndarray
 
 
 def check_passive(passive: str) -> str:
@@ -191,7 +191,11 @@ def holonomic_offset(params: ArmParams, theta2: np.ndarray | float) -> np.ndarra
     t = np.asarray(theta2, dtype=np.float64)
     a, b = params.alpha, 2.0 * params.beta
     k = math.sqrt((a - b) / (a + b))
-    integral = 2.0 / math.sqrt(a * a - b * b) * (0.5 * t + np.arctan((k - 1.0) * np.sin(t) / ((1.0 + k) + (1.0 - k) * np.cos(t))))
+    integral = (
+        2.0
+        / math.sqrt(a * a - b * b)
+        * (0.5 * t + np.arctan((k - 1.0) * np.sin(t) / ((1.0 + k) + (1.0 - k) * np.cos(t))))
+    )
     return -0.5 * t + (0.5 * a - params.delta) * integral
 
 

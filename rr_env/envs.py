@@ -21,8 +21,16 @@ from rr_env.params import ArmParams
 from rr_env.rendering import ArmRenderer
 from rr_env.tasks import PAPER_TASK_PASSIVE, Task, TaskSampler, implied_components, paper_task
 
-__all__ = ["RRArmEnv", "OBS_SIZE", "OBS_NAMES", "observation_space", "coerce_task",
-           "DEFAULT_MAX_TORQUE", "DEFAULT_MAX_STEP_ANGLE", "DEFAULT_MAX_SPEED"]
+__all__ = [
+    "RRArmEnv",
+    "OBS_SIZE",
+    "OBS_NAMES",
+    "observation_space",
+    "coerce_task",
+    "DEFAULT_MAX_TORQUE",
+    "DEFAULT_MAX_STEP_ANGLE",
+    "DEFAULT_MAX_SPEED",
+]
 
 
 def observation_space() -> spaces.Box:
@@ -48,9 +56,7 @@ def coerce_task(task: Task | dict | int, passive: str, params: ArmParams) -> Tas
         if k not in PAPER_TASK_PASSIVE:
             raise ValueError(f"paper task k must be one of {sorted(PAPER_TASK_PASSIVE)}, got {k}")
         if PAPER_TASK_PASSIVE[k] != passive:
-            raise ValueError(
-                f"paper problem {k} is for the passive {PAPER_TASK_PASSIVE[k]}, not the passive {passive}"
-            )
+            raise ValueError(f"paper problem {k} is for the passive {PAPER_TASK_PASSIVE[k]}, not the passive {passive}")
         out = paper_task(k)
     else:
         raise ValueError(f"task must be a Task, a dict with keys x0, xf, T, N, or a paper problem number; got {task!r}")
@@ -244,8 +250,18 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
         max_step_angle: float | None = DEFAULT_MAX_STEP_ANGLE,
         max_speed: float | None = DEFAULT_MAX_SPEED,
     ) -> None:
-        self.config = EnvConfig(passive, params, max_torque, integrator, substeps, angle_tol, velocity_tol,
-                                terminal_penalty, max_step_angle, max_speed)
+        self.config = EnvConfig(
+            passive,
+            params,
+            max_torque,
+            integrator,
+            substeps,
+            angle_tol,
+            velocity_tol,
+            terminal_penalty,
+            max_step_angle,
+            max_speed,
+        )
         if sampler is None:
             sampler = TaskSampler(passive)
         elif not isinstance(sampler, TaskSampler) or sampler.passive != passive:

@@ -44,10 +44,27 @@ from rr_env.dynamics import accelerations_c, actuated_index, state_derivative
 from rr_env.params import ArmParams
 
 __all__ = [
-    "Method", "METHODS", "MAX_REFINE", "MAX_SUBSTEPS", "STATUS_MESSAGES", "OK", "NOT_CONVERGED", "NON_FINITE",
-    "REFERENCE_FAILED", "IntegrationFailed", "MidpointDidNotConverge", "StepResult",
-    "advance", "step", "rollout", "refinement", "midpoint_step", "rk4_step", "reference_step",
-    "check_max_step_angle", "midpoint_jacobians",
+    "Method",
+    "METHODS",
+    "MAX_REFINE",
+    "MAX_SUBSTEPS",
+    "STATUS_MESSAGES",
+    "OK",
+    "NOT_CONVERGED",
+    "NON_FINITE",
+    "REFERENCE_FAILED",
+    "IntegrationFailed",
+    "MidpointDidNotConverge",
+    "StepResult",
+    "advance",
+    "step",
+    "rollout",
+    "refinement",
+    "midpoint_step",
+    "rk4_step",
+    "reference_step",
+    "check_max_step_angle",
+    "midpoint_jacobians",
 ]
 
 Method = Literal["midpoint", "rk4", "reference"]
@@ -159,8 +176,12 @@ def _prepare(params: ArmParams, passive: str, x, u, dt):
     if np.any(dt <= 0.0):
         raise ValueError(f"dt must be positive, got {dt!r}")
     n = int(np.prod(shape, dtype=np.int64))
-    return (np.ascontiguousarray(x.reshape(n, 4)), np.ascontiguousarray(u.reshape(n)),
-            np.ascontiguousarray(dt.reshape(n)), shape)
+    return (
+        np.ascontiguousarray(x.reshape(n, 4)),
+        np.ascontiguousarray(u.reshape(n)),
+        np.ascontiguousarray(dt.reshape(n)),
+        shape,
+    )
 
 
 def _constants(params: ArmParams, passive: str) -> tuple[float, float, float, int]:
@@ -170,8 +191,16 @@ def _constants(params: ArmParams, passive: str) -> tuple[float, float, float, in
 # ---------------------------------------------------------------------------------------------------------
 # Public steppers
 # ---------------------------------------------------------------------------------------------------------
-def advance(params: ArmParams, passive: str, x, u, dt, method: str = "midpoint", substeps: int = 1,
-            max_step_angle: float | None = None) -> StepResult:
+def advance(
+    params: ArmParams,
+    passive: str,
+    x,
+    u,
+    dt,
+    method: str = "midpoint",
+    substeps: int = 1,
+    max_step_angle: float | None = None,
+) -> StepResult:
     """One control step ``dt`` [s] of the state(s) ``x`` with constant actuated torque ``u`` [N m]; never raises for
     an integration failure (the failed states are returned unchanged, with their status).
 
@@ -181,15 +210,23 @@ def advance(params: ArmParams, passive: str, x, u, dt, method: str = "midpoint",
     _check_method(method)
     m = _check_substeps(substeps)
     msa = check_max_step_angle(max_step_angle)
-    if (method != "reference" and type(x) is np.ndarray and x.shape == (4,) and x.dtype == np.float64
-            and isinstance(params, ArmParams) and isinstance(u, (float, int, np.floating, np.integer))
-            and isinstance(dt, (float, int, np.floating, np.integer)) and not isinstance(u, bool)
-            and not isinstance(dt, bool)):  # one state: the scalar kernel, without array set-up
+    if (
+        method != "reference"
+        and type(x) is np.ndarray
+        and x.shape == (4,)
+        and x.dtype == np.float64
+        and isinstance(params, ArmParams)
+        and isinstance(u, (float, int, np.floating, np.integer))
+        and isinstance(dt, (float, int, np.floating, np.integer))
+        and not isinstance(u, bool)
+        and not isinstance(dt, bool)
+    ):  # one state: the scalar kernel, without array set-up
         th1, th2, w1, w2 = x.tolist()
         uf, dtf = float(u), float(dt)
         if all(map(math.isfinite, (th1, th2, w1, w2, uf, dtf))) and dtf > 0.0:
-            *y, st = K.advance_state(*_constants(params, passive), _METHOD_CODES[method], m, msa or 0.0,
-                                     th1, th2, w1, w2, uf, dtf)
+            *y, st = K.advance_state(
+                *_constants(params, passive), _METHOD_CODES[method], m, msa or 0.0, th1, th2, w1, w2, uf, dtf
+            )
             return StepResult(np.array(y), np.array(st, dtype=np.int8))
     xs, us, dts, shape = _prepare(params, passive, x, u, dt)  # validates (raises ValueError)
     out = np.empty_like(xs)
@@ -202,8 +239,18 @@ def advance(params: ArmParams, passive: str, x, u, dt, method: str = "midpoint",
                 out[i], status[i] = xs[i], int(exc.status)
     else:
         kernel = K.advance_parallel if K.use_parallel(len(xs)) else K.advance_serial
-        kernel(*_constants(params, passive), _METHOD_CODES[method], m, msa or 0.0, xs, us, dts,
-               np.ones(len(xs), dtype=bool), out, status)
+        kernel(
+            *_constants(params, passive),
+            _METHOD_CODES[method],
+            m,
+            msa or 0.0,
+            xs,
+            us,
+            dts,
+            np.ones(len(xs), dtype=bool),
+            out,
+            status,
+        )
     return StepResult(out.reshape(*shape, 4), status.reshape(shape))
 
 
@@ -212,12 +259,21 @@ def _raise_for(status: np.ndarray, method: str, what: str = "step") -> None:
     if len(bad):
         code = int(status.flat[bad[0]])
         cls = MidpointDidNotConverge if method == "midpoint" else IntegrationFailed
-        raise cls(f"{method} {what} failed for {len(bad)} of {status.size} states: {STATUS_MESSAGES[code]}",
-                  status=status)
+        raise cls(
+            f"{method} {what} failed for {len(bad)} of {status.size} states: {STATUS_MESSAGES[code]}", status=status
+        )
 
 
-def step(params: ArmParams, passive: str, x, u, dt, method: str = "midpoint", substeps: int = 1,
-         max_step_angle: float | None = None) -> np.ndarray:
+def step(
+    params: ArmParams,
+    passive: str,
+    x,
+    u,
+    dt,
+    method: str = "midpoint",
+    substeps: int = 1,
+    max_step_angle: float | None = None,
+) -> np.ndarray:
     """Advance the state(s) ``x`` by one control step ``dt`` with the named method (see :func:`advance`).
 
     Raises :class:`IntegrationFailed` (:class:`MidpointDidNotConverge` for ``"midpoint"``) if any state fails.
@@ -250,7 +306,11 @@ def reference_step(params: ArmParams, passive: str, x, u, dt: float, rtol: float
         with np.errstate(all="ignore"):
             sol = solve_ivp(
                 lambda _t, y, ui=us[i]: state_derivative(params, passive, y, ui),
-                (0.0, float(dts[i])), xs[i], method="DOP853", rtol=rtol, atol=rtol,
+                (0.0, float(dts[i])),
+                xs[i],
+                method="DOP853",
+                rtol=rtol,
+                atol=rtol,
             )
         if not sol.success:
             raise IntegrationFailed(f"reference integration failed: {sol.message}", status=np.int8(REFERENCE_FAILED))
@@ -260,16 +320,37 @@ def reference_step(params: ArmParams, passive: str, x, u, dt: float, rtol: float
     return out.reshape(*shape, 4)
 
 
-def rollout(params: ArmParams, passive: str, x0, u_seq, dt, method: str = "midpoint", substeps: int = 1,
-            max_step_angle: float | None = None) -> np.ndarray:
+def rollout(
+    params: ArmParams,
+    passive: str,
+    x0,
+    u_seq,
+    dt,
+    method: str = "midpoint",
+    substeps: int = 1,
+    max_step_angle: float | None = None,
+) -> np.ndarray:
     """States ``(N + 1, ..., 4)`` from ``x0`` under the piecewise-constant torques ``u_seq`` of shape ``(N, ...)``.
 
     Midpoint and RK4 run the whole sequence in one compiled call.  Raises :class:`IntegrationFailed` if a step fails.
     """
-    if (method == "midpoint" and substeps == 1 and max_step_angle is None and type(x0) is np.ndarray
-            and x0.shape == (4,) and x0.dtype == np.float64 and type(u_seq) is np.ndarray and u_seq.ndim == 1
-            and u_seq.dtype == np.float64 and type(dt) is float and dt > 0.0 and type(params) is ArmParams
-            and np.isfinite(x0).all() and np.isfinite(u_seq).all() and math.isfinite(dt)):
+    if (
+        method == "midpoint"
+        and substeps == 1
+        and max_step_angle is None
+        and type(x0) is np.ndarray
+        and x0.shape == (4,)
+        and x0.dtype == np.float64
+        and type(u_seq) is np.ndarray
+        and u_seq.ndim == 1
+        and u_seq.dtype == np.float64
+        and type(dt) is float
+        and dt > 0.0
+        and type(params) is ArmParams
+        and np.isfinite(x0).all()
+        and np.isfinite(u_seq).all()
+        and math.isfinite(dt)
+    ):
         # the common case of a solver's guess (one float64 state and torque sequence): valid as given
         m, msa, shape, N = 1, None, (), u_seq.shape[0]
         xs, us, dts = np.ascontiguousarray(x0).reshape(1, 4), np.ascontiguousarray(u_seq).reshape(N, 1), np.full(1, dt)
@@ -285,7 +366,9 @@ def rollout(params: ArmParams, passive: str, x0, u_seq, dt, method: str = "midpo
         try:
             us = np.ascontiguousarray(np.broadcast_to(u_seq, (N, *shape)).reshape(N, len(xs)))
         except ValueError:
-            raise ValueError(f"u_seq must have shape (N, ...) broadcastable to (N, {shape}), got {u_seq.shape}") from None
+            raise ValueError(
+                f"u_seq must have shape (N, ...) broadcastable to (N, {shape}), got {u_seq.shape}"
+            ) from None
         if method == "reference":
             out = [xs]
             for k in range(N):
@@ -318,8 +401,11 @@ def _f_jacobians(params: ArmParams, passive: str, xm: np.ndarray, u: np.ndarray)
     A[:, 1, 3] = 1.0
     th2, w1, w2 = (xm[:, i].astype(complex) for i in (1, 2, 3))
     uc = u.astype(complex)
-    for col, args in ((1, (th2 + 1j * h, w1, w2, uc)), (2, (th2, w1 + 1j * h, w2, uc)),
-                      (3, (th2, w1, w2 + 1j * h, uc))):
+    for col, args in (
+        (1, (th2 + 1j * h, w1, w2, uc)),
+        (2, (th2, w1 + 1j * h, w2, uc)),
+        (3, (th2, w1, w2 + 1j * h, uc)),
+    ):
         a1, a2 = accelerations_c(params, passive, *args)
         A[:, 2, col] = np.imag(a1) / h
         A[:, 3, col] = np.imag(a2) / h
@@ -330,8 +416,9 @@ def _f_jacobians(params: ArmParams, passive: str, xm: np.ndarray, u: np.ndarray)
     return A, b
 
 
-def midpoint_jacobians(params: ArmParams, passive: str, x: np.ndarray, u: np.ndarray, dt: float
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def midpoint_jacobians(
+    params: ArmParams, passive: str, x: np.ndarray, u: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Exact Jacobians ``A_k = dx_{k+1}/dx_k (M, 4, 4)`` and ``B_k = dx_{k+1}/du_k (M, 4)`` of the implicit midpoint
     step (one substep, no refinement) along a trajectory ``x (M + 1, 4)`` of the torques ``u (M,)`` [N m].
 

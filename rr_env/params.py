@@ -94,14 +94,17 @@ class ArmParams:
             object.__setattr__(self, name, v)
         lo, hi = ALPHA_RANGE
         if not lo <= self.alpha <= hi:
-            raise ValueError(f"ArmParams: alpha = {self.alpha!r} kg m^2 must lie in [{lo:g}, {hi:g}] "
-                             f"(alpha = Iz1 + Iz2 + m1 r1^2 + m2 (l1^2 + r2^2))")
+            raise ValueError(
+                f"ArmParams: alpha = {self.alpha!r} kg m^2 must lie in [{lo:g}, {hi:g}] "
+                f"(alpha = Iz1 + Iz2 + m1 r1^2 + m2 (l1^2 + r2^2))"
+            )
         cond = self.condition_number
         if not cond <= MAX_CONDITION:
             raise ValueError(
                 f"ArmParams: the mass matrix B(theta2) is (nearly) singular, condition number {cond:.3g} > "
                 f"{MAX_CONDITION:g} at theta2 = 0; B is singular when Iz2 = 0 and r2 = 0, or Iz2 = 0 and "
-                f"Iz1 = r1 = 0, and ill-conditioned for mass or inertia ratios beyond about 1e6")
+                f"Iz1 = r1 = 0, and ill-conditioned for mass or inertia ratios beyond about 1e6"
+            )
 
     @property
     def alpha(self) -> float:
@@ -140,7 +143,7 @@ class ArmParams:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     @classmethod
-    def from_inertia_constants(cls, alpha: float, beta: float, delta: float) -> "ArmParams":
+    def from_inertia_constants(cls, alpha: float, beta: float, delta: float) -> ArmParams:
         """An arm with the given inertia constants (the dynamics depend on nothing else).
 
         Requires ``delta > 0``, ``beta >= 0`` and ``beta^2 < delta (alpha - delta)`` (B positive definite);
@@ -148,12 +151,16 @@ class ArmParams:
         Used by :mod:`expert.core.scaling` for the canonical arm; ``ValueError`` outside the limits.
         """
         a, b, d = (float(v) for v in (alpha, beta, delta))
-        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(d) and d > 0.0 and b >= 0.0
-                and b * b < d * (a - d)):
-            raise ValueError(f"inertia constants (alpha, beta, delta) = ({a!r}, {b!r}, {d!r}) do not describe an "
-                             "arm: need delta > 0, beta >= 0 and beta^2 < delta (alpha - delta)")
+        if not (
+            math.isfinite(a) and math.isfinite(b) and math.isfinite(d) and d > 0.0 and b >= 0.0 and b * b < d * (a - d)
+        ):
+            raise ValueError(
+                f"inertia constants (alpha, beta, delta) = ({a!r}, {b!r}, {d!r}) do not describe an "
+                "arm: need delta > 0, beta >= 0 and beta^2 < delta (alpha - delta)"
+            )
         L2 = 0.5 * (b * b / d + a - d)
         L = math.sqrt(L2)
         r2 = b / L
-        return cls(m1=1.0, m2=1.0, l1=L, l2=max(L, r2), r1=0.0, r2=r2, Iz1=max(a - d - L2, 0.0),
-                   Iz2=max(d - r2 * r2, 0.0))
+        return cls(
+            m1=1.0, m2=1.0, l1=L, l2=max(L, r2), r1=0.0, r2=r2, Iz1=max(a - d - L2, 0.0), Iz2=max(d - r2 * r2, 0.0)
+        )

@@ -47,9 +47,10 @@ from __future__ import annotations
 import math
 import zlib
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from numbers import Integral, Real
-from typing import Any, Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -59,8 +60,21 @@ from rr_env.envs import RRArmEnv
 from rr_env.params import ArmParams
 from rr_env.tasks import Task
 
-__all__ = ["ArmMismatch", "ObservationNoise", "ActionNoise", "ActionDelay", "TorqueLag", "Push", "StartOffset",
-           "FAMILIES", "Family", "perturb", "mismatched_arm", "DEFAULT_PUSH_WINDOW", "MAX_DELAY"]
+__all__ = [
+    "ArmMismatch",
+    "ObservationNoise",
+    "ActionNoise",
+    "ActionDelay",
+    "TorqueLag",
+    "Push",
+    "StartOffset",
+    "FAMILIES",
+    "Family",
+    "perturb",
+    "mismatched_arm",
+    "DEFAULT_PUSH_WINDOW",
+    "MAX_DELAY",
+]
 
 MAX_DELAY = 1000
 """Largest action delay [control steps] :class:`ActionDelay` takes."""
@@ -83,8 +97,10 @@ def _size(value: Any, name: str, upper: float = math.inf) -> float:
 def _base(env: gym.Env, what: str) -> RRArmEnv:
     base = getattr(env, "unwrapped", None)
     if not isinstance(base, RRArmEnv):
-        raise ValueError(f"{what} wraps a single rr_env env (gym.make('RRPassiveElbow-v0') or the shoulder's), got "
-                         f"{type(env).__name__}; for a vector env, wrap its sub-envs (vectorization_mode='sync')")
+        raise ValueError(
+            f"{what} wraps a single rr_env env (gym.make('RRPassiveElbow-v0') or the shoulder's), got "
+            f"{type(env).__name__}; for a vector env, wrap its sub-envs (vectorization_mode='sync')"
+        )
     return base
 
 
@@ -368,17 +384,30 @@ class Family:
     """Sizes are whole numbers (control steps)."""
 
 
-FAMILIES: dict[str, Family] = {f.name: f for f in (
-    Family("mismatch", lambda e, s: ArmMismatch(e, rel=s), "-", "relative error of every ArmParams field", True),
-    Family("obs-noise", lambda e, s: ObservationNoise(e, angle_std=s, velocity_std=s), "rad, rad/s",
-           "std of the angle and velocity noise", False),
-    Family("action-noise", lambda e, s: ActionNoise(e, std=s), "max_torque", "std of the torque noise", False),
-    Family("delay", lambda e, s: ActionDelay(e, steps=int(s)), "steps", "action delay", False, integer=True),
-    Family("lag", lambda e, s: TorqueLag(e, tau=s), "s", "time constant of the motor's first-order lag", False),
-    Family("push", lambda e, s: Push(e, speed=s), "rad/s", "velocity impulse at a random step", False),
-    Family("start", lambda e, s: StartOffset(e, angle=s, velocity=s), "rad, rad/s",
-           "offset of every component of the start", True),
-)}
+FAMILIES: dict[str, Family] = {
+    f.name: f
+    for f in (
+        Family("mismatch", lambda e, s: ArmMismatch(e, rel=s), "-", "relative error of every ArmParams field", True),
+        Family(
+            "obs-noise",
+            lambda e, s: ObservationNoise(e, angle_std=s, velocity_std=s),
+            "rad, rad/s",
+            "std of the angle and velocity noise",
+            False,
+        ),
+        Family("action-noise", lambda e, s: ActionNoise(e, std=s), "max_torque", "std of the torque noise", False),
+        Family("delay", lambda e, s: ActionDelay(e, steps=int(s)), "steps", "action delay", False, integer=True),
+        Family("lag", lambda e, s: TorqueLag(e, tau=s), "s", "time constant of the motor's first-order lag", False),
+        Family("push", lambda e, s: Push(e, speed=s), "rad/s", "velocity impulse at a random step", False),
+        Family(
+            "start",
+            lambda e, s: StartOffset(e, angle=s, velocity=s),
+            "rad, rad/s",
+            "offset of every component of the start",
+            True,
+        ),
+    )
+}
 """The perturbation families by name (the module docstring's table)."""
 
 

@@ -15,8 +15,8 @@ from the current state as well.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -180,7 +180,7 @@ def plot_stroboscope(
     axes = fig.subplots(1, panels, squeeze=False)[0]
     blues, oranges = colormaps["Blues"], colormaps["Oranges"]
     for p, ax in enumerate(axes):
-        sel = idx[bounds[p]: bounds[p + 1] + 1]
+        sel = idx[bounds[p] : bounds[p + 1] + 1]
         for j, i in enumerate(sel):
             f = 0.35 + 0.65 * (j / max(1, len(sel) - 1))
             lw = 2.6 if j in (0, len(sel) - 1) else 1.2
@@ -202,8 +202,10 @@ def plot_stroboscope(
         ax.tick_params(labelsize=7)
     from matplotlib.lines import Line2D
 
-    handles = [Line2D([], [], color=blues(0.8), lw=2, label="link 1 (light: early, dark: late)"),
-               Line2D([], [], color=oranges(0.8), lw=2, label="link 2")]
+    handles = [
+        Line2D([], [], color=blues(0.8), lw=2, label="link 1 (light: early, dark: late)"),
+        Line2D([], [], color=oranges(0.8), lw=2, label="link 2"),
+    ]
     if target is not None and target[0] is not None and target[1] is not None:
         handles.append(Line2D([], [], color="0.4", ls="--", lw=1.2, label="target pose"))
     axes[-1].legend(handles=handles, fontsize=6, loc="lower right")

@@ -22,8 +22,9 @@ this module raises ``ImportError`` saying so.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from numbers import Integral
-from typing import Any, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -33,8 +34,7 @@ try:
     from stable_baselines3.common.vec_env import VecEnv
 except ImportError as _exc:  # pragma: no cover - exercised by tests/rr_env/test_conformance.py in a subprocess
     raise ImportError(
-        "rr_env.sb3 needs stable-baselines3, which is part of the 'train' extra: "
-        "pip install 'rr-underactuated[train]'"
+        "rr_env.sb3 needs stable-baselines3, which is part of the 'train' extra: pip install 'rr-underactuated[train]'"
     ) from _exc
 
 from rr_env import ENV_IDS  # importing the package registers the ids
@@ -87,10 +87,12 @@ class SB3VecEnvAdapter(VecEnv):
 
     def set_options(self, options: list[dict] | dict | None = None) -> None:
         items = [] if options is None else ([options] if isinstance(options, dict) else options)
-        if not isinstance(items, (list, tuple)) or (not isinstance(options, dict) and options is not None
-                                                    and len(items) != self.num_envs):
-            raise ValueError(f"set_options takes None, a dict or a list of num_envs={self.num_envs} dicts, "
-                             f"got {options!r}")
+        if not isinstance(items, (list, tuple)) or (
+            not isinstance(options, dict) and options is not None and len(items) != self.num_envs
+        ):
+            raise ValueError(
+                f"set_options takes None, a dict or a list of num_envs={self.num_envs} dicts, got {options!r}"
+            )
         for o in items:
             if not isinstance(o, dict) or set(o) - {"task"}:
                 raise ValueError(f"options may only contain the key 'task', got {o!r}")
@@ -145,9 +147,14 @@ class SB3VecEnvAdapter(VecEnv):
     def _indices(self, indices) -> list[int]:
         out = []
         for i in self._get_indices(indices):
-            if isinstance(i, (bool, np.bool_)) or not isinstance(i, Integral) or not -self.num_envs <= i < self.num_envs:
-                raise ValueError(f"indices must be None, an int or ints in [-{self.num_envs}, {self.num_envs}), "
-                                 f"got {indices!r}")
+            if (
+                isinstance(i, (bool, np.bool_))
+                or not isinstance(i, Integral)
+                or not -self.num_envs <= i < self.num_envs
+            ):
+                raise ValueError(
+                    f"indices must be None, an int or ints in [-{self.num_envs}, {self.num_envs}), got {indices!r}"
+                )
             out.append(int(i) % self.num_envs)
         return out
 
@@ -166,7 +173,8 @@ class SB3VecEnvAdapter(VecEnv):
             if sorted(set(idx)) != list(range(self.num_envs)):
                 raise ValueError(
                     f"{attr_name!r} is an attribute of the batched env, shared by all {self.num_envs} sub-envs: "
-                    f"set it for all of them (indices=None), got indices={indices!r}")
+                    f"set it for all of them (indices=None), got indices={indices!r}"
+                )
             try:
                 setattr(self.venv, attr_name, value)
             except AttributeError as exc:
@@ -227,9 +235,11 @@ def make_sb3_vec_env(
     ``i`` gets ``seed + i``); ``max_torque`` overrides the env's default.  Bad arguments raise ``ValueError``
     before anything is built.  For other options build the :class:`RRArmVectorEnv` yourself and wrap it.
     """
-    name = env_id[len("rr_env:"):] if isinstance(env_id, str) and env_id.startswith("rr_env:") else env_id
+    name = env_id[len("rr_env:") :] if isinstance(env_id, str) and env_id.startswith("rr_env:") else env_id
     if name not in ENV_IDS.values():
-        raise ValueError(f"env_id must be one of {sorted(ENV_IDS.values())} (optionally with 'rr_env:'), got {env_id!r}")
+        raise ValueError(
+            f"env_id must be one of {sorted(ENV_IDS.values())} (optionally with 'rr_env:'), got {env_id!r}"
+        )
     if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, Integral) or num_envs < 1:
         raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
     if seed is not None and (isinstance(seed, (bool, np.bool_)) or not isinstance(seed, Integral) or seed < 0):

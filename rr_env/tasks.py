@@ -67,7 +67,7 @@ STATE_MAX = 1e6
 
 ANGLE_MODES: dict[str, str] = {
     "modulo": "a fixed target angle counts modulo 2 pi: theta(T) = theta_f + 2 pi k for any integer k (the angle "
-              "error is wrapped to (-pi, pi]); the expert returns the lowest-energy winding k",
+    "error is wrapped to (-pi, pi]); the expert returns the lowest-energy winding k",
     "literal": "a fixed target angle counts as written: theta(T) = theta_f (the paper's problems)",
 }
 """How fixed target angles of a :class:`Task` count (its ``angles`` field)."""
@@ -143,9 +143,7 @@ def _four(value: Any, name: str) -> tuple:
     except TypeError:
         raise ValueError(f"Task.{name} must be a sequence of 4 numbers, got {value!r}") from None
     if len(items) != 4:
-        raise ValueError(
-            f"Task.{name} must have 4 components {STATE_NAMES}, got {len(items)}: {value!r}"
-        )
+        raise ValueError(f"Task.{name} must have 4 components {STATE_NAMES}, got {len(items)}: {value!r}")
     return items
 
 
@@ -202,7 +200,7 @@ class Task:
         """JSON-friendly dict with the keys ``x0, xf, T, N, angles`` (free components as ``None``)."""
         return {"x0": list(self.x0), "xf": list(self.xf), "T": self.T, "N": self.N, "angles": self.angles}
 
-    def literal(self, winding: tuple[int, int] = (0, 0)) -> "Task":
+    def literal(self, winding: tuple[int, int] = (0, 0)) -> Task:
         """The task with literal angles whose target is this one's turned by ``winding`` = (k1, k2) whole turns:
         ``theta_i(T) = xf_i + 2 pi k_i`` for each fixed angle (``k_i`` must be 0 for a free one)."""
         xf = list(self.xf)
@@ -216,7 +214,7 @@ class Task:
         return Task(x0=self.x0, xf=tuple(xf), T=self.T, N=self.N, angles="literal")
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Task":
+    def from_dict(cls, d: dict[str, Any]) -> Task:
         """Inverse of :meth:`to_dict`; ``x0`` and ``xf`` are required, ``T``, ``N`` and ``angles`` default to 1.0,
         64 and ``"modulo"``."""
         if not isinstance(d, dict):

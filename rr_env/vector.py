@@ -9,8 +9,9 @@ seed), without a Python loop over the environments in ``step``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from numbers import Integral
-from typing import Any, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -110,8 +111,18 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (Integral, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        self.config = EnvConfig(passive, params, max_torque, integrator, substeps, angle_tol, velocity_tol,
-                                terminal_penalty, max_step_angle, max_speed)
+        self.config = EnvConfig(
+            passive,
+            params,
+            max_torque,
+            integrator,
+            substeps,
+            angle_tol,
+            velocity_tol,
+            terminal_penalty,
+            max_step_angle,
+            max_speed,
+        )
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
@@ -175,8 +186,14 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
 
     def _every_step_info(self) -> dict[str, Any]:
         ep = self._ep
-        return {"energy": ep.energy.copy(), "_energy": self._all.copy(), "time": ep.k * ep.dt,
-                "_time": self._all.copy(), "task": ep.task.copy(), "_task": self._all.copy()}
+        return {
+            "energy": ep.energy.copy(),
+            "_energy": self._all.copy(),
+            "time": ep.k * ep.dt,
+            "_time": self._all.copy(),
+            "task": ep.task.copy(),
+            "_task": self._all.copy(),
+        }
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
         n = self.num_envs
@@ -188,7 +205,11 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
                 raise ValueError(f"seed must be an int or a list of num_envs={n} seeds, got {len(seeds)}")
         tasks = None
         if options is not None:  # checked before anything changes (the generators are seeded after)
-            if not isinstance(options, dict) or set(options) - {"task", "tasks"} or ("task" in options and "tasks" in options):
+            if (
+                not isinstance(options, dict)
+                or set(options) - {"task", "tasks"}
+                or ("task" in options and "tasks" in options)
+            ):
                 raise ValueError(f"reset options may contain either 'task' or 'tasks', got {options!r}")
             if options.get("task") is not None:
                 tasks = [coerce_task(options["task"], self.passive, self.params)] * n
@@ -213,12 +234,18 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         ep = self._ep
         mask = terminated.copy
         return {
-            "final_error": ep.error.copy(), "_final_error": mask(),
-            "fixed": ep.fixed_end.copy(), "_fixed": mask(),
-            "success": ep.success.copy(), "_success": mask(),
-            "is_success": ep.success.copy(), "_is_success": mask(),
-            "integration_failed": ep.status.astype(bool), "_integration_failed": mask(),
-            "overspeed": ep.overspeed.copy(), "_overspeed": mask(),
+            "final_error": ep.error.copy(),
+            "_final_error": mask(),
+            "fixed": ep.fixed_end.copy(),
+            "_fixed": mask(),
+            "success": ep.success.copy(),
+            "_success": mask(),
+            "is_success": ep.success.copy(),
+            "_is_success": mask(),
+            "integration_failed": ep.status.astype(bool),
+            "_integration_failed": mask(),
+            "overspeed": ep.overspeed.copy(),
+            "_overspeed": mask(),
         }
 
     def step(self, actions):
@@ -238,14 +265,27 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
             fin = self._final_info(terminated)
             if self.autoreset_mode == AutoresetMode.SAME_STEP:
                 idx = terminated.nonzero()[0]
-                fin.update({"energy": np.where(terminated, ep.energy, 0.0), "_energy": terminated.copy(),
-                            "time": np.where(terminated, ep.k * ep.dt, 0.0), "_time": terminated.copy(),
-                            "task": np.where(terminated, ep.task, None), "_task": terminated.copy()})
+                fin.update(
+                    {
+                        "energy": np.where(terminated, ep.energy, 0.0),
+                        "_energy": terminated.copy(),
+                        "time": np.where(terminated, ep.k * ep.dt, 0.0),
+                        "_time": terminated.copy(),
+                        "task": np.where(terminated, ep.task, None),
+                        "_task": terminated.copy(),
+                    }
+                )
                 final_obs = np.full(self.num_envs, None, dtype=object)
                 for i in idx.tolist():
                     final_obs[i] = obs[i].copy()
-                info.update({"final_obs": final_obs, "_final_obs": terminated.copy(),
-                             "final_info": fin, "_final_info": terminated.copy()})
+                info.update(
+                    {
+                        "final_obs": final_obs,
+                        "_final_obs": terminated.copy(),
+                        "final_info": fin,
+                        "_final_info": terminated.copy(),
+                    }
+                )
                 self._reset_idx(idx)
                 core.observation(ep, idx, out=obs)
             else:

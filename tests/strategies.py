@@ -24,20 +24,42 @@ def _as(kind, v):
 
 def reals(lo, hi):
     """Finite reals in [lo, hi], as Python floats or numpy scalars (rounded ints when the type is integral)."""
-    return st.tuples(st.sampled_from(SCALAR_TYPES), st.floats(lo, hi, allow_nan=False)).map(
-        lambda kv: _as(*kv)).filter(lambda v: lo <= float(v) <= hi)
+    return (
+        st.tuples(st.sampled_from(SCALAR_TYPES), st.floats(lo, hi, allow_nan=False))
+        .map(lambda kv: _as(*kv))
+        .filter(lambda v: lo <= float(v) <= hi)
+    )
 
 
 def counts(lo, hi):
     return st.tuples(st.sampled_from((int, np.int64, np.int32)), st.integers(lo, min(hi, 2**31 - 1))).map(
-        lambda kv: kv[0](kv[1]))
+        lambda kv: kv[0](kv[1])
+    )
 
 
-BAD_NUMBERS = st.sampled_from([math.nan, math.inf, -math.inf, np.float32("nan"), "1.0", b"1", 1 + 2j,
-                               np.complex128(1), None, [1.0], {"v": 1.0}, object(), True, np.bool_(False)])
+BAD_NUMBERS = st.sampled_from(
+    [
+        math.nan,
+        math.inf,
+        -math.inf,
+        np.float32("nan"),
+        "1.0",
+        b"1",
+        1 + 2j,
+        np.complex128(1),
+        None,
+        [1.0],
+        {"v": 1.0},
+        object(),
+        True,
+        np.bool_(False),
+    ]
+)
 
 state = reals(-STATE_MAX, STATE_MAX)
 states = st.lists(state, min_size=4, max_size=4)
-targets = st.lists(st.one_of(st.none(), state), min_size=4, max_size=4).filter(lambda xf: any(v is not None for v in xf))
+targets = st.lists(st.one_of(st.none(), state), min_size=4, max_size=4).filter(
+    lambda xf: any(v is not None for v in xf)
+)
 horizons = reals(*T_RANGE)
 steps = counts(1, N_MAX)

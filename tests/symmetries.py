@@ -10,6 +10,8 @@ def transformed(task: Task, rotate: float = 0.0, mirror: bool = False, scale: fl
     target) and ``scale`` times as long (velocities / scale)."""
     s = -1.0 if mirror else 1.0
     x0 = (s * task.x0[0] + rotate, s * task.x0[1], s * task.x0[2] / scale, s * task.x0[3] / scale)
-    xf = tuple(None if v is None else (s * v + (rotate if i == 0 else 0.0)) / (scale if i >= 2 else 1.0)
-               for i, v in enumerate(task.xf))
+    xf = tuple(
+        None if v is None else (s * v + (rotate if i == 0 else 0.0)) / (scale if i >= 2 else 1.0)
+        for i, v in enumerate(task.xf)
+    )
     return Task(x0, xf, task.T * scale, task.N)

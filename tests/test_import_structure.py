@@ -11,6 +11,7 @@ from tools.import_structure import scan
 ROOT = Path(__file__).resolve().parents[1]
 STRUCTURE = scan(ROOT)
 
+
 @pytest.mark.parametrize("package", ["rr_env", "expert", "training"])
 def test_no_import_cycles(package):
     assert STRUCTURE.of(package).cycles() == []

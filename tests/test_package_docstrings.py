@@ -8,10 +8,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-FIGURE = re.compile(r"\b\d+(?:\.\d+)? ?(?:ms|µs|us)\b"          # a time
-                    r"|\b\d+(?:\.\d+)? ?[kMG]B\b"               # a memory size
-                    r"|\b\d+(?:\.\d+)?x (?:faster|slower)\b"    # a speed-up
-                    r"|\b\d+ ?/ ?\d{3}\b")                      # a count of tasks: 199 / 200
+FIGURE = re.compile(
+    r"\b\d+(?:\.\d+)? ?(?:ms|µs|us)\b"  # a time
+    r"|\b\d+(?:\.\d+)? ?[kMG]B\b"  # a memory size
+    r"|\b\d+(?:\.\d+)?x (?:faster|slower)\b"  # a speed-up
+    r"|\b\d+ ?/ ?\d{3}\b"
+)  # a count of tasks: 199 / 200
 
 
 @pytest.mark.parametrize("package", ["rr_env", "expert"])

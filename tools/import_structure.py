@@ -47,8 +47,9 @@ class Import:
     function_level: bool
 
     def __str__(self) -> str:
-        what = self.target + ("" if self.name is None or f"{self.target}.{self.name}" == self.target
-                              else f".{self.name}")
+        what = self.target + (
+            "" if self.name is None or f"{self.target}.{self.name}" == self.target else f".{self.name}"
+        )
         return f"{self.module}:{self.line} <- {what}"
 
     @property
@@ -127,11 +128,14 @@ class Structure:
     def function_level(self) -> list[Import]:
         return [i for i in self.imports if i.function_level]
 
-    def of(self, *packages: str) -> "Structure":
+    def of(self, *packages: str) -> Structure:
         """The part of the structure whose importing modules belong to ``packages``."""
         keep = lambda m: m.split(".")[0] in packages  # noqa: E731
-        return Structure(tuple(m for m in self.modules if keep(m)), tuple(i for i in self.imports if keep(i.module)),
-                         tuple(n for n in self.issue_names if keep(n.replace(os.sep, ".").split(".")[0])))
+        return Structure(
+            tuple(m for m in self.modules if keep(m)),
+            tuple(i for i in self.imports if keep(i.module)),
+            tuple(n for n in self.issue_names if keep(n.replace(os.sep, ".").split(".")[0])),
+        )
 
     def summary(self) -> str:
         cyc = self.cycles()

@@ -21,14 +21,26 @@ references, rollouts, demonstrations, TVLQR, checkpoints, atomic writes, the pro
 
 import importlib
 
+from rr_env import __version__
+from training import agents as _agents  # noqa: F401 - registers the built-in agents and the saved kinds
 from training.common.agent import Agent, AgentOutputError
 from training.common.registry import load_agent, register_agent, register_agent_kind
 from training.common.spec import EnvSpec, env_spec, training_spec
-from rr_env import __version__
-from training import agents as _agents  # noqa: F401 - registers the built-in agents and the saved kinds
 
-__all__ = ["Agent", "AgentOutputError", "load_agent", "evaluate_suite", "score", "save_sb3_agent", "register_agent",
-           "register_agent_kind", "EnvSpec", "env_spec", "training_spec", "__version__"]
+__all__ = [
+    "Agent",
+    "AgentOutputError",
+    "load_agent",
+    "evaluate_suite",
+    "score",
+    "save_sb3_agent",
+    "register_agent",
+    "register_agent_kind",
+    "EnvSpec",
+    "env_spec",
+    "training_spec",
+    "__version__",
+]
 
 _LAZY = {"evaluate_suite": "training.evaluate", "score": "training.score", "save_sb3_agent": "training.agents.sb3"}
 """Names looked up on first use, in the module that defines them."""

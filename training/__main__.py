@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from typing import Iterable
+from collections.abc import Iterable
 
 from rr_env.cli import Parser
 from rr_env.version import __version__
@@ -13,12 +13,18 @@ COMMANDS = (
     ("training.learners.bc", "behaviour cloning on a dataset"),
     ("training.learners.dagger", "DAgger from a BC agent, labelled by the re-solving expert"),
     ("training.learners.ppo", "PPO on the batched vector env (full-state checkpoints, resumable)"),
-    ("training.learners.plan_library", "the plan-library agent: the expert's optima and their sensitivities (resumable)"),
+    (
+        "training.learners.plan_library",
+        "the plan-library agent: the expert's optima and their sensitivities (resumable)",
+    ),
     ("training.learners.plan_network", "the plan-network agent: a network of plans and gains fitted to a plan library"),
     ("training.evaluate", "any agent (built-in, saved, SB3 .zip, rl-zoo3 run, module:function) on a held-out suite"),
     ("training.score", "evaluation files as a row of the benchmark table, with bootstrap intervals"),
     ("training.benchmark", "the whole benchmark from a configuration (quick, medium, full, cluster; resumable)"),
-    ("training.robustness", "a benchmark run's agents under model error, noise, delay, lag, pushes, off starts (resumable)"),
+    (
+        "training.robustness",
+        "a benchmark run's agents under model error, noise, delay, lag, pushes, off starts (resumable)",
+    ),
     ("training.suites", "build or show the held-out suites"),
     ("training.suites tolerance", "J*_tol, the optimum over the env's tolerance box, of a stored suite (resumable)"),
     ("training.suite_refine", "lower a suite's J* where continuation from plan libraries finds a lower optimum"),
@@ -32,15 +38,19 @@ def index() -> str:
     width = max(len(m) for m, _ in COMMANDS) + len("python -m ")
     lines = [f"rr-underactuated {__version__}: the training command lines (each has --help)", ""]
     lines += [f"  {'python -m ' + m:<{width}}  {what}" for m, what in COMMANDS]
-    lines += ["", "Python: import training; training.load_agent(...), training.evaluate_suite(...), "
-              "training.score.benchmark_row(...) (docs/agents.md)"]
+    lines += [
+        "",
+        "Python: import training; training.load_agent(...), training.evaluate_suite(...), "
+        "training.score.benchmark_row(...) (docs/agents.md)",
+    ]
     return "\n".join(lines)
 
 
 def main(argv: Iterable[str] | None = None) -> int:
     """Print :func:`index` (``--help`` and ``--version`` as every training command line)."""
     Parser(prog="python -m training", description="The index of the training command lines.").parse_args(
-        None if argv is None else list(argv))
+        None if argv is None else list(argv)
+    )
     print(index())
     return 0
 

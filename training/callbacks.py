@@ -29,15 +29,16 @@ require("stable_baselines3", by="training.callbacks")
 import json  # noqa: E402
 import math  # noqa: E402
 import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Any, Callable  # noqa: E402
+from typing import Any  # noqa: E402
 
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
+from training.agents.sb3 import agent_from_model  # noqa: E402
 from training.common.agent import Agent  # noqa: E402
 from training.common.validation import validation_seed, validation_tasks  # noqa: E402
 from training.evaluate import evaluate, evaluate_suite  # noqa: E402
-from training.agents.sb3 import agent_from_model  # noqa: E402
 from training.suites import SUITES, load_suite  # noqa: E402
 
 __all__ = ["HeldOutEvalCallback", "curve_row"]
@@ -47,10 +48,16 @@ def curve_row(timesteps: int, wall_s: float, aggregate: dict) -> dict:
     """One row of a learning curve from an evaluation's aggregate."""
     jr = aggregate["J_ratio"]["median"] if aggregate["J_ratio"] else None
     jr10 = aggregate["J_ratio_10x"]["median"] if aggregate["J_ratio_10x"] else None
-    return {"timesteps": int(timesteps), "wall_s": round(wall_s, 1), "success_rate": aggregate["success_rate"],
-            "success_rate_3x": aggregate["success_rate_3x"], "success_rate_10x": aggregate["success_rate_10x"],
-            "J_ratio_median": jr, "J_ratio_10x_median": jr10,
-            "scaled_error_median": (aggregate["scaled_error"] or {}).get("median")}
+    return {
+        "timesteps": int(timesteps),
+        "wall_s": round(wall_s, 1),
+        "success_rate": aggregate["success_rate"],
+        "success_rate_3x": aggregate["success_rate_3x"],
+        "success_rate_10x": aggregate["success_rate_10x"],
+        "J_ratio_median": jr,
+        "J_ratio_10x_median": jr10,
+        "scaled_error_median": (aggregate["scaled_error"] or {}).get("median"),
+    }
 
 
 class HeldOutEvalCallback(BaseCallback):
@@ -66,10 +73,21 @@ class HeldOutEvalCallback(BaseCallback):
     continued.  After the first evaluation, :attr:`tasks` are the tasks it evaluates on.
     """
 
-    def __init__(self, *, eval_freq: int, n_tasks: int = 64, suite: str | None = None, seed: int | None = None,
-                 cache_dir: str | Path | None = None, tag: str | None = None,
-                 curve_path: str | Path | None = None, make_agent: Callable[[Any], Agent] | None = None,
-                 curve: list[dict] | None = None, t0: float | None = None, verbose: int = 0) -> None:
+    def __init__(
+        self,
+        *,
+        eval_freq: int,
+        n_tasks: int = 64,
+        suite: str | None = None,
+        seed: int | None = None,
+        cache_dir: str | Path | None = None,
+        tag: str | None = None,
+        curve_path: str | Path | None = None,
+        make_agent: Callable[[Any], Agent] | None = None,
+        curve: list[dict] | None = None,
+        t0: float | None = None,
+        verbose: int = 0,
+    ) -> None:
         super().__init__(verbose)
         if isinstance(eval_freq, bool) or not isinstance(eval_freq, int) or eval_freq < 1:
             raise ValueError(f"eval_freq must be a positive integer, got {eval_freq!r}")
@@ -112,8 +130,9 @@ class HeldOutEvalCallback(BaseCallback):
                 self.tasks = validation_tasks(agent.spec, self.n_tasks, seed)
             # the expert's optima are of the default arm and discretisation: another env's curve has no J/J*
             J_star = [math.nan] * len(self.tasks) if agent.spec.reference_mismatch() else None
-            res = evaluate(agent, agent.env_id, self.tasks, J_star=J_star, cache_dir=self.cache_dir,
-                           env_kwargs=env_kwargs)
+            res = evaluate(
+                agent, agent.env_id, self.tasks, J_star=J_star, cache_dir=self.cache_dir, env_kwargs=env_kwargs
+            )
         row = curve_row(self.num_timesteps, time.perf_counter() - self.t0, res.aggregate)
         self.curve.append(row)
         if self.curve_path is not None:

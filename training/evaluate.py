@@ -72,16 +72,17 @@ import dataclasses
 import json
 import math
 import time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
 from rr_env import Task
-from training.common.agent import Agent, AgentOutputError, as_task_list, check_actions
 from rr_env.cli import check_output_file, fail, interruptible, parse
+from training.common.agent import Agent, AgentOutputError, as_task_list, check_actions
 from training.common.io import atomic_write_text
 from training.common.provenance import provenance, settings_hash
 from training.common.references import BELOW_OPTIMUM, DEFAULT_CACHE, OptimalReference, optimal_references
@@ -91,15 +92,27 @@ from training.common.spec import EnvSpec, bare_env_id, env_config, env_spec
 from training.common.stats import bootstrap_ci, iqm, summary_stats
 from training.suites import SUITES, default_suite, load_suite
 
-__all__ = ["EvalResult", "evaluate", "evaluate_suite", "aggregate", "TOLERANCE_MULTIPLES", "summary_stats", "iqm",
-           "check_agent", "EvaluateCommand", "RESULT_FORMAT", "AgentOutputError", "partial_path", "optimum_fields",
-           "episode_fields"]
+__all__ = [
+    "EvalResult",
+    "evaluate",
+    "evaluate_suite",
+    "aggregate",
+    "TOLERANCE_MULTIPLES",
+    "summary_stats",
+    "iqm",
+    "check_agent",
+    "EvaluateCommand",
+    "RESULT_FORMAT",
+    "AgentOutputError",
+    "partial_path",
+    "optimum_fields",
+    "episode_fields",
+]
 
 RESULT_FORMAT = 2
 """Version of the result file: 2 adds ``index`` per task, the intervals, ``provenance``, ``created``, ``format``."""
 
 TOLERANCE_MULTIPLES = tuple(float(v) for v in np.round(np.logspace(-1, 3, 25), 6))
-
 
 
 @dataclass
@@ -120,10 +133,17 @@ class EvalResult:
     created: str = field(default_factory=lambda: time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
 
     def to_dict(self) -> dict:
-        return {"format": RESULT_FORMAT, "agent": self.agent, "env": self.env, "tasks": self.tasks,
-                "aggregate": self.aggregate, "seconds": self.seconds, "provenance": self.provenance,
-                "created": self.created, **self.extra}
-
+        return {
+            "format": RESULT_FORMAT,
+            "agent": self.agent,
+            "env": self.env,
+            "tasks": self.tasks,
+            "aggregate": self.aggregate,
+            "seconds": self.seconds,
+            "provenance": self.provenance,
+            "created": self.created,
+            **self.extra,
+        }
 
 
 def aggregate(rows: Sequence[dict]) -> dict:
@@ -147,8 +167,9 @@ def aggregate(rows: Sequence[dict]) -> dict:
         "J_ratio_exact": summary_stats([r.get("J_ratio_exact") for r in succ]),
         "below_optimum": sum(1 for r in succ if r.get("J_ratio") is not None and r["J_ratio"] < 1.0 - BELOW_OPTIMUM),
         "J_ratio_10x": summary_stats([r["J_ratio"] for r in succ10]),
-        "scaled_error": summary_stats(list(scaled)) if np.all(np.isfinite(scaled)) else (
-            {**(summary_stats(list(fin_scaled)) or {}), "n_nonfinite": int(np.sum(~np.isfinite(scaled)))}),
+        "scaled_error": summary_stats(list(scaled))
+        if np.all(np.isfinite(scaled))
+        else ({**(summary_stats(list(fin_scaled)) or {}), "n_nonfinite": int(np.sum(~np.isfinite(scaled)))}),
         "overspeed_rate": sum(r["overspeed"] for r in rows) / n if n else 0.0,
         "J_median_all": summary_stats([r["J"] for r in rows])["median"] if n else None,
         "success_vs_tolerance": {"multiples": list(TOLERANCE_MULTIPLES), "success": curve},
@@ -164,10 +185,14 @@ def optimum_fields(J: float, ref: Any) -> dict:
     jt = None if ref.J_star_tol is None else float(ref.J_star_tol)
     ok = bool(ref.success) and math.isfinite(js) and js > 0
     ok_tol = ok and jt is not None and math.isfinite(jt) and jt >= 0
-    out = {"J_star": js if ok else None, "J_star_tol": jt if ok_tol else None,
-           "J_ratio": (J / jt if jt > 0 else None) if ok_tol else None,
-           "J_regret": J - jt if ok_tol else None,
-           "J_ratio_exact": J / js if ok else None, "J_regret_exact": J - js if ok else None}
+    out = {
+        "J_star": js if ok else None,
+        "J_star_tol": jt if ok_tol else None,
+        "J_ratio": (J / jt if jt > 0 else None) if ok_tol else None,
+        "J_regret": J - jt if ok_tol else None,
+        "J_ratio_exact": J / js if ok else None,
+        "J_regret_exact": J - js if ok else None,
+    }
     if not ok:
         out["note"] = "no optimal reference (the cold expert solve failed)"
     elif not ok_tol:
@@ -182,11 +207,18 @@ def episode_fields(end: EpisodeEnd, tolerances: Sequence[float], clipped_steps: 
     ``tolerances``, the final and scaled errors, overspeed, failure, steps and clipped steps."""
     bad = end.overspeed or end.integration_failed
     scaled = end.scaled_error(np.asarray(tolerances, dtype=np.float64))
-    return {"J": end.energy, "success": end.success,
-            "success_3x": (not bad) and scaled <= 3.0, "success_10x": (not bad) and scaled <= 10.0,
-            "final_error": [None if math.isnan(v) else float(v) for v in end.final_error],
-            "scaled_error": None if bad else scaled, "overspeed": end.overspeed,
-            "integration_failed": end.integration_failed, "steps": end.steps, "clipped_steps": int(clipped_steps)}
+    return {
+        "J": end.energy,
+        "success": end.success,
+        "success_3x": (not bad) and scaled <= 3.0,
+        "success_10x": (not bad) and scaled <= 10.0,
+        "final_error": [None if math.isnan(v) else float(v) for v in end.final_error],
+        "scaled_error": None if bad else scaled,
+        "overspeed": end.overspeed,
+        "integration_failed": end.integration_failed,
+        "steps": end.steps,
+        "clipped_steps": int(clipped_steps),
+    }
 
 
 _ALLOW = "allow_mismatch=True (--allow-mismatch) evaluates it anyway, recorded in the result"
@@ -202,8 +234,10 @@ def check_agent(agent: Any, spec: EnvSpec, tasks: Sequence[Task], *, allow_misma
     what = f"agent {getattr(agent, 'name', type(agent).__name__)!r}"
     env, diff = spec.env_only(), own.env_only().mismatch(spec.env_only())
     if diff and not allow_mismatch:
-        raise ValueError(f"{what} is for {own.describe()} but the env it is evaluated on is {env.describe()}: "
-                         f"{'; '.join(diff)} differ ({_ALLOW})")
+        raise ValueError(
+            f"{what} is for {own.describe()} but the env it is evaluated on is {env.describe()}: "
+            f"{'; '.join(diff)} differ ({_ALLOW})"
+        )
     tdiff = own.tasks_mismatch(tasks)
     if tdiff and not allow_mismatch:
         raise ValueError(f"{what} is made for {own.describe()}, not for {'; '.join(tdiff)} ({_ALLOW})")
@@ -233,7 +267,9 @@ def _run_batch(agent, env_id: str, tasks: list[Task], refs: list, env_kwargs: di
         clipped_steps[active & state["clipped"]] += 1
 
     run = rollout(env_id, tasks, act, env_kwargs=env_kwargs, record=record, on_step=on_step)
-    out = [episode_fields(end, run.config.tolerances, clipped) for end, clipped in zip(run.ends, clipped_steps.tolist())]
+    out = [
+        episode_fields(end, run.config.tolerances, clipped) for end, clipped in zip(run.ends, clipped_steps.tolist())
+    ]
     traj = None
     if record:
         traj = [{"x": x, "u": u} for x, u in zip(run.states, run.torques)]
@@ -286,18 +322,35 @@ def evaluate(
         need = [t for t, j, jt in zip(tl, given, given_tol) if j is None or jt is None]
         other = env.reference_mismatch() if need else []
         if other:
-            raise ValueError(f"the expert's optima J* and J*_tol are of {env.env_id}'s default arm and "
-                             f"discretisation, the env asked for differs ({'; '.join(other)}): give J_star and "
-                             "J_star_tol for every task")
-        solved = iter(optimal_references(need, env_id, DEFAULT_CACHE if cache_dir is None else cache_dir,
-                                         progress=progress, env_kwargs=env_kwargs))
+            raise ValueError(
+                f"the expert's optima J* and J*_tol are of {env.env_id}'s default arm and "
+                f"discretisation, the env asked for differs ({'; '.join(other)}): give J_star and "
+                "J_star_tol for every task"
+            )
+        solved = iter(
+            optimal_references(
+                need,
+                env_id,
+                DEFAULT_CACHE if cache_dir is None else cache_dir,
+                progress=progress,
+                env_kwargs=env_kwargs,
+            )
+        )
         refs = []
         for t, j, jt in zip(tl, given, given_tol):
-            ref = next(solved) if j is None or jt is None else OptimalReference(
-                t, float(j), np.zeros(0), True, math.nan, J_star_tol=float(jt), tolerances=tolerances)
+            ref = (
+                next(solved)
+                if j is None or jt is None
+                else OptimalReference(
+                    t, float(j), np.zeros(0), True, math.nan, J_star_tol=float(jt), tolerances=tolerances
+                )
+            )
             if j is not None or jt is not None:  # the task file's own optima replace the solved ones
-                ref = dataclasses.replace(ref, J_star=ref.J_star if j is None else float(j),
-                                          J_star_tol=ref.J_star_tol if jt is None else float(jt))
+                ref = dataclasses.replace(
+                    ref,
+                    J_star=ref.J_star if j is None else float(j),
+                    J_star_tol=ref.J_star_tol if jt is None else float(jt),
+                )
             refs.append(ref)
     else:
         refs = list(references)
@@ -305,9 +358,11 @@ def evaluate(
             raise ValueError(f"{len(refs)} references for {len(tl)} tasks")
     for r in refs:
         if r.tolerances is not None and tuple(r.tolerances) != tolerances:
-            raise ValueError(f"the optimal references' J*_tol is the optimum of the tolerance box +-{r.tolerances}, "
-                             f"the env's tolerances are +-{tolerances}: evaluate on the env the references are of "
-                             "(a suite is of its env's default settings)")
+            raise ValueError(
+                f"the optimal references' J*_tol is the optimum of the tolerance box +-{r.tolerances}, "
+                f"the env's tolerances are +-{tolerances}: evaluate on the env the references are of "
+                "(a suite is of its env's default settings)"
+            )
     rows: list[dict] = []
     trajs: list[dict] = []
     order = sorted(range(len(tl)), key=lambda i: tl[i].N)
@@ -322,8 +377,9 @@ def evaluate(
     error: AgentOutputError | None = None
     for g in groups:
         try:
-            out, traj = _run_batch(agent, env_id, [tl[i] for i in g], [refs[i] for i in g], dict(env_kwargs or {}),
-                                   record)
+            out, traj = _run_batch(
+                agent, env_id, [tl[i] for i in g], [refs[i] for i in g], dict(env_kwargs or {}), record
+            )
         except AgentOutputError as exc:
             error = _located(exc, agent, g, len(results))
             break
@@ -335,12 +391,25 @@ def evaluate(
         if i not in results:  # not run: an agent's output stopped the run before
             continue
         row, traj = results[i]
-        rows.append({"index": i, "task": t.to_dict(), "J": row["J"], **optimum_fields(row["J"], refs[i]),
-                     **{k: v for k, v in row.items() if k != "J"}})
+        rows.append(
+            {
+                "index": i,
+                "task": t.to_dict(),
+                "J": row["J"],
+                **optimum_fields(row["J"], refs[i]),
+                **{k: v for k, v in row.items() if k != "J"},
+            }
+        )
         if traj is not None:
             trajs.append(traj)
-    res = EvalResult(agent=agent.describe(), env=env_id, tasks=rows, aggregate=aggregate(rows),
-                     trajectories=trajs if record else None, seconds=time.perf_counter() - t0)
+    res = EvalResult(
+        agent=agent.describe(),
+        env=env_id,
+        tasks=rows,
+        aggregate=aggregate(rows),
+        trajectories=trajs if record else None,
+        seconds=time.perf_counter() - t0,
+    )
     if mismatch:
         res.extra["mismatch"] = mismatch
     if error is not None:
@@ -356,8 +425,10 @@ def _located(exc: AgentOutputError, agent: Any, batch: list[int], finished: int)
     rows = exc.rows or []
     task = batch[rows[0]] if rows and rows[0] < len(batch) else batch[0]
     where = f"task {task}" if rows or len(batch) == 1 else f"task {task} (the first of a batch of {len(batch)})"
-    msg = (f"agent {name!r} on {where} at step {exc.step}: {exc}; the run stopped, the {finished} tasks finished "
-           f"before are the error's partial result")
+    msg = (
+        f"agent {name!r} on {where} at step {exc.step}: {exc}; the run stopped, the {finished} tasks finished "
+        f"before are the error's partial result"
+    )
     return AgentOutputError(msg, rows=exc.rows, agent=name, task=task, step=exc.step)
 
 
@@ -368,9 +439,18 @@ def partial_path(out: str | Path) -> Path:
     return p.with_name(f"{p.stem}.partial{p.suffix or '.json'}")
 
 
-def evaluate_suite(agent, suite: str, n: int | None = None, *, cache_dir: Path | str | None = None,
-                   env_kwargs: dict | None = None, batch_size: int = 256, record: bool = False,
-                   progress: bool = False, allow_mismatch: bool = False) -> EvalResult:
+def evaluate_suite(
+    agent,
+    suite: str,
+    n: int | None = None,
+    *,
+    cache_dir: Path | str | None = None,
+    env_kwargs: dict | None = None,
+    batch_size: int = 256,
+    record: bool = False,
+    progress: bool = False,
+    allow_mismatch: bool = False,
+) -> EvalResult:
     """Evaluate ``agent`` on the stored held-out suite ``suite`` (its first ``n`` tasks if given), on the suite's env.
 
     ``agent`` is an :class:`training.Agent` (``training.load_agent`` makes one of a saved agent, an SB3 model of
@@ -393,12 +473,23 @@ def evaluate_suite(agent, suite: str, n: int | None = None, *, cache_dir: Path |
     s = load_suite(suite, n)
     other = env_spec(s.env_id, **dict(env_kwargs or {})).reference_mismatch(tolerances=True)
     if other:
-        raise ValueError(f"suite {suite}'s stored optima are of {s.env_id}'s default arm, discretisation and "
-                         f"tolerances; the env asked for differs: {'; '.join(other)}")
+        raise ValueError(
+            f"suite {suite}'s stored optima are of {s.env_id}'s default arm, discretisation and "
+            f"tolerances; the env asked for differs: {'; '.join(other)}"
+        )
     try:
-        res = evaluate(agent, s.env_id, list(s.tasks), list(s.references), cache_dir=cache_dir,
-                       env_kwargs=env_kwargs, batch_size=batch_size, record=record, progress=progress,
-                       allow_mismatch=allow_mismatch)
+        res = evaluate(
+            agent,
+            s.env_id,
+            list(s.tasks),
+            list(s.references),
+            cache_dir=cache_dir,
+            env_kwargs=env_kwargs,
+            batch_size=batch_size,
+            record=record,
+            progress=progress,
+            allow_mismatch=allow_mismatch,
+        )
     except AgentOutputError as exc:
         exc.partial.extra["suite"] = {**s.identity, "seed": s.seed}
         raise
@@ -500,8 +591,10 @@ def _agent_of(cmd: EvaluateCommand, env: str | None):
     if given:
         if not cmd.agent.endswith(".zip"):
             flags = ", ".join("--" + k.replace("_", "-") for k in given)
-            raise ValueError(f"{flags}: for a bare SB3 .zip, not {cmd.agent!r} (a saved agent's directory and an "
-                             f"rl-zoo3 run record their pipeline)")
+            raise ValueError(
+                f"{flags}: for a bare SB3 .zip, not {cmd.agent!r} (a saved agent's directory and an "
+                f"rl-zoo3 run record their pipeline)"
+            )
         kwargs.update(given)
     if cmd.unbatched:
         obj = None
@@ -511,8 +604,9 @@ def _agent_of(cmd: EvaluateCommand, env: str | None):
             except (ImportError, AttributeError) as exc:
                 raise ValueError(f"cannot import the agent {cmd.agent!r}: {type(exc).__name__}: {exc}") from None
         if obj is None or isinstance(obj, (type, Agent)) or hasattr(obj, "predict") or not callable(obj):
-            raise ValueError(f"--unbatched is for a module:function agent (a function of one observation), not "
-                             f"{cmd.agent!r}")
+            raise ValueError(
+                f"--unbatched is for a module:function agent (a function of one observation), not {cmd.agent!r}"
+            )
         kwargs["batched"] = False
     return load_agent(cmd.agent, env_id=env, **kwargs)
 
@@ -521,8 +615,12 @@ def _agent_of(cmd: EvaluateCommand, env: str | None):
 def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.evaluate`` (:class:`EvaluateCommand`); bad input (an agent, suite, env or task file
     that is wrong, missing or damaged, an unwritable --out): one ``error:`` line, exit status 2, before the run."""
-    cmd = parse(EvaluateCommand, None if argv is None else list(argv), prog="python -m training.evaluate",
-                description=__doc__.split("\n\n")[0])
+    cmd = parse(
+        EvaluateCommand,
+        None if argv is None else list(argv),
+        prog="python -m training.evaluate",
+        description=__doc__.split("\n\n")[0],
+    )
     try:  # everything the run needs, checked before it starts
         out = Path(cmd.out)
         check_output_file(out)
@@ -548,15 +646,27 @@ def main(argv: Iterable[str] | None = None) -> int:
         check_output_file(partial_path(out))
     except (ValueError, OSError) as exc:
         return fail(exc)
-    where = ({"tasks_file": {"path": str(cmd.tasks), "sha256": _tasks_hash(tasks), "n": len(tasks)}}
-             if not suite_name else {})
+    where = (
+        {"tasks_file": {"path": str(cmd.tasks), "sha256": _tasks_hash(tasks), "n": len(tasks)}}
+        if not suite_name
+        else {}
+    )
     try:
         if suite_name:
-            res = evaluate_suite(agent, suite_name, cmd.n, cache_dir=cmd.cache_dir, progress=True,
-                                 allow_mismatch=cmd.allow_mismatch)
+            res = evaluate_suite(
+                agent, suite_name, cmd.n, cache_dir=cmd.cache_dir, progress=True, allow_mismatch=cmd.allow_mismatch
+            )
         else:
-            res = evaluate(agent, env, tasks, J_star=js, J_star_tol=jts, cache_dir=cmd.cache_dir, progress=True,
-                           allow_mismatch=cmd.allow_mismatch)
+            res = evaluate(
+                agent,
+                env,
+                tasks,
+                J_star=js,
+                J_star_tol=jts,
+                cache_dir=cmd.cache_dir,
+                progress=True,
+                allow_mismatch=cmd.allow_mismatch,
+            )
     except AgentOutputError as exc:  # the agent's output stopped the run: keep what finished, say where
         part = exc.partial
         part.extra.update(where)
@@ -568,13 +678,23 @@ def main(argv: Iterable[str] | None = None) -> int:
     partial_path(out).unlink(missing_ok=True)  # an earlier run's partial result is not this one's
     ag = res.aggregate
     jr = ag["J_ratio"]
-    print(json.dumps({"agent": cmd.agent, "env": res.env, "suite": suite_name or cmd.tasks, "n_tasks": ag["n_tasks"],
-                      "success_rate": ag["success_rate"], "success_rate_ci95": ag["success_rate_ci95"],
-                      "success_rate_10x": ag["success_rate_10x"],
-                      "J_ratio_median": None if jr is None else jr["median"],
-                      "below_optimum": ag["below_optimum"], "out": str(out)}))
+    print(
+        json.dumps(
+            {
+                "agent": cmd.agent,
+                "env": res.env,
+                "suite": suite_name or cmd.tasks,
+                "n_tasks": ag["n_tasks"],
+                "success_rate": ag["success_rate"],
+                "success_rate_ci95": ag["success_rate_ci95"],
+                "success_rate_10x": ag["success_rate_10x"],
+                "J_ratio_median": None if jr is None else jr["median"],
+                "below_optimum": ag["below_optimum"],
+                "out": str(out),
+            }
+        )
+    )
     return 0
-
 
 
 if __name__ == "__main__":

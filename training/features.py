@@ -57,18 +57,47 @@ from typing import Literal
 
 import numpy as np
 
-from training.common.observation import (COS, FIXED_ANGLE, FIXED_VELOCITY, MIRROR_SIGNS, OBS_SIZE, SIN, TARGET_COS,
-                                         TARGET_SIN, TARGET_VELOCITY, TIME_LEFT, VELOCITY, as_batch, columns)
+from training.common.observation import (
+    COS,
+    FIXED_ANGLE,
+    FIXED_VELOCITY,
+    MIRROR_SIGNS,
+    OBS_SIZE,
+    SIN,
+    TARGET_COS,
+    TARGET_SIN,
+    TARGET_VELOCITY,
+    TIME_LEFT,
+    VELOCITY,
+    as_batch,
+    columns,
+)
 
-__all__ = ["FEATURE_SETS", "FeatureSet", "features", "feature_size", "angle_errors", "velocity_errors",
-           "mirror_observations", "MIRROR_SIGNS"]
+__all__ = [
+    "FEATURE_SETS",
+    "FeatureSet",
+    "features",
+    "feature_size",
+    "angle_errors",
+    "velocity_errors",
+    "mirror_observations",
+    "MIRROR_SIGNS",
+]
 
 FeatureSet = Literal["raw", "errors", "invariant", "terminal"]
 FEATURE_SETS: tuple[str, ...] = ("raw", "errors", "invariant", "terminal")
 
 _INVARIANT_STATE = columns("cos_theta2", "sin_theta2", "dtheta1", "dtheta2")
-_INVARIANT_TARGET = columns("target_dtheta1", "target_dtheta2", "fixed_theta1", "fixed_theta2", "fixed_dtheta1",
-                            "fixed_dtheta2", "time_left_fraction", "time_left")
+_INVARIANT_TARGET = columns(
+    "target_dtheta1",
+    "target_dtheta2",
+    "fixed_theta1",
+    "fixed_theta2",
+    "fixed_dtheta1",
+    "fixed_dtheta2",
+    "time_left_fraction",
+    "time_left",
+)
 _TIME_LEFT = slice(TIME_LEFT, TIME_LEFT + 1)
 
 
@@ -114,7 +143,7 @@ def features(obs: np.ndarray, kind: str = "errors") -> np.ndarray:
             parts = [o2[:, _INVARIANT_STATE], o2[:, _INVARIANT_TARGET], err, rate]
             if kind == "terminal":
                 tau = o2[:, _TIME_LEFT] + 0.01
-                parts += [e / tau ** 2, dv / tau]
+                parts += [e / tau**2, dv / tau]
             out = np.concatenate(parts, axis=1).astype(np.float32)
     return out[0] if single else out
 

@@ -16,17 +16,17 @@ file); ``benchmarks/handover.py`` prints it for one agent.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Sequence
 
 import numpy as np
 
 from rr_env import Task
+from training.agents.experts import ResolvingExpertAgent
 from training.common.agent import Agent
 from training.common.observation import step_index
 from training.common.references import OptimalReference
 from training.evaluate import evaluate
-from training.agents.experts import ResolvingExpertAgent
 
 __all__ = ["HandoverAgent", "HandoverPoint", "handover_curve", "DEFAULT_HANDOVER"]
 
@@ -84,8 +84,13 @@ class HandoverPoint:
         return asdict(self)
 
 
-def handover_curve(agent: Agent, env_id: str, tasks: Sequence[Task], references: Sequence[OptimalReference],
-                   ms: Sequence[int] = DEFAULT_HANDOVER) -> list[HandoverPoint]:
+def handover_curve(
+    agent: Agent,
+    env_id: str,
+    tasks: Sequence[Task],
+    references: Sequence[OptimalReference],
+    ms: Sequence[int] = DEFAULT_HANDOVER,
+) -> list[HandoverPoint]:
     """One :class:`HandoverPoint` per ``m`` of ``ms`` on ``tasks`` (with their optimal references: J* and the
     expert's warm starts)."""
     if not ms:
@@ -93,8 +98,14 @@ def handover_curve(agent: Agent, env_id: str, tasks: Sequence[Task], references:
     out = []
     for m in ms:
         agg = evaluate(HandoverAgent(agent, m), env_id, list(tasks), list(references)).aggregate
-        out.append(HandoverPoint(int(m), agg["success_rate"], agg["success_rate_3x"],
-                                 (agg["scaled_error"] or {}).get("median", math.nan),
-                                 agg["J_ratio"]["median"] if agg["J_ratio"] else None,
-                                 agg["J_ratio_exact"]["median"] if agg["J_ratio_exact"] else None))
+        out.append(
+            HandoverPoint(
+                int(m),
+                agg["success_rate"],
+                agg["success_rate_3x"],
+                (agg["scaled_error"] or {}).get("median", math.nan),
+                agg["J_ratio"]["median"] if agg["J_ratio"] else None,
+                agg["J_ratio_exact"]["median"] if agg["J_ratio_exact"] else None,
+            )
+        )
     return out

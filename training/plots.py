@@ -3,20 +3,36 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
 from rr_env.rendering import forward_kinematics
 
-__all__ = ["plot_ratio_distributions", "plot_ratio_cdf", "plot_success_vs_tolerance", "plot_handover",
-           "plot_learning_curves", "plot_example"]
+__all__ = [
+    "plot_ratio_distributions",
+    "plot_ratio_cdf",
+    "plot_success_vs_tolerance",
+    "plot_handover",
+    "plot_learning_curves",
+    "plot_example",
+]
 
-_COLORS = {"zero": "0.6", "random": "0.4", "open-loop-expert": "k", "closed-loop-expert": "tab:green",
-           "resolving-expert": "tab:olive",
-           "bc": "tab:blue", "dagger": "tab:purple", "ppo": "tab:orange", "plan-library": "tab:brown",
-           "ppo-residual": "tab:pink", "plan-network": "tab:cyan", "dart": "tab:red"}
+_COLORS = {
+    "zero": "0.6",
+    "random": "0.4",
+    "open-loop-expert": "k",
+    "closed-loop-expert": "tab:green",
+    "resolving-expert": "tab:olive",
+    "bc": "tab:blue",
+    "dagger": "tab:purple",
+    "ppo": "tab:orange",
+    "plan-library": "tab:brown",
+    "ppo-residual": "tab:pink",
+    "plan-network": "tab:cyan",
+    "dart": "tab:red",
+}
 
 
 def _fig(n: int, w: float = 5.0, h: float = 3.6):
@@ -56,8 +72,9 @@ def _save(fig, path: Path | str) -> Path:
     return p
 
 
-def plot_ratio_distributions(ratios: dict[str, dict[str, list[float]]], success: dict[str, dict[str, float]],
-                             path: Path | str) -> Path:
+def plot_ratio_distributions(
+    ratios: dict[str, dict[str, list[float]]], success: dict[str, dict[str, float]], path: Path | str
+) -> Path:
     """Box plots of J/J*_tol over the successful tasks, per env (panel) and agent; the success rate under each box."""
     envs = list(ratios)
     fig, axes = _fig(len(envs))
@@ -70,8 +87,13 @@ def plot_ratio_distributions(ratios: dict[str, dict[str, list[float]]], success:
             for el in bp["medians"]:
                 el.set_color("k")
         ax.set_xticks(range(len(names)))
-        ax.set_xticklabels([f"{a}\n{100 * success[env][a]:.0f} % success" for a in names], fontsize=7, rotation=30,
-                           ha="right", rotation_mode="anchor")
+        ax.set_xticklabels(
+            [f"{a}\n{100 * success[env][a]:.0f} % success" for a in names],
+            fontsize=7,
+            rotation=30,
+            ha="right",
+            rotation_mode="anchor",
+        )
         ax.set_yscale("log")
         _plain_log_axis(ax, [x for d in data for x in d])
         ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
@@ -81,8 +103,9 @@ def plot_ratio_distributions(ratios: dict[str, dict[str, list[float]]], success:
     return _save(fig, path)
 
 
-def plot_ratio_cdf(ratios: dict[str, dict[str, list[float]]], n_tasks: dict[str, dict[str, int]],
-                   path: Path | str) -> Path:
+def plot_ratio_cdf(
+    ratios: dict[str, dict[str, list[float]]], n_tasks: dict[str, dict[str, int]], path: Path | str
+) -> Path:
     """The distribution of J/J*_tol over all tasks per env and agent: the fraction of tasks (seeds pooled) solved at
     J/J*_tol <= x.  A failed task never counts, so each curve ends at the agent's success rate."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
@@ -106,12 +129,18 @@ def plot_ratio_cdf(ratios: dict[str, dict[str, list[float]]], n_tasks: dict[str,
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.axvline(1.0, color="0.5", lw=0.8, ls="--")
-        _finish_rate_axes(ax, env, "J / J*_tol (energy over the optimum of the task the env scores)", "fraction of tasks solved at J/J*_tol <= x")
+        _finish_rate_axes(
+            ax,
+            env,
+            "J / J*_tol (energy over the optimum of the task the env scores)",
+            "fraction of tasks solved at J/J*_tol <= x",
+        )
     return _save(fig, path)
 
 
-def plot_success_vs_tolerance(curves: dict[str, dict[str, tuple[Sequence[float], Sequence[float]]]],
-                              path: Path | str) -> Path:
+def plot_success_vs_tolerance(
+    curves: dict[str, dict[str, tuple[Sequence[float], Sequence[float]]]], path: Path | str
+) -> Path:
     """Success rate against the tolerance multiple (1 = the env's tolerances), per env and agent."""
     envs = list(curves)
     fig, axes = _fig(len(envs), w=6.2)
@@ -120,8 +149,15 @@ def plot_success_vs_tolerance(curves: dict[str, dict[str, tuple[Sequence[float],
             kind = a.split("-seed")[0]
             # the open-loop expert on top, dashed: it coincides with the closed-loop one where both succeed
             top = kind == "open-loop-expert"
-            ax.plot(m, s, label=a, color=_COLORS.get(kind), lw=2.0 if top else 1.4, ls=(0, (4, 2)) if top else "-",
-                    zorder=3 if top else 2)
+            ax.plot(
+                m,
+                s,
+                label=a,
+                color=_COLORS.get(kind),
+                lw=2.0 if top else 1.4,
+                ls=(0, (4, 2)) if top else "-",
+                zorder=3 if top else 2,
+            )
         ax.axvline(1.0, color="0.5", lw=0.8, ls=":")
         ax.set_xscale("log")
         _finish_rate_axes(ax, env, "tolerance / env tolerance", "success rate")
@@ -141,8 +177,9 @@ def plot_handover(curves: dict[str, dict[str, tuple[Sequence[int], Sequence[floa
         ax.set_xscale("symlog", linthresh=1.0)
         ax.set_xticks(sorted(ms))
         ax.set_xticklabels([str(v) for v in sorted(ms)])
-        _finish_rate_axes(ax, env, "final steps handed to the re-solving expert [of N = 64]",
-                          "success rate (held-out, env tolerance)")
+        _finish_rate_axes(
+            ax, env, "final steps handed to the re-solving expert [of N = 64]", "success rate (held-out, env tolerance)"
+        )
     return _save(fig, path)
 
 
@@ -155,14 +192,24 @@ def plot_learning_curves(curves: dict[str, dict[str, list[dict]]], path: Path | 
     fig = Figure(figsize=(7.0 * max(1, len(envs)), 6.0), dpi=110)
     axes = fig.subplots(2, max(1, len(envs)), squeeze=False)
     for j, env in enumerate(envs):
-        shades = ("tab:orange", "tab:red", "tab:brown", "tab:olive", "tab:pink", "tab:cyan", "tab:blue", "tab:green",
-                  "tab:purple")  # one per run
+        shades = (
+            "tab:orange",
+            "tab:red",
+            "tab:brown",
+            "tab:olive",
+            "tab:pink",
+            "tab:cyan",
+            "tab:blue",
+            "tab:green",
+            "tab:purple",
+        )  # one per run
         for i, (label, rows) in enumerate(curves[env].items()):
             c = shades[i % len(shades)]
             t = [r["timesteps"] for r in rows]
             axes[0, j].plot(t, [r["success_rate"] for r in rows], color=c, lw=1.4, label=f"{label}, env tol")
-            axes[0, j].plot(t, [r["success_rate_10x"] for r in rows], color=c, lw=1.0, ls="--",
-                            label=f"{label}, 10x tol")
+            axes[0, j].plot(
+                t, [r["success_rate_10x"] for r in rows], color=c, lw=1.0, ls="--", label=f"{label}, 10x tol"
+            )
             jr = [r["J_ratio_10x_median"] if r["J_ratio_10x_median"] is not None else math.nan for r in rows]
             axes[1, j].plot(t, jr, color=c, lw=1.4, label=label)
         axes[0, j].set_title(env, fontsize=9)
@@ -177,8 +224,15 @@ def plot_learning_curves(curves: dict[str, dict[str, list[dict]]], path: Path | 
     return _save(fig, path)
 
 
-def plot_example(params, task, x_opt: np.ndarray, u_opt: np.ndarray, runs: dict[str, tuple[np.ndarray, np.ndarray]],
-                 path: Path | str, title: str = "") -> Path:
+def plot_example(
+    params,
+    task,
+    x_opt: np.ndarray,
+    u_opt: np.ndarray,
+    runs: dict[str, tuple[np.ndarray, np.ndarray]],
+    path: Path | str,
+    title: str = "",
+) -> Path:
     """One task: the arm at 9 instants (optimal dashed grey, each agent in colour) and the torques over time."""
     from matplotlib.figure import Figure
 

@@ -32,22 +32,25 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
 from rr_env.cli import check_output_file, fail, interruptible, parse
 from training.common.io import atomic_write_text, read_json
 from training.common.provenance import settings_hash
-from training.common.stats import bootstrap_ci, iqm, summary_stats
 from training.common.references import BELOW_OPTIMUM
+from training.common.stats import bootstrap_ci, iqm, summary_stats
 
 __all__ = ["Score", "benchmark_row", "summarise", "render_table", "read_evaluation", "ScoreCommand", "TABLE_HEAD"]
 
-TABLE_HEAD = ("| env | agent | seeds | success | 95 % CI | 3x tol | 10x tol | median J/J*_tol [q25, q75] | IQM J/J*_tol "
-              "| min J/J*_tol | median J - J*_tol [J] | median J/J* | median error / tol | train samples | train wall [s] |")
+TABLE_HEAD = (
+    "| env | agent | seeds | success | 95 % CI | 3x tol | 10x tol | median J/J*_tol [q25, q75] | IQM J/J*_tol "
+    "| min J/J*_tol | median J - J*_tol [J] | median J/J* | median error / tol | train samples | train wall [s] |"
+)
 """The columns (``docs/benchmark.md``): J*_tol is the optimum of the task the env scores (the least energy over its
 tolerance box), J* the exact target's; the ratios are over the successful tasks."""
 
@@ -66,8 +69,12 @@ def read_evaluation(path: str | Path) -> dict:
 def _final_error_median(docs: list[dict]) -> list[float | None]:
     out = []
     for i in range(4):
-        v = [abs(t["final_error"][i]) for d in docs for t in d["tasks"] if t["final_error"][i] is not None
-             and not t["overspeed"] and not t["integration_failed"]]
+        v = [
+            abs(t["final_error"][i])
+            for d in docs
+            for t in d["tasks"]
+            if t["final_error"][i] is not None and not t["overspeed"] and not t["integration_failed"]
+        ]
         out.append(float(np.median(v)) if v else None)
     return out
 
@@ -86,9 +93,15 @@ def _agent_budget(d: dict) -> dict:
 
 def _provenance(docs: list[dict]) -> dict:
     suite = docs[0].get("suite")
-    runs = [{"git": (d.get("provenance") or {}).get("git"), "versions": (d.get("provenance") or {}).get("versions"),
-             "created": d.get("created"), **{k: (d.get("agent") or {})[k] for k in ("files", "spec_assumed")
-                                             if k in (d.get("agent") or {})}} for d in docs]
+    runs = [
+        {
+            "git": (d.get("provenance") or {}).get("git"),
+            "versions": (d.get("provenance") or {}).get("versions"),
+            "created": d.get("created"),
+            **{k: (d.get("agent") or {})[k] for k in ("files", "spec_assumed") if k in (d.get("agent") or {})},
+        }
+        for d in docs
+    ]
     return {"suite": suite, "evaluations": runs}
 
 
@@ -109,20 +122,36 @@ def summarise(env: str, kind: str, docs: list[dict]) -> dict:
     sc = np.array(scaled)
     seeds = [_job(d).get("seed", (d.get("agent") or {}).get("seed")) for d in docs]
     return {
-        "env": env, "agent": kind, "seeds": seeds, "n_tasks": int(succ.shape[1]),
-        "success_rate": {"mean": float(succ.mean()), "ci95": [lo, hi], "iqm_over_seeds": iqm(per_seed),
-                         "per_seed": per_seed.tolist()},
+        "env": env,
+        "agent": kind,
+        "seeds": seeds,
+        "n_tasks": int(succ.shape[1]),
+        "success_rate": {
+            "mean": float(succ.mean()),
+            "ci95": [lo, hi],
+            "iqm_over_seeds": iqm(per_seed),
+            "per_seed": per_seed.tolist(),
+        },
         "success_rate_3x": {"mean": float(s3.mean()), "ci95": list(bootstrap_ci(s3))},
         "success_rate_10x": {"mean": float(s10.mean()), "ci95": list(bootstrap_ci(s10))},
-        "J_ratio": jr, "J_ratio_ci95_median": (list(bootstrap_ci(np.array(ratios)[None], stat=np.median))
-                                               if len(ratios) > 1 else None),
+        "J_ratio": jr,
+        "J_ratio_ci95_median": (
+            list(bootstrap_ci(np.array(ratios)[None], stat=np.median)) if len(ratios) > 1 else None
+        ),
         "J_ratio_10x": summary_stats(ratios10),
-        "J_regret": summary_stats([t["J_regret"] for d in docs for t in d["tasks"] if t["success"]
-                                   and t["J_regret"] is not None]),
+        "J_regret": summary_stats(
+            [t["J_regret"] for d in docs for t in d["tasks"] if t["success"] and t["J_regret"] is not None]
+        ),
         "J_ratio_exact": summary_stats([t.get("J_ratio_exact") for d in docs for t in d["tasks"] if t["success"]]),
-        "below_optimum": sum(1 for d in docs for t in d["tasks"] if t["success"] and t["J_ratio"] is not None
-                             and t["J_ratio"] < 1.0 - BELOW_OPTIMUM),
-        "scaled_error": {k: float(np.percentile(sc, q, method="nearest")) for k, q in (("median", 50), ("q25", 25), ("q75", 75))},
+        "below_optimum": sum(
+            1
+            for d in docs
+            for t in d["tasks"]
+            if t["success"] and t["J_ratio"] is not None and t["J_ratio"] < 1.0 - BELOW_OPTIMUM
+        ),
+        "scaled_error": {
+            k: float(np.percentile(sc, q, method="nearest")) for k, q in (("median", 50), ("q25", 25), ("q75", 75))
+        },
         "final_error_abs_median": _final_error_median(docs),
         "overspeed_rate": float(np.mean([t["overspeed"] for d in docs for t in d["tasks"]])),
         "budget": {"samples_per_seed": samples, "wall_s_per_seed": walls, "detail": budgets},
@@ -145,14 +174,16 @@ def table_line(r: dict) -> str:
     samples = b["samples_per_seed"]
     walls = b["wall_s_per_seed"]
     seeds = "-" if all(s is None for s in r["seeds"]) else str(len(r["seeds"]))
-    return (f"| {r['env']} | {r['agent']} | {seeds} "
-            f"| {100 * sr['mean']:.1f} % | [{100 * sr['ci95'][0]:.1f}, {100 * sr['ci95'][1]:.1f}] "
-            f"| {100 * r['success_rate_3x']['mean']:.1f} % | {100 * r['success_rate_10x']['mean']:.1f} % "
-            f"| {_fmt(jr and jr['median'])} [{_fmt(jr and jr['q25'])}, {_fmt(jr and jr['q75'])}] "
-            f"| {_fmt(jr and jr['iqm'])} | {_fmt(jr and jr.get('min'))} | {_fmt(jg and jg['median'], '.3g')} "
-            f"| {_fmt(je and je['median'])} | {_fmt(r['scaled_error']['median'], '.3g')} "
-            f"| {_fmt(float(np.mean(samples)) if samples else None, '.3g')} "
-            f"| {_fmt(float(np.mean(walls)) if walls else None, '.0f')} |")
+    return (
+        f"| {r['env']} | {r['agent']} | {seeds} "
+        f"| {100 * sr['mean']:.1f} % | [{100 * sr['ci95'][0]:.1f}, {100 * sr['ci95'][1]:.1f}] "
+        f"| {100 * r['success_rate_3x']['mean']:.1f} % | {100 * r['success_rate_10x']['mean']:.1f} % "
+        f"| {_fmt(jr and jr['median'])} [{_fmt(jr and jr['q25'])}, {_fmt(jr and jr['q75'])}] "
+        f"| {_fmt(jr and jr['iqm'])} | {_fmt(jr and jr.get('min'))} | {_fmt(jg and jg['median'], '.3g')} "
+        f"| {_fmt(je and je['median'])} | {_fmt(r['scaled_error']['median'], '.3g')} "
+        f"| {_fmt(float(np.mean(samples)) if samples else None, '.3g')} "
+        f"| {_fmt(float(np.mean(walls)) if walls else None, '.0f')} |"
+    )
 
 
 def render_table(rows: list[dict]) -> str:
@@ -179,8 +210,9 @@ def _suite_key(doc: dict) -> Any:
 
 def _evaluation_key(doc: dict) -> str:
     """What makes an evaluation the same as another: its agent, tasks and time of creation."""
-    return settings_hash({k: doc.get(k) for k in ("agent", "env", "tasks", "created", "seconds", "suite",
-                                                  "tasks_file")})
+    return settings_hash(
+        {k: doc.get(k) for k in ("agent", "env", "tasks", "created", "seconds", "suite", "tasks_file")}
+    )
 
 
 def _check_distinct(docs: list[dict], what: list[str]) -> None:
@@ -189,16 +221,19 @@ def _check_distinct(docs: list[dict], what: list[str]) -> None:
     recorded seed) two of the same agent; none run outside what the agent was made for, none partial."""
     for w, d in zip(what, docs):
         if d.get("mismatch"):
-            raise ValueError(f"{w} evaluated the agent outside what it was made for ({'; '.join(d['mismatch'])}; "
-                             f"--allow-mismatch): not a benchmark evaluation")
+            raise ValueError(
+                f"{w} evaluated the agent outside what it was made for ({'; '.join(d['mismatch'])}; "
+                f"--allow-mismatch): not a benchmark evaluation"
+            )
         if d.get("partial"):
             raise ValueError(f"{w} is a partial evaluation ({d['partial'].get('error')})")
     agents = [d.get("agent") or {} for d in docs]
     names = {(a.get("name"), a.get("kind")) for a in agents}
     if len(names) > 1:
         listed = ", ".join(f"{a.get('name')!r} ({w})" for a, w in zip(agents, what))
-        raise ValueError(f"the evaluations are of different agents: {listed}; a row is one agent, one evaluation per "
-                         f"training seed")
+        raise ValueError(
+            f"the evaluations are of different agents: {listed}; a row is one agent, one evaluation per training seed"
+        )
     seen: dict[str, str] = {}
     for w, d in zip(what, docs):
         key = _evaluation_key(d)
@@ -217,14 +252,18 @@ def _check_distinct(docs: list[dict], what: list[str]) -> None:
         digest = (a.get("files") or {}).get("sha256")
         if digest is not None:
             if digest in files:
-                raise ValueError(f"{w} and {files[digest]} evaluate the same agent files (sha256 {digest[:12]}...): "
-                                 f"one evaluation per training seed")
+                raise ValueError(
+                    f"{w} and {files[digest]} evaluate the same agent files (sha256 {digest[:12]}...): "
+                    f"one evaluation per training seed"
+                )
             files[digest] = w
         if seed is None:  # nothing tells two of them apart but the agent itself
             same = settings_hash(a)
             if same in unseeded:
-                raise ValueError(f"{w} and {unseeded[same]} evaluate the same agent (no seed and no other files "
-                                 f"recorded): one evaluation per training seed")
+                raise ValueError(
+                    f"{w} and {unseeded[same]} evaluate the same agent (no seed and no other files "
+                    f"recorded): one evaluation per training seed"
+                )
             unseeded[same] = w
 
 
@@ -262,8 +301,9 @@ def benchmark_table(out: str | Path, extra: Sequence[dict] = ()) -> str:
     try:
         results = json.loads(path.read_text())
     except FileNotFoundError:
-        raise ValueError(f"{path} is missing: not a finished benchmark run (python -m training.benchmark --out "
-                         f"{out})") from None
+        raise ValueError(
+            f"{path} is missing: not a finished benchmark run (python -m training.benchmark --out {out})"
+        ) from None
     except (OSError, ValueError) as exc:
         raise ValueError(f"{path}: not valid JSON ({exc})") from None
     rows = list(results.get("rows", []))
@@ -273,8 +313,10 @@ def benchmark_table(out: str | Path, extra: Sequence[dict] = ()) -> str:
         for x in theirs:
             other = (x.get("provenance") or {}).get("suite")
             if other is not None and suite is not None and other != suite:
-                raise ValueError(f"the {r['agent']} row is on suite {suite}, the benchmark's {r['env']} rows on "
-                                 f"{other}: not comparable")
+                raise ValueError(
+                    f"the {r['agent']} row is on suite {suite}, the benchmark's {r['env']} rows on "
+                    f"{other}: not comparable"
+                )
         if not theirs:
             raise ValueError(f"the benchmark in {out} has no rows of {r['env']}")
         rows.insert(max(i for i, x in enumerate(rows) if x["env"] == r["env"]) + 1, r)
@@ -299,8 +341,12 @@ class ScoreCommand:
 def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.score`` (:class:`ScoreCommand`); a file that is missing, damaged or of other tasks:
     one ``error:`` line, exit status 2."""
-    cmd = parse(ScoreCommand, None if argv is None else list(argv), prog="python -m training.score",
-                description=__doc__.split("\n\n")[0])
+    cmd = parse(
+        ScoreCommand,
+        None if argv is None else list(argv),
+        prog="python -m training.score",
+        description=__doc__.split("\n\n")[0],
+    )
     try:
         if cmd.out is not None:
             check_output_file(cmd.out)
@@ -312,8 +358,10 @@ def main(argv: Iterable[str] | None = None) -> int:
         atomic_write_text(cmd.out, json.dumps(s.row, indent=1) + "\n", durable=False)
     print(text, end="")
     sr = s.row["success_rate"]
-    print(f"{s.row['agent']} on {s.row['env']}: success {100 * sr['mean']:.1f} % (95 % CI {100 * sr['ci95'][0]:.1f}"
-          f"-{100 * sr['ci95'][1]:.1f}) over {len(s.row['seeds'])} evaluation(s) of {s.row['n_tasks']} tasks")
+    print(
+        f"{s.row['agent']} on {s.row['env']}: success {100 * sr['mean']:.1f} % (95 % CI {100 * sr['ci95'][0]:.1f}"
+        f"-{100 * sr['ci95'][1]:.1f}) over {len(s.row['seeds'])} evaluation(s) of {s.row['n_tasks']} tasks"
+    )
     return 0
 
 

@@ -25,9 +25,10 @@ does to the cold solve on those suites.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Literal, Sequence
+from typing import Literal
 
 import numpy as np
 
@@ -40,8 +41,12 @@ from training.learners.plan_library import PlanLibrary, entry_tasks, library_fil
 __all__ = ["build_start_library", "StartLibraryCommand"]
 
 
-def build_start_library(passive: str, datasets: Sequence[str] = (), plan_libraries: Sequence[str | Path] = (),
-                         datasets_path: str | Path | None = None) -> Library:
+def build_start_library(
+    passive: str,
+    datasets: Sequence[str] = (),
+    plan_libraries: Sequence[str | Path] = (),
+    datasets_path: str | Path | None = None,
+) -> Library:
     """The :class:`expert.library.Library` of the optima in ``datasets`` (dataset ids under ``datasets_path``) and
     ``plan_libraries`` (agent directories or ``library.npz`` files); ``ValueError`` for a source of another
     passive joint."""
@@ -76,8 +81,12 @@ class StartLibraryCommand:
 @interruptible(message="interrupted; nothing was written; rerun the same command")
 def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.start_library`` (:class:`StartLibraryCommand`); bad input: one ``error:`` line, status 2."""
-    cmd = parse(StartLibraryCommand, None if argv is None else list(argv), prog="python -m training.start_library",
-                description=__doc__.split("\n\n")[0])
+    cmd = parse(
+        StartLibraryCommand,
+        None if argv is None else list(argv),
+        prog="python -m training.start_library",
+        description=__doc__.split("\n\n")[0],
+    )
     try:
         if not cmd.dataset and not cmd.plan_library:
             raise ValueError("give at least one --dataset or --plan-library")

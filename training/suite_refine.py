@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -43,12 +43,23 @@ def library_identity(path: Path | str, library: PlanLibrary) -> dict:
     f = library_file(path)
     agent = f.parent / "agent.json"
     seed = json.loads(agent.read_text()).get("config", {}).get("seed") if agent.exists() else None
-    return {"file": str(f), "sha256": hashlib.sha256(f.read_bytes()).hexdigest()[:16], "entries": library.n,
-            "seed": seed}
+    return {
+        "file": str(f),
+        "sha256": hashlib.sha256(f.read_bytes()).hexdigest()[:16],
+        "entries": library.n,
+        "seed": seed,
+    }
 
 
-def refine_with_libraries(suite: str, libraries: Sequence[Path | str], *, candidates: int = 8, neighbours: int = 8,
-                          suite_dir: Path | str | None = None, progress: bool = True) -> Refinement:
+def refine_with_libraries(
+    suite: str,
+    libraries: Sequence[Path | str],
+    *,
+    candidates: int = 8,
+    neighbours: int = 8,
+    suite_dir: Path | str | None = None,
+    progress: bool = True,
+) -> Refinement:
     """Refine the stored suite ``suite`` (module docstring); ``ValueError`` for a library of another joint or N."""
     su = load_suite(suite, suite_dir=suite_dir)
     passive, N = passive_of(su.env_id), su.tasks[0].N
@@ -56,8 +67,10 @@ def refine_with_libraries(suite: str, libraries: Sequence[Path | str], *, candid
     for path in libraries:
         lib, _ = PlanLibrary.load(library_file(path))
         if lib.passive != passive or lib.N != N:
-            raise ValueError(f"{path}: a plan library of the passive {lib.passive} with N = {lib.N}; suite {suite} "
-                             f"needs the passive {passive} with N = {N}")
+            raise ValueError(
+                f"{path}: a plan library of the passive {lib.passive} with N = {lib.N}; suite {suite} "
+                f"needs the passive {passive} with N = {N}"
+            )
         libs.append(lib)
 
     def solve(task: Task) -> np.ndarray | None:
@@ -68,9 +81,12 @@ def refine_with_libraries(suite: str, libraries: Sequence[Path | str], *, candid
                 best = s
         return None if best is None else task_controls(best, task)
 
-    description = {"by": "training.suite_refine (continuation from plan libraries)", "candidates": candidates,
-                   "neighbours": neighbours,
-                   "libraries": [library_identity(p, lib) for p, lib in zip(libraries, libs)]}
+    description = {
+        "by": "training.suite_refine (continuation from plan libraries)",
+        "candidates": candidates,
+        "neighbours": neighbours,
+        "libraries": [library_identity(p, lib) for p, lib in zip(libraries, libs)],
+    }
     return refine_suite(suite, solve, description, suite_dir=suite_dir, progress=progress)
 
 
@@ -90,12 +106,17 @@ class RefineCommand:
     """Directory of the suite files (None: training/suite_data/)."""
 
 
-@interruptible(message="interrupted; nothing was written (the suite is rewritten when every task is done); rerun "
-                       "the same command")
+@interruptible(
+    message="interrupted; nothing was written (the suite is rewritten when every task is done); rerun the same command"
+)
 def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.suite_refine`` (:class:`RefineCommand`); bad input: one ``error:`` line, status 2."""
-    cmd = parse(RefineCommand, None if argv is None else list(argv), prog="python -m training.suite_refine",
-                description=__doc__.split("\n\n")[0])
+    cmd = parse(
+        RefineCommand,
+        None if argv is None else list(argv),
+        prog="python -m training.suite_refine",
+        description=__doc__.split("\n\n")[0],
+    )
     try:
         if not cmd.library:
             raise ValueError("give at least one --library")
@@ -108,12 +129,22 @@ def main(argv: Iterable[str] | None = None) -> int:
     except ValueError as exc:
         return fail(exc)
     try:
-        r = refine_with_libraries(cmd.suite, cmd.library, candidates=cmd.candidates, neighbours=cmd.neighbours,
-                                  suite_dir=cmd.suite_dir)
+        r = refine_with_libraries(
+            cmd.suite, cmd.library, candidates=cmd.candidates, neighbours=cmd.neighbours, suite_dir=cmd.suite_dir
+        )
     except ValueError as exc:
         return fail(exc)
-    print(json.dumps({"suite": str(r.path), "improved": list(r.improved), "ratios": [round(x, 4) for x in r.ratios],
-                      "tried": r.tried, "rejected": r.rejected}))
+    print(
+        json.dumps(
+            {
+                "suite": str(r.path),
+                "improved": list(r.improved),
+                "ratios": [round(x, 4) for x in r.ratios],
+                "tried": r.tried,
+                "rejected": r.rejected,
+            }
+        )
+    )
     return 0
 
 

@@ -47,9 +47,10 @@ import io
 import json
 import sys
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Literal, NamedTuple
+from typing import Literal, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -66,8 +67,20 @@ from training.common.references import OptimalReference, solve_cold, tolerance_o
 from training.common.spec import env_config, env_spec, passive_of
 
 __all__ = [
-    "SuiteSpec", "Suite", "SUITES", "RESERVED_SEEDS", "check_training_seed", "load_suite", "default_suite",
-    "build_suite", "tasks_from_json", "SUITE_VERSION", "refine_suite", "Refinement", "write_suite", "tolerance_row",
+    "SuiteSpec",
+    "Suite",
+    "SUITES",
+    "RESERVED_SEEDS",
+    "check_training_seed",
+    "load_suite",
+    "default_suite",
+    "build_suite",
+    "tasks_from_json",
+    "SUITE_VERSION",
+    "refine_suite",
+    "Refinement",
+    "write_suite",
+    "tolerance_row",
     "add_tolerance_optima",
 ]
 
@@ -140,10 +153,14 @@ class Suite:
     @property
     def identity(self) -> dict:
         """``{"name", "version", "sha256", "n"}``: what an evaluation on this suite records."""
-        return {"name": self.name, "version": int(self.meta.get("version", 1)), "sha256": self.meta.get("sha256"),
-                "n": len(self)}
+        return {
+            "name": self.name,
+            "version": int(self.meta.get("version", 1)),
+            "sha256": self.meta.get("sha256"),
+            "n": len(self),
+        }
 
-    def subset(self, n: int | None) -> "Suite":
+    def subset(self, n: int | None) -> Suite:
         """The first ``n`` tasks (all for None)."""
         if n is None or n >= len(self.tasks):
             return self
@@ -185,8 +202,12 @@ def build_suite(spec: SuiteSpec | str, out_dir: Path | str | None = None, progre
     sampler = TaskSampler(passive)
     rng = np.random.default_rng(spec.seed)
     kept: list[tuple[int, OptimalReference]] = []
-    left_out: dict[str, list[int]] = {"solve_failed": [], "peak_torque_above_max_torque": [], "replay_missed": [],
-                                      "tolerance_optimum_failed": []}
+    left_out: dict[str, list[int]] = {
+        "solve_failed": [],
+        "peak_torque_above_max_torque": [],
+        "replay_missed": [],
+        "tolerance_optimum_failed": [],
+    }
     t0 = time.perf_counter()
     draw = 0
     bar = tqdm(total=spec.n, desc=f"suite {spec.name}", disable=not progress)
@@ -210,24 +231,50 @@ def build_suite(spec: SuiteSpec | str, out_dir: Path | str | None = None, progre
         draw += 1
     bar.close()
     meta = {
-        "name": spec.name, "env_id": spec.env_id, "seed": spec.seed, "n": spec.n, "draws": draw,
+        "name": spec.name,
+        "env_id": spec.env_id,
+        "seed": spec.seed,
+        "n": spec.n,
+        "draws": draw,
         "sampler": f"TaskSampler({passive!r}) defaults, np.random.default_rng({spec.seed}), tasks in draw order",
-        "max_torque": max_torque, "tolerances": list(tolerances), "left_out": left_out, "version": spec.version,
+        "max_torque": max_torque,
+        "tolerances": list(tolerances),
+        "left_out": left_out,
+        "version": spec.version,
         "solver": "expert.solve(Problem.from_task(task, passive)) cold defaults; target angles modulo 2 pi, J* the "
-                  "lowest energy over the windings (expert.variants.windings)",
+        "lowest energy over the windings (expert.variants.windings)",
         "tolerance_solver": _TOLERANCE_SOLVER,
-        "build_seconds": round(time.perf_counter() - t0, 1), "refinement": None,
+        "build_seconds": round(time.perf_counter() - t0, 1),
+        "refinement": None,
     }
-    rows = [{"draw": i, "task": r.task.to_dict(), "J_star": r.J_star, "peak_torque": r.peak_torque,
-             "winding": list(r.winding), "J_cold": r.J_star, "source": "cold", **_tol_fields(tol)}
-            for i, r, tol in kept]
-    return write_suite(Path(out_dir) if out_dir is not None else SUITE_DIR, spec.stem, meta, rows,
-                       np.stack([r.u_star for _, r, _ in kept]), np.stack([tol["u_star_tol"] for _, _, tol in kept]))
+    rows = [
+        {
+            "draw": i,
+            "task": r.task.to_dict(),
+            "J_star": r.J_star,
+            "peak_torque": r.peak_torque,
+            "winding": list(r.winding),
+            "J_cold": r.J_star,
+            "source": "cold",
+            **_tol_fields(tol),
+        }
+        for i, r, tol in kept
+    ]
+    return write_suite(
+        Path(out_dir) if out_dir is not None else SUITE_DIR,
+        spec.stem,
+        meta,
+        rows,
+        np.stack([r.u_star for _, r, _ in kept]),
+        np.stack([tol["u_star_tol"] for _, _, tol in kept]),
+    )
 
 
-_TOLERANCE_SOLVER = ("training.common.references.tolerance_optimum: the lowest of expert.solve(Problem.from_task(task, "
-                     "passive, tolerance=tolerances)) cold and a warm descent into the box from the stored u*; "
-                     "replayed through gym.make(env_id) (float64 actions), a success within max_torque")
+_TOLERANCE_SOLVER = (
+    "training.common.references.tolerance_optimum: the lowest of expert.solve(Problem.from_task(task, "
+    "passive, tolerance=tolerances)) cold and a warm descent into the box from the stored u*; "
+    "replayed through gym.make(env_id) (float64 actions), a success within max_torque"
+)
 
 
 def tolerance_row(item: tuple) -> dict:
@@ -239,26 +286,39 @@ def tolerance_row(item: tuple) -> dict:
     t0 = time.perf_counter()
     task = Task.from_dict(task_d)
     passive = passive_of(env_id)
-    sol = tolerance_optimum(task, passive, tolerances, starts=[np.asarray(u_star, dtype=np.float64)],
-                            max_torque=max_torque)
+    sol = tolerance_optimum(
+        task, passive, tolerances, starts=[np.asarray(u_star, dtype=np.float64)], max_torque=max_torque
+    )
     if not sol.success:
         raise ValueError(f"the tolerance box solve failed: {sol.message}")
     u = np.asarray(sol.u, dtype=np.float64)
     replay = _replay(env_id, task, u)
     peak = float(np.max(np.abs(u))) if u.size else 0.0
     if not replay.success or peak > max_torque or abs(replay.energy - sol.cost) > 1e-9 * max(1.0, sol.cost):
-        raise ValueError(f"the box optimum (J = {sol.cost:.6g}) does not replay as a success of {env_id} "
-                         f"(success {replay.success}, energy {replay.energy:.6g}, peak torque {peak:.4g})")
+        raise ValueError(
+            f"the box optimum (J = {sol.cost:.6g}) does not replay as a success of {env_id} "
+            f"(success {replay.success}, energy {replay.energy:.6g}, peak torque {peak:.4g})"
+        )
     faces = (sol.info.get("tolerance") or {}).get("faces")
-    return {"J_star_tol": float(replay.energy), "u_star_tol": u, "peak_torque_tol": peak,
-            "x_final_tol": [float(v) for v in replay.x_final], "faces": faces,
-            "seconds": round(time.perf_counter() - t0, 3)}
+    return {
+        "J_star_tol": float(replay.energy),
+        "u_star_tol": u,
+        "peak_torque_tol": peak,
+        "x_final_tol": [float(v) for v in replay.x_final],
+        "faces": faces,
+        "seconds": round(time.perf_counter() - t0, 3),
+    }
 
 
 def _tol_fields(tol: dict) -> dict:
     """The row fields of a :func:`tolerance_row` result (u*_tol goes to the npz)."""
-    return {"J_star_tol": tol["J_star_tol"], "peak_torque_tol": tol["peak_torque_tol"],
-            "x_final_tol": tol["x_final_tol"], "faces_tol": tol["faces"], "source_tol": tol.get("source", "cold")}
+    return {
+        "J_star_tol": tol["J_star_tol"],
+        "peak_torque_tol": tol["peak_torque_tol"],
+        "x_final_tol": tol["x_final_tol"],
+        "faces_tol": tol["faces"],
+        "source_tol": tol.get("source", "cold"),
+    }
 
 
 def write_suite(out: Path, stem: str, meta: dict, rows: list[dict], u_star: np.ndarray, u_star_tol: np.ndarray) -> Path:
@@ -288,8 +348,13 @@ class Refinement(NamedTuple):
     """Lower-energy controls rejected: peak torque above the env's limit, or the env's replay missed the target."""
 
 
-def refine_suite(name: str, solve: Callable[[Task], np.ndarray | None], description: dict,
-                 suite_dir: Path | str | None = None, progress: bool = True) -> Refinement:
+def refine_suite(
+    name: str,
+    solve: Callable[[Task], np.ndarray | None],
+    description: dict,
+    suite_dir: Path | str | None = None,
+    progress: bool = True,
+) -> Refinement:
     """Lower the stored suite ``name``'s J* where ``solve(task)`` finds controls of lower energy, and rewrite it.
 
     ``solve`` returns controls u [N m] of the task (an optimum of another solver: the suite only keeps them if
@@ -323,8 +388,14 @@ def refine_suite(name: str, solve: Callable[[Task], np.ndarray | None], descript
             continue
         improved.append(i)
         ratios.append(replay.energy / row["J_star"])
-        row.update({"J_star": replay.energy, "peak_torque": peak, "source": "continuation",
-                    "winding": list(nearest(Problem.from_task(task, passive), replay.x_final))})
+        row.update(
+            {
+                "J_star": replay.energy,
+                "peak_torque": peak,
+                "source": "continuation",
+                "winding": list(nearest(Problem.from_task(task, passive), replay.x_final)),
+            }
+        )
         u_star[i] = u
         try:
             tol = tolerance_row((su.env_id, row["task"], u, tolerances, max_torque))
@@ -335,20 +406,36 @@ def refine_suite(name: str, solve: Callable[[Task], np.ndarray | None], descript
             row.update(_tol_fields({**tol, "source": "continuation"}))
             u_star_tol[i] = tol["u_star_tol"]
     previous = doc.get("refinement") or {"runs": []}
-    doc["refinement"] = {"runs": [*previous["runs"], {**description, "improved": improved,
-                                                      "ratios": [round(r, 6) for r in ratios],
-                                                      "improved_tol": improved_tol, "tried": tried,
-                                                      "rejected": rejected,
-                                                      "seconds": round(time.perf_counter() - t0, 1)}],
-                         "improved_total": sum(r.get("source") == "continuation" for r in rows)}
+    doc["refinement"] = {
+        "runs": [
+            *previous["runs"],
+            {
+                **description,
+                "improved": improved,
+                "ratios": [round(r, 6) for r in ratios],
+                "improved_tol": improved_tol,
+                "tried": tried,
+                "rejected": rejected,
+                "seconds": round(time.perf_counter() - t0, 1),
+            },
+        ],
+        "improved_total": sum(r.get("source") == "continuation" for r in rows),
+    }
     doc.pop("sha256", None)
     path = write_suite(d, stem, doc, rows, u_star, u_star_tol)
     return Refinement(path, tuple(improved), tuple(ratios), tried, rejected)
 
 
-def add_tolerance_optima(name: str, *, from_version: int = SUITE_VERSION, suite_dir: Path | str | None = None,
-                         out_dir: Path | str | None = None, workers: int = 1, progress: bool = True,
-                         on_result: Callable[[int, dict], None] | None = None) -> Path:
+def add_tolerance_optima(
+    name: str,
+    *,
+    from_version: int = SUITE_VERSION,
+    suite_dir: Path | str | None = None,
+    out_dir: Path | str | None = None,
+    workers: int = 1,
+    progress: bool = True,
+    on_result: Callable[[int, dict], None] | None = None,
+) -> Path:
     """J*_tol of every task of the stored suite ``name`` of version ``from_version`` (its tasks, J* and u* kept),
     written as the current version (:data:`SUITE_VERSION`) in ``out_dir`` (default: where it was read).
 
@@ -398,15 +485,23 @@ def add_tolerance_optima(name: str, *, from_version: int = SUITE_VERSION, suite_
             if on_result is not None:
                 on_result(i, r)
     if failed:
-        raise ValueError(f"{len(failed)} task(s) of {name} have no verified tolerance optimum ({'; '.join(failed[:3])}); "
-                         f"the others are kept in {journal}")
+        raise ValueError(
+            f"{len(failed)} task(s) of {name} have no verified tolerance optimum ({'; '.join(failed[:3])}); "
+            f"the others are kept in {journal}"
+        )
     for i, row in enumerate(rows):
         row.update(_tol_fields(done[i]))
     u_tol = np.stack([np.asarray(done[i]["u_star_tol"], dtype=np.float64) for i in range(len(rows))])
     doc.pop("sha256", None)
-    doc.update({"version": SUITE_VERSION, "tolerances": list(tolerances), "tolerance_solver": _TOLERANCE_SOLVER,
-                "tolerance_seconds": round(sum(done[i]["seconds"] for i in done), 1),
-                "upgraded_from": {"version": from_version, "sha256": json.loads(path.read_text()).get("sha256")}})
+    doc.update(
+        {
+            "version": SUITE_VERSION,
+            "tolerances": list(tolerances),
+            "tolerance_solver": _TOLERANCE_SOLVER,
+            "tolerance_seconds": round(sum(done[i]["seconds"] for i in done), 1),
+            "upgraded_from": {"version": from_version, "sha256": json.loads(path.read_text()).get("sha256")},
+        }
+    )
     written = write_suite(out, stem, doc, rows, u_star, u_tol)
     journal.unlink()
     return written
@@ -419,11 +514,15 @@ def load_suite(name: str, n: int | None = None, suite_dir: Path | str | None = N
     d, stem = _location(name, suite_dir)
     path = d / f"{stem}.json"
     if not path.exists():
-        raise ValueError(f"suite file {path} is missing; build it with `python -m training.suites build --suite {name}`")
+        raise ValueError(
+            f"suite file {path} is missing; build it with `python -m training.suites build --suite {name}`"
+        )
     doc = json.loads(path.read_text())
     if int(doc.get("version", 1)) != SUITE_VERSION:
-        raise ValueError(f"{path} is suite version {doc.get('version', 1)}, this code needs version {SUITE_VERSION}; "
-                         f"rebuild it with `python -m training.suites build --suite {name}`")
+        raise ValueError(
+            f"{path} is suite version {doc.get('version', 1)}, this code needs version {SUITE_VERSION}; "
+            f"rebuild it with `python -m training.suites build --suite {name}`"
+        )
     if _content_hash(doc["tasks"]) != doc.get("sha256"):
         raise ValueError(f"{path}: its tasks do not match its sha256 (edited or corrupt); rebuild the suite")
     z = np.load(d / f"{stem}.npz")
@@ -433,9 +532,19 @@ def load_suite(name: str, n: int | None = None, suite_dir: Path | str | None = N
     for k, row in enumerate(doc["tasks"]):
         t = Task.from_dict(row["task"])
         tasks.append(t)
-        refs.append(OptimalReference(t, float(row["J_star"]), u[k], True, float(row["peak_torque"]),
-                                     winding=tuple(row.get("winding", (0, 0))), J_star_tol=float(row["J_star_tol"]),
-                                     u_star_tol=u_tol[k], tolerances=tolerances))
+        refs.append(
+            OptimalReference(
+                t,
+                float(row["J_star"]),
+                u[k],
+                True,
+                float(row["peak_torque"]),
+                winding=tuple(row.get("winding", (0, 0))),
+                J_star_tol=float(row["J_star_tol"]),
+                u_star_tol=u_tol[k],
+                tolerances=tolerances,
+            )
+        )
     meta = {k: v for k, v in doc.items() if k != "tasks"}
     J_cold = tuple(float(row.get("J_cold", row["J_star"])) for row in doc["tasks"])
     return Suite(name, doc["env_id"], int(doc["seed"]), tuple(tasks), tuple(refs), meta, J_cold).subset(n)
@@ -495,16 +604,23 @@ class ToleranceCommand:
     """Directory (None: where the suite is read from, training/suite_data/)."""
 
 
-@interruptible(message="interrupted; `build` stores a suite only when it is complete, `tolerance` keeps each finished "
-                       "task in its journal: rerun the same command to resume")
+@interruptible(
+    message="interrupted; `build` stores a suite only when it is complete, `tolerance` keeps each finished "
+    "task in its journal: rerun the same command to resume"
+)
 def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.suites build|show|tolerance --suite NAME``; Ctrl-C: one line "interrupted; ...", status
     130; bad input: one ``error:`` line, status 2."""
-    name, cmd = parse_subcommands({"build": (BuildCommand, "draw, solve and store a suite"),
-                                   "show": (ShowCommand, "print a suite's provenance"),
-                                   "tolerance": (ToleranceCommand, "J*_tol of a stored suite's tasks")},
-                                  None if argv is None else list(argv), prog="python -m training.suites",
-                                  description="Held-out evaluation suites.")
+    name, cmd = parse_subcommands(
+        {
+            "build": (BuildCommand, "draw, solve and store a suite"),
+            "show": (ShowCommand, "print a suite's provenance"),
+            "tolerance": (ToleranceCommand, "J*_tol of a stored suite's tasks"),
+        },
+        None if argv is None else list(argv),
+        prog="python -m training.suites",
+        description="Held-out evaluation suites.",
+    )
     if name == "build":
         print(build_suite(cmd.suite, cmd.out))
     elif name == "tolerance":
@@ -516,8 +632,13 @@ def main(argv: Iterable[str] | None = None) -> int:
         n = len(json.loads(src.read_text())["tasks"])
         bar = tqdm(total=n, desc=f"J*_tol {cmd.suite}")
         try:
-            path = add_tolerance_optima(cmd.suite, from_version=cmd.from_version, out_dir=cmd.out,
-                                        workers=cmd.workers, on_result=lambda i, r: bar.update(1))
+            path = add_tolerance_optima(
+                cmd.suite,
+                from_version=cmd.from_version,
+                out_dir=cmd.out,
+                workers=cmd.workers,
+                on_result=lambda i, r: bar.update(1),
+            )
         except ValueError as exc:  # a task without a verified box optimum: after the work, not bad input
             bar.close()
             print(f"error: {exc}", file=sys.stderr)
@@ -528,10 +649,18 @@ def main(argv: Iterable[str] | None = None) -> int:
         su = load_suite(cmd.suite)
         J = np.array([r.J_star for r in su.references])
         Jt = np.array([r.J_star_tol for r in su.references])
-        print(json.dumps({**su.meta, "J_star_median": float(np.median(J)), "J_star_max": float(J.max()),
-                          "J_star_tol_over_J_star_median": float(np.median(Jt / J))}, indent=1))
+        print(
+            json.dumps(
+                {
+                    **su.meta,
+                    "J_star_median": float(np.median(J)),
+                    "J_star_max": float(J.max()),
+                    "J_star_tol_over_J_star_median": float(np.median(Jt / J)),
+                },
+                indent=1,
+            )
+        )
     return 0
-
 
 
 if __name__ == "__main__":

@@ -31,23 +31,32 @@ from training.common.extras import require
 
 require("stable_baselines3", by="training.wrappers")
 
-import math
-from dataclasses import dataclass
-from typing import Any
+import math  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from typing import Any  # noqa: E402
 
-import gymnasium as gym
-import numpy as np
-from gymnasium import spaces
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+from gymnasium import spaces  # noqa: E402
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper  # noqa: E402
 
-from rr_env.sb3 import SB3VecEnvAdapter
-from training.common.agent import Agent
-from training.features import FEATURE_SETS, angle_errors, feature_size, features, velocity_errors
+from rr_env.sb3 import SB3VecEnvAdapter  # noqa: E402
+from training.common.agent import Agent  # noqa: E402
+from training.features import FEATURE_SETS, angle_errors, feature_size, features, velocity_errors  # noqa: E402
 
 __all__ = [
-    "RewardConfig", "potential", "terminal_reward", "VecFeatureObservation", "VecActionScale", "VecShapedReward",
+    "RewardConfig",
+    "potential",
+    "terminal_reward",
+    "VecFeatureObservation",
+    "VecActionScale",
+    "VecShapedReward",
     "VecResidualAction",
-    "FeatureObservation", "ActionScale", "ShapedReward", "wrap_vec_env", "WRAPPERS",
+    "FeatureObservation",
+    "ActionScale",
+    "ShapedReward",
+    "wrap_vec_env",
+    "WRAPPERS",
 ]
 
 
@@ -91,8 +100,9 @@ def potential(obs: np.ndarray, cfg: RewardConfig) -> np.ndarray:
     return -cfg.shaping_weight * (np.sum(2.0 * (1.0 - cos_e), axis=1) + cfg.velocity_weight * np.sum(dv * dv, axis=1))
 
 
-def terminal_reward(final_error: np.ndarray, success: bool, tol: np.ndarray, terminal_penalty: float,
-                    cfg: RewardConfig) -> float:
+def terminal_reward(
+    final_error: np.ndarray, success: bool, tol: np.ndarray, terminal_penalty: float, cfg: RewardConfig
+) -> float:
     """The terminal term of one episode from its ``final_error (4,)`` (NaN = free) and the env's tolerances."""
     e = np.asarray(final_error, dtype=np.float64)
     s = np.where(np.isnan(e), 0.0, e / tol)
@@ -319,7 +329,7 @@ def _parse_wrapper_list(spec: Any) -> list[tuple[str, dict]]:
         if isinstance(it, str):
             out.append((it, {}))
         elif isinstance(it, dict) and len(it) == 1:
-            (name, kw), = it.items()
+            ((name, kw),) = it.items()
             out.append((name, dict(kw or {})))
         else:
             raise ValueError(f"env_wrapper entries are a class path or {{class path: kwargs}}, got {it!r}")
@@ -350,4 +360,3 @@ def wrap_vec_env(venv: VecEnv, env_wrapper: Any, gamma: float | None = None) -> 
 def wrapper_settings(env_wrapper: Any) -> dict[str, dict]:
     """``{class path: kwargs}`` of a config's ``env_wrapper`` list (for agent metadata)."""
     return {name: kw for name, kw in _parse_wrapper_list(env_wrapper)}
-

@@ -62,12 +62,42 @@ def warm_up() -> None:
     pidx = np.arange(5, dtype=np.int64)
     consts = np.array([1e-5, 1e-5, 1.0, 1.1, 2.3, 1e4, 0.9, 8.0, 0.25, 1e6, 50.0, 1e8, 1e14, 3.0])
     for resume in (0, 1):
-        regularized_newton_loop(U, X0, cf, fixed, np.zeros(NX), pos, perm, pidx, np.ones(NX * N), 1e-9, 2, 1e-10,
-                                1e-8, 1e-3, 1e12, 1e-4, consts, np.zeros(3), np.zeros(3), np.zeros(4), np.zeros(4),
-                                np.zeros(8), resume)
+        regularized_newton_loop(
+            U,
+            X0,
+            cf,
+            fixed,
+            np.zeros(NX),
+            pos,
+            perm,
+            pidx,
+            np.ones(NX * N),
+            1e-9,
+            2,
+            1e-10,
+            1e-8,
+            1e-3,
+            1e12,
+            1e-4,
+            consts,
+            np.zeros(3),
+            np.zeros(3),
+            np.zeros(4),
+            np.zeros(4),
+            np.zeros(8),
+            resume,
+        )
     X = np.zeros((N + 1, NX))
     nodes.start_unknowns(X, fixed, np.zeros(NX))
     nodes.node_trajectory(U, X0, 0.5)
     nodes.energy(U, X0, 0.5)
-    nodes.warm_nodes_kernel(np.zeros((N + 1, 4)), np.zeros(N), np.zeros((N, 4)), 1.0, np.zeros(4),
-                            np.zeros(4, dtype=np.bool_), np.zeros(4), 0.5)
+    nodes.warm_nodes_kernel(
+        np.zeros((N + 1, 4)),
+        np.zeros(N),
+        np.zeros((N, 4)),
+        1.0,
+        np.zeros(4),
+        np.zeros(4, dtype=np.bool_),
+        np.zeros(4),
+        0.5,
+    )

@@ -42,7 +42,8 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from llvmlite import ir
@@ -67,8 +68,12 @@ def _sub_scaled(width: int):
 
     @intrinsic
     def sub_scaled(typingctx, a, i, b, j, f):
-        if not (isinstance(a, types.Array) and isinstance(b, types.Array) and isinstance(i, types.Integer)
-                and isinstance(j, types.Integer)):
+        if not (
+            isinstance(a, types.Array)
+            and isinstance(b, types.Array)
+            and isinstance(i, types.Integer)
+            and isinstance(j, types.Integer)
+        ):
             return None
 
         def codegen(context, builder, signature, args):
@@ -143,11 +148,16 @@ class BandSolver(NamedTuple):
         return np.zeros((n, self.ldab))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def band_solver(kl: int, ku: int) -> BandSolver:
     """The band functions for ``kl`` sub- and ``ku`` super-diagonals (compiled on first use, cached by numba)."""
-    if isinstance(kl, bool) or isinstance(ku, bool) or not (isinstance(kl, int) and isinstance(ku, int)) \
-            or kl < 0 or ku < 0:
+    if (
+        isinstance(kl, bool)
+        or isinstance(ku, bool)
+        or not (isinstance(kl, int) and isinstance(ku, int))
+        or kl < 0
+        or ku < 0
+    ):
         raise ValueError(f"band widths must be integers >= 0, got kl = {kl!r}, ku = {ku!r}")
     KL, KU = kl, ku
     KV = KL + KU
@@ -189,7 +199,7 @@ def band_solver(kl: int, ku: int) -> BandSolver:
                 if p != 0:
                     up = np.uint64(p)
                     q = d
-                    for c in range(j, ju + 1):
+                    for _c in range(j, ju + 1):
                         t = flat[q + up]
                         flat[q + up] = flat[q]
                         flat[q] = t
@@ -205,13 +215,13 @@ def band_solver(kl: int, ku: int) -> BandSolver:
                     if nz:
                         q = d + step  # (j, j + 1)
                         if km == VECTOR_WIDTH:
-                            for c in range(j + 1, ju + 1):
+                            for _c in range(j + 1, ju + 1):
                                 f = flat[q]
                                 if f != 0.0:
                                     sub_scaled_column(flat, q + np.uint64(1), lv, 0, f)
                                 q += step
                         else:
-                            for c in range(j + 1, ju + 1):
+                            for _c in range(j + 1, ju + 1):
                                 f = flat[q]
                                 if f != 0.0:
                                     for i in range(km):

@@ -82,8 +82,19 @@ from expert.core.system import BAND
 from expert.problem import Problem
 from expert.solution import Solution
 
-__all__ = ["Certificate", "certify", "with_certificate", "kkt_blocks", "equilibrate", "kkt_dense",
-           "inertia_block_ldl", "inertia_dense", "pivot_threshold", "DENSE_MAX_N", "PIVOT_FLOOR"]
+__all__ = [
+    "Certificate",
+    "certify",
+    "with_certificate",
+    "kkt_blocks",
+    "equilibrate",
+    "kkt_dense",
+    "inertia_block_ldl",
+    "inertia_dense",
+    "pivot_threshold",
+    "DENSE_MAX_N",
+    "PIVOT_FLOOR",
+]
 
 NX = dz.NX
 NC = 4
@@ -231,10 +242,10 @@ def kkt_dense(diag: np.ndarray, lower: np.ndarray) -> np.ndarray:
     N = diag.shape[0]
     M = np.zeros((NX * N, NX * N))
     for k in range(N):
-        M[NX * k:NX * (k + 1), NX * k:NX * (k + 1)] = diag[k]
+        M[NX * k : NX * (k + 1), NX * k : NX * (k + 1)] = diag[k]
     for k in range(N - 1):
-        M[NX * (k + 1):NX * (k + 2), NX * k:NX * (k + 1)] = lower[k]
-        M[NX * k:NX * (k + 1), NX * (k + 1):NX * (k + 2)] = lower[k].T
+        M[NX * (k + 1) : NX * (k + 2), NX * k : NX * (k + 1)] = lower[k]
+        M[NX * k : NX * (k + 1), NX * (k + 1) : NX * (k + 2)] = lower[k].T
     return M
 
 
@@ -250,8 +261,9 @@ def inertia_dense(M: np.ndarray, zero_rtol: float = 1e-11) -> tuple[tuple[int, i
     return _count(ev, zero_rtol * big), (float(np.min(np.abs(ev))) / big if big > 0 else 0.0)
 
 
-def inertia_block_ldl(diag: np.ndarray, lower: np.ndarray,
-                      pivot_rtol: float = 1e-8) -> tuple[tuple[int, int, int] | None, float]:
+def inertia_block_ldl(
+    diag: np.ndarray, lower: np.ndarray, pivot_rtol: float = 1e-8
+) -> tuple[tuple[int, int, int] | None, float]:
     """Inertia of the symmetric block-tridiagonal matrix ``(diag, lower)`` by the block LDL^T recursion and
     Haynsworth additivity (module docstring), O(N) (compiled).  Returns ``(None, ratio)`` as soon as a pivot
     is nearly singular (its eigenvalue below ``pivot_rtol`` times the largest entry of its ``S_k``), else
@@ -392,9 +404,17 @@ def _block_ldl(D, L, pivot_rtol):  # pragma: no cover - compiled
     return pos, neg, worst
 
 
-def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str = "auto",
-            dense_below: int = 0, pivot_rtol: float = 1e-8, zero_rtol: float = 1e-11,
-            stationary_tol: float = 1e-6, dense_max_n: int = DENSE_MAX_N) -> Certificate:
+def certify(
+    problem_or_disc: Problem | dz.Discretization,
+    point,
+    *,
+    method: str = "auto",
+    dense_below: int = 0,
+    pivot_rtol: float = 1e-8,
+    zero_rtol: float = 1e-11,
+    stationary_tol: float = 1e-6,
+    dense_max_n: int = DENSE_MAX_N,
+) -> Certificate:
     """Second-order certificate of the point ``point`` of the discrete problem (module docstring).
 
     ``point``: an :class:`expert.Solution` of this problem, node values ``(N + 1, 9)`` or the unknowns
@@ -409,8 +429,9 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
     t0 = time.perf_counter()
     if isinstance(problem_or_disc, Problem):
         if isinstance(point, Solution) and point.problem != problem_or_disc:
-            raise ValueError("the solution belongs to another problem: "
-                             f"{point.problem.describe()} vs {problem_or_disc.describe()}")
+            raise ValueError(
+                f"the solution belongs to another problem: {point.problem.describe()} vs {problem_or_disc.describe()}"
+            )
         disc = dz.Discretization.from_problem(problem_or_disc)
     elif isinstance(problem_or_disc, dz.Discretization):
         disc = problem_or_disc
@@ -424,17 +445,28 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
         raise ValueError(f"dense_below = {dense_below} exceeds dense_max_n = {dense_max_n}")
     N = disc.N
     if method == "dense" and N > dense_max_n:
-        raise ValueError(f"method='dense' at N = {N}: the dense eigendecomposition (O(N^3) time, O(N^2) memory: "
-                         f"{(NX * N) ** 2 * 8 / 1e9:.2g} GB here) runs only for N <= dense_max_n = {dense_max_n} "
-                         "(expert.core.certificate.DENSE_MAX_N); pass a larger dense_max_n to pay for it")
+        raise ValueError(
+            f"method='dense' at N = {N}: the dense eigendecomposition (O(N^3) time, O(N^2) memory: "
+            f"{(NX * N) ** 2 * 8 / 1e9:.2g} GB here) runs only for N <= dense_max_n = {dense_max_n} "
+            "(expert.core.certificate.DENSE_MAX_N); pass a larger dense_max_n to pay for it"
+        )
     U, converged = _unknowns(disc, point)
     nf = int(np.sum(disc.fixed))
     m = NC * N
     n_p = 5 * N - nf
     if not np.all(np.isfinite(U)):  # only a failed Solution gets here (arrays with NaN raise above)
-        return Certificate(None, (0, 0, 0), m, n_p, m, "none", time.perf_counter() - t0,
-                           "undecided: the solve did not converge and its last iterate is not finite",
-                           float(point.residual_norm), math.nan)
+        return Certificate(
+            None,
+            (0, 0, 0),
+            m,
+            n_p,
+            m,
+            "none",
+            time.perf_counter() - t0,
+            "undecided: the solve did not converge and its last iterate is not finite",
+            float(point.residual_norm),
+            math.nan,
+        )
     X5 = np.concatenate([[disc.X0[4]], U[:, 4]])
     scale = 1.0 + float(np.max(np.abs(np.diff(X5)))) / disc.h
     if converged is None:
@@ -460,26 +492,42 @@ def certify(problem_or_disc: Problem | dz.Discretization, point, *, method: str 
     if inertia is None:
         why = f"undecided: a pivot block of the block LDL^T is nearly singular (ratio {ratio:.1e})"
         if method == "auto":  # N > dense_max_n
-            why = (f"{why[:-1]} < {rtol:.1e} at N = {N}), and the dense fallback runs only for N <= {dense_max_n} "
-                   "(O(N^3) time, O(N^2) memory; expert.core.certificate.DENSE_MAX_N)")
+            why = (
+                f"{why[:-1]} < {rtol:.1e} at N = {N}), and the dense fallback runs only for N <= {dense_max_n} "
+                "(O(N^3) time, O(N^2) memory; expert.core.certificate.DENSE_MAX_N)"
+            )
         return Certificate(None, (0, 0, 0), m, n_p, m, used, time.perf_counter() - t0, why, rn, ratio)
     if nf and inertia[0] < nf:  # pragma: no cover - the unit rows always contribute nf positive eigenvalues
         raise AssertionError("inertia lost the unit rows of the fixed components")
     inertia = (inertia[0] - nf, inertia[1], inertia[2])
     pos, neg, zero = inertia
     if not stationary:
-        why = ("the solve did not converge" if converged is False
-               else f"not a stationary point (||R||_inf = {rn:.2e})")
+        why = "the solve did not converge" if converged is False else f"not a stationary point (||R||_inf = {rn:.2e})"
         verdict, msg = None, f"undecided: {why}; inertia {inertia}"
     elif zero > 0:
-        verdict, msg = None, (f"undecided: {zero} zero eigenvalue(s) of the KKT matrix (degenerate: "
-                              f"rank-deficient constraints or a singular reduced Hessian)")
+        verdict, msg = (
+            None,
+            (
+                f"undecided: {zero} zero eigenvalue(s) of the KKT matrix (degenerate: "
+                f"rank-deficient constraints or a singular reduced Hessian)"
+            ),
+        )
     elif neg == m and pos == n_p:
-        verdict, msg = True, (f"strict local minimum: inertia {inertia}, exactly {m} negative eigenvalues "
-                              f"(one per constraint), none zero")
+        verdict, msg = (
+            True,
+            (
+                f"strict local minimum: inertia {inertia}, exactly {m} negative eigenvalues "
+                f"(one per constraint), none zero"
+            ),
+        )
     elif neg > m:
-        verdict, msg = False, (f"not a local minimum: {neg - m} direction(s) of negative curvature on the "
-                               f"constraint set (inertia {inertia}, {m} constraints)")
+        verdict, msg = (
+            False,
+            (
+                f"not a local minimum: {neg - m} direction(s) of negative curvature on the "
+                f"constraint set (inertia {inertia}, {m} constraints)"
+            ),
+        )
     else:  # neg < m with no zero eigenvalue cannot happen for a KKT matrix; report it
         verdict, msg = None, f"undecided: inertia {inertia} is not that of a KKT matrix with {m} constraints"
     return Certificate(verdict, inertia, m, n_p, m, used, time.perf_counter() - t0, msg, rn, ratio)
@@ -492,6 +540,9 @@ def with_certificate(sol: Solution) -> Solution:
     try:
         c = certify(sol.problem, sol)
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:  # pragma: no cover - defensive
-        return replace(sol, local_minimum=None, info={**sol.info, "certificate": {"local_minimum": None,
-                                                                                  "message": f"not computed: {exc}"}})
+        return replace(
+            sol,
+            local_minimum=None,
+            info={**sol.info, "certificate": {"local_minimum": None, "message": f"not computed: {exc}"}},
+        )
     return replace(sol, local_minimum=c.local_minimum, info={**sol.info, "certificate": c.to_dict()})

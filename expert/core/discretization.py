@@ -90,7 +90,7 @@ class Discretization:
     """``(9,)``: their values (0 where free)."""
 
     @classmethod
-    def from_problem(cls, problem: Problem) -> "Discretization":
+    def from_problem(cls, problem: Problem) -> Discretization:
         X0 = np.zeros(NX)
         X0[:4] = problem.x0
         solver_fixed = problem.solver_fixed
@@ -110,7 +110,9 @@ class Discretization:
         return np.hstack([0.5 * (X[:-1] + X[1:]), (X[1:] - X[:-1]) / self.h])
 
 
-def solution_arrays(disc: Discretization, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+def solution_arrays(
+    disc: Discretization, U: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """From the unknowns ``U``: all node values ``(N + 1, 9)``, states, torques, multipliers (as
     :func:`trajectory_from_nodes` of :meth:`Discretization.full`) and the energy J, in one compiled pass."""
     return node_trajectory(np.ascontiguousarray(U, dtype=np.float64).reshape(disc.N, NX), disc.X0, float(disc.h))
@@ -176,7 +178,9 @@ class Banded(NamedTuple):
         """``x`` with ``A x = rhs`` (natural ordering, flat); raises ``numpy.linalg.LinAlgError`` if singular."""
         b = np.empty(rhs.size)
         b[self.perm] = np.asarray(rhs).ravel()
-        _, _, x, info = _gbsv(KL, KU, self.ab if overwrite else self.ab.copy(order="F"), b, overwrite_ab=1, overwrite_b=1)
+        _, _, x, info = _gbsv(
+            KL, KU, self.ab if overwrite else self.ab.copy(order="F"), b, overwrite_ab=1, overwrite_b=1
+        )
         if info != 0:
             raise np.linalg.LinAlgError(f"banded LU: singular Jacobian (gbsv info = {info})")
         return x[self.perm]

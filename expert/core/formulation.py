@@ -36,7 +36,6 @@ midpoints of the discretisation).
 from __future__ import annotations
 
 import functools
-
 from typing import NamedTuple
 
 import numpy as np
@@ -108,7 +107,7 @@ def integrand(cf: Coefficients, z: np.ndarray) -> np.ndarray:
     """G(X, X') of eq. (50) / (75) at the points ``z`` -> ``(M,)``."""
     z = _split(z)
     c = constraints(cf, z)
-    return z[..., IX_U] ** 2 + np.einsum("...j,...j->...", z[..., IX_LAM:IX_LAM + 4], c)
+    return z[..., IX_U] ** 2 + np.einsum("...j,...j->...", z[..., IX_LAM : IX_LAM + 4], c)
 
 
 def _partials(cf: Coefficients, z: np.ndarray):
@@ -120,8 +119,13 @@ def _partials(cf: Coefficients, z: np.ndarray):
     bs, bc = b * s, b * co
     q = 2.0 * x3 * x4 + x4 * x4
     return {
-        "co": co, "s": s, "bs": bs, "bc": bc, "q": q,
-        "b11": cf.alpha + 2.0 * bc, "b12": d + bc,
+        "co": co,
+        "s": s,
+        "bs": bs,
+        "bc": bc,
+        "q": q,
+        "b11": cf.alpha + 2.0 * bc,
+        "b12": d + bc,
         # dc1/d(x2, x3, x4), dc2/d(x2, x3)
         "c1_x2": -2.0 * bs * v3 - bs * v4 - bc * q,
         "c1_x3": -2.0 * bs * x4,
@@ -145,17 +149,35 @@ def gradient(cf: Coefficients, z: np.ndarray) -> np.ndarray:
     g[..., 11] = l1 * p["b11"] + l2 * p["b12"]
     g[..., 12] = l1 * p["b12"] + l2 * cf.delta
     g[..., IX_U] = 2.0 * z[..., IX_U] - cf.S1 * l1 - cf.S2 * l2
-    g[..., IX_LAM:IX_LAM + 4] = constraints(cf, z)
+    g[..., IX_LAM : IX_LAM + 4] = constraints(cf, z)
     return g
 
 
 HESSIAN_PATTERN: tuple[tuple[int, int], ...] = (
-    (1, 1), (1, 2), (1, 3), (1, 11), (1, 12), (2, 2), (2, 3), (3, 3),
+    (1, 1),
+    (1, 2),
+    (1, 3),
+    (1, 11),
+    (1, 12),
+    (2, 2),
+    (2, 3),
+    (3, 3),
     (IX_U, IX_U),
-    (IX_LAM, 1), (IX_LAM, 2), (IX_LAM, 3), (IX_LAM, 11), (IX_LAM, 12), (IX_LAM, IX_U),
-    (IX_LAM + 1, 1), (IX_LAM + 1, 2), (IX_LAM + 1, 11), (IX_LAM + 1, 12), (IX_LAM + 1, IX_U),
-    (IX_LAM + 2, 9), (IX_LAM + 2, 2),
-    (IX_LAM + 3, 10), (IX_LAM + 3, 3),
+    (IX_LAM, 1),
+    (IX_LAM, 2),
+    (IX_LAM, 3),
+    (IX_LAM, 11),
+    (IX_LAM, 12),
+    (IX_LAM, IX_U),
+    (IX_LAM + 1, 1),
+    (IX_LAM + 1, 2),
+    (IX_LAM + 1, 11),
+    (IX_LAM + 1, 12),
+    (IX_LAM + 1, IX_U),
+    (IX_LAM + 2, 9),
+    (IX_LAM + 2, 2),
+    (IX_LAM + 3, 10),
+    (IX_LAM + 3, 3),
 )
 """The (row, column) pairs of the structurally non-zero entries of d^2 G/dz^2 (one of each symmetric pair)."""
 
@@ -181,10 +203,21 @@ def hessian_entries(cf: Coefficients, z: np.ndarray) -> np.ndarray:
         l1 * (-2.0 * bs),  # (x4, x4)
         2.0 * one,  # (u, u): d^2 u^2
         # cross terms lam_j x dc_j
-        p["c1_x2"], p["c1_x3"], p["c1_x4"], p["b11"], p["b12"], -cf.S1 * one,
-        p["c2_x2"], p["c2_x3"], p["b12"], cf.delta * one, -cf.S2 * one,
-        one, -one,
-        one, -one,
+        p["c1_x2"],
+        p["c1_x3"],
+        p["c1_x4"],
+        p["b11"],
+        p["b12"],
+        -cf.S1 * one,
+        p["c2_x2"],
+        p["c2_x3"],
+        p["b12"],
+        cf.delta * one,
+        -cf.S2 * one,
+        one,
+        -one,
+        one,
+        -one,
     ]
     return np.stack(cols, -1)
 

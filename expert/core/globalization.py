@@ -164,9 +164,25 @@ def _banded_cholesky(ab: np.ndarray, g: np.ndarray) -> np.ndarray | None:
 
 _RESET = 4
 """Status of :func:`regularized_newton_loop` asking for a least-squares multiplier reset."""
-_CONSTS = np.array([GAMMA_THETA, GAMMA_PHI, DELTA_SWITCH, S_THETA, S_PHI, THETA_MAX_FACT, FULL_STEP_DECREASE,
-                    DELTA_INC, DELTA_DEC, RESTORE_DELTA, MAX_RESTORE, DUAL_RESET, DIVERGED, MAX_DUAL_RESETS],
-                   dtype=np.float64)
+_CONSTS = np.array(
+    [
+        GAMMA_THETA,
+        GAMMA_PHI,
+        DELTA_SWITCH,
+        S_THETA,
+        S_PHI,
+        THETA_MAX_FACT,
+        FULL_STEP_DECREASE,
+        DELTA_INC,
+        DELTA_DEC,
+        RESTORE_DELTA,
+        MAX_RESTORE,
+        DUAL_RESET,
+        DIVERGED,
+        MAX_DUAL_RESETS,
+    ],
+    dtype=np.float64,
+)
 
 
 def regularized_newton(
@@ -202,20 +218,52 @@ def regularized_newton(
     pmask = primal.ravel().astype(np.float64)
     m = int(max_iter)
     hist, steps, fa, fb, state = np.empty(m + 1), np.empty(m + 1), np.empty(m + 2), np.empty(m + 2), np.empty(8)
-    args = (ws.X0, ws.cf, ws.fixed, ws.target, ws.pos, ws.perm, pidx, pmask, float(tol), m, float(min_step),
-            float(kappa), float(delta0), float(delta_max), float(armijo), _CONSTS, hist, steps, fa, fb, state)
+    args = (
+        ws.X0,
+        ws.cf,
+        ws.fixed,
+        ws.target,
+        ws.pos,
+        ws.perm,
+        pidx,
+        pmask,
+        float(tol),
+        m,
+        float(min_step),
+        float(kappa),
+        float(delta0),
+        float(delta_max),
+        float(armijo),
+        _CONSTS,
+        hist,
+        steps,
+        fa,
+        fb,
+        state,
+    )
     status, it, nh, rn, why, n_resets = regularized_newton_loop(U, *args, 0)
     while status == _RESET:  # the multipliers ran away: least-squares values, then the loop goes on
         U = np.ascontiguousarray(least_squares_multipliers(disc, U, ws))
         status, it, nh, rn, why, n_resets = regularized_newton_loop(U, *args, 1)
-    extra = {0: " (non-finite residual at the start)",
-             1: " (no regularisation gave a step with positive curvature)",
-             2: f" (no step accepted by the filter down to {min_step:.1e})",
-             3: f" (diverged: the residual grew to {rn:.1e} after {n_resets} multiplier resets)"}.get(why, "")
+    extra = {
+        0: " (non-finite residual at the start)",
+        1: " (no regularisation gave a step with positive curvature)",
+        2: f" (no step accepted by the filter down to {min_step:.1e})",
+        3: f" (diverged: the residual grew to {rn:.1e} after {n_resets} multiplier resets)",
+    }.get(why, "")
     msg = STATUS_NAMES[int(status)] + f" after {it} iterations, ||R||_inf = {rn:.3e}" + extra
     h = [float(v) for v in hist[:nh]]
-    return NewtonResult(U.ravel(), status == CONVERGED, int(status), msg, int(it), float(rn), tuple(h),
-                        tuple(float(v) for v in steps[:nh - 1]), _order(h))
+    return NewtonResult(
+        U.ravel(),
+        status == CONVERGED,
+        int(status),
+        msg,
+        int(it),
+        float(rn),
+        tuple(h),
+        tuple(float(v) for v in steps[: nh - 1]),
+        _order(h),
+    )
 
 
 @njit(cache=True, nogil=True)
@@ -235,8 +283,31 @@ def _gd(U, X0, d, invh):
 
 
 @njit(cache=True, nogil=True)
-def regularized_newton_loop(U, X0, cf, fixed, target, pos, perm, pidx, pmask, tol, max_iter, min_step, kappa,
-                            delta0, delta_max, armijo, consts, hist, steps, fa, fb, state, resume):
+def regularized_newton_loop(
+    U,
+    X0,
+    cf,
+    fixed,
+    target,
+    pos,
+    perm,
+    pidx,
+    pmask,
+    tol,
+    max_iter,
+    min_step,
+    kappa,
+    delta0,
+    delta_max,
+    armijo,
+    consts,
+    hist,
+    steps,
+    fa,
+    fb,
+    state,
+    resume,
+):
     """``regularized_newton_reference`` (``tests/expert/globalization_reference.py``) entirely compiled: the same
     iteration (regularised direction, filter line search, restoration, least-squares multiplier resets) with the
     same constants (``consts``: GAMMA_THETA, GAMMA_PHI, DELTA_SWITCH, S_THETA, S_PHI, THETA_MAX_FACT, FULL_STEP_DECREASE,
@@ -254,7 +325,14 @@ def regularized_newton_loop(U, X0, cf, fixed, target, pos, perm, pidx, pmask, to
     test, 2 no step accepted, 3 diverged, -1 otherwise.
     """
     g_theta, g_phi, d_switch, s_theta, s_phi, theta_max_fact, full_dec = (
-        consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6])
+        consts[0],
+        consts[1],
+        consts[2],
+        consts[3],
+        consts[4],
+        consts[5],
+        consts[6],
+    )
     d_inc, d_dec, restore_delta = consts[7], consts[8], consts[9]
     max_restore, dual_reset, diverged, max_resets = int(consts[10]), consts[11], consts[12], int(consts[13])
     N = U.shape[0]
@@ -366,7 +444,7 @@ def regularized_newton_loop(U, X0, cf, fixed, target, pos, perm, pidx, pmask, to
                             acc = False
                             break
                 if acc:
-                    ftype = gd < 0.0 and t * (-gd) ** s_phi > d_switch * theta ** s_theta
+                    ftype = gd < 0.0 and t * (-gd) ** s_phi > d_switch * theta**s_theta
                     if ftype:
                         ok = phit <= phi + armijo * t * gd
                     else:

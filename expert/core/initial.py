@@ -33,9 +33,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rr_env.dynamics import holonomic_offset, mass_matrix_c, momentum_c
 from expert.core.nodes import nodes_from_trajectory, warm_nodes
 from expert.problem import Problem
+from rr_env.dynamics import holonomic_offset, mass_matrix_c, momentum_c
 
 __all__ = ["Start", "line_states", "bump_states", "start_from", "default_starts", "warm_start", "LADDER"]
 
@@ -111,8 +111,9 @@ def bump_states(problem: Problem, passive_amp: float, actuated_amp: float) -> np
     return x
 
 
-def start_from(problem: Problem, x: np.ndarray, label: str, u: np.ndarray | None = None,
-               lam: np.ndarray | None = None) -> Start:
+def start_from(
+    problem: Problem, x: np.ndarray, label: str, u: np.ndarray | None = None, lam: np.ndarray | None = None
+) -> Start:
     """A :class:`Start` from states (torques and multipliers zero unless given)."""
     N = problem.N
     u = np.zeros(N) if u is None else u
@@ -143,8 +144,9 @@ def default_starts(problem: Problem, n_starts: int, seed: int = 0) -> list[Start
     return out
 
 
-def warm_start(problem: Problem, guess_problem: Problem, x: np.ndarray, u: np.ndarray, lam: np.ndarray,
-               label: str = "warm start") -> Start:
+def warm_start(
+    problem: Problem, guess_problem: Problem, x: np.ndarray, u: np.ndarray, lam: np.ndarray, label: str = "warm start"
+) -> Start:
     """Map a solution ``(x, u, lam)`` of ``guess_problem`` onto ``problem``'s grid (module docstring)."""
     x, u, lam = (np.asarray(a, dtype=np.float64) for a in (x, u, lam))
     Ng = x.shape[0] - 1

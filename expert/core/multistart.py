@@ -55,8 +55,16 @@ def _run(disc: dz.Discretization, start: Start, method: str, opts: SolverOptions
         with np.errstate(all="ignore"):  # the least-squares multiplier resets run in NumPy
             res = regularized_newton(disc, U0, tol=opts.tol, max_iter=opts.max_iter, workspace=ws)
     cost = dz.objective(disc, res.z) if np.isfinite(res.z).all() else math.inf
-    rep = StartReport(start.label, method, res.converged, res.status, res.iterations, cost, res.residual_norm,
-                      time.perf_counter() - t0)
+    rep = StartReport(
+        start.label,
+        method,
+        res.converged,
+        res.status,
+        res.iterations,
+        cost,
+        res.residual_norm,
+        time.perf_counter() - t0,
+    )
     return res, rep
 
 
@@ -96,16 +104,39 @@ class _ReplayCheck:
         return None
 
 
-def _solution(problem: Problem, disc: dz.Discretization, res: NewtonResult, how: str,
-              reports: list[StartReport], t0: float, status: int, message: str) -> Solution:
+def _solution(
+    problem: Problem,
+    disc: dz.Discretization,
+    res: NewtonResult,
+    how: str,
+    reports: list[StartReport],
+    t0: float,
+    status: int,
+    message: str,
+) -> Solution:
     X, x, u, lam, cost = dz.solution_arrays(disc, res.z)
     implied = problem.implied
     err = tuple(float(x[-1, i] - problem.xf[i]) for i in implied)
-    return Solution(problem=problem, t=problem.t, x=x, u=u, cost=float(cost),
-                    success=status == 0, status=status, message=message, iterations=res.iterations,
-                    residual_norm=res.residual_norm, residual_history=res.residual_history,
-                    multipliers=X[:, 5:].copy(), lam=lam, implied=implied, implied_error=err, how=how,
-                    starts=tuple(reports), seconds=time.perf_counter() - t0)
+    return Solution(
+        problem=problem,
+        t=problem.t,
+        x=x,
+        u=u,
+        cost=float(cost),
+        success=status == 0,
+        status=status,
+        message=message,
+        iterations=res.iterations,
+        residual_norm=res.residual_norm,
+        residual_history=res.residual_history,
+        multipliers=X[:, 5:].copy(),
+        lam=lam,
+        implied=implied,
+        implied_error=err,
+        how=how,
+        starts=tuple(reports),
+        seconds=time.perf_counter() - t0,
+    )
 
 
 def solve_plain(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None) -> Solution:
@@ -116,8 +147,10 @@ def solve_plain(problem: Problem, *, guess: Solution | None = None, options: Sol
     t0 = time.perf_counter()
     opts = check_arguments(problem, guess, options)
     if problem.T is None or problem.final_value or problem.max_torque is not None:
-        raise ValueError("solve_plain solves a fixed-horizon problem with a full initial state and no torque limit; "
-                         f"use expert.solve for {problem.describe()}")
+        raise ValueError(
+            "solve_plain solves a fixed-horizon problem with a full initial state and no torque limit; "
+            f"use expert.solve for {problem.describe()}"
+        )
     disc = dz.Discretization.from_problem(problem)
     reports: list[StartReport] = []
     attempts: list[tuple[NewtonResult, StartReport]] = []
@@ -125,8 +158,14 @@ def solve_plain(problem: Problem, *, guess: Solution | None = None, options: Sol
     imp_note = f"; freed implied components {list(imp)}" if imp else ""
 
     if guess is not None:
-        start = warm_start(problem, guess.problem, guess.x, guess.u, guess.lam,
-                           label=f"warm start from a solution with N = {guess.problem.N}")
+        start = warm_start(
+            problem,
+            guess.problem,
+            guess.x,
+            guess.u,
+            guess.lam,
+            label=f"warm start from a solution with N = {guess.problem.N}",
+        )
         for method in ("newton", "regularized"):
             res, rep = _run(disc, start, method, opts)
             reports.append(rep)
@@ -136,8 +175,16 @@ def solve_plain(problem: Problem, *, guess: Solution | None = None, options: Sol
                 return _solution(problem, disc, res, how, reports, t0, 0, res.message)
         if not opts.fallback:
             best = min(attempts, key=lambda a: a[0].residual_norm)
-            return _solution(problem, disc, best[0], "warm start failed; no fallback", reports, t0,
-                             best[0].status, "warm start did not converge: " + best[0].message)
+            return _solution(
+                problem,
+                disc,
+                best[0],
+                "warm start failed; no fallback",
+                reports,
+                t0,
+                best[0].status,
+                "warm start did not converge: " + best[0].message,
+            )
 
     starts = default_starts(problem, max(opts.n_starts, opts.max_starts), opts.seed)
     replay = _ReplayCheck(problem, disc, attempts)
@@ -151,21 +198,33 @@ def solve_plain(problem: Problem, *, guess: Solution | None = None, options: Sol
     conv = [(i, a) for i, a in enumerate(attempts) if a[0].converged and i not in replay.rejected]
     n_default = opts.n_starts
     prefix = "warm start failed; " if guess is not None else ""
-    spurious = (f"; {len(replay.rejected)} converged start(s) rejected: their controls do not replay onto the "
-                f"target (spurious roots)") if replay.rejected else ""
+    spurious = (
+        (
+            f"; {len(replay.rejected)} converged start(s) rejected: their controls do not replay onto the "
+            f"target (spurious roots)"
+        )
+        if replay.rejected
+        else ""
+    )
     if best is not None:
         res, rep = attempts[best]
         costs = sorted({round(a[1].cost, 6) for _, a in conv})
-        how = (f"{prefix}multistart: {len(conv)}/{len(attempts)} starts converged, lowest J = {rep.cost:.6g} from "
-               f"start {best} ({rep.label}); distinct J: {', '.join(f'{c:.6g}' for c in costs)}{spurious}{imp_note}")
+        how = (
+            f"{prefix}multistart: {len(conv)}/{len(attempts)} starts converged, lowest J = {rep.cost:.6g} from "
+            f"start {best} ({rep.label}); distinct J: {', '.join(f'{c:.6g}' for c in costs)}{spurious}{imp_note}"
+        )
         return _solution(problem, disc, res, how, reports, t0, 0, res.message)
     if replay.rejected:
         i = min(replay.rejected, key=lambda j: attempts[j][0].residual_norm)
         res, rep = attempts[i]
-        msg = (f"every converged start ({len(replay.rejected)} of {len(attempts)}) is a spurious root: its controls do "
-               f"not replay onto the target (expert.replay.verify_solution); the returned one came from '{rep.label}'")
+        msg = (
+            f"every converged start ({len(replay.rejected)} of {len(attempts)}) is a spurious root: its controls do "
+            f"not replay onto the target (expert.replay.verify_solution); the returned one came from '{rep.label}'"
+        )
         return _solution(problem, disc, res, prefix + "multistart failed" + spurious, reports, t0, SPURIOUS, msg)
     best_res, best_rep = min(attempts, key=lambda a: a[0].residual_norm)
-    msg = (f"no start converged ({len(attempts)} tried, {n_default} default); the smallest residual "
-           f"{best_res.residual_norm:.3e} came from '{best_rep.label}': {best_res.message}")
+    msg = (
+        f"no start converged ({len(attempts)} tried, {n_default} default); the smallest residual "
+        f"{best_res.residual_norm:.3e} came from '{best_rep.label}': {best_res.message}"
+    )
     return _solution(problem, disc, best_res, prefix + "multistart failed", reports, t0, best_res.status, msg)

@@ -38,11 +38,24 @@ from numba import njit
 
 from expert.core.system import BAND, LDAB, NX, assemble, residual, residual_scale, solve_natural
 
-__all__ = ["NewtonResult", "damped_newton_compiled", "damped_newton_loop", "CONVERGED", "MAX_ITER", "STALLED", "SINGULAR", "STATUS_NAMES"]
+__all__ = [
+    "NewtonResult",
+    "damped_newton_compiled",
+    "damped_newton_loop",
+    "CONVERGED",
+    "MAX_ITER",
+    "STALLED",
+    "SINGULAR",
+    "STATUS_NAMES",
+]
 
 CONVERGED, MAX_ITER, STALLED, SINGULAR = 0, 1, 2, 3
-STATUS_NAMES = {CONVERGED: "converged", MAX_ITER: "maximum number of iterations reached",
-                STALLED: "line search stalled", SINGULAR: "singular or non-finite Newton system"}
+STATUS_NAMES = {
+    CONVERGED: "converged",
+    MAX_ITER: "maximum number of iterations reached",
+    STALLED: "line search stalled",
+    SINGULAR: "singular or non-finite Newton system",
+}
 
 _band_lu = BAND.lu
 
@@ -81,8 +94,12 @@ def _order(hist: list[float]) -> float:
     return math.log(c / b) / den if den != 0.0 else math.nan
 
 
-_WHY = {0: " (non-finite residual at the start)", 1: " (banded LU: singular Jacobian (zero pivot))",
-        2: " (banded LU: singular Jacobian (non-finite entries))", 3: " (non-finite Newton direction)"}
+_WHY = {
+    0: " (non-finite residual at the start)",
+    1: " (banded LU: singular Jacobian (zero pivot))",
+    2: " (banded LU: singular Jacobian (non-finite entries))",
+    3: " (non-finite Newton direction)",
+}
 
 
 def damped_newton_compiled(
@@ -106,15 +123,45 @@ def damped_newton_compiled(
     hist = np.empty(cap)
     steps = np.empty(cap)
     status, it, n_chord, nh, rn, why = damped_newton_loop(
-        U, ws.X0, ws.cf, ws.fixed, ws.target, ws.pos, ws.perm, float(tol), int(max_iter), float(min_step),
-        float(chord_contraction), float(chord_ratio), hist, steps)
+        U,
+        ws.X0,
+        ws.cf,
+        ws.fixed,
+        ws.target,
+        ws.pos,
+        ws.perm,
+        float(tol),
+        int(max_iter),
+        float(min_step),
+        float(chord_contraction),
+        float(chord_ratio),
+        hist,
+        steps,
+    )
     h = hist[:nh].tolist()
     ch = f" (+ {n_chord} chord steps)" if n_chord else ""
-    extra = _WHY.get(why, "") if status == SINGULAR else (
-        f" (no step length down to {min_step:.1e} passes the natural monotonicity test)" if status == STALLED else "")
+    extra = (
+        _WHY.get(why, "")
+        if status == SINGULAR
+        else (
+            f" (no step length down to {min_step:.1e} passes the natural monotonicity test)"
+            if status == STALLED
+            else ""
+        )
+    )
     msg = STATUS_NAMES[status] + f" after {it} iterations{ch}, ||R||_inf = {rn:.3e}" + extra
-    return NewtonResult(U.ravel(), status == CONVERGED, int(status), msg, int(it), float(rn), tuple(h),
-                        tuple(steps[:nh - 1].tolist()), _order(h), int(n_chord))
+    return NewtonResult(
+        U.ravel(),
+        status == CONVERGED,
+        int(status),
+        msg,
+        int(it),
+        float(rn),
+        tuple(h),
+        tuple(steps[: nh - 1].tolist()),
+        _order(h),
+        int(n_chord),
+    )
 
 
 @njit(cache=True, nogil=True)
@@ -138,8 +185,9 @@ def _diff_norm2(a, b, c):
 
 
 @njit(cache=True, nogil=True)
-def damped_newton_loop(U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, chord_contraction,
-                       chord_ratio, hist, steps):
+def damped_newton_loop(
+    U, X0, cf, fixed, target, pos, perm, tol, max_iter, min_step, chord_contraction, chord_ratio, hist, steps
+):
     """The damped Newton loop (module docstring; ``damped_newton`` of ``tests/expert/newton_reference.py``)
     on the system (38)-(39), entirely compiled (the warm-start path): Deuflhard's affine-covariant damping (the
     natural monotonicity test on the simplified Newton correction, NLEQ-ERR) with chord steps.

@@ -21,8 +21,15 @@ from numba import njit
 from expert.core.system import NX
 from expert.problem import Problem
 
-__all__ = ["nodes_from_trajectory", "trajectory_from_nodes", "warm_nodes", "start_unknowns", "warm_nodes_kernel",
-           "node_trajectory", "energy"]
+__all__ = [
+    "nodes_from_trajectory",
+    "trajectory_from_nodes",
+    "warm_nodes",
+    "start_unknowns",
+    "warm_nodes_kernel",
+    "node_trajectory",
+    "energy",
+]
 
 
 def nodes_from_trajectory(x: np.ndarray, u: np.ndarray, lam: np.ndarray, h: float) -> np.ndarray:
@@ -42,9 +49,16 @@ def warm_nodes(x: np.ndarray, u: np.ndarray, lam: np.ndarray, r: float, problem:
     components (:func:`expert.core.initial.warm_start`, compiled)."""
     fixed4 = np.array(problem.fixed)
     xf = np.array([0.0 if v is None else v for v in problem.xf], dtype=np.float64)
-    return warm_nodes_kernel(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),
-                         np.ascontiguousarray(lam, dtype=np.float64).reshape(-1, 4), float(r),
-                         np.asarray(problem.x0, dtype=np.float64), fixed4, xf, float(problem.h))
+    return warm_nodes_kernel(
+        np.ascontiguousarray(x, dtype=np.float64),
+        np.ascontiguousarray(u, dtype=np.float64),
+        np.ascontiguousarray(lam, dtype=np.float64).reshape(-1, 4),
+        float(r),
+        np.asarray(problem.x0, dtype=np.float64),
+        fixed4,
+        xf,
+        float(problem.h),
+    )
 
 
 def trajectory_from_nodes(X: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

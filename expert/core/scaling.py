@@ -43,12 +43,21 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rr_env.params import ArmParams
 from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
+from rr_env.params import ArmParams
 
-__all__ = ["Units", "ALPHA_CANONICAL", "T_CANONICAL", "units", "problem_in", "solution_in",
-           "Canonical", "canonical", "in_canonical_units"]
+__all__ = [
+    "Units",
+    "ALPHA_CANONICAL",
+    "T_CANONICAL",
+    "units",
+    "problem_in",
+    "solution_in",
+    "Canonical",
+    "canonical",
+    "in_canonical_units",
+]
 
 ALPHA_CANONICAL = 3.5
 """alpha of the canonical arm [kg m^2] (the paper's unit arm)."""
@@ -117,10 +126,16 @@ def problem_in(problem: Problem, u: Units) -> Problem:
     p = problem.params
     params = _arm(p.alpha / u.mass, p.beta / u.mass, p.delta / u.mass)
     f = u.state_factors()
-    return Problem(problem.passive, _map_state(problem.x0, f, True), _map_state(problem.xf, f, True),
-                   problem.T / u.time, problem.N, params,
-                   max_torque=None if problem.max_torque is None else problem.max_torque / u.torque,
-                   angles=problem.angles)
+    return Problem(
+        problem.passive,
+        _map_state(problem.x0, f, True),
+        _map_state(problem.xf, f, True),
+        problem.T / u.time,
+        problem.N,
+        params,
+        max_torque=None if problem.max_torque is None else problem.max_torque / u.torque,
+        angles=problem.angles,
+    )
 
 
 def solution_in(sol: Solution, problem: Problem, u: Units, to_physical: bool) -> Solution:
@@ -132,10 +147,16 @@ def solution_in(sol: Solution, problem: Problem, u: Units, to_physical: bool) ->
     vel = u.velocity
     err = tuple(v if i < 2 else k(v, vel) for i, v in zip(sol.implied, sol.implied_error))
     return dataclasses.replace(
-        sol, problem=problem, t=problem.t, x=k(sol.x, u.state_factors()), u=k(sol.u, u.torque),
+        sol,
+        problem=problem,
+        t=problem.t,
+        x=k(sol.x, u.state_factors()),
+        u=k(sol.u, u.torque),
         cost=sol.cost * e,
-        multipliers=k(sol.multipliers, u.multiplier_factors()), lam=k(sol.lam, u.rate_factors()),
-        implied_error=err, starts=starts,
+        multipliers=k(sol.multipliers, u.multiplier_factors()),
+        lam=k(sol.lam, u.rate_factors()),
+        implied_error=err,
+        starts=starts,
     )
 
 
@@ -150,8 +171,10 @@ class Canonical(NamedTuple):
     def restore(self, sol: Solution) -> Solution:
         """The canonical ``sol`` in the original problem's units."""
         back = solution_in(sol, self.original, self.units, to_physical=True)
-        note = (f"; solved in canonical units (inertia unit {self.units.mass:.6g} kg m^2, time unit "
-                f"{self.units.time:.6g} s; J values above and the residuals are canonical)")
+        note = (
+            f"; solved in canonical units (inertia unit {self.units.mass:.6g} kg m^2, time unit "
+            f"{self.units.time:.6g} s; J values above and the residuals are canonical)"
+        )
         return dataclasses.replace(back, how=back.how + note)
 
 
@@ -173,8 +196,9 @@ def canonical(problem, guess=None) -> Canonical | None:
     return Canonical(cp, cg, u, problem)
 
 
-def in_canonical_units(method: SolveFn, problem: Problem, guess: Solution | None = None,
-                       options: SolverOptions | None = None) -> Solution:
+def in_canonical_units(
+    method: SolveFn, problem: Problem, guess: Solution | None = None, options: SolverOptions | None = None
+) -> Solution:
     """``method(problem, guess=guess, options=options)`` solved in the canonical units of ``problem`` (a fixed
     horizon) and mapped back; ``method`` itself when those units are 1 (module docstring)."""
     c = canonical(problem, guess)

@@ -38,8 +38,21 @@ from numba import njit
 from expert.core.band import band_solver
 from expert.core.formulation import HESSIAN_PATTERN
 
-__all__ = ["NX", "KL", "KU", "KV", "LDAB", "BAND", "PAIR_R", "PAIR_C", "pack", "residual", "assemble",
-           "residual_scale", "solve_natural"]
+__all__ = [
+    "NX",
+    "KL",
+    "KU",
+    "KV",
+    "LDAB",
+    "BAND",
+    "PAIR_R",
+    "PAIR_C",
+    "pack",
+    "residual",
+    "assemble",
+    "residual_scale",
+    "solve_natural",
+]
 
 NX = 9
 """Components of the extended vector X1..X9 per node."""
@@ -52,6 +65,7 @@ KV = BAND.kv
 LDAB = BAND.ldab
 """Columns of the band storage."""
 _band_solve = BAND.solve
+
 
 def _block_pairs() -> tuple[np.ndarray, np.ndarray]:
     """Rows and columns ``(r, c)`` of the 9 x 9 node blocks to which an interval's Hessian can contribute: where
@@ -206,12 +220,30 @@ def assemble(U, X0, cf, fixed, pos, abT):
         e_x3x4 = l1 * (-2.0 * bs)
         e_x4x4 = l1 * (-2.0 * bs)
         entries = (
-            (1, 1, e_x2x2), (1, 2, e_x2x3), (1, 3, e_x2x4), (1, 11, e_x2v3), (1, 12, e_x2v4),
-            (2, 2, e_x3x3), (2, 3, e_x3x4), (3, 3, e_x4x4), (13, 13, 2.0),
-            (14, 1, -2.0 * bs * v3 - bs * v4 - bc * q), (14, 2, -2.0 * bs * x4), (14, 3, -2.0 * bs * (x3 + x4)),
-            (14, 11, a + 2.0 * bc), (14, 12, d + bc), (14, 13, -S1),
-            (15, 1, -bs * v3 + bc * x3 * x3), (15, 2, 2.0 * bs * x3), (15, 11, d + bc), (15, 12, d), (15, 13, -S2),
-            (16, 9, 1.0), (16, 2, -1.0), (17, 10, 1.0), (17, 3, -1.0),
+            (1, 1, e_x2x2),
+            (1, 2, e_x2x3),
+            (1, 3, e_x2x4),
+            (1, 11, e_x2v3),
+            (1, 12, e_x2v4),
+            (2, 2, e_x3x3),
+            (2, 3, e_x3x4),
+            (3, 3, e_x4x4),
+            (13, 13, 2.0),
+            (14, 1, -2.0 * bs * v3 - bs * v4 - bc * q),
+            (14, 2, -2.0 * bs * x4),
+            (14, 3, -2.0 * bs * (x3 + x4)),
+            (14, 11, a + 2.0 * bc),
+            (14, 12, d + bc),
+            (14, 13, -S1),
+            (15, 1, -bs * v3 + bc * x3 * x3),
+            (15, 2, 2.0 * bs * x3),
+            (15, 11, d + bc),
+            (15, 12, d),
+            (15, 13, -S2),
+            (16, 9, 1.0),
+            (16, 2, -1.0),
+            (17, 10, 1.0),
+            (17, 3, -1.0),
         )
         for i0, j0, val in entries:
             H[i0, j0] = val
@@ -239,7 +271,7 @@ def assemble(U, X0, cf, fixed, pos, abT):
                     flat[np.uint64((rb + pc) * step + KV + ra + pr)] += lab
                 if (rb + pc) - (ra + pr) <= KL:  # Lab^T: row (block k, c), column (block k-1, r)
                     flat[np.uint64((ra + pr) * step + KV + rb + pc)] += lab
-        for i0, j0, val in entries:
+        for i0, j0, _ in entries:
             H[i0, j0] = 0.0
             H[j0, i0] = 0.0
     # unit rows for the fixed components of node N
@@ -252,8 +284,6 @@ def assemble(U, X0, cf, fixed, pos, abT):
             for col in range(lo, hi + 1):
                 abT[col, KV + row - col] = 0.0
             abT[row, KV] = 1.0
-
-
 
 
 @njit(cache=True, nogil=True)
@@ -280,4 +310,3 @@ def solve_natural(lu, piv, perm, R, d):
     df = d.ravel()
     for i in range(n):
         df[i] = b[perm[i]]
-

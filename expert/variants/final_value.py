@@ -43,10 +43,10 @@ import dataclasses
 
 import numpy as np
 
-from rr_env.tasks import Task
 from expert.core import formulation as fm
 from expert.problem import TIME_REVERSAL, Problem, time_reversed
 from expert.solution import Solution, SolveFn, SolverOptions
+from rr_env.tasks import Task
 
 __all__ = ["reverse", "solve_final_value", "env_task", "node0_transversality", "R"]
 
@@ -61,40 +61,67 @@ reverse = time_reversed
 
 def _back(sol_r: Solution, problem: Problem) -> Solution:
     """The reversed problem's Solution mapped back onto the final-value ``problem``."""
-    p = dataclasses.replace(problem, T=sol_r.problem.T, T_bounds=None, time_weight=0.0) \
-        if problem.T is None else problem
+    p = (
+        dataclasses.replace(problem, T=sol_r.problem.T, T_bounds=None, time_weight=0.0)
+        if problem.T is None
+        else problem
+    )
     x = (sol_r.x * R)[::-1].copy()
     u = sol_r.u[::-1].copy()
     lam = (sol_r.lam * _S)[::-1].copy()
     h = p.h
     mult = np.zeros((p.N + 1, 4))
     mult[1:] = np.cumsum(h * lam, axis=0)
-    info = {**sol_r.info, "final_value": {
-        "x0": x[0].tolist(), "free_initial": [i for i, v in enumerate(problem.x0) if v is None],
-        "reversed_problem": sol_r.problem.describe(),
-        "message": "solved as the time-reversed initial-value problem; x0 = the solved initial state",
-    }}
+    info = {
+        **sol_r.info,
+        "final_value": {
+            "x0": x[0].tolist(),
+            "free_initial": [i for i, v in enumerate(problem.x0) if v is None],
+            "reversed_problem": sol_r.problem.describe(),
+            "message": "solved as the time-reversed initial-value problem; x0 = the solved initial state",
+        },
+    }
     if "on_limit" in info:
         info["on_limit"] = list(info["on_limit"])[::-1]
     if "limits" in info and "nu" in info["limits"]:
         info["limits"] = {**info["limits"], "nu": list(info["limits"]["nu"])[::-1]}
     # the reversed problem's implied final components are initial components here: reported by index
     err = tuple(float(e) * float(R[i]) for i, e in zip(sol_r.implied, sol_r.implied_error))
-    return dataclasses.replace(sol_r, problem=p, t=p.t, x=x, u=u, lam=lam, multipliers=mult, implied=sol_r.implied,
-                               implied_error=err, how="time reversal (final-value problem): " + sol_r.how, info=info)
+    return dataclasses.replace(
+        sol_r,
+        problem=p,
+        t=p.t,
+        x=x,
+        u=u,
+        lam=lam,
+        multipliers=mult,
+        implied=sol_r.implied,
+        implied_error=err,
+        how="time reversal (final-value problem): " + sol_r.how,
+        info=info,
+    )
 
 
-def solve_final_value(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
-                      solve: SolveFn) -> Solution:
+def solve_final_value(
+    problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None, solve: SolveFn
+) -> Solution:
     """Solve a final-value ``problem`` (module docstring): ``solve`` solves its time reversal (an initial-value
     problem; :func:`expert.solve` passes its own literal solve, so a torque limit or a free final time of the
     reversed problem is handled as for any problem); ``guess``: a Solution of this problem (it is reversed)."""
     rev = reverse(problem)
     g = None
     if guess is not None:
-        g = dataclasses.replace(guess, problem=reverse(guess.problem) if guess.problem.final_value else guess.problem,
-                                x=(guess.x * R)[::-1].copy(), u=guess.u[::-1].copy(),
-                                lam=(guess.lam * _S)[::-1].copy()) if guess.problem.final_value else guess
+        g = (
+            dataclasses.replace(
+                guess,
+                problem=reverse(guess.problem) if guess.problem.final_value else guess.problem,
+                x=(guess.x * R)[::-1].copy(),
+                u=guess.u[::-1].copy(),
+                lam=(guess.lam * _S)[::-1].copy(),
+            )
+            if guess.problem.final_value
+            else guess
+        )
     return _back(solve(rev, guess=g, options=options), problem)
 
 

@@ -59,8 +59,14 @@ from scipy.optimize import minimize_scalar
 from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
 
-__all__ = ["FreeTimeOptions", "FreeTimeSolution", "solve_free_time", "solve_free_time_problem", "rest_to_rest",
-           "fixed_horizon"]
+__all__ = [
+    "FreeTimeOptions",
+    "FreeTimeSolution",
+    "solve_free_time",
+    "solve_free_time_problem",
+    "rest_to_rest",
+    "fixed_horizon",
+]
 
 
 @dataclass(frozen=True)
@@ -176,7 +182,9 @@ def _check(problem, T_bounds, time_weight, options) -> tuple[float, float, float
         raise ValueError(f"time_weight must be a finite number >= 0, got {time_weight!r}")
     opts = FreeTimeOptions() if options is None else options
     if not isinstance(opts, FreeTimeOptions):
-        raise ValueError(f"options must be an expert.variants.free_time.FreeTimeOptions or None, got {type(opts).__name__}")
+        raise ValueError(
+            f"options must be an expert.variants.free_time.FreeTimeOptions or None, got {type(opts).__name__}"
+        )
     return lo, hi, w, opts
 
 
@@ -227,8 +235,14 @@ class _Search:
         return self.F(T)
 
 
-def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight: float = 0.0,
-                    options: FreeTimeOptions | None = None, *, solve: SolveFn) -> FreeTimeSolution:
+def solve_free_time(
+    problem: Problem,
+    T_bounds: tuple[float, float],
+    time_weight: float = 0.0,
+    options: FreeTimeOptions | None = None,
+    *,
+    solve: SolveFn,
+) -> FreeTimeSolution:
     """Minimise ``J(T) + time_weight * T`` over ``T`` in ``T_bounds`` (module docstring); ``solve`` solves the
     fixed-horizon problems (:func:`expert.solve`).
 
@@ -273,8 +287,9 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
         j = int(np.argmin(Fs))
         a, b = grid[max(j - 1, 0)], grid[min(j + 1, len(grid) - 1)]
         # 2. bounded Brent in the bracket
-        minimize_scalar(S.evaluate, bounds=(a, b), method="bounded",
-                        options={"xatol": opts.xtol, "maxiter": opts.max_evals})
+        minimize_scalar(
+            S.evaluate, bounds=(a, b), method="bounded", options={"xatol": opts.xtol, "maxiter": opts.max_evals}
+        )
         cands = [t for t in S.best if math.isfinite(S.F(t))]
         Tstar = min(cands, key=S.F)
         # 3. cold check at T*
@@ -283,8 +298,10 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
         warm_sol = S.best[Tstar]
         cold = S.cold(Tstar)
         if cold.success and cold.cost < warm_sol.cost * (1.0 - 1e-9) and rounds < opts.max_rounds:
-            note += (f"; round {rounds}: the cold solve at T = {Tstar:.6g} found J = {cold.cost:.6g} below the warm "
-                     f"chain's {warm_sol.cost:.6g}, search restarted from it")
+            note += (
+                f"; round {rounds}: the cold solve at T = {Tstar:.6g} found J = {cold.cost:.6g} below the warm "
+                f"chain's {warm_sol.cost:.6g}, search restarted from it"
+            )
             seed = cold
             i0 = int(np.argmin([abs(math.log(g / Tstar)) for g in grid]))
             continue
@@ -293,8 +310,7 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
         elif cold.cost < warm_sol.cost * (1.0 - 1e-9):
             note += f"; the last cold check was still lower (J = {cold.cost:.6g}); rounds exhausted"
         elif cold.cost > warm_sol.cost * (1.0 + 1e-9):
-            note += (f"; cold check at T*: the multistart found J = {cold.cost:.6g}, above the kept "
-                     f"{warm_sol.cost:.6g}")
+            note += f"; cold check at T*: the multistart found J = {cold.cost:.6g}, above the kept {warm_sol.cost:.6g}"
         else:
             note += "; cold check at T* agrees"
         break
@@ -302,9 +318,24 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
     cands = [t for t in S.best if math.isfinite(S.F(t))]
     if not cands:
         sol = S.best[grid[i0]]
-        return FreeTimeSolution(grid[i0], sol, sol.cost, math.inf, w, (lo, hi), False, 1,
-                                "no inner solve converged: " + sol.message, None, math.nan, _curve(S), S.n_solves,
-                                S.n_cold, rounds, time.perf_counter() - t0)
+        return FreeTimeSolution(
+            grid[i0],
+            sol,
+            sol.cost,
+            math.inf,
+            w,
+            (lo, hi),
+            False,
+            1,
+            "no inner solve converged: " + sol.message,
+            None,
+            math.nan,
+            _curve(S),
+            S.n_solves,
+            S.n_cold,
+            rounds,
+            time.perf_counter() - t0,
+        )
     Tstar = min(cands, key=S.F)
     sol = S.best[Tstar]
     # 4. dJ/dT by finite differences (warm solves from T*), one-sided at a bound
@@ -332,25 +363,39 @@ def solve_free_time(problem: Problem, T_bounds: tuple[float, float], time_weight
         if w == 0.0:
             law = ": J T^3 is constant for this rest-to-rest task" if rest_to_rest(problem) else ""
             why = f" (with w = 0 the energy alone decreases with T{law})"
-        head = (f"upper bound active: T* = T_max = {hi:g} s, J + w T still decreases there "
-                f"(dJ/dT + w = {dF:.3g}){why}")
+        head = f"upper bound active: T* = T_max = {hi:g} s, J + w T still decreases there (dJ/dT + w = {dF:.3g}){why}"
     elif bound == "lower":
         head = f"lower bound active: T* = T_min = {lo:g} s, J + w T still increases there (dJ/dT + w = {dF:.3g})"
     else:
         head = f"interior optimum T* = {Tstar:.6g} s (dJ/dT + w = {dF:.3g} by central differences)"
-    msg = (f"{head}; J = {sol.cost:.6g}, J + w T = {S.F(Tstar):.6g}; {S.n_solves} inner solves "
-           f"({S.n_cold} cold){note}")
-    return FreeTimeSolution(Tstar, sol, sol.cost, S.F(Tstar), w, (lo, hi), bool(sol.success),
-                            0 if sol.success else 1, msg, bound, dJdT, _curve(S), S.n_solves, S.n_cold, rounds,
-                            time.perf_counter() - t0)
+    msg = f"{head}; J = {sol.cost:.6g}, J + w T = {S.F(Tstar):.6g}; {S.n_solves} inner solves ({S.n_cold} cold){note}"
+    return FreeTimeSolution(
+        Tstar,
+        sol,
+        sol.cost,
+        S.F(Tstar),
+        w,
+        (lo, hi),
+        bool(sol.success),
+        0 if sol.success else 1,
+        msg,
+        bound,
+        dJdT,
+        _curve(S),
+        S.n_solves,
+        S.n_cold,
+        rounds,
+        time.perf_counter() - t0,
+    )
 
 
 def _curve(S: _Search) -> tuple[tuple[float, float], ...]:
     return tuple((t, S.best[t].cost) for t in sorted(S.best) if S.best[t].success)
 
 
-def solve_free_time_problem(problem: Problem, *, guess: Solution | None = None,
-                            options: SolverOptions | None = None, solve: SolveFn) -> Solution:
+def solve_free_time_problem(
+    problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None, solve: SolveFn
+) -> Solution:
     """A ``Problem`` with a free final time (``T=None``, ``T_bounds``, ``time_weight``): :func:`solve_free_time`
     over its bounds and weight with ``options`` for the inner solves, and the Solution at ``T*`` with the
     search's summary (:meth:`FreeTimeSolution.summary`) in ``info["free_time"]``.  ``guess`` is not used (the

@@ -86,8 +86,18 @@ from expert.core.nodes import nodes_from_trajectory, trajectory_from_nodes
 from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
 
-__all__ = ["NL", "integrand", "gradient", "hessian", "LimitedDiscretization", "residual", "jacobian_blocks",
-           "newton", "solve_limited", "warm_up"]
+__all__ = [
+    "NL",
+    "integrand",
+    "gradient",
+    "hessian",
+    "LimitedDiscretization",
+    "residual",
+    "jacobian_blocks",
+    "newton",
+    "solve_limited",
+    "warm_up",
+]
 
 NL = 11
 """Components of the extended vector with the limit (X1..X11)."""
@@ -162,7 +172,7 @@ class LimitedDiscretization:
     def target(self) -> np.ndarray:
         return np.concatenate([self.base.target, [0.0, 0.0]])
 
-    def with_(self, umax: float | None = None, mu: float | None = None) -> "LimitedDiscretization":
+    def with_(self, umax: float | None = None, mu: float | None = None) -> LimitedDiscretization:
         return LimitedDiscretization(self.base, self.umax if umax is None else umax, self.mu if mu is None else mu)
 
     def full(self, U: np.ndarray) -> np.ndarray:
@@ -306,7 +316,7 @@ def _start(d: LimitedDiscretization, base_U: np.ndarray) -> np.ndarray:
     ``nu = mu / s^2`` (the barrier's centre)."""
     X = np.vstack([d.base.X0[None, :], base_U])
     u = np.diff(X[:, 4]) / d.h
-    s = np.sqrt(np.maximum(d.umax ** 2 - u * u, 1e-2 * d.umax ** 2))
+    s = np.sqrt(np.maximum(d.umax**2 - u * u, 1e-2 * d.umax**2))
     nu = d.mu / (s * s)
     U = np.zeros((d.N, NL))
     U[:, :9] = base_U
@@ -315,8 +325,9 @@ def _start(d: LimitedDiscretization, base_U: np.ndarray) -> np.ndarray:
     return U
 
 
-def solve_limited(problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None,
-                  solve: SolveFn) -> Solution:
+def solve_limited(
+    problem: Problem, *, guess: Solution | None = None, options: SolverOptions | None = None, solve: SolveFn
+) -> Solution:
     """Solve ``problem`` (with ``max_torque`` set) with ``|u| <= max_torque`` (module docstring), in the units it
     is given (:func:`expert.solve` calls it in canonical units, :mod:`expert.core.scaling`); ``solve`` solves the
     unconstrained problem (step 1, from ``guess``).  Returns an :class:`expert.Solution` whose
@@ -332,18 +343,30 @@ def solve_limited(problem: Problem, *, guess: Solution | None = None, options: S
     N = problem.N
 
     def done(sol: Solution, on, extra: dict, *, success=None, message=None) -> Solution:
-        info = {**sol.info, "on_limit": [bool(v) for v in on],
-                "limits": {"max_torque": umax, "unconstrained_peak": peak, "unconstrained_cost": free.cost,
-                           "n_on_limit": int(np.sum(on)), **extra}}
+        info = {
+            **sol.info,
+            "on_limit": [bool(v) for v in on],
+            "limits": {
+                "max_torque": umax,
+                "unconstrained_peak": peak,
+                "unconstrained_cost": free.cost,
+                "n_on_limit": int(np.sum(on)),
+                **extra,
+            },
+        }
         kw = {} if success is None else {"success": success, "status": 0 if success else 1}
         if message is not None:
             kw["message"] = message
         return dataclasses.replace(sol, problem=problem, info=info, seconds=time.perf_counter() - t0, **kw)
 
     if not free.success:
-        return done(free, np.zeros(N, bool), {"message": "the unconstrained solve failed: " + free.message},
-                    success=False, message="torque limit: the unconstrained solve (the continuation's start) failed: "
-                                           + free.message)
+        return done(
+            free,
+            np.zeros(N, bool),
+            {"message": "the unconstrained solve failed: " + free.message},
+            success=False,
+            message="torque limit: the unconstrained solve (the continuation's start) failed: " + free.message,
+        )
     if peak <= umax:
         msg = f"limit inactive: the unconstrained optimum's peak |u| = {peak:.6g} N m is within {umax:g} N m"
         return done(free, np.zeros(N, bool), {"message": msg, "polished": True, "steps": 0})
@@ -356,20 +379,26 @@ def solve_limited(problem: Problem, *, guess: Solution | None = None, options: S
         r = newton(d, U, tol=tol)
         its[0] += r.iterations
         return r
+
     # --- 2. continuation in u_max with the barrier mu = MU_REL u_max^2
     MU_REL = 1e-4  # barrier weight mu = MU_REL u_max^2 during the u_max continuation
     level = 1.02 * peak
-    d = LimitedDiscretization(disc, level, MU_REL * level ** 2)
+    d = LimitedDiscretization(disc, level, MU_REL * level**2)
     out = run_newton(d, _start(d, X[1:]), tol=opts.tol)
     steps = 1
     if not out.converged:
-        return done(free, np.zeros(N, bool), {"message": "continuation could not start: " + out.message},
-                    success=False, message="torque limit: the continuation could not start: " + out.message)
+        return done(
+            free,
+            np.zeros(N, bool),
+            {"message": "continuation could not start: " + out.message},
+            success=False,
+            message="torque limit: the continuation could not start: " + out.message,
+        )
     ratio = (umax / level) ** (1.0 / 8.0)
     cur, U = level, out.U
     while cur > umax:
         nxt = max(cur * ratio, umax)
-        dn = d.with_(umax=nxt, mu=MU_REL * nxt ** 2)
+        dn = d.with_(umax=nxt, mu=MU_REL * nxt**2)
         Ui = U.copy()  # keep s: shrink it with the limit where the interval is free
         res = run_newton(dn, Ui, tol=opts.tol)
         steps += 1
@@ -378,15 +407,17 @@ def solve_limited(problem: Problem, *, guess: Solution | None = None, options: S
             continue
         ratio = math.sqrt(ratio)  # halve the step in log(u_max)
         if ratio > 1.0 - 1e-4 or steps > 200:
-            msg = (f"torque limit {umax:g} N m: no trajectory found that reaches the target in T = {problem.T:g} s "
-                   f"with |u| <= u_max below u_max = {cur:.6g} N m (the continuation from the unconstrained peak "
-                   f"{peak:.6g} N m stalled: {res.message}); the limit is probably too small for this task and "
-                   f"horizon")
+            msg = (
+                f"torque limit {umax:g} N m: no trajectory found that reaches the target in T = {problem.T:g} s "
+                f"with |u| <= u_max below u_max = {cur:.6g} N m (the continuation from the unconstrained peak "
+                f"{peak:.6g} N m stalled: {res.message}); the limit is probably too small for this task and "
+                f"horizon"
+            )
             return _failure(problem, d, U, free, done, msg, steps, its[0])
     # --- 3. continuation in mu
     factor = 0.1
-    while d.mu > MU_MIN * umax ** 2 and steps <= 400:
-        mu = max(d.mu * factor, MU_MIN * umax ** 2)
+    while d.mu > MU_MIN * umax**2 and steps <= 400:
+        mu = max(d.mu * factor, MU_MIN * umax**2)
         res = run_newton(d.with_(mu=mu), U, tol=opts.tol)
         steps += 1
         if res.converged:
@@ -412,18 +443,46 @@ MU_OK = 1e-9
 """A result on the barrier (the exact polish failed) counts as solved only with mu <= MU_OK u_max^2."""
 
 
-def _as_solution(problem: Problem, d: LimitedDiscretization, U: np.ndarray, free, *, success: bool, message: str,
-                 how: str, rn: float, iterations: int = 0) -> Solution:
+def _as_solution(
+    problem: Problem,
+    d: LimitedDiscretization,
+    U: np.ndarray,
+    free,
+    *,
+    success: bool,
+    message: str,
+    how: str,
+    rn: float,
+    iterations: int = 0,
+) -> Solution:
     X = d.full(U)
     x, u, lam = trajectory_from_nodes(X[:, :9], problem.h)
     if success:  # |u| = u_max to rounding on the limit (u^2 + s^2 = u_max^2 with s -> 0): clip the last ulps
         u = np.clip(u, -d.umax, d.umax)
     return dataclasses.replace(
-        free, problem=problem, t=problem.t, x=x, u=u, cost=float(problem.h * np.sum(u * u)), success=success,
-        status=0 if success else 1, message=message, iterations=iterations, residual_norm=rn, residual_history=(rn,),
-        multipliers=X[:, 5:9].copy(), lam=lam, how=how, local_minimum=None,
-        info={"certificate": {"local_minimum": None, "message": "not available with a torque limit: the "
-                              "certificate (expert.core.certificate) covers the unconstrained system (38)-(39)"}},
+        free,
+        problem=problem,
+        t=problem.t,
+        x=x,
+        u=u,
+        cost=float(problem.h * np.sum(u * u)),
+        success=success,
+        status=0 if success else 1,
+        message=message,
+        iterations=iterations,
+        residual_norm=rn,
+        residual_history=(rn,),
+        multipliers=X[:, 5:9].copy(),
+        lam=lam,
+        how=how,
+        local_minimum=None,
+        info={
+            "certificate": {
+                "local_minimum": None,
+                "message": "not available with a torque limit: the "
+                "certificate (expert.core.certificate) covers the unconstrained system (38)-(39)",
+            }
+        },
     )
 
 
@@ -433,29 +492,64 @@ def _result(problem, d, U, free, done, steps, polished, iterations):
     umax = d.umax
     on = np.abs(u) >= umax * (1.0 - 1e-6)
     ok = bool(np.all(np.abs(u) <= umax * (1.0 + 1e-9)) and np.all(nu >= -1e-9 * (1.0 + np.max(np.abs(nu)))))
-    if not polished and d.mu > MU_OK * umax ** 2:
+    if not polished and d.mu > MU_OK * umax**2:
         ok = False
         why = f"the barrier weight could not be reduced below mu = {d.mu:.3g} (> {MU_OK:g} u_max^2): not the optimum; "
     else:
         why = ""
     what = "exact system (mu = 0)" if polished else f"barrier mu = {d.mu:.3g} (polish on mu = 0 failed)"
-    msg = (f"torque limit {umax:g} N m: {int(on.sum())}/{problem.N} steps on the limit, J = "
-           f"{problem.h * float(np.sum(u * u)):.8g} (unconstrained {free.cost:.8g}); converged on the {what} "
-           f"after {steps} continuation solves")
+    msg = (
+        f"torque limit {umax:g} N m: {int(on.sum())}/{problem.N} steps on the limit, J = "
+        f"{problem.h * float(np.sum(u * u)):.8g} (unconstrained {free.cost:.8g}); converged on the {what} "
+        f"after {steps} continuation solves"
+    )
     if not ok:
-        msg = ("torque limit: " + (why or "the stationary point violates |u| <= u_max or has a negative multiplier; ")
-               + msg)
-    sol = _as_solution(problem, d, U, free, success=ok, message=msg,
-                       how=f"continuation in u_max and mu from the unconstrained optimum ({free.how})", rn=rn,
-                       iterations=iterations)
-    return done(sol, on, {"message": msg, "polished": polished, "mu": d.mu, "steps": steps,
-                          "nu": nu.tolist(), "max_nu": float(np.max(nu))})
+        msg = (
+            "torque limit: "
+            + (why or "the stationary point violates |u| <= u_max or has a negative multiplier; ")
+            + msg
+        )
+    sol = _as_solution(
+        problem,
+        d,
+        U,
+        free,
+        success=ok,
+        message=msg,
+        how=f"continuation in u_max and mu from the unconstrained optimum ({free.how})",
+        rn=rn,
+        iterations=iterations,
+    )
+    return done(
+        sol,
+        on,
+        {
+            "message": msg,
+            "polished": polished,
+            "mu": d.mu,
+            "steps": steps,
+            "nu": nu.tolist(),
+            "max_nu": float(np.max(nu)),
+        },
+    )
 
 
 def _failure(problem, d, U, free, done, msg, steps, iterations):
     u, nu, s = _rates(d, U)
     rn = float(np.max(np.abs(residual(d, U))))
-    sol = _as_solution(problem, d, U, free, success=False, message=msg, how="torque-limit continuation failed", rn=rn,
-                       iterations=iterations)
-    return done(sol, np.abs(u) >= d.umax * (1.0 - 1e-6), {"message": msg, "polished": False, "steps": steps,
-                                                          "stalled_at": d.umax})
+    sol = _as_solution(
+        problem,
+        d,
+        U,
+        free,
+        success=False,
+        message=msg,
+        how="torque-limit continuation failed",
+        rn=rn,
+        iterations=iterations,
+    )
+    return done(
+        sol,
+        np.abs(u) >= d.umax * (1.0 - 1e-6),
+        {"message": msg, "polished": False, "steps": steps, "stalled_at": d.umax},
+    )

@@ -63,8 +63,18 @@ from expert.targets import literal, nearest, relevant
 from expert.variants.windings import plan
 from rr_env.integrators import IntegrationFailed, midpoint_jacobians, rollout
 
-__all__ = ["search", "final_sensitivity", "guess_from_controls", "descend", "Descent", "TOL_MARGIN",
-           "WINDING_FACTOR", "MAX_WINDINGS", "CORNER_STARTS", "MAX_ACTIVE_SET_STEPS"]
+__all__ = [
+    "search",
+    "final_sensitivity",
+    "guess_from_controls",
+    "descend",
+    "Descent",
+    "TOL_MARGIN",
+    "WINDING_FACTOR",
+    "MAX_WINDINGS",
+    "CORNER_STARTS",
+    "MAX_ACTIVE_SET_STEPS",
+]
 
 TOL_MARGIN = 1e-8
 """The box solved is ``tol_i (1 - TOL_MARGIN)``: its optimum lies on a face, and the replay of its controls by the
@@ -125,10 +135,24 @@ def guess_from_controls(problem: Problem, u: np.ndarray, x: np.ndarray | None = 
         x = rollout(problem.params, problem.passive, np.asarray(problem.x0, dtype=np.float64), u, problem.h)
     lam = np.zeros((problem.N, 4))
     lam[:, 0 if problem.passive == "elbow" else 1] = 2.0 * u
-    return Solution(problem=problem, t=problem.t, x=np.asarray(x, dtype=np.float64), u=u,
-                    cost=float(problem.h * np.dot(u, u)), success=False, status=1, message="a guess from controls",
-                    iterations=0, residual_norm=math.inf, residual_history=(), multipliers=np.zeros((problem.N + 1, 4)),
-                    lam=lam, implied=problem.implied, implied_error=(), how="from controls")
+    return Solution(
+        problem=problem,
+        t=problem.t,
+        x=np.asarray(x, dtype=np.float64),
+        u=u,
+        cost=float(problem.h * np.dot(u, u)),
+        success=False,
+        status=1,
+        message="a guess from controls",
+        iterations=0,
+        residual_norm=math.inf,
+        residual_history=(),
+        multipliers=np.zeros((problem.N + 1, 4)),
+        lam=lam,
+        implied=problem.implied,
+        implied_error=(),
+        how="from controls",
+    )
 
 
 class Descent(NamedTuple):
@@ -202,10 +226,15 @@ def descend(problem: Problem, u0: np.ndarray) -> Descent:
     c = h * scale * scale / J0
     v = u0 / scale
     for _ in range(3):  # widen the control bound while the descent ends on it (no torque limit)
-        res = minimize(lambda w: c * float(w @ w), v, jac=lambda w: 2.0 * c * w, method="SLSQP",
-                       bounds=None if problem.max_torque is None else [(-limit / scale, limit / scale)] * N,
-                       constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
-                       options={"maxiter": _SLSQP_MAXITER, "ftol": 1e-13})
+        res = minimize(
+            lambda w: c * float(w @ w),
+            v,
+            jac=lambda w: 2.0 * c * w,
+            method="SLSQP",
+            bounds=None if problem.max_torque is None else [(-limit / scale, limit / scale)] * N,
+            constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
+            options={"maxiter": _SLSQP_MAXITER, "ftol": 1e-13},
+        )
         v = np.asarray(res.x, dtype=np.float64)
         if problem.max_torque is not None or np.max(np.abs(v)) * scale < limit * (1.0 - 1e-6):
             break
@@ -245,8 +274,11 @@ def _polish(box: Problem, d: Descent, solve_literal: SolveFn, options: SolverOpt
     idx, centre, half = _box(box)
     implied = set(box.implied)
     e = (d.x[-1, idx] - centre) / half
-    modes = {int(i): (int(np.sign(ei)) if abs(ei) >= 1.0 - FACE_START else 0) for i, ei in zip(idx, e)
-             if int(i) not in implied}
+    modes = {
+        int(i): (int(np.sign(ei)) if abs(ei) >= 1.0 - FACE_START else 0)
+        for i, ei in zip(idx, e)
+        if int(i) not in implied
+    }
     warm = dataclasses.replace(options, fallback=False)
     guess: Solution | None = None
     seen: set[tuple[int, ...]] = set()
@@ -279,15 +311,18 @@ def _polish(box: Problem, d: Descent, solve_literal: SolveFn, options: SolverOpt
                 changed = True
         if changed:
             continue
-        inside = all(abs(sol.x[-1, i] - box.xf[i]) <= box.tolerance[i] * (1.0 - TOL_MARGIN) * (1.0 + 1e-9)
-                     for i in map(int, idx))
+        inside = all(
+            abs(sol.x[-1, i] - box.xf[i]) <= box.tolerance[i] * (1.0 - TOL_MARGIN) * (1.0 + 1e-9) for i in map(int, idx)
+        )
         if not inside:  # an implied component left the box: this active set does not hold
             return None
         landing = tuple(cp.xf)
         sens = tuple(float(v) if math.isfinite(v) else 0.0 for v in g)
         e = (sol.x[-1, idx] - centre) / half  # implied components: on a face or inside, as they landed
-        faces = tuple(modes[int(i)] if int(i) in modes else (int(np.sign(ei)) if abs(ei) >= 1.0 - FACE else 0)
-                      for i, ei in zip(idx, e))
+        faces = tuple(
+            modes[int(i)] if int(i) in modes else (int(np.sign(ei)) if abs(ei) >= 1.0 - FACE else 0)
+            for i, ei in zip(idx, e)
+        )
         return _Checked(sol, landing, faces, sens, step)
     return None
 
@@ -302,14 +337,27 @@ def _zero_motion(box: Problem) -> Solution | None:
         return None
     if not np.all(np.abs(x[-1, idx] - centre) <= half):
         return None
-    return Solution(problem=box, t=box.t, x=x, u=u, cost=0.0, success=True, status=0, message="converged",
-                    iterations=0, residual_norm=0.0, residual_history=(), multipliers=np.zeros((box.N + 1, 4)),
-                    lam=np.zeros((box.N, 4)), implied=box.implied, implied_error=(),
-                    how="the zero-torque motion ends within the tolerance box")
+    return Solution(
+        problem=box,
+        t=box.t,
+        x=x,
+        u=u,
+        cost=0.0,
+        success=True,
+        status=0,
+        message="converged",
+        iterations=0,
+        residual_norm=0.0,
+        residual_history=(),
+        multipliers=np.zeros((box.N + 1, 4)),
+        lam=np.zeros((box.N, 4)),
+        implied=box.implied,
+        implied_error=(),
+        how="the zero-torque motion ends within the tolerance box",
+    )
 
 
-def _corner_optima(problem: Problem, exact: Solution, solve_literal: SolveFn,
-                   options: SolverOptions) -> list[Solution]:
+def _corner_optima(problem: Problem, exact: Solution, solve_literal: SolveFn, options: SolverOptions) -> list[Solution]:
     """Cold optima of the literal targets on the box's corners at the exact optimum's winding, each from the
     default multistart (``options``): where the exact target's optimum lies on a dear branch, a cheap one that
     crosses the box is found there (a corner is itself a point of the box: its optimum bounds J*_tol)."""
@@ -345,8 +393,10 @@ def _winding_candidates(problem: Problem, exact: Solution) -> list[tuple[int, in
             if k not in out:
                 out.append(k)
     tried = (exact.info.get("windings") or {}).get("tried") or {}
-    for J, k in sorted(((J, tuple(int(v) for v in key.split(","))) for key, J in tried.items()
-                        if J is not None and math.isfinite(J)), key=lambda t: t[0]):
+    for J, k in sorted(
+        ((J, tuple(int(v) for v in key.split(","))) for key, J in tried.items() if J is not None and math.isfinite(J)),
+        key=lambda t: t[0],
+    ):
         if J > WINDING_FACTOR * exact.cost:
             break
         if k != best and k not in out:
@@ -354,8 +404,7 @@ def _winding_candidates(problem: Problem, exact: Solution) -> list[tuple[int, in
     return out[:MAX_WINDINGS]
 
 
-def _candidates(problem: Problem, exact: Solution, solve_literal: SolveFn,
-                options: SolverOptions) -> list[Solution]:
+def _candidates(problem: Problem, exact: Solution, solve_literal: SolveFn, options: SolverOptions) -> list[Solution]:
     """Step 1 of the module docstring: the exact optimum, those of the other windings within reach, and the optima
     of the box's corners."""
     out = [exact]
@@ -379,8 +428,13 @@ def _candidates(problem: Problem, exact: Solution, solve_literal: SolveFn,
     return out
 
 
-def search(problem: Problem, solve_exact: SolveFn, solve_literal: SolveFn, options: SolverOptions,
-           guess: Solution | None = None) -> Solution:
+def search(
+    problem: Problem,
+    solve_exact: SolveFn,
+    solve_literal: SolveFn,
+    options: SolverOptions,
+    guess: Solution | None = None,
+) -> Solution:
     """The least-energy Solution of ``problem`` over its tolerance box (module docstring).
 
     ``solve_exact(problem, guess=, options=)`` solves an exact problem over its windings (the driver's solve),
@@ -398,9 +452,14 @@ def search(problem: Problem, solve_exact: SolveFn, solve_literal: SolveFn, optio
     except ValueError:
         zero = None
     if zero is not None:  # nothing to do: J*_tol = 0
-        return dataclasses.replace(zero, winding=k0, seconds=time.perf_counter() - t0,
-                                   info={"tolerance": {"J_exact": None, "landing": None, "faces": None,
-                                                       "sensitivity": None, "candidates": []}})
+        return dataclasses.replace(
+            zero,
+            winding=k0,
+            seconds=time.perf_counter() - t0,
+            info={
+                "tolerance": {"J_exact": None, "landing": None, "faces": None, "sensitivity": None, "candidates": []}
+            },
+        )
     if guess is not None:
         k = nearest(problem, guess.x[-1]) if problem.angles == "modulo" else (0, 0)
         exact = None
@@ -408,8 +467,9 @@ def search(problem: Problem, solve_exact: SolveFn, solve_literal: SolveFn, optio
     else:
         exact = solve_exact(problem.exact(), options=options)
         if not exact.success:
-            return dataclasses.replace(exact, seconds=time.perf_counter() - t0,
-                                       message="the exact target's solve failed: " + exact.message)
+            return dataclasses.replace(
+                exact, seconds=time.perf_counter() - t0, message="the exact target's solve failed: " + exact.message
+            )
         starts = [(tuple(s.winding), s) for s in _candidates(problem, exact, solve_literal, options)]
     best: tuple[float, Solution, dict] | None = None
     tried: list[dict] = []
@@ -420,21 +480,45 @@ def search(problem: Problem, solve_exact: SolveFn, solve_literal: SolveFn, optio
         except ValueError:
             continue
         checked = _polish(box, d, solve_literal, options) if d.near else None
-        tried.append({"winding": list(k), "J_start": float(start.cost), "J_descent": d.cost,
-                      "J": None if checked is None else checked.solution.cost, "descent": d.message})
+        tried.append(
+            {
+                "winding": list(k),
+                "J_start": float(start.cost),
+                "J_descent": d.cost,
+                "J": None if checked is None else checked.solution.cost,
+                "descent": d.message,
+            }
+        )
         if checked is not None and (best is None or checked.solution.cost < best[0]):
             sol = dataclasses.replace(checked.solution, problem=box, winding=k)
-            best = (sol.cost, sol, {"landing": list(checked.landing), "faces": list(checked.faces),
-                                    "sensitivity": list(checked.sensitivity), "active_set_steps": checked.steps})
+            best = (
+                sol.cost,
+                sol,
+                {
+                    "landing": list(checked.landing),
+                    "faces": list(checked.faces),
+                    "sensitivity": list(checked.sensitivity),
+                    "active_set_steps": checked.steps,
+                },
+            )
     J_exact = None if exact is None else float(exact.cost)
     if best is None:
         base = exact if exact is not None else guess
-        return dataclasses.replace(base, success=False, status=1, seconds=time.perf_counter() - t0,
-                                   message="no candidate's descent into the tolerance box could be polished and "
-                                           "checked (see info['tolerance'])",
-                                   info={**base.info, "tolerance": {"J_exact": J_exact, "candidates": tried}})
+        return dataclasses.replace(
+            base,
+            success=False,
+            status=1,
+            seconds=time.perf_counter() - t0,
+            message="no candidate's descent into the tolerance box could be polished and "
+            "checked (see info['tolerance'])",
+            info={**base.info, "tolerance": {"J_exact": J_exact, "candidates": tried}},
+        )
     cost, sol, where = best
     saved = "" if J_exact is None else f" ({cost / J_exact:.4g} of the exact target's J = {J_exact:.6g})"
-    how = (f"tolerance box: J = {cost:.6g}{saved} from {len(tried)} candidate(s); " + sol.how)
-    return dataclasses.replace(sol, how=how, seconds=time.perf_counter() - t0,
-                               info={**sol.info, "tolerance": {"J_exact": J_exact, **where, "candidates": tried}})
+    how = f"tolerance box: J = {cost:.6g}{saved} from {len(tried)} candidate(s); " + sol.how
+    return dataclasses.replace(
+        sol,
+        how=how,
+        seconds=time.perf_counter() - t0,
+        info={**sol.info, "tolerance": {"J_exact": J_exact, **where, "candidates": tried}},
+    )

@@ -102,18 +102,33 @@ import dataclasses
 import functools
 import math
 import time
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
-from rr_env import dynamics
-from expert.problem import Problem
 from expert.library import Converged, Library, redundant
-from expert.targets import Winding, base_winding, literal, nearest, relevant
+from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
+from expert.targets import Winding, base_winding, literal, nearest, relevant
+from rr_env import dynamics
 
-__all__ = ["CONTINUATION_STARTS", "LIBRARY_MAX_ITER", "VOTE_NEIGHBOURS", "BOUND_MARGIN", "MAX_SPAN",
-           "MAX_WINDINGS", "EXACT_TURNS", "WindingPlan", "relevant", "literal", "nearest", "lower_bound", "plan", "search"]
+__all__ = [
+    "CONTINUATION_STARTS",
+    "LIBRARY_MAX_ITER",
+    "VOTE_NEIGHBOURS",
+    "BOUND_MARGIN",
+    "MAX_SPAN",
+    "MAX_WINDINGS",
+    "EXACT_TURNS",
+    "WindingPlan",
+    "relevant",
+    "literal",
+    "nearest",
+    "lower_bound",
+    "plan",
+    "search",
+]
 
 CONTINUATION_STARTS = 1
 """Cold starts (the "line" of :mod:`expert.core.initial`) beside the warm continuation at a winding that gets no full
@@ -201,8 +216,9 @@ def _momentum_bound(p: Problem) -> float:
     return (pT - p0) ** 2 / T + 12.0 * max(0.0, bmin * abs(Q) - lin) ** 2 / T**3
 
 
-def _box_min(E: tuple[float, float], Ginv: tuple[float, float, float], lo: tuple[float, float],
-             hi: tuple[float, float]) -> float:
+def _box_min(
+    E: tuple[float, float], Ginv: tuple[float, float, float], lo: tuple[float, float], hi: tuple[float, float]
+) -> float:
     """``min (E - D)^T Ginv (E - D)`` over the box ``lo <= D <= hi``; ``Ginv = (g00, g01, g11)`` is a positive
     definite symmetric 2 x 2 matrix."""
     if lo[0] <= E[0] <= hi[0] and lo[1] <= E[1] <= hi[1]:
@@ -230,8 +246,11 @@ def _routh_constants(al: float, be: float, de: float) -> tuple[float, float]:
     m_min = 0.999 * float(np.min(m(_COS_GRID)))
     if m_min <= 0.0:
         return m_min, math.nan
-    g1 = float(np.max(np.abs(be * np.sin(_ANG_GRID) / (al + 2.0 * be * np.cos(_ANG_GRID)) ** 2)
-                      / np.sqrt(m(np.cos(_ANG_GRID)))))
+    g1 = float(
+        np.max(
+            np.abs(be * np.sin(_ANG_GRID) / (al + 2.0 * be * np.cos(_ANG_GRID)) ** 2) / np.sqrt(m(np.cos(_ANG_GRID)))
+        )
+    )
     return m_min, g1
 
 
@@ -311,15 +330,23 @@ def plan(problem: Problem) -> WindingPlan:
                     f"{center} lies {abs(k)} turns along (1, -1) from the half-coasting winding {base} (passive-link "
                     f"deficit {dG:.4g} rad), more than expert.variants.windings.MAX_SPAN = {MAX_SPAN}; solve a literal "
                     "target instead (Problem(..., angles='literal'), or expert.variants.windings.literal(problem, k) "
-                    "for a winding k of your choice)")
-            return WindingPlan(center, base, ((1, -1),), f"passive-link deficit {dG:.4g} rad at winding {base}: k* = {kstar:.3g}")
+                    "for a winding k of your choice)"
+                )
+            return WindingPlan(
+                center, base, ((1, -1),), f"passive-link deficit {dG:.4g} rad at winding {base}: k* = {kstar:.3g}"
+            )
         return WindingPlan(base, base, ((1, -1), (1, 0)), "delta <= beta: half-coasting point")
     dirs = tuple((1, 0) if i == 0 else (0, 1) for i in rel)
     return WindingPlan(base, base, dirs, "half-coasting point")
 
 
-def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, guess: Solution | None = None,
-           library: Library | None = None) -> Solution:
+def search(
+    problem: Problem,
+    solve_literal: SolveFn,
+    options: SolverOptions,
+    guess: Solution | None = None,
+    library: Library | None = None,
+) -> Solution:
     """The lowest-energy Solution of the modulo ``problem`` over its windings (module docstring); for a free final
     time the windings compete on ``J + time_weight T`` at their optimal horizons.
 
@@ -340,8 +367,9 @@ def search(problem: Problem, solve_literal: SolveFn, options: SolverOptions, gue
         warm = options if not options.fallback else dataclasses.replace(options, fallback=False)
         sol = solve_literal(literal(problem, k), guess=guess, options=warm)
         if sol.success or not options.fallback:
-            return dataclasses.replace(sol, winding=k, seconds=time.perf_counter() - t0,
-                                       info={**sol.info, "windings": {"warm": list(k)}})
+            return dataclasses.replace(
+                sol, winding=k, seconds=time.perf_counter() - t0, info={**sol.info, "windings": {"warm": list(k)}}
+            )
     search = _WindingSearch(problem, solve_literal, options, plan(problem))
     n_library = options.library_starts_for(problem.passive)
     neighbours = library.neighbours(problem, n_library) if library is not None and n_library > 0 else []
@@ -369,11 +397,11 @@ class _WindingSearch:
         self.problem, self.solve_literal, self.options, self.plan = problem, solve_literal, options, pl
         self.w = problem.time_weight  # a free final time: the windings compete on J + w T (0 for a fixed horizon)
         self.best_of: dict[Winding, Solution] = {}  # the lowest-objective converged Solution found at each winding
-        self.full: set[Winding] = set()             # windings solved with the full multistart
-        self.failed: dict[Winding, Solution] = {}   # a failed attempt, kept when nothing converged there
+        self.full: set[Winding] = set()  # windings solved with the full multistart
+        self.failed: dict[Winding, Solution] = {}  # a failed attempt, kept when nothing converged there
         self.bounds: dict[Winding, float] = {}
         self.skipped: dict = {"pruned": [], "unreachable": [], "redundant": 0, "beyond_limit": []}
-        self.solved: set[Winding] = set()           # the windings the search solved (the library's starts aside)
+        self.solved: set[Winding] = set()  # the windings the search solved (the library's starts aside)
         self.one = dataclasses.replace(options, n_starts=CONTINUATION_STARTS, max_starts=CONTINUATION_STARTS)
         self.warm = dataclasses.replace(options, fallback=False)
 
@@ -459,7 +487,7 @@ class _WindingSearch:
                 sol = self.solve_literal(lp, guess=library.guess(nb), options=from_library)
                 self.keep(nb.winding, sol)
                 if sol.success:
-                    converged.append((nb.winding, v, sol.u * sol.problem.T ** 2))
+                    converged.append((nb.winding, v, sol.u * sol.problem.T**2))
 
     def toward_neighbours(self, votes: list[Winding] | None) -> list[list[int]]:
         """One winding each way from the best along each search direction, warm, with a one-start cold solve
@@ -470,7 +498,8 @@ class _WindingSearch:
         for d in self.plan.directions:
             for sgn in (1, -1):
                 if votes is not None and not any(
-                        sgn * ((k[0] - kb[0]) * d[0] + (k[1] - kb[1]) * d[1]) > 0 for k in votes):
+                    sgn * ((k[0] - kb[0]) * d[0] + (k[1] - kb[1]) * d[1]) > 0 for k in votes
+                ):
                     sides.append([*d, sgn])  # no neighbour, nor the predicted winding, on that side
                     continue
                 self.continue_from((kb[0] + sgn * d[0], kb[1] + sgn * d[1]), kb, backup_only=True)
@@ -517,7 +546,9 @@ class _WindingSearch:
         if best_of:
             k = min(best_of, key=J)
             if searched and k not in self.full:
-                self.multistart(k)  # the winner's own full multistart (the continuation found its winding, maybe not its mode)
+                self.multistart(
+                    k
+                )  # the winner's own full multistart (the continuation found its winding, maybe not its mode)
             k = min(best_of, key=J)
             best = best_of[k]
         elif failed:
@@ -528,28 +559,49 @@ class _WindingSearch:
         tried = sorted(set(best_of) | set(failed))
         limited = bool(skipped["beyond_limit"])
         summary = {
-            "center": list(pl.center), "base": list(pl.base), "why": pl.why, "directions": [list(d) for d in pl.directions],
-            "library_starts": [[*nb.winding, nb.distance] for nb in neighbours], "sides_skipped": sides,
+            "center": list(pl.center),
+            "base": list(pl.base),
+            "why": pl.why,
+            "directions": [list(d) for d in pl.directions],
+            "library_starts": [[*nb.winding, nb.distance] for nb in neighbours],
+            "sides_skipped": sides,
             "tried": {f"{t[0]},{t[1]}": (J(t) if t in best_of else None) for t in tried},
             "full_multistart": sorted(list(t) for t in self.full),
-            "bounds": {f"{t[0]},{t[1]}": b for t, b in self.bounds.items()}, **skipped, "best": list(k),
+            "bounds": {f"{t[0]},{t[1]}": b for t, b in self.bounds.items()},
+            **skipped,
+            "best": list(k),
             "limit_reached": limited,
         }
-        src = (f"{len(neighbours)} library neighbours" + (f" ({skipped['redundant']} redundant skipped)"
-                                                       if skipped["redundant"] else "")
-               if neighbours else f"({pl.center[0]}, {pl.center[1]})")
-        note = (f"windings: best ({k[0]}, {k[1]}) of {len(tried)} solved from {src}"
-                + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "")
-                + (f", stopped at the limit of {MAX_WINDINGS} windings with {len(skipped['beyond_limit'])} left"
-                   if limited else "") + "; ")
-        out = dict(winding=k, how=note + best.how, seconds=time.perf_counter() - t0,
-                   info={**best.info, "windings": summary})
+        src = (
+            f"{len(neighbours)} library neighbours"
+            + (f" ({skipped['redundant']} redundant skipped)" if skipped["redundant"] else "")
+            if neighbours
+            else f"({pl.center[0]}, {pl.center[1]})"
+        )
+        note = (
+            f"windings: best ({k[0]}, {k[1]}) of {len(tried)} solved from {src}"
+            + (f", {len(skipped['pruned'])} pruned by the lower bound" if skipped["pruned"] else "")
+            + (
+                f", stopped at the limit of {MAX_WINDINGS} windings with {len(skipped['beyond_limit'])} left"
+                if limited
+                else ""
+            )
+            + "; "
+        )
+        out = dict(
+            winding=k, how=note + best.how, seconds=time.perf_counter() - t0, info={**best.info, "windings": summary}
+        )
         if limited and best.success:  # the winding's solve converged, the search over the windings did not finish
-            out.update(success=False, status=1, message=(
-                f"the winding search stopped at its limit of {MAX_WINDINGS} solved windings "
-                f"(expert.variants.windings.MAX_WINDINGS) with windings left to solve: the returned trajectory, of "
-                f"winding ({k[0]}, {k[1]}), solves its literal target but is not established as the optimum over the "
-                f"windings ({best.message})"))
+            out.update(
+                success=False,
+                status=1,
+                message=(
+                    f"the winding search stopped at its limit of {MAX_WINDINGS} solved windings "
+                    f"(expert.variants.windings.MAX_WINDINGS) with windings left to solve: the returned trajectory, of "
+                    f"winding ({k[0]}, {k[1]}), solves its literal target but is not established as the optimum over the "
+                    f"windings ({best.message})"
+                ),
+            )
         return dataclasses.replace(best, **out)
 
 

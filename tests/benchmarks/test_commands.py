@@ -42,8 +42,9 @@ def _module(name: str):
 
 
 def _command_class(mod) -> type[Command]:
-    classes = [v for v in vars(mod).values()
-               if isinstance(v, type) and issubclass(v, Command) and v.__module__ == mod.__name__]
+    classes = [
+        v for v in vars(mod).values() if isinstance(v, type) and issubclass(v, Command) and v.__module__ == mod.__name__
+    ]
     assert len(classes) == 1, f"{mod.__name__}: {classes}"
     return classes[0]
 
@@ -88,9 +89,14 @@ def test_the_arguments_are_one_dataclass_whose_fields_are_documented(name):
 
 
 REQUIRED = {
-    "bc_data_scale": ["--npz", "FILE"], "dagger_label_classes": ["--datasets-path", "DIR", "--agent", "DIR"],
-    "elbow_modes": ["--dataset", "FILE"], "expert_suite": ["--passive", "shoulder"], "handover": ["--agent", "zero"],
-    "plan_library_scale": ["--npz", "FILE"], "plan_network_scale": ["--library", "FILE"], "report": [],
+    "bc_data_scale": ["--npz", "FILE"],
+    "dagger_label_classes": ["--datasets-path", "DIR", "--agent", "DIR"],
+    "elbow_modes": ["--dataset", "FILE"],
+    "expert_suite": ["--passive", "shoulder"],
+    "handover": ["--agent", "zero"],
+    "plan_library_scale": ["--npz", "FILE"],
+    "plan_network_scale": ["--library", "FILE"],
+    "report": [],
 }
 """The required arguments of the commands that have some (FILE, DIR: an existing file, folder)."""
 
@@ -103,8 +109,9 @@ def _parse(name: str, argv: list[str]):
 
 @pytest.mark.parametrize("name", COMMANDS)
 def test_an_unwritable_markdown_file_is_refused_before_any_work(name, tmp_path, capsys):
-    required = [str(tmp_path) if a == "DIR" else str(Path(__file__)) if a == "FILE" else a
-                for a in REQUIRED.get(name, [])]
+    required = [
+        str(tmp_path) if a == "DIR" else str(Path(__file__)) if a == "FILE" else a for a in REQUIRED.get(name, [])
+    ]
     tail = ["--", "python", "-c", "pass"] if name == "report" else []
     with pytest.raises(SystemExit) as exc:
         _parse(name, [*required, "--markdown", str(tmp_path), *tail])
@@ -113,35 +120,38 @@ def test_an_unwritable_markdown_file_is_refused_before_any_work(name, tmp_path, 
     assert len(err.splitlines()) == 1 and err.startswith("error: --markdown") and "is a directory" in err, err
 
 
-@pytest.mark.parametrize("name, argv, fragment", [
-    ("suite_optimality", ["--n", "0"], "--n must be >= 1"),
-    ("suite_optimality", ["--library", "default", "65"], "--library"),
-    ("suite_optimality", ["--suites", "nope"], "invalid choice"),
-    ("windings_check", ["--workers", "0"], "--workers"),
-    ("windings_check", ["--evals", "/nonexistent/e.json"], "--evals"),
-    ("control_precision", ["--n", "201"], "--n must be in 1..200"),
-    ("control_precision", ["--levels", "1.5"], "--levels"),
-    ("library_duplicates", ["--seed", "1", "2", "--n-seed", "3"], "one --n-seed per --seed"),
-    ("elbow_cold_trace", ["--every", "0"], "--every"),
-    ("bc_data_scale", [], "one of --records and --npz"),
-    ("bc_data_scale", ["--npz", "/nonexistent.npz"], "--npz /nonexistent.npz: no such file"),
-    ("bench_datasets", ["--sigmas", "1e-3,x"], "--sigmas"),
-    ("bench_env", ["--seconds", "0"], "--seconds"),
-    ("bench_overheads", ["--tasks", "0"], "--tasks"),
-    ("replay_accuracy", ["--n", "two"], "must be an integer"),
-    ("convergence_order", ["--problems", "5"], "--problems"),
-    ("tolerance_optimum", ["--tolerances", "0"], "tolerance in (0, 1]"),
-    ("expert_large_n", ["--extra-tol", "-1"], "--extra-tol"),
-    ("expert_profile", ["--compare", "/nonexistent.npz"], "--compare"),
-    ("free_time_curve", ["--bounds", "3", "1"], "--bounds"),
-    ("handover", ["--agent", "zero", "--m", "1,x"], "--m"),
-    ("handover", ["--agent", "zero", "--env", "CartPole-v1"], "unknown env id"),
-    ("torque_limits", ["--elbow-tasks", "200"], "--elbow-tasks"),
-    ("casadi_midpoint", ["--md", "/proc/x.md"], "--md"),
-    ("plan_library_scale", ["--npz", "/nonexistent.npz"], "--npz"),
-    ("dagger_label_classes", ["--datasets-path", "/nonexistent", "--agent", "/nonexistent"], "--datasets-path"),
-    ("report", ["--markdown", "x.md"], "give the command after --"),
-])
+@pytest.mark.parametrize(
+    "name, argv, fragment",
+    [
+        ("suite_optimality", ["--n", "0"], "--n must be >= 1"),
+        ("suite_optimality", ["--library", "default", "65"], "--library"),
+        ("suite_optimality", ["--suites", "nope"], "invalid choice"),
+        ("windings_check", ["--workers", "0"], "--workers"),
+        ("windings_check", ["--evals", "/nonexistent/e.json"], "--evals"),
+        ("control_precision", ["--n", "201"], "--n must be in 1..200"),
+        ("control_precision", ["--levels", "1.5"], "--levels"),
+        ("library_duplicates", ["--seed", "1", "2", "--n-seed", "3"], "one --n-seed per --seed"),
+        ("elbow_cold_trace", ["--every", "0"], "--every"),
+        ("bc_data_scale", [], "one of --records and --npz"),
+        ("bc_data_scale", ["--npz", "/nonexistent.npz"], "--npz /nonexistent.npz: no such file"),
+        ("bench_datasets", ["--sigmas", "1e-3,x"], "--sigmas"),
+        ("bench_env", ["--seconds", "0"], "--seconds"),
+        ("bench_overheads", ["--tasks", "0"], "--tasks"),
+        ("replay_accuracy", ["--n", "two"], "must be an integer"),
+        ("convergence_order", ["--problems", "5"], "--problems"),
+        ("tolerance_optimum", ["--tolerances", "0"], "tolerance in (0, 1]"),
+        ("expert_large_n", ["--extra-tol", "-1"], "--extra-tol"),
+        ("expert_profile", ["--compare", "/nonexistent.npz"], "--compare"),
+        ("free_time_curve", ["--bounds", "3", "1"], "--bounds"),
+        ("handover", ["--agent", "zero", "--m", "1,x"], "--m"),
+        ("handover", ["--agent", "zero", "--env", "CartPole-v1"], "unknown env id"),
+        ("torque_limits", ["--elbow-tasks", "200"], "--elbow-tasks"),
+        ("casadi_midpoint", ["--md", "/proc/x.md"], "--md"),
+        ("plan_library_scale", ["--npz", "/nonexistent.npz"], "--npz"),
+        ("dagger_label_classes", ["--datasets-path", "/nonexistent", "--agent", "/nonexistent"], "--datasets-path"),
+        ("report", ["--markdown", "x.md"], "give the command after --"),
+    ],
+)
 def test_bad_values_are_one_error_line_before_any_work(name, argv, fragment, capsys):
     with pytest.raises(SystemExit) as exc:
         _parse(name, argv)
@@ -159,18 +169,31 @@ def test_the_provenance_header_names_the_module_command(tmp_path, monkeypatch, c
     with markdown(path, str(ROOT / "benchmarks" / "replay_accuracy.py"), ["--n", "3", "--markdown", str(path)]):
         print("| a |")
     text = path.read_text()
-    assert text.startswith(f"<!-- written by `OMP_NUM_THREADS=1 python -m benchmarks.replay_accuracy --n 3 "
-                           f"--markdown {path}`")
+    assert text.startswith(
+        f"<!-- written by `OMP_NUM_THREADS=1 python -m benchmarks.replay_accuracy --n 3 --markdown {path}`"
+    )
     assert text.endswith("| a |\n") and capsys.readouterr().out == "| a |\n"
 
 
 def test_the_modules_run_from_the_repository_root_without_path_edits():
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    res = subprocess.run([sys.executable, "-m", "benchmarks.report", "--markdown", "x.md"], cwd=ROOT, env=env,
-                         capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-m", "benchmarks.report", "--markdown", "x.md"],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 2 and res.stdout == "" and res.stderr == "error: give the command after --\n"
-    res = subprocess.run([sys.executable, "-m", "benchmarks.windings_check", "--help"], cwd=ROOT, env=env,
-                         capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-m", "benchmarks.windings_check", "--help"],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0 and res.stdout.startswith("usage: python -m benchmarks.windings_check"), res.stderr
 
 
@@ -192,8 +215,14 @@ def _square_after_warm_up(x: int) -> tuple[int, int]:
 
 
 def test_map_tasks_keeps_the_order_and_warms_each_worker_once():
-    values = map_tasks(_square_after_warm_up, [x for x in range(8) if x != 3], workers=2, desc="squares",
-                       warm_up=_warm_up, progress=False)
+    values = map_tasks(
+        _square_after_warm_up,
+        [x for x in range(8) if x != 3],
+        workers=2,
+        desc="squares",
+        warm_up=_warm_up,
+        progress=False,
+    )
     assert [v for v, _ in values] == [x * x for x in range(8) if x != 3]
     assert {n for _, n in values} == {1}  # every worker warmed up once, before its first item
     assert _WARM_UPS == []  # in the workers, not here
@@ -216,10 +245,25 @@ def test_ctrl_c_on_the_pool_is_one_line_and_status_130(tmp_path):
     """A terminal's Ctrl-C (SIGINT to the whole process group) while the workers solve: the command stops within
     seconds with the line STOPPED and status 130, no worker prints a traceback, and --markdown is not written."""
     md = tmp_path / "w.md"
-    proc = subprocess.Popen([sys.executable, "-m", "benchmarks.windings_check", "--suites", "shoulder-heldout",
-                             "--workers", "2", "--markdown", str(md)], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "benchmarks.windings_check",
+            "--suites",
+            "shoulder-heldout",
+            "--workers",
+            "2",
+            "--markdown",
+            str(md),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     err: list[str] = []
     reader = threading.Thread(target=lambda: err.extend(iter(lambda: proc.stderr.read(1), "")), daemon=True)
     reader.start()

@@ -123,8 +123,9 @@ def _assembly(N: int, variant: str, fixed: tuple[bool, ...]):
                 rows_out.append(pc * nrow + (_DIAG_ROW + pr - pc))  # column-major (Fortran) band storage
                 cols_out.append(k[ok] * ne + e)
                 vals.append(np.full(pr.size, float(sign)))
-    S = coo_matrix((np.concatenate(vals), (np.concatenate(rows_out), np.concatenate(cols_out))),
-                   shape=(nrow * n, N * ne)).tocsr()
+    S = coo_matrix(
+        (np.concatenate(vals), (np.concatenate(rows_out), np.concatenate(cols_out))), shape=(nrow * n, N * ne)
+    ).tocsr()
     const = np.zeros(nrow * n)
     for r in fixed_rows:
         const[perm[r] * nrow + _DIAG_ROW] = 1.0
@@ -152,7 +153,7 @@ def jacobian_dense(disc: Discretization, U: np.ndarray) -> np.ndarray:
         s = slice(NX * j, NX * (j + 1))
         J[s, s] = diag[j]
         if j > 0:
-            J[s, NX * (j - 1):NX * j] = lower[j - 1]
+            J[s, NX * (j - 1) : NX * j] = lower[j - 1]
         if j < disc.N - 1:
-            J[s, NX * (j + 1):NX * (j + 2)] = upper[j]
+            J[s, NX * (j + 1) : NX * (j + 2)] = upper[j]
     return J

@@ -17,9 +17,27 @@ import numpy as np
 
 from expert.core import discretization as dz
 from expert.core import globalization as gl  # gl.least_squares_multipliers: looked up at call time (tests patch it)
-from expert.core.globalization import (DELTA_DEC, DELTA_FIRST, DELTA_INC, DELTA_MAX, DELTA_SWITCH, DIVERGED, DUAL_RESET,
-                                  ETA_PHI, FULL_STEP_DECREASE, GAMMA_PHI, GAMMA_THETA, KAPPA, MAX_DUAL_RESETS,
-                                  MAX_RESTORE, MIN_STEP, RESTORE_DELTA, S_PHI, S_THETA, THETA_MAX_FACT)
+from expert.core.globalization import (
+    DELTA_DEC,
+    DELTA_FIRST,
+    DELTA_INC,
+    DELTA_MAX,
+    DELTA_SWITCH,
+    DIVERGED,
+    DUAL_RESET,
+    ETA_PHI,
+    FULL_STEP_DECREASE,
+    GAMMA_PHI,
+    GAMMA_THETA,
+    KAPPA,
+    MAX_DUAL_RESETS,
+    MAX_RESTORE,
+    MIN_STEP,
+    RESTORE_DELTA,
+    S_PHI,
+    S_THETA,
+    THETA_MAX_FACT,
+)
 from expert.core.newton import CONVERGED, MAX_ITER, SINGULAR, STALLED, STATUS_NAMES, NewtonResult, _order
 
 __all__ = ["regularized_newton_reference"]
@@ -45,8 +63,17 @@ class _Filter:
         self.entries.append(((1.0 - GAMMA_THETA) * theta, J - GAMMA_PHI * theta))
 
 
-def _regularized_direction(ws: dz.Workspace, U: np.ndarray, R: np.ndarray, pidx: np.ndarray, pmask: np.ndarray,
-                           state: _Filter, kappa: float, delta0: float, delta_max: float):
+def _regularized_direction(
+    ws: dz.Workspace,
+    U: np.ndarray,
+    R: np.ndarray,
+    pidx: np.ndarray,
+    pmask: np.ndarray,
+    state: _Filter,
+    kappa: float,
+    delta0: float,
+    delta_max: float,
+):
     """The Newton direction with the smallest primal regularisation delta (0, then delta0 or DELTA_DEC times the
     last one, growing by DELTA_INC) whose primal part passes the curvature test; ``None`` if none up to
     ``delta_max``.  Returns ``(d, delta)``; the workspace keeps the unregularised Jacobian assembled."""
@@ -73,8 +100,19 @@ def _regularized_direction(ws: dz.Workspace, U: np.ndarray, R: np.ndarray, pidx:
             return None
 
 
-def _filter_line_search(ws: dz.Workspace, disc: dz.Discretization, U: np.ndarray, d: np.ndarray, rn: float,
-                        theta: float, phi: float, delta: float, state: _Filter, min_step: float, armijo: float):
+def _filter_line_search(
+    ws: dz.Workspace,
+    disc: dz.Discretization,
+    U: np.ndarray,
+    d: np.ndarray,
+    rn: float,
+    theta: float,
+    phi: float,
+    delta: float,
+    state: _Filter,
+    min_step: float,
+    armijo: float,
+):
     """Backtracking (halving) line search with the filter acceptance test; ``(Ut, Rt, rt, t)`` or ``None``."""
     gd = float(dz.objective_gradient_dot(disc, U, d))
     t = 1.0
@@ -88,7 +126,7 @@ def _filter_line_search(ws: dz.Workspace, disc: dz.Discretization, U: np.ndarray
             thetat = ws.theta
             phit = ws.cost
             if state.acceptable(thetat, phit):
-                ftype = gd < 0.0 and t * (-gd) ** S_PHI > DELTA_SWITCH * theta ** S_THETA
+                ftype = gd < 0.0 and t * (-gd) ** S_PHI > DELTA_SWITCH * theta**S_THETA
                 if ftype:
                     ok = phit <= phi + armijo * t * gd
                 else:
@@ -101,8 +139,9 @@ def _filter_line_search(ws: dz.Workspace, disc: dz.Discretization, U: np.ndarray
     return None
 
 
-def _restoration_step(ws: dz.Workspace, U: np.ndarray, R: np.ndarray, theta: float, pidx: np.ndarray,
-                      state: _Filter, min_step: float):
+def _restoration_step(
+    ws: dz.Workspace, U: np.ndarray, R: np.ndarray, theta: float, pidx: np.ndarray, state: _Filter, min_step: float
+):
     """A (nearly) minimum-norm step towards the linearised constraints (the Newton system with a very large
     primal regularisation), accepted when it reduces the violation; ``(Ut, Rt, rt, t)`` or ``None``."""
     state.n_restore += 1
@@ -165,8 +204,9 @@ def regularized_newton_reference(
 
     def done(status: int, it: int, extra: str = "") -> NewtonResult:
         msg = STATUS_NAMES[status] + f" after {it} iterations, ||R||_inf = {rn:.3e}" + extra
-        return NewtonResult(U.ravel().copy(), status == CONVERGED, status, msg, it, rn, tuple(hist), tuple(steps),
-                            _order(hist))
+        return NewtonResult(
+            U.ravel().copy(), status == CONVERGED, status, msg, it, rn, tuple(hist), tuple(steps), _order(hist)
+        )
 
     if not math.isfinite(rn):
         return done(SINGULAR, 0, " (non-finite residual at the start)")
@@ -196,6 +236,7 @@ def regularized_newton_reference(
         hist.append(rn)
         steps.append(t)
         if not rn <= DIVERGED * (1.0 + hist[0]):
-            return done(STALLED, it + 1,
-                        f" (diverged: the residual grew to {rn:.1e} after {state.n_resets} multiplier resets)")
+            return done(
+                STALLED, it + 1, f" (diverged: the residual grew to {rn:.1e} after {state.n_resets} multiplier resets)"
+            )
     raise AssertionError("unreachable")  # pragma: no cover

@@ -15,9 +15,8 @@ The primal variables are the torques u_k here (the solver uses their integral X5
 
 from __future__ import annotations
 
-import numpy as np
-
 import casadi as ca
+import numpy as np
 
 from expert.core import discretization as dz
 
@@ -34,8 +33,8 @@ class Reference:
         mu = ca.SX.sym("mu", 4 * N)
         xs = [ca.DM(disc.X0[:4])]
         i = 0
-        for k in range(1, N):
-            xs.append(p[i:i + 4])
+        for _ in range(1, N):
+            xs.append(p[i : i + 4])
             i += 4
         last = [None] * 4
         for c in range(4):
@@ -45,7 +44,7 @@ class Reference:
                 last[c] = p[i]
                 i += 1
         xs.append(ca.vertcat(*last))
-        u = p[i:i + N]
+        u = p[i : i + N]
         self.n_x = i
         a, b, d, S1, S2 = cf.alpha, cf.beta, cf.delta, cf.S1, cf.S2
         cons = []
@@ -53,10 +52,12 @@ class Reference:
             xm = 0.5 * (xs[k] + xs[k + 1])
             v = (xs[k + 1] - xs[k]) / h
             cb, sb = b * ca.cos(xm[1]), b * ca.sin(xm[1])
-            cons += [(a + 2 * cb) * v[2] + (d + cb) * v[3] - sb * (2 * xm[2] * xm[3] + xm[3] ** 2) - S1 * u[k],
-                     (d + cb) * v[2] + d * v[3] + sb * xm[2] ** 2 - S2 * u[k],
-                     v[0] - xm[2],
-                     v[1] - xm[3]]
+            cons += [
+                (a + 2 * cb) * v[2] + (d + cb) * v[3] - sb * (2 * xm[2] * xm[3] + xm[3] ** 2) - S1 * u[k],
+                (d + cb) * v[2] + d * v[3] + sb * xm[2] ** 2 - S2 * u[k],
+                v[0] - xm[2],
+                v[1] - xm[3],
+            ]
         c = ca.vertcat(*cons)
         J = h * ca.sumsqr(u)
         L = J + ca.dot(mu, c)

@@ -10,7 +10,7 @@ a-priori step length predicted from the previous step and an a-posteriori one af
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -60,8 +60,9 @@ def damped_newton(
     def done(status: int, it: int, extra: str = "") -> NewtonResult:
         ch = f" (+ {n_chord} chord steps)" if n_chord else ""
         msg = STATUS_NAMES[status] + f" after {it} iterations{ch}, ||R||_inf = {rn:.3e}" + extra
-        return NewtonResult(z, status == CONVERGED, status, msg, it, rn, tuple(hist), tuple(steps), _order(hist),
-                            n_chord)
+        return NewtonResult(
+            z, status == CONVERGED, status, msg, it, rn, tuple(hist), tuple(steps), _order(hist), n_chord
+        )
 
     if not math.isfinite(rn):
         return done(SINGULAR, 0, " (non-finite residual at the start)")
@@ -89,7 +90,9 @@ def damped_newton(
         reduced = False
         while True:
             if t < min_step:
-                return done(STALLED, it, f" (no step length down to {min_step:.1e} passes the natural monotonicity test)")
+                return done(
+                    STALLED, it, f" (no step length down to {min_step:.1e} passes the natural monotonicity test)"
+                )
             zt = z + t * dz
             Rt = residual(zt)
             db = solve(-Rt) if np.all(np.isfinite(Rt)) else None

@@ -68,8 +68,16 @@ def test_suite_with_casadi_solver_verifies_and_resumes(cm, tmp_path):
     def ipopt(problem):
         calls.append(problem)
         r = cm.solve_problem(problem)
-        return SimpleNamespace(success=r.success, status=r.status, message=r.status, cost=r.cost, x=r.x, u=r.u,
-                               iterations=r.iterations, how="ipopt from the straight line")
+        return SimpleNamespace(
+            success=r.success,
+            status=r.status,
+            message=r.status,
+            cost=r.cost,
+            x=r.x,
+            u=r.u,
+            iterations=r.iterations,
+            how="ipopt from the straight line",
+        )
 
     out = tmp_path / "suite.jsonl"
     first = run_suite("shoulder", 3, seed=1, out=out, solve=ipopt, progress=False)

@@ -16,8 +16,15 @@ import pytest
 from expert import SolverOptions, paper_problem, solve
 from expert.core import discretization as dz
 from expert.core import nodes
-from expert.core.certificate import (Certificate, certify, equilibrate, inertia_block_ldl, inertia_dense, kkt_blocks,
-                                kkt_dense)
+from expert.core.certificate import (
+    Certificate,
+    certify,
+    equilibrate,
+    inertia_block_ldl,
+    inertia_dense,
+    kkt_blocks,
+    kkt_dense,
+)
 from expert.core.globalization import regularized_newton
 from expert.core.initial import default_starts
 
@@ -103,8 +110,9 @@ def test_minimum_from_the_same_starts_rises_in_every_reduced_direction(kkt_ref):
 def _random_points(rng, disc, n):
     N = disc.N
     for _ in range(n):
-        scale = np.concatenate([rng.choice([0.3, 1.0, 3.0], 4), [rng.choice([0.1, 1.0, 10.0])],
-                                rng.choice([0.01, 1.0, 30.0], 4)])
+        scale = np.concatenate(
+            [rng.choice([0.3, 1.0, 3.0], 4), [rng.choice([0.1, 1.0, 10.0])], rng.choice([0.01, 1.0, 30.0], 4)]
+        )
         U = rng.normal(size=(N, 9)) * scale
         U[-1, disc.fixed] = disc.target[disc.fixed]
         yield U

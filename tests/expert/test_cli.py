@@ -23,8 +23,28 @@ def test_solve_paper_problem_json(capsys):
 
 
 def test_solve_custom_task_json(capsys):
-    argv = ["solve", "--passive", "shoulder", "--x0", "0", "0", "5", "0", "--xf", "free", "3.14159", "free", "0",
-            "--T", "1", "--N", "64", "--angles", "literal", "--json"]
+    argv = [
+        "solve",
+        "--passive",
+        "shoulder",
+        "--x0",
+        "0",
+        "0",
+        "5",
+        "0",
+        "--xf",
+        "free",
+        "3.14159",
+        "free",
+        "0",
+        "--T",
+        "1",
+        "--N",
+        "64",
+        "--angles",
+        "literal",
+        "--json",
+    ]
     assert main(argv) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["problem"]["xf"] == [None, 3.14159, None, 0.0]
@@ -68,8 +88,12 @@ def test_bad_arguments_exit_2(argv, capsys):
 
 
 def test_module_entry_point():
-    proc = subprocess.run([sys.executable, "-m", "expert", "solve", "--paper-problem", "3", "--N", "16", "--json"],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "expert", "solve", "--paper-problem", "3", "--N", "16", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     d = json.loads(proc.stdout)
     assert np.isfinite(d["cost"]) and d["status"] == 0

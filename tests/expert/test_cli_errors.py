@@ -35,7 +35,10 @@ def _no_work(monkeypatch):
         (CUSTOM + ["--xf", "FREE", "0", "0", "0"], ["--xf", "'free'"]),
         (CUSTOM + ["--xf", "inf", "0", "0", "0"], ["--xf"]),
         # a free initial component is a final-value problem; free at both ends is not supported
-        (["solve", "--passive", "elbow", "--x0", "free", "0", "0", "0", "--xf", "1", "0", "free", "0"], ["free components at both ends"]),
+        (
+            ["solve", "--passive", "elbow", "--x0", "free", "0", "0", "0", "--xf", "1", "0", "free", "0"],
+            ["free components at both ends"],
+        ),
         (["solve", "--passive", "elbow", "--x0", "nan", "0", "0", "0", "--xf", "1", "0", "0", "0"], ["--x0"]),
         (P1 + ["--seed", "-5"], ["--seed", ">= 0"]),
         (P1 + ["--seed", "1.5"], ["--seed", "integer"]),
@@ -49,12 +52,16 @@ def _no_work(monkeypatch):
         (P1 + ["--paper-problem", "5"], ["--paper-problem"]),
         (P1 + ["--passive", "elbow"], ["--paper-problem"]),
         (["solve"], ["--paper-problem"]),
-        (["solve", "--passive", "shoulder", "--x0", "0", "0", "0", "0", "--xf", "0.5", "3.14159", "free", "0"],
-         ["unreachable"]),
+        (
+            ["solve", "--passive", "shoulder", "--x0", "0", "0", "0", "0", "--xf", "0.5", "3.14159", "free", "0"],
+            ["unreachable"],
+        ),
         (["solve", "--passive", "elbow", "--x0", "0", "0", "0", "0", "--xf", "2e6", "0", "0", "0"], ["xf[0]"]),
         # a winding search beyond its span limit is refused before any solve (expert.variants.windings.MAX_SPAN)
-        (["solve", "--passive", "elbow", "--x0", "0", "0", "1e6", "0", "--xf", "1", "0", "0", "0", "--N", "16"],
-         ["MAX_SPAN", "698892", "--angles literal"]),
+        (
+            ["solve", "--passive", "elbow", "--x0", "0", "0", "1e6", "0", "--xf", "1", "0", "0", "0", "--N", "16"],
+            ["MAX_SPAN", "698892", "--angles literal"],
+        ),
         (["table", "--N", "1"], ["--N"]),
         (["paper", "--seed", "-1"], ["--seed"]),
         (["frobnicate"], ["invalid choice"]),
@@ -96,8 +103,12 @@ def test_plot_directory_is_created(tmp_path, capsys):
 
 
 def test_no_traceback_from_the_module_entry_point():
-    proc = subprocess.run([sys.executable, "-m", "expert", "solve", "--paper-problem", "1", "--plot", "/dev/null/x.png"],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "expert", "solve", "--paper-problem", "1", "--plot", "/dev/null/x.png"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and proc.stdout == ""
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr
 
@@ -112,9 +123,11 @@ def test_the_flags_are_the_command_dataclasses_and_errors_name_the_flags(monkeyp
     out = capsys.readouterr().out
     assert "Torque limit |u| <= UMAX [N m]" in out and "Subintervals of [0, T]" in out and "Output folder." in out
     _no_work(monkeypatch)
-    for argv, what in ((P1 + ["--max-torque", "-1"], "--max-torque must be"),
-                       (P1 + ["--free-T", "5", "1"], "--free-T needs TMIN < TMAX"),
-                       (P1 + ["--free-T", "0.5", "5", "--time-weight", "-1"], "--time-weight must be"),
-                       (CUSTOM + ["--xf", "1e7", "0", "0", "0"], "--xf[0]")):
+    for argv, what in (
+        (P1 + ["--max-torque", "-1"], "--max-torque must be"),
+        (P1 + ["--free-T", "5", "1"], "--free-T needs TMIN < TMAX"),
+        (P1 + ["--free-T", "0.5", "5", "--time-weight", "-1"], "--time-weight must be"),
+        (CUSTOM + ["--xf", "1e7", "0", "0", "0"], "--xf[0]"),
+    ):
         err = _run(expert_cli.main, argv, capsys)
         assert what in err and "Problem." not in err, err

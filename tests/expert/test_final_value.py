@@ -34,7 +34,7 @@ def test_final_value_problem_meets_transversality_at_t0_and_ipopt(p, cm):
     X = rollout(p.params, p.passive, sol.x[0], sol.u, p.h)
     imposed = [i for i in range(4) if i not in sol.implied]
     assert np.max(np.abs(X[-1, imposed] - np.array(p.xf)[imposed])) < 1e-8
-    assert sol.cost == pytest.approx(p.h * np.sum(sol.u ** 2), rel=1e-12)
+    assert sol.cost == pytest.approx(p.h * np.sum(sol.u**2), rel=1e-12)
     # IPOPT on the same transcription with the free initial components free, from a perturbed expert start
     r = cm.solve_problem(p, x_guess=sol.x + 0.05, u_guess=sol.u * 1.1)
     assert r.success and r.cost == pytest.approx(sol.cost, rel=1e-6, abs=1e-9)
@@ -72,7 +72,24 @@ def test_final_value_problem_validation():
 
 
 def test_cli_accepts_free_initial_components(capsys):
-    code = expert_cli.main(["solve", "--passive", "elbow", "--x0", "0", "-1.5707963", "free", "0",
-                            "--xf", "1.5707963", "-1.5707963", "0", "0", "--N", "16"])
+    code = expert_cli.main(
+        [
+            "solve",
+            "--passive",
+            "elbow",
+            "--x0",
+            "0",
+            "-1.5707963",
+            "free",
+            "0",
+            "--xf",
+            "1.5707963",
+            "-1.5707963",
+            "0",
+            "0",
+            "--N",
+            "16",
+        ]
+    )
     out = capsys.readouterr().out
     assert code == 0 and "free" in out and "x(0) = (" in out

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from rr_env import ArmParams
-from rr_env.integrators import rollout
 from expert import Problem, paper_problem
 from expert.core import discretization as dz
 from expert.core import formulation as fm
 from expert.core import nodes
+from rr_env import ArmParams
+from rr_env.integrators import rollout
 from tests.expert import discretization_reference as ref
 
 PASSIVE = ("elbow", "shoulder")
@@ -39,13 +39,24 @@ def test_G_is_the_paper_integrand(passive):
     X = np.random.default_rng(2).normal(size=(5, 9))
     Xp = np.random.default_rng(3).normal(size=(5, 9))
     s, c = np.sin(X[:, 1]), np.cos(X[:, 1])
-    row1 = -b * s * X[:, 2] * X[:, 3] - b * s * X[:, 3] * (X[:, 2] + X[:, 3]) + (a + 2 * b * c) * Xp[:, 2] + (d + b * c) * Xp[:, 3]
+    row1 = (
+        -b * s * X[:, 2] * X[:, 3]
+        - b * s * X[:, 3] * (X[:, 2] + X[:, 3])
+        + (a + 2 * b * c) * Xp[:, 2]
+        + (d + b * c) * Xp[:, 3]
+    )
     row2 = b * s * X[:, 2] ** 2 + (d + b * c) * Xp[:, 2] + d * Xp[:, 3]
     if passive == "elbow":
         row1 = row1 - Xp[:, 4]
     else:
         row2 = row2 - Xp[:, 4]
-    G = Xp[:, 4] ** 2 + Xp[:, 5] * row1 + Xp[:, 6] * row2 + Xp[:, 7] * (Xp[:, 0] - X[:, 2]) + Xp[:, 8] * (Xp[:, 1] - X[:, 3])
+    G = (
+        Xp[:, 4] ** 2
+        + Xp[:, 5] * row1
+        + Xp[:, 6] * row2
+        + Xp[:, 7] * (Xp[:, 0] - X[:, 2])
+        + Xp[:, 8] * (Xp[:, 1] - X[:, 3])
+    )
     np.testing.assert_allclose(fm.integrand(cf, np.hstack([X, Xp])), G, rtol=1e-13, atol=1e-12)
 
 
@@ -75,7 +86,9 @@ def test_discrete_jacobian_matches_finite_differences(k):
 def test_residual_vanishes_at_the_trivial_exact_solution(passive):
     """At rest with zero torque and zero multipliers every equation (38)-(39) holds exactly."""
     x0 = (0.3, -1.1, 0.0, 0.0)
-    p = Problem(passive=passive, x0=x0, xf=(0.3, -1.1, 0.0, 0.0) if passive == "elbow" else (None, -1.1, None, 0.0), N=16)
+    p = Problem(
+        passive=passive, x0=x0, xf=(0.3, -1.1, 0.0, 0.0) if passive == "elbow" else (None, -1.1, None, 0.0), N=16
+    )
     disc = dz.Discretization.from_problem(p)
     X = nodes.nodes_from_trajectory(np.tile(x0, (17, 1)), np.zeros(16), np.zeros((16, 4)), p.h)
     assert np.max(np.abs(dz.residual(disc, X[1:]))) < 1e-14

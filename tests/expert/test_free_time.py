@@ -42,7 +42,7 @@ def test_problem1_optimal_time_matches_the_scaling_law_and_a_fine_scan(p1):
     F = np.array([solve(dataclasses.replace(p, T=float(T)), guess=sol1).cost + w * T for T in Ts])
     i = int(np.argmin(F))
     assert 0 < i < len(Ts) - 1
-    c2, c1, _ = np.polyfit(Ts[i - 1:i + 2], F[i - 1:i + 2], 2)
+    c2, c1, _ = np.polyfit(Ts[i - 1 : i + 2], F[i - 1 : i + 2], 2)
     assert r.T == pytest.approx(-c1 / (2.0 * c2), abs=2e-4)
     assert r.objective <= F.min() + 1e-6 * abs(F.min())
     # the returned solution is the fixed-T solution at T*

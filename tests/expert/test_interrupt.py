@@ -36,11 +36,14 @@ def test_ctrl_c_inside_a_compiled_solve_stops_it_within_seconds():
     assert out == "" and err.strip() == "python -m expert solve: interrupted (Ctrl-C)", err
 
 
-@pytest.mark.parametrize("argv, patched", [
-    (["solve", "--paper-problem", "3", "--N", "16"], "solve"),
-    (["table", "--N", "16"], "table"),
-    (["paper", "--N", "16", "--out", "OUT"], "solve_paper"),
-])
+@pytest.mark.parametrize(
+    "argv, patched",
+    [
+        (["solve", "--paper-problem", "3", "--N", "16"], "solve"),
+        (["table", "--N", "16"], "table"),
+        (["paper", "--N", "16", "--out", "OUT"], "solve_paper"),
+    ],
+)
 def test_ctrl_c_in_every_command_is_one_line_and_status_130(argv, patched, monkeypatch, tmp_path, capsys):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt

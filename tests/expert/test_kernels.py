@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from scipy.linalg.lapack import dgbsv
 
-from rr_env.tasks import TaskSampler
 from expert import Problem, SolverOptions, paper_problem, solve
 from expert.core import band
-from expert.core import system as K
 from expert.core import discretization as dz
 from expert.core import globalization as gl
+from expert.core import system as K
 from expert.core.initial import default_starts, warm_start
 from expert.core.newton import SINGULAR, damped_newton_compiled
+from rr_env.tasks import TaskSampler
 from tests.expert import discretization_reference as ref
 from tests.expert.globalization_reference import regularized_newton_reference
 from tests.expert.newton_reference import damped_newton
@@ -44,7 +44,9 @@ def test_residual_and_assembly_match_the_reference(k, N):
     assert ws.rmax == np.max(np.abs(R))
     ab, ab_ref = ws.jacobian(U), ref.jacobian_banded_reference(disc, U).ab
     assert np.max(np.abs(ab - ab_ref)) <= 1e-13 * np.max(np.abs(ab_ref))
-    np.testing.assert_allclose(ab, ref.banded(dz.blocks(disc, U), disc_variant(disc)).ab, rtol=0, atol=1e-12 * np.max(np.abs(ab)))
+    np.testing.assert_allclose(
+        ab, ref.banded(dz.blocks(disc, U), disc_variant(disc)).ab, rtol=0, atol=1e-12 * np.max(np.abs(ab))
+    )
     J = ref.jacobian_dense(disc, U)
     np.testing.assert_array_equal(ws.dense_jacobian(U) != 0, np.abs(J) > 0)
     v = np.random.default_rng(N).normal(size=dz.NX * N)
@@ -135,13 +137,13 @@ def _dgbtf2_dense(A, kl):
     piv = np.zeros(n, dtype=np.int64)
     for j in range(n):
         km = min(kl, n - 1 - j)
-        p = int(np.argmax(np.abs(A[j:j + km + 1, j])))
+        p = int(np.argmax(np.abs(A[j : j + km + 1, j])))
         piv[j] = j + p
         if A[j + p, j] != 0.0:
             if p:
                 A[[j, j + p], j:] = A[[j + p, j], j:]
-            A[j + 1:j + km + 1, j] *= 1.0 / A[j, j]
-            A[j + 1:j + km + 1, j + 1:] -= np.outer(A[j + 1:j + km + 1, j], A[j, j + 1:])
+            A[j + 1 : j + km + 1, j] *= 1.0 / A[j, j]
+            A[j + 1 : j + km + 1, j + 1 :] -= np.outer(A[j + 1 : j + km + 1, j], A[j, j + 1 :])
     return A, piv
 
 
@@ -297,12 +299,22 @@ def test_compiled_damped_newton_equals_the_python_reference(k, delta):
     disc, U0 = _warm_system(k, delta)
     ws = dz.Workspace(disc)
     shape = (disc.N, dz.NX)
-    ref_res = damped_newton(lambda z: ws.residual(z.reshape(shape)).ravel(), lambda z: ws.factorise(z.reshape(shape)),
-                            ws.solve_factored, U0.ravel(), tol=1e-10, scale=ws.scale, max_iter=200)
+    ref_res = damped_newton(
+        lambda z: ws.residual(z.reshape(shape)).ravel(),
+        lambda z: ws.factorise(z.reshape(shape)),
+        ws.solve_factored,
+        U0.ravel(),
+        tol=1e-10,
+        scale=ws.scale,
+        max_iter=200,
+    )
     res = damped_newton_compiled(dz.Workspace(disc), U0, tol=1e-10, max_iter=200)
     assert res.converged and ref_res.converged
     assert (res.iterations, res.chord_steps, len(res.residual_history)) == (
-        ref_res.iterations, ref_res.chord_steps, len(ref_res.residual_history))
+        ref_res.iterations,
+        ref_res.chord_steps,
+        len(ref_res.residual_history),
+    )
     np.testing.assert_allclose(res.steps, ref_res.steps, rtol=1e-6)
     np.testing.assert_allclose(res.z, ref_res.z, rtol=1e-8, atol=1e-8)
     bad = U0.copy()
@@ -324,9 +336,14 @@ def test_damped_newton_steps_do_not_depend_on_the_scaling_of_the_equations():
     D = np.exp(np.random.default_rng(0).uniform(-6.0, 6.0, U0.size))  # row scales over 5 orders of magnitude
     runs = []
     for w in (np.ones(U0.size), D):
-        res = damped_newton(lambda z, w=w: w * ws.residual(z.reshape(shape)).ravel(),
-                            lambda z: ws.factorise(z.reshape(shape)),
-                            lambda rhs, w=w: ws.solve_factored(rhs / w), U0.ravel(), tol=0.0, max_iter=6)
+        res = damped_newton(
+            lambda z, w=w: w * ws.residual(z.reshape(shape)).ravel(),
+            lambda z: ws.factorise(z.reshape(shape)),
+            lambda rhs, w=w: ws.solve_factored(rhs / w),
+            U0.ravel(),
+            tol=0.0,
+            max_iter=6,
+        )
         runs.append(res)
     a, b = runs
     assert a.iterations == b.iterations == 6 and min(a.steps) < 0.5

@@ -32,18 +32,23 @@ def test_a_task_is_its_own_neighbour_under_theta1_shifts_time_scaling_and_the_mi
     q = transformed(task, rotate=shift, mirror=mirror, scale=c)
     starts = lib.starts(Problem.from_task(q, "elbow"), 4)
     assert len(starts) == 1 and starts[0].distance < 1e-6
-    warm = solve(Problem.from_task(q, "elbow"), guess=starts[0].guess, options=SolverOptions(fallback=False, library_starts=0))
+    warm = solve(
+        Problem.from_task(q, "elbow"), guess=starts[0].guess, options=SolverOptions(fallback=False, library_starts=0)
+    )
     assert warm.success
-    assert warm.cost == pytest.approx(sol.cost / c ** 3, rel=1e-7)
-    np.testing.assert_allclose(warm.u, (-1.0 if mirror else 1.0) * sol.u / c ** 2, rtol=1e-5, atol=1e-6 * np.abs(sol.u).max())
+    assert warm.cost == pytest.approx(sol.cost / c**3, rel=1e-7)
+    np.testing.assert_allclose(
+        warm.u, (-1.0 if mirror else 1.0) * sol.u / c**2, rtol=1e-5, atol=1e-6 * np.abs(sol.u).max()
+    )
 
 
 def test_entries_that_do_not_reach_their_target_or_are_not_covered_are_skipped(elbow_optimum):
     task, sol = elbow_optimum
     literal_task = Task(task.x0, task.xf, task.T, task.N, angles="literal")
     coarse = Task(task.x0, task.xf, task.T, 32)
-    lib = Library.from_controls([(task, np.zeros_like(sol.u)), (literal_task, sol.u), (coarse, sol.u[:32]),
-                                 (task, sol.u)], "elbow")
+    lib = Library.from_controls(
+        [(task, np.zeros_like(sol.u)), (literal_task, sol.u), (coarse, sol.u[:32]), (task, sol.u)], "elbow"
+    )
     assert len(lib) == 1
     assert not lib.covers(Problem.from_task(coarse, "elbow"))
     assert lib.starts(Problem.from_task(literal_task, "elbow"), 4) == []
@@ -76,19 +81,18 @@ def test_the_cold_solve_with_the_library_is_not_above_the_multistart_search(elbo
     assert "library neighbours" in fast.how
 
 
-
 def test_a_start_is_redundant_near_a_converged_start_or_its_optimum_of_the_same_winding(elbow_optimum):
     """A start is redundant beside a converged one of the same winding when its controls ``u T^2`` lie within
     DUPLICATE_TOL of that start's (the time-scaled copy of an entry does) or within OPTIMUM_TOL of the optimum that
     start reached; controls 3 OPTIMUM_TOL off both, or another winding, are not."""
     task, sol = elbow_optimum
     c = 1.3
-    lib = Library.from_controls([(task, sol.u), (Task(task.x0, task.xf, task.T * c, task.N), sol.u / c ** 2)], "elbow")
+    lib = Library.from_controls([(task, sol.u), (Task(task.x0, task.xf, task.T * c, task.N), sol.u / c**2)], "elbow")
     entry, scaled = sorted(lib.neighbours(Problem.from_task(task, "elbow"), 2), key=lambda n: lib.T[n.entry])
     v, w = lib.scaled_controls(entry), lib.scaled_controls(scaled)
     np.testing.assert_allclose(w, v, rtol=1e-5, atol=1e-3)
     assert scaled.winding == entry.winding
-    opt = sol.u * sol.problem.T ** 2
+    opt = sol.u * sol.problem.T**2
     converged = [(entry.winding, v, opt)]
     assert redundant(scaled.winding, w, converged)
     far = v * (1 + 3 * OPTIMUM_TOL)

@@ -17,8 +17,8 @@ import expert.__main__ as expert_cli
 from benchmarks.limits_check import limited_solver, replay_in_env
 from expert import Problem, Solution, paper_problem, solve
 from expert.core import formulation as fm
-from expert.variants import limits as L
 from expert.core.discretization import Discretization
+from expert.variants import limits as L
 from rr_env.integrators import rollout
 from rr_env.tasks import TaskSampler
 
@@ -38,10 +38,12 @@ def test_gradient_and_hessian_match_finite_differences(mu):
         zp, zm = z.copy(), z.copy()
         zp[:, i] += e
         zm[:, i] -= e
-        np.testing.assert_allclose(g[:, i], (L.integrand(cf, 2.0, mu, zp) - L.integrand(cf, 2.0, mu, zm)) / (2 * e),
-                                   atol=1e-7)
-        np.testing.assert_allclose(H[:, :, i], (L.gradient(cf, 2.0, mu, zp) - L.gradient(cf, 2.0, mu, zm)) / (2 * e),
-                                   atol=1e-7)
+        np.testing.assert_allclose(
+            g[:, i], (L.integrand(cf, 2.0, mu, zp) - L.integrand(cf, 2.0, mu, zm)) / (2 * e), atol=1e-7
+        )
+        np.testing.assert_allclose(
+            H[:, :, i], (L.gradient(cf, 2.0, mu, zp) - L.gradient(cf, 2.0, mu, zm)) / (2 * e), atol=1e-7
+        )
     np.testing.assert_array_equal(H, np.swapaxes(H, 1, 2))
 
 

@@ -46,29 +46,34 @@ def test_free_time_with_zero_weight_reports_the_active_upper_bound():
 
 
 def test_problem_round_trips_with_the_new_fields():
-    for p in (Problem(**P1, T=None, T_bounds=(0.5, 5), time_weight=10, N=16),
-              Problem(**P1, T=1.5, N=16, max_torque=250),
-              Problem(**P1, N=16)):
+    for p in (
+        Problem(**P1, T=None, T_bounds=(0.5, 5), time_weight=10, N=16),
+        Problem(**P1, T=1.5, N=16, max_torque=250),
+        Problem(**P1, N=16),
+    ):
         d = json.loads(json.dumps(p.to_dict()))
         assert Problem.from_dict(d) == p
     assert "T_bounds" not in Problem(**P1).to_dict()  # plain problems keep their dict
     assert Problem(**P1, T=None, T_bounds=(1, 2)).free_time
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(T=None), "T_bounds is not given"),
-    (dict(T=1.0, T_bounds=(0.5, 2)), "T must be None when Problem.T_bounds"),
-    (dict(T=None, T_bounds=(2, 1)), "T_min < T_max"),
-    (dict(T=None, T_bounds=(0.5,)), "pair"),
-    (dict(T=None, T_bounds=(0, 1)), "T_bounds\\[0\\]"),
-    (dict(T=None, T_bounds=(0.5, 2), time_weight=-1), "time_weight must be a finite number >= 0"),
-    (dict(T=None, T_bounds=(0.5, 2), time_weight=math.nan), "time_weight"),
-    (dict(T=1.0, time_weight=3.0), "needs a free final time"),
-    (dict(max_torque=0.0), "max_torque"),
-    (dict(max_torque=-5), "max_torque"),
-    (dict(max_torque=math.inf), "max_torque"),
-    (dict(max_torque="400"), "max_torque"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(T=None), "T_bounds is not given"),
+        (dict(T=1.0, T_bounds=(0.5, 2)), "T must be None when Problem.T_bounds"),
+        (dict(T=None, T_bounds=(2, 1)), "T_min < T_max"),
+        (dict(T=None, T_bounds=(0.5,)), "pair"),
+        (dict(T=None, T_bounds=(0, 1)), "T_bounds\\[0\\]"),
+        (dict(T=None, T_bounds=(0.5, 2), time_weight=-1), "time_weight must be a finite number >= 0"),
+        (dict(T=None, T_bounds=(0.5, 2), time_weight=math.nan), "time_weight"),
+        (dict(T=1.0, time_weight=3.0), "needs a free final time"),
+        (dict(max_torque=0.0), "max_torque"),
+        (dict(max_torque=-5), "max_torque"),
+        (dict(max_torque=math.inf), "max_torque"),
+        (dict(max_torque="400"), "max_torque"),
+    ],
+)
 def test_problem_rejects_bad_free_time_and_limit_fields(kwargs, match):
     with pytest.raises(ValueError, match=match):
         Problem(**P1, **kwargs)
@@ -77,19 +82,22 @@ def test_problem_rejects_bad_free_time_and_limit_fields(kwargs, match):
 def test_a_free_time_problem_has_no_grid():
     p = Problem(**P1, T=None, T_bounds=(0.5, 2))
     with pytest.raises(ValueError, match="free final time"):
-        p.h
+        _ = p.h
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["--free-T", "2", "1"], "TMIN < TMAX"),
-    (["--free-T", "0", "1"], "--free-T"),
-    (["--free-T", "0.5"], "--free-T"),
-    (["--time-weight", "5"], "--time-weight needs --free-T"),
-    (["--free-T", "0.5", "2", "--time-weight", "-1"], "--time-weight"),
-    (["--free-T", "0.5", "2", "--T", "1"], "exclude"),
-    (["--max-torque", "0"], "--max-torque"),
-    (["--max-torque", "nan"], "--max-torque"),
-])
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--free-T", "2", "1"], "TMIN < TMAX"),
+        (["--free-T", "0", "1"], "--free-T"),
+        (["--free-T", "0.5"], "--free-T"),
+        (["--time-weight", "5"], "--time-weight needs --free-T"),
+        (["--free-T", "0.5", "2", "--time-weight", "-1"], "--time-weight"),
+        (["--free-T", "0.5", "2", "--T", "1"], "exclude"),
+        (["--max-torque", "0"], "--max-torque"),
+        (["--max-torque", "nan"], "--max-torque"),
+    ],
+)
 def test_cli_rejects_bad_free_time_and_limit_values(argv, match, capsys, monkeypatch):
     monkeypatch.setattr(expert_cli, "solve", lambda *a, **k: pytest.fail("solved despite a bad argument"))
     with pytest.raises(SystemExit) as exc:

@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from expert import Problem, SolverOptions
 from rr_env import Task
 from rr_env.tasks import N_MAX
-from expert import Problem, SolverOptions
 from tests.strategies import BAD_NUMBERS, SETTINGS, counts, horizons, reals, states, targets
 
 
@@ -39,8 +39,10 @@ _BAD_PROBLEM = {
 
 
 @SETTINGS
-@given(case=st.sampled_from([(f, v) for f, vs in _BAD_PROBLEM.items() for v in vs]) | st.tuples(
-    st.sampled_from(tuple(_BAD_PROBLEM)), BAD_NUMBERS))
+@given(
+    case=st.sampled_from([(f, v) for f, vs in _BAD_PROBLEM.items() for v in vs])
+    | st.tuples(st.sampled_from(tuple(_BAD_PROBLEM)), BAD_NUMBERS)
+)
 def test_invalid_problems_raise_value_error(case):
     field, bad = case
     kwargs = dict(passive="elbow", x0=(0, 0, 0, 0), xf=(1, 0, 0, 0), T=1.0, N=16)
@@ -70,8 +72,10 @@ _BAD_OPTIONS = {
 
 
 @SETTINGS
-@given(case=st.sampled_from([(f, v) for f, vs in _BAD_OPTIONS.items() for v in vs]) | st.tuples(
-    st.sampled_from(tuple(_BAD_OPTIONS)), BAD_NUMBERS.filter(lambda v: not isinstance(v, (bool, np.bool_)))))
+@given(
+    case=st.sampled_from([(f, v) for f, vs in _BAD_OPTIONS.items() for v in vs])
+    | st.tuples(st.sampled_from(tuple(_BAD_OPTIONS)), BAD_NUMBERS.filter(lambda v: not isinstance(v, (bool, np.bool_))))
+)
 def test_invalid_solver_options_raise_value_error(case):
     field, bad = case
     with pytest.raises(ValueError, match=f"SolverOptions.{field}"):
@@ -82,8 +86,15 @@ def test_the_recorded_options_keep_the_names_datasets_recorded():
     """Datasets record ``SolverOptions.to_dict()`` (training.datasets' settings and their hash): the field
     ``library_starts`` keeps its first recorded name, ``library``, so a dataset made before the rename keeps its
     settings and hash; ``from_dict`` reads the record back and rejects other keys."""
-    assert SolverOptions().to_dict() == {"tol": 1e-10, "max_iter": 200, "n_starts": 16, "max_starts": 24, "seed": 0,
-                                         "fallback": True, "library": None}
+    assert SolverOptions().to_dict() == {
+        "tol": 1e-10,
+        "max_iter": 200,
+        "n_starts": 16,
+        "max_starts": 24,
+        "seed": 0,
+        "fallback": True,
+        "library": None,
+    }
     options = SolverOptions(library_starts=3, seed=2, fallback=False)
     assert SolverOptions.from_dict(options.to_dict()) == options and options.library_starts_for("elbow") == 3
     assert SolverOptions().library_starts_for("shoulder") == 2

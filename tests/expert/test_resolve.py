@@ -25,15 +25,16 @@ def _rest_of_task(passive, task, sol, k):
     """The re-solve of the closed-loop expert at step k: the rest of the task from x_k, warm from the plan."""
     left = task.N - k
     q = Problem(passive, tuple(float(v) for v in sol.x[k]), task.xf, left * task.dt, left)
-    guess = dataclasses.replace(sol, problem=q, t=q.t, x=sol.x[k:], u=sol.u[k:], lam=sol.lam[k:],
-                                multipliers=sol.multipliers[k:])
+    guess = dataclasses.replace(
+        sol, problem=q, t=q.t, x=sol.x[k:], u=sol.u[k:], lam=sol.lam[k:], multipliers=sol.multipliers[k:]
+    )
     return q, guess
 
 
 def _moved_target(sol, delta=0.02):
     p = sol.problem
     xf = list(p.xf)
-    for i in ((0, 1) if p.passive == "elbow" else (1,)):
+    for i in (0, 1) if p.passive == "elbow" else (1,):
         if xf[i] is not None:
             xf[i] += delta
     return dataclasses.replace(p, xf=tuple(xf))
@@ -93,11 +94,14 @@ def test_resolve_with_a_torque_limit_is_solve():
     np.testing.assert_array_equal(full.u, lean.u)
 
 
-@pytest.mark.parametrize("args, match", [
-    ((paper_problem(1), None), "resolve needs a guess"),
-    (("not a problem", "guess"), "problem must be an expert.Problem"),
-    ((paper_problem(1), "not a solution"), "guess must be an expert.Solution or None"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        ((paper_problem(1), None), "resolve needs a guess"),
+        (("not a problem", "guess"), "problem must be an expert.Problem"),
+        ((paper_problem(1), "not a solution"), "guess must be an expert.Solution or None"),
+    ],
+)
 def test_resolve_errors(args, match):
     with pytest.raises(ValueError, match=match):
         resolve(*args)

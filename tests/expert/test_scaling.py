@@ -14,8 +14,16 @@ N = 32
 def _arm(p: ArmParams, mass: float = 1.0, length: float = 1.0) -> ArmParams:
     """Masses x mass, lengths x length, inertias x mass length^2 (alpha, beta, delta x mass length^2)."""
     il = mass * length**2
-    return ArmParams(m1=p.m1 * mass, m2=p.m2 * mass, l1=p.l1 * length, l2=p.l2 * length, r1=p.r1 * length,
-                     r2=p.r2 * length, Iz1=p.Iz1 * il, Iz2=p.Iz2 * il)
+    return ArmParams(
+        m1=p.m1 * mass,
+        m2=p.m2 * mass,
+        l1=p.l1 * length,
+        l2=p.l2 * length,
+        r1=p.r1 * length,
+        r2=p.r2 * length,
+        Iz1=p.Iz1 * il,
+        Iz2=p.Iz2 * il,
+    )
 
 
 def _rescaled(p: Problem, mass: float = 1.0, length: float = 1.0, tau: float = 1.0) -> Problem:

@@ -7,10 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rr_env import ArmParams
-from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c, shoulder_momentum
-from rr_env.integrators import rollout
-from rr_env.tasks import TaskSampler
 from expert import Problem, Solution, SolverOptions, paper_problem, solve
 from expert.core import discretization as dz
 from expert.core import multistart as ms
@@ -18,6 +14,10 @@ from expert.core import nodes
 from expert.core.newton import NewtonResult
 from expert.replay import verify_solution
 from expert.solution import SPURIOUS
+from rr_env import ArmParams
+from rr_env.dynamics import holonomic_theta1, mass_matrix_c, momentum_c, shoulder_momentum
+from rr_env.integrators import rollout
+from rr_env.tasks import TaskSampler
 
 # Lowest J of the same discrete problem found by CasADi + IPOPT from 37 starts per problem (independent check;
 # tests/data/ipopt_paper_optima.json says which command produced them); the paper's numbers are 34518.5 and 5647.2.
@@ -99,7 +99,7 @@ def test_problem_4_momentum_checks_eq78_eq81(paper_solutions):
 
 def test_multipliers_obey_the_control_row(paper_solutions):
     """Row X5 of (38)-(39): 2 u - lam . S = 0, i.e. the actuated row's multiplier is 2 u."""
-    for k, sol in paper_solutions.items():
+    for _k, sol in paper_solutions.items():
         j = 0 if sol.problem.passive == "elbow" else 1
         np.testing.assert_allclose(sol.lam[:, j], 2.0 * sol.u, atol=1e-6 * (1 + np.max(np.abs(sol.u))))
         np.testing.assert_allclose(np.diff(sol.multipliers, axis=0) / sol.problem.h, sol.lam, atol=1e-8)

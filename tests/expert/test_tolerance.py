@@ -138,8 +138,13 @@ def test_a_start_already_in_the_box_costs_nothing():
 
 def test_tolerance_input_errors():
     base = dict(passive="elbow", x0=(0, 0, 0, 0), xf=(1, 0, 0, 0))
-    for bad, match in (((0.0, 0.01, 0.01, 0.01), r"in \(0, 1\]"), ((0.01,) * 3, "4 numbers"),
-                       ((2.0,) * 4, r"in \(0, 1\]"), ("abcd", "4 numbers"), ((math.nan,) * 4, r"in \(0, 1\]")):
+    for bad, match in (
+        ((0.0, 0.01, 0.01, 0.01), r"in \(0, 1\]"),
+        ((0.01,) * 3, "4 numbers"),
+        ((2.0,) * 4, r"in \(0, 1\]"),
+        ("abcd", "4 numbers"),
+        ((math.nan,) * 4, r"in \(0, 1\]"),
+    ):
         with pytest.raises(ValueError, match=match):
             Problem(**base, tolerance=bad)
     with pytest.raises(ValueError, match="free final time"):

@@ -74,8 +74,11 @@ def _midpoint_c(p: ArmParams, passive: str, th1, th2, w1, w2, u, dt: float):
         b = b - sb
         size = max(_absmax(sa), _absmax(sb))
         theta = size / last
-        if (size <= MIDPOINT_TOL * scale or (theta < 0.5 and last < math.inf and theta / (1.0 - theta) * size <= MIDPOINT_TOL * scale)
-                or (size >= last and size <= 1e3 * MIDPOINT_TOL * scale)):
+        if (
+            size <= MIDPOINT_TOL * scale
+            or (theta < 0.5 and last < math.inf and theta / (1.0 - theta) * size <= MIDPOINT_TOL * scale)
+            or (size >= last and size <= 1e3 * MIDPOINT_TOL * scale)
+        ):
             break
         last = size
     else:
@@ -126,7 +129,9 @@ def refinement_reference(params: ArmParams, passive: str, x, u, dt, max_step_ang
         return 1 if np.ndim(x) == 1 else np.ones(np.shape(x)[:-1], dtype=np.int64)
     x = np.asarray(x, dtype=np.float64)
     a1, a2 = accelerations_c(params, passive, x[..., 1], x[..., 2], x[..., 3], np.asarray(u, dtype=np.float64))
-    est = np.maximum(np.abs(x[..., 2]) * dt + 0.5 * np.abs(a1) * dt * dt, np.abs(x[..., 3]) * dt + 0.5 * np.abs(a2) * dt * dt)
+    est = np.maximum(
+        np.abs(x[..., 2]) * dt + 0.5 * np.abs(a1) * dt * dt, np.abs(x[..., 3]) * dt + 0.5 * np.abs(a2) * dt * dt
+    )
     est = np.where(np.isfinite(est), est, np.inf)
     m = np.minimum(MAX_REFINE, np.ceil(np.minimum(est / max_step_angle, MAX_REFINE))).astype(np.int64).clip(1)
     return int(m) if m.ndim == 0 else m

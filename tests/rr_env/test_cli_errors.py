@@ -33,8 +33,9 @@ def test_rr_env_cli_bad_out_checked_before_any_episode(file_in_the_way, monkeypa
 
 
 def test_no_traceback_from_the_module_entry_point():
-    proc = subprocess.run([sys.executable, "-m", "rr_env", "demo", "--seed", "-1"], capture_output=True, text=True,
-                          timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "rr_env", "demo", "--seed", "-1"], capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 2 and proc.stdout == ""
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr
 
@@ -87,8 +88,11 @@ def test_the_dataclass_layer_takes_integer_choices_and_a_field_s_own_value_type(
 
     cmd = parse(Command, ["--k", "2", "--x", "1", "free", "3", "-4"], prog="p")
     assert cmd.k == 2 and cmd.x == (1.0, None, 3.0, -4.0)
-    for argv, what in ((["--k", "3"], "invalid choice: 3"), (["--x", "1", "2", "3"], "expected 4 arguments"),
-                       (["--x", "1", "no", "3", "4"], "'free', got 'no'")):
+    for argv, what in (
+        (["--k", "3"], "invalid choice: 3"),
+        (["--x", "1", "2", "3"], "expected 4 arguments"),
+        (["--x", "1", "no", "3", "4"], "'free', got 'no'"),
+    ):
         err = _run(lambda a: parse(Command, a, prog="p"), argv, capsys)
         assert what in err, err
 

@@ -161,7 +161,7 @@ def test_native_vector_env_bit_identical_to_sync_vector_env(env_id):
 def test_native_vector_env_infos_equal_sync_vector_env(env_id):
     """tests/vector/test_vector_env.py::test_vector_env_equal's info check (``data_equivalence``), native vs sync."""
     native, sync = _vector_pair(env_id)
-    for (oa, *ra), (ob, *rb) in _rollout_pair(native, sync):
+    for (_oa, *ra), (_ob, *rb) in _rollout_pair(native, sync):
         assert data_equivalence(ra[-1], rb[-1]), (ra[-1], rb[-1])
 
 
@@ -247,8 +247,10 @@ def test_vecenv_custom_calls(env_id, wrapper):
 def test_vecenv_terminal_obs_and_infos(env_id):
     """tests/test_vec_envs.py::test_vecenv_terminal_obs: 'terminal_observation' exactly on done, the reset
     observation returned; plus the env's final infos, ``overspeed`` included."""
-    vec_env = _adapter(env_id, task=rr_env.Task((0, 0, 0, 0), (1.0, 0.5, 0, 0) if env_id == ELBOW else
-                                                (None, 0.5, None, 0), T=1.0, N=5))
+    vec_env = _adapter(
+        env_id,
+        task=rr_env.Task((0, 0, 0, 0), (1.0, 0.5, 0, 0) if env_id == ELBOW else (None, 0.5, None, 0), T=1.0, N=5),
+    )
     first = vec_env.reset()
     for step in range(1, 6):
         obs, rewards, dones, infos = vec_env.step(np.zeros((N_ENVS, 1), dtype=np.float32))
@@ -315,15 +317,24 @@ def test_failed_reset_does_not_keep_its_options():
             vec_env.seed(bad)
 
 
-@pytest.mark.parametrize("kwargs, match", [(dict(env_id="CartPole-v1"), "env_id"), (dict(num_envs=0), "num_envs"),
-                                            (dict(seed=-1), "seed"), (dict(max_torque=-1.0), "max_torque")])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(env_id="CartPole-v1"), "env_id"),
+        (dict(num_envs=0), "num_envs"),
+        (dict(seed=-1), "seed"),
+        (dict(max_torque=-1.0), "max_torque"),
+    ],
+)
 def test_make_sb3_vec_env_rejects_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         make_sb3_vec_env(**kwargs)
 
 
 def test_missing_train_extra_names_the_install_command():
-    code = ("import sys\nsys.modules['stable_baselines3'] = None  # as if the package were not installed\n"
-            "try:\n    import rr_env.sb3\nexcept ImportError as e:\n    print(e)\n")
+    code = (
+        "import sys\nsys.modules['stable_baselines3'] = None  # as if the package were not installed\n"
+        "try:\n    import rr_env.sb3\nexcept ImportError as e:\n    print(e)\n"
+    )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert "pip install 'rr-underactuated[train]'" in proc.stdout, proc.stdout + proc.stderr

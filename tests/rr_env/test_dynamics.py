@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from rr_env import ArmParams, dynamics as D
+from rr_env import ArmParams
+from rr_env import dynamics as D
 
 P = ArmParams()
 ODD = ArmParams(m1=2.0, m2=0.7, l1=1.3, l2=0.8, r1=0.4, r2=0.3, Iz1=0.5, Iz2=0.2)
@@ -87,7 +88,9 @@ def test_batched_and_single_state_agree():
 def test_holonomic_offset_matches_quadrature(params):
     a, b, d = params.alpha, params.beta, params.delta
     for t in [-9.0, -math.pi, -1.0, 0.3, math.pi / 2, math.pi, 2.5, 7.0]:
-        q, _ = quad(lambda s: -(d + b * math.cos(s)) / (a + 2 * b * math.cos(s)), 0.0, t, epsabs=1e-13, epsrel=1e-13, limit=200)
+        q, _ = quad(
+            lambda s: -(d + b * math.cos(s)) / (a + 2 * b * math.cos(s)), 0.0, t, epsabs=1e-13, epsrel=1e-13, limit=200
+        )
         assert float(D.holonomic_offset(params, t)) == pytest.approx(q, abs=1e-11)
 
 
@@ -104,8 +107,15 @@ def test_eq62_at_theta2_pi():
 
 @pytest.mark.parametrize(
     "kwargs, field",
-    [({"m1": 0.0}, "m1"), ({"l2": -1.0}, "l2"), ({"Iz1": math.nan}, "Iz1"), ({"r2": 1.5}, "r2"),
-     ({"r1": -0.1}, "r1"), ({"m2": "1"}, "m2"), ({"Iz2": math.inf}, "Iz2")],
+    [
+        ({"m1": 0.0}, "m1"),
+        ({"l2": -1.0}, "l2"),
+        ({"Iz1": math.nan}, "Iz1"),
+        ({"r2": 1.5}, "r2"),
+        ({"r1": -0.1}, "r1"),
+        ({"m2": "1"}, "m2"),
+        ({"Iz2": math.inf}, "Iz2"),
+    ],
 )
 def test_arm_params_validation_names_the_field(kwargs, field):
     with pytest.raises(ValueError, match=rf"ArmParams\.{field}"):

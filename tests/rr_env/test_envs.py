@@ -105,8 +105,26 @@ def test_observation_layout():
     t = info["task"]
     x = env.unwrapped.state
     assert obs.shape == (OBS_SIZE,) and obs.dtype == np.float32
-    expected = [math.cos(x[0]), math.sin(x[0]), math.cos(x[1]), math.sin(x[1]), x[2], x[3],
-                0.0, 0.0, math.cos(t.xf[1]), math.sin(t.xf[1]), 0.0, t.xf[3], 0, 1, 0, 1, 1.0, t.T]
+    expected = [
+        math.cos(x[0]),
+        math.sin(x[0]),
+        math.cos(x[1]),
+        math.sin(x[1]),
+        x[2],
+        x[3],
+        0.0,
+        0.0,
+        math.cos(t.xf[1]),
+        math.sin(t.xf[1]),
+        0.0,
+        t.xf[3],
+        0,
+        1,
+        0,
+        1,
+        1.0,
+        t.T,
+    ]
     assert np.allclose(obs, expected, atol=1e-6)
     obs, *_ = env.step(np.zeros(1, np.float32))
     assert obs[16] == pytest.approx(63 / 64) and obs[17] == pytest.approx(t.T * 63 / 64)
@@ -266,7 +284,7 @@ def test_overspeed_terminates_as_failure():
     """A joint faster than max_speed ends the episode at once, unsuccessfully, with the penalty applied."""
     env = gym.make("RRPassiveElbow-v0", task=1, max_speed=5.0)
     env.reset(seed=0)
-    for k in range(64):
+    for k in range(64):  # noqa: B007 (k read after the loop)
         _, reward, terminated, truncated, info = env.step(np.array([1.0], dtype=np.float32))
         if terminated:
             break
@@ -306,7 +324,10 @@ def test_core_replay_is_the_env_episode_bit_for_bit(passive, env_id, integrator)
             if term:
                 assert np.array_equal(info["final_error"], r.final_error)
                 assert (r.success, r.overspeed, r.integration_failed) == (
-                    info["success"], info["overspeed"], info["integration_failed"])
+                    info["success"],
+                    info["overspeed"],
+                    info["integration_failed"],
+                )
             else:
                 assert not (r.success or r.overspeed or r.integration_failed)
     assert early > 0  # the overspeed path was taken

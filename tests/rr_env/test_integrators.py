@@ -5,7 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from rr_env import ArmParams, dynamics as D, integrators as I
+from rr_env import ArmParams
+from rr_env import dynamics as D
+from rr_env import integrators as I
 from rr_env.tasks import paper_task
 
 P = ArmParams()

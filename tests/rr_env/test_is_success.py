@@ -20,8 +20,13 @@ def test_single_env_final_info_has_is_success_equal_to_success():
 
 
 def test_vector_env_and_sb3_adapter_final_infos_have_is_success():
-    v = gym.make_vec("RRPassiveElbow-v0", num_envs=3, vectorization_mode="vector_entry_point", task=TASK,
-                     autoreset_mode=AutoresetMode.SAME_STEP)
+    v = gym.make_vec(
+        "RRPassiveElbow-v0",
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        task=TASK,
+        autoreset_mode=AutoresetMode.SAME_STEP,
+    )
     v.reset(seed=0)
     for _ in range(4):
         _, _, term, _, info = v.step(np.full((3, 1), 0.1, np.float32))
@@ -30,8 +35,15 @@ def test_vector_env_and_sb3_adapter_final_infos_have_is_success():
     assert np.array_equal(fin["is_success"], fin["success"])
     from rr_env.sb3 import SB3VecEnvAdapter
 
-    a = SB3VecEnvAdapter(gym.make_vec("RRPassiveElbow-v0", num_envs=2, vectorization_mode="vector_entry_point",
-                                      task=TASK, autoreset_mode=AutoresetMode.SAME_STEP))
+    a = SB3VecEnvAdapter(
+        gym.make_vec(
+            "RRPassiveElbow-v0",
+            num_envs=2,
+            vectorization_mode="vector_entry_point",
+            task=TASK,
+            autoreset_mode=AutoresetMode.SAME_STEP,
+        )
+    )
     a.reset()
     for _ in range(4):
         a.step_async(np.full((2, 1), 0.1, np.float32))

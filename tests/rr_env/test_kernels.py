@@ -6,7 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from rr_env import ArmParams, Task, _kernels as K, core, integrators as I
+from rr_env import ArmParams, Task, core
+from rr_env import _kernels as K
+from rr_env import integrators as I
 from rr_env.tasks import TaskSampler, wrap_angle
 from tests.rr_env.integrators_reference import midpoint_reference, refinement_reference, rk4_reference
 
@@ -103,16 +105,19 @@ def test_failures_are_statuses_and_one_exception_class():
     assert I.advance(P, "elbow", x[1:2], 1.0, 0.1, "reference").status.tolist() != [I.OK]
 
 
-@pytest.mark.parametrize("bad, name", [
-    ((np.array([0.0, np.nan, 0.0, 0.0]), 1.0, 0.1), "x must be finite"),
-    ((np.zeros(4), np.inf, 0.1), "u must be finite"),
-    ((np.zeros(4), 1.0, -0.1), "dt must be positive"),
-    ((np.zeros(4), 1.0, np.nan), "dt must be finite"),
-    ((np.zeros(3), 1.0, 0.1), "4 components"),
-    ((np.zeros((2, 4)), np.zeros(3), 0.1), "broadcast"),
-    ((np.array(["a"] * 4), 1.0, 0.1), "real numbers"),
-    ((np.zeros(4, dtype=complex), 1.0, 0.1), "real numbers"),
-])
+@pytest.mark.parametrize(
+    "bad, name",
+    [
+        ((np.array([0.0, np.nan, 0.0, 0.0]), 1.0, 0.1), "x must be finite"),
+        ((np.zeros(4), np.inf, 0.1), "u must be finite"),
+        ((np.zeros(4), 1.0, -0.1), "dt must be positive"),
+        ((np.zeros(4), 1.0, np.nan), "dt must be finite"),
+        ((np.zeros(3), 1.0, 0.1), "4 components"),
+        ((np.zeros((2, 4)), np.zeros(3), 0.1), "broadcast"),
+        ((np.array(["a"] * 4), 1.0, 0.1), "real numbers"),
+        ((np.zeros(4, dtype=complex), 1.0, 0.1), "real numbers"),
+    ],
+)
 def test_bad_input_raises_value_error_before_the_kernel(bad, name):
     for method in ("midpoint", "rk4", "reference"):
         with pytest.raises(ValueError, match=name):
@@ -126,8 +131,10 @@ def test_absurd_scales_end_as_integration_failure_not_a_crash():
     integration_failed (or, if the input layer rejects them, ValueError before any work)."""
     from rr_env.envs import RRArmEnv
 
-    cases = [({}, dict(x0=(0, 0, 0, 0), xf=(1.0, 0, 0, 0), T=1e300, N=64)),
-             ({"params": "absurd"}, dict(x0=(0, 0, 0, 0), xf=(1.0, 0, 0, 0), T=1.0, N=64))]
+    cases = [
+        ({}, dict(x0=(0, 0, 0, 0), xf=(1.0, 0, 0, 0), T=1e300, N=64)),
+        ({"params": "absurd"}, dict(x0=(0, 0, 0, 0), xf=(1.0, 0, 0, 0), T=1.0, N=64)),
+    ]
     for kwargs, task in cases:
         try:
             if kwargs:
@@ -145,8 +152,23 @@ def test_absurd_scales_end_as_integration_failure_not_a_crash():
 
 def test_wrap_angle_kernel_equals_tasks_wrap_angle():
     rng = np.random.default_rng(0)
-    values = np.concatenate([rng.uniform(-100, 100, 2000), [math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 0.0, -0.0,
-                                                            2 * math.pi, 1e6, -1e6, math.nextafter(math.pi, 4)]])
+    values = np.concatenate(
+        [
+            rng.uniform(-100, 100, 2000),
+            [
+                math.pi,
+                -math.pi,
+                3 * math.pi,
+                -3 * math.pi,
+                0.0,
+                -0.0,
+                2 * math.pi,
+                1e6,
+                -1e6,
+                math.nextafter(math.pi, 4),
+            ],
+        ]
+    )
     for v in values:
         assert K.wrap_angle(float(v)) == wrap_angle(float(v)), v
 
@@ -211,8 +233,10 @@ def _advance_rows_one_by_one(args, x, u, dt, active):
     return out, status
 
 
-@pytest.mark.parametrize("method, substeps, max_step_angle", [(K.MIDPOINT, 1, 1.0), (K.MIDPOINT, 2, 0.3),
-                                                              (K.MIDPOINT, 1, 0.0), (K.RK4, 3, 0.0)])
+@pytest.mark.parametrize(
+    "method, substeps, max_step_angle",
+    [(K.MIDPOINT, 1, 1.0), (K.MIDPOINT, 2, 0.3), (K.MIDPOINT, 1, 0.0), (K.RK4, 3, 0.0)],
+)
 @pytest.mark.parametrize("passive", ["elbow", "shoulder"])
 def test_batch_kernels_equal_advance_state_row_by_row(passive, method, substeps, max_step_angle):
     """advance_serial / advance_parallel run two rows' Newton iterations interleaved: bit for bit advance_state of
@@ -233,8 +257,12 @@ def test_batch_kernels_equal_advance_state_row_by_row(passive, method, substeps,
         kernel(*args, x, u, dt, active, out, status)
         assert np.array_equal(out, ref, equal_nan=True) and np.array_equal(status, ref_status)
     if method == K.MIDPOINT and max_step_angle > 0:
-        assert I.refinement(ODD, passive, x[active & (ref_status == 0)], u[active & (ref_status == 0)], 0.2,
-                            max_step_angle).max() > 1
+        assert (
+            I.refinement(
+                ODD, passive, x[active & (ref_status == 0)], u[active & (ref_status == 0)], 0.2, max_step_angle
+            ).max()
+            > 1
+        )
 
 
 @pytest.mark.parametrize("make", [np.random.PCG64, np.random.Philox, np.random.SFC64, np.random.MT19937])
@@ -342,8 +370,18 @@ def test_observation_angles_are_libms_cos_and_sin():
     rng = np.random.default_rng(0)
     n = 4000
     x = np.column_stack([rng.uniform(-60, 60, n), rng.uniform(-7, 7, n), rng.normal(0, 5, (n, 2))])
-    x[:10, :2] = [[0.0, -0.0], [math.pi, -math.pi], [1e-9, 0.855], [2.43, -2.42], [1e5, 3e7], [0.5, 0.8554],
-                  [0.8555, 2.4262], [2.4263, 1.0], [-1e3, 7.0], [3.0, -3.0]]
+    x[:10, :2] = [
+        [0.0, -0.0],
+        [math.pi, -math.pi],
+        [1e-9, 0.855],
+        [2.43, -2.42],
+        [1e5, 3e7],
+        [0.5, 0.8554],
+        [0.8555, 2.4262],
+        [2.4263, 1.0],
+        [-1e3, 7.0],
+        [3.0, -3.0],
+    ]
     ep = core.Episodes(n)
     ep.x[:] = x
     obs = core.observation(ep)
@@ -351,7 +389,9 @@ def test_observation_angles_are_libms_cos_and_sin():
     assert np.array_equal(obs[:, :4], expected)
 
 
-@pytest.mark.parametrize("params", [P, ODD, ArmParams(m1=1.0, m2=3.0, l1=0.5, l2=2.0, r1=0.25, r2=1.0, Iz1=0.0, Iz2=0.0)])
+@pytest.mark.parametrize(
+    "params", [P, ODD, ArmParams(m1=1.0, m2=3.0, l1=0.5, l2=2.0, r1=0.25, r2=1.0, Iz1=0.0, Iz2=0.0)]
+)
 def test_surely_resolved_implies_refinements_own_test(params):
     """refinement skips its cos/sin where surely_resolved holds: there its own prediction (any th2) is resolved, so
     the result is the one it would compute; near the threshold and with the paper's and odd arms."""
@@ -371,13 +411,16 @@ def test_surely_resolved_implies_refinements_own_test(params):
                 continue
             hits += 1
             a1, a2 = K.accelerations(*args, th2[i], w[i, 0], w[i, 1], u[i])
-            est = max(abs(w[i, 0]) * dt[i] + 0.5 * abs(a1) * dt[i] * dt[i],
-                      abs(w[i, 1]) * dt[i] + 0.5 * abs(a2) * dt[i] * dt[i])
+            est = max(
+                abs(w[i, 0]) * dt[i] + 0.5 * abs(a1) * dt[i] * dt[i],
+                abs(w[i, 1]) * dt[i] + 0.5 * abs(a2) * dt[i] * dt[i],
+            )
             assert est <= msa
         x = np.column_stack([rng.uniform(-4, 4, n), th2, w])
         for msa in (1.0, 0.1):
-            assert np.array_equal(I.refinement(params, passive, x, u, dt, msa),
-                                  refinement_reference(params, passive, x, u, dt, msa))
+            assert np.array_equal(
+                I.refinement(params, passive, x, u, dt, msa), refinement_reference(params, passive, x, u, dt, msa)
+            )
     assert hits > n // 10
     assert not K.surely_resolved(3.5, 0.5, 1.25, 0, math.nan, 0.0, 0.0, 0.01, 1.0)
     assert not K.surely_resolved(3.5, 0.5, 1.25, 0, 0.0, 0.0, 0.0, 0.01, 1e-300)

@@ -12,8 +12,17 @@ from gymnasium.utils.env_checker import data_equivalence
 
 import rr_env  # noqa: F401
 from rr_env import ArmParams, TaskSampler
-from rr_env.perturbations import (FAMILIES, ActionDelay, ActionNoise, ArmMismatch, ObservationNoise, Push,
-                                  StartOffset, TorqueLag, perturb)
+from rr_env.perturbations import (
+    FAMILIES,
+    ActionDelay,
+    ActionNoise,
+    ArmMismatch,
+    ObservationNoise,
+    Push,
+    StartOffset,
+    TorqueLag,
+    perturb,
+)
 
 ELBOW, SHOULDER = "RRPassiveElbow-v0", "RRPassiveShoulder-v0"
 TASK = TaskSampler("elbow").sample_many(1, seed=5)[0]
@@ -47,8 +56,9 @@ def test_size_zero_is_the_env_itself_bit_for_bit(family):
         assert data_equivalence(a, b)
 
 
-@pytest.mark.parametrize("family, size", [("mismatch", 0.05), ("obs-noise", 0.01), ("action-noise", 0.01),
-                                          ("push", 1.0), ("start", 0.1)])
+@pytest.mark.parametrize(
+    "family, size", [("mismatch", 0.05), ("obs-noise", 0.01), ("action-noise", 0.01), ("push", 1.0), ("start", 0.1)]
+)
 def test_a_seed_reproduces_the_episode_and_another_seed_draws_another(family, size):
     acts = _actions(TASK.N, seed=2)
     a = _episode(perturb(gym.make(ELBOW), family, size), TASK, acts, seed=3)
@@ -101,8 +111,9 @@ def test_observation_noise_is_on_the_measured_state_only_and_of_the_given_spread
     plain = _episode(gym.make(SHOULDER), STASK, acts)
     assert np.array_equal(x, plain[3]) and np.array_equal(rew, plain[1])  # the motion and the score: unchanged
     assert np.array_equal(obs[:, 6:], plain[0][:, 6:])  # target and time entries exact
-    d_angle = np.array([np.angle(np.exp(1j * (np.arctan2(obs[:, 2 * j + 1], obs[:, 2 * j]) - x[:, j])))
-                        for j in range(2)]).ravel()
+    d_angle = np.array(
+        [np.angle(np.exp(1j * (np.arctan2(obs[:, 2 * j + 1], obs[:, 2 * j]) - x[:, j]))) for j in range(2)]
+    ).ravel()
     d_vel = (obs[:, 4:6] - x[:, 2:]).ravel()
     assert np.std(d_angle) == pytest.approx(std_a, rel=0.15) and abs(np.mean(d_angle)) < 3 * std_a / math.sqrt(130)
     assert np.std(d_vel) == pytest.approx(std_v, rel=0.15)
@@ -126,7 +137,7 @@ def test_the_torque_lag_is_a_first_order_response_of_its_time_constant():
     env.reset(seed=0, options={"task": TASK})
     dt = TASK.dt
     applied = []
-    for k in range(20):
+    for _ in range(20):
         _, _, _, _, info = env.step(np.array([0.5], dtype=np.float32))
         applied.append(info["applied_action"])
     # the step's mean of 0.5 (1 - exp(-t / tau)) over [k dt, (k + 1) dt]
@@ -175,12 +186,16 @@ def test_a_start_off_the_nominal_runs_the_offset_task_and_reports_the_nominal_on
 
 
 def test_bad_sizes_envs_and_actions_are_refused():
-    for make, match in ((lambda e: ArmMismatch(e, rel=-0.1), "rel"), (lambda e: ArmMismatch(e, rel=0.5), "rel"),
-                        (lambda e: ObservationNoise(e, angle_std=math.nan, velocity_std=0.1), "angle_std"),
-                        (lambda e: ActionNoise(e, std=True), "std"), (lambda e: ActionDelay(e, steps=1.5), "steps"),
-                        (lambda e: TorqueLag(e, tau=-1.0), "tau"), (lambda e: Push(e, speed=1.0, window=(0.8, 0.2)),
-                                                                    "window"),
-                        (lambda e: StartOffset(e, angle=math.inf, velocity=0.0), "angle")):
+    for make, match in (
+        (lambda e: ArmMismatch(e, rel=-0.1), "rel"),
+        (lambda e: ArmMismatch(e, rel=0.5), "rel"),
+        (lambda e: ObservationNoise(e, angle_std=math.nan, velocity_std=0.1), "angle_std"),
+        (lambda e: ActionNoise(e, std=True), "std"),
+        (lambda e: ActionDelay(e, steps=1.5), "steps"),
+        (lambda e: TorqueLag(e, tau=-1.0), "tau"),
+        (lambda e: Push(e, speed=1.0, window=(0.8, 0.2)), "window"),
+        (lambda e: StartOffset(e, angle=math.inf, velocity=0.0), "angle"),
+    ):
         with pytest.raises(ValueError, match=match):
             make(gym.make(ELBOW))
     with pytest.raises(ValueError, match="unknown perturbation family"):

@@ -53,7 +53,9 @@ def test_human_mode_opens_a_window():
 
 def test_stroboscope_png(tmp_path):
     X = integrators.rollout(ArmParams(), "shoulder", paper_task(4).x0, np.full(64, 20.0), 1 / 64)
-    path = plot_stroboscope(X, ArmParams(), tmp_path / "sub" / "strobe.png", every=2, title="problem 4", target=(None, np.pi, None, 0.0))
+    path = plot_stroboscope(
+        X, ArmParams(), tmp_path / "sub" / "strobe.png", every=2, title="problem 4", target=(None, np.pi, None, 0.0)
+    )
     img = matplotlib.image.imread(path)
     assert path.exists() and img.shape[1] > 2 * img.shape[0] and img.std() > 0.05
     with pytest.raises(ValueError, match="states must have shape"):

@@ -30,7 +30,9 @@ def test_round_trip_through_json():
     for t in [paper_task(k) for k in range(1, 5)] + TaskSampler("shoulder").sample_many(5, seed=3):
         d = json.loads(json.dumps(t.to_dict()))
         assert Task.from_dict(d) == t
-    assert Task.from_dict({"x0": [0, 0, 0, 0], "xf": [1, None, None, None]}) == Task((0, 0, 0, 0), (1, None, None, None), 1.0, 64)
+    assert Task.from_dict({"x0": [0, 0, 0, 0], "xf": [1, None, None, None]}) == Task(
+        (0, 0, 0, 0), (1, None, None, None), 1.0, 64
+    )
 
 
 def test_coercion_to_float_tuples():
@@ -80,7 +82,10 @@ def test_implied_components_on_the_paper_problems():
 def test_unreachable_momentum():
     # Problem 4 with dtheta1(T) fixed to something other than the momentum's 9 rad/s (eq. 81).
     t = Task((0, 0, 5, 0), (None, PI, 4.0, 0.0))
-    with pytest.raises(ValueError, match=r"dtheta1 = 4.0 contradicts the conserved momentum \(eq. 58\) p\(x0\) = 22.5.*requires dtheta1\(T\) = 9.0"):
+    with pytest.raises(
+        ValueError,
+        match=r"dtheta1 = 4.0 contradicts the conserved momentum \(eq. 58\) p\(x0\) = 22.5.*requires dtheta1\(T\) = 9.0",
+    ):
         implied_components(t, "shoulder")
     assert implied_components(Task((0, 0, 5, 0), (None, PI, 9.0, 0.0)), "shoulder") == (2,)
     # Fixed velocities that no theta2 reconciles with the momentum.

@@ -67,7 +67,7 @@ def test_same_step_mode_final_obs_and_info():
     v = RRArmVectorEnv(3, "elbow", task=task, autoreset_mode=AutoresetMode.SAME_STEP)
     assert v.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
     obs0, _ = v.reset(seed=0)
-    for k in range(4):
+    for _k in range(4):
         obs, r, term, trunc, info = v.step(np.full((3, 1), 0.1, np.float32))
     assert term.all() and info["_final_obs"].all()
     assert np.array_equal(obs, obs0)  # already reset to the task's start
@@ -88,7 +88,11 @@ def test_reset_options_and_seeding():
     v.reset(seed=[7, 8])
     a = [v.task(i) for i in range(2)]
     v.reset(seed=7)
-    assert [v.task(i) for i in range(2)] == a == [TaskSampler("shoulder").sample(gym.utils.seeding.np_random(s)[0]) for s in (7, 8)]
+    assert (
+        [v.task(i) for i in range(2)]
+        == a
+        == [TaskSampler("shoulder").sample(gym.utils.seeding.np_random(s)[0]) for s in (7, 8)]
+    )
     with pytest.raises(ValueError, match="num_envs=2 tasks"):
         v.reset(options={"tasks": tasks[:1]})
     with pytest.raises(ValueError, match="holonomic constraint"):
@@ -171,10 +175,12 @@ def test_sb3_adapter_matches_single_envs_and_trains():
     obs = adapter.reset()
     singles = [gym.make("RRPassiveElbow-v0") for t in tasks]
     # sub-env i is seeded 0 + i; its later (auto)resets draw from the sampler like a single env's reset()
-    assert np.array_equal(obs, np.stack([e.reset(seed=i, options={"task": t})[0] for i, (e, t) in enumerate(zip(singles, tasks))]))
+    assert np.array_equal(
+        obs, np.stack([e.reset(seed=i, options={"task": t})[0] for i, (e, t) in enumerate(zip(singles, tasks))])
+    )
     rng = np.random.default_rng(0)
     seen_terminal = 0
-    for k in range(20):
+    for _k in range(20):
         a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
         obs, rew, dones, infos = adapter.step(a)
         for i, e in enumerate(singles):
@@ -190,7 +196,9 @@ def test_sb3_adapter_matches_single_envs_and_trains():
     assert seen_terminal == 1  # sub-env 1 (N = 8) ended at step 8, then drew a 64-step task
     with pytest.raises(ValueError, match="SAME_STEP"):
         SB3VecEnvAdapter(RRArmVectorEnv(2))
-    model = PPO("MlpPolicy", make_sb3_vec_env("RRPassiveShoulder-v0", num_envs=4, seed=0), n_steps=64, seed=0, device="cpu")
+    model = PPO(
+        "MlpPolicy", make_sb3_vec_env("RRPassiveShoulder-v0", num_envs=4, seed=0), n_steps=64, seed=0, device="cpu"
+    )
     model.learn(256)
     assert model.num_timesteps >= 256
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from tests.training.small_datasets import LOW_TORQUE, SMALL, SMALL_ELBOW
 
 from rr_env import TaskSampler
+from tests.training.small_datasets import LOW_TORQUE, SMALL, SMALL_ELBOW
 from training.common.references import optimal_references
 from training.datasets import generate
 

@@ -66,8 +66,9 @@ def plan_library(tmp_path_factory, expert_jit_warm):
     return out
 
 
-def test_a_plan_library_of_the_default_arm_is_refused_on_another_arm_torque_limit_or_duration(plan_library, tmp_path,
-                                                                                             capsys):
+def test_a_plan_library_of_the_default_arm_is_refused_on_another_arm_torque_limit_or_duration(
+    plan_library, tmp_path, capsys
+):
     meta = json.loads((plan_library / "agent.json").read_text())
     recorded = EnvSpec.from_dict(meta["spec"])
     assert recorded.params == ArmParams() and recorded.N == 64 and recorded.T_range == (1.0, 3.0)
@@ -75,9 +76,11 @@ def test_a_plan_library_of_the_default_arm_is_refused_on_another_arm_torque_limi
     assert agent.spec == recorded
     suite = load_suite("shoulder-heldout", 2)
     tasks = list(suite.tasks)
-    for kwargs, named in (({"params": HEAVIER}, "ArmParams.m2 1 vs 1.01"),
-                          ({"max_torque": 200.0}, "max_torque 400 vs 200"),
-                          ({"integrator": "rk4"}, "integrator 'midpoint' vs 'rk4'")):
+    for kwargs, named in (
+        ({"params": HEAVIER}, "ArmParams.m2 1 vs 1.01"),
+        ({"max_torque": 200.0}, "max_torque 400 vs 200"),
+        ({"integrator": "rk4"}, "integrator 'midpoint' vs 'rk4'"),
+    ):
         with pytest.raises(ValueError, match=named):
             evaluate(agent, ENV, tasks, J_star=[1.0, 1.0], env_kwargs=kwargs)
     short = TaskSampler("shoulder", T_range=(0.5, 0.5)).sample_many(2, seed=4)
@@ -94,8 +97,9 @@ def test_a_plan_library_of_the_default_arm_is_refused_on_another_arm_torque_limi
     assert res.extra["mismatch"] == ["tasks with T = 0.5 s outside its T range [1, 3] s"]
     with pytest.raises(ValueError, match="outside what it was made for"):
         benchmark_row(res.to_dict())
-    assert evaluate_cli.main(["--agent", str(plan_library), "--tasks", str(f), "--out", str(out),
-                              "--allow-mismatch"]) == 0
+    assert (
+        evaluate_cli.main(["--agent", str(plan_library), "--tasks", str(f), "--out", str(out), "--allow-mismatch"]) == 0
+    )
     assert json.loads(out.read_text())["mismatch"] == res.extra["mismatch"]
 
 
@@ -104,8 +108,9 @@ def test_a_suites_stored_optima_are_not_scored_against_another_arm():
     agent made for it."""
     heavier = env_spec(ENV, params=HEAVIER)
     with pytest.raises(ValueError, match="suite.*ArmParams.m2"):
-        evaluate_suite(training.load_agent("zero", env_id=heavier), "shoulder-heldout", 2,
-                       env_kwargs={"params": HEAVIER})
+        evaluate_suite(
+            training.load_agent("zero", env_id=heavier), "shoulder-heldout", 2, env_kwargs={"params": HEAVIER}
+        )
 
 
 def test_an_agent_saved_before_the_spec_record_is_loaded_as_made_for_the_default_env(plan_library, tmp_path):
@@ -166,8 +171,10 @@ def test_a_bare_zip_runs_only_on_the_users_word_for_its_pipeline(scaled_ppo, tmp
     np.testing.assert_allclose(agent.predict(obs)[0], _training_pipeline_actions(model, obs), rtol=1e-6, atol=1e-8)
     explicit = training.load_agent(z, env_id=ENV, action_scale=0.05, vecnormalize=d / "stats.pkl")
     np.testing.assert_allclose(explicit.predict(obs)[0], agent.predict(obs)[0])
-    assert evaluate_cli.main(["--agent", str(z), "--env", ENV, "--n", "1", "--out", str(out),
-                              "--action-scale", "0.05"]) == 0
+    assert (
+        evaluate_cli.main(["--agent", str(z), "--env", ENV, "--n", "1", "--out", str(out), "--action-scale", "0.05"])
+        == 0
+    )
     doc = json.loads(out.read_text())
     assert doc["agent"]["action_scale"] == 0.05 and doc["agent"]["obs_norm"] is True
     assert "vec_normalize.pkl" in doc["agent"]["source"]
@@ -177,8 +184,15 @@ def test_a_bare_zip_runs_only_on_the_users_word_for_its_pipeline(scaled_ppo, tmp
 
 
 def test_a_bare_zip_of_the_plain_env_runs_on_the_users_word(tmp_path, capsys):
-    model = PPO("MlpPolicy", DummyVecEnv([lambda: gym.make(ENV)]), n_steps=64, batch_size=32, n_epochs=1, seed=1,
-                policy_kwargs={"net_arch": [8]})
+    model = PPO(
+        "MlpPolicy",
+        DummyVecEnv([lambda: gym.make(ENV)]),
+        n_steps=64,
+        batch_size=32,
+        n_epochs=1,
+        seed=1,
+        policy_kwargs={"net_arch": [8]},
+    )
     model.learn(64)
     model.save(tmp_path / "plain.zip")
     with pytest.raises(ValueError, match="--plain-env"):
@@ -201,8 +215,13 @@ def test_saved_agents_record_their_spec_and_pipeline(scaled_ppo, tmp_path):
     d = training.save_sb3_agent(model, tmp_path / "sb3")
     meta = json.loads((d / "agent.json").read_text())
     assert EnvSpec.from_dict(meta["spec"]) == training_spec(ENV)
-    assert meta["pipeline"] == {"feature_kind": "raw", "action_scale": 0.05, "obs_norm": True, "norm_reward": False,
-                                "wrappers": {"training.wrappers.ActionScale": {"scale": 0.05}}}
+    assert meta["pipeline"] == {
+        "feature_kind": "raw",
+        "action_scale": 0.05,
+        "obs_norm": True,
+        "norm_reward": False,
+        "wrappers": {"training.wrappers.ActionScale": {"scale": 0.05}},
+    }
     agent = training.load_agent(d)
     assert agent.spec == training_spec(ENV) and agent.action_scale == 0.05
     with pytest.raises(ValueError, match="ArmParams.m2"):

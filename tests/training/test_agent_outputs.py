@@ -87,7 +87,8 @@ def policies(tmp_path, monkeypatch):
         "    return np.full((len(obs), 1), np.nan if len(calls) > 3 else 0.0)\n"
         "def one(obs):\n"
         "    assert obs.shape == (18,), obs.shape\n"
-        "    return 0.0\n")
+        "    return 0.0\n"
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     yield "out_policies"
     sys.modules.pop("out_policies", None)
@@ -111,8 +112,10 @@ def test_the_command_line_saves_the_finished_tasks_and_says_where(policies, tmp_
 
 def test_unbatched_takes_a_function_of_one_observation(policies, tmp_path, capsys):
     out = tmp_path / "r.json"
-    assert evaluate_cli.main(["--agent", f"{policies}:one", "--env", ENV, "--n", "2", "--out", str(out),
-                              "--unbatched"]) == 0
+    assert (
+        evaluate_cli.main(["--agent", f"{policies}:one", "--env", ENV, "--n", "2", "--out", str(out), "--unbatched"])
+        == 0
+    )
     assert json.loads(out.read_text())["aggregate"]["n_tasks"] == 2
     capsys.readouterr()
     for agent in ("zero", "training.agents:ZeroAgent"):  # a built-in, an Agent class: not functions
@@ -134,6 +137,7 @@ def test_actions_beyond_the_range_are_clipped_and_counted_per_task():
     res = evaluate(training.load_agent("zero", env_id=ENV), ENV, tasks, J_star=[1.0, 1.0])
     assert [t["clipped_steps"] for t in res.tasks] == [0, 0] and res.aggregate["clipped_steps"] == 0
     # an SB3-style (actions, state) tuple counts by its actions, and a column of ints is numbers
-    res = evaluate(training.load_agent(lambda o: (np.full((len(o), 1), 2), None), env_id=ENV), ENV, tasks,
-                   J_star=[1.0, 1.0])
+    res = evaluate(
+        training.load_agent(lambda o: (np.full((len(o), 1), 2), None), env_id=ENV), ENV, tasks, J_star=[1.0, 1.0]
+    )
     assert [t["clipped_steps"] for t in res.tasks] == [t["steps"] for t in res.tasks]  # (until the overspeed)

@@ -91,7 +91,9 @@ def test_the_registry_holds_the_built_ins_and_the_saved_kinds(tmp_path, monkeypa
     with pytest.raises(ValueError, match="entry point"):
         resolve_entry_point("no colon")
     # a learner of one's own registers its saved kind (an entry point string is imported on first use)
-    register_agent_kind("constant-test", lambda path: _Constant(json.loads((path / "agent.json").read_text())["env_id"]))
+    register_agent_kind(
+        "constant-test", lambda path: _Constant(json.loads((path / "agent.json").read_text())["env_id"])
+    )
     register_agent("constant-test", _Constant)
     (tmp_path / "agent.json").write_text(json.dumps({"kind": "constant-test", "env_id": ENV}))
     assert isinstance(load_agent(tmp_path, env_id=ENV), _Constant)

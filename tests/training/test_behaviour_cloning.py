@@ -8,9 +8,9 @@ import pytest
 import torch
 
 from training import evaluate_suite, load_agent
-from training.learners.bc import BCConfig, fit_bc, step_weights, train_bc
 from training.agents.experts import expert_demonstrations
 from training.features import mirror_observations
+from training.learners.bc import BCConfig, fit_bc, step_weights, train_bc
 
 ENV = "RRPassiveShoulder-v0"
 torch.set_num_threads(1)
@@ -61,8 +61,8 @@ def test_bc_keeps_the_weights_that_roll_out_best(tmp_path, shoulder_references):
     """select_tasks: the weights every select_every epochs and the best-loss ones are rolled out on validation
     tasks; the saved agent is the first with the highest (success, -median error), and turning it off leaves the
     config hash of the agents made before the option existed."""
-    from training.learners.bc import bc_settings, rollout_score, validation_tasks
     from training.common.provenance import settings_hash
+    from training.learners.bc import bc_settings, rollout_score, validation_tasks
 
     demos = expert_demonstrations(ENV, shoulder_references)
     cfg = BCConfig(env_id=ENV, hidden=(32, 32), epochs=6, patience=50, select_tasks=4, select_every=2)
@@ -76,7 +76,9 @@ def test_bc_keeps_the_weights_that_roll_out_best(tmp_path, shoulder_references):
     assert rollout_score(loaded, ENV, tasks) == (sel[best]["success"], sel[best]["median_error"])
     off = BCConfig(env_id=ENV, hidden=(32, 32), epochs=6, patience=50)
     legacy = {k: v for k, v in bc_settings(off, demos)["bc"].items()}
-    assert "select_tasks" not in legacy and settings_hash(bc_settings(off, demos)) != settings_hash(bc_settings(cfg, demos))
+    assert "select_tasks" not in legacy and settings_hash(bc_settings(off, demos)) != settings_hash(
+        bc_settings(cfg, demos)
+    )
 
 
 class _InterruptedAt:
@@ -105,16 +107,30 @@ class _InterruptedAt:
 
 
 @pytest.mark.parametrize("select", [0, 3])
-def test_bc_interrupted_by_ctrl_c_resumes_to_the_uninterrupted_agent(select, small_dataset, tmp_path, monkeypatch,
-                                                                     capsys):
+def test_bc_interrupted_by_ctrl_c_resumes_to_the_uninterrupted_agent(
+    select, small_dataset, tmp_path, monkeypatch, capsys
+):
     """``python -m training.learners.bc`` stopped by Ctrl-C says "rerun the same command to resume", and the rerun continues
     from the saved state of the fit (not from scratch) and ends with the same weights, history and selection as a
     run never interrupted."""
     import training.learners.bc as bc
 
     out, _ = small_dataset
-    argv = ["--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(out), "--hidden", "16", "16",
-            "--epochs", "12", "--patience", "50", "--batch-size", "16"]
+    argv = [
+        "--dataset",
+        "rr/passive-shoulder/expert-v1",
+        "--datasets-path",
+        str(out),
+        "--hidden",
+        "16",
+        "16",
+        "--epochs",
+        "12",
+        "--patience",
+        "50",
+        "--batch-size",
+        "16",
+    ]
     if select:
         argv += ["--select-tasks", str(select), "--select-every", "4"]
     assert bc.main(argv + ["--out", str(tmp_path / "whole")]) == 0

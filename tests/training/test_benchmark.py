@@ -35,16 +35,28 @@ def test_configs_load_and_are_checked(tmp_path):
 
 def test_set_reaches_into_blocks_and_merges_mappings():
     quick = load_config("quick")
-    cfg = load_config("quick", ["bc.epochs=5", "ppo.timesteps.RRPassiveElbow-v0=1000",
-                                "per_env.RRPassiveElbow-v0.dagger.rounds=1", "dagger={rounds: 7}"])
+    cfg = load_config(
+        "quick",
+        [
+            "bc.epochs=5",
+            "ppo.timesteps.RRPassiveElbow-v0=1000",
+            "per_env.RRPassiveElbow-v0.dagger.rounds=1",
+            "dagger={rounds: 7}",
+        ],
+    )
     assert cfg.bc == {**quick.bc, "epochs": 5}
     assert cfg.ppo["timesteps"] == {**quick.ppo["timesteps"], "RRPassiveElbow-v0": 1000}
     assert cfg.per_env["RRPassiveElbow-v0"]["dagger"] == {**quick.per_env["RRPassiveElbow-v0"]["dagger"], "rounds": 1}
     assert cfg.dagger == {**quick.dagger, "rounds": 7}  # a mapping merges into its block
     assert load_config("quick", ["seeds=[0,1]"]).seeds == [0, 1]  # a list replaces
-    for ov, what in (("bc.epochs.x=1", "bc.epochs is 150, not a mapping"), ("bc..x=1", "bad key"),
-                     ("agents=[sac]", "external.sac.<env id>=PATH"), ("external.bc.RRPassiveShoulder-v0=x", "learner"),
-                     ("external.mine.CartPole-v1=x", "not one of the config's envs"), ("bc=[", "not YAML")):
+    for ov, what in (
+        ("bc.epochs.x=1", "bc.epochs is 150, not a mapping"),
+        ("bc..x=1", "bad key"),
+        ("agents=[sac]", "external.sac.<env id>=PATH"),
+        ("external.bc.RRPassiveShoulder-v0=x", "learner"),
+        ("external.mine.CartPole-v1=x", "not one of the config's envs"),
+        ("bc=[", "not YAML"),
+    ):
         with pytest.raises(ValueError, match=re.escape(what)):
             load_config("quick", [ov])
     ext = load_config("quick", ["external.mine.RRPassiveShoulder-v0=[a.zip, b.zip]"])
@@ -66,14 +78,23 @@ def test_bootstrap_interval():
 
 
 def test_tiny_benchmark_end_to_end(tmp_path):
-    ov = ["envs=[RRPassiveShoulder-v0]", "suite_tasks=4", "workers=0", "dataset_episodes={RRPassiveShoulder-v0: 5}",
-          "bc={hidden: [16, 16], epochs: 3, patience: 2}", "dagger={rounds: 1, episodes_per_round: 2, finetune_epochs: 2}",
-          "per_env={}", "stroboscopes=false", "plan_library={extra_tasks: 2}",
-          "plan_network={epochs: 2, hidden: [16], gate_hidden: [8]}", "dart={rounds: 1, episodes_per_round: 2, finetune_epochs: 2, select_tasks: 0}",
-          "ppo={timesteps: 512, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 0, overrides: {n_envs: 8, n_steps: 64, "
-          "batch_size: 256, n_epochs: 1}}",
-          "ppo_residual={timesteps: 512, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 0, overrides: {n_envs: 8, "
-          "n_steps: 64, batch_size: 256, n_epochs: 1}}"]
+    ov = [
+        "envs=[RRPassiveShoulder-v0]",
+        "suite_tasks=4",
+        "workers=0",
+        "dataset_episodes={RRPassiveShoulder-v0: 5}",
+        "bc={hidden: [16, 16], epochs: 3, patience: 2}",
+        "dagger={rounds: 1, episodes_per_round: 2, finetune_epochs: 2}",
+        "per_env={}",
+        "stroboscopes=false",
+        "plan_library={extra_tasks: 2}",
+        "plan_network={epochs: 2, hidden: [16], gate_hidden: [8]}",
+        "dart={rounds: 1, episodes_per_round: 2, finetune_epochs: 2, select_tasks: 0}",
+        "ppo={timesteps: 512, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 0, overrides: {n_envs: 8, n_steps: 64, "
+        "batch_size: 256, n_epochs: 1}}",
+        "ppo_residual={timesteps: 512, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 0, overrides: {n_envs: 8, "
+        "n_steps: 64, batch_size: 256, n_epochs: 1}}",
+    ]
     cfg = load_config("quick", ov)
     out = tmp_path / "bench"
     res = run_benchmark(cfg, out, progress=False)
@@ -82,11 +103,29 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     assert set(doc) >= {"config", "rows", "versions", "git", "seeds", "wall_s", "plots", "datasets"}
     assert doc["versions"]["torch"] and "commit" in doc["git"]
     agents = {r["agent"]: r for r in doc["rows"]}
-    assert set(agents) == {"zero", "random", "open-loop-expert", "closed-loop-expert", "bc", "dagger", "dart", "ppo",
-                           "plan-library", "plan-network", "ppo-residual"}
+    assert set(agents) == {
+        "zero",
+        "random",
+        "open-loop-expert",
+        "closed-loop-expert",
+        "bc",
+        "dagger",
+        "dart",
+        "ppo",
+        "plan-library",
+        "plan-network",
+        "ppo-residual",
+    }
     for r in doc["rows"]:
-        assert set(r) >= {"success_rate", "success_rate_3x", "success_rate_10x", "J_ratio", "scaled_error", "budget",
-                          "final_error_abs_median"}
+        assert set(r) >= {
+            "success_rate",
+            "success_rate_3x",
+            "success_rate_10x",
+            "J_ratio",
+            "scaled_error",
+            "budget",
+            "final_error_abs_median",
+        }
         assert set(r["success_rate"]) >= {"mean", "ci95", "iqm_over_seeds"}
     assert agents["open-loop-expert"]["success_rate"]["mean"] == 1.0
     assert abs(agents["open-loop-expert"]["J_ratio_exact"]["median"] - 1) < 1e-6
@@ -95,11 +134,24 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     assert agents["ppo"]["budget"]["samples_per_seed"] == [512]
     table = (out / "table.md").read_text()
     assert table.count("\n") == 2 + 11 and "open-loop-expert" in table
-    for name in ("J_ratio_distributions.png", "J_ratio_cdf.png", "success_vs_tolerance.png", "handover.png",
-                 "ppo_learning_curves.png"):
+    for name in (
+        "J_ratio_distributions.png",
+        "J_ratio_cdf.png",
+        "success_vs_tolerance.png",
+        "handover.png",
+        "ppo_learning_curves.png",
+    ):
         assert (out / "plots" / name).stat().st_size > 0
     assert agents["ppo-residual"]["budget"]["samples_per_seed"] == [512]
-    for kind in ("bc", "dagger", "dart", "ppo", "plan-library", "plan-network", "ppo-residual"):  # where load_agent reads them
+    for kind in (
+        "bc",
+        "dagger",
+        "dart",
+        "ppo",
+        "plan-library",
+        "plan-network",
+        "ppo-residual",
+    ):  # where load_agent reads them
         agent = load_agent(out / "agents" / "RRPassiveShoulder-v0" / kind, env_id="RRPassiveShoulder-v0")
         assert agent.describe()["kind"] == kind
     listed = sorted(p.name for p in (out / "agents" / "RRPassiveShoulder-v0").iterdir())
@@ -112,10 +164,19 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     # own agent joins the table
     ev = out / "eval" / "RRPassiveShoulder-v0"
     stamps = {p.stem: p.stat().st_mtime_ns for p in ev.glob("*.json")}
-    hashes = {k: json.loads((out / "agents" / "RRPassiveShoulder-v0" / k / "agent.json").read_text())["config_hash"]
-              for k in ("bc", "dagger", "ppo")}
-    cfg3 = load_config("quick", ov + ["bc.epochs=2", "example_tasks=0",
-                                      "external.mine.RRPassiveShoulder-v0=tests.training.test_own_agents:half_policy"])
+    hashes = {
+        k: json.loads((out / "agents" / "RRPassiveShoulder-v0" / k / "agent.json").read_text())["config_hash"]
+        for k in ("bc", "dagger", "ppo")
+    }
+    cfg3 = load_config(
+        "quick",
+        ov
+        + [
+            "bc.epochs=2",
+            "example_tasks=0",
+            "external.mine.RRPassiveShoulder-v0=tests.training.test_own_agents:half_policy",
+        ],
+    )
     res3 = run_benchmark(cfg3, out, progress=False)
     assert not res3["errors"]
     again = {p.stem: p.stat().st_mtime_ns for p in ev.glob("*.json")}
@@ -127,9 +188,17 @@ def test_tiny_benchmark_end_to_end(tmp_path):
     assert mine["success_rate"]["mean"] == 0.0 and mine["n_tasks"] == 4
     assert "| mine |" in (out / "table.md").read_text()
     # two runs into one directory at once: refused
-    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from training.common.io import OutputLock; "
-                               "lock = OutputLock(sys.argv[1]).acquire(); print('held', flush=True); time.sleep(60)", str(out)],
-                              stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from training.common.io import OutputLock; "
+            "lock = OutputLock(sys.argv[1]).acquire(); print('held', flush=True); time.sleep(60)",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
         with pytest.raises(ValueError, match="another .* is writing"):
@@ -139,20 +208,40 @@ def test_tiny_benchmark_end_to_end(tmp_path):
         holder.wait()
 
 
-TINY = ["envs=[RRPassiveShoulder-v0]", "suite_tasks=3", "workers=1", "dataset_episodes={RRPassiveShoulder-v0: 4}",
-        "bc={hidden: [16, 16], epochs: 3, patience: 2}", "dagger={rounds: 1, episodes_per_round: 2, finetune_epochs: 2}",
-        "per_env={}", "stroboscopes=false", "example_tasks=0", "baselines=[zero, open-loop-expert]", "plan_library={extra_tasks: 2}",
-        "plan_network={epochs: 2, hidden: [16], gate_hidden: [8]}", "dart={rounds: 1, episodes_per_round: 2, finetune_epochs: 2, select_tasks: 0}",
-        "ppo={timesteps: 1024, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 512, overrides: {n_envs: 8, "
-        "n_steps: 64, batch_size: 256, n_epochs: 1}}",
-        "ppo_residual={timesteps: 512, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 512, overrides: {n_envs: 8, "
-        "n_steps: 64, batch_size: 256, n_epochs: 1}}"]
+TINY = [
+    "envs=[RRPassiveShoulder-v0]",
+    "suite_tasks=3",
+    "workers=1",
+    "dataset_episodes={RRPassiveShoulder-v0: 4}",
+    "bc={hidden: [16, 16], epochs: 3, patience: 2}",
+    "dagger={rounds: 1, episodes_per_round: 2, finetune_epochs: 2}",
+    "per_env={}",
+    "stroboscopes=false",
+    "example_tasks=0",
+    "baselines=[zero, open-loop-expert]",
+    "plan_library={extra_tasks: 2}",
+    "plan_network={epochs: 2, hidden: [16], gate_hidden: [8]}",
+    "dart={rounds: 1, episodes_per_round: 2, finetune_epochs: 2, select_tasks: 0}",
+    "ppo={timesteps: 1024, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 512, overrides: {n_envs: 8, "
+    "n_steps: 64, batch_size: 256, n_epochs: 1}}",
+    "ppo_residual={timesteps: 512, eval_freq: 512, eval_tasks: 2, checkpoint_freq: 512, overrides: {n_envs: 8, "
+    "n_steps: 64, batch_size: 256, n_epochs: 1}}",
+]
 
 
 def _outcome(results: dict) -> list[tuple]:
     """What a benchmark found, without its timings."""
-    return [(r["agent"], r["success_rate"]["mean"], r["success_rate_10x"]["mean"], r["scaled_error"]["median"],
-             r["J_ratio"] and r["J_ratio"]["median"], r["budget"]["samples_per_seed"]) for r in results["rows"]]
+    return [
+        (
+            r["agent"],
+            r["success_rate"]["mean"],
+            r["success_rate_10x"]["mean"],
+            r["scaled_error"]["median"],
+            r["J_ratio"] and r["J_ratio"]["median"],
+            r["budget"]["samples_per_seed"],
+        )
+        for r in results["rows"]
+    ]
 
 
 def test_a_benchmark_killed_mid_way_and_started_again_ends_as_an_uninterrupted_one(tmp_path):
@@ -165,9 +254,15 @@ def test_a_benchmark_killed_mid_way_and_started_again_ends_as_an_uninterrupted_o
     argv = [sys.executable, "-m", "training.benchmark", "--out", str(out), "--no-progress"]
     for ov in TINY:
         argv += ["--set", ov]
-    proc = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+    proc = subprocess.Popen(
+        argv,
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
     deadline = time.monotonic() + 300
+
     def finished_agents() -> list:
         try:  # the run renames staged folders while it is walked
             return list((out / "agents").rglob("agent.json"))
@@ -179,16 +274,27 @@ def test_a_benchmark_killed_mid_way_and_started_again_ends_as_an_uninterrupted_o
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (out / "results.json").exists(), "the run finished before it was killed"
-    again = subprocess.run(argv, capture_output=True, text=True, timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    again = subprocess.run(
+        argv, capture_output=True, text=True, timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1"}
+    )
     assert again.returncode == 0, again.stderr[-2000:]
     assert _outcome(json.loads((out / "results.json").read_text())) == _outcome(whole)
 
 
 def test_a_dagger_field_added_later_leaves_the_hash_of_agents_made_before_it(tmp_path):
     """select_tasks = 0 is DAgger as it was before the field existed: the agents made then stay reusable."""
+
     def inputs(dagger):
-        return LearnerInputs(env="RRPassiveShoulder-v0", seed=0, agent_dir=tmp_path / "a", bc_agent_dir=tmp_path / "b",
-                             bc={}, dagger=dagger, ppo={}, dataset=DatasetRef("rr/x/expert-v1", str(tmp_path)))
+        return LearnerInputs(
+            env="RRPassiveShoulder-v0",
+            seed=0,
+            agent_dir=tmp_path / "a",
+            bc_agent_dir=tmp_path / "b",
+            bc={},
+            dagger=dagger,
+            ppo={},
+            dataset=DatasetRef("rr/x/expert-v1", str(tmp_path)),
+        )
 
     assert _dagger_hash(inputs({})) == _dagger_hash(inputs({"select_tasks": 0}))
     assert _dagger_hash(inputs({"select_tasks": 100})) != _dagger_hash(inputs({}))

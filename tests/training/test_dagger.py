@@ -7,11 +7,11 @@ import pytest
 import torch
 
 from training import evaluate_suite, load_agent
-from training.learners.bc import BCConfig, train_bc
+from training.agents.experts import expert_demonstrations
 from training.common.registry import make_agent
 from training.common.rollout import collect
+from training.learners.bc import BCConfig, train_bc
 from training.learners.dagger import DAggerConfig, beta_schedule, train_dagger
-from training.agents.experts import expert_demonstrations
 
 ENV = "RRPassiveShoulder-v0"
 torch.set_num_threads(1)
@@ -20,8 +20,14 @@ torch.set_num_threads(1)
 def test_dagger_aggregates_closed_loop_labels(tmp_path, shoulder_references):
     refs = shoulder_references
     demos = expert_demonstrations(ENV, refs)
-    cfg = DAggerConfig(bc=BCConfig(env_id=ENV, hidden=(32, 32), epochs=10, patience=3), rounds=2,
-                       episodes_per_round=3, beta0=0.5, beta_decay=0.5, finetune_epochs=3)
+    cfg = DAggerConfig(
+        bc=BCConfig(env_id=ENV, hidden=(32, 32), epochs=10, patience=3),
+        rounds=2,
+        episodes_per_round=3,
+        beta0=0.5,
+        beta_decay=0.5,
+        finetune_epochs=3,
+    )
     assert beta_schedule(cfg) == [0.5, 0.25]
     agent, hist = train_dagger(demos, cfg, refs, tmp_path / "dagger")
     rounds = hist["rounds"]
@@ -39,29 +45,36 @@ def test_dagger_aggregates_closed_loop_labels(tmp_path, shoulder_references):
 def test_dagger_starts_from_a_given_bc_agent(tmp_path, shoulder_references):
     refs = shoulder_references
     demos = expert_demonstrations(ENV, refs)
-    bc, _ = train_bc(demos, BCConfig(env_id=ENV, hidden=(16,), epochs=3, patience=3, feature_kind="invariant"),
-                     tmp_path / "bc")
+    bc, _ = train_bc(
+        demos, BCConfig(env_id=ENV, hidden=(16,), epochs=3, patience=3, feature_kind="invariant"), tmp_path / "bc"
+    )
     cfg = DAggerConfig(bc=BCConfig(env_id=ENV), rounds=0, initial=str(tmp_path / "bc"))
     agent, hist = train_dagger(demos, cfg, refs, tmp_path / "dagger")
     assert hist["rounds"][0]["initial"] == str(tmp_path / "bc") and agent.kind == "dagger"
     assert agent.feature_kind == "invariant"  # the refits keep the initial network's features
     assert np.array_equal(agent.predict(demos.obs[:20])[0], bc.predict(demos.obs[:20])[0])
     with pytest.raises(ValueError, match="passive joint elbow vs shoulder"):  # demonstrations of the other arm
-        train_dagger(demos, DAggerConfig(bc=BCConfig(env_id="RRPassiveElbow-v0"), rounds=0,
-                                         initial=str(tmp_path / "bc")), refs)
+        train_dagger(
+            demos, DAggerConfig(bc=BCConfig(env_id="RRPassiveElbow-v0"), rounds=0, initial=str(tmp_path / "bc")), refs
+        )
 
 
 def test_dagger_keeps_the_round_that_rolls_out_best(tmp_path, shoulder_references):
     """select_tasks: every round (BC start included) is rolled out on fresh validation tasks and the best is saved,
     so DAgger cannot end below its start on them; the validation tasks are neither held-out nor training tasks."""
-    from training.learners.bc import rollout_score
     from training.common.validation import SELECT_SEED_BASE, validation_tasks
+    from training.learners.bc import rollout_score
     from training.suites import RESERVED_SEEDS, load_suite
 
     refs = shoulder_references
     demos = expert_demonstrations(ENV, refs)
-    cfg = DAggerConfig(bc=BCConfig(env_id=ENV, hidden=(32, 32), epochs=10, patience=3), rounds=2,
-                       episodes_per_round=3, finetune_epochs=3, select_tasks=6)
+    cfg = DAggerConfig(
+        bc=BCConfig(env_id=ENV, hidden=(32, 32), epochs=10, patience=3),
+        rounds=2,
+        episodes_per_round=3,
+        finetune_epochs=3,
+        select_tasks=6,
+    )
     agent, hist = train_dagger(demos, cfg, refs, tmp_path / "dagger")
     rounds = hist["rounds"]
     keys = [(r["validation_success"], -r["validation_error"]) for r in rounds]
@@ -100,8 +113,9 @@ def test_dart_rollouts_leave_the_plan_by_the_injected_noise_and_keep_the_oracles
 
 
 @pytest.mark.parametrize("initial", [False, True])
-def test_dagger_interrupted_by_ctrl_c_resumes_after_its_last_round(initial, small_dataset, tmp_path, monkeypatch,
-                                                                   capsys):
+def test_dagger_interrupted_by_ctrl_c_resumes_after_its_last_round(
+    initial, small_dataset, tmp_path, monkeypatch, capsys
+):
     """``python -m training.learners.dagger`` stopped by Ctrl-C in its second round says "rerun the same command to
     resume"; the rerun continues after the first round (the rollouts of round 1 are not made again) and ends
     with the same weights and history as a run never interrupted."""
@@ -111,7 +125,9 @@ def test_dagger_interrupted_by_ctrl_c_resumes_after_its_last_round(initial, smal
     out, _ = small_dataset
     data = ["--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(out)]
     small = ["--hidden", "16", "--epochs", "4", "--patience", "50", "--batch-size", "16"]
-    argv = data + small + ["--rounds", "3", "--episodes-per-round", "2", "--finetune-epochs", "2", "--select-tasks", "2"]
+    argv = (
+        data + small + ["--rounds", "3", "--episodes-per-round", "2", "--finetune-epochs", "2", "--select-tasks", "2"]
+    )
     if initial:
         assert bc_main(data + small + ["--out", str(tmp_path / "bc")]) == 0
         argv += ["--initial", str(tmp_path / "bc")]

@@ -22,18 +22,44 @@ import pytest
 import rr_env  # noqa: F401
 from expert import Problem, solve
 from rr_env.tasks import Task
+from tests.training.small_datasets import SHOULDER as ENV  # noqa: E402
+from tests.training.small_datasets import SHOULDER_DATASET as DID
+from tests.training.small_datasets import SMALL as CFG
 from training.common.parallel import run_tasks
+from training.datasets import (
+    GenerateConfig,
+    dataset_spec,
+    episode_metadata,
+    generate,
+    load_demonstrations,
+    load_npz,
+    load_references,
+    npz_path,
+    open_dataset,
+)
+from training.datasets.__main__ import main as datasets_main
 from training.datasets.episodes import INFO_KEYS, replay_actions
 from training.datasets.storage import kept_record, read_record, record_path, write_record
-from training.datasets.__main__ import main as datasets_main
-from training.datasets import (GenerateConfig, dataset_spec, episode_metadata, generate, load_demonstrations,
-                               load_npz, load_references, npz_path, open_dataset)
-
-from tests.training.small_datasets import SHOULDER as ENV, SHOULDER_DATASET as DID, SMALL as CFG  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
-ARRAY_KEYS = ("observations", "actions", "rewards", "terminations", "truncations", "obs_offsets", "step_offsets",
-              "info_energy", "info_final_error", "info_success", "J_star", "task_index", "x0", "xf", "T", "N")
+ARRAY_KEYS = (
+    "observations",
+    "actions",
+    "rewards",
+    "terminations",
+    "truncations",
+    "obs_offsets",
+    "step_offsets",
+    "info_energy",
+    "info_final_error",
+    "info_success",
+    "J_star",
+    "task_index",
+    "x0",
+    "xf",
+    "T",
+    "N",
+)
 
 
 def _in_process(capsys, *args: str) -> tuple[int, str]:
@@ -43,8 +69,15 @@ def _in_process(capsys, *args: str) -> tuple[int, str]:
 
 
 def _cli(*args: str, env: dict | None = None, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "training.datasets", *args], capture_output=True, text=True,
-                          cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1", **(env or {})}, timeout=300, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "training.datasets", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "OMP_NUM_THREADS": "1", **(env or {})},
+        timeout=300,
+        **kw,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -77,8 +110,14 @@ def test_summary_and_minari_round_trip_in_a_fresh_process(made):
         " 'J': [x['J_star'] for x in m], 'obs': list(ep.observations.shape), 'act': list(ep.actions.shape),"
         " 'meta': sorted(ds.storage.metadata)}))\n"
     )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd="/",
-                       env={**os.environ, "MINARI_DATASETS_PATH": str(out)}, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd="/",
+        env={**os.environ, "MINARI_DATASETS_PATH": str(out)},
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout.strip().splitlines()[-1])
     assert d["n"] == 4 and d["env"] == ENV and d["mt"] == 400.0
@@ -93,13 +132,13 @@ def test_dataset_files_get_the_usual_mode_not_a_temp_files_0600(made):
 
     out, _ = made
     files = [p for p in out.rglob("*") if p.is_file()]
-    assert files and {p.stat().st_mode & 0o777 for p in files} == {file_mode()}, \
-        {str(p.relative_to(out)): oct(p.stat().st_mode & 0o777) for p in files}
+    assert files and {p.stat().st_mode & 0o777 for p in files} == {file_mode()}, {
+        str(p.relative_to(out)): oct(p.stat().st_mode & 0o777) for p in files
+    }
 
 
 @pytest.mark.parametrize("which", ["shoulder", "elbow"])
-def test_the_normalised_score_ranks_the_expert_above_twice_its_energy_above_failures(which, made,
-                                                                                    small_elbow_dataset):
+def test_the_normalised_score_ranks_the_expert_above_twice_its_energy_above_failures(which, made, small_elbow_dataset):
     """Minari's normalised score (dataset metadata ``ref_max_score``, ``ref_min_score``) is 1 for the expert and
     0 for an agent whose return is twice the expert's: reaching every target at twice the optimal energy scores
     0 (<= 0.5), at 100 times -98 (not 0.9988, as with the zero-torque minimum the terminal penalty dominated);
@@ -115,7 +154,8 @@ def test_the_normalised_score_ranks_the_expert_above_twice_its_energy_above_fail
     expert = np.array([m["return"] for m in metas])
     energy = np.array([m["replay_energy"] for m in metas])
     assert meta["ref_max_score"] == pytest.approx(expert.mean()) and meta["ref_min_score"] == pytest.approx(
-        2 * expert.mean())
+        2 * expert.mean()
+    )
     assert meta["num_episodes_average_score"] == ds.total_episodes == len(metas)
     assert "twice" in meta["score_convention"] and meta["rr_metadata_version"] == 2
 
@@ -123,15 +163,19 @@ def test_the_normalised_score_ranks_the_expert_above_twice_its_energy_above_fail
         return float(minari.get_normalized_score(ds, np.mean(returns)))
 
     def replayed(f):
-        return [float(np.sum(replay_actions(env, m["task"], f(np.asarray(e.actions, np.float32)), mt)["rewards"]))
-                for m, e in zip(metas, ds.iterate_episodes())]
+        return [
+            float(np.sum(replay_actions(env, m["task"], f(np.asarray(e.actions, np.float32)), mt)["rewards"]))
+            for m, e in zip(metas, ds.iterate_episodes())
+        ]
 
     assert score(expert) == pytest.approx(1.0)
     twice, hundred = score(expert - energy), score(expert - 99 * energy)  # the same final states, more energy
     assert twice <= 0.5 and twice == pytest.approx(0.0, abs=1e-9) and hundred == pytest.approx(-98.0, rel=1e-6)
-    failures = {"zero torque": replayed(lambda a: 0 * a),
-                "cut off halfway": replayed(lambda a: np.concatenate([a[: len(a) // 2], 0 * a[len(a) // 2:]])),
-                "10 % short": replayed(lambda a: (0.9 * a).astype(np.float32))}
+    failures = {
+        "zero torque": replayed(lambda a: 0 * a),
+        "cut off halfway": replayed(lambda a: np.concatenate([a[: len(a) // 2], 0 * a[len(a) // 2 :]])),
+        "10 % short": replayed(lambda a: (0.9 * a).astype(np.float32)),
+    }
     for name, returns in failures.items():
         assert score(returns) < twice, (name, score(returns))
     z = load_npz(npz_path(out, ds.spec.dataset_id))["metadata"]
@@ -202,20 +246,27 @@ def test_rerun_of_a_finished_dataset_reports_it_and_other_settings_are_refused(m
     again = generate(CFG, out, workers=1)
     assert again.kept == s.kept and again.new_in_this_run == 0 and again.J_star == s.J_star
     before = sorted(p.relative_to(out) for p in out.rglob("*"))
-    code, err = _in_process(capsys, "generate", "--env", ENV, "--episodes", "5", "--seed", "3", "--N", "16", "--out", str(out))
+    code, err = _in_process(
+        capsys, "generate", "--env", ENV, "--episodes", "5", "--seed", "3", "--N", "16", "--out", str(out)
+    )
     assert code == 2 and len(err.strip().splitlines()) == 1 and "of 4 episodes; one of 5 is another dataset" in err
-    code, err = _in_process(capsys, "generate", "--env", ENV, "--episodes", "4", "--seed", "4", "--N", "16", "--out", str(out))
+    code, err = _in_process(
+        capsys, "generate", "--env", ENV, "--episodes", "4", "--seed", "4", "--N", "16", "--out", str(out)
+    )
     assert code == 2 and len(err.strip().splitlines()) == 1 and "other settings (seed differ)" in err
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
 
 
-@pytest.mark.parametrize("args, text", [
-    (["--env", "CartPole-v1"], "not an rr_env"),
-    (["--env", "NoSuchEnv-v9"], "unknown env id"),
-    (["--episodes", "0"], "episodes must be a positive"),
-    (["--episodes", "x"], "must be an integer"),
-    (["--max-torque", "-1"], "max_torque"),
-])
+@pytest.mark.parametrize(
+    "args, text",
+    [
+        (["--env", "CartPole-v1"], "not an rr_env"),
+        (["--env", "NoSuchEnv-v9"], "unknown env id"),
+        (["--episodes", "0"], "episodes must be a positive"),
+        (["--episodes", "x"], "must be an integer"),
+        (["--max-torque", "-1"], "max_torque"),
+    ],
+)
 def test_bad_arguments_exit_2_with_one_line_and_touch_nothing(tmp_path, args, text, capsys):
     out = tmp_path / "out"
     try:
@@ -233,10 +284,30 @@ def test_the_module_entry_point_gives_no_traceback(tmp_path):
 
 def test_sigkill_mid_run_then_same_command_finishes_without_duplicates(made, tmp_path):
     out = tmp_path / "killed"
-    cmd = ["generate", "--env", ENV, "--episodes", "4", "--seed", "3", "--N", "16", "--out", str(out),
-           "--workers", "1", "--no-progress"]
-    proc = subprocess.Popen([sys.executable, "-m", "training.datasets", *cmd], cwd=ROOT, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    cmd = [
+        "generate",
+        "--env",
+        ENV,
+        "--episodes",
+        "4",
+        "--seed",
+        "3",
+        "--N",
+        "16",
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "training.datasets", *cmd],
+        cwd=ROOT,
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
     records = out / ".work" / DID.replace("/", "-") / "records"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list(records.glob("ep_*"))) < 1 and proc.poll() is None:
@@ -326,11 +397,23 @@ def test_records_round_trip_and_damaged_ones_are_redone(tmp_path):
     an ``.npz`` record of an earlier version still reads."""
     n = 5
     rng = np.random.default_rng(0)
-    arrays = {"observations": rng.normal(size=(n + 1, 18)).astype(np.float32), "actions": rng.normal(size=(n, 1)).astype(np.float32),
-              "rewards": rng.normal(size=n), "terminations": np.arange(n) == n - 1, "truncations": np.zeros(n, dtype=bool),
-              "infos": {k: (np.full((n + 1, 4), np.nan) if k == "final_error" else rng.normal(size=n + 1))
-                        for k in INFO_KEYS}}
-    rec = {"index": 7, "kept": True, "reason": "", "meta": {"index": 7, "J_star": 1.5, "x": float("nan")}, "arrays": arrays}
+    arrays = {
+        "observations": rng.normal(size=(n + 1, 18)).astype(np.float32),
+        "actions": rng.normal(size=(n, 1)).astype(np.float32),
+        "rewards": rng.normal(size=n),
+        "terminations": np.arange(n) == n - 1,
+        "truncations": np.zeros(n, dtype=bool),
+        "infos": {
+            k: (np.full((n + 1, 4), np.nan) if k == "final_error" else rng.normal(size=n + 1)) for k in INFO_KEYS
+        },
+    }
+    rec = {
+        "index": 7,
+        "kept": True,
+        "reason": "",
+        "meta": {"index": 7, "J_star": 1.5, "x": float("nan")},
+        "arrays": arrays,
+    }
     path = write_record(tmp_path, rec)
     assert path == record_path(tmp_path, 7, True) and path.suffix == ".rec"
     back = kept_record(tmp_path, 7)
@@ -364,9 +447,14 @@ def test_a_record_of_metadata_version_1_reads_with_is_success_from_success(tmp_p
     old_keys = [k for k in INFO_KEYS if k != "is_success"]
     infos = {k: (np.full((n + 1, 4), np.nan) if k == "final_error" else np.zeros(n + 1)) for k in old_keys}
     infos["success"] = np.arange(n + 1) == n
-    arrays = {"observations": np.zeros((n + 1, 18), np.float32), "actions": np.zeros((n, 1), np.float32),
-              "rewards": np.zeros(n), "terminations": np.arange(n) == n - 1, "truncations": np.zeros(n, dtype=bool),
-              **{f"info_{k}": v for k, v in infos.items()}}
+    arrays = {
+        "observations": np.zeros((n + 1, 18), np.float32),
+        "actions": np.zeros((n, 1), np.float32),
+        "rewards": np.zeros(n),
+        "terminations": np.arange(n) == n - 1,
+        "truncations": np.zeros(n, dtype=bool),
+        **{f"info_{k}": v for k, v in infos.items()},
+    }
     path = record_path(tmp_path, 3, True)
     path.write_bytes(_record_bytes({"index": 3, "kept": True, "reason": "", "meta": {"index": 3}}, arrays))
     back = kept_record(tmp_path, 3)

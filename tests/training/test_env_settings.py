@@ -13,14 +13,15 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from tests.training.small_datasets import SHOULDER, SHOULDER_DATASET
 
+from tests.training.small_datasets import SHOULDER, SHOULDER_DATASET
 from training import EnvSpec, env_spec, evaluate_suite, load_agent
-from training.learners.bc import BCConfig, main as bc_main, train_bc
+from training.agents.experts import OpenLoopExpertAgent
 from training.common.spec import spec_of
 from training.datasets import GenerateConfig, episode_metadata, load_demonstrations, load_references, open_dataset
 from training.evaluate import evaluate
-from training.agents.experts import OpenLoopExpertAgent
+from training.learners.bc import BCConfig, train_bc
+from training.learners.bc import main as bc_main
 from training.suites import load_suite
 
 ELBOW = "RRPassiveElbow-v0"
@@ -49,8 +50,9 @@ def test_an_agent_is_made_for_the_max_torque_of_the_env_it_is_evaluated_on():
     """Case 1: the open-loop expert of the default env refuses an env with max_torque 200; made for it, it acts
     by u* / 200 and replays the optimum."""
     with pytest.raises(ValueError, match="max_torque 400 vs 200 N m"):
-        evaluate_suite(load_agent("open-loop-expert", env_id=SHOULDER), "shoulder-heldout", 3,
-                       env_kwargs={"max_torque": 200.0})
+        evaluate_suite(
+            load_agent("open-loop-expert", env_id=SHOULDER), "shoulder-heldout", 3, env_kwargs={"max_torque": 200.0}
+        )
     agent = load_agent("open-loop-expert", env_id=SHOULDER, max_torque=200.0)
     res = evaluate_suite(agent, "shoulder-heldout", 3, env_kwargs={"max_torque": 200.0})
     assert res.aggregate["success_rate"] == 1.0 and all(abs(t["J_ratio_exact"] - 1) < 1e-6 for t in res.tasks)
@@ -73,7 +75,7 @@ def test_references_of_a_dataset_use_the_max_torque_it_records(low_torque_datase
     metas = episode_metadata(open_dataset(SHOULDER_DATASET, out))
     for r, m in zip(refs, metas):
         assert np.max(np.abs(r.u_star)) <= 1.5 + 1e-6
-        assert r.task.dt * np.sum(r.u_star ** 2) == pytest.approx(m["J_star"], rel=1e-5)
+        assert r.task.dt * np.sum(r.u_star**2) == pytest.approx(m["J_star"], rel=1e-5)
     assert np.allclose(refs[0].u_star, demos.actions[:16, 0] * 1.5)
     with pytest.raises(ValueError, match="passive joint elbow vs shoulder"):
         load_references(SHOULDER_DATASET, small_dataset[0], env_id=ELBOW)
@@ -87,8 +89,9 @@ def test_a_learner_refuses_demonstrations_of_another_env(small_dataset, tmp_path
     with pytest.raises(ValueError, match="passive joint elbow vs shoulder"):
         train_bc(demos, BCConfig(env_id=ELBOW, hidden=(8,), epochs=1), tmp_path / "bc")
     assert not (tmp_path / "bc").exists()
-    code = bc_main(["--env", ELBOW, "--dataset", SHOULDER_DATASET, "--datasets-path", str(out),
-                    "--out", str(tmp_path / "cli")])
+    code = bc_main(
+        ["--env", ELBOW, "--dataset", SHOULDER_DATASET, "--datasets-path", str(out), "--out", str(tmp_path / "cli")]
+    )
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and err.startswith("error:") and "passive joint" in err, err
     assert not (tmp_path / "cli").exists()
@@ -109,8 +112,10 @@ def test_a_learned_agent_acts_for_its_datasets_env_and_refuses_others(low_torque
     assert res.aggregate["n_tasks"] == len(tasks)
     with pytest.raises(ValueError, match="max_torque 1.5 vs 400 N m"):
         evaluate(loaded, SHOULDER, tasks, J_star=[1.0] * len(tasks))
-    default = train_bc(load_demonstrations(SHOULDER_DATASET, small_dataset[0]),
-                       BCConfig(env_id=SHOULDER, hidden=(8,), epochs=2, patience=2))[0]
+    default = train_bc(
+        load_demonstrations(SHOULDER_DATASET, small_dataset[0]),
+        BCConfig(env_id=SHOULDER, hidden=(8,), epochs=2, patience=2),
+    )[0]
     with pytest.raises(ValueError, match=r"tasks with N = 64 \(it is made for N = 16\)"):
         evaluate_suite(default, "shoulder-heldout", 2)
 

@@ -8,9 +8,9 @@ import pytest
 
 from rr_env import TaskSampler
 from training import Agent, load_agent
+from training.agents.experts import ClosedLoopExpertAgent
 from training.evaluate import aggregate, evaluate_suite
 from training.evaluate import main as evaluate_main
-from training.agents.experts import ClosedLoopExpertAgent
 
 ENV = "RRPassiveShoulder-v0"
 
@@ -73,12 +73,38 @@ def test_extra_energy_gives_ratio_above_one():
 
 
 def test_aggregate_counts_failures_as_failures():
-    rows = [{"success": True, "success_3x": True, "success_10x": True, "J": 2.0, "J_ratio": 1.0, "J_regret": 0.0,
-             "scaled_error": 0.5, "overspeed": False},
-            {"success": False, "success_3x": False, "success_10x": True, "J": 0.1, "J_ratio": 0.05, "J_regret": -1.9,
-             "scaled_error": 5.0, "overspeed": False},
-            {"success": False, "success_3x": False, "success_10x": False, "J": 9.0, "J_ratio": 4.5, "J_regret": 7.0,
-             "scaled_error": None, "overspeed": True}]
+    rows = [
+        {
+            "success": True,
+            "success_3x": True,
+            "success_10x": True,
+            "J": 2.0,
+            "J_ratio": 1.0,
+            "J_regret": 0.0,
+            "scaled_error": 0.5,
+            "overspeed": False,
+        },
+        {
+            "success": False,
+            "success_3x": False,
+            "success_10x": True,
+            "J": 0.1,
+            "J_ratio": 0.05,
+            "J_regret": -1.9,
+            "scaled_error": 5.0,
+            "overspeed": False,
+        },
+        {
+            "success": False,
+            "success_3x": False,
+            "success_10x": False,
+            "J": 9.0,
+            "J_ratio": 4.5,
+            "J_regret": 7.0,
+            "scaled_error": None,
+            "overspeed": True,
+        },
+    ]
     ag = aggregate(rows)
     assert ag["success_rate"] == pytest.approx(1 / 3) and ag["success_rate_10x"] == pytest.approx(2 / 3)
     assert ag["J_ratio"]["median"] == 1.0 and ag["J_ratio"]["n"] == 1  # the cheap failure is not in it
@@ -90,21 +116,59 @@ def test_aggregate_counts_failures_as_failures():
 def test_cli_on_a_task_file_solves_and_caches_j_star(tmp_path):
     tasks = TaskSampler("shoulder").sample_many(3, seed=123)
     f = tmp_path / "tasks.json"
-    f.write_text(json.dumps([t.to_dict() for t in tasks[:2]] + [{**tasks[2].to_dict(), "J_star": 1e9,
-                                                                   "J_star_tol": 2e9}]))
+    f.write_text(
+        json.dumps([t.to_dict() for t in tasks[:2]] + [{**tasks[2].to_dict(), "J_star": 1e9, "J_star_tol": 2e9}])
+    )
     out = tmp_path / "r.json"
     cache = tmp_path / "cache"
-    assert evaluate_main(["--agent", "open-loop-expert", "--env", ENV, "--tasks", str(f), "--out", str(out),
-                          "--cache-dir", str(cache)]) == 0
+    assert (
+        evaluate_main(
+            [
+                "--agent",
+                "open-loop-expert",
+                "--env",
+                ENV,
+                "--tasks",
+                str(f),
+                "--out",
+                str(out),
+                "--cache-dir",
+                str(cache),
+            ]
+        )
+        == 0
+    )
     doc = json.loads(out.read_text())
     assert set(doc) >= {"agent", "env", "tasks", "aggregate"} and doc["env"] == ENV
     row = doc["tasks"][0]
-    assert set(row) >= {"task", "J", "J_star", "J_star_tol", "J_ratio", "J_regret", "J_ratio_exact", "success",
-                        "success_3x", "success_10x", "final_error", "scaled_error", "overspeed", "integration_failed",
-                        "steps"}
+    assert set(row) >= {
+        "task",
+        "J",
+        "J_star",
+        "J_star_tol",
+        "J_ratio",
+        "J_regret",
+        "J_ratio_exact",
+        "success",
+        "success_3x",
+        "success_10x",
+        "final_error",
+        "scaled_error",
+        "overspeed",
+        "integration_failed",
+        "steps",
+    }
     assert row["success"] and abs(row["J_ratio_exact"] - 1) < 1e-6 and row["J_ratio"] >= 1 and row["steps"] == 64
     assert row["final_error"][0] is None and row["final_error"][2] is None  # free components
     assert doc["tasks"][2]["J_star"] == 1e9 and doc["tasks"][2]["J_star_tol"] == 2e9  # given optima used as they are
     assert len(list(cache.glob("*.npz"))) == 3  # the open-loop agent's u* of the third task is cached too
-    assert set(doc["aggregate"]) >= {"n_tasks", "success_rate", "success_rate_3x", "success_rate_10x", "J_ratio",
-                                     "J_regret", "scaled_error", "success_vs_tolerance"}
+    assert set(doc["aggregate"]) >= {
+        "n_tasks",
+        "success_rate",
+        "success_rate_3x",
+        "success_rate_10x",
+        "J_ratio",
+        "J_regret",
+        "scaled_error",
+        "success_vs_tolerance",
+    }

@@ -12,9 +12,9 @@ from expert import Problem, solve
 from rr_env import integrators
 from rr_env.params import ArmParams
 from rr_env.tasks import Task, TaskSampler, paper_task
-from training.common.references import OptimalReference
-from training.common.observation import state_from_obs
 from training.agents.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, ResolvingExpertAgent
+from training.common.observation import state_from_obs
+from training.common.references import OptimalReference
 
 P = ArmParams()
 
@@ -67,10 +67,13 @@ def test_open_loop_expert_replays_the_optimum(shoulder):
         agent.reset(Task(x0=(0, 0, 0, 0), xf=task.xf, T=task.T, N=task.N), solutions=[sol])
 
 
-@pytest.mark.parametrize("which, env_id, offset", [
-    ("shoulder", "RRPassiveShoulder-v0", [0.02, -0.02, 0.05, 0.0]),
-    ("elbow", "RRPassiveElbow-v0", [0.02, -0.02, 0.0, 0.05]),
-])
+@pytest.mark.parametrize(
+    "which, env_id, offset",
+    [
+        ("shoulder", "RRPassiveShoulder-v0", [0.02, -0.02, 0.05, 0.0]),
+        ("elbow", "RRPassiveElbow-v0", [0.02, -0.02, 0.0, 0.05]),
+    ],
+)
 def test_closed_loop_recovers_from_a_perturbed_start_where_open_loop_fails(which, env_id, offset, request):
     task, sol = request.getfixturevalue(which)
     off = np.array(offset)
@@ -136,8 +139,9 @@ def test_resolving_expert_labels_a_state_off_the_plan_with_the_optimum_posed_the
     x = env.unwrapped.state.copy()
     rest = solve(Problem("shoulder", tuple(x), task.xf, task.T - k * task.dt, task.N - k, P))
     assert rest.success
-    ref = OptimalReference(task=task, J_star=sol.cost, u_star=np.asarray(sol.u), success=True,
-                           peak_torque=float(np.abs(sol.u).max()))
+    ref = OptimalReference(
+        task=task, J_star=sol.cost, u_star=np.asarray(sol.u), success=True, peak_torque=float(np.abs(sol.u).max())
+    )
     actions = {}
     for cls in (ResolvingExpertAgent, ClosedLoopExpertAgent):
         agent = cls(env_id)

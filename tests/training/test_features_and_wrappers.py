@@ -31,8 +31,13 @@ def test_mirrored_rollout_is_the_rollout_of_the_mirrored_task(env_id):
     task = info["task"]
     acts = np.random.default_rng(0).uniform(-0.05, 0.05, size=(task.N, 1)).astype(np.float32)
     runs = []
-    for t, sign in ((task, 1.0), (rr_env.Task(tuple(-v for v in task.x0), tuple(None if v is None else -v for v in task.xf),
-                                                task.T, task.N), -1.0)):
+    for t, sign in (
+        (task, 1.0),
+        (
+            rr_env.Task(tuple(-v for v in task.x0), tuple(None if v is None else -v for v in task.xf), task.T, task.N),
+            -1.0,
+        ),
+    ):
         obs, _ = env.reset(options={"task": t})
         O = [obs]
         for a in acts:
@@ -61,10 +66,13 @@ def test_shaping_telescopes_and_vec_matches_single_env():
         total += r
     assert done.all()
     assert np.allclose(total, -phi0, atol=1e-4)  # energy_scale 0: the terminal term vanishes too
-    single = ShapedReward(gym.make(ENV), energy_scale=0.01, terminal="log", success_bonus=1.0, shaping_weight=0.5,
-                          gamma=0.99)
-    vec = VecShapedReward(make_sb3_vec_env(ENV, num_envs=1, seed=9),
-                          RewardConfig(energy_scale=0.01, terminal="log", success_bonus=1.0, shaping_weight=0.5, gamma=0.99))
+    single = ShapedReward(
+        gym.make(ENV), energy_scale=0.01, terminal="log", success_bonus=1.0, shaping_weight=0.5, gamma=0.99
+    )
+    vec = VecShapedReward(
+        make_sb3_vec_env(ENV, num_envs=1, seed=9),
+        RewardConfig(energy_scale=0.01, terminal="log", success_bonus=1.0, shaping_weight=0.5, gamma=0.99),
+    )
     single.reset(seed=9)
     vec.reset()
     for a in actions[:, :1]:

@@ -12,8 +12,16 @@ from training import evaluate_suite, load_agent
 from training.common.references import optimal_references, solution_from_reference
 from training.learners.plan_library import PlanLibraryConfig, train_plan_library
 from training.suite_refine import main as refine_main
-from training.suites import (RESERVED_SEEDS, SUITE_DIR, SUITES, add_tolerance_optima, check_training_seed, load_suite,
-                             refine_suite, write_suite)
+from training.suites import (
+    RESERVED_SEEDS,
+    SUITE_DIR,
+    SUITES,
+    add_tolerance_optima,
+    check_training_seed,
+    load_suite,
+    refine_suite,
+    write_suite,
+)
 from training.suites import main as suites_main
 
 ENV = "RRPassiveShoulder-v0"
@@ -66,10 +74,17 @@ def _copy_suite(tmp_path, n):
 def test_refinement_keeps_only_lower_energies_the_env_replays(tmp_path):
     truth = load_suite("shoulder-heldout", 3)
     raised = _copy_suite(tmp_path, 3)
-    answers = {0: truth.references[0].u_star,  # the true optimum: 1 / 1.5 of the raised J*
-               1: 0.9 * truth.references[1].u_star}  # lower energy, but misses the target: rejected
-    r = refine_suite("shoulder-heldout", lambda t: answers.get(raised.tasks.index(t)), {"by": "test"},
-                     suite_dir=tmp_path, progress=False)
+    answers = {
+        0: truth.references[0].u_star,  # the true optimum: 1 / 1.5 of the raised J*
+        1: 0.9 * truth.references[1].u_star,
+    }  # lower energy, but misses the target: rejected
+    r = refine_suite(
+        "shoulder-heldout",
+        lambda t: answers.get(raised.tasks.index(t)),
+        {"by": "test"},
+        suite_dir=tmp_path,
+        progress=False,
+    )
     assert r.improved == (0,) and r.rejected == 1 and r.tried == 2
     assert r.ratios[0] == pytest.approx(1 / 1.5, rel=1e-6)
     again = load_suite("shoulder-heldout", suite_dir=tmp_path)  # the rewritten file loads (its hash is right)
@@ -78,8 +93,13 @@ def test_refinement_keeps_only_lower_energies_the_env_replays(tmp_path):
     assert again.identity["sha256"] != raised.identity["sha256"]
     doc = json.loads((tmp_path / f"{SUITES['shoulder-heldout'].stem}.json").read_text())
     assert doc["tasks"][0]["source"] == "continuation" and doc["refinement"]["runs"][-1]["improved"] == [0]
-    r2 = refine_suite("shoulder-heldout", lambda t: answers.get(raised.tasks.index(t)), {"by": "test"},
-                      suite_dir=tmp_path, progress=False)  # a second run finds nothing lower, keeps the first
+    r2 = refine_suite(
+        "shoulder-heldout",
+        lambda t: answers.get(raised.tasks.index(t)),
+        {"by": "test"},
+        suite_dir=tmp_path,
+        progress=False,
+    )  # a second run finds nothing lower, keeps the first
     runs = json.loads((tmp_path / f"{SUITES['shoulder-heldout'].stem}.json").read_text())["refinement"]["runs"]
     assert r2.improved == () and len(runs) == len(doc["refinement"]["runs"]) + 1
 
@@ -98,8 +118,21 @@ def test_refinement_from_a_plan_library_maps_its_canonical_optimum_onto_the_task
     (tmp_path / "suite").mkdir()
     _copy_suite(tmp_path / "suite", 3)
     train_plan_library(list(truth.references), PlanLibraryConfig(env_id=ENV), tmp_path / "pl")
-    assert refine_main(["--suite", "shoulder-heldout", "--suite-dir", str(tmp_path / "suite"),
-                        "--library", str(tmp_path / "pl"), "--candidates", "1"]) == 0
+    assert (
+        refine_main(
+            [
+                "--suite",
+                "shoulder-heldout",
+                "--suite-dir",
+                str(tmp_path / "suite"),
+                "--library",
+                str(tmp_path / "pl"),
+                "--candidates",
+                "1",
+            ]
+        )
+        == 0
+    )
     doc = json.loads((tmp_path / "suite" / f"{SUITES['shoulder-heldout'].stem}.json").read_text())
     assert [r["source"] for r in doc["tasks"]] == ["continuation", "cold", "cold"]
     assert doc["tasks"][0]["J_star"] == pytest.approx(truth.references[0].J_star, rel=1e-6)
@@ -135,8 +168,11 @@ def _v3_copy(tmp_path, n):
     stem = SUITES["shoulder-heldout"].stem
     doc = json.loads((SUITE_DIR / f"{stem}.json").read_text())
     rows = [{k: v for k, v in r.items() if not k.endswith("_tol")} for r in doc["tasks"][:n]]
-    meta = {k: v for k, v in doc.items() if k not in ("tasks", "sha256", "tolerances", "tolerance_solver",
-                                                       "tolerance_seconds", "upgraded_from")}
+    meta = {
+        k: v
+        for k, v in doc.items()
+        if k not in ("tasks", "sha256", "tolerances", "tolerance_solver", "tolerance_seconds", "upgraded_from")
+    }
     meta["version"] = 3
     (tmp_path / "mini-v3.json").write_text(json.dumps({**meta, "tasks": rows}))
     np.savez(tmp_path / "mini-v3.npz", u_star=np.load(SUITE_DIR / f"{stem}.npz")["u_star"][:n])
@@ -156,8 +192,9 @@ def test_the_tolerance_command_upgrades_a_stored_suite_and_resumes_from_its_jour
     journal = tmp_path / "mini-v4.tolerance-partial.jsonl"
     assert len(journal.read_text().splitlines()) == 2 and not (tmp_path / "mini-v4.json").exists()
     again = []
-    add_tolerance_optima("mini", from_version=3, suite_dir=tmp_path, progress=False,
-                         on_result=lambda i, r: again.append(i))
+    add_tolerance_optima(
+        "mini", from_version=3, suite_dir=tmp_path, progress=False, on_result=lambda i, r: again.append(i)
+    )
     assert len(again) == 1 and not journal.exists()  # only the task that was not finished
     s = load_suite("mini", suite_dir=tmp_path)
     truth = load_suite("shoulder-heldout", 3)

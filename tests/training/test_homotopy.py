@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from rr_env import TaskSampler
+from training.agents.experts import ResolvingExpertAgent
 from training.common.agent import Agent
 from training.common.homotopy import motion_class
 from training.common.rollout import collect
 from training.learners.dagger import DAggerConfig
-from training.agents.experts import ResolvingExpertAgent
 
 
 def _motion(theta1_end: float, bump: float, n: int = 65) -> np.ndarray:

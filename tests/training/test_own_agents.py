@@ -38,7 +38,8 @@ def own_module(tmp_path, monkeypatch):
         "from training import Agent\n"
         "def zero(obs):\n    return np.zeros((len(obs), 1))\n"
         "class Half(Agent):\n    name = 'half'\n"
-        "    def act(self, obs, deterministic):\n        return np.full((len(obs), 1), 0.5)\n")
+        "    def act(self, obs, deterministic):\n        return np.full((len(obs), 1), 0.5)\n"
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.chdir(tmp_path)
     yield "my_policies"
@@ -74,8 +75,12 @@ def test_one_command_evaluates_a_module_function_and_the_file_carries_its_proven
     assert json.loads(capsys.readouterr().out.splitlines()[-1])["suite"] == "shoulder-heldout"
     # an Agent subclass by module:Class, the env read from the suite
     out2 = tmp_path / "half.json"
-    assert evaluate_cli.main(["--agent", f"{own_module}:Half", "--suite", "shoulder-heldout", "--n", "3",
-                              "--out", str(out2)]) == 0
+    assert (
+        evaluate_cli.main(
+            ["--agent", f"{own_module}:Half", "--suite", "shoulder-heldout", "--n", "3", "--out", str(out2)]
+        )
+        == 0
+    )
     assert json.loads(out2.read_text())["env"] == ENV
 
 
@@ -123,13 +128,29 @@ def test_score_beside_a_benchmark_run_refuses_another_suite(tmp_path):
         score_cli.benchmark_table(bench, [benchmark_row(other.to_dict(), name="mine").row])
 
 
-@pytest.mark.parametrize("files, named", [
-    ({"agent.json": "{"}, "agent.json: not valid JSON"),
-    ({"agent.json": json.dumps({"kind": "bc", "env_id": ENV})}, "agent.json: no 'feature_kind'"),
-    ({"agent.json": json.dumps({"kind": "sb3", "algo": "sac", "env_id": ENV, "feature_kind": "raw",
-                                "action_scale": 1.0, "obs_norm": False})}, "model.zip is missing"),
-    ({"agent.json": json.dumps({"kind": "nobody", "env_id": ENV})}, "unknown agent kind 'nobody'"),
-])
+@pytest.mark.parametrize(
+    "files, named",
+    [
+        ({"agent.json": "{"}, "agent.json: not valid JSON"),
+        ({"agent.json": json.dumps({"kind": "bc", "env_id": ENV})}, "agent.json: no 'feature_kind'"),
+        (
+            {
+                "agent.json": json.dumps(
+                    {
+                        "kind": "sb3",
+                        "algo": "sac",
+                        "env_id": ENV,
+                        "feature_kind": "raw",
+                        "action_scale": 1.0,
+                        "obs_norm": False,
+                    }
+                )
+            },
+            "model.zip is missing",
+        ),
+        ({"agent.json": json.dumps({"kind": "nobody", "env_id": ENV})}, "unknown agent kind 'nobody'"),
+    ],
+)
 def test_a_damaged_or_partial_agent_directory_is_one_error_naming_the_file(files, named, tmp_path, capsys):
     d = tmp_path / "agent"
     d.mkdir()

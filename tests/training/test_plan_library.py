@@ -11,16 +11,21 @@ import pytest
 
 import expert
 from expert import Problem
-from rr_env import Task
-from training.evaluate import evaluate
-from rr_env import ArmParams
+from rr_env import ArmParams, Task
 from rr_env.integrators import rollout
-from training.learners.plan_library import _guess
-from training.learners.plan_library import (PlanLibraryAgent, PlanLibraryConfig, build_library, canonical_key, main,
-                                   solve_by_continuation,
-                                   train_plan_library)
-from training.suites import load_suite
 from tests.symmetries import transformed
+from training.evaluate import evaluate
+from training.learners.plan_library import (
+    PlanLibraryAgent,
+    PlanLibraryConfig,
+    _guess,
+    build_library,
+    canonical_key,
+    main,
+    solve_by_continuation,
+    train_plan_library,
+)
+from training.suites import load_suite
 
 ELBOW = "RRPassiveElbow-v0"
 SHOULDER = "RRPassiveShoulder-v0"
@@ -31,8 +36,10 @@ def elbow_refs():
     return list(load_suite("elbow-heldout", 2).references)
 
 
-@pytest.mark.parametrize("rotate, mirror, scale", [(0.0, False, 1.0), (1.3, False, 1.0), (0.0, True, 1.0),
-                                                   (0.0, False, 1.7), (-2.0, True, 0.6)])
+@pytest.mark.parametrize(
+    "rotate, mirror, scale",
+    [(0.0, False, 1.0), (1.3, False, 1.0), (0.0, True, 1.0), (0.0, False, 1.7), (-2.0, True, 0.6)],
+)
 def test_one_entry_reproduces_its_optimum_in_every_frame_of_the_arms_symmetries(elbow_refs, rotate, mirror, scale):
     """Base rotation, mirror and time scaling map an optimum onto an optimum (energy times scale^-3): a library of
     one demonstration drives each transformed task to its target at the transformed optimal energy."""
@@ -42,7 +49,7 @@ def test_one_entry_reproduces_its_optimum_in_every_frame_of_the_arms_symmetries(
     agent = PlanLibraryAgent(lib, PlanLibraryConfig(env_id=ELBOW))
     task = transformed(ref.task, rotate, mirror, scale)  # its T may leave the sampler's range: asked for explicitly
     # the exact target's optimum (this test is about it; J_star_tol given so that no box is solved)
-    J = ref.J_star * scale ** -3
+    J = ref.J_star * scale**-3
     res = evaluate(agent, ELBOW, [task], J_star=[J], J_star_tol=[J], allow_mismatch=True)
     row = res.tasks[0]
     assert row["success"] and row["scaled_error"] < 0.05
@@ -59,8 +66,9 @@ def test_the_expansion_is_second_order_in_the_task_offset(elbow_refs):
     direction = np.array([0.6, -0.5, 0.62])
     for d in (0.1, 0.05):
         pred = lib.predict(key + d * direction, 1, "nearest")
-        task = Task((0.0, pred.p[0], 0.0, 0.0), (pred.p[1], pred.p[0] + pred.p[2], 0.0, 0.0), 1.0, ref.task.N,
-                    angles="literal")
+        task = Task(
+            (0.0, pred.p[0], 0.0, 0.0), (pred.p[1], pred.p[0] + pred.p[2], 0.0, 0.0), 1.0, ref.task.N, angles="literal"
+        )
         problem = Problem.from_task(task, "elbow")
         x = rollout(ArmParams(), "elbow", np.asarray(problem.x0), pred.U, problem.h)
         exact = expert.resolve(problem, _guess(problem, "elbow", x, pred.U))  # the optimum of the entry's class
@@ -115,15 +123,18 @@ def test_tasks_outside_the_library_and_bad_settings_are_refused(elbow_refs):
         agent.reset(dataclasses.replace(elbow_refs[0].task, N=32))
     with pytest.raises(ValueError, match="cannot act in"):
         PlanLibraryAgent(lib, PlanLibraryConfig(env_id=SHOULDER))
-    for bad, match in (({"extra_tasks": -1}, "extra_tasks"), ({"selection": "best"}, "selection"),
-                       ({"feedback_from": 1.5}, "feedback_from"), ({"seed": 7_000_001}, "reserved")):
+    for bad, match in (
+        ({"extra_tasks": -1}, "extra_tasks"),
+        ({"selection": "best"}, "selection"),
+        ({"feedback_from": 1.5}, "feedback_from"),
+        ({"seed": 7_000_001}, "reserved"),
+    ):
         with pytest.raises(ValueError, match=match):
             PlanLibraryConfig(**bad)
 
 
 def test_command_line_errors_are_one_line_and_status_2(tmp_path, capsys):
-    assert main(["--dataset", "rr/none/expert-v1", "--out", str(tmp_path / "x"), "--datasets-path",
-                 str(tmp_path)]) == 2
+    assert main(["--dataset", "rr/none/expert-v1", "--out", str(tmp_path / "x"), "--datasets-path", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:")
     with pytest.raises(SystemExit) as exc:
@@ -137,7 +148,7 @@ def test_continuation_from_a_neighbour_reaches_the_neighbours_optimum_and_a_pref
     ref = elbow_refs[0]
     lib, _ = build_library([ref], PlanLibraryConfig(env_id=ELBOW, extra_tasks=2, candidates=1, neighbours=1))
     sol = solve_by_continuation(lib.prefix(1), ref.task, candidates=1)
-    assert sol is not None and sol.cost == pytest.approx(ref.J_star * ref.task.T ** 3, rel=1e-9)
+    assert sol is not None and sol.cost == pytest.approx(ref.J_star * ref.task.T**3, rel=1e-9)
     small, _ = build_library([ref], PlanLibraryConfig(env_id=ELBOW, extra_tasks=1, candidates=1, neighbours=1))
     assert lib.prefix(small.n).n == small.n
     np.testing.assert_array_equal(lib.prefix(small.n).arrays["hU"], small.arrays["hU"][: small.n])
@@ -146,8 +157,18 @@ def test_continuation_from_a_neighbour_reaches_the_neighbours_optimum_and_a_pref
 def test_the_command_line_builds_an_agent_and_a_second_run_reuses_it(tmp_path, small_dataset, capsys):
     ds_dir, _ = small_dataset
     out = tmp_path / "pl"
-    args = ["--env", SHOULDER, "--dataset", "rr/passive-shoulder/expert-v1", "--datasets-path", str(ds_dir), "--out",
-            str(out), "--extra-tasks", "1"]
+    args = [
+        "--env",
+        SHOULDER,
+        "--dataset",
+        "rr/passive-shoulder/expert-v1",
+        "--datasets-path",
+        str(ds_dir),
+        "--out",
+        str(out),
+        "--extra-tasks",
+        "1",
+    ]
     assert main(args) == 0
     first = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert first["entries"] >= 4 and not first["reused"]

@@ -11,8 +11,15 @@ import torch
 
 from training.evaluate import evaluate
 from training.learners.plan_library import PlanLibraryConfig, build_library, train_plan_library
-from training.learners.plan_network import (PlanNetworkAgent, PlanNetworkConfig, _library_data, fit_plan_network, main,
-                                   plan_error, train_plan_network)
+from training.learners.plan_network import (
+    PlanNetworkAgent,
+    PlanNetworkConfig,
+    _library_data,
+    fit_plan_network,
+    main,
+    plan_error,
+    train_plan_network,
+)
 
 SHOULDER = "RRPassiveShoulder-v0"
 ELBOW = "RRPassiveElbow-v0"
@@ -59,8 +66,9 @@ def test_an_exact_plan_drives_the_arm_home_and_the_agent_round_trips(tmp_path, s
     cfg = PlanNetworkConfig(env_id=SHOULDER, epochs=1500, sobolev=0.0, seed=1, **SMALL)
     agent, hist = train_plan_network(tmp_path / "pl", cfg, tmp_path / "pn")
     train = [r for i, r in enumerate(refs) if i not in hist["val_entries"]]
-    res = evaluate(agent, SHOULDER, [r.task for r in train], J_star=[r.J_star for r in train],
-                   J_star_tol=[r.J_star for r in train])  # the exact target's optimum: no box solved
+    res = evaluate(
+        agent, SHOULDER, [r.task for r in train], J_star=[r.J_star for r in train], J_star_tol=[r.J_star for r in train]
+    )  # the exact target's optimum: no box solved
     row = res.tasks[0]
     assert row["scaled_error"] < 1.0 and row["J_ratio_exact"] == pytest.approx(1.0, abs=0.02)
     loaded = PlanNetworkAgent.load(tmp_path / "pn")
@@ -75,8 +83,13 @@ def test_an_exact_plan_drives_the_arm_home_and_the_agent_round_trips(tmp_path, s
 
 
 def test_bad_settings_and_command_lines_are_refused(tmp_path, capsys, shoulder_library):
-    for bad, match in (({"hidden": []}, "hidden"), ({"sobolev": -1.0}, "sobolev"), ({"epochs": 0}, "epochs"),
-                       ({"validation": 0.6}, "validation"), ({"feedback_from": 2.0}, "feedback_from")):
+    for bad, match in (
+        ({"hidden": []}, "hidden"),
+        ({"sobolev": -1.0}, "sobolev"),
+        ({"epochs": 0}, "epochs"),
+        ({"validation": 0.6}, "validation"),
+        ({"feedback_from": 2.0}, "feedback_from"),
+    ):
         with pytest.raises(ValueError, match=match):
             PlanNetworkConfig(**bad)
     assert main(["--library", str(tmp_path / "none"), "--out", str(tmp_path / "x")]) == 2

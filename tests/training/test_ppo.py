@@ -11,10 +11,23 @@ torch.set_num_threads(1)
 
 
 def test_ppo_train_resume_load_evaluate(tmp_path):
-    ov = {"n_envs": 8, "n_steps": 64, "batch_size": 256, "n_epochs": 1,
-          "policy_kwargs": {"net_arch": {"pi": [16], "vf": [16]}}}
-    cfg = PPOConfig(env_id=ENV, out=str(tmp_path / "ppo"), total_timesteps=512, overrides=ov, eval_freq=512,
-                    eval_tasks=3, checkpoint_freq=512, progress_bar=False)
+    ov = {
+        "n_envs": 8,
+        "n_steps": 64,
+        "batch_size": 256,
+        "n_epochs": 1,
+        "policy_kwargs": {"net_arch": {"pi": [16], "vf": [16]}},
+    }
+    cfg = PPOConfig(
+        env_id=ENV,
+        out=str(tmp_path / "ppo"),
+        total_timesteps=512,
+        overrides=ov,
+        eval_freq=512,
+        eval_tasks=3,
+        checkpoint_freq=512,
+        progress_bar=False,
+    )
     r1 = train_ppo(cfg)
     assert r1.timesteps == 512 and (tmp_path / "ppo" / "checkpoints").is_dir()
     assert [c["timesteps"] for c in r1.curve] == [0, 512]
@@ -39,20 +52,45 @@ def test_a_run_killed_mid_way_and_started_again_ends_as_an_uninterrupted_one(tmp
     import sys
     import time
 
-    ov = {"n_envs": 8, "n_steps": 64, "batch_size": 256, "n_epochs": 1,
-          "policy_kwargs": {"net_arch": {"pi": [16], "vf": [16]}}}
+    ov = {
+        "n_envs": 8,
+        "n_steps": 64,
+        "batch_size": 256,
+        "n_epochs": 1,
+        "policy_kwargs": {"net_arch": {"pi": [16], "vf": [16]}},
+    }
 
     def cfg(out):
-        return PPOConfig(env_id=ENV, out=str(out), total_timesteps=2048, overrides=ov, eval_freq=1024, eval_tasks=2,
-                         checkpoint_freq=512, progress_bar=False, seed=3)
+        return PPOConfig(
+            env_id=ENV,
+            out=str(out),
+            total_timesteps=2048,
+            overrides=ov,
+            eval_freq=1024,
+            eval_tasks=2,
+            checkpoint_freq=512,
+            progress_bar=False,
+            seed=3,
+        )
 
     whole = train_ppo(cfg(tmp_path / "whole"))
     killed = tmp_path / "killed"
-    code = ("import sys, torch; torch.set_num_threads(1); from training.learners.ppo import PPOConfig, train_ppo; "
-            f"train_ppo(PPOConfig(**{json.dumps(cfg(killed).__dict__)}))").replace("true", "True").replace(
-                "false", "False").replace("null", "None")
-    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    code = (
+        (
+            "import sys, torch; torch.set_num_threads(1); from training.learners.ppo import PPOConfig, train_ppo; "
+            f"train_ppo(PPOConfig(**{json.dumps(cfg(killed).__dict__)}))"
+        )
+        .replace("true", "True")
+        .replace("false", "False")
+        .replace("null", "None")
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None and not list((killed / "checkpoints").glob("step_*")):
         time.sleep(0.02)

@@ -14,8 +14,13 @@ from training.learners.ppo import RESIDUAL_YAML, PPOConfig, ResidualPPOAgent, ma
 from training.suites import load_suite
 
 ENV = "RRPassiveShoulder-v0"
-OV = {"n_envs": 4, "n_steps": 64, "batch_size": 256, "n_epochs": 1,
-      "policy_kwargs": {"net_arch": {"pi": [16], "vf": [16]}, "log_std_init": -2.0}}
+OV = {
+    "n_envs": 4,
+    "n_steps": 64,
+    "batch_size": 256,
+    "n_epochs": 1,
+    "policy_kwargs": {"net_arch": {"pi": [16], "vf": [16]}, "log_std_init": -2.0},
+}
 torch.set_num_threads(1)
 
 
@@ -27,9 +32,18 @@ def base_dir(tmp_path_factory):
 
 
 def _cfg(out, base, total=256, **ov):
-    return PPOConfig(env_id=ENV, out=str(out), total_timesteps=total, hyperparams=str(RESIDUAL_YAML),
-                     overrides={**OV, **ov}, eval_freq=0, checkpoint_freq=256, progress_bar=False, seed=5,
-                     base_agent=str(base))
+    return PPOConfig(
+        env_id=ENV,
+        out=str(out),
+        total_timesteps=total,
+        hyperparams=str(RESIDUAL_YAML),
+        overrides={**OV, **ov},
+        eval_freq=0,
+        checkpoint_freq=256,
+        progress_bar=False,
+        seed=5,
+        base_agent=str(base),
+    )
 
 
 def test_a_residual_run_starts_as_its_base_and_loads_with_it(tmp_path, base_dir):
@@ -49,8 +63,9 @@ def test_a_trained_residual_stays_within_its_range_and_a_longer_run_continues_a_
     train_ppo(_cfg(tmp_path / "parts", base_dir, total=256))
     parts = train_ppo(_cfg(tmp_path / "parts", base_dir, total=512))  # restored: the base reset on the saved tasks
     assert parts.resumed_from == 256 and parts.timesteps == whole.timesteps == 512
-    for a, b in zip(parts.agent.residual.model.policy.state_dict().values(),
-                    whole.agent.residual.model.policy.state_dict().values()):
+    for a, b in zip(
+        parts.agent.residual.model.policy.state_dict().values(), whole.agent.residual.model.policy.state_dict().values()
+    ):
         assert torch.equal(a, b)
     su = load_suite("shoulder-heldout", 3)
     obs = np.zeros((3, 18), dtype=np.float32)

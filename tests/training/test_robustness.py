@@ -18,8 +18,15 @@ from training.common.agent import Agent
 from training.common.registry import load_agent
 from training.evaluate import evaluate_suite
 from training.learners.plan_library import PlanLibraryConfig, train_plan_library
-from training.robustness import (NOMINAL, draw_setups, episode_seed, load_config, perturbed_reference, run_episodes,
-                                 run_robustness)
+from training.robustness import (
+    NOMINAL,
+    draw_setups,
+    episode_seed,
+    load_config,
+    perturbed_reference,
+    run_episodes,
+    run_robustness,
+)
 from training.suites import load_suite
 
 ENV = "RRPassiveShoulder-v0"
@@ -94,8 +101,9 @@ def benchmark_run(tmp_path_factory, expert_jit_warm):
     another arm beside it, elsewhere."""
     root = tmp_path_factory.mktemp("bench")
     agents = root / "run" / "agents" / ENV
-    train_plan_library(list(load_suite("shoulder-heldout", 1).references), PlanLibraryConfig(env_id=ENV),
-                       agents / "plan-library")
+    train_plan_library(
+        list(load_suite("shoulder-heldout", 1).references), PlanLibraryConfig(env_id=ENV), agents / "plan-library"
+    )
     (agents / ".plan-library.staging-1").mkdir()  # a staging copy: not an agent
     other = root / "other" / "agents" / ENV / "heavier"
     shutil.copytree(agents / "plan-library", other)
@@ -111,10 +119,18 @@ def zero_policy(obs):
 
 
 def _cfg(*more):
-    return load_config("quick", ["envs=[RRPassiveShoulder-v0]", "suite_tasks=2", "workers=0",
-                                 "families={delay: [1], start: [0.05, 0.5]}", "baselines=[resolving-expert]",
-                                 "external={mine: {RRPassiveShoulder-v0: 'tests.training.test_robustness:zero_policy'}}",
-                                 *more])
+    return load_config(
+        "quick",
+        [
+            "envs=[RRPassiveShoulder-v0]",
+            "suite_tasks=2",
+            "workers=0",
+            "families={delay: [1], start: [0.05, 0.5]}",
+            "baselines=[resolving-expert]",
+            "external={mine: {RRPassiveShoulder-v0: 'tests.training.test_robustness:zero_policy'}}",
+            *more,
+        ],
+    )
 
 
 def test_a_sweep_runs_resumes_and_reports(benchmark_run, tmp_path):
@@ -123,13 +139,23 @@ def test_a_sweep_runs_resumes_and_reports(benchmark_run, tmp_path):
     res = run_robustness(_cfg(), bench, out, progress=False)
     assert res["errors"] == []
     episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
-    cells = {(c["agent"], c["family"], c["size"]): {**c, "rows": [e for e in episodes if (
-        e["agent"], e["family"], e["size"]) == (c["agent"], c["family"], c["size"])]} for c in res["cells"]}
-    assert set(cells) == {(a, f, s) for a in ("plan-library", "mine", "resolving-expert")
-                          for f, s in ((NOMINAL, 0.0), ("delay", 1.0), ("start", 0.05), ("start", 0.5))}
+    cells = {
+        (c["agent"], c["family"], c["size"]): {
+            **c,
+            "rows": [
+                e for e in episodes if (e["agent"], e["family"], e["size"]) == (c["agent"], c["family"], c["size"])
+            ],
+        }
+        for c in res["cells"]
+    }
+    assert set(cells) == {
+        (a, f, s)
+        for a in ("plan-library", "mine", "resolving-expert")
+        for f, s in ((NOMINAL, 0.0), ("delay", 1.0), ("start", 0.05), ("start", 0.5))
+    }
     journal = [json.loads(line) for line in (out / "references.jsonl").read_text().splitlines()]
     assert len(journal) == 4 and all(e["success"] and e["replay_success"] for e in journal)
-    for (agent, fam, size), c in cells.items():  # every episode scored against its own reference
+    for (_agent, fam, size), c in cells.items():  # every episode scored against its own reference
         for row in c["rows"]:
             if fam == "start":
                 entry = next(e for e in journal if e["size"] == size and e["index"] == row["index"])
@@ -156,23 +182,26 @@ def test_a_sweep_runs_resumes_and_reports(benchmark_run, tmp_path):
     assert "(3 to run)" in logs[0] and "(2 to solve)" in logs[0]
 
 
-@pytest.mark.parametrize("argv, what", [
-    (["--config", "nope"], "no robustness config"),
-    (["--set", "colour=1"], "unknown keys"),
-    (["--set", "families={wind: [1]}"], "unknown perturbation family"),
-    (["--set", "families={delay: [1.5]}"], "whole steps"),
-    (["--set", "families={push: [-1]}"], "positive numbers"),
-    (["--set", "suite_tasks=0"], "suite_tasks must be a positive"),
-    (["--set", "suite_tasks=500"], "has 200 tasks"),
-    (["--set", "baselines=[zero]"], "baselines"),
-    (["--set", "per_env.CartPole-v1.families={}"], "per_env.CartPole-v1"),
-    (["--set", "per_env.RRPassiveShoulder-v0.cold_references=maybe"], "cold_references must be true or false"),
-    (["--set", "external={mine: {RRPassiveElbow-v0: x.zip}}"], "external.mine.RRPassiveElbow-v0"),
-    (["--set", "external={mine: {RRPassiveShoulder-v0: nowhere.zip}}"], "external.mine.RRPassiveShoulder-v0"),
-    (["--workers", "-1"], "--workers must be"),
-    (["--benchmark", "nowhere"], "no such directory"),
-    (["--out", "/proc/nope"], "cannot write in /proc"),
-])
+@pytest.mark.parametrize(
+    "argv, what",
+    [
+        (["--config", "nope"], "no robustness config"),
+        (["--set", "colour=1"], "unknown keys"),
+        (["--set", "families={wind: [1]}"], "unknown perturbation family"),
+        (["--set", "families={delay: [1.5]}"], "whole steps"),
+        (["--set", "families={push: [-1]}"], "positive numbers"),
+        (["--set", "suite_tasks=0"], "suite_tasks must be a positive"),
+        (["--set", "suite_tasks=500"], "has 200 tasks"),
+        (["--set", "baselines=[zero]"], "baselines"),
+        (["--set", "per_env.CartPole-v1.families={}"], "per_env.CartPole-v1"),
+        (["--set", "per_env.RRPassiveShoulder-v0.cold_references=maybe"], "cold_references must be true or false"),
+        (["--set", "external={mine: {RRPassiveElbow-v0: x.zip}}"], "external.mine.RRPassiveElbow-v0"),
+        (["--set", "external={mine: {RRPassiveShoulder-v0: nowhere.zip}}"], "external.mine.RRPassiveShoulder-v0"),
+        (["--workers", "-1"], "--workers must be"),
+        (["--benchmark", "nowhere"], "no such directory"),
+        (["--out", "/proc/nope"], "cannot write in /proc"),
+    ],
+)
 def test_bad_input_is_one_error_line_and_status_2_before_any_work(argv, what, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "bench" / "agents" / ENV).mkdir(parents=True)
@@ -194,8 +223,9 @@ def test_missing_or_refused_agents_are_one_error_line_before_any_work(benchmark_
     base = ["--out", str(out), "--set", "envs=[RRPassiveShoulder-v0]"]
     err = run_expecting_usage_error(robustness_cli.main, base + ["--benchmark", str(other)], capsys)
     assert "ArmParams.m2" in err and "heavier" in err
-    err = run_expecting_usage_error(robustness_cli.main, base + ["--benchmark", str(bench), "--set", "agents=[bc]"],
-                                    capsys)
+    err = run_expecting_usage_error(
+        robustness_cli.main, base + ["--benchmark", str(bench), "--set", "agents=[bc]"], capsys
+    )
     assert "agents ['bc']: not in" in err and "plan-library" in err
     empty = tmp_path / "empty"
     empty.mkdir()
@@ -211,8 +241,16 @@ def test_ctrl_c_says_how_to_resume(monkeypatch, tmp_path, capsys):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(robustness_cli, "run_robustness", interrupted)
-    argv = ["--benchmark", str(tmp_path / "bench"), "--out", str(tmp_path / "o"), "--set",
-            "envs=[RRPassiveShoulder-v0]", "--set", "baselines=[closed-loop-expert]"]
+    argv = [
+        "--benchmark",
+        str(tmp_path / "bench"),
+        "--out",
+        str(tmp_path / "o"),
+        "--set",
+        "envs=[RRPassiveShoulder-v0]",
+        "--set",
+        "baselines=[closed-loop-expert]",
+    ]
     assert robustness_cli.main(argv) == 130
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("interrupted;") and "rerun the same command" in err[0]

@@ -25,9 +25,11 @@ from training.suites import load_suite  # noqa: E402
 from training.wrappers import ActionScale, FeatureObservation, ShapedReward  # noqa: E402
 
 ENV = "RRPassiveShoulder-v0"
-WRAPPERS = [{"training.wrappers.ShapedReward": {"energy_scale": 0.01, "terminal": "log", "gamma": 0.99}},
-            {"training.wrappers.ActionScale": {"scale": 0.05}},
-            {"training.wrappers.FeatureObservation": {"kind": "invariant"}}]
+WRAPPERS = [
+    {"training.wrappers.ShapedReward": {"energy_scale": 0.01, "terminal": "log", "gamma": 0.99}},
+    {"training.wrappers.ActionScale": {"scale": 0.05}},
+    {"training.wrappers.FeatureObservation": {"kind": "invariant"}},
+]
 
 
 def _make_env():
@@ -39,8 +41,9 @@ def _make_env():
 def sac():
     """A SAC trained for a few steps behind the wrappers and VecNormalize, as one's own script would."""
     venv = VecNormalize(DummyVecEnv([_make_env]), norm_reward=False)
-    model = SAC("MlpPolicy", venv, learning_starts=16, batch_size=16, buffer_size=500, seed=0,
-                policy_kwargs={"net_arch": [8]})
+    model = SAC(
+        "MlpPolicy", venv, learning_starts=16, batch_size=16, buffer_size=500, seed=0, policy_kwargs={"net_arch": [8]}
+    )
     model.learn(48)
     return model
 
@@ -70,8 +73,12 @@ def _same_actions(agent, model):
 def test_a_model_saved_with_its_pipeline_acts_as_trained(sac, tmp_path, capsys):
     training.save_sb3_agent(sac, tmp_path / "runs" / "sac")
     meta = json.loads((tmp_path / "runs" / "sac" / "agent.json").read_text())
-    assert (meta["algo"], meta["feature_kind"], meta["action_scale"], meta["obs_norm"]) == ("sac", "invariant", 0.05,
-                                                                                         True)
+    assert (meta["algo"], meta["feature_kind"], meta["action_scale"], meta["obs_norm"]) == (
+        "sac",
+        "invariant",
+        0.05,
+        True,
+    )
     agent = training.load_agent(tmp_path / "runs" / "sac")
     assert agent.env_id == ENV
     _same_actions(agent, sac)
@@ -104,9 +111,18 @@ def test_an_rl_zoo3_run_directory_is_an_agent(sac, tmp_path):
     sac.get_env().save(str(run / ENV / "vecnormalize.pkl"))
     od = "!!python/object/apply:collections.OrderedDict\n"
     (run / ENV / "args.yml").write_text(od + yaml.safe_dump([[["algo", "sac"], ["env", ENV], ["env_kwargs", None]]]))
-    (run / ENV / "config.yml").write_text(od + yaml.safe_dump([[["env_wrapper", WRAPPERS],
-                                                                ["normalize", "{'norm_obs': True, 'norm_reward': False}"],
-                                                                ["policy", "MlpPolicy"]]]))
+    (run / ENV / "config.yml").write_text(
+        od
+        + yaml.safe_dump(
+            [
+                [
+                    ["env_wrapper", WRAPPERS],
+                    ["normalize", "{'norm_obs': True, 'norm_reward': False}"],
+                    ["policy", "MlpPolicy"],
+                ]
+            ]
+        )
+    )
     agent = training.load_agent(run)
     assert (agent.env_id, agent.algo, agent.feature_kind) == (ENV, "sac", "invariant")
     _same_actions(agent, sac)
@@ -128,9 +144,19 @@ def test_the_held_out_evaluation_callback_logs_every_point_at_its_step(tmp_path)
     from training.callbacks import HeldOutEvalCallback
 
     venv = VecNormalize(DummyVecEnv([_make_env]), norm_reward=False)
-    model = SAC("MlpPolicy", venv, learning_starts=8, batch_size=8, buffer_size=200, seed=0,
-                policy_kwargs={"net_arch": [8]}, tensorboard_log=str(tmp_path / "tb"))
-    cb = HeldOutEvalCallback(eval_freq=16, n_tasks=2, suite="shoulder-heldout", curve_path=tmp_path / "eval_curve.jsonl")
+    model = SAC(
+        "MlpPolicy",
+        venv,
+        learning_starts=8,
+        batch_size=8,
+        buffer_size=200,
+        seed=0,
+        policy_kwargs={"net_arch": [8]},
+        tensorboard_log=str(tmp_path / "tb"),
+    )
+    cb = HeldOutEvalCallback(
+        eval_freq=16, n_tasks=2, suite="shoulder-heldout", curve_path=tmp_path / "eval_curve.jsonl"
+    )
     model.learn(40, callback=cb)
     rows = [json.loads(x) for x in (tmp_path / "eval_curve.jsonl").read_text().splitlines()]
     assert [r["timesteps"] for r in rows] == [0, 16, 32, 40] == [r["timesteps"] for r in cb.curve]

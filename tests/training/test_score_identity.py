@@ -85,8 +85,15 @@ def _sha256_manifest(directory):
 @pytest.fixture(scope="module")
 def ppo_zip(tmp_path_factory):
     d = tmp_path_factory.mktemp("ppo")
-    model = PPO("MlpPolicy", VecMonitor(DummyVecEnv([lambda: gym.make(ENV)])), n_steps=64, batch_size=32, n_epochs=1,
-                seed=3, policy_kwargs={"net_arch": [8]})
+    model = PPO(
+        "MlpPolicy",
+        VecMonitor(DummyVecEnv([lambda: gym.make(ENV)])),
+        n_steps=64,
+        batch_size=32,
+        n_epochs=1,
+        seed=3,
+        policy_kwargs={"net_arch": [8]},
+    )
     model.learn(192)
     model.save(d / "model.zip")
     return model, d / "model.zip"
@@ -121,8 +128,16 @@ def test_an_sb3_row_shows_the_seed_samples_and_wall_time_its_zip_records(ppo_zip
 def test_the_training_time_evaluation_takes_validation_tasks_and_its_own_tag(tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    model = PPO("MlpPolicy", DummyVecEnv([lambda: gym.make(ENV)]), n_steps=32, batch_size=32, n_epochs=1, seed=5,
-                policy_kwargs={"net_arch": [8]}, tensorboard_log=str(tmp_path / "tb"))
+    model = PPO(
+        "MlpPolicy",
+        DummyVecEnv([lambda: gym.make(ENV)]),
+        n_steps=32,
+        batch_size=32,
+        n_epochs=1,
+        seed=5,
+        policy_kwargs={"net_arch": [8]},
+        tensorboard_log=str(tmp_path / "tb"),
+    )
     cb = HeldOutEvalCallback(eval_freq=32, n_tasks=2, curve_path=tmp_path / "curve.jsonl", cache_dir=tmp_path / "js")
     model.learn(32, callback=cb)
     spec = training.load_agent(model, env_id=ENV).spec

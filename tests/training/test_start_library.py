@@ -9,13 +9,15 @@ import numpy as np
 from expert import Problem, SolverOptions, solve
 from expert.library import Library
 from training.datasets.reader import load_references
-from training.start_library import main
 from training.learners.plan_library import main as plan_library_main
+from training.start_library import main
 
 SHOULDER = "RRPassiveShoulder-v0"
 
 
-def test_a_library_from_a_dataset_and_a_plan_library_warm_starts_the_datasets_own_tasks(tmp_path, small_dataset, capsys):
+def test_a_library_from_a_dataset_and_a_plan_library_warm_starts_the_datasets_own_tasks(
+    tmp_path, small_dataset, capsys
+):
     """Every episode of the dataset and every plan-library entry becomes an entry (their controls replay onto their
     targets); a dataset task's cold solve from that library starts at its own optimum and returns its J*."""
     ds_dir, _ = small_dataset

@@ -38,14 +38,14 @@ instead of solved again.
 
 from __future__ import annotations
 
-import numpy as np
-
 from pathlib import Path
 
+import numpy as np
+
+from training.agents.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, ResolvingExpertAgent
 from training.common.agent import Agent
 from training.common.registry import register_agent, register_agent_format, register_agent_kind
 from training.common.spec import EnvSpec
-from training.agents.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, ResolvingExpertAgent
 
 __all__ = ["ZeroAgent", "RandomAgent", "BUILTIN_AGENTS", "SAVED_AGENT_KINDS", "AGENT_FORMATS"]
 
@@ -77,13 +77,18 @@ class RandomAgent(Agent):
 
 
 BUILTIN_AGENTS: dict[str, type[Agent]] = {
-    "zero": ZeroAgent, "random": RandomAgent, "open-loop-expert": OpenLoopExpertAgent,
-    "closed-loop-expert": ClosedLoopExpertAgent, "resolving-expert": ResolvingExpertAgent,
+    "zero": ZeroAgent,
+    "random": RandomAgent,
+    "open-loop-expert": OpenLoopExpertAgent,
+    "closed-loop-expert": ClosedLoopExpertAgent,
+    "resolving-expert": ResolvingExpertAgent,
 }
 """The built-in agents by name."""
 
 SAVED_AGENT_KINDS: dict[str, str] = {
-    "bc": "training.learners.bc:MLPAgent.load", "dagger": "training.learners.bc:MLPAgent.load", "dart": "training.learners.bc:MLPAgent.load",
+    "bc": "training.learners.bc:MLPAgent.load",
+    "dagger": "training.learners.bc:MLPAgent.load",
+    "dart": "training.learners.bc:MLPAgent.load",
     "ppo": "training.learners.ppo:PPOAgent.load",
     "plan-library": "training.learners.plan_library:PlanLibraryAgent.load",
     "plan-network": "training.learners.plan_network:PlanNetworkAgent.load",

@@ -34,7 +34,8 @@ controller, its weights and its re-solve criterion are :mod:`training.common.tvl
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -57,11 +58,15 @@ __all__ = ["OpenLoopExpertAgent", "ClosedLoopExpertAgent", "ResolvingExpertAgent
 # TVLQR along the optimum (the midpoint step's Jacobians: rr_env.integrators.midpoint_jacobians)
 # --------------------------------------------------------------------------------------------------------
 
+
 def _check_solution(task: Task, solution: Any) -> Solution:
     if not isinstance(solution, Solution):
         raise ValueError(f"solution must be an expert.Solution, got {type(solution).__name__}")
-    if (solution.problem.N != task.N or not np.allclose(solution.problem.x0, task.x0)
-            or abs(solution.problem.T - task.T) > 1e-12 * task.T):
+    if (
+        solution.problem.N != task.N
+        or not np.allclose(solution.problem.x0, task.x0)
+        or abs(solution.problem.T - task.T) > 1e-12 * task.T
+    ):
         raise ValueError("solution is not a solution of this task (x0, T or N differ)")
     return solution
 
@@ -84,21 +89,23 @@ class OpenLoopExpertAgent(Agent):
 
     name = "open-loop-expert"
 
-    def __init__(self, env: str | EnvSpec, *, max_torque: float | None = None,
-                 cache_dir: str | None = None) -> None:
+    def __init__(self, env: str | EnvSpec, *, max_torque: float | None = None, cache_dir: str | None = None) -> None:
         super().__init__(env, max_torque=max_torque)
         other = self.spec.reference_mismatch()
         if other:
-            raise ValueError(f"the open-loop expert replays optima of {self.env_id}'s default arm and discretisation, "
-                             f"not of {self.spec.describe()} ({'; '.join(other)}): use the closed-loop expert with "
-                             f"that env's spec")
+            raise ValueError(
+                f"the open-loop expert replays optima of {self.env_id}'s default arm and discretisation, "
+                f"not of {self.spec.describe()} ({'; '.join(other)}): use the closed-loop expert with "
+                f"that env's spec"
+            )
         self.cache_dir = DEFAULT_CACHE if cache_dir is None else cache_dir
         self._given: dict[Task, np.ndarray] = {}
         self._u = np.zeros((0, 1))
 
     def provide_references(self, references: Sequence[OptimalReference]) -> None:
-        self._given = {r.task: np.asarray(r.u_star, dtype=np.float64) for r in references
-                       if np.size(r.u_star) == r.task.N}
+        self._given = {
+            r.task: np.asarray(r.u_star, dtype=np.float64) for r in references if np.size(r.u_star) == r.task.N
+        }
 
     def reset(self, task, solutions: Sequence[Solution] | None = None) -> None:
         """Start one episode per task; ``solutions`` (one ``expert.Solution`` per task) give u* directly."""
@@ -131,10 +138,19 @@ class ClosedLoopExpertAgent(Agent):
 
     name = "closed-loop-expert"
 
-    def __init__(self, env: str | EnvSpec, *, max_torque: float | None = None, params: ArmParams | None = None,
-                 solver_options: SolverOptions | None = None, weights: TVLQRWeights = TVLQRWeights(),
-                 resolve: bool = True, resolve_fallback: bool = False, angle_tol: float = 1e-2,
-                 velocity_tol: float = 1e-2) -> None:
+    def __init__(
+        self,
+        env: str | EnvSpec,
+        *,
+        max_torque: float | None = None,
+        params: ArmParams | None = None,
+        solver_options: SolverOptions | None = None,
+        weights: TVLQRWeights = TVLQRWeights(),
+        resolve: bool = True,
+        resolve_fallback: bool = False,
+        angle_tol: float = 1e-2,
+        velocity_tol: float = 1e-2,
+    ) -> None:
         super().__init__(env, max_torque=max_torque)
         if params is not None:  # the arm is the spec's: one setting, in one place
             if not isinstance(params, ArmParams):
@@ -171,17 +187,27 @@ class ClosedLoopExpertAgent(Agent):
     def controller(self, task: Task, solution: Solution) -> TVLQRController:
         """A fresh controller of ``task`` around ``solution``."""
         task = coerce_task(task, self.passive, self.params)
-        return TVLQRController(self.passive, task, _check_solution(task, solution), params=self.params,
-                               weights=self.weights, resolve=self.resolve, resolve_fallback=self.resolve_fallback,
-                               tolerances=self.tolerances, solver_options=self.solver_options)
+        return TVLQRController(
+            self.passive,
+            task,
+            _check_solution(task, solution),
+            params=self.params,
+            weights=self.weights,
+            resolve=self.resolve,
+            resolve_fallback=self.resolve_fallback,
+            tolerances=self.tolerances,
+            solver_options=self.solver_options,
+        )
 
     def reset(self, task, solutions: Sequence[Solution] | None = None) -> None:
         """Start one episode per task; ``solutions`` (one ``expert.Solution`` per task) are used as the optima."""
         super().reset(task)
         if solutions is not None and len(solutions) != len(self.tasks):
             raise ValueError(f"{len(solutions)} solutions for {len(self.tasks)} tasks")
-        self.controllers = [self.controller(t, self.solution(t) if solutions is None else solutions[i])
-                            for i, t in enumerate(self.tasks)]
+        self.controllers = [
+            self.controller(t, self.solution(t) if solutions is None else solutions[i])
+            for i, t in enumerate(self.tasks)
+        ]
 
     @property
     def resolves(self) -> int:
@@ -233,16 +259,34 @@ class ResolvingExpertAgent(ClosedLoopExpertAgent):
     root_classes: list
     """Per task of the last reset, the class of its optimum (None on the passive shoulder)."""
 
-    def __init__(self, env: str | EnvSpec, *, max_torque: float | None = None, params: ArmParams | None = None,
-                 solver_options: SolverOptions | None = None, weights: TVLQRWeights | None = None,
-                 resolve: bool = True, resolve_fallback: bool = False, angle_tol: float = 1e-2,
-                 velocity_tol: float = 1e-2) -> None:
+    def __init__(
+        self,
+        env: str | EnvSpec,
+        *,
+        max_torque: float | None = None,
+        params: ArmParams | None = None,
+        solver_options: SolverOptions | None = None,
+        weights: TVLQRWeights | None = None,
+        resolve: bool = True,
+        resolve_fallback: bool = False,
+        angle_tol: float = 1e-2,
+        velocity_tol: float = 1e-2,
+    ) -> None:
         if weights is None:
-            weights = TVLQRWeights(q_angle=0.0, q_velocity=0.0, angle_scale=self.ANGLE_SCALE,
-                                   velocity_scale=self.VELOCITY_SCALE)
-        super().__init__(env, max_torque=max_torque, params=params, solver_options=solver_options, weights=weights,
-                         resolve=resolve, resolve_fallback=resolve_fallback, angle_tol=angle_tol,
-                         velocity_tol=velocity_tol)
+            weights = TVLQRWeights(
+                q_angle=0.0, q_velocity=0.0, angle_scale=self.ANGLE_SCALE, velocity_scale=self.VELOCITY_SCALE
+            )
+        super().__init__(
+            env,
+            max_torque=max_torque,
+            params=params,
+            solver_options=solver_options,
+            weights=weights,
+            resolve=resolve,
+            resolve_fallback=resolve_fallback,
+            angle_tol=angle_tol,
+            velocity_tol=velocity_tol,
+        )
 
     def reset(self, task, solutions: Sequence[Solution] | None = None) -> None:
         super().reset(task, solutions)
@@ -275,7 +319,7 @@ class ResolvingExpertAgent(ClosedLoopExpertAgent):
         visited = self._visited[i]
         visited[k] = x
         plan = c.plan if k >= c.plan.k0 else c.root
-        path = np.vstack([visited[: k + 1], plan.x[k - plan.k0 + 1:]])
+        path = np.vstack([visited[: k + 1], plan.x[k - plan.k0 + 1 :]])
         if not np.all(np.isfinite(path)):  # a step not seen (a batch started mid-episode): no judgement
             return None
         return motion_class(path, c.root.x[-1, 0])

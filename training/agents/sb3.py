@@ -66,16 +66,42 @@ from training.common.io import atomic_write_text, read_json, staged_directory  #
 from training.common.provenance import files_digest  # noqa: E402
 from training.common.spec import EnvSpec, bare_env_id, env_spec, saved_spec, training_spec  # noqa: E402
 from training.features import FEATURE_SETS, feature_size, features  # noqa: E402
-from training.wrappers import (ActionScale, FeatureObservation, ShapedReward, VecActionScale,  # noqa: E402
-                               VecFeatureObservation, VecShapedReward, wrapper_settings)
+from training.wrappers import (  # noqa: E402
+    ActionScale,
+    FeatureObservation,
+    ShapedReward,
+    VecActionScale,
+    VecFeatureObservation,
+    VecShapedReward,
+    wrapper_settings,
+)
 
-__all__ = ["ObsNorm", "Pipeline", "SB3Agent", "ALGOS", "algo_of_zip", "algorithm_class", "pipeline_of_env",
-           "agent_from_model", "save_sb3_agent", "load_sb3_zip", "load_zoo_run", "load_sb3_dir"]
+__all__ = [
+    "ObsNorm",
+    "Pipeline",
+    "SB3Agent",
+    "ALGOS",
+    "algo_of_zip",
+    "algorithm_class",
+    "pipeline_of_env",
+    "agent_from_model",
+    "save_sb3_agent",
+    "load_sb3_zip",
+    "load_zoo_run",
+    "load_sb3_dir",
+]
 
 ALGOS: dict[str, str] = {
-    "ppo": "stable_baselines3:PPO", "a2c": "stable_baselines3:A2C", "sac": "stable_baselines3:SAC",
-    "td3": "stable_baselines3:TD3", "ddpg": "stable_baselines3:DDPG", "dqn": "stable_baselines3:DQN",
-    "tqc": "sb3_contrib:TQC", "trpo": "sb3_contrib:TRPO", "ars": "sb3_contrib:ARS", "crossq": "sb3_contrib:CrossQ",
+    "ppo": "stable_baselines3:PPO",
+    "a2c": "stable_baselines3:A2C",
+    "sac": "stable_baselines3:SAC",
+    "td3": "stable_baselines3:TD3",
+    "ddpg": "stable_baselines3:DDPG",
+    "dqn": "stable_baselines3:DQN",
+    "tqc": "sb3_contrib:TQC",
+    "trpo": "sb3_contrib:TRPO",
+    "ars": "sb3_contrib:ARS",
+    "crossq": "sb3_contrib:CrossQ",
 }
 """Algorithm name (rl-zoo3's) -> ``"module:Class"``; sb3-contrib's need that package."""
 
@@ -95,17 +121,21 @@ class ObsNorm:
     """Whether training normalised the returns too (it changes nothing the agent does: recorded only)."""
 
     @classmethod
-    def of(cls, vecnormalize: Any) -> "ObsNorm | None":
+    def of(cls, vecnormalize: Any) -> ObsNorm | None:
         """The statistics of a ``VecNormalize`` (None if it does not normalise observations)."""
         if not getattr(vecnormalize, "norm_obs", False):
             return None
         rms = vecnormalize.obs_rms
-        return cls(np.array(rms.mean, dtype=np.float64), np.array(rms.var, dtype=np.float64),
-                   float(vecnormalize.clip_obs), float(vecnormalize.epsilon),
-                   bool(getattr(vecnormalize, "norm_reward", False)))
+        return cls(
+            np.array(rms.mean, dtype=np.float64),
+            np.array(rms.var, dtype=np.float64),
+            float(vecnormalize.clip_obs),
+            float(vecnormalize.epsilon),
+            bool(getattr(vecnormalize, "norm_reward", False)),
+        )
 
     @classmethod
-    def from_pickle(cls, path: str | Path) -> "ObsNorm | None":
+    def from_pickle(cls, path: str | Path) -> ObsNorm | None:
         """The statistics of a ``VecNormalize.save`` file (``vecnormalize.pkl``)."""
         try:
             with open(path, "rb") as fh:
@@ -135,8 +165,9 @@ def _import(entry: str) -> Any:
     try:
         return getattr(importlib.import_module(module), attr)
     except ImportError:
-        raise ValueError(f"the algorithm {attr} needs the package {module!r}: pip install {module.replace('_', '-')}"
-                         ) from None
+        raise ValueError(
+            f"the algorithm {attr} needs the package {module!r}: pip install {module.replace('_', '-')}"
+        ) from None
 
 
 def algorithm_class(algo: str) -> type[BaseAlgorithm]:
@@ -175,9 +206,11 @@ def _check_obs(model: Any, kind: str, where: str) -> None:
     n = _model_obs_size(model)
     if n is not None and n != feature_size(kind):
         sizes = {k: feature_size(k) for k in FEATURE_SETS}
-        raise ValueError(f"{where}: the model takes {n} observation entries but its feature set {kind!r} has "
-                         f"{feature_size(kind)} (sizes: {sizes}): the recorded wrappers are not the ones it was "
-                         f"trained with")
+        raise ValueError(
+            f"{where}: the model takes {n} observation entries but its feature set {kind!r} has "
+            f"{feature_size(kind)} (sizes: {sizes}): the recorded wrappers are not the ones it was "
+            f"trained with"
+        )
 
 
 class SB3Agent(Agent):
@@ -187,8 +220,17 @@ class SB3Agent(Agent):
     name = "sb3"
     kind = "sb3"
 
-    def __init__(self, env: str | EnvSpec, model: Any, *, algo: str, feature_kind: str = "raw",
-                 action_scale: float = 1.0, obs_norm: ObsNorm | None = None, meta: dict | None = None) -> None:
+    def __init__(
+        self,
+        env: str | EnvSpec,
+        model: Any,
+        *,
+        algo: str,
+        feature_kind: str = "raw",
+        action_scale: float = 1.0,
+        obs_norm: ObsNorm | None = None,
+        meta: dict | None = None,
+    ) -> None:
         super().__init__(env)
         if feature_kind not in FEATURE_SETS:
             raise ValueError(f"feature set must be one of {FEATURE_SETS}, got {feature_kind!r}")
@@ -196,14 +238,15 @@ class SB3Agent(Agent):
             raise ValueError(f"action scale must be in (0, 1], got {action_scale!r}")
         shape = getattr(getattr(model, "action_space", None), "shape", None)
         if shape is not None and tuple(shape) != (1,):
-            raise ValueError(f"the {type(model).__name__} model's action space has shape {tuple(shape)}: the env takes "
-                             f"one action (the actuated joint's torque), shape (1,)")
+            raise ValueError(
+                f"the {type(model).__name__} model's action space has shape {tuple(shape)}: the env takes "
+                f"one action (the actuated joint's torque), shape (1,)"
+            )
         self.model, self.algo, self.feature_kind = model, str(algo), feature_kind
         self.action_scale = float(action_scale)
         self.obs_norm = obs_norm
         self.meta = dict(meta or {})
         self.name = self.meta.get("name", self.kind if self.kind != "sb3" else self.algo)
-
 
     @property
     def clip_obs(self) -> float:
@@ -226,15 +269,26 @@ class SB3Agent(Agent):
         """What stands between the env and the policy, as ``agent.json`` records it: features, action scale,
         observation (and return) normalisation, the wrappers' settings."""
         n = self.obs_norm
-        return {"feature_kind": self.feature_kind, "action_scale": self.action_scale, "obs_norm": n is not None,
-                "norm_reward": bool(self.meta.get("norm_reward", n.norm_reward if n is not None else False)),
-                "wrappers": dict(self.meta.get("wrappers") or {})}
+        return {
+            "feature_kind": self.feature_kind,
+            "action_scale": self.action_scale,
+            "obs_norm": n is not None,
+            "norm_reward": bool(self.meta.get("norm_reward", n.norm_reward if n is not None else False)),
+            "wrappers": dict(self.meta.get("wrappers") or {}),
+        }
 
     def describe(self) -> dict:
         keep = {k: self.meta[k] for k in ("seed", "timesteps", "wall_s", "source") if k in self.meta}
-        return {**super().describe(), "kind": self.kind, "algo": self.algo, "feature_kind": self.feature_kind,
-                "action_scale": self.action_scale, "obs_norm": self.obs_norm is not None,
-                "pipeline": self.pipeline, **keep}
+        return {
+            **super().describe(),
+            "kind": self.kind,
+            "algo": self.algo,
+            "feature_kind": self.feature_kind,
+            "action_scale": self.action_scale,
+            "obs_norm": self.obs_norm is not None,
+            "pipeline": self.pipeline,
+            **keep,
+        }
 
     def save(self, path: str | Path) -> Path:
         """``model.zip``, ``obs_norm.npz`` (if normalised) and ``agent.json`` (the spec it is made for and its
@@ -247,15 +301,29 @@ class SB3Agent(Agent):
             if self.obs_norm is not None:
                 n = self.obs_norm
                 np.savez(tmp / "obs_norm.npz", mean=n.mean, var=n.var, clip_obs=n.clip_obs, epsilon=n.epsilon)
-            atomic_write_text(tmp / "agent.json", json.dumps({
-                "kind": self.kind, "algo": self.algo, "env_id": self.env_id, "max_torque": self.spec.max_torque,
-                "spec": self.spec.to_dict(), "pipeline": self.pipeline,
-                "feature_kind": self.feature_kind, "action_scale": self.action_scale,
-                "obs_norm": self.obs_norm is not None, **meta}, indent=1) + "\n")
+            atomic_write_text(
+                tmp / "agent.json",
+                json.dumps(
+                    {
+                        "kind": self.kind,
+                        "algo": self.algo,
+                        "env_id": self.env_id,
+                        "max_torque": self.spec.max_torque,
+                        "spec": self.spec.to_dict(),
+                        "pipeline": self.pipeline,
+                        "feature_kind": self.feature_kind,
+                        "action_scale": self.action_scale,
+                        "obs_norm": self.obs_norm is not None,
+                        **meta,
+                    },
+                    indent=1,
+                )
+                + "\n",
+            )
         return d
 
     @classmethod
-    def load(cls, path: str | Path) -> "SB3Agent":
+    def load(cls, path: str | Path) -> SB3Agent:
         """The agent saved by :meth:`save` (or by :func:`save_sb3_agent`, or a PPO agent of :mod:`training.learners.ppo`)."""
         return load_sb3_dir(path, cls=cls)
 
@@ -281,13 +349,24 @@ def load_sb3_dir(path: str | Path, cls: type[SB3Agent] = SB3Agent) -> SB3Agent:
             raise ValueError(f"{z_path}: missing or damaged ({type(exc).__name__}: {exc})") from None
     spec, assumed = saved_spec(meta, str(meta_path))
     pipeline = meta.get("pipeline") or {}
-    extra = {k: v for k, v in meta.items() if k not in ("kind", "algo", "env_id", "max_torque", "feature_kind",
-                                                         "action_scale", "obs_norm", "spec", "pipeline")}
+    extra = {
+        k: v
+        for k, v in meta.items()
+        if k
+        not in ("kind", "algo", "env_id", "max_torque", "feature_kind", "action_scale", "obs_norm", "spec", "pipeline")
+    }
     if pipeline:
         extra.update(wrappers=pipeline.get("wrappers") or {}, norm_reward=bool(pipeline.get("norm_reward")))
     _check_obs(model, meta["feature_kind"], str(d / "model.zip"))
-    agent = cls(spec, model, algo=algo, feature_kind=meta["feature_kind"], action_scale=float(meta["action_scale"]),
-                obs_norm=obs_norm, meta=extra)
+    agent = cls(
+        spec,
+        model,
+        algo=algo,
+        feature_kind=meta["feature_kind"],
+        action_scale=float(meta["action_scale"]),
+        obs_norm=obs_norm,
+        meta=extra,
+    )
     agent.spec_assumed = assumed
     return agent
 
@@ -306,8 +385,10 @@ def _load_model(path: Path, algo: str | None) -> BaseAlgorithm:
     try:
         return cls.load(path, device="cpu")
     except Exception as exc:  # noqa: BLE001 - a damaged zip raises several types
-        raise ValueError(f"{path}: cannot be loaded as {cls.__name__} ({type(exc).__name__}: "
-                         f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+        raise ValueError(
+            f"{path}: cannot be loaded as {cls.__name__} ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else ''})"
+        ) from None
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -338,8 +419,10 @@ def pipeline_of_env(venv: Any) -> Pipeline:
         elif isinstance(v, VecShapedReward):
             wrappers["training.wrappers.ShapedReward"] = dict(v.cfg.__dict__)
         elif type(v).__name__ not in ("VecMonitor", "VecCheckNan"):
-            raise ValueError(f"the training env has the VecEnv wrapper {type(v).__name__}, which the agent cannot "
-                             f"replay (known: VecNormalize, VecMonitor and the VecEnv forms of training.wrappers)")
+            raise ValueError(
+                f"the training env has the VecEnv wrapper {type(v).__name__}, which the agent cannot "
+                f"replay (known: VecNormalize, VecMonitor and the VecEnv forms of training.wrappers)"
+            )
         v = v.venv
     envs = getattr(v, "envs", None)
     if envs:  # DummyVecEnv: the Gymnasium wrappers of the first env
@@ -353,8 +436,10 @@ def pipeline_of_env(venv: Any) -> Pipeline:
             elif isinstance(w, ShapedReward):
                 wrappers["training.wrappers.ShapedReward"] = dict(w.cfg.__dict__)
             elif type(w).__name__ not in _BOOKKEEPING and isinstance(w, (gym.ObservationWrapper, gym.ActionWrapper)):
-                raise ValueError(f"the training env has the wrapper {type(w).__name__}, which changes observations "
-                                 f"or actions and which the agent cannot replay (known: those of training.wrappers)")
+                raise ValueError(
+                    f"the training env has the wrapper {type(w).__name__}, which changes observations "
+                    f"or actions and which the agent cannot replay (known: those of training.wrappers)"
+                )
     elif isinstance(v, VecEnv) and hasattr(v, "env_is_wrapped"):  # SubprocVecEnv & co: ask the workers
         try:
             if v.env_is_wrapped(FeatureObservation, [0])[0]:
@@ -412,9 +497,16 @@ def _spec(pipeline_spec: EnvSpec | None, env_id: str | EnvSpec | None, where: st
     return pipeline_spec
 
 
-def agent_from_model(model: Any, env_id: str | EnvSpec | None = None, *, algo: str | None = None,
-                     meta: dict | None = None, plain_env: bool = False, action_scale: float | None = None,
-                     vecnormalize: str | Path | None = None) -> SB3Agent:
+def agent_from_model(
+    model: Any,
+    env_id: str | EnvSpec | None = None,
+    *,
+    algo: str | None = None,
+    meta: dict | None = None,
+    plain_env: bool = False,
+    action_scale: float | None = None,
+    vecnormalize: str | Path | None = None,
+) -> SB3Agent:
     """The agent of an SB3 model in memory, its pipeline read from ``model.get_env()`` (:func:`pipeline_of_env`).
 
     A model without an env (``SAC.load(path)``) records no pipeline: as for a bare ``.zip`` (module docstring),
@@ -422,18 +514,35 @@ def agent_from_model(model: Any, env_id: str | EnvSpec | None = None, *, algo: s
     where = f"the {type(model).__name__} model"
     venv = model.get_env() if hasattr(model, "get_env") else None
     if venv is None:
-        return _agent_on_word(model, where, env_id, algo or type(model).__name__.lower(), plain_env=plain_env,
-                              action_scale=action_scale, vecnormalize=vecnormalize, beside=None, meta=meta)
+        return _agent_on_word(
+            model,
+            where,
+            env_id,
+            algo or type(model).__name__.lower(),
+            plain_env=plain_env,
+            action_scale=action_scale,
+            vecnormalize=vecnormalize,
+            beside=None,
+            meta=meta,
+        )
     if plain_env or action_scale is not None or vecnormalize is not None:
-        raise ValueError(f"{where} has its env: its pipeline is read from it (plain_env, action_scale and "
-                         f"vecnormalize are for a model without one)")
+        raise ValueError(
+            f"{where} has its env: its pipeline is read from it (plain_env, action_scale and "
+            f"vecnormalize are for a model without one)"
+        )
     p = pipeline_of_env(venv)
     spec = _spec(p.spec, env_id, where)
     _check_obs(model, p.feature_kind, where)
     norm = {"norm_reward": p.obs_norm.norm_reward} if p.obs_norm is not None else {}
-    return SB3Agent(spec, model, algo=algo or type(model).__name__.lower(), feature_kind=p.feature_kind,
-                    action_scale=p.action_scale, obs_norm=p.obs_norm,
-                    meta={"wrappers": p.wrappers, **norm, **_training_record(model, None), **(meta or {})})
+    return SB3Agent(
+        spec,
+        model,
+        algo=algo or type(model).__name__.lower(),
+        feature_kind=p.feature_kind,
+        action_scale=p.action_scale,
+        obs_norm=p.obs_norm,
+        meta={"wrappers": p.wrappers, **norm, **_training_record(model, None), **(meta or {})},
+    )
 
 
 def save_sb3_agent(model: Any, path: str | Path, *, env_id: str | None = None, meta: dict | None = None) -> Path:
@@ -456,17 +565,23 @@ def _pipeline_of_hyperparams(hp: dict, where: str) -> tuple[str, float, dict]:
 
 def _vecnormalize_beside(path: Path) -> Path | None:
     """The ``VecNormalize.save`` file of the model ``path``, by the names SB3, rl-zoo3 and scripts give it."""
-    for p in (path.with_name(f"{path.stem}_vecnormalize.pkl"), path.with_name(f"{path.stem}_vec_normalize.pkl"),
-              path.parent / path.stem / "vecnormalize.pkl", path.parent / "vec_normalize.pkl",
-              path.parent / "vecnormalize.pkl"):
+    for p in (
+        path.with_name(f"{path.stem}_vecnormalize.pkl"),
+        path.with_name(f"{path.stem}_vec_normalize.pkl"),
+        path.parent / path.stem / "vecnormalize.pkl",
+        path.parent / "vec_normalize.pkl",
+        path.parent / "vecnormalize.pkl",
+    ):
         if p.is_file():
             return p
     return None
 
 
-_WORDS = ("plain_env (--plain-env: trained on gym.make(ENV) itself, no wrappers), action_scale (--action-scale S: "
-          "behind training.wrappers.ActionScale(S) on the raw observations) or hyperparams (--hyperparams: its "
-          "rl-zoo3 YAML)")
+_WORDS = (
+    "plain_env (--plain-env: trained on gym.make(ENV) itself, no wrappers), action_scale (--action-scale S: "
+    "behind training.wrappers.ActionScale(S) on the raw observations) or hyperparams (--hyperparams: its "
+    "rl-zoo3 YAML)"
+)
 
 
 def _training_record(model: Any, path: Path | None) -> dict:
@@ -491,18 +606,38 @@ def _training_record(model: Any, path: Path | None) -> dict:
     return out
 
 
-def _agent_on_word(model: Any, where: str, env_id: str | EnvSpec | None, algo: str, *, plain_env: bool,
-                   action_scale: float | None, vecnormalize: str | Path | None, beside: Path | None,
-                   meta: dict | None, hyperparams: Any = None, path: Path | None = None) -> SB3Agent:
+def _agent_on_word(
+    model: Any,
+    where: str,
+    env_id: str | EnvSpec | None,
+    algo: str,
+    *,
+    plain_env: bool,
+    action_scale: float | None,
+    vecnormalize: str | Path | None,
+    beside: Path | None,
+    meta: dict | None,
+    hyperparams: Any = None,
+    path: Path | None = None,
+) -> SB3Agent:
     """The agent of a model that records no pipeline, on the user's word for it (module docstring)."""
-    words = [k for k, v in (("plain_env", plain_env), ("action_scale", action_scale is not None),
-                            ("hyperparams", hyperparams is not None)) if v]
+    words = [
+        k
+        for k, v in (
+            ("plain_env", plain_env),
+            ("action_scale", action_scale is not None),
+            ("hyperparams", hyperparams is not None),
+        )
+        if v
+    ]
     if len(words) > 1:
         raise ValueError(f"{where}: {' and '.join(words)} contradict each other; give one of {_WORDS}")
     if not words:
-        raise ValueError(f"{where} records no pipeline (no wrappers, action scale or env settings: an action scale "
-                         f"leaves nothing in a zip); give {_WORDS}, or save it with training.save_sb3_agent(model, "
-                         f"DIR) from its training env")
+        raise ValueError(
+            f"{where} records no pipeline (no wrappers, action scale or env settings: an action scale "
+            f"leaves nothing in a zip); give {_WORDS}, or save it with training.save_sb3_agent(model, "
+            f"DIR) from its training env"
+        )
     if action_scale is not None and not (isinstance(action_scale, (int, float)) and 0 < action_scale <= 1):
         raise ValueError(f"action_scale must be in (0, 1], got {action_scale!r}")
     if isinstance(env_id, EnvSpec):
@@ -534,31 +669,47 @@ def _agent_on_word(model: Any, where: str, env_id: str | EnvSpec | None, algo: s
         raise ValueError(
             f"{where} takes {n} observation entries, not the env's 18: it was trained behind wrappers (features "
             f"{guess[0] if guess else '?'!r}, perhaps an action scale) that it does not record; save it with "
-            f"training.save_sb3_agent(model, DIR), or give its hyperparameter file (--hyperparams)")
+            f"training.save_sb3_agent(model, DIR), or give its hyperparameter file (--hyperparams)"
+        )
     vn = Path(vecnormalize) if vecnormalize is not None else beside
     trained_norm = getattr(model, "_last_original_obs", None) is not None
     known = getattr(model, "_last_obs", None) is not None  # trained at all: the zip tells VecNormalize or not
     if trained_norm and vn is None:
-        raise ValueError(f"{where} was trained behind VecNormalize (it stores un-normalised last observations) but "
-                         f"no statistics are given or beside it (vec_normalize.pkl, vecnormalize.pkl, "
-                         f"<stem>_vecnormalize.pkl): give its VecNormalize.save file (--vecnormalize FILE)")
+        raise ValueError(
+            f"{where} was trained behind VecNormalize (it stores un-normalised last observations) but "
+            f"no statistics are given or beside it (vec_normalize.pkl, vecnormalize.pkl, "
+            f"<stem>_vecnormalize.pkl): give its VecNormalize.save file (--vecnormalize FILE)"
+        )
     if vn is not None and known and not trained_norm:
-        raise ValueError(f"{where} was not trained behind VecNormalize, so the statistics {vn} belong to another "
-                         f"model; remove or rename them")
+        raise ValueError(
+            f"{where} was not trained behind VecNormalize, so the statistics {vn} belong to another "
+            f"model; remove or rename them"
+        )
     obs_norm = ObsNorm.from_pickle(vn) if vn is not None else None
     _check_obs(model, kind, where)
     source = f"{path if path is not None else where} ({word}" + (f"; VecNormalize statistics {vn})" if vn else ")")
     extra: dict[str, Any] = {"source": source, "wrappers": ws, **_training_record(model, path)}
     if vn is not None:
-        extra.update(vecnormalize=str(vn), vecnormalize_sha256=files_digest(vn)["sha256"],
-                     norm_reward=bool(obs_norm.norm_reward) if obs_norm is not None else False)
-    return SB3Agent(spec, model, algo=algo, feature_kind=kind, action_scale=scale, obs_norm=obs_norm,
-                    meta={**extra, **(meta or {})})
+        extra.update(
+            vecnormalize=str(vn),
+            vecnormalize_sha256=files_digest(vn)["sha256"],
+            norm_reward=bool(obs_norm.norm_reward) if obs_norm is not None else False,
+        )
+    return SB3Agent(
+        spec, model, algo=algo, feature_kind=kind, action_scale=scale, obs_norm=obs_norm, meta={**extra, **(meta or {})}
+    )
 
 
-def load_sb3_zip(path: str | Path, env_id: str | EnvSpec | None = None, *, algo: str | None = None,
-                 hyperparams: str | Path | dict | None = None, vecnormalize: str | Path | None = None,
-                 plain_env: bool = False, action_scale: float | None = None) -> SB3Agent:
+def load_sb3_zip(
+    path: str | Path,
+    env_id: str | EnvSpec | None = None,
+    *,
+    algo: str | None = None,
+    hyperparams: str | Path | dict | None = None,
+    vecnormalize: str | Path | None = None,
+    plain_env: bool = False,
+    action_scale: float | None = None,
+) -> SB3Agent:
     """The agent of a bare SB3 ``.zip`` (module docstring), on the user's word for its pipeline.
 
     ``algo``: the algorithm (default: read from the zip); one of ``plain_env=True`` (trained on
@@ -573,12 +724,24 @@ def load_sb3_zip(path: str | Path, env_id: str | EnvSpec | None = None, *, algo:
     if not path.is_file():
         raise ValueError(f"{path} is missing")
     if path.name == "model.zip" and (path.parent / "agent.json").is_file():
-        raise ValueError(f"{path} is the model of the saved agent {path.parent}: evaluate the directory, whose "
-                         f"agent.json records its env and pipeline")
+        raise ValueError(
+            f"{path} is the model of the saved agent {path.parent}: evaluate the directory, whose "
+            f"agent.json records its env and pipeline"
+        )
     model = _load_model(path, algo)
-    return _agent_on_word(model, str(path), env_id, algo or algo_of_zip(path), plain_env=plain_env,
-                          action_scale=action_scale, vecnormalize=vecnormalize, beside=_vecnormalize_beside(path),
-                          meta=None, hyperparams=hyperparams, path=path)
+    return _agent_on_word(
+        model,
+        str(path),
+        env_id,
+        algo or algo_of_zip(path),
+        plain_env=plain_env,
+        action_scale=action_scale,
+        vecnormalize=vecnormalize,
+        beside=_vecnormalize_beside(path),
+        meta=None,
+        hyperparams=hyperparams,
+        path=path,
+    )
 
 
 class _ZooLoader(yaml.SafeLoader):
@@ -640,6 +803,17 @@ def load_zoo_run(path: str | Path, env_id: str | EnvSpec | None = None, *, best:
     elif hp.get("normalize"):
         raise ValueError(f"{params / 'config.yml'} says normalize but {params / 'vecnormalize.pkl'} is missing")
     _check_obs(model, kind, str(model_path))
-    return SB3Agent(spec, model, algo=algo, feature_kind=kind, action_scale=scale, obs_norm=obs_norm,
-                    meta={"source": f"rl-zoo3 run {p}", "wrappers": ws, **_training_record(model, model_path),
-                          **({"norm_reward": obs_norm.norm_reward} if obs_norm is not None else {})})
+    return SB3Agent(
+        spec,
+        model,
+        algo=algo,
+        feature_kind=kind,
+        action_scale=scale,
+        obs_norm=obs_norm,
+        meta={
+            "source": f"rl-zoo3 run {p}",
+            "wrappers": ws,
+            **_training_record(model, model_path),
+            **({"norm_reward": obs_norm.norm_reward} if obs_norm is not None else {}),
+        },
+    )

@@ -22,5 +22,18 @@ from training.benchmark.learners import LEARNERS, Learner  # noqa: E402
 from training.benchmark.report import bootstrap_ci, render_table, summarise  # noqa: E402
 from training.benchmark.run import run_benchmark  # noqa: E402
 
-__all__ = ["BenchmarkConfig", "load_config", "run_benchmark", "bootstrap_ci", "render_table", "summarise", "LEARNED",
-           "BASELINES", "LEARNERS", "Learner", "Job", "make_jobs", "run_job"]
+__all__ = [
+    "BenchmarkConfig",
+    "load_config",
+    "run_benchmark",
+    "bootstrap_ci",
+    "render_table",
+    "summarise",
+    "LEARNED",
+    "BASELINES",
+    "LEARNERS",
+    "Learner",
+    "Job",
+    "make_jobs",
+    "run_job",
+]

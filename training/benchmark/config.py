@@ -20,25 +20,40 @@ evaluation), ``OUT/results.json``, ``OUT/table.md`` and ``OUT/plots/``.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
 
 import yaml
 
-from training.learners.bc import BCConfig
 from training.benchmark.learners import DART_DEFAULTS, LEARNERS, DatasetRef, LearnerInputs
 from training.common.registry import agent_names
 from training.common.spec import passive_of
-from training.learners.dagger import DAggerConfig
 from training.datasets.generate import default_dataset_id
 from training.handover import DEFAULT_HANDOVER
-from training.learners.plan_library import KIND as PLAN_LIBRARY, PlanLibraryConfig
+from training.learners.bc import BCConfig
+from training.learners.dagger import DAggerConfig
+from training.learners.plan_library import KIND as PLAN_LIBRARY
+from training.learners.plan_library import PlanLibraryConfig
 from training.learners.plan_network import PlanNetworkConfig
 from training.suites import check_training_seed, default_suite, load_suite
 
-__all__ = ["BenchmarkConfig", "load_config", "CONFIG_DIR", "LEARNED", "BASELINES", "agent_dir", "eval_path",
-           "merge", "config_names", "config_path", "external_agents", "learner_inputs", "BLOCKS", "PPO_KEYS"]
+__all__ = [
+    "BenchmarkConfig",
+    "load_config",
+    "CONFIG_DIR",
+    "LEARNED",
+    "BASELINES",
+    "agent_dir",
+    "eval_path",
+    "merge",
+    "config_names",
+    "config_path",
+    "external_agents",
+    "learner_inputs",
+    "BLOCKS",
+    "PPO_KEYS",
+]
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 """``training/configs/``."""
@@ -149,7 +164,9 @@ def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> BenchmarkCo
     """``quick`` / ``medium`` / ``full`` or a YAML path, with ``key=value`` overrides (module docstring)."""
     path = config_path(name_or_path)
     if not path.is_file():
-        raise ValueError(f"no benchmark config {name_or_path!r} (looked for {path}; shipped: {', '.join(config_names())})")
+        raise ValueError(
+            f"no benchmark config {name_or_path!r} (looked for {path}; shipped: {', '.join(config_names())})"
+        )
     try:
         doc = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as exc:
@@ -171,13 +188,16 @@ def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> BenchmarkCo
         raise ValueError(f"{path}: unknown keys {unknown}; known: {sorted(known)}")
     cfg = BenchmarkConfig(**doc)
     _check_top_level(cfg)
-    if not isinstance(cfg.handover, list) or any(isinstance(m, bool) or not isinstance(m, int) or m < 0
-                                                 for m in cfg.handover):
+    if not isinstance(cfg.handover, list) or any(
+        isinstance(m, bool) or not isinstance(m, int) or m < 0 for m in cfg.handover
+    ):
         raise ValueError(f"handover must be a list of integers >= 0 (final steps handed over), got {cfg.handover!r}")
     for a in cfg.agents:
         if a not in LEARNERS:
-            raise ValueError(f"unknown learned agent {a!r}; the learners are {', '.join(LEARNED)}; to table your own "
-                             f"agent, evaluate it with --set external.{a}.<env id>=PATH (docs/agents.md)")
+            raise ValueError(
+                f"unknown learned agent {a!r}; the learners are {', '.join(LEARNED)}; to table your own "
+                f"agent, evaluate it with --set external.{a}.<env id>=PATH (docs/agents.md)"
+            )
     for a in cfg.baselines:
         if a not in BASELINES or a not in agent_names():
             raise ValueError(f"unknown baseline {a!r}; known: {BASELINES}")
@@ -189,7 +209,7 @@ def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> BenchmarkCo
         for env, what in per.items():
             if env not in cfg.envs:
                 raise ValueError(f"external.{name}.{env}: not one of the config's envs {cfg.envs}")
-            for w in (what if isinstance(what, list) else [what]):
+            for w in what if isinstance(what, list) else [what]:
                 if not isinstance(w, str) or not w:
                     raise ValueError(f"external.{name}.{env}: an agent is a path or module:function, got {w!r}")
     _check_blocks(cfg)
@@ -253,8 +273,10 @@ def _check_top_level(cfg: BenchmarkConfig) -> None:
     if cfg.suite_tasks is not None:
         sizes = {e: len(load_suite(default_suite(e)).tasks) for e in cfg.envs}
         if not _is_int(cfg.suite_tasks) or not 1 <= cfg.suite_tasks <= min(sizes.values()):
-            raise ValueError(f"suite_tasks must be an integer from 1 to the suites' size ({min(sizes.values())}), or "
-                             f"null for all of them; got {cfg.suite_tasks!r}")
+            raise ValueError(
+                f"suite_tasks must be an integer from 1 to the suites' size ({min(sizes.values())}), or "
+                f"null for all of them; got {cfg.suite_tasks!r}"
+            )
     d = cfg.dataset_episodes
     per = d if isinstance(d, dict) else {e: d for e in cfg.envs}
     least = 2 if any(LEARNERS[a].needs_dataset for a in cfg.agents if a in LEARNERS) else 1
@@ -263,8 +285,10 @@ def _check_top_level(cfg: BenchmarkConfig) -> None:
         if isinstance(d, dict):
             passive_of(e)
         if not _is_int(n) or n < least:
-            raise ValueError(f"{where} must be an integer >= {least} (behaviour cloning validates on at least one "
-                             f"episode), got {n!r}")
+            raise ValueError(
+                f"{where} must be an integer >= {least} (behaviour cloning validates on at least one "
+                f"episode), got {n!r}"
+            )
 
 
 def _check_block(where: str, name: str, block) -> None:
@@ -286,7 +310,7 @@ def _check_timesteps(where: str, ts) -> None:
     """A ppo block's ``timesteps``: a positive whole number, or one per env id."""
     if ts is None:
         return
-    for env, v in (ts.items() if isinstance(ts, dict) else [(None, ts)]):
+    for env, v in ts.items() if isinstance(ts, dict) else [(None, ts)]:
         at = where if env is None else f"{where}.{env}"
         if env is not None:
             passive_of(env)
@@ -345,9 +369,10 @@ def _check_learners(cfg: BenchmarkConfig) -> None:
                     learner.config_hash(inputs)
                 except Exception as exc:  # noqa: BLE001 - a learner's config, a YAML file, ...: one line, named
                     what = str(exc).splitlines()[0] if str(exc) else ""
-                    raise ValueError(f"{kind} of {env} (seed {seed}): "
-                                     f"{what if isinstance(exc, ValueError) else f'{type(exc).__name__}: {what}'}"
-                                     ) from None
+                    raise ValueError(
+                        f"{kind} of {env} (seed {seed}): "
+                        f"{what if isinstance(exc, ValueError) else f'{type(exc).__name__}: {what}'}"
+                    ) from None
 
 
 def ppo_block(block: dict, yaml_name: str) -> dict:
@@ -368,23 +393,30 @@ def ppo_for_env(block: dict, per: dict | None, env: str) -> dict:
     return out
 
 
-def learner_inputs(cfg: BenchmarkConfig, out: Path, env: str, kind: str, seed: int,
-                   dataset: DatasetRef | None) -> LearnerInputs:
+def learner_inputs(
+    cfg: BenchmarkConfig, out: Path, env: str, kind: str, seed: int, dataset: DatasetRef | None
+) -> LearnerInputs:
     """What the configuration gives the learner ``kind`` of ``env`` and ``seed`` (its blocks with the env's
     overrides merged, where its agent and the agents it builds on go)."""
     first = cfg.first_seed
     per = cfg.per_env.get(env, {})
     ppo_env = ppo_for_env(ppo_block(cfg.ppo, "ppo.yml"), per.get("ppo"), env)
     residual_env = ppo_for_env(ppo_block(cfg.ppo_residual, "ppo_residual.yml"), per.get("ppo_residual"), env)
-    return LearnerInputs(env=env, seed=int(seed), agent_dir=agent_dir(out, env, kind, seed, first),
-                         bc_agent_dir=agent_dir(out, env, "bc", seed, first),
-                         bc=merge(cfg.bc, per.get("bc")), dagger=merge(cfg.dagger, per.get("dagger")),
-                         ppo=ppo_env, dataset=dataset,
-                         plan_library=merge(cfg.plan_library, per.get("plan_library")),
-                         ppo_residual=residual_env,
-                         plan_network=merge(cfg.plan_network, per.get("plan_network")),
-                         dart=merge(cfg.dart, per.get("dart")),
-                         plan_library_dir=agent_dir(out, env, PLAN_LIBRARY, seed, first))
+    return LearnerInputs(
+        env=env,
+        seed=int(seed),
+        agent_dir=agent_dir(out, env, kind, seed, first),
+        bc_agent_dir=agent_dir(out, env, "bc", seed, first),
+        bc=merge(cfg.bc, per.get("bc")),
+        dagger=merge(cfg.dagger, per.get("dagger")),
+        ppo=ppo_env,
+        dataset=dataset,
+        plan_library=merge(cfg.plan_library, per.get("plan_library")),
+        ppo_residual=residual_env,
+        plan_network=merge(cfg.plan_network, per.get("plan_network")),
+        dart=merge(cfg.dart, per.get("dart")),
+        plan_library_dir=agent_dir(out, env, PLAN_LIBRARY, seed, first),
+    )
 
 
 def external_agents(cfg: BenchmarkConfig, env: str) -> dict[str, list[str]]:

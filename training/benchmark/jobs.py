@@ -71,8 +71,9 @@ def source_hash(source: str) -> str:
     if p.is_file():
         stamp = [p.stat().st_size, p.stat().st_mtime_ns]
     elif p.is_dir():
-        stamp = sorted([str(f.relative_to(p)), f.stat().st_size, f.stat().st_mtime_ns]
-                       for f in p.rglob("*") if f.is_file())
+        stamp = sorted(
+            [str(f.relative_to(p)), f.stat().st_size, f.stat().st_mtime_ns] for f in p.rglob("*") if f.is_file()
+        )
     return settings_hash({"external": source, "files": stamp})
 
 
@@ -86,17 +87,45 @@ def make_jobs(cfg: BenchmarkConfig, out: Path, datasets: dict[str, str]) -> list
             for seed in cfg.seeds:
                 inputs = learner_inputs(cfg, out, env, kind, seed, dataset)
                 learner = LEARNERS[kind]
-                jobs.append(Job(env, kind, int(seed), str(eval_path(out, env, kind, seed, first)), cfg.suite_tasks,
-                                str(inputs.agent_dir), learner.settings(inputs), learner.config_hash(inputs),
-                                handover=tuple(cfg.handover)))
+                jobs.append(
+                    Job(
+                        env,
+                        kind,
+                        int(seed),
+                        str(eval_path(out, env, kind, seed, first)),
+                        cfg.suite_tasks,
+                        str(inputs.agent_dir),
+                        learner.settings(inputs),
+                        learner.config_hash(inputs),
+                        handover=tuple(cfg.handover),
+                    )
+                )
         for kind in cfg.baselines:
-            jobs.append(Job(env, kind, None, str(eval_path(out, env, kind, None, None)), cfg.suite_tasks,
-                            config_hash=settings_hash({"baseline": kind})))
+            jobs.append(
+                Job(
+                    env,
+                    kind,
+                    None,
+                    str(eval_path(out, env, kind, None, None)),
+                    cfg.suite_tasks,
+                    config_hash=settings_hash({"baseline": kind}),
+                )
+            )
         for name, sources in external_agents(cfg, env).items():
             for i, src in enumerate(sources):
                 seed = None if len(sources) == 1 else i
-                jobs.append(Job(env, name, seed, str(eval_path(out, env, name, seed, 0)), cfg.suite_tasks,
-                                config_hash=source_hash(src), source=src, handover=tuple(cfg.handover)))
+                jobs.append(
+                    Job(
+                        env,
+                        name,
+                        seed,
+                        str(eval_path(out, env, name, seed, 0)),
+                        cfg.suite_tasks,
+                        config_hash=source_hash(src),
+                        source=src,
+                        handover=tuple(cfg.handover),
+                    )
+                )
     jobs.sort(key=lambda j: -(LEARNERS[j.kind].cost if j.learned else 0) - (1 if "Elbow" in j.env else 0))
     return jobs
 
@@ -113,8 +142,11 @@ def _reusable(job: Job) -> dict | None:
         return None
     same = {**load_suite(default_suite(job.env), job.suite_tasks).identity, "seed": prev.get("suite", {}).get("seed")}
     summary = prev.get("job") or {}
-    if (prev.get("suite") != same or summary.get("config_hash") != job.config_hash
-            or summary.get("handover_m", []) != list(job.handover)):
+    if (
+        prev.get("suite") != same
+        or summary.get("config_hash") != job.config_hash
+        or summary.get("handover_m", []) != list(job.handover)
+    ):
         return None  # made on another suite, of another agent or without this handover curve: evaluate again
     return summary
 
@@ -151,12 +183,22 @@ def run_job(job: Job) -> dict:
     extra = {}
     if job.handover:
         suite = load_suite(default_suite(job.env), job.suite_tasks)
-        extra["handover"] = [p.to_dict() for p in handover_curve(made.agent, job.env, suite.tasks, suite.references,
-                                                                 job.handover)]
-    summary = {"env": job.env, "kind": job.kind, "seed": job.seed, "budget": made.budget,
-               "job_wall_s": round(time.perf_counter() - t0, 1), "train_or_setup_s": round(train_s, 1),
-               "eval_s": round(res.seconds, 1), "agent_dir": job.agent_dir, "config_hash": job.config_hash,
-               "source": job.source, "handover_m": list(job.handover), "aggregate": res.aggregate}
-    atomic_write_text(Path(job.eval_path), json.dumps({**res.to_dict(), **extra, "job": summary}) + "\n",
-                      durable=False)
+        extra["handover"] = [
+            p.to_dict() for p in handover_curve(made.agent, job.env, suite.tasks, suite.references, job.handover)
+        ]
+    summary = {
+        "env": job.env,
+        "kind": job.kind,
+        "seed": job.seed,
+        "budget": made.budget,
+        "job_wall_s": round(time.perf_counter() - t0, 1),
+        "train_or_setup_s": round(train_s, 1),
+        "eval_s": round(res.seconds, 1),
+        "agent_dir": job.agent_dir,
+        "config_hash": job.config_hash,
+        "source": job.source,
+        "handover_m": list(job.handover),
+        "aggregate": res.aggregate,
+    }
+    atomic_write_text(Path(job.eval_path), json.dumps({**res.to_dict(), **extra, "job": summary}) + "\n", durable=False)
     return summary

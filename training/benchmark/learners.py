@@ -26,24 +26,40 @@ import contextlib
 import dataclasses
 import os
 import shutil
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
-from training.learners.bc import BCConfig, bc_settings, checkpoint_path, settings_of as bc_settings_of, train_bc
-from training.common.checkpoint import StateFile
 from training.common.agent import Agent
+from training.common.checkpoint import StateFile
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent, read_agent_json
-from training.learners.dagger import (DAggerConfig, fit_checkpoint_path, round_checkpoint_path, settings_of as dagger_settings_of,
-                             train_dagger)
 from training.datasets.reader import dataset_identity, load_demonstrations, load_references
-from training.learners.plan_library import KIND as PLAN_LIBRARY, PlanLibraryConfig, train_plan_library
-from training.learners.plan_network import KIND as PLAN_NETWORK, PlanNetworkConfig, network_hash, train_plan_network
+from training.learners.bc import BCConfig, bc_settings, checkpoint_path, train_bc
+from training.learners.bc import settings_of as bc_settings_of
+from training.learners.dagger import DAggerConfig, fit_checkpoint_path, round_checkpoint_path, train_dagger
+from training.learners.dagger import settings_of as dagger_settings_of
+from training.learners.plan_library import KIND as PLAN_LIBRARY
+from training.learners.plan_library import PlanLibraryConfig, train_plan_library
+from training.learners.plan_network import KIND as PLAN_NETWORK
+from training.learners.plan_network import PlanNetworkConfig, network_hash, train_plan_network
 from training.learners.ppo import RESIDUAL_KIND, PPOAgent, PPOConfig, ResidualPPOAgent, check_run_dir, train_ppo
 
-__all__ = ["DART_DEFAULTS", "DatasetRef", "LearnerInputs", "BCSettings", "DAggerSettings", "PPOSettings", "PlanLibrarySettings",
-           "ResidualPPOSettings", "PlanNetworkSettings", "Trained", "Learner", "LEARNERS"]
+__all__ = [
+    "DART_DEFAULTS",
+    "DatasetRef",
+    "LearnerInputs",
+    "BCSettings",
+    "DAggerSettings",
+    "PPOSettings",
+    "PlanLibrarySettings",
+    "ResidualPPOSettings",
+    "PlanNetworkSettings",
+    "Trained",
+    "Learner",
+    "LEARNERS",
+]
 
 
 @dataclass(frozen=True)
@@ -183,8 +199,15 @@ def _dagger_hash(inputs: LearnerInputs) -> str:
     return settings_hash(dagger_settings_of(_dagger_config(inputs), _bc_hash(inputs), _data(inputs)))
 
 
-DART_DEFAULTS = {"beta0": 1.0, "beta_decay": 1.0, "action_noise": 0.0025, "rounds": 3, "episodes_per_round": 150,
-                 "oracle": "resolving-expert", "task_source": "dataset"}
+DART_DEFAULTS = {
+    "beta0": 1.0,
+    "beta_decay": 1.0,
+    "action_noise": 0.0025,
+    "rounds": 3,
+    "episodes_per_round": 150,
+    "oracle": "resolving-expert",
+    "task_source": "dataset",
+}
 """DART's settings where the configuration's ``dart`` block is silent: the expert acts on every step of the
 rollouts (``beta = 1``), its actions perturbed by noise of 0.25 % of ``max_torque`` (the smallest of the noise
 levels measured on the quick shoulder, and the best: docs/experiments/learning-targets.md), the re-solving expert
@@ -216,8 +239,10 @@ def _continues_bc(agent_dir: Path, config_hash: str, settings: Any) -> bool:
 def _continues_dagger(agent_dir: Path, config_hash: str, settings: Any) -> bool:
     """Whether the directory holds the saved state of an unfinished DAgger run of this hash (its rounds or its
     round-0 fit)."""
-    return any(StateFile(p, config_hash).saved_key() == config_hash
-               for p in (round_checkpoint_path(agent_dir), fit_checkpoint_path(agent_dir)))
+    return any(
+        StateFile(p, config_hash).saved_key() == config_hash
+        for p in (round_checkpoint_path(agent_dir), fit_checkpoint_path(agent_dir))
+    )
 
 
 def _reuse_saved(agent_dir: Path) -> Trained | None:
@@ -230,8 +255,15 @@ def _reuse_saved(agent_dir: Path) -> Trained | None:
 def _train_bc(s: BCSettings, agent_dir: Path) -> Trained:
     demos = load_demonstrations(s.dataset.dataset_id, s.dataset.path)
     agent, hist = train_bc(demos, s.config, agent_dir)
-    return Trained(agent, {"samples": len(demos), "episodes": demos.n_episodes, "wall_s": round(hist["wall_s"], 1),
-                           "epochs_run": hist["epochs_run"]})
+    return Trained(
+        agent,
+        {
+            "samples": len(demos),
+            "episodes": demos.n_episodes,
+            "wall_s": round(hist["wall_s"], 1),
+            "epochs_run": hist["epochs_run"],
+        },
+    )
 
 
 @contextlib.contextmanager
@@ -278,10 +310,18 @@ def _train_dagger(s: DAggerSettings, agent_dir: Path, kind: str = "dagger") -> T
     demos = load_demonstrations(s.dataset.dataset_id, s.dataset.path)
     refs = load_references(s.dataset.dataset_id, s.dataset.path, env_id=s.config.bc.env_id)
     with _initial_bc(Path(s.bc_agent_dir), demos, s.config.bc) as initial:
-        agent, hist = train_dagger(demos, dataclasses.replace(s.config, initial=str(initial)), refs, agent_dir,
-                                   kind=kind)
-    return Trained(agent, {"samples": hist["samples"], "demonstration_samples": len(demos),
-                           "wall_s": round(hist["wall_s"], 1), "rounds": hist["rounds"]})
+        agent, hist = train_dagger(
+            demos, dataclasses.replace(s.config, initial=str(initial)), refs, agent_dir, kind=kind
+        )
+    return Trained(
+        agent,
+        {
+            "samples": hist["samples"],
+            "demonstration_samples": len(demos),
+            "wall_s": round(hist["wall_s"], 1),
+            "rounds": hist["rounds"],
+        },
+    )
 
 
 def _run_hash(cfg: PPOConfig) -> str:
@@ -300,8 +340,9 @@ def _finished_ppo(agent_dir: Path, config_hash: str, settings: Any) -> bool:
         meta = read_agent_json(agent_dir)
     except ValueError:
         return False
-    return meta.get("config_hash") == config_hash and _ran_to(int(meta.get("timesteps", -1)),
-                                                              settings.config.total_timesteps, meta.get("n_envs"))
+    return meta.get("config_hash") == config_hash and _ran_to(
+        int(meta.get("timesteps", -1)), settings.config.total_timesteps, meta.get("n_envs")
+    )
 
 
 def _ran_to(timesteps: int, total: int, n_envs: int | None) -> bool:
@@ -324,11 +365,20 @@ def _continues_ppo(agent_dir: Path, config_hash: str, settings: Any) -> bool:
 
 
 def _ppo_config(inputs: LearnerInputs, block: dict, **base) -> PPOConfig:
-    return PPOConfig(env_id=inputs.env, out=str(inputs.agent_dir), seed=inputs.seed, total_timesteps=block["timesteps"],
-                     hyperparams=block["hyperparams"], overrides=block.get("overrides", {}),
-                     eval_freq=block.get("eval_freq", 50_000), eval_tasks=block.get("eval_tasks", 64),
-                     checkpoint_freq=block.get("checkpoint_freq", 100_000), critic_warmup=block.get("critic_warmup", 0),
-                     progress_bar=False, **base)
+    return PPOConfig(
+        env_id=inputs.env,
+        out=str(inputs.agent_dir),
+        seed=inputs.seed,
+        total_timesteps=block["timesteps"],
+        hyperparams=block["hyperparams"],
+        overrides=block.get("overrides", {}),
+        eval_freq=block.get("eval_freq", 50_000),
+        eval_tasks=block.get("eval_tasks", 64),
+        checkpoint_freq=block.get("checkpoint_freq", 100_000),
+        critic_warmup=block.get("critic_warmup", 0),
+        progress_bar=False,
+        **base,
+    )
 
 
 def _ppo_settings(inputs: LearnerInputs) -> PPOSettings:
@@ -358,23 +408,33 @@ def _plan_library_settings(inputs: LearnerInputs) -> PlanLibrarySettings:
 
 
 def _plan_library_hash(inputs: LearnerInputs) -> str:
-    return settings_hash({"plan_library": dataclasses.asdict(_plan_library_settings(inputs).config),
-                          "data": _data(inputs)})
+    return settings_hash(
+        {"plan_library": dataclasses.asdict(_plan_library_settings(inputs).config), "data": _data(inputs)}
+    )
 
 
 def _train_plan_library(s: PlanLibrarySettings, agent_dir: Path) -> Trained:
     refs = load_references(s.dataset.dataset_id, s.dataset.path, env_id=s.config.env_id)
     data = dataset_identity(s.dataset.dataset_id, s.dataset.path)
     agent, hist = train_plan_library(refs, s.config, agent_dir, data=data)
-    return Trained(agent, {"samples": hist["entries"], "demonstrations": hist["demonstrations_kept"],
-                           "extra_tasks": hist["extra_kept"], "resolves": hist["resolves"], "wall_s": hist["build_s"]})
+    return Trained(
+        agent,
+        {
+            "samples": hist["entries"],
+            "demonstrations": hist["demonstrations_kept"],
+            "extra_tasks": hist["extra_kept"],
+            "resolves": hist["resolves"],
+            "wall_s": hist["build_s"],
+        },
+    )
 
 
 def _residual_settings(inputs: LearnerInputs) -> ResidualPPOSettings:
     if inputs.plan_library_dir is None:
         raise ValueError(f"the residual PPO of {inputs.agent_dir} needs the plan-library agent's directory")
-    cfg = _ppo_config(inputs, inputs.ppo_residual, base_agent=str(inputs.plan_library_dir),
-                      base_agent_hash=_plan_library_hash(inputs))
+    cfg = _ppo_config(
+        inputs, inputs.ppo_residual, base_agent=str(inputs.plan_library_dir), base_agent_hash=_plan_library_hash(inputs)
+    )
     return ResidualPPOSettings(cfg, _plan_library_settings(inputs))
 
 
@@ -384,8 +444,9 @@ def _residual_hash(inputs: LearnerInputs) -> str:
 
 def _train_residual(s: ResidualPPOSettings, agent_dir: Path) -> Trained:
     # the plan-library job is scheduled first; if it has not finished, the base is built here (as DAgger its BC)
-    with _agent_of_another_job(Path(s.config.base_agent), s.config.base_agent_hash,
-                               lambda d: _train_plan_library(s.base, d), "residual") as base_dir:
+    with _agent_of_another_job(
+        Path(s.config.base_agent), s.config.base_agent_hash, lambda d: _train_plan_library(s.base, d), "residual"
+    ) as base_dir:
         res = train_ppo(dataclasses.replace(s.config, base_agent=str(base_dir)))  # copied into the run's base/
     return Trained(res.agent, {"samples": res.timesteps, "wall_s": round(res.wall_s, 1)})
 
@@ -398,8 +459,9 @@ def _plan_network_settings(inputs: LearnerInputs) -> PlanNetworkSettings:
     if inputs.plan_library_dir is None:
         raise ValueError(f"the plan network of {inputs.agent_dir} needs the plan-library agent's directory")
     cfg = PlanNetworkConfig(**{**inputs.plan_network, "env_id": inputs.env, "seed": inputs.seed})
-    return PlanNetworkSettings(cfg, str(inputs.plan_library_dir), _plan_library_hash(inputs),
-                               _plan_library_settings(inputs))
+    return PlanNetworkSettings(
+        cfg, str(inputs.plan_library_dir), _plan_library_hash(inputs), _plan_library_settings(inputs)
+    )
 
 
 def _plan_network_hash(inputs: LearnerInputs) -> str:
@@ -408,35 +470,96 @@ def _plan_network_hash(inputs: LearnerInputs) -> str:
 
 
 def _train_plan_network(s: PlanNetworkSettings, agent_dir: Path) -> Trained:
-    with _agent_of_another_job(Path(s.library_dir), s.library_hash,
-                               lambda d: _train_plan_library(s.base, d), "network") as base_dir:
+    with _agent_of_another_job(
+        Path(s.library_dir), s.library_hash, lambda d: _train_plan_library(s.base, d), "network"
+    ) as base_dir:
         agent, hist = train_plan_network(base_dir, s.config, agent_dir, library_hash=s.library_hash)
-    return Trained(agent, {"samples": hist["entries"], "classes": hist["classes"],
-                           "val_plan_error": hist["val_plan_error"]["median"], "wall_s": hist["wall_s"]})
+    return Trained(
+        agent,
+        {
+            "samples": hist["entries"],
+            "classes": hist["classes"],
+            "val_plan_error": hist["val_plan_error"]["median"],
+            "wall_s": hist["wall_s"],
+        },
+    )
 
 
 LEARNERS: dict[str, Learner] = {
-    "bc": Learner("bc", cost=1, needs_dataset=True,
-                  settings=lambda i: BCSettings(_bc_config(i), _dataset(i)), train=_train_bc, reuse=_reuse_saved,
-                  config_hash=_bc_hash, finished=_finished_saved, continues=_continues_bc),
-    "dagger": Learner("dagger", cost=2, needs_dataset=True,
-                      settings=lambda i: DAggerSettings(_dagger_config(i), _dataset(i), str(i.bc_agent_dir)),
-                      train=_train_dagger, reuse=_reuse_saved, config_hash=_dagger_hash, finished=_finished_saved,
-                      continues=_continues_dagger),
-    "dart": Learner("dart", cost=2, needs_dataset=True,
-                    settings=lambda i: DAggerSettings(_dart_config(i), _dataset(i), str(i.bc_agent_dir)),
-                    train=lambda s, d: _train_dagger(s, d, kind="dart"), reuse=_reuse_saved, config_hash=_dart_hash,
-                    finished=_finished_saved, continues=_continues_dagger),
-    "ppo": Learner("ppo", cost=3, needs_dataset=False, settings=_ppo_settings, train=_train_ppo, reuse=_reuse_ppo,
-                   config_hash=_ppo_hash, finished=_finished_ppo, continues=_continues_ppo),
-    PLAN_LIBRARY: Learner(PLAN_LIBRARY, cost=2, needs_dataset=True, settings=_plan_library_settings,
-                          train=_train_plan_library, reuse=_reuse_saved, config_hash=_plan_library_hash,
-                          finished=_finished_saved),
-    PLAN_NETWORK: Learner(PLAN_NETWORK, cost=0, needs_dataset=True, settings=_plan_network_settings,
-                          train=_train_plan_network, reuse=_reuse_saved, config_hash=_plan_network_hash,
-                          finished=_finished_saved),
-    RESIDUAL_KIND: Learner(RESIDUAL_KIND, cost=0, needs_dataset=True, settings=_residual_settings,
-                           train=_train_residual, reuse=_reuse_residual, config_hash=_residual_hash,
-                           finished=_finished_ppo, continues=_continues_ppo),
+    "bc": Learner(
+        "bc",
+        cost=1,
+        needs_dataset=True,
+        settings=lambda i: BCSettings(_bc_config(i), _dataset(i)),
+        train=_train_bc,
+        reuse=_reuse_saved,
+        config_hash=_bc_hash,
+        finished=_finished_saved,
+        continues=_continues_bc,
+    ),
+    "dagger": Learner(
+        "dagger",
+        cost=2,
+        needs_dataset=True,
+        settings=lambda i: DAggerSettings(_dagger_config(i), _dataset(i), str(i.bc_agent_dir)),
+        train=_train_dagger,
+        reuse=_reuse_saved,
+        config_hash=_dagger_hash,
+        finished=_finished_saved,
+        continues=_continues_dagger,
+    ),
+    "dart": Learner(
+        "dart",
+        cost=2,
+        needs_dataset=True,
+        settings=lambda i: DAggerSettings(_dart_config(i), _dataset(i), str(i.bc_agent_dir)),
+        train=lambda s, d: _train_dagger(s, d, kind="dart"),
+        reuse=_reuse_saved,
+        config_hash=_dart_hash,
+        finished=_finished_saved,
+        continues=_continues_dagger,
+    ),
+    "ppo": Learner(
+        "ppo",
+        cost=3,
+        needs_dataset=False,
+        settings=_ppo_settings,
+        train=_train_ppo,
+        reuse=_reuse_ppo,
+        config_hash=_ppo_hash,
+        finished=_finished_ppo,
+        continues=_continues_ppo,
+    ),
+    PLAN_LIBRARY: Learner(
+        PLAN_LIBRARY,
+        cost=2,
+        needs_dataset=True,
+        settings=_plan_library_settings,
+        train=_train_plan_library,
+        reuse=_reuse_saved,
+        config_hash=_plan_library_hash,
+        finished=_finished_saved,
+    ),
+    PLAN_NETWORK: Learner(
+        PLAN_NETWORK,
+        cost=0,
+        needs_dataset=True,
+        settings=_plan_network_settings,
+        train=_train_plan_network,
+        reuse=_reuse_saved,
+        config_hash=_plan_network_hash,
+        finished=_finished_saved,
+    ),
+    RESIDUAL_KIND: Learner(
+        RESIDUAL_KIND,
+        cost=0,
+        needs_dataset=True,
+        settings=_residual_settings,
+        train=_train_residual,
+        reuse=_reuse_residual,
+        config_hash=_residual_hash,
+        finished=_finished_ppo,
+        continues=_continues_ppo,
+    ),
 }
 """The benchmark's learners by agent kind."""

@@ -29,9 +29,15 @@ from training.common.registry import load_agent
 from training.common.spec import passive_of
 from training.common.stats import bootstrap_ci
 from training.evaluate import evaluate
+from training.plots import (
+    plot_example,
+    plot_handover,
+    plot_learning_curves,
+    plot_ratio_cdf,
+    plot_ratio_distributions,
+    plot_success_vs_tolerance,
+)
 from training.score import render_table, summarise
-from training.plots import (plot_example, plot_handover, plot_learning_curves, plot_ratio_cdf,
-                            plot_ratio_distributions, plot_success_vs_tolerance)
 from training.suites import default_suite, load_suite
 
 __all__ = ["bootstrap_ci", "summarise", "Collated", "collate", "render_table", "write_figures"]
@@ -64,13 +70,14 @@ def collate(cfg: BenchmarkConfig, out: Path) -> Collated:
     for env in cfg.envs:
         c.ratios[env], c.success[env], c.curves[env], c.learning_curves[env], c.handover[env] = {}, {}, {}, {}, {}
         c.n_tasks[env] = {}
-        external = {name: [None] if len(srcs) == 1 else list(range(len(srcs)))
-                    for name, srcs in external_agents(cfg, env).items()}
+        external = {
+            name: [None] if len(srcs) == 1 else list(range(len(srcs)))
+            for name, srcs in external_agents(cfg, env).items()
+        }
         for kind in list(cfg.baselines) + list(cfg.agents) + list(external):
             seeds = [None] if kind in BASELINES else external.get(kind, list(cfg.seeds))
             f0 = 0 if kind in external else first
-            docs = [json.loads(p.read_text()) for p in (eval_path(out, env, kind, s, f0) for s in seeds)
-                    if p.exists()]
+            docs = [json.loads(p.read_text()) for p in (eval_path(out, env, kind, s, f0) for s in seeds) if p.exists()]
             if not docs:
                 continue
             row = summarise(env, kind, docs)
@@ -82,14 +89,17 @@ def collate(cfg: BenchmarkConfig, out: Path) -> Collated:
             c.curves[env][kind] = (docs[0]["aggregate"]["success_vs_tolerance"]["multiples"], curve.tolist())
             with_handover = [d["handover"] for d in docs if d.get("handover")]
             if with_handover and all([p["m"] for p in h] == [p["m"] for p in with_handover[0]] for h in with_handover):
-                c.handover[env][kind] = ([p["m"] for p in with_handover[0]],
-                                         np.mean([[p["success"] for p in h] for h in with_handover], axis=0).tolist())
+                c.handover[env][kind] = (
+                    [p["m"] for p in with_handover[0]],
+                    np.mean([[p["success"] for p in h] for h in with_handover], axis=0).tolist(),
+                )
             if kind in ("ppo", "ppo-residual"):
                 for s in seeds:
                     f = agent_dir(out, env, kind, s, first) / "eval_curve.jsonl"
                     if f.exists():
-                        c.learning_curves[env][f"{kind}, seed {s}"] = [json.loads(x) for x in f.read_text().splitlines()
-                                                                       if x.strip()]
+                        c.learning_curves[env][f"{kind}, seed {s}"] = [
+                            json.loads(x) for x in f.read_text().splitlines() if x.strip()
+                        ]
     return c
 
 
@@ -104,8 +114,11 @@ def _examples(cfg: BenchmarkConfig, out: Path, kinds: list[str]) -> list[str]:
             runs = {}
             for kind in kinds:
                 try:
-                    agent = (load_agent(kind, env_id=env) if kind in BASELINES
-                             else load_agent(agent_dir(out, env, kind, first, first)))
+                    agent = (
+                        load_agent(kind, env_id=env)
+                        if kind in BASELINES
+                        else load_agent(agent_dir(out, env, kind, first, first))
+                    )
                 except ValueError:
                     continue
                 r = evaluate(agent, env, [task], [ref], record=True)
@@ -114,13 +127,26 @@ def _examples(cfg: BenchmarkConfig, out: Path, kinds: list[str]) -> list[str]:
                 ok = r.tasks[0]["success"]
                 if not cfg.stroboscopes:
                     continue
-                p = plot_stroboscope(tr["x"], ArmParams(), out / "plots" / f"example_{env}_{j}_{kind}_stroboscope.png",
-                                     every=4, panels=2, title=f"{kind} on {env} task {j}: success {ok}, "
-                                     f"J/J*_tol {r.tasks[0]['J_ratio']:.3f}", target=list(task.xf))
+                p = plot_stroboscope(
+                    tr["x"],
+                    ArmParams(),
+                    out / "plots" / f"example_{env}_{j}_{kind}_stroboscope.png",
+                    every=4,
+                    panels=2,
+                    title=f"{kind} on {env} task {j}: success {ok}, J/J*_tol {r.tasks[0]['J_ratio']:.3f}",
+                    target=list(task.xf),
+                )
                 written.append(str(p))
             x_opt = integ.rollout(ArmParams(), passive, np.array(task.x0), ref.u_star, task.dt)
-            p = plot_example(ArmParams(), task, x_opt, ref.u_star, runs, out / "plots" / f"example_{env}_{j}.png",
-                             title=f"{env}, held-out task {j}: T = {task.T:.2f} s, J*_tol = {ref.J_star_tol:.4g} J, J* = {ref.J_star:.4g} J")
+            p = plot_example(
+                ArmParams(),
+                task,
+                x_opt,
+                ref.u_star,
+                runs,
+                out / "plots" / f"example_{env}_{j}.png",
+                title=f"{env}, held-out task {j}: T = {task.T:.2f} s, J*_tol = {ref.J_star_tol:.4g} J, J* = {ref.J_star:.4g} J",
+            )
             written.append(str(p))
     return written
 
@@ -129,14 +155,21 @@ def write_figures(cfg: BenchmarkConfig, out: Path, c: Collated) -> list[str]:
     """The figures of ``OUT/plots/`` (none without rows); their paths."""
     if not c.rows:
         return []
-    plots = [str(plot_ratio_distributions(c.ratios, c.success, out / "plots" / "J_ratio_distributions.png")),
-             str(plot_ratio_cdf(c.ratios, c.n_tasks, out / "plots" / "J_ratio_cdf.png")),
-             str(plot_success_vs_tolerance(c.curves, out / "plots" / "success_vs_tolerance.png"))]
+    plots = [
+        str(plot_ratio_distributions(c.ratios, c.success, out / "plots" / "J_ratio_distributions.png")),
+        str(plot_ratio_cdf(c.ratios, c.n_tasks, out / "plots" / "J_ratio_cdf.png")),
+        str(plot_success_vs_tolerance(c.curves, out / "plots" / "success_vs_tolerance.png")),
+    ]
     if any(c.handover[e] for e in c.handover):
         plots.append(str(plot_handover({e: h for e, h in c.handover.items() if h}, out / "plots" / "handover.png")))
     if any(c.learning_curves[e] for e in c.learning_curves):
-        plots.append(str(plot_learning_curves({e: lc for e, lc in c.learning_curves.items() if lc},
-                                              out / "plots" / "ppo_learning_curves.png")))
+        plots.append(
+            str(
+                plot_learning_curves(
+                    {e: lc for e, lc in c.learning_curves.items() if lc}, out / "plots" / "ppo_learning_curves.png"
+                )
+            )
+        )
     if cfg.example_tasks > 0:
         order = list(cfg.baselines) + list(cfg.agents)
         plots += _examples(cfg, out, [k for k in order if k not in ("zero", "random")])

@@ -27,9 +27,9 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
-from typing import Callable
 
 from tqdm import tqdm
 
@@ -45,21 +45,32 @@ from training.datasets import GenerateConfig, generate
 __all__ = ["run_benchmark"]
 
 
-def _datasets(cfg: BenchmarkConfig, out: Path, ray_address: str | None, progress: bool,
-              log: Callable[[str], None]) -> tuple[dict[str, str], dict[str, dict]]:
+def _datasets(
+    cfg: BenchmarkConfig, out: Path, ray_address: str | None, progress: bool, log: Callable[[str], None]
+) -> tuple[dict[str, str], dict[str, dict]]:
     datasets, summaries = {}, {}
     for env in cfg.envs:
         t = time.perf_counter()
-        s = generate(GenerateConfig(env_id=env, episodes=cfg.episodes(env), seed=cfg.dataset_seed), out / "datasets",
-                     workers=cfg.workers, ray_address=ray_address, progress=progress)
+        s = generate(
+            GenerateConfig(env_id=env, episodes=cfg.episodes(env), seed=cfg.dataset_seed),
+            out / "datasets",
+            workers=cfg.workers,
+            ray_address=ray_address,
+            progress=progress,
+        )
         datasets[env] = s.dataset_id
         summaries[env] = {**asdict(s), "stage_s": round(time.perf_counter() - t, 1)}
         log(f"dataset {s.dataset_id}: {s.kept} episodes kept, left out {s.left_out}, {s.wall_s:.0f} s")
     return datasets, summaries
 
 
-def run_benchmark(cfg: BenchmarkConfig, out: str | Path, ray_address: str | None = None, progress: bool = True,
-                  log: Callable[[str], None] | None = None) -> dict:
+def run_benchmark(
+    cfg: BenchmarkConfig,
+    out: str | Path,
+    ray_address: str | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> dict:
     """Run the whole benchmark (module docstring); returns the results dict also written to ``OUT/results.json``.
 
     ``log`` receives one line per dataset and job (the CLI prints them); the library prints nothing.
@@ -71,8 +82,7 @@ def run_benchmark(cfg: BenchmarkConfig, out: str | Path, ray_address: str | None
         return _run(cfg, out, ray_address, progress, log)
 
 
-def _run(cfg: BenchmarkConfig, out: Path, ray_address: str | None, progress: bool,
-         log: Callable[[str], None]) -> dict:
+def _run(cfg: BenchmarkConfig, out: Path, ray_address: str | None, progress: bool, log: Callable[[str], None]) -> dict:
     t0 = time.perf_counter()
     git = git_state()  # at the start: the code that ran
     stage_s: dict[str, float] = {}
@@ -90,8 +100,10 @@ def _run(cfg: BenchmarkConfig, out: Path, ray_address: str | None, progress: boo
             summaries.append(oc.value)
             ag = oc.value["aggregate"]
             tag = "" if j.seed is None else f" seed {j.seed}"
-            log(f"{j.env} {j.kind}{tag}: "
-                f"success {ag['success_rate']:.3f}, 10x {ag['success_rate_10x']:.3f}, {oc.value['job_wall_s']:.0f} s")
+            log(
+                f"{j.env} {j.kind}{tag}: "
+                f"success {ag['success_rate']:.3f}, 10x {ag['success_rate_10x']:.3f}, {oc.value['job_wall_s']:.0f} s"
+            )
         else:
             errors.append({"job": {"env": j.env, "kind": j.kind, "seed": j.seed}, "error": oc.error, "kind": oc.kind})
             log(f"FAILED {j.env} {j.kind} {j.seed}: {oc.error}")
@@ -105,10 +117,19 @@ def _run(cfg: BenchmarkConfig, out: Path, ray_address: str | None, progress: boo
     plots = write_figures(cfg, out, collated)
     stage_s["report"] = round(time.perf_counter() - t2, 1)
     results = {
-        "config": asdict(cfg), "rows": rows, "datasets": ds_summaries, "jobs": summaries, "errors": errors,
-        "versions": versions(), "git": git, "seeds": list(cfg.seeds), "dataset_seed": cfg.dataset_seed,
+        "config": asdict(cfg),
+        "rows": rows,
+        "datasets": ds_summaries,
+        "jobs": summaries,
+        "errors": errors,
+        "versions": versions(),
+        "git": git,
+        "seeds": list(cfg.seeds),
+        "dataset_seed": cfg.dataset_seed,
         "suites": {env: {"name": f"{env}", "tasks": rows[0]["n_tasks"] if rows else None} for env in cfg.envs},
-        "wall_s": round(time.perf_counter() - t0, 1), "stage_s": stage_s, "plots": plots,
+        "wall_s": round(time.perf_counter() - t0, 1),
+        "stage_s": stage_s,
+        "plots": plots,
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     (out / "results.json").write_text(json.dumps(results, indent=1, default=str) + "\n")

@@ -25,6 +25,22 @@ from training.common.registry import load_agent, make_agent, register_agent, reg
 from training.common.rollout import EpisodeEnd, Rollout, collect  # (rollout(): training.common.rollout.rollout)
 from training.common.spec import EnvSpec, env_spec, passive_of, spec_of
 
-__all__ = ["Agent", "as_task_list", "Demonstrations", "OptimalReference", "optimal_references",
-           "solution_from_reference", "load_agent", "make_agent", "register_agent", "register_agent_kind",
-           "EpisodeEnd", "Rollout", "collect", "EnvSpec", "env_spec", "passive_of", "spec_of"]
+__all__ = [
+    "Agent",
+    "as_task_list",
+    "Demonstrations",
+    "OptimalReference",
+    "optimal_references",
+    "solution_from_reference",
+    "load_agent",
+    "make_agent",
+    "register_agent",
+    "register_agent_kind",
+    "EpisodeEnd",
+    "Rollout",
+    "collect",
+    "EnvSpec",
+    "env_spec",
+    "passive_of",
+    "spec_of",
+]

@@ -25,7 +25,8 @@ it, with SB3 models of any algorithm, rl-zoo3 runs and one's own row of the benc
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -43,8 +44,16 @@ class AgentOutputError(ValueError):
     the task and the step (``agent``, ``task``, ``step``) and the tasks finished before (``partial``, an
     :class:`training.evaluate.EvalResult`)."""
 
-    def __init__(self, message: str, *, rows: Any = None, agent: str | None = None, task: int | None = None,
-                 step: int | None = None, partial: Any = None) -> None:
+    def __init__(
+        self,
+        message: str,
+        *,
+        rows: Any = None,
+        agent: str | None = None,
+        task: int | None = None,
+        step: int | None = None,
+        partial: Any = None,
+    ) -> None:
         super().__init__(message)
         self.rows = None if rows is None else [int(r) for r in rows]
         self.agent, self.task, self.step, self.partial = agent, task, step, partial
@@ -69,17 +78,22 @@ def check_actions(a: Any, n: int, *, what: str = "the agent") -> np.ndarray:
         raise AgentOutputError(f"{what} returned {type(a).__name__}, not an array of {n} actions") from None
     kind = arr.dtype.kind
     if kind not in "iuf":
-        raise AgentOutputError(f"{what} returned {_describe_output(a)}: not real numbers (expected ({n}, 1) or ({n},) "
-                               f"floats)")
+        raise AgentOutputError(
+            f"{what} returned {_describe_output(a)}: not real numbers (expected ({n}, 1) or ({n},) floats)"
+        )
     if arr.shape not in ((n, 1), (n,)):
-        raise AgentOutputError(f"{what} returned an array of shape {arr.shape} for {n} observations; expected "
-                               f"({n}, 1) or ({n},)")
+        raise AgentOutputError(
+            f"{what} returned an array of shape {arr.shape} for {n} observations; expected ({n}, 1) or ({n},)"
+        )
     out = arr.astype(np.float64).reshape(n, 1)
     bad = ~np.isfinite(out[:, 0])
     if bad.any():
         rows = np.flatnonzero(bad)
-        raise AgentOutputError(f"{what} returned {float(out[rows[0], 0])} in row {int(rows[0])}: actions must be finite "
-                               f"(not finite in {len(rows)} of {n} rows)", rows=rows)
+        raise AgentOutputError(
+            f"{what} returned {float(out[rows[0], 0])} in row {int(rows[0])}: actions must be finite "
+            f"(not finite in {len(rows)} of {n} rows)",
+            rows=rows,
+        )
     return out
 
 
@@ -194,8 +208,16 @@ class CallableAgent(Agent):
 
     name = "callable"
 
-    def __init__(self, env: str | EnvSpec, fn: Any, *, batched: bool = True, name: str | None = None,
-                 max_torque: float | None = None, seed: int | None = None) -> None:
+    def __init__(
+        self,
+        env: str | EnvSpec,
+        fn: Any,
+        *,
+        batched: bool = True,
+        name: str | None = None,
+        max_torque: float | None = None,
+        seed: int | None = None,
+    ) -> None:
         if not callable(fn):
             raise ValueError(f"CallableAgent needs a callable obs -> action, got {type(fn).__name__}")
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
@@ -220,13 +242,19 @@ class CallableAgent(Agent):
             except Exception:  # noqa: BLE001 - ragged sequences
                 arr = np.empty((0,))
             if arr.shape not in ((), (1,), (1, 1)):
-                raise AgentOutputError(f"{self.name} (unbatched) returned {_describe_output(a)} for one observation "
-                                       f"(row {i}); expected a number, (1,) or (1, 1)", rows=[i])
+                raise AgentOutputError(
+                    f"{self.name} (unbatched) returned {_describe_output(a)} for one observation "
+                    f"(row {i}); expected a number, (1,) or (1, 1)",
+                    rows=[i],
+                )
             rows.append(arr.reshape(1))
         return np.concatenate(rows)  # checked by predict (dtype, finite) like a batched output
 
     def describe(self) -> dict:
         module = getattr(self.fn, "__module__", None)
-        return {**super().describe(), "kind": "callable",
-                "callable": f"{module}:{self.name}" if module else self.name,
-                **({"seed": self.seed} if self.seed is not None else {})}
+        return {
+            **super().describe(),
+            "kind": "callable",
+            "callable": f"{module}:{self.name}" if module else self.name,
+            **({"seed": self.seed} if self.seed is not None else {}),
+        }

@@ -26,16 +26,27 @@ import copy
 import pickle
 import random
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from training.common.io import atomic_write_bytes, staged_directory
 
-__all__ = ["env_state", "restore_env_state", "rng_state", "restore_rng_state", "StateFile", "require_key",
-           "save_checkpoint_dir", "latest_checkpoint_dir", "read_checkpoint_state", "CHECKPOINT_DIR"]
+__all__ = [
+    "env_state",
+    "restore_env_state",
+    "rng_state",
+    "restore_rng_state",
+    "StateFile",
+    "require_key",
+    "save_checkpoint_dir",
+    "latest_checkpoint_dir",
+    "read_checkpoint_state",
+    "CHECKPOINT_DIR",
+]
 
 CHECKPOINT_DIR = "checkpoints"
 """The folder of a run directory that holds its checkpoints (removed when the run finishes)."""
@@ -45,8 +56,10 @@ def require_key(saved: str | None, key: str, where: Path, what: str) -> None:
     """``ValueError`` if the checkpoint at ``where`` (of the unfinished ``what``) records another key than ``key``:
     a command line does not silently throw away another run's work (the benchmark replaces it)."""
     if saved is not None and saved != key:
-        raise ValueError(f"{where} is a checkpoint of an unfinished {what} of other settings (config hash {saved}, "
-                         f"this one {key}); use another --out or remove it")
+        raise ValueError(
+            f"{where} is a checkpoint of an unfinished {what} of other settings (config hash {saved}, "
+            f"this one {key}); use another --out or remove it"
+        )
 
 
 @dataclass(frozen=True)
@@ -84,8 +97,9 @@ class StateFile:
         return state if isinstance(state, dict) else None
 
 
-def save_checkpoint_dir(directory: Path, step: int, state: dict, write_files: Callable[[Path], None],
-                        version: int) -> Path:
+def save_checkpoint_dir(
+    directory: Path, step: int, state: dict, write_files: Callable[[Path], None], version: int
+) -> Path:
     """One checkpoint as ``directory/step_<step>/``: the files ``write_files(tmp)`` writes and ``state`` (with its
     ``version``) in ``state.pkl``, staged and renamed (a kill leaves the previous one); older ones removed."""
     target = Path(directory) / f"step_{int(step):012d}"
@@ -101,8 +115,11 @@ def save_checkpoint_dir(directory: Path, step: int, state: dict, write_files: Ca
 def latest_checkpoint_dir(directory: Path, required: tuple[str, ...] = ()) -> Path | None:
     """The newest complete checkpoint of :func:`save_checkpoint_dir` in ``directory`` (its ``state.pkl`` and the
     ``required`` files present), None if there is none."""
-    found = sorted(p for p in Path(directory).glob("step_*")
-                   if (p / "state.pkl").is_file() and all((p / f).is_file() for f in required))
+    found = sorted(
+        p
+        for p in Path(directory).glob("step_*")
+        if (p / "state.pkl").is_file() and all((p / f).is_file() for f in required)
+    )
     return found[-1] if found else None
 
 
@@ -115,6 +132,7 @@ def read_checkpoint_state(path: Path, version: int) -> dict:
     if not isinstance(state, dict) or state.get("version") != version:
         raise ValueError(f"{path / 'state.pkl'}: not a checkpoint of this version; remove {path}")
     return state
+
 
 _SKIP = frozenset({"venv", "class_attributes", "results_writer", "_renderer", "env", "envs", "base_agent"})
 """Attributes that are the stack itself, class data, open files, or an agent acting inside the stack (rebuilt by
@@ -132,8 +150,10 @@ def _layers(venv: Any) -> list[Any]:
 
 def env_state(venv: Any) -> list[tuple[str, dict]]:
     """``[(class name, attributes)]`` of every layer of the VecEnv stack ``venv`` (outermost first), copied."""
-    return [(type(layer).__name__, copy.deepcopy({k: v for k, v in vars(layer).items() if k not in _SKIP}))
-            for layer in _layers(venv)]
+    return [
+        (type(layer).__name__, copy.deepcopy({k: v for k, v in vars(layer).items() if k not in _SKIP}))
+        for layer in _layers(venv)
+    ]
 
 
 def restore_env_state(venv: Any, state: list[tuple[str, dict]]) -> None:

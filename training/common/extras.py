@@ -10,8 +10,14 @@ from __future__ import annotations
 import importlib.util
 import sys
 
-EXTRAS = {"torch": "train", "stable_baselines3": "train", "yaml": "train", "minari": "datasets", "h5py": "datasets",
-          "ray": "ray"}
+EXTRAS = {
+    "torch": "train",
+    "stable_baselines3": "train",
+    "yaml": "train",
+    "minari": "datasets",
+    "h5py": "datasets",
+    "ray": "ray",
+}
 """Top-level module -> the extra of ``pyproject.toml`` that provides it."""
 
 

@@ -17,8 +17,9 @@ import os
 import shutil
 import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "staged_directory", "OutputLock", "file_mode", "read_json"]
 
@@ -139,7 +140,7 @@ class OutputLock:
         self._fh = None
         self._nested = False
 
-    def acquire(self) -> "OutputLock":
+    def acquire(self) -> OutputLock:
         self.out.mkdir(parents=True, exist_ok=True)
         key = self.out.resolve()
         if OutputLock._held.get(key):
@@ -154,8 +155,9 @@ class OutputLock:
             fh.seek(0)
             holder = fh.read().strip() or "unknown"
             fh.close()
-            raise ValueError(f"another {self.what} is writing {self.out} ({holder}); wait for it to finish or use "
-                             f"another --out") from None
+            raise ValueError(
+                f"another {self.what} is writing {self.out} ({holder}); wait for it to finish or use another --out"
+            ) from None
         fh.seek(0)
         fh.truncate()
         fh.write(f"pid {os.getpid()}, started by: {' '.join(sys.argv)[:200]}\n")
@@ -179,7 +181,7 @@ class OutputLock:
             self._fh.close()
             self._fh = None
 
-    def __enter__(self) -> "OutputLock":
+    def __enter__(self) -> OutputLock:
         return self.acquire()
 
     def __exit__(self, *exc) -> None:

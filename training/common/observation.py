@@ -30,9 +30,27 @@ import numpy as np
 from rr_env.core import OBS_NAMES, OBS_SIZE
 from rr_env.tasks import wrap_angle
 
-__all__ = ["OBS_NAMES", "OBS_SIZE", "INDEX", "columns", "COS", "SIN", "VELOCITY", "TARGET_COS", "TARGET_SIN",
-           "TARGET_VELOCITY", "FIXED_ANGLE", "FIXED_VELOCITY", "TIME_LEFT_FRACTION", "TIME_LEFT", "MIRROR_SIGNS",
-           "as_batch", "step_index", "steps_left", "state_from_obs"]
+__all__ = [
+    "OBS_NAMES",
+    "OBS_SIZE",
+    "INDEX",
+    "columns",
+    "COS",
+    "SIN",
+    "VELOCITY",
+    "TARGET_COS",
+    "TARGET_SIN",
+    "TARGET_VELOCITY",
+    "FIXED_ANGLE",
+    "FIXED_VELOCITY",
+    "TIME_LEFT_FRACTION",
+    "TIME_LEFT",
+    "MIRROR_SIGNS",
+    "as_batch",
+    "step_index",
+    "steps_left",
+    "state_from_obs",
+]
 
 INDEX: dict[str, int] = {name: i for i, name in enumerate(OBS_NAMES)}
 """Column of each observation entry."""
@@ -59,8 +77,9 @@ FIXED_VELOCITY = columns("fixed_dtheta1", "fixed_dtheta2")
 TIME_LEFT_FRACTION = INDEX["time_left_fraction"]
 TIME_LEFT = INDEX["time_left"]
 
-MIRROR_SIGNS = np.array([-1 if n.startswith(("sin_", "target_sin_", "dtheta", "target_dtheta")) else 1
-                         for n in OBS_NAMES], dtype=np.float32)
+MIRROR_SIGNS = np.array(
+    [-1 if n.startswith(("sin_", "target_sin_", "dtheta", "target_dtheta")) else 1 for n in OBS_NAMES], dtype=np.float32
+)
 """Per observation entry, its sign under the reflection ``(theta, dtheta) -> (-theta, -dtheta)``: sines and
 velocities flip; cosines, masks and times stay."""
 

@@ -32,8 +32,9 @@ import os
 import signal
 import time
 from collections import deque
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any
 
 __all__ = ["Outcome", "run_tasks", "default_workers", "connect_ray"]
 
@@ -147,8 +148,9 @@ is a noticeable part of an item) and at least one item per worker is still pendi
 one would wait while another worker may be idle at the end of the run."""
 
 
-def _pool(fn, items: Sequence[Any], workers: int, timeout: float | None,
-          start_method: str | None) -> Iterator[tuple[int, Outcome]]:
+def _pool(
+    fn, items: Sequence[Any], workers: int, timeout: float | None, start_method: str | None
+) -> Iterator[tuple[int, Outcome]]:
     from multiprocessing.connection import wait
 
     ctx = _context(start_method)
@@ -234,8 +236,9 @@ def connect_ray(ray_address: str):
     return ray
 
 
-def _ray(fn, items: Sequence[Any], workers: int | None, timeout: float | None,
-         ray_address: str) -> Iterator[tuple[int, Outcome]]:
+def _ray(
+    fn, items: Sequence[Any], workers: int | None, timeout: float | None, ray_address: str
+) -> Iterator[tuple[int, Outcome]]:
     ray = connect_ray(ray_address)
     remote = ray.remote(num_cpus=1, max_retries=0)(_call)
     fn_ref = ray.put(fn)
@@ -261,8 +264,12 @@ def _ray(fn, items: Sequence[Any], workers: int | None, timeout: float | None,
                 try:
                     out = ray.get(ref)
                 except Exception as exc:  # noqa: BLE001 - worker died, task errored inside Ray
-                    out = Outcome(False, error=f"ray task failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}",
-                                  kind="crash", seconds=time.monotonic() - t)
+                    out = Outcome(
+                        False,
+                        error=f"ray task failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}",
+                        kind="crash",
+                        seconds=time.monotonic() - t,
+                    )
                 yield i, out
             if timeout is not None:
                 now = time.monotonic()

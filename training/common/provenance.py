@@ -27,10 +27,18 @@ def git_state() -> dict:
     if os.environ.get("RR_GIT_COMMIT"):
         return {"commit": os.environ["RR_GIT_COMMIT"], "dirty": False, "from": "RR_GIT_COMMIT"}
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                                timeout=10).stdout.strip()
-        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                                    capture_output=True, text=True, timeout=10).stdout.strip())
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=10
+        ).stdout.strip()
+        dirty = bool(
+            subprocess.run(
+                ["git", "status", "--porcelain", "--untracked-files=no"],
+                cwd=ROOT,
+                capture_output=True,
+                text=True,
+                timeout=10,
+            ).stdout.strip()
+        )
         return {"commit": commit or None, "dirty": dirty}
     except (OSError, subprocess.SubprocessError):
         return {"commit": None, "dirty": None}
@@ -46,13 +54,17 @@ def package_version(name: str) -> str | None:
 
 def versions() -> dict:
     """Python, the platform and the versions of :data:`PACKAGES`."""
-    return {"python": platform.python_version(), "platform": platform.platform(),
-            **{p: package_version(p) for p in PACKAGES}}
+    return {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        **{p: package_version(p) for p in PACKAGES},
+    }
 
 
 def settings_hash(settings: Any) -> str:
     """sha256 (first 16 hex digits) of ``settings`` as canonical JSON (dataclasses as dicts, tuples as lists): what
     a finished piece (an agent, an evaluation) stores, so that a rerun reuses it only for the same settings."""
+
     def plain(v: Any) -> Any:
         if dataclasses.is_dataclass(v) and not isinstance(v, type):
             return plain(dataclasses.asdict(v))
@@ -65,6 +77,7 @@ def settings_hash(settings: Any) -> str:
         if isinstance(v, float) and v == int(v) and abs(v) < 2**53:
             return int(v)  # 1e6 and 1000000 are the same setting
         return v
+
     blob = json.dumps(plain(settings), sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -95,6 +108,7 @@ def files_digest(path: str | Path) -> dict:
     if not p.is_dir():
         raise ValueError(f"{p} is missing")
     files = sorted((f.relative_to(p).as_posix(), f) for f in p.rglob("*") if f.is_file())
-    lines = [f"{_file_sha256(f)}  {rel}\n" for rel, f in files
-             if not any(part.startswith(".") for part in rel.split("/"))]
+    lines = [
+        f"{_file_sha256(f)}  {rel}\n" for rel, f in files if not any(part.startswith(".") for part in rel.split("/"))
+    ]
     return {"path": str(p), "sha256": hashlib.sha256("".join(lines).encode()).hexdigest(), "n_files": len(lines)}

@@ -27,9 +27,9 @@ import hashlib
 import io
 import json
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 from tqdm import tqdm
@@ -40,8 +40,17 @@ from rr_env import ArmParams, Task, integrators
 from training.common.io import atomic_write_bytes
 from training.common.spec import env_config, passive_of
 
-__all__ = ["OptimalReference", "BELOW_OPTIMUM", "solve_cold", "tolerance_optimum", "optimal_references",
-           "solution_from_reference", "task_key", "JSTAR_VERSION", "DEFAULT_CACHE"]
+__all__ = [
+    "OptimalReference",
+    "BELOW_OPTIMUM",
+    "solve_cold",
+    "tolerance_optimum",
+    "optimal_references",
+    "solution_from_reference",
+    "task_key",
+    "JSTAR_VERSION",
+    "DEFAULT_CACHE",
+]
 
 JSTAR_VERSION = 4
 """Version of the J* computation, part of :func:`task_key` (so cached references of another one are not reused):
@@ -77,13 +86,27 @@ class OptimalReference:
 
 def task_key(task: Task, passive: str, tolerances: Sequence[float] | None = None) -> str:
     """A stable hash of (passive, task, tolerances, :data:`JSTAR_VERSION`) used as cache key."""
-    blob = json.dumps({"passive": passive, "jstar": JSTAR_VERSION, **task.to_dict(),
-                       "tolerances": None if tolerances is None else [float(v) for v in tolerances]}, sort_keys=True)
+    blob = json.dumps(
+        {
+            "passive": passive,
+            "jstar": JSTAR_VERSION,
+            **task.to_dict(),
+            "tolerances": None if tolerances is None else [float(v) for v in tolerances],
+        },
+        sort_keys=True,
+    )
     return hashlib.sha1(blob.encode()).hexdigest()[:20]
 
 
-def tolerance_optimum(task: Task, passive: str, tolerances: Sequence[float], starts: Sequence[np.ndarray] = (),
-                      max_torque: float | None = None, params: ArmParams | None = None, cold: bool = True) -> Solution:
+def tolerance_optimum(
+    task: Task,
+    passive: str,
+    tolerances: Sequence[float],
+    starts: Sequence[np.ndarray] = (),
+    max_torque: float | None = None,
+    params: ArmParams | None = None,
+    cold: bool = True,
+) -> Solution:
     """J*_tol of ``task`` (for the arm ``params``, default the paper's): the lowest of the cold :func:`expert.solve`
     of its tolerance box and of warm descents into the box from each of ``starts`` (controls [N m] of the task,
     e.g. a stored exact optimum lower than the cold solve's, or an agent's successful episode).  With
@@ -107,8 +130,13 @@ def tolerance_optimum(task: Task, passive: str, tolerances: Sequence[float], sta
     return best
 
 
-def solve_cold(task: Task, passive: str, tolerances: Sequence[float] | None = None,
-               max_torque: float | None = None, params: ArmParams | None = None) -> OptimalReference:
+def solve_cold(
+    task: Task,
+    passive: str,
+    tolerances: Sequence[float] | None = None,
+    max_torque: float | None = None,
+    params: ArmParams | None = None,
+) -> OptimalReference:
     """The cold default :func:`expert.solve` of ``task`` for the ``passive`` joint (of the arm ``params``, default
     the paper's); with ``tolerances`` (the env's ``EnvConfig.tolerances``) also J*_tol (:func:`tolerance_optimum`,
     from the exact optimum too)."""
@@ -120,12 +148,25 @@ def solve_cold(task: Task, passive: str, tolerances: Sequence[float] | None = No
         box = tolerance_optimum(task, passive, tolerances, starts=[u], max_torque=max_torque, params=params)
         if box.success:
             J_tol, u_tol = float(box.cost), np.asarray(box.u, dtype=np.float64)
-    return OptimalReference(task, float(sol.cost), u, bool(sol.success), peak, sol.message, tuple(sol.winding),
-                            J_tol, u_tol, None if tolerances is None else tuple(float(v) for v in tolerances))
+    return OptimalReference(
+        task,
+        float(sol.cost),
+        u,
+        bool(sol.success),
+        peak,
+        sol.message,
+        tuple(sol.winding),
+        J_tol,
+        u_tol,
+        None if tolerances is None else tuple(float(v) for v in tolerances),
+    )
 
 
 def optimal_references(
-    tasks: Sequence[Task], env_id: str, cache_dir: Path | str | None = DEFAULT_CACHE, progress: bool = False,
+    tasks: Sequence[Task],
+    env_id: str,
+    cache_dir: Path | str | None = DEFAULT_CACHE,
+    progress: bool = False,
     env_kwargs: dict | None = None,
 ) -> list[OptimalReference]:
     """Cold expert solves of ``tasks`` for ``env_id`` (made with ``env_kwargs``), J* and J*_tol of its tolerance box,
@@ -140,19 +181,35 @@ def optimal_references(
         if path is not None and path.exists():
             z = np.load(path)
             has_tol = bool(z["has_tol"])
-            out.append(OptimalReference(task, float(z["J_star"]), z["u_star"], bool(z["success"]), float(z["peak"]),
-                                        winding=tuple(int(k) for k in z["winding"]),
-                                        J_star_tol=float(z["J_star_tol"]) if has_tol else None,
-                                        u_star_tol=z["u_star_tol"] if has_tol else None, tolerances=tol))
+            out.append(
+                OptimalReference(
+                    task,
+                    float(z["J_star"]),
+                    z["u_star"],
+                    bool(z["success"]),
+                    float(z["peak"]),
+                    winding=tuple(int(k) for k in z["winding"]),
+                    J_star_tol=float(z["J_star_tol"]) if has_tol else None,
+                    u_star_tol=z["u_star_tol"] if has_tol else None,
+                    tolerances=tol,
+                )
+            )
             continue
         ref = solve_cold(task, passive, tol, max_torque=config.max_torque)
         if path is not None:
             buf = io.BytesIO()
             has_tol = ref.J_star_tol is not None
-            np.savez(buf, J_star=ref.J_star, u_star=ref.u_star, success=ref.success, peak=ref.peak_torque,
-                     winding=np.array(ref.winding), has_tol=has_tol,
-                     J_star_tol=ref.J_star_tol if has_tol else np.nan,
-                     u_star_tol=ref.u_star_tol if has_tol else np.zeros(0))
+            np.savez(
+                buf,
+                J_star=ref.J_star,
+                u_star=ref.u_star,
+                success=ref.success,
+                peak=ref.peak_torque,
+                winding=np.array(ref.winding),
+                has_tol=has_tol,
+                J_star_tol=ref.J_star_tol if has_tol else np.nan,
+                u_star_tol=ref.u_star_tol if has_tol else np.zeros(0),
+            )
             atomic_write_bytes(path, buf.getvalue(), durable=False)
         out.append(ref)
     return out
@@ -174,10 +231,25 @@ def solution_from_reference(ref: OptimalReference, passive: str) -> Solution:
         lam = np.zeros((task.N, 4))
         lam[:, 0 if passive == "elbow" else 1] = 2.0 * u  # the actuated row's multiplier is 2 u
         lit = Problem.from_task(task.literal(ref.winding), passive) if task.angles == "modulo" else p
-        guess = Solution(problem=lit, t=p.t, x=x, u=u, cost=float(p.h * np.sum(u * u)), success=True, status=0,
-                         message="", iterations=0, residual_norm=0.0, residual_history=(),
-                         multipliers=np.zeros((task.N + 1, 4)), lam=lam, implied=lit.implied, implied_error=(),
-                         how="from stored controls", winding=tuple(ref.winding))
+        guess = Solution(
+            problem=lit,
+            t=p.t,
+            x=x,
+            u=u,
+            cost=float(p.h * np.sum(u * u)),
+            success=True,
+            status=0,
+            message="",
+            iterations=0,
+            residual_norm=0.0,
+            residual_history=(),
+            multipliers=np.zeros((task.N + 1, 4)),
+            lam=lam,
+            implied=lit.implied,
+            implied_error=(),
+            how="from stored controls",
+            winding=tuple(ref.winding),
+        )
         sol = solve(p, guess=guess, options=SolverOptions(fallback=False))
         if sol.success and abs(sol.cost - ref.J_star) <= 1e-6 * max(1.0, abs(ref.J_star)):
             return sol

@@ -25,16 +25,28 @@ loaded from files (a saved agent's directory, a ``.zip``, an rl-zoo3 run) carrie
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from training.common.agent import Agent, CallableAgent
 from training.common.io import read_json
 from training.common.provenance import files_digest
 from training.common.spec import EnvSpec, bare_env_id
 
-__all__ = ["register_agent", "register_agent_kind", "register_agent_format", "agent_names", "agent_kinds",
-           "agent_formats", "make_agent", "load_agent", "resolve_entry_point", "read_agent_json", "entry_point_like"]
+__all__ = [
+    "register_agent",
+    "register_agent_kind",
+    "register_agent_format",
+    "agent_names",
+    "agent_kinds",
+    "agent_formats",
+    "make_agent",
+    "load_agent",
+    "resolve_entry_point",
+    "read_agent_json",
+    "entry_point_like",
+]
 
 EntryPoint = Callable[..., Agent] | str
 
@@ -150,8 +162,14 @@ def _checked(agent: Agent, env_id: str | EnvSpec | None, what: str) -> Agent:
 def entry_point_like(text: str) -> bool:
     """Whether ``text`` reads as ``"module:attribute"`` (and is not an existing path)."""
     module, sep, attr = text.partition(":")
-    return bool(sep) and bool(module) and bool(attr) and "/" not in module and not Path(text).exists() and all(
-        p.isidentifier() for p in module.split(".") + attr.split("."))
+    return (
+        bool(sep)
+        and bool(module)
+        and bool(attr)
+        and "/" not in module
+        and not Path(text).exists()
+        and all(p.isidentifier() for p in module.split(".") + attr.split("."))
+    )
 
 
 _entry_point_like = entry_point_like  # the earlier name
@@ -162,7 +180,6 @@ def _with_files(agent: Agent, path: Path | None) -> Agent:
     if path is not None and path.exists() and agent.files is None:
         agent.files = files_digest(path)
     return agent
-
 
 
 def load_agent(path_or_name: Any, env_id: str | EnvSpec | None = None, **kwargs: Any) -> Agent:
@@ -191,8 +208,10 @@ def load_agent(path_or_name: Any, env_id: str | EnvSpec | None = None, **kwargs:
     path = Path(path_or_name)
     if path.is_dir() and (path / "agent.json").exists():
         if kwargs:
-            raise ValueError(f"agent {path} is a saved agent's directory: its agent.json records everything it "
-                             f"needs, {sorted(kwargs)} are not taken")
+            raise ValueError(
+                f"agent {path} is a saved agent's directory: its agent.json records everything it "
+                f"needs, {sorted(kwargs)} are not taken"
+            )
         meta = read_agent_json(path)
         want = _want(env_id)
         if want is not None and meta.get("env_id") != want:
@@ -207,9 +226,13 @@ def load_agent(path_or_name: Any, env_id: str | EnvSpec | None = None, **kwargs:
             return _with_files(_checked(resolve_entry_point(loader)(path, env_id, **kwargs), env_id, str(path)), path)
     if not path.exists():
         known = ", ".join(_AGENTS)
-        raise ValueError(f"{text!r} is neither a built-in agent ({known}), 'module:function', nor an existing "
-                         f"path (a saved agent's directory, an SB3 .zip, an rl-zoo3 run)")
+        raise ValueError(
+            f"{text!r} is neither a built-in agent ({known}), 'module:function', nor an existing "
+            f"path (a saved agent's directory, an SB3 .zip, an rl-zoo3 run)"
+        )
     if path.is_dir():
-        raise ValueError(f"{path} holds no agent: no agent.json (a saved agent), no SB3 .zip, no rl-zoo3 run "
-                         f"(<env>.zip beside <env>/config.yml)")
+        raise ValueError(
+            f"{path} holds no agent: no agent.json (a saved agent), no SB3 .zip, no rl-zoo3 run "
+            f"(<env>.zip beside <env>/config.yml)"
+        )
     raise ValueError(f"{path} is not an agent file (an SB3 model is a .zip)")

@@ -12,8 +12,9 @@ the oracle's action (DAgger's data; with ``beta = 1`` and the open-loop expert, 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -69,13 +70,21 @@ StepCallback = Callable[[np.ndarray, np.ndarray, np.ndarray], None]
 ``(n, 1)`` sent and the mask ``(n,)`` of the rows still running."""
 
 
-def rollout(env_id: str, tasks: Sequence[Task], act: Callable[[np.ndarray], np.ndarray], *,
-            env_kwargs: dict | None = None, record: bool = False, on_step: StepCallback | None = None) -> Rollout:
+def rollout(
+    env_id: str,
+    tasks: Sequence[Task],
+    act: Callable[[np.ndarray], np.ndarray],
+    *,
+    env_kwargs: dict | None = None,
+    record: bool = False,
+    on_step: StepCallback | None = None,
+) -> Rollout:
     """One episode of every task on the batched vector env (module docstring); ``act(obs (n, 18)) -> (n, 1)``."""
     tasks = list(tasks)
     n = len(tasks)
-    venv = gym.make_vec(bare_env_id(env_id), num_envs=n, vectorization_mode="vector_entry_point",
-                        **dict(env_kwargs or {}))
+    venv = gym.make_vec(
+        bare_env_id(env_id), num_envs=n, vectorization_mode="vector_entry_point", **dict(env_kwargs or {})
+    )
     base = venv.unwrapped if hasattr(venv, "unwrapped") else venv
     config: EnvConfig = base.config
     obs, _ = venv.reset(options={"tasks": tasks})
@@ -104,16 +113,35 @@ def rollout(env_id: str, tasks: Sequence[Task], act: Callable[[np.ndarray], np.n
                 frozen[i] = obs[i]
                 err = np.asarray(info["final_error"][i], dtype=np.float64).copy()
                 err[~np.asarray(info["fixed"][i], dtype=bool)] = np.nan  # free (or implied) components: no error
-                ends[i] = EpisodeEnd(float(info["energy"][i]), bool(info["success"][i]), err,
-                                     bool(info["overspeed"][i]), bool(info["integration_failed"][i]), int(steps[i]))
+                ends[i] = EpisodeEnd(
+                    float(info["energy"][i]),
+                    bool(info["success"][i]),
+                    err,
+                    bool(info["overspeed"][i]),
+                    bool(info["integration_failed"][i]),
+                    int(steps[i]),
+                )
     venv.close()
-    return Rollout(ends, config, None if xs is None else [np.array(x) for x in xs],
-                   None if us is None else [np.array(u) for u in us])
+    return Rollout(
+        ends,
+        config,
+        None if xs is None else [np.array(x) for x in xs],
+        None if us is None else [np.array(u) for u in us],
+    )
 
 
-def collect(env_id: str | EnvSpec, tasks: Sequence[Task], actor: Any, oracle: Any, beta: float,
-            references: Sequence[Any] | None = None, rng: np.random.Generator | None = None,
-            trusted_only: bool = False, action_noise: float = 0.0, in_class_only: bool = False) -> Demonstrations:
+def collect(
+    env_id: str | EnvSpec,
+    tasks: Sequence[Task],
+    actor: Any,
+    oracle: Any,
+    beta: float,
+    references: Sequence[Any] | None = None,
+    rng: np.random.Generator | None = None,
+    trusted_only: bool = False,
+    action_noise: float = 0.0,
+    in_class_only: bool = False,
+) -> Demonstrations:
     """Roll out ``beta * oracle + (1 - beta) * actor`` on ``tasks`` (batched) and label every state with the oracle.
 
     ``env_id`` may be an :class:`EnvSpec` (the env is then made with its ``max_torque``).  Per step each row
@@ -177,9 +205,17 @@ def collect(env_id: str | EnvSpec, tasks: Sequence[Task], actor: Any, oracle: An
     E_all = np.concatenate(E)
     order = np.argsort(E_all, kind="stable")  # episode by episode, in time order
     total = max(1, counts["total"])
-    return Demonstrations(np.concatenate(O)[order], np.concatenate(A)[order], E_all[order],
-                          {"rollout_success": float(success.mean()), "beta": beta, "action_noise": action_noise,
-                           "expert_step_fraction": counts["expert"] / total, "episodes": n,
-                           "label_fraction": counts["labels"] / total},
-                          EnvSpec.from_config(bare, out.config, None if spec is None else spec.N))
-
+    return Demonstrations(
+        np.concatenate(O)[order],
+        np.concatenate(A)[order],
+        E_all[order],
+        {
+            "rollout_success": float(success.mean()),
+            "beta": beta,
+            "action_noise": action_noise,
+            "expert_step_fraction": counts["expert"] / total,
+            "episodes": n,
+            "label_fraction": counts["labels"] / total,
+        },
+        EnvSpec.from_config(bare, out.config, None if spec is None else spec.N),
+    )

@@ -40,8 +40,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import gymnasium as gym
 
@@ -49,8 +50,17 @@ import rr_env
 from rr_env import ArmParams, Task, TaskSampler
 from rr_env.core import EnvConfig
 
-__all__ = ["EnvSpec", "env_spec", "env_config", "spec_of", "training_spec", "passive_of", "bare_env_id", "saved_spec",
-           "SPEC_ASSUMED"]
+__all__ = [
+    "EnvSpec",
+    "env_spec",
+    "env_config",
+    "spec_of",
+    "training_spec",
+    "passive_of",
+    "bare_env_id",
+    "saved_spec",
+    "SPEC_ASSUMED",
+]
 
 _CONFIG_FIELDS = frozenset(f.name for f in dataclasses.fields(EnvConfig))
 _NOT_SETTINGS = frozenset({"task", "sampler", "render_mode", "autoreset_mode"})
@@ -65,9 +75,11 @@ _TOLERANCES = ("angle_tol", "velocity_tol")
 _T_REL = 1e-9
 """Relative slack of the T range test (a task's T read back from JSON)."""
 
-SPEC_ASSUMED = ("agent.json of an earlier release records no spec: assumed made for the registered env's default "
-                "arm and settings and the default TaskSampler's tasks (T in [{lo:g}, {hi:g}] s), with the max_torque "
-                "and N it records")
+SPEC_ASSUMED = (
+    "agent.json of an earlier release records no spec: assumed made for the registered env's default "
+    "arm and settings and the default TaskSampler's tasks (T in [{lo:g}, {hi:g}] s), with the max_torque "
+    "and N it records"
+)
 """The note of an agent loaded by the rule of the module docstring (formatted with the sampler's T range)."""
 
 
@@ -152,12 +164,22 @@ class EnvSpec:
         object.__setattr__(self, "settings", _Frozen(sorted((k, v) for k, v in settings.items() if v != _DEFAULTS[k])))
 
     def __hash__(self) -> int:
-        return hash((self.env_id, self.passive, self.max_torque, self.N, self.params, self.T_range,
-                     tuple(self.settings.items())))
+        return hash(
+            (
+                self.env_id,
+                self.passive,
+                self.max_torque,
+                self.N,
+                self.params,
+                self.T_range,
+                tuple(self.settings.items()),
+            )
+        )
 
     @classmethod
-    def from_config(cls, env_id: str, config: EnvConfig, N: int | None = None,
-                    T_range: tuple[float, float] | None = None) -> "EnvSpec":
+    def from_config(
+        cls, env_id: str, config: EnvConfig, N: int | None = None, T_range: tuple[float, float] | None = None
+    ) -> EnvSpec:
         """The spec of an env with the settings ``config`` (an :class:`rr_env.core.EnvConfig`)."""
         settings = {k: getattr(config, k) for k in _DEFAULTS}
         return cls(bare_env_id(env_id), config.passive, config.max_torque, N, config.params, T_range, settings)
@@ -167,15 +189,15 @@ class EnvSpec:
         """The :class:`rr_env.core.EnvConfig` of this spec's env."""
         return EnvConfig(passive=self.passive, params=self.params, max_torque=self.max_torque, **self.settings)
 
-    def with_N(self, N: int | None) -> "EnvSpec":
+    def with_N(self, N: int | None) -> EnvSpec:
         """This spec for tasks of ``N`` control steps (None: any)."""
         return dataclasses.replace(self, N=N)
 
-    def with_tasks(self, N: int | None, T_range: tuple[float, float] | None) -> "EnvSpec":
+    def with_tasks(self, N: int | None, T_range: tuple[float, float] | None) -> EnvSpec:
         """This spec for tasks of ``N`` control steps and durations in ``T_range`` (None: any)."""
         return dataclasses.replace(self, N=N, T_range=T_range)
 
-    def env_only(self) -> "EnvSpec":
+    def env_only(self) -> EnvSpec:
         """This spec without its tasks (any N, any T): the env alone."""
         return self.with_tasks(None, None)
 
@@ -199,8 +221,9 @@ class EnvSpec:
         """One line: ``RRPassiveElbow-v0 (passive elbow, max_torque 400 N m, N = 64, T in [1, 3] s)``."""
         parts = [f"passive {self.passive}", f"max_torque {self.max_torque:g} N m"]
         default = ArmParams()
-        arm = [f"{k} {getattr(self.params, k):g}" for k in _PARAM_FIELDS
-               if getattr(self.params, k) != getattr(default, k)]
+        arm = [
+            f"{k} {getattr(self.params, k):g}" for k in _PARAM_FIELDS if getattr(self.params, k) != getattr(default, k)
+        ]
         if arm:
             parts.append("ArmParams(" + ", ".join(arm) + ")")
         parts += [f"{k} {v!r}" for k, v in self.settings.items()]
@@ -211,28 +234,41 @@ class EnvSpec:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able: what ``agent.json`` records as ``"spec"`` (:meth:`from_dict` reads it)."""
-        return {"env_id": self.env_id, "passive": self.passive, "max_torque": self.max_torque, "N": self.N,
-                "params": dataclasses.asdict(self.params),
-                "T_range": None if self.T_range is None else list(self.T_range), "settings": dict(self.settings)}
+        return {
+            "env_id": self.env_id,
+            "passive": self.passive,
+            "max_torque": self.max_torque,
+            "N": self.N,
+            "params": dataclasses.asdict(self.params),
+            "T_range": None if self.T_range is None else list(self.T_range),
+            "settings": dict(self.settings),
+        }
 
     @classmethod
-    def from_dict(cls, doc: Any, where: str = "spec") -> "EnvSpec":
+    def from_dict(cls, doc: Any, where: str = "spec") -> EnvSpec:
         """The spec of :meth:`to_dict`'s dict; ``ValueError`` naming ``where`` if it is not one (or names an env
         whose passive joint is another)."""
         if not isinstance(doc, dict) or "env_id" not in doc:
             raise ValueError(f"{where}: not an env spec (a JSON object with 'env_id', 'max_torque', 'params', ...)")
         try:
             params = ArmParams(**dict(doc.get("params") or {}))
-            spec = env_spec(doc["env_id"], N=doc.get("N"), T_range=doc.get("T_range"), max_torque=doc.get("max_torque"),
-                            params=params, **dict(doc.get("settings") or {}))
+            spec = env_spec(
+                doc["env_id"],
+                N=doc.get("N"),
+                T_range=doc.get("T_range"),
+                max_torque=doc.get("max_torque"),
+                params=params,
+                **dict(doc.get("settings") or {}),
+            )
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{where}: {exc}") from None
         if doc.get("passive", spec.passive) != spec.passive:
-            raise ValueError(f"{where}: passive {doc.get('passive')!r} but {spec.env_id} has the passive "
-                             f"{spec.passive}")
+            raise ValueError(
+                f"{where}: passive {doc.get('passive')!r} but {spec.env_id} has the passive {spec.passive}"
+            )
         return spec
 
-    def mismatch(self, other: "EnvSpec") -> list[str]:
+    def mismatch(self, other: EnvSpec) -> list[str]:
         """The settings in which ``other`` differs from this spec (``N`` and ``T_range`` only when both give one)."""
         out = []
         if self.passive != other.passive:
@@ -253,12 +289,13 @@ class EnvSpec:
             out.append(f"T range {_fmt_range(self.T_range)} vs {_fmt_range(other.T_range)}")
         return out
 
-    def require_compatible(self, other: "EnvSpec", *, what: str, other_what: str) -> None:
+    def require_compatible(self, other: EnvSpec, *, what: str, other_what: str) -> None:
         """``ValueError`` if ``other`` differs from this spec in any setting (:meth:`mismatch`)."""
         diff = self.mismatch(other)
         if diff:
-            raise ValueError(f"{what} is for {self.describe()} but {other_what} is {other.describe()}: "
-                             f"{'; '.join(diff)} differ")
+            raise ValueError(
+                f"{what} is for {self.describe()} but {other_what} is {other.describe()}: {'; '.join(diff)} differ"
+            )
 
     def tasks_mismatch(self, tasks: Sequence[Task]) -> list[str]:
         """How ``tasks`` fall outside what this spec is made for: another N, a T outside ``T_range``."""
@@ -283,8 +320,10 @@ class EnvSpec:
             if self.N is not None:
                 other = sorted({int(n) for n in items} - {self.N})
                 if other:
-                    raise ValueError(f"{what} is for tasks of N = {self.N} control steps, got tasks with N = "
-                                     f"{', '.join(map(str, other))}")
+                    raise ValueError(
+                        f"{what} is for tasks of N = {self.N} control steps, got tasks with N = "
+                        f"{', '.join(map(str, other))}"
+                    )
             return
         diff = self.tasks_mismatch(items)
         if diff:
@@ -319,8 +358,9 @@ def env_config(env_id: str, **env_kwargs: Any) -> EnvConfig:
     return EnvConfig(**{k: v for k, v in kwargs.items() if k in _CONFIG_FIELDS})
 
 
-def env_spec(env_id: str, N: int | None = None, *, T_range: tuple[float, float] | None = None,
-             **env_kwargs: Any) -> EnvSpec:
+def env_spec(
+    env_id: str, N: int | None = None, *, T_range: tuple[float, float] | None = None, **env_kwargs: Any
+) -> EnvSpec:
     """The :class:`EnvSpec` of ``gym.make(env_id, **env_kwargs)``, without making the env (its settings those of
     :func:`env_config`); ``N`` and ``T_range`` are the tasks' control steps and durations if fixed."""
     return EnvSpec.from_config(bare_env_id(env_id), env_config(env_id, **env_kwargs), N, T_range)

@@ -10,7 +10,7 @@
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -36,12 +36,21 @@ def summary_stats(x: Sequence[float]) -> dict | None:
     if a.size == 0:
         return None
     q25, med, q75 = np.percentile(a, [25, 50, 75])
-    return {"median": float(med), "q25": float(q25), "q75": float(q75), "mean": float(a.mean()), "iqm": iqm(a),
-            "min": float(a.min()), "max": float(a.max()), "n": int(a.size)}
+    return {
+        "median": float(med),
+        "q25": float(q25),
+        "q75": float(q75),
+        "mean": float(a.mean()),
+        "iqm": iqm(a),
+        "min": float(a.min()),
+        "max": float(a.max()),
+        "n": int(a.size),
+    }
 
 
-def bootstrap_ci(values: np.ndarray, n_boot: int = N_BOOT, seed: int = 0,
-                 stat: Callable[[np.ndarray], float] = np.mean) -> tuple[float, float]:
+def bootstrap_ci(
+    values: np.ndarray, n_boot: int = N_BOOT, seed: int = 0, stat: Callable[[np.ndarray], float] = np.mean
+) -> tuple[float, float]:
     """95 % interval of ``stat`` by a two-level bootstrap of ``values (n_seeds, n_tasks)``: seeds, then tasks
     (a 1-d array is one seed)."""
     v = np.asarray(values, dtype=np.float64)

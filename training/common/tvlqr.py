@@ -45,8 +45,9 @@ the feedback of the closed-loop expert (:mod:`training.agents.experts`) and of t
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -56,8 +57,15 @@ from rr_env.params import ArmParams
 from rr_env.tasks import Task
 from training.common.observation import state_from_obs, step_index
 
-__all__ = ["TVLQRWeights", "tvlqr_gains", "optimum_gains", "terminal_weights", "TrackingPlan", "TVLQRController",
-           "MIN_RESOLVE_STEPS"]
+__all__ = [
+    "TVLQRWeights",
+    "tvlqr_gains",
+    "optimum_gains",
+    "terminal_weights",
+    "TrackingPlan",
+    "TVLQRController",
+    "MIN_RESOLVE_STEPS",
+]
 
 MIN_RESOLVE_STEPS = 5
 """Fewest remaining steps for which the rest of the task is re-solved.  A ``Problem`` needs N >= 2, and the
@@ -98,8 +106,9 @@ def tvlqr_gains(Ak: np.ndarray, Bk: np.ndarray, dt: float, Qf: np.ndarray, weigh
     return K
 
 
-def optimum_gains(params: ArmParams, passive: str, solution: Solution, dt: float, weights: TVLQRWeights,
-                  tolerances: np.ndarray) -> np.ndarray:
+def optimum_gains(
+    params: ArmParams, passive: str, solution: Solution, dt: float, weights: TVLQRWeights, tolerances: np.ndarray
+) -> np.ndarray:
     """TVLQR gains ``K (N, 4)`` along an optimum on the env's midpoint map of step ``dt``, with
     ``Qf = terminal_weight / tol^2`` on the target components the solver imposes (0 on free or implied ones)."""
     x, u = np.asarray(solution.x, dtype=np.float64), np.asarray(solution.u, dtype=np.float64)
@@ -121,8 +130,15 @@ class TrackingPlan:
     step by its first control (it starts at the state it was solved from) and is usually replaced by the next
     re-solve before its gains are needed (the re-solving expert re-solves at every step)."""
 
-    def __init__(self, k0: int, x: np.ndarray, u: np.ndarray, K: np.ndarray | None, solution: Solution,
-                 gains: Callable[[], np.ndarray] | None = None) -> None:
+    def __init__(
+        self,
+        k0: int,
+        x: np.ndarray,
+        u: np.ndarray,
+        K: np.ndarray | None,
+        solution: Solution,
+        gains: Callable[[], np.ndarray] | None = None,
+    ) -> None:
         if K is None and gains is None:
             raise ValueError("TrackingPlan needs its gains K or a function gains() that computes them")
         self.k0, self.x, self.u, self.solution = k0, x, u, solution
@@ -145,9 +161,19 @@ class TVLQRController:
     ``resolves`` counts the re-solves since construction (``resolve_failures`` the failed ones).
     """
 
-    def __init__(self, passive: str, task: Task, solution: Solution, *, params: ArmParams,
-                 weights: TVLQRWeights, resolve: bool, resolve_fallback: bool, tolerances: np.ndarray,
-                 solver_options: SolverOptions | None) -> None:
+    def __init__(
+        self,
+        passive: str,
+        task: Task,
+        solution: Solution,
+        *,
+        params: ArmParams,
+        weights: TVLQRWeights,
+        resolve: bool,
+        resolve_fallback: bool,
+        tolerances: np.ndarray,
+        solver_options: SolverOptions | None,
+    ) -> None:
         self.passive, self.task, self.params = passive, task, params
         self.weights, self.resolve, self.resolve_fallback = weights, bool(resolve), bool(resolve_fallback)
         self.tolerances = np.asarray(tolerances, dtype=np.float64)
@@ -180,8 +206,9 @@ class TVLQRController:
             return None
         j = k - plan.k0
         s = plan.solution
-        guess = dataclasses.replace(s, problem=problem, t=problem.t, x=plan.x[j:], u=plan.u[j:],
-                                    lam=s.lam[j:], multipliers=s.multipliers[j:])
+        guess = dataclasses.replace(
+            s, problem=problem, t=problem.t, x=plan.x[j:], u=plan.u[j:], lam=s.lam[j:], multipliers=s.multipliers[j:]
+        )
         base = self.solver_options if self.solver_options is not None else _DEFAULT_OPTIONS
         cached = self._resolve_options  # built once per options, not at every re-solve
         if cached[0] is not base or cached[1].fallback != self.resolve_fallback:
@@ -198,8 +225,9 @@ class TVLQRController:
             return None
         return self._make_plan(k, sol)
 
-    def deviation(self, x: np.ndarray, k: int, plan: TrackingPlan | None = None,
-                  weights: TVLQRWeights | None = None) -> float:
+    def deviation(
+        self, x: np.ndarray, k: int, plan: TrackingPlan | None = None, weights: TVLQRWeights | None = None
+    ) -> float:
         """Scaled deviation ``d`` of state ``x`` at step ``k`` from the plan (trusted region: ``d <= 1``), with the
         trusted region's scales of ``weights`` (default: this controller's)."""
         plan = self.plan if plan is None else plan
@@ -234,8 +262,11 @@ class TVLQRController:
         """Torques ``(n,)`` [N m] (unclipped) for float64 observations ``(n, 18)`` of this task (module docstring)."""
         n = obs.shape[0]
         N = self.task.N
-        starts = np.zeros(n, dtype=bool) if episode_start is None else np.broadcast_to(
-            np.asarray(episode_start, dtype=bool), (n,))
+        starts = (
+            np.zeros(n, dtype=bool)
+            if episode_start is None
+            else np.broadcast_to(np.asarray(episode_start, dtype=bool), (n,))
+        )
         k_all = np.minimum(step_index(obs, N), N - 1)
         if n == 1 and (starts[0] or k_all[0] == 0 or k_all[0] < self.plan.k0):
             self.plan = self.root

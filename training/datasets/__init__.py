@@ -21,5 +21,17 @@ from training.datasets.generate import GenerateConfig, GenerateSummary, default_
 from training.datasets.reader import dataset_spec, load_demonstrations, load_references, open_dataset  # noqa: E402
 from training.datasets.storage import EPISODE_META_KEYS, episode_metadata, load_npz, npz_path  # noqa: E402
 
-__all__ = ["GenerateConfig", "GenerateSummary", "generate", "default_dataset_id", "episode_metadata", "load_npz",
-           "npz_path", "EPISODE_META_KEYS", "open_dataset", "dataset_spec", "load_demonstrations", "load_references"]
+__all__ = [
+    "GenerateConfig",
+    "GenerateSummary",
+    "generate",
+    "default_dataset_id",
+    "episode_metadata",
+    "load_npz",
+    "npz_path",
+    "EPISODE_META_KEYS",
+    "open_dataset",
+    "dataset_spec",
+    "load_demonstrations",
+    "load_references",
+]

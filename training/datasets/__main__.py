@@ -43,19 +43,33 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m training.datasets generate ...``; bad input (an unwritable --out too) is one ``error:`` line and
     exit status 2 before any work; Ctrl-C: "interrupted; rerun the same command to resume" (the solved tasks are
     kept), status 130."""
-    _, cmd = parse_subcommands({"generate": (GenerateCommand, "generate (or resume) a dataset of expert demonstrations")},
-                               argv, prog="python -m training.datasets", description=__doc__.splitlines()[0],
-                               aliases=ALIASES)
+    _, cmd = parse_subcommands(
+        {"generate": (GenerateCommand, "generate (or resume) a dataset of expert demonstrations")},
+        argv,
+        prog="python -m training.datasets",
+        description=__doc__.splitlines()[0],
+        aliases=ALIASES,
+    )
     try:
         check_output_dir(cmd.out)
-        summary = generate(cmd.config, cmd.out, workers=cmd.workers, ray_address=cmd.ray_address,
-                           timeout=cmd.timeout, progress=cmd.progress)
+        summary = generate(
+            cmd.config,
+            cmd.out,
+            workers=cmd.workers,
+            ray_address=cmd.ray_address,
+            timeout=cmd.timeout,
+            progress=cmd.progress,
+        )
     except ValueError as exc:
         return fail(exc)
     where = Path(cmd.out).resolve()
-    print(f"load it with: MINARI_DATASETS_PATH={where} python -c \"import minari; "
-          f"minari.load_dataset('{summary.dataset_id}')\"  (or training.datasets.open_dataset("
-          f"'{summary.dataset_id}', '{where}'), which needs no environment variable)", file=sys.stderr, flush=True)
+    print(
+        f'load it with: MINARI_DATASETS_PATH={where} python -c "import minari; '
+        f"minari.load_dataset('{summary.dataset_id}')\"  (or training.datasets.open_dataset("
+        f"'{summary.dataset_id}', '{where}'), which needs no environment variable)",
+        file=sys.stderr,
+        flush=True,
+    )
     print(summary.to_json(), flush=True)
     return 0 if summary.complete else 1
 

@@ -27,9 +27,9 @@ import gymnasium as gym
 import numpy as np
 
 import rr_env  # noqa: F401 - registers the environments
+from expert import Problem, SolverOptions, solve
 from rr_env import core
 from rr_env.envs import coerce_task
-from expert import Problem, SolverOptions, solve
 
 __all__ = ["EpisodeJob", "make_episode", "replay_actions", "INFO_KEYS", "LEFT_OUT_REASONS"]
 
@@ -88,18 +88,32 @@ def replay_actions(env_id: str, task: dict, actions: np.ndarray, max_torque: flo
     env = _env(env_id, max_torque)
     r = core.replay(env.config, coerce_task(task, env.passive, env.params), actions)
     steps = r.steps
-    infos = {"energy": r.energy, "time": r.time, "final_error": np.full((steps + 1, 4), np.nan),
-             "success": np.zeros(steps + 1, dtype=bool), "integration_failed": np.zeros(steps + 1, dtype=bool),
-             "overspeed": np.zeros(steps + 1, dtype=bool)}
+    infos = {
+        "energy": r.energy,
+        "time": r.time,
+        "final_error": np.full((steps + 1, 4), np.nan),
+        "success": np.zeros(steps + 1, dtype=bool),
+        "integration_failed": np.zeros(steps + 1, dtype=bool),
+        "overspeed": np.zeros(steps + 1, dtype=bool),
+    }
     term = np.zeros(steps, dtype=bool)
     if r.terminated:
         term[-1] = True
         infos["final_error"][-1] = r.final_error
         infos["success"][-1], infos["integration_failed"][-1], infos["overspeed"][-1] = (
-            r.success, r.integration_failed, r.overspeed)
+            r.success,
+            r.integration_failed,
+            r.overspeed,
+        )
     infos["is_success"] = infos["success"].copy()  # the env's info["is_success"] (SB3's key)
-    return {"observations": r.observations, "actions": actions[:steps], "rewards": r.rewards, "terminations": term,
-            "truncations": np.zeros(steps, dtype=bool), "infos": infos}
+    return {
+        "observations": r.observations,
+        "actions": actions[:steps],
+        "rewards": r.rewards,
+        "terminations": term,
+        "truncations": np.zeros(steps, dtype=bool),
+        "infos": infos,
+    }
 
 
 def _random_return(env_id: str, task: dict, max_torque: float, seed: int, index: int) -> float:
@@ -119,17 +133,33 @@ def make_episode(job: EpisodeJob) -> dict[str, Any]:
     passive, max_torque = config.passive, config.max_torque
     meta: dict[str, Any] = {"index": job.index, "task": job.task}
     try:
-        problem = Problem(passive=passive, x0=tuple(job.task["x0"]), xf=tuple(job.task["xf"]), T=job.task["T"],
-                          N=job.task["N"], angles=job.task.get("angles", "modulo"))
+        problem = Problem(
+            passive=passive,
+            x0=tuple(job.task["x0"]),
+            xf=tuple(job.task["xf"]),
+            T=job.task["T"],
+            N=job.task["N"],
+            angles=job.task.get("angles", "modulo"),
+        )
     except ValueError as exc:
         meta["message"] = str(exc)
         return {"index": job.index, "kept": False, "reason": "unreachable", "meta": meta, "arrays": None}
     sol = solve(problem, options=SolverOptions.from_dict(job.solver))
     max_abs_u = float(np.max(np.abs(sol.u))) if np.all(np.isfinite(sol.u)) else math.inf
-    meta.update({"J_star": float(sol.cost), "solver_status": int(sol.status), "solver_success": bool(sol.success),
-                 "solver_message": sol.message, "how": sol.how, "iterations": int(sol.iterations),
-                 "solve_seconds": float(sol.seconds), "max_abs_u": max_abs_u, "winding": list(sol.winding),
-                 "literal_target": list(sol.problem.xf)})
+    meta.update(
+        {
+            "J_star": float(sol.cost),
+            "solver_status": int(sol.status),
+            "solver_success": bool(sol.success),
+            "solver_message": sol.message,
+            "how": sol.how,
+            "iterations": int(sol.iterations),
+            "solve_seconds": float(sol.seconds),
+            "max_abs_u": max_abs_u,
+            "winding": list(sol.winding),
+            "literal_target": list(sol.problem.xf),
+        }
+    )
     if not sol.success:
         return {"index": job.index, "kept": False, "reason": "solver_failed", "meta": meta, "arrays": None}
     if max_abs_u > max_torque:
@@ -139,12 +169,20 @@ def make_episode(job: EpisodeJob) -> dict[str, Any]:
     infos = arrays["infos"]
     err = infos["final_error"][-1]
     success = bool(infos["success"][-1]) and arrays["actions"].shape[0] == problem.N
-    meta.update({"final_error": [None if not math.isfinite(e) else float(e) for e in err],
-                 "replay_max_error": float(np.nanmax(np.abs(err))) if np.any(np.isfinite(err)) else math.nan,
-                 "success": success, "replay_energy": float(infos["energy"][-1]),
-                 "return": float(np.sum(arrays["rewards"])),
-                 "random_return": (_random_return(job.env_id, job.task, max_torque, job.seed, job.index)
-                                   if job.index < RANDOM_REFERENCE_TASKS else math.nan)})
+    meta.update(
+        {
+            "final_error": [None if not math.isfinite(e) else float(e) for e in err],
+            "replay_max_error": float(np.nanmax(np.abs(err))) if np.any(np.isfinite(err)) else math.nan,
+            "success": success,
+            "replay_energy": float(infos["energy"][-1]),
+            "return": float(np.sum(arrays["rewards"])),
+            "random_return": (
+                _random_return(job.env_id, job.task, max_torque, job.seed, job.index)
+                if job.index < RANDOM_REFERENCE_TASKS
+                else math.nan
+            ),
+        }
+    )
     if not success:
         return {"index": job.index, "kept": False, "reason": "replay_failed", "meta": meta, "arrays": None}
     return {"index": job.index, "kept": True, "reason": "", "meta": meta, "arrays": arrays}
@@ -152,6 +190,7 @@ def make_episode(job: EpisodeJob) -> dict[str, Any]:
 
 def meta_json(meta: dict) -> str:
     """Strict JSON of an episode's metadata (non-finite floats as null)."""
+
     def clean(v):
         if isinstance(v, float) and not math.isfinite(v):
             return None
@@ -160,6 +199,7 @@ def meta_json(meta: dict) -> str:
         if isinstance(v, (list, tuple)):
             return [clean(x) for x in v]
         return v
+
     return json.dumps(clean(meta), sort_keys=True)
 
 

@@ -43,9 +43,10 @@ import math
 import os
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from minari.dataset.minari_dataset import parse_dataset_id
 from tqdm.auto import tqdm
@@ -89,7 +90,7 @@ class GenerateConfig:
     N: int = 64
     """Control steps per task (``TaskSampler.N``; 64, the paper's grid, by default)."""
 
-    def checked(self) -> "GenerateConfig":
+    def checked(self) -> GenerateConfig:
         """Validated copy with defaults filled in; ``ValueError`` with a one-line message otherwise."""
         if not isinstance(self.env_id, str):
             raise ValueError(f"env id must be a string, got {self.env_id!r}")
@@ -112,10 +113,15 @@ class GenerateConfig:
         passive = env_spec(self.env_id).passive
         sampler = TaskSampler(passive, N=self.N)
         library = default_library(passive)
-        settings = {"format": FORMAT_VERSION, **asdict(self), "sampler": asdict(sampler),
-                    "solver": job_solver_dict(), "library": None if library is None else library.identity(),
-                    "solve": "cold default expert.solve per task (no warm starts between the dataset's tasks; warm "
-                             "starts from the package's library of solved tasks, SolverOptions.library)"}
+        settings = {
+            "format": FORMAT_VERSION,
+            **asdict(self),
+            "sampler": asdict(sampler),
+            "solver": job_solver_dict(),
+            "library": None if library is None else library.identity(),
+            "solve": "cold default expert.solve per task (no warm starts between the dataset's tasks; warm "
+            "starts from the package's library of solved tasks, SolverOptions.library)",
+        }
         return json.loads(json.dumps(settings))  # as it reads back from the file (tuples -> lists)
 
 
@@ -183,9 +189,12 @@ def check_out_dir(cfg: GenerateConfig, out: Path) -> dict | None:
                     raise ValueError(
                         f"{out} holds the finished dataset {cfg.dataset_id!r} of {old.get('episodes')} episodes; one "
                         f"of {settings.get('episodes')} is another dataset (its tasks begin with the same ones): "
-                        f"generate it into another --out, or remove {path.parent} to replace it")
-                raise ValueError(f"{out} holds dataset {cfg.dataset_id!r} made with other settings ({', '.join(diff)} "
-                                 f"differ); use another --out or remove {path.parent}")
+                        f"generate it into another --out, or remove {path.parent} to replace it"
+                    )
+                raise ValueError(
+                    f"{out} holds dataset {cfg.dataset_id!r} made with other settings ({', '.join(diff)} "
+                    f"differ); use another --out or remove {path.parent}"
+                )
             if path.name == "generation.json":
                 return saved
     if final.exists() and not (final / "generation.json").exists():
@@ -225,8 +234,14 @@ def generate(
     if finished is not None:
         shutil.rmtree(out / ".work" / _name(cfg.dataset_id), ignore_errors=True)  # left by a kill after the rename
         s = dict(finished["summary"])
-        s.update(wall_s=time.perf_counter() - t0, episodes_per_s=0.0, new_in_this_run=0,
-                 reused_records=s["kept"], workers=n_workers, backend=backend)
+        s.update(
+            wall_s=time.perf_counter() - t0,
+            episodes_per_s=0.0,
+            new_in_this_run=0,
+            reused_records=s["kept"],
+            workers=n_workers,
+            backend=backend,
+        )
         return GenerateSummary(**s)
     if ray_address is not None:
         ray = connect_ray(ray_address)  # a bad address fails here, before anything is written
@@ -326,8 +341,11 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
                 tasks = sampler.sample_many(drawn, cfg.seed)
                 jobs = [EpisodeJob(i, tasks[i].to_dict(), cfg.env_id, cfg.max_torque, cfg.seed, solver) for i in todo]
                 # local workers save their own records (the parent only books them); Ray's may not share the disk
-                fn, items = ((make_episode, jobs) if ray_address is not None
-                             else (make_and_save_episode, [SavedEpisodeJob(j, str(records)) for j in jobs]))
+                fn, items = (
+                    (make_episode, jobs)
+                    if ray_address is not None
+                    else (make_and_save_episode, [SavedEpisodeJob(j, str(records)) for j in jobs])
+                )
                 for pos, outcome in run_tasks(fn, items, workers=n_workers, ray_address=ray_address, timeout=timeout):
                     i = jobs[pos].index
                     if outcome.ok:
@@ -336,8 +354,13 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
                             write_record(records, rec)
                     else:
                         reason = outcome.kind if outcome.kind in ("timeout", "crash") else "error"
-                        rec = {"index": i, "kept": False, "reason": reason, "arrays": None,
-                               "meta": {"index": i, "task": jobs[pos].task, "message": outcome.error}}
+                        rec = {
+                            "index": i,
+                            "kept": False,
+                            "reason": reason,
+                            "arrays": None,
+                            "meta": {"index": i, "task": jobs[pos].task, "message": outcome.error},
+                        }
                         write_record(records, rec)
                     booked = {k: v for k, v in rec.items() if k != "arrays"}
                     done[i] = booked | {"path": None}
@@ -350,8 +373,11 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
             kept = kept_before(drawn)
             # Tasks that timed out, crashed or raised are not replaced by later ones (that would change which
             # tasks the dataset holds): the run ends short, and the same command retries them.
-            transient = sum(1 for i, r in done.items()
-                            if i < drawn and not r["kept"] and r["reason"] in ("timeout", "crash", "error"))
+            transient = sum(
+                1
+                for i, r in done.items()
+                if i < drawn and not r["kept"] and r["reason"] in ("timeout", "crash", "error")
+            )
             missing = cfg.episodes - kept - transient
             if kept >= cfg.episodes or drawn >= cap or missing <= 0:
                 break
@@ -370,30 +396,57 @@ def _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_
         if i < limit and not r["kept"]:
             left_out[r["reason"]] += 1
     left_out = {k: v for k, v in left_out.items() if v}
-    optimality = ("every task cold-solved by expert.solve with default options (no warm starts between the dataset's "
-                  "tasks; warm starts from the arm's nearest solved tasks of training seeds in the package's "
-                  "library, expert.solution.LIBRARY_STARTS, less those that would repeat a converged one, then the "
-                  "windings' continuation toward the neighbours' windings, the multistart search when none "
-                  "converges; on the held-out elbow suite and 700 training-seed tasks this finds the J of the "
-                  "search without those two rules, benchmarks/library_duplicates.py); its target angles "
-                  "count modulo 2 pi as the env scores them, so J* is the lowest energy over the windings of the "
-                  "target that expert.variants.windings.search finds (the episode's literal target is in its metadata)")
+    optimality = (
+        "every task cold-solved by expert.solve with default options (no warm starts between the dataset's "
+        "tasks; warm starts from the arm's nearest solved tasks of training seeds in the package's "
+        "library, expert.solution.LIBRARY_STARTS, less those that would repeat a converged one, then the "
+        "windings' continuation toward the neighbours' windings, the multistart search when none "
+        "converges; on the held-out elbow suite and 700 training-seed tasks this finds the J of the "
+        "search without those two rules, benchmarks/library_duplicates.py); its target angles "
+        "count modulo 2 pi as the env scores them, so J* is the lowest energy over the windings of the "
+        "target that expert.variants.windings.search finds (the episode's literal target is in its metadata)"
+    )
     transient = sum(left_out.get(k, 0) for k in ("timeout", "crash", "error"))
     if not kept_idx or (not complete and transient):
         # Short of episodes because tasks timed out, crashed or raised: no dataset yet; the records stay, and
         # the same command retries those tasks.
         wall = time.perf_counter() - t0
         return GenerateSummary(
-            dataset_id=cfg.dataset_id, path="", npz="", kept=len(kept_idx), left_out=left_out, tasks_drawn=limit,
-            wall_s=wall, episodes_per_s=new / wall if wall > 0 else 0.0, new_in_this_run=new, reused_records=reused,
-            workers=n_workers, backend=backend, optimality=optimality, J_star={}, complete=False)
+            dataset_id=cfg.dataset_id,
+            path="",
+            npz="",
+            kept=len(kept_idx),
+            left_out=left_out,
+            tasks_drawn=limit,
+            wall_s=wall,
+            episodes_per_s=new / wall if wall > 0 else 0.0,
+            new_in_this_run=new,
+            reused_records=reused,
+            workers=n_workers,
+            backend=backend,
+            optimality=optimality,
+            J_star={},
+            complete=False,
+        )
     summary = build_outputs(cfg, out, work, kept_idx, left_out, limit, complete)
     wall = time.perf_counter() - t0
     result = GenerateSummary(
-        dataset_id=cfg.dataset_id, path=str(out / cfg.dataset_id), npz=summary["npz"], kept=len(kept_idx),
-        left_out=left_out, tasks_drawn=limit, wall_s=wall, episodes_per_s=new / wall if wall > 0 else 0.0,
-        new_in_this_run=new, reused_records=reused, workers=n_workers, backend=backend,
-        optimality=optimality, J_star=summary["J_star"], complete=complete)
+        dataset_id=cfg.dataset_id,
+        path=str(out / cfg.dataset_id),
+        npz=summary["npz"],
+        kept=len(kept_idx),
+        left_out=left_out,
+        tasks_drawn=limit,
+        wall_s=wall,
+        episodes_per_s=new / wall if wall > 0 else 0.0,
+        new_in_this_run=new,
+        reused_records=reused,
+        workers=n_workers,
+        backend=backend,
+        optimality=optimality,
+        J_star=summary["J_star"],
+        complete=complete,
+    )
     gen = {"settings": cfg.settings(), "summary": asdict(result), "rr_metadata_version": METADATA_VERSION}
     atomic_write_text(summary["staged"] / "generation.json", json.dumps(gen, indent=1))
     os.replace(summary["staged"], summary["final"])  # the dataset appears complete or not at all

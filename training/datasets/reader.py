@@ -29,13 +29,12 @@ from minari.storage import get_dataset_path
 
 from rr_env import Task
 from training.common.demonstrations import Demonstrations
-from training.common.references import OptimalReference
 from training.common.provenance import settings_hash
+from training.common.references import OptimalReference
 from training.common.spec import EnvSpec, env_spec
 from training.datasets.storage import episode_metadata
 
-__all__ = ["open_dataset", "dataset_spec", "load_demonstrations", "load_references", "dataset_hash",
-           "dataset_identity"]
+__all__ = ["open_dataset", "dataset_spec", "load_demonstrations", "load_references", "dataset_hash", "dataset_identity"]
 
 
 def open_dataset(dataset_id: str, datasets_path: str | os.PathLike | None = None) -> MinariDataset:
@@ -44,20 +43,26 @@ def open_dataset(dataset_id: str, datasets_path: str | os.PathLike | None = None
     data = Path(root) / "data"
     if not data.is_dir():
         where = "MINARI_DATASETS_PATH or ~/.minari/datasets" if datasets_path is None else str(datasets_path)
-        raise ValueError(f"no dataset {dataset_id!r} in {where} (expected {data}); generate it with "
-                         f"`python -m training.datasets generate --out DIR` and give that directory")
+        raise ValueError(
+            f"no dataset {dataset_id!r} in {where} (expected {data}); generate it with "
+            f"`python -m training.datasets generate --out DIR` and give that directory"
+        )
     for name in ("metadata.json", "main_data.hdf5"):
         if not (data / name).is_file():
             raise ValueError(f"{data / name} is missing: the dataset {dataset_id!r} is partial; generate it again")
     try:
         return MinariDataset(str(data))
     except Exception as exc:  # noqa: BLE001 - h5py / json / minari errors of a damaged file
-        raise ValueError(f"dataset {dataset_id!r} in {data} is damaged ({type(exc).__name__}: "
-                         f"{str(exc).splitlines()[0] if str(exc) else ''}); generate it again") from None
+        raise ValueError(
+            f"dataset {dataset_id!r} in {data} is damaged ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else ''}); generate it again"
+        ) from None
 
 
 def _generation(dataset_id: str, datasets_path: str | os.PathLike | None) -> dict | None:
-    root = Path(datasets_path).resolve() / dataset_id if datasets_path is not None else Path(get_dataset_path(dataset_id))
+    root = (
+        Path(datasets_path).resolve() / dataset_id if datasets_path is not None else Path(get_dataset_path(dataset_id))
+    )
     try:
         return json.loads((root / "generation.json").read_text())
     except (OSError, ValueError):
@@ -80,8 +85,11 @@ def dataset_identity(dataset_id: str, datasets_path: str | os.PathLike | None = 
     """``{"minari", "episodes", "dataset_hash"}``: what a learner's ``config_hash`` records of its data (the
     ``source`` of :func:`load_demonstrations`), read without loading the episodes."""
     doc = _generation(dataset_id, datasets_path) or {}
-    return {"minari": dataset_id, "episodes": (doc.get("summary") or {}).get("kept"),
-            "dataset_hash": dataset_hash(dataset_id, datasets_path)}
+    return {
+        "minari": dataset_id,
+        "episodes": (doc.get("summary") or {}).get("kept"),
+        "dataset_hash": dataset_hash(dataset_id, datasets_path),
+    }
 
 
 def _sampler_T_range(dataset: MinariDataset) -> tuple[float, float] | None:
@@ -106,8 +114,7 @@ def dataset_spec(dataset: MinariDataset, metadata: list[dict] | None = None) -> 
     Ns = {int(m["task"]["N"]) for m in metas}
     Ts = [float(m["task"]["T"]) for m in metas]
     T_range = _sampler_T_range(dataset) or ((min(Ts), max(Ts)) if Ts else None)
-    return env_spec(spec.id, N=Ns.pop() if len(Ns) == 1 else None, T_range=T_range,
-                    max_torque=kwargs.get("max_torque"))
+    return env_spec(spec.id, N=Ns.pop() if len(Ns) == 1 else None, T_range=T_range, max_torque=kwargs.get("max_torque"))
 
 
 def _opened(dataset_id: str, datasets_path: Any, env_id: str | None) -> tuple[MinariDataset, list[dict], EnvSpec]:
@@ -115,19 +122,23 @@ def _opened(dataset_id: str, datasets_path: Any, env_id: str | None) -> tuple[Mi
     try:
         metas = episode_metadata(ds)
     except Exception as exc:  # noqa: BLE001 - a damaged hdf5 file
-        raise ValueError(f"dataset {dataset_id!r}: its episode metadata is unreadable ({type(exc).__name__}); "
-                         f"generate it again") from None
+        raise ValueError(
+            f"dataset {dataset_id!r}: its episode metadata is unreadable ({type(exc).__name__}); generate it again"
+        ) from None
     spec = dataset_spec(ds, metas)
     if env_id is not None:
         diff = env_spec(env_id).mismatch(spec.with_N(None))
         if diff:
-            raise ValueError(f"dataset {dataset_id!r} holds demonstrations of {spec.describe()}, not of {env_id} "
-                             f"({'; '.join(diff)} differ)")
+            raise ValueError(
+                f"dataset {dataset_id!r} holds demonstrations of {spec.describe()}, not of {env_id} "
+                f"({'; '.join(diff)} differ)"
+            )
     return ds, metas, spec
 
 
-def load_demonstrations(dataset_id: str, datasets_path: str | os.PathLike | None = None,
-                        env_id: str | None = None) -> Demonstrations:
+def load_demonstrations(
+    dataset_id: str, datasets_path: str | os.PathLike | None = None, env_id: str | None = None
+) -> Demonstrations:
     """All steps of a dataset (observations without the final one, actions, episode index), with its spec.
 
     ``env_id``, if given, must be the dataset's env (passive joint and ``max_torque``).
@@ -142,17 +153,23 @@ def load_demonstrations(dataset_id: str, datasets_path: str | os.PathLike | None
             act.append(a)
             ep.append(np.full(len(a), k))
     except Exception as exc:  # noqa: BLE001 - a damaged hdf5 file
-        raise ValueError(f"dataset {dataset_id!r}: episode {len(obs)} is unreadable ({type(exc).__name__}); "
-                         f"generate it again") from None
+        raise ValueError(
+            f"dataset {dataset_id!r}: episode {len(obs)} is unreadable ({type(exc).__name__}); generate it again"
+        ) from None
     if not obs:
         raise ValueError(f"dataset {dataset_id!r} has no episodes")
-    return Demonstrations(np.concatenate(obs), np.concatenate(act), np.concatenate(ep),
-                          {"minari": dataset_id, "episodes": len(obs),
-                           "dataset_hash": dataset_hash(dataset_id, datasets_path)}, spec)
+    return Demonstrations(
+        np.concatenate(obs),
+        np.concatenate(act),
+        np.concatenate(ep),
+        {"minari": dataset_id, "episodes": len(obs), "dataset_hash": dataset_hash(dataset_id, datasets_path)},
+        spec,
+    )
 
 
-def load_references(dataset_id: str, datasets_path: str | os.PathLike | None = None,
-                    env_id: str | None = None) -> list[OptimalReference]:
+def load_references(
+    dataset_id: str, datasets_path: str | os.PathLike | None = None, env_id: str | None = None
+) -> list[OptimalReference]:
     """The optimal references (task, J*, u* = action * the dataset's ``max_torque``) of a dataset's episodes, in
     episode order.  ``env_id``, if given, must be the dataset's env."""
     ds, metas, spec = _opened(dataset_id, datasets_path, env_id)

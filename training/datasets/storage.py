@@ -56,13 +56,42 @@ from training.common.io import atomic_write_bytes
 from training.common.provenance import git_state, package_version
 from training.datasets.episodes import INFO_KEYS, meta_json, replay_actions
 
-__all__ = ["write_record", "read_record", "build_outputs", "write_npz",
-           "load_npz", "episode_metadata", "npz_path", "record_path", "kept_record", "EPISODE_META_KEYS",
-           "METADATA_VERSION", "SCORE_CONVENTION", "REF_MIN_FACTOR", "metadata_version"]
+__all__ = [
+    "write_record",
+    "read_record",
+    "build_outputs",
+    "write_npz",
+    "load_npz",
+    "episode_metadata",
+    "npz_path",
+    "record_path",
+    "kept_record",
+    "EPISODE_META_KEYS",
+    "METADATA_VERSION",
+    "SCORE_CONVENTION",
+    "REF_MIN_FACTOR",
+    "metadata_version",
+]
 
-EPISODE_META_KEYS = ("task_index", "task", "J_star", "solver_status", "solver_success", "how", "iterations",
-                     "solve_seconds", "max_abs_u", "final_error", "replay_max_error", "success", "replay_energy",
-                     "return", "random_return", "winding", "seed")
+EPISODE_META_KEYS = (
+    "task_index",
+    "task",
+    "J_star",
+    "solver_status",
+    "solver_success",
+    "how",
+    "iterations",
+    "solve_seconds",
+    "max_abs_u",
+    "final_error",
+    "replay_max_error",
+    "success",
+    "replay_energy",
+    "return",
+    "random_return",
+    "winding",
+    "seed",
+)
 
 METADATA_VERSION = 2
 """Version of a dataset's metadata (``rr_metadata_version`` in the Minari metadata and the ``.npz``'s; absent:
@@ -79,7 +108,8 @@ SCORE_CONVENTION = (
     "2 - R / ref_max_score for R an agent's mean return over the dataset's tasks (reset(options={'task': ...})): "
     "1 is the expert's, 0 twice the expert's cost (every target reached with twice the optimal energy), 1 - k "
     "(1 + k) times it; the return charges a miss the env's terminal penalty (10 J per tolerance squared and "
-    "component), so a failing agent scores low (doing nothing scores far below 0).")
+    "component), so a failing agent scores low (doing nothing scores far below 0)."
+)
 """The normalised-score convention, as the datasets' metadata states it (``score_convention``)."""
 _ARRAY_KEYS = ("observations", "actions", "rewards", "terminations", "truncations")
 
@@ -109,8 +139,8 @@ def _parse_record(data: bytes, arrays: bool) -> tuple[dict, dict[str, np.ndarray
     m = len(_REC_MAGIC)
     if data[:m] != _REC_MAGIC or len(data) < m + 8:
         raise ValueError("not a record")
-    hl = int.from_bytes(data[m:m + 8], "little")
-    header = json.loads(data[m + 8:m + 8 + hl])
+    hl = int.from_bytes(data[m : m + 8], "little")
+    header = json.loads(data[m + 8 : m + 8 + hl])
     start = m + 8 + hl
     if len(data) - start != header["nbytes"]:
         raise ValueError("truncated record")
@@ -170,8 +200,9 @@ def read_record(path: Path, arrays: bool = False) -> dict[str, Any] | None:
             return None
         n = shapes["actions"][0]
         old = "info_is_success" not in shapes  # a record of metadata version 1: derived from info_success
-        if shapes["observations"][0] != n + 1 or any(shapes[f"info_{k}"][0] != n + 1 for k in INFO_KEYS
-                                                      if not (old and k == "is_success")):
+        if shapes["observations"][0] != n + 1 or any(
+            shapes[f"info_{k}"][0] != n + 1 for k in INFO_KEYS if not (old and k == "is_success")
+        ):
             return None
         if not arrays:
             return head | {"arrays": None, "path": path}
@@ -200,11 +231,20 @@ def _episode_attrs(meta: dict, seed: int) -> dict[str, Any]:
     """The Minari episode attributes of a kept record's ``meta`` (module docstring); ``seed`` the task stream's."""
     fe = [math.nan if v is None else float(v) for v in meta["final_error"]]
     return {
-        "task_index": int(meta["index"]), "task": json.dumps(meta["task"]), "J_star": float(meta["J_star"]),
-        "solver_status": int(meta["solver_status"]), "solver_success": bool(meta["solver_success"]),
-        "how": str(meta["how"]), "iterations": int(meta["iterations"]), "solve_seconds": float(meta["solve_seconds"]),
-        "max_abs_u": float(meta["max_abs_u"]), "final_error": np.array(fe), "replay_max_error": float(meta["replay_max_error"]),
-        "success": bool(meta["success"]), "replay_energy": float(meta["replay_energy"]), "return": float(meta["return"]),
+        "task_index": int(meta["index"]),
+        "task": json.dumps(meta["task"]),
+        "J_star": float(meta["J_star"]),
+        "solver_status": int(meta["solver_status"]),
+        "solver_success": bool(meta["solver_success"]),
+        "how": str(meta["how"]),
+        "iterations": int(meta["iterations"]),
+        "solve_seconds": float(meta["solve_seconds"]),
+        "max_abs_u": float(meta["max_abs_u"]),
+        "final_error": np.array(fe),
+        "replay_max_error": float(meta["replay_max_error"]),
+        "success": bool(meta["success"]),
+        "replay_energy": float(meta["replay_energy"]),
+        "return": float(meta["return"]),
         "random_return": math.nan if meta["random_return"] is None else float(meta["random_return"]),
         "winding": np.array(meta.get("winding", (0, 0)), dtype=np.int64),
         "seed": int(seed),
@@ -233,7 +273,8 @@ def write_npz(path: Path, episodes: list[dict], attrs: list[dict], dataset_meta:
         "rewards": np.concatenate([e["rewards"] for e in episodes]),
         "terminations": np.concatenate([e["terminations"] for e in episodes]),
         "truncations": np.concatenate([e["truncations"] for e in episodes]),
-        "obs_offsets": n_obs.astype(np.int64), "step_offsets": n_act.astype(np.int64),
+        "obs_offsets": n_obs.astype(np.int64),
+        "step_offsets": n_act.astype(np.int64),
     }
     for k in INFO_KEYS:
         arrays[f"info_{k}"] = np.concatenate([e["infos"][k] for e in episodes])
@@ -283,17 +324,28 @@ ZERO_REFERENCE_TASKS = 100
 
 def zero_torque_returns(env_id: str, max_torque: float, tasks: list[dict]) -> np.ndarray:
     """The return of the zero-torque policy on each task (the env's reward, one episode each)."""
-    return np.array([float(np.sum(replay_actions(env_id, t, np.zeros((int(t["N"]), 1), np.float32),
-                                                 max_torque)["rewards"])) for t in tasks])
+    return np.array(
+        [
+            float(np.sum(replay_actions(env_id, t, np.zeros((int(t["N"]), 1), np.float32), max_torque)["rewards"]))
+            for t in tasks
+        ]
+    )
 
 
 def _create(minari, cfg, buffers, spec, commit, ref_max, ref_min, description):
     return minari.create_dataset_from_buffers(
-        dataset_id=cfg.dataset_id, buffer=buffers, env=spec, eval_env=spec,
+        dataset_id=cfg.dataset_id,
+        buffer=buffers,
+        env=spec,
+        eval_env=spec,
         algorithm_name="expert.solve (cold default multistart, paper's variational method) + open-loop replay",
-        author="rr-underactuated", code_permalink=f"rr-underactuated training/datasets (git {commit or 'unknown'})",
-        ref_max_score=ref_max, ref_min_score=ref_min, num_episodes_average_score=len(buffers),
-        description=description, requirements=_requirements(),
+        author="rr-underactuated",
+        code_permalink=f"rr-underactuated training/datasets (git {commit or 'unknown'})",
+        ref_max_score=ref_max,
+        ref_min_score=ref_min,
+        num_episodes_average_score=len(buffers),
+        description=description,
+        requirements=_requirements(),
     )
 
 
@@ -302,8 +354,9 @@ def metadata_version(metadata: dict) -> int:
     return int(metadata.get("rr_metadata_version", 1))
 
 
-def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out: dict[str, int], tasks_drawn: int,
-                  complete: bool) -> dict[str, Any]:
+def build_outputs(
+    cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out: dict[str, int], tasks_drawn: int, complete: bool
+) -> dict[str, Any]:
     """Build the Minari dataset and the ``.npz`` in ``work/staging`` and rename them into ``out``.
 
     Returns ``{"npz": path, "J_star": {"mean", "min", "max"}}``.
@@ -320,9 +373,17 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
         a = rec["arrays"]
         episodes.append(a)
         attrs.append(_episode_attrs(rec["meta"], cfg.seed))
-        buffers.append(EpisodeBuffer(id=j, observations=a["observations"], actions=a["actions"],
-                                     rewards=a["rewards"], terminations=a["terminations"],
-                                     truncations=a["truncations"], infos=dict(a["infos"])))
+        buffers.append(
+            EpisodeBuffer(
+                id=j,
+                observations=a["observations"],
+                actions=a["actions"],
+                rewards=a["rewards"],
+                terminations=a["terminations"],
+                truncations=a["truncations"],
+                infos=dict(a["infos"]),
+            )
+        )
     spec = gym.make(cfg.env_id, max_torque=cfg.max_torque).spec
     J = np.array([a["J_star"] for a in attrs])
     returns = np.array([a["return"] for a in attrs])
@@ -330,16 +391,23 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
     commit = git_state()["commit"]
     ref_max = float(returns.mean())
     ref_min = REF_MIN_FACTOR * ref_max
-    zero = float(zero_torque_returns(cfg.env_id, cfg.max_torque,
-                                     [json.loads(a["task"]) for a in attrs[:ZERO_REFERENCE_TASKS]]).mean())
+    zero = float(
+        zero_torque_returns(
+            cfg.env_id, cfg.max_torque, [json.loads(a["task"]) for a in attrs[:ZERO_REFERENCE_TASKS]]
+        ).mean()
+    )
     description = (
         f"Energy-optimal demonstrations for {cfg.env_id} (max_torque {cfg.max_torque:g} N m): the tasks of "
         f"rr_env.TaskSampler's seeded stream (seed {cfg.seed}), each solved by a cold default expert.solve and "
         f"replayed through gym.make ({len(kept_idx)} kept of {tasks_drawn} tasks; left out: {json.dumps(left_out)}). "
         f"Per-episode metadata (J_star, task, task_index and seed in the task stream, solver report, replay error) "
-        f"is in the episode attributes. Normalised score: {SCORE_CONVENTION}")
-    extra_meta = {"rr_metadata_version": METADATA_VERSION, "score_convention": SCORE_CONVENTION,
-                  "zero_torque_return_mean": zero}
+        f"is in the episode attributes. Normalised score: {SCORE_CONVENTION}"
+    )
+    extra_meta = {
+        "rr_metadata_version": METADATA_VERSION,
+        "score_convention": SCORE_CONVENTION,
+        "zero_torque_return_mean": zero,
+    }
     old = os.environ.get("MINARI_DATASETS_PATH")
     os.environ["MINARI_DATASETS_PATH"] = str(staging)
     try:
@@ -353,11 +421,22 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
             os.environ.pop("MINARI_DATASETS_PATH", None)
         else:
             os.environ["MINARI_DATASETS_PATH"] = old
-    dataset_meta = {"dataset_id": cfg.dataset_id, "env_id": cfg.env_id, "max_torque": cfg.max_torque,
-                    "seed": cfg.seed, "episodes": len(kept_idx), "tasks_drawn": tasks_drawn, "left_out": left_out,
-                    "complete": complete, "git_commit": commit, "ref_max_score": ref_max, "ref_min_score": ref_min,
-                    "num_episodes_average_score": len(kept_idx), **extra_meta,
-                    "random_return_mean": float(np.nanmean(randoms)) if np.isfinite(randoms).any() else None}
+    dataset_meta = {
+        "dataset_id": cfg.dataset_id,
+        "env_id": cfg.env_id,
+        "max_torque": cfg.max_torque,
+        "seed": cfg.seed,
+        "episodes": len(kept_idx),
+        "tasks_drawn": tasks_drawn,
+        "left_out": left_out,
+        "complete": complete,
+        "git_commit": commit,
+        "ref_max_score": ref_max,
+        "ref_min_score": ref_min,
+        "num_episodes_average_score": len(kept_idx),
+        **extra_meta,
+        "random_return_mean": float(np.nanmean(randoms)) if np.isfinite(randoms).any() else None,
+    }
     staged_npz = staging / npz_path(Path("."), cfg.dataset_id).name
     write_npz(staged_npz, episodes, attrs, dataset_meta)
     # Move into place: the .npz first, then the dataset directory (a kill in between leaves the records, and a
@@ -370,5 +449,9 @@ def build_outputs(cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out
     ns_meta = staging / ns / "namespace_metadata.json"
     if "/" in cfg.dataset_id and ns_meta.exists() and not (out / ns / "namespace_metadata.json").exists():
         atomic_write_bytes(out / ns / "namespace_metadata.json", ns_meta.read_bytes())
-    return {"npz": str(final_npz), "J_star": {"mean": float(J.mean()), "min": float(J.min()), "max": float(J.max())},
-            "staged": staging / cfg.dataset_id, "final": final}
+    return {
+        "npz": str(final_npz),
+        "J_star": {"mean": float(J.mean()), "min": float(J.min()), "max": float(J.max())},
+        "staged": staging / cfg.dataset_id,
+        "final": final,
+    }

@@ -37,23 +37,24 @@ import json  # noqa: E402
 import math  # noqa: E402
 import shutil  # noqa: E402
 import time  # noqa: E402
+from collections.abc import Iterable, Sequence  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Iterable, Literal, Sequence  # noqa: E402
+from typing import Literal  # noqa: E402
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.agent import Agent  # noqa: E402
 from training.common.checkpoint import CHECKPOINT_DIR, StateFile  # noqa: E402
-from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
+from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text  # noqa: E402
+from training.common.observation import TIME_LEFT_FRACTION, steps_left  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import read_agent_json  # noqa: E402
-from training.common.demonstrations import Demonstrations  # noqa: E402
-from training.common.observation import TIME_LEFT_FRACTION, steps_left  # noqa: E402
 from training.common.rollout import rollout  # noqa: E402
 from training.common.spec import EnvSpec, env_spec, saved_spec  # noqa: E402
 from training.common.validation import validation_tasks  # noqa: E402
@@ -61,9 +62,24 @@ from training.datasets.reader import load_demonstrations  # noqa: E402
 from training.features import FeatureSet, features, mirror_observations  # noqa: E402
 from training.suites import check_training_seed  # noqa: E402
 
-__all__ = ["BCConfig", "MLPPolicy", "MLPAgent", "fit_bc", "train_bc", "step_weights",
-           "BCCommand", "bc_settings", "agent_spec", "resolved", "CHECKPOINT_SECONDS",
-           "checkpoint_path", "settings_of", "config_dict", "finished_agent", "rollout_score"]
+__all__ = [
+    "BCConfig",
+    "MLPPolicy",
+    "MLPAgent",
+    "fit_bc",
+    "train_bc",
+    "step_weights",
+    "BCCommand",
+    "bc_settings",
+    "agent_spec",
+    "resolved",
+    "CHECKPOINT_SECONDS",
+    "checkpoint_path",
+    "settings_of",
+    "config_dict",
+    "finished_agent",
+    "rollout_score",
+]
 
 
 @dataclass
@@ -110,7 +126,9 @@ class BCConfig:
 
     def __post_init__(self) -> None:
         if self.env_id is not None and not isinstance(self.env_id, str):
-            raise ValueError(f"BCConfig.env_id must be an env id or None (the demonstrations' env), got {self.env_id!r}")
+            raise ValueError(
+                f"BCConfig.env_id must be an env id or None (the demonstrations' env), got {self.env_id!r}"
+            )
         hidden = self.hidden if isinstance(self.hidden, (list, tuple)) else None
         if hidden is None or any(not _is_int(h) or h < 1 for h in hidden):
             raise ValueError(f"BCConfig.hidden must be a list of positive layer widths, got {self.hidden!r}")
@@ -120,8 +138,9 @@ class BCConfig:
         for k, positive in (("lr", True), ("final_steps_weight", True), ("weight_decay", False)):
             v = getattr(self, k)
             if not _is_real(v) or not math.isfinite(v) or (v <= 0 if positive else v < 0):
-                raise ValueError(f"BCConfig.{k} must be a {'positive' if positive else 'non-negative'} finite number, "
-                                 f"got {v!r}")
+                raise ValueError(
+                    f"BCConfig.{k} must be a {'positive' if positive else 'non-negative'} finite number, got {v!r}"
+                )
         if not _is_real(self.val_fraction) or not 0.0 < self.val_fraction < 1.0:
             raise ValueError(f"BCConfig.val_fraction must be in (0, 1), got {self.val_fraction!r}")
         for k in ("epochs", "batch_size", "patience", "select_every", "final_steps"):
@@ -194,8 +213,16 @@ class MLPAgent(Agent):
     (``"spec"``: the arm, ``max_torque``, the N and T range of the demonstrations' tasks).
     """
 
-    def __init__(self, env: str | EnvSpec, net: MLPNet, feature_kind: str, hidden: Sequence[int], activation: str,
-                 kind: str = "bc", meta: dict | None = None) -> None:
+    def __init__(
+        self,
+        env: str | EnvSpec,
+        net: MLPNet,
+        feature_kind: str,
+        hidden: Sequence[int],
+        activation: str,
+        kind: str = "bc",
+        meta: dict | None = None,
+    ) -> None:
         super().__init__(env)
         self.net, self.feature_kind, self.hidden, self.activation = net, feature_kind, tuple(hidden), activation
         self.kind = kind
@@ -215,20 +242,39 @@ class MLPAgent(Agent):
         written atomically: a directory with ``agent.json`` is a finished agent (a kill before leaves none)."""
         d = Path(path)
         buf = io.BytesIO()
-        torch.save({"state_dict": self.net.state_dict(), "n_in": int(self.net.x_mean.shape[0]),
-                    "hidden": list(self.hidden), "activation": self.activation}, buf)
+        torch.save(
+            {
+                "state_dict": self.net.state_dict(),
+                "n_in": int(self.net.x_mean.shape[0]),
+                "hidden": list(self.hidden),
+                "activation": self.activation,
+            },
+            buf,
+        )
         atomic_write_bytes(d / "model.pt", buf.getvalue())
         for name, text in (extra_files or {}).items():
             atomic_write_text(d / name, text)
         meta = {k: v for k, v in self.meta.items() if k != "spec"}
-        atomic_write_text(d / "agent.json", json.dumps({"kind": self.kind, "env_id": self.env_id,
-                                                        "max_torque": self.spec.max_torque, "N": self.spec.N,
-                                                        "spec": self.spec.to_dict(),
-                                                        "feature_kind": self.feature_kind, **meta}, indent=1) + "\n")
+        atomic_write_text(
+            d / "agent.json",
+            json.dumps(
+                {
+                    "kind": self.kind,
+                    "env_id": self.env_id,
+                    "max_torque": self.spec.max_torque,
+                    "N": self.spec.N,
+                    "spec": self.spec.to_dict(),
+                    "feature_kind": self.feature_kind,
+                    **meta,
+                },
+                indent=1,
+            )
+            + "\n",
+        )
         return d
 
     @classmethod
-    def load(cls, path: str | Path) -> "MLPAgent":
+    def load(cls, path: str | Path) -> MLPAgent:
         """The agent saved by :meth:`save`; ``ValueError`` naming the file that is missing or damaged."""
         d = Path(path)
         meta = read_agent_json(d)
@@ -243,11 +289,14 @@ class MLPAgent(Agent):
             net = MLPPolicy.build(ck["n_in"], ck["hidden"], ck["activation"])
             net.load_state_dict(ck["state_dict"])
         except Exception as exc:  # noqa: BLE001 - truncated zip, wrong keys, shapes
-            raise ValueError(f"{model}: damaged ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
-                             ) from None
+            raise ValueError(
+                f"{model}: damaged ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+            ) from None
         net.eval()
         spec, assumed = saved_spec(meta, str(d / "agent.json"))
-        extra = {k: v for k, v in meta.items() if k not in ("kind", "env_id", "feature_kind", "max_torque", "N", "spec")}
+        extra = {
+            k: v for k, v in meta.items() if k not in ("kind", "env_id", "feature_kind", "max_torque", "N", "spec")
+        }
         agent = cls(spec, net, meta["feature_kind"], ck["hidden"], ck["activation"], meta["kind"], extra)
         agent.spec_assumed = assumed
         return agent
@@ -285,8 +334,10 @@ def agent_spec(cfg: BCConfig, demos: Demonstrations) -> EnvSpec:
     diff = mine.mismatch(demos.spec)
     if diff:
         held = f"dataset {source!r} holds" if source else "the demonstrations are"
-        raise ValueError(f"{held} demonstrations of {demos.spec.describe()}, not of {cfg.env_id} "
-                         f"({'; '.join(diff)} differ): leave out --env (env_id) to train for the dataset's env")
+        raise ValueError(
+            f"{held} demonstrations of {demos.spec.describe()}, not of {cfg.env_id} "
+            f"({'; '.join(diff)} differ): leave out --env (env_id) to train for the dataset's env"
+        )
     return demos.spec
 
 
@@ -306,8 +357,14 @@ def _copy_state(net: nn.Module) -> dict:
     return {k: v.clone() for k, v in net.state_dict().items()}
 
 
-def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, kind: str = "bc",
-           progress: bool = False, checkpoint: StateFile | None = None) -> tuple[MLPAgent, dict]:
+def fit_bc(
+    demos: Demonstrations,
+    cfg: BCConfig,
+    init: MLPAgent | None = None,
+    kind: str = "bc",
+    progress: bool = False,
+    checkpoint: StateFile | None = None,
+) -> tuple[MLPAgent, dict]:
     """Fit the MLP to ``demos`` (episode-wise validation split, early stopping); returns the agent and the history.
 
     With ``init`` the network starts from ``init``'s weights and keeps its normalisation (DAgger rounds).  The
@@ -361,6 +418,7 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
         hist.setdefault("selection", []).append({"epoch": epoch, "success": succ, "median_error": err})
         if chosen is None or (succ, -err) > chosen[0]:
             chosen = ((succ, -err), epoch, _copy_state(net))
+
     t0 = time.perf_counter()
     n = len(Xt)
     g = torch.Generator().manual_seed(cfg.seed)
@@ -381,19 +439,38 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
     last_save = time.perf_counter()
 
     def save(next_epoch: int, stop: bool) -> None:
-        checkpoint.write({"epoch": next_epoch, "stopped": stop, "net": net.state_dict(), "opt": opt.state_dict(),
-                          "sched": sched.state_dict(), "generator": g.get_state(), "torch_rng": torch.get_rng_state(),
-                          "best": best, "best_epoch": best_epoch, "bad": bad, "best_state": best_state,
-                          "hist": hist, "chosen": None if chosen is None else list(chosen),
-                          "seconds": time.perf_counter() - t0})
-    bar = tqdm(range(start, cfg.epochs if not stopped else start), desc=f"{kind} fit", disable=not progress,
-               initial=start, total=cfg.epochs)
+        checkpoint.write(
+            {
+                "epoch": next_epoch,
+                "stopped": stop,
+                "net": net.state_dict(),
+                "opt": opt.state_dict(),
+                "sched": sched.state_dict(),
+                "generator": g.get_state(),
+                "torch_rng": torch.get_rng_state(),
+                "best": best,
+                "best_epoch": best_epoch,
+                "bad": bad,
+                "best_state": best_state,
+                "hist": hist,
+                "chosen": None if chosen is None else list(chosen),
+                "seconds": time.perf_counter() - t0,
+            }
+        )
+
+    bar = tqdm(
+        range(start, cfg.epochs if not stopped else start),
+        desc=f"{kind} fit",
+        disable=not progress,
+        initial=start,
+        total=cfg.epochs,
+    )
     for epoch in bar:
         net.train()
         perm = torch.randperm(n, generator=g)
         tot = 0.0
         for s in range(0, n, cfg.batch_size):
-            idx = perm[s: s + cfg.batch_size]
+            idx = perm[s : s + cfg.batch_size]
             loss = torch.mean(Wt[idx] * (net(Xt[idx]) - ynorm(Yt[idx])) ** 2)
             opt.zero_grad()
             loss.backward()
@@ -429,8 +506,16 @@ def fit_bc(demos: Demonstrations, cfg: BCConfig, init: MLPAgent | None = None, k
     net.load_state_dict(best_state)
     net.eval()
     hist.update(resumed)
-    hist.update({"best_val_loss": best, "epochs_run": len(hist["val_loss"]), "seconds": time.perf_counter() - t0,
-                 "train_steps": int(n), "val_steps": int(len(Xv)), "episodes": int(len(eps))})
+    hist.update(
+        {
+            "best_val_loss": best,
+            "epochs_run": len(hist["val_loss"]),
+            "seconds": time.perf_counter() - t0,
+            "train_steps": int(n),
+            "val_steps": int(len(Xv)),
+            "episodes": int(len(eps)),
+        }
+    )
     agent = MLPAgent(spec, net, cfg.feature_kind, hidden, activation, kind, {"seed": cfg.seed})
     return agent, hist
 
@@ -457,8 +542,9 @@ def settings_of(cfg: BCConfig, data: dict) -> dict:
     return {"bc": config_dict(cfg), "data": data}
 
 
-def train_bc(demos: Demonstrations, cfg: BCConfig, out: str | Path | None = None,
-             progress: bool = False) -> tuple[MLPAgent, dict]:
+def train_bc(
+    demos: Demonstrations, cfg: BCConfig, out: str | Path | None = None, progress: bool = False
+) -> tuple[MLPAgent, dict]:
     """:func:`fit_bc` and, with ``out``, save the agent, its config and its history there (``agent.json`` last,
     with the ``config_hash`` of :func:`bc_settings`)."""
     check_training_seed(cfg.seed)
@@ -468,11 +554,22 @@ def train_bc(demos: Demonstrations, cfg: BCConfig, out: str | Path | None = None
     t0 = time.perf_counter()
     agent, hist = fit_bc(demos, cfg, progress=progress, checkpoint=ck)
     hist["wall_s"] = time.perf_counter() - t0 + hist.get("seconds_before_resume", 0.0)
-    agent.meta.update({"samples": int(len(demos)), "episodes": demos.n_episodes, "wall_s": round(hist["wall_s"], 2),
-                       "config_hash": config_hash})
+    agent.meta.update(
+        {
+            "samples": int(len(demos)),
+            "episodes": demos.n_episodes,
+            "wall_s": round(hist["wall_s"], 2),
+            "config_hash": config_hash,
+        }
+    )
     if out is not None:
-        agent.save(out, {"config.json": json.dumps({"bc": asdict(cfg), "data": demos.source}, indent=1) + "\n",
-                         "history.json": json.dumps(hist) + "\n"})
+        agent.save(
+            out,
+            {
+                "config.json": json.dumps({"bc": asdict(cfg), "data": demos.source}, indent=1) + "\n",
+                "history.json": json.dumps(hist) + "\n",
+            },
+        )
         shutil.rmtree(Path(out) / CHECKPOINT_DIR, ignore_errors=True)  # the agent is finished
     return agent, hist
 
@@ -490,8 +587,10 @@ def finished_agent(out: str | Path, config_hash: str, what: str = "agent") -> di
         return None
     meta = read_agent_json(d)
     if meta.get("config_hash") != config_hash:
-        raise ValueError(f"{d} holds a {what} trained with other settings (config hash {meta.get('config_hash')}, "
-                         f"this one {config_hash}); use another --out or remove it")
+        raise ValueError(
+            f"{d} holds a {what} trained with other settings (config hash {meta.get('config_hash')}, "
+            f"this one {config_hash}); use another --out or remove it"
+        )
     return meta
 
 
@@ -518,8 +617,14 @@ def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.learners.bc`` (:class:`BCCommand`); bad input, a dataset that is missing, damaged or for another
     env, an ``--out`` with an agent of other settings or one another run is writing: one ``error:`` line, exit
     status 2, before training.  An ``--out`` with this agent already trained is reported as it is."""
-    cmd = parse(BCCommand, None if argv is None else list(argv), prog="python -m training.learners.bc",
-                description=__doc__.split("\n\n")[0], aliases=BC_ALIASES, epilog=RESUME_EPILOG)
+    cmd = parse(
+        BCCommand,
+        None if argv is None else list(argv),
+        prog="python -m training.learners.bc",
+        description=__doc__.split("\n\n")[0],
+        aliases=BC_ALIASES,
+        epilog=RESUME_EPILOG,
+    )
     try:
         check_training_seed(cmd.bc.seed)
         check_output_dir(cmd.out)
@@ -534,16 +639,33 @@ def main(argv: Iterable[str] | None = None) -> int:
         return fail(exc)
     if done is not None:
         hist = json.loads(Path(cmd.out, "history.json").read_text())
-        print(json.dumps({"out": cmd.out, "best_val_loss": hist["best_val_loss"], "epochs_run": hist["epochs_run"],
-                          "samples": len(demos), "reused": True}))
+        print(
+            json.dumps(
+                {
+                    "out": cmd.out,
+                    "best_val_loss": hist["best_val_loss"],
+                    "epochs_run": hist["epochs_run"],
+                    "samples": len(demos),
+                    "reused": True,
+                }
+            )
+        )
         return 0
     torch.set_num_threads(1)
     try:
         agent, hist = train_bc(demos, cmd.bc, cmd.out, progress=True)
     finally:
         lock.release()
-    print(json.dumps({"out": cmd.out, "best_val_loss": hist["best_val_loss"], "epochs_run": hist["epochs_run"],
-                      "samples": len(demos)}))
+    print(
+        json.dumps(
+            {
+                "out": cmd.out,
+                "best_val_loss": hist["best_val_loss"],
+                "epochs_run": hist["epochs_run"],
+                "samples": len(demos),
+            }
+        )
+    )
     return 0
 
 

@@ -37,32 +37,55 @@ import dataclasses  # noqa: E402
 import json  # noqa: E402
 import shutil  # noqa: E402
 import time  # noqa: E402
+from collections.abc import Iterable, Sequence  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Iterable, Literal, Sequence  # noqa: E402
+from typing import Literal  # noqa: E402
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from rr_env import TaskSampler  # noqa: E402
-from training.learners.bc import (BC_ALIASES, RESUME_EPILOG, BCConfig, MLPAgent, MLPPolicy,  # noqa: E402
-                         agent_spec, bc_settings, config_dict, resolved, rollout_score,
-                         validation_tasks, finished_agent, fit_bc)
 from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.checkpoint import StateFile  # noqa: E402
+from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.io import OutputLock  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
-from training.common.registry import read_agent_json  # noqa: E402
-from training.common.demonstrations import Demonstrations  # noqa: E402
 from training.common.references import OptimalReference, optimal_references  # noqa: E402
-from training.common.registry import make_agent  # noqa: E402
+from training.common.registry import (  # noqa: E402
+    make_agent,  # noqa: E402
+    read_agent_json,  # noqa: E402
+)
 from training.common.rollout import collect  # noqa: E402
 from training.datasets.reader import load_demonstrations, load_references  # noqa: E402
+from training.learners.bc import (  # noqa: E402
+    BC_ALIASES,
+    RESUME_EPILOG,
+    BCConfig,
+    MLPAgent,
+    MLPPolicy,
+    agent_spec,
+    bc_settings,
+    config_dict,
+    finished_agent,
+    fit_bc,
+    resolved,
+    rollout_score,
+    validation_tasks,
+)
 from training.suites import check_training_seed  # noqa: E402
 
-__all__ = ["DAggerConfig", "train_dagger", "beta_schedule", "ORACLES", "DAggerCommand", "dagger_settings",
-           "settings_of", "load_initial"]
+__all__ = [
+    "DAggerConfig",
+    "train_dagger",
+    "beta_schedule",
+    "ORACLES",
+    "DAggerCommand",
+    "dagger_settings",
+    "settings_of",
+    "load_initial",
+]
 
 
 Oracle = Literal["resolving-expert", "closed-loop-expert", "open-loop-expert"]
@@ -128,16 +151,21 @@ class DAggerConfig:
             raise ValueError(f"DAggerConfig.task_source must be dataset or sampler, got {self.task_source!r}")
         for k in ("beta0", "beta_decay", "action_noise"):
             v = getattr(self, k)
-            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) \
-                    or not 0.0 <= v <= 1.0:
+            if (
+                isinstance(v, (bool, np.bool_))
+                or not isinstance(v, (int, float, np.integer, np.floating))
+                or not 0.0 <= v <= 1.0
+            ):
                 raise ValueError(f"DAggerConfig.{k} must lie in [0, 1], got {v!r}")
         for k, least in (("rounds", 0), ("episodes_per_round", 1), ("finetune_epochs", 1)):
             v = getattr(self, k)
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < least:
                 raise ValueError(f"DAggerConfig.{k} must be an integer >= {least}, got {v!r}")
         if self.class_consistent_labels and self.oracle != "resolving-expert":
-            raise ValueError("DAggerConfig.class_consistent_labels needs oracle='resolving-expert' (the oracle that "
-                             f"reports its labels' class), got oracle={self.oracle!r}")
+            raise ValueError(
+                "DAggerConfig.class_consistent_labels needs oracle='resolving-expert' (the oracle that "
+                f"reports its labels' class), got oracle={self.oracle!r}"
+            )
         if isinstance(self.select_tasks, bool) or int(self.select_tasks) < 0:
             raise ValueError(f"DAggerConfig.select_tasks must be an integer >= 0, got {self.select_tasks!r}")
 
@@ -158,8 +186,14 @@ def beta_schedule(cfg: DAggerConfig) -> list[float]:
     return [cfg.beta0 * cfg.beta_decay ** (r - 1) for r in range(1, cfg.rounds + 1)]
 
 
-def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[OptimalReference] | None = None,
-                 out: str | Path | None = None, progress: bool = False, kind: str = "dagger") -> tuple[MLPAgent, dict]:
+def train_dagger(
+    demos: Demonstrations,
+    cfg: DAggerConfig,
+    references: Sequence[OptimalReference] | None = None,
+    out: str | Path | None = None,
+    progress: bool = False,
+    kind: str = "dagger",
+) -> tuple[MLPAgent, dict]:
     """DAgger from the demonstrations (module docstring); ``references`` are the training tasks' optimal solves;
     ``kind`` the saved agent's (``"dart"`` for the benchmark's DART learner).
 
@@ -189,14 +223,22 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
         net = MLPPolicy.build(int(saved["n_in"]), saved["hidden"], saved["activation"])
         net.load_state_dict(saved["net"])
         net.eval()
-        agent = MLPAgent(spec, net, bc.feature_kind, saved["hidden"], saved["activation"], kind,
-                         json.loads(saved["meta"]))
+        agent = MLPAgent(
+            spec, net, bc.feature_kind, saved["hidden"], saved["activation"], kind, json.loads(saved["meta"])
+        )
         history = json.loads(saved["history"])
         best = None if saved["best"] is None else (tuple(saved["best"][0]), *saved["best"][1:])
         rng.bit_generator.state = json.loads(saved["rng"])
         if saved["extra"] is not None:
-            data = demos.concat(Demonstrations(saved["extra"]["obs"].numpy(), saved["extra"]["actions"].numpy(),
-                                               saved["extra"]["episode"].numpy(), {}, spec))
+            data = demos.concat(
+                Demonstrations(
+                    saved["extra"]["obs"].numpy(),
+                    saved["extra"]["actions"].numpy(),
+                    saved["extra"]["episode"].numpy(),
+                    {},
+                    spec,
+                )
+            )
             data.source = json.loads(saved["extra_source"])
         done = int(saved["round"])
         t0 -= float(saved["seconds"])
@@ -212,8 +254,17 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
         else:
             fit0 = None if out is None else StateFile(fit_checkpoint_path(out), config_hash)
             agent, h0 = fit_bc(demos, bc, kind=kind, progress=progress, checkpoint=fit0)
-        history = [{"round": 0, "beta": None, "samples": len(demos), "best_val_loss": h0["best_val_loss"],
-                    "epochs_run": h0["epochs_run"], "initial": cfg.initial, "wall_s": round(time.perf_counter() - t0, 2)}]
+        history = [
+            {
+                "round": 0,
+                "beta": None,
+                "samples": len(demos),
+                "best_val_loss": h0["best_val_loss"],
+                "epochs_run": h0["epochs_run"],
+                "initial": cfg.initial,
+                "wall_s": round(time.perf_counter() - t0, 2),
+            }
+        ]
 
     def consider(r: int, a: MLPAgent) -> None:
         nonlocal best
@@ -230,14 +281,28 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
             return
         extra = None
         if len(data) > len(demos):
-            extra = {k: torch.from_numpy(np.ascontiguousarray(getattr(data, k)[len(demos):]))
-                     for k in ("obs", "actions", "episode")}
+            extra = {
+                k: torch.from_numpy(np.ascontiguousarray(getattr(data, k)[len(demos) :]))
+                for k in ("obs", "actions", "episode")
+            }
             extra["episode"] = extra["episode"] - int(demos.episode.max()) - 1
-        ck.write({"round": r, "bc": asdict(bc), "n_in": int(agent.net.x_mean.shape[0]), "hidden": list(agent.hidden),
-                  "activation": agent.activation, "net": agent.net.state_dict(), "meta": json.dumps(agent.meta),
-                  "history": json.dumps(history), "best": None if best is None else list(best),
-                  "rng": json.dumps(rng.bit_generator.state), "extra": extra,
-                  "extra_source": json.dumps(data.source), "seconds": time.perf_counter() - t0})
+        ck.write(
+            {
+                "round": r,
+                "bc": asdict(bc),
+                "n_in": int(agent.net.x_mean.shape[0]),
+                "hidden": list(agent.hidden),
+                "activation": agent.activation,
+                "net": agent.net.state_dict(),
+                "meta": json.dumps(agent.meta),
+                "history": json.dumps(history),
+                "best": None if best is None else list(best),
+                "rng": json.dumps(rng.bit_generator.state),
+                "extra": extra,
+                "extra_source": json.dumps(data.source),
+                "seconds": time.perf_counter() - t0,
+            }
+        )
 
     if saved is None:
         consider(0, agent)
@@ -258,18 +323,35 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
             sampler = TaskSampler(spec.passive) if spec.N is None else TaskSampler(spec.passive, N=spec.N)
             tasks = sampler.sample_many(cfg.episodes_per_round, seed=bc.seed * 1000 + r)
             refs = optimal_references(tasks, env_id)
-        new = collect(spec, [x.task for x in refs], agent, oracle, beta, refs, rng,
-                      trusted_only=cfg.trusted_labels_only and cfg.oracle != "open-loop-expert",
-                      action_noise=float(cfg.action_noise), in_class_only=bool(cfg.class_consistent_labels))
+        new = collect(
+            spec,
+            [x.task for x in refs],
+            agent,
+            oracle,
+            beta,
+            refs,
+            rng,
+            trusted_only=cfg.trusted_labels_only and cfg.oracle != "open-loop-expert",
+            action_noise=float(cfg.action_noise),
+            in_class_only=bool(cfg.class_consistent_labels),
+        )
         data = data.concat(new)
         rcfg = BCConfig(**{**asdict(refit), "seed": bc.seed + r})
         agent, h = fit_bc(data, rcfg, init=agent if cfg.finetune else None, kind=kind)
-        history.append({"round": r, "beta": beta, "samples": len(data), "new_samples": len(new),
-                        "rollout_success": new.source["rollout_success"],
-                        "expert_step_fraction": new.source["expert_step_fraction"],
-                        "label_fraction": new.source["label_fraction"],
-                        "best_val_loss": h["best_val_loss"], "epochs_run": h["epochs_run"],
-                        "wall_s": round(time.perf_counter() - t0, 2)})
+        history.append(
+            {
+                "round": r,
+                "beta": beta,
+                "samples": len(data),
+                "new_samples": len(new),
+                "rollout_success": new.source["rollout_success"],
+                "expert_step_fraction": new.source["expert_step_fraction"],
+                "label_fraction": new.source["label_fraction"],
+                "best_val_loss": h["best_val_loss"],
+                "epochs_run": h["epochs_run"],
+                "wall_s": round(time.perf_counter() - t0, 2),
+            }
+        )
         consider(r, agent)
         save(r)
     selected = cfg.rounds
@@ -277,12 +359,25 @@ def train_dagger(demos: Demonstrations, cfg: DAggerConfig, references: Sequence[
         selected = best[1]
         agent.net.load_state_dict(best[2])
     wall = time.perf_counter() - t0
-    agent.meta.update({"seed": bc.seed, "samples": int(len(data)), "wall_s": round(wall, 2), "rounds": cfg.rounds,
-                       "oracle": cfg.oracle, "selected_round": selected})
+    agent.meta.update(
+        {
+            "seed": bc.seed,
+            "samples": int(len(data)),
+            "wall_s": round(wall, 2),
+            "rounds": cfg.rounds,
+            "oracle": cfg.oracle,
+            "selected_round": selected,
+        }
+    )
     agent.meta["config_hash"] = config_hash
     if out is not None:
-        agent.save(out, {"config.json": json.dumps({"dagger": asdict(cfg), "data": demos.source}, indent=1) + "\n",
-                         "history.json": json.dumps({"rounds": history, "selected_round": selected}, indent=1) + "\n"})
+        agent.save(
+            out,
+            {
+                "config.json": json.dumps({"dagger": asdict(cfg), "data": demos.source}, indent=1) + "\n",
+                "history.json": json.dumps({"rounds": history, "selected_round": selected}, indent=1) + "\n",
+            },
+        )
         shutil.rmtree(Path(out) / "checkpoints", ignore_errors=True)  # the agent is finished
     return agent, {"rounds": history, "wall_s": wall, "samples": len(data), "selected_round": selected}
 
@@ -347,8 +442,14 @@ def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.learners.dagger`` (:class:`DAggerCommand`); bad input, a dataset that is missing, damaged or for
     another env, an ``--out`` with an agent of other settings or one another run is writing: one ``error:`` line,
     exit status 2, before training.  An ``--out`` with this agent already trained is reported as it is."""
-    cmd = parse(DAggerCommand, None if argv is None else list(argv), prog="python -m training.learners.dagger",
-                description=__doc__.split("\n\n")[0], aliases=BC_ALIASES, epilog=RESUME_EPILOG)
+    cmd = parse(
+        DAggerCommand,
+        None if argv is None else list(argv),
+        prog="python -m training.learners.dagger",
+        description=__doc__.split("\n\n")[0],
+        aliases=BC_ALIASES,
+        epilog=RESUME_EPILOG,
+    )
     try:
         check_training_seed(cmd.dagger.bc.seed)
         check_output_dir(cmd.out)
@@ -378,7 +479,6 @@ def main(argv: Iterable[str] | None = None) -> int:
         lock.release()
     print(json.dumps({"out": cmd.out, "samples": hist["samples"], "rounds": hist["rounds"][-1]}))
     return 0
-
 
 
 if __name__ == "__main__":

@@ -49,9 +49,10 @@ import io
 import json
 import math
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Callable, Iterable, Literal, Sequence
+from typing import Literal
 
 import numpy as np
 from tqdm import tqdm
@@ -59,29 +60,46 @@ from tqdm import tqdm
 import expert
 from expert import Problem
 from expert.library import task_key
-from expert.targets import nearest
 from expert.solution import Solution, SolverOptions
+from expert.targets import nearest
 from rr_env import Task, TaskSampler
+from rr_env.cli import check_output_dir, fail, interruptible, parse
 from rr_env.dynamics import actuated_index
 from rr_env.integrators import IntegrationFailed, rollout
 from rr_env.params import ArmParams
 from rr_env.tasks import wrap_angle
 from training.common.agent import Agent
-from rr_env.cli import check_output_dir, fail, interruptible, parse
 from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text
 from training.common.observation import state_from_obs
 from training.common.provenance import settings_hash
 from training.common.references import OptimalReference
 from training.common.registry import read_agent_json
 from training.common.spec import EnvSpec, env_spec, saved_spec, training_spec
-from training.datasets.reader import dataset_identity, dataset_spec, load_references, open_dataset
 from training.common.tvlqr import TVLQRWeights, optimum_gains
+from training.datasets.reader import dataset_identity, dataset_spec, load_references, open_dataset
 from training.suites import check_training_seed
 
-__all__ = ["PlanLibraryConfig", "PlanLibrary", "PlanLibraryAgent", "Prediction", "TaskPlan", "family_error",
-           "feedback_step", "check_feedback", "load_library", "build_library", "train_plan_library",
-           "solve_by_continuation", "task_controls", "canonical_key", "entry_tasks", "library_file",
-           "PlanLibraryCommand", "KIND", "library_spec"]
+__all__ = [
+    "PlanLibraryConfig",
+    "PlanLibrary",
+    "PlanLibraryAgent",
+    "Prediction",
+    "TaskPlan",
+    "family_error",
+    "feedback_step",
+    "check_feedback",
+    "load_library",
+    "build_library",
+    "train_plan_library",
+    "solve_by_continuation",
+    "task_controls",
+    "canonical_key",
+    "entry_tasks",
+    "library_file",
+    "PlanLibraryCommand",
+    "KIND",
+    "library_spec",
+]
 
 KIND = "plan-library"
 """The ``kind`` of a saved plan-library agent (``agent.json``)."""
@@ -126,7 +144,9 @@ class PlanLibraryConfig:
             if getattr(self, name) < 1:
                 raise ValueError(f"PlanLibraryConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.selection not in ("trust", "nearest", "energy"):
-            raise ValueError(f"PlanLibraryConfig.selection must be 'trust', 'nearest' or 'energy', got {self.selection!r}")
+            raise ValueError(
+                f"PlanLibraryConfig.selection must be 'trust', 'nearest' or 'energy', got {self.selection!r}"
+            )
         if not 0.0 <= float(self.feedback_from) <= 1.0:
             raise ValueError(f"PlanLibraryConfig.feedback_from must lie in [0, 1], got {self.feedback_from!r}")
         if not 0.0 < float(self.fd_step) <= 0.1:
@@ -170,7 +190,7 @@ def library_file(path: str | Path) -> Path:
     return path / "library.npz" if path.is_dir() else path
 
 
-def load_library(path: str | Path, env_id: str) -> "PlanLibrary":
+def load_library(path: str | Path, env_id: str) -> PlanLibrary:
     """The plan library in ``path`` (an agent directory or its ``library.npz``) for an agent of ``env_id``;
     ``ValueError`` naming ``path`` if there is none or it is of the other passive joint."""
     f = library_file(path)
@@ -182,22 +202,24 @@ def load_library(path: str | Path, env_id: str) -> "PlanLibrary":
     return library
 
 
-def check_feedback(config: "PlanLibraryConfig", library_k0: int, N: int) -> int:
+def check_feedback(config: PlanLibraryConfig, library_k0: int, N: int) -> int:
     """The feedback step of ``config`` (:func:`feedback_step`); ``ValueError`` if it acts before ``library_k0``,
     the first step a library stores states and gains for."""
     k = feedback_step(config, N)
     if k < library_k0:
-        raise ValueError(f"feedback_from {config.feedback_from} acts before step {library_k0}, the first step the "
-                         "library stores states and gains for (build it with a lower feedback_from)")
+        raise ValueError(
+            f"feedback_from {config.feedback_from} acts before step {library_k0}, the first step the "
+            "library stores states and gains for (build it with a lower feedback_from)"
+        )
     return k
 
 
-def entry_tasks(library: "PlanLibrary") -> list[tuple[Task, np.ndarray]]:
+def entry_tasks(library: PlanLibrary) -> list[tuple[Task, np.ndarray]]:
     """Every entry of ``library`` as ``(task, u)``: its canonical task (theta1(0) = 0, T = 1, the literal target of
     the winding it reaches, written with angles modulo 2 pi as the env's tasks) and its optimal controls [N m]
     (e.g. to fill the expert's library of solved tasks, ``python -m training.start_library``)."""
     out = []
-    for p, U in zip(library.p[:library.n], library.arrays["U"][:library.n]):
+    for p, U in zip(library.p[: library.n], library.arrays["U"][: library.n]):
         t = _canonical_task(library.passive, p, library.N)
         out.append((Task(t.x0, t.xf, t.T, t.N), np.asarray(U, dtype=np.float64)))
     return out
@@ -220,10 +242,24 @@ def _guess(problem: Problem, passive: str, x: np.ndarray, u: np.ndarray) -> Solu
     N = problem.N
     lam = np.zeros((N, 4))
     lam[:, actuated_index(passive)] = 2.0 * u
-    return Solution(problem=problem, t=problem.t, x=np.asarray(x, dtype=np.float64), u=np.asarray(u, dtype=np.float64),
-                    cost=float(np.sum(u * u) * problem.h), success=True, status=0, message="", iterations=0,
-                    residual_norm=math.nan, residual_history=(), multipliers=np.zeros((N + 1, 4)), lam=lam,
-                    implied=(), implied_error=(), how="plan-library prediction")
+    return Solution(
+        problem=problem,
+        t=problem.t,
+        x=np.asarray(x, dtype=np.float64),
+        u=np.asarray(u, dtype=np.float64),
+        cost=float(np.sum(u * u) * problem.h),
+        success=True,
+        status=0,
+        message="",
+        iterations=0,
+        residual_norm=math.nan,
+        residual_history=(),
+        multipliers=np.zeros((N + 1, 4)),
+        lam=lam,
+        implied=(),
+        implied_error=(),
+        how="plan-library prediction",
+    )
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -273,8 +309,8 @@ class _EntryBuilder:
                 return None
             gU[:, j] = (plus.u - minus.u) / (2 * h)
             gX[..., j] = (plus.x - minus.x) / (2 * h)
-            hU[:, j, j] = (plus.u - 2 * s.u + minus.u) / h ** 2
-            hX[..., j, j] = (plus.x - 2 * s.x + minus.x) / h ** 2
+            hU[:, j, j] = (plus.u - 2 * s.u + minus.u) / h**2
+            hX[..., j, j] = (plus.x - 2 * s.x + minus.x) / h**2
         for a in range(m):
             for b in range(a + 1, m):
                 e = np.zeros(m)
@@ -282,11 +318,20 @@ class _EntryBuilder:
                 up, down = self.resolve(p + e, s), self.resolve(p - e, s)  # along e_a + e_b: O(h^2) as the rest
                 if up is None or down is None:
                     return None
-                hU[:, a, b] = hU[:, b, a] = 0.5 * ((up.u - 2 * s.u + down.u) / h ** 2 - hU[:, a, a] - hU[:, b, b])
-                hX[..., a, b] = hX[..., b, a] = 0.5 * ((up.x - 2 * s.x + down.x) / h ** 2 - hX[..., a, a] - hX[..., b, b])
+                hU[:, a, b] = hU[:, b, a] = 0.5 * ((up.u - 2 * s.u + down.u) / h**2 - hU[:, a, a] - hU[:, b, b])
+                hX[..., a, b] = hX[..., b, a] = 0.5 * ((up.x - 2 * s.x + down.x) / h**2 - hX[..., a, a] - hX[..., b, b])
         K = optimum_gains(self.params, self.passive, s, 1.0 / N, TVLQRWeights(), _TOLERANCES)
-        return {"p": p, "J": float(s.cost), "U": s.u, "gU": gU, "hU": hU, "X": s.x[k0:], "gX": gX[k0:],
-                "hX": hX[k0:], "K": K[k0:]}
+        return {
+            "p": p,
+            "J": float(s.cost),
+            "U": s.u,
+            "gU": gU,
+            "hU": hU,
+            "X": s.x[k0:],
+            "gX": gX[k0:],
+            "hX": hX[k0:],
+            "K": K[k0:],
+        }
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -320,8 +365,15 @@ class PlanLibrary:
         self.p = np.zeros((capacity, m))
         self.J = np.zeros(capacity)
         t = N - k0
-        shapes = {"U": (N,), "gU": (N, m), "hU": (N, m, m), "X": (t + 1, 4), "gX": (t + 1, 4, m),
-                  "hX": (t + 1, 4, m, m), "K": (t, 4)}
+        shapes = {
+            "U": (N,),
+            "gU": (N, m),
+            "hU": (N, m, m),
+            "X": (t + 1, 4),
+            "gX": (t + 1, 4, m),
+            "hX": (t + 1, 4, m, m),
+            "K": (t, 4),
+        }
         self.arrays = {f: np.zeros((capacity, *shapes[f]), dtype=np.float32) for f in _FIELDS}
 
     def add(self, key: np.ndarray, entry: dict) -> None:
@@ -353,8 +405,19 @@ class PlanLibrary:
             dist = np.sqrt(np.sum(d * d, axis=1))
             for i in np.argsort(dist)[:k]:
                 U, X, trust = self._expand(int(i), -d[i])
-                out.append(Prediction(int(i), sign, self.p[i] - d[i], U, X, self.arrays["K"][i].astype(np.float64), trust,
-                                      float(np.sum(U * U) / self.N), float(dist[i])))
+                out.append(
+                    Prediction(
+                        int(i),
+                        sign,
+                        self.p[i] - d[i],
+                        U,
+                        X,
+                        self.arrays["K"][i].astype(np.float64),
+                        trust,
+                        float(np.sum(U * U) / self.N),
+                        float(dist[i]),
+                    )
+                )
         out.sort(key=lambda c: c.distance)
         return out[:k]
 
@@ -366,7 +429,7 @@ class PlanLibrary:
             return min(cands, key=lambda c: c.energy)
         return min(cands, key=lambda c: c.trust)
 
-    def prefix(self, n: int) -> "PlanLibrary":
+    def prefix(self, n: int) -> PlanLibrary:
         """The library of the first ``n`` entries (a build with fewer extra tasks: the stream is the same)."""
         n = min(int(n), self.n)
         out = PlanLibrary(self.passive, self.N, self.m, n, self.k0)
@@ -380,13 +443,21 @@ class PlanLibrary:
     def save(self, path: Path, extra: dict) -> None:
         n = self.n
         arrays = {f: v[:n] for f, v in self.arrays.items()}
-        buf = _npz_bytes(key=self.key[:n], p=self.p[:n], J=self.J[:n], **arrays,
-                         meta=np.array(json.dumps({"format": _FORMAT, "passive": self.passive, "N": self.N,
-                                                   "m": self.m, "k0": self.k0, **extra})))
+        buf = _npz_bytes(
+            key=self.key[:n],
+            p=self.p[:n],
+            J=self.J[:n],
+            **arrays,
+            meta=np.array(
+                json.dumps(
+                    {"format": _FORMAT, "passive": self.passive, "N": self.N, "m": self.m, "k0": self.k0, **extra}
+                )
+            ),
+        )
         atomic_write_bytes(path, buf)
 
     @classmethod
-    def load(cls, path: Path, capacity: int | None = None) -> tuple["PlanLibrary", dict]:
+    def load(cls, path: Path, capacity: int | None = None) -> tuple[PlanLibrary, dict]:
         try:
             with np.load(path) as z:
                 meta = json.loads(str(z["meta"]))
@@ -418,9 +489,14 @@ def _key_size(passive: str) -> int:
     return 3 if passive == "elbow" else 4
 
 
-def build_library(references: Sequence[OptimalReference], config: PlanLibraryConfig, *,
-                  params: ArmParams | None = None, partial: Path | None = None,
-                  progress: Callable[[int, int, int], None] | None = None) -> tuple[PlanLibrary, dict]:
+def build_library(
+    references: Sequence[OptimalReference],
+    config: PlanLibraryConfig,
+    *,
+    params: ArmParams | None = None,
+    partial: Path | None = None,
+    progress: Callable[[int, int, int], None] | None = None,
+) -> tuple[PlanLibrary, dict]:
     """The library of the demonstrations ``references`` and ``config.extra_tasks`` continued tasks, and its history.
 
     ``partial``: a file the library is saved to every ``checkpoint_every`` extra tasks and resumed from (its
@@ -446,8 +522,13 @@ def build_library(references: Sequence[OptimalReference], config: PlanLibraryCon
     if partial is not None and partial.exists():
         lib, meta = PlanLibrary.load(partial, capacity=len(refs) + config.extra_tasks)
         done = int(meta.get("extra_done", 0))
-    hist = {"demonstrations": len(refs), "demonstrations_kept": 0, "extra_tasks": config.extra_tasks,
-            "extra_kept": 0, "resolves": 0}
+    hist = {
+        "demonstrations": len(refs),
+        "demonstrations_kept": 0,
+        "extra_tasks": config.extra_tasks,
+        "extra_kept": 0,
+        "resolves": 0,
+    }
     if lib is None:
         lib = PlanLibrary(passive, N, _key_size(passive), len(refs) + config.extra_tasks, k0)
         for r in refs:
@@ -466,7 +547,9 @@ def build_library(references: Sequence[OptimalReference], config: PlanLibraryCon
         if _add_continued(lib, builder, task, config):
             hist["extra_kept"] += 1
         if partial is not None and ((j + 1) % config.checkpoint_every == 0):
-            lib.save(partial, {"extra_done": j + 1, "history": {**hist, "resolves": hist["resolves"] + builder.resolves}})
+            lib.save(
+                partial, {"extra_done": j + 1, "history": {**hist, "resolves": hist["resolves"] + builder.resolves}}
+            )
         if progress is not None:
             progress(j + 1, config.extra_tasks, lib.n)
     hist["resolves"] += builder.resolves
@@ -490,7 +573,7 @@ def _add_demonstration(lib: PlanLibrary, builder: _EntryBuilder, ref: OptimalRef
     x_can[:, 1] += p[0] - task.x0[1]
     x_can[:, 2:] *= T
     s = builder.resolve(p, _guess(problem, passive, x_can, u * T * T))
-    if s is None or abs(s.cost - ref.J_star * T ** 3) > 1e-6 * max(ref.J_star * T ** 3, 1.0):
+    if s is None or abs(s.cost - ref.J_star * T**3) > 1e-6 * max(ref.J_star * T**3, 1.0):
         return False  # the demonstration is not this problem's optimum (it should be: a damaged dataset?)
     entry = builder.entry(p, s)
     if entry is None:
@@ -499,8 +582,9 @@ def _add_demonstration(lib: PlanLibrary, builder: _EntryBuilder, ref: OptimalRef
     return True
 
 
-def _continue(lib: PlanLibrary, builder: _EntryBuilder, task: Task, candidates: int, neighbours: int
-              ) -> tuple[Solution | None, np.ndarray | None]:
+def _continue(
+    lib: PlanLibrary, builder: _EntryBuilder, task: Task, candidates: int, neighbours: int
+) -> tuple[Solution | None, np.ndarray | None]:
     """The lowest-energy canonical optimum of ``task`` reached by warm re-solves from the ``candidates`` most
     trustworthy distinct predictions among the ``neighbours`` nearest entries, and its parameters ``p``."""
     key, _ = canonical_key(task, lib.passive)
@@ -516,8 +600,14 @@ def _continue(lib: PlanLibrary, builder: _EntryBuilder, task: Task, candidates: 
         problem = builder.problem(p)
         u = c.sign * c.U
         try:
-            x = rollout(builder.params, lib.passive, np.asarray(problem.x0, dtype=np.float64), u, problem.h,
-                        max_step_angle=MAX_STEP_ANGLE)
+            x = rollout(
+                builder.params,
+                lib.passive,
+                np.asarray(problem.x0, dtype=np.float64),
+                u,
+                problem.h,
+                max_step_angle=MAX_STEP_ANGLE,
+            )
         except (ValueError, ArithmeticError, IntegrationFailed):
             continue  # a prediction the arm cannot even replay
         s = builder.resolve(p, _guess(problem, lib.passive, x, u))
@@ -526,8 +616,9 @@ def _continue(lib: PlanLibrary, builder: _EntryBuilder, task: Task, candidates: 
     return best, best_p
 
 
-def solve_by_continuation(library: PlanLibrary, task: Task, *, candidates: int = 3, neighbours: int = 8,
-                          params: ArmParams | None = None) -> Solution | None:
+def solve_by_continuation(
+    library: PlanLibrary, task: Task, *, candidates: int = 3, neighbours: int = 8, params: ArmParams | None = None
+) -> Solution | None:
     """An optimum of ``task`` by continuation from the library (what its extra tasks are made with): warm expert
     re-solves from the most trustworthy predictions, the lowest energy kept; None if none converges.
 
@@ -538,8 +629,9 @@ def solve_by_continuation(library: PlanLibrary, task: Task, *, candidates: int =
     why = family_error(task, library.passive)
     if why is not None:
         raise ValueError(f"task {task.to_dict()} is outside the plan library: {why}")
-    builder = _EntryBuilder(library.passive, library.N, PlanLibraryConfig.fd_step,
-                            ArmParams() if params is None else params, library.k0)  # (no sensitivities here)
+    builder = _EntryBuilder(
+        library.passive, library.N, PlanLibraryConfig.fd_step, ArmParams() if params is None else params, library.k0
+    )  # (no sensitivities here)
     return _continue(library, builder, task, candidates, neighbours)[0]
 
 
@@ -574,7 +666,9 @@ class TaskPlan:
         X = s * pred.X  # from the feedback step on
         X[:, 2:] /= T
         X[:, 0] += task.x0[0]  # canonical theta1(0) = 0
-        X[:, 1] += task.x0[1] - s * pred.p[0]  # canonical theta2(0) = the predicted p[0]: the 2 pi multiple the task writes
+        X[:, 1] += (
+            task.x0[1] - s * pred.p[0]
+        )  # canonical theta2(0) = the predicted p[0]: the 2 pi multiple the task writes
         self.X, self.U = X, s * pred.U / (T * T)
         K = pred.K.copy()  # u_can = U_can - K (dtheta, T dtheta_dot) and u = u_can / T^2; the mirror sign cancels
         K[:, :2] /= T * T
@@ -628,11 +722,17 @@ class PlanLibraryAgent(Agent):
         return self.actions_from_torques(out)
 
     def describe(self) -> dict:
-        return {**super().describe(), "kind": KIND, "entries": self.library.n, "selection": self.config.selection,
-                "feedback_from": self.config.feedback_from, "neighbours": self.config.neighbours}
+        return {
+            **super().describe(),
+            "kind": KIND,
+            "entries": self.library.n,
+            "selection": self.config.selection,
+            "feedback_from": self.config.feedback_from,
+            "neighbours": self.config.neighbours,
+        }
 
     @classmethod
-    def load(cls, path: str | Path) -> "PlanLibraryAgent":
+    def load(cls, path: str | Path) -> PlanLibraryAgent:
         """The agent saved in directory ``path``."""
         path = Path(path)
         meta = read_agent_json(path)
@@ -658,8 +758,14 @@ def _settings(config: PlanLibraryConfig, data: dict) -> dict:
     return {"plan_library": asdict(config), "data": data}
 
 
-def train_plan_library(references: Sequence[OptimalReference], config: PlanLibraryConfig, out: str | Path,
-                       *, data: dict | None = None, progress: bool = False) -> tuple[PlanLibraryAgent, dict]:
+def train_plan_library(
+    references: Sequence[OptimalReference],
+    config: PlanLibraryConfig,
+    out: str | Path,
+    *,
+    data: dict | None = None,
+    progress: bool = False,
+) -> tuple[PlanLibraryAgent, dict]:
     """Build the library of ``references`` (a dataset's demonstrations) and save the agent in ``out``
     (module docstring; resumed from ``out/library.partial.npz`` if an earlier build of these settings stopped; an
     ``out`` that holds the agent of these settings is loaded, ``hist["reused"]`` True)."""
@@ -678,16 +784,28 @@ def train_plan_library(references: Sequence[OptimalReference], config: PlanLibra
     if progress and config.extra_tasks:
         bar = tqdm(total=config.extra_tasks, desc="extra tasks", unit="task")
     try:
-        library, hist = build_library(references, config, partial=partial,
-                                      progress=None if bar is None else (lambda d, t, n: bar.update(d - bar.n)))
+        library, hist = build_library(
+            references,
+            config,
+            partial=partial,
+            progress=None if bar is None else (lambda d, t, n: bar.update(d - bar.n)),
+        )
     finally:
         if bar is not None:
             bar.close()
     library.save(out / "library.npz", {})
-    meta = {"kind": KIND, "env_id": config.env_id, "passive": library.passive, "N": library.N,
-            "spec": library_spec(config.env_id, library.N).to_dict(),
-            "config": asdict(config), "config_hash": config_hash, "entries": library.n,
-            "samples": library.n, "wall_s": hist["build_s"]}
+    meta = {
+        "kind": KIND,
+        "env_id": config.env_id,
+        "passive": library.passive,
+        "N": library.N,
+        "spec": library_spec(config.env_id, library.N).to_dict(),
+        "config": asdict(config),
+        "config_hash": config_hash,
+        "entries": library.n,
+        "samples": library.n,
+        "wall_s": hist["build_s"],
+    }
     atomic_write_text(out / "history.json", json.dumps(hist, indent=1))
     atomic_write_text(out / "config.json", json.dumps(_settings(config, data or {}), indent=1))
     atomic_write_text(out / "agent.json", json.dumps(meta, indent=1))
@@ -717,8 +835,14 @@ class PlanLibraryCommand:
 def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.learners.plan_library`` (:class:`PlanLibraryCommand`); bad input or a dataset that is missing or
     for another env: one ``error:`` line, exit status 2, before any solve."""
-    cmd = parse(PlanLibraryCommand, None if argv is None else list(argv), prog="python -m training.learners.plan_library",
-                description=__doc__.split("\n\n")[0], aliases={"env_id": ["--env"]}, defaults={"env_id": None})
+    cmd = parse(
+        PlanLibraryCommand,
+        None if argv is None else list(argv),
+        prog="python -m training.learners.plan_library",
+        description=__doc__.split("\n\n")[0],
+        aliases={"env_id": ["--env"]},
+        defaults={"env_id": None},
+    )
     try:
         check_output_dir(cmd.out)
         refs = load_references(cmd.dataset, cmd.datasets_path, env_id=cmd.library.env_id)
@@ -732,8 +856,15 @@ def main(argv: Iterable[str] | None = None) -> int:
         agent, hist = train_plan_library(refs, cmd.library, cmd.out, data=data, progress=True)
     finally:
         lock.release()
-    print(json.dumps({"out": cmd.out, **{k: hist[k] for k in ("entries", "demonstrations_kept", "extra_kept",
-                                                                "resolves", "build_s")}, "reused": hist.get("reused", False)}))
+    print(
+        json.dumps(
+            {
+                "out": cmd.out,
+                **{k: hist[k] for k in ("entries", "demonstrations_kept", "extra_kept", "resolves", "build_s")},
+                "reused": hist.get("reused", False),
+            }
+        )
+    )
     return 0
 
 

@@ -38,28 +38,46 @@ import io  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import time  # noqa: E402
+from collections.abc import Callable, Iterable, Sequence  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Callable, Iterable, Sequence  # noqa: E402
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from rr_env.tasks import wrap_angle  # noqa: E402
 from training.common.agent import Agent  # noqa: E402
-from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import read_agent_json  # noqa: E402
 from training.common.spec import env_spec, saved_spec  # noqa: E402
-from training.learners.plan_library import (PlanLibrary, Prediction, TaskPlan, canonical_key, check_feedback,  # noqa: E402
-                                   family_error, library_file, library_spec, load_library)
+from training.learners.plan_library import (  # noqa: E402
+    PlanLibrary,
+    Prediction,
+    TaskPlan,
+    canonical_key,
+    check_feedback,
+    family_error,
+    library_file,
+    library_spec,
+    load_library,
+)
 
-__all__ = ["PlanNetworkConfig", "PlanNetwork", "PlanNetworkAgent", "fit_plan_network", "train_plan_network",
-           "plan_error", "library_identity", "network_hash",
-           "PlanNetworkCommand", "KIND"]
+__all__ = [
+    "PlanNetworkConfig",
+    "PlanNetwork",
+    "PlanNetworkAgent",
+    "fit_plan_network",
+    "train_plan_network",
+    "plan_error",
+    "library_identity",
+    "network_hash",
+    "PlanNetworkCommand",
+    "KIND",
+]
 
 KIND = "plan-network"
 """The ``kind`` of a saved plan-network agent (``agent.json``)."""
@@ -99,11 +117,16 @@ class PlanNetworkConfig:
         for name in ("epochs", "batch_size", "seed"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (0 if name == "seed" else 1):
-                raise ValueError(f"PlanNetworkConfig.{name} must be an integer >= {0 if name == 'seed' else 1}, got {v!r}")
+                raise ValueError(
+                    f"PlanNetworkConfig.{name} must be an integer >= {0 if name == 'seed' else 1}, got {v!r}"
+                )
         for name in ("hidden", "gate_hidden"):
             v = getattr(self, name)
-            if not isinstance(v, (list, tuple)) or not v or any(isinstance(h, bool) or not isinstance(h, int) or h < 1
-                                                                 for h in v):
+            if (
+                not isinstance(v, (list, tuple))
+                or not v
+                or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in v)
+            ):
                 raise ValueError(f"PlanNetworkConfig.{name} must be a non-empty list of positive integers, got {v!r}")
         if not float(self.lr) > 0.0:
             raise ValueError(f"PlanNetworkConfig.lr must be > 0, got {self.lr!r}")
@@ -147,8 +170,12 @@ def _library_data(library: PlanLibrary) -> tuple[_Data, np.ndarray]:
     mkey[:, 0] = wrap_angle(mkey[:, 0])
     keys = np.concatenate([key, mkey])
     wind = np.concatenate([_windings(library, key, p), _windings(library, mkey, -p)])
-    Y = np.concatenate([np.column_stack([U, X.reshape(n, -1), K.reshape(n, -1)]),
-                        np.column_stack([-U, -X.reshape(n, -1), K.reshape(n, -1)])])
+    Y = np.concatenate(
+        [
+            np.column_stack([U, X.reshape(n, -1), K.reshape(n, -1)]),
+            np.column_stack([-U, -X.reshape(n, -1), K.reshape(n, -1)]),
+        ]
+    )
     classes, cls = np.unique(wind, axis=0, return_inverse=True)
     return _Data(keys, cls.reshape(-1), Y, np.concatenate([gU, gU])), classes
 
@@ -209,8 +236,9 @@ def _f32(a: np.ndarray):
     return torch.as_tensor(a, dtype=torch.float32)
 
 
-def fit_plan_network(library: PlanLibrary, config: PlanNetworkConfig,
-                     progress: Callable[[int, int, float], None] | None = None) -> tuple[PlanNetwork, np.ndarray, dict]:
+def fit_plan_network(
+    library: PlanLibrary, config: PlanNetworkConfig, progress: Callable[[int, int, float], None] | None = None
+) -> tuple[PlanNetwork, np.ndarray, dict]:
     """The network fitted to ``library`` (module docstring), its classes' windings (``(C, w)``), and its history
     (the validation entries, their plan error, the gate's accuracy against the epochs)."""
     if library.n < 2:
@@ -242,7 +270,7 @@ def fit_plan_network(library: PlanLibrary, config: PlanNetworkConfig,
     for epoch in range(config.epochs):
         perm = rng.permutation(train)
         for i in range(0, len(perm), config.batch_size):
-            b = torch.as_tensor(perm[i:i + config.batch_size])
+            b = torch.as_tensor(perm[i : i + config.batch_size])
             loss = _loss(net, key[b], onehot[b], Y[b], gU[b], cls[b], N, float(config.sobolev), gU_scale)
             opt.zero_grad()
             loss.backward()
@@ -259,10 +287,16 @@ def fit_plan_network(library: PlanLibrary, config: PlanNetworkConfig,
                 progress(epoch + 1, config.epochs, err)
     net.load_state_dict(best_state)
     errs = plan_error(net, data, val, N)
-    hist = {"entries": library.n, "classes": len(classes), "train_rows": int(len(train)), "val_rows": int(len(val)),
-            "val_entries": sorted(int(i) for i in val_entries),
-            "val_plan_error": {"median": float(np.median(errs)), "q90": float(np.quantile(errs, 0.9))},
-            "curve": curve, "wall_s": round(time.perf_counter() - t0, 1)}
+    hist = {
+        "entries": library.n,
+        "classes": len(classes),
+        "train_rows": int(len(train)),
+        "val_rows": int(len(val)),
+        "val_entries": sorted(int(i) for i in val_entries),
+        "val_plan_error": {"median": float(np.median(errs)), "q90": float(np.quantile(errs, 0.9))},
+        "curve": curve,
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
     return net.eval(), classes, hist
 
 
@@ -274,8 +308,16 @@ class PlanNetworkAgent(Agent):
 
     name = KIND
 
-    def __init__(self, net: PlanNetwork, classes: np.ndarray, passive: str, N: int, k0: int,
-                 config: PlanNetworkConfig, meta: dict | None = None) -> None:
+    def __init__(
+        self,
+        net: PlanNetwork,
+        classes: np.ndarray,
+        passive: str,
+        N: int,
+        k0: int,
+        config: PlanNetworkConfig,
+        meta: dict | None = None,
+    ) -> None:
         spec = env_spec(config.env_id)
         if spec.passive != passive:
             raise ValueError(f"a plan network of the passive {passive} cannot act in {config.env_id}")
@@ -298,9 +340,20 @@ class PlanNetworkAgent(Agent):
         N, t = self.N, self.N - self.k0
         preds = []
         for j, sign in enumerate((1.0, -1.0)):
-            U, X, K = out[j, :N], out[j, N:N + 4 * (t + 1)].reshape(t + 1, 4), out[j, N + 4 * (t + 1):].reshape(t, 4)
-            preds.append(Prediction(entry=int(c[j]), sign=sign, p=keys[j], U=U, X=X, K=K,
-                                    trust=1.0 - float(conf[j]), energy=float(np.sum(U * U) / N), distance=0.0))
+            U, X, K = out[j, :N], out[j, N : N + 4 * (t + 1)].reshape(t + 1, 4), out[j, N + 4 * (t + 1) :].reshape(t, 4)
+            preds.append(
+                Prediction(
+                    entry=int(c[j]),
+                    sign=sign,
+                    p=keys[j],
+                    U=U,
+                    X=X,
+                    K=K,
+                    trust=1.0 - float(conf[j]),
+                    energy=float(np.sum(U * U) / N),
+                    distance=0.0,
+                )
+            )
         return sorted(preds, key=lambda q: q.trust)
 
     def reset(self, task) -> None:
@@ -318,23 +371,39 @@ class PlanNetworkAgent(Agent):
 
     def act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
         k = self.step_index(obs)
-        out = np.array([plan.torque(obs[i], int(k[i]), self.N, self.k0, self.feedback_step)
-                        for i, plan in enumerate(self.plans)])
+        out = np.array(
+            [plan.torque(obs[i], int(k[i]), self.N, self.k0, self.feedback_step) for i, plan in enumerate(self.plans)]
+        )
         return self.actions_from_torques(out)
 
     def describe(self) -> dict:
-        return {**super().describe(), "kind": KIND, "classes": len(self.classes),
-                "feedback_from": self.config.feedback_from}
+        return {
+            **super().describe(),
+            "kind": KIND,
+            "classes": len(self.classes),
+            "feedback_from": self.config.feedback_from,
+        }
 
     def save(self, path: Path) -> None:
         """Write ``model.pt`` (weights, standardisation, classes) into directory ``path``."""
         bio = io.BytesIO()
-        torch.save({"format": _FORMAT, "state": self.net.state_dict(), "classes": self.classes.tolist(),
-                    "passive": self.passive, "N": self.N, "k0": self.k0, "m": self.net.m, "d": self.net.d}, bio)
+        torch.save(
+            {
+                "format": _FORMAT,
+                "state": self.net.state_dict(),
+                "classes": self.classes.tolist(),
+                "passive": self.passive,
+                "N": self.N,
+                "k0": self.k0,
+                "m": self.net.m,
+                "d": self.net.d,
+            },
+            bio,
+        )
         atomic_write_bytes(Path(path) / "model.pt", bio.getvalue())
 
     @classmethod
-    def load(cls, path: str | Path) -> "PlanNetworkAgent":
+    def load(cls, path: str | Path) -> PlanNetworkAgent:
         """The agent saved in directory ``path``."""
         path = Path(path)
         meta = read_agent_json(path)
@@ -343,7 +412,9 @@ class PlanNetworkAgent(Agent):
         try:
             blob = torch.load(path / "model.pt", weights_only=True)
         except (OSError, RuntimeError, ValueError) as exc:
-            raise ValueError(f"{path / 'model.pt'}: not a readable plan network ({type(exc).__name__}: {exc})") from None
+            raise ValueError(
+                f"{path / 'model.pt'}: not a readable plan network ({type(exc).__name__}: {exc})"
+            ) from None
         if blob.get("format") != _FORMAT:
             raise ValueError(f"{path / 'model.pt'}: format {blob.get('format')!r}, this version reads {_FORMAT}")
         config = PlanNetworkConfig(**meta["config"])
@@ -375,9 +446,15 @@ def network_hash(config: PlanNetworkConfig, library: str) -> str:
     return settings_hash(_settings(config, library))
 
 
-def train_plan_network(library_dir: str | Path, config: PlanNetworkConfig, out: str | Path, *,
-                       library_hash: str | None = None, library: PlanLibrary | None = None,
-                       progress: Callable[[int, int, float], None] | None = None) -> tuple[PlanNetworkAgent, dict]:
+def train_plan_network(
+    library_dir: str | Path,
+    config: PlanNetworkConfig,
+    out: str | Path,
+    *,
+    library_hash: str | None = None,
+    library: PlanLibrary | None = None,
+    progress: Callable[[int, int, float], None] | None = None,
+) -> tuple[PlanNetworkAgent, dict]:
     """Fit the plan network of the plan library in ``library_dir`` (a plan-library agent's directory or its
     ``library.npz``; ``library_hash`` what identifies it, default :func:`library_identity`; ``library`` the
     library already loaded from it, when the caller has it) and save the agent in ``out``; an ``out`` holding the
@@ -393,10 +470,18 @@ def train_plan_network(library_dir: str | Path, config: PlanNetworkConfig, out: 
     check_feedback(config, library.k0, library.N)  # before the training, not when the agent is made after it
     torch.set_num_threads(1)
     net, classes, hist = fit_plan_network(library, config, progress)
-    meta = {"kind": KIND, "env_id": config.env_id, "passive": library.passive, "N": library.N,
-            "spec": library_spec(config.env_id, library.N).to_dict(),
-            "config": asdict(config), "config_hash": config_hash, "samples": library.n, "wall_s": hist["wall_s"],
-            "library": str(library_dir)}
+    meta = {
+        "kind": KIND,
+        "env_id": config.env_id,
+        "passive": library.passive,
+        "N": library.N,
+        "spec": library_spec(config.env_id, library.N).to_dict(),
+        "config": asdict(config),
+        "config_hash": config_hash,
+        "samples": library.n,
+        "wall_s": hist["wall_s"],
+        "library": str(library_dir),
+    }
     agent = PlanNetworkAgent(net, classes, library.passive, library.N, library.k0, config, meta)
     agent.save(out)
     atomic_write_text(out / "history.json", json.dumps(hist, indent=1))
@@ -424,8 +509,13 @@ class PlanNetworkCommand:
 def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.learners.plan_network`` (:class:`PlanNetworkCommand`); bad input or a library that is missing or
     of another env: one ``error:`` line, exit status 2, before any training."""
-    cmd = parse(PlanNetworkCommand, None if argv is None else list(argv), prog="python -m training.learners.plan_network",
-                description=__doc__.split("\n\n")[0], aliases={"env_id": ["--env"]})
+    cmd = parse(
+        PlanNetworkCommand,
+        None if argv is None else list(argv),
+        prog="python -m training.learners.plan_network",
+        description=__doc__.split("\n\n")[0],
+        aliases={"env_id": ["--env"]},
+    )
     try:
         check_output_dir(cmd.out)
         library = load_library(cmd.library, cmd.network.env_id)
@@ -435,15 +525,28 @@ def main(argv: Iterable[str] | None = None) -> int:
         return fail(exc)
     try:
         bar = tqdm(total=cmd.network.epochs, desc="epochs", unit="epoch")
-        agent, hist = train_plan_network(cmd.library, cmd.network, cmd.out, library=library,
-                                         progress=lambda e, n, err: (bar.update(e - bar.n),
-                                                                     bar.set_postfix(val_plan_error=f"{err:.4f}")))
+        agent, hist = train_plan_network(
+            cmd.library,
+            cmd.network,
+            cmd.out,
+            library=library,
+            progress=lambda e, n, err: (bar.update(e - bar.n), bar.set_postfix(val_plan_error=f"{err:.4f}")),
+        )
         bar.close()
     finally:
         lock.release()
-    print(json.dumps({"out": cmd.out, "entries": hist["entries"], "classes": hist["classes"],
-                      "val_plan_error": hist["val_plan_error"], "wall_s": hist["wall_s"],
-                      "reused": hist.get("reused", False)}))
+    print(
+        json.dumps(
+            {
+                "out": cmd.out,
+                "entries": hist["entries"],
+                "classes": hist["classes"],
+                "val_plan_error": hist["val_plan_error"],
+                "wall_s": hist["wall_s"],
+                "reused": hist.get("reused", False),
+            }
+        )
+    )
     return 0
 
 

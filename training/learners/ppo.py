@@ -48,9 +48,10 @@ import math  # noqa: E402
 import os  # noqa: E402
 import shutil  # noqa: E402
 import time  # noqa: E402
+from collections.abc import Iterable  # noqa: E402
 from dataclasses import asdict, dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Any, Iterable  # noqa: E402
+from typing import Any  # noqa: E402
 
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
@@ -63,24 +64,47 @@ from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E402
 
 import rr_env  # noqa: E402,F401 - registers the environments
+from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
 from rr_env.sb3 import SB3VecEnvAdapter  # noqa: E402
+from training.agents.sb3 import ObsNorm, SB3Agent, load_sb3_dir  # noqa: E402
 from training.callbacks import HeldOutEvalCallback  # noqa: E402
 from training.common.agent import Agent  # noqa: E402
-from training.common.checkpoint import (CHECKPOINT_DIR, env_state, latest_checkpoint_dir, read_checkpoint_state,  # noqa: E402
-                                        require_key, restore_env_state, restore_rng_state, rng_state,
-                                        save_checkpoint_dir)
-from rr_env.cli import check_output_dir, fail, interruptible, parse  # noqa: E402
+from training.common.checkpoint import (  # noqa: E402
+    CHECKPOINT_DIR,
+    env_state,
+    latest_checkpoint_dir,
+    read_checkpoint_state,
+    require_key,
+    restore_env_state,
+    restore_rng_state,
+    rng_state,
+    save_checkpoint_dir,
+)
 from training.common.io import OutputLock, atomic_write_text, staged_directory  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import load_agent, read_agent_json  # noqa: E402
 from training.common.spec import EnvSpec, bare_env_id, training_spec  # noqa: E402
-from training.agents.sb3 import ObsNorm, SB3Agent, load_sb3_dir  # noqa: E402
 from training.suites import check_training_seed, default_suite  # noqa: E402
 from training.wrappers import VecResidualAction, wrap_vec_env, wrapper_settings  # noqa: E402
 
-__all__ = ["PPOConfig", "PPOAgent", "ResidualPPOAgent", "RESIDUAL_YAML", "RESIDUAL_KIND", "load_hyperparams",
-           "make_train_env", "train_ppo", "PPOResult", "HeldOutEvalCallback", "PPOCommand", "check_run_dir", "latest_checkpoint", "save_checkpoint", "run_settings",
-           "check_base_agent"]
+__all__ = [
+    "PPOConfig",
+    "PPOAgent",
+    "ResidualPPOAgent",
+    "RESIDUAL_YAML",
+    "RESIDUAL_KIND",
+    "load_hyperparams",
+    "make_train_env",
+    "train_ppo",
+    "PPOResult",
+    "HeldOutEvalCallback",
+    "PPOCommand",
+    "check_run_dir",
+    "latest_checkpoint",
+    "save_checkpoint",
+    "run_settings",
+    "check_base_agent",
+]
 
 DEFAULT_YAML = Path(__file__).resolve().parents[1] / "configs" / "ppo.yml"
 RESIDUAL_YAML = Path(__file__).resolve().parents[1] / "configs" / "ppo_residual.yml"
@@ -130,8 +154,13 @@ class PPOConfig:
         check_training_seed(self.seed)
         if self.seed < 0:
             raise ValueError(f"PPOConfig.seed must be an integer >= 0, got {self.seed!r}")
-        for k, least in (("total_timesteps", 1), ("eval_freq", 0), ("eval_tasks", 1), ("checkpoint_freq", 0),
-                         ("critic_warmup", 0)):
+        for k, least in (
+            ("total_timesteps", 1),
+            ("eval_freq", 0),
+            ("eval_tasks", 1),
+            ("checkpoint_freq", 0),
+            ("critic_warmup", 0),
+        ):
             v = getattr(self, k)
             if v is None and k == "total_timesteps":
                 continue
@@ -174,8 +203,13 @@ def _check_seeds(seed: int, n_envs: int) -> None:
 def make_train_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict | None = None):
     """The SB3 VecEnv over the native vector env (SAME_STEP autoreset), seeded, under a ``VecMonitor``."""
     _check_seeds(seed, n_envs)
-    venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
-                        autoreset_mode=AutoresetMode.SAME_STEP, **(env_kwargs or {}))
+    venv = gym.make_vec(
+        env_id,
+        num_envs=n_envs,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode=AutoresetMode.SAME_STEP,
+        **(env_kwargs or {}),
+    )
     adapter = SB3VecEnvAdapter(venv)
     adapter.seed(seed)
     return VecMonitor(adapter, info_keywords=("success", "energy"))
@@ -187,7 +221,9 @@ def _wrap(venv, hp: dict):
         if isinstance(entry, dict) and "training.wrappers.ShapedReward" in entry:
             g = (entry["training.wrappers.ShapedReward"] or {}).get("gamma")
             if g is not None and abs(float(g) - gamma) > 1e-12:
-                raise ValueError(f"ShapedReward gamma {g} must equal PPO's gamma {gamma} (shaping keeps the optimum only then)")
+                raise ValueError(
+                    f"ShapedReward gamma {g} must equal PPO's gamma {gamma} (shaping keeps the optimum only then)"
+                )
     return wrap_vec_env(venv, hp.get("env_wrapper"), gamma=gamma)
 
 
@@ -214,24 +250,42 @@ class PPOAgent(SB3Agent):
     name = "ppo"
     kind = "ppo"
 
-    def __init__(self, env: str | EnvSpec, model, *, algo: str = "ppo", feature_kind: str = "raw",
-                 action_scale: float = 1.0, obs_norm: ObsNorm | None = None, meta: dict | None = None) -> None:
-        super().__init__(env, model, algo=algo, feature_kind=feature_kind, action_scale=action_scale,
-                         obs_norm=obs_norm, meta=meta)
+    def __init__(
+        self,
+        env: str | EnvSpec,
+        model,
+        *,
+        algo: str = "ppo",
+        feature_kind: str = "raw",
+        action_scale: float = 1.0,
+        obs_norm: ObsNorm | None = None,
+        meta: dict | None = None,
+    ) -> None:
+        super().__init__(
+            env, model, algo=algo, feature_kind=feature_kind, action_scale=action_scale, obs_norm=obs_norm, meta=meta
+        )
         self.name = "ppo"
 
     @classmethod
-    def from_training(cls, env_id: str, model, vecnorm, hp: dict, meta: dict | None = None) -> "PPOAgent":
+    def from_training(cls, env_id: str, model, vecnorm, hp: dict, meta: dict | None = None) -> PPOAgent:
         """The agent of a model being trained here, with its hyperparameters' wrappers and its VecNormalize."""
         kind, scale = _agent_settings(hp)
         obs_norm = ObsNorm.of(vecnorm) if isinstance(vecnorm, VecNormalize) else None
-        pipeline = {"wrappers": wrapper_settings(hp.get("env_wrapper")),  # the pipeline agent.json records
-                    "norm_reward": bool(isinstance(vecnorm, VecNormalize) and vecnorm.norm_reward)}
-        return cls(_train_env_spec(env_id, hp), model, feature_kind=kind, action_scale=scale, obs_norm=obs_norm,
-                   meta={**pipeline, **(meta or {})})
+        pipeline = {
+            "wrappers": wrapper_settings(hp.get("env_wrapper")),  # the pipeline agent.json records
+            "norm_reward": bool(isinstance(vecnorm, VecNormalize) and vecnorm.norm_reward),
+        }
+        return cls(
+            _train_env_spec(env_id, hp),
+            model,
+            feature_kind=kind,
+            action_scale=scale,
+            obs_norm=obs_norm,
+            meta={**pipeline, **(meta or {})},
+        )
 
     @classmethod
-    def load(cls, path: str | Path) -> "PPOAgent":
+    def load(cls, path: str | Path) -> PPOAgent:
         return load_sb3_dir(path, cls=cls)
 
 
@@ -257,9 +311,14 @@ def run_settings(cfg: PPOConfig, hp: dict) -> dict:
     """What a run's results depend on (the agent's ``config_hash``): env, seed, the YAML entry as read (with the
     overrides), the held-out evaluations; not the output directory, the checkpoints, the progress bar or the
     total steps (a longer run continues a shorter one)."""
-    out = {"env_id": bare_env_id(cfg.env_id), "seed": cfg.seed, "device": cfg.device, "eval_freq": cfg.eval_freq,
-           "eval_tasks": cfg.eval_tasks,
-           "hyperparams": {k: v for k, v in hp.items() if k != "n_timesteps"}}
+    out = {
+        "env_id": bare_env_id(cfg.env_id),
+        "seed": cfg.seed,
+        "device": cfg.device,
+        "eval_freq": cfg.eval_freq,
+        "eval_tasks": cfg.eval_tasks,
+        "hyperparams": {k: v for k, v in hp.items() if k != "n_timesteps"},
+    }
     if cfg.base_agent is not None:
         out["base_agent"] = _base_identity(cfg)
     if cfg.critic_warmup:
@@ -306,11 +365,16 @@ class ResidualPPOAgent(Agent):
         return np.clip(b + r, -1.0, 1.0)
 
     def describe(self) -> dict:
-        return {**super().describe(), "kind": RESIDUAL_KIND, "base": self.base.describe(),
-                "residual": self.residual.describe(), **{k: self.meta[k] for k in ("seed", "timesteps") if k in self.meta}}
+        return {
+            **super().describe(),
+            "kind": RESIDUAL_KIND,
+            "base": self.base.describe(),
+            "residual": self.residual.describe(),
+            **{k: self.meta[k] for k in ("seed", "timesteps") if k in self.meta},
+        }
 
     @classmethod
-    def load(cls, path: str | Path) -> "ResidualPPOAgent":
+    def load(cls, path: str | Path) -> ResidualPPOAgent:
         """The agent saved in the run directory ``path`` (its base agent in ``path/base``)."""
         path = Path(path)
         residual = PPOAgent.load(path)
@@ -390,8 +454,13 @@ class _CriticWarmup(BaseCallback):
 def save_checkpoint(directory: Path, model, curve: list[dict], config_hash: str) -> Path:
     """One full-state checkpoint (model, env stack, RNGs, curve) as ``directory/step_<n>``; older ones removed."""
     n = int(model.num_timesteps)
-    state = {"num_timesteps": n, "config_hash": config_hash, "env": env_state(model.get_env()), "rng": rng_state(),
-             "curve": list(curve)}
+    state = {
+        "num_timesteps": n,
+        "config_hash": config_hash,
+        "env": env_state(model.get_env()),
+        "rng": rng_state(),
+        "curve": list(curve),
+    }
     return save_checkpoint_dir(directory, n, state, lambda tmp: model.save(tmp / "model.zip"), CHECKPOINT_VERSION)
 
 
@@ -420,12 +489,16 @@ def check_run_dir(cfg: PPOConfig) -> str:
     h = settings_hash(run_settings(cfg, _raw_entry(cfg.hyperparams, env_id, cfg.overrides)))
     total = int(cfg.total_timesteps if cfg.total_timesteps is not None else float(hp["n_timesteps"]))
     if cfg.base_agent is None and (Path(cfg.out) / "base").exists():
-        raise ValueError(f"{cfg.out} holds a base agent (base/) of a residual run; this run has no --base-agent: use "
-                         f"another --out or remove it")
+        raise ValueError(
+            f"{cfg.out} holds a base agent (base/) of a residual run; this run has no --base-agent: use "
+            f"another --out or remove it"
+        )
     done = finished_run(cfg.out)
     if done is not None and done.get("config_hash") != h:
-        raise ValueError(f"{cfg.out} holds a PPO run made with other settings (config hash {done.get('config_hash')}, "
-                         f"this one {h}); use another --out or remove it")
+        raise ValueError(
+            f"{cfg.out} holds a PPO run made with other settings (config hash {done.get('config_hash')}, "
+            f"this one {h}); use another --out or remove it"
+        )
     if done is not None and int(done.get("timesteps", 0)) > total:
         raise ValueError(f"{cfg.out} holds a finished run of {done['timesteps']} steps, more than the {total} asked")
     ck = latest_checkpoint(cfg.out)
@@ -483,43 +556,85 @@ def _train(cfg: PPOConfig, hp: dict, total: int, n_envs: int, out: Path, config_
     state = read_checkpoint_state(ck, CHECKPOINT_VERSION) if ck is not None else None
     if state is not None:
         restore_env_state(venv, state["env"])
-        model = PPO.load(ck / "model.zip", env=venv, device=cfg.device, tensorboard_log=str(out / "tb"), force_reset=False,
-                         custom_objects={k: _lin(v) for k, v in algo_kwargs.items() if k in ("learning_rate",
-                                                                                             "clip_range")})
+        model = PPO.load(
+            ck / "model.zip",
+            env=venv,
+            device=cfg.device,
+            tensorboard_log=str(out / "tb"),
+            force_reset=False,
+            custom_objects={k: _lin(v) for k, v in algo_kwargs.items() if k in ("learning_rate", "clip_range")},
+        )
         curve = list(state["curve"])
         t0 -= float(curve[-1]["wall_s"]) if curve else 0.0
     else:
-        model = PPO(hp.get("policy", "MlpPolicy"), venv, seed=cfg.seed, verbose=0, device=cfg.device,
-                    tensorboard_log=str(out / "tb"), policy_kwargs=hp.get("policy_kwargs"), **algo_kwargs)
+        model = PPO(
+            hp.get("policy", "MlpPolicy"),
+            venv,
+            seed=cfg.seed,
+            verbose=0,
+            device=cfg.device,
+            tensorboard_log=str(out / "tb"),
+            policy_kwargs=hp.get("policy_kwargs"),
+            **algo_kwargs,
+        )
         if base is not None:  # the residual starts at zero: the first policy is the base agent
             with torch.no_grad():
                 model.policy.action_net.weight.zero_()
                 model.policy.action_net.bias.zero_()
         curve = []
     atomic_write_text(out / "eval_curve.jsonl", "".join(json.dumps(r) + "\n" for r in curve), durable=False)
-    atomic_write_text(out / "config.json", json.dumps(
-        {"config": asdict(cfg), "config_hash": config_hash,
-         "hyperparams": {k: (v if not callable(v) else str(v)) for k, v in hp.items()}},
-        indent=1, default=str) + "\n", durable=False)
-    callbacks: list[BaseCallback] = [_FullCheckpoint(out, cfg.checkpoint_freq, config_hash, curve,
-                                                     None if state is None else state["rng"])]
+    atomic_write_text(
+        out / "config.json",
+        json.dumps(
+            {
+                "config": asdict(cfg),
+                "config_hash": config_hash,
+                "hyperparams": {k: (v if not callable(v) else str(v)) for k, v in hp.items()},
+            },
+            indent=1,
+            default=str,
+        )
+        + "\n",
+        durable=False,
+    )
+    callbacks: list[BaseCallback] = [
+        _FullCheckpoint(out, cfg.checkpoint_freq, config_hash, curve, None if state is None else state["rng"])
+    ]
     if cfg.critic_warmup > 0:
         callbacks.append(_CriticWarmup(cfg.critic_warmup))
     if cfg.eval_freq > 0:
-        callbacks.append(HeldOutEvalCallback(  # the learning curve of the report (nothing selects on it)
-            eval_freq=cfg.eval_freq, n_tasks=cfg.eval_tasks, suite=default_suite(env_id),
-            curve_path=out / "eval_curve.jsonl", curve=curve, t0=t0,
-            make_agent=lambda m: _run_agent(PPOAgent.from_training(env_id, m, m.get_env(), hp), base)))
+        callbacks.append(
+            HeldOutEvalCallback(  # the learning curve of the report (nothing selects on it)
+                eval_freq=cfg.eval_freq,
+                n_tasks=cfg.eval_tasks,
+                suite=default_suite(env_id),
+                curve_path=out / "eval_curve.jsonl",
+                curve=curve,
+                t0=t0,
+                make_agent=lambda m: _run_agent(PPOAgent.from_training(env_id, m, m.get_env(), hp), base),
+            )
+        )
     remaining = max(0, total - int(model.num_timesteps))
-    model.learn(remaining, callback=callbacks, progress_bar=cfg.progress_bar, reset_num_timesteps=state is None,
-                tb_log_name="PPO")
+    model.learn(
+        remaining,
+        callback=callbacks,
+        progress_bar=cfg.progress_bar,
+        reset_num_timesteps=state is None,
+        tb_log_name="PPO",
+    )
     vecnorm = model.get_env() if isinstance(model.get_env(), VecNormalize) else None
     if vecnorm is not None:
         vecnorm.save(str(out / "vecnormalize.pkl"))
     save_checkpoint(out / CHECKPOINT_DIR, model, curve, config_hash)  # a longer run continues from here
     wall = time.perf_counter() - t0
-    meta = {"seed": cfg.seed, "timesteps": int(model.num_timesteps), "wall_s": round(wall, 1), "n_envs": n_envs,
-            "hyperparams_file": str(cfg.hyperparams), "config_hash": config_hash}
+    meta = {
+        "seed": cfg.seed,
+        "timesteps": int(model.num_timesteps),
+        "wall_s": round(wall, 1),
+        "n_envs": n_envs,
+        "hyperparams_file": str(cfg.hyperparams),
+        "config_hash": config_hash,
+    }
     residual = PPOAgent.from_training(env_id, model, vecnorm, hp, meta)
     if base is not None:
         residual.kind = RESIDUAL_KIND  # agent.json: the run is a residual agent (its base in out/base)
@@ -527,8 +642,14 @@ def _train(cfg: PPOConfig, hp: dict, total: int, n_envs: int, out: Path, config_
     _save_in_place(residual, out)
     agent = _run_agent(residual, base)
     venv.close()
-    return PPOResult(agent, out, int(model.num_timesteps), wall, curve,
-                     resumed_from=None if state is None else int(state["num_timesteps"]))
+    return PPOResult(
+        agent,
+        out,
+        int(model.num_timesteps),
+        wall,
+        curve,
+        resumed_from=None if state is None else int(state["num_timesteps"]),
+    )
 
 
 def _run_agent(residual: PPOAgent, base: Agent | None) -> Agent:
@@ -544,10 +665,14 @@ def check_base_agent(cfg: PPOConfig, hp: dict) -> Agent:
         base = load_agent(src)
     except Exception as exc:  # noqa: BLE001 - a loader's own errors for a damaged file: one line, named
         what = str(exc).splitlines()[0] if str(exc) else ""
-        raise ValueError(f"the base agent {src}: {what if isinstance(exc, ValueError) else type(exc).__name__ + ': ' + what}"
-                         ) from None
-    base.spec.require_compatible(_train_env_spec(bare_env_id(cfg.env_id), hp), what=f"the base agent {src}",
-                                 other_what="the env this run trains on")
+        raise ValueError(
+            f"the base agent {src}: {what if isinstance(exc, ValueError) else type(exc).__name__ + ': ' + what}"
+        ) from None
+    base.spec.require_compatible(
+        _train_env_spec(bare_env_id(cfg.env_id), hp),
+        what=f"the base agent {src}",
+        other_what="the env this run trains on",
+    )
     return base
 
 
@@ -561,7 +686,9 @@ def _base_agent(cfg: PPOConfig, out: Path) -> Agent:
         raise ValueError(f"{src} records config_hash {has!r}, this run needs {want!r}")
     if not (dst / "agent.json").exists() or read_agent_json(dst).get("config_hash") != want:
         with staged_directory(dst) as tmp:
-            shutil.copytree(src, tmp, dirs_exist_ok=True, ignore=shutil.ignore_patterns(CHECKPOINT_DIR, "tb", "*.partial.*"))
+            shutil.copytree(
+                src, tmp, dirs_exist_ok=True, ignore=shutil.ignore_patterns(CHECKPOINT_DIR, "tb", "*.partial.*")
+            )
     return load_agent(dst)
 
 
@@ -588,8 +715,12 @@ class PPOCommand:
     """Override the YAML's n_envs."""
 
 
-PPO_ALIASES = {"env_id": ["--env"], "total_timesteps": ["--timesteps"], "hyperparams": ["--conf-file"],
-               "progress_bar": ["--progress"]}
+PPO_ALIASES = {
+    "env_id": ["--env"],
+    "total_timesteps": ["--timesteps"],
+    "hyperparams": ["--conf-file"],
+    "progress_bar": ["--progress"],
+}
 """Short flags (``--env``, ``--timesteps``, rl-zoo3's ``--conf-file``, ``--progress``)."""
 
 
@@ -598,8 +729,14 @@ def main(argv: Iterable[str] | None = None) -> int:
     """``python -m training.learners.ppo`` (:class:`PPOCommand`); bad input, an ``--out`` of another run's settings or one
     another process is writing: one ``error:`` line, exit status 2, before any work.  Rerun the same command
     after an interruption (Ctrl-C, a kill) to continue from the newest checkpoint."""
-    cmd = parse(PPOCommand, None if argv is None else list(argv), prog="python -m training.learners.ppo",
-                description=__doc__.split("\n\n")[0], aliases=PPO_ALIASES, epilog=CLI_EPILOG)
+    cmd = parse(
+        PPOCommand,
+        None if argv is None else list(argv),
+        prog="python -m training.learners.ppo",
+        description=__doc__.split("\n\n")[0],
+        aliases=PPO_ALIASES,
+        epilog=CLI_EPILOG,
+    )
     cfg = cmd.ppo
     if cmd.n_envs is not None:
         cfg.overrides = {**cfg.overrides, "n_envs": cmd.n_envs}
@@ -619,8 +756,17 @@ def main(argv: Iterable[str] | None = None) -> int:
     finally:
         lock.release()
     last = res.curve[-1] if res.curve else {}
-    print(json.dumps({"out": str(res.out), "timesteps": res.timesteps, "wall_s": round(res.wall_s, 1),
-                      "resumed_from": res.resumed_from, **last}))
+    print(
+        json.dumps(
+            {
+                "out": str(res.out),
+                "timesteps": res.timesteps,
+                "wall_s": round(res.wall_s, 1),
+                "resumed_from": res.resumed_from,
+                **last,
+            }
+        )
+    )
     return 0
 
 
@@ -628,7 +774,6 @@ CLI_EPILOG = """Resuming: a run killed at any point (Ctrl-C, SIGKILL) continues 
 the same command is run again, and ends with the same agent as an uninterrupted run; a finished run is reported
 as it is, and asked for more --timesteps it continues.  An --out that
 holds a run of other settings is refused."""
-
 
 
 if __name__ == "__main__":

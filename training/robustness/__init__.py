@@ -29,5 +29,15 @@ from training.robustness.episodes import NOMINAL, Setup, draw_setups, episode_se
 from training.robustness.references import perturbed_reference
 from training.robustness.run import find_agents, run_robustness
 
-__all__ = ["RobustnessConfig", "load_config", "run_robustness", "find_agents", "run_episodes", "draw_setups",
-           "episode_seed", "Setup", "perturbed_reference", "NOMINAL"]
+__all__ = [
+    "RobustnessConfig",
+    "load_config",
+    "run_robustness",
+    "find_agents",
+    "run_episodes",
+    "draw_setups",
+    "episode_seed",
+    "Setup",
+    "perturbed_reference",
+    "NOMINAL",
+]

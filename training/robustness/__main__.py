@@ -8,9 +8,9 @@ failed (listed in ``OUT/results.json``).  Ctrl-C: one line saying how to resume,
 from __future__ import annotations
 
 import sys
+from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Iterable
 
 from rr_env.cli import check_output_dir, fail, field_docs, interruptible, parse, plain_doc
 from training.robustness.config import RobustnessConfig, config_names, load_config
@@ -37,23 +37,31 @@ class RobustnessCommand:
     """Show a progress bar."""
 
 
-INTERRUPTED = ("interrupted; rerun the same command to resume (the finished cells and optima are kept in --out)")
+INTERRUPTED = "interrupted; rerun the same command to resume (the finished cells and optima are kept in --out)"
 
 
 def epilog() -> str:
     docs = field_docs(RobustnessConfig)
-    keys = "\n".join(f"  {f.name:<16} {' '.join(plain_doc(docs.get(f.name, '')).split())}"
-                     for f in fields(RobustnessConfig))
-    return (f"configurations: {', '.join(config_names())} (training/configs/robustness_<name>.yml): quick is make "
-            f"run's (a few minutes on 2 cores), full the published sweep.\n\nconfig keys (YAML, or --set KEY=VALUE):\n"
-            f"{keys}\n\nresuming: rerun the same command after an interruption: finished cells (an agent under one "
-            f"family at one size) and optima in --out are reused when they were made with the same settings.")
+    keys = "\n".join(
+        f"  {f.name:<16} {' '.join(plain_doc(docs.get(f.name, '')).split())}" for f in fields(RobustnessConfig)
+    )
+    return (
+        f"configurations: {', '.join(config_names())} (training/configs/robustness_<name>.yml): quick is make "
+        f"run's (a few minutes on 2 cores), full the published sweep.\n\nconfig keys (YAML, or --set KEY=VALUE):\n"
+        f"{keys}\n\nresuming: rerun the same command after an interruption: finished cells (an agent under one "
+        f"family at one size) and optima in --out are reused when they were made with the same settings."
+    )
 
 
 @interruptible(message=INTERRUPTED)
 def main(argv: Iterable[str] | None = None) -> int:
-    cmd = parse(RobustnessCommand, None if argv is None else list(argv), prog="python -m training.robustness",
-                description=RobustnessCommand.__doc__, epilog=epilog())
+    cmd = parse(
+        RobustnessCommand,
+        None if argv is None else list(argv),
+        prog="python -m training.robustness",
+        description=RobustnessCommand.__doc__,
+        epilog=epilog(),
+    )
     try:
         check_output_dir(cmd.out)
         cfg = load_config(cmd.config, cmd.set)
@@ -68,15 +76,23 @@ def main(argv: Iterable[str] | None = None) -> int:
     except ValueError as exc:
         return fail(exc)
     try:
-        res = run_robustness(cfg, bench, cmd.out, progress=cmd.progress, agents=agents,
-                             log=lambda m: print(m, file=sys.stderr, flush=True))
+        res = run_robustness(
+            cfg,
+            bench,
+            cmd.out,
+            progress=cmd.progress,
+            agents=agents,
+            log=lambda m: print(m, file=sys.stderr, flush=True),
+        )
     except ValueError as exc:  # another run writing --out
         return fail(exc)
     print(Path(cmd.out, "table.md").read_text())
     ran = res["ran"]
-    print(f"wall time {res['wall_s']:.0f} s ({ran['cells']} of {ran['of_cells']} cells and {ran['optima']} of "
-          f"{ran['of_optima']} perturbed optima run now, the others reused); results in "
-          f"{Path(cmd.out) / 'results.json'}, plots {', '.join(res['plots'])}; {len(res['errors'])} failed jobs")
+    print(
+        f"wall time {res['wall_s']:.0f} s ({ran['cells']} of {ran['of_cells']} cells and {ran['optima']} of "
+        f"{ran['of_optima']} perturbed optima run now, the others reused); results in "
+        f"{Path(cmd.out) / 'results.json'}, plots {', '.join(res['plots'])}; {len(res['errors'])} failed jobs"
+    )
     return 0 if not res["errors"] else 1
 
 

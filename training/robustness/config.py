@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import yaml
 
@@ -65,7 +66,7 @@ class RobustnessConfig:
     def sizes(self, env: str) -> dict[str, list[float]]:
         """The families and their sizes for ``env`` (``per_env`` applied), in :data:`FAMILIES` order."""
         fams = dict(self.families)
-        fams.update(((self.per_env.get(env) or {}).get("families") or {}))
+        fams.update((self.per_env.get(env) or {}).get("families") or {})
         return {f: [float(s) for s in fams[f]] for f in FAMILIES if f in fams and fams[f]}
 
     def cold(self, env: str) -> bool:
@@ -110,8 +111,10 @@ def _check_sizes(family: str, sizes: Any, where: str) -> None:
     f = FAMILIES[family]
     for s in sizes:
         if isinstance(s, bool) or not isinstance(s, (int, float)) or not math.isfinite(s) or s <= 0:
-            raise ValueError(f"{where}.{family}: sizes are positive numbers ({f.size} [{f.unit}]; 0, the nominal "
-                             f"evaluation, is always run), got {s!r}")
+            raise ValueError(
+                f"{where}.{family}: sizes are positive numbers ({f.size} [{f.unit}]; 0, the nominal "
+                f"evaluation, is always run), got {s!r}"
+            )
         if f.integer and s != int(s):
             raise ValueError(f"{where}.{family}: sizes are whole {f.unit}, got {s!r}")
     if len(set(sizes)) != len(sizes):
@@ -140,17 +143,22 @@ def check_config(cfg: RobustnessConfig) -> RobustnessConfig:
     for env, per in cfg.per_env.items():
         if env not in cfg.envs:
             raise ValueError(f"per_env.{env}: not one of the config's envs {cfg.envs}")
-        if (not isinstance(per, dict) or set(per) - {"families", "cold_references"}
-                or not isinstance(per.get("families", {}), dict)):
+        if (
+            not isinstance(per, dict)
+            or set(per) - {"families", "cold_references"}
+            or not isinstance(per.get("families", {}), dict)
+        ):
             raise ValueError(f"per_env.{env}: a mapping with the keys 'families' and 'cold_references', got {per!r}")
         if not isinstance(per.get("cold_references", False), bool):
             raise ValueError(f"per_env.{env}.cold_references must be true or false, got {per['cold_references']!r}")
         for fam, sizes in per.get("families", {}).items():
             _check_sizes(fam, sizes, f"per_env.{env}.families")
-    if cfg.agents is not None and (not isinstance(cfg.agents, list)
-                                   or not all(isinstance(a, str) and a and "/" not in a for a in cfg.agents)):
-        raise ValueError(f"agents: a list of agent names (directories of BENCHMARK/agents/<env>/) or null, got "
-                         f"{cfg.agents!r}")
+    if cfg.agents is not None and (
+        not isinstance(cfg.agents, list) or not all(isinstance(a, str) and a and "/" not in a for a in cfg.agents)
+    ):
+        raise ValueError(
+            f"agents: a list of agent names (directories of BENCHMARK/agents/<env>/) or null, got {cfg.agents!r}"
+        )
     if not isinstance(cfg.external, dict):
         raise ValueError(f"external: a mapping name -> {{env id: agent}}, got {cfg.external!r}")
     for name, per in cfg.external.items():
@@ -177,8 +185,9 @@ def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> RobustnessC
     """``quick`` / ``full`` or a YAML path, with ``key=value`` overrides (module docstring), checked."""
     path = config_path(name_or_path)
     if not path.is_file():
-        raise ValueError(f"no robustness config {name_or_path!r} (looked for {path}; shipped: "
-                         f"{', '.join(config_names())})")
+        raise ValueError(
+            f"no robustness config {name_or_path!r} (looked for {path}; shipped: {', '.join(config_names())})"
+        )
     try:
         doc = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as exc:

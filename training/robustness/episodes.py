@@ -16,8 +16,9 @@ scale the same draws.  At size zero every wrapper is the env itself, so the rows
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -67,8 +68,10 @@ class Setup:
 def _setup(told: Task, env: gym.Env, info: dict) -> Setup:
     drawn = {}
     if "push" in info:
-        drawn["push"] = {"step": int(info["push"]["step"]),
-                         "delta_velocity": [float(v) for v in info["push"]["delta_velocity"]]}
+        drawn["push"] = {
+            "step": int(info["push"]["step"]),
+            "delta_velocity": [float(v) for v in info["push"]["delta_velocity"]],
+        }
     return Setup(told, info["task"], env.unwrapped.params, drawn)
 
 
@@ -77,8 +80,9 @@ def _make(env_id: str, family: str, size: float, env_kwargs: dict | None) -> gym
     return env if family == NOMINAL else perturb(env, family, size)
 
 
-def draw_setups(env_id: str, family: str, size: float, tasks: Sequence[Task], seeds: Sequence[int],
-                env_kwargs: dict | None = None) -> list[Setup]:
+def draw_setups(
+    env_id: str, family: str, size: float, tasks: Sequence[Task], seeds: Sequence[int], env_kwargs: dict | None = None
+) -> list[Setup]:
     """The setups of the episodes of ``tasks`` with ``seeds`` (one each), without running them: what
     :func:`run_episodes` runs (the same resets)."""
     out = []
@@ -90,8 +94,17 @@ def draw_setups(env_id: str, family: str, size: float, tasks: Sequence[Task], se
     return out
 
 
-def run_episodes(agent: Any, env_id: str, tasks: Sequence[Task], references: Sequence[Any], family: str, size: float,
-                 seeds: Sequence[int], *, env_kwargs: dict | None = None) -> tuple[list[dict], list[Setup]]:
+def run_episodes(
+    agent: Any,
+    env_id: str,
+    tasks: Sequence[Task],
+    references: Sequence[Any],
+    family: str,
+    size: float,
+    seeds: Sequence[int],
+    *,
+    env_kwargs: dict | None = None,
+) -> tuple[list[dict], list[Setup]]:
     """One episode per task (module docstring): ``agent`` told ``tasks`` and their ``references``, each env
     wrapped in ``family`` at ``size`` (:data:`NOMINAL`: the plain env) and reset with its seed.  Returns per task the evaluator's episode fields
     (:func:`training.evaluate.episode_fields`: J, success at 1x / 3x / 10x, errors, clipped steps) with
@@ -134,10 +147,18 @@ def run_episodes(agent: Any, env_id: str, tasks: Sequence[Task], references: Seq
                 frozen[i] = o
                 err = np.asarray(info["final_error"], dtype=np.float64).copy()
                 err[~np.asarray(info["fixed"], dtype=bool)] = np.nan
-                ends[i] = EpisodeEnd(float(info["energy"]), bool(info["success"]), err, bool(info["overspeed"]),
-                                     bool(info["integration_failed"]), int(steps[i]))
+                ends[i] = EpisodeEnd(
+                    float(info["energy"]),
+                    bool(info["success"]),
+                    err,
+                    bool(info["overspeed"]),
+                    bool(info["integration_failed"]),
+                    int(steps[i]),
+                )
     for env in envs:
         env.close()
-    rows = [{**episode_fields(end, tolerances, int(k)), "seed": int(s)}
-            for end, k, s in zip(ends, clipped_steps.tolist(), seeds)]
+    rows = [
+        {**episode_fields(end, tolerances, int(k)), "seed": int(s)}
+        for end, k, s in zip(ends, clipped_steps.tolist(), seeds)
+    ]
     return rows, setups

@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -63,8 +64,16 @@ def _exact_warm(exact: Problem, guess: Solution) -> Solution:
         return dataclasses.replace(guess, success=False, message=str(exc))
 
 
-def perturbed_reference(task: Task, passive: str, params: ArmParams, nominal: OptimalReference, *,
-                        tolerances: Sequence[float], max_torque: float, cold: bool) -> dict[str, Any]:
+def perturbed_reference(
+    task: Task,
+    passive: str,
+    params: ArmParams,
+    nominal: OptimalReference,
+    *,
+    tolerances: Sequence[float],
+    max_torque: float,
+    cold: bool,
+) -> dict[str, Any]:
     """J* and J*_tol of ``task`` (the start the env ran) on the arm ``params`` (module docstring), continued from
     ``nominal`` (the suite's reference of the task the agent was told, of the default arm).
 
@@ -81,8 +90,17 @@ def perturbed_reference(task: Task, passive: str, params: ArmParams, nominal: Op
     if cold:
         candidates.append(("cold", solve(exact)))
     best = _lowest(candidates)
-    out: dict[str, Any] = {"J_star": None, "J_star_tol": None, "success": False, "how": None, "how_tol": None,
-                           "candidates": {}, "candidates_tol": {}, "replay_success": None, "peak_torque": None}
+    out: dict[str, Any] = {
+        "J_star": None,
+        "J_star_tol": None,
+        "success": False,
+        "how": None,
+        "how_tol": None,
+        "candidates": {},
+        "candidates_tol": {},
+        "replay_success": None,
+        "peak_torque": None,
+    }
     if best is None:
         out["candidates"] = {how: None for how, _ in candidates}
         out["seconds"] = round(time.perf_counter() - t0, 3)
@@ -90,27 +108,52 @@ def perturbed_reference(task: Task, passive: str, params: ArmParams, nominal: Op
     starts = [np.asarray(best[1].u, dtype=np.float64)]
     if has_tol:
         starts.append(np.asarray(nominal.u_star_tol, dtype=np.float64))
-    tol_candidates = [("warm", tolerance_optimum(task, passive, tolerances, starts=starts, max_torque=max_torque,
-                                                 params=params, cold=False))]
+    tol_candidates = [
+        (
+            "warm",
+            tolerance_optimum(
+                task, passive, tolerances, starts=starts, max_torque=max_torque, params=params, cold=False
+            ),
+        )
+    ]
     if cold:
-        tol_candidates.append(("cold", tolerance_optimum(task, passive, tolerances, max_torque=max_torque,
-                                                         params=params)))
+        tol_candidates.append(
+            ("cold", tolerance_optimum(task, passive, tolerances, max_torque=max_torque, params=params))
+        )
     best_tol = _lowest(tol_candidates)
     if best_tol is not None:  # the exact optimum nearest the box's: another candidate of J*, cheap
-        candidates.append(("warm-from-box-optimum",
-                           _exact_warm(exact, guess_from_controls(exact, np.asarray(best_tol[1].u)))))
+        candidates.append(
+            ("warm-from-box-optimum", _exact_warm(exact, guess_from_controls(exact, np.asarray(best_tol[1].u))))
+        )
         best = _lowest(candidates)
     how, sol = best
-    out.update({"J_star": float(sol.cost), "how": how, "success": best_tol is not None,
-                "candidates": {h: (float(c.cost) if c.success else None) for h, c in candidates},
-                "candidates_tol": {h: (float(c.cost) if c.success else None) for h, c in tol_candidates}})
+    out.update(
+        {
+            "J_star": float(sol.cost),
+            "how": how,
+            "success": best_tol is not None,
+            "candidates": {h: (float(c.cost) if c.success else None) for h, c in candidates},
+            "candidates_tol": {h: (float(c.cost) if c.success else None) for h, c in tol_candidates},
+        }
+    )
     if best_tol is not None:
         how_tol, box = best_tol
         u = np.asarray(box.u, dtype=np.float64)
-        cfg = EnvConfig(passive=passive, params=params, max_torque=max_torque, angle_tol=float(tolerances[0]),
-                        velocity_tol=float(tolerances[2]))
+        cfg = EnvConfig(
+            passive=passive,
+            params=params,
+            max_torque=max_torque,
+            angle_tol=float(tolerances[0]),
+            velocity_tol=float(tolerances[2]),
+        )
         run = replay(cfg, task, u / max_torque)
-        out.update({"J_star_tol": float(box.cost), "how_tol": how_tol, "replay_success": bool(run.success),
-                    "peak_torque": float(np.max(np.abs(u))) if u.size else 0.0})
+        out.update(
+            {
+                "J_star_tol": float(box.cost),
+                "how_tol": how_tol,
+                "replay_success": bool(run.success),
+                "peak_torque": float(np.max(np.abs(u))) if u.size else 0.0,
+            }
+        )
     out["seconds"] = round(time.perf_counter() - t0, 3)
     return out

@@ -19,9 +19,10 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -34,8 +35,19 @@ from training.robustness.episodes import NOMINAL
 from training.robustness.references import reference_key
 from training.suites import default_suite, load_suite
 
-__all__ = ["Collated", "collate", "write_report", "success_matrix", "energy_matrix", "figures_table", "long_table",
-           "plot_success_vs_size", "EXPERT_TARGET", "reference_of", "label_of"]
+__all__ = [
+    "Collated",
+    "collate",
+    "write_report",
+    "success_matrix",
+    "energy_matrix",
+    "figures_table",
+    "long_table",
+    "plot_success_vs_size",
+    "EXPERT_TARGET",
+    "reference_of",
+    "label_of",
+]
 
 EXPERT_TARGET = 0.95
 """The re-solving expert's success rate that a family's size must keep (the issue's figure)."""
@@ -51,8 +63,14 @@ def reference_of(entry: dict) -> OptimalReference:
     """A journal entry (:func:`training.robustness.run.run_reference`) as an :class:`OptimalReference`: its J*
     and J*_tol, no controls."""
     ok = bool(entry["success"]) and entry["J_star"] is not None
-    return OptimalReference(Task.from_dict(entry["task"]), float(entry["J_star"]) if ok else math.nan, np.zeros(0),
-                            ok, float(entry.get("peak_torque") or math.nan), J_star_tol=entry.get("J_star_tol"))
+    return OptimalReference(
+        Task.from_dict(entry["task"]),
+        float(entry["J_star"]) if ok else math.nan,
+        np.zeros(0),
+        ok,
+        float(entry.get("peak_torque") or math.nan),
+        J_star_tol=entry.get("J_star_tol"),
+    )
 
 
 @dataclass
@@ -68,8 +86,9 @@ class Collated:
     """Cells missing or damaged, episodes without their reference."""
 
 
-def _scored(cell: dict, suite_refs: Sequence[OptimalReference], journal: dict[str, dict],
-            errors: list[dict]) -> list[dict]:
+def _scored(
+    cell: dict, suite_refs: Sequence[OptimalReference], journal: dict[str, dict], errors: list[dict]
+) -> list[dict]:
     env, fam, size = cell["env"], cell["family"], float(cell["size"])
     changes = fam != NOMINAL and FAMILIES[fam].changes_optimum and size > 0
     out = []
@@ -80,13 +99,23 @@ def _scored(cell: dict, suite_refs: Sequence[OptimalReference], journal: dict[st
             entry = journal.get(reference_key(env, fam, size, i))
             ran_task = row.get("task", suite_refs[i].task.to_dict())
             if entry is None:
-                errors.append({"job": f"{env} {fam}@{size:g} task {i}", "error": "no perturbed optimum (its job "
-                               "failed or did not run): the episode is scored without J*"})
+                errors.append(
+                    {
+                        "job": f"{env} {fam}@{size:g} task {i}",
+                        "error": "no perturbed optimum (its job "
+                        "failed or did not run): the episode is scored without J*",
+                    }
+                )
                 ref = OptimalReference(suite_refs[i].task, math.nan, np.zeros(0), False, math.nan)
             elif Task.from_dict(entry["task"]) != Task.from_dict(ran_task) or (
-                    "arm" in row and row["arm"] != entry["arm"]):
-                errors.append({"job": f"{cell['agent']} {env} {fam}@{size:g} task {i}",
-                               "error": "the episode ran another arm or start than its optimum was solved for"})
+                "arm" in row and row["arm"] != entry["arm"]
+            ):
+                errors.append(
+                    {
+                        "job": f"{cell['agent']} {env} {fam}@{size:g} task {i}",
+                        "error": "the episode ran another arm or start than its optimum was solved for",
+                    }
+                )
                 ref = OptimalReference(suite_refs[i].task, math.nan, np.zeros(0), False, math.nan)
             else:
                 ref = reference_of(entry)
@@ -105,23 +134,41 @@ def collate(cfg: RobustnessConfig, out: Path, cells: Sequence[Any], journal: dic
         try:
             doc = json.loads(path.read_text())
         except (OSError, ValueError):
-            c.errors.append({"job": f"{job.agent.env} {job.agent.name} {job.family}@{job.size:g}",
-                             "error": f"{path} is missing or damaged"})
+            c.errors.append(
+                {
+                    "job": f"{job.agent.env} {job.agent.name} {job.family}@{job.size:g}",
+                    "error": f"{path} is missing or damaged",
+                }
+            )
             continue
         if doc.get("key") != job.key:
-            c.errors.append({"job": f"{job.agent.env} {job.agent.name} {job.family}@{job.size:g}",
-                             "error": f"{path} is of other settings (an earlier run's)"})
+            c.errors.append(
+                {
+                    "job": f"{job.agent.env} {job.agent.name} {job.family}@{job.size:g}",
+                    "error": f"{path} is of other settings (an earlier run's)",
+                }
+            )
             continue
         env = job.agent.env
         rows = _scored(doc, suites[env].references, journal, c.errors)
         pooled.setdefault((env, label_of(job.agent.name), job.family, float(job.size)), []).extend(rows)
     order = {env: k for k, env in enumerate(cfg.envs)}
     fam_order = {f: k for k, f in enumerate([NOMINAL, *FAMILIES])}
-    for (env, label, fam, size), rows in sorted(pooled.items(), key=lambda kv: (
-            order[kv[0][0]], _agent_order(kv[0][1]), fam_order[kv[0][2]], kv[0][3])):
-        c.cells.append({"env": env, "agent": label, "family": fam, "size": size, "n": len(rows),
-                        "seeds": sorted({r["agent_name"] for r in rows}), "aggregate": aggregate(rows),
-                        "rows": rows})
+    for (env, label, fam, size), rows in sorted(
+        pooled.items(), key=lambda kv: (order[kv[0][0]], _agent_order(kv[0][1]), fam_order[kv[0][2]], kv[0][3])
+    ):
+        c.cells.append(
+            {
+                "env": env,
+                "agent": label,
+                "family": fam,
+                "size": size,
+                "n": len(rows),
+                "seeds": sorted({r["agent_name"] for r in rows}),
+                "aggregate": aggregate(rows),
+                "rows": rows,
+            }
+        )
     c.figures = _figures(cfg, c.cells)
     return c
 
@@ -193,11 +240,15 @@ def _matrix(cells: Sequence[dict], envs: Sequence[str], value, what: str) -> str
                 fams.setdefault(c["family"], [])
                 if c["size"] not in fams[c["family"]]:
                     fams[c["family"]].append(c["size"])
-        n = next((c["n"] for c in mine if c["family"] == NOMINAL and c["agent"] == "resolving-expert"),
-                 mine[0]["n"] if mine else 0)
-        lines.append(f"**{env}** ({what}, {n} tasks per agent and seed; sizes: "
-                     + "; ".join(f"{f} {', '.join(f'{s:g}' for s in sorted(v))} [{FAMILIES[f].unit}]"
-                                 for f, v in fams.items()) + ")\n")
+        n = next(
+            (c["n"] for c in mine if c["family"] == NOMINAL and c["agent"] == "resolving-expert"),
+            mine[0]["n"] if mine else 0,
+        )
+        lines.append(
+            f"**{env}** ({what}, {n} tasks per agent and seed; sizes: "
+            + "; ".join(f"{f} {', '.join(f'{s:g}' for s in sorted(v))} [{FAMILIES[f].unit}]" for f, v in fams.items())
+            + ")\n"
+        )
         lines.append("| agent | nominal | " + " | ".join(fams) + " |")
         lines.append("|---|---|" + "---|" * len(fams))
         by = {(c["agent"], c["family"], c["size"]): c for c in mine}
@@ -206,8 +257,9 @@ def _matrix(cells: Sequence[dict], envs: Sequence[str], value, what: str) -> str
             nom = by.get((a, NOMINAL, 0.0))
             cols = [value(nom["aggregate"]) if nom else "-"]
             for f, sizes in fams.items():
-                cols.append(" / ".join(value(by[(a, f, s)]["aggregate"]) if (a, f, s) in by else "-"
-                                       for s in sorted(sizes)))
+                cols.append(
+                    " / ".join(value(by[(a, f, s)]["aggregate"]) if (a, f, s) in by else "-" for s in sorted(sizes))
+                )
             lines.append(f"| {a} | " + " | ".join(cols) + " |")
         lines.append("")
     return "\n".join(lines)
@@ -221,18 +273,23 @@ def success_matrix(cells: Sequence[dict], envs: Sequence[str]) -> str:
 def energy_matrix(cells: Sequence[dict], envs: Sequence[str]) -> str:
     """Per env, one row per agent: the median J/J*_tol over the successful episodes, nominal and per family and
     size (- where none succeeded)."""
+
     def med(ag: dict) -> str:
         r = ag["J_ratio"]
         return "-" if not r else (f"{r['median']:.2f}" if r["median"] < 10 else f"{r['median']:.0f}")
+
     return _matrix(cells, envs, med, "median J/J*_tol of the successes")
 
 
 def figures_table(figures: Sequence[dict]) -> str:
     """The issue's figures (module docstring), one row per env and family."""
     learners = list(dict.fromkeys(k for f in figures for k in f.get("learners", {})))
-    lines = ["| env | family | unit | re-solving expert >= 95 % up to | "
-             + " | ".join(f"{a} < half at" for a in learners) + " |",
-             "|---|---|---|---|" + "---|" * len(learners)]
+    lines = [
+        "| env | family | unit | re-solving expert >= 95 % up to | "
+        + " | ".join(f"{a} < half at" for a in learners)
+        + " |",
+        "|---|---|---|---|" + "---|" * len(learners),
+    ]
     for f in figures:
         if "expert_95" not in f:
             e_txt = "-"
@@ -259,23 +316,37 @@ def figures_table(figures: Sequence[dict]) -> str:
 
 def long_table(cells: Sequence[dict]) -> str:
     """env x agent x family x size: success, median J/J*_tol and J/J* over the successful episodes, episodes."""
-    lines = ["| env | agent | family | size | success | 95 % CI | median J/J*_tol | median J/J* | median regret [J] | "
-             "below J*_tol | episodes |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| env | agent | family | size | success | 95 % CI | median J/J*_tol | median J/J* | median regret [J] | "
+        "below J*_tol | episodes |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for c in cells:
         ag = c["aggregate"]
         ci = ag.get("success_rate_ci95")
         ci_txt = "-" if not ci else f"[{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]"
         reg = ag.get("J_regret")
-        lines.append(f"| {c['env']} | {c['agent']} | {c['family']} | {c['size']:g} | "
-                     f"{100 * ag['success_rate']:.1f} % | {ci_txt} | {_ratio(ag['J_ratio'])} | "
-                     f"{_ratio(ag['J_ratio_exact'])} | {'-' if not reg else format(reg['median'], '.3g')} | "
-                     f"{ag['below_optimum']} | {c['n']} |")
+        lines.append(
+            f"| {c['env']} | {c['agent']} | {c['family']} | {c['size']:g} | "
+            f"{100 * ag['success_rate']:.1f} % | {ci_txt} | {_ratio(ag['J_ratio'])} | "
+            f"{_ratio(ag['J_ratio_exact'])} | {'-' if not reg else format(reg['median'], '.3g')} | "
+            f"{ag['below_optimum']} | {c['n']} |"
+        )
     return "\n".join(lines) + "\n"
 
 
-_COLORS = {"open-loop-expert": "k", "closed-loop-expert": "tab:green", "resolving-expert": "tab:olive",
-           "bc": "tab:blue", "dagger": "tab:purple", "ppo": "tab:orange", "plan-library": "tab:brown",
-           "ppo-residual": "tab:pink", "plan-network": "tab:cyan", "dart": "tab:red"}
+_COLORS = {
+    "open-loop-expert": "k",
+    "closed-loop-expert": "tab:green",
+    "resolving-expert": "tab:olive",
+    "bc": "tab:blue",
+    "dagger": "tab:purple",
+    "ppo": "tab:orange",
+    "plan-library": "tab:brown",
+    "ppo-residual": "tab:pink",
+    "plan-network": "tab:cyan",
+    "dart": "tab:red",
+}
 
 
 def plot_success_vs_size(curves: dict[str, dict[str, list[tuple[float, float]]]], env: str, path: Path) -> Path:
@@ -300,8 +371,7 @@ def plot_success_vs_size(curves: dict[str, dict[str, list[tuple[float, float]]]]
                 continue
             x = [zero_at if s == 0 else s for s, _ in pts]
             style = "--" if agent in REFERENCE_AGENTS else "-"
-            ax.plot(x, [v for _, v in pts], style, marker="o", ms=3, lw=1.2, label=agent,
-                    color=_COLORS.get(agent))
+            ax.plot(x, [v for _, v in pts], style, marker="o", ms=3, lw=1.2, label=agent, color=_COLORS.get(agent))
         ax.set_xscale("log")
         ax.set_xticks([zero_at, *sizes])
         ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _, z=zero_at: "0" if math.isclose(v, z) else f"{v:g}"))
@@ -312,7 +382,7 @@ def plot_success_vs_size(curves: dict[str, dict[str, list[tuple[float, float]]]]
         ax.set_xlabel(f"{FAMILIES[fam].size} [{FAMILIES[fam].unit}]", fontsize=7)
         ax.set_ylabel("success")
         ax.grid(True, lw=0.3)
-    for ax in axes[len(fams):]:
+    for ax in axes[len(fams) :]:
         ax.set_visible(False)
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, fontsize=7, loc="upper right")
@@ -325,10 +395,16 @@ def plot_success_vs_size(curves: dict[str, dict[str, list[tuple[float, float]]]]
 
 def render(cfg: RobustnessConfig, c: Collated) -> str:
     """The whole Markdown report (what the command prints and ``OUT/table.md`` holds)."""
-    return ("## Success under perturbation\n\n" + success_matrix(c.cells, cfg.envs)
-            + "\n## Energy under perturbation\n\n" + energy_matrix(c.cells, cfg.envs)
-            + "\n## Where the agents break\n\n" + figures_table(c.figures)
-            + "\n## Every cell\n\n" + long_table(c.cells))
+    return (
+        "## Success under perturbation\n\n"
+        + success_matrix(c.cells, cfg.envs)
+        + "\n## Energy under perturbation\n\n"
+        + energy_matrix(c.cells, cfg.envs)
+        + "\n## Where the agents break\n\n"
+        + figures_table(c.figures)
+        + "\n## Every cell\n\n"
+        + long_table(c.cells)
+    )
 
 
 def write_report(cfg: RobustnessConfig, out: Path, c: Collated) -> list[str]:

@@ -27,9 +27,10 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -90,8 +91,10 @@ def find_agents(cfg: RobustnessConfig, benchmark: Path) -> list[AgentRef]:
                 raise ValueError(f"agents {missing}: not in {root} (found: {', '.join(sorted(names)) or 'none'})")
             found = [d for d in found if d.name in cfg.agents]
         if not found and cfg.agents is None and not root.is_dir():
-            raise ValueError(f"{root} is missing: no agents of {env} in the benchmark run {benchmark} (run "
-                             f"`python -m training.benchmark --out {benchmark}` first, or give its --out)")
+            raise ValueError(
+                f"{root} is missing: no agents of {env} in the benchmark run {benchmark} (run "
+                f"`python -m training.benchmark --out {benchmark}` first, or give its --out)"
+            )
         suite = load_suite(default_suite(env), cfg.suite_tasks)
         nominal = env_spec(env)
         for d in found:
@@ -181,12 +184,29 @@ def run_cell(job: CellJob) -> dict:
     for i, (row, s) in enumerate(zip(rows, setups)):
         row["index"] = i
         row.update(s.record(nominal_arm))
-    doc = {"format": CELL_FORMAT, "key": job.key, "env": env, "agent": job.agent.name, "kind": job.agent.kind,
-           "family": job.family, "size": job.size, "seed": job.seed, "suite": suite.identity,
-           "describe": agent.describe(), "rows": rows, "seconds": round(time.perf_counter() - t0, 2)}
+    doc = {
+        "format": CELL_FORMAT,
+        "key": job.key,
+        "env": env,
+        "agent": job.agent.name,
+        "kind": job.agent.kind,
+        "family": job.family,
+        "size": job.size,
+        "seed": job.seed,
+        "suite": suite.identity,
+        "describe": agent.describe(),
+        "rows": rows,
+        "seconds": round(time.perf_counter() - t0, 2),
+    }
     atomic_write_text(Path(job.path), json.dumps(doc) + "\n", durable=False)
-    return {"agent": job.agent.name, "env": env, "family": job.family, "size": job.size,
-            "success": float(np.mean([r["success"] for r in rows])), "seconds": doc["seconds"]}
+    return {
+        "agent": job.agent.name,
+        "env": env,
+        "family": job.family,
+        "size": job.size,
+        "success": float(np.mean([r["success"] for r in rows])),
+        "seconds": doc["seconds"],
+    }
 
 
 def run_reference(job: ReferenceJob) -> dict:
@@ -196,11 +216,26 @@ def run_reference(job: ReferenceJob) -> dict:
     told, nominal = suite.tasks[job.index], suite.references[job.index]
     setup = draw_setups(job.env, job.family, job.size, [told], [episode_seed(job.seed, job.index)])[0]
     cfg = env_config(job.env)
-    ref = perturbed_reference(setup.task, passive_of(job.env), setup.arm, nominal, tolerances=cfg.tolerances,
-                              max_torque=cfg.max_torque, cold=job.cold)
-    return {"key": job.key, "id": reference_key(job.env, job.family, job.size, job.index), "env": job.env,
-            "family": job.family, "size": job.size, "index": job.index, "task": setup.task.to_dict(),
-            "arm": setup.arm.to_dict(), **ref}
+    ref = perturbed_reference(
+        setup.task,
+        passive_of(job.env),
+        setup.arm,
+        nominal,
+        tolerances=cfg.tolerances,
+        max_torque=cfg.max_torque,
+        cold=job.cold,
+    )
+    return {
+        "key": job.key,
+        "id": reference_key(job.env, job.family, job.size, job.index),
+        "env": job.env,
+        "family": job.family,
+        "size": job.size,
+        "index": job.index,
+        "task": setup.task.to_dict(),
+        "arm": setup.arm.to_dict(),
+        **ref,
+    }
 
 
 def _read_journal(path: Path) -> dict[str, dict]:
@@ -232,21 +267,30 @@ def plan(cfg: RobustnessConfig, agents: list[AgentRef], out: Path) -> tuple[list
         for a in (a for a in agents if a.env == env):
             for fam, size in grid:
                 key = settings_hash({**base, "agent": a.digest, "family": fam, "size": size})
-                cells.append(CellJob(a, fam, size, cfg.suite_tasks, cfg.seed,
-                                     str(_cell_path(out, env, a.name, fam, size)), key))
+                cells.append(
+                    CellJob(a, fam, size, cfg.suite_tasks, cfg.seed, str(_cell_path(out, env, a.name, fam, size)), key)
+                )
         for fam, sizes in cfg.sizes(env).items():
             if not FAMILIES[fam].changes_optimum:
                 continue
             for size in sizes:
                 for i in range(cfg.suite_tasks):
-                    key = settings_hash({**base, "reference": [fam, size, i], "cold": cfg.cold(env),
-                                         "version": REFERENCE_VERSION})
+                    key = settings_hash(
+                        {**base, "reference": [fam, size, i], "cold": cfg.cold(env), "version": REFERENCE_VERSION}
+                    )
                     refs.append(ReferenceJob(env, fam, size, i, cfg.suite_tasks, cfg.seed, cfg.cold(env), key))
     return cells, refs
 
 
-def run_robustness(cfg: RobustnessConfig, benchmark: str | Path, out: str | Path, *, progress: bool = True,
-                   log: Callable[[str], None] | None = None, agents: list[AgentRef] | None = None) -> dict:
+def run_robustness(
+    cfg: RobustnessConfig,
+    benchmark: str | Path,
+    out: str | Path,
+    *,
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+    agents: list[AgentRef] | None = None,
+) -> dict:
     """Run the sweep ``cfg`` over the agents of the benchmark run ``benchmark`` into ``out`` (module docstring);
     returns the results also written to ``OUT/results.json``.  ``ValueError`` before any work if an agent is
     missing or refused, or another run is writing ``out``.  ``agents``: :func:`find_agents`'s result, if the
@@ -258,19 +302,28 @@ def run_robustness(cfg: RobustnessConfig, benchmark: str | Path, out: str | Path
         return _run(cfg, Path(benchmark), agents, out, progress, log)
 
 
-def _run(cfg: RobustnessConfig, benchmark: Path, agents: list[AgentRef], out: Path, progress: bool,
-         log: Callable[[str], None]) -> dict:
+def _run(
+    cfg: RobustnessConfig,
+    benchmark: Path,
+    agents: list[AgentRef],
+    out: Path,
+    progress: bool,
+    log: Callable[[str], None],
+) -> dict:
     t0 = time.perf_counter()
     git = git_state()
     cells, refs = plan(cfg, agents, out)
     journal_path = out / "references.jsonl"
     journal = _read_journal(journal_path)
-    todo_refs = [r for r in refs if journal.get(reference_key(r.env, r.family, r.size, r.index), {}).get("key")
-                 != r.key]
+    todo_refs = [
+        r for r in refs if journal.get(reference_key(r.env, r.family, r.size, r.index), {}).get("key") != r.key
+    ]
     todo_cells = [c for c in cells if not _reusable(Path(c.path), c.key)]
     items: list[Any] = todo_refs + todo_cells  # the references first: the longest jobs
-    log(f"robustness sweep {cfg.name}: {len(agents)} agents, {len(cells)} cells ({len(todo_cells)} to run), "
-        f"{len(refs)} perturbed optima ({len(todo_refs)} to solve)")
+    log(
+        f"robustness sweep {cfg.name}: {len(agents)} agents, {len(cells)} cells ({len(todo_cells)} to run), "
+        f"{len(refs)} perturbed optima ({len(todo_refs)} to solve)"
+    )
     errors: list[dict] = []
     left = {}
     for c in todo_cells:
@@ -282,8 +335,11 @@ def _run(cfg: RobustnessConfig, benchmark: Path, agents: list[AgentRef], out: Pa
             item = items[i]
             bar.update(1)
             if not oc.ok:
-                what = (f"{item.agent.env} {item.agent.name} {item.family}@{item.size:g}" if isinstance(item, CellJob)
-                        else f"{item.env} {item.family}@{item.size:g} task {item.index} (optimum)")
+                what = (
+                    f"{item.agent.env} {item.agent.name} {item.family}@{item.size:g}"
+                    if isinstance(item, CellJob)
+                    else f"{item.env} {item.family}@{item.size:g} task {item.index} (optimum)"
+                )
                 errors.append({"job": what, "error": oc.error, "kind": oc.kind})
                 log(f"FAILED {what}: {oc.error}")
                 continue
@@ -299,15 +355,25 @@ def _run(cfg: RobustnessConfig, benchmark: Path, agents: list[AgentRef], out: Pa
     wall = time.perf_counter() - t0
     journal = _read_journal(journal_path)
     collated = collate(cfg, out, cells, journal)
-    episodes = [{"env": c["env"], "agent": c["agent"], "family": c["family"], "size": c["size"], **row}
-                for c in collated.cells for row in c["rows"]]
+    episodes = [
+        {"env": c["env"], "agent": c["agent"], "family": c["family"], "size": c["size"], **row}
+        for c in collated.cells
+        for row in c["rows"]
+    ]
     atomic_write_text(out / "episodes.jsonl", "".join(json.dumps(e) + "\n" for e in episodes), durable=False)
-    results = {"config": cfg.to_dict(), "benchmark": str(benchmark), "agents": [a.__dict__ for a in agents],
-               "cells": [{k: v for k, v in c.items() if k != "rows"} for c in collated.cells],
-               "figures": collated.figures, "errors": errors + collated.errors,
-               "versions": versions(), "git": git, "wall_s": round(wall, 1),
-               "ran": {"cells": len(todo_cells), "of_cells": len(cells), "optima": len(todo_refs), "of_optima": len(refs)},
-               "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    results = {
+        "config": cfg.to_dict(),
+        "benchmark": str(benchmark),
+        "agents": [a.__dict__ for a in agents],
+        "cells": [{k: v for k, v in c.items() if k != "rows"} for c in collated.cells],
+        "figures": collated.figures,
+        "errors": errors + collated.errors,
+        "versions": versions(),
+        "git": git,
+        "wall_s": round(wall, 1),
+        "ran": {"cells": len(todo_cells), "of_cells": len(cells), "optima": len(todo_refs), "of_optima": len(refs)},
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
     results["plots"] = write_report(cfg, out, collated)
     atomic_write_text(out / "results.json", json.dumps(results, indent=1, default=str) + "\n", durable=False)
     return results
