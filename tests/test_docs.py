@@ -82,8 +82,9 @@ def _expected(node: ast.AST, source: str):
         return -value, unit
     if isinstance(node, ast.Constant):
         v = node.value
-        if isinstance(v, float) or (isinstance(v, int) and not isinstance(v, bool)
-                                    and re.search(r"[.eE]", ast.get_source_segment(source, node))):
+        if isinstance(v, float) or (
+            isinstance(v, int) and not isinstance(v, bool) and re.search(r"[.eE]", ast.get_source_segment(source, node))
+        ):
             return float(v), _unit(ast.get_source_segment(source, node))
         return v, None
     raise ValueError(f"not a literal: {ast.get_source_segment(source, node)!r}")
@@ -134,15 +135,22 @@ def with_result_checks(code: str, path: str, first: int) -> str:
 
 
 def test_the_docs_have_python_snippets():
-    assert {p for p, *_ in SNIPPETS} >= {"README.md", "docs/environments.md", "docs/expert.md", "docs/datasets.md",
-                                         "docs/benchmark.md"}
+    assert {p for p, *_ in SNIPPETS} >= {
+        "README.md",
+        "docs/environments.md",
+        "docs/expert.md",
+        "docs/datasets.md",
+        "docs/benchmark.md",
+    }
     assert all(re.search(r"\S", code) for *_, code, _ in SNIPPETS)
 
 
 @pytest.mark.parametrize(
     "path, line, code",
-    [pytest.param(path, line, code, marks=[pytest.mark.slow] if slow else [], id=f"{path}:{line}")
-     for path, line, code, slow in SNIPPETS],
+    [
+        pytest.param(path, line, code, marks=[pytest.mark.slow] if slow else [], id=f"{path}:{line}")
+        for path, line, code, slow in SNIPPETS
+    ],
 )
 def test_snippet_runs(path, line, code, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -230,8 +238,9 @@ def named_paths() -> list[tuple[str, str]]:
 
 
 def test_every_named_path_exists():
-    missing = sorted({(doc, path) for doc, path in named_paths()
-                      if path.rstrip("/") not in PENDING and not (ROOT / path).exists()})
+    missing = sorted(
+        {(doc, path) for doc, path in named_paths() if path.rstrip("/") not in PENDING and not (ROOT / path).exists()}
+    )
     assert missing == []
 
 
@@ -271,9 +280,45 @@ def test_every_docstring_result_comment_is_checked():
 
 @pytest.mark.parametrize(
     "key",
-    [pytest.param(k, marks=[pytest.mark.slow] if slow else [], id=f"{k[0]}: {k[1]}")
-     for k, (_, _, slow) in DOCSTRING_RESULTS.items()],
+    [
+        pytest.param(k, marks=[pytest.mark.slow] if slow else [], id=f"{k[0]}: {k[1]}")
+        for k, (_, _, slow) in DOCSTRING_RESULTS.items()
+    ],
 )
 def test_docstring_result_comment(key):
     compute, value, _ = DOCSTRING_RESULTS[key]
     check_result(compute(), value, f"{key[0]}: {key[1]}")
+
+
+# --------------------------------------------------------------------------------------------------------------
+# The experiments pages quote only what their results files hold
+# --------------------------------------------------------------------------------------------------------------
+EXPERIMENTS = sorted(p for p in (ROOT / "docs" / "experiments").glob("*.md") if p.name != "README.md")
+FIGURE = re.compile(r"(?<![\w.\-])(\d+(?:,\d{3})*(?:\.\d+)?)\s?(%|×)|(?<![\w.\-])(\d+\.\d{2,}|\d{2,}\.\d+)(?![\w.])")
+"""A measured figure of a page's prose: a percentage, a multiple (``12.3×``) or a decimal with at least three
+significant digits (``1.005``, ``94.7``); code (``...`` and ```blocks```) is not prose."""
+CODE = re.compile(r"```.*?```|`[^`\n]*`", re.S)
+
+
+def page_figures(path: Path) -> list[str]:
+    prose = CODE.sub(" ", path.read_text())
+    return [m.group(1) or m.group(3) for m in FIGURE.finditer(prose)]
+
+
+def linked_results(path: Path) -> list[Path]:
+    text = path.read_text()
+    out = []
+    for m in LINK.finditer(text):
+        target = (path.parent / m.group(1)).resolve()
+        if target.parent == ROOT / "results" and target.suffix == ".md" and target.exists():
+            out.append(target)
+    return out
+
+
+@pytest.mark.parametrize("page", EXPERIMENTS, ids=lambda p: p.name)
+def test_an_experiments_page_quotes_only_figures_its_results_files_hold(page):
+    """Every figure of an experiments page's prose stands in a results file the page links (written by a command
+    anyone can rerun): a rerun that changes it shows up here, not as a stale page."""
+    results = " ".join(r.read_text().replace(",", "") for r in linked_results(page))
+    missing = sorted({f for f in page_figures(page) if f.replace(",", "") not in results})
+    assert missing == [], f"{rel(page)} quotes figures none of its linked results files hold: {missing[:40]}"
