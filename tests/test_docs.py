@@ -294,9 +294,13 @@ def test_docstring_result_comment(key):
 # The experiments pages quote only what their results files hold
 # --------------------------------------------------------------------------------------------------------------
 EXPERIMENTS = sorted(p for p in (ROOT / "docs" / "experiments").glob("*.md") if p.name != "README.md")
-FIGURE = re.compile(r"(?<![\w.\-])(\d+(?:,\d{3})*(?:\.\d+)?)\s?(%|×)|(?<![\w.\-])(\d+\.\d{2,}|\d{2,}\.\d+)(?![\w.])")
+_NOT_AFTER = r"(?<![\w.\-])(?<![≥≤<>])(?<![≥≤<>] )"
+FIGURE = re.compile(
+    _NOT_AFTER + r"(\d+(?:,\d{3})*(?:\.\d+)?)\s?(%|×)|" + _NOT_AFTER + r"(\d+\.\d{2,}|\d{2,}\.\d+)(?![\w.])"
+)
 """A measured figure of a page's prose: a percentage, a multiple (``12.3×``) or a decimal with at least three
-significant digits (``1.005``, ``94.7``); code (``...`` and ```blocks```) is not prose."""
+significant digits (``1.005``, ``94.7``); code (``...`` and ```blocks```) is not prose, and a figure after a
+comparison sign (``≥ 95 %``, ``≤ 1.05``) is a bound the page sets (a target, a threshold), not a measurement."""
 CODE = re.compile(r"```.*?```|`[^`\n]*`", re.S)
 
 
