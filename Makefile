@@ -69,7 +69,7 @@ bench: $(STAMP)
 	$(EXPERT) -m benchmarks.free_time_curve --N 64 --w 1e3 1e4 1e5 --out $(OUT)/free_time --markdown results/free_time_curve.md
 	$(EXPERT) -m benchmarks.torque_limits --elbow-tasks 53 112 152 155 166 --out $(OUT)/limits --markdown results/torque_limits.md
 	$(EXPERT) -m benchmarks.windings_check --workers 2 --markdown results/windings_check.md
-	$(EXPERT) -m benchmarks.tolerance_optimum --n 60 --ipopt --workers 2 --markdown results/tolerance_optimum.md
+	$(EXPERT) -m benchmarks.tolerance_optimum --n 30 --ipopt --workers 2 --markdown results/tolerance_optimum.md
 	$(EXPERT) -m benchmarks.suite_optimality --workers 2 --markdown results/suite_optimality.md
 	$(EXPERT) -m benchmarks.library_duplicates --workers 2 --markdown results/library_duplicates.md
 	$(EXPERT) -m benchmarks.elbow_cold_trace --workers 2 --markdown results/elbow_cold_trace.md
