@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -21,7 +22,7 @@ import pytest
 
 import rr_env  # noqa: F401
 from expert import Problem, solve
-from rr_env.tasks import Task
+from rr_env.tasks import Task, TaskSampler
 from tests.training.small_datasets import SHOULDER as ENV  # noqa: E402
 from tests.training.small_datasets import SHOULDER_DATASET as DID
 from tests.training.small_datasets import SMALL as CFG
@@ -38,8 +39,8 @@ from training.datasets import (
     open_dataset,
 )
 from training.datasets.__main__ import main as datasets_main
-from training.datasets.episodes import INFO_KEYS, replay_actions
-from training.datasets.storage import kept_record, read_record, record_path, write_record
+from training.datasets.episodes import INFO_KEYS, EpisodeJob, job_solver_dict, make_episode, replay_actions
+from training.datasets.storage import build_outputs, kept_record, read_record, record_path, write_record
 
 ROOT = Path(__file__).resolve().parents[2]
 ARRAY_KEYS = (
@@ -459,3 +460,28 @@ def test_a_record_of_metadata_version_1_reads_with_is_success_from_success(tmp_p
     path.write_bytes(_record_bytes({"index": 3, "kept": True, "reason": "", "meta": {"index": 3}}, arrays))
     back = kept_record(tmp_path, 3)
     assert back is not None and np.array_equal(back["arrays"]["infos"]["is_success"], infos["success"])
+
+
+def test_the_dataset_files_are_minaris_own_bytes(tmp_path):
+    """The Minari dataset written by training.datasets.hdf5 (h5py's low-level API) is, byte for byte, the one
+    Minari's own writer (EpisodeBuffers, ``create_dataset_from_buffers``, ``update_episode_metadata``) makes of
+    the same records: its HDF5 file, its metadata and the ``.npz``."""
+    cfg = CFG.checked()
+    tasks = TaskSampler("shoulder", N=cfg.N).sample_many(cfg.episodes, cfg.seed)
+    records = tmp_path / "records"
+    for i, task in enumerate(tasks):
+        rec = make_episode(EpisodeJob(i, task.to_dict(), cfg.env_id, cfg.max_torque, cfg.seed, job_solver_dict()))
+        assert rec["kept"]
+        write_record(records, rec)
+    files = {}
+    for reference in (False, True):
+        out = tmp_path / ("reference" if reference else "fast")
+        work = out / ".work" / "x"
+        shutil.copytree(records, work / "records")
+        built = build_outputs(cfg, out, work, list(range(len(tasks))), {}, len(tasks), True, reference_writer=reference)
+        root = built["staged"]
+        files[reference] = {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+        files[reference]["npz"] = Path(built["npz"]).read_bytes()
+    assert sorted(files[False]) == ["data/main_data.hdf5", "data/metadata.json", "npz"]
+    for name, data in files[True].items():
+        assert files[False][name] == data, name

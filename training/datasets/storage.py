@@ -55,6 +55,7 @@ import rr_env  # noqa: F401 - registers the environments
 from training.common.io import atomic_write_bytes
 from training.common.provenance import git_state, package_version
 from training.datasets.episodes import INFO_KEYS, meta_json, replay_actions
+from training.datasets.hdf5 import HDF5_FILE, write_episode_attrs, write_episodes
 
 __all__ = [
     "write_record",
@@ -332,7 +333,7 @@ def zero_torque_returns(env_id: str, max_torque: float, tasks: list[dict]) -> np
     )
 
 
-def _create(minari, cfg, buffers, spec, commit, ref_max, ref_min, description):
+def _create(minari, cfg, buffers, n, spec, commit, ref_max, ref_min, description):
     return minari.create_dataset_from_buffers(
         dataset_id=cfg.dataset_id,
         buffer=buffers,
@@ -343,37 +344,24 @@ def _create(minari, cfg, buffers, spec, commit, ref_max, ref_min, description):
         code_permalink=f"rr-underactuated training/datasets (git {commit or 'unknown'})",
         ref_max_score=ref_max,
         ref_min_score=ref_min,
-        num_episodes_average_score=len(buffers),
+        num_episodes_average_score=n,
         description=description,
+        data_format="hdf5",
         requirements=_requirements(),
     )
 
 
-def metadata_version(metadata: dict) -> int:
-    """The metadata version of a dataset from its Minari or ``.npz`` metadata (1 when it records none)."""
-    return int(metadata.get("rr_metadata_version", 1))
+def _minari_dataset(cfg, episodes, attrs, spec, commit, ref_max, ref_min, description, extra_meta, reference):
+    """The Minari dataset of ``episodes`` (arrays) and their attributes in ``MINARI_DATASETS_PATH``.
 
-
-def build_outputs(
-    cfg: Any, out: Path, work: Path, kept_idx: list[int], left_out: dict[str, int], tasks_drawn: int, complete: bool
-) -> dict[str, Any]:
-    """Build the Minari dataset and the ``.npz`` in ``work/staging`` and rename them into ``out``.
-
-    Returns ``{"npz": path, "J_star": {"mean", "min", "max"}}``.
+    Minari's ``create_dataset_from_buffers`` writes the dataset's metadata and its HDF5 file with no episodes;
+    the file is then written again, empty, with the episodes (:func:`training.datasets.hdf5.write_episodes`)
+    and their attributes (:func:`training.datasets.hdf5.write_episode_attrs`), and the metadata gets the
+    totals Minari's own writer records: the same files, byte for byte, as Minari's ``EpisodeBuffer`` path
+    (``reference=True``, about 10x slower; tests/training/test_datasets.py compares them).
     """
-    records = work / "records"
-    staging = work / "staging"
-    shutil.rmtree(staging, ignore_errors=True)
-    staging.mkdir(parents=True)
-    episodes, attrs, buffers = [], [], []
-    for j, i in enumerate(kept_idx):
-        rec = kept_record(records, i)
-        if rec is None:
-            raise RuntimeError(f"record of task {i} vanished or is corrupt while building the dataset; rerun")
-        a = rec["arrays"]
-        episodes.append(a)
-        attrs.append(_episode_attrs(rec["meta"], cfg.seed))
-        buffers.append(
+    if reference:
+        buffers = [
             EpisodeBuffer(
                 id=j,
                 observations=a["observations"],
@@ -383,7 +371,60 @@ def build_outputs(
                 truncations=a["truncations"],
                 infos=dict(a["infos"]),
             )
-        )
+            for j, a in enumerate(episodes)
+        ]
+        ds = _create(minari, cfg, buffers, len(buffers), spec, commit, ref_max, ref_min, description)
+        ds.storage.update_metadata(extra_meta)
+        ds.storage.update_episode_metadata(attrs)
+        return
+    ds = _create(minari, cfg, [], len(episodes), spec, commit, ref_max, ref_min, description)
+    storage = ds.storage
+    h5 = Path(storage.data_path) / HDF5_FILE
+    h5.unlink()  # as Minari leaves it before its first write: empty
+    h5.touch()
+    total_episodes, total_steps = write_episodes(h5, episodes)
+    storage.update_metadata(
+        {"total_steps": total_steps, "total_episodes": total_episodes, "dataset_size": storage.get_size()}
+    )
+    storage.update_metadata(extra_meta)
+    write_episode_attrs(h5, attrs)
+    storage.update_metadata({"dataset_size": storage.get_size()})
+
+
+def metadata_version(metadata: dict) -> int:
+    """The metadata version of a dataset from its Minari or ``.npz`` metadata (1 when it records none)."""
+    return int(metadata.get("rr_metadata_version", 1))
+
+
+def build_outputs(
+    cfg: Any,
+    out: Path,
+    work: Path,
+    kept_idx: list[int],
+    left_out: dict[str, int],
+    tasks_drawn: int,
+    complete: bool,
+    *,
+    reference_writer: bool = False,
+) -> dict[str, Any]:
+    """Build the Minari dataset and the ``.npz`` in ``work/staging`` and rename them into ``out``.
+
+    ``reference_writer``: write the episodes through Minari's ``EpisodeBuffer`` path instead of
+    :mod:`training.datasets.hdf5` (the same bytes, about 10x slower; for the tests that compare them).
+
+    Returns ``{"npz": path, "J_star": {"mean", "min", "max"}}``.
+    """
+    records = work / "records"
+    staging = work / "staging"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    episodes, attrs = [], []
+    for i in kept_idx:
+        rec = kept_record(records, i)
+        if rec is None:
+            raise RuntimeError(f"record of task {i} vanished or is corrupt while building the dataset; rerun")
+        episodes.append(rec["arrays"])
+        attrs.append(_episode_attrs(rec["meta"], cfg.seed))
     spec = gym.make(cfg.env_id, max_torque=cfg.max_torque).spec
     J = np.array([a["J_star"] for a in attrs])
     returns = np.array([a["return"] for a in attrs])
@@ -413,9 +454,9 @@ def build_outputs(
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*author_email.*")
-            ds = _create(minari, cfg, buffers, spec, commit, ref_max, ref_min, description)
-        ds.storage.update_metadata(extra_meta)
-        ds.storage.update_episode_metadata(attrs)
+            _minari_dataset(
+                cfg, episodes, attrs, spec, commit, ref_max, ref_min, description, extra_meta, reference_writer
+            )
     finally:
         if old is None:
             os.environ.pop("MINARI_DATASETS_PATH", None)
