@@ -17,8 +17,12 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
+import h5py
 import numpy as np
 import pytest
+from gymnasium import spaces
+from minari.data_collector import EpisodeBuffer
+from minari.dataset.minari_storage import MinariStorage
 
 import rr_env  # noqa: F401
 from expert import Problem, solve
@@ -40,6 +44,7 @@ from training.datasets import (
 )
 from training.datasets.__main__ import main as datasets_main
 from training.datasets.episodes import INFO_KEYS, EpisodeJob, job_solver_dict, make_episode, replay_actions
+from training.datasets.hdf5 import HDF5_FILE, write_episode_attrs, write_episodes
 from training.datasets.storage import build_outputs, kept_record, read_record, record_path, write_record
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -485,3 +490,39 @@ def test_the_dataset_files_are_minaris_own_bytes(tmp_path):
     assert sorted(files[False]) == ["data/main_data.hdf5", "data/metadata.json", "npz"]
     for name, data in files[True].items():
         assert files[False][name] == data, name
+
+
+def test_the_episode_writer_matches_minaris_storage_for_long_and_short_episodes(tmp_path):
+    """training.datasets.hdf5 against Minari's ``HDF5Storage`` on synthetic episodes: a short one, one whose
+    arrays h5py splits into several chunks, and two of the same shapes (the cached property lists), with
+    attributes of every kind an episode's metadata holds; the two files are the same bytes."""
+    rng = np.random.default_rng(1)
+
+    def episode(n: int) -> dict:
+        return {
+            "observations": rng.normal(size=(n + 1, 18)).astype(np.float32),
+            "actions": rng.normal(size=(n, 1)).astype(np.float32),
+            "rewards": rng.normal(size=n),
+            "terminations": np.arange(n) == n - 1,
+            "truncations": np.zeros(n, dtype=bool),
+            "infos": {"energy": rng.normal(size=n + 1), "final_error": np.full((n + 1, 4), np.nan)},
+        }
+
+    episodes = [episode(n) for n in (5, 40_000, 5, 64)]
+    attrs = [
+        {"task": json.dumps({"i": i}), "J_star": 0.5 * i, "success": i % 2 == 0, "iterations": i, "how": "cold"}
+        | {"final_error": np.array([0.1, np.nan, 0.0, -1.0]), "winding": np.array([i, -i], dtype=np.int64)}
+        for i in range(len(episodes))
+    ]
+    fast = tmp_path / "fast" / HDF5_FILE
+    fast.parent.mkdir()
+    fast.touch()
+    assert write_episodes(fast, episodes) == (4, sum(len(e["rewards"]) for e in episodes))
+    write_episode_attrs(fast, attrs)
+    box = spaces.Box(-1.0, 1.0, shape=(18,))
+    storage = MinariStorage.new(tmp_path / "minari", observation_space=box, action_space=spaces.Box(-1.0, 1.0, (1,)))
+    storage.update_episodes([EpisodeBuffer(id=j, **{k: v for k, v in e.items()}) for j, e in enumerate(episodes)])
+    storage.update_episode_metadata(attrs)
+    with h5py.File(fast) as f:
+        assert f["episode_1/observations"].chunks != f["episode_1/observations"].shape  # several chunks
+    assert fast.read_bytes() == (tmp_path / "minari" / HDF5_FILE).read_bytes()

@@ -56,7 +56,8 @@ class EpisodeWriter:
         self._gcpl.set_obj_track_times(False)
         self._types: dict[Any, tuple[Any, Any]] = {}
         self._spaces: dict[tuple, Any] = {}
-        self._dcpls: dict[tuple, Any] = {}
+        self._dcpls: dict[tuple, tuple[Any, bool]] = {}
+        """Per array shape and dtype: the dataset creation list, and whether the array is one whole chunk."""
 
     # -- the pieces h5py would rebuild each time -------------------------------------------------------------
     def _type(self, dtype: np.dtype) -> tuple[Any, Any]:
@@ -102,25 +103,32 @@ class EpisodeWriter:
 
     def dataset(self, parent: Any, name: str, data: np.ndarray) -> None:
         """``parent.create_dataset(name, data=data, chunks=True, maxshape=(None, *data.shape[1:]))`` (Minari's
-        call for an episode's array)."""
+        call for an episode's array).  An array that is one whole chunk (h5py's chunk shape for an episode's
+        arrays up to thousands of steps) goes to the file as that chunk (``write_direct_chunk``: no filters,
+        and a native numeric array's bytes are the file's), the same bytes as a ``write`` through HDF5's chunk
+        cache."""
         data = np.asarray(data, order="C")
-        if data.ndim == 0 or data.dtype.kind in "OUSV":
-            raise ValueError(f"episode array {name!r}: expected a numeric array of at least one dimension")
+        if data.ndim == 0 or data.dtype.kind not in "biuf" or not data.dtype.isnative:
+            raise ValueError(f"episode array {name!r}: expected a native numeric array of at least one dimension")
         maxshape = (None, *data.shape[1:])
-        key = (data.shape, data.dtype)
-        dcpl = self._dcpls.get(key)
-        if dcpl is None:  # the first of its kind through h5py, which picks the chunk shape
+        key = (data.shape, data.dtype.str)
+        made = self._dcpls.get(key)
+        if made is None:  # the first of its kind through h5py, which picks the chunk shape
             ds = h5py.Group(parent).create_dataset(name, data=data, chunks=True, maxshape=maxshape)
             dcpl = h5p.create(h5p.DATASET_CREATE)
             dcpl.set_chunk(ds.chunks)
             dcpl.set_obj_track_times(False)
             dcpl.set_attr_creation_order(0)
-            self._dcpls[key] = dcpl
+            self._dcpls[key] = (dcpl, ds.chunks == data.shape)
             return
+        dcpl, whole = made
         ftype, _ = self._type(data.dtype)
         limits = tuple(h5s.UNLIMITED if m is None else m for m in maxshape)
         dsid = h5d.create(parent, name.encode("ascii"), ftype, self._space(data.shape, limits), dcpl=dcpl)
-        dsid.write(h5s.ALL, h5s.ALL, data)
+        if whole:
+            dsid.write_direct_chunk((0,) * data.ndim, data.tobytes())
+        else:
+            dsid.write(h5s.ALL, h5s.ALL, data)
 
     def episode(self, root: Any, index: int, arrays: Mapping[str, Any]) -> int:
         """Episode group ``episode_<index>`` of ``arrays`` (:data:`EPISODE_ARRAYS` and ``infos``, a dict of
