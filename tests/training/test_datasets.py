@@ -45,7 +45,13 @@ from training.datasets import (
 from training.datasets.__main__ import main as datasets_main
 from training.datasets.episodes import INFO_KEYS, EpisodeJob, job_solver_dict, make_episode, replay_actions
 from training.datasets.hdf5 import HDF5_FILE, write_episode_attrs, write_episodes
-from training.datasets.storage import build_outputs, kept_record, read_record, record_path, write_record
+from training.datasets.storage import (
+    build_outputs,
+    kept_record,
+    read_record,
+    record_path,
+    write_record,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 ARRAY_KEYS = (
@@ -468,28 +474,34 @@ def test_a_record_of_metadata_version_1_reads_with_is_success_from_success(tmp_p
 
 
 def test_the_dataset_files_are_minaris_own_bytes(tmp_path):
-    """The Minari dataset written by training.datasets.hdf5 (h5py's low-level API) is, byte for byte, the one
-    Minari's own writer (EpisodeBuffers, ``create_dataset_from_buffers``, ``update_episode_metadata``) makes of
-    the same records: its HDF5 file, its metadata and the ``.npz``."""
+    """The Minari dataset written by training.datasets.hdf5 (h5py's low-level API) from the records (a left-out
+    task among them) is, byte for byte, the one Minari's own writer (EpisodeBuffers, ``create_dataset_from_buffers``,
+    ``update_episode_metadata``) makes of the same records: its HDF5 file, its metadata and the ``.npz``."""
     cfg = CFG.checked()
-    tasks = TaskSampler("shoulder", N=cfg.N).sample_many(cfg.episodes, cfg.seed)
+    tasks = TaskSampler("shoulder", N=cfg.N).sample_many(cfg.episodes + 1, cfg.seed)
     records = tmp_path / "records"
+    done = {}
     for i, task in enumerate(tasks):
         rec = make_episode(EpisodeJob(i, task.to_dict(), cfg.env_id, cfg.max_torque, cfg.seed, job_solver_dict()))
         assert rec["kept"]
+        if i == 1:  # as if left out
+            rec = {"index": i, "kept": False, "reason": "replay_failed", "meta": rec["meta"], "arrays": None}
         write_record(records, rec)
+        done[i] = rec
+    kept = [i for i in done if done[i]["kept"]]
     files = {}
-    for reference in (False, True):
-        out = tmp_path / ("reference" if reference else "fast")
+    for way in ("records", "reference"):
+        out = tmp_path / way
         work = out / ".work" / "x"
         shutil.copytree(records, work / "records")
-        built = build_outputs(cfg, out, work, list(range(len(tasks))), {}, len(tasks), True, reference_writer=reference)
+        ref = way == "reference"
+        built = build_outputs(cfg, out, work, kept, {"replay_failed": 1}, len(tasks), True, reference_writer=ref)
         root = built["staged"]
-        files[reference] = {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
-        files[reference]["npz"] = Path(built["npz"]).read_bytes()
-    assert sorted(files[False]) == ["data/main_data.hdf5", "data/metadata.json", "npz"]
-    for name, data in files[True].items():
-        assert files[False][name] == data, name
+        files[way] = {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+        files[way]["npz"] = Path(built["npz"]).read_bytes()
+    assert sorted(files["records"]) == ["data/main_data.hdf5", "data/metadata.json", "npz"]
+    for name, data in files["reference"].items():
+        assert files["records"][name] == data, name
 
 
 def test_the_episode_writer_matches_minaris_storage_for_long_and_short_episodes(tmp_path):
