@@ -75,6 +75,7 @@ bench: $(STAMP)
 	$(EXPERT) -m benchmarks.elbow_cold_trace --workers 2 --markdown results/elbow_cold_trace.md
 	$(EXPERT) -m benchmarks.control_precision --n 30 --workers 2 --markdown results/control_precision.md
 	$(PY) -m benchmarks.bench_datasets --all --episodes-elbow 64 --episodes-shoulder 256 --repeats 5 --markdown results/bench_datasets.md
+	$(PY) -m benchmarks.dataset_command --markdown results/dataset_command.md
 	$(REPORT) --markdown results/benchmark_quick.md -- python -m training.benchmark --config quick --out $(OUT)/benchmark --no-progress
 	$(REPORT) --markdown results/robustness_quick.md -- python -m training.robustness --config quick --benchmark $(OUT)/benchmark --out $(OUT)/robustness --no-progress
 	$(REPORT) --markdown results/robustness_medium.md -- python -m training.robustness --config medium --benchmark $(OUT)/benchmark --out $(OUT)/robustness-medium --no-progress
