@@ -11,6 +11,8 @@ whose exact hits would flatter the figure): episodes per second end to end (star
 included) and in steady state (between the first and the last finished task of the workers), per core
 (= per worker), with the mean cold-solve time per task.
 Targets: >= 20 optimal episodes/s per core (passive elbow), >= 200 (passive shoulder).
+The command line as a user runs it (start-up included, the marginal rate between two sizes, CPU seconds per
+episode): ``python -m benchmarks.dataset_command``.
 
 **Robustness.**  Held-out tasks (sampler seed 1000, N = 64) are solved once; each episode then starts from
 ``x0 + N(0, sigma^2)`` on all four state components (rad, rad/s) and/or adds ``N(0, sigma^2)`` to every
