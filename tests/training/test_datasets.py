@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -16,12 +17,16 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
+import h5py
 import numpy as np
 import pytest
+from gymnasium import spaces
+from minari.data_collector import EpisodeBuffer
+from minari.dataset.minari_storage import MinariStorage
 
 import rr_env  # noqa: F401
 from expert import Problem, solve
-from rr_env.tasks import Task
+from rr_env.tasks import Task, TaskSampler
 from tests.training.small_datasets import SHOULDER as ENV  # noqa: E402
 from tests.training.small_datasets import SHOULDER_DATASET as DID
 from tests.training.small_datasets import SMALL as CFG
@@ -38,8 +43,15 @@ from training.datasets import (
     open_dataset,
 )
 from training.datasets.__main__ import main as datasets_main
-from training.datasets.episodes import INFO_KEYS, replay_actions
-from training.datasets.storage import kept_record, read_record, record_path, write_record
+from training.datasets.episodes import INFO_KEYS, EpisodeJob, job_solver_dict, make_episode, replay_actions
+from training.datasets.hdf5 import HDF5_FILE, write_episode_attrs, write_episodes
+from training.datasets.storage import (
+    build_outputs,
+    kept_record,
+    read_record,
+    record_path,
+    write_record,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 ARRAY_KEYS = (
@@ -459,3 +471,70 @@ def test_a_record_of_metadata_version_1_reads_with_is_success_from_success(tmp_p
     path.write_bytes(_record_bytes({"index": 3, "kept": True, "reason": "", "meta": {"index": 3}}, arrays))
     back = kept_record(tmp_path, 3)
     assert back is not None and np.array_equal(back["arrays"]["infos"]["is_success"], infos["success"])
+
+
+def test_the_dataset_files_are_minaris_own_bytes(tmp_path):
+    """The Minari dataset written by training.datasets.hdf5 (h5py's low-level API) from the records (a left-out
+    task among them) is, byte for byte, the one Minari's own writer (EpisodeBuffers, ``create_dataset_from_buffers``,
+    ``update_episode_metadata``) makes of the same records: its HDF5 file, its metadata and the ``.npz``."""
+    cfg = CFG.checked()
+    tasks = TaskSampler("shoulder", N=cfg.N).sample_many(cfg.episodes + 1, cfg.seed)
+    records = tmp_path / "records"
+    done = {}
+    for i, task in enumerate(tasks):
+        rec = make_episode(EpisodeJob(i, task.to_dict(), cfg.env_id, cfg.max_torque, cfg.seed, job_solver_dict()))
+        assert rec["kept"]
+        if i == 1:  # as if left out
+            rec = {"index": i, "kept": False, "reason": "replay_failed", "meta": rec["meta"], "arrays": None}
+        write_record(records, rec)
+        done[i] = rec
+    kept = [i for i in done if done[i]["kept"]]
+    files = {}
+    for way in ("records", "reference"):
+        out = tmp_path / way
+        work = out / ".work" / "x"
+        shutil.copytree(records, work / "records")
+        ref = way == "reference"
+        built = build_outputs(cfg, out, work, kept, {"replay_failed": 1}, len(tasks), True, reference_writer=ref)
+        root = built["staged"]
+        files[way] = {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+        files[way]["npz"] = Path(built["npz"]).read_bytes()
+    assert sorted(files["records"]) == ["data/main_data.hdf5", "data/metadata.json", "npz"]
+    for name, data in files["reference"].items():
+        assert files["records"][name] == data, name
+
+
+def test_the_episode_writer_matches_minaris_storage_for_long_and_short_episodes(tmp_path):
+    """training.datasets.hdf5 against Minari's ``HDF5Storage`` on synthetic episodes: a short one, one whose
+    arrays h5py splits into several chunks, and two of the same shapes (the cached property lists), with
+    attributes of every kind an episode's metadata holds; the two files are the same bytes."""
+    rng = np.random.default_rng(1)
+
+    def episode(n: int) -> dict:
+        return {
+            "observations": rng.normal(size=(n + 1, 18)).astype(np.float32),
+            "actions": rng.normal(size=(n, 1)).astype(np.float32),
+            "rewards": rng.normal(size=n),
+            "terminations": np.arange(n) == n - 1,
+            "truncations": np.zeros(n, dtype=bool),
+            "infos": {"energy": rng.normal(size=n + 1), "final_error": np.full((n + 1, 4), np.nan)},
+        }
+
+    episodes = [episode(n) for n in (5, 40_000, 5, 64)]
+    attrs = [
+        {"task": json.dumps({"i": i}), "J_star": 0.5 * i, "success": i % 2 == 0, "iterations": i, "how": "cold"}
+        | {"final_error": np.array([0.1, np.nan, 0.0, -1.0]), "winding": np.array([i, -i], dtype=np.int64)}
+        for i in range(len(episodes))
+    ]
+    fast = tmp_path / "fast" / HDF5_FILE
+    fast.parent.mkdir()
+    fast.touch()
+    assert write_episodes(fast, episodes) == (4, sum(len(e["rewards"]) for e in episodes))
+    write_episode_attrs(fast, attrs)
+    box = spaces.Box(-1.0, 1.0, shape=(18,))
+    storage = MinariStorage.new(tmp_path / "minari", observation_space=box, action_space=spaces.Box(-1.0, 1.0, (1,)))
+    storage.update_episodes([EpisodeBuffer(id=j, **{k: v for k, v in e.items()}) for j, e in enumerate(episodes)])
+    storage.update_episode_metadata(attrs)
+    with h5py.File(fast) as f:
+        assert f["episode_1/observations"].chunks != f["episode_1/observations"].shape  # several chunks
+    assert fast.read_bytes() == (tmp_path / "minari" / HDF5_FILE).read_bytes()
