@@ -93,10 +93,9 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --winding-all 0 0 --sizes 100 200 1000 --markdown results/bc_all_classes_elbow.md
 	$(PY) -m benchmarks.plan_library_scale --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --demos 1000 --extra 0 2000 6000 --markdown results/plan_library_elbow.md
 	$(PY) -m benchmarks.plan_network_scale --library $(OUT)/benchmark/agents/RRPassiveElbow-v0/plan-library --env RRPassiveElbow-v0 --sizes 1000 3116 --sobolev 0 0.1 --epochs 100 --markdown results/plan_network_elbow.md
-	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc.md
-	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/dagger --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_dagger.md
-	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark-medium/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc_medium.md
-	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark-medium/agents/RRPassiveElbow-v0/bc --env RRPassiveElbow-v0 --m 0,1,4,16,32,63 --markdown results/handover_elbow_bc_medium.md
+	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc.md
+	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark/agents/RRPassiveShoulder-v0/dagger --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_dagger.md
+	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark/agents/RRPassiveElbow-v0/bc --env RRPassiveElbow-v0 --m 0,1,4,16,32,63 --markdown results/handover_elbow_bc.md
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

@@ -7,7 +7,7 @@ For each m of the list, every held-out task of the env's suite (its first ``--n`
 agent's actions for steps ``0 .. N - m - 1`` and :class:`training.agents.ResolvingExpertAgent`'s for the last
 ``m`` (re-solving the rest of the task while at least 5 steps are left, TVLQR with the terminal weight only in
 the last 4): :func:`training.handover.handover_curve`, which the benchmark runs for every learned agent.  ``m = 0`` is the agent alone.  Reported: success at the env's tolerances and at 3x them, the
-median final error in tolerances, and the median energy ratio J/J* over the successes, all from the
+median final error in tolerances, and the median energy ratios J/J*_tol and J/J* over the successes, all from the
 benchmark's evaluator (:func:`training.evaluate.evaluate`).  If a handover of the last one or
 two steps already gives (nearly) every task, the agent brings the arm close enough all the way and loses it
 in the final, high-gain correction (docs/experiments/handover.md).
@@ -83,13 +83,13 @@ def _report(a: HandoverCommand, suite: Suite) -> int:
     rows = handover(a.agent, a.env, suite, a.steps)
     if a.markdown:
         print(f"{a.agent} on {a.env}, {a.n} held-out tasks\n")
-        print("| last steps by the expert | success | 3x tol | median error / tol | median J/J* |")
-        print("|---|---|---|---|---|")
+        print("| last steps by the expert | success | 3x tol | median error / tol | median J/J*_tol | median J/J* |")
+        print("|---|---|---|---|---|---|")
         for r in rows:
-            jr = "-" if r["median_J_ratio"] is None else f"{r['median_J_ratio']:.3f}"
+            jr, je = ("-" if r[k] is None else f"{r[k]:.3f}" for k in ("median_J_ratio", "median_J_ratio_exact"))
             print(
                 f"| {r['m']} | {100 * r['success']:.1f} % | {100 * r['success_3x']:.1f} % | "
-                f"{r['median_scaled_error']:.2f} | {jr} |"
+                f"{r['median_scaled_error']:.2f} | {jr} | {je} |"
             )
     else:
         for r in rows:
