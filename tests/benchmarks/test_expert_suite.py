@@ -134,7 +134,7 @@ def test_the_command_stops_on_ctrl_c_and_resumes_from_its_file(tmp_path):
         "--passive",
         "shoulder",
         "--n",
-        "200",
+        "5000",  # minutes of solves: the shoulder's take milliseconds each, so fewer could all end before SIGINT lands
         "--out",
         str(out),
         "--no-progress",
@@ -155,7 +155,7 @@ def test_the_command_stops_on_ctrl_c_and_resumes_from_its_file(tmp_path):
         f"python -m benchmarks.expert_suite: interrupted (Ctrl-C); rerun the same command to resume from {out}"
     )
     done = [json.loads(line) for line in out.read_text().splitlines() if line.strip().endswith("}")]
-    assert len(done) >= 2 and len(done) < 200
+    assert len(done) >= 2 and len(done) < 5000
     md = tmp_path / "suite.md"
     res = subprocess.run(
         [*cmd[:6], "2", *cmd[7:], "--markdown", str(md)], cwd=ROOT, capture_output=True, text=True, timeout=120

@@ -22,6 +22,9 @@ def test_ctrl_c_inside_a_compiled_solve_stops_it_within_seconds():
     """N = 20000: one start of the globalised Newton is a single compiled call of tens of seconds (before, the
     interrupt waited for it to return, then printed a traceback)."""
     cmd = [sys.executable, "-m", "expert", "solve", "--paper-problem", "1", "--N", "20000", "--n-starts", "1"]
+    # the kernels compiled and cached first (a fresh checkout compiles them for a minute, under load longer), so
+    # that the wait below ends inside the Newton loop, not in the compiler
+    subprocess.run([*cmd[:7], "16", "--n-starts", "1"], capture_output=True, timeout=900, check=True)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(6.0)  # imported, set up, and in the first start's Newton loop
     assert proc.poll() is None, proc.communicate()
