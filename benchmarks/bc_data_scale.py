@@ -3,7 +3,7 @@
 Trains the benchmark's BC (``training.learners.bc.fit_bc``, the quick configuration's network and schedule unless given)
 on the first n episodes of one expert dataset for every n of ``--sizes``, and evaluates each agent on the env's
 held-out suite (J* over the target's windings): success at 1x, 3x and 10x the env's tolerances, the median final
-error in tolerances and the median J/J* of the successes.  The demonstrations are read from a finished dataset
+error in tolerances and the median J/J*_tol of the successes.  The demonstrations are read from a finished dataset
 (``--npz``, the ``.npz`` twin a generation writes beside the Minari files) or from the records of a generation in
 progress or interrupted (``--records OUT/.work/<name>/records``), so a long generation can be measured while it runs.
 
@@ -142,7 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with markdown(a.markdown, __file__, argv):
         print(
             "| demonstrations | distinct windings | success | 3x tol | 10x tol | median final error / tol "
-            "| median J/J* (successes) | validation loss |"
+            "| median J/J*_tol (successes) | validation loss |"
         )
         print("|---|---|---|---|---|---|---|---|")
         for n in sizes:

@@ -12,7 +12,7 @@ step (``feedback_from = 0``) so that every feedback start can be measured, then 
   against the suite's J* (the cold solve with the windings search), and its time per task.  A task solved below
   J* is one whose J* is not the optimum.
 
-Success at 1x, 3x and 10x the env's tolerances, the median J/J* of the successes and the median final error in
+Success at 1x, 3x and 10x the env's tolerances, the median J/J*_tol of the successes and the median final error in
 tolerances, J* the suite's (the optimum over the target's windings).
 
     python -m benchmarks.plan_library_scale --npz out/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz \
@@ -141,7 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"({hist['resolves']} warm re-solves; {hist['demonstrations_kept']} of {hist['demonstrations']} "
         f"demonstrations kept, {hist['extra_kept']} of {hist['extra_tasks']} continued tasks)",
         "",
-        "| data | entries | selection | feedback from | success | 3x tol | 10x tol | median J/J* | median error / tol |",
+        "| data | entries | selection | feedback from | success | 3x tol | 10x tol | median J/J*_tol | median error / tol |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for what, n, sel, fb, m in rows:

@@ -5,7 +5,7 @@ first n entries are the library of a build with fewer continued tasks, :meth:`Pl
 weight of the Sobolev loss of ``--sobolev``, and evaluates every network and the plan library of the same entries
 on all tasks of the env's held-out suite: the network's plan error (``||U^ - U|| / ||U||`` on held-out entries,
 the precision ``benchmarks/control_precision.py`` relates to success), its gate's accuracy, and the success at
-1x, 3x and 10x the env's tolerances with the median J/J* of the successes.
+1x, 3x and 10x the env's tolerances with the median J/J*_tol of the successes.
 
     python -m benchmarks.plan_network_scale --library out/benchmark/agents/RRPassiveElbow-v0/plan-library \
         --env RRPassiveElbow-v0 --sizes 1000 3116 --sobolev 0 0.1 --epochs 100 [--markdown results/plan_network_elbow.md]
@@ -90,7 +90,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{args.epochs} epochs, seed {args.seed}; entries of {Path(args.library)}",
         "",
         "| agent | entries | plan error, median / q90 (held-out entries) | gate accuracy | classes | fit s | "
-        "success | 3x tol | 10x tol | median J/J* | median error / tol |",
+        "success | 3x tol | 10x tol | median J/J*_tol | median error / tol |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for what, n, err, acc, c, wall, m in rows:
