@@ -85,13 +85,14 @@ bench: $(STAMP)
 	$(EXPERT) -m benchmarks.windings_check --evals $(OUT)/benchmark-full/eval/*/*.json --markdown results/windings_check_evals.md
 	$(REPORT) --markdown results/benchmark_medium.md -- python -m training.benchmark --config medium --out $(OUT)/benchmark-medium --no-progress
 	$(PY) -m benchmarks.elbow_modes --dataset $(OUT)/benchmark/datasets/rr-passive-elbow-expert-v1.npz --markdown results/elbow_modes.md
-	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --sizes 125 250 500 1000 --markdown results/bc_data_scale_elbow.md
+	$(PY) -m training.datasets generate --env RRPassiveElbow-v0 --episodes 1000 --seed 0 --out $(OUT)/elbow-1000 --workers 2 --no-progress
+	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/elbow-1000/rr-passive-elbow-expert-v1.npz --sizes 125 250 500 1000 --markdown results/bc_data_scale_elbow.md
 	$(PY) -m training.datasets generate --env RRPassiveElbow-v0 --episodes 4000 --seed 0 --out $(OUT)/elbow-4000 --workers 2 --no-progress
 	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/elbow-4000/rr-passive-elbow-expert-v1.npz --sizes 1000 2000 4000 --markdown results/bc_data_scale_elbow_large.md
-	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --winding 0 0 --sizes 100 200 --markdown results/bc_one_class_elbow.md
+	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/elbow-1000/rr-passive-elbow-expert-v1.npz --winding 0 0 --sizes 100 200 --markdown results/bc_one_class_elbow.md
 	$(PY) -m benchmarks.dagger_label_classes --datasets-path $(OUT)/benchmark/datasets --agent $(OUT)/benchmark/agents/RRPassiveElbow-v0/bc --episodes 100 --beta 0.3 --cold-episodes 20 --cold-every 8 --markdown results/dagger_label_classes.md
-	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --winding-all 0 0 --sizes 100 200 1000 --markdown results/bc_all_classes_elbow.md
-	$(PY) -m benchmarks.plan_library_scale --npz $(OUT)/benchmark-full/datasets/rr-passive-elbow-expert-v1.npz --demos 1000 --extra 0 2000 6000 --markdown results/plan_library_elbow.md
+	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/elbow-1000/rr-passive-elbow-expert-v1.npz --winding-all 0 0 --sizes 100 200 1000 --markdown results/bc_all_classes_elbow.md
+	$(PY) -m benchmarks.plan_library_scale --npz $(OUT)/elbow-1000/rr-passive-elbow-expert-v1.npz --demos 1000 --extra 0 2000 6000 --markdown results/plan_library_elbow.md
 	$(PY) -m benchmarks.plan_network_scale --library $(OUT)/benchmark/agents/RRPassiveElbow-v0/plan-library --env RRPassiveElbow-v0 --sizes 1000 3116 --sobolev 0 0.1 --epochs 100 --markdown results/plan_network_elbow.md
 	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark/agents/RRPassiveShoulder-v0/bc --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_bc.md
 	$(PY) -m benchmarks.handover --agent $(OUT)/benchmark/agents/RRPassiveShoulder-v0/dagger --env RRPassiveShoulder-v0 --m 0,1,2,4 --markdown results/handover_shoulder_dagger.md
