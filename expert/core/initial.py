@@ -29,6 +29,7 @@ linear blend so that they start at the new ``x0`` and end on the new fixed targe
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from typing import NamedTuple
 
 import numpy as np
@@ -37,7 +38,16 @@ from expert.core.nodes import nodes_from_trajectory, warm_nodes
 from expert.problem import Problem
 from rr_env.dynamics import holonomic_offset, mass_matrix_c, momentum_c
 
-__all__ = ["Start", "line_states", "bump_states", "start_from", "default_starts", "warm_start", "LADDER"]
+__all__ = [
+    "Start",
+    "line_states",
+    "bump_states",
+    "start_from",
+    "default_starts",
+    "iter_default_starts",
+    "warm_start",
+    "LADDER",
+]
 
 LADDER: tuple[tuple[float, float], ...] = (
     (0.0, 0.0),
@@ -99,9 +109,12 @@ def line_states(problem: Problem) -> np.ndarray:
     return x
 
 
-def bump_states(problem: Problem, passive_amp: float, actuated_amp: float) -> np.ndarray:
-    """The line plus ``A sin^2(pi t / T)`` on the passive and on the actuated joint's angle."""
-    x = line_states(problem)
+def bump_states(
+    problem: Problem, passive_amp: float, actuated_amp: float, line: np.ndarray | None = None
+) -> np.ndarray:
+    """The line plus ``A sin^2(pi t / T)`` on the passive and on the actuated joint's angle; ``line``: the
+    problem's :func:`line_states`, when already computed (copied, not changed)."""
+    x = line_states(problem) if line is None else line.copy()
     s = np.linspace(0.0, 1.0, problem.N + 1)
     b, db = np.sin(np.pi * s) ** 2, np.pi / problem.T * np.sin(2.0 * np.pi * s)
     q = 1 if problem.passive == "elbow" else 0
@@ -131,17 +144,22 @@ def _label(pa: float, aa: float, passive: str) -> str:
 
 def default_starts(problem: Problem, n_starts: int, seed: int = 0) -> list[Start]:
     """The first ``n_starts`` default starts (see the module docstring)."""
+    return list(iter_default_starts(problem, n_starts, seed))
+
+
+def iter_default_starts(problem: Problem, n_starts: int, seed: int = 0) -> Iterator[Start]:
+    """The first ``n_starts`` default starts, each built when it is asked for (the same starts, to the bit, as
+    :func:`default_starts`: the random amplitudes are all drawn first, the line computed once)."""
     if n_starts < 1:
         raise ValueError(f"n_starts must be >= 1, got {n_starts}")
     amps = list(LADDER[:n_starts])
     rng = np.random.default_rng(seed)
     while len(amps) < n_starts:
         amps.append((float(rng.uniform(-2.5 * math.pi, 2.5 * math.pi)), float(rng.uniform(-math.pi, math.pi))))
-    out = []
+    line = line_states(problem)
     for i, (pa, aa) in enumerate(amps):
         label = _label(pa, aa, problem.passive) if i < len(LADDER) else "random " + _label(pa, aa, problem.passive)
-        out.append(start_from(problem, bump_states(problem, pa, aa), label))
-    return out
+        yield start_from(problem, bump_states(problem, pa, aa, line), label)
 
 
 def warm_start(

@@ -35,7 +35,7 @@ import numpy as np
 
 from expert.core import discretization as dz
 from expert.core.globalization import regularized_newton
-from expert.core.initial import Start, default_starts, warm_start
+from expert.core.initial import Start, iter_default_starts, warm_start
 from expert.core.newton import NewtonResult, damped_newton_compiled
 from expert.core.nodes import trajectory_from_nodes
 from expert.problem import Problem
@@ -73,6 +73,17 @@ REPLAY_TOL = 1e-6
 midpoint, same N), reach the imposed target components to this tolerance (the suite's check)."""
 
 
+AGREE: int | None = 3
+"""The multistart stops once this many converged starts reach its lowest J that replays (to :data:`AGREE_RTOL`):
+the ladder's starts and the random bumps fall into a few basins, and a J that three starts from different bumps
+reach is the lowest the remaining starts reach on the problems it was checked on (``benchmarks/cold_classes.py``:
+the paper's problems and sampler-like tasks of each class and arm).  None: every start runs."""
+
+AGREE_RTOL = 1e-8
+"""Relative difference of J under which two converged starts count as reaching the same optimum (starts that
+converge to one minimum agree to about 1e-12)."""
+
+
 class _ReplayCheck:
     """Picks the multistart's answer: the converged start of lowest J whose controls replay onto the target.
 
@@ -90,6 +101,18 @@ class _ReplayCheck:
         """True when the controls of ``res`` replay onto the target within :data:`REPLAY_TOL`."""
         _, u, _ = trajectory_from_nodes(self.disc.full(res.z), self.problem.h)
         return verify_solution(self.problem, u, float(self.problem.h * np.sum(u * u)), REPLAY_TOL).ok
+
+    def agreeing(self) -> int:
+        """How many converged attempts reach the lowest converged J to :data:`AGREE_RTOL`, when that J replays
+        onto the target (replayed only once :data:`AGREE` attempts reach it); else 0."""
+        conv = [a[1].cost for i, a in enumerate(self.attempts) if a[0].converged and i not in self.rejected]
+        if not conv:
+            return 0
+        c = min(conv)
+        n = sum(1 for v in conv if abs(v - c) <= AGREE_RTOL * abs(c))
+        if n < AGREE or self.best() is None or self.attempts[self.best()][1].cost != c:
+            return 0
+        return n
 
     def best(self) -> int | None:
         """Index of the lowest-J converged attempt that replays, or None."""
@@ -186,14 +209,19 @@ def solve_plain(problem: Problem, *, guess: Solution | None = None, options: Sol
                 "warm start did not converge: " + best[0].message,
             )
 
-    starts = default_starts(problem, max(opts.n_starts, opts.max_starts), opts.seed)
+    starts = iter_default_starts(problem, max(opts.n_starts, opts.max_starts), opts.seed)
     replay = _ReplayCheck(problem, disc, attempts)
+    agreed = 0
     for i, start in enumerate(starts):
         if i >= opts.n_starts and replay.best() is not None:
             break
         res, rep = _run(disc, start, "regularized", opts)
         reports.append(rep)
         attempts.append((res, rep))
+        if res.converged and AGREE is not None:
+            agreed = replay.agreeing()
+            if agreed >= AGREE:
+                break
     best = replay.best()
     conv = [(i, a) for i, a in enumerate(attempts) if a[0].converged and i not in replay.rejected]
     n_default = opts.n_starts
@@ -212,6 +240,7 @@ def solve_plain(problem: Problem, *, guess: Solution | None = None, options: Sol
         how = (
             f"{prefix}multistart: {len(conv)}/{len(attempts)} starts converged, lowest J = {rep.cost:.6g} from "
             f"start {best} ({rep.label}); distinct J: {', '.join(f'{c:.6g}' for c in costs)}{spurious}{imp_note}"
+            + (f"; stopped: {agreed} starts reached the lowest J" if AGREE is not None and agreed >= AGREE else "")
         )
         return _solution(problem, disc, res, how, reports, t0, 0, res.message)
     if replay.rejected:
