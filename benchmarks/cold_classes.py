@@ -10,8 +10,8 @@ problem; no library applies to them either):
 | fixed T | passive elbow, rest to rest (the sampler's task); on the paper's arm also the paper's problems 1 and 3 |
 | final value | free final components: passive elbow with dtheta1(T) free, passive shoulder (theta1(T), dtheta1(T) free: the sampler's task); on the paper's arm also the paper's problems 2 and 4 |
 | free initial | passive elbow with dtheta1(0) free (``expert.variants.final_value``: the time-reversed problem) |
-| free final time | passive elbow, ``T_bounds = (1, 3)``, ``time_weight = --w`` (IPOPT: T a variable of the same NLP) |
-| torque limits | passive elbow, ``max_torque`` = 0.8 x the peak |u| of the unconstrained optimum (solved before timing) |
+| free final time | the sampler's tasks of both joints, ``T_bounds = (1, 3)``, ``time_weight = --w`` (passive elbow; a hundredth of it for the passive shoulder) (IPOPT: T a variable of the same NLP) |
+| torque limits | the sampler's tasks of both joints, ``max_torque`` = 0.8 x the peak |u| of the unconstrained optimum (solved before timing) |
 
 Each task is solved ``--repeat`` times by each solver, by turns (expert, IPOPT, expert, ...), and the median
 kept; a class's figure is the median over its tasks, and ``x IPOPT`` = IPOPT's median / the expert's (> 1: the
@@ -19,7 +19,7 @@ expert is faster).  The first solves of each kind run before any timing (JIT and
 Every solution is verified independently (``expert.replay.verify_solution``: the controls replay onto the target
 to 1e-6, the cost recomputed); J is compared where both solve (``J_e > J_i (1 + 1e-6)`` counts as higher).
 Column "vs all starts": the expert's default J against the same solve with every default start run
-(``expert.core.multistart.AGREE = None``, the multistart before it stopped on agreeing starts), untimed.
+(``expert.core.multistart.AGREE`` None for both joints, the multistart before it stopped on agreeing starts), untimed.
 
     python -m benchmarks.cold_classes [--n 6] [--seed 0] [--repeat 3] [--markdown results/cold_classes.md]
 """
@@ -51,6 +51,9 @@ OTHER_ARM = ArmParams(m1=2.0, m2=0.5, l1=0.8, l2=1.2, r1=0.4, r2=0.6, Iz1=0.1, I
 
 CLASSES = ("fixed T", "final value", "free initial", "free final time", "torque limits")
 T_BOUNDS = (1.0, 3.0)
+WEIGHT = {"elbow": 1.0, "shoulder": 0.01}
+"""The time weight of a free-final-time task, times ``--w``: the passive shoulder's sampled tasks cost about a
+hundredth of the passive elbow's."""
 REL = 1e-6
 
 
@@ -157,7 +160,7 @@ def _expert(problem: Problem) -> Run:
 
 def _all_starts(problem: Problem) -> Run:
     """The expert with every default start run (the multistart before its early stop)."""
-    saved, multistart.AGREE = multistart.AGREE, None
+    saved, multistart.AGREE = multistart.AGREE, dict.fromkeys(multistart.AGREE)
     try:
         return _expert(problem)
     finally:
@@ -190,13 +193,19 @@ def tasks(cls: str, arm: str, n: int, seed: int, w: float) -> list[tuple[str, Pr
         return out + [(f"shoulder {i}", p) for i, p in enumerate(_sampled("shoulder", n, seed, params))]
     if cls == "free initial":
         return [(f"elbow {i}", dataclasses.replace(p, x0=(*p.x0[:2], None, p.x0[3]))) for i, p in enumerate(elbow)]
+    shoulder = _sampled("shoulder", n, seed, params)
     if cls == "free final time":
         return [
-            (f"elbow {i}", dataclasses.replace(p, T=None, T_bounds=T_BOUNDS, time_weight=w))
-            for i, p in enumerate(elbow)
+            (f"{p.passive} {i}", dataclasses.replace(p, T=None, T_bounds=T_BOUNDS, time_weight=w * WEIGHT[p.passive]))
+            for ps in (elbow, shoulder)
+            for i, p in enumerate(ps)
         ]
     if cls == "torque limits":
-        return [(f"elbow {i}", dataclasses.replace(p, max_torque=0.8 * _peak(p))) for i, p in enumerate(elbow)]
+        return [
+            (f"{p.passive} {i}", dataclasses.replace(p, max_torque=0.8 * _peak(p)))
+            for ps in (elbow, shoulder)
+            for i, p in enumerate(ps)
+        ]
     raise ValueError(f"unknown class {cls!r}")
 
 
@@ -278,7 +287,7 @@ class ColdClassesCommand(Command):
     repeat: int = 3
     """Timed solves of each task by each solver (by turns); the median is kept."""
     w: float = 100.0
-    """Time weight of the free-final-time tasks [J/s]."""
+    """Time weight of the passive elbow's free-final-time tasks [J/s] (the passive shoulder's: a hundredth)."""
     classes: tuple[str, ...] = dataclasses.field(default=CLASSES, metadata={"cli": {"choices": list(CLASSES)}})
     """The problem classes."""
     check_all_starts: bool = True
@@ -310,7 +319,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"Cold default `expert.solve` against CasADi + IPOPT (exact Hessian, the same midpoint transcription, "
             f"from the straight line), N = 64, target angles literal; {a.n} sampled tasks per passive joint, class "
             f"and arm (seed {a.seed}), median of {a.repeat} solves per task by turns; the other arm: {OTHER_ARM}; "
-            f"free final time: T in {T_BOUNDS}, w = {a.w:g} (J + w T compared).\n"
+            f"free final time: T in {T_BOUNDS}, w = {a.w:g} (passive elbow), {a.w * WEIGHT['shoulder']:g} (passive "
+            f"shoulder), J + w T compared.\n"
         )
         print(table(results, a.check_all_starts))
     return 0

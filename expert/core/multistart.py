@@ -73,11 +73,15 @@ REPLAY_TOL = 1e-6
 midpoint, same N), reach the imposed target components to this tolerance (the suite's check)."""
 
 
-AGREE: int | None = 3
-"""The multistart stops once this many converged starts reach its lowest J that replays (to :data:`AGREE_RTOL`):
-the ladder's starts and the random bumps fall into a few basins, and a J that three starts from different bumps
-reach is the lowest the remaining starts reach on the problems it was checked on (``benchmarks/cold_classes.py``:
-the paper's problems and sampler-like tasks of each class and arm).  None: every start runs."""
+AGREE: dict[str, int | None] = {"elbow": None, "shoulder": 6}
+"""Per passive joint: the multistart stops after its first this many default starts when every one of them
+converged to the same J (to :data:`AGREE_RTOL`) and that J replays onto the target; None: every start runs
+(``n_starts``, more while none converged).  On the passive shoulder most problems have one basin (the paper's
+problems 3 and 4: all 16 starts reach one J), and the rule kept the optimum of every multistart of 400 sampled
+tasks, two seeds, on two arms (``docs/experiments/cold-classes.md``), while stopping after five starts lost
+it on two (the first five reached a J 5 % above the sixth's).  On the passive elbow no rule tried kept it: its
+lowest J is often reached by one or two of the 16 starts, late, and even the first six, seven or eight starts
+all agreeing was followed by a lower J on sampled tasks."""
 
 AGREE_RTOL = 1e-8
 """Relative difference of J under which two converged starts count as reaching the same optimum (starts that
@@ -102,17 +106,18 @@ class _ReplayCheck:
         _, u, _ = trajectory_from_nodes(self.disc.full(res.z), self.problem.h)
         return verify_solution(self.problem, u, float(self.problem.h * np.sum(u * u)), REPLAY_TOL).ok
 
-    def agreeing(self) -> int:
-        """How many converged attempts reach the lowest converged J to :data:`AGREE_RTOL`, when that J replays
-        onto the target (replayed only once :data:`AGREE` attempts reach it); else 0."""
-        conv = [a[1].cost for i, a in enumerate(self.attempts) if a[0].converged and i not in self.rejected]
-        if not conv:
-            return 0
-        c = min(conv)
-        n = sum(1 for v in conv if abs(v - c) <= AGREE_RTOL * abs(c))
-        if n < AGREE or self.best() is None or self.attempts[self.best()][1].cost != c:
-            return 0
-        return n
+    def unanimous(self, first: int) -> bool:
+        """True when the attempts from index ``first`` on all converged to one J (to :data:`AGREE_RTOL`) and the
+        lowest of them replays onto the target."""
+        own = self.attempts[first:]
+        if not all(a[0].converged for a in own):
+            return False
+        costs = [a[1].cost for a in own]
+        c = min(costs)
+        if not all(abs(v - c) <= AGREE_RTOL * abs(c) for v in costs):
+            return False
+        best = self.best()
+        return best is not None and best >= first
 
     def best(self) -> int | None:
         """Index of the lowest-J converged attempt that replays, or None."""
@@ -211,17 +216,18 @@ def solve_plain(problem: Problem, *, guess: Solution | None = None, options: Sol
 
     starts = iter_default_starts(problem, max(opts.n_starts, opts.max_starts), opts.seed)
     replay = _ReplayCheck(problem, disc, attempts)
-    agreed = 0
+    first = len(attempts)  # the default starts' attempts (after a failed warm start's)
+    agree = AGREE.get(problem.passive)
+    stopped = False
     for i, start in enumerate(starts):
         if i >= opts.n_starts and replay.best() is not None:
             break
         res, rep = _run(disc, start, "regularized", opts)
         reports.append(rep)
         attempts.append((res, rep))
-        if res.converged and AGREE is not None:
-            agreed = replay.agreeing()
-            if agreed >= AGREE:
-                break
+        if i + 1 == agree and agree < opts.n_starts and replay.unanimous(first):
+            stopped = True
+            break
     best = replay.best()
     conv = [(i, a) for i, a in enumerate(attempts) if a[0].converged and i not in replay.rejected]
     n_default = opts.n_starts
@@ -240,7 +246,7 @@ def solve_plain(problem: Problem, *, guess: Solution | None = None, options: Sol
         how = (
             f"{prefix}multistart: {len(conv)}/{len(attempts)} starts converged, lowest J = {rep.cost:.6g} from "
             f"start {best} ({rep.label}); distinct J: {', '.join(f'{c:.6g}' for c in costs)}{spurious}{imp_note}"
-            + (f"; stopped: {agreed} starts reached the lowest J" if AGREE is not None and agreed >= AGREE else "")
+            + (f"; stopped: the first {agree} starts all reached it" if stopped else "")
         )
         return _solution(problem, disc, res, how, reports, t0, 0, res.message)
     if replay.rejected:

@@ -30,6 +30,13 @@
 4. **Stationarity**: ``dJ/dT`` at ``T*`` by central differences of two warm solves (one-sided at a bound);
    at an interior optimum ``dJ/dT = -w``.
 
+A **rest-to-rest** task (:func:`rest_to_rest`; with ``cold_scan`` None, the default) needs no scan and no Brent search:
+by the law below, the branch of every solution has its optimal horizon in closed form (:func:`law_horizon`),
+where one warm solve retimes it, and ``dJ/dT = -3 J / T``.  So the search is the cold solve, the retimed warm
+solve at the branch's ``T*``, and the cold check there (step 3: a lower branch restarts from it, its own ``T*``
+again by the law); it reaches the optimum the scan and Brent converge to (to ``xtol``) with two cold and one or
+two warm solves instead of two cold and about fifty warm ones.
+
 A bound is **active** when the minimum of ``F`` over the evaluated horizons is at ``T_min`` or ``T_max`` and
 ``F`` decreases towards it; the result says so (``bound_active``, ``message``).  With ``w = 0`` this is always
 the upper bound for rest-to-rest tasks: retiming a discrete trajectory from ``T`` to ``T / s`` (angles
@@ -65,6 +72,7 @@ __all__ = [
     "solve_free_time",
     "solve_free_time_problem",
     "rest_to_rest",
+    "law_horizon",
     "fixed_horizon",
 ]
 
@@ -83,7 +91,8 @@ class FreeTimeOptions:
     | ``cold_scan`` [None] | also a cold solve at every scan point (``n_scan - 1`` more cold solves), so that the search
     starts from the lowest branch the multistart finds anywhere on the scan, not only near ``problem.T``.  ``None``:
     yes unless the task is rest to rest (:func:`rest_to_rest`; there retiming maps every branch onto itself, so
-    the cold solves add nothing) |
+    the cold solves add nothing, and the law replaces the scan and Brent: below); False: the scan and Brent
+    without the cold scan, also for a rest-to-rest task |
     | ``fd_step`` [1e-4] | relative step of the central difference for dJ/dT |
     | ``inner`` [SolverOptions()] | options of the inner :func:`expert.solve` calls |
     """
@@ -259,7 +268,92 @@ def solve_free_time(
     i0 = int(np.argmin([abs(math.log(g / T_start)) for g in grid]))
 
     cold_scan = (not rest_to_rest(problem)) if opts.cold_scan is None else opts.cold_scan
+    law = opts.cold_scan is None and rest_to_rest(problem)
     seed = S.cold(grid[i0])
+    rounds, note, i0 = (_by_law if law else _by_search)(S, seed, grid, i0, lo, hi, cold_scan)
+
+    cands = [t for t in S.best if math.isfinite(S.F(t))]
+    if not cands:
+        sol = S.best[grid[i0]]
+        return FreeTimeSolution(
+            grid[i0],
+            sol,
+            sol.cost,
+            math.inf,
+            w,
+            (lo, hi),
+            False,
+            1,
+            "no inner solve converged: " + sol.message,
+            None,
+            math.nan,
+            _curve(S),
+            S.n_solves,
+            S.n_cold,
+            rounds,
+            time.perf_counter() - t0,
+        )
+    Tstar = min(cands, key=S.F)
+    sol = S.best[Tstar]
+    # 4. dJ/dT by finite differences (warm solves from T*), one-sided at a bound; by the law for rest to rest
+    d = opts.fd_step * Tstar
+    up = S.warm(min(Tstar + d, hi), sol) if Tstar + d <= hi and not law else None
+    dn = S.warm(max(Tstar - d, lo), sol) if Tstar - d >= lo and not law else None
+    ok = lambda s: s is not None and s.success  # noqa: E731
+    if law:
+        dJdT = -3.0 * sol.cost / Tstar
+    elif ok(up) and ok(dn):
+        dJdT = (up.cost - dn.cost) / (up.problem.T - dn.problem.T)
+    elif ok(up):
+        dJdT = (up.cost - sol.cost) / (up.problem.T - Tstar)
+    elif ok(dn):
+        dJdT = (sol.cost - dn.cost) / (Tstar - dn.problem.T)
+    else:
+        dJdT = math.nan
+    dF = dJdT + w
+    bound = None
+    tol_T = 2.0 * opts.xtol
+    if Tstar >= hi - tol_T and not dF > 0.0:
+        bound = "upper"
+    elif Tstar <= lo + tol_T and not dF < 0.0:
+        bound = "lower"
+    if bound == "upper":
+        why = ""
+        if w == 0.0:
+            law = ": J T^3 is constant for this rest-to-rest task" if rest_to_rest(problem) else ""
+            why = f" (with w = 0 the energy alone decreases with T{law})"
+        head = f"upper bound active: T* = T_max = {hi:g} s, J + w T still decreases there (dJ/dT + w = {dF:.3g}){why}"
+    elif bound == "lower":
+        head = f"lower bound active: T* = T_min = {lo:g} s, J + w T still increases there (dJ/dT + w = {dF:.3g})"
+    else:
+        head = f"interior optimum T* = {Tstar:.6g} s (dJ/dT + w = {dF:.3g} by central differences)"
+    msg = f"{head}; J = {sol.cost:.6g}, J + w T = {S.F(Tstar):.6g}; {S.n_solves} inner solves ({S.n_cold} cold){note}"
+    return FreeTimeSolution(
+        Tstar,
+        sol,
+        sol.cost,
+        S.F(Tstar),
+        w,
+        (lo, hi),
+        bool(sol.success),
+        0 if sol.success else 1,
+        msg,
+        bound,
+        dJdT,
+        _curve(S),
+        S.n_solves,
+        S.n_cold,
+        rounds,
+        time.perf_counter() - t0,
+    )
+
+
+def _by_search(
+    S: _Search, seed: Solution, grid: list[float], i0: int, lo: float, hi: float, cold_scan: bool
+) -> tuple[int, str, int]:
+    """Steps 1-3 of the module docstring (scan, Brent, cold check) from the cold ``seed`` at ``grid[i0]``: the
+    rounds, the note for the message, and the scan index of the last seed."""
+    opts = S.opts
     rounds = 0
     note = ""
     while True:
@@ -315,78 +409,53 @@ def solve_free_time(
             note += "; cold check at T* agrees"
         break
 
-    cands = [t for t in S.best if math.isfinite(S.F(t))]
-    if not cands:
-        sol = S.best[grid[i0]]
-        return FreeTimeSolution(
-            grid[i0],
-            sol,
-            sol.cost,
-            math.inf,
-            w,
-            (lo, hi),
-            False,
-            1,
-            "no inner solve converged: " + sol.message,
-            None,
-            math.nan,
-            _curve(S),
-            S.n_solves,
-            S.n_cold,
-            rounds,
-            time.perf_counter() - t0,
-        )
-    Tstar = min(cands, key=S.F)
-    sol = S.best[Tstar]
-    # 4. dJ/dT by finite differences (warm solves from T*), one-sided at a bound
-    d = opts.fd_step * Tstar
-    up = S.warm(min(Tstar + d, hi), sol) if Tstar + d <= hi else None
-    dn = S.warm(max(Tstar - d, lo), sol) if Tstar - d >= lo else None
-    ok = lambda s: s is not None and s.success  # noqa: E731
-    if ok(up) and ok(dn):
-        dJdT = (up.cost - dn.cost) / (up.problem.T - dn.problem.T)
-    elif ok(up):
-        dJdT = (up.cost - sol.cost) / (up.problem.T - Tstar)
-    elif ok(dn):
-        dJdT = (sol.cost - dn.cost) / (Tstar - dn.problem.T)
-    else:
-        dJdT = math.nan
-    dF = dJdT + w
-    bound = None
-    tol_T = 2.0 * opts.xtol
-    if Tstar >= hi - tol_T and not dF > 0.0:
-        bound = "upper"
-    elif Tstar <= lo + tol_T and not dF < 0.0:
-        bound = "lower"
-    if bound == "upper":
-        why = ""
-        if w == 0.0:
-            law = ": J T^3 is constant for this rest-to-rest task" if rest_to_rest(problem) else ""
-            why = f" (with w = 0 the energy alone decreases with T{law})"
-        head = f"upper bound active: T* = T_max = {hi:g} s, J + w T still decreases there (dJ/dT + w = {dF:.3g}){why}"
-    elif bound == "lower":
-        head = f"lower bound active: T* = T_min = {lo:g} s, J + w T still increases there (dJ/dT + w = {dF:.3g})"
-    else:
-        head = f"interior optimum T* = {Tstar:.6g} s (dJ/dT + w = {dF:.3g} by central differences)"
-    msg = f"{head}; J = {sol.cost:.6g}, J + w T = {S.F(Tstar):.6g}; {S.n_solves} inner solves ({S.n_cold} cold){note}"
-    return FreeTimeSolution(
-        Tstar,
-        sol,
-        sol.cost,
-        S.F(Tstar),
-        w,
-        (lo, hi),
-        bool(sol.success),
-        0 if sol.success else 1,
-        msg,
-        bound,
-        dJdT,
-        _curve(S),
-        S.n_solves,
-        S.n_cold,
-        rounds,
-        time.perf_counter() - t0,
-    )
+    return rounds, note, i0
+
+
+def law_horizon(sol: Solution, T_bounds: tuple[float, float], w: float) -> float:
+    """The optimal horizon of the branch of ``sol`` (a solution of a rest-to-rest task, :func:`rest_to_rest`):
+    the minimiser of ``J T^3 / T'^3 + w T'`` over ``T'`` in ``T_bounds``, ``(3 J T^3 / w)^(1/4)`` clipped to them
+    (the upper bound for ``w = 0``)."""
+    lo, hi = T_bounds
+    if w == 0.0:
+        return hi
+    return min(max((3.0 * sol.cost * sol.problem.T**3 / w) ** 0.25, lo), hi)
+
+
+def _by_law(
+    S: _Search, seed: Solution, grid: list[float], i0: int, lo: float, hi: float, cold_scan: bool
+) -> tuple[int, str, int]:
+    """The search of a rest-to-rest task (module docstring): retiming maps every discrete trajectory of one
+    horizon onto one of another with ``J T^3`` unchanged, so the branch of the cold ``seed`` has its optimum at
+    :func:`law_horizon` exactly, where a warm solve retimes it (what the scan and Brent converge to, to
+    ``xtol``); then the cold check of step 3 at that horizon, a lower branch restarting the search from it."""
+    opts, branch, rounds, note = S.opts, seed, 0, ""
+    while branch.success:
+        rounds += 1
+        Tstar = law_horizon(branch, (lo, hi), S.w)
+        if Tstar != branch.problem.T:
+            S.warm(Tstar, branch)
+        if not opts.cold_check:
+            break
+        kept = S.best[Tstar]
+        cold = S.cold(Tstar)
+        if not cold.success:
+            note += "; the cold solve at T* did not converge (no check)"
+        elif kept.success and cold.cost > kept.cost * (1.0 + 1e-9):
+            note += f"; cold check at T*: the multistart found J = {cold.cost:.6g}, above the kept {kept.cost:.6g}"
+        elif kept.success and cold.cost >= kept.cost * (1.0 - 1e-9):
+            note += "; cold check at T* agrees"
+        elif rounds < opts.max_rounds:
+            note += (
+                f"; round {rounds}: the cold solve at T = {Tstar:.6g} found J = {cold.cost:.6g} below the retimed "
+                f"branch's {kept.cost:.6g}, search restarted from it"
+            )
+            branch = cold
+            continue
+        else:
+            note += f"; the last cold check was still lower (J = {cold.cost:.6g}); rounds exhausted"
+        break
+    return max(rounds, 1), note + "; rest to rest: T* of each branch by the law J T^3 = const", i0
 
 
 def _curve(S: _Search) -> tuple[tuple[float, float], ...]:

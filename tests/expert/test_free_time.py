@@ -135,3 +135,20 @@ def test_failed_inner_solves_are_reported_not_hidden():
 
     d = json.loads(json.dumps(r.summary(), allow_nan=False))
     assert d["objective"] is None and d["success"] is False
+
+
+@pytest.mark.parametrize("w, bounds", [(1e4, (0.5, 5.0)), (0.0, (0.5, 3.0)), (1e5, (1.2, 3.0))])
+def test_rest_to_rest_law_reaches_the_searched_optimum(w, bounds):
+    """A rest-to-rest task: the branch's T* in closed form (law_horizon) with two cold and one warm solve gives the
+    optimum that the scan and Brent search (cold_scan=False) converge to, with J + w T no higher."""
+    p = paper_problem(2, N=N)  # dtheta1(T) free, every fixed velocity zero
+    assert rest_to_rest(p)
+    law = solve_free_time(p, T_bounds=bounds, time_weight=w, solve=solve)
+    search = solve_free_time(p, T_bounds=bounds, time_weight=w, options=FreeTimeOptions(cold_scan=False), solve=solve)
+    assert law.success and search.success and law.bound_active == search.bound_active
+    assert law.n_cold == 2 and law.n_solves <= 3 < search.n_solves
+    assert law.T == pytest.approx(search.T, abs=1e-5)
+    assert law.objective <= search.objective * (1 + 1e-10)
+    assert law.objective == pytest.approx(search.objective, rel=1e-9)
+    assert law.dJdT == pytest.approx(search.dJdT, rel=1e-3)
+    assert "J T^3 = const" in law.message

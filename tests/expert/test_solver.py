@@ -11,6 +11,7 @@ from expert import Problem, Solution, SolverOptions, paper_problem, solve
 from expert.core import discretization as dz
 from expert.core import multistart as ms
 from expert.core import nodes
+from expert.core.initial import LADDER, bump_states, iter_default_starts, start_from
 from expert.core.newton import NewtonResult
 from expert.replay import verify_solution
 from expert.solution import SPURIOUS
@@ -247,3 +248,31 @@ def test_replay_check_accepts_a_real_solution_and_rejects_perturbed_controls():
     U2 = U.copy()
     U2[:, 4] *= 1.01  # 1 % more torque everywhere: the replay misses the target
     assert not chk.replays(res._replace(z=U2.ravel()))
+
+
+def test_multistart_stops_when_its_first_starts_agree_and_keeps_the_optimum(monkeypatch):
+    """Problem 4 (the passive shoulder's one basin): the first ms.AGREE["shoulder"] default starts all converge to
+    one J, the multistart stops there and returns the optimum that every start reaches; problem 2 (the passive
+    elbow, several optima): no stop, every default start runs."""
+    p4, p2 = paper_problem(4, N=32), paper_problem(2, N=32)
+    early, early2, agree = solve(p4), solve(p2), ms.AGREE["shoulder"]
+    monkeypatch.setattr(ms, "AGREE", {"elbow": None, "shoulder": None})
+    full, full2 = solve(p4), solve(p2)
+    assert len(full.starts) == 16 and len(early.starts) == agree < 16
+    assert f"stopped: the first {agree} starts all reached it" in early.how
+    assert all(abs(r.cost - full.cost) <= 1e-9 * full.cost for r in full.starts)  # one basin: the stop is exact
+    assert early.success and early.local_minimum and abs(early.cost - full.cost) <= 1e-9 * full.cost
+    np.testing.assert_allclose(early.u, full.u, rtol=0, atol=1e-6 * np.abs(full.u).max())
+    assert len(early2.starts) == len(full2.starts) == 16 and "stopped" not in early2.how
+    assert early2.cost == full2.cost and np.array_equal(early2.u, full2.u)  # no stop: the same floats
+
+
+def test_lazy_default_starts_are_the_listed_ones():
+    """The multistart builds its default starts one at a time (the line computed once): the same node vectors,
+    to the bit, as building each start from scratch."""
+    p = paper_problem(2, N=16)
+    lazy = list(iter_default_starts(p, 9, 3))
+    rng = np.random.default_rng(3)
+    amps = list(LADDER) + [(rng.uniform(-2.5 * math.pi, 2.5 * math.pi), rng.uniform(-math.pi, math.pi)) for _ in "ab"]
+    for s, (pa, aa) in zip(lazy, amps, strict=True):
+        assert np.array_equal(s.X, start_from(p, bump_states(p, pa, aa), "").X)
