@@ -64,6 +64,8 @@ bench: $(STAMP)
 	$(EXPERT) -m benchmarks.expert_suite --passive elbow --n 200 --seed 0 --no-progress --markdown results/expert_suite_elbow.md
 	$(EXPERT) -m benchmarks.expert_suite --passive elbow --n 200 --seed 0 --max-torque 400 --no-progress --markdown results/expert_suite_elbow_400.md
 	$(EXPERT) -m benchmarks.bench_expert --n 200 --no-chain --markdown results/bench_expert.md
+	$(EXPERT) -m benchmarks.cold_classes --markdown results/cold_classes.md
+	$(EXPERT) -m benchmarks.multistart_stop --n 50 --seeds 7 11 --markdown results/multistart_stop.md
 	$(EXPERT) -m benchmarks.physical_arms --n 40 --seed 0 --markdown results/physical_arms.md
 	$(EXPERT) -m benchmarks.certificate_survey --N 64 --starts 16 --tasks 100 --markdown results/certificate_survey.md
 	$(EXPERT) -m benchmarks.free_time_curve --N 64 --w 1e3 1e4 1e5 --out $(OUT)/free_time --markdown results/free_time_curve.md

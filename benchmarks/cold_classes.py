@@ -160,7 +160,10 @@ def _expert(problem: Problem) -> Run:
 
 def _all_starts(problem: Problem) -> Run:
     """The expert with every default start run (the multistart before its early stop)."""
-    saved, multistart.AGREE = multistart.AGREE, dict.fromkeys(multistart.AGREE)
+    saved = getattr(multistart, "AGREE", None)  # None: code before the early stop
+    if saved is None:
+        return _expert(problem)
+    multistart.AGREE = dict.fromkeys(saved)
     try:
         return _expert(problem)
     finally:

@@ -21,7 +21,9 @@ second-order certificate (:mod:`expert.core.certificate`), and the problem class
    env's midpoint rule, the same N, to :data:`REPLAY_TOL`; a converged start that does not is a spurious root
    of the midpoint equations and is skipped, lazily, in increasing J) is returned, and ``how`` / ``starts``
    say which start gave it and what every start did.  (Warm-start solutions are not replayed: a replay costs
-   about as much as a warm solve.)
+   about as much as a warm solve.)  On the passive shoulder the multistart stops after its first
+   :data:`AGREE` starts when all of them converged to one J that replays (most passive-shoulder problems have
+   one basin); on the passive elbow every start runs.
 
 Status codes: :mod:`expert.solution`.
 """
