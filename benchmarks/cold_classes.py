@@ -240,24 +240,24 @@ def _compare(a: float, b: float) -> int:
     return -1 if a < b - tol else (1 if a > b + tol else 0)
 
 
-def table(results: dict[tuple[str, str], list[tuple[str, dict]]], check_all_starts: bool) -> str:
+def table(results: dict[tuple[str, str, str], list[tuple[str, dict]]], check_all_starts: bool) -> str:
     head = (
-        "| class | arm | tasks | expert solved | IPOPT solved | expert median ms | IPOPT median ms | x IPOPT | "
-        "expert J vs IPOPT: lower / equal / higher |"
+        "| class | arm | passive | tasks | expert solved | IPOPT solved | expert median ms | IPOPT median ms | "
+        "x IPOPT | expert J vs IPOPT: lower / equal / higher |"
     )
-    sep = "|---|---|---|---|---|---|---|---|---|"
+    sep = "|---|---|---|---|---|---|---|---|---|---|"
     if check_all_starts:
         head += " expert J vs all starts: lower / equal / higher |"
         sep += "---|"
     out = [head, sep]
     notes = []
-    for (cls, arm), rows in results.items():
+    for (cls, arm, passive), rows in results.items():
         rs = [r for _, r in rows]
         te = statistics.median(r["expert_s"] for r in rs) * 1e3
         ti = statistics.median(r["ipopt_s"] for r in rs) * 1e3
         cmp = [_compare(r["expert_value"], r["ipopt_value"]) for r in rs if r["expert_ok"] and r["ipopt_ok"]]
         line = (
-            f"| {cls} | {arm} | {len(rs)} | {sum(r['expert_ok'] for r in rs)} | {sum(r['ipopt_ok'] for r in rs)} | "
+            f"| {cls} | {arm} | {passive} | {len(rs)} | {sum(r['expert_ok'] for r in rs)} | {sum(r['ipopt_ok'] for r in rs)} | "
             f"{te:.1f} | {ti:.1f} | {ti / te:.2f} | {cmp.count(-1)} / {cmp.count(0)} / {cmp.count(1)} |"
         )
         if check_all_starts:
@@ -309,15 +309,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     with markdown(a.markdown, __file__, argv):
         solve(paper_problem(1))  # compile / load the JIT cache before any timing
         _ipopt(paper_problem(1))
-        results: dict[tuple[str, str], list[tuple[str, dict]]] = {}
+        results: dict[tuple[str, str, str], list[tuple[str, dict]]] = {}
         for cls in a.classes:
             for arm in ("paper", "other"):
                 todo = tasks(cls, arm, a.n, a.seed, a.w)
                 _expert(todo[0][1]), _ipopt(todo[0][1])  # warm-up of this class's code paths (untimed)
-                results[cls, arm] = [
-                    (name, measure(p, a.repeat, a.check_all_starts))
-                    for name, p in tqdm(todo, desc=f"{cls}, {arm} arm", leave=False)
-                ]
+                for name, p in tqdm(todo, desc=f"{cls}, {arm} arm", leave=False):
+                    results.setdefault((cls, arm, p.passive), []).append(
+                        (name, measure(p, a.repeat, a.check_all_starts))
+                    )
         print(
             f"Cold default `expert.solve` against CasADi + IPOPT (exact Hessian, the same midpoint transcription, "
             f"from the straight line), N = 64, target angles literal; {a.n} sampled tasks per passive joint, class "

@@ -33,7 +33,9 @@ def test_free_final_time_through_solve_obeys_the_exact_law():
     assert sol.problem.T_bounds is None and sol.problem.time_weight == 0.0
     ft = sol.info["free_time"]
     assert ft["bound_active"] is None and ft["T"] == sol.problem.T and "interior optimum" in ft["message"]
-    assert len(ft["curve"]) > 10 and sol.local_minimum is True
+    assert sol.local_minimum is True
+    # the cold seed and the branch's T* by the law (no scan): every evaluated horizon has J T^3 = J(1)
+    assert len(ft["curve"]) >= 2 and all(J * T**3 == pytest.approx(J1, rel=1e-8) for T, J in ft["curve"])
     json.dumps(sol.to_dict())
 
 
