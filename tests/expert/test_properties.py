@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from expert import Problem, SolverOptions
@@ -78,6 +78,7 @@ _BAD_OPTIONS = {
 )
 def test_invalid_solver_options_raise_value_error(case):
     field, bad = case
+    assume(not (field == "library_starts" and bad is None))  # None is its default: the arm's own count
     with pytest.raises(ValueError, match=f"SolverOptions.{field}"):
         SolverOptions(**{field: bad})
 
