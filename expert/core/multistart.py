@@ -21,7 +21,9 @@ second-order certificate (:mod:`expert.core.certificate`), and the problem class
    env's midpoint rule, the same N, to :data:`REPLAY_TOL`; a converged start that does not is a spurious root
    of the midpoint equations and is skipped, lazily, in increasing J) is returned, and ``how`` / ``starts``
    say which start gave it and what every start did.  (Warm-start solutions are not replayed: a replay costs
-   about as much as a warm solve.)
+   about as much as a warm solve.)  On the passive shoulder the multistart stops after its first
+   :data:`AGREE` starts when all of them converged to one J that replays (most passive-shoulder problems have
+   one basin); on the passive elbow every start runs.
 
 Status codes: :mod:`expert.solution`.
 """
@@ -35,7 +37,7 @@ import numpy as np
 
 from expert.core import discretization as dz
 from expert.core.globalization import regularized_newton
-from expert.core.initial import Start, default_starts, warm_start
+from expert.core.initial import Start, iter_default_starts, warm_start
 from expert.core.newton import NewtonResult, damped_newton_compiled
 from expert.core.nodes import trajectory_from_nodes
 from expert.problem import Problem
@@ -73,6 +75,21 @@ REPLAY_TOL = 1e-6
 midpoint, same N), reach the imposed target components to this tolerance (the suite's check)."""
 
 
+AGREE: dict[str, int | None] = {"elbow": None, "shoulder": 6}
+"""Per passive joint: the multistart stops after its first this many default starts when every one of them
+converged to the same J (to :data:`AGREE_RTOL`) and that J replays onto the target; None: every start runs
+(``n_starts``, more while none converged).  On the passive shoulder most problems have one basin (the paper's
+problems 3 and 4: all 16 starts reach one J), and the rule kept the optimum of every multistart of 400 sampled
+tasks, two seeds, on two arms (``docs/experiments/cold-classes.md``), while stopping after five starts lost
+it on two (the first five reached a J 5 % above the sixth's).  On the passive elbow no rule tried kept it: its
+lowest J is often reached by one or two of the 16 starts, late, and even the first six, seven or eight starts
+all agreeing was followed by a lower J on sampled tasks."""
+
+AGREE_RTOL = 1e-8
+"""Relative difference of J under which two converged starts count as reaching the same optimum (starts that
+converge to one minimum agree to about 1e-12)."""
+
+
 class _ReplayCheck:
     """Picks the multistart's answer: the converged start of lowest J whose controls replay onto the target.
 
@@ -90,6 +107,19 @@ class _ReplayCheck:
         """True when the controls of ``res`` replay onto the target within :data:`REPLAY_TOL`."""
         _, u, _ = trajectory_from_nodes(self.disc.full(res.z), self.problem.h)
         return verify_solution(self.problem, u, float(self.problem.h * np.sum(u * u)), REPLAY_TOL).ok
+
+    def unanimous(self, first: int) -> bool:
+        """True when the attempts from index ``first`` on all converged to one J (to :data:`AGREE_RTOL`) and the
+        lowest of them replays onto the target."""
+        own = self.attempts[first:]
+        if not all(a[0].converged for a in own):
+            return False
+        costs = [a[1].cost for a in own]
+        c = min(costs)
+        if not all(abs(v - c) <= AGREE_RTOL * abs(c) for v in costs):
+            return False
+        best = self.best()
+        return best is not None and best >= first
 
     def best(self) -> int | None:
         """Index of the lowest-J converged attempt that replays, or None."""
@@ -186,14 +216,20 @@ def solve_plain(problem: Problem, *, guess: Solution | None = None, options: Sol
                 "warm start did not converge: " + best[0].message,
             )
 
-    starts = default_starts(problem, max(opts.n_starts, opts.max_starts), opts.seed)
+    starts = iter_default_starts(problem, max(opts.n_starts, opts.max_starts), opts.seed)
     replay = _ReplayCheck(problem, disc, attempts)
+    first = len(attempts)  # the default starts' attempts (after a failed warm start's)
+    agree = AGREE.get(problem.passive)
+    stopped = False
     for i, start in enumerate(starts):
         if i >= opts.n_starts and replay.best() is not None:
             break
         res, rep = _run(disc, start, "regularized", opts)
         reports.append(rep)
         attempts.append((res, rep))
+        if i + 1 == agree and agree < opts.n_starts and replay.unanimous(first):
+            stopped = True
+            break
     best = replay.best()
     conv = [(i, a) for i, a in enumerate(attempts) if a[0].converged and i not in replay.rejected]
     n_default = opts.n_starts
@@ -212,6 +248,7 @@ def solve_plain(problem: Problem, *, guess: Solution | None = None, options: Sol
         how = (
             f"{prefix}multistart: {len(conv)}/{len(attempts)} starts converged, lowest J = {rep.cost:.6g} from "
             f"start {best} ({rep.label}); distinct J: {', '.join(f'{c:.6g}' for c in costs)}{spurious}{imp_note}"
+            + (f"; stopped: the first {agree} starts all reached it" if stopped else "")
         )
         return _solution(problem, disc, res, how, reports, t0, 0, res.message)
     if replay.rejected:
