@@ -25,7 +25,15 @@ def test_ctrl_c_inside_a_compiled_solve_stops_it_within_seconds():
     # the kernels compiled and cached first (a fresh checkout compiles them for a minute, under load longer), so
     # that the wait below ends inside the Newton loop, not in the compiler
     subprocess.run([*cmd[:7], "16", "--n-starts", "1"], capture_output=True, timeout=900, check=True)
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        # Python's own Ctrl-C handling in the child even where the test process ignores SIGINT (an ignored signal
+        # is inherited across exec, and Python then installs no KeyboardInterrupt handler)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     time.sleep(6.0)  # imported, set up, and in the first start's Newton loop
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
