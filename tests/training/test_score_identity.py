@@ -107,7 +107,9 @@ def test_an_evaluation_records_the_hash_of_the_agents_files(ppo_zip, tmp_path):
     d = training.save_sb3_agent(model, tmp_path / "saved")
     (d / ".lock").write_text("not the agent")  # hidden files (locks, staging) are not the agent's
     saved = training.load_agent(d).describe()
-    assert (saved["seed"], saved["timesteps"]) == (3, 192) and saved["wall_s"] > 0  # the model's own record
+    # the model's own record; from a loaded zip the wall time is its save time less the start of its last learn, at
+    # the zip's 2-second resolution (this model trains in less: 0 is a right reading)
+    assert (saved["seed"], saved["timesteps"]) == (3, 192) and saved["wall_s"] >= 0
     files = saved["files"]
     assert files["sha256"] == _sha256_manifest(d) and files["n_files"] == len(list(d.iterdir())) - 1
     (d / "agent.json").write_text((d / "agent.json").read_text() + " ")
@@ -117,7 +119,7 @@ def test_an_evaluation_records_the_hash_of_the_agents_files(ppo_zip, tmp_path):
 def test_an_sb3_row_shows_the_seed_samples_and_wall_time_its_zip_records(ppo_zip):
     model, z = ppo_zip
     res = training.evaluate_suite(training.load_agent(z, env_id=ENV, plain_env=True), "shoulder-heldout", 2)
-    assert (res.agent["seed"], res.agent["timesteps"]) == (3, 192) and res.agent["wall_s"] > 0
+    assert (res.agent["seed"], res.agent["timesteps"]) == (3, 192) and res.agent["wall_s"] >= 0  # 2-s resolution
     row = benchmark_row(res.to_dict()).row
     assert row["seeds"] == [3] and row["budget"]["samples_per_seed"] == [192]
     assert row["budget"]["wall_s_per_seed"][0] == res.agent["wall_s"]

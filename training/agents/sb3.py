@@ -586,14 +586,15 @@ _WORDS = (
 
 def _training_record(model: Any, path: Path | None) -> dict:
     """What a saved model records of its training: ``seed``, ``timesteps`` (``num_timesteps``) and ``wall_s`` (the
-    Monitor time of its last finished episode, else the zip's save time less the start of its last ``learn``)."""
+    Monitor time of its last finished episode, else the zip's save time less the start of its last ``learn``, at the
+    zip's 2-second resolution of file times)."""
     out: dict[str, Any] = {"seed": getattr(model, "seed", None)}
     n = getattr(model, "num_timesteps", None)
     if isinstance(n, (int, np.integer)) and n > 0:
         out["timesteps"] = int(n)
     ts = [float(e["t"]) for e in (getattr(model, "ep_info_buffer", None) or []) if isinstance(e, dict) and "t" in e]
     if ts:
-        out["wall_s"], out["wall_s_from"] = round(max(ts), 1), "the Monitor time of its last finished episode"
+        out["wall_s"], out["wall_s_from"] = round(max(ts), 3), "the Monitor time of its last finished episode"
     elif path is not None and isinstance(getattr(model, "start_time", None), (int, np.integer)):
         try:
             with zipfile.ZipFile(path) as z:
@@ -601,8 +602,9 @@ def _training_record(model: Any, path: Path | None) -> dict:
         except (OSError, KeyError, zipfile.BadZipFile, OverflowError, ValueError):
             saved = None
         wall = None if saved is None else saved - model.start_time / 1e9
-        if wall is not None and 0 <= wall < 1e8:
-            out["wall_s"], out["wall_s_from"] = round(wall, 1), "the zip's save time less the start of its last learn"
+        if wall is not None and -2.0 <= wall < 1e8:  # a zip's file times are even seconds, rounded down
+            out["wall_s"] = round(max(wall, 0.0), 3)
+            out["wall_s_from"] = "the zip's save time less the start of its last learn"
     return out
 
 
