@@ -25,6 +25,7 @@ import benchmarks
 from benchmarks.common import STOPPED, Command, TasksFailed, benchmark_command, map_tasks, parse_command
 from benchmarks.report import command, markdown
 from rr_env.cli import field_docs
+from tests.interrupts import default_sigint
 
 ROOT = Path(__file__).resolve().parents[2]
 HELPERS = {"common", "limits_check"}
@@ -262,7 +263,7 @@ def test_ctrl_c_on_the_pool_is_one_line_and_status_130(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=default_sigint,
     )
     err: list[str] = []
     reader = threading.Thread(target=lambda: err.extend(iter(lambda: proc.stderr.read(1), "")), daemon=True)

@@ -18,6 +18,7 @@ import pytest
 import benchmarks.expert_suite as suite_cli
 from benchmarks.expert_suite import run_suite
 from tests.cli_errors import run_expecting_usage_error as _run
+from tests.interrupts import default_sigint
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -145,9 +146,7 @@ def test_the_command_stops_on_ctrl_c_and_resumes_from_its_file(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        # Python's own Ctrl-C handling in the child even where the test process ignores SIGINT (an ignored signal
-        # is inherited across exec, and Python then installs no KeyboardInterrupt handler)
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=default_sigint,
     )
     deadline = time.monotonic() + 60
     while (

@@ -9,6 +9,7 @@ import time
 import pytest
 
 import expert.__main__ as expert_cli
+from tests.interrupts import default_sigint
 
 
 def _status(main, argv) -> int:
@@ -30,9 +31,7 @@ def test_ctrl_c_inside_a_compiled_solve_stops_it_within_seconds():
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        # Python's own Ctrl-C handling in the child even where the test process ignores SIGINT (an ignored signal
-        # is inherited across exec, and Python then installs no KeyboardInterrupt handler)
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=default_sigint,
     )
     time.sleep(6.0)  # imported, set up, and in the first start's Newton loop
     assert proc.poll() is None, proc.communicate()
