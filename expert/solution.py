@@ -31,6 +31,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from expert.problem import Problem
+from rr_env.integrators import rollout
 
 __all__ = [
     "SolverOptions",
@@ -42,6 +43,7 @@ __all__ = [
     "check_arguments",
     "LIBRARY_STARTS",
     "RECORDED_NAMES",
+    "guess_from_controls",
 ]
 
 STATUS_MEANING = {
@@ -307,3 +309,32 @@ def check_arguments(problem: Any, guess: Any, options: Any) -> SolverOptions:
     if not isinstance(opts, SolverOptions):
         raise ValueError(f"options must be an expert.SolverOptions or None, got {type(opts).__name__}")
     return opts
+
+
+def guess_from_controls(problem: Problem, u: np.ndarray, x: np.ndarray | None = None) -> Solution:
+    """A warm-start :class:`~expert.solution.Solution` of ``problem`` from its controls ``u`` [N m] (the states
+    their midpoint rollout unless ``x`` is given; multipliers zero but the actuated row's ``2 u``).  Not a
+    solution: ``success`` False, for ``expert.solve(problem, guess=...)`` only."""
+    u = np.asarray(u, dtype=np.float64)
+    if x is None:
+        x = rollout(problem.params, problem.passive, np.asarray(problem.x0, dtype=np.float64), u, problem.h)
+    lam = np.zeros((problem.N, 4))
+    lam[:, 0 if problem.passive == "elbow" else 1] = 2.0 * u
+    return Solution(
+        problem=problem,
+        t=problem.t,
+        x=np.asarray(x, dtype=np.float64),
+        u=u,
+        cost=float(problem.h * np.dot(u, u)),
+        success=False,
+        status=1,
+        message="a guess from controls",
+        iterations=0,
+        residual_norm=math.inf,
+        residual_history=(),
+        multipliers=np.zeros((problem.N + 1, 4)),
+        lam=lam,
+        implied=problem.implied,
+        implied_error=(),
+        how="from controls",
+    )

@@ -58,7 +58,7 @@ from scipy.optimize import minimize
 from expert.core import discretization as dz
 from expert.core.nodes import nodes_from_trajectory
 from expert.problem import Problem
-from expert.solution import Solution, SolveFn, SolverOptions
+from expert.solution import Solution, SolveFn, SolverOptions, guess_from_controls
 from expert.targets import literal, nearest, relevant
 from expert.variants.windings import plan
 from rr_env.integrators import IntegrationFailed, midpoint_jacobians, rollout
@@ -66,7 +66,6 @@ from rr_env.integrators import IntegrationFailed, midpoint_jacobians, rollout
 __all__ = [
     "search",
     "final_sensitivity",
-    "guess_from_controls",
     "descend",
     "Descent",
     "TOL_MARGIN",
@@ -124,35 +123,6 @@ def final_sensitivity(solution: Solution) -> np.ndarray:
     g = dz.residual(free, X[1:])[-1, :4].copy()
     g[~np.array(p.solver_fixed)] = math.nan
     return g
-
-
-def guess_from_controls(problem: Problem, u: np.ndarray, x: np.ndarray | None = None) -> Solution:
-    """A warm-start :class:`~expert.solution.Solution` of ``problem`` from its controls ``u`` [N m] (the states
-    their midpoint rollout unless ``x`` is given; multipliers zero but the actuated row's ``2 u``).  Not a
-    solution: ``success`` False, for ``expert.solve(problem, guess=...)`` only."""
-    u = np.asarray(u, dtype=np.float64)
-    if x is None:
-        x = rollout(problem.params, problem.passive, np.asarray(problem.x0, dtype=np.float64), u, problem.h)
-    lam = np.zeros((problem.N, 4))
-    lam[:, 0 if problem.passive == "elbow" else 1] = 2.0 * u
-    return Solution(
-        problem=problem,
-        t=problem.t,
-        x=np.asarray(x, dtype=np.float64),
-        u=u,
-        cost=float(problem.h * np.dot(u, u)),
-        success=False,
-        status=1,
-        message="a guess from controls",
-        iterations=0,
-        residual_norm=math.inf,
-        residual_history=(),
-        multipliers=np.zeros((problem.N + 1, 4)),
-        lam=lam,
-        implied=problem.implied,
-        implied_error=(),
-        how="from controls",
-    )
 
 
 class Descent(NamedTuple):

@@ -17,7 +17,8 @@ import pytest
 
 import rr_env  # noqa: F401 - registers the environments
 from expert import Problem, resolve, solve
-from expert.variants.tolerance import TOL_MARGIN, final_sensitivity, guess_from_controls
+from expert.solution import guess_from_controls
+from expert.variants.tolerance import TOL_MARGIN, final_sensitivity
 from rr_env.tasks import Task, TaskSampler
 from training.suites import load_suite
 

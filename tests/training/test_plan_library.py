@@ -11,6 +11,7 @@ import pytest
 
 import expert
 from expert import Problem
+from expert.solution import guess_from_controls
 from rr_env import ArmParams, Task
 from rr_env.integrators import rollout
 from tests.symmetries import transformed
@@ -18,7 +19,6 @@ from training.evaluate import evaluate
 from training.learners.plan_library import (
     PlanLibraryAgent,
     PlanLibraryConfig,
-    _guess,
     build_library,
     canonical_key,
     main,
@@ -71,7 +71,7 @@ def test_the_expansion_is_second_order_in_the_task_offset(elbow_refs):
         )
         problem = Problem.from_task(task, "elbow")
         x = rollout(ArmParams(), "elbow", np.asarray(problem.x0), pred.U, problem.h)
-        exact = expert.resolve(problem, _guess(problem, "elbow", x, pred.U))  # the optimum of the entry's class
+        exact = expert.resolve(problem, guess_from_controls(problem, pred.U, x))  # the optimum of the entry's class
         assert exact.success
         errors.append(np.max(np.abs(pred.U - exact.u)) / np.max(np.abs(exact.u)))
     assert errors[1] < 5e-3

@@ -35,7 +35,7 @@ import numpy as np
 from tqdm import tqdm
 
 from expert import Problem, Solution, SolverOptions, resolve, solve
-from expert.variants.tolerance import guess_from_controls
+from expert.solution import guess_from_controls
 from rr_env import ArmParams, Task, integrators
 from training.common.io import atomic_write_bytes
 from training.common.spec import env_config, passive_of
@@ -228,28 +228,8 @@ def solution_from_reference(ref: OptimalReference, passive: str) -> Solution:
     u = np.asarray(ref.u_star, dtype=np.float64)
     if u.shape == (task.N,) and np.all(np.isfinite(u)):
         x = integrators.rollout(ArmParams(), passive, np.array(task.x0), u, task.dt)
-        lam = np.zeros((task.N, 4))
-        lam[:, 0 if passive == "elbow" else 1] = 2.0 * u  # the actuated row's multiplier is 2 u
         lit = Problem.from_task(task.literal(ref.winding), passive) if task.angles == "modulo" else p
-        guess = Solution(
-            problem=lit,
-            t=p.t,
-            x=x,
-            u=u,
-            cost=float(p.h * np.sum(u * u)),
-            success=True,
-            status=0,
-            message="",
-            iterations=0,
-            residual_norm=0.0,
-            residual_history=(),
-            multipliers=np.zeros((task.N + 1, 4)),
-            lam=lam,
-            implied=lit.implied,
-            implied_error=(),
-            how="from stored controls",
-            winding=tuple(ref.winding),
-        )
+        guess = guess_from_controls(lit, u, x)
         sol = solve(p, guess=guess, options=SolverOptions(fallback=False))
         if sol.success and abs(sol.cost - ref.J_star) <= 1e-6 * max(1.0, abs(ref.J_star)):
             return sol

@@ -60,11 +60,10 @@ from tqdm import tqdm
 import expert
 from expert import Problem
 from expert.library import task_key
-from expert.solution import Solution, SolverOptions
+from expert.solution import Solution, SolverOptions, guess_from_controls
 from expert.targets import nearest
 from rr_env import Task, TaskSampler
 from rr_env.cli import check_output_dir, fail, interruptible, parse
-from rr_env.dynamics import actuated_index
 from rr_env.integrators import IntegrationFailed, rollout
 from rr_env.params import ArmParams
 from rr_env.tasks import wrap_angle
@@ -235,31 +234,6 @@ def _params_of(task: Task, passive: str, x_final: np.ndarray) -> np.ndarray:
         k1 = round((x_final[0] - xf[0]) / TWO_PI)
         return np.array([th2, xf[0] + TWO_PI * k1 - x0[0], D2])
     return np.array([th2, x0[2] * T, x0[3] * T, D2])
-
-
-def _guess(problem: Problem, passive: str, x: np.ndarray, u: np.ndarray) -> Solution:
-    """A warm start from states and controls alone (the actuated row's multiplier is 2 u, the others 0)."""
-    N = problem.N
-    lam = np.zeros((N, 4))
-    lam[:, actuated_index(passive)] = 2.0 * u
-    return Solution(
-        problem=problem,
-        t=problem.t,
-        x=np.asarray(x, dtype=np.float64),
-        u=np.asarray(u, dtype=np.float64),
-        cost=float(np.sum(u * u) * problem.h),
-        success=True,
-        status=0,
-        message="",
-        iterations=0,
-        residual_norm=math.nan,
-        residual_history=(),
-        multipliers=np.zeros((N + 1, 4)),
-        lam=lam,
-        implied=(),
-        implied_error=(),
-        how="plan-library prediction",
-    )
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -572,7 +546,7 @@ def _add_demonstration(lib: PlanLibrary, builder: _EntryBuilder, ref: OptimalRef
     x_can[:, 0] -= task.x0[0]
     x_can[:, 1] += p[0] - task.x0[1]
     x_can[:, 2:] *= T
-    s = builder.resolve(p, _guess(problem, passive, x_can, u * T * T))
+    s = builder.resolve(p, guess_from_controls(problem, u * T * T, x_can))
     if s is None or abs(s.cost - ref.J_star * T**3) > 1e-6 * max(ref.J_star * T**3, 1.0):
         return False  # the demonstration is not this problem's optimum (it should be: a damaged dataset?)
     entry = builder.entry(p, s)
@@ -610,7 +584,7 @@ def _continue(
             )
         except (ValueError, ArithmeticError, IntegrationFailed):
             continue  # a prediction the arm cannot even replay
-        s = builder.resolve(p, _guess(problem, lib.passive, x, u))
+        s = builder.resolve(p, guess_from_controls(problem, u, x))
         if s is not None and (best is None or s.cost < best.cost):
             best, best_p = s, p
     return best, best_p

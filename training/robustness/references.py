@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from expert import Problem, Solution, resolve, solve
-from expert.variants.tolerance import guess_from_controls
+from expert.solution import guess_from_controls
 from rr_env import ArmParams, Task
 from rr_env.core import EnvConfig, replay
 from training.common.references import OptimalReference, solution_from_reference, tolerance_optimum
