@@ -83,9 +83,7 @@ bench: $(STAMP)
 	$(REPORT) --markdown results/robustness_medium.md -- python -m training.robustness --config medium --benchmark $(OUT)/benchmark --out $(OUT)/robustness-medium --no-progress
 	$(REPORT) --markdown results/benchmark_full.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --no-progress
 	$(REPORT) --markdown results/robustness_full.md -- python -m training.robustness --config full --benchmark $(OUT)/benchmark-full --out $(OUT)/robustness-full --no-progress
-	$(REPORT) --markdown results/benchmark_full_new_learners.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --set 'agents=[bc, dart, plan-library, plan-network]' --set 'baselines=[zero, open-loop-expert]' --no-progress
 	$(EXPERT) -m benchmarks.windings_check --evals $(OUT)/benchmark-full/eval/*/*.json --markdown results/windings_check_evals.md
-	$(REPORT) --markdown results/benchmark_medium.md -- python -m training.benchmark --config medium --out $(OUT)/benchmark-medium --no-progress
 	$(PY) -m benchmarks.elbow_modes --dataset $(OUT)/benchmark/datasets/rr-passive-elbow-expert-v1.npz --markdown results/elbow_modes.md
 	$(PY) -m training.datasets generate --env RRPassiveElbow-v0 --episodes 1000 --seed 0 --out $(OUT)/elbow-1000 --workers 2 --no-progress
 	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/elbow-1000/rr-passive-elbow-expert-v1.npz --sizes 125 250 500 1000 --markdown results/bc_data_scale_elbow.md
