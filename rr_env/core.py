@@ -48,6 +48,9 @@ __all__ = [
     "DEFAULT_MAX_TORQUE",
     "DEFAULT_MAX_SPEED",
     "DEFAULT_MAX_STEP_ANGLE",
+    "DEFAULT_ANGLE_TOL",
+    "DEFAULT_VELOCITY_TOL",
+    "DEFAULT_TERMINAL_PENALTY",
     "OBS_NAMES",
     "OBS_SIZE",
     "EnvConfig",
@@ -76,6 +79,15 @@ DEFAULT_MAX_SPEED = 50.0
 
 DEFAULT_MAX_STEP_ANGLE = 1.0
 """Default step-refinement threshold [rad] of the midpoint integrator in the envs (see rr_env.integrators)."""
+
+DEFAULT_ANGLE_TOL = 1e-2
+"""Default success tolerance [rad] of the final angle errors (and the terminal penalty's angle scale)."""
+
+DEFAULT_VELOCITY_TOL = 1e-2
+"""Default success tolerance [rad/s] of the final velocity errors (and the terminal penalty's velocity scale)."""
+
+DEFAULT_TERMINAL_PENALTY = 10.0
+"""Default weight [J] of the terminal penalty per squared tolerance of final error."""
 
 OBS_NAMES: tuple[str, ...] = (
     "cos_theta1",
@@ -124,11 +136,11 @@ class EnvConfig:
     """``"midpoint"`` (the expert's discretisation), ``"rk4"`` or ``"reference"`` (scipy, slow)."""
     substeps: int = 1
     """Integrator substeps per control step (midpoint and rk4)."""
-    angle_tol: float = 1e-2
+    angle_tol: float = DEFAULT_ANGLE_TOL
     """Success tolerance and penalty scale of the angle errors [rad]."""
-    velocity_tol: float = 1e-2
+    velocity_tol: float = DEFAULT_VELOCITY_TOL
     """Success tolerance and penalty scale of the velocity errors [rad/s]."""
-    terminal_penalty: float = 10.0
+    terminal_penalty: float = DEFAULT_TERMINAL_PENALTY
     """Terminal penalty [J] per squared tolerance of error."""
     max_step_angle: float | None = DEFAULT_MAX_STEP_ANGLE
     """Step-refinement threshold [rad] of the midpoint rule, or None (no refinement)."""

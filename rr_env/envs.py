@@ -16,7 +16,17 @@ import numpy as np
 from gymnasium import spaces
 
 from rr_env import core
-from rr_env.core import DEFAULT_MAX_SPEED, DEFAULT_MAX_STEP_ANGLE, DEFAULT_MAX_TORQUE, OBS_NAMES, OBS_SIZE, EnvConfig
+from rr_env.core import (
+    DEFAULT_ANGLE_TOL,
+    DEFAULT_MAX_SPEED,
+    DEFAULT_MAX_STEP_ANGLE,
+    DEFAULT_MAX_TORQUE,
+    DEFAULT_TERMINAL_PENALTY,
+    DEFAULT_VELOCITY_TOL,
+    OBS_NAMES,
+    OBS_SIZE,
+    EnvConfig,
+)
 from rr_env.params import ArmParams
 from rr_env.rendering import ArmRenderer
 from rr_env.tasks import PAPER_TASK_PASSIVE, Task, TaskSampler, implied_components, paper_task
@@ -30,6 +40,9 @@ __all__ = [
     "DEFAULT_MAX_TORQUE",
     "DEFAULT_MAX_STEP_ANGLE",
     "DEFAULT_MAX_SPEED",
+    "DEFAULT_ANGLE_TOL",
+    "DEFAULT_VELOCITY_TOL",
+    "DEFAULT_TERMINAL_PENALTY",
 ]
 
 
@@ -244,9 +257,9 @@ class RRArmEnv(gym.Env[np.ndarray, np.ndarray]):
         integrator: str = "midpoint",
         substeps: int = 1,
         render_mode: str | None = None,
-        angle_tol: float = 1e-2,
-        velocity_tol: float = 1e-2,
-        terminal_penalty: float = 10.0,
+        angle_tol: float = DEFAULT_ANGLE_TOL,
+        velocity_tol: float = DEFAULT_VELOCITY_TOL,
+        terminal_penalty: float = DEFAULT_TERMINAL_PENALTY,
         max_step_angle: float | None = DEFAULT_MAX_STEP_ANGLE,
         max_speed: float | None = DEFAULT_MAX_SPEED,
     ) -> None:

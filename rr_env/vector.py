@@ -21,7 +21,15 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from rr_env import core
-from rr_env.core import DEFAULT_MAX_SPEED, DEFAULT_MAX_STEP_ANGLE, DEFAULT_MAX_TORQUE, EnvConfig
+from rr_env.core import (
+    DEFAULT_ANGLE_TOL,
+    DEFAULT_MAX_SPEED,
+    DEFAULT_MAX_STEP_ANGLE,
+    DEFAULT_MAX_TORQUE,
+    DEFAULT_TERMINAL_PENALTY,
+    DEFAULT_VELOCITY_TOL,
+    EnvConfig,
+)
 from rr_env.envs import coerce_task, config_fields, observation_space
 from rr_env.params import ArmParams
 from rr_env.rendering import ArmRenderer
@@ -102,9 +110,9 @@ class RRArmVectorEnv(gym.vector.VectorEnv):
         integrator: str = "midpoint",
         substeps: int = 1,
         render_mode: str | None = None,
-        angle_tol: float = 1e-2,
-        velocity_tol: float = 1e-2,
-        terminal_penalty: float = 10.0,
+        angle_tol: float = DEFAULT_ANGLE_TOL,
+        velocity_tol: float = DEFAULT_VELOCITY_TOL,
+        terminal_penalty: float = DEFAULT_TERMINAL_PENALTY,
         max_step_angle: float | None = DEFAULT_MAX_STEP_ANGLE,
         max_speed: float | None = DEFAULT_MAX_SPEED,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,

@@ -1,5 +1,7 @@
 """The single environments: API conformance, seeding, tasks, rewards and infos, and the error paths."""
 
+import dataclasses
+import inspect
 import math
 import os
 import warnings
@@ -14,6 +16,7 @@ import pytest
 import rr_env
 from rr_env import ArmParams, Task, TaskSampler, core, integrators, paper_task
 from rr_env.envs import OBS_SIZE, RRArmEnv
+from rr_env.vector import RRArmVectorEnv
 
 IDS = list(rr_env.ENV_IDS.items())
 
@@ -377,7 +380,6 @@ def test_a_failed_reset_leaves_the_env_clean(passive, env_id):
 def test_a_failed_vector_reset_changes_nothing():
     """The vector env likewise: a reset whose tasks raise leaves the sub-envs' generators as they were and the
     env needing a reset."""
-    from rr_env.vector import RRArmVectorEnv
 
     venv, ref = RRArmVectorEnv(2, "elbow"), RRArmVectorEnv(2, "elbow")
     venv.reset(seed=1)
@@ -387,3 +389,15 @@ def test_a_failed_vector_reset_changes_nothing():
     with pytest.raises(RuntimeError, match="reset"):
         venv.step(np.zeros((2, 1), np.float32))
     assert np.array_equal(venv.reset()[0], ref.reset()[0])
+
+
+def test_the_env_settings_have_one_default_each():
+    """RRArmEnv's and RRArmVectorEnv's keyword defaults are EnvConfig's field defaults (one setting, one place),
+    and the registered ids override none of them."""
+    fields = {f.name: f for f in dataclasses.fields(core.EnvConfig)}
+    defaults = {n: (f.default_factory() if f.default is dataclasses.MISSING else f.default) for n, f in fields.items()}
+    for cls in (RRArmEnv, RRArmVectorEnv):
+        sig = inspect.signature(cls.__init__).parameters
+        assert {n: sig[n].default for n in fields} == defaults, cls.__name__
+    for env_id in rr_env.ENV_IDS.values():
+        assert set(gym.spec(env_id).kwargs) <= {"passive"}, env_id

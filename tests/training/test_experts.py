@@ -15,6 +15,7 @@ from rr_env.tasks import Task, TaskSampler, paper_task
 from training.agents.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent, ResolvingExpertAgent
 from training.common.observation import state_from_obs
 from training.common.references import OptimalReference
+from training.common.spec import EnvSpec
 
 P = ArmParams()
 
@@ -224,3 +225,15 @@ def test_a_re_solved_plan_computes_its_gains_when_first_read(shoulder):
     np.testing.assert_array_equal(plan.K, tvlqr_gains(Ak, Bk, task.dt, c._qf(plan.solution), c.weights))
     with pytest.raises(ValueError, match="gains"):
         TrackingPlan(0, plan.x, plan.u, None, plan.solution)
+
+
+@pytest.mark.parametrize("cls", [ClosedLoopExpertAgent, ResolvingExpertAgent])
+def test_the_feedback_experts_take_the_envs_tolerances(cls):
+    """The terminal weight's scale is the spec's env tolerances unless given (one setting, in one place)."""
+    assert cls("RRPassiveShoulder-v0").tolerances.tolist() == [1e-2] * 4
+    tight = EnvSpec("RRPassiveShoulder-v0", "shoulder", 400.0, settings={"angle_tol": 3e-3, "velocity_tol": 2e-3})
+    assert cls(tight).tolerances.tolist() == [3e-3, 3e-3, 2e-3, 2e-3]
+    assert cls(tight, angle_tol=0.05).tolerances.tolist() == [0.05, 0.05, 2e-3, 2e-3]
+    for bad in (0.0, -1.0, float("nan"), True, "0.01"):
+        with pytest.raises(ValueError, match="angle_tol must be a positive finite number"):
+            cls("RRPassiveShoulder-v0", angle_tol=bad)

@@ -71,6 +71,16 @@ def _check_solution(task: Task, solution: Any) -> Solution:
     return solution
 
 
+def _check_tol(name: str, value: Any) -> float:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.floating, np.integer))
+        or not 0 < value < np.inf
+    ):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return float(value)
+
+
 def _float32_actions(u: np.ndarray, max_torque: float) -> np.ndarray:
     """``clip(u / max_torque)`` rounded to float32, the env's action dtype, as ``(n, 1)``."""
     return np.clip(np.asarray(u) / max_torque, -1.0, 1.0).astype(np.float32).reshape(-1, 1)
@@ -133,7 +143,8 @@ class ClosedLoopExpertAgent(Agent):
     Each task's :class:`training.common.tvlqr.TVLQRController` starts from the task's full optimal :class:`expert.Solution`: from
     ``reset(tasks, solutions=...)``, else from the provided reference's u* through
     :func:`training.common.references.solution_from_reference` (a warm solve, checked against J*), else a cold
-    solve.  ``angle_tol`` / ``velocity_tol`` are the env's success tolerances (the terminal weight's scale).
+    solve.  ``angle_tol`` [rad] / ``velocity_tol`` [rad/s] scale the terminal weight: by default the spec's env
+    success tolerances (``EnvSpec.config``).
     """
 
     name = "closed-loop-expert"
@@ -148,8 +159,8 @@ class ClosedLoopExpertAgent(Agent):
         weights: TVLQRWeights = TVLQRWeights(),
         resolve: bool = True,
         resolve_fallback: bool = False,
-        angle_tol: float = 1e-2,
-        velocity_tol: float = 1e-2,
+        angle_tol: float | None = None,
+        velocity_tol: float | None = None,
     ) -> None:
         super().__init__(env, max_torque=max_torque)
         if params is not None:  # the arm is the spec's: one setting, in one place
@@ -163,6 +174,9 @@ class ClosedLoopExpertAgent(Agent):
         self.params = self.spec.params
         self.solver_options = solver_options
         self.weights, self.resolve, self.resolve_fallback = weights, bool(resolve), bool(resolve_fallback)
+        config = self.spec.config  # the env's tolerances unless given: one setting, in one place
+        angle_tol = config.angle_tol if angle_tol is None else _check_tol("angle_tol", angle_tol)
+        velocity_tol = config.velocity_tol if velocity_tol is None else _check_tol("velocity_tol", velocity_tol)
         self.tolerances = np.array([angle_tol, angle_tol, velocity_tol, velocity_tol], dtype=np.float64)
         self._given: dict[Task, OptimalReference] = {}
         self._solutions: dict[Task, Solution] = {}
@@ -269,8 +283,8 @@ class ResolvingExpertAgent(ClosedLoopExpertAgent):
         weights: TVLQRWeights | None = None,
         resolve: bool = True,
         resolve_fallback: bool = False,
-        angle_tol: float = 1e-2,
-        velocity_tol: float = 1e-2,
+        angle_tol: float | None = None,
+        velocity_tol: float | None = None,
     ) -> None:
         if weights is None:
             weights = TVLQRWeights(
