@@ -43,7 +43,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from expert.problem import Problem
-from expert.solution import Solution
+from expert.solution import Solution, guess_from_controls
 from expert.targets import Winding, base_winding, literal, nearest
 from rr_env import integrators
 from rr_env.params import ArmParams
@@ -236,33 +236,12 @@ class Library:
         return [LibraryStart(n.winding, self.guess(n), n.distance) for n in self.neighbours(problem, k)]
 
     def _guess(self, j: int, s: float) -> Solution:
-        """Entry ``j`` as a Solution (states by the env's midpoint rollout of its controls), mirrored by ``s``."""
-        x0 = s * self.x0[j]
+        """Entry ``j`` as a warm start (:func:`expert.solution.guess_from_controls`: states by the env's midpoint
+        rollout of its controls), mirrored by ``s``."""
         xf = tuple(None if math.isnan(v) else float(s * v) for v in self.xf[j])
-        u = s * self.u[j].astype(np.float64)
-        T = float(self.T[j])
-        p = Problem(self.passive, tuple(float(v) for v in x0), xf, T, self.N, self.params, angles="literal")
-        x = integrators.rollout(self.params, self.passive, x0, u, T / self.N)
-        lam = np.zeros((self.N, 4))
-        lam[:, 0 if self.passive == "elbow" else 1] = 2.0 * u  # the actuated row's multiplier; Newton finds the rest
-        return Solution(
-            problem=p,
-            t=p.t,
-            x=x,
-            u=u,
-            cost=float(p.h * np.sum(u * u)),
-            success=True,
-            status=0,
-            message="library entry",
-            iterations=0,
-            residual_norm=math.nan,
-            residual_history=(),
-            multipliers=np.zeros((self.N + 1, 4)),
-            lam=lam,
-            implied=p.implied,
-            implied_error=(),
-            how="library entry",
-        )
+        x0 = tuple(float(v) for v in s * self.x0[j])
+        p = Problem(self.passive, x0, xf, float(self.T[j]), self.N, self.params, angles="literal")
+        return guess_from_controls(p, s * self.u[j].astype(np.float64))
 
     # -- building and storing ----------------------------------------------------------------------------------
     @classmethod
