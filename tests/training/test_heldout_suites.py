@@ -7,9 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from rr_env import TaskSampler
+from rr_env import TaskSampler, integrators
+from rr_env.core import DEFAULT_MAX_STEP_ANGLE
+from rr_env.params import ArmParams
 from training import evaluate_suite, load_agent
 from training.common.references import optimal_references, solution_from_reference
+from training.common.spec import passive_of
 from training.learners.plan_library import PlanLibraryConfig, train_plan_library
 from training.suite_refine import main as refine_main
 from training.suites import (
@@ -208,3 +211,21 @@ def test_the_tolerance_command_rejects_bad_input(capsys):
     assert capsys.readouterr().err.strip() == "error: --workers must be at least 1"
     assert suites_main(["tolerance", "--suite", "shoulder-heldout", "--from-version", "1"]) == 2
     assert "no stored version 1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", sorted(SUITES))
+def test_the_suites_optima_are_motions_the_env_integrates_as_the_expert_does(name):
+    """No step of any suite optimum (J*'s and J*_tol's controls) turns a joint more than the env's step-refinement
+    threshold: the env integrates them with the expert's own one midpoint step per control interval, so J* and
+    J*_tol are optima of the env's dynamics, not of a transcription the env departs from (fast motions, e.g.
+    high windings, are refined by the env and would be)."""
+    s = load_suite(name)
+    passive = passive_of(s.env_id)
+    worst = 0.0
+    for task, ref in zip(s.tasks, s.references):
+        for u in (ref.u_star, ref.u_star_tol):
+            x = integrators.rollout(
+                ArmParams(), passive, np.asarray(task.x0, float), np.asarray(u, float), task.T / task.N
+            )
+            worst = max(worst, float(np.abs(np.diff(x[:, :2], axis=0)).max()))
+    assert worst < DEFAULT_MAX_STEP_ANGLE, worst
