@@ -17,9 +17,10 @@ __all__ = [
     "plot_handover",
     "plot_learning_curves",
     "plot_example",
+    "AGENT_COLORS",
 ]
 
-_COLORS = {
+AGENT_COLORS = {
     "zero": "0.6",
     "random": "0.4",
     "open-loop-expert": "k",
@@ -33,6 +34,7 @@ _COLORS = {
     "plan-network": "tab:cyan",
     "dart": "tab:red",
 }
+"""The colour of each agent in every plot (the benchmark's and the robustness sweep's)."""
 
 
 def _fig(n: int, w: float = 5.0, h: float = 3.6):
@@ -122,7 +124,7 @@ def plot_ratio_cdf(
             hi = max(hi, float(v[-1]))
             x = np.concatenate([[v[0]], v])
             y = np.concatenate([[0.0], np.arange(1, v.size + 1) / n])
-            ax.step(x, y, where="post", label=a, color=_COLORS.get(a), lw=1.4)
+            ax.step(x, y, where="post", label=a, color=AGENT_COLORS.get(a), lw=1.4)
         ax.set_xscale("log")
         ax.set_xlim(0.98, min(hi * 1.05, 20.0))
         ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 1.5, 2.0, 3.0, 5.0)))
@@ -153,7 +155,7 @@ def plot_success_vs_tolerance(
                 m,
                 s,
                 label=a,
-                color=_COLORS.get(kind),
+                color=AGENT_COLORS.get(kind),
                 lw=2.0 if top else 1.4,
                 ls=(0, (4, 2)) if top else "-",
                 zorder=3 if top else 2,
@@ -172,7 +174,7 @@ def plot_handover(curves: dict[str, dict[str, tuple[Sequence[int], Sequence[floa
     for ax, env in zip(axes, envs):
         ms: set[int] = set()
         for a, (m, s) in curves[env].items():
-            ax.plot(m, s, label=a, color=_COLORS.get(a), lw=1.4, marker="o", ms=3)
+            ax.plot(m, s, label=a, color=AGENT_COLORS.get(a), lw=1.4, marker="o", ms=3)
             ms.update(int(v) for v in m)
         ax.set_xscale("symlog", linthresh=1.0)
         ax.set_xticks(sorted(ms))
@@ -255,7 +257,7 @@ def plot_example(
         ax = fig.add_subplot(gs[0, k])
         draw(ax, x_opt, "0.55", "--", 1.0)
         if name != "optimal":
-            draw(ax, runs[name][0], _COLORS.get(name, "tab:red"), "-", 1.6)
+            draw(ax, runs[name][0], AGENT_COLORS.get(name, "tab:red"), "-", 1.6)
         ax.plot([0], [0], "s", color="k", ms=4)
         ax.set_xlim(-reach, reach)
         ax.set_ylim(-reach, reach)
@@ -269,7 +271,9 @@ def plot_example(
     ax.step(t, u_opt, where="post", color="k", lw=2.0, label="optimal u*")
     for name in names:
         u = runs[name][1]
-        ax.step(np.arange(len(u)) * task.dt, u, where="post", color=_COLORS.get(name, "tab:red"), lw=1.2, label=name)
+        ax.step(
+            np.arange(len(u)) * task.dt, u, where="post", color=AGENT_COLORS.get(name, "tab:red"), lw=1.2, label=name
+        )
     every = [np.asarray(u_opt, dtype=float)] + [np.asarray(runs[n][1], dtype=float) for n in names]
     span = max([float(np.max(np.abs(u))) for u in every if len(u) and np.all(np.isfinite(u))] or [1.0])
     ax.set_ylim(-1.1 * span, 1.1 * span)  # every torque on the axis

@@ -12,8 +12,9 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from rr_env.cli import check_output_dir, fail, field_docs, interruptible, parse, plain_doc
-from training.benchmark.config import BenchmarkConfig, config_names, load_config
+from training.benchmark.config import BenchmarkConfig, load_config
 from training.benchmark.run import run_benchmark
+from training.common.yaml_config import config_names
 
 
 @dataclass(frozen=True)
@@ -42,7 +43,7 @@ def epilog() -> str:
         f"  {f.name:<17} {' '.join(plain_doc(docs.get(f.name, '')).split())}" for f in fields(BenchmarkConfig)
     )
     return (
-        f"configurations: {', '.join(config_names())} (training/configs/benchmark_<name>.yml): quick is make run's "
+        f"configurations: {', '.join(config_names('benchmark'))} (training/configs/benchmark_<name>.yml): quick is make run's "
         f"(one seed, ~20 min on 2 cores), medium an ablation of full (invariant features, no mirrored data, "
         f"three seeds, ~80 min), full the published table (~2.5 hours on 2 cores), cluster the full configuration at "
         f"the experiments' data scale (five seeds, ~20 core-hours: --ray-address).\n\n"

@@ -24,11 +24,10 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
 from training.benchmark.learners import DART_DEFAULTS, LEARNERS, DatasetRef, LearnerInputs
 from training.common.registry import agent_names
 from training.common.spec import passive_of
+from training.common.yaml_config import CONFIG_DIR, config_path, parse_override, read_config
 from training.datasets.generate import default_dataset_id
 from training.handover import DEFAULT_HANDOVER
 from training.learners.bc import BCConfig
@@ -41,21 +40,17 @@ from training.suites import check_training_seed, default_suite, load_suite
 __all__ = [
     "BenchmarkConfig",
     "load_config",
-    "CONFIG_DIR",
     "LEARNED",
     "BASELINES",
     "agent_dir",
     "eval_path",
     "merge",
-    "config_names",
-    "config_path",
     "external_agents",
     "learner_inputs",
     "BLOCKS",
     "PPO_KEYS",
 ]
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 """``training/configs/``."""
 REPO = CONFIG_DIR.parents[1]
 """The repository (config paths such as ``training/configs/ppo.yml`` are relative to it)."""
@@ -149,39 +144,12 @@ def _set(doc: dict, key: str, value) -> None:
         node[last] = value
 
 
-def config_path(name_or_path: str) -> Path:
-    """The YAML file of ``quick`` / ``medium`` / ``full`` (``training/configs/benchmark_<name>.yml``) or a path."""
-    path = Path(name_or_path)
-    return CONFIG_DIR / f"benchmark_{name_or_path}.yml" if not path.suffix else path
-
-
-def config_names() -> list[str]:
-    """The shipped configurations (``training/configs/benchmark_<name>.yml``)."""
-    return sorted(p.stem.removeprefix("benchmark_") for p in CONFIG_DIR.glob("benchmark_*.yml"))
-
-
 def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> BenchmarkConfig:
     """``quick`` / ``medium`` / ``full`` or a YAML path, with ``key=value`` overrides (module docstring)."""
-    path = config_path(name_or_path)
-    if not path.is_file():
-        raise ValueError(
-            f"no benchmark config {name_or_path!r} (looked for {path}; shipped: {', '.join(config_names())})"
-        )
-    try:
-        doc = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not readable YAML ({str(exc).splitlines()[0]})") from None
-    if not isinstance(doc, dict):
-        raise ValueError(f"{path}: a benchmark config is a mapping of keys")
+    path = config_path("benchmark", name_or_path)
+    doc = read_config("benchmark", name_or_path)
     for ov in overrides:
-        if "=" not in ov:
-            raise ValueError(f"--set needs key=value, got {ov!r}")
-        k, v = ov.split("=", 1)
-        try:
-            value = yaml.safe_load(v)
-        except yaml.YAMLError as exc:
-            raise ValueError(f"--set {k}: the value is not YAML ({str(exc).splitlines()[0]})") from None
-        _set(doc, k, value)
+        _set(doc, *parse_override(ov))
     known = set(BenchmarkConfig.__dataclass_fields__)
     unknown = sorted(set(doc) - known)
     if unknown:

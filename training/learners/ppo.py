@@ -40,6 +40,7 @@ saved agent (kind ``"ppo-residual"``, :class:`ResidualPPOAgent`) is that copy pl
 from __future__ import annotations
 
 from training.common.extras import require
+from training.common.yaml_config import CONFIG_DIR
 
 require("torch", "stable_baselines3", "yaml", by="training.learners.ppo")
 
@@ -106,8 +107,8 @@ __all__ = [
     "check_base_agent",
 ]
 
-DEFAULT_YAML = Path(__file__).resolve().parents[1] / "configs" / "ppo.yml"
-RESIDUAL_YAML = Path(__file__).resolve().parents[1] / "configs" / "ppo_residual.yml"
+DEFAULT_YAML = CONFIG_DIR / "ppo.yml"
+RESIDUAL_YAML = CONFIG_DIR / "ppo_residual.yml"
 """The hyperparameters of residual PPO (a smaller action range and exploration than PPO from scratch)."""
 _ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_wrapper", "env_kwargs", "policy_kwargs")
 

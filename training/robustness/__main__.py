@@ -13,7 +13,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from rr_env.cli import check_output_dir, fail, field_docs, interruptible, parse, plain_doc
-from training.robustness.config import RobustnessConfig, config_names, load_config
+from training.common.yaml_config import config_names
+from training.robustness.config import RobustnessConfig, load_config
 from training.robustness.run import find_agents, run_robustness
 
 
@@ -46,7 +47,7 @@ def epilog() -> str:
         f"  {f.name:<16} {' '.join(plain_doc(docs.get(f.name, '')).split())}" for f in fields(RobustnessConfig)
     )
     return (
-        f"configurations: {', '.join(config_names())} (training/configs/robustness_<name>.yml): quick is make "
+        f"configurations: {', '.join(config_names('robustness'))} (training/configs/robustness_<name>.yml): quick is make "
         f"run's (a few minutes on 2 cores), full the published sweep.\n\nconfig keys (YAML, or --set KEY=VALUE):\n"
         f"{keys}\n\nresuming: rerun the same command after an interruption: finished cells (an agent under one "
         f"family at one size) and optima in --out are reused when they were made with the same settings."

@@ -10,23 +10,18 @@ Every entry is checked (families and sizes, envs, agents, baselines, counts) bef
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
-
-import yaml
 
 from rr_env.perturbations import FAMILIES
 from training.common.spec import passive_of
+from training.common.yaml_config import config_path, parse_override, read_config
 from training.suites import default_suite, load_suite
 
-__all__ = ["RobustnessConfig", "load_config", "config_names", "config_path", "REFERENCE_AGENTS", "CONFIG_DIR"]
+__all__ = ["RobustnessConfig", "load_config", "REFERENCE_AGENTS"]
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
-"""``training/configs/``."""
 REFERENCE_AGENTS = ("open-loop-expert", "closed-loop-expert", "resolving-expert")
 """The built-in experts a sweep may evaluate beside the benchmark's agents (reference rows)."""
 
@@ -75,17 +70,6 @@ class RobustnessConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-def config_path(name_or_path: str) -> Path:
-    """The YAML of ``quick`` / ``full`` (``training/configs/robustness_<name>.yml``) or a path."""
-    path = Path(name_or_path)
-    return CONFIG_DIR / f"robustness_{name_or_path}.yml" if not path.suffix else path
-
-
-def config_names() -> list[str]:
-    """The shipped configurations."""
-    return sorted(p.stem.removeprefix("robustness_") for p in CONFIG_DIR.glob("robustness_*.yml"))
 
 
 def _set(doc: dict, key: str, value: Any) -> None:
@@ -183,27 +167,10 @@ def check_config(cfg: RobustnessConfig) -> RobustnessConfig:
 
 def load_config(name_or_path: str, overrides: Iterable[str] = ()) -> RobustnessConfig:
     """``quick`` / ``full`` or a YAML path, with ``key=value`` overrides (module docstring), checked."""
-    path = config_path(name_or_path)
-    if not path.is_file():
-        raise ValueError(
-            f"no robustness config {name_or_path!r} (looked for {path}; shipped: {', '.join(config_names())})"
-        )
-    try:
-        doc = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not readable YAML ({str(exc).splitlines()[0]})") from None
-    if not isinstance(doc, dict):
-        raise ValueError(f"{path}: a robustness config is a mapping of keys")
-    doc = copy.deepcopy(doc)
+    path = config_path("robustness", name_or_path)
+    doc = read_config("robustness", name_or_path)
     for ov in overrides:
-        if "=" not in ov:
-            raise ValueError(f"--set needs key=value, got {ov!r}")
-        k, v = ov.split("=", 1)
-        try:
-            value = yaml.safe_load(v)
-        except yaml.YAMLError as exc:
-            raise ValueError(f"--set {k}: the value is not YAML ({str(exc).splitlines()[0]})") from None
-        _set(doc, k, value)
+        _set(doc, *parse_override(ov))
     known = set(RobustnessConfig.__dataclass_fields__)
     unknown = sorted(set(doc) - known)
     if unknown:

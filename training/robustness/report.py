@@ -30,6 +30,7 @@ from rr_env import Task
 from rr_env.perturbations import FAMILIES
 from training.common.references import OptimalReference
 from training.evaluate import aggregate, optimum_fields
+from training.plots import AGENT_COLORS
 from training.robustness.config import REFERENCE_AGENTS, RobustnessConfig
 from training.robustness.episodes import NOMINAL
 from training.robustness.references import reference_key
@@ -335,20 +336,6 @@ def long_table(cells: Sequence[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-_COLORS = {
-    "open-loop-expert": "k",
-    "closed-loop-expert": "tab:green",
-    "resolving-expert": "tab:olive",
-    "bc": "tab:blue",
-    "dagger": "tab:purple",
-    "ppo": "tab:orange",
-    "plan-library": "tab:brown",
-    "ppo-residual": "tab:pink",
-    "plan-network": "tab:cyan",
-    "dart": "tab:red",
-}
-
-
 def plot_success_vs_size(curves: dict[str, dict[str, list[tuple[float, float]]]], env: str, path: Path) -> Path:
     """One panel per family: success against size (log axis; the nominal, size 0, drawn at the left edge and
     marked 0), one curve per agent."""
@@ -371,7 +358,7 @@ def plot_success_vs_size(curves: dict[str, dict[str, list[tuple[float, float]]]]
                 continue
             x = [zero_at if s == 0 else s for s, _ in pts]
             style = "--" if agent in REFERENCE_AGENTS else "-"
-            ax.plot(x, [v for _, v in pts], style, marker="o", ms=3, lw=1.2, label=agent, color=_COLORS.get(agent))
+            ax.plot(x, [v for _, v in pts], style, marker="o", ms=3, lw=1.2, label=agent, color=AGENT_COLORS.get(agent))
         ax.set_xscale("log")
         ax.set_xticks([zero_at, *sizes])
         ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _, z=zero_at: "0" if math.isclose(v, z) else f"{v:g}"))
