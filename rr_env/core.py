@@ -488,6 +488,15 @@ class Episodes:
         """The episode arrays :func:`rr_env._kernels.start_rows` and ``sample_rows`` write."""
         return (self.x, self.xf, self.fixed, self.wrap, self.T, self.N, self.dt, self.k, self.energy, self.active)
 
+    @property
+    def _steps(self) -> tuple:
+        """The episode arrays :func:`rr_env._kernels.env_update` and ``replay_row`` read and write, in their order."""
+        return (
+            self.x, self.k, self.energy, self.xf, self.fixed, self.wrap, self.target, self.T, self.N, self.dt,
+            self.active, self.reward, self.terminated, self.status, self.overspeed, self.success, self.error,
+            self.fixed_end,
+        )  # fmt: skip
+
     def _start_targets(self, idx: np.ndarray, angles: np.ndarray) -> None:
         """The target entries of the observations of the rows ``idx`` just started on target angles ``angles``
         ``(m, 2)`` (row ``j`` for ``idx[j]``; anything where free); cos/sin by NumPy, as :func:`target_observation`."""
@@ -609,24 +618,7 @@ def step(cfg: EnvConfig, ep: Episodes, actions: np.ndarray) -> np.ndarray:
         *cfg.episode_args,
         y,
         u,
-        ep.x,
-        ep.k,
-        ep.energy,
-        ep.xf,
-        ep.fixed,
-        ep.wrap,
-        ep.target,
-        ep.T,
-        ep.N,
-        ep.dt,
-        ep.active,
-        ep.reward,
-        ep.terminated,
-        ep.status,
-        ep.overspeed,
-        ep.success,
-        ep.error,
-        ep.fixed_end,
+        *ep._steps,
         obs,
     )
     return obs
@@ -689,24 +681,7 @@ def replay(cfg: EnvConfig, task: Task, actions: Any) -> Replay:
             *cfg.episode_args,
             a,
             float(cfg.max_torque),
-            ep.x,
-            ep.k,
-            ep.energy,
-            ep.xf,
-            ep.fixed,
-            ep.wrap,
-            ep.target,
-            ep.T,
-            ep.N,
-            ep.dt,
-            ep.active,
-            ep.reward,
-            ep.terminated,
-            ep.status,
-            ep.overspeed,
-            ep.success,
-            ep.error,
-            ep.fixed_end,
+            *ep._steps,
             obs,
             rewards,
             energy,
