@@ -120,18 +120,23 @@ def below_optimum(eval_doc: dict, passive: str) -> dict:
 
     Within the env's tolerance an agent may stop short of the target and so spend a little less than J*.  For
     every successful task with ``J < J* (1 - 1e-6)`` the expert solves the literal problem whose target is the
-    agent's final state (the imposed components, at J*'s winding), warm from J*'s solution; ``J`` below that
-    optimum by more than 1e-6 would mean J* is not the optimum (a bug).  Returns the smallest J/J*, the number
-    of tasks below J* and the ones that contradict the reached state's optimum.
+    agent's final state (the imposed components, at J*'s winding), warm from J*'s solution and, where the agent is
+    below that local optimum, over every winding too (the default solve of the reached state's modulo target: an
+    agent may end a whole turn of both links away from J*'s motion); ``J`` below the lower of the two by more than
+    1e-6 would mean J* is not the optimum, or that the agent's motion is one the env integrates otherwise than
+    the expert's transcription (steps the env refines, ``max_step_angle``).  Returns the smallest J/J* (the exact
+    target's optimum) and J/J*_tol (the tolerance box's: the evaluation's ``J_ratio``) of the successes, the
+    number of tasks below J* and the ones that contradict the reached state's optimum.
     """
     suite_id = eval_doc.get("suite", {})
     suite = load_suite(suite_id["name"], suite_id.get("n"))
     rows = eval_doc["tasks"]
-    below, bad, ratios = 0, [], []
+    below, bad, ratios, exact = 0, [], [], []
     for i, (row, ref) in enumerate(zip(rows, suite.references)):
         if not row["success"] or row["J_ratio"] is None:
             continue
         ratios.append(row["J_ratio"])
+        exact.append(row["J"] / ref.J_star)
         if row["J"] >= ref.J_star * (1.0 - REL):
             continue
         below += 1
@@ -141,13 +146,19 @@ def below_optimum(eval_doc: dict, passive: str) -> dict:
         reached = Problem.from_task(Task(base.x0, tuple(xf), base.T, base.N, angles="literal"), passive)
         guess = solution_from_reference(ref, passive)
         r = solve(reached, guess=guess)
-        if not r.success:
-            r = solve(reached)
+        if not r.success or row["J"] < r.cost * (1.0 - REL):
+            # a warm solve is local, and the agent may have ended at another winding: the reached state's
+            # optimum over the windings (the default solve of its modulo target)
+            xf_mod = [None if v is None else v + (row["final_error"][j] or 0.0) for j, v in enumerate(task.xf)]
+            cold = solve(Problem.from_task(Task(task.x0, tuple(xf_mod), task.T, task.N, angles="modulo"), passive))
+            if cold.success and (not r.success or cold.cost < r.cost):
+                r = cold
         if r.success and row["J"] < r.cost * (1.0 - REL):
             bad.append({"index": i, "J": row["J"], "J_star": ref.J_star, "J_star_reached": r.cost})
     return {
         "agent": eval_doc.get("agent", {}).get("kind", "?"),
         "min_J_ratio": min(ratios) if ratios else None,
+        "min_J_ratio_exact": min(exact) if exact else None,
         "below_J_star": below,
         "contradictions": bad,
     }
@@ -227,16 +238,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = parse_command(WindingsCheckCommand, argv, __file__, __doc__)
     if a.evals:
         lines = [
-            "| eval file | agent | min J/J* | successes below J* | below the optimum of the reached state |",
-            "|---|---|---|---|---|",
+            "| eval file | agent | min J/J* | min J/J*_tol | successes below J* | below the optimum of the reached state |",
+            "|---|---|---|---|---|---|",
         ]
         worst = 0
         for f in a.evals:
             doc = json.loads(Path(f).read_text())
             r = below_optimum(doc, passive_of(doc["env"]))
             worst += len(r["contradictions"])
-            mn = "-" if r["min_J_ratio"] is None else f"{r['min_J_ratio']:.4f}"
-            lines.append(f"| {f} | {r['agent']} | {mn} | {r['below_J_star']} | {len(r['contradictions'])} |")
+            mn = "-" if r["min_J_ratio_exact"] is None else f"{r['min_J_ratio_exact']:.4f}"
+            mt = "-" if r["min_J_ratio"] is None else f"{r['min_J_ratio']:.4f}"
+            lines.append(f"| {f} | {r['agent']} | {mn} | {mt} | {r['below_J_star']} | {len(r['contradictions'])} |")
         print("\n".join(lines))
         if a.markdown:
             write(a.markdown, header(command(__file__, argv)) + "\n".join(lines) + "\n")
