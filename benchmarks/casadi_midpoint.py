@@ -41,6 +41,7 @@ from rr_env.dynamics import check_passive
 from rr_env.integrators import rollout
 
 __all__ = [
+    "midpoint_constraints",
     "CasadiResult",
     "CasadiSolver",
     "solve_casadi",
@@ -86,6 +87,32 @@ def _check_state(name: str, v, allow_none: bool) -> list:
     return [None if c is None else float(c) for c in v]
 
 
+def midpoint_constraints(passive: str, X, U, dt, al, be, de) -> list:
+    """The implicit-midpoint dynamics of the arm as CasADi equality constraints (``g = 0``): per interval ``k`` the
+    two kinematic rows and the two rows of ``B(q_m) a = tau - n(q_m, w_m)`` at the midpoint of states ``X[:, k]``,
+    ``X[:, k + 1]`` (``X`` 4 x (N + 1), torques ``U`` (N,) on the actuated joint, step ``dt``; ``al, be, de`` the
+    arm's alpha, beta, delta) -- the expert's transcription."""
+    g = []
+    for k in range(U.shape[0]):
+        xa, xb = X[:, k], X[:, k + 1]
+        xm = 0.5 * (xa + xb)
+        c, s = ca.cos(xm[1]), ca.sin(xm[1])
+        w1, w2 = xm[2], xm[3]
+        b11, b12, b22 = al + 2 * be * c, de + be * c, de
+        a1 = (xb[2] - xa[2]) / dt
+        a2 = (xb[3] - xa[3]) / dt
+        n1 = -be * s * (2 * w1 * w2 + w2 * w2)
+        n2 = be * s * w1 * w1
+        t1, t2 = (U[k], 0) if passive == "elbow" else (0, U[k])
+        g += [
+            (xb[0] - xa[0]) / dt - w1,
+            (xb[1] - xa[1]) / dt - w2,
+            b11 * a1 + b12 * a2 + n1 - t1,
+            b12 * a1 + b22 * a2 + n2 - t2,
+        ]
+    return g
+
+
 @dataclass
 class CasadiSolver:
     """NLP of the discrete problem for one ``(passive, N)``, built once and reused."""
@@ -107,24 +134,7 @@ class CasadiSolver:
         P = ca.SX.sym("P", 4)  # alpha, beta, delta, T
         al, be, de, T = P[0], P[1], P[2], P[3]
         dt = T / N
-        g = []
-        for k in range(N):
-            xa, xb = X[:, k], X[:, k + 1]
-            xm = 0.5 * (xa + xb)
-            c, s = ca.cos(xm[1]), ca.sin(xm[1])
-            w1, w2 = xm[2], xm[3]
-            b11, b12, b22 = al + 2 * be * c, de + be * c, de
-            a1 = (xb[2] - xa[2]) / dt
-            a2 = (xb[3] - xa[3]) / dt
-            n1 = -be * s * (2 * w1 * w2 + w2 * w2)
-            n2 = be * s * w1 * w1
-            t1, t2 = (U[k], 0) if self.passive == "elbow" else (0, U[k])
-            g += [
-                (xb[0] - xa[0]) / dt - w1,
-                (xb[1] - xa[1]) / dt - w2,
-                b11 * a1 + b12 * a2 + n1 - t1,
-                b12 * a1 + b22 * a2 + n2 - t2,
-            ]
+        g = midpoint_constraints(self.passive, X, U, dt, al, be, de)
         J = dt * ca.sumsqr(U)
         w = ca.vertcat(ca.vec(X), U)  # column-major: x_k = w[4k:4k+4]
         nlp = {"x": w, "f": J, "g": ca.vertcat(*g), "p": P}

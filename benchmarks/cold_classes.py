@@ -76,20 +76,7 @@ class FreeTimeNLP:
         P = ca.SX.sym("P", 4)  # alpha, beta, delta, w
         al, be, de, w = P[0], P[1], P[2], P[3]
         dt = Tv / N
-        g = []
-        for k in range(N):
-            xa, xb = X[:, k], X[:, k + 1]
-            xm = 0.5 * (xa + xb)
-            c, s = ca.cos(xm[1]), ca.sin(xm[1])
-            w1, w2 = xm[2], xm[3]
-            a1, a2 = (xb[2] - xa[2]) / dt, (xb[3] - xa[3]) / dt
-            t1, t2 = (U[k], 0) if passive == "elbow" else (0, U[k])
-            g += [
-                (xb[0] - xa[0]) / dt - w1,
-                (xb[1] - xa[1]) / dt - w2,
-                (al + 2 * be * c) * a1 + (de + be * c) * a2 - be * s * (2 * w1 * w2 + w2 * w2) - t1,
-                (de + be * c) * a1 + de * a2 + be * s * w1 * w1 - t2,
-            ]
+        g = cm.midpoint_constraints(passive, X, U, dt, al, be, de)
         nlp = {"x": ca.vertcat(ca.vec(X), U, Tv), "f": dt * ca.sumsqr(U) + w * Tv, "g": ca.vertcat(*g), "p": P}
         opts = {
             "print_time": False,
