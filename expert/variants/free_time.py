@@ -389,27 +389,34 @@ def _by_search(
         # 3. cold check at T*
         if not opts.cold_check:
             break
-        warm_sol = S.best[Tstar]
-        cold = S.cold(Tstar)
-        if cold.success and cold.cost < warm_sol.cost * (1.0 - 1e-9) and rounds < opts.max_rounds:
-            note += (
-                f"; round {rounds}: the cold solve at T = {Tstar:.6g} found J = {cold.cost:.6g} below the warm "
-                f"chain's {warm_sol.cost:.6g}, search restarted from it"
-            )
-            seed = cold
+        restart, said = _cold_check(S, Tstar, S.best[Tstar], rounds, "warm chain's")
+        note += said
+        if restart is not None:
+            seed = restart
             i0 = int(np.argmin([abs(math.log(g / Tstar)) for g in grid]))
             continue
-        if not cold.success:
-            note += "; the cold solve at T* did not converge (no check)"
-        elif cold.cost < warm_sol.cost * (1.0 - 1e-9):
-            note += f"; the last cold check was still lower (J = {cold.cost:.6g}); rounds exhausted"
-        elif cold.cost > warm_sol.cost * (1.0 + 1e-9):
-            note += f"; cold check at T*: the multistart found J = {cold.cost:.6g}, above the kept {warm_sol.cost:.6g}"
-        else:
-            note += "; cold check at T* agrees"
         break
 
     return rounds, note, i0
+
+
+def _cold_check(S: _Search, Tstar: float, kept: Solution, rounds: int, what: str) -> tuple[Solution | None, str]:
+    """Step 3 of the module docstring: a cold solve at ``Tstar`` against the ``kept`` solution there (``what`` it
+    is, for the message).  Returns the cold solution when it is lower and rounds are left (the search restarts
+    from it; else None) and the note for the message."""
+    cold = S.cold(Tstar)
+    if not cold.success:
+        return None, "; the cold solve at T* did not converge (no check)"
+    if kept.success and cold.cost > kept.cost * (1.0 + 1e-9):
+        return None, f"; cold check at T*: the multistart found J = {cold.cost:.6g}, above the kept {kept.cost:.6g}"
+    if kept.success and cold.cost >= kept.cost * (1.0 - 1e-9):
+        return None, "; cold check at T* agrees"
+    if rounds < S.opts.max_rounds:
+        return cold, (
+            f"; round {rounds}: the cold solve at T = {Tstar:.6g} found J = {cold.cost:.6g} below the {what} "
+            f"{kept.cost:.6g}, search restarted from it"
+        )
+    return None, f"; the last cold check was still lower (J = {cold.cost:.6g}); rounds exhausted"
 
 
 def law_horizon(sol: Solution, T_bounds: tuple[float, float], w: float) -> float:
@@ -437,23 +444,11 @@ def _by_law(
             S.warm(Tstar, branch)
         if not opts.cold_check:
             break
-        kept = S.best[Tstar]
-        cold = S.cold(Tstar)
-        if not cold.success:
-            note += "; the cold solve at T* did not converge (no check)"
-        elif kept.success and cold.cost > kept.cost * (1.0 + 1e-9):
-            note += f"; cold check at T*: the multistart found J = {cold.cost:.6g}, above the kept {kept.cost:.6g}"
-        elif kept.success and cold.cost >= kept.cost * (1.0 - 1e-9):
-            note += "; cold check at T* agrees"
-        elif rounds < opts.max_rounds:
-            note += (
-                f"; round {rounds}: the cold solve at T = {Tstar:.6g} found J = {cold.cost:.6g} below the retimed "
-                f"branch's {kept.cost:.6g}, search restarted from it"
-            )
-            branch = cold
+        restart, said = _cold_check(S, Tstar, S.best[Tstar], rounds, "retimed branch's")
+        note += said
+        if restart is not None:
+            branch = restart
             continue
-        else:
-            note += f"; the last cold check was still lower (J = {cold.cost:.6g}); rounds exhausted"
         break
     return max(rounds, 1), note + "; rest to rest: T* of each branch by the law J T^3 = const", i0
 
