@@ -78,12 +78,9 @@ midpoint, same N), reach the imposed target components to this tolerance (the su
 AGREE: dict[str, int | None] = {"elbow": None, "shoulder": 6}
 """Per passive joint: the multistart stops after its first this many default starts when every one of them
 converged to the same J (to :data:`AGREE_RTOL`) and that J replays onto the target; None: every start runs
-(``n_starts``, more while none converged).  On the passive shoulder most problems have one basin (the paper's
-problems 3 and 4: all 16 starts reach one J), and the rule kept the optimum of every multistart of 400 sampled
-tasks, two seeds, on two arms (``docs/experiments/cold-classes.md``), while stopping after five starts lost
-it on two (the first five reached a J 5 % above the sixth's).  On the passive elbow no rule tried kept it: its
-lowest J is often reached by one or two of the 16 starts, late, and even the first six, seven or eight starts
-all agreeing was followed by a lower J on sampled tasks."""
+(``n_starts``, more while none converged).  Most passive-shoulder problems have one basin; on the passive elbow
+the lowest J is often reached by one or two late starts.  The rules were compared on recorded multistarts:
+``results/multistart_stop.md`` (``benchmarks/multistart_stop.py``; ``docs/experiments/cold-classes.md``)."""
 
 AGREE_RTOL = 1e-8
 """Relative difference of J under which two converged starts count as reaching the same optimum (starts that
