@@ -31,6 +31,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from expert.problem import Problem
+from rr_env.dynamics import actuated_index
 from rr_env.integrators import rollout
 
 __all__ = [
@@ -319,7 +320,7 @@ def guess_from_controls(problem: Problem, u: np.ndarray, x: np.ndarray | None = 
     if x is None:
         x = rollout(problem.params, problem.passive, np.asarray(problem.x0, dtype=np.float64), u, problem.h)
     lam = np.zeros((problem.N, 4))
-    lam[:, 0 if problem.passive == "elbow" else 1] = 2.0 * u
+    lam[:, actuated_index(problem.passive)] = 2.0 * u
     return Solution(
         problem=problem,
         t=problem.t,

@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from rr_env import ENV_IDS
+from rr_env.dynamics import actuated_index
 from rr_env.rendering import plot_stroboscope
 from rr_env.tasks import paper_task
 
@@ -61,7 +62,7 @@ def run_episode(passive: str, seed: int = 0, frame_every: int = 1) -> DemoEpisod
     env = gym.make(ENV_IDS[passive], task=_DEMO_TASK[passive], render_mode="rgb_array")
     rng = np.random.default_rng(seed)
     kp, kd = _GAINS[passive]
-    j = 0 if passive == "elbow" else 1
+    j = actuated_index(passive)
     target = paper_task(_DEMO_TASK[passive]).xf[j]
     env.reset(seed=seed)
     base = env.unwrapped

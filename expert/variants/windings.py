@@ -286,7 +286,7 @@ def _routh_bound(p: Problem) -> float:
 def lower_bound(problem: Problem) -> float:
     """A lower bound [J] on the energy of every motion that solves the literal ``problem`` (module docstring),
     0.0 where none applies (free final time, free initial components, free angles)."""
-    if problem.T is None or problem.final_value or problem.xf[0 if problem.passive == "elbow" else 1] is None:
+    if problem.T is None or problem.final_value or problem.xf[dynamics.actuated_index(problem.passive)] is None:
         return 0.0
     if problem.passive == "elbow":
         if problem.xf[1] is None:
