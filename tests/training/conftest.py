@@ -1,11 +1,14 @@
-"""Small datasets shared by the dataset, env-settings and learner tests (passive shoulder, N = 16: ~0.1 s a solve)."""
+"""Small datasets and the tiny branch atlas shared by the dataset, env-settings, learner and atlas tests (passive
+shoulder datasets, N = 16: ~0.1 s a solve)."""
 
 from __future__ import annotations
 
 import pytest
 
 from rr_env import TaskSampler
+from tests.training.small_atlas import TINY
 from tests.training.small_datasets import LOW_TORQUE, SMALL, SMALL_ELBOW
+from training.atlas.build import build_atlas
 from training.common.references import optimal_references
 from training.datasets import generate
 
@@ -35,3 +38,9 @@ def low_torque_dataset(tmp_path_factory):
 def shoulder_references():
     """Cold solves of 8 passive-shoulder tasks (N = 64) of the training stream seed 11, not cached."""
     return optimal_references(TaskSampler("shoulder").sample_many(8, seed=11), "RRPassiveShoulder-v0", cache_dir=None)
+
+
+@pytest.fixture(scope="session")
+def tiny_atlas():
+    """The atlas of :data:`small_atlas.TINY`, built inline."""
+    return build_atlas(TINY, workers=0)

@@ -383,7 +383,12 @@ def test_python_m_training_lists_every_command_line_and_the_version():
     assert out.returncode == 0 and out.stderr == ""
     for module, _ in COMMANDS:
         assert f"python -m {module}" in out.stdout
-        packages = ("training.datasets", "training.benchmark", "training.robustness")
+        packages = (
+            "training.datasets",
+            "training.benchmark",
+            "training.robustness",
+            "training.atlas",
+        )
         mod = importlib.import_module(module.split()[0] + (".__main__" if module.split()[0] in packages else ""))
         assert callable(mod.main), module
     assert training.__version__ in out.stdout
