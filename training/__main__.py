@@ -19,6 +19,7 @@ COMMANDS = (
     ),
     ("training.learners.plan_network", "the plan-network agent: a network of plans and gains fitted to a plan library"),
     ("training.atlas", "the branch atlas of a task family, or its coverage of a held-out suite (resumable)"),
+    ("training.learners.neural_plan", "the neural-plan agent: a gate and plan networks fitted to a branch atlas"),
     ("training.evaluate", "any agent (built-in, saved, SB3 .zip, rl-zoo3 run, module:function) on a held-out suite"),
     ("training.score", "evaluation files as a row of the benchmark table, with bootstrap intervals"),
     ("training.benchmark", "the whole benchmark from a configuration (quick, medium, full, cluster; resumable)"),

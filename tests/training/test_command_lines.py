@@ -388,6 +388,7 @@ def test_python_m_training_lists_every_command_line_and_the_version():
             "training.benchmark",
             "training.robustness",
             "training.atlas",
+            "training.learners.neural_plan",
         )
         mod = importlib.import_module(module.split()[0] + (".__main__" if module.split()[0] in packages else ""))
         assert callable(mod.main), module

@@ -23,6 +23,7 @@ settings (``max_torque`` for another torque limit than the env's default).
 | ``"bc"``, ``"dagger"`` | :meth:`training.learners.bc.MLPAgent.load` |
 | ``"ppo"`` | :meth:`training.learners.ppo.PPOAgent.load` |
 | ``"sb3"`` | :func:`training.agents.sb3.load_sb3_dir` (written by :func:`training.agents.sb3.save_sb3_agent`: any SB3 algorithm) |
+| ``"neural-plan"`` | :meth:`training.learners.neural_plan.agent.NeuralPlanAgent.load` |
 
 | format | recognised by | loaded by |
 |--------|---------------|-----------|
@@ -92,6 +93,7 @@ SAVED_AGENT_KINDS: dict[str, str] = {
     "ppo": "training.learners.ppo:PPOAgent.load",
     "plan-library": "training.learners.plan_library:PlanLibraryAgent.load",
     "plan-network": "training.learners.plan_network:PlanNetworkAgent.load",
+    "neural-plan": "training.learners.neural_plan.agent:NeuralPlanAgent.load",
     "ppo-residual": "training.learners.ppo:ResidualPPOAgent.load",
     "sb3": "training.agents.sb3:load_sb3_dir",
 }

@@ -9,4 +9,5 @@ kind and its command line (``python -m training.learners.<name>``), over :mod:`t
 | :mod:`training.learners.ppo` | PPO on the batched vector env, from scratch or residual on a saved agent | ``ppo``, ``ppo-residual`` |
 | :mod:`training.learners.plan_library` | the expert's optima of nearby tasks with their second-order sensitivities, TVLQR feedback | ``plan-library`` |
 | :mod:`training.learners.plan_network` | a network of a plan library's plans and gains | ``plan-network`` |
+| :mod:`training.learners.neural_plan` | a gate and piecewise plan networks fitted to a branch atlas (:mod:`training.atlas`; work in progress) | ``neural-plan`` |
 """

@@ -1,0 +1,169 @@
+"""The neural plan: a fitted piece reproduces its branch's plans, the gate picks the lowest branch on atlas points,
+the model and the agent round-trip through their files, the agent acts on the task's frame and refuses others."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rr_env import ArmParams, Task
+from rr_env.integrators import midpoint_step
+from training.atlas.family import family_of
+from training.common.registry import load_agent
+from training.evaluate import evaluate
+from training.learners.neural_plan.agent import NeuralPlanAgent
+from training.learners.neural_plan.fit import BranchData, FitSettings, fit_branch, plan_errors
+from training.learners.neural_plan.model import NeuralPlan
+from training.learners.neural_plan.train import NeuralPlanConfig, fit_neural_plan, train_neural_plan
+
+ELBOW = "RRPassiveElbow-v0"
+QUICK = NeuralPlanConfig(
+    hidden=[32, 32],
+    adam_steps=150,
+    lbfgs_steps=150,
+    gate_hidden=[32, 32],
+    gate_steps=600,
+    piece_volume=1.0,
+    margin=0.1,
+    dtype="float64",
+)
+"""A small fit (seconds) of the tiny atlas."""
+
+
+@pytest.fixture(scope="module")
+def fitted(tiny_atlas):
+    return fit_neural_plan(tiny_atlas, QUICK, workers=0)
+
+
+def test_a_fitted_piece_reproduces_its_branchs_plans(tiny_atlas):
+    """On one branch of the tiny atlas (27 rows near a switching surface) a small tanh network fitted with the
+    Sobolev term gives the held-out points' torques to a fraction of a percent, the training rows closer still."""
+    a = tiny_atlas
+    b = int(np.bincount(a.nodes["branch"]).argmax())
+    rows = a.rows_of(b)
+    nd = a.nodes
+    train = BranchData(
+        nd["key"][rows],
+        nd["U"][rows],
+        nd["X"][rows][:, -1:],
+        None,
+        nd["gU"][rows].astype(float),
+        nd["gX"][rows][:, -1:].astype(float),
+    )
+    net, hist = fit_branch(train, None, FitSettings(hidden=[32, 32], adam_steps=200, lbfgs_steps=300, seed=1))
+    err = plan_errors(net, train)
+    assert np.median(err["U"]) < 3e-3
+    assert np.max(err["X"]) < 1e-6  # the final state is the target: exact in the linear skip connection
+    h = a.heldout
+    r = np.flatnonzero(h.rows["branch"] == b)
+    held = BranchData(
+        h.keys[h.rows["point"][r]],
+        h.rows["U"][r],
+        h.rows["X"][r][:, -1:],
+        None,
+        h.rows["gU"][r],
+        h.rows["gX"][r][:, -1:],
+    )
+    assert np.median(plan_errors(net, held)["U"]) < 1e-2
+
+
+def test_the_gate_picks_the_lowest_branch_at_the_atlas_nodes(tiny_atlas, fitted):
+    model, hist = fitted
+    nodes = np.flatnonzero(tiny_atlas.lowest >= 0)
+    keys = tiny_atlas.grid.keys()[nodes]
+    picked = np.array([model.branch_of(k)[0] for k in keys])
+    assert np.mean(picked == tiny_atlas.lowest[nodes]) >= 0.9
+    assert hist["gate"]["train_accuracy"] >= 0.9
+    assert hist["heldout"]["points"] == int(np.sum(tiny_atlas.heldout.lowest() >= 0))
+
+
+def test_the_model_round_trips_through_its_file_in_both_precisions(fitted, tmp_path):
+    model, _ = fitted
+    key = np.array([1.15, 0.45, -0.05])
+    path = model.save(tmp_path / "m.npz")
+    back = NeuralPlan.load(path)
+    for a, b in zip(model.plan(key), back.plan(key)):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    assert back.windings == model.windings and back.labels == model.labels
+    assert back.parameters == model.parameters and back.nbytes == model.nbytes
+    model.dtype = "float32"
+    small = NeuralPlan.load(model.save(tmp_path / "m32.npz"))
+    model.dtype = "float64"
+    assert small.nbytes * 2 == model.nbytes
+    _, U, _ = model.plan(key)
+    _, U32, _ = small.plan(key)
+    assert np.linalg.norm(U32 - U) <= 1e-5 * np.linalg.norm(U)  # float32 weights: a rounding far below a plan's error
+    (tmp_path / "bad.npz").write_bytes(b"nope")
+    with pytest.raises(ValueError, match="not a readable neural plan"):
+        NeuralPlan.load(tmp_path / "bad.npz")
+
+
+def _tasks(keys, T=1.7, theta1=0.4, mirror=False):
+    s = -1.0 if mirror else 1.0
+    return [Task((theta1, s * k[0], 0.0, 0.0), (theta1 + s * k[1], s * (k[0] + k[2]), 0.0, 0.0), T, 64) for k in keys]
+
+
+def test_the_agent_acts_in_the_tasks_frame_and_round_trips(tiny_atlas, tmp_path):
+    """A saved agent loads (through training.load_agent) to the same actions; a task, its mirror image and its
+    time-scaled and rotated copies get the same canonical plan (torques times T^2, mirrored, ...)."""
+    agent, hist = train_neural_plan_from(tiny_atlas, tmp_path)
+    again = load_agent(tmp_path / "agent")
+    assert isinstance(again, NeuralPlanAgent)
+    keys = tiny_atlas.heldout.keys[:3]
+    tasks = _tasks(keys)
+    r1 = evaluate(agent, ELBOW, tasks, J_star=[1.0] * 3, J_star_tol=[1.0] * 3)
+    r2 = evaluate(again, ELBOW, tasks, J_star=[1.0] * 3, J_star_tol=[1.0] * 3)
+    assert [t["J"] for t in r1.tasks] == [t["J"] for t in r2.tasks]
+    agent.reset(_tasks(keys[:1], T=1.0, theta1=0.0) + _tasks(keys[:1], T=2.0, theta1=-2.5, mirror=True))
+    U1, U2 = agent.plans[0].U, agent.plans[1].U
+    assert np.allclose(U2 * 2.0**2, -U1, rtol=1e-12, atol=1e-9)
+    assert agent.branches[0] == agent.branches[1]
+    meta = json.loads((tmp_path / "agent" / "agent.json").read_text())
+    assert meta["kind"] == "neural-plan" and meta["parameters"] == agent.model.parameters
+
+
+def train_neural_plan_from(atlas, tmp_path):
+    path = atlas.save(tmp_path / "atlas.npz")
+    return train_neural_plan(path, QUICK, tmp_path / "agent", workers=0)
+
+
+def test_the_feedbacks_states_are_the_plans_own_motion_ending_on_the_target(fitted):
+    """The states the feedback tracks are the env's midpoint map run backward from the target under the plan's
+    torques: run forward from their first state they land on the target; the gains are TVLQR's along them."""
+    model, _ = fitted
+    agent = NeuralPlanAgent(model, ELBOW, feedback_from=0.5)
+    task = Task((0.3, 1.15, 0.0, 0.0), (0.75, 1.1, 0.0, 0.0), 1.0, 64)
+    agent.reset(task)
+    plan = agent.plans[0]
+    k0 = agent.feedback_step
+    x = plan.X[0].copy()
+    for k in range(k0, 64):
+        x = midpoint_step(ArmParams(), "elbow", x, float(plan.U[k]), task.dt)
+    assert np.allclose(x, plan.X[-1], atol=1e-9)
+    assert np.allclose(
+        plan.X[-1],
+        [
+            0.75 + 2 * np.pi * agent.model.windings[agent.branches[0]][0],
+            1.1 + 2 * np.pi * agent.model.windings[agent.branches[0]][1],
+            0.0,
+            0.0,
+        ],
+        atol=1e-9,
+    )
+    assert plan.K.shape == (64 - k0, 4) and np.all(np.isfinite(plan.K))
+
+
+def test_the_agent_refuses_tasks_outside_its_family(fitted):
+    model, _ = fitted
+    agent = NeuralPlanAgent(model, ELBOW)
+    with pytest.raises(ValueError, match="rest to rest"):
+        agent.reset(Task((0.0, 1.0, 0.5, 0.0), (0.5, 1.0, 0.0, 0.0), 1.0, 64))
+    with pytest.raises(ValueError, match="N = 64"):
+        agent.reset(Task((0.0, 1.0, 0.0, 0.0), (0.5, 1.0, 0.0, 0.0), 1.0, 32))
+    with pytest.raises(ValueError, match="cannot act"):
+        NeuralPlanAgent(model, "RRPassiveShoulder-v0")
+    with pytest.raises(ValueError, match="feedback_from"):
+        NeuralPlanAgent(model, ELBOW, feedback_from=1.5)
+    assert family_of("elbow").covers(Task((0.0, 1.0, 0.0, 0.0), (0.5, 1.0, 0.0, 0.0), 1.0, 64)) is None

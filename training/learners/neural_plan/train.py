@@ -1,0 +1,408 @@
+"""Training a neural plan agent from a branch atlas: pieces, their plan networks, the gate.
+
+```bash
+python -m training.learners.neural_plan --atlas out/atlas/elbow.npz --env RRPassiveElbow-v0 --out out/neural-plan/elbow
+```
+
+1. **Pieces.**  Each branch's *region* is where it is the lowest branch (the atlas's grid nodes), grown by
+   ``margin`` rad among the nodes the atlas keeps of it (so that its network is right where the gate may choose
+   it by a small mistake).  The region is cut into ``ceil(volume / piece_volume)`` pieces by k-means (a fixed
+   start: farthest points), each piece training on the region's nodes within ``margin`` of its Voronoi cell.
+2. **Plan networks**, one per piece (:func:`training.learners.neural_plan.fit.fit_branch`: the torques and the final state,
+   Sobolev term, float64, Adam then L-BFGS), one job each on the process pool or Ray.  The feedback's states and
+   gains are not learned: the agent derives them from the plan (:func:`training.learners.neural_plan.agent.plan_tail`).
+3. **The gate**: a classifier of the lowest branch at the grid nodes.
+
+Measured on the atlas's held-out points (tasks of the sampler solved on every branch near them, never trained
+on): the plan error of each branch's network, the gate's accuracy and the energy of its mistakes (J of the
+chosen branch over J of the lowest), and the plan error of the whole policy (the gate's branch against the
+lowest one's optimum).  Saved in ``--out``: ``model.npz``, ``history.json``, ``config.json``, ``agent.json``.
+"""
+
+from __future__ import annotations
+
+from training.common.extras import require
+
+require("torch", by="training.learners.neural_plan")
+
+import hashlib  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from dataclasses import asdict, dataclass, field  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from training.atlas.store import Atlas  # noqa: E402
+from training.common.io import atomic_write_text  # noqa: E402
+from training.common.parallel import run_tasks  # noqa: E402
+from training.common.provenance import settings_hash  # noqa: E402
+from training.common.registry import read_agent_json  # noqa: E402
+from training.common.spec import env_spec  # noqa: E402
+from training.learners.neural_plan.agent import KIND, NeuralPlanAgent, neural_plan_spec  # noqa: E402
+from training.learners.neural_plan.fit import BranchData, FitSettings, GateSettings, fit_branch, fit_gate  # noqa: E402
+from training.learners.neural_plan.model import NeuralPlan  # noqa: E402
+from training.suites import check_training_seed  # noqa: E402
+
+__all__ = ["NeuralPlanConfig", "train_neural_plan", "fit_neural_plan", "evaluate_on_points", "atlas_identity"]
+
+
+@dataclass
+class NeuralPlanConfig:
+    """Settings of a neural plan agent (module docstring)."""
+
+    env_id: str = "RRPassiveElbow-v0"
+    """Env the agent acts in (the atlas's family)."""
+    seed: int = 0
+    """Seed of the networks' initialisation."""
+    piece_volume: float = 0.9
+    """Target volume of a piece [rad^3] (about the ball of radius 0.6 rad that one network fits to 0.2 %)."""
+    margin: float = 0.3
+    """How far beyond its lowest region a branch, and beyond its Voronoi cell a piece, trains [rad]."""
+    hidden: list[int] = field(default_factory=lambda: [96, 96, 96])
+    """Hidden layer widths of each piece's plan network (tanh)."""
+    adam_steps: int = 500
+    """Full-batch Adam steps of a piece's plan network ..."""
+    lbfgs_steps: int = 1500
+    """... then L-BFGS iterations."""
+    lr: float = 3e-3
+    """Adam's first learning rate (cosine decay)."""
+    sobolev: float = 0.1
+    """Weight of the loss on the plan's derivatives in the key (the atlas's sensitivities)."""
+    state_weight: float = 1.0
+    """Weight of the final state's loss beside the torques' (its fixed components are the target's anyway)."""
+    gate_hidden: list[int] = field(default_factory=lambda: [128, 128, 128])
+    """Hidden layer widths of the gate."""
+    gate_steps: int = 3000
+    """Adam steps of the gate."""
+    dtype: str = "float32"
+    """Precision the weights are stored (and act) in: float32 (a rounding of 6e-8, far below the plans' error)
+    or float64."""
+    feedback_from: float = 0.75
+    """Fraction of the horizon after which the TVLQR feedback acts."""
+
+    def __post_init__(self) -> None:
+        check_training_seed(self.seed)
+        if not float(self.piece_volume) > 0.0:
+            raise ValueError(f"NeuralPlanConfig.piece_volume must be > 0, got {self.piece_volume!r}")
+        if not float(self.margin) >= 0.0:
+            raise ValueError(f"NeuralPlanConfig.margin must be >= 0, got {self.margin!r}")
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"NeuralPlanConfig.dtype must be 'float32' or 'float64', got {self.dtype!r}")
+        if not 0.0 <= float(self.feedback_from) <= 1.0:
+            raise ValueError(f"NeuralPlanConfig.feedback_from must lie in [0, 1], got {self.feedback_from!r}")
+        for name in ("hidden", "gate_hidden"):
+            v = getattr(self, name)
+            if (
+                not isinstance(v, (list, tuple))
+                or not v
+                or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in v)
+            ):
+                raise ValueError(f"NeuralPlanConfig.{name} must be a non-empty list of positive integers, got {v!r}")
+        for name in ("adam_steps", "lbfgs_steps", "gate_steps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"NeuralPlanConfig.{name} must be an integer >= 0, got {v!r}")
+        if self.adam_steps + self.lbfgs_steps < 1:
+            raise ValueError("NeuralPlanConfig: adam_steps + lbfgs_steps must be >= 1")
+        if not float(self.lr) > 0.0 or not float(self.sobolev) >= 0.0 or not float(self.state_weight) >= 0.0:
+            raise ValueError(
+                f"NeuralPlanConfig: lr must be > 0 and sobolev, state_weight >= 0, got {self.lr!r}, "
+                f"{self.sobolev!r}, {self.state_weight!r}"
+            )
+
+    def plan_settings(self, seed: int) -> FitSettings:
+        return FitSettings(
+            hidden=list(self.hidden),
+            adam_steps=self.adam_steps,
+            lbfgs_steps=self.lbfgs_steps,
+            lr=self.lr,
+            sobolev=self.sobolev,
+            state_weight=self.state_weight,
+            gain_weight=0.0,
+            seed=seed,
+        )
+
+    def gate_settings(self, seed: int) -> GateSettings:
+        return GateSettings(hidden=list(self.gate_hidden), steps=self.gate_steps, lr=self.lr, seed=seed)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Pieces
+# --------------------------------------------------------------------------------------------------------
+def _kmeans(keys: np.ndarray, k: int, iters: int = 50) -> np.ndarray:
+    """``k`` centres of ``keys`` by Lloyd's iterations from farthest-point starts (deterministic)."""
+    centers = [keys[0]]
+    d = np.linalg.norm(keys - keys[0], axis=1)
+    while len(centers) < min(k, len(keys)):
+        j = int(np.argmax(d))
+        centers.append(keys[j])
+        d = np.minimum(d, np.linalg.norm(keys - keys[j], axis=1))
+    C = np.array(centers)
+    for _ in range(iters):
+        lab = np.argmin(np.linalg.norm(keys[:, None] - C[None], axis=2), axis=1)
+        new = np.array([keys[lab == i].mean(0) if np.any(lab == i) else C[i] for i in range(len(C))])
+        if np.allclose(new, C):
+            break
+        C = new
+    return C
+
+
+def _pieces(atlas: Atlas, config: NeuralPlanConfig) -> tuple[list[tuple[int, np.ndarray, np.ndarray]], dict]:
+    """``[(branch, centre, rows of atlas.nodes)]`` per piece, and per branch its region's rows (module docstring)."""
+    grid = atlas.grid
+    cell = float(np.prod(grid.spacing))
+    keys_all = grid.keys()
+    out, regions = [], {}
+    for b in range(len(atlas.branches)):
+        low = np.flatnonzero(atlas.lowest == b)
+        rows = atlas.rows_of(b)
+        if not len(low) or not len(rows):
+            continue
+        lk = keys_all[low]
+        rk = atlas.nodes["key"][rows]
+        near = np.array([np.min(np.linalg.norm(lk - k, axis=1)) for k in rk]) <= config.margin + 1e-9
+        region = rows[near]
+        regions[b] = region
+        k = max(1, int(math.ceil(len(low) * cell / float(config.piece_volume))))
+        C = _kmeans(lk, k)
+        rk = atlas.nodes["key"][region]
+        dist = np.linalg.norm(rk[:, None] - C[None], axis=2)
+        nearest = dist.min(1)
+        for i, c in enumerate(C):
+            mine = region[dist[:, i] <= nearest + 2.0 * config.margin]
+            out.append((b, c, mine))
+    return out, regions
+
+
+def _data(atlas: Atlas, rows: np.ndarray) -> BranchData:
+    """The rows' torques and final state (the plan networks' outputs) with their sensitivities."""
+    nd = atlas.nodes
+    return BranchData(
+        nd["key"][rows],
+        nd["U"][rows],
+        nd["X"][rows][:, -1:],
+        None,
+        nd["gU"][rows].astype(np.float64),
+        nd["gX"][rows][:, -1:].astype(np.float64),
+    )
+
+
+def _heldout_rows(atlas: Atlas, branch: int) -> BranchData | None:
+    h = atlas.heldout
+    r = np.flatnonzero(h.rows["branch"] == branch)
+    if not len(r):
+        return None
+    return BranchData(
+        h.keys[h.rows["point"][r]],
+        h.rows["U"][r],
+        h.rows["X"][r][:, -1:],
+        None,
+        h.rows["gU"][r].astype(np.float64),
+        h.rows["gX"][r][:, -1:].astype(np.float64),
+    )
+
+
+def _subset(d: BranchData | None, keep: np.ndarray) -> BranchData | None:
+    if d is None or not keep.any():
+        return None
+    return BranchData(d.key[keep], d.U[keep], d.X[keep], None if d.K is None else d.K[keep], d.gU[keep], d.gX[keep])
+
+
+@dataclass(frozen=True)
+class _FitJob:
+    index: int
+    """The piece."""
+    train: BranchData
+    val: BranchData | None
+    settings: FitSettings
+
+
+def _fit_job(job: _FitJob):
+    torch.set_num_threads(1)
+    return fit_branch(job.train, job.val, job.settings)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Training
+# --------------------------------------------------------------------------------------------------------
+def fit_neural_plan(
+    atlas: Atlas,
+    config: NeuralPlanConfig,
+    *,
+    workers: int | None = None,
+    ray_address: str | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[NeuralPlan, dict]:
+    """The neural plan of ``atlas`` (module docstring) and its history; the fits run as jobs on ``workers`` local
+    processes (0: inline) or the Ray cluster at ``ray_address``."""
+    t0 = time.perf_counter()
+    say = progress or (lambda m: None)
+    if env_spec(config.env_id).passive != atlas.passive:
+        raise ValueError(f"an atlas of the passive {atlas.passive} cannot train an agent of {config.env_id}")
+    pieces, regions = _pieces(atlas, config)
+    if not pieces:
+        raise ValueError("the atlas has no branch that is lowest anywhere")
+    jobs = []
+    for i, (b, _, rows) in enumerate(pieces):
+        val = _heldout_rows(atlas, b)
+        if val is not None:  # the held-out points of this piece's Voronoi cell
+            mine = np.array(
+                [
+                    int(np.argmin([np.linalg.norm(k - cc) if bb == b else np.inf for bb, cc, _ in pieces])) == i
+                    for k in val.key
+                ]
+            )
+            val = _subset(val, mine)
+        jobs.append(_FitJob(i, _data(atlas, rows), val, config.plan_settings(config.seed * 1000 + i)))
+    say(f"{len(pieces)} pieces of {len(regions)} branches")
+    fitted: dict = {}
+    for i, out in run_tasks(_fit_job, jobs, workers=workers, ray_address=ray_address):
+        if not out.ok:
+            raise RuntimeError(f"fitting piece {i} failed: {out.error}")
+        fitted[i] = out.value
+        say(
+            f"fitted piece {i} (branch {pieces[i][0]}): held-out plan error {out.value[1]['val_plan_error_median']:.4%} "
+            f"({len(fitted)}/{len(jobs)})"
+        )
+    plan_nets, piece_hist = [], []
+    for i in range(len(jobs)):
+        net, h = fitted[i]
+        plan_nets.append(net)
+        piece_hist.append(
+            {
+                "branch": pieces[i][0],
+                "rows": h["rows"],
+                "val_rows": h["val_rows"],
+                "val_plan_error_median": h["val_plan_error_median"],
+                "wall_s": h["wall_s"],
+            }
+        )
+    # the gate: the lowest branch at every grid node that has one
+    nodes = np.flatnonzero(atlas.lowest >= 0)
+    gate_keys = atlas.grid.keys()[nodes]
+    gate, gate_hist = fit_gate(gate_keys, atlas.lowest[nodes], len(atlas.branches), config.gate_settings(config.seed))
+    model = NeuralPlan(
+        atlas.passive,
+        atlas.N,
+        [b.winding for b in atlas.branches],
+        [b.label() for b in atlas.branches],
+        gate,
+        np.array([p[0] for p in pieces], dtype=np.int64),
+        np.array([p[1] for p in pieces]),
+        plan_nets,
+        config.dtype,
+    )
+    model = _stored(model)
+    hist = {
+        "pieces": piece_hist,
+        "gate": gate_hist,
+        "parameters": model.parameters,
+        "bytes": model.nbytes,
+        "heldout": evaluate_on_points(model, atlas),
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
+    return model, hist
+
+
+def _stored(model: NeuralPlan) -> NeuralPlan:
+    """The model as it acts once saved: its weights rounded to the stored precision."""
+    if model.dtype == "float64":
+        return model
+    for net in [model.gate, *model.plan_nets]:
+        net.mlp.weights = [W.astype(model.dtype) for W in net.mlp.weights]
+        net.mlp.biases = [b.astype(model.dtype) for b in net.mlp.biases]
+        if getattr(net, "linear", None) is not None:
+            net.linear = net.linear.astype(model.dtype)
+    return model
+
+
+def evaluate_on_points(model: NeuralPlan, atlas: Atlas) -> dict:
+    """The model on the atlas's held-out points (module docstring): plan errors, gate accuracy, mistakes' energy."""
+    h = atlas.heldout
+    if not len(h):
+        return {}
+    low = h.lowest()
+    own, policy, ratio, right = [], [], [], []
+    for r in range(len(h.rows["J"])):  # every branch's network at the points where the atlas solved the branch
+        key, b = h.keys[h.rows["point"][r]], int(h.rows["branch"][r])
+        if not np.any(model.piece_branch == b):
+            continue
+        _, U, _ = model.plan(key, b)
+        own.append(np.linalg.norm(U - h.rows["U"][r]) / np.linalg.norm(h.rows["U"][r]))
+    for i, r in enumerate(low):
+        if r < 0:
+            continue
+        key = h.keys[i]
+        b, U, _ = model.plan(key)
+        right.append(b == int(h.rows["branch"][r]))
+        policy.append(np.linalg.norm(U - h.rows["U"][r]) / np.linalg.norm(h.rows["U"][r]))
+        mine = np.flatnonzero((h.rows["point"] == i) & (h.rows["branch"] == b))
+        ratio.append(h.rows["J"][mine[0]] / h.rows["J"][r] if len(mine) else math.inf)
+    q = lambda a, p: float(np.quantile(a, p)) if len(a) else None  # noqa: E731
+    ratio = np.array(ratio)
+    return {
+        "points": int(np.sum(low >= 0)),
+        "branch_plan_error": {"median": q(own, 0.5), "q90": q(own, 0.9), "n": len(own)},
+        "policy_plan_error": {"median": q(policy, 0.5), "q90": q(policy, 0.9)},
+        "gate_accuracy": float(np.mean(right)) if right else None,
+        "gate_mistakes_energy": {
+            "median": q(ratio[~np.array(right)], 0.5) if (~np.array(right)).any() else None,
+            "max": float(np.max(ratio)) if len(ratio) else None,
+            "unknown": int(np.sum(~np.isfinite(ratio))),
+        },
+    }
+
+
+def atlas_identity(path: str | Path) -> str:
+    """What identifies an atlas's data: the sha256 of its file."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _settings(config: NeuralPlanConfig, atlas_hash: str) -> dict:
+    return {"neural_plan": asdict(config), "atlas": atlas_hash}
+
+
+def train_neural_plan(
+    atlas_path: str | Path,
+    config: NeuralPlanConfig,
+    out: str | Path,
+    *,
+    atlas_hash: str | None = None,
+    workers: int | None = None,
+    ray_address: str | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[NeuralPlanAgent, dict]:
+    """Fit the neural plan of the atlas in ``atlas_path`` and save the agent in ``out``; an ``out`` holding the
+    agent of these settings is loaded (``hist["reused"]`` True)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    config_hash = settings_hash(_settings(config, atlas_hash or atlas_identity(atlas_path)))
+    if (out / "agent.json").exists() and read_agent_json(out).get("config_hash") == config_hash:
+        return NeuralPlanAgent.load(out), {**json.loads((out / "history.json").read_text()), "reused": True}
+    atlas = Atlas.load(atlas_path)
+    model, hist = fit_neural_plan(atlas, config, workers=workers, ray_address=ray_address, progress=progress)
+    meta = {
+        "kind": KIND,
+        "env_id": config.env_id,
+        "passive": model.passive,
+        "N": model.N,
+        "spec": neural_plan_spec(config.env_id, model.N).to_dict(),
+        "config": asdict(config),
+        "config_hash": config_hash,
+        "feedback_from": config.feedback_from,
+        "samples": int(len(atlas)),
+        "wall_s": hist["wall_s"],
+        "atlas": str(atlas_path),
+        "parameters": model.parameters,
+        "bytes": model.nbytes,
+    }
+    agent = NeuralPlanAgent(model, config.env_id, config.feedback_from, meta)
+    agent.save(out)
+    atomic_write_text(out / "history.json", json.dumps(hist, indent=1))
+    atomic_write_text(out / "config.json", json.dumps(_settings(config, config_hash), indent=1))
+    atomic_write_text(out / "agent.json", json.dumps(meta, indent=1))
+    return agent, hist
