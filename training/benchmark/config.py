@@ -12,8 +12,8 @@ BC start -- refused), every learner's settings are built for every env and seed 
 is refused here), PPO's hyperparameter files read, and the numbers of the top level (seeds, suite tasks,
 episodes, workers) in range.
 
-Output layout (``OUT``): ``OUT/datasets/`` (the demonstrations), ``OUT/agents/<env id>/<agent>[-seed<s>]/`` (a
-trained agent: the first seed's without the suffix), ``OUT/eval/<env id>/<agent>[-seed<s>].json`` (its
+Output layout (``OUT``): ``OUT/datasets/`` (the demonstrations), ``OUT/atlas/<env id>.npz`` (the branch atlas, when a
+learner needs it), ``OUT/agents/<env id>/<agent>[-seed<s>]/`` (a trained agent: the first seed's without the suffix), ``OUT/eval/<env id>/<agent>[-seed<s>].json`` (its
 evaluation), ``OUT/results.json``, ``OUT/table.md`` and ``OUT/plots/``.
 """
 
@@ -26,13 +26,15 @@ from pathlib import Path
 
 import yaml
 
-from training.benchmark.learners import DART_DEFAULTS, LEARNERS, DatasetRef, LearnerInputs
+from training.atlas.build import AtlasConfig
+from training.benchmark.learners import DART_DEFAULTS, LEARNERS, DatasetRef, LearnerInputs, atlas_config
 from training.common.registry import agent_names
 from training.common.spec import passive_of
 from training.datasets.generate import default_dataset_id
 from training.handover import DEFAULT_HANDOVER
 from training.learners.bc import BCConfig
 from training.learners.dagger import DAggerConfig
+from training.learners.neural_plan.train import NeuralPlanConfig
 from training.learners.plan_library import KIND as PLAN_LIBRARY
 from training.learners.plan_library import PlanLibraryConfig
 from training.learners.plan_network import PlanNetworkConfig
@@ -46,6 +48,7 @@ __all__ = [
     "BASELINES",
     "agent_dir",
     "eval_path",
+    "atlas_path",
     "merge",
     "config_names",
     "config_path",
@@ -105,8 +108,14 @@ class BenchmarkConfig:
     ppo_residual: dict = field(default_factory=dict)
     """Residual PPO on the plan-library agent of the same env and seed: the keys of ``ppo`` (``hyperparams``
     default training/configs/ppo_residual.yml) and ``critic_warmup`` (env steps with the policy frozen)."""
+    atlas: dict = field(default_factory=dict)
+    """training.atlas.build.AtlasConfig fields of each env's branch atlas (passive set per env), built before the
+    jobs into ``OUT/atlas/<env id>.npz`` when a learner needs it (the neural plan)."""
+    neural_plan: dict = field(default_factory=dict)
+    """training.learners.neural_plan.train.NeuralPlanConfig fields (env_id and seed are set per job); it learns the
+    env's atlas."""
     per_env: dict = field(default_factory=dict)
-    """Per env id: overrides of ``bc`` / ``dagger`` / ``dart`` / ``ppo`` / ``plan_library`` / ``plan_network`` / ``ppo_residual`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
+    """Per env id: overrides of ``bc`` / ``dagger`` / ``dart`` / ``ppo`` / ``plan_library`` / ``plan_network`` / ``ppo_residual`` / ``atlas`` / ``neural_plan`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
     external: dict = field(default_factory=dict)
     """Your own agents, evaluated and tabled like the baselines: name -> {env id: what training.load_agent takes
     (an SB3 .zip, an rl-zoo3 run, a saved agent, module:function), or a list of them, one per training seed}."""
@@ -228,6 +237,8 @@ BLOCKS: dict[str, tuple[type | None, tuple[str, ...], str]] = {
     "plan_library": (PlanLibraryConfig, ("env_id", "seed"), "the env and the seed are the job's: envs=..., seeds=..."),
     "plan_network": (PlanNetworkConfig, ("env_id", "seed"), "the env and the seed are the job's: envs=..., seeds=..."),
     "ppo_residual": (None, (), ""),
+    "atlas": (AtlasConfig, ("passive",), "the family is the env's: envs=..."),
+    "neural_plan": (NeuralPlanConfig, ("env_id", "seed"), "the env and the seed are the job's: envs=..., seeds=..."),
 }
 """The learners' blocks: ``(the config dataclass whose fields they set, the fields each job sets, why)``; the
 ppo blocks take :data:`PPO_KEYS`."""
@@ -342,12 +353,17 @@ def _check_blocks(cfg: BenchmarkConfig) -> None:
     for env in [None, *cfg.envs]:
         per = {} if env is None else cfg.per_env.get(env, {})
         for name, (cls, _, _) in BLOCKS.items():
-            if cls is None or (env is not None and name not in per):
+            if cls is AtlasConfig:  # checked for every env: its family (so its intervals' count) is the env's
+                if env is None:
+                    continue
+            elif cls is None or (env is not None and name not in per):
                 continue
-            where = name if env is None else f"per_env.{env}.{name}"
+            where = name if env is None else f"per_env.{env}.{name}" if name in per else f"{name} (of {env})"
             block = merge(getattr(cfg, name), per.get(name))
             try:
-                if cls is DAggerConfig:
+                if cls is AtlasConfig:
+                    atlas_config(env, block)
+                elif cls is DAggerConfig:
                     cls(**{**(DART_DEFAULTS if name == "dart" else {}), **block})
                 else:
                     cls(**block)
@@ -416,6 +432,9 @@ def learner_inputs(
         plan_network=merge(cfg.plan_network, per.get("plan_network")),
         dart=merge(cfg.dart, per.get("dart")),
         plan_library_dir=agent_dir(out, env, PLAN_LIBRARY, seed, first),
+        atlas=merge(cfg.atlas, per.get("atlas")),
+        atlas_path=atlas_path(out, env),
+        neural_plan=merge(cfg.neural_plan, per.get("neural_plan")),
     )
 
 
@@ -443,6 +462,11 @@ def _name(kind: str, seed: int | None, first_seed: int | None) -> str:
 def agent_dir(out: Path, env: str, kind: str, seed: int | None, first_seed: int | None) -> Path:
     """``OUT/agents/<env>/<kind>[-seed<s>]``."""
     return Path(out) / "agents" / env / _name(kind, seed, first_seed)
+
+
+def atlas_path(out: Path, env: str) -> Path:
+    """``OUT/atlas/<env>.npz``: the env's branch atlas."""
+    return Path(out) / "atlas" / f"{env}.npz"
 
 
 def eval_path(out: Path, env: str, kind: str, seed: int | None, first_seed: int | None) -> Path:

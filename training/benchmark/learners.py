@@ -15,6 +15,7 @@ removes it and trains again, so a changed configuration never reports an agent i
 | ``"plan-library"`` | :class:`PlanLibrarySettings` (a :class:`training.learners.plan_library.PlanLibraryConfig`) | :func:`training.learners.plan_library.train_plan_library` (resumed from its partial library) | the env's dataset |
 | ``"ppo-residual"`` | :class:`ResidualPPOSettings` (a :class:`training.learners.ppo.PPOConfig` with a base agent) | :func:`training.learners.ppo.train_ppo` on the plan-library agent of the same seed (built here if its job has not finished) | the env's dataset |
 | ``"plan-network"`` | :class:`PlanNetworkSettings` (a :class:`training.learners.plan_network.PlanNetworkConfig`) | :func:`training.learners.plan_network.train_plan_network` on the plan-library agent's entries of the same seed (built here if its job has not finished) | the env's dataset |
+| ``"neural-plan"`` | :class:`NeuralPlanSettings` (a :class:`training.learners.neural_plan.train.NeuralPlanConfig` and the env's :class:`training.atlas.build.AtlasConfig`) | :func:`training.learners.neural_plan.train.train_neural_plan` on the env's branch atlas (built by the benchmark's atlas stage, or here if it has not been) | the env's atlas |
 
 A new learner adds its settings type, a :class:`Learner` (with its ``config_hash`` and ``finished`` test) and one
 entry here.
@@ -31,15 +32,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from training.atlas.build import AtlasConfig, atlas_for, atlas_hash
 from training.common.agent import Agent
 from training.common.checkpoint import StateFile
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent, read_agent_json
+from training.common.spec import passive_of
 from training.datasets.reader import dataset_identity, load_demonstrations, load_references
 from training.learners.bc import BCConfig, bc_settings, checkpoint_path, train_bc
 from training.learners.bc import settings_of as bc_settings_of
 from training.learners.dagger import DAggerConfig, fit_checkpoint_path, round_checkpoint_path, train_dagger
 from training.learners.dagger import settings_of as dagger_settings_of
+from training.learners.neural_plan.agent import KIND as NEURAL_PLAN
+from training.learners.neural_plan.train import NeuralPlanConfig, train_neural_plan
 from training.learners.plan_library import KIND as PLAN_LIBRARY
 from training.learners.plan_library import PlanLibraryConfig, train_plan_library
 from training.learners.plan_network import KIND as PLAN_NETWORK
@@ -56,9 +61,11 @@ __all__ = [
     "PlanLibrarySettings",
     "ResidualPPOSettings",
     "PlanNetworkSettings",
+    "NeuralPlanSettings",
     "Trained",
     "Learner",
     "LEARNERS",
+    "atlas_config",
 ]
 
 
@@ -95,6 +102,13 @@ class LearnerInputs:
     """The plan_network block (per-env overrides merged)."""
     dart: dict = dataclasses.field(default_factory=dict)
     """The dart block (per-env overrides merged): DAgger fields over :data:`DART_DEFAULTS`."""
+    atlas: dict = dataclasses.field(default_factory=dict)
+    """The atlas block (per-env overrides merged): :class:`training.atlas.build.AtlasConfig` fields."""
+    atlas_path: Path | None = None
+    """Where the env's branch atlas is (the benchmark's atlas stage builds it)."""
+    neural_plan: dict = dataclasses.field(default_factory=dict)
+    """The neural_plan block (per-env overrides merged): :class:`training.learners.neural_plan.train.NeuralPlanConfig`
+    fields."""
 
 
 @dataclass(frozen=True)
@@ -143,6 +157,14 @@ class PlanNetworkSettings:
 
 
 @dataclass(frozen=True)
+class NeuralPlanSettings:
+    config: NeuralPlanConfig
+    atlas: AtlasConfig
+    atlas_path: str
+    """The env's atlas file (built here if the atlas stage has not: inline)."""
+
+
+@dataclass(frozen=True)
 class Trained:
     """An agent made by a learner and its training budget (samples, wall time, ...)."""
 
@@ -170,6 +192,8 @@ class Learner:
     """Whether the directory holds the finished agent of this hash and settings (else the job trains)."""
     continues: Callable[[Path, str, Any], bool] = lambda d, h, s: False
     """Whether an unfinished directory holds work of this hash that training continues (else it is removed)."""
+    needs_atlas: bool = False
+    """Whether it learns from the env's branch atlas (the benchmark builds the atlas before the jobs)."""
 
 
 def _dataset(inputs: LearnerInputs) -> DatasetRef:
@@ -485,6 +509,41 @@ def _train_plan_network(s: PlanNetworkSettings, agent_dir: Path) -> Trained:
     )
 
 
+def atlas_config(env: str, block: dict) -> AtlasConfig:
+    """The atlas of ``env`` from the configuration's (merged) atlas block."""
+    return AtlasConfig(**{**block, "passive": passive_of(env)})
+
+
+def _neural_plan_settings(inputs: LearnerInputs) -> NeuralPlanSettings:
+    if inputs.atlas_path is None:
+        raise ValueError(f"the neural plan of {inputs.agent_dir} needs the env's atlas path")
+    cfg = NeuralPlanConfig(**{**inputs.neural_plan, "env_id": inputs.env, "seed": inputs.seed})
+    return NeuralPlanSettings(cfg, atlas_config(inputs.env, inputs.atlas), str(inputs.atlas_path))
+
+
+def _neural_plan_hash(inputs: LearnerInputs) -> str:
+    s = _neural_plan_settings(inputs)
+    return settings_hash({"neural_plan": dataclasses.asdict(s.config), "atlas": atlas_hash(s.atlas)})
+
+
+def _train_neural_plan(s: NeuralPlanSettings, agent_dir: Path) -> Trained:
+    path = atlas_for(s.atlas, s.atlas_path, workers=0)  # the atlas stage's (or built here, inline)
+    agent, hist = train_neural_plan(path, s.config, agent_dir, atlas_hash=atlas_hash(s.atlas), workers=0)
+    h = hist.get("heldout", {})
+    return Trained(
+        agent,
+        {
+            "samples": agent.meta.get("samples"),
+            "pieces": len(hist.get("pieces", [])),
+            "parameters": hist.get("parameters"),
+            "bytes": hist.get("bytes"),
+            "val_plan_error": (h.get("branch_plan_error") or {}).get("median"),
+            "gate_accuracy": h.get("gate_accuracy"),
+            "wall_s": hist.get("wall_s"),
+        },
+    )
+
+
 LEARNERS: dict[str, Learner] = {
     "bc": Learner(
         "bc",
@@ -560,6 +619,17 @@ LEARNERS: dict[str, Learner] = {
         config_hash=_residual_hash,
         finished=_finished_ppo,
         continues=_continues_ppo,
+    ),
+    NEURAL_PLAN: Learner(
+        NEURAL_PLAN,
+        cost=3,
+        needs_dataset=False,
+        settings=_neural_plan_settings,
+        train=_train_neural_plan,
+        reuse=_reuse_saved,
+        config_hash=_neural_plan_hash,
+        finished=_finished_saved,
+        needs_atlas=True,
     ),
 }
 """The benchmark's learners by agent kind."""

@@ -9,7 +9,8 @@ python -m training.benchmark --config full --out out/benchmark-full [--ray-addre
 ``--set key=value`` overrides single entries (e.g. ``--set seeds=[0,1]``).  Stages, each resumable (a finished
 piece is found on disk and reused; rerun the same command after an interruption):
 
-1. **datasets**: ``training.datasets.generate`` per env into ``OUT/datasets`` (process pool / Ray).
+1. **datasets**: ``training.datasets.generate`` per env into ``OUT/datasets`` (process pool / Ray); the branch
+   atlas of every env into ``OUT/atlas`` when a learner needs it (the neural plan; :mod:`training.atlas`).
 2. **training and evaluation jobs**: for every env, learned agent (``bc``, ``dagger``, ``ppo``) and seed, one
    job trains the agent into ``OUT/agents/<env id>/<agent>/`` (seed 0, or the first seed) or
    ``OUT/agents/<env id>/<agent>-seed<s>/`` and evaluates it on the env's held-out suite into
@@ -33,9 +34,10 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from training.benchmark.config import BenchmarkConfig
+from training.atlas.build import atlas_for
+from training.benchmark.config import BenchmarkConfig, atlas_path, merge
 from training.benchmark.jobs import make_jobs, run_job
-from training.benchmark.learners import LEARNERS
+from training.benchmark.learners import LEARNERS, atlas_config
 from training.benchmark.report import collate, render_table, write_figures
 from training.common.io import OutputLock
 from training.common.parallel import run_tasks
@@ -64,6 +66,23 @@ def _datasets(
     return datasets, summaries
 
 
+def _atlases(cfg: BenchmarkConfig, out: Path, ray_address: str | None, log: Callable[[str], None]) -> dict[str, float]:
+    """Every env's branch atlas into ``OUT/atlas/<env>.npz`` on the pool or Ray (reused when of these settings)."""
+    stage = {}
+    for env in cfg.envs:
+        t = time.perf_counter()
+        path = atlas_for(
+            atlas_config(env, merge(cfg.atlas, cfg.per_env.get(env, {}).get("atlas"))),
+            atlas_path(out, env),
+            workers=cfg.workers,
+            ray_address=ray_address,
+            progress=lambda m: log(f"atlas {env}: {m}"),
+        )
+        stage[env] = round(time.perf_counter() - t, 1)
+        log(f"atlas {env}: {path}, {stage[env]:.0f} s")
+    return stage
+
+
 def run_benchmark(
     cfg: BenchmarkConfig,
     out: str | Path,
@@ -90,6 +109,10 @@ def _run(cfg: BenchmarkConfig, out: Path, ray_address: str | None, progress: boo
     if any(LEARNERS[a].needs_dataset for a in cfg.agents):
         datasets, ds_summaries = _datasets(cfg, out, ray_address, progress, log)
         stage_s["datasets"] = round(time.perf_counter() - t0, 1)
+    if any(LEARNERS[a].needs_atlas for a in cfg.agents):
+        t = time.perf_counter()
+        ds_summaries["atlas_s"] = _atlases(cfg, out, ray_address, log)
+        stage_s["atlas"] = round(time.perf_counter() - t, 1)
     jobs = make_jobs(cfg, out, datasets)
     t1 = time.perf_counter()
     summaries, errors = [], []
