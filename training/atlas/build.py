@@ -37,8 +37,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from expert.library import Library, default_library
+from expert.solution import guess_from_controls
 from rr_env import TaskSampler
-from rr_env.integrators import IntegrationFailed, rollout
+from rr_env.integrators import IntegrationFailed
 from rr_env.params import ArmParams
 from training.atlas.family import Grid, TaskFamily, family_of
 from training.atlas.grow import (
@@ -52,7 +53,6 @@ from training.atlas.grow import (
     grow_branch,
     solve_node,
     tail_gains,
-    warm_guess,
 )
 from training.atlas.store import Atlas, BranchInfo, PointSet
 from training.common.io import atomic_write_bytes
@@ -278,14 +278,11 @@ def _growth_arrays(b: BranchGrowth) -> dict:
 
 def restart_node(fam: TaskFamily, s: GrowSettings, p: np.ndarray, U: np.ndarray) -> NodeData | None:
     """A stored node's optimum again, with its multipliers and sensitivities, from its controls ``U`` alone."""
-    problem = fam.problem(p, s.N, s.params)
     try:
-        x = rollout(s.params, fam.passive, np.asarray(problem.x0, dtype=np.float64), U, problem.h)
+        guess = guess_from_controls(fam.problem(p, s.N, s.params), U)
     except (ValueError, ArithmeticError, IntegrationFailed):
         return None
-    lam = np.zeros((s.N, 4))
-    lam[:, fam.actuated()] = 2.0 * np.asarray(U)
-    return solve_node(fam, s, p, warm_guess(problem, x, U, lam))
+    return solve_node(fam, s, p, guess)
 
 
 @dataclass(frozen=True)

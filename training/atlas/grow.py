@@ -43,8 +43,8 @@ import numpy as np
 
 import expert
 from expert import Problem
-from expert.solution import Solution, SolverOptions
-from rr_env.integrators import IntegrationFailed, midpoint_jacobians, rollout
+from expert.solution import Solution, SolverOptions, guess_from_controls
+from rr_env.integrators import IntegrationFailed, midpoint_jacobians
 from rr_env.params import ArmParams
 from training.atlas.family import Grid, TaskFamily, family_of, swing_class
 from training.common.tvlqr import TVLQRWeights, tvlqr_gains
@@ -324,15 +324,11 @@ def _seed_node(
 ) -> tuple[tuple[int, ...], NodeData] | str:
     off = fam.offset(seed.winding)
     p_seed = np.asarray(seed.key, dtype=np.float64) + off
-    problem = fam.problem(p_seed, s.N, s.params)
-    u = np.asarray(seed.u, dtype=np.float64)
     try:
-        x = rollout(s.params, fam.passive, np.asarray(problem.x0, dtype=np.float64), u, problem.h)
+        guess = guess_from_controls(fam.problem(p_seed, s.N, s.params), seed.u)
     except (ValueError, ArithmeticError, IntegrationFailed):
         return "the seed's controls do not replay"
-    lam = np.zeros((s.N, 4))
-    lam[:, fam.actuated()] = 2.0 * u
-    start = solve_node(fam, s, p_seed, warm_guess(problem, x, u, lam))
+    start = solve_node(fam, s, p_seed, guess)
     if start is None:
         return "the seed does not converge"
     index = grid.nearest(seed.key)
