@@ -38,8 +38,10 @@ def fitted(tiny_atlas):
 
 
 def test_a_fitted_piece_reproduces_its_branchs_plans(tiny_atlas):
-    """On one branch of the tiny atlas (27 rows near a switching surface) a small tanh network fitted with the
-    Sobolev term gives the held-out points' torques to a fraction of a percent, the training rows closer still."""
+    """On one branch of the tiny atlas (53 rows near a switching surface) a small tanh network fitted with the
+    Sobolev term by the default method gives the held-out points' torques to a fraction of a percent, the training
+    rows closer still, and the final state exactly: its components are affine in the key, given by the linear skip
+    connection, which the network's output does not touch."""
     a = tiny_atlas
     b = int(np.bincount(a.nodes["branch"]).argmax())
     rows = a.rows_of(b)

@@ -64,7 +64,8 @@ class FitSettings:
     ridge: float = 1e-10
     """Relative ridge of variable projection's least squares."""
     skip: bool = True
-    """A linear skip connection beside the MLP, fitted first by least squares (:class:`BranchNet`)."""
+    """A linear skip connection beside the MLP, fitted first by least squares (:class:`BranchNet`); the outputs it
+    gives exactly (affine in the key, e.g. the final state's fixed components) are left out of the MLP's output."""
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -100,6 +101,9 @@ class BranchData:
 
 _STATE_SCALE = np.array([1.0, 1.0, 5.0, 5.0])
 """Typical sizes of the canonical states' components [rad, rad, rad/s, rad/s]: the states' error is measured in them."""
+_EXACT = 1e-9
+"""An output whose spread left by the skip connection (or, without it, by its mean) is below this fraction of the
+largest target is exact in them (an affine function of the key, e.g. the final state's fixed components)."""
 
 
 def _forward(Ws, bs, z, tangents: bool, linear_last: bool = True):
@@ -193,10 +197,15 @@ def fit_branch(
     L = lin[:m].T if s.skip else np.zeros((Y.shape[1], m))  # (d, m)
     Y = Y - zn @ L.T
     mean, std = Y.mean(0), Y.std(0)
-    std = np.where(std > 1e-9 * (np.abs(Y).max() + 1e-12), std, 1.0)
+    # the outputs the skip connection (or the mean) gives exactly, e.g. the final state's fixed components: the
+    # network's output is scaled by 0 there (nothing it learns can move them) and its loss there is 0
+    exact = std <= _EXACT * (np.abs(Y).max() + 1e-12)
+    std = np.where(exact, 1.0, std)  # the standardisation of the targets
+    scale = np.where(exact, 0.0, std)  # the network's output scale
     z = torch.as_tensor(zn, dtype=dt)
     Yt = torch.as_tensor((Y - mean) / std, dtype=dt)
     stdt = torch.as_tensor(std, dtype=dt)
+    scalet = torch.as_tensor(scale, dtype=dt)
     u2 = torch.as_tensor(np.sum(train.U * train.U, axis=1), dtype=dt)  # |U|^2 per row
     Xs = _targets(train)[0][:, N : N + nx]
     x2 = max(float(np.mean(np.sum(Xs * Xs, axis=1))), 1e-300)
@@ -250,7 +259,7 @@ def fit_branch(
         if varpro:
             solve_output_layer()
         out, dout = _forward(Ws, bs, z, sob > 0.0)
-        err = (out - Yt) * stdt
+        err = (out - Yt) * scalet
         lu = ((err[:, :N] ** 2).sum(1) / u2).mean()
         loss = lu
         if s.state_weight:
@@ -258,8 +267,8 @@ def fit_branch(
         if has_k:
             loss = loss + s.gain_weight * (err[:, N + nx :] ** 2).sum(1).mean() / k2
         if sob > 0.0:
-            dU = dout[:, :N] * stdt[:N, None]
-            dX = dout[:, N : N + nx] * stdt[N : N + nx, None]
+            dU = dout[:, :N] * scalet[:N, None]
+            dX = dout[:, N : N + nx] * scalet[N : N + nx, None]
             ls = (((dU - gU) ** 2).sum((1, 2)) / (m * u2)).mean()
             if s.state_weight:
                 ls = ls + s.state_weight * ((dX - gX) ** 2).sum((1, 2)).mean() / (m * x2)
@@ -274,7 +283,7 @@ def fit_branch(
             sc,
             MLP([W.detach().numpy().copy() for W in Ws], [b.detach().numpy().copy() for b in bs]),
             mean * unit,
-            std * unit,
+            scale * unit,
             L * unit[:, None],
         )
 

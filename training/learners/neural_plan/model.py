@@ -62,6 +62,7 @@ class BranchNet:
     mlp: MLP
     out_mean: np.ndarray
     out_scale: np.ndarray
+    """Per output the MLP's scale: 0 where the skip connection (or the mean) is exact, which the MLP leaves alone."""
     linear: np.ndarray | None = None
     """``(d, m)`` the skip connection (None: none)."""
 
