@@ -163,6 +163,14 @@ def test_build_refuses_settings_it_cannot_use():
         AtlasConfig(box=[[1.0, 0.5], [0, 1], [0, 1]])
     with pytest.raises(ValueError, match="reserved"):
         AtlasConfig(seed=7_000_001)
+    for name in ("rounds", "substeps", "N"):
+        with pytest.raises(ValueError, match=rf"^AtlasConfig\.{name} must be an integer >= 1, got 0$"):
+            AtlasConfig(**{name: 0})
+    for name in ("pad", "dilate", "heldout"):
+        with pytest.raises(ValueError, match=rf"^AtlasConfig\.{name} must be an integer >= 0, got -1$"):
+            AtlasConfig(**{name: -1})
+        with pytest.raises(ValueError, match=rf"^AtlasConfig\.{name} must be an integer >= 0, got True$"):
+            AtlasConfig(**{name: True})
     with pytest.raises(ValueError, match="no solved task"):
         build_atlas(dataclasses.replace(TINY, box=[[1.0, 1.0001], [0.3, 0.3001], [0.0, 0.0001]]), workers=0)
 

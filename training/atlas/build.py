@@ -137,9 +137,9 @@ class AtlasConfig:
                 f"got {self.intervals!r}"
             )
         for name in ("pad", "dilate", "rounds", "seeds_per_round", "check_entries", "heldout", "substeps", "N"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name in ("rounds", "substeps", "N") else 0):
-                raise ValueError(f"AtlasConfig.{name} must be a non-negative integer, got {v!r}")
+            v, least = getattr(self, name), (1 if name in ("rounds", "substeps", "N") else 0)
+            if isinstance(v, bool) or not isinstance(v, int) or v < least:
+                raise ValueError(f"AtlasConfig.{name} must be an integer >= {least}, got {v!r}")
         if not 0.0 <= float(self.feedback_from) <= 1.0:
             raise ValueError(f"AtlasConfig.feedback_from must lie in [0, 1], got {self.feedback_from!r}")
         if not float(self.keep) >= 0.0:
