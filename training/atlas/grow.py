@@ -23,11 +23,12 @@ continues to the neighbouring nodes along each axis, and a neighbour joins the b
 * its energy is at most ``1 + prune`` times the *envelope* there (the lowest energy known at the node: the energy
   of other branches or of a library of solved tasks), so that a branch is not grown far into where it is dear.
 
-Where a neighbour is refused, the edge and the reason (``"fold"``: a re-solve failed; ``"jump"``; ``"pruned"``)
-(or ``"seam"``) are recorded: the branch's boundary.  A node's data are its optimum's controls ``U`` (N,), energy ``J``, states
-``X`` from step ``k0`` on, the sensitivities ``dU/dp`` and ``dX/dp``, and the passive link's swing class
-(:func:`training.atlas.family.swing_class`); the TVLQR gains along the optimum from ``k0`` on
-(:func:`tail_gains`) are computed for the nodes the atlas keeps.
+Where a neighbour is refused, the edge and the reason (:data:`REFUSALS`) are recorded: the branch's boundary.
+The reasons are ``"fold"`` (a re-solve along the edge, or of the sensitivities, failed), ``"jump"`` (a step missed
+its prediction), ``"seam"`` (not smooth with a neighbour already in the branch) and ``"pruned"`` (too dear).  A
+node's data are its optimum's controls ``U`` (N,), energy ``J``, states ``X`` from step ``k0`` on, the
+sensitivities ``dU/dp`` and ``dX/dp``, and the passive link's swing class (:func:`training.atlas.family.swing_class`);
+the TVLQR gains along the optimum from ``k0`` on (:func:`tail_gains`) are computed for the nodes the atlas keeps.
 
 Everything here is deterministic: the same seed, grid and settings give the same branch, bit for bit, in any
 process (the process pool and Ray give the same atlas).
@@ -72,9 +73,9 @@ _TOLERANCES = np.full(4, 1e-2)
 """The env's success tolerances [rad, rad/s]: the scale of the gains' terminal weight (as the plan library's)."""
 
 REFUSALS = ("fold", "jump", "seam", "pruned")
+"""Why a neighbouring node did not join a branch (module docstring)."""
 SAME = 1e-6
 """Two converged optima are the same when their controls agree to this (relative)."""
-"""Why a neighbouring node did not join a branch (module docstring)."""
 
 
 @dataclass(frozen=True)
