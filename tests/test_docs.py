@@ -244,6 +244,25 @@ def test_every_named_path_exists():
     assert missing == []
 
 
+SOURCE_PATH = re.compile(r"\b((?:docs|results|benchmarks)/[\w./-]*\w\.(?:md|py|json|csv|yaml|yml))\b")
+"""A file of the repository's docs, results or benchmarks named in a package's source (a docstring's citation)."""
+
+
+def test_every_path_a_packages_source_names_exists():
+    """A docstring that cites a page, a results file or a benchmark script names one that is there: no dead
+    citation of a measurement."""
+    missing = sorted(
+        {
+            (rel(src), path)
+            for pkg in ("rr_env", "expert", "training")
+            for src in (ROOT / pkg).rglob("*.py")
+            for path in SOURCE_PATH.findall(src.read_text())
+            if path not in PENDING and not (ROOT / path).exists()
+        }
+    )
+    assert missing == []
+
+
 # --------------------------------------------------------------------------------------------------------------
 # Result comments with numbers in the packages' docstrings
 # --------------------------------------------------------------------------------------------------------------

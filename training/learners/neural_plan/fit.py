@@ -9,10 +9,8 @@ states ``X`` and gains ``K`` from the feedback step on -- on the half key, with 
 (the torques' error relative to each plan, which is the precision a plan needs; ``z`` the normalised key, the
 atlas's sensitivities ``dU/dp``, ``dX/dp`` the Sobolev targets).  The network's derivatives in its inputs are
 propagated forward with its values (exact, two extra products per layer and input).  It is minimised in
-float64, first by Adam (full batch, cosine learning rate) and then by L-BFGS with a strong-Wolfe line search:
-the measurements of docs/experiments/neural-plan.md chose this (Adam alone stalls at about 1 % plan error, float32
-at its rounding).  The weights of the lowest validation plan error (the atlas's held-out points of the branch)
-are kept.
+float64, first by Adam (full batch, cosine learning rate) and then by L-BFGS with a strong-Wolfe line search.  The
+weights of the lowest validation plan error (the atlas's held-out points of the branch) are kept.
 
 **The gate** (:func:`fit_gate`) is a classifier of the lowest branch at the atlas's grid nodes (cross-entropy,
 Adam), the branches that are lowest nowhere left out of its choices.
@@ -60,7 +58,7 @@ class FitSettings:
     method: str = "plain"
     """``"plain"``: every layer by Adam and L-BFGS; ``"varpro"``: the output layer is the exact (ridge) least-squares
     solution of the loss for the hidden layers at every step (variable projection), Adam and L-BFGS move the hidden
-    layers only (measured slower to converge here: docs/experiments/neural-plan.md)."""
+    layers only."""
     ridge: float = 1e-10
     """Relative ridge of variable projection's least squares."""
     skip: bool = True

@@ -59,7 +59,8 @@ class NeuralPlanConfig:
     seed: int = 0
     """Seed of the networks' initialisation."""
     piece_volume: float = 0.9
-    """Target volume of a piece [rad^3] (about the ball of radius 0.6 rad that one network fits to 0.2 %)."""
+    """Target volume of a piece [rad^3]: a branch's region is cut into ``ceil(volume / piece_volume)`` pieces, one
+    plan network each (module docstring)."""
     margin: float = 0.3
     """How far beyond its lowest region a branch, and beyond its Voronoi cell a piece, trains [rad]."""
     hidden: list[int] = field(default_factory=lambda: [96, 96, 96])
@@ -79,8 +80,8 @@ class NeuralPlanConfig:
     gate_steps: int = 3000
     """Adam steps of the gate."""
     dtype: str = "float32"
-    """Precision the weights are stored (and act) in: float32 (a rounding of 6e-8, far below the plans' error)
-    or float64."""
+    """Precision the weights are stored (and act) in: float32 (each weight rounded to 2**-24 relative) or
+    float64."""
     feedback_from: float = 0.75
     """Fraction of the horizon after which the TVLQR feedback acts."""
 
