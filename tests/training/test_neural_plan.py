@@ -3,6 +3,7 @@ the model and the agent round-trip through their files, the agent acts on the ta
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -11,12 +12,18 @@ import pytest
 from rr_env import ArmParams, Task
 from rr_env.integrators import midpoint_step
 from training.atlas.family import family_of
+from training.common.provenance import settings_hash
 from training.common.registry import load_agent
 from training.evaluate import evaluate
 from training.learners.neural_plan.agent import NeuralPlanAgent
 from training.learners.neural_plan.fit import BranchData, FitSettings, fit_branch, plan_errors
 from training.learners.neural_plan.model import NeuralPlan
-from training.learners.neural_plan.train import NeuralPlanConfig, fit_neural_plan, train_neural_plan
+from training.learners.neural_plan.train import (
+    NeuralPlanConfig,
+    atlas_identity,
+    fit_neural_plan,
+    train_neural_plan,
+)
 
 ELBOW = "RRPassiveElbow-v0"
 QUICK = NeuralPlanConfig(
@@ -35,6 +42,15 @@ QUICK = NeuralPlanConfig(
 @pytest.fixture(scope="module")
 def fitted(tiny_atlas):
     return fit_neural_plan(tiny_atlas, QUICK, workers=0)
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_atlas, tmp_path_factory):
+    """``(agent, hist, agent directory, atlas file)`` of the tiny atlas saved and :data:`QUICK` trained on it."""
+    tmp = tmp_path_factory.mktemp("neural-plan")
+    path = tiny_atlas.save(tmp / "atlas.npz")
+    agent, hist = train_neural_plan(path, QUICK, tmp / "agent", workers=0)
+    return agent, hist, tmp / "agent", path
 
 
 def test_a_fitted_piece_reproduces_its_branchs_plans(tiny_atlas):
@@ -107,11 +123,11 @@ def _tasks(keys, T=1.7, theta1=0.4, mirror=False):
     return [Task((theta1, s * k[0], 0.0, 0.0), (theta1 + s * k[1], s * (k[0] + k[2]), 0.0, 0.0), T, 64) for k in keys]
 
 
-def test_the_agent_acts_in_the_tasks_frame_and_round_trips(tiny_atlas, tmp_path):
+def test_the_agent_acts_in_the_tasks_frame_and_round_trips(tiny_atlas, trained):
     """A saved agent loads (through training.load_agent) to the same actions; a task, its mirror image and its
     time-scaled and rotated copies get the same canonical plan (torques times T^2, mirrored, ...)."""
-    agent, hist = train_neural_plan_from(tiny_atlas, tmp_path)
-    again = load_agent(tmp_path / "agent")
+    agent, hist, out, _ = trained
+    again = load_agent(out)
     assert isinstance(again, NeuralPlanAgent)
     keys = tiny_atlas.heldout.keys[:3]
     tasks = _tasks(keys)
@@ -122,13 +138,21 @@ def test_the_agent_acts_in_the_tasks_frame_and_round_trips(tiny_atlas, tmp_path)
     U1, U2 = agent.plans[0].U, agent.plans[1].U
     assert np.allclose(U2 * 2.0**2, -U1, rtol=1e-12, atol=1e-9)
     assert agent.branches[0] == agent.branches[1]
-    meta = json.loads((tmp_path / "agent" / "agent.json").read_text())
+    meta = json.loads((out / "agent.json").read_text())
     assert meta["kind"] == "neural-plan" and meta["parameters"] == agent.model.parameters
 
 
-def train_neural_plan_from(atlas, tmp_path):
-    path = atlas.save(tmp_path / "atlas.npz")
-    return train_neural_plan(path, QUICK, tmp_path / "agent", workers=0)
+def test_the_saved_config_records_the_atlas_it_was_trained_on(trained):
+    """config.json holds the settings the agent's config hash is made of: its own config and the atlas's
+    identity (the sha256 of the atlas file), and a second training of the same settings reuses the agent."""
+    agent, _, out, atlas_path = trained
+    saved = json.loads((out / "config.json").read_text())
+    meta = json.loads((out / "agent.json").read_text())
+    assert saved["atlas"] == atlas_identity(atlas_path) != meta["config_hash"]
+    assert saved["neural_plan"] == dataclasses.asdict(QUICK)
+    assert settings_hash(saved) == meta["config_hash"]
+    again, hist = train_neural_plan(atlas_path, QUICK, out, workers=0)
+    assert hist["reused"] and again.model.parameters == agent.model.parameters
 
 
 def test_the_feedbacks_states_are_the_plans_own_motion_ending_on_the_target(fitted):

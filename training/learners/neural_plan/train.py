@@ -378,10 +378,13 @@ def train_neural_plan(
     progress: Callable[[str], None] | None = None,
 ) -> tuple[NeuralPlanAgent, dict]:
     """Fit the neural plan of the atlas in ``atlas_path`` and save the agent in ``out``; an ``out`` holding the
-    agent of these settings is loaded (``hist["reused"]`` True)."""
+    agent of these settings is loaded (``hist["reused"]`` True).  ``atlas_hash``: what identifies the atlas (default:
+    :func:`atlas_identity`, its file's sha256; the benchmark gives its :func:`training.atlas.build.atlas_hash`).
+    ``config.json`` records the settings the agent's ``config_hash`` is made of: ``config`` and that identity."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    config_hash = settings_hash(_settings(config, atlas_hash or atlas_identity(atlas_path)))
+    settings = _settings(config, atlas_hash or atlas_identity(atlas_path))
+    config_hash = settings_hash(settings)
     if (out / "agent.json").exists() and read_agent_json(out).get("config_hash") == config_hash:
         return NeuralPlanAgent.load(out), {**json.loads((out / "history.json").read_text()), "reused": True}
     atlas = Atlas.load(atlas_path)
@@ -404,6 +407,6 @@ def train_neural_plan(
     agent = NeuralPlanAgent(model, config.env_id, config.feedback_from, meta)
     agent.save(out)
     atomic_write_text(out / "history.json", json.dumps(hist, indent=1))
-    atomic_write_text(out / "config.json", json.dumps(_settings(config, config_hash), indent=1))
+    atomic_write_text(out / "config.json", json.dumps(settings, indent=1))
     atomic_write_text(out / "agent.json", json.dumps(meta, indent=1))
     return agent, hist
