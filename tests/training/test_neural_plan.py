@@ -12,12 +12,13 @@ import pytest
 from rr_env import ArmParams, Task
 from rr_env.integrators import midpoint_step
 from training.atlas.family import family_of
+from training.atlas.store import BranchInfo
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent
 from training.evaluate import evaluate
 from training.learners.neural_plan.agent import NeuralPlanAgent
-from training.learners.neural_plan.fit import BranchData, FitSettings, fit_branch, plan_errors
-from training.learners.neural_plan.model import NeuralPlan
+from training.learners.neural_plan.fit import BranchData, FitSettings, GateSettings, fit_branch, fit_gate, plan_errors
+from training.learners.neural_plan.model import MLP, Gate, NeuralPlan
 from training.learners.neural_plan.train import (
     NeuralPlanConfig,
     atlas_identity,
@@ -97,6 +98,28 @@ def test_the_gate_picks_the_lowest_branch_at_the_atlas_nodes(tiny_atlas, fitted)
     assert hist["heldout"]["points"] == int(np.sum(tiny_atlas.heldout.lowest() >= 0))
 
 
+def test_the_gate_chooses_only_branches_with_plan_networks(tiny_atlas):
+    """A branch that is lowest nowhere gets no piece, so no plan network: it is no choice of the gate.  On keys over
+    the grid and far beyond it the gate picks a branch that has a plan network; a model whose gate could choose a
+    branch without one is refused."""
+    extra = BranchInfo(len(tiny_atlas.branches), (-1, 1), 1, ("made up",), 0, 0, 0, 1.0, 1.0, {})
+    atlas = dataclasses.replace(tiny_atlas, branches=[*tiny_atlas.branches, extra])
+    cheap = dataclasses.replace(QUICK, adam_steps=20, lbfgs_steps=0, gate_steps=100)
+    model, _ = fit_neural_plan(atlas, cheap, workers=0)
+    assert len(model.windings) == 3
+    assert model.gate.branches.tolist() == sorted(set(model.piece_branch.tolist())) == [0, 1]
+    grid = np.array([[a[0], a[-1]] for a in atlas.grid.axes])
+    keys = np.random.default_rng(0).uniform(grid[:, 0] - 3.0, grid[:, 1] + 3.0, (2000, 3))
+    assert {model.branch_of(k)[0] for k in keys} <= {0, 1}
+    three = Gate(model.gate.in_center, model.gate.in_scale, MLP([np.ones((3, 3))], [np.arange(3.0)]), [0, 1, 2])
+    with pytest.raises(ValueError, match=r"^the gate chooses branches \[2\], which have no plan network$"):
+        dataclasses.replace(model, gate=three)
+    with pytest.raises(ValueError, match=r"^the gate has 3 outputs but 2 branches to choose from$"):
+        Gate(model.gate.in_center, model.gate.in_scale, three.mlp, [0, 1])
+    with pytest.raises(ValueError, match=r"^the gate's labels name branches \[2\], which are not among its choices"):
+        fit_gate(keys[:3], np.array([0, 1, 2]), [0, 1], GateSettings(steps=1))
+
+
 def test_the_model_round_trips_through_its_file_in_both_precisions(fitted, tmp_path):
     model, _ = fitted
     key = np.array([1.15, 0.45, -0.05])
@@ -105,6 +128,7 @@ def test_the_model_round_trips_through_its_file_in_both_precisions(fitted, tmp_p
     for a, b in zip(model.plan(key), back.plan(key)):
         assert np.array_equal(np.asarray(a), np.asarray(b))
     assert back.windings == model.windings and back.labels == model.labels
+    assert np.array_equal(back.gate.branches, model.gate.branches)
     assert back.parameters == model.parameters and back.nbytes == model.nbytes
     model.dtype = "float32"
     small = NeuralPlan.load(model.save(tmp_path / "m32.npz"))

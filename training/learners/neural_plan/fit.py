@@ -13,7 +13,8 @@ float64, first by Adam (full batch, cosine learning rate) and then by L-BFGS wit
 weights of the lowest validation plan error (the atlas's held-out points of the branch) are kept.
 
 **The gate** (:func:`fit_gate`) is a classifier of the lowest branch at the atlas's grid nodes (cross-entropy,
-Adam), the branches that are lowest nowhere left out of its choices.
+Adam) over the branches it is given to choose from (the neural plan's: those with plan networks; a branch that is
+lowest nowhere has none, so it is no choice of the gate).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ require("torch", by="training.learners.neural_plan")
 
 import math  # noqa: E402
 import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -350,18 +351,26 @@ def fit_branch(
 def fit_gate(
     keys: np.ndarray,
     labels: np.ndarray,
-    n_classes: int,
+    branches: Sequence[int],
     s: GateSettings,
     val: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[Gate, dict]:
-    """The gate: a classifier ``key -> branch`` of ``labels`` (module docstring) and its history."""
+    """The gate: a classifier ``key -> branch`` of ``labels`` (branches) choosing among ``branches`` only (module
+    docstring), and its history; ``ValueError`` if a label is not one of ``branches``."""
     t0 = time.perf_counter()
+    choices = np.unique(np.asarray(branches, dtype=np.int64))
+    labels = np.asarray(labels, dtype=np.int64)
+    if not len(choices):
+        raise ValueError("the gate needs at least one branch to choose from")
+    other = sorted(set(labels.tolist()) - set(choices.tolist()))
+    if other:
+        raise ValueError(f"the gate's labels name branches {other}, which are not among its choices {choices.tolist()}")
     dt = torch.float64
     gen = torch.Generator().manual_seed(int(s.seed))
     c, sc = _domain(keys)
     z = torch.as_tensor((keys - c) / sc, dtype=dt)
-    y = torch.as_tensor(labels, dtype=torch.long)
-    Ws, bs = _init([keys.shape[1], *s.hidden, n_classes], gen, dt)
+    y = torch.as_tensor(np.searchsorted(choices, labels), dtype=torch.long)
+    Ws, bs = _init([keys.shape[1], *s.hidden, len(choices)], gen, dt)
     opt = torch.optim.Adam(Ws + bs, lr=s.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, s.steps, eta_min=s.lr * 0.01)
     for _ in range(s.steps):
@@ -371,9 +380,9 @@ def fit_gate(
         loss.backward()
         opt.step()
         sched.step()
-    gate = Gate(c, sc, MLP([W.detach().numpy().copy() for W in Ws], [b.detach().numpy().copy() for b in bs]))
-    acc = float(np.mean(np.argmax(gate.logits(keys), 1) == labels))
+    gate = Gate(c, sc, MLP([W.detach().numpy().copy() for W in Ws], [b.detach().numpy().copy() for b in bs]), choices)
+    acc = float(np.mean(choices[np.argmax(gate.logits(keys), 1)] == labels))
     hist = {"rows": int(len(keys)), "train_accuracy": acc, "wall_s": round(time.perf_counter() - t0, 1)}
     if val is not None and len(val[0]):
-        hist["val_accuracy"] = float(np.mean(np.argmax(gate.logits(val[0]), 1) == val[1]))
+        hist["val_accuracy"] = float(np.mean(choices[np.argmax(gate.logits(val[0]), 1)] == np.asarray(val[1])))
     return gate, hist

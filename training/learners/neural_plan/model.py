@@ -2,7 +2,7 @@
 
 | part | maps | to |
 |------|------|----|
-| :class:`Gate` | a half key (:meth:`training.atlas.family.TaskFamily.half`) | logits over the branches: the branch to follow |
+| :class:`Gate` | a half key (:meth:`training.atlas.family.TaskFamily.half`) | logits over its choices (the branches with a plan network): the branch to follow |
 | :class:`BranchNet` | a half key | a piece of a branch's canonical plan: torques ``U`` (N,) and the final state |
 
 Both are tanh multilayer perceptrons of fixed size (:class:`MLP`) with an affine input map (the key over its
@@ -24,7 +24,8 @@ from training.common.io import atomic_write_bytes
 
 __all__ = ["MLP", "BranchNet", "Gate", "NeuralPlan", "MODEL_FORMAT"]
 
-MODEL_FORMAT = 1
+MODEL_FORMAT = 2
+"""Version of the saved model (2: the gate records its choices)."""
 
 
 @dataclass
@@ -78,11 +79,20 @@ class BranchNet:
 
 @dataclass
 class Gate:
-    """The gate: ``key -> logits`` over the branches."""
+    """The gate: ``key -> logits`` over its choices, output ``i`` for the branch ``branches[i]``."""
 
     in_center: np.ndarray
     in_scale: np.ndarray
     mlp: MLP
+    branches: np.ndarray
+    """(C,) the branch of each output: the branches it may choose."""
+
+    def __post_init__(self) -> None:
+        self.branches = np.asarray(self.branches, dtype=np.int64).reshape(-1)
+        if self.mlp.sizes()[-1] != len(self.branches):
+            raise ValueError(
+                f"the gate has {self.mlp.sizes()[-1]} outputs but {len(self.branches)} branches to choose from"
+            )
 
     def logits(self, keys: np.ndarray) -> np.ndarray:
         return self.mlp((np.atleast_2d(keys) - self.in_center) / self.in_scale)
@@ -99,7 +109,8 @@ class NeuralPlan:
     Each branch's plan network is *piecewise*: the branch's domain is cut into pieces (the Voronoi cells of their
     centres, :attr:`piece_center`), each with its own small MLP (:attr:`plan_nets`) of the canonical torques ``U``
     (N,) and the final state ``x(T)`` (4,; the target's fixed components are replaced by the target).  A key is
-    mapped to the gate's branch, then to that branch's nearest piece centre."""
+    mapped to the gate's branch (its choices are branches with plan networks: checked here), then to that branch's
+    nearest piece centre."""
 
     passive: str
     N: int
@@ -125,13 +136,18 @@ class NeuralPlan:
         """The weights' size in the stored precision [bytes]."""
         return self.parameters * np.dtype(self.dtype).itemsize
 
+    def __post_init__(self) -> None:
+        missing = sorted(set(self.gate.branches.tolist()) - set(np.asarray(self.piece_branch).tolist()))
+        if missing:
+            raise ValueError(f"the gate chooses branches {missing}, which have no plan network")
+
     def branch_of(self, key: np.ndarray) -> tuple[int, float]:
-        """The gate's branch for a half key and its probability."""
+        """The gate's branch for a half key (one with a plan network) and its probability."""
         z = self.gate.logits(key)[0]
         z = z - z.max()
         p = np.exp(z) / np.sum(np.exp(z))
-        b = int(np.argmax(p))
-        return b, float(p[b])
+        i = int(np.argmax(p))
+        return int(self.gate.branches[i]), float(p[i])
 
     def piece_of(self, key: np.ndarray, branch: int) -> int:
         """The piece of ``branch`` whose centre is nearest the half key (ValueError if the branch has none)."""
@@ -154,6 +170,7 @@ class NeuralPlan:
         arrays: dict[str, np.ndarray] = {
             "piece_branch": self.piece_branch.astype(np.int64),
             "piece_center": self.piece_center.astype(np.float64),
+            "gate_branches": self.gate.branches.astype(np.int64),
         }
 
         def put(prefix: str, net) -> None:
@@ -208,7 +225,7 @@ class NeuralPlan:
                     )
 
                 L = head["layers"]
-                gate = Gate(z["gate_in_center"], z["gate_in_scale"], mlp("gate", L["gate"]))
+                gate = Gate(z["gate_in_center"], z["gate_in_scale"], mlp("gate", L["gate"]), z["gate_branches"])
                 plan_nets = [net(f"plan{j}", n) for j, n in enumerate(L["plan"])]
                 piece_branch, piece_center = z["piece_branch"], z["piece_center"]
         except (OSError, KeyError, ValueError, TypeError) as exc:

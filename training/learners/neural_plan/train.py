@@ -11,7 +11,7 @@ python -m training.learners.neural_plan --atlas out/atlas/elbow.npz --env RRPass
 2. **Plan networks**, one per piece (:func:`training.learners.neural_plan.fit.fit_branch`: the torques and the final state,
    Sobolev term, float64, Adam then L-BFGS), one job each on the process pool or Ray.  The feedback's states and
    gains are not learned: the agent derives them from the plan (:func:`training.learners.neural_plan.agent.plan_tail`).
-3. **The gate**: a classifier of the lowest branch at the grid nodes.
+3. **The gate**: a classifier of the lowest branch at the grid nodes, choosing among the branches with pieces.
 
 Measured on the atlas's held-out points (tasks of the sampler solved on every branch near them, never trained
 on): the plan error of each branch's network, the gate's accuracy and the energy of its mistakes (J of the
@@ -282,10 +282,11 @@ def fit_neural_plan(
                 "wall_s": h["wall_s"],
             }
         )
-    # the gate: the lowest branch at every grid node that has one
-    nodes = np.flatnonzero(atlas.lowest >= 0)
+    # the gate: the lowest branch at every grid node that has one, choosing among the branches with plan networks
+    choices = np.unique([p[0] for p in pieces])
+    nodes = np.flatnonzero(np.isin(atlas.lowest, choices))
     gate_keys = atlas.grid.keys()[nodes]
-    gate, gate_hist = fit_gate(gate_keys, atlas.lowest[nodes], len(atlas.branches), config.gate_settings(config.seed))
+    gate, gate_hist = fit_gate(gate_keys, atlas.lowest[nodes], choices, config.gate_settings(config.seed))
     model = NeuralPlan(
         atlas.passive,
         atlas.N,
