@@ -105,6 +105,10 @@ def test_atlas_round_trips_through_its_file(tiny_atlas, tmp_path):
         assert np.array_equal(b.nodes[k], v)
     assert np.array_equal(b.lowest, tiny_atlas.lowest) and np.array_equal(b.heldout.keys, tiny_atlas.heldout.keys)
     assert b.settings() == tiny_atlas.settings()
+    assert b.params == tiny_atlas.params == ArmParams() and b.passive == "elbow" and b.N == 64
+    assert b.box == tiny_atlas.box == tuple(tuple(lo_hi) for lo_hi in TINY.box)
+    heavy = Atlas.load(dataclasses.replace(tiny_atlas, params=ArmParams(m2=2.0)).save(tmp_path / "heavy.npz"))
+    assert heavy.params == ArmParams(m2=2.0) and heavy.settings().params == ArmParams(m2=2.0)
     (tmp_path / "bad.npz").write_bytes(b"nope")
     with pytest.raises(ValueError, match="not a readable atlas"):
         Atlas.load(tmp_path / "bad.npz")

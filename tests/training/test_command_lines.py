@@ -10,13 +10,16 @@ from typing import Literal
 import numpy as np
 import pytest
 
+import training.atlas.__main__ as atlas_cli
 import training.benchmark.__main__ as benchmark_cli
 import training.datasets.__main__ as datasets_cli
 import training.evaluate as evaluate_cli
 import training.learners.bc as bc
 import training.learners.dagger as dagger
+import training.learners.neural_plan.__main__ as neural_plan_cli
 import training.learners.ppo as ppo
 import training.suites as suites
+from rr_env import ArmParams
 from rr_env.cli import field_docs, parse
 from tests.cli_errors import run_expecting_usage_error
 from training.learners.bc import BCCommand, BCConfig
@@ -705,3 +708,26 @@ def test_a_bad_task_file_is_one_error_line_naming_it(content, tmp_path, no_work,
     )
     assert str(path) in err, err
     assert not (tmp_path / "r.json").exists()
+
+
+@pytest.fixture
+def heavy_atlas(tiny_atlas, tmp_path):
+    """The tiny atlas's file, as if it had been built for another arm (ArmParams(m2=2))."""
+    return dataclasses.replace(tiny_atlas, params=ArmParams(m2=2.0)).save(tmp_path / "heavy.npz")
+
+
+def test_an_atlas_of_another_arm_is_refused_before_any_work(heavy_atlas, tmp_path, capsys, monkeypatch):
+    """An atlas records its arm: neither a neural plan is trained on it for the registered env (the default arm)
+    nor its coverage measured against a suite of that env's optima; one error line naming both arms."""
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("work started although the input was bad")
+
+    monkeypatch.setattr(neural_plan_cli, "train_neural_plan", forbidden)
+    monkeypatch.setattr(atlas_cli, "coverage", forbidden)
+    out = tmp_path / "agent"
+    err = _fails(neural_plan_cli.main, ["--atlas", str(heavy_atlas), "--out", str(out)], capsys)
+    assert "the atlas is for RRPassiveElbow-v0" in err and "ArmParams.m2 2 vs 1 differ" in err, err
+    assert not (out / "agent.json").exists()
+    err = _fails(atlas_cli.main, ["coverage", "--atlas", str(heavy_atlas), "--suite", "elbow-heldout"], capsys)
+    assert f"the atlas {heavy_atlas} is for" in err and "ArmParams.m2 2 vs 1 differ" in err, err

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -15,12 +16,14 @@ from training.atlas.family import family_of
 from training.atlas.store import BranchInfo
 from training.common.provenance import settings_hash
 from training.common.registry import load_agent
+from training.common.spec import EnvSpec, env_spec
 from training.evaluate import evaluate
-from training.learners.neural_plan.agent import NeuralPlanAgent
+from training.learners.neural_plan.agent import NeuralPlanAgent, neural_plan_spec
 from training.learners.neural_plan.fit import BranchData, FitSettings, GateSettings, fit_branch, fit_gate, plan_errors
 from training.learners.neural_plan.model import MLP, Gate, NeuralPlan
 from training.learners.neural_plan.train import (
     NeuralPlanConfig,
+    agent_env,
     atlas_identity,
     fit_neural_plan,
     train_neural_plan,
@@ -217,3 +220,52 @@ def test_the_agent_refuses_tasks_outside_its_family(fitted):
     with pytest.raises(ValueError, match="feedback_from"):
         NeuralPlanAgent(model, ELBOW, feedback_from=1.5)
     assert family_of("elbow").covers(Task((0.0, 1.0, 0.0, 0.0), (0.5, 1.0, 0.0, 0.0), 1.0, 64)) is None
+
+
+HEAVY = ArmParams(m2=2.0)
+"""Another arm than the env's default."""
+
+
+def test_an_atlas_of_another_arm_or_N_trains_no_agent_for_the_env(tiny_atlas, tmp_path):
+    """The atlas records its arm: an env of another arm or N than the atlas's gets no neural plan (a ValueError
+    naming both, before any fit or file); an env of the atlas's arm does."""
+    heavy = dataclasses.replace(tiny_atlas, params=HEAVY)
+    both = r"the atlas is for RRPassiveElbow-v0 \(.*ArmParams\(m2 2\).*\) but the env of the agent is RRPassiveElbow-v0"
+    with pytest.raises(ValueError, match=both + r".*: ArmParams\.m2 2 vs 1 differ$"):
+        fit_neural_plan(heavy, QUICK, workers=0)
+    path = heavy.save(tmp_path / "heavy.npz")
+    with pytest.raises(ValueError, match=r"ArmParams\.m2 2 vs 1 differ$"):
+        train_neural_plan(path, QUICK, tmp_path / "agent", workers=0)
+    assert not (tmp_path / "agent" / "agent.json").exists()
+    with pytest.raises(ValueError, match=r"N 64 vs 32 differ$"):
+        fit_neural_plan(tiny_atlas, QUICK, spec=neural_plan_spec(ELBOW, 32), workers=0)
+    with pytest.raises(ValueError, match=r"cannot train an agent of RRPassiveShoulder-v0"):
+        fit_neural_plan(tiny_atlas, dataclasses.replace(QUICK, env_id="RRPassiveShoulder-v0"), workers=0)
+    env = env_spec(ELBOW, params=HEAVY)
+    assert agent_env(heavy, QUICK, env) == env.with_N(64)
+    assert agent_env(tiny_atlas, QUICK).params == ArmParams()
+
+
+def test_a_neural_plan_acts_only_in_an_env_of_its_atlas_arm(fitted, trained, tmp_path):
+    """The model records its atlas's arm: an agent of it is refused for an env of another arm or N (built, or
+    loaded from an agent.json whose spec says another arm), and acts with its own arm's dynamics where it fits."""
+    model, _ = fitted
+    assert model.params == ArmParams() and NeuralPlan.load(model.save(tmp_path / "m.npz")).params == ArmParams()
+    heavy = dataclasses.replace(model, params=HEAVY)
+    with pytest.raises(
+        ValueError, match=r"^the neural plan \(its atlas\) is for .* but the env is .*ArmParams\.m2 2 vs 1"
+    ):
+        NeuralPlanAgent(heavy, ELBOW)
+    with pytest.raises(ValueError, match=r"N 64 vs 32 differ$"):
+        NeuralPlanAgent(model, env_spec(ELBOW, N=32))
+    agent = NeuralPlanAgent(heavy, env_spec(ELBOW, params=HEAVY))
+    assert agent.spec.params == HEAVY and agent.spec.N == 64
+    _, _, out, _ = trained
+    copy = tmp_path / "agent"
+    shutil.copytree(out, copy)
+    meta = json.loads((copy / "agent.json").read_text())
+    assert EnvSpec.from_dict(meta["spec"]).params == ArmParams()
+    meta["spec"]["params"] = HEAVY.to_dict()
+    (copy / "agent.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"ArmParams\.m2 1 vs 2 differ$"):
+        load_agent(copy)

@@ -19,7 +19,7 @@ from training.atlas.build import AtlasConfig, atlas_for
 from training.atlas.coverage import coverage
 from training.atlas.store import Atlas
 from training.common.io import OutputLock
-from training.common.spec import passive_of
+from training.common.spec import env_spec, passive_of
 from training.suites import SUITES, load_suite
 
 
@@ -93,6 +93,8 @@ def main(argv: Iterable[str] | None = None) -> int:
             raise ValueError(
                 f"{cmd.atlas} is an atlas of the passive {atlas.passive}, the suite {cmd.suite} is of {suite.env_id}"
             )
+        # the suite's optima are of its registered env (the default arm)
+        atlas.require_env(env_spec(suite.env_id), what=f"the atlas {cmd.atlas}", other_what="the suite's env")
     except ValueError as exc:
         return fail(exc)
     cov = coverage(

@@ -674,18 +674,20 @@ def _finish(
         ]
     ).reshape(-1, 4)
     atlas = Atlas(
-        fam.passive,
-        grid,
-        settings.N,
-        settings.k0,
-        infos,
-        nodes,
-        grown_all,
-        boundary,
-        lowest,
-        best,
-        PointSet.empty(fam.dim, settings.N, settings.k0),
-        {},
+        passive=fam.passive,
+        params=settings.params,
+        box=config.box_bounds(),
+        grid=grid,
+        N=settings.N,
+        k0=settings.k0,
+        branches=infos,
+        nodes=nodes,
+        grown=grown_all,
+        boundary=boundary,
+        lowest=lowest,
+        best=best,
+        heldout=PointSet.empty(fam.dim, settings.N, settings.k0),
+        meta={},
     )
     if config.heldout:
         atlas.heldout = solve_points(atlas, _heldout_keys(fam, config, config.box_bounds()), settings, run)

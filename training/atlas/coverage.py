@@ -64,13 +64,16 @@ def coverage(
     workers: int | None = None,
     ray_address: str | None = None,
 ) -> Coverage:
-    """The atlas's coverage of ``tasks`` with optima ``J_star`` [J] (module docstring)."""
+    """The atlas's coverage of ``tasks`` with optima ``J_star`` [J] (module docstring): the tasks must be of the
+    atlas's family and N, ``J_star`` of the atlas's arm (:attr:`training.atlas.store.Atlas.params`)."""
     fam = family_of(atlas.passive)
     keys, Js = [], []
     for t, J in zip(tasks, J_star):
         why = fam.covers(t)
         if why is not None:
             raise ValueError(f"task {t.to_dict()} is not of the atlas's family: {why}")
+        if t.N != atlas.N:
+            raise ValueError(f"task {t.to_dict()} has N = {t.N}, the atlas's optima N = {atlas.N}")
         keys.append(fam.half(fam.key(t))[0])
         Js.append(float(J) * float(t.T) ** 3)  # canonical (T = 1)
     settings = atlas.settings()

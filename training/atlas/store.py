@@ -9,12 +9,15 @@
 | :attr:`Atlas.lowest`, :attr:`Atlas.best` | per grid node, the lowest branch there (-1: none) and its energy: which branch is lowest where |
 | :attr:`Atlas.heldout` | a :class:`PointSet`: tasks of the sampler solved on every kept branch near them (plan errors, the gate) |
 
-Energies are canonical (``T = 1``; a task of horizon ``T`` spends ``J / T**3``).  Saved as one ``.npz``
-(:meth:`Atlas.save`, written atomically) with the branch table and the build's record in its ``meta``.
+Energies are canonical (``T = 1``; a task of horizon ``T`` spends ``J / T**3``).  An atlas is of one arm
+(:attr:`Atlas.params`), passive joint and number of control steps ``N``, and covers the tasks whose half keys lie
+in its :attr:`Atlas.box` (the grid extends ``pad`` nodes beyond it).  Saved as one ``.npz`` (:meth:`Atlas.save`,
+written atomically) with the arm, the box, the branch table and the build's record in its ``meta``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 from dataclasses import asdict, dataclass
@@ -22,14 +25,29 @@ from pathlib import Path
 
 import numpy as np
 
+from rr_env.params import ArmParams
 from training.atlas.family import Grid
 from training.atlas.grow import REFUSALS, GrowSettings
 from training.common.io import atomic_write_bytes
+from training.common.spec import EnvSpec
 
-__all__ = ["Atlas", "BranchInfo", "PointSet", "ATLAS_FORMAT"]
+__all__ = ["Atlas", "BranchInfo", "PointSet", "ATLAS_FORMAT", "require_atlas_env"]
 
-ATLAS_FORMAT = 1
-"""Version of the saved atlas."""
+ATLAS_FORMAT = 2
+"""Version of the saved atlas (2: it records its arm and box)."""
+
+
+def require_atlas_env(
+    passive: str, params: ArmParams, N: int, spec: EnvSpec, *, what: str, other_what: str = "the env"
+) -> None:
+    """``ValueError`` naming both unless the env ``spec`` has the passive joint, the arm and (when it fixes one) the
+    number of control steps ``N`` of an atlas (or of what was made from one): its optima are optimal there only."""
+    if spec.passive != passive:
+        raise ValueError(
+            f"{what} is of the passive {passive}, but {other_what} {spec.env_id} has the passive {spec.passive}"
+        )
+    made = dataclasses.replace(spec, params=params, N=N)
+    made.require_compatible(spec, what=what, other_what=other_what)
 
 
 @dataclass(frozen=True)
@@ -119,8 +137,14 @@ class Atlas:
     """A branch atlas of one family (module docstring)."""
 
     passive: str
+    """The passive joint: ``"elbow"`` or ``"shoulder"``."""
+    params: ArmParams
+    """The arm its optima are of."""
+    box: tuple[tuple[float, float], ...]
+    """``(lo, hi)`` per key component: the half keys of the tasks it is built for."""
     grid: Grid
     N: int
+    """Control steps of its optima."""
     k0: int
     branches: list[BranchInfo]
     nodes: dict
@@ -166,13 +190,18 @@ class Atlas:
             self._by_node = by
         return self._by_node
 
+    def require_env(self, spec: EnvSpec, *, what: str = "the atlas", other_what: str = "the env") -> None:
+        """``ValueError`` naming both unless ``spec`` has this atlas's passive joint, arm and N
+        (:func:`require_atlas_env`)."""
+        require_atlas_env(self.passive, self.params, self.N, spec, what=what, other_what=other_what)
+
     def settings(self) -> GrowSettings:
         """The continuation settings the atlas was grown with (for solving further points on it)."""
         c = self.meta.get("config", {})
         kw = {k: c[k] for k in ("fd_step", "substeps", "jump_ratio", "prune") if k in c}
         if "seam_ratio" in c:
             kw["seam_ratio"] = tuple(c["seam_ratio"])
-        return GrowSettings(N=self.N, k0=self.k0, **kw)
+        return GrowSettings(N=self.N, k0=self.k0, params=self.params, **kw)
 
     def summary(self) -> dict:
         """Counts for reports: branches, kept and grown nodes, refused edges by reason."""
@@ -197,6 +226,8 @@ class Atlas:
         meta = {
             "format": ATLAS_FORMAT,
             "passive": self.passive,
+            "params": self.params.to_dict(),
+            "box": [list(b) for b in self.box],
             "N": self.N,
             "k0": self.k0,
             "branches": [asdict(b) for b in self.branches],
@@ -230,18 +261,20 @@ class Atlas:
                     for b in meta.pop("branches")
                 ]
                 atlas = cls(
-                    meta.pop("passive"),
-                    Grid(tuple(axes)),
-                    int(meta.pop("N")),
-                    int(meta.pop("k0")),
-                    branches,
-                    nodes,
-                    grown,
-                    z["boundary"],
-                    z["lowest"],
-                    z["best"],
-                    heldout,
-                    meta,
+                    passive=meta.pop("passive"),
+                    params=ArmParams(**meta.pop("params")),
+                    box=tuple((float(lo), float(hi)) for lo, hi in meta.pop("box")),
+                    grid=Grid(tuple(axes)),
+                    N=int(meta.pop("N")),
+                    k0=int(meta.pop("k0")),
+                    branches=branches,
+                    nodes=nodes,
+                    grown=grown,
+                    boundary=z["boundary"],
+                    lowest=z["lowest"],
+                    best=z["best"],
+                    heldout=heldout,
+                    meta=meta,
                 )
         except (OSError, KeyError, ValueError, TypeError) as exc:
             raise ValueError(f"{path}: not a readable atlas ({type(exc).__name__}: {exc})") from None

@@ -44,7 +44,7 @@ from training.learners.bc import settings_of as bc_settings_of
 from training.learners.dagger import DAggerConfig, fit_checkpoint_path, round_checkpoint_path, train_dagger
 from training.learners.dagger import settings_of as dagger_settings_of
 from training.learners.neural_plan.agent import KIND as NEURAL_PLAN
-from training.learners.neural_plan.train import NeuralPlanConfig, train_neural_plan
+from training.learners.neural_plan.train import NeuralPlanConfig, neural_plan_settings, train_neural_plan
 from training.learners.plan_library import KIND as PLAN_LIBRARY
 from training.learners.plan_library import PlanLibraryConfig, train_plan_library
 from training.learners.plan_network import KIND as PLAN_NETWORK
@@ -523,7 +523,7 @@ def _neural_plan_settings(inputs: LearnerInputs) -> NeuralPlanSettings:
 
 def _neural_plan_hash(inputs: LearnerInputs) -> str:
     s = _neural_plan_settings(inputs)
-    return settings_hash({"neural_plan": dataclasses.asdict(s.config), "atlas": atlas_hash(s.atlas)})
+    return settings_hash(neural_plan_settings(s.config, atlas_hash(s.atlas)))
 
 
 def _train_neural_plan(s: NeuralPlanSettings, agent_dir: Path) -> Trained:

@@ -16,8 +16,7 @@ from dataclasses import dataclass, field
 from rr_env.cli import check_output_dir, fail, interruptible, parse
 from training.atlas.store import Atlas
 from training.common.io import OutputLock
-from training.common.spec import env_spec
-from training.learners.neural_plan.train import NeuralPlanConfig, train_neural_plan
+from training.learners.neural_plan.train import NeuralPlanConfig, agent_env, train_neural_plan
 
 
 @dataclass
@@ -38,8 +37,8 @@ class NeuralPlanCommand:
 
 @interruptible
 def main(argv: Iterable[str] | None = None) -> int:
-    """``python -m training.learners.neural_plan`` (:class:`NeuralPlanCommand`); bad input, an atlas that is missing or of
-    the other arm: one ``error:`` line, exit status 2, before any fit."""
+    """``python -m training.learners.neural_plan`` (:class:`NeuralPlanCommand`); bad input, an atlas that is missing or
+    of another passive joint, arm or N than the env: one ``error:`` line, exit status 2, before any fit."""
     cmd = parse(
         NeuralPlanCommand,
         None if argv is None else list(argv),
@@ -51,9 +50,7 @@ def main(argv: Iterable[str] | None = None) -> int:
         check_output_dir(cmd.out)
         if cmd.workers is not None and cmd.workers < 0:
             raise ValueError(f"--workers must be >= 0, got {cmd.workers}")
-        atlas = Atlas.load(cmd.atlas)
-        if env_spec(cmd.neural_plan.env_id).passive != atlas.passive:
-            raise ValueError(f"{cmd.atlas} is an atlas of the passive {atlas.passive}, not of {cmd.neural_plan.env_id}")
+        agent_env(Atlas.load(cmd.atlas), cmd.neural_plan)  # the atlas's passive joint, arm and N: the env's
         lock = OutputLock(cmd.out, "training").acquire()
     except ValueError as exc:
         return fail(exc)

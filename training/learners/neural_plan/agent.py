@@ -24,6 +24,7 @@ from rr_env.integrators import midpoint_step
 from rr_env.params import ArmParams
 from training.atlas.family import TaskFamily, family_of
 from training.atlas.grow import GrowSettings, tail_gains
+from training.atlas.store import require_atlas_env
 from training.common.agent import Agent
 from training.common.registry import read_agent_json
 from training.common.spec import EnvSpec, env_spec, saved_spec, training_spec
@@ -54,24 +55,34 @@ KIND = "neural-plan"
 """The ``kind`` of a saved neural plan agent (``agent.json``)."""
 
 
-def neural_plan_spec(env_id: str, N: int, meta: dict | None = None) -> EnvSpec:
-    """What a neural plan of ``N``-step tasks is made for: the spec its ``agent.json`` records, else the registered
-    env's default arm and settings and its default sampler's tasks with that N (the atlas's family)."""
+def neural_plan_spec(env: str | EnvSpec, N: int, meta: dict | None = None) -> EnvSpec:
+    """What a neural plan of ``N``-step tasks is made for: the spec its ``agent.json`` records, else ``env`` if it is
+    a spec (with that N if it fixes none), else the registered env's default arm and settings and its default
+    sampler's tasks with that N (the atlas's family)."""
     if meta is not None and "spec" in meta:
         return saved_spec(meta, "agent.json")[0]
-    return training_spec(env_id, sampler=TaskSampler(env_spec(env_id).passive, N=N))
+    if isinstance(env, EnvSpec):
+        return env if env.N is not None else env.with_N(N)
+    return training_spec(env, sampler=TaskSampler(env_spec(env).passive, N=N))
 
 
 class NeuralPlanAgent(Agent):
-    """The neural plan policy (module docstring)."""
+    """The neural plan policy (module docstring), acting in ``env`` (an env id: its default arm and settings; or an
+    :class:`training.common.spec.EnvSpec`; a saved agent's ``meta`` records its spec).  ``ValueError`` naming both
+    if that env's passive joint, arm or N is not the model's (its atlas's): its plans are optimal for that arm only."""
 
     name = KIND
 
-    def __init__(self, model: NeuralPlan, env_id: str, feedback_from: float = 0.75, meta: dict | None = None) -> None:
-        spec = env_spec(env_id)
+    def __init__(
+        self, model: NeuralPlan, env: str | EnvSpec, feedback_from: float = 0.75, meta: dict | None = None
+    ) -> None:
+        spec = neural_plan_spec(env, model.N, meta)
         if spec.passive != model.passive:
-            raise ValueError(f"a neural plan of the passive {model.passive} cannot act in {env_id}")
-        super().__init__(neural_plan_spec(env_id, model.N, meta))
+            raise ValueError(f"a neural plan of the passive {model.passive} cannot act in {spec.env_id}")
+        require_atlas_env(
+            model.passive, model.params, model.N, spec, what="the neural plan (its atlas)", other_what="the env"
+        )
+        super().__init__(spec)
         self.model, self.meta = model, dict(meta or {})
         self.family = family_of(model.passive)
         if not 0.0 <= float(feedback_from) <= 1.0:

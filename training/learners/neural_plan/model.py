@@ -20,12 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
+from rr_env.params import ArmParams
 from training.common.io import atomic_write_bytes
 
 __all__ = ["MLP", "BranchNet", "Gate", "NeuralPlan", "MODEL_FORMAT"]
 
 MODEL_FORMAT = 2
-"""Version of the saved model (2: the gate records its choices)."""
+"""Version of the saved model (2: the gate records its choices, the model its atlas's arm)."""
 
 
 @dataclass
@@ -113,7 +114,11 @@ class NeuralPlan:
     nearest piece centre."""
 
     passive: str
+    """The passive joint of its atlas."""
+    params: ArmParams
+    """The arm of its atlas: the arm its plans are optimal for (its agent acts only in an env of this arm)."""
     N: int
+    """Control steps of its plans (its atlas's)."""
     windings: list[tuple[int, int]]
     """Per branch its winding (the canonical parameters are ``key + 2 pi winding``)."""
     labels: list[str]
@@ -189,6 +194,7 @@ class NeuralPlan:
         head = {
             "format": MODEL_FORMAT,
             "passive": self.passive,
+            "params": self.params.to_dict(),
             "N": self.N,
             "windings": [list(w) for w in self.windings],
             "labels": self.labels,
@@ -228,16 +234,18 @@ class NeuralPlan:
                 gate = Gate(z["gate_in_center"], z["gate_in_scale"], mlp("gate", L["gate"]), z["gate_branches"])
                 plan_nets = [net(f"plan{j}", n) for j, n in enumerate(L["plan"])]
                 piece_branch, piece_center = z["piece_branch"], z["piece_center"]
+                params = ArmParams(**head["params"])
         except (OSError, KeyError, ValueError, TypeError) as exc:
             raise ValueError(f"{path}: not a readable neural plan model ({type(exc).__name__}: {exc})") from None
         return cls(
-            head["passive"],
-            int(head["N"]),
-            [tuple(w) for w in head["windings"]],
-            list(head["labels"]),
-            gate,
-            piece_branch,
-            piece_center,
-            plan_nets,
-            head["dtype"],
+            passive=head["passive"],
+            params=params,
+            N=int(head["N"]),
+            windings=[tuple(w) for w in head["windings"]],
+            labels=list(head["labels"]),
+            gate=gate,
+            piece_branch=piece_branch,
+            piece_center=piece_center,
+            plan_nets=plan_nets,
+            dtype=head["dtype"],
         )

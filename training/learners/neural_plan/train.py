@@ -41,13 +41,21 @@ from training.common.io import atomic_write_text  # noqa: E402
 from training.common.parallel import run_tasks  # noqa: E402
 from training.common.provenance import settings_hash  # noqa: E402
 from training.common.registry import read_agent_json  # noqa: E402
-from training.common.spec import env_spec  # noqa: E402
+from training.common.spec import EnvSpec, bare_env_id  # noqa: E402
 from training.learners.neural_plan.agent import KIND, NeuralPlanAgent, neural_plan_spec  # noqa: E402
 from training.learners.neural_plan.fit import BranchData, FitSettings, GateSettings, fit_branch, fit_gate  # noqa: E402
 from training.learners.neural_plan.model import NeuralPlan  # noqa: E402
 from training.suites import check_training_seed  # noqa: E402
 
-__all__ = ["NeuralPlanConfig", "train_neural_plan", "fit_neural_plan", "evaluate_on_points", "atlas_identity"]
+__all__ = [
+    "NeuralPlanConfig",
+    "train_neural_plan",
+    "fit_neural_plan",
+    "evaluate_on_points",
+    "atlas_identity",
+    "agent_env",
+    "neural_plan_settings",
+]
 
 
 @dataclass
@@ -230,20 +238,36 @@ def _fit_job(job: _FitJob):
 # --------------------------------------------------------------------------------------------------------
 # Training
 # --------------------------------------------------------------------------------------------------------
+def agent_env(atlas: Atlas, config: NeuralPlanConfig, spec: EnvSpec | None = None) -> EnvSpec:
+    """The env the agent of ``atlas`` acts in, what its ``agent.json`` records: ``spec`` (an env of
+    ``config.env_id``), by default the registered env with its default arm and settings and its default sampler's
+    tasks of the atlas's N.  ``ValueError`` naming both if its passive joint, arm or N is not the atlas's (an agent
+    of another arm is refused, never trained on optima that are not its own)."""
+    if spec is None:
+        spec = neural_plan_spec(config.env_id, atlas.N)
+    elif spec.env_id != bare_env_id(config.env_id):
+        raise ValueError(f"the env spec is of {spec.env_id}, the neural plan's config of {config.env_id}")
+    if spec.passive != atlas.passive:
+        raise ValueError(f"an atlas of the passive {atlas.passive} cannot train an agent of {spec.env_id}")
+    atlas.require_env(spec, what="the atlas", other_what="the env of the agent")
+    return spec if spec.N is not None else spec.with_N(atlas.N)
+
+
 def fit_neural_plan(
     atlas: Atlas,
     config: NeuralPlanConfig,
     *,
+    spec: EnvSpec | None = None,
     workers: int | None = None,
     ray_address: str | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> tuple[NeuralPlan, dict]:
-    """The neural plan of ``atlas`` (module docstring) and its history; the fits run as jobs on ``workers`` local
-    processes (0: inline) or the Ray cluster at ``ray_address``."""
+    """The neural plan of ``atlas`` (module docstring) and its history, for the env ``spec`` (:func:`agent_env`:
+    ``ValueError`` if its arm is not the atlas's); the fits run as jobs on ``workers`` local processes (0: inline)
+    or the Ray cluster at ``ray_address``."""
     t0 = time.perf_counter()
     say = progress or (lambda m: None)
-    if env_spec(config.env_id).passive != atlas.passive:
-        raise ValueError(f"an atlas of the passive {atlas.passive} cannot train an agent of {config.env_id}")
+    agent_env(atlas, config, spec)
     pieces, regions = _pieces(atlas, config)
     if not pieces:
         raise ValueError("the atlas has no branch that is lowest anywhere")
@@ -288,15 +312,16 @@ def fit_neural_plan(
     gate_keys = atlas.grid.keys()[nodes]
     gate, gate_hist = fit_gate(gate_keys, atlas.lowest[nodes], choices, config.gate_settings(config.seed))
     model = NeuralPlan(
-        atlas.passive,
-        atlas.N,
-        [b.winding for b in atlas.branches],
-        [b.label() for b in atlas.branches],
-        gate,
-        np.array([p[0] for p in pieces], dtype=np.int64),
-        np.array([p[1] for p in pieces]),
-        plan_nets,
-        config.dtype,
+        passive=atlas.passive,
+        params=atlas.params,
+        N=atlas.N,
+        windings=[b.winding for b in atlas.branches],
+        labels=[b.label() for b in atlas.branches],
+        gate=gate,
+        piece_branch=np.array([p[0] for p in pieces], dtype=np.int64),
+        piece_center=np.array([p[1] for p in pieces]),
+        plan_nets=plan_nets,
+        dtype=config.dtype,
     )
     model = _stored(model)
     hist = {
@@ -364,8 +389,13 @@ def atlas_identity(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _settings(config: NeuralPlanConfig, atlas_hash: str) -> dict:
-    return {"neural_plan": asdict(config), "atlas": atlas_hash}
+def neural_plan_settings(config: NeuralPlanConfig, atlas_id: str, spec: EnvSpec | None = None) -> dict:
+    """What an agent's ``config_hash`` is made of (``config.json``): its config, its atlas's identity and, when one
+    is given, the env spec it is trained for (none: the default of :func:`agent_env`)."""
+    out = {"neural_plan": asdict(config), "atlas": atlas_id}
+    if spec is not None:
+        out["env"] = spec.to_dict()
+    return out
 
 
 def train_neural_plan(
@@ -374,6 +404,7 @@ def train_neural_plan(
     out: str | Path,
     *,
     atlas_hash: str | None = None,
+    spec: EnvSpec | None = None,
     workers: int | None = None,
     ray_address: str | None = None,
     progress: Callable[[str], None] | None = None,
@@ -381,21 +412,24 @@ def train_neural_plan(
     """Fit the neural plan of the atlas in ``atlas_path`` and save the agent in ``out``; an ``out`` holding the
     agent of these settings is loaded (``hist["reused"]`` True).  ``atlas_hash``: what identifies the atlas (default:
     :func:`atlas_identity`, its file's sha256; the benchmark gives its :func:`training.atlas.build.atlas_hash`).
-    ``config.json`` records the settings the agent's ``config_hash`` is made of: ``config`` and that identity."""
+    ``spec``: the env the agent acts in (:func:`agent_env`; ``ValueError`` if its passive joint, arm or N is not the
+    atlas's).  ``config.json`` records the settings the agent's ``config_hash`` is made of
+    (:func:`neural_plan_settings`)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    settings = _settings(config, atlas_hash or atlas_identity(atlas_path))
+    settings = neural_plan_settings(config, atlas_hash or atlas_identity(atlas_path), spec)
     config_hash = settings_hash(settings)
     if (out / "agent.json").exists() and read_agent_json(out).get("config_hash") == config_hash:
         return NeuralPlanAgent.load(out), {**json.loads((out / "history.json").read_text()), "reused": True}
     atlas = Atlas.load(atlas_path)
-    model, hist = fit_neural_plan(atlas, config, workers=workers, ray_address=ray_address, progress=progress)
+    env = agent_env(atlas, config, spec)
+    model, hist = fit_neural_plan(atlas, config, spec=env, workers=workers, ray_address=ray_address, progress=progress)
     meta = {
         "kind": KIND,
         "env_id": config.env_id,
         "passive": model.passive,
         "N": model.N,
-        "spec": neural_plan_spec(config.env_id, model.N).to_dict(),
+        "spec": env.to_dict(),
         "config": asdict(config),
         "config_hash": config_hash,
         "feedback_from": config.feedback_from,
@@ -405,7 +439,7 @@ def train_neural_plan(
         "parameters": model.parameters,
         "bytes": model.nbytes,
     }
-    agent = NeuralPlanAgent(model, config.env_id, config.feedback_from, meta)
+    agent = NeuralPlanAgent(model, env, config.feedback_from, meta)
     agent.save(out)
     atomic_write_text(out / "history.json", json.dumps(hist, indent=1))
     atomic_write_text(out / "config.json", json.dumps(settings, indent=1))
