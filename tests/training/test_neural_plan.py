@@ -12,6 +12,7 @@ import pytest
 
 from rr_env import ArmParams, Task
 from rr_env.integrators import midpoint_step
+from tests.training.small_atlas import TINY
 from training.atlas.family import family_of
 from training.atlas.store import BranchInfo
 from training.common.provenance import settings_hash
@@ -220,6 +221,30 @@ def test_the_agent_refuses_tasks_outside_its_family(fitted):
     with pytest.raises(ValueError, match="feedback_from"):
         NeuralPlanAgent(model, ELBOW, feedback_from=1.5)
     assert family_of("elbow").covers(Task((0.0, 1.0, 0.0, 0.0), (0.5, 1.0, 0.0, 0.0), 1.0, 64)) is None
+
+
+def test_the_agent_refuses_tasks_outside_the_box_its_atlas_was_built_on(fitted, tmp_path):
+    """The model records its atlas's box of keys (the tiny atlas's sub-box of the family): a task whose key (mirrored
+    into theta2(0) >= 0) lies outside it is refused at reset, naming the task and the box, where the networks would
+    extrapolate; a task on the box's edge and the mirror image of one inside are planned."""
+    model, _ = fitted
+    assert model.box == tuple(tuple(b) for b in TINY.box)
+    assert NeuralPlan.load(model.save(tmp_path / "m.npz")).box == model.box
+    agent = NeuralPlanAgent(model, ELBOW)
+    agent.reset(_tasks([[1.0, 0.6, -0.2], [1.3, 0.3, 0.1]]) + _tasks([[1.15, 0.45, -0.05]], mirror=True))
+    assert len(agent.plans) == 3
+    for key, what in (
+        ([1.35, 0.45, -0.05], r"theta2\(0\) = 1\.35 lies outside \[1, 1\.3\]"),
+        ([1.15, 0.7, -0.05], r"wrap\(theta1f - theta1\(0\)\) = 0\.7 lies outside \[0\.3, 0\.6\]"),
+        ([1.15, 0.45, 0.2], r"wrap\(theta2f - theta2\(0\)\) = 0\.2 lies outside \[-0\.2, 0\.1\]"),
+    ):
+        for mirror in (False, True):
+            (task,) = _tasks([key], mirror=mirror)
+            with pytest.raises(ValueError, match=r"^task .* is outside the box of keys the neural plan was built on, "):
+                agent.reset(task)
+            with pytest.raises(ValueError, match=what):
+                agent.reset([*_tasks([[1.15, 0.45, -0.05]]), task])
+    assert agent.describe()["box"] == [list(b) for b in TINY.box]
 
 
 HEAVY = ArmParams(m2=2.0)

@@ -101,6 +101,8 @@ class TaskFamily:
     """The key components a winding turns (elbow: both target angles; shoulder: the elbow's)."""
     box: tuple[tuple[float, float], ...]
     """The sampler's keys in the half ``theta2(0) >= 0``: ``(lo, hi)`` per component."""
+    key_names: tuple[str, ...]
+    """What each key component is (module docstring's table)."""
 
     # ---- keys
     def key(self, task: Task) -> np.ndarray:
@@ -110,6 +112,15 @@ class TaskFamily:
         if self.passive == "elbow":
             return np.array([float(wrap_angle(x0[1])), float(wrap_angle(xf[0] - x0[0])), d2])
         return np.array([float(wrap_angle(x0[1])), x0[2] * T, x0[3] * T, d2])
+
+    def outside(self, key: np.ndarray, box: Sequence[Sequence[float]]) -> str | None:
+        """Why the half key ``key`` lies outside ``box`` (``(lo, hi)`` per component, ends included, a rounding's
+        slack), naming the first component that does; None: it is inside."""
+        for name, v, (lo, hi) in zip(self.key_names, np.asarray(key, dtype=np.float64), box):
+            slack = 1e-9 * (float(hi) - float(lo)) + 1e-12
+            if not float(lo) - slack <= v <= float(hi) + slack:
+                return f"its key's {name} = {v:.6g} lies outside [{float(lo):.6g}, {float(hi):.6g}]"
+        return None
 
     @staticmethod
     def mirror(key: np.ndarray) -> np.ndarray:
@@ -203,8 +214,20 @@ def _sampler_box(passive: str) -> tuple[tuple[float, float], ...]:
 
 
 FAMILIES: dict[str, TaskFamily] = {
-    "elbow": TaskFamily("elbow", 3, (1, 2), _sampler_box("elbow")),
-    "shoulder": TaskFamily("shoulder", 4, (3,), _sampler_box("shoulder")),
+    "elbow": TaskFamily(
+        "elbow",
+        3,
+        (1, 2),
+        _sampler_box("elbow"),
+        ("theta2(0)", "wrap(theta1f - theta1(0))", "wrap(theta2f - theta2(0))"),
+    ),
+    "shoulder": TaskFamily(
+        "shoulder",
+        4,
+        (3,),
+        _sampler_box("shoulder"),
+        ("theta2(0)", "T dtheta1(0)", "T dtheta2(0)", "wrap(theta2f - theta2(0))"),
+    ),
 }
 """The families of the env's default samplers."""
 

@@ -1,10 +1,11 @@
 """The neural plan agent: at ``reset`` the gate picks a branch and its network gives the plan; TVLQR feedback late.
 
 For a task of the family (:mod:`training.atlas.family`) the agent takes the task's key, mirrored into the half
-``theta2(0) >= 0`` when it is not there, asks the gate for the branch to follow and that branch's network for the
-canonical torques ``U`` and final state (its fixed components replaced by the target, known exactly), and acts as
-the plan library does (:class:`training.learners.plan_library.TaskPlan`): ``u_k = U_k - K_k (x - X_k)`` with the feedback
-from step ``feedback_from * N`` on, in the task's frame (the mirror, the base rotation and the time scale
+``theta2(0) >= 0`` when it is not there (a key outside the box its atlas was built on is a ``ValueError`` at
+``reset``: the networks would extrapolate there), asks the gate for the branch to follow and that branch's network
+for the canonical torques ``U`` and final state (its fixed components replaced by the target, known exactly), and
+acts as the plan library does (:class:`training.learners.plan_library.TaskPlan`): ``u_k = U_k - K_k (x - X_k)``
+with the feedback from step ``feedback_from * N`` on, in the task's frame (the mirror, the base rotation and the time scale
 undone).  The feedback's states ``X`` are the plan's own: the env's midpoint map run *backward* from the final
 state under ``U`` (exact: the implicit midpoint rule is time-reversible, a backward step is a forward step of the
 velocity-reversed state), so they end on the target and are consistent with the torques; ``K`` are the TVLQR
@@ -101,6 +102,12 @@ class NeuralPlanAgent(Agent):
         if task.N != m.N:
             raise ValueError(f"the neural plan is made for N = {m.N}, the task has N = {task.N}")
         key, sign = fam.half(fam.key(task))
+        why = fam.outside(key, m.box)
+        if why is not None:
+            raise ValueError(
+                f"task {task.to_dict()} is outside the box of keys the neural plan was built on, "
+                f"{[list(b) for b in m.box]} ({', '.join(fam.key_names)}, mirrored into theta2(0) >= 0): {why}"
+            )
         b, U, x_final = m.plan(key)
         p = key + fam.offset(m.windings[b])
         target = fam.problem(p, m.N, self.spec.params).xf
@@ -130,6 +137,7 @@ class NeuralPlanAgent(Agent):
             "pieces": len(self.model.plan_nets),
             "parameters": self.model.parameters,
             "dtype": self.model.dtype,
+            "box": [list(b) for b in self.model.box],
             "feedback_from": self.feedback_from,
         }
 

@@ -26,7 +26,7 @@ from training.common.io import atomic_write_bytes
 __all__ = ["MLP", "BranchNet", "Gate", "NeuralPlan", "MODEL_FORMAT"]
 
 MODEL_FORMAT = 2
-"""Version of the saved model (2: the gate records its choices, the model its atlas's arm)."""
+"""Version of the saved model (2: the gate records its choices, the model its atlas's arm and box)."""
 
 
 @dataclass
@@ -119,6 +119,9 @@ class NeuralPlan:
     """The arm of its atlas: the arm its plans are optimal for (its agent acts only in an env of this arm)."""
     N: int
     """Control steps of its plans (its atlas's)."""
+    box: tuple[tuple[float, float], ...]
+    """``(lo, hi)`` per key component: the half keys of the tasks its atlas was built on (its agent refuses others,
+    where it would extrapolate)."""
     windings: list[tuple[int, int]]
     """Per branch its winding (the canonical parameters are ``key + 2 pi winding``)."""
     labels: list[str]
@@ -196,6 +199,7 @@ class NeuralPlan:
             "passive": self.passive,
             "params": self.params.to_dict(),
             "N": self.N,
+            "box": [list(b) for b in self.box],
             "windings": [list(w) for w in self.windings],
             "labels": self.labels,
             "dtype": self.dtype,
@@ -235,12 +239,14 @@ class NeuralPlan:
                 plan_nets = [net(f"plan{j}", n) for j, n in enumerate(L["plan"])]
                 piece_branch, piece_center = z["piece_branch"], z["piece_center"]
                 params = ArmParams(**head["params"])
+                box = tuple((float(lo), float(hi)) for lo, hi in head["box"])
         except (OSError, KeyError, ValueError, TypeError) as exc:
             raise ValueError(f"{path}: not a readable neural plan model ({type(exc).__name__}: {exc})") from None
         return cls(
             passive=head["passive"],
             params=params,
             N=int(head["N"]),
+            box=box,
             windings=[tuple(w) for w in head["windings"]],
             labels=list(head["labels"]),
             gate=gate,

@@ -315,6 +315,7 @@ def fit_neural_plan(
         passive=atlas.passive,
         params=atlas.params,
         N=atlas.N,
+        box=atlas.box,
         windings=[b.winding for b in atlas.branches],
         labels=[b.label() for b in atlas.branches],
         gate=gate,
