@@ -19,8 +19,10 @@ cmd = parse(Command, argv, prog="python -m training.x", description="...", alias
 | ``bool`` | ``--name`` / ``--no-name`` |
 | ``Literal[1, 2]`` | ``--name {1,2}`` (the values' type) |
 | ``tuple[int, ...]``, ``list[str]`` | ``--name V [V ...]`` (``metadata={"cli": {"action": "append"}}``: repeated ``--name V``; ``{"positional": True}``: arguments; ``{"nargs": 4}``: exactly four) |
+| ``list[tuple[float, float]]`` (items of a fixed length k of one type) | ``--name V [V ...]``: k values per item (``--box 0 1 -2 2`` is ``[(0.0, 1.0), (-2.0, 2.0)]``; a count that is no multiple of k: an error) |
 | a nested dataclass | its fields' flags, flattened (``DAggerConfig.bc.seed`` is ``--seed``) |
 | ``X | None`` | as ``X``, default None |
+| a list or tuple of anything else (``list[list[float]]``, ``list[dict]``) | a ``TypeError`` naming the field when the command line is built (not skipped: give it a type of this table, or ``metadata={"cli": {"type": ...}}``) |
 | anything else (``dict``, ``Any``) | not on the command line |
 
 A field without a default is a required flag.  Underscores become dashes (``env_id`` -> ``--env-id``);
@@ -284,6 +286,28 @@ def _float(text: str) -> float:
 _CONVERT: dict[Any, Callable[[str], Any]] = {int: _int, float: _float, str: str}
 
 
+def _fixed_items(tp: Any) -> tuple[Callable[[str], Any], int] | None:
+    """``(converter, k)`` of an item type ``tuple[X, ..., X]`` of ``k`` values of one type of :data:`_CONVERT`."""
+    args = typing.get_args(tp)
+    if typing.get_origin(tp) is not tuple or not args or Ellipsis in args or len(set(args)) != 1:
+        return None
+    convert = _CONVERT.get(args[0])
+    return None if convert is None else (convert, len(args))
+
+
+def _grouped(k: int, flag: str, outer: type) -> Callable[[list], Any]:
+    """The converter of a flag's values into items of ``k`` values (:func:`_fixed_items`)."""
+
+    def convert(values: list) -> Any:
+        if all(isinstance(v, (tuple, list)) for v in values):  # the field's default: items already
+            return outer(tuple(v) for v in values)
+        if len(values) % k:
+            raise ValueError(f"{flag} takes {k} values per item, got {len(values)}")
+        return outer(tuple(values[i : i + k]) for i in range(0, len(values), k))
+
+    return convert
+
+
 def _strip_optional(tp: Any) -> Any:
     if typing.get_origin(tp) in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
@@ -319,7 +343,7 @@ def _default_text(value: Any) -> str:
     if isinstance(value, float) and math.isfinite(value) and value == int(value) and abs(value) >= 1e5:
         return f"{value:g}"
     if isinstance(value, (tuple, list)):
-        return " ".join(str(v) for v in value)
+        return " ".join(" ".join(map(str, v)) if isinstance(v, (tuple, list)) else str(v) for v in value)
     return str(value)
 
 
@@ -385,11 +409,18 @@ def add_dataclass(
             if len(kinds) == 1 and next(iter(kinds)) in (int, float):  # Literal[1, 2, 3]: the values' type
                 kwargs["type"] = _CONVERT[next(iter(kinds))]
         elif origin in (tuple, list) and typing.get_args(tp):
-            item = cli.get("type", _CONVERT.get(typing.get_args(tp)[0]))
+            item_tp = typing.get_args(tp)[0]
+            fixed = None if "type" in cli else _fixed_items(item_tp)
+            item = fixed[0] if fixed is not None else cli.get("type", _CONVERT.get(item_tp))
             if item is None:
-                continue
+                raise TypeError(
+                    f"{cls.__name__}.{f.name}: the command line cannot take a {tp} (items of {item_tp}); give the field "
+                    "a type rr_env.cli takes or metadata={'cli': {'type': converter}}"
+                )
             kwargs.update(type=item, nargs="+")
-            if origin is tuple:
+            if fixed is not None:
+                converters[f.name] = _grouped(fixed[1], f"--{f.name.replace('_', '-')}", origin)
+            elif origin is tuple:
                 converters[f.name] = tuple
         elif tp in _CONVERT or "type" in cli:
             kwargs["type"] = cli.get("type", _CONVERT.get(tp))

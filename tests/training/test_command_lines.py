@@ -2,6 +2,7 @@
 of earlier releases kept, bad input one ``error:`` line with exit status 2 before any work."""
 
 import dataclasses
+import json
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -22,6 +23,9 @@ import training.suites as suites
 from rr_env import ArmParams
 from rr_env.cli import field_docs, parse
 from tests.cli_errors import run_expecting_usage_error
+from tests.training.small_atlas import TINY
+from training.atlas.build import AtlasConfig
+from training.atlas.store import Atlas
 from training.learners.bc import BCCommand, BCConfig
 from training.learners.dagger import DAggerConfig
 from training.learners.ppo import PPOConfig
@@ -374,6 +378,89 @@ def test_the_module_entry_points_print_one_line_and_nothing_else(argv, what, tmp
     out = subprocess.run([sys.executable, "-m", *argv], capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert out.returncode == 2 and out.stdout == "" and what in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+@dataclass
+class _Boxed:
+    box: list[tuple[float, float]] | None = None
+    """A box, (lo, hi) per component."""
+    corners: tuple[tuple[int, int, int], ...] = ((0, 0, 0),)
+    """Corners."""
+
+
+@dataclass
+class _Nested:
+    box: list[list[float]] | None = None
+    """Items of no fixed length."""
+
+
+@dataclass
+class _Records:
+    rows: list[dict] = field(default_factory=list)
+    """Items of no type the command line takes."""
+
+
+def test_a_sequence_of_fixed_length_items_is_one_flag_of_k_values_per_item(capsys):
+    """A field of items of a fixed length k (``list[tuple[float, float]]``) is one flag taking k values per item;
+    a field of items the command line cannot take is a TypeError when the command line is built, not a field
+    silently left off it."""
+    cmd = parse(_Boxed, ["--box", "0", "1", "-2.5", "2", "--corners", "1", "2", "3", "4", "5", "6"], prog="p")
+    assert cmd == _Boxed([(0.0, 1.0), (-2.5, 2.0)], ((1, 2, 3), (4, 5, 6)))
+    assert parse(_Boxed, [], prog="p") == _Boxed()
+    with pytest.raises(SystemExit):
+        parse(_Boxed, ["--help"], prog="p")
+    assert "(default: 0 0 0)" in " ".join(capsys.readouterr().out.split())
+    err = _fails(lambda a: parse(_Boxed, a, prog="p"), ["--box", "0", "1", "2"], capsys)
+    assert err == "error: --box takes 2 values per item, got 3", err
+    err = _fails(lambda a: parse(_Boxed, a, prog="p"), ["--corners", "1", "x", "3"], capsys)
+    assert "must be an integer, got 'x'" in err, err
+    for cls, what in ((_Nested, r"_Nested\.box: .*list\[float\]"), (_Records, r"_Records\.rows: .*dict")):
+        with pytest.raises(TypeError, match=what):
+            parse(cls, [], prog="p")
+
+
+def test_the_atlas_command_line_builds_a_sub_box_and_leaves_only_the_atlas(tiny_atlas, tmp_path, capsys):
+    """``python -m training.atlas build`` with the tiny atlas's settings as flags (its box as --box) builds the
+    tiny atlas, bit for bit, and leaves the atlas file alone: no lock folder, no partial file."""
+    out = tmp_path / "a.npz"
+    argv = ["build", "--out", str(out), "--intervals", "3", "3", "3", "--pad", "0"]
+    argv += ["--box", *(str(v) for lo_hi in TINY.box for v in lo_hi), "--rounds", "2", "--check-entries", "30"]
+    argv += ["--heldout", "10", "--seeds-per-round", "2", "--workers", "0"]
+    assert atlas_cli.main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["out"] == str(out) and summary["branches"] == len(tiny_atlas.branches)
+    built = Atlas.load(out)
+    assert built.box == tiny_atlas.box and AtlasConfig(**built.meta["config"]) == TINY
+    for k, v in tiny_atlas.nodes.items():
+        assert np.array_equal(built.nodes[k], v), k
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz"]
+
+
+@pytest.mark.parametrize(
+    "argv, what",
+    [
+        (["build", "--out", "a.npz", "--box", "1", "1.3", "0.3"], "--box takes 2 values per item, got 3"),
+        (["build", "--out", "a.npz", "--box", "1", "1.3", "0.3", "0.6"], "AtlasConfig.box must be 3 pairs"),
+        (["build", "--out", "a.npz", "--box", "1", "1", "0", "1", "0", "1"], "AtlasConfig.box must be 3 pairs"),
+        (["build", "--out", "a.npz", "--rounds", "0"], "AtlasConfig.rounds must be an integer >= 1, got 0"),
+        (["build", "--out", "a.npz", "--workers", "-1"], "--workers must be a non-negative integer"),
+        (["coverage", "--atlas", "a.npz", "--n", "0"], "--n must be a positive integer, got 0"),
+        (["coverage", "--atlas", "a.npz", "--n", "-3"], "--n must be a positive integer, got -3"),
+        (["coverage", "--atlas", "a.npz", "--workers", "-1"], "--workers must be a non-negative integer"),
+        (["coverage", "--atlas", "a.npz", "--n", "x"], "must be an integer, got 'x'"),
+    ],
+)
+def test_the_atlas_commands_check_their_numbers_before_any_work(argv, what, tmp_path, capsys, monkeypatch):
+    def forbidden(*args, **kwargs):
+        raise AssertionError("work started although the input was bad")
+
+    for name in ("atlas_for", "coverage", "load_suite"):
+        monkeypatch.setattr(atlas_cli, name, forbidden)
+    monkeypatch.setattr(atlas_cli.Atlas, "load", forbidden)
+    monkeypatch.chdir(tmp_path)
+    err = _fails(atlas_cli.main, argv, capsys)
+    assert what in err, err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_python_m_training_lists_every_command_line_and_the_version():

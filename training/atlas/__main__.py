@@ -2,6 +2,7 @@
 
 ```bash
 python -m training.atlas build --passive elbow --out out/atlas/elbow.npz --intervals 16 16 16 --workers 2
+python -m training.atlas build --passive elbow --out out/atlas/sub.npz --box 1.0 1.3 0.3 0.6 -0.2 0.1 --workers 2
 python -m training.atlas build --passive elbow --out out/atlas/elbow.npz --ray-address auto
 python -m training.atlas coverage --atlas out/atlas/elbow.npz --suite elbow-heldout --workers 2
 ```
@@ -9,10 +10,12 @@ python -m training.atlas coverage --atlas out/atlas/elbow.npz --suite elbow-held
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from rr_env.cli import check_output_file, fail, interruptible, parse_subcommands
 from training.atlas.build import AtlasConfig, atlas_for
@@ -29,7 +32,7 @@ class BuildCommand:
 
     out: str
     """The atlas file to write (.npz); an interrupted build resumes from OUT.partial, a finished one of the same
-    settings is kept."""
+    settings is kept (OUT.d holds the lock of the build while it runs)."""
     atlas: AtlasConfig = field(default_factory=AtlasConfig)
     """The atlas's settings."""
     workers: int | None = None
@@ -49,9 +52,14 @@ class CoverageCommand:
     n: int | None = None
     """The suite's first n tasks (default: all)."""
     workers: int | None = None
-    """Local worker processes."""
+    """Local worker processes (default: every core; 0: inline)."""
     ray_address: str | None = None
     """Ray cluster address."""
+
+
+def _check_workers(workers: int | None) -> None:
+    if workers is not None and workers < 0:
+        raise ValueError(f"--workers must be a non-negative integer (0: inline), got {workers}")
 
 
 @interruptible
@@ -64,11 +72,11 @@ def main(argv: Iterable[str] | None = None) -> int:
         description=__doc__.split("\n\n")[0],
     )
     if name == "build":
+        lock_dir = Path(cmd.out + ".d")
         try:
             check_output_file(cmd.out)
-            if cmd.workers is not None and cmd.workers < 0:
-                raise ValueError(f"--workers must be >= 0, got {cmd.workers}")
-            lock = OutputLock(cmd.out + ".d", "atlas").acquire()
+            _check_workers(cmd.workers)
+            lock = OutputLock(lock_dir, "atlas").acquire()
         except ValueError as exc:
             return fail(exc)
         try:
@@ -82,9 +90,15 @@ def main(argv: Iterable[str] | None = None) -> int:
             atlas = Atlas.load(path)
         finally:
             lock.release()
+            (lock_dir / ".lock").unlink(missing_ok=True)  # and its folder, if nothing else is in it
+            with contextlib.suppress(OSError):
+                lock_dir.rmdir()
         print(json.dumps({"out": cmd.out, **atlas.summary(), "build_s": atlas.meta.get("build_s")}))
         return 0
     try:
+        if cmd.n is not None and cmd.n < 1:
+            raise ValueError(f"--n must be a positive integer, got {cmd.n}")
+        _check_workers(cmd.workers)
         if cmd.suite not in SUITES:
             raise ValueError(f"unknown suite {cmd.suite!r}; known: {sorted(SUITES)}")
         atlas = Atlas.load(cmd.atlas)

@@ -92,9 +92,10 @@ class AtlasConfig:
     """Grid intervals along each key component over the box (None: the family's :data:`DEFAULT_INTERVALS`)."""
     pad: int = 1
     """Grid nodes beyond the box on every side."""
-    box: list[list[float]] | None = None
-    """A sub-box of the family's half box, ``[lo, hi]`` per key component (None: the sampler's whole half box);
-    only the library's solved tasks inside it seed and check the atlas."""
+    box: list[tuple[float, float]] | None = None
+    """A sub-box of the family's half box, ``(lo, hi)`` per key component (``--box LO HI LO HI ...``; None: the
+    sampler's whole half box); only the library's solved tasks inside it seed and check the atlas, and a neural plan
+    of the atlas acts only on tasks inside it."""
     N: int = 64
     """Control steps (the env's)."""
     feedback_from: float = 0.75
@@ -146,8 +147,16 @@ class AtlasConfig:
             raise ValueError(f"AtlasConfig.keep must be >= 0, got {self.keep!r}")
         check_training_seed(self.seed)
         if self.box is not None:
-            if len(self.box) != fam.dim or any(len(b) != 2 or not float(b[0]) < float(b[1]) for b in self.box):
-                raise ValueError(f"AtlasConfig.box must be {fam.dim} pairs [lo, hi] with lo < hi, got {self.box!r}")
+            try:
+                box = [(float(lo), float(hi)) for lo, hi in self.box]
+            except (TypeError, ValueError):
+                box = []
+            if len(box) != fam.dim or not all(math.isfinite(lo) and math.isfinite(hi) and lo < hi for lo, hi in box):
+                raise ValueError(
+                    f"AtlasConfig.box must be {fam.dim} pairs (lo, hi) with lo < hi for the {self.passive} family, "
+                    f"got {self.box!r}"
+                )
+            self.box = box
         self.grow_settings()  # its own checks
 
     @property
