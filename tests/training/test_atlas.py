@@ -132,7 +132,7 @@ def test_the_process_pool_builds_the_same_atlas_as_inline(tiny_atlas):
 def test_a_build_resumes_from_its_partial_file_of_the_same_settings_only(tiny_atlas, tmp_path):
     partial = tmp_path / "a.partial"
     first = build_atlas(TINY, workers=0, partial=partial)
-    assert partial.exists()  # the rounds done (the caller removes it once the atlas is saved)
+    assert partial.exists()  # the rounds done
     said: list[str] = []
     again = build_atlas(TINY, workers=0, partial=partial, progress=said.append)
     assert any(m.startswith("resumed after round 1") for m in said)
@@ -142,6 +142,18 @@ def test_a_build_resumes_from_its_partial_file_of_the_same_settings_only(tiny_at
     said.clear()
     build_atlas(dataclasses.replace(TINY, keep=0.2), workers=0, partial=partial, progress=said.append)
     assert not any("resumed" in m for m in said)
+
+
+def test_a_build_of_more_rounds_continues_the_rounds_of_a_build_of_fewer(tiny_atlas, tmp_path):
+    """The partial file of a one-round build is the first round of a two-round build of the same settings (which
+    grows no branch again and gives the two-round atlas); a build of fewer rounds than the file holds starts over."""
+    partial = tmp_path / "a.partial"
+    assert TINY.rounds == 2
+    build_atlas(dataclasses.replace(TINY, rounds=1), workers=0, partial=partial)
+    said: list[str] = []
+    _same_atlas(build_atlas(TINY, workers=0, partial=partial, progress=said.append), tiny_atlas)
+    assert any(m.startswith("resumed after round 1") for m in said)
+    assert not any("branch growth" in m for m in said[: [i for i, m in enumerate(said) if "resumed" in m][0]])
 
 
 def test_coverage_of_tasks_at_the_atlas_points_is_complete(tiny_atlas):

@@ -421,7 +421,8 @@ def test_a_sequence_of_fixed_length_items_is_one_flag_of_k_values_per_item(capsy
 
 def test_the_atlas_command_line_builds_a_sub_box_and_leaves_only_the_atlas(tiny_atlas, tmp_path, capsys):
     """``python -m training.atlas build`` with the tiny atlas's settings as flags (its box as --box) builds the
-    tiny atlas, bit for bit, and leaves the atlas file alone: no lock folder, no partial file."""
+    tiny atlas, bit for bit, and leaves the atlas and its rounds' state (OUT.partial, which a build of more rounds
+    continues): no lock folder."""
     out = tmp_path / "a.npz"
     argv = ["build", "--out", str(out), "--intervals", "3", "3", "3", "--pad", "0"]
     argv += ["--box", *(str(v) for lo_hi in TINY.box for v in lo_hi), "--rounds", "2", "--check-entries", "30"]
@@ -433,7 +434,7 @@ def test_the_atlas_command_line_builds_a_sub_box_and_leaves_only_the_atlas(tiny_
     assert built.box == tiny_atlas.box and AtlasConfig(**built.meta["config"]) == TINY
     for k, v in tiny_atlas.nodes.items():
         assert np.array_equal(built.nodes[k], v), k
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz", "a.npz.partial"]
 
 
 @pytest.mark.parametrize(

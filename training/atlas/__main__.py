@@ -31,7 +31,8 @@ class BuildCommand:
     """Build the branch atlas of a family (training.atlas.build)."""
 
     out: str
-    """The atlas file to write (.npz); an interrupted build resumes from OUT.partial, a finished one of the same
+    """The atlas file to write (.npz); an interrupted build resumes from OUT.partial (the rounds' state, kept: a
+    build of more --rounds continues from it), a finished one of the same
     settings is kept (OUT.d holds the lock of the build while it runs)."""
     atlas: AtlasConfig = field(default_factory=AtlasConfig)
     """The atlas's settings."""

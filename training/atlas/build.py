@@ -345,13 +345,21 @@ def _chunks(items: list, size: int) -> list[list]:
     return [items[i : i + size] for i in range(0, len(items), size)]
 
 
+_JOB_NAMES = {_GrowJob: "branch growth", _PointJob: "point solves", _GainsJob: "gains"}
+"""What each kind of job is called in the progress messages."""
+
+
 class Runner:
     """Runs the atlas's jobs on ``workers`` local processes (0: inline) or the Ray cluster at ``ray_address``:
     ``run(_GrowJob, jobs)`` one job per branch, ``run(_PointJob | _GainsJob, items, settings)`` items in chunks;
-    results in the items' order.  A failed job is a ``RuntimeError`` naming it."""
+    results in the items' order.  A failed job is a ``RuntimeError`` naming it.  ``progress(message)`` is called
+    after every finished job (a round's growth can take an hour)."""
 
-    def __init__(self, workers: int | None, ray_address: str | None) -> None:
+    def __init__(
+        self, workers: int | None, ray_address: str | None, progress: Callable[[str], None] | None = None
+    ) -> None:
         self.workers, self.ray_address = workers, ray_address
+        self.progress = progress or (lambda m: None)
 
     def __call__(self, kind, items: list, settings: GrowSettings | None = None, passive: str | None = None) -> list:
         if not items:
@@ -363,10 +371,12 @@ class Runner:
             jobs = [kind(passive, settings, tuple(c)) for c in _chunks(items, size)]
             fn = _point_job if kind is _PointJob else _gains_job
         results: list = [None] * len(jobs)
-        for i, out in run_tasks(fn, jobs, workers=self.workers, ray_address=self.ray_address):
+        what = _JOB_NAMES[kind]
+        for done, (i, out) in enumerate(run_tasks(fn, jobs, workers=self.workers, ray_address=self.ray_address), 1):
             if not out.ok:
                 raise RuntimeError(f"an atlas job failed: {out.error}")
             results[i] = out.value
+            self.progress(f"  {what}: {done}/{len(jobs)} jobs done")
         return results if kind is _GrowJob else [r for chunk in results for r in chunk]
 
 
@@ -470,8 +480,8 @@ def build_atlas(
 ) -> Atlas:
     """The atlas of ``config`` (module docstring), its jobs on ``workers`` local processes (0: inline) or on the
     Ray cluster at ``ray_address``.  ``progress(message)`` is called after every stage.  ``partial``: a file the
-    finished rounds are saved to and resumed from (a build stopped midway loses at most its current round; the caller
-    removes it once the atlas is saved)."""
+    finished rounds are saved to and resumed from: a build stopped midway loses at most its current round, and a
+    build of more ``rounds`` (every other setting the same) continues the rounds a build of fewer saved there."""
     t0 = time.perf_counter()
     say = progress or (lambda m: None)
     fam = family_of(config.passive)
@@ -485,16 +495,21 @@ def build_atlas(
     base = _library_envelope(grid, entries, box)
     branches = _Branches(grid)
 
-    run = Runner(workers, ray_address)
+    run = Runner(workers, ray_address, say)
 
     rng = np.random.default_rng([check_training_seed(config.seed), 0x4154])
     check_rows = np.sort(rng.choice(len(entries.J), min(config.check_entries, len(entries.J)), replace=False))
     seeds = _first_seeds(fam, entries)
     rounds: list[dict] = []
-    stamp = {"config": asdict(config), "library": lib_sha, "params": (params or ArmParams()).to_dict()}
+    # every setting but the number of rounds: a build of more rounds continues one of fewer
+    stamp = {
+        "config": {k: v for k, v in asdict(config).items() if k != "rounds"},
+        "library": lib_sha,
+        "params": (params or ArmParams()).to_dict(),
+    }
     if partial is not None and Path(partial).exists():
         state = _load_partial(Path(partial), stamp)
-        if state is not None:
+        if state is not None and len(state[2]) <= config.rounds:
             branches.info, branches.data, rounds, seeds = state
             say(f"resumed after round {len(rounds)} from {partial}")
     for r in range(len(rounds), config.rounds):
@@ -574,7 +589,8 @@ def atlas_for(
     progress: Callable[[str], None] | None = None,
 ) -> Path:
     """``path`` holding the atlas of ``config``: reused when its file records this ``config_hash``
-    (:func:`atlas_hash`), else built (resumed from ``path.partial``) and saved there."""
+    (:func:`atlas_hash`), else built (resumed from ``path.partial``, the rounds' state, which
+    stays: a build of more rounds continues from it) and saved there."""
     path = Path(path)
     want = atlas_hash(config, params)
     if path.exists():
@@ -588,8 +604,7 @@ def atlas_for(
         config, workers=workers, ray_address=ray_address, params=params, progress=progress, partial=partial
     )
     atlas.meta["config_hash"] = want
-    atlas.save(path)
-    partial.unlink(missing_ok=True)
+    atlas.save(path)  # the partial file stays: a build of more rounds continues from it
     return path
 
 
