@@ -97,6 +97,7 @@ REQUIRED = {
     "handover": ["--agent", "zero"],
     "plan_library_scale": ["--npz", "FILE"],
     "plan_network_scale": ["--library", "FILE"],
+    "neural_plan": ["--atlas", "FILE", "--agent", "DIR"],
     "report": [],
 }
 """The required arguments of the commands that have some (FILE, DIR: an existing file, folder)."""
@@ -149,6 +150,10 @@ def test_an_unwritable_markdown_file_is_refused_before_any_work(name, tmp_path, 
         ("torque_limits", ["--elbow-tasks", "200"], "--elbow-tasks"),
         ("casadi_midpoint", ["--md", "/proc/x.md"], "--md"),
         ("plan_library_scale", ["--npz", "/nonexistent.npz"], "--npz"),
+        ("neural_plan", ["--atlas", "/nonexistent.npz", "--agent", "/tmp"], "--atlas /nonexistent.npz: no such file"),
+        ("neural_plan", ["--atlas", __file__, "--agent", "/nonexistent"], "--agent /nonexistent: no such directory"),
+        ("neural_plan", ["--atlas", __file__, "--agent", "/tmp", "--compare", "bc"], "NAME=PATH"),
+        ("neural_plan", ["--atlas", __file__, "--agent", "/tmp", "--suite", "nope"], "unknown suite 'nope'"),
         ("dagger_label_classes", ["--datasets-path", "/nonexistent", "--agent", "/nonexistent"], "--datasets-path"),
         ("report", ["--markdown", "x.md"], "give the command after --"),
     ],

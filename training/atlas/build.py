@@ -115,9 +115,9 @@ class AtlasConfig:
     """A node keeps the branches within ``1 + keep`` of its lowest energy ..."""
     dilate: int = 1
     """... and those within this many nodes (along the branch) of where they are kept."""
-    rounds: int = 4
+    rounds: int = 12
     """Rounds of growth (module docstring)."""
-    seeds_per_round: int = 8
+    seeds_per_round: int = 16
     """Most new seeds per round after the first."""
     check_entries: int = 1500
     """Library entries checked against the atlas per round."""

@@ -2,13 +2,13 @@
 # features with mirrored data and weights chosen by validation rollouts, DAgger with the re-solving oracle (3 rounds
 # of 250 episodes, started from the BC agent of the same seed, the round chosen by validation rollouts), PPO 2 M
 # steps per env and seed, the plan library (4000 / 8000 continued tasks), residual PPO 1 M steps on it, the plan
-# network fitted to its entries, and the
-# handover curve of every learned agent.  About 3 hours on 2 cores (docs/benchmark.md).
+# network fitted to its entries, the neural plan fitted to each env's branch atlas (training.atlas: the defaults),
+# and the handover curve of every learned agent.  About 3 hours on 2 cores (docs/benchmark.md).
 # python -m training.benchmark --config full --out out/benchmark-full [--ray-address auto]
 name: full
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
 seeds: [0, 1, 2]
-agents: [bc, dagger, dart, ppo, plan-library, plan-network, ppo-residual]
+agents: [bc, dagger, dart, ppo, plan-library, plan-network, ppo-residual, neural-plan]
 baselines: [zero, random, open-loop-expert, closed-loop-expert, resolving-expert]
 suite_tasks: null
 workers: 2

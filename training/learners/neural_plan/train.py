@@ -231,8 +231,14 @@ class _FitJob:
 
 
 def _fit_job(job: _FitJob):
+    """One piece's fit on one thread (two pieces on two workers are faster than one on two threads); the thread
+    count is restored after, so an inline fit (``workers=0``) leaves the caller's alone."""
+    threads = torch.get_num_threads()
     torch.set_num_threads(1)
-    return fit_branch(job.train, job.val, job.settings)
+    try:
+        return fit_branch(job.train, job.val, job.settings)
+    finally:
+        torch.set_num_threads(threads)
 
 
 # --------------------------------------------------------------------------------------------------------
