@@ -36,4 +36,6 @@ plan_network: {epochs: 150}   # fitted to the plan library's entries of the same
 per_env:
   RRPassiveElbow-v0:
     plan_library: {extra_tasks: 8000}
+  RRPassiveShoulder-v0:
+    atlas: {rounds: 1}          # the 4-D family: one round (docs/experiments/elbow-learning.md, the neural plan)
 example_tasks: 2
