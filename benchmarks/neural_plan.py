@@ -147,7 +147,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     evals = {name: evaluate(a, env_id, suite.tasks, suite.references) for name, a in agents.items()}
     success = np.array([bool(t["success"]) for t in evals["neural-plan"].tasks])
 
-    am = atlas.meta
+    am, summary = atlas.meta, atlas.summary()
+    rounds = am.get("rounds", [])
+    unexplained = f"{rounds[-1]['unexplained']} of {rounds[-1]['checked']}" if rounds else "-"
     s = cov.summary()
     q = s["ratio_quantiles"]
     h = hist.get("heldout", {})
@@ -162,11 +164,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "",
         "**The atlas**",
         "",
-        "| branches | nodes kept / grown | grid | held-out points | build wall [s] |",
-        "|---|---|---|---|---|",
-        f"| {len(atlas.branches)} | {am.get('kept_nodes', '-')} / {am.get('grown_nodes', '-')} | "
-        f"{' x '.join(str(g) for g in am.get('grid', []))} | {am.get('heldout_points', '-')} | "
-        f"{_f(am.get('build_s'), '.0f')} |",
+        "| rounds | branches | checked library tasks unexplained | nodes kept / grown | grid | held-out points | "
+        "build wall [s] |",
+        "|---|---|---|---|---|---|---|",
+        f"| {len(rounds)} | {len(atlas.branches)} | {unexplained} | {summary['kept_nodes']} / {summary['grown_nodes']} | "
+        f"{' x '.join(str(g) for g in summary['grid'])} | {summary['heldout_points']} | {_f(am.get('build_s'), '.1f')} |",
         "",
         "**Its coverage of the suite** (covered: the atlas's lowest branch reaches the task's J* to "
         f"{REACH:g} relative)",

@@ -137,6 +137,7 @@ def test_a_build_resumes_from_its_partial_file_of_the_same_settings_only(tiny_at
     again = build_atlas(TINY, workers=0, partial=partial, progress=said.append)
     assert any(m.startswith("resumed after round 1") for m in said)
     assert not any(m.startswith("round ") for m in said)  # no branch grown again
+    assert again.meta["build_s"] >= first.meta["rounds"][-1]["seconds"]  # the resumed rounds' time counts
     _same_atlas(again, first)
     _same_atlas(first, tiny_atlas)
     said.clear()

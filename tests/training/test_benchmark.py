@@ -15,6 +15,7 @@ import pytest
 from training import load_agent
 from training.benchmark import bootstrap_ci, load_config, run_benchmark
 from training.benchmark.config import external_agents
+from training.benchmark.jobs import make_jobs
 from training.benchmark.learners import DatasetRef, LearnerInputs, _dagger_hash, _ran_to
 
 
@@ -23,6 +24,7 @@ def test_configs_load_and_are_checked(tmp_path):
     assert quick.workers == 2 and len(full.seeds) >= 3
     # the cluster configuration is the full one at a larger scale: every learner and baseline, more of everything
     assert set(cluster.agents) == set(full.agents) and set(cluster.baselines) == set(full.baselines)
+    assert all(set(cluster.agents_of(e)) == set(full.agents_of(e)) for e in full.envs)
     assert len(cluster.seeds) > len(full.seeds) and cluster.workers > full.workers
     assert all(cluster.episodes(e) >= full.episodes(e) for e in full.envs)
     assert cluster.ppo["timesteps"]["RRPassiveElbow-v0"] > full.ppo["timesteps"]["RRPassiveElbow-v0"]
@@ -62,6 +64,20 @@ def test_set_reaches_into_blocks_and_merges_mappings():
     ext = load_config("quick", ["external.mine.RRPassiveShoulder-v0=[a.zip, b.zip]"])
     assert external_agents(ext, "RRPassiveShoulder-v0") == {"mine": ["a.zip", "b.zip"]}
     assert external_agents(ext, "RRPassiveElbow-v0") == {}
+
+
+def test_an_env_of_its_own_agents_list_gets_the_jobs_of_those_agents_only(tmp_path):
+    """``per_env.<env>.agents`` replaces ``agents`` for that env (the full configuration trains the neural plan on
+    the elbow only); an agent that is not a learner is refused before any work."""
+    cfg = load_config("full")
+    assert "neural-plan" in cfg.agents and "neural-plan" not in cfg.agents_of("RRPassiveShoulder-v0")
+    ds = {env: f"rr/{env}" for env in cfg.envs}
+    kinds = {(j.env, j.kind) for j in make_jobs(cfg, tmp_path, ds)}
+    assert ("RRPassiveElbow-v0", "neural-plan") in kinds and ("RRPassiveShoulder-v0", "neural-plan") not in kinds
+    assert ("RRPassiveShoulder-v0", "plan-library") in kinds
+    for bad in ("[sac]", "bc"):
+        with pytest.raises(ValueError, match=r"per_env\.RRPassiveShoulder-v0\.agents must be a list of learned agents"):
+            load_config("quick", [f"per_env.RRPassiveShoulder-v0.agents={bad}"])
 
 
 def test_a_finished_ppo_run_counts_as_finished_though_sb3_ends_on_a_whole_rollout():

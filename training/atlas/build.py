@@ -511,6 +511,7 @@ def build_atlas(
         state = _load_partial(Path(partial), stamp)
         if state is not None and len(state[2]) <= config.rounds:
             branches.info, branches.data, rounds, seeds = state
+            t0 -= rounds[-1]["seconds"] if rounds else 0.0  # the wall times count the resumed rounds' too
             say(f"resumed after round {len(rounds)} from {partial}")
     for r in range(len(rounds), config.rounds):
         if not seeds:

@@ -109,7 +109,7 @@ class BenchmarkConfig:
     """training.learners.neural_plan.train.NeuralPlanConfig fields (env_id and seed are set per job); it learns the
     env's atlas."""
     per_env: dict = field(default_factory=dict)
-    """Per env id: overrides of ``bc`` / ``dagger`` / ``dart`` / ``ppo`` / ``plan_library`` / ``plan_network`` / ``ppo_residual`` / ``atlas`` / ``neural_plan`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}."""
+    """Per env id: overrides of ``bc`` / ``dagger`` / ``dart`` / ``ppo`` / ``plan_library`` / ``plan_network`` / ``ppo_residual`` / ``atlas`` / ``neural_plan`` blocks, e.g. {RRPassiveElbow-v0: {dagger: {rounds: 2}}}, and ``agents``: the env's own list of learned agents (default ``agents``)."""
     external: dict = field(default_factory=dict)
     """Your own agents, evaluated and tabled like the baselines: name -> {env id: what training.load_agent takes
     (an SB3 .zip, an rl-zoo3 run, a saved agent, module:function), or a list of them, one per training seed}."""
@@ -120,6 +120,10 @@ class BenchmarkConfig:
     """Suite tasks drawn as example trajectories per env."""
     stroboscopes: bool = True
     """Also draw each agent's example in the paper's stroboscope style (one PNG per agent and task)."""
+
+    def agents_of(self, env: str) -> list:
+        """The learned agents trained for ``env``: its ``per_env.<env>.agents`` if given, else ``agents``."""
+        return list(self.per_env.get(env, {}).get("agents", self.agents))
 
     @property
     def first_seed(self) -> int | None:
@@ -314,6 +318,12 @@ def _check_blocks(cfg: BenchmarkConfig) -> None:
         if not isinstance(blocks, dict):
             raise ValueError(f"per_env.{env} must map block names to settings, got {blocks!r}")
         for name, block in blocks.items():
+            if name == "agents":
+                if not isinstance(block, list) or any(a not in LEARNERS for a in block):
+                    raise ValueError(
+                        f"per_env.{env}.agents must be a list of learned agents ({', '.join(LEARNED)}), got {block!r}"
+                    )
+                continue
             if name not in BLOCKS:
                 raise ValueError(f"per_env.{env}.{name}: not a learner's block; the blocks: {', '.join(BLOCKS)}")
             _check_block(f"per_env.{env}.{name}", name, block)
@@ -343,7 +353,7 @@ def _check_learners(cfg: BenchmarkConfig) -> None:
     datasets, which do not exist yet): whatever a learner refuses is refused before any work."""
     for env in cfg.envs:
         dataset = DatasetRef(default_dataset_id(env), str(Path("OUT") / "datasets"))
-        for kind in cfg.agents:
+        for kind in cfg.agents_of(env):
             learner = LEARNERS[kind]
             for seed in cfg.seeds:
                 inputs = learner_inputs(cfg, Path("OUT"), env, kind, seed, dataset if learner.needs_dataset else None)

@@ -83,7 +83,7 @@ def make_jobs(cfg: BenchmarkConfig, out: Path, datasets: dict[str, str]) -> list
     jobs = []
     for env in cfg.envs:
         dataset = DatasetRef(datasets[env], str(out / "datasets")) if env in datasets else None
-        for kind in cfg.agents:
+        for kind in cfg.agents_of(env):
             for seed in cfg.seeds:
                 inputs = learner_inputs(cfg, out, env, kind, seed, dataset)
                 learner = LEARNERS[kind]

@@ -74,7 +74,7 @@ def collate(cfg: BenchmarkConfig, out: Path) -> Collated:
             name: [None] if len(srcs) == 1 else list(range(len(srcs)))
             for name, srcs in external_agents(cfg, env).items()
         }
-        for kind in list(cfg.baselines) + list(cfg.agents) + list(external):
+        for kind in list(cfg.baselines) + cfg.agents_of(env) + list(external):
             seeds = [None] if kind in BASELINES else external.get(kind, list(cfg.seeds))
             f0 = 0 if kind in external else first
             docs = [json.loads(p.read_text()) for p in (eval_path(out, env, kind, s, f0) for s in seeds) if p.exists()]

@@ -67,9 +67,12 @@ def _datasets(
 
 
 def _atlases(cfg: BenchmarkConfig, out: Path, ray_address: str | None, log: Callable[[str], None]) -> dict[str, float]:
-    """Every env's branch atlas into ``OUT/atlas/<env>.npz`` on the pool or Ray (reused when of these settings)."""
+    """The branch atlas of every env whose learners need one into ``OUT/atlas/<env>.npz`` on the pool or Ray
+    (reused when of these settings)."""
     stage = {}
     for env in cfg.envs:
+        if not any(LEARNERS[a].needs_atlas for a in cfg.agents_of(env)):
+            continue
         t = time.perf_counter()
         path = atlas_for(
             atlas_config(env, merge(cfg.atlas, cfg.per_env.get(env, {}).get("atlas"))),
@@ -109,7 +112,7 @@ def _run(cfg: BenchmarkConfig, out: Path, ray_address: str | None, progress: boo
     if any(LEARNERS[a].needs_dataset for a in cfg.agents):
         datasets, ds_summaries = _datasets(cfg, out, ray_address, progress, log)
         stage_s["datasets"] = round(time.perf_counter() - t0, 1)
-    if any(LEARNERS[a].needs_atlas for a in cfg.agents):
+    if any(LEARNERS[a].needs_atlas for env in cfg.envs for a in cfg.agents_of(env)):
         t = time.perf_counter()
         ds_summaries["atlas_s"] = _atlases(cfg, out, ray_address, log)
         stage_s["atlas"] = round(time.perf_counter() - t, 1)

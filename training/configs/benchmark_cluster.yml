@@ -10,7 +10,7 @@
 name: cluster
 envs: [RRPassiveShoulder-v0, RRPassiveElbow-v0]
 seeds: [0, 1, 2, 3, 4]
-agents: [bc, dagger, dart, ppo, plan-library, plan-network, ppo-residual]
+agents: [bc, dagger, dart, ppo, plan-library, plan-network, ppo-residual, neural-plan]
 baselines: [zero, random, open-loop-expert, closed-loop-expert, resolving-expert]
 suite_tasks: null
 workers: 32
@@ -38,4 +38,7 @@ plan_network: {epochs: 150}
 per_env:
   RRPassiveElbow-v0:
     plan_library: {extra_tasks: 32000}
+  RRPassiveShoulder-v0:       # no neural plan yet (the full configuration's comment)
+    agents: [bc, dagger, dart, ppo, plan-library, plan-network, ppo-residual]
+    atlas: {rounds: 1}
 example_tasks: 2
