@@ -69,6 +69,9 @@ class NeuralPlanConfig:
     piece_volume: float = 0.9
     """Target volume of a piece [rad^3]: a branch's region is cut into ``ceil(volume / piece_volume)`` pieces, one
     plan network each (module docstring)."""
+    min_rows: int = 10
+    """A piece with fewer atlas nodes than this gets no network (the branch's other pieces cover its cell; a branch
+    left with none is not the gate's to choose)."""
     margin: float = 0.3
     """How far beyond its lowest region a branch, and beyond its Voronoi cell a piece, trains [rad]."""
     hidden: list[int] = field(default_factory=lambda: [96, 96, 96])
@@ -111,6 +114,8 @@ class NeuralPlanConfig:
                 or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in v)
             ):
                 raise ValueError(f"NeuralPlanConfig.{name} must be a non-empty list of positive integers, got {v!r}")
+        if isinstance(self.min_rows, bool) or not isinstance(self.min_rows, int) or self.min_rows < 2:
+            raise ValueError(f"NeuralPlanConfig.min_rows must be an integer >= 2, got {self.min_rows!r}")
         for name in ("adam_steps", "lbfgs_steps", "gate_steps"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -183,7 +188,8 @@ def _pieces(atlas: Atlas, config: NeuralPlanConfig) -> tuple[list[tuple[int, np.
         nearest = dist.min(1)
         for i, c in enumerate(C):
             mine = region[dist[:, i] <= nearest + 2.0 * config.margin]
-            out.append((b, c, mine))
+            if len(mine) >= config.min_rows:
+                out.append((b, c, mine))
     return out, regions
 
 
