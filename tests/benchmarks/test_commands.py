@@ -98,6 +98,7 @@ REQUIRED = {
     "plan_library_scale": ["--npz", "FILE"],
     "plan_network_scale": ["--library", "FILE"],
     "neural_plan": ["--atlas", "FILE", "--agent", "DIR"],
+    "neural_plan_fit": ["--atlas", "FILE"],
     "report": [],
 }
 """The required arguments of the commands that have some (FILE, DIR: an existing file, folder)."""
@@ -154,6 +155,8 @@ def test_an_unwritable_markdown_file_is_refused_before_any_work(name, tmp_path, 
         ("neural_plan", ["--atlas", __file__, "--agent", "/nonexistent"], "--agent /nonexistent: no such directory"),
         ("neural_plan", ["--atlas", __file__, "--agent", "/tmp", "--compare", "bc"], "NAME=PATH"),
         ("neural_plan", ["--atlas", __file__, "--agent", "/tmp", "--suite", "nope"], "unknown suite 'nope'"),
+        ("neural_plan_fit", ["--atlas", "/nonexistent.npz"], "--atlas /nonexistent.npz: no such file"),
+        ("neural_plan_fit", ["--atlas", __file__, "--pieces", "0"], "--pieces"),
         ("dagger_label_classes", ["--datasets-path", "/nonexistent", "--agent", "/nonexistent"], "--datasets-path"),
         ("report", ["--markdown", "x.md"], "give the command after --"),
     ],

@@ -236,6 +236,27 @@ class _FitJob:
     settings: FitSettings
 
 
+def piece_data(
+    atlas: Atlas, config: NeuralPlanConfig, pieces: list | None = None
+) -> list[tuple[int, BranchData, BranchData | None]]:
+    """Per piece of ``atlas`` (``pieces``: those of :func:`_pieces`): ``(index, training rows, held-out rows)``, the
+    held-out rows the atlas's held-out points of the piece's branch inside the piece's Voronoi cell (None: none)."""
+    pieces = _pieces(atlas, config)[0] if pieces is None else pieces
+    out = []
+    for i, (b, _, rows) in enumerate(pieces):
+        val = _heldout_rows(atlas, b)
+        if val is not None:
+            mine = np.array(
+                [
+                    int(np.argmin([np.linalg.norm(k - cc) if bb == b else np.inf for bb, cc, _ in pieces])) == i
+                    for k in val.key
+                ]
+            )
+            val = _subset(val, mine)
+        out.append((i, _data(atlas, rows), val))
+    return out
+
+
 def _fit_job(job: _FitJob):
     """One piece's fit on one thread (two pieces on two workers are faster than one on two threads); the thread
     count is restored after, so an inline fit (``workers=0``) leaves the caller's alone."""
@@ -283,18 +304,10 @@ def fit_neural_plan(
     pieces, regions = _pieces(atlas, config)
     if not pieces:
         raise ValueError("the atlas has no branch that is lowest anywhere")
-    jobs = []
-    for i, (b, _, rows) in enumerate(pieces):
-        val = _heldout_rows(atlas, b)
-        if val is not None:  # the held-out points of this piece's Voronoi cell
-            mine = np.array(
-                [
-                    int(np.argmin([np.linalg.norm(k - cc) if bb == b else np.inf for bb, cc, _ in pieces])) == i
-                    for k in val.key
-                ]
-            )
-            val = _subset(val, mine)
-        jobs.append(_FitJob(i, _data(atlas, rows), val, config.plan_settings(config.seed * 1000 + i)))
+    jobs = [
+        _FitJob(i, train, val, config.plan_settings(config.seed * 1000 + i))
+        for i, train, val in piece_data(atlas, config, pieces)
+    ]
     say(f"{len(pieces)} pieces of {len(regions)} branches")
     fitted: dict = {}
     for i, out in run_tasks(_fit_job, jobs, workers=workers, ray_address=ray_address):
