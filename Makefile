@@ -84,6 +84,11 @@ bench: $(STAMP)
 	$(REPORT) --markdown results/benchmark_full.md -- python -m training.benchmark --config full --out $(OUT)/benchmark-full --no-progress
 	$(REPORT) --markdown results/robustness_full.md -- python -m training.robustness --config full --benchmark $(OUT)/benchmark-full --out $(OUT)/robustness-full --no-progress
 	$(EXPERT) -m benchmarks.windings_check --evals $(OUT)/benchmark-full/eval/*/*.json --markdown results/windings_check_evals.md
+	$(PY) -m benchmarks.neural_plan --atlas $(OUT)/benchmark-full/atlas/RRPassiveElbow-v0.npz --agent $(OUT)/benchmark-full/agents/RRPassiveElbow-v0/neural-plan --compare plan-library=$(OUT)/benchmark-full/agents/RRPassiveElbow-v0/plan-library bc=$(OUT)/benchmark-full/agents/RRPassiveElbow-v0/bc --workers 1 --markdown results/neural_plan_elbow.md
+	$(PY) -m benchmarks.neural_plan_fit --atlas $(OUT)/benchmark-full/atlas/RRPassiveElbow-v0.npz --markdown results/neural_plan_fit_elbow.md
+	$(PY) -m training.atlas build --passive elbow --out $(OUT)/atlas-4x8/elbow.npz --rounds 4 --seeds-per-round 8 --workers 2
+	$(PY) -m training.learners.neural_plan --atlas $(OUT)/atlas-4x8/elbow.npz --out $(OUT)/atlas-4x8/neural-plan --min-rows 2 --workers 2
+	$(PY) -m benchmarks.neural_plan --atlas $(OUT)/atlas-4x8/elbow.npz --agent $(OUT)/atlas-4x8/neural-plan --compare plan-library=$(OUT)/benchmark-full/agents/RRPassiveElbow-v0/plan-library bc=$(OUT)/benchmark-full/agents/RRPassiveElbow-v0/bc --workers 1 --markdown results/neural_plan_elbow_4x8.md
 	$(PY) -m benchmarks.elbow_modes --dataset $(OUT)/benchmark/datasets/rr-passive-elbow-expert-v1.npz --markdown results/elbow_modes.md
 	$(PY) -m training.datasets generate --env RRPassiveElbow-v0 --episodes 1000 --seed 0 --out $(OUT)/elbow-1000 --workers 2 --no-progress
 	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/elbow-1000/rr-passive-elbow-expert-v1.npz --sizes 125 250 500 1000 --markdown results/bc_data_scale_elbow.md
