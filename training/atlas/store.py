@@ -18,7 +18,6 @@ written atomically) with the arm, the box, the branch table and the build's reco
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -28,7 +27,7 @@ import numpy as np
 from rr_env.params import ArmParams
 from training.atlas.family import Grid
 from training.atlas.grow import REFUSALS, GrowSettings
-from training.common.io import atomic_write_bytes
+from training.common.io import atomic_write_bytes, npz_bytes
 from training.common.spec import EnvSpec
 
 __all__ = ["Atlas", "BranchInfo", "PointSet", "ATLAS_FORMAT", "require_atlas_env"]
@@ -233,12 +232,11 @@ class Atlas:
             "branches": [asdict(b) for b in self.branches],
             **self.meta,
         }
-        bio = io.BytesIO()
-        np.savez(
-            bio, boundary=self.boundary, lowest=self.lowest, best=self.best, meta=np.array(json.dumps(meta)), **arrays
+        data = npz_bytes(
+            boundary=self.boundary, lowest=self.lowest, best=self.best, meta=np.array(json.dumps(meta)), **arrays
         )
         path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_bytes(path, bio.getvalue())
+        atomic_write_bytes(path, data)
         return path
 
     @classmethod

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import io
 import json
 import os
 import shutil
@@ -21,7 +22,17 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "staged_directory", "OutputLock", "file_mode", "read_json"]
+import numpy as np
+
+__all__ = [
+    "npz_bytes",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "staged_directory",
+    "OutputLock",
+    "file_mode",
+    "read_json",
+]
 
 
 def _umask() -> int:
@@ -65,6 +76,13 @@ def read_json(path: str | os.PathLike, damaged: str = "") -> Any:
         raise ValueError(f"{p} is missing") from None
     except (OSError, ValueError) as exc:
         raise ValueError(f"{p}: not valid JSON ({exc}){damaged}") from None
+
+
+def npz_bytes(**arrays: np.ndarray) -> bytes:
+    """The bytes of an uncompressed ``.npz`` of ``arrays`` (``np.savez`` to memory: written in one atomic step)."""
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes, durable: bool = True) -> None:

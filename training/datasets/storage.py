@@ -37,7 +37,6 @@ The same metadata, and every episode array, is in the ``.npz`` export (:func:`wr
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
@@ -52,7 +51,7 @@ import numpy as np
 from minari.data_collector import EpisodeBuffer
 
 import rr_env  # noqa: F401 - registers the environments
-from training.common.io import atomic_write_bytes
+from training.common.io import atomic_write_bytes, npz_bytes
 from training.common.provenance import git_state, package_version
 from training.datasets.episodes import INFO_KEYS, meta_json, replay_actions
 from training.datasets.hdf5 import HDF5_FILE, write_episode_attrs, write_episodes
@@ -113,12 +112,6 @@ SCORE_CONVENTION = (
 )
 """The normalised-score convention, as the datasets' metadata states it (``score_convention``)."""
 _ARRAY_KEYS = ("observations", "actions", "rewards", "terminations", "truncations")
-
-
-def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    return buf.getvalue()
 
 
 _REC_MAGIC = b"RRREC1\n"
@@ -290,7 +283,7 @@ def write_npz(path: Path, episodes: list[dict], attrs: list[dict], dataset_meta:
         vals = [a[k] for a in attrs]
         arrays[k] = np.array(vals) if k != "how" else np.array(vals, dtype=str)
     arrays["metadata"] = np.array(json.dumps(dataset_meta, sort_keys=True))
-    atomic_write_bytes(path, _npz_bytes(arrays))
+    atomic_write_bytes(path, npz_bytes(**arrays))
 
 
 def load_npz(path: str | os.PathLike) -> dict[str, Any]:

@@ -45,7 +45,6 @@ Saved in ``--out``: ``library.npz`` (the arrays, float32 except the keys and par
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import time
@@ -68,7 +67,7 @@ from rr_env.integrators import IntegrationFailed, rollout
 from rr_env.params import ArmParams
 from rr_env.tasks import wrap_angle
 from training.common.agent import Agent
-from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text
+from training.common.io import OutputLock, atomic_write_bytes, atomic_write_text, npz_bytes
 from training.common.observation import state_from_obs
 from training.common.provenance import settings_hash
 from training.common.references import OptimalReference
@@ -417,7 +416,7 @@ class PlanLibrary:
     def save(self, path: Path, extra: dict) -> None:
         n = self.n
         arrays = {f: v[:n] for f, v in self.arrays.items()}
-        buf = _npz_bytes(
+        buf = npz_bytes(
             key=self.key[:n],
             p=self.p[:n],
             J=self.J[:n],
@@ -446,12 +445,6 @@ class PlanLibrary:
         if meta.get("format") != _FORMAT:
             raise ValueError(f"{path}: plan library format {meta.get('format')!r}, this version reads {_FORMAT}")
         return lib, meta
-
-
-def _npz_bytes(**arrays: np.ndarray) -> bytes:
-    bio = io.BytesIO()
-    np.savez(bio, **arrays)
-    return bio.getvalue()
 
 
 def feedback_step(config: PlanLibraryConfig, N: int) -> int:

@@ -13,7 +13,6 @@ float32, :attr:`NeuralPlan.dtype`) with a JSON header.
 
 from __future__ import annotations
 
-import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from rr_env.params import ArmParams
-from training.common.io import atomic_write_bytes
+from training.common.io import atomic_write_bytes, npz_bytes
 
 __all__ = ["MLP", "BranchNet", "Gate", "NeuralPlan", "MODEL_FORMAT"]
 
@@ -205,9 +204,7 @@ class NeuralPlan:
             "dtype": self.dtype,
             "layers": {"gate": len(self.gate.mlp.weights), "plan": [len(n.mlp.weights) for n in self.plan_nets]},
         }
-        bio = io.BytesIO()
-        np.savez(bio, head=np.array(json.dumps(head)), **arrays)
-        atomic_write_bytes(path, bio.getvalue())
+        atomic_write_bytes(path, npz_bytes(head=np.array(json.dumps(head)), **arrays))
         return path
 
     @classmethod
