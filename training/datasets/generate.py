@@ -26,8 +26,8 @@ Dataset ids: ``rr/passive-elbow/expert-v1`` and ``rr/passive-shoulder/expert-v1`
    chains drift to worse local optima on the passive elbow).  Its torques, as float32 actions
    ``u / max_torque``, are replayed through ``gym.make(env_id, max_torque=...)``'s core (:func:`rr_env.core.replay`,
    bit for bit the env's ``reset`` and ``step``); the episode's arrays are the env's, never the solver's.
-3. Every finished task is saved at once as one record file (temp file + ``os.replace``; by the local worker
-   that made it, or by the parent for Ray's).  A killed run
+3. Every finished task is saved at once as one record file (written in place, checked when read back: by the
+   local worker that made it, or by the parent for Ray's).  A killed run
    (even SIGKILL) rerun with the same arguments reuses the records (a corrupt or partial one is redone) and
    continues; records of tasks that timed out or crashed are retried.  Each episode's arrays depend only on
    its task, so they are identical whatever the number of workers or the backend.
@@ -255,8 +255,6 @@ def generate(
         settings_path = work / "settings.json"
         if not settings_path.exists():
             atomic_write_text(settings_path, json.dumps(cfg.settings(), indent=1, sort_keys=True))
-        for tmp in records.glob("*.tmp*"):
-            tmp.unlink()
         return _run(cfg, out, work, n_workers, ray_address, timeout, progress, backend, on_record, t0)
 
 

@@ -155,24 +155,41 @@ def record_path(records: Path, index: int, kept: bool) -> Path:
     return records / f"ep_{index:08d}.{'rec' if kept else 'json'}"
 
 
+def _write_in_place(path: Path, data: bytes) -> None:
+    """``path`` (created or truncated, the mode ``open(path, "w")`` gives) holding ``data``."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
+    try:
+        fd = os.open(path, flags, 0o666)
+    except FileNotFoundError:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, flags, 0o666)
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view) :]
+    finally:
+        os.close(fd)
+
+
 def write_record(records: Path, rec: dict[str, Any]) -> Path:
     """Save one task's outcome: ``ep_<index>.rec`` (kept: metadata + arrays, :func:`_record_bytes`) or
     ``ep_<index>.json`` (left out).
 
-    Atomic (temp file + rename) but not fsynced: a killed process never leaves a partial record, and one
-    damaged by an OS crash fails :func:`read_record`'s checks and is redone (an fsync per record would cost
-    about 20 ms here, more than a passive-shoulder solve).
+    Written in place, neither renamed nor fsynced: a record cut short (its process killed while writing, even by
+    SIGKILL) fails :func:`read_record`'s checks (the header's length of the arrays, or the JSON) and is redone,
+    and so is one damaged by an OS crash (a temp file and a rename cost about 0.1 ms a record, an fsync about
+    20 ms: a passive-shoulder solve takes about 1.5 ms).
     """
     i = int(rec["index"])
     head = {"index": i, "kept": bool(rec["kept"]), "reason": rec["reason"], "meta": rec["meta"]}
     path = record_path(records, i, bool(rec["kept"]))
     if not rec["kept"]:
-        atomic_write_bytes(path, meta_json(head).encode("utf-8"), durable=False)
+        _write_in_place(path, meta_json(head).encode("utf-8"))
         return path
     a = rec["arrays"]
     arrays = {k: a[k] for k in _ARRAY_KEYS}
     arrays.update({f"info_{k}": a["infos"][k] for k in INFO_KEYS})
-    atomic_write_bytes(path, _record_bytes(head, arrays), durable=False)
+    _write_in_place(path, _record_bytes(head, arrays))
     return path
 
 
