@@ -89,6 +89,10 @@ bench: $(STAMP)
 	$(PY) -m training.atlas build --passive elbow --out $(OUT)/atlas-4x8/elbow.npz --rounds 4 --seeds-per-round 8 --workers 2
 	$(PY) -m training.learners.neural_plan --atlas $(OUT)/atlas-4x8/elbow.npz --out $(OUT)/atlas-4x8/neural-plan --min-rows 2 --workers 2
 	$(PY) -m benchmarks.neural_plan --atlas $(OUT)/atlas-4x8/elbow.npz --agent $(OUT)/atlas-4x8/neural-plan --compare plan-library=$(OUT)/benchmark-full/agents/RRPassiveElbow-v0/plan-library bc=$(OUT)/benchmark-full/agents/RRPassiveElbow-v0/bc --workers 1 --markdown results/neural_plan_elbow_4x8.md
+	$(PY) -m training.learners.neural_plan --atlas $(OUT)/atlas-4x8/elbow.npz --out $(OUT)/atlas-4x8/neural-plan-l500 --min-rows 2 --lbfgs-steps 500 --workers 1
+	$(PY) -m benchmarks.neural_plan --atlas $(OUT)/atlas-4x8/elbow.npz --agent $(OUT)/atlas-4x8/neural-plan-l500 --workers 1 --markdown results/neural_plan_elbow_4x8_l500.md
+	$(PY) -m training.learners.neural_plan --atlas $(OUT)/benchmark-full/atlas/RRPassiveShoulder-v0.npz --env RRPassiveShoulder-v0 --out $(OUT)/neural-plan/shoulder-pv120-l500 --piece-volume 120 --lbfgs-steps 500 --workers 1
+	$(PY) -m benchmarks.neural_plan --atlas $(OUT)/benchmark-full/atlas/RRPassiveShoulder-v0.npz --agent $(OUT)/neural-plan/shoulder-pv120-l500 --compare plan-library=$(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/plan-library bc=$(OUT)/benchmark-full/agents/RRPassiveShoulder-v0/bc --workers 1 --markdown results/neural_plan_shoulder.md
 	$(PY) -m benchmarks.elbow_modes --dataset $(OUT)/benchmark/datasets/rr-passive-elbow-expert-v1.npz --markdown results/elbow_modes.md
 	$(PY) -m training.datasets generate --env RRPassiveElbow-v0 --episodes 1000 --seed 0 --out $(OUT)/elbow-1000 --workers 2 --no-progress
 	$(PY) -m benchmarks.bc_data_scale --npz $(OUT)/elbow-1000/rr-passive-elbow-expert-v1.npz --sizes 125 250 500 1000 --markdown results/bc_data_scale_elbow.md

@@ -67,8 +67,9 @@ class NeuralPlanConfig:
     seed: int = 0
     """Seed of the networks' initialisation."""
     piece_volume: float = 0.9
-    """Target volume of a piece [rad^3]: a branch's region is cut into ``ceil(volume / piece_volume)`` pieces, one
-    plan network each (module docstring)."""
+    """Target volume of a piece in the family's key space [rad^d, d the key's size: 3 on the passive elbow, 4 on
+    the passive shoulder, :mod:`training.atlas.family`]: a branch's region is cut into
+    ``ceil(volume / piece_volume)`` pieces, one plan network each (module docstring)."""
     min_rows: int = 10
     """A piece with fewer atlas nodes than this gets no network (the branch's other pieces cover its cell; a branch
     left with none is not the gate's to choose)."""
