@@ -99,6 +99,7 @@ REQUIRED = {
     "plan_network_scale": ["--library", "FILE"],
     "neural_plan": ["--atlas", "FILE", "--agent", "DIR"],
     "neural_plan_fit": ["--atlas", "FILE"],
+    "neural_plan_gate": ["--atlas", "FILE"],
     "report": [],
 }
 """The required arguments of the commands that have some (FILE, DIR: an existing file, folder)."""
@@ -157,6 +158,9 @@ def test_an_unwritable_markdown_file_is_refused_before_any_work(name, tmp_path, 
         ("neural_plan", ["--atlas", __file__, "--agent", "/tmp", "--suite", "nope"], "unknown suite 'nope'"),
         ("neural_plan_fit", ["--atlas", "/nonexistent.npz"], "--atlas /nonexistent.npz: no such file"),
         ("neural_plan_fit", ["--atlas", __file__, "--pieces", "0"], "--pieces"),
+        ("neural_plan_gate", ["--atlas", "/nonexistent.npz"], "--atlas /nonexistent.npz: no such file"),
+        ("neural_plan_gate", ["--atlas", __file__, "--variants", "float32:x:3"], "BATCH must be 'full' or an integer"),
+        ("neural_plan_gate", ["--atlas", __file__, "--variants", "half:full:3"], "GateSettings.dtype"),
         ("dagger_label_classes", ["--datasets-path", "/nonexistent", "--agent", "/nonexistent"], "--datasets-path"),
         ("report", ["--markdown", "x.md"], "give the command after --"),
     ],

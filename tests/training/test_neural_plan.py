@@ -125,6 +125,33 @@ def test_the_gate_chooses_only_branches_with_plan_networks(tiny_atlas):
         fit_gate(keys[:3], np.array([0, 1, 2]), [0, 1], GateSettings(steps=1))
 
 
+def test_a_float32_minibatch_gate_learns_what_the_full_batch_one_does_and_bad_settings_are_refused():
+    """The gate's fit in float32 on minibatches (the cheap one, ``benchmarks/neural_plan_gate.py``) separates two
+    regions of the key space as the default float64 full-batch fit does, and is reproducible from its seed; bad
+    settings are refused with a one-line message."""
+    rng = np.random.default_rng(0)
+    keys = rng.uniform(-1.0, 1.0, (2000, 3))
+    labels = np.where(keys[:, 0] + 0.5 * keys[:, 1] > 0.2, 4, 7)
+    full, hist = fit_gate(keys, labels, [4, 7], GateSettings(hidden=[32, 32], steps=300))
+    cheap, chist = fit_gate(keys, labels, [4, 7], GateSettings(hidden=[32, 32], steps=300, dtype="float32", batch=256))
+    again, _ = fit_gate(keys, labels, [4, 7], GateSettings(hidden=[32, 32], steps=300, dtype="float32", batch=256))
+    assert hist["train_accuracy"] >= 0.97 and chist["train_accuracy"] >= 0.97
+    test = rng.uniform(-1.0, 1.0, (500, 3))
+    truth = np.where(test[:, 0] + 0.5 * test[:, 1] > 0.2, 4, 7)
+    for gate in (full, cheap):
+        assert np.mean(gate.branches[np.argmax(gate.logits(test), 1)] == truth) >= 0.95
+    assert all(np.array_equal(a, b) for a, b in zip(cheap.mlp.weights, again.mlp.weights))
+    assert cheap.mlp.weights[0].dtype == np.float32
+    with pytest.raises(ValueError, match=r"^GateSettings.dtype must be 'float32' or 'float64', got 'half'$"):
+        GateSettings(dtype="half")
+    with pytest.raises(ValueError, match=r"^GateSettings.batch must be a positive integer or None, got 0$"):
+        GateSettings(batch=0)
+    with pytest.raises(ValueError, match=r"^NeuralPlanConfig.gate_batch must be a positive integer or None, got True$"):
+        NeuralPlanConfig(gate_batch=True)
+    with pytest.raises(ValueError, match=r"^NeuralPlanConfig.gate_dtype must be 'float32' or 'float64', got 'x'$"):
+        NeuralPlanConfig(gate_dtype="x")
+
+
 def test_the_model_round_trips_through_its_file_in_both_precisions(fitted, tmp_path):
     model, _ = fitted
     key = np.array([1.15, 0.45, -0.05])

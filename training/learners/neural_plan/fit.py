@@ -74,12 +74,24 @@ class FitSettings:
 
 @dataclass
 class GateSettings:
-    """How the gate is fitted."""
+    """How the gate is fitted: Adam (cosine decay) on the cross-entropy of the grid nodes' lowest branch."""
 
     hidden: list[int] = field(default_factory=lambda: [128, 128, 128])
     steps: int = 3000
     lr: float = 3e-3
     seed: int = 0
+    dtype: str = "float64"
+    """Precision of the fit (the weights are stored in the model's own precision either way)."""
+    batch: int | None = None
+    """Nodes per step, drawn with replacement by the seeded generator; None: all of them (full batch)."""
+
+    def __post_init__(self) -> None:
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"GateSettings.dtype must be 'float32' or 'float64', got {self.dtype!r}")
+        if self.batch is not None and (
+            isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 1
+        ):
+            raise ValueError(f"GateSettings.batch must be a positive integer or None, got {self.batch!r}")
 
 
 @dataclass
@@ -365,7 +377,7 @@ def fit_gate(
     other = sorted(set(labels.tolist()) - set(choices.tolist()))
     if other:
         raise ValueError(f"the gate's labels name branches {other}, which are not among its choices {choices.tolist()}")
-    dt = torch.float64
+    dt = torch.float64 if s.dtype == "float64" else torch.float32
     gen = torch.Generator().manual_seed(int(s.seed))
     c, sc = _domain(keys)
     z = torch.as_tensor((keys - c) / sc, dtype=dt)
@@ -373,10 +385,16 @@ def fit_gate(
     Ws, bs = _init([keys.shape[1], *s.hidden, len(choices)], gen, dt)
     opt = torch.optim.Adam(Ws + bs, lr=s.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, s.steps, eta_min=s.lr * 0.01)
+    full = s.batch is None or s.batch >= len(z)
     for _ in range(s.steps):
         opt.zero_grad()
-        out, _ = _forward(Ws, bs, z, False)
-        loss = torch.nn.functional.cross_entropy(out, y)
+        if full:
+            zb, yb = z, y
+        else:
+            idx = torch.randint(0, len(z), (s.batch,), generator=gen)
+            zb, yb = z[idx], y[idx]
+        out, _ = _forward(Ws, bs, zb, False)
+        loss = torch.nn.functional.cross_entropy(out, yb)
         loss.backward()
         opt.step()
         sched.step()

@@ -55,6 +55,9 @@ __all__ = [
     "atlas_identity",
     "agent_env",
     "neural_plan_settings",
+    "atlas_pieces",
+    "gate_data",
+    "piece_data",
 ]
 
 
@@ -91,6 +94,11 @@ class NeuralPlanConfig:
     """Hidden layer widths of the gate."""
     gate_steps: int = 3000
     """Adam steps of the gate."""
+    gate_dtype: str = "float64"
+    """Precision of the gate's fit: float64 or float32 (about 3x faster; its weights are stored in ``dtype``)."""
+    gate_batch: int | None = None
+    """Grid nodes per step of the gate's fit (drawn with replacement); None: all of them
+    (``benchmarks/neural_plan_gate.py`` measures both)."""
     dtype: str = "float32"
     """Precision the weights are stored (and act) in: float32 (each weight rounded to 2**-24 relative) or
     float64."""
@@ -103,8 +111,12 @@ class NeuralPlanConfig:
             raise ValueError(f"NeuralPlanConfig.piece_volume must be > 0, got {self.piece_volume!r}")
         if not float(self.margin) >= 0.0:
             raise ValueError(f"NeuralPlanConfig.margin must be >= 0, got {self.margin!r}")
-        if self.dtype not in ("float32", "float64"):
-            raise ValueError(f"NeuralPlanConfig.dtype must be 'float32' or 'float64', got {self.dtype!r}")
+        for name in ("dtype", "gate_dtype"):
+            if getattr(self, name) not in ("float32", "float64"):
+                raise ValueError(f"NeuralPlanConfig.{name} must be 'float32' or 'float64', got {getattr(self, name)!r}")
+        b = self.gate_batch
+        if b is not None and (isinstance(b, bool) or not isinstance(b, int) or b < 1):
+            raise ValueError(f"NeuralPlanConfig.gate_batch must be a positive integer or None, got {b!r}")
         if not 0.0 <= float(self.feedback_from) <= 1.0:
             raise ValueError(f"NeuralPlanConfig.feedback_from must lie in [0, 1], got {self.feedback_from!r}")
         for name in ("hidden", "gate_hidden"):
@@ -142,7 +154,14 @@ class NeuralPlanConfig:
         )
 
     def gate_settings(self, seed: int) -> GateSettings:
-        return GateSettings(hidden=list(self.gate_hidden), steps=self.gate_steps, lr=self.lr, seed=seed)
+        return GateSettings(
+            hidden=list(self.gate_hidden),
+            steps=self.gate_steps,
+            lr=self.lr,
+            seed=seed,
+            dtype=self.gate_dtype,
+            batch=self.gate_batch,
+        )
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -228,6 +247,20 @@ def _subset(d: BranchData | None, keep: np.ndarray) -> BranchData | None:
     return BranchData(d.key[keep], d.U[keep], d.X[keep], None if d.K is None else d.K[keep], d.gU[keep], d.gX[keep])
 
 
+def atlas_pieces(atlas: Atlas, config: NeuralPlanConfig) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """``[(branch, centre, rows of atlas.nodes)]``: the pieces ``config`` cuts the atlas's branches into (module
+    docstring)."""
+    return _pieces(atlas, config)[0]
+
+
+def gate_data(atlas: Atlas, pieces: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the gate learns: ``(keys, labels, choices)``, the lowest branch at every grid node that has one among
+    the branches with plan networks (``choices``; ``pieces``: those of :func:`_pieces`)."""
+    choices = np.unique([p[0] for p in pieces])
+    nodes = np.flatnonzero(np.isin(atlas.lowest, choices))
+    return atlas.grid.keys()[nodes], atlas.lowest[nodes], choices
+
+
 @dataclass(frozen=True)
 class _FitJob:
     index: int
@@ -242,7 +275,7 @@ def piece_data(
 ) -> list[tuple[int, BranchData, BranchData | None]]:
     """Per piece of ``atlas`` (``pieces``: those of :func:`_pieces`): ``(index, training rows, held-out rows)``, the
     held-out rows the atlas's held-out points of the piece's branch inside the piece's Voronoi cell (None: none)."""
-    pieces = _pieces(atlas, config)[0] if pieces is None else pieces
+    pieces = atlas_pieces(atlas, config) if pieces is None else pieces
     out = []
     for i, (b, _, rows) in enumerate(pieces):
         val = _heldout_rows(atlas, b)
@@ -332,11 +365,8 @@ def fit_neural_plan(
                 "wall_s": h["wall_s"],
             }
         )
-    # the gate: the lowest branch at every grid node that has one, choosing among the branches with plan networks
-    choices = np.unique([p[0] for p in pieces])
-    nodes = np.flatnonzero(np.isin(atlas.lowest, choices))
-    gate_keys = atlas.grid.keys()[nodes]
-    gate, gate_hist = fit_gate(gate_keys, atlas.lowest[nodes], choices, config.gate_settings(config.seed))
+    gate_keys, gate_labels, choices = gate_data(atlas, pieces)
+    gate, gate_hist = fit_gate(gate_keys, gate_labels, choices, config.gate_settings(config.seed))
     model = NeuralPlan(
         passive=atlas.passive,
         params=atlas.params,
