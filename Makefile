@@ -86,6 +86,7 @@ bench: $(STAMP)
 	$(EXPERT) -m benchmarks.windings_check --evals $(OUT)/benchmark-full/eval/*/*.json --markdown results/windings_check_evals.md
 	$(PY) -m benchmarks.neural_plan --atlas $(OUT)/benchmark-full/atlas/RRPassiveElbow-v0.npz --agent $(OUT)/benchmark-full/agents/RRPassiveElbow-v0/neural-plan --compare plan-library=$(OUT)/benchmark-full/agents/RRPassiveElbow-v0/plan-library bc=$(OUT)/benchmark-full/agents/RRPassiveElbow-v0/bc --workers 1 --markdown results/neural_plan_elbow.md
 	$(PY) -m benchmarks.neural_plan_fit --atlas $(OUT)/benchmark-full/atlas/RRPassiveElbow-v0.npz --markdown results/neural_plan_fit_elbow.md
+	$(PY) -m benchmarks.neural_plan_fit --atlas $(OUT)/benchmark-full/atlas/RRPassiveShoulder-v0.npz --piece-volume 120 --pieces 3 --lbfgs-steps 500 1500 --markdown results/neural_plan_fit_shoulder.md
 	$(PY) -m benchmarks.neural_plan_gate --atlas $(OUT)/benchmark-full/atlas/RRPassiveElbow-v0.npz --markdown results/neural_plan_gate_elbow.md
 	$(PY) -m benchmarks.neural_plan_gate --atlas $(OUT)/benchmark-full/atlas/RRPassiveShoulder-v0.npz --variants float32:4096:3000 float32:4096:10000 --markdown results/neural_plan_gate_shoulder.md
 	$(PY) -m training.atlas build --passive elbow --out $(OUT)/atlas-4x8/elbow.npz --rounds 4 --seeds-per-round 8 --workers 2
