@@ -46,7 +46,8 @@ from training.agents.experts import ClosedLoopExpertAgent, OpenLoopExpertAgent
 from training.common.tvlqr import TVLQRWeights
 from training.datasets import GenerateConfig, generate
 
-ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
+ENVS = rr_env.ENV_IDS
+"""Env id per passive joint (:data:`rr_env.ENV_IDS`)."""
 
 
 def _generation_run(env_id: str, n: int, seed: int, N: int, workers: int) -> tuple[float, float, int, float]:

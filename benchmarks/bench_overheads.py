@@ -28,10 +28,11 @@ from expert import Problem, solve
 from expert.core.certificate import certify
 from expert.targets import literal
 from expert.variants.windings import lower_bound
-from rr_env import core, integrators
+from rr_env import ENV_IDS, core, integrators
 from rr_env.tasks import TaskSampler
 
-ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
+ENVS = ENV_IDS
+"""Env id per passive joint (:data:`rr_env.ENV_IDS`)."""
 
 
 def per_call(fn, items, repeats: int = 5) -> float:

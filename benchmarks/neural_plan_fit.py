@@ -22,6 +22,7 @@ import torch
 
 from benchmarks.common import Command, at_least, benchmark_command, check_input_file, parse_command
 from benchmarks.report import markdown
+from rr_env import ENV_IDS
 from rr_env.cli import fail
 from training.atlas.store import Atlas
 from training.learners.neural_plan.fit import fit_branch
@@ -60,9 +61,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_command(NeuralPlanFitCommand, argv, __file__, __doc__)
     try:
         atlas = Atlas.load(args.atlas)
-        base = NeuralPlanConfig(
-            env_id={"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}[atlas.passive]
-        )
+        base = NeuralPlanConfig(env_id=ENV_IDS[atlas.passive])
         if args.piece_volume is not None:
             base = dataclasses.replace(base, piece_volume=args.piece_volume)
     except ValueError as exc:

@@ -23,12 +23,11 @@ import torch
 
 from benchmarks.common import Command, benchmark_command, check_input_file, parse_command
 from benchmarks.report import markdown
+from rr_env import ENV_IDS
 from rr_env.cli import fail
 from training.atlas.store import Atlas
 from training.learners.neural_plan.fit import GateSettings, fit_gate
 from training.learners.neural_plan.train import NeuralPlanConfig, atlas_pieces, gate_data
-
-ENVS = {"elbow": "RRPassiveElbow-v0", "shoulder": "RRPassiveShoulder-v0"}
 
 
 def parse_variant(text: str) -> tuple[str, int | None, int]:
@@ -84,7 +83,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_command(NeuralPlanGateCommand, argv, __file__, __doc__)
     try:
         atlas = Atlas.load(args.atlas)
-        base = NeuralPlanConfig(env_id=ENVS[atlas.passive])
+        base = NeuralPlanConfig(env_id=ENV_IDS[atlas.passive])
     except ValueError as exc:
         return fail(exc)
     torch.set_num_threads(1)

@@ -24,9 +24,9 @@ from training.learners.neural_plan.fit import BranchData, FitSettings, GateSetti
 from training.learners.neural_plan.model import MLP, Gate, NeuralPlan
 from training.learners.neural_plan.train import (
     NeuralPlanConfig,
-    _pieces,
     agent_env,
     atlas_identity,
+    atlas_pieces,
     fit_neural_plan,
     train_neural_plan,
 )
@@ -327,9 +327,9 @@ def test_a_neural_plan_acts_only_in_an_env_of_its_atlas_arm(fitted, trained, tmp
 def test_a_piece_of_too_few_atlas_nodes_gets_no_network(tiny_atlas):
     """Every piece trains on at least ``min_rows`` nodes (a piece of one node failed the whole fit); a setting
     below 2 is refused."""
-    some, _ = _pieces(tiny_atlas, dataclasses.replace(QUICK, min_rows=2))
+    some = atlas_pieces(tiny_atlas, dataclasses.replace(QUICK, min_rows=2))
     need = sorted(len(rows) for _, _, rows in some)[len(some) // 2]
-    fewer, _ = _pieces(tiny_atlas, dataclasses.replace(QUICK, min_rows=need))
+    fewer = atlas_pieces(tiny_atlas, dataclasses.replace(QUICK, min_rows=need))
     assert all(len(rows) >= need for _, _, rows in fewer) and len(fewer) <= len(some)
     with pytest.raises(ValueError, match="min_rows must be an integer >= 2"):
         dataclasses.replace(QUICK, min_rows=1)
