@@ -34,18 +34,31 @@ the unconstrained optimum (which violates the limit) has no real root of ``s^2 =
 
 1. solves the unconstrained problem (:func:`expert.solve`); if its peak torque is within the limit, that is
    the answer (no interval on the limit);
-2. **continuation in u_max** from just above the unconstrained peak down to ``max_torque``, geometric steps
-   (halved on failure), each a damped Newton solve warm-started from the previous level, with the
-   **regularisation** ``- mu log(s^2)`` in the integrand (an interior-point barrier on the slack ``s^2``):
-   the X11 rows become ``nu s^2 = mu``, which keeps ``nu > 0`` and ``s != 0`` (a fraction-to-boundary rule
-   keeps ``s > 0``), so the Jacobian stays regular through the transitions;
+2. solves the **regularised** system at ``max_torque`` at once: the integrand gets ``- mu log(s^2)`` (an
+   interior-point barrier on the slack ``s^2``), so the X11 rows become ``nu s^2 = mu``, which keeps ``nu > 0``
+   and ``s != 0`` (a fraction-to-boundary rule keeps ``s > 0``) and the Jacobian regular through the
+   transitions.  It starts from the unconstrained optimum with ``s = sqrt(max(u_max^2 - u^2, 0.01 u_max^2))`` and
+   ``nu = mu / s^2``, at the large weight ``mu = 1e-2 u_max^2`` (:data:`DIRECT_MU`), where the barrier is smooth
+   enough for Newton to move the saturated arcs into place.  Only if that solve fails (on some passive-elbow
+   tasks of an arm other than the paper's), a **continuation in u_max** from just above the unconstrained peak
+   down to ``max_torque``, geometric steps (halved on failure), each warm-started from the previous level, at
+   ``mu = 1e-4 u_max^2``;
 3. **continuation in mu** at ``max_torque``: ``mu`` divided by 10 per step (by less after a failed step,
-   by up to 100 after successes) down to ``1e-12 u_max^2``;
+   by up to 100 after successes) down to ``1e-12 u_max^2``; a level on the way is solved to the tolerance
+   ``max(tol, 0.01 mu / u_max^2)`` (:func:`_loose`: no more precision than the barrier's own displacement of the
+   optimum; a looser one stalls the continuation on hard tasks), and from ``mu = 1e-4 u_max^2`` down
+   (:data:`POLISH_FROM`) every level first tries a short polish (step 4, 10 iterations), which ends the
+   continuation when it converges to a valid point;
 4. **polish**: Newton on the paper's exact system (``mu = 0``) from there.  On saturated intervals it drives
    ``s`` to 0 (``nu > 0``: regular), on free ones ``nu`` to 0.  If the polish fails (a weakly active interval,
    ``nu`` and ``s`` both near 0), the barrier solution is returned, which satisfies the dynamics to solver
    tolerance and ``|u| < u_max`` strictly (``info["limits"]["polished"]`` and ``["mu"]`` say which); it
    counts as a success only with ``mu <= 1e-9 u_max^2`` (its J is then within about ``T mu`` of the optimum).
+
+The direct start of step 2 and the loose levels of step 3 replaced a continuation in ``u_max`` at every task
+(eight levels solved to ``tol``) and the mu continuation down to ``1e-12 u_max^2``: the same optima (J to
+1e-9 relative on the tasks of ``benchmarks/cold_classes.py`` and of the tests) in about a fifth of the Newton
+iterations on the passive shoulder and under a half on the passive elbow (``results/cold_classes.md``).
 
 A stationary point is accepted only with ``nu_k >= -1e-9 (1 + max nu)`` on every interval (a negative
 multiplier is a stationary point that the limit pushes the wrong way) and ``|u_k| <= u_max (1 + 1e-9)``.
@@ -73,6 +86,7 @@ finite differences and the residual's Jacobian against finite differences of the
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from typing import NamedTuple
@@ -136,7 +150,10 @@ def hessian(cf: fm.Coefficients, umax: float, mu: float, z: np.ndarray) -> np.nd
     z = np.asarray(z, dtype=np.float64)
     u, nu, s = z[..., IU], z[..., INU], z[..., IS]
     H = np.zeros(z.shape + (2 * NL,))
-    H[..., _OLD[:, None], _OLD[None, :]] = fm.hessian(cf, _old(z))
+    H9 = fm.hessian(cf, _old(z))
+    for a, b in ((slice(0, 9), slice(0, 9)), (slice(9, 18), slice(NL, NL + 9))):
+        for c, e in ((slice(0, 9), slice(0, 9)), (slice(9, 18), slice(NL, NL + 9))):
+            H[..., b, e] = H9[..., a, c]
     H[..., IU, IU] += 2.0 * nu
     H[..., IU, INU] = H[..., INU, IU] = 2.0 * u
     H[..., INU, IS] = H[..., IS, INU] = 2.0 * s
@@ -214,19 +231,28 @@ def _band(diag, lower, upper) -> np.ndarray:
     """The band storage ``(11 N, ldab)`` of :mod:`expert.core.band` of the block tridiagonal matrix (natural
     ordering)."""
     N = diag.shape[0]
-    n = NL * N
-    abT = _BAND.storage(n)
-    kv = _BAND.kv
+    abT = _BAND.storage(NL * N)
+    flat = abT.reshape(-1)
+    d, lo, up = _band_index(N)
+    flat[d] = diag.reshape(-1)
+    if N > 1:
+        flat[lo] = lower.reshape(-1)
+        flat[up] = upper.reshape(-1)
+    return abT
+
+
+@functools.lru_cache(maxsize=8)
+def _band_index(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat positions in the band storage of the entries of the diagonal, lower and upper blocks (C order of
+    ``(N, 11, 11)`` and ``(N - 1, 11, 11)``): ``A[r, c]`` sits at ``c ldab + kv + r - c``."""
+    kv, ldab = _BAND.kv, _BAND.ldab
     i, j = np.meshgrid(np.arange(NL), np.arange(NL), indexing="ij")
     b = np.arange(N)[:, None, None] * NL
-    rows, cols = b + i, b + j
-    abT[cols, kv + rows - cols] = diag
-    if N > 1:
-        r, c = b[1:] + i, b[:-1] + j  # lower: row block k+1, column block k
-        abT[c, kv + r - c] = lower
-        r, c = b[:-1] + i, b[1:] + j  # upper: row block k, column block k+1
-        abT[c, kv + r - c] = upper
-    return abT
+
+    def at(r, c):
+        return (c * ldab + kv + r - c).reshape(-1)
+
+    return at(b + i, b + j), at(b[1:] + i, b[:-1] + j), at(b[:-1] + i, b[1:] + j)
 
 
 def _direction(d: LimitedDiscretization, U: np.ndarray, R: np.ndarray) -> np.ndarray | None:
@@ -375,50 +401,64 @@ def solve_limited(
     X = nodes_from_trajectory(free.x, free.u, free.lam, problem.h)
     its = [0]
 
-    def run_newton(d, U, tol):  # newton(), counting iterations over the whole continuation
-        r = newton(d, U, tol=tol)
+    def run_newton(d, U, tol, max_iter=60):  # newton(), counting iterations over the whole continuation
+        r = newton(d, U, tol=tol, max_iter=max_iter)
         its[0] += r.iterations
         return r
 
-    # --- 2. continuation in u_max with the barrier mu = MU_REL u_max^2
-    MU_REL = 1e-4  # barrier weight mu = MU_REL u_max^2 during the u_max continuation
-    level = 1.02 * peak
-    d = LimitedDiscretization(disc, level, MU_REL * level**2)
-    out = run_newton(d, _start(d, X[1:]), tol=opts.tol)
+    # --- 2. the barrier at max_torque at once (mu = DIRECT_MU u_max^2 from the clipped start); only when that
+    # solve fails, the continuation in u_max from just above the unconstrained peak, with mu = MU_REL u_max^2
+    d = LimitedDiscretization(disc, umax, DIRECT_MU * umax**2)
+    out = run_newton(d, _start(d, X[1:]), tol=_loose(opts.tol, DIRECT_MU))
     steps = 1
     if not out.converged:
-        return done(
-            free,
-            np.zeros(N, bool),
-            {"message": "continuation could not start: " + out.message},
-            success=False,
-            message="torque limit: the continuation could not start: " + out.message,
-        )
-    ratio = (umax / level) ** (1.0 / 8.0)
-    cur, U = level, out.U
-    while cur > umax:
-        nxt = max(cur * ratio, umax)
-        dn = d.with_(umax=nxt, mu=MU_REL * nxt**2)
-        Ui = U.copy()  # keep s: shrink it with the limit where the interval is free
-        res = run_newton(dn, Ui, tol=opts.tol)
+        MU_REL = 1e-4  # barrier weight mu = MU_REL u_max^2 during the u_max continuation
+        level = 1.02 * peak
+        d = LimitedDiscretization(disc, level, MU_REL * level**2)
+        out = run_newton(d, _start(d, X[1:]), tol=opts.tol)
         steps += 1
-        if res.converged:
-            cur, U, d = nxt, res.U, dn
-            continue
-        ratio = math.sqrt(ratio)  # halve the step in log(u_max)
-        if ratio > 1.0 - 1e-4 or steps > 200:
-            msg = (
-                f"torque limit {umax:g} N m: no trajectory found that reaches the target in T = {problem.T:g} s "
-                f"with |u| <= u_max below u_max = {cur:.6g} N m (the continuation from the unconstrained peak "
-                f"{peak:.6g} N m stalled: {res.message}); the limit is probably too small for this task and "
-                f"horizon"
+        if not out.converged:
+            return done(
+                free,
+                np.zeros(N, bool),
+                {"message": "continuation could not start: " + out.message},
+                success=False,
+                message="torque limit: the continuation could not start: " + out.message,
             )
-            return _failure(problem, d, U, free, done, msg, steps, its[0])
-    # --- 3. continuation in mu
+        ratio = (umax / level) ** (1.0 / 8.0)
+        cur, U = level, out.U
+        while cur > umax:
+            nxt = max(cur * ratio, umax)
+            dn = d.with_(umax=nxt, mu=MU_REL * nxt**2)
+            Ui = U.copy()  # keep s: shrink it with the limit where the interval is free
+            res = run_newton(dn, Ui, tol=opts.tol)
+            steps += 1
+            if res.converged:
+                cur, U, d = nxt, res.U, dn
+                continue
+            ratio = math.sqrt(ratio)  # halve the step in log(u_max)
+            if ratio > 1.0 - 1e-4 or steps > 200:
+                msg = (
+                    f"torque limit {umax:g} N m: no trajectory found that reaches the target in T = {problem.T:g} s "
+                    f"with |u| <= u_max below u_max = {cur:.6g} N m (the continuation from the unconstrained peak "
+                    f"{peak:.6g} N m stalled: {res.message}); the limit is probably too small for this task and "
+                    f"horizon"
+                )
+                return _failure(problem, d, U, free, done, msg, steps, its[0])
+    else:
+        U = out.U
+    # --- 3. continuation in mu, each level solved to a tolerance of its size; from POLISH_FROM u_max^2 down, a
+    # short polish on the exact system at every level (step 4) ends it once it converges to a valid point
     factor = 0.1
-    while d.mu > MU_MIN * umax**2 and steps <= 400:
+    while True:
+        if d.mu <= POLISH_FROM * umax**2:
+            pol = run_newton(d.with_(mu=0.0), U, tol=opts.tol, max_iter=POLISH_TRIAL_ITER)
+            if pol.converged and _valid(d, pol.U):
+                return _result(problem, d.with_(mu=0.0), pol.U, free, done, steps + 1, True, its[0])
+        if not (d.mu > MU_MIN * umax**2 and steps <= 400):
+            break
         mu = max(d.mu * factor, MU_MIN * umax**2)
-        res = run_newton(d.with_(mu=mu), U, tol=opts.tol)
+        res = run_newton(d.with_(mu=mu), U, tol=_loose(opts.tol, mu / umax**2))
         steps += 1
         if res.converged:
             U, d = res.U, d.with_(mu=mu)
@@ -430,13 +470,32 @@ def solve_limited(
     # --- 4. polish on the exact system (mu = 0)
     pol = run_newton(d.with_(mu=0.0), U, tol=opts.tol)
     polished = False
-    if pol.converged:
-        u, nu, s = _rates(d, pol.U)
-        if np.all(nu >= -1e-9 * (1.0 + np.max(np.abs(nu)))) and np.all(np.abs(u) <= umax * (1.0 + 1e-9)):
-            U, d, polished = pol.U, d.with_(mu=0.0), True
+    if pol.converged and _valid(d, pol.U):
+        U, d, polished = pol.U, d.with_(mu=0.0), True
     return _result(problem, d, U, free, done, steps, polished, its[0])
 
 
+def _valid(d: LimitedDiscretization, U: np.ndarray) -> bool:
+    """A minimum's signs: ``nu >= 0`` and ``|u| <= u_max`` on every interval (to 1e-9 relative)."""
+    u, nu, s = _rates(d, U)
+    return bool(np.all(nu >= -1e-9 * (1.0 + np.max(np.abs(nu)))) and np.all(np.abs(u) <= d.umax * (1.0 + 1e-9)))
+
+
+def _loose(tol: float, mu_rel: float) -> float:
+    """The tolerance of a barrier solve at ``mu = mu_rel u_max^2``: a point on the way needs no more precision
+    than the barrier's own displacement of the optimum (about ``mu``); the last levels get ``tol``."""
+    return max(tol, LOOSE * mu_rel)
+
+
+DIRECT_MU = 1e-2
+"""Barrier weight (relative to u_max^2) of the first solve at ``max_torque`` (step 2)."""
+POLISH_FROM = 1e-4
+"""From this barrier weight (relative to u_max^2) down, every level of the mu continuation tries the polish."""
+POLISH_TRIAL_ITER = 10
+"""Newton iterations of a polish tried on the way (the last polish has the default budget)."""
+LOOSE = 0.01
+"""Tolerance of a barrier solve per unit of its relative weight (:func:`_loose`; 1 stalls the mu continuation on
+some passive-elbow tasks, 0.01 none of those measured)."""
 MU_MIN = 1e-12
 """Smallest barrier weight (relative to u_max^2) of the mu continuation; its J error is about T mu."""
 MU_OK = 1e-9
