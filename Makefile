@@ -69,6 +69,7 @@ bench: $(STAMP)
 	$(EXPERT) -m benchmarks.physical_arms --n 40 --seed 0 --markdown results/physical_arms.md
 	$(EXPERT) -m benchmarks.certificate_survey --N 64 --starts 16 --tasks 100 --markdown results/certificate_survey.md
 	$(EXPERT) -m benchmarks.free_time_curve --N 64 --w 1e3 1e4 1e5 --out $(OUT)/free_time --markdown results/free_time_curve.md
+	$(EXPERT) -m benchmarks.free_time_scan --markdown results/free_time_scan.md
 	$(EXPERT) -m benchmarks.torque_limits --elbow-tasks 53 112 152 155 166 --out $(OUT)/limits --markdown results/torque_limits.md
 	$(EXPERT) -m benchmarks.windings_check --workers 2 --markdown results/windings_check.md
 	$(EXPERT) -m benchmarks.tolerance_optimum --n 30 --ipopt --workers 2 --markdown results/tolerance_optimum.md

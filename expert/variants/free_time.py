@@ -16,25 +16,31 @@
 1. **Scan**: ``n_scan`` horizons geometrically spaced over ``[T_min, T_max]`` (both ends included).  A cold
    solve (the default multistart) at the scan point nearest to ``problem.T``, then warm solves
    (``solve(..., guess=)``, which rescales the neighbour's solution in normalised time) outward along the
-   grid.  Unless the task is rest to rest (below), a cold solve at every other scan point too
-   (``FreeTimeOptions.cold_scan``): warm chains follow one branch of local optima, and a chain from
-   ``problem.T`` can end on a higher one than the cold scan finds (the paper's problem 4 has such chains:
-   ``tests/expert/test_free_time.py``).
-   Then one warm sweep each way along the grid, every point warm-started from its neighbour's best.
-2. **Brent**: bounded Brent (``scipy.optimize.minimize_scalar(method="bounded")``) on ``F = J + w T`` in the
-   bracket of the scan's minimiser, every evaluation warm-started from the nearest horizon already solved.
+   grid.  Unless the task is rest to rest (below), cold solves at ``n_cold_scan`` more scan points, evenly
+   spread, the two ends by default (``FreeTimeOptions.cold_scan``): warm chains follow one branch of local
+   optima, and a chain from ``problem.T`` can end on a higher one than a cold solve finds (the paper's problem
+   4 has such chains: ``tests/expert/test_free_time.py``).  Then one warm sweep each way along the grid, every
+   point warm-started from its neighbour's best (skipped where that solve was already made).
+   The two ends found the same optimum as a cold solve at every scan point on the 64 sampled passive-shoulder
+   tasks, the 12 passive-elbow tasks with a moving start and the paper's problem 4 that were compared
+   (``results/free_time_scan.md``), with 4 cold solves instead of 10.
+2. **The 1-D search** on ``dF/dT = dJ/dT + w``, which every solved horizon gives exactly
+   (:func:`horizon_derivative`: the envelope theorem): the sign at the scan's minimiser says on which side the
+   minimum lies, and a safeguarded secant (regula falsi, Illinois) converges on the root of ``dF/dT`` in that
+   scan interval in a few warm solves, every one warm-started from the nearest horizon already solved (the
+   bounded Brent search on ``F`` over the minimiser's two scan intervals, which it replaced, took 15-25, and is
+   kept where the signs do not bracket a root).
 3. **Cold check**: a cold solve at ``T*``.  Warm chains can drift onto a worse local optimum; if the
-   cold solve is lower, the search restarts from it (a new round: scan and Brent warm-started from the cold solution,
-   at most ``max_rounds``).  The returned local-optimum choice is therefore never worse than a cold solve at
-   ``T*``.
-4. **Stationarity**: ``dJ/dT`` at ``T*`` by central differences of two warm solves (one-sided at a bound);
-   at an interior optimum ``dJ/dT = -w``.
+   cold solve is lower, the search restarts from it (a new round: scan and 1-D search warm-started from the
+   cold solution, at most ``max_rounds``).  The returned local-optimum choice is therefore never worse than a
+   cold solve at ``T*``.
+4. **Stationarity**: ``dJ/dT`` at ``T*`` (:func:`horizon_derivative`); at an interior optimum ``dJ/dT = -w``.
 
-A **rest-to-rest** task (:func:`rest_to_rest`; with ``cold_scan`` None, the default) needs no scan and no Brent search:
+A **rest-to-rest** task (:func:`rest_to_rest`; with ``cold_scan`` None, the default) needs no scan and no 1-D search:
 by the law below, the branch of every solution has its optimal horizon in closed form (:func:`law_horizon`),
 where one warm solve retimes it, and ``dJ/dT = -3 J / T``.  So the search is the cold solve, the retimed warm
 solve at the branch's ``T*``, and the cold check there (step 3: a lower branch restarts from it, its own ``T*``
-again by the law); it reaches the optimum the scan and Brent converge to (to ``xtol``) with two cold and one or
+again by the law); it reaches the optimum the scan and the 1-D search converge to (to ``xtol``) with two cold and one or
 two warm solves instead of two cold and about fifty warm ones.
 
 A bound is **active** when the minimum of ``F`` over the evaluated horizons is at ``T_min`` or ``T_max`` and
@@ -49,7 +55,7 @@ system with the transversality condition ``dI_h/dT + w = 0``)?  It would add a d
 block-tridiagonal Jacobian of :mod:`expert.core.discretization` (a bordered banded solve in every Newton step and
 in the globalised Newton's curvature test, filter and restoration), in modules being rewritten; and it
 inherits the inner solver's choice of local optimum at whatever ``T`` Newton walks through.  The outer
-search costs tens of warm inner solves plus two cold solves (``n_scan + 1`` with the cold scan), and the cold
+search costs about twenty warm inner solves plus two cold solves (``n_cold_scan + 2`` with the cold scan), and the cold
 solves dominate either way (``results/free_time_curve.md``, ``benchmarks/free_time_curve.py``).
 """
 
@@ -63,6 +69,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from expert.core import formulation as fm
+from expert.core.discretization import Discretization
+from expert.core.nodes import nodes_from_trajectory
 from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
 
@@ -74,6 +83,7 @@ __all__ = [
     "rest_to_rest",
     "law_horizon",
     "fixed_horizon",
+    "horizon_derivative",
 ]
 
 
@@ -84,16 +94,17 @@ class FreeTimeOptions:
     | field | meaning |
     |-------|---------|
     | ``n_scan`` [9] | horizons of the initial scan (geometric over the bounds, ends included; >= 3) |
-    | ``xtol`` [1e-6] | absolute tolerance on T of the bounded Brent search [s] |
-    | ``max_evals`` [60] | evaluations of the Brent search per round |
+    | ``xtol`` [1e-6] | absolute tolerance on T of the 1-D search (step 2) [s] |
+    | ``max_evals`` [60] | evaluations of the 1-D search per round |
     | ``max_rounds`` [3] | restarts after a cold check that found a lower J |
     | ``cold_check`` [True] | cold solve at the optimum (step 3 of the module docstring) |
-    | ``cold_scan`` [None] | also a cold solve at every scan point (``n_scan - 1`` more cold solves), so that the search
-    starts from the lowest branch the multistart finds anywhere on the scan, not only near ``problem.T``.  ``None``:
+    | ``cold_scan`` [None] | also cold solves at ``n_cold_scan`` scan points, so that the search starts from the
+    lowest branch the multistart finds on the scan, not only near ``problem.T``.  ``None``:
     yes unless the task is rest to rest (:func:`rest_to_rest`; there retiming maps every branch onto itself, so
-    the cold solves add nothing, and the law replaces the scan and Brent: below); False: the scan and Brent
-    without the cold scan, also for a rest-to-rest task |
-    | ``fd_step`` [1e-4] | relative step of the central difference for dJ/dT |
+    the cold solves add nothing, and the law replaces the scan and the 1-D search: below); False: the scan and
+    the 1-D search without the cold scan, also for a rest-to-rest task |
+    | ``n_cold_scan`` [2] | horizons of the cold scan (besides the start): evenly spread over the scan, both ends
+    first (``n_scan``: every scan point) |
     | ``inner`` [SolverOptions()] | options of the inner :func:`expert.solve` calls |
     """
 
@@ -103,18 +114,21 @@ class FreeTimeOptions:
     max_rounds: int = 3
     cold_check: bool = True
     cold_scan: bool | None = None
-    fd_step: float = 1e-4
+    n_cold_scan: int = 2
     inner: SolverOptions = dataclasses.field(default_factory=SolverOptions)
 
     def __post_init__(self) -> None:
-        for name, lo in (("n_scan", 3), ("max_evals", 1), ("max_rounds", 1)):
+        for name, lo in (("n_scan", 3), ("max_evals", 1), ("max_rounds", 1), ("n_cold_scan", 2)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise ValueError(f"FreeTimeOptions.{name} must be an integer >= {lo}, got {v!r}")
-        for name in ("xtol", "fd_step"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
-                raise ValueError(f"FreeTimeOptions.{name} must be a positive number, got {v!r}")
+        if self.n_cold_scan > self.n_scan:
+            raise ValueError(
+                f"FreeTimeOptions.n_cold_scan must be at most n_scan = {self.n_scan}, got {self.n_cold_scan!r}"
+            )
+        v = self.xtol
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
+            raise ValueError(f"FreeTimeOptions.xtol must be a positive number, got {v!r}")
         if not isinstance(self.cold_check, bool):
             raise ValueError(f"FreeTimeOptions.cold_check must be a bool, got {self.cold_check!r}")
         if self.cold_scan is not None and not isinstance(self.cold_scan, bool):
@@ -136,7 +150,7 @@ class FreeTimeSolution:
     | ``time_weight``, ``T_bounds`` | ``w`` and ``(T_min, T_max)`` as given | J/s, s |
     | ``success``, ``status``, ``message`` | outcome: status 0 = solved (interior or at a bound), 1 = the inner solve at the best horizon failed | - |
     | ``bound_active`` | ``"lower"``, ``"upper"`` or ``None`` (interior optimum) | - |
-    | ``dJdT`` | ``dJ/dT`` at ``T*`` (central difference; one-sided at a bound); ``-w`` at an interior optimum | J/s |
+    | ``dJdT`` | ``dJ/dT`` at ``T*`` (:func:`horizon_derivative`); ``-w`` at an interior optimum | J/s |
     | ``curve`` | every evaluated ``(T, J)``, sorted by T (the lowest J found at each T) | s, J |
     | ``n_solves``, ``n_cold`` | inner solves in all, and how many of them were cold (multistart) | - |
     | ``rounds`` | search rounds (> 1 when a cold check found a lower branch) | - |
@@ -204,6 +218,29 @@ def fixed_horizon(problem: Problem, T: float) -> Problem:
     return dataclasses.replace(problem, T=float(T), **extra)
 
 
+def horizon_derivative(sol: Solution) -> float:
+    """``dJ/dT`` of the fixed-horizon optimum ``sol`` along its branch, exactly, from the solution alone.
+
+    ``J(T)`` is the stationary value of ``I_h = sum_k h G(z_k)`` (eq. 38; ``z_k`` the midpoint values and slopes
+    ``(X_k+1 - X_k) / h`` of the nodes, ``h = T / N``).  With the node values fixed, ``I_h`` depends on ``h``
+    through the weights and the slopes, and at a stationary point its total derivative is that partial one (the
+    envelope theorem; the boundary values do not depend on T)::
+
+        dJ/dT = (1 / N) sum_k [ G(z_k) - X'_k . dG/dX'(z_k) ]
+
+    minus the discrete Hamiltonian (``H = X' . G_X' - G``), averaged over the intervals.  It agrees with central
+    differences of warm re-solves to about 1e-9 relative and costs one evaluation of G and its gradient.
+    """
+    p = sol.problem
+    d = Discretization.from_problem(fixed_horizon(p, p.T))
+    X = nodes_from_trajectory(sol.x, sol.u, sol.lam, p.h)
+    n = X.shape[1]
+    z = np.hstack([0.5 * (X[:-1] + X[1:]), np.diff(X, axis=0) / p.h])
+    G = fm.integrand(d.cf, z)
+    g = fm.gradient(d.cf, z)
+    return float(np.sum(G - np.sum(z[:, n:] * g[:, n:], axis=1))) / p.N
+
+
 class _Search:
     """Evaluations of J(T) with a cache of the best solution per horizon (warm starts from the nearest)."""
 
@@ -213,6 +250,8 @@ class _Search:
         self.best: dict[float, Solution] = {}
         self.n_solves = 0
         self.n_cold = 0
+        self._dF: dict[tuple[float, int], float] = {}
+        self._tried: dict[tuple[float, int], Solution] = {}
 
     def _record(self, T: float, sol: Solution, cold: bool) -> Solution:
         """Count the solve, keep the lowest converged J per horizon, return ``sol`` itself."""
@@ -231,12 +270,27 @@ class _Search:
         if guess is None:
             solved = [t for t, s in self.best.items() if s.success] or list(self.best)
             guess = self.best[min(solved, key=lambda t: abs(math.log(t / T)))]
+        self._tried[(T, id(guess))] = guess  # (the guess kept alive: its id stays its own)
         sol = self.solve(fixed_horizon(self.problem, T), guess=guess, options=self.warm_options)
         return self._record(T, sol, False)
+
+    def tried(self, T: float, guess: Solution) -> bool:
+        """Whether ``T`` was already solved warm from ``guess`` (the same solve again would give the same)."""
+        return (T, id(guess)) in self._tried
 
     def F(self, T: float) -> float:
         s = self.best.get(T)
         return s.cost + self.w * T if s is not None and s.success else math.inf
+
+    def dF(self, T: float) -> float:
+        """``dF/dT = dJ/dT + w`` of the kept solution at ``T`` (:func:`horizon_derivative`; NaN if it failed)."""
+        s = self.best.get(T)
+        if s is None or not s.success:
+            return math.nan
+        key = (T, id(s))
+        if key not in self._dF:
+            self._dF[key] = horizon_derivative(s) + self.w
+        return self._dF[key]
 
     def evaluate(self, T: float) -> float:
         if T not in self.best:
@@ -295,21 +349,8 @@ def solve_free_time(
         )
     Tstar = min(cands, key=S.F)
     sol = S.best[Tstar]
-    # 4. dJ/dT by finite differences (warm solves from T*), one-sided at a bound; by the law for rest to rest
-    d = opts.fd_step * Tstar
-    up = S.warm(min(Tstar + d, hi), sol) if Tstar + d <= hi and not law else None
-    dn = S.warm(max(Tstar - d, lo), sol) if Tstar - d >= lo and not law else None
-    ok = lambda s: s is not None and s.success  # noqa: E731
-    if law:
-        dJdT = -3.0 * sol.cost / Tstar
-    elif ok(up) and ok(dn):
-        dJdT = (up.cost - dn.cost) / (up.problem.T - dn.problem.T)
-    elif ok(up):
-        dJdT = (up.cost - sol.cost) / (up.problem.T - Tstar)
-    elif ok(dn):
-        dJdT = (sol.cost - dn.cost) / (Tstar - dn.problem.T)
-    else:
-        dJdT = math.nan
+    # 4. dJ/dT at T* along its branch (the envelope theorem); by the law for rest to rest
+    dJdT = -3.0 * sol.cost / Tstar if law else S.dF(Tstar) - w
     dF = dJdT + w
     bound = None
     tol_T = 2.0 * opts.xtol
@@ -326,7 +367,7 @@ def solve_free_time(
     elif bound == "lower":
         head = f"lower bound active: T* = T_min = {lo:g} s, J + w T still increases there (dJ/dT + w = {dF:.3g})"
     else:
-        head = f"interior optimum T* = {Tstar:.6g} s (dJ/dT + w = {dF:.3g} by central differences)"
+        head = f"interior optimum T* = {Tstar:.6g} s (dJ/dT + w = {dF:.3g})"
     msg = f"{head}; J = {sol.cost:.6g}, J + w T = {S.F(Tstar):.6g}; {S.n_solves} inner solves ({S.n_cold} cold){note}"
     return FreeTimeSolution(
         Tstar,
@@ -351,15 +392,15 @@ def solve_free_time(
 def _by_search(
     S: _Search, seed: Solution, grid: list[float], i0: int, lo: float, hi: float, cold_scan: bool
 ) -> tuple[int, str, int]:
-    """Steps 1-3 of the module docstring (scan, Brent, cold check) from the cold ``seed`` at ``grid[i0]``: the
+    """Steps 1-3 of the module docstring (scan, 1-D search, cold check) from the cold ``seed`` at ``grid[i0]``: the
     rounds, the note for the message, and the scan index of the last seed."""
     opts = S.opts
     rounds = 0
     note = ""
     while True:
         rounds += 1
-        # 1. scan: warm chains outward from the seed (they follow the seed's branch); with cold_scan, a cold
-        # solve at every other scan point; then one sweep each way that warm-starts every scan point from
+        # 1. scan: warm chains outward from the seed (they follow the seed's branch); with cold_scan, cold
+        # solves at n_cold_scan scan points; then one sweep each way that warm-starts every scan point from
         # its neighbour's best solution (a lower branch found anywhere spreads to the horizons next to it)
         start = seed if seed.problem.T == grid[i0] else S.warm(grid[i0], seed)
         for rng in (range(i0 + 1, len(grid)), range(i0 - 1, -1, -1)):
@@ -367,23 +408,19 @@ def _by_search(
             for i in rng:
                 prev = S.warm(grid[i], prev if prev.success else None)
         if cold_scan and rounds == 1:
-            for i, g in enumerate(grid):
-                if i != i0:
-                    S.cold(g)
+            for i in sorted({round(v) for v in np.linspace(0, len(grid) - 1, opts.n_cold_scan)} - {i0}):
+                S.cold(grid[i])
         for order in (range(1, len(grid)), range(len(grid) - 2, -1, -1)):
             for i in order:
                 nb = S.best[grid[i - 1] if order.step == 1 else grid[i + 1]]
-                if nb.success:
+                if nb.success and not S.tried(grid[i], nb):
                     S.warm(grid[i], nb)
         Fs = [S.F(g) for g in grid]
         if not any(math.isfinite(f) for f in Fs):
             break
         j = int(np.argmin(Fs))
-        a, b = grid[max(j - 1, 0)], grid[min(j + 1, len(grid) - 1)]
-        # 2. bounded Brent in the bracket
-        minimize_scalar(
-            S.evaluate, bounds=(a, b), method="bounded", options={"xatol": opts.xtol, "maxiter": opts.max_evals}
-        )
+        # 2. the 1-D search next to the scan's minimiser
+        _refine(S, grid, j)
         cands = [t for t in S.best if math.isfinite(S.F(t))]
         Tstar = min(cands, key=S.F)
         # 3. cold check at T*
@@ -398,6 +435,63 @@ def _by_search(
         break
 
     return rounds, note, i0
+
+
+def _refine(S: _Search, grid: list[float], j: int) -> None:
+    """Step 2 of the module docstring: the root of ``dF/dT`` next to the scan's minimiser ``grid[j]``.
+
+    ``dF/dT`` is exact at every solved horizon (:func:`horizon_derivative`), so the side of ``grid[j]`` the
+    minimum lies on is known, and where ``dF/dT`` changes sign between ``grid[j]`` and that neighbour, a
+    safeguarded secant (regula falsi with the Illinois rule, a bisection whenever a step would leave the
+    bracket or a solve fails; stopped when a step is below ``xtol``) converges on it in a few warm solves.  At a bound with ``dF/dT``
+    pointing out of the interval there is nothing to search.  Where the signs do not bracket (a warm solve
+    changed branch between the two horizons), the bounded Brent search on ``F`` in ``[grid[j-1], grid[j+1]]``
+    as before."""
+    opts = S.opts
+    Tj, dj = grid[j], S.dF(grid[j])
+    if dj == 0.0:
+        return
+    k = j + 1 if dj < 0.0 else j - 1
+    if not 0 <= k < len(grid):
+        return  # the bound's side: dF/dT points out of [T_min, T_max]
+    dk = S.dF(grid[k])
+    if not (math.isfinite(dj) and math.isfinite(dk) and (dj < 0.0) != (dk < 0.0)):
+        a, b = grid[max(j - 1, 0)], grid[min(j + 1, len(grid) - 1)]
+        minimize_scalar(
+            S.evaluate, bounds=(a, b), method="bounded", options={"xatol": opts.xtol, "maxiter": opts.max_evals}
+        )
+        return
+    (a, fa), (b, fb) = sorted([(Tj, dj), (grid[k], dk)])
+    side, prev = 0, math.nan
+    for _ in range(opts.max_evals):
+        if b - a <= opts.xtol:
+            break
+        T = a - fa * (b - a) / (fb - fa)
+        if not a < T < b:
+            T = 0.5 * (a + b)
+        S.evaluate(T)
+        fT = S.dF(T)
+        if not math.isfinite(fT) and T != 0.5 * (a + b):
+            T = 0.5 * (a + b)
+            S.evaluate(T)
+            fT = S.dF(T)
+        if not math.isfinite(fT):
+            break
+        if fT == 0.0:
+            break
+        if (fT < 0.0) == (fa < 0.0):
+            a, fa = T, fT
+            if side == -1:
+                fb *= 0.5  # Illinois: the end that stayed twice
+            side = -1
+        else:
+            b, fb = T, fT
+            if side == 1:
+                fa *= 0.5
+            side = 1
+        if abs(T - prev) <= opts.xtol or abs(fT) <= 1e-12 * (abs(S.w) + abs(fT - S.w)):
+            break
+        prev = T
 
 
 def _cold_check(S: _Search, Tstar: float, kept: Solution, rounds: int, what: str) -> tuple[Solution | None, str]:
@@ -434,7 +528,7 @@ def _by_law(
 ) -> tuple[int, str, int]:
     """The search of a rest-to-rest task (module docstring): retiming maps every discrete trajectory of one
     horizon onto one of another with ``J T^3`` unchanged, so the branch of the cold ``seed`` has its optimum at
-    :func:`law_horizon` exactly, where a warm solve retimes it (what the scan and Brent converge to, to
+    :func:`law_horizon` exactly, where a warm solve retimes it (what the scan and the 1-D search converge to, to
     ``xtol``); then the cold check of step 3 at that horizon, a lower branch restarting the search from it."""
     opts, branch, rounds, note = S.opts, seed, 0, ""
     while branch.success:

@@ -32,7 +32,14 @@ HELPERS = {"common", "limits_check"}
 """The modules of benchmarks/ that are not commands (benchmarks/__init__.py says what they hold)."""
 MODULES = sorted(m.name for m in pkgutil.iter_modules(benchmarks.__path__))
 COMMANDS = [m for m in MODULES if m not in HELPERS]
-NEEDS_CASADI = {"casadi_midpoint", "bench_expert", "physical_arms", "final_value_check", "torque_limits"}
+NEEDS_CASADI = {
+    "casadi_midpoint",
+    "bench_expert",
+    "physical_arms",
+    "final_value_check",
+    "torque_limits",
+    "free_time_scan",
+}
 """The commands that import the CasADi reference (the ``bench`` extra) at module level."""
 
 
@@ -147,6 +154,7 @@ def test_an_unwritable_markdown_file_is_refused_before_any_work(name, tmp_path, 
         ("expert_large_n", ["--extra-tol", "-1"], "--extra-tol"),
         ("expert_profile", ["--compare", "/nonexistent.npz"], "--compare"),
         ("free_time_curve", ["--bounds", "3", "1"], "--bounds"),
+        ("free_time_scan", ["--n-elbow", "-1"], "--n-elbow"),
         ("handover", ["--agent", "zero", "--m", "1,x"], "--m"),
         ("handover", ["--agent", "zero", "--env", "CartPole-v1"], "unknown env id"),
         ("torque_limits", ["--elbow-tasks", "200"], "--elbow-tasks"),

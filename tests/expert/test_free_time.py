@@ -13,7 +13,14 @@ import numpy as np
 import pytest
 
 from expert import paper_problem, solve
-from expert.variants.free_time import FreeTimeOptions, FreeTimeSolution, rest_to_rest, solve_free_time
+from expert.variants.free_time import (
+    FreeTimeOptions,
+    FreeTimeSolution,
+    fixed_horizon,
+    horizon_derivative,
+    rest_to_rest,
+    solve_free_time,
+)
 
 N = 16
 
@@ -89,7 +96,7 @@ def test_problem4_interior_optimum_without_a_scaling_law():
     w = 10.0
     r = solve_free_time(p, T_bounds=(0.5, 5.0), time_weight=w, solve=solve)
     assert r.success and r.bound_active is None
-    assert r.n_cold == 9 + 1  # not rest to rest: a cold scan (9) and the cold check
+    assert r.n_cold == 1 + 2 + 1  # not rest to rest: the start, a cold scan at the two ends, the cold check
     # better than cold solves at horizons of its own choosing (a warm chain from T = 1 alone ends at 88.47)
     for T in (2.5, 3.5, 3.9, 4.5):
         assert r.objective < solve(dataclasses.replace(p, T=T)).cost + w * T
@@ -122,6 +129,33 @@ def test_bad_arguments_raise():
         FreeTimeOptions(xtol=0.0)
     with pytest.raises(ValueError, match="cold_scan"):
         FreeTimeOptions(cold_scan=1)
+    for bad in (1, 10, 2.0):
+        with pytest.raises(ValueError, match="n_cold_scan"):
+            FreeTimeOptions(n_cold_scan=bad)
+
+
+@pytest.mark.parametrize("k", [1, 4])
+def test_horizon_derivative_is_the_slope_of_the_optimal_energy(k):
+    """The envelope theorem: dJ/dT from one solution equals central differences of warm re-solves, also where
+    the initial velocity is not zero (problem 4) and a rest-to-rest task's law gives -3 J / T."""
+    p = paper_problem(k, N=N)
+    T, e = 1.3, 1e-5
+    sol = solve(fixed_horizon(p, T))
+    up, dn = (solve(fixed_horizon(p, T + s * e), guess=sol).cost for s in (1, -1))
+    d = horizon_derivative(sol)
+    assert d == pytest.approx((up - dn) / (2 * e), rel=1e-6)
+    if k == 1:
+        assert d == pytest.approx(-3.0 * sol.cost / T, rel=1e-9)
+
+
+def test_the_cold_scan_at_the_ends_reaches_the_every_point_optimum_of_problem_4():
+    """Problem 4's warm chains end on different branches; the default cold scan (the two ends) finds the same
+    optimum as a cold solve at every scan point, with fewer cold solves (results/free_time_scan.md)."""
+    p = paper_problem(4, N=N)
+    every = solve_free_time(p, (0.5, 5.0), 10.0, FreeTimeOptions(n_cold_scan=9), solve=solve)
+    ends = solve_free_time(p, (0.5, 5.0), 10.0, solve=solve)
+    assert every.n_cold == 9 + 1 and ends.n_cold < every.n_cold
+    assert ends.objective == pytest.approx(every.objective, rel=1e-9)
 
 
 def test_failed_inner_solves_are_reported_not_hidden():
