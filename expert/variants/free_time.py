@@ -251,7 +251,7 @@ class _Search:
         self.n_solves = 0
         self.n_cold = 0
         self._dF: dict[tuple[float, int], float] = {}
-        self._tried: dict[tuple[float, int], Solution] = {}
+        self._tried: dict[float, list[tuple[float, float]]] = {}
 
     def _record(self, T: float, sol: Solution, cold: bool) -> Solution:
         """Count the solve, keep the lowest converged J per horizon, return ``sol`` itself."""
@@ -270,13 +270,18 @@ class _Search:
         if guess is None:
             solved = [t for t, s in self.best.items() if s.success] or list(self.best)
             guess = self.best[min(solved, key=lambda t: abs(math.log(t / T)))]
-        self._tried[(T, id(guess))] = guess  # (the guess kept alive: its id stays its own)
+        self._tried.setdefault(T, []).append((guess.problem.T, guess.cost))
         sol = self.solve(fixed_horizon(self.problem, T), guess=guess, options=self.warm_options)
         return self._record(T, sol, False)
 
     def tried(self, T: float, guess: Solution) -> bool:
-        """Whether ``T`` was already solved warm from ``guess`` (the same solve again would give the same)."""
-        return (T, id(guess)) in self._tried
+        """Whether ``T`` was already solved warm from a solution at ``guess``'s horizon with its J (to 1e-9
+        relative): the same branch there, so the same solve again (a cold solve at a scan end that found the
+        warm chain's optimum adds nothing to the sweep)."""
+        return any(
+            Tg == guess.problem.T and abs(Jg - guess.cost) <= 1e-9 * abs(guess.cost)
+            for Tg, Jg in self._tried.get(T, [])
+        )
 
     def F(self, T: float) -> float:
         s = self.best.get(T)
