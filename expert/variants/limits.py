@@ -76,11 +76,12 @@ number of continuation solves, a message).  ``local_minimum`` is None: the certi
 
 ## Linear algebra
 
-The compiled residual and assembly of :mod:`expert.core.system` serve the unconstrained problem only.  Here the
-Jacobian is assembled generically from the Hessian of ``G_lim`` (block tridiagonal with 11x11 blocks, 21 sub- and
-super-diagonals in the natural ordering) and factorised by the band solver of every Newton loop
-(:mod:`expert.core.band`, compiled for this width): O(N) per Newton step.  ``tests/expert/test_limits.py`` checks the gradient and Hessian against
-finite differences and the residual's Jacobian against finite differences of the residual.
+The residual and the Jacobian (block tridiagonal with 11x11 blocks, 21 sub- and super-diagonals in the natural
+ordering) are compiled kernels (:mod:`expert.variants.limits_kernels`), factorised by the band solver of every
+Newton loop (:mod:`expert.core.band`, compiled for this width): O(N) per Newton step, less than half the NumPy
+assembly's time (:func:`residual`, :func:`jacobian_blocks` and :func:`_band`, kept as the reference).
+``tests/expert/test_limits.py`` checks the gradient and Hessian against finite differences, the residual's
+Jacobian against finite differences of the residual, and the kernels against the NumPy reference.
 """
 
 from __future__ import annotations
@@ -94,11 +95,13 @@ from typing import NamedTuple
 import numpy as np
 
 from expert.core import formulation as fm
+from expert.core import system as sy
 from expert.core.band import band_solver
 from expert.core.discretization import Discretization, interval_blocks
 from expert.core.nodes import nodes_from_trajectory, trajectory_from_nodes
-from expert.problem import Problem
+from expert.problem import Problem, paper_problem
 from expert.solution import Solution, SolveFn, SolverOptions
+from expert.variants import limits_kernels as lk
 
 __all__ = [
     "NL",
@@ -199,6 +202,18 @@ class LimitedDiscretization:
         X = self.full(U)
         return np.hstack([0.5 * (X[:-1] + X[1:]), (X[1:] - X[:-1]) / self.h])
 
+    @functools.cached_property
+    def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(X0, cf, lim, fixed, target)`` as the kernels of :mod:`expert.variants.limits_kernels` take them."""
+        cf = self.base.cf
+        return (
+            np.ascontiguousarray(self.X0),
+            sy.pack(cf.alpha, cf.beta, cf.delta, cf.S1, cf.S2, self.h),
+            np.array([self.umax, self.mu], dtype=np.float64),
+            self.fixed.astype(np.int64),
+            np.ascontiguousarray(self.target),
+        )
+
 
 def residual(d: LimitedDiscretization, U: np.ndarray) -> np.ndarray:
     """R ``(N, 11)``: eq. (38) at nodes 1..N-1, transversality (39) at node N for the free components
@@ -229,7 +244,7 @@ _BAND = band_solver(_K, _K)
 
 def _band(diag, lower, upper) -> np.ndarray:
     """The band storage ``(11 N, ldab)`` of :mod:`expert.core.band` of the block tridiagonal matrix (natural
-    ordering)."""
+    ordering): the NumPy reference of :func:`expert.variants.limits_kernels.assemble`."""
     N = diag.shape[0]
     abT = _BAND.storage(NL * N)
     flat = abT.reshape(-1)
@@ -255,8 +270,18 @@ def _band_index(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return at(b + i, b + j), at(b[1:] + i, b[:-1] + j), at(b[:-1] + i, b[1:] + j)
 
 
+def _residual_compiled(d: LimitedDiscretization, U: np.ndarray) -> np.ndarray:
+    """:func:`residual` by the compiled kernel (:mod:`expert.variants.limits_kernels`)."""
+    X0, cf, lim, fixed, target = d.packed
+    R = np.empty((d.N, NL))
+    lk.residual(np.ascontiguousarray(U), X0, cf, lim, fixed, target, R)
+    return R
+
+
 def _direction(d: LimitedDiscretization, U: np.ndarray, R: np.ndarray) -> np.ndarray | None:
-    abT = _band(*jacobian_blocks(d, U))
+    X0, cf, lim, fixed, _ = d.packed
+    abT = _BAND.storage(NL * d.N)
+    lk.assemble(np.ascontiguousarray(U), X0, cf, lim, fixed, _K, _BAND.kv, abT)
     if not np.all(np.isfinite(abT)):
         return None
     piv = np.empty(abT.shape[0], dtype=np.int64)
@@ -268,12 +293,11 @@ def _direction(d: LimitedDiscretization, U: np.ndarray, R: np.ndarray) -> np.nda
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the limited system's band solver."""
-    abT = _BAND.storage(NL)
-    abT[:, _BAND.kv] = 1.0
-    piv = np.empty(NL, dtype=np.int64)
-    _BAND.lu(abT, piv)
-    _BAND.solve(abT, piv, np.ones(NL))
+    """Compile (or load from numba's cache) the limited system's kernels and band solver."""
+    d = LimitedDiscretization(Discretization.from_problem(paper_problem(1, N=2)), 1.0, 1e-2)
+    U = np.full((d.N, NL), 0.1)
+    U[:, NL - 1] = np.cumsum(np.full(d.N, 0.5 * d.h))
+    _direction(d, U, _residual_compiled(d, U))
 
 
 class NewtonOutcome(NamedTuple):
@@ -296,7 +320,7 @@ def newton(d: LimitedDiscretization, U0: np.ndarray, *, tol: float = 1e-10, max_
     U = np.array(U0, dtype=np.float64).reshape(d.N, NL)
     U[-1, d.fixed] = d.target[d.fixed]
     with np.errstate(all="ignore"):
-        R = residual(d, U)
+        R = _residual_compiled(d, U)
         rn = float(np.max(np.abs(R)))
         for it in range(max_iter + 1):
             if not math.isfinite(rn):
@@ -319,7 +343,7 @@ def newton(d: LimitedDiscretization, U0: np.ndarray, *, tol: float = 1e-10, max_
             f0 = float(np.sum(R * R))
             while a > 1e-10:
                 Un = U + a * D
-                Rn = residual(d, Un)
+                Rn = _residual_compiled(d, Un)
                 fn = float(np.sum(Rn * Rn))
                 if math.isfinite(fn) and fn <= (1.0 - 1e-4 * a) * f0:
                     break

@@ -67,6 +67,24 @@ def test_banded_jacobian_is_the_derivative_of_the_residual(k):
         np.testing.assert_allclose(J[:, j], fd, atol=1e-6 * (1 + np.abs(fd).max()))
 
 
+@pytest.mark.parametrize("k, mu", [(1, 0.0), (2, 0.3), (4, 1e-2)])
+def test_compiled_kernels_are_the_numpy_system(k, mu):
+    """expert.variants.limits_kernels (what the Newton loop runs) against the NumPy residual and band assembly
+    above, fixed final rows included (problems 1 and 2: every final state fixed; 4: free theta1, dtheta1)."""
+    p = paper_problem(k, N=7)
+    d = L.LimitedDiscretization(Discretization.from_problem(p), 2.0, mu)
+    rng = np.random.default_rng(k)
+    U = rng.normal(size=(p.N, L.NL))
+    U[:, -1] = np.cumsum(0.1 + np.abs(rng.normal(size=p.N))) * p.h
+    R = L.residual(d, U)
+    np.testing.assert_allclose(L._residual_compiled(d, U), R, rtol=0, atol=1e-13 * np.abs(R).max())
+    ref = L._band(*L.jacobian_blocks(d, U))
+    X0, cf, lim, fixed, _ = d.packed
+    abT = L._BAND.storage(L.NL * p.N)
+    L.lk.assemble(U, X0, cf, lim, fixed, L._K, L._BAND.kv, abT)
+    np.testing.assert_allclose(abT, ref, rtol=0, atol=1e-13 * np.abs(ref).max())
+
+
 def _check_kkt(sol, umax):
     nu = np.asarray(sol.info["limits"]["nu"])
     on = np.asarray(sol.info["on_limit"])
