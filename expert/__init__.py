@@ -27,7 +27,7 @@ from expert.variants import limits as _limits
 
 
 def warm_up_kernels() -> None:
-    """Compile (or load from numba's cache) the expert's kernels: the core's and the torque limits' band solver."""
+    """Compile (or load from numba's cache) the expert's kernels: the core's and the torque limits' (their kernels and band solver)."""
     _warm_up_core()
     _limits.warm_up()
 
