@@ -164,7 +164,14 @@ def band_solver(kl: int, ku: int) -> BandSolver:
     LDAB = 2 * KL + KU + 1
     LV = max(KL, VECTOR_WIDTH)
 
-    @njit(cache=True, nogil=True)
+    def jit(f):
+        # One numba cache index per width: every width's functions would otherwise share one index file (its name
+        # is the qualified name and line), and two processes compiling two widths at once (pytest-xdist, a pool)
+        # can both number their data file 1, leaving an index whose entry for one width loads the other's code.
+        f.__qualname__ = f"{f.__qualname__}_kl{KL}_ku{KU}"
+        return njit(cache=True, nogil=True)(f)
+
+    @jit
     def band_lu(abT, piv):
         """LU factorisation with partial pivoting of the band matrix in ``abT``, in place (LAPACK ``dgbtf2``).
 
@@ -231,7 +238,7 @@ def band_solver(kl: int, ku: int) -> BandSolver:
                 info = j + 1
         return info
 
-    @njit(cache=True, nogil=True)
+    @jit
     def band_solve(lu, piv, b):
         """Solve ``A x = b`` in place with the factorisation of ``band_lu`` (LAPACK ``dgbtrs``, no transpose).
 
@@ -286,7 +293,7 @@ def band_solver(kl: int, ku: int) -> BandSolver:
                 if j >= 1:
                     cur = b[ju - one]
 
-    @njit(cache=True, nogil=True)
+    @jit
     def band_matvec(abT, x, y):
         """``y = A x`` for the (unfactorised) band matrix ``abT``."""
         n = abT.shape[0]
@@ -298,7 +305,7 @@ def band_solver(kl: int, ku: int) -> BandSolver:
                 for i in range(max(0, j - KU), min(n, j + KL + 1)):
                     y[i] += abT[j, KV + i - j] * xj
 
-    @njit(cache=True, nogil=True)
+    @jit
     def add_diagonal(abT, src, idx, value):
         """``abT = src`` with ``value`` added to the diagonal entries ``idx`` (band positions)."""
         n = src.shape[0]
@@ -308,7 +315,7 @@ def band_solver(kl: int, ku: int) -> BandSolver:
         for i in idx:
             abT[i, KV] += value
 
-    @njit(cache=True, nogil=True)
+    @jit
     def band_blocks(abT, perm, diag, lower):
         """The node blocks of the assembled (unfactorised) band matrix ``abT`` (band ordering ``perm``: band
         position of natural unknown ``i``): ``diag[j] = A[node j, node j]`` ``(N, m, m)`` and ``lower[j - 1] =

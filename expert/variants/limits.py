@@ -237,16 +237,36 @@ def jacobian_blocks(d: LimitedDiscretization, U: np.ndarray) -> tuple[np.ndarray
     return tuple(interval_blocks(hessian(d.base.cf, d.umax, d.mu, d.points(U)), d.h, d.fixed))
 
 
-_K = 2 * NL - 1  # sub- and super-diagonals of a block tridiagonal matrix with 11x11 blocks
+_ORDER = {
+    "elbow": (10, 9, 0, 4, 7, 5, 2, 1, 3, 6, 8),
+    "shoulder": (10, 9, 0, 4, 7, 6, 2, 1, 3, 5, 8),
+}
+"""Components of a node in the band ordering of the compiled Newton loop: X11, X10, then the 9-component system's
+order (:mod:`expert.core.discretization`).  The Jacobian then has :data:`_K` sub- and super-diagonals, against 18
+in the natural ordering (21 for a generic block tridiagonal matrix with 11x11 blocks): the LU's work falls with
+their square (``tests/expert/test_limits.py`` measures both widths on the Jacobian's pattern)."""
+_K = 14
 _BAND = band_solver(_K, _K)
 """The band solver of the limited system (:mod:`expert.core.band`, the one of every Newton loop)."""
+_K_NATURAL = 2 * NL - 1
+_BAND_NATURAL = band_solver(_K_NATURAL, _K_NATURAL)
+"""The band solver of the natural ordering: the NumPy reference's (:func:`_band`)."""
+
+
+@functools.lru_cache(maxsize=4)
+def _positions(variant: str) -> np.ndarray:
+    """Position of each component inside a node's block in the band ordering (:data:`_ORDER`)."""
+    pos = np.empty(NL, dtype=np.int64)
+    pos[list(_ORDER[variant])] = np.arange(NL)
+    pos.setflags(write=False)
+    return pos
 
 
 def _band(diag, lower, upper) -> np.ndarray:
     """The band storage ``(11 N, ldab)`` of :mod:`expert.core.band` of the block tridiagonal matrix (natural
     ordering): the NumPy reference of :func:`expert.variants.limits_kernels.assemble`."""
     N = diag.shape[0]
-    abT = _BAND.storage(NL * N)
+    abT = _BAND_NATURAL.storage(NL * N)
     flat = abT.reshape(-1)
     d, lo, up = _band_index(N)
     flat[d] = diag.reshape(-1)
@@ -260,7 +280,7 @@ def _band(diag, lower, upper) -> np.ndarray:
 def _band_index(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Flat positions in the band storage of the entries of the diagonal, lower and upper blocks (C order of
     ``(N, 11, 11)`` and ``(N - 1, 11, 11)``): ``A[r, c]`` sits at ``c ldab + kv + r - c``."""
-    kv, ldab = _BAND.kv, _BAND.ldab
+    kv, ldab = _BAND_NATURAL.kv, _BAND_NATURAL.ldab
     i, j = np.meshgrid(np.arange(NL), np.arange(NL), indexing="ij")
     b = np.arange(N)[:, None, None] * NL
 
@@ -280,16 +300,21 @@ def _residual_compiled(d: LimitedDiscretization, U: np.ndarray) -> np.ndarray:
 
 def _direction(d: LimitedDiscretization, U: np.ndarray, R: np.ndarray) -> np.ndarray | None:
     X0, cf, lim, fixed, _ = d.packed
+    pos = _positions("elbow" if d.base.cf.S1 == 1.0 else "shoulder")
     abT = _BAND.storage(NL * d.N)
-    lk.assemble(np.ascontiguousarray(U), X0, cf, lim, fixed, _K, _BAND.kv, abT)
+    if lk.assemble(np.ascontiguousarray(U), X0, cf, lim, fixed, pos, _K, _BAND.kv, abT) != 0:
+        raise RuntimeError("expert.variants.limits: the band ordering does not hold the Jacobian's pattern")
     if not np.all(np.isfinite(abT)):
         return None
     piv = np.empty(abT.shape[0], dtype=np.int64)
     if _BAND.lu(abT, piv) != 0:
         return None
-    x = -R.ravel()
+    x = np.empty((d.N, NL))
+    x[:, pos] = -R  # the band ordering: component c of a node at position pos[c]
+    x = x.ravel()
     _BAND.solve(abT, piv, x)
-    return x.reshape(d.N, NL) if np.all(np.isfinite(x)) else None
+    D = x.reshape(d.N, NL)[:, pos]
+    return D if np.all(np.isfinite(D)) else None
 
 
 def warm_up() -> None:

@@ -14,7 +14,8 @@ the caller's to check; non-finite inputs propagate to non-finite outputs.
 | ``cf`` | ``(6,)`` float64: ``alpha, beta, delta, S1, S2, h`` (:func:`expert.core.system.pack`) |
 | ``lim`` | ``(2,)`` float64: ``u_max, mu`` |
 | ``fixed`` | ``(11,)`` int64 0/1: components imposed at node N (their rows are ``U_N,i - target_i``) |
-| ``abT`` | ``(11 N, ldab)``: the band storage of :mod:`expert.core.band` in the natural ordering (``kl = ku = 21``) |
+| ``pos`` | ``(11,)`` int64: position of each component inside a node's block (``expert.variants.limits._ORDER``) |
+| ``abT`` | ``(11 N, ldab)``: the band storage of :mod:`expert.core.band` in that ordering |
 """
 
 from __future__ import annotations
@@ -155,9 +156,9 @@ def residual(U, X0, cf, lim, fixed, target, R):
 
 
 @njit(cache=True, nogil=True)
-def assemble(U, X0, cf, lim, fixed, kl, kv, abT):
-    """dR/dU at ``U`` into the band storage ``abT`` (natural ordering, ``kl`` sub-diagonals, the main diagonal in
-    column ``kv``): interval ``k`` adds ``h P^T H_k P`` with ``P = [[I/2, I/2], [-I/h, I/h]]``
+def assemble(U, X0, cf, lim, fixed, pos, kl, kv, abT):
+    """dR/dU at ``U`` into the band storage ``abT`` (component ``c`` of a node at position ``pos[c]`` of its block,
+    ``kl`` sub-diagonals, the main diagonal in column ``kv``): interval ``k`` adds ``h P^T H_k P`` with ``P = [[I/2, I/2], [-I/h, I/h]]``
     (:func:`expert.variants.limits.jacobian_blocks`); the rows of the fixed components of node N are unit rows."""
     h = cf[5]
     invh = 1.0 / h
@@ -168,27 +169,36 @@ def assemble(U, X0, cf, lim, fixed, kl, kv, abT):
             abT[r, c] = 0.0
     z = np.empty(2 * n)
     H = np.empty((2 * n, 2 * n))
+    out = 0
     for k in range(N):
         _point(U, X0, k, invh, z)
         _hessian(z, cf, lim, H)
         rb = n * k  # node k + 1 = U row k
         ra = n * (k - 1)  # node k = U row k - 1 (node 0 is known)
         for i in range(n):
+            pi = pos[i]
             for j in range(n):
+                pj = pos[j]
                 A = 0.25 * h * H[i, j]
                 B = 0.5 * H[i, n + j]
                 Bt = 0.5 * H[n + i, j]
                 C = H[n + i, n + j] * invh
-                abT[rb + j, kv + i - j] += A + B + Bt + C  # (b_i, b_j)
+                if A == 0.0 and B == 0.0 and Bt == 0.0 and C == 0.0:
+                    continue  # outside the pattern (and outside the band of the ordering)
+                if abs(pi - pj) > kl or n + pj - pi > kl:  # the offsets written below
+                    out = -1  # an entry the band cannot hold: the ordering does not fit the pattern
+                    continue
+                abT[rb + pj, kv + pi - pj] += A + B + Bt + C  # (b_i, b_j)
                 if k > 0:
                     Lab = A + B - Bt - C  # d^2 L_k / da_i db_j
-                    abT[ra + j, kv + i - j] += A - B - Bt + C  # (a_i, a_j)
-                    abT[rb + j, kv + (ra + i) - (rb + j)] += Lab  # (a_i, b_j)
-                    abT[ra + i, kv + (rb + j) - (ra + i)] += Lab  # (b_j, a_i)
+                    abT[ra + pj, kv + pi - pj] += A - B - Bt + C  # (a_i, a_j)
+                    abT[rb + pj, kv + (ra + pi) - (rb + pj)] += Lab  # (a_i, b_j)
+                    abT[ra + pi, kv + (rb + pj) - (ra + pi)] += Lab  # (b_j, a_i)
     last = n * (N - 1)
     for c in range(n):
         if fixed[c]:
-            r = last + c
+            r = last + pos[c]
             for col in range(max(0, r - kl), min(n * N, r + kl + 1)):
                 abT[col, kv + r - col] = 0.0
             abT[r, kv] = 1.0
+    return out

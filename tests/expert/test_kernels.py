@@ -80,8 +80,9 @@ def test_band_lu_matches_lapack_and_dense_solve(k):
     np.testing.assert_allclose(Js @ ws.solve_factored(rhs), rhs, atol=1e-8 * np.max(np.abs(rhs)) * np.linalg.cond(Js))
 
 
-WIDTHS = [(12, 12), (21, 21), (3, 5)]
-"""Band widths: the 9-component system's, the torque limits' (expert.variants.limits) and an unsymmetric one."""
+WIDTHS = [(12, 12), (14, 14), (21, 21), (3, 5)]
+"""Band widths: the 9-component system's, the torque limits' (expert.variants.limits, and its NumPy reference's in
+the natural ordering) and an unsymmetric one."""
 
 
 def _random_band(rng, n, kl, ku, spread=0):
@@ -170,9 +171,16 @@ def test_every_newton_loop_has_the_one_band_solver():
     """The 9-component system's loops and the torque limits' Newton loop factorise with expert.core.band."""
     from expert.variants import limits
 
-    assert K.BAND is band.band_solver(12, 12) and limits._BAND is band.band_solver(21, 21)
+    assert K.BAND is band.band_solver(12, 12) and limits._BAND is band.band_solver(14, 14)
     with pytest.raises(ValueError, match="band widths"):
         band.band_solver(-1, 2)
+
+
+def test_every_band_width_has_its_own_numba_cache_index():
+    """The cache file of a compiled function is named by its qualified name and line: one per width, or two
+    processes compiling two widths at once could leave one index entry pointing at the other width's code."""
+    names = {band.band_solver(*w).lu.py_func.__qualname__ for w in WIDTHS}
+    assert len(names) == len(WIDTHS)
 
 
 def test_vector_register_update_is_the_scalar_loop_bit_for_bit():

@@ -55,7 +55,7 @@ def test_banded_jacobian_is_the_derivative_of_the_residual(k):
     U = rng.normal(size=(p.N, L.NL))
     U[:, -1] = np.cumsum(np.full(p.N, 0.7)) * p.h  # s > 0 for the barrier
     abT = L._band(*L.jacobian_blocks(d, U))  # the band storage of expert.core.band: abT[j, kv + i - j] = A[i, j]
-    n, K = p.N * L.NL, L._K
+    n, K = p.N * L.NL, L._K_NATURAL
     J = np.zeros((n, n))
     for j in range(n):
         for i in range(max(0, j - K), min(n, j + K + 1)):
@@ -78,11 +78,42 @@ def test_compiled_kernels_are_the_numpy_system(k, mu):
     U[:, -1] = np.cumsum(0.1 + np.abs(rng.normal(size=p.N))) * p.h
     R = L.residual(d, U)
     np.testing.assert_allclose(L._residual_compiled(d, U), R, rtol=0, atol=1e-13 * np.abs(R).max())
-    ref = L._band(*L.jacobian_blocks(d, U))
+    ref = _dense(L._band(*L.jacobian_blocks(d, U)), L._K_NATURAL)
     X0, cf, lim, fixed, _ = d.packed
+    pos = L._positions(p.passive)
     abT = L._BAND.storage(L.NL * p.N)
-    L.lk.assemble(U, X0, cf, lim, fixed, L._K, L._BAND.kv, abT)
-    np.testing.assert_allclose(abT, ref, rtol=0, atol=1e-13 * np.abs(ref).max())
+    assert L.lk.assemble(U, X0, cf, lim, fixed, pos, L._K, L._BAND.kv, abT) == 0
+    perm = (np.arange(p.N)[:, None] * L.NL + pos[None, :]).ravel()  # band position of each natural unknown
+    got = _dense(abT, L._K)[np.ix_(perm, perm)]
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13 * np.abs(ref).max())
+
+
+def _dense(abT, K):
+    """The matrix of the band storage ``abT[j, 2 K + i - j] = A[i, j]`` (kl = ku = K)."""
+    n = abT.shape[0]
+    A = np.zeros((n, n))
+    for j in range(n):
+        for i in range(max(0, j - K), min(n, j + K + 1)):
+            A[i, j] = abT[j, 2 * K + i - j]
+    return A
+
+
+def test_the_band_ordering_is_narrower_than_the_natural_one():
+    """The Jacobian's pattern (generic point, both joints): 14 sub- and super-diagonals in the band ordering, 18 in
+    the natural one (the generic block-tridiagonal bound: 21)."""
+    for k in (1, 4):
+        p = paper_problem(k, N=6)
+        d = L.LimitedDiscretization(Discretization.from_problem(p), 2.0, 0.3)
+        rng = np.random.default_rng(k)
+        U = rng.normal(size=(p.N, L.NL))
+        U[:, -1] = np.cumsum(np.full(p.N, 0.7)) * p.h
+        A = _dense(L._band(*L.jacobian_blocks(d, U)), L._K_NATURAL)
+        pos = L._positions(p.passive)
+        perm = (np.arange(p.N)[:, None] * L.NL + pos[None, :]).ravel()
+        B = np.zeros_like(A)
+        B[np.ix_(perm, perm)] = A  # B[perm[a], perm[b]] = A[a, b]: the band ordering
+        width = lambda M: int(np.max(np.abs(np.subtract(*np.nonzero(M)))))  # noqa: E731
+        assert (width(A), width(B)) == (18, L._K) == (18, 14)
 
 
 def _check_kkt(sol, umax):
