@@ -78,7 +78,7 @@ number of continuation solves, a message).  ``local_minimum`` is None: the certi
 
 The residual and the Jacobian (block tridiagonal with 11x11 blocks, 21 sub- and super-diagonals in the natural
 ordering) are compiled kernels (:mod:`expert.variants.limits_kernels`), factorised by the band solver of every
-Newton loop (:mod:`expert.core.band`, compiled for this width): O(N) per Newton step, less than half the NumPy
+Newton loop (:mod:`expert.core.band`, compiled for this width): O(N) per Newton step, about a third of the NumPy
 assembly's time (:func:`residual`, :func:`jacobian_blocks` and :func:`_band`, kept as the reference).
 ``tests/expert/test_limits.py`` checks the gradient and Hessian against finite differences, the residual's
 Jacobian against finite differences of the residual, and the kernels against the NumPy reference.
