@@ -45,6 +45,7 @@ from training.atlas.store import Atlas
 from training.common.registry import load_agent, read_agent_json
 from training.common.spec import env_spec
 from training.evaluate import evaluate
+from training.learners.neural_plan.train import evaluate_on_points
 from training.suites import SUITES, default_suite, load_suite
 
 LATENCY_TASKS = 20
@@ -152,7 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     unexplained = f"{rounds[-1]['unexplained']} of {rounds[-1]['checked']}" if rounds else "-"
     s = cov.summary()
     q = s["ratio_quantiles"]
-    h = hist.get("heldout", {})
+    h = evaluate_on_points(agents["neural-plan"].model, atlas)  # with this code's statistics, not the fit's
     bpe, ppe, mis = (
         h.get("branch_plan_error") or {},
         h.get("policy_plan_error") or {},
@@ -181,12 +182,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         "**The model** (plan error: relative L2 of the canonical controls on the atlas's held-out points)",
         "",
         "| pieces | parameters | bytes | plan error of each branch's network, median / q90 | "
-        "policy's plan error, median / q90 | gate accuracy | J(chosen)/J(lowest) of the gate's mistakes, median | "
-        "fit wall [s] |",
+        "policy's plan error, median / q90 | gate accuracy | J(chosen)/J(lowest) of the gate's mistakes, median "
+        "(mistakes onto a branch the atlas did not solve there) | fit wall [s] |",
         "|---|---|---|---|---|---|---|---|",
         f"| {len(hist.get('pieces', []))} | {hist.get('parameters', '-')} | {hist.get('bytes', '-')} | "
         f"{_pct(bpe.get('median'))} / {_pct(bpe.get('q90'))} | {_pct(ppe.get('median'))} / {_pct(ppe.get('q90'))} | "
-        f"{_pct(h.get('gate_accuracy'))} | {_f(mis.get('median'), '.2f')} | {_f(hist.get('wall_s'), '.0f')} |",
+        f"{_pct(h.get('gate_accuracy'))} | {_f(mis.get('median'), '.2f')} ({mis.get('unknown', '-')} of "
+        f"{mis.get('mistakes', '-')}) | {_f(hist.get('wall_s'), '.0f')} |",
         "",
         "**What limits it**: the suite's tasks by coverage and success",
         "",

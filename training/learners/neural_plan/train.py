@@ -427,16 +427,18 @@ def evaluate_on_points(model: NeuralPlan, atlas: Atlas) -> dict:
         mine = np.flatnonzero((h.rows["point"] == i) & (h.rows["branch"] == b))
         ratio.append(h.rows["J"][mine[0]] / h.rows["J"][r] if len(mine) else math.inf)
     q = lambda a, p: float(np.quantile(a, p)) if len(a) else None  # noqa: E731
-    ratio = np.array(ratio)
+    ratio, wrong = np.array(ratio), ~np.array(right, dtype=bool)
+    known = ratio[wrong & np.isfinite(ratio)]  # a mistake onto a branch the atlas did not solve there: unknown J
     return {
         "points": int(np.sum(low >= 0)),
         "branch_plan_error": {"median": q(own, 0.5), "q90": q(own, 0.9), "n": len(own)},
         "policy_plan_error": {"median": q(policy, 0.5), "q90": q(policy, 0.9)},
         "gate_accuracy": float(np.mean(right)) if right else None,
         "gate_mistakes_energy": {
-            "median": q(ratio[~np.array(right)], 0.5) if (~np.array(right)).any() else None,
-            "max": float(np.max(ratio)) if len(ratio) else None,
-            "unknown": int(np.sum(~np.isfinite(ratio))),
+            "median": q(known, 0.5),
+            "max": float(np.max(known)) if len(known) else None,
+            "mistakes": int(np.sum(wrong)),
+            "unknown": int(np.sum(wrong & ~np.isfinite(ratio))),
         },
     }
 
