@@ -36,7 +36,7 @@ plan_network: {epochs: 150}   # fitted to the plan library's entries of the same
 per_env:
   RRPassiveElbow-v0:
     plan_library: {extra_tasks: 8000}
-  RRPassiveShoulder-v0:       # no neural plan yet: one seed's fit took 89 min (results/neural_plan_shoulder.md)
+  RRPassiveShoulder-v0:       # no neural plan yet: measured outside over 3 seeds, ~24 min a seed (results/neural_plan_shoulder_seed*.md), 96-100 % at J/J* 1.18-1.26
     agents: [bc, dagger, dart, ppo, plan-library, plan-network, ppo-residual]
     atlas: {rounds: 1}
 example_tasks: 2
