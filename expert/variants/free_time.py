@@ -70,7 +70,6 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from expert.core import formulation as fm
-from expert.core.discretization import Discretization
 from expert.core.nodes import nodes_from_trajectory
 from expert.problem import Problem
 from expert.solution import Solution, SolveFn, SolverOptions
@@ -232,12 +231,12 @@ def horizon_derivative(sol: Solution) -> float:
     differences of warm re-solves to about 1e-9 relative and costs one evaluation of G and its gradient.
     """
     p = sol.problem
-    d = Discretization.from_problem(fixed_horizon(p, p.T))
+    cf = fm.coefficients(p.params, p.passive)
     X = nodes_from_trajectory(sol.x, sol.u, sol.lam, p.h)
     n = X.shape[1]
     z = np.hstack([0.5 * (X[:-1] + X[1:]), np.diff(X, axis=0) / p.h])
-    G = fm.integrand(d.cf, z)
-    g = fm.gradient(d.cf, z)
+    G = fm.integrand(cf, z)
+    g = fm.gradient(cf, z)
     return float(np.sum(G - np.sum(z[:, n:] * g[:, n:], axis=1))) / p.N
 
 
@@ -250,7 +249,7 @@ class _Search:
         self.best: dict[float, Solution] = {}
         self.n_solves = 0
         self.n_cold = 0
-        self._dF: dict[tuple[float, int], float] = {}
+        self._dF: dict[float, tuple[Solution, float]] = {}
         self._tried: dict[float, list[tuple[float, float]]] = {}
 
     def _record(self, T: float, sol: Solution, cold: bool) -> Solution:
@@ -292,10 +291,10 @@ class _Search:
         s = self.best.get(T)
         if s is None or not s.success:
             return math.nan
-        key = (T, id(s))
-        if key not in self._dF:
-            self._dF[key] = horizon_derivative(s) + self.w
-        return self._dF[key]
+        kept = self._dF.get(T)
+        if kept is None or kept[0] is not s:  # computed for the solution kept at T now, not a replaced one
+            kept = self._dF[T] = (s, horizon_derivative(s) + self.w)
+        return kept[1]
 
     def evaluate(self, T: float) -> float:
         if T not in self.best:
