@@ -49,6 +49,7 @@ __all__ = [
     "PAIR_C",
     "pack",
     "residual",
+    "fixed_rows_and_max",
     "assemble",
     "residual_scale",
     "solve_natural",
@@ -163,16 +164,24 @@ def residual(U, X0, cf, fixed, target, R):
             R[k, c] += half + gv[c]
             if k > 0:
                 R[k - 1, c] += half - gv[c]
-    for c in range(NX):
+    return fixed_rows_and_max(U, fixed, target, R), theta, du2 * invh
+
+
+@njit(cache=True, nogil=True)
+def fixed_rows_and_max(U, fixed, target, R):
+    """The last step of a residual kernel (this one's and the torque limits', ``expert.variants.limits_kernels``):
+    the rows of the fixed components of node N become ``U_N,i - target_i``; returns ``max |R|`` (NaN propagates)."""
+    N, n = R.shape
+    for c in range(n):
         if fixed[c]:
             R[N - 1, c] = U[N - 1, c] - target[c]
     rmax = 0.0
     for j in range(N):
-        for c in range(NX):
+        for c in range(n):
             v = abs(R[j, c])
             if not v <= rmax:  # also propagates NaN
                 rmax = v
-    return rmax, theta, du2 * invh
+    return rmax
 
 
 @njit(cache=True, nogil=True)

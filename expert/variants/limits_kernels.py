@@ -25,6 +25,8 @@ import math
 import numpy as np
 from numba import njit
 
+from expert.core.system import fixed_rows_and_max
+
 __all__ = ["NL", "residual", "assemble"]
 
 NL = 11
@@ -143,16 +145,7 @@ def residual(U, X0, cf, lim, fixed, target, R):
             R[k, c] += half + g[NL + c]
             if k > 0:
                 R[k - 1, c] += half - g[NL + c]
-    for c in range(NL):
-        if fixed[c]:
-            R[N - 1, c] = U[N - 1, c] - target[c]
-    rmax = 0.0
-    for j in range(N):
-        for c in range(NL):
-            v = abs(R[j, c])
-            if not v <= rmax:  # also propagates NaN
-                rmax = v
-    return rmax
+    return fixed_rows_and_max(U, fixed, target, R)
 
 
 @njit(cache=True, nogil=True)
