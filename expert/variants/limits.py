@@ -153,10 +153,7 @@ def hessian(cf: fm.Coefficients, umax: float, mu: float, z: np.ndarray) -> np.nd
     z = np.asarray(z, dtype=np.float64)
     u, nu, s = z[..., IU], z[..., INU], z[..., IS]
     H = np.zeros(z.shape + (2 * NL,))
-    H9 = fm.hessian(cf, _old(z))
-    for a, b in ((slice(0, 9), slice(0, 9)), (slice(9, 18), slice(NL, NL + 9))):
-        for c, e in ((slice(0, 9), slice(0, 9)), (slice(9, 18), slice(NL, NL + 9))):
-            H[..., b, e] = H9[..., a, c]
+    H[..., _OLD[:, None], _OLD[None, :]] = fm.hessian(cf, _old(z))
     H[..., IU, IU] += 2.0 * nu
     H[..., IU, INU] = H[..., INU, IU] = 2.0 * u
     H[..., INU, IS] = H[..., IS, INU] = 2.0 * s
@@ -266,28 +263,19 @@ def _band(diag, lower, upper) -> np.ndarray:
     """The band storage ``(11 N, ldab)`` of :mod:`expert.core.band` of the block tridiagonal matrix (natural
     ordering): the NumPy reference of :func:`expert.variants.limits_kernels.assemble`."""
     N = diag.shape[0]
-    abT = _BAND_NATURAL.storage(NL * N)
-    flat = abT.reshape(-1)
-    d, lo, up = _band_index(N)
-    flat[d] = diag.reshape(-1)
-    if N > 1:
-        flat[lo] = lower.reshape(-1)
-        flat[up] = upper.reshape(-1)
-    return abT
-
-
-@functools.lru_cache(maxsize=8)
-def _band_index(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Flat positions in the band storage of the entries of the diagonal, lower and upper blocks (C order of
-    ``(N, 11, 11)`` and ``(N - 1, 11, 11)``): ``A[r, c]`` sits at ``c ldab + kv + r - c``."""
-    kv, ldab = _BAND_NATURAL.kv, _BAND_NATURAL.ldab
+    n = NL * N
+    abT = _BAND_NATURAL.storage(n)
+    kv = _BAND_NATURAL.kv
     i, j = np.meshgrid(np.arange(NL), np.arange(NL), indexing="ij")
     b = np.arange(N)[:, None, None] * NL
-
-    def at(r, c):
-        return (c * ldab + kv + r - c).reshape(-1)
-
-    return at(b + i, b + j), at(b[1:] + i, b[:-1] + j), at(b[:-1] + i, b[1:] + j)
+    rows, cols = b + i, b + j
+    abT[cols, kv + rows - cols] = diag
+    if N > 1:
+        r, c = b[1:] + i, b[:-1] + j  # lower: row block k+1, column block k
+        abT[c, kv + r - c] = lower
+        r, c = b[:-1] + i, b[1:] + j  # upper: row block k, column block k+1
+        abT[c, kv + r - c] = upper
+    return abT
 
 
 def _residual_compiled(d: LimitedDiscretization, U: np.ndarray) -> np.ndarray:
